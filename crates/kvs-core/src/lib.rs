@@ -1,0 +1,26 @@
+#![doc = include_str!("../README.md")]
+#![no_std]
+#![forbid(unsafe_code)]
+
+#[cfg(feature = "std")]
+extern crate std;
+
+pub mod data;
+pub mod dynamics;
+pub mod kinematics;
+pub mod model;
+pub mod name;
+pub mod presets;
+pub mod reduced;
+pub mod spatial;
+#[cfg(feature = "urdf")]
+pub mod urdf;
+pub mod wrist;
+
+pub use data::Data;
+pub use model::{Drive, Frame, FrameId, FrameParent, Joint, JointKind, JointLimits, Link, Model, ModelError};
+pub use name::Name;
+pub use spatial::{Force, Motion, SpatialInertia, Transform};
+
+/// Re-export of the linear-algebra crate used in the API.
+pub use nalgebra;

@@ -1,0 +1,103 @@
+//! Shared helpers: a seeded generator and random models.
+#![allow(dead_code)]
+
+use kvs_core::nalgebra::{Matrix3, SVector, Vector3};
+use kvs_core::spatial::{axis_angle, SpatialInertia, Transform};
+use kvs_core::{Drive, Joint, JointLimits, Link, Model, Name};
+
+/// SplitMix64: small, seeded, good enough for test inputs.
+pub struct Rng(pub u64);
+
+impl Rng {
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [lo, hi).
+    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * ((self.next_u64() >> 11) as f64 / (1u64 << 53) as f64)
+    }
+    pub fn vec3(&mut self, s: f64) -> Vector3<f64> {
+        Vector3::new(self.uniform(-s, s), self.uniform(-s, s), self.uniform(-s, s))
+    }
+    pub fn unit(&mut self) -> Vector3<f64> {
+        loop {
+            let v = self.vec3(1.0);
+            let n = v.norm();
+            if n > 0.2 && n < 1.0 {
+                return v / n;
+            }
+        }
+    }
+    pub fn svec<const N: usize>(&mut self, s: f64) -> SVector<f64, N> {
+        SVector::from_fn(|_, _| self.uniform(-s, s))
+    }
+}
+
+/// A random physically valid inertia.
+pub fn random_inertia(rng: &mut Rng) -> SpatialInertia {
+    let m = rng.uniform(0.5, 5.0);
+    let d = Vector3::new(rng.uniform(0.01, 0.2), rng.uniform(0.01, 0.2), rng.uniform(0.01, 0.2));
+    // Principal moments from a box satisfy the triangle inequality.
+    let i_p = Matrix3::from_diagonal(&Vector3::new(
+        m * (d.y * d.y + d.z * d.z) / 12.0,
+        m * (d.x * d.x + d.z * d.z) / 12.0,
+        m * (d.x * d.x + d.y * d.y) / 12.0,
+    ));
+    let r = axis_angle(&rng.unit(), rng.uniform(-3.0, 3.0));
+    SpatialInertia::from_com(m, rng.vec3(0.2), r * i_p * r.transpose())
+}
+
+/// A random N-joint chain: random axes and origins, joint 2 prismatic (if N > 2), rotor inertia,
+/// friction, gravity along an arbitrary direction.
+pub fn random_model<const N: usize>(seed: u64) -> Model<N> {
+    let mut rng = Rng(seed);
+    let links = core::array::from_fn(|i| {
+        let origin = Transform::new(axis_angle(&rng.unit(), rng.uniform(-3.0, 3.0)), rng.vec3(0.4));
+        let axis = rng.unit();
+        let joint = if i == 2 {
+            Joint::prismatic(&format!("j{i}"), origin, axis)
+        } else {
+            Joint::revolute(&format!("j{i}"), origin, axis)
+        };
+        let joint = joint
+            .with_limits(JointLimits::default())
+            .with_drive(Drive {
+                gear_ratio: rng.uniform(1.0, 100.0),
+                rotor_inertia: rng.uniform(0.0, 1e-4),
+                viscous: rng.uniform(0.0, 2.0),
+                coulomb: rng.uniform(0.0, 1.0),
+                motor_torque_limit: 10.0,
+            });
+        Link {
+            name: Name::new(&format!("l{i}")),
+            joint,
+            inertia: random_inertia(&mut rng),
+        }
+    });
+    Model::new("random", links)
+        .unwrap()
+        .with_gravity(rng.unit() * 9.81)
+        .unwrap()
+        .with_tool(Transform::new(axis_angle(&rng.unit(), 0.7), rng.vec3(0.2)))
+        .unwrap()
+}
+
+/// The same model with friction removed (for energy and smoothness checks).
+pub fn frictionless<const N: usize>(m: &Model<N>) -> Model<N> {
+    let mut out = *m;
+    for i in 0..N {
+        let mut d = out.joint(i).drive;
+        d.viscous = 0.0;
+        d.coulomb = 0.0;
+        out = out.with_drive(i, d).unwrap();
+    }
+    out
+}
+
+pub fn max_abs<const R: usize, const C: usize>(m: &kvs_core::nalgebra::SMatrix<f64, R, C>) -> f64 {
+    m.iter().fold(0.0f64, |a, b| a.max(b.abs()))
+}
