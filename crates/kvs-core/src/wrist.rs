@@ -190,9 +190,11 @@ fn any_perpendicular(k: &Vector3<f64>) -> Vector3<f64> {
     p / p.norm()
 }
 
+/// Rotation angle of `r` (rad), accurate near zero (atan2 of the skew and symmetric parts).
 fn rotation_angle(r: &Matrix3<f64>) -> f64 {
-    let c = ((r.trace() - 1.0) * 0.5).clamp(-1.0, 1.0);
-    ComplexField::acos(c)
+    let s = Vector3::new(r[(2, 1)] - r[(1, 2)], r[(0, 2)] - r[(2, 0)], r[(1, 0)] - r[(0, 1)]).norm() * 0.5;
+    let c = (r.trace() - 1.0) * 0.5;
+    RealField::atan2(s, c)
 }
 
 impl ArmWrist {
