@@ -18,15 +18,17 @@
 //! - **Masses** 60, 30, 25, 10, 4, 1 kg for links 1..6 (≈ 130 kg moving, the real arm is ≈ 220 kg
 //!   with its base and J2 balancer; the balancer is not modelled, so the upper-arm masses are kept
 //!   lighter). Each link is a solid box about its centre of mass sized like the casting.
-//! - **Gear ratios** 120, 120, 120, 80, 80, 50: typical RV/harmonic reductions; with the velocity
-//!   limits the motors turn at ≤ 3 500 rpm (J1..J3) and ≤ 4 700 rpm (J4..J6).
+//! - **Gear ratios** 120, 160, 120, 80, 80, 50: typical RV/harmonic reductions; with the velocity
+//!   limits the motors turn at ≤ 4 400 rpm (J1..J3) and ≤ 4 700 rpm (J4..J6). J2 has the larger
+//!   reduction because it carries the whole arm against gravity.
 //! - **Rotor inertias** 2.0e-4 kg·m² (J1..J3, ≈ a 1 kW servo) and 5.0e-5 kg·m² (J4..J6).
 //! - **Friction** (joint side) viscous 25, 25, 20, 4, 4, 2 N·m·s/rad and Coulomb 15, 15, 12, 5, 4,
 //!   2 N·m: a few percent of the joint torque limits.
 //!
-//! With these, gravity at the zero pose needs 111 N·m at J3 (46 % of its 240 N·m joint-side limit)
-//! and stays below 60 % of the limits over the swinging-target workspace (checked by a test), so
-//! the torque limits bite only in dynamic phases, as in the paper's Figs. 8 and 12.
+//! With these, gravity needs at most 59 % (J2) and 49 % (J3) of the joint-side torque limits over
+//! the swinging-target workspace in front of the robot (tool 0.9–1.3 m forward, ±0.45 m sideways,
+//! 0.7–1.4 m high, pointing forward; checked by a test), so the torque limits bite only in dynamic
+//! phases, as in the paper's Figs. 8 and 12.
 //!
 //! # 2-DOF planar direct-drive arm ([`planar2`])
 //!
@@ -103,7 +105,7 @@ pub fn m16ib() -> Model<6> {
         ),
         link(
             "link_2",
-            rev("joint_2", [0.150, 0.0, 0.525], [0.0, 1.0, 0.0], (-100.0, 160.0), 2.88, drive(120.0, 2.0e-4, 25.0, 15.0, 4.0)),
+            rev("joint_2", [0.150, 0.0, 0.525], [0.0, 1.0, 0.0], (-100.0, 160.0), 2.88, drive(160.0, 2.0e-4, 25.0, 15.0, 4.0)),
             30.0,
             [0.0, 0.0, 0.385],
             [0.18, 0.20, 0.90],

@@ -297,3 +297,36 @@ fn rotation_helper_consistency() {
     let r = axis_angle(&Vector3::z(), 0.3);
     assert!((log_so3(&r) - Vector3::new(0.0, 0.0, 0.3)).norm() < 1e-12);
 }
+
+#[test]
+fn m16ib_gravity_needs_at_most_60_percent_of_the_motor_limits_in_the_workspace() {
+    // The swinging-target workspace in front of the robot, tool pointing forward (+x).
+    let m = m16ib();
+    let aw = ArmWrist::new(&m).unwrap();
+    let limits = m.link_torque_limits();
+    let mut d = Data::new(&m);
+    let mut worst = [0.0f64; 6];
+    let tool_fwd = kvs_core::spatial::rpy_to_matrix([0.0, std::f64::consts::FRAC_PI_2, 0.0]);
+    for ix in 0..=4 {
+        for iy in 0..=6 {
+            for iz in 0..=6 {
+                let tool = Vector3::new(0.9 + 0.1 * ix as f64, -0.45 + 0.15 * iy as f64, 0.7 + 0.12 * iz as f64);
+                let w = tool - Vector3::new(0.1, 0.0, 0.0);
+                let q3 = aw.inverse_position(&m, &w, ArmBranch::FRONT_UP).unwrap();
+                let q1 = aw.arm_rotation(&m, &q3);
+                let s = aw.wrist_angles(&q1, &tool_fwd, &[0.0; 3]);
+                let q = SVector::<f64, 6>::from_column_slice(&[q3[0], q3[1], q3[2], s.q[0], s.q[1], s.q[2]]);
+                let g = *kvs_core::dynamics::gravity(&m, &mut d, &q);
+                for i in 0..6 {
+                    worst[i] = worst[i].max(g[i].abs() / limits[i]);
+                }
+            }
+        }
+    }
+    println!("gravity share of the joint torque limits, worst over the workspace: {worst:.3?}");
+    for i in 0..6 {
+        assert!(worst[i] <= 0.60, "joint {}: gravity needs {:.0} % of the limit", i + 1, 100.0 * worst[i]);
+    }
+    // And the limits are not trivially loose: J2 or J3 needs a real share at the far reach.
+    assert!(worst[1].max(worst[2]) > 0.25, "{worst:?}");
+}

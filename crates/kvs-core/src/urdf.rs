@@ -1,0 +1,737 @@
+//! Loading a [`Model`] from URDF (feature `urdf`), and writing one back.
+//!
+//! The kinematic tree is read with `urdf-rs`; `<transmission>` elements (gear ratio, and the kvs
+//! extensions `<rotorInertia>` and `<motorTorqueLimit>` inside `<actuator>`) and joint-type checks
+//! with line numbers use `roxmltree`. Fixed joints — and joints the caller locks with
+//! [`UrdfOptions::locked_joints`] — are merged into their parent body; their links stay reachable
+//! as named frames. The moving joints must form one serial chain of exactly `N` joints.
+//!
+//! # What is read
+//!
+//! | URDF | kvs |
+//! |---|---|
+//! | `<joint type="revolute\|continuous\|prismatic">` | a moving joint (`continuous`: no position limits) |
+//! | `<joint type="fixed">` | merged into the parent body |
+//! | `<limit lower upper velocity effort>` | position/velocity limits; `effort` (joint side) ÷ gear ratio = motor torque limit unless `<motorTorqueLimit>` is given |
+//! | `<dynamics damping friction>` | viscous and Coulomb friction, joint side |
+//! | `<inertial>` (missing = massless) | link inertia, checked finite and positive semi-definite |
+//! | `<transmission>`: `<mechanicalReduction>` | gear ratio |
+//! | `<actuator>`: `<rotorInertia>` (kg·m², motor side), `<motorTorqueLimit>` (N·m, motor side) | kvs extensions |
+//!
+//! Meshes, materials, collision geometry, `<gazebo>` and other elements are ignored.
+
+use std::borrow::ToOwned;
+use std::collections::HashMap;
+use std::format;
+use std::string::{String, ToString};
+use std::vec::Vec;
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::model::{Drive, Frame, FrameParent, Joint, JointKind, JointLimits, Link, Model, ModelError, MAX_FRAMES};
+use crate::name::Name;
+use crate::spatial::{SpatialInertia, Transform};
+
+/// Options for [`model_from_urdf_str`].
+#[derive(Clone, Copy, Debug, Default)]
+pub struct UrdfOptions<'a> {
+    /// Link to use as the tool/TCP frame; it must move with the last joint (default: none, the
+    /// tool frame is the last link's frame).
+    pub tool_frame: Option<&'a str>,
+    /// Moving joints to treat as fixed at the given position (rad or m), e.g. gripper fingers.
+    pub locked_joints: &'a [(&'a str, f64)],
+}
+
+/// Why a URDF could not be turned into a model. Every variant names the element at fault.
+#[derive(Clone, Debug, PartialEq)]
+pub enum UrdfError {
+    /// The file could not be read.
+    Io {
+        /// Path.
+        path: String,
+        /// OS message.
+        message: String,
+    },
+    /// Not well-formed XML or not a URDF `<robot>`.
+    Parse {
+        /// Parser message (with position where the parser gives one).
+        message: String,
+    },
+    /// A joint type kvs does not handle (`floating`, `planar`, `spherical`, or unknown).
+    UnsupportedJoint {
+        /// Joint name.
+        joint: String,
+        /// The `type` attribute.
+        kind: String,
+        /// Line in the file (1-based), 0 if unknown.
+        line: u32,
+    },
+    /// Two links or two joints share a name.
+    Duplicate {
+        /// `"link"` or `"joint"`.
+        what: &'static str,
+        /// The name.
+        name: String,
+    },
+    /// A joint refers to a link that does not exist.
+    UnknownLink {
+        /// Joint name.
+        joint: String,
+        /// Missing link.
+        link: String,
+    },
+    /// A link is the child of two joints.
+    TwoParents {
+        /// Link name.
+        link: String,
+    },
+    /// Not exactly one root link (several trees, or a cycle).
+    Root {
+        /// Links without a parent.
+        roots: Vec<String>,
+    },
+    /// The moving joints do not form one chain: `link`'s body has several moving children.
+    NonSerial {
+        /// Body (link) where the chain branches.
+        link: String,
+        /// Moving joints leaving it.
+        joints: Vec<String>,
+    },
+    /// The number of moving joints differs from `N`.
+    DofMismatch {
+        /// `N` asked for.
+        expected: usize,
+        /// Moving joints found, base to tip.
+        found: Vec<String>,
+    },
+    /// A number is NaN or infinite where it must be finite.
+    NonFinite {
+        /// Element (`joint 'x'` or `link 'y'`).
+        element: String,
+        /// Field.
+        field: &'static str,
+    },
+    /// A link's mass is negative or its inertia tensor is not positive semi-definite.
+    BadInertia {
+        /// Link name.
+        link: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A `<transmission>` value is invalid.
+    Transmission {
+        /// Joint name.
+        joint: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A locked joint or the tool frame was not found, or the tool is not on the last link.
+    Option {
+        /// What is wrong.
+        reason: String,
+    },
+    /// The assembled model failed validation; `element` says where.
+    Model {
+        /// Element (joint name).
+        element: String,
+        /// The model error.
+        error: ModelError,
+    },
+}
+
+impl core::fmt::Display for UrdfError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            UrdfError::Io { path, message } => write!(f, "cannot read '{path}': {message}"),
+            UrdfError::Parse { message } => write!(f, "URDF parse error: {message}"),
+            UrdfError::UnsupportedJoint { joint, kind, line } => {
+                write!(f, "joint '{joint}' (line {line}): unsupported joint type '{kind}'")
+            }
+            UrdfError::Duplicate { what, name } => write!(f, "duplicate {what} name '{name}'"),
+            UrdfError::UnknownLink { joint, link } => write!(f, "joint '{joint}' refers to unknown link '{link}'"),
+            UrdfError::TwoParents { link } => write!(f, "link '{link}' is the child of more than one joint"),
+            UrdfError::Root { roots } => write!(f, "expected exactly one root link, found {roots:?}"),
+            UrdfError::NonSerial { link, joints } => write!(
+                f,
+                "not a serial chain: link '{link}' has moving child joints {joints:?} (lock the extra ones with UrdfOptions::locked_joints)"
+            ),
+            UrdfError::DofMismatch { expected, found } => {
+                write!(f, "expected {expected} moving joints, found {}: {found:?}", found.len())
+            }
+            UrdfError::NonFinite { element, field } => write!(f, "{element}: {field} is not finite"),
+            UrdfError::BadInertia { link, reason } => write!(f, "link '{link}': {reason}"),
+            UrdfError::Transmission { joint, reason } => write!(f, "transmission of joint '{joint}': {reason}"),
+            UrdfError::Option { reason } => write!(f, "{reason}"),
+            UrdfError::Model { element, error } => write!(f, "{element}: {error}"),
+        }
+    }
+}
+
+impl std::error::Error for UrdfError {}
+
+/// What the loader did besides building the model.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct UrdfReport {
+    /// Links merged into a moving body or the base through fixed or locked joints.
+    pub merged_links: Vec<String>,
+    /// Frames not kept because [`MAX_FRAMES`] was reached.
+    pub dropped_frames: Vec<String>,
+    /// Non-fatal remarks (defaults applied, limits missing).
+    pub warnings: Vec<String>,
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+struct TransmissionData {
+    gear_ratio: Option<f64>,
+    rotor_inertia: Option<f64>,
+    motor_torque_limit: Option<f64>,
+}
+
+fn parse_error(e: impl core::fmt::Display) -> UrdfError {
+    UrdfError::Parse { message: e.to_string() }
+}
+
+/// Pre-scan with roxmltree: joint types with line numbers, and transmissions.
+fn prescan(xml: &str) -> Result<HashMap<String, TransmissionData>, UrdfError> {
+    let doc = roxmltree::Document::parse(xml).map_err(parse_error)?;
+    let root = doc.root_element();
+    if root.tag_name().name() != "robot" {
+        return Err(UrdfError::Parse {
+            message: format!("root element is <{}>, expected <robot>", root.tag_name().name()),
+        });
+    }
+    let mut tx = HashMap::new();
+    for node in root.children().filter(|n| n.is_element()) {
+        match node.tag_name().name() {
+            "joint" => {
+                let kind = node.attribute("type").unwrap_or("");
+                if !matches!(kind, "revolute" | "continuous" | "prismatic" | "fixed") {
+                    return Err(UrdfError::UnsupportedJoint {
+                        joint: node.attribute("name").unwrap_or("?").to_owned(),
+                        kind: kind.to_owned(),
+                        line: doc.text_pos_at(node.range().start).row,
+                    });
+                }
+            }
+            "transmission" => {
+                let mut data = TransmissionData::default();
+                let mut joint: Option<String> = None;
+                let num = |n: roxmltree::Node<'_, '_>, jn: &Option<String>| -> Result<f64, UrdfError> {
+                    let t = n.text().unwrap_or("").trim();
+                    t.parse::<f64>().map_err(|_| UrdfError::Transmission {
+                        joint: jn.clone().unwrap_or_default(),
+                        reason: format!("<{}> is not a number: '{t}'", n.tag_name().name()),
+                    })
+                };
+                for c in node.descendants().filter(|n| n.is_element()) {
+                    match c.tag_name().name() {
+                        "joint" => joint = c.attribute("name").map(str::to_owned),
+                        "mechanicalReduction" => data.gear_ratio = Some(num(c, &joint)?),
+                        "rotorInertia" => data.rotor_inertia = Some(num(c, &joint)?),
+                        "motorTorqueLimit" => data.motor_torque_limit = Some(num(c, &joint)?),
+                        _ => {}
+                    }
+                }
+                if let Some(j) = joint {
+                    tx.insert(j, data);
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(tx)
+}
+
+fn finite3(v: &[f64; 3], element: &str, field: &'static str) -> Result<(), UrdfError> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(UrdfError::NonFinite {
+            element: element.to_owned(),
+            field,
+        })
+    }
+}
+
+fn pose(p: &urdf_rs::Pose, element: &str) -> Result<Transform, UrdfError> {
+    finite3(&p.xyz.0, element, "origin xyz")?;
+    finite3(&p.rpy.0, element, "origin rpy")?;
+    Ok(Transform::from_xyz_rpy(p.xyz.0, p.rpy.0))
+}
+
+fn link_inertia(l: &urdf_rs::Link) -> Result<SpatialInertia, UrdfError> {
+    let el = format!("link '{}'", l.name);
+    let i = &l.inertial;
+    let origin = pose(&i.origin, &el)?;
+    let t = &i.inertia;
+    let vals = [i.mass.value, t.ixx, t.ixy, t.ixz, t.iyy, t.iyz, t.izz];
+    if vals.iter().any(|x| !x.is_finite()) {
+        return Err(UrdfError::NonFinite {
+            element: el,
+            field: "inertial",
+        });
+    }
+    if i.mass.value < 0.0 {
+        return Err(UrdfError::BadInertia {
+            link: l.name.clone(),
+            reason: format!("negative mass {}", i.mass.value),
+        });
+    }
+    let i_local = Matrix3::new(t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz);
+    let i_c = origin.rot * i_local * origin.rot.transpose();
+    let si = SpatialInertia::from_com(i.mass.value, origin.trans, i_c);
+    crate::model::check_inertia(0, &si).map_err(|e| UrdfError::BadInertia {
+        link: l.name.clone(),
+        reason: match e {
+            ModelError::InertiaNotPositive { min_eigenvalue, .. } => {
+                format!("inertia tensor is not positive semi-definite (smallest eigenvalue {min_eigenvalue:e} kg m^2)")
+            }
+            other => other.to_string(),
+        },
+    })?;
+    Ok(si)
+}
+
+/// Reads a URDF file; see [`model_from_urdf_str`].
+pub fn model_from_urdf_file<const N: usize>(
+    path: impl AsRef<std::path::Path>,
+    options: &UrdfOptions<'_>,
+) -> Result<(Model<N>, UrdfReport), UrdfError> {
+    let p = path.as_ref();
+    let xml = std::fs::read_to_string(p).map_err(|e| UrdfError::Io {
+        path: p.display().to_string(),
+        message: e.to_string(),
+    })?;
+    model_from_urdf_str(&xml, options)
+}
+
+/// Builds an `N`-joint model from URDF text. Never panics; every failure is a [`UrdfError`].
+pub fn model_from_urdf_str<const N: usize>(xml: &str, options: &UrdfOptions<'_>) -> Result<(Model<N>, UrdfReport), UrdfError> {
+    let tx = prescan(xml)?;
+    // urdf-rs is a third-party parser: contain any panic it might raise on hostile input.
+    let robot = std::panic::catch_unwind(|| urdf_rs::read_from_string(xml))
+        .map_err(|_| UrdfError::Parse {
+            message: "the URDF parser failed on this input".to_owned(),
+        })?
+        .map_err(parse_error)?;
+    build(&robot, &tx, options)
+}
+
+struct Body {
+    joint_idx: usize,
+    parent_body: Option<usize>,
+    origin: Transform,
+    inertia: SpatialInertia,
+}
+
+fn build<const N: usize>(
+    robot: &urdf_rs::Robot,
+    tx: &HashMap<String, TransmissionData>,
+    options: &UrdfOptions<'_>,
+) -> Result<(Model<N>, UrdfReport), UrdfError> {
+    let mut report = UrdfReport::default();
+    let mut link_idx: HashMap<&str, usize> = HashMap::new();
+    for (i, l) in robot.links.iter().enumerate() {
+        if link_idx.insert(l.name.as_str(), i).is_some() {
+            return Err(UrdfError::Duplicate {
+                what: "link",
+                name: l.name.clone(),
+            });
+        }
+    }
+    let mut joint_names: HashMap<&str, usize> = HashMap::new();
+    let mut parent_joint: Vec<Option<usize>> = std::vec![None; robot.links.len()];
+    let mut children: Vec<Vec<usize>> = std::vec![Vec::new(); robot.links.len()];
+    for (ji, j) in robot.joints.iter().enumerate() {
+        if joint_names.insert(j.name.as_str(), ji).is_some() {
+            return Err(UrdfError::Duplicate {
+                what: "joint",
+                name: j.name.clone(),
+            });
+        }
+        let find = |name: &str| {
+            link_idx.get(name).copied().ok_or_else(|| UrdfError::UnknownLink {
+                joint: j.name.clone(),
+                link: name.to_owned(),
+            })
+        };
+        let p = find(&j.parent.link)?;
+        let c = find(&j.child.link)?;
+        if parent_joint[c].is_some() {
+            return Err(UrdfError::TwoParents { link: j.child.link.clone() });
+        }
+        parent_joint[c] = Some(ji);
+        children[p].push(ji);
+    }
+    for (name, _) in options.locked_joints {
+        if !joint_names.contains_key(name) {
+            return Err(UrdfError::Option {
+                reason: format!("locked joint '{name}' not found"),
+            });
+        }
+    }
+    let roots: Vec<usize> = (0..robot.links.len()).filter(|&i| parent_joint[i].is_none()).collect();
+    if roots.len() != 1 {
+        return Err(UrdfError::Root {
+            roots: roots.iter().map(|&i| robot.links[i].name.clone()).collect(),
+        });
+    }
+    let root = roots[0];
+    // Depth-first from the root: body of each link and its placement in that body.
+    let mut body_of: Vec<Option<usize>> = std::vec![None; robot.links.len()];
+    let mut placement: Vec<Transform> = std::vec![Transform::IDENTITY; robot.links.len()];
+    let mut visited = std::vec![false; robot.links.len()];
+    let mut bodies: Vec<Body> = Vec::new();
+    let mut base_inertia = SpatialInertia::ZERO;
+    let mut stack = std::vec![root];
+    visited[root] = true;
+    while let Some(li) = stack.pop() {
+        let link = &robot.links[li];
+        let inertia = link_inertia(link)?.to_parent(&placement[li]);
+        match body_of[li] {
+            Some(b) => bodies[b].inertia = bodies[b].inertia.add(&inertia),
+            None => base_inertia = base_inertia.add(&inertia),
+        }
+        for &ji in &children[li] {
+            let j = &robot.joints[ji];
+            let c = link_idx[j.child.link.as_str()];
+            if visited[c] {
+                return Err(UrdfError::Root { roots: Vec::new() });
+            }
+            visited[c] = true;
+            let el = format!("joint '{}'", j.name);
+            let origin = pose(&j.origin, &el)?;
+            finite3(&j.axis.xyz.0, &el, "axis")?;
+            let locked = options.locked_joints.iter().find(|(n, _)| *n == j.name).map(|(_, v)| *v);
+            let moving = !matches!(j.joint_type, urdf_rs::JointType::Fixed) && locked.is_none();
+            if moving {
+                bodies.push(Body {
+                    joint_idx: ji,
+                    parent_body: body_of[li],
+                    origin: placement[li].compose(&origin),
+                    inertia: SpatialInertia::ZERO,
+                });
+                body_of[c] = Some(bodies.len() - 1);
+                placement[c] = Transform::IDENTITY;
+            } else {
+                let mut x = placement[li].compose(&origin);
+                if let Some(v) = locked {
+                    if !v.is_finite() {
+                        return Err(UrdfError::NonFinite {
+                            element: el,
+                            field: "locked position",
+                        });
+                    }
+                    let kind = if j.joint_type == urdf_rs::JointType::Prismatic {
+                        JointKind::Prismatic
+                    } else {
+                        JointKind::Revolute
+                    };
+                    let axis = Vector3::from(j.axis.xyz.0);
+                    if axis.norm() < 1e-12 {
+                        return Err(UrdfError::Model {
+                            element: el,
+                            error: ModelError::ZeroAxis { joint: ji },
+                        });
+                    }
+                    let mut tmp = Joint::revolute(&j.name, Transform::IDENTITY, axis / axis.norm());
+                    tmp.kind = kind;
+                    x = x.compose(&tmp.transform(v));
+                }
+                body_of[c] = body_of[li];
+                placement[c] = x;
+                report.merged_links.push(j.child.link.clone());
+            }
+            stack.push(c);
+        }
+    }
+    let _ = base_inertia; // the base is fixed: its inertia does not enter the dynamics.
+    // Serial check: each body (and the base) has at most one moving child body.
+    let mut child_of: Vec<Option<usize>> = std::vec![None; bodies.len()];
+    let mut base_child: Option<usize> = None;
+    for (b, body) in bodies.iter().enumerate() {
+        let slot = match body.parent_body {
+            Some(p) => &mut child_of[p],
+            None => &mut base_child,
+        };
+        if let Some(other) = *slot {
+            let parent_link = match body.parent_body {
+                Some(p) => robot.joints[bodies[p].joint_idx].child.link.clone(),
+                None => robot.links[root].name.clone(),
+            };
+            return Err(UrdfError::NonSerial {
+                link: parent_link,
+                joints: std::vec![robot.joints[bodies[other].joint_idx].name.clone(), robot.joints[body.joint_idx].name.clone()],
+            });
+        }
+        *slot = Some(b);
+    }
+    let mut order = Vec::with_capacity(bodies.len());
+    let mut cur = base_child;
+    while let Some(b) = cur {
+        order.push(b);
+        cur = child_of[b];
+    }
+    if order.len() != N {
+        return Err(UrdfError::DofMismatch {
+            expected: N,
+            found: order.iter().map(|&b| robot.joints[bodies[b].joint_idx].name.clone()).collect(),
+        });
+    }
+    let mut pos_of_body = std::vec![usize::MAX; bodies.len()];
+    for (k, &b) in order.iter().enumerate() {
+        pos_of_body[b] = k;
+    }
+    let mut links: Vec<Link> = Vec::with_capacity(N);
+    for &b in &order {
+        let body = &bodies[b];
+        let j = &robot.joints[body.joint_idx];
+        links.push(make_link(j, body, tx, &mut report)?);
+    }
+    let links: [Link; N] = match links.try_into() {
+        Ok(a) => a,
+        Err(_) => {
+            return Err(UrdfError::DofMismatch {
+                expected: N,
+                found: Vec::new(),
+            })
+        }
+    };
+    let mut model = Model::new(&robot.name, links).map_err(|e| model_err(e, &order, &bodies, robot))?;
+    model = model.with_base_name(&robot.links[root].name);
+    // Extra frames: every merged link, by body.
+    for (li, l) in robot.links.iter().enumerate() {
+        let is_body_link = body_of[li].is_some_and(|b| placement[li] == Transform::IDENTITY && robot.joints[bodies[b].joint_idx].child.link == l.name);
+        if is_body_link {
+            continue;
+        }
+        let parent = match body_of[li] {
+            Some(b) => FrameParent::Link(pos_of_body[b]),
+            None => FrameParent::Base,
+        };
+        if model.frames().len() == MAX_FRAMES {
+            report.dropped_frames.push(l.name.clone());
+            continue;
+        }
+        model = model
+            .with_frame(Frame {
+                name: Name::new(&l.name),
+                parent,
+                placement: placement[li],
+            })
+            .map_err(|e| UrdfError::Model {
+                element: format!("link '{}'", l.name),
+                error: e,
+            })?;
+    }
+    if let Some(tool) = options.tool_frame {
+        let li = *link_idx.get(tool).ok_or_else(|| UrdfError::Option {
+            reason: format!("tool frame '{tool}' is not a link"),
+        })?;
+        let on_last = body_of[li].map(|b| pos_of_body[b]) == Some(N.wrapping_sub(1));
+        if !on_last {
+            return Err(UrdfError::Option {
+                reason: format!("tool frame '{tool}' does not move with the last joint"),
+            });
+        }
+        model = model.with_tool(placement[li]).map_err(|e| UrdfError::Model {
+            element: format!("tool frame '{tool}'"),
+            error: e,
+        })?;
+    }
+    Ok((model, report))
+}
+
+fn model_err(e: ModelError, order: &[usize], bodies: &[Body], robot: &urdf_rs::Robot) -> UrdfError {
+    let idx = match e {
+        ModelError::NonFinite { joint, .. }
+        | ModelError::ZeroAxis { joint }
+        | ModelError::NotARotation { joint }
+        | ModelError::OutOfRange { joint, .. } => Some(joint),
+        ModelError::NegativeMass { link } | ModelError::InertiaNotPositive { link, .. } => Some(link),
+        _ => None,
+    };
+    let element = idx
+        .and_then(|i| order.get(i))
+        .map(|&b| format!("joint '{}'", robot.joints[bodies[b].joint_idx].name))
+        .unwrap_or_else(|| "model".to_owned());
+    UrdfError::Model { element, error: e }
+}
+
+fn make_link(j: &urdf_rs::Joint, body: &Body, tx: &HashMap<String, TransmissionData>, report: &mut UrdfReport) -> Result<Link, UrdfError> {
+    let el = format!("joint '{}'", j.name);
+    let axis = Vector3::from(j.axis.xyz.0);
+    let (kind, continuous) = match j.joint_type {
+        urdf_rs::JointType::Revolute => (JointKind::Revolute, false),
+        urdf_rs::JointType::Continuous => (JointKind::Revolute, true),
+        urdf_rs::JointType::Prismatic => (JointKind::Prismatic, false),
+        _ => {
+            return Err(UrdfError::UnsupportedJoint {
+                joint: j.name.clone(),
+                kind: format!("{:?}", j.joint_type).to_lowercase(),
+                line: 0,
+            })
+        }
+    };
+    let lim = &j.limit;
+    for (v, f) in [(lim.lower, "limit lower"), (lim.upper, "limit upper"), (lim.velocity, "limit velocity"), (lim.effort, "limit effort")] {
+        if v.is_nan() {
+            return Err(UrdfError::NonFinite { element: el, field: f });
+        }
+    }
+    let mut limits = JointLimits::default();
+    if !continuous {
+        if lim.lower == 0.0 && lim.upper == 0.0 {
+            report.warnings.push(format!("{el}: no position limits given; treated as unlimited"));
+        } else {
+            limits.lower = lim.lower;
+            limits.upper = lim.upper;
+        }
+    }
+    if lim.velocity > 0.0 {
+        limits.velocity = lim.velocity;
+    } else {
+        report.warnings.push(format!("{el}: no velocity limit given; treated as unlimited"));
+    }
+    let t = tx.get(&j.name).copied().unwrap_or_default();
+    let gear = t.gear_ratio.unwrap_or(1.0);
+    if !(gear.is_finite() && gear > 0.0) {
+        return Err(UrdfError::Transmission {
+            joint: j.name.clone(),
+            reason: format!("mechanicalReduction must be a positive number, got {gear}"),
+        });
+    }
+    let motor_limit = match t.motor_torque_limit {
+        Some(v) => v,
+        None if lim.effort > 0.0 => lim.effort / gear,
+        None => f64::INFINITY,
+    };
+    let (viscous, coulomb) = j.dynamics.as_ref().map(|d| (d.damping, d.friction)).unwrap_or((0.0, 0.0));
+    let drive = Drive {
+        gear_ratio: gear,
+        rotor_inertia: t.rotor_inertia.unwrap_or(0.0),
+        viscous,
+        coulomb,
+        motor_torque_limit: motor_limit,
+    };
+    let mut joint = Joint::revolute(&j.name, body.origin, axis).with_limits(limits).with_drive(drive);
+    joint.kind = kind;
+    Ok(Link {
+        name: Name::new(&j.child.link),
+        joint,
+        inertia: body.inertia,
+    })
+}
+
+fn fmt3(v: &Vector3<f64>) -> String {
+    format!("{:?} {:?} {:?}", v.x, v.y, v.z)
+}
+
+/// Roll-pitch-yaw (rad) of a rotation matrix, inverse of [`crate::spatial::rpy_to_matrix`].
+pub fn matrix_to_rpy(r: &Matrix3<f64>) -> [f64; 3] {
+    let pitch = (-r[(2, 0)]).clamp(-1.0, 1.0).asin();
+    if r[(2, 0)].abs() < 1.0 - 1e-12 {
+        [r[(2, 1)].atan2(r[(2, 2)]), pitch, r[(1, 0)].atan2(r[(0, 0)])]
+    } else {
+        // Gimbal lock: put everything into roll.
+        [(-r[(1, 2)]).atan2(r[(1, 1)]), pitch, 0.0]
+    }
+}
+
+fn origin_xml(t: &Transform) -> String {
+    let rpy = matrix_to_rpy(&t.rot);
+    format!(
+        "<origin xyz=\"{}\" rpy=\"{:?} {:?} {:?}\"/>",
+        fmt3(&t.trans),
+        rpy[0],
+        rpy[1],
+        rpy[2]
+    )
+}
+
+fn inertial_xml(i: &SpatialInertia) -> String {
+    let c = i.com();
+    let ic = crate::spatial::symmetrize(&i.inertia_about_com());
+    format!(
+        "    <inertial>\n      <origin xyz=\"{}\" rpy=\"0 0 0\"/>\n      <mass value=\"{:?}\"/>\n      <inertia ixx=\"{:?}\" ixy=\"{:?}\" ixz=\"{:?}\" iyy=\"{:?}\" iyz=\"{:?}\" izz=\"{:?}\"/>\n    </inertial>\n",
+        fmt3(&c),
+        i.mass,
+        ic[(0, 0)],
+        ic[(0, 1)],
+        ic[(0, 2)],
+        ic[(1, 1)],
+        ic[(1, 2)],
+        ic[(2, 2)]
+    )
+}
+
+/// Writes `model` as URDF, with `comment` as a header comment. The tool frame becomes a fixed
+/// link named `tool_name`, extra frames become fixed links, drives become `<transmission>`s.
+/// Loading the result with `tool_frame = Some(tool_name)` gives back the same model.
+pub fn to_urdf_string<const N: usize>(model: &Model<N>, tool_name: &str, comment: &str) -> String {
+    let mut s = String::new();
+    s.push_str("<?xml version=\"1.0\"?>\n");
+    if !comment.is_empty() {
+        s.push_str(&format!("<!--\n{}\n-->\n", comment.replace("--", "- -")));
+    }
+    s.push_str(&format!("<robot name=\"{}\">\n", model.name()));
+    s.push_str(&format!("  <link name=\"{}\"/>\n", model.base_name()));
+    for (i, l) in model.links().iter().enumerate() {
+        s.push_str(&format!("  <link name=\"{}\">\n", l.name));
+        if l.inertia.mass > 0.0 || l.inertia.i_o.iter().any(|x| *x != 0.0) {
+            s.push_str(&inertial_xml(&l.inertia));
+        }
+        s.push_str("  </link>\n");
+        let j = &l.joint;
+        let parent = if i == 0 { model.base_name() } else { model.links()[i - 1].name.as_str() };
+        let kind = match (j.kind, j.limits.lower.is_finite() || j.limits.upper.is_finite()) {
+            (JointKind::Prismatic, _) => "prismatic",
+            (JointKind::Revolute, true) => "revolute",
+            (JointKind::Revolute, false) => "continuous",
+        };
+        s.push_str(&format!("  <joint name=\"{}\" type=\"{kind}\">\n", j.name));
+        s.push_str(&format!("    <parent link=\"{parent}\"/>\n    <child link=\"{}\"/>\n", l.name));
+        s.push_str(&format!("    {}\n", origin_xml(&j.origin)));
+        s.push_str(&format!("    <axis xyz=\"{}\"/>\n", fmt3(&j.axis)));
+        let mut lim = String::new();
+        if j.limits.lower.is_finite() {
+            lim.push_str(&format!(" lower=\"{:?}\" upper=\"{:?}\"", j.limits.lower, j.limits.upper));
+        }
+        let effort = j.drive.link_torque_limit();
+        lim.push_str(&format!(" effort=\"{:?}\"", if effort.is_finite() { effort } else { 0.0 }));
+        lim.push_str(&format!(" velocity=\"{:?}\"", if j.limits.velocity.is_finite() { j.limits.velocity } else { 0.0 }));
+        s.push_str(&format!("    <limit{lim}/>\n"));
+        s.push_str(&format!("    <dynamics damping=\"{:?}\" friction=\"{:?}\"/>\n", j.drive.viscous, j.drive.coulomb));
+        s.push_str("  </joint>\n");
+    }
+    let mut fixed = |name: &str, parent: &str, t: &Transform| {
+        s.push_str(&format!("  <link name=\"{name}\"/>\n"));
+        s.push_str(&format!(
+            "  <joint name=\"{name}_fixed\" type=\"fixed\">\n    <parent link=\"{parent}\"/>\n    <child link=\"{name}\"/>\n    {}\n  </joint>\n",
+            origin_xml(t)
+        ));
+    };
+    if N > 0 {
+        fixed(tool_name, model.links()[N - 1].name.as_str(), model.tool());
+    }
+    for f in model.frames() {
+        let parent = match f.parent {
+            FrameParent::Base => model.base_name(),
+            FrameParent::Link(i) => model.links()[i].name.as_str(),
+        };
+        fixed(f.name.as_str(), parent, &f.placement);
+    }
+    for l in model.links() {
+        let d = &l.joint.drive;
+        s.push_str(&format!(
+            "  <transmission name=\"{0}_trans\">\n    <type>transmission_interface/SimpleTransmission</type>\n    <joint name=\"{0}\"/>\n    <actuator name=\"{0}_motor\">\n      <mechanicalReduction>{1:?}</mechanicalReduction>\n      <rotorInertia>{2:?}</rotorInertia>\n",
+            l.joint.name, d.gear_ratio, d.rotor_inertia
+        ));
+        if d.motor_torque_limit.is_finite() {
+            s.push_str(&format!("      <motorTorqueLimit>{:?}</motorTorqueLimit>\n", d.motor_torque_limit));
+        }
+        s.push_str("    </actuator>\n  </transmission>\n");
+    }
+    s.push_str("</robot>\n");
+    s
+}

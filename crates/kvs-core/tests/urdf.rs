@@ -1,0 +1,263 @@
+//! URDF loading: shipped presets, real-world features, every error path, and no panics on
+//! mutated input.
+
+use kvs_core::nalgebra::Vector3;
+use kvs_core::presets::{m16ib, planar2};
+use kvs_core::urdf::{model_from_urdf_file, model_from_urdf_str, to_urdf_string, UrdfError, UrdfOptions};
+use kvs_core::{FrameId, Model};
+use proptest::prelude::*;
+
+const M16IB_NOTE: &str = "FANUC M-16iB/20-like 6-DOF arm shipped with kvs-core (generated from kvs_core::presets::m16ib;
+regenerate by running the urdf test of kvs-core with KVS_WRITE_MODELS=1).
+
+Geometry: public M-16iB/20 data (shoulder z 0.525 m, a1 0.150 m, upper arm 0.770 m, elbow offset
+0.100 m, forearm 0.740 m, wrist point to flange 0.100 m, spherical wrist). Velocity limits are the
+data-sheet values (rad/s, joint side); motor torque limits 4, 4, 2, 2, 1, 1 N m (motor side, the
+paper's) are in <motorTorqueLimit>; <limit effort> is the joint-side equivalent (gear ratio x motor limit).
+
+Not public, chosen to be plausible: masses 60/30/25/10/4/1 kg (boxes about the COM sized like the
+castings; no J2 balancer), gear ratios 120/160/120/80/80/50 (motor speed <= 4700 rpm at the velocity
+limits), rotor inertias 2e-4 (J1-J3) and 5e-5 kg m^2 (J4-J6), friction a few percent of the joint
+torque limits. Gravity at the scenario poses needs at most ~60 % of the motor limits, so the limits
+bite only in dynamic phases. See the kvs_core::presets docs for the full reasoning.";
+
+const PLANAR2_NOTE: &str = "The paper's 2-DOF planar direct-drive arm (horizontal plane), shipped with kvs-core
+(generated from kvs_core::presets::planar2). Links 0.30 m and 0.25 m, masses 3.0 and 1.5 kg, rotor
+inertias 2e-3 and 5e-4 kg m^2, gear ratio 1 (direct drive), motor torque limits 15 and 5 N m.";
+
+fn models_dir() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models")
+}
+
+fn assert_same<const N: usize>(a: &Model<N>, b: &Model<N>) {
+    let tol = 1e-12;
+    for i in 0..N {
+        let (la, lb) = (a.link(i), b.link(i));
+        assert_eq!(la.name, lb.name);
+        assert_eq!(la.joint.name, lb.joint.name);
+        assert_eq!(la.joint.kind, lb.joint.kind);
+        assert!((la.joint.origin.rot - lb.joint.origin.rot).amax() < tol);
+        assert!((la.joint.origin.trans - lb.joint.origin.trans).amax() < tol);
+        assert!((la.joint.axis - lb.joint.axis).amax() < tol);
+        assert_eq!(la.joint.limits, lb.joint.limits);
+        let (da, db) = (la.joint.drive, lb.joint.drive);
+        assert!((da.gear_ratio - db.gear_ratio).abs() < tol && (da.rotor_inertia - db.rotor_inertia).abs() < tol);
+        assert!((da.viscous - db.viscous).abs() < tol && (da.coulomb - db.coulomb).abs() < tol);
+        assert!((da.motor_torque_limit - db.motor_torque_limit).abs() < tol);
+        assert!((la.inertia.mass - lb.inertia.mass).abs() < tol);
+        assert!((la.inertia.h - lb.inertia.h).amax() < tol);
+        assert!((la.inertia.i_o - lb.inertia.i_o).amax() < tol);
+    }
+    assert!((a.tool().rot - b.tool().rot).amax() < tol && (a.tool().trans - b.tool().trans).amax() < tol);
+}
+
+fn check_shipped<const N: usize>(file: &str, preset: Model<N>, note: &str) {
+    let path = models_dir().join(file);
+    let text = to_urdf_string(&preset, "tool0", note);
+    if std::env::var_os("KVS_WRITE_MODELS").is_some() {
+        std::fs::write(&path, &text).unwrap();
+    }
+    let opts = UrdfOptions {
+        tool_frame: Some("tool0"),
+        ..Default::default()
+    };
+    let (loaded, report) = model_from_urdf_file::<N>(&path, &opts).unwrap();
+    assert_same(&loaded, &preset);
+    assert!(report.warnings.is_empty(), "{:?}", report.warnings);
+    assert!(matches!(loaded.frame_id("tool0"), Some(FrameId::Extra(_))));
+}
+
+#[test]
+fn shipped_urdfs_match_the_presets() {
+    check_shipped("m16ib.urdf", m16ib(), M16IB_NOTE);
+    check_shipped("planar2.urdf", planar2(), PLANAR2_NOTE);
+}
+
+/// A URDF shaped like the ones in robot-description packages: meshes, materials, fixed joints,
+/// a continuous joint, massless links without `<inertial>`, gazebo and transmission tags.
+const REAL_WORLD: &str = r#"<?xml version="1.0"?>
+<robot name="arm" xmlns:xacro="http://www.ros.org/wiki/xacro">
+  <material name="grey"><color rgba="0.5 0.5 0.5 1"/></material>
+  <link name="world"/>
+  <joint name="world_joint" type="fixed"><parent link="world"/><child link="base_link"/><origin xyz="0 0 0.1"/></joint>
+  <link name="base_link">
+    <visual><geometry><mesh filename="package://arm/meshes/base.dae" scale="0.001 0.001 0.001"/></geometry><material name="grey"/></visual>
+    <collision><geometry><cylinder radius="0.1" length="0.2"/></geometry></collision>
+    <inertial><mass value="4"/><origin xyz="0 0 0.05"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+  </link>
+  <joint name="shoulder" type="continuous">
+    <parent link="base_link"/><child link="upper"/><origin xyz="0 0 0.2" rpy="0 0 0"/><axis xyz="0 0 1"/>
+    <limit effort="150" velocity="3.15"/><dynamics damping="0.5" friction="0.1"/>
+  </joint>
+  <link name="upper">
+    <inertial><origin xyz="0 0 0.2" rpy="0.1 0.2 0.3"/><mass value="3"/><inertia ixx="0.05" ixy="0.001" ixz="0" iyy="0.05" iyz="0" izz="0.01"/></inertial>
+    <visual><geometry><box size="0.1 0.1 0.4"/></geometry></visual>
+  </link>
+  <joint name="elbow" type="revolute">
+    <parent link="upper"/><child link="fore"/><origin xyz="0 0 0.4" rpy="1.5707963267948966 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-2.5" upper="2.5" effort="80" velocity="3.2"/>
+  </joint>
+  <link name="fore">
+    <inertial><origin xyz="0.15 0 0"/><mass value="1.5"/><inertia ixx="0.002" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/></inertial>
+  </link>
+  <joint name="slide" type="prismatic">
+    <parent link="fore"/><child link="slider"/><origin xyz="0.3 0 0"/><axis xyz="1 0 0"/>
+    <limit lower="0" upper="0.1" effort="100" velocity="0.5"/>
+  </joint>
+  <link name="slider"><inertial><mass value="0.5"/><inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/></inertial></link>
+  <joint name="flange_joint" type="fixed"><parent link="slider"/><child link="flange"/><origin xyz="0.05 0 0"/></joint>
+  <link name="flange"/>
+  <joint name="camera_joint" type="fixed"><parent link="flange"/><child link="camera"/><origin xyz="0.02 0 0.05" rpy="0 1.57 0"/></joint>
+  <link name="camera"><inertial><mass value="0.2"/><inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link>
+  <joint name="finger_joint" type="prismatic">
+    <parent link="flange"/><child link="finger"/><axis xyz="0 1 0"/><limit lower="0" upper="0.04" effort="20" velocity="0.2"/>
+    <mimic joint="slide"/>
+  </joint>
+  <link name="finger"><inertial><mass value="0.1"/><inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial></link>
+  <transmission name="t1"><type>transmission_interface/SimpleTransmission</type><joint name="shoulder"><hardwareInterface>EffortJointInterface</hardwareInterface></joint>
+    <actuator name="m1"><mechanicalReduction>50</mechanicalReduction><rotorInertia>1e-4</rotorInertia></actuator></transmission>
+  <gazebo reference="upper"><material>Gazebo/Grey</material></gazebo>
+</robot>"#;
+
+#[test]
+fn loads_real_world_urdf_features() {
+    let opts = UrdfOptions {
+        tool_frame: Some("flange"),
+        locked_joints: &[("finger_joint", 0.01)],
+    };
+    let (m, report) = model_from_urdf_str::<3>(REAL_WORLD, &opts).unwrap();
+    assert_eq!(m.joint(0).name, *"shoulder");
+    assert!(m.joint(0).limits.lower.is_infinite(), "continuous joint has no position limits");
+    assert_eq!(m.joint(2).kind, kvs_core::JointKind::Prismatic);
+    assert_eq!(m.joint(0).drive.gear_ratio, 50.0);
+    assert!((m.armature()[0] - 50.0 * 50.0 * 1e-4).abs() < 1e-12);
+    assert!((m.joint(0).drive.motor_torque_limit - 3.0).abs() < 1e-12, "effort / gear ratio");
+    assert_eq!(m.joint(0).drive.viscous, 0.5);
+    // Camera and finger are merged into the slider body: 0.5 + 0.2 + 0.1 kg.
+    assert!((m.link(2).inertia.mass - 0.8).abs() < 1e-12);
+    assert!(report.merged_links.iter().any(|l| l == "camera"));
+    assert!(m.frame_id("camera").is_some() && m.frame_id("world").is_some());
+    assert!((m.tool().trans - Vector3::new(0.05, 0.0, 0.0)).norm() < 1e-12);
+    // The base offset of the fixed world joint is in joint 0's origin.
+    assert!((m.joint(0).origin.trans - Vector3::new(0.0, 0.0, 0.3)).norm() < 1e-12);
+}
+
+fn err<const N: usize>(xml: &str, opts: &UrdfOptions<'_>) -> UrdfError {
+    match model_from_urdf_str::<N>(xml, opts) {
+        Ok(_) => panic!("expected an error"),
+        Err(e) => {
+            // Every error renders a message naming something.
+            assert!(!e.to_string().is_empty());
+            e
+        }
+    }
+}
+
+#[test]
+fn errors_say_what_and_where() {
+    let lock = UrdfOptions {
+        locked_joints: &[("finger_joint", 0.0)],
+        ..Default::default()
+    };
+    // Unlocked, the mimic finger is a fourth joint of the chain.
+    assert!(model_from_urdf_str::<4>(REAL_WORLD, &UrdfOptions::default()).is_ok());
+    // A second moving branch on 'upper'.
+    let branched = REAL_WORLD.replace(
+        "<gazebo",
+        "<joint name=\"side\" type=\"revolute\"><parent link=\"upper\"/><child link=\"side_link\"/><limit lower=\"-1\" upper=\"1\" effort=\"1\" velocity=\"1\"/></joint><link name=\"side_link\"/><gazebo",
+    );
+    match err::<4>(&branched, &UrdfOptions::default()) {
+        UrdfError::NonSerial { link, joints } => {
+            assert_eq!(link, "upper");
+            assert!(joints.contains(&"side".to_string()) && joints.contains(&"elbow".to_string()));
+        }
+        e => panic!("{e:?}"),
+    }
+    match err::<6>(REAL_WORLD, &lock) {
+        UrdfError::DofMismatch { expected: 6, found } => assert_eq!(found, ["shoulder", "elbow", "slide"]),
+        e => panic!("{e:?}"),
+    }
+    let nan = REAL_WORLD.replace("<mass value=\"3\"/>", "<mass value=\"nan\"/>");
+    assert!(matches!(err::<3>(&nan, &lock), UrdfError::NonFinite { element, .. } if element == "link 'upper'"));
+    let inf = REAL_WORLD.replace("xyz=\"0 0 0.4\"", "xyz=\"0 inf 0.4\"");
+    assert!(matches!(err::<3>(&inf, &lock), UrdfError::NonFinite { element, .. } if element == "joint 'elbow'"));
+    let bad_inertia = REAL_WORLD.replace("ixx=\"0.05\" ixy=\"0.001\"", "ixx=\"-0.05\" ixy=\"0.001\"");
+    assert!(matches!(err::<3>(&bad_inertia, &lock), UrdfError::BadInertia { link, .. } if link == "upper"));
+    let neg_mass = REAL_WORLD.replace("<mass value=\"1.5\"/>", "<mass value=\"-1.5\"/>");
+    assert!(matches!(err::<3>(&neg_mass, &lock), UrdfError::BadInertia { link, .. } if link == "fore"));
+    let floating = REAL_WORLD.replace("name=\"elbow\" type=\"revolute\"", "name=\"elbow\" type=\"floating\"");
+    match err::<3>(&floating, &lock) {
+        UrdfError::UnsupportedJoint { joint, kind, line } => {
+            assert_eq!((joint.as_str(), kind.as_str()), ("elbow", "floating"));
+            assert_eq!(line, 19);
+        }
+        e => panic!("{e:?}"),
+    }
+    let unknown = REAL_WORLD.replace("<child link=\"fore\"/>", "<child link=\"nowhere\"/>");
+    assert!(matches!(err::<3>(&unknown, &lock), UrdfError::UnknownLink { link, .. } if link == "nowhere"));
+    let dup = REAL_WORLD.replace("<link name=\"slider\">", "<link name=\"fore\">");
+    assert!(matches!(err::<3>(&dup, &lock), UrdfError::Duplicate { what: "link", .. }));
+    assert!(matches!(err::<3>("<robot name=\"x\"><link name=\"a\">", &lock), UrdfError::Parse { .. }));
+    assert!(matches!(err::<3>("<notarobot/>", &lock), UrdfError::Parse { .. }));
+    let two_roots = "<robot name=\"x\"><link name=\"a\"/><link name=\"b\"/></robot>";
+    assert!(matches!(err::<0>(two_roots, &lock), UrdfError::Option { .. } | UrdfError::Root { .. }));
+    assert!(matches!(err::<0>(two_roots, &UrdfOptions::default()), UrdfError::Root { roots } if roots.len() == 2));
+    let zero_axis = REAL_WORLD.replace("<axis xyz=\"0 1 0\"/>\n    <limit lower=\"-2.5\"", "<axis xyz=\"0 0 0\"/>\n    <limit lower=\"-2.5\"");
+    assert!(matches!(err::<3>(&zero_axis, &lock), UrdfError::Model { element, .. } if element == "joint 'elbow'"));
+    let bad_gear = REAL_WORLD.replace("<mechanicalReduction>50", "<mechanicalReduction>-50");
+    assert!(matches!(err::<3>(&bad_gear, &lock), UrdfError::Transmission { joint, .. } if joint == "shoulder"));
+    let opts = UrdfOptions {
+        tool_frame: Some("upper"),
+        locked_joints: &[("finger_joint", 0.0)],
+    };
+    assert!(matches!(err::<3>(REAL_WORLD, &opts), UrdfError::Option { .. }));
+    assert!(matches!(
+        model_from_urdf_file::<3>("/nonexistent/robot.urdf", &UrdfOptions::default()),
+        Err(UrdfError::Io { .. })
+    ));
+}
+
+fn mutate(base: &str, ops: &[(u8, usize, u8)]) -> String {
+    let mut bytes = base.as_bytes().to_vec();
+    const TOKENS: [&str; 8] = ["nan", "inf", "-1e308", "0", "\"", "<", "/>", "fixed"];
+    for &(op, pos, val) in ops {
+        if bytes.is_empty() {
+            break;
+        }
+        let p = pos % bytes.len();
+        match op % 4 {
+            0 => {
+                bytes.remove(p);
+            }
+            1 => bytes.insert(p, val),
+            2 => bytes[p] = val,
+            _ => {
+                let t = TOKENS[val as usize % TOKENS.len()].as_bytes();
+                let end = (p + t.len()).min(bytes.len());
+                bytes.splice(p..end, t.iter().copied());
+            }
+        }
+    }
+    String::from_utf8_lossy(&bytes).into_owned()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 512, ..ProptestConfig::default() })]
+
+    /// Regression guard: no input, however mangled, makes the loader panic.
+    #[test]
+    fn mutated_urdfs_never_panic(ops in proptest::collection::vec((any::<u8>(), any::<usize>(), any::<u8>()), 1..8)) {
+        let lock = UrdfOptions { locked_joints: &[("finger_joint", 0.0)], tool_frame: Some("flange") };
+        let text = mutate(REAL_WORLD, &ops);
+        let _ = model_from_urdf_str::<3>(&text, &lock);
+        let m16 = std::fs::read_to_string(models_dir().join("m16ib.urdf")).unwrap();
+        let text = mutate(&m16, &ops);
+        if let Ok((m, _)) = model_from_urdf_str::<6>(&text, &UrdfOptions::default()) {
+            // Whatever loads is a valid model: the dynamics run and stay finite for finite input.
+            let mut d = kvs_core::Data::new(&m);
+            let q = kvs_core::nalgebra::SVector::<f64, 6>::from_element(0.1);
+            let t = kvs_core::dynamics::rnea(&m, &mut d, &q, &q, &q);
+            prop_assert!(t.iter().all(|x| x.is_finite()));
+        }
+    }
+}
