@@ -1,1 +1,10 @@
-//! placeholder
+//! # kvs
+//!
+//! Umbrella crate of the kvs project: kinematic visual servoing for vision-guided robot
+//! manipulators. It re-exports the workspace crates and hosts the runnable examples, cross-crate
+//! tests and benchmarks. Library users depend on the crates directly (`cargo add kvs-core`).
+
+#![forbid(unsafe_code)]
+
+/// Robot models, kinematics and rigid-body dynamics (`kvs-core`).
+pub use kvs_core as core;
