@@ -27,19 +27,51 @@ fn bench(c: &mut Criterion) {
         std::mem::size_of::<ArmWrist>()
     );
     let mut g = c.benchmark_group("m16ib");
-    g.bench_function("forward_kinematics", |b| b.iter(|| forward_kinematics(&model, &mut d, black_box(&q))));
-    forward_kinematics(&model, &mut d, &q);
-    g.bench_function("jacobian_tool", |b| b.iter(|| jacobian(&model, black_box(&d), FrameId::Tool)));
-    g.bench_function("jacobian_dot_qdot", |b| {
-        b.iter(|| jacobian_dot_times_qdot(&model, &mut d, black_box(&q), black_box(&qd), FrameId::Tool))
+    g.bench_function("forward_kinematics", |b| {
+        b.iter(|| forward_kinematics(&model, &mut d, black_box(&q)))
     });
-    g.bench_function("rnea", |b| b.iter(|| *rnea(&model, &mut d, black_box(&q), black_box(&qd), black_box(&qdd))));
-    g.bench_function("gravity", |b| b.iter(|| *gravity(&model, &mut d, black_box(&q))));
+    forward_kinematics(&model, &mut d, &q);
+    g.bench_function("jacobian_tool", |b| {
+        b.iter(|| jacobian(&model, black_box(&d), FrameId::Tool))
+    });
+    g.bench_function("jacobian_dot_qdot", |b| {
+        b.iter(|| {
+            jacobian_dot_times_qdot(&model, &mut d, black_box(&q), black_box(&qd), FrameId::Tool)
+        })
+    });
+    g.bench_function("rnea", |b| {
+        b.iter(|| {
+            *rnea(
+                &model,
+                &mut d,
+                black_box(&q),
+                black_box(&qd),
+                black_box(&qdd),
+            )
+        })
+    });
+    g.bench_function("gravity", |b| {
+        b.iter(|| *gravity(&model, &mut d, black_box(&q)))
+    });
     g.bench_function("crba", |b| b.iter(|| *crba(&model, &mut d, black_box(&q))));
-    g.bench_function("coriolis_matrix", |b| b.iter(|| *coriolis_matrix(&model, &mut d, black_box(&q), black_box(&qd))));
+    g.bench_function("coriolis_matrix", |b| {
+        b.iter(|| *coriolis_matrix(&model, &mut d, black_box(&q), black_box(&qd)))
+    });
     let tau = *rnea(&model, &mut d, &q, &qd, &qdd);
-    g.bench_function("aba", |b| b.iter(|| *aba(&model, &mut d, black_box(&q), black_box(&qd), black_box(&tau))));
-    g.bench_function("wrist_jacobian", |b| b.iter(|| aw.wrist_jacobian(&model, black_box(&[0.1, 0.3, -0.2]))));
+    g.bench_function("aba", |b| {
+        b.iter(|| {
+            *aba(
+                &model,
+                &mut d,
+                black_box(&q),
+                black_box(&qd),
+                black_box(&tau),
+            )
+        })
+    });
+    g.bench_function("wrist_jacobian", |b| {
+        b.iter(|| aw.wrist_jacobian(&model, black_box(&[0.1, 0.3, -0.2])))
+    });
     g.finish();
 }
 

@@ -37,13 +37,25 @@ fn main() {
     let qd = SVector::<f64, 6>::from_column_slice(&[0.3, -0.2, 0.5, 1.0, -0.7, 0.4]);
     let qdd = SVector::<f64, 6>::from_column_slice(&[-0.7, 0.2, 1.1, -2.0, 0.5, 0.9]);
     time_it("rnea", || {
-        black_box(rnea(&model, &mut d, black_box(&q), black_box(&qd), black_box(&qdd)));
+        black_box(rnea(
+            &model,
+            &mut d,
+            black_box(&q),
+            black_box(&qd),
+            black_box(&qdd),
+        ));
     });
     time_it("crba", || {
         black_box(crba(&model, &mut d, black_box(&q)));
     });
     let tau = *rnea(&model, &mut d, &q, &qd, &qdd);
     time_it("aba", || {
-        black_box(aba(&model, &mut d, black_box(&q), black_box(&qd), black_box(&tau)));
+        black_box(aba(
+            &model,
+            &mut d,
+            black_box(&q),
+            black_box(&qd),
+            black_box(&tau),
+        ));
     });
 }

@@ -34,20 +34,32 @@ fn pose(t: &Transform) -> String {
     list(v)
 }
 
-fn run<const N: usize>(path: &str, tool: Option<&str>, locks: &[(&str, f64)]) -> Result<(), String> {
+fn run<const N: usize>(
+    path: &str,
+    tool: Option<&str>,
+    locks: &[(&str, f64)],
+) -> Result<(), String> {
     let opts = UrdfOptions {
         tool_frame: tool,
         locked_joints: locks,
     };
-    let (model, _report): (Model<N>, _) = model_from_urdf_file(path, &opts).map_err(|e| e.to_string())?;
+    let (model, _report): (Model<N>, _) =
+        model_from_urdf_file(path, &opts).map_err(|e| e.to_string())?;
     let mut d = Data::new(&model);
     let stdin = std::io::stdin();
     let mut out = std::io::stdout().lock();
     for line in stdin.lock().lines() {
         let line = line.map_err(|e| e.to_string())?;
-        let nums: Vec<f64> = line.split_whitespace().map(|s| s.parse::<f64>().map_err(|e| e.to_string())).collect::<Result<_, _>>()?;
+        let nums: Vec<f64> = line
+            .split_whitespace()
+            .map(|s| s.parse::<f64>().map_err(|e| e.to_string()))
+            .collect::<Result<_, _>>()?;
         if nums.len() != 3 * N {
-            return Err(format!("expected {} numbers per line, got {}", 3 * N, nums.len()));
+            return Err(format!(
+                "expected {} numbers per line, got {}",
+                3 * N,
+                nums.len()
+            ));
         }
         let q = SVector::<f64, N>::from_column_slice(&nums[..N]);
         let qd = SVector::<f64, N>::from_column_slice(&nums[N..2 * N]);
@@ -65,13 +77,25 @@ fn run<const N: usize>(path: &str, tool: Option<&str>, locks: &[(&str, f64)]) ->
         let jac = jacobian(&model, &d, FrameId::Tool);
         let mut frames = Vec::new();
         for (i, l) in model.links().iter().enumerate() {
-            frames.push(format!("\"{}\":{}", l.name, pose(&frame_pose(&model, &d, FrameId::Link(i)))));
+            frames.push(format!(
+                "\"{}\":{}",
+                l.name,
+                pose(&frame_pose(&model, &d, FrameId::Link(i)))
+            ));
         }
         for (k, f) in model.frames().iter().enumerate() {
-            frames.push(format!("\"{}\":{}", f.name, pose(&frame_pose(&model, &d, FrameId::Extra(k)))));
+            frames.push(format!(
+                "\"{}\":{}",
+                f.name,
+                pose(&frame_pose(&model, &d, FrameId::Extra(k)))
+            ));
         }
         let jdqd = jacobian_dot_times_qdot(&model, &mut d, &q, &qd, FrameId::Tool);
-        let names: Vec<String> = model.links().iter().map(|l| format!("\"{}\"", l.joint.name)).collect();
+        let names: Vec<String> = model
+            .links()
+            .iter()
+            .map(|l| format!("\"{}\"", l.joint.name))
+            .collect();
         let armature = list(model.armature().iter().copied());
         writeln!(
             out,

@@ -4,7 +4,9 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use kvs::core::dynamics::{aba, coriolis_matrix, coriolis_torque, crba, gravity, nonlinear_effects, rnea};
+use kvs::core::dynamics::{
+    aba, coriolis_matrix, coriolis_torque, crba, gravity, nonlinear_effects, rnea,
+};
 use kvs::core::kinematics::{forward_kinematics, frame_pose, jacobian, jacobian_dot_times_qdot};
 use kvs::core::nalgebra::{SVector, Vector3};
 use kvs::core::presets::m16ib;
@@ -56,7 +58,9 @@ fn tick_path_algorithms_do_not_allocate() {
         sink += crba(&model, &mut d, &q)[(1, 1)];
         sink += coriolis_matrix(&model, &mut d, &q, &qd)[(1, 2)];
         sink += aba(&model, &mut d, &q, &qd, &tau)[0];
-        let q3 = aw.inverse_position(&model, &Vector3::new(1.0, 0.1, 1.2), ArmBranch::FRONT_UP).unwrap();
+        let q3 = aw
+            .inverse_position(&model, &Vector3::new(1.0, 0.1, 1.2), ArmBranch::FRONT_UP)
+            .unwrap();
         sink += aw.wrist_jacobian(&model, &q3)[(0, 0)];
         let r1 = aw.arm_rotation(&model, &q3);
         sink += aw.wrist_angles(&r1, &r1, &[0.0; 3]).q[0];

@@ -44,7 +44,10 @@ fn rnea_core<const N: usize>(
         let (vp, ap) = if i == 0 {
             (Motion::ZERO, x.motion_to_child(&a0))
         } else {
-            (x.motion_to_child(&data.v[i - 1]), x.motion_to_child(&data.a[i - 1]))
+            (
+                x.motion_to_child(&data.v[i - 1]),
+                x.motion_to_child(&data.a[i - 1]),
+            )
         };
         let inertia = &model.link(i).inertia;
         let mut a = ap;
@@ -57,7 +60,9 @@ fn rnea_core<const N: usize>(
                 let v = vp.add(&sq);
                 a = a.add(&v.cross_motion(&sq));
                 data.v[i] = v;
-                data.f[i] = inertia.mul_motion(&a).add(&v.cross_force(&inertia.mul_motion(&v)));
+                data.f[i] = inertia
+                    .mul_motion(&a)
+                    .add(&v.cross_force(&inertia.mul_motion(&v)));
             }
             None => {
                 data.v[i] = Motion::ZERO;
@@ -112,7 +117,11 @@ pub fn rnea_rigid<'d, const N: usize>(
 }
 
 /// Gravity torque `G(q)` (N·m). Writes `data.tau`.
-pub fn gravity<'d, const N: usize>(model: &Model<N>, data: &'d mut Data<N>, q: &SVector<f64, N>) -> &'d SVector<f64, N> {
+pub fn gravity<'d, const N: usize>(
+    model: &Model<N>,
+    data: &'d mut Data<N>,
+    q: &SVector<f64, N>,
+) -> &'d SVector<f64, N> {
     rnea_core(model, data, q, None, None, true);
     &data.tau
 }
@@ -146,7 +155,11 @@ pub fn friction<const N: usize>(model: &Model<N>, qd: &SVector<f64, N>) -> SVect
 
 /// Joint-space mass matrix `M(q)` by the composite-rigid-body algorithm, rotor inertia included.
 /// Writes `data.mass` (returned, both triangles) and `data.x_local`.
-pub fn crba<'d, const N: usize>(model: &Model<N>, data: &'d mut Data<N>, q: &SVector<f64, N>) -> &'d SMatrix<f64, N, N> {
+pub fn crba<'d, const N: usize>(
+    model: &Model<N>,
+    data: &'d mut Data<N>,
+    q: &SVector<f64, N>,
+) -> &'d SMatrix<f64, N, N> {
     for i in 0..N {
         data.x_local[i] = model.joint(i).transform(q[i]);
         data.ic[i] = model.link(i).inertia;
@@ -188,7 +201,11 @@ pub fn coriolis_matrix<'d, const N: usize>(
     for i in 0..N {
         let x = model.joint(i).transform(q[i]);
         data.x_local[i] = x;
-        data.x_world[i] = if i == 0 { x } else { data.x_world[i - 1].compose(&x) };
+        data.x_world[i] = if i == 0 {
+            x
+        } else {
+            data.x_world[i - 1].compose(&x)
+        };
         let s = data.x_world[i].motion_to_parent(&subspace(model, i));
         data.s_world[i] = s;
         v_prev = v_prev.add(&s.scale(qd[i]));
@@ -230,7 +247,8 @@ fn inertia_matrix(i: &SpatialInertia) -> Matrix6<f64> {
     m.fixed_view_mut::<3, 3>(0, 0).copy_from(&i.i_o);
     m.fixed_view_mut::<3, 3>(0, 3).copy_from(&hx);
     m.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-hx));
-    m.fixed_view_mut::<3, 3>(3, 3).copy_from(&(Matrix3::identity() * i.mass));
+    m.fixed_view_mut::<3, 3>(3, 3)
+        .copy_from(&(Matrix3::identity() * i.mass));
     m
 }
 
@@ -241,7 +259,8 @@ fn motion_matrix_to_child(x: &Transform) -> Matrix6<f64> {
     let mut m = Matrix6::zeros();
     m.fixed_view_mut::<3, 3>(0, 0).copy_from(&rt);
     m.fixed_view_mut::<3, 3>(3, 3).copy_from(&rt);
-    m.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-(rt * skew(&x.trans))));
+    m.fixed_view_mut::<3, 3>(3, 0)
+        .copy_from(&(-(rt * skew(&x.trans))));
     m
 }
 
@@ -278,7 +297,11 @@ pub fn aba<'d, const N: usize>(
         let x = model.joint(i).transform(q[i]);
         data.x_local[i] = x;
         let sq = subspace(model, i).scale(qd[i]);
-        let vp = if i == 0 { Motion::ZERO } else { x.motion_to_child(&data.v[i - 1]) };
+        let vp = if i == 0 {
+            Motion::ZERO
+        } else {
+            x.motion_to_child(&data.v[i - 1])
+        };
         let v = vp.add(&sq);
         data.v[i] = v;
         data.c[i] = v.cross_motion(&sq);
@@ -316,13 +339,22 @@ pub fn aba<'d, const N: usize>(
 }
 
 /// Kinetic energy `½ q̇ᵀ M q̇` (J), rotor inertia included. Writes `data.mass`.
-pub fn kinetic_energy<const N: usize>(model: &Model<N>, data: &mut Data<N>, q: &SVector<f64, N>, qd: &SVector<f64, N>) -> f64 {
+pub fn kinetic_energy<const N: usize>(
+    model: &Model<N>,
+    data: &mut Data<N>,
+    q: &SVector<f64, N>,
+    qd: &SVector<f64, N>,
+) -> f64 {
     let m = crba(model, data, q);
     0.5 * qd.dot(&(m * qd))
 }
 
 /// Potential energy in gravity, `−Σ mᵢ gᵀ cᵢ` (J, zero at the base origin). Writes `data.x_world`.
-pub fn potential_energy<const N: usize>(model: &Model<N>, data: &mut Data<N>, q: &SVector<f64, N>) -> f64 {
+pub fn potential_energy<const N: usize>(
+    model: &Model<N>,
+    data: &mut Data<N>,
+    q: &SVector<f64, N>,
+) -> f64 {
     crate::kinematics::forward_kinematics(model, data, q);
     let mut e = 0.0;
     for i in 0..N {

@@ -21,18 +21,29 @@ pub(crate) fn subspace<const N: usize>(model: &Model<N>, i: usize) -> Motion {
 }
 
 /// Computes the pose of every link: fills `data.x_local` and `data.x_world`.
-pub fn forward_kinematics<const N: usize>(model: &Model<N>, data: &mut Data<N>, q: &SVector<f64, N>) {
+pub fn forward_kinematics<const N: usize>(
+    model: &Model<N>,
+    data: &mut Data<N>,
+    q: &SVector<f64, N>,
+) {
     for i in 0..N {
         let x = model.joint(i).transform(q[i]);
         data.x_local[i] = x;
-        data.x_world[i] = if i == 0 { x } else { data.x_world[i - 1].compose(&x) };
+        data.x_world[i] = if i == 0 {
+            x
+        } else {
+            data.x_world[i - 1].compose(&x)
+        };
     }
 }
 
 /// Body a frame moves with and its placement in that body's frame.
 fn frame_anchor<const N: usize>(model: &Model<N>, frame: FrameId) -> (FrameParent, Transform) {
     match frame {
-        FrameId::Link(i) => (FrameParent::Link(i.min(N.saturating_sub(1))), Transform::IDENTITY),
+        FrameId::Link(i) => (
+            FrameParent::Link(i.min(N.saturating_sub(1))),
+            Transform::IDENTITY,
+        ),
         FrameId::Tool => {
             if N == 0 {
                 (FrameParent::Base, *model.tool())
@@ -60,7 +71,11 @@ pub fn frame_pose<const N: usize>(model: &Model<N>, data: &Data<N>, frame: Frame
 
 /// Geometric Jacobian (6×N, rows `[linear; angular]`, base axes, at the frame origin) of `frame`.
 /// Call [`forward_kinematics`] first.
-pub fn jacobian<const N: usize>(model: &Model<N>, data: &Data<N>, frame: FrameId) -> SMatrix<f64, 6, N> {
+pub fn jacobian<const N: usize>(
+    model: &Model<N>,
+    data: &Data<N>,
+    frame: FrameId,
+) -> SMatrix<f64, 6, N> {
     let mut jac = SMatrix::<f64, 6, N>::zeros();
     let (parent, placement) = frame_anchor(model, frame);
     let last = match parent {
@@ -127,12 +142,19 @@ pub(crate) fn velocity_pass<const N: usize>(
     for i in 0..N {
         let x = model.joint(i).transform(q[i]);
         data.x_local[i] = x;
-        data.x_world[i] = if i == 0 { x } else { data.x_world[i - 1].compose(&x) };
+        data.x_world[i] = if i == 0 {
+            x
+        } else {
+            data.x_world[i - 1].compose(&x)
+        };
         let sq = subspace(model, i).scale(qd[i]);
         let (vp, ap) = if i == 0 {
             (Motion::ZERO, Motion::ZERO)
         } else {
-            (x.motion_to_child(&data.v[i - 1]), x.motion_to_child(&data.a[i - 1]))
+            (
+                x.motion_to_child(&data.v[i - 1]),
+                x.motion_to_child(&data.a[i - 1]),
+            )
         };
         let v = vp.add(&sq);
         data.v[i] = v;

@@ -18,7 +18,9 @@ pub mod urdf;
 pub mod wrist;
 
 pub use data::Data;
-pub use model::{Drive, Frame, FrameId, FrameParent, Joint, JointKind, JointLimits, Link, Model, ModelError};
+pub use model::{
+    Drive, Frame, FrameId, FrameParent, Joint, JointKind, JointLimits, Link, Model, ModelError,
+};
 pub use name::Name;
 pub use spatial::{Force, Motion, SpatialInertia, Transform};
 

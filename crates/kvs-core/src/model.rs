@@ -493,7 +493,11 @@ impl<const N: usize> Model<N> {
     }
 
     /// Replaces the inertia of link `i` (payload changes, identification results).
-    pub fn with_link_inertia(mut self, i: usize, inertia: SpatialInertia) -> Result<Self, ModelError> {
+    pub fn with_link_inertia(
+        mut self,
+        i: usize,
+        inertia: SpatialInertia,
+    ) -> Result<Self, ModelError> {
         if i >= N {
             return Err(ModelError::NoSuchLink { link: i });
         }

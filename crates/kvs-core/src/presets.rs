@@ -55,13 +55,7 @@ fn deg(x: f64) -> f64 {
     x.to_radians()
 }
 
-fn link(
-    link_name: &str,
-    joint: Joint,
-    mass: f64,
-    com: [f64; 3],
-    size: [f64; 3],
-) -> Link {
+fn link(link_name: &str, joint: Joint, mass: f64, com: [f64; 3], size: [f64; 3]) -> Link {
     Link {
         name: Name::new(link_name),
         joint,
@@ -73,14 +67,25 @@ fn link(
     }
 }
 
-fn rev(name: &str, xyz: [f64; 3], axis: [f64; 3], lim_deg: (f64, f64), vel: f64, drive: Drive) -> Joint {
-    Joint::revolute(name, Transform::from_xyz_rpy(xyz, [0.0; 3]), Vector3::new(axis[0], axis[1], axis[2]))
-        .with_limits(JointLimits {
-            lower: deg(lim_deg.0),
-            upper: deg(lim_deg.1),
-            velocity: vel,
-        })
-        .with_drive(drive)
+fn rev(
+    name: &str,
+    xyz: [f64; 3],
+    axis: [f64; 3],
+    lim_deg: (f64, f64),
+    vel: f64,
+    drive: Drive,
+) -> Joint {
+    Joint::revolute(
+        name,
+        Transform::from_xyz_rpy(xyz, [0.0; 3]),
+        Vector3::new(axis[0], axis[1], axis[2]),
+    )
+    .with_limits(JointLimits {
+        lower: deg(lim_deg.0),
+        upper: deg(lim_deg.1),
+        velocity: vel,
+    })
+    .with_drive(drive)
 }
 
 fn drive(gear: f64, rotor: f64, viscous: f64, coulomb: f64, motor_limit: f64) -> Drive {
@@ -98,42 +103,84 @@ pub fn m16ib() -> Model<6> {
     let links = [
         link(
             "link_1",
-            rev("joint_1", [0.0, 0.0, 0.0], [0.0, 0.0, 1.0], (-170.0, 170.0), 2.88, drive(120.0, 2.0e-4, 25.0, 15.0, 4.0)),
+            rev(
+                "joint_1",
+                [0.0, 0.0, 0.0],
+                [0.0, 0.0, 1.0],
+                (-170.0, 170.0),
+                2.88,
+                drive(120.0, 2.0e-4, 25.0, 15.0, 4.0),
+            ),
             60.0,
             [0.05, 0.0, 0.30],
             [0.50, 0.45, 0.55],
         ),
         link(
             "link_2",
-            rev("joint_2", [0.150, 0.0, 0.525], [0.0, 1.0, 0.0], (-100.0, 160.0), 2.88, drive(160.0, 2.0e-4, 25.0, 15.0, 4.0)),
+            rev(
+                "joint_2",
+                [0.150, 0.0, 0.525],
+                [0.0, 1.0, 0.0],
+                (-100.0, 160.0),
+                2.88,
+                drive(160.0, 2.0e-4, 25.0, 15.0, 4.0),
+            ),
             30.0,
             [0.0, 0.0, 0.385],
             [0.18, 0.20, 0.90],
         ),
         link(
             "link_3",
-            rev("joint_3", [0.0, 0.0, 0.770], [0.0, -1.0, 0.0], (-170.0, 190.0), 3.05, drive(120.0, 2.0e-4, 20.0, 12.0, 2.0)),
+            rev(
+                "joint_3",
+                [0.0, 0.0, 0.770],
+                [0.0, -1.0, 0.0],
+                (-170.0, 190.0),
+                3.05,
+                drive(120.0, 2.0e-4, 20.0, 12.0, 2.0),
+            ),
             25.0,
             [0.08, 0.0, 0.08],
             [0.40, 0.25, 0.30],
         ),
         link(
             "link_4",
-            rev("joint_4", [0.340, 0.0, 0.100], [1.0, 0.0, 0.0], (-200.0, 200.0), 6.11, drive(80.0, 5.0e-5, 4.0, 5.0, 2.0)),
+            rev(
+                "joint_4",
+                [0.340, 0.0, 0.100],
+                [1.0, 0.0, 0.0],
+                (-200.0, 200.0),
+                6.11,
+                drive(80.0, 5.0e-5, 4.0, 5.0, 2.0),
+            ),
             10.0,
             [0.20, 0.0, 0.0],
             [0.40, 0.14, 0.14],
         ),
         link(
             "link_5",
-            rev("joint_5", [0.400, 0.0, 0.0], [0.0, -1.0, 0.0], (-140.0, 140.0), 5.93, drive(80.0, 5.0e-5, 4.0, 4.0, 1.0)),
+            rev(
+                "joint_5",
+                [0.400, 0.0, 0.0],
+                [0.0, -1.0, 0.0],
+                (-140.0, 140.0),
+                5.93,
+                drive(80.0, 5.0e-5, 4.0, 4.0, 1.0),
+            ),
             4.0,
             [0.03, 0.0, 0.0],
             [0.12, 0.10, 0.10],
         ),
         link(
             "link_6",
-            rev("joint_6", [0.100, 0.0, 0.0], [1.0, 0.0, 0.0], (-270.0, 270.0), 9.08, drive(50.0, 5.0e-5, 2.0, 2.0, 1.0)),
+            rev(
+                "joint_6",
+                [0.100, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                (-270.0, 270.0),
+                9.08,
+                drive(50.0, 5.0e-5, 2.0, 2.0, 1.0),
+            ),
             1.0,
             [0.02, 0.0, 0.0],
             [0.04, 0.10, 0.10],
@@ -141,7 +188,10 @@ pub fn m16ib() -> Model<6> {
     ];
     match Model::new("m16ib", links) {
         Ok(m) => {
-            let tool = Transform::new(rpy_to_matrix([0.0, core::f64::consts::FRAC_PI_2, 0.0]), Vector3::zeros());
+            let tool = Transform::new(
+                rpy_to_matrix([0.0, core::f64::consts::FRAC_PI_2, 0.0]),
+                Vector3::zeros(),
+            );
             m.with_base_name("base_link").with_tool(tool).unwrap_or(m)
         }
         // The literal above is valid; a failure here is a bug caught by the tests.
@@ -160,14 +210,28 @@ pub fn planar2() -> Model<2> {
     let links = [
         link(
             "link_1",
-            rev("joint_1", [0.0, 0.0, 0.0], [0.0, 0.0, 1.0], (-160.0, 160.0), 6.0, dd(2.0e-3, 15.0)),
+            rev(
+                "joint_1",
+                [0.0, 0.0, 0.0],
+                [0.0, 0.0, 1.0],
+                (-160.0, 160.0),
+                6.0,
+                dd(2.0e-3, 15.0),
+            ),
             3.0,
             [0.15, 0.0, 0.0],
             [0.30, 0.05, 0.05],
         ),
         link(
             "link_2",
-            rev("joint_2", [0.30, 0.0, 0.0], [0.0, 0.0, 1.0], (-160.0, 160.0), 6.0, dd(5.0e-4, 5.0)),
+            rev(
+                "joint_2",
+                [0.30, 0.0, 0.0],
+                [0.0, 0.0, 1.0],
+                (-160.0, 160.0),
+                6.0,
+                dd(5.0e-4, 5.0),
+            ),
             1.5,
             [0.125, 0.0, 0.0],
             [0.25, 0.04, 0.04],

@@ -18,7 +18,10 @@ use crate::spatial::{SpatialInertia, Transform};
 ///
 /// The tool and every frame on a frozen link are re-attached to link `M − 1`; the frozen links
 /// themselves stay reachable by name as extra frames while capacity ([`MAX_FRAMES`]) lasts.
-pub fn freeze_tail<const N: usize, const M: usize>(full: &Model<N>, q_tail: &[f64]) -> Result<Model<M>, ModelError> {
+pub fn freeze_tail<const N: usize, const M: usize>(
+    full: &Model<N>,
+    q_tail: &[f64],
+) -> Result<Model<M>, ModelError> {
     let bad = ModelError::BadReduction {
         full: N,
         reduced: M,
@@ -121,7 +124,13 @@ pub fn compare_simplified<'s, const N: usize, const M: usize, I>(
     policy: FreezePolicy<'_>,
 ) -> Result<TorqueErrorStats<M>, ModelError>
 where
-    I: IntoIterator<Item = (&'s SVector<f64, N>, &'s SVector<f64, N>, &'s SVector<f64, N>)>,
+    I: IntoIterator<
+        Item = (
+            &'s SVector<f64, N>,
+            &'s SVector<f64, N>,
+            &'s SVector<f64, N>,
+        ),
+    >,
 {
     let mut df = Data::<N>::new_empty();
     let mut dr = Data::<M>::new_empty();
@@ -146,7 +155,9 @@ where
             }
             reduced = Some(freeze_tail::<N, M>(full, &tail[..N - M])?);
         }
-        let Some(red) = reduced.as_ref() else { continue };
+        let Some(red) = reduced.as_ref() else {
+            continue;
+        };
         let tf = *rnea(full, &mut df, q, qd, qdd);
         let qh = SVector::<f64, M>::from_fn(|i, _| q[i]);
         let qdh = SVector::<f64, M>::from_fn(|i, _| qd[i]);

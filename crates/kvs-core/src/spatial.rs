@@ -166,7 +166,10 @@ pub fn axis_angle(axis: &Vector3<f64>, angle: f64) -> Matrix3<f64> {
 
 #[inline]
 pub(crate) fn libm_sincos(x: f64) -> (f64, f64) {
-    (nalgebra::ComplexField::sin(x), nalgebra::ComplexField::cos(x))
+    (
+        nalgebra::ComplexField::sin(x),
+        nalgebra::ComplexField::cos(x),
+    )
 }
 
 /// The skew-symmetric cross-product matrix `[a]×` with `[a]× b = a × b`.
@@ -382,7 +385,9 @@ impl SpatialInertia {
 
     /// True when every entry is finite.
     pub fn is_finite(&self) -> bool {
-        self.mass.is_finite() && self.h.iter().all(|x| x.is_finite()) && self.i_o.iter().all(|x| x.is_finite())
+        self.mass.is_finite()
+            && self.h.iter().all(|x| x.is_finite())
+            && self.i_o.iter().all(|x| x.is_finite())
     }
 }
 
@@ -404,35 +409,55 @@ mod tests {
     fn inertia_shift_matches_parallel_axis() {
         let i_c = Matrix3::new(0.3, 0.01, 0.02, 0.01, 0.2, 0.03, 0.02, 0.03, 0.1);
         let c = Vector3::new(0.1, -0.2, 0.3);
-        let x = Transform::new(axis_angle(&Vector3::new(0.0, 0.6, 0.8), 0.7), Vector3::new(0.5, 0.4, -0.3));
+        let x = Transform::new(
+            axis_angle(&Vector3::new(0.0, 0.6, 0.8), 0.7),
+            Vector3::new(0.5, 0.4, -0.3),
+        );
         let local = SpatialInertia::from_com(2.0, c, i_c);
         let shifted = local.to_parent(&x);
-        let direct = SpatialInertia::from_com(2.0, x.transform_point(&c), x.rot * i_c * x.rot.transpose());
+        let direct =
+            SpatialInertia::from_com(2.0, x.transform_point(&c), x.rot * i_c * x.rot.transpose());
         assert!(close(shifted.mass, direct.mass));
         for k in 0..3 {
             assert!(close(shifted.h[k], direct.h[k]));
         }
         for k in 0..9 {
-            assert!(close(shifted.i_o[k], direct.i_o[k]), "{shifted:?} vs {direct:?}");
+            assert!(
+                close(shifted.i_o[k], direct.i_o[k]),
+                "{shifted:?} vs {direct:?}"
+            );
         }
     }
 
     #[test]
     fn momentum_transforms_covariantly() {
         // X* (I v) == (X I) (X v): momentum computed in either frame agrees.
-        let x = Transform::new(axis_angle(&Vector3::new(1.0, 0.0, 0.0), 0.3), Vector3::new(0.1, 0.2, 0.3));
-        let ii = SpatialInertia::from_com(1.5, Vector3::new(0.0, 0.1, 0.2), Matrix3::from_diagonal(&Vector3::new(0.1, 0.2, 0.3)));
+        let x = Transform::new(
+            axis_angle(&Vector3::new(1.0, 0.0, 0.0), 0.3),
+            Vector3::new(0.1, 0.2, 0.3),
+        );
+        let ii = SpatialInertia::from_com(
+            1.5,
+            Vector3::new(0.0, 0.1, 0.2),
+            Matrix3::from_diagonal(&Vector3::new(0.1, 0.2, 0.3)),
+        );
         let v = Motion::new(Vector3::new(0.3, -0.1, 0.2), Vector3::new(1.0, 2.0, -1.0));
         let a = x.force_to_parent(&ii.mul_motion(&v));
         let b = ii.to_parent(&x).mul_motion(&x.motion_to_parent(&v));
         assert!((a.n - b.n).norm() < 1e-12 && (a.f - b.f).norm() < 1e-12);
         let back = x.motion_to_child(&x.motion_to_parent(&v));
         assert!((back.w - v.w).norm() < 1e-14 && (back.v - v.v).norm() < 1e-14);
-        let f = Force { n: Vector3::new(1.0, 2.0, 3.0), f: Vector3::new(-1.0, 0.5, 0.2) };
+        let f = Force {
+            n: Vector3::new(1.0, 2.0, 3.0),
+            f: Vector3::new(-1.0, 0.5, 0.2),
+        };
         let fb = x.force_to_child(&x.force_to_parent(&f));
         assert!((fb.n - f.n).norm() < 1e-14 && (fb.f - f.f).norm() < 1e-14);
         // Power is frame invariant.
-        assert!(close(v.dot(&f), x.motion_to_parent(&v).dot(&x.force_to_parent(&f))));
+        assert!(close(
+            v.dot(&f),
+            x.motion_to_parent(&v).dot(&x.force_to_parent(&f))
+        ));
     }
 
     #[test]
@@ -441,7 +466,10 @@ mod tests {
         let n = nalgebra::Rotation3::from_euler_angles(0.1, -0.4, 1.2);
         assert!((r - n.matrix()).norm() < 1e-14);
         let a = axis_angle(&Vector3::new(0.0, 0.6, 0.8), 0.9);
-        let n = nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(Vector3::new(0.0, 0.6, 0.8)), 0.9);
+        let n = nalgebra::Rotation3::from_axis_angle(
+            &nalgebra::Unit::new_normalize(Vector3::new(0.0, 0.6, 0.8)),
+            0.9,
+        );
         assert!((a - n.matrix()).norm() < 1e-14);
     }
 }

@@ -28,7 +28,9 @@ use std::vec::Vec;
 
 use nalgebra::{Matrix3, Vector3};
 
-use crate::model::{Drive, Frame, FrameParent, Joint, JointKind, JointLimits, Link, Model, ModelError, MAX_FRAMES};
+use crate::model::{
+    Drive, Frame, FrameParent, Joint, JointKind, JointLimits, Link, Model, ModelError, MAX_FRAMES,
+};
 use crate::name::Name;
 use crate::spatial::{SpatialInertia, Transform};
 
@@ -188,7 +190,9 @@ struct TransmissionData {
 }
 
 fn parse_error(e: impl core::fmt::Display) -> UrdfError {
-    UrdfError::Parse { message: e.to_string() }
+    UrdfError::Parse {
+        message: e.to_string(),
+    }
 }
 
 /// Pre-scan with roxmltree: joint types with line numbers, and transmissions.
@@ -197,7 +201,10 @@ fn prescan(xml: &str) -> Result<HashMap<String, TransmissionData>, UrdfError> {
     let root = doc.root_element();
     if root.tag_name().name() != "robot" {
         return Err(UrdfError::Parse {
-            message: format!("root element is <{}>, expected <robot>", root.tag_name().name()),
+            message: format!(
+                "root element is <{}>, expected <robot>",
+                root.tag_name().name()
+            ),
         });
     }
     let mut tx = HashMap::new();
@@ -216,13 +223,14 @@ fn prescan(xml: &str) -> Result<HashMap<String, TransmissionData>, UrdfError> {
             "transmission" => {
                 let mut data = TransmissionData::default();
                 let mut joint: Option<String> = None;
-                let num = |n: roxmltree::Node<'_, '_>, jn: &Option<String>| -> Result<f64, UrdfError> {
-                    let t = n.text().unwrap_or("").trim();
-                    t.parse::<f64>().map_err(|_| UrdfError::Transmission {
-                        joint: jn.clone().unwrap_or_default(),
-                        reason: format!("<{}> is not a number: '{t}'", n.tag_name().name()),
-                    })
-                };
+                let num =
+                    |n: roxmltree::Node<'_, '_>, jn: &Option<String>| -> Result<f64, UrdfError> {
+                        let t = n.text().unwrap_or("").trim();
+                        t.parse::<f64>().map_err(|_| UrdfError::Transmission {
+                            joint: jn.clone().unwrap_or_default(),
+                            reason: format!("<{}> is not a number: '{t}'", n.tag_name().name()),
+                        })
+                    };
                 for c in node.descendants().filter(|n| n.is_element()) {
                     match c.tag_name().name() {
                         "joint" => joint = c.attribute("name").map(str::to_owned),
@@ -277,7 +285,9 @@ fn link_inertia(l: &urdf_rs::Link) -> Result<SpatialInertia, UrdfError> {
             reason: format!("negative mass {}", i.mass.value),
         });
     }
-    let i_local = Matrix3::new(t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz);
+    let i_local = Matrix3::new(
+        t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz,
+    );
     let i_c = origin.rot * i_local * origin.rot.transpose();
     let si = SpatialInertia::from_com(i.mass.value, origin.trans, i_c);
     crate::model::check_inertia(0, &si).map_err(|e| UrdfError::BadInertia {
@@ -306,7 +316,10 @@ pub fn model_from_urdf_file<const N: usize>(
 }
 
 /// Builds an `N`-joint model from URDF text. Never panics; every failure is a [`UrdfError`].
-pub fn model_from_urdf_str<const N: usize>(xml: &str, options: &UrdfOptions<'_>) -> Result<(Model<N>, UrdfReport), UrdfError> {
+pub fn model_from_urdf_str<const N: usize>(
+    xml: &str,
+    options: &UrdfOptions<'_>,
+) -> Result<(Model<N>, UrdfReport), UrdfError> {
     let tx = prescan(xml)?;
     // urdf-rs is a third-party parser: contain any panic it might raise on hostile input.
     let robot = std::panic::catch_unwind(|| urdf_rs::read_from_string(xml))
@@ -350,15 +363,20 @@ fn build<const N: usize>(
             });
         }
         let find = |name: &str| {
-            link_idx.get(name).copied().ok_or_else(|| UrdfError::UnknownLink {
-                joint: j.name.clone(),
-                link: name.to_owned(),
-            })
+            link_idx
+                .get(name)
+                .copied()
+                .ok_or_else(|| UrdfError::UnknownLink {
+                    joint: j.name.clone(),
+                    link: name.to_owned(),
+                })
         };
         let p = find(&j.parent.link)?;
         let c = find(&j.child.link)?;
         if parent_joint[c].is_some() {
-            return Err(UrdfError::TwoParents { link: j.child.link.clone() });
+            return Err(UrdfError::TwoParents {
+                link: j.child.link.clone(),
+            });
         }
         parent_joint[c] = Some(ji);
         children[p].push(ji);
@@ -370,7 +388,9 @@ fn build<const N: usize>(
             });
         }
     }
-    let roots: Vec<usize> = (0..robot.links.len()).filter(|&i| parent_joint[i].is_none()).collect();
+    let roots: Vec<usize> = (0..robot.links.len())
+        .filter(|&i| parent_joint[i].is_none())
+        .collect();
     if roots.len() != 1 {
         return Err(UrdfError::Root {
             roots: roots.iter().map(|&i| robot.links[i].name.clone()).collect(),
@@ -402,7 +422,11 @@ fn build<const N: usize>(
             let el = format!("joint '{}'", j.name);
             let origin = pose(&j.origin, &el)?;
             finite3(&j.axis.xyz.0, &el, "axis")?;
-            let locked = options.locked_joints.iter().find(|(n, _)| *n == j.name).map(|(_, v)| *v);
+            let locked = options
+                .locked_joints
+                .iter()
+                .find(|(n, _)| *n == j.name)
+                .map(|(_, v)| *v);
             let moving = !matches!(j.joint_type, urdf_rs::JointType::Fixed) && locked.is_none();
             if moving {
                 bodies.push(Body {
@@ -446,7 +470,7 @@ fn build<const N: usize>(
         }
     }
     let _ = base_inertia; // the base is fixed: its inertia does not enter the dynamics.
-    // Serial check: each body (and the base) has at most one moving child body.
+                          // Serial check: each body (and the base) has at most one moving child body.
     let mut child_of: Vec<Option<usize>> = std::vec![None; bodies.len()];
     let mut base_child: Option<usize> = None;
     for (b, body) in bodies.iter().enumerate() {
@@ -461,7 +485,10 @@ fn build<const N: usize>(
             };
             return Err(UrdfError::NonSerial {
                 link: parent_link,
-                joints: std::vec![robot.joints[bodies[other].joint_idx].name.clone(), robot.joints[body.joint_idx].name.clone()],
+                joints: std::vec![
+                    robot.joints[bodies[other].joint_idx].name.clone(),
+                    robot.joints[body.joint_idx].name.clone()
+                ],
             });
         }
         *slot = Some(b);
@@ -475,7 +502,10 @@ fn build<const N: usize>(
     if order.len() != N {
         return Err(UrdfError::DofMismatch {
             expected: N,
-            found: order.iter().map(|&b| robot.joints[bodies[b].joint_idx].name.clone()).collect(),
+            found: order
+                .iter()
+                .map(|&b| robot.joints[bodies[b].joint_idx].name.clone())
+                .collect(),
         });
     }
     let mut pos_of_body = std::vec![usize::MAX; bodies.len()];
@@ -497,11 +527,15 @@ fn build<const N: usize>(
             })
         }
     };
-    let mut model = Model::new(&robot.name, links).map_err(|e| model_err(e, &order, &bodies, robot))?;
+    let mut model =
+        Model::new(&robot.name, links).map_err(|e| model_err(e, &order, &bodies, robot))?;
     model = model.with_base_name(&robot.links[root].name);
     // Extra frames: every merged link, by body.
     for (li, l) in robot.links.iter().enumerate() {
-        let is_body_link = body_of[li].is_some_and(|b| placement[li] == Transform::IDENTITY && robot.joints[bodies[b].joint_idx].child.link == l.name);
+        let is_body_link = body_of[li].is_some_and(|b| {
+            placement[li] == Transform::IDENTITY
+                && robot.joints[bodies[b].joint_idx].child.link == l.name
+        });
         if is_body_link {
             continue;
         }
@@ -534,10 +568,12 @@ fn build<const N: usize>(
                 reason: format!("tool frame '{tool}' does not move with the last joint"),
             });
         }
-        model = model.with_tool(placement[li]).map_err(|e| UrdfError::Model {
-            element: format!("tool frame '{tool}'"),
-            error: e,
-        })?;
+        model = model
+            .with_tool(placement[li])
+            .map_err(|e| UrdfError::Model {
+                element: format!("tool frame '{tool}'"),
+                error: e,
+            })?;
     }
     Ok((model, report))
 }
@@ -548,7 +584,9 @@ fn model_err(e: ModelError, order: &[usize], bodies: &[Body], robot: &urdf_rs::R
         | ModelError::ZeroAxis { joint }
         | ModelError::NotARotation { joint }
         | ModelError::OutOfRange { joint, .. } => Some(joint),
-        ModelError::NegativeMass { link } | ModelError::InertiaNotPositive { link, .. } => Some(link),
+        ModelError::NegativeMass { link } | ModelError::InertiaNotPositive { link, .. } => {
+            Some(link)
+        }
         _ => None,
     };
     let element = idx
@@ -558,7 +596,12 @@ fn model_err(e: ModelError, order: &[usize], bodies: &[Body], robot: &urdf_rs::R
     UrdfError::Model { element, error: e }
 }
 
-fn make_link(j: &urdf_rs::Joint, body: &Body, tx: &HashMap<String, TransmissionData>, report: &mut UrdfReport) -> Result<Link, UrdfError> {
+fn make_link(
+    j: &urdf_rs::Joint,
+    body: &Body,
+    tx: &HashMap<String, TransmissionData>,
+    report: &mut UrdfReport,
+) -> Result<Link, UrdfError> {
     let el = format!("joint '{}'", j.name);
     let axis = Vector3::from(j.axis.xyz.0);
     let (kind, continuous) = match j.joint_type {
@@ -574,15 +617,25 @@ fn make_link(j: &urdf_rs::Joint, body: &Body, tx: &HashMap<String, TransmissionD
         }
     };
     let lim = &j.limit;
-    for (v, f) in [(lim.lower, "limit lower"), (lim.upper, "limit upper"), (lim.velocity, "limit velocity"), (lim.effort, "limit effort")] {
+    for (v, f) in [
+        (lim.lower, "limit lower"),
+        (lim.upper, "limit upper"),
+        (lim.velocity, "limit velocity"),
+        (lim.effort, "limit effort"),
+    ] {
         if v.is_nan() {
-            return Err(UrdfError::NonFinite { element: el, field: f });
+            return Err(UrdfError::NonFinite {
+                element: el,
+                field: f,
+            });
         }
     }
     let mut limits = JointLimits::default();
     if !continuous {
         if lim.lower == 0.0 && lim.upper == 0.0 {
-            report.warnings.push(format!("{el}: no position limits given; treated as unlimited"));
+            report.warnings.push(format!(
+                "{el}: no position limits given; treated as unlimited"
+            ));
         } else {
             limits.lower = lim.lower;
             limits.upper = lim.upper;
@@ -591,7 +644,9 @@ fn make_link(j: &urdf_rs::Joint, body: &Body, tx: &HashMap<String, TransmissionD
     if lim.velocity > 0.0 {
         limits.velocity = lim.velocity;
     } else {
-        report.warnings.push(format!("{el}: no velocity limit given; treated as unlimited"));
+        report.warnings.push(format!(
+            "{el}: no velocity limit given; treated as unlimited"
+        ));
     }
     let t = tx.get(&j.name).copied().unwrap_or_default();
     let gear = t.gear_ratio.unwrap_or(1.0);
@@ -606,7 +661,11 @@ fn make_link(j: &urdf_rs::Joint, body: &Body, tx: &HashMap<String, TransmissionD
         None if lim.effort > 0.0 => lim.effort / gear,
         None => f64::INFINITY,
     };
-    let (viscous, coulomb) = j.dynamics.as_ref().map(|d| (d.damping, d.friction)).unwrap_or((0.0, 0.0));
+    let (viscous, coulomb) = j
+        .dynamics
+        .as_ref()
+        .map(|d| (d.damping, d.friction))
+        .unwrap_or((0.0, 0.0));
     let drive = Drive {
         gear_ratio: gear,
         rotor_inertia: t.rotor_inertia.unwrap_or(0.0),
@@ -614,7 +673,9 @@ fn make_link(j: &urdf_rs::Joint, body: &Body, tx: &HashMap<String, TransmissionD
         coulomb,
         motor_torque_limit: motor_limit,
     };
-    let mut joint = Joint::revolute(&j.name, body.origin, axis).with_limits(limits).with_drive(drive);
+    let mut joint = Joint::revolute(&j.name, body.origin, axis)
+        .with_limits(limits)
+        .with_drive(drive);
     joint.kind = kind;
     Ok(Link {
         name: Name::new(&j.child.link),
@@ -631,7 +692,11 @@ fn fmt3(v: &Vector3<f64>) -> String {
 pub fn matrix_to_rpy(r: &Matrix3<f64>) -> [f64; 3] {
     let pitch = (-r[(2, 0)]).clamp(-1.0, 1.0).asin();
     if r[(2, 0)].abs() < 1.0 - 1e-12 {
-        [r[(2, 1)].atan2(r[(2, 2)]), pitch, r[(1, 0)].atan2(r[(0, 0)])]
+        [
+            r[(2, 1)].atan2(r[(2, 2)]),
+            pitch,
+            r[(1, 0)].atan2(r[(0, 0)]),
+        ]
     } else {
         // Gimbal lock: put everything into roll.
         [(-r[(1, 2)]).atan2(r[(1, 1)]), pitch, 0.0]
@@ -683,25 +748,51 @@ pub fn to_urdf_string<const N: usize>(model: &Model<N>, tool_name: &str, comment
         }
         s.push_str("  </link>\n");
         let j = &l.joint;
-        let parent = if i == 0 { model.base_name() } else { model.links()[i - 1].name.as_str() };
-        let kind = match (j.kind, j.limits.lower.is_finite() || j.limits.upper.is_finite()) {
+        let parent = if i == 0 {
+            model.base_name()
+        } else {
+            model.links()[i - 1].name.as_str()
+        };
+        let kind = match (
+            j.kind,
+            j.limits.lower.is_finite() || j.limits.upper.is_finite(),
+        ) {
             (JointKind::Prismatic, _) => "prismatic",
             (JointKind::Revolute, true) => "revolute",
             (JointKind::Revolute, false) => "continuous",
         };
         s.push_str(&format!("  <joint name=\"{}\" type=\"{kind}\">\n", j.name));
-        s.push_str(&format!("    <parent link=\"{parent}\"/>\n    <child link=\"{}\"/>\n", l.name));
+        s.push_str(&format!(
+            "    <parent link=\"{parent}\"/>\n    <child link=\"{}\"/>\n",
+            l.name
+        ));
         s.push_str(&format!("    {}\n", origin_xml(&j.origin)));
         s.push_str(&format!("    <axis xyz=\"{}\"/>\n", fmt3(&j.axis)));
         let mut lim = String::new();
         if j.limits.lower.is_finite() {
-            lim.push_str(&format!(" lower=\"{:?}\" upper=\"{:?}\"", j.limits.lower, j.limits.upper));
+            lim.push_str(&format!(
+                " lower=\"{:?}\" upper=\"{:?}\"",
+                j.limits.lower, j.limits.upper
+            ));
         }
         let effort = j.drive.link_torque_limit();
-        lim.push_str(&format!(" effort=\"{:?}\"", if effort.is_finite() { effort } else { 0.0 }));
-        lim.push_str(&format!(" velocity=\"{:?}\"", if j.limits.velocity.is_finite() { j.limits.velocity } else { 0.0 }));
+        lim.push_str(&format!(
+            " effort=\"{:?}\"",
+            if effort.is_finite() { effort } else { 0.0 }
+        ));
+        lim.push_str(&format!(
+            " velocity=\"{:?}\"",
+            if j.limits.velocity.is_finite() {
+                j.limits.velocity
+            } else {
+                0.0
+            }
+        ));
         s.push_str(&format!("    <limit{lim}/>\n"));
-        s.push_str(&format!("    <dynamics damping=\"{:?}\" friction=\"{:?}\"/>\n", j.drive.viscous, j.drive.coulomb));
+        s.push_str(&format!(
+            "    <dynamics damping=\"{:?}\" friction=\"{:?}\"/>\n",
+            j.drive.viscous, j.drive.coulomb
+        ));
         s.push_str("  </joint>\n");
     }
     let mut fixed = |name: &str, parent: &str, t: &Transform| {
@@ -728,7 +819,10 @@ pub fn to_urdf_string<const N: usize>(model: &Model<N>, tool_name: &str, comment
             l.joint.name, d.gear_ratio, d.rotor_inertia
         ));
         if d.motor_torque_limit.is_finite() {
-            s.push_str(&format!("      <motorTorqueLimit>{:?}</motorTorqueLimit>\n", d.motor_torque_limit));
+            s.push_str(&format!(
+                "      <motorTorqueLimit>{:?}</motorTorqueLimit>\n",
+                d.motor_torque_limit
+            ));
         }
         s.push_str("    </actuator>\n  </transmission>\n");
     }

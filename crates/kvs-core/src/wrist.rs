@@ -42,7 +42,9 @@ pub enum WristError {
 impl fmt::Display for WristError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            WristError::NotRevolute { joint } => write!(f, "joint {joint} of the wrist is not revolute"),
+            WristError::NotRevolute { joint } => {
+                write!(f, "joint {joint} of the wrist is not revolute")
+            }
             WristError::AxesDoNotIntersect { distance } => {
                 write!(f, "wrist axes J4..J6 do not intersect (miss {distance:e} m): not a spherical wrist")
             }
@@ -76,9 +78,16 @@ pub enum IkError {
 impl fmt::Display for IkError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            IkError::NoClosedForm => write!(f, "J1..J3 have no closed-form wrist-point inverse kinematics"),
-            IkError::Unreachable { margin } => write!(f, "wrist point out of reach by {margin:.4} m"),
-            IkError::JointLimit { joint } => write!(f, "solution violates the limits of joint {joint}"),
+            IkError::NoClosedForm => write!(
+                f,
+                "J1..J3 have no closed-form wrist-point inverse kinematics"
+            ),
+            IkError::Unreachable { margin } => {
+                write!(f, "wrist point out of reach by {margin:.4} m")
+            }
+            IkError::JointLimit { joint } => {
+                write!(f, "solution violates the limits of joint {joint}")
+            }
             IkError::NonFinite => write!(f, "target is not finite"),
         }
     }
@@ -185,14 +194,24 @@ fn angle_about(k: &Vector3<f64>, x: &Vector3<f64>, y: &Vector3<f64>) -> f64 {
 }
 
 fn any_perpendicular(k: &Vector3<f64>) -> Vector3<f64> {
-    let t = if k.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    let t = if k.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
     let p = k.cross(&t);
     p / p.norm()
 }
 
 /// Rotation angle of `r` (rad), accurate near zero (atan2 of the skew and symmetric parts).
 fn rotation_angle(r: &Matrix3<f64>) -> f64 {
-    let s = Vector3::new(r[(2, 1)] - r[(1, 2)], r[(0, 2)] - r[(2, 0)], r[(1, 0)] - r[(0, 1)]).norm() * 0.5;
+    let s = Vector3::new(
+        r[(2, 1)] - r[(1, 2)],
+        r[(0, 2)] - r[(2, 0)],
+        r[(1, 0)] - r[(0, 1)],
+    )
+    .norm()
+        * 0.5;
     let c = (r.trace() - 1.0) * 0.5;
     RealField::atan2(s, c)
 }
@@ -342,7 +361,12 @@ impl ArmWrist {
 
     /// Closed-form J1..J3 placing the wrist point at `p` (base frame, m) on `branch`.
     /// Angles are wrapped into the joint limits where possible.
-    pub fn inverse_position(&self, model: &Model<6>, p: &Vector3<f64>, branch: ArmBranch) -> Result<[f64; 3], IkError> {
+    pub fn inverse_position(
+        &self,
+        model: &Model<6>,
+        p: &Vector3<f64>,
+        branch: ArmBranch,
+    ) -> Result<[f64; 3], IkError> {
         if !p.iter().all(|x| x.is_finite()) {
             return Err(IkError::NonFinite);
         }
@@ -377,7 +401,8 @@ impl ArmWrist {
         }
         let delta_abs = ComplexField::acos(cos_d);
         let solve = |delta: f64| {
-            let psi2 = RealField::atan2(dz, dx) - RealField::atan2(g.l3 * delta.sin(), g.l2 + g.l3 * delta.cos());
+            let psi2 = RealField::atan2(dz, dx)
+                - RealField::atan2(g.l3 * delta.sin(), g.l2 + g.l3 * delta.cos());
             let psi3 = psi2 + delta;
             let q2 = g.s2 * (g.phi2 - psi2);
             let q3 = g.s3 * (g.phi3 - g.s2 * q2 - psi3);
@@ -406,7 +431,12 @@ impl ArmWrist {
     }
 
     /// Of the four branches, the valid solution nearest `current` (Euclidean in joint space).
-    pub fn inverse_position_nearest(&self, model: &Model<6>, p: &Vector3<f64>, current: &[f64; 3]) -> Result<[f64; 3], IkError> {
+    pub fn inverse_position_nearest(
+        &self,
+        model: &Model<6>,
+        p: &Vector3<f64>,
+        current: &[f64; 3],
+    ) -> Result<[f64; 3], IkError> {
         let mut best: Option<([f64; 3], f64)> = None;
         let mut last_err = IkError::NoClosedForm;
         for shoulder in [Shoulder::Front, Shoulder::Back] {
@@ -415,7 +445,8 @@ impl ArmWrist {
                     Ok(mut q) => {
                         for j in 0..3 {
                             let l = model.joint(j).limits;
-                            q[j] = nearest_within(q[j], current[j], l.lower, l.upper).unwrap_or(q[j]);
+                            q[j] =
+                                nearest_within(q[j], current[j], l.lower, l.upper).unwrap_or(q[j]);
                         }
                         let d: f64 = (0..3).map(|j| (q[j] - current[j]).powi(2)).sum();
                         if best.is_none_or(|(_, bd)| d < bd) {
@@ -437,7 +468,12 @@ impl ArmWrist {
     /// In the singular band (J4 and J6 axes within [`Self::singular_threshold`] of parallel) J4 is
     /// held at `current[0]` and J5, J6 solved from it: the result is continuous and bounded, and
     /// `singular` is set.
-    pub fn wrist_angles(&self, q1: &Matrix3<f64>, q2: &Matrix3<f64>, current: &[f64; 3]) -> WristSolution {
+    pub fn wrist_angles(
+        &self,
+        q1: &Matrix3<f64>,
+        q2: &Matrix3<f64>,
+        current: &[f64; 3],
+    ) -> WristSolution {
         let [b4, b5, b6] = self.b;
         let rd = q1.transpose() * q2 * self.c.transpose();
         let v = rd * b6;
@@ -448,7 +484,8 @@ impl ArmWrist {
         let den = 1.0 - c * c;
         let alpha = (a4v - c * a5p) / den;
         let beta = (a5p - c * a4v) / den;
-        let g2 = ((1.0 - alpha * alpha - beta * beta - 2.0 * alpha * beta * c) / n.norm_squared()).max(0.0);
+        let g2 = ((1.0 - alpha * alpha - beta * beta - 2.0 * alpha * beta * c) / n.norm_squared())
+            .max(0.0);
         let gamma = g2.sqrt();
         let mut best: Option<(WristSolution, f64)> = None;
         for sgn in [1.0, -1.0] {
@@ -479,7 +516,8 @@ impl ArmWrist {
             }
             let achieved = axis_angle(&b4, q[0]) * axis_angle(&b5, q[1]) * axis_angle(&b6, q[2]);
             let residual = rotation_angle(&(achieved.transpose() * rd));
-            let dist: f64 = (0..3).map(|k| (q[k] - current[k]).powi(2)).sum::<f64>() + if within { 0.0 } else { 1e6 };
+            let dist: f64 = (0..3).map(|k| (q[k] - current[k]).powi(2)).sum::<f64>()
+                + if within { 0.0 } else { 1e6 };
             let sol = WristSolution {
                 q,
                 singular: sing,
@@ -502,7 +540,10 @@ impl ArmWrist {
     /// Tool rotation (base frame) for arm rotation `q1` and wrist angles `q_wrist`: the forward map
     /// that [`Self::wrist_angles`] inverts.
     pub fn tool_rotation(&self, q1: &Matrix3<f64>, q_wrist: &[f64; 3]) -> Matrix3<f64> {
-        q1 * axis_angle(&self.b[0], q_wrist[0]) * axis_angle(&self.b[1], q_wrist[1]) * axis_angle(&self.b[2], q_wrist[2]) * self.c
+        q1 * axis_angle(&self.b[0], q_wrist[0])
+            * axis_angle(&self.b[1], q_wrist[1])
+            * axis_angle(&self.b[2], q_wrist[2])
+            * self.c
     }
 }
 
@@ -518,7 +559,10 @@ fn nearest_within(x: f64, reference: f64, lo: f64, hi: f64) -> Option<f64> {
     let mut best: Option<f64> = None;
     for k in -2i32..=2 {
         let c = base + 2.0 * PI * k as f64;
-        if c >= lo - 1e-12 && c <= hi + 1e-12 && best.is_none_or(|b| (c - reference).abs() < (b - reference).abs()) {
+        if c >= lo - 1e-12
+            && c <= hi + 1e-12
+            && best.is_none_or(|b| (c - reference).abs() < (b - reference).abs())
+        {
             best = Some(c);
         }
     }

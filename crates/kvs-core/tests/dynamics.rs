@@ -3,7 +3,10 @@
 mod common;
 
 use common::{frictionless, max_abs, random_model, Rng};
-use kvs_core::dynamics::{aba, coriolis_matrix, coriolis_torque, crba, friction, gravity, kinetic_energy, nonlinear_effects, potential_energy, rnea};
+use kvs_core::dynamics::{
+    aba, coriolis_matrix, coriolis_torque, crba, friction, gravity, kinetic_energy,
+    nonlinear_effects, potential_energy, rnea,
+};
 use kvs_core::nalgebra::{SMatrix, SVector, Vector3};
 use kvs_core::presets::{m16ib, planar2};
 use kvs_core::{Data, Model};
@@ -25,15 +28,26 @@ fn check_identities<const N: usize>(model: &Model<N>, seed: u64) {
         let scale = 1.0 + tau.amax();
         // M q̈ + C q̇ + G + F == RNEA
         let rec = m * qdd + c * qd + g + f;
-        assert!((rec - tau).amax() < 1e-9 * scale, "M qdd + C qd + G + F != rnea: {}", (rec - tau).amax());
-        assert!((c * qd - cqd).amax() < 1e-9 * scale, "C qd != coriolis torque");
+        assert!(
+            (rec - tau).amax() < 1e-9 * scale,
+            "M qdd + C qd + G + F != rnea: {}",
+            (rec - tau).amax()
+        );
+        assert!(
+            (c * qd - cqd).amax() < 1e-9 * scale,
+            "C qd != coriolis torque"
+        );
         assert!((nle - cqd - g).amax() < 1e-9 * scale, "nle != C qd + G");
         // M symmetric positive definite.
         assert!(max_abs(&(m - m.transpose())) < 1e-12 * (1.0 + m.amax()));
         assert!(m.cholesky().is_some(), "mass matrix not positive definite");
         // ABA inverts RNEA.
         let qdd2 = *aba(model, &mut d, &q, &qd, &tau);
-        assert!((qdd2 - qdd).amax() < 1e-8 * (1.0 + qdd.amax()), "aba(rnea(qdd)) != qdd: {}", (qdd2 - qdd).amax());
+        assert!(
+            (qdd2 - qdd).amax() < 1e-8 * (1.0 + qdd.amax()),
+            "aba(rnea(qdd)) != qdd: {}",
+            (qdd2 - qdd).amax()
+        );
         // Ṁ − 2C is skew-symmetric (Ṁ by central differences along q̇).
         let h = 1e-6;
         let mp = *crba(model, &mut d, &(q + qd * h));
@@ -41,7 +55,10 @@ fn check_identities<const N: usize>(model: &Model<N>, seed: u64) {
         let mdot = (mp - mm) / (2.0 * h);
         let s = mdot - c * 2.0;
         let skew_err = max_abs(&(s + s.transpose()));
-        assert!(skew_err < 1e-5 * (1.0 + max_abs(&mdot)), "Mdot - 2C not skew: {skew_err}");
+        assert!(
+            skew_err < 1e-5 * (1.0 + max_abs(&mdot)),
+            "Mdot - 2C not skew: {skew_err}"
+        );
         // C is linear in q̇: C(q, a + b) = C(q, a) + C(q, b).
         let qd2: SVector<f64, N> = rng.svec(2.0);
         let c2 = *coriolis_matrix(model, &mut d, &q, &qd2);
@@ -82,17 +99,34 @@ fn gravity_is_gradient_of_potential_energy() {
             let mut qm = q;
             qp[i] += h;
             qm[i] -= h;
-            let fd = (potential_energy(&model, &mut d, &qp) - potential_energy(&model, &mut d, &qm)) / (2.0 * h);
-            assert!((fd - g[i]).abs() < 1e-5 * (1.0 + g[i].abs()), "dV/dq{i} = {fd} vs G = {}", g[i]);
+            let fd = (potential_energy(&model, &mut d, &qp)
+                - potential_energy(&model, &mut d, &qm))
+                / (2.0 * h);
+            assert!(
+                (fd - g[i]).abs() < 1e-5 * (1.0 + g[i].abs()),
+                "dV/dq{i} = {fd} vs G = {}",
+                g[i]
+            );
         }
     }
 }
 
-fn energy<const N: usize>(m: &Model<N>, d: &mut Data<N>, q: &SVector<f64, N>, qd: &SVector<f64, N>) -> f64 {
+fn energy<const N: usize>(
+    m: &Model<N>,
+    d: &mut Data<N>,
+    q: &SVector<f64, N>,
+    qd: &SVector<f64, N>,
+) -> f64 {
     kinetic_energy(m, d, q, qd) + potential_energy(m, d, q)
 }
 
-fn rk4_free<const N: usize>(m: &Model<N>, d: &mut Data<N>, q: &mut SVector<f64, N>, qd: &mut SVector<f64, N>, dt: f64) {
+fn rk4_free<const N: usize>(
+    m: &Model<N>,
+    d: &mut Data<N>,
+    q: &mut SVector<f64, N>,
+    qd: &mut SVector<f64, N>,
+    dt: f64,
+) {
     let z = SVector::<f64, N>::zeros();
     let mut acc = |q: &SVector<f64, N>, qd: &SVector<f64, N>| *aba(m, d, q, qd, &z);
     let (q0, v0) = (*q, *qd);
@@ -119,7 +153,10 @@ fn free_motion_conserves_energy() {
             rk4_free(model, &mut d, &mut q, &mut qd, 5e-4);
         }
         let e1 = energy(model, &mut d, &q, &qd);
-        assert!(((e1 - e0) / e0.abs()).abs() < 1e-7, "energy drift {e0} -> {e1}");
+        assert!(
+            ((e1 - e0) / e0.abs()).abs() < 1e-7,
+            "energy drift {e0} -> {e1}"
+        );
     }
     // A random chain with a prismatic joint and gravity along an odd direction.
     let model = frictionless(&random_model::<5>(42));
@@ -132,13 +169,18 @@ fn free_motion_conserves_energy() {
         rk4_free(&model, &mut d, &mut q, &mut qd, 2e-4);
     }
     let e1 = energy(&model, &mut d, &q, &qd);
-    assert!(((e1 - e0) / (1.0 + e0.abs())).abs() < 1e-6, "energy drift {e0} -> {e1}");
+    assert!(
+        ((e1 - e0) / (1.0 + e0.abs())).abs() < 1e-6,
+        "energy drift {e0} -> {e1}"
+    );
 }
 
 #[test]
 fn planar_2r_matches_closed_form() {
     // Textbook planar 2R with the arm in a vertical plane: gravity along −y of the base.
-    let model = planar2().with_gravity(Vector3::new(0.0, -9.81, 0.0)).unwrap();
+    let model = planar2()
+        .with_gravity(Vector3::new(0.0, -9.81, 0.0))
+        .unwrap();
     let model = frictionless(&model);
     let l1 = 0.30;
     let (m1, m2) = (model.link(0).inertia.mass, model.link(1).inertia.mass);
@@ -157,15 +199,28 @@ fn planar_2r_matches_closed_form() {
         let alpha = i1 + i2 + m1 * c1 * c1 + m2 * (l1 * l1 + c2 * c2);
         let beta = m2 * l1 * c2;
         let delta = i2 + m2 * c2 * c2;
-        let mm = SMatrix::<f64, 2, 2>::new(alpha + 2.0 * beta * k2 + a1, delta + beta * k2, delta + beta * k2, delta + a2);
-        let cc = SMatrix::<f64, 2, 2>::new(-beta * s2 * qd[1], -beta * s2 * (qd[0] + qd[1]), beta * s2 * qd[0], 0.0);
+        let mm = SMatrix::<f64, 2, 2>::new(
+            alpha + 2.0 * beta * k2 + a1,
+            delta + beta * k2,
+            delta + beta * k2,
+            delta + a2,
+        );
+        let cc = SMatrix::<f64, 2, 2>::new(
+            -beta * s2 * qd[1],
+            -beta * s2 * (qd[0] + qd[1]),
+            beta * s2 * qd[0],
+            0.0,
+        );
         let g = 9.81;
         let gg = SVector::<f64, 2>::new(
             (m1 * c1 + m2 * l1) * g * q[0].cos() + m2 * c2 * g * (q[0] + q[1]).cos(),
             m2 * c2 * g * (q[0] + q[1]).cos(),
         );
         assert!(max_abs(&(crba(&model, &mut d, &q) - mm)) < 1e-12);
-        assert!(max_abs(&(coriolis_matrix(&model, &mut d, &q, &qd) - cc)) < 1e-12, "C differs from the Christoffel form");
+        assert!(
+            max_abs(&(coriolis_matrix(&model, &mut d, &q, &qd) - cc)) < 1e-12,
+            "C differs from the Christoffel form"
+        );
         assert!((gravity(&model, &mut d, &q) - gg).amax() < 1e-12);
     }
 }

@@ -15,7 +15,11 @@ use kvs_core::{Data, FrameId, Model};
 /// Rotation vector of a small rotation from its skew part (accurate for tiny angles), and of a
 /// large one through nalgebra.
 fn log_so3(r: &Matrix3<f64>) -> Vector3<f64> {
-    let v = Vector3::new(r[(2, 1)] - r[(1, 2)], r[(0, 2)] - r[(2, 0)], r[(1, 0)] - r[(0, 1)]) * 0.5;
+    let v = Vector3::new(
+        r[(2, 1)] - r[(1, 2)],
+        r[(0, 2)] - r[(2, 0)],
+        r[(1, 0)] - r[(0, 1)],
+    ) * 0.5;
     if v.norm() < 1e-3 {
         v
     } else {
@@ -45,8 +49,18 @@ fn check_jacobian<const N: usize>(model: &Model<N>, frame: FrameId, seed: u64) {
             let ang = log_so3(&(xp.rot * xm.rot.transpose())) / (2.0 * h);
             let col = j.column(k);
             for r in 0..3 {
-                assert!((col[r] - lin[r]).abs() < 1e-6, "linear J[{r},{k}] {} vs fd {}", col[r], lin[r]);
-                assert!((col[3 + r] - ang[r]).abs() < 1e-6, "angular J[{r},{k}] {} vs fd {}", col[3 + r], ang[r]);
+                assert!(
+                    (col[r] - lin[r]).abs() < 1e-6,
+                    "linear J[{r},{k}] {} vs fd {}",
+                    col[r],
+                    lin[r]
+                );
+                assert!(
+                    (col[3 + r] - ang[r]).abs() < 1e-6,
+                    "angular J[{r},{k}] {} vs fd {}",
+                    col[3 + r],
+                    ang[r]
+                );
             }
         }
         // J̇ q̇ by central differences of J(q(t)) q̇ along q(t) = q + t q̇.
@@ -58,7 +72,10 @@ fn check_jacobian<const N: usize>(model: &Model<N>, frame: FrameId, seed: u64) {
         let vm = jacobian(model, &d, frame) * qd;
         let fd: Vector6<f64> = (vp - vm) / (2.0 * h);
         let jdqd = jacobian_dot_times_qdot(model, &mut d, &q, &qd, frame);
-        assert!((fd - jdqd).amax() < 1e-5 * (1.0 + fd.amax()), "Jdot qdot {jdqd:?} vs fd {fd:?}");
+        assert!(
+            (fd - jdqd).amax() < 1e-5 * (1.0 + fd.amax()),
+            "Jdot qdot {jdqd:?} vs fd {fd:?}"
+        );
         let _ = x0;
     }
 }
@@ -78,7 +95,10 @@ fn m16ib_zero_pose_geometry() {
     let m = m16ib();
     let aw = ArmWrist::new(&m).unwrap();
     let w = aw.wrist_point(&m, &[0.0; 3]);
-    assert!((w - Vector3::new(0.890, 0.0, 1.395)).norm() < 1e-12, "wrist point {w:?}");
+    assert!(
+        (w - Vector3::new(0.890, 0.0, 1.395)).norm() < 1e-12,
+        "wrist point {w:?}"
+    );
     let mut d = Data::new(&m);
     forward_kinematics(&m, &mut d, &SVector::zeros());
     let flange = frame_pose(&m, &d, FrameId::Tool);
@@ -124,7 +144,11 @@ fn wrist_point_ik_round_trips_on_every_branch() {
     let mut rng = Rng(17);
     let mut hits = 0;
     for _ in 0..400 {
-        let q = [rng.uniform(-2.9, 2.9), rng.uniform(-1.7, 2.7), rng.uniform(-2.9, 3.2)];
+        let q = [
+            rng.uniform(-2.9, 2.9),
+            rng.uniform(-1.7, 2.7),
+            rng.uniform(-2.9, 3.2),
+        ];
         let p = aw.wrist_point(&m, &q);
         // Some branch must reproduce q exactly.
         let mut found = false;
@@ -161,7 +185,9 @@ fn wrist_point_ik_reports_unreachable_and_bad_input() {
         Err(IkError::NonFinite)
     );
     // Front-up at the zero pose gives the zero pose.
-    let q = aw.inverse_position(&m, &Vector3::new(0.890, 0.0, 1.395), ArmBranch::FRONT_UP).unwrap();
+    let q = aw
+        .inverse_position(&m, &Vector3::new(0.890, 0.0, 1.395), ArmBranch::FRONT_UP)
+        .unwrap();
     assert!(q.iter().all(|x| x.abs() < 1e-9), "{q:?}");
 }
 
@@ -192,16 +218,28 @@ fn spherical_wrist_solution_round_trips_and_is_continuous() {
         assert!(!s.singular && s.within_limits);
         assert!(s.residual < 1e-9, "residual {}", s.residual);
         for k in 0..3 {
-            assert!((s.q[k] - q[3 + k]).abs() < 1e-8, "wrist {k}: {} vs {}", s.q[k], q[3 + k]);
+            assert!(
+                (s.q[k] - q[3 + k]).abs() < 1e-8,
+                "wrist {k}: {} vs {}",
+                s.q[k],
+                q[3 + k]
+            );
         }
         // The forward map agrees with the full kinematics.
         assert!((aw.tool_rotation(&q1, &s.q) - q2).amax() < 1e-9);
         // Seeded near the flipped branch, it returns the flipped branch: same rotation.
-        let flip = [q[3] + std::f64::consts::PI, -q[4], q[5] + std::f64::consts::PI];
+        let flip = [
+            q[3] + std::f64::consts::PI,
+            -q[4],
+            q[5] + std::f64::consts::PI,
+        ];
         let s2 = aw.wrist_angles(&q1, &q2, &flip);
         assert!((aw.tool_rotation(&q1, &s2.q) - q2).amax() < 1e-9);
         let dist = |a: &[f64; 3]| (0..3).map(|k| (a[k] - flip[k]).powi(2)).sum::<f64>();
-        assert!(dist(&s2.q) <= dist(&[q[3], q[4], q[5]]) + 1e-9, "not the branch nearest the seed");
+        assert!(
+            dist(&s2.q) <= dist(&[q[3], q[4], q[5]]) + 1e-9,
+            "not the branch nearest the seed"
+        );
     }
 }
 
@@ -215,7 +253,10 @@ fn spherical_wrist_singularity_holds_j4_and_keeps_the_rotation() {
     let s = aw.wrist_angles(&q1, &q2, &[1.0, 0.0, 0.0]);
     assert!(s.singular);
     assert!((s.q[0] - 1.0).abs() < 1e-12, "J4 held at its current value");
-    assert!((s.q[0] + s.q[2] - 0.7).abs() < 1e-9, "J4 + J6 carries the rotation");
+    assert!(
+        (s.q[0] + s.q[2] - 0.7).abs() < 1e-9,
+        "J4 + J6 carries the rotation"
+    );
     assert!(s.residual < 1e-9);
     // Sweeping J5 through zero gives a continuous path of wrist angles.
     let mut cur = [0.4, -0.05, 0.3];
@@ -226,7 +267,13 @@ fn spherical_wrist_singularity_holds_j4_and_keeps_the_rotation() {
         let s = aw.wrist_angles(&q1, &target, &cur);
         assert!(s.residual < 1e-3, "residual {} at q5 = {q5}", s.residual);
         for j in 0..3 {
-            assert!((s.q[j] - prev[j]).abs() < 0.05, "jump in J{} at q5 = {q5}: {:?} -> {:?}", j + 4, prev, s.q);
+            assert!(
+                (s.q[j] - prev[j]).abs() < 0.05,
+                "jump in J{} at q5 = {q5}: {:?} -> {:?}",
+                j + 4,
+                prev,
+                s.q
+            );
         }
         prev = s.q;
         cur = s.q;
@@ -248,13 +295,23 @@ fn frozen_tail_model_matches_full_model_when_the_wrist_is_still() {
         let qd = SVector::<f64, 6>::from_column_slice(&[qd3[0], qd3[1], qd3[2], 0.0, 0.0, 0.0]);
         let qdd = SVector::<f64, 6>::from_column_slice(&[qdd3[0], qdd3[1], qdd3[2], 0.0, 0.0, 0.0]);
         let tf = *rnea(&full, &mut df, &q, &qd, &qdd);
-        let tr = *rnea(&red, &mut dr, &SVector::from_column_slice(&[q[0], q[1], q[2]]), &qd3, &qdd3);
+        let tr = *rnea(
+            &red,
+            &mut dr,
+            &SVector::from_column_slice(&[q[0], q[1], q[2]]),
+            &qd3,
+            &qdd3,
+        );
         for i in 0..3 {
             assert!((tf[i] - tr[i]).abs() < 1e-9 * (1.0 + tf[i].abs()));
         }
         // The tool frame is carried over.
         forward_kinematics(&full, &mut df, &q);
-        kvs_core::kinematics::forward_kinematics(&red, &mut dr, &SVector::from_column_slice(&[q[0], q[1], q[2]]));
+        kvs_core::kinematics::forward_kinematics(
+            &red,
+            &mut dr,
+            &SVector::from_column_slice(&[q[0], q[1], q[2]]),
+        );
         let a = frame_pose(&full, &df, FrameId::Tool);
         let b = frame_pose(&red, &dr, FrameId::Tool);
         assert!((a.trans - b.trans).norm() < 1e-12 && (a.rot - b.rot).amax() < 1e-12);
@@ -279,14 +336,27 @@ fn simplified_model_error_is_small_but_not_zero_with_wrist_motion() {
         let qdd = SVector::<f64, 6>::from_fn(|i, _| -amp[i] * w[i] * w[i] * (w[i] * t).sin());
         traj.push((q, qd, qdd));
     }
-    let stats = compare_simplified::<6, 3, _>(&full, traj.iter().map(|(a, b, c)| (a, b, c)), FreezePolicy::EveryK(33)).unwrap();
+    let stats = compare_simplified::<6, 3, _>(
+        &full,
+        traj.iter().map(|(a, b, c)| (a, b, c)),
+        FreezePolicy::EveryK(33),
+    )
+    .unwrap();
     assert_eq!(stats.samples, n);
     let rel = stats.relative_rms();
     for i in 0..3 {
-        assert!(stats.rms_error[i] > 0.0, "wrist motion must show up as error");
+        assert!(
+            stats.rms_error[i] > 0.0,
+            "wrist motion must show up as error"
+        );
         assert!(rel[i] < 0.10, "joint {i}: relative RMS error {}", rel[i]);
     }
-    let each = compare_simplified::<6, 3, _>(&full, traj.iter().map(|(a, b, c)| (a, b, c)), FreezePolicy::EachSample).unwrap();
+    let each = compare_simplified::<6, 3, _>(
+        &full,
+        traj.iter().map(|(a, b, c)| (a, b, c)),
+        FreezePolicy::EachSample,
+    )
+    .unwrap();
     for i in 0..3 {
         assert!(each.rms_error[i] <= stats.rms_error[i] * 1.0001 + 1e-12);
     }
@@ -310,12 +380,18 @@ fn m16ib_gravity_needs_at_most_60_percent_of_the_motor_limits_in_the_workspace()
     for ix in 0..=4 {
         for iy in 0..=6 {
             for iz in 0..=6 {
-                let tool = Vector3::new(0.9 + 0.1 * ix as f64, -0.45 + 0.15 * iy as f64, 0.7 + 0.12 * iz as f64);
+                let tool = Vector3::new(
+                    0.9 + 0.1 * ix as f64,
+                    -0.45 + 0.15 * iy as f64,
+                    0.7 + 0.12 * iz as f64,
+                );
                 let w = tool - Vector3::new(0.1, 0.0, 0.0);
                 let q3 = aw.inverse_position(&m, &w, ArmBranch::FRONT_UP).unwrap();
                 let q1 = aw.arm_rotation(&m, &q3);
                 let s = aw.wrist_angles(&q1, &tool_fwd, &[0.0; 3]);
-                let q = SVector::<f64, 6>::from_column_slice(&[q3[0], q3[1], q3[2], s.q[0], s.q[1], s.q[2]]);
+                let q = SVector::<f64, 6>::from_column_slice(&[
+                    q3[0], q3[1], q3[2], s.q[0], s.q[1], s.q[2],
+                ]);
                 let g = *kvs_core::dynamics::gravity(&m, &mut d, &q);
                 for i in 0..6 {
                     worst[i] = worst[i].max(g[i].abs() / limits[i]);
@@ -325,7 +401,12 @@ fn m16ib_gravity_needs_at_most_60_percent_of_the_motor_limits_in_the_workspace()
     }
     println!("gravity share of the joint torque limits, worst over the workspace: {worst:.3?}");
     for i in 0..6 {
-        assert!(worst[i] <= 0.60, "joint {}: gravity needs {:.0} % of the limit", i + 1, 100.0 * worst[i]);
+        assert!(
+            worst[i] <= 0.60,
+            "joint {}: gravity needs {:.0} % of the limit",
+            i + 1,
+            100.0 * worst[i]
+        );
     }
     // And the limits are not trivially loose: J2 or J3 needs a real share at the far reach.
     assert!(worst[1].max(worst[2]) > 0.25, "{worst:?}");

@@ -3,7 +3,9 @@
 
 use kvs_core::nalgebra::Vector3;
 use kvs_core::presets::{m16ib, planar2};
-use kvs_core::urdf::{model_from_urdf_file, model_from_urdf_str, to_urdf_string, UrdfError, UrdfOptions};
+use kvs_core::urdf::{
+    model_from_urdf_file, model_from_urdf_str, to_urdf_string, UrdfError, UrdfOptions,
+};
 use kvs_core::{FrameId, Model};
 use proptest::prelude::*;
 
@@ -21,7 +23,8 @@ limits), rotor inertias 2e-4 (J1-J3) and 5e-5 kg m^2 (J4-J6), friction a few per
 torque limits. Gravity at the scenario poses needs at most ~60 % of the motor limits, so the limits
 bite only in dynamic phases. See the kvs_core::presets docs for the full reasoning.";
 
-const PLANAR2_NOTE: &str = "The paper's 2-DOF planar direct-drive arm (horizontal plane), shipped with kvs-core
+const PLANAR2_NOTE: &str =
+    "The paper's 2-DOF planar direct-drive arm (horizontal plane), shipped with kvs-core
 (generated from kvs_core::presets::planar2). Links 0.30 m and 0.25 m, masses 3.0 and 1.5 kg, rotor
 inertias 2e-3 and 5e-4 kg m^2, gear ratio 1 (direct drive), motor torque limits 15 and 5 N m.";
 
@@ -41,14 +44,20 @@ fn assert_same<const N: usize>(a: &Model<N>, b: &Model<N>) {
         assert!((la.joint.axis - lb.joint.axis).amax() < tol);
         assert_eq!(la.joint.limits, lb.joint.limits);
         let (da, db) = (la.joint.drive, lb.joint.drive);
-        assert!((da.gear_ratio - db.gear_ratio).abs() < tol && (da.rotor_inertia - db.rotor_inertia).abs() < tol);
+        assert!(
+            (da.gear_ratio - db.gear_ratio).abs() < tol
+                && (da.rotor_inertia - db.rotor_inertia).abs() < tol
+        );
         assert!((da.viscous - db.viscous).abs() < tol && (da.coulomb - db.coulomb).abs() < tol);
         assert!((da.motor_torque_limit - db.motor_torque_limit).abs() < tol);
         assert!((la.inertia.mass - lb.inertia.mass).abs() < tol);
         assert!((la.inertia.h - lb.inertia.h).amax() < tol);
         assert!((la.inertia.i_o - lb.inertia.i_o).amax() < tol);
     }
-    assert!((a.tool().rot - b.tool().rot).amax() < tol && (a.tool().trans - b.tool().trans).amax() < tol);
+    assert!(
+        (a.tool().rot - b.tool().rot).amax() < tol
+            && (a.tool().trans - b.tool().trans).amax() < tol
+    );
 }
 
 fn check_shipped<const N: usize>(file: &str, preset: Model<N>, note: &str) {
@@ -127,11 +136,17 @@ fn loads_real_world_urdf_features() {
     };
     let (m, report) = model_from_urdf_str::<3>(REAL_WORLD, &opts).unwrap();
     assert_eq!(m.joint(0).name, *"shoulder");
-    assert!(m.joint(0).limits.lower.is_infinite(), "continuous joint has no position limits");
+    assert!(
+        m.joint(0).limits.lower.is_infinite(),
+        "continuous joint has no position limits"
+    );
     assert_eq!(m.joint(2).kind, kvs_core::JointKind::Prismatic);
     assert_eq!(m.joint(0).drive.gear_ratio, 50.0);
     assert!((m.armature()[0] - 50.0 * 50.0 * 1e-4).abs() < 1e-12);
-    assert!((m.joint(0).drive.motor_torque_limit - 3.0).abs() < 1e-12, "effort / gear ratio");
+    assert!(
+        (m.joint(0).drive.motor_torque_limit - 3.0).abs() < 1e-12,
+        "effort / gear ratio"
+    );
     assert_eq!(m.joint(0).drive.viscous, 0.5);
     // Camera and finger are merged into the slider body: 0.5 + 0.2 + 0.1 kg.
     assert!((m.link(2).inertia.mass - 0.8).abs() < 1e-12);
@@ -174,18 +189,32 @@ fn errors_say_what_and_where() {
         e => panic!("{e:?}"),
     }
     match err::<6>(REAL_WORLD, &lock) {
-        UrdfError::DofMismatch { expected: 6, found } => assert_eq!(found, ["shoulder", "elbow", "slide"]),
+        UrdfError::DofMismatch { expected: 6, found } => {
+            assert_eq!(found, ["shoulder", "elbow", "slide"])
+        }
         e => panic!("{e:?}"),
     }
     let nan = REAL_WORLD.replace("<mass value=\"3\"/>", "<mass value=\"nan\"/>");
-    assert!(matches!(err::<3>(&nan, &lock), UrdfError::NonFinite { element, .. } if element == "link 'upper'"));
+    assert!(
+        matches!(err::<3>(&nan, &lock), UrdfError::NonFinite { element, .. } if element == "link 'upper'")
+    );
     let inf = REAL_WORLD.replace("xyz=\"0 0 0.4\"", "xyz=\"0 inf 0.4\"");
-    assert!(matches!(err::<3>(&inf, &lock), UrdfError::NonFinite { element, .. } if element == "joint 'elbow'"));
-    let bad_inertia = REAL_WORLD.replace("ixx=\"0.05\" ixy=\"0.001\"", "ixx=\"-0.05\" ixy=\"0.001\"");
-    assert!(matches!(err::<3>(&bad_inertia, &lock), UrdfError::BadInertia { link, .. } if link == "upper"));
+    assert!(
+        matches!(err::<3>(&inf, &lock), UrdfError::NonFinite { element, .. } if element == "joint 'elbow'")
+    );
+    let bad_inertia =
+        REAL_WORLD.replace("ixx=\"0.05\" ixy=\"0.001\"", "ixx=\"-0.05\" ixy=\"0.001\"");
+    assert!(
+        matches!(err::<3>(&bad_inertia, &lock), UrdfError::BadInertia { link, .. } if link == "upper")
+    );
     let neg_mass = REAL_WORLD.replace("<mass value=\"1.5\"/>", "<mass value=\"-1.5\"/>");
-    assert!(matches!(err::<3>(&neg_mass, &lock), UrdfError::BadInertia { link, .. } if link == "fore"));
-    let floating = REAL_WORLD.replace("name=\"elbow\" type=\"revolute\"", "name=\"elbow\" type=\"floating\"");
+    assert!(
+        matches!(err::<3>(&neg_mass, &lock), UrdfError::BadInertia { link, .. } if link == "fore")
+    );
+    let floating = REAL_WORLD.replace(
+        "name=\"elbow\" type=\"revolute\"",
+        "name=\"elbow\" type=\"floating\"",
+    );
     match err::<3>(&floating, &lock) {
         UrdfError::UnsupportedJoint { joint, kind, line } => {
             assert_eq!((joint.as_str(), kind.as_str()), ("elbow", "floating"));
@@ -194,23 +223,49 @@ fn errors_say_what_and_where() {
         e => panic!("{e:?}"),
     }
     let unknown = REAL_WORLD.replace("<child link=\"fore\"/>", "<child link=\"nowhere\"/>");
-    assert!(matches!(err::<3>(&unknown, &lock), UrdfError::UnknownLink { link, .. } if link == "nowhere"));
+    assert!(
+        matches!(err::<3>(&unknown, &lock), UrdfError::UnknownLink { link, .. } if link == "nowhere")
+    );
     let dup = REAL_WORLD.replace("<link name=\"slider\">", "<link name=\"fore\">");
-    assert!(matches!(err::<3>(&dup, &lock), UrdfError::Duplicate { what: "link", .. }));
-    assert!(matches!(err::<3>("<robot name=\"x\"><link name=\"a\">", &lock), UrdfError::Parse { .. }));
-    assert!(matches!(err::<3>("<notarobot/>", &lock), UrdfError::Parse { .. }));
+    assert!(matches!(
+        err::<3>(&dup, &lock),
+        UrdfError::Duplicate { what: "link", .. }
+    ));
+    assert!(matches!(
+        err::<3>("<robot name=\"x\"><link name=\"a\">", &lock),
+        UrdfError::Parse { .. }
+    ));
+    assert!(matches!(
+        err::<3>("<notarobot/>", &lock),
+        UrdfError::Parse { .. }
+    ));
     let two_roots = "<robot name=\"x\"><link name=\"a\"/><link name=\"b\"/></robot>";
-    assert!(matches!(err::<0>(two_roots, &lock), UrdfError::Option { .. } | UrdfError::Root { .. }));
-    assert!(matches!(err::<0>(two_roots, &UrdfOptions::default()), UrdfError::Root { roots } if roots.len() == 2));
-    let zero_axis = REAL_WORLD.replace("<axis xyz=\"0 1 0\"/>\n    <limit lower=\"-2.5\"", "<axis xyz=\"0 0 0\"/>\n    <limit lower=\"-2.5\"");
-    assert!(matches!(err::<3>(&zero_axis, &lock), UrdfError::Model { element, .. } if element == "joint 'elbow'"));
+    assert!(matches!(
+        err::<0>(two_roots, &lock),
+        UrdfError::Option { .. } | UrdfError::Root { .. }
+    ));
+    assert!(
+        matches!(err::<0>(two_roots, &UrdfOptions::default()), UrdfError::Root { roots } if roots.len() == 2)
+    );
+    let zero_axis = REAL_WORLD.replace(
+        "<axis xyz=\"0 1 0\"/>\n    <limit lower=\"-2.5\"",
+        "<axis xyz=\"0 0 0\"/>\n    <limit lower=\"-2.5\"",
+    );
+    assert!(
+        matches!(err::<3>(&zero_axis, &lock), UrdfError::Model { element, .. } if element == "joint 'elbow'")
+    );
     let bad_gear = REAL_WORLD.replace("<mechanicalReduction>50", "<mechanicalReduction>-50");
-    assert!(matches!(err::<3>(&bad_gear, &lock), UrdfError::Transmission { joint, .. } if joint == "shoulder"));
+    assert!(
+        matches!(err::<3>(&bad_gear, &lock), UrdfError::Transmission { joint, .. } if joint == "shoulder")
+    );
     let opts = UrdfOptions {
         tool_frame: Some("upper"),
         locked_joints: &[("finger_joint", 0.0)],
     };
-    assert!(matches!(err::<3>(REAL_WORLD, &opts), UrdfError::Option { .. }));
+    assert!(matches!(
+        err::<3>(REAL_WORLD, &opts),
+        UrdfError::Option { .. }
+    ));
     assert!(matches!(
         model_from_urdf_file::<3>("/nonexistent/robot.urdf", &UrdfOptions::default()),
         Err(UrdfError::Io { .. })

@@ -1,5 +1,5 @@
 //! Shared helpers: a seeded generator and random models.
-#![allow(dead_code)]
+#![allow(dead_code, missing_docs)]
 
 use kvs_core::nalgebra::{Matrix3, SVector, Vector3};
 use kvs_core::spatial::{axis_angle, SpatialInertia, Transform};
@@ -21,7 +21,11 @@ impl Rng {
         lo + (hi - lo) * ((self.next_u64() >> 11) as f64 / (1u64 << 53) as f64)
     }
     pub fn vec3(&mut self, s: f64) -> Vector3<f64> {
-        Vector3::new(self.uniform(-s, s), self.uniform(-s, s), self.uniform(-s, s))
+        Vector3::new(
+            self.uniform(-s, s),
+            self.uniform(-s, s),
+            self.uniform(-s, s),
+        )
     }
     pub fn unit(&mut self) -> Vector3<f64> {
         loop {
@@ -40,7 +44,11 @@ impl Rng {
 /// A random physically valid inertia.
 pub fn random_inertia(rng: &mut Rng) -> SpatialInertia {
     let m = rng.uniform(0.5, 5.0);
-    let d = Vector3::new(rng.uniform(0.01, 0.2), rng.uniform(0.01, 0.2), rng.uniform(0.01, 0.2));
+    let d = Vector3::new(
+        rng.uniform(0.01, 0.2),
+        rng.uniform(0.01, 0.2),
+        rng.uniform(0.01, 0.2),
+    );
     // Principal moments from a box satisfy the triangle inequality.
     let i_p = Matrix3::from_diagonal(&Vector3::new(
         m * (d.y * d.y + d.z * d.z) / 12.0,
@@ -56,22 +64,23 @@ pub fn random_inertia(rng: &mut Rng) -> SpatialInertia {
 pub fn random_model<const N: usize>(seed: u64) -> Model<N> {
     let mut rng = Rng(seed);
     let links = core::array::from_fn(|i| {
-        let origin = Transform::new(axis_angle(&rng.unit(), rng.uniform(-3.0, 3.0)), rng.vec3(0.4));
+        let origin = Transform::new(
+            axis_angle(&rng.unit(), rng.uniform(-3.0, 3.0)),
+            rng.vec3(0.4),
+        );
         let axis = rng.unit();
         let joint = if i == 2 {
             Joint::prismatic(&format!("j{i}"), origin, axis)
         } else {
             Joint::revolute(&format!("j{i}"), origin, axis)
         };
-        let joint = joint
-            .with_limits(JointLimits::default())
-            .with_drive(Drive {
-                gear_ratio: rng.uniform(1.0, 100.0),
-                rotor_inertia: rng.uniform(0.0, 1e-4),
-                viscous: rng.uniform(0.0, 2.0),
-                coulomb: rng.uniform(0.0, 1.0),
-                motor_torque_limit: 10.0,
-            });
+        let joint = joint.with_limits(JointLimits::default()).with_drive(Drive {
+            gear_ratio: rng.uniform(1.0, 100.0),
+            rotor_inertia: rng.uniform(0.0, 1e-4),
+            viscous: rng.uniform(0.0, 2.0),
+            coulomb: rng.uniform(0.0, 1.0),
+            motor_torque_limit: 10.0,
+        });
         Link {
             name: Name::new(&format!("l{i}")),
             joint,

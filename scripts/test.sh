@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# The whole test suite. Installs the Python test dependencies it needs if they are missing.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+python3 -c "import pinocchio, numpy, pytest" 2>/dev/null || \
+  python3 -m pip install --quiet --disable-pip-version-check pin example-robot-data numpy pytest
+
+echo "== cargo test (workspace, all features)"
+cargo test --workspace --all-features
+echo "== no_std build of kvs-core"
+cargo check -p kvs-core --no-default-features
+echo "== cargo package -p kvs-core"
+cargo package -p kvs-core --allow-dirty --quiet
+echo "== Python cross-check against Pinocchio"
+cargo build --quiet --example crosscheck
+KVS_REBUILD=0 python3 -m pytest -q tests/python
