@@ -3,8 +3,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-python3 -c "import pinocchio, numpy, pytest" 2>/dev/null || \
-  python3 -m pip install --quiet --disable-pip-version-check pin example-robot-data numpy pytest
+# Always ask pip: it is a no-op when everything is present, and catches a missing example-robot-data
+# (which has no importable module to probe).
+python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore pin example-robot-data numpy pytest
 
 echo "== cargo test (workspace, all features)"
 cargo test --workspace --all-features
