@@ -402,15 +402,14 @@ fn build<const N: usize>(
     let mut placement: Vec<Transform> = std::vec![Transform::IDENTITY; robot.links.len()];
     let mut visited = std::vec![false; robot.links.len()];
     let mut bodies: Vec<Body> = Vec::new();
-    let mut base_inertia = SpatialInertia::ZERO;
     let mut stack = std::vec![root];
     visited[root] = true;
     while let Some(li) = stack.pop() {
         let link = &robot.links[li];
-        let inertia = link_inertia(link)?.to_parent(&placement[li]);
-        match body_of[li] {
-            Some(b) => bodies[b].inertia = bodies[b].inertia.add(&inertia),
-            None => base_inertia = base_inertia.add(&inertia),
+        // Validated for every link; the fixed base's inertia does not enter the dynamics.
+        let inertia = link_inertia(link)?;
+        if let Some(b) = body_of[li] {
+            bodies[b].inertia = bodies[b].inertia.add(&inertia.to_parent(&placement[li]));
         }
         for &ji in &children[li] {
             let j = &robot.joints[ji];
@@ -469,8 +468,7 @@ fn build<const N: usize>(
             stack.push(c);
         }
     }
-    let _ = base_inertia; // the base is fixed: its inertia does not enter the dynamics.
-                          // Serial check: each body (and the base) has at most one moving child body.
+    // Serial check: each body (and the base) has at most one moving child body.
     let mut child_of: Vec<Option<usize>> = std::vec![None; bodies.len()];
     let mut base_child: Option<usize> = None;
     for (b, body) in bodies.iter().enumerate() {
@@ -532,10 +530,8 @@ fn build<const N: usize>(
     model = model.with_base_name(&robot.links[root].name);
     // Extra frames: every merged link, by body.
     for (li, l) in robot.links.iter().enumerate() {
-        let is_body_link = body_of[li].is_some_and(|b| {
-            placement[li] == Transform::IDENTITY
-                && robot.joints[bodies[b].joint_idx].child.link == l.name
-        });
+        let is_body_link =
+            body_of[li].is_some_and(|b| robot.joints[bodies[b].joint_idx].child.link == l.name);
         if is_body_link {
             continue;
         }

@@ -34,7 +34,6 @@ fn check_jacobian<const N: usize>(model: &Model<N>, frame: FrameId, seed: u64) {
         let q: SVector<f64, N> = rng.svec(2.5);
         forward_kinematics(model, &mut d, &q);
         let j = jacobian(model, &d, frame);
-        let x0 = frame_pose(model, &d, frame);
         let h = 1e-7;
         for k in 0..N {
             let mut qp = q;
@@ -76,7 +75,6 @@ fn check_jacobian<const N: usize>(model: &Model<N>, frame: FrameId, seed: u64) {
             (fd - jdqd).amax() < 1e-5 * (1.0 + fd.amax()),
             "Jdot qdot {jdqd:?} vs fd {fd:?}"
         );
-        let _ = x0;
     }
 }
 
