@@ -8,3 +8,6 @@
 
 /// Robot models, kinematics and rigid-body dynamics (`kvs-core`).
 pub use kvs_core as core;
+
+/// Simulator: plant, targets, camera, scenarios, metrics, recording (`kvs-sim`).
+pub use kvs_sim as sim;

@@ -1,9 +1,9 @@
 //! The preallocated workspace the algorithms write into.
 
-use nalgebra::{Matrix6, SMatrix, SVector, Vector6};
+use nalgebra::{SMatrix, SVector};
 
 use crate::model::Model;
-use crate::spatial::{Force, Motion, SpatialInertia, Transform};
+use crate::spatial::{ArtInertia, Force, Motion, SpatialInertia, Transform};
 
 /// Scratch and results for a [`Model<N>`]; build once with [`Data::new`], reuse every tick.
 ///
@@ -31,9 +31,9 @@ pub struct Data<const N: usize> {
     /// Coriolis matrix from [`crate::dynamics::coriolis_matrix`].
     pub coriolis: SMatrix<f64, N, N>,
     pub(crate) ic: [SpatialInertia; N],
-    pub(crate) ia: [Matrix6<f64>; N],
-    pub(crate) pa: [Vector6<f64>; N],
-    pub(crate) uu: [Vector6<f64>; N],
+    pub(crate) ia: [ArtInertia; N],
+    pub(crate) pa: [Force; N],
+    pub(crate) uu: [Force; N],
     pub(crate) dd: [f64; N],
     pub(crate) u: [f64; N],
     pub(crate) c: [Motion; N],
@@ -66,9 +66,9 @@ impl<const N: usize> Data<N> {
             mass: SMatrix::zeros(),
             coriolis: SMatrix::zeros(),
             ic: [SpatialInertia::ZERO; N],
-            ia: [Matrix6::zeros(); N],
-            pa: [Vector6::zeros(); N],
-            uu: [Vector6::zeros(); N],
+            ia: [ArtInertia::ZERO; N],
+            pa: [Force::ZERO; N],
+            uu: [Force::ZERO; N],
             dd: [0.0; N],
             u: [0.0; N],
             c: [Motion::ZERO; N],

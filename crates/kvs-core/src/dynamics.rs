@@ -10,12 +10,12 @@
 //! is the joint friction of [`crate::Drive`]. Every function writes into a [`Data`] and returns a
 //! reference to its result; none allocates.
 
-use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector6};
+use nalgebra::{SMatrix, SVector};
 
 use crate::data::Data;
 use crate::kinematics::subspace;
 use crate::model::Model;
-use crate::spatial::{skew, Force, Motion, SpatialInertia, Transform};
+use crate::spatial::{ArtInertia, Force, Motion};
 
 #[inline]
 fn base_acceleration<const N: usize>(model: &Model<N>, with_gravity: bool) -> Motion {
@@ -239,49 +239,6 @@ pub fn coriolis_matrix<'d, const N: usize>(
     &data.coriolis
 }
 
-/// Spatial inertia as a 6×6 matrix mapping `[ω; v]` to `[n; f]`.
-#[inline]
-fn inertia_matrix(i: &SpatialInertia) -> Matrix6<f64> {
-    let hx = skew(&i.h);
-    let mut m = Matrix6::zeros();
-    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&i.i_o);
-    m.fixed_view_mut::<3, 3>(0, 3).copy_from(&hx);
-    m.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-hx));
-    m.fixed_view_mut::<3, 3>(3, 3)
-        .copy_from(&(Matrix3::identity() * i.mass));
-    m
-}
-
-/// The motion transform child ← parent as a 6×6 matrix on `[ω; v]`.
-#[inline]
-fn motion_matrix_to_child(x: &Transform) -> Matrix6<f64> {
-    let rt = x.rot.transpose();
-    let mut m = Matrix6::zeros();
-    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&rt);
-    m.fixed_view_mut::<3, 3>(3, 3).copy_from(&rt);
-    m.fixed_view_mut::<3, 3>(3, 0)
-        .copy_from(&(-(rt * skew(&x.trans))));
-    m
-}
-
-#[inline]
-fn m6(m: &Motion) -> Vector6<f64> {
-    Vector6::new(m.w.x, m.w.y, m.w.z, m.v.x, m.v.y, m.v.z)
-}
-
-#[inline]
-fn f6(f: &Force) -> Vector6<f64> {
-    Vector6::new(f.n.x, f.n.y, f.n.z, f.f.x, f.f.y, f.f.z)
-}
-
-#[inline]
-fn f_of(v: &Vector6<f64>) -> Force {
-    Force {
-        n: v.fixed_rows::<3>(0).into(),
-        f: v.fixed_rows::<3>(3).into(),
-    }
-}
-
 /// Forward dynamics by the articulated-body algorithm: `q̈ = M⁻¹ (τ − C q̇ − F(q̇) − G)`.
 ///
 /// `tau` is the joint torque (N·m, link side). Writes `data.ddq` (returned), `data.x_local`,
@@ -306,32 +263,34 @@ pub fn aba<'d, const N: usize>(
         data.v[i] = v;
         data.c[i] = v.cross_motion(&sq);
         let inertia = &model.link(i).inertia;
-        data.ia[i] = inertia_matrix(inertia);
-        data.pa[i] = f6(&v.cross_force(&inertia.mul_motion(&v)));
+        data.ia[i] = ArtInertia::from_rigid(inertia);
+        data.pa[i] = v.cross_force(&inertia.mul_motion(&v));
     }
     for i in (0..N).rev() {
-        let s = m6(&subspace(model, i));
-        let u = data.ia[i] * s;
+        let s = subspace(model, i);
+        let u = data.ia[i].mul_motion(&s);
         let d = s.dot(&u) + model.armature()[i];
         let ui = tau[i] - model.joint(i).drive.friction(qd[i]) - s.dot(&data.pa[i]);
         data.uu[i] = u;
         data.dd[i] = d;
         data.u[i] = ui;
         if i > 0 {
-            let ia = data.ia[i] - u * u.transpose() / d;
-            let pa = data.pa[i] + ia * m6(&data.c[i]) + u * (ui / d);
-            let x6 = motion_matrix_to_child(&data.x_local[i]);
-            let add = x6.transpose() * ia * x6;
-            data.ia[i - 1] += add;
-            let fp = data.x_local[i].force_to_parent(&f_of(&pa));
-            data.pa[i - 1] += f6(&fp);
+            let ia = data.ia[i].sub_outer(&u, 1.0 / d);
+            let pa = data.pa[i]
+                .add(&ia.mul_motion(&data.c[i]))
+                .add(&u.scale(ui / d));
+            let x = data.x_local[i];
+            let add = ia.to_parent(&x);
+            data.ia[i - 1].add_assign(&add);
+            let fp = x.force_to_parent(&pa);
+            data.pa[i - 1] = data.pa[i - 1].add(&fp);
         }
     }
     let a0 = base_acceleration(model, true);
     for i in 0..N {
         let ap = if i == 0 { a0 } else { data.a[i - 1] };
         let a_pre = data.x_local[i].motion_to_child(&ap).add(&data.c[i]);
-        let qdd = (data.u[i] - data.uu[i].dot(&m6(&a_pre))) / data.dd[i];
+        let qdd = (data.u[i] - a_pre.dot(&data.uu[i])) / data.dd[i];
         data.ddq[i] = qdd;
         data.a[i] = a_pre.add(&subspace(model, i).scale(qdd));
     }

@@ -5,6 +5,7 @@
 #[cfg(feature = "std")]
 extern crate std;
 
+pub mod camera;
 pub mod data;
 pub mod dynamics;
 pub mod kinematics;

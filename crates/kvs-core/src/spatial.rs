@@ -391,6 +391,81 @@ impl SpatialInertia {
     }
 }
 
+/// An articulated-body inertia as three 3×3 blocks, mapping `[ω; v]` to `[n; f]`:
+/// `n = A ω + B v`, `f = Bᵀ ω + C v` (`A`, `C` symmetric). Used by the articulated-body algorithm,
+/// where the block form halves the work of the 6×6 congruence `Xᵀ I X`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct ArtInertia {
+    pub(crate) a: Matrix3<f64>,
+    pub(crate) b: Matrix3<f64>,
+    pub(crate) c: Matrix3<f64>,
+}
+
+impl ArtInertia {
+    pub(crate) const ZERO: Self = Self {
+        a: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        b: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        c: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
+
+    /// The rigid-body inertia `[I_o, [h]×; −[h]×, m 1]`.
+    #[inline]
+    pub(crate) fn from_rigid(i: &SpatialInertia) -> Self {
+        Self {
+            a: i.i_o,
+            b: skew(&i.h),
+            c: Matrix3::from_diagonal_element(i.mass),
+        }
+    }
+
+    #[inline]
+    pub(crate) fn mul_motion(&self, m: &Motion) -> Force {
+        Force {
+            n: self.a * m.w + self.b * m.v,
+            f: self.b.tr_mul(&m.w) + self.c * m.v,
+        }
+    }
+
+    /// `I − u uᵀ / d` for a force-type column `u`.
+    #[inline]
+    pub(crate) fn sub_outer(&self, u: &Force, inv_d: f64) -> Self {
+        let un = u.n * inv_d;
+        let uf = u.f * inv_d;
+        Self {
+            a: self.a - un * u.n.transpose(),
+            b: self.b - un * u.f.transpose(),
+            c: self.c - uf * u.f.transpose(),
+        }
+    }
+
+    /// `Xᵀ I X` for `x` the pose of the child in the parent: re-expresses a child-frame inertia
+    /// in the parent frame. Rotate every block, then shift the origin by `p`:
+    /// `A'' = A' + S + Sᵀ − P C' P` with `S = P B'ᵀ`, `B'' = B' + P C'`, `C'' = C'` (`P = [p]×`).
+    #[inline]
+    pub(crate) fn to_parent(&self, x: &Transform) -> Self {
+        let r = &x.rot;
+        let rt = r.transpose();
+        let a = r * self.a * rt;
+        let b = r * self.b * rt;
+        let c = r * self.c * rt;
+        let p = skew(&x.trans);
+        let pc = p * c;
+        let s = p * b.transpose();
+        Self {
+            a: a + s + s.transpose() - pc * p,
+            b: b + pc,
+            c,
+        }
+    }
+
+    #[inline]
+    pub(crate) fn add_assign(&mut self, o: &Self) {
+        self.a += o.a;
+        self.b += o.b;
+        self.c += o.c;
+    }
+}
+
 /// `(A + Aᵀ)/2`.
 #[inline]
 pub fn symmetrize(a: &Matrix3<f64>) -> Matrix3<f64> {

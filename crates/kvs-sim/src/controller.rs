@@ -1,0 +1,156 @@
+//! The interface every controller plugs into the simulator through, and the joint-space PD with
+//! gravity compensation that tests the plant until the KVS controller lands.
+
+use kvs_core::dynamics::gravity;
+use kvs_core::nalgebra::{SVector, Vector3};
+use kvs_core::{Data, Model, Transform};
+
+use crate::camera::VisionMeasurement;
+use crate::plant::JointMeasurement;
+
+type V<const N: usize> = SVector<f64, N>;
+
+/// What a controller gets each tick.
+#[derive(Clone, Copy, Debug)]
+pub struct ControlInput<'a, const N: usize> {
+    /// Simulation time (s).
+    pub t: f64,
+    /// Control period (s).
+    pub dt: f64,
+    /// Encoder readings (motor side, and divided by the gear ratio: link side).
+    pub joints: &'a JointMeasurement<N>,
+    /// A vision measurement that arrived this tick, if any.
+    pub vision: Option<&'a VisionMeasurement>,
+}
+
+/// The controller's target estimate, for the log.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TargetEstimate {
+    /// Estimated grasp-frame pose, base frame.
+    pub pose: Transform,
+    /// Estimated linear velocity (m/s).
+    pub lin_vel: Vector3<f64>,
+    /// Estimated angular velocity (rad/s).
+    pub ang_vel: Vector3<f64>,
+}
+
+/// What a controller returns each tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ControlOutput<const N: usize> {
+    /// Torque command, link side (N·m). The plant converts nothing: `τ_motor = τ / r`.
+    pub tau: V<N>,
+    /// Position reference (rad), for the log.
+    pub q_ref: V<N>,
+    /// Velocity reference (rad/s).
+    pub qd_ref: V<N>,
+    /// Acceleration reference (rad/s²).
+    pub qdd_ref: V<N>,
+    /// Target estimate, if the controller has one.
+    pub estimate: Option<TargetEstimate>,
+    /// Controller-defined mode name (e.g. "approach", "track").
+    pub mode: &'static str,
+}
+
+impl<const N: usize> Default for ControlOutput<N> {
+    fn default() -> Self {
+        Self {
+            tau: V::zeros(),
+            q_ref: V::zeros(),
+            qd_ref: V::zeros(),
+            qdd_ref: V::zeros(),
+            estimate: None,
+            mode: "",
+        }
+    }
+}
+
+/// A controller the scenario runner can drive at the control rate.
+pub trait Controller<const N: usize> {
+    /// Short name for logs and plots.
+    fn name(&self) -> &str;
+    /// Called once before the first tick with the first measurement.
+    fn reset(&mut self, _t: f64, _joints: &JointMeasurement<N>) {}
+    /// One control tick.
+    fn update(&mut self, input: &ControlInput<'_, N>, out: &mut ControlOutput<N>);
+}
+
+/// A joint-space reference: position, velocity, acceleration at `t`.
+pub type Reference<const N: usize> = Box<dyn FnMut(f64) -> (V<N>, V<N>, V<N>) + Send>;
+
+/// `τ = G(q) + K_p (q_r − q) + K_d (q̇_r − q̇)` on the measured (motor-side) joint state: the
+/// placeholder controller that exercises the plant.
+pub struct JointPd<const N: usize> {
+    model: Model<N>,
+    data: Data<N>,
+    /// Proportional gains (N·m/rad).
+    pub kp: [f64; N],
+    /// Derivative gains (N·m·s/rad).
+    pub kd: [f64; N],
+    /// Add the model's gravity torque.
+    pub gravity_compensation: bool,
+    reference: Option<Reference<N>>,
+    hold: V<N>,
+}
+
+impl<const N: usize> JointPd<N> {
+    /// Holds the first measured position (or follows a reference set with
+    /// [`JointPd::with_reference`]) with gains for a closed-loop bandwidth `hz` and damping ratio
+    /// `zeta` on the model's mass-matrix diagonal at `q`.
+    pub fn new(model: &Model<N>, q: &[f64; N], hz: f64, zeta: f64) -> Self {
+        let mut data = Data::new(model);
+        let m = kvs_core::dynamics::crba(model, &mut data, &V::from_column_slice(q));
+        let w = core::f64::consts::TAU * hz;
+        let kp = core::array::from_fn(|i| w * w * m[(i, i)]);
+        let kd = core::array::from_fn(|i| 2.0 * zeta * w * m[(i, i)]);
+        Self {
+            model: *model,
+            data,
+            kp,
+            kd,
+            gravity_compensation: true,
+            reference: None,
+            hold: V::from_column_slice(q),
+        }
+    }
+
+    /// Follows `reference(t)` instead of holding.
+    pub fn with_reference(mut self, reference: Reference<N>) -> Self {
+        self.reference = Some(reference);
+        self
+    }
+}
+
+impl<const N: usize> Controller<N> for JointPd<N> {
+    fn name(&self) -> &str {
+        "joint PD + gravity"
+    }
+
+    fn reset(&mut self, _t: f64, joints: &JointMeasurement<N>) {
+        if self.reference.is_none() {
+            self.hold = joints.q;
+        }
+    }
+
+    fn update(&mut self, input: &ControlInput<'_, N>, out: &mut ControlOutput<N>) {
+        let (qr, qdr, qddr) = match self.reference.as_mut() {
+            Some(r) => r(input.t),
+            None => (self.hold, V::zeros(), V::zeros()),
+        };
+        let q = &input.joints.q;
+        let qd = &input.joints.qd;
+        let mut tau = if self.gravity_compensation {
+            *gravity(&self.model, &mut self.data, q)
+        } else {
+            V::zeros()
+        };
+        for i in 0..N {
+            tau[i] += self.kp[i] * (qr[i] - q[i]) + self.kd[i] * (qdr[i] - qd[i]);
+        }
+        out.tau = tau;
+        out.q_ref = qr;
+        out.qd_ref = qdr;
+        out.qdd_ref = qddr;
+        out.estimate = None;
+        out.mode = "pd";
+    }
+}

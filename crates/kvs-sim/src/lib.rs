@@ -1,0 +1,78 @@
+#![doc = include_str!("../README.md")]
+#![forbid(unsafe_code)]
+
+pub mod camera;
+pub mod controller;
+pub mod metrics;
+pub mod plant;
+pub mod rng;
+pub mod scenario;
+pub mod target;
+
+pub use camera::{CameraConfig, CameraSensor, Features, VisionMeasurement};
+pub use controller::{ControlInput, ControlOutput, Controller, JointPd, TargetEstimate};
+pub use metrics::{Clearance, Metrics, MetricsConfig};
+pub use plant::{FlexibleJoints, FrictionTruth, JointMeasurement, Plant, PlantConfig, PlantState};
+pub use scenario::{RunLog, RunOutcome, Scenario, TickRecord};
+pub use target::{Pendulum, PendulumConfig, Tabulated, Target, TargetState};
+
+pub use kvs_core;
+
+/// Errors of configuration and construction. Run-time outcomes are in [`RunOutcome`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum SimError {
+    /// A configuration field is out of range.
+    Config {
+        /// Field name (dotted path).
+        field: &'static str,
+        /// What is wrong.
+        reason: &'static str,
+        /// Joint, sample or marker index where it applies.
+        index: Option<usize>,
+    },
+    /// A non-finite number where a finite one is needed.
+    NonFinite {
+        /// What was not finite.
+        what: &'static str,
+    },
+    /// The robot model rejected a change (payload, inertia).
+    Model(kvs_core::ModelError),
+    /// A pose the inverse kinematics cannot reach.
+    Unreachable,
+    /// The plant state became non-finite; the step was undone.
+    Diverged,
+    /// An I/O error while writing a recording or a plot.
+    Io(String),
+}
+
+impl core::fmt::Display for SimError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Config {
+                field,
+                reason,
+                index: Some(i),
+            } => write!(f, "{field}[{i}]: {reason}"),
+            Self::Config { field, reason, .. } => write!(f, "{field}: {reason}"),
+            Self::NonFinite { what } => write!(f, "{what}: not finite"),
+            Self::Model(e) => write!(f, "model: {e}"),
+            Self::Unreachable => write!(f, "pose not reachable by the inverse kinematics"),
+            Self::Diverged => write!(f, "plant state diverged (non-finite)"),
+            Self::Io(e) => write!(f, "i/o: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for SimError {}
+
+impl From<kvs_core::ModelError> for SimError {
+    fn from(e: kvs_core::ModelError) -> Self {
+        Self::Model(e)
+    }
+}
+
+impl From<std::io::Error> for SimError {
+    fn from(e: std::io::Error) -> Self {
+        Self::Io(e.to_string())
+    }
+}

@@ -1,0 +1,367 @@
+//! Scenarios: robot + plant options + target + camera + duration, run against any
+//! [`Controller`], returning per-tick logs. No files, no Python, no threads.
+
+use kvs_core::nalgebra::{Rotation3, SVector, Vector3};
+use kvs_core::presets;
+use kvs_core::spatial::rpy_to_matrix;
+use kvs_core::wrist::{ArmBranch, ArmWrist};
+use kvs_core::{Model, Transform};
+
+use crate::camera::{CameraConfig, CameraSensor, CameraStats, CaptureOutcome, Features};
+use crate::controller::{ControlInput, ControlOutput, Controller, TargetEstimate};
+use crate::plant::{JointMeasurement, Plant, PlantConfig};
+use crate::target::{PendulumConfig, Target, TargetState};
+use crate::SimError;
+
+type V<const N: usize> = SVector<f64, N>;
+
+/// Everything logged at one control tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TickRecord<const N: usize> {
+    /// Time (s).
+    pub t: f64,
+    /// True link angles (rad).
+    pub q: V<N>,
+    /// True link velocities (rad/s).
+    pub qd: V<N>,
+    /// True motor angles, link side (rad) (= `q` with rigid joints).
+    pub theta: V<N>,
+    /// Measured joint angles as the controller saw them (link side, rad).
+    pub q_meas: V<N>,
+    /// Measured joint velocities (link side, rad/s).
+    pub qd_meas: V<N>,
+    /// Commanded torque (link side, N·m).
+    pub tau_cmd: V<N>,
+    /// Torque the plant applied during this tick (after delay and saturation).
+    pub tau_applied: V<N>,
+    /// Controller's position reference (rad).
+    pub q_ref: V<N>,
+    /// Controller's velocity reference (rad/s).
+    pub qd_ref: V<N>,
+    /// Controller's acceleration reference (rad/s²).
+    pub qdd_ref: V<N>,
+    /// True tool pose, base frame.
+    pub tool: Transform,
+    /// Target ground truth.
+    pub target: TargetState,
+    /// Controller's target estimate.
+    pub estimate: Option<TargetEstimate>,
+    /// Position error, target − tool, base frame (m).
+    pub pos_error: Vector3<f64>,
+    /// Orientation error: angle of `R_toolᵀ R_target` (rad).
+    pub rot_error: f64,
+    /// Target inside the camera's field of view and range now.
+    pub in_view: bool,
+    /// What the camera did at this tick.
+    pub capture: CaptureOutcome,
+    /// Sequence number of the vision measurement delivered at this tick.
+    pub vision_seq: Option<u64>,
+    /// Controller mode.
+    pub mode: &'static str,
+}
+
+/// How a run ended.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum RunOutcome {
+    /// All ticks ran.
+    Completed,
+    /// The plant state became non-finite at `t`; the log stops there.
+    Diverged {
+        /// Time of the failing tick (s).
+        t: f64,
+    },
+    /// The controller returned a non-finite torque at `t` (zero torque was applied instead).
+    BadCommand {
+        /// Time of the first bad command (s).
+        t: f64,
+    },
+}
+
+/// The result of [`Scenario::run`].
+#[derive(Clone, Debug)]
+pub struct RunLog<const N: usize> {
+    /// Scenario name.
+    pub scenario: String,
+    /// Controller name.
+    pub controller: String,
+    /// Control period (s).
+    pub dt: f64,
+    /// The controller's model (kinematics of the log, limits).
+    pub model: Model<N>,
+    /// Link-side torque limits (N·m).
+    pub torque_limits: [f64; N],
+    /// Joint velocity limits (rad/s).
+    pub velocity_limits: [f64; N],
+    /// One record per tick.
+    pub records: Vec<TickRecord<N>>,
+    /// Camera counters.
+    pub camera: CameraStats,
+    /// How the run ended.
+    pub outcome: RunOutcome,
+}
+
+/// A complete simulation setup.
+#[derive(Clone, Debug)]
+pub struct Scenario<const N: usize> {
+    /// Name for logs and plots.
+    pub name: String,
+    /// The controller's model of the robot (the plant derives its truth from it).
+    pub model: Model<N>,
+    /// How the simulated robot differs from the model.
+    pub plant: PlantConfig<N>,
+    /// The target.
+    pub target: Target,
+    /// The camera on the tool.
+    pub camera: CameraConfig,
+    /// Initial joint angles, at rest (rad).
+    pub q0: [f64; N],
+    /// Control period (s).
+    pub dt: f64,
+    /// Duration (s).
+    pub duration: f64,
+}
+
+/// TCP of the gripper on the M-16iB flange (tool z), in the scenarios (m).
+pub const M16IB_TCP_OFFSET: f64 = 0.15;
+
+/// Camera mount of the M-16iB scenarios: 0.15 m behind the TCP and 0.10 m off-axis, tilted to
+/// look at a point 0.10 m beyond the TCP.
+pub fn m16ib_camera_mount() -> Transform {
+    let c = Vector3::<f64>::new(0.10, 0.0, -0.15);
+    let aim = Vector3::new(0.0, 0.0, 0.10) - c;
+    Transform {
+        rot: rpy_to_matrix([0.0, aim.x.atan2(aim.z), 0.0]),
+        trans: c,
+    }
+}
+
+impl Scenario<6> {
+    /// The paper's main task (Fig. 6): the M-16iB-like arm with a gripper TCP, the swinging
+    /// workpiece ([`PendulumConfig::default`]), the eye-in-hand camera at 30 Hz / 33 ms, the
+    /// high-fidelity plant ([`PlantConfig::paper`]), 8 s. The robot starts at rest 0.3–0.4 m from
+    /// the workpiece with it in view.
+    pub fn m16ib_swinging() -> Result<Self, SimError> {
+        let flange = *presets::m16ib().tool();
+        let tcp = flange.compose(&Transform::from_translation(Vector3::new(
+            0.0,
+            0.0,
+            M16IB_TCP_OFFSET,
+        )));
+        let model = presets::m16ib().with_tool(tcp)?;
+        // Start: TCP at (0.85, -0.2, 1.05), approach axis +x, tilted 10° down.
+        let start = Transform {
+            rot: Rotation3::from_axis_angle(&Vector3::y_axis(), 10f64.to_radians()).into_inner()
+                * rpy_to_matrix([0.0, core::f64::consts::FRAC_PI_2, 0.0]),
+            trans: Vector3::new(0.85, -0.2, 1.05),
+        };
+        let q0 = inverse_kinematics_6(&model, &start, &[0.0; 6])?;
+        let target = Target::Pendulum(crate::target::Pendulum::new(PendulumConfig {
+            grasp: Transform {
+                rot: rpy_to_matrix([0.0, core::f64::consts::FRAC_PI_2, 0.0]),
+                trans: Vector3::new(0.0, 0.0, -0.1),
+            },
+            ..PendulumConfig::default()
+        })?);
+        Ok(Self {
+            name: "m16ib_swinging".into(),
+            plant: PlantConfig::paper(&model, &q0),
+            model,
+            target,
+            camera: CameraConfig {
+                mount: m16ib_camera_mount(),
+                ..CameraConfig::default()
+            },
+            q0,
+            dt: 1e-3,
+            duration: 8.0,
+        })
+    }
+}
+
+impl Scenario<2> {
+    /// The 2-DOF planar arm (Fig. 10 setting) with a PSD point sensor looking along the second
+    /// link, a target moving in the plane on a slow conveyor, the high-fidelity plant, 5 s.
+    pub fn planar2_conveyor() -> Result<Self, SimError> {
+        let model = presets::planar2();
+        let q0 = [0.3, 1.2];
+        // The sensor looks along the tool x axis (the link direction) in the plane: camera z = tool x.
+        let mount = Transform {
+            rot: rpy_to_matrix([0.0, core::f64::consts::FRAC_PI_2, 0.0]),
+            trans: Vector3::zeros(),
+        };
+        Ok(Self {
+            name: "planar2_conveyor".into(),
+            plant: PlantConfig::paper(&model, &q0),
+            model,
+            target: Target::Conveyor {
+                start: Transform::from_translation(Vector3::new(0.35, 0.25, 0.0)),
+                velocity: Vector3::new(0.0, 0.03, 0.0),
+            },
+            camera: CameraConfig {
+                mount,
+                orientation_noise: 0.0,
+                features: Features::PointSensor { half_width: 0.3 },
+                ..CameraConfig::default()
+            },
+            q0,
+            dt: 1e-3,
+            duration: 5.0,
+        })
+    }
+}
+
+/// Full 6-DOF inverse kinematics for an arm with a spherical wrist: closed-form J1..J3 nearest
+/// `near`, then the spherical-wrist solution.
+pub fn inverse_kinematics_6(
+    model: &Model<6>,
+    tool: &Transform,
+    near: &[f64; 6],
+) -> Result<[f64; 6], SimError> {
+    let aw = ArmWrist::new(model).map_err(|_| SimError::Config {
+        field: "model",
+        reason: "not an arm with a spherical wrist",
+        index: None,
+    })?;
+    // Wrist point = tool origin minus the wrist→tool offset, which is fixed in the tool frame.
+    let w_in_tool = wrist_in_tool(model, &aw);
+    let w = tool.transform_point(&w_in_tool);
+    let q3 = if near.iter().all(|x| *x == 0.0) {
+        aw.inverse_position(model, &w, ArmBranch::FRONT_UP)
+    } else {
+        aw.inverse_position_nearest(model, &w, &[near[0], near[1], near[2]])
+    }
+    .map_err(|_| SimError::Unreachable)?;
+    let s = aw.wrist_angles(
+        &aw.arm_rotation(model, &q3),
+        &tool.rot,
+        &[near[3], near[4], near[5]],
+    );
+    Ok([q3[0], q3[1], q3[2], s.q[0], s.q[1], s.q[2]])
+}
+
+/// The wrist point expressed in the tool frame (constant for a spherical wrist).
+pub fn wrist_in_tool(model: &Model<6>, aw: &ArmWrist) -> Vector3<f64> {
+    let mut d = kvs_core::Data::new(model);
+    let q = V::<6>::zeros();
+    kvs_core::kinematics::forward_kinematics(model, &mut d, &q);
+    let tool = kvs_core::kinematics::frame_pose(model, &d, kvs_core::FrameId::Tool);
+    let w = aw.wrist_point(model, &[0.0; 3]);
+    tool.inverse().transform_point(&w)
+}
+
+/// Position and orientation error of `tool` against `target` (target − tool; angle in rad).
+pub fn pose_error(tool: &Transform, target: &Transform) -> (Vector3<f64>, f64) {
+    let r = tool.rot.transpose() * target.rot;
+    let c = ((r.trace() - 1.0) * 0.5).clamp(-1.0, 1.0);
+    (target.trans - tool.trans, c.acos())
+}
+
+impl<const N: usize> Scenario<N> {
+    /// Checks the fields the run depends on.
+    pub fn validate(&self) -> Result<(), SimError> {
+        self.plant.validate()?;
+        self.camera.validate()?;
+        if !(self.dt.is_finite() && self.dt > 0.0 && self.dt <= 0.1) {
+            return Err(SimError::Config {
+                field: "dt",
+                reason: "must be in (0, 0.1] s",
+                index: None,
+            });
+        }
+        if !(self.duration.is_finite() && self.duration >= 0.0 && self.duration / self.dt < 1e8) {
+            return Err(SimError::Config {
+                field: "duration",
+                reason: "must be finite, >= 0 and below 1e8 ticks",
+                index: None,
+            });
+        }
+        Ok(())
+    }
+
+    /// Number of ticks a run logs (`duration / dt + 1`, t = 0 included).
+    pub fn ticks(&self) -> usize {
+        (self.duration / self.dt).round() as usize + 1
+    }
+
+    /// Runs the scenario with `controller` from the initial state. The scenario itself is not
+    /// changed (targets and sensors are cloned), so one scenario can be run many times.
+    pub fn run(&self, controller: &mut dyn Controller<N>) -> Result<RunLog<N>, SimError> {
+        self.validate()?;
+        let mut plant = Plant::new(&self.model, self.plant, &self.q0)?;
+        let mut camera = CameraSensor::new(self.camera.clone())?;
+        let mut target = self.target.clone();
+        let n = self.ticks();
+        let mut records = Vec::with_capacity(n);
+        let mut out = ControlOutput::<N>::default();
+        let mut outcome = RunOutcome::Completed;
+        for k in 0..n {
+            let t = k as f64 * self.dt;
+            let meas: JointMeasurement<N> = plant.measure(self.dt);
+            if k == 0 {
+                controller.reset(t, &meas);
+            }
+            let truth = target.state(t);
+            let tool = plant.tool_pose();
+            let cam_pose = tool.compose(&self.camera.mount);
+            let in_view = camera.in_view(&cam_pose.inverse().transform_point(&truth.pose.trans));
+            let capture = camera.capture(t, &tool, &truth);
+            let vision = camera.deliver(t);
+            let input = ControlInput {
+                t,
+                dt: self.dt,
+                joints: &meas,
+                vision: vision.as_ref(),
+            };
+            controller.update(&input, &mut out);
+            let (pos_error, rot_error) = pose_error(&tool, &truth.pose);
+            let st = *plant.state();
+            let step = plant.step(&out.tau, self.dt);
+            records.push(TickRecord {
+                t,
+                q: st.q,
+                qd: st.qd,
+                theta: st.theta,
+                q_meas: meas.q,
+                qd_meas: meas.qd,
+                tau_cmd: out.tau,
+                tau_applied: *plant.applied_torque(),
+                q_ref: out.q_ref,
+                qd_ref: out.qd_ref,
+                qdd_ref: out.qdd_ref,
+                tool,
+                target: truth,
+                estimate: out.estimate,
+                pos_error,
+                rot_error,
+                in_view,
+                capture,
+                vision_seq: vision.map(|m| m.seq),
+                mode: out.mode,
+            });
+            match step {
+                Ok(()) => {}
+                Err(SimError::Diverged) => {
+                    outcome = RunOutcome::Diverged { t };
+                    break;
+                }
+                Err(SimError::NonFinite { .. }) => {
+                    if outcome == RunOutcome::Completed {
+                        outcome = RunOutcome::BadCommand { t };
+                    }
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(RunLog {
+            scenario: self.name.clone(),
+            controller: controller.name().to_string(),
+            dt: self.dt,
+            model: self.model,
+            torque_limits: *plant.torque_limits(),
+            velocity_limits: self.model.velocity_limits(),
+            records,
+            camera: *camera.stats(),
+            outcome,
+        })
+    }
+}

@@ -1,0 +1,469 @@
+//! Moving targets with exact ground truth: pose, velocity and acceleration of the grasp frame at
+//! any time.
+//!
+//! The paper's task is [`Pendulum`]: a workpiece on a hanging conveyor swinging as a damped
+//! pendulum in the y–z plane in front of the robot, slowly turning about its hanging axis. The
+//! grasp frame is fixed in the workpiece frame, so every point of the workpiece moves as one rigid
+//! body about the pivot.
+
+use kvs_core::nalgebra::{Matrix3, Rotation3, Vector3};
+use kvs_core::spatial::axis_angle;
+use kvs_core::Transform;
+
+use crate::SimError;
+
+/// Ground truth of the target's grasp frame, base coordinates.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TargetState {
+    /// Pose of the grasp frame in the base frame.
+    pub pose: Transform,
+    /// Linear velocity of the grasp-frame origin (m/s).
+    pub lin_vel: Vector3<f64>,
+    /// Angular velocity (rad/s).
+    pub ang_vel: Vector3<f64>,
+    /// Linear acceleration of the grasp-frame origin (m/s²).
+    pub lin_acc: Vector3<f64>,
+    /// Angular acceleration (rad/s²).
+    pub ang_acc: Vector3<f64>,
+}
+
+impl TargetState {
+    /// At rest at `pose`.
+    pub fn at_rest(pose: Transform) -> Self {
+        Self {
+            pose,
+            lin_vel: Vector3::zeros(),
+            ang_vel: Vector3::zeros(),
+            lin_acc: Vector3::zeros(),
+            ang_acc: Vector3::zeros(),
+        }
+    }
+}
+
+/// The damped pendulum of the paper's hanging conveyor.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PendulumConfig {
+    /// Pivot in the base frame (m).
+    pub pivot: Vector3<f64>,
+    /// Rope length, pivot to the workpiece-frame origin (m), > 0.
+    pub length: f64,
+    /// Initial swing angle about the base x axis (rad); positive swings towards +y.
+    pub theta0: f64,
+    /// Initial swing rate (rad/s).
+    pub theta_dot0: f64,
+    /// Damping ratio ζ of the swing (`θ̈ = −(g/L) sin θ − 2 ζ ω_n θ̇`), ≥ 0.
+    pub damping_ratio: f64,
+    /// Gravitational acceleration (m/s²), > 0.
+    pub gravity: f64,
+    /// Rate of the slow rotation of the workpiece about its hanging axis (rad/s).
+    pub spin_rate: f64,
+    /// Grasp frame in the workpiece frame. The workpiece frame hangs at the rope end with z up
+    /// along the rope and x along the base x axis at rest.
+    pub grasp: Transform,
+}
+
+impl Default for PendulumConfig {
+    /// The paper-like task: pivot 1.2 m in front of the robot and 2.3 m up, 1.0 m rope, 0.3 rad
+    /// initial swing, ζ = 0.01, spin 0.05 rad/s; grasp point 0.1 m below the rope end, approach
+    /// axis (grasp z) pointing at the robot (−x).
+    fn default() -> Self {
+        Self {
+            pivot: Vector3::new(1.2, 0.0, 2.3),
+            length: 1.0,
+            theta0: 0.3,
+            theta_dot0: 0.0,
+            damping_ratio: 0.01,
+            gravity: 9.80665,
+            spin_rate: 0.05,
+            grasp: Transform {
+                rot: kvs_core::spatial::rpy_to_matrix([0.0, -core::f64::consts::FRAC_PI_2, 0.0]),
+                trans: Vector3::new(0.0, 0.0, -0.1),
+            },
+        }
+    }
+}
+
+/// A damped-pendulum target (integrated exactly enough: RK4 at ≤ 1 ms on the nonlinear swing, error ~1e-14 rad).
+#[derive(Clone, Debug)]
+pub struct Pendulum {
+    cfg: PendulumConfig,
+    t: f64,
+    theta: f64,
+    theta_dot: f64,
+}
+
+const PENDULUM_STEP: f64 = 1e-3;
+
+impl Pendulum {
+    /// A pendulum at its initial condition at t = 0.
+    pub fn new(cfg: PendulumConfig) -> Result<Self, SimError> {
+        let finite = cfg.pivot.iter().all(|x| x.is_finite())
+            && [
+                cfg.length,
+                cfg.theta0,
+                cfg.theta_dot0,
+                cfg.damping_ratio,
+                cfg.gravity,
+                cfg.spin_rate,
+            ]
+            .iter()
+            .all(|x| x.is_finite())
+            && cfg.grasp.is_finite();
+        if !finite {
+            return Err(SimError::NonFinite {
+                what: "pendulum config",
+            });
+        }
+        if cfg.length <= 0.0 || cfg.gravity <= 0.0 || cfg.damping_ratio < 0.0 {
+            return Err(SimError::Config {
+                field: "pendulum",
+                reason: "length and gravity must be > 0, damping_ratio >= 0",
+                index: None,
+            });
+        }
+        Ok(Self {
+            cfg,
+            t: 0.0,
+            theta: cfg.theta0,
+            theta_dot: cfg.theta_dot0,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &PendulumConfig {
+        &self.cfg
+    }
+
+    /// Natural frequency of small swings `√(g/L)` (rad/s).
+    pub fn natural_frequency(&self) -> f64 {
+        (self.cfg.gravity / self.cfg.length).sqrt()
+    }
+
+    fn accel(&self, theta: f64, theta_dot: f64) -> f64 {
+        let wn = self.natural_frequency();
+        -wn * wn * theta.sin() - 2.0 * self.cfg.damping_ratio * wn * theta_dot
+    }
+
+    fn advance_to(&mut self, t: f64) {
+        if t < self.t {
+            self.t = 0.0;
+            self.theta = self.cfg.theta0;
+            self.theta_dot = self.cfg.theta_dot0;
+        }
+        while self.t < t {
+            let h = (t - self.t).min(PENDULUM_STEP);
+            let (x, v) = (self.theta, self.theta_dot);
+            let (k1x, k1v) = (v, self.accel(x, v));
+            let (k2x, k2v) = (
+                v + 0.5 * h * k1v,
+                self.accel(x + 0.5 * h * k1x, v + 0.5 * h * k1v),
+            );
+            let (k3x, k3v) = (
+                v + 0.5 * h * k2v,
+                self.accel(x + 0.5 * h * k2x, v + 0.5 * h * k2v),
+            );
+            let (k4x, k4v) = (v + h * k3v, self.accel(x + h * k3x, v + h * k3v));
+            self.theta = x + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
+            self.theta_dot = v + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
+            self.t += h;
+        }
+    }
+
+    /// Swing angle and rate at `t` (rad, rad/s).
+    pub fn swing(&mut self, t: f64) -> (f64, f64) {
+        self.advance_to(t);
+        (self.theta, self.theta_dot)
+    }
+
+    /// Ground truth at time `t` (s). Queries are cheapest when time increases.
+    pub fn state(&mut self, t: f64) -> TargetState {
+        self.advance_to(t);
+        let c = &self.cfg;
+        let (th, thd) = (self.theta, self.theta_dot);
+        let thdd = self.accel(th, thd);
+        let x = Vector3::x();
+        let rx = axis_angle(&x, th);
+        let rz = axis_angle(&Vector3::z(), c.spin_rate * t);
+        let r = rx * rz;
+        // Grasp point relative to the pivot, base axes.
+        let r_local = Vector3::new(0.0, 0.0, -c.length) + c.grasp.trans;
+        let rel = r * r_local;
+        let spin_axis = rx * Vector3::z();
+        let w = x * thd + spin_axis * c.spin_rate;
+        let alpha = x * thdd + (x * thd).cross(&(spin_axis * c.spin_rate));
+        TargetState {
+            pose: Transform {
+                rot: r * c.grasp.rot,
+                trans: c.pivot + rel,
+            },
+            lin_vel: w.cross(&rel),
+            ang_vel: w,
+            lin_acc: alpha.cross(&rel) + w.cross(&w.cross(&rel)),
+            ang_acc: alpha,
+        }
+    }
+}
+
+/// A recorded or planned trajectory: poses at increasing times, interpolated by a C¹ cubic
+/// Hermite spline in position (finite-difference tangents) and by geodesic (slerp) segments in
+/// orientation, with constant angular velocity per segment. Held at the ends.
+#[derive(Clone, Debug)]
+pub struct Tabulated {
+    times: Vec<f64>,
+    poses: Vec<Transform>,
+    tangents: Vec<Vector3<f64>>,
+}
+
+impl Tabulated {
+    /// From `(time, pose)` samples; times strictly increasing, at least two samples, rotations
+    /// orthonormal.
+    pub fn new(samples: &[(f64, Transform)]) -> Result<Self, SimError> {
+        if samples.len() < 2 {
+            return Err(SimError::Config {
+                field: "tabulated",
+                reason: "needs at least two samples",
+                index: None,
+            });
+        }
+        for (k, (t, p)) in samples.iter().enumerate() {
+            if !t.is_finite() || !p.is_finite() {
+                return Err(SimError::NonFinite {
+                    what: "tabulated sample",
+                });
+            }
+            if k > 0 && *t <= samples[k - 1].0 {
+                return Err(SimError::Config {
+                    field: "tabulated",
+                    reason: "times must be strictly increasing",
+                    index: Some(k),
+                });
+            }
+            let err = (p.rot.transpose() * p.rot - Matrix3::identity())
+                .abs()
+                .max();
+            if err > 1e-6 {
+                return Err(SimError::Config {
+                    field: "tabulated",
+                    reason: "rotation is not orthonormal",
+                    index: Some(k),
+                });
+            }
+        }
+        let times: Vec<f64> = samples.iter().map(|s| s.0).collect();
+        let poses: Vec<Transform> = samples.iter().map(|s| s.1).collect();
+        let n = times.len();
+        let tangents = (0..n)
+            .map(|k| {
+                let (a, b) = (k.saturating_sub(1), (k + 1).min(n - 1));
+                (poses[b].trans - poses[a].trans) / (times[b] - times[a])
+            })
+            .collect();
+        Ok(Self {
+            times,
+            poses,
+            tangents,
+        })
+    }
+
+    /// Time span covered (s).
+    pub fn span(&self) -> (f64, f64) {
+        (self.times[0], self.times[self.times.len() - 1])
+    }
+
+    /// Ground truth at `t`.
+    pub fn state(&self, t: f64) -> TargetState {
+        let n = self.times.len();
+        if t <= self.times[0] {
+            return TargetState::at_rest(self.poses[0]);
+        }
+        if t >= self.times[n - 1] {
+            return TargetState::at_rest(self.poses[n - 1]);
+        }
+        let k = self.times.partition_point(|&x| x <= t) - 1;
+        let (t0, t1) = (self.times[k], self.times[k + 1]);
+        let h = t1 - t0;
+        let s = (t - t0) / h;
+        let (p0, p1) = (self.poses[k].trans, self.poses[k + 1].trans);
+        let (m0, m1) = (self.tangents[k] * h, self.tangents[k + 1] * h);
+        let (s2, s3) = (s * s, s * s * s);
+        let pos = p0 * (2.0 * s3 - 3.0 * s2 + 1.0)
+            + m0 * (s3 - 2.0 * s2 + s)
+            + p1 * (-2.0 * s3 + 3.0 * s2)
+            + m1 * (s3 - s2);
+        let dpos = p0 * (6.0 * s2 - 6.0 * s)
+            + m0 * (3.0 * s2 - 4.0 * s + 1.0)
+            + p1 * (-6.0 * s2 + 6.0 * s)
+            + m1 * (3.0 * s2 - 2.0 * s);
+        let ddpos = p0 * (12.0 * s - 6.0)
+            + m0 * (6.0 * s - 4.0)
+            + p1 * (-12.0 * s + 6.0)
+            + m1 * (6.0 * s - 2.0);
+        let r0 = self.poses[k].rot;
+        let rel = Rotation3::from_matrix_unchecked(r0.transpose() * self.poses[k + 1].rot);
+        let axis_angle_rel = rel.scaled_axis();
+        let rot = r0 * Rotation3::new(axis_angle_rel * s).into_inner();
+        TargetState {
+            pose: Transform { rot, trans: pos },
+            lin_vel: dpos / h,
+            ang_vel: r0 * axis_angle_rel / h,
+            lin_acc: ddpos / (h * h),
+            ang_acc: Vector3::zeros(),
+        }
+    }
+}
+
+/// Any target the scenarios use.
+#[derive(Clone, Debug)]
+pub enum Target {
+    /// Not moving.
+    Static(Transform),
+    /// Constant velocity from `start` (a straight conveyor), orientation fixed.
+    Conveyor {
+        /// Pose at t = 0.
+        start: Transform,
+        /// Velocity (m/s), base frame.
+        velocity: Vector3<f64>,
+    },
+    /// The swinging workpiece.
+    Pendulum(Pendulum),
+    /// Recorded samples.
+    Tabulated(Tabulated),
+}
+
+impl Target {
+    /// The paper's swinging workpiece with [`PendulumConfig::default`].
+    pub fn swinging() -> Self {
+        match Pendulum::new(PendulumConfig::default()) {
+            Ok(p) => Self::Pendulum(p),
+            Err(_) => unreachable!("the default pendulum is valid"),
+        }
+    }
+
+    /// Ground truth at `t` (s).
+    pub fn state(&mut self, t: f64) -> TargetState {
+        match self {
+            Self::Static(p) => TargetState::at_rest(*p),
+            Self::Conveyor { start, velocity } => TargetState {
+                pose: Transform {
+                    rot: start.rot,
+                    trans: start.trans + *velocity * t,
+                },
+                lin_vel: *velocity,
+                ..TargetState::at_rest(*start)
+            },
+            Self::Pendulum(p) => p.state(t),
+            Self::Tabulated(tab) => tab.state(t),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rot_log(r: &Matrix3<f64>) -> Vector3<f64> {
+        Rotation3::from_matrix_unchecked(*r).scaled_axis()
+    }
+
+    /// Velocities and accelerations against central differences of the poses.
+    fn check_derivatives(target: &mut Target, ts: &[f64], tol: f64) {
+        let h = 1e-5;
+        for &t in ts {
+            let s = target.state(t);
+            let (a, b) = (target.state(t - h), target.state(t + h));
+            let v_fd = (b.pose.trans - a.pose.trans) / (2.0 * h);
+            let a_fd = (b.lin_vel - a.lin_vel) / (2.0 * h);
+            let w_fd = rot_log(&(b.pose.rot * a.pose.rot.transpose())) / (2.0 * h);
+            let al_fd = (b.ang_vel - a.ang_vel) / (2.0 * h);
+            assert!(
+                (v_fd - s.lin_vel).norm() < tol,
+                "v at {t}: {v_fd} vs {}",
+                s.lin_vel
+            );
+            assert!((a_fd - s.lin_acc).norm() < tol, "a at {t}");
+            assert!((w_fd - s.ang_vel).norm() < tol, "w at {t}");
+            assert!((al_fd - s.ang_acc).norm() < tol, "alpha at {t}");
+        }
+    }
+
+    #[test]
+    fn pendulum_derivatives_match_finite_differences() {
+        let mut t = Target::swinging();
+        check_derivatives(&mut t, &[0.1, 0.77, 2.5, 6.0], 1e-5);
+    }
+
+    #[test]
+    fn small_swing_matches_the_linear_closed_form() {
+        let cfg = PendulumConfig {
+            theta0: 1e-3,
+            damping_ratio: 0.05,
+            ..PendulumConfig::default()
+        };
+        let mut p = Pendulum::new(cfg).unwrap();
+        let wn = p.natural_frequency();
+        let z = cfg.damping_ratio;
+        let wd = wn * (1.0 - z * z).sqrt();
+        for k in 1..50 {
+            let t = k as f64 * 0.1;
+            let (th, _) = p.swing(t);
+            let exact =
+                cfg.theta0 * (-z * wn * t).exp() * ((wd * t).cos() + z * wn / wd * (wd * t).sin());
+            // Nonlinearity at 1 mrad: relative θ²/16 ~ 6e-8 of the amplitude.
+            assert!((th - exact).abs() < 1e-9, "t {t}: {th} vs {exact}");
+        }
+        // Querying backwards restarts and gives the same answer.
+        let fwd = p.swing(2.0);
+        let _ = p.swing(4.0);
+        assert_eq!(p.swing(2.0), fwd);
+    }
+
+    #[test]
+    fn tabulated_interpolates_and_differentiates() {
+        let mut samples = Vec::new();
+        for k in 0..=40 {
+            let t = k as f64 * 0.05;
+            let rot = axis_angle(&Vector3::new(0.3, 0.2, 0.9).normalize(), 0.4 * t);
+            samples.push((
+                t,
+                Transform {
+                    rot,
+                    trans: Vector3::new(t.sin(), 0.5 * t * t, 1.0),
+                },
+            ));
+        }
+        let tab = Tabulated::new(&samples).unwrap();
+        let s = tab.state(0.05);
+        assert!((s.pose.trans - samples[1].1.trans).norm() < 1e-12);
+        // Constant rotation rate is reproduced exactly.
+        let s = tab.state(0.73);
+        let w = Vector3::new(0.3, 0.2, 0.9).normalize() * 0.4;
+        assert!((s.ang_vel - w).norm() < 1e-9);
+        assert!((s.pose.trans.x - 0.73f64.sin()).abs() < 1e-4);
+        let mut t = Target::Tabulated(tab);
+        check_derivatives(&mut t, &[0.33, 1.01], 2e-3);
+        assert!(Tabulated::new(&samples[..1]).is_err());
+        let mut bad = samples.clone();
+        bad[3].0 = bad[2].0;
+        assert!(matches!(
+            Tabulated::new(&bad),
+            Err(SimError::Config { index: Some(3), .. })
+        ));
+        bad = samples.clone();
+        bad[5].1.trans.x = f64::NAN;
+        assert!(Tabulated::new(&bad).is_err());
+    }
+
+    #[test]
+    fn conveyor_and_static() {
+        let start = Transform::from_translation(Vector3::new(1.0, -0.5, 0.8));
+        let mut c = Target::Conveyor {
+            start,
+            velocity: Vector3::new(0.0, 0.2, 0.0),
+        };
+        let s = c.state(2.0);
+        assert!((s.pose.trans - Vector3::new(1.0, -0.1, 0.8)).norm() < 1e-12);
+        check_derivatives(&mut c, &[0.5], 1e-6);
+        let mut st = Target::Static(start);
+        assert_eq!(st.state(3.0).lin_vel, Vector3::zeros());
+    }
+}
