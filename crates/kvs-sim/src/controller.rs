@@ -154,3 +154,115 @@ impl<const N: usize> Controller<N> for JointPd<N> {
         out.mode = "pd";
     }
 }
+
+/// A naive vision-driven baseline for 6-DOF arms with a spherical wrist: the latest (delayed)
+/// vision measurement, put in the base frame with the camera pose at its capture time, is held
+/// (zero-order hold) and turned into a joint reference by inverse kinematics, low-pass filtered
+/// and tracked by [`JointPd`]'s law. No latency compensation, no prediction: what the paper's
+/// VSDC and KVS improve on, and a plant test until they land.
+pub struct VisionIkPd {
+    pd: JointPd<6>,
+    mount: Transform,
+    history: std::collections::VecDeque<(f64, V<6>)>,
+    target: Option<Transform>,
+    q_ref: V<6>,
+    qd_ref: V<6>,
+    filter_tau: f64,
+    started: bool,
+}
+
+impl VisionIkPd {
+    /// Gains as [`JointPd::new`]; `mount` is the camera in the tool frame; the joint reference is
+    /// filtered with time constant `filter_tau` (s).
+    pub fn new(
+        model: &Model<6>,
+        q0: &[f64; 6],
+        mount: Transform,
+        hz: f64,
+        zeta: f64,
+        filter_tau: f64,
+    ) -> Self {
+        Self {
+            pd: JointPd::new(model, q0, hz, zeta),
+            mount,
+            history: std::collections::VecDeque::with_capacity(512),
+            target: None,
+            q_ref: V::from_column_slice(q0),
+            qd_ref: V::zeros(),
+            filter_tau: filter_tau.max(1e-3),
+            started: false,
+        }
+    }
+
+    fn q_at(&self, t: f64) -> Option<V<6>> {
+        self.history
+            .iter()
+            .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
+            .map(|x| x.1)
+    }
+}
+
+impl Controller<6> for VisionIkPd {
+    fn name(&self) -> &str {
+        "vision IK + joint PD (no latency compensation)"
+    }
+
+    fn reset(&mut self, _t: f64, joints: &JointMeasurement<6>) {
+        self.q_ref = joints.q;
+        self.qd_ref = V::zeros();
+        self.history.clear();
+        self.target = None;
+        self.started = true;
+    }
+
+    fn update(&mut self, input: &ControlInput<'_, 6>, out: &mut ControlOutput<6>) {
+        if !self.started {
+            self.reset(input.t, input.joints);
+        }
+        self.history.push_back((input.t, input.joints.q));
+        while self.history.len() > 500 {
+            self.history.pop_front();
+        }
+        if let Some(m) = input.vision {
+            if let Some(qc) = self.q_at(m.capture_time) {
+                let model = &self.pd.model;
+                kvs_core::kinematics::forward_kinematics(model, &mut self.pd.data, &qc);
+                let tool =
+                    kvs_core::kinematics::frame_pose(model, &self.pd.data, kvs_core::FrameId::Tool);
+                self.target = Some(tool.compose(&self.mount).compose(&m.pose));
+            }
+        }
+        let mut mode = "wait";
+        if let Some(tgt) = &self.target {
+            let near: [f64; 6] = core::array::from_fn(|i| self.q_ref[i]);
+            if let Ok(q) = crate::scenario::inverse_kinematics_6(&self.pd.model, tgt, &near) {
+                let goal = V::from_column_slice(&q);
+                let a = (input.dt / self.filter_tau).min(1.0);
+                let new_ref = self.q_ref + (goal - self.q_ref) * a;
+                self.qd_ref = (new_ref - self.q_ref) / input.dt;
+                self.q_ref = new_ref;
+                mode = "track";
+            } else {
+                self.qd_ref = V::zeros();
+                mode = "unreachable";
+            }
+        }
+        let q = &input.joints.q;
+        let qd = &input.joints.qd;
+        let mut tau = *gravity(&self.pd.model, &mut self.pd.data, q);
+        for i in 0..6 {
+            tau[i] +=
+                self.pd.kp[i] * (self.q_ref[i] - q[i]) + self.pd.kd[i] * (self.qd_ref[i] - qd[i]);
+        }
+        out.tau = tau;
+        out.q_ref = self.q_ref;
+        out.qd_ref = self.qd_ref;
+        out.qdd_ref = V::zeros();
+        out.estimate = self.target.map(|pose| TargetEstimate {
+            pose,
+            lin_vel: Vector3::zeros(),
+            ang_vel: Vector3::zeros(),
+        });
+        out.mode = mode;
+    }
+}

@@ -5,12 +5,18 @@ pub mod camera;
 pub mod controller;
 pub mod metrics;
 pub mod plant;
+#[cfg(feature = "plot")]
+pub mod plot;
+#[cfg(feature = "mcap")]
+pub mod record;
 pub mod rng;
 pub mod scenario;
 pub mod target;
 
 pub use camera::{CameraConfig, CameraSensor, Features, VisionMeasurement};
-pub use controller::{ControlInput, ControlOutput, Controller, JointPd, TargetEstimate};
+pub use controller::{
+    ControlInput, ControlOutput, Controller, JointPd, TargetEstimate, VisionIkPd,
+};
 pub use metrics::{Clearance, Metrics, MetricsConfig};
 pub use plant::{FlexibleJoints, FrictionTruth, JointMeasurement, Plant, PlantConfig, PlantState};
 pub use scenario::{RunLog, RunOutcome, Scenario, TickRecord};

@@ -56,6 +56,8 @@ pub struct TickRecord<const N: usize> {
     pub capture: CaptureOutcome,
     /// Sequence number of the vision measurement delivered at this tick.
     pub vision_seq: Option<u64>,
+    /// Capture time of that measurement (s).
+    pub vision_capture_time: Option<f64>,
     /// Controller mode.
     pub mode: &'static str,
 }
@@ -138,8 +140,8 @@ pub fn m16ib_camera_mount() -> Transform {
 impl Scenario<6> {
     /// The paper's main task (Fig. 6): the M-16iB-like arm with a gripper TCP, the swinging
     /// workpiece ([`PendulumConfig::default`]), the eye-in-hand camera at 30 Hz / 33 ms, the
-    /// high-fidelity plant ([`PlantConfig::paper`]), 8 s. The robot starts at rest 0.3–0.4 m from
-    /// the workpiece with it in view.
+    /// high-fidelity plant ([`PlantConfig::paper`]), 8 s. The grasp approach axis points forward
+    /// and 45° down; the robot starts at rest about 0.35 m from the workpiece with it in view.
     pub fn m16ib_swinging() -> Result<Self, SimError> {
         let flange = *presets::m16ib().tool();
         let tcp = flange.compose(&Transform::from_translation(Vector3::new(
@@ -148,20 +150,25 @@ impl Scenario<6> {
             M16IB_TCP_OFFSET,
         )));
         let model = presets::m16ib().with_tool(tcp)?;
-        // Start: TCP at (0.85, -0.2, 1.05), approach axis +x, tilted 10° down.
-        let start = Transform {
-            rot: Rotation3::from_axis_angle(&Vector3::y_axis(), 10f64.to_radians()).into_inner()
-                * rpy_to_matrix([0.0, core::f64::consts::FRAC_PI_2, 0.0]),
-            trans: Vector3::new(0.85, -0.2, 1.05),
-        };
-        let q0 = inverse_kinematics_6(&model, &start, &[0.0; 6])?;
-        let target = Target::Pendulum(crate::target::Pendulum::new(PendulumConfig {
+        // Approach axis forward and 45° down, so J5 stays far from its singularity at 0
+        // (approaching horizontally along +x puts J4 and J6 on one axis).
+        let approach = rpy_to_matrix([0.0, 0.75 * core::f64::consts::PI, 0.0]);
+        let mut target = Target::Pendulum(crate::target::Pendulum::new(PendulumConfig {
             grasp: Transform {
-                rot: rpy_to_matrix([0.0, core::f64::consts::FRAC_PI_2, 0.0]),
+                rot: approach,
                 trans: Vector3::new(0.0, 0.0, -0.1),
             },
             ..PendulumConfig::default()
         })?);
+        // Start at rest 0.35 m back along the approach axis from where the workpiece is at t = 0,
+        // 8 cm to the side and turned 10° about the base z axis: an error in every direction.
+        let g0 = target.state(0.0).pose;
+        let start = Transform {
+            rot: Rotation3::from_axis_angle(&Vector3::z_axis(), 10f64.to_radians()).into_inner()
+                * g0.rot,
+            trans: g0.trans - g0.rot.column(2) * 0.35 + Vector3::new(0.0, -0.08, 0.0),
+        };
+        let q0 = inverse_kinematics_6(&model, &start, &[0.0; 6])?;
         Ok(Self {
             name: "m16ib_swinging".into(),
             plant: PlantConfig::paper(&model, &q0),
@@ -336,6 +343,7 @@ impl<const N: usize> Scenario<N> {
                 in_view,
                 capture,
                 vision_seq: vision.map(|m| m.seq),
+                vision_capture_time: vision.map(|m| m.capture_time),
                 mode: out.mode,
             });
             match step {

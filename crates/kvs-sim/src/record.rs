@@ -1,0 +1,383 @@
+//! MCAP recording of a run, for Foxglove: link poses as `foxglove.FrameTransforms`, the workpiece
+//! and tool as `foxglove.SceneUpdate`, and per-tick numeric channels as JSON (plot panels).
+//!
+//! All messages are JSON with JSON-schema schemas; Foxglove recognises its own schemas by name.
+//! Log time is simulation time in nanoseconds (plus [`RecordOptions::time_offset_ns`]).
+//!
+//! | topic | schema | rate |
+//! |---|---|---|
+//! | `/tf` | `foxglove.FrameTransforms` | `tf_rate_hz` |
+//! | `/scene` | `foxglove.SceneUpdate` | `tf_rate_hz` |
+//! | `/kvs/errors` | `kvs.TrackingError` | every tick |
+//! | `/kvs/joints` | `kvs.JointState` | every tick |
+//! | `/kvs/target` | `kvs.Target` | every tick |
+//! | `/kvs/vision` | `kvs.VisionEvent` | per delivered measurement |
+
+use std::collections::BTreeMap;
+use std::io::{BufWriter, Seek, Write};
+use std::path::Path;
+
+use kvs_core::kinematics::forward_kinematics;
+use kvs_core::nalgebra::{Rotation3, SVector, UnitQuaternion, Vector3};
+use kvs_core::{Data, Transform};
+use serde_json::{json, Value};
+
+use crate::scenario::RunLog;
+use crate::SimError;
+
+/// Recording options.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RecordOptions {
+    /// Rate of the `/tf` and `/scene` channels (Hz); numeric channels are written every tick.
+    pub tf_rate_hz: f64,
+    /// Added to every log time (ns), e.g. a wall-clock start.
+    pub time_offset_ns: u64,
+    /// Workpiece cube edge for the scene (m).
+    pub workpiece_size: f64,
+}
+
+impl Default for RecordOptions {
+    fn default() -> Self {
+        Self {
+            tf_rate_hz: 100.0,
+            time_offset_ns: 0,
+            workpiece_size: 0.2,
+        }
+    }
+}
+
+fn stamp(ns: u64) -> Value {
+    json!({ "sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000 })
+}
+
+fn vec3(v: &Vector3<f64>) -> Value {
+    json!({ "x": v.x, "y": v.y, "z": v.z })
+}
+
+fn quat(r: &kvs_core::nalgebra::Matrix3<f64>) -> Value {
+    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*r));
+    json!({ "x": q.i, "y": q.j, "z": q.k, "w": q.w })
+}
+
+fn arr<const N: usize>(v: &SVector<f64, N>) -> Value {
+    Value::from(v.iter().copied().collect::<Vec<f64>>())
+}
+
+const SCHEMA_VEC3: &str = r#"{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}}"#;
+const SCHEMA_QUAT: &str = r#"{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}"#;
+const SCHEMA_TIME: &str = r#"{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}}"#;
+
+fn frame_transforms_schema() -> String {
+    format!(
+        r#"{{"title":"foxglove.FrameTransforms","type":"object","properties":{{"transforms":{{"type":"array","items":{{"title":"foxglove.FrameTransform","type":"object","properties":{{"timestamp":{t},"parent_frame_id":{{"type":"string"}},"child_frame_id":{{"type":"string"}},"translation":{v},"rotation":{q}}}}}}}}}}}"#,
+        t = SCHEMA_TIME,
+        v = SCHEMA_VEC3,
+        q = SCHEMA_QUAT
+    )
+}
+
+fn scene_update_schema() -> String {
+    let color = r#"{"type":"object","properties":{"r":{"type":"number"},"g":{"type":"number"},"b":{"type":"number"},"a":{"type":"number"}}}"#;
+    let pose = format!(
+        r#"{{"type":"object","properties":{{"position":{SCHEMA_VEC3},"orientation":{SCHEMA_QUAT}}}}}"#
+    );
+    let prim = format!(
+        r#"{{"type":"array","items":{{"type":"object","properties":{{"pose":{pose},"size":{SCHEMA_VEC3},"color":{color}}}}}}}"#
+    );
+    format!(
+        r#"{{"title":"foxglove.SceneUpdate","type":"object","properties":{{"deletions":{{"type":"array","items":{{"type":"object"}}}},"entities":{{"type":"array","items":{{"title":"foxglove.SceneEntity","type":"object","properties":{{"timestamp":{SCHEMA_TIME},"frame_id":{{"type":"string"}},"id":{{"type":"string"}},"lifetime":{SCHEMA_TIME},"frame_locked":{{"type":"boolean"}},"metadata":{{"type":"array"}},"arrows":{{"type":"array"}},"cubes":{prim},"spheres":{prim},"cylinders":{prim},"lines":{{"type":"array"}},"triangles":{{"type":"array"}},"texts":{{"type":"array"}},"models":{{"type":"array"}}}}}}}}}}}}"#
+    )
+}
+
+fn numeric_schema(title: &str, fields: &[(&str, &str)]) -> String {
+    let props: Vec<String> = fields
+        .iter()
+        .map(|(k, ty)| match *ty {
+            "array" => format!(r#""{k}":{{"type":"array","items":{{"type":"number"}}}}"#),
+            "vec3" => format!(r#""{k}":{SCHEMA_VEC3}"#),
+            _ => format!(r#""{k}":{{"type":"{ty}"}}"#),
+        })
+        .collect();
+    format!(
+        r#"{{"title":"{title}","type":"object","properties":{{{}}}}}"#,
+        props.join(",")
+    )
+}
+
+fn cube(pose: &Transform, size: f64, rgba: [f64; 4]) -> Value {
+    json!({
+        "pose": { "position": vec3(&pose.trans), "orientation": quat(&pose.rot) },
+        "size": { "x": size, "y": size, "z": size },
+        "color": { "r": rgba[0], "g": rgba[1], "b": rgba[2], "a": rgba[3] },
+    })
+}
+
+fn entity(ns: u64, id: &str, cubes: Vec<Value>, spheres: Vec<Value>) -> Value {
+    json!({
+        "timestamp": stamp(ns), "frame_id": "base", "id": id,
+        "lifetime": { "sec": 0, "nsec": 0 }, "frame_locked": false, "metadata": [],
+        "arrows": [], "cubes": cubes, "spheres": spheres, "cylinders": [], "lines": [],
+        "triangles": [], "texts": [], "models": [],
+    })
+}
+
+struct Channels {
+    tf: u16,
+    scene: u16,
+    errors: u16,
+    joints: u16,
+    target: u16,
+    vision: u16,
+}
+
+/// Writes `log` as an MCAP file at `path` (zstd-compressed chunks).
+pub fn write_mcap<const N: usize>(
+    path: impl AsRef<Path>,
+    log: &RunLog<N>,
+    opts: &RecordOptions,
+) -> Result<(), SimError> {
+    let file = std::fs::File::create(path.as_ref())?;
+    write_mcap_to(BufWriter::new(file), log, opts)
+}
+
+/// Writes `log` as MCAP to any seekable writer.
+pub fn write_mcap_to<W: Write + Seek, const N: usize>(
+    w: W,
+    log: &RunLog<N>,
+    opts: &RecordOptions,
+) -> Result<(), SimError> {
+    if !(opts.tf_rate_hz.is_finite() && opts.tf_rate_hz > 0.0) {
+        return Err(SimError::Config {
+            field: "record.tf_rate_hz",
+            reason: "must be finite and > 0",
+            index: None,
+        });
+    }
+    let io = |e: mcap::McapError| SimError::Io(e.to_string());
+    let mut wr = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .profile("")
+        .create(w)
+        .map_err(io)?;
+    let meta = BTreeMap::new();
+    let channel = |wr: &mut mcap::Writer<W>, topic: &str, name: &str, schema: &str| {
+        let sid = wr.add_schema(name, "jsonschema", schema.as_bytes())?;
+        wr.add_channel(sid, topic, "json", &meta)
+    };
+    let ch = Channels {
+        tf: channel(
+            &mut wr,
+            "/tf",
+            "foxglove.FrameTransforms",
+            &frame_transforms_schema(),
+        )
+        .map_err(io)?,
+        scene: channel(
+            &mut wr,
+            "/scene",
+            "foxglove.SceneUpdate",
+            &scene_update_schema(),
+        )
+        .map_err(io)?,
+        errors: channel(
+            &mut wr,
+            "/kvs/errors",
+            "kvs.TrackingError",
+            &numeric_schema(
+                "kvs.TrackingError",
+                &[
+                    ("t", "number"),
+                    ("position", "vec3"),
+                    ("position_norm", "number"),
+                    ("orientation_deg", "number"),
+                    ("in_view", "boolean"),
+                    ("mode", "string"),
+                ],
+            ),
+        )
+        .map_err(io)?,
+        joints: channel(
+            &mut wr,
+            "/kvs/joints",
+            "kvs.JointState",
+            &numeric_schema(
+                "kvs.JointState",
+                &[
+                    ("q", "array"),
+                    ("qd", "array"),
+                    ("q_meas", "array"),
+                    ("q_ref", "array"),
+                    ("qd_ref", "array"),
+                    ("tau_cmd", "array"),
+                    ("tau_applied", "array"),
+                    ("tau_limit", "array"),
+                    ("tau_ratio", "array"),
+                    ("deflection", "array"),
+                ],
+            ),
+        )
+        .map_err(io)?,
+        target: channel(
+            &mut wr,
+            "/kvs/target",
+            "kvs.Target",
+            &numeric_schema(
+                "kvs.Target",
+                &[
+                    ("position", "vec3"),
+                    ("velocity", "vec3"),
+                    ("estimate", "vec3"),
+                    ("estimate_error", "number"),
+                    ("tool", "vec3"),
+                ],
+            ),
+        )
+        .map_err(io)?,
+        vision: channel(
+            &mut wr,
+            "/kvs/vision",
+            "kvs.VisionEvent",
+            &numeric_schema(
+                "kvs.VisionEvent",
+                &[
+                    ("seq", "integer"),
+                    ("capture_time", "number"),
+                    ("latency", "number"),
+                ],
+            ),
+        )
+        .map_err(io)?,
+    };
+    let mut seq = [0u32; 6];
+    let mut put = |wr: &mut mcap::Writer<W>, id: u16, slot: usize, ns: u64, v: &Value| {
+        seq[slot] = seq[slot].wrapping_add(1);
+        let bytes = serde_json::to_vec(v).map_err(|e| SimError::Io(e.to_string()))?;
+        wr.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: id,
+                sequence: seq[slot],
+                log_time: ns,
+                publish_time: ns,
+            },
+            &bytes,
+        )
+        .map_err(io)
+    };
+    let model = &log.model;
+    let mut data = Data::new(model);
+    let tf_every = ((1.0 / opts.tf_rate_hz) / log.dt).round().max(1.0) as usize;
+    let limits = SVector::<f64, N>::from_column_slice(&log.torque_limits);
+    let names: Vec<String> = model
+        .links()
+        .iter()
+        .map(|l| l.name.as_str().to_string())
+        .collect();
+    for (k, r) in log.records.iter().enumerate() {
+        let ns = opts.time_offset_ns + (r.t * 1e9).round() as u64;
+        if k % tf_every == 0 {
+            forward_kinematics(model, &mut data, &r.q);
+            let mut tfs = Vec::with_capacity(N + 2);
+            for i in 0..N {
+                let parent = if i == 0 {
+                    model.base_name().to_string()
+                } else {
+                    names[i - 1].clone()
+                };
+                let x = data.x_local[i];
+                tfs.push(json!({
+                    "timestamp": stamp(ns), "parent_frame_id": parent, "child_frame_id": names[i],
+                    "translation": vec3(&x.trans), "rotation": quat(&x.rot),
+                }));
+            }
+            for (child, x) in [("tool", &r.tool), ("target", &r.target.pose)] {
+                tfs.push(json!({
+                    "timestamp": stamp(ns), "parent_frame_id": model.base_name(), "child_frame_id": child,
+                    "translation": vec3(&x.trans), "rotation": quat(&x.rot),
+                }));
+            }
+            put(&mut wr, ch.tf, 0, ns, &json!({ "transforms": tfs }))?;
+            let wp = r
+                .target
+                .pose
+                .compose(&Transform::from_translation(Vector3::new(
+                    0.0,
+                    0.0,
+                    0.5 * opts.workpiece_size + 0.01,
+                )));
+            let mut ents = vec![
+                entity(
+                    ns,
+                    "workpiece",
+                    vec![cube(&wp, opts.workpiece_size, [0.9, 0.6, 0.1, 0.8])],
+                    vec![],
+                ),
+                entity(
+                    ns,
+                    "tool",
+                    vec![],
+                    vec![cube(&r.tool, 0.03, [0.1, 0.5, 0.9, 1.0])],
+                ),
+            ];
+            if let Some(e) = &r.estimate {
+                ents.push(entity(
+                    ns,
+                    "estimate",
+                    vec![],
+                    vec![cube(&e.pose, 0.02, [0.9, 0.1, 0.1, 0.9])],
+                ));
+            }
+            put(
+                &mut wr,
+                ch.scene,
+                1,
+                ns,
+                &json!({ "deletions": [], "entities": ents }),
+            )?;
+        }
+        put(
+            &mut wr,
+            ch.errors,
+            2,
+            ns,
+            &json!({
+                "t": r.t, "position": vec3(&r.pos_error), "position_norm": r.pos_error.norm(),
+                "orientation_deg": r.rot_error.to_degrees(), "in_view": r.in_view, "mode": r.mode,
+            }),
+        )?;
+        let ratio = r.tau_cmd.component_div(&limits);
+        put(
+            &mut wr,
+            ch.joints,
+            3,
+            ns,
+            &json!({
+                "q": arr(&r.q), "qd": arr(&r.qd), "q_meas": arr(&r.q_meas), "q_ref": arr(&r.q_ref),
+                "qd_ref": arr(&r.qd_ref), "tau_cmd": arr(&r.tau_cmd), "tau_applied": arr(&r.tau_applied),
+                "tau_limit": arr(&limits), "tau_ratio": arr(&ratio), "deflection": arr(&(r.theta - r.q)),
+            }),
+        )?;
+        let est = r.estimate.map(|e| e.pose.trans);
+        put(
+            &mut wr,
+            ch.target,
+            4,
+            ns,
+            &json!({
+                "position": vec3(&r.target.pose.trans), "velocity": vec3(&r.target.lin_vel),
+                "estimate": est.as_ref().map(vec3), "tool": vec3(&r.tool.trans),
+                "estimate_error": est.map(|p| (p - r.target.pose.trans).norm()),
+            }),
+        )?;
+        if let (Some(s), Some(capture_time)) = (r.vision_seq, r.vision_capture_time) {
+            put(
+                &mut wr,
+                ch.vision,
+                5,
+                ns,
+                &json!({ "seq": s, "capture_time": capture_time, "latency": r.t - capture_time }),
+            )?;
+        }
+    }
+    wr.finish().map_err(io)?;
+    Ok(())
+}
