@@ -8,7 +8,7 @@
 //! (open it in Foxglove) to `out/`.
 //!
 //! ```text
-//! cargo run --release --example m16ib_swinging [-- --duration 8]
+//! cargo run --release --example m16ib_swinging [-- --duration 8] [--out out]
 //! ```
 
 use std::path::Path;
@@ -24,6 +24,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if let Some(i) = args.iter().position(|a| a == "--duration") {
         sc.duration = args.get(i + 1).ok_or("--duration needs seconds")?.parse()?;
     }
+    let out = match args.iter().position(|a| a == "--out") {
+        Some(i) => args.get(i + 1).ok_or("--out needs a directory")?.clone(),
+        None => "out".to_string(),
+    };
     let mut ctl = VisionIkPd::new(&sc.model, &sc.q0, sc.camera.mount, 8.0, 1.0, 0.06);
     let t0 = Instant::now();
     let log = sc.run(&mut ctl)?;
@@ -73,7 +77,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             d * 1e3
         );
     }
-    let dir = Path::new("out");
+    let dir = Path::new(&out);
     std::fs::create_dir_all(dir)?;
     for p in plot_run(&log, dir, "m16ib_swinging")? {
         println!("wrote {}", p.display());

@@ -100,7 +100,7 @@ impl Pinhole {
 
     /// Pixel of `p` without the image-bounds check; `None` only when `z ≤ 1 mm`.
     pub fn project_unclipped(&self, p: &Vector3<f64>) -> Option<[f64; 2]> {
-        if !(p.z > 1e-3) || !p.x.is_finite() || !p.y.is_finite() {
+        if p.z.is_nan() || p.z <= 1e-3 || !p.x.is_finite() || !p.y.is_finite() {
             return None;
         }
         Some([self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy])

@@ -442,7 +442,7 @@ impl ArtInertia {
     /// in the parent frame. Rotate every block, then shift the origin by `p`:
     /// `A'' = A' + S + Sᵀ − P C' P` with `S = P B'ᵀ`, `B'' = B' + P C'`, `C'' = C'` (`P = [p]×`).
     #[inline]
-    pub(crate) fn to_parent(&self, x: &Transform) -> Self {
+    pub(crate) fn expressed_in_parent(&self, x: &Transform) -> Self {
         let r = &x.rot;
         let rt = r.transpose();
         let a = r * self.a * rt;

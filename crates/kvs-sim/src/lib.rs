@@ -7,6 +7,8 @@ pub mod metrics;
 pub mod plant;
 #[cfg(feature = "plot")]
 pub mod plot;
+#[cfg(feature = "rapier")]
+pub mod rapier;
 #[cfg(feature = "mcap")]
 pub mod record;
 pub mod rng;

@@ -143,7 +143,9 @@ impl<const N: usize> Metrics<N> {
         let thr = cfg.converge_threshold;
         let mut last_bad = None;
         for (k, rec) in r.iter().enumerate() {
-            if !(rec.pos_error.norm() < thr) {
+            let e = rec.pos_error.norm();
+            // A NaN error counts as not converged.
+            if e.is_nan() || e >= thr {
                 last_bad = Some(k);
             }
         }

@@ -356,18 +356,19 @@ pub fn write_mcap_to<W: Write + Seek, const N: usize>(
                 "tau_limit": arr(&limits), "tau_ratio": arr(&ratio), "deflection": arr(&(r.theta - r.q)),
             }),
         )?;
-        let est = r.estimate.map(|e| e.pose.trans);
-        put(
-            &mut wr,
-            ch.target,
-            4,
-            ns,
-            &json!({
-                "position": vec3(&r.target.pose.trans), "velocity": vec3(&r.target.lin_vel),
-                "estimate": est.as_ref().map(vec3), "tool": vec3(&r.tool.trans),
-                "estimate_error": est.map(|p| (p - r.target.pose.trans).norm()),
-            }),
-        )?;
+        let mut tgt = json!({
+            "position": vec3(&r.target.pose.trans), "velocity": vec3(&r.target.lin_vel),
+            "tool": vec3(&r.tool.trans),
+        });
+        // Estimate fields only when the controller has one (absent, not null).
+        if let (Some(e), Some(obj)) = (r.estimate, tgt.as_object_mut()) {
+            obj.insert("estimate".into(), vec3(&e.pose.trans));
+            obj.insert(
+                "estimate_error".into(),
+                Value::from((e.pose.trans - r.target.pose.trans).norm()),
+            );
+        }
+        put(&mut wr, ch.target, 4, ns, &tgt)?;
         if let (Some(s), Some(capture_time)) = (r.vision_seq, r.vision_capture_time) {
             put(
                 &mut wr,

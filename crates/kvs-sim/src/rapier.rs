@@ -1,0 +1,174 @@
+//! An independent engine to cross-check the kvs-sim plant: rapier3d's reduced-coordinate
+//! multibody, built from the same URDF by `rapier3d-urdf`, driven by the same joint torques.
+//!
+//! Rapier has no joint-torque input for multibody joints, so a torque `τ` about joint axis `a`
+//! (world) is applied as the couple `+τ a` on the child body and `−τ a` on the parent. Rapier
+//! integrates with semi-implicit Euler in `f32`; the URDF's `<transmission>` (rotor inertia) and
+//! `<dynamics>` (friction) are ignored by the loader, so compare against a kvs model without them.
+
+use rapier3d::prelude::*;
+use rapier3d_urdf::{UrdfLoaderOptions, UrdfMultibodyOptions, UrdfRobot};
+
+use crate::SimError;
+
+/// A robot arm in a rapier physics world.
+pub struct RapierArm {
+    world: PhysicsWorld,
+    joints: Vec<MultibodyJointHandle>,
+    child: Vec<RigidBodyHandle>,
+    parent: Vec<RigidBodyHandle>,
+    axis_local: Vec<Vector>,
+}
+
+impl RapierArm {
+    /// Loads `urdf` (revolute joints in chain order; fixed joints merged by the loader), fixed
+    /// base, no colliders, gravity `g` (m/s², base frame), time step `dt` (s).
+    pub fn from_urdf_str(urdf: &str, g: [f64; 3], dt: f64) -> Result<Self, SimError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(SimError::Config {
+                field: "rapier.dt",
+                reason: "must be finite and > 0",
+                index: None,
+            });
+        }
+        let opts = UrdfLoaderOptions {
+            create_colliders_from_collision_shapes: false,
+            create_colliders_from_visual_shapes: false,
+            apply_imported_mass_props: true,
+            make_roots_fixed: true,
+            rigid_body_blueprint: RigidBodyBuilder::dynamic().can_sleep(false),
+            ..UrdfLoaderOptions::default()
+        };
+        let (robot, raw) = UrdfRobot::from_str(urdf, opts, std::path::Path::new("."))
+            .map_err(|e| SimError::Io(format!("rapier3d-urdf: {e}")))?;
+        let axes: Vec<(usize, [f64; 3])> = robot
+            .joints
+            .iter()
+            .map(|j| {
+                (
+                    j.urdf_joint_index,
+                    raw.joints[j.urdf_joint_index].axis.xyz.0,
+                )
+            })
+            .collect();
+        let kinds: Vec<bool> = robot
+            .joints
+            .iter()
+            .map(|j| {
+                matches!(
+                    raw.joints[j.urdf_joint_index].joint_type,
+                    urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous
+                )
+            })
+            .collect();
+        let mut world = PhysicsWorld::new();
+        world.gravity = Vector::new(g[0] as f32, g[1] as f32, g[2] as f32);
+        world.integration_parameters.dt = dt as f32;
+        let handles = robot.insert_using_multibody_joints(
+            &mut world.bodies,
+            &mut world.colliders,
+            &mut world.multibody_joints,
+            UrdfMultibodyOptions::DISABLE_SELF_CONTACTS,
+        );
+        // Mass properties are only merged into the bodies at the first step; do it now, or the
+        // first step would see massless links.
+        let ids: Vec<RigidBodyHandle> = handles.links.iter().map(|l| l.body).collect();
+        for h in ids {
+            let PhysicsWorld {
+                bodies, colliders, ..
+            } = &mut world;
+            if let Some(rb) = bodies.get_mut(h) {
+                rb.recompute_mass_properties_from_colliders(colliders);
+            }
+        }
+        let mut arm = Self {
+            world,
+            joints: Vec::new(),
+            child: Vec::new(),
+            parent: Vec::new(),
+            axis_local: Vec::new(),
+        };
+        for (k, jh) in handles.joints.iter().enumerate() {
+            if !kinds[k] {
+                continue;
+            }
+            let Some(h) = jh.joint else { continue };
+            let a = axes[k].1;
+            arm.joints.push(h);
+            arm.child.push(jh.link2);
+            arm.parent.push(jh.link1);
+            arm.axis_local
+                .push(Vector::new(a[0] as f32, a[1] as f32, a[2] as f32).normalize());
+        }
+        Ok(arm)
+    }
+
+    /// Number of actuated (revolute) joints found.
+    pub fn dof(&self) -> usize {
+        self.joints.len()
+    }
+
+    /// Joint angles (rad), in URDF joint order.
+    pub fn joint_positions(&self) -> Vec<f64> {
+        self.joints
+            .iter()
+            .map(|h| {
+                self.world
+                    .multibody_joints
+                    .get(*h)
+                    .and_then(|(mb, id)| mb.link(id))
+                    .map_or(f64::NAN, |l| f64::from(l.joint().coords()[3]))
+            })
+            .collect()
+    }
+
+    /// One step of `dt` under joint torques `tau` (N·m, one per joint).
+    pub fn step(&mut self, tau: &[f64]) -> Result<(), SimError> {
+        if tau.len() != self.joints.len() || tau.iter().any(|x| !x.is_finite()) {
+            return Err(SimError::Config {
+                field: "rapier.tau",
+                reason: "needs one finite torque per joint",
+                index: None,
+            });
+        }
+        for h in self.child.iter().chain(self.parent.iter()) {
+            if let Some(rb) = self.world.bodies.get_mut(*h) {
+                rb.reset_forces(true);
+            }
+        }
+        for i in 0..self.joints.len() {
+            let Some(rb) = self.world.bodies.get(self.child[i]) else {
+                continue;
+            };
+            // The URDF axis is expressed in the joint frame, which is the child link frame.
+            let a = *rb.rotation() * self.axis_local[i];
+            let t = a * tau[i] as f32;
+            if let Some(rb) = self.world.bodies.get_mut(self.child[i]) {
+                rb.add_torque(t, true);
+            }
+            if let Some(rb) = self.world.bodies.get_mut(self.parent[i]) {
+                rb.add_torque(-t, true);
+            }
+        }
+        self.world.step();
+        Ok(())
+    }
+}
+
+impl RapierArm {
+    /// Mass (kg) and principal inertia of each moving body, child of joint `i` (diagnostics).
+    pub fn body_mass_properties(&self) -> Vec<(f64, [f64; 3])> {
+        self.child
+            .iter()
+            .filter_map(|h| self.world.bodies.get(*h))
+            .map(|rb| {
+                let mp = rb.mass_properties().local_mprops;
+                let i = mp.principal_inertia();
+                (
+                    f64::from(mp.mass()),
+                    [f64::from(i.x), f64::from(i.y), f64::from(i.z)],
+                )
+            })
+            .collect()
+    }
+}

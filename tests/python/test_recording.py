@@ -1,0 +1,89 @@
+"""The simulator's MCAP log and plots, read back by independent tools: the `mcap` Python reader
+(Foxglove's own), `jsonschema` for every message against the schema stored in the file."""
+
+import json
+import os
+import pathlib
+import re
+import subprocess
+
+import pytest
+
+mcap_reader = pytest.importorskip("mcap.reader")
+jsonschema = pytest.importorskip("jsonschema")
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+DURATION = 1.0
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("m16ib")
+    exe = ROOT / "target" / "debug" / "examples" / "m16ib_swinging"
+    if os.environ.get("KVS_REBUILD", "1") != "0" or not exe.exists():
+        subprocess.run(["cargo", "build", "--quiet", "--example", "m16ib_swinging"], cwd=ROOT, check=True)
+    res = subprocess.run(
+        [str(exe), "--duration", str(DURATION), "--out", str(out)],
+        cwd=ROOT, check=True, capture_output=True, text=True,
+    )
+    assert "Completed" in res.stdout, res.stdout
+    return out, res.stdout
+
+
+def read_all(path):
+    with open(path, "rb") as f:
+        reader = mcap_reader.make_reader(f)
+        summary = reader.get_summary()
+        msgs = [(s, c, m) for s, c, m in reader.iter_messages()]
+    return summary, msgs
+
+
+def test_mcap_channels_schemas_and_messages(run_dir):
+    out, stdout = run_dir
+    summary, msgs = read_all(out / "m16ib_swinging.mcap")
+    topics = {c.topic: c for c in summary.channels.values()}
+    assert set(topics) == {"/tf", "/scene", "/kvs/errors", "/kvs/joints", "/kvs/target", "/kvs/vision"}
+    names = {t: summary.schemas[c.schema_id].name for t, c in topics.items()}
+    assert names["/tf"] == "foxglove.FrameTransforms"
+    assert names["/scene"] == "foxglove.SceneUpdate"
+    for c in topics.values():
+        assert c.message_encoding == "json"
+        assert summary.schemas[c.schema_id].encoding == "jsonschema"
+    ticks = int(round(DURATION / 1e-3)) + 1
+    counts = {}
+    last_time = {}
+    validators = {}
+    for schema, channel, message in msgs:
+        counts[channel.topic] = counts.get(channel.topic, 0) + 1
+        assert message.log_time >= last_time.get(channel.topic, 0), "log times must not go back"
+        last_time[channel.topic] = message.log_time
+        body = json.loads(message.data)
+        v = validators.setdefault(
+            schema.id, jsonschema.Draft7Validator(json.loads(schema.data))
+        )
+        errors = list(v.iter_errors(body))
+        assert not errors, (channel.topic, errors[0].message)
+        if channel.topic == "/tf":
+            frames = {t["child_frame_id"] for t in body["transforms"]}
+            assert {"link_1", "link_6", "tool", "target"} <= frames
+            for t in body["transforms"]:
+                q = t["rotation"]
+                assert abs(q["x"] ** 2 + q["y"] ** 2 + q["z"] ** 2 + q["w"] ** 2 - 1) < 1e-9
+        if channel.topic == "/kvs/vision":
+            assert 0.033 - 1e-9 <= body["latency"] <= 0.034 + 1e-9
+    assert counts["/kvs/errors"] == ticks
+    assert counts["/kvs/joints"] == ticks
+    assert counts["/tf"] == counts["/scene"] == (ticks - 1) // 10 + 1
+    # One vision event per delivered measurement, as the run reports ("..., N delivered").
+    delivered = int(re.search(r"(\d+) delivered", stdout).group(1))
+    assert delivered >= 1
+    assert counts["/kvs/vision"] == delivered
+
+
+def test_plots_are_pngs(run_dir):
+    run_dir, _ = run_dir
+    for name in ["tracking", "torques", "velocities", "path"]:
+        p = run_dir / f"m16ib_swinging_{name}.png"
+        data = p.read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n"
+        assert len(data) > 20_000, f"{p} looks empty"
