@@ -32,7 +32,7 @@ CASES = [
 
 
 def crosscheck_binary():
-    exe = ROOT / "target" / "debug" / "examples" / "crosscheck"
+    exe = pathlib.Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target")) / "debug" / "examples" / "crosscheck"
     if not exe.exists() or os.environ.get("KVS_REBUILD", "1") == "1":
         subprocess.run(["cargo", "build", "--quiet", "--example", "crosscheck"], cwd=ROOT, check=True)
     return exe

@@ -19,7 +19,7 @@ DURATION = 1.0
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("m16ib")
-    exe = ROOT / "target" / "debug" / "examples" / "m16ib_swinging"
+    exe = pathlib.Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target")) / "debug" / "examples" / "m16ib_swinging"
     if os.environ.get("KVS_REBUILD", "1") != "0" or not exe.exists():
         subprocess.run(["cargo", "build", "--quiet", "--example", "m16ib_swinging"], cwd=ROOT, check=True)
     res = subprocess.run(
