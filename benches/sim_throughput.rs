@@ -39,8 +39,15 @@ fn main() {
     let mut sc = Scenario::m16ib_swinging().expect("scenario");
     sc.duration = 10.0;
     println!("10 s M-16iB swinging-target run, 1 kHz control, {reps} runs each");
-    time_runs("paper plant (flexible, 2 RK4 substeps)", &sc, reps);
-    for sub in [1usize, 4] {
+    time_runs(
+        &format!(
+            "paper plant (default: flexible, {} RK4 substep)",
+            sc.plant.substeps
+        ),
+        &sc,
+        reps,
+    );
+    for sub in [2usize, 4] {
         let mut s = sc.clone();
         s.plant.substeps = sub;
         time_runs(
@@ -51,5 +58,9 @@ fn main() {
     }
     let mut rigid = sc.clone();
     rigid.plant.flexible = None;
-    time_runs("rigid plant (2 RK4 substeps)", &rigid, reps);
+    time_runs(
+        &format!("rigid plant ({} RK4 substep)", rigid.plant.substeps),
+        &rigid,
+        reps,
+    );
 }
