@@ -95,13 +95,7 @@ impl Default for CameraConfig {
 impl CameraConfig {
     /// Checks every field; the error names it.
     pub fn validate(&self) -> Result<(), SimError> {
-        let bad = |field: &'static str, reason: &'static str| {
-            Err(SimError::Config {
-                field,
-                reason,
-                index: None,
-            })
-        };
+        let bad = |field: &'static str, reason: &'static str| Err(SimError::config(field, reason));
         if !self.mount.is_finite() {
             return bad("camera.mount", "must be finite");
         }

@@ -73,6 +73,17 @@ impl core::fmt::Display for SimError {
 
 impl std::error::Error for SimError {}
 
+impl SimError {
+    /// A [`SimError::Config`] for `field` without an index.
+    pub fn config(field: &'static str, reason: &'static str) -> Self {
+        Self::Config {
+            field,
+            reason,
+            index: None,
+        }
+    }
+}
+
 impl From<kvs_core::ModelError> for SimError {
     fn from(e: kvs_core::ModelError) -> Self {
         Self::Model(e)

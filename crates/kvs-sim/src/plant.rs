@@ -189,13 +189,7 @@ impl<const N: usize> PlantConfig<N> {
 
     /// Checks every field; the error names it.
     pub fn validate(&self) -> Result<(), SimError> {
-        let bad = |field: &'static str, reason: &'static str| {
-            Err(SimError::Config {
-                field,
-                reason,
-                index: None,
-            })
-        };
+        let bad = |field: &'static str, reason: &'static str| Err(SimError::config(field, reason));
         let bad_i = |field: &'static str, reason: &'static str, i: usize| {
             Err(SimError::Config {
                 field,
