@@ -280,7 +280,7 @@ pub fn aba<'d, const N: usize>(
                 .add(&ia.mul_motion(&data.c[i]))
                 .add(&u.scale(ui / d));
             let x = data.x_local[i];
-            let add = ia.expressed_in_parent(&x);
+            let add = ia.expressed_in_parent(&x, model.joint(i).elementary_axis());
             data.ia[i - 1].add_assign(&add);
             let fp = x.force_to_parent(&pa);
             data.pa[i - 1] = data.pa[i - 1].add(&fp);

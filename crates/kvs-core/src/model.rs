@@ -170,9 +170,27 @@ impl Joint {
         self
     }
 
+    /// `Some(k)` when this is a revolute joint whose origin has no rotation and whose axis is
+    /// `±e_k`: then `X(q).rot` is an elementary rotation about axis `k`, which the dynamics
+    /// exploit (most industrial arm descriptions, the shipped presets included, are like this).
+    #[inline]
+    pub fn elementary_axis(&self) -> Option<usize> {
+        if self.kind != JointKind::Revolute || self.origin.rot != Matrix3::identity() {
+            return None;
+        }
+        let a = &self.axis;
+        (0..3).find(|&k| a[k].abs() == 1.0 && a[(k + 1) % 3] == 0.0 && a[(k + 2) % 3] == 0.0)
+    }
+
     /// The joint transform `X(q)`: pose of the moving link frame in the previous link frame.
     #[inline]
     pub fn transform(&self, q: f64) -> Transform {
+        if let Some(k) = self.elementary_axis() {
+            return Transform {
+                rot: crate::spatial::elementary_rotation(k, self.axis[k] * q),
+                trans: self.origin.trans,
+            };
+        }
         match self.kind {
             JointKind::Revolute => Transform {
                 rot: self.origin.rot * crate::spatial::axis_angle(&self.axis, q),

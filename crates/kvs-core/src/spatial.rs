@@ -164,6 +164,39 @@ pub fn axis_angle(axis: &Vector3<f64>, angle: f64) -> Matrix3<f64> {
     )
 }
 
+/// Rotation by `angle` (rad) about coordinate axis `k` (0 = x, 1 = y, 2 = z).
+#[inline]
+pub fn elementary_rotation(k: usize, angle: f64) -> Matrix3<f64> {
+    let (s, c) = libm_sincos(angle);
+    let (i, j) = ((k + 1) % 3, (k + 2) % 3);
+    let mut r = Matrix3::identity();
+    r[(i, i)] = c;
+    r[(i, j)] = -s;
+    r[(j, i)] = s;
+    r[(j, j)] = c;
+    r
+}
+
+/// `R M Rᵀ` for `R` an elementary rotation about axis `k` whose cosine and sine are `c`, `s`:
+/// only the two rows and columns other than `k` mix (24 multiplications instead of 54).
+#[inline]
+fn conjugate_elementary(m: &Matrix3<f64>, k: usize, c: f64, s: f64) -> Matrix3<f64> {
+    let (i, j) = ((k + 1) % 3, (k + 2) % 3);
+    let mut t = *m;
+    for col in 0..3 {
+        let (a, b) = (m[(i, col)], m[(j, col)]);
+        t[(i, col)] = c * a - s * b;
+        t[(j, col)] = s * a + c * b;
+    }
+    let mut out = t;
+    for row in 0..3 {
+        let (a, b) = (t[(row, i)], t[(row, j)]);
+        out[(row, i)] = c * a - s * b;
+        out[(row, j)] = s * a + c * b;
+    }
+    out
+}
+
 #[inline]
 pub(crate) fn libm_sincos(x: f64) -> (f64, f64) {
     (
@@ -441,13 +474,28 @@ impl ArtInertia {
     /// `Xᵀ I X` for `x` the pose of the child in the parent: re-expresses a child-frame inertia
     /// in the parent frame. Rotate every block, then shift the origin by `p`:
     /// `A'' = A' + S + Sᵀ − P C' P` with `S = P B'ᵀ`, `B'' = B' + P C'`, `C'' = C'` (`P = [p]×`).
+    ///
+    /// `elementary = Some(k)` promises that `x.rot` is a rotation about coordinate axis `k`
+    /// ([`crate::model::Joint::elementary_axis`]); the rotation step then mixes two rows and
+    /// columns only.
     #[inline]
-    pub(crate) fn expressed_in_parent(&self, x: &Transform) -> Self {
+    pub(crate) fn expressed_in_parent(&self, x: &Transform, elementary: Option<usize>) -> Self {
         let r = &x.rot;
-        let rt = r.transpose();
-        let a = r * self.a * rt;
-        let b = r * self.b * rt;
-        let c = r * self.c * rt;
+        let (a, b, c) = match elementary {
+            Some(k) => {
+                let i = (k + 1) % 3;
+                let (cs, sn) = (r[(i, i)], r[((k + 2) % 3, i)]);
+                (
+                    conjugate_elementary(&self.a, k, cs, sn),
+                    conjugate_elementary(&self.b, k, cs, sn),
+                    conjugate_elementary(&self.c, k, cs, sn),
+                )
+            }
+            None => {
+                let rt = r.transpose();
+                (r * self.a * rt, r * self.b * rt, r * self.c * rt)
+            }
+        };
         let p = skew(&x.trans);
         let pc = p * c;
         let s = p * b.transpose();
@@ -533,6 +581,27 @@ mod tests {
             v.dot(&f),
             x.motion_to_parent(&v).dot(&x.force_to_parent(&f))
         ));
+    }
+
+    #[test]
+    fn elementary_congruence_matches_general() {
+        let ia = ArtInertia {
+            a: Matrix3::new(0.3, 0.01, 0.02, 0.01, 0.2, 0.03, 0.02, 0.03, 0.1),
+            b: Matrix3::new(0.1, -0.2, 0.3, 0.05, 0.0, -0.4, 0.7, 0.2, -0.1),
+            c: Matrix3::new(2.0, 0.1, -0.2, 0.1, 1.5, 0.3, -0.2, 0.3, 1.8),
+        };
+        for k in 0..3 {
+            let mut axis = Vector3::zeros();
+            axis[k] = 1.0;
+            let x = Transform::new(elementary_rotation(k, 0.83), Vector3::new(0.2, -0.5, 0.9));
+            assert!((x.rot - axis_angle(&axis, 0.83)).norm() < 1e-15);
+            let fast = ia.expressed_in_parent(&x, Some(k));
+            let general = ia.expressed_in_parent(&x, None);
+            let d = (fast.a - general.a).norm()
+                + (fast.b - general.b).norm()
+                + (fast.c - general.c).norm();
+            assert!(d < 1e-14, "axis {k}: {d}");
+        }
     }
 
     #[test]
