@@ -8,6 +8,7 @@ extern crate std;
 pub mod camera;
 pub mod data;
 pub mod dynamics;
+pub mod imaging;
 pub mod kinematics;
 pub mod model;
 pub mod name;
