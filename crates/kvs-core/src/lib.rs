@@ -17,6 +17,7 @@ pub mod reduced;
 pub mod spatial;
 #[cfg(feature = "urdf")]
 pub mod urdf;
+pub mod vsdc;
 pub mod wrist;
 
 pub use data::Data;

@@ -3,6 +3,7 @@
 
 pub mod camera;
 pub mod controller;
+pub mod estimation;
 pub mod metrics;
 pub mod plant;
 #[cfg(feature = "plot")]
@@ -19,6 +20,7 @@ pub use camera::{CameraConfig, CameraSensor, Features, VisionMeasurement};
 pub use controller::{
     ControlInput, ControlOutput, Controller, JointPd, TargetEstimate, VisionIkPd,
 };
+pub use estimation::{compare_estimators, EstimatorComparison, EstimatorProbe};
 pub use metrics::{Clearance, Metrics, MetricsConfig};
 pub use plant::{FlexibleJoints, FrictionTruth, JointMeasurement, Plant, PlantConfig, PlantState};
 pub use scenario::{RunLog, RunOutcome, Scenario, TickRecord};

@@ -138,6 +138,28 @@ pub fn m16ib_camera_mount() -> Transform {
 }
 
 impl Scenario<6> {
+    /// A joint PD (bandwidth `hz`, damping `zeta`) tracking the inverse kinematics of the **true**
+    /// target pose: an oracle that needs no vision, to move the robot while something else (an
+    /// estimator, a recording) is under test. Velocity and acceleration references are central
+    /// differences of the IK over ±1 ms.
+    pub fn oracle_controller(&self, hz: f64, zeta: f64) -> crate::JointPd<6> {
+        let model = self.model;
+        let mut target: Target = self.target.clone();
+        let mut near = self.q0;
+        let mut ik = move |t: f64| {
+            let q = inverse_kinematics_6(&model, &target.state(t).pose, &near).unwrap_or(near);
+            near = q;
+            SVector::<f64, 6>::from_column_slice(&q)
+        };
+        let h = 1e-3;
+        crate::JointPd::new(&self.model, &self.q0, hz, zeta).with_reference(Box::new(move |t| {
+            let q1 = ik(t + h);
+            let q0 = ik(t);
+            let qm = ik(t - h);
+            (q0, (q1 - qm) / (2.0 * h), (q1 - q0 * 2.0 + qm) / (h * h))
+        }))
+    }
+
     /// The paper's main task (Fig. 6): the M-16iB-like arm with a gripper TCP, the swinging
     /// workpiece ([`PendulumConfig::default`]), the eye-in-hand camera at 30 Hz / 33 ms, the
     /// high-fidelity plant ([`PlantConfig::paper`]), 8 s. The grasp approach axis points forward

@@ -45,29 +45,11 @@ fn m16ib_preset_sees_the_target_at_start_and_at_the_grasp() {
     }
 }
 
-fn oracle_pd(sc: &Scenario<6>) -> JointPd<6> {
-    let model = sc.model;
-    let mut target: Target = sc.target.clone();
-    let mut near = sc.q0;
-    let ik = move |t: f64, near: &mut [f64; 6], target: &mut Target| {
-        let q = inverse_kinematics_6(&model, &target.state(t).pose, near).unwrap_or(*near);
-        *near = q;
-        SVector::<f64, 6>::from_column_slice(&q)
-    };
-    let h = 1e-3;
-    JointPd::new(&sc.model, &sc.q0, 8.0, 1.0).with_reference(Box::new(move |t| {
-        let q1 = ik(t + h, &mut near, &mut target);
-        let q0 = ik(t, &mut near, &mut target);
-        let qm = ik(t - h, &mut near, &mut target);
-        (q0, (q1 - qm) / (2.0 * h), (q1 - q0 * 2.0 + qm) / (h * h))
-    }))
-}
-
 #[test]
 fn oracle_joint_reference_tracks_the_swinging_target_on_the_paper_plant() {
     let mut sc = Scenario::m16ib_swinging().unwrap();
     sc.duration = 4.0;
-    let mut pd = oracle_pd(&sc);
+    let mut pd = sc.oracle_controller(8.0, 1.0);
     let log = sc.run(&mut pd).unwrap();
     assert_eq!(log.outcome, RunOutcome::Completed);
     assert_eq!(log.records.len(), 4001);

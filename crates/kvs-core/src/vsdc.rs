@@ -1,0 +1,1355 @@
+//! VSDC, visual sensing dynamics compensation: a multi-rate, latency-compensating Kalman estimator
+//! of the target's motion in the robot base frame.
+//!
+//! The camera delivers a measurement every vision period (30 Hz) about one latency (33 ms) after
+//! the image was taken. The control loop needs the target *now*, every tick (1 kHz). The estimator:
+//!
+//! 1. predicts every tick ([`TargetEstimator::predict`]);
+//! 2. when a measurement arrives, goes back to its **capture time** (known per measurement from its
+//!    timestamp, never assumed constant), fuses it there, and re-propagates to now
+//!    ([`TargetEstimator::update`]). Measurements are fused in capture-time order; the posterior at
+//!    the last capture time (the *anchor*) is kept, so the rewind costs one prediction and no
+//!    replay of stored ticks;
+//! 3. predicts the trajectory over the next vision period at control-rate resolution
+//!    ([`TargetEstimator::predict_trajectory`]), the "blind reckoning" of eq. (10)–(11).
+//!
+//! [`Vsdc`] adds the eye-in-hand part: a fixed-capacity history of joint states, so a camera-frame
+//! measurement is moved to the base frame with the camera pose **at capture time**.
+//!
+//! # Models
+//!
+//! Position, per base axis (the three axes are filtered independently; the measurement noise is
+//! rotated to the base frame at capture time and its diagonal used):
+//!
+//! - [`MotionModel::ConstantVelocity`]: white-noise acceleration, state `(p, v)`;
+//! - [`MotionModel::Singer`]: exponentially correlated acceleration (Singer 1970), state
+//!   `(p, v, a)`;
+//! - [`MotionModel::Oscillator`]: a damped oscillator `p̈ = −ω²(p − c) − 2ζω ṗ` whose centre `c`,
+//!   `k = ω²` and `b = 2ζω` are states too (extended Kalman filter), state `(p, v, c, k, b)`: the
+//!   swinging workpiece, with frequency and damping estimated.
+//!
+//! Orientation: `R_bt` with a constant-angular-velocity model, as an error-state filter on
+//! `(δθ, ω)` with the left (base-frame) error `R = exp([δθ]×) R̂`.
+//!
+//! Discretisation: the mean is integrated by RK4 in substeps of at most
+//! [`VsdcConfig::max_substep`]; the covariance by `Φ = exp(AΔ)` (4th-order series, `A` the
+//! Jacobian at the start) and `Q ≈ Q_c Δ + (A Q_c + Q_c Aᵀ) Δ²/2 + A Q_c Aᵀ Δ³/3` (exact for the
+//! constant-velocity model).
+//!
+//! # Robustness
+//!
+//! A measurement is rejected, counted, and reported in [`Estimate::event`] when it has a NaN/Inf,
+//! a capture time in the future, a duplicate sequence number or capture time, a capture time
+//! older than the last fused one (out of order) or than [`VsdcConfig::max_latency`] (older than
+//! the history), or a Mahalanobis distance above the gate. `max_outliers` consecutive gated
+//! measurements mean the target really moved: the filter restarts from the next one. Without
+//! measurements the estimate keeps predicting with growing covariance; its staleness is reported
+//! and after [`VsdcConfig::restart_after`] the next measurement restarts the filter cleanly.
+
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+
+use crate::imaging::{rotation_exp, rotation_log};
+use crate::kinematics::{forward_kinematics, frame_pose};
+use crate::model::{FrameId, Model};
+use crate::spatial::{skew, Transform};
+use crate::Data;
+
+/// Position motion model (per base axis).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum MotionModel {
+    /// Constant velocity driven by white acceleration of power spectral density `accel_psd`
+    /// (m²/s³).
+    ConstantVelocity {
+        /// Acceleration PSD (m²/s³).
+        accel_psd: f64,
+    },
+    /// Singer model: acceleration is a first-order Gauss–Markov process with standard deviation
+    /// `accel_std` (m/s²) and correlation time `tau` (s).
+    Singer {
+        /// Stationary acceleration standard deviation (m/s²).
+        accel_std: f64,
+        /// Correlation time (s).
+        tau: f64,
+    },
+    /// Damped oscillator with estimated centre, frequency and damping.
+    Oscillator {
+        /// Residual acceleration PSD (m²/s³): what the oscillator does not explain.
+        accel_psd: f64,
+        /// Prior natural frequency ω (rad/s).
+        omega: f64,
+        /// Prior damping ratio ζ (1).
+        zeta: f64,
+        /// Prior standard deviation of ω (rad/s).
+        omega_std: f64,
+        /// Prior standard deviation of ζ (1).
+        zeta_std: f64,
+        /// Prior standard deviation of the centre about the first measurement (m).
+        center_std: f64,
+        /// Random-walk drift of ω (rad/s per √s) and of ζ (per √s), and of the centre (m/√s).
+        drift: [f64; 3],
+        /// Bounds on the estimated ω (rad/s).
+        omega_range: [f64; 2],
+    },
+}
+
+impl MotionModel {
+    /// The swinging workpiece: a pendulum of about 1 m (ω ≈ 3 rad/s), lightly damped.
+    pub const PENDULUM: Self = Self::Oscillator {
+        accel_psd: 0.01,
+        omega: 3.0,
+        zeta: 0.02,
+        omega_std: 3.0,
+        zeta_std: 0.05,
+        center_std: 0.3,
+        drift: [0.02, 0.002, 0.002],
+        omega_range: [0.3, 20.0],
+    };
+
+    /// Size of the per-axis state (2, 3 or 5).
+    pub fn state_dim(&self) -> usize {
+        match self {
+            Self::ConstantVelocity { .. } => 2,
+            Self::Singer { .. } => 3,
+            Self::Oscillator { .. } => 5,
+        }
+    }
+}
+
+/// Orientation estimation settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OrientationConfig {
+    /// Angular acceleration PSD (rad²/s³).
+    pub ang_accel_psd: f64,
+    /// Measurement noise of the orientation, per axis (rad).
+    pub meas_std: f64,
+    /// Prior angular velocity standard deviation (rad/s).
+    pub init_ang_vel_std: f64,
+    /// Mahalanobis² gate (3 DOF).
+    pub gate: f64,
+}
+
+impl Default for OrientationConfig {
+    fn default() -> Self {
+        Self {
+            ang_accel_psd: 0.05,
+            meas_std: 0.2f64.to_radians(),
+            init_ang_vel_std: 0.5,
+            gate: 16.27,
+        }
+    }
+}
+
+/// Estimator configuration. All times in seconds, lengths in metres.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct VsdcConfig {
+    /// Position motion model.
+    pub model: MotionModel,
+    /// Position measurement noise (m), per **camera** axis (stereo depth is usually worse).
+    pub meas_pos_std: [f64; 3],
+    /// Prior velocity standard deviation (m/s).
+    pub init_vel_std: f64,
+    /// Prior acceleration standard deviation (m/s², Singer).
+    pub init_accel_std: f64,
+    /// Orientation estimation; `None` for a point target (e.g. the planar arm's PSD).
+    pub orientation: Option<OrientationConfig>,
+    /// Mahalanobis² gate of the position innovation (3 DOF; 16.27 = 99.9 %).
+    pub gate: f64,
+    /// Consecutive gated measurements after which the filter restarts.
+    pub max_outliers: u32,
+    /// A measurement older than this when it arrives is rejected (s): also the span of the
+    /// joint-state history [`Vsdc`] needs.
+    pub max_latency: f64,
+    /// Tolerance on capture times after "now" (clock jitter) (s).
+    pub future_tolerance: f64,
+    /// Without a fused measurement for this long the status is [`Status::Coasting`] (s).
+    pub stale_after: f64,
+    /// Without one for this long the filter is [`Status::Lost`] and restarts on the next (s).
+    pub restart_after: f64,
+    /// Largest RK4 substep of the mean (s).
+    pub max_substep: f64,
+}
+
+impl Default for VsdcConfig {
+    fn default() -> Self {
+        Self {
+            model: MotionModel::PENDULUM,
+            meas_pos_std: [1e-3; 3],
+            init_vel_std: 1.0,
+            init_accel_std: 5.0,
+            orientation: Some(OrientationConfig::default()),
+            gate: 16.27,
+            max_outliers: 5,
+            max_latency: 0.2,
+            future_tolerance: 1e-4,
+            stale_after: 0.1,
+            restart_after: 1.0,
+            max_substep: 0.005,
+        }
+    }
+}
+
+/// A configuration field out of range.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct VsdcError {
+    /// The field.
+    pub field: &'static str,
+    /// What is wrong.
+    pub reason: &'static str,
+}
+
+impl core::fmt::Display for VsdcError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "vsdc config: {}: {}", self.field, self.reason)
+    }
+}
+
+impl core::error::Error for VsdcError {}
+
+fn check(ok: bool, field: &'static str, reason: &'static str) -> Result<(), VsdcError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(VsdcError { field, reason })
+    }
+}
+
+fn pos(x: f64) -> bool {
+    x.is_finite() && x > 0.0
+}
+
+fn nonneg(x: f64) -> bool {
+    x.is_finite() && x >= 0.0
+}
+
+impl VsdcConfig {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), VsdcError> {
+        match self.model {
+            MotionModel::ConstantVelocity { accel_psd } => check(
+                nonneg(accel_psd),
+                "model.accel_psd",
+                "must be finite and >= 0",
+            )?,
+            MotionModel::Singer { accel_std, tau } => {
+                check(
+                    nonneg(accel_std),
+                    "model.accel_std",
+                    "must be finite and >= 0",
+                )?;
+                check(pos(tau), "model.tau", "must be finite and > 0")?;
+            }
+            MotionModel::Oscillator {
+                accel_psd,
+                omega,
+                zeta,
+                omega_std,
+                zeta_std,
+                center_std,
+                drift,
+                omega_range,
+            } => {
+                check(
+                    nonneg(accel_psd),
+                    "model.accel_psd",
+                    "must be finite and >= 0",
+                )?;
+                check(
+                    pos(omega_range[0]) && pos(omega_range[1]) && omega_range[0] < omega_range[1],
+                    "model.omega_range",
+                    "must be finite, > 0 and increasing",
+                )?;
+                check(
+                    omega >= omega_range[0] && omega <= omega_range[1],
+                    "model.omega",
+                    "must lie in omega_range",
+                )?;
+                check(
+                    nonneg(zeta) && zeta < 1.0,
+                    "model.zeta",
+                    "must be in [0, 1)",
+                )?;
+                check(
+                    nonneg(omega_std),
+                    "model.omega_std",
+                    "must be finite and >= 0",
+                )?;
+                check(
+                    nonneg(zeta_std),
+                    "model.zeta_std",
+                    "must be finite and >= 0",
+                )?;
+                check(
+                    pos(center_std),
+                    "model.center_std",
+                    "must be finite and > 0",
+                )?;
+                check(
+                    drift.iter().all(|&d| nonneg(d)),
+                    "model.drift",
+                    "must be finite and >= 0",
+                )?;
+            }
+        }
+        check(
+            self.meas_pos_std.iter().all(|&s| pos(s)),
+            "meas_pos_std",
+            "must be finite and > 0",
+        )?;
+        check(
+            pos(self.init_vel_std),
+            "init_vel_std",
+            "must be finite and > 0",
+        )?;
+        check(
+            pos(self.init_accel_std),
+            "init_accel_std",
+            "must be finite and > 0",
+        )?;
+        if let Some(o) = &self.orientation {
+            check(
+                nonneg(o.ang_accel_psd),
+                "orientation.ang_accel_psd",
+                "must be finite and >= 0",
+            )?;
+            check(
+                pos(o.meas_std),
+                "orientation.meas_std",
+                "must be finite and > 0",
+            )?;
+            check(
+                pos(o.init_ang_vel_std),
+                "orientation.init_ang_vel_std",
+                "must be finite and > 0",
+            )?;
+            check(pos(o.gate), "orientation.gate", "must be finite and > 0")?;
+        }
+        check(pos(self.gate), "gate", "must be finite and > 0")?;
+        check(self.max_outliers >= 1, "max_outliers", "must be >= 1")?;
+        check(
+            pos(self.max_latency),
+            "max_latency",
+            "must be finite and > 0",
+        )?;
+        check(
+            nonneg(self.future_tolerance),
+            "future_tolerance",
+            "must be finite and >= 0",
+        )?;
+        check(
+            pos(self.stale_after),
+            "stale_after",
+            "must be finite and > 0",
+        )?;
+        check(
+            pos(self.restart_after) && self.restart_after >= self.stale_after,
+            "restart_after",
+            "must be finite and >= stale_after",
+        )?;
+        check(
+            pos(self.max_substep),
+            "max_substep",
+            "must be finite and > 0",
+        )?;
+        Ok(())
+    }
+}
+
+/// Where the estimator stands.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Status {
+    /// No measurement fused yet (or restarting): the estimate is not valid.
+    #[default]
+    Uninitialized,
+    /// Measurements arrive; the estimate is current.
+    Tracking,
+    /// No fused measurement for longer than `stale_after`: predicting blind.
+    Coasting,
+    /// No fused measurement for longer than `restart_after`: the estimate is unreliable and the
+    /// next measurement restarts the filter.
+    Lost,
+}
+
+/// Why a measurement was not fused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Rejection {
+    /// A NaN or infinite value.
+    NonFinite,
+    /// Capture time after the current time.
+    Future,
+    /// Same sequence number or capture time as the last fused measurement.
+    Duplicate,
+    /// Capture time before the last fused measurement's.
+    OutOfOrder,
+    /// Older than `max_latency`, or than the joint history covers.
+    TooOld,
+    /// Mahalanobis distance above the gate.
+    Outlier,
+}
+
+/// What happened to the measurement given this tick.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Event {
+    /// No measurement this tick.
+    #[default]
+    None,
+    /// Fused.
+    Fused,
+    /// Started (or restarted) the filter from it.
+    Initialized,
+    /// Rejected.
+    Rejected(Rejection),
+}
+
+/// Counts since construction.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Fused measurements.
+    pub fused: u64,
+    /// Filter (re)starts.
+    pub restarts: u64,
+    /// Rejections by reason: non-finite, future, duplicate, out of order, too old, outlier.
+    pub rejected: [u64; 6],
+    /// Measurements whose position was fused but whose orientation failed its gate.
+    pub orientation_outliers: u64,
+}
+
+impl Counters {
+    fn reject(&mut self, r: Rejection) {
+        let i = match r {
+            Rejection::NonFinite => 0,
+            Rejection::Future => 1,
+            Rejection::Duplicate => 2,
+            Rejection::OutOfOrder => 3,
+            Rejection::TooOld => 4,
+            Rejection::Outlier => 5,
+        };
+        self.rejected[i] += 1;
+    }
+}
+
+/// The innovation of the last processed (fused or gated) measurement.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Innovation {
+    /// Capture time (s).
+    pub capture_time: f64,
+    /// Sequence number.
+    pub seq: u64,
+    /// Position innovation, base frame (m).
+    pub position: Vector3<f64>,
+    /// Orientation innovation `log(R_meas R̂ᵀ)`, base frame (rad).
+    pub orientation: Vector3<f64>,
+    /// Mahalanobis² of the position innovation.
+    pub d2_position: f64,
+    /// Mahalanobis² of the orientation innovation.
+    pub d2_orientation: f64,
+}
+
+/// The estimator's output at one time.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Estimate {
+    /// Time of the estimate (s).
+    pub t: f64,
+    /// Status.
+    pub status: Status,
+    /// Target position, base frame (m).
+    pub position: Vector3<f64>,
+    /// Target velocity (m/s).
+    pub velocity: Vector3<f64>,
+    /// Target acceleration (m/s²) as the model predicts it (zero for constant velocity).
+    pub acceleration: Vector3<f64>,
+    /// Target orientation `R_bt` (identity without orientation estimation).
+    pub rotation: Matrix3<f64>,
+    /// Angular velocity, base frame (rad/s).
+    pub angular_velocity: Vector3<f64>,
+    /// Variances of position (m²), per base axis.
+    pub position_var: Vector3<f64>,
+    /// Variances of velocity (m²/s²).
+    pub velocity_var: Vector3<f64>,
+    /// Variances of the orientation error (rad²).
+    pub orientation_var: Vector3<f64>,
+    /// Variances of the angular velocity (rad²/s²).
+    pub angular_velocity_var: Vector3<f64>,
+    /// Time since the capture of the last fused measurement (s; infinite before the first).
+    pub staleness: f64,
+    /// Estimated ω per axis (rad/s) and ζ per axis, oscillator model only (zeros otherwise).
+    pub oscillator: [[f64; 2]; 3],
+    /// Innovation of the last processed measurement.
+    pub innovation: Innovation,
+    /// What happened to this tick's measurement.
+    pub event: Event,
+    /// Counters.
+    pub counters: Counters,
+}
+
+impl Estimate {
+    /// The estimated pose `T_bt`.
+    pub fn pose(&self) -> Transform {
+        Transform::new(self.rotation, self.position)
+    }
+
+    /// Whether the estimate can be used (initialised and not lost).
+    pub fn is_valid(&self) -> bool {
+        matches!(self.status, Status::Tracking | Status::Coasting)
+    }
+}
+
+/// A predicted target sample.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TargetSample {
+    /// Time (s).
+    pub t: f64,
+    /// Position (m).
+    pub position: Vector3<f64>,
+    /// Velocity (m/s).
+    pub velocity: Vector3<f64>,
+    /// Acceleration (m/s²).
+    pub acceleration: Vector3<f64>,
+    /// Orientation `R_bt`.
+    pub rotation: Matrix3<f64>,
+    /// Angular velocity (rad/s).
+    pub angular_velocity: Vector3<f64>,
+}
+
+/// A measurement already in the base frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BaseObservation {
+    /// Sequence number (strictly increasing; gaps are fine).
+    pub seq: u64,
+    /// Capture time (s), same clock as the estimator's.
+    pub capture_time: f64,
+    /// Target position, base frame (m).
+    pub position: Vector3<f64>,
+    /// Measurement variance per base axis (m²).
+    pub position_var: Vector3<f64>,
+    /// Target orientation `R_bt`, if measured.
+    pub rotation: Option<Matrix3<f64>>,
+}
+
+/// Maximum state dimension of the per-axis filter.
+const D: usize = 5;
+type Vd = SVector<f64, D>;
+type Md = SMatrix<f64, D, D>;
+
+/// One axis's filter: state and covariance, only the first `dim` entries used.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Axis {
+    x: Vd,
+    p: Md,
+}
+
+/// The orientation filter.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Orient {
+    r: Matrix3<f64>,
+    w: Vector3<f64>,
+    p: SMatrix<f64, 6, 6>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Snapshot {
+    t: f64,
+    axes: [Axis; 3],
+    orient: Orient,
+}
+
+/// Model constants resolved once from the configuration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Dyn {
+    dim: usize,
+    kind: u8, // 0 CV, 1 Singer, 2 oscillator
+    alpha: f64,
+    qc: Vd,
+    k_range: [f64; 2],
+    b_max: f64,
+}
+
+impl Dyn {
+    fn new(m: &MotionModel) -> Self {
+        let mut qc = Vd::zeros();
+        match *m {
+            MotionModel::ConstantVelocity { accel_psd } => {
+                qc[1] = accel_psd;
+                Self {
+                    dim: 2,
+                    kind: 0,
+                    alpha: 0.0,
+                    qc,
+                    k_range: [0.0; 2],
+                    b_max: 0.0,
+                }
+            }
+            MotionModel::Singer { accel_std, tau } => {
+                qc[2] = 2.0 * accel_std * accel_std / tau;
+                Self {
+                    dim: 3,
+                    kind: 1,
+                    alpha: 1.0 / tau,
+                    qc,
+                    k_range: [0.0; 2],
+                    b_max: 0.0,
+                }
+            }
+            MotionModel::Oscillator {
+                accel_psd,
+                omega,
+                drift,
+                omega_range,
+                ..
+            } => {
+                qc[1] = accel_psd;
+                qc[2] = drift[2] * drift[2];
+                qc[3] = (2.0 * omega * drift[0]).powi(2);
+                qc[4] = (2.0 * omega * drift[1]).powi(2);
+                Self {
+                    dim: 5,
+                    kind: 2,
+                    alpha: 0.0,
+                    qc,
+                    k_range: [
+                        omega_range[0] * omega_range[0],
+                        omega_range[1] * omega_range[1],
+                    ],
+                    b_max: 2.0 * omega_range[1],
+                }
+            }
+        }
+    }
+
+    #[inline]
+    fn deriv(&self, x: &Vd) -> Vd {
+        let mut d = Vd::zeros();
+        d[0] = x[1];
+        match self.kind {
+            0 => {}
+            1 => {
+                d[1] = x[2];
+                d[2] = -self.alpha * x[2];
+            }
+            _ => d[1] = -x[3] * (x[0] - x[2]) - x[4] * x[1],
+        }
+        d
+    }
+
+    #[inline]
+    fn accel(&self, x: &Vd) -> f64 {
+        match self.kind {
+            0 => 0.0,
+            1 => x[2],
+            _ => -x[3] * (x[0] - x[2]) - x[4] * x[1],
+        }
+    }
+
+    #[inline]
+    fn jacobian(&self, x: &Vd) -> Md {
+        let mut a = Md::zeros();
+        a[(0, 1)] = 1.0;
+        match self.kind {
+            0 => {}
+            1 => {
+                a[(1, 2)] = 1.0;
+                a[(2, 2)] = -self.alpha;
+            }
+            _ => {
+                a[(1, 0)] = -x[3];
+                a[(1, 1)] = -x[4];
+                a[(1, 2)] = x[3];
+                a[(1, 3)] = -(x[0] - x[2]);
+                a[(1, 4)] = -x[1];
+            }
+        }
+        a
+    }
+
+    fn clamp(&self, x: &mut Vd) {
+        if self.kind == 2 {
+            x[3] = x[3].clamp(self.k_range[0], self.k_range[1]);
+            x[4] = x[4].clamp(0.0, self.b_max);
+        }
+    }
+
+    /// Propagates one axis by `dt ≥ 0`.
+    fn predict(&self, ax: &mut Axis, dt: f64, max_sub: f64) {
+        if dt <= 0.0 {
+            return;
+        }
+        let a = self.jacobian(&ax.x);
+        // Mean: RK4 substeps (exact for the linear models up to round-off).
+        let n = substeps(dt, max_sub);
+        let h = dt / n as f64;
+        let mut x = ax.x;
+        for _ in 0..n {
+            let k1 = self.deriv(&x);
+            let k2 = self.deriv(&(x + k1 * (0.5 * h)));
+            let k3 = self.deriv(&(x + k2 * (0.5 * h)));
+            let k4 = self.deriv(&(x + k3 * h));
+            x += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
+        }
+        self.clamp(&mut x);
+        ax.x = x;
+        // Covariance: Φ = exp(AΔ) by series, Q by the 3-term expansion.
+        let ad = a * dt;
+        let ad2 = ad * ad;
+        let phi =
+            Md::identity() + ad + ad2 * 0.5 + ad2 * ad * (1.0 / 6.0) + ad2 * ad2 * (1.0 / 24.0);
+        let qc = Md::from_diagonal(&self.qc);
+        let aq = a * qc;
+        let q = qc * dt
+            + (aq + aq.transpose()) * (0.5 * dt * dt)
+            + aq * a.transpose() * (dt * dt * dt / 3.0);
+        let p = phi * ax.p * phi.transpose() + q;
+        ax.p = (p + p.transpose()) * 0.5;
+    }
+}
+
+impl Orient {
+    fn start(o: &OrientationConfig, r: &Matrix3<f64>) -> Self {
+        let mut p = SMatrix::<f64, 6, 6>::zeros();
+        for k in 0..3 {
+            p[(k, k)] = o.meas_std * o.meas_std;
+            p[(k + 3, k + 3)] = o.init_ang_vel_std * o.init_ang_vel_std;
+        }
+        Self {
+            r: *r,
+            w: Vector3::zeros(),
+            p,
+        }
+    }
+
+    fn predict(&mut self, dt: f64, psd: f64) {
+        if dt <= 0.0 {
+            return;
+        }
+        self.r = rotation_exp(&(self.w * dt)) * self.r;
+        let mut a = SMatrix::<f64, 6, 6>::zeros();
+        a.fixed_view_mut::<3, 3>(0, 0).copy_from(&skew(&self.w));
+        a.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&Matrix3::identity());
+        let ad = a * dt;
+        let phi = SMatrix::<f64, 6, 6>::identity() + ad + ad * ad * 0.5;
+        let mut q = SMatrix::<f64, 6, 6>::zeros();
+        let (q11, q12, q22) = (psd * dt * dt * dt / 3.0, psd * dt * dt * 0.5, psd * dt);
+        for k in 0..3 {
+            q[(k, k)] = q11;
+            q[(k, k + 3)] = q12;
+            q[(k + 3, k)] = q12;
+            q[(k + 3, k + 3)] = q22;
+        }
+        let p = phi * self.p * phi.transpose() + q;
+        self.p = (p + p.transpose()) * 0.5;
+    }
+}
+
+/// The latency-compensating target estimator on base-frame measurements. Allocation-free;
+/// `Copy`, so a caller can snapshot it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TargetEstimator {
+    cfg: VsdcConfig,
+    dynm: Dyn,
+    anchor: Option<Snapshot>,
+    now: Snapshot,
+    status: Status,
+    last_seq: Option<u64>,
+    innovation: Innovation,
+    event: Event,
+    counters: Counters,
+    outliers: u32,
+    rot_outliers: u32,
+}
+
+impl TargetEstimator {
+    /// Builds an estimator; the configuration is validated.
+    pub fn new(cfg: VsdcConfig) -> Result<Self, VsdcError> {
+        cfg.validate()?;
+        let axis = Axis {
+            x: Vd::zeros(),
+            p: Md::zeros(),
+        };
+        Ok(Self {
+            cfg,
+            dynm: Dyn::new(&cfg.model),
+            anchor: None,
+            now: Snapshot {
+                t: f64::NEG_INFINITY,
+                axes: [axis; 3],
+                orient: Orient {
+                    r: Matrix3::identity(),
+                    w: Vector3::zeros(),
+                    p: SMatrix::zeros(),
+                },
+            },
+            status: Status::Uninitialized,
+            last_seq: None,
+            innovation: Innovation::default(),
+            event: Event::None,
+            counters: Counters::default(),
+            outliers: 0,
+            rot_outliers: 0,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &VsdcConfig {
+        &self.cfg
+    }
+
+    /// Forgets every measurement (counters are kept).
+    pub fn reset(&mut self) {
+        self.anchor = None;
+        self.status = Status::Uninitialized;
+        self.outliers = 0;
+        self.rot_outliers = 0;
+        self.last_seq = None;
+    }
+
+    /// Advances the estimate to time `t` (s). Call once per control tick, before
+    /// [`Self::update`] for a measurement that arrived this tick. A `t` earlier than the current
+    /// time, or not finite, is ignored. Clears the tick's [`Estimate::event`].
+    pub fn predict(&mut self, t: f64) {
+        self.event = Event::None;
+        if !t.is_finite() {
+            return;
+        }
+        if self.anchor.is_none() {
+            self.now.t = t;
+            return;
+        }
+        let dt = t - self.now.t;
+        if dt > 0.0 {
+            self.propagate_now(dt);
+            self.now.t = t;
+        }
+        self.refresh_status();
+    }
+
+    fn propagate(&self, s: &mut Snapshot, dt: f64) {
+        for ax in s.axes.iter_mut() {
+            self.dynm.predict(ax, dt, self.cfg.max_substep);
+        }
+        if let Some(o) = &self.cfg.orientation {
+            s.orient.predict(dt, o.ang_accel_psd);
+        }
+        s.t += dt;
+    }
+
+    fn propagate_now(&mut self, dt: f64) {
+        let mut s = self.now;
+        self.propagate(&mut s, dt);
+        self.now = s;
+    }
+
+    fn refresh_status(&mut self) {
+        if let Some(a) = &self.anchor {
+            let age = self.now.t - a.t;
+            self.status = if age > self.cfg.restart_after {
+                Status::Lost
+            } else if age > self.cfg.stale_after {
+                Status::Coasting
+            } else {
+                Status::Tracking
+            };
+        }
+    }
+
+    /// Checks a measurement against the clock and the last fused one.
+    fn screen(&self, obs: &BaseObservation) -> Result<(), Rejection> {
+        let finite = obs.capture_time.is_finite()
+            && obs.position.iter().all(|v| v.is_finite())
+            && obs.position_var.iter().all(|v| v.is_finite() && *v > 0.0)
+            && obs.rotation.is_none_or(|r| r.iter().all(|v| v.is_finite()));
+        if !finite {
+            return Err(Rejection::NonFinite);
+        }
+        if obs.capture_time > self.now.t + self.cfg.future_tolerance {
+            return Err(Rejection::Future);
+        }
+        if self.now.t - obs.capture_time > self.cfg.max_latency {
+            return Err(Rejection::TooOld);
+        }
+        if let Some(a) = &self.anchor {
+            if self.last_seq == Some(obs.seq) || obs.capture_time == a.t {
+                return Err(Rejection::Duplicate);
+            }
+            if obs.capture_time < a.t || self.last_seq.is_some_and(|s| obs.seq < s) {
+                return Err(Rejection::OutOfOrder);
+            }
+        }
+        Ok(())
+    }
+
+    /// Fuses a base-frame measurement taken at `obs.capture_time` and re-propagates to the
+    /// current time (call [`Self::predict`] for the current tick first). Returns what happened,
+    /// which is also in [`Estimate::event`].
+    pub fn update(&mut self, obs: &BaseObservation) -> Event {
+        let ev = self.update_inner(obs);
+        self.event = ev;
+        if let Event::Rejected(r) = ev {
+            self.counters.reject(r);
+        }
+        self.refresh_status();
+        ev
+    }
+
+    fn update_inner(&mut self, obs: &BaseObservation) -> Event {
+        if let Err(r) = self.screen(obs) {
+            return Event::Rejected(r);
+        }
+        let restart = match &self.anchor {
+            None => true,
+            Some(a) => {
+                obs.capture_time - a.t > self.cfg.restart_after
+                    || self.outliers >= self.cfg.max_outliers
+            }
+        };
+        if restart {
+            self.initialize(obs);
+            return Event::Initialized;
+        }
+        let Some(anchor) = self.anchor else {
+            return Event::None;
+        };
+        let mut s = anchor;
+        self.propagate(&mut s, obs.capture_time - anchor.t);
+        s.t = obs.capture_time;
+        // Innovations and gates.
+        let mut nu = Vector3::zeros();
+        let mut d2 = 0.0;
+        for k in 0..3 {
+            nu[k] = obs.position[k] - s.axes[k].x[0];
+            d2 += nu[k] * nu[k] / (s.axes[k].p[(0, 0)] + obs.position_var[k]);
+        }
+        let (mut rnu, mut rd2, mut s_inv) = (Vector3::zeros(), 0.0, Matrix3::zeros());
+        let orient_cfg = self.cfg.orientation;
+        let use_rot = match (orient_cfg, obs.rotation) {
+            (Some(o), Some(rm)) => {
+                rnu = rotation_log(&(rm * s.orient.r.transpose()));
+                let sm = s.orient.p.fixed_view::<3, 3>(0, 0).into_owned()
+                    + Matrix3::identity() * (o.meas_std * o.meas_std);
+                s_inv = sm.try_inverse().unwrap_or_else(Matrix3::zeros);
+                rd2 = (rnu.transpose() * s_inv * rnu)[0];
+                true
+            }
+            _ => false,
+        };
+        self.innovation = Innovation {
+            capture_time: obs.capture_time,
+            seq: obs.seq,
+            position: nu,
+            orientation: rnu,
+            d2_position: d2,
+            d2_orientation: rd2,
+        };
+        if d2 > self.cfg.gate {
+            self.outliers += 1;
+            return Event::Rejected(Rejection::Outlier);
+        }
+        self.outliers = 0;
+        // The orientation is gated on its own: a bad orientation does not cost the position.
+        let mut use_rot = use_rot;
+        let mut restart_rot = false;
+        if use_rot && orient_cfg.is_some_and(|o| rd2 > o.gate) {
+            self.counters.orientation_outliers += 1;
+            self.rot_outliers += 1;
+            use_rot = false;
+            restart_rot = self.rot_outliers >= self.cfg.max_outliers;
+        } else if use_rot {
+            self.rot_outliers = 0;
+        }
+        if restart_rot {
+            if let (Some(o), Some(r)) = (orient_cfg, obs.rotation) {
+                s.orient = Orient::start(&o, &r);
+                self.rot_outliers = 0;
+            }
+        }
+        let n = self.dynm.dim;
+        for k in 0..3 {
+            let ax = &mut s.axes[k];
+            let sk = ax.p[(0, 0)] + obs.position_var[k];
+            let gain: Vd = ax.p.column(0) / sk;
+            ax.x += gain * nu[k];
+            let p0 = ax.p.row(0).into_owned();
+            ax.p -= gain * p0;
+            ax.p = (ax.p + ax.p.transpose()) * 0.5;
+            for i in n..D {
+                ax.x[i] = 0.0;
+            }
+            self.dynm.clamp(&mut ax.x);
+        }
+        if use_rot {
+            let o = &mut s.orient;
+            let ph: SMatrix<f64, 6, 3> = o.p.fixed_view::<6, 3>(0, 0).into_owned();
+            let gain = ph * s_inv;
+            let dx = gain * rnu;
+            o.r = rotation_exp(&Vector3::new(dx[0], dx[1], dx[2])) * o.r;
+            o.w += Vector3::new(dx[3], dx[4], dx[5]);
+            let hp: SMatrix<f64, 3, 6> = o.p.fixed_view::<3, 6>(0, 0).into_owned();
+            o.p -= gain * hp;
+            o.p = (o.p + o.p.transpose()) * 0.5;
+        }
+        self.anchor = Some(s);
+        self.last_seq = Some(obs.seq);
+        let now_t = self.now.t.max(obs.capture_time);
+        self.propagate(&mut s, now_t - obs.capture_time);
+        s.t = now_t;
+        self.now = s;
+        self.counters.fused += 1;
+        Event::Fused
+    }
+
+    fn initialize(&mut self, obs: &BaseObservation) {
+        let cfg = &self.cfg;
+        let mut axes = [Axis {
+            x: Vd::zeros(),
+            p: Md::zeros(),
+        }; 3];
+        for (k, ax) in axes.iter_mut().enumerate() {
+            ax.x[0] = obs.position[k];
+            ax.p[(0, 0)] = obs.position_var[k];
+            ax.p[(1, 1)] = cfg.init_vel_std * cfg.init_vel_std;
+            match cfg.model {
+                MotionModel::ConstantVelocity { .. } => {}
+                MotionModel::Singer { .. } => {
+                    ax.p[(2, 2)] = cfg.init_accel_std * cfg.init_accel_std
+                }
+                MotionModel::Oscillator {
+                    omega,
+                    zeta,
+                    omega_std,
+                    zeta_std,
+                    center_std,
+                    ..
+                } => {
+                    ax.x[2] = obs.position[k];
+                    ax.p[(2, 2)] = center_std * center_std;
+                    ax.x[3] = omega * omega;
+                    ax.p[(3, 3)] = (2.0 * omega * omega_std).powi(2);
+                    ax.x[4] = 2.0 * zeta * omega;
+                    ax.p[(4, 4)] = (2.0 * omega * zeta_std).powi(2);
+                }
+            }
+        }
+        let orient = match (cfg.orientation, obs.rotation) {
+            (Some(o), Some(r)) => Orient::start(&o, &r),
+            _ => Orient {
+                r: Matrix3::identity(),
+                w: Vector3::zeros(),
+                p: SMatrix::zeros(),
+            },
+        };
+        let s = Snapshot {
+            t: obs.capture_time,
+            axes,
+            orient,
+        };
+        self.anchor = Some(s);
+        self.last_seq = Some(obs.seq);
+        self.outliers = 0;
+        self.rot_outliers = 0;
+        self.innovation = Innovation {
+            capture_time: obs.capture_time,
+            seq: obs.seq,
+            ..Innovation::default()
+        };
+        let mut now = s;
+        let now_t = self.now.t.max(obs.capture_time);
+        self.propagate(&mut now, now_t - obs.capture_time);
+        now.t = now_t;
+        self.now = now;
+        self.counters.restarts += 1;
+        self.counters.fused += 1;
+    }
+
+    /// The estimate at the current time.
+    pub fn estimate(&self) -> Estimate {
+        let s = &self.now;
+        let mut e = Estimate {
+            t: s.t,
+            status: self.status,
+            position: Vector3::zeros(),
+            velocity: Vector3::zeros(),
+            acceleration: Vector3::zeros(),
+            rotation: s.orient.r,
+            angular_velocity: s.orient.w,
+            position_var: Vector3::zeros(),
+            velocity_var: Vector3::zeros(),
+            orientation_var: Vector3::new(
+                s.orient.p[(0, 0)],
+                s.orient.p[(1, 1)],
+                s.orient.p[(2, 2)],
+            ),
+            angular_velocity_var: Vector3::new(
+                s.orient.p[(3, 3)],
+                s.orient.p[(4, 4)],
+                s.orient.p[(5, 5)],
+            ),
+            staleness: self.anchor.map_or(f64::INFINITY, |a| s.t - a.t),
+            oscillator: [[0.0; 2]; 3],
+            innovation: self.innovation,
+            event: self.event,
+            counters: self.counters,
+        };
+        for k in 0..3 {
+            let ax = &s.axes[k];
+            e.position[k] = ax.x[0];
+            e.velocity[k] = ax.x[1];
+            e.acceleration[k] = self.dynm.accel(&ax.x);
+            e.position_var[k] = ax.p[(0, 0)];
+            e.velocity_var[k] = ax.p[(1, 1)];
+            if self.dynm.kind == 2 {
+                let w = libm_sqrt(ax.x[3].max(0.0));
+                e.oscillator[k] = [w, if w > 0.0 { ax.x[4] / (2.0 * w) } else { 0.0 }];
+            }
+        }
+        e
+    }
+
+    /// Fills `out[i]` with the predicted target at `now + i·dt` (mean only; the blind reckoning
+    /// over the next vision period the optimal law plans against). `out[0]` is the current
+    /// estimate. Does nothing before the first measurement.
+    pub fn predict_trajectory(&self, dt: f64, out: &mut [TargetSample]) {
+        if self.anchor.is_none() || !(dt.is_finite() && dt > 0.0) {
+            return;
+        }
+        let mut x = [self.now.axes[0].x, self.now.axes[1].x, self.now.axes[2].x];
+        let w = self.now.orient.w;
+        let step = rotation_exp(&(w * dt));
+        let mut r = self.now.orient.r;
+        let n = substeps(dt, self.cfg.max_substep);
+        let h = dt / n as f64;
+        for (i, o) in out.iter_mut().enumerate() {
+            if i > 0 {
+                for xk in x.iter_mut() {
+                    for _ in 0..n {
+                        let d = &self.dynm;
+                        let k1 = d.deriv(xk);
+                        let k2 = d.deriv(&(*xk + k1 * (0.5 * h)));
+                        let k3 = d.deriv(&(*xk + k2 * (0.5 * h)));
+                        let k4 = d.deriv(&(*xk + k3 * h));
+                        *xk += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
+                    }
+                }
+                r = step * r;
+            }
+            *o = TargetSample {
+                t: self.now.t + i as f64 * dt,
+                position: Vector3::new(x[0][0], x[1][0], x[2][0]),
+                velocity: Vector3::new(x[0][1], x[1][1], x[2][1]),
+                acceleration: Vector3::new(
+                    self.dynm.accel(&x[0]),
+                    self.dynm.accel(&x[1]),
+                    self.dynm.accel(&x[2]),
+                ),
+                rotation: r,
+                angular_velocity: w,
+            };
+        }
+    }
+}
+
+/// Where the camera is.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum CameraMount {
+    /// On the robot: `mount` is the camera pose in `frame` (e.g. the tool or flange frame).
+    EyeInHand {
+        /// The robot frame the camera is fixed to.
+        frame: FrameId,
+        /// Camera pose in that frame.
+        mount: Transform,
+    },
+    /// Fixed in the cell: the camera pose in the base frame.
+    Fixed(Transform),
+}
+
+/// A measurement as a camera delivers it: the target pose in the camera frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraObservation {
+    /// Sequence number of the capture.
+    pub seq: u64,
+    /// Capture time (s), on the controller's clock.
+    pub capture_time: f64,
+    /// Target position in the camera frame (m).
+    pub position: Vector3<f64>,
+    /// Target orientation in the camera frame `R_ct`, if measured.
+    pub rotation: Option<Matrix3<f64>>,
+}
+
+/// The eye-in-hand VSDC: a [`TargetEstimator`] plus a ring buffer of the last `H` joint states,
+/// so each camera-frame measurement is moved to the base frame with the camera pose at its
+/// capture time (joint states linearly interpolated between ticks). With the default `H = 256`
+/// and a 1 kHz loop the history covers 255 ms of latency.
+#[derive(Clone, Copy, Debug)]
+pub struct Vsdc<const N: usize, const H: usize = 256> {
+    est: TargetEstimator,
+    mount: CameraMount,
+    times: [f64; H],
+    qs: [SVector<f64, N>; H],
+    head: usize,
+    len: usize,
+}
+
+impl<const N: usize, const H: usize> Vsdc<N, H> {
+    /// Builds the estimator. `H` must be at least 2.
+    pub fn new(cfg: VsdcConfig, mount: CameraMount) -> Result<Self, VsdcError> {
+        check(H >= 2, "H", "history capacity must be >= 2")?;
+        check(
+            match &mount {
+                CameraMount::EyeInHand { mount, .. } => mount.is_finite(),
+                CameraMount::Fixed(t) => t.is_finite(),
+            },
+            "mount",
+            "must be finite",
+        )?;
+        Ok(Self {
+            est: TargetEstimator::new(cfg)?,
+            mount,
+            times: [f64::NEG_INFINITY; H],
+            qs: [SVector::zeros(); H],
+            head: 0,
+            len: 0,
+        })
+    }
+
+    /// The inner estimator.
+    pub fn estimator(&self) -> &TargetEstimator {
+        &self.est
+    }
+
+    /// Forgets measurements and the joint history.
+    pub fn reset(&mut self) {
+        self.est.reset();
+        self.len = 0;
+    }
+
+    /// One control tick at time `t` with measured joint positions `q` (the model's coordinates)
+    /// and, when one arrived, a measurement. Returns the estimate at `t`.
+    pub fn step(
+        &mut self,
+        model: &Model<N>,
+        data: &mut Data<N>,
+        t: f64,
+        q: &SVector<f64, N>,
+        obs: Option<&CameraObservation>,
+    ) -> Estimate {
+        self.record(t, q);
+        self.est.predict(t);
+        if let Some(o) = obs {
+            match self.to_base(model, data, o) {
+                Ok(b) => {
+                    self.est.update(&b);
+                }
+                Err(r) => {
+                    self.est.event = Event::Rejected(r);
+                    self.est.counters.reject(r);
+                }
+            }
+        }
+        self.est.estimate()
+    }
+
+    /// Pushes a joint state into the history (non-finite or non-increasing times are skipped).
+    pub fn record(&mut self, t: f64, q: &SVector<f64, N>) {
+        if !t.is_finite() || !q.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        if self.len > 0 && t <= self.times[(self.head + H - 1) % H] {
+            return;
+        }
+        self.times[self.head] = t;
+        self.qs[self.head] = *q;
+        self.head = (self.head + 1) % H;
+        self.len = (self.len + 1).min(H);
+    }
+
+    /// Joint state at time `t`, interpolated from the history.
+    pub fn joints_at(&self, t: f64) -> Option<SVector<f64, N>> {
+        if self.len == 0 || !t.is_finite() {
+            return None;
+        }
+        let idx = |k: usize| (self.head + H - self.len + k) % H; // k = 0 oldest
+        let (first, last) = (idx(0), idx(self.len - 1));
+        if t < self.times[first] || t > self.times[last] + 1e-9 {
+            return None;
+        }
+        if t >= self.times[last] {
+            return Some(self.qs[last]);
+        }
+        // Binary search for the last sample with time ≤ t.
+        let (mut lo, mut hi) = (0usize, self.len - 1);
+        while hi - lo > 1 {
+            let mid = (lo + hi) / 2;
+            if self.times[idx(mid)] <= t {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        let (a, b) = (idx(lo), idx(hi));
+        let s = (t - self.times[a]) / (self.times[b] - self.times[a]);
+        Some(self.qs[a] + (self.qs[b] - self.qs[a]) * s)
+    }
+
+    /// Camera pose in the base frame at time `t` (from the joint history for an eye-in-hand
+    /// camera).
+    pub fn camera_pose_at(
+        &self,
+        model: &Model<N>,
+        data: &mut Data<N>,
+        t: f64,
+    ) -> Option<Transform> {
+        match &self.mount {
+            CameraMount::Fixed(p) => Some(*p),
+            CameraMount::EyeInHand { frame, mount } => {
+                let q = self.joints_at(t)?;
+                forward_kinematics(model, data, &q);
+                Some(frame_pose(model, data, *frame).compose(mount))
+            }
+        }
+    }
+
+    /// Moves a camera-frame measurement to the base frame at its capture time.
+    pub fn to_base(
+        &self,
+        model: &Model<N>,
+        data: &mut Data<N>,
+        obs: &CameraObservation,
+    ) -> Result<BaseObservation, Rejection> {
+        let finite = obs.capture_time.is_finite()
+            && obs.position.iter().all(|v| v.is_finite())
+            && obs.rotation.is_none_or(|r| r.iter().all(|v| v.is_finite()));
+        if !finite {
+            return Err(Rejection::NonFinite);
+        }
+        if obs.capture_time > self.est.now.t + self.est.cfg.future_tolerance {
+            return Err(Rejection::Future);
+        }
+        let t_bc = self
+            .camera_pose_at(model, data, obs.capture_time)
+            .ok_or(Rejection::TooOld)?;
+        let s = &self.est.cfg.meas_pos_std;
+        let cov_c = Matrix3::from_diagonal(&Vector3::new(s[0] * s[0], s[1] * s[1], s[2] * s[2]));
+        let cov_b = t_bc.rot * cov_c * t_bc.rot.transpose();
+        Ok(BaseObservation {
+            seq: obs.seq,
+            capture_time: obs.capture_time,
+            position: t_bc.transform_point(&obs.position),
+            position_var: Vector3::new(cov_b[(0, 0)], cov_b[(1, 1)], cov_b[(2, 2)]),
+            rotation: obs.rotation.map(|r| t_bc.rot * r),
+        })
+    }
+}
+
+#[inline]
+fn libm_sqrt(x: f64) -> f64 {
+    nalgebra::ComplexField::sqrt(x)
+}
+
+/// Number of substeps of at most `max_sub` covering `dt` (≥ 1; `dt/max_sub` is small and finite).
+#[inline]
+fn substeps(dt: f64, max_sub: f64) -> usize {
+    let r = (dt / max_sub).min(1.0e6);
+    let n = r as usize;
+    if (n as f64) < r {
+        n + 1
+    } else {
+        n.max(1)
+    }
+}
