@@ -4,15 +4,19 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+use kvs::core::camera::Pinhole;
 use kvs::core::dynamics::{
     aba, coriolis_matrix, coriolis_torque, crba, gravity, nonlinear_effects, rnea,
 };
+use kvs::core::imaging::{damped_pinv, pixel_interaction, pose_interaction, DampingSchedule};
 use kvs::core::kinematics::{forward_kinematics, frame_pose, jacobian, jacobian_dot_times_qdot};
+use kvs::core::nalgebra::Matrix3;
 use kvs::core::nalgebra::{SVector, Vector3};
 use kvs::core::presets::m16ib;
 use kvs::core::reduced::freeze_tail;
+use kvs::core::vsdc::{CameraMount, CameraObservation, TargetSample, Vsdc, VsdcConfig};
 use kvs::core::wrist::{ArmBranch, ArmWrist};
-use kvs::core::{Data, FrameId, Model};
+use kvs::core::{Data, FrameId, Model, Transform};
 
 struct Counting;
 
@@ -70,4 +74,46 @@ fn tick_path_algorithms_do_not_allocate() {
     let after = ALLOCS.load(Ordering::SeqCst);
     assert!(sink.is_finite());
     assert_eq!(after - before, 0, "allocations on the tick path");
+
+    // VSDC (built before counting): 2000 ticks with a measurement every 33 ticks, 33 ms late,
+    // plus the blind-reckoning prediction and the imaging helpers.
+    let mount = Transform::from_xyz_rpy([0.0, 0.0, 0.05], [0.0; 3]);
+    let mut vsdc: Vsdc<6> = Vsdc::new(
+        VsdcConfig::default(),
+        CameraMount::EyeInHand {
+            frame: FrameId::Tool,
+            mount,
+        },
+    )
+    .unwrap();
+    let mut plan = [TargetSample::default(); 34];
+    let cam = Pinhole::vga(1.0).unwrap();
+    let before = ALLOCS.load(Ordering::SeqCst);
+    for k in 0..2000u64 {
+        let t = k as f64 * 1e-3;
+        let o = (k >= 33 && k % 33 == 0).then(|| CameraObservation {
+            seq: k,
+            capture_time: t - 0.033,
+            position: Vector3::new(0.01 * (t * 3.0).sin(), 0.0, 0.6),
+            rotation: Some(Matrix3::identity()),
+        });
+        let e = vsdc.step(&model, &mut d, t, &q, o.as_ref());
+        sink += e.position.x;
+        if o.is_some() {
+            vsdc.estimator().predict_trajectory(1e-3, &mut plan);
+            sink += plan[33].position.x;
+        }
+    }
+    let p = Vector3::new(0.1, 0.05, 0.7);
+    sink += pixel_interaction(&cam, &p)[(0, 0)];
+    sink += pose_interaction(&Transform::from_translation(p))[(0, 0)];
+    let (pinv, rep) = damped_pinv(
+        &jacobian(&model, &d, FrameId::Tool),
+        &DampingSchedule::default(),
+    );
+    sink += pinv[(0, 0)] + rep.lambda;
+    let after = ALLOCS.load(Ordering::SeqCst);
+    assert!(sink.is_finite());
+    assert_eq!(vsdc.estimator().estimate().counters.fused, 60);
+    assert_eq!(after - before, 0, "allocations in VSDC / imaging");
 }

@@ -1,10 +1,9 @@
 //! Scenario runner checks: the presets are consistent (target in view at the start and at the
 //! grasp), the log is complete, and the plant with an oracle joint reference tracks.
 
-use kvs_core::nalgebra::SVector;
 use kvs_sim::camera::CameraSensor;
 use kvs_sim::scenario::inverse_kinematics_6;
-use kvs_sim::{JointPd, Metrics, MetricsConfig, RunOutcome, Scenario, Target};
+use kvs_sim::{Metrics, MetricsConfig, RunOutcome, Scenario};
 
 #[test]
 fn m16ib_preset_sees_the_target_at_start_and_at_the_grasp() {

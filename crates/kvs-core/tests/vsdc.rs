@@ -1,0 +1,420 @@
+//! VSDC estimator: latency compensation against closed forms, parameter estimation, rejection
+//! of bad measurements without losing state, dropout behaviour, the blind-reckoning prediction,
+//! and the eye-in-hand transform at capture time.
+
+use kvs_core::kinematics::{forward_kinematics, frame_pose};
+use kvs_core::nalgebra::{Matrix3, SVector, Vector3};
+use kvs_core::vsdc::{
+    BaseObservation, CameraMount, CameraObservation, Event, MotionModel, Rejection, Status,
+    TargetEstimator, TargetSample, Vsdc, VsdcConfig,
+};
+use kvs_core::{presets, Data, FrameId, Transform};
+
+const DT: f64 = 1e-3;
+
+fn obs(seq: u64, t: f64, p: Vector3<f64>) -> BaseObservation {
+    BaseObservation {
+        seq,
+        capture_time: t,
+        position: p,
+        position_var: Vector3::repeat(1e-6),
+        rotation: None,
+    }
+}
+
+/// Deterministic pseudo-noise in [-1, 1].
+fn noise(k: u64) -> f64 {
+    let mut z = k
+        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z as f64 / u64::MAX as f64) * 2.0 - 1.0
+}
+
+/// Runs an estimator at 1 kHz against `truth(t)`, with 30 Hz captures `latency` late and
+/// uniform noise of half-width `amp`; returns the RMS error over `t ≥ from`.
+fn run(
+    est: &mut TargetEstimator,
+    truth: impl Fn(f64) -> Vector3<f64>,
+    latency: f64,
+    amp: f64,
+    secs: f64,
+    from: f64,
+) -> f64 {
+    let period = 1.0 / 30.0;
+    let mut pending: Vec<BaseObservation> = Vec::new();
+    let mut next_capture = 0.0;
+    let mut seq = 0;
+    let (mut s, mut n) = (0.0, 0);
+    let ticks = (secs / DT) as usize;
+    for k in 0..=ticks {
+        let t = k as f64 * DT;
+        if t + 1e-9 >= next_capture {
+            let mut p = truth(t);
+            for a in 0..3 {
+                p[a] += amp * noise(seq * 3 + a as u64);
+            }
+            pending.push(obs(seq, t, p));
+            seq += 1;
+            next_capture += period;
+        }
+        est.predict(t);
+        if let Some(i) = pending
+            .iter()
+            .position(|o| o.capture_time + latency <= t + 1e-9)
+        {
+            let o = pending.remove(i);
+            est.update(&o);
+        }
+        if t >= from {
+            let e = est.estimate();
+            s += (e.position - truth(t)).norm_squared();
+            n += 1;
+        }
+    }
+    (s / n as f64).sqrt()
+}
+
+fn cv_config() -> VsdcConfig {
+    VsdcConfig {
+        model: MotionModel::ConstantVelocity { accel_psd: 1e-4 },
+        orientation: None,
+        ..VsdcConfig::default()
+    }
+}
+
+#[test]
+fn constant_velocity_target_is_compensated_exactly_for_latency() {
+    // Exact measurements of a constant-velocity target, 33 ms late: the latency-compensated
+    // estimate converges to the true *current* position; the held measurement lags by v·latency.
+    let v = Vector3::new(0.3, -0.2, 0.1);
+    let truth = |t: f64| Vector3::new(1.0, 0.2, 1.0) + v * t;
+    let mut est = TargetEstimator::new(cv_config()).unwrap();
+    let rms = run(&mut est, truth, 0.033, 0.0, 3.0, 2.0);
+    assert!(rms < 1e-5, "rms {rms}");
+    assert!((est.estimate().velocity - v).norm() < 1e-4);
+    assert_eq!(est.estimate().status, Status::Tracking);
+}
+
+#[test]
+fn oscillator_model_estimates_frequency_and_beats_constant_velocity() {
+    let (w, zeta, amp): (f64, f64, f64) = (3.1, 0.01, 0.3);
+    let truth = |t: f64| {
+        let wd = w * (1.0 - zeta * zeta).sqrt();
+        let e = (-zeta * w * t).exp();
+        Vector3::new(1.2, 0.1 + amp * e * (wd * t).cos(), 1.6)
+    };
+    let mut osc = TargetEstimator::new(VsdcConfig {
+        orientation: None,
+        ..VsdcConfig::default()
+    })
+    .unwrap();
+    let rms_osc = run(&mut osc, truth, 0.033, 1e-3, 12.0, 4.0);
+    let e = osc.estimate();
+    assert!(
+        (e.oscillator[1][0] - w).abs() < 0.02 * w,
+        "omega {:?}",
+        e.oscillator
+    );
+    let mut cv = TargetEstimator::new(VsdcConfig {
+        model: MotionModel::ConstantVelocity { accel_psd: 2.0 },
+        orientation: None,
+        ..VsdcConfig::default()
+    })
+    .unwrap();
+    let rms_cv = run(&mut cv, truth, 0.033, 1e-3, 12.0, 4.0);
+    assert!(rms_osc < 1.5e-3, "oscillator rms {rms_osc}");
+    assert!(
+        rms_osc * 2.0 < rms_cv,
+        "oscillator {rms_osc} vs cv {rms_cv}"
+    );
+}
+
+#[test]
+fn bad_measurements_are_rejected_counted_and_change_nothing() {
+    let mut est = TargetEstimator::new(cv_config()).unwrap();
+    est.predict(0.0);
+    assert_eq!(
+        est.update(&obs(0, 0.0, Vector3::new(1.0, 0.0, 1.0))),
+        Event::Initialized
+    );
+    est.predict(0.05);
+    assert_eq!(
+        est.update(&obs(1, 0.02, Vector3::new(1.0, 0.0, 1.0))),
+        Event::Fused
+    );
+    est.predict(0.06);
+    let before = est.estimate();
+    let cases = [
+        (obs(2, f64::NAN, Vector3::zeros()), Rejection::NonFinite),
+        (
+            obs(2, 0.055, Vector3::new(f64::INFINITY, 0.0, 0.0)),
+            Rejection::NonFinite,
+        ),
+        (obs(2, 0.07, Vector3::new(1.0, 0.0, 1.0)), Rejection::Future),
+        (
+            obs(1, 0.03, Vector3::new(1.0, 0.0, 1.0)),
+            Rejection::Duplicate,
+        ),
+        (
+            obs(2, 0.02, Vector3::new(1.0, 0.0, 1.0)),
+            Rejection::Duplicate,
+        ),
+        (
+            obs(2, 0.01, Vector3::new(1.0, 0.0, 1.0)),
+            Rejection::OutOfOrder,
+        ),
+        (obs(2, -0.5, Vector3::new(1.0, 0.0, 1.0)), Rejection::TooOld),
+        (
+            obs(2, 0.05, Vector3::new(1.5, 0.0, 1.0)),
+            Rejection::Outlier,
+        ),
+    ];
+    for (o, why) in cases {
+        assert_eq!(est.update(&o), Event::Rejected(why), "{o:?}");
+        let after = est.estimate();
+        assert_eq!(after.position, before.position);
+        assert_eq!(after.position_var, before.position_var);
+        assert_eq!(after.event, Event::Rejected(why));
+    }
+    let c = est.estimate().counters;
+    assert_eq!(c.rejected, [2, 1, 2, 1, 1, 1]);
+    assert_eq!(c.fused, 2);
+    // A good one still fuses afterwards.
+    assert_eq!(
+        est.update(&obs(2, 0.05, Vector3::new(1.0, 0.0, 1.0))),
+        Event::Fused
+    );
+}
+
+#[test]
+fn dropout_grows_covariance_reports_staleness_and_restarts_cleanly() {
+    let cfg = cv_config();
+    let mut est = TargetEstimator::new(cfg).unwrap();
+    let truth = |t: f64| Vector3::new(1.0 + 0.1 * t, 0.0, 1.0);
+    run(&mut est, truth, 0.033, 0.0, 1.0, 0.5);
+    let e0 = est.estimate();
+    assert_eq!(e0.status, Status::Tracking);
+    let mut last_var = e0.position_var.x;
+    let mut t = e0.t;
+    let mut seen = [false; 2];
+    while t < e0.t + 1.5 {
+        t += DT;
+        est.predict(t);
+        let e = est.estimate();
+        assert!(e.position_var.x >= last_var);
+        last_var = e.position_var.x;
+        match e.status {
+            Status::Coasting => seen[0] = true,
+            Status::Lost => seen[1] = true,
+            _ => {}
+        }
+        // Keeps predicting along the estimated velocity.
+        assert!((e.position - truth(t)).norm() < 1e-3);
+    }
+    assert!(seen[0] && seen[1]);
+    assert!(est.estimate().staleness > cfg.restart_after);
+    // The target reappeared elsewhere: the next measurement restarts the filter.
+    let p = Vector3::new(0.5, 0.5, 0.5);
+    assert_eq!(est.update(&obs(1000, t - 0.03, p)), Event::Initialized);
+    let e = est.estimate();
+    assert_eq!(e.status, Status::Tracking);
+    assert!((e.position - p).norm() < 1e-9);
+    assert_eq!(e.counters.restarts, 2);
+}
+
+#[test]
+fn repeated_outliers_mean_the_target_moved_and_restart_the_filter() {
+    let cfg = cv_config();
+    let mut est = TargetEstimator::new(cfg).unwrap();
+    run(
+        &mut est,
+        |_| Vector3::new(1.0, 0.0, 1.0),
+        0.0,
+        0.0,
+        0.5,
+        0.0,
+    );
+    let mut t = est.estimate().t;
+    let jumped = Vector3::new(1.3, 0.0, 1.0);
+    let mut events = Vec::new();
+    for k in 0..=cfg.max_outliers {
+        t += 1.0 / 30.0;
+        est.predict(t);
+        events.push(est.update(&obs(100 + u64::from(k), t, jumped)));
+    }
+    assert!(events[..cfg.max_outliers as usize]
+        .iter()
+        .all(|e| *e == Event::Rejected(Rejection::Outlier)));
+    assert_eq!(*events.last().unwrap(), Event::Initialized);
+    assert!((est.estimate().position - jumped).norm() < 1e-9);
+}
+
+#[test]
+fn predicted_trajectory_matches_the_estimator_own_prediction() {
+    let mut est = TargetEstimator::new(VsdcConfig {
+        orientation: None,
+        ..VsdcConfig::default()
+    })
+    .unwrap();
+    let truth = |t: f64| Vector3::new(1.0, 0.2 * (3.0 * t).sin(), 1.5);
+    run(&mut est, truth, 0.033, 0.0, 3.0, 2.0);
+    let mut plan = [TargetSample::default(); 34];
+    est.predict_trajectory(DT, &mut plan);
+    assert_eq!(plan[0].position, est.estimate().position);
+    let mut copy = est;
+    for (i, s) in plan.iter().enumerate().skip(1) {
+        copy.predict(est.estimate().t + i as f64 * DT);
+        let e = copy.estimate();
+        assert!((s.position - e.position).norm() < 1e-9, "step {i}");
+        assert!((s.velocity - e.velocity).norm() < 1e-9);
+        assert!((s.t - e.t).abs() < 1e-12);
+    }
+    // And the prediction is close to the truth over the vision period.
+    for s in &plan {
+        assert!((s.position - truth(s.t)).norm() < 2e-3);
+    }
+}
+
+#[test]
+fn orientation_with_constant_angular_velocity_is_tracked() {
+    let w = Vector3::new(0.0, 0.0, 0.4);
+    let r0 = kvs_core::spatial::rpy_to_matrix([0.1, -0.2, 0.3]);
+    let rot = |t: f64| kvs_core::imaging::rotation_exp(&(w * t)) * r0;
+    let mut est = TargetEstimator::new(VsdcConfig {
+        model: MotionModel::ConstantVelocity { accel_psd: 1e-4 },
+        ..VsdcConfig::default()
+    })
+    .unwrap();
+    let period = 1.0 / 30.0;
+    let mut seq = 0;
+    for k in 0..3000 {
+        let t = k as f64 * DT;
+        est.predict(t);
+        let tc = (t - 0.033).max(0.0);
+        if t >= 0.033 && ((tc / period).fract() < DT / period) {
+            est.update(&BaseObservation {
+                rotation: Some(rot(tc)),
+                ..obs(seq, tc, Vector3::new(1.0, 0.0, 1.0))
+            });
+            seq += 1;
+        }
+    }
+    let e = est.estimate();
+    let err = kvs_core::imaging::rotation_log(&(e.rotation * rot(e.t).transpose())).norm();
+    assert!(err < 1e-4, "orientation error {err}");
+    assert!((e.angular_velocity - w).norm() < 1e-3);
+}
+
+#[test]
+fn eye_in_hand_uses_the_camera_pose_at_capture_time() {
+    let model = presets::m16ib();
+    let mut data = Data::new(&model);
+    let mount = Transform::from_xyz_rpy([0.0, 0.08, 0.05], [0.0, 0.0, 0.2]);
+    let mut vsdc: Vsdc<6> = Vsdc::new(
+        VsdcConfig {
+            model: MotionModel::ConstantVelocity { accel_psd: 1e-4 },
+            ..VsdcConfig::default()
+        },
+        CameraMount::EyeInHand {
+            frame: FrameId::Tool,
+            mount,
+        },
+    )
+    .unwrap();
+    // The robot moves; a still target is observed from the camera pose at capture time.
+    let q_at = |t: f64| SVector::<f64, 6>::from_fn(|i, _| 0.2 * (i as f64 + 1.0) * (2.0 * t).sin());
+    let target = Vector3::new(1.4, 0.1, 1.0);
+    let r_target = Matrix3::identity();
+    let mut capture_pose = None;
+    let mut last = None;
+    for k in 0..200 {
+        let t = k as f64 * DT;
+        let q = q_at(t);
+        let mut o = None;
+        if k == 120 {
+            let (tc, cam) = capture_pose.unwrap();
+            let cam: Transform = cam;
+            let inv = cam.inverse();
+            o = Some(CameraObservation {
+                seq: 1,
+                capture_time: tc,
+                position: inv.transform_point(&target),
+                rotation: Some(inv.rot * r_target),
+            });
+        }
+        if k == 87 {
+            // Capture between ticks (t = 86.5 ms): the history interpolates the joints.
+            let tc = 0.0865;
+            let qc = q_at(tc);
+            forward_kinematics(&model, &mut data, &qc);
+            capture_pose = Some((tc, frame_pose(&model, &data, FrameId::Tool).compose(&mount)));
+        }
+        last = Some(vsdc.step(&model, &mut data, t, &q, o.as_ref()));
+    }
+    let e = last.unwrap();
+    assert_eq!(e.counters.fused, 1);
+    // Interpolating q linearly over 1 ms on a smooth path: error ≪ 1 mm.
+    assert!(
+        (e.position - target).norm() < 1e-4,
+        "{:?}",
+        e.position - target
+    );
+    // The same measurement moved with the camera pose *now* would be far off.
+    let now_cam = vsdc.camera_pose_at(&model, &mut data, 0.199).unwrap();
+    let (_, cap_cam) = capture_pose.unwrap();
+    let wrong = now_cam.transform_point(&cap_cam.inverse().transform_point(&target));
+    assert!((wrong - target).norm() > 0.05);
+    // Too old for the history (capacity 256 ticks): rejected as such.
+    let o = CameraObservation {
+        seq: 2,
+        capture_time: -1.0,
+        position: Vector3::new(0.0, 0.0, 1.0),
+        rotation: None,
+    };
+    assert_eq!(vsdc.to_base(&model, &mut data, &o), Err(Rejection::TooOld));
+}
+
+#[test]
+fn configuration_errors_name_the_field() {
+    let bad = [
+        (
+            VsdcConfig {
+                meas_pos_std: [1e-3, 0.0, 1e-3],
+                ..VsdcConfig::default()
+            },
+            "meas_pos_std",
+        ),
+        (
+            VsdcConfig {
+                model: MotionModel::Singer {
+                    accel_std: 1.0,
+                    tau: 0.0,
+                },
+                ..VsdcConfig::default()
+            },
+            "model.tau",
+        ),
+        (
+            VsdcConfig {
+                restart_after: 0.01,
+                ..VsdcConfig::default()
+            },
+            "restart_after",
+        ),
+        (
+            VsdcConfig {
+                gate: f64::NAN,
+                ..VsdcConfig::default()
+            },
+            "gate",
+        ),
+    ];
+    for (cfg, field) in bad {
+        let e = TargetEstimator::new(cfg).unwrap_err();
+        assert_eq!(e.field, field);
+        assert!(e.to_string().contains(field));
+    }
+}
