@@ -598,8 +598,8 @@ impl Dyn {
             } => {
                 qc[1] = accel_psd;
                 qc[2] = drift[2] * drift[2];
-                qc[3] = (2.0 * omega * drift[0]).powi(2);
-                qc[4] = (2.0 * omega * drift[1]).powi(2);
+                qc[3] = sq(2.0 * omega * drift[0]);
+                qc[4] = sq(2.0 * omega * drift[1]);
                 Self {
                     dim: 5,
                     kind: 2,
@@ -1021,9 +1021,9 @@ impl TargetEstimator {
                     ax.x[2] = obs.position[k];
                     ax.p[(2, 2)] = center_std * center_std;
                     ax.x[3] = omega * omega;
-                    ax.p[(3, 3)] = (2.0 * omega * omega_std).powi(2);
+                    ax.p[(3, 3)] = sq(2.0 * omega * omega_std);
                     ax.x[4] = 2.0 * zeta * omega;
-                    ax.p[(4, 4)] = (2.0 * omega * zeta_std).powi(2);
+                    ax.p[(4, 4)] = sq(2.0 * omega * zeta_std);
                 }
             }
         }
@@ -1335,6 +1335,11 @@ impl<const N: usize, const H: usize> Vsdc<N, H> {
             rotation: obs.rotation.map(|r| t_bc.rot * r),
         })
     }
+}
+
+#[inline]
+fn sq(x: f64) -> f64 {
+    x * x
 }
 
 #[inline]
