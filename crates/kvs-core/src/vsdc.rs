@@ -48,6 +48,9 @@
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
+#[cfg(feature = "std")]
+pub mod tuning;
+
 use crate::imaging::{rotation_exp, rotation_log};
 use crate::kinematics::{forward_kinematics, frame_pose};
 use crate::model::{FrameId, Model};
@@ -686,18 +689,24 @@ impl Dyn {
         }
         self.clamp(&mut x);
         ax.x = x;
-        // Covariance: Φ = exp(AΔ) by series, Q by the 3-term expansion.
+        let (phi, q) = Self::discretize(&a, &self.qc, dt);
+        let p = phi * ax.p * phi.transpose() + q;
+        ax.p = (p + p.transpose()) * 0.5;
+    }
+
+    /// Covariance discretisation over `dt`: `Φ = exp(AΔ)` by its 4th-order series and
+    /// `Q = Q_c Δ + (A Q_c + Q_c Aᵀ) Δ²/2 + A Q_c Aᵀ Δ³/3` for diagonal `Q_c = diag(qc)`.
+    fn discretize(a: &Md, qc: &Vd, dt: f64) -> (Md, Md) {
         let ad = a * dt;
         let ad2 = ad * ad;
         let phi =
             Md::identity() + ad + ad2 * 0.5 + ad2 * ad * (1.0 / 6.0) + ad2 * ad2 * (1.0 / 24.0);
-        let qc = Md::from_diagonal(&self.qc);
+        let qc = Md::from_diagonal(qc);
         let aq = a * qc;
         let q = qc * dt
             + (aq + aq.transpose()) * (0.5 * dt * dt)
             + aq * a.transpose() * (dt * dt * dt / 3.0);
-        let p = phi * ax.p * phi.transpose() + q;
-        ax.p = (p + p.transpose()) * 0.5;
+        (phi, q)
     }
 }
 

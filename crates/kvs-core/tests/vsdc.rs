@@ -418,3 +418,113 @@ fn configuration_errors_name_the_field() {
         assert!(e.to_string().contains(field));
     }
 }
+
+/// Standard normal from two hashed uniforms (Box–Muller).
+fn gauss(k: u64) -> f64 {
+    let u1 = 0.5 * (noise(2 * k) + 1.0) * (1.0 - 1e-12) + 1e-12;
+    let u2 = 0.5 * (noise(2 * k + 1) + 1.0);
+    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+}
+
+#[test]
+fn em_recovers_the_noise_of_a_simulated_constant_velocity_process() {
+    // Exact discrete CV process, PSD q = 0.5 m²/s³, measurement std 2 mm, 30 Hz, 40 s, 3 axes.
+    let (q, r_std, dt): (f64, f64, f64) = (0.5, 2e-3, 1.0 / 30.0);
+    let mut log = Vec::new();
+    let mut x = [[0.0f64; 2]; 3];
+    let mut n = 0u64;
+    for k in 0..1200 {
+        let mut p = Vector3::zeros();
+        for (a, xa) in x.iter_mut().enumerate() {
+            // w ~ N(0, q [[dt³/3, dt²/2], [dt²/2, dt]]) by its Cholesky factor.
+            let l11 = (q * dt.powi(3) / 3.0).sqrt();
+            let c = q * dt * dt / 2.0 / l11;
+            let l22 = (q * dt - c * c).sqrt();
+            let (g1, g2) = (gauss(n), gauss(n + 1));
+            n += 2;
+            xa[0] += xa[1] * dt + l11 * g1;
+            xa[1] += c * g1 + l22 * g2;
+            p[a] = xa[0] + r_std * gauss(n);
+            n += 1;
+        }
+        log.push(obs(k, k as f64 * dt, p));
+    }
+    let start = VsdcConfig {
+        model: MotionModel::ConstantVelocity { accel_psd: 20.0 },
+        meas_pos_std: [1e-2; 3],
+        orientation: None,
+        ..VsdcConfig::default()
+    };
+    let (fitted, rep) = kvs_core::vsdc::tuning::fit(&start, &log, &Default::default()).unwrap();
+    println!("{rep:?}");
+    assert!(
+        (rep.meas_std - r_std).abs() < 0.15 * r_std,
+        "meas std {}",
+        rep.meas_std
+    );
+    assert!((rep.accel - q).abs() < 0.2 * q, "psd {}", rep.accel);
+    // EM never decreases the likelihood.
+    assert!(rep.log_likelihood.windows(2).all(|w| w[1] >= w[0] - 1e-6));
+    assert!(matches!(fitted.model, MotionModel::ConstantVelocity { .. }));
+    // Bad logs are refused with the field named.
+    assert_eq!(
+        kvs_core::vsdc::tuning::fit(&start, &log[..5], &Default::default())
+            .unwrap_err()
+            .field,
+        "log"
+    );
+    let mut back = log.clone();
+    back.swap(3, 4);
+    assert!(kvs_core::vsdc::tuning::fit(&start, &back, &Default::default()).is_err());
+}
+
+#[test]
+fn em_finds_the_swing_frequency_and_the_fitted_config_tracks_better() {
+    let (w, zeta): (f64, f64) = (3.13, 0.01);
+    let truth = |t: f64| {
+        let wd = w * (1.0 - zeta * zeta).sqrt();
+        Vector3::new(1.2, 0.1 + 0.3 * (-zeta * w * t).exp() * (wd * t).cos(), 1.6)
+    };
+    let dt = 1.0 / 30.0;
+    let log: Vec<_> = (0..600)
+        .map(|k| {
+            let t = k as f64 * dt;
+            let mut p = truth(t);
+            for a in 0..3 {
+                p[a] += 1e-3 * gauss(10_000 + 3 * k + a as u64);
+            }
+            obs(k, t, p)
+        })
+        .collect();
+    let mut model = MotionModel::PENDULUM;
+    if let MotionModel::Oscillator { omega, .. } = &mut model {
+        *omega = 1.5; // a poor prior: half the true frequency
+    }
+    let start = VsdcConfig {
+        model,
+        meas_pos_std: [5e-3; 3],
+        orientation: None,
+        ..VsdcConfig::default()
+    };
+    let opts = kvs_core::vsdc::tuning::FitOptions {
+        rounds: 3,
+        iterations: 5,
+        axes: [false, true, false],
+    };
+    let (fitted, rep) = kvs_core::vsdc::tuning::fit(&start, &log, &opts).unwrap();
+    println!("{rep:?}");
+    let [w_fit, _] = rep.omega_zeta.unwrap();
+    assert!((w_fit - w).abs() < 0.03 * w, "omega {w_fit}");
+    assert!(
+        (rep.meas_std - 1e-3).abs() < 0.3e-3,
+        "meas std {}",
+        rep.meas_std
+    );
+    assert!(rep.log_likelihood.windows(2).all(|p| p[1] >= p[0] - 1e-6));
+    // The fitted configuration tracks the swing better than the starting one.
+    let mut a = TargetEstimator::new(start).unwrap();
+    let mut b = TargetEstimator::new(fitted).unwrap();
+    let rms_start = run(&mut a, truth, 0.033, 1e-3, 8.0, 1.0);
+    let rms_fit = run(&mut b, truth, 0.033, 1e-3, 8.0, 1.0);
+    assert!(rms_fit < rms_start, "fitted {rms_fit} vs start {rms_start}");
+}
