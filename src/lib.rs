@@ -11,3 +11,8 @@ pub use kvs_core as core;
 
 /// Simulator: plant, targets, camera, scenarios, metrics, recording (`kvs-sim`).
 pub use kvs_sim as sim;
+
+/// The README's Rust snippets, compiled and run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;
