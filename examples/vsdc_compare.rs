@@ -6,8 +6,11 @@
 //! camera pose) and on the rigid plant (the estimator's own error).
 //!
 //! ```text
-//! cargo run --release --example vsdc_compare [-- --duration 10 --model oscillator|singer|cv]
+//! cargo run --release --example vsdc_compare [-- --duration 10 --model oscillator|singer|cv] [--fit]
 //! ```
+//!
+//! `--fit` also fits the noise (and ω, ζ) to each run's measurement log by EM
+//! (`kvs::core::vsdc::tuning::fit`) and reruns with the fitted configuration.
 
 use kvs::core::vsdc::{MotionModel, VsdcConfig};
 use kvs::sim::{compare_estimators, Scenario};
@@ -21,6 +24,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .cloned()
     };
     let duration: f64 = arg("--duration").map_or(Ok(10.0), |s| s.parse())?;
+    let fit = args.iter().any(|a| a == "--fit");
     let models: Vec<(&'static str, MotionModel)> = match arg("--model").as_deref() {
         None => vec![
             ("oscillator", MotionModel::PENDULUM),
@@ -66,8 +70,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             model,
             ..VsdcConfig::default()
         };
-        let (c, _log) = compare_estimators(sc, sc.oracle_controller(2.0, 1.0), cfg, from)?;
+        let (c, _log, measured) =
+            compare_estimators(sc, sc.oracle_controller(2.0, 1.0), cfg, from)?;
         println!("VSDC model: {name}, plant: {plant}");
+        if fit {
+            let (fitted, rep) = kvs::core::vsdc::tuning::fit(&cfg, &measured, &Default::default())?;
+            let (cf, _, _) = compare_estimators(sc, sc.oracle_controller(2.0, 1.0), fitted, from)?;
+            println!(
+                "  EM fit on {} measurements: meas std {:.3} mm, accel {:.4}, omega/zeta {:?}; refit VSDC RMS {:.3} mm (was {:.3})",
+                measured.len(),
+                rep.meas_std * 1e3,
+                rep.accel,
+                rep.omega_zeta,
+                cf.vsdc.rms * 1e3,
+                c.vsdc.rms * 1e3
+            );
+        }
         println!(
             "  VSDC                        RMS {:7.3} mm  max {:7.3} mm  (velocity RMS {:.1} mm/s, orientation RMS {:.3} deg)",
             c.vsdc.rms * 1e3,

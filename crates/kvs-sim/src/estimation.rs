@@ -60,6 +60,9 @@ pub struct EstimatorProbe<C, const N: usize> {
     zoh: Option<Vector3<f64>>,
     /// Per-tick outputs.
     pub samples: Vec<ProbeSample>,
+    /// Every delivered measurement moved to the base frame at its capture time (the log that
+    /// [`kvs_core::vsdc::tuning::fit`] takes).
+    pub observations: Vec<BaseObservation>,
     name: String,
 }
 
@@ -96,6 +99,7 @@ impl<C: Controller<N>, const N: usize> EstimatorProbe<C, N> {
             kf_out: None,
             zoh: None,
             samples: Vec::new(),
+            observations: Vec::new(),
             name,
         })
     }
@@ -118,6 +122,7 @@ impl<C: Controller<N>, const N: usize> Controller<N> for EstimatorProbe<C, N> {
         self.kf_out = None;
         self.zoh = None;
         self.samples.clear();
+        self.observations.clear();
     }
 
     fn update(&mut self, input: &ControlInput<'_, N>, out: &mut ControlOutput<N>) {
@@ -129,6 +134,7 @@ impl<C: Controller<N>, const N: usize> Controller<N> for EstimatorProbe<C, N> {
             .step(&self.model, &mut self.data, input.t, &q, obs.as_ref());
         if let Some(o) = &obs {
             if let Ok(b) = self.vsdc.to_base(&self.model, &mut self.data, o) {
+                self.observations.push(b);
                 self.zoh = Some(b.position);
                 // No latency compensation: treat the capture as happening now.
                 let now = BaseObservation {
@@ -256,14 +262,15 @@ impl EstimatorComparison {
 
 /// Runs `scenario` with `inner` moving the robot and `cfg` in VSDC, and compares the estimators
 /// from `from` seconds on.
+/// Also returns the base-frame measurement log ([`EstimatorProbe::observations`]).
 pub fn compare_estimators<C: Controller<6>>(
     scenario: &Scenario<6>,
     inner: C,
     cfg: VsdcConfig,
     from: f64,
-) -> Result<(EstimatorComparison, RunLog<6>), SimError> {
+) -> Result<(EstimatorComparison, RunLog<6>, Vec<BaseObservation>), SimError> {
     let mut probe = EstimatorProbe::new(inner, &scenario.model, scenario.camera.mount, cfg)?;
     let log = scenario.run(&mut probe)?;
     let cmp = EstimatorComparison::compute(&log, &probe.samples, from);
-    Ok((cmp, log))
+    Ok((cmp, log, probe.observations))
 }

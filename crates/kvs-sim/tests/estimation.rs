@@ -17,7 +17,7 @@ fn scenario(rigid: bool) -> Scenario<6> {
 #[test]
 fn vsdc_beats_hold_by_10x_and_vision_rate_kf_by_3x_on_the_rigid_plant() {
     let sc = scenario(true);
-    let (c, log) = compare_estimators(
+    let (c, log, _) = compare_estimators(
         &sc,
         sc.oracle_controller(2.0, 1.0),
         VsdcConfig::default(),
@@ -49,7 +49,7 @@ fn vsdc_beats_hold_by_10x_and_vision_rate_kf_by_3x_on_the_rigid_plant() {
 #[test]
 fn vsdc_on_the_flexible_plant_is_limited_by_the_gravity_sag_the_encoders_cannot_see() {
     let sc = scenario(false);
-    let (c, log) = compare_estimators(
+    let (c, log, _) = compare_estimators(
         &sc,
         sc.oracle_controller(2.0, 1.0),
         VsdcConfig::default(),
