@@ -253,13 +253,13 @@ fn jacobi<const M: usize, const K: usize>(
                     beta += u[(r, j)] * u[(r, j)];
                     gamma += u[(r, i)] * u[(r, j)];
                 }
-                if gamma == 0.0 || gamma.abs() <= 1e-15 * libm_sqrt(alpha * beta) {
+                if gamma == 0.0 || gamma.abs() <= 1e-15 * crate::spatial::libm_sqrt(alpha * beta) {
                     continue;
                 }
                 rotated = true;
                 let zeta = (beta - alpha) / (2.0 * gamma);
-                let t = zeta.signum() / (zeta.abs() + libm_sqrt(1.0 + zeta * zeta));
-                let c = 1.0 / libm_sqrt(1.0 + t * t);
+                let t = zeta.signum() / (zeta.abs() + crate::spatial::libm_sqrt(1.0 + zeta * zeta));
+                let c = 1.0 / crate::spatial::libm_sqrt(1.0 + t * t);
                 let s = c * t;
                 for r in 0..M {
                     let (x, y) = (u[(r, i)], u[(r, j)]);
@@ -307,7 +307,7 @@ pub fn damped_pinv<const R: usize, const C: usize>(
         };
         rep.sigma_max = smax;
         rep.sigma_min = smin;
-        rep.lambda = libm_sqrt(lam2);
+        rep.lambda = crate::spatial::libm_sqrt(lam2);
         rep.rank = sig[..k]
             .iter()
             .filter(|&&s| s > schedule.rank_tol * smax && s > 0.0)
@@ -363,11 +363,6 @@ pub fn damped_pinv<const R: usize, const C: usize>(
         rep.sigma_min = 0.0;
     }
     (out, rep)
-}
-
-#[inline]
-fn libm_sqrt(x: f64) -> f64 {
-    nalgebra::ComplexField::sqrt(x)
 }
 
 #[inline]

@@ -197,6 +197,12 @@ fn conjugate_elementary(m: &Matrix3<f64>, k: usize, c: f64, s: f64) -> Matrix3<f
     out
 }
 
+/// `√x` through nalgebra's float abstraction (libm without `std`).
+#[inline]
+pub(crate) fn libm_sqrt(x: f64) -> f64 {
+    nalgebra::ComplexField::sqrt(x)
+}
+
 #[inline]
 pub(crate) fn libm_sincos(x: f64) -> (f64, f64) {
     (

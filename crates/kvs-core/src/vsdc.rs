@@ -670,16 +670,12 @@ impl Dyn {
         }
     }
 
-    /// Propagates one axis by `dt ≥ 0`.
-    fn predict(&self, ax: &mut Axis, dt: f64, max_sub: f64) {
-        if dt <= 0.0 {
-            return;
-        }
-        let a = self.jacobian(&ax.x);
-        // Mean: RK4 substeps (exact for the linear models up to round-off).
+    /// The mean after `dt`: RK4 in substeps of at most `max_sub` (exact for the linear models up
+    /// to round-off), parameters clamped to their bounds.
+    fn advance_mean(&self, x: &Vd, dt: f64, max_sub: f64) -> Vd {
         let n = substeps(dt, max_sub);
         let h = dt / n as f64;
-        let mut x = ax.x;
+        let mut x = *x;
         for _ in 0..n {
             let k1 = self.deriv(&x);
             let k2 = self.deriv(&(x + k1 * (0.5 * h)));
@@ -688,7 +684,16 @@ impl Dyn {
             x += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
         }
         self.clamp(&mut x);
-        ax.x = x;
+        x
+    }
+
+    /// Propagates one axis by `dt ≥ 0`.
+    fn predict(&self, ax: &mut Axis, dt: f64, max_sub: f64) {
+        if dt <= 0.0 {
+            return;
+        }
+        let a = self.jacobian(&ax.x);
+        ax.x = self.advance_mean(&ax.x, dt, max_sub);
         let (phi, q) = Self::discretize(&a, &self.qc, dt);
         let p = phi * ax.p * phi.transpose() + q;
         ax.p = (p + p.transpose()) * 0.5;
@@ -1104,7 +1109,7 @@ impl TargetEstimator {
             e.position_var[k] = ax.p[(0, 0)];
             e.velocity_var[k] = ax.p[(1, 1)];
             if self.dynm.kind == 2 {
-                let w = libm_sqrt(ax.x[3].max(0.0));
+                let w = crate::spatial::libm_sqrt(ax.x[3].max(0.0));
                 e.oscillator[k] = [w, if w > 0.0 { ax.x[4] / (2.0 * w) } else { 0.0 }];
             }
         }
@@ -1122,19 +1127,10 @@ impl TargetEstimator {
         let w = self.now.orient.w;
         let step = rotation_exp(&(w * dt));
         let mut r = self.now.orient.r;
-        let n = substeps(dt, self.cfg.max_substep);
-        let h = dt / n as f64;
         for (i, o) in out.iter_mut().enumerate() {
             if i > 0 {
                 for xk in x.iter_mut() {
-                    for _ in 0..n {
-                        let d = &self.dynm;
-                        let k1 = d.deriv(xk);
-                        let k2 = d.deriv(&(*xk + k1 * (0.5 * h)));
-                        let k3 = d.deriv(&(*xk + k2 * (0.5 * h)));
-                        let k4 = d.deriv(&(*xk + k3 * h));
-                        *xk += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
-                    }
+                    *xk = self.dynm.advance_mean(xk, dt, self.cfg.max_substep);
                 }
                 r = step * r;
             }
@@ -1347,13 +1343,8 @@ impl<const N: usize, const H: usize> Vsdc<N, H> {
 }
 
 #[inline]
-fn sq(x: f64) -> f64 {
+pub(crate) fn sq(x: f64) -> f64 {
     x * x
-}
-
-#[inline]
-fn libm_sqrt(x: f64) -> f64 {
-    nalgebra::ComplexField::sqrt(x)
 }
 
 /// Number of substeps of at most `max_sub` covering `dt` (≥ 1; `dt/max_sub` is small and finite).

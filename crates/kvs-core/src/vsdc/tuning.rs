@@ -19,7 +19,7 @@ use std::vec::Vec;
 
 use nalgebra::DMatrix;
 
-use super::{BaseObservation, Dyn, Md, MotionModel, Vd, VsdcConfig, VsdcError};
+use super::{sq, BaseObservation, Dyn, Md, MotionModel, Vd, VsdcConfig, VsdcError};
 
 /// What the fit found.
 #[derive(Clone, Debug, PartialEq)]
@@ -381,8 +381,4 @@ pub fn fit(
             log_likelihood: lls,
         },
     ))
-}
-
-fn sq(x: f64) -> f64 {
-    x * x
 }
