@@ -217,6 +217,8 @@ pub struct Damping {
 /// `λ² = (1 − (σ_min/ε)²) λ_max²` below it, so the inverse is exact away from rank loss and
 /// bounded (`‖A⁺‖ ≤ 1/(2λ_max)`) at it.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "std", serde(default, deny_unknown_fields))]
 pub struct DampingSchedule {
     /// Singular-value threshold `ε` where damping starts (units of the matrix).
     pub epsilon: f64,

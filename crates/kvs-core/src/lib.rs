@@ -6,13 +6,17 @@
 extern crate std;
 
 pub mod camera;
+pub mod controller;
 pub mod data;
+pub mod dsc;
 pub mod dynamics;
 pub mod imaging;
 pub mod kinematics;
+pub mod kvs;
 pub mod model;
 pub mod name;
 pub mod presets;
+pub mod rdc;
 pub mod reduced;
 pub mod spatial;
 #[cfg(feature = "urdf")]
@@ -20,6 +24,7 @@ pub mod urdf;
 pub mod vsdc;
 pub mod wrist;
 
+pub use controller::{Controller, ControllerConfig, Input, Output};
 pub use data::Data;
 pub use model::{
     Drive, Frame, FrameId, FrameParent, Joint, JointKind, JointLimits, Link, Model, ModelError,

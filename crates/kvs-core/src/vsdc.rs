@@ -59,6 +59,11 @@ use crate::Data;
 
 /// Position motion model (per base axis).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(
+    feature = "std",
+    serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)
+)]
 pub enum MotionModel {
     /// Constant velocity driven by white acceleration of power spectral density `accel_psd`
     /// (m²/s³).
@@ -120,6 +125,8 @@ impl MotionModel {
 
 /// Orientation estimation settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "std", serde(default, deny_unknown_fields))]
 pub struct OrientationConfig {
     /// Angular acceleration PSD (rad²/s³).
     pub ang_accel_psd: f64,
@@ -144,6 +151,8 @@ impl Default for OrientationConfig {
 
 /// Estimator configuration. All times in seconds, lengths in metres.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "std", serde(default, deny_unknown_fields))]
 pub struct VsdcConfig {
     /// Position motion model.
     pub model: MotionModel,

@@ -37,6 +37,11 @@ pub enum WristError {
     },
     /// Two consecutive wrist axes are parallel.
     ParallelAxes,
+    /// The arm/wrist partition needs exactly six joints.
+    NotSixAxis {
+        /// Joints of the model.
+        dof: usize,
+    },
 }
 
 impl fmt::Display for WristError {
@@ -49,6 +54,12 @@ impl fmt::Display for WristError {
                 write!(f, "wrist axes J4..J6 do not intersect (miss {distance:e} m): not a spherical wrist")
             }
             WristError::ParallelAxes => write!(f, "consecutive wrist axes are parallel"),
+            WristError::NotSixAxis { dof } => {
+                write!(
+                    f,
+                    "the arm/spherical-wrist partition needs 6 joints, the model has {dof}"
+                )
+            }
         }
     }
 }
@@ -217,8 +228,12 @@ fn rotation_angle(r: &Matrix3<f64>) -> f64 {
 }
 
 impl ArmWrist {
-    /// Derives the partition from a 6-DOF model (J4..J6 must form a spherical wrist).
-    pub fn new(model: &Model<6>) -> Result<Self, WristError> {
+    /// Derives the partition from a 6-DOF model (J4..J6 must form a spherical wrist). Generic in
+    /// `N` so generic code can ask; any `N` other than 6 is [`WristError::NotSixAxis`].
+    pub fn new<const N: usize>(model: &Model<N>) -> Result<Self, WristError> {
+        if N != 6 {
+            return Err(WristError::NotSixAxis { dof: N });
+        }
         for j in 3..6 {
             if model.joint(j).kind != JointKind::Revolute {
                 return Err(WristError::NotRevolute { joint: j });
@@ -266,11 +281,11 @@ impl ArmWrist {
         Ok(aw)
     }
 
-    fn planar_geometry(&self, model: &Model<6>) -> Option<Planar> {
+    fn planar_geometry<const N: usize>(&self, model: &Model<N>) -> Option<Planar> {
         if (0..3).any(|j| model.joint(j).kind != JointKind::Revolute) {
             return None;
         }
-        let mut d = Data::<6>::new_empty();
+        let mut d = Data::<N>::new_empty();
         crate::kinematics::forward_kinematics(model, &mut d, &SVector::zeros());
         let z = |j: usize| d.x_world[j].rot * model.joint(j).axis;
         let (z1, z2, z3) = (z(0), z(1), z(2));

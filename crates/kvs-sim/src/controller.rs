@@ -266,3 +266,99 @@ impl Controller<6> for VisionIkPd {
         out.mode = mode;
     }
 }
+
+/// The kvs-core cascade controller (VSDC → KVS → DSC → RDC) driven by the simulator: the
+/// measurement is handed over as the driver would (joint stamp = now, the camera's measurement
+/// with its capture time), and every tick's telemetry is kept for the metrics and plots.
+pub struct KvsController<const N: usize> {
+    inner: kvs_core::Controller<N>,
+    name: String,
+    /// Telemetry of every tick of the last run.
+    pub telemetry: Vec<kvs_core::controller::Telemetry<N>>,
+    out: kvs_core::Output<N>,
+}
+
+impl<const N: usize> KvsController<N> {
+    /// Builds the cascade for `model` with the camera at `mount` on the tool frame.
+    pub fn new(
+        model: &Model<N>,
+        mount: Transform,
+        cfg: &kvs_core::ControllerConfig,
+    ) -> Result<Self, kvs_core::controller::ControllerError> {
+        let inner = kvs_core::Controller::new(
+            model,
+            kvs_core::vsdc::CameraMount::EyeInHand {
+                frame: kvs_core::FrameId::Tool,
+                mount,
+            },
+            cfg,
+        )?;
+        let law = match cfg.law {
+            kvs_core::controller::Law::Jacobian(_) => "Jacobian KVS (3)",
+            kvs_core::controller::Law::Tailored(_) => "tailored KVS (9)",
+        };
+        let rdc = match cfg.rdc.law {
+            kvs_core::rdc::RdcLaw::Robust { .. } => "robust",
+            kvs_core::rdc::RdcLaw::Pid { .. } => "PID",
+        };
+        Ok(Self {
+            inner,
+            name: format!("VSDC + {law} + DSC + RDC ({rdc})"),
+            telemetry: Vec::new(),
+            out: kvs_core::Output::default(),
+        })
+    }
+
+    /// Renames the controller (for plots and logs).
+    pub fn with_name(mut self, name: &str) -> Self {
+        self.name = name.to_string();
+        self
+    }
+
+    /// The wrapped controller.
+    pub fn inner(&self) -> &kvs_core::Controller<N> {
+        &self.inner
+    }
+
+    /// The wrapped controller, mutable (engage, gains).
+    pub fn inner_mut(&mut self) -> &mut kvs_core::Controller<N> {
+        &mut self.inner
+    }
+}
+
+impl<const N: usize> Controller<N> for KvsController<N> {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn reset(&mut self, _t: f64, _joints: &JointMeasurement<N>) {
+        self.inner.reset();
+        self.telemetry.clear();
+    }
+
+    fn update(&mut self, input: &ControlInput<'_, N>, out: &mut ControlOutput<N>) {
+        let inp = kvs_core::Input {
+            t: input.t,
+            q: input.joints.q,
+            qd: input.joints.qd,
+            joint_stamp: input.t,
+            vision: input.vision.map(VisionMeasurement::to_observation),
+        };
+        self.inner.update(&inp, &mut self.out);
+        self.telemetry.push(self.out.telemetry);
+        out.tau = self.out.tau;
+        out.q_ref = self.out.q_d;
+        out.qd_ref = self.out.qd_d;
+        out.qdd_ref = self.out.qdd_d;
+        out.estimate = self
+            .out
+            .estimate
+            .filter(|e| e.is_valid())
+            .map(|e| TargetEstimate {
+                pose: e.pose(),
+                lin_vel: e.velocity,
+                ang_vel: e.angular_velocity,
+            });
+        out.mode = self.out.telemetry.mode.name();
+    }
+}

@@ -18,7 +18,7 @@ pub mod target;
 
 pub use camera::{CameraConfig, CameraSensor, Features, VisionMeasurement};
 pub use controller::{
-    ControlInput, ControlOutput, Controller, JointPd, TargetEstimate, VisionIkPd,
+    ControlInput, ControlOutput, Controller, JointPd, KvsController, TargetEstimate, VisionIkPd,
 };
 pub use estimation::{compare_estimators, EstimatorComparison, EstimatorProbe};
 pub use metrics::{Clearance, Metrics, MetricsConfig};

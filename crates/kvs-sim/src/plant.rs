@@ -59,6 +59,27 @@ impl<const N: usize> FlexibleJoints<N> {
         }
         Self { stiffness, damping }
     }
+
+    /// Raises each joint's stiffness so the joint's full link torque winds the gear up by at most
+    /// `max_windup` (rad), keeping each joint's damping ratio. A single locked-motor frequency
+    /// over all joints makes the light wrist joints absurdly soft (a 15 Hz J6 of the M-16iB-like
+    /// model is 15 N·m/rad: 1 N·m of command twists it by 4°), which no industrial reducer is.
+    pub fn with_windup_floor(mut self, model: &Model<N>, q: &[f64; N], max_windup: f64) -> Self {
+        let links = without_drives(model);
+        let mut d = Data::new(&links);
+        let m = crba(&links, &mut d, &V::from_column_slice(q));
+        let limits = model.link_torque_limits();
+        for i in 0..N {
+            let floor = limits[i] / max_windup;
+            if floor.is_finite() && floor > self.stiffness[i] {
+                let mii = m[(i, i)].max(1e-9);
+                let zeta = self.damping[i] / (2.0 * (self.stiffness[i] * mii).sqrt());
+                self.stiffness[i] = floor;
+                self.damping[i] = 2.0 * zeta * (floor * mii).sqrt();
+            }
+        }
+        self
+    }
 }
 
 /// How the simulated friction relates to the controller model's.
@@ -166,12 +187,17 @@ impl<const N: usize> PlantConfig<N> {
     }
 
     /// The paper's high-fidelity plant for `model` at configuration `q0`: flexible joints at
-    /// 15 Hz locked-motor frequency and 5 % damping, friction 30 % above the model's viscous and
+    /// 15 Hz locked-motor frequency and 5 % damping, stiffened where the full link torque would
+    /// wind a joint up by more than 0.05 rad (the wrist; see
+    /// [`FlexibleJoints::with_windup_floor`]), friction 30 % above the model's viscous and
     /// 20 % below its Coulomb, 5 % inertia error, saturation at the motor limits, one-sample delay,
     /// a 2¹⁷-count encoder.
     pub fn paper(model: &Model<N>, q0: &[f64; N]) -> Self {
         Self {
-            flexible: Some(FlexibleJoints::from_frequency(model, q0, 15.0, 0.05)),
+            flexible: Some(
+                FlexibleJoints::from_frequency(model, q0, 15.0, 0.05)
+                    .with_windup_floor(model, q0, 0.05),
+            ),
             friction: FrictionTruth::Scaled {
                 viscous: 1.3,
                 coulomb: 0.8,

@@ -1,0 +1,868 @@
+//! The 1 kHz cascade: VSDC → KVS → DSC → RDC, one [`Controller::update`] per tick.
+//!
+//! ```text
+//! Input {t, q, q̇, joint stamp, vision?} ─► joint-data check ─► VSDC (predict / fuse at capture)
+//!   ─► mode machine ─► KVS law (3) or (9), or the hold law ─► velocity and position limits
+//!   ─► DSC (q_d, q̇_d, q̈_d) ─► RDC (RNEA + robust/PID) ─► torque limits ─► Output {τ, refs, telemetry}
+//! ```
+//!
+//! Modes ([`Mode`]): **Idle** (holding where it was, until [`Controller::engage`] or
+//! `auto_engage`), **Approach** (the law runs, error above `track_enter`), **Track** (error below
+//! it; back to Approach above `track_exit`), **Hold** (the estimate is not valid — vision lost
+//! for longer than the estimator's `restart_after` — the arm stops and holds, and resumes when
+//! the target is seen again), **SafeStop** (the joint data was stale, non-finite or went back in
+//! time: latched until [`Controller::engage`] is called again, because resuming motion by itself
+//! after a fault is what a cell's safety case forbids). While the estimate only coasts, the law
+//! runs on the prediction.
+//!
+//! In Idle, Hold and SafeStop the KVS law is replaced by `q̇_d = k_hold (q_hold − q)`, with the
+//! hold point placed `stop_time · q̇` ahead of the arm when the mode is entered, so the arm
+//! decelerates instead of reversing; DSC and RDC run as always. In SafeStop on stale data there is
+//! no feedback to use: the torque is the gravity torque at the last good joint state, clipped to
+//! `safe_torque_fraction` of the limits.
+//!
+//! Joint coordinates and torques are link side (the model's), in rad and N·m.
+//! Nothing here allocates; the controller is `Clone` and about 40 kB for 6 joints.
+
+use nalgebra::{SVector, Vector3};
+
+use crate::data::Data;
+use crate::dsc::{Dsc, DscConfig};
+use crate::dynamics::gravity;
+use crate::kinematics::{forward_kinematics, frame_pose};
+use crate::kvs::{
+    jacobian_law, tailored_law, CameraGeometry, JacobianConfig, KvsGains, LawError, LawReport,
+    TailoredConfig, TailoredGeometry, TargetMotion,
+};
+use crate::model::{FrameId, Model};
+use crate::rdc::{clip_torque, Clipping, Rdc, RdcConfig};
+use crate::spatial::Transform;
+use crate::vsdc::{
+    CameraMount, CameraObservation, Estimate, Event, Status, Vsdc, VsdcConfig, VsdcError,
+};
+use crate::wrist::WristError;
+
+type V<const N: usize> = SVector<f64, N>;
+
+/// The KVS law.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "std", serde(tag = "kind", rename_all = "snake_case"))]
+pub enum Law {
+    /// The generic Jacobian law (3) (any N; eye-in-hand camera).
+    Jacobian(JacobianConfig),
+    /// The tailored 6-DOF law (9) (spherical wrist).
+    Tailored(TailoredConfig),
+}
+
+/// Joint velocity and position limit handling of `q̇_d`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "std", serde(default, deny_unknown_fields))]
+pub struct LimitConfig {
+    /// `q̇_d` is scaled (as a whole, keeping its direction) so no joint exceeds this fraction of
+    /// its velocity limit; in (0, 1].
+    pub velocity_fraction: f64,
+    /// Distance inside each position limit where the reference must stop (rad), ≥ 0.
+    pub position_margin: f64,
+    /// Velocity-damper rate (1/s), > 0: `q̇_d,i ≤ k (q_max − margin − q_i)`, and the same below,
+    /// so a joint slows down before its limit and never crosses it.
+    pub position_gain: f64,
+}
+
+impl Default for LimitConfig {
+    /// 90 % of the velocity limits; stop 2° inside the position limits at a 5 1/s damper.
+    fn default() -> Self {
+        Self {
+            velocity_fraction: 0.9,
+            position_margin: 2f64.to_radians(),
+            position_gain: 5.0,
+        }
+    }
+}
+
+/// Mode-machine settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "std", serde(default, deny_unknown_fields))]
+pub struct ModeConfig {
+    /// Engage as soon as the target estimate is valid (otherwise wait for
+    /// [`Controller::engage`]).
+    pub auto_engage: bool,
+    /// Approach → Track below this tool-to-target distance (m).
+    pub track_enter: f64,
+    /// Track → Approach above this distance (m), ≥ `track_enter`.
+    pub track_exit: f64,
+    /// Rate of the hold law (1/s), > 0.
+    pub hold_gain: f64,
+    /// The hold point is placed `stop_time · q̇` ahead when a hold starts (s), ≥ 0.
+    pub stop_time: f64,
+    /// A joint sample older than this (`t − stamp`) means the data is stale: SafeStop (s), > 0.
+    pub joint_timeout: f64,
+    /// Torque fraction of the limits in SafeStop, in (0, 1].
+    pub safe_torque_fraction: f64,
+}
+
+impl Default for ModeConfig {
+    /// Auto-engage; track below 5 mm, approach again above 15 mm; hold at 5 1/s with 0.1 s of
+    /// look-ahead; joint data stale after 5 ms; half torque in SafeStop.
+    fn default() -> Self {
+        Self {
+            auto_engage: true,
+            track_enter: 5e-3,
+            track_exit: 15e-3,
+            hold_gain: 5.0,
+            stop_time: 0.1,
+            joint_timeout: 5e-3,
+            safe_torque_fraction: 0.5,
+        }
+    }
+}
+
+/// Everything the controller is configured with (N-independent: per-joint limits come from the
+/// model, and the RDC gains are accelerations, the same for every joint).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "std", serde(default, deny_unknown_fields))]
+pub struct ControllerConfig {
+    /// Nominal control period (s), > 0: DSC integrates with the measured tick interval, clamped
+    /// to [dt/2, 2 dt].
+    pub dt: f64,
+    /// KVS law.
+    pub law: Law,
+    /// KVS gains.
+    pub gains: KvsGains,
+    /// DSC.
+    pub dsc: DscConfig,
+    /// RDC.
+    pub rdc: RdcConfig,
+    /// Limit handling.
+    pub limits: LimitConfig,
+    /// Modes.
+    pub modes: ModeConfig,
+    /// The target estimator.
+    pub vsdc: VsdcConfig,
+    /// The laws act on the target extrapolated this far ahead (s), ≥ 0
+    /// ([`TargetMotion::ahead`]); about the DSC time constant plus the actuation delay cancels
+    /// their lag.
+    pub lead: f64,
+}
+
+impl Default for ControllerConfig {
+    /// 1 kHz, the tailored law at 3 1/s, and the defaults of every part.
+    fn default() -> Self {
+        Self {
+            dt: 1e-3,
+            law: Law::Tailored(TailoredConfig::default()),
+            gains: KvsGains::default(),
+            dsc: DscConfig::default(),
+            rdc: RdcConfig::default(),
+            limits: LimitConfig::default(),
+            modes: ModeConfig::default(),
+            vsdc: VsdcConfig::default(),
+            lead: 0.016,
+        }
+    }
+}
+
+/// Why a controller cannot be built.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ControllerError {
+    /// A configuration field is out of range.
+    Config {
+        /// The field.
+        field: &'static str,
+        /// What is wrong.
+        reason: &'static str,
+    },
+    /// The estimator's configuration is invalid.
+    Vsdc(VsdcError),
+    /// The tailored law needs a 6-DOF arm with a spherical wrist.
+    Wrist(WristError),
+}
+
+impl core::fmt::Display for ControllerError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Config { field, reason } => write!(f, "controller config: {field}: {reason}"),
+            Self::Vsdc(e) => write!(f, "controller config: vsdc: {e}"),
+            Self::Wrist(e) => write!(f, "tailored law: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for ControllerError {}
+
+impl From<LawError> for ControllerError {
+    fn from(e: LawError) -> Self {
+        Self::Config {
+            field: e.field,
+            reason: e.reason,
+        }
+    }
+}
+
+fn check(ok: bool, field: &'static str, reason: &'static str) -> Result<(), ControllerError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(ControllerError::Config { field, reason })
+    }
+}
+
+impl ControllerConfig {
+    /// Checks every field; the error names it.
+    pub fn validate(&self) -> Result<(), ControllerError> {
+        check(
+            self.dt.is_finite() && self.dt > 0.0 && self.dt <= 0.1,
+            "dt",
+            "must be in (0, 0.1] s",
+        )?;
+        match &self.law {
+            Law::Jacobian(j) => {
+                let d = &j.damping;
+                check(
+                    [d.epsilon, d.lambda_max, d.rank_tol]
+                        .iter()
+                        .all(|x| x.is_finite() && *x >= 0.0),
+                    "law.damping",
+                    "epsilon, lambda_max and rank_tol must be finite and >= 0",
+                )?;
+            }
+            Law::Tailored(t) => t.validate()?,
+        }
+        self.gains.validate()?;
+        self.dsc.validate()?;
+        self.rdc.validate()?;
+        let l = &self.limits;
+        check(
+            l.velocity_fraction > 0.0 && l.velocity_fraction <= 1.0,
+            "limits.velocity_fraction",
+            "must be in (0, 1]",
+        )?;
+        check(
+            l.position_margin.is_finite() && l.position_margin >= 0.0,
+            "limits.position_margin",
+            "must be finite and >= 0 (rad)",
+        )?;
+        check(
+            l.position_gain.is_finite() && l.position_gain > 0.0,
+            "limits.position_gain",
+            "must be finite and > 0 (1/s)",
+        )?;
+        let m = &self.modes;
+        check(
+            m.track_enter.is_finite() && m.track_enter > 0.0,
+            "modes.track_enter",
+            "must be finite and > 0 (m)",
+        )?;
+        check(
+            m.track_exit.is_finite() && m.track_exit >= m.track_enter,
+            "modes.track_exit",
+            "must be finite and >= track_enter (m)",
+        )?;
+        check(
+            m.hold_gain.is_finite() && m.hold_gain > 0.0,
+            "modes.hold_gain",
+            "must be finite and > 0 (1/s)",
+        )?;
+        check(
+            m.stop_time.is_finite() && m.stop_time >= 0.0,
+            "modes.stop_time",
+            "must be finite and >= 0 (s)",
+        )?;
+        check(
+            m.joint_timeout.is_finite() && m.joint_timeout > 0.0,
+            "modes.joint_timeout",
+            "must be finite and > 0 (s)",
+        )?;
+        check(
+            m.safe_torque_fraction > 0.0 && m.safe_torque_fraction <= 1.0,
+            "modes.safe_torque_fraction",
+            "must be in (0, 1]",
+        )?;
+        check(
+            self.lead.is_finite() && (0.0..=0.2).contains(&self.lead),
+            "lead",
+            "must be in [0, 0.2] s",
+        )?;
+        self.vsdc.validate().map_err(ControllerError::Vsdc)
+    }
+}
+
+#[cfg(feature = "std")]
+mod toml_config {
+    use super::{ControllerConfig, ControllerError};
+    use std::string::{String, ToString};
+
+    /// Why a TOML configuration was not loaded.
+    #[derive(Clone, Debug, PartialEq)]
+    pub enum ConfigError {
+        /// Not valid TOML, or a key or type that the schema does not have (the message says
+        /// which and where).
+        Parse(String),
+        /// Parsed, but a value is out of range.
+        Invalid(ControllerError),
+    }
+
+    impl core::fmt::Display for ConfigError {
+        fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+            match self {
+                Self::Parse(m) => write!(f, "controller TOML: {m}"),
+                Self::Invalid(e) => write!(f, "{e}"),
+            }
+        }
+    }
+
+    impl std::error::Error for ConfigError {}
+
+    impl ControllerConfig {
+        /// Parses a TOML document (every key optional; missing keys take the defaults; unknown
+        /// keys are errors) and validates it.
+        pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+            let cfg: Self = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+            cfg.validate().map_err(ConfigError::Invalid)?;
+            Ok(cfg)
+        }
+
+        /// The configuration as a TOML document (every key written).
+        pub fn to_toml(&self) -> String {
+            // Serialising plain structs of numbers, bools and tagged enums cannot fail.
+            toml::to_string(self).unwrap_or_default()
+        }
+    }
+}
+#[cfg(feature = "std")]
+pub use toml_config::ConfigError;
+
+/// The controller's mode.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Mode {
+    /// Not engaged (or waiting for a valid estimate): holding.
+    #[default]
+    Idle,
+    /// The law runs; the tool is far from the target.
+    Approach,
+    /// The law runs; the tool is on the target.
+    Track,
+    /// Vision lost: stopped and holding until the target is seen again.
+    Hold,
+    /// Stale or invalid joint data: stopped, latched until re-engaged.
+    SafeStop,
+}
+
+impl Mode {
+    /// Lower-case name, for logs.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Mode::Idle => "idle",
+            Mode::Approach => "approach",
+            Mode::Track => "track",
+            Mode::Hold => "hold",
+            Mode::SafeStop => "safe_stop",
+        }
+    }
+}
+
+/// Which law produced `q̇_d` this tick.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ActiveLaw {
+    /// The hold law (Idle, Hold, SafeStop with fresh data).
+    #[default]
+    Hold,
+    /// Gravity only (SafeStop on stale data).
+    Gravity,
+    /// The generic law (3).
+    Jacobian,
+    /// The tailored law (9).
+    Tailored,
+}
+
+/// One tick's input.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Input<const N: usize> {
+    /// Controller time now (s), monotonic.
+    pub t: f64,
+    /// Measured joint positions (rad, link side).
+    pub q: V<N>,
+    /// Measured joint velocities (rad/s).
+    pub qd: V<N>,
+    /// Time the joint sample was taken (s, same clock); `t` for a driver-clocked loop.
+    pub joint_stamp: f64,
+    /// A vision measurement that arrived since the last tick.
+    pub vision: Option<CameraObservation>,
+}
+
+/// Per-tick telemetry.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Telemetry<const N: usize> {
+    /// Mode after this tick.
+    pub mode: Mode,
+    /// Law that produced `q̇_d`.
+    pub law: ActiveLaw,
+    /// Engaged by the user (or auto-engage).
+    pub engaged: bool,
+    /// Estimated target − tool position, base frame (m) (zero without an estimate).
+    pub position_error: Vector3<f64>,
+    /// Estimated orientation error angle (rad).
+    pub orientation_error: f64,
+    /// The law's own report (errors it regulates, Jacobian damping, wrist flags).
+    pub kvs: LawReport,
+    /// The raw KVS output before limits (rad/s).
+    pub qd_kvs: V<N>,
+    /// The factor `q̇_d` was scaled by for the velocity limits (1: not scaled).
+    pub velocity_scale: f64,
+    /// Bit i set: joint i's reference was slowed by its position limit.
+    pub position_limited: u32,
+    /// Torque clipping and margins.
+    pub clipping: Clipping<N>,
+    /// Estimator status.
+    pub estimator: Status,
+    /// Time since the last fused capture (s).
+    pub staleness: f64,
+    /// What happened to this tick's vision measurement.
+    pub vision_event: Event,
+    /// Age of the joint sample (s).
+    pub joint_age: f64,
+    /// Ticks whose joint data was rejected (stale, non-finite, backwards), since construction.
+    pub bad_joint_ticks: u64,
+    /// Ticks since construction.
+    pub ticks: u64,
+}
+
+impl<const N: usize> Default for Telemetry<N> {
+    fn default() -> Self {
+        Self {
+            mode: Mode::Idle,
+            law: ActiveLaw::Hold,
+            engaged: false,
+            position_error: Vector3::zeros(),
+            orientation_error: 0.0,
+            kvs: LawReport::default(),
+            qd_kvs: V::zeros(),
+            velocity_scale: 1.0,
+            position_limited: 0,
+            clipping: Clipping::default(),
+            estimator: Status::Uninitialized,
+            staleness: f64::INFINITY,
+            vision_event: Event::None,
+            joint_age: 0.0,
+            bad_joint_ticks: 0,
+            ticks: 0,
+        }
+    }
+}
+
+/// One tick's output.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Output<const N: usize> {
+    /// Torque command (N·m, link side), within the limits.
+    pub tau: V<N>,
+    /// Position reference `q_d` (rad).
+    pub q_d: V<N>,
+    /// Velocity reference `q̇_d` (rad/s).
+    pub qd_d: V<N>,
+    /// Acceleration reference `q̈_d` (rad/s²).
+    pub qdd_d: V<N>,
+    /// The target estimate at `t`.
+    pub estimate: Option<Estimate>,
+    /// Telemetry.
+    pub telemetry: Telemetry<N>,
+}
+
+impl<const N: usize> Default for Output<N> {
+    fn default() -> Self {
+        Self {
+            tau: V::zeros(),
+            q_d: V::zeros(),
+            qd_d: V::zeros(),
+            qdd_d: V::zeros(),
+            estimate: None,
+            telemetry: Telemetry::default(),
+        }
+    }
+}
+
+/// The cascade controller. Build once; call [`Controller::update`] every tick.
+#[derive(Clone, Debug)]
+pub struct Controller<const N: usize> {
+    model: Model<N>,
+    data: Data<N>,
+    cfg: ControllerConfig,
+    mount: CameraMount,
+    vsdc: Vsdc<N>,
+    tailored: Option<TailoredGeometry>,
+    dsc: Dsc<N>,
+    rdc: Rdc<N>,
+    torque_limits: [f64; N],
+    velocity_limits: [f64; N],
+    mode: Mode,
+    engaged: bool,
+    started: bool,
+    q_hold: V<N>,
+    last_t: f64,
+    last_stamp: f64,
+    good_q: V<N>,
+    good_qd: V<N>,
+    bad_joint_ticks: u64,
+    ticks: u64,
+}
+
+impl<const N: usize> Controller<N> {
+    /// Builds the controller for `model` with the camera at `mount`.
+    pub fn new(
+        model: &Model<N>,
+        mount: CameraMount,
+        cfg: &ControllerConfig,
+    ) -> Result<Self, ControllerError> {
+        cfg.validate()?;
+        check(N <= 32, "model", "at most 32 joints")?;
+        let tailored = match cfg.law {
+            Law::Tailored(_) => Some(TailoredGeometry::new(model).map_err(ControllerError::Wrist)?),
+            Law::Jacobian(_) => {
+                check(
+                    matches!(mount, CameraMount::EyeInHand { .. }),
+                    "law",
+                    "the generic Jacobian law needs an eye-in-hand camera",
+                )?;
+                None
+            }
+        };
+        Ok(Self {
+            model: *model,
+            data: Data::new(model),
+            cfg: *cfg,
+            mount,
+            vsdc: Vsdc::new(cfg.vsdc, mount).map_err(ControllerError::Vsdc)?,
+            tailored,
+            dsc: Dsc::default(),
+            rdc: Rdc::default(),
+            torque_limits: model.link_torque_limits(),
+            velocity_limits: model.velocity_limits(),
+            mode: Mode::Idle,
+            engaged: false,
+            started: false,
+            q_hold: V::zeros(),
+            last_t: f64::NEG_INFINITY,
+            last_stamp: f64::NEG_INFINITY,
+            good_q: V::zeros(),
+            good_qd: V::zeros(),
+            bad_joint_ticks: 0,
+            ticks: 0,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ControllerConfig {
+        &self.cfg
+    }
+
+    /// The model.
+    pub fn model(&self) -> &Model<N> {
+        &self.model
+    }
+
+    /// The current mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// The VSDC.
+    pub fn vsdc(&self) -> &Vsdc<N> {
+        &self.vsdc
+    }
+
+    /// Replaces the KVS gains (e.g. from a tuning UI) after checking them.
+    pub fn set_gains(&mut self, gains: KvsGains) -> Result<(), ControllerError> {
+        gains.validate()?;
+        self.cfg.gains = gains;
+        Ok(())
+    }
+
+    /// Engages: the law starts as soon as the estimate is valid. Also clears a SafeStop.
+    pub fn engage(&mut self) {
+        self.engaged = true;
+        if self.mode == Mode::SafeStop {
+            self.mode = Mode::Idle;
+            self.rdc.reset();
+            if self.started {
+                self.dsc.anchor(&self.good_q, &self.good_qd);
+            }
+        }
+    }
+
+    /// Disengages: back to Idle, holding.
+    pub fn disengage(&mut self) {
+        self.engaged = false;
+        if self.mode != Mode::SafeStop {
+            self.enter_hold(Mode::Idle);
+        }
+    }
+
+    /// Forgets everything (estimator, references, mode); the next tick starts afresh.
+    pub fn reset(&mut self) {
+        self.vsdc.reset();
+        self.dsc = Dsc::default();
+        self.rdc.reset();
+        self.mode = Mode::Idle;
+        self.engaged = false;
+        self.started = false;
+        self.last_t = f64::NEG_INFINITY;
+        self.last_stamp = f64::NEG_INFINITY;
+    }
+
+    fn enter_hold(&mut self, mode: Mode) {
+        let ahead = self.good_q + self.good_qd * self.cfg.modes.stop_time;
+        self.q_hold = ahead;
+        for i in 0..N {
+            let l = self.model.joint(i).limits;
+            let m = self.cfg.limits.position_margin;
+            if l.lower.is_finite() && l.upper.is_finite() && l.upper - l.lower > 2.0 * m {
+                self.q_hold[i] = self.q_hold[i].clamp(l.lower + m, l.upper - m);
+            }
+        }
+        self.mode = mode;
+    }
+
+    /// One control tick.
+    pub fn update(&mut self, inp: &Input<N>, out: &mut Output<N>) {
+        self.ticks += 1;
+        let tel = &mut out.telemetry;
+        tel.ticks = self.ticks;
+        let finite = inp.t.is_finite()
+            && inp.joint_stamp.is_finite()
+            && inp.q.iter().all(|x| x.is_finite())
+            && inp.qd.iter().all(|x| x.is_finite());
+        let age = inp.t - inp.joint_stamp;
+        let fresh = finite
+            && inp.t > self.last_t
+            && inp.joint_stamp >= self.last_stamp
+            && (-self.cfg.modes.joint_timeout..=self.cfg.modes.joint_timeout).contains(&age);
+        let dt = if self.last_t.is_finite() && inp.t.is_finite() {
+            (inp.t - self.last_t).clamp(0.5 * self.cfg.dt, 2.0 * self.cfg.dt)
+        } else {
+            self.cfg.dt
+        };
+        if inp.t.is_finite() && inp.t > self.last_t {
+            self.last_t = inp.t;
+        }
+        tel.joint_age = if finite { age } else { f64::INFINITY };
+        if !fresh {
+            self.bad_joint_ticks += 1;
+            tel.bad_joint_ticks = self.bad_joint_ticks;
+            if self.mode != Mode::SafeStop {
+                self.enter_hold(Mode::SafeStop);
+            }
+            self.safe_torque(out);
+            return;
+        }
+        self.last_stamp = inp.joint_stamp;
+        self.good_q = inp.q;
+        self.good_qd = inp.qd;
+        if !self.started {
+            self.started = true;
+            self.dsc.anchor(&inp.q, &inp.qd);
+            self.q_hold = inp.q;
+            if self.cfg.modes.auto_engage {
+                self.engaged = true;
+            }
+        }
+
+        // VSDC.
+        let est = self.vsdc.step(
+            &self.model,
+            &mut self.data,
+            inp.t,
+            &inp.q,
+            inp.vision.as_ref(),
+        );
+        forward_kinematics(&self.model, &mut self.data, &inp.q);
+        let tool = frame_pose(&self.model, &self.data, FrameId::Tool);
+        let target = TargetMotion {
+            pose: Transform::new(est.rotation, est.position),
+            velocity: est.velocity,
+            angular_velocity: est.angular_velocity,
+            acceleration: est.acceleration,
+        };
+        let valid = est.is_valid();
+        let (pos_err, rot_err) = if valid {
+            let r = tool.rot.transpose() * est.rotation;
+            let c = ((r.trace() - 1.0) * 0.5).clamp(-1.0, 1.0);
+            (est.position - tool.trans, nalgebra::ComplexField::acos(c))
+        } else {
+            (Vector3::zeros(), 0.0)
+        };
+        let dist = pos_err.norm();
+
+        // Modes.
+        let m = self.cfg.modes;
+        match self.mode {
+            Mode::SafeStop => {}
+            Mode::Idle | Mode::Hold => {
+                if self.engaged && valid {
+                    self.mode = Mode::Approach;
+                }
+            }
+            Mode::Approach | Mode::Track => {
+                if !self.engaged {
+                    self.enter_hold(Mode::Idle);
+                } else if !valid {
+                    self.enter_hold(Mode::Hold);
+                } else if self.mode == Mode::Approach && dist < m.track_enter {
+                    self.mode = Mode::Track;
+                } else if self.mode == Mode::Track && dist > m.track_exit {
+                    self.mode = Mode::Approach;
+                }
+            }
+        }
+
+        // KVS (or hold).
+        let mut qd_cmd = V::<N>::zeros();
+        let mut report = LawReport::default();
+        let ahead = target.ahead(self.cfg.lead);
+        let target = &ahead;
+        let law = match self.mode {
+            Mode::Approach | Mode::Track => match (&self.cfg.law, &self.tailored, &self.mount) {
+                (Law::Tailored(tc), Some(geom), _) => {
+                    report = tailored_law(
+                        &self.model,
+                        &self.data,
+                        geom,
+                        tc,
+                        &self.cfg.gains,
+                        target,
+                        &inp.q,
+                        &mut qd_cmd,
+                    );
+                    ActiveLaw::Tailored
+                }
+                (Law::Jacobian(jc), _, CameraMount::EyeInHand { frame, mount }) => {
+                    let cam = CameraGeometry {
+                        frame: *frame,
+                        mount: *mount,
+                    };
+                    report = jacobian_law(
+                        &self.model,
+                        &self.data,
+                        &cam,
+                        jc,
+                        &self.cfg.gains,
+                        target,
+                        &mut qd_cmd,
+                    );
+                    ActiveLaw::Jacobian
+                }
+                // Excluded by `new`.
+                _ => ActiveLaw::Hold,
+            },
+            _ => ActiveLaw::Hold,
+        };
+        if law == ActiveLaw::Hold {
+            qd_cmd = (self.q_hold - inp.q) * m.hold_gain;
+        }
+        if !qd_cmd.iter().all(|x| x.is_finite()) {
+            // A degenerate estimate must not reach the motors: hold instead.
+            self.enter_hold(Mode::Hold);
+            qd_cmd = (self.q_hold - inp.q) * m.hold_gain;
+        }
+        tel.qd_kvs = qd_cmd;
+
+        // Limits.
+        let lc = self.cfg.limits;
+        let mut worst = 0.0f64;
+        for i in 0..N {
+            let v = self.velocity_limits[i] * lc.velocity_fraction;
+            if v > 0.0 && v.is_finite() {
+                worst = worst.max(qd_cmd[i].abs() / v);
+            }
+        }
+        let scale = if worst > 1.0 { 1.0 / worst } else { 1.0 };
+        qd_cmd *= scale;
+        let mut limited = 0u32;
+        for i in 0..N {
+            let l = self.model.joint(i).limits;
+            if !(l.lower.is_finite() && l.upper.is_finite()) {
+                continue;
+            }
+            let vmax = lc.position_gain * (l.upper - lc.position_margin - inp.q[i]);
+            let vmin = lc.position_gain * (l.lower + lc.position_margin - inp.q[i]);
+            let c = if vmin > vmax {
+                0.5 * (vmin + vmax)
+            } else {
+                qd_cmd[i].clamp(vmin, vmax)
+            };
+            if c != qd_cmd[i] {
+                limited |= 1 << i;
+                qd_cmd[i] = c;
+            }
+        }
+
+        // DSC and RDC.
+        self.dsc.step(&self.cfg.dsc, dt, &qd_cmd, &inp.q);
+        let clipping = self.rdc.compute(
+            &self.model,
+            &mut self.data,
+            &self.cfg.rdc,
+            dt,
+            &inp.q,
+            &inp.qd,
+            &self.dsc,
+            &self.torque_limits,
+            &mut out.tau,
+        );
+        let mut clipping = clipping;
+        if self.mode == Mode::SafeStop {
+            // Fresh data again but latched: hold with the safe torque budget.
+            clipping = clip_torque(
+                &mut out.tau,
+                &self.torque_limits,
+                m.safe_torque_fraction.min(self.cfg.rdc.torque_fraction),
+            );
+        }
+        out.q_d = self.dsc.q;
+        out.qd_d = self.dsc.qd;
+        out.qdd_d = self.dsc.qdd;
+        out.estimate = Some(est);
+        let tel = &mut out.telemetry;
+        tel.mode = self.mode;
+        tel.law = law;
+        tel.engaged = self.engaged;
+        tel.position_error = pos_err;
+        tel.orientation_error = rot_err;
+        tel.kvs = report;
+        tel.velocity_scale = scale;
+        tel.position_limited = limited;
+        tel.clipping = clipping;
+        tel.estimator = est.status;
+        tel.staleness = est.staleness;
+        tel.vision_event = est.event;
+        tel.bad_joint_ticks = self.bad_joint_ticks;
+    }
+
+    /// SafeStop on bad joint data: gravity at the last good state, clipped.
+    fn safe_torque(&mut self, out: &mut Output<N>) {
+        let g = if self.started {
+            *gravity(&self.model, &mut self.data, &self.good_q)
+        } else {
+            V::zeros()
+        };
+        out.tau = g;
+        let frac = self
+            .cfg
+            .modes
+            .safe_torque_fraction
+            .min(self.cfg.rdc.torque_fraction);
+        let clipping = clip_torque(&mut out.tau, &self.torque_limits, frac);
+        out.q_d = self.q_hold;
+        out.qd_d = V::zeros();
+        out.qdd_d = V::zeros();
+        let tel = &mut out.telemetry;
+        tel.mode = Mode::SafeStop;
+        tel.law = ActiveLaw::Gravity;
+        tel.engaged = self.engaged;
+        tel.clipping = clipping;
+        tel.qd_kvs = V::zeros();
+        tel.velocity_scale = 1.0;
+        tel.position_limited = 0;
+    }
+}
