@@ -101,11 +101,15 @@ pub struct ModeConfig {
     pub joint_timeout: f64,
     /// Torque fraction of the limits in SafeStop, in (0, 1].
     pub safe_torque_fraction: f64,
+    /// On engagement the law's output is blended in from the hold law over this time with a
+    /// smoothstep (s), ≥ 0, so the velocity reference does not step.
+    pub engage_ramp: f64,
 }
 
 impl Default for ModeConfig {
     /// Auto-engage; track below 5 mm, approach again above 15 mm; hold at 5 1/s with 0.1 s of
-    /// look-ahead; joint data stale after 5 ms; half torque in SafeStop.
+    /// look-ahead; joint data stale after 5 ms; half torque in SafeStop; a 0.3 s engagement
+    /// ramp.
     fn default() -> Self {
         Self {
             auto_engage: true,
@@ -115,6 +119,7 @@ impl Default for ModeConfig {
             stop_time: 0.1,
             joint_timeout: 5e-3,
             safe_torque_fraction: 0.5,
+            engage_ramp: 0.3,
         }
     }
 }
@@ -142,9 +147,8 @@ pub struct ControllerConfig {
     pub modes: ModeConfig,
     /// The target estimator.
     pub vsdc: VsdcConfig,
-    /// The laws act on the target extrapolated this far ahead (s), ≥ 0
-    /// ([`TargetMotion::ahead`]); about the DSC time constant plus the actuation delay cancels
-    /// their lag.
+    /// The laws' velocity feedforward is led by this much (s), ≥ 0 ([`TargetMotion::ahead`]);
+    /// about the DSC time constant plus the actuation delay cancels their lag.
     pub lead: f64,
 }
 
@@ -280,6 +284,11 @@ impl ControllerConfig {
             m.safe_torque_fraction > 0.0 && m.safe_torque_fraction <= 1.0,
             "modes.safe_torque_fraction",
             "must be in (0, 1]",
+        )?;
+        check(
+            m.engage_ramp.is_finite() && m.engage_ramp >= 0.0,
+            "modes.engage_ramp",
+            "must be finite and >= 0 (s)",
         )?;
         check(
             self.lead.is_finite() && (0.0..=0.2).contains(&self.lead),
@@ -506,6 +515,7 @@ pub struct Controller<const N: usize> {
     good_qd: V<N>,
     bad_joint_ticks: u64,
     ticks: u64,
+    engaged_at: f64,
 }
 
 impl<const N: usize> Controller<N> {
@@ -549,6 +559,7 @@ impl<const N: usize> Controller<N> {
             good_qd: V::zeros(),
             bad_joint_ticks: 0,
             ticks: 0,
+            engaged_at: f64::NEG_INFINITY,
         })
     }
 
@@ -701,6 +712,7 @@ impl<const N: usize> Controller<N> {
             Mode::Idle | Mode::Hold => {
                 if self.engaged && valid {
                     self.mode = Mode::Approach;
+                    self.engaged_at = inp.t;
                 }
             }
             Mode::Approach | Mode::Track => {
@@ -757,8 +769,13 @@ impl<const N: usize> Controller<N> {
             },
             _ => ActiveLaw::Hold,
         };
+        let hold = (self.q_hold - inp.q) * m.hold_gain;
         if law == ActiveLaw::Hold {
-            qd_cmd = (self.q_hold - inp.q) * m.hold_gain;
+            qd_cmd = hold;
+        } else if m.engage_ramp > 0.0 && inp.t - self.engaged_at < m.engage_ramp {
+            let x = ((inp.t - self.engaged_at) / m.engage_ramp).clamp(0.0, 1.0);
+            let b = x * x * (3.0 - 2.0 * x);
+            qd_cmd = qd_cmd * b + hold * (1.0 - b);
         }
         if !qd_cmd.iter().all(|x| x.is_finite()) {
             // A degenerate estimate must not reach the motors: hold instead.

@@ -1,7 +1,8 @@
 //! Dynamic surface control (DSC, the paper's refs. [2], [8]): the KVS output `q̇_d` is passed
 //! through a first-order filter, whose output is the velocity reference and whose derivative —
-//! known in closed form, `(q̇_d − z)/τ` — is the acceleration reference `q̈_d`; the position
-//! reference `q_d` integrates the filtered velocity from the measured state at engagement.
+//! known without differentiating noise, `(q̇_d − z)/τ` — is the acceleration reference `q̈_d`; the
+//! position reference `q_d` integrates the filtered velocity from the measured state at
+//! engagement.
 //!
 //! The filter is discretised exactly (`z ← z + (1 − e^{−Δt/τ})(q̇_d − z)`), `q_d` by the trapezoid
 //! rule, and `q_d` is kept within `max_deviation` of the measured `q` so that a saturated or
@@ -91,7 +92,10 @@ impl<const N: usize> Dsc<N> {
         let a = 1.0 - libm_exp(-dt / tau);
         let z_old = self.qd;
         let z = z_old + (qd_cmd - z_old) * a;
-        self.qdd = (qd_cmd - z) / tau;
+        // The mean acceleration of the filter over the tick, so that q̇_d and q̈_d are exactly
+        // consistent from tick to tick (the closed-form derivative `(q̇_d − z)/τ` at either end of
+        // the tick differs from it by O(Δt/τ) when the command moves).
+        self.qdd = (z - z_old) / dt.max(f64::MIN_POSITIVE);
         self.q += (z_old + z) * (0.5 * dt);
         self.qd = z;
         for i in 0..N {

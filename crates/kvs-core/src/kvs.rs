@@ -80,11 +80,29 @@ pub struct KvsGains {
 }
 
 impl Default for KvsGains {
-    /// 3 1/s on every axis in the base frame, linear.
+    /// The sliding law with a boundary layer in the base frame: at most 0.5 m/s per axis, linear
+    /// at 0.5/0.03 ≈ 17 1/s within 3 cm; rotation at most 1 rad/s, linear at 10 1/s within
+    /// 0.1 rad. Fast where the error is small (the steady-state error is the velocity-estimate
+    /// error over the gain), bounded where it is large (no torque burst on engagement).
     fn default() -> Self {
         Self {
-            position: [3.0; 3],
-            rotation: [3.0; 3],
+            position: [0.5; 3],
+            rotation: [1.0; 3],
+            frame: GainFrame::Base,
+            switching: Switching::BoundaryLayer {
+                position_width: 0.03,
+                rotation_width: 0.1,
+            },
+        }
+    }
+}
+
+impl KvsGains {
+    /// The linear law `K s` with `k` (1/s) on every position and rotation axis, base frame.
+    pub fn linear(k: f64) -> Self {
+        Self {
+            position: [k; 3],
+            rotation: [k; 3],
             frame: GainFrame::Base,
             switching: Switching::Linear,
         }
@@ -210,23 +228,15 @@ pub struct TargetMotion {
 }
 
 impl TargetMotion {
-    /// The motion extrapolated `lead` seconds ahead (second order in position, first in
-    /// velocity, constant angular velocity): the laws act on where the target will be when the
-    /// robot has followed the command, which compensates the lag of the DSC filter and of the
-    /// actuation.
+    /// The same target with its velocity feedforward led by `lead` seconds (`v + lead · a`):
+    /// the robot's velocity follows the command through the DSC filter and the actuation about
+    /// `lead` late, so commanding the velocity the target will have then cancels the tracking
+    /// error that lag causes (`≈ lead · a / K`). Only the feedforward is led: leading the pose
+    /// too would add `K · lead · v` and put the robot ahead of the target.
     pub fn ahead(&self, lead: f64) -> Self {
-        if lead == 0.0 {
-            return *self;
-        }
-        let w = self.angular_velocity * lead;
         Self {
-            pose: Transform::new(
-                crate::imaging::rotation_exp(&w) * self.pose.rot,
-                self.pose.trans + self.velocity * lead + self.acceleration * (0.5 * lead * lead),
-            ),
             velocity: self.velocity + self.acceleration * lead,
-            angular_velocity: self.angular_velocity,
-            acceleration: self.acceleration,
+            ..*self
         }
     }
 
@@ -383,7 +393,7 @@ pub struct TailoredConfig {
 impl Default for TailoredConfig {
     fn default() -> Self {
         Self {
-            wrist_gain: 12.0,
+            wrist_gain: 40.0,
             arm_damping: DampingSchedule {
                 epsilon: 0.02,
                 lambda_max: 0.02,

@@ -136,15 +136,38 @@ pub struct OrientationConfig {
     pub init_ang_vel_std: f64,
     /// Mahalanobis² gate (3 DOF).
     pub gate: f64,
+    /// `None`: constant angular velocity on SO(3) (an error-state filter, driven by
+    /// `ang_accel_psd`). `Some(model)`: the rotation vector `φ` of `R = exp(φ) R_ref` in a world
+    /// chart about a reference orientation is filtered per axis with this model (units rad
+    /// instead of m) — the [`MotionModel::Oscillator`] follows a swinging workpiece's rotation,
+    /// which a constant angular velocity cannot. The chart is re-centred when its estimated
+    /// centre drifts beyond 0.3 rad.
+    pub swing: Option<MotionModel>,
+}
+
+impl OrientationConfig {
+    /// The swinging workpiece's rotation: an oscillator per chart axis (ω ≈ 3 rad/s prior).
+    pub const SWING: MotionModel = MotionModel::Oscillator {
+        accel_psd: 0.02,
+        omega: 3.0,
+        zeta: 0.02,
+        omega_std: 3.0,
+        zeta_std: 0.05,
+        center_std: 0.3,
+        drift: [0.02, 0.002, 0.01],
+        omega_range: [0.3, 20.0],
+    };
 }
 
 impl Default for OrientationConfig {
+    /// 0.2° measurement noise, the [`Self::SWING`] oscillator.
     fn default() -> Self {
         Self {
             ang_accel_psd: 0.05,
             meas_std: 0.2f64.to_radians(),
             init_ang_vel_std: 0.5,
             gate: 16.27,
+            swing: Some(Self::SWING),
         }
     }
 }
@@ -236,72 +259,19 @@ fn nonneg(x: f64) -> bool {
 impl VsdcConfig {
     /// Checks every field.
     pub fn validate(&self) -> Result<(), VsdcError> {
-        match self.model {
-            MotionModel::ConstantVelocity { accel_psd } => check(
-                nonneg(accel_psd),
-                "model.accel_psd",
-                "must be finite and >= 0",
-            )?,
-            MotionModel::Singer { accel_std, tau } => {
-                check(
-                    nonneg(accel_std),
-                    "model.accel_std",
-                    "must be finite and >= 0",
-                )?;
-                check(pos(tau), "model.tau", "must be finite and > 0")?;
-            }
-            MotionModel::Oscillator {
-                accel_psd,
-                omega,
-                zeta,
-                omega_std,
-                zeta_std,
-                center_std,
-                drift,
-                omega_range,
-            } => {
-                check(
-                    nonneg(accel_psd),
-                    "model.accel_psd",
-                    "must be finite and >= 0",
-                )?;
-                check(
-                    pos(omega_range[0]) && pos(omega_range[1]) && omega_range[0] < omega_range[1],
-                    "model.omega_range",
-                    "must be finite, > 0 and increasing",
-                )?;
-                check(
-                    omega >= omega_range[0] && omega <= omega_range[1],
-                    "model.omega",
-                    "must lie in omega_range",
-                )?;
-                check(
-                    nonneg(zeta) && zeta < 1.0,
-                    "model.zeta",
-                    "must be in [0, 1)",
-                )?;
-                check(
-                    nonneg(omega_std),
-                    "model.omega_std",
-                    "must be finite and >= 0",
-                )?;
-                check(
-                    nonneg(zeta_std),
-                    "model.zeta_std",
-                    "must be finite and >= 0",
-                )?;
-                check(
-                    pos(center_std),
-                    "model.center_std",
-                    "must be finite and > 0",
-                )?;
-                check(
-                    drift.iter().all(|&d| nonneg(d)),
-                    "model.drift",
-                    "must be finite and >= 0",
-                )?;
+        validate_model(&self.model)?;
+        if let Some(o) = &self.orientation {
+            if let Some(m) = &o.swing {
+                validate_model(m).map_err(|e| VsdcError {
+                    field: "orientation.swing",
+                    reason: e.reason,
+                })?;
             }
         }
+        self.validate_rest()
+    }
+
+    fn validate_rest(&self) -> Result<(), VsdcError> {
         check(
             self.meas_pos_std.iter().all(|&s| pos(s)),
             "meas_pos_std",
@@ -364,6 +334,76 @@ impl VsdcConfig {
         )?;
         Ok(())
     }
+}
+
+fn validate_model(m: &MotionModel) -> Result<(), VsdcError> {
+    match *m {
+        MotionModel::ConstantVelocity { accel_psd } => check(
+            nonneg(accel_psd),
+            "model.accel_psd",
+            "must be finite and >= 0",
+        )?,
+        MotionModel::Singer { accel_std, tau } => {
+            check(
+                nonneg(accel_std),
+                "model.accel_std",
+                "must be finite and >= 0",
+            )?;
+            check(pos(tau), "model.tau", "must be finite and > 0")?;
+        }
+        MotionModel::Oscillator {
+            accel_psd,
+            omega,
+            zeta,
+            omega_std,
+            zeta_std,
+            center_std,
+            drift,
+            omega_range,
+        } => {
+            check(
+                nonneg(accel_psd),
+                "model.accel_psd",
+                "must be finite and >= 0",
+            )?;
+            check(
+                pos(omega_range[0]) && pos(omega_range[1]) && omega_range[0] < omega_range[1],
+                "model.omega_range",
+                "must be finite, > 0 and increasing",
+            )?;
+            check(
+                omega >= omega_range[0] && omega <= omega_range[1],
+                "model.omega",
+                "must lie in omega_range",
+            )?;
+            check(
+                nonneg(zeta) && zeta < 1.0,
+                "model.zeta",
+                "must be in [0, 1)",
+            )?;
+            check(
+                nonneg(omega_std),
+                "model.omega_std",
+                "must be finite and >= 0",
+            )?;
+            check(
+                nonneg(zeta_std),
+                "model.zeta_std",
+                "must be finite and >= 0",
+            )?;
+            check(
+                pos(center_std),
+                "model.center_std",
+                "must be finite and > 0",
+            )?;
+            check(
+                drift.iter().all(|&d| nonneg(d)),
+                "model.drift",
+                "must be finite and >= 0",
+            )?;
+        }
+    }
+    Ok(())
 }
 
 /// Where the estimator stands.
@@ -549,12 +589,82 @@ struct Axis {
     p: Md,
 }
 
-/// The orientation filter.
+/// The orientation filter: an error state on SO(3) (`r`, `w`, `p`), or, with a swing model, a
+/// per-axis filter of the chart coordinates `φ` of `r = exp(φ) r_ref` (`chart`), from which
+/// `r`, `w` and the diagonal of `p` are derived.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Orient {
     r: Matrix3<f64>,
     w: Vector3<f64>,
     p: SMatrix<f64, 6, 6>,
+    r_ref: Matrix3<f64>,
+    chart: [Axis; 3],
+}
+
+fn empty_axis() -> Axis {
+    Axis {
+        x: Vd::zeros(),
+        p: Md::zeros(),
+    }
+}
+
+/// An axis started at `x0` (variance `var0`) with the priors of `model`.
+fn init_axis(model: &MotionModel, x0: f64, var0: f64, vel_std: f64, accel_std: f64) -> Axis {
+    let mut ax = empty_axis();
+    ax.x[0] = x0;
+    ax.p[(0, 0)] = var0;
+    ax.p[(1, 1)] = vel_std * vel_std;
+    match *model {
+        MotionModel::ConstantVelocity { .. } => {}
+        MotionModel::Singer { .. } => ax.p[(2, 2)] = accel_std * accel_std,
+        MotionModel::Oscillator {
+            omega,
+            zeta,
+            omega_std,
+            zeta_std,
+            center_std,
+            ..
+        } => {
+            ax.x[2] = x0;
+            ax.p[(2, 2)] = center_std * center_std;
+            ax.x[3] = omega * omega;
+            ax.p[(3, 3)] = sq(2.0 * omega * omega_std);
+            ax.x[4] = 2.0 * zeta * omega;
+            ax.p[(4, 4)] = sq(2.0 * omega * zeta_std);
+        }
+    }
+    ax
+}
+
+/// Scalar measurement `z = x[0] + noise(var)` fused into one axis (`n` used states).
+fn fuse_axis(ax: &mut Axis, nu: f64, var: f64, n: usize, dynm: &Dyn) {
+    let sk = ax.p[(0, 0)] + var;
+    let gain: Vd = ax.p.column(0) / sk;
+    ax.x += gain * nu;
+    let p0 = ax.p.row(0).into_owned();
+    ax.p -= gain * p0;
+    ax.p = (ax.p + ax.p.transpose()) * 0.5;
+    for i in n..D {
+        ax.x[i] = 0.0;
+    }
+    dynm.clamp(&mut ax.x);
+}
+
+/// Left Jacobian of SO(3): `d/dt exp(φ) = [J_l(φ) φ̇]× exp(φ)`.
+fn so3_left_jacobian(phi: &Vector3<f64>) -> Matrix3<f64> {
+    let t2 = phi.norm_squared();
+    let k = skew(phi);
+    let (a, b) = if t2 < 1e-8 {
+        (0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0)
+    } else {
+        let t = crate::spatial::libm_sqrt(t2);
+        let (st, ct) = (
+            nalgebra::ComplexField::sin(t),
+            nalgebra::ComplexField::cos(t),
+        );
+        ((1.0 - ct) / t2, (t - st) / (t2 * t))
+    };
+    Matrix3::identity() + k * a + k * k * b
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -725,17 +835,71 @@ impl Dyn {
 }
 
 impl Orient {
+    fn identity() -> Self {
+        Self {
+            r: Matrix3::identity(),
+            w: Vector3::zeros(),
+            p: SMatrix::zeros(),
+            r_ref: Matrix3::identity(),
+            chart: [empty_axis(); 3],
+        }
+    }
+
     fn start(o: &OrientationConfig, r: &Matrix3<f64>) -> Self {
         let mut p = SMatrix::<f64, 6, 6>::zeros();
         for k in 0..3 {
             p[(k, k)] = o.meas_std * o.meas_std;
             p[(k + 3, k + 3)] = o.init_ang_vel_std * o.init_ang_vel_std;
         }
+        let chart = match &o.swing {
+            Some(m) => [init_axis(m, 0.0, o.meas_std * o.meas_std, o.init_ang_vel_std, 1.0); 3],
+            None => [empty_axis(); 3],
+        };
         Self {
             r: *r,
             w: Vector3::zeros(),
             p,
+            r_ref: *r,
+            chart,
         }
+    }
+
+    fn phi(&self) -> Vector3<f64> {
+        Vector3::new(self.chart[0].x[0], self.chart[1].x[0], self.chart[2].x[0])
+    }
+
+    /// Chart mode: `r`, `w` and the diagonal of `p` from the chart axes.
+    fn sync(&mut self) {
+        let phi = self.phi();
+        let phid = Vector3::new(self.chart[0].x[1], self.chart[1].x[1], self.chart[2].x[1]);
+        self.r = rotation_exp(&phi) * self.r_ref;
+        self.w = so3_left_jacobian(&phi) * phid;
+        for k in 0..3 {
+            self.p[(k, k)] = self.chart[k].p[(0, 0)];
+            self.p[(k + 3, k + 3)] = self.chart[k].p[(1, 1)];
+        }
+    }
+
+    /// Chart mode: moves the reference onto the estimated centre (oscillator) or the current
+    /// orientation (other models) once it is more than 0.3 rad away, shifting the coordinates to
+    /// first order.
+    fn recenter(&mut self, dynm: &Dyn) {
+        let c = if dynm.kind == 2 {
+            Vector3::new(self.chart[0].x[2], self.chart[1].x[2], self.chart[2].x[2])
+        } else {
+            self.phi()
+        };
+        if c.norm() <= 0.3 {
+            return;
+        }
+        self.r_ref = rotation_exp(&c) * self.r_ref;
+        for k in 0..3 {
+            self.chart[k].x[0] -= c[k];
+            if dynm.kind == 2 {
+                self.chart[k].x[2] -= c[k];
+            }
+        }
+        self.sync();
     }
 
     fn predict(&mut self, dt: f64, psd: f64) {
@@ -768,6 +932,7 @@ impl Orient {
 pub struct TargetEstimator {
     cfg: VsdcConfig,
     dynm: Dyn,
+    odyn: Option<Dyn>,
     anchor: Option<Snapshot>,
     now: Snapshot,
     status: Status,
@@ -790,15 +955,12 @@ impl TargetEstimator {
         Ok(Self {
             cfg,
             dynm: Dyn::new(&cfg.model),
+            odyn: cfg.orientation.and_then(|o| o.swing).map(|m| Dyn::new(&m)),
             anchor: None,
             now: Snapshot {
                 t: f64::NEG_INFINITY,
                 axes: [axis; 3],
-                orient: Orient {
-                    r: Matrix3::identity(),
-                    w: Vector3::zeros(),
-                    p: SMatrix::zeros(),
-                },
+                orient: Orient::identity(),
             },
             status: Status::Uninitialized,
             last_seq: None,
@@ -849,7 +1011,15 @@ impl TargetEstimator {
             self.dynm.predict(ax, dt, self.cfg.max_substep);
         }
         if let Some(o) = &self.cfg.orientation {
-            s.orient.predict(dt, o.ang_accel_psd);
+            match &self.odyn {
+                Some(od) => {
+                    for ax in s.orient.chart.iter_mut() {
+                        od.predict(ax, dt, self.cfg.max_substep);
+                    }
+                    s.orient.sync();
+                }
+                None => s.orient.predict(dt, o.ang_accel_psd),
+            }
         }
         s.t += dt;
     }
@@ -944,11 +1114,21 @@ impl TargetEstimator {
         let orient_cfg = self.cfg.orientation;
         let use_rot = match (orient_cfg, obs.rotation) {
             (Some(o), Some(rm)) => {
-                rnu = rotation_log(&(rm * s.orient.r.transpose()));
-                let sm = s.orient.p.fixed_view::<3, 3>(0, 0).into_owned()
-                    + Matrix3::identity() * (o.meas_std * o.meas_std);
-                s_inv = sm.try_inverse().unwrap_or_else(Matrix3::zeros);
-                rd2 = (rnu.transpose() * s_inv * rnu)[0];
+                let r2 = o.meas_std * o.meas_std;
+                if self.odyn.is_some() {
+                    // Chart coordinates of the measurement, against the chart estimate.
+                    let phi_m = rotation_log(&(rm * s.orient.r_ref.transpose()));
+                    rnu = phi_m - s.orient.phi();
+                    for k in 0..3 {
+                        rd2 += rnu[k] * rnu[k] / (s.orient.chart[k].p[(0, 0)] + r2);
+                    }
+                } else {
+                    rnu = rotation_log(&(rm * s.orient.r.transpose()));
+                    let sm =
+                        s.orient.p.fixed_view::<3, 3>(0, 0).into_owned() + Matrix3::identity() * r2;
+                    s_inv = sm.try_inverse().unwrap_or_else(Matrix3::zeros);
+                    rd2 = (rnu.transpose() * s_inv * rnu)[0];
+                }
                 true
             }
             _ => false,
@@ -985,19 +1165,16 @@ impl TargetEstimator {
         }
         let n = self.dynm.dim;
         for k in 0..3 {
-            let ax = &mut s.axes[k];
-            let sk = ax.p[(0, 0)] + obs.position_var[k];
-            let gain: Vd = ax.p.column(0) / sk;
-            ax.x += gain * nu[k];
-            let p0 = ax.p.row(0).into_owned();
-            ax.p -= gain * p0;
-            ax.p = (ax.p + ax.p.transpose()) * 0.5;
-            for i in n..D {
-                ax.x[i] = 0.0;
-            }
-            self.dynm.clamp(&mut ax.x);
+            fuse_axis(&mut s.axes[k], nu[k], obs.position_var[k], n, &self.dynm);
         }
-        if use_rot {
+        if let (true, Some(od), Some(o)) = (use_rot, &self.odyn, &orient_cfg) {
+            let r2 = o.meas_std * o.meas_std;
+            for k in 0..3 {
+                fuse_axis(&mut s.orient.chart[k], rnu[k], r2, od.dim, od);
+            }
+            s.orient.sync();
+            s.orient.recenter(od);
+        } else if use_rot {
             let o = &mut s.orient;
             let ph: SMatrix<f64, 6, 3> = o.p.fixed_view::<6, 3>(0, 0).into_owned();
             let gain = ph * s_inv;
@@ -1020,43 +1197,18 @@ impl TargetEstimator {
 
     fn initialize(&mut self, obs: &BaseObservation) {
         let cfg = &self.cfg;
-        let mut axes = [Axis {
-            x: Vd::zeros(),
-            p: Md::zeros(),
-        }; 3];
-        for (k, ax) in axes.iter_mut().enumerate() {
-            ax.x[0] = obs.position[k];
-            ax.p[(0, 0)] = obs.position_var[k];
-            ax.p[(1, 1)] = cfg.init_vel_std * cfg.init_vel_std;
-            match cfg.model {
-                MotionModel::ConstantVelocity { .. } => {}
-                MotionModel::Singer { .. } => {
-                    ax.p[(2, 2)] = cfg.init_accel_std * cfg.init_accel_std
-                }
-                MotionModel::Oscillator {
-                    omega,
-                    zeta,
-                    omega_std,
-                    zeta_std,
-                    center_std,
-                    ..
-                } => {
-                    ax.x[2] = obs.position[k];
-                    ax.p[(2, 2)] = center_std * center_std;
-                    ax.x[3] = omega * omega;
-                    ax.p[(3, 3)] = sq(2.0 * omega * omega_std);
-                    ax.x[4] = 2.0 * zeta * omega;
-                    ax.p[(4, 4)] = sq(2.0 * omega * zeta_std);
-                }
-            }
-        }
+        let axes: [Axis; 3] = core::array::from_fn(|k| {
+            init_axis(
+                &cfg.model,
+                obs.position[k],
+                obs.position_var[k],
+                cfg.init_vel_std,
+                cfg.init_accel_std,
+            )
+        });
         let orient = match (cfg.orientation, obs.rotation) {
             (Some(o), Some(r)) => Orient::start(&o, &r),
-            _ => Orient {
-                r: Matrix3::identity(),
-                w: Vector3::zeros(),
-                p: SMatrix::zeros(),
-            },
+            _ => Orient::identity(),
         };
         let s = Snapshot {
             t: obs.capture_time,
@@ -1133,16 +1285,24 @@ impl TargetEstimator {
             return;
         }
         let mut x = [self.now.axes[0].x, self.now.axes[1].x, self.now.axes[2].x];
-        let w = self.now.orient.w;
-        let step = rotation_exp(&(w * dt));
-        let mut r = self.now.orient.r;
+        let mut orient = self.now.orient;
+        let step = rotation_exp(&(orient.w * dt));
         for (i, o) in out.iter_mut().enumerate() {
             if i > 0 {
                 for xk in x.iter_mut() {
                     *xk = self.dynm.advance_mean(xk, dt, self.cfg.max_substep);
                 }
-                r = step * r;
+                match &self.odyn {
+                    Some(od) => {
+                        for ax in orient.chart.iter_mut() {
+                            ax.x = od.advance_mean(&ax.x, dt, self.cfg.max_substep);
+                        }
+                        orient.sync();
+                    }
+                    None => orient.r = step * orient.r,
+                }
             }
+            let (r, w) = (orient.r, orient.w);
             *o = TargetSample {
                 t: self.now.t + i as f64 * dt,
                 position: Vector3::new(x[0][0], x[1][0], x[2][0]),

@@ -1,0 +1,607 @@
+//! The cascade's parts checked against closed forms and independent algorithms: the KVS laws
+//! integrated kinematically give the exponential convergence their derivation promises; RDC
+//! equals `M q̈ + C q̇ + G + F` from CRBA and the Coriolis matrix; DSC's acceleration is the
+//! derivative of its velocity; the controller's modes, limits and bad-input handling; TOML.
+
+mod common;
+
+use kvs_core::controller::{
+    ActiveLaw, Controller, ControllerConfig, ControllerError, Input, Law, Mode, Output,
+};
+use kvs_core::dsc::{Dsc, DscConfig};
+use kvs_core::dynamics::{coriolis_matrix, crba, friction, gravity};
+use kvs_core::imaging::{rotation_exp, rotation_log};
+use kvs_core::kinematics::{forward_kinematics, frame_pose};
+use kvs_core::kvs::{
+    jacobian_law, tailored_law, CameraGeometry, GainFrame, JacobianConfig, KvsGains, Switching,
+    TailoredConfig, TailoredGeometry, TargetMotion,
+};
+use kvs_core::nalgebra::{Matrix3, SVector, Vector3};
+use kvs_core::rdc::{Rdc, RdcConfig, RdcLaw};
+use kvs_core::spatial::{rpy_to_matrix, Transform};
+use kvs_core::vsdc::{CameraMount, CameraObservation};
+use kvs_core::{presets, Data, FrameId, Model};
+
+type V6 = SVector<f64, 6>;
+
+/// The M-16iB-like arm with a 0.15 m TCP, and a start configuration away from singularities.
+fn arm() -> (Model<6>, V6) {
+    let flange = *presets::m16ib().tool();
+    let tcp = flange.compose(&Transform::from_translation(Vector3::new(0.0, 0.0, 0.15)));
+    let model = presets::m16ib().with_tool(tcp).unwrap();
+    (model, V6::new(0.1, 0.3, -0.2, 0.2, -0.9, 0.1))
+}
+
+fn mount() -> Transform {
+    Transform {
+        rot: rpy_to_matrix([0.0, 0.3, 0.0]),
+        trans: Vector3::new(0.1, 0.0, -0.15),
+    }
+}
+
+fn tool_at(model: &Model<6>, q: &V6) -> Transform {
+    let mut d = Data::new(model);
+    forward_kinematics(model, &mut d, q);
+    frame_pose(model, &d, FrameId::Tool)
+}
+
+/// A target near the tool at `q0`: offset by `dp` and turned by `dr`, moving with `v`, `w`.
+fn target(
+    tool: &Transform,
+    dp: Vector3<f64>,
+    dr: Vector3<f64>,
+    v: Vector3<f64>,
+    w: Vector3<f64>,
+) -> impl Fn(f64) -> TargetMotion {
+    let p0 = tool.trans + dp;
+    let r0 = rotation_exp(&dr) * tool.rot;
+    move |t| TargetMotion {
+        pose: Transform::new(rotation_exp(&(w * t)) * r0, p0 + v * t),
+        velocity: v,
+        angular_velocity: w,
+        acceleration: Vector3::zeros(),
+    }
+}
+
+fn pose_features(t_ct: &Transform) -> SVector<f64, 6> {
+    let r = rotation_log(&t_ct.rot);
+    SVector::<f64, 6>::new(t_ct.trans.x, t_ct.trans.y, t_ct.trans.z, r.x, r.y, r.z)
+}
+
+/// `S₁ = s − s*` of the generic law at `q` for target pose `tp`.
+fn s1(model: &Model<6>, q: &V6, tp: &Transform) -> SVector<f64, 6> {
+    let tool = tool_at(model, q);
+    let t_bc = tool.compose(&mount());
+    let s = pose_features(&t_bc.inverse().compose(tp));
+    let s_goal = pose_features(&mount().inverse());
+    s - s_goal
+}
+
+#[test]
+fn generic_law_converges_exponentially_in_feature_space() {
+    let (model, q0) = arm();
+    let tool0 = tool_at(&model, &q0);
+    let k = 2.0;
+    let gains = KvsGains::linear(k);
+    let cam = CameraGeometry {
+        frame: FrameId::Tool,
+        mount: mount(),
+    };
+    let cfg = JacobianConfig::default();
+    // Static and moving targets: ∂s/∂t must cancel the target motion exactly.
+    for (v, w) in [
+        (Vector3::zeros(), Vector3::zeros()),
+        (Vector3::new(0.0, 0.15, -0.05), Vector3::new(0.0, 0.0, 0.2)),
+    ] {
+        let tgt = target(
+            &tool0,
+            Vector3::new(0.04, -0.03, 0.02),
+            Vector3::new(0.05, -0.08, 0.1),
+            v,
+            w,
+        );
+        let mut q = q0;
+        let mut d = Data::new(&model);
+        let e0 = s1(&model, &q, &tgt(0.0).pose);
+        let h = 2e-4;
+        let steps = 2500; // 0.5 s
+        for i in 0..steps {
+            // Midpoint rule on the closed loop q̇ = law(q, t).
+            let t = i as f64 * h;
+            let mut qd = V6::zeros();
+            forward_kinematics(&model, &mut d, &q);
+            jacobian_law(&model, &d, &cam, &cfg, &gains, &tgt(t), &mut qd);
+            let qm = q + qd * (0.5 * h);
+            forward_kinematics(&model, &mut d, &qm);
+            jacobian_law(&model, &d, &cam, &cfg, &gains, &tgt(t + 0.5 * h), &mut qd);
+            q += qd * h;
+        }
+        let t_end = steps as f64 * h;
+        let e = s1(&model, &q, &tgt(t_end).pose);
+        let expect = e0 * (-k * t_end).exp();
+        let err = (e - expect).norm() / e0.norm();
+        assert!(
+            err < 2e-3,
+            "v {v:?}: |e − e0 exp(−Kt)|/|e0| = {err:e}; e = {e:?}, expected {expect:?}"
+        );
+    }
+}
+
+#[test]
+fn tailored_law_converges_per_axis_in_the_target_frame_and_tracks_rotation() {
+    let (model, q0) = arm();
+    let geom = TailoredGeometry::new(&model).unwrap();
+    let tool0 = tool_at(&model, &q0);
+    let cfg = TailoredConfig::default();
+    // Slow along the target's z (the approach axis), fast across it (Fig. 7).
+    let k = [3.0, 3.0, 0.8];
+    let gains = KvsGains {
+        position: k,
+        frame: GainFrame::Target,
+        switching: Switching::Linear,
+        ..KvsGains::default()
+    };
+    let v = Vector3::new(0.0, 0.2, -0.1);
+    let w = Vector3::new(0.3, 0.0, 0.0);
+    let tgt = target(
+        &tool0,
+        Vector3::new(0.05, 0.06, -0.04),
+        Vector3::new(0.1, 0.05, -0.1),
+        v,
+        w,
+    );
+    let mut d = Data::new(&model);
+    let err_in_target = |q: &V6, t: f64, d: &mut Data<6>| {
+        forward_kinematics(&model, d, q);
+        let tm = tgt(t);
+        let e = geom.target_wrist_point(&tm.pose) - geom.wrist_point(d);
+        tm.pose.rot.transpose() * e
+    };
+    let mut q = q0;
+    let e0 = err_in_target(&q, 0.0, &mut d);
+    let h = 2e-4;
+    let steps = 5000; // 1 s
+    for i in 0..steps {
+        let t = i as f64 * h;
+        let mut qd = V6::zeros();
+        forward_kinematics(&model, &mut d, &q);
+        tailored_law(&model, &d, &geom, &cfg, &gains, &tgt(t), &q, &mut qd);
+        let qm = q + qd * (0.5 * h);
+        forward_kinematics(&model, &mut d, &qm);
+        tailored_law(
+            &model,
+            &d,
+            &geom,
+            &cfg,
+            &gains,
+            &tgt(t + 0.5 * h),
+            &qm,
+            &mut qd,
+        );
+        q += qd * h;
+    }
+    let t_end = steps as f64 * h;
+    let e = err_in_target(&q, t_end, &mut d);
+    // The wrist point obeys ė = −K e exactly in the (rotating) target frame only if the frame
+    // does not rotate; with ω = 0.3 rad/s the per-axis decay is coupled by ω × e, so compare
+    // against the integrated closed form of ė_t = −K e_t − ω_t × e_t.
+    let mut et = e0;
+    let hh = 1e-4;
+    for i in 0..(t_end / hh) as usize {
+        let r = tgt(i as f64 * hh).pose.rot;
+        let wt = r.transpose() * w;
+        let f = |x: &Vector3<f64>| -Vector3::new(k[0] * x.x, k[1] * x.y, k[2] * x.z) - wt.cross(x);
+        let k1 = f(&et);
+        let k2 = f(&(et + k1 * (0.5 * hh)));
+        let k3 = f(&(et + k2 * (0.5 * hh)));
+        let k4 = f(&(et + k3 * hh));
+        et += (k1 + (k2 + k3) * 2.0 + k4) * (hh / 6.0);
+    }
+    assert!(
+        (e - et).norm() < 1e-3 * e0.norm(),
+        "wrist-point error {e:?}, closed form {et:?} (from {e0:?})"
+    );
+    // The approach axis converged slowest: its share of the error grew.
+    assert!(e.z.abs() / e.norm() > e0.z.abs() / e0.norm());
+    // J4..J6 lock onto the target rotation (gain 40 1/s, with the angular-velocity feedforward).
+    let tool = tool_at(&model, &q);
+    let rot_err = rotation_log(&(tgt(t_end).pose.rot * tool.rot.transpose())).norm();
+    assert!(rot_err < 1e-4, "orientation error {rot_err} rad");
+}
+
+#[test]
+fn rdc_is_computed_torque_from_crba_and_the_coriolis_matrix() {
+    let (model, _) = arm();
+    let mut rng = common::Rng(7);
+    let mut data = Data::new(&model);
+    let limits = [1e9; 6];
+    for _ in 0..20 {
+        let q: V6 = rng.svec(1.0);
+        let qd: V6 = rng.svec(1.5);
+        let refs = Dsc {
+            q: q + rng.svec::<6>(0.02),
+            qd: qd + rng.svec::<6>(0.1),
+            qdd: rng.svec(3.0),
+        };
+        let m = *crba(&model, &mut data, &q);
+        let c = *coriolis_matrix(&model, &mut data, &q, &qd);
+        let g = *gravity(&model, &mut data, &q);
+        let f = friction(&model, &qd);
+        let invdy = m * refs.qdd + c * qd + g + f;
+        // Robust term (6) with boundary layer.
+        let (gain, width) = (50.0, 0.5);
+        let cfg = RdcConfig {
+            law: RdcLaw::Robust { gain, width },
+            ..RdcConfig::default()
+        };
+        let mut tau = V6::zeros();
+        Rdc::default().compute(
+            &model, &mut data, &cfg, 1e-3, &q, &qd, &refs, &limits, &mut tau,
+        );
+        let sat = (qd - refs.qd).map(|s| (s / width).clamp(-1.0, 1.0));
+        let expect = invdy - m * sat * gain;
+        assert!(
+            (tau - expect).norm() < 1e-8 * expect.norm().max(1.0),
+            "{tau} vs {expect}"
+        );
+        // PID variant (first tick: the integral holds one step of the error).
+        let (kp, kd, ki) = (400.0, 40.0, 100.0);
+        let cfg = RdcConfig {
+            law: RdcLaw::Pid {
+                kp,
+                kd,
+                ki,
+                integral_limit: 1.0,
+            },
+            ..RdcConfig::default()
+        };
+        Rdc::default().compute(
+            &model, &mut data, &cfg, 1e-3, &q, &qd, &refs, &limits, &mut tau,
+        );
+        let e = refs.q - q;
+        let v = (refs.qd - qd) * kd + e * kp + e * (1e-3 * ki);
+        let expect = invdy + m * v;
+        assert!((tau - expect).norm() < 1e-8 * expect.norm().max(1.0));
+    }
+}
+
+#[test]
+fn rdc_clips_to_the_limits_and_reports_it() {
+    let (model, q) = arm();
+    let mut data = Data::new(&model);
+    let limits = model.link_torque_limits();
+    let refs = Dsc {
+        q,
+        qd: V6::zeros(),
+        qdd: V6::repeat(500.0),
+    };
+    let mut tau = V6::zeros();
+    let rep = Rdc::default().compute(
+        &model,
+        &mut data,
+        &RdcConfig::default(),
+        1e-3,
+        &q,
+        &V6::zeros(),
+        &refs,
+        &limits,
+        &mut tau,
+    );
+    assert!(rep.joints_clipped > 0 && rep.peak_ratio > 1.0);
+    for i in 0..6 {
+        assert!(tau[i].abs() <= limits[i] * (1.0 + 1e-12));
+        assert!((rep.requested[i] - rep.clipped[i] - tau[i]).abs() < 1e-9);
+        assert!(rep.margin[i] >= -1e-12 && rep.margin[i] <= 1.0);
+    }
+}
+
+#[test]
+fn dsc_acceleration_is_the_derivative_of_its_velocity() {
+    let cfg = DscConfig {
+        time_constant: 0.01,
+        max_deviation: 10.0,
+    };
+    let dt = 1e-3;
+    let mut dsc = Dsc::<1>::default();
+    dsc.anchor(&SVector::zeros(), &SVector::repeat(1.0));
+    let cmd = |t: f64| SVector::<f64, 1>::new((3.0 * t).cos());
+    let mut q_int = 0.0;
+    let mut prev = dsc;
+    for k in 0..2000 {
+        let t = k as f64 * dt;
+        dsc.step(&cfg, dt, &cmd(t), &SVector::repeat(q_int));
+        if k > 100 {
+            // q̈_d is the acceleration that takes q̇_d from one tick to the next ...
+            let fd = (dsc.qd[0] - prev.qd[0]) / dt;
+            assert!(
+                (fd - dsc.qdd[0]).abs() < 1e-9,
+                "t {t}: fd {fd} vs {}",
+                dsc.qdd[0]
+            );
+            // ... and the filter's continuous derivative (u − z)/τ to O(Δt/τ).
+            let cont = (cmd(t)[0] - dsc.qd[0]) / cfg.time_constant;
+            assert!(
+                (cont - fd).abs() < 0.06 * (1.0 + fd.abs()),
+                "t {t}: {cont} vs {fd}"
+            );
+            // After the transient the output lags the command like a first-order filter.
+            let lagged = (3.0 * (t - 0.01)).cos() / (1.0f64 + 9e-4).sqrt();
+            assert!((dsc.qd[0] - lagged).abs() < 2e-3, "t {t}");
+        }
+        q_int = dsc.q[0];
+        prev = dsc;
+    }
+    // q_d is the integral of the velocity reference: ∫ cos(3(t − τ)) from q(0) = 0.
+    let t = 1999.0 * dt;
+    let expect = ((3.0 * (t - 0.01)).sin() - (3.0 * -0.01f64).sin()) / 3.0;
+    assert!((dsc.q[0] - expect).abs() < 2e-3, "{} vs {expect}", dsc.q[0]);
+}
+
+fn controller(law: Law) -> (Controller<6>, Model<6>, V6) {
+    let (model, q0) = arm();
+    let cfg = ControllerConfig {
+        law,
+        ..ControllerConfig::default()
+    };
+    let cam = CameraMount::EyeInHand {
+        frame: FrameId::Tool,
+        mount: mount(),
+    };
+    (Controller::new(&model, cam, &cfg).unwrap(), model, q0)
+}
+
+/// The target 5 cm from the tool, seen by the camera at capture time `tc` when the arm is at `q`.
+fn seen(model: &Model<6>, q: &V6, tgt: &Transform, seq: u64, tc: f64) -> CameraObservation {
+    let cam = tool_at(model, q).compose(&mount());
+    let rel = cam.inverse().compose(tgt);
+    CameraObservation {
+        seq,
+        capture_time: tc,
+        position: rel.trans,
+        rotation: Some(rel.rot),
+    }
+}
+
+/// A kinematic robot that follows the velocity reference exactly, driven by the controller.
+fn run_kinematic(
+    ctl: &mut Controller<6>,
+    model: &Model<6>,
+    q: &mut V6,
+    tgt: &Transform,
+    from: usize,
+    ticks: usize,
+    vision: bool,
+    out: &mut Output<6>,
+) {
+    let dt = 1e-3;
+    let mut history = vec![*q; 0];
+    for k in from..from + ticks {
+        let t = k as f64 * dt;
+        history.push(*q);
+        let obs = (vision && k % 33 == 0 && history.len() > 33).then(|| {
+            seen(
+                model,
+                &history[history.len() - 34],
+                tgt,
+                k as u64,
+                t - 0.033,
+            )
+        });
+        let inp = Input {
+            t,
+            q: *q,
+            qd: out.qd_d,
+            joint_stamp: t,
+            vision: obs,
+        };
+        ctl.update(&inp, out);
+        for i in 0..6 {
+            assert!(out.tau[i].is_finite());
+            assert!(out.tau[i].abs() <= model.link_torque_limits()[i] * (1.0 + 1e-12));
+        }
+        *q += out.qd_d * dt;
+    }
+}
+
+#[test]
+fn modes_idle_approach_track_hold_and_safe_stop() {
+    let (mut ctl, model, q0) = controller(Law::Tailored(TailoredConfig::default()));
+    let mut q = q0;
+    let tool0 = tool_at(&model, &q0);
+    let tgt = Transform::new(
+        rotation_exp(&Vector3::new(0.05, 0.0, 0.05)) * tool0.rot,
+        tool0.trans + Vector3::new(0.03, -0.04, 0.02),
+    );
+    let mut out = Output::default();
+    // No vision yet: idle, holding.
+    run_kinematic(&mut ctl, &model, &mut q, &tgt, 0, 30, false, &mut out);
+    assert_eq!(out.telemetry.mode, Mode::Idle);
+    assert!((q - q0).norm() < 1e-6);
+    // Vision: approach, then track within 2 s.
+    run_kinematic(&mut ctl, &model, &mut q, &tgt, 30, 300, true, &mut out);
+    assert_eq!(out.telemetry.mode, Mode::Approach);
+    assert_eq!(out.telemetry.law, ActiveLaw::Tailored);
+    run_kinematic(&mut ctl, &model, &mut q, &tgt, 330, 2000, true, &mut out);
+    assert_eq!(out.telemetry.mode, Mode::Track);
+    let tool = tool_at(&model, &q);
+    assert!(
+        (tool.trans - tgt.trans).norm() < 1e-3,
+        "{}",
+        (tool.trans - tgt.trans).norm()
+    );
+    // Vision lost for longer than the estimator's restart_after (1 s): hold.
+    run_kinematic(&mut ctl, &model, &mut q, &tgt, 2330, 1200, false, &mut out);
+    assert_eq!(out.telemetry.mode, Mode::Hold);
+    assert_eq!(out.telemetry.law, ActiveLaw::Hold);
+    // Seen again: approach/track.
+    run_kinematic(&mut ctl, &model, &mut q, &tgt, 3530, 200, true, &mut out);
+    assert!(matches!(out.telemetry.mode, Mode::Approach | Mode::Track));
+    // Stale joint data (stamp 10 ms old): safe stop with gravity torque, latched.
+    let t = 3.730;
+    let stale = Input {
+        t,
+        q,
+        qd: V6::zeros(),
+        joint_stamp: t - 0.010,
+        vision: None,
+    };
+    ctl.update(&stale, &mut out);
+    assert_eq!(out.telemetry.mode, Mode::SafeStop);
+    assert_eq!(out.telemetry.law, ActiveLaw::Gravity);
+    let mut d = Data::new(&model);
+    let g = *gravity(&model, &mut d, &q);
+    assert!((out.tau - g).norm() < 1e-9 * g.norm());
+    // Fresh data again: still stopped (holding), until engaged.
+    run_kinematic(&mut ctl, &model, &mut q, &tgt, 3731, 50, true, &mut out);
+    assert_eq!(out.telemetry.mode, Mode::SafeStop);
+    assert_eq!(out.telemetry.law, ActiveLaw::Hold);
+    ctl.engage();
+    run_kinematic(&mut ctl, &model, &mut q, &tgt, 3781, 50, true, &mut out);
+    assert!(matches!(out.telemetry.mode, Mode::Approach | Mode::Track));
+    // NaN joints: no panic, safe stop, finite torque.
+    let bad = Input {
+        t: 3.9,
+        q: V6::repeat(f64::NAN),
+        qd: V6::zeros(),
+        joint_stamp: 3.9,
+        vision: None,
+    };
+    ctl.update(&bad, &mut out);
+    assert_eq!(out.telemetry.mode, Mode::SafeStop);
+    assert!(out.tau.iter().all(|x| x.is_finite()));
+    assert!(out.telemetry.bad_joint_ticks >= 2);
+    // Time going backwards is bad data too.
+    let back = Input {
+        t: 3.0,
+        q,
+        qd: V6::zeros(),
+        joint_stamp: 3.0,
+        vision: None,
+    };
+    ctl.engage();
+    ctl.update(&back, &mut out);
+    assert_eq!(out.telemetry.mode, Mode::SafeStop);
+}
+
+#[test]
+fn generic_law_runs_in_the_controller_too() {
+    let (mut ctl, model, q0) = controller(Law::Jacobian(JacobianConfig::default()));
+    let mut q = q0;
+    let tool0 = tool_at(&model, &q0);
+    let tgt = Transform::new(
+        rotation_exp(&Vector3::new(0.0, 0.05, 0.05)) * tool0.rot,
+        tool0.trans + Vector3::new(0.02, 0.03, -0.02),
+    );
+    let mut out = Output::default();
+    run_kinematic(&mut ctl, &model, &mut q, &tgt, 0, 2500, true, &mut out);
+    assert_eq!(out.telemetry.law, ActiveLaw::Jacobian);
+    let tool = tool_at(&model, &q);
+    assert!((tool.trans - tgt.trans).norm() < 1e-3);
+    assert!(rotation_log(&(tgt.rot * tool.rot.transpose())).norm() < 2e-3);
+    assert!(out.telemetry.kvs.damping.sigma_min > 0.0);
+}
+
+#[test]
+fn velocity_and_position_limits_shape_the_reference() {
+    let (mut ctl, model, _) = controller(Law::Tailored(TailoredConfig::default()));
+    // J1 2.5° below its upper limit: the hold law would push it up; the damper stops it.
+    let up = model.joint(0).limits.upper;
+    let q = V6::new(up - 2.5f64.to_radians(), 0.3, -0.2, 0.2, -0.9, 0.1);
+    let mut out = Output::default();
+    let tool = tool_at(&model, &q);
+    // A target far to the side makes J1 want to turn up at full speed.
+    let tgt = Transform::new(
+        tool.rot,
+        tool.trans + tool.rot * Vector3::zeros() + Vector3::new(0.0, 0.6, 0.0),
+    );
+    let mut qq = q;
+    for k in 0..600 {
+        let t = k as f64 * 1e-3;
+        let obs = (k % 33 == 0).then(|| seen(&model, &qq, &tgt, k as u64, t));
+        ctl.update(
+            &Input {
+                t,
+                q: qq,
+                qd: out.qd_d,
+                joint_stamp: t,
+                vision: obs,
+            },
+            &mut out,
+        );
+        qq += out.qd_d * 1e-3;
+        let v = model.velocity_limits();
+        for i in 0..6 {
+            assert!(out.qd_d[i].abs() <= v[i] * 0.9 + 1e-9, "joint {i} velocity");
+        }
+        assert!(
+            qq[0] <= up - 2f64.to_radians() + 1e-3,
+            "J1 crossed its stop margin"
+        );
+    }
+    assert!(out.telemetry.position_limited & 1 == 1 || qq[0] < up - 2.4f64.to_radians());
+}
+
+#[test]
+fn bad_configuration_is_named() {
+    let (model, _) = arm();
+    let cam = CameraMount::Fixed(Transform::IDENTITY);
+    let mut cfg = ControllerConfig::default();
+    cfg.dsc.time_constant = 0.0;
+    match Controller::new(&model, cam, &cfg) {
+        Err(ControllerError::Config { field, .. }) => assert_eq!(field, "dsc.time_constant"),
+        other => panic!("{other:?}"),
+    }
+    // The generic law needs the camera on the robot.
+    let cfg = ControllerConfig {
+        law: Law::Jacobian(JacobianConfig::default()),
+        ..ControllerConfig::default()
+    };
+    assert!(matches!(
+        Controller::new(&model, cam, &cfg),
+        Err(ControllerError::Config { field: "law", .. })
+    ));
+    // The tailored law needs six joints with a spherical wrist.
+    let planar = presets::planar2();
+    assert!(matches!(
+        Controller::new(&planar, cam, &ControllerConfig::default()),
+        Err(ControllerError::Wrist(_))
+    ));
+}
+
+#[test]
+fn toml_round_trip_defaults_and_errors() {
+    let cfg = ControllerConfig::default();
+    let text = cfg.to_toml();
+    assert_eq!(ControllerConfig::from_toml(&text).unwrap(), cfg);
+    // Every key is optional.
+    assert_eq!(ControllerConfig::from_toml("").unwrap(), cfg);
+    let partial = r#"
+        lead = 0.01
+        [law]
+        kind = "jacobian"
+        features = "position"
+        [gains]
+        position = [1.0, 1.0, 0.3]
+        frame = "target"
+        switching = { kind = "linear" }
+        [rdc.law]
+        kind = "pid"
+        kp = 400.0
+        kd = 40.0
+        ki = 0.0
+        integral_limit = 0.1
+    "#;
+    let c = ControllerConfig::from_toml(partial).unwrap();
+    assert_eq!(c.lead, 0.01);
+    assert!(matches!(c.law, Law::Jacobian(j) if j.features == kvs_core::kvs::FeatureSet::Position));
+    assert_eq!(c.gains.frame, GainFrame::Target);
+    assert!(matches!(c.rdc.law, RdcLaw::Pid { kp, .. } if kp == 400.0));
+    // Unknown keys, wrong types and out-of-range values are errors that say where.
+    let e = ControllerConfig::from_toml("[dsc]\ntime_constnt = 0.01").unwrap_err();
+    assert!(e.to_string().contains("time_constnt"), "{e}");
+    let e = ControllerConfig::from_toml("[dsc]\ntime_constant = \"fast\"").unwrap_err();
+    assert!(e.to_string().contains("time_constant"), "{e}");
+    let e = ControllerConfig::from_toml("[modes]\ntrack_exit = 0.001").unwrap_err();
+    assert!(e.to_string().contains("modes.track_exit"), "{e}");
+    let _ = Matrix3::<f64>::identity();
+}
