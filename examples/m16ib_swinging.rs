@@ -1,38 +1,47 @@
-//! The main job: the M-16iB-like arm catches up with and tracks the swinging workpiece, seen by
-//! the eye-in-hand camera at 30 Hz with 33 ms latency, on the high-fidelity plant (flexible
-//! joints, friction and inertia mismatch, saturation, one-sample delay, encoder quantisation).
+//! The main job (the paper's Fig. 6): the M-16iB-like arm catches up with and tracks the swinging
+//! workpiece, seen by the eye-in-hand camera at 30 Hz with 33 ms latency, on the high-fidelity
+//! plant (flexible joints, friction and inertia mismatch, saturation, one-sample delay, encoder
+//! quantisation), with the full cascade: VSDC → tailored Jacobian KVS (9) → DSC → RDC.
 //!
-//! Until the KVS controller lands, the controller is the naive vision baseline
-//! ([`kvs::sim::VisionIkPd`]: delayed measurement held, inverse kinematics, joint PD + gravity),
-//! so the run shows what latency and a 30 Hz hold cost. Writes PNG plots and an MCAP log
-//! (open it in Foxglove) to `out/`.
+//! Prints the metrics (against the naive baseline without latency compensation, for contrast),
+//! writes PNG plots and an MCAP log (open it in Foxglove) to `out/`.
 //!
 //! ```text
-//! cargo run --release --example m16ib_swinging [-- --duration 8] [--out out]
+//! cargo run --release --example m16ib_swinging [-- --duration 8] [--out out] [--config controller.toml]
 //! ```
 
 use std::path::Path;
 use std::time::Instant;
 
+use kvs::core::ControllerConfig;
+use kvs::sim::paper::{engagement_stats, fig6_config, run_cascade, saturation_stats};
 use kvs::sim::plot::plot_run;
 use kvs::sim::record::{write_mcap, RecordOptions};
 use kvs::sim::{Metrics, MetricsConfig, Scenario, VisionIkPd};
 
+fn arg(args: &[String], name: &str) -> Option<String> {
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1).cloned())
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let mut sc = Scenario::m16ib_swinging()?;
     let args: Vec<String> = std::env::args().collect();
-    if let Some(i) = args.iter().position(|a| a == "--duration") {
-        sc.duration = args.get(i + 1).ok_or("--duration needs seconds")?.parse()?;
+    let mut sc = Scenario::m16ib_swinging()?;
+    if let Some(d) = arg(&args, "--duration") {
+        sc.duration = d.parse()?;
     }
-    let out = match args.iter().position(|a| a == "--out") {
-        Some(i) => args.get(i + 1).ok_or("--out needs a directory")?.clone(),
-        None => "out".to_string(),
+    let out = arg(&args, "--out").unwrap_or_else(|| "out".to_string());
+    let cfg = match arg(&args, "--config") {
+        Some(p) => ControllerConfig::from_toml(&std::fs::read_to_string(&p)?)?,
+        None => fig6_config(),
     };
-    let mut ctl = VisionIkPd::new(&sc.model, &sc.q0, sc.camera.mount, 8.0, 1.0, 0.06);
     let t0 = Instant::now();
-    let log = sc.run(&mut ctl)?;
+    let (log, telemetry) = run_cascade(&sc, &cfg, "VSDC + tailored KVS (9) + DSC + RDC")?;
     let wall = t0.elapsed().as_secs_f64();
     let m = Metrics::compute(&log, &MetricsConfig::default());
+    let e = engagement_stats(&log, 5e-3, 2.0);
+    let s = saturation_stats(&log, &telemetry);
     println!(
         "{} with {}: {:?}",
         log.scenario, log.controller, log.outcome
@@ -47,28 +56,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "camera: {} due, {} captured, {} out of view, {} delivered",
         log.camera.due, log.camera.captured, log.camera.out_of_view, log.camera.delivered
     );
-    match m.converge_time {
-        Some(t) => println!("converged (|e| < 5 mm for good) at {t:.3} s"),
-        None => println!("did not converge to 5 mm"),
-    }
     println!(
-        "steady state from {:.2} s: RMS position {:.2} mm, max {:.2} mm, RMS orientation {:.3} deg",
-        m.steady_from,
-        m.rms_position * 1e3,
-        m.max_position * 1e3,
-        m.rms_orientation.to_degrees()
+        "engaged at {:.3} s; position error below 5 mm {:.3} s later",
+        e.engaged_at, e.time_to_threshold
     );
+    println!(
+        "from 2 s after engagement: RMS position {:.2} mm, max {:.2} mm, {:.1} % of ticks below 5 mm, RMS orientation {:.3} deg",
+        e.rms_position * 1e3,
+        e.max_position * 1e3,
+        e.fraction_within * 100.0,
+        e.rms_orientation.to_degrees()
+    );
+    match m.converge_time {
+        Some(t) => println!("converged for good (|e| < 5 mm to the end) at {t:.3} s"),
+        None => println!("did not stay below 5 mm to the end"),
+    }
     println!(
         "peak |tau_cmd|/tau_max per joint: {:.2?}",
         m.peak_torque_ratio
     );
     println!(
-        "torque-limit violations (ticks):   {:?}",
-        m.torque_violations
-    );
-    println!(
-        "velocity-limit violations (ticks): {:?}",
-        m.velocity_violations
+        "torque clipped {:.3} s in total (per joint {:.3?} s); velocity-limit violations {:?}",
+        s.time_saturated, s.per_joint, m.velocity_violations
     );
     println!("time out of view: {:.3} s", m.time_out_of_view);
     if let Some((d, t)) = m.min_clearance {
@@ -77,6 +86,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             d * 1e3
         );
     }
+    // The naive baseline, for contrast.
+    let mut base = VisionIkPd::new(&sc.model, &sc.q0, sc.camera.mount, 8.0, 1.0, 0.06);
+    let bl = sc.run(&mut base)?;
+    let be = engagement_stats(&bl, 5e-3, 2.0);
+    println!(
+        "baseline ({}): RMS position {:.2} mm, RMS orientation {:.3} deg",
+        bl.controller,
+        be.rms_position * 1e3,
+        be.rms_orientation.to_degrees()
+    );
     let dir = Path::new(&out);
     std::fs::create_dir_all(dir)?;
     for p in plot_run(&log, dir, "m16ib_swinging")? {

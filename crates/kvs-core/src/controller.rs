@@ -108,7 +108,7 @@ pub struct ModeConfig {
 
 impl Default for ModeConfig {
     /// Auto-engage; track below 5 mm, approach again above 15 mm; hold at 5 1/s with 0.1 s of
-    /// look-ahead; joint data stale after 5 ms; half torque in SafeStop; a 0.3 s engagement
+    /// look-ahead; joint data stale after 5 ms; half torque in SafeStop; a 0.5 s engagement
     /// ramp.
     fn default() -> Self {
         Self {
@@ -119,7 +119,7 @@ impl Default for ModeConfig {
             stop_time: 0.1,
             joint_timeout: 5e-3,
             safe_torque_fraction: 0.5,
-            engage_ramp: 0.3,
+            engage_ramp: 0.5,
         }
     }
 }

@@ -80,17 +80,17 @@ pub struct KvsGains {
 }
 
 impl Default for KvsGains {
-    /// The sliding law with a boundary layer in the base frame: at most 0.5 m/s per axis, linear
-    /// at 0.5/0.03 ≈ 17 1/s within 3 cm; rotation at most 1 rad/s, linear at 10 1/s within
-    /// 0.1 rad. Fast where the error is small (the steady-state error is the velocity-estimate
+    /// The sliding law with a boundary layer in the base frame: at most 0.35 m/s per axis,
+    /// linear at 0.35/0.02 ≈ 17 1/s within 2 cm; rotation at most 1 rad/s, linear at 10 1/s
+    /// within 0.1 rad. Fast where the error is small (the steady-state error is the velocity-estimate
     /// error over the gain), bounded where it is large (no torque burst on engagement).
     fn default() -> Self {
         Self {
-            position: [0.5; 3],
+            position: [0.35; 3],
             rotation: [1.0; 3],
             frame: GainFrame::Base,
             switching: Switching::BoundaryLayer {
-                position_width: 0.03,
+                position_width: 0.02,
                 rotation_width: 0.1,
             },
         }

@@ -5,6 +5,7 @@ pub mod camera;
 pub mod controller;
 pub mod estimation;
 pub mod metrics;
+pub mod paper;
 pub mod plant;
 #[cfg(feature = "plot")]
 pub mod plot;

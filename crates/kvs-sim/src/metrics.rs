@@ -48,6 +48,38 @@ impl Clearance {
         }
     }
 
+    /// A parallel gripper around a handle, where the approach direction matters (Fig. 7): two
+    /// fingers opened wide for a moving part (capsules of radius 8 mm along tool z at
+    /// x = ±5.5 cm, from 6 cm behind to 2 cm beyond the TCP) and a palm bar 7 cm behind the TCP;
+    /// the handle is a 4 × 10 × 10 cm box centred on the grasp point. A perfect grasp leaves
+    /// 1 cm to the palm and 2.7 cm to each finger; coming in off-axis, a finger hits the handle.
+    pub fn parallel_gripper() -> Self {
+        let finger = |x: f32| {
+            (
+                Pose::from_translation(Vec3::new(x, 0.0, 0.0)),
+                SharedShape::new(Capsule::new(
+                    Vec3::new(0.0, 0.0, -0.06),
+                    Vec3::new(0.0, 0.0, 0.02),
+                    0.008,
+                )),
+            )
+        };
+        let palm = (
+            Pose::IDENTITY,
+            SharedShape::new(Capsule::new(
+                Vec3::new(-0.055, 0.0, -0.07),
+                Vec3::new(0.055, 0.0, -0.07),
+                0.01,
+            )),
+        );
+        Self {
+            tool: SharedShape::compound(vec![finger(-0.055), finger(0.055), palm]),
+            tool_offset: Transform::IDENTITY,
+            workpiece: SharedShape::new(Cuboid::new(Vec3::new(0.02, 0.05, 0.05))),
+            workpiece_offset: Transform::IDENTITY,
+        }
+    }
+
     /// Distance between the shapes (m; 0 when they touch or overlap), `None` if parry cannot
     /// compute it for this pair.
     pub fn distance(&self, tool: &Transform, grasp: &Transform) -> Option<f64> {
@@ -89,15 +121,20 @@ pub struct MetricsConfig {
     pub steady_from: Option<f64>,
     /// Clearance shapes; `None` skips the clearance metric.
     pub clearance: Option<Clearance>,
+    /// The approach (for the clearance) lasts until the position error first falls below this
+    /// (m): after it the tool is at the grasp, where contact is intended.
+    pub approach_until: f64,
 }
 
 impl Default for MetricsConfig {
-    /// 5 mm convergence, steady state from convergence, [`Clearance::gripper_and_box`].
+    /// 5 mm convergence, steady state from convergence, [`Clearance::gripper_and_box`] until
+    /// the error first falls below 2 cm.
     fn default() -> Self {
         Self {
             converge_threshold: 5e-3,
             steady_from: None,
             clearance: Some(Clearance::gripper_and_box()),
+            approach_until: 0.02,
         }
     }
 }
@@ -131,7 +168,8 @@ pub struct Metrics<const N: usize> {
     pub max_velocity_excess: [f64; N],
     /// Time with the target outside the camera's view (s).
     pub time_out_of_view: f64,
-    /// Minimum tool–workpiece clearance before convergence (the approach) (m), and when.
+    /// Minimum tool–workpiece clearance during the approach (until the error first falls below
+    /// [`MetricsConfig::approach_until`]) (m), and when.
     pub min_clearance: Option<(f64, f64)>,
 }
 
@@ -196,7 +234,10 @@ impl<const N: usize> Metrics<N> {
             }
         }
         let cnt_f = cnt.max(1) as f64;
-        let approach_end = converge_time.unwrap_or(f64::INFINITY);
+        let approach_end = r
+            .iter()
+            .find(|x| x.pos_error.norm() < cfg.approach_until)
+            .map_or(f64::INFINITY, |x| x.t);
         let min_clearance = cfg.clearance.as_ref().and_then(|c| {
             let mut best: Option<(f64, f64)> = None;
             for rec in r.iter().filter(|x| x.t <= approach_end) {

@@ -41,6 +41,8 @@ pub struct Series {
 pub struct Panel {
     /// Title.
     pub title: String,
+    /// X-axis label (`"t (s)"` for time series).
+    pub x_label: String,
     /// Y-axis label.
     pub y_label: String,
     /// Lines.
@@ -108,7 +110,7 @@ pub fn draw_panels(
             .map_err(|e| err(&e))?;
         chart
             .configure_mesh()
-            .x_desc("t (s)")
+            .x_desc(panel.x_label.as_str())
             .y_desc(panel.y_label.as_str())
             .label_style((FONT, 12).into_font())
             .axis_desc_style((FONT, 13).into_font())
@@ -204,11 +206,13 @@ pub fn plot_run<const N: usize>(
         &[
             Panel {
                 title: "Position error, target − tool".into(),
+                x_label: "t (s)".into(),
                 y_label: "mm".into(),
                 series: pos,
             },
             Panel {
                 title: "Orientation error".into(),
+                x_label: "t (s)".into(),
                 y_label: "deg".into(),
                 series: vec![series(
                     "angle",
@@ -229,6 +233,7 @@ pub fn plot_run<const N: usize>(
             let lim = log.torque_limits[i] / gear;
             Panel {
                 title: format!("J{} motor torque", i + 1),
+                x_label: "t (s)".into(),
                 y_label: "N·m (motor)".into(),
                 series: vec![
                     series(
@@ -266,6 +271,7 @@ pub fn plot_run<const N: usize>(
             }
             Panel {
                 title: format!("J{} velocity", i + 1),
+                x_label: "t (s)".into(),
                 y_label: "rad/s".into(),
                 series: s,
             }
@@ -279,6 +285,7 @@ pub fn plot_run<const N: usize>(
     let panels: Vec<Panel> = (0..3)
         .map(|a| Panel {
             title: format!("{} of target and tool", axes[a]),
+            x_label: "t (s)".into(),
             y_label: "m".into(),
             series: vec![
                 series(

@@ -163,8 +163,20 @@ impl Scenario<6> {
     /// The paper's main task (Fig. 6): the M-16iB-like arm with a gripper TCP, the swinging
     /// workpiece ([`PendulumConfig::default`]), the eye-in-hand camera at 30 Hz / 33 ms, the
     /// high-fidelity plant ([`PlantConfig::paper`]), 8 s. The grasp approach axis points forward
-    /// and 45° down; the robot starts at rest about 0.35 m from the workpiece with it in view.
+    /// and 45° down; the robot starts at rest about 0.35 m from the workpiece with it in view:
+    /// [`Scenario::m16ib_swinging_from`]`(0.35, (0, −0.08, 0), 10°)`.
     pub fn m16ib_swinging() -> Result<Self, SimError> {
+        Self::m16ib_swinging_from(0.35, Vector3::new(0.0, -0.08, 0.0), 10.0)
+    }
+
+    /// [`Scenario::m16ib_swinging`] starting at rest `back` (m) behind the grasp along the
+    /// approach axis, displaced by `side` (m, grasp-frame axes) and turned `yaw_deg` (°) about
+    /// the base z axis, relative to where the workpiece is at t = 0.
+    pub fn m16ib_swinging_from(
+        back: f64,
+        side: Vector3<f64>,
+        yaw_deg: f64,
+    ) -> Result<Self, SimError> {
         let flange = *presets::m16ib().tool();
         let tcp = flange.compose(&Transform::from_translation(Vector3::new(
             0.0,
@@ -182,13 +194,11 @@ impl Scenario<6> {
             },
             ..PendulumConfig::default()
         })?);
-        // Start at rest 0.35 m back along the approach axis from where the workpiece is at t = 0,
-        // 8 cm to the side and turned 10° about the base z axis: an error in every direction.
         let g0 = target.state(0.0).pose;
         let start = Transform {
-            rot: Rotation3::from_axis_angle(&Vector3::z_axis(), 10f64.to_radians()).into_inner()
+            rot: Rotation3::from_axis_angle(&Vector3::z_axis(), yaw_deg.to_radians()).into_inner()
                 * g0.rot,
-            trans: g0.trans - g0.rot.column(2) * 0.35 + Vector3::new(0.0, -0.08, 0.0),
+            trans: g0.trans - g0.rot.column(2) * back + g0.rot * side,
         };
         let q0 = inverse_kinematics_6(&model, &start, &[0.0; 6])?;
         Ok(Self {

@@ -1,0 +1,266 @@
+//! The paper's simulation studies of the Jacobian-based cascade as presets on
+//! [`Scenario::m16ib_swinging`] (flexible joints on), and what each figure measures:
+//!
+//! - **Fig. 6** ([`fig6_config`]): approach and track the swinging workpiece.
+//! - **Fig. 7** ([`fig7_configs`]): equal KVS gains against a reduced gain along the approach axis
+//!   (the grasp frame's z), compared by the tool's path relative to the workpiece
+//!   ([`relative_path`], [`approach_stats`]) and the minimum tool–workpiece clearance.
+//! - **Fig. 8** ([`fig8_config`]): a blindly set high gain that saturates the motors
+//!   ([`saturation_stats`]).
+
+#[cfg(feature = "plot")]
+use std::path::Path;
+
+use kvs_core::controller::{ControllerConfig, Telemetry};
+use kvs_core::kvs::{GainFrame, KvsGains, Switching};
+use kvs_core::nalgebra::Vector3;
+
+use crate::controller::KvsController;
+#[cfg(feature = "plot")]
+use crate::plot::{draw_panels, Panel, Series};
+use crate::scenario::{RunLog, Scenario};
+use crate::SimError;
+
+/// Fig. 6: the tuned defaults — the sliding law with a boundary layer (0.35 m/s at most,
+/// ≈ 17 1/s within 2 cm), the spherical-wrist tracking at 40 1/s, DSC τ = 15 ms with a 16 ms
+/// velocity-feedforward lead, robust RDC, a 0.5 s engagement ramp.
+pub fn fig6_config() -> ControllerConfig {
+    ControllerConfig::default()
+}
+
+/// Fig. 7: the linear law (9) at 3 1/s in the workpiece frame, equal on all axes ("equal") and
+/// with the approach-axis gain reduced to 1 1/s ("reduced approach gain").
+pub fn fig7_configs() -> [(&'static str, ControllerConfig); 2] {
+    let with = |k: [f64; 3]| ControllerConfig {
+        gains: KvsGains {
+            position: k,
+            frame: GainFrame::Target,
+            switching: Switching::Linear,
+            ..KvsGains::default()
+        },
+        ..ControllerConfig::default()
+    };
+    [
+        ("equal gains", with([3.0; 3])),
+        ("reduced approach gain", with([3.0, 3.0, 1.0])),
+    ]
+}
+
+/// Fig. 8: a blindly set high linear gain (25 1/s), engaged without the ramp: the commanded
+/// accelerations exceed what the 4, 4, 2, 2, 1, 1 N·m motors can give.
+pub fn fig8_config() -> ControllerConfig {
+    let mut cfg = ControllerConfig {
+        gains: KvsGains::linear(25.0),
+        ..ControllerConfig::default()
+    };
+    cfg.modes.engage_ramp = 0.0;
+    cfg
+}
+
+/// Runs the cascade with `cfg` on `sc`; returns the log and the controller's telemetry per tick.
+pub fn run_cascade(
+    sc: &Scenario<6>,
+    cfg: &ControllerConfig,
+    name: &str,
+) -> Result<(RunLog<6>, Vec<Telemetry<6>>), SimError> {
+    let mut ctl = KvsController::new(&sc.model, sc.camera.mount, cfg)
+        .map_err(|_| SimError::config("controller", "invalid controller configuration"))?
+        .with_name(name);
+    let log = sc.run(&mut ctl)?;
+    Ok((log, std::mem::take(&mut ctl.telemetry)))
+}
+
+/// The tool (TCP) position in the workpiece's grasp frame over the run: `(t, p)` (m). The grasp
+/// is at the origin; the approach axis is z, so a tool approaching along it has `x, y → 0`
+/// before `z → 0`.
+pub fn relative_path(log: &RunLog<6>) -> Vec<(f64, Vector3<f64>)> {
+    log.records
+        .iter()
+        .map(|r| (r.t, r.target.pose.inverse().transform_point(&r.tool.trans)))
+        .collect()
+}
+
+/// How the tool approached along the grasp frame's z axis.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ApproachStats {
+    /// Lateral distance `√(x² + y²)` (m) when the axial distance `|z|` first fell below
+    /// `axial` (the tool is then "in front of" the workpiece; small means on-axis).
+    pub lateral_at: f64,
+    /// The axial distance used (m).
+    pub axial: f64,
+    /// Time it happened (s) (`NaN` if it never did).
+    pub t: f64,
+    /// Largest lateral distance at an axial distance below `axial` (m).
+    pub max_lateral_inside: f64,
+}
+
+/// [`ApproachStats`] of a relative path for the axial distance `axial` (m).
+pub fn approach_stats(path: &[(f64, Vector3<f64>)], axial: f64) -> ApproachStats {
+    let mut out = ApproachStats {
+        lateral_at: f64::NAN,
+        axial,
+        t: f64::NAN,
+        max_lateral_inside: 0.0,
+    };
+    for (t, p) in path {
+        let lat = (p.x * p.x + p.y * p.y).sqrt();
+        if p.z.abs() < axial {
+            if out.t.is_nan() {
+                out.t = *t;
+                out.lateral_at = lat;
+            }
+            out.max_lateral_inside = out.max_lateral_inside.max(lat);
+        }
+    }
+    out
+}
+
+/// Torque saturation and its effect on the response.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SaturationStats {
+    /// Time with at least one joint's command clipped at its limit (s).
+    pub time_saturated: f64,
+    /// Time each joint's command was clipped (s).
+    pub per_joint: [f64; 6],
+    /// Largest torque the law asked for relative to the limit, per joint.
+    pub peak_requested: [f64; 6],
+    /// Largest position error after the error first fell below 20 mm (m): the overshoot and
+    /// ringing that saturation causes.
+    pub overshoot: f64,
+    /// Largest joint-velocity excess over the limits (rad/s, 0 if none).
+    pub velocity_excess: f64,
+}
+
+/// [`SaturationStats`] of a run with its telemetry.
+pub fn saturation_stats(log: &RunLog<6>, telemetry: &[Telemetry<6>]) -> SaturationStats {
+    let dt = log.dt;
+    let mut s = SaturationStats {
+        time_saturated: 0.0,
+        per_joint: [0.0; 6],
+        peak_requested: [0.0; 6],
+        overshoot: 0.0,
+        velocity_excess: 0.0,
+    };
+    for tel in telemetry {
+        if tel.clipping.joints_clipped > 0 {
+            s.time_saturated += dt;
+        }
+        for i in 0..6 {
+            if tel.clipping.clipped[i] != 0.0 {
+                s.per_joint[i] += dt;
+            }
+            let lim = log.torque_limits[i];
+            s.peak_requested[i] = s.peak_requested[i].max(tel.clipping.requested[i].abs() / lim);
+        }
+    }
+    let mut reached = false;
+    for r in &log.records {
+        let e = r.pos_error.norm();
+        if reached {
+            s.overshoot = s.overshoot.max(e);
+        } else if e < 0.02 {
+            reached = true;
+        }
+        for i in 0..6 {
+            s.velocity_excess = s
+                .velocity_excess
+                .max(r.qd[i].abs() - log.velocity_limits[i]);
+        }
+    }
+    s.velocity_excess = s.velocity_excess.max(0.0);
+    s
+}
+
+#[cfg(feature = "plot")]
+/// Fig. 7 plot: the tool's path relative to the workpiece (lateral x and y against the axial z,
+/// in the grasp frame, mm) for each labelled run.
+pub fn plot_relative_paths(
+    path: &Path,
+    runs: &[(&str, &[(f64, Vector3<f64>)])],
+) -> Result<(), SimError> {
+    let colors = [
+        plotters::style::RGBColor(31, 119, 180),
+        plotters::style::RGBColor(214, 39, 40),
+        plotters::style::RGBColor(44, 160, 44),
+    ];
+    let panel = |title: &str, f: fn(&Vector3<f64>) -> f64, y: &str| Panel {
+        title: title.into(),
+        x_label: "axial distance −z in the grasp frame (mm)".into(),
+        y_label: y.into(),
+        series: runs
+            .iter()
+            .enumerate()
+            .map(|(k, (label, p))| Series {
+                label: (*label).to_string(),
+                color: colors[k % colors.len()],
+                points: p.iter().map(|(_, v)| (-v.z * 1e3, f(v) * 1e3)).collect(),
+                dashed: false,
+            })
+            .collect(),
+    };
+    draw_panels(
+        path,
+        "Relative approach path (Fig. 7)",
+        &[
+            panel("Tool x in the grasp frame", |v| v.x, "x (mm)"),
+            panel("Tool y in the grasp frame", |v| v.y, "y (mm)"),
+        ],
+        2,
+    )
+}
+
+/// The Fig. 6 targets, measured from engagement (the first tick the controller left Idle).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EngagementStats {
+    /// Engagement time (s) (`NaN` if never engaged).
+    pub engaged_at: f64,
+    /// Time from engagement until the position error first fell below `threshold` (s).
+    pub time_to_threshold: f64,
+    /// The threshold (m).
+    pub threshold: f64,
+    /// Fraction of the ticks from `engaged_at + settle` on with the error below the threshold.
+    pub fraction_within: f64,
+    /// Steady-state window start after engagement (s).
+    pub settle: f64,
+    /// RMS position error over the steady-state window (m).
+    pub rms_position: f64,
+    /// Largest position error over the window (m).
+    pub max_position: f64,
+    /// RMS orientation error over the window (rad).
+    pub rms_orientation: f64,
+}
+
+/// [`EngagementStats`] with the steady-state window starting `settle` s after engagement.
+pub fn engagement_stats(log: &RunLog<6>, threshold: f64, settle: f64) -> EngagementStats {
+    let r = &log.records;
+    let engaged_at = r
+        .iter()
+        .find(|x| x.mode != "idle")
+        .map_or(f64::NAN, |x| x.t);
+    let time_to_threshold = r
+        .iter()
+        .find(|x| x.t >= engaged_at && x.pos_error.norm() < threshold)
+        .map_or(f64::NAN, |x| x.t - engaged_at);
+    let (mut n, mut within, mut sp, mut so, mut mx) = (0usize, 0usize, 0.0, 0.0, 0.0f64);
+    for x in r.iter().filter(|x| x.t >= engaged_at + settle) {
+        let e = x.pos_error.norm();
+        n += 1;
+        if e < threshold {
+            within += 1;
+        }
+        sp += e * e;
+        so += x.rot_error * x.rot_error;
+        mx = mx.max(e);
+    }
+    let nf = n.max(1) as f64;
+    EngagementStats {
+        engaged_at,
+        time_to_threshold,
+        threshold,
+        fraction_within: within as f64 / nf,
+        settle,
+        rms_position: (sp / nf).sqrt(),
+        max_position: mx,
+        rms_orientation: (so / nf).sqrt(),
+    }
+}
