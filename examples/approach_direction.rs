@@ -13,7 +13,7 @@ use std::path::Path;
 
 use kvs::core::nalgebra::Vector3;
 use kvs::sim::paper::{
-    approach_stats, fig7_configs, plot_relative_paths, relative_path, run_cascade,
+    approach_stats, fig7_configs, plot_relative_paths, relative_path, run_cascade, PathSample,
 };
 use kvs::sim::plot::plot_run;
 use kvs::sim::{Clearance, Metrics, MetricsConfig, Scenario};
@@ -53,8 +53,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         paths.push((name, path));
     }
     let p = dir.join("fig7_relative_path.png");
-    let runs: Vec<(&str, &[(f64, Vector3<f64>)])> =
-        paths.iter().map(|(n, p)| (*n, p.as_slice())).collect();
+    let runs: Vec<(&str, &[PathSample])> = paths.iter().map(|(n, p)| (*n, p.as_slice())).collect();
     plot_relative_paths(&p, &runs)?;
     println!("wrote {}", p.display());
     Ok(())

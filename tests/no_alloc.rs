@@ -2,7 +2,7 @@
 #![allow(unsafe_code)]
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 use kvs::core::camera::Pinhole;
 use kvs::core::dynamics::{
@@ -20,19 +20,30 @@ use kvs::core::{Data, FrameId, Model, Transform};
 
 struct Counting;
 
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+// Per thread, so tests running in parallel do not count each other's allocations.
+thread_local! {
+    static ALLOCS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count() {
+    let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+}
+
+fn allocs() -> usize {
+    ALLOCS.with(|c| c.get())
+}
 
 // SAFETY: forwards to the system allocator; only counts calls.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        count();
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        count();
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -48,7 +59,7 @@ fn tick_path_algorithms_do_not_allocate() {
     let q = SVector::<f64, 6>::from_column_slice(&[0.1, 0.3, -0.2, 0.4, 0.5, -0.6]);
     let qd = SVector::<f64, 6>::from_element(0.3);
     let qdd = SVector::<f64, 6>::from_element(-0.7);
-    let before = ALLOCS.load(Ordering::SeqCst);
+    let before = allocs();
     let mut sink = 0.0;
     for _ in 0..100 {
         forward_kinematics(&model, &mut d, &q);
@@ -71,7 +82,7 @@ fn tick_path_algorithms_do_not_allocate() {
         let reduced: Model<3> = freeze_tail(&model, &[q[3], q[4], q[5]]).unwrap();
         sink += reduced.link(2).inertia.mass;
     }
-    let after = ALLOCS.load(Ordering::SeqCst);
+    let after = allocs();
     assert!(sink.is_finite());
     assert_eq!(after - before, 0, "allocations on the tick path");
 
@@ -88,7 +99,7 @@ fn tick_path_algorithms_do_not_allocate() {
     .unwrap();
     let mut plan = [TargetSample::default(); 34];
     let cam = Pinhole::vga(1.0).unwrap();
-    let before = ALLOCS.load(Ordering::SeqCst);
+    let before = allocs();
     for k in 0..2000u64 {
         let t = k as f64 * 1e-3;
         let o = (k >= 33 && k % 33 == 0).then(|| CameraObservation {
@@ -112,8 +123,86 @@ fn tick_path_algorithms_do_not_allocate() {
         &DampingSchedule::default(),
     );
     sink += pinv[(0, 0)] + rep.lambda;
-    let after = ALLOCS.load(Ordering::SeqCst);
+    let after = allocs();
     assert!(sink.is_finite());
     assert_eq!(vsdc.estimator().estimate().counters.fused, 60);
     assert_eq!(after - before, 0, "allocations in VSDC / imaging");
+}
+
+#[test]
+fn controller_tick_does_not_allocate() {
+    use kvs::core::controller::{Controller, ControllerConfig, Input, Law, Mode, Output};
+    use kvs::core::kvs::JacobianConfig;
+    // Both laws, both RDC variants, through approach, track, vision loss (hold) and a stale
+    // joint sample (safe stop), built before counting.
+    let flange = *m16ib().tool();
+    let model = m16ib()
+        .with_tool(flange.compose(&Transform::from_translation(Vector3::new(0.0, 0.0, 0.15))))
+        .unwrap();
+    let mount = Transform::from_xyz_rpy([0.1, 0.0, -0.15], [0.0, 0.3, 0.0]);
+    let cam = CameraMount::EyeInHand {
+        frame: FrameId::Tool,
+        mount,
+    };
+    let mut ctls = Vec::new();
+    for law in [
+        Law::Tailored(Default::default()),
+        Law::Jacobian(JacobianConfig::default()),
+    ] {
+        let mut cfg = ControllerConfig {
+            law,
+            ..ControllerConfig::default()
+        };
+        ctls.push(Controller::new(&model, cam, &cfg).unwrap());
+        cfg.rdc.law = kvs::core::rdc::RdcLaw::Pid {
+            kp: 400.0,
+            kd: 40.0,
+            ki: 10.0,
+            integral_limit: 0.1,
+        };
+        ctls.push(Controller::new(&model, cam, &cfg).unwrap());
+    }
+    let mut d = Data::new(&model);
+    let q0 = SVector::<f64, 6>::from_column_slice(&[0.1, 0.3, -0.2, 0.2, -0.9, 0.1]);
+    forward_kinematics(&model, &mut d, &q0);
+    let tool = frame_pose(&model, &d, FrameId::Tool);
+    let tgt = Transform::new(tool.rot, tool.trans + Vector3::new(0.03, -0.02, 0.02));
+    let mut out = Output::default();
+    let mut modes = Vec::with_capacity(16);
+    let before = allocs();
+    for ctl in ctls.iter_mut() {
+        let mut q = q0;
+        for k in 0..3000u64 {
+            let t = k as f64 * 1e-3;
+            let vision = ((33..1500).contains(&k) && k % 33 == 0).then(|| {
+                let rel = tool.compose(&mount).inverse().compose(&tgt);
+                CameraObservation {
+                    seq: k,
+                    capture_time: t - 0.033,
+                    position: rel.trans,
+                    rotation: Some(rel.rot),
+                }
+            });
+            let stamp = if k == 2990 { t - 0.05 } else { t };
+            ctl.update(
+                &Input {
+                    t,
+                    q,
+                    qd: out.qd_d,
+                    joint_stamp: stamp,
+                    vision,
+                },
+                &mut out,
+            );
+            q += out.qd_d * 1e-3;
+            if modes.last() != Some(&out.telemetry.mode) && modes.len() < modes.capacity() {
+                modes.push(out.telemetry.mode);
+            }
+        }
+    }
+    let after = allocs();
+    assert_eq!(after - before, 0, "allocations in Controller::update");
+    for m in [Mode::Idle, Mode::Approach, Mode::Hold, Mode::SafeStop] {
+        assert!(modes.contains(&m), "{m:?} not visited: {modes:?}");
+    }
 }

@@ -289,82 +289,100 @@ pub fn damped_pinv<const R: usize, const C: usize>(
     a: &SMatrix<f64, R, C>,
     schedule: &DampingSchedule,
 ) -> (SMatrix<f64, C, R>, Damping) {
-    let mut out = SMatrix::<f64, C, R>::zeros();
-    let mut rep = Damping {
-        sigma_min: f64::INFINITY,
-        ..Damping::default()
+    // With `A V = (UΣ)` from the one-sided Jacobi SVD, `A⁺ = V diag(1/(σ² + λ²)) (UΣ)ᵀ`: the
+    // unnormalised left factor carries the σ of `σ/(σ² + λ²)`.
+    if R >= C {
+        let (us, mut v) = jacobi(a);
+        let sig: SVector<f64, C> = SVector::from_fn(|m, _| us.column(m).norm());
+        let (rep, lam2) = damping_report(sig.as_slice(), schedule);
+        for m in 0..C {
+            v.column_mut(m).scale_mut(inv_weight(sig[m], lam2));
+        }
+        (v * us.transpose(), rep)
+    } else {
+        // Aᵀ V = (UΣ) ⇒ A = V (UΣ)ᵀ / Σ…: A⁺ = (UΣ) diag(1/(σ² + λ²)) Vᵀ.
+        let (mut us, v) = jacobi(&a.transpose());
+        let sig: SVector<f64, R> = SVector::from_fn(|m, _| us.column(m).norm());
+        let (rep, lam2) = damping_report(sig.as_slice(), schedule);
+        for m in 0..R {
+            let w = inv_weight(sig[m], lam2);
+            us.column_mut(m).scale_mut(w);
+        }
+        (us * v.transpose(), rep)
+    }
+}
+
+/// [`damped_pinv`] for a 3×3 matrix, faster where it matters: the singular values come in closed
+/// form from the eigenvalues of `AᵀA` (trigonometric solution of the cubic), and while
+/// `σ_min ≥ 2ε` (no damping, well away from the schedule's threshold, where the closed form is
+/// accurate) the result is the exact inverse; otherwise it is [`damped_pinv`] itself. The
+/// arm's 3×3 wrist-point Jacobian of the tailored law lives in the fast case.
+pub fn damped_inv3(a: &Matrix3<f64>, schedule: &DampingSchedule) -> (Matrix3<f64>, Damping) {
+    let m = a.transpose() * a;
+    let p1 = m[(0, 1)] * m[(0, 1)] + m[(0, 2)] * m[(0, 2)] + m[(1, 2)] * m[(1, 2)];
+    let q = m.trace() / 3.0;
+    let (e_max, e_min) = if p1 == 0.0 {
+        let d = [m[(0, 0)], m[(1, 1)], m[(2, 2)]];
+        (d[0].max(d[1]).max(d[2]), d[0].min(d[1]).min(d[2]))
+    } else {
+        let p2 =
+            (m[(0, 0)] - q).powi(2) + (m[(1, 1)] - q).powi(2) + (m[(2, 2)] - q).powi(2) + 2.0 * p1;
+        let p = crate::spatial::libm_sqrt(p2 / 6.0);
+        let b = (m - Matrix3::identity() * q) / p;
+        let r = (b.determinant() * 0.5).clamp(-1.0, 1.0);
+        let phi = nalgebra::ComplexField::acos(r) / 3.0;
+        let e1 = q + 2.0 * p * nalgebra::ComplexField::cos(phi);
+        let e3 = q + 2.0 * p * nalgebra::ComplexField::cos(phi + 2.0 * core::f64::consts::PI / 3.0);
+        (e1, e3)
     };
-    // Σ over singular triplets (σ, u ∈ R^R, v ∈ R^C) of σ/(σ²+λ²) v uᵀ.
-    let mut accumulate = |sig: &[f64],
-                          us: &dyn Fn(usize, usize) -> f64,
-                          vs: &dyn Fn(usize, usize) -> f64,
-                          k: usize| {
-        let smax = sig[..k].iter().fold(0.0f64, |m, &s| m.max(s));
-        let smin = sig[..k].iter().fold(f64::INFINITY, |m, &s| m.min(s));
-        let lam2 = if smin >= schedule.epsilon {
-            0.0
-        } else {
-            let r = smin / schedule.epsilon;
-            (1.0 - r * r) * schedule.lambda_max * schedule.lambda_max
-        };
-        rep.sigma_max = smax;
-        rep.sigma_min = smin;
-        rep.lambda = crate::spatial::libm_sqrt(lam2);
-        rep.rank = sig[..k]
+    let (smax, smin) = (
+        crate::spatial::libm_sqrt(e_max.max(0.0)),
+        crate::spatial::libm_sqrt(e_min.max(0.0)),
+    );
+    if smin >= 2.0 * schedule.epsilon && smin > schedule.rank_tol * smax {
+        if let Some(inv) = a.try_inverse() {
+            let rep = Damping {
+                sigma_max: smax,
+                sigma_min: smin,
+                lambda: 0.0,
+                rank: 3,
+            };
+            return (inv, rep);
+        }
+    }
+    damped_pinv(a, schedule)
+}
+
+#[inline]
+fn inv_weight(s: f64, lam2: f64) -> f64 {
+    let d = s * s + lam2;
+    if s > 0.0 && d > 0.0 {
+        1.0 / d
+    } else {
+        0.0
+    }
+}
+
+/// The schedule's `λ²` for singular values `sig`, and the report.
+fn damping_report(sig: &[f64], schedule: &DampingSchedule) -> (Damping, f64) {
+    let smax = sig.iter().fold(0.0f64, |m, &s| m.max(s));
+    let smin = sig.iter().fold(f64::INFINITY, |m, &s| m.min(s));
+    let lam2 = if smin >= schedule.epsilon {
+        0.0
+    } else {
+        let r = smin / schedule.epsilon;
+        (1.0 - r * r) * schedule.lambda_max * schedule.lambda_max
+    };
+    let rep = Damping {
+        sigma_max: smax,
+        sigma_min: if smin.is_finite() { smin } else { 0.0 },
+        lambda: crate::spatial::libm_sqrt(lam2),
+        rank: sig
             .iter()
             .filter(|&&s| s > schedule.rank_tol * smax && s > 0.0)
-            .count();
-        for m in 0..k {
-            let s = sig[m];
-            let den = s * s + lam2;
-            if den <= 0.0 || s <= 0.0 {
-                continue;
-            }
-            let g = s / den;
-            for c in 0..C {
-                for r in 0..R {
-                    out[(c, r)] += g * vs(c, m) * us(r, m);
-                }
-            }
-        }
+            .count(),
     };
-    let mut sig = [0.0f64; 64];
-    if R >= C {
-        let (us, v) = jacobi(a);
-        let k = C.min(64);
-        for m in 0..k {
-            sig[m] = us.column(m).norm();
-        }
-        let ucol = |r: usize, m: usize| {
-            if sig[m] > 0.0 {
-                us[(r, m)] / sig[m]
-            } else {
-                0.0
-            }
-        };
-        let vcol = |c: usize, m: usize| v[(c, m)];
-        accumulate(&sig, &ucol, &vcol, k);
-    } else {
-        // Aᵀ = U Σ Vᵀ (U: C×R, V: R×R) ⇒ A = V Σ Uᵀ: left vectors of A are V, right are U.
-        let (us, v) = jacobi(&a.transpose());
-        let k = R.min(64);
-        for m in 0..k {
-            sig[m] = us.column(m).norm();
-        }
-        let ucol = |r: usize, m: usize| v[(r, m)];
-        let vcol = |c: usize, m: usize| {
-            if sig[m] > 0.0 {
-                us[(c, m)] / sig[m]
-            } else {
-                0.0
-            }
-        };
-        accumulate(&sig, &ucol, &vcol, k);
-    }
-    if rep.sigma_min == f64::INFINITY {
-        rep.sigma_min = 0.0;
-    }
-    (out, rep)
+    (rep, lam2)
 }
 
 #[inline]
@@ -376,6 +394,33 @@ fn libm_atan2(y: f64, x: f64) -> f64 {
 mod tests {
     use super::*;
     use crate::spatial::axis_angle;
+
+    #[test]
+    fn damped_inv3_matches_the_svd_path() {
+        let sched = DampingSchedule::default();
+        let mut seed = 3u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        for k in 0..200 {
+            let mut a = nalgebra::Matrix3::from_fn(|_, _| rnd());
+            if k % 4 == 0 {
+                // Nearly singular: the damped branch.
+                let c = a.column(0) * 0.999 + a.column(1) * 0.001;
+                a.set_column(2, &c);
+            }
+            let (fast, rf) = damped_inv3(&a, &sched);
+            let (slow, rs) = damped_pinv(&a, &sched);
+            assert!((fast - slow).amax() < 1e-9 * (1.0 + slow.amax()), "{a}");
+            assert!((rf.sigma_min - rs.sigma_min).abs() < 1e-9 * (1.0 + rs.sigma_max));
+            assert!((rf.sigma_max - rs.sigma_max).abs() < 1e-9 * rs.sigma_max);
+            assert_eq!(rf.rank, rs.rank);
+            assert!((rf.lambda - rs.lambda).abs() < 1e-12);
+        }
+    }
 
     fn twist(v: [f64; 6]) -> SVector<f64, 6> {
         SVector::<f64, 6>::from_row_slice(&v)

@@ -23,8 +23,8 @@ use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 use crate::data::Data;
 use crate::imaging::{
-    camera_jacobian, damped_pinv, pose_interaction, pose_target_rate, rotation_log, Damping,
-    DampingSchedule,
+    camera_jacobian, damped_inv3, damped_pinv, pose_interaction, pose_target_rate, rotation_log,
+    Damping, DampingSchedule,
 };
 use crate::kinematics::{frame_pose, jacobian};
 use crate::model::{FrameId, JointKind, Model};
@@ -503,7 +503,7 @@ pub fn tailored_law<const N: usize>(
         };
         jp.set_column(j, &col);
     }
-    let (jp_inv, damping) = damped_pinv(&jp, &cfg.arm_damping);
+    let (jp_inv, damping) = damped_inv3(&jp, &cfg.arm_damping);
     let qd123 = jp_inv * v_cmd;
     for j in 0..3 {
         qd[j] = qd123[j];
@@ -520,7 +520,7 @@ pub fn tailored_law<const N: usize>(
     for k in 0..3 {
         jw.set_column(k, &(data.x_world[3 + k].rot * model.joint(3 + k).axis));
     }
-    let (jw_inv, _) = damped_pinv(&jw, &cfg.wrist_damping);
+    let (jw_inv, _) = damped_inv3(&jw, &cfg.wrist_damping);
     let ff = jw_inv * (target.angular_velocity - w_arm);
     for k in 0..3 {
         qd[3 + k] = ff[k] + cfg.wrist_gain * (sol.q[k] - current[k]);

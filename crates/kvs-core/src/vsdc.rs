@@ -813,9 +813,43 @@ impl Dyn {
         }
         let a = self.jacobian(&ax.x);
         ax.x = self.advance_mean(&ax.x, dt, max_sub);
-        let (phi, q) = Self::discretize(&a, &self.qc, dt);
-        let p = phi * ax.p * phi.transpose() + q;
-        ax.p = (p + p.transpose()) * 0.5;
+        let ad = a * dt;
+        if ad.amax() >= 1e-2 {
+            let (phi, q) = Self::discretize(&a, &self.qc, dt);
+            let p = phi * ax.p * phi.transpose() + q;
+            ax.p = (p + p.transpose()) * 0.5;
+            return;
+        }
+        // Control-rate steps: every model's A has non-zero rows only in 0..3, and so has
+        // Φ − I = E = AΔ + (AΔ)²/2 (second order is exact to ~1e-7 here), so
+        // Φ P Φᵀ = P + [EP; 0] + [EP; 0]ᵀ + [[E P Eᵀ, 0], [0, 0]] costs a fraction of the dense
+        // products; Q = Q_c Δ + (A Q_c + Q_c Aᵀ) Δ²/2 + A Q_c Aᵀ Δ³/3 likewise.
+        let a3: SMatrix<f64, 3, D> = ad.fixed_rows::<3>(0).into_owned();
+        let e: SMatrix<f64, 3, D> = a3 + a3.fixed_columns::<3>(0) * a3 * 0.5;
+        let w: SMatrix<f64, 3, D> = e * ax.p;
+        let mut aqc = a3;
+        for c in 0..D {
+            let q = self.qc[c];
+            for r in 0..3 {
+                aqc[(r, c)] *= q;
+            }
+        }
+        let top: SMatrix<f64, 3, D> = w + aqc * (0.5 * dt);
+        let corner: Matrix3<f64> = w * e.transpose() + aqc * a3.transpose() * (dt / 3.0);
+        let p = &mut ax.p;
+        for c in 0..D {
+            p[(c, c)] += self.qc[c] * dt;
+        }
+        for r in 0..3 {
+            for c in 0..D {
+                p[(r, c)] += top[(r, c)];
+                p[(c, r)] += top[(r, c)];
+            }
+            for c in 0..3 {
+                p[(r, c)] += corner[(r, c)];
+            }
+        }
+        *p = (*p + p.transpose()) * 0.5;
     }
 
     /// Covariance discretisation over `dt`: `Φ = exp(AΔ)` by its 4th-order series and
@@ -823,8 +857,13 @@ impl Dyn {
     fn discretize(a: &Md, qc: &Vd, dt: f64) -> (Md, Md) {
         let ad = a * dt;
         let ad2 = ad * ad;
-        let phi =
-            Md::identity() + ad + ad2 * 0.5 + ad2 * ad * (1.0 / 6.0) + ad2 * ad2 * (1.0 / 24.0);
+        // At control-rate steps ‖AΔ‖ is ~1e-2: the second-order series is then exact to ~1e-7
+        // relative per step; longer steps (rewinds, gaps) take the fourth-order one.
+        let phi = if ad.amax() < 1e-2 {
+            Md::identity() + ad + ad2 * 0.5
+        } else {
+            Md::identity() + ad + ad2 * 0.5 + ad2 * ad * (1.0 / 6.0) + ad2 * ad2 * (1.0 / 24.0)
+        };
         let qc = Md::from_diagonal(qc);
         let aq = a * qc;
         let q = qc * dt
@@ -1525,5 +1564,46 @@ fn substeps(dt: f64, max_sub: f64) -> usize {
         n + 1
     } else {
         n.max(1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The structured control-rate covariance step equals the dense `Φ P Φᵀ + Q` for every
+    /// model (to the truncation of the series at ‖AΔ‖ < 1e-2).
+    #[test]
+    fn structured_covariance_step_matches_the_dense_one() {
+        for m in [
+            MotionModel::ConstantVelocity { accel_psd: 0.3 },
+            MotionModel::Singer {
+                accel_std: 2.0,
+                tau: 0.4,
+            },
+            MotionModel::PENDULUM,
+        ] {
+            let d = Dyn::new(&m);
+            let mut ax = init_axis(&m, 0.2, 1e-4, 0.5, 2.0);
+            ax.x[1] = 0.3;
+            if d.kind == 2 {
+                ax.x[2] = 0.1;
+            }
+            for i in 0..D {
+                for j in 0..D {
+                    ax.p[(i, j)] +=
+                        1e-5 * ((i * 3 + j * 5) % 7) as f64 * if i == j { 3.0 } else { 0.1 };
+                }
+            }
+            ax.p = (ax.p + ax.p.transpose()) * 0.5;
+            let dt = 1e-3;
+            let a = d.jacobian(&ax.x);
+            let (phi, q) = Dyn::discretize(&a, &d.qc, dt);
+            let dense = phi * ax.p * phi.transpose() + q;
+            let mut fast = ax;
+            d.predict(&mut fast, dt, 0.005);
+            let err = (fast.p - dense).amax() / dense.amax();
+            assert!(err < 1e-6, "{m:?}: relative difference {err:e}");
+        }
     }
 }

@@ -16,7 +16,7 @@ use kvs_core::kvs::{
     jacobian_law, tailored_law, CameraGeometry, GainFrame, JacobianConfig, KvsGains, Switching,
     TailoredConfig, TailoredGeometry, TargetMotion,
 };
-use kvs_core::nalgebra::{Matrix3, SVector, Vector3};
+use kvs_core::nalgebra::{SVector, Vector3};
 use kvs_core::rdc::{Rdc, RdcConfig, RdcLaw};
 use kvs_core::spatial::{rpy_to_matrix, Transform};
 use kvs_core::vsdc::{CameraMount, CameraObservation};
@@ -603,5 +603,4 @@ fn toml_round_trip_defaults_and_errors() {
     assert!(e.to_string().contains("time_constant"), "{e}");
     let e = ControllerConfig::from_toml("[modes]\ntrack_exit = 0.001").unwrap_err();
     assert!(e.to_string().contains("modes.track_exit"), "{e}");
-    let _ = Matrix3::<f64>::identity();
 }

@@ -355,7 +355,7 @@ fn swinging_orientation_is_followed_by_the_chart_oscillator() {
             * r0
     };
     let (_, rms_cv) = run_orientation(with_swing(None), &rot, 8000);
-    let (e, rms_osc) = run_orientation(with_swing(Some(OrientationConfig::SWING)), &rot, 8000);
+    let (_, rms_osc) = run_orientation(with_swing(Some(OrientationConfig::SWING)), &rot, 8000);
     // The constant-angular-velocity model lags a 0.9 rad/s swing by degrees over the 33 ms + one
     // period it must predict; the oscillator learns the swing and follows it.
     assert!(
@@ -363,8 +363,6 @@ fn swinging_orientation_is_followed_by_the_chart_oscillator() {
         "oscillator {rms_osc} vs CV {rms_cv} rad"
     );
     assert!(rms_osc < 1e-3, "oscillator {rms_osc} rad");
-    // ... and estimates the swing frequency on the swinging axis.
-    let _ = e;
 }
 
 #[test]

@@ -70,10 +70,13 @@ pub fn run_cascade(
     Ok((log, std::mem::take(&mut ctl.telemetry)))
 }
 
+/// One sample of a relative path: time (s) and the tool position in the grasp frame (m).
+pub type PathSample = (f64, Vector3<f64>);
+
 /// The tool (TCP) position in the workpiece's grasp frame over the run: `(t, p)` (m). The grasp
 /// is at the origin; the approach axis is z, so a tool approaching along it has `x, y → 0`
 /// before `z → 0`.
-pub fn relative_path(log: &RunLog<6>) -> Vec<(f64, Vector3<f64>)> {
+pub fn relative_path(log: &RunLog<6>) -> Vec<PathSample> {
     log.records
         .iter()
         .map(|r| (r.t, r.target.pose.inverse().transform_point(&r.tool.trans)))
@@ -95,7 +98,7 @@ pub struct ApproachStats {
 }
 
 /// [`ApproachStats`] of a relative path for the axial distance `axial` (m).
-pub fn approach_stats(path: &[(f64, Vector3<f64>)], axial: f64) -> ApproachStats {
+pub fn approach_stats(path: &[PathSample], axial: f64) -> ApproachStats {
     let mut out = ApproachStats {
         lateral_at: f64::NAN,
         axial,
@@ -174,10 +177,7 @@ pub fn saturation_stats(log: &RunLog<6>, telemetry: &[Telemetry<6>]) -> Saturati
 #[cfg(feature = "plot")]
 /// Fig. 7 plot: the tool's path relative to the workpiece (lateral x and y against the axial z,
 /// in the grasp frame, mm) for each labelled run.
-pub fn plot_relative_paths(
-    path: &Path,
-    runs: &[(&str, &[(f64, Vector3<f64>)])],
-) -> Result<(), SimError> {
+pub fn plot_relative_paths(path: &Path, runs: &[(&str, &[PathSample])]) -> Result<(), SimError> {
     let colors = [
         plotters::style::RGBColor(31, 119, 180),
         plotters::style::RGBColor(214, 39, 40),

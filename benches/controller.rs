@@ -1,0 +1,207 @@
+//! The 1 kHz budget: one full controller tick (VSDC predict, with a fused measurement every 33
+//! ticks, + KVS + DSC + RDC) on the 6-DOF preset, for both laws. Prints the median, p99 and
+//! worst case over 100 000 ticks of a tracking run (timed one by one) as a fraction of the 1 ms
+//! budget, then the criterion estimate of the plain tick and of the tick with a measurement.
+//! Target: median ≤ 5 µs.
+//!
+//! ```text
+//! cargo bench --bench controller
+//! ```
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
+use kvs::core::controller::{Controller, ControllerConfig, Input, Law, Output};
+use kvs::core::kinematics::{forward_kinematics, frame_pose};
+use kvs::core::kvs::JacobianConfig;
+use kvs::core::nalgebra::{SVector, Vector3};
+use kvs::core::presets::m16ib;
+use kvs::core::vsdc::{CameraMount, CameraObservation};
+use kvs::core::{Data, FrameId, Model, Transform};
+
+type V6 = SVector<f64, 6>;
+
+struct Rig {
+    model: Model<6>,
+    mount: Transform,
+    q0: V6,
+}
+
+fn rig() -> Rig {
+    let flange = *m16ib().tool();
+    let model = m16ib()
+        .with_tool(flange.compose(&Transform::from_translation(Vector3::new(0.0, 0.0, 0.15))))
+        .unwrap();
+    Rig {
+        model,
+        mount: Transform::from_xyz_rpy([0.1, 0.0, -0.15], [0.0, 0.3, 0.0]),
+        q0: V6::from_column_slice(&[0.1, 0.3, -0.2, 0.2, -0.9, 0.1]),
+    }
+}
+
+/// The target swinging ±5 cm about a point near the tool, as the camera sees it.
+fn seen(r: &Rig, q: &V6, t: f64, seq: u64) -> CameraObservation {
+    let mut d = Data::new(&r.model);
+    forward_kinematics(&r.model, &mut d, q);
+    let cam = frame_pose(&r.model, &d, FrameId::Tool).compose(&r.mount);
+    let mut d0 = Data::new(&r.model);
+    forward_kinematics(&r.model, &mut d0, &r.q0);
+    let tool0 = frame_pose(&r.model, &d0, FrameId::Tool);
+    let tgt = Transform::new(
+        tool0.rot,
+        tool0.trans + Vector3::new(0.02, 0.05 * (3.0 * t).sin(), 0.01 * (6.0 * t).cos()),
+    );
+    let rel = cam.inverse().compose(&tgt);
+    CameraObservation {
+        seq,
+        capture_time: t,
+        position: rel.trans,
+        rotation: Some(rel.rot),
+    }
+}
+
+fn controller(r: &Rig, law: Law) -> Controller<6> {
+    let cfg = ControllerConfig {
+        law,
+        ..ControllerConfig::default()
+    };
+    let cam = CameraMount::EyeInHand {
+        frame: FrameId::Tool,
+        mount: r.mount,
+    };
+    Controller::new(&r.model, cam, &cfg).unwrap()
+}
+
+/// Runs `ticks` ticks of a kinematic closed loop; returns the per-tick times (ns) and the final
+/// state, so the benches can continue from a tracking state.
+fn run(
+    r: &Rig,
+    ctl: &mut Controller<6>,
+    ticks: usize,
+    from: usize,
+    q: &mut V6,
+) -> Vec<(f64, bool)> {
+    let mut out = Output::default();
+    let mut times = Vec::with_capacity(ticks);
+    let mut pending: Option<CameraObservation> = None;
+    for k in from..from + ticks {
+        let t = k as f64 * 1e-3;
+        // Delivered 33 ms after capture.
+        let vision = pending.filter(|o| t - o.capture_time >= 0.033 - 1e-9);
+        if vision.is_some() {
+            pending = None;
+        }
+        if k % 33 == 0 {
+            pending = Some(seen(r, q, t, k as u64));
+        }
+        let inp = Input {
+            t,
+            q: *q,
+            qd: out.qd_d,
+            joint_stamp: t,
+            vision,
+        };
+        let t0 = Instant::now();
+        ctl.update(black_box(&inp), &mut out);
+        times.push((t0.elapsed().as_nanos() as f64, vision.is_some()));
+        *q += out.qd_d * 1e-3;
+    }
+    times
+}
+
+fn pct(sorted: &[f64], p: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+}
+
+fn bench(c: &mut Criterion) {
+    let r = rig();
+    println!("\n1 kHz budget, one controller tick (VSDC + KVS + DSC + RDC), 6-DOF:");
+    for (name, law) in [
+        ("tailored (9)", Law::Tailored(Default::default())),
+        ("jacobian (3)", Law::Jacobian(JacobianConfig::default())),
+    ] {
+        let mut ctl = controller(&r, law);
+        let mut q = r.q0;
+        run(&r, &mut ctl, 3000, 0, &mut q); // warm up: engaged and tracking
+        assert_eq!(ctl.mode(), kvs::core::controller::Mode::Track);
+        let ticks = run(&r, &mut ctl, 100_000, 3000, &mut q);
+        let mut with: Vec<f64> = ticks.iter().filter(|x| x.1).map(|x| x.0).collect();
+        let mut t: Vec<f64> = ticks.iter().map(|x| x.0).collect();
+        with.sort_by(f64::total_cmp);
+        t.sort_by(f64::total_cmp);
+        let (med, p99, max) = (pct(&t, 0.5), pct(&t, 0.99), t[t.len() - 1]);
+        println!(
+            "  {name}: median {:.2} µs ({:.2} % of 1 ms), p99 {:.2} µs, worst {:.1} µs ({:.1} %) over {} ticks",
+            med / 1e3,
+            med / 1e4,
+            p99 / 1e3,
+            max / 1e3,
+            max / 1e4,
+            t.len()
+        );
+        println!(
+            "    the {} ticks that fuse a measurement: median {:.2} µs, worst {:.1} µs",
+            with.len(),
+            pct(&with, 0.5) / 1e3,
+            with[with.len() - 1] / 1e3
+        );
+    }
+    let mut g = c.benchmark_group("controller_tick");
+    for (name, law) in [
+        ("tailored", Law::Tailored(Default::default())),
+        ("jacobian", Law::Jacobian(JacobianConfig::default())),
+    ] {
+        let mut ctl = controller(&r, law);
+        let mut q = r.q0;
+        run(&r, &mut ctl, 3000, 0, &mut q);
+        let mut out = Output::default();
+        let mut k = 3000u64;
+        g.bench_function(format!("{name}/predict_only"), |b| {
+            b.iter(|| {
+                k += 1;
+                let t = k as f64 * 1e-3;
+                let inp = Input {
+                    t,
+                    q,
+                    qd: V6::zeros(),
+                    joint_stamp: t,
+                    vision: None,
+                };
+                ctl.update(black_box(&inp), &mut out);
+                out.tau[0]
+            })
+        });
+        // One vision period: 33 ticks, one of them with a measurement (rewind 33 ms, fuse,
+        // re-propagate). Divide by 33 for the mean tick.
+        g.bench_function(format!("{name}/vision_period_33_ticks"), |b| {
+            b.iter_batched(
+                || {
+                    let t0 = (k + 1) as f64 * 1e-3;
+                    let o = seen(&r, &q, t0, k + 1);
+                    k += 33;
+                    (t0, o)
+                },
+                |(t0, o)| {
+                    for i in 0..33u64 {
+                        let t = t0 + 0.033 + i as f64 * 1e-3;
+                        let inp = Input {
+                            t,
+                            q,
+                            qd: V6::zeros(),
+                            joint_stamp: t,
+                            vision: (i == 0).then_some(o),
+                        };
+                        ctl.update(black_box(&inp), &mut out);
+                    }
+                    out.tau[0]
+                },
+                BatchSize::SmallInput,
+            )
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
