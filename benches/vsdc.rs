@@ -57,6 +57,7 @@ fn obs(seq: u64, tc: f64) -> BaseObservation {
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("vsdc");
     for (name, model) in [
+        ("pendulum", MotionModel::HANGING),
         ("oscillator", MotionModel::PENDULUM),
         (
             "singer",

@@ -1,5 +1,5 @@
 //! The paper's Fig. 7: controlling the relative approach direction with the KVS gain. The robot
-//! starts 0.30 m behind and 13 cm to the side of the swinging workpiece; with equal gains in the
+//! starts 0.30 m behind and 7 cm to the side of the swinging workpiece; with equal gains in the
 //! workpiece frame it closes in diagonally, with a reduced gain along the approach axis it first
 //! moves with the workpiece across the axis and then closes in along it. Prints the lateral
 //! offset when the tool is 10 cm from the grasp and the minimum clearance between a parallel
@@ -27,7 +27,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .unwrap_or_else(|| "out".to_string());
     let dir = Path::new(&out);
     std::fs::create_dir_all(dir)?;
-    let sc = Scenario::m16ib_swinging_from(0.30, Vector3::new(0.12, -0.05, 0.0), 10.0)?;
+    let sc = Scenario::m16ib_swinging_from(0.30, Vector3::new(0.06, -0.03, 0.0), 10.0)?;
     let mcfg = MetricsConfig {
         clearance: Some(Clearance::parallel_gripper()),
         approach_until: 0.01,

@@ -108,8 +108,8 @@ pub struct ModeConfig {
 
 impl Default for ModeConfig {
     /// Auto-engage; track below 5 mm, approach again above 15 mm; hold at 5 1/s with 0.1 s of
-    /// look-ahead; joint data stale after 5 ms; half torque in SafeStop; a 0.5 s engagement
-    /// ramp.
+    /// look-ahead; joint data stale after 5 ms; half torque in SafeStop; a 0.8 s engagement
+    /// ramp (the estimate's velocity is still settling then; a shorter ramp clips J1 briefly).
     fn default() -> Self {
         Self {
             auto_engage: true,
@@ -119,7 +119,7 @@ impl Default for ModeConfig {
             stop_time: 0.1,
             joint_timeout: 5e-3,
             safe_torque_fraction: 0.5,
-            engage_ramp: 0.5,
+            engage_ramp: 0.8,
         }
     }
 }
@@ -153,7 +153,9 @@ pub struct ControllerConfig {
 }
 
 impl Default for ControllerConfig {
-    /// 1 kHz, the tailored law at 3 1/s, and the defaults of every part.
+    /// 1 kHz, the tailored law with the boundary-layer gains of [`KvsGains::default`], VSDC with
+    /// the hanging-pendulum position model ([`crate::vsdc::MotionModel::HANGING`]) and the
+    /// swinging-rotation model, and the defaults of every other part.
     fn default() -> Self {
         Self {
             dt: 1e-3,
@@ -163,7 +165,10 @@ impl Default for ControllerConfig {
             rdc: RdcConfig::default(),
             limits: LimitConfig::default(),
             modes: ModeConfig::default(),
-            vsdc: VsdcConfig::default(),
+            vsdc: VsdcConfig {
+                model: crate::vsdc::MotionModel::HANGING,
+                ..VsdcConfig::default()
+            },
             lead: 0.016,
         }
     }

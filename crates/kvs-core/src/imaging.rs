@@ -325,8 +325,8 @@ pub fn damped_inv3(a: &Matrix3<f64>, schedule: &DampingSchedule) -> (Matrix3<f64
         let d = [m[(0, 0)], m[(1, 1)], m[(2, 2)]];
         (d[0].max(d[1]).max(d[2]), d[0].min(d[1]).min(d[2]))
     } else {
-        let p2 =
-            (m[(0, 0)] - q).powi(2) + (m[(1, 1)] - q).powi(2) + (m[(2, 2)] - q).powi(2) + 2.0 * p1;
+        let sq = |x: f64| x * x;
+        let p2 = sq(m[(0, 0)] - q) + sq(m[(1, 1)] - q) + sq(m[(2, 2)] - q) + 2.0 * p1;
         let p = crate::spatial::libm_sqrt(p2 / 6.0);
         let b = (m - Matrix3::identity() * q) / p;
         let r = (b.determinant() * 0.5).clamp(-1.0, 1.0);

@@ -98,9 +98,51 @@ pub enum MotionModel {
         /// Bounds on the estimated ω (rad/s).
         omega_range: [f64; 2],
     },
+    /// A point on a hanging pendulum (a workpiece on an overhead conveyor): swing angles `θ_x`
+    /// (about the base x axis) and `θ_y` (about y) with `θ̈ = −ω² sin θ − 2ζω θ̇` each, and the
+    /// pivot, the pivot-to-point distance, ω² and 2ζω estimated — an EKF over 10 states, with the
+    /// position `pivot + ℓ R_x(θ_x) R_y(θ_y) (0, 0, −1)` measured. Unlike the per-axis
+    /// oscillator it represents the harmonics of a large swing (the `sin θ` of the horizontal
+    /// motion, the doubled frequency of the vertical one) exactly.
+    Pendulum {
+        /// Unmodelled angular acceleration PSD (rad²/s³).
+        ang_accel_psd: f64,
+        /// Prior natural frequency ω (rad/s); the prior distance is `gravity / ω²`.
+        omega: f64,
+        /// Prior standard deviation of ω (rad/s).
+        omega_std: f64,
+        /// Prior damping ratio ζ.
+        zeta: f64,
+        /// Prior standard deviation of ζ.
+        zeta_std: f64,
+        /// Prior standard deviation of the pivot-to-point distance (m).
+        length_std: f64,
+        /// Prior standard deviation of the swing angles at the first measurement (rad).
+        angle_std: f64,
+        /// Random-walk drift of the pivot (m/√s), of ω (rad/s per √s) and of ζ (per √s).
+        drift: [f64; 3],
+        /// Bounds on the estimated ω (rad/s).
+        omega_range: [f64; 2],
+        /// Gravity (m/s²), for the prior distance.
+        gravity: f64,
+    },
 }
 
 impl MotionModel {
+    /// The hanging workpiece as a pendulum: ω ≈ 3 rad/s (about 1.1 m), lightly damped.
+    pub const HANGING: Self = Self::Pendulum {
+        ang_accel_psd: 1e-3,
+        omega: 3.0,
+        omega_std: 1.0,
+        zeta: 0.02,
+        zeta_std: 0.05,
+        length_std: 0.5,
+        angle_std: 0.4,
+        drift: [1e-3, 2e-3, 1e-3],
+        omega_range: [0.5, 20.0],
+        gravity: 9.80665,
+    };
+
     /// The swinging workpiece: a pendulum of about 1 m (ω ≈ 3 rad/s), lightly damped.
     pub const PENDULUM: Self = Self::Oscillator {
         accel_psd: 0.01,
@@ -113,12 +155,13 @@ impl MotionModel {
         omega_range: [0.3, 20.0],
     };
 
-    /// Size of the per-axis state (2, 3 or 5).
+    /// Size of the per-axis state (2, 3 or 5), or of the whole state for the pendulum (10).
     pub fn state_dim(&self) -> usize {
         match self {
             Self::ConstantVelocity { .. } => 2,
             Self::Singer { .. } => 3,
             Self::Oscillator { .. } => 5,
+            Self::Pendulum { .. } => PD,
         }
     }
 }
@@ -337,7 +380,59 @@ impl VsdcConfig {
 }
 
 fn validate_model(m: &MotionModel) -> Result<(), VsdcError> {
+    if let MotionModel::Pendulum {
+        ang_accel_psd,
+        omega,
+        omega_std,
+        zeta,
+        zeta_std,
+        length_std,
+        angle_std,
+        drift,
+        omega_range,
+        gravity,
+    } = *m
+    {
+        check(
+            nonneg(ang_accel_psd),
+            "model.ang_accel_psd",
+            "must be finite and >= 0",
+        )?;
+        check(
+            pos(omega_range[0]) && pos(omega_range[1]) && omega_range[0] < omega_range[1],
+            "model.omega_range",
+            "must be finite, > 0 and increasing",
+        )?;
+        check(
+            omega >= omega_range[0] && omega <= omega_range[1],
+            "model.omega",
+            "must lie in omega_range",
+        )?;
+        check(
+            nonneg(zeta) && zeta < 1.0,
+            "model.zeta",
+            "must be in [0, 1)",
+        )?;
+        check(
+            nonneg(omega_std) && nonneg(zeta_std),
+            "model.omega_std",
+            "omega_std and zeta_std must be finite and >= 0",
+        )?;
+        check(
+            pos(length_std) && pos(angle_std),
+            "model.length_std",
+            "length_std and angle_std must be finite and > 0",
+        )?;
+        check(
+            drift.iter().all(|&d| nonneg(d)),
+            "model.drift",
+            "must be finite and >= 0",
+        )?;
+        check(pos(gravity), "model.gravity", "must be finite and > 0")?;
+        return Ok(());
+    }
     match *m {
+        MotionModel::Pendulum { .. } => {}
         MotionModel::ConstantVelocity { accel_psd } => check(
             nonneg(accel_psd),
             "model.accel_psd",
@@ -615,7 +710,7 @@ fn init_axis(model: &MotionModel, x0: f64, var0: f64, vel_std: f64, accel_std: f
     ax.p[(0, 0)] = var0;
     ax.p[(1, 1)] = vel_std * vel_std;
     match *model {
-        MotionModel::ConstantVelocity { .. } => {}
+        MotionModel::ConstantVelocity { .. } | MotionModel::Pendulum { .. } => {}
         MotionModel::Singer { .. } => ax.p[(2, 2)] = accel_std * accel_std,
         MotionModel::Oscillator {
             omega,
@@ -672,6 +767,7 @@ struct Snapshot {
     t: f64,
     axes: [Axis; 3],
     orient: Orient,
+    pend: Pend,
 }
 
 /// Model constants resolved once from the configuration.
@@ -689,6 +785,15 @@ impl Dyn {
     fn new(m: &MotionModel) -> Self {
         let mut qc = Vd::zeros();
         match *m {
+            // The pendulum has its own state ([`Pend`]); the per-axis filters are unused.
+            MotionModel::Pendulum { .. } => Self {
+                dim: 2,
+                kind: 3,
+                alpha: 0.0,
+                qc,
+                k_range: [0.0; 2],
+                b_max: 0.0,
+            },
             MotionModel::ConstantVelocity { accel_psd } => {
                 qc[1] = accel_psd;
                 Self {
@@ -813,63 +918,301 @@ impl Dyn {
         }
         let a = self.jacobian(&ax.x);
         ax.x = self.advance_mean(&ax.x, dt, max_sub);
-        let ad = a * dt;
-        if ad.amax() >= 1e-2 {
-            let (phi, q) = Self::discretize(&a, &self.qc, dt);
-            let p = phi * ax.p * phi.transpose() + q;
-            ax.p = (p + p.transpose()) * 0.5;
-            return;
-        }
-        // Control-rate steps: every model's A has non-zero rows only in 0..3, and so has
-        // Φ − I = E = AΔ + (AΔ)²/2 (second order is exact to ~1e-7 here), so
-        // Φ P Φᵀ = P + [EP; 0] + [EP; 0]ᵀ + [[E P Eᵀ, 0], [0, 0]] costs a fraction of the dense
-        // products; Q = Q_c Δ + (A Q_c + Q_c Aᵀ) Δ²/2 + A Q_c Aᵀ Δ³/3 likewise.
-        let a3: SMatrix<f64, 3, D> = ad.fixed_rows::<3>(0).into_owned();
-        let e: SMatrix<f64, 3, D> = a3 + a3.fixed_columns::<3>(0) * a3 * 0.5;
-        let w: SMatrix<f64, 3, D> = e * ax.p;
-        let mut aqc = a3;
-        for c in 0..D {
-            let q = self.qc[c];
-            for r in 0..3 {
-                aqc[(r, c)] *= q;
-            }
-        }
-        let top: SMatrix<f64, 3, D> = w + aqc * (0.5 * dt);
-        let corner: Matrix3<f64> = w * e.transpose() + aqc * a3.transpose() * (dt / 3.0);
-        let p = &mut ax.p;
-        for c in 0..D {
-            p[(c, c)] += self.qc[c] * dt;
-        }
-        for r in 0..3 {
-            for c in 0..D {
-                p[(r, c)] += top[(r, c)];
-                p[(c, r)] += top[(r, c)];
-            }
-            for c in 0..3 {
-                p[(r, c)] += corner[(r, c)];
-            }
-        }
-        *p = (*p + p.transpose()) * 0.5;
+        cov_step::<D, 3>(&a, &self.qc, dt, &mut ax.p);
     }
 
     /// Covariance discretisation over `dt`: `Φ = exp(AΔ)` by its 4th-order series and
     /// `Q = Q_c Δ + (A Q_c + Q_c Aᵀ) Δ²/2 + A Q_c Aᵀ Δ³/3` for diagonal `Q_c = diag(qc)`.
+    #[cfg(any(feature = "std", test))]
     fn discretize(a: &Md, qc: &Vd, dt: f64) -> (Md, Md) {
+        discretize_dense(a, qc, dt)
+    }
+}
+
+/// `Φ = exp(AΔ)` (series: second order where ‖AΔ‖ < 1e-2, fourth otherwise) and
+/// `Q = Q_c Δ + (A Q_c + Q_c Aᵀ) Δ²/2 + A Q_c Aᵀ Δ³/3` for diagonal `Q_c = diag(qc)`.
+fn discretize_dense<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    qc: &SVector<f64, N>,
+    dt: f64,
+) -> (SMatrix<f64, N, N>, SMatrix<f64, N, N>) {
+    type M<const N: usize> = SMatrix<f64, N, N>;
+    {
         let ad = a * dt;
         let ad2 = ad * ad;
         // At control-rate steps ‖AΔ‖ is ~1e-2: the second-order series is then exact to ~1e-7
         // relative per step; longer steps (rewinds, gaps) take the fourth-order one.
         let phi = if ad.amax() < 1e-2 {
-            Md::identity() + ad + ad2 * 0.5
+            M::<N>::identity() + ad + ad2 * 0.5
         } else {
-            Md::identity() + ad + ad2 * 0.5 + ad2 * ad * (1.0 / 6.0) + ad2 * ad2 * (1.0 / 24.0)
+            M::<N>::identity() + ad + ad2 * 0.5 + ad2 * ad * (1.0 / 6.0) + ad2 * ad2 * (1.0 / 24.0)
         };
-        let qc = Md::from_diagonal(qc);
+        let qc = M::<N>::from_diagonal(qc);
         let aq = a * qc;
         let q = qc * dt
             + (aq + aq.transpose()) * (0.5 * dt * dt)
             + aq * a.transpose() * (dt * dt * dt / 3.0);
         (phi, q)
+    }
+}
+
+/// `P ← Φ P Φᵀ + Q` over `dt` for a model whose `A` has non-zero rows only in `0..K`. At
+/// control-rate steps (‖AΔ‖ < 1e-2), `Φ − I = E = AΔ + (AΔ)²/2` has them too (second order is
+/// exact to ~1e-7 there) and `Φ P Φᵀ = P + [EP; 0] + [EP; 0]ᵀ + [[E P Eᵀ, 0], [0, 0]]`, a
+/// fraction of the dense products; `Q` likewise. Longer steps take the dense series.
+fn cov_step<const N: usize, const K: usize>(
+    a: &SMatrix<f64, N, N>,
+    qc: &SVector<f64, N>,
+    dt: f64,
+    p: &mut SMatrix<f64, N, N>,
+) {
+    let ad = a * dt;
+    if ad.amax() >= 1e-2 {
+        let (phi, q) = discretize_dense(a, qc, dt);
+        let np = phi * *p * phi.transpose() + q;
+        *p = (np + np.transpose()) * 0.5;
+        return;
+    }
+    let ak: SMatrix<f64, K, N> = ad.fixed_rows::<K>(0).into_owned();
+    let e: SMatrix<f64, K, N> = ak + ak.fixed_columns::<K>(0) * ak * 0.5;
+    let w: SMatrix<f64, K, N> = e * *p;
+    let mut aqc = ak;
+    for c in 0..N {
+        let q = qc[c];
+        for r in 0..K {
+            aqc[(r, c)] *= q;
+        }
+    }
+    let top: SMatrix<f64, K, N> = w + aqc * (0.5 * dt);
+    let corner: SMatrix<f64, K, K> = w * e.transpose() + aqc * ak.transpose() * (dt / 3.0);
+    for c in 0..N {
+        p[(c, c)] += qc[c] * dt;
+    }
+    for r in 0..K {
+        for c in 0..N {
+            p[(r, c)] += top[(r, c)];
+            p[(c, r)] += top[(r, c)];
+        }
+        for c in 0..K {
+            p[(r, c)] += corner[(r, c)];
+        }
+    }
+    *p = (*p + p.transpose()) * 0.5;
+}
+
+/// State size of the pendulum model: `θx, θ̇x, θy, θ̇y, pivot (3), ℓ, k = ω², b = 2ζω`.
+const PD: usize = 10;
+type Vp = SVector<f64, PD>;
+type Mp = SMatrix<f64, PD, PD>;
+
+/// The pendulum filter's state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Pend {
+    x: Vp,
+    p: Mp,
+}
+
+/// The rope direction `d = R_x(θx) R_y(θy) (0, 0, −1)` and its first and second derivatives:
+/// `[d, ∂x, ∂y, ∂xx, ∂xy, ∂yy]`.
+fn rope(tx: f64, ty: f64) -> [Vector3<f64>; 6] {
+    let (sx, cx) = crate::spatial::libm_sincos(tx);
+    let (sy, cy) = crate::spatial::libm_sincos(ty);
+    [
+        Vector3::new(-sy, cy * sx, -cy * cx),
+        Vector3::new(0.0, cy * cx, cy * sx),
+        Vector3::new(-cy, -sy * sx, sy * cx),
+        Vector3::new(0.0, -cy * sx, cy * cx),
+        Vector3::new(0.0, -sy * cx, -sy * sx),
+        Vector3::new(sy, -cy * sx, cy * cx),
+    ]
+}
+
+/// Pendulum dynamics constants.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct PendDyn {
+    qc: Vp,
+    k_range: [f64; 2],
+    b_max: f64,
+    omega: f64,
+    omega_std: f64,
+    zeta: f64,
+    zeta_std: f64,
+    length: f64,
+    length_std: f64,
+    angle_std: f64,
+}
+
+impl PendDyn {
+    fn new(m: &MotionModel) -> Option<Self> {
+        let MotionModel::Pendulum {
+            ang_accel_psd,
+            omega,
+            omega_std,
+            zeta,
+            zeta_std,
+            length_std,
+            angle_std,
+            drift,
+            omega_range,
+            gravity,
+        } = *m
+        else {
+            return None;
+        };
+        let mut qc = Vp::zeros();
+        qc[1] = ang_accel_psd;
+        qc[3] = ang_accel_psd;
+        for k in 4..7 {
+            qc[k] = drift[0] * drift[0];
+        }
+        qc[7] = drift[0] * drift[0];
+        qc[8] = sq(2.0 * omega * drift[1]);
+        qc[9] = sq(2.0 * omega * drift[2]);
+        Some(Self {
+            qc,
+            k_range: [sq(omega_range[0]), sq(omega_range[1])],
+            b_max: 2.0 * omega_range[1],
+            omega,
+            omega_std,
+            zeta,
+            zeta_std,
+            length: gravity / (omega * omega),
+            length_std,
+            angle_std,
+        })
+    }
+
+    #[inline]
+    fn deriv(x: &Vp) -> Vp {
+        let mut d = Vp::zeros();
+        d[0] = x[1];
+        d[1] = -x[8] * nalgebra::ComplexField::sin(x[0]) - x[9] * x[1];
+        d[2] = x[3];
+        d[3] = -x[8] * nalgebra::ComplexField::sin(x[2]) - x[9] * x[3];
+        d
+    }
+
+    fn jacobian(x: &Vp) -> Mp {
+        let mut a = Mp::zeros();
+        let (sx, cx) = crate::spatial::libm_sincos(x[0]);
+        let (sy, cy) = crate::spatial::libm_sincos(x[2]);
+        a[(0, 1)] = 1.0;
+        a[(1, 0)] = -x[8] * cx;
+        a[(1, 1)] = -x[9];
+        a[(1, 8)] = -sx;
+        a[(1, 9)] = -x[1];
+        a[(2, 3)] = 1.0;
+        a[(3, 2)] = -x[8] * cy;
+        a[(3, 3)] = -x[9];
+        a[(3, 8)] = -sy;
+        a[(3, 9)] = -x[3];
+        a
+    }
+
+    fn clamp(&self, x: &mut Vp) {
+        x[7] = x[7].max(0.05);
+        x[8] = x[8].clamp(self.k_range[0], self.k_range[1]);
+        x[9] = x[9].clamp(0.0, self.b_max);
+    }
+
+    fn advance_mean(&self, x: &Vp, dt: f64, max_sub: f64) -> Vp {
+        let n = substeps(dt, max_sub);
+        let h = dt / n as f64;
+        let mut x = *x;
+        for _ in 0..n {
+            let k1 = Self::deriv(&x);
+            let k2 = Self::deriv(&(x + k1 * (0.5 * h)));
+            let k3 = Self::deriv(&(x + k2 * (0.5 * h)));
+            let k4 = Self::deriv(&(x + k3 * h));
+            x += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
+        }
+        self.clamp(&mut x);
+        x
+    }
+
+    fn predict(&self, s: &mut Pend, dt: f64, max_sub: f64) {
+        if dt <= 0.0 {
+            return;
+        }
+        let a = Self::jacobian(&s.x);
+        s.x = self.advance_mean(&s.x, dt, max_sub);
+        cov_step::<PD, 4>(&a, &self.qc, dt, &mut s.p);
+    }
+
+    /// Position, velocity, acceleration of the point.
+    fn kinematics(x: &Vp) -> [Vector3<f64>; 3] {
+        let [d, dx, dy, dxx, dxy, dyy] = rope(x[0], x[2]);
+        let l = x[7];
+        let (wx, wy) = (x[1], x[3]);
+        let ax = -x[8] * nalgebra::ComplexField::sin(x[0]) - x[9] * wx;
+        let ay = -x[8] * nalgebra::ComplexField::sin(x[2]) - x[9] * wy;
+        let c = Vector3::new(x[4], x[5], x[6]);
+        [
+            c + d * l,
+            (dx * wx + dy * wy) * l,
+            (dx * ax + dy * ay + dxx * (wx * wx) + dxy * (2.0 * wx * wy) + dyy * (wy * wy)) * l,
+        ]
+    }
+
+    /// Measurement Jacobian `∂p/∂x` (3×10).
+    fn h(x: &Vp) -> SMatrix<f64, 3, PD> {
+        let [d, dx, dy, ..] = rope(x[0], x[2]);
+        let l = x[7];
+        let mut h = SMatrix::<f64, 3, PD>::zeros();
+        for r in 0..3 {
+            h[(r, 0)] = dx[r] * l;
+            h[(r, 2)] = dy[r] * l;
+            h[(r, 4 + r)] = 1.0;
+            h[(r, 7)] = d[r];
+        }
+        h
+    }
+
+    /// The prior at a first measurement `p0` (variance `var`): hanging straight down at rest
+    /// from a pivot `ℓ₀` above, with the angles' and the distance's uncertainty carried into the
+    /// pivot so that the prior predicts `p0` exactly (correlated).
+    fn start(&self, p0: &Vector3<f64>, var: &Vector3<f64>, vel_std: f64) -> Pend {
+        let l = self.length;
+        let mut x = Vp::zeros();
+        x[4] = p0.x;
+        x[5] = p0.y;
+        x[6] = p0.z + l;
+        x[7] = l;
+        x[8] = self.omega * self.omega;
+        x[9] = 2.0 * self.zeta * self.omega;
+        // Free variables: θx, θ̇x, θy, θ̇y, ℓ, k, b, and the measurement noise; the pivot is
+        // p0 − ℓ d(θ) + noise, linearised at θ = 0 (d = −z, ∂d/∂θx = y, ∂d/∂θy = −x).
+        let mut j = SMatrix::<f64, PD, 10>::zeros();
+        let mut sig = SVector::<f64, 10>::zeros();
+        let w_std = vel_std / l;
+        let (as_, ls) = (self.angle_std, self.length_std);
+        j[(0, 0)] = 1.0;
+        sig[0] = as_;
+        j[(1, 1)] = 1.0;
+        sig[1] = w_std;
+        j[(2, 2)] = 1.0;
+        sig[2] = as_;
+        j[(3, 3)] = 1.0;
+        sig[3] = w_std;
+        j[(7, 4)] = 1.0;
+        sig[4] = ls;
+        j[(8, 5)] = 1.0;
+        sig[5] = 2.0 * self.omega * self.omega_std;
+        j[(9, 6)] = 1.0;
+        sig[6] = 2.0 * self.omega * self.zeta_std;
+        // pivot = p0 − ℓ d(θ): ∂/∂θx = −ℓ (0, 1, 0), ∂/∂θy = −ℓ (−1, 0, 0), ∂/∂ℓ = −d = (0, 0, 1).
+        j[(5, 0)] = -l;
+        j[(4, 2)] = l;
+        j[(6, 4)] = 1.0;
+        for r in 0..3 {
+            j[(4 + r, 7 + r)] = 1.0;
+            sig[7 + r] = crate::spatial::libm_sqrt(var[r]);
+        }
+        let js = j * SMatrix::<f64, 10, 10>::from_diagonal(&sig);
+        Pend {
+            x,
+            p: js * js.transpose(),
+        }
     }
 }
 
@@ -972,6 +1315,7 @@ pub struct TargetEstimator {
     cfg: VsdcConfig,
     dynm: Dyn,
     odyn: Option<Dyn>,
+    pdyn: Option<PendDyn>,
     anchor: Option<Snapshot>,
     now: Snapshot,
     status: Status,
@@ -995,11 +1339,16 @@ impl TargetEstimator {
             cfg,
             dynm: Dyn::new(&cfg.model),
             odyn: cfg.orientation.and_then(|o| o.swing).map(|m| Dyn::new(&m)),
+            pdyn: PendDyn::new(&cfg.model),
             anchor: None,
             now: Snapshot {
                 t: f64::NEG_INFINITY,
                 axes: [axis; 3],
                 orient: Orient::identity(),
+                pend: Pend {
+                    x: Vp::zeros(),
+                    p: Mp::zeros(),
+                },
             },
             status: Status::Uninitialized,
             last_seq: None,
@@ -1046,8 +1395,13 @@ impl TargetEstimator {
     }
 
     fn propagate(&self, s: &mut Snapshot, dt: f64) {
-        for ax in s.axes.iter_mut() {
-            self.dynm.predict(ax, dt, self.cfg.max_substep);
+        match &self.pdyn {
+            Some(pd) => pd.predict(&mut s.pend, dt, self.cfg.max_substep),
+            None => {
+                for ax in s.axes.iter_mut() {
+                    self.dynm.predict(ax, dt, self.cfg.max_substep);
+                }
+            }
         }
         if let Some(o) = &self.cfg.orientation {
             match &self.odyn {
@@ -1145,9 +1499,21 @@ impl TargetEstimator {
         // Innovations and gates.
         let mut nu = Vector3::zeros();
         let mut d2 = 0.0;
-        for k in 0..3 {
-            nu[k] = obs.position[k] - s.axes[k].x[0];
-            d2 += nu[k] * nu[k] / (s.axes[k].p[(0, 0)] + obs.position_var[k]);
+        // Pendulum: the full 3×3 innovation covariance and the Kalman gain (10×3).
+        let mut pend_gain: Option<(SMatrix<f64, PD, 3>, SMatrix<f64, 3, PD>)> = None;
+        if self.pdyn.is_some() {
+            let hx = PendDyn::h(&s.pend.x);
+            nu = obs.position - PendDyn::kinematics(&s.pend.x)[0];
+            let ph = s.pend.p * hx.transpose();
+            let sm = hx * ph + Matrix3::from_diagonal(&obs.position_var);
+            let si = sm.try_inverse().unwrap_or_else(Matrix3::zeros);
+            d2 = (nu.transpose() * si * nu)[0];
+            pend_gain = Some((ph * si, hx));
+        } else {
+            for k in 0..3 {
+                nu[k] = obs.position[k] - s.axes[k].x[0];
+                d2 += nu[k] * nu[k] / (s.axes[k].p[(0, 0)] + obs.position_var[k]);
+            }
         }
         let (mut rnu, mut rd2, mut s_inv) = (Vector3::zeros(), 0.0, Matrix3::zeros());
         let orient_cfg = self.cfg.orientation;
@@ -1202,9 +1568,19 @@ impl TargetEstimator {
                 self.rot_outliers = 0;
             }
         }
-        let n = self.dynm.dim;
-        for k in 0..3 {
-            fuse_axis(&mut s.axes[k], nu[k], obs.position_var[k], n, &self.dynm);
+        if let (Some((gain, hx)), Some(pd)) = (pend_gain, &self.pdyn) {
+            s.pend.x += gain * nu;
+            pd.clamp(&mut s.pend.x);
+            // Joseph form: stays positive semi-definite through the strongly correlated prior.
+            let ikh = Mp::identity() - gain * hx;
+            let r = Matrix3::from_diagonal(&obs.position_var);
+            let p = ikh * s.pend.p * ikh.transpose() + gain * r * gain.transpose();
+            s.pend.p = (p + p.transpose()) * 0.5;
+        } else {
+            let n = self.dynm.dim;
+            for k in 0..3 {
+                fuse_axis(&mut s.axes[k], nu[k], obs.position_var[k], n, &self.dynm);
+            }
         }
         if let (true, Some(od), Some(o)) = (use_rot, &self.odyn, &orient_cfg) {
             let r2 = o.meas_std * o.meas_std;
@@ -1249,10 +1625,18 @@ impl TargetEstimator {
             (Some(o), Some(r)) => Orient::start(&o, &r),
             _ => Orient::identity(),
         };
+        let pend = match &self.pdyn {
+            Some(pd) => pd.start(&obs.position, &obs.position_var, cfg.init_vel_std),
+            None => Pend {
+                x: Vp::zeros(),
+                p: Mp::zeros(),
+            },
+        };
         let s = Snapshot {
             t: obs.capture_time,
             axes,
             orient,
+            pend,
         };
         self.anchor = Some(s);
         self.last_seq = Some(obs.seq);
@@ -1301,7 +1685,29 @@ impl TargetEstimator {
             event: self.event,
             counters: self.counters,
         };
+        if self.pdyn.is_some() {
+            let x = &s.pend.x;
+            let [p, v, a] = PendDyn::kinematics(x);
+            e.position = p;
+            e.velocity = v;
+            e.acceleration = a;
+            let hx = PendDyn::h(x);
+            let pp = hx * s.pend.p * hx.transpose();
+            // Velocity variance from the angular rates' (first order).
+            let [_, dx, dy, ..] = rope(x[0], x[2]);
+            let l2 = x[7] * x[7];
+            let w = crate::spatial::libm_sqrt(x[8].max(0.0));
+            for k in 0..3 {
+                e.position_var[k] = pp[(k, k)];
+                e.velocity_var[k] =
+                    l2 * (dx[k] * dx[k] * s.pend.p[(1, 1)] + dy[k] * dy[k] * s.pend.p[(3, 3)]);
+                e.oscillator[k] = [w, if w > 0.0 { x[9] / (2.0 * w) } else { 0.0 }];
+            }
+        }
         for k in 0..3 {
+            if self.pdyn.is_some() {
+                break;
+            }
             let ax = &s.axes[k];
             e.position[k] = ax.x[0];
             e.velocity[k] = ax.x[1];
@@ -1324,12 +1730,18 @@ impl TargetEstimator {
             return;
         }
         let mut x = [self.now.axes[0].x, self.now.axes[1].x, self.now.axes[2].x];
+        let mut xp = self.now.pend.x;
         let mut orient = self.now.orient;
         let step = rotation_exp(&(orient.w * dt));
         for (i, o) in out.iter_mut().enumerate() {
             if i > 0 {
-                for xk in x.iter_mut() {
-                    *xk = self.dynm.advance_mean(xk, dt, self.cfg.max_substep);
+                match &self.pdyn {
+                    Some(pd) => xp = pd.advance_mean(&xp, dt, self.cfg.max_substep),
+                    None => {
+                        for xk in x.iter_mut() {
+                            *xk = self.dynm.advance_mean(xk, dt, self.cfg.max_substep);
+                        }
+                    }
                 }
                 match &self.odyn {
                     Some(od) => {
@@ -1342,15 +1754,24 @@ impl TargetEstimator {
                 }
             }
             let (r, w) = (orient.r, orient.w);
+            let [position, velocity, acceleration] = if self.pdyn.is_some() {
+                PendDyn::kinematics(&xp)
+            } else {
+                [
+                    Vector3::new(x[0][0], x[1][0], x[2][0]),
+                    Vector3::new(x[0][1], x[1][1], x[2][1]),
+                    Vector3::new(
+                        self.dynm.accel(&x[0]),
+                        self.dynm.accel(&x[1]),
+                        self.dynm.accel(&x[2]),
+                    ),
+                ]
+            };
             *o = TargetSample {
                 t: self.now.t + i as f64 * dt,
-                position: Vector3::new(x[0][0], x[1][0], x[2][0]),
-                velocity: Vector3::new(x[0][1], x[1][1], x[2][1]),
-                acceleration: Vector3::new(
-                    self.dynm.accel(&x[0]),
-                    self.dynm.accel(&x[1]),
-                    self.dynm.accel(&x[2]),
-                ),
+                position,
+                velocity,
+                acceleration,
                 rotation: r,
                 angular_velocity: w,
             };
@@ -1604,6 +2025,79 @@ mod tests {
             d.predict(&mut fast, dt, 0.005);
             let err = (fast.p - dense).amax() / dense.amax();
             assert!(err < 1e-6, "{m:?}: relative difference {err:e}");
+        }
+    }
+
+    fn pendulum_state() -> (PendDyn, Pend) {
+        let pd = PendDyn::new(&MotionModel::HANGING).unwrap();
+        let mut s = pd.start(&Vector3::new(1.2, 0.1, 1.2), &Vector3::repeat(1e-6), 1.0);
+        s.x[0] = 0.25;
+        s.x[1] = -0.4;
+        s.x[2] = -0.1;
+        s.x[3] = 0.2;
+        (pd, s)
+    }
+
+    #[test]
+    fn pendulum_covariance_step_matches_the_dense_one() {
+        let (pd, mut s) = pendulum_state();
+        let dt = 1e-3;
+        let a = PendDyn::jacobian(&s.x);
+        let (phi, q) = discretize_dense(&a, &pd.qc, dt);
+        let dense = phi * s.p * phi.transpose() + q;
+        pd.predict(&mut s, dt, 0.005);
+        let err = (s.p - dense).amax() / dense.amax();
+        assert!(err < 1e-6, "relative difference {err:e}");
+    }
+
+    #[test]
+    fn pendulum_kinematics_are_the_derivatives_of_the_motion() {
+        // Velocity and acceleration of the measured point against central differences of the
+        // position along the model's own motion, and the measurement Jacobian against
+        // differences of the position in each state.
+        let (pd, s) = pendulum_state();
+        let h = 1e-4;
+        let at = |dt: f64| {
+            let x = if dt >= 0.0 {
+                pd.advance_mean(&s.x, dt, 1e-4)
+            } else {
+                // Run the dynamics backwards by negating time: integrate with −h steps.
+                let mut x = s.x;
+                let n = 10;
+                let hh = dt / n as f64;
+                for _ in 0..n {
+                    let k1 = PendDyn::deriv(&x);
+                    let k2 = PendDyn::deriv(&(x + k1 * (0.5 * hh)));
+                    let k3 = PendDyn::deriv(&(x + k2 * (0.5 * hh)));
+                    let k4 = PendDyn::deriv(&(x + k3 * hh));
+                    x += (k1 + (k2 + k3) * 2.0 + k4) * (hh / 6.0);
+                }
+                x
+            };
+            PendDyn::kinematics(&x)
+        };
+        let [p0, v0, a0] = PendDyn::kinematics(&s.x);
+        let (pp, pm) = (at(h), at(-h));
+        let v_fd = (pp[0] - pm[0]) / (2.0 * h);
+        let a_fd = (pp[0] - p0 * 2.0 + pm[0]) / (h * h);
+        assert!((v_fd - v0).norm() < 1e-6, "{v_fd} vs {v0}");
+        assert!((a_fd - a0).norm() < 1e-4, "{a_fd} vs {a0}");
+        assert!(((pp[1] - pm[1]) / (2.0 * h) - a0).norm() < 1e-6);
+        let hx = PendDyn::h(&s.x);
+        for k in 0..PD {
+            let mut xp = s.x;
+            let mut xm = s.x;
+            xp[k] += 1e-6;
+            xm[k] -= 1e-6;
+            let d = (PendDyn::kinematics(&xp)[0] - PendDyn::kinematics(&xm)[0]) / 2e-6;
+            for r in 0..3 {
+                assert!(
+                    (d[r] - hx[(r, k)]).abs() < 1e-7,
+                    "∂p{r}/∂x{k}: {} vs {}",
+                    d[r],
+                    hx[(r, k)]
+                );
+            }
         }
     }
 }

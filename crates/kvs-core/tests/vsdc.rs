@@ -2,6 +2,8 @@
 //! of bad measurements without losing state, dropout behaviour, the blind-reckoning prediction,
 //! and the eye-in-hand transform at capture time.
 
+mod common;
+
 use kvs_core::kinematics::{forward_kinematics, frame_pose};
 use kvs_core::nalgebra::{Matrix3, SVector, Vector3};
 use kvs_core::vsdc::{
@@ -584,4 +586,73 @@ fn em_finds_the_swing_frequency_and_the_fitted_config_tracks_better() {
     let rms_start = run(&mut a, truth, 0.033, 1e-3, 8.0, 1.0);
     let rms_fit = run(&mut b, truth, 0.033, 1e-3, 8.0, 1.0);
     assert!(rms_fit < rms_start, "fitted {rms_fit} vs start {rms_start}");
+}
+
+#[test]
+fn pendulum_model_follows_a_large_swing_better_than_the_per_axis_oscillator() {
+    // A point 1.1 m below a pivot swinging ±0.3 rad (ω ≈ 3 rad/s) about the base x axis: its
+    // horizontal motion has a 3ω harmonic and its vertical one runs at 2ω, which the per-axis
+    // oscillator can only approximate. 1 mm noise, 30 Hz, 33 ms latency.
+    let (g, l, pivot) = (9.80665, 1.1, Vector3::new(1.2, 0.0, 2.4));
+    let wn2 = g / l;
+    let mut th = [0.3, 0.0];
+    let mut truth = Vec::new();
+    for _ in 0..12000 {
+        truth.push(th);
+        // RK4 at 1 ms on θ̈ = −(g/l) sin θ − 0.02 θ̇.
+        let f = |x: [f64; 2]| [x[1], -wn2 * x[0].sin() - 0.02 * x[1]];
+        let h = 1e-3;
+        let k1 = f(th);
+        let k2 = f([th[0] + 0.5 * h * k1[0], th[1] + 0.5 * h * k1[1]]);
+        let k3 = f([th[0] + 0.5 * h * k2[0], th[1] + 0.5 * h * k2[1]]);
+        let k4 = f([th[0] + h * k3[0], th[1] + h * k3[1]]);
+        th[0] += h / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]);
+        th[1] += h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]);
+    }
+    let pos = |k: usize| pivot + Vector3::new(0.0, truth[k][0].sin(), -truth[k][0].cos()) * l;
+    let vel =
+        |k: usize| Vector3::new(0.0, truth[k][0].cos(), truth[k][0].sin()) * (l * truth[k][1]);
+    let mut noise = common::Rng(11);
+    let run = |model: MotionModel, noise: &mut common::Rng| {
+        let mut est = TargetEstimator::new(VsdcConfig {
+            model,
+            orientation: None,
+            ..VsdcConfig::default()
+        })
+        .unwrap();
+        let (mut ep, mut ev, mut n) = (0.0, 0.0, 0.0);
+        for k in 0..truth.len() {
+            let t = k as f64 * 1e-3;
+            est.predict(t);
+            if k >= 33 && k % 33 == 0 {
+                let kc = k - 33;
+                est.update(&BaseObservation {
+                    seq: k as u64,
+                    capture_time: kc as f64 * 1e-3,
+                    position: pos(kc) + noise.vec3(1.7e-3),
+                    position_var: Vector3::repeat(1e-6),
+                    rotation: None,
+                });
+            }
+            if k > 6000 {
+                let e = est.estimate();
+                ep += (e.position - pos(k)).norm_squared();
+                ev += (e.velocity - vel(k)).norm_squared();
+                n += 1.0;
+            }
+        }
+        ((ep / n).sqrt(), (ev / n).sqrt(), est.estimate())
+    };
+    let (p_osc, v_osc, _) = run(MotionModel::PENDULUM, &mut noise);
+    let (p_pend, v_pend, e) = run(MotionModel::HANGING, &mut noise);
+    println!("oscillator {p_osc:.2e} m {v_osc:.2e} m/s; pendulum {p_pend:.2e} m {v_pend:.2e} m/s");
+    assert!(p_pend < 0.7 * p_osc, "position {p_pend} vs {p_osc}");
+    assert!(v_pend < 0.5 * v_osc, "velocity {v_pend} vs {v_osc}");
+    assert!(p_pend < 1.5e-3, "{p_pend}");
+    // The swing frequency is learnt: ω = √(g/ℓ).
+    assert!(
+        (e.oscillator[1][0] - wn2.sqrt()).abs() < 0.05,
+        "{:?}",
+        e.oscillator
+    );
 }

@@ -23,7 +23,8 @@ use crate::SimError;
 
 /// Fig. 6: the tuned defaults — the sliding law with a boundary layer (0.35 m/s at most,
 /// ≈ 17 1/s within 2 cm), the spherical-wrist tracking at 40 1/s, DSC τ = 15 ms with a 16 ms
-/// velocity-feedforward lead, robust RDC, a 0.5 s engagement ramp.
+/// velocity-feedforward lead, robust RDC, a 0.8 s engagement ramp, and VSDC with the
+/// hanging-pendulum model.
 pub fn fig6_config() -> ControllerConfig {
     ControllerConfig::default()
 }

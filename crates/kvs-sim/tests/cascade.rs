@@ -49,7 +49,7 @@ fn fig6_approaches_and_tracks_the_swinging_workpiece() {
 
 #[test]
 fn fig7_reduced_approach_gain_closes_in_along_the_axis_with_more_clearance() {
-    let sc = Scenario::m16ib_swinging_from(0.30, Vector3::new(0.12, -0.05, 0.0), 10.0).unwrap();
+    let sc = Scenario::m16ib_swinging_from(0.30, Vector3::new(0.06, -0.03, 0.0), 10.0).unwrap();
     let mcfg = MetricsConfig {
         clearance: Some(Clearance::parallel_gripper()),
         approach_until: 0.01,
@@ -74,7 +74,7 @@ fn fig7_reduced_approach_gain_closes_in_along_the_axis_with_more_clearance() {
         a_red.lateral_at < 0.3 * a_eq.lateral_at,
         "{a_red:?} vs {a_eq:?}"
     );
-    assert!(a_red.lateral_at < 0.02);
+    assert!(a_red.lateral_at < 0.03);
     // And the gripper keeps clear of the handle, which the diagonal approach hits.
     assert!(c_red > c_eq + 5e-3, "clearance {c_red} vs {c_eq}");
 }

@@ -199,7 +199,7 @@ fn setup(cfg: &VsdcConfig, omega_zeta: Option<[f64; 2]>) -> (Dyn, Vd, (Vd, Md)) 
     let mut p0 = Md::zeros();
     p0[(1, 1)] = cfg.init_vel_std * cfg.init_vel_std;
     match model {
-        MotionModel::ConstantVelocity { .. } => unit[1] = 1.0,
+        MotionModel::ConstantVelocity { .. } | MotionModel::Pendulum { .. } => unit[1] = 1.0,
         MotionModel::Singer { tau, .. } => {
             unit[2] = 2.0 / tau; // per unit accel variance
             p0[(2, 2)] = cfg.init_accel_std * cfg.init_accel_std;
@@ -258,6 +258,12 @@ pub fn fit(
 ) -> Result<(VsdcConfig, FitReport), VsdcError> {
     cfg.validate()?;
     let err = |field, reason| VsdcError { field, reason };
+    if matches!(cfg.model, MotionModel::Pendulum { .. }) {
+        return Err(err(
+            "model",
+            "the EM fit supports the per-axis models (constant velocity, Singer, oscillator)",
+        ));
+    }
     if log.len() < 10 {
         return Err(err("log", "needs at least 10 measurements"));
     }
@@ -290,6 +296,8 @@ pub fn fit(
     let mut r = cfg.meas_pos_std.iter().map(|s| s * s).sum::<f64>() / 3.0;
     let (mut q, mut oz) = match cfg.model {
         MotionModel::ConstantVelocity { accel_psd } => (accel_psd.max(1e-9), None),
+        // Refused above.
+        MotionModel::Pendulum { ang_accel_psd, .. } => (ang_accel_psd.max(1e-9), None),
         MotionModel::Singer { accel_std, .. } => (sq(accel_std).max(1e-9), None),
         MotionModel::Oscillator {
             accel_psd,
@@ -349,7 +357,11 @@ pub fn fit(
     let s = r.sqrt();
     out.meas_pos_std = [s; 3];
     let accel = match &mut out.model {
-        MotionModel::ConstantVelocity { accel_psd } => {
+        MotionModel::ConstantVelocity { accel_psd }
+        | MotionModel::Pendulum {
+            ang_accel_psd: accel_psd,
+            ..
+        } => {
             *accel_psd = q;
             q
         }
