@@ -604,3 +604,66 @@ fn toml_round_trip_defaults_and_errors() {
     let e = ControllerConfig::from_toml("[modes]\ntrack_exit = 0.001").unwrap_err();
     assert!(e.to_string().contains("modes.track_exit"), "{e}");
 }
+
+#[test]
+fn generic_law_drives_the_planar_two_link_arm_onto_a_point_target() {
+    // N = 2, position features only, no orientation: the generic law (3) is not tied to six
+    // joints. The sensor looks along the second link (camera z = tool x) like the planar
+    // scenario's PSD.
+    let model = presets::planar2();
+    let mount = Transform {
+        rot: rpy_to_matrix([0.0, core::f64::consts::FRAC_PI_2, 0.0]),
+        trans: Vector3::zeros(),
+    };
+    let mut cfg = ControllerConfig {
+        law: Law::Jacobian(JacobianConfig {
+            features: kvs_core::kvs::FeatureSet::Position,
+            ..JacobianConfig::default()
+        }),
+        ..ControllerConfig::default()
+    };
+    cfg.vsdc.orientation = None;
+    cfg.vsdc.model = kvs_core::vsdc::MotionModel::ConstantVelocity { accel_psd: 0.01 };
+    let cam = CameraMount::EyeInHand {
+        frame: FrameId::Tool,
+        mount,
+    };
+    let mut ctl = Controller::new(&model, cam, &cfg).unwrap();
+    let mut q = SVector::<f64, 2>::new(0.3, 1.2);
+    let tool_at2 = |q: &SVector<f64, 2>| {
+        let mut d = Data::new(&model);
+        forward_kinematics(&model, &mut d, q);
+        frame_pose(&model, &d, FrameId::Tool)
+    };
+    let target = tool_at2(&q).trans + Vector3::new(0.04, -0.05, 0.0);
+    let mut out = Output::<2>::default();
+    let mut hist = Vec::new();
+    for k in 0..3000usize {
+        let t = k as f64 * 1e-3;
+        hist.push(q);
+        let vision = (k >= 33 && k % 33 == 0).then(|| {
+            let c = tool_at2(&hist[k - 33]).compose(&mount);
+            CameraObservation {
+                seq: k as u64,
+                capture_time: t - 0.033,
+                position: c.inverse().transform_point(&target),
+                rotation: None,
+            }
+        });
+        ctl.update(
+            &Input {
+                t,
+                q,
+                qd: out.qd_d,
+                joint_stamp: t,
+                vision,
+            },
+            &mut out,
+        );
+        q += out.qd_d * 1e-3;
+    }
+    assert_eq!(out.telemetry.law, ActiveLaw::Jacobian);
+    let e = (tool_at2(&q).trans - target).norm();
+    assert!(e < 1e-3, "planar tool {e} m from the target");
+    assert_eq!(out.telemetry.kvs.damping.rank, 2);
+}
