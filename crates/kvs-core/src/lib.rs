@@ -16,6 +16,8 @@ pub mod kvs;
 pub mod model;
 pub mod name;
 pub mod presets;
+#[cfg(feature = "qp")]
+pub mod qp;
 pub mod rdc;
 pub mod reduced;
 pub mod spatial;

@@ -1,0 +1,118 @@
+//! QP solve time per vision period (J1..J3, N = 33), as the constrained-optimal law solves it:
+//! one planner built once, 300 consecutive periods of a target swinging in joint space with
+//! the torque limits binding in part of them. Prints median and worst solve time, iterations,
+//! status counts, and the heap allocations per steady-state solve (counting allocator).
+//! Target here: median ≤ 300 µs, worst ≤ 1 ms.
+//!
+//! ```text
+//! cargo bench --bench qp
+//! ```
+#![allow(unsafe_code)]
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+use kvs::core::nalgebra::{Matrix3, SVector};
+use kvs::core::qp::{QpConfig, QpData, QpPlanner};
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: forwards to the system allocator; only counts calls.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+type V3 = SVector<f64, 3>;
+
+fn main() {
+    let (n, dt) = (33usize, 1e-3);
+    let mut planner = QpPlanner::<3>::new(QpConfig::default()).unwrap();
+    let mut times = Vec::new();
+    let mut iters = Vec::new();
+    let mut status: BTreeMap<String, usize> = BTreeMap::new();
+    let mut allocs = Vec::new();
+    let (mut q, mut qd) = (V3::new(0.3, 0.5, -0.4), V3::zeros());
+    let mass = Matrix3::new(20.0, 2.0, 1.0, 2.0, 15.0, 3.0, 1.0, 3.0, 8.0);
+    let cor = Matrix3::new(0.5, -0.2, 0.1, 0.3, 0.4, -0.1, 0.0, 0.2, 0.3);
+    for k in 0..300 {
+        let t0 = k as f64 * n as f64 * dt;
+        // Target: a 0.2 rad, 3 rad/s swing on J1, a slower one on J2, an offset step at k = 100.
+        let tgt = |t: f64| {
+            let off = if k >= 100 { 0.15 } else { 0.0 };
+            (
+                V3::new(
+                    0.3 + 0.2 * (3.0 * t).sin() + off,
+                    0.5 + 0.05 * (1.5 * t).cos(),
+                    -0.4,
+                ),
+                V3::new(0.6 * (3.0 * t).cos(), -0.075 * (1.5 * t).sin(), 0.0),
+            )
+        };
+        let q_tgt: Vec<V3> = (1..=n).map(|i| tgt(t0 + i as f64 * dt).0).collect();
+        let qd_tgt: Vec<V3> = (1..=n).map(|i| tgt(t0 + i as f64 * dt).1).collect();
+        let data = QpData {
+            dt,
+            q0: q,
+            qd0: qd,
+            q_tgt: &q_tgt,
+            qd_tgt: &qd_tgt,
+            mass,
+            coriolis: cor,
+            gravity: V3::new(0.0, 150.0, 60.0),
+            v_max: [2.5; 3],
+            tau_max: [240.0, 320.0, 120.0],
+        };
+        let a0 = ALLOCS.load(Ordering::Relaxed);
+        let start = Instant::now();
+        let plan = planner.solve(&data).expect("solve");
+        let el = start.elapsed().as_secs_f64();
+        let a1 = ALLOCS.load(Ordering::Relaxed);
+        if k > 0 {
+            times.push(el);
+            iters.push(plan.iterations);
+            allocs.push(a1 - a0);
+        }
+        *status.entry(format!("{:?}", plan.status)).or_default() += 1;
+        // The robot follows the plan exactly.
+        q = plan.q[n];
+        qd = plan.qd[n];
+    }
+    times.sort_by(f64::total_cmp);
+    iters.sort();
+    allocs.sort();
+    let m = times.len();
+    println!("QP per vision period, J1..J3, N = 33 (297 variables, 198 equalities, 396 inequalities), {m} steady-state solves:");
+    println!(
+        "  solve time median {:.0} µs, p90 {:.0} µs, worst {:.0} µs",
+        times[m / 2] * 1e6,
+        times[m * 9 / 10] * 1e6,
+        times[m - 1] * 1e6
+    );
+    println!(
+        "  iterations median {}, worst {}; status {:?}",
+        iters[m / 2],
+        iters[m - 1],
+        status
+    );
+    println!(
+        "  heap allocations per solve: median {}, worst {} (Clarabel's own work vectors)",
+        allocs[m / 2],
+        allocs[m - 1]
+    );
+}

@@ -1,0 +1,308 @@
+//! The QP planner against independent references: the closed-form least-squares plan when no
+//! constraint is active, and a tight-tolerance solve of the *condensed* formulation (accelerations
+//! only, states eliminated — a different problem matrix) when the torque limits bind.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
+use kvs_core::nalgebra::{DMatrix, DVector, Matrix3, SVector};
+use kvs_core::qp::{QpConfig, QpData, QpError, QpPlanner};
+
+type V3 = SVector<f64, 3>;
+const N: usize = 33;
+const T: f64 = 1e-3;
+
+struct Case {
+    q0: V3,
+    qd0: V3,
+    q_tgt: Vec<V3>,
+    qd_tgt: Vec<V3>,
+    mass: Matrix3<f64>,
+    coriolis: Matrix3<f64>,
+    gravity: V3,
+    v_max: [f64; 3],
+    tau_max: [f64; 3],
+}
+
+impl Case {
+    fn data(&self) -> QpData<'_, 3> {
+        QpData {
+            dt: T,
+            q0: self.q0,
+            qd0: self.qd0,
+            q_tgt: &self.q_tgt,
+            qd_tgt: &self.qd_tgt,
+            mass: self.mass,
+            coriolis: self.coriolis,
+            gravity: self.gravity,
+            v_max: self.v_max,
+            tau_max: self.tau_max,
+        }
+    }
+}
+
+/// A target 2–4 cm (rad) away, moving: the plan must catch up within the period.
+fn case(limits: f64) -> Case {
+    let q0 = V3::new(0.3, 0.5, -0.4);
+    let qd0 = V3::new(0.1, -0.05, 0.2);
+    let off = V3::new(0.02, -0.03, 0.04);
+    let v = V3::new(0.3, 0.2, -0.1);
+    let q_tgt = (1..=N).map(|i| q0 + off + v * (i as f64 * T)).collect();
+    let qd_tgt = vec![v; N];
+    Case {
+        q0,
+        qd0,
+        q_tgt,
+        qd_tgt,
+        mass: Matrix3::new(20.0, 2.0, 1.0, 2.0, 15.0, 3.0, 1.0, 3.0, 8.0),
+        coriolis: Matrix3::new(0.5, -0.2, 0.1, 0.3, 0.4, -0.1, 0.0, 0.2, 0.3),
+        gravity: V3::new(0.0, 150.0, 60.0),
+        v_max: [limits * 2.0; 3],
+        tau_max: [limits * 480.0, limits * 640.0, limits * 240.0],
+    }
+}
+
+/// Condensed matrices: q(i) = q₀ + iTq̇₀ + Σ_k Γq[i,k] u_k, q̇(i) = q̇₀ + Σ_k Γv[i,k] u_k (per joint).
+fn gammas() -> (DMatrix<f64>, DMatrix<f64>) {
+    let mut gq = DMatrix::zeros(N, N);
+    let mut gv = DMatrix::zeros(N, N);
+    for i in 1..=N {
+        for k in 0..i {
+            gq[(i - 1, k)] = ((i - k - 1) as f64 + 0.5) * T * T;
+            gv[(i - 1, k)] = T;
+        }
+    }
+    (gq, gv)
+}
+
+#[test]
+fn unconstrained_plan_is_the_least_squares_solution() {
+    let cfg = QpConfig::default();
+    let c = case(1e4);
+    let mut planner = QpPlanner::<3>::new(cfg).unwrap();
+    let plan = planner.solve(&c.data()).unwrap().clone();
+    assert!(plan.is_solved(), "{:?}", plan.status);
+    let (gq, gv) = gammas();
+    let w = DVector::from_fn(N, |i, _| if i == N - 1 { 1.0 + cfg.lambda } else { 1.0 });
+    let wm = DMatrix::from_diagonal(&w);
+    let h = gq.transpose() * &wm * &gq
+        + gv.transpose() * &wm * &gv * cfg.mu
+        + DMatrix::identity(N, N) * cfg.regularization;
+    let mut worst: f64 = 0.0;
+    let mut scale: f64 = 0.0;
+    for j in 0..3 {
+        let rq = DVector::from_fn(N, |i, _| {
+            c.q_tgt[i][j] - c.q0[j] - (i + 1) as f64 * T * c.qd0[j]
+        });
+        let rv = DVector::from_fn(N, |i, _| c.qd_tgt[i][j] - c.qd0[j]);
+        let g = gq.transpose() * &wm * rq + gv.transpose() * &wm * rv * cfg.mu;
+        let u = h.clone().cholesky().unwrap().solve(&g);
+        for i in 0..N {
+            worst = worst.max((plan.acc[i][j] - u[i]).abs());
+            scale = scale.max(u[i].abs());
+        }
+    }
+    println!("max |Δu| = {worst:e} rad/s² on accelerations up to {scale:.1} rad/s²");
+    assert!(worst < 1e-5 * scale, "{worst} vs {scale}");
+    // The states are the integrals of the accelerations.
+    for i in 0..N {
+        let q = plan.q[i] + plan.qd[i] * T + plan.acc[i] * (0.5 * T * T);
+        assert!((q - plan.q[i + 1]).norm() < 1e-9);
+        assert!((plan.qd[i] + plan.acc[i] * T - plan.qd[i + 1]).norm() < 1e-9);
+    }
+}
+
+/// The same problem condensed (accelerations only) and solved at a tight tolerance.
+fn condensed_reference(c: &Case, cfg: &QpConfig) -> Vec<V3> {
+    let (gq, gv) = gammas();
+    let nv = 3 * N;
+    let idx = |i: usize, j: usize| i * 3 + j;
+    let mut p = DMatrix::<f64>::zeros(nv, nv);
+    let mut q = DVector::<f64>::zeros(nv);
+    for j in 0..3 {
+        for i in 1..=N {
+            let w = if i == N { 1.0 + cfg.lambda } else { 1.0 };
+            let rq = c.q_tgt[i - 1][j] - c.q0[j] - i as f64 * T * c.qd0[j];
+            let rv = c.qd_tgt[i - 1][j] - c.qd0[j];
+            for k in 0..i {
+                q[idx(k, j)] -= 2.0 * w * (gq[(i - 1, k)] * rq + cfg.mu * gv[(i - 1, k)] * rv);
+                for l in 0..i {
+                    p[(idx(k, j), idx(l, j))] += 2.0
+                        * w
+                        * (gq[(i - 1, k)] * gq[(i - 1, l)]
+                            + cfg.mu * gv[(i - 1, k)] * gv[(i - 1, l)]);
+                }
+            }
+        }
+    }
+    for k in 0..nv {
+        p[(k, k)] += 2.0 * cfg.regularization;
+    }
+    // Rows: velocity ±, torque ±.
+    let mut rows: Vec<(Vec<(usize, f64)>, f64)> = Vec::new();
+    for i in 1..=N {
+        for j in 0..3 {
+            let coeffs: Vec<(usize, f64)> = (0..i).map(|k| (idx(k, j), T)).collect();
+            rows.push((coeffs.clone(), c.v_max[j] - c.qd0[j]));
+            rows.push((
+                coeffs.iter().map(|&(k, v)| (k, -v)).collect(),
+                c.v_max[j] + c.qd0[j],
+            ));
+        }
+    }
+    for i in 0..N {
+        for j in 0..3 {
+            let bias = c.gravity[j] + (c.coriolis * c.qd0)[j];
+            let mut coeffs = Vec::new();
+            for k in 0..3 {
+                coeffs.push((idx(i, k), c.mass[(j, k)]));
+                for l in 0..i {
+                    coeffs.push((idx(l, k), c.coriolis[(j, k)] * T));
+                }
+            }
+            rows.push((coeffs.clone(), c.tau_max[j] - bias));
+            rows.push((
+                coeffs.iter().map(|&(k, v)| (k, -v)).collect(),
+                c.tau_max[j] + bias,
+            ));
+        }
+    }
+    let m = rows.len();
+    let mut a = DMatrix::<f64>::zeros(m, nv);
+    let mut b = vec![0.0; m];
+    for (r, (coeffs, rhs)) in rows.iter().enumerate() {
+        for &(k, v) in coeffs {
+            a[(r, k)] += v;
+        }
+        b[r] = *rhs;
+    }
+    let csc = |mat: &DMatrix<f64>, upper: bool| {
+        let (nr, nc) = mat.shape();
+        let mut colptr = vec![0];
+        let mut rowval = Vec::new();
+        let mut nzval = Vec::new();
+        for cc in 0..nc {
+            for rr in 0..nr {
+                if (!upper || rr <= cc) && mat[(rr, cc)] != 0.0 {
+                    rowval.push(rr);
+                    nzval.push(mat[(rr, cc)]);
+                }
+            }
+            colptr.push(rowval.len());
+        }
+        CscMatrix::new(nr, nc, colptr, rowval, nzval)
+    };
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .max_iter(200)
+        .tol_gap_abs(1e-12)
+        .tol_gap_rel(1e-12)
+        .tol_feas(1e-12)
+        .build()
+        .unwrap();
+    let mut s = DefaultSolver::new(
+        &csc(&p, true),
+        q.as_slice(),
+        &csc(&a, false),
+        &b,
+        &[SupportedConeT::NonnegativeConeT(m)],
+        settings,
+    )
+    .unwrap();
+    s.solve();
+    (0..N)
+        .map(|i| {
+            V3::new(
+                s.solution.x[idx(i, 0)],
+                s.solution.x[idx(i, 1)],
+                s.solution.x[idx(i, 2)],
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn torque_limited_plan_matches_a_tight_condensed_reference_and_respects_the_limits() {
+    let cfg = QpConfig::default();
+    // Limits tight enough that the torque rows bind (the unconstrained plan asks for more).
+    let c = case(0.5);
+    let mut planner = QpPlanner::<3>::new(cfg).unwrap();
+    let plan = planner.solve(&c.data()).unwrap().clone();
+    assert!(plan.is_solved(), "{:?}", plan.status);
+    let reference = condensed_reference(&c, &cfg);
+    let mut worst: f64 = 0.0;
+    let mut scale: f64 = 0.0;
+    let mut binding = 0;
+    for i in 0..N {
+        worst = worst.max((plan.acc[i] - reference[i]).amax());
+        scale = scale.max(reference[i].amax());
+        for j in 0..3 {
+            assert!(
+                plan.torque[i][j].abs() <= c.tau_max[j] * (1.0 + 1e-6),
+                "τ {i} {j}"
+            );
+            if plan.torque[i][j].abs() > c.tau_max[j] * 0.999 {
+                binding += 1;
+            }
+        }
+        for j in 0..3 {
+            assert!(plan.qd[i + 1][j].abs() <= c.v_max[j] + 1e-6);
+        }
+    }
+    println!(
+        "max |Δu| vs the tight condensed solve: {worst:e} rad/s² (of {scale:.1}); {binding} torque \
+         rows binding; {} iterations, {:.0} µs",
+        plan.iterations,
+        plan.solve_time * 1e6
+    );
+    assert!(binding > 0, "the case must exercise the torque limits");
+    assert!(worst < 1e-4 * scale, "{worst} vs {scale}");
+}
+
+#[test]
+fn in_place_updates_give_what_a_fresh_solver_gives() {
+    let cfg = QpConfig::default();
+    let mut reused = QpPlanner::<3>::new(cfg).unwrap();
+    let first = case(0.5);
+    reused.solve(&first.data()).unwrap();
+    let mut second = case(0.6);
+    for (k, q) in second.q_tgt.iter_mut().enumerate() {
+        *q += V3::new(0.01, 0.0, -0.02) * (k as f64 / N as f64);
+    }
+    second.mass[(0, 0)] = 25.0;
+    second.gravity = V3::new(10.0, 120.0, 40.0);
+    let a = reused.solve(&second.data()).unwrap().clone();
+    let b = QpPlanner::<3>::new(cfg)
+        .unwrap()
+        .solve(&second.data())
+        .unwrap()
+        .clone();
+    assert_eq!(reused.solves(), 2);
+    let d = a
+        .acc
+        .iter()
+        .zip(&b.acc)
+        .map(|(x, y)| (x - y).amax())
+        .fold(0.0, f64::max);
+    let scale = b.acc.iter().map(|x| x.amax()).fold(0.0, f64::max);
+    // Agreement to the interior-point tolerance (the equilibration is the first data's).
+    assert!(d < 1e-4 * scale, "updated vs fresh: {d} of {scale}");
+}
+
+#[test]
+fn bad_data_is_an_error_not_a_panic() {
+    let mut planner = QpPlanner::<3>::new(QpConfig::default()).unwrap();
+    let mut c = case(1.0);
+    c.q_tgt[5] = V3::new(f64::NAN, 0.0, 0.0);
+    assert!(matches!(planner.solve(&c.data()), Err(QpError::BadData(_))));
+    let mut c = case(1.0);
+    c.q_tgt.pop();
+    assert!(matches!(planner.solve(&c.data()), Err(QpError::BadData(_))));
+    let mut c = case(1.0);
+    c.tau_max[1] = 0.0;
+    assert!(matches!(planner.solve(&c.data()), Err(QpError::BadData(_))));
+    assert!(QpPlanner::<3>::new(QpConfig {
+        horizon: 0,
+        ..QpConfig::default()
+    })
+    .is_err());
+}
