@@ -5,7 +5,7 @@
 //! Target here: median ≤ 300 µs, worst ≤ 1 ms.
 //!
 //! ```text
-//! cargo bench --bench qp
+//! cargo bench --bench qp --features qp        # QP_N=10 for another horizon
 //! ```
 #![allow(unsafe_code)]
 
@@ -41,8 +41,13 @@ static GLOBAL: Counting = Counting;
 type V3 = SVector<f64, 3>;
 
 fn main() {
-    let (n, dt) = (33usize, 1e-3);
-    let mut planner = QpPlanner::<3>::new(QpConfig::default()).unwrap();
+    let n: usize = std::env::var("QP_N").ok().and_then(|v| v.parse().ok()).unwrap_or(33);
+    let dt = 1e-3;
+    let mut planner = QpPlanner::<3>::new(QpConfig {
+        horizon: n,
+        ..QpConfig::default()
+    })
+    .unwrap();
     let mut times = Vec::new();
     let mut iters = Vec::new();
     let mut status: BTreeMap<String, usize> = BTreeMap::new();
