@@ -41,7 +41,10 @@ static GLOBAL: Counting = Counting;
 type V3 = SVector<f64, 3>;
 
 fn main() {
-    let n: usize = std::env::var("QP_N").ok().and_then(|v| v.parse().ok()).unwrap_or(33);
+    let n: usize = std::env::var("QP_N")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(33);
     let dt = 1e-3;
     let mut planner = QpPlanner::<3>::new(QpConfig {
         horizon: n,
