@@ -206,3 +206,77 @@ fn controller_tick_does_not_allocate() {
         assert!(modes.contains(&m), "{m:?} not visited: {modes:?}");
     }
 }
+
+#[cfg(feature = "qp")]
+#[test]
+fn optimal_law_tick_does_not_allocate() {
+    use kvs::core::controller::{ActiveLaw, Controller, ControllerConfig, Input, Law, Output};
+    use kvs::core::optimal::{solve_request, OptimalConfig};
+    use kvs::core::qp::QpPlanner;
+    // The tick of the optimal law builds a plan request at each fused measurement (prediction,
+    // wrist-point IK, the frozen J1..J3 model) and follows the plan with the feedback (13):
+    // no allocation. The solve happens outside the tick (it is the worker's job) and is not
+    // counted.
+    let flange = *m16ib().tool();
+    let model = m16ib()
+        .with_tool(flange.compose(&Transform::from_translation(Vector3::new(0.0, 0.0, 0.15))))
+        .unwrap();
+    let mount = Transform::from_xyz_rpy([0.1, 0.0, -0.15], [0.0, 0.3, 0.0]);
+    let cam = CameraMount::EyeInHand {
+        frame: FrameId::Tool,
+        mount,
+    };
+    let optimal = OptimalConfig::default();
+    let cfg = ControllerConfig {
+        law: Law::Optimal {
+            tailored: Default::default(),
+            optimal,
+        },
+        ..ControllerConfig::default()
+    };
+    let mut ctl = Controller::new(&model, cam, &cfg).unwrap();
+    let mut planner = QpPlanner::<3>::new(optimal.qp).unwrap();
+    let mut d = Data::new(&model);
+    let q0 = SVector::<f64, 6>::from_column_slice(&[0.1, 0.3, -0.2, 0.2, -0.9, 0.1]);
+    forward_kinematics(&model, &mut d, &q0);
+    let tool = frame_pose(&model, &d, FrameId::Tool);
+    let tgt = Transform::new(tool.rot, tool.trans + Vector3::new(0.03, -0.02, 0.02));
+    let mut out = Output::default();
+    let mut q = q0;
+    let (mut counted, mut solved, mut optimal_ticks) = (0usize, 0usize, 0usize);
+    for k in 0..1500u64 {
+        let t = k as f64 * 1e-3;
+        let vision = (k >= 33 && k % 33 == 0).then(|| {
+            let rel = tool.compose(&mount).inverse().compose(&tgt);
+            CameraObservation {
+                seq: k,
+                capture_time: t - 0.033,
+                position: rel.trans,
+                rotation: Some(rel.rot),
+            }
+        });
+        let inp = Input {
+            t,
+            q,
+            qd: out.qd_d,
+            joint_stamp: t,
+            vision,
+        };
+        let before = allocs();
+        ctl.update(&inp, &mut out);
+        counted += allocs() - before;
+        if out.telemetry.law == ActiveLaw::Optimal {
+            optimal_ticks += 1;
+        }
+        if let Some(req) = ctl.take_plan_request() {
+            let reply = solve_request(&mut planner, &req).unwrap();
+            ctl.submit_plan(&reply);
+            solved += 1;
+        }
+        q += out.qd_d * 1e-3;
+    }
+    assert_eq!(counted, 0, "allocations in the optimal law's ticks");
+    assert!(solved > 20, "{solved} plans");
+    assert!(optimal_ticks > 1000);
+    assert_eq!(out.telemetry.plans[1] as usize, solved);
+}

@@ -53,6 +53,17 @@ pub enum Law {
     Jacobian(JacobianConfig),
     /// The tailored 6-DOF law (9) (spherical wrist).
     Tailored(TailoredConfig),
+    /// The constrained-optimal law (10)–(13) for J1..J3 with the tailored law's wrist
+    /// (feature `qp`; the QP is solved outside the tick, see [`crate::optimal`]). Work in
+    /// progress: it plans and tracks on a rigid plant, but its bang-bang plans excite the
+    /// flexible plant and it is not tuned yet.
+    #[cfg(feature = "qp")]
+    Optimal {
+        /// The tailored law: J4..J6, and J1..J3 whenever no plan is usable.
+        tailored: TailoredConfig,
+        /// The planner and the feedback (13).
+        optimal: crate::optimal::OptimalConfig,
+    },
 }
 
 /// Joint velocity and position limit handling of `q̇_d`.
@@ -239,6 +250,19 @@ impl ControllerConfig {
                 )?;
             }
             Law::Tailored(t) => t.validate()?,
+            #[cfg(feature = "qp")]
+            Law::Optimal { tailored, optimal } => {
+                tailored.validate()?;
+                optimal.validate().map_err(|e| match e {
+                    crate::qp::QpError::Config { field, reason } => {
+                        ControllerError::Config { field, reason }
+                    }
+                    _ => ControllerError::Config {
+                        field: "law.optimal",
+                        reason: "invalid",
+                    },
+                })?;
+            }
         }
         self.gains.validate()?;
         self.dsc.validate()?;
@@ -390,6 +414,8 @@ pub enum ActiveLaw {
     Jacobian,
     /// The tailored law (9).
     Tailored,
+    /// The constrained-optimal law (J1..J3 from a QP plan, J4..J6 tailored).
+    Optimal,
 }
 
 /// One tick's input.
@@ -442,6 +468,12 @@ pub struct Telemetry<const N: usize> {
     pub bad_joint_ticks: u64,
     /// Ticks since construction.
     pub ticks: u64,
+    /// The optimal law's plan this tick.
+    #[cfg(feature = "qp")]
+    pub plan: crate::optimal::PlanState,
+    /// Plans requested and plans applied so far.
+    #[cfg(feature = "qp")]
+    pub plans: [u64; 2],
 }
 
 impl<const N: usize> Default for Telemetry<N> {
@@ -463,6 +495,10 @@ impl<const N: usize> Default for Telemetry<N> {
             joint_age: 0.0,
             bad_joint_ticks: 0,
             ticks: 0,
+            #[cfg(feature = "qp")]
+            plan: crate::optimal::PlanState::None,
+            #[cfg(feature = "qp")]
+            plans: [0; 2],
         }
     }
 }
@@ -521,6 +557,23 @@ pub struct Controller<const N: usize> {
     bad_joint_ticks: u64,
     ticks: u64,
     engaged_at: f64,
+    #[cfg(feature = "qp")]
+    opt: Option<OptState>,
+}
+
+/// The optimal law's state (feature `qp`).
+#[cfg(feature = "qp")]
+#[derive(Clone, Debug)]
+struct OptState {
+    cfg: crate::optimal::OptimalConfig,
+    request: Option<crate::optimal::PlanRequest>,
+    active: Option<crate::optimal::PlanReply>,
+    next: Option<crate::optimal::PlanReply>,
+    next_id: u64,
+    samples: [crate::vsdc::TargetSample; 2 * crate::optimal::MAX_HORIZON + 1],
+    data3: Data<3>,
+    requested: u64,
+    applied: u64,
 }
 
 impl<const N: usize> Controller<N> {
@@ -534,6 +587,10 @@ impl<const N: usize> Controller<N> {
         check(N <= 32, "model", "at most 32 joints")?;
         let tailored = match cfg.law {
             Law::Tailored(_) => Some(TailoredGeometry::new(model).map_err(ControllerError::Wrist)?),
+            #[cfg(feature = "qp")]
+            Law::Optimal { .. } => {
+                Some(TailoredGeometry::new(model).map_err(ControllerError::Wrist)?)
+            }
             Law::Jacobian(_) => {
                 check(
                     matches!(mount, CameraMount::EyeInHand { .. }),
@@ -565,6 +622,22 @@ impl<const N: usize> Controller<N> {
             bad_joint_ticks: 0,
             ticks: 0,
             engaged_at: f64::NEG_INFINITY,
+            #[cfg(feature = "qp")]
+            opt: match cfg.law {
+                Law::Optimal { optimal, .. } => Some(OptState {
+                    cfg: optimal,
+                    request: None,
+                    active: None,
+                    next: None,
+                    next_id: 0,
+                    samples: [crate::vsdc::TargetSample::default();
+                        2 * crate::optimal::MAX_HORIZON + 1],
+                    data3: Data::new_empty(),
+                    requested: 0,
+                    applied: 0,
+                }),
+                _ => None,
+            },
         })
     }
 
@@ -625,6 +698,12 @@ impl<const N: usize> Controller<N> {
         self.started = false;
         self.last_t = f64::NEG_INFINITY;
         self.last_stamp = f64::NEG_INFINITY;
+        #[cfg(feature = "qp")]
+        if let Some(o) = self.opt.as_mut() {
+            o.active = None;
+            o.next = None;
+            o.request = None;
+        }
     }
 
     fn enter_hold(&mut self, mode: Mode) {
@@ -753,6 +832,20 @@ impl<const N: usize> Controller<N> {
                     );
                     ActiveLaw::Tailored
                 }
+                #[cfg(feature = "qp")]
+                (Law::Optimal { tailored: tc, .. }, Some(geom), _) => {
+                    report = tailored_law(
+                        &self.model,
+                        &self.data,
+                        geom,
+                        tc,
+                        &self.cfg.gains,
+                        target,
+                        &inp.q,
+                        &mut qd_cmd,
+                    );
+                    ActiveLaw::Optimal
+                }
                 (Law::Jacobian(jc), _, CameraMount::EyeInHand { frame, mount }) => {
                     let cam = CameraGeometry {
                         frame: *frame,
@@ -821,6 +914,8 @@ impl<const N: usize> Controller<N> {
 
         // DSC and RDC.
         self.dsc.step(&self.cfg.dsc, dt, &qd_cmd, &inp.q);
+        #[cfg(feature = "qp")]
+        let plan_state = self.optimal_tick(inp, &est, law == ActiveLaw::Optimal);
         let clipping = self.rdc.compute(
             &self.model,
             &mut self.data,
@@ -859,6 +954,13 @@ impl<const N: usize> Controller<N> {
         tel.staleness = est.staleness;
         tel.vision_event = est.event;
         tel.bad_joint_ticks = self.bad_joint_ticks;
+        #[cfg(feature = "qp")]
+        {
+            tel.plan = plan_state;
+            if let Some(o) = &self.opt {
+                tel.plans = [o.requested, o.applied];
+            }
+        }
     }
 
     /// SafeStop on bad joint data: gravity at the last good state, clipped.
@@ -886,5 +988,153 @@ impl<const N: usize> Controller<N> {
         tel.qd_kvs = V::zeros();
         tel.velocity_scale = 1.0;
         tel.position_limited = 0;
+    }
+}
+
+#[cfg(feature = "qp")]
+impl<const N: usize> Controller<N> {
+    /// The plan request the last ticks made, if any (the optimal law; one per vision period).
+    /// Take it to a solver ([`crate::optimal::solve_request`]) and hand the reply back with
+    /// [`Controller::submit_plan`]; the tick itself never solves.
+    pub fn take_plan_request(&mut self) -> Option<crate::optimal::PlanRequest> {
+        self.opt.as_mut().and_then(|o| o.request.take())
+    }
+
+    /// Hands a plan back. It takes effect at its start time; an unsolved plan is ignored (the
+    /// previous plan runs on, shifted, then the tailored law).
+    pub fn submit_plan(&mut self, reply: &crate::optimal::PlanReply) {
+        if let Some(o) = self.opt.as_mut() {
+            if reply.solved && reply.n > 0 && reply.t0.is_finite() {
+                o.next = Some(*reply);
+            }
+        }
+    }
+
+    /// The optimal law's part of a tick: promote a plan whose time has come, request the next
+    /// period's plan on a fused measurement, and overwrite the J1..J3 references with the plan
+    /// and the feedback (13).
+    fn optimal_tick(
+        &mut self,
+        inp: &Input<N>,
+        est: &Estimate,
+        active_law: bool,
+    ) -> crate::optimal::PlanState {
+        use crate::optimal::{joint_rates, PlanRequest, PlanState};
+        let dt = self.cfg.dt;
+        let (Some(geom), Some(o)) = (self.tailored, self.opt.as_mut()) else {
+            return PlanState::None;
+        };
+        if N != 6 || !active_law {
+            o.active = None;
+            o.next = None;
+            return PlanState::None;
+        }
+        if let Some(nx) = o.next {
+            if nx.t0 <= inp.t + 0.5 * dt {
+                o.active = Some(nx);
+                o.next = None;
+                o.applied += 1;
+            }
+        }
+        let n = o.cfg.qp.horizon;
+        if matches!(est.event, Event::Fused | Event::Initialized) {
+            // Plan from now, continuing the running plan's reference (or from the measured
+            // state without one): the reply arrives a solve time later and the running plan
+            // covers the gap, since it lasts a whole period.
+            let t0 = inp.t;
+            let (q0, qd0) = match &o.active {
+                Some(a) if a.t0 + a.n as f64 * dt > inp.t => {
+                    let (q, qd, _, _) = a.reference(t0, dt);
+                    (q, qd)
+                }
+                _ => (
+                    SVector::<f64, 3>::new(inp.q[0], inp.q[1], inp.q[2]),
+                    SVector::<f64, 3>::new(inp.qd[0], inp.qd[1], inp.qd[2]),
+                ),
+            };
+            let offset = ((t0 - inp.t) / dt).round().max(0.0) as usize;
+            let m = (offset + n + 1).min(o.samples.len());
+            self.vsdc
+                .estimator()
+                .predict_trajectory(dt, &mut o.samples[..m]);
+            let mut req = PlanRequest {
+                id: o.next_id,
+                t0,
+                dt,
+                n,
+                q0,
+                qd0,
+                q_tgt: [SVector::zeros(); crate::optimal::MAX_HORIZON],
+                qd_tgt: [SVector::zeros(); crate::optimal::MAX_HORIZON],
+                mass: nalgebra::Matrix3::zeros(),
+                coriolis: nalgebra::Matrix3::zeros(),
+                gravity: SVector::zeros(),
+                v_max: [0.0; 3],
+                tau_max: [0.0; 3],
+            };
+            let mut seed = [q0[0], q0[1], q0[2]];
+            let mut ok = offset + n < m;
+            for i in 1..=n {
+                if !ok {
+                    break;
+                }
+                let smp = &o.samples[offset + i];
+                let pose = Transform::new(smp.rotation, smp.position);
+                let w = geom.target_wrist_point(&pose);
+                let v_w = smp.velocity
+                    + smp
+                        .angular_velocity
+                        .cross(&(smp.rotation * geom.wrist_in_tool));
+                match geom
+                    .arm_wrist
+                    .inverse_position_nearest(&self.model, &w, &seed)
+                {
+                    Ok(qt) => {
+                        seed = qt;
+                        req.q_tgt[i - 1] = SVector::<f64, 3>::new(qt[0], qt[1], qt[2]);
+                        let jp = geom.arm_wrist.wrist_jacobian(&self.model, &qt);
+                        match joint_rates(&jp, &v_w) {
+                            Some(r) => req.qd_tgt[i - 1] = r,
+                            None => ok = false,
+                        }
+                    }
+                    Err(_) => ok = false,
+                }
+            }
+            let tail = [inp.q[3], inp.q[4], inp.q[5]];
+            if let (true, Ok(m3)) = (ok, crate::reduced::freeze_tail::<N, 3>(&self.model, &tail)) {
+                req.mass = *crate::dynamics::crba(&m3, &mut o.data3, &q0);
+                req.coriolis = *crate::dynamics::coriolis_matrix(&m3, &mut o.data3, &q0, &qd0);
+                req.gravity = *gravity(&m3, &mut o.data3, &q0);
+                let frac = o.cfg.torque_fraction.min(self.cfg.rdc.torque_fraction);
+                for j in 0..3 {
+                    req.v_max[j] = self.velocity_limits[j] * o.cfg.velocity_fraction;
+                    req.tau_max[j] = self.torque_limits[j] * frac;
+                }
+                o.request = Some(req);
+                o.next_id += 1;
+                o.requested += 1;
+            }
+        }
+        let Some(a) = o.active else {
+            return PlanState::Fallback;
+        };
+        if inp.t > a.t0 + 2.0 * a.n as f64 * dt {
+            // More than a period past its end: the next plan is lost; the tailored law drives.
+            o.active = None;
+            return PlanState::Fallback;
+        }
+        let (qb, qdb, qddb, past) = a.reference(inp.t, dt);
+        let [kp, kd] = o.cfg.feedback;
+        for j in 0..3 {
+            self.dsc.q[j] = qb[j];
+            self.dsc.qd[j] = qdb[j];
+            self.dsc.qdd[j] = qddb[j] + kp * (qb[j] - inp.q[j]) + kd * (qdb[j] - inp.qd[j]);
+        }
+        if past {
+            PlanState::Shifted
+        } else {
+            PlanState::Fresh
+        }
     }
 }

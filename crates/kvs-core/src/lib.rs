@@ -15,6 +15,8 @@ pub mod kinematics;
 pub mod kvs;
 pub mod model;
 pub mod name;
+#[cfg(feature = "qp")]
+pub mod optimal;
 pub mod presets;
 #[cfg(feature = "qp")]
 pub mod qp;

@@ -335,7 +335,7 @@ impl ArmWrist {
     }
 
     /// Pose of link 3 from J1..J3 only (the other entries of `q` are ignored).
-    pub fn arm_pose(&self, model: &Model<6>, q: &[f64; 3]) -> Transform {
+    pub fn arm_pose<const N: usize>(&self, model: &Model<N>, q: &[f64; 3]) -> Transform {
         let mut x = Transform::IDENTITY;
         for j in 0..3 {
             x = x.compose(&model.joint(j).transform(q[j]));
@@ -344,17 +344,17 @@ impl ArmWrist {
     }
 
     /// Arm rotation `Q1` (link 3 frame in the base) from J1..J3.
-    pub fn arm_rotation(&self, model: &Model<6>, q: &[f64; 3]) -> Matrix3<f64> {
+    pub fn arm_rotation<const N: usize>(&self, model: &Model<N>, q: &[f64; 3]) -> Matrix3<f64> {
         self.arm_pose(model, q).rot
     }
 
     /// Wrist-point position in the base frame (m) from J1..J3.
-    pub fn wrist_point(&self, model: &Model<6>, q: &[f64; 3]) -> Vector3<f64> {
+    pub fn wrist_point<const N: usize>(&self, model: &Model<N>, q: &[f64; 3]) -> Vector3<f64> {
         self.arm_pose(model, q).transform_point(&self.wrist_local)
     }
 
     /// The 3×3 wrist-point Jacobian `J_rbt,p` (`ṗ_W = J q̇_{1..3}`), base axes.
-    pub fn wrist_jacobian(&self, model: &Model<6>, q: &[f64; 3]) -> Matrix3<f64> {
+    pub fn wrist_jacobian<const N: usize>(&self, model: &Model<N>, q: &[f64; 3]) -> Matrix3<f64> {
         let mut poses = [Transform::IDENTITY; 3];
         let mut x = Transform::IDENTITY;
         for j in 0..3 {
@@ -376,9 +376,9 @@ impl ArmWrist {
 
     /// Closed-form J1..J3 placing the wrist point at `p` (base frame, m) on `branch`.
     /// Angles are wrapped into the joint limits where possible.
-    pub fn inverse_position(
+    pub fn inverse_position<const N: usize>(
         &self,
-        model: &Model<6>,
+        model: &Model<N>,
         p: &Vector3<f64>,
         branch: ArmBranch,
     ) -> Result<[f64; 3], IkError> {
@@ -446,9 +446,9 @@ impl ArmWrist {
     }
 
     /// Of the four branches, the valid solution nearest `current` (Euclidean in joint space).
-    pub fn inverse_position_nearest(
+    pub fn inverse_position_nearest<const N: usize>(
         &self,
-        model: &Model<6>,
+        model: &Model<N>,
         p: &Vector3<f64>,
         current: &[f64; 3],
     ) -> Result<[f64; 3], IkError> {

@@ -276,6 +276,16 @@ pub struct KvsController<const N: usize> {
     /// Telemetry of every tick of the last run.
     pub telemetry: Vec<kvs_core::controller::Telemetry<N>>,
     out: kvs_core::Output<N>,
+    /// The optimal law's solver (the "worker": every request is solved right after the tick
+    /// that made it, and its plan starts a period later).
+    #[cfg(feature = "qp")]
+    planner: Option<kvs_core::qp::QpPlanner<3>>,
+    /// Wall-clock solve time of every plan (s), and the plans that failed.
+    #[cfg(feature = "qp")]
+    pub solve_times: Vec<f64>,
+    /// Plans that did not solve.
+    #[cfg(feature = "qp")]
+    pub failed_plans: usize,
 }
 
 impl<const N: usize> KvsController<N> {
@@ -293,19 +303,34 @@ impl<const N: usize> KvsController<N> {
             },
             cfg,
         )?;
+        #[allow(unreachable_patterns)]
         let law = match cfg.law {
             kvs_core::controller::Law::Jacobian(_) => "Jacobian KVS (3)",
             kvs_core::controller::Law::Tailored(_) => "tailored KVS (9)",
+            _ => "constrained-optimal KVS (10)-(13)",
         };
         let rdc = match cfg.rdc.law {
             kvs_core::rdc::RdcLaw::Robust { .. } => "robust",
             kvs_core::rdc::RdcLaw::Pid { .. } => "PID",
+        };
+        #[cfg(feature = "qp")]
+        let planner = match cfg.law {
+            kvs_core::controller::Law::Optimal { optimal, .. } => {
+                kvs_core::qp::QpPlanner::new(optimal.qp).ok()
+            }
+            _ => None,
         };
         Ok(Self {
             inner,
             name: format!("VSDC + {law} + DSC + RDC ({rdc})"),
             telemetry: Vec::new(),
             out: kvs_core::Output::default(),
+            #[cfg(feature = "qp")]
+            planner,
+            #[cfg(feature = "qp")]
+            solve_times: Vec::new(),
+            #[cfg(feature = "qp")]
+            failed_plans: 0,
         })
     }
 
@@ -334,6 +359,11 @@ impl<const N: usize> Controller<N> for KvsController<N> {
     fn reset(&mut self, _t: f64, _joints: &JointMeasurement<N>) {
         self.inner.reset();
         self.telemetry.clear();
+        #[cfg(feature = "qp")]
+        {
+            self.solve_times.clear();
+            self.failed_plans = 0;
+        }
     }
 
     fn update(&mut self, input: &ControlInput<'_, N>, out: &mut ControlOutput<N>) {
@@ -346,6 +376,15 @@ impl<const N: usize> Controller<N> for KvsController<N> {
         };
         self.inner.update(&inp, &mut self.out);
         self.telemetry.push(self.out.telemetry);
+        #[cfg(feature = "qp")]
+        if let (Some(p), Some(req)) = (self.planner.as_mut(), self.inner.take_plan_request()) {
+            let t0 = std::time::Instant::now();
+            match kvs_core::optimal::solve_request(p, &req) {
+                Ok(reply) if reply.solved => self.inner.submit_plan(&reply),
+                _ => self.failed_plans += 1,
+            }
+            self.solve_times.push(t0.elapsed().as_secs_f64());
+        }
         out.tau = self.out.tau;
         out.q_ref = self.out.q_d;
         out.qd_ref = self.out.qd_d;

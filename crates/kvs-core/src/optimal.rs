@@ -1,0 +1,234 @@
+//! The constrained-optimal KVS law (feature `qp`) for a 6-DOF arm with a spherical wrist: J1..J3
+//! follow a plan of the QP (10)–(12) with the state feedback (13); J4..J6 keep the tailored law's
+//! direct tracking of the target orientation.
+//!
+//! **The tick never waits on the solver.** At each tick that fuses a measurement the controller
+//! writes a [`PlanRequest`] starting now — from the running plan's reference (or the measured
+//! state without one), with the VSDC prediction of the target over the next period in joint
+//! coordinates (wrist-point IK, velocities through `J_p⁻¹`) and `M, C, G` of the simplified
+//! J1..J3 model (wrist frozen) at that state. Whoever owns the solver (a worker thread in a real
+//! controller, the simulator's adapter here) solves it with [`solve_request`] and hands the
+//! [`PlanReply`] back; meanwhile the running plan, which lasts a whole period, covers the solve
+//! time. If the next plan is late or failed, the previous one runs on past its end with its last
+//! velocity (shifted, zero acceleration) for at most one more period, and after that the
+//! tailored Jacobian law takes over; [`PlanState`] in the telemetry says which.
+//!
+//! Status: work in progress (issue [5/7 optimal]). It plans and tracks on a rigid plant; its
+//! bang-bang plans excite the flexible plant, and Figs. 10–12 are not reproduced yet.
+//! Nothing here allocates; the request and the reply are fixed-size (`MAX_HORIZON`).
+
+use nalgebra::{Matrix3, SVector, Vector3};
+
+use crate::qp::{QpConfig, QpData, QpError, QpPlanner};
+
+/// Largest horizon a request can carry.
+pub const MAX_HORIZON: usize = 64;
+
+type V3 = SVector<f64, 3>;
+
+/// Settings of the optimal law.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "std", serde(default, deny_unknown_fields))]
+pub struct OptimalConfig {
+    /// The QP.
+    pub qp: QpConfig,
+    /// State feedback (13) around the plan: position gain (1/s²) and velocity gain (1/s).
+    pub feedback: [f64; 2],
+    /// The QP's velocity limits as a fraction of the joints' limits, in (0, 1].
+    pub velocity_fraction: f64,
+    /// The QP's torque limits as a fraction of the joints' limits, in (0, 1].
+    pub torque_fraction: f64,
+}
+
+impl Default for OptimalConfig {
+    /// The QP defaults; feedback 400 1/s², 40 1/s; 90 % of the velocity and 95 % of the torque
+    /// limits (headroom for the feedback and the frozen-model error).
+    fn default() -> Self {
+        Self {
+            qp: QpConfig::default(),
+            feedback: [400.0, 40.0],
+            velocity_fraction: 0.9,
+            torque_fraction: 0.95,
+        }
+    }
+}
+
+impl OptimalConfig {
+    /// Checks the fields.
+    pub fn validate(&self) -> Result<(), QpError> {
+        self.qp.validate()?;
+        if self.qp.horizon > MAX_HORIZON {
+            return Err(QpError::Config {
+                field: "optimal.qp.horizon",
+                reason: "at most MAX_HORIZON (64) steps",
+            });
+        }
+        if !self.feedback.iter().all(|g| g.is_finite() && *g >= 0.0) {
+            return Err(QpError::Config {
+                field: "optimal.feedback",
+                reason: "must be finite and >= 0",
+            });
+        }
+        for (v, f) in [
+            (self.velocity_fraction, "optimal.velocity_fraction"),
+            (self.torque_fraction, "optimal.torque_fraction"),
+        ] {
+            if !(v > 0.0 && v <= 1.0) {
+                return Err(QpError::Config {
+                    field: f,
+                    reason: "must be in (0, 1]",
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One period's problem, written by the tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlanRequest {
+    /// Request number.
+    pub id: u64,
+    /// Time the plan starts (s).
+    pub t0: f64,
+    /// Control period (s).
+    pub dt: f64,
+    /// Steps.
+    pub n: usize,
+    /// J1..J3 at `t0` (rad, rad/s).
+    pub q0: V3,
+    /// J1..J3 velocities at `t0`.
+    pub qd0: V3,
+    /// Targets at steps 1..=n (first `n` entries used).
+    pub q_tgt: [V3; MAX_HORIZON],
+    /// Target velocities.
+    pub qd_tgt: [V3; MAX_HORIZON],
+    /// Frozen `M`, `C`, `G` of the simplified J1..J3 model.
+    pub mass: Matrix3<f64>,
+    /// Coriolis matrix.
+    pub coriolis: Matrix3<f64>,
+    /// Gravity.
+    pub gravity: V3,
+    /// Velocity limits (rad/s).
+    pub v_max: [f64; 3],
+    /// Torque limits (N·m).
+    pub tau_max: [f64; 3],
+}
+
+/// A solved plan, handed back to the controller.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlanReply {
+    /// The request it answers.
+    pub id: u64,
+    /// Start time (s).
+    pub t0: f64,
+    /// Steps.
+    pub n: usize,
+    /// `q̈_d,b(i)`, `i = 0..n`.
+    pub acc: [V3; MAX_HORIZON],
+    /// `q_d,b(i)`, `i = 0..=n`.
+    pub q: [V3; MAX_HORIZON + 1],
+    /// `q̇_d,b(i)`, `i = 0..=n`.
+    pub qd: [V3; MAX_HORIZON + 1],
+    /// Solved to tolerance.
+    pub solved: bool,
+    /// Interior-point iterations.
+    pub iterations: u32,
+    /// Largest `|τ̃|/τ̄` along the plan.
+    pub peak_torque_ratio: f64,
+}
+
+impl PlanReply {
+    /// The plan's reference at time `t`: `(q, q̇, q̈)` and whether `t` is past its end (then the
+    /// last state is extrapolated with its velocity and zero acceleration).
+    pub fn reference(&self, t: f64, dt: f64) -> (V3, V3, V3, bool) {
+        let k = ((t - self.t0) / dt).round();
+        let n = self.n;
+        if k < 0.0 {
+            return (self.q[0], self.qd[0], self.acc[0], false);
+        }
+        let k = k as usize;
+        if k < n {
+            (self.q[k], self.qd[k], self.acc[k], false)
+        } else {
+            let extra = (k - n) as f64 * dt;
+            (
+                self.q[n] + self.qd[n] * extra,
+                self.qd[n],
+                V3::zeros(),
+                true,
+            )
+        }
+    }
+}
+
+/// Solves a request (the solver owner's side). Allocation-free after the planner's first
+/// solve, apart from what Clarabel does internally.
+pub fn solve_request(planner: &mut QpPlanner<3>, req: &PlanRequest) -> Result<PlanReply, QpError> {
+    let n = req.n;
+    if n != planner.config().horizon {
+        return Err(QpError::BadData(
+            "request horizon differs from the planner's",
+        ));
+    }
+    let data = QpData {
+        dt: req.dt,
+        q0: req.q0,
+        qd0: req.qd0,
+        q_tgt: &req.q_tgt[..n],
+        qd_tgt: &req.qd_tgt[..n],
+        mass: req.mass,
+        coriolis: req.coriolis,
+        gravity: req.gravity,
+        v_max: req.v_max,
+        tau_max: req.tau_max,
+    };
+    let plan = planner.solve(&data)?;
+    let mut r = PlanReply {
+        id: req.id,
+        t0: req.t0,
+        n,
+        acc: [V3::zeros(); MAX_HORIZON],
+        q: [V3::zeros(); MAX_HORIZON + 1],
+        qd: [V3::zeros(); MAX_HORIZON + 1],
+        solved: plan.is_solved(),
+        iterations: plan.iterations,
+        peak_torque_ratio: 0.0,
+    };
+    for i in 0..n {
+        r.acc[i] = plan.acc[i];
+        for j in 0..3 {
+            r.peak_torque_ratio = r
+                .peak_torque_ratio
+                .max(plan.torque[i][j].abs() / req.tau_max[j]);
+        }
+    }
+    for i in 0..=n {
+        r.q[i] = plan.q[i];
+        r.qd[i] = plan.qd[i];
+    }
+    let finite = r.acc[..n].iter().all(|a| a.iter().all(|x| x.is_finite()));
+    r.solved &= finite;
+    Ok(r)
+}
+
+/// Where the optimal law stands this tick.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum PlanState {
+    /// Not the optimal law, or no plan yet.
+    #[default]
+    None,
+    /// Following a plan within its period.
+    Fresh,
+    /// Past the plan's end (the next one is late): its last state extrapolated.
+    Shifted,
+    /// No usable plan: the tailored Jacobian law drives J1..J3.
+    Fallback,
+}
+
+/// Velocity of the target's wrist point → J1..J3 rates through `J_p⁻¹` (undamped solve; `None`
+/// when singular).
+pub(crate) fn joint_rates(jp: &Matrix3<f64>, v: &Vector3<f64>) -> Option<V3> {
+    jp.try_inverse().map(|inv| inv * v)
+}
