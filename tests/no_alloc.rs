@@ -129,12 +129,8 @@ fn tick_path_algorithms_do_not_allocate() {
     assert_eq!(after - before, 0, "allocations in VSDC / imaging");
 }
 
-#[test]
-fn controller_tick_does_not_allocate() {
-    use kvs::core::controller::{Controller, ControllerConfig, Input, Law, Mode, Output};
-    use kvs::core::kvs::JacobianConfig;
-    // Both laws, both RDC variants, through approach, track, vision loss (hold) and a stale
-    // joint sample (safe stop), built before counting.
+/// The M-16iB preset with a 0.15 m TCP and an eye-in-hand camera behind it.
+fn arm_with_camera() -> (Model<6>, Transform, CameraMount) {
     let flange = *m16ib().tool();
     let model = m16ib()
         .with_tool(flange.compose(&Transform::from_translation(Vector3::new(0.0, 0.0, 0.15))))
@@ -144,6 +140,16 @@ fn controller_tick_does_not_allocate() {
         frame: FrameId::Tool,
         mount,
     };
+    (model, mount, cam)
+}
+
+#[test]
+fn controller_tick_does_not_allocate() {
+    use kvs::core::controller::{Controller, ControllerConfig, Input, Law, Mode, Output};
+    use kvs::core::kvs::JacobianConfig;
+    // Both laws, both RDC variants, through approach, track, vision loss (hold) and a stale
+    // joint sample (safe stop), built before counting.
+    let (model, mount, cam) = arm_with_camera();
     let mut ctls = Vec::new();
     for law in [
         Law::Tailored(Default::default()),
@@ -217,15 +223,7 @@ fn optimal_law_tick_does_not_allocate() {
     // wrist-point IK, the frozen J1..J3 model) and follows the plan with the feedback (13):
     // no allocation. The solve happens outside the tick (it is the worker's job) and is not
     // counted.
-    let flange = *m16ib().tool();
-    let model = m16ib()
-        .with_tool(flange.compose(&Transform::from_translation(Vector3::new(0.0, 0.0, 0.15))))
-        .unwrap();
-    let mount = Transform::from_xyz_rpy([0.1, 0.0, -0.15], [0.0, 0.3, 0.0]);
-    let cam = CameraMount::EyeInHand {
-        frame: FrameId::Tool,
-        mount,
-    };
+    let (model, mount, cam) = arm_with_camera();
     let optimal = OptimalConfig::default();
     let cfg = ControllerConfig {
         law: Law::Optimal {

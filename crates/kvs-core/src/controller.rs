@@ -66,6 +66,19 @@ pub enum Law {
     },
 }
 
+impl Law {
+    /// The tailored-law settings this law runs (the tailored and the optimal law), and the name
+    /// it reports.
+    fn tailored_part(&self) -> Option<(&TailoredConfig, ActiveLaw)> {
+        match self {
+            Law::Tailored(t) => Some((t, ActiveLaw::Tailored)),
+            #[cfg(feature = "qp")]
+            Law::Optimal { tailored, .. } => Some((tailored, ActiveLaw::Optimal)),
+            Law::Jacobian(_) => None,
+        }
+    }
+}
+
 /// Joint velocity and position limit handling of `q̇_d`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
@@ -818,8 +831,15 @@ impl<const N: usize> Controller<N> {
         let ahead = target.ahead(self.cfg.lead);
         let target = &ahead;
         let law = match self.mode {
-            Mode::Approach | Mode::Track => match (&self.cfg.law, &self.tailored, &self.mount) {
-                (Law::Tailored(tc), Some(geom), _) => {
+            Mode::Approach | Mode::Track => match (
+                self.cfg.law.tailored_part(),
+                &self.tailored,
+                &self.cfg.law,
+                &self.mount,
+            ) {
+                // The optimal law runs the tailored law too: J4..J6 always, J1..J3 whenever no
+                // plan is usable (a plan overwrites their references after DSC).
+                (Some((tc, kind)), Some(geom), _, _) => {
                     report = tailored_law(
                         &self.model,
                         &self.data,
@@ -830,23 +850,9 @@ impl<const N: usize> Controller<N> {
                         &inp.q,
                         &mut qd_cmd,
                     );
-                    ActiveLaw::Tailored
+                    kind
                 }
-                #[cfg(feature = "qp")]
-                (Law::Optimal { tailored: tc, .. }, Some(geom), _) => {
-                    report = tailored_law(
-                        &self.model,
-                        &self.data,
-                        geom,
-                        tc,
-                        &self.cfg.gains,
-                        target,
-                        &inp.q,
-                        &mut qd_cmd,
-                    );
-                    ActiveLaw::Optimal
-                }
-                (Law::Jacobian(jc), _, CameraMount::EyeInHand { frame, mount }) => {
+                (None, _, Law::Jacobian(jc), CameraMount::EyeInHand { frame, mount }) => {
                     let cam = CameraGeometry {
                         frame: *frame,
                         mount: *mount,

@@ -379,6 +379,41 @@ impl VsdcConfig {
     }
 }
 
+/// The prior frequency and damping of the oscillating models.
+fn check_frequency(
+    omega: f64,
+    zeta: f64,
+    omega_std: f64,
+    zeta_std: f64,
+    omega_range: [f64; 2],
+) -> Result<(), VsdcError> {
+    check(
+        pos(omega_range[0]) && pos(omega_range[1]) && omega_range[0] < omega_range[1],
+        "model.omega_range",
+        "must be finite, > 0 and increasing",
+    )?;
+    check(
+        omega >= omega_range[0] && omega <= omega_range[1],
+        "model.omega",
+        "must lie in omega_range",
+    )?;
+    check(
+        nonneg(zeta) && zeta < 1.0,
+        "model.zeta",
+        "must be in [0, 1)",
+    )?;
+    check(
+        nonneg(omega_std),
+        "model.omega_std",
+        "must be finite and >= 0",
+    )?;
+    check(
+        nonneg(zeta_std),
+        "model.zeta_std",
+        "must be finite and >= 0",
+    )
+}
+
 fn validate_model(m: &MotionModel) -> Result<(), VsdcError> {
     if let MotionModel::Pendulum {
         ang_accel_psd,
@@ -398,26 +433,7 @@ fn validate_model(m: &MotionModel) -> Result<(), VsdcError> {
             "model.ang_accel_psd",
             "must be finite and >= 0",
         )?;
-        check(
-            pos(omega_range[0]) && pos(omega_range[1]) && omega_range[0] < omega_range[1],
-            "model.omega_range",
-            "must be finite, > 0 and increasing",
-        )?;
-        check(
-            omega >= omega_range[0] && omega <= omega_range[1],
-            "model.omega",
-            "must lie in omega_range",
-        )?;
-        check(
-            nonneg(zeta) && zeta < 1.0,
-            "model.zeta",
-            "must be in [0, 1)",
-        )?;
-        check(
-            nonneg(omega_std) && nonneg(zeta_std),
-            "model.omega_std",
-            "omega_std and zeta_std must be finite and >= 0",
-        )?;
+        check_frequency(omega, zeta, omega_std, zeta_std, omega_range)?;
         check(
             pos(length_std) && pos(angle_std),
             "model.length_std",
@@ -461,31 +477,7 @@ fn validate_model(m: &MotionModel) -> Result<(), VsdcError> {
                 "model.accel_psd",
                 "must be finite and >= 0",
             )?;
-            check(
-                pos(omega_range[0]) && pos(omega_range[1]) && omega_range[0] < omega_range[1],
-                "model.omega_range",
-                "must be finite, > 0 and increasing",
-            )?;
-            check(
-                omega >= omega_range[0] && omega <= omega_range[1],
-                "model.omega",
-                "must lie in omega_range",
-            )?;
-            check(
-                nonneg(zeta) && zeta < 1.0,
-                "model.zeta",
-                "must be in [0, 1)",
-            )?;
-            check(
-                nonneg(omega_std),
-                "model.omega_std",
-                "must be finite and >= 0",
-            )?;
-            check(
-                nonneg(zeta_std),
-                "model.zeta_std",
-                "must be finite and >= 0",
-            )?;
+            check_frequency(omega, zeta, omega_std, zeta_std, omega_range)?;
             check(
                 pos(center_std),
                 "model.center_std",
