@@ -241,11 +241,16 @@ fn optimal_law_tick_does_not_allocate() {
     let tgt = Transform::new(tool.rot, tool.trans + Vector3::new(0.03, -0.02, 0.02));
     let mut out = Output::default();
     let mut q = q0;
+    let mut history = Vec::with_capacity(1600);
     let (mut counted, mut solved, mut optimal_ticks) = (0usize, 0usize, 0usize);
     for k in 0..1500u64 {
         let t = k as f64 * 1e-3;
+        history.push(q);
         let vision = (k >= 33 && k % 33 == 0).then(|| {
-            let rel = tool.compose(&mount).inverse().compose(&tgt);
+            // What the camera saw 33 ms ago, from where it was then.
+            forward_kinematics(&model, &mut d, &history[k as usize - 33]);
+            let cam = frame_pose(&model, &d, FrameId::Tool).compose(&mount);
+            let rel = cam.inverse().compose(&tgt);
             CameraObservation {
                 seq: k,
                 capture_time: t - 0.033,
@@ -274,7 +279,7 @@ fn optimal_law_tick_does_not_allocate() {
         q += out.qd_d * 1e-3;
     }
     assert_eq!(counted, 0, "allocations in the optimal law's ticks");
-    assert!(solved > 20, "{solved} plans");
+    assert!(solved > 35, "{solved} plans");
     assert!(optimal_ticks > 1000);
     assert_eq!(out.telemetry.plans[1] as usize, solved);
 }

@@ -42,12 +42,20 @@ pub struct OptimalConfig {
 }
 
 impl Default for OptimalConfig {
-    /// The QP defaults; feedback 400 1/s², 40 1/s; 90 % of the velocity and 95 % of the torque
-    /// limits (headroom for the feedback and the frozen-model error).
+    /// The QP with a terminal weight λ = 100 and an acceleration penalty ε = 1e-6 s⁴ (smoother
+    /// plans: the near-bang-bang plans of ε ≈ 0 shake the flexible plant until the camera pose
+    /// is off by centimetres); feedback 25 1/s², 10 1/s; 90 % of the velocity and 95 % of the
+    /// torque limits. Measured on the Fig. 6 scenario (flexible plant): below 5 mm for good at
+    /// 1.5 s, 2.4 mm RMS after 6 s — but the requested torque still peaks at 2–3× the limits
+    /// (clipped 0.2 s), and small changes of these settings lose the target: not tuned yet.
     fn default() -> Self {
         Self {
-            qp: QpConfig::default(),
-            feedback: [400.0, 40.0],
+            qp: QpConfig {
+                lambda: 100.0,
+                regularization: 1e-6,
+                ..QpConfig::default()
+            },
+            feedback: [25.0, 10.0],
             velocity_fraction: 0.9,
             torque_fraction: 0.95,
         }
