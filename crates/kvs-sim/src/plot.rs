@@ -7,6 +7,9 @@ use std::sync::Once;
 
 use plotters::prelude::*;
 
+/// The colour type of [`Series`] (re-exported so callers need not depend on plotters).
+pub use plotters::style::RGBColor;
+
 use crate::scenario::RunLog;
 use crate::SimError;
 
