@@ -19,12 +19,7 @@ use kvs::sim::plot::plot_run;
 use kvs::sim::{Clearance, Metrics, MetricsConfig, Scenario};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().collect();
-    let out = args
-        .iter()
-        .position(|a| a == "--out")
-        .and_then(|i| args.get(i + 1).cloned())
-        .unwrap_or_else(|| "out".to_string());
+    let out = kvs::cli_value("--out").unwrap_or_else(|| "out".to_string());
     let dir = Path::new(&out);
     std::fs::create_dir_all(dir)?;
     let sc = Scenario::m16ib_swinging_from(0.30, Vector3::new(0.06, -0.03, 0.0), 10.0)?;

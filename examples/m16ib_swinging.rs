@@ -19,20 +19,13 @@ use kvs::sim::plot::plot_run;
 use kvs::sim::record::{write_mcap, RecordOptions};
 use kvs::sim::{Metrics, MetricsConfig, Scenario, VisionIkPd};
 
-fn arg(args: &[String], name: &str) -> Option<String> {
-    args.iter()
-        .position(|a| a == name)
-        .and_then(|i| args.get(i + 1).cloned())
-}
-
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().collect();
     let mut sc = Scenario::m16ib_swinging()?;
-    if let Some(d) = arg(&args, "--duration") {
+    if let Some(d) = kvs::cli_value("--duration") {
         sc.duration = d.parse()?;
     }
-    let out = arg(&args, "--out").unwrap_or_else(|| "out".to_string());
-    let cfg = match arg(&args, "--config") {
+    let out = kvs::cli_value("--out").unwrap_or_else(|| "out".to_string());
+    let cfg = match kvs::cli_value("--config") {
         Some(p) => ControllerConfig::from_toml(&std::fs::read_to_string(&p)?)?,
         None => fig6_config(),
     };

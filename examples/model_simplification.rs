@@ -17,12 +17,7 @@ use kvs::sim::plot::{draw_panels, Panel, RGBColor, Series};
 use kvs::sim::Scenario;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().collect();
-    let out = args
-        .iter()
-        .position(|a| a == "--out")
-        .and_then(|i| args.get(i + 1).cloned())
-        .unwrap_or_else(|| "out".to_string());
+    let out = kvs::cli_value("--out").unwrap_or_else(|| "out".to_string());
     let sc = Scenario::m16ib_swinging()?;
     let (log, _) = run_cascade(&sc, &fig6_config(), "tailored KVS (9)")?;
     let traj: Vec<_> = log

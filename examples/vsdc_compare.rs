@@ -17,12 +17,7 @@ use kvs::sim::{compare_estimators, Scenario};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
-    let arg = |name: &str| {
-        args.iter()
-            .position(|a| a == name)
-            .and_then(|i| args.get(i + 1))
-            .cloned()
-    };
+    let arg = kvs::cli_value;
     let duration: f64 = arg("--duration").map_or(Ok(10.0), |s| s.parse())?;
     let fit = args.iter().any(|a| a == "--fit");
     let models: Vec<(&'static str, MotionModel)> = match arg("--model").as_deref() {

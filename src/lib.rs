@@ -12,6 +12,15 @@ pub use kvs_core as core;
 /// Simulator: plant, targets, camera, scenarios, metrics, recording (`kvs-sim`).
 pub use kvs_sim as sim;
 
+/// The value after `name` (e.g. `"--out"`) on the command line, for the examples' flags.
+pub fn cli_value(name: &str) -> Option<String> {
+    let args: Vec<String> = std::env::args().collect();
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1))
+        .cloned()
+}
+
 /// The README's Rust snippets, compiled and run as doctests.
 #[cfg(doctest)]
 #[doc = include_str!("../README.md")]

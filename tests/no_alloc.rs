@@ -143,6 +143,16 @@ fn arm_with_camera() -> (Model<6>, Transform, CameraMount) {
     (model, mount, cam)
 }
 
+/// A start configuration, the tool pose there, and a static target a few cm from it.
+fn start_and_target(model: &Model<6>) -> (SVector<f64, 6>, Transform, Transform) {
+    let mut d = Data::new(model);
+    let q0 = SVector::<f64, 6>::from_column_slice(&[0.1, 0.3, -0.2, 0.2, -0.9, 0.1]);
+    forward_kinematics(model, &mut d, &q0);
+    let tool = frame_pose(model, &d, FrameId::Tool);
+    let tgt = Transform::new(tool.rot, tool.trans + Vector3::new(0.03, -0.02, 0.02));
+    (q0, tool, tgt)
+}
+
 #[test]
 fn controller_tick_does_not_allocate() {
     use kvs::core::controller::{Controller, ControllerConfig, Input, Law, Mode, Output};
@@ -168,11 +178,7 @@ fn controller_tick_does_not_allocate() {
         };
         ctls.push(Controller::new(&model, cam, &cfg).unwrap());
     }
-    let mut d = Data::new(&model);
-    let q0 = SVector::<f64, 6>::from_column_slice(&[0.1, 0.3, -0.2, 0.2, -0.9, 0.1]);
-    forward_kinematics(&model, &mut d, &q0);
-    let tool = frame_pose(&model, &d, FrameId::Tool);
-    let tgt = Transform::new(tool.rot, tool.trans + Vector3::new(0.03, -0.02, 0.02));
+    let (q0, tool, tgt) = start_and_target(&model);
     let mut out = Output::default();
     let mut modes = Vec::with_capacity(16);
     let before = allocs();
@@ -235,10 +241,7 @@ fn optimal_law_tick_does_not_allocate() {
     let mut ctl = Controller::new(&model, cam, &cfg).unwrap();
     let mut planner = QpPlanner::<3>::new(optimal.qp).unwrap();
     let mut d = Data::new(&model);
-    let q0 = SVector::<f64, 6>::from_column_slice(&[0.1, 0.3, -0.2, 0.2, -0.9, 0.1]);
-    forward_kinematics(&model, &mut d, &q0);
-    let tool = frame_pose(&model, &d, FrameId::Tool);
-    let tgt = Transform::new(tool.rot, tool.trans + Vector3::new(0.03, -0.02, 0.02));
+    let (q0, _, tgt) = start_and_target(&model);
     let mut out = Output::default();
     let mut q = q0;
     let mut history = Vec::with_capacity(1600);

@@ -795,8 +795,10 @@ impl<const N: usize> Controller<N> {
         let valid = est.is_valid();
         let (pos_err, rot_err) = if valid {
             let r = tool.rot.transpose() * est.rotation;
-            let c = ((r.trace() - 1.0) * 0.5).clamp(-1.0, 1.0);
-            (est.position - tool.trans, nalgebra::ComplexField::acos(c))
+            (
+                est.position - tool.trans,
+                crate::imaging::rotation_log(&r).norm(),
+            )
         } else {
             (Vector3::zeros(), 0.0)
         };

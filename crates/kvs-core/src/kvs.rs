@@ -443,13 +443,9 @@ impl TailoredGeometry {
     /// From a 6-DOF model with a spherical wrist.
     pub fn new<const N: usize>(model: &Model<N>) -> Result<Self, crate::wrist::WristError> {
         let aw = ArmWrist::new(model)?;
-        let mut d = Data::<N>::new_empty();
-        crate::kinematics::forward_kinematics(model, &mut d, &SVector::zeros());
-        let tool = frame_pose(model, &d, FrameId::Tool);
-        let w = d.x_world[2].transform_point(aw.wrist_point_local());
         Ok(Self {
             arm_wrist: aw,
-            wrist_in_tool: tool.inverse().transform_point(&w),
+            wrist_in_tool: aw.wrist_in_tool(model),
         })
     }
 

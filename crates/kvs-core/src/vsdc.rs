@@ -889,16 +889,7 @@ impl Dyn {
     /// The mean after `dt`: RK4 in substeps of at most `max_sub` (exact for the linear models up
     /// to round-off), parameters clamped to their bounds.
     fn advance_mean(&self, x: &Vd, dt: f64, max_sub: f64) -> Vd {
-        let n = substeps(dt, max_sub);
-        let h = dt / n as f64;
-        let mut x = *x;
-        for _ in 0..n {
-            let k1 = self.deriv(&x);
-            let k2 = self.deriv(&(x + k1 * (0.5 * h)));
-            let k3 = self.deriv(&(x + k2 * (0.5 * h)));
-            let k4 = self.deriv(&(x + k3 * h));
-            x += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
-        }
+        let mut x = rk4(x, dt, max_sub, |x| self.deriv(x));
         self.clamp(&mut x);
         x
     }
@@ -946,6 +937,27 @@ fn discretize_dense<const N: usize>(
             + aq * a.transpose() * (dt * dt * dt / 3.0);
         (phi, q)
     }
+}
+
+/// The mean after `dt` by RK4 in substeps of at most `max_sub` (exact for the linear models up
+/// to round-off).
+fn rk4<const N: usize>(
+    x: &SVector<f64, N>,
+    dt: f64,
+    max_sub: f64,
+    f: impl Fn(&SVector<f64, N>) -> SVector<f64, N>,
+) -> SVector<f64, N> {
+    let n = substeps(dt, max_sub);
+    let h = dt / n as f64;
+    let mut x = *x;
+    for _ in 0..n {
+        let k1 = f(&x);
+        let k2 = f(&(x + k1 * (0.5 * h)));
+        let k3 = f(&(x + k2 * (0.5 * h)));
+        let k4 = f(&(x + k3 * h));
+        x += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
+    }
+    x
 }
 
 /// `P ← Φ P Φᵀ + Q` over `dt` for a model whose `A` has non-zero rows only in `0..K`. At
@@ -1108,16 +1120,7 @@ impl PendDyn {
     }
 
     fn advance_mean(&self, x: &Vp, dt: f64, max_sub: f64) -> Vp {
-        let n = substeps(dt, max_sub);
-        let h = dt / n as f64;
-        let mut x = *x;
-        for _ in 0..n {
-            let k1 = Self::deriv(&x);
-            let k2 = Self::deriv(&(x + k1 * (0.5 * h)));
-            let k3 = Self::deriv(&(x + k2 * (0.5 * h)));
-            let k4 = Self::deriv(&(x + k3 * h));
-            x += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
-        }
+        let mut x = rk4(x, dt, max_sub, Self::deriv);
         self.clamp(&mut x);
         x
     }
@@ -2047,27 +2050,10 @@ mod tests {
         // Velocity and acceleration of the measured point against central differences of the
         // position along the model's own motion, and the measurement Jacobian against
         // differences of the position in each state.
-        let (pd, s) = pendulum_state();
+        let (_, s) = pendulum_state();
         let h = 1e-4;
-        let at = |dt: f64| {
-            let x = if dt >= 0.0 {
-                pd.advance_mean(&s.x, dt, 1e-4)
-            } else {
-                // Run the dynamics backwards by negating time: integrate with −h steps.
-                let mut x = s.x;
-                let n = 10;
-                let hh = dt / n as f64;
-                for _ in 0..n {
-                    let k1 = PendDyn::deriv(&x);
-                    let k2 = PendDyn::deriv(&(x + k1 * (0.5 * hh)));
-                    let k3 = PendDyn::deriv(&(x + k2 * (0.5 * hh)));
-                    let k4 = PendDyn::deriv(&(x + k3 * hh));
-                    x += (k1 + (k2 + k3) * 2.0 + k4) * (hh / 6.0);
-                }
-                x
-            };
-            PendDyn::kinematics(&x)
-        };
+        // Forwards and backwards along the model's own motion (one RK4 step of ±h).
+        let at = |dt: f64| PendDyn::kinematics(&rk4(&s.x, dt, 1.0, PendDyn::deriv));
         let [p0, v0, a0] = PendDyn::kinematics(&s.x);
         let (pp, pm) = (at(h), at(-h));
         let v_fd = (pp[0] - pm[0]) / (2.0 * h);

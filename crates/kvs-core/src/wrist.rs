@@ -329,6 +329,16 @@ impl ArmWrist {
         &self.wrist_local
     }
 
+    /// The wrist point in the tool frame (m): constant for a spherical wrist, so the wrist point
+    /// that puts the tool on a pose `T` is `T · wrist_in_tool`.
+    pub fn wrist_in_tool<const N: usize>(&self, model: &Model<N>) -> Vector3<f64> {
+        let mut d = Data::<N>::new_empty();
+        crate::kinematics::forward_kinematics(model, &mut d, &SVector::zeros());
+        let tool = crate::kinematics::frame_pose(model, &d, crate::model::FrameId::Tool);
+        let w = d.x_world[2].transform_point(&self.wrist_local);
+        tool.inverse().transform_point(&w)
+    }
+
     /// Whether the closed-form wrist-point IK is available for this model.
     pub fn has_closed_form_ik(&self) -> bool {
         self.planar.is_some()

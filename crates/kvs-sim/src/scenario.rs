@@ -280,12 +280,7 @@ pub fn inverse_kinematics_6(
 
 /// The wrist point expressed in the tool frame (constant for a spherical wrist).
 pub fn wrist_in_tool(model: &Model<6>, aw: &ArmWrist) -> Vector3<f64> {
-    let mut d = kvs_core::Data::new(model);
-    let q = V::<6>::zeros();
-    kvs_core::kinematics::forward_kinematics(model, &mut d, &q);
-    let tool = kvs_core::kinematics::frame_pose(model, &d, kvs_core::FrameId::Tool);
-    let w = aw.wrist_point(model, &[0.0; 3]);
-    tool.inverse().transform_point(&w)
+    aw.wrist_in_tool(model)
 }
 
 /// Position and orientation error of `tool` against `target` (target − tool; angle in rad).
