@@ -1,0 +1,35 @@
+//! Python bindings of kvs: the extension module `kvs._kvs`.
+//!
+//! The pure-Python package `kvs` (in `python/kvs`) wraps this module; users import `kvs`, not
+//! `kvs._kvs`. Every function checks its arrays (shape, dtype, finiteness) and raises
+//! `ValueError` naming the argument; errors of the Rust core arrive as the `kvs.KvsError` tree
+//! defined in `kvs/_errors.py`.
+
+use pyo3::prelude::*;
+
+mod arrays;
+mod config;
+mod control;
+mod errors;
+mod model;
+mod sim;
+
+/// The extension module.
+#[pymodule]
+fn _kvs(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_class::<model::PyModel>()?;
+    m.add_class::<control::PyController>()?;
+    m.add_class::<control::PyVsdc>()?;
+    m.add_class::<control::PyRdc>()?;
+    m.add_class::<control::PyJacobianKvs>()?;
+    m.add_class::<control::PyOptimalKvs>()?;
+    m.add_function(wrap_pyfunction!(config::config_default, m)?)?;
+    m.add_function(wrap_pyfunction!(config::config_normalize, m)?)?;
+    m.add_function(wrap_pyfunction!(config::config_to_toml, m)?)?;
+    m.add_function(wrap_pyfunction!(config::config_from_toml, m)?)?;
+    m.add_function(wrap_pyfunction!(config::config_preset, m)?)?;
+    m.add_function(wrap_pyfunction!(sim::run_scenario, m)?)?;
+    m.add_function(wrap_pyfunction!(sim::scenario_names, m)?)?;
+    Ok(())
+}
