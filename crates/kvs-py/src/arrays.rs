@@ -94,14 +94,22 @@ pub(crate) fn vectors<const N: usize>(
     name: &str,
 ) -> PyResult<(Option<usize>, Vec<SVector<f64, N>>)> {
     let (b, d) = items(obj, name, &[N])?;
-    Ok((b, d.chunks_exact(N).map(SVector::from_column_slice).collect()))
+    Ok((
+        b,
+        d.chunks_exact(N).map(SVector::from_column_slice).collect(),
+    ))
 }
 
 /// One joint vector of length `N`.
-pub(crate) fn vector<const N: usize>(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<SVector<f64, N>> {
+pub(crate) fn vector<const N: usize>(
+    obj: &Bound<'_, PyAny>,
+    name: &str,
+) -> PyResult<SVector<f64, N>> {
     let (b, d) = items(obj, name, &[N])?;
     if b.is_some() {
-        return Err(value_err(format!("{name}: expected shape ({N},), got a batch")));
+        return Err(value_err(format!(
+            "{name}: expected shape ({N},), got a batch"
+        )));
     }
     Ok(SVector::from_column_slice(&d))
 }
@@ -115,7 +123,9 @@ pub(crate) fn vec3(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vector3<f64>>
 pub(crate) fn rotation(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Matrix3<f64>> {
     let (b, d) = items(obj, name, &[3, 3])?;
     if b.is_some() {
-        return Err(value_err(format!("{name}: expected shape (3, 3), got a batch")));
+        return Err(value_err(format!(
+            "{name}: expected shape (3, 3), got a batch"
+        )));
     }
     let r = Matrix3::from_row_slice(&d);
     check_rotation(&r, name)?;
@@ -137,7 +147,9 @@ fn check_rotation(r: &Matrix3<f64>, name: &str) -> PyResult<()> {
 pub(crate) fn transform(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Transform> {
     let (b, d) = items(obj, name, &[4, 4])?;
     if b.is_some() {
-        return Err(value_err(format!("{name}: expected shape (4, 4), got a batch")));
+        return Err(value_err(format!(
+            "{name}: expected shape (4, 4), got a batch"
+        )));
     }
     transform_from_rows(&d, name)
 }
@@ -227,4 +239,3 @@ pub(crate) fn same_batch(parts: &[(&str, Option<usize>)]) -> PyResult<Option<usi
     }
     Ok(first)
 }
-

@@ -2,6 +2,7 @@
 //! same keys as the TOML files), so the Python dataclass-like wrappers in `kvs/_config.py` stay
 //! in step with the Rust fields without a hand-written mirror.
 
+use kvs_core::kvs::KvsGains;
 use kvs_core::optimal::OptimalConfig;
 use kvs_core::qp::QpConfig;
 use kvs_core::rdc::RdcConfig;
@@ -14,7 +15,7 @@ use serde::Serialize;
 use crate::errors::{kvs_err, Kind};
 
 /// The configuration kinds the bindings know.
-pub(crate) const KINDS: &[&str] = &["controller", "vsdc", "rdc", "optimal", "qp"];
+pub(crate) const KINDS: &[&str] = &["controller", "vsdc", "rdc", "optimal", "qp", "gains"];
 
 fn unknown(kind: &str) -> PyErr {
     kvs_err(
@@ -36,20 +37,31 @@ fn checked<T, E: core::fmt::Display>(
     v: T,
     check: impl Fn(&T) -> Result<(), E>,
 ) -> PyResult<T> {
-    check(&v).map_err(|e| kvs_err(Kind::Config, format!("{kind} config: {e}")))?;
+    check(&v).map_err(|e| {
+        let msg = e.to_string();
+        if msg.contains("config") {
+            kvs_err(Kind::Config, msg)
+        } else {
+            kvs_err(Kind::Config, format!("{kind} config: {msg}"))
+        }
+    })?;
     Ok(v)
 }
 
 /// Parses and validates a controller configuration.
 pub(crate) fn controller(json: &str) -> PyResult<ControllerConfig> {
-    checked("controller", from_json("controller", json)?, |c: &ControllerConfig| {
-        c.validate()
-    })
+    checked(
+        "controller",
+        from_json("controller", json)?,
+        |c: &ControllerConfig| c.validate(),
+    )
 }
 
 /// Parses and validates a VSDC configuration.
 pub(crate) fn vsdc(json: &str) -> PyResult<VsdcConfig> {
-    checked("vsdc", from_json("vsdc", json)?, |c: &VsdcConfig| c.validate())
+    checked("vsdc", from_json("vsdc", json)?, |c: &VsdcConfig| {
+        c.validate()
+    })
 }
 
 /// Parses and validates an RDC configuration.
@@ -59,14 +71,23 @@ pub(crate) fn rdc(json: &str) -> PyResult<RdcConfig> {
 
 /// Parses and validates an optimal-law configuration.
 pub(crate) fn optimal(json: &str) -> PyResult<OptimalConfig> {
-    checked("optimal", from_json("optimal", json)?, |c: &OptimalConfig| {
-        c.validate()
-    })
+    checked(
+        "optimal",
+        from_json("optimal", json)?,
+        |c: &OptimalConfig| c.validate(),
+    )
 }
 
 /// Parses and validates a QP configuration.
 pub(crate) fn qp(json: &str) -> PyResult<QpConfig> {
     checked("qp", from_json("qp", json)?, |c: &QpConfig| c.validate())
+}
+
+/// Parses and validates KVS gains.
+pub(crate) fn gains(json: &str) -> PyResult<KvsGains> {
+    checked("gains", from_json("gains", json)?, |c: &KvsGains| {
+        c.validate()
+    })
 }
 
 /// The default configuration of `kind`, as JSON.
@@ -78,6 +99,7 @@ pub(crate) fn config_default(kind: &str) -> PyResult<String> {
         "rdc" => to_json(&RdcConfig::default()),
         "optimal" => to_json(&OptimalConfig::default()),
         "qp" => to_json(&QpConfig::default()),
+        "gains" => to_json(&KvsGains::default()),
         _ => Err(unknown(kind)),
     }
 }
@@ -92,6 +114,7 @@ pub(crate) fn config_normalize(kind: &str, json: &str) -> PyResult<String> {
         "rdc" => to_json(&rdc(json)?),
         "optimal" => to_json(&optimal(json)?),
         "qp" => to_json(&qp(json)?),
+        "gains" => to_json(&gains(json)?),
         _ => Err(unknown(kind)),
     }
 }

@@ -17,9 +17,7 @@ use numpy::PyArrayDyn;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::arrays::{
-    floats, items, mat3_out, output, transform, vec3, vec_out, vector,
-};
+use crate::arrays::{floats, items, mat3_out, output, transform, vec3, vec_out, vector};
 use crate::config;
 use crate::errors::{kvs_err, value_err, Kind};
 use crate::model::{AnyModel, PyModel};
@@ -107,10 +105,13 @@ fn mount_of<const N: usize>(
     Ok(match frame {
         None => CameraMount::Fixed(x),
         Some(f) => {
-            let id = m
-                .frame_id(f)
-                .ok_or_else(|| value_err(format!("camera_frame {f:?} is not a frame of the model")))?;
-            CameraMount::EyeInHand { frame: id, mount: x }
+            let id = m.frame_id(f).ok_or_else(|| {
+                value_err(format!("camera_frame {f:?} is not a frame of the model"))
+            })?;
+            CameraMount::EyeInHand {
+                frame: id,
+                mount: x,
+            }
         }
     })
 }
@@ -197,7 +198,10 @@ pub(crate) fn estimate_dict<'py>(py: Python<'py>, e: &Estimate) -> PyResult<Boun
     d.set_item("velocity", vec_out(py, e.velocity.as_slice()))?;
     d.set_item("acceleration", vec_out(py, e.acceleration.as_slice()))?;
     d.set_item("rotation", mat3_out(py, &e.rotation))?;
-    d.set_item("angular_velocity", vec_out(py, e.angular_velocity.as_slice()))?;
+    d.set_item(
+        "angular_velocity",
+        vec_out(py, e.angular_velocity.as_slice()),
+    )?;
     d.set_item("position_var", vec_out(py, e.position_var.as_slice()))?;
     d.set_item("velocity_var", vec_out(py, e.velocity_var.as_slice()))?;
     d.set_item("orientation_var", vec_out(py, e.orientation_var.as_slice()))?;
@@ -417,8 +421,7 @@ impl PyController {
 
     /// Replaces the KVS gains (JSON of ``kvs.KvsGains``-shaped dict); raises ``ConfigError``.
     fn set_gains_json(&mut self, json: &str) -> PyResult<()> {
-        let g: KvsGains = serde_json::from_str(json)
-            .map_err(|e| kvs_err(Kind::Config, format!("gains: {e}")))?;
+        let g = config::gains(json)?;
         with_dof!(AnyController, &mut self.inner, c => c.ctl.set_gains(g))
             .map_err(|e| kvs_err(Kind::Config, e.to_string()))
     }
@@ -517,9 +520,18 @@ impl PyVsdc {
         let flat3 = |f: &dyn Fn(&TargetSample) -> Vector3<f64>| -> Vec<f64> {
             s.iter().flat_map(|x| f(x).as_slice().to_vec()).collect()
         };
-        d.set_item("t", output(py, None, &[filled], s.iter().map(|x| x.t).collect()))?;
-        d.set_item("position", output(py, Some(filled), &[3], flat3(&|x| x.position)))?;
-        d.set_item("velocity", output(py, Some(filled), &[3], flat3(&|x| x.velocity)))?;
+        d.set_item(
+            "t",
+            output(py, None, &[filled], s.iter().map(|x| x.t).collect()),
+        )?;
+        d.set_item(
+            "position",
+            output(py, Some(filled), &[3], flat3(&|x| x.position)),
+        )?;
+        d.set_item(
+            "velocity",
+            output(py, Some(filled), &[3], flat3(&|x| x.velocity)),
+        )?;
         d.set_item(
             "acceleration",
             output(py, Some(filled), &[3], flat3(&|x| x.acceleration)),
@@ -650,11 +662,7 @@ impl PyJacobianKvs {
     ) -> PyResult<Self> {
         let law: kvs_core::controller::Law = serde_json::from_str(law_json)
             .map_err(|e| kvs_err(Kind::Config, format!("law: {e}")))?;
-        let gains: KvsGains = serde_json::from_str(gains_json)
-            .map_err(|e| kvs_err(Kind::Config, format!("gains: {e}")))?;
-        gains
-            .validate()
-            .map_err(|e| kvs_err(Kind::Config, e.to_string()))?;
+        let gains = config::gains(gains_json)?;
         let inner = from_model!(AnyKvs, &model.inner, m => {
             let mount = match camera {
                 Some(c) => transform(c, "camera")?,
@@ -687,7 +695,10 @@ impl PyJacobianKvs {
     ) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyDict>)> {
         let target = TargetMotion {
             pose: transform(pose, "pose")?,
-            velocity: velocity.map(|v| vec3(v, "velocity")).transpose()?.unwrap_or_default(),
+            velocity: velocity
+                .map(|v| vec3(v, "velocity"))
+                .transpose()?
+                .unwrap_or_default(),
             angular_velocity: angular_velocity
                 .map(|v| vec3(v, "angular_velocity"))
                 .transpose()?
@@ -754,9 +765,30 @@ impl PyOptimalKvs {
         tau_max: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyDict>> {
         match &mut self.inner {
-            AnyPlanner::P1(p) => solve_m::<1>(py, p, dt, [q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max]),
-            AnyPlanner::P2(p) => solve_m::<2>(py, p, dt, [q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max]),
-            AnyPlanner::P3(p) => solve_m::<3>(py, p, dt, [q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max]),
+            AnyPlanner::P1(p) => solve_m::<1>(
+                py,
+                p,
+                dt,
+                [
+                    q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max,
+                ],
+            ),
+            AnyPlanner::P2(p) => solve_m::<2>(
+                py,
+                p,
+                dt,
+                [
+                    q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max,
+                ],
+            ),
+            AnyPlanner::P3(p) => solve_m::<3>(
+                py,
+                p,
+                dt,
+                [
+                    q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max,
+                ],
+            ),
         }
     }
 
@@ -833,11 +865,18 @@ fn solve_m<'py, const M: usize>(
     d.set_item("solved", plan.is_solved())?;
     d.set_item("iterations", plan.iterations)?;
     d.set_item("solve_time", plan.solve_time)?;
-    let flat = |v: &[SVector<f64, M>]| -> Vec<f64> { v.iter().flat_map(|x| x.as_slice().to_vec()).collect() };
-    d.set_item("acc", output(py, Some(plan.acc.len()), &[M], flat(&plan.acc)))?;
+    let flat = |v: &[SVector<f64, M>]| -> Vec<f64> {
+        v.iter().flat_map(|x| x.as_slice().to_vec()).collect()
+    };
+    d.set_item(
+        "acc",
+        output(py, Some(plan.acc.len()), &[M], flat(&plan.acc)),
+    )?;
     d.set_item("q", output(py, Some(plan.q.len()), &[M], flat(&plan.q)))?;
     d.set_item("qd", output(py, Some(plan.qd.len()), &[M], flat(&plan.qd)))?;
-    d.set_item("torque", output(py, Some(plan.torque.len()), &[M], flat(&plan.torque)))?;
+    d.set_item(
+        "torque",
+        output(py, Some(plan.torque.len()), &[M], flat(&plan.torque)),
+    )?;
     Ok(d)
 }
-

@@ -8,6 +8,7 @@
 use pyo3::prelude::*;
 
 mod arrays;
+mod bench;
 mod config;
 mod control;
 mod errors;
@@ -19,6 +20,7 @@ mod sim;
 fn _kvs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<model::PyModel>()?;
+    m.add_class::<control::PyObservation>()?;
     m.add_class::<control::PyController>()?;
     m.add_class::<control::PyVsdc>()?;
     m.add_class::<control::PyRdc>()?;
@@ -31,5 +33,6 @@ fn _kvs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(config::config_preset, m)?)?;
     m.add_function(wrap_pyfunction!(sim::run_scenario, m)?)?;
     m.add_function(wrap_pyfunction!(sim::scenario_names, m)?)?;
+    m.add_function(wrap_pyfunction!(bench::rust_timing, m)?)?;
     Ok(())
 }

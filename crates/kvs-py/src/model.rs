@@ -11,8 +11,8 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::arrays::{
-    items, mat3_out, output, same_batch, transform, transform_rows, vec3, vec_out, vector,
-    vectors, DETACH_BATCH,
+    items, mat3_out, output, same_batch, transform, transform_rows, vec3, vec_out, vector, vectors,
+    DETACH_BATCH,
 };
 use crate::errors::{kvs_err, value_err, Kind};
 
@@ -308,14 +308,16 @@ impl PyModel {
     /// Lower position limits (rad or m), shape (N,); ``-inf`` for continuous joints.
     #[getter]
     fn lower_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
-        let v: Vec<f64> = with_model!(&self.inner, m => m.links().iter().map(|l| l.joint.limits.lower).collect());
+        let v: Vec<f64> =
+            with_model!(&self.inner, m => m.links().iter().map(|l| l.joint.limits.lower).collect());
         vec_out(py, &v)
     }
 
     /// Upper position limits (rad or m), shape (N,).
     #[getter]
     fn upper_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
-        let v: Vec<f64> = with_model!(&self.inner, m => m.links().iter().map(|l| l.joint.limits.upper).collect());
+        let v: Vec<f64> =
+            with_model!(&self.inner, m => m.links().iter().map(|l| l.joint.limits.upper).collect());
         vec_out(py, &v)
     }
 
@@ -337,6 +339,14 @@ impl PyModel {
     #[getter]
     fn motor_torque_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
         let v: Vec<f64> = with_model!(&self.inner, m => m.motor_torque_limits().to_vec());
+        vec_out(py, &v)
+    }
+
+    /// Rotor inertia reflected to the link side (kg·m²), shape (N,): the diagonal the mass
+    /// matrix adds to the rigid-body one.
+    #[getter]
+    fn armature<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
+        let v: Vec<f64> = with_model!(&self.inner, m => m.armature().to_vec());
         vec_out(py, &v)
     }
 

@@ -35,7 +35,8 @@ fn log_dict<'py, const N: usize>(
     let r = &log.records;
     let n = r.len();
     let d = PyDict::new(py);
-    let col = |f: &dyn Fn(&kvs_sim::TickRecord<N>) -> f64| -> Vec<f64> { r.iter().map(f).collect() };
+    let col =
+        |f: &dyn Fn(&kvs_sim::TickRecord<N>) -> f64| -> Vec<f64> { r.iter().map(f).collect() };
     let joints = |f: &dyn Fn(&kvs_sim::TickRecord<N>) -> kvs_core::nalgebra::SVector<f64, N>| {
         let v: Vec<f64> = r.iter().flat_map(|x| f(x).as_slice().to_vec()).collect();
         output(py, Some(n), &[N], v)
@@ -80,8 +81,14 @@ fn log_dict<'py, const N: usize>(
         vec3(&|x| x.estimate.map_or(nan, |e| e.lin_vel)),
     )?;
     d.set_item("position_error", vec3(&|x| x.pos_error))?;
-    d.set_item("position_error_norm", output(py, None, &[n], col(&|x| x.pos_error.norm())))?;
-    d.set_item("orientation_error", output(py, None, &[n], col(&|x| x.rot_error)))?;
+    d.set_item(
+        "position_error_norm",
+        output(py, None, &[n], col(&|x| x.pos_error.norm())),
+    )?;
+    d.set_item(
+        "orientation_error",
+        output(py, None, &[n], col(&|x| x.rot_error)),
+    )?;
     let in_view: Vec<bool> = r.iter().map(|x| x.in_view).collect();
     d.set_item("in_view", in_view.into_pyarray(py))?;
     let modes: Vec<&str> = r.iter().map(|x| x.mode).collect();
@@ -100,7 +107,10 @@ fn log_dict<'py, const N: usize>(
     Ok(d)
 }
 
-fn metrics_dict<'py, const N: usize>(py: Python<'py>, m: &Metrics<N>) -> PyResult<Bound<'py, PyDict>> {
+fn metrics_dict<'py, const N: usize>(
+    py: Python<'py>,
+    m: &Metrics<N>,
+) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("converge_time", m.converge_time)?;
     d.set_item("steady_from", m.steady_from)?;
@@ -164,7 +174,9 @@ fn run6(job: &Job) -> Result<(RunLog<6>, Vec<Telemetry<6>>, Metrics<6>), kvs_sim
         }
         _ => {
             let mut ctl = KvsController::new(&sc.model, sc.camera.mount, &job.cfg)
-                .map_err(|_| kvs_sim::SimError::config("controller", "invalid controller configuration"))?
+                .map_err(|_| {
+                    kvs_sim::SimError::config("controller", "invalid controller configuration")
+                })?
                 .with_name("kvs");
             let log = sc.run(&mut ctl)?;
             (log, std::mem::take(&mut ctl.telemetry))
@@ -262,4 +274,3 @@ pub(crate) fn run_scenario<'py>(
         finish(py, log, tel, m)
     }
 }
-

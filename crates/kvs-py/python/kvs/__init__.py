@@ -1,0 +1,59 @@
+"""kvs: kinematic visual servoing for vision-guided robot manipulators.
+
+The Rust controller of Wang, Lin and Tomizuka, *Design of Kinematic Controller for Real-time
+Vision Guided Robot Manipulators*, from Python:
+
+- :class:`Model` — robot models (presets, URDF), kinematics and dynamics on numpy arrays,
+  batched over many states.
+- :class:`Vsdc`, :class:`JacobianKvs`, :class:`OptimalKvs`, :class:`Rdc` — the pieces;
+  :class:`Controller` — the whole 1 kHz cascade.
+- :mod:`kvs.sim` — the paper's scenarios simulated in Rust.
+- Config objects (:class:`ControllerConfig`, ...) with units in their docstrings.
+- Errors: :class:`KvsError` and subclasses; bad arrays raise ``ValueError``.
+"""
+
+from __future__ import annotations
+
+from . import _kvs
+from ._config import ControllerConfig, KvsGains, OptimalConfig, QpConfig, RdcConfig, VsdcConfig
+from ._control import Controller, JacobianKvs, Model, Observation, OptimalKvs, Rdc, Vsdc
+from ._errors import (
+    ConfigError,
+    ControllerError,
+    EstimatorError,
+    IpcError,
+    KinematicsError,
+    KvsError,
+    ModelError,
+    SimError,
+    UrdfError,
+)
+from . import sim
+
+__version__ = _kvs.__version__
+
+__all__ = [
+    "Model",
+    "Observation",
+    "Controller",
+    "Vsdc",
+    "Rdc",
+    "JacobianKvs",
+    "OptimalKvs",
+    "ControllerConfig",
+    "VsdcConfig",
+    "RdcConfig",
+    "OptimalConfig",
+    "QpConfig",
+    "KvsGains",
+    "KvsError",
+    "ModelError",
+    "UrdfError",
+    "ConfigError",
+    "EstimatorError",
+    "KinematicsError",
+    "ControllerError",
+    "SimError",
+    "IpcError",
+    "sim",
+]
