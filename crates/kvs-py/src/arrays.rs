@@ -3,7 +3,7 @@
 
 use kvs_core::nalgebra::{Matrix3, SVector, Vector3};
 use kvs_core::Transform;
-use numpy::ndarray::{ArrayD, IxDyn};
+use numpy::ndarray::{ArrayD, ArrayViewD, IxDyn};
 use numpy::{IntoPyArray, PyArrayDyn, PyReadonlyArrayDyn};
 use pyo3::prelude::*;
 
@@ -40,17 +40,6 @@ pub(crate) fn floats(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<ArrayD<f64>
     Ok(a.as_array().to_owned())
 }
 
-/// Rejects NaN and infinities.
-pub(crate) fn check_finite(a: &ArrayD<f64>, name: &str) -> PyResult<()> {
-    if let Some(pos) = a.iter().position(|x| !x.is_finite()) {
-        return Err(value_err(format!(
-            "{name}: element {pos} (flat index) is not finite ({})",
-            a.iter().nth(pos).copied().unwrap_or(f64::NAN)
-        )));
-    }
-    Ok(())
-}
-
 fn shape_str(s: &[usize]) -> String {
     let inner: Vec<String> = s.iter().map(|d| d.to_string()).collect();
     if inner.len() == 1 {
@@ -67,7 +56,19 @@ pub(crate) fn items(
     name: &str,
     item: &[usize],
 ) -> PyResult<(Option<usize>, Vec<f64>)> {
+    // Fast path: a float64 array is read in place (any strides), copied once.
+    if let Ok(a) = obj.extract::<PyReadonlyArrayDyn<'_, f64>>() {
+        return items_of(a.as_array(), name, item);
+    }
     let a = floats(obj, name)?;
+    items_of(a.view(), name, item)
+}
+
+fn items_of(
+    a: ArrayViewD<'_, f64>,
+    name: &str,
+    item: &[usize],
+) -> PyResult<(Option<usize>, Vec<f64>)> {
     let s = a.shape();
     let batch = if s == item {
         None
@@ -83,8 +84,16 @@ pub(crate) fn items(
             shape_str(s)
         )));
     };
-    check_finite(&a, name)?;
-    let data: Vec<f64> = a.iter().copied().collect();
+    let data: Vec<f64> = match a.as_slice() {
+        Some(sl) => sl.to_vec(),
+        None => a.iter().copied().collect(),
+    };
+    if let Some(pos) = data.iter().position(|x| !x.is_finite()) {
+        return Err(value_err(format!(
+            "{name}: element {pos} (flat index) is not finite ({})",
+            data[pos]
+        )));
+    }
     Ok((batch, data))
 }
 

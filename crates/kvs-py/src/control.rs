@@ -588,7 +588,8 @@ impl PyRdc {
     #[new]
     fn new(model: &PyModel, config_json: &str) -> PyResult<Self> {
         let cfg = config::rdc(config_json)?;
-        let inner = from_model!(AnyRdc, &model.inner, m => RdcState { rdc: Rdc::default(), model: m.clone() });
+        let inner =
+            from_model!(AnyRdc, &model.inner, m => RdcState { rdc: Rdc::default(), model: *m });
         Ok(Self { inner, cfg })
     }
 
@@ -628,6 +629,7 @@ impl PyRdc {
     }
 }
 
+#[allow(clippy::large_enum_variant)]
 enum KvsLaw {
     Tailored(TailoredGeometry, TailoredConfig),
     Jacobian(JacobianConfig),
@@ -676,7 +678,7 @@ impl PyJacobianKvs {
                     KvsLaw::Tailored(g, t)
                 }
             };
-            KvsState { model: m.clone(), camera: CameraGeometry { frame, mount }, law: kl }
+            KvsState { model: *m, camera: CameraGeometry { frame, mount }, law: kl }
         });
         Ok(Self { inner, gains })
     }

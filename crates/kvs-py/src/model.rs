@@ -19,7 +19,9 @@ use crate::errors::{kvs_err, value_err, Kind};
 /// Largest number of joints the bindings handle.
 pub(crate) const MAX_DOF: usize = 7;
 
-/// A model of any supported number of joints.
+/// A model of any supported number of joints (`Model` is `Copy`; the size differences are
+/// the point).
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug)]
 pub(crate) enum AnyModel {
     D1(Model<1>),
@@ -126,9 +128,12 @@ fn map_states<const N: usize, const A: usize>(
     }
 }
 
+/// `A` joint-vector arguments sharing one batch length.
+type Args<const N: usize, const A: usize> = (Option<usize>, [Vec<SVector<f64, N>>; A]);
+
 fn collect<const N: usize, const A: usize>(
     parts: [(&Bound<'_, PyAny>, &str); A],
-) -> PyResult<(Option<usize>, [Vec<SVector<f64, N>>; A])> {
+) -> PyResult<Args<N, A>> {
     let mut batches = Vec::with_capacity(A);
     let mut vals: Vec<Vec<SVector<f64, N>>> = Vec::with_capacity(A);
     for (obj, name) in parts {
@@ -264,13 +269,13 @@ impl PyModel {
     fn with_tool(&self, placement: &Bound<'_, PyAny>) -> PyResult<Self> {
         let x = transform(placement, "placement")?;
         let inner = match &self.inner {
-            AnyModel::D1(m) => AnyModel::D1(m.clone().with_tool(x).map_err(model_err)?),
-            AnyModel::D2(m) => AnyModel::D2(m.clone().with_tool(x).map_err(model_err)?),
-            AnyModel::D3(m) => AnyModel::D3(m.clone().with_tool(x).map_err(model_err)?),
-            AnyModel::D4(m) => AnyModel::D4(m.clone().with_tool(x).map_err(model_err)?),
-            AnyModel::D5(m) => AnyModel::D5(m.clone().with_tool(x).map_err(model_err)?),
-            AnyModel::D6(m) => AnyModel::D6(m.clone().with_tool(x).map_err(model_err)?),
-            AnyModel::D7(m) => AnyModel::D7(m.clone().with_tool(x).map_err(model_err)?),
+            AnyModel::D1(m) => AnyModel::D1((*m).with_tool(x).map_err(model_err)?),
+            AnyModel::D2(m) => AnyModel::D2((*m).with_tool(x).map_err(model_err)?),
+            AnyModel::D3(m) => AnyModel::D3((*m).with_tool(x).map_err(model_err)?),
+            AnyModel::D4(m) => AnyModel::D4((*m).with_tool(x).map_err(model_err)?),
+            AnyModel::D5(m) => AnyModel::D5((*m).with_tool(x).map_err(model_err)?),
+            AnyModel::D6(m) => AnyModel::D6((*m).with_tool(x).map_err(model_err)?),
+            AnyModel::D7(m) => AnyModel::D7((*m).with_tool(x).map_err(model_err)?),
         };
         Ok(Self { inner })
     }

@@ -1,0 +1,55 @@
+"""The Python examples (examples/python) run end to end and print the paper's numbers."""
+
+import os
+import pathlib
+import re
+import subprocess
+import sys
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+EX = ROOT / "examples" / "python"
+
+pytest.importorskip("matplotlib")
+
+
+def run(name, tmp_path, *extra):
+    env = dict(os.environ, MPLBACKEND="Agg")
+    out = subprocess.run(
+        [sys.executable, str(EX / name), "--out", str(tmp_path), *extra],
+        capture_output=True, text=True, env=env, cwd=EX, timeout=600,
+    )
+    assert out.returncode == 0, out.stderr
+    return out.stdout
+
+
+def test_fig6(tmp_path):
+    text = run("fig6_tracking.py", tmp_path)
+    rms = float(re.search(r"kvs: .*RMS ([0-9.]+) mm", text).group(1))
+    assert rms < 2.5
+    assert (tmp_path / "py_fig6.png").stat().st_size > 20_000
+    assert (tmp_path / "py_fig6.mcap").stat().st_size > 10_000
+
+
+def test_fig7(tmp_path):
+    text = run("fig7_approach.py", tmp_path)
+    eq = float(re.search(r"equal gains: .*at 10 cm: ([0-9.]+) mm", text).group(1))
+    red = float(re.search(r"reduced approach gain: .*at 10 cm: ([0-9.]+) mm", text).group(1))
+    assert red < 0.5 * eq  # the reduced approach gain brings the tool in on-axis
+    assert (tmp_path / "py_fig7.png").exists()
+
+
+def test_fig8(tmp_path):
+    text = run("fig8_saturation.py", tmp_path)
+    clipped = float(re.search(r"fig8 gains: clipped ([0-9.]+) s", text).group(1))
+    assert clipped > 1.0
+    assert (tmp_path / "py_fig8.png").exists()
+
+
+def test_fig12_and_gain_sweep(tmp_path):
+    run("fig12_optimal.py", tmp_path, "--duration", "3")
+    assert (tmp_path / "py_fig12.png").exists()
+    text = run("gain_tuning.py", tmp_path, "--gains", "4,25", "--duration", "4")
+    assert len(re.findall(r"^\s+\d+\.\d\s", text, re.M)) == 2
+    assert (tmp_path / "py_gain_tuning.png").exists()
