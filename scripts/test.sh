@@ -5,7 +5,7 @@ cd "$(dirname "$0")/.."
 
 # Always ask pip: it is a no-op when everything is present, and catches a missing example-robot-data
 # (which has no importable module to probe).
-python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore pin example-robot-data numpy pytest mcap jsonschema
+python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore pin example-robot-data numpy pytest mcap jsonschema matplotlib pandas
 
 echo "== cargo test (workspace, all features)"
 cargo test --workspace --all-features
@@ -13,6 +13,8 @@ echo "== no_std build of kvs-core"
 cargo check -p kvs-core --no-default-features
 echo "== cargo package -p kvs-core"
 cargo package -p kvs-core --allow-dirty --quiet
-echo "== Python checks: Pinocchio cross-check, MCAP log and plots read back"
+echo "== Python package kvs (crates/kvs-py, built by maturin)"
+python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore ./crates/kvs-py
+echo "== Python checks: Pinocchio cross-check, MCAP log and plots read back, the kvs package"
 cargo build --quiet --example crosscheck --example m16ib_swinging
 KVS_REBUILD=0 python3 -m pytest -q tests/python

@@ -50,6 +50,15 @@ def main():
     batch = show("Python batch of 10000 (per state)", [x / 10_000 for x in per_call(lambda: m.rnea(qs, qs, qs), 1, 30)])
     print(f"per-call overhead: {(py - rust) * 1e9:.0f} ns ({py / rust:.1f}x the Rust call); "
           f"batched: {batch / rust:.2f}x")
+    try:  # context: the same call through Pinocchio's own Python bindings
+        import pinocchio as pin
+
+        pm = pin.buildModelFromUrdf(str(__import__("pathlib").Path(__file__).resolve().parents[2]
+                                         / "crates" / "kvs-core" / "models" / "m16ib.urdf"))
+        pd = pm.createData()
+        show("Python pin.rnea (per call)", per_call(lambda: pin.rnea(pm, pd, q, q, q), 2000, 50))
+    except ImportError:
+        pass
     print("== 10 s scenario (Fig. 6 settings, flexible plant)")
     rs, ps = [], []
     cfg = kvs.ControllerConfig.fig6()

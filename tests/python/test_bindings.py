@@ -441,6 +441,9 @@ def test_fig6_scenario_from_python_matches_the_readme(tmp_path):
     assert log["q"].shape == (8001, 6) and log["t"][-1] == pytest.approx(8.0)
     np.testing.assert_allclose(log["position_error_norm"], np.linalg.norm(log["position_error"], axis=1))
     assert (tmp_path / "run.mcap").stat().st_size > 10_000
+    pd = pytest.importorskip("pandas")
+    df = r.to_pandas()
+    assert isinstance(df, pd.DataFrame) and len(df) == 8001 and df.index.name == "t"
     cols = r.columns()
     assert "q_5" in cols and "position_error_z" in cols and len(cols["t"]) == 8001
     base = kvs.sim.run(controller="baseline", duration=4.0)
