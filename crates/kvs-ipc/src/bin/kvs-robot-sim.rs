@@ -1,0 +1,121 @@
+//! `kvs-robot-sim`: the simulated M-16iB-like robot and its eye-in-hand camera on the kvs
+//! services, in real time (1 kHz joint states, 30 Hz camera with 33 ms latency) — the Fig. 6
+//! scenario with the controller in another process. Prints (and optionally writes) a JSON
+//! summary: the tracking metrics, the link counters and the round-trip latency.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use kvs_ipc::process::Wait;
+use kvs_ipc::robot::Remote;
+use kvs_ipc::{node, Names, Ports};
+use kvs_sim::{Metrics, MetricsConfig, Scenario};
+
+const HELP: &str = "\
+kvs-robot-sim — the simulated robot and camera of the Fig. 6 scenario on the kvs services
+
+USAGE:
+    kvs-robot-sim [--prefix kvs/m16ib] [--duration 8] [--wait spin|event] [--lost-after 5]
+                  [--connect-timeout 20] [--cpu N] [--summary FILE.json]
+
+Publishes <prefix>/joint_state (1 kHz) and <prefix>/vision (30 Hz, 33 ms late), applies
+<prefix>/command. Waits for a controller to answer before the clock starts.";
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.iter().any(|a| a == "-h" || a == "--help") {
+        println!("{HELP}");
+        return ExitCode::SUCCESS;
+    }
+    let mut prefix = "kvs/m16ib".to_string();
+    let mut duration = 8.0;
+    let mut wait = Wait::Spin;
+    let mut lost_after = 5u64;
+    let mut connect = 20.0;
+    let mut summary: Option<PathBuf> = None;
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        let v = it.next();
+        let ok = match (a.as_str(), v) {
+            ("--prefix", Some(v)) => {
+                prefix = v.clone();
+                true
+            }
+            ("--duration", Some(v)) => v.parse().map(|x| duration = x).is_ok(),
+            ("--wait", Some(v)) => match v.as_str() {
+                "spin" => {
+                    wait = Wait::Spin;
+                    true
+                }
+                "event" => {
+                    wait = Wait::Event;
+                    true
+                }
+                _ => false,
+            },
+            ("--lost-after", Some(v)) => v.parse().map(|x| lost_after = x).is_ok(),
+            ("--connect-timeout", Some(v)) => v.parse().map(|x| connect = x).is_ok(),
+            ("--cpu", Some(v)) => match v.parse::<usize>() {
+                Ok(c) => kvs_ipc::pin_to_cpu(c).is_ok(),
+                Err(_) => false,
+            },
+            ("--summary", Some(v)) => {
+                summary = Some(PathBuf::from(v));
+                true
+            }
+            _ => false,
+        };
+        if !ok {
+            eprintln!("kvs-robot-sim: bad argument {a:?} (see --help)");
+            return ExitCode::from(2);
+        }
+    }
+    match run(&prefix, duration, wait, lost_after, connect, summary) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("kvs-robot-sim: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn run(
+    prefix: &str,
+    duration: f64,
+    wait: Wait,
+    lost_after: u64,
+    connect: f64,
+    summary: Option<PathBuf>,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let mut sc = Scenario::m16ib_swinging()?;
+    sc.duration = duration;
+    let node = node(&format!("kvs-robot-sim-{}", std::process::id()))?;
+    let ports = Ports::new(&node, Names::new(prefix)?);
+    let mut remote = Remote::new(&ports, &sc.model, sc.dt, wait, lost_after)?;
+    let mut plant = kvs_sim::Plant::new(&sc.model, sc.plant, &sc.q0)?;
+    let first = plant.measure(sc.dt);
+    eprintln!("kvs-robot-sim: prefix {prefix:?}, waiting for a controller");
+    if !remote.connect(&first, Duration::from_secs_f64(connect))? {
+        return Err(format!("no controller answered on {prefix:?} within {connect} s").into());
+    }
+    let log = sc.run(&mut remote)?;
+    let m = Metrics::compute(&log, &MetricsConfig::default());
+    let link = remote.finish_stats();
+    let out = serde_json::json!({
+        "converge_time": m.converge_time,
+        "rms_position": m.rms_position,
+        "max_position": m.max_position,
+        "rms_orientation": m.rms_orientation,
+        "peak_torque_ratio": m.peak_torque_ratio,
+        "velocity_violations": m.velocity_violations,
+        "outcome": format!("{:?}", log.outcome),
+        "link": link,
+    });
+    let text = serde_json::to_string_pretty(&out)?;
+    println!("{text}");
+    if let Some(p) = summary {
+        std::fs::write(p, text)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,169 @@
+//! Logging off the tick path: the tick pushes a fixed-size record into a bounded lock-free
+//! queue (drop-and-count when full, never blocks, never allocates); a separate thread drains it
+//! into an MCAP file (JSON messages, one channel, a JSON schema — plottable in Foxglove).
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use crossbeam_queue::ArrayQueue;
+use serde_json::json;
+
+use crate::msg::{ControlCommand, ControllerStatus, MAX_JOINTS};
+use crate::IpcError;
+
+/// One tick as logged.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Record {
+    /// The status published this tick.
+    pub status: ControllerStatus,
+    /// The command published this tick.
+    pub command: ControlCommand,
+    /// Measured joint positions (rad).
+    pub q: [f64; MAX_JOINTS],
+    /// Measured joint velocities (rad/s).
+    pub qd: [f64; MAX_JOINTS],
+}
+
+/// The logging thread and its queue.
+pub struct Logger {
+    queue: Arc<ArrayQueue<Record>>,
+    dropped: Arc<AtomicU64>,
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<Result<u64, IpcError>>>,
+}
+
+const SCHEMA: &str = r#"{"type":"object","properties":{"t":{"type":"number"},"mode":{"type":"integer"},"position_error":{"type":"array","items":{"type":"number"}},"orientation_error":{"type":"number"},"peak_torque_ratio":{"type":"number"},"staleness":{"type":"number"},"tick_us":{"type":"number"},"tau":{"type":"array","items":{"type":"number"}},"q":{"type":"array","items":{"type":"number"}},"qd":{"type":"array","items":{"type":"number"}},"q_d":{"type":"array","items":{"type":"number"}},"qd_d":{"type":"array","items":{"type":"number"}},"counters":{"type":"object"}}}"#;
+
+impl Logger {
+    /// Starts the thread writing to `path` with a queue of `capacity` records.
+    pub fn start(path: &Path, capacity: usize) -> Result<Self, IpcError> {
+        if capacity == 0 {
+            return Err(IpcError::Config("log.queue must be > 0".into()));
+        }
+        if let Some(dir) = path.parent() {
+            if !dir.as_os_str().is_empty() {
+                std::fs::create_dir_all(dir)
+                    .map_err(|e| IpcError::Io(format!("{}: {e}", dir.display())))?;
+            }
+        }
+        let file =
+            File::create(path).map_err(|e| IpcError::Io(format!("{}: {e}", path.display())))?;
+        let queue = Arc::new(ArrayQueue::new(capacity));
+        let dropped = Arc::new(AtomicU64::new(0));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (q, s) = (queue.clone(), stop.clone());
+        let thread = std::thread::Builder::new()
+            .name("kvs-log".into())
+            .spawn(move || write_loop(BufWriter::new(file), &q, &s))
+            .map_err(|e| IpcError::Io(e.to_string()))?;
+        Ok(Self {
+            queue,
+            dropped,
+            stop,
+            thread: Some(thread),
+        })
+    }
+
+    /// Queues a record; when the queue is full the record is dropped and counted.
+    pub fn push(&self, r: Record) {
+        if self.queue.push(r).is_err() {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// Records dropped so far.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+
+    /// Drains the queue, closes the file and returns the number of records written.
+    pub fn finish(mut self) -> Result<u64, IpcError> {
+        self.stop.store(true, Ordering::Release);
+        match self.thread.take() {
+            Some(t) => t
+                .join()
+                .map_err(|_| IpcError::Io("the logging thread panicked".into()))?,
+            None => Ok(0),
+        }
+    }
+}
+
+impl Drop for Logger {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Release);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+fn write_loop(
+    w: BufWriter<File>,
+    q: &ArrayQueue<Record>,
+    stop: &AtomicBool,
+) -> Result<u64, IpcError> {
+    let io = |e: mcap::McapError| IpcError::Io(e.to_string());
+    let mut wr = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .profile("")
+        .create(w)
+        .map_err(io)?;
+    let sid = wr
+        .add_schema("kvs.ControllerStatus", "jsonschema", SCHEMA.as_bytes())
+        .map_err(io)?;
+    let ch = wr
+        .add_channel(sid, "/kvs/controller", "json", &BTreeMap::new())
+        .map_err(io)?;
+    let mut n: u64 = 0;
+    loop {
+        let done = stop.load(Ordering::Acquire);
+        while let Some(r) = q.pop() {
+            n += 1;
+            let k = (r.command.n as usize).min(MAX_JOINTS);
+            let s = &r.status;
+            let v = json!({
+                "t": s.header.stamp_ns as f64 * 1e-9,
+                "mode": s.mode,
+                "position_error": s.position_error,
+                "orientation_error": s.orientation_error,
+                "peak_torque_ratio": s.peak_torque_ratio,
+                "staleness": if s.staleness.is_finite() { s.staleness } else { -1.0 },
+                "tick_us": s.tick_ns as f64 * 1e-3,
+                "tau": &r.command.tau[..k],
+                "q": &r.q[..k],
+                "qd": &r.qd[..k],
+                "q_d": &r.command.q_d[..k],
+                "qd_d": &r.command.qd_d[..k],
+                "counters": {
+                    "joint_gaps": s.joint_gaps, "joint_reordered": s.joint_reordered,
+                    "deadline_ticks": s.deadline_ticks, "vision_gaps": s.vision_gaps,
+                    "vision_reordered": s.vision_reordered, "log_dropped": s.log_dropped,
+                    "bad_joint_ticks": s.bad_joint_ticks,
+                },
+            });
+            let bytes = serde_json::to_vec(&v).map_err(|e| IpcError::Io(e.to_string()))?;
+            wr.write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: ch,
+                    sequence: n as u32,
+                    log_time: s.header.stamp_ns,
+                    publish_time: s.header.send_ns,
+                },
+                &bytes,
+            )
+            .map_err(io)?;
+        }
+        if done {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    wr.finish().map_err(io)?;
+    Ok(n)
+}

@@ -1,0 +1,202 @@
+//! The messages: `#[repr(C)]`, fixed-size, self-contained (no pointers), with stable type names
+//! (`kvs::JointState`, ...) so processes built separately — and the Python package — agree on
+//! them. Every message starts with a [`Header`]. Times are nanoseconds on the monotonic clock
+//! ([`crate::monotonic_ns`]); vectors hold up to [`MAX_JOINTS`] joints, `n` says how many are
+//! used.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Largest number of joints a message carries.
+pub const MAX_JOINTS: usize = 8;
+
+/// The header of every message.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("kvs::Header")]
+pub struct Header {
+    /// Sequence number, per sender, from 1.
+    pub seq: u64,
+    /// When the data was captured (joint sample, camera exposure) (ns, monotonic).
+    pub stamp_ns: u64,
+    /// When the message was sent (ns, monotonic).
+    pub send_ns: u64,
+    /// Sender id (configurable; distinguishes several drivers or cameras).
+    pub source: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+}
+
+/// A message with a header.
+pub trait Payload: ZeroCopySend + Copy + core::fmt::Debug + 'static {
+    /// The header.
+    fn header(&self) -> &Header;
+    /// The header, mutable.
+    fn header_mut(&mut self) -> &mut Header;
+}
+
+macro_rules! payload {
+    ($t:ty) => {
+        impl Payload for $t {
+            fn header(&self) -> &Header {
+                &self.header
+            }
+            fn header_mut(&mut self) -> &mut Header {
+                &mut self.header
+            }
+        }
+    };
+}
+
+/// Robot driver → controller, once per control period: the measured joint state.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("kvs::JointState")]
+pub struct JointState {
+    /// Header; `stamp_ns` is when the joints were sampled.
+    pub header: Header,
+    /// Joints used.
+    pub n: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// Joint positions (rad or m, link side).
+    pub q: [f64; MAX_JOINTS],
+    /// Joint velocities (rad/s or m/s).
+    pub qd: [f64; MAX_JOINTS],
+    /// Measured (or applied) joint torques (N·m), if the driver has them (else zeros).
+    pub tau: [f64; MAX_JOINTS],
+}
+
+/// Vision pipeline → controller: the target pose in the camera frame.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("kvs::VisionMeasurement")]
+pub struct VisionMeasurement {
+    /// Header; `stamp_ns` is the capture (exposure) time.
+    pub header: Header,
+    /// Target position in the camera frame (m).
+    pub position: [f64; 3],
+    /// Target orientation in the camera frame, row-major 3×3 (valid if `has_rotation != 0`).
+    pub rotation: [f64; 9],
+    /// 1: `rotation` is measured; 0: position only.
+    pub has_rotation: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// Detection quality in [0, 1] (1: best; informational).
+    pub quality: f64,
+    /// Position variances (m², camera axes) and orientation variances (rad²), or zeros for
+    /// "use the configured noise".
+    pub variance: [f64; 6],
+}
+
+/// Controller → robot driver, one per joint state: the torque command and the references.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("kvs::ControlCommand")]
+pub struct ControlCommand {
+    /// Header; `stamp_ns` is the `stamp_ns` of the joint state this answers.
+    pub header: Header,
+    /// Sequence number of the joint state this command answers (0: issued by the deadline
+    /// guard without a new joint state).
+    pub answers: u64,
+    /// Joints used.
+    pub n: u32,
+    /// Controller mode: see [`Mode`].
+    pub mode: u32,
+    /// Torque command (N·m, link side), within the limits.
+    pub tau: [f64; MAX_JOINTS],
+    /// Position reference (rad).
+    pub q_d: [f64; MAX_JOINTS],
+    /// Velocity reference (rad/s).
+    pub qd_d: [f64; MAX_JOINTS],
+    /// Acceleration reference (rad/s²).
+    pub qdd_d: [f64; MAX_JOINTS],
+}
+
+/// Controller modes on the wire.
+#[repr(u32)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// Not engaged.
+    Idle = 0,
+    /// Catching up.
+    Approach = 1,
+    /// Tracking.
+    Track = 2,
+    /// Target lost: holding.
+    Hold = 3,
+    /// Joint data stale or invalid, or shutting down: gravity hold, torque-limited.
+    SafeStop = 4,
+}
+
+impl Mode {
+    /// From the controller's mode.
+    pub fn from_core(m: kvs_core::controller::Mode) -> Self {
+        use kvs_core::controller::Mode as M;
+        match m {
+            M::Idle => Mode::Idle,
+            M::Approach => Mode::Approach,
+            M::Track => Mode::Track,
+            M::Hold => Mode::Hold,
+            M::SafeStop => Mode::SafeStop,
+        }
+    }
+
+    /// From the wire value (unknown values read as `SafeStop`).
+    pub fn from_u32(v: u32) -> Self {
+        match v {
+            0 => Mode::Idle,
+            1 => Mode::Approach,
+            2 => Mode::Track,
+            3 => Mode::Hold,
+            _ => Mode::SafeStop,
+        }
+    }
+}
+
+/// Controller → anyone (monitoring, Python), once per tick: the telemetry.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("kvs::ControllerStatus")]
+pub struct ControllerStatus {
+    /// Header; `stamp_ns` is the tick time.
+    pub header: Header,
+    /// [`Mode`].
+    pub mode: u32,
+    /// Joints clipped at their torque limit this tick (bit mask).
+    pub joints_clipped: u32,
+    /// Estimator status: 0 uninitialized, 1 tracking, 2 coasting, 3 lost.
+    pub estimator: u32,
+    /// 1 if a shutdown was requested and this is the final status.
+    pub final_status: u32,
+    /// Estimated target − tool position (m, base frame).
+    pub position_error: [f64; 3],
+    /// Estimated orientation error (rad).
+    pub orientation_error: f64,
+    /// Largest requested |τ|/τ_max this tick.
+    pub peak_torque_ratio: f64,
+    /// Time since the last fused camera capture (s).
+    pub staleness: f64,
+    /// Time the tick's computation took (ns).
+    pub tick_ns: u64,
+    /// Ticks so far.
+    pub ticks: u64,
+    /// Joint-state sequence gaps so far.
+    pub joint_gaps: u64,
+    /// Joint states dropped as reordered or duplicate.
+    pub joint_reordered: u64,
+    /// Ticks issued by the deadline guard (no joint state in time).
+    pub deadline_ticks: u64,
+    /// Vision sequence gaps.
+    pub vision_gaps: u64,
+    /// Vision measurements dropped as reordered or duplicate.
+    pub vision_reordered: u64,
+    /// Log records dropped because the logging queue was full.
+    pub log_dropped: u64,
+    /// Ticks whose joint data the controller rejected (stale, non-finite, backwards).
+    pub bad_joint_ticks: u64,
+}
+
+payload!(JointState);
+payload!(VisionMeasurement);
+payload!(ControlCommand);
+payload!(ControllerStatus);

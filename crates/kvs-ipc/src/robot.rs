@@ -1,0 +1,274 @@
+//! The simulated robot and camera on the IPC services (`kvs-robot-sim`): a
+//! [`kvs_sim::Controller`] whose "controller" is another process. Each tick it waits for the
+//! tick's wall-clock time, publishes the vision measurement that arrived (with its capture
+//! time) and the joint state, then waits for the command answering that joint state until the
+//! next tick is due. Missing commands are counted; after `lost_after` consecutive misses the
+//! controller is declared lost (the time is recorded) and the joints are held with gravity
+//! compensation, torque-limited — what a drive does when its controller disappears.
+
+use std::time::Duration;
+
+use kvs_core::dynamics::gravity;
+use kvs_core::nalgebra::SVector;
+use kvs_core::{Data, Model};
+use kvs_sim::{ControlInput, ControlOutput, JointMeasurement};
+use serde::Serialize;
+
+use crate::msg::{ControlCommand, JointState, Mode, VisionMeasurement, MAX_JOINTS};
+use crate::process::Wait;
+use crate::{monotonic_ns, IpcError, Ports, Receiver, Sender};
+
+/// What the robot side saw of the link.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct LinkStats {
+    /// Joint states published (ticks).
+    pub ticks: u64,
+    /// Commands applied in time (answering the tick's joint state).
+    pub commands: u64,
+    /// Ticks without a command in time.
+    pub missed: u64,
+    /// Commands that arrived after their tick (discarded).
+    pub late: u64,
+    /// Time the controller was declared lost (s, scenario time), if it was.
+    pub lost_at: Option<f64>,
+    /// Time of the last command applied (s, scenario time).
+    pub last_command_at: Option<f64>,
+    /// Time from the last command before the loss to the loss being declared (s): the
+    /// detection delay.
+    pub lost_detect_delay: Option<f64>,
+    /// Round-trip latency, joint state sent → command received (µs): median.
+    pub latency_us_median: f64,
+    /// 99th percentile (µs).
+    pub latency_us_p99: f64,
+    /// Largest (µs).
+    pub latency_us_max: f64,
+    /// Commands in safe-stop mode.
+    pub safe_stop_commands: u64,
+}
+
+/// The remote-controller adapter.
+pub struct Remote<const N: usize> {
+    js_tx: Sender<JointState>,
+    vis_tx: Sender<VisionMeasurement>,
+    cmd_rx: Receiver<ControlCommand>,
+    model: Model<N>,
+    data: Data<N>,
+    dt: f64,
+    wait: Wait,
+    lost_after: u64,
+    t0_ns: u64,
+    last: Option<ControlCommand>,
+    consecutive_missed: u64,
+    latencies_ns: Vec<u32>,
+    /// The counters.
+    pub stats: LinkStats,
+}
+
+impl<const N: usize> Remote<N> {
+    /// Opens the robot's ports: publishes joint states and vision, receives commands.
+    pub fn new(
+        ports: &Ports<'_>,
+        model: &Model<N>,
+        dt: f64,
+        wait: Wait,
+        lost_after: u64,
+    ) -> Result<Self, IpcError> {
+        Ok(Self {
+            js_tx: ports.sender("joint_state", 1)?,
+            vis_tx: ports.sender("vision", 2)?,
+            cmd_rx: ports.receiver("command")?,
+            model: *model,
+            data: Data::new(model),
+            dt,
+            wait,
+            lost_after: lost_after.max(1),
+            t0_ns: 0,
+            last: None,
+            consecutive_missed: 0,
+            latencies_ns: Vec::with_capacity(1 << 20),
+            stats: LinkStats::default(),
+        })
+    }
+
+    /// Handshake: publishes the initial joint state every millisecond until a controller answers
+    /// (or `timeout` passes); returns whether one did. The scenario clock starts after it.
+    pub fn connect(
+        &mut self,
+        joints: &JointMeasurement<N>,
+        timeout: Duration,
+    ) -> Result<bool, IpcError> {
+        let until = monotonic_ns() + timeout.as_nanos() as u64;
+        while monotonic_ns() < until {
+            let seq = self.publish_joints(joints)?;
+            let t_end = monotonic_ns() + 1_000_000;
+            while monotonic_ns() < t_end {
+                if let Some(c) = self.cmd_rx.try_recv()? {
+                    if c.answers == seq {
+                        self.t0_ns = monotonic_ns();
+                        return Ok(true);
+                    }
+                }
+                self.cmd_rx.wait(Duration::from_micros(200))?;
+            }
+        }
+        Ok(false)
+    }
+
+    fn publish_joints(&mut self, j: &JointMeasurement<N>) -> Result<u64, IpcError> {
+        let mut q = [0.0; MAX_JOINTS];
+        let mut qd = [0.0; MAX_JOINTS];
+        q[..N].copy_from_slice(j.q.as_slice());
+        qd[..N].copy_from_slice(j.qd.as_slice());
+        self.js_tx.send(JointState {
+            header: crate::msg::Header {
+                stamp_ns: monotonic_ns(),
+                ..Default::default()
+            },
+            n: N as u32,
+            reserved: 0,
+            q,
+            qd,
+            tau: [0.0; MAX_JOINTS],
+        })
+    }
+
+    fn sleep_until(&self, t_ns: u64) {
+        loop {
+            let now = monotonic_ns();
+            if now >= t_ns {
+                return;
+            }
+            let left = t_ns - now;
+            if left > 300_000 {
+                std::thread::sleep(Duration::from_nanos(left - 200_000));
+            } else {
+                std::hint::spin_loop();
+            }
+        }
+    }
+
+    /// The latency percentiles, computed from the samples so far.
+    pub fn finish_stats(&mut self) -> LinkStats {
+        let mut l = self.latencies_ns.clone();
+        l.sort_unstable();
+        if !l.is_empty() {
+            let at = |p: f64| l[((l.len() - 1) as f64 * p).round() as usize] as f64 * 1e-3;
+            self.stats.latency_us_median = at(0.5);
+            self.stats.latency_us_p99 = at(0.99);
+            self.stats.latency_us_max = at(1.0);
+        }
+        self.stats.clone()
+    }
+
+    fn tick(
+        &mut self,
+        input: &ControlInput<'_, N>,
+        out: &mut ControlOutput<N>,
+    ) -> Result<(), IpcError> {
+        let due = self.t0_ns + (input.t * 1e9) as u64;
+        self.sleep_until(due);
+        if let Some(v) = input.vision {
+            let r = v.pose.rot;
+            let mut rot = [0.0; 9];
+            for k in 0..9 {
+                rot[k] = r[(k / 3, k % 3)];
+            }
+            self.vis_tx.send(VisionMeasurement {
+                header: crate::msg::Header {
+                    stamp_ns: self.t0_ns + (v.capture_time * 1e9) as u64,
+                    ..Default::default()
+                },
+                position: v.pose.trans.into(),
+                rotation: rot,
+                has_rotation: 1,
+                reserved: 0,
+                quality: 1.0,
+                variance: [0.0; 6],
+            })?;
+        }
+        let seq = self.publish_joints(input.joints)?;
+        let sent = monotonic_ns();
+        self.stats.ticks += 1;
+        let give_up = due + (self.dt * 0.9e9) as u64;
+        let mut got: Option<ControlCommand> = None;
+        loop {
+            while let Some(c) = self.cmd_rx.try_recv()? {
+                if c.answers == seq {
+                    got = Some(c);
+                } else if c.answers != 0 {
+                    self.stats.late += 1;
+                }
+            }
+            if got.is_some() {
+                break;
+            }
+            let now = monotonic_ns();
+            if now >= give_up {
+                break;
+            }
+            match self.wait {
+                Wait::Event => {
+                    self.cmd_rx.wait(Duration::from_nanos(give_up - now))?;
+                }
+                _ => std::hint::spin_loop(),
+            }
+        }
+        match got {
+            Some(c) => {
+                let lat = monotonic_ns() - sent;
+                self.latencies_ns.push(lat.min(u64::from(u32::MAX)) as u32);
+                self.stats.commands += 1;
+                self.stats.last_command_at = Some(input.t);
+                if c.mode == Mode::SafeStop as u32 {
+                    self.stats.safe_stop_commands += 1;
+                }
+                self.consecutive_missed = 0;
+                self.last = Some(c);
+            }
+            None => {
+                self.stats.missed += 1;
+                self.consecutive_missed += 1;
+                if self.consecutive_missed >= self.lost_after && self.stats.lost_at.is_none() {
+                    self.stats.lost_at = Some(input.t);
+                    self.stats.lost_detect_delay = self.stats.last_command_at.map(|t| input.t - t);
+                }
+            }
+        }
+        if self.stats.lost_at.is_some() && self.consecutive_missed > 0 {
+            // Controller lost: gravity hold, half the torque limits.
+            let g = *gravity(&self.model, &mut self.data, &input.joints.q);
+            let lim = self.model.link_torque_limits();
+            out.tau = SVector::from_fn(|i, _| g[i].clamp(-0.5 * lim[i], 0.5 * lim[i]));
+            out.mode = "lost";
+        } else if let Some(c) = &self.last {
+            out.tau = SVector::from_column_slice(&c.tau[..N]);
+            out.q_ref = SVector::from_column_slice(&c.q_d[..N]);
+            out.qd_ref = SVector::from_column_slice(&c.qd_d[..N]);
+            out.qdd_ref = SVector::from_column_slice(&c.qdd_d[..N]);
+            out.mode = match Mode::from_u32(c.mode) {
+                Mode::Idle => "idle",
+                Mode::Approach => "approach",
+                Mode::Track => "track",
+                Mode::Hold => "hold",
+                Mode::SafeStop => "safe_stop",
+            };
+        }
+        Ok(())
+    }
+}
+
+impl<const N: usize> kvs_sim::Controller<N> for Remote<N> {
+    fn name(&self) -> &str {
+        "kvs-controller over iceoryx2"
+    }
+
+    fn update(&mut self, input: &ControlInput<'_, N>, out: &mut ControlOutput<N>) {
+        if let Err(e) = self.tick(input, out) {
+            eprintln!(
+                "kvs-robot-sim: transport error at t = {:.3} s: {e}",
+                input.t
+            );
+            self.stats.missed += 1;
+        }
+    }
+}

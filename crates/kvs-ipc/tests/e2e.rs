@@ -1,0 +1,190 @@
+//! End to end over shared memory: `kvs-robot-sim` (plant + camera, real time) and
+//! `kvs-controller` as separate processes on the Fig. 6 scenario.
+//!
+//! 1. The tracking metrics match the in-process simulation of the same scenario and controller
+//!    configuration: convergence within 0.3 s, steady-state RMS within 1 mm; at least 99 % of
+//!    the ticks got their command in time; SIGINT stops the controller cleanly with a final
+//!    safe-stop command; the MCAP log is written.
+//! 2. The controller is killed (SIGKILL) mid-run: the robot side declares it lost within a few
+//!    ticks; a new controller started on the same services (no manual clean-up of the shared
+//!    memory) takes over.
+//!
+//! The joint-data timeout and the deadline guard are 50 ms here instead of the sample's 5 ms:
+//! this shared development VM stalls processes for several milliseconds now and then, and a
+//! stale-data safe stop latches by design.
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use kvs_ipc::process::{ProcessConfig, Wait};
+use kvs_sim::{Metrics, MetricsConfig, Scenario};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn tmp_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("kvs-e2e-{}-{tag}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn config(dir: &Path, prefix: &str) -> (PathBuf, ProcessConfig) {
+    let mut cfg = ProcessConfig::load(&root().join("configs/kvs-controller.toml"))
+        .expect("the shipped sample config loads");
+    cfg.ipc.prefix = prefix.to_owned();
+    cfg.ipc.wait = Wait::Spin;
+    cfg.ipc.deadline = 0.05;
+    cfg.controller.modes.joint_timeout = 0.05;
+    if let Some(l) = cfg.log.as_mut() {
+        l.mcap = dir.join("controller.mcap");
+    }
+    let path = dir.join("controller.toml");
+    std::fs::write(&path, toml::to_string(&cfg).unwrap()).unwrap();
+    (path, cfg)
+}
+
+fn controller(cfg: &Path) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_kvs-controller"))
+        .args(["--config", cfg.to_str().unwrap()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start kvs-controller")
+}
+
+fn robot(prefix: &str, duration: f64, summary: &Path) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_kvs-robot-sim"))
+        .args([
+            "--prefix",
+            prefix,
+            "--duration",
+            &duration.to_string(),
+            "--summary",
+            summary.to_str().unwrap(),
+            "--cpu",
+            "0", // the controller is pinned to CPU 1 by the sample config
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start kvs-robot-sim")
+}
+
+fn wait(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
+    let t0 = Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            return s;
+        }
+        if t0.elapsed() > limit {
+            let _ = child.kill();
+            panic!("process did not finish within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn signal(child: &Child, sig: &str) {
+    let ok = Command::new("kill")
+        .args([sig, &child.id().to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "kill {sig} failed");
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+#[test]
+fn two_processes_track_like_the_in_process_simulation_and_survive_a_controller_crash() {
+    let prefix = format!("kvs/e2e-{}-a", std::process::id());
+    let dir = tmp_dir("a");
+    let (cfg_path, cfg) = config(&dir, &prefix);
+    let summary = dir.join("robot.json");
+    let duration = 4.0;
+
+    let mut ctl = controller(&cfg_path);
+    let mut rob = robot(&prefix, duration, &summary);
+    assert!(wait(&mut rob, Duration::from_secs(120)).success());
+    signal(&ctl, "-INT");
+    assert!(
+        wait(&mut ctl, Duration::from_secs(20)).success(),
+        "clean stop on SIGINT"
+    );
+    let mut out = String::new();
+    ctl.stdout.take().unwrap().read_to_string(&mut out).unwrap();
+    let cs: serde_json::Value = serde_json::from_str(out.trim()).expect("controller summary");
+    let rs = json(&summary);
+
+    // In-process reference: the same scenario and controller configuration.
+    let mut sc = Scenario::m16ib_swinging().unwrap();
+    sc.duration = duration;
+    let (log, _) = kvs_sim::paper::run_cascade(&sc, &cfg.controller, "in-process").unwrap();
+    let m = Metrics::compute(&log, &MetricsConfig::default());
+    let tc_ipc = rs["converge_time"].as_f64().expect("converged over IPC");
+    let tc_ref = m.converge_time.expect("converged in process");
+    let rms_ipc = rs["rms_position"].as_f64().unwrap();
+    eprintln!(
+        "in-process: converge {tc_ref:.3} s, RMS {:.2} mm; over IPC: converge {tc_ipc:.3} s, RMS {:.2} mm; link {}; controller {}",
+        m.rms_position * 1e3,
+        rms_ipc * 1e3,
+        rs["link"],
+        cs
+    );
+    assert!((tc_ipc - tc_ref).abs() <= 0.3, "{tc_ipc} vs {tc_ref}");
+    assert!(
+        (rms_ipc - m.rms_position).abs() <= 1e-3,
+        "{rms_ipc} vs {}",
+        m.rms_position
+    );
+    let link = &rs["link"];
+    let ticks = link["ticks"].as_f64().unwrap();
+    assert_eq!(ticks, (duration / sc.dt).round() + 1.0);
+    assert!(link["commands"].as_f64().unwrap() >= 0.99 * ticks, "{link}");
+    assert!(link["lost_at"].is_null());
+    assert!(cs["ticks"].as_u64().unwrap() as f64 >= 0.99 * ticks);
+    assert_eq!(cs["joint_reordered"], 0);
+    assert!(cs["log_written"].as_u64().unwrap() > 0);
+    assert!(dir.join("controller.mcap").metadata().unwrap().len() > 1000);
+
+    // 2. Kill the controller mid-run, then start a new one on the same services.
+    let prefix = format!("kvs/e2e-{}-b", std::process::id());
+    let dir = tmp_dir("b");
+    let (cfg_path, _) = config(&dir, &prefix);
+    let summary = dir.join("robot.json");
+    let mut ctl = controller(&cfg_path);
+    let mut rob = robot(&prefix, 5.0, &summary);
+    std::thread::sleep(Duration::from_millis(2000));
+    ctl.kill().unwrap(); // SIGKILL: no clean-up on the controller's side
+    let _ = ctl.wait();
+    std::thread::sleep(Duration::from_millis(500));
+    let mut ctl2 = controller(&cfg_path);
+    assert!(wait(&mut rob, Duration::from_secs(120)).success());
+    signal(&ctl2, "-INT");
+    assert!(wait(&mut ctl2, Duration::from_secs(20)).success());
+    let rs = json(&summary);
+    let link = &rs["link"];
+    eprintln!("crash run: {link}");
+    let lost = link["lost_at"]
+        .as_f64()
+        .expect("the robot noticed the controller was gone");
+    // Lost is declared after 5 consecutive missing commands; the first miss is at most one
+    // tick after the kill.
+    let last = link["commands"].as_f64().unwrap();
+    assert!(last > 0.0);
+    assert!(lost > 0.5 && lost < 4.0, "lost at {lost}");
+    let delay = link["lost_detect_delay"].as_f64().unwrap();
+    assert!(delay <= 0.0065, "detected {delay} s after the last command");
+    assert!(
+        link["last_command_at"].as_f64().unwrap() > 4.5,
+        "the restarted controller took over: {link}"
+    );
+    let _ = std::fs::remove_dir_all(
+        std::env::temp_dir().join(format!("kvs-e2e-{}-a", std::process::id())),
+    );
+}
