@@ -17,4 +17,5 @@ echo "== Python package kvs (crates/kvs-py, built by maturin)"
 python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore ./crates/kvs-py
 echo "== Python checks: Pinocchio cross-check, MCAP log and plots read back, the kvs package"
 cargo build --quiet --example crosscheck --example m16ib_swinging
+cargo build --quiet -p kvs-ipc --bins
 KVS_REBUILD=0 python3 -m pytest -q tests/python

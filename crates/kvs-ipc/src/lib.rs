@@ -341,8 +341,74 @@ impl SeqTracker {
     }
 }
 
+/// [`SeqTracker`]s for up to [`SourceTrackers::MAX`] senders of one stream, by source id (a
+/// camera pipeline and a second one, or a replacement after a restart, count separately).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SourceTrackers {
+    slots: [(u32, SeqTracker); 4],
+    used: usize,
+    /// Samples from sources beyond the first `MAX` (dropped).
+    pub unknown_sources: u64,
+}
+
+impl SourceTrackers {
+    /// Sources tracked.
+    pub const MAX: usize = 4;
+
+    /// Whether a sample from `source` with `seq` may be applied.
+    pub fn accept(&mut self, source: u32, seq: u64) -> bool {
+        if let Some((_, t)) = self.slots[..self.used]
+            .iter_mut()
+            .find(|(s, _)| *s == source)
+        {
+            return t.accept(seq);
+        }
+        if self.used == Self::MAX {
+            self.unknown_sources += 1;
+            return false;
+        }
+        self.slots[self.used] = (source, SeqTracker::default());
+        self.used += 1;
+        self.slots[self.used - 1].1.accept(seq)
+    }
+
+    fn sum(&self, f: impl Fn(&SeqTracker) -> u64) -> u64 {
+        self.slots[..self.used].iter().map(|(_, t)| f(t)).sum()
+    }
+
+    /// Gaps over all sources.
+    pub fn gaps(&self) -> u64 {
+        self.sum(|t| t.gaps)
+    }
+
+    /// Reordered or duplicate samples over all sources (plus unknown sources).
+    pub fn reordered(&self) -> u64 {
+        self.sum(|t| t.reordered) + self.unknown_sources
+    }
+
+    /// Accepted samples over all sources.
+    pub fn accepted(&self) -> u64 {
+        self.sum(|t| t.accepted)
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn source_trackers_are_independent() {
+        let mut s = super::SourceTrackers::default();
+        assert!(s.accept(2, 10));
+        assert!(s.accept(7, 1));
+        assert!(s.accept(2, 11));
+        assert!(!s.accept(2, 11));
+        assert!(s.accept(7, 2));
+        assert_eq!((s.accepted(), s.reordered(), s.gaps()), (4, 1, 0));
+        for src in 10..13 {
+            s.accept(src, 1);
+        }
+        assert_eq!(s.unknown_sources, 1);
+    }
+
     use super::*;
 
     #[test]

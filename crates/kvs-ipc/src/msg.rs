@@ -190,6 +190,8 @@ pub struct ControllerStatus {
     pub vision_gaps: u64,
     /// Vision measurements dropped as reordered or duplicate.
     pub vision_reordered: u64,
+    /// Vision measurements accepted (passed to the estimator), all sources.
+    pub vision_accepted: u64,
     /// Log records dropped because the logging queue was full.
     pub log_dropped: u64,
     /// Ticks whose joint data the controller rejected (stale, non-finite, backwards).

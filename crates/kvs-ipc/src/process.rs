@@ -24,7 +24,7 @@ use crate::log::{Logger, Record};
 use crate::msg::{
     ControlCommand, ControllerStatus, JointState, Mode, VisionMeasurement, MAX_JOINTS,
 };
-use crate::{monotonic_ns, node, IpcError, Names, Ports, SeqTracker};
+use crate::{monotonic_ns, node, IpcError, Names, Ports, SeqTracker, SourceTrackers};
 
 /// A pose as `xyz` (m) and roll-pitch-yaw (rad, URDF convention).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -281,6 +281,8 @@ pub struct Summary {
     pub vision_gaps: u64,
     /// Vision measurements dropped as reordered or duplicate.
     pub vision_reordered: u64,
+    /// Vision measurements accepted.
+    pub vision_accepted: u64,
     /// Vision measurements superseded within one tick.
     pub vision_superseded: u64,
     /// Log records written and dropped.
@@ -474,7 +476,7 @@ fn run_n<const N: usize>(cfg: &ProcessConfig, stop: &AtomicBool) -> Result<Summa
     let mut out = Output::<N>::default();
     let mut sum = Summary::default();
     let mut jt = SeqTracker::default();
-    let mut vt = SeqTracker::default();
+    let mut vt = SourceTrackers::default();
     let mut times = TickTimes::new();
     let mut last_js: Option<JointState> = None;
     let mut last_arrival_ns: u64 = 0;
@@ -539,7 +541,7 @@ fn run_n<const N: usize>(cfg: &ProcessConfig, stop: &AtomicBool) -> Result<Summa
         // 2. The newest vision measurement, if any.
         let mut vision: Option<VisionMeasurement> = None;
         while let Some(v) = vis_rx.try_recv()? {
-            if vt.accept(v.header.seq) {
+            if vt.accept(v.header.source, v.header.seq) {
                 if vision.is_some() {
                     sum.vision_superseded += 1;
                 }
@@ -597,8 +599,9 @@ fn run_n<const N: usize>(cfg: &ProcessConfig, stop: &AtomicBool) -> Result<Summa
             joint_gaps: jt.gaps,
             joint_reordered: jt.reordered,
             deadline_ticks: sum.deadline_ticks,
-            vision_gaps: vt.gaps,
-            vision_reordered: vt.reordered,
+            vision_gaps: vt.gaps(),
+            vision_reordered: vt.reordered(),
+            vision_accepted: vt.accepted(),
             log_dropped: logger.as_ref().map_or(0, Logger::dropped),
             bad_joint_ticks: tel.bad_joint_ticks,
         };
@@ -644,8 +647,9 @@ fn run_n<const N: usize>(cfg: &ProcessConfig, stop: &AtomicBool) -> Result<Summa
     }
     sum.joint_gaps = jt.gaps;
     sum.joint_reordered = jt.reordered;
-    sum.vision_gaps = vt.gaps;
-    sum.vision_reordered = vt.reordered;
+    sum.vision_gaps = vt.gaps();
+    sum.vision_reordered = vt.reordered();
+    sum.vision_accepted = vt.accepted();
     sum.tick_us_median = times.median_us();
     sum.tick_us_max = times.max_ns as f64 * 1e-3;
     sum.final_mode = ctl.mode().name().to_owned();

@@ -44,6 +44,8 @@ pub struct LinkStats {
     pub latency_us_max: f64,
     /// Commands in safe-stop mode.
     pub safe_stop_commands: u64,
+    /// Vision measurements published.
+    pub vision_sent: u64,
 }
 
 /// The remote-controller adapter.
@@ -185,6 +187,7 @@ impl<const N: usize> Remote<N> {
                 quality: 1.0,
                 variance: [0.0; 6],
             })?;
+            self.stats.vision_sent += 1;
         }
         let seq = self.publish_joints(input.joints)?;
         let sent = monotonic_ns();

@@ -14,6 +14,7 @@ pub(crate) enum Kind {
     Kinematics,
     Controller,
     Sim,
+    Ipc,
 }
 
 impl Kind {
@@ -26,6 +27,7 @@ impl Kind {
             Kind::Kinematics => "KinematicsError",
             Kind::Controller => "ControllerError",
             Kind::Sim => "SimError",
+            Kind::Ipc => "IpcError",
         }
     }
 }

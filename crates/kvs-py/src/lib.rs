@@ -12,6 +12,7 @@ mod bench;
 mod config;
 mod control;
 mod errors;
+mod ipc;
 mod model;
 mod sim;
 
@@ -34,5 +35,9 @@ fn _kvs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sim::run_scenario, m)?)?;
     m.add_function(wrap_pyfunction!(sim::scenario_names, m)?)?;
     m.add_function(wrap_pyfunction!(bench::rust_timing, m)?)?;
+    m.add_class::<ipc::PyVisionPublisher>()?;
+    m.add_class::<ipc::PyVisionReader>()?;
+    m.add_class::<ipc::PyStatusReader>()?;
+    m.add_function(wrap_pyfunction!(ipc::monotonic_time_ns, m)?)?;
     Ok(())
 }

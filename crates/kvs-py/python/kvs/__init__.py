@@ -8,6 +8,8 @@ Vision Guided Robot Manipulators*, from Python:
 - :class:`Vsdc`, :class:`JacobianKvs`, :class:`OptimalKvs`, :class:`Rdc` — the pieces;
   :class:`Controller` — the whole 1 kHz cascade.
 - :mod:`kvs.sim` — the paper's scenarios simulated in Rust.
+- :mod:`kvs.ipc` — publish vision measurements to, and read the status of, a running
+  ``kvs-controller`` process (shared memory).
 - Config objects (:class:`ControllerConfig`, ...) with units in their docstrings.
 - Errors: :class:`KvsError` and subclasses; bad arrays raise ``ValueError``.
 """
@@ -28,7 +30,7 @@ from ._errors import (
     SimError,
     UrdfError,
 )
-from . import sim
+from . import ipc, sim
 
 __version__ = _kvs.__version__
 
@@ -56,4 +58,5 @@ __all__ = [
     "SimError",
     "IpcError",
     "sim",
+    "ipc",
 ]

@@ -1,0 +1,89 @@
+"""kvs.ipc from Python: a vision measurement published from Python reaches a running
+kvs-controller (next to the simulated robot's camera stream) and the controller's status is
+readable from Python; round trip and bad input on the vision service."""
+
+import json
+import os
+import pathlib
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+import kvs
+import kvs.ipc
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+BIN = pathlib.Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target")) / "debug"
+
+
+def test_vision_round_trip_and_bad_input():
+    prefix = f"kvs/pytest-{os.getpid()}-rt"
+    reader = kvs.ipc.VisionReader(prefix)
+    pub = kvs.ipc.VisionPublisher(prefix, source=7)
+    t = kvs.ipc.monotonic_time_ns()
+    r = np.eye(3)
+    assert pub.publish([0.1, 0.2, 0.9], r, capture_time_ns=t, quality=0.8) == 1
+    assert pub.publish([0.1, 0.2, 1.0]) == 2
+    m = reader.receive()
+    assert m["seq"] == 1 and m["source"] == 7 and m["capture_time_ns"] == t
+    np.testing.assert_array_equal(m["position"], [0.1, 0.2, 0.9])
+    np.testing.assert_array_equal(m["rotation"], r)
+    assert m["send_time_ns"] >= t and m["quality"] == 0.8
+    m = reader.receive()
+    assert m["seq"] == 2 and m["rotation"] is None
+    assert reader.receive() is None and reader.gaps == 0
+    with pytest.raises(ValueError):
+        pub.publish([np.nan, 0, 1])
+    with pytest.raises(ValueError):
+        pub.publish([0, 0, 1], np.ones((3, 3)))
+    with pytest.raises(ValueError):
+        pub.publish([0, 0, 1], capture_time_ns=t + 10**10)  # in the future
+    with pytest.raises(ValueError):
+        pub.publish([0, 0, 1], quality=2.0)
+    with pytest.raises(kvs.IpcError):
+        kvs.ipc.VisionPublisher("")
+    assert kvs.ipc.StatusReader(prefix).latest() is None
+
+
+@pytest.mark.skipif(not (BIN / "kvs-controller").exists(), reason="cargo build -p kvs-ipc --bins first")
+def test_python_feeds_a_running_controller(tmp_path):
+    prefix = f"kvs/pytest-{os.getpid()}-live"
+    text = (ROOT / "configs" / "kvs-controller.toml").read_text()
+    text = text.replace('prefix = "kvs/m16ib"', f'prefix = "{prefix}"')
+    text = text.replace('mcap = "out/kvs-controller.mcap"', f'mcap = "{tmp_path / "c.mcap"}"')
+    text = text.replace("deadline = 0.005", "deadline = 0.05").replace("joint_timeout = 0.005", "joint_timeout = 0.05")
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(text)
+    ctl = subprocess.Popen([str(BIN / "kvs-controller"), "--config", str(cfg)],
+                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    summary = tmp_path / "robot.json"
+    robot = subprocess.Popen([str(BIN / "kvs-robot-sim"), "--prefix", prefix, "--duration", "3",
+                              "--summary", str(summary), "--cpu", "0"],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        status = kvs.ipc.StatusReader(prefix)
+        pub = kvs.ipc.VisionPublisher(prefix, source=9)
+        seen, sent = None, 0
+        deadline = time.monotonic() + 60
+        while robot.poll() is None and time.monotonic() < deadline:
+            s = status.latest()
+            if s is not None:
+                seen = s
+                if sent < 3 and s["ticks"] > 500:
+                    # A measurement far from the truth: the estimator may gate it, but the
+                    # controller must receive and accept it as a new source's sequence.
+                    pub.publish([0.0, 0.0, 0.5], np.eye(3), capture_time_ns=kvs.ipc.monotonic_time_ns())
+                    sent += 1
+            time.sleep(0.01)
+        assert robot.wait(timeout=60) == 0
+    finally:
+        ctl.send_signal(2)  # SIGINT
+        out, _ = ctl.communicate(timeout=30)
+    assert ctl.returncode == 0
+    assert seen is not None and seen["ticks"] > 1000 and seen["mode"] in ("approach", "track")
+    assert sent == 3
+    csum = json.loads(out.strip().splitlines()[-1])
+    rsum = json.loads(summary.read_text())
+    assert csum["vision_accepted"] == rsum["link"]["vision_sent"] + sent, (csum, rsum["link"])
