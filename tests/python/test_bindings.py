@@ -454,6 +454,50 @@ def test_fig6_scenario_from_python_matches_the_readme(tmp_path):
         kvs.sim.run(duration=-1.0)
 
 
+def test_scenario_options():
+    # A later camera makes tracking worse; an ideal (rigid, exact) plant makes it better; the
+    # options are checked.
+    ref = kvs.sim.run(duration=5.0)
+    late = kvs.sim.run(duration=5.0, options={"camera": {"latency": 0.1}})
+    ideal = kvs.sim.run(duration=5.0, options={"plant": {"ideal": True}})
+    assert late.metrics["rms_position"] > ref.metrics["rms_position"]
+    assert ideal.metrics["rms_position"] < ref.metrics["rms_position"]
+    # A faster spin of the workpiece is visible in the ground truth.
+    spin = kvs.sim.run(duration=1.0, options={"target": {"spin_rate": 0.5}})
+    r0, r1 = spin.log["target_rotation"][0], spin.log["target_rotation"][-1]
+    assert np.degrees(np.arccos((np.trace(r0.T @ r1) - 1) / 2)) > 20
+    for bad in ({"camera": {"latency": -1}}, {"camera": {"nope": 1}}, {"plant": {"flexible": 3}},
+                {"camera": 5}):
+        with pytest.raises(ValueError):
+            kvs.sim.run(duration=0.1, options=bad)
+
+
+def test_bindings_equal_the_rust_results():
+    # The crosscheck example (the Rust library called directly) and the bindings agree exactly:
+    # nothing is transposed or reordered on the way through numpy.
+    import json
+    import subprocess
+
+    exe = pathlib.Path(__import__("os").environ.get("CARGO_TARGET_DIR", ROOT / "target")) / "debug" / "examples" / "crosscheck"
+    if not exe.exists():
+        pytest.skip("cargo build --example crosscheck first")
+    rng = np.random.default_rng(11)
+    states = np.hstack([rng.uniform(-2, 2, (5, 6)) for _ in range(3)])
+    text = "\n".join(" ".join(repr(float(x)) for x in row) for row in states) + "\n"
+    out = subprocess.run([str(exe), str(MODELS / "m16ib.urdf"), "6", "--tool", "tool0"], input=text,
+                         capture_output=True, text=True, check=True)
+    m = kvs.Model.from_urdf(MODELS / "m16ib.urdf", tool="tool0")
+    for row, line in zip(states, out.stdout.splitlines()):
+        res = json.loads(line)
+        q, v, a = row[:6], row[6:12], row[12:]
+        np.testing.assert_allclose(m.rnea(q, v, a, friction=False), res["rnea"], rtol=1e-13, atol=1e-12)
+        np.testing.assert_allclose(m.mass_matrix(q), np.reshape(res["crba"], (6, 6)), rtol=1e-13, atol=1e-12)
+        np.testing.assert_allclose(m.coriolis(q, v), np.reshape(res["coriolis"], (6, 6)), rtol=1e-13, atol=1e-12)
+        np.testing.assert_allclose(m.jacobian(q), np.reshape(res["jacobian"], (6, 6)), rtol=1e-13, atol=1e-12)
+        np.testing.assert_allclose(m.fk(q)[:3], np.reshape(res["tool"], (3, 4)), rtol=1e-13, atol=1e-12)
+        np.testing.assert_allclose(m.forward_dynamics(q, v, m.rnea(q, v, a)), res["aba"], rtol=1e-10, atol=1e-10)
+
+
 def test_long_calls_release_the_gil():
     ticks = []
     done = threading.Event()

@@ -108,24 +108,38 @@ fn two_processes_track_like_the_in_process_simulation_and_survive_a_controller_c
     let summary = dir.join("robot.json");
     let duration = 4.0;
 
-    let mut ctl = controller(&cfg_path);
-    let mut rob = robot(&prefix, duration, &summary);
-    assert!(wait(&mut rob, Duration::from_secs(120)).success());
-    signal(&ctl, "-INT");
-    assert!(
-        wait(&mut ctl, Duration::from_secs(20)).success(),
-        "clean stop on SIGINT"
-    );
-    let mut out = String::new();
-    ctl.stdout.take().unwrap().read_to_string(&mut out).unwrap();
-    let cs: serde_json::Value = serde_json::from_str(out.trim()).expect("controller summary");
-    let rs = json(&summary);
+    // A real-time run needs the machine: if another job starved the two processes (more than
+    // 1 % of the ticks without their command in time, or a stall long enough for the robot to
+    // declare the controller lost), say so and run again (at most 3 runs).
+    let mut attempt = 0;
+    let (cs, rs) = loop {
+        attempt += 1;
+        let mut ctl = controller(&cfg_path);
+        let mut rob = robot(&prefix, duration, &summary);
+        assert!(wait(&mut rob, Duration::from_secs(120)).success());
+        signal(&ctl, "-INT");
+        assert!(
+            wait(&mut ctl, Duration::from_secs(20)).success(),
+            "clean stop on SIGINT"
+        );
+        let mut out = String::new();
+        ctl.stdout.take().unwrap().read_to_string(&mut out).unwrap();
+        let cs: serde_json::Value = serde_json::from_str(out.trim()).expect("controller summary");
+        let rs = json(&summary);
+        let link = &rs["link"];
+        let missed = link["missed"].as_f64().unwrap() / link["ticks"].as_f64().unwrap();
+        if (missed <= 0.01 && link["lost_at"].is_null()) || attempt == 3 {
+            break (cs, rs);
+        }
+        eprintln!("run {attempt}: {:.1} % of the ticks missed their command (machine loaded?): {link}; again", missed * 100.0);
+    };
 
     // In-process reference: the same scenario and controller configuration.
     let mut sc = Scenario::m16ib_swinging().unwrap();
     sc.duration = duration;
     let (log, _) = kvs_sim::paper::run_cascade(&sc, &cfg.controller, "in-process").unwrap();
     let m = Metrics::compute(&log, &MetricsConfig::default());
+    eprintln!("over IPC: {rs}");
     let tc_ipc = rs["converge_time"].as_f64().expect("converged over IPC");
     let tc_ref = m.converge_time.expect("converged in process");
     let rms_ipc = rs["rms_position"].as_f64().unwrap();

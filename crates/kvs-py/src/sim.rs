@@ -157,6 +157,84 @@ struct Job {
     start: Option<(f64, [f64; 3], f64)>,
     mcap: Option<std::path::PathBuf>,
     converge_threshold: f64,
+    options: serde_json::Value,
+}
+
+fn num(v: &serde_json::Value, key: &str, lo: f64, hi: f64) -> Result<f64, String> {
+    let x = v
+        .as_f64()
+        .ok_or_else(|| format!("options.{key}: expected a number"))?;
+    if !(x.is_finite() && x >= lo && x <= hi) {
+        return Err(format!("options.{key}: {x} is outside [{lo}, {hi}]"));
+    }
+    Ok(x)
+}
+
+fn flag(v: &serde_json::Value, key: &str) -> Result<bool, String> {
+    v.as_bool()
+        .ok_or_else(|| format!("options.{key}: expected true or false"))
+}
+
+/// Applies the scenario options (see `kvs.sim.run`) to `sc`.
+fn apply_options<const N: usize>(
+    sc: &mut Scenario<N>,
+    o: &serde_json::Value,
+) -> Result<(), String> {
+    let Some(map) = o.as_object() else {
+        return if o.is_null() {
+            Ok(())
+        } else {
+            Err("options: expected a dict".into())
+        };
+    };
+    for (group, v) in map {
+        let Some(fields) = v.as_object() else {
+            return Err(format!("options.{group}: expected a dict"));
+        };
+        for (k, x) in fields {
+            let key = format!("{group}.{k}");
+            match (group.as_str(), k.as_str()) {
+                ("plant", "flexible") => {
+                    if !flag(x, &key)? {
+                        sc.plant.flexible = None;
+                    }
+                }
+                ("plant", "saturate") => sc.plant.saturate = flag(x, &key)?,
+                ("plant", "actuation_delay") => sc.plant.actuation_delay = flag(x, &key)?,
+                ("plant", "ideal") => {
+                    if flag(x, &key)? {
+                        sc.plant = kvs_sim::PlantConfig::ideal();
+                    }
+                }
+                ("plant", "seed") => sc.plant.seed = num(x, &key, 0.0, 1e15)? as u64,
+                ("camera", "period") => sc.camera.period = num(x, &key, 1e-3, 1.0)?,
+                ("camera", "latency") => sc.camera.latency = num(x, &key, 0.0, 0.2)?,
+                ("camera", "latency_jitter") => sc.camera.latency_jitter = num(x, &key, 0.0, 0.05)?,
+                ("camera", "position_noise") => sc.camera.position_noise = num(x, &key, 0.0, 0.1)?,
+                ("camera", "orientation_noise") => {
+                    sc.camera.orientation_noise = num(x, &key, 0.0, 0.5)?
+                }
+                ("camera", "dropout") => sc.camera.dropout = num(x, &key, 0.0, 0.9)?,
+                ("camera", "seed") => sc.camera.seed = num(x, &key, 0.0, 1e15)? as u64,
+                ("target", "damping_ratio" | "spin_rate" | "theta_dot0") => {
+                    let kvs_sim::Target::Pendulum(p) = &mut sc.target else {
+                        return Err(format!(
+                            "options.{key}: the scenario's target is not the pendulum"
+                        ));
+                    };
+                    let mut c = *p.config();
+                    match k.as_str() {
+                        "damping_ratio" => c.damping_ratio = num(x, &key, 0.0, 1.0)?,
+                        "spin_rate" => c.spin_rate = num(x, &key, -2.0, 2.0)?,
+                        _ => c.theta_dot0 = num(x, &key, -2.0, 2.0)?,
+                    }
+                    *p = kvs_sim::Pendulum::new(c).map_err(|e| format!("options.{key}: {e}"))?;
+                }
+                _ => return Err(format!("options: unknown option {key:?}")),
+            }
+        }
+    }
+    sc.validate().map_err(|e| format!("options: {e}"))
 }
 
 fn run6(job: &Job) -> Result<(RunLog<6>, Vec<Telemetry<6>>, Metrics<6>), kvs_sim::SimError> {
@@ -167,6 +245,7 @@ fn run6(job: &Job) -> Result<(RunLog<6>, Vec<Telemetry<6>>, Metrics<6>), kvs_sim
     if let Some(d) = job.duration {
         sc.duration = d;
     }
+    apply_options(&mut sc, &job.options).map_err(kvs_sim::SimError::Io)?;
     let (log, tel) = match job.controller.as_str() {
         "baseline" => {
             let mut base = VisionIkPd::new(&sc.model, &sc.q0, sc.camera.mount, 8.0, 1.0, 0.06);
@@ -198,6 +277,7 @@ fn run2(job: &Job) -> Result<(RunLog<2>, Vec<Telemetry<2>>, Metrics<2>), kvs_sim
     if let Some(d) = job.duration {
         sc.duration = d;
     }
+    apply_options(&mut sc, &job.options).map_err(kvs_sim::SimError::Io)?;
     if job.controller == "baseline" {
         return Err(kvs_sim::SimError::config(
             "controller",
@@ -223,7 +303,7 @@ fn run2(job: &Job) -> Result<(RunLog<2>, Vec<Telemetry<2>>, Metrics<2>), kvs_sim
 
 /// Runs a built-in scenario with the GIL released; see ``kvs.sim.run``.
 #[pyfunction]
-#[pyo3(signature = (scenario, config_json, controller="kvs", duration=None, start=None, mcap=None, converge_threshold=0.005))]
+#[pyo3(signature = (scenario, config_json, controller="kvs", duration=None, start=None, mcap=None, converge_threshold=0.005, options_json=None))]
 pub(crate) fn run_scenario<'py>(
     py: Python<'py>,
     scenario: &str,
@@ -233,7 +313,12 @@ pub(crate) fn run_scenario<'py>(
     start: Option<(f64, [f64; 3], f64)>,
     mcap: Option<std::path::PathBuf>,
     converge_threshold: f64,
+    options_json: Option<&str>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let options: serde_json::Value = match options_json {
+        Some(t) => serde_json::from_str(t).map_err(|e| value_err(format!("options: {e}")))?,
+        None => serde_json::Value::Null,
+    };
     if !SCENARIOS.contains(&scenario) {
         return Err(value_err(format!(
             "unknown scenario {scenario:?}; one of {SCENARIOS:?}"
@@ -265,7 +350,16 @@ pub(crate) fn run_scenario<'py>(
         start,
         mcap,
         converge_threshold,
+        options,
     };
+    // Options errors are the caller's: ValueError, before anything runs.
+    if job.scenario == "m16ib_swinging" {
+        let mut probe = Scenario::m16ib_swinging().map_err(sim_err)?;
+        apply_options(&mut probe, &job.options).map_err(value_err)?;
+    } else {
+        let mut probe = Scenario::planar2_conveyor().map_err(sim_err)?;
+        apply_options(&mut probe, &job.options).map_err(value_err)?;
+    }
     if job.scenario == "m16ib_swinging" {
         let (log, tel, m) = py.detach(|| run6(&job)).map_err(sim_err)?;
         finish(py, log, tel, m)

@@ -8,6 +8,7 @@ torque saturation, an eye-in-hand camera at 30 Hz with 33 ms latency), results a
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
@@ -85,6 +86,7 @@ def run(
     start: Optional[Tuple[float, Sequence[float], float]] = None,
     mcap: Optional[Union[str, os.PathLike]] = None,
     converge_threshold: float = 0.005,
+    options: Optional[Dict[str, Dict[str, Any]]] = None,
 ) -> Result:
     """Runs a scenario (GIL released) and returns its log and metrics.
 
@@ -97,6 +99,14 @@ def run(
     - ``start``: ``(back (m), side [3] (m), yaw (deg))`` start offset from the workpiece.
     - ``mcap``: also write the run as an MCAP file (open it in Foxglove).
     - ``converge_threshold`` (m): the convergence threshold of the metrics.
+    - ``options``: changes to the scenario, by group —
+      ``plant``: ``ideal`` (rigid, exact model), ``flexible``, ``saturate``, ``actuation_delay``
+      (bools), ``seed``; ``camera``: ``period`` (s), ``latency`` (s), ``latency_jitter`` (s),
+      ``position_noise`` (m), ``orientation_noise`` (rad), ``dropout`` (probability), ``seed``;
+      ``target`` (the pendulum): ``damping_ratio``, ``spin_rate`` (rad/s), ``theta_dot0``
+      (rad/s). Unknown keys and out-of-range values raise ``ValueError``.
+
+    Example: ``run(options={"camera": {"latency": 0.066}, "plant": {"flexible": False}})``.
     """
     cfg = _config(config, ControllerConfig, "config")
     st = None
@@ -114,6 +124,7 @@ def run(
         st,
         None if mcap is None else os.fspath(mcap),
         converge_threshold,
+        None if options is None else json.dumps(options),
     )
     return Result(
         scenario=d["scenario"],
