@@ -141,6 +141,17 @@ impl Mode {
         }
     }
 
+    /// The name (`idle`, `approach`, `track`, `hold`, `safe_stop`), as the controller's modes.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Idle => "idle",
+            Mode::Approach => "approach",
+            Mode::Track => "track",
+            Mode::Hold => "hold",
+            Mode::SafeStop => "safe_stop",
+        }
+    }
+
     /// From the wire value (unknown values read as `SafeStop`).
     pub fn from_u32(v: u32) -> Self {
         match v {

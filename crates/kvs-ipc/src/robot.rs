@@ -248,13 +248,7 @@ impl<const N: usize> Remote<N> {
             out.q_ref = SVector::from_column_slice(&c.q_d[..N]);
             out.qd_ref = SVector::from_column_slice(&c.qd_d[..N]);
             out.qdd_ref = SVector::from_column_slice(&c.qdd_d[..N]);
-            out.mode = match Mode::from_u32(c.mode) {
-                Mode::Idle => "idle",
-                Mode::Approach => "approach",
-                Mode::Track => "track",
-                Mode::Hold => "hold",
-                Mode::SafeStop => "safe_stop",
-            };
+            out.mode = Mode::from_u32(c.mode).name();
         }
         Ok(())
     }

@@ -193,14 +193,7 @@ impl PyStatusReader {
         let d = PyDict::new(py);
         d.set_item("seq", s.header.seq)?;
         d.set_item("time_ns", s.header.stamp_ns)?;
-        let mode = match Mode::from_u32(s.mode) {
-            Mode::Idle => "idle",
-            Mode::Approach => "approach",
-            Mode::Track => "track",
-            Mode::Hold => "hold",
-            Mode::SafeStop => "safe_stop",
-        };
-        d.set_item("mode", mode)?;
+        d.set_item("mode", Mode::from_u32(s.mode).name())?;
         d.set_item("final", s.final_status != 0)?;
         d.set_item("position_error", vec_out(py, &s.position_error))?;
         d.set_item("orientation_error", s.orientation_error)?;
