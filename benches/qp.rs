@@ -7,6 +7,12 @@
 //! ```text
 //! cargo bench --bench qp --features qp        # QP_N=10 for another horizon
 //! ```
+//!
+//! Runs the problem as written (block 1) and with move blocking (blocks of 3 and 11 steps; see
+//! `QpConfig::block`).
+//!
+//! ```text
+//! ```
 #![allow(unsafe_code)]
 
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -45,12 +51,23 @@ fn main() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(33);
+    // Move blocking: every block size that divides the horizon among 1, 3, 11 (interleaved
+    // runs would not share one planner, so they run one after the other).
+    for block in [1, 3, 11].into_iter().filter(|b| n % b == 0) {
+        run(n, block);
+    }
+}
+
+fn run(n: usize, block: usize) {
     let dt = 1e-3;
+    let first = Instant::now();
     let mut planner = QpPlanner::<3>::new(QpConfig {
         horizon: n,
+        block,
         ..QpConfig::default()
     })
     .unwrap();
+    let mut first_solve = 0.0;
     let mut times = Vec::new();
     let mut iters = Vec::new();
     let mut status: BTreeMap<String, usize> = BTreeMap::new();
@@ -91,6 +108,9 @@ fn main() {
         let plan = planner.solve(&data).expect("solve");
         let el = start.elapsed().as_secs_f64();
         let a1 = ALLOCS.load(Ordering::Relaxed);
+        if k == 0 {
+            first_solve = first.elapsed().as_secs_f64();
+        }
         if k > 0 {
             times.push(el);
             iters.push(plan.iterations);
@@ -105,7 +125,17 @@ fn main() {
     iters.sort();
     allocs.sort();
     let m = times.len();
-    println!("QP per vision period, J1..J3, N = 33 (297 variables, 198 equalities, 396 inequalities), {m} steady-state solves:");
+    let blocks = n / block;
+    println!(
+        "QP per vision period, J1..J3, N = {n}, move blocking {block} ({} variables, {} equalities, {} inequalities), {m} steady-state solves:",
+        9 * blocks,
+        6 * blocks,
+        6 * blocks + if block > 1 { 12 } else { 6 } * blocks
+    );
+    println!(
+        "  first solve (planner built, solver set up): {:.0} µs",
+        first_solve * 1e6
+    );
     println!(
         "  solve time median {:.0} µs, p90 {:.0} µs, worst {:.0} µs",
         times[m / 2] * 1e6,

@@ -47,6 +47,14 @@ pub struct QpConfig {
     pub tolerance: f64,
     /// Iteration limit.
     pub max_iter: u32,
+    /// Move blocking: the acceleration is held over blocks of this many steps (1: every step
+    /// free, the problem as written). With `B > 1` the states are variables only at block ends,
+    /// the position/velocity cost is sampled there (each weighted `B`, the terminal one
+    /// `B + λ`), the velocity bounds hold at block ends — exactly at every step, since the
+    /// velocity is linear within a block — and the torque bounds at the first and last step of
+    /// each block — exactly at every step for the affine model (12). The KKT system shrinks by
+    /// about `B`. `horizon` must be a multiple of `B`.
+    pub block: usize,
 }
 
 impl Default for QpConfig {
@@ -61,6 +69,7 @@ impl Default for QpConfig {
             regularization: 1e-10,
             tolerance: 1e-10,
             max_iter: 50,
+            block: 1,
         }
     }
 }
@@ -114,6 +123,9 @@ impl QpConfig {
         }
         if self.max_iter == 0 {
             return bad("qp.max_iter", "must be >= 1");
+        }
+        if self.block == 0 || self.horizon % self.block != 0 {
+            return bad("qp.block", "must be >= 1 and divide the horizon");
         }
         Ok(())
     }
@@ -176,8 +188,11 @@ impl<const M: usize> QpPlan<M> {
 /// Variable and row layout of the sparse problem.
 #[derive(Clone, Copy, Debug)]
 struct Layout {
+    /// Blocks (= steps without move blocking).
     n: usize,
     m: usize,
+    /// Steps per block.
+    block: usize,
 }
 
 impl Layout {
@@ -201,8 +216,17 @@ impl Layout {
     fn eq_rows(&self) -> usize {
         2 * self.n * self.m
     }
+    /// Torque rows per block and joint: ± at the block's first step, and with move blocking ±
+    /// at its last step too.
+    fn torque_sets(&self) -> usize {
+        if self.block > 1 {
+            2
+        } else {
+            1
+        }
+    }
     fn ineq_rows(&self) -> usize {
-        4 * self.n * self.m
+        2 * self.n * self.m + 2 * self.torque_sets() * self.n * self.m
     }
 }
 
@@ -228,8 +252,9 @@ impl<const M: usize> QpPlanner<M> {
     pub fn new(cfg: QpConfig) -> Result<Self, QpError> {
         cfg.validate()?;
         let lay = Layout {
-            n: cfg.horizon,
+            n: cfg.horizon / cfg.block,
             m: M,
+            block: cfg.block,
         };
         let settings = DefaultSettingsBuilder::default()
             .verbose(false)
@@ -243,7 +268,7 @@ impl<const M: usize> QpPlanner<M> {
             .build()
             .map_err(|_| QpError::Solver)?;
         let n = cfg.horizon;
-        let nnz_a = 2 * n * M * 4 + 4 * n * M * (M + 1);
+        let nnz_a = 2 * lay.n * M * 4 + 4 * lay.torque_sets() * lay.n * M * (M + 1);
         Ok(Self {
             cfg,
             lay,
@@ -284,7 +309,7 @@ impl<const M: usize> QpPlanner<M> {
     }
 
     fn check(&self, d: &QpData<'_, M>) -> Result<(), QpError> {
-        let n = self.lay.n;
+        let n = self.cfg.horizon;
         if d.q_tgt.len() != n || d.qd_tgt.len() != n {
             return Err(QpError::BadData("q_tgt and qd_tgt need horizon entries"));
         }
@@ -317,22 +342,30 @@ impl<const M: usize> QpPlanner<M> {
     fn fill(&mut self, d: &QpData<'_, M>) {
         let lay = self.lay;
         let (n, t) = (lay.n, d.dt);
-        let th = n as f64 * t;
+        let bs = lay.block;
+        // One block lasts tb; the horizon is n·tb = N·T.
+        let tb = bs as f64 * t;
+        let th = n as f64 * tb;
         let (sq_, sv) = (th * th, th);
         let eps = self.cfg.regularization;
-        // Cost.
+        // Cost: ε‖q̈‖² over every step (a block's acceleration counts `bs` times).
         for i in 0..n {
             for j in 0..M {
-                self.p_diag[lay.u(i, j)] = 2.0 * eps;
+                self.p_diag[lay.u(i, j)] = 2.0 * eps * bs as f64;
                 self.q[lay.u(i, j)] = 0.0;
             }
         }
         for i in 1..=n {
-            let w = if i == n { 1.0 + self.cfg.lambda } else { 1.0 };
+            let w = if i == n {
+                bs as f64 + self.cfg.lambda
+            } else {
+                bs as f64
+            };
+            let step = i * bs;
             for j in 0..M {
-                let zq = d.q0[j] + i as f64 * t * d.qd0[j];
-                let r = d.q_tgt[i - 1][j] - zq;
-                let s = d.qd_tgt[i - 1][j] - d.qd0[j];
+                let zq = d.q0[j] + step as f64 * t * d.qd0[j];
+                let r = d.q_tgt[step - 1][j] - zq;
+                let s = d.qd_tgt[step - 1][j] - d.qd0[j];
                 self.p_diag[lay.a(i, j)] = 2.0 * w * sq_ * sq_;
                 self.q[lay.a(i, j)] = -2.0 * w * sq_ * r;
                 self.p_diag[lay.b(i, j)] = 2.0 * w * self.cfg.mu * sv * sv;
@@ -344,26 +377,26 @@ impl<const M: usize> QpPlanner<M> {
         let mut row = 0;
         for i in 0..n {
             for j in 0..M {
-                // a_{i+1} − a_i − (T σv/σq) b_i − (T²/(2σq)) u_i = 0
+                // a_{i+1} − a_i − (tb σv/σq) b_i − (tb²/(2σq)) u_i = 0
                 self.trip.push((row, lay.a(i + 1, j), 1.0));
                 if i > 0 {
                     self.trip.push((row, lay.a(i, j), -1.0));
-                    self.trip.push((row, lay.b(i, j), -t * sv / sq_));
+                    self.trip.push((row, lay.b(i, j), -tb * sv / sq_));
                 }
-                self.trip.push((row, lay.u(i, j), -t * t / (2.0 * sq_)));
+                self.trip.push((row, lay.u(i, j), -tb * tb / (2.0 * sq_)));
                 self.b[row] = 0.0;
                 row += 1;
-                // b_{i+1} − b_i − (T/σv) u_i = 0
+                // b_{i+1} − b_i − (tb/σv) u_i = 0
                 self.trip.push((row, lay.b(i + 1, j), 1.0));
                 if i > 0 {
                     self.trip.push((row, lay.b(i, j), -1.0));
                 }
-                self.trip.push((row, lay.u(i, j), -t / sv));
+                self.trip.push((row, lay.u(i, j), -tb / sv));
                 self.b[row] = 0.0;
                 row += 1;
             }
         }
-        // Velocity bounds at steps 1..=N: ±b ≤ (v̄ ∓ q̇₀)/σv.
+        // Velocity bounds at block ends 1..=n: ±b ≤ (v̄ ∓ q̇₀)/σv.
         for i in 1..=n {
             for j in 0..M {
                 self.trip.push((row, lay.b(i, j), 1.0));
@@ -374,25 +407,32 @@ impl<const M: usize> QpPlanner<M> {
                 row += 1;
             }
         }
-        // Torque bounds at steps 0..N−1, rows scaled by 1/τ̄_j:
-        // ±(M u_i + C σv b_i) ≤ τ̄ ∓ (G + C q̇₀).
+        // Torque bounds, rows scaled by 1/τ̄_j: at each block's first step
+        // ±(M u_i + C σv b_i) ≤ τ̄ ∓ (G + C q̇₀), and with move blocking at its last step, where
+        // the velocity is b_i σv + (bs−1) T u_i: ±((M + (bs−1) T C) u_i + C σv b_i) ≤ ….
         let bias = d.gravity + d.coriolis * d.qd0;
         for i in 0..n {
-            for j in 0..M {
-                let s = 1.0 / d.tau_max[j];
-                for sign in [1.0, -1.0] {
-                    for k in 0..M {
-                        self.trip
-                            .push((row, lay.u(i, k), sign * s * d.mass[(j, k)]));
-                    }
-                    if i > 0 {
+            for set in 0..lay.torque_sets() {
+                let lag = if set == 0 { 0.0 } else { (bs - 1) as f64 * t };
+                for j in 0..M {
+                    let s = 1.0 / d.tau_max[j];
+                    for sign in [1.0, -1.0] {
                         for k in 0..M {
-                            self.trip
-                                .push((row, lay.b(i, k), sign * s * sv * d.coriolis[(j, k)]));
+                            let m_eff = d.mass[(j, k)] + lag * d.coriolis[(j, k)];
+                            self.trip.push((row, lay.u(i, k), sign * s * m_eff));
                         }
+                        if i > 0 {
+                            for k in 0..M {
+                                self.trip.push((
+                                    row,
+                                    lay.b(i, k),
+                                    sign * s * sv * d.coriolis[(j, k)],
+                                ));
+                            }
+                        }
+                        self.b[row] = s * (d.tau_max[j] - sign * bias[j]);
+                        row += 1;
                     }
-                    self.b[row] = s * (d.tau_max[j] - sign * bias[j]);
-                    row += 1;
                 }
             }
         }
@@ -467,22 +507,23 @@ impl<const M: usize> QpPlanner<M> {
         self.solves += 1;
         let sol = &solver.solution;
         let lay = self.lay;
-        let (n, t) = (lay.n, d.dt);
-        let th = n as f64 * t;
+        let t = d.dt;
         let plan = &mut self.plan;
         plan.status = sol.status;
         plan.iterations = sol.iterations;
         plan.solve_time = sol.solve_time;
         plan.q[0] = d.q0;
         plan.qd[0] = d.qd0;
-        for i in 0..n {
-            plan.acc[i] = SVector::from_fn(|j, _| sol.x[lay.u(i, j)]);
-            plan.q[i + 1] = SVector::from_fn(|j, _| {
-                d.q0[j] + (i + 1) as f64 * t * d.qd0[j] + th * th * sol.x[lay.a(i + 1, j)]
-            });
-            plan.qd[i + 1] = SVector::from_fn(|j, _| d.qd0[j] + th * sol.x[lay.b(i + 1, j)]);
+        // Every step from the double integrator with the block's acceleration: exact, and equal
+        // to the block-end states the solver has (with `block = 1`, to the states themselves).
+        for i in 0..self.cfg.horizon {
+            let k = i / lay.block;
+            let a = SVector::from_fn(|j, _| sol.x[lay.u(k, j)]);
+            plan.acc[i] = a;
+            plan.q[i + 1] = plan.q[i] + plan.qd[i] * t + a * (0.5 * t * t);
+            plan.qd[i + 1] = plan.qd[i] + a * t;
         }
-        for i in 0..n {
+        for i in 0..self.cfg.horizon {
             plan.torque[i] = d.mass * plan.acc[i] + d.coriolis * plan.qd[i] + d.gravity;
         }
         Ok(&self.plan)

@@ -306,3 +306,74 @@ fn bad_data_is_an_error_not_a_panic() {
     })
     .is_err());
 }
+
+/// The paper's cost (10) of a plan, every step: Σ w_i (‖e_q‖² + μ‖e_q̇‖²) + ε‖q̈‖².
+fn full_cost(plan: &kvs_core::qp::QpPlan<3>, c: &Case, cfg: &QpConfig) -> f64 {
+    let mut j = 0.0;
+    for i in 1..=N {
+        let w = if i == N { 1.0 + cfg.lambda } else { 1.0 };
+        j += w
+            * ((plan.q[i] - c.q_tgt[i - 1]).norm_squared()
+                + cfg.mu * (plan.qd[i] - c.qd_tgt[i - 1]).norm_squared());
+        j += cfg.regularization * plan.acc[i - 1].norm_squared();
+    }
+    j
+}
+
+#[test]
+fn move_blocked_plans_keep_every_step_within_the_limits_at_a_small_cost() {
+    // Torque-limited case: blocks of 3 steps (11 blocks) against the full problem.
+    let c = case(0.5);
+    let full_cfg = QpConfig::default();
+    let full = QpPlanner::<3>::new(full_cfg)
+        .unwrap()
+        .solve(&c.data())
+        .unwrap()
+        .clone();
+    for block in [3, 11] {
+        let cfg = QpConfig {
+            block,
+            ..QpConfig::default()
+        };
+        let mut planner = QpPlanner::<3>::new(cfg).unwrap();
+        let plan = planner.solve(&c.data()).unwrap().clone();
+        assert!(plan.is_solved(), "{:?}", plan.status);
+        for i in 0..N {
+            // Piecewise-constant accelerations.
+            if i % block != 0 {
+                assert_eq!(plan.acc[i], plan.acc[i - 1]);
+            }
+            // The affine torque estimate (12) and the velocity hold at every step, not only at
+            // the block ends.
+            for j in 0..3 {
+                assert!(
+                    plan.torque[i][j].abs() <= c.tau_max[j] * (1.0 + 1e-6),
+                    "τ {i} {j}"
+                );
+                assert!(plan.qd[i + 1][j].abs() <= c.v_max[j] + 1e-6);
+            }
+        }
+        let (jf, jb) = (
+            full_cost(&full, &c, &full_cfg),
+            full_cost(&plan, &c, &full_cfg),
+        );
+        println!(
+            "block {block}: cost {jb:.4e} vs {jf:.4e} unblocked ({:+.2} %); {} iterations, {:.0} µs vs {:.0} µs",
+            100.0 * (jb / jf - 1.0),
+            plan.iterations,
+            plan.solve_time * 1e6,
+            full.solve_time * 1e6
+        );
+        // The blocked plan is feasible for the full problem, so it cannot be cheaper (up to the
+        // solver tolerance), and with 3-step blocks it is close.
+        assert!(jb >= jf * (1.0 - 1e-6));
+        if block == 3 {
+            assert!(jb <= jf * 1.05, "{jb} vs {jf}");
+        }
+    }
+    assert!(QpPlanner::<3>::new(QpConfig {
+        block: 4,
+        ..QpConfig::default()
+    })
+    .is_err());
+}
