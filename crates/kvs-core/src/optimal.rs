@@ -48,11 +48,15 @@ impl Default for OptimalConfig {
     /// torque limits. Measured on the Fig. 6 scenario (flexible plant): below 5 mm for good at
     /// 1.5 s, 2.4 mm RMS after 6 s — but the requested torque still peaks at 2–3× the limits
     /// (clipped 0.2 s), and small changes of these settings lose the target: not tuned yet.
+    /// Move blocking over 3 steps (`qp.block`): the same closed loop (1.495 s, 2.37 mm RMS) at
+    /// 2.4× faster solves; 11-step blocks solve in ~0.1 ms but lose the target on the flexible
+    /// plant (their plans jerk the joints).
     fn default() -> Self {
         Self {
             qp: QpConfig {
                 lambda: 100.0,
                 regularization: 1e-6,
+                block: 3,
                 ..QpConfig::default()
             },
             feedback: [25.0, 10.0],
