@@ -5,7 +5,7 @@
 //! Target here: median ≤ 300 µs, worst ≤ 1 ms.
 //!
 //! ```text
-//! cargo bench --bench qp --features qp        # QP_N=10 for another horizon
+//! cargo bench --bench qp --features qp        # QP_N=10 for another horizon, QP_TOL=1e-8 …
 //! ```
 //!
 //! Runs the problem as written (block 1) and with move blocking (blocks of 3 and 11 steps; see
@@ -61,9 +61,14 @@ fn main() {
 fn run(n: usize, block: usize) {
     let dt = 1e-3;
     let first = Instant::now();
+    let tolerance = std::env::var("QP_TOL")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(QpConfig::default().tolerance);
     let mut planner = QpPlanner::<3>::new(QpConfig {
         horizon: n,
         block,
+        tolerance,
         ..QpConfig::default()
     })
     .unwrap();

@@ -291,7 +291,8 @@ class OptimalConfig(_Config):
 class QpConfig(_Config):
     """The QP of eqs. (10)–(12): ``horizon`` N (steps), ``lambda`` terminal weight, ``mu``
     velocity weight (s²), ``regularization`` ε on q̈ (s⁴), Clarabel ``tolerance`` and
-    ``max_iter``."""
+    ``max_iter``, ``block``: move blocking (q̈ held over this many steps; must divide the
+    horizon; the optimal law uses 3)."""
 
     _kind = "qp"
     __slots__ = ()
