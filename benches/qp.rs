@@ -53,7 +53,7 @@ fn main() {
         .unwrap_or(33);
     // Move blocking: every block size that divides the horizon among 1, 3, 11 (interleaved
     // runs would not share one planner, so they run one after the other).
-    for block in [1, 3, 11].into_iter().filter(|b| n % b == 0) {
+    for block in [1, 3, 11].into_iter().filter(|b| n.is_multiple_of(*b)) {
         run(n, block);
     }
 }

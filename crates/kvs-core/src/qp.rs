@@ -124,7 +124,7 @@ impl QpConfig {
         if self.max_iter == 0 {
             return bad("qp.max_iter", "must be >= 1");
         }
-        if self.block == 0 || self.horizon % self.block != 0 {
+        if self.block == 0 || !self.horizon.is_multiple_of(self.block) {
             return bad("qp.block", "must be >= 1 and divide the horizon");
         }
         Ok(())
