@@ -55,6 +55,14 @@ pub struct QpConfig {
     /// each block — exactly at every step for the affine model (12). The KKT system shrinks by
     /// about `B`. `horizon` must be a multiple of `B`.
     pub block: usize,
+    /// Soft torque limits: 0 keeps them hard (a period whose limits cannot all hold has no
+    /// plan). A positive ρ gives each joint one slack `s_j ≥ 0` (a fraction of its limit) that
+    /// every torque row of the joint may use, at the cost `ρ Σ s_j`: the plan then minimises the
+    /// peak excess `max |τ̃|/τ̄ − 1` per joint (an exact penalty: with ρ above the limits'
+    /// multipliers the plan is the hard one whenever that exists). Every period has a plan — the
+    /// least-violating one — and [`QpPlan::torque_excess`] reports the violation. The velocity
+    /// limits stay hard (the torque slack keeps them feasible).
+    pub slack_penalty: f64,
 }
 
 impl Default for QpConfig {
@@ -70,6 +78,7 @@ impl Default for QpConfig {
             tolerance: 1e-10,
             max_iter: 50,
             block: 1,
+            slack_penalty: 0.0,
         }
     }
 }
@@ -124,6 +133,12 @@ impl QpConfig {
         if self.max_iter == 0 {
             return bad("qp.max_iter", "must be >= 1");
         }
+        if !(self.slack_penalty.is_finite() && self.slack_penalty >= 0.0) {
+            return bad(
+                "qp.slack_penalty",
+                "must be finite and >= 0 (0: hard limits)",
+            );
+        }
         if self.block == 0 || !self.horizon.is_multiple_of(self.block) {
             return bad("qp.block", "must be >= 1 and divide the horizon");
         }
@@ -173,6 +188,9 @@ pub struct QpPlan<const M: usize> {
     pub qd: Vec<SVector<f64, M>>,
     /// The affine torque estimate (12) along the plan, `i = 0..N−1` (N·m).
     pub torque: Vec<SVector<f64, M>>,
+    /// Largest `|τ̃|/τ̄ − 1` along the plan (0 when within the limits): what a soft-limit plan
+    /// ([`QpConfig::slack_penalty`]) had to violate.
+    pub torque_excess: f64,
 }
 
 impl<const M: usize> QpPlan<M> {
@@ -193,6 +211,8 @@ struct Layout {
     m: usize,
     /// Steps per block.
     block: usize,
+    /// Torque slack variables (soft limits).
+    slack: bool,
 }
 
 impl Layout {
@@ -210,8 +230,12 @@ impl Layout {
     fn b(&self, i: usize, j: usize) -> usize {
         (i - 1) * 3 * self.m + 2 * self.m + j
     }
+    /// Torque slack of joint `j` (after all other variables).
+    fn s(&self, j: usize) -> usize {
+        3 * self.n * self.m + j
+    }
     fn vars(&self) -> usize {
-        3 * self.n * self.m
+        3 * self.n * self.m + if self.slack { self.m } else { 0 }
     }
     fn eq_rows(&self) -> usize {
         2 * self.n * self.m
@@ -226,7 +250,9 @@ impl Layout {
         }
     }
     fn ineq_rows(&self) -> usize {
-        2 * self.n * self.m + 2 * self.torque_sets() * self.n * self.m
+        2 * self.n * self.m
+            + 2 * self.torque_sets() * self.n * self.m
+            + if self.slack { self.m } else { 0 }
     }
 }
 
@@ -255,6 +281,7 @@ impl<const M: usize> QpPlanner<M> {
             n: cfg.horizon / cfg.block,
             m: M,
             block: cfg.block,
+            slack: cfg.slack_penalty > 0.0,
         };
         let settings = DefaultSettingsBuilder::default()
             .verbose(false)
@@ -268,7 +295,7 @@ impl<const M: usize> QpPlanner<M> {
             .build()
             .map_err(|_| QpError::Solver)?;
         let n = cfg.horizon;
-        let nnz_a = 2 * lay.n * M * 4 + 4 * lay.torque_sets() * lay.n * M * (M + 1);
+        let nnz_a = 2 * lay.n * M * 4 + 4 * lay.torque_sets() * lay.n * M * (M + 2) + M;
         Ok(Self {
             cfg,
             lay,
@@ -288,6 +315,7 @@ impl<const M: usize> QpPlanner<M> {
                 q: vec![SVector::zeros(); n + 1],
                 qd: vec![SVector::zeros(); n + 1],
                 torque: vec![SVector::zeros(); n],
+                torque_excess: 0.0,
             },
             solves: 0,
         })
@@ -353,6 +381,13 @@ impl<const M: usize> QpPlanner<M> {
             for j in 0..M {
                 self.p_diag[lay.u(i, j)] = 2.0 * eps * bs as f64;
                 self.q[lay.u(i, j)] = 0.0;
+            }
+        }
+        if lay.slack {
+            for j in 0..M {
+                // A tiny quadratic keeps the slack's Hessian block definite.
+                self.p_diag[lay.s(j)] = 2.0 * eps.max(1e-12);
+                self.q[lay.s(j)] = self.cfg.slack_penalty;
             }
         }
         for i in 1..=n {
@@ -430,10 +465,21 @@ impl<const M: usize> QpPlanner<M> {
                                 ));
                             }
                         }
+                        if lay.slack {
+                            self.trip.push((row, lay.s(j), -1.0));
+                        }
                         self.b[row] = s * (d.tau_max[j] - sign * bias[j]);
                         row += 1;
                     }
                 }
+            }
+        }
+        // Slacks are nonnegative: −s ≤ 0.
+        if lay.slack {
+            for j in 0..M {
+                self.trip.push((row, lay.s(j), -1.0));
+                self.b[row] = 0.0;
+                row += 1;
             }
         }
         debug_assert_eq!(row, lay.eq_rows() + lay.ineq_rows());
@@ -523,8 +569,14 @@ impl<const M: usize> QpPlanner<M> {
             plan.q[i + 1] = plan.q[i] + plan.qd[i] * t + a * (0.5 * t * t);
             plan.qd[i + 1] = plan.qd[i] + a * t;
         }
+        plan.torque_excess = 0.0;
         for i in 0..self.cfg.horizon {
             plan.torque[i] = d.mass * plan.acc[i] + d.coriolis * plan.qd[i] + d.gravity;
+            for j in 0..M {
+                plan.torque_excess = plan
+                    .torque_excess
+                    .max(plan.torque[i][j].abs() / d.tau_max[j] - 1.0);
+            }
         }
         Ok(&self.plan)
     }

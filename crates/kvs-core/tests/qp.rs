@@ -377,3 +377,80 @@ fn move_blocked_plans_keep_every_step_within_the_limits_at_a_small_cost() {
     })
     .is_err());
 }
+
+#[test]
+fn soft_torque_limits_give_the_least_violating_plan_and_the_hard_one_when_it_exists() {
+    // Infeasible with hard limits: J2 must carry 150 N·m of gravity with 100 N·m, and falling
+    // instead would break its 0.05 rad/s velocity limit within the period.
+    let mut c = case(1.0);
+    c.qd0 = V3::zeros();
+    c.v_max = [0.05; 3];
+    c.tau_max = [480.0, 100.0, 240.0];
+    let hard = QpConfig::default();
+    let plan = QpPlanner::<3>::new(hard)
+        .unwrap()
+        .solve(&c.data())
+        .unwrap()
+        .clone();
+    assert!(
+        !plan.is_solved(),
+        "hard limits cannot all hold: {:?}",
+        plan.status
+    );
+    let soft = QpConfig {
+        slack_penalty: 1e3,
+        ..QpConfig::default()
+    };
+    let plan = QpPlanner::<3>::new(soft)
+        .unwrap()
+        .solve(&c.data())
+        .unwrap()
+        .clone();
+    assert!(plan.is_solved(), "{:?}", plan.status);
+    for i in 0..N {
+        for j in 0..3 {
+            assert!(
+                plan.qd[i + 1][j].abs() <= c.v_max[j] + 1e-6,
+                "velocity stays hard"
+            );
+        }
+    }
+    // The least violation: gravity 150 on a 100 limit, minus what J2 may fall within its
+    // velocity limit (M₂₂ ≈ 15 kg·m² decelerating from 0 to −0.05 rad/s).
+    println!(
+        "soft limits: torque excess {:.3} of the limit",
+        plan.torque_excess
+    );
+    assert!(
+        plan.torque_excess > 0.1 && plan.torque_excess < 0.5,
+        "{}",
+        plan.torque_excess
+    );
+    // Feasible case: the soft plan uses no slack and is optimal for the hard problem (the
+    // penalty is exact). With ε ≈ 0 the optimal accelerations are not unique (the cost is flat
+    // along some directions once the torque rows bind), so compare the cost, not q̈.
+    let c = case(0.5);
+    let h = QpPlanner::<3>::new(hard)
+        .unwrap()
+        .solve(&c.data())
+        .unwrap()
+        .clone();
+    let s = QpPlanner::<3>::new(soft)
+        .unwrap()
+        .solve(&c.data())
+        .unwrap()
+        .clone();
+    let (jh, js) = (full_cost(&h, &c, &hard), full_cost(&s, &c, &hard));
+    println!(
+        "feasible case: cost soft {js:.6e} vs hard {jh:.6e}; excess {:e}",
+        s.torque_excess
+    );
+    assert!(s.torque_excess < 1e-6);
+    assert!((js - jh).abs() <= 1e-6 * jh, "{js} vs {jh}");
+    assert!(QpConfig {
+        slack_penalty: -1.0,
+        ..QpConfig::default()
+    }
+    .validate()
+    .is_err());
+}
