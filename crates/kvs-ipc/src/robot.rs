@@ -58,6 +58,7 @@ pub struct Remote<const N: usize> {
     dt: f64,
     wait: Wait,
     lost_after: u64,
+    lockstep: bool,
     t0_ns: u64,
     last: Option<ControlCommand>,
     consecutive_missed: u64,
@@ -84,12 +85,22 @@ impl<const N: usize> Remote<N> {
             dt,
             wait,
             lost_after: lost_after.max(1),
+            lockstep: false,
             t0_ns: 0,
             last: None,
             consecutive_missed: 0,
             latencies_ns: Vec::with_capacity(1 << 20),
             stats: LinkStats::default(),
         })
+    }
+
+    /// Lockstep: wait up to 100 ms for each tick's command instead of giving up when the next
+    /// tick is due (the plant then falls behind the wall clock during a stall and catches up
+    /// after it). For functional tests on machines that cannot hold real time; the real-time
+    /// behaviour is what the default mode and the latency bench measure.
+    pub fn with_lockstep(mut self, on: bool) -> Self {
+        self.lockstep = on;
+        self
     }
 
     /// Handshake: publishes the initial joint state every millisecond until a controller answers
@@ -192,7 +203,11 @@ impl<const N: usize> Remote<N> {
         let seq = self.publish_joints(input.joints)?;
         let sent = monotonic_ns();
         self.stats.ticks += 1;
-        let give_up = due + (self.dt * 0.9e9) as u64;
+        let give_up = if self.lockstep {
+            sent + 100_000_000
+        } else {
+            due + (self.dt * 0.9e9) as u64
+        };
         let mut got: Option<ControlCommand> = None;
         loop {
             while let Some(c) = self.cmd_rx.try_recv()? {

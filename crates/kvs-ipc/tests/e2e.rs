@@ -2,8 +2,8 @@
 //! `kvs-controller` as separate processes on the Fig. 6 scenario.
 //!
 //! 1. The tracking metrics match the in-process simulation of the same scenario and controller
-//!    configuration: convergence within 0.3 s, steady-state RMS within 1 mm; at least 97 % of
-//!    the ticks got their command in time; SIGINT stops the controller cleanly with a final
+//!    configuration: convergence within 0.3 s, steady-state RMS within 1 mm; no command missed
+//!    (the robot runs in lockstep: each tick waits for its command); SIGINT stops the controller cleanly with a final
 //!    safe-stop command; the MCAP log is written.
 //! 2. The controller is killed (SIGKILL) mid-run: the robot side declares it lost within a few
 //!    ticks; a new controller started on the same services (no manual clean-up of the shared
@@ -55,8 +55,9 @@ fn controller(cfg: &Path) -> Child {
         .expect("start kvs-controller")
 }
 
-fn robot(prefix: &str, duration: f64, summary: &Path, lost_after: u32) -> Child {
+fn robot(prefix: &str, duration: f64, summary: &Path, lost_after: u32, lockstep: bool) -> Child {
     Command::new(env!("CARGO_BIN_EXE_kvs-robot-sim"))
+        .args(lockstep.then_some("--lockstep"))
         .args([
             "--lost-after",
             &lost_after.to_string(),
@@ -110,16 +111,18 @@ fn two_processes_track_like_the_in_process_simulation_and_survive_a_controller_c
     let summary = dir.join("robot.json");
     let duration = 4.0;
 
-    // A real-time run needs the machine: if another job starved the two processes (more than
-    // 3 % of the ticks without their command in time, or a stall long enough for the robot to
-    // declare the controller lost), say so and run again (at most 3 runs). In this debug build on
-    // the shared VM 0.2–1.9 % miss their 0.9 ms window (the release latency bench: 0.08 %).
+    // In lockstep no command can miss unless the link breaks; if one does, say so and run again
+    // (at most 3 runs). In real-time mode this debug build on the shared VM lets 0.2–2 % of the
+    // ticks miss their 0.9 ms window (the release latency bench: 0.08 %), and a burst of misses
+    // slowed convergence to 3.2 s once: that is why the tracking comparison runs in lockstep.
     let mut attempt = 0;
     let (cs, rs) = loop {
         attempt += 1;
         let mut ctl = controller(&cfg_path);
-        // Tracking run: a stall of the VM of 20 ms before the robot calls the controller lost.
-        let mut rob = robot(&prefix, duration, &summary, 20);
+        // Tracking run in lockstep: every tick waits for its command, so a stall of this shared
+        // VM delays the plant instead of dropping commands (the real-time behaviour is the
+        // latency bench's).
+        let mut rob = robot(&prefix, duration, &summary, 20, true);
         assert!(wait(&mut rob, Duration::from_secs(120)).success());
         signal(&ctl, "-INT");
         assert!(
@@ -132,7 +135,7 @@ fn two_processes_track_like_the_in_process_simulation_and_survive_a_controller_c
         let rs = json(&summary);
         let link = &rs["link"];
         let missed = link["missed"].as_f64().unwrap() / link["ticks"].as_f64().unwrap();
-        if (missed <= 0.03 && link["lost_at"].is_null()) || attempt == 3 {
+        if (missed == 0.0 && link["lost_at"].is_null()) || attempt == 3 {
             break (cs, rs);
         }
         eprintln!("run {attempt}: {:.1} % of the ticks missed their command (machine loaded?): {link}; again", missed * 100.0);
@@ -163,9 +166,14 @@ fn two_processes_track_like_the_in_process_simulation_and_survive_a_controller_c
     let link = &rs["link"];
     let ticks = link["ticks"].as_f64().unwrap();
     assert_eq!(ticks, (duration / sc.dt).round() + 1.0);
-    assert!(link["commands"].as_f64().unwrap() >= 0.97 * ticks, "{link}");
+    assert_eq!(
+        link["commands"].as_f64().unwrap(),
+        ticks,
+        "no command missed: {link}"
+    );
+    assert_eq!(link["missed"], 0);
     assert!(link["lost_at"].is_null());
-    assert!(cs["ticks"].as_u64().unwrap() as f64 >= 0.97 * ticks);
+    assert!(cs["ticks"].as_u64().unwrap() as f64 >= ticks);
     assert_eq!(cs["joint_reordered"], 0);
     assert!(cs["log_written"].as_u64().unwrap() > 0);
     assert!(dir.join("controller.mcap").metadata().unwrap().len() > 1000);
@@ -176,7 +184,7 @@ fn two_processes_track_like_the_in_process_simulation_and_survive_a_controller_c
     let (cfg_path, _) = config(&dir, &prefix);
     let summary = dir.join("robot.json");
     let mut ctl = controller(&cfg_path);
-    let mut rob = robot(&prefix, 5.0, &summary, 5);
+    let mut rob = robot(&prefix, 5.0, &summary, 5, false);
     std::thread::sleep(Duration::from_millis(2000));
     ctl.kill().unwrap(); // SIGKILL: no clean-up on the controller's side
     let _ = ctl.wait();

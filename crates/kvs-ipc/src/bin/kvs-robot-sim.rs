@@ -17,10 +17,12 @@ kvs-robot-sim — the simulated robot and camera of the Fig. 6 scenario on the k
 
 USAGE:
     kvs-robot-sim [--prefix kvs/m16ib] [--duration 8] [--wait spin|event] [--lost-after 5]
-                  [--connect-timeout 20] [--cpu N] [--summary FILE.json]
+                  [--connect-timeout 20] [--cpu N] [--summary FILE.json] [--lockstep]
 
 Publishes <prefix>/joint_state (1 kHz) and <prefix>/vision (30 Hz, 33 ms late), applies
-<prefix>/command. Waits for a controller to answer before the clock starts.";
+<prefix>/command. Waits for a controller to answer before the clock starts. A tick's command
+counts as missed when it has not arrived 0.9 ms after the tick; --lockstep waits up to 100 ms
+for it instead (functional tests on machines that cannot hold real time).";
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -34,6 +36,8 @@ fn main() -> ExitCode {
     let mut lost_after = 5u64;
     let mut connect = 20.0;
     let mut summary: Option<PathBuf> = None;
+    let lockstep = args.iter().any(|a| a == "--lockstep");
+    let args: Vec<String> = args.into_iter().filter(|a| a != "--lockstep").collect();
     let mut it = args.iter();
     while let Some(a) = it.next() {
         let v = it.next();
@@ -71,7 +75,9 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     }
-    match run(&prefix, duration, wait, lost_after, connect, summary) {
+    match run(
+        &prefix, duration, wait, lost_after, connect, summary, lockstep,
+    ) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("kvs-robot-sim: {e}");
@@ -87,12 +93,14 @@ fn run(
     lost_after: u64,
     connect: f64,
     summary: Option<PathBuf>,
+    lockstep: bool,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let mut sc = Scenario::m16ib_swinging()?;
     sc.duration = duration;
     let node = node(&format!("kvs-robot-sim-{}", std::process::id()))?;
     let ports = Ports::new(&node, Names::new(prefix)?);
-    let mut remote = Remote::new(&ports, &sc.model, sc.dt, wait, lost_after)?;
+    let mut remote =
+        Remote::new(&ports, &sc.model, sc.dt, wait, lost_after)?.with_lockstep(lockstep);
     let mut plant = kvs_sim::Plant::new(&sc.model, sc.plant, &sc.q0)?;
     let first = plant.measure(sc.dt);
     eprintln!("kvs-robot-sim: prefix {prefix:?}, waiting for a controller");
