@@ -302,6 +302,16 @@ fn link_inertia(l: &urdf_rs::Link) -> Result<SpatialInertia, UrdfError> {
     Ok(si)
 }
 
+/// How many moving joints the URDF has with `options` applied: the `N` to build it with (a
+/// caller that dispatches over several `N` asks first).
+pub fn urdf_dof(xml: &str, options: &UrdfOptions<'_>) -> Result<usize, UrdfError> {
+    match model_from_urdf_str::<1>(xml, options) {
+        Ok(_) => Ok(1),
+        Err(UrdfError::DofMismatch { found, .. }) => Ok(found.len()),
+        Err(e) => Err(e),
+    }
+}
+
 /// Reads a URDF file; see [`model_from_urdf_str`].
 pub fn model_from_urdf_file<const N: usize>(
     path: impl AsRef<std::path::Path>,

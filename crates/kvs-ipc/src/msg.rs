@@ -5,6 +5,7 @@
 //! used.
 
 use iceoryx2::prelude::ZeroCopySend;
+pub use kvs_core::controller::Mode;
 
 /// Largest number of joints a message carries.
 pub const MAX_JOINTS: usize = 8;
@@ -100,7 +101,7 @@ pub struct ControlCommand {
     pub answers: u64,
     /// Joints used.
     pub n: u32,
-    /// Controller mode: see [`Mode`].
+    /// Controller mode: see [`mode_code`].
     pub mode: u32,
     /// Torque command (N·m, link side), within the limits.
     pub tau: [f64; MAX_JOINTS],
@@ -112,55 +113,25 @@ pub struct ControlCommand {
     pub qdd_d: [f64; MAX_JOINTS],
 }
 
-/// Controller modes on the wire.
-#[repr(u32)]
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Mode {
-    /// Not engaged.
-    Idle = 0,
-    /// Catching up.
-    Approach = 1,
-    /// Tracking.
-    Track = 2,
-    /// Target lost: holding.
-    Hold = 3,
-    /// Joint data stale or invalid, or shutting down: gravity hold, torque-limited.
-    SafeStop = 4,
+/// The controller's mode on the wire: 0 idle, 1 approach, 2 track, 3 hold, 4 safe stop.
+pub fn mode_code(m: Mode) -> u32 {
+    match m {
+        Mode::Idle => 0,
+        Mode::Approach => 1,
+        Mode::Track => 2,
+        Mode::Hold => 3,
+        Mode::SafeStop => 4,
+    }
 }
 
-impl Mode {
-    /// From the controller's mode.
-    pub fn from_core(m: kvs_core::controller::Mode) -> Self {
-        use kvs_core::controller::Mode as M;
-        match m {
-            M::Idle => Mode::Idle,
-            M::Approach => Mode::Approach,
-            M::Track => Mode::Track,
-            M::Hold => Mode::Hold,
-            M::SafeStop => Mode::SafeStop,
-        }
-    }
-
-    /// The name (`idle`, `approach`, `track`, `hold`, `safe_stop`), as the controller's modes.
-    pub fn name(self) -> &'static str {
-        match self {
-            Mode::Idle => "idle",
-            Mode::Approach => "approach",
-            Mode::Track => "track",
-            Mode::Hold => "hold",
-            Mode::SafeStop => "safe_stop",
-        }
-    }
-
-    /// From the wire value (unknown values read as `SafeStop`).
-    pub fn from_u32(v: u32) -> Self {
-        match v {
-            0 => Mode::Idle,
-            1 => Mode::Approach,
-            2 => Mode::Track,
-            3 => Mode::Hold,
-            _ => Mode::SafeStop,
-        }
+/// The mode a wire value stands for (unknown values read as `SafeStop`).
+pub fn mode_from_code(v: u32) -> Mode {
+    match v {
+        0 => Mode::Idle,
+        1 => Mode::Approach,
+        2 => Mode::Track,
+        3 => Mode::Hold,
+        _ => Mode::SafeStop,
     }
 }
 
@@ -171,7 +142,7 @@ impl Mode {
 pub struct ControllerStatus {
     /// Header; `stamp_ns` is the tick time.
     pub header: Header,
-    /// [`Mode`].
+    /// Controller mode: see [`mode_code`].
     pub mode: u32,
     /// Joints clipped at their torque limit this tick (bit mask).
     pub joints_clipped: u32,

@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::log::{Logger, Record};
 use crate::msg::{
-    ControlCommand, ControllerStatus, JointState, Mode, VisionMeasurement, MAX_JOINTS,
+    mode_code, ControlCommand, ControllerStatus, JointState, Mode, VisionMeasurement, MAX_JOINTS,
 };
 use crate::{monotonic_ns, node, IpcError, Names, Ports, SeqTracker, SourceTrackers};
 
@@ -397,11 +397,10 @@ pub fn model_dof(cfg: &RobotConfig) -> Result<usize, IpcError> {
                 tool_frame: cfg.tool.as_deref(),
                 ..Default::default()
             };
-            match model_from_urdf_file::<1>(path, &opts) {
-                Ok(_) => Ok(1),
-                Err(kvs_core::urdf::UrdfError::DofMismatch { found, .. }) => Ok(found.len()),
-                Err(e) => Err(IpcError::Config(format!("robot.urdf: {e}"))),
-            }
+            let xml = std::fs::read_to_string(path)
+                .map_err(|e| IpcError::Config(format!("robot.urdf: {}: {e}", path.display())))?;
+            kvs_core::urdf::urdf_dof(&xml, &opts)
+                .map_err(|e| IpcError::Config(format!("robot.urdf: {e}")))
         }
         (None, None) => Err(IpcError::Config("robot: no model".into())),
     }
@@ -571,7 +570,7 @@ fn run_n<const N: usize>(cfg: &ProcessConfig, stop: &AtomicBool) -> Result<Summa
             },
             answers: if is_fresh { js.header.seq } else { 0 },
             n: N as u32,
-            mode: Mode::from_core(tel.mode) as u32,
+            mode: mode_code(tel.mode),
             tau: to_array(&out.tau),
             q_d: to_array(&out.q_d),
             qd_d: to_array(&out.qd_d),
@@ -631,7 +630,7 @@ fn run_n<const N: usize>(cfg: &ProcessConfig, stop: &AtomicBool) -> Result<Summa
             },
             answers: 0,
             n: N as u32,
-            mode: Mode::SafeStop as u32,
+            mode: mode_code(Mode::SafeStop),
             tau: to_array(&tau),
             q_d: js.q,
             qd_d: [0.0; MAX_JOINTS],
@@ -639,7 +638,7 @@ fn run_n<const N: usize>(cfg: &ProcessConfig, stop: &AtomicBool) -> Result<Summa
         };
         cmd_tx.send(cmd)?;
         st_tx.send(ControllerStatus {
-            mode: Mode::SafeStop as u32,
+            mode: mode_code(Mode::SafeStop),
             final_status: 1,
             ticks: sum.ticks,
             ..Default::default()

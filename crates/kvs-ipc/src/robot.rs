@@ -14,7 +14,9 @@ use kvs_core::{Data, Model};
 use kvs_sim::{ControlInput, ControlOutput, JointMeasurement};
 use serde::Serialize;
 
-use crate::msg::{ControlCommand, JointState, Mode, VisionMeasurement, MAX_JOINTS};
+use crate::msg::{
+    mode_code, mode_from_code, ControlCommand, JointState, Mode, VisionMeasurement, MAX_JOINTS,
+};
 use crate::process::Wait;
 use crate::{monotonic_ns, IpcError, Ports, Receiver, Sender};
 
@@ -237,7 +239,7 @@ impl<const N: usize> Remote<N> {
                 self.latencies_ns.push(lat.min(u64::from(u32::MAX)) as u32);
                 self.stats.commands += 1;
                 self.stats.last_command_at = Some(input.t);
-                if c.mode == Mode::SafeStop as u32 {
+                if c.mode == mode_code(Mode::SafeStop) {
                     self.stats.safe_stop_commands += 1;
                 }
                 self.consecutive_missed = 0;
@@ -263,7 +265,7 @@ impl<const N: usize> Remote<N> {
             out.q_ref = SVector::from_column_slice(&c.q_d[..N]);
             out.qd_ref = SVector::from_column_slice(&c.qd_d[..N]);
             out.qdd_ref = SVector::from_column_slice(&c.qdd_d[..N]);
-            out.mode = Mode::from_u32(c.mode).name();
+            out.mode = mode_from_code(c.mode).name();
         }
         Ok(())
     }

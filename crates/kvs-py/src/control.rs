@@ -427,13 +427,19 @@ impl PyController {
     }
 }
 
-per_dof!(enum AnyVsdc<Vsdc>);
+/// The estimator with the model it moves measurements to the base frame with.
+struct VsdcState<const N: usize> {
+    vsdc: Vsdc<N>,
+    model: Model<N>,
+    data: Data<N>,
+}
+
+per_dof!(enum AnyVsdc<VsdcState>);
 
 /// VSDC: the target estimator with the camera's latency compensated; see ``kvs.Vsdc``.
 #[pyclass(name = "Vsdc", module = "kvs._kvs")]
 pub struct PyVsdc {
     inner: AnyVsdc,
-    model: AnyModel,
 }
 
 #[pymethods]
@@ -449,12 +455,13 @@ impl PyVsdc {
         let cfg = config::vsdc(config_json)?;
         let inner = from_model!(AnyVsdc, &model.inner, m => {
             let mount = mount_of(m, camera, camera_frame.as_deref())?;
-            Vsdc::new(cfg, mount).map_err(|e| kvs_err(Kind::Estimator, e.to_string()))?
+            VsdcState {
+                vsdc: Vsdc::new(cfg, mount).map_err(|e| kvs_err(Kind::Estimator, e.to_string()))?,
+                model: *m,
+                data: Data::new(m),
+            }
         });
-        Ok(Self {
-            inner,
-            model: model.inner.clone(),
-        })
+        Ok(Self { inner })
     }
 
     /// One tick at time ``t`` (s) with the measured joints ``q`` and, if one arrived, a
@@ -472,22 +479,16 @@ impl PyVsdc {
             return Err(value_err("t: not finite"));
         }
         let obs = observation.as_deref().map(|o| o.inner);
-        let est = match (&mut self.inner, &self.model) {
-            (AnyVsdc::D1(v), AnyModel::D1(m)) => step_one(v, m, t, q, obs.as_ref())?,
-            (AnyVsdc::D2(v), AnyModel::D2(m)) => step_one(v, m, t, q, obs.as_ref())?,
-            (AnyVsdc::D3(v), AnyModel::D3(m)) => step_one(v, m, t, q, obs.as_ref())?,
-            (AnyVsdc::D4(v), AnyModel::D4(m)) => step_one(v, m, t, q, obs.as_ref())?,
-            (AnyVsdc::D5(v), AnyModel::D5(m)) => step_one(v, m, t, q, obs.as_ref())?,
-            (AnyVsdc::D6(v), AnyModel::D6(m)) => step_one(v, m, t, q, obs.as_ref())?,
-            (AnyVsdc::D7(v), AnyModel::D7(m)) => step_one(v, m, t, q, obs.as_ref())?,
-            _ => return Err(value_err("internal: model and estimator disagree")),
-        };
+        let est = with_dof!(AnyVsdc, &mut self.inner, v => {
+            let q = vector(q, "q")?;
+            v.vsdc.step(&v.model, &mut v.data, t, &q, obs.as_ref())
+        });
         estimate_dict(py, &est)
     }
 
     /// The current estimate (a dict).
     fn estimate<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let e = with_dof!(AnyVsdc, &self.inner, v => v.estimator().estimate());
+        let e = with_dof!(AnyVsdc, &self.inner, v => v.vsdc.estimator().estimate());
         estimate_dict(py, &e)
     }
 
@@ -513,7 +514,7 @@ impl PyVsdc {
             };
             n
         ];
-        with_dof!(AnyVsdc, &self.inner, v => v.estimator().predict_trajectory(dt, &mut samples));
+        with_dof!(AnyVsdc, &self.inner, v => v.vsdc.estimator().predict_trajectory(dt, &mut samples));
         let filled = samples.iter().take_while(|s| s.t.is_finite()).count();
         let s = &samples[..filled];
         let d = PyDict::new(py);
@@ -553,20 +554,8 @@ impl PyVsdc {
 
     /// Forgets all measurements.
     fn reset(&mut self) {
-        with_dof!(AnyVsdc, &mut self.inner, v => v.reset())
+        with_dof!(AnyVsdc, &mut self.inner, v => v.vsdc.reset())
     }
-}
-
-fn step_one<const N: usize>(
-    v: &mut Vsdc<N>,
-    m: &Model<N>,
-    t: f64,
-    q: &Bound<'_, PyAny>,
-    obs: Option<&CameraObservation>,
-) -> PyResult<Estimate> {
-    let q = vector::<N>(q, "q")?;
-    let mut data = Data::new(m);
-    Ok(v.step(m, &mut data, t, &q, obs))
 }
 
 struct RdcState<const N: usize> {

@@ -1,7 +1,7 @@
 //! `kvs.ipc`: the kvs services from Python — publish vision measurements to a running
 //! `kvs-controller`, read its status, monitor the vision stream.
 
-use kvs_ipc::msg::{ControllerStatus, Mode, VisionMeasurement};
+use kvs_ipc::msg::{mode_from_code, ControllerStatus, VisionMeasurement};
 use kvs_ipc::{monotonic_ns, node, Names, Ports, Receiver, Sender, SeqTracker};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -193,7 +193,7 @@ impl PyStatusReader {
         let d = PyDict::new(py);
         d.set_item("seq", s.header.seq)?;
         d.set_item("time_ns", s.header.stamp_ns)?;
-        d.set_item("mode", Mode::from_u32(s.mode).name())?;
+        d.set_item("mode", mode_from_code(s.mode).name())?;
         d.set_item("final", s.final_status != 0)?;
         d.set_item("position_error", vec_out(py, &s.position_error))?;
         d.set_item("orientation_error", s.orientation_error)?;

@@ -56,32 +56,21 @@ fn urdf_err(e: UrdfError) -> PyErr {
     kvs_err(Kind::Urdf, e.to_string())
 }
 
-/// Loads an `N`-joint model, or reports the joint count the file has.
-fn load_n<const N: usize>(
-    xml: &str,
-    opts: &UrdfOptions<'_>,
-) -> Result<(Model<N>, Vec<String>), UrdfError> {
-    urdf::model_from_urdf_str::<N>(xml, opts).map(|(m, r)| (m, report_lines(&r)))
-}
-
-fn report_lines(r: &urdf::UrdfReport) -> Vec<String> {
-    format!("{r:?}").lines().map(str::to_owned).collect()
+/// Loads an `N`-joint model.
+fn load_n<const N: usize>(xml: &str, opts: &UrdfOptions<'_>) -> Result<Model<N>, UrdfError> {
+    urdf::model_from_urdf_str::<N>(xml, opts).map(|(m, _)| m)
 }
 
 fn load_any(xml: &str, opts: &UrdfOptions<'_>) -> PyResult<AnyModel> {
-    // Ask for one joint; the mismatch error tells how many the file has.
-    let n = match urdf::model_from_urdf_str::<1>(xml, opts) {
-        Ok((m, _)) => return Ok(AnyModel::D1(m)),
-        Err(UrdfError::DofMismatch { found, .. }) => found.len(),
-        Err(e) => return Err(urdf_err(e)),
-    };
+    let n = urdf::urdf_dof(xml, opts).map_err(urdf_err)?;
     let m = match n {
-        2 => AnyModel::D2(load_n::<2>(xml, opts).map_err(urdf_err)?.0),
-        3 => AnyModel::D3(load_n::<3>(xml, opts).map_err(urdf_err)?.0),
-        4 => AnyModel::D4(load_n::<4>(xml, opts).map_err(urdf_err)?.0),
-        5 => AnyModel::D5(load_n::<5>(xml, opts).map_err(urdf_err)?.0),
-        6 => AnyModel::D6(load_n::<6>(xml, opts).map_err(urdf_err)?.0),
-        7 => AnyModel::D7(load_n::<7>(xml, opts).map_err(urdf_err)?.0),
+        1 => AnyModel::D1(load_n::<1>(xml, opts).map_err(urdf_err)?),
+        2 => AnyModel::D2(load_n::<2>(xml, opts).map_err(urdf_err)?),
+        3 => AnyModel::D3(load_n::<3>(xml, opts).map_err(urdf_err)?),
+        4 => AnyModel::D4(load_n::<4>(xml, opts).map_err(urdf_err)?),
+        5 => AnyModel::D5(load_n::<5>(xml, opts).map_err(urdf_err)?),
+        6 => AnyModel::D6(load_n::<6>(xml, opts).map_err(urdf_err)?),
+        7 => AnyModel::D7(load_n::<7>(xml, opts).map_err(urdf_err)?),
         _ => {
             return Err(kvs_err(
                 Kind::Urdf,
@@ -248,14 +237,7 @@ impl PyModel {
             tool_frame: tool.as_deref(),
             locked_joints: &lock_refs,
         };
-        let xml = xml.to_owned();
-        let inner = py.detach(|| {
-            let opts = UrdfOptions {
-                tool_frame: opts.tool_frame,
-                locked_joints: opts.locked_joints,
-            };
-            load_any(&xml, &opts)
-        })?;
+        let inner = py.detach(|| load_any(xml, &opts))?;
         Ok(Self { inner })
     }
 
