@@ -35,9 +35,8 @@ pub struct LinkStats {
     pub lost_at: Option<f64>,
     /// Time of the last command applied (s, scenario time).
     pub last_command_at: Option<f64>,
-    /// Time from the last command before the loss to the loss being declared (s): the
-    /// detection delay.
-    pub lost_detect_delay: Option<f64>,
+    /// Every time the controller was declared lost (a stall of the machine can do it too).
+    pub losses: Vec<LossEvent>,
     /// Round-trip latency, joint state sent → command received (µs): median.
     pub latency_us_median: f64,
     /// 99th percentile (µs).
@@ -48,6 +47,17 @@ pub struct LinkStats {
     pub safe_stop_commands: u64,
     /// Vision measurements published.
     pub vision_sent: u64,
+}
+
+/// One declared loss of the controller.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct LossEvent {
+    /// When it was declared (s, scenario time).
+    pub lost_at: f64,
+    /// From the last command before it to the declaration (s): the detection delay.
+    pub detect_delay: f64,
+    /// When commands came back (s), if they did.
+    pub recovered_at: Option<f64>,
 }
 
 /// The remote-controller adapter.
@@ -242,19 +252,28 @@ impl<const N: usize> Remote<N> {
                 if c.mode == mode_code(Mode::SafeStop) {
                     self.stats.safe_stop_commands += 1;
                 }
+                if self.consecutive_missed >= self.lost_after {
+                    if let Some(e) = self.stats.losses.last_mut() {
+                        e.recovered_at = Some(input.t);
+                    }
+                }
                 self.consecutive_missed = 0;
                 self.last = Some(c);
             }
             None => {
                 self.stats.missed += 1;
                 self.consecutive_missed += 1;
-                if self.consecutive_missed >= self.lost_after && self.stats.lost_at.is_none() {
-                    self.stats.lost_at = Some(input.t);
-                    self.stats.lost_detect_delay = self.stats.last_command_at.map(|t| input.t - t);
+                if self.consecutive_missed == self.lost_after {
+                    self.stats.lost_at.get_or_insert(input.t);
+                    self.stats.losses.push(LossEvent {
+                        lost_at: input.t,
+                        detect_delay: self.stats.last_command_at.map_or(0.0, |t| input.t - t),
+                        recovered_at: None,
+                    });
                 }
             }
         }
-        if self.stats.lost_at.is_some() && self.consecutive_missed > 0 {
+        if self.consecutive_missed >= self.lost_after {
             // Controller lost: gravity hold, half the torque limits.
             let g = *gravity(&self.model, &mut self.data, &input.joints.q);
             let lim = self.model.link_torque_limits();

@@ -196,20 +196,35 @@ fn two_processes_track_like_the_in_process_simulation_and_survive_a_controller_c
     let rs = json(&summary);
     let link = &rs["link"];
     eprintln!("crash run: {link}");
-    let lost = link["lost_at"]
-        .as_f64()
-        .expect("the robot noticed the controller was gone");
-    // Lost is declared after 5 consecutive missing commands; the first miss is at most one
-    // tick after the kill.
-    let last = link["commands"].as_f64().unwrap();
-    assert!(last > 0.0);
+    // The kill's loss is the longest outage (a stall of this VM can trip short ones; they are
+    // counted, and the robot holds through them).
+    let end = link["ticks"].as_f64().unwrap() * 1e-3;
+    let kill = link["losses"]
+        .as_array()
+        .expect("the robot noticed the controller was gone")
+        .iter()
+        .max_by(|a, b| {
+            let len = |e: &serde_json::Value| {
+                e["recovered_at"].as_f64().unwrap_or(end) - e["lost_at"].as_f64().unwrap()
+            };
+            len(a).total_cmp(&len(b))
+        })
+        .expect("at least one loss");
+    let lost = kill["lost_at"].as_f64().unwrap();
     assert!(lost > 0.5 && lost < 4.0, "lost at {lost}");
-    let delay = link["lost_detect_delay"].as_f64().unwrap();
+    // Declared after 5 consecutive missing commands; the first miss is at most one tick after
+    // the kill.
+    let delay = kill["detect_delay"].as_f64().unwrap();
     assert!(delay <= 0.0065, "detected {delay} s after the last command");
+    let back = kill["recovered_at"]
+        .as_f64()
+        .expect("the restarted controller took over");
+    assert!(back > lost + 0.3, "{kill}");
     assert!(
         link["last_command_at"].as_f64().unwrap() > 4.5,
         "the restarted controller took over: {link}"
     );
+
     let _ = std::fs::remove_dir_all(
         std::env::temp_dir().join(format!("kvs-e2e-{}-a", std::process::id())),
     );
