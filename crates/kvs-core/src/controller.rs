@@ -587,6 +587,12 @@ struct OptState {
     data3: Data<3>,
     requested: u64,
     applied: u64,
+    /// Time of the last request (s).
+    last_request: f64,
+    /// A plan has run since the law last took over.
+    started: bool,
+    /// Request failures: the target's wrist point out of reach (IK), or a singular `J_p`.
+    ik_failures: u64,
 }
 
 impl<const N: usize> Controller<N> {
@@ -648,6 +654,9 @@ impl<const N: usize> Controller<N> {
                     data3: Data::new_empty(),
                     requested: 0,
                     applied: 0,
+                    last_request: f64::NEG_INFINITY,
+                    started: false,
+                    ik_failures: 0,
                 }),
                 _ => None,
             },
@@ -716,6 +725,8 @@ impl<const N: usize> Controller<N> {
             o.active = None;
             o.next = None;
             o.request = None;
+            o.started = false;
+            o.last_request = f64::NEG_INFINITY;
         }
     }
 
@@ -875,6 +886,10 @@ impl<const N: usize> Controller<N> {
             },
             _ => ActiveLaw::Hold,
         };
+        #[cfg(feature = "qp")]
+        if law == ActiveLaw::Optimal {
+            self.bound_wrist(dt, &inp.q, &mut qd_cmd);
+        }
         let hold = (self.q_hold - inp.q) * m.hold_gain;
         if law == ActiveLaw::Hold {
             qd_cmd = hold;
@@ -1018,6 +1033,33 @@ impl<const N: usize> Controller<N> {
         }
     }
 
+    /// The optimal law before the DSC: J1..J3 come to rest while the first plan is pending, and
+    /// the wrist's velocity command is limited so the DSC's acceleration `(q̇_cmd − q̇_d) a / T`
+    /// stays within the wrist torque budget ([`crate::optimal::OptimalConfig::wrist_torque_fraction`]).
+    fn bound_wrist(&mut self, dt: f64, q: &V<N>, qd_cmd: &mut V<N>) {
+        let Some(o) = self.opt.as_ref() else {
+            return;
+        };
+        if !o.started {
+            for j in 0..N.min(3) {
+                qd_cmd[j] = 0.0;
+            }
+        }
+        if N != 6 {
+            return;
+        }
+        let frac = o.cfg.wrist_torque_fraction;
+        let g = *gravity(&self.model, &mut self.data, q);
+        let mass = *crate::dynamics::crba(&self.model, &mut self.data, q);
+        let a = 1.0 - nalgebra::ComplexField::exp(-dt / self.cfg.dsc.time_constant);
+        for j in 3..N {
+            let budget = (frac * self.torque_limits[j] - g[j].abs()).max(0.0);
+            let acc = budget / mass[(j, j)].max(1e-9);
+            let dv = acc * dt / a;
+            qd_cmd[j] = qd_cmd[j].clamp(self.dsc.qd[j] - dv, self.dsc.qd[j] + dv);
+        }
+    }
+
     /// The optimal law's part of a tick: promote a plan whose time has come, request the next
     /// period's plan on a fused measurement, and overwrite the J1..J3 references with the plan
     /// and the feedback (13).
@@ -1035,6 +1077,7 @@ impl<const N: usize> Controller<N> {
         if N != 6 || !active_law {
             o.active = None;
             o.next = None;
+            o.started = false;
             return PlanState::None;
         }
         if let Some(nx) = o.next {
@@ -1042,10 +1085,15 @@ impl<const N: usize> Controller<N> {
                 o.active = Some(nx);
                 o.next = None;
                 o.applied += 1;
+                o.started = true;
             }
         }
         let n = o.cfg.qp.horizon;
-        if matches!(est.event, Event::Fused | Event::Initialized) {
+        // A plan per fused measurement; while the estimator coasts (no measurement fused for a
+        // whole horizon), a plan per horizon from its prediction.
+        let due = inp.t - o.last_request >= (n as f64 - 0.5) * dt;
+        if matches!(est.event, Event::Fused | Event::Initialized) || due {
+            o.last_request = inp.t;
             // Plan from now, continuing the running plan's reference (or from the measured
             // state without one): the reply arrives a solve time later and the running plan
             // covers the gap, since it lasts a whole period.
@@ -1122,10 +1170,16 @@ impl<const N: usize> Controller<N> {
                 o.request = Some(req);
                 o.next_id += 1;
                 o.requested += 1;
+            } else {
+                o.ik_failures += 1;
             }
         }
         let Some(a) = o.active else {
-            return PlanState::Fallback;
+            return if o.started {
+                PlanState::Fallback
+            } else {
+                PlanState::Pending
+            };
         };
         if inp.t > a.t0 + 2.0 * a.n as f64 * dt {
             // More than a period past its end: the next plan is lost; the tailored law drives.

@@ -39,6 +39,12 @@ pub struct OptimalConfig {
     pub velocity_fraction: f64,
     /// The QP's torque limits as a fraction of the joints' limits, in (0, 1].
     pub torque_fraction: f64,
+    /// The wrist's torque budget, a fraction of J4..J6's limits in (0, 1]: the tailored law
+    /// drives the wrist outside the QP, so its commanded accelerations are bounded per joint by
+    /// `(f τ̄_j − |G_j|) / M_jj` (full model at the measured state) before the DSC. Without it,
+    /// the wrist's direct tracking jerks at engagement, and through `M`'s coupling blocks also
+    /// loads J1..J3 beyond what their plan allowed.
+    pub wrist_torque_fraction: f64,
 }
 
 impl Default for OptimalConfig {
@@ -62,6 +68,7 @@ impl Default for OptimalConfig {
             feedback: [25.0, 10.0],
             velocity_fraction: 0.9,
             torque_fraction: 0.95,
+            wrist_torque_fraction: 0.8,
         }
     }
 }
@@ -85,6 +92,7 @@ impl OptimalConfig {
         for (v, f) in [
             (self.velocity_fraction, "optimal.velocity_fraction"),
             (self.torque_fraction, "optimal.torque_fraction"),
+            (self.wrist_torque_fraction, "optimal.wrist_torque_fraction"),
         ] {
             if !(v > 0.0 && v <= 1.0) {
                 return Err(QpError::Config {
@@ -228,9 +236,12 @@ pub fn solve_request(planner: &mut QpPlanner<3>, req: &PlanRequest) -> Result<Pl
 /// Where the optimal law stands this tick.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum PlanState {
-    /// Not the optimal law, or no plan yet.
+    /// Not the optimal law.
     #[default]
     None,
+    /// The law just took over and its first plan has not arrived: J1..J3 come to rest on their
+    /// references (falling back to the Jacobian law here would kick the arm at engagement).
+    Pending,
     /// Following a plan within its period.
     Fresh,
     /// Past the plan's end (the next one is late): its last state extrapolated.
