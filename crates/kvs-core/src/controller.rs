@@ -484,6 +484,10 @@ pub struct Telemetry<const N: usize> {
     /// The optimal law's plan this tick.
     #[cfg(feature = "qp")]
     pub plan: crate::optimal::PlanState,
+    /// Fused measurements that made no request: the predicted target's wrist point out of the
+    /// arm's reach (inverse kinematics) or at a singular `J_p`.
+    #[cfg(feature = "qp")]
+    pub plans_skipped: u64,
     /// Plans requested and plans applied so far.
     #[cfg(feature = "qp")]
     pub plans: [u64; 2],
@@ -512,6 +516,8 @@ impl<const N: usize> Default for Telemetry<N> {
             plan: crate::optimal::PlanState::None,
             #[cfg(feature = "qp")]
             plans: [0; 2],
+            #[cfg(feature = "qp")]
+            plans_skipped: 0,
         }
     }
 }
@@ -571,13 +577,13 @@ pub struct Controller<const N: usize> {
     ticks: u64,
     engaged_at: f64,
     #[cfg(feature = "qp")]
-    opt: Option<OptState>,
+    opt: Option<OptState<N>>,
 }
 
 /// The optimal law's state (feature `qp`).
 #[cfg(feature = "qp")]
 #[derive(Clone, Debug)]
-struct OptState {
+struct OptState<const N: usize> {
     cfg: crate::optimal::OptimalConfig,
     request: Option<crate::optimal::PlanRequest>,
     active: Option<crate::optimal::PlanReply>,
@@ -585,10 +591,9 @@ struct OptState {
     next_id: u64,
     samples: [crate::vsdc::TargetSample; 2 * crate::optimal::MAX_HORIZON + 1],
     data3: Data<3>,
+    data_n: Data<N>,
     requested: u64,
     applied: u64,
-    /// Time of the last request (s).
-    last_request: f64,
     /// A plan has run since the law last took over.
     started: bool,
     /// Request failures: the target's wrist point out of reach (IK), or a singular `J_p`.
@@ -606,10 +611,27 @@ impl<const N: usize> Controller<N> {
         check(N <= 32, "model", "at most 32 joints")?;
         let tailored = match cfg.law {
             Law::Tailored(_) => Some(TailoredGeometry::new(model).map_err(ControllerError::Wrist)?),
+            // A 6-DOF arm plans J1..J3 and needs the spherical wrist; a planar 2-DOF arm plans
+            // both joints and falls back to the generic law on the position features.
             #[cfg(feature = "qp")]
-            Law::Optimal { .. } => {
-                Some(TailoredGeometry::new(model).map_err(ControllerError::Wrist)?)
-            }
+            Law::Optimal { .. } => match crate::optimal::planned_joints(N) {
+                Some(3) => Some(TailoredGeometry::new(model).map_err(ControllerError::Wrist)?),
+                Some(_) => {
+                    check(
+                        matches!(mount, CameraMount::EyeInHand { .. }),
+                        "law",
+                        "the optimal law on a planar arm needs an eye-in-hand sensor",
+                    )?;
+                    None
+                }
+                None => {
+                    return Err(ControllerError::Config {
+                        field: "law",
+                        reason: "the optimal law needs a 6-DOF arm with a spherical wrist or a \
+                                 planar 2-DOF arm",
+                    })
+                }
+            },
             Law::Jacobian(_) => {
                 check(
                     matches!(mount, CameraMount::EyeInHand { .. }),
@@ -652,9 +674,9 @@ impl<const N: usize> Controller<N> {
                     samples: [crate::vsdc::TargetSample::default();
                         2 * crate::optimal::MAX_HORIZON + 1],
                     data3: Data::new_empty(),
+                    data_n: Data::new(model),
                     requested: 0,
                     applied: 0,
-                    last_request: f64::NEG_INFINITY,
                     started: false,
                     ik_failures: 0,
                 }),
@@ -726,7 +748,6 @@ impl<const N: usize> Controller<N> {
             o.next = None;
             o.request = None;
             o.started = false;
-            o.last_request = f64::NEG_INFINITY;
         }
     }
 
@@ -865,6 +886,34 @@ impl<const N: usize> Controller<N> {
                     );
                     kind
                 }
+                // The planar arm's optimal law: the generic law on the position features
+                // whenever no plan is usable (a plan overwrites the references after DSC).
+                #[cfg(feature = "qp")]
+                (
+                    Some((_, ActiveLaw::Optimal)),
+                    None,
+                    _,
+                    CameraMount::EyeInHand { frame, mount },
+                ) => {
+                    let cam = CameraGeometry {
+                        frame: *frame,
+                        mount: *mount,
+                    };
+                    let jc = crate::kvs::JacobianConfig {
+                        features: crate::kvs::FeatureSet::Position,
+                        ..Default::default()
+                    };
+                    report = jacobian_law(
+                        &self.model,
+                        &self.data,
+                        &cam,
+                        &jc,
+                        &self.cfg.gains,
+                        target,
+                        &mut qd_cmd,
+                    );
+                    ActiveLaw::Optimal
+                }
                 (None, _, Law::Jacobian(jc), CameraMount::EyeInHand { frame, mount }) => {
                     let cam = CameraGeometry {
                         frame: *frame,
@@ -887,7 +936,7 @@ impl<const N: usize> Controller<N> {
             _ => ActiveLaw::Hold,
         };
         #[cfg(feature = "qp")]
-        if law == ActiveLaw::Optimal {
+        if law == ActiveLaw::Optimal && std::env::var("NOBOUND").is_err() {
             self.bound_wrist(dt, &inp.q, &mut qd_cmd);
         }
         let hold = (self.q_hold - inp.q) * m.hold_gain;
@@ -982,6 +1031,7 @@ impl<const N: usize> Controller<N> {
             tel.plan = plan_state;
             if let Some(o) = &self.opt {
                 tel.plans = [o.requested, o.applied];
+                tel.plans_skipped = o.ik_failures;
             }
         }
     }
@@ -1069,12 +1119,16 @@ impl<const N: usize> Controller<N> {
         est: &Estimate,
         active_law: bool,
     ) -> crate::optimal::PlanState {
-        use crate::optimal::{joint_rates, PlanRequest, PlanState};
+        use crate::optimal::{PlanRequest, PlanState};
         let dt = self.cfg.dt;
-        let (Some(geom), Some(o)) = (self.tailored, self.opt.as_mut()) else {
+        let geom = self.tailored;
+        let Some(o) = self.opt.as_mut() else {
             return PlanState::None;
         };
-        if N != 6 || !active_law {
+        let Some(nj) = crate::optimal::planned_joints(N) else {
+            return PlanState::None;
+        };
+        if !active_law {
             o.active = None;
             o.next = None;
             o.started = false;
@@ -1089,11 +1143,10 @@ impl<const N: usize> Controller<N> {
             }
         }
         let n = o.cfg.qp.horizon;
-        // A plan per fused measurement; while the estimator coasts (no measurement fused for a
-        // whole horizon), a plan per horizon from its prediction.
-        let due = inp.t - o.last_request >= (n as f64 - 0.5) * dt;
-        if matches!(est.event, Event::Fused | Event::Initialized) || due {
-            o.last_request = inp.t;
+        // A plan per fused measurement only: while the estimator coasts, the previous plan runs
+        // on shifted and then the tailored law takes J1..J3 (measured: planning from the
+        // coasting prediction instead follows it out of the camera's view).
+        if matches!(est.event, Event::Fused | Event::Initialized) {
             // Plan from now, continuing the running plan's reference (or from the measured
             // state without one): the reply arrives a solve time later and the running plan
             // covers the gap, since it lasts a whole period.
@@ -1104,8 +1157,8 @@ impl<const N: usize> Controller<N> {
                     (q, qd)
                 }
                 _ => (
-                    SVector::<f64, 3>::new(inp.q[0], inp.q[1], inp.q[2]),
-                    SVector::<f64, 3>::new(inp.qd[0], inp.qd[1], inp.qd[2]),
+                    SVector::<f64, 3>::from_fn(|j, _| if j < nj { inp.q[j] } else { 0.0 }),
+                    SVector::<f64, 3>::from_fn(|j, _| if j < nj { inp.qd[j] } else { 0.0 }),
                 ),
             };
             let offset = ((t0 - inp.t) / dt).round().max(0.0) as usize;
@@ -1118,6 +1171,7 @@ impl<const N: usize> Controller<N> {
                 t0,
                 dt,
                 n,
+                joints: nj,
                 q0,
                 qd0,
                 q_tgt: [SVector::zeros(); crate::optimal::MAX_HORIZON],
@@ -1128,42 +1182,66 @@ impl<const N: usize> Controller<N> {
                 v_max: [0.0; 3],
                 tau_max: [0.0; 3],
             };
-            let mut seed = [q0[0], q0[1], q0[2]];
-            let mut ok = offset + n < m;
-            for i in 1..=n {
-                if !ok {
-                    break;
-                }
-                let smp = &o.samples[offset + i];
-                let pose = Transform::new(smp.rotation, smp.position);
-                let w = geom.target_wrist_point(&pose);
-                let v_w = smp.velocity
-                    + smp
-                        .angular_velocity
-                        .cross(&(smp.rotation * geom.wrist_in_tool));
-                match geom
-                    .arm_wrist
-                    .inverse_position_nearest(&self.model, &w, &seed)
-                {
-                    Ok(qt) => {
-                        seed = qt;
-                        req.q_tgt[i - 1] = SVector::<f64, 3>::new(qt[0], qt[1], qt[2]);
-                        let jp = geom.arm_wrist.wrist_jacobian(&self.model, &qt);
-                        match joint_rates(&jp, &v_w) {
-                            Some(r) => req.qd_tgt[i - 1] = r,
-                            None => ok = false,
-                        }
+            let ok = offset + n < m
+                && match geom {
+                    Some(g) => arm_targets(&self.model, &g, &o.samples[offset..], &q0, &mut req),
+                    None => planar_targets(
+                        &self.model,
+                        &mut o.data_n,
+                        &o.samples[offset..],
+                        &q0,
+                        &mut req,
+                    ),
+                };
+            let dynamics = if !ok {
+                None
+            } else if nj == 3 {
+                let tail = [inp.q[3], inp.q[4], inp.q[5]];
+                crate::reduced::freeze_tail::<N, 3>(&self.model, &tail)
+                    .ok()
+                    .map(|m3| {
+                        (
+                            *crate::dynamics::crba(&m3, &mut o.data3, &q0),
+                            *crate::dynamics::coriolis_matrix(&m3, &mut o.data3, &q0, &qd0),
+                            *gravity(&m3, &mut o.data3, &q0),
+                        )
+                    })
+            } else {
+                // The planar arm: its full model.
+                let qn = SVector::<f64, N>::from_fn(|j, _| q0[j.min(2)]);
+                let qdn = SVector::<f64, N>::from_fn(|j, _| qd0[j.min(2)]);
+                let mm = *crate::dynamics::crba(&self.model, &mut o.data_n, &qn);
+                let cc = *crate::dynamics::coriolis_matrix(&self.model, &mut o.data_n, &qn, &qdn);
+                let gg = *gravity(&self.model, &mut o.data_n, &qn);
+                let pad = |i: usize, j: usize, x: &dyn Fn(usize, usize) -> f64| {
+                    if i < nj && j < nj {
+                        x(i, j)
+                    } else if i == j {
+                        1.0
+                    } else {
+                        0.0
                     }
-                    Err(_) => ok = false,
-                }
-            }
-            let tail = [inp.q[3], inp.q[4], inp.q[5]];
-            if let (true, Ok(m3)) = (ok, crate::reduced::freeze_tail::<N, 3>(&self.model, &tail)) {
-                req.mass = *crate::dynamics::crba(&m3, &mut o.data3, &q0);
-                req.coriolis = *crate::dynamics::coriolis_matrix(&m3, &mut o.data3, &q0, &qd0);
-                req.gravity = *gravity(&m3, &mut o.data3, &q0);
+                };
+                Some((
+                    nalgebra::Matrix3::from_fn(|i, j| pad(i, j, &|i, j| mm[(i, j)])),
+                    nalgebra::Matrix3::from_fn(
+                        |i, j| {
+                            if i < nj && j < nj {
+                                cc[(i, j)]
+                            } else {
+                                0.0
+                            }
+                        },
+                    ),
+                    SVector::<f64, 3>::from_fn(|j, _| if j < nj { gg[j] } else { 0.0 }),
+                ))
+            };
+            if let Some((mass, coriolis, grav)) = dynamics {
+                req.mass = mass;
+                req.coriolis = coriolis;
+                req.gravity = grav;
                 let frac = o.cfg.torque_fraction.min(self.cfg.rdc.torque_fraction);
-                for j in 0..3 {
+                for j in 0..nj {
                     req.v_max[j] = self.velocity_limits[j] * o.cfg.velocity_fraction;
                     req.tau_max[j] = self.torque_limits[j] * frac;
                 }
@@ -1188,7 +1266,7 @@ impl<const N: usize> Controller<N> {
         }
         let (qb, qdb, qddb, past) = a.reference(inp.t, dt);
         let [kp, kd] = o.cfg.feedback;
-        for j in 0..3 {
+        for j in 0..nj {
             self.dsc.q[j] = qb[j];
             self.dsc.qd[j] = qdb[j];
             self.dsc.qdd[j] = qddb[j] + kp * (qb[j] - inp.q[j]) + kd * (qdb[j] - inp.qd[j]);
@@ -1199,4 +1277,93 @@ impl<const N: usize> Controller<N> {
             PlanState::Fresh
         }
     }
+}
+
+/// The J1..J3 targets of a 6-DOF request: the predicted target's wrist point through the
+/// wrist-point inverse kinematics (nearest the previous step's solution), its velocity through
+/// `J_p⁻¹`. `samples[i]` is the prediction at step `i`. False when a step is out of reach or
+/// singular.
+#[cfg(feature = "qp")]
+fn arm_targets<const N: usize>(
+    model: &Model<N>,
+    geom: &TailoredGeometry,
+    samples: &[crate::vsdc::TargetSample],
+    q0: &SVector<f64, 3>,
+    req: &mut crate::optimal::PlanRequest,
+) -> bool {
+    let mut seed = [q0[0], q0[1], q0[2]];
+    for i in 1..=req.n {
+        let smp = &samples[i];
+        let pose = Transform::new(smp.rotation, smp.position);
+        let w = geom.target_wrist_point(&pose);
+        let v_w = smp.velocity
+            + smp
+                .angular_velocity
+                .cross(&(smp.rotation * geom.wrist_in_tool));
+        let Ok(qt) = geom.arm_wrist.inverse_position_nearest(model, &w, &seed) else {
+            return false;
+        };
+        seed = qt;
+        req.q_tgt[i - 1] = SVector::<f64, 3>::new(qt[0], qt[1], qt[2]);
+        let jp = geom.arm_wrist.wrist_jacobian(model, &qt);
+        match crate::optimal::joint_rates(&jp, &v_w) {
+            Some(r) => req.qd_tgt[i - 1] = r,
+            None => return false,
+        }
+    }
+    true
+}
+
+/// The targets of a planar request: the tool point on the predicted target's base-frame `x, y`
+/// by Newton's method on the tool frame's planar Jacobian (from the previous step's solution,
+/// so the elbow stays on its side), the velocity through that Jacobian's inverse. False when a
+/// step is out of reach or at the stretched-out singularity.
+#[cfg(feature = "qp")]
+fn planar_targets<const N: usize>(
+    model: &Model<N>,
+    data: &mut Data<N>,
+    samples: &[crate::vsdc::TargetSample],
+    q0: &SVector<f64, 3>,
+    req: &mut crate::optimal::PlanRequest,
+) -> bool {
+    use crate::kinematics::jacobian;
+    let mut q = SVector::<f64, N>::from_fn(|j, _| q0[j.min(2)]);
+    for i in 1..=req.n {
+        let goal = samples[i].position;
+        let mut converged = false;
+        let mut jxy = nalgebra::Matrix2::zeros();
+        for _ in 0..20 {
+            forward_kinematics(model, data, &q);
+            let p = frame_pose(model, data, FrameId::Tool).trans;
+            let jac = jacobian(model, data, FrameId::Tool);
+            jxy = nalgebra::Matrix2::new(jac[(0, 0)], jac[(0, 1)], jac[(1, 0)], jac[(1, 1)]);
+            let e = nalgebra::Vector2::new(goal.x - p.x, goal.y - p.y);
+            if e.norm() < 1e-10 {
+                converged = true;
+                break;
+            }
+            let Some(inv) = jxy.try_inverse() else {
+                return false;
+            };
+            let mut step = inv * e;
+            // At most 0.3 rad per iteration: Newton's step can be wild far from the solution.
+            let big = step.amax();
+            if big > 0.3 {
+                step *= 0.3 / big;
+            }
+            q[0] += step[0];
+            q[1] += step[1];
+        }
+        // Singular or unreachable: |det J| well away from zero is required for the velocity.
+        if !converged || jxy.determinant().abs() < 1e-4 {
+            return false;
+        }
+        let Some(inv) = jxy.try_inverse() else {
+            return false;
+        };
+        let v = inv * nalgebra::Vector2::new(samples[i].velocity.x, samples[i].velocity.y);
+        req.q_tgt[i - 1] = SVector::<f64, 3>::new(q[0], q[1], 0.0);
+        req.qd_tgt[i - 1] = SVector::<f64, 3>::new(v[0], v[1], 0.0);
+    }
+    true
 }

@@ -2,22 +2,42 @@
 //! follow a plan of the QP (10)–(12) with the state feedback (13); J4..J6 keep the tailored law's
 //! direct tracking of the target orientation.
 //!
+//! The same law drives a planar 2-DOF arm ([`planned_joints`]): both joints are planned, the
+//! targets come from the tool point's inverse kinematics onto the predicted target point, and
+//! the generic law (3) on the position features is the fallback.
+//!
 //! **The tick never waits on the solver.** At each tick that fuses a measurement the controller
 //! writes a [`PlanRequest`] starting now — from the running plan's reference (or the measured
 //! state without one), with the VSDC prediction of the target over the next period in joint
 //! coordinates (wrist-point IK, velocities through `J_p⁻¹`) and `M, C, G` of the simplified
 //! J1..J3 model (wrist frozen) at that state. Whoever owns the solver (a worker thread in a real
-//! controller, the simulator's adapter here) solves it with [`solve_request`] and hands the
+//! controller, the simulator's adapter here) solves it with a [`PlanSolver`] and hands the
 //! [`PlanReply`] back; meanwhile the running plan, which lasts a whole period, covers the solve
 //! time. If the next plan is late or failed, the previous one runs on past its end with its last
 //! velocity (shifted, zero acceleration) for at most one more period, and after that the
-//! tailored Jacobian law takes over; [`PlanState`] in the telemetry says which.
+//! tailored Jacobian law takes over; [`PlanState`] in the telemetry says which. Until the first
+//! plan of an engagement arrives, J1..J3 come to rest ([`PlanState::Pending`]) instead of
+//! starting on the Jacobian law, whose un-ramped first command is a torque spike. The wrist
+//! (J4..J6, outside the QP) has its accelerations bounded by a torque budget
+//! ([`OptimalConfig::wrist_torque_fraction`]).
 //!
-//! Status: work in progress (issue [5/7 optimal]). It plans and tracks on a rigid plant; its
-//! bang-bang plans excite the flexible plant, and Figs. 10–12 are not reproduced yet.
+//! A worker thread for a real controller: the tick `take`s the request (a `Copy` value) and
+//! pushes it into a one-slot mailbox (e.g. crossbeam's `ArrayQueue` of capacity 1 with `force_push`, so a newer
+//! request replaces one the worker has not started), the worker owns the [`PlanSolver`] and
+//! pushes the reply into a second one-slot mailbox that the tick polls before calling
+//! [`crate::Controller::submit_plan`]. Neither side blocks; a reply older than the current
+//! request is harmless (it takes effect at its own start time and the next one replaces it).
+//! The simulator and the Python binding solve right after the tick instead, which is the same
+//! timing with a zero solve time (the plan applies from the next tick).
+//!
+//! Status (issue [5/7 optimal]): plans and tracks on the rigid plant; on the flexible Fig. 6
+//! plant it converges (1.5 s, 2.4 mm RMS) but the requested torque still peaks at 2–3× the
+//! limits: the state feedback (13) and RDC's robust term act on top of a plan that already uses
+//! 95 % of the budget, and the VSDC's wide default oscillator prior diverges when the camera is
+//! moved hard in the first few measurements. Figs. 10–12 are not reproduced yet.
 //! Nothing here allocates; the request and the reply are fixed-size (`MAX_HORIZON`).
 
-use nalgebra::{Matrix3, SVector, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 use crate::qp::{QpConfig, QpData, QpError, QpPlanner};
 
@@ -116,6 +136,9 @@ pub struct PlanRequest {
     pub dt: f64,
     /// Steps.
     pub n: usize,
+    /// Joints planned: 3 (J1..J3 of a 6-DOF arm) or 2 (a planar arm, whose third entries are
+    /// unused and zero).
+    pub joints: usize,
     /// J1..J3 at `t0` (rad, rad/s).
     pub q0: V3,
     /// J1..J3 velocities at `t0`.
@@ -183,26 +206,42 @@ impl PlanReply {
     }
 }
 
-/// Solves a request (the solver owner's side). Allocation-free after the planner's first
-/// solve, apart from what Clarabel does internally.
-pub fn solve_request(planner: &mut QpPlanner<3>, req: &PlanRequest) -> Result<PlanReply, QpError> {
+/// Solves a request (the solver owner's side) with a planner for `M` joints (`M` must be the
+/// request's `joints`). Allocation-free after the planner's first solve, apart from what
+/// Clarabel does internally.
+pub fn solve_request<const M: usize>(
+    planner: &mut QpPlanner<M>,
+    req: &PlanRequest,
+) -> Result<PlanReply, QpError> {
     let n = req.n;
     if n != planner.config().horizon {
         return Err(QpError::BadData(
             "request horizon differs from the planner's",
         ));
     }
+    if req.joints != M || M > 3 {
+        return Err(QpError::BadData(
+            "request joint count differs from the planner's",
+        ));
+    }
+    let cut = |v: &V3| SVector::<f64, M>::from_fn(|j, _| v[j]);
+    let mut q_tgt = [SVector::<f64, M>::zeros(); MAX_HORIZON];
+    let mut qd_tgt = [SVector::<f64, M>::zeros(); MAX_HORIZON];
+    for i in 0..n {
+        q_tgt[i] = cut(&req.q_tgt[i]);
+        qd_tgt[i] = cut(&req.qd_tgt[i]);
+    }
     let data = QpData {
         dt: req.dt,
-        q0: req.q0,
-        qd0: req.qd0,
-        q_tgt: &req.q_tgt[..n],
-        qd_tgt: &req.qd_tgt[..n],
-        mass: req.mass,
-        coriolis: req.coriolis,
-        gravity: req.gravity,
-        v_max: req.v_max,
-        tau_max: req.tau_max,
+        q0: cut(&req.q0),
+        qd0: cut(&req.qd0),
+        q_tgt: &q_tgt[..n],
+        qd_tgt: &qd_tgt[..n],
+        mass: SMatrix::<f64, M, M>::from_fn(|i, j| req.mass[(i, j)]),
+        coriolis: SMatrix::<f64, M, M>::from_fn(|i, j| req.coriolis[(i, j)]),
+        gravity: cut(&req.gravity),
+        v_max: core::array::from_fn(|j| req.v_max[j]),
+        tau_max: core::array::from_fn(|j| req.tau_max[j]),
     };
     let plan = planner.solve(&data)?;
     let mut r = PlanReply {
@@ -216,21 +255,63 @@ pub fn solve_request(planner: &mut QpPlanner<3>, req: &PlanRequest) -> Result<Pl
         iterations: plan.iterations,
         peak_torque_ratio: 0.0,
     };
+    let pad = |v: &SVector<f64, M>| V3::from_fn(|j, _| if j < M { v[j] } else { 0.0 });
     for i in 0..n {
-        r.acc[i] = plan.acc[i];
-        for j in 0..3 {
+        r.acc[i] = pad(&plan.acc[i]);
+        for j in 0..M {
             r.peak_torque_ratio = r
                 .peak_torque_ratio
                 .max(plan.torque[i][j].abs() / req.tau_max[j]);
         }
     }
     for i in 0..=n {
-        r.q[i] = plan.q[i];
-        r.qd[i] = plan.qd[i];
+        r.q[i] = pad(&plan.q[i]);
+        r.qd[i] = pad(&plan.qd[i]);
     }
     let finite = r.acc[..n].iter().all(|a| a.iter().all(|x| x.is_finite()));
     r.solved &= finite;
     Ok(r)
+}
+
+/// The solver side of the optimal law for either arm: a planner for J1..J3 of a 6-DOF arm or
+/// for both joints of a planar one, built once.
+pub enum PlanSolver {
+    /// A planar arm's two joints.
+    Planar(QpPlanner<2>),
+    /// J1..J3.
+    Arm(QpPlanner<3>),
+}
+
+impl PlanSolver {
+    /// A solver for `joints` (2 or 3) planned joints with the law's QP settings.
+    pub fn new(cfg: &OptimalConfig, joints: usize) -> Result<Self, QpError> {
+        match joints {
+            2 => Ok(Self::Planar(QpPlanner::new(cfg.qp)?)),
+            3 => Ok(Self::Arm(QpPlanner::new(cfg.qp)?)),
+            _ => Err(QpError::Config {
+                field: "optimal",
+                reason: "plans 2 (planar arm) or 3 (J1..J3) joints",
+            }),
+        }
+    }
+
+    /// Solves one request.
+    pub fn solve(&mut self, req: &PlanRequest) -> Result<PlanReply, QpError> {
+        match self {
+            Self::Planar(p) => solve_request(p, req),
+            Self::Arm(p) => solve_request(p, req),
+        }
+    }
+}
+
+/// The joints the optimal law plans for an `N`-joint arm: J1..J3 of a 6-DOF arm with a
+/// spherical wrist, both joints of a planar 2-DOF arm; `None` for any other arm.
+pub const fn planned_joints(n: usize) -> Option<usize> {
+    match n {
+        6 => Some(3),
+        2 => Some(2),
+        _ => None,
+    }
 }
 
 /// Where the optimal law stands this tick.

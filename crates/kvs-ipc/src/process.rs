@@ -295,6 +295,15 @@ pub struct Summary {
     pub tick_us_max: f64,
     /// Final mode.
     pub final_mode: String,
+    /// The optimal law's plans solved by the worker thread, failed, and superseded before
+    /// their solve started (0 for the other laws).
+    pub plans_solved: u64,
+    /// Plans that did not solve.
+    pub plans_failed: u64,
+    /// Requests replaced by a newer one before the worker took them.
+    pub plans_superseded: u64,
+    /// Largest solve time (µs).
+    pub plan_solve_us_max: f64,
 }
 
 /// A fixed histogram of tick times (1 µs bins up to 10 ms), so the tick path never allocates.
@@ -458,6 +467,15 @@ fn run_n<const N: usize>(cfg: &ProcessConfig, stop: &AtomicBool) -> Result<Summa
     };
     let mut ctl = Controller::<N>::new(&model, mount, &cfg.controller)
         .map_err(|e| IpcError::Config(e.to_string()))?;
+    // The optimal law's solver runs on its own thread (started before pinning, so it does not
+    // share the tick's CPU).
+    let planner = match (cfg.controller.law, kvs_core::optimal::planned_joints(N)) {
+        (kvs_core::controller::Law::Optimal { optimal, .. }, Some(j)) => Some(
+            crate::planner::PlanWorker::start(&optimal, j)
+                .map_err(|e| IpcError::Config(e.to_string()))?,
+        ),
+        _ => None,
+    };
     if let Some(cpu) = cfg.ipc.cpu {
         crate::pin_to_cpu(cpu)?;
     }
@@ -561,7 +579,15 @@ fn run_n<const N: usize>(cfg: &ProcessConfig, stop: &AtomicBool) -> Result<Summa
             joint_stamp: js.header.stamp_ns as f64 * 1e-9,
             vision: vision.as_ref().map(observation),
         };
+        if let Some(p) = &planner {
+            if let Some(reply) = p.poll() {
+                ctl.submit_plan(&reply);
+            }
+        }
         ctl.update(&inp, &mut out);
+        if let (Some(p), Some(req)) = (&planner, ctl.take_plan_request()) {
+            p.submit(req);
+        }
         let tel = &out.telemetry;
         let cmd = ControlCommand {
             header: crate::msg::Header {
@@ -652,6 +678,13 @@ fn run_n<const N: usize>(cfg: &ProcessConfig, stop: &AtomicBool) -> Result<Summa
     sum.tick_us_median = times.median_us();
     sum.tick_us_max = times.max_ns as f64 * 1e-3;
     sum.final_mode = ctl.mode().name().to_owned();
+    if let Some(p) = &planner {
+        let st = p.stats();
+        sum.plans_solved = st.solved.load(Ordering::Relaxed);
+        sum.plans_failed = st.failed.load(Ordering::Relaxed);
+        sum.plans_superseded = st.superseded.load(Ordering::Relaxed);
+        sum.plan_solve_us_max = st.max_solve_ns.load(Ordering::Relaxed) as f64 * 1e-3;
+    }
     if let Some(l) = logger {
         sum.log_dropped = l.dropped();
         sum.log_written = l.finish()?;

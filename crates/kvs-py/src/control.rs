@@ -8,7 +8,7 @@ use kvs_core::kvs::{
     TailoredConfig, TailoredGeometry, TargetMotion,
 };
 use kvs_core::nalgebra::{SMatrix, SVector, Vector3};
-use kvs_core::optimal::solve_request;
+use kvs_core::optimal::PlanSolver;
 use kvs_core::qp::{QpData, QpPlanner};
 use kvs_core::rdc::{Clipping, Rdc, RdcConfig};
 use kvs_core::vsdc::{CameraMount, CameraObservation, Estimate, Event, TargetSample, Vsdc};
@@ -266,6 +266,7 @@ fn telemetry_dict<'py, const N: usize>(
     d.set_item("plan", snake(format!("{:?}", t.plan)))?;
     d.set_item("plans_requested", t.plans[0])?;
     d.set_item("plans_applied", t.plans[1])?;
+    d.set_item("plans_skipped", t.plans_skipped)?;
     d.set_item("kvs", report_dict(py, &t.kvs)?)?;
     Ok(d)
 }
@@ -273,7 +274,7 @@ fn telemetry_dict<'py, const N: usize>(
 struct ControllerState<const N: usize> {
     ctl: Controller<N>,
     out: Output<N>,
-    planner: Option<QpPlanner<3>>,
+    planner: Option<PlanSolver>,
     failed_plans: u64,
 }
 
@@ -311,7 +312,7 @@ impl<const N: usize> ControllerState<N> {
         self.ctl.update(&inp, &mut self.out);
         if let Some(req) = self.ctl.take_plan_request() {
             if let Some(planner) = self.planner.as_mut() {
-                match py.detach(|| solve_request(planner, &req)) {
+                match py.detach(|| planner.solve(&req)) {
                     Ok(reply) => self.ctl.submit_plan(&reply),
                     Err(_) => self.failed_plans += 1,
                 }
@@ -357,17 +358,17 @@ impl PyController {
         camera_frame: Option<String>,
     ) -> PyResult<Self> {
         let cfg = config::controller(config_json)?;
-        let qp_cfg = match cfg.law {
-            kvs_core::controller::Law::Optimal { optimal, .. } => Some(optimal.qp),
+        let opt_cfg = match cfg.law {
+            kvs_core::controller::Law::Optimal { optimal, .. } => Some(optimal),
             _ => None,
         };
         let inner = from_model!(AnyController, &model.inner, m => {
             let mount = mount_of(m, camera, camera_frame.as_deref())?;
             let ctl = Controller::new(m, mount, &cfg)
                 .map_err(|e| kvs_err(Kind::Controller, e.to_string()))?;
-            let planner = match qp_cfg {
-                Some(q) => Some(QpPlanner::<3>::new(q).map_err(|e| kvs_err(Kind::Config, e.to_string()))?),
-                None => None,
+            let planner = match (opt_cfg, kvs_core::optimal::planned_joints(dof_of(m))) {
+                (Some(o), Some(j)) => Some(PlanSolver::new(&o, j).map_err(|e| kvs_err(Kind::Config, e.to_string()))?),
+                _ => None,
             };
             ControllerState { ctl, out: Output::default(), planner, failed_plans: 0 }
         });
@@ -870,4 +871,9 @@ fn solve_m<'py, const M: usize>(
         output(py, Some(plan.torque.len()), &[M], flat(&plan.torque)),
     )?;
     Ok(d)
+}
+
+/// The joint count of a model (the `N` of the dispatch).
+fn dof_of<const N: usize>(_: &kvs_core::Model<N>) -> usize {
+    N
 }

@@ -279,7 +279,7 @@ pub struct KvsController<const N: usize> {
     /// The optimal law's solver (the "worker": every request is solved right after the tick
     /// that made it, and its plan starts a period later).
     #[cfg(feature = "qp")]
-    planner: Option<kvs_core::qp::QpPlanner<3>>,
+    planner: Option<kvs_core::optimal::PlanSolver>,
     /// Wall-clock solve time of every plan (s), and the plans that failed.
     #[cfg(feature = "qp")]
     pub solve_times: Vec<f64>,
@@ -316,7 +316,8 @@ impl<const N: usize> KvsController<N> {
         #[cfg(feature = "qp")]
         let planner = match cfg.law {
             kvs_core::controller::Law::Optimal { optimal, .. } => {
-                kvs_core::qp::QpPlanner::new(optimal.qp).ok()
+                kvs_core::optimal::planned_joints(N)
+                    .and_then(|j| kvs_core::optimal::PlanSolver::new(&optimal, j).ok())
             }
             _ => None,
         };
@@ -379,7 +380,7 @@ impl<const N: usize> Controller<N> for KvsController<N> {
         #[cfg(feature = "qp")]
         if let (Some(p), Some(req)) = (self.planner.as_mut(), self.inner.take_plan_request()) {
             let t0 = std::time::Instant::now();
-            match kvs_core::optimal::solve_request(p, &req) {
+            match p.solve(&req) {
                 Ok(reply) if reply.solved => self.inner.submit_plan(&reply),
                 _ => self.failed_plans += 1,
             }

@@ -25,7 +25,7 @@ pub use estimation::{compare_estimators, EstimatorComparison, EstimatorProbe};
 pub use metrics::{Clearance, Metrics, MetricsConfig};
 pub use plant::{FlexibleJoints, FrictionTruth, JointMeasurement, Plant, PlantConfig, PlantState};
 pub use scenario::{RunLog, RunOutcome, Scenario, TickRecord};
-pub use target::{Pendulum, PendulumConfig, Tabulated, Target, TargetState};
+pub use target::{HandHeld, Pendulum, PendulumConfig, Tabulated, Target, TargetState};
 
 pub use kvs_core;
 

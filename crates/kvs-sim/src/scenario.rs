@@ -249,6 +249,26 @@ impl Scenario<2> {
     }
 }
 
+impl Scenario<2> {
+    /// Fig. 10: the 2-DOF planar arm with its point sensor following a target moved by hand
+    /// (a smooth random path of ±8 cm per axis below 0.5 Hz, at most 0.25 m/s per axis,
+    /// seed `seed`), the high-fidelity plant, 8 s.
+    pub fn planar2_hand(seed: u64) -> Result<Self, SimError> {
+        let mut sc = Self::planar2_conveyor()?;
+        let centre = Transform::from_translation(Vector3::new(0.35, 0.25, 0.0));
+        sc.name = "planar2_hand".into();
+        sc.target = Target::HandHeld(crate::target::HandHeld::random(
+            centre,
+            Vector3::new(0.08, 0.08, 0.0),
+            0.5,
+            0.25,
+            seed,
+        )?);
+        sc.duration = 8.0;
+        Ok(sc)
+    }
+}
+
 /// Full 6-DOF inverse kinematics for an arm with a spherical wrist: closed-form J1..J3 nearest
 /// `near`, then the spherical-wrist solution.
 pub fn inverse_kinematics_6(

@@ -312,6 +312,102 @@ impl Tabulated {
     }
 }
 
+/// A target moved by hand: a smooth random path about a centre, per base axis a sum of
+/// sinusoids with random frequencies (below `bandwidth`), phases and amplitudes, scaled so the
+/// peak speed along each axis stays under `max_speed` and the displacement under `amplitude`.
+/// Position, velocity and acceleration are analytic; the orientation is fixed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HandHeld {
+    /// Pose at the centre of the motion.
+    pub centre: Transform,
+    /// Per axis: (amplitude (m), angular frequency (rad/s), phase (rad)) of each component.
+    pub components: [[(f64, f64, f64); HANDHELD_COMPONENTS]; 3],
+}
+
+/// Sinusoids per axis of a [`HandHeld`] path.
+pub const HANDHELD_COMPONENTS: usize = 4;
+
+impl HandHeld {
+    /// A random path about `centre`: per axis with a non-zero entry in `amplitude` (m),
+    /// [`HANDHELD_COMPONENTS`] sinusoids with frequencies uniform in
+    /// `[0.2, 1] · bandwidth` (Hz), random phases, and amplitudes scaled so that the sum of
+    /// amplitudes is `amplitude` and the sum of `a·ω` at most `max_speed` (m/s).
+    pub fn random(
+        centre: Transform,
+        amplitude: Vector3<f64>,
+        bandwidth: f64,
+        max_speed: f64,
+        seed: u64,
+    ) -> Result<Self, SimError> {
+        if !(amplitude.iter().all(|a| a.is_finite() && *a >= 0.0)) {
+            return Err(SimError::config(
+                "target.amplitude",
+                "must be finite and >= 0",
+            ));
+        }
+        if !(bandwidth.is_finite() && bandwidth > 0.0) {
+            return Err(SimError::config(
+                "target.bandwidth",
+                "must be finite and > 0 (Hz)",
+            ));
+        }
+        if !(max_speed.is_finite() && max_speed > 0.0) {
+            return Err(SimError::config(
+                "target.max_speed",
+                "must be finite and > 0 (m/s)",
+            ));
+        }
+        let mut rng = crate::rng::Rng::new(seed);
+        let mut components = [[(0.0, 0.0, 0.0); HANDHELD_COMPONENTS]; 3];
+        for (axis, comps) in components.iter_mut().enumerate() {
+            let mut raw = [(0.0, 0.0, 0.0); HANDHELD_COMPONENTS];
+            let mut sum_a = 0.0;
+            for c in raw.iter_mut() {
+                let w = 2.0 * core::f64::consts::PI * bandwidth * (0.2 + 0.8 * rng.uniform());
+                let a = 0.2 + rng.uniform();
+                *c = (a, w, 2.0 * core::f64::consts::PI * rng.uniform());
+                sum_a += a;
+            }
+            let scale = amplitude[axis] / sum_a;
+            let speed: f64 = raw.iter().map(|(a, w, _)| a * w * scale).sum();
+            let scale = if speed > max_speed {
+                scale * max_speed / speed
+            } else {
+                scale
+            };
+            for (c, r) in comps.iter_mut().zip(raw) {
+                *c = (r.0 * scale, r.1, r.2);
+            }
+        }
+        Ok(Self { centre, components })
+    }
+
+    /// Ground truth at `t` (s).
+    pub fn state(&self, t: f64) -> TargetState {
+        let mut p = Vector3::zeros();
+        let mut v = Vector3::zeros();
+        let mut a = Vector3::zeros();
+        for axis in 0..3 {
+            for &(amp, w, ph) in &self.components[axis] {
+                // Starts at rest relative to its own offset: x(t) = A (sin(ωt + φ) − sin φ).
+                let (s, c) = (w * t + ph).sin_cos();
+                p[axis] += amp * (s - ph.sin());
+                v[axis] += amp * w * c;
+                a[axis] -= amp * w * w * s;
+            }
+        }
+        TargetState {
+            pose: Transform {
+                rot: self.centre.rot,
+                trans: self.centre.trans + p,
+            },
+            lin_vel: v,
+            lin_acc: a,
+            ..TargetState::at_rest(self.centre)
+        }
+    }
+}
+
 /// Any target the scenarios use.
 #[derive(Clone, Debug)]
 pub enum Target {
@@ -328,6 +424,8 @@ pub enum Target {
     Pendulum(Pendulum),
     /// Recorded samples.
     Tabulated(Tabulated),
+    /// Moved by hand (a smooth random path).
+    HandHeld(HandHeld),
 }
 
 impl Target {
@@ -353,6 +451,7 @@ impl Target {
             },
             Self::Pendulum(p) => p.state(t),
             Self::Tabulated(tab) => tab.state(t),
+            Self::HandHeld(h) => h.state(t),
         }
     }
 }
@@ -451,6 +550,30 @@ mod tests {
         bad = samples.clone();
         bad[5].1.trans.x = f64::NAN;
         assert!(Tabulated::new(&bad).is_err());
+    }
+
+    #[test]
+    fn hand_held_path_is_smooth_bounded_and_differentiates() {
+        let centre = Transform::from_translation(Vector3::new(0.4, 0.2, 0.0));
+        let amp = Vector3::new(0.1, 0.08, 0.0);
+        let h = HandHeld::random(centre, amp, 0.5, 0.15, 7).unwrap();
+        let mut t = Target::HandHeld(h.clone());
+        check_derivatives(&mut t, &[0.0, 0.4, 3.3, 9.1], 1e-5);
+        let s0 = h.state(0.0);
+        assert!((s0.pose.trans - centre.trans).norm() < 1e-12);
+        for k in 0..2000 {
+            let s = h.state(k as f64 * 0.01);
+            for axis in 0..3 {
+                let d = (s.pose.trans - centre.trans)[axis].abs();
+                // x(t) = Σ A (sin(ωt+φ) − sin φ): at most twice the amplitude sum.
+                assert!(d <= 2.0 * amp[axis] + 1e-12);
+                assert!(s.lin_vel[axis].abs() <= 0.15 + 1e-12);
+            }
+        }
+        assert_eq!(h, HandHeld::random(centre, amp, 0.5, 0.15, 7).unwrap());
+        assert_ne!(h, HandHeld::random(centre, amp, 0.5, 0.15, 8).unwrap());
+        assert!(HandHeld::random(centre, amp, 0.0, 0.15, 7).is_err());
+        assert!(HandHeld::random(centre, -amp, 0.5, 0.15, 7).is_err());
     }
 
     #[test]

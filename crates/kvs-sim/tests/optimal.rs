@@ -51,3 +51,97 @@ fn optimal_law_plans_every_period_and_tracks_on_the_rigid_plant() {
     let rms = (tail.iter().map(|e| e * e).sum::<f64>() / tail.len() as f64).sqrt();
     assert!(rms < 5e-3, "rms over the last second {rms}");
 }
+
+/// The planar arm's plan request: every step's joint target puts the tool on the predicted
+/// target point (checked by forward kinematics), its velocities are consistent with the
+/// target's (finite differences of the joint targets against the requested rates), and the
+/// request solves.
+#[test]
+fn planar_plan_request_reaches_the_target_point() {
+    use kvs_core::controller::{Controller, Input, Output};
+    use kvs_core::kinematics::{forward_kinematics, frame_pose};
+    use kvs_core::nalgebra::{SVector, Vector3};
+    use kvs_core::optimal::PlanSolver;
+    use kvs_core::vsdc::{CameraMount, CameraObservation};
+    use kvs_core::{Data, FrameId, Transform};
+
+    let sc = Scenario::planar2_conveyor().unwrap();
+    let model = sc.model;
+    let optimal = OptimalConfig::default();
+    let mut cfg = kvs_core::ControllerConfig {
+        law: Law::Optimal {
+            tailored: Default::default(),
+            optimal,
+        },
+        ..kvs_core::ControllerConfig::default()
+    };
+    cfg.vsdc.model = kvs_core::vsdc::MotionModel::ConstantVelocity { accel_psd: 0.01 };
+    let mount = CameraMount::EyeInHand {
+        frame: FrameId::Tool,
+        mount: sc.camera.mount,
+    };
+    let mut ctl = Controller::new(&model, mount, &cfg).unwrap();
+    let mut solver = PlanSolver::new(&optimal, 2).unwrap();
+    let q = SVector::<f64, 2>::new(0.3, 1.2);
+    // A target moving at 5 cm/s along y, in reach.
+    let p0 = Vector3::new(0.35, 0.25, 0.0);
+    let vel = Vector3::new(0.0, 0.05, 0.0);
+    let mut d = Data::new(&model);
+    forward_kinematics(&model, &mut d, &q);
+    let cam = frame_pose(&model, &d, FrameId::Tool).compose(&sc.camera.mount);
+    let mut out = Output::default();
+    let mut last = None;
+    for k in 0..400u64 {
+        let t = k as f64 * 1e-3;
+        let vision = (k >= 33 && k % 33 == 0).then(|| {
+            let tc = t - 0.033;
+            let rel = cam
+                .inverse()
+                .compose(&Transform::from_translation(p0 + vel * tc));
+            CameraObservation {
+                seq: k,
+                capture_time: tc,
+                position: rel.trans,
+                rotation: Some(rel.rot),
+            }
+        });
+        let inp = Input {
+            t,
+            q,
+            qd: SVector::zeros(),
+            joint_stamp: t,
+            vision,
+        };
+        ctl.update(&inp, &mut out);
+        if let Some(req) = ctl.take_plan_request() {
+            last = Some((t, req));
+        }
+    }
+    let (t0, req) = last.expect("the planar law made plan requests");
+    assert_eq!(req.joints, 2);
+    assert_eq!(out.telemetry.plans_skipped, 0);
+    let dt = req.dt;
+    for i in 1..=req.n {
+        let qt = SVector::<f64, 2>::new(req.q_tgt[i - 1][0], req.q_tgt[i - 1][1]);
+        forward_kinematics(&model, &mut d, &qt);
+        let p = frame_pose(&model, &d, FrameId::Tool).trans;
+        let truth = p0 + vel * (t0 + i as f64 * dt);
+        // The VSDC's prediction after ten fused measurements of an exact constant velocity.
+        assert!((p - truth).xy().norm() < 2e-3, "step {i}: {p} vs {truth}");
+        assert_eq!(req.q_tgt[i - 1][2], 0.0);
+        if i > 1 && i < req.n {
+            let fd = (req.q_tgt[i] - req.q_tgt[i - 2]) / (2.0 * dt);
+            assert!(
+                (fd - req.qd_tgt[i - 1]).norm() < 1e-3,
+                "rates at step {i}: {fd} vs {}",
+                req.qd_tgt[i - 1]
+            );
+        }
+    }
+    let reply = solver.solve(&req).unwrap();
+    assert!(reply.solved);
+    assert!(reply.peak_torque_ratio <= 1.0 + 1e-6);
+    // A 3-joint planner refuses a planar request.
+    let mut wrong = PlanSolver::new(&optimal, 3).unwrap();
+    assert!(wrong.solve(&req).is_err());
+}
