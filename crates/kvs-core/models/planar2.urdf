@@ -2,7 +2,7 @@
 <!--
 The paper's 2-DOF planar direct-drive arm (horizontal plane), shipped with kvs-core
 (generated from kvs_core::presets::planar2). Links 0.30 m and 0.25 m, masses 3.0 and 1.5 kg, rotor
-inertias 2e-3 and 5e-4 kg m^2, gear ratio 1 (direct drive), motor torque limits 15 and 5 N m.
+inertias 1e-2 and 2.5e-3 kg m^2, gear ratio 1 (direct drive), motor torque limits 15 and 5 N m.
 -->
 <robot name="planar2">
   <link name="base_link"/>
@@ -47,7 +47,7 @@ inertias 2e-3 and 5e-4 kg m^2, gear ratio 1 (direct drive), motor torque limits 
     <joint name="joint_1"/>
     <actuator name="joint_1_motor">
       <mechanicalReduction>1.0</mechanicalReduction>
-      <rotorInertia>0.002</rotorInertia>
+      <rotorInertia>0.01</rotorInertia>
       <motorTorqueLimit>15.0</motorTorqueLimit>
     </actuator>
   </transmission>
@@ -56,7 +56,7 @@ inertias 2e-3 and 5e-4 kg m^2, gear ratio 1 (direct drive), motor torque limits 
     <joint name="joint_2"/>
     <actuator name="joint_2_motor">
       <mechanicalReduction>1.0</mechanicalReduction>
-      <rotorInertia>0.0005</rotorInertia>
+      <rotorInertia>0.0025</rotorInertia>
       <motorTorqueLimit>5.0</motorTorqueLimit>
     </actuator>
   </transmission>

@@ -26,7 +26,7 @@ bite only in dynamic phases. See the kvs_core::presets docs for the full reasoni
 const PLANAR2_NOTE: &str =
     "The paper's 2-DOF planar direct-drive arm (horizontal plane), shipped with kvs-core
 (generated from kvs_core::presets::planar2). Links 0.30 m and 0.25 m, masses 3.0 and 1.5 kg, rotor
-inertias 2e-3 and 5e-4 kg m^2, gear ratio 1 (direct drive), motor torque limits 15 and 5 N m.";
+inertias 1e-2 and 2.5e-3 kg m^2, gear ratio 1 (direct drive), motor torque limits 15 and 5 N m.";
 
 fn models_dir() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models")

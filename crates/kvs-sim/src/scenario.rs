@@ -240,6 +240,9 @@ impl Scenario<2> {
                 mount,
                 orientation_noise: 0.0,
                 features: Features::PointSensor { half_width: 0.3 },
+                // The sensor sits at the tool point, which is to end on the target: no minimum
+                // range (the camera's default 5 cm would blind it for the last 5 cm).
+                range: (0.0, 3.0),
                 ..CameraConfig::default()
             },
             q0,
