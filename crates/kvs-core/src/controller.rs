@@ -935,10 +935,6 @@ impl<const N: usize> Controller<N> {
             },
             _ => ActiveLaw::Hold,
         };
-        #[cfg(feature = "qp")]
-        if law == ActiveLaw::Optimal && std::env::var("NOBOUND").is_err() {
-            self.bound_wrist(dt, &inp.q, &mut qd_cmd);
-        }
         let hold = (self.q_hold - inp.q) * m.hold_gain;
         if law == ActiveLaw::Hold {
             qd_cmd = hold;
@@ -985,9 +981,14 @@ impl<const N: usize> Controller<N> {
         }
 
         // DSC and RDC.
+        #[cfg(feature = "qp")]
+        if law == ActiveLaw::Optimal {
+            self.bound_accelerations(inp.t, dt, &inp.q, &mut qd_cmd);
+        }
         self.dsc.step(&self.cfg.dsc, dt, &qd_cmd, &inp.q);
         #[cfg(feature = "qp")]
         let plan_state = self.optimal_tick(inp, &est, law == ActiveLaw::Optimal);
+
         let clipping = self.rdc.compute(
             &self.model,
             &mut self.data,
@@ -1083,26 +1084,44 @@ impl<const N: usize> Controller<N> {
         }
     }
 
-    /// The optimal law before the DSC: J1..J3 come to rest while the first plan is pending, and
-    /// the wrist's velocity command is limited so the DSC's acceleration `(q̇_cmd − q̇_d) a / T`
-    /// stays within the wrist torque budget ([`crate::optimal::OptimalConfig::wrist_torque_fraction`]).
-    fn bound_wrist(&mut self, dt: f64, q: &V<N>, qd_cmd: &mut V<N>) {
+    /// The optimal law before the DSC: J1..J3 come to rest while the first plan is pending;
+    /// every joint the QP is not driving this tick (the wrist always, the planned joints while
+    /// the fallback law drives them) has its velocity command limited so the DSC's acceleration
+    /// `(q̇_cmd − q̇_d) a / T` stays within a per-joint torque budget `(f τ̄_j − |G_j|) / M_jj`
+    /// (full model at the measured state): `f` is
+    /// [`crate::optimal::OptimalConfig::wrist_torque_fraction`] for the wrist and the QP's
+    /// `torque_fraction` for the planned joints. Without it the handover to the fallback law
+    /// is a velocity step, which the DSC turns into a torque spike.
+    fn bound_accelerations(&mut self, t: f64, dt: f64, q: &V<N>, qd_cmd: &mut V<N>) {
         let Some(o) = self.opt.as_ref() else {
             return;
         };
+        let planned = crate::optimal::planned_joints(N).unwrap_or(0);
         if !o.started {
-            for j in 0..N.min(3) {
+            for j in 0..planned {
                 qd_cmd[j] = 0.0;
             }
         }
-        if N != 6 {
+        // Whether a plan will drive the planned joints this tick (as `optimal_tick` decides).
+        let dt_c = self.cfg.dt;
+        let plan = match o.next {
+            Some(nx) if nx.t0 <= t + 0.5 * dt_c => Some(nx),
+            _ => o.active,
+        };
+        let usable = plan.is_some_and(|a| t <= a.t0 + 2.0 * a.n as f64 * dt_c);
+        let first = if o.started && !usable { 0 } else { planned };
+        if first >= N {
             return;
         }
-        let frac = o.cfg.wrist_torque_fraction;
         let g = *gravity(&self.model, &mut self.data, q);
         let mass = *crate::dynamics::crba(&self.model, &mut self.data, q);
         let a = 1.0 - nalgebra::ComplexField::exp(-dt / self.cfg.dsc.time_constant);
-        for j in 3..N {
+        for j in first..N {
+            let frac = if j < planned {
+                o.cfg.torque_fraction.min(self.cfg.rdc.torque_fraction)
+            } else {
+                o.cfg.wrist_torque_fraction
+            };
             let budget = (frac * self.torque_limits[j] - g[j].abs()).max(0.0);
             let acc = budget / mass[(j, j)].max(1e-9);
             let dv = acc * dt / a;

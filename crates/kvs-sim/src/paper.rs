@@ -265,3 +265,94 @@ pub fn engagement_stats(log: &RunLog<6>, threshold: f64, settle: f64) -> Engagem
         rms_orientation: (so / nf).sqrt(),
     }
 }
+
+/// Fig. 10: the constrained-optimal law on the planar arm ([`Scenario::planar2_hand`]): both
+/// joints planned with 80 % of the torque limits (the rest is the feedback's headroom), RDC's
+/// robust term at 20 rad/s² (the default 60 rad/s², acting on tracking errors of a plan that
+/// already uses the budget, drove the requested torque to 2× the limits), the VSDC with a Singer
+/// model (a hand's motion has no oscillator to find), no engagement ramp. The Jacobian
+/// position law at a linear 8 1/s is the fallback. Measured over seeds 1–3 (8 s each): peak
+/// requested |τ|/τ̄ 0.99–1.04, at most 2 of 8000 ticks over, 2.4–3.3 mm RMS.
+#[cfg(feature = "qp")]
+pub fn fig10_config() -> ControllerConfig {
+    let mut cfg = fig10_jacobian_config();
+    cfg.law = kvs_core::controller::Law::Optimal {
+        tailored: Default::default(),
+        optimal: kvs_core::optimal::OptimalConfig {
+            torque_fraction: 0.8,
+            ..kvs_core::optimal::OptimalConfig::default()
+        },
+    };
+    cfg
+}
+
+/// Fig. 10's comparison: the generic law (3) on the position features at the same aggressive
+/// linear gain (8 1/s, no ramp) and the same RDC and VSDC settings as [`fig10_config`].
+pub fn fig10_jacobian_config() -> ControllerConfig {
+    let mut cfg = ControllerConfig {
+        law: kvs_core::controller::Law::Jacobian(kvs_core::kvs::JacobianConfig {
+            features: kvs_core::kvs::FeatureSet::Position,
+            ..Default::default()
+        }),
+        gains: KvsGains::linear(8.0),
+        ..ControllerConfig::default()
+    };
+    cfg.modes.engage_ramp = 0.0;
+    cfg.rdc.law = kvs_core::rdc::RdcLaw::Robust {
+        gain: 20.0,
+        width: 2.0,
+    };
+    cfg.vsdc.model = kvs_core::vsdc::MotionModel::Singer {
+        accel_std: 1.0,
+        tau: 0.3,
+    };
+    cfg
+}
+
+/// The requested (pre-clipping) torque of a run against the limits.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TorqueStats<const N: usize> {
+    /// Peak `|τ_requested| / τ̄` per joint.
+    pub peak: [f64; N],
+    /// Ticks where any joint's request exceeds its limit.
+    pub ticks_over: usize,
+    /// Ticks in the run.
+    pub ticks: usize,
+    /// RMS position error (m) after `from` seconds.
+    pub rms_after: f64,
+    /// Largest position error (m) after `from` seconds.
+    pub max_after: f64,
+}
+
+/// [`TorqueStats`] of a run and its telemetry; the error statistics start at `from` (s).
+pub fn torque_stats<const N: usize>(
+    log: &RunLog<N>,
+    telemetry: &[Telemetry<N>],
+    from: f64,
+) -> TorqueStats<N> {
+    let mut s = TorqueStats {
+        peak: [0.0; N],
+        ticks_over: 0,
+        ticks: telemetry.len(),
+        rms_after: 0.0,
+        max_after: 0.0,
+    };
+    for tel in telemetry {
+        let mut over = false;
+        for j in 0..N {
+            let r = tel.clipping.requested[j].abs() / log.torque_limits[j];
+            s.peak[j] = s.peak[j].max(r);
+            over |= r > 1.0;
+        }
+        s.ticks_over += usize::from(over);
+    }
+    let (mut sum, mut n) = (0.0, 0usize);
+    for r in log.records.iter().filter(|r| r.t >= from) {
+        let e = r.pos_error.norm();
+        sum += e * e;
+        n += 1;
+        s.max_after = s.max_after.max(e);
+    }
+    s.rms_after = if n > 0 { (sum / n as f64).sqrt() } else { 0.0 };
+    s
+}

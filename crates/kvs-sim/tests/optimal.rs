@@ -145,3 +145,54 @@ fn planar_plan_request_reaches_the_target_point() {
     let mut wrong = PlanSolver::new(&optimal, 3).unwrap();
     assert!(wrong.solve(&req).is_err());
 }
+
+/// Fig. 10: the optimal law on the planar arm following a hand-moved target on the flexible
+/// plant keeps the requested torque within the limits but for rare, minor excess, while the
+/// Jacobian law at the same gain saturates; both track.
+#[test]
+fn fig10_planar_optimal_law_stays_within_the_torque_limits() {
+    use kvs_sim::paper::{fig10_config, fig10_jacobian_config, torque_stats};
+    let sc = Scenario::planar2_hand(1).unwrap();
+    let run = |cfg: &kvs_core::ControllerConfig| {
+        let mut ctl = KvsController::new(&sc.model, sc.camera.mount, cfg).unwrap();
+        let log = sc.run(&mut ctl).unwrap();
+        assert_eq!(log.outcome, RunOutcome::Completed);
+        let s = torque_stats(&log, &ctl.telemetry, 1.0);
+        let vel = (0..2)
+            .map(|j| {
+                log.records
+                    .iter()
+                    .filter(|r| r.qd[j].abs() > log.velocity_limits[j])
+                    .count()
+            })
+            .sum::<usize>();
+        (
+            s,
+            vel,
+            ctl.failed_plans,
+            ctl.telemetry.last().unwrap().plans,
+        )
+    };
+    let (opt, vel, failed, [requested, applied]) = run(&fig10_config());
+    println!("optimal: {opt:?}, velocity violations {vel}, plans {requested}/{applied}");
+    assert!(requested >= 230, "{requested} plans in 8 s");
+    assert_eq!(failed, 0);
+    assert!(applied + 1 >= requested);
+    assert!(opt.peak.iter().all(|p| *p < 1.1), "{:?}", opt.peak);
+    assert!(
+        opt.ticks_over * 1000 < opt.ticks,
+        "{} ticks over",
+        opt.ticks_over
+    );
+    assert_eq!(vel, 0);
+    assert!(opt.rms_after < 4e-3, "RMS {}", opt.rms_after);
+    assert!(opt.max_after < 10e-3, "max {}", opt.max_after);
+    let (jac, _, _, _) = run(&fig10_jacobian_config());
+    println!("jacobian: {jac:?}");
+    assert!(
+        jac.peak[0] > 2.0,
+        "the Jacobian law saturates: {:?}",
+        jac.peak
+    );
+    assert!(jac.rms_after < 5e-3);
+}
