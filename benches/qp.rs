@@ -102,6 +102,7 @@ fn run(n: usize, block: usize) {
             qd0: qd,
             q_tgt: &q_tgt,
             qd_tgt: &qd_tgt,
+            qdd_tgt: None,
             mass,
             coriolis: cor,
             gravity: V3::new(0.0, 150.0, 60.0),

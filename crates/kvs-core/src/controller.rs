@@ -1191,6 +1191,7 @@ impl<const N: usize> Controller<N> {
                 dt,
                 n,
                 joints: nj,
+                track_acceleration: o.cfg.track_target_acceleration,
                 q0,
                 qd0,
                 q_tgt: [SVector::zeros(); crate::optimal::MAX_HORIZON],

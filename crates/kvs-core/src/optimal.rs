@@ -65,6 +65,10 @@ pub struct OptimalConfig {
     /// the wrist's direct tracking jerks at engagement, and through `M`'s coupling blocks also
     /// loads J1..J3 beyond what their plan allowed.
     pub wrist_torque_fraction: f64,
+    /// Regularise the plan toward the target's accelerations, `ε ‖q̈_d − q̈_tgt‖²` (the
+    /// target's joint accelerations from its predicted joint velocities), instead of toward
+    /// zero, `ε ‖q̈_d‖²`, which makes the plan lag an accelerating target.
+    pub track_target_acceleration: bool,
 }
 
 impl Default for OptimalConfig {
@@ -89,6 +93,7 @@ impl Default for OptimalConfig {
             velocity_fraction: 0.9,
             torque_fraction: 0.95,
             wrist_torque_fraction: 0.8,
+            track_target_acceleration: true,
         }
     }
 }
@@ -139,6 +144,9 @@ pub struct PlanRequest {
     /// Joints planned: 3 (J1..J3 of a 6-DOF arm) or 2 (a planar arm, whose third entries are
     /// unused and zero).
     pub joints: usize,
+    /// Regularise toward the target's accelerations
+    /// ([`OptimalConfig::track_target_acceleration`]).
+    pub track_acceleration: bool,
     /// J1..J3 at `t0` (rad, rad/s).
     pub q0: V3,
     /// J1..J3 velocities at `t0`.
@@ -231,12 +239,23 @@ pub fn solve_request<const M: usize>(
         q_tgt[i] = cut(&req.q_tgt[i]);
         qd_tgt[i] = cut(&req.qd_tgt[i]);
     }
+    // Target accelerations from the target velocities' differences (step 0 takes step 1's).
+    let mut qdd_tgt = [SVector::<f64, M>::zeros(); MAX_HORIZON];
+    if req.track_acceleration {
+        for i in 1..n {
+            qdd_tgt[i] = (qd_tgt[i] - qd_tgt[i - 1]) / req.dt;
+        }
+        if n > 1 {
+            qdd_tgt[0] = qdd_tgt[1];
+        }
+    }
     let data = QpData {
         dt: req.dt,
         q0: cut(&req.q0),
         qd0: cut(&req.qd0),
         q_tgt: &q_tgt[..n],
         qd_tgt: &qd_tgt[..n],
+        qdd_tgt: req.track_acceleration.then_some(&qdd_tgt[..n]),
         mass: SMatrix::<f64, M, M>::from_fn(|i, j| req.mass[(i, j)]),
         coriolis: SMatrix::<f64, M, M>::from_fn(|i, j| req.coriolis[(i, j)]),
         gravity: cut(&req.gravity),

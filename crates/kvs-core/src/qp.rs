@@ -159,6 +159,12 @@ pub struct QpData<'a, const M: usize> {
     pub q_tgt: &'a [SVector<f64, M>],
     /// Target joint velocities at steps `1..=N`.
     pub qd_tgt: &'a [SVector<f64, M>],
+    /// Target joint accelerations at steps `0..N` (`N` entries), optional: with them the
+    /// regularisation is `ε ‖q̈_d − q̈_tgt‖²` instead of `ε ‖q̈_d‖²`, so following a moving
+    /// target exactly costs nothing (with `ε ‖q̈_d‖²` the plan trades position error for
+    /// acceleration and lags an accelerating target: ~3 mm on the swinging workpiece at
+    /// ε = 1e-6 s⁴).
+    pub qdd_tgt: Option<&'a [SVector<f64, M>]>,
     /// `M`, `C`, `G` of (12), frozen at the period start.
     pub mass: SMatrix<f64, M, M>,
     /// Coriolis matrix.
@@ -338,8 +344,10 @@ impl<const M: usize> QpPlanner<M> {
 
     fn check(&self, d: &QpData<'_, M>) -> Result<(), QpError> {
         let n = self.cfg.horizon;
-        if d.q_tgt.len() != n || d.qd_tgt.len() != n {
-            return Err(QpError::BadData("q_tgt and qd_tgt need horizon entries"));
+        if d.q_tgt.len() != n || d.qd_tgt.len() != n || d.qdd_tgt.is_some_and(|a| a.len() != n) {
+            return Err(QpError::BadData(
+                "q_tgt, qd_tgt (and qdd_tgt) need horizon entries",
+            ));
         }
         let fin = |x: &[f64]| x.iter().all(|v| v.is_finite());
         if !(d.dt.is_finite() && d.dt > 0.0) {
@@ -351,7 +359,9 @@ impl<const M: usize> QpPlanner<M> {
             && fin(d.coriolis.as_slice())
             && fin(d.gravity.as_slice())
             && d.q_tgt.iter().all(|v| fin(v.as_slice()))
-            && d.qd_tgt.iter().all(|v| fin(v.as_slice())))
+            && d.qd_tgt.iter().all(|v| fin(v.as_slice()))
+            && d.qdd_tgt
+                .is_none_or(|a| a.iter().all(|v| fin(v.as_slice()))))
         {
             return Err(QpError::BadData("non-finite value"));
         }
@@ -376,11 +386,16 @@ impl<const M: usize> QpPlanner<M> {
         let th = n as f64 * tb;
         let (sq_, sv) = (th * th, th);
         let eps = self.cfg.regularization;
-        // Cost: ε‖q̈‖² over every step (a block's acceleration counts `bs` times).
+        // Cost: ε‖q̈ − q̈_tgt‖² over every step (a block's acceleration counts `bs` times; the
+        // linear term sums the block's target accelerations).
         for i in 0..n {
             for j in 0..M {
                 self.p_diag[lay.u(i, j)] = 2.0 * eps * bs as f64;
-                self.q[lay.u(i, j)] = 0.0;
+                let target: f64 = match d.qdd_tgt {
+                    Some(a) => (i * bs..(i + 1) * bs).map(|k| a[k][j]).sum(),
+                    None => 0.0,
+                };
+                self.q[lay.u(i, j)] = -2.0 * eps * target;
             }
         }
         if lay.slack {

@@ -31,6 +31,7 @@ impl Case {
             qd0: self.qd0,
             q_tgt: &self.q_tgt,
             qd_tgt: &self.qd_tgt,
+            qdd_tgt: None,
             mass: self.mass,
             coriolis: self.coriolis,
             gravity: self.gravity,
@@ -453,4 +454,63 @@ fn soft_torque_limits_give_the_least_violating_plan_and_the_hard_one_when_it_exi
     }
     .validate()
     .is_err());
+}
+
+/// With the target's accelerations given (`qdd_tgt`), the regularisation pulls toward them: a
+/// feasible target trajectory starting at the current state is followed exactly even with a
+/// large ε, where the plain `ε ‖q̈‖²` makes the plan lag it.
+#[test]
+fn regularising_toward_the_target_acceleration_follows_a_feasible_target_exactly() {
+    let dt = T;
+    let q0 = V3::new(0.3, -0.2, 0.5);
+    let qd0 = V3::new(0.4, 0.1, -0.2);
+    // Target: a double integrator from (q0, qd0) with a smoothly varying acceleration.
+    let acc = |i: usize| V3::new(3.0 + 0.1 * i as f64, -2.0, 1.5 * (0.1 * i as f64).cos());
+    let (mut q, mut qd) = (q0, qd0);
+    let (mut q_tgt, mut qd_tgt, mut qdd_tgt) = (Vec::new(), Vec::new(), Vec::new());
+    for i in 0..N {
+        let a = acc(i);
+        qdd_tgt.push(a);
+        q += qd * dt + a * (0.5 * dt * dt);
+        qd += a * dt;
+        q_tgt.push(q);
+        qd_tgt.push(qd);
+    }
+    let cfg = QpConfig {
+        regularization: 1e-5,
+        ..QpConfig::default()
+    };
+    let data = |with: bool| QpData {
+        dt,
+        q0,
+        qd0,
+        q_tgt: &q_tgt,
+        qd_tgt: &qd_tgt,
+        qdd_tgt: with.then_some(&qdd_tgt[..]),
+        mass: Matrix3::identity() * 10.0,
+        coriolis: Matrix3::zeros(),
+        gravity: V3::zeros(),
+        v_max: [10.0; 3],
+        tau_max: [1e3; 3],
+    };
+    let mut p = QpPlanner::<3>::new(cfg).unwrap();
+    let exact = p.solve(&data(true)).unwrap().clone();
+    assert!(exact.is_solved());
+    let mut worst: f64 = 0.0;
+    for i in 0..N {
+        worst = worst.max((exact.acc[i] - qdd_tgt[i]).amax());
+        assert!((exact.q[i + 1] - q_tgt[i]).amax() < 1e-9);
+    }
+    assert!(worst < 1e-4, "largest acceleration error {worst} rad/s²");
+    let lagging = p.solve(&data(false)).unwrap().clone();
+    let lag = (lagging.q[N] - q_tgt[N - 1]).amax();
+    assert!(
+        lag > 1e-6,
+        "ε ‖q̈‖² shrinks the accelerations: final error {lag}"
+    );
+    // A wrong length is refused.
+    let short = &qdd_tgt[..N - 1];
+    let mut d = data(true);
+    d.qdd_tgt = Some(short);
+    assert!(p.solve(&d).is_err());
 }

@@ -128,6 +128,7 @@ mod tests {
             dt: 1e-3,
             n: 33,
             joints: 3,
+            track_acceleration: true,
             q0: v(0.0),
             qd0: v(0.0),
             q_tgt: [v(goal); MAX_HORIZON],

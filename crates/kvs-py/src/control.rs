@@ -843,6 +843,7 @@ fn solve_m<'py, const M: usize>(
         qd0,
         q_tgt: &q_tgt,
         qd_tgt: &qd_tgt,
+        qdd_tgt: None,
         mass,
         coriolis,
         gravity,
