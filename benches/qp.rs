@@ -103,6 +103,7 @@ fn run(n: usize, block: usize) {
             q_tgt: &q_tgt,
             qd_tgt: &qd_tgt,
             qdd_tgt: None,
+            per_step: None,
             mass,
             coriolis: cor,
             gravity: V3::new(0.0, 150.0, 60.0),

@@ -1192,6 +1192,8 @@ impl<const N: usize> Controller<N> {
                 n,
                 joints: nj,
                 track_acceleration: o.cfg.track_target_acceleration,
+                relinearize: o.cfg.relinearize,
+                model: crate::optimal::PlanModel::None,
                 q0,
                 qd0,
                 q_tgt: [SVector::zeros(); crate::optimal::MAX_HORIZON],
@@ -1220,6 +1222,7 @@ impl<const N: usize> Controller<N> {
                 crate::reduced::freeze_tail::<N, 3>(&self.model, &tail)
                     .ok()
                     .map(|m3| {
+                        req.model = crate::optimal::PlanModel::Arm(m3);
                         (
                             *crate::dynamics::crba(&m3, &mut o.data3, &q0),
                             *crate::dynamics::coriolis_matrix(&m3, &mut o.data3, &q0, &qd0),
@@ -1228,6 +1231,9 @@ impl<const N: usize> Controller<N> {
                     })
             } else {
                 // The planar arm: its full model.
+                if let Some(m2) = (&self.model as &dyn core::any::Any).downcast_ref::<Model<2>>() {
+                    req.model = crate::optimal::PlanModel::Planar(*m2);
+                }
                 let qn = SVector::<f64, N>::from_fn(|j, _| q0[j.min(2)]);
                 let qdn = SVector::<f64, N>::from_fn(|j, _| qd0[j.min(2)]);
                 let mm = *crate::dynamics::crba(&self.model, &mut o.data_n, &qn);

@@ -39,7 +39,9 @@
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-use crate::qp::{QpConfig, QpData, QpError, QpPlanner};
+use crate::dynamics::{coriolis_matrix, crba, gravity, rnea_rigid};
+use crate::qp::{QpConfig, QpData, QpError, QpPlanner, StepDynamics};
+use crate::{Data, Model};
 
 /// Largest horizon a request can carry.
 pub const MAX_HORIZON: usize = 64;
@@ -69,6 +71,11 @@ pub struct OptimalConfig {
     /// target's joint accelerations from its predicted joint velocities), instead of toward
     /// zero, `ε ‖q̈_d‖²`, which makes the plan lag an accelerating target.
     pub track_target_acceleration: bool,
+    /// Re-linearisation passes (0: `M, C, G` frozen at the period start, as in (12)). Each
+    /// pass evaluates `M, C, G` of the planned joints' model at every step of the plan just
+    /// made (one evaluation per step) and solves the QP again with them, so the torque bounds
+    /// hold along the trajectory actually planned. Each pass costs one more solve.
+    pub relinearize: u32,
 }
 
 impl Default for OptimalConfig {
@@ -94,6 +101,7 @@ impl Default for OptimalConfig {
             torque_fraction: 0.95,
             wrist_torque_fraction: 0.8,
             track_target_acceleration: true,
+            relinearize: 0,
         }
     }
 }
@@ -102,6 +110,12 @@ impl OptimalConfig {
     /// Checks the fields.
     pub fn validate(&self) -> Result<(), QpError> {
         self.qp.validate()?;
+        if self.relinearize > 5 {
+            return Err(QpError::Config {
+                field: "optimal.relinearize",
+                reason: "at most 5 passes",
+            });
+        }
         if self.qp.horizon > MAX_HORIZON {
             return Err(QpError::Config {
                 field: "optimal.qp.horizon",
@@ -147,6 +161,11 @@ pub struct PlanRequest {
     /// Regularise toward the target's accelerations
     /// ([`OptimalConfig::track_target_acceleration`]).
     pub track_acceleration: bool,
+    /// Re-linearisation passes ([`OptimalConfig::relinearize`]).
+    pub relinearize: u32,
+    /// The planned joints' model (J1..J3 with the wrist frozen, or the planar arm): for the
+    /// re-linearisation and to check the plan's torques step by step.
+    pub model: PlanModel,
     /// J1..J3 at `t0` (rad, rad/s).
     pub q0: V3,
     /// J1..J3 velocities at `t0`.
@@ -165,6 +184,18 @@ pub struct PlanRequest {
     pub v_max: [f64; 3],
     /// Torque limits (N·m).
     pub tau_max: [f64; 3],
+}
+
+/// The model a request carries.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[allow(clippy::large_enum_variant)]
+pub enum PlanModel {
+    /// None: no re-linearisation, no step-by-step check.
+    None,
+    /// J1..J3 of a 6-DOF arm with the wrist frozen.
+    Arm(Model<3>),
+    /// A planar 2-DOF arm.
+    Planar(Model<2>),
 }
 
 /// A solved plan, handed back to the controller.
@@ -186,8 +217,11 @@ pub struct PlanReply {
     pub solved: bool,
     /// Interior-point iterations.
     pub iterations: u32,
-    /// Largest `|τ̃|/τ̄` along the plan.
+    /// Largest `|τ̃|/τ̄` along the plan (the QP's torque model: frozen, or re-linearised).
     pub peak_torque_ratio: f64,
+    /// Largest `|τ|/τ̄` along the plan by the request's model evaluated at every step (NaN
+    /// without a model): above 1 where freezing `M, C, G` let the plan exceed the limits.
+    pub model_torque_ratio: f64,
 }
 
 impl PlanReply {
@@ -256,13 +290,53 @@ pub fn solve_request<const M: usize>(
         q_tgt: &q_tgt[..n],
         qd_tgt: &qd_tgt[..n],
         qdd_tgt: req.track_acceleration.then_some(&qdd_tgt[..n]),
+        per_step: None,
         mass: SMatrix::<f64, M, M>::from_fn(|i, j| req.mass[(i, j)]),
         coriolis: SMatrix::<f64, M, M>::from_fn(|i, j| req.coriolis[(i, j)]),
         gravity: cut(&req.gravity),
         v_max: core::array::from_fn(|j| req.v_max[j]),
         tau_max: core::array::from_fn(|j| req.tau_max[j]),
     };
-    let plan = planner.solve(&data)?;
+    let model = match &req.model {
+        PlanModel::Arm(m) => (m as &dyn core::any::Any).downcast_ref::<Model<M>>(),
+        PlanModel::Planar(m) => (m as &dyn core::any::Any).downcast_ref::<Model<M>>(),
+        PlanModel::None => None,
+    };
+    if req.relinearize > 0 && model.is_none() {
+        return Err(QpError::BadData(
+            "re-linearisation needs the request's model",
+        ));
+    }
+    let mut iterations = planner.solve(&data)?.iterations;
+    // Re-linearisation: M, C, G at every step of the last plan, and solve again.
+    let mut dyn_data = model.map(Data::new);
+    let mut mass = [SMatrix::<f64, M, M>::zeros(); MAX_HORIZON];
+    let mut cor = [SMatrix::<f64, M, M>::zeros(); MAX_HORIZON];
+    let mut grav = [SVector::<f64, M>::zeros(); MAX_HORIZON];
+    for _ in 0..req.relinearize {
+        let (Some(m), Some(dd)) = (model, dyn_data.as_mut()) else {
+            break;
+        };
+        let plan = planner.plan();
+        if !plan.is_solved() {
+            break;
+        }
+        for i in 0..n {
+            mass[i] = *crba(m, dd, &plan.q[i]);
+            cor[i] = *coriolis_matrix(m, dd, &plan.q[i], &plan.qd[i]);
+            grav[i] = *gravity(m, dd, &plan.q[i]);
+        }
+        let relin = QpData {
+            per_step: Some(StepDynamics {
+                mass: &mass[..n],
+                coriolis: &cor[..n],
+                gravity: &grav[..n],
+            }),
+            ..data
+        };
+        iterations += planner.solve(&relin)?.iterations;
+    }
+    let plan = planner.plan();
     let mut r = PlanReply {
         id: req.id,
         t0: req.t0,
@@ -271,9 +345,21 @@ pub fn solve_request<const M: usize>(
         q: [V3::zeros(); MAX_HORIZON + 1],
         qd: [V3::zeros(); MAX_HORIZON + 1],
         solved: plan.is_solved(),
-        iterations: plan.iterations,
+        iterations,
         peak_torque_ratio: 0.0,
+        model_torque_ratio: f64::NAN,
     };
+    if let (Some(m), Some(dd)) = (model, dyn_data.as_mut()) {
+        // The request's model along the plan, step by step: what freezing M, C, G misses.
+        let mut peak = 0.0f64;
+        for i in 0..n {
+            let tau = *rnea_rigid(m, dd, &plan.q[i], &plan.qd[i], &plan.acc[i]);
+            for j in 0..M {
+                peak = peak.max(tau[j].abs() / req.tau_max[j]);
+            }
+        }
+        r.model_torque_ratio = peak;
+    }
     let pad = |v: &SVector<f64, M>| V3::from_fn(|j, _| if j < M { v[j] } else { 0.0 });
     for i in 0..n {
         r.acc[i] = pad(&plan.acc[i]);

@@ -171,10 +171,36 @@ pub struct QpData<'a, const M: usize> {
     pub coriolis: SMatrix<f64, M, M>,
     /// Gravity (and any other velocity-independent) torque (N·m).
     pub gravity: SVector<f64, M>,
+    /// Per-step `M, C, G` (`N` entries each, steps `0..N`) to use in the torque rows instead of
+    /// the frozen ones: the re-linearisation along a previous plan. `None`: frozen (12).
+    pub per_step: Option<StepDynamics<'a, M>>,
     /// Velocity limits `v̄` (rad/s), > 0.
     pub v_max: [f64; M],
     /// Torque limits `τ̄` (N·m), > 0.
     pub tau_max: [f64; M],
+}
+
+/// `M, C, G` at every step of the horizon (re-linearised along a trajectory).
+#[derive(Clone, Copy, Debug)]
+pub struct StepDynamics<'a, const M: usize> {
+    /// Mass matrices.
+    pub mass: &'a [SMatrix<f64, M, M>],
+    /// Coriolis matrices.
+    pub coriolis: &'a [SMatrix<f64, M, M>],
+    /// Gravity torques.
+    pub gravity: &'a [SVector<f64, M>],
+}
+
+type StepMcg<const M: usize> = (SMatrix<f64, M, M>, SMatrix<f64, M, M>, SVector<f64, M>);
+
+impl<const M: usize> QpData<'_, M> {
+    /// `M, C, G` at step `s` (per-step when given, frozen otherwise).
+    fn dynamics_at(&self, s: usize) -> StepMcg<M> {
+        match &self.per_step {
+            Some(p) => (p.mass[s], p.coriolis[s], p.gravity[s]),
+            None => (self.mass, self.coriolis, self.gravity),
+        }
+    }
 }
 
 /// The plan of one period.
@@ -344,9 +370,14 @@ impl<const M: usize> QpPlanner<M> {
 
     fn check(&self, d: &QpData<'_, M>) -> Result<(), QpError> {
         let n = self.cfg.horizon;
-        if d.q_tgt.len() != n || d.qd_tgt.len() != n || d.qdd_tgt.is_some_and(|a| a.len() != n) {
+        if d.q_tgt.len() != n
+            || d.qd_tgt.len() != n
+            || d.qdd_tgt.is_some_and(|a| a.len() != n)
+            || d.per_step
+                .is_some_and(|p| p.mass.len() != n || p.coriolis.len() != n || p.gravity.len() != n)
+        {
             return Err(QpError::BadData(
-                "q_tgt, qd_tgt (and qdd_tgt) need horizon entries",
+                "q_tgt, qd_tgt (and qdd_tgt, per_step) need horizon entries",
             ));
         }
         let fin = |x: &[f64]| x.iter().all(|v| v.is_finite());
@@ -361,7 +392,12 @@ impl<const M: usize> QpPlanner<M> {
             && d.q_tgt.iter().all(|v| fin(v.as_slice()))
             && d.qd_tgt.iter().all(|v| fin(v.as_slice()))
             && d.qdd_tgt
-                .is_none_or(|a| a.iter().all(|v| fin(v.as_slice()))))
+                .is_none_or(|a| a.iter().all(|v| fin(v.as_slice())))
+            && d.per_step.is_none_or(|p| {
+                p.mass.iter().all(|v| fin(v.as_slice()))
+                    && p.coriolis.iter().all(|v| fin(v.as_slice()))
+                    && p.gravity.iter().all(|v| fin(v.as_slice()))
+            }))
         {
             return Err(QpError::BadData("non-finite value"));
         }
@@ -460,24 +496,24 @@ impl<const M: usize> QpPlanner<M> {
         // Torque bounds, rows scaled by 1/τ̄_j: at each block's first step
         // ±(M u_i + C σv b_i) ≤ τ̄ ∓ (G + C q̇₀), and with move blocking at its last step, where
         // the velocity is b_i σv + (bs−1) T u_i: ±((M + (bs−1) T C) u_i + C σv b_i) ≤ ….
-        let bias = d.gravity + d.coriolis * d.qd0;
         for i in 0..n {
             for set in 0..lay.torque_sets() {
                 let lag = if set == 0 { 0.0 } else { (bs - 1) as f64 * t };
+                // The step this row bounds: the block's first, or (move blocking) its last.
+                let step = i * bs + if set == 0 { 0 } else { bs - 1 };
+                let (mass, cor, grav) = d.dynamics_at(step);
+                let bias = grav + cor * d.qd0;
                 for j in 0..M {
                     let s = 1.0 / d.tau_max[j];
                     for sign in [1.0, -1.0] {
                         for k in 0..M {
-                            let m_eff = d.mass[(j, k)] + lag * d.coriolis[(j, k)];
+                            let m_eff = mass[(j, k)] + lag * cor[(j, k)];
                             self.trip.push((row, lay.u(i, k), sign * s * m_eff));
                         }
                         if i > 0 {
                             for k in 0..M {
-                                self.trip.push((
-                                    row,
-                                    lay.b(i, k),
-                                    sign * s * sv * d.coriolis[(j, k)],
-                                ));
+                                self.trip
+                                    .push((row, lay.b(i, k), sign * s * sv * cor[(j, k)]));
                             }
                         }
                         if lay.slack {
@@ -586,7 +622,8 @@ impl<const M: usize> QpPlanner<M> {
         }
         plan.torque_excess = 0.0;
         for i in 0..self.cfg.horizon {
-            plan.torque[i] = d.mass * plan.acc[i] + d.coriolis * plan.qd[i] + d.gravity;
+            let (mass, cor, grav) = d.dynamics_at(i);
+            plan.torque[i] = mass * plan.acc[i] + cor * plan.qd[i] + grav;
             for j in 0..M {
                 plan.torque_excess = plan
                     .torque_excess

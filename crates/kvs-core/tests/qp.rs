@@ -32,6 +32,7 @@ impl Case {
             q_tgt: &self.q_tgt,
             qd_tgt: &self.qd_tgt,
             qdd_tgt: None,
+            per_step: None,
             mass: self.mass,
             coriolis: self.coriolis,
             gravity: self.gravity,
@@ -487,6 +488,7 @@ fn regularising_toward_the_target_acceleration_follows_a_feasible_target_exactly
         q_tgt: &q_tgt,
         qd_tgt: &qd_tgt,
         qdd_tgt: with.then_some(&qdd_tgt[..]),
+        per_step: None,
         mass: Matrix3::identity() * 10.0,
         coriolis: Matrix3::zeros(),
         gravity: V3::zeros(),
@@ -513,4 +515,79 @@ fn regularising_toward_the_target_acceleration_follows_a_feasible_target_exactly
     let mut d = data(true);
     d.qdd_tgt = Some(short);
     assert!(p.solve(&d).is_err());
+}
+
+/// Re-linearisation: a fast J2/J3 move of the M-16iB-like arm where gravity and inertia change
+/// along the horizon. With `M, C, G` frozen at the start, the plan keeps the frozen torque
+/// estimate within the limits but the model evaluated step by step exceeds them; one
+/// re-linearisation pass brings the step-by-step torques within the limits (to the solver's
+/// tolerance). Checked independently here by RNEA along the returned plan.
+#[test]
+fn relinearised_plan_respects_the_limits_along_its_own_trajectory() {
+    use kvs_core::dynamics::{coriolis_matrix, crba, gravity, rnea_rigid};
+    use kvs_core::optimal::{OptimalConfig, PlanModel, PlanRequest, PlanSolver, MAX_HORIZON};
+    use kvs_core::reduced::freeze_tail;
+    use kvs_core::{presets, Data, Model};
+
+    let full = presets::m16ib();
+    let m3: Model<3> = freeze_tail::<6, 3>(&full, &[0.0, -0.8, 0.0]).unwrap();
+    let mut d = Data::new(&m3);
+    let q0 = V3::new(0.0, -0.3, 0.2);
+    let qd0 = V3::new(0.0, 1.2, -1.5);
+    let limits = m3.link_torque_limits();
+    let mut req = PlanRequest {
+        id: 1,
+        t0: 0.0,
+        dt: T,
+        n: N,
+        joints: 3,
+        track_acceleration: false,
+        relinearize: 0,
+        model: PlanModel::Arm(m3),
+        q0,
+        qd0,
+        // Far away: the plan accelerates as hard as the limits allow.
+        q_tgt: [V3::new(0.4, 0.6, -0.8); MAX_HORIZON],
+        qd_tgt: [V3::zeros(); MAX_HORIZON],
+        mass: *crba(&m3, &mut d, &q0),
+        coriolis: *coriolis_matrix(&m3, &mut d, &q0, &qd0),
+        gravity: *gravity(&m3, &mut d, &q0),
+        v_max: [3.0; 3],
+        tau_max: [limits[0] * 0.9, limits[1] * 0.9, limits[2] * 0.9],
+    };
+    let cfg = OptimalConfig::default();
+    let check = |reply: &kvs_core::optimal::PlanReply, d: &mut Data<3>| {
+        let mut peak = 0.0f64;
+        for i in 0..N {
+            let tau = *rnea_rigid(&m3, d, &reply.q[i], &reply.qd[i], &reply.acc[i]);
+            for j in 0..3 {
+                peak = peak.max(tau[j].abs() / req.tau_max[j]);
+            }
+        }
+        peak
+    };
+    let mut solver = PlanSolver::new(&cfg, 3).unwrap();
+    let frozen = solver.solve(&req).unwrap();
+    assert!(frozen.solved);
+    let frozen_peak = check(&frozen, &mut d);
+    assert!((frozen_peak - frozen.model_torque_ratio).abs() < 1e-9);
+    req.relinearize = 1;
+    let relin = solver.solve(&req).unwrap();
+    assert!(relin.solved);
+    let relin_peak = check(&relin, &mut d);
+    println!(
+        "peak |tau|/limit along the plan: frozen QP {:.4} (model {frozen_peak:.4}), \
+         re-linearised QP {:.4} (model {relin_peak:.4}); iterations {} and {}",
+        frozen.peak_torque_ratio, relin.peak_torque_ratio, frozen.iterations, relin.iterations
+    );
+    assert!(frozen.peak_torque_ratio <= 1.0 + 1e-6);
+    assert!(
+        frozen_peak > 1.01,
+        "freezing must matter in this case: {frozen_peak}"
+    );
+    assert!(relin_peak < 1.0 + 2e-3, "{relin_peak}");
+    assert!(relin.iterations > frozen.iterations);
+    // Re-linearising without a model is refused.
+    req.model = PlanModel::None;
+    assert!(solver.solve(&req).is_err());
 }

@@ -129,6 +129,8 @@ mod tests {
             n: 33,
             joints: 3,
             track_acceleration: true,
+            relinearize: 0,
+            model: kvs_core::optimal::PlanModel::None,
             q0: v(0.0),
             qd0: v(0.0),
             q_tgt: [v(goal); MAX_HORIZON],

@@ -844,6 +844,7 @@ fn solve_m<'py, const M: usize>(
         q_tgt: &q_tgt,
         qd_tgt: &qd_tgt,
         qdd_tgt: None,
+        per_step: None,
         mass,
         coriolis,
         gravity,

@@ -286,6 +286,10 @@ pub struct KvsController<const N: usize> {
     /// Plans that did not solve.
     #[cfg(feature = "qp")]
     pub failed_plans: usize,
+    /// Per solved plan: the largest `|τ|/τ̄` by the QP's torque model and by the planned
+    /// joints' model evaluated step by step (what freezing `M, C, G` misses).
+    #[cfg(feature = "qp")]
+    pub plan_torque: Vec<[f64; 2]>,
 }
 
 impl<const N: usize> KvsController<N> {
@@ -332,6 +336,8 @@ impl<const N: usize> KvsController<N> {
             solve_times: Vec::new(),
             #[cfg(feature = "qp")]
             failed_plans: 0,
+            #[cfg(feature = "qp")]
+            plan_torque: Vec::new(),
         })
     }
 
@@ -364,6 +370,7 @@ impl<const N: usize> Controller<N> for KvsController<N> {
         {
             self.solve_times.clear();
             self.failed_plans = 0;
+            self.plan_torque.clear();
         }
     }
 
@@ -381,7 +388,11 @@ impl<const N: usize> Controller<N> for KvsController<N> {
         if let (Some(p), Some(req)) = (self.planner.as_mut(), self.inner.take_plan_request()) {
             let t0 = std::time::Instant::now();
             match p.solve(&req) {
-                Ok(reply) if reply.solved => self.inner.submit_plan(&reply),
+                Ok(reply) if reply.solved => {
+                    self.plan_torque
+                        .push([reply.peak_torque_ratio, reply.model_torque_ratio]);
+                    self.inner.submit_plan(&reply);
+                }
                 _ => self.failed_plans += 1,
             }
             self.solve_times.push(t0.elapsed().as_secs_f64());
