@@ -576,6 +576,8 @@ pub struct Controller<const N: usize> {
     bad_joint_ticks: u64,
     ticks: u64,
     engaged_at: f64,
+    /// The references' acceleration without feedback, this tick.
+    qdd_ff: V<N>,
     #[cfg(feature = "qp")]
     opt: Option<OptState<N>>,
 }
@@ -663,6 +665,7 @@ impl<const N: usize> Controller<N> {
             bad_joint_ticks: 0,
             ticks: 0,
             engaged_at: f64::NEG_INFINITY,
+            qdd_ff: V::zeros(),
             #[cfg(feature = "qp")]
             opt: match cfg.law {
                 Law::Optimal { optimal, .. } => Some(OptState {
@@ -983,23 +986,41 @@ impl<const N: usize> Controller<N> {
         // DSC and RDC.
         #[cfg(feature = "qp")]
         if law == ActiveLaw::Optimal {
-            self.bound_accelerations(inp.t, dt, &inp.q, &mut qd_cmd);
+            self.bound_accelerations(inp.t, dt, &inp.q, &inp.qd, &mut qd_cmd);
         }
         self.dsc.step(&self.cfg.dsc, dt, &qd_cmd, &inp.q);
+        // The references' acceleration without feedback (the optimal law puts its plan's here).
+        self.qdd_ff = self.dsc.qdd;
         #[cfg(feature = "qp")]
         let plan_state = self.optimal_tick(inp, &est, law == ActiveLaw::Optimal);
 
-        let clipping = self.rdc.compute(
-            &self.model,
-            &mut self.data,
-            &self.cfg.rdc,
-            dt,
-            &inp.q,
-            &inp.qd,
-            &self.dsc,
-            &self.torque_limits,
-            &mut out.tau,
-        );
+        let clipping = if self.cfg.rdc.feedback_headroom {
+            let ff = self.qdd_ff;
+            self.rdc.compute_with_headroom(
+                &self.model,
+                &mut self.data,
+                &self.cfg.rdc,
+                dt,
+                &inp.q,
+                &inp.qd,
+                &self.dsc,
+                &ff,
+                &self.torque_limits,
+                &mut out.tau,
+            )
+        } else {
+            self.rdc.compute(
+                &self.model,
+                &mut self.data,
+                &self.cfg.rdc,
+                dt,
+                &inp.q,
+                &inp.qd,
+                &self.dsc,
+                &self.torque_limits,
+                &mut out.tau,
+            )
+        };
         let mut clipping = clipping;
         if self.mode == Mode::SafeStop {
             // Fresh data again but latched: hold with the safe torque budget.
@@ -1088,11 +1109,12 @@ impl<const N: usize> Controller<N> {
     /// every joint the QP is not driving this tick (the wrist always, the planned joints while
     /// the fallback law drives them) has its velocity command limited so the DSC's acceleration
     /// `(q̇_cmd − q̇_d) a / T` stays within a per-joint torque budget `(f τ̄_j − |G_j|) / M_jj`
-    /// (full model at the measured state): `f` is
+    /// (full model at the measured state), and then within every joint's budget through the
+    /// coupled `M q̈ + C q̇ + G` (one common factor): `f` is
     /// [`crate::optimal::OptimalConfig::wrist_torque_fraction`] for the wrist and the QP's
     /// `torque_fraction` for the planned joints. Without it the handover to the fallback law
     /// is a velocity step, which the DSC turns into a torque spike.
-    fn bound_accelerations(&mut self, t: f64, dt: f64, q: &V<N>, qd_cmd: &mut V<N>) {
+    fn bound_accelerations(&mut self, t: f64, dt: f64, q: &V<N>, qd: &V<N>, qd_cmd: &mut V<N>) {
         let Some(o) = self.opt.as_ref() else {
             return;
         };
@@ -1115,17 +1137,60 @@ impl<const N: usize> Controller<N> {
         }
         let g = *gravity(&self.model, &mut self.data, q);
         let mass = *crate::dynamics::crba(&self.model, &mut self.data, q);
+        let h = *crate::dynamics::rnea_rigid(&self.model, &mut self.data, q, qd, &V::zeros());
         let a = 1.0 - nalgebra::ComplexField::exp(-dt / self.cfg.dsc.time_constant);
-        for j in first..N {
-            let frac = if j < planned {
-                o.cfg.torque_fraction.min(self.cfg.rdc.torque_fraction)
+        let arm_frac = o.cfg.torque_fraction.min(self.cfg.rdc.torque_fraction);
+        let frac = |j: usize| {
+            if j < planned {
+                arm_frac
             } else {
                 o.cfg.wrist_torque_fraction
-            };
-            let budget = (frac * self.torque_limits[j] - g[j].abs()).max(0.0);
+            }
+        };
+        // Per joint first: the joint's own inertia and gravity.
+        for j in first..N {
+            let budget = (frac(j) * self.torque_limits[j] - g[j].abs()).max(0.0);
             let acc = budget / mass[(j, j)].max(1e-9);
             let dv = acc * dt / a;
             qd_cmd[j] = qd_cmd[j].clamp(self.dsc.qd[j] - dv, self.dsc.qd[j] + dv);
+        }
+        // Then together, through the coupled inertia: the bounded joints' DSC accelerations
+        // scaled by one factor so that `M q̈ + C q̇ + G` stays within every joint's budget
+        // (the other joints at their last accelerations). A joint over its budget without
+        // them only limits them if they would push it further.
+        let acc_b = V::<N>::from_fn(|j, _| {
+            if j >= first {
+                (qd_cmd[j] - self.dsc.qd[j]) * a / dt
+            } else {
+                0.0
+            }
+        });
+        let acc_a = V::<N>::from_fn(|j, _| if j < first { self.dsc.qdd[j] } else { 0.0 });
+        let c = mass * acc_a + h;
+        let d = mass * acc_b;
+        let mut scale = 1.0f64;
+        for j in 0..N {
+            let lim = frac(j) * self.torque_limits[j];
+            if !(lim > 0.0 && lim.is_finite()) || d[j] == 0.0 {
+                continue;
+            }
+            let s_j = if c[j].abs() > lim {
+                if d[j] * c[j] > 0.0 {
+                    0.0
+                } else {
+                    1.0
+                }
+            } else if d[j] > 0.0 {
+                (lim - c[j]) / d[j]
+            } else {
+                (-lim - c[j]) / d[j]
+            };
+            scale = scale.min(s_j.clamp(0.0, 1.0));
+        }
+        if scale < 1.0 {
+            for j in first..N {
+                qd_cmd[j] = self.dsc.qd[j] + (qd_cmd[j] - self.dsc.qd[j]) * scale;
+            }
         }
     }
 
@@ -1296,6 +1361,7 @@ impl<const N: usize> Controller<N> {
             self.dsc.q[j] = qb[j];
             self.dsc.qd[j] = qdb[j];
             self.dsc.qdd[j] = qddb[j] + kp * (qb[j] - inp.q[j]) + kd * (qdb[j] - inp.qd[j]);
+            self.qdd_ff[j] = qddb[j];
         }
         if past {
             PlanState::Shifted

@@ -56,6 +56,10 @@ pub struct RdcConfig {
     pub friction: bool,
     /// Fraction of each joint's torque limit the command is clipped to, in (0, 1].
     pub torque_fraction: f64,
+    /// Scale the feedback into the headroom the feedforward leaves instead of clipping the
+    /// sum per joint ([`Rdc::compute_with_headroom`]): the feedforward (the references'
+    /// acceleration, the optimal law's plan) keeps priority and the feedback its direction.
+    pub feedback_headroom: bool,
 }
 
 impl Default for RdcConfig {
@@ -69,6 +73,7 @@ impl Default for RdcConfig {
             },
             friction: true,
             torque_fraction: 1.0,
+            feedback_headroom: false,
         }
     }
 }
@@ -115,6 +120,9 @@ pub struct Clipping<const N: usize> {
     pub peak_ratio: f64,
     /// Joints clipped this tick.
     pub joints_clipped: u32,
+    /// The factor the feedback part was scaled by to fit the torque headroom the feedforward
+    /// leaves ([`Rdc::compute_with_headroom`]); 1 otherwise.
+    pub feedback_scale: f64,
 }
 
 impl<const N: usize> Default for Clipping<N> {
@@ -125,6 +133,7 @@ impl<const N: usize> Default for Clipping<N> {
             margin: SVector::repeat(1.0),
             peak_ratio: 0.0,
             joints_clipped: 0,
+            feedback_scale: 1.0,
         }
     }
 }
@@ -187,20 +196,15 @@ impl<const N: usize> Rdc<N> {
         *self = Self::default();
     }
 
-    /// The torque for references `r` at the measured `q`, `qd`, clipped to the limits. Writes
-    /// `tau`.
-    pub fn compute(
+    /// `q̈_d` plus the feedback term (robust or PID) as an acceleration; updates the integral.
+    fn feedback_acceleration(
         &mut self,
-        model: &Model<N>,
-        data: &mut Data<N>,
         cfg: &RdcConfig,
         dt: f64,
         q: &SVector<f64, N>,
         qd: &SVector<f64, N>,
         r: &Dsc<N>,
-        limits: &[f64; N],
-        tau: &mut SVector<f64, N>,
-    ) -> Clipping<N> {
+    ) -> SVector<f64, N> {
         let mut a = r.qdd;
         match cfg.law {
             RdcLaw::Robust { gain, width } => {
@@ -231,6 +235,84 @@ impl<const N: usize> Rdc<N> {
                 }
             }
         }
+        a
+    }
+
+    /// Like [`Rdc::compute`], but the feedback is scaled into the torque headroom that the
+    /// feedforward `τ_ff = RNEA(q, q̇, qdd_ff)` leaves: `τ = τ_ff + s (τ − τ_ff)` with the
+    /// largest `s ∈ [0, 1]` that keeps every joint within `torque_fraction · limits` (a joint
+    /// whose feedforward alone is beyond its limit only lets feedback reduce it). The command
+    /// keeps the feedback's direction instead of being clipped per joint; `s` is reported in
+    /// [`Clipping::feedback_scale`]. `qdd_ff` is what the references ask without feedback
+    /// (the optimal law's plan accelerations).
+    pub fn compute_with_headroom(
+        &mut self,
+        model: &Model<N>,
+        data: &mut Data<N>,
+        cfg: &RdcConfig,
+        dt: f64,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        r: &Dsc<N>,
+        qdd_ff: &SVector<f64, N>,
+        limits: &[f64; N],
+        tau: &mut SVector<f64, N>,
+    ) -> Clipping<N> {
+        let a = self.feedback_acceleration(cfg, dt, q, qd, r);
+        let torque = |data: &mut Data<N>, acc: &SVector<f64, N>| {
+            if cfg.friction {
+                *rnea(model, data, q, qd, acc)
+            } else {
+                *rnea_rigid(model, data, q, qd, acc)
+            }
+        };
+        let full = torque(data, &a);
+        let ff = torque(data, qdd_ff);
+        let delta = full - ff;
+        let mut scale = 1.0f64;
+        for j in 0..N {
+            let lim = limits[j] * cfg.torque_fraction;
+            if !(lim > 0.0 && lim.is_finite()) || delta[j] == 0.0 {
+                continue;
+            }
+            let s_j = if ff[j].abs() > lim {
+                // Beyond the limit already: feedback may only pull it back.
+                if delta[j] * ff[j] > 0.0 {
+                    0.0
+                } else {
+                    1.0
+                }
+            } else if delta[j] > 0.0 {
+                (lim - ff[j]) / delta[j]
+            } else {
+                (-lim - ff[j]) / delta[j]
+            };
+            scale = scale.min(s_j.clamp(0.0, 1.0));
+        }
+        *tau = ff + delta * scale;
+        let mut rep = clip_torque(tau, limits, cfg.torque_fraction);
+        rep.feedback_scale = scale;
+        for i in 0..N {
+            self.clipped_last[i] = rep.clipped[i] != 0.0;
+        }
+        rep
+    }
+
+    /// The torque for references `r` at the measured `q`, `qd`, clipped to the limits. Writes
+    /// `tau`.
+    pub fn compute(
+        &mut self,
+        model: &Model<N>,
+        data: &mut Data<N>,
+        cfg: &RdcConfig,
+        dt: f64,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        r: &Dsc<N>,
+        limits: &[f64; N],
+        tau: &mut SVector<f64, N>,
+    ) -> Clipping<N> {
+        let a = self.feedback_acceleration(cfg, dt, q, qd, r);
         *tau = if cfg.friction {
             *rnea(model, data, q, qd, &a)
         } else {

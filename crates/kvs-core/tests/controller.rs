@@ -295,6 +295,102 @@ fn rdc_clips_to_the_limits_and_reports_it() {
     }
 }
 
+/// Feedback scaled into the headroom: with room to spare it is `compute` exactly; with a
+/// feedback that would exceed the limits, the command is `τ_ff + s (τ_full − τ_ff)` with the
+/// largest `s` that fits (one joint exactly at its limit, none beyond), in the feedback's
+/// direction; a feedforward beyond the limit is never pushed further.
+#[test]
+fn rdc_feedback_headroom_scales_the_feedback_to_fit() {
+    use kvs_core::dynamics::rnea;
+    let (model, q) = arm();
+    let mut data = Data::new(&model);
+    let limits = model.link_torque_limits();
+    let qd = V6::new(0.2, -0.1, 0.3, 0.0, 0.1, -0.2);
+    let ff = V6::new(0.5, -0.4, 0.8, 1.0, -2.0, 3.0);
+    let cfg = RdcConfig::default();
+    // Small tracking error: nothing to scale.
+    let refs = Dsc {
+        q,
+        qd: qd + V6::repeat(0.01),
+        qdd: ff,
+    };
+    let (mut a, mut b) = (V6::zeros(), V6::zeros());
+    Rdc::default().compute(
+        &model, &mut data, &cfg, 1e-3, &q, &qd, &refs, &limits, &mut a,
+    );
+    let rep = Rdc::default().compute_with_headroom(
+        &model, &mut data, &cfg, 1e-3, &q, &qd, &refs, &ff, &limits, &mut b,
+    );
+    assert_eq!(rep.feedback_scale, 1.0);
+    assert!((a - b).norm() < 1e-9 * a.norm().max(1.0));
+    // A feedforward near the limits and a large velocity error (the robust term saturates).
+    let tau_ff_probe = *rnea(&model, &mut data, &q, &qd, &ff);
+    let ff_big = ff * 1.0;
+    let refs = Dsc {
+        q,
+        qd: qd + V6::repeat(5.0),
+        qdd: ff_big * 10.0,
+    };
+    let ff_acc = ff_big * 10.0;
+    let tau_ff = *rnea(&model, &mut data, &q, &qd, &ff_acc);
+    assert!(
+        (0..6).all(|j| tau_ff[j].abs() < limits[j]),
+        "{tau_ff} {tau_ff_probe}"
+    );
+    let mut full = V6::zeros();
+    Rdc::default().compute(
+        &model,
+        &mut data,
+        &RdcConfig {
+            torque_fraction: 1.0,
+            ..cfg
+        },
+        1e-3,
+        &q,
+        &qd,
+        &refs,
+        &[1e9; 6],
+        &mut full,
+    );
+    assert!(
+        (0..6).any(|j| full[j].abs() > limits[j]),
+        "the test needs an excess: {full}"
+    );
+    let mut tau = V6::zeros();
+    let rep = Rdc::default().compute_with_headroom(
+        &model, &mut data, &cfg, 1e-3, &q, &qd, &refs, &ff_acc, &limits, &mut tau,
+    );
+    let s = rep.feedback_scale;
+    assert!(s > 0.0 && s < 1.0, "{s}");
+    assert_eq!(rep.joints_clipped, 0);
+    let expect = tau_ff + (full - tau_ff) * s;
+    assert!((tau - expect).norm() < 1e-9 * expect.norm());
+    let worst = (0..6).map(|j| tau[j].abs() / limits[j]).fold(0.0, f64::max);
+    assert!(
+        (worst - 1.0).abs() < 1e-9,
+        "one joint at its limit: {worst}"
+    );
+    // A feedforward beyond a limit: the feedback may not push it further.
+    let over = ff_acc * 40.0;
+    let refs = Dsc {
+        q,
+        qd: qd + V6::repeat(5.0),
+        qdd: over,
+    };
+    let tau_over = *rnea(&model, &mut data, &q, &qd, &over);
+    let rep = Rdc::default().compute_with_headroom(
+        &model, &mut data, &cfg, 1e-3, &q, &qd, &refs, &over, &limits, &mut tau,
+    );
+    for j in 0..6 {
+        if tau_over[j].abs() > limits[j] {
+            assert!(
+                rep.requested[j].abs() <= tau_over[j].abs() + 1e-9,
+                "joint {j}"
+            );
+        }
+    }
+}
+
 #[test]
 fn dsc_acceleration_is_the_derivative_of_its_velocity() {
     let cfg = DscConfig {
