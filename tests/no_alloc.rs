@@ -244,9 +244,9 @@ fn optimal_law_tick_does_not_allocate() {
     let (q0, _, tgt) = start_and_target(&model);
     let mut out = Output::default();
     let mut q = q0;
-    let mut history = Vec::with_capacity(1600);
+    let mut history = Vec::with_capacity(2600);
     let (mut counted, mut solved, mut optimal_ticks) = (0usize, 0usize, 0usize);
-    for k in 0..1500u64 {
+    for k in 0..2500u64 {
         let t = k as f64 * 1e-3;
         history.push(q);
         let vision = (k >= 33 && k % 33 == 0).then(|| {

@@ -598,6 +598,8 @@ struct OptState<const N: usize> {
     applied: u64,
     /// A plan has run since the law last took over.
     started: bool,
+    /// Measurements fused since the estimator last (re)started.
+    fused_in_track: u32,
     /// Request failures: the target's wrist point out of reach (IK), or a singular `J_p`.
     ik_failures: u64,
 }
@@ -681,6 +683,7 @@ impl<const N: usize> Controller<N> {
                     requested: 0,
                     applied: 0,
                     started: false,
+                    fused_in_track: 0,
                     ik_failures: 0,
                 }),
                 _ => None,
@@ -751,6 +754,7 @@ impl<const N: usize> Controller<N> {
             o.next = None;
             o.request = None;
             o.started = false;
+            o.fused_in_track = 0;
         }
     }
 
@@ -1169,7 +1173,10 @@ impl<const N: usize> Controller<N> {
         let c = mass * acc_a + h;
         let d = mass * acc_b;
         let mut scale = 1.0f64;
-        for j in 0..N {
+        // The rows of the bounded joints only: a plan's joints are the QP's (and RDC's
+        // headroom's) business, and letting them veto the wrist would freeze it whenever the
+        // plan uses its torque, and the camera on it would lose the target.
+        for j in first..N {
             let lim = frac(j) * self.torque_limits[j];
             if !(lim > 0.0 && lim.is_finite()) || d[j] == 0.0 {
                 continue;
@@ -1230,7 +1237,16 @@ impl<const N: usize> Controller<N> {
         // A plan per fused measurement only: while the estimator coasts, the previous plan runs
         // on shifted and then the tailored law takes J1..J3 (measured: planning from the
         // coasting prediction instead follows it out of the camera's view).
-        if matches!(est.event, Event::Fused | Event::Initialized) {
+        // Plans start once the estimate has settled on this track: an oscillator fitted to a
+        // handful of measurements can be tens of centimetres off, and a plan that acts on it
+        // at full torque moves the camera away from the target.
+        match est.event {
+            Event::Initialized => o.fused_in_track = 1,
+            Event::Fused => o.fused_in_track += 1,
+            _ => {}
+        }
+        let settled = o.fused_in_track >= o.cfg.settle_measurements.max(1);
+        if settled && matches!(est.event, Event::Fused | Event::Initialized) {
             // Plan from now, continuing the running plan's reference (or from the measured
             // state without one): the reply arrives a solve time later and the running plan
             // covers the gap, since it lasts a whole period.
@@ -1259,6 +1275,7 @@ impl<const N: usize> Controller<N> {
                 track_acceleration: o.cfg.track_target_acceleration,
                 relinearize: o.cfg.relinearize,
                 model: crate::optimal::PlanModel::None,
+                friction: false,
                 q0,
                 qd0,
                 q_tgt: [SVector::zeros(); crate::optimal::MAX_HORIZON],
@@ -1331,6 +1348,16 @@ impl<const N: usize> Controller<N> {
                 req.mass = mass;
                 req.coriolis = coriolis;
                 req.gravity = grav;
+                if self.cfg.rdc.friction {
+                    // RDC adds the model's friction: viscous into C (exact along the plan),
+                    // Coulomb at the start's velocity sign into G.
+                    req.friction = true;
+                    for j in 0..nj {
+                        let d = self.model.joint(j).drive;
+                        req.coriolis[(j, j)] += d.viscous;
+                        req.gravity[j] += d.friction(qd0[j]) - d.viscous * qd0[j];
+                    }
+                }
                 let frac = o.cfg.torque_fraction.min(self.cfg.rdc.torque_fraction);
                 for j in 0..nj {
                     req.v_max[j] = self.velocity_limits[j] * o.cfg.velocity_fraction;
@@ -1363,6 +1390,7 @@ impl<const N: usize> Controller<N> {
             self.dsc.qdd[j] = qddb[j] + kp * (qb[j] - inp.q[j]) + kd * (qdb[j] - inp.qd[j]);
             self.qdd_ff[j] = qddb[j];
         }
+
         if past {
             PlanState::Shifted
         } else {

@@ -39,7 +39,7 @@
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-use crate::dynamics::{coriolis_matrix, crba, gravity, rnea_rigid};
+use crate::dynamics::{coriolis_matrix, crba, gravity, rnea, rnea_rigid};
 use crate::qp::{QpConfig, QpData, QpError, QpPlanner, StepDynamics};
 use crate::{Data, Model};
 
@@ -76,24 +76,29 @@ pub struct OptimalConfig {
     /// made (one evaluation per step) and solves the QP again with them, so the torque bounds
     /// hold along the trajectory actually planned. Each pass costs one more solve.
     pub relinearize: u32,
+    /// Measurements the estimator must have fused since its last (re)start before plans are
+    /// requested (J1..J3 rest until then, [`PlanState::Pending`]). Measured on the flexible
+    /// Fig. 6 scenario over six camera/plant seeds: planning from the first measurement lost
+    /// the target in 3 of 4 seeds (the early oscillator estimate was 0.1–0.6 m off); from the
+    /// 20th (0.67 s) it tracked in 5 of 6, and the sixth defeats the tailored law too.
+    pub settle_measurements: u32,
 }
 
 impl Default for OptimalConfig {
-    /// The QP with a terminal weight λ = 100 and an acceleration penalty ε = 1e-6 s⁴ (smoother
-    /// plans: the near-bang-bang plans of ε ≈ 0 shake the flexible plant until the camera pose
-    /// is off by centimetres); feedback 25 1/s², 10 1/s; 90 % of the velocity and 95 % of the
-    /// torque limits. Measured on the Fig. 6 scenario (flexible plant): below 5 mm for good at
-    /// 1.5 s, 2.4 mm RMS after 6 s — but the requested torque still peaks at 2–3× the limits
-    /// (clipped 0.2 s), and small changes of these settings lose the target: not tuned yet.
-    /// Move blocking over 3 steps (`qp.block`): the same closed loop (1.495 s, 2.37 mm RMS) at
-    /// 2.4× faster solves; 11-step blocks solve in ~0.1 ms but lose the target on the flexible
-    /// plant (their plans jerk the joints).
+    /// The QP with a terminal weight λ = 100 and an acceleration penalty ε = 1e-6 s⁴ toward the
+    /// target's accelerations, move blocking over 11 steps (3 blocks per period: the same
+    /// closed loop as 3-step blocks, at a quarter of the solve time); one re-linearisation
+    /// pass; feedback 25 1/s², 10 1/s; 90 % of the velocity and 95 % of the torque limits, 80 %
+    /// for the wrist; plans after 20 fused measurements. Measured with
+    /// [`crate::rdc::RdcConfig::feedback_headroom`] on the flexible Fig. 6 scenario over six
+    /// camera/plant seeds (`kvs_sim::paper::fig12_config`): tracks in all six (2.2–2.9 mm
+    /// RMS), peak requested torque 1.00–1.06 of the limits (at most 2 ticks over 1).
     fn default() -> Self {
         Self {
             qp: QpConfig {
                 lambda: 100.0,
                 regularization: 1e-6,
-                block: 3,
+                block: 11,
                 ..QpConfig::default()
             },
             feedback: [25.0, 10.0],
@@ -101,7 +106,8 @@ impl Default for OptimalConfig {
             torque_fraction: 0.95,
             wrist_torque_fraction: 0.8,
             track_target_acceleration: true,
-            relinearize: 0,
+            relinearize: 1,
+            settle_measurements: 20,
         }
     }
 }
@@ -166,6 +172,10 @@ pub struct PlanRequest {
     /// The planned joints' model (J1..J3 with the wrist frozen, or the planar arm): for the
     /// re-linearisation and to check the plan's torques step by step.
     pub model: PlanModel,
+    /// `coriolis` and `gravity` include the model's friction (viscous in `C`, Coulomb at the
+    /// start's velocity in `G`), as RDC adds it; the re-linearisation and the step-by-step
+    /// check then include it too.
+    pub friction: bool,
     /// J1..J3 at `t0` (rad, rad/s).
     pub q0: V3,
     /// J1..J3 velocities at `t0`.
@@ -325,6 +335,13 @@ pub fn solve_request<const M: usize>(
             mass[i] = *crba(m, dd, &plan.q[i]);
             cor[i] = *coriolis_matrix(m, dd, &plan.q[i], &plan.qd[i]);
             grav[i] = *gravity(m, dd, &plan.q[i]);
+            if req.friction {
+                for j in 0..M {
+                    let dr = m.joint(j).drive;
+                    cor[i][(j, j)] += dr.viscous;
+                    grav[i][j] += dr.friction(plan.qd[i][j]) - dr.viscous * plan.qd[i][j];
+                }
+            }
         }
         let relin = QpData {
             per_step: Some(StepDynamics {
@@ -353,7 +370,11 @@ pub fn solve_request<const M: usize>(
         // The request's model along the plan, step by step: what freezing M, C, G misses.
         let mut peak = 0.0f64;
         for i in 0..n {
-            let tau = *rnea_rigid(m, dd, &plan.q[i], &plan.qd[i], &plan.acc[i]);
+            let tau = if req.friction {
+                *rnea(m, dd, &plan.q[i], &plan.qd[i], &plan.acc[i])
+            } else {
+                *rnea_rigid(m, dd, &plan.q[i], &plan.qd[i], &plan.acc[i])
+            };
             for j in 0..M {
                 peak = peak.max(tau[j].abs() / req.tau_max[j]);
             }

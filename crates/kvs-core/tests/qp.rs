@@ -544,6 +544,7 @@ fn relinearised_plan_respects_the_limits_along_its_own_trajectory() {
         track_acceleration: false,
         relinearize: 0,
         model: PlanModel::Arm(m3),
+        friction: false,
         q0,
         qd0,
         // Far away: the plan accelerates as hard as the limits allow.

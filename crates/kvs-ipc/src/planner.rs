@@ -131,6 +131,7 @@ mod tests {
             track_acceleration: true,
             relinearize: 0,
             model: kvs_core::optimal::PlanModel::None,
+            friction: false,
             q0: v(0.0),
             qd0: v(0.0),
             q_tgt: [v(goal); MAX_HORIZON],

@@ -271,8 +271,10 @@ pub fn engagement_stats(log: &RunLog<6>, threshold: f64, settle: f64) -> Engagem
 /// robust term at 20 rad/s² (the default 60 rad/s², acting on tracking errors of a plan that
 /// already uses the budget, drove the requested torque to 2× the limits), the VSDC with a Singer
 /// model (a hand's motion has no oscillator to find), no engagement ramp. The Jacobian
-/// position law at a linear 8 1/s is the fallback. Measured over seeds 1–3 (8 s each): peak
-/// requested |τ|/τ̄ 0.99–1.04, at most 2 of 8000 ticks over, 2.4–3.3 mm RMS.
+/// position law at a linear 8 1/s is the fallback; the QP as in
+/// [`kvs_core::optimal::OptimalConfig::default`] (11-step blocks, one re-linearisation pass).
+/// Measured over paths 1–3 (8 s each): peak requested |τ|/τ̄ 0.93–0.97, no tick over the
+/// limits, 2.8–3.2 mm RMS after 1 s (the Jacobian law at the same gain: peak 2.71).
 #[cfg(feature = "qp")]
 pub fn fig10_config() -> ControllerConfig {
     let mut cfg = fig10_jacobian_config();
@@ -280,6 +282,9 @@ pub fn fig10_config() -> ControllerConfig {
         tailored: Default::default(),
         optimal: kvs_core::optimal::OptimalConfig {
             torque_fraction: 0.8,
+            // The Singer estimate of a hand's motion needs no settling time (measured: waiting
+            // for 20 measurements left 5–11 mm RMS after 1 s instead of 2.8–3.2 mm).
+            settle_measurements: 1,
             ..kvs_core::optimal::OptimalConfig::default()
         },
     };
@@ -354,5 +359,40 @@ pub fn torque_stats<const N: usize>(
         s.max_after = s.max_after.max(e);
     }
     s.rms_after = if n > 0 { (sum / n as f64).sqrt() } else { 0.0 };
+    s
+}
+
+/// Fig. 12: the constrained-optimal law on [`Scenario::m16ib_swinging`] (flexible plant): the
+/// Fig. 6 settings with the optimal law ([`kvs_core::optimal::OptimalConfig::default`]: one
+/// re-linearisation pass, plans once the estimate has settled) and RDC's feedback scaled into
+/// the torque headroom the plan leaves. Compare [`fig12_frozen_config`] (M, C, G frozen at each
+/// period's start, as in the paper) and the tailored law of [`fig6_config`].
+#[cfg(feature = "qp")]
+pub fn fig12_config() -> ControllerConfig {
+    let mut cfg = fig6_config();
+    cfg.law = kvs_core::controller::Law::Optimal {
+        tailored: Default::default(),
+        optimal: kvs_core::optimal::OptimalConfig::default(),
+    };
+    cfg.rdc.feedback_headroom = true;
+    cfg
+}
+
+/// [`fig12_config`] with `M, C, G` frozen at each period's start (no re-linearisation).
+#[cfg(feature = "qp")]
+pub fn fig12_frozen_config() -> ControllerConfig {
+    let mut cfg = fig12_config();
+    if let kvs_core::controller::Law::Optimal { optimal, .. } = &mut cfg.law {
+        optimal.relinearize = 0;
+    }
+    cfg
+}
+
+/// A copy of `sc` with camera noise seed `seed` and plant (encoder) seed `seed + 100`: the
+/// variations the paper figures' statistics run over.
+pub fn with_seed<const N: usize>(sc: &Scenario<N>, seed: u64) -> Scenario<N> {
+    let mut s = sc.clone();
+    s.camera.seed = seed;
+    s.plant.seed = seed + 100;
     s
 }

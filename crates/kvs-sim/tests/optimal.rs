@@ -26,7 +26,11 @@ fn optimal_law_plans_every_period_and_tracks_on_the_rigid_plant() {
     assert_eq!(log.outcome, RunOutcome::Completed);
     let tel = &ctl.telemetry;
     let [requested, applied] = tel.last().unwrap().plans;
-    let optimal = tel.iter().filter(|t| t.law == ActiveLaw::Optimal).count();
+    // Ticks of the optimal law once its first plan arrived (not Pending).
+    let optimal = tel
+        .iter()
+        .filter(|t| t.law == ActiveLaw::Optimal && t.plan != PlanState::Pending)
+        .count();
     let fresh = tel.iter().filter(|t| t.plan == PlanState::Fresh).count();
     let mut st = ctl.solve_times.clone();
     st.sort_by(f64::total_cmp);
@@ -36,8 +40,9 @@ fn optimal_law_plans_every_period_and_tracks_on_the_rigid_plant() {
         ctl.failed_plans,
         st[st.len() / 2] * 1e6
     );
-    // One plan per fused measurement (30 Hz over ~8 s), all solved and applied.
-    assert!(requested >= 200, "{requested}");
+    // One plan per fused measurement (30 Hz over ~8 s, from the 20th on), all solved and
+    // applied.
+    assert!(requested >= 190, "{requested}");
     assert_eq!(ctl.failed_plans, 0);
     assert!(applied + 1 >= requested);
     assert!(fresh as f64 > 0.8 * optimal as f64, "{fresh} of {optimal}");
@@ -91,7 +96,9 @@ fn planar_plan_request_reaches_the_target_point() {
     let cam = frame_pose(&model, &d, FrameId::Tool).compose(&sc.camera.mount);
     let mut out = Output::default();
     let mut last = None;
-    for k in 0..400u64 {
+    // Plans start after `settle_measurements` fused measurements.
+    let ticks = 33 * (optimal.settle_measurements as u64 + 12);
+    for k in 0..ticks {
         let t = k as f64 * 1e-3;
         let vision = (k >= 33 && k % 33 == 0).then(|| {
             let tc = t - 0.033;
@@ -175,7 +182,7 @@ fn fig10_planar_optimal_law_stays_within_the_torque_limits() {
     };
     let (opt, vel, failed, [requested, applied]) = run(&fig10_config());
     println!("optimal: {opt:?}, velocity violations {vel}, plans {requested}/{applied}");
-    assert!(requested >= 230, "{requested} plans in 8 s");
+    assert!(requested >= 220, "{requested} plans in 8 s");
     assert_eq!(failed, 0);
     assert!(applied + 1 >= requested);
     assert!(opt.peak.iter().all(|p| *p < 1.1), "{:?}", opt.peak);
@@ -195,4 +202,49 @@ fn fig10_planar_optimal_law_stays_within_the_torque_limits() {
         jac.peak
     );
     assert!(jac.rms_after < 5e-3);
+}
+
+/// Fig. 12 on the flexible plant: the optimal law re-linearised along its plans tracks the
+/// swinging workpiece with the requested torque at the limits but (almost) never beyond, no
+/// velocity-limit violation; with `M, C, G` frozen its plans exceed the limits when the model
+/// is evaluated step by step, and re-linearising removes that.
+#[test]
+fn fig12_optimal_law_tracks_within_the_limits() {
+    use kvs_sim::paper::{fig12_config, fig12_frozen_config, torque_stats, with_seed};
+    use kvs_sim::{Metrics, MetricsConfig};
+    let sc = with_seed(&Scenario::m16ib_swinging().unwrap(), 2);
+    let run = |cfg: &kvs_core::ControllerConfig| {
+        let mut ctl = KvsController::new(&sc.model, sc.camera.mount, cfg).unwrap();
+        let log = sc.run(&mut ctl).unwrap();
+        assert_eq!(log.outcome, RunOutcome::Completed);
+        let s = torque_stats(&log, &ctl.telemetry, 3.0);
+        let m = Metrics::compute(
+            &log,
+            &MetricsConfig {
+                converge_threshold: 10e-3,
+                ..MetricsConfig::default()
+            },
+        );
+        let plan_peak = ctl.plan_torque.iter().map(|p| p[1]).fold(0.0, f64::max);
+        (s, m, plan_peak, ctl.failed_plans)
+    };
+    let (s, m, plan_peak, failed) = run(&fig12_config());
+    println!(
+        "re-linearised: {s:?} converged {:?}, plans' model peak {plan_peak}",
+        m.converge_time
+    );
+    assert_eq!(failed, 0);
+    assert!(s.peak.iter().all(|p| *p < 1.02), "{:?}", s.peak);
+    assert!(s.ticks_over <= 5, "{} ticks over", s.ticks_over);
+    assert_eq!(m.velocity_violations.iter().sum::<usize>(), 0);
+    assert!(
+        m.converge_time.is_some_and(|t| t < 3.0),
+        "{:?}",
+        m.converge_time
+    );
+    assert!(s.rms_after < 4e-3, "RMS {}", s.rms_after);
+    assert!(plan_peak < 1.005, "re-linearised plans {plan_peak}");
+    let (sf, _, frozen_peak, _) = run(&fig12_frozen_config());
+    println!("frozen: {sf:?}, plans' model peak {frozen_peak}");
+    assert!(frozen_peak > 1.03, "frozen plans {frozen_peak}");
 }
