@@ -9,7 +9,10 @@
 //! ```
 //!
 //! Runs the problem as written (block 1) and with move blocking (blocks of 3 and 11 steps; see
-//! `QpConfig::block`).
+//! `QpConfig::block`), then the optimal law's own requests through `PlanSolver` (the
+//! M-16iB-like J1..J3 model, friction included) frozen and with one re-linearisation pass (two
+//! solves per period), counting the plans whose torques, evaluated step by step with the
+//! model, exceed the limits.
 //!
 //! ```text
 //! ```
@@ -56,6 +59,114 @@ fn main() {
     for block in [1, 3, 11].into_iter().filter(|b| n.is_multiple_of(*b)) {
         run(n, block);
     }
+    // The optimal law's requests as its solver side sees them (PlanSolver: the M-16iB-like
+    // J1..J3 model with the wrist frozen, friction in C and G), frozen and re-linearised.
+    for (block, relin) in [(11, 0), (11, 1), (3, 0), (3, 1)] {
+        if n.is_multiple_of(block) {
+            run_law(n, block, relin);
+        }
+    }
+}
+
+/// 300 periods of the optimal law's own requests: a swinging J1..J3 target on the
+/// M-16iB-like reduced model, the state following the plans.
+fn run_law(n: usize, block: usize, relinearize: u32) {
+    use kvs::core::dynamics::{coriolis_matrix, crba, gravity};
+    use kvs::core::optimal::{OptimalConfig, PlanModel, PlanRequest, PlanSolver, MAX_HORIZON};
+    use kvs::core::{presets, reduced::freeze_tail, Data, Model};
+    let dt = 1e-3;
+    let mut cfg = OptimalConfig::default();
+    cfg.qp.horizon = n;
+    cfg.qp.block = block;
+    cfg.relinearize = relinearize;
+    let full = presets::m16ib();
+    let m3: Model<3> = freeze_tail::<6, 3>(&full, &[0.0, -0.8, 0.0]).unwrap();
+    let mut d = Data::new(&m3);
+    let limits = m3.link_torque_limits();
+    let first = Instant::now();
+    let mut solver = PlanSolver::new(&cfg, 3).unwrap();
+    let (mut q, mut qd) = (V3::new(0.0, -0.2, 0.1), V3::zeros());
+    let (mut times, mut iters, mut allocs) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut first_solve, mut over) = (0.0, 0usize);
+    for k in 0..300 {
+        let t0 = k as f64 * n as f64 * dt;
+        let tgt = |t: f64| {
+            (
+                V3::new(
+                    0.3 * (1.5 * t).sin(),
+                    -0.2 + 0.25 * (3.0 * t).sin(),
+                    0.1 + 0.2 * (3.0 * t).cos(),
+                ),
+                V3::new(
+                    0.45 * (1.5 * t).cos(),
+                    0.75 * (3.0 * t).cos(),
+                    -0.6 * (3.0 * t).sin(),
+                ),
+            )
+        };
+        let mass = *crba(&m3, &mut d, &q);
+        let mut cor = *coriolis_matrix(&m3, &mut d, &q, &qd);
+        let mut grav = *gravity(&m3, &mut d, &q);
+        for j in 0..3 {
+            let dr = m3.joint(j).drive;
+            cor[(j, j)] += dr.viscous;
+            grav[j] += dr.friction(qd[j]) - dr.viscous * qd[j];
+        }
+        let mut req = PlanRequest {
+            id: k,
+            t0,
+            dt,
+            n,
+            joints: 3,
+            track_acceleration: true,
+            relinearize,
+            model: PlanModel::Arm(m3),
+            friction: true,
+            q0: q,
+            qd0: qd,
+            q_tgt: [V3::zeros(); MAX_HORIZON],
+            qd_tgt: [V3::zeros(); MAX_HORIZON],
+            mass,
+            coriolis: cor,
+            gravity: grav,
+            v_max: [2.5; 3],
+            tau_max: [limits[0] * 0.95, limits[1] * 0.95, limits[2] * 0.95],
+        };
+        for i in 1..=n {
+            let (a, b) = tgt(t0 + i as f64 * dt);
+            req.q_tgt[i - 1] = a;
+            req.qd_tgt[i - 1] = b;
+        }
+        let a0 = ALLOCS.load(Ordering::Relaxed);
+        let start = Instant::now();
+        let reply = solver.solve(&req).expect("solve");
+        let el = start.elapsed().as_secs_f64();
+        let a1 = ALLOCS.load(Ordering::Relaxed);
+        if k == 0 {
+            first_solve = first.elapsed().as_secs_f64();
+        } else {
+            times.push(el);
+            iters.push(reply.iterations);
+            allocs.push(a1 - a0);
+        }
+        over += usize::from(reply.model_torque_ratio > 1.001);
+        q = reply.q[n];
+        qd = reply.qd[n];
+    }
+    times.sort_by(f64::total_cmp);
+    iters.sort();
+    allocs.sort();
+    let m = times.len();
+    println!(
+        "Optimal law's requests (PlanSolver), N = {n}, blocks of {block}, {relinearize} re-linearisation pass(es), {m} periods:"
+    );
+    println!("  first solve {:.0} µs; solve time median {:.0} µs, p90 {:.0} µs, worst {:.0} µs; iterations median {}, worst {}",
+        first_solve * 1e6, times[m / 2] * 1e6, times[m * 9 / 10] * 1e6, times[m - 1] * 1e6, iters[m / 2], iters[m - 1]);
+    println!(
+        "  plans whose step-by-step model torque exceeds the limit by > 0.1 %: {over} of 300; heap allocations per solve: median {}, worst {}",
+        allocs[m / 2],
+        allocs[m - 1]
+    );
 }
 
 fn run(n: usize, block: usize) {
