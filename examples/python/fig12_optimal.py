@@ -1,6 +1,6 @@
-"""Fig. 12 from Python: the constrained-optimal KVS law (a QP per vision period, Clarabel) on
-the Fig. 8 scenario, against the Fig. 8 linear law. The optimal law is still being tuned
-(issue [5/7 optimal]): this prints what it does today, including where it exceeds the limits.
+"""Fig. 12 from Python: the constrained-optimal KVS law (a QP per vision period, Clarabel,
+re-linearised along its own plans) on the flexible M-16iB scenario, against the same law with
+M, C, G frozen and the tailored Jacobian law of Fig. 6: requested torque against the limits.
 
     python examples/python/fig12_optimal.py [--out out]
 """
@@ -13,19 +13,27 @@ from common import args, plt, save, torque_panel
 
 def main():
     a = args(__doc__.splitlines()[0])
-    opt = kvs.ControllerConfig.optimal()
-    r = kvs.sim.run("m16ib_swinging", opt, duration=a.duration)
-    lin = kvs.sim.run("m16ib_swinging", kvs.ControllerConfig.fig8(), duration=a.duration)
-    for name, x in [("optimal", r), ("linear (Fig. 8)", lin)]:
-        peak = np.max(np.abs(x.log["tau_requested"]) / x.torque_limits)
-        print(f"{name:>16}: converged at {x.metrics['converge_time']} s; RMS "
-              f"{x.metrics['rms_position'] * 1e3:.2f} mm; peak requested |τ|/τ_max {peak:.2f}; "
-              f"velocity-limit violations {sum(x.metrics['velocity_violations'])}")
+    runs = [
+        ("optimal", kvs.ControllerConfig.fig12()),
+        ("optimal, frozen", kvs.ControllerConfig.fig12_frozen()),
+        ("tailored (Fig. 6)", kvs.ControllerConfig.fig6()),
+    ]
+    res = {}
+    for name, cfg in runs:
+        x = kvs.sim.run("m16ib_swinging", cfg, duration=a.duration,
+                        converge_threshold=0.01)
+        res[name] = x
+        ratio = np.abs(x.log["tau_requested"]) / x.torque_limits
+        print(f"{name:>18}: peak requested |τ|/τ_max {ratio.max():.3f}, "
+              f"{int(np.count_nonzero(ratio.max(axis=1) > 1.0))} ticks over; converged to 10 mm "
+              f"at {x.metrics['converge_time']} s; velocity-limit violations "
+              f"{sum(x.metrics['velocity_violations'])}")
+    r = res["optimal"]
     fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     torque_panel(ax[0], r, joints=range(3))
     ax[0].set_title("optimal law: requested J1..J3 torque")
-    ax[1].semilogy(r.t, r.log["position_error_norm"] * 1e3, label="optimal")
-    ax[1].semilogy(lin.t, lin.log["position_error_norm"] * 1e3, label="linear (Fig. 8)")
+    for name, x in res.items():
+        ax[1].semilogy(x.t, x.log["position_error_norm"] * 1e3, label=name)
     ax[1].set_ylabel("|e_p| (mm)")
     ax[1].set_xlabel("t (s)")
     ax[1].legend()

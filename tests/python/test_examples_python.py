@@ -47,8 +47,20 @@ def test_fig8(tmp_path):
     assert (tmp_path / "py_fig8.png").exists()
 
 
+def test_fig10(tmp_path):
+    text = run("fig10_planar.py", tmp_path)
+    opt = float(re.search(r"optimal: peak requested \S+ ([0-9.]+)", text).group(1))
+    jac = float(re.search(r"jacobian: peak requested \S+ ([0-9.]+)", text).group(1))
+    rms = float(re.search(r"optimal: .*after 1 s ([0-9.]+) mm", text).group(1))
+    assert opt < 1.05 < 2.0 < jac
+    assert rms < 5.0
+    assert (tmp_path / "py_fig10.png").exists()
+
+
 def test_fig12_and_gain_sweep(tmp_path):
-    run("fig12_optimal.py", tmp_path, "--duration", "3")
+    text = run("fig12_optimal.py", tmp_path, "--duration", "4")
+    opt = float(re.search(r"optimal: peak requested \S+ ([0-9.]+)", text).group(1))
+    assert opt < 1.05
     assert (tmp_path / "py_fig12.png").exists()
     text = run("gain_tuning.py", tmp_path, "--gains", "4,25", "--duration", "4")
     assert len(re.findall(r"^\s+\d+\.\d\s", text, re.M)) == 2

@@ -142,11 +142,15 @@ pub(crate) fn config_preset(name: &str) -> PyResult<String> {
         "fig7_equal" => paper::fig7_configs()[0].1,
         "fig7_reduced" => paper::fig7_configs()[1].1,
         "fig8" => paper::fig8_config(),
+        "fig10" => paper::fig10_config(),
+        "fig10_jacobian" => paper::fig10_jacobian_config(),
+        "fig12" => paper::fig12_config(),
+        "fig12_frozen" => paper::fig12_frozen_config(),
         _ => {
             return Err(kvs_err(
                 Kind::Config,
                 format!(
-                    "unknown preset {name:?}; one of [\"fig6\", \"fig7_equal\", \"fig7_reduced\", \"fig8\"]"
+                    "unknown preset {name:?}; one of [\"fig6\", \"fig7_equal\", \"fig7_reduced\", \"fig8\", \"fig10\", \"fig10_jacobian\", \"fig12\", \"fig12_frozen\"]"
                 ),
             ))
         }

@@ -14,7 +14,16 @@ use crate::config;
 use crate::errors::{kvs_err, value_err, Kind};
 
 /// The scenario names [`run_scenario`] knows.
-const SCENARIOS: &[&str] = &["m16ib_swinging", "planar2_conveyor"];
+const SCENARIOS: &[&str] = &["m16ib_swinging", "planar2_conveyor", "planar2_hand"];
+
+/// The planar scenario by name.
+fn planar(name: &str) -> Result<Scenario<2>, kvs_sim::SimError> {
+    if name == "planar2_hand" {
+        Scenario::planar2_hand(1)
+    } else {
+        Scenario::planar2_conveyor()
+    }
+}
 
 /// Names of the built-in scenarios.
 #[pyfunction]
@@ -273,7 +282,7 @@ fn run6(job: &Job) -> Result<(RunLog<6>, Vec<Telemetry<6>>, Metrics<6>), kvs_sim
 }
 
 fn run2(job: &Job) -> Result<(RunLog<2>, Vec<Telemetry<2>>, Metrics<2>), kvs_sim::SimError> {
-    let mut sc = Scenario::planar2_conveyor()?;
+    let mut sc = planar(&job.scenario)?;
     if let Some(d) = job.duration {
         sc.duration = d;
     }
@@ -357,7 +366,7 @@ pub(crate) fn run_scenario<'py>(
         let mut probe = Scenario::m16ib_swinging().map_err(sim_err)?;
         apply_options(&mut probe, &job.options).map_err(value_err)?;
     } else {
-        let mut probe = Scenario::planar2_conveyor().map_err(sim_err)?;
+        let mut probe = planar(&job.scenario).map_err(sim_err)?;
         apply_options(&mut probe, &job.options).map_err(value_err)?;
     }
     if job.scenario == "m16ib_swinging" {

@@ -208,7 +208,8 @@ class ControllerConfig(_Config):
 
     @classmethod
     def preset(cls, name: str) -> "ControllerConfig":
-        """A preset by name: ``fig6``, ``fig7_equal``, ``fig7_reduced``, ``fig8``."""
+        """A preset by name: ``fig6``, ``fig7_equal``, ``fig7_reduced``, ``fig8``, ``fig10``,
+        ``fig10_jacobian``, ``fig12``, ``fig12_frozen``."""
         return cls.from_dict(json.loads(_kvs.config_preset(name)))
 
     @classmethod
@@ -230,6 +231,28 @@ class ControllerConfig(_Config):
     def fig8(cls) -> "ControllerConfig":
         """Fig. 8: a blindly set high linear gain (25 1/s), engaged without the ramp."""
         return cls.preset("fig8")
+
+    @classmethod
+    def fig10(cls) -> "ControllerConfig":
+        """Fig. 10: the optimal law on the planar arm (80 % torque budget, RDC robust gain
+        20 rad/s², Singer VSDC); for the ``planar2_hand`` scenario."""
+        return cls.preset("fig10")
+
+    @classmethod
+    def fig10_jacobian(cls) -> "ControllerConfig":
+        """Fig. 10's comparison: the generic Jacobian position law at a linear 8 1/s."""
+        return cls.preset("fig10_jacobian")
+
+    @classmethod
+    def fig12(cls) -> "ControllerConfig":
+        """Fig. 12: the Fig. 6 settings with the optimal law (one re-linearisation pass, plans
+        once the estimate settled) and RDC's feedback scaled into the torque headroom."""
+        return cls.preset("fig12")
+
+    @classmethod
+    def fig12_frozen(cls) -> "ControllerConfig":
+        """:meth:`fig12` with ``M, C, G`` frozen at each period's start (the paper's (12))."""
+        return cls.preset("fig12_frozen")
 
     @classmethod
     def optimal(cls, **optimal: Any) -> "ControllerConfig":

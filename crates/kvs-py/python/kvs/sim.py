@@ -91,7 +91,8 @@ def run(
     """Runs a scenario (GIL released) and returns its log and metrics.
 
     - ``scenario``: ``"m16ib_swinging"`` (the 6-DOF arm and the swinging workpiece, Figs. 6–8)
-      or ``"planar2_conveyor"`` (the 2-DOF planar arm with a point sensor).
+      or ``"planar2_conveyor"`` (the 2-DOF planar arm with a point sensor), or ``"planar2_hand"``
+      (the same arm following a target moved by hand, Fig. 10).
     - ``config``: the controller configuration (default: Fig. 6), or a preset name.
     - ``controller``: ``"kvs"`` (the cascade) or ``"baseline"`` (the delayed measurement held,
       IK and a joint PD: no latency compensation).
