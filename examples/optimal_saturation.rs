@@ -1,8 +1,9 @@
 //! The paper's Fig. 12: the constrained-optimal KVS law (a QP per vision period, Clarabel) on
 //! the M-16iB-like arm and the swinging workpiece, flexible-joint plant. Over six camera/plant
 //! noise seeds it compares the optimal law re-linearised along its own plans, the same with
-//! `M, C, G` frozen at each period's start (the paper's (12)), and the tailored Jacobian law of
-//! Fig. 6: requested torque against the limits, velocity-limit violations, convergence (to
+//! `M, C, G` frozen at each period's start (the paper's (12)), the optimal law approaching with
+//! the torque-bounded tailored law while its estimate settles (the QP then tracks), and the
+//! tailored Jacobian law of Fig. 6: requested torque against the limits, velocity-limit violations, convergence (to
 //! 5 mm and to 10 mm, staying there) and steady-state error. Plots the first seed's torques.
 //!
 //! ```text
@@ -11,7 +12,10 @@
 
 use std::path::Path;
 
-use kvs::sim::paper::{fig12_config, fig12_frozen_config, fig6_config, torque_stats, with_seed};
+use kvs::sim::paper::{
+    fig12_bounded_approach_config, fig12_config, fig12_frozen_config, fig6_config, torque_stats,
+    with_seed,
+};
 use kvs::sim::plot::plot_run;
 use kvs::sim::{KvsController, Metrics, MetricsConfig, Scenario};
 
@@ -32,6 +36,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 "optimal, frozen M C G",
                 "fig12_frozen",
                 fig12_frozen_config(),
+            ),
+            (
+                "bounded approach + QP",
+                "fig12_bounded",
+                fig12_bounded_approach_config(),
             ),
             ("tailored (Fig. 6)", "fig12_tailored", fig6_config()),
         ] {
@@ -67,7 +76,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 fmt(c10),
                 s.rms_after * 1e3
             );
-            if seed == 1 && prefix != "fig12_tailored" {
+            if seed == 1 && prefix != "fig12_tailored" && prefix != "fig12_bounded" {
                 for p in plot_run(&log, dir, prefix)? {
                     println!("  wrote {}", p.display());
                 }

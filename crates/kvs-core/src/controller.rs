@@ -1123,7 +1123,10 @@ impl<const N: usize> Controller<N> {
             return;
         };
         let planned = crate::optimal::planned_joints(N).unwrap_or(0);
-        if !o.started {
+        // While the first plan is pending: rest, or approach with the fallback law under the
+        // torque bound below (`approach_while_settling`, with an engagement ramp only).
+        let approach = o.cfg.approach_while_settling && self.cfg.modes.engage_ramp > 0.0;
+        if !o.started && !approach {
             for j in 0..planned {
                 qd_cmd[j] = 0.0;
             }
@@ -1135,13 +1138,22 @@ impl<const N: usize> Controller<N> {
             _ => o.active,
         };
         let usable = plan.is_some_and(|a| t <= a.t0 + 2.0 * a.n as f64 * dt_c);
-        let first = if o.started && !usable { 0 } else { planned };
+        let first = if (o.started && !usable) || (!o.started && approach) {
+            0
+        } else {
+            planned
+        };
         if first >= N {
             return;
         }
         let g = *gravity(&self.model, &mut self.data, q);
         let mass = *crate::dynamics::crba(&self.model, &mut self.data, q);
-        let h = *crate::dynamics::rnea_rigid(&self.model, &mut self.data, q, qd, &V::zeros());
+        // C q̇ + G, and the friction RDC adds.
+        let h = if self.cfg.rdc.friction {
+            *crate::dynamics::rnea(&self.model, &mut self.data, q, qd, &V::zeros())
+        } else {
+            *crate::dynamics::rnea_rigid(&self.model, &mut self.data, q, qd, &V::zeros())
+        };
         let a = 1.0 - nalgebra::ComplexField::exp(-dt / self.cfg.dsc.time_constant);
         let arm_frac = o.cfg.torque_fraction.min(self.cfg.rdc.torque_fraction);
         let frac = |j: usize| {

@@ -85,6 +85,14 @@ pub struct OptimalConfig {
     /// the target in 3 of 4 seeds (the early oscillator estimate was 0.1–0.6 m off); from the
     /// 20th (0.67 s) it tracked in 5 of 6, and the sixth defeats the tailored law too.
     pub settle_measurements: u32,
+    /// While the first plan is pending (the estimate settling), J1..J3 approach with the
+    /// fallback (tailored) law under the same per-joint and coupled torque bound as the wrist,
+    /// instead of resting — only when an engagement ramp is configured. The QP then takes over
+    /// near the target: measured on the Fig. 6 scenario over six seeds, no tick over the
+    /// limits and the tailored law's convergence, but the first plan came only after the
+    /// approach (1.3–3 s), so the QP itself no longer does the approach the paper's Fig. 12 is
+    /// about. Off by default.
+    pub approach_while_settling: bool,
 }
 
 impl Default for OptimalConfig {
@@ -111,6 +119,7 @@ impl Default for OptimalConfig {
             track_target_acceleration: true,
             relinearize: 1,
             settle_measurements: 20,
+            approach_while_settling: false,
         }
     }
 }

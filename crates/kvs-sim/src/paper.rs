@@ -388,6 +388,18 @@ pub fn fig12_frozen_config() -> ControllerConfig {
     cfg
 }
 
+/// [`fig12_config`] approaching with the torque-bounded tailored law while the estimate
+/// settles, the QP tracking after
+/// ([`kvs_core::optimal::OptimalConfig::approach_while_settling`]).
+#[cfg(feature = "qp")]
+pub fn fig12_bounded_approach_config() -> ControllerConfig {
+    let mut cfg = fig12_config();
+    if let kvs_core::controller::Law::Optimal { optimal, .. } = &mut cfg.law {
+        optimal.approach_while_settling = true;
+    }
+    cfg
+}
+
 /// A copy of `sc` with camera noise seed `seed` and plant (encoder) seed `seed + 100`: the
 /// variations the paper figures' statistics run over.
 pub fn with_seed<const N: usize>(sc: &Scenario<N>, seed: u64) -> Scenario<N> {
