@@ -3,7 +3,8 @@
 //! noise seeds it compares the optimal law re-linearised along its own plans, the same with
 //! `M, C, G` frozen at each period's start (the paper's (12)), the optimal law approaching with
 //! the torque-bounded tailored law while its estimate settles (the QP then tracks), and the
-//! tailored Jacobian law of Fig. 6: requested torque against the limits, velocity-limit violations, convergence (to
+//! tailored Jacobian law of Fig. 6 as tuned there and hand-tuned to just avoid saturation (the
+//! baseline of the convergence comparison): requested torque against the limits, velocity-limit violations, convergence (to
 //! 5 mm and to 10 mm, staying there) and steady-state error. Plots the first seed's torques.
 //!
 //! ```text
@@ -13,8 +14,8 @@
 use std::path::Path;
 
 use kvs::sim::paper::{
-    fig12_bounded_approach_config, fig12_config, fig12_frozen_config, fig6_config, torque_stats,
-    with_seed,
+    fig12_bounded_approach_config, fig12_config, fig12_frozen_config,
+    fig12_tailored_baseline_config, fig6_config, torque_stats, with_seed,
 };
 use kvs::sim::plot::plot_run;
 use kvs::sim::{KvsController, Metrics, MetricsConfig, Scenario};
@@ -43,6 +44,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 fig12_bounded_approach_config(),
             ),
             ("tailored (Fig. 6)", "fig12_tailored", fig6_config()),
+            (
+                "tailored, unsaturated",
+                "fig12_baseline",
+                fig12_tailored_baseline_config(),
+            ),
         ] {
             let mut ctl = KvsController::new(&sc.model, sc.camera.mount, &cfg)?.with_name(name);
             let log = sc.run(&mut ctl)?;
@@ -76,7 +82,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 fmt(c10),
                 s.rms_after * 1e3
             );
-            if seed == 1 && prefix != "fig12_tailored" && prefix != "fig12_bounded" {
+            if seed == 1 && (prefix == "fig12_optimal" || prefix == "fig12_frozen") {
                 for p in plot_run(&log, dir, prefix)? {
                     println!("  wrote {}", p.display());
                 }

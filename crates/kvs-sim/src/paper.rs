@@ -400,6 +400,17 @@ pub fn fig12_bounded_approach_config() -> ControllerConfig {
     cfg
 }
 
+/// Fig. 12's baseline: the tailored law of [`fig6_config`] hand-tuned to just avoid
+/// saturation — the engagement ramp lengthened from 0.8 s to 1.3 s (found by a sweep of the
+/// ramp and the sliding law's speed on seed 2: peak requested |τ|/τ̄ 0.93, converged to 5 mm
+/// at 1.63 s; at 1.2 s the peak is 1.05). It still saturates on some seeds (3, 5, 6 of
+/// `optimal_saturation`).
+pub fn fig12_tailored_baseline_config() -> ControllerConfig {
+    let mut cfg = fig6_config();
+    cfg.modes.engage_ramp = 1.3;
+    cfg
+}
+
 /// A copy of `sc` with camera noise seed `seed` and plant (encoder) seed `seed + 100`: the
 /// variations the paper figures' statistics run over.
 pub fn with_seed<const N: usize>(sc: &Scenario<N>, seed: u64) -> Scenario<N> {
