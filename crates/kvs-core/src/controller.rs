@@ -1184,28 +1184,11 @@ impl<const N: usize> Controller<N> {
         let acc_a = V::<N>::from_fn(|j, _| if j < first { self.dsc.qdd[j] } else { 0.0 });
         let c = mass * acc_a + h;
         let d = mass * acc_b;
-        let mut scale = 1.0f64;
         // The rows of the bounded joints only: a plan's joints are the QP's (and RDC's
         // headroom's) business, and letting them veto the wrist would freeze it whenever the
         // plan uses its torque, and the camera on it would lose the target.
-        for j in first..N {
-            let lim = frac(j) * self.torque_limits[j];
-            if !(lim > 0.0 && lim.is_finite()) || d[j] == 0.0 {
-                continue;
-            }
-            let s_j = if c[j].abs() > lim {
-                if d[j] * c[j] > 0.0 {
-                    0.0
-                } else {
-                    1.0
-                }
-            } else if d[j] > 0.0 {
-                (lim - c[j]) / d[j]
-            } else {
-                (-lim - c[j]) / d[j]
-            };
-            scale = scale.min(s_j.clamp(0.0, 1.0));
-        }
+        let scale =
+            crate::rdc::headroom_scale(&c, &d, first..N, |j| frac(j) * self.torque_limits[j]);
         if scale < 1.0 {
             for j in first..N {
                 qd_cmd[j] = self.dsc.qd[j] + (qd_cmd[j] - self.dsc.qd[j]) * scale;

@@ -173,6 +173,38 @@ pub fn clip_torque<const N: usize>(
     rep
 }
 
+/// The largest `s ∈ [0, 1]` with `|base_j + s · delta_j| ≤ limit(j)` for every `j` in `rows`:
+/// how much of `delta` fits on top of `base`. A row already beyond its limit only lets `delta`
+/// pull it back (`s = 0` if `delta` pushes it further); rows with a non-positive or non-finite
+/// limit are ignored.
+pub fn headroom_scale<const N: usize>(
+    base: &SVector<f64, N>,
+    delta: &SVector<f64, N>,
+    rows: core::ops::Range<usize>,
+    limit: impl Fn(usize) -> f64,
+) -> f64 {
+    let mut scale = 1.0f64;
+    for j in rows {
+        let lim = limit(j);
+        if !(lim > 0.0 && lim.is_finite()) || delta[j] == 0.0 {
+            continue;
+        }
+        let s_j = if base[j].abs() > lim {
+            if delta[j] * base[j] > 0.0 {
+                0.0
+            } else {
+                1.0
+            }
+        } else if delta[j] > 0.0 {
+            (lim - base[j]) / delta[j]
+        } else {
+            (-lim - base[j]) / delta[j]
+        };
+        scale = scale.min(s_j.clamp(0.0, 1.0));
+    }
+    scale
+}
+
 /// RDC state (the PID integral).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Rdc<const N: usize> {
@@ -269,26 +301,7 @@ impl<const N: usize> Rdc<N> {
         let full = torque(data, &a);
         let ff = torque(data, qdd_ff);
         let delta = full - ff;
-        let mut scale = 1.0f64;
-        for j in 0..N {
-            let lim = limits[j] * cfg.torque_fraction;
-            if !(lim > 0.0 && lim.is_finite()) || delta[j] == 0.0 {
-                continue;
-            }
-            let s_j = if ff[j].abs() > lim {
-                // Beyond the limit already: feedback may only pull it back.
-                if delta[j] * ff[j] > 0.0 {
-                    0.0
-                } else {
-                    1.0
-                }
-            } else if delta[j] > 0.0 {
-                (lim - ff[j]) / delta[j]
-            } else {
-                (-lim - ff[j]) / delta[j]
-            };
-            scale = scale.min(s_j.clamp(0.0, 1.0));
-        }
+        let scale = headroom_scale(&ff, &delta, 0..N, |j| limits[j] * cfg.torque_fraction);
         *tau = ff + delta * scale;
         let mut rep = clip_torque(tau, limits, cfg.torque_fraction);
         rep.feedback_scale = scale;
