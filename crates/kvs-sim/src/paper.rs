@@ -364,15 +364,22 @@ pub fn torque_stats<const N: usize>(
 
 /// Fig. 12: the constrained-optimal law on [`Scenario::m16ib_swinging`] (flexible plant): the
 /// Fig. 6 settings with the optimal law ([`kvs_core::optimal::OptimalConfig::default`]: one
-/// re-linearisation pass, plans once the estimate has settled) and RDC's feedback scaled into
-/// the torque headroom the plan leaves. Compare [`fig12_frozen_config`] (M, C, G frozen at each
-/// period's start, as in the paper) and the tailored law of [`fig6_config`].
+/// re-linearisation pass, plans once the estimate has settled) planning to 88 % of the torque
+/// limits, and RDC's feedback scaled into the torque headroom the plan leaves. The 12 % are the
+/// margin for what the wrist-frozen J1..J3 model lacks (the moving wrist's coupling); measured
+/// over six seeds: at 95 % the re-linearised law peaks at 1.00–1.06 and the frozen at
+/// 1.00–1.13, at 88 % at 1.00 and 1.00–1.03, converging to 10 mm 0–0.07 s later. Compare
+/// [`fig12_frozen_config`] (M, C, G frozen at each period's start, as in the paper) and the
+/// tailored law of [`fig6_config`] / [`fig12_tailored_baseline_config`].
 #[cfg(feature = "qp")]
 pub fn fig12_config() -> ControllerConfig {
     let mut cfg = fig6_config();
     cfg.law = kvs_core::controller::Law::Optimal {
         tailored: Default::default(),
-        optimal: kvs_core::optimal::OptimalConfig::default(),
+        optimal: kvs_core::optimal::OptimalConfig {
+            torque_fraction: 0.88,
+            ..kvs_core::optimal::OptimalConfig::default()
+        },
     };
     cfg.rdc.feedback_headroom = true;
     cfg
