@@ -35,9 +35,10 @@
 //! ([`OptimalConfig::relinearize`]); the QP's `C` and `G` carry the model's friction when RDC
 //! adds it; RDC scales its feedback into the torque the plan leaves
 //! (`RdcConfig::feedback_headroom`). Measured on the flexible Fig. 6 scenario over six seeds
-//! (`cargo run --release --features qp --example optimal_saturation`): the law tracks in all
-//! six with the requested torque at 0.98–1.06 of the limits (at most 2 ticks of 8000 over 1);
-//! frozen `M, C, G` give 1.00–1.13 (up to 46 ticks over).
+//! (`cargo run --release --features qp --example optimal_saturation`, the QP at 88 % of the
+//! torque limits): the law tracks in all six with the requested torque at 1.00 of the limits
+//! (no tick over); frozen `M, C, G` give 1.00–1.03 (one tick over). At 95 %: 1.00–1.06 and
+//! 1.00–1.13.
 //! Nothing here allocates; the request and the reply are fixed-size (`MAX_HORIZON`).
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
@@ -102,8 +103,9 @@ impl Default for OptimalConfig {
     /// pass; feedback 25 1/s², 10 1/s; 90 % of the velocity and 95 % of the torque limits, 80 %
     /// for the wrist; plans after 20 fused measurements. Measured with
     /// [`crate::rdc::RdcConfig::feedback_headroom`] on the flexible Fig. 6 scenario over six
-    /// camera/plant seeds (`kvs_sim::paper::fig12_config`): tracks in all six (2.2–2.9 mm
-    /// RMS), peak requested torque 1.00–1.06 of the limits (at most 2 ticks over 1).
+    /// camera/plant seeds: tracks in all six (2.2–2.9 mm RMS), peak requested torque 1.00–1.06
+    /// of the limits (at most 2 ticks over 1); `kvs_sim::paper::fig12_config` plans to 88 %
+    /// instead, and then peaks at 1.00.
     fn default() -> Self {
         Self {
             qp: QpConfig {
