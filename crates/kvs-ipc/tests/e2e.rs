@@ -135,10 +135,14 @@ fn two_processes_track_like_the_in_process_simulation_and_survive_a_controller_c
         let rs = json(&summary);
         let link = &rs["link"];
         let missed = link["missed"].as_f64().unwrap() / link["ticks"].as_f64().unwrap();
-        if (missed == 0.0 && link["lost_at"].is_null()) || attempt == 3 {
+        // The controller runs on the wall clock even in lockstep: a stall of this shared VM
+        // (a command taking tens of ms) shifts its time against the plant's and shows in the
+        // tracking; such a run is reported and repeated too.
+        let stalled = link["latency_us_max"].as_f64().unwrap_or(0.0) > 20_000.0;
+        if (missed == 0.0 && link["lost_at"].is_null() && !stalled) || attempt == 3 {
             break (cs, rs);
         }
-        eprintln!("run {attempt}: {:.1} % of the ticks missed their command (machine loaded?): {link}; again", missed * 100.0);
+        eprintln!("run {attempt}: {:.1} % of the ticks missed their command, slowest command {:.1} ms (machine loaded?): {link}; again", missed * 100.0, link["latency_us_max"].as_f64().unwrap_or(0.0) * 1e-3);
     };
 
     // In-process reference: the same scenario and controller configuration.
