@@ -21,6 +21,13 @@ use std::time::{Duration, Instant};
 use kvs_ipc::process::{ProcessConfig, Wait};
 use kvs_sim::{Metrics, MetricsConfig, Scenario};
 
+/// The tests start two processes each and share this 2-core machine: one at a time.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
@@ -105,6 +112,7 @@ fn json(path: &Path) -> serde_json::Value {
 
 #[test]
 fn two_processes_track_like_the_in_process_simulation_and_survive_a_controller_crash() {
+    let _one_at_a_time = serial();
     let prefix = format!("kvs/e2e-{}-a", std::process::id());
     let dir = tmp_dir("a");
     let (cfg_path, cfg) = config(&dir, &prefix);
@@ -243,6 +251,7 @@ fn two_processes_track_like_the_in_process_simulation_and_survive_a_controller_c
 /// missed.
 #[test]
 fn the_optimal_law_runs_in_the_controller_process_with_its_solver_on_a_worker_thread() {
+    let _one_at_a_time = serial();
     let prefix = format!("kvs/e2e-{}-opt", std::process::id());
     let dir = tmp_dir("opt");
     let (_, mut cfg) = config(&dir, &prefix);
