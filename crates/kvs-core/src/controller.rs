@@ -998,34 +998,19 @@ impl<const N: usize> Controller<N> {
         #[cfg(feature = "qp")]
         let plan_state = self.optimal_tick(inp, &est, law == ActiveLaw::Optimal);
 
-        let clipping = if self.cfg.rdc.feedback_headroom {
-            let ff = self.qdd_ff;
-            self.rdc.compute_with_headroom(
-                &self.model,
-                &mut self.data,
-                &self.cfg.rdc,
-                dt,
-                &inp.q,
-                &inp.qd,
-                &self.dsc,
-                &ff,
-                &self.torque_limits,
-                &mut out.tau,
-            )
-        } else {
-            self.rdc.compute(
-                &self.model,
-                &mut self.data,
-                &self.cfg.rdc,
-                dt,
-                &inp.q,
-                &inp.qd,
-                &self.dsc,
-                &self.torque_limits,
-                &mut out.tau,
-            )
-        };
-        let mut clipping = clipping;
+        let ff = self.qdd_ff;
+        let mut clipping = self.rdc.compute_with_feedforward(
+            &self.model,
+            &mut self.data,
+            &self.cfg.rdc,
+            dt,
+            &inp.q,
+            &inp.qd,
+            &self.dsc,
+            &ff,
+            &self.torque_limits,
+            &mut out.tau,
+        );
         if self.mode == Mode::SafeStop {
             // Fresh data again but latched: hold with the safe torque budget.
             clipping = clip_torque(

@@ -57,7 +57,7 @@ pub struct RdcConfig {
     /// Fraction of each joint's torque limit the command is clipped to, in (0, 1].
     pub torque_fraction: f64,
     /// Scale the feedback into the headroom the feedforward leaves instead of clipping the
-    /// sum per joint ([`Rdc::compute_with_headroom`]): the feedforward (the references'
+    /// sum per joint ([`Rdc::compute_with_feedforward`]): the feedforward (the references'
     /// acceleration, the optimal law's plan) keeps priority and the feedback its direction.
     pub feedback_headroom: bool,
 }
@@ -121,7 +121,7 @@ pub struct Clipping<const N: usize> {
     /// Joints clipped this tick.
     pub joints_clipped: u32,
     /// The factor the feedback part was scaled by to fit the torque headroom the feedforward
-    /// leaves ([`Rdc::compute_with_headroom`]); 1 otherwise.
+    /// leaves ([`RdcConfig::feedback_headroom`]); 1 otherwise.
     pub feedback_scale: f64,
 }
 
@@ -270,14 +270,35 @@ impl<const N: usize> Rdc<N> {
         a
     }
 
-    /// Like [`Rdc::compute`], but the feedback is scaled into the torque headroom that the
-    /// feedforward `τ_ff = RNEA(q, q̇, qdd_ff)` leaves: `τ = τ_ff + s (τ − τ_ff)` with the
-    /// largest `s ∈ [0, 1]` that keeps every joint within `torque_fraction · limits` (a joint
-    /// whose feedforward alone is beyond its limit only lets feedback reduce it). The command
+    /// The torque for references `r` at the measured `q`, `qd`, clipped to the limits. Writes
+    /// `tau`. The references' own acceleration `r.qdd` is the feedforward
+    /// ([`Rdc::compute_with_feedforward`]).
+    pub fn compute(
+        &mut self,
+        model: &Model<N>,
+        data: &mut Data<N>,
+        cfg: &RdcConfig,
+        dt: f64,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        r: &Dsc<N>,
+        limits: &[f64; N],
+        tau: &mut SVector<f64, N>,
+    ) -> Clipping<N> {
+        let ff = r.qdd;
+        self.compute_with_feedforward(model, data, cfg, dt, q, qd, r, &ff, limits, tau)
+    }
+
+    /// [`Rdc::compute`] with the feedforward part of the acceleration given: `qdd_ff` is what
+    /// the references ask without feedback (the optimal law's plan accelerations; `r.qdd`
+    /// also carries its state feedback (13)). It matters with
+    /// [`RdcConfig::feedback_headroom`]: the feedback is then scaled into the torque headroom
+    /// that `τ_ff = RNEA(q, q̇, qdd_ff)` leaves, `τ = τ_ff + s (τ − τ_ff)` with the largest
+    /// `s ∈ [0, 1]` that keeps every joint within `torque_fraction · limits` (a joint whose
+    /// feedforward alone is beyond its limit only lets feedback reduce it), so the command
     /// keeps the feedback's direction instead of being clipped per joint; `s` is reported in
-    /// [`Clipping::feedback_scale`]. `qdd_ff` is what the references ask without feedback
-    /// (the optimal law's plan accelerations).
-    pub fn compute_with_headroom(
+    /// [`Clipping::feedback_scale`]. Without it the sum is clipped per joint.
+    pub fn compute_with_feedforward(
         &mut self,
         model: &Model<N>,
         data: &mut Data<N>,
@@ -298,40 +319,16 @@ impl<const N: usize> Rdc<N> {
                 *rnea_rigid(model, data, q, qd, acc)
             }
         };
-        let full = torque(data, &a);
-        let ff = torque(data, qdd_ff);
-        let delta = full - ff;
-        let scale = headroom_scale(&ff, &delta, 0..N, |j| limits[j] * cfg.torque_fraction);
-        *tau = ff + delta * scale;
+        *tau = torque(data, &a);
+        let mut scale = 1.0;
+        if cfg.feedback_headroom {
+            let ff = torque(data, qdd_ff);
+            let delta = *tau - ff;
+            scale = headroom_scale(&ff, &delta, 0..N, |j| limits[j] * cfg.torque_fraction);
+            *tau = ff + delta * scale;
+        }
         let mut rep = clip_torque(tau, limits, cfg.torque_fraction);
         rep.feedback_scale = scale;
-        for i in 0..N {
-            self.clipped_last[i] = rep.clipped[i] != 0.0;
-        }
-        rep
-    }
-
-    /// The torque for references `r` at the measured `q`, `qd`, clipped to the limits. Writes
-    /// `tau`.
-    pub fn compute(
-        &mut self,
-        model: &Model<N>,
-        data: &mut Data<N>,
-        cfg: &RdcConfig,
-        dt: f64,
-        q: &SVector<f64, N>,
-        qd: &SVector<f64, N>,
-        r: &Dsc<N>,
-        limits: &[f64; N],
-        tau: &mut SVector<f64, N>,
-    ) -> Clipping<N> {
-        let a = self.feedback_acceleration(cfg, dt, q, qd, r);
-        *tau = if cfg.friction {
-            *rnea(model, data, q, qd, &a)
-        } else {
-            *rnea_rigid(model, data, q, qd, &a)
-        };
-        let rep = clip_torque(tau, limits, cfg.torque_fraction);
         for i in 0..N {
             self.clipped_last[i] = rep.clipped[i] != 0.0;
         }

@@ -307,7 +307,10 @@ fn rdc_feedback_headroom_scales_the_feedback_to_fit() {
     let limits = model.link_torque_limits();
     let qd = V6::new(0.2, -0.1, 0.3, 0.0, 0.1, -0.2);
     let ff = V6::new(0.5, -0.4, 0.8, 1.0, -2.0, 3.0);
-    let cfg = RdcConfig::default();
+    let cfg = RdcConfig {
+        feedback_headroom: true,
+        ..RdcConfig::default()
+    };
     // Small tracking error: nothing to scale.
     let refs = Dsc {
         q,
@@ -318,7 +321,7 @@ fn rdc_feedback_headroom_scales_the_feedback_to_fit() {
     Rdc::default().compute(
         &model, &mut data, &cfg, 1e-3, &q, &qd, &refs, &limits, &mut a,
     );
-    let rep = Rdc::default().compute_with_headroom(
+    let rep = Rdc::default().compute_with_feedforward(
         &model, &mut data, &cfg, 1e-3, &q, &qd, &refs, &ff, &limits, &mut b,
     );
     assert_eq!(rep.feedback_scale, 1.0);
@@ -357,7 +360,7 @@ fn rdc_feedback_headroom_scales_the_feedback_to_fit() {
         "the test needs an excess: {full}"
     );
     let mut tau = V6::zeros();
-    let rep = Rdc::default().compute_with_headroom(
+    let rep = Rdc::default().compute_with_feedforward(
         &model, &mut data, &cfg, 1e-3, &q, &qd, &refs, &ff_acc, &limits, &mut tau,
     );
     let s = rep.feedback_scale;
@@ -378,7 +381,7 @@ fn rdc_feedback_headroom_scales_the_feedback_to_fit() {
         qdd: over,
     };
     let tau_over = *rnea(&model, &mut data, &q, &qd, &over);
-    let rep = Rdc::default().compute_with_headroom(
+    let rep = Rdc::default().compute_with_feedforward(
         &model, &mut data, &cfg, 1e-3, &q, &qd, &refs, &over, &limits, &mut tau,
     );
     for j in 0..6 {
