@@ -1301,26 +1301,17 @@ impl<const N: usize> Controller<N> {
                 let mm = *crate::dynamics::crba(&self.model, &mut o.data_n, &qn);
                 let cc = *crate::dynamics::coriolis_matrix(&self.model, &mut o.data_n, &qn, &qdn);
                 let gg = *gravity(&self.model, &mut o.data_n, &qn);
-                let pad = |i: usize, j: usize, x: &dyn Fn(usize, usize) -> f64| {
-                    if i < nj && j < nj {
-                        x(i, j)
-                    } else if i == j {
-                        1.0
-                    } else {
-                        0.0
-                    }
-                };
+                // Embedded in the request's 3×3 (unused third joint: unit mass, nothing else).
+                let inside = |i: usize, j: usize| i < nj && j < nj;
                 Some((
-                    nalgebra::Matrix3::from_fn(|i, j| pad(i, j, &|i, j| mm[(i, j)])),
-                    nalgebra::Matrix3::from_fn(
-                        |i, j| {
-                            if i < nj && j < nj {
-                                cc[(i, j)]
-                            } else {
-                                0.0
-                            }
-                        },
-                    ),
+                    nalgebra::Matrix3::from_fn(|i, j| {
+                        if inside(i, j) {
+                            mm[(i, j)]
+                        } else {
+                            f64::from(u8::from(i == j))
+                        }
+                    }),
+                    nalgebra::Matrix3::from_fn(|i, j| if inside(i, j) { cc[(i, j)] } else { 0.0 }),
                     SVector::<f64, 3>::from_fn(|j, _| if j < nj { gg[j] } else { 0.0 }),
                 ))
             };
