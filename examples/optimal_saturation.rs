@@ -1,11 +1,13 @@
 //! The paper's Fig. 12: the constrained-optimal KVS law (a QP per vision period, Clarabel) on
-//! the M-16iB-like arm and the swinging workpiece, flexible-joint plant. Over six camera/plant
-//! noise seeds it compares the optimal law re-linearised along its own plans, the same with
-//! `M, C, G` frozen at each period's start (the paper's (12)), the optimal law approaching with
-//! the torque-bounded tailored law while its estimate settles (the QP then tracks), and the
-//! tailored Jacobian law of Fig. 6 as tuned there and hand-tuned to just avoid saturation (the
-//! baseline of the convergence comparison): requested torque against the limits, velocity-limit violations, convergence (to
-//! 5 mm and to 10 mm, staying there) and steady-state error. Plots the first seed's torques.
+//! the M-16iB-like arm and the swinging workpiece, flexible-joint plant, with the aggressive
+//! settings of Fig. 8. Over six camera/plant noise seeds it compares the optimal law
+//! re-linearised along its own plans, the same with `M, C, G` frozen at each period's start
+//! (the paper's (12)), the same with the Fig. 6 settings, the optimal law approaching with the
+//! torque-bounded tailored law while its estimate settles (the QP then tracks), the tailored
+//! Jacobian law with the Fig. 8 settings (it saturates), and the tailored law hand-tuned to
+//! just avoid saturation (the baseline of the convergence comparison): requested torque
+//! against the limits, velocity-limit violations, convergence (to 5 mm and to 10 mm, staying
+//! there) and steady-state error. Plots the first seed's torques.
 //!
 //! ```text
 //! cargo run --release --features qp --example optimal_saturation [-- --out out]
@@ -15,7 +17,8 @@ use std::path::Path;
 
 use kvs::sim::paper::{
     fig12_bounded_approach_config, fig12_config, fig12_frozen_config,
-    fig12_tailored_baseline_config, fig6_config, torque_stats, with_seed,
+    fig12_tailored_baseline_config, fig6_config, fig8_config, torque_stats, with_seed,
+    FIG12_MEAS_POS_STD,
 };
 use kvs::sim::plot::plot_run;
 use kvs::sim::{KvsController, Metrics, MetricsConfig, Scenario};
@@ -38,12 +41,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 "fig12_frozen",
                 fig12_frozen_config(),
             ),
+            ("optimal, Fig. 6 settings", "fig12_fig6", {
+                let mut c = fig12_config();
+                let f6 = fig6_config();
+                c.gains = f6.gains;
+                c.modes.engage_ramp = f6.modes.engage_ramp;
+                c
+            }),
             (
                 "bounded approach + QP",
                 "fig12_bounded",
                 fig12_bounded_approach_config(),
             ),
-            ("tailored (Fig. 6)", "fig12_tailored", fig6_config()),
+            ("tailored (Fig. 8)", "fig12_tailored", {
+                let mut c = fig8_config();
+                c.vsdc.meas_pos_std = [FIG12_MEAS_POS_STD; 3];
+                c
+            }),
             (
                 "tailored, unsaturated",
                 "fig12_baseline",

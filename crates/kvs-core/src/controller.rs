@@ -31,8 +31,8 @@ use crate::dsc::{Dsc, DscConfig};
 use crate::dynamics::gravity;
 use crate::kinematics::{forward_kinematics, frame_pose};
 use crate::kvs::{
-    jacobian_law, tailored_law, CameraGeometry, JacobianConfig, KvsGains, LawError, LawReport,
-    TailoredConfig, TailoredGeometry, TargetMotion,
+    jacobian_law, tailored_law_with_arm_rates, CameraGeometry, JacobianConfig, KvsGains, LawError,
+    LawReport, TailoredConfig, TailoredGeometry, TargetMotion,
 };
 use crate::model::{FrameId, Model};
 use crate::rdc::{clip_torque, Clipping, Rdc, RdcConfig};
@@ -880,8 +880,15 @@ impl<const N: usize> Controller<N> {
             ) {
                 // The optimal law runs the tailored law too: J4..J6 always, J1..J3 whenever no
                 // plan is usable (a plan overwrites their references after DSC).
+                // While a plan drives J1..J3 (or they rest), the wrist's feedforward is taken
+                // against their references (last tick's), not the tailored J1..J3 command.
                 (Some((tc, kind)), Some(geom), _, _) => {
-                    report = tailored_law(
+                    #[cfg(feature = "qp")]
+                    let arm = (kind == ActiveLaw::Optimal && self.plan_drives_arm(inp.t))
+                        .then(|| Vector3::new(self.dsc.qd[0], self.dsc.qd[1], self.dsc.qd[2]));
+                    #[cfg(not(feature = "qp"))]
+                    let arm: Option<Vector3<f64>> = None;
+                    report = tailored_law_with_arm_rates(
                         &self.model,
                         &self.data,
                         geom,
@@ -889,6 +896,7 @@ impl<const N: usize> Controller<N> {
                         &self.cfg.gains,
                         target,
                         &inp.q,
+                        arm.as_ref(),
                         &mut qd_cmd,
                     );
                     kind
@@ -1094,6 +1102,30 @@ impl<const N: usize> Controller<N> {
         }
     }
 
+    /// Whether the optimal law's approach uses the fallback law while the estimate settles.
+    fn approach_while_settling(&self) -> bool {
+        self.opt
+            .as_ref()
+            .is_some_and(|o| o.cfg.approach_while_settling && self.cfg.modes.engage_ramp > 0.0)
+    }
+
+    /// Whether the planned joints follow a plan this tick (as `optimal_tick` decides) or rest
+    /// while the first plan is pending, rather than follow the fallback law.
+    fn plan_drives_arm(&self, t: f64) -> bool {
+        let Some(o) = self.opt.as_ref() else {
+            return false;
+        };
+        if !o.started {
+            return !self.approach_while_settling();
+        }
+        let dt_c = self.cfg.dt;
+        let plan = match o.next {
+            Some(nx) if nx.t0 <= t + 0.5 * dt_c => Some(nx),
+            _ => o.active,
+        };
+        plan.is_some_and(|a| t <= a.t0 + 2.0 * a.n as f64 * dt_c)
+    }
+
     /// The optimal law before the DSC: J1..J3 come to rest while the first plan is pending;
     /// every joint the QP is not driving this tick (the wrist always, the planned joints while
     /// the fallback law drives them) has its velocity command limited so the DSC's acceleration
@@ -1110,24 +1142,13 @@ impl<const N: usize> Controller<N> {
         let planned = crate::optimal::planned_joints(N).unwrap_or(0);
         // While the first plan is pending: rest, or approach with the fallback law under the
         // torque bound below (`approach_while_settling`, with an engagement ramp only).
-        let approach = o.cfg.approach_while_settling && self.cfg.modes.engage_ramp > 0.0;
+        let approach = self.approach_while_settling();
         if !o.started && !approach {
             for j in 0..planned {
                 qd_cmd[j] = 0.0;
             }
         }
-        // Whether a plan will drive the planned joints this tick (as `optimal_tick` decides).
-        let dt_c = self.cfg.dt;
-        let plan = match o.next {
-            Some(nx) if nx.t0 <= t + 0.5 * dt_c => Some(nx),
-            _ => o.active,
-        };
-        let usable = plan.is_some_and(|a| t <= a.t0 + 2.0 * a.n as f64 * dt_c);
-        let first = if (o.started && !usable) || (!o.started && approach) {
-            0
-        } else {
-            planned
-        };
+        let first = if self.plan_drives_arm(t) { planned } else { 0 };
         if first >= N {
             return;
         }

@@ -474,6 +474,27 @@ pub fn tailored_law<const N: usize>(
     q: &SVector<f64, N>,
     qd: &mut SVector<f64, N>,
 ) -> LawReport {
+    tailored_law_with_arm_rates(model, data, geom, cfg, gains, target, q, None, qd)
+}
+
+/// [`tailored_law`] with the wrist's feedforward taken against the J1..J3 rates `arm_rates`
+/// (rad/s) instead of the law's own J1..J3 command: for when something else drives J1..J3
+/// (the optimal law's plan, or rest while it is pending). The wrist cancels the angular
+/// velocity the arm gives the tool, `J_w⁻¹ (ω_tgt − ω_arm(q̇₁₂₃))`; against a J1..J3 command
+/// that is not applied it spins by the difference (with a large position gain and the first,
+/// far-off estimate, away from the target). `qd[0..3]` is still the law's own J1..J3 command.
+#[allow(clippy::too_many_arguments)]
+pub fn tailored_law_with_arm_rates<const N: usize>(
+    model: &Model<N>,
+    data: &Data<N>,
+    geom: &TailoredGeometry,
+    cfg: &TailoredConfig,
+    gains: &KvsGains,
+    target: &TargetMotion,
+    q: &SVector<f64, N>,
+    arm_rates: Option<&Vector3<f64>>,
+    qd: &mut SVector<f64, N>,
+) -> LawReport {
     *qd = SVector::zeros();
     if N != 6 {
         return LawReport::default();
@@ -501,10 +522,11 @@ pub fn tailored_law<const N: usize>(
     }
     let (jp_inv, damping) = damped_inv3(&jp, &cfg.arm_damping);
     let qd123 = jp_inv * v_cmd;
+    let applied = arm_rates.unwrap_or(&qd123);
     for j in 0..3 {
         qd[j] = qd123[j];
         if model.joint(j).kind == JointKind::Revolute {
-            w_arm += data.x_world[j].rot * model.joint(j).axis * qd123[j];
+            w_arm += data.x_world[j].rot * model.joint(j).axis * applied[j];
         }
     }
     // J4..J6: the spherical-wrist solution for the target rotation, tracked at `wrist_gain` with

@@ -34,11 +34,12 @@
 //! ([`OptimalConfig::settle_measurements`]); `M, C, G` are re-linearised along each plan
 //! ([`OptimalConfig::relinearize`]); the QP's `C` and `G` carry the model's friction when RDC
 //! adds it; RDC scales its feedback into the torque the plan leaves
-//! (`RdcConfig::feedback_headroom`). Measured on the flexible Fig. 6 scenario over six seeds
-//! (`cargo run --release --features qp --example optimal_saturation`, the QP at 88 % of the
-//! torque limits): the law tracks in all six with the requested torque at 1.00 of the limits
-//! (no tick over); frozen `M, C, G` give 1.00–1.03 (one tick over). At 95 %: 1.00–1.06 and
-//! 1.00–1.13.
+//! (`RdcConfig::feedback_headroom`); the wrist's feedforward is taken against the plan's J1..J3
+//! rates, not the tailored law's J1..J3 command. Measured on the flexible scenario with the
+//! Fig. 8 settings over six seeds (`cargo run --release --features qp --example
+//! optimal_saturation`, the QP at 85 % of the torque limits): the law tracks in all six with
+//! the requested torque at 1.00 of the limits (no tick over), re-linearised or frozen; at 88 %
+//! the frozen law peaks at 1.00–1.11.
 //! Nothing here allocates; the request and the reply are fixed-size (`MAX_HORIZON`).
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
@@ -103,8 +104,9 @@ impl Default for OptimalConfig {
     /// pass; feedback 25 1/s², 10 1/s; 90 % of the velocity and 95 % of the torque limits, 80 %
     /// for the wrist; plans after 20 fused measurements. Measured with
     /// [`crate::rdc::RdcConfig::feedback_headroom`] on the flexible Fig. 6 scenario over six
-    /// camera/plant seeds: tracks in all six (2.2–2.9 mm RMS), peak requested torque 1.00–1.06
-    /// of the limits (at most 2 ticks over 1); `kvs_sim::paper::fig12_config` plans to 88 %
+    /// camera/plant seeds (an earlier measurement, before the wrist feedforward fix and the
+    /// 3 mm VSDC noise): tracks in all six (2.2–2.9 mm RMS), peak requested torque 1.00–1.06 of
+    /// the limits (at most 2 ticks over 1); `kvs_sim::paper::fig12_config` plans to 85 %
     /// instead, and then peaks at 1.00.
     fn default() -> Self {
         Self {

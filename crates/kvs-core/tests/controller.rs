@@ -13,8 +13,8 @@ use kvs_core::dynamics::{coriolis_matrix, crba, friction, gravity};
 use kvs_core::imaging::{rotation_exp, rotation_log};
 use kvs_core::kinematics::{forward_kinematics, frame_pose};
 use kvs_core::kvs::{
-    jacobian_law, tailored_law, CameraGeometry, GainFrame, JacobianConfig, KvsGains, Switching,
-    TailoredConfig, TailoredGeometry, TargetMotion,
+    jacobian_law, tailored_law, tailored_law_with_arm_rates, CameraGeometry, GainFrame,
+    JacobianConfig, KvsGains, Switching, TailoredConfig, TailoredGeometry, TargetMotion,
 };
 use kvs_core::nalgebra::{SVector, Vector3};
 use kvs_core::rdc::{Rdc, RdcConfig, RdcLaw};
@@ -207,6 +207,75 @@ fn tailored_law_converges_per_axis_in_the_target_frame_and_tracks_rotation() {
     let tool = tool_at(&model, &q);
     let rot_err = rotation_log(&(tgt(t_end).pose.rot * tool.rot.transpose())).norm();
     assert!(rot_err < 1e-4, "orientation error {rot_err} rad");
+}
+
+/// The wrist's feedforward cancels the angular velocity the arm gives the tool: with the
+/// wrist gain at 0, the tool's angular velocity (finite differences of the forward kinematics
+/// along `q̇`) is the target's, whether J1..J3 move at the law's own command or at rates given
+/// from outside (the optimal law's plan); against the law's own J1..J3 command while the arm
+/// does something else, it is not.
+#[test]
+fn tailored_wrist_feedforward_cancels_the_arm_rates_it_is_given() {
+    let (model, q) = arm();
+    let geom = TailoredGeometry::new(&model).unwrap();
+    let cfg = TailoredConfig {
+        wrist_gain: 0.0,
+        ..TailoredConfig::default()
+    };
+    let gains = KvsGains::linear(25.0);
+    let w = Vector3::new(0.3, -0.2, 0.4);
+    let tgt = target(
+        &tool_at(&model, &q),
+        Vector3::new(0.2, -0.1, 0.15),
+        Vector3::new(0.1, 0.05, -0.1),
+        Vector3::new(0.0, 0.2, -0.1),
+        w,
+    )(0.0);
+    let mut d = Data::new(&model);
+    forward_kinematics(&model, &mut d, &q);
+    let omega = |qd: &V6| {
+        let h = 1e-7;
+        let r0 = tool_at(&model, &(q - qd * h)).rot;
+        let r1 = tool_at(&model, &(q + qd * h)).rot;
+        rotation_log(&(r1 * r0.transpose())) / (2.0 * h)
+    };
+    let mut own = V6::zeros();
+    tailored_law(&model, &d, &geom, &cfg, &gains, &tgt, &q, &mut own);
+    assert!((omega(&own) - w).norm() < 1e-6, "{:?}", omega(&own));
+    let own123 = Vector3::new(own[0], own[1], own[2]);
+    let mut same = V6::zeros();
+    tailored_law_with_arm_rates(
+        &model,
+        &d,
+        &geom,
+        &cfg,
+        &gains,
+        &tgt,
+        &q,
+        Some(&own123),
+        &mut same,
+    );
+    assert_eq!(same, own);
+    let plan = Vector3::new(-0.05, 0.1, 0.02);
+    let mut qd = V6::zeros();
+    tailored_law_with_arm_rates(
+        &model,
+        &d,
+        &geom,
+        &cfg,
+        &gains,
+        &tgt,
+        &q,
+        Some(&plan),
+        &mut qd,
+    );
+    // J1..J3 still report the law's own command.
+    assert_eq!(qd.fixed_rows::<3>(0), own.fixed_rows::<3>(0));
+    let applied = V6::new(plan.x, plan.y, plan.z, qd[3], qd[4], qd[5]);
+    assert!((omega(&applied) - w).norm() < 1e-6, "{:?}", omega(&applied));
+    // The law's own wrist rates with the plan's arm rates: off by what the arm differs.
+    let wrong = V6::new(plan.x, plan.y, plan.z, own[3], own[4], own[5]);
+    assert!((omega(&wrong) - w).norm() > 0.1, "{:?}", omega(&wrong));
 }
 
 #[test]

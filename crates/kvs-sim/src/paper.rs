@@ -362,22 +362,38 @@ pub fn torque_stats<const N: usize>(
     s
 }
 
-/// Fig. 12: the constrained-optimal law on [`Scenario::m16ib_swinging`] (flexible plant): the
-/// Fig. 6 settings with the optimal law ([`kvs_core::optimal::OptimalConfig::default`]: one
-/// re-linearisation pass, plans once the estimate has settled) planning to 88 % of the torque
-/// limits, and RDC's feedback scaled into the torque headroom the plan leaves. The 12 % are the
-/// margin for what the wrist-frozen J1..J3 model lacks (the moving wrist's coupling); measured
-/// over six seeds: at 95 % the re-linearised law peaks at 1.00–1.06 and the frozen at
-/// 1.00–1.13, at 88 % at 1.00 and 1.00–1.03, converging to 10 mm 0–0.07 s later. Compare
-/// [`fig12_frozen_config`] (M, C, G frozen at each period's start, as in the paper) and the
-/// tailored law of [`fig6_config`] / [`fig12_tailored_baseline_config`].
+/// The VSDC position noise of the Fig. 12 presets (m, per camera axis): the camera's 1 mm plus
+/// the error of the camera pose the controller computes from its joint measurements, which the
+/// gear flexibility of the indirect drives bends away from what the motor encoders say.
+/// Measured on the flexible M-16iB scenario (the camera pose from measured against true joint
+/// angles, applied to the target; six seeds): 2.3 mm RMS along one camera axis at rest, up to
+/// 8–10 mm while the arm moves. At the default 1 mm the estimator rejects most measurements
+/// after each (re)start as outliers and restarts again and again while the arm moves (seen on
+/// the Fig. 12 runs: restarts every 0.3–0.5 s for the first seconds, plans delayed by seconds,
+/// the target lost on two seeds of six); at 3 mm it settles on every seed. The Fig. 6–8
+/// presets keep the default (their tests were measured with it).
+pub const FIG12_MEAS_POS_STD: f64 = 3e-3;
+
+/// Fig. 12: the constrained-optimal law on [`Scenario::m16ib_swinging`] (flexible plant) with
+/// the aggressive settings of [`fig8_config`] (linear gain 25 1/s, no engagement ramp) and the
+/// VSDC noise of [`FIG12_MEAS_POS_STD`]: the optimal law ([`kvs_core::optimal::OptimalConfig::default`]: one re-linearisation pass, plans
+/// once the estimate has settled) planning J1..J3 to 85 % of the torque limits, the wrist
+/// tracking as in the tailored law, and RDC's feedback scaled into the torque headroom the plan
+/// leaves. The gain only acts in the fallback (no usable plan). The 15 % are the margin for
+/// what the wrist-frozen J1..J3 model lacks (the moving wrist's coupling): measured over six
+/// seeds, at 88 % the frozen law peaked at 1.00–1.11 (the re-linearised at 1.00), at 85 % both
+/// at 1.00 with no tick over on twelve seeds, converging as fast (1.56–1.92 s to 10 mm).
+/// Compare [`fig12_frozen_config`] (M, C, G frozen at each period's start, as in the paper),
+/// the tailored law of [`fig8_config`] (it saturates) and
+/// [`fig12_tailored_baseline_config`] (tuned to just avoid saturation).
 #[cfg(feature = "qp")]
 pub fn fig12_config() -> ControllerConfig {
-    let mut cfg = fig6_config();
+    let mut cfg = fig8_config();
+    cfg.vsdc.meas_pos_std = [FIG12_MEAS_POS_STD; 3];
     cfg.law = kvs_core::controller::Law::Optimal {
         tailored: Default::default(),
         optimal: kvs_core::optimal::OptimalConfig {
-            torque_fraction: 0.88,
+            torque_fraction: 0.85,
             // A lighter velocity-error weight μ: the plans close the position error faster
             // (measured, convergence to 10 mm against the hand-tuned tailored law over six
             // seeds: 1.16–1.68× at μ = 0.01, 1.05–1.40× at 0.003; at 0.001 one seed never
@@ -405,24 +421,29 @@ pub fn fig12_frozen_config() -> ControllerConfig {
 
 /// [`fig12_config`] approaching with the torque-bounded tailored law while the estimate
 /// settles, the QP tracking after
-/// ([`kvs_core::optimal::OptimalConfig::approach_while_settling`]).
+/// ([`kvs_core::optimal::OptimalConfig::approach_while_settling`]). That approach needs an
+/// engagement ramp: Fig. 6's 0.8 s and sliding gains.
 #[cfg(feature = "qp")]
 pub fn fig12_bounded_approach_config() -> ControllerConfig {
     let mut cfg = fig12_config();
+    let f6 = fig6_config();
+    cfg.gains = f6.gains;
+    cfg.modes.engage_ramp = f6.modes.engage_ramp;
     if let kvs_core::controller::Law::Optimal { optimal, .. } = &mut cfg.law {
         optimal.approach_while_settling = true;
     }
     cfg
 }
 
-/// Fig. 12's baseline: the tailored law of [`fig6_config`] hand-tuned to just avoid
-/// saturation — the engagement ramp lengthened from 0.8 s to 1.3 s (found by a sweep of the
-/// ramp and the sliding law's speed on seed 2: peak requested |τ|/τ̄ 0.93, converged to 5 mm
-/// at 1.63 s; at 1.2 s the peak is 1.05). It still saturates on some seeds (3, 5, 6 of
-/// `optimal_saturation`).
+/// Fig. 12's baseline: the tailored law of [`fig6_config`] with Fig. 12's VSDC noise
+/// ([`FIG12_MEAS_POS_STD`]), hand-tuned to just avoid saturation — the engagement ramp lengthened from 0.8 s to 1.2 s (found by a sweep of the
+/// ramp over six seeds of `optimal_saturation`: at 1.2 s the peak requested |τ|/τ̄ is
+/// 0.63–0.94 and the tool converges to 10 mm at 1.49–1.61 s; at 1.1 s the peak is 0.75–1.08,
+/// at 1.0 s 0.90–1.30).
 pub fn fig12_tailored_baseline_config() -> ControllerConfig {
     let mut cfg = fig6_config();
-    cfg.modes.engage_ramp = 1.3;
+    cfg.vsdc.meas_pos_std = [FIG12_MEAS_POS_STD; 3];
+    cfg.modes.engage_ramp = 1.2;
     cfg
 }
 
