@@ -204,13 +204,18 @@ fn fig10_planar_optimal_law_stays_within_the_torque_limits() {
     assert!(jac.rms_after < 5e-3);
 }
 
-/// Fig. 12 on the flexible plant: the optimal law re-linearised along its plans tracks the
-/// swinging workpiece with the requested torque at the limits but (almost) never beyond, no
-/// velocity-limit violation; with `M, C, G` frozen its plans exceed the limits when the model
-/// is evaluated step by step, and re-linearising removes that.
+/// Fig. 12 on the flexible plant with the Fig. 8 settings: the optimal law re-linearised along
+/// its plans tracks the swinging workpiece with the requested torque at the limits but not
+/// beyond (the target: ≤ 1.01), frozen `M, C, G` within 1.05, no velocity-limit
+/// violation, converging no slower than 1.5× the tailored law tuned to just avoid saturation;
+/// the frozen plans exceed their limits when the model is evaluated step by step, and
+/// re-linearising removes that; the tailored law with the same settings saturates.
 #[test]
 fn fig12_optimal_law_tracks_within_the_limits() {
-    use kvs_sim::paper::{fig12_config, fig12_frozen_config, torque_stats, with_seed};
+    use kvs_sim::paper::{
+        fig12_config, fig12_frozen_config, fig12_tailored_baseline_config, fig8_config,
+        torque_stats, with_seed, FIG12_MEAS_POS_STD,
+    };
     use kvs_sim::{Metrics, MetricsConfig};
     let sc = with_seed(&Scenario::m16ib_swinging().unwrap(), 2);
     let run = |cfg: &kvs_core::ControllerConfig| {
@@ -228,23 +233,37 @@ fn fig12_optimal_law_tracks_within_the_limits() {
         let plan_peak = ctl.plan_torque.iter().map(|p| p[1]).fold(0.0, f64::max);
         (s, m, plan_peak, ctl.failed_plans)
     };
+    let max = |p: &[f64; 6]| p.iter().cloned().fold(0.0, f64::max);
     let (s, m, plan_peak, failed) = run(&fig12_config());
     println!(
         "re-linearised: {s:?} converged {:?}, plans' model peak {plan_peak}",
         m.converge_time
     );
     assert_eq!(failed, 0);
-    assert!(s.peak.iter().all(|p| *p < 1.02), "{:?}", s.peak);
-    assert!(s.ticks_over <= 5, "{} ticks over", s.ticks_over);
+    assert!(max(&s.peak) <= 1.01, "{:?}", s.peak);
     assert_eq!(m.velocity_violations.iter().sum::<usize>(), 0);
-    assert!(
-        m.converge_time.is_some_and(|t| t < 3.0),
-        "{:?}",
-        m.converge_time
-    );
-    assert!(s.rms_after < 4e-3, "RMS {}", s.rms_after);
+    assert!(s.rms_after < 3e-3, "RMS {}", s.rms_after);
     assert!(plan_peak < 1.005, "re-linearised plans {plan_peak}");
-    let (sf, _, frozen_peak, _) = run(&fig12_frozen_config());
+    let (sf, mf, frozen_peak, _) = run(&fig12_frozen_config());
     println!("frozen: {sf:?}, plans' model peak {frozen_peak}");
+    assert!(max(&sf.peak) <= 1.05, "{:?}", sf.peak);
+    assert_eq!(mf.velocity_violations.iter().sum::<usize>(), 0);
     assert!(frozen_peak > 1.03, "frozen plans {frozen_peak}");
+    let (sb, mb, _, _) = run(&fig12_tailored_baseline_config());
+    println!("baseline: {sb:?} converged {:?}", mb.converge_time);
+    assert!(
+        max(&sb.peak) <= 1.0,
+        "the baseline avoids saturation: {:?}",
+        sb.peak
+    );
+    let (t, tb) = (m.converge_time.unwrap(), mb.converge_time.unwrap());
+    assert!(t <= 1.5 * tb, "converged at {t} s against {tb} s");
+    let mut f8 = fig8_config();
+    f8.vsdc.meas_pos_std = [FIG12_MEAS_POS_STD; 3];
+    let (s8, _, _, _) = run(&f8);
+    assert!(
+        max(&s8.peak) > 3.0,
+        "the tailored law saturates: {:?}",
+        s8.peak
+    );
 }
