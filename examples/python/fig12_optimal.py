@@ -1,6 +1,7 @@
 """Fig. 12 from Python: the constrained-optimal KVS law (a QP per vision period, Clarabel,
 re-linearised along its own plans) on the flexible M-16iB scenario, against the same law with
-M, C, G frozen and the tailored Jacobian law of Fig. 6: requested torque against the limits.
+M, C, G frozen, the tailored Jacobian law with the same (Fig. 8) settings, and the tailored law
+hand-tuned to just avoid saturation: requested torque against the limits and convergence.
 
     python examples/python/fig12_optimal.py [--out out]
 """
@@ -13,10 +14,15 @@ from common import args, plt, save, torque_panel
 
 def main():
     a = args(__doc__.splitlines()[0])
+    # The tailored law with the Fig. 8 gains and Fig. 12's VSDC noise: what the optimal law
+    # replaces.
+    std = kvs.ControllerConfig.fig12().to_dict()["vsdc"]["meas_pos_std"]
+    fig8 = kvs.ControllerConfig.fig8().replace(vsdc={"meas_pos_std": std})
     runs = [
         ("optimal", kvs.ControllerConfig.fig12()),
         ("optimal, frozen", kvs.ControllerConfig.fig12_frozen()),
-        ("tailored (Fig. 6)", kvs.ControllerConfig.fig6()),
+        ("tailored (Fig. 8)", fig8),
+        ("tailored, unsaturated", kvs.ControllerConfig.fig12_baseline()),
     ]
     res = {}
     for name, cfg in runs:

@@ -59,8 +59,14 @@ def test_fig10(tmp_path):
 
 def test_fig12_and_gain_sweep(tmp_path):
     text = run("fig12_optimal.py", tmp_path, "--duration", "4")
-    opt = float(re.search(r"optimal: peak requested \S+ ([0-9.]+)", text).group(1))
-    assert opt < 1.05
+
+    def peak(name):
+        return float(re.search(name + r": peak requested \S+ ([0-9.]+)", text).group(1))
+
+    assert peak("optimal") <= 1.01
+    assert peak("optimal, frozen") <= 1.05
+    assert peak(r"tailored \(Fig. 8\)") > 3.0
+    assert peak("tailored, unsaturated") <= 1.0
     assert (tmp_path / "py_fig12.png").exists()
     text = run("gain_tuning.py", tmp_path, "--gains", "4,25", "--duration", "4")
     assert len(re.findall(r"^\s+\d+\.\d\s", text, re.M)) == 2

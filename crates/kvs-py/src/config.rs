@@ -146,11 +146,12 @@ pub(crate) fn config_preset(name: &str) -> PyResult<String> {
         "fig10_jacobian" => paper::fig10_jacobian_config(),
         "fig12" => paper::fig12_config(),
         "fig12_frozen" => paper::fig12_frozen_config(),
+        "fig12_baseline" => paper::fig12_tailored_baseline_config(),
         _ => {
             return Err(kvs_err(
                 Kind::Config,
                 format!(
-                    "unknown preset {name:?}; one of [\"fig6\", \"fig7_equal\", \"fig7_reduced\", \"fig8\", \"fig10\", \"fig10_jacobian\", \"fig12\", \"fig12_frozen\"]"
+                    "unknown preset {name:?}; one of [\"fig6\", \"fig7_equal\", \"fig7_reduced\", \"fig8\", \"fig10\", \"fig10_jacobian\", \"fig12\", \"fig12_frozen\", \"fig12_baseline\"]"
                 ),
             ))
         }

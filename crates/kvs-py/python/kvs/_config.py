@@ -209,7 +209,7 @@ class ControllerConfig(_Config):
     @classmethod
     def preset(cls, name: str) -> "ControllerConfig":
         """A preset by name: ``fig6``, ``fig7_equal``, ``fig7_reduced``, ``fig8``, ``fig10``,
-        ``fig10_jacobian``, ``fig12``, ``fig12_frozen``."""
+        ``fig10_jacobian``, ``fig12``, ``fig12_frozen``, ``fig12_baseline``."""
         return cls.from_dict(json.loads(_kvs.config_preset(name)))
 
     @classmethod
@@ -245,14 +245,22 @@ class ControllerConfig(_Config):
 
     @classmethod
     def fig12(cls) -> "ControllerConfig":
-        """Fig. 12: the Fig. 6 settings with the optimal law (one re-linearisation pass, plans
-        once the estimate settled) and RDC's feedback scaled into the torque headroom."""
+        """Fig. 12: the Fig. 8 settings with the optimal law (one re-linearisation pass, plans
+        once the estimate settled, J1..J3 planned to 85 % of the torque limits), RDC's feedback
+        scaled into the torque headroom, VSDC at 3 mm position noise (the camera's 1 mm plus
+        the flexible joints' camera-pose error)."""
         return cls.preset("fig12")
 
     @classmethod
     def fig12_frozen(cls) -> "ControllerConfig":
         """:meth:`fig12` with ``M, C, G`` frozen at each period's start (the paper's (12))."""
         return cls.preset("fig12_frozen")
+
+    @classmethod
+    def fig12_baseline(cls) -> "ControllerConfig":
+        """Fig. 12's baseline: the tailored law of :meth:`fig6` with Fig. 12's VSDC noise and a
+        1.2 s engagement ramp, hand-tuned to just avoid saturation."""
+        return cls.preset("fig12_baseline")
 
     @classmethod
     def optimal(cls, **optimal: Any) -> "ControllerConfig":
