@@ -242,33 +242,24 @@ fn tailored_wrist_feedforward_cancels_the_arm_rates_it_is_given() {
     let mut own = V6::zeros();
     tailored_law(&model, &d, &geom, &cfg, &gains, &tgt, &q, &mut own);
     assert!((omega(&own) - w).norm() < 1e-6, "{:?}", omega(&own));
-    let own123 = Vector3::new(own[0], own[1], own[2]);
-    let mut same = V6::zeros();
-    tailored_law_with_arm_rates(
-        &model,
-        &d,
-        &geom,
-        &cfg,
-        &gains,
-        &tgt,
-        &q,
-        Some(&own123),
-        &mut same,
-    );
-    assert_eq!(same, own);
+    let with_arm = |arm: &Vector3<f64>| {
+        let mut qd = V6::zeros();
+        tailored_law_with_arm_rates(
+            &model,
+            &d,
+            &geom,
+            &cfg,
+            &gains,
+            &tgt,
+            &q,
+            Some(arm),
+            &mut qd,
+        );
+        qd
+    };
+    assert_eq!(with_arm(&Vector3::new(own[0], own[1], own[2])), own);
     let plan = Vector3::new(-0.05, 0.1, 0.02);
-    let mut qd = V6::zeros();
-    tailored_law_with_arm_rates(
-        &model,
-        &d,
-        &geom,
-        &cfg,
-        &gains,
-        &tgt,
-        &q,
-        Some(&plan),
-        &mut qd,
-    );
+    let qd = with_arm(&plan);
     // J1..J3 still report the law's own command.
     assert_eq!(qd.fixed_rows::<3>(0), own.fixed_rows::<3>(0));
     let applied = V6::new(plan.x, plan.y, plan.z, qd[3], qd[4], qd[5]);
