@@ -438,7 +438,7 @@ pub fn fig12_bounded_approach_config() -> ControllerConfig {
 /// Fig. 12's baseline: the tailored law of [`fig6_config`] with Fig. 12's VSDC noise
 /// ([`FIG12_MEAS_POS_STD`]), hand-tuned to just avoid saturation — the engagement ramp lengthened from 0.8 s to 1.2 s (found by a sweep of the
 /// ramp over six seeds of `optimal_saturation`: at 1.2 s the peak requested |τ|/τ̄ is
-/// 0.63–0.94 and the tool converges to 10 mm at 1.49–1.61 s; at 1.1 s the peak is 0.75–1.08,
+/// 0.85–0.97 and the tool converges to 10 mm at 1.49–1.61 s; at 1.1 s the peak is 0.81–1.08,
 /// at 1.0 s 0.90–1.30).
 pub fn fig12_tailored_baseline_config() -> ControllerConfig {
     let mut cfg = fig6_config();
