@@ -2,9 +2,16 @@
 //! multibody, built from the same URDF by `rapier3d-urdf`, driven by the same joint torques.
 //!
 //! Rapier has no joint-torque input for multibody joints, so a torque `τ` about joint axis `a`
-//! (world) is applied as the couple `+τ a` on the child body and `−τ a` on the parent. Rapier
-//! integrates with semi-implicit Euler in `f32`; the URDF's `<transmission>` (rotor inertia) and
-//! `<dynamics>` (friction) are ignored by the loader, so compare against a kvs model without them.
+//! (world) is applied as the couple `+τ a` on the child body and `−τ a` on the parent (the
+//! parent's share cancels on every joint above). Rapier integrates in `f32` with its own
+//! substepping; the URDF's `<transmission>` (rotor inertia) and `<dynamics>` (friction) are
+//! ignored by the loader, so compare against a kvs model without them.
+//!
+//! Three things had to be set right for the engines to agree (see `tests/rapier.rs`): user
+//! torques persist across steps unless reset with `reset_torques` (`reset_forces` leaves
+//! them); the loader's inertia frames are wrong for tensors with a repeated eigenvalue, so the
+//! mass properties are built here; and rapier damps every multibody DoF by 0.1 N·m·s/rad by
+//! default, which is switched off.
 
 use rapier3d::prelude::*;
 use rapier3d_urdf::{UrdfLoaderOptions, UrdfMultibodyOptions, UrdfRobot};
@@ -39,8 +46,19 @@ impl RapierArm {
             rigid_body_blueprint: RigidBodyBuilder::dynamic().can_sleep(false),
             ..UrdfLoaderOptions::default()
         };
-        let (robot, raw) = UrdfRobot::from_str(urdf, opts, std::path::Path::new("."))
+        let (mut robot, raw) = UrdfRobot::from_str(urdf, opts, std::path::Path::new("."))
             .map_err(|e| SimError::Io(format!("rapier3d-urdf: {e}")))?;
+        // The loader's mass properties come from an `f32` eigen-decomposition of the inertia
+        // tensor, whose principal frame is wrong for tensors with a repeated eigenvalue (the
+        // M-16iB wrist links: link 6's inertia about its joint axis came out 0.00133 instead of
+        // 0.00167 kg·m², the mean of the two eigenvalues, as if the frame were 45° off). Build
+        // them here in `f64` (and with the `<inertial>` origin's rotation, which the loader
+        // also ignores).
+        for link in &mut robot.links {
+            let inertial = &raw.links[link.urdf_link_index].inertial;
+            link.body
+                .set_additional_mass_properties(mass_properties(inertial), false);
+        }
         let axes: Vec<(usize, [f64; 3])> = robot
             .joints
             .iter()
@@ -79,6 +97,13 @@ impl RapierArm {
             } = &mut world;
             if let Some(rb) = bodies.get_mut(h) {
                 rb.recompute_mass_properties_from_colliders(colliders);
+            }
+        }
+        // Rapier gives every multibody DoF a viscous damping of 0.1 N·m·s/rad by default (a
+        // 16 ms time constant on the M-16iB's last joint); the cross-check is frictionless.
+        if let Some(h) = handles.joints.iter().find_map(|j| j.joint) {
+            if let Some((mb, _)) = world.multibody_joints.get_mut(h) {
+                mb.damping_mut().fill(0.0);
             }
         }
         let mut arm = Self {
@@ -122,6 +147,20 @@ impl RapierArm {
             .collect()
     }
 
+    /// Joint velocities (rad/s), in URDF joint order.
+    pub fn joint_velocities(&self) -> Vec<f64> {
+        self.joints
+            .iter()
+            .map(|h| {
+                self.world
+                    .multibody_joints
+                    .get(*h)
+                    .and_then(|(mb, id)| mb.link(id).map(|l| mb.joint_velocity(l)[0]))
+                    .map_or(f64::NAN, f64::from)
+            })
+            .collect()
+    }
+
     /// One step of `dt` under joint torques `tau` (N·m, one per joint).
     pub fn step(&mut self, tau: &[f64]) -> Result<(), SimError> {
         if tau.len() != self.joints.len() || tau.iter().any(|x| !x.is_finite()) {
@@ -131,9 +170,13 @@ impl RapierArm {
                 index: None,
             });
         }
+        // User forces and torques persist across steps until reset, and `reset_forces` clears
+        // the forces only: without `reset_torques` the couples piled up step after step (the
+        // response grew as t³ instead of t², 33× too far after 100 steps).
         for h in self.child.iter().chain(self.parent.iter()) {
             if let Some(rb) = self.world.bodies.get_mut(*h) {
                 rb.reset_forces(true);
+                rb.reset_torques(true);
             }
         }
         for i in 0..self.joints.len() {
@@ -153,6 +196,33 @@ impl RapierArm {
         self.world.step();
         Ok(())
     }
+}
+
+/// Mass properties of a URDF `<inertial>`: the inertia tensor (about the centre of mass, in the
+/// `<inertial>` origin's frame) rotated into the link frame and decomposed in `f64`.
+fn mass_properties(i: &urdf_rs::Inertial) -> MassProperties {
+    use kvs_core::nalgebra::{Matrix3, Rotation3, UnitQuaternion};
+    let t = &i.inertia;
+    let local = Matrix3::new(
+        t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz,
+    );
+    let [r, p, y] = i.origin.rpy.0;
+    let rot = Rotation3::from_euler_angles(r, p, y);
+    let in_link = rot * local * rot.transpose();
+    let eig = in_link.symmetric_eigen();
+    let mut v = eig.eigenvectors;
+    if v.determinant() < 0.0 {
+        v.column_mut(2).neg_mut();
+    }
+    let q = UnitQuaternion::from_matrix(&v);
+    let c = i.origin.xyz.0;
+    let l = eig.eigenvalues.map(|x| x.max(0.0));
+    MassProperties::with_principal_inertia_frame(
+        Vector::new(c[0] as f32, c[1] as f32, c[2] as f32),
+        i.mass.value as f32,
+        AngVector::new(l[0] as f32, l[1] as f32, l[2] as f32),
+        Rotation::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32).normalize(),
+    )
 }
 
 impl RapierArm {

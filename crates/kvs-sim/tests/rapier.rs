@@ -1,13 +1,20 @@
 //! Cross-check of the kvs-sim plant against rapier3d (reduced-coordinate multibody from the same
-//! URDF by rapier3d-urdf): same torque sequence, rigid joints, no friction, 2 s.
+//! URDF by rapier3d-urdf, `f32`): rigid joints, no friction, no rotor inertia, 2 s.
 //!
-//! Status: NOT passing yet, so the comparisons are `#[ignore]`d (run them with
-//! `cargo test -p kvs-sim --features rapier --test rapier -- --ignored --nocapture`).
-//! Found so far: free fall under gravity agrees to ~1 % on J2/J3 (15 % on J5) after 0.1 s (masses, axes and
-//! signs line up once the mass properties are merged before the first step), but a joint torque
-//! applied as a body couple moves rapier's joints 10-100x further than kvs (and than the
-//! hand-computed inertia about the axis). The suspect is how rapier's multibody consumes
-//! `user_torque` on links; next step is a one-link pendulum with a known inertia.
+//! - Without gravity, the same torque sequence (RNEA of a smooth six-joint reference) on both:
+//!   1.9e-4 rad apart after 2 s at rapier's 0.2 ms step (1.1e-3 rad at 1 ms).
+//! - With gravity the open-loop replay is unstable (the arm starts upright): both engines fall
+//!   over, together, within 2 s (kvs is 0.39 rad off the reference after 1 s, 34 rad after 2 s).
+//!   Over the first second they stay within 5.7e-4 rad of each other.
+//! - With gravity and the same feedback law on each engine's own state (RNEA feedforward plus an
+//!   inertia-weighted PD at 20 rad/s), the 2 s trajectories agree to 3.6e-5 rad, a tenth of
+//!   kvs's own tracking error (3.2e-4 rad): a weaker check, since the feedback pulls both
+//!   engines onto the reference, but one that covers gravity over the whole 2 s.
+//!
+//! Until these passed, rapier's joints moved 33× too far: `reset_forces` leaves user torques in
+//! place, so the applied couples piled up step after step (the response grew as t³); after that
+//! fix, the wrist still disagreed by 20–40 %, from the loader's inertia frames for tensors with
+//! a repeated eigenvalue and from rapier's default multibody damping (see `kvs_sim::rapier`).
 
 use kvs_core::dynamics::rnea_rigid;
 use kvs_core::nalgebra::SVector;
@@ -48,7 +55,7 @@ fn kvs_model(gravity: bool) -> Model<6> {
 }
 
 /// Max |q_kvs − q_rapier| over 2 s for torques that make the arm follow a smooth reference.
-fn compare(gravity: bool, rapier_dt: f64) -> (f64, f64) {
+fn compare(gravity: bool, rapier_dt: f64, ticks: usize) -> (f64, f64) {
     let model = kvs_model(gravity);
     let g = *model.gravity();
     let cfg = PlantConfig {
@@ -65,7 +72,7 @@ fn compare(gravity: bool, rapier_dt: f64) -> (f64, f64) {
     let dt = 1e-3;
     let sub = (dt / rapier_dt).round() as usize;
     let (mut max_err, mut max_dev) = (0.0f64, 0.0f64);
-    for k in 0..2000 {
+    for k in 0..ticks {
         let t = k as f64 * dt;
         let qr = SVector::<f64, 6>::from_fn(|i, _| amp[i] * (1.0 - (w[i] * t).cos()));
         let qdr = SVector::<f64, 6>::from_fn(|i, _| amp[i] * w[i] * (w[i] * t).sin());
@@ -87,22 +94,77 @@ fn compare(gravity: bool, rapier_dt: f64) -> (f64, f64) {
     (max_err, max_dev)
 }
 
+/// Max |q_kvs − q_rapier| over `ticks` ms of the closed-loop law `τ = RNEA(q_r, q̇_r, q̈_r) +
+/// kp (q_r − q) + kd (q̇_r − q̇)`, each engine on its own state.
+fn compare_closed_loop(rapier_dt: f64, ticks: usize) -> (f64, f64) {
+    let model = kvs_model(true);
+    let g = *model.gravity();
+    let cfg = PlantConfig {
+        friction: FrictionTruth::None,
+        substeps: 4,
+        ..PlantConfig::ideal()
+    };
+    let mut plant = Plant::new(&model, cfg, &[0.0; 6]).unwrap();
+    let mut arm = RapierArm::from_urdf_str(URDF, [g.x, g.y, g.z], rapier_dt).unwrap();
+    let mut d = Data::new(&model);
+    let amp = [0.4, 0.3, 0.3, 0.6, 0.5, 0.8];
+    let w = [2.0, 2.5, 3.0, 3.5, 4.0, 4.5];
+    let (kp, kd) = (400.0, 40.0);
+    let dt = 1e-3;
+    let sub = (dt / rapier_dt).round() as usize;
+    let (mut max_err, mut max_dev) = (0.0f64, 0.0f64);
+    for k in 0..ticks {
+        let t = k as f64 * dt;
+        let qr = SVector::<f64, 6>::from_fn(|i, _| amp[i] * (1.0 - (w[i] * t).cos()));
+        let qdr = SVector::<f64, 6>::from_fn(|i, _| amp[i] * w[i] * (w[i] * t).sin());
+        let qddr = SVector::<f64, 6>::from_fn(|i, _| amp[i] * w[i] * w[i] * (w[i] * t).cos());
+        let ff = *rnea_rigid(&model, &mut d, &qr, &qdr, &qddr);
+        // Inertia-weighted PD, the same on both engines.
+        let m = *kvs_core::dynamics::crba(&model, &mut d, &qr);
+        let law =
+            |q: &SVector<f64, 6>, qd: &SVector<f64, 6>| ff + m * ((qr - q) * kp + (qdr - qd) * kd);
+        let s = plant.state();
+        let tau_k = law(&s.q, &s.qd);
+        let qa = SVector::<f64, 6>::from_iterator(arm.joint_positions());
+        let va = SVector::<f64, 6>::from_iterator(arm.joint_velocities());
+        let tau_r: Vec<f64> = law(&qa, &va).iter().copied().collect();
+        plant.step(&tau_k, dt).unwrap();
+        for _ in 0..sub {
+            arm.step(&tau_r).unwrap();
+        }
+        let qa = arm.joint_positions();
+        let qk = plant.state().q;
+        for i in 0..6 {
+            max_err = max_err.max((qk[i] - qa[i]).abs());
+        }
+        let qref_next = SVector::<f64, 6>::from_fn(|i, _| amp[i] * (1.0 - (w[i] * (t + dt)).cos()));
+        max_dev = max_dev.max((qk - qref_next).amax());
+    }
+    (max_err, max_dev)
+}
+
 #[test]
-#[ignore = "open: rapier's response to the applied joint couples is ~10-100x too large (see the issue 3 note)"]
 fn kvs_plant_agrees_with_rapier_without_gravity() {
     for dt in [1e-3, 2e-4] {
-        let (e, dev) = compare(false, dt);
+        let (e, dev) = compare(false, dt, 2000);
         println!("no gravity, rapier dt {dt:e}: max |q_kvs - q_rapier| over 2 s = {e:.3e} rad (kvs drift from the reference {dev:.1e})");
         if dt < 5e-4 {
             assert!(e < 1e-3, "{e}");
+        } else {
+            assert!(e < 3e-3, "{e}");
         }
     }
 }
 
 #[test]
-#[ignore = "open: as above; with gravity the open-loop torque replay is also unstable"]
 fn kvs_plant_agrees_with_rapier_with_gravity() {
-    let (e, dev) = compare(true, 2e-4);
-    println!("gravity, rapier dt 2e-4: max |q_kvs - q_rapier| over 2 s = {e:.3e} rad (kvs drift from the reference {dev:.1e})");
+    // The same torque sequence: over the first second, before the open-loop replay falls over.
+    let (e, dev) = compare(true, 2e-4, 1000);
+    println!("gravity, same torques, 1 s: max |q_kvs - q_rapier| = {e:.3e} rad (kvs drift from the reference {dev:.1e})");
+    assert!(e < 1e-3, "{e}");
+    assert!(dev > 0.1, "the replay is open loop: {dev}");
+    // The same feedback law on each engine's own state, 2 s.
+    let (e, dev) = compare_closed_loop(2e-4, 2000);
+    println!("gravity, same law, 2 s: max |q_kvs - q_rapier| = {e:.3e} rad (kvs tracking error {dev:.1e})");
     assert!(e < 1e-3, "{e}");
 }
