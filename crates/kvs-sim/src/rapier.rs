@@ -135,27 +135,22 @@ impl RapierArm {
 
     /// Joint angles (rad), in URDF joint order.
     pub fn joint_positions(&self) -> Vec<f64> {
-        self.joints
-            .iter()
-            .map(|h| {
-                self.world
-                    .multibody_joints
-                    .get(*h)
-                    .and_then(|(mb, id)| mb.link(id))
-                    .map_or(f64::NAN, |l| f64::from(l.joint().coords()[3]))
-            })
-            .collect()
+        self.per_joint(|_, l| l.joint().coords()[3])
     }
 
     /// Joint velocities (rad/s), in URDF joint order.
     pub fn joint_velocities(&self) -> Vec<f64> {
+        self.per_joint(|mb, l| mb.joint_velocity(l)[0])
+    }
+
+    fn per_joint(&self, f: impl Fn(&Multibody, &MultibodyLink) -> f32) -> Vec<f64> {
         self.joints
             .iter()
             .map(|h| {
                 self.world
                     .multibody_joints
                     .get(*h)
-                    .and_then(|(mb, id)| mb.link(id).map(|l| mb.joint_velocity(l)[0]))
+                    .and_then(|(mb, id)| mb.link(id).map(|l| f(mb, l)))
                     .map_or(f64::NAN, f64::from)
             })
             .collect()

@@ -16,7 +16,7 @@
 //! fix, the wrist still disagreed by 20–40 %, from the loader's inertia frames for tensors with
 //! a repeated eigenvalue and from rapier's default multibody damping (see `kvs_sim::rapier`).
 
-use kvs_core::dynamics::rnea_rigid;
+use kvs_core::dynamics::{crba, rnea_rigid};
 use kvs_core::nalgebra::SVector;
 use kvs_core::urdf::{model_from_urdf_str, UrdfOptions};
 use kvs_core::{Data, Drive, Model};
@@ -54,8 +54,16 @@ fn kvs_model(gravity: bool) -> Model<6> {
     m
 }
 
-/// Max |q_kvs − q_rapier| over 2 s for torques that make the arm follow a smooth reference.
-fn compare(gravity: bool, rapier_dt: f64, ticks: usize) -> (f64, f64) {
+/// Max |q_kvs − q_rapier| and kvs's largest deviation from the reference over `ticks` ms of a
+/// smooth six-joint reference. `feedback: None` drives both engines with the same torques, the
+/// reference's RNEA; `Some((kp, kd))` gives each engine the same law on its own state,
+/// `τ = RNEA(q_r, q̇_r, q̈_r) + M(q_r) (kp (q_r − q) + kd (q̇_r − q̇))`.
+fn compare(
+    gravity: bool,
+    rapier_dt: f64,
+    ticks: usize,
+    feedback: Option<(f64, f64)>,
+) -> (f64, f64) {
     let model = kvs_model(gravity);
     let g = *model.gravity();
     let cfg = PlantConfig {
@@ -77,52 +85,12 @@ fn compare(gravity: bool, rapier_dt: f64, ticks: usize) -> (f64, f64) {
         let qr = SVector::<f64, 6>::from_fn(|i, _| amp[i] * (1.0 - (w[i] * t).cos()));
         let qdr = SVector::<f64, 6>::from_fn(|i, _| amp[i] * w[i] * (w[i] * t).sin());
         let qddr = SVector::<f64, 6>::from_fn(|i, _| amp[i] * w[i] * w[i] * (w[i] * t).cos());
-        let tau = *rnea_rigid(&model, &mut d, &qr, &qdr, &qddr);
-        plant.step(&tau, dt).unwrap();
-        let ts: Vec<f64> = tau.iter().copied().collect();
-        for _ in 0..sub {
-            arm.step(&ts).unwrap();
-        }
-        let qr_ = arm.joint_positions();
-        let qk = plant.state().q;
-        for i in 0..6 {
-            max_err = max_err.max((qk[i] - qr_[i]).abs());
-        }
-        let qref_next = SVector::<f64, 6>::from_fn(|i, _| amp[i] * (1.0 - (w[i] * (t + dt)).cos()));
-        max_dev = max_dev.max((qk - qref_next).amax());
-    }
-    (max_err, max_dev)
-}
-
-/// Max |q_kvs − q_rapier| over `ticks` ms of the closed-loop law `τ = RNEA(q_r, q̇_r, q̈_r) +
-/// kp (q_r − q) + kd (q̇_r − q̇)`, each engine on its own state.
-fn compare_closed_loop(rapier_dt: f64, ticks: usize) -> (f64, f64) {
-    let model = kvs_model(true);
-    let g = *model.gravity();
-    let cfg = PlantConfig {
-        friction: FrictionTruth::None,
-        substeps: 4,
-        ..PlantConfig::ideal()
-    };
-    let mut plant = Plant::new(&model, cfg, &[0.0; 6]).unwrap();
-    let mut arm = RapierArm::from_urdf_str(URDF, [g.x, g.y, g.z], rapier_dt).unwrap();
-    let mut d = Data::new(&model);
-    let amp = [0.4, 0.3, 0.3, 0.6, 0.5, 0.8];
-    let w = [2.0, 2.5, 3.0, 3.5, 4.0, 4.5];
-    let (kp, kd) = (400.0, 40.0);
-    let dt = 1e-3;
-    let sub = (dt / rapier_dt).round() as usize;
-    let (mut max_err, mut max_dev) = (0.0f64, 0.0f64);
-    for k in 0..ticks {
-        let t = k as f64 * dt;
-        let qr = SVector::<f64, 6>::from_fn(|i, _| amp[i] * (1.0 - (w[i] * t).cos()));
-        let qdr = SVector::<f64, 6>::from_fn(|i, _| amp[i] * w[i] * (w[i] * t).sin());
-        let qddr = SVector::<f64, 6>::from_fn(|i, _| amp[i] * w[i] * w[i] * (w[i] * t).cos());
         let ff = *rnea_rigid(&model, &mut d, &qr, &qdr, &qddr);
-        // Inertia-weighted PD, the same on both engines.
-        let m = *kvs_core::dynamics::crba(&model, &mut d, &qr);
-        let law =
-            |q: &SVector<f64, 6>, qd: &SVector<f64, 6>| ff + m * ((qr - q) * kp + (qdr - qd) * kd);
+        let m = *crba(&model, &mut d, &qr);
+        let law = |q: &SVector<f64, 6>, qd: &SVector<f64, 6>| match feedback {
+            None => ff,
+            Some((kp, kd)) => ff + m * ((qr - q) * kp + (qdr - qd) * kd),
+        };
         let s = plant.state();
         let tau_k = law(&s.q, &s.qd);
         let qa = SVector::<f64, 6>::from_iterator(arm.joint_positions());
@@ -146,7 +114,7 @@ fn compare_closed_loop(rapier_dt: f64, ticks: usize) -> (f64, f64) {
 #[test]
 fn kvs_plant_agrees_with_rapier_without_gravity() {
     for dt in [1e-3, 2e-4] {
-        let (e, dev) = compare(false, dt, 2000);
+        let (e, dev) = compare(false, dt, 2000, None);
         println!("no gravity, rapier dt {dt:e}: max |q_kvs - q_rapier| over 2 s = {e:.3e} rad (kvs drift from the reference {dev:.1e})");
         if dt < 5e-4 {
             assert!(e < 1e-3, "{e}");
@@ -159,12 +127,12 @@ fn kvs_plant_agrees_with_rapier_without_gravity() {
 #[test]
 fn kvs_plant_agrees_with_rapier_with_gravity() {
     // The same torque sequence: over the first second, before the open-loop replay falls over.
-    let (e, dev) = compare(true, 2e-4, 1000);
+    let (e, dev) = compare(true, 2e-4, 1000, None);
     println!("gravity, same torques, 1 s: max |q_kvs - q_rapier| = {e:.3e} rad (kvs drift from the reference {dev:.1e})");
     assert!(e < 1e-3, "{e}");
     assert!(dev > 0.1, "the replay is open loop: {dev}");
     // The same feedback law on each engine's own state, 2 s.
-    let (e, dev) = compare_closed_loop(2e-4, 2000);
+    let (e, dev) = compare(true, 2e-4, 2000, Some((400.0, 40.0)));
     println!("gravity, same law, 2 s: max |q_kvs - q_rapier| = {e:.3e} rad (kvs tracking error {dev:.1e})");
     assert!(e < 1e-3, "{e}");
 }
