@@ -156,6 +156,32 @@ impl RapierArm {
             .collect()
     }
 
+    /// Gives each joint the drive terms rapier models natively, in joint order: reflected rotor
+    /// inertia (rapier's `armature`, kg·m², [`kvs_core::Drive::armature`]) and viscous damping
+    /// (N·m·s/rad). Coulomb friction is left out: rapier's dry friction is a hard constraint,
+    /// kvs-sim's a smoothed `tanh`.
+    pub fn set_drives(&mut self, armature: &[f64], viscous: &[f64]) -> Result<(), SimError> {
+        let n = self.joints.len();
+        let ok = |v: &[f64]| v.len() == n && v.iter().all(|x| x.is_finite() && *x >= 0.0);
+        if !(ok(armature) && ok(viscous)) {
+            return Err(SimError::Config {
+                field: "rapier.drives",
+                reason: "needs one finite, non-negative value per joint",
+                index: None,
+            });
+        }
+        for (i, h) in self.joints.iter().enumerate() {
+            if let Some((mb, id)) = self.world.multibody_joints.get_mut(*h) {
+                let Some(k) = mb.link(id).map(|l| l.assembly_id()) else {
+                    continue;
+                };
+                mb.armature_mut()[k] = armature[i] as f32;
+                mb.damping_mut()[k] = viscous[i] as f32;
+            }
+        }
+        Ok(())
+    }
+
     /// One step of `dt` under joint torques `tau` (N·m, one per joint).
     pub fn step(&mut self, tau: &[f64]) -> Result<(), SimError> {
         if tau.len() != self.joints.len() || tau.iter().any(|x| !x.is_finite()) {

@@ -6,6 +6,9 @@
 //! - With gravity the open-loop replay is unstable (the arm starts upright): both engines fall
 //!   over, together, within 2 s (kvs is 0.39 rad off the reference after 1 s, 34 rad after 2 s).
 //!   Over the first second they stay within 5.7e-4 rad of each other.
+//! - With the drives (reflected rotor inertia as rapier's armature, viscous friction as its
+//!   per-DoF damping), the same torques, no gravity: 2.8e-5 rad after 2 s, while both engines
+//!   move 1.6 rad away from the drive-less reference those torques were made for.
 //! - With gravity and the same feedback law on each engine's own state (RNEA feedforward plus an
 //!   inertia-weighted PD at 20 rad/s), the 2 s trajectories agree to 3.6e-5 rad, a tenth of
 //!   kvs's own tracking error (3.2e-4 rad): a weaker check, since the feedback pulls both
@@ -25,7 +28,10 @@ use kvs_sim::rapier::RapierArm;
 
 const URDF: &str = include_str!("../../kvs-core/models/m16ib.urdf");
 
-fn kvs_model(gravity: bool) -> Model<6> {
+/// The URDF model without what rapier3d-urdf ignores (rotor inertia, friction) or, with
+/// `drives`, with the rotor inertia and viscous friction (Coulomb still off) that
+/// [`RapierArm::set_drives`] gives rapier.
+fn kvs_model_with(gravity: bool, drives: bool) -> Model<6> {
     let (mut m, _) = model_from_urdf_str::<6>(
         URDF,
         &UrdfOptions {
@@ -34,16 +40,16 @@ fn kvs_model(gravity: bool) -> Model<6> {
         },
     )
     .unwrap();
-    // rapier3d-urdf ignores <transmission> and <dynamics>: no rotor inertia, no friction.
     for i in 0..6 {
+        let d = m.joint(i).drive;
         m = m
             .with_drive(
                 i,
                 Drive {
-                    rotor_inertia: 0.0,
-                    viscous: 0.0,
+                    rotor_inertia: if drives { d.rotor_inertia } else { 0.0 },
+                    viscous: if drives { d.viscous } else { 0.0 },
                     coulomb: 0.0,
-                    ..m.joint(i).drive
+                    ..d
                 },
             )
             .unwrap();
@@ -60,20 +66,29 @@ fn kvs_model(gravity: bool) -> Model<6> {
 /// `τ = RNEA(q_r, q̇_r, q̈_r) + M(q_r) (kp (q_r − q) + kd (q̇_r − q̇))`.
 fn compare(
     gravity: bool,
+    drives: bool,
     rapier_dt: f64,
     ticks: usize,
     feedback: Option<(f64, f64)>,
 ) -> (f64, f64) {
-    let model = kvs_model(gravity);
+    let model = kvs_model_with(gravity, drives);
     let g = *model.gravity();
     let cfg = PlantConfig {
-        friction: FrictionTruth::None,
+        friction: if drives {
+            FrictionTruth::AsModel
+        } else {
+            FrictionTruth::None
+        },
         substeps: 4,
         ..PlantConfig::ideal()
     };
     let mut plant = Plant::new(&model, cfg, &[0.0; 6]).unwrap();
     let mut arm = RapierArm::from_urdf_str(URDF, [g.x, g.y, g.z], rapier_dt).unwrap();
     assert_eq!(arm.dof(), 6);
+    if drives {
+        let viscous: Vec<f64> = (0..6).map(|i| model.joint(i).drive.viscous).collect();
+        arm.set_drives(model.armature(), &viscous).unwrap();
+    }
     let mut d = Data::new(&model);
     let amp = [0.4, 0.3, 0.3, 0.6, 0.5, 0.8];
     let w = [2.0, 2.5, 3.0, 3.5, 4.0, 4.5];
@@ -114,7 +129,7 @@ fn compare(
 #[test]
 fn kvs_plant_agrees_with_rapier_without_gravity() {
     for dt in [1e-3, 2e-4] {
-        let (e, dev) = compare(false, dt, 2000, None);
+        let (e, dev) = compare(false, false, dt, 2000, None);
         println!("no gravity, rapier dt {dt:e}: max |q_kvs - q_rapier| over 2 s = {e:.3e} rad (kvs drift from the reference {dev:.1e})");
         if dt < 5e-4 {
             assert!(e < 1e-3, "{e}");
@@ -127,12 +142,24 @@ fn kvs_plant_agrees_with_rapier_without_gravity() {
 #[test]
 fn kvs_plant_agrees_with_rapier_with_gravity() {
     // The same torque sequence: over the first second, before the open-loop replay falls over.
-    let (e, dev) = compare(true, 2e-4, 1000, None);
+    let (e, dev) = compare(true, false, 2e-4, 1000, None);
     println!("gravity, same torques, 1 s: max |q_kvs - q_rapier| = {e:.3e} rad (kvs drift from the reference {dev:.1e})");
     assert!(e < 1e-3, "{e}");
     assert!(dev > 0.1, "the replay is open loop: {dev}");
     // The same feedback law on each engine's own state, 2 s.
-    let (e, dev) = compare(true, 2e-4, 2000, Some((400.0, 40.0)));
+    let (e, dev) = compare(true, false, 2e-4, 2000, Some((400.0, 40.0)));
     println!("gravity, same law, 2 s: max |q_kvs - q_rapier| = {e:.3e} rad (kvs tracking error {dev:.1e})");
     assert!(e < 1e-3, "{e}");
+}
+
+/// With the drives: the reflected rotor inertia (rapier's armature) and viscous friction (its
+/// per-DoF damping) on both engines, the same torques, no gravity.
+#[test]
+fn kvs_plant_agrees_with_rapier_with_rotor_inertia_and_viscous_friction() {
+    let (e, dev) = compare(false, true, 2e-4, 2000, None);
+    println!("drives, no gravity, 2 s: max |q_kvs - q_rapier| = {e:.3e} rad (kvs drift from the reference {dev:.1e})");
+    assert!(e < 1e-3, "{e}");
+    // The drives shape the motion both engines reproduce: the torques are the drive-less
+    // reference's, and the rotor inertia and friction take the arm far off it.
+    assert!(dev > 0.1, "{dev}");
 }
