@@ -41,6 +41,25 @@ def torque_panel(ax, r, joints=range(6), requested=True):
     ax.legend(ncol=6, fontsize=7)
 
 
+def torque_ratio(r):
+    """Requested |τ| / τ_max per tick and joint, (n, dof)."""
+    return np.abs(r.log["tau_requested"]) / r.torque_limits
+
+
+def torque_summary(r):
+    """The peak requested |τ|/τ_max and the ticks with any joint over its limit."""
+    ratio = torque_ratio(r)
+    return ratio.max(), int(np.count_nonzero(ratio.max(axis=1) > 1.0))
+
+
+def error_panel(ax, runs, **plot):
+    """|e_p| (mm, log scale) of each run in ``runs`` (label → result)."""
+    for name, r in runs.items():
+        ax.semilogy(r.t, r.log["position_error_norm"] * 1e3, label=name, **plot)
+    ax.set_ylabel("|e_p| (mm)")
+    ax.legend()
+
+
 def save(fig, out, name):
     path = pathlib.Path(out) / name
     fig.tight_layout()

@@ -8,7 +8,7 @@ the same aggressive gain: the QP keeps the requested torque within the limits.
 import numpy as np
 
 import kvs
-from common import args, plt, save, torque_panel
+from common import args, error_panel, plt, save, torque_panel, torque_summary
 
 
 def main():
@@ -18,22 +18,18 @@ def main():
                       ("jacobian", kvs.ControllerConfig.fig10_jacobian())]:
         x = kvs.sim.run("planar2_hand", cfg, duration=a.duration)
         res[name] = x
-        ratio = np.abs(x.log["tau_requested"]) / x.torque_limits
+        peak, over = torque_summary(x)
         late = x.t >= 1.0
         rms = np.sqrt(np.mean(x.log["position_error_norm"][late] ** 2))
-        print(f"{name:>9}: peak requested |τ|/τ_max {ratio.max():.3f}, "
-              f"{int(np.count_nonzero(ratio.max(axis=1) > 1.0))} ticks over; "
+        print(f"{name:>9}: peak requested |τ|/τ_max {peak:.3f}, {over} ticks over; "
               f"RMS error after 1 s {rms * 1e3:.2f} mm")
     fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
     torque_panel(ax[0], res["optimal"], joints=range(2))
     ax[0].set_title("optimal law (QP): requested torque")
     torque_panel(ax[1], res["jacobian"], joints=range(2))
     ax[1].set_title("Jacobian law, K = 8 1/s")
-    for name, x in res.items():
-        ax[2].semilogy(x.t, x.log["position_error_norm"] * 1e3, label=name)
-    ax[2].set_ylabel("|e_p| (mm)")
+    error_panel(ax[2], res)
     ax[2].set_xlabel("t (s)")
-    ax[2].legend()
     save(fig, a.out, "py_fig10.png")
 
 

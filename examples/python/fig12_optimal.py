@@ -6,10 +6,8 @@ hand-tuned to just avoid saturation: requested torque against the limits and con
     python examples/python/fig12_optimal.py [--out out]
 """
 
-import numpy as np
-
 import kvs
-from common import args, plt, save, torque_panel
+from common import args, error_panel, plt, save, torque_panel, torque_summary
 
 
 def main():
@@ -29,20 +27,16 @@ def main():
         x = kvs.sim.run("m16ib_swinging", cfg, duration=a.duration,
                         converge_threshold=0.01)
         res[name] = x
-        ratio = np.abs(x.log["tau_requested"]) / x.torque_limits
-        print(f"{name:>18}: peak requested |τ|/τ_max {ratio.max():.3f}, "
-              f"{int(np.count_nonzero(ratio.max(axis=1) > 1.0))} ticks over; converged to 10 mm "
+        peak, over = torque_summary(x)
+        print(f"{name:>18}: peak requested |τ|/τ_max {peak:.3f}, {over} ticks over; converged to 10 mm "
               f"at {x.metrics['converge_time']} s; velocity-limit violations "
               f"{sum(x.metrics['velocity_violations'])}")
     r = res["optimal"]
     fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     torque_panel(ax[0], r, joints=range(3))
     ax[0].set_title("optimal law: requested J1..J3 torque")
-    for name, x in res.items():
-        ax[1].semilogy(x.t, x.log["position_error_norm"] * 1e3, label=name)
-    ax[1].set_ylabel("|e_p| (mm)")
+    error_panel(ax[1], res)
     ax[1].set_xlabel("t (s)")
-    ax[1].legend()
     save(fig, a.out, "py_fig12.png")
 
 

@@ -7,7 +7,7 @@
 import numpy as np
 
 import kvs
-from common import args, plt, save, torque_panel
+from common import args, error_panel, plt, save, torque_panel, torque_ratio
 
 
 def main():
@@ -15,7 +15,7 @@ def main():
     r = kvs.sim.run("m16ib_swinging", kvs.ControllerConfig.fig8(), duration=a.duration)
     tuned = kvs.sim.run("m16ib_swinging", kvs.ControllerConfig.fig6(), duration=a.duration)
     clipped = np.count_nonzero(r.log["joints_clipped"]) * r.dt
-    peak = np.max(np.abs(r.log["tau_requested"]) / r.torque_limits, axis=0)
+    peak = np.max(torque_ratio(r), axis=0)
     print(f"fig8 gains: clipped {clipped:.2f} s; requested up to {peak.max():.1f}x the limit "
           f"(per joint {np.round(peak, 1)}); converged at {r.metrics['converge_time']} s")
     print(f"fig6 gains: clipped {np.count_nonzero(tuned.log['joints_clipped']) * tuned.dt:.3f} s; "
@@ -25,11 +25,8 @@ def main():
     ax[0].set_title("requested (Fig. 8 gains)")
     torque_panel(ax[1], r, requested=False)
     ax[1].set_title("applied")
-    ax[2].semilogy(r.t, r.log["position_error_norm"] * 1e3, label="Fig. 8 gains")
-    ax[2].semilogy(tuned.t, tuned.log["position_error_norm"] * 1e3, label="Fig. 6 gains")
-    ax[2].set_ylabel("|e_p| (mm)")
+    error_panel(ax[2], {"Fig. 8 gains": r, "Fig. 6 gains": tuned})
     ax[2].set_xlabel("t (s)")
-    ax[2].legend()
     save(fig, a.out, "py_fig8.png")
 
 

@@ -10,14 +10,14 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 import kvs
-from common import args, plt, save
+from common import args, plt, save, torque_summary
 
 
 def run(k, duration):
     cfg = kvs.ControllerConfig.fig6()
     cfg.gains = kvs.KvsGains.linear(k).to_dict()
     r = kvs.sim.run("m16ib_swinging", cfg, duration=duration)
-    peak = float(np.max(np.abs(r.log["tau_requested"]) / r.torque_limits))
+    peak = float(torque_summary(r)[0])
     return k, r.metrics["converge_time"], peak, r.metrics["rms_position"]
 
 
