@@ -871,6 +871,9 @@ impl<const N: usize> Controller<N> {
         let mut report = LawReport::default();
         let ahead = target.ahead(self.cfg.lead);
         let target = &ahead;
+        // Whether the optimal law's plan drives J1..J3 this tick (or they rest for it).
+        #[cfg(feature = "qp")]
+        let plan_drives = self.plan_drives_arm(inp.t);
         let law = match self.mode {
             Mode::Approach | Mode::Track => match (
                 self.cfg.law.tailored_part(),
@@ -884,7 +887,7 @@ impl<const N: usize> Controller<N> {
                 // against their references (last tick's), not the tailored J1..J3 command.
                 (Some((tc, kind)), Some(geom), _, _) => {
                     #[cfg(feature = "qp")]
-                    let arm = (kind == ActiveLaw::Optimal && self.plan_drives_arm(inp.t))
+                    let arm = (kind == ActiveLaw::Optimal && plan_drives)
                         .then(|| Vector3::new(self.dsc.qd[0], self.dsc.qd[1], self.dsc.qd[2]));
                     #[cfg(not(feature = "qp"))]
                     let arm: Option<Vector3<f64>> = None;
@@ -998,7 +1001,7 @@ impl<const N: usize> Controller<N> {
         // DSC and RDC.
         #[cfg(feature = "qp")]
         if law == ActiveLaw::Optimal {
-            self.bound_accelerations(inp.t, dt, &inp.q, &inp.qd, &mut qd_cmd);
+            self.bound_accelerations(plan_drives, dt, &inp.q, &inp.qd, &mut qd_cmd);
         }
         self.dsc.step(&self.cfg.dsc, dt, &qd_cmd, &inp.q);
         // The references' acceleration without feedback (the optimal law puts its plan's here).
@@ -1134,8 +1137,16 @@ impl<const N: usize> Controller<N> {
     /// coupled `M q̈ + C q̇ + G` (one common factor): `f` is
     /// [`crate::optimal::OptimalConfig::wrist_torque_fraction`] for the wrist and the QP's
     /// `torque_fraction` for the planned joints. Without it the handover to the fallback law
-    /// is a velocity step, which the DSC turns into a torque spike.
-    fn bound_accelerations(&mut self, t: f64, dt: f64, q: &V<N>, qd: &V<N>, qd_cmd: &mut V<N>) {
+    /// is a velocity step, which the DSC turns into a torque spike. `plan_drives`:
+    /// [`Self::plan_drives_arm`] this tick.
+    fn bound_accelerations(
+        &mut self,
+        plan_drives: bool,
+        dt: f64,
+        q: &V<N>,
+        qd: &V<N>,
+        qd_cmd: &mut V<N>,
+    ) {
         let Some(o) = self.opt.as_ref() else {
             return;
         };
@@ -1148,7 +1159,7 @@ impl<const N: usize> Controller<N> {
                 qd_cmd[j] = 0.0;
             }
         }
-        let first = if self.plan_drives_arm(t) { planned } else { 0 };
+        let first = if plan_drives { planned } else { 0 };
         if first >= N {
             return;
         }
