@@ -57,8 +57,8 @@ fn obs(seq: u64, tc: f64) -> BaseObservation {
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("vsdc");
     for (name, model) in [
-        ("pendulum", MotionModel::HANGING),
-        ("oscillator", MotionModel::PENDULUM),
+        ("pendulum", MotionModel::HANGING_PENDULUM),
+        ("oscillator", MotionModel::SWING_OSCILLATOR),
         (
             "singer",
             MotionModel::Singer {

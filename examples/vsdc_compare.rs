@@ -22,7 +22,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let fit = args.iter().any(|a| a == "--fit");
     let models: Vec<(&'static str, MotionModel)> = match arg("--model").as_deref() {
         None => vec![
-            ("oscillator", MotionModel::PENDULUM),
+            ("oscillator", MotionModel::SWING_OSCILLATOR),
             (
                 "singer",
                 MotionModel::Singer {
@@ -35,7 +35,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 MotionModel::ConstantVelocity { accel_psd: 2.0 },
             ),
         ],
-        Some("oscillator") => vec![("oscillator", MotionModel::PENDULUM)],
+        Some("oscillator") => vec![("oscillator", MotionModel::SWING_OSCILLATOR)],
         Some("singer") => vec![(
             "singer",
             MotionModel::Singer {

@@ -69,7 +69,7 @@ impl Pinhole {
 
     /// A 640×480 camera with the given horizontal field of view (rad), principal point centred.
     pub fn vga(hfov: f64) -> Result<Self, CameraError> {
-        let f = 320.0 / nalgebra::ComplexField::tan(0.5 * hfov);
+        let f = 320.0 / crate::math::tan(0.5 * hfov);
         Self::new(f, f, 320.0, 240.0, 640, 480)
     }
 

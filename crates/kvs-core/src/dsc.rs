@@ -51,6 +51,17 @@ impl DscConfig {
     }
 }
 
+/// A reference given for the first `q.len()` joints (rad, rad/s, rad/s²).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GivenReference<'a> {
+    /// Positions.
+    pub q: &'a [f64],
+    /// Velocities.
+    pub qd: &'a [f64],
+    /// Accelerations.
+    pub qdd: &'a [f64],
+}
+
 /// The DSC state: the references.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Dsc<const N: usize> {
@@ -88,8 +99,40 @@ impl<const N: usize> Dsc<N> {
         qd_cmd: &SVector<f64, N>,
         q_meas: &SVector<f64, N>,
     ) {
+        self.step_with(cfg, dt, qd_cmd, q_meas, None);
+    }
+
+    /// One step like [`Self::step`], except that the first joints take a given reference
+    /// instead of the filtered command (the optimal law's plan with its feedback (13)): the
+    /// one place the references are written.
+    pub fn step_with(
+        &mut self,
+        cfg: &DscConfig,
+        dt: f64,
+        qd_cmd: &SVector<f64, N>,
+        q_meas: &SVector<f64, N>,
+        given: Option<GivenReference<'_>>,
+    ) {
+        self.filter(cfg, dt, qd_cmd, q_meas);
+        if let Some(g) = given {
+            let k = g.q.len().min(g.qd.len()).min(g.qdd.len()).min(N);
+            for j in 0..k {
+                self.q[j] = g.q[j];
+                self.qd[j] = g.qd[j];
+                self.qdd[j] = g.qdd[j];
+            }
+        }
+    }
+
+    fn filter(
+        &mut self,
+        cfg: &DscConfig,
+        dt: f64,
+        qd_cmd: &SVector<f64, N>,
+        q_meas: &SVector<f64, N>,
+    ) {
         let tau = cfg.time_constant;
-        let a = 1.0 - libm_exp(-dt / tau);
+        let a = 1.0 - crate::math::exp(-dt / tau);
         let z_old = self.qd;
         let z = z_old + (qd_cmd - z_old) * a;
         // The mean acceleration of the filter over the tick, so that q̇_d and q̈_d are exactly
@@ -104,8 +147,4 @@ impl<const N: usize> Dsc<N> {
             self.q[i] = self.q[i].clamp(lo, hi);
         }
     }
-}
-
-fn libm_exp(x: f64) -> f64 {
-    nalgebra::ComplexField::exp(x)
 }

@@ -17,7 +17,9 @@
 use nalgebra::{Matrix2x3, Matrix3, SMatrix, SVector, Vector3};
 
 use crate::camera::Pinhole;
-use crate::spatial::{skew, Transform};
+use crate::so3::skew;
+pub use crate::so3::{left_jacobian_inv as so3_left_jacobian_inv, rotation_exp, rotation_log};
+use crate::spatial::Transform;
 
 /// `∂(u, v)/∂P` (px/m) of the pinhole projection at camera-frame point `p` (`p.z > 0`).
 pub fn projection_jacobian(cam: &Pinhole, p: &Vector3<f64>) -> Matrix2x3<f64> {
@@ -70,59 +72,6 @@ pub fn position_interaction(p: &Vector3<f64>) -> SMatrix<f64, 3, 6> {
         .copy_from(&(-Matrix3::identity()));
     l.fixed_view_mut::<3, 3>(0, 3).copy_from(&skew(p));
     l
-}
-
-/// Rotation vector `θu` of `r` (`|θu| ≤ π`).
-pub fn rotation_log(r: &Matrix3<f64>) -> Vector3<f64> {
-    let c = ((r.trace() - 1.0) * 0.5).clamp(-1.0, 1.0);
-    let w = Vector3::new(
-        r[(2, 1)] - r[(1, 2)],
-        r[(0, 2)] - r[(2, 0)],
-        r[(1, 0)] - r[(0, 1)],
-    );
-    let s = 0.5 * w.norm();
-    let theta = libm_atan2(s, c);
-    if theta < 1e-6 {
-        return w * 0.5;
-    }
-    if c > -0.99 {
-        return w * (theta / (2.0 * s));
-    }
-    // Near π the antisymmetric part vanishes: take the axis from the symmetric part.
-    let b = (r + r.transpose()) * 0.5 - Matrix3::identity() * c;
-    let mut k = 0;
-    for i in 1..3 {
-        if b[(i, i)] > b[(k, k)] {
-            k = i;
-        }
-    }
-    let mut axis = Vector3::new(b[(0, k)], b[(1, k)], b[(2, k)]);
-    axis /= axis.norm();
-    if axis.dot(&w) < 0.0 {
-        axis = -axis;
-    }
-    axis * theta
-}
-
-/// Rotation matrix `exp([r]×)` of rotation vector `r`.
-pub fn rotation_exp(r: &Vector3<f64>) -> Matrix3<f64> {
-    let theta = r.norm();
-    if theta < 1e-12 {
-        return Matrix3::identity() + skew(r);
-    }
-    crate::spatial::axis_angle(&(r / theta), theta)
-}
-
-/// Inverse of the left Jacobian of SO(3) at `r = θu`: `d r/dt = J_l⁻¹(r) ω` when `Ṙ = [ω]× R`.
-pub fn so3_left_jacobian_inv(r: &Vector3<f64>) -> Matrix3<f64> {
-    let theta = r.norm();
-    let k = skew(r);
-    if theta < 1e-5 {
-        return Matrix3::identity() - k * 0.5 + k * k * (1.0 / 12.0);
-    }
-    let (s, c) = crate::spatial::libm_sincos(theta);
-    let coef = 1.0 / (theta * theta) - (1.0 + c) / (2.0 * theta * s);
-    Matrix3::identity() - k * 0.5 + k * k * coef
 }
 
 /// Interaction matrix (3×6) of the `θu` feature of `R_ct` (target orientation in the camera frame):
@@ -255,13 +204,13 @@ fn jacobi<const M: usize, const K: usize>(
                     beta += u[(r, j)] * u[(r, j)];
                     gamma += u[(r, i)] * u[(r, j)];
                 }
-                if gamma == 0.0 || gamma.abs() <= 1e-15 * crate::spatial::libm_sqrt(alpha * beta) {
+                if gamma == 0.0 || gamma.abs() <= 1e-15 * crate::math::sqrt(alpha * beta) {
                     continue;
                 }
                 rotated = true;
                 let zeta = (beta - alpha) / (2.0 * gamma);
-                let t = zeta.signum() / (zeta.abs() + crate::spatial::libm_sqrt(1.0 + zeta * zeta));
-                let c = 1.0 / crate::spatial::libm_sqrt(1.0 + t * t);
+                let t = zeta.signum() / (zeta.abs() + crate::math::sqrt(1.0 + zeta * zeta));
+                let c = 1.0 / crate::math::sqrt(1.0 + t * t);
                 let s = c * t;
                 for r in 0..M {
                     let (x, y) = (u[(r, i)], u[(r, j)]);
@@ -327,17 +276,17 @@ pub fn damped_inv3(a: &Matrix3<f64>, schedule: &DampingSchedule) -> (Matrix3<f64
     } else {
         let sq = |x: f64| x * x;
         let p2 = sq(m[(0, 0)] - q) + sq(m[(1, 1)] - q) + sq(m[(2, 2)] - q) + 2.0 * p1;
-        let p = crate::spatial::libm_sqrt(p2 / 6.0);
+        let p = crate::math::sqrt(p2 / 6.0);
         let b = (m - Matrix3::identity() * q) / p;
         let r = (b.determinant() * 0.5).clamp(-1.0, 1.0);
-        let phi = nalgebra::ComplexField::acos(r) / 3.0;
-        let e1 = q + 2.0 * p * nalgebra::ComplexField::cos(phi);
-        let e3 = q + 2.0 * p * nalgebra::ComplexField::cos(phi + 2.0 * core::f64::consts::PI / 3.0);
+        let phi = crate::math::acos(r) / 3.0;
+        let e1 = q + 2.0 * p * crate::math::cos(phi);
+        let e3 = q + 2.0 * p * crate::math::cos(phi + 2.0 * core::f64::consts::PI / 3.0);
         (e1, e3)
     };
     let (smax, smin) = (
-        crate::spatial::libm_sqrt(e_max.max(0.0)),
-        crate::spatial::libm_sqrt(e_min.max(0.0)),
+        crate::math::sqrt(e_max.max(0.0)),
+        crate::math::sqrt(e_min.max(0.0)),
     );
     if smin >= 2.0 * schedule.epsilon && smin > schedule.rank_tol * smax {
         if let Some(inv) = a.try_inverse() {
@@ -376,18 +325,13 @@ fn damping_report(sig: &[f64], schedule: &DampingSchedule) -> (Damping, f64) {
     let rep = Damping {
         sigma_max: smax,
         sigma_min: if smin.is_finite() { smin } else { 0.0 },
-        lambda: crate::spatial::libm_sqrt(lam2),
+        lambda: crate::math::sqrt(lam2),
         rank: sig
             .iter()
             .filter(|&&s| s > schedule.rank_tol * smax && s > 0.0)
             .count(),
     };
     (rep, lam2)
-}
-
-#[inline]
-fn libm_atan2(y: f64, x: f64) -> f64 {
-    nalgebra::RealField::atan2(y, x)
 }
 
 #[cfg(test)]

@@ -118,7 +118,7 @@ pub struct Clipping<const N: usize> {
     pub margin: SVector<f64, N>,
     /// Largest `|requested|/τ_max`.
     pub peak_ratio: f64,
-    /// Joints clipped this tick.
+    /// How many joints were clipped this tick (a count).
     pub joints_clipped: u32,
     /// The factor the feedback part was scaled by to fit the torque headroom the feedforward
     /// leaves ([`RdcConfig::feedback_headroom`]); 1 otherwise.

@@ -174,8 +174,8 @@ where
     let nn = n.max(1) as f64;
     Ok(TorqueErrorStats {
         samples: n,
-        rms_error: core::array::from_fn(|i| crate::spatial::libm_sqrt(sum_e2[i] / nn)),
+        rms_error: core::array::from_fn(|i| crate::math::sqrt(sum_e2[i] / nn)),
         max_abs_error: max_e,
-        rms_torque: core::array::from_fn(|i| crate::spatial::libm_sqrt(sum_t2[i] / nn)),
+        rms_torque: core::array::from_fn(|i| crate::math::sqrt(sum_t2[i] / nn)),
     })
 }

@@ -6,6 +6,7 @@
 //! unambiguous; the public Jacobians of [`crate::kinematics`] use the order `[linear; angular]` of the
 //! paper's eq. (8).
 
+pub use crate::so3::{axis_angle, elementary_rotation, rpy_to_matrix, skew};
 use nalgebra::{Matrix3, Vector3};
 
 /// A rigid transform `(R, p)`: the pose of a child frame in its parent.
@@ -127,56 +128,6 @@ impl Transform {
     }
 }
 
-/// URDF roll-pitch-yaw (rad) to a rotation matrix, `Rz(y) Ry(p) Rx(r)`.
-pub fn rpy_to_matrix(rpy: [f64; 3]) -> Matrix3<f64> {
-    let (sr, cr) = libm_sincos(rpy[0]);
-    let (sp, cp) = libm_sincos(rpy[1]);
-    let (sy, cy) = libm_sincos(rpy[2]);
-    Matrix3::new(
-        cy * cp,
-        cy * sp * sr - sy * cr,
-        cy * sp * cr + sy * sr,
-        sy * cp,
-        sy * sp * sr + cy * cr,
-        sy * sp * cr - cy * sr,
-        -sp,
-        cp * sr,
-        cp * cr,
-    )
-}
-
-/// Rotation by `angle` (rad) about the unit `axis` (Rodrigues' formula).
-#[inline]
-pub fn axis_angle(axis: &Vector3<f64>, angle: f64) -> Matrix3<f64> {
-    let (s, c) = libm_sincos(angle);
-    let t = 1.0 - c;
-    let (x, y, z) = (axis.x, axis.y, axis.z);
-    Matrix3::new(
-        t * x * x + c,
-        t * x * y - s * z,
-        t * x * z + s * y,
-        t * x * y + s * z,
-        t * y * y + c,
-        t * y * z - s * x,
-        t * x * z - s * y,
-        t * y * z + s * x,
-        t * z * z + c,
-    )
-}
-
-/// Rotation by `angle` (rad) about coordinate axis `k` (0 = x, 1 = y, 2 = z).
-#[inline]
-pub fn elementary_rotation(k: usize, angle: f64) -> Matrix3<f64> {
-    let (s, c) = libm_sincos(angle);
-    let (i, j) = ((k + 1) % 3, (k + 2) % 3);
-    let mut r = Matrix3::identity();
-    r[(i, i)] = c;
-    r[(i, j)] = -s;
-    r[(j, i)] = s;
-    r[(j, j)] = c;
-    r
-}
-
 /// `R M Rᵀ` for `R` an elementary rotation about axis `k` whose cosine and sine are `c`, `s`:
 /// only the two rows and columns other than `k` mix (24 multiplications instead of 54).
 #[inline]
@@ -195,26 +146,6 @@ fn conjugate_elementary(m: &Matrix3<f64>, k: usize, c: f64, s: f64) -> Matrix3<f
         out[(row, j)] = s * a + c * b;
     }
     out
-}
-
-/// `√x` through nalgebra's float abstraction (libm without `std`).
-#[inline]
-pub(crate) fn libm_sqrt(x: f64) -> f64 {
-    nalgebra::ComplexField::sqrt(x)
-}
-
-#[inline]
-pub(crate) fn libm_sincos(x: f64) -> (f64, f64) {
-    (
-        nalgebra::ComplexField::sin(x),
-        nalgebra::ComplexField::cos(x),
-    )
-}
-
-/// The skew-symmetric cross-product matrix `[a]×` with `[a]× b = a × b`.
-#[inline]
-pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
-    Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
 }
 
 /// A spatial motion vector (twist or spatial acceleration).

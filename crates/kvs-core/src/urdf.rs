@@ -20,6 +20,7 @@
 //!
 //! Meshes, materials, collision geometry, `<gazebo>` and other elements are ignored.
 
+pub use crate::so3::matrix_to_rpy;
 use std::borrow::ToOwned;
 use std::collections::HashMap;
 use std::format;
@@ -692,21 +693,6 @@ fn make_link(
 
 fn fmt3(v: &Vector3<f64>) -> String {
     format!("{:?} {:?} {:?}", v.x, v.y, v.z)
-}
-
-/// Roll-pitch-yaw (rad) of a rotation matrix, inverse of [`crate::spatial::rpy_to_matrix`].
-pub fn matrix_to_rpy(r: &Matrix3<f64>) -> [f64; 3] {
-    let pitch = (-r[(2, 0)]).clamp(-1.0, 1.0).asin();
-    if r[(2, 0)].abs() < 1.0 - 1e-12 {
-        [
-            r[(2, 1)].atan2(r[(2, 2)]),
-            pitch,
-            r[(1, 0)].atan2(r[(0, 0)]),
-        ]
-    } else {
-        // Gimbal lock: put everything into roll.
-        [(-r[(1, 2)]).atan2(r[(1, 1)]), pitch, 0.0]
-    }
 }
 
 fn origin_xml(t: &Transform) -> String {

@@ -16,7 +16,7 @@
 use core::f64::consts::PI;
 use core::fmt;
 
-use nalgebra::{ComplexField, Matrix3, RealField, SVector, Vector3};
+use nalgebra::{ComplexField, Matrix3, SVector, Vector3};
 
 use crate::data::Data;
 use crate::model::{JointKind, Model};
@@ -201,7 +201,7 @@ fn wrap(a: f64) -> f64 {
 fn angle_about(k: &Vector3<f64>, x: &Vector3<f64>, y: &Vector3<f64>) -> f64 {
     let xp = x - k * k.dot(x);
     let yp = y - k * k.dot(y);
-    RealField::atan2(k.dot(&xp.cross(&yp)), xp.dot(&yp))
+    crate::math::atan2(k.dot(&xp.cross(&yp)), xp.dot(&yp))
 }
 
 fn any_perpendicular(k: &Vector3<f64>) -> Vector3<f64> {
@@ -224,7 +224,7 @@ fn rotation_angle(r: &Matrix3<f64>) -> f64 {
     .norm()
         * 0.5;
     let c = (r.trace() - 1.0) * 0.5;
-    RealField::atan2(s, c)
+    crate::math::atan2(s, c)
 }
 
 impl ArmWrist {
@@ -317,8 +317,8 @@ impl ArmWrist {
             shoulder: [s[0], s[1]],
             l2,
             l3,
-            phi2: RealField::atan2(e[1] - s[1], e[0] - s[0]),
-            phi3: RealField::atan2(w[1] - e[1], w[0] - e[0]),
+            phi2: crate::math::atan2(e[1] - s[1], e[0] - s[0]),
+            phi3: crate::math::atan2(w[1] - e[1], w[0] - e[0]),
             s2: 1.0,
             s3: z3.dot(&y0).signum(),
         })
@@ -410,7 +410,7 @@ impl ArmWrist {
             Shoulder::Front => rho_abs,
             Shoulder::Back => -rho_abs,
         };
-        let q1 = RealField::atan2(py, px) - RealField::atan2(d, rho);
+        let q1 = crate::math::atan2(py, px) - crate::math::atan2(d, rho);
         let dx = rho - g.shoulder[0];
         let dz = h - g.shoulder[1];
         let dist2 = dx * dx + dz * dz;
@@ -424,10 +424,10 @@ impl ArmWrist {
             };
             return Err(IkError::Unreachable { margin });
         }
-        let delta_abs = ComplexField::acos(cos_d);
+        let delta_abs = crate::math::acos(cos_d);
         let solve = |delta: f64| {
-            let psi2 = RealField::atan2(dz, dx)
-                - RealField::atan2(g.l3 * delta.sin(), g.l2 + g.l3 * delta.cos());
+            let psi2 = crate::math::atan2(dz, dx)
+                - crate::math::atan2(g.l3 * delta.sin(), g.l2 + g.l3 * delta.cos());
             let psi3 = psi2 + delta;
             let q2 = g.s2 * (g.phi2 - psi2);
             let q3 = g.s3 * (g.phi3 - g.s2 * q2 - psi3);
@@ -453,6 +453,30 @@ impl ArmWrist {
             q[j] = fit_limits(q[j], l.lower, l.upper).ok_or(IkError::JointLimit { joint: j })?;
         }
         Ok(q)
+    }
+
+    /// The full inverse kinematics of the tool pose `tool` (base frame): the closed-form J1..J3
+    /// placing the wrist point (nearest `near`'s J1..J3, or the front/up branch when `near` is
+    /// all zeros), then the spherical-wrist solution nearest `near`'s J4..J6.
+    pub fn inverse_kinematics<const N: usize>(
+        &self,
+        model: &Model<N>,
+        tool: &Transform,
+        near: &[f64; 6],
+    ) -> Result<[f64; 6], IkError> {
+        // Wrist point = tool origin minus the wrist→tool offset, which is fixed in the tool frame.
+        let w = tool.transform_point(&self.wrist_in_tool(model));
+        let q3 = if near.iter().all(|x| *x == 0.0) {
+            self.inverse_position(model, &w, ArmBranch::FRONT_UP)
+        } else {
+            self.inverse_position_nearest(model, &w, &[near[0], near[1], near[2]])
+        }?;
+        let s = self.wrist_angles(
+            &self.arm_rotation(model, &q3),
+            &tool.rot,
+            &[near[3], near[4], near[5]],
+        );
+        Ok([q3[0], q3[1], q3[2], s.q[0], s.q[1], s.q[2]])
     }
 
     /// Of the four branches, the valid solution nearest `current` (Euclidean in joint space).

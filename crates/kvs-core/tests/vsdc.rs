@@ -555,7 +555,7 @@ fn em_finds_the_swing_frequency_and_the_fitted_config_tracks_better() {
             obs(k, t, p)
         })
         .collect();
-    let mut model = MotionModel::PENDULUM;
+    let mut model = MotionModel::SWING_OSCILLATOR;
     if let MotionModel::Oscillator { omega, .. } = &mut model {
         *omega = 1.5; // a poor prior: half the true frequency
     }
@@ -643,8 +643,8 @@ fn pendulum_model_follows_a_large_swing_better_than_the_per_axis_oscillator() {
         }
         ((ep / n).sqrt(), (ev / n).sqrt(), est.estimate())
     };
-    let (p_osc, v_osc, _) = run(MotionModel::PENDULUM, &mut noise);
-    let (p_pend, v_pend, e) = run(MotionModel::HANGING, &mut noise);
+    let (p_osc, v_osc, _) = run(MotionModel::SWING_OSCILLATOR, &mut noise);
+    let (p_pend, v_pend, e) = run(MotionModel::HANGING_PENDULUM, &mut noise);
     println!("oscillator {p_osc:.2e} m {v_osc:.2e} m/s; pendulum {p_pend:.2e} m {v_pend:.2e} m/s");
     assert!(p_pend < 0.7 * p_osc, "position {p_pend} vs {p_osc}");
     assert!(v_pend < 0.5 * v_osc, "velocity {v_pend} vs {v_osc}");

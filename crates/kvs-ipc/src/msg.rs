@@ -144,7 +144,7 @@ pub struct ControllerStatus {
     pub header: Header,
     /// Controller mode: see [`mode_code`].
     pub mode: u32,
-    /// Joints clipped at their torque limit this tick (bit mask).
+    /// How many joints were clipped at their torque limit this tick (a count, not a mask).
     pub joints_clipped: u32,
     /// Estimator status: 0 uninitialized, 1 tracking, 2 coasting, 3 lost.
     pub estimator: u32,

@@ -1,5 +1,6 @@
-//! The interface every controller plugs into the simulator through, and the joint-space PD with
-//! gravity compensation that tests the plant until the KVS controller lands.
+//! The interface every controller plugs into the simulator through, the joint-space PD with
+//! gravity compensation (a plant exerciser and the naive baseline's inner loop), and the adapter
+//! that runs the KVS cascade.
 
 use kvs_core::dynamics::gravity;
 use kvs_core::nalgebra::{SVector, Vector3};
@@ -77,8 +78,9 @@ pub trait Controller<const N: usize> {
 /// A joint-space reference: position, velocity, acceleration at `t`.
 pub type Reference<const N: usize> = Box<dyn FnMut(f64) -> (V<N>, V<N>, V<N>) + Send>;
 
-/// `τ = G(q) + K_p (q_r − q) + K_d (q̇_r − q̇)` on the measured (motor-side) joint state: the
-/// placeholder controller that exercises the plant.
+/// `τ = G(q) + K_p (q_r − q) + K_d (q̇_r − q̇)` on the measured joint state (link side: the
+/// encoders' motor-side readings divided by the gear ratio): exercises the plant, and is the
+/// naive baseline's joint servo.
 pub struct JointPd<const N: usize> {
     model: Model<N>,
     data: Data<N>,
@@ -235,7 +237,11 @@ impl Controller<6> for VisionIkPd {
         let mut mode = "wait";
         if let Some(tgt) = &self.target {
             let near: [f64; 6] = core::array::from_fn(|i| self.q_ref[i]);
-            if let Ok(q) = crate::scenario::inverse_kinematics_6(&self.pd.model, tgt, &near) {
+            let model = &self.pd.model;
+            let ik = kvs_core::wrist::ArmWrist::new(model)
+                .ok()
+                .and_then(|aw| aw.inverse_kinematics(model, tgt, &near).ok());
+            if let Some(q) = ik {
                 let goal = V::from_column_slice(&q);
                 let a = (input.dt / self.filter_tau).min(1.0);
                 let new_ref = self.q_ref + (goal - self.q_ref) * a;

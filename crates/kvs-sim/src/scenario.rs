@@ -4,7 +4,7 @@
 use kvs_core::nalgebra::{Rotation3, SVector, Vector3};
 use kvs_core::presets;
 use kvs_core::spatial::rpy_to_matrix;
-use kvs_core::wrist::{ArmBranch, ArmWrist};
+use kvs_core::wrist::ArmWrist;
 use kvs_core::{Model, Transform};
 
 use crate::camera::{CameraConfig, CameraSensor, CameraStats, CaptureOutcome, Features};
@@ -272,8 +272,8 @@ impl Scenario<2> {
     }
 }
 
-/// Full 6-DOF inverse kinematics for an arm with a spherical wrist: closed-form J1..J3 nearest
-/// `near`, then the spherical-wrist solution.
+/// Full 6-DOF inverse kinematics for an arm with a spherical wrist
+/// ([`ArmWrist::inverse_kinematics`]), with the simulator's error.
 pub fn inverse_kinematics_6(
     model: &Model<6>,
     tool: &Transform,
@@ -284,33 +284,8 @@ pub fn inverse_kinematics_6(
         reason: "not an arm with a spherical wrist",
         index: None,
     })?;
-    // Wrist point = tool origin minus the wrist→tool offset, which is fixed in the tool frame.
-    let w_in_tool = wrist_in_tool(model, &aw);
-    let w = tool.transform_point(&w_in_tool);
-    let q3 = if near.iter().all(|x| *x == 0.0) {
-        aw.inverse_position(model, &w, ArmBranch::FRONT_UP)
-    } else {
-        aw.inverse_position_nearest(model, &w, &[near[0], near[1], near[2]])
-    }
-    .map_err(|_| SimError::Unreachable)?;
-    let s = aw.wrist_angles(
-        &aw.arm_rotation(model, &q3),
-        &tool.rot,
-        &[near[3], near[4], near[5]],
-    );
-    Ok([q3[0], q3[1], q3[2], s.q[0], s.q[1], s.q[2]])
-}
-
-/// The wrist point expressed in the tool frame (constant for a spherical wrist).
-pub fn wrist_in_tool(model: &Model<6>, aw: &ArmWrist) -> Vector3<f64> {
-    aw.wrist_in_tool(model)
-}
-
-/// Position and orientation error of `tool` against `target` (target − tool; angle in rad).
-pub fn pose_error(tool: &Transform, target: &Transform) -> (Vector3<f64>, f64) {
-    let r = tool.rot.transpose() * target.rot;
-    let c = ((r.trace() - 1.0) * 0.5).clamp(-1.0, 1.0);
-    (target.trans - tool.trans, c.acos())
+    aw.inverse_kinematics(model, tool, near)
+        .map_err(|_| SimError::Unreachable)
 }
 
 impl<const N: usize> Scenario<N> {
@@ -370,7 +345,8 @@ impl<const N: usize> Scenario<N> {
                 vision: vision.as_ref(),
             };
             controller.update(&input, &mut out);
-            let (pos_error, rot_error) = pose_error(&tool, &truth.pose);
+            let (pos_error, rot_error) = kvs_core::so3::pose_error(&tool, &truth.pose);
+            let rot_error = rot_error.norm();
             let st = *plant.state();
             let step = plant.step(&out.tau, self.dt);
             records.push(TickRecord {

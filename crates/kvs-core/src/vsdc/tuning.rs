@@ -19,7 +19,9 @@ use std::vec::Vec;
 
 use nalgebra::DMatrix;
 
-use super::{sq, BaseObservation, Dyn, Md, MotionModel, Vd, VsdcConfig, VsdcError};
+use super::axis::{AxisDyn, AxisKind, Md, Vd};
+use super::{BaseObservation, MotionModel, VsdcConfig, VsdcError};
+use crate::math::sq;
 
 /// What the fit found.
 #[derive(Clone, Debug, PartialEq)]
@@ -66,10 +68,10 @@ struct Pass {
 }
 
 /// The active state block: position model without the frozen oscillator parameters.
-fn active(d: &Dyn) -> usize {
+fn active(d: &AxisDyn) -> usize {
     match d.kind {
-        0 => 2,
-        _ => 3,
+        AxisKind::ConstantVelocity | AxisKind::Unused => 2,
+        AxisKind::Singer | AxisKind::Oscillator => 3,
     }
 }
 
@@ -80,7 +82,7 @@ fn block(m: &Md, n: usize) -> DMatrix<f64> {
 /// Kalman filter + RTS smoother over one axis. `q`, `r`: current noise. `x0` holds the frozen
 /// oscillator parameters in entries 3, 4.
 fn smooth(
-    d: &Dyn,
+    d: &AxisDyn,
     unit_qc: &Vd,
     init: &(Vd, Md),
     z: &[(f64, f64)],
@@ -94,7 +96,7 @@ fn smooth(
     let (mut xp, mut pp, mut phis, mut us) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut x = init.0;
     x[0] = z[0].1;
-    if d.kind == 2 {
+    if d.kind == AxisKind::Oscillator {
         x[2] = z[0].1;
     }
     let mut p = init.1;
@@ -108,10 +110,10 @@ fn smooth(
             let mut a = d.jacobian(&x);
             a[(1, 3)] = 0.0;
             a[(1, 4)] = 0.0;
-            let (phi, u) = Dyn::discretize(&a, unit_qc, dt);
+            let (phi, u) = AxisDyn::discretize(&a, unit_qc, dt);
             x = phi * x;
             // Keep the frozen parameters exactly.
-            if d.kind == 2 {
+            if d.kind == AxisKind::Oscillator {
                 x[3] = init.0[3];
                 x[4] = init.0[4];
             }
@@ -187,13 +189,13 @@ fn smooth(
 
 /// Model pieces for a candidate `(ω, ζ)` (oscillator) or the configured linear model, with unit
 /// acceleration noise.
-fn setup(cfg: &VsdcConfig, omega_zeta: Option<[f64; 2]>) -> (Dyn, Vd, (Vd, Md)) {
+fn setup(cfg: &VsdcConfig, omega_zeta: Option<[f64; 2]>) -> (AxisDyn, Vd, (Vd, Md)) {
     let mut model = cfg.model;
     if let (MotionModel::Oscillator { omega, zeta, .. }, Some([w, z])) = (&mut model, omega_zeta) {
         *omega = w;
         *zeta = z;
     }
-    let d = Dyn::new(&model);
+    let d = AxisDyn::new(&model);
     let mut unit = Vd::zeros();
     let mut x0 = Vd::zeros();
     let mut p0 = Md::zeros();

@@ -44,6 +44,11 @@
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
+mod law;
+mod targets;
+
+pub use law::{OptimalLaw, PlanReference, TickContext};
+
 use crate::dynamics::{coriolis_matrix, crba, gravity, rnea, rnea_rigid};
 use crate::qp::{QpConfig, QpData, QpError, QpPlanner, StepDynamics};
 use crate::{Data, Model};

@@ -1,0 +1,348 @@
+//! What the controller is configured with: the law, the limits, the modes, and the whole
+//! [`ControllerConfig`] with its validation and TOML form.
+
+use crate::dsc::DscConfig;
+use crate::kvs::{JacobianConfig, KvsGains, LawError, TailoredConfig};
+use crate::rdc::RdcConfig;
+use crate::vsdc::{VsdcConfig, VsdcError};
+use crate::wrist::WristError;
+
+/// The KVS law.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "std", serde(tag = "kind", rename_all = "snake_case"))]
+pub enum Law {
+    /// The generic Jacobian law (3) (any N; eye-in-hand camera).
+    Jacobian(JacobianConfig),
+    /// The tailored 6-DOF law (9) (spherical wrist).
+    Tailored(TailoredConfig),
+    /// The constrained-optimal law (10)–(13): J1..J3 (both joints of a planar arm) follow the
+    /// QP's plans with the state feedback (13), the wrist keeps the tailored law (feature `qp`;
+    /// the QP is solved outside the tick, see [`crate::optimal`]).
+    #[cfg(feature = "qp")]
+    Optimal {
+        /// The tailored law: J4..J6, and J1..J3 whenever no plan is usable.
+        tailored: TailoredConfig,
+        /// The planner and the feedback (13).
+        optimal: crate::optimal::OptimalConfig,
+    },
+}
+
+/// Joint velocity and position limit handling of `q̇_d`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "std", serde(default, deny_unknown_fields))]
+pub struct LimitConfig {
+    /// `q̇_d` is scaled (as a whole, keeping its direction) so no joint exceeds this fraction of
+    /// its velocity limit; in (0, 1].
+    pub velocity_fraction: f64,
+    /// Distance inside each position limit where the reference must stop (rad), ≥ 0.
+    pub position_margin: f64,
+    /// Velocity-damper rate (1/s), > 0: `q̇_d,i ≤ k (q_max − margin − q_i)`, and the same below,
+    /// so a joint slows down before its limit and never crosses it.
+    pub position_gain: f64,
+}
+
+impl Default for LimitConfig {
+    /// 90 % of the velocity limits; stop 2° inside the position limits at a 5 1/s damper.
+    fn default() -> Self {
+        Self {
+            velocity_fraction: 0.9,
+            position_margin: 2f64.to_radians(),
+            position_gain: 5.0,
+        }
+    }
+}
+
+/// Mode-machine settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "std", serde(default, deny_unknown_fields))]
+pub struct ModeConfig {
+    /// Engage as soon as the target estimate is valid (otherwise wait for
+    /// [`Controller::engage`]).
+    pub auto_engage: bool,
+    /// Approach → Track below this tool-to-target distance (m).
+    pub track_enter: f64,
+    /// Track → Approach above this distance (m), ≥ `track_enter`.
+    pub track_exit: f64,
+    /// Rate of the hold law (1/s), > 0.
+    pub hold_gain: f64,
+    /// The hold point is placed `stop_time · q̇` ahead when a hold starts (s), ≥ 0.
+    pub stop_time: f64,
+    /// A joint sample older than this (`t − stamp`) means the data is stale: SafeStop (s), > 0.
+    pub joint_timeout: f64,
+    /// Torque fraction of the limits in SafeStop, in (0, 1].
+    pub safe_torque_fraction: f64,
+    /// On engagement the law's output is blended in from the hold law over this time with a
+    /// smoothstep (s), ≥ 0, so the velocity reference does not step.
+    pub engage_ramp: f64,
+}
+
+impl Default for ModeConfig {
+    /// Auto-engage; track below 5 mm, approach again above 15 mm; hold at 5 1/s with 0.1 s of
+    /// look-ahead; joint data stale after 5 ms; half torque in SafeStop; a 0.8 s engagement
+    /// ramp (the estimate's velocity is still settling then; a shorter ramp clips J1 briefly).
+    fn default() -> Self {
+        Self {
+            auto_engage: true,
+            track_enter: 5e-3,
+            track_exit: 15e-3,
+            hold_gain: 5.0,
+            stop_time: 0.1,
+            joint_timeout: 5e-3,
+            safe_torque_fraction: 0.5,
+            engage_ramp: 0.8,
+        }
+    }
+}
+
+/// Everything the controller is configured with (N-independent: per-joint limits come from the
+/// model, and the RDC gains are accelerations, the same for every joint).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "std", serde(default, deny_unknown_fields))]
+pub struct ControllerConfig {
+    /// Nominal control period (s), > 0: DSC integrates with the measured tick interval, clamped
+    /// to [dt/2, 2 dt].
+    pub dt: f64,
+    /// KVS law.
+    pub law: Law,
+    /// KVS gains.
+    pub gains: KvsGains,
+    /// DSC.
+    pub dsc: DscConfig,
+    /// RDC.
+    pub rdc: RdcConfig,
+    /// Limit handling.
+    pub limits: LimitConfig,
+    /// Modes.
+    pub modes: ModeConfig,
+    /// The target estimator.
+    pub vsdc: VsdcConfig,
+    /// The laws' velocity feedforward is led by this much (s), ≥ 0 ([`TargetMotion::ahead`]);
+    /// about the DSC time constant plus the actuation delay cancels their lag.
+    pub lead: f64,
+}
+
+impl Default for ControllerConfig {
+    /// 1 kHz, the tailored law with the boundary-layer gains of [`KvsGains::default`], VSDC with
+    /// the hanging-pendulum position model ([`crate::vsdc::MotionModel::HANGING_PENDULUM`]) and the
+    /// swinging-rotation model, and the defaults of every other part.
+    fn default() -> Self {
+        Self {
+            dt: 1e-3,
+            law: Law::Tailored(TailoredConfig::default()),
+            gains: KvsGains::default(),
+            dsc: DscConfig::default(),
+            rdc: RdcConfig::default(),
+            limits: LimitConfig::default(),
+            modes: ModeConfig::default(),
+            vsdc: VsdcConfig {
+                model: crate::vsdc::MotionModel::HANGING_PENDULUM,
+                ..VsdcConfig::default()
+            },
+            lead: 0.016,
+        }
+    }
+}
+
+/// Why a controller cannot be built.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ControllerError {
+    /// A configuration field is out of range.
+    Config {
+        /// The field.
+        field: &'static str,
+        /// What is wrong.
+        reason: &'static str,
+    },
+    /// The estimator's configuration is invalid.
+    Vsdc(VsdcError),
+    /// The tailored law needs a 6-DOF arm with a spherical wrist.
+    Wrist(WristError),
+}
+
+impl core::fmt::Display for ControllerError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Config { field, reason } => write!(f, "controller config: {field}: {reason}"),
+            Self::Vsdc(e) => write!(f, "controller config: vsdc: {e}"),
+            Self::Wrist(e) => write!(f, "tailored law: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for ControllerError {}
+
+impl From<LawError> for ControllerError {
+    fn from(e: LawError) -> Self {
+        Self::Config {
+            field: e.field,
+            reason: e.reason,
+        }
+    }
+}
+
+pub(super) fn check(
+    ok: bool,
+    field: &'static str,
+    reason: &'static str,
+) -> Result<(), ControllerError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(ControllerError::Config { field, reason })
+    }
+}
+
+impl ControllerConfig {
+    /// The fraction of the torque limits a safe stop may use: the smaller of
+    /// `modes.safe_torque_fraction` and `rdc.torque_fraction` (the one home of that rule).
+    pub fn safe_torque_fraction(&self) -> f64 {
+        self.modes
+            .safe_torque_fraction
+            .min(self.rdc.torque_fraction)
+    }
+
+    /// Checks every field; the error names it.
+    pub fn validate(&self) -> Result<(), ControllerError> {
+        check(
+            self.dt.is_finite() && self.dt > 0.0 && self.dt <= 0.1,
+            "dt",
+            "must be in (0, 0.1] s",
+        )?;
+        match &self.law {
+            Law::Jacobian(j) => {
+                let d = &j.damping;
+                check(
+                    [d.epsilon, d.lambda_max, d.rank_tol]
+                        .iter()
+                        .all(|x| x.is_finite() && *x >= 0.0),
+                    "law.damping",
+                    "epsilon, lambda_max and rank_tol must be finite and >= 0",
+                )?;
+            }
+            Law::Tailored(t) => t.validate()?,
+            #[cfg(feature = "qp")]
+            Law::Optimal { tailored, optimal } => {
+                tailored.validate()?;
+                optimal.validate().map_err(|e| match e {
+                    crate::qp::QpError::Config { field, reason } => {
+                        ControllerError::Config { field, reason }
+                    }
+                    _ => ControllerError::Config {
+                        field: "law.optimal",
+                        reason: "invalid",
+                    },
+                })?;
+            }
+        }
+        self.gains.validate()?;
+        self.dsc.validate()?;
+        self.rdc.validate()?;
+        let l = &self.limits;
+        check(
+            l.velocity_fraction > 0.0 && l.velocity_fraction <= 1.0,
+            "limits.velocity_fraction",
+            "must be in (0, 1]",
+        )?;
+        check(
+            l.position_margin.is_finite() && l.position_margin >= 0.0,
+            "limits.position_margin",
+            "must be finite and >= 0 (rad)",
+        )?;
+        check(
+            l.position_gain.is_finite() && l.position_gain > 0.0,
+            "limits.position_gain",
+            "must be finite and > 0 (1/s)",
+        )?;
+        let m = &self.modes;
+        check(
+            m.track_enter.is_finite() && m.track_enter > 0.0,
+            "modes.track_enter",
+            "must be finite and > 0 (m)",
+        )?;
+        check(
+            m.track_exit.is_finite() && m.track_exit >= m.track_enter,
+            "modes.track_exit",
+            "must be finite and >= track_enter (m)",
+        )?;
+        check(
+            m.hold_gain.is_finite() && m.hold_gain > 0.0,
+            "modes.hold_gain",
+            "must be finite and > 0 (1/s)",
+        )?;
+        check(
+            m.stop_time.is_finite() && m.stop_time >= 0.0,
+            "modes.stop_time",
+            "must be finite and >= 0 (s)",
+        )?;
+        check(
+            m.joint_timeout.is_finite() && m.joint_timeout > 0.0,
+            "modes.joint_timeout",
+            "must be finite and > 0 (s)",
+        )?;
+        check(
+            m.safe_torque_fraction > 0.0 && m.safe_torque_fraction <= 1.0,
+            "modes.safe_torque_fraction",
+            "must be in (0, 1]",
+        )?;
+        check(
+            m.engage_ramp.is_finite() && m.engage_ramp >= 0.0,
+            "modes.engage_ramp",
+            "must be finite and >= 0 (s)",
+        )?;
+        check(
+            self.lead.is_finite() && (0.0..=0.2).contains(&self.lead),
+            "lead",
+            "must be in [0, 0.2] s",
+        )?;
+        self.vsdc.validate().map_err(ControllerError::Vsdc)
+    }
+}
+
+#[cfg(feature = "std")]
+mod toml_config {
+    use super::{ControllerConfig, ControllerError};
+    use std::string::{String, ToString};
+
+    /// Why a TOML configuration was not loaded.
+    #[derive(Clone, Debug, PartialEq)]
+    pub enum ConfigError {
+        /// Not valid TOML, or a key or type that the schema does not have (the message says
+        /// which and where).
+        Parse(String),
+        /// Parsed, but a value is out of range.
+        Invalid(ControllerError),
+    }
+
+    impl core::fmt::Display for ConfigError {
+        fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+            match self {
+                Self::Parse(m) => write!(f, "controller TOML: {m}"),
+                Self::Invalid(e) => write!(f, "{e}"),
+            }
+        }
+    }
+
+    impl std::error::Error for ConfigError {}
+
+    impl ControllerConfig {
+        /// Parses a TOML document (every key optional; missing keys take the defaults; unknown
+        /// keys are errors) and validates it.
+        pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+            let cfg: Self = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+            cfg.validate().map_err(ConfigError::Invalid)?;
+            Ok(cfg)
+        }
+
+        /// The configuration as a TOML document (every key written).
+        pub fn to_toml(&self) -> String {
+            // Serialising plain structs of numbers, bools and tagged enums cannot fail.
+            toml::to_string(self).unwrap_or_default()
+        }
+    }
+}
+#[cfg(feature = "std")]
+pub use toml_config::ConfigError;

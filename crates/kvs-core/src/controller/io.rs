@@ -1,0 +1,136 @@
+//! One tick's input and output, and the telemetry the output carries.
+
+use nalgebra::{SVector, Vector3};
+
+use super::modes::{ActiveLaw, Mode};
+use crate::kvs::LawReport;
+use crate::rdc::Clipping;
+use crate::vsdc::{CameraObservation, Estimate, Event, Status};
+
+type V<const N: usize> = SVector<f64, N>;
+
+/// One tick's input.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Input<const N: usize> {
+    /// Controller time now (s), monotonic.
+    pub t: f64,
+    /// Measured joint positions (rad, link side).
+    pub q: V<N>,
+    /// Measured joint velocities (rad/s).
+    pub qd: V<N>,
+    /// Time the joint sample was taken (s, same clock); `t` for a driver-clocked loop.
+    pub joint_stamp: f64,
+    /// A vision measurement that arrived since the last tick.
+    pub vision: Option<CameraObservation>,
+}
+
+/// Per-tick telemetry.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Telemetry<const N: usize> {
+    /// Mode after this tick.
+    pub mode: Mode,
+    /// Law that produced `q̇_d`.
+    pub law: ActiveLaw,
+    /// Engaged by the user (or auto-engage).
+    pub engaged: bool,
+    /// Estimated target − tool position, base frame (m) (zero without an estimate).
+    pub position_error: Vector3<f64>,
+    /// Estimated orientation error angle (rad).
+    pub orientation_error: f64,
+    /// The law's own report (errors it regulates, Jacobian damping, wrist flags).
+    pub kvs: LawReport,
+    /// The raw KVS output before limits (rad/s).
+    pub qd_kvs: V<N>,
+    /// The factor `q̇_d` was scaled by for the velocity limits (1: not scaled).
+    pub velocity_scale: f64,
+    /// Bit i set: joint i's reference was slowed by its position limit.
+    pub position_limited: u32,
+    /// Torque clipping and margins.
+    pub clipping: Clipping<N>,
+    /// Estimator status.
+    pub estimator: Status,
+    /// Time since the last fused capture (s).
+    pub staleness: f64,
+    /// What happened to this tick's vision measurement.
+    pub vision_event: Event,
+    /// Age of the joint sample (s).
+    pub joint_age: f64,
+    /// Ticks whose joint data was rejected (stale, non-finite, backwards), since construction.
+    pub bad_joint_ticks: u64,
+    /// Ticks since construction.
+    pub ticks: u64,
+    /// Vision measurements that arrived on ticks with bad joint data and were replaced, while
+    /// waiting for good joint data, by a newer one (since construction). A measurement on such
+    /// a tick is kept for the next good tick ([`Event::Deferred`]); only one is kept.
+    pub vision_superseded: u64,
+    /// The optimal law's plan this tick.
+    #[cfg(feature = "qp")]
+    pub plan: crate::optimal::PlanState,
+    /// Fused measurements that made no request: the predicted target's wrist point out of the
+    /// arm's reach (inverse kinematics) or at a singular `J_p`.
+    #[cfg(feature = "qp")]
+    pub plans_skipped: u64,
+    /// Plans requested and plans applied so far.
+    #[cfg(feature = "qp")]
+    pub plans: [u64; 2],
+}
+
+impl<const N: usize> Default for Telemetry<N> {
+    fn default() -> Self {
+        Self {
+            mode: Mode::Idle,
+            law: ActiveLaw::Hold,
+            engaged: false,
+            position_error: Vector3::zeros(),
+            orientation_error: 0.0,
+            kvs: LawReport::default(),
+            qd_kvs: V::zeros(),
+            velocity_scale: 1.0,
+            position_limited: 0,
+            clipping: Clipping::default(),
+            estimator: Status::Uninitialized,
+            staleness: f64::INFINITY,
+            vision_event: Event::None,
+            joint_age: 0.0,
+            bad_joint_ticks: 0,
+            ticks: 0,
+            vision_superseded: 0,
+            #[cfg(feature = "qp")]
+            plan: crate::optimal::PlanState::None,
+            #[cfg(feature = "qp")]
+            plans: [0; 2],
+            #[cfg(feature = "qp")]
+            plans_skipped: 0,
+        }
+    }
+}
+
+/// One tick's output.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Output<const N: usize> {
+    /// Torque command (N·m, link side), within the limits.
+    pub tau: V<N>,
+    /// Position reference `q_d` (rad).
+    pub q_d: V<N>,
+    /// Velocity reference `q̇_d` (rad/s).
+    pub qd_d: V<N>,
+    /// Acceleration reference `q̈_d` (rad/s²).
+    pub qdd_d: V<N>,
+    /// The target estimate at `t` (`None` only before the first tick).
+    pub estimate: Option<Estimate>,
+    /// Telemetry.
+    pub telemetry: Telemetry<N>,
+}
+
+impl<const N: usize> Default for Output<N> {
+    fn default() -> Self {
+        Self {
+            tau: V::zeros(),
+            q_d: V::zeros(),
+            qd_d: V::zeros(),
+            qdd_d: V::zeros(),
+            estimate: None,
+            telemetry: Telemetry::default(),
+        }
+    }
+}

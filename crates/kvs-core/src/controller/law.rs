@@ -1,0 +1,176 @@
+//! The active KVS law as one value: which law runs, with the geometry it was built for and,
+//! for the optimal law, its planning state.
+
+use nalgebra::{SVector, Vector3};
+
+use super::config::{ControllerError, Law};
+use super::modes::ActiveLaw;
+use crate::kvs::{
+    jacobian_law, tailored_law_with_arm_rates, CameraGeometry, JacobianConfig, KvsGains, LawReport,
+    TailoredConfig, TailoredGeometry, TargetMotion,
+};
+use crate::model::Model;
+use crate::vsdc::CameraMount;
+use crate::Data;
+
+/// The law the controller runs, with what it needs beyond its configuration.
+// The optimal law's state holds its plans and target samples in place (no allocation in the
+// core); it is the controller's largest part whichever way it is stored.
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Debug)]
+pub(super) enum LawState<const N: usize> {
+    /// The generic law (3) on an eye-in-hand camera.
+    Jacobian {
+        cfg: JacobianConfig,
+        camera: CameraGeometry,
+    },
+    /// The tailored law (9).
+    Tailored {
+        cfg: TailoredConfig,
+        geom: TailoredGeometry,
+    },
+    /// The constrained-optimal law: the plan drives the planned joints; the fallback law drives
+    /// the rest, and the planned joints whenever no plan is usable.
+    #[cfg(feature = "qp")]
+    Optimal {
+        tailored: TailoredConfig,
+        fallback: Fallback,
+        law: crate::optimal::OptimalLaw<N>,
+    },
+}
+
+/// The optimal law's fallback.
+#[cfg(feature = "qp")]
+#[derive(Clone, Copy, Debug)]
+pub(super) enum Fallback {
+    /// A 6-DOF arm with a spherical wrist: the tailored law (the wrist always).
+    Tailored(TailoredGeometry),
+    /// A planar 2-DOF arm: the generic law on the position features.
+    PlanarJacobian(CameraGeometry),
+}
+
+fn eye_in_hand(mount: &CameraMount, what: &'static str) -> Result<CameraGeometry, ControllerError> {
+    match mount {
+        CameraMount::EyeInHand { frame, mount } => Ok(CameraGeometry {
+            frame: *frame,
+            mount: *mount,
+        }),
+        CameraMount::Fixed(_) => Err(ControllerError::Config {
+            field: "law",
+            reason: what,
+        }),
+    }
+}
+
+impl<const N: usize> LawState<N> {
+    /// The law's state for `model` with the camera at `mount`; the error says why the law
+    /// cannot run on this arm.
+    pub(super) fn new(
+        law: &Law,
+        model: &Model<N>,
+        mount: &CameraMount,
+    ) -> Result<Self, ControllerError> {
+        match law {
+            Law::Tailored(cfg) => Ok(Self::Tailored {
+                cfg: *cfg,
+                geom: TailoredGeometry::new(model).map_err(ControllerError::Wrist)?,
+            }),
+            Law::Jacobian(cfg) => Ok(Self::Jacobian {
+                cfg: *cfg,
+                camera: eye_in_hand(
+                    mount,
+                    "the generic Jacobian law needs an eye-in-hand camera",
+                )?,
+            }),
+            #[cfg(feature = "qp")]
+            Law::Optimal { tailored, optimal } => {
+                // A 6-DOF arm plans J1..J3 and needs the spherical wrist; a planar 2-DOF arm
+                // plans both joints and falls back to the generic law on the position features.
+                let fallback = match crate::optimal::planned_joints(N) {
+                    Some(3) => Fallback::Tailored(
+                        TailoredGeometry::new(model).map_err(ControllerError::Wrist)?,
+                    ),
+                    Some(_) => Fallback::PlanarJacobian(eye_in_hand(
+                        mount,
+                        "the optimal law on a planar arm needs an eye-in-hand sensor",
+                    )?),
+                    None => {
+                        return Err(ControllerError::Config {
+                            field: "law",
+                            reason: "the optimal law needs a 6-DOF arm with a spherical wrist \
+                                     or a planar 2-DOF arm",
+                        })
+                    }
+                };
+                Ok(Self::Optimal {
+                    tailored: *tailored,
+                    fallback,
+                    law: crate::optimal::OptimalLaw::new(*optimal, model),
+                })
+            }
+        }
+    }
+
+    /// The name the telemetry reports for this law.
+    pub(super) fn active(&self) -> ActiveLaw {
+        match self {
+            Self::Jacobian { .. } => ActiveLaw::Jacobian,
+            Self::Tailored { .. } => ActiveLaw::Tailored,
+            #[cfg(feature = "qp")]
+            Self::Optimal { .. } => ActiveLaw::Optimal,
+        }
+    }
+
+    /// The tailored geometry, where the law has one.
+    #[cfg(feature = "qp")]
+    pub(super) fn tailored_geometry(&self) -> Option<&TailoredGeometry> {
+        match self {
+            Self::Tailored { geom, .. } => Some(geom),
+            #[cfg(feature = "qp")]
+            Self::Optimal {
+                fallback: Fallback::Tailored(geom),
+                ..
+            } => Some(geom),
+            _ => None,
+        }
+    }
+
+    /// The law's command `q̇_d` (rad/s) toward `target` at the measured `q` (forward kinematics
+    /// already in `data`). `arm_rates`: J1..J3's references when a plan drives them (the
+    /// tailored wrist's feedforward is taken against them, not against the tailored J1..J3
+    /// command, which is not applied then).
+    pub(super) fn command(
+        &self,
+        model: &Model<N>,
+        data: &Data<N>,
+        gains: &KvsGains,
+        target: &TargetMotion,
+        q: &SVector<f64, N>,
+        arm_rates: Option<&Vector3<f64>>,
+        qd_cmd: &mut SVector<f64, N>,
+    ) -> LawReport {
+        match self {
+            Self::Jacobian { cfg, camera } => {
+                jacobian_law(model, data, camera, cfg, gains, target, qd_cmd)
+            }
+            Self::Tailored { cfg, geom } => tailored_law_with_arm_rates(
+                model, data, geom, cfg, gains, target, q, arm_rates, qd_cmd,
+            ),
+            #[cfg(feature = "qp")]
+            Self::Optimal {
+                tailored, fallback, ..
+            } => match fallback {
+                Fallback::Tailored(geom) => tailored_law_with_arm_rates(
+                    model, data, geom, tailored, gains, target, q, arm_rates, qd_cmd,
+                ),
+                Fallback::PlanarJacobian(camera) => {
+                    let jc = JacobianConfig {
+                        features: crate::kvs::FeatureSet::Position,
+                        ..Default::default()
+                    };
+                    jacobian_law(model, data, camera, &jc, gains, target, qd_cmd)
+                }
+            },
+        }
+    }
+}

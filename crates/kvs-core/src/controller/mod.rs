@@ -1,0 +1,647 @@
+//! The 1 kHz cascade: VSDC → KVS → DSC → RDC, one [`Controller::update`] per tick.
+//!
+//! ```text
+//! Input {t, q, q̇, joint stamp, vision?} ─► joint-data check ─► VSDC (predict / fuse at capture)
+//!   ─► mode machine ─► KVS law (3), (9) or the optimal law's fallback, or the hold law
+//!   ─► velocity and position limits ─► (optimal: torque bound, plan + feedback (13))
+//!   ─► DSC (q_d, q̇_d, q̈_d) ─► RDC (RNEA + robust/PID) ─► torque limits ─► Output {τ, refs, telemetry}
+//! ```
+//!
+//! Modes ([`Mode`]): **Idle** (holding where it was, until [`Controller::engage`] or
+//! `auto_engage`), **Approach** (the law runs, error above `track_enter`), **Track** (error below
+//! it; back to Approach above `track_exit`), **Hold** (the estimate is not valid — vision lost
+//! for longer than the estimator's `restart_after` — the arm stops and holds, and resumes when
+//! the target is seen again), **SafeStop** (the joint data was stale, non-finite or went back in
+//! time: latched until [`Controller::engage`] is called again, because resuming motion by itself
+//! after a fault is what a cell's safety case forbids). While the estimate only coasts, the law
+//! runs on the prediction.
+//!
+//! In Idle, Hold and SafeStop the KVS law is replaced by `q̇_d = k_hold (q_hold − q)`, with the
+//! hold point placed `stop_time · q̇` ahead of the arm when the mode is entered, so the arm
+//! decelerates instead of reversing; DSC and RDC run as always. In SafeStop on stale data there is
+//! no feedback to use: the torque is the gravity torque at the last good joint state, clipped to
+//! [`ControllerConfig::safe_torque_fraction`] of the limits.
+//!
+//! **The output contract.** Every field of [`Output`] is written on every tick, whatever the
+//! mode, so what is logged does not depend on the caller's buffer. A vision measurement is never
+//! dropped silently: it is fused or rejected with a reason ([`Telemetry::vision_event`], the
+//! estimator's counters), or, on a tick whose joint data is bad, kept for the next good tick
+//! ([`crate::vsdc::Event::Deferred`]; a newer one replaces it and is counted in
+//! [`Telemetry::vision_superseded`]).
+//!
+//! **Time.** The tick's interval `dt` is the measured one, clamped to `[dt/2, 2 dt]` of the
+//! nominal [`ControllerConfig::dt`]; the DSC, RDC and the optimal law's torque bound use it. The
+//! optimal law's plans are laid out on the nominal period (their own grid, fixed when requested).
+//!
+//! Joint coordinates and torques are link side (the model's), in rad and N·m.
+//! Nothing here allocates; the controller is `Clone` and about 40 kB for 6 joints.
+
+mod config;
+mod io;
+mod law;
+mod limits;
+mod modes;
+
+#[cfg(feature = "std")]
+pub use config::ConfigError;
+pub use config::{ControllerConfig, ControllerError, Law, LimitConfig, ModeConfig};
+pub use io::{Input, Output, Telemetry};
+pub use modes::{ActiveLaw, Mode};
+
+use nalgebra::{SVector, Vector3};
+
+use config::check;
+use law::LawState;
+
+use crate::data::Data;
+use crate::dsc::{Dsc, GivenReference};
+use crate::dynamics::gravity;
+use crate::kinematics::{forward_kinematics, frame_pose};
+use crate::kvs::{KvsGains, LawReport, TargetMotion};
+use crate::model::{FrameId, Model};
+use crate::rdc::{clip_torque, Clipping, Rdc};
+use crate::vsdc::{CameraMount, CameraObservation, Estimate, Event, Vsdc};
+
+type V<const N: usize> = SVector<f64, N>;
+
+/// The cascade controller. Build once; call [`Controller::update`] every tick.
+#[derive(Clone, Debug)]
+pub struct Controller<const N: usize> {
+    model: Model<N>,
+    data: Data<N>,
+    cfg: ControllerConfig,
+    vsdc: Vsdc<N>,
+    law: LawState<N>,
+    dsc: Dsc<N>,
+    rdc: Rdc<N>,
+    torque_limits: [f64; N],
+    velocity_limits: [f64; N],
+    mode: Mode,
+    engaged: bool,
+    started: bool,
+    q_hold: V<N>,
+    last_t: f64,
+    last_stamp: f64,
+    good_q: V<N>,
+    good_qd: V<N>,
+    bad_joint_ticks: u64,
+    ticks: u64,
+    engaged_at: f64,
+    /// A measurement that arrived on a tick with bad joint data, for the next good tick.
+    pending_vision: Option<CameraObservation>,
+    vision_superseded: u64,
+}
+
+/// The joint-data check of one tick.
+#[derive(Clone, Copy, Debug)]
+struct JointCheck {
+    /// Finite, in time order and within the timeout.
+    fresh: bool,
+    /// Age of the sample (s; infinite when not finite).
+    age: f64,
+    /// The tick's interval (s): measured, clamped to `[dt/2, 2 dt]`.
+    dt: f64,
+}
+
+/// What the law stage produced.
+struct Command<const N: usize> {
+    qd: V<N>,
+    report: LawReport,
+    law: ActiveLaw,
+}
+
+impl<const N: usize> Controller<N> {
+    /// Builds the controller for `model` with the camera at `mount`.
+    pub fn new(
+        model: &Model<N>,
+        mount: CameraMount,
+        cfg: &ControllerConfig,
+    ) -> Result<Self, ControllerError> {
+        cfg.validate()?;
+        check(N <= 32, "model", "at most 32 joints")?;
+        let law = LawState::new(&cfg.law, model, &mount)?;
+        Ok(Self {
+            model: *model,
+            data: Data::new(model),
+            cfg: *cfg,
+            vsdc: Vsdc::new(cfg.vsdc, mount).map_err(ControllerError::Vsdc)?,
+            law,
+            dsc: Dsc::default(),
+            rdc: Rdc::default(),
+            torque_limits: model.link_torque_limits(),
+            velocity_limits: model.velocity_limits(),
+            mode: Mode::Idle,
+            engaged: false,
+            started: false,
+            q_hold: V::zeros(),
+            last_t: f64::NEG_INFINITY,
+            last_stamp: f64::NEG_INFINITY,
+            good_q: V::zeros(),
+            good_qd: V::zeros(),
+            bad_joint_ticks: 0,
+            ticks: 0,
+            engaged_at: f64::NEG_INFINITY,
+            pending_vision: None,
+            vision_superseded: 0,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ControllerConfig {
+        &self.cfg
+    }
+
+    /// The model.
+    pub fn model(&self) -> &Model<N> {
+        &self.model
+    }
+
+    /// The current mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// The VSDC.
+    pub fn vsdc(&self) -> &Vsdc<N> {
+        &self.vsdc
+    }
+
+    /// Replaces the KVS gains (e.g. from a tuning UI) after checking them.
+    pub fn set_gains(&mut self, gains: KvsGains) -> Result<(), ControllerError> {
+        gains.validate()?;
+        self.cfg.gains = gains;
+        Ok(())
+    }
+
+    /// Engages: the law starts as soon as the estimate is valid. Also clears a SafeStop.
+    pub fn engage(&mut self) {
+        self.engaged = true;
+        if self.mode == Mode::SafeStop {
+            self.mode = Mode::Idle;
+            self.rdc.reset();
+            if self.started {
+                self.dsc.anchor(&self.good_q, &self.good_qd);
+            }
+        }
+    }
+
+    /// Disengages: back to Idle, holding.
+    pub fn disengage(&mut self) {
+        self.engaged = false;
+        if self.mode != Mode::SafeStop {
+            self.enter_hold(Mode::Idle);
+        }
+    }
+
+    /// Forgets everything (estimator, references, mode, a kept measurement); the next tick
+    /// starts afresh.
+    pub fn reset(&mut self) {
+        self.vsdc.reset();
+        self.dsc = Dsc::default();
+        self.rdc.reset();
+        self.mode = Mode::Idle;
+        self.engaged = false;
+        self.started = false;
+        self.last_t = f64::NEG_INFINITY;
+        self.last_stamp = f64::NEG_INFINITY;
+        self.pending_vision = None;
+        #[cfg(feature = "qp")]
+        if let LawState::Optimal { law, .. } = &mut self.law {
+            law.reset();
+        }
+    }
+
+    fn enter_hold(&mut self, mode: Mode) {
+        self.q_hold = modes::hold_point(
+            &self.model,
+            &self.cfg.modes,
+            &self.cfg.limits,
+            &self.good_q,
+            &self.good_qd,
+        );
+        self.mode = mode;
+    }
+
+    /// One control tick: joint-data check → VSDC → modes → law → limits → DSC → RDC → output.
+    pub fn update(&mut self, inp: &Input<N>, out: &mut Output<N>) {
+        self.ticks += 1;
+        let joints = self.check_joints(inp);
+        if !joints.fresh {
+            self.stale_tick(inp, &joints, out);
+            return;
+        }
+        self.accept_joints(inp);
+        let est = self.estimate(inp);
+        forward_kinematics(&self.model, &mut self.data, &inp.q);
+        let tool = frame_pose(&self.model, &self.data, FrameId::Tool);
+        let valid = est.is_valid();
+        let (pos_err, rot_err) = if valid {
+            let (p, r) = crate::so3::pose_error(&tool, &est.pose());
+            (p, r.norm())
+        } else {
+            (Vector3::zeros(), 0.0)
+        };
+        self.step_mode(inp.t, valid, pos_err.norm());
+        let target = TargetMotion {
+            pose: est.pose(),
+            velocity: est.velocity,
+            angular_velocity: est.angular_velocity,
+            acceleration: est.acceleration,
+        }
+        .ahead(self.cfg.lead);
+        let plan_drives = self.plan_drives_arm(inp.t);
+        let mut cmd = self.command(inp, &target, plan_drives);
+        let qd_kvs = cmd.qd;
+        let limited = limits::apply(
+            &self.model,
+            &self.velocity_limits,
+            &self.cfg.limits,
+            &inp.q,
+            &mut cmd.qd,
+        );
+        let (plan, plan_ref) = self.plan(inp, &est, &joints, cmd.law, plan_drives, &mut cmd.qd);
+        let mut ff = V::<N>::zeros();
+        self.references(inp, &joints, &cmd.qd, plan_ref.as_ref(), &mut ff);
+        let mut clipping = self.rdc.compute_with_feedforward(
+            &self.model,
+            &mut self.data,
+            &self.cfg.rdc,
+            joints.dt,
+            &inp.q,
+            &inp.qd,
+            &self.dsc,
+            &ff,
+            &self.torque_limits,
+            &mut out.tau,
+        );
+        if self.mode == Mode::SafeStop {
+            // Fresh data again but latched: hold with the safe torque budget.
+            let frac = self.cfg.safe_torque_fraction();
+            clipping = clip_torque(&mut out.tau, &self.torque_limits, frac);
+        }
+        out.q_d = self.dsc.q;
+        out.qd_d = self.dsc.qd;
+        out.qdd_d = self.dsc.qdd;
+        out.estimate = Some(est);
+        out.telemetry = Telemetry {
+            law: cmd.law,
+            position_error: pos_err,
+            orientation_error: rot_err,
+            kvs: cmd.report,
+            qd_kvs,
+            velocity_scale: limited.scale,
+            position_limited: limited.position_limited,
+            ..self.telemetry(&est, joints.age, clipping, plan)
+        };
+    }
+
+    /// The safe-stop command at the last good joint state: gravity there (zero before any good
+    /// sample), clipped to [`ControllerConfig::safe_torque_fraction`], with the references at
+    /// the hold point and at rest. What a tick with bad joint data sends, and what a host sends
+    /// when it stops the loop.
+    pub fn safe_stop_command(&mut self, out: &mut Output<N>) -> Clipping<N> {
+        out.tau = if self.started {
+            *gravity(&self.model, &mut self.data, &self.good_q)
+        } else {
+            V::zeros()
+        };
+        let clipping = clip_torque(
+            &mut out.tau,
+            &self.torque_limits,
+            self.cfg.safe_torque_fraction(),
+        );
+        out.q_d = self.q_hold;
+        out.qd_d = V::zeros();
+        out.qdd_d = V::zeros();
+        clipping
+    }
+
+    /// Whether the joint sample is usable, its age, and the tick's interval.
+    fn check_joints(&mut self, inp: &Input<N>) -> JointCheck {
+        let finite = inp.t.is_finite()
+            && inp.joint_stamp.is_finite()
+            && inp.q.iter().all(|x| x.is_finite())
+            && inp.qd.iter().all(|x| x.is_finite());
+        let age = inp.t - inp.joint_stamp;
+        let timeout = self.cfg.modes.joint_timeout;
+        let fresh = finite
+            && inp.t > self.last_t
+            && inp.joint_stamp >= self.last_stamp
+            && (-timeout..=timeout).contains(&age);
+        let dt = if self.last_t.is_finite() && inp.t.is_finite() {
+            (inp.t - self.last_t).clamp(0.5 * self.cfg.dt, 2.0 * self.cfg.dt)
+        } else {
+            self.cfg.dt
+        };
+        if inp.t.is_finite() && inp.t > self.last_t {
+            self.last_t = inp.t;
+        }
+        JointCheck {
+            fresh,
+            age: if finite { age } else { f64::INFINITY },
+            dt,
+        }
+    }
+
+    /// A tick whose joint data is bad: SafeStop (latched), the safe-stop command, the estimate
+    /// advanced without the sample, and this tick's measurement kept for the next good tick.
+    fn stale_tick(&mut self, inp: &Input<N>, joints: &JointCheck, out: &mut Output<N>) {
+        self.bad_joint_ticks += 1;
+        if self.mode != Mode::SafeStop {
+            self.enter_hold(Mode::SafeStop);
+        }
+        let mut event = Event::None;
+        if let Some(v) = inp.vision {
+            if self.pending_vision.replace(v).is_some() {
+                self.vision_superseded += 1;
+            }
+            event = Event::Deferred;
+        }
+        let est = self.vsdc.predict(inp.t);
+        let clipping = self.safe_stop_command(out);
+        out.estimate = Some(est);
+        let mut tel = self.telemetry(&est, joints.age, clipping, Default::default());
+        tel.law = ActiveLaw::Gravity;
+        tel.vision_event = event;
+        out.telemetry = tel;
+    }
+
+    fn accept_joints(&mut self, inp: &Input<N>) {
+        self.last_stamp = inp.joint_stamp;
+        self.good_q = inp.q;
+        self.good_qd = inp.qd;
+        if !self.started {
+            self.started = true;
+            self.dsc.anchor(&inp.q, &inp.qd);
+            self.q_hold = inp.q;
+            if self.cfg.modes.auto_engage {
+                self.engaged = true;
+            }
+        }
+    }
+
+    /// VSDC: this tick's joint sample and measurements (one kept from a bad tick first).
+    fn estimate(&mut self, inp: &Input<N>) -> Estimate {
+        let (first, second) = match (self.pending_vision.take(), inp.vision) {
+            (Some(p), v) => (Some(p), v),
+            (None, v) => (v, None),
+        };
+        let est = self
+            .vsdc
+            .step(&self.model, &mut self.data, inp.t, &inp.q, first.as_ref());
+        match second {
+            Some(v) => self.vsdc.observe(&self.model, &mut self.data, &v),
+            None => est,
+        }
+    }
+
+    /// The mode machine on this tick's estimate validity and tool-to-target distance (m).
+    fn step_mode(&mut self, t: f64, valid: bool, dist: f64) {
+        let from = self.mode;
+        let Some(next) = modes::transition(from, self.engaged, valid, dist, &self.cfg.modes) else {
+            return;
+        };
+        if matches!(from, Mode::Approach | Mode::Track) && modes::starts_hold(next) {
+            self.enter_hold(next);
+        } else {
+            if next == Mode::Approach && matches!(from, Mode::Idle | Mode::Hold) {
+                self.engaged_at = t;
+            }
+            self.mode = next;
+        }
+    }
+
+    /// The KVS law in Approach and Track, the hold law otherwise, blended in after engagement;
+    /// a non-finite command (a degenerate estimate) is replaced by a hold.
+    fn command(&mut self, inp: &Input<N>, target: &TargetMotion, plan_drives: bool) -> Command<N> {
+        let m = self.cfg.modes;
+        let mut qd = V::<N>::zeros();
+        let mut report = LawReport::default();
+        let law = if matches!(self.mode, Mode::Approach | Mode::Track) {
+            // While a plan drives J1..J3 (or they rest for it), the wrist's feedforward is taken
+            // against their references (last tick's), not the tailored J1..J3 command.
+            let arm =
+                plan_drives.then(|| Vector3::new(self.dsc.qd[0], self.dsc.qd[1], self.dsc.qd[2]));
+            report = self.law.command(
+                &self.model,
+                &self.data,
+                &self.cfg.gains,
+                target,
+                &inp.q,
+                arm.as_ref(),
+                &mut qd,
+            );
+            self.law.active()
+        } else {
+            ActiveLaw::Hold
+        };
+        let hold = (self.q_hold - inp.q) * m.hold_gain;
+        if law == ActiveLaw::Hold {
+            qd = hold;
+        } else {
+            qd = modes::engage_blend(&m, inp.t - self.engaged_at, &qd, &hold);
+        }
+        if !qd.iter().all(|x| x.is_finite()) {
+            // A degenerate estimate must not reach the motors: hold instead.
+            self.enter_hold(Mode::Hold);
+            qd = (self.q_hold - inp.q) * m.hold_gain;
+        }
+        Command { qd, report, law }
+    }
+
+    /// Whether the optimal law's plan drives J1..J3 this tick (or they rest for it).
+    fn plan_drives_arm(&self, t: f64) -> bool {
+        match &self.law {
+            #[cfg(feature = "qp")]
+            LawState::Optimal { law, .. } => {
+                law.drives_arm(t, self.cfg.dt, self.cfg.modes.engage_ramp)
+            }
+            _ => {
+                let _ = t;
+                false
+            }
+        }
+    }
+
+    /// The optimal law's stage (nothing for the other laws): the torque bound on the joints
+    /// the QP does not drive, then the plan's reference for those it does.
+    #[cfg(feature = "qp")]
+    fn plan(
+        &mut self,
+        inp: &Input<N>,
+        est: &Estimate,
+        joints: &JointCheck,
+        active: ActiveLaw,
+        plan_drives: bool,
+        qd_cmd: &mut V<N>,
+    ) -> (PlanTelemetry, Option<GivenPlan>) {
+        let geom = self.law.tailored_geometry().copied();
+        let LawState::Optimal { law, .. } = &mut self.law else {
+            return (crate::optimal::PlanState::None, None);
+        };
+        let ctx = crate::optimal::TickContext {
+            model: &self.model,
+            rdc: &self.cfg.rdc,
+            dsc: &self.cfg.dsc,
+            torque_limits: &self.torque_limits,
+            velocity_limits: &self.velocity_limits,
+            plan_dt: self.cfg.dt,
+            engage_ramp: self.cfg.modes.engage_ramp,
+        };
+        let active = active == ActiveLaw::Optimal;
+        if active {
+            law.bound_accelerations(
+                &ctx,
+                &mut self.data,
+                &self.dsc,
+                plan_drives,
+                joints.dt,
+                &inp.q,
+                &inp.qd,
+                qd_cmd,
+            );
+        }
+        let (state, r) = law.step(
+            &ctx,
+            self.vsdc.estimator(),
+            geom.as_ref(),
+            inp.t,
+            &inp.q,
+            &inp.qd,
+            est,
+            active,
+        );
+        let given = r.map(|r| GivenPlan {
+            joints: r.joints,
+            q: r.q.into(),
+            qd: r.qd.into(),
+            qdd: r.qdd.into(),
+            qdd_ff: r.qdd_ff.into(),
+        });
+        (state, given)
+    }
+
+    #[cfg(not(feature = "qp"))]
+    fn plan(
+        &mut self,
+        _inp: &Input<N>,
+        _est: &Estimate,
+        _joints: &JointCheck,
+        _active: ActiveLaw,
+        _plan_drives: bool,
+        _qd_cmd: &mut V<N>,
+    ) -> (PlanTelemetry, Option<GivenPlan>) {
+        (NoPlan, None)
+    }
+
+    /// DSC: the references from the limited command (a plan's, with its feedback, for the
+    /// joints it drives), and RDC's feedforward `ff` (the plan's acceleration alone there).
+    fn references(
+        &mut self,
+        inp: &Input<N>,
+        joints: &JointCheck,
+        qd_cmd: &V<N>,
+        plan: Option<&GivenPlan>,
+        ff: &mut V<N>,
+    ) {
+        let given = plan.map(|r| GivenReference {
+            q: &r.q[..r.joints],
+            qd: &r.qd[..r.joints],
+            qdd: &r.qdd[..r.joints],
+        });
+        self.dsc
+            .step_with(&self.cfg.dsc, joints.dt, qd_cmd, &inp.q, given);
+        *ff = self.dsc.qdd;
+        if let Some(r) = plan {
+            for j in 0..r.joints.min(N) {
+                ff[j] = r.qdd_ff[j];
+            }
+        }
+    }
+
+    /// The telemetry every tick reports, with the law's part at its "no law" values.
+    fn telemetry(
+        &self,
+        est: &Estimate,
+        joint_age: f64,
+        clipping: Clipping<N>,
+        plan: PlanTelemetry,
+    ) -> Telemetry<N> {
+        #[cfg(not(feature = "qp"))]
+        let _ = plan;
+        Telemetry {
+            mode: self.mode,
+            law: ActiveLaw::Hold,
+            engaged: self.engaged,
+            position_error: Vector3::zeros(),
+            orientation_error: 0.0,
+            kvs: LawReport::default(),
+            qd_kvs: V::zeros(),
+            velocity_scale: 1.0,
+            position_limited: 0,
+            clipping,
+            estimator: est.status,
+            staleness: est.staleness,
+            vision_event: est.event,
+            joint_age,
+            bad_joint_ticks: self.bad_joint_ticks,
+            ticks: self.ticks,
+            vision_superseded: self.vision_superseded,
+            #[cfg(feature = "qp")]
+            plan,
+            #[cfg(feature = "qp")]
+            plans: match &self.law {
+                LawState::Optimal { law, .. } => law.counts(),
+                _ => [0; 2],
+            },
+            #[cfg(feature = "qp")]
+            plans_skipped: match &self.law {
+                LawState::Optimal { law, .. } => law.skipped(),
+                _ => 0,
+            },
+        }
+    }
+}
+
+/// The plan's reference for the joints it drives (the first `joints`), as the DSC takes it.
+#[derive(Clone, Copy, Debug)]
+struct GivenPlan {
+    joints: usize,
+    q: [f64; 3],
+    qd: [f64; 3],
+    /// With the feedback (13).
+    qdd: [f64; 3],
+    /// Without it: RDC's feedforward.
+    qdd_ff: [f64; 3],
+}
+
+#[cfg(feature = "qp")]
+type PlanTelemetry = crate::optimal::PlanState;
+
+/// Without the optimal law there is no plan.
+#[cfg(not(feature = "qp"))]
+#[derive(Clone, Copy, Debug, Default)]
+struct NoPlan;
+#[cfg(not(feature = "qp"))]
+type PlanTelemetry = NoPlan;
+
+#[cfg(feature = "qp")]
+impl<const N: usize> Controller<N> {
+    /// The plan request the last ticks made, if any (the optimal law; one per vision period).
+    /// Take it to a solver ([`crate::optimal::solve_request`]) and hand the reply back with
+    /// [`Controller::submit_plan`]; the tick itself never solves.
+    pub fn take_plan_request(&mut self) -> Option<crate::optimal::PlanRequest> {
+        match &mut self.law {
+            LawState::Optimal { law, .. } => law.take_request(),
+            _ => None,
+        }
+    }
+
+    /// Hands a plan back. It takes effect at its start time; an unsolved plan is ignored (the
+    /// previous plan runs on, shifted, then the fallback law).
+    pub fn submit_plan(&mut self, reply: &crate::optimal::PlanReply) {
+        if let LawState::Optimal { law, .. } = &mut self.law {
+            law.submit(reply);
+        }
+    }
+}

@@ -1,0 +1,465 @@
+//! The optimal law's side of the tick: the plans it requests and follows, the state feedback
+//! (13) around them, and the torque bound on the joints the QP does not drive.
+
+use nalgebra::{Matrix3, SVector};
+
+use super::targets::{arm_targets, planar_targets};
+use super::{
+    planned_joints, OptimalConfig, PlanModel, PlanReply, PlanRequest, PlanState, MAX_HORIZON,
+};
+use crate::dsc::{Dsc, DscConfig};
+use crate::dynamics::{coriolis_matrix, crba, gravity, rnea, rnea_rigid};
+use crate::kvs::TailoredGeometry;
+use crate::rdc::RdcConfig;
+use crate::vsdc::{Estimate, Event, TargetEstimator, TargetSample};
+use crate::{Data, Model};
+
+type V<const N: usize> = SVector<f64, N>;
+type V3 = SVector<f64, 3>;
+
+/// The plan's reference for the planned joints this tick: what the DSC takes for them instead
+/// of filtering the law's command.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlanReference {
+    /// Planned joints (the first `joints` entries are used).
+    pub joints: usize,
+    /// `q_d,b` (rad).
+    pub q: V3,
+    /// `q̇_d,b` (rad/s).
+    pub qd: V3,
+    /// `q̈_d,b` plus the state feedback (13): `q̈_d,b + k_p (q_d,b − q) + k_d (q̇_d,b − q̇)`.
+    pub qdd: V3,
+    /// `q̈_d,b` alone: RDC's feedforward.
+    pub qdd_ff: V3,
+}
+
+/// What the tick tells the optimal law about the controller around it.
+#[derive(Clone, Copy, Debug)]
+pub struct TickContext<'a, const N: usize> {
+    /// The model.
+    pub model: &'a Model<N>,
+    /// RDC's settings (its torque fraction and whether it adds friction).
+    pub rdc: &'a RdcConfig,
+    /// The DSC's settings.
+    pub dsc: &'a DscConfig,
+    /// Link-side torque limits (N·m).
+    pub torque_limits: &'a [f64; N],
+    /// Joint velocity limits (rad/s).
+    pub velocity_limits: &'a [f64; N],
+    /// The plans' step: the nominal control period (s). Plans are laid out on this grid,
+    /// whatever the measured tick interval.
+    pub plan_dt: f64,
+    /// The engagement ramp (s) ([`crate::controller::ModeConfig::engage_ramp`]).
+    pub engage_ramp: f64,
+}
+
+/// The optimal law's state in the controller: its requests and replies, the running and the
+/// next plan, and the counters the telemetry reports.
+#[derive(Clone, Debug)]
+pub struct OptimalLaw<const N: usize> {
+    cfg: OptimalConfig,
+    request: Option<PlanRequest>,
+    active: Option<PlanReply>,
+    next: Option<PlanReply>,
+    next_id: u64,
+    samples: [TargetSample; 2 * MAX_HORIZON + 1],
+    data3: Data<3>,
+    data_n: Data<N>,
+    requested: u64,
+    applied: u64,
+    /// A plan has run since the law last took over.
+    started: bool,
+    /// Measurements fused since the estimator last (re)started.
+    fused_in_track: u32,
+    /// Request failures: the target's wrist point out of reach (IK), or a singular `J_p`.
+    ik_failures: u64,
+}
+
+impl OptimalConfig {
+    /// The fraction of the planned joints' torque limits the QP plans to: the smaller of
+    /// `torque_fraction` and RDC's `torque_fraction`.
+    pub fn planned_torque_fraction(&self, rdc: &RdcConfig) -> f64 {
+        self.torque_fraction.min(rdc.torque_fraction)
+    }
+}
+
+impl<const N: usize> OptimalLaw<N> {
+    /// The law's state for `model`, with no plan.
+    pub fn new(cfg: OptimalConfig, model: &Model<N>) -> Self {
+        Self {
+            cfg,
+            request: None,
+            active: None,
+            next: None,
+            next_id: 0,
+            samples: [TargetSample::default(); 2 * MAX_HORIZON + 1],
+            data3: Data::new_empty(),
+            data_n: Data::new(model),
+            requested: 0,
+            applied: 0,
+            started: false,
+            fused_in_track: 0,
+            ik_failures: 0,
+        }
+    }
+
+    /// Forgets the plans (the counters are kept).
+    pub fn reset(&mut self) {
+        self.active = None;
+        self.next = None;
+        self.request = None;
+        self.started = false;
+        self.fused_in_track = 0;
+    }
+
+    /// Takes the request the last ticks made, if any.
+    pub fn take_request(&mut self) -> Option<PlanRequest> {
+        self.request.take()
+    }
+
+    /// Hands a plan back; an unsolved or empty plan is ignored.
+    pub fn submit(&mut self, reply: &PlanReply) {
+        if reply.solved && reply.n > 0 && reply.t0.is_finite() {
+            self.next = Some(*reply);
+        }
+    }
+
+    /// Plans requested and plans applied so far.
+    pub fn counts(&self) -> [u64; 2] {
+        [self.requested, self.applied]
+    }
+
+    /// Fused measurements that made no request (the target out of reach, or singular).
+    pub fn skipped(&self) -> u64 {
+        self.ik_failures
+    }
+
+    /// Whether the approach uses the fallback law while the estimate settles.
+    fn approach_while_settling(&self, engage_ramp: f64) -> bool {
+        self.cfg.approach_while_settling && engage_ramp > 0.0
+    }
+
+    /// Whether the planned joints follow a plan at `t` (as [`Self::step`] will decide) or rest
+    /// while the first plan is pending, rather than follow the fallback law.
+    pub fn drives_arm(&self, t: f64, plan_dt: f64, engage_ramp: f64) -> bool {
+        if !self.started {
+            return !self.approach_while_settling(engage_ramp);
+        }
+        let plan = match self.next {
+            Some(nx) if nx.t0 <= t + 0.5 * plan_dt => Some(nx),
+            _ => self.active,
+        };
+        plan.is_some_and(|a| t <= a.t0 + 2.0 * a.n as f64 * plan_dt)
+    }
+
+    /// Before the DSC: the planned joints come to rest while the first plan is pending; every
+    /// joint the QP is not driving this tick (the wrist always, the planned joints while the
+    /// fallback law drives them) has its velocity command limited so the DSC's acceleration
+    /// `(q̇_cmd − q̇_d) a / T` stays within a per-joint torque budget `(f τ̄_j − |G_j|) / M_jj`
+    /// (full model at the measured state), and then within every joint's budget through the
+    /// coupled `M q̈ + C q̇ + G` (one common factor): `f` is
+    /// [`OptimalConfig::wrist_torque_fraction`] for the wrist and the QP's torque fraction for
+    /// the planned joints. Without it the handover to the fallback law is a velocity step,
+    /// which the DSC turns into a torque spike. `plan_drives`: [`Self::drives_arm`] this tick;
+    /// `dsc`: the references before this tick's DSC step; `dt`: the tick's interval (s).
+    pub fn bound_accelerations(
+        &self,
+        ctx: &TickContext<'_, N>,
+        data: &mut Data<N>,
+        dsc: &Dsc<N>,
+        plan_drives: bool,
+        dt: f64,
+        q: &V<N>,
+        qd: &V<N>,
+        qd_cmd: &mut V<N>,
+    ) {
+        let planned = planned_joints(N).unwrap_or(0);
+        // While the first plan is pending: rest, or approach with the fallback law under the
+        // torque bound below (`approach_while_settling`, with an engagement ramp only).
+        if !self.started && !self.approach_while_settling(ctx.engage_ramp) {
+            for j in 0..planned {
+                qd_cmd[j] = 0.0;
+            }
+        }
+        let first = if plan_drives { planned } else { 0 };
+        if first >= N {
+            return;
+        }
+        let model = ctx.model;
+        let g = *gravity(model, data, q);
+        let mass = *crba(model, data, q);
+        // C q̇ + G, and the friction RDC adds.
+        let h = if ctx.rdc.friction {
+            *rnea(model, data, q, qd, &V::zeros())
+        } else {
+            *rnea_rigid(model, data, q, qd, &V::zeros())
+        };
+        let a = 1.0 - crate::math::exp(-dt / ctx.dsc.time_constant);
+        let arm_frac = self.cfg.planned_torque_fraction(ctx.rdc);
+        let frac = |j: usize| {
+            if j < planned {
+                arm_frac
+            } else {
+                self.cfg.wrist_torque_fraction
+            }
+        };
+        // Per joint first: the joint's own inertia and gravity.
+        for j in first..N {
+            let budget = (frac(j) * ctx.torque_limits[j] - g[j].abs()).max(0.0);
+            let acc = budget / mass[(j, j)].max(1e-9);
+            let dv = acc * dt / a;
+            qd_cmd[j] = qd_cmd[j].clamp(dsc.qd[j] - dv, dsc.qd[j] + dv);
+        }
+        // Then together, through the coupled inertia: the bounded joints' DSC accelerations
+        // scaled by one factor so that `M q̈ + C q̇ + G` stays within every joint's budget
+        // (the other joints at their last accelerations). A joint over its budget without
+        // them only limits them if they would push it further.
+        let acc_b = V::<N>::from_fn(|j, _| {
+            if j >= first {
+                (qd_cmd[j] - dsc.qd[j]) * a / dt
+            } else {
+                0.0
+            }
+        });
+        let acc_a = V::<N>::from_fn(|j, _| if j < first { dsc.qdd[j] } else { 0.0 });
+        let c = mass * acc_a + h;
+        let d = mass * acc_b;
+        // The rows of the bounded joints only: a plan's joints are the QP's (and RDC's
+        // headroom's) business, and letting them veto the wrist would freeze it whenever the
+        // plan uses its torque, and the camera on it would lose the target.
+        let scale =
+            crate::rdc::headroom_scale(&c, &d, first..N, |j| frac(j) * ctx.torque_limits[j]);
+        if scale < 1.0 {
+            for j in first..N {
+                qd_cmd[j] = dsc.qd[j] + (qd_cmd[j] - dsc.qd[j]) * scale;
+            }
+        }
+    }
+
+    /// The law's part of a tick at `t` with the measured `q`, `q̇`: promote a plan whose time
+    /// has come, request the next period's plan on a fused measurement, and return the plan's
+    /// reference with the feedback (13) for the planned joints, if a plan drives them.
+    /// `active_law`: the optimal law produced this tick's command (otherwise the plans are
+    /// dropped).
+    pub fn step(
+        &mut self,
+        ctx: &TickContext<'_, N>,
+        estimator: &TargetEstimator,
+        geom: Option<&TailoredGeometry>,
+        t: f64,
+        q: &V<N>,
+        qd: &V<N>,
+        est: &Estimate,
+        active_law: bool,
+    ) -> (PlanState, Option<PlanReference>) {
+        let dt = ctx.plan_dt;
+        let Some(nj) = planned_joints(N) else {
+            return (PlanState::None, None);
+        };
+        if !active_law {
+            self.active = None;
+            self.next = None;
+            self.started = false;
+            return (PlanState::None, None);
+        }
+        if let Some(nx) = self.next {
+            if nx.t0 <= t + 0.5 * dt {
+                self.active = Some(nx);
+                self.next = None;
+                self.applied += 1;
+                self.started = true;
+            }
+        }
+        // A plan per fused measurement only: while the estimator coasts, the previous plan runs
+        // on shifted and then the fallback law takes the planned joints (planning from the
+        // coasting prediction instead follows it out of the camera's view).
+        // Plans start once the estimate has settled on this track: an oscillator fitted to a
+        // handful of measurements can be tens of centimetres off, and a plan that acts on it
+        // at full torque moves the camera away from the target.
+        match est.event {
+            Event::Initialized => self.fused_in_track = 1,
+            Event::Fused => self.fused_in_track += 1,
+            _ => {}
+        }
+        let settled = self.fused_in_track >= self.cfg.settle_measurements.max(1);
+        if settled && matches!(est.event, Event::Fused | Event::Initialized) {
+            self.request_plan(ctx, estimator, geom, t, q, qd, nj);
+        }
+        let Some(a) = self.active else {
+            let state = if self.started {
+                PlanState::Fallback
+            } else {
+                PlanState::Pending
+            };
+            return (state, None);
+        };
+        if t > a.t0 + 2.0 * a.n as f64 * dt {
+            // More than a period past its end: the next plan is lost; the fallback law drives.
+            self.active = None;
+            return (PlanState::Fallback, None);
+        }
+        let (qb, qdb, qddb, past) = a.reference(t, dt);
+        let [kp, kd] = self.cfg.feedback;
+        let mut r = PlanReference {
+            joints: nj,
+            q: qb,
+            qd: qdb,
+            qdd: V3::zeros(),
+            qdd_ff: qddb,
+        };
+        for j in 0..nj {
+            r.qdd[j] = qddb[j] + kp * (qb[j] - q[j]) + kd * (qdb[j] - qd[j]);
+        }
+        let state = if past {
+            PlanState::Shifted
+        } else {
+            PlanState::Fresh
+        };
+        (state, Some(r))
+    }
+
+    /// Writes the request for a plan from `t`: continuing the running plan's reference (or
+    /// from the measured state without one), the reply arriving a solve time later while the
+    /// running plan, which lasts a whole period, covers the gap. The targets are the VSDC's
+    /// prediction in joint coordinates; `M`, `C`, `G` are the planned joints' model (12) at
+    /// the plan's start.
+    fn request_plan(
+        &mut self,
+        ctx: &TickContext<'_, N>,
+        estimator: &TargetEstimator,
+        geom: Option<&TailoredGeometry>,
+        t: f64,
+        q: &V<N>,
+        qd: &V<N>,
+        nj: usize,
+    ) {
+        let dt = ctx.plan_dt;
+        let model = ctx.model;
+        let n = self.cfg.qp.horizon;
+        let t0 = t;
+        let (q0, qd0) = match &self.active {
+            Some(a) if a.t0 + a.n as f64 * dt > t => {
+                let (q, qd, _, _) = a.reference(t0, dt);
+                (q, qd)
+            }
+            _ => (
+                V3::from_fn(|j, _| if j < nj { q[j] } else { 0.0 }),
+                V3::from_fn(|j, _| if j < nj { qd[j] } else { 0.0 }),
+            ),
+        };
+        let offset = ((t0 - t) / dt).round().max(0.0) as usize;
+        let m = (offset + n + 1).min(self.samples.len());
+        estimator.predict_trajectory(dt, &mut self.samples[..m]);
+        let mut req = PlanRequest {
+            id: self.next_id,
+            t0,
+            dt,
+            n,
+            joints: nj,
+            track_acceleration: self.cfg.track_target_acceleration,
+            relinearize: self.cfg.relinearize,
+            model: PlanModel::None,
+            friction: false,
+            q0,
+            qd0,
+            q_tgt: [V3::zeros(); MAX_HORIZON],
+            qd_tgt: [V3::zeros(); MAX_HORIZON],
+            mass: Matrix3::zeros(),
+            coriolis: Matrix3::zeros(),
+            gravity: V3::zeros(),
+            v_max: [0.0; 3],
+            tau_max: [0.0; 3],
+        };
+        let samples = &self.samples[offset..];
+        let ok = offset + n < m
+            && match geom {
+                Some(g) => arm_targets(model, g, samples, &q0, &mut req),
+                None => planar_targets(model, &mut self.data_n, samples, &q0, &mut req),
+            };
+        let dynamics = if !ok {
+            None
+        } else if nj == 3 {
+            self.arm_dynamics(model, q, &q0, &qd0, &mut req)
+        } else {
+            Some(self.planar_dynamics(model, &q0, &qd0, nj, &mut req))
+        };
+        let Some((mass, coriolis, grav)) = dynamics else {
+            self.ik_failures += 1;
+            return;
+        };
+        req.mass = mass;
+        req.coriolis = coriolis;
+        req.gravity = grav;
+        if ctx.rdc.friction {
+            // RDC adds the model's friction: viscous into C (exact along the plan), Coulomb at
+            // the start's velocity sign into G.
+            req.friction = true;
+            for j in 0..nj {
+                let d = model.joint(j).drive;
+                req.coriolis[(j, j)] += d.viscous;
+                req.gravity[j] += d.friction(qd0[j]) - d.viscous * qd0[j];
+            }
+        }
+        let frac = self.cfg.planned_torque_fraction(ctx.rdc);
+        for j in 0..nj {
+            req.v_max[j] = ctx.velocity_limits[j] * self.cfg.velocity_fraction;
+            req.tau_max[j] = ctx.torque_limits[j] * frac;
+        }
+        self.request = Some(req);
+        self.next_id += 1;
+        self.requested += 1;
+    }
+
+    /// `M`, `C`, `G` (12) of J1..J3 with the wrist frozen at its measured angles, at the plan's
+    /// start; the model goes into the request for the re-linearisation.
+    fn arm_dynamics(
+        &mut self,
+        model: &Model<N>,
+        q: &V<N>,
+        q0: &V3,
+        qd0: &V3,
+        req: &mut PlanRequest,
+    ) -> Option<(Matrix3<f64>, Matrix3<f64>, V3)> {
+        let tail = [q[3], q[4], q[5]];
+        let m3 = crate::reduced::freeze_tail::<N, 3>(model, &tail).ok()?;
+        req.model = PlanModel::Arm(m3);
+        Some((
+            *crba(&m3, &mut self.data3, q0),
+            *coriolis_matrix(&m3, &mut self.data3, q0, qd0),
+            *gravity(&m3, &mut self.data3, q0),
+        ))
+    }
+
+    /// `M`, `C`, `G` of the planar arm (its full model) at the plan's start, embedded in the
+    /// request's 3×3 (the unused third joint: unit mass, nothing else).
+    fn planar_dynamics(
+        &mut self,
+        model: &Model<N>,
+        q0: &V3,
+        qd0: &V3,
+        nj: usize,
+        req: &mut PlanRequest,
+    ) -> (Matrix3<f64>, Matrix3<f64>, V3) {
+        // The planar arm's own model, as a `Model<2>` (nothing frozen).
+        if let Ok(m2) = crate::reduced::freeze_tail::<N, 2>(model, &[]) {
+            req.model = PlanModel::Planar(m2);
+        }
+        let qn = V::<N>::from_fn(|j, _| q0[j.min(2)]);
+        let qdn = V::<N>::from_fn(|j, _| qd0[j.min(2)]);
+        let mm = *crba(model, &mut self.data_n, &qn);
+        let cc = *coriolis_matrix(model, &mut self.data_n, &qn, &qdn);
+        let gg = *gravity(model, &mut self.data_n, &qn);
+        let inside = |i: usize, j: usize| i < nj && j < nj;
+        (
+            Matrix3::from_fn(|i, j| {
+                if inside(i, j) {
+                    mm[(i, j)]
+                } else {
+                    f64::from(u8::from(i == j))
+                }
+            }),
+            Matrix3::from_fn(|i, j| if inside(i, j) { cc[(i, j)] } else { 0.0 }),
+            V3::from_fn(|j, _| if j < nj { gg[j] } else { 0.0 }),
+        )
+    }
+}

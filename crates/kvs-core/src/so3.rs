@@ -1,0 +1,156 @@
+//! SO(3) in one place: the cross-product matrix, the exponential and logarithm of rotations,
+//! the left Jacobian and its inverse, roll-pitch-yaw both ways, and the pose error every stage
+//! reports.
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::math::{asin, atan2, sincos, sqrt};
+use crate::spatial::Transform;
+
+/// The skew-symmetric cross-product matrix `[a]×` with `[a]× b = a × b`.
+#[inline]
+pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
+}
+
+/// Rotation matrix `exp([r]×)` of rotation vector `r`.
+pub fn rotation_exp(r: &Vector3<f64>) -> Matrix3<f64> {
+    let theta = r.norm();
+    if theta < 1e-12 {
+        return Matrix3::identity() + skew(r);
+    }
+    axis_angle(&(r / theta), theta)
+}
+
+/// Rotation vector `θu` of `r` (`|θu| ≤ π`).
+pub fn rotation_log(r: &Matrix3<f64>) -> Vector3<f64> {
+    let c = ((r.trace() - 1.0) * 0.5).clamp(-1.0, 1.0);
+    let w = Vector3::new(
+        r[(2, 1)] - r[(1, 2)],
+        r[(0, 2)] - r[(2, 0)],
+        r[(1, 0)] - r[(0, 1)],
+    );
+    let s = 0.5 * w.norm();
+    let theta = atan2(s, c);
+    if theta < 1e-6 {
+        return w * 0.5;
+    }
+    if c > -0.99 {
+        return w * (theta / (2.0 * s));
+    }
+    // Near π the antisymmetric part vanishes: take the axis from the symmetric part.
+    let b = (r + r.transpose()) * 0.5 - Matrix3::identity() * c;
+    let mut k = 0;
+    for i in 1..3 {
+        if b[(i, i)] > b[(k, k)] {
+            k = i;
+        }
+    }
+    let mut axis = Vector3::new(b[(0, k)], b[(1, k)], b[(2, k)]);
+    axis /= axis.norm();
+    if axis.dot(&w) < 0.0 {
+        axis = -axis;
+    }
+    axis * theta
+}
+
+/// Left Jacobian of SO(3): `d/dt exp(φ) = [J_l(φ) φ̇]× exp(φ)`.
+pub fn left_jacobian(phi: &Vector3<f64>) -> Matrix3<f64> {
+    let t2 = phi.norm_squared();
+    let k = skew(phi);
+    let (a, b) = if t2 < 1e-8 {
+        (0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0)
+    } else {
+        let t = sqrt(t2);
+        let (st, ct) = sincos(t);
+        ((1.0 - ct) / t2, (t - st) / (t2 * t))
+    };
+    Matrix3::identity() + k * a + k * k * b
+}
+
+/// Inverse of the left Jacobian of SO(3) at `r = θu`: `d r/dt = J_l⁻¹(r) ω` when `Ṙ = [ω]× R`.
+pub fn left_jacobian_inv(r: &Vector3<f64>) -> Matrix3<f64> {
+    let theta = r.norm();
+    let k = skew(r);
+    if theta < 1e-5 {
+        return Matrix3::identity() - k * 0.5 + k * k * (1.0 / 12.0);
+    }
+    let (s, c) = sincos(theta);
+    let coef = 1.0 / (theta * theta) - (1.0 + c) / (2.0 * theta * s);
+    Matrix3::identity() - k * 0.5 + k * k * coef
+}
+
+/// Rotation by `angle` (rad) about the unit `axis` (Rodrigues' formula).
+#[inline]
+pub fn axis_angle(axis: &Vector3<f64>, angle: f64) -> Matrix3<f64> {
+    let (s, c) = sincos(angle);
+    let t = 1.0 - c;
+    let (x, y, z) = (axis.x, axis.y, axis.z);
+    Matrix3::new(
+        t * x * x + c,
+        t * x * y - s * z,
+        t * x * z + s * y,
+        t * x * y + s * z,
+        t * y * y + c,
+        t * y * z - s * x,
+        t * x * z - s * y,
+        t * y * z + s * x,
+        t * z * z + c,
+    )
+}
+
+/// Rotation by `angle` (rad) about coordinate axis `k` (0 = x, 1 = y, 2 = z).
+#[inline]
+pub fn elementary_rotation(k: usize, angle: f64) -> Matrix3<f64> {
+    let (s, c) = sincos(angle);
+    let (i, j) = ((k + 1) % 3, (k + 2) % 3);
+    let mut r = Matrix3::identity();
+    r[(i, i)] = c;
+    r[(i, j)] = -s;
+    r[(j, i)] = s;
+    r[(j, j)] = c;
+    r
+}
+
+/// URDF roll-pitch-yaw (rad) to a rotation matrix, `Rz(y) Ry(p) Rx(r)`.
+pub fn rpy_to_matrix(rpy: [f64; 3]) -> Matrix3<f64> {
+    let (sr, cr) = sincos(rpy[0]);
+    let (sp, cp) = sincos(rpy[1]);
+    let (sy, cy) = sincos(rpy[2]);
+    Matrix3::new(
+        cy * cp,
+        cy * sp * sr - sy * cr,
+        cy * sp * cr + sy * sr,
+        sy * cp,
+        sy * sp * sr + cy * cr,
+        sy * sp * cr - cy * sr,
+        -sp,
+        cp * sr,
+        cp * cr,
+    )
+}
+
+/// Roll-pitch-yaw (rad) of a rotation matrix, inverse of [`rpy_to_matrix`].
+pub fn matrix_to_rpy(r: &Matrix3<f64>) -> [f64; 3] {
+    let pitch = asin((-r[(2, 0)]).clamp(-1.0, 1.0));
+    if r[(2, 0)].abs() < 1.0 - 1e-12 {
+        [
+            atan2(r[(2, 1)], r[(2, 2)]),
+            pitch,
+            atan2(r[(1, 0)], r[(0, 0)]),
+        ]
+    } else {
+        // Gimbal lock: put everything into roll.
+        [atan2(-r[(1, 2)], r[(1, 1)]), pitch, 0.0]
+    }
+}
+
+/// The error of `tool` against `target`, both base-frame poses: the position error
+/// `p_target − p_tool` (m, base frame) and the rotation error `log(R_target R_toolᵀ)` (rad,
+/// base frame; its norm is the angle between the two orientations).
+pub fn pose_error(tool: &Transform, target: &Transform) -> (Vector3<f64>, Vector3<f64>) {
+    (
+        target.trans - tool.trans,
+        rotation_log(&(target.rot * tool.rot.transpose())),
+    )
+}

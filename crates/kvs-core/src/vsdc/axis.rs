@@ -1,0 +1,385 @@
+//! The per-axis filter of the position (and the orientation chart): the constant-velocity,
+//! Singer and oscillator models, their discretisation and the scalar measurement update.
+
+use nalgebra::{SMatrix, SVector};
+
+use super::config::MotionModel;
+use crate::math::sq;
+
+/// Maximum state dimension of the per-axis filter.
+pub(super) const D: usize = 5;
+pub(super) type Vd = SVector<f64, D>;
+pub(super) type Md = SMatrix<f64, D, D>;
+
+/// One axis's filter: state and covariance, only the first `dim` entries used.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Axis {
+    pub(super) x: Vd,
+    pub(super) p: Md,
+}
+
+/// The orientation filter: an error state on SO(3) (`r`, `w`, `p`), or, with a swing model, a
+/// per-axis filter of the chart coordinates `φ` of `r = exp(φ) r_ref` (`chart`), from which
+/// `r`, `w` and the diagonal of `p` are derived.
+
+pub(super) fn empty_axis() -> Axis {
+    Axis {
+        x: Vd::zeros(),
+        p: Md::zeros(),
+    }
+}
+
+/// An axis started at `x0` (variance `var0`) with the priors of `model`.
+pub(super) fn init_axis(
+    model: &MotionModel,
+    x0: f64,
+    var0: f64,
+    vel_std: f64,
+    accel_std: f64,
+) -> Axis {
+    let mut ax = empty_axis();
+    ax.x[0] = x0;
+    ax.p[(0, 0)] = var0;
+    ax.p[(1, 1)] = vel_std * vel_std;
+    match *model {
+        MotionModel::ConstantVelocity { .. } | MotionModel::Pendulum { .. } => {}
+        MotionModel::Singer { .. } => ax.p[(2, 2)] = accel_std * accel_std,
+        MotionModel::Oscillator {
+            omega,
+            zeta,
+            omega_std,
+            zeta_std,
+            center_std,
+            ..
+        } => {
+            ax.x[2] = x0;
+            ax.p[(2, 2)] = center_std * center_std;
+            ax.x[3] = omega * omega;
+            ax.p[(3, 3)] = sq(2.0 * omega * omega_std);
+            ax.x[4] = 2.0 * zeta * omega;
+            ax.p[(4, 4)] = sq(2.0 * omega * zeta_std);
+        }
+    }
+    ax
+}
+
+/// Scalar measurement `z = x[0] + noise(var)` fused into one axis (`n` used states).
+pub(super) fn fuse_axis(ax: &mut Axis, nu: f64, var: f64, n: usize, dynm: &AxisDyn) {
+    let sk = ax.p[(0, 0)] + var;
+    let gain: Vd = ax.p.column(0) / sk;
+    ax.x += gain * nu;
+    let p0 = ax.p.row(0).into_owned();
+    ax.p -= gain * p0;
+    ax.p = (ax.p + ax.p.transpose()) * 0.5;
+    for i in n..D {
+        ax.x[i] = 0.0;
+    }
+    dynm.clamp(&mut ax.x);
+}
+
+/// Which per-axis model an [`AxisDyn`] runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum AxisKind {
+    /// White-noise acceleration, state `(p, v)`.
+    ConstantVelocity,
+    /// Exponentially correlated acceleration, state `(p, v, a)`.
+    Singer,
+    /// Damped oscillator with estimated centre, `ω²` and `2ζω`, state `(p, v, c, k, b)`.
+    Oscillator,
+    /// The pendulum model has its own state; the per-axis filters are unused.
+    Unused,
+}
+
+/// Per-axis model constants resolved once from the configuration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct AxisDyn {
+    pub(super) dim: usize,
+    pub(super) kind: AxisKind,
+    pub(super) alpha: f64,
+    pub(super) qc: Vd,
+    pub(super) k_range: [f64; 2],
+    pub(super) b_max: f64,
+}
+
+impl AxisDyn {
+    pub(super) fn new(m: &MotionModel) -> Self {
+        let mut qc = Vd::zeros();
+        match *m {
+            // The pendulum has its own state ([`Pend`]); the per-axis filters are unused.
+            MotionModel::Pendulum { .. } => Self {
+                dim: 2,
+                kind: AxisKind::Unused,
+                alpha: 0.0,
+                qc,
+                k_range: [0.0; 2],
+                b_max: 0.0,
+            },
+            MotionModel::ConstantVelocity { accel_psd } => {
+                qc[1] = accel_psd;
+                Self {
+                    dim: 2,
+                    kind: AxisKind::ConstantVelocity,
+                    alpha: 0.0,
+                    qc,
+                    k_range: [0.0; 2],
+                    b_max: 0.0,
+                }
+            }
+            MotionModel::Singer { accel_std, tau } => {
+                qc[2] = 2.0 * accel_std * accel_std / tau;
+                Self {
+                    dim: 3,
+                    kind: AxisKind::Singer,
+                    alpha: 1.0 / tau,
+                    qc,
+                    k_range: [0.0; 2],
+                    b_max: 0.0,
+                }
+            }
+            MotionModel::Oscillator {
+                accel_psd,
+                omega,
+                drift,
+                omega_range,
+                ..
+            } => {
+                qc[1] = accel_psd;
+                qc[2] = drift[2] * drift[2];
+                qc[3] = sq(2.0 * omega * drift[0]);
+                qc[4] = sq(2.0 * omega * drift[1]);
+                Self {
+                    dim: 5,
+                    kind: AxisKind::Oscillator,
+                    alpha: 0.0,
+                    qc,
+                    k_range: [
+                        omega_range[0] * omega_range[0],
+                        omega_range[1] * omega_range[1],
+                    ],
+                    b_max: 2.0 * omega_range[1],
+                }
+            }
+        }
+    }
+
+    #[inline]
+    pub(super) fn deriv(&self, x: &Vd) -> Vd {
+        let mut d = Vd::zeros();
+        d[0] = x[1];
+        match self.kind {
+            AxisKind::ConstantVelocity | AxisKind::Unused => {}
+            AxisKind::Singer => {
+                d[1] = x[2];
+                d[2] = -self.alpha * x[2];
+            }
+            AxisKind::Oscillator => d[1] = -x[3] * (x[0] - x[2]) - x[4] * x[1],
+        }
+        d
+    }
+
+    #[inline]
+    pub(super) fn accel(&self, x: &Vd) -> f64 {
+        match self.kind {
+            AxisKind::ConstantVelocity | AxisKind::Unused => 0.0,
+            AxisKind::Singer => x[2],
+            AxisKind::Oscillator => -x[3] * (x[0] - x[2]) - x[4] * x[1],
+        }
+    }
+
+    #[inline]
+    pub(super) fn jacobian(&self, x: &Vd) -> Md {
+        let mut a = Md::zeros();
+        a[(0, 1)] = 1.0;
+        match self.kind {
+            AxisKind::ConstantVelocity | AxisKind::Unused => {}
+            AxisKind::Singer => {
+                a[(1, 2)] = 1.0;
+                a[(2, 2)] = -self.alpha;
+            }
+            AxisKind::Oscillator => {
+                a[(1, 0)] = -x[3];
+                a[(1, 1)] = -x[4];
+                a[(1, 2)] = x[3];
+                a[(1, 3)] = -(x[0] - x[2]);
+                a[(1, 4)] = -x[1];
+            }
+        }
+        a
+    }
+
+    pub(super) fn clamp(&self, x: &mut Vd) {
+        if self.kind == AxisKind::Oscillator {
+            x[3] = x[3].clamp(self.k_range[0], self.k_range[1]);
+            x[4] = x[4].clamp(0.0, self.b_max);
+        }
+    }
+
+    /// The mean after `dt`: RK4 in substeps of at most `max_sub` (exact for the linear models up
+    /// to round-off), parameters clamped to their bounds.
+    pub(super) fn advance_mean(&self, x: &Vd, dt: f64, max_sub: f64) -> Vd {
+        let mut x = rk4(x, dt, max_sub, |x| self.deriv(x));
+        self.clamp(&mut x);
+        x
+    }
+
+    /// Propagates one axis by `dt ≥ 0`.
+    pub(super) fn predict(&self, ax: &mut Axis, dt: f64, max_sub: f64) {
+        if dt <= 0.0 {
+            return;
+        }
+        let a = self.jacobian(&ax.x);
+        ax.x = self.advance_mean(&ax.x, dt, max_sub);
+        cov_step::<D, 3>(&a, &self.qc, dt, &mut ax.p);
+    }
+
+    /// Covariance discretisation over `dt`: `Φ = exp(AΔ)` by its 4th-order series and
+    /// `Q = Q_c Δ + (A Q_c + Q_c Aᵀ) Δ²/2 + A Q_c Aᵀ Δ³/3` for diagonal `Q_c = diag(qc)`.
+    #[cfg(any(feature = "std", test))]
+    pub(super) fn discretize(a: &Md, qc: &Vd, dt: f64) -> (Md, Md) {
+        discretize_dense(a, qc, dt)
+    }
+}
+
+/// `Φ = exp(AΔ)` (series: second order where ‖AΔ‖ < 1e-2, fourth otherwise) and
+/// `Q = Q_c Δ + (A Q_c + Q_c Aᵀ) Δ²/2 + A Q_c Aᵀ Δ³/3` for diagonal `Q_c = diag(qc)`.
+pub(super) fn discretize_dense<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    qc: &SVector<f64, N>,
+    dt: f64,
+) -> (SMatrix<f64, N, N>, SMatrix<f64, N, N>) {
+    type M<const N: usize> = SMatrix<f64, N, N>;
+    {
+        let ad = a * dt;
+        let ad2 = ad * ad;
+        // At control-rate steps ‖AΔ‖ is ~1e-2: the second-order series is then exact to ~1e-7
+        // relative per step; longer steps (rewinds, gaps) take the fourth-order one.
+        let phi = if ad.amax() < 1e-2 {
+            M::<N>::identity() + ad + ad2 * 0.5
+        } else {
+            M::<N>::identity() + ad + ad2 * 0.5 + ad2 * ad * (1.0 / 6.0) + ad2 * ad2 * (1.0 / 24.0)
+        };
+        let qc = M::<N>::from_diagonal(qc);
+        let aq = a * qc;
+        let q = qc * dt
+            + (aq + aq.transpose()) * (0.5 * dt * dt)
+            + aq * a.transpose() * (dt * dt * dt / 3.0);
+        (phi, q)
+    }
+}
+
+/// The mean after `dt` by RK4 in substeps of at most `max_sub` (exact for the linear models up
+/// to round-off).
+pub(super) fn rk4<const N: usize>(
+    x: &SVector<f64, N>,
+    dt: f64,
+    max_sub: f64,
+    f: impl Fn(&SVector<f64, N>) -> SVector<f64, N>,
+) -> SVector<f64, N> {
+    let n = substeps(dt, max_sub);
+    let h = dt / n as f64;
+    let mut x = *x;
+    for _ in 0..n {
+        let k1 = f(&x);
+        let k2 = f(&(x + k1 * (0.5 * h)));
+        let k3 = f(&(x + k2 * (0.5 * h)));
+        let k4 = f(&(x + k3 * h));
+        x += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
+    }
+    x
+}
+
+/// `P ← Φ P Φᵀ + Q` over `dt` for a model whose `A` has non-zero rows only in `0..K`. At
+/// control-rate steps (‖AΔ‖ < 1e-2), `Φ − I = E = AΔ + (AΔ)²/2` has them too (second order is
+/// exact to ~1e-7 there) and `Φ P Φᵀ = P + [EP; 0] + [EP; 0]ᵀ + [[E P Eᵀ, 0], [0, 0]]`, a
+/// fraction of the dense products; `Q` likewise. Longer steps take the dense series.
+pub(super) fn cov_step<const N: usize, const K: usize>(
+    a: &SMatrix<f64, N, N>,
+    qc: &SVector<f64, N>,
+    dt: f64,
+    p: &mut SMatrix<f64, N, N>,
+) {
+    let ad = a * dt;
+    if ad.amax() >= 1e-2 {
+        let (phi, q) = discretize_dense(a, qc, dt);
+        let np = phi * *p * phi.transpose() + q;
+        *p = (np + np.transpose()) * 0.5;
+        return;
+    }
+    let ak: SMatrix<f64, K, N> = ad.fixed_rows::<K>(0).into_owned();
+    let e: SMatrix<f64, K, N> = ak + ak.fixed_columns::<K>(0) * ak * 0.5;
+    let w: SMatrix<f64, K, N> = e * *p;
+    let mut aqc = ak;
+    for c in 0..N {
+        let q = qc[c];
+        for r in 0..K {
+            aqc[(r, c)] *= q;
+        }
+    }
+    let top: SMatrix<f64, K, N> = w + aqc * (0.5 * dt);
+    let corner: SMatrix<f64, K, K> = w * e.transpose() + aqc * ak.transpose() * (dt / 3.0);
+    for c in 0..N {
+        p[(c, c)] += qc[c] * dt;
+    }
+    for r in 0..K {
+        for c in 0..N {
+            p[(r, c)] += top[(r, c)];
+            p[(c, r)] += top[(r, c)];
+        }
+        for c in 0..K {
+            p[(r, c)] += corner[(r, c)];
+        }
+    }
+    *p = (*p + p.transpose()) * 0.5;
+}
+
+#[inline]
+fn substeps(dt: f64, max_sub: f64) -> usize {
+    let r = (dt / max_sub).min(1.0e6);
+    let n = r as usize;
+    if (n as f64) < r {
+        n + 1
+    } else {
+        n.max(1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The structured control-rate covariance step equals the dense `Φ P Φᵀ + Q` for every
+    /// model (to the truncation of the series at ‖AΔ‖ < 1e-2).
+    #[test]
+    pub(super) fn structured_covariance_step_matches_the_dense_one() {
+        for m in [
+            MotionModel::ConstantVelocity { accel_psd: 0.3 },
+            MotionModel::Singer {
+                accel_std: 2.0,
+                tau: 0.4,
+            },
+            MotionModel::SWING_OSCILLATOR,
+        ] {
+            let d = AxisDyn::new(&m);
+            let mut ax = init_axis(&m, 0.2, 1e-4, 0.5, 2.0);
+            ax.x[1] = 0.3;
+            if d.kind == AxisKind::Oscillator {
+                ax.x[2] = 0.1;
+            }
+            for i in 0..D {
+                for j in 0..D {
+                    ax.p[(i, j)] +=
+                        1e-5 * ((i * 3 + j * 5) % 7) as f64 * if i == j { 3.0 } else { 0.1 };
+                }
+            }
+            ax.p = (ax.p + ax.p.transpose()) * 0.5;
+            let dt = 1e-3;
+            let a = d.jacobian(&ax.x);
+            let (phi, q) = AxisDyn::discretize(&a, &d.qc, dt);
+            let dense = phi * ax.p * phi.transpose() + q;
+            let mut fast = ax;
+            d.predict(&mut fast, dt, 0.005);
+            let err = (fast.p - dense).amax() / dense.amax();
+            assert!(err < 1e-6, "{m:?}: relative difference {err:e}");
+        }
+    }
+}

@@ -1,0 +1,439 @@
+//! The estimator's configuration: motion models, orientation settings, validation.
+
+/// Position motion model (per base axis).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(
+    feature = "std",
+    serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)
+)]
+pub enum MotionModel {
+    /// Constant velocity driven by white acceleration of power spectral density `accel_psd`
+    /// (m²/s³).
+    ConstantVelocity {
+        /// Acceleration PSD (m²/s³).
+        accel_psd: f64,
+    },
+    /// Singer model: acceleration is a first-order Gauss–Markov process with standard deviation
+    /// `accel_std` (m/s²) and correlation time `tau` (s).
+    Singer {
+        /// Stationary acceleration standard deviation (m/s²).
+        accel_std: f64,
+        /// Correlation time (s).
+        tau: f64,
+    },
+    /// Damped oscillator with estimated centre, frequency and damping.
+    Oscillator {
+        /// Residual acceleration PSD (m²/s³): what the oscillator does not explain.
+        accel_psd: f64,
+        /// Prior natural frequency ω (rad/s).
+        omega: f64,
+        /// Prior damping ratio ζ (1).
+        zeta: f64,
+        /// Prior standard deviation of ω (rad/s).
+        omega_std: f64,
+        /// Prior standard deviation of ζ (1).
+        zeta_std: f64,
+        /// Prior standard deviation of the centre about the first measurement (m).
+        center_std: f64,
+        /// Random-walk drift of ω (rad/s per √s) and of ζ (per √s), and of the centre (m/√s).
+        drift: [f64; 3],
+        /// Bounds on the estimated ω (rad/s).
+        omega_range: [f64; 2],
+    },
+    /// A point on a hanging pendulum (a workpiece on an overhead conveyor): swing angles `θ_x`
+    /// (about the base x axis) and `θ_y` (about y) with `θ̈ = −ω² sin θ − 2ζω θ̇` each, and the
+    /// pivot, the pivot-to-point distance, ω² and 2ζω estimated — an EKF over 10 states, with the
+    /// position `pivot + ℓ R_x(θ_x) R_y(θ_y) (0, 0, −1)` measured. Unlike the per-axis
+    /// oscillator it represents the harmonics of a large swing (the `sin θ` of the horizontal
+    /// motion, the doubled frequency of the vertical one) exactly.
+    Pendulum {
+        /// Unmodelled angular acceleration PSD (rad²/s³).
+        ang_accel_psd: f64,
+        /// Prior natural frequency ω (rad/s); the prior distance is `gravity / ω²`.
+        omega: f64,
+        /// Prior standard deviation of ω (rad/s).
+        omega_std: f64,
+        /// Prior damping ratio ζ.
+        zeta: f64,
+        /// Prior standard deviation of ζ.
+        zeta_std: f64,
+        /// Prior standard deviation of the pivot-to-point distance (m).
+        length_std: f64,
+        /// Prior standard deviation of the swing angles at the first measurement (rad).
+        angle_std: f64,
+        /// Random-walk drift of the pivot (m/√s), of ω (rad/s per √s) and of ζ (per √s).
+        drift: [f64; 3],
+        /// Bounds on the estimated ω (rad/s).
+        omega_range: [f64; 2],
+        /// Gravity (m/s²), for the prior distance.
+        gravity: f64,
+    },
+}
+
+impl MotionModel {
+    /// The hanging workpiece as a [`Self::Pendulum`]: ω ≈ 3 rad/s (about 1.1 m), lightly
+    /// damped.
+    pub const HANGING_PENDULUM: Self = Self::Pendulum {
+        ang_accel_psd: 1e-3,
+        omega: 3.0,
+        omega_std: 1.0,
+        zeta: 0.02,
+        zeta_std: 0.05,
+        length_std: 0.5,
+        angle_std: 0.4,
+        drift: [1e-3, 2e-3, 1e-3],
+        omega_range: [0.5, 20.0],
+        gravity: 9.80665,
+    };
+
+    /// The swinging workpiece as a per-axis [`Self::Oscillator`] of a pendulum's frequency
+    /// (ω ≈ 3 rad/s, about 1 m), lightly damped.
+    pub const SWING_OSCILLATOR: Self = Self::Oscillator {
+        accel_psd: 0.01,
+        omega: 3.0,
+        zeta: 0.02,
+        omega_std: 3.0,
+        zeta_std: 0.05,
+        center_std: 0.3,
+        drift: [0.02, 0.002, 0.002],
+        omega_range: [0.3, 20.0],
+    };
+
+    /// Size of the per-axis state (2, 3 or 5), or of the whole state for the pendulum (10).
+    pub fn state_dim(&self) -> usize {
+        match self {
+            Self::ConstantVelocity { .. } => 2,
+            Self::Singer { .. } => 3,
+            Self::Oscillator { .. } => 5,
+            Self::Pendulum { .. } => super::pendulum::PD,
+        }
+    }
+}
+
+/// Orientation estimation settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "std", serde(default, deny_unknown_fields))]
+pub struct OrientationConfig {
+    /// Angular acceleration PSD (rad²/s³).
+    pub ang_accel_psd: f64,
+    /// Measurement noise of the orientation, per axis (rad).
+    pub meas_std: f64,
+    /// Prior angular velocity standard deviation (rad/s).
+    pub init_ang_vel_std: f64,
+    /// Mahalanobis² gate (3 DOF).
+    pub gate: f64,
+    /// `None`: constant angular velocity on SO(3) (an error-state filter, driven by
+    /// `ang_accel_psd`). `Some(model)`: the rotation vector `φ` of `R = exp(φ) R_ref` in a world
+    /// chart about a reference orientation is filtered per axis with this model (units rad
+    /// instead of m) — the [`MotionModel::Oscillator`] follows a swinging workpiece's rotation,
+    /// which a constant angular velocity cannot. The chart is re-centred when its estimated
+    /// centre drifts beyond 0.3 rad.
+    pub swing: Option<MotionModel>,
+}
+
+impl OrientationConfig {
+    /// The swinging workpiece's rotation: an oscillator per chart axis (ω ≈ 3 rad/s prior).
+    pub const SWING: MotionModel = MotionModel::Oscillator {
+        accel_psd: 0.02,
+        omega: 3.0,
+        zeta: 0.02,
+        omega_std: 3.0,
+        zeta_std: 0.05,
+        center_std: 0.3,
+        drift: [0.02, 0.002, 0.01],
+        omega_range: [0.3, 20.0],
+    };
+}
+
+impl Default for OrientationConfig {
+    /// 0.2° measurement noise, the [`Self::SWING`] oscillator.
+    fn default() -> Self {
+        Self {
+            ang_accel_psd: 0.05,
+            meas_std: 0.2f64.to_radians(),
+            init_ang_vel_std: 0.5,
+            gate: 16.27,
+            swing: Some(Self::SWING),
+        }
+    }
+}
+
+/// Estimator configuration. All times in seconds, lengths in metres.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "std", serde(default, deny_unknown_fields))]
+pub struct VsdcConfig {
+    /// Position motion model.
+    pub model: MotionModel,
+    /// Position measurement noise (m), per **camera** axis (stereo depth is usually worse).
+    pub meas_pos_std: [f64; 3],
+    /// Prior velocity standard deviation (m/s).
+    pub init_vel_std: f64,
+    /// Prior acceleration standard deviation (m/s², Singer).
+    pub init_accel_std: f64,
+    /// Orientation estimation; `None` for a point target (e.g. the planar arm's PSD).
+    pub orientation: Option<OrientationConfig>,
+    /// Mahalanobis² gate of the position innovation (3 DOF; 16.27 = 99.9 %).
+    pub gate: f64,
+    /// Consecutive gated measurements after which the filter restarts.
+    pub max_outliers: u32,
+    /// A measurement older than this when it arrives is rejected (s): also the span of the
+    /// joint-state history [`Vsdc`] needs.
+    pub max_latency: f64,
+    /// Tolerance on capture times after "now" (clock jitter) (s).
+    pub future_tolerance: f64,
+    /// Without a fused measurement for this long the status is [`Status::Coasting`] (s).
+    pub stale_after: f64,
+    /// Without one for this long the filter is [`Status::Lost`] and restarts on the next (s).
+    pub restart_after: f64,
+    /// Largest RK4 substep of the mean (s).
+    pub max_substep: f64,
+}
+
+impl Default for VsdcConfig {
+    fn default() -> Self {
+        Self {
+            model: MotionModel::SWING_OSCILLATOR,
+            meas_pos_std: [1e-3; 3],
+            init_vel_std: 1.0,
+            init_accel_std: 5.0,
+            orientation: Some(OrientationConfig::default()),
+            gate: 16.27,
+            max_outliers: 5,
+            max_latency: 0.2,
+            future_tolerance: 1e-4,
+            stale_after: 0.1,
+            restart_after: 1.0,
+            max_substep: 0.005,
+        }
+    }
+}
+
+/// A configuration field out of range.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct VsdcError {
+    /// The field.
+    pub field: &'static str,
+    /// What is wrong.
+    pub reason: &'static str,
+}
+
+impl core::fmt::Display for VsdcError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "vsdc config: {}: {}", self.field, self.reason)
+    }
+}
+
+impl core::error::Error for VsdcError {}
+
+pub(super) fn check(ok: bool, field: &'static str, reason: &'static str) -> Result<(), VsdcError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(VsdcError { field, reason })
+    }
+}
+
+pub(super) fn pos(x: f64) -> bool {
+    x.is_finite() && x > 0.0
+}
+
+pub(super) fn nonneg(x: f64) -> bool {
+    x.is_finite() && x >= 0.0
+}
+
+impl VsdcConfig {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), VsdcError> {
+        validate_model(&self.model)?;
+        if let Some(o) = &self.orientation {
+            if let Some(m) = &o.swing {
+                validate_model(m).map_err(|e| VsdcError {
+                    field: "orientation.swing",
+                    reason: e.reason,
+                })?;
+            }
+        }
+        self.validate_rest()
+    }
+
+    fn validate_rest(&self) -> Result<(), VsdcError> {
+        check(
+            self.meas_pos_std.iter().all(|&s| pos(s)),
+            "meas_pos_std",
+            "must be finite and > 0",
+        )?;
+        check(
+            pos(self.init_vel_std),
+            "init_vel_std",
+            "must be finite and > 0",
+        )?;
+        check(
+            pos(self.init_accel_std),
+            "init_accel_std",
+            "must be finite and > 0",
+        )?;
+        if let Some(o) = &self.orientation {
+            check(
+                nonneg(o.ang_accel_psd),
+                "orientation.ang_accel_psd",
+                "must be finite and >= 0",
+            )?;
+            check(
+                pos(o.meas_std),
+                "orientation.meas_std",
+                "must be finite and > 0",
+            )?;
+            check(
+                pos(o.init_ang_vel_std),
+                "orientation.init_ang_vel_std",
+                "must be finite and > 0",
+            )?;
+            check(pos(o.gate), "orientation.gate", "must be finite and > 0")?;
+        }
+        check(pos(self.gate), "gate", "must be finite and > 0")?;
+        check(self.max_outliers >= 1, "max_outliers", "must be >= 1")?;
+        check(
+            pos(self.max_latency),
+            "max_latency",
+            "must be finite and > 0",
+        )?;
+        check(
+            nonneg(self.future_tolerance),
+            "future_tolerance",
+            "must be finite and >= 0",
+        )?;
+        check(
+            pos(self.stale_after),
+            "stale_after",
+            "must be finite and > 0",
+        )?;
+        check(
+            pos(self.restart_after) && self.restart_after >= self.stale_after,
+            "restart_after",
+            "must be finite and >= stale_after",
+        )?;
+        check(
+            pos(self.max_substep),
+            "max_substep",
+            "must be finite and > 0",
+        )?;
+        Ok(())
+    }
+}
+
+/// The prior frequency and damping of the oscillating models.
+fn check_frequency(
+    omega: f64,
+    zeta: f64,
+    omega_std: f64,
+    zeta_std: f64,
+    omega_range: [f64; 2],
+) -> Result<(), VsdcError> {
+    check(
+        pos(omega_range[0]) && pos(omega_range[1]) && omega_range[0] < omega_range[1],
+        "model.omega_range",
+        "must be finite, > 0 and increasing",
+    )?;
+    check(
+        omega >= omega_range[0] && omega <= omega_range[1],
+        "model.omega",
+        "must lie in omega_range",
+    )?;
+    check(
+        nonneg(zeta) && zeta < 1.0,
+        "model.zeta",
+        "must be in [0, 1)",
+    )?;
+    check(
+        nonneg(omega_std),
+        "model.omega_std",
+        "must be finite and >= 0",
+    )?;
+    check(
+        nonneg(zeta_std),
+        "model.zeta_std",
+        "must be finite and >= 0",
+    )
+}
+
+fn validate_model(m: &MotionModel) -> Result<(), VsdcError> {
+    if let MotionModel::Pendulum {
+        ang_accel_psd,
+        omega,
+        omega_std,
+        zeta,
+        zeta_std,
+        length_std,
+        angle_std,
+        drift,
+        omega_range,
+        gravity,
+    } = *m
+    {
+        check(
+            nonneg(ang_accel_psd),
+            "model.ang_accel_psd",
+            "must be finite and >= 0",
+        )?;
+        check_frequency(omega, zeta, omega_std, zeta_std, omega_range)?;
+        check(
+            pos(length_std) && pos(angle_std),
+            "model.length_std",
+            "length_std and angle_std must be finite and > 0",
+        )?;
+        check(
+            drift.iter().all(|&d| nonneg(d)),
+            "model.drift",
+            "must be finite and >= 0",
+        )?;
+        check(pos(gravity), "model.gravity", "must be finite and > 0")?;
+        return Ok(());
+    }
+    match *m {
+        MotionModel::Pendulum { .. } => {}
+        MotionModel::ConstantVelocity { accel_psd } => check(
+            nonneg(accel_psd),
+            "model.accel_psd",
+            "must be finite and >= 0",
+        )?,
+        MotionModel::Singer { accel_std, tau } => {
+            check(
+                nonneg(accel_std),
+                "model.accel_std",
+                "must be finite and >= 0",
+            )?;
+            check(pos(tau), "model.tau", "must be finite and > 0")?;
+        }
+        MotionModel::Oscillator {
+            accel_psd,
+            omega,
+            zeta,
+            omega_std,
+            zeta_std,
+            center_std,
+            drift,
+            omega_range,
+        } => {
+            check(
+                nonneg(accel_psd),
+                "model.accel_psd",
+                "must be finite and >= 0",
+            )?;
+            check_frequency(omega, zeta, omega_std, zeta_std, omega_range)?;
+            check(
+                pos(center_std),
+                "model.center_std",
+                "must be finite and > 0",
+            )?;
+            check(
+                drift.iter().all(|&d| nonneg(d)),
+                "model.drift",
+                "must be finite and >= 0",
+            )?;
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,495 @@
+//! The latency-compensating estimator on base-frame measurements.
+
+use nalgebra::{Matrix3, SMatrix, Vector3};
+
+use super::axis::{fuse_axis, init_axis, Axis, AxisDyn, AxisKind, Md, Vd};
+use super::config::VsdcConfig;
+use super::config::VsdcError;
+use super::estimate::{
+    BaseObservation, Counters, Estimate, Event, Innovation, Rejection, Status, TargetSample,
+};
+use super::orientation::Orient;
+use super::pendulum::{rope, Mp, Pend, PendDyn, Vp, PD};
+use crate::math::sqrt;
+use crate::so3::{rotation_exp, rotation_log};
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Snapshot {
+    pub(super) t: f64,
+    pub(super) axes: [Axis; 3],
+    pub(super) orient: Orient,
+    pub(super) pend: Pend,
+}
+
+/// `Copy`, so a caller can snapshot it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TargetEstimator {
+    pub(super) cfg: VsdcConfig,
+    pub(super) dynm: AxisDyn,
+    pub(super) odyn: Option<AxisDyn>,
+    pub(super) pdyn: Option<PendDyn>,
+    pub(super) anchor: Option<Snapshot>,
+    pub(super) now: Snapshot,
+    pub(super) status: Status,
+    pub(super) last_seq: Option<u64>,
+    pub(super) innovation: Innovation,
+    pub(super) event: Event,
+    pub(super) counters: Counters,
+    pub(super) outliers: u32,
+    pub(super) rot_outliers: u32,
+}
+
+impl TargetEstimator {
+    /// Builds an estimator; the configuration is validated.
+    pub fn new(cfg: VsdcConfig) -> Result<Self, VsdcError> {
+        cfg.validate()?;
+        let axis = Axis {
+            x: Vd::zeros(),
+            p: Md::zeros(),
+        };
+        Ok(Self {
+            cfg,
+            dynm: AxisDyn::new(&cfg.model),
+            odyn: cfg
+                .orientation
+                .and_then(|o| o.swing)
+                .map(|m| AxisDyn::new(&m)),
+            pdyn: PendDyn::new(&cfg.model),
+            anchor: None,
+            now: Snapshot {
+                t: f64::NEG_INFINITY,
+                axes: [axis; 3],
+                orient: Orient::identity(),
+                pend: Pend {
+                    x: Vp::zeros(),
+                    p: Mp::zeros(),
+                },
+            },
+            status: Status::Uninitialized,
+            last_seq: None,
+            innovation: Innovation::default(),
+            event: Event::None,
+            counters: Counters::default(),
+            outliers: 0,
+            rot_outliers: 0,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &VsdcConfig {
+        &self.cfg
+    }
+
+    /// Forgets every measurement (counters are kept).
+    pub fn reset(&mut self) {
+        self.anchor = None;
+        self.status = Status::Uninitialized;
+        self.outliers = 0;
+        self.rot_outliers = 0;
+        self.last_seq = None;
+    }
+
+    /// Advances the estimate to time `t` (s). Call once per control tick, before
+    /// [`Self::update`] for a measurement that arrived this tick. A `t` earlier than the current
+    /// time, or not finite, is ignored. Clears the tick's [`Estimate::event`].
+    pub fn predict(&mut self, t: f64) {
+        self.event = Event::None;
+        if !t.is_finite() {
+            return;
+        }
+        if self.anchor.is_none() {
+            self.now.t = t;
+            return;
+        }
+        let dt = t - self.now.t;
+        if dt > 0.0 {
+            self.propagate_now(dt);
+            self.now.t = t;
+        }
+        self.refresh_status();
+    }
+
+    fn propagate(&self, s: &mut Snapshot, dt: f64) {
+        match &self.pdyn {
+            Some(pd) => pd.predict(&mut s.pend, dt, self.cfg.max_substep),
+            None => {
+                for ax in s.axes.iter_mut() {
+                    self.dynm.predict(ax, dt, self.cfg.max_substep);
+                }
+            }
+        }
+        if let Some(o) = &self.cfg.orientation {
+            match &self.odyn {
+                Some(od) => {
+                    for ax in s.orient.chart.iter_mut() {
+                        od.predict(ax, dt, self.cfg.max_substep);
+                    }
+                    s.orient.sync();
+                }
+                None => s.orient.predict(dt, o.ang_accel_psd),
+            }
+        }
+        s.t += dt;
+    }
+
+    fn propagate_now(&mut self, dt: f64) {
+        let mut s = self.now;
+        self.propagate(&mut s, dt);
+        self.now = s;
+    }
+
+    fn refresh_status(&mut self) {
+        if let Some(a) = &self.anchor {
+            let age = self.now.t - a.t;
+            self.status = if age > self.cfg.restart_after {
+                Status::Lost
+            } else if age > self.cfg.stale_after {
+                Status::Coasting
+            } else {
+                Status::Tracking
+            };
+        }
+    }
+
+    /// Checks a measurement against the clock and the last fused one.
+    fn screen(&self, obs: &BaseObservation) -> Result<(), Rejection> {
+        let finite = obs.capture_time.is_finite()
+            && obs.position.iter().all(|v| v.is_finite())
+            && obs.position_var.iter().all(|v| v.is_finite() && *v > 0.0)
+            && obs.rotation.is_none_or(|r| r.iter().all(|v| v.is_finite()));
+        if !finite {
+            return Err(Rejection::NonFinite);
+        }
+        if obs.capture_time > self.now.t + self.cfg.future_tolerance {
+            return Err(Rejection::Future);
+        }
+        if self.now.t - obs.capture_time > self.cfg.max_latency {
+            return Err(Rejection::TooOld);
+        }
+        if let Some(a) = &self.anchor {
+            if self.last_seq == Some(obs.seq) || obs.capture_time == a.t {
+                return Err(Rejection::Duplicate);
+            }
+            if obs.capture_time < a.t || self.last_seq.is_some_and(|s| obs.seq < s) {
+                return Err(Rejection::OutOfOrder);
+            }
+        }
+        Ok(())
+    }
+
+    /// Fuses a base-frame measurement taken at `obs.capture_time` and re-propagates to the
+    /// current time (call [`Self::predict`] for the current tick first). Returns what happened,
+    /// which is also in [`Estimate::event`].
+    pub fn update(&mut self, obs: &BaseObservation) -> Event {
+        let ev = self.update_inner(obs);
+        self.event = ev;
+        if let Event::Rejected(r) = ev {
+            self.counters.reject(r);
+        }
+        self.refresh_status();
+        ev
+    }
+
+    fn update_inner(&mut self, obs: &BaseObservation) -> Event {
+        if let Err(r) = self.screen(obs) {
+            return Event::Rejected(r);
+        }
+        let restart = match &self.anchor {
+            None => true,
+            Some(a) => {
+                obs.capture_time - a.t > self.cfg.restart_after
+                    || self.outliers >= self.cfg.max_outliers
+            }
+        };
+        if restart {
+            self.initialize(obs);
+            return Event::Initialized;
+        }
+        let Some(anchor) = self.anchor else {
+            return Event::None;
+        };
+        let mut s = anchor;
+        self.propagate(&mut s, obs.capture_time - anchor.t);
+        s.t = obs.capture_time;
+        // Innovations and gates.
+        let mut nu = Vector3::zeros();
+        let mut d2 = 0.0;
+        // Pendulum: the full 3×3 innovation covariance and the Kalman gain (10×3).
+        let mut pend_gain: Option<(SMatrix<f64, PD, 3>, SMatrix<f64, 3, PD>)> = None;
+        if self.pdyn.is_some() {
+            let hx = PendDyn::h(&s.pend.x);
+            nu = obs.position - PendDyn::kinematics(&s.pend.x)[0];
+            let ph = s.pend.p * hx.transpose();
+            let sm = hx * ph + Matrix3::from_diagonal(&obs.position_var);
+            let si = sm.try_inverse().unwrap_or_else(Matrix3::zeros);
+            d2 = (nu.transpose() * si * nu)[0];
+            pend_gain = Some((ph * si, hx));
+        } else {
+            for k in 0..3 {
+                nu[k] = obs.position[k] - s.axes[k].x[0];
+                d2 += nu[k] * nu[k] / (s.axes[k].p[(0, 0)] + obs.position_var[k]);
+            }
+        }
+        let (mut rnu, mut rd2, mut s_inv) = (Vector3::zeros(), 0.0, Matrix3::zeros());
+        let orient_cfg = self.cfg.orientation;
+        let use_rot = match (orient_cfg, obs.rotation) {
+            (Some(o), Some(rm)) => {
+                let r2 = o.meas_std * o.meas_std;
+                if self.odyn.is_some() {
+                    // Chart coordinates of the measurement, against the chart estimate.
+                    let phi_m = rotation_log(&(rm * s.orient.r_ref.transpose()));
+                    rnu = phi_m - s.orient.phi();
+                    for k in 0..3 {
+                        rd2 += rnu[k] * rnu[k] / (s.orient.chart[k].p[(0, 0)] + r2);
+                    }
+                } else {
+                    rnu = rotation_log(&(rm * s.orient.r.transpose()));
+                    let sm =
+                        s.orient.p.fixed_view::<3, 3>(0, 0).into_owned() + Matrix3::identity() * r2;
+                    s_inv = sm.try_inverse().unwrap_or_else(Matrix3::zeros);
+                    rd2 = (rnu.transpose() * s_inv * rnu)[0];
+                }
+                true
+            }
+            _ => false,
+        };
+        self.innovation = Innovation {
+            capture_time: obs.capture_time,
+            seq: obs.seq,
+            position: nu,
+            orientation: rnu,
+            d2_position: d2,
+            d2_orientation: rd2,
+        };
+        if d2 > self.cfg.gate {
+            self.outliers += 1;
+            return Event::Rejected(Rejection::Outlier);
+        }
+        self.outliers = 0;
+        // The orientation is gated on its own: a bad orientation does not cost the position.
+        let mut use_rot = use_rot;
+        let mut restart_rot = false;
+        if use_rot && orient_cfg.is_some_and(|o| rd2 > o.gate) {
+            self.counters.orientation_outliers += 1;
+            self.rot_outliers += 1;
+            use_rot = false;
+            restart_rot = self.rot_outliers >= self.cfg.max_outliers;
+        } else if use_rot {
+            self.rot_outliers = 0;
+        }
+        if restart_rot {
+            if let (Some(o), Some(r)) = (orient_cfg, obs.rotation) {
+                s.orient = Orient::start(&o, &r);
+                self.rot_outliers = 0;
+            }
+        }
+        if let (Some((gain, hx)), Some(pd)) = (pend_gain, &self.pdyn) {
+            s.pend.x += gain * nu;
+            pd.clamp(&mut s.pend.x);
+            // Joseph form: stays positive semi-definite through the strongly correlated prior.
+            let ikh = Mp::identity() - gain * hx;
+            let r = Matrix3::from_diagonal(&obs.position_var);
+            let p = ikh * s.pend.p * ikh.transpose() + gain * r * gain.transpose();
+            s.pend.p = (p + p.transpose()) * 0.5;
+        } else {
+            let n = self.dynm.dim;
+            for k in 0..3 {
+                fuse_axis(&mut s.axes[k], nu[k], obs.position_var[k], n, &self.dynm);
+            }
+        }
+        if let (true, Some(od), Some(o)) = (use_rot, &self.odyn, &orient_cfg) {
+            let r2 = o.meas_std * o.meas_std;
+            for k in 0..3 {
+                fuse_axis(&mut s.orient.chart[k], rnu[k], r2, od.dim, od);
+            }
+            s.orient.sync();
+            s.orient.recenter(od);
+        } else if use_rot {
+            let o = &mut s.orient;
+            let ph: SMatrix<f64, 6, 3> = o.p.fixed_view::<6, 3>(0, 0).into_owned();
+            let gain = ph * s_inv;
+            let dx = gain * rnu;
+            o.r = rotation_exp(&Vector3::new(dx[0], dx[1], dx[2])) * o.r;
+            o.w += Vector3::new(dx[3], dx[4], dx[5]);
+            let hp: SMatrix<f64, 3, 6> = o.p.fixed_view::<3, 6>(0, 0).into_owned();
+            o.p -= gain * hp;
+            o.p = (o.p + o.p.transpose()) * 0.5;
+        }
+        self.anchor = Some(s);
+        self.last_seq = Some(obs.seq);
+        let now_t = self.now.t.max(obs.capture_time);
+        self.propagate(&mut s, now_t - obs.capture_time);
+        s.t = now_t;
+        self.now = s;
+        self.counters.fused += 1;
+        Event::Fused
+    }
+
+    fn initialize(&mut self, obs: &BaseObservation) {
+        let cfg = &self.cfg;
+        let axes: [Axis; 3] = core::array::from_fn(|k| {
+            init_axis(
+                &cfg.model,
+                obs.position[k],
+                obs.position_var[k],
+                cfg.init_vel_std,
+                cfg.init_accel_std,
+            )
+        });
+        let orient = match (cfg.orientation, obs.rotation) {
+            (Some(o), Some(r)) => Orient::start(&o, &r),
+            _ => Orient::identity(),
+        };
+        let pend = match &self.pdyn {
+            Some(pd) => pd.start(&obs.position, &obs.position_var, cfg.init_vel_std),
+            None => Pend {
+                x: Vp::zeros(),
+                p: Mp::zeros(),
+            },
+        };
+        let s = Snapshot {
+            t: obs.capture_time,
+            axes,
+            orient,
+            pend,
+        };
+        self.anchor = Some(s);
+        self.last_seq = Some(obs.seq);
+        self.outliers = 0;
+        self.rot_outliers = 0;
+        self.innovation = Innovation {
+            capture_time: obs.capture_time,
+            seq: obs.seq,
+            ..Innovation::default()
+        };
+        let mut now = s;
+        let now_t = self.now.t.max(obs.capture_time);
+        self.propagate(&mut now, now_t - obs.capture_time);
+        now.t = now_t;
+        self.now = now;
+        self.counters.restarts += 1;
+        self.counters.fused += 1;
+    }
+
+    /// The estimate at the current time.
+    pub fn estimate(&self) -> Estimate {
+        let s = &self.now;
+        let mut e = Estimate {
+            t: s.t,
+            status: self.status,
+            position: Vector3::zeros(),
+            velocity: Vector3::zeros(),
+            acceleration: Vector3::zeros(),
+            rotation: s.orient.r,
+            angular_velocity: s.orient.w,
+            position_var: Vector3::zeros(),
+            velocity_var: Vector3::zeros(),
+            orientation_var: Vector3::new(
+                s.orient.p[(0, 0)],
+                s.orient.p[(1, 1)],
+                s.orient.p[(2, 2)],
+            ),
+            angular_velocity_var: Vector3::new(
+                s.orient.p[(3, 3)],
+                s.orient.p[(4, 4)],
+                s.orient.p[(5, 5)],
+            ),
+            staleness: self.anchor.map_or(f64::INFINITY, |a| s.t - a.t),
+            oscillator: [[0.0; 2]; 3],
+            innovation: self.innovation,
+            event: self.event,
+            counters: self.counters,
+        };
+        if self.pdyn.is_some() {
+            let x = &s.pend.x;
+            let [p, v, a] = PendDyn::kinematics(x);
+            e.position = p;
+            e.velocity = v;
+            e.acceleration = a;
+            let hx = PendDyn::h(x);
+            let pp = hx * s.pend.p * hx.transpose();
+            // Velocity variance from the angular rates' (first order).
+            let [_, dx, dy, ..] = rope(x[0], x[2]);
+            let l2 = x[7] * x[7];
+            let w = sqrt(x[8].max(0.0));
+            for k in 0..3 {
+                e.position_var[k] = pp[(k, k)];
+                e.velocity_var[k] =
+                    l2 * (dx[k] * dx[k] * s.pend.p[(1, 1)] + dy[k] * dy[k] * s.pend.p[(3, 3)]);
+                e.oscillator[k] = [w, if w > 0.0 { x[9] / (2.0 * w) } else { 0.0 }];
+            }
+        }
+        for k in 0..3 {
+            if self.pdyn.is_some() {
+                break;
+            }
+            let ax = &s.axes[k];
+            e.position[k] = ax.x[0];
+            e.velocity[k] = ax.x[1];
+            e.acceleration[k] = self.dynm.accel(&ax.x);
+            e.position_var[k] = ax.p[(0, 0)];
+            e.velocity_var[k] = ax.p[(1, 1)];
+            if self.dynm.kind == AxisKind::Oscillator {
+                let w = sqrt(ax.x[3].max(0.0));
+                e.oscillator[k] = [w, if w > 0.0 { ax.x[4] / (2.0 * w) } else { 0.0 }];
+            }
+        }
+        e
+    }
+
+    /// Fills `out[i]` with the predicted target at `now + i·dt` (mean only; the blind reckoning
+    /// over the next vision period the optimal law plans against). `out[0]` is the current
+    /// estimate. Does nothing before the first measurement.
+    pub fn predict_trajectory(&self, dt: f64, out: &mut [TargetSample]) {
+        if self.anchor.is_none() || !(dt.is_finite() && dt > 0.0) {
+            return;
+        }
+        let mut x = [self.now.axes[0].x, self.now.axes[1].x, self.now.axes[2].x];
+        let mut xp = self.now.pend.x;
+        let mut orient = self.now.orient;
+        let step = rotation_exp(&(orient.w * dt));
+        for (i, o) in out.iter_mut().enumerate() {
+            if i > 0 {
+                match &self.pdyn {
+                    Some(pd) => xp = pd.advance_mean(&xp, dt, self.cfg.max_substep),
+                    None => {
+                        for xk in x.iter_mut() {
+                            *xk = self.dynm.advance_mean(xk, dt, self.cfg.max_substep);
+                        }
+                    }
+                }
+                match &self.odyn {
+                    Some(od) => {
+                        for ax in orient.chart.iter_mut() {
+                            ax.x = od.advance_mean(&ax.x, dt, self.cfg.max_substep);
+                        }
+                        orient.sync();
+                    }
+                    None => orient.r = step * orient.r,
+                }
+            }
+            let (r, w) = (orient.r, orient.w);
+            let [position, velocity, acceleration] = if self.pdyn.is_some() {
+                PendDyn::kinematics(&xp)
+            } else {
+                [
+                    Vector3::new(x[0][0], x[1][0], x[2][0]),
+                    Vector3::new(x[0][1], x[1][1], x[2][1]),
+                    Vector3::new(
+                        self.dynm.accel(&x[0]),
+                        self.dynm.accel(&x[1]),
+                        self.dynm.accel(&x[2]),
+                    ),
+                ]
+            };
+            *o = TargetSample {
+                t: self.now.t + i as f64 * dt,
+                position,
+                velocity,
+                acceleration,
+                rotation: r,
+                angular_velocity: w,
+            };
+        }
+    }
+}

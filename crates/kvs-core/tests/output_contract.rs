@@ -1,0 +1,236 @@
+//! The tick's output contract: every field of `Output` is written on every tick whatever the
+//! mode (what is logged does not depend on the caller's buffer), and a vision measurement is
+//! never lost — fused, rejected with a reason, or kept for the next tick with good joint data.
+
+use kvs_core::kinematics::{forward_kinematics, frame_pose};
+use kvs_core::nalgebra::{SVector, Vector3};
+use kvs_core::prelude::*;
+use kvs_core::so3::rotation_exp;
+use kvs_core::spatial::rpy_to_matrix;
+use kvs_core::vsdc::{Event, Status};
+
+type V6 = SVector<f64, 6>;
+const DT: f64 = 1e-3;
+
+fn mount() -> Transform {
+    Transform {
+        rot: rpy_to_matrix([0.0, 0.3, 0.0]),
+        trans: Vector3::new(0.1, 0.0, -0.15),
+    }
+}
+
+fn tool_at(model: &Model<6>, q: &V6) -> Transform {
+    let mut d = Data::new(model);
+    forward_kinematics(model, &mut d, q);
+    frame_pose(model, &d, FrameId::Tool)
+}
+
+/// A tailored-law controller on the M-16iB-like arm, a start configuration and a still target
+/// a few centimetres from its tool.
+fn setup() -> (Controller<6>, Model<6>, V6, Transform) {
+    let flange = *presets::m16ib().tool();
+    let tcp = flange.compose(&Transform::from_translation(Vector3::new(0.0, 0.0, 0.15)));
+    let model = presets::m16ib().with_tool(tcp).unwrap();
+    let q0 = V6::new(0.1, 0.3, -0.2, 0.2, -0.9, 0.1);
+    let cam = CameraMount::EyeInHand {
+        frame: FrameId::Tool,
+        mount: mount(),
+    };
+    let ctl = Controller::new(&model, cam, &ControllerConfig::default()).unwrap();
+    let tool0 = tool_at(&model, &q0);
+    let tgt = Transform::new(
+        rotation_exp(&Vector3::new(0.05, 0.0, 0.05)) * tool0.rot,
+        tool0.trans + Vector3::new(0.03, -0.04, 0.02),
+    );
+    (ctl, model, q0, tgt)
+}
+
+/// What the camera reports at tick `k` when the arm was at `q_capture` 33 ms before.
+fn seen(model: &Model<6>, q_capture: &V6, tgt: &Transform, k: usize) -> CameraObservation {
+    let cam = tool_at(model, q_capture).compose(&mount());
+    let rel = cam.inverse().compose(tgt);
+    CameraObservation {
+        seq: k as u64,
+        capture_time: k as f64 * DT - 0.033,
+        position: rel.trans,
+        rotation: Some(rel.rot),
+    }
+}
+
+/// Drives a kinematic arm (it follows `q̇_d` exactly) for `ticks` from tick `from`, with a
+/// measurement every 33 ticks; returns the joint history so far.
+fn run(
+    ctl: &mut Controller<6>,
+    model: &Model<6>,
+    q: &mut V6,
+    history: &mut Vec<V6>,
+    tgt: &Transform,
+    from: usize,
+    ticks: usize,
+    out: &mut Output<6>,
+) {
+    for k in from..from + ticks {
+        let t = k as f64 * DT;
+        history.push(*q);
+        let vision =
+            (k % 33 == 0 && history.len() > 33).then(|| seen(model, &history[k - 33], tgt, k));
+        let inp = Input {
+            t,
+            q: *q,
+            qd: out.qd_d,
+            joint_stamp: t,
+            vision,
+        };
+        ctl.update(&inp, out);
+        *q += out.qd_d * DT;
+    }
+}
+
+/// Regression: a measurement arriving on a tick whose joint data was stale never reached VSDC
+/// and was counted neither fused nor rejected.
+#[test]
+fn vision_on_a_stale_joint_tick_is_kept_for_the_next_good_tick() {
+    let (mut ctl, model, mut q, tgt) = setup();
+    let mut out = Output::default();
+    let mut history = Vec::new();
+    run(
+        &mut ctl,
+        &model,
+        &mut q,
+        &mut history,
+        &tgt,
+        0,
+        700,
+        &mut out,
+    );
+    let est = out.estimate.unwrap();
+    assert_eq!(est.status, Status::Tracking);
+    let fused = est.counters.fused;
+    let rejected: u64 = est.counters.rejected.iter().sum();
+
+    // Tick 700: the joint sample is 10 ms old (stale), and a measurement arrives.
+    let k = 700;
+    let t = k as f64 * DT;
+    history.push(q);
+    let stale = Input {
+        t,
+        q,
+        qd: V6::zeros(),
+        joint_stamp: t - 0.010,
+        vision: Some(seen(&model, &history[k - 33], &tgt, k)),
+    };
+    ctl.update(&stale, &mut out);
+    assert_eq!(out.telemetry.mode, Mode::SafeStop);
+    assert_eq!(out.telemetry.vision_event, Event::Deferred);
+    let e = out.estimate.unwrap();
+    assert_eq!(e.counters.fused, fused);
+    assert_eq!(e.t, t, "the estimate is advanced to the tick's time");
+
+    // Tick 701: good joint data, no new measurement: the kept one is fused now.
+    let t = 0.701;
+    history.push(q);
+    let good = Input {
+        t,
+        q,
+        qd: V6::zeros(),
+        joint_stamp: t,
+        vision: None,
+    };
+    ctl.update(&good, &mut out);
+    let e = out.estimate.unwrap();
+    assert_eq!(
+        e.counters.fused,
+        fused + 1,
+        "{:?}",
+        out.telemetry.vision_event
+    );
+    assert_eq!(out.telemetry.vision_event, Event::Fused);
+    assert_eq!(e.counters.rejected.iter().sum::<u64>(), rejected);
+
+    // Two stale ticks with a measurement each: the older is replaced (counted), and on the
+    // next good tick the kept one and that tick's own measurement are both taken.
+    for (k, seq) in [(702usize, 10_001u64), (703, 10_002)] {
+        let t = k as f64 * DT;
+        history.push(q);
+        let mut v = seen(&model, &history[k - 33], &tgt, k);
+        v.seq = seq;
+        let inp = Input {
+            t,
+            q,
+            qd: V6::zeros(),
+            joint_stamp: t - 0.010,
+            vision: Some(v),
+        };
+        ctl.update(&inp, &mut out);
+        assert_eq!(out.telemetry.vision_event, Event::Deferred);
+    }
+    assert_eq!(out.telemetry.vision_superseded, 1);
+    let k = 704;
+    let t = k as f64 * DT;
+    history.push(q);
+    let mut v = seen(&model, &history[k - 33], &tgt, k);
+    v.seq = 10_003;
+    let inp = Input {
+        t,
+        q,
+        qd: V6::zeros(),
+        joint_stamp: t,
+        vision: Some(v),
+    };
+    ctl.update(&inp, &mut out);
+    let e = out.estimate.unwrap();
+    let processed = e.counters.fused + e.counters.rejected.iter().sum::<u64>();
+    assert_eq!(
+        processed,
+        fused + 1 + rejected + 2,
+        "both measurements reach the estimator"
+    );
+}
+
+/// Regression: a SafeStop tick left `Output` fields from the previous tick, so a fresh buffer
+/// reported the estimator `Uninitialized` while it was tracking.
+#[test]
+fn every_output_field_is_written_whatever_the_buffer() {
+    let (mut ctl, model, mut q, tgt) = setup();
+    let mut used = Output::default();
+    let mut history = Vec::new();
+    run(
+        &mut ctl,
+        &model,
+        &mut q,
+        &mut history,
+        &tgt,
+        0,
+        700,
+        &mut used,
+    );
+    assert_eq!(used.estimate.unwrap().status, Status::Tracking);
+    let inputs = [
+        // A good tick, a stale one, a NaN one, and a good (latched) one again.
+        (0.700, 0.700, q),
+        (0.701, 0.691, q),
+        (0.702, 0.702, V6::repeat(f64::NAN)),
+        (0.703, 0.703, q),
+    ];
+    for (t, stamp, qk) in inputs {
+        let inp = Input {
+            t,
+            q: qk,
+            qd: V6::zeros(),
+            joint_stamp: stamp,
+            vision: None,
+        };
+        let mut twin = ctl.clone();
+        let mut fresh = Output::default();
+        twin.update(&inp, &mut fresh);
+        ctl.update(&inp, &mut used);
+        assert_eq!(
+            fresh, used,
+            "tick at {t}: the output depends on the caller's buffer"
+        );
+        assert_eq!(fresh.telemetry.ticks, used.telemetry.ticks);
+        assert_ne!(fresh.telemetry.estimator, Status::Uninitialized);
+        assert!(fresh.tau.iter().all(|x| x.is_finite()));
+    }
+    assert_eq!(used.telemetry.mode, Mode::SafeStop);
+}
