@@ -199,13 +199,7 @@ pub fn coriolis_matrix<'d, const N: usize>(
     // World-frame motion subspaces and body velocities.
     let mut v_prev = Motion::ZERO;
     for i in 0..N {
-        let x = model.joint(i).transform(q[i]);
-        data.x_local[i] = x;
-        data.x_world[i] = if i == 0 {
-            x
-        } else {
-            data.x_world[i - 1].compose(&x)
-        };
+        crate::kinematics::place_link(model, data, q, i);
         let s = data.x_world[i].motion_to_parent(&subspace(model, i));
         data.s_world[i] = s;
         v_prev = v_prev.add(&s.scale(qd[i]));

@@ -27,14 +27,26 @@ pub fn forward_kinematics<const N: usize>(
     q: &SVector<f64, N>,
 ) {
     for i in 0..N {
-        let x = model.joint(i).transform(q[i]);
-        data.x_local[i] = x;
-        data.x_world[i] = if i == 0 {
-            x
-        } else {
-            data.x_world[i - 1].compose(&x)
-        };
+        place_link(model, data, q, i);
     }
+}
+
+/// Places link `i` from its joint value, the parent's world pose already placed: the one step
+/// of the forward-kinematics loop every recursive algorithm starts with.
+#[inline]
+pub(crate) fn place_link<const N: usize>(
+    model: &Model<N>,
+    data: &mut Data<N>,
+    q: &SVector<f64, N>,
+    i: usize,
+) {
+    let x = model.joint(i).transform(q[i]);
+    data.x_local[i] = x;
+    data.x_world[i] = if i == 0 {
+        x
+    } else {
+        data.x_world[i - 1].compose(&x)
+    };
 }
 
 /// Body a frame moves with and its placement in that body's frame.
@@ -140,13 +152,8 @@ pub(crate) fn velocity_pass<const N: usize>(
     qd: &SVector<f64, N>,
 ) {
     for i in 0..N {
-        let x = model.joint(i).transform(q[i]);
-        data.x_local[i] = x;
-        data.x_world[i] = if i == 0 {
-            x
-        } else {
-            data.x_world[i - 1].compose(&x)
-        };
+        place_link(model, data, q, i);
+        let x = data.x_local[i];
         let sq = subspace(model, i).scale(qd[i]);
         let (vp, ap) = if i == 0 {
             (Motion::ZERO, Motion::ZERO)

@@ -509,17 +509,8 @@ pub fn tailored_law_with_arm_rates<const N: usize>(
         GainFrame::Target => target.pose.rot,
     };
     let v_cmd = v_tgt + gains.position_term(&r, &e);
-    let mut jp = Matrix3::zeros();
+    let jp = crate::wrist::point_jacobian(model, &data.x_world[..3], &w);
     let mut w_arm = Vector3::zeros();
-    for j in 0..3 {
-        let x = &data.x_world[j];
-        let z = x.rot * model.joint(j).axis;
-        let col = match model.joint(j).kind {
-            JointKind::Revolute => z.cross(&(w - x.trans)),
-            JointKind::Prismatic => z,
-        };
-        jp.set_column(j, &col);
-    }
     let (jp_inv, damping) = damped_inv3(&jp, &cfg.arm_damping);
     let qd123 = jp_inv * v_cmd;
     let applied = arm_rates.unwrap_or(&qd123);

@@ -346,11 +346,7 @@ impl ArmWrist {
 
     /// Pose of link 3 from J1..J3 only (the other entries of `q` are ignored).
     pub fn arm_pose<const N: usize>(&self, model: &Model<N>, q: &[f64; 3]) -> Transform {
-        let mut x = Transform::IDENTITY;
-        for j in 0..3 {
-            x = x.compose(&model.joint(j).transform(q[j]));
-        }
-        x
+        arm_poses(model, q)[2]
     }
 
     /// Arm rotation `Q1` (link 3 frame in the base) from J1..J3.
@@ -365,23 +361,9 @@ impl ArmWrist {
 
     /// The 3×3 wrist-point Jacobian `J_rbt,p` (`ṗ_W = J q̇_{1..3}`), base axes.
     pub fn wrist_jacobian<const N: usize>(&self, model: &Model<N>, q: &[f64; 3]) -> Matrix3<f64> {
-        let mut poses = [Transform::IDENTITY; 3];
-        let mut x = Transform::IDENTITY;
-        for j in 0..3 {
-            x = x.compose(&model.joint(j).transform(q[j]));
-            poses[j] = x;
-        }
-        let p = x.transform_point(&self.wrist_local);
-        let mut jac = Matrix3::zeros();
-        for j in 0..3 {
-            let z = poses[j].rot * model.joint(j).axis;
-            let col = match model.joint(j).kind {
-                JointKind::Revolute => z.cross(&(p - poses[j].trans)),
-                JointKind::Prismatic => z,
-            };
-            jac.set_column(j, &col);
-        }
-        jac
+        let poses = arm_poses(model, q);
+        let p = poses[2].transform_point(&self.wrist_local);
+        point_jacobian(model, &poses, &p)
     }
 
     /// Closed-form J1..J3 placing the wrist point at `p` (base frame, m) on `branch`.
@@ -594,6 +576,38 @@ impl ArmWrist {
             * axis_angle(&self.b[2], q_wrist[2])
             * self.c
     }
+}
+
+/// World poses of links 1..3 from J1..J3 alone.
+fn arm_poses<const N: usize>(model: &Model<N>, q: &[f64; 3]) -> [Transform; 3] {
+    let mut poses = [Transform::IDENTITY; 3];
+    let mut x = Transform::IDENTITY;
+    for j in 0..3 {
+        x = x.compose(&model.joint(j).transform(q[j]));
+        poses[j] = x;
+    }
+    poses
+}
+
+/// The 3×3 Jacobian of the base-frame point `p` carried by the first three joints, from
+/// their world poses (`poses[j]`: joint `j`'s frame after its motion): column `j` is
+/// `z_j × (p − o_j)` for a revolute joint and `z_j` for a prismatic one (`z_j` the joint axis in
+/// the base frame). The wrist-point Jacobian `J_p` of (9).
+pub fn point_jacobian<const N: usize>(
+    model: &Model<N>,
+    poses: &[Transform],
+    p: &Vector3<f64>,
+) -> Matrix3<f64> {
+    let mut jac = Matrix3::zeros();
+    for (j, x) in poses.iter().enumerate().take(3.min(N)) {
+        let z = x.rot * model.joint(j).axis;
+        let col = match model.joint(j).kind {
+            JointKind::Revolute => z.cross(&(p - x.trans)),
+            JointKind::Prismatic => z,
+        };
+        jac.set_column(j, &col);
+    }
+    jac
 }
 
 /// `x + 2πk` inside `[lo, hi]` nearest to zero-offset `x` itself, or `None`.

@@ -1,7 +1,7 @@
 //! The active KVS law as one value: which law runs, with the geometry it was built for and,
 //! for the optimal law, its planning state.
 
-use nalgebra::{SVector, Vector3};
+use nalgebra::SVector;
 
 use super::config::{ControllerError, Law};
 use super::modes::ActiveLaw;
@@ -41,6 +41,7 @@ pub(super) enum LawState<const N: usize> {
 
 /// The optimal law's fallback.
 #[cfg(feature = "qp")]
+#[allow(clippy::large_enum_variant)] // Copy, built once; boxing would need an allocator.
 #[derive(Clone, Copy, Debug)]
 pub(super) enum Fallback {
     /// A 6-DOF arm with a spherical wrist: the tailored law (the wrist always).
@@ -136,9 +137,9 @@ impl<const N: usize> LawState<N> {
     }
 
     /// The law's command `q̇_d` (rad/s) toward `target` at the measured `q` (forward kinematics
-    /// already in `data`). `arm_rates`: J1..J3's references when a plan drives them (the
-    /// tailored wrist's feedforward is taken against them, not against the tailored J1..J3
-    /// command, which is not applied then).
+    /// already in `data`). `plan_rates`: the velocity references (last tick's) when a plan
+    /// drives the planned joints; the tailored wrist's feedforward is then taken against J1..J3's
+    /// (not against the tailored J1..J3 command, which is not applied then).
     pub(super) fn command(
         &self,
         model: &Model<N>,
@@ -146,23 +147,36 @@ impl<const N: usize> LawState<N> {
         gains: &KvsGains,
         target: &TargetMotion,
         q: &SVector<f64, N>,
-        arm_rates: Option<&Vector3<f64>>,
+        plan_rates: Option<&SVector<f64, N>>,
         qd_cmd: &mut SVector<f64, N>,
     ) -> LawReport {
+        #[cfg(not(feature = "qp"))]
+        let _ = plan_rates;
         match self {
             Self::Jacobian { cfg, camera } => {
                 jacobian_law(model, data, camera, cfg, gains, target, qd_cmd)
             }
-            Self::Tailored { cfg, geom } => tailored_law_with_arm_rates(
-                model, data, geom, cfg, gains, target, q, arm_rates, qd_cmd,
-            ),
+            Self::Tailored { cfg, geom } => {
+                tailored_law_with_arm_rates(model, data, geom, cfg, gains, target, q, None, qd_cmd)
+            }
             #[cfg(feature = "qp")]
             Self::Optimal {
                 tailored, fallback, ..
             } => match fallback {
-                Fallback::Tailored(geom) => tailored_law_with_arm_rates(
-                    model, data, geom, tailored, gains, target, q, arm_rates, qd_cmd,
-                ),
+                Fallback::Tailored(geom) => {
+                    let arm = plan_rates.map(|r| nalgebra::Vector3::new(r[0], r[1], r[2]));
+                    tailored_law_with_arm_rates(
+                        model,
+                        data,
+                        geom,
+                        tailored,
+                        gains,
+                        target,
+                        q,
+                        arm.as_ref(),
+                        qd_cmd,
+                    )
+                }
                 Fallback::PlanarJacobian(camera) => {
                     let jc = JacobianConfig {
                         features: crate::kvs::FeatureSet::Position,

@@ -420,15 +420,14 @@ impl<const N: usize> Controller<N> {
         let law = if matches!(self.mode, Mode::Approach | Mode::Track) {
             // While a plan drives J1..J3 (or they rest for it), the wrist's feedforward is taken
             // against their references (last tick's), not the tailored J1..J3 command.
-            let arm =
-                plan_drives.then(|| Vector3::new(self.dsc.qd[0], self.dsc.qd[1], self.dsc.qd[2]));
+            let plan_rates = plan_drives.then_some(self.dsc.qd);
             report = self.law.command(
                 &self.model,
                 &self.data,
                 &self.cfg.gains,
                 target,
                 &inp.q,
-                arm.as_ref(),
+                plan_rates.as_ref(),
                 &mut qd,
             );
             self.law.active()

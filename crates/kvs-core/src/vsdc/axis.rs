@@ -18,10 +18,7 @@ pub(super) struct Axis {
     pub(super) p: Md,
 }
 
-/// The orientation filter: an error state on SO(3) (`r`, `w`, `p`), or, with a swing model, a
-/// per-axis filter of the chart coordinates `φ` of `r = exp(φ) r_ref` (`chart`), from which
-/// `r`, `w` and the diagonal of `p` are derived.
-
+/// An axis with zero state and covariance.
 pub(super) fn empty_axis() -> Axis {
     Axis {
         x: Vd::zeros(),

@@ -7,6 +7,9 @@ use super::axis::{empty_axis, init_axis, Axis, AxisDyn, AxisKind};
 use super::config::OrientationConfig;
 use crate::so3::{left_jacobian, rotation_exp, skew};
 
+/// The orientation filter's state: an error state on SO(3) (`r`, `w`, `p`), or, with a swing
+/// model, a per-axis filter of the chart coordinates `φ` of `r = exp(φ) r_ref` (`chart`), from
+/// which `r`, `w` and the diagonal of `p` are derived.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(super) struct Orient {
     pub(super) r: Matrix3<f64>,
