@@ -8,6 +8,7 @@ extern crate std;
 pub mod camera;
 pub mod controller;
 pub mod data;
+pub mod dof;
 pub mod dsc;
 pub mod dynamics;
 pub mod imaging;

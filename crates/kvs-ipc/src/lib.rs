@@ -21,6 +21,7 @@ pub mod msg;
 pub mod planner;
 pub mod process;
 pub mod robot;
+pub mod tick;
 
 use core::fmt;
 use core::time::Duration;

@@ -12,19 +12,17 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use kvs_core::dynamics::gravity;
-use kvs_core::nalgebra::{Matrix3, SVector, Vector3};
+use kvs_core::dof::AnyModel;
+use kvs_core::nalgebra::Vector3;
 use kvs_core::spatial::rpy_to_matrix;
-use kvs_core::urdf::{model_from_urdf_file, UrdfOptions};
-use kvs_core::vsdc::{CameraMount, CameraObservation};
-use kvs_core::{presets, Controller, ControllerConfig, Data, Input, Model, Output, Transform};
+use kvs_core::urdf::UrdfOptions;
+use kvs_core::{ControllerConfig, Model, Transform};
 use serde::{Deserialize, Serialize};
 
 use crate::log::{Logger, Record};
-use crate::msg::{
-    mode_code, ControlCommand, ControllerStatus, JointState, Mode, VisionMeasurement, MAX_JOINTS,
-};
-use crate::{monotonic_ns, node, IpcError, Names, Ports, SeqTracker, SourceTrackers};
+use crate::msg::{ControlCommand, ControllerStatus, JointState, VisionMeasurement};
+use crate::tick::ControllerNode;
+use crate::{monotonic_ns, node as node_named, IpcError, Names, Ports};
 
 /// A pose as `xyz` (m) and roll-pitch-yaw (rad, URDF convention).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -343,64 +341,12 @@ impl TickTimes {
 /// closer than this to the deadline overslept by more than a period on this machine.
 const HYBRID_MARGIN_NS: u64 = 400_000;
 
-/// Loads the model a config names.
-pub fn load_model<const N: usize>(cfg: &RobotConfig) -> Result<Model<N>, IpcError> {
-    let m: Model<N> = match (&cfg.preset, &cfg.urdf) {
-        (Some(p), _) => {
-            let any: Option<Model<N>> = match p.as_str() {
-                "m16ib" => preset_as(presets::m16ib()),
-                "planar2" => preset_as(presets::planar2()),
-                _ => None,
-            };
-            any.ok_or_else(|| {
-                IpcError::Config(format!("robot.preset {p:?} does not have {N} joints"))
-            })?
-        }
-        (None, Some(path)) => {
-            let opts = UrdfOptions {
-                tool_frame: cfg.tool.as_deref(),
-                ..Default::default()
-            };
-            model_from_urdf_file::<N>(path, &opts)
-                .map_err(|e| IpcError::Config(format!("robot.urdf: {e}")))?
-                .0
-        }
-        (None, None) => return Err(IpcError::Config("robot: no model".into())),
-    };
-    match &cfg.tool_offset {
-        Some(off) => {
-            let tool = m.tool().compose(&off.transform());
-            m.with_tool(tool)
-                .map_err(|e| IpcError::Config(format!("robot.tool_offset: {e}")))
-        }
-        None => Ok(m),
-    }
-}
-
-/// A preset as an `N`-joint model, through its URDF (the round trip is exact; tested in
-/// kvs-core).
-fn preset_as<const M: usize, const N: usize>(m: Model<M>) -> Option<Model<N>> {
-    if M != N {
-        return None;
-    }
-    let xml = kvs_core::urdf::to_urdf_string(&m, "kvs_tool", "preset");
-    let opts = UrdfOptions {
-        tool_frame: Some("kvs_tool"),
-        ..Default::default()
-    };
-    kvs_core::urdf::model_from_urdf_str::<N>(&xml, &opts)
-        .ok()
-        .map(|(m, _)| m)
-}
-
-/// The number of moving joints of the configured model.
-pub fn model_dof(cfg: &RobotConfig) -> Result<usize, IpcError> {
-    match (&cfg.preset, &cfg.urdf) {
-        (Some(p), _) => match p.as_str() {
-            "m16ib" => Ok(6),
-            "planar2" => Ok(2),
-            _ => Err(IpcError::Config(format!("robot.preset {p:?} unknown"))),
-        },
+/// The configured model, whatever its joint count (1 to [`kvs_core::dof::MAX_DOF`]), with the
+/// tool offset applied.
+pub fn load_model(cfg: &RobotConfig) -> Result<AnyModel, IpcError> {
+    let any = match (&cfg.preset, &cfg.urdf) {
+        (Some(p), _) => AnyModel::preset(p)
+            .ok_or_else(|| IpcError::Config(format!("robot.preset {p:?} unknown")))?,
         (None, Some(path)) => {
             let opts = UrdfOptions {
                 tool_frame: cfg.tool.as_deref(),
@@ -408,79 +354,41 @@ pub fn model_dof(cfg: &RobotConfig) -> Result<usize, IpcError> {
             };
             let xml = std::fs::read_to_string(path)
                 .map_err(|e| IpcError::Config(format!("robot.urdf: {}: {e}", path.display())))?;
-            kvs_core::urdf::urdf_dof(&xml, &opts)
-                .map_err(|e| IpcError::Config(format!("robot.urdf: {e}")))
+            AnyModel::from_urdf_str(&xml, &opts)
+                .map_err(|e| IpcError::Config(format!("robot.urdf: {e}")))?
         }
-        (None, None) => Err(IpcError::Config("robot: no model".into())),
-    }
+        (None, None) => return Err(IpcError::Config("robot: no model".into())),
+    };
+    let Some(off) = &cfg.tool_offset else {
+        return Ok(any);
+    };
+    kvs_core::with_dof!(any, m => {
+        let tool = m.tool().compose(&off.transform());
+        m.with_tool(tool)
+            .map(AnyModel::from)
+            .map_err(|e| IpcError::Config(format!("robot.tool_offset: {e}")))
+    })
 }
 
 /// Runs the loop until `stop` is set; then publishes a final safe-stop command and returns the
-/// summary. Dispatches on the model's joint count (1 to 7).
+/// summary. Dispatches on the model's joint count.
 pub fn run(cfg: &ProcessConfig, stop: Arc<AtomicBool>) -> Result<Summary, IpcError> {
-    match model_dof(&cfg.robot)? {
-        1 => run_n::<1>(cfg, &stop),
-        2 => run_n::<2>(cfg, &stop),
-        3 => run_n::<3>(cfg, &stop),
-        4 => run_n::<4>(cfg, &stop),
-        5 => run_n::<5>(cfg, &stop),
-        6 => run_n::<6>(cfg, &stop),
-        7 => run_n::<7>(cfg, &stop),
-        n => Err(IpcError::Config(format!(
-            "the model has {n} joints; kvs-controller handles 1 to 7"
-        ))),
-    }
+    kvs_core::with_dof!(load_model(&cfg.robot)?, model => run_n(cfg, model, &stop))
 }
 
-fn to_array<const N: usize>(v: &SVector<f64, N>) -> [f64; MAX_JOINTS] {
-    let mut a = [0.0; MAX_JOINTS];
-    a[..N].copy_from_slice(v.as_slice());
-    a
-}
-
-fn observation(v: &VisionMeasurement) -> CameraObservation {
-    let r = &v.rotation;
-    CameraObservation {
-        seq: v.header.seq,
-        capture_time: v.header.stamp_ns as f64 * 1e-9,
-        position: Vector3::from(v.position),
-        rotation: (v.has_rotation != 0)
-            .then(|| Matrix3::new(r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8])),
-    }
-}
-
-fn run_n<const N: usize>(cfg: &ProcessConfig, stop: &AtomicBool) -> Result<Summary, IpcError> {
-    let model: Model<N> = load_model(&cfg.robot)?;
-    let mount = if cfg.camera.frame == "base" {
-        CameraMount::Fixed(cfg.camera.mount.transform())
-    } else {
-        let frame = model.frame_id(&cfg.camera.frame).ok_or_else(|| {
-            IpcError::Config(format!(
-                "camera.frame {:?} is not a frame of the model",
-                cfg.camera.frame
-            ))
-        })?;
-        CameraMount::EyeInHand {
-            frame,
-            mount: cfg.camera.mount.transform(),
-        }
-    };
-    let mut ctl = Controller::<N>::new(&model, mount, &cfg.controller)
-        .map_err(|e| IpcError::Config(e.to_string()))?;
-    // The optimal law's solver runs on its own thread (started before pinning, so it does not
-    // share the tick's CPU).
-    let planner = match (cfg.controller.law, kvs_core::optimal::planned_joints(N)) {
-        (kvs_core::controller::Law::Optimal { optimal, .. }, Some(j)) => Some(
-            crate::planner::PlanWorker::start(&optimal, j)
-                .map_err(|e| IpcError::Config(e.to_string()))?,
-        ),
-        _ => None,
-    };
+fn run_n<const N: usize>(
+    cfg: &ProcessConfig,
+    model: Model<N>,
+    stop: &AtomicBool,
+) -> Result<Summary, IpcError> {
+    // The optimal law's solver thread starts with the node, before pinning, so it does not
+    // share the tick's CPU.
+    let mut node = ControllerNode::<N>::new(cfg, &model)?;
     if let Some(cpu) = cfg.ipc.cpu {
         crate::pin_to_cpu(cpu)?;
     }
-    let node = node(&format!("kvs-controller-{}", std::process::id()))?;
-    let ports = Ports::new(&node, Names::new(&cfg.ipc.prefix)?);
+    let ipc_node = node_named(&format!("kvs-controller-{}", std::process::id()))?;
+    let ports = Ports::new(&ipc_node, Names::new(&cfg.ipc.prefix)?);
     let js_rx = ports.receiver::<JointState>("joint_state")?;
     let vis_rx = ports.receiver::<VisionMeasurement>("vision")?;
     let mut cmd_tx = ports.sender::<ControlCommand>("command", cfg.ipc.source)?;
@@ -489,35 +397,23 @@ fn run_n<const N: usize>(cfg: &ProcessConfig, stop: &AtomicBool) -> Result<Summa
         Some(l) => Some(Logger::start(&l.mcap, l.queue)?),
         None => None,
     };
-    let torque_limits = model.link_torque_limits();
-    let mut out = Output::<N>::default();
-    let mut sum = Summary::default();
-    let mut jt = SeqTracker::default();
-    let mut vt = SourceTrackers::default();
     let mut times = TickTimes::new();
-    let mut last_js: Option<JointState> = None;
     let mut last_arrival_ns: u64 = 0;
     let deadline_ns = (cfg.ipc.deadline * 1e9) as u64;
     let period_ns = (cfg.ipc.period * 1e9) as u64;
-    let mut data = Data::new(&model);
     while !stop.load(Ordering::Relaxed) {
         // 1. Wait for a joint state (or the deadline).
-        let mut fresh: Option<JointState> = None;
-        let guard_at = if last_js.is_some() {
+        let started = node.has_joint_state();
+        let guard_at = if started {
             last_arrival_ns + deadline_ns
         } else {
             monotonic_ns() + 100_000_000 // idle: re-check the stop flag every 0.1 s
         };
         loop {
             while let Some(js) = js_rx.try_recv()? {
-                if jt.accept(js.header.seq) {
-                    if fresh.is_some() {
-                        sum.joint_superseded += 1;
-                    }
-                    fresh = Some(js);
-                }
+                node.offer_joint_state(js);
             }
-            if fresh.is_some() {
+            if node.has_fresh_joint_state() {
                 break;
             }
             let now = monotonic_ns();
@@ -533,9 +429,9 @@ fn run_n<const N: usize>(cfg: &ProcessConfig, stop: &AtomicBool) -> Result<Summa
                 Wait::Hybrid => {
                     // Sleep until `HYBRID_MARGIN` before the next state is due, then poll.
                     let due = last_arrival_ns + period_ns;
-                    if last_js.is_some() && now + HYBRID_MARGIN_NS + 50_000 < due {
+                    if started && now + HYBRID_MARGIN_NS + 50_000 < due {
                         std::thread::sleep(Duration::from_nanos(due - now - HYBRID_MARGIN_NS));
-                    } else if last_js.is_none() {
+                    } else if !started {
                         js_rx.wait(Duration::from_nanos(remaining.min(10_000_000)))?;
                     } else {
                         std::hint::spin_loop();
@@ -543,95 +439,27 @@ fn run_n<const N: usize>(cfg: &ProcessConfig, stop: &AtomicBool) -> Result<Summa
                 }
             }
         }
-        let Some(js) = fresh.or(last_js) else {
+        if !node.has_joint_state() {
             continue; // nothing ever arrived: keep waiting
-        };
-        let is_fresh = fresh.is_some();
-        let t0 = monotonic_ns();
-        if is_fresh {
-            last_arrival_ns = t0;
-            last_js = Some(js);
-        } else {
-            sum.deadline_ticks += 1;
-            last_arrival_ns = t0; // the guard fires once per deadline interval
         }
-        // 2. The newest vision measurement, if any.
-        let mut vision: Option<VisionMeasurement> = None;
+        // 2. The vision measurements that arrived (the node keeps the newest).
         while let Some(v) = vis_rx.try_recv()? {
-            if vt.accept(v.header.source, v.header.seq) {
-                if vision.is_some() {
-                    sum.vision_superseded += 1;
-                }
-                vision = Some(v);
-            }
+            node.offer_vision(v);
         }
-        // 3. Tick.
-        let mut q = SVector::<f64, N>::zeros();
-        let mut qd = SVector::<f64, N>::zeros();
-        let n = (js.n as usize).min(N);
-        q.as_mut_slice()[..n].copy_from_slice(&js.q[..n]);
-        qd.as_mut_slice()[..n].copy_from_slice(&js.qd[..n]);
-        let bad_n = js.n as usize != N;
-        let inp = Input {
-            t: t0 as f64 * 1e-9,
-            q: if bad_n { SVector::repeat(f64::NAN) } else { q },
-            qd,
-            joint_stamp: js.header.stamp_ns as f64 * 1e-9,
-            vision: vision.as_ref().map(observation),
-        };
-        if let Some(p) = &planner {
-            if let Some(reply) = p.poll() {
-                ctl.submit_plan(&reply);
-            }
-        }
-        ctl.update(&inp, &mut out);
-        if let (Some(p), Some(req)) = (&planner, ctl.take_plan_request()) {
-            p.submit(req);
-        }
-        let tel = &out.telemetry;
-        let cmd = ControlCommand {
-            header: crate::msg::Header {
-                stamp_ns: js.header.stamp_ns,
-                ..Default::default()
-            },
-            answers: if is_fresh { js.header.seq } else { 0 },
-            n: N as u32,
-            mode: mode_code(tel.mode),
-            tau: to_array(&out.tau),
-            q_d: to_array(&out.q_d),
-            qd_d: to_array(&out.qd_d),
-            qdd_d: to_array(&out.qdd_d),
+        // 3. Tick (the guard fires once per deadline interval when no state came).
+        let t0 = monotonic_ns();
+        last_arrival_ns = t0;
+        let Some((cmd, mut status)) = node.tick(t0) else {
+            continue;
         };
         cmd_tx.send(cmd)?;
         let tick_ns = monotonic_ns() - t0;
         times.add(tick_ns);
-        sum.ticks += 1;
-        let status = ControllerStatus {
-            header: crate::msg::Header {
-                stamp_ns: t0,
-                ..Default::default()
-            },
-            mode: cmd.mode,
-            joints_clipped: tel.clipping.joints_clipped,
-            estimator: tel.estimator as u32,
-            final_status: 0,
-            position_error: tel.position_error.into(),
-            orientation_error: tel.orientation_error,
-            peak_torque_ratio: tel.clipping.peak_ratio,
-            staleness: tel.staleness,
-            tick_ns,
-            ticks: sum.ticks,
-            joint_gaps: jt.gaps,
-            joint_reordered: jt.reordered,
-            deadline_ticks: sum.deadline_ticks,
-            vision_gaps: vt.gaps(),
-            vision_reordered: vt.reordered(),
-            vision_accepted: vt.accepted(),
-            log_dropped: logger.as_ref().map_or(0, Logger::dropped),
-            bad_joint_ticks: tel.bad_joint_ticks,
-        };
+        status.tick_ns = tick_ns;
+        status.log_dropped = logger.as_ref().map_or(0, Logger::dropped);
         st_tx.send(status)?;
         if let Some(l) = &logger {
+            let js = node.last_joint_state().unwrap_or_default();
             l.push(Record {
                 status,
                 command: cmd,
@@ -640,45 +468,29 @@ fn run_n<const N: usize>(cfg: &ProcessConfig, stop: &AtomicBool) -> Result<Summa
             });
         }
     }
-    // Final safe command: gravity hold at the last measured state, torque-limited.
-    if let Some(js) = last_js {
-        let mut q = SVector::<f64, N>::zeros();
-        q.as_mut_slice().copy_from_slice(&js.q[..N]);
-        let mut tau = *gravity(&model, &mut data, &q);
-        let f = cfg.controller.modes.safe_torque_fraction;
-        for i in 0..N {
-            tau[i] = tau[i].clamp(-f * torque_limits[i], f * torque_limits[i]);
-        }
-        let cmd = ControlCommand {
-            header: crate::msg::Header {
-                stamp_ns: js.header.stamp_ns,
-                ..Default::default()
-            },
-            answers: 0,
-            n: N as u32,
-            mode: mode_code(Mode::SafeStop),
-            tau: to_array(&tau),
-            q_d: js.q,
-            qd_d: [0.0; MAX_JOINTS],
-            qdd_d: [0.0; MAX_JOINTS],
-        };
+    // Final safe command: the core's safe stop at the last good joint state.
+    if let Some((cmd, status)) = node.final_command() {
         cmd_tx.send(cmd)?;
-        st_tx.send(ControllerStatus {
-            mode: mode_code(Mode::SafeStop),
-            final_status: 1,
-            ticks: sum.ticks,
-            ..Default::default()
-        })?;
+        st_tx.send(status)?;
     }
-    sum.joint_gaps = jt.gaps;
-    sum.joint_reordered = jt.reordered;
-    sum.vision_gaps = vt.gaps();
-    sum.vision_reordered = vt.reordered();
-    sum.vision_accepted = vt.accepted();
-    sum.tick_us_median = times.median_us();
-    sum.tick_us_max = times.max_ns as f64 * 1e-3;
-    sum.final_mode = ctl.mode().name().to_owned();
-    if let Some(p) = &planner {
+    let jt = node.joint_tracker();
+    let vt = node.vision_tracker();
+    let mut sum = Summary {
+        ticks: node.ticks,
+        deadline_ticks: node.deadline_ticks,
+        joint_gaps: jt.gaps,
+        joint_reordered: jt.reordered,
+        joint_superseded: node.joint_superseded,
+        vision_gaps: vt.gaps(),
+        vision_reordered: vt.reordered(),
+        vision_accepted: vt.accepted(),
+        vision_superseded: node.vision_superseded,
+        tick_us_median: times.median_us(),
+        tick_us_max: times.max_ns as f64 * 1e-3,
+        final_mode: node.controller().mode().name().to_owned(),
+        ..Summary::default()
+    };
+    if let Some(p) = node.planner() {
         let st = p.stats();
         sum.plans_solved = st.solved.load(Ordering::Relaxed);
         sum.plans_failed = st.failed.load(Ordering::Relaxed);

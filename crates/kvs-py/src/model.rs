@@ -16,37 +16,7 @@ use crate::arrays::{
 };
 use crate::errors::{kvs_err, value_err, Kind};
 
-/// Largest number of joints the bindings handle.
-pub(crate) const MAX_DOF: usize = 7;
-
-/// A model of any supported number of joints (`Model` is `Copy`; the size differences are
-/// the point).
-#[allow(clippy::large_enum_variant)]
-#[derive(Clone, Debug)]
-pub(crate) enum AnyModel {
-    D1(Model<1>),
-    D2(Model<2>),
-    D3(Model<3>),
-    D4(Model<4>),
-    D5(Model<5>),
-    D6(Model<6>),
-    D7(Model<7>),
-}
-
-/// Runs `$body` with `$m` bound to the typed `Model<N>` inside `$e` (an `&AnyModel`).
-macro_rules! with_model {
-    ($e:expr, $m:ident => $body:expr) => {
-        match $e {
-            $crate::model::AnyModel::D1($m) => $body,
-            $crate::model::AnyModel::D2($m) => $body,
-            $crate::model::AnyModel::D3($m) => $body,
-            $crate::model::AnyModel::D4($m) => $body,
-            $crate::model::AnyModel::D5($m) => $body,
-            $crate::model::AnyModel::D6($m) => $body,
-            $crate::model::AnyModel::D7($m) => $body,
-        }
-    };
-}
+pub(crate) use kvs_core::dof::AnyModel;
 
 pub(crate) fn model_err(e: ModelError) -> PyErr {
     kvs_err(Kind::Model, e.to_string())
@@ -56,29 +26,8 @@ fn urdf_err(e: UrdfError) -> PyErr {
     kvs_err(Kind::Urdf, e.to_string())
 }
 
-/// Loads an `N`-joint model.
-fn load_n<const N: usize>(xml: &str, opts: &UrdfOptions<'_>) -> Result<Model<N>, UrdfError> {
-    urdf::model_from_urdf_str::<N>(xml, opts).map(|(m, _)| m)
-}
-
 fn load_any(xml: &str, opts: &UrdfOptions<'_>) -> PyResult<AnyModel> {
-    let n = urdf::urdf_dof(xml, opts).map_err(urdf_err)?;
-    let m = match n {
-        1 => AnyModel::D1(load_n::<1>(xml, opts).map_err(urdf_err)?),
-        2 => AnyModel::D2(load_n::<2>(xml, opts).map_err(urdf_err)?),
-        3 => AnyModel::D3(load_n::<3>(xml, opts).map_err(urdf_err)?),
-        4 => AnyModel::D4(load_n::<4>(xml, opts).map_err(urdf_err)?),
-        5 => AnyModel::D5(load_n::<5>(xml, opts).map_err(urdf_err)?),
-        6 => AnyModel::D6(load_n::<6>(xml, opts).map_err(urdf_err)?),
-        7 => AnyModel::D7(load_n::<7>(xml, opts).map_err(urdf_err)?),
-        _ => {
-            return Err(kvs_err(
-                Kind::Urdf,
-                format!("the URDF has {n} moving joints; kvs handles 1 to {MAX_DOF}"),
-            ))
-        }
-    };
-    Ok(m)
+    AnyModel::from_urdf_str(xml, opts).map_err(urdf_err)
 }
 
 fn frame_of<const N: usize>(m: &Model<N>, frame: &str) -> PyResult<FrameId> {
@@ -166,7 +115,7 @@ pub struct PyModel {
 
 impl PyModel {
     pub(crate) fn dof(&self) -> usize {
-        with_model!(&self.inner, m => m.links().len())
+        kvs_core::with_dof!(&self.inner, m => m.links().len())
     }
 }
 
@@ -244,7 +193,7 @@ impl PyModel {
     /// The model as URDF text (the tool frame becomes a fixed link named ``tool_name``).
     #[pyo3(signature = (tool_name="tool"))]
     fn to_urdf(&self, tool_name: &str) -> String {
-        with_model!(&self.inner, m => urdf::to_urdf_string(m, tool_name, "written by kvs"))
+        kvs_core::with_dof!(&self.inner, m => urdf::to_urdf_string(m, tool_name, "written by kvs"))
     }
 
     /// A copy with the tool frame at ``placement`` (4×4, in the last link's frame).
@@ -271,61 +220,59 @@ impl PyModel {
     /// Model name.
     #[getter]
     fn name(&self) -> String {
-        with_model!(&self.inner, m => m.name().to_owned())
+        kvs_core::with_dof!(&self.inner, m => m.name().to_owned())
     }
 
     /// Joint names, base to tip.
     #[getter]
     fn joint_names(&self) -> Vec<String> {
-        with_model!(&self.inner, m => m.links().iter().map(|l| l.joint.name.as_str().to_owned()).collect())
+        kvs_core::with_dof!(&self.inner, m => m.links().iter().map(|l| l.joint.name.as_str().to_owned()).collect())
     }
 
     /// Link names, base to tip (usable as ``frame`` arguments).
     #[getter]
     fn link_names(&self) -> Vec<String> {
-        with_model!(&self.inner, m => m.links().iter().map(|l| l.name.as_str().to_owned()).collect())
+        kvs_core::with_dof!(&self.inner, m => m.links().iter().map(|l| l.name.as_str().to_owned()).collect())
     }
 
     /// Names of the extra frames (usable as ``frame`` arguments, besides ``"tool"``).
     #[getter]
     fn frame_names(&self) -> Vec<String> {
-        with_model!(&self.inner, m => m.frames().iter().map(|f| f.name.as_str().to_owned()).collect())
+        kvs_core::with_dof!(&self.inner, m => m.frames().iter().map(|f| f.name.as_str().to_owned()).collect())
     }
 
     /// Lower position limits (rad or m), shape (N,); ``-inf`` for continuous joints.
     #[getter]
     fn lower_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
-        let v: Vec<f64> =
-            with_model!(&self.inner, m => m.links().iter().map(|l| l.joint.limits.lower).collect());
+        let v: Vec<f64> = kvs_core::with_dof!(&self.inner, m => m.links().iter().map(|l| l.joint.limits.lower).collect());
         vec_out(py, &v)
     }
 
     /// Upper position limits (rad or m), shape (N,).
     #[getter]
     fn upper_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
-        let v: Vec<f64> =
-            with_model!(&self.inner, m => m.links().iter().map(|l| l.joint.limits.upper).collect());
+        let v: Vec<f64> = kvs_core::with_dof!(&self.inner, m => m.links().iter().map(|l| l.joint.limits.upper).collect());
         vec_out(py, &v)
     }
 
     /// Velocity limits (rad/s or m/s, link side), shape (N,).
     #[getter]
     fn velocity_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
-        let v: Vec<f64> = with_model!(&self.inner, m => m.velocity_limits().to_vec());
+        let v: Vec<f64> = kvs_core::with_dof!(&self.inner, m => m.velocity_limits().to_vec());
         vec_out(py, &v)
     }
 
     /// Link-side torque limits r·τ_max,motor (N·m), shape (N,).
     #[getter]
     fn torque_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
-        let v: Vec<f64> = with_model!(&self.inner, m => m.link_torque_limits().to_vec());
+        let v: Vec<f64> = kvs_core::with_dof!(&self.inner, m => m.link_torque_limits().to_vec());
         vec_out(py, &v)
     }
 
     /// Motor-side torque limits (N·m), shape (N,).
     #[getter]
     fn motor_torque_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
-        let v: Vec<f64> = with_model!(&self.inner, m => m.motor_torque_limits().to_vec());
+        let v: Vec<f64> = kvs_core::with_dof!(&self.inner, m => m.motor_torque_limits().to_vec());
         vec_out(py, &v)
     }
 
@@ -333,34 +280,34 @@ impl PyModel {
     /// matrix adds to the rigid-body one.
     #[getter]
     fn armature<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
-        let v: Vec<f64> = with_model!(&self.inner, m => m.armature().to_vec());
+        let v: Vec<f64> = kvs_core::with_dof!(&self.inner, m => m.armature().to_vec());
         vec_out(py, &v)
     }
 
     /// Gear ratios (motor turns per joint turn), shape (N,).
     #[getter]
     fn gear_ratios<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
-        let v: Vec<f64> = with_model!(&self.inner, m => m.links().iter().map(|l| l.joint.drive.gear_ratio).collect());
+        let v: Vec<f64> = kvs_core::with_dof!(&self.inner, m => m.links().iter().map(|l| l.joint.drive.gear_ratio).collect());
         vec_out(py, &v)
     }
 
     /// Gravity acceleration in the base frame (m/s²), shape (3,).
     #[getter]
     fn gravity_vector<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
-        let g = with_model!(&self.inner, m => *m.gravity());
+        let g = kvs_core::with_dof!(&self.inner, m => *m.gravity());
         vec_out(py, g.as_slice())
     }
 
     /// Total link mass (kg).
     #[getter]
     fn total_mass(&self) -> f64 {
-        with_model!(&self.inner, m => m.total_mass())
+        kvs_core::with_dof!(&self.inner, m => m.total_mass())
     }
 
     /// Tool frame placement in the last link's frame, 4×4.
     #[getter]
     fn tool<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
-        let x = with_model!(&self.inner, m => *m.tool());
+        let x = kvs_core::with_dof!(&self.inner, m => *m.tool());
         crate::arrays::transform_out(py, &x)
     }
 
@@ -372,7 +319,7 @@ impl PyModel {
         q: &Bound<'py, PyAny>,
         frame: &str,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        with_model!(&self.inner, m => {
+        kvs_core::with_dof!(&self.inner, m => {
             let f = frame_of(m, frame)?;
             let (b, [qs]) = collect([(q, "q")])?;
             let out = map_states(py, m, [qs], 16, |m, d, [q], o| {
@@ -392,7 +339,7 @@ impl PyModel {
         q: &Bound<'py, PyAny>,
         frame: &str,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        with_model!(&self.inner, m => {
+        kvs_core::with_dof!(&self.inner, m => {
             let n = m.links().len();
             let f = frame_of(m, frame)?;
             let (b, [qs]) = collect([(q, "q")])?;
@@ -415,7 +362,7 @@ impl PyModel {
         qdd: &Bound<'py, PyAny>,
         friction: bool,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        with_model!(&self.inner, m => {
+        kvs_core::with_dof!(&self.inner, m => {
             let n = m.links().len();
             let (b, args) = collect([(q, "q"), (qd, "qd"), (qdd, "qdd")])?;
             let out = map_states(py, m, args, n, |m, d, [q, qd, qdd], o| {
@@ -436,7 +383,7 @@ impl PyModel {
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        with_model!(&self.inner, m => {
+        kvs_core::with_dof!(&self.inner, m => {
             let n = m.links().len();
             let (b, [qs]) = collect([(q, "q")])?;
             let out = map_states(py, m, [qs], n * n, |m, d, [q], o| {
@@ -452,7 +399,7 @@ impl PyModel {
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        with_model!(&self.inner, m => {
+        kvs_core::with_dof!(&self.inner, m => {
             let n = m.links().len();
             let (b, [qs]) = collect([(q, "q")])?;
             let out = map_states(py, m, [qs], n, |m, d, [q], o| {
@@ -469,7 +416,7 @@ impl PyModel {
         q: &Bound<'py, PyAny>,
         qd: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        with_model!(&self.inner, m => {
+        kvs_core::with_dof!(&self.inner, m => {
             let n = m.links().len();
             let (b, args) = collect([(q, "q"), (qd, "qd")])?;
             let out = map_states(py, m, args, n * n, |m, d, [q, qd], o| {
@@ -486,7 +433,7 @@ impl PyModel {
         q: &Bound<'py, PyAny>,
         qd: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        with_model!(&self.inner, m => {
+        kvs_core::with_dof!(&self.inner, m => {
             let n = m.links().len();
             let (b, args) = collect([(q, "q"), (qd, "qd")])?;
             let out = map_states(py, m, args, n, |m, d, [q, qd], o| {
@@ -505,7 +452,7 @@ impl PyModel {
         qd: &Bound<'py, PyAny>,
         tau: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        with_model!(&self.inner, m => {
+        kvs_core::with_dof!(&self.inner, m => {
             let n = m.links().len();
             let (b, args) = collect([(q, "q"), (qd, "qd"), (tau, "tau")])?;
             let out = map_states(py, m, args, n, |m, d, [q, qd, tau], o| {

@@ -90,6 +90,8 @@ pub struct Controller<const N: usize> {
     /// A measurement that arrived on a tick with bad joint data, for the next good tick.
     pending_vision: Option<CameraObservation>,
     vision_superseded: u64,
+    /// The last tick's joint-sample age (s).
+    joint_age: f64,
 }
 
 /// The joint-data check of one tick.
@@ -143,6 +145,7 @@ impl<const N: usize> Controller<N> {
             engaged_at: f64::NEG_INFINITY,
             pending_vision: None,
             vision_superseded: 0,
+            joint_age: f64::INFINITY,
         })
     }
 
@@ -226,6 +229,7 @@ impl<const N: usize> Controller<N> {
     pub fn update(&mut self, inp: &Input<N>, out: &mut Output<N>) {
         self.ticks += 1;
         let joints = self.check_joints(inp);
+        self.joint_age = joints.age;
         if !joints.fresh {
             self.stale_tick(inp, &joints, out);
             return;
@@ -295,11 +299,26 @@ impl<const N: usize> Controller<N> {
         };
     }
 
-    /// The safe-stop command at the last good joint state: gravity there (zero before any good
-    /// sample), clipped to [`ControllerConfig::safe_torque_fraction`], with the references at
-    /// the hold point and at rest. What a tick with bad joint data sends, and what a host sends
-    /// when it stops the loop.
-    pub fn safe_stop_command(&mut self, out: &mut Output<N>) -> Clipping<N> {
+    /// Stops now, from outside the tick (e.g. a host ending its loop): latches SafeStop (until
+    /// [`Self::engage`]) and writes the safe-stop command into `out` — gravity at the last good
+    /// joint state (zero before any), clipped to [`ControllerConfig::safe_torque_fraction`],
+    /// the references at the hold point and at rest — with the estimate and telemetry as of
+    /// the last tick. A tick with bad joint data sends the same command.
+    pub fn safe_stop(&mut self, out: &mut Output<N>) {
+        if self.mode != Mode::SafeStop {
+            self.enter_hold(Mode::SafeStop);
+        }
+        let est = self.vsdc.estimator().estimate();
+        self.write_safe_stop(&est, self.joint_age, Event::None, out);
+    }
+
+    fn write_safe_stop(
+        &mut self,
+        est: &Estimate,
+        joint_age: f64,
+        event: Event,
+        out: &mut Output<N>,
+    ) {
         out.tau = if self.started {
             *gravity(&self.model, &mut self.data, &self.good_q)
         } else {
@@ -313,7 +332,11 @@ impl<const N: usize> Controller<N> {
         out.q_d = self.q_hold;
         out.qd_d = V::zeros();
         out.qdd_d = V::zeros();
-        clipping
+        out.estimate = Some(*est);
+        let mut tel = self.telemetry(est, joint_age, clipping, Default::default());
+        tel.law = ActiveLaw::Gravity;
+        tel.vision_event = event;
+        out.telemetry = tel;
     }
 
     /// Whether the joint sample is usable, its age, and the tick's interval.
@@ -358,12 +381,7 @@ impl<const N: usize> Controller<N> {
             event = Event::Deferred;
         }
         let est = self.vsdc.predict(inp.t);
-        let clipping = self.safe_stop_command(out);
-        out.estimate = Some(est);
-        let mut tel = self.telemetry(&est, joints.age, clipping, Default::default());
-        tel.law = ActiveLaw::Gravity;
-        tel.vision_event = event;
-        out.telemetry = tel;
+        self.write_safe_stop(&est, joints.age, event, out);
     }
 
     fn accept_joints(&mut self, inp: &Input<N>) {

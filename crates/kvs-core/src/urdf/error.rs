@@ -1,0 +1,137 @@
+//! Why a URDF was not loaded.
+
+use std::string::String;
+use std::vec::Vec;
+
+use crate::model::ModelError;
+
+/// Why a URDF could not be turned into a model. Every variant names the element at fault.
+#[derive(Clone, Debug, PartialEq)]
+pub enum UrdfError {
+    /// The file could not be read.
+    Io {
+        /// Path.
+        path: String,
+        /// OS message.
+        message: String,
+    },
+    /// Not well-formed XML or not a URDF `<robot>`.
+    Parse {
+        /// Parser message (with position where the parser gives one).
+        message: String,
+    },
+    /// A joint type kvs does not handle (`floating`, `planar`, `spherical`, or unknown).
+    UnsupportedJoint {
+        /// Joint name.
+        joint: String,
+        /// The `type` attribute.
+        kind: String,
+        /// Line in the file (1-based), 0 if unknown.
+        line: u32,
+    },
+    /// Two links or two joints share a name.
+    Duplicate {
+        /// `"link"` or `"joint"`.
+        what: &'static str,
+        /// The name.
+        name: String,
+    },
+    /// A joint refers to a link that does not exist.
+    UnknownLink {
+        /// Joint name.
+        joint: String,
+        /// Missing link.
+        link: String,
+    },
+    /// A link is the child of two joints.
+    TwoParents {
+        /// Link name.
+        link: String,
+    },
+    /// Not exactly one root link (several trees, or a cycle).
+    Root {
+        /// Links without a parent.
+        roots: Vec<String>,
+    },
+    /// The moving joints do not form one chain: `link`'s body has several moving children.
+    NonSerial {
+        /// Body (link) where the chain branches.
+        link: String,
+        /// Moving joints leaving it.
+        joints: Vec<String>,
+    },
+    /// The number of moving joints differs from `N`.
+    DofMismatch {
+        /// `N` asked for.
+        expected: usize,
+        /// Moving joints found, base to tip.
+        found: Vec<String>,
+    },
+    /// A number is NaN or infinite where it must be finite.
+    NonFinite {
+        /// Element (`joint 'x'` or `link 'y'`).
+        element: String,
+        /// Field.
+        field: &'static str,
+    },
+    /// A link's mass is negative or its inertia tensor is not positive semi-definite.
+    BadInertia {
+        /// Link name.
+        link: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A `<transmission>` value is invalid.
+    Transmission {
+        /// Joint name.
+        joint: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A locked joint or the tool frame was not found, or the tool is not on the last link.
+    Option {
+        /// What is wrong.
+        reason: String,
+    },
+    /// The URDF's moving joints are more than kvs's run-time models hold
+    /// ([`crate::dof::MAX_DOF`]), or none.
+    UnsupportedDof(crate::dof::DofError),
+    /// The assembled model failed validation; `element` says where.
+    Model {
+        /// Element (joint name).
+        element: String,
+        /// The model error.
+        error: ModelError,
+    },
+}
+
+impl core::fmt::Display for UrdfError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            UrdfError::Io { path, message } => write!(f, "cannot read '{path}': {message}"),
+            UrdfError::Parse { message } => write!(f, "URDF parse error: {message}"),
+            UrdfError::UnsupportedJoint { joint, kind, line } => {
+                write!(f, "joint '{joint}' (line {line}): unsupported joint type '{kind}'")
+            }
+            UrdfError::Duplicate { what, name } => write!(f, "duplicate {what} name '{name}'"),
+            UrdfError::UnknownLink { joint, link } => write!(f, "joint '{joint}' refers to unknown link '{link}'"),
+            UrdfError::TwoParents { link } => write!(f, "link '{link}' is the child of more than one joint"),
+            UrdfError::Root { roots } => write!(f, "expected exactly one root link, found {roots:?}"),
+            UrdfError::NonSerial { link, joints } => write!(
+                f,
+                "not a serial chain: link '{link}' has moving child joints {joints:?} (lock the extra ones with UrdfOptions::locked_joints)"
+            ),
+            UrdfError::DofMismatch { expected, found } => {
+                write!(f, "expected {expected} moving joints, found {}: {found:?}", found.len())
+            }
+            UrdfError::NonFinite { element, field } => write!(f, "{element}: {field} is not finite"),
+            UrdfError::BadInertia { link, reason } => write!(f, "link '{link}': {reason}"),
+            UrdfError::Transmission { joint, reason } => write!(f, "transmission of joint '{joint}': {reason}"),
+            UrdfError::Option { reason } => write!(f, "{reason}"),
+            UrdfError::UnsupportedDof(e) => write!(f, "{e}"),
+            UrdfError::Model { element, error } => write!(f, "{element}: {error}"),
+        }
+    }
+}
+
+impl std::error::Error for UrdfError {}

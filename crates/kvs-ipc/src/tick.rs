@@ -1,0 +1,256 @@
+//! The controller process's logic without the process: [`ControllerNode`] takes the joint states
+//! and vision measurements the bus delivered and makes each tick's command and status. The wait
+//! loop ([`crate::process::run`]) only moves messages between the bus and the node, so
+//! everything the process decides can be tested by calling the node.
+
+use kvs_core::nalgebra::{Matrix3, SVector, Vector3};
+use kvs_core::vsdc::{CameraMount, CameraObservation};
+use kvs_core::{Controller, Input, Model, Output};
+
+use crate::msg::{
+    mode_code, ControlCommand, ControllerStatus, Header, JointState, Mode, VisionMeasurement,
+    MAX_JOINTS,
+};
+use crate::process::ProcessConfig;
+use crate::{IpcError, SeqTracker, SourceTrackers};
+
+/// The controller of the process with its message bookkeeping.
+pub struct ControllerNode<const N: usize> {
+    ctl: Controller<N>,
+    out: Output<N>,
+    planner: Option<crate::planner::PlanWorker>,
+    joints: SeqTracker,
+    vision: SourceTrackers,
+    /// The newest accepted joint state not yet ticked on.
+    fresh: Option<JointState>,
+    /// The joint state of the last tick.
+    last: Option<JointState>,
+    /// The newest accepted measurement since the last tick.
+    measurement: Option<VisionMeasurement>,
+    /// Ticks made (commands), and those the deadline guard made with an old joint state.
+    pub ticks: u64,
+    /// Ticks issued by the deadline guard.
+    pub deadline_ticks: u64,
+    /// Joint states superseded by a newer one before they were ticked on.
+    pub joint_superseded: u64,
+    /// Vision measurements superseded by a newer one within one tick.
+    pub vision_superseded: u64,
+}
+
+impl<const N: usize> ControllerNode<N> {
+    /// The node for `model` as `cfg` configures it: the camera mount resolved against the
+    /// model's frames, and the optimal law's solver started on its own thread.
+    pub fn new(cfg: &ProcessConfig, model: &Model<N>) -> Result<Self, IpcError> {
+        let mount = if cfg.camera.frame == "base" {
+            CameraMount::Fixed(cfg.camera.mount.transform())
+        } else {
+            let frame = model.frame_id(&cfg.camera.frame).ok_or_else(|| {
+                IpcError::Config(format!(
+                    "camera.frame {:?} is not a frame of the model",
+                    cfg.camera.frame
+                ))
+            })?;
+            CameraMount::EyeInHand {
+                frame,
+                mount: cfg.camera.mount.transform(),
+            }
+        };
+        let ctl = Controller::<N>::new(model, mount, &cfg.controller)
+            .map_err(|e| IpcError::Config(e.to_string()))?;
+        let planner = match (cfg.controller.law, kvs_core::optimal::planned_joints(N)) {
+            (kvs_core::controller::Law::Optimal { optimal, .. }, Some(j)) => Some(
+                crate::planner::PlanWorker::start(&optimal, j)
+                    .map_err(|e| IpcError::Config(e.to_string()))?,
+            ),
+            _ => None,
+        };
+        Ok(Self {
+            ctl,
+            out: Output::default(),
+            planner,
+            joints: SeqTracker::default(),
+            vision: SourceTrackers::default(),
+            fresh: None,
+            last: None,
+            measurement: None,
+            ticks: 0,
+            deadline_ticks: 0,
+            joint_superseded: 0,
+            vision_superseded: 0,
+        })
+    }
+
+    /// The controller.
+    pub fn controller(&self) -> &Controller<N> {
+        &self.ctl
+    }
+
+    /// The optimal law's solver thread, if the law has one.
+    pub fn planner(&self) -> Option<&crate::planner::PlanWorker> {
+        self.planner.as_ref()
+    }
+
+    /// The joint-state sequence counters.
+    pub fn joint_tracker(&self) -> &SeqTracker {
+        &self.joints
+    }
+
+    /// The vision sequence counters, per source.
+    pub fn vision_tracker(&self) -> &SourceTrackers {
+        &self.vision
+    }
+
+    /// A joint state from the bus; kept for the next tick if its sequence number is new (a
+    /// newer one replaces it, counted). Returns whether it was kept.
+    pub fn offer_joint_state(&mut self, js: JointState) -> bool {
+        if !self.joints.accept(js.header.seq) {
+            return false;
+        }
+        if self.fresh.replace(js).is_some() {
+            self.joint_superseded += 1;
+        }
+        true
+    }
+
+    /// Whether a new joint state waits for a tick.
+    pub fn has_fresh_joint_state(&self) -> bool {
+        self.fresh.is_some()
+    }
+
+    /// The joint state of the last tick.
+    pub fn last_joint_state(&self) -> Option<JointState> {
+        self.last
+    }
+
+    /// Whether any joint state has ever arrived.
+    pub fn has_joint_state(&self) -> bool {
+        self.fresh.is_some() || self.last.is_some()
+    }
+
+    /// A vision measurement from the bus; the newest per tick is used (a newer one replaces
+    /// it, counted), and only one whose source's sequence number is new.
+    pub fn offer_vision(&mut self, v: VisionMeasurement) {
+        if self.vision.accept(v.header.source, v.header.seq)
+            && self.measurement.replace(v).is_some()
+        {
+            self.vision_superseded += 1;
+        }
+    }
+
+    /// One tick at `now_ns` (`CLOCK_MONOTONIC`): on the new joint state, or, without one, on the
+    /// last (the deadline guard: the controller sees the data go stale and safe-stops). The
+    /// command answers the joint state's sequence number (0 for a deadline tick). `None`
+    /// before any joint state arrived. The status's `tick_ns` and `log_dropped` are the
+    /// caller's to fill.
+    pub fn tick(&mut self, now_ns: u64) -> Option<(ControlCommand, ControllerStatus)> {
+        let is_fresh = self.fresh.is_some();
+        let js = self.fresh.take().or(self.last)?;
+        self.last = Some(js);
+        if !is_fresh {
+            self.deadline_ticks += 1;
+        }
+        let vision = self.measurement.take();
+        let mut q = SVector::<f64, N>::zeros();
+        let mut qd = SVector::<f64, N>::zeros();
+        let n = (js.n as usize).min(N);
+        q.as_mut_slice()[..n].copy_from_slice(&js.q[..n]);
+        qd.as_mut_slice()[..n].copy_from_slice(&js.qd[..n]);
+        // A joint state of the wrong joint count is bad data: the controller safe-stops.
+        let bad_n = js.n as usize != N;
+        let inp = Input {
+            t: now_ns as f64 * 1e-9,
+            q: if bad_n { SVector::repeat(f64::NAN) } else { q },
+            qd,
+            joint_stamp: js.header.stamp_ns as f64 * 1e-9,
+            vision: vision.as_ref().map(observation),
+        };
+        if let Some(p) = &self.planner {
+            if let Some(reply) = p.poll() {
+                self.ctl.submit_plan(&reply);
+            }
+        }
+        self.ctl.update(&inp, &mut self.out);
+        if let (Some(p), Some(req)) = (&self.planner, self.ctl.take_plan_request()) {
+            p.submit(req);
+        }
+        self.ticks += 1;
+        let tel = &self.out.telemetry;
+        let cmd = self.command(&js, if is_fresh { js.header.seq } else { 0 });
+        let status = ControllerStatus {
+            header: Header {
+                stamp_ns: now_ns,
+                ..Default::default()
+            },
+            mode: cmd.mode,
+            joints_clipped: tel.clipping.joints_clipped,
+            estimator: tel.estimator as u32,
+            final_status: 0,
+            position_error: tel.position_error.into(),
+            orientation_error: tel.orientation_error,
+            peak_torque_ratio: tel.clipping.peak_ratio,
+            staleness: tel.staleness,
+            tick_ns: 0,
+            ticks: self.ticks,
+            joint_gaps: self.joints.gaps,
+            joint_reordered: self.joints.reordered,
+            deadline_ticks: self.deadline_ticks,
+            vision_gaps: self.vision.gaps(),
+            vision_reordered: self.vision.reordered(),
+            vision_accepted: self.vision.accepted(),
+            log_dropped: 0,
+            bad_joint_ticks: tel.bad_joint_ticks,
+        };
+        Some((cmd, status))
+    }
+
+    /// The command that ends a run: the core's safe stop at the last good joint state
+    /// ([`Controller::safe_stop`]: gravity hold within the safe torque fraction, flagged
+    /// SafeStop), and a final status. `None` if no joint state ever arrived.
+    pub fn final_command(&mut self) -> Option<(ControlCommand, ControllerStatus)> {
+        let js = self.last.or(self.fresh)?;
+        self.ctl.safe_stop(&mut self.out);
+        let cmd = self.command(&js, 0);
+        let status = ControllerStatus {
+            mode: mode_code(Mode::SafeStop),
+            final_status: 1,
+            ticks: self.ticks,
+            ..Default::default()
+        };
+        Some((cmd, status))
+    }
+
+    /// The command carrying this tick's output.
+    fn command(&self, js: &JointState, answers: u64) -> ControlCommand {
+        let out = &self.out;
+        ControlCommand {
+            header: Header {
+                stamp_ns: js.header.stamp_ns,
+                ..Default::default()
+            },
+            answers,
+            n: N as u32,
+            mode: mode_code(out.telemetry.mode),
+            tau: to_array(&out.tau),
+            q_d: to_array(&out.q_d),
+            qd_d: to_array(&out.qd_d),
+            qdd_d: to_array(&out.qdd_d),
+        }
+    }
+}
+
+fn to_array<const N: usize>(v: &SVector<f64, N>) -> [f64; MAX_JOINTS] {
+    let mut a = [0.0; MAX_JOINTS];
+    a[..N].copy_from_slice(v.as_slice());
+    a
+}
+
+fn observation(v: &VisionMeasurement) -> CameraObservation {
+    let r = &v.rotation;
+    CameraObservation {
+        seq: v.header.seq,
+        capture_time: v.header.stamp_ns as f64 * 1e-9,
+        position: Vector3::from(v.position),
+        rotation: (v.has_rotation != 0)
+            .then(|| Matrix3::new(r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8])),
+    }
+}

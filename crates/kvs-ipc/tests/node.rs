@@ -1,0 +1,154 @@
+//! The controller process's logic without processes: `ControllerNode` fed messages directly.
+
+use kvs_core::dof::AnyModel;
+use kvs_core::dynamics::gravity;
+use kvs_core::nalgebra::SVector;
+use kvs_core::{Data, Model};
+use kvs_ipc::msg::{mode_code, Header, JointState, Mode, VisionMeasurement, MAX_JOINTS};
+use kvs_ipc::process::{load_model, ProcessConfig};
+use kvs_ipc::tick::ControllerNode;
+
+const PERIOD_NS: u64 = 1_000_000;
+
+fn config() -> ProcessConfig {
+    let text = "[robot]\npreset = \"m16ib\"\n[controller.modes]\njoint_timeout = 0.005\n";
+    ProcessConfig::from_toml(text, std::path::Path::new(".")).unwrap()
+}
+
+fn m16ib(cfg: &ProcessConfig) -> Model<6> {
+    match load_model(&cfg.robot).unwrap() {
+        AnyModel::D6(m) => m,
+        other => panic!("m16ib has 6 joints, loaded {}", other.dof()),
+    }
+}
+
+fn joint_state(seq: u64, stamp_ns: u64, q: &[f64; 6]) -> JointState {
+    let mut js = JointState {
+        header: Header {
+            seq,
+            stamp_ns,
+            ..Default::default()
+        },
+        n: 6,
+        ..Default::default()
+    };
+    js.q[..6].copy_from_slice(q);
+    js
+}
+
+const Q: [f64; 6] = [0.1, 0.3, -0.2, 0.2, -0.9, 0.1];
+
+#[test]
+fn each_joint_state_gets_one_command_answering_it() {
+    let cfg = config();
+    let model = m16ib(&cfg);
+    let mut node = ControllerNode::<6>::new(&cfg, &model).unwrap();
+    assert!(node.tick(0).is_none(), "no joint state yet: no command");
+    for k in 1..=50u64 {
+        let t = 1_000_000_000 + k * PERIOD_NS;
+        assert!(node.offer_joint_state(joint_state(k, t, &Q)));
+        let (cmd, status) = node.tick(t).unwrap();
+        assert_eq!(cmd.answers, k);
+        assert_eq!(cmd.n, 6);
+        assert!(cmd.tau[..6].iter().all(|x| x.is_finite()));
+        assert_eq!(status.ticks, k);
+        assert_ne!(cmd.mode, mode_code(Mode::SafeStop));
+    }
+    // A replayed (old) joint state is not taken; a newer one supersedes an unticked one.
+    assert!(!node.offer_joint_state(joint_state(3, 0, &Q)));
+    let t = 1_000_000_000 + 52 * PERIOD_NS;
+    assert!(node.offer_joint_state(joint_state(51, t - PERIOD_NS, &Q)));
+    assert!(node.offer_joint_state(joint_state(52, t, &Q)));
+    assert_eq!(node.joint_superseded, 1);
+    let (cmd, status) = node.tick(t).unwrap();
+    assert_eq!(cmd.answers, 52);
+    assert_eq!(status.joint_reordered, 1);
+}
+
+#[test]
+fn a_missed_deadline_ticks_on_the_old_state_and_safe_stops() {
+    let cfg = config();
+    let model = m16ib(&cfg);
+    let mut node = ControllerNode::<6>::new(&cfg, &model).unwrap();
+    let t0 = 2_000_000_000;
+    node.offer_joint_state(joint_state(1, t0, &Q));
+    node.tick(t0).unwrap();
+    // The driver goes quiet: the guard ticks with the old state, 10 ms later it is stale.
+    let (cmd, status) = node.tick(t0 + 10 * PERIOD_NS).unwrap();
+    assert_eq!(cmd.answers, 0, "a deadline tick answers no joint state");
+    assert_eq!(status.deadline_ticks, 1);
+    assert_eq!(cmd.mode, mode_code(Mode::SafeStop));
+    let mut data = Data::new(&model);
+    let g = *gravity(&model, &mut data, &SVector::from_column_slice(&Q));
+    let limits = model.link_torque_limits();
+    let frac = cfg.controller.safe_torque_fraction();
+    for j in 0..6 {
+        let want = g[j].clamp(-frac * limits[j], frac * limits[j]);
+        assert!(
+            (cmd.tau[j] - want).abs() < 1e-9,
+            "joint {j}: {} vs {want}",
+            cmd.tau[j]
+        );
+    }
+}
+
+#[test]
+fn the_final_command_is_the_core_safe_stop() {
+    let cfg = config();
+    let model = m16ib(&cfg);
+    let mut node = ControllerNode::<6>::new(&cfg, &model).unwrap();
+    assert!(
+        node.final_command().is_none(),
+        "nothing to hold before a joint state"
+    );
+    let t0 = 3_000_000_000;
+    for k in 1..=20u64 {
+        node.offer_joint_state(joint_state(k, t0 + k * PERIOD_NS, &Q));
+        node.tick(t0 + k * PERIOD_NS).unwrap();
+    }
+    let (cmd, status) = node.final_command().unwrap();
+    assert_eq!(cmd.mode, mode_code(Mode::SafeStop));
+    assert_eq!(status.final_status, 1);
+    assert_eq!(node.controller().mode(), kvs_core::Mode::SafeStop);
+    let mut data = Data::new(&model);
+    let g = *gravity(&model, &mut data, &SVector::from_column_slice(&Q));
+    let limits = model.link_torque_limits();
+    let frac = cfg.controller.safe_torque_fraction();
+    for j in 0..6 {
+        assert!(cmd.tau[j].abs() <= frac * limits[j] + 1e-12);
+        let want = g[j].clamp(-frac * limits[j], frac * limits[j]);
+        assert!((cmd.tau[j] - want).abs() < 1e-9);
+        assert_eq!(cmd.qd_d[j], 0.0);
+    }
+    assert!(cmd.tau[6..MAX_JOINTS].iter().all(|x| *x == 0.0));
+}
+
+#[test]
+fn vision_is_taken_per_source_and_the_newest_per_tick() {
+    let cfg = config();
+    let model = m16ib(&cfg);
+    let mut node = ControllerNode::<6>::new(&cfg, &model).unwrap();
+    let t0 = 4_000_000_000;
+    node.offer_joint_state(joint_state(1, t0, &Q));
+    node.tick(t0).unwrap();
+    let vision = |source: u32, seq: u64| VisionMeasurement {
+        header: Header {
+            seq,
+            stamp_ns: t0,
+            source,
+            ..Default::default()
+        },
+        position: [0.0, 0.0, 0.4],
+        ..Default::default()
+    };
+    node.offer_vision(vision(1, 5));
+    node.offer_vision(vision(1, 6));
+    node.offer_vision(vision(1, 4)); // older than the last from source 1: dropped
+    node.offer_vision(vision(2, 1)); // another source keeps its own sequence
+    assert_eq!(node.vision_superseded, 2);
+    let t = t0 + PERIOD_NS;
+    node.offer_joint_state(joint_state(2, t, &Q));
+    let (_, status) = node.tick(t).unwrap();
+    assert_eq!(status.vision_accepted, 3);
+    assert_eq!(status.vision_reordered, 1);
+}
