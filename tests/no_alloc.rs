@@ -1,8 +1,4 @@
 //! Every kvs-core algorithm on the tick path allocates nothing (counting global allocator).
-#![allow(unsafe_code)]
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 
 use kvs::core::camera::Pinhole;
 use kvs::core::dynamics::{
@@ -18,38 +14,12 @@ use kvs::core::vsdc::{CameraMount, CameraObservation, TargetSample, Vsdc, VsdcCo
 use kvs::core::wrist::{ArmBranch, ArmWrist};
 use kvs::core::{Data, FrameId, Model, Transform};
 
-struct Counting;
-
-// Per thread, so tests running in parallel do not count each other's allocations.
-thread_local! {
-    static ALLOCS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn count() {
-    let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-}
-
-fn allocs() -> usize {
-    ALLOCS.with(|c| c.get())
-}
-
-// SAFETY: forwards to the system allocator; only counts calls.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: kvs_testkit::CountingAllocator = kvs_testkit::CountingAllocator;
+
+fn allocs() -> u64 {
+    kvs_testkit::thread_allocations()
+}
 
 #[test]
 fn tick_path_algorithms_do_not_allocate() {
@@ -245,7 +215,7 @@ fn optimal_law_tick_does_not_allocate() {
     let mut out = Output::default();
     let mut q = q0;
     let mut history = Vec::with_capacity(2600);
-    let (mut counted, mut solved, mut optimal_ticks) = (0usize, 0usize, 0usize);
+    let (mut counted, mut solved, mut optimal_ticks) = (0u64, 0usize, 0usize);
     for k in 0..2500u64 {
         let t = k as f64 * 1e-3;
         history.push(q);

@@ -9,11 +9,8 @@
 //!
 //! (An earlier version differenced a 0.5 s and a 2 s run; start-up varied by hundreds of
 //! allocations between runs, which read as 1.5–3.3 per tick.)
-#![allow(unsafe_code)]
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -23,39 +20,8 @@ use kvs_ipc::robot::Remote;
 use kvs_ipc::{node, Names, Ports, Receiver};
 use kvs_sim::Scenario;
 
-struct Counting;
-
-thread_local! {
-    static ALLOCS: Cell<u64> = const { Cell::new(0) };
-    static IS_CONTROLLER: Cell<bool> = const { Cell::new(false) };
-}
-/// Allocations made on the controller thread (readable from the test's thread).
-static CONTROLLER_ALLOCS: AtomicU64 = AtomicU64::new(0);
-
-fn count() {
-    let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-    if IS_CONTROLLER.try_with(Cell::get).unwrap_or(false) {
-        CONTROLLER_ALLOCS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-// SAFETY: forwards to the system allocator; only counts calls.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: kvs_testkit::CountingAllocator = kvs_testkit::CountingAllocator;
 
 /// The controller's tick counter (from its newest status) and the controller thread's
 /// allocations, read right after it.
@@ -63,7 +29,7 @@ fn snapshot(status: &Receiver<ControllerStatus>, last: &mut u64) -> (u64, u64) {
     while let Some(st) = status.try_recv().unwrap() {
         *last = st.ticks;
     }
-    (*last, CONTROLLER_ALLOCS.load(Ordering::Relaxed))
+    (*last, kvs_testkit::tracked_allocations())
 }
 
 /// Runs the controller loop on its own thread and the simulated robot on another for 2.5 s;
@@ -85,7 +51,7 @@ fn controller_window() -> ((u64, u64), (u64, u64)) {
     let stop = Arc::new(AtomicBool::new(false));
     let s2 = stop.clone();
     let controller = std::thread::spawn(move || {
-        IS_CONTROLLER.with(|c| c.set(true));
+        kvs_testkit::track_this_thread();
         run(&cfg, s2).expect("controller loop").ticks
     });
     let watcher = node("kvs-noalloc-watch").unwrap();
@@ -142,12 +108,12 @@ fn iceoryx2_allocations_per_send() -> f64 {
         publisher.send_copy(1).unwrap();
         let _ = subscriber.receive().unwrap();
     }
-    let a0 = ALLOCS.with(|c| c.get());
+    let a0 = kvs_testkit::thread_allocations();
     for _ in 0..1000 {
         publisher.send_copy(1).unwrap();
         let _ = subscriber.receive().unwrap();
     }
-    (ALLOCS.with(|c| c.get()) - a0) as f64 / 1000.0
+    (kvs_testkit::thread_allocations() - a0) as f64 / 1000.0
 }
 
 #[test]
