@@ -1,8 +1,8 @@
 //! Logging off the tick path: the tick pushes a fixed-size record into a bounded lock-free
 //! queue (drop-and-count when full, never blocks, never allocates); a separate thread drains it
-//! into an MCAP file (JSON messages, one channel, a JSON schema — plottable in Foxglove).
+//! into an MCAP file through the project's one MCAP writer ([`kvs_sim::mcap_json`]: JSON
+//! messages, one channel, a JSON schema — plottable in Foxglove).
 
-use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
@@ -108,17 +108,10 @@ fn write_loop(
     q: &ArrayQueue<Record>,
     stop: &AtomicBool,
 ) -> Result<u64, IpcError> {
-    let io = |e: mcap::McapError| IpcError::Io(e.to_string());
-    let mut wr = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
-        .profile("")
-        .create(w)
-        .map_err(io)?;
-    let sid = wr
-        .add_schema("kvs.ControllerStatus", "jsonschema", SCHEMA.as_bytes())
-        .map_err(io)?;
+    let io = |e: kvs_sim::mcap_json::McapError| IpcError::Io(e.0);
+    let mut wr = kvs_sim::mcap_json::JsonMcap::new(w).map_err(io)?;
     let ch = wr
-        .add_channel(sid, "/kvs/controller", "json", &BTreeMap::new())
+        .channel("/kvs/controller", "kvs.ControllerStatus", SCHEMA)
         .map_err(io)?;
     let mut n: u64 = 0;
     loop {
@@ -147,17 +140,8 @@ fn write_loop(
                     "bad_joint_ticks": s.bad_joint_ticks,
                 },
             });
-            let bytes = serde_json::to_vec(&v).map_err(|e| IpcError::Io(e.to_string()))?;
-            wr.write_to_known_channel(
-                &mcap::records::MessageHeader {
-                    channel_id: ch,
-                    sequence: n as u32,
-                    log_time: s.header.stamp_ns,
-                    publish_time: s.header.send_ns,
-                },
-                &bytes,
-            )
-            .map_err(io)?;
+            wr.write(ch, s.header.stamp_ns, s.header.send_ns, &v)
+                .map_err(io)?;
         }
         if done {
             break;

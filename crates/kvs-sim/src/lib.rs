@@ -4,6 +4,8 @@
 pub mod camera;
 pub mod controller;
 pub mod estimation;
+#[cfg(feature = "mcap")]
+pub mod mcap_json;
 pub mod metrics;
 pub mod paper;
 pub mod plant;

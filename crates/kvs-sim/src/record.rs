@@ -13,7 +13,6 @@
 //! | `/kvs/target` | `kvs.Target` | every tick |
 //! | `/kvs/vision` | `kvs.VisionEvent` | per delivered measurement |
 
-use std::collections::BTreeMap;
 use std::io::{BufWriter, Seek, Write};
 use std::path::Path;
 
@@ -22,6 +21,7 @@ use kvs_core::nalgebra::{Rotation3, SVector, UnitQuaternion, Vector3};
 use kvs_core::{Data, Transform};
 use serde_json::{json, Value};
 
+use crate::mcap_json::{numeric_schema, Channel, JsonMcap, SCHEMA_VEC3};
 use crate::scenario::RunLog;
 use crate::SimError;
 
@@ -63,7 +63,6 @@ fn arr<const N: usize>(v: &SVector<f64, N>) -> Value {
     Value::from(v.iter().copied().collect::<Vec<f64>>())
 }
 
-const SCHEMA_VEC3: &str = r#"{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}}"#;
 const SCHEMA_QUAT: &str = r#"{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}"#;
 const SCHEMA_TIME: &str = r#"{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}}"#;
 
@@ -89,21 +88,6 @@ fn scene_update_schema() -> String {
     )
 }
 
-fn numeric_schema(title: &str, fields: &[(&str, &str)]) -> String {
-    let props: Vec<String> = fields
-        .iter()
-        .map(|(k, ty)| match *ty {
-            "array" => format!(r#""{k}":{{"type":"array","items":{{"type":"number"}}}}"#),
-            "vec3" => format!(r#""{k}":{SCHEMA_VEC3}"#),
-            _ => format!(r#""{k}":{{"type":"{ty}"}}"#),
-        })
-        .collect();
-    format!(
-        r#"{{"title":"{title}","type":"object","properties":{{{}}}}}"#,
-        props.join(",")
-    )
-}
-
 fn cube(pose: &Transform, size: f64, rgba: [f64; 4]) -> Value {
     json!({
         "pose": { "position": vec3(&pose.trans), "orientation": quat(&pose.rot) },
@@ -122,12 +106,12 @@ fn entity(ns: u64, id: &str, cubes: Vec<Value>, spheres: Vec<Value>) -> Value {
 }
 
 struct Channels {
-    tf: u16,
-    scene: u16,
-    errors: u16,
-    joints: u16,
-    target: u16,
-    vision: u16,
+    tf: Channel,
+    scene: Channel,
+    errors: Channel,
+    joints: Channel,
+    target: Channel,
+    vision: Channel,
 }
 
 /// Writes `log` as an MCAP file at `path` (zstd-compressed chunks).
@@ -153,116 +137,90 @@ pub fn write_mcap_to<W: Write + Seek, const N: usize>(
             index: None,
         });
     }
-    let io = |e: mcap::McapError| SimError::Io(e.to_string());
-    let mut wr = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
-        .profile("")
-        .create(w)
-        .map_err(io)?;
-    let meta = BTreeMap::new();
-    let channel = |wr: &mut mcap::Writer<W>, topic: &str, name: &str, schema: &str| {
-        let sid = wr.add_schema(name, "jsonschema", schema.as_bytes())?;
-        wr.add_channel(sid, topic, "json", &meta)
-    };
+    let io = |e: crate::mcap_json::McapError| SimError::Io(e.0);
+    let mut wr = JsonMcap::new(w).map_err(io)?;
     let ch = Channels {
-        tf: channel(
-            &mut wr,
-            "/tf",
-            "foxglove.FrameTransforms",
-            &frame_transforms_schema(),
-        )
-        .map_err(io)?,
-        scene: channel(
-            &mut wr,
-            "/scene",
-            "foxglove.SceneUpdate",
-            &scene_update_schema(),
-        )
-        .map_err(io)?,
-        errors: channel(
-            &mut wr,
-            "/kvs/errors",
-            "kvs.TrackingError",
-            &numeric_schema(
+        tf: wr
+            .channel(
+                "/tf",
+                "foxglove.FrameTransforms",
+                &frame_transforms_schema(),
+            )
+            .map_err(io)?,
+        scene: wr
+            .channel("/scene", "foxglove.SceneUpdate", &scene_update_schema())
+            .map_err(io)?,
+        errors: wr
+            .channel(
+                "/kvs/errors",
                 "kvs.TrackingError",
-                &[
-                    ("t", "number"),
-                    ("position", "vec3"),
-                    ("position_norm", "number"),
-                    ("orientation_deg", "number"),
-                    ("in_view", "boolean"),
-                    ("mode", "string"),
-                ],
-            ),
-        )
-        .map_err(io)?,
-        joints: channel(
-            &mut wr,
-            "/kvs/joints",
-            "kvs.JointState",
-            &numeric_schema(
+                &numeric_schema(
+                    "kvs.TrackingError",
+                    &[
+                        ("t", "number"),
+                        ("position", "vec3"),
+                        ("position_norm", "number"),
+                        ("orientation_deg", "number"),
+                        ("in_view", "boolean"),
+                        ("mode", "string"),
+                    ],
+                ),
+            )
+            .map_err(io)?,
+        joints: wr
+            .channel(
+                "/kvs/joints",
                 "kvs.JointState",
-                &[
-                    ("q", "array"),
-                    ("qd", "array"),
-                    ("q_meas", "array"),
-                    ("q_ref", "array"),
-                    ("qd_ref", "array"),
-                    ("tau_cmd", "array"),
-                    ("tau_applied", "array"),
-                    ("tau_limit", "array"),
-                    ("tau_ratio", "array"),
-                    ("deflection", "array"),
-                ],
-            ),
-        )
-        .map_err(io)?,
-        target: channel(
-            &mut wr,
-            "/kvs/target",
-            "kvs.Target",
-            &numeric_schema(
+                &numeric_schema(
+                    "kvs.JointState",
+                    &[
+                        ("q", "array"),
+                        ("qd", "array"),
+                        ("q_meas", "array"),
+                        ("q_ref", "array"),
+                        ("qd_ref", "array"),
+                        ("tau_cmd", "array"),
+                        ("tau_applied", "array"),
+                        ("tau_limit", "array"),
+                        ("tau_ratio", "array"),
+                        ("deflection", "array"),
+                    ],
+                ),
+            )
+            .map_err(io)?,
+        target: wr
+            .channel(
+                "/kvs/target",
                 "kvs.Target",
-                &[
-                    ("position", "vec3"),
-                    ("velocity", "vec3"),
-                    ("estimate", "vec3"),
-                    ("estimate_error", "number"),
-                    ("tool", "vec3"),
-                ],
-            ),
-        )
-        .map_err(io)?,
-        vision: channel(
-            &mut wr,
-            "/kvs/vision",
-            "kvs.VisionEvent",
-            &numeric_schema(
+                &numeric_schema(
+                    "kvs.Target",
+                    &[
+                        ("position", "vec3"),
+                        ("velocity", "vec3"),
+                        ("estimate", "vec3"),
+                        ("estimate_error", "number"),
+                        ("tool", "vec3"),
+                    ],
+                ),
+            )
+            .map_err(io)?,
+        vision: wr
+            .channel(
+                "/kvs/vision",
                 "kvs.VisionEvent",
-                &[
-                    ("seq", "integer"),
-                    ("capture_time", "number"),
-                    ("latency", "number"),
-                ],
-            ),
-        )
-        .map_err(io)?,
+                &numeric_schema(
+                    "kvs.VisionEvent",
+                    &[
+                        ("seq", "integer"),
+                        ("capture_time", "number"),
+                        ("latency", "number"),
+                    ],
+                ),
+            )
+            .map_err(io)?,
     };
-    let mut seq = [0u32; 6];
-    let mut put = |wr: &mut mcap::Writer<W>, id: u16, slot: usize, ns: u64, v: &Value| {
-        seq[slot] = seq[slot].wrapping_add(1);
-        let bytes = serde_json::to_vec(v).map_err(|e| SimError::Io(e.to_string()))?;
-        wr.write_to_known_channel(
-            &mcap::records::MessageHeader {
-                channel_id: id,
-                sequence: seq[slot],
-                log_time: ns,
-                publish_time: ns,
-            },
-            &bytes,
-        )
-        .map_err(io)
-    };
+    let put =
+        |wr: &mut JsonMcap<W>, ch: Channel, ns: u64, v: &Value| wr.write(ch, ns, ns, v).map_err(io);
     let model = &log.model;
     let mut data = Data::new(model);
     let tf_every = ((1.0 / opts.tf_rate_hz) / log.dt).round().max(1.0) as usize;
@@ -295,7 +253,7 @@ pub fn write_mcap_to<W: Write + Seek, const N: usize>(
                     "translation": vec3(&x.trans), "rotation": quat(&x.rot),
                 }));
             }
-            put(&mut wr, ch.tf, 0, ns, &json!({ "transforms": tfs }))?;
+            put(&mut wr, ch.tf, ns, &json!({ "transforms": tfs }))?;
             let wp = r
                 .target
                 .pose
@@ -329,7 +287,6 @@ pub fn write_mcap_to<W: Write + Seek, const N: usize>(
             put(
                 &mut wr,
                 ch.scene,
-                1,
                 ns,
                 &json!({ "deletions": [], "entities": ents }),
             )?;
@@ -337,7 +294,6 @@ pub fn write_mcap_to<W: Write + Seek, const N: usize>(
         put(
             &mut wr,
             ch.errors,
-            2,
             ns,
             &json!({
                 "t": r.t, "position": vec3(&r.pos_error), "position_norm": r.pos_error.norm(),
@@ -348,7 +304,6 @@ pub fn write_mcap_to<W: Write + Seek, const N: usize>(
         put(
             &mut wr,
             ch.joints,
-            3,
             ns,
             &json!({
                 "q": arr(&r.q), "qd": arr(&r.qd), "q_meas": arr(&r.q_meas), "q_ref": arr(&r.q_ref),
@@ -368,12 +323,11 @@ pub fn write_mcap_to<W: Write + Seek, const N: usize>(
                 Value::from((e.pose.trans - r.target.pose.trans).norm()),
             );
         }
-        put(&mut wr, ch.target, 4, ns, &tgt)?;
+        put(&mut wr, ch.target, ns, &tgt)?;
         if let (Some(s), Some(capture_time)) = (r.vision_seq, r.vision_capture_time) {
             put(
                 &mut wr,
                 ch.vision,
-                5,
                 ns,
                 &json!({ "seq": s, "capture_time": capture_time, "latency": r.t - capture_time }),
             )?;
