@@ -37,10 +37,9 @@
 //! rotor inertias 1e-2 and 2.5e-3 kg·m², motor torque limits 15 and 5 N·m, velocity limits 6 rad/s.
 //! The rotor inertias are those of direct-drive motors of this torque class (large-diameter
 //! rotors, ~1e-3–1e-2 kg·m²). They matter on the flexible-joint plant: with the motor-side
-//! encoder, a rotor much lighter than the link (the 2e-3 / 5e-4 kg·m² used before) puts the
-//! motor's mode above 150 Hz, and RDC's velocity feedback, sized by the link inertia, then
-//! chatters at the Nyquist rate under the one-sample actuation delay (measured: the tracking
-//! ran away by 0.3 m on the planar conveyor scenario; ×4 the inertia tracks to a few mm).
+//! encoder, a rotor much lighter than the link puts the motor's mode above 150 Hz, and RDC's
+//! velocity feedback, sized by the link inertia, then chatters at the Nyquist rate under the
+//! one-sample actuation delay (`docs/results.md`, presets).
 
 use nalgebra::{Matrix3, Vector3};
 

@@ -48,9 +48,8 @@ pub fn monotonic_s() -> f64 {
     monotonic_ns() as f64 * 1e-9
 }
 
-/// Pins the calling thread to CPU `cpu` (Linux `sched_setaffinity`). Measured here: with the
-/// robot and the controller spinning on the two cores, pinning them to different cores cut the
-/// missed ticks from ~0.25 % to ~0.02 %.
+/// Pins the calling thread to CPU `cpu` (Linux `sched_setaffinity`), so a spinning controller
+/// and a spinning robot driver do not share a core (`docs/results.md`, controller process).
 pub fn pin_to_cpu(cpu: usize) -> Result<(), IpcError> {
     let mut set = rustix::thread::CpuSet::new();
     set.set(cpu);

@@ -89,15 +89,14 @@ impl Default for CameraSection {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Wait {
-    /// Block on the joint-state event (no CPU while waiting; one wake-up per tick). Measured
-    /// here: ~70 µs median round trip, p99 ~0.7 ms — the wake-up dominates.
+    /// Block on the joint-state event (no CPU while waiting; one wake-up per tick, which
+    /// dominates the round trip).
     Event,
-    /// Busy-poll (lowest latency; one core fully used). The default: ~5–13 µs median round trip.
+    /// Busy-poll (lowest latency; one core fully used). The default.
     #[default]
     Spin,
-    /// Sleep until 0.4 ms before the next joint state is due, then poll. Not usable on this
-    /// development VM, whose sleeps overshoot by up to 1 ms (joint states were superseded);
-    /// kept for machines with precise timers.
+    /// Sleep until 0.4 ms before the next joint state is due, then poll: for machines with
+    /// precise timers (a VM whose sleeps overshoot by a period supersedes joint states).
     Hybrid,
 }
 

@@ -7,6 +7,10 @@
 //!   ([`relative_path`], [`approach_stats`]) and the minimum tool–workpiece clearance.
 //! - **Fig. 8** ([`fig8_config`]): a blindly set high gain that saturates the motors
 //!   ([`saturation_stats`]).
+//! - **Fig. 10** and **Fig. 12** (feature `qp`): the constrained-optimal law on the planar arm
+//!   and at the Fig. 8 settings.
+//!
+//! The measurements behind the presets' values are in `docs/results.md`.
 
 #[cfg(feature = "plot")]
 use std::path::Path;
@@ -273,8 +277,7 @@ pub fn engagement_stats(log: &RunLog<6>, threshold: f64, settle: f64) -> Engagem
 /// model (a hand's motion has no oscillator to find), no engagement ramp. The Jacobian
 /// position law at a linear 8 1/s is the fallback; the QP as in
 /// [`kvs_core::optimal::OptimalConfig::default`] (11-step blocks, one re-linearisation pass).
-/// Measured over paths 1–3 (8 s each): peak requested |τ|/τ̄ 0.93–0.97, no tick over the
-/// limits, 2.8–3.2 mm RMS after 1 s (the Jacobian law at the same gain: peak 2.71).
+/// What it measures: `docs/results.md`, Fig. 10.
 #[cfg(feature = "qp")]
 pub fn fig10_config() -> ControllerConfig {
     let mut cfg = fig10_jacobian_config();
@@ -282,8 +285,7 @@ pub fn fig10_config() -> ControllerConfig {
         tailored: Default::default(),
         optimal: kvs_core::optimal::OptimalConfig {
             torque_fraction: 0.8,
-            // The Singer estimate of a hand's motion needs no settling time (measured: waiting
-            // for 20 measurements left 5–11 mm RMS after 1 s instead of 2.8–3.2 mm).
+            // The Singer estimate of a hand's motion needs no settling time.
             settle_measurements: 1,
             ..kvs_core::optimal::OptimalConfig::default()
         },
@@ -364,14 +366,10 @@ pub fn torque_stats<const N: usize>(
 
 /// The VSDC position noise of the Fig. 12 presets (m, per camera axis): the camera's 1 mm plus
 /// the error of the camera pose the controller computes from its joint measurements, which the
-/// gear flexibility of the indirect drives bends away from what the motor encoders say.
-/// Measured on the flexible M-16iB scenario (the camera pose from measured against true joint
-/// angles, applied to the target; six seeds): 2.3 mm RMS along one camera axis at rest, up to
-/// 8–10 mm while the arm moves. At the default 1 mm the estimator rejects most measurements
-/// after each (re)start as outliers and restarts again and again while the arm moves (seen on
-/// the Fig. 12 runs: restarts every 0.3–0.5 s for the first seconds, plans delayed by seconds,
-/// the target lost on two seeds of six); at 3 mm it settles on every seed. The Fig. 6–8
-/// presets keep the default (their tests were measured with it).
+/// gear flexibility of the indirect drives bends away from what the motor encoders say. With the
+/// camera's 1 mm alone the estimator gates most measurements after each (re)start and restarts
+/// while the arm moves. The Fig. 6–8 presets keep the default 1 mm. The measurements:
+/// `docs/results.md`, Fig. 12.
 pub const FIG12_MEAS_POS_STD: f64 = 3e-3;
 
 /// Fig. 12: the constrained-optimal law on [`Scenario::m16ib_swinging`] (flexible plant) with
@@ -380,9 +378,8 @@ pub const FIG12_MEAS_POS_STD: f64 = 3e-3;
 /// once the estimate has settled) planning J1..J3 to 85 % of the torque limits, the wrist
 /// tracking as in the tailored law, and RDC's feedback scaled into the torque headroom the plan
 /// leaves. The gain only acts in the fallback (no usable plan). The 15 % are the margin for
-/// what the wrist-frozen J1..J3 model lacks (the moving wrist's coupling): measured over six
-/// seeds, at 88 % the frozen law peaked at 1.00–1.11 (the re-linearised at 1.00), at 85 % both
-/// at 1.00 with no tick over on twelve seeds, converging as fast (1.56–1.92 s to 10 mm).
+/// what the wrist-frozen J1..J3 model lacks (the moving wrist's coupling); `docs/results.md`
+/// has the measurements behind it and behind μ.
 /// Compare [`fig12_frozen_config`] (M, C, G frozen at each period's start, as in the paper),
 /// the tailored law of [`fig8_config`] (it saturates) and
 /// [`fig12_tailored_baseline_config`] (tuned to just avoid saturation).
@@ -394,10 +391,7 @@ pub fn fig12_config() -> ControllerConfig {
         tailored: Default::default(),
         optimal: kvs_core::optimal::OptimalConfig {
             torque_fraction: 0.85,
-            // A lighter velocity-error weight μ: the plans close the position error faster
-            // (measured, convergence to 10 mm against the hand-tuned tailored law over six
-            // seeds: 1.16–1.68× at μ = 0.01, 1.05–1.40× at 0.003; at 0.001 one seed never
-            // converged).
+            // A lighter velocity-error weight μ: the plans close the position error faster.
             qp: kvs_core::qp::QpConfig {
                 mu: 0.003,
                 ..kvs_core::optimal::OptimalConfig::default().qp
@@ -436,10 +430,8 @@ pub fn fig12_bounded_approach_config() -> ControllerConfig {
 }
 
 /// Fig. 12's baseline: the tailored law of [`fig6_config`] with Fig. 12's VSDC noise
-/// ([`FIG12_MEAS_POS_STD`]), hand-tuned to just avoid saturation — the engagement ramp lengthened from 0.8 s to 1.2 s (found by a sweep of the
-/// ramp over six seeds of `optimal_saturation`: at 1.2 s the peak requested |τ|/τ̄ is
-/// 0.85–0.97 and the tool converges to 10 mm at 1.49–1.61 s; at 1.1 s the peak is 0.81–1.08,
-/// at 1.0 s 0.90–1.30).
+/// ([`FIG12_MEAS_POS_STD`]), hand-tuned to just avoid saturation: the engagement ramp
+/// lengthened from 0.8 s to 1.2 s (the sweep that chose it: `docs/results.md`, Fig. 12).
 pub fn fig12_tailored_baseline_config() -> ControllerConfig {
     let mut cfg = fig6_config();
     cfg.vsdc.meas_pos_std = [FIG12_MEAS_POS_STD; 3];

@@ -35,11 +35,8 @@
 //! ([`OptimalConfig::relinearize`]); the QP's `C` and `G` carry the model's friction when RDC
 //! adds it; RDC scales its feedback into the torque the plan leaves
 //! (`RdcConfig::feedback_headroom`); the wrist's feedforward is taken against the plan's J1..J3
-//! rates, not the tailored law's J1..J3 command. Measured on the flexible scenario with the
-//! Fig. 8 settings over six seeds (`cargo run --release --features qp --example
-//! optimal_saturation`, the QP at 85 % of the torque limits): the law tracks in all six with
-//! the requested torque at 1.00 of the limits (no tick over), re-linearised or frozen; at 88 %
-//! the frozen law peaks at 1.00–1.11.
+//! rates, not the tailored law's J1..J3 command. What the law achieves, and the measurements
+//! behind its defaults: `docs/results.md` in the repository.
 //! Nothing here allocates; the request and the reply are fixed-size (`MAX_HORIZON`).
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
@@ -87,18 +84,15 @@ pub struct OptimalConfig {
     /// hold along the trajectory actually planned. Each pass costs one more solve.
     pub relinearize: u32,
     /// Measurements the estimator must have fused since its last (re)start before plans are
-    /// requested (J1..J3 rest until then, [`PlanState::Pending`]). Measured on the flexible
-    /// Fig. 6 scenario over six camera/plant seeds: planning from the first measurement lost
-    /// the target in 3 of 4 seeds (the early oscillator estimate was 0.1–0.6 m off); from the
-    /// 20th (0.67 s) it tracked in 5 of 6, and the sixth defeats the tailored law too.
+    /// requested (J1..J3 rest until then, [`PlanState::Pending`]): an oscillator fitted to a
+    /// handful of measurements can be tens of centimetres off, and a plan acting on it at full
+    /// torque moves the camera away from the target.
     pub settle_measurements: u32,
     /// While the first plan is pending (the estimate settling), J1..J3 approach with the
     /// fallback (tailored) law under the same per-joint and coupled torque bound as the wrist,
     /// instead of resting — only when an engagement ramp is configured. The QP then takes over
-    /// near the target: measured on the Fig. 6 scenario over six seeds, no tick over the
-    /// limits and the tailored law's convergence, but the first plan came only after the
-    /// approach (1.3–3 s), so the QP itself no longer does the approach the paper's Fig. 12 is
-    /// about. Off by default.
+    /// near the target, so it no longer does the approach the paper's Fig. 12 is about. Off by
+    /// default.
     pub approach_while_settling: bool,
 }
 
@@ -107,12 +101,9 @@ impl Default for OptimalConfig {
     /// target's accelerations, move blocking over 11 steps (3 blocks per period: the same
     /// closed loop as 3-step blocks, at a quarter of the solve time); one re-linearisation
     /// pass; feedback 25 1/s², 10 1/s; 90 % of the velocity and 95 % of the torque limits, 80 %
-    /// for the wrist; plans after 20 fused measurements. Measured with
-    /// [`crate::rdc::RdcConfig::feedback_headroom`] on the flexible Fig. 6 scenario over six
-    /// camera/plant seeds (an earlier measurement, before the wrist feedforward fix and the
-    /// 3 mm VSDC noise): tracks in all six (2.2–2.9 mm RMS), peak requested torque 1.00–1.06 of
-    /// the limits (at most 2 ticks over 1); `kvs_sim::paper::fig12_config` plans to 85 %
-    /// instead, and then peaks at 1.00.
+    /// for the wrist; plans after 20 fused measurements. `kvs_sim::paper::fig12_config` plans to
+    /// 85 % of the torque limits instead (the margin for the wrist coupling the J1..J3 model
+    /// lacks).
     fn default() -> Self {
         Self {
             qp: QpConfig {
