@@ -7,6 +7,8 @@
 
 use pyo3::prelude::*;
 
+#[macro_use]
+mod state;
 mod arrays;
 mod bench;
 mod config;
@@ -15,6 +17,7 @@ mod errors;
 mod ipc;
 mod model;
 mod sim;
+mod stages;
 
 /// The extension module.
 #[pymodule]
@@ -23,10 +26,10 @@ fn _kvs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<model::PyModel>()?;
     m.add_class::<control::PyObservation>()?;
     m.add_class::<control::PyController>()?;
-    m.add_class::<control::PyVsdc>()?;
-    m.add_class::<control::PyRdc>()?;
-    m.add_class::<control::PyJacobianKvs>()?;
-    m.add_class::<control::PyOptimalKvs>()?;
+    m.add_class::<stages::PyVsdc>()?;
+    m.add_class::<stages::PyRdc>()?;
+    m.add_class::<stages::PyJacobianKvs>()?;
+    m.add_class::<stages::PyOptimalKvs>()?;
     m.add_function(wrap_pyfunction!(config::config_default, m)?)?;
     m.add_function(wrap_pyfunction!(config::config_normalize, m)?)?;
     m.add_function(wrap_pyfunction!(config::config_to_toml, m)?)?;
