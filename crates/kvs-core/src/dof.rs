@@ -119,25 +119,3 @@ pub trait LoadModel<E> {
     /// The `N`-joint model.
     fn load<const N: usize>(self) -> Result<Model<N>, E>;
 }
-
-/// Loads URDF text (feature `urdf`).
-#[cfg(feature = "urdf")]
-impl AnyModel {
-    /// The model of a URDF, whatever its joint count (1 to [`MAX_DOF`]).
-    pub fn from_urdf_str(
-        xml: &str,
-        opts: &crate::urdf::UrdfOptions<'_>,
-    ) -> Result<Self, crate::urdf::UrdfError> {
-        struct Urdf<'a, 'b>(&'a str, &'a crate::urdf::UrdfOptions<'b>);
-        impl LoadModel<crate::urdf::UrdfError> for Urdf<'_, '_> {
-            fn load<const N: usize>(self) -> Result<Model<N>, crate::urdf::UrdfError> {
-                crate::urdf::model_from_urdf_str::<N>(self.0, self.1).map(|(m, _)| m)
-            }
-        }
-        let n = crate::urdf::urdf_dof(xml, opts)?;
-        match Self::build(n, Urdf(xml, opts)) {
-            Ok(r) => r,
-            Err(e) => Err(crate::urdf::UrdfError::UnsupportedDof(e)),
-        }
-    }
-}

@@ -1,11 +1,9 @@
 //! SO(3) in one place: the cross-product matrix, the exponential and logarithm of rotations,
-//! the left Jacobian and its inverse, roll-pitch-yaw both ways, and the pose error every stage
-//! reports.
+//! the left Jacobian and its inverse, and roll-pitch-yaw both ways.
 
 use nalgebra::{Matrix3, Vector3};
 
 use crate::math::{asin, atan2, sincos, sqrt};
-use crate::spatial::Transform;
 
 /// The skew-symmetric cross-product matrix `[a]×` with `[a]× b = a × b`.
 #[inline]
@@ -143,14 +141,4 @@ pub fn matrix_to_rpy(r: &Matrix3<f64>) -> [f64; 3] {
         // Gimbal lock: put everything into roll.
         [atan2(-r[(1, 2)], r[(1, 1)]), pitch, 0.0]
     }
-}
-
-/// The error of `tool` against `target`, both base-frame poses: the position error
-/// `p_target − p_tool` (m, base frame) and the rotation error `log(R_target R_toolᵀ)` (rad,
-/// base frame; its norm is the angle between the two orientations).
-pub fn pose_error(tool: &Transform, target: &Transform) -> (Vector3<f64>, Vector3<f64>) {
-    (
-        target.trans - tool.trans,
-        rotation_log(&(target.rot * tool.rot.transpose())),
-    )
 }

@@ -148,6 +148,16 @@ fn conjugate_elementary(m: &Matrix3<f64>, k: usize, c: f64, s: f64) -> Matrix3<f
     out
 }
 
+/// The error of `tool` against `target`, both base-frame poses: the position error
+/// `p_target − p_tool` (m, base frame) and the rotation error `log(R_target R_toolᵀ)` (rad,
+/// base frame; its norm is the angle between the two orientations).
+pub fn pose_error(tool: &Transform, target: &Transform) -> (Vector3<f64>, Vector3<f64>) {
+    (
+        target.trans - tool.trans,
+        crate::so3::rotation_log(&(target.rot * tool.rot.transpose())),
+    )
+}
+
 /// A spatial motion vector (twist or spatial acceleration).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Motion {

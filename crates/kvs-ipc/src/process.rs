@@ -16,6 +16,7 @@ use kvs_core::dof::AnyModel;
 use kvs_core::nalgebra::Vector3;
 use kvs_core::spatial::rpy_to_matrix;
 use kvs_core::urdf::UrdfOptions;
+use kvs_core::vsdc::CameraMount;
 use kvs_core::{ControllerConfig, Model, Transform};
 use serde::{Deserialize, Serialize};
 
@@ -375,6 +376,29 @@ pub fn run(cfg: &ProcessConfig, stop: Arc<AtomicBool>) -> Result<Summary, IpcErr
     kvs_core::with_dof!(load_model(&cfg.robot)?, model => run_n(cfg, model, &stop))
 }
 
+/// The [`ControllerNode`] `cfg` configures for `model`: the camera frame resolved against the
+/// model's frames.
+pub fn controller_node<const N: usize>(
+    cfg: &ProcessConfig,
+    model: &Model<N>,
+) -> Result<ControllerNode<N>, IpcError> {
+    let mount = if cfg.camera.frame == "base" {
+        CameraMount::Fixed(cfg.camera.mount.transform())
+    } else {
+        let frame = model.frame_id(&cfg.camera.frame).ok_or_else(|| {
+            IpcError::Config(format!(
+                "camera.frame {:?} is not a frame of the model",
+                cfg.camera.frame
+            ))
+        })?;
+        CameraMount::EyeInHand {
+            frame,
+            mount: cfg.camera.mount.transform(),
+        }
+    };
+    ControllerNode::new(model, mount, &cfg.controller)
+}
+
 fn run_n<const N: usize>(
     cfg: &ProcessConfig,
     model: Model<N>,
@@ -382,7 +406,7 @@ fn run_n<const N: usize>(
 ) -> Result<Summary, IpcError> {
     // The optimal law's solver thread starts with the node, before pinning, so it does not
     // share the tick's CPU.
-    let mut node = ControllerNode::<N>::new(cfg, &model)?;
+    let mut node = controller_node(cfg, &model)?;
     if let Some(cpu) = cfg.ipc.cpu {
         crate::pin_to_cpu(cpu)?;
     }

@@ -5,13 +5,12 @@
 
 use kvs_core::nalgebra::{Matrix3, SVector, Vector3};
 use kvs_core::vsdc::{CameraMount, CameraObservation};
-use kvs_core::{Controller, Input, Model, Output};
+use kvs_core::{Controller, ControllerConfig, Input, Model, Output};
 
 use crate::msg::{
     mode_code, ControlCommand, ControllerStatus, Header, JointState, Mode, VisionMeasurement,
     MAX_JOINTS,
 };
-use crate::process::ProcessConfig;
 use crate::{IpcError, SeqTracker, SourceTrackers};
 
 /// The controller of the process with its message bookkeeping.
@@ -38,26 +37,16 @@ pub struct ControllerNode<const N: usize> {
 }
 
 impl<const N: usize> ControllerNode<N> {
-    /// The node for `model` as `cfg` configures it: the camera mount resolved against the
-    /// model's frames, and the optimal law's solver started on its own thread.
-    pub fn new(cfg: &ProcessConfig, model: &Model<N>) -> Result<Self, IpcError> {
-        let mount = if cfg.camera.frame == "base" {
-            CameraMount::Fixed(cfg.camera.mount.transform())
-        } else {
-            let frame = model.frame_id(&cfg.camera.frame).ok_or_else(|| {
-                IpcError::Config(format!(
-                    "camera.frame {:?} is not a frame of the model",
-                    cfg.camera.frame
-                ))
-            })?;
-            CameraMount::EyeInHand {
-                frame,
-                mount: cfg.camera.mount.transform(),
-            }
-        };
-        let ctl = Controller::<N>::new(model, mount, &cfg.controller)
-            .map_err(|e| IpcError::Config(e.to_string()))?;
-        let planner = match (cfg.controller.law, kvs_core::optimal::planned_joints(N)) {
+    /// The node for `model` with the camera at `mount` and the controller `cfg`; the optimal
+    /// law's solver starts on its own thread.
+    pub fn new(
+        model: &Model<N>,
+        mount: CameraMount,
+        cfg: &ControllerConfig,
+    ) -> Result<Self, IpcError> {
+        let ctl =
+            Controller::<N>::new(model, mount, cfg).map_err(|e| IpcError::Config(e.to_string()))?;
+        let planner = match (cfg.law, kvs_core::optimal::planned_joints(N)) {
             (kvs_core::controller::Law::Optimal { optimal, .. }, Some(j)) => Some(
                 crate::planner::PlanWorker::start(&optimal, j)
                     .map_err(|e| IpcError::Config(e.to_string()))?,

@@ -5,8 +5,7 @@ use kvs_core::dynamics::gravity;
 use kvs_core::nalgebra::SVector;
 use kvs_core::{Data, Model};
 use kvs_ipc::msg::{mode_code, Header, JointState, Mode, VisionMeasurement, MAX_JOINTS};
-use kvs_ipc::process::{load_model, ProcessConfig};
-use kvs_ipc::tick::ControllerNode;
+use kvs_ipc::process::{controller_node, load_model, ProcessConfig};
 
 const PERIOD_NS: u64 = 1_000_000;
 
@@ -42,7 +41,7 @@ const Q: [f64; 6] = [0.1, 0.3, -0.2, 0.2, -0.9, 0.1];
 fn each_joint_state_gets_one_command_answering_it() {
     let cfg = config();
     let model = m16ib(&cfg);
-    let mut node = ControllerNode::<6>::new(&cfg, &model).unwrap();
+    let mut node = controller_node::<6>(&cfg, &model).unwrap();
     assert!(node.tick(0).is_none(), "no joint state yet: no command");
     for k in 1..=50u64 {
         let t = 1_000_000_000 + k * PERIOD_NS;
@@ -69,7 +68,7 @@ fn each_joint_state_gets_one_command_answering_it() {
 fn a_missed_deadline_ticks_on_the_old_state_and_safe_stops() {
     let cfg = config();
     let model = m16ib(&cfg);
-    let mut node = ControllerNode::<6>::new(&cfg, &model).unwrap();
+    let mut node = controller_node::<6>(&cfg, &model).unwrap();
     let t0 = 2_000_000_000;
     node.offer_joint_state(joint_state(1, t0, &Q));
     node.tick(t0).unwrap();
@@ -96,7 +95,7 @@ fn a_missed_deadline_ticks_on_the_old_state_and_safe_stops() {
 fn the_final_command_is_the_core_safe_stop() {
     let cfg = config();
     let model = m16ib(&cfg);
-    let mut node = ControllerNode::<6>::new(&cfg, &model).unwrap();
+    let mut node = controller_node::<6>(&cfg, &model).unwrap();
     assert!(
         node.final_command().is_none(),
         "nothing to hold before a joint state"
@@ -127,7 +126,7 @@ fn the_final_command_is_the_core_safe_stop() {
 fn vision_is_taken_per_source_and_the_newest_per_tick() {
     let cfg = config();
     let model = m16ib(&cfg);
-    let mut node = ControllerNode::<6>::new(&cfg, &model).unwrap();
+    let mut node = controller_node::<6>(&cfg, &model).unwrap();
     let t0 = 4_000_000_000;
     node.offer_joint_state(joint_state(1, t0, &Q));
     node.tick(t0).unwrap();

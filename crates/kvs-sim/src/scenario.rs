@@ -345,7 +345,7 @@ impl<const N: usize> Scenario<N> {
                 vision: vision.as_ref(),
             };
             controller.update(&input, &mut out);
-            let (pos_error, rot_error) = kvs_core::so3::pose_error(&tool, &truth.pose);
+            let (pos_error, rot_error) = kvs_core::spatial::pose_error(&tool, &truth.pose);
             let rot_error = rot_error.norm();
             let st = *plant.state();
             let step = plant.step(&out.tau, self.dt);

@@ -240,7 +240,7 @@ impl<const N: usize> Controller<N> {
         let tool = frame_pose(&self.model, &self.data, FrameId::Tool);
         let valid = est.is_valid();
         let (pos_err, rot_err) = if valid {
-            let (p, r) = crate::so3::pose_error(&tool, &est.pose());
+            let (p, r) = crate::spatial::pose_error(&tool, &est.pose());
             (p, r.norm())
         } else {
             (Vector3::zeros(), 0.0)

@@ -697,3 +697,21 @@ pub fn to_urdf_string<const N: usize>(model: &Model<N>, tool_name: &str, comment
     s.push_str("</robot>\n");
     s
 }
+
+impl crate::dof::AnyModel {
+    /// The model of a URDF, whatever its joint count (1 to [`crate::dof::MAX_DOF`]; feature
+    /// `urdf`).
+    pub fn from_urdf_str(xml: &str, opts: &UrdfOptions<'_>) -> Result<Self, UrdfError> {
+        struct Urdf<'a, 'b>(&'a str, &'a UrdfOptions<'b>);
+        impl crate::dof::LoadModel<UrdfError> for Urdf<'_, '_> {
+            fn load<const N: usize>(self) -> Result<Model<N>, UrdfError> {
+                model_from_urdf_str::<N>(self.0, self.1).map(|(m, _)| m)
+            }
+        }
+        let n = urdf_dof(xml, opts)?;
+        match crate::dof::AnyModel::build(n, Urdf(xml, opts)) {
+            Ok(r) => r,
+            Err(e) => Err(UrdfError::UnsupportedDof(e)),
+        }
+    }
+}

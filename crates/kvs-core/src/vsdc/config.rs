@@ -1,5 +1,8 @@
 //! The estimator's configuration: motion models, orientation settings, validation.
 
+/// State size of the pendulum model: `θx, θ̇x, θy, θ̇y, pivot (3), ℓ, k = ω², b = 2ζω`.
+pub(super) const PENDULUM_STATES: usize = 10;
+
 /// Position motion model (per base axis).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
@@ -106,7 +109,7 @@ impl MotionModel {
             Self::ConstantVelocity { .. } => 2,
             Self::Singer { .. } => 3,
             Self::Oscillator { .. } => 5,
-            Self::Pendulum { .. } => super::pendulum::PD,
+            Self::Pendulum { .. } => PENDULUM_STATES,
         }
     }
 }

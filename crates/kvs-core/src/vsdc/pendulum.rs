@@ -7,7 +7,7 @@ use super::config::MotionModel;
 use crate::math::{sincos, sq, sqrt};
 
 /// State size of the pendulum model: `θx, θ̇x, θy, θ̇y, pivot (3), ℓ, k = ω², b = 2ζω`.
-pub(super) const PD: usize = 10;
+pub(super) const PD: usize = super::config::PENDULUM_STATES;
 pub(super) type Vp = SVector<f64, PD>;
 pub(super) type Mp = SMatrix<f64, PD, PD>;
 
