@@ -537,7 +537,7 @@ pub fn tailored_law_with_arm_rates<const N: usize>(
     let tool = frame_pose(model, data, FrameId::Tool);
     LawReport {
         position_error: e,
-        rotation_error: rotation_log(&(target.pose.rot * tool.rot.transpose())),
+        rotation_error: crate::spatial::pose_error(&tool, &target.pose).1,
         damping,
         wrist_singular: sol.singular,
         wrist_out_of_limits: !sol.within_limits,
