@@ -54,6 +54,7 @@ fn seen(r: &Rig, q: &V6, t: f64, seq: u64) -> CameraObservation {
     );
     let rel = cam.inverse().compose(&tgt);
     CameraObservation {
+        source: 0,
         seq,
         capture_time: t,
         position: rel.trans,

@@ -42,6 +42,7 @@ fn warmed(model: MotionModel) -> (TargetEstimator, f64, u64) {
 
 fn obs(seq: u64, tc: f64) -> BaseObservation {
     BaseObservation {
+        source: 0,
         seq,
         capture_time: tc,
         position: Vector3::new(1.2, 0.3 * (3.1 * tc).sin(), 1.3 + 0.02 * (6.2 * tc).cos()),
@@ -108,6 +109,7 @@ fn bench(c: &mut Criterion) {
     for k in 0..3000 {
         t = k as f64 * 1e-3;
         let o = (k % 33 == 0 && k >= 33).then(|| CameraObservation {
+            source: 0,
             seq: k,
             capture_time: t - 0.033,
             position: Vector3::new(0.0, 0.01, 0.6),
@@ -116,6 +118,7 @@ fn bench(c: &mut Criterion) {
         vsdc.step(&model, &mut data, t, &q(t), o.as_ref());
     }
     let o = CameraObservation {
+        source: 0,
         seq: 10_000,
         capture_time: t + 1e-3 - 0.033,
         position: Vector3::new(0.0, 0.01, 0.6),

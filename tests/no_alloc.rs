@@ -73,6 +73,7 @@ fn tick_path_algorithms_do_not_allocate() {
     for k in 0..2000u64 {
         let t = k as f64 * 1e-3;
         let o = (k >= 33 && k % 33 == 0).then(|| CameraObservation {
+            source: 0,
             seq: k,
             capture_time: t - 0.033,
             position: Vector3::new(0.01 * (t * 3.0).sin(), 0.0, 0.6),
@@ -159,6 +160,7 @@ fn controller_tick_does_not_allocate() {
             let vision = ((33..1500).contains(&k) && k % 33 == 0).then(|| {
                 let rel = tool.compose(&mount).inverse().compose(&tgt);
                 CameraObservation {
+                    source: 0,
                     seq: k,
                     capture_time: t - 0.033,
                     position: rel.trans,
@@ -225,6 +227,7 @@ fn optimal_law_tick_does_not_allocate() {
             let cam = frame_pose(&model, &d, FrameId::Tool).compose(&mount);
             let rel = cam.inverse().compose(&tgt);
             CameraObservation {
+                source: 0,
                 seq: k,
                 capture_time: t - 0.033,
                 position: rel.trans,

@@ -32,7 +32,8 @@ pub mod vsdc;
 pub mod wrist;
 
 pub use controller::{
-    ActiveLaw, Controller, ControllerConfig, ControllerError, Input, Law, Mode, Output, Telemetry,
+    ActiveLaw, Controller, ControllerConfig, ControllerError, Fault, FaultCounts, Input, Law, Mode,
+    Output, Telemetry,
 };
 pub use data::Data;
 pub use model::{
@@ -45,7 +46,7 @@ pub use vsdc::{CameraMount, CameraObservation, Estimate};
 /// What a 1 kHz loop needs, in one import: `use kvs_core::prelude::*;`.
 pub mod prelude {
     pub use crate::controller::{
-        ActiveLaw, Controller, ControllerConfig, ControllerError, Input, Law, Mode, Output,
+        ActiveLaw, Controller, ControllerConfig, ControllerError, Fault, Input, Law, Mode, Output,
         Telemetry,
     };
     pub use crate::kinematics::{forward_kinematics, frame_pose};

@@ -120,6 +120,9 @@ pub struct Clipping<const N: usize> {
     pub peak_ratio: f64,
     /// How many joints were clipped this tick (a count).
     pub joints_clipped: u32,
+    /// How many joints' requested torque was NaN or infinite (sent as 0 instead; the
+    /// controller treats any as a fault and safe-stops).
+    pub non_finite: u32,
     /// The factor the feedback part was scaled by to fit the torque headroom the feedforward
     /// leaves ([`RdcConfig::feedback_headroom`]); 1 otherwise.
     pub feedback_scale: f64,
@@ -133,12 +136,15 @@ impl<const N: usize> Default for Clipping<N> {
             margin: SVector::repeat(1.0),
             peak_ratio: 0.0,
             joints_clipped: 0,
+            non_finite: 0,
             feedback_scale: 1.0,
         }
     }
 }
 
-/// Clips `tau` to `±fraction · limits` in place and reports it.
+/// Clips `tau` to `±fraction · limits` in place and reports it. A NaN or infinite entry is set
+/// to 0 and counted ([`Clipping::non_finite`]): what leaves is always finite and within the
+/// limits.
 pub fn clip_torque<const N: usize>(
     tau: &mut SVector<f64, N>,
     limits: &[f64; N],
@@ -154,7 +160,12 @@ pub fn clip_torque<const N: usize>(
         if full > 0.0 && full.is_finite() {
             rep.peak_ratio = rep.peak_ratio.max(tau[i].abs() / full);
         }
-        if tau[i] > lim {
+        if !tau[i].is_finite() {
+            // `NaN > lim` is false: without this a NaN would pass the limits.
+            rep.non_finite += 1;
+            rep.clipped[i] = tau[i];
+            tau[i] = 0.0;
+        } else if tau[i] > lim {
             rep.clipped[i] = tau[i] - lim;
             tau[i] = lim;
         } else if tau[i] < -lim {

@@ -142,3 +142,27 @@ pub fn matrix_to_rpy(r: &Matrix3<f64>) -> [f64; 3] {
         [atan2(-r[(1, 2)], r[(1, 1)]), pitch, 0.0]
     }
 }
+
+/// The rotation nearest `r` when `r` is one up to `tolerance` (`max |rᵀr − I|` at most that and
+/// `det r > 0`), by the polar iteration `R ← (R + R⁻ᵀ)/2` (quadratic convergence); `None` for a
+/// matrix that is not a rotation within the tolerance (a reflection, a scaled or sheared
+/// matrix, a non-finite one). A measured rotation passes through this before it is fused.
+pub fn orthonormalize(r: &Matrix3<f64>, tolerance: f64) -> Option<Matrix3<f64>> {
+    let det = r.determinant();
+    if !r.iter().all(|x| x.is_finite()) || det.is_nan() || det <= 0.0 {
+        return None;
+    }
+    let err = |m: &Matrix3<f64>| (m.transpose() * m - Matrix3::identity()).amax();
+    if err(r) > tolerance {
+        return None;
+    }
+    let mut m = *r;
+    for _ in 0..8 {
+        if err(&m) <= 1e-14 {
+            break;
+        }
+        let inv_t = m.try_inverse()?.transpose();
+        m = (m + inv_t) * 0.5;
+    }
+    (err(&m) <= 1e-12).then_some(m)
+}

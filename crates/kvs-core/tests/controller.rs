@@ -514,6 +514,7 @@ fn seen(model: &Model<6>, q: &V6, tgt: &Transform, seq: u64, tc: f64) -> CameraO
     let cam = tool_at(model, q).compose(&mount());
     let rel = cam.inverse().compose(tgt);
     CameraObservation {
+        source: 0,
         seq,
         capture_time: tc,
         position: rel.trans,
@@ -803,6 +804,7 @@ fn generic_law_drives_the_planar_two_link_arm_onto_a_point_target() {
         let vision = (k >= 33 && k % 33 == 0).then(|| {
             let c = tool_at2(&hist[k - 33]).compose(&mount);
             CameraObservation {
+                source: 0,
                 seq: k as u64,
                 capture_time: t - 0.033,
                 position: c.inverse().transform_point(&target),

@@ -2,89 +2,11 @@
 //! mode (what is logged does not depend on the caller's buffer), and a vision measurement is
 //! never lost — fused, rejected with a reason, or kept for the next tick with good joint data.
 
-use kvs_core::kinematics::{forward_kinematics, frame_pose};
-use kvs_core::nalgebra::{SVector, Vector3};
+mod support;
+
 use kvs_core::prelude::*;
-use kvs_core::so3::rotation_exp;
-use kvs_core::spatial::rpy_to_matrix;
 use kvs_core::vsdc::{Event, Status};
-
-type V6 = SVector<f64, 6>;
-const DT: f64 = 1e-3;
-
-fn mount() -> Transform {
-    Transform {
-        rot: rpy_to_matrix([0.0, 0.3, 0.0]),
-        trans: Vector3::new(0.1, 0.0, -0.15),
-    }
-}
-
-fn tool_at(model: &Model<6>, q: &V6) -> Transform {
-    let mut d = Data::new(model);
-    forward_kinematics(model, &mut d, q);
-    frame_pose(model, &d, FrameId::Tool)
-}
-
-/// A tailored-law controller on the M-16iB-like arm, a start configuration and a still target
-/// a few centimetres from its tool.
-fn setup() -> (Controller<6>, Model<6>, V6, Transform) {
-    let flange = *presets::m16ib().tool();
-    let tcp = flange.compose(&Transform::from_translation(Vector3::new(0.0, 0.0, 0.15)));
-    let model = presets::m16ib().with_tool(tcp).unwrap();
-    let q0 = V6::new(0.1, 0.3, -0.2, 0.2, -0.9, 0.1);
-    let cam = CameraMount::EyeInHand {
-        frame: FrameId::Tool,
-        mount: mount(),
-    };
-    let ctl = Controller::new(&model, cam, &ControllerConfig::default()).unwrap();
-    let tool0 = tool_at(&model, &q0);
-    let tgt = Transform::new(
-        rotation_exp(&Vector3::new(0.05, 0.0, 0.05)) * tool0.rot,
-        tool0.trans + Vector3::new(0.03, -0.04, 0.02),
-    );
-    (ctl, model, q0, tgt)
-}
-
-/// What the camera reports at tick `k` when the arm was at `q_capture` 33 ms before.
-fn seen(model: &Model<6>, q_capture: &V6, tgt: &Transform, k: usize) -> CameraObservation {
-    let cam = tool_at(model, q_capture).compose(&mount());
-    let rel = cam.inverse().compose(tgt);
-    CameraObservation {
-        seq: k as u64,
-        capture_time: k as f64 * DT - 0.033,
-        position: rel.trans,
-        rotation: Some(rel.rot),
-    }
-}
-
-/// Drives a kinematic arm (it follows `q̇_d` exactly) for `ticks` from tick `from`, with a
-/// measurement every 33 ticks; returns the joint history so far.
-fn run(
-    ctl: &mut Controller<6>,
-    model: &Model<6>,
-    q: &mut V6,
-    history: &mut Vec<V6>,
-    tgt: &Transform,
-    from: usize,
-    ticks: usize,
-    out: &mut Output<6>,
-) {
-    for k in from..from + ticks {
-        let t = k as f64 * DT;
-        history.push(*q);
-        let vision =
-            (k % 33 == 0 && history.len() > 33).then(|| seen(model, &history[k - 33], tgt, k));
-        let inp = Input {
-            t,
-            q: *q,
-            qd: out.qd_d,
-            joint_stamp: t,
-            vision,
-        };
-        ctl.update(&inp, out);
-        *q += out.qd_d * DT;
-    }
-}
+use support::{run, seen, setup, DT, V6};
 
 /// Regression: a measurement arriving on a tick whose joint data was stale never reached VSDC
 /// and was counted neither fused nor rejected.

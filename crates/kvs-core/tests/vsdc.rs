@@ -16,6 +16,7 @@ const DT: f64 = 1e-3;
 
 fn obs(seq: u64, t: f64, p: Vector3<f64>) -> BaseObservation {
     BaseObservation {
+        source: 0,
         seq,
         capture_time: t,
         position: p,
@@ -182,7 +183,7 @@ fn bad_measurements_are_rejected_counted_and_change_nothing() {
         assert_eq!(after.event, Event::Rejected(why));
     }
     let c = est.estimate().counters;
-    assert_eq!(c.rejected, [2, 1, 2, 1, 1, 1]);
+    assert_eq!(c.rejected, [2, 1, 2, 1, 1, 1, 0, 0]);
     assert_eq!(c.fused, 2);
     // A good one still fuses afterwards.
     assert_eq!(
@@ -398,6 +399,7 @@ fn eye_in_hand_uses_the_camera_pose_at_capture_time() {
             let cam: Transform = cam;
             let inv = cam.inverse();
             o = Some(CameraObservation {
+                source: 0,
                 seq: 1,
                 capture_time: tc,
                 position: inv.transform_point(&target),
@@ -428,6 +430,7 @@ fn eye_in_hand_uses_the_camera_pose_at_capture_time() {
     assert!((wrong - target).norm() > 0.05);
     // Too old for the history (capacity 256 ticks): rejected as such.
     let o = CameraObservation {
+        source: 0,
         seq: 2,
         capture_time: -1.0,
         position: Vector3::new(0.0, 0.0, 1.0),
@@ -627,6 +630,7 @@ fn pendulum_model_follows_a_large_swing_better_than_the_per_axis_oscillator() {
             if k >= 33 && k % 33 == 0 {
                 let kc = k - 33;
                 est.update(&BaseObservation {
+                    source: 0,
                     seq: k as u64,
                     capture_time: kc as f64 * 1e-3,
                     position: pos(kc) + noise.vec3(1.7e-3),

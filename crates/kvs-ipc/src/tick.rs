@@ -236,6 +236,7 @@ fn to_array<const N: usize>(v: &SVector<f64, N>) -> [f64; MAX_JOINTS] {
 fn observation(v: &VisionMeasurement) -> CameraObservation {
     let r = &v.rotation;
     CameraObservation {
+        source: v.header.source,
         seq: v.header.seq,
         capture_time: v.header.stamp_ns as f64 * 1e-9,
         position: Vector3::from(v.position),

@@ -74,15 +74,17 @@ pub struct PyObservation {
 impl PyObservation {
     /// ``seq``: capture number (increasing); ``capture_time`` (s, the controller's clock);
     /// ``position``: target position in the camera frame (m, (3,)); ``rotation``: target
-    /// orientation in the camera frame (3×3) or ``None`` for position-only sensors. Raises
-    /// ``ValueError`` for non-finite values or a non-rotation matrix.
+    /// orientation in the camera frame (3×3) or ``None`` for position-only sensors; ``source``:
+    /// the camera it came from (sequence numbers are per source). Raises ``ValueError`` for
+    /// non-finite values or a non-rotation matrix.
     #[new]
-    #[pyo3(signature = (seq, capture_time, position, rotation=None))]
+    #[pyo3(signature = (seq, capture_time, position, rotation=None, source=0))]
     fn new(
         seq: u64,
         capture_time: f64,
         position: &Bound<'_, PyAny>,
         rotation: Option<&Bound<'_, PyAny>>,
+        source: u32,
     ) -> PyResult<Self> {
         if !capture_time.is_finite() {
             return Err(value_err("capture_time: not finite"));
@@ -94,6 +96,7 @@ impl PyObservation {
         };
         Ok(Self {
             inner: CameraObservation {
+                source,
                 seq,
                 capture_time,
                 position,
@@ -106,6 +109,12 @@ impl PyObservation {
     #[getter]
     fn seq(&self) -> u64 {
         self.inner.seq
+    }
+
+    /// The camera (source) it came from.
+    #[getter]
+    fn source(&self) -> u32 {
+        self.inner.source
     }
 
     /// Capture time (s).
@@ -159,6 +168,21 @@ pub(crate) fn estimate_dict<'py>(py: Python<'py>, e: &Estimate) -> PyResult<Boun
     cd.set_item("fused", c.fused)?;
     cd.set_item("restarts", c.restarts)?;
     cd.set_item("rejected", c.rejected.iter().sum::<u64>())?;
+    let by = PyDict::new(py);
+    let reasons = [
+        "non_finite",
+        "future",
+        "duplicate",
+        "out_of_order",
+        "too_old",
+        "outlier",
+        "bad_rotation",
+        "out_of_range",
+    ];
+    for (name, n) in reasons.iter().zip(c.rejected.iter()) {
+        by.set_item(*name, *n)?;
+    }
+    cd.set_item("rejected_by", by)?;
     cd.set_item("orientation_outliers", c.orientation_outliers)?;
     d.set_item("counters", cd)?;
     Ok(d)
@@ -209,6 +233,16 @@ fn telemetry_dict<'py, const N: usize>(
     d.set_item("vision_event", event_name(&t.vision_event))?;
     d.set_item("joint_age", t.joint_age)?;
     d.set_item("bad_joint_ticks", t.bad_joint_ticks)?;
+    d.set_item("fault", t.fault.map(|f| snake(format!("{f:?}"))))?;
+    let f = &t.faults;
+    let faults = PyDict::new(py);
+    faults.set_item("stale_joints", f.stale_joints)?;
+    faults.set_item("non_finite_joints", f.non_finite_joints)?;
+    faults.set_item("time_backwards", f.time_backwards)?;
+    faults.set_item("implausible_joints", f.implausible_joints)?;
+    faults.set_item("non_finite_torque", f.non_finite_torque)?;
+    d.set_item("faults", faults)?;
+    d.set_item("vision_superseded", t.vision_superseded)?;
     d.set_item("ticks", t.ticks)?;
     d.set_item("plan", snake(format!("{:?}", t.plan)))?;
     d.set_item("plans_requested", t.plans[0])?;

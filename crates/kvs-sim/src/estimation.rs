@@ -27,6 +27,7 @@ impl VisionMeasurement {
     /// The measurement as kvs-core's estimator takes it (pose in the camera frame).
     pub fn to_observation(&self) -> CameraObservation {
         CameraObservation {
+            source: 0,
             seq: self.seq,
             capture_time: self.capture_time,
             position: self.pose.trans,

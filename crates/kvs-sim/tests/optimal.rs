@@ -106,6 +106,7 @@ fn planar_plan_request_reaches_the_target_point() {
                 .inverse()
                 .compose(&Transform::from_translation(p0 + vel * tc));
             CameraObservation {
+                source: 0,
                 seq: k,
                 capture_time: tc,
                 position: rel.trans,

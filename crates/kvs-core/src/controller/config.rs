@@ -72,6 +72,13 @@ pub struct ModeConfig {
     pub stop_time: f64,
     /// A joint sample older than this (`t − stamp`) means the data is stale: SafeStop (s), > 0.
     pub joint_timeout: f64,
+    /// A joint sample more than this beyond a position limit is implausible (a sensor fault):
+    /// SafeStop (rad), ≥ 0.
+    pub joint_position_tolerance: f64,
+    /// A joint sample faster than this multiple of its velocity limit, or that moved further
+    /// since the last good sample than this multiple of the limit allows, is implausible: SafeStop
+    /// (≥ 1).
+    pub joint_velocity_tolerance: f64,
     /// Torque fraction of the limits in SafeStop, in (0, 1].
     pub safe_torque_fraction: f64,
     /// On engagement the law's output is blended in from the hold law over this time with a
@@ -81,7 +88,8 @@ pub struct ModeConfig {
 
 impl Default for ModeConfig {
     /// Auto-engage; track below 5 mm, approach again above 15 mm; hold at 5 1/s with 0.1 s of
-    /// look-ahead; joint data stale after 5 ms; half torque in SafeStop; a 0.8 s engagement
+    /// look-ahead; joint data stale after 5 ms, implausible 0.1 rad beyond a limit or at 3× a
+    /// velocity limit; half torque in SafeStop; a 0.8 s engagement
     /// ramp (the estimate's velocity is still settling then; a shorter ramp clips J1 briefly).
     fn default() -> Self {
         Self {
@@ -91,6 +99,8 @@ impl Default for ModeConfig {
             hold_gain: 5.0,
             stop_time: 0.1,
             joint_timeout: 5e-3,
+            joint_position_tolerance: 0.1,
+            joint_velocity_tolerance: 3.0,
             safe_torque_fraction: 0.5,
             engage_ramp: 0.8,
         }
@@ -282,6 +292,16 @@ impl ControllerConfig {
             m.joint_timeout.is_finite() && m.joint_timeout > 0.0,
             "modes.joint_timeout",
             "must be finite and > 0 (s)",
+        )?;
+        check(
+            m.joint_position_tolerance.is_finite() && m.joint_position_tolerance >= 0.0,
+            "modes.joint_position_tolerance",
+            "must be finite and >= 0 (rad)",
+        )?;
+        check(
+            m.joint_velocity_tolerance.is_finite() && m.joint_velocity_tolerance >= 1.0,
+            "modes.joint_velocity_tolerance",
+            "must be finite and >= 1",
         )?;
         check(
             m.safe_torque_fraction > 0.0 && m.safe_torque_fraction <= 1.0,

@@ -24,6 +24,51 @@ pub struct Input<const N: usize> {
     pub vision: Option<CameraObservation>,
 }
 
+/// Why the controller safe-stopped this tick.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Fault {
+    /// The joint sample is older than `modes.joint_timeout` (or from the future).
+    StaleJoints,
+    /// A joint value or a time is NaN or infinite.
+    NonFiniteJoints,
+    /// The controller time or the joint stamp went back.
+    TimeBackwards,
+    /// A joint beyond its position limit by more than `modes.joint_position_tolerance`, faster
+    /// than `modes.joint_velocity_tolerance` × its velocity limit, or jumped further than that
+    /// speed allows since the last good sample.
+    ImplausibleJoints,
+    /// The computed torque was NaN or infinite (what is sent is the safe-stop torque).
+    NonFiniteTorque,
+}
+
+/// Faults counted by kind since construction.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FaultCounts {
+    /// [`Fault::StaleJoints`].
+    pub stale_joints: u64,
+    /// [`Fault::NonFiniteJoints`].
+    pub non_finite_joints: u64,
+    /// [`Fault::TimeBackwards`].
+    pub time_backwards: u64,
+    /// [`Fault::ImplausibleJoints`].
+    pub implausible_joints: u64,
+    /// [`Fault::NonFiniteTorque`].
+    pub non_finite_torque: u64,
+}
+
+impl FaultCounts {
+    pub(super) fn count(&mut self, f: Fault) {
+        let c = match f {
+            Fault::StaleJoints => &mut self.stale_joints,
+            Fault::NonFiniteJoints => &mut self.non_finite_joints,
+            Fault::TimeBackwards => &mut self.time_backwards,
+            Fault::ImplausibleJoints => &mut self.implausible_joints,
+            Fault::NonFiniteTorque => &mut self.non_finite_torque,
+        };
+        *c += 1;
+    }
+}
+
 /// Per-tick telemetry.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Telemetry<const N: usize> {
@@ -55,8 +100,14 @@ pub struct Telemetry<const N: usize> {
     pub vision_event: Event,
     /// Age of the joint sample (s).
     pub joint_age: f64,
-    /// Ticks whose joint data was rejected (stale, non-finite, backwards), since construction.
+    /// Ticks whose joint data was rejected (stale, non-finite, backwards, implausible), since
+    /// construction.
     pub bad_joint_ticks: u64,
+    /// The fault that safe-stopped the controller this tick (`None`: no fault this tick; a
+    /// latched SafeStop from an earlier fault reports `None`).
+    pub fault: Option<Fault>,
+    /// Faults by kind since construction.
+    pub faults: FaultCounts,
     /// Ticks since construction.
     pub ticks: u64,
     /// Vision measurements that arrived on ticks with bad joint data and were replaced, while
@@ -93,6 +144,8 @@ impl<const N: usize> Default for Telemetry<N> {
             vision_event: Event::None,
             joint_age: 0.0,
             bad_joint_ticks: 0,
+            fault: None,
+            faults: FaultCounts::default(),
             ticks: 0,
             vision_superseded: 0,
             #[cfg(feature = "qp")]

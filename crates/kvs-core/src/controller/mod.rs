@@ -45,7 +45,7 @@ mod modes;
 #[cfg(feature = "std")]
 pub use config::ConfigError;
 pub use config::{ControllerConfig, ControllerError, Law, LimitConfig, ModeConfig};
-pub use io::{Input, Output, Telemetry};
+pub use io::{Fault, FaultCounts, Input, Output, Telemetry};
 pub use modes::{ActiveLaw, Mode};
 
 use nalgebra::{SVector, Vector3};
@@ -90,6 +90,7 @@ pub struct Controller<const N: usize> {
     /// A measurement that arrived on a tick with bad joint data, for the next good tick.
     pending_vision: Option<CameraObservation>,
     vision_superseded: u64,
+    faults: FaultCounts,
     /// The last tick's joint-sample age (s).
     joint_age: f64,
 }
@@ -97,8 +98,10 @@ pub struct Controller<const N: usize> {
 /// The joint-data check of one tick.
 #[derive(Clone, Copy, Debug)]
 struct JointCheck {
-    /// Finite, in time order and within the timeout.
+    /// Finite, in time order, within the timeout and plausible.
     fresh: bool,
+    /// Why not.
+    fault: Option<Fault>,
     /// Age of the sample (s; infinite when not finite).
     age: f64,
     /// The tick's interval (s): measured, clamped to `[dt/2, 2 dt]`.
@@ -145,6 +148,7 @@ impl<const N: usize> Controller<N> {
             engaged_at: f64::NEG_INFINITY,
             pending_vision: None,
             vision_superseded: 0,
+            faults: FaultCounts::default(),
             joint_age: f64::INFINITY,
         })
     }
@@ -278,6 +282,14 @@ impl<const N: usize> Controller<N> {
             &self.torque_limits,
             &mut out.tau,
         );
+        if clipping.non_finite > 0 {
+            // A torque that is not finite never leaves: safe stop, latched.
+            self.faults.count(Fault::NonFiniteTorque);
+            self.enter_hold(Mode::SafeStop);
+            self.write_safe_stop(&est, joints.age, est.event, out);
+            out.telemetry.fault = Some(Fault::NonFiniteTorque);
+            return;
+        }
         if self.mode == Mode::SafeStop {
             // Fresh data again but latched: hold with the safe torque budget.
             let frac = self.cfg.safe_torque_fraction();
@@ -347,10 +359,17 @@ impl<const N: usize> Controller<N> {
             && inp.qd.iter().all(|x| x.is_finite());
         let age = inp.t - inp.joint_stamp;
         let timeout = self.cfg.modes.joint_timeout;
-        let fresh = finite
-            && inp.t > self.last_t
-            && inp.joint_stamp >= self.last_stamp
-            && (-timeout..=timeout).contains(&age);
+        let fault = if !finite {
+            Some(Fault::NonFiniteJoints)
+        } else if !(inp.t > self.last_t && inp.joint_stamp >= self.last_stamp) {
+            Some(Fault::TimeBackwards)
+        } else if !(-timeout..=timeout).contains(&age) {
+            Some(Fault::StaleJoints)
+        } else if !self.plausible(inp) {
+            Some(Fault::ImplausibleJoints)
+        } else {
+            None
+        };
         let dt = if self.last_t.is_finite() && inp.t.is_finite() {
             (inp.t - self.last_t).clamp(0.5 * self.cfg.dt, 2.0 * self.cfg.dt)
         } else {
@@ -360,16 +379,44 @@ impl<const N: usize> Controller<N> {
             self.last_t = inp.t;
         }
         JointCheck {
-            fresh,
+            fresh: fault.is_none(),
+            fault,
             age: if finite { age } else { f64::INFINITY },
             dt,
         }
+    }
+
+    /// Whether a finite joint sample is physically plausible: within the position limits (plus
+    /// a tolerance), below a multiple of the velocity limits, and not further from the last good
+    /// sample than that speed allows. A sample that is not is a sensor fault, not a motion to
+    /// pursue.
+    fn plausible(&self, inp: &Input<N>) -> bool {
+        let m = &self.cfg.modes;
+        let since = inp.joint_stamp - self.last_stamp;
+        (0..N).all(|i| {
+            let l = self.model.joint(i).limits;
+            let tol = m.joint_position_tolerance;
+            let below = l.lower.is_finite() && inp.q[i] < l.lower - tol;
+            let above = l.upper.is_finite() && inp.q[i] > l.upper + tol;
+            let v = self.velocity_limits[i] * m.joint_velocity_tolerance;
+            let bounded = v.is_finite() && v > 0.0;
+            let too_fast = bounded && inp.qd[i].abs() > v;
+            let jumped = self.started
+                && bounded
+                && since.is_finite()
+                && (inp.q[i] - self.good_q[i]).abs() > v * since + tol;
+            let (within, slow, no_jump) = (!(below || above), !too_fast, !jumped);
+            within && slow && no_jump
+        })
     }
 
     /// A tick whose joint data is bad: SafeStop (latched), the safe-stop command, the estimate
     /// advanced without the sample, and this tick's measurement kept for the next good tick.
     fn stale_tick(&mut self, inp: &Input<N>, joints: &JointCheck, out: &mut Output<N>) {
         self.bad_joint_ticks += 1;
+        if let Some(f) = joints.fault {
+            self.faults.count(f);
+        }
         if self.mode != Mode::SafeStop {
             self.enter_hold(Mode::SafeStop);
         }
@@ -382,6 +429,7 @@ impl<const N: usize> Controller<N> {
         }
         let est = self.vsdc.predict(inp.t);
         self.write_safe_stop(&est, joints.age, event, out);
+        out.telemetry.fault = joints.fault;
     }
 
     fn accept_joints(&mut self, inp: &Input<N>) {
@@ -602,6 +650,8 @@ impl<const N: usize> Controller<N> {
             vision_event: est.event,
             joint_age,
             bad_joint_ticks: self.bad_joint_ticks,
+            fault: None,
+            faults: self.faults,
             ticks: self.ticks,
             vision_superseded: self.vision_superseded,
             #[cfg(feature = "qp")]

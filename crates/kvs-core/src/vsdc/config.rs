@@ -193,6 +193,12 @@ pub struct VsdcConfig {
     pub restart_after: f64,
     /// Largest RK4 substep of the mean (s).
     pub max_substep: f64,
+    /// A camera-frame target position farther than this is out of the camera's working range
+    /// and rejected (m).
+    pub max_range: f64,
+    /// A measured rotation `R` with `max |RᵀR − I|` above this, or `det R ≤ 0`, is rejected;
+    /// below it, `R` is re-orthonormalised before it is fused.
+    pub rotation_tolerance: f64,
 }
 
 impl Default for VsdcConfig {
@@ -210,6 +216,8 @@ impl Default for VsdcConfig {
             stale_after: 0.1,
             restart_after: 1.0,
             max_substep: 0.005,
+            max_range: 5.0,
+            rotation_tolerance: 0.02,
         }
     }
 }
@@ -322,6 +330,16 @@ impl VsdcConfig {
             pos(self.max_substep),
             "max_substep",
             "must be finite and > 0",
+        )?;
+        check(
+            pos(self.max_range),
+            "max_range",
+            "must be finite and > 0 (m)",
+        )?;
+        check(
+            pos(self.rotation_tolerance) && self.rotation_tolerance < 0.5,
+            "rotation_tolerance",
+            "must be in (0, 0.5)",
         )?;
         Ok(())
     }

@@ -35,6 +35,10 @@ pub enum Rejection {
     TooOld,
     /// Mahalanobis distance above the gate.
     Outlier,
+    /// The rotation is not one: not orthonormal within `rotation_tolerance`, or a reflection.
+    BadRotation,
+    /// The position is beyond the camera's working range (`max_range`).
+    OutOfRange,
 }
 
 /// What happened to the measurement given this tick.
@@ -61,8 +65,9 @@ pub struct Counters {
     pub fused: u64,
     /// Filter (re)starts.
     pub restarts: u64,
-    /// Rejections by reason: non-finite, future, duplicate, out of order, too old, outlier.
-    pub rejected: [u64; 6],
+    /// Rejections by reason: non-finite, future, duplicate, out of order, too old, outlier, bad
+    /// rotation, out of range ([`Rejection`] in declaration order).
+    pub rejected: [u64; 8],
     /// Measurements whose position was fused but whose orientation failed its gate.
     pub orientation_outliers: u64,
 }
@@ -76,6 +81,8 @@ impl Counters {
             Rejection::OutOfOrder => 3,
             Rejection::TooOld => 4,
             Rejection::Outlier => 5,
+            Rejection::BadRotation => 6,
+            Rejection::OutOfRange => 7,
         };
         self.rejected[i] += 1;
     }
@@ -167,7 +174,10 @@ pub struct TargetSample {
 /// A measurement already in the base frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BaseObservation {
-    /// Sequence number (strictly increasing; gaps are fine).
+    /// The camera (source) it came from; sequence numbers are per source.
+    pub source: u32,
+    /// Sequence number (increasing per source; gaps are fine; a source that starts again from a
+    /// lower number with newer capture times is taken as restarted).
     pub seq: u64,
     /// Capture time (s), same clock as the estimator's.
     pub capture_time: f64,

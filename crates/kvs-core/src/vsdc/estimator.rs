@@ -13,6 +13,54 @@ use super::pendulum::{rope, Mp, Pend, PendDyn, Vp, PD};
 use crate::math::sqrt;
 use crate::so3::{rotation_exp, rotation_log};
 
+/// Most sources (cameras) whose sequence is tracked at once; a new one beyond that replaces
+/// the one fused longest ago.
+const MAX_SOURCES: usize = 8;
+
+/// A source's last fused measurement.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct SourceSeq {
+    id: u32,
+    seq: u64,
+    capture: f64,
+}
+
+/// Sequence numbers per source: one source's numbering says nothing about another's, so a
+/// second camera (or a stray message with a high number) cannot make the first one's
+/// measurements look old.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(super) struct Sources {
+    slots: [Option<SourceSeq>; MAX_SOURCES],
+}
+
+impl Sources {
+    fn last(&self, id: u32) -> Option<SourceSeq> {
+        self.slots.iter().flatten().find(|s| s.id == id).copied()
+    }
+
+    fn record(&mut self, id: u32, seq: u64, capture: f64) {
+        let entry = Some(SourceSeq { id, seq, capture });
+        let slot = self
+            .slots
+            .iter()
+            .position(|s| s.is_some_and(|s| s.id == id))
+            .or_else(|| self.slots.iter().position(Option::is_none))
+            .unwrap_or_else(|| {
+                // Full: replace the source fused longest ago.
+                let mut oldest = 0;
+                for (i, s) in self.slots.iter().enumerate() {
+                    if let (Some(s), Some(o)) = (s, &self.slots[oldest]) {
+                        if s.capture < o.capture {
+                            oldest = i;
+                        }
+                    }
+                }
+                oldest
+            });
+        self.slots[slot] = entry;
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(super) struct Snapshot {
     pub(super) t: f64,
@@ -31,7 +79,8 @@ pub struct TargetEstimator {
     pub(super) anchor: Option<Snapshot>,
     pub(super) now: Snapshot,
     pub(super) status: Status,
-    pub(super) last_seq: Option<u64>,
+    /// The last fused measurement of each source.
+    pub(super) sources: Sources,
     pub(super) innovation: Innovation,
     pub(super) event: Event,
     pub(super) counters: Counters,
@@ -66,7 +115,7 @@ impl TargetEstimator {
                 },
             },
             status: Status::Uninitialized,
-            last_seq: None,
+            sources: Sources::default(),
             innovation: Innovation::default(),
             event: Event::None,
             counters: Counters::default(),
@@ -86,7 +135,7 @@ impl TargetEstimator {
         self.status = Status::Uninitialized;
         self.outliers = 0;
         self.rot_outliers = 0;
-        self.last_seq = None;
+        self.sources = Sources::default();
     }
 
     /// Advances the estimate to time `t` (s). Call once per control tick, before
@@ -160,6 +209,12 @@ impl TargetEstimator {
         if !finite {
             return Err(Rejection::NonFinite);
         }
+        if obs
+            .rotation
+            .is_some_and(|r| crate::so3::orthonormalize(&r, 1e-6).is_none())
+        {
+            return Err(Rejection::BadRotation);
+        }
         if obs.capture_time > self.now.t + self.cfg.future_tolerance {
             return Err(Rejection::Future);
         }
@@ -167,10 +222,14 @@ impl TargetEstimator {
             return Err(Rejection::TooOld);
         }
         if let Some(a) = &self.anchor {
-            if self.last_seq == Some(obs.seq) || obs.capture_time == a.t {
+            let last = self.sources.last(obs.source);
+            if last.is_some_and(|l| l.seq == obs.seq) || obs.capture_time == a.t {
                 return Err(Rejection::Duplicate);
             }
-            if obs.capture_time < a.t || self.last_seq.is_some_and(|s| obs.seq < s) {
+            // A lower sequence number with a newer capture time is a restarted source (its
+            // numbering began again), not a stale message: the capture time decides.
+            let replayed = last.is_some_and(|l| obs.seq < l.seq && obs.capture_time <= l.capture);
+            if obs.capture_time < a.t || replayed {
                 return Err(Rejection::OutOfOrder);
             }
         }
@@ -179,9 +238,28 @@ impl TargetEstimator {
 
     /// Fuses a base-frame measurement taken at `obs.capture_time` and re-propagates to the
     /// current time (call [`Self::predict`] for the current tick first). Returns what happened,
-    /// which is also in [`Estimate::event`].
+    /// which is also in [`Estimate::event`]. A rotation within
+    /// [`VsdcConfig::rotation_tolerance`] of one is re-orthonormalised first; one that is not is
+    /// rejected ([`Rejection::BadRotation`]).
     pub fn update(&mut self, obs: &BaseObservation) -> Event {
-        let ev = self.update_inner(obs);
+        let mut obs = *obs;
+        let ev = match obs.rotation.map(|r| {
+            crate::so3::orthonormalize(&r, self.cfg.rotation_tolerance)
+                .ok_or(Rejection::BadRotation)
+        }) {
+            Some(Err(r))
+                if obs
+                    .rotation
+                    .is_some_and(|m| m.iter().all(|x| x.is_finite())) =>
+            {
+                Event::Rejected(r)
+            }
+            Some(Ok(r)) => {
+                obs.rotation = Some(r);
+                self.update_inner(&obs)
+            }
+            _ => self.update_inner(&obs),
+        };
         self.event = ev;
         if let Event::Rejected(r) = ev {
             self.counters.reject(r);
@@ -316,7 +394,7 @@ impl TargetEstimator {
             o.p = (o.p + o.p.transpose()) * 0.5;
         }
         self.anchor = Some(s);
-        self.last_seq = Some(obs.seq);
+        self.sources.record(obs.source, obs.seq, obs.capture_time);
         let now_t = self.now.t.max(obs.capture_time);
         self.propagate(&mut s, now_t - obs.capture_time);
         s.t = now_t;
@@ -354,7 +432,7 @@ impl TargetEstimator {
             pend,
         };
         self.anchor = Some(s);
-        self.last_seq = Some(obs.seq);
+        self.sources.record(obs.source, obs.seq, obs.capture_time);
         self.outliers = 0;
         self.rot_outliers = 0;
         self.innovation = Innovation {

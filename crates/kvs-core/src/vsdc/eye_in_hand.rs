@@ -28,6 +28,9 @@ pub enum CameraMount {
 /// A measurement as a camera delivers it: the target pose in the camera frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CameraObservation {
+    /// The camera (source) it came from; sequence numbers are per source (0 for a single
+    /// camera).
+    pub source: u32,
     /// Sequence number of the capture.
     pub seq: u64,
     /// Capture time (s), on the controller's clock.
@@ -210,6 +213,16 @@ impl<const N: usize, const H: usize> Vsdc<N, H> {
         if obs.capture_time > self.est.now.t + self.est.cfg.future_tolerance {
             return Err(Rejection::Future);
         }
+        if obs.position.norm() > self.est.cfg.max_range {
+            return Err(Rejection::OutOfRange);
+        }
+        let rotation = match &obs.rotation {
+            Some(r) => Some(
+                crate::so3::orthonormalize(r, self.est.cfg.rotation_tolerance)
+                    .ok_or(Rejection::BadRotation)?,
+            ),
+            None => None,
+        };
         let t_bc = self
             .camera_pose_at(model, data, obs.capture_time)
             .ok_or(Rejection::TooOld)?;
@@ -217,11 +230,12 @@ impl<const N: usize, const H: usize> Vsdc<N, H> {
         let cov_c = Matrix3::from_diagonal(&Vector3::new(s[0] * s[0], s[1] * s[1], s[2] * s[2]));
         let cov_b = t_bc.rot * cov_c * t_bc.rot.transpose();
         Ok(BaseObservation {
+            source: obs.source,
             seq: obs.seq,
             capture_time: obs.capture_time,
             position: t_bc.transform_point(&obs.position),
             position_var: Vector3::new(cov_b[(0, 0)], cov_b[(1, 1)], cov_b[(2, 2)]),
-            rotation: obs.rotation.map(|r| t_bc.rot * r),
+            rotation: rotation.map(|r| t_bc.rot * r),
         })
     }
 }
