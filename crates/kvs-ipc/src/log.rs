@@ -137,7 +137,8 @@ fn write_loop(
                     "joint_gaps": s.joint_gaps, "joint_reordered": s.joint_reordered,
                     "deadline_ticks": s.deadline_ticks, "vision_gaps": s.vision_gaps,
                     "vision_reordered": s.vision_reordered, "log_dropped": s.log_dropped,
-                    "bad_joint_ticks": s.bad_joint_ticks,
+                    "bad_joint_ticks": s.bad_joint_ticks, "vision_fused": s.vision_fused,
+                    "vision_rejected": s.vision_rejected, "fault": s.fault,
                 },
             });
             wr.write(ch, s.header.stamp_ns, s.header.send_ns, &v)

@@ -176,8 +176,32 @@ pub struct ControllerStatus {
     pub vision_accepted: u64,
     /// Log records dropped because the logging queue was full.
     pub log_dropped: u64,
-    /// Ticks whose joint data the controller rejected (stale, non-finite, backwards).
+    /// Ticks whose joint data the controller rejected (stale, non-finite, backwards,
+    /// implausible).
     pub bad_joint_ticks: u64,
+    /// Vision measurements the estimator fused so far (of those accepted by the transport).
+    pub vision_fused: u64,
+    /// Vision measurements the estimator rejected, by reason: non-finite, future, duplicate,
+    /// out of order, too old, outlier, bad rotation, out of range.
+    pub vision_rejected: [u64; 8],
+    /// The fault that safe-stopped the controller this tick: 0 none, 1 stale joints, 2
+    /// non-finite joints, 3 time backwards, 4 implausible joints, 5 non-finite torque.
+    pub fault: u32,
+    /// Reserved (zero).
+    pub reserved: u32,
+}
+
+/// The wire code of a fault (see [`ControllerStatus::fault`]).
+pub fn fault_code(f: Option<kvs_core::Fault>) -> u32 {
+    use kvs_core::Fault;
+    match f {
+        None => 0,
+        Some(Fault::StaleJoints) => 1,
+        Some(Fault::NonFiniteJoints) => 2,
+        Some(Fault::TimeBackwards) => 3,
+        Some(Fault::ImplausibleJoints) => 4,
+        Some(Fault::NonFiniteTorque) => 5,
+    }
 }
 
 payload!(JointState);

@@ -283,6 +283,13 @@ pub struct Summary {
     pub vision_accepted: u64,
     /// Vision measurements superseded within one tick.
     pub vision_superseded: u64,
+    /// Vision measurements the estimator fused.
+    pub vision_fused: u64,
+    /// Vision measurements the estimator rejected, by reason (as
+    /// [`crate::msg::ControllerStatus::vision_rejected`]).
+    pub vision_rejected: [u64; 8],
+    /// Ticks whose joint data the controller rejected (a sensor fault).
+    pub bad_joint_ticks: u64,
     /// Log records written and dropped.
     pub log_written: u64,
     /// Log records dropped.
@@ -492,9 +499,11 @@ fn run_n<const N: usize>(
         }
     }
     // Final safe command: the core's safe stop at the last good joint state.
-    if let Some((cmd, status)) = node.final_command() {
+    let mut last_status = ControllerStatus::default();
+    if let Some((cmd, status)) = node.final_command(monotonic_ns()) {
         cmd_tx.send(cmd)?;
         st_tx.send(status)?;
+        last_status = status;
     }
     let jt = node.joint_tracker();
     let vt = node.vision_tracker();
@@ -508,6 +517,9 @@ fn run_n<const N: usize>(
         vision_reordered: vt.reordered(),
         vision_accepted: vt.accepted(),
         vision_superseded: node.vision_superseded,
+        vision_fused: last_status.vision_fused,
+        vision_rejected: last_status.vision_rejected,
+        bad_joint_ticks: last_status.bad_joint_ticks,
         tick_us_median: times.median_us(),
         tick_us_max: times.max_ns as f64 * 1e-3,
         final_mode: node.controller().mode().name().to_owned(),

@@ -8,7 +8,7 @@ use kvs_core::vsdc::{CameraMount, CameraObservation};
 use kvs_core::{Controller, ControllerConfig, Input, Model, Output};
 
 use crate::msg::{
-    mode_code, ControlCommand, ControllerStatus, Header, JointState, Mode, VisionMeasurement,
+    fault_code, mode_code, ControlCommand, ControllerStatus, Header, JointState, VisionMeasurement,
     MAX_JOINTS,
 };
 use crate::{IpcError, SeqTracker, SourceTrackers};
@@ -163,14 +163,34 @@ impl<const N: usize> ControllerNode<N> {
             p.submit(req);
         }
         self.ticks += 1;
-        let tel = &self.out.telemetry;
         let cmd = self.command(&js, if is_fresh { js.header.seq } else { 0 });
-        let status = ControllerStatus {
+        let status = self.status(now_ns);
+        Some((cmd, status))
+    }
+
+    /// The command that ends a run at `now_ns`: the core's safe stop at the last good joint
+    /// state ([`Controller::safe_stop`]: gravity hold within the safe torque fraction, flagged
+    /// SafeStop), and the final status (its real stamp and counters, `final_status` 1). `None`
+    /// if no joint state ever arrived.
+    pub fn final_command(&mut self, now_ns: u64) -> Option<(ControlCommand, ControllerStatus)> {
+        let js = self.last.or(self.fresh)?;
+        self.ctl.safe_stop(&mut self.out);
+        let cmd = self.command(&js, 0);
+        let mut status = self.status(now_ns);
+        status.final_status = 1;
+        Some((cmd, status))
+    }
+
+    /// The status of the last output at `now_ns`.
+    fn status(&self, now_ns: u64) -> ControllerStatus {
+        let tel = &self.out.telemetry;
+        let counters = self.out.estimate.map(|e| e.counters).unwrap_or_default();
+        ControllerStatus {
             header: Header {
                 stamp_ns: now_ns,
                 ..Default::default()
             },
-            mode: cmd.mode,
+            mode: mode_code(tel.mode),
             joints_clipped: tel.clipping.joints_clipped,
             estimator: tel.estimator as u32,
             final_status: 0,
@@ -188,24 +208,11 @@ impl<const N: usize> ControllerNode<N> {
             vision_accepted: self.vision.accepted(),
             log_dropped: 0,
             bad_joint_ticks: tel.bad_joint_ticks,
-        };
-        Some((cmd, status))
-    }
-
-    /// The command that ends a run: the core's safe stop at the last good joint state
-    /// ([`Controller::safe_stop`]: gravity hold within the safe torque fraction, flagged
-    /// SafeStop), and a final status. `None` if no joint state ever arrived.
-    pub fn final_command(&mut self) -> Option<(ControlCommand, ControllerStatus)> {
-        let js = self.last.or(self.fresh)?;
-        self.ctl.safe_stop(&mut self.out);
-        let cmd = self.command(&js, 0);
-        let status = ControllerStatus {
-            mode: mode_code(Mode::SafeStop),
-            final_status: 1,
-            ticks: self.ticks,
-            ..Default::default()
-        };
-        Some((cmd, status))
+            vision_fused: counters.fused,
+            vision_rejected: counters.rejected,
+            fault: fault_code(tel.fault),
+            reserved: 0,
+        }
     }
 
     /// The command carrying this tick's output.

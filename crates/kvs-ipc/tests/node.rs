@@ -97,7 +97,7 @@ fn the_final_command_is_the_core_safe_stop() {
     let model = m16ib(&cfg);
     let mut node = controller_node::<6>(&cfg, &model).unwrap();
     assert!(
-        node.final_command().is_none(),
+        node.final_command(0).is_none(),
         "nothing to hold before a joint state"
     );
     let t0 = 3_000_000_000;
@@ -105,9 +105,16 @@ fn the_final_command_is_the_core_safe_stop() {
         node.offer_joint_state(joint_state(k, t0 + k * PERIOD_NS, &Q));
         node.tick(t0 + k * PERIOD_NS).unwrap();
     }
-    let (cmd, status) = node.final_command().unwrap();
+    let (cmd, status) = node.final_command(t0 + 21 * PERIOD_NS).unwrap();
     assert_eq!(cmd.mode, mode_code(Mode::SafeStop));
     assert_eq!(status.final_status, 1);
+    assert_eq!(
+        status.header.stamp_ns,
+        t0 + 21 * PERIOD_NS,
+        "the final status has its stamp"
+    );
+    assert_eq!(status.ticks, 20, "and the counters");
+    assert_eq!(status.mode, mode_code(Mode::SafeStop));
     assert_eq!(node.controller().mode(), kvs_core::Mode::SafeStop);
     let mut data = Data::new(&model);
     let g = *gravity(&model, &mut data, &SVector::from_column_slice(&Q));

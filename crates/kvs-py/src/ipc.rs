@@ -207,6 +207,9 @@ impl PyStatusReader {
         d.set_item("vision_reordered", s.vision_reordered)?;
         d.set_item("vision_accepted", s.vision_accepted)?;
         d.set_item("bad_joint_ticks", s.bad_joint_ticks)?;
+        d.set_item("vision_fused", s.vision_fused)?;
+        d.set_item("vision_rejected", s.vision_rejected.to_vec())?;
+        d.set_item("fault", s.fault)?;
         Ok(Some(d))
     }
 }
