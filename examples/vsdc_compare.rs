@@ -108,7 +108,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
         }
         println!(
-            "  fused {}, restarts {}, rejected [nonfinite, future, duplicate, out-of-order, too-old, outlier] {:?}",
+            "  fused {}, restarts {}, rejected [nonfinite, future, duplicate, out-of-order, too-old, outlier, bad-rotation, out-of-range] {:?}",
             c.counters.fused, c.counters.restarts, c.counters.rejected
         );
     }
