@@ -233,8 +233,12 @@ impl ProcessConfig {
             ));
         }
         if let Some(l) = &self.log {
-            if l.queue == 0 {
-                return Err(IpcError::Config("log.queue: must be > 0".into()));
+            // A record is ~1 kB: a million is ~1 GB of queue, more than a log of 15 minutes at
+            // 1 kHz can need between two drains (a larger value once aborted on allocation).
+            if l.queue == 0 || l.queue > MAX_LOG_QUEUE {
+                return Err(IpcError::Config(format!(
+                    "log.queue: must be in 1..={MAX_LOG_QUEUE} records"
+                )));
             }
         }
         for v in self
@@ -261,6 +265,9 @@ impl ProcessConfig {
             .map_err(|e| IpcError::Config(e.to_string()))
     }
 }
+
+/// The largest logging queue `validate` accepts (records).
+pub const MAX_LOG_QUEUE: usize = 1_000_000;
 
 /// What a run of the loop did.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]

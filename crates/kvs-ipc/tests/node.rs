@@ -158,3 +158,13 @@ fn vision_is_taken_per_source_and_the_newest_per_tick() {
     assert_eq!(status.vision_accepted, 3);
     assert_eq!(status.vision_reordered, 1);
 }
+
+/// Regression: `log.queue = 1e12` passed validation and aborted the process allocating 616 TB.
+#[test]
+fn an_unbounded_log_queue_is_a_config_error() {
+    let text = "[robot]\npreset = \"m16ib\"\n[log]\nmcap = \"x.mcap\"\nqueue = 1000000000000\n";
+    let err = ProcessConfig::from_toml(text, std::path::Path::new(".")).unwrap_err();
+    assert!(err.to_string().contains("log.queue"), "{err}");
+    let ok = "[robot]\npreset = \"m16ib\"\n[log]\nmcap = \"x.mcap\"\nqueue = 8192\n";
+    assert!(ProcessConfig::from_toml(ok, std::path::Path::new(".")).is_ok());
+}

@@ -11,9 +11,11 @@
 //! `auto_engage`), **Approach** (the law runs, error above `track_enter`), **Track** (error below
 //! it; back to Approach above `track_exit`), **Hold** (the estimate is not valid — vision lost
 //! for longer than the estimator's `restart_after` — the arm stops and holds, and resumes when
-//! the target is seen again), **SafeStop** (the joint data was stale, non-finite or went back in
-//! time: latched until [`Controller::engage`] is called again, because resuming motion by itself
-//! after a fault is what a cell's safety case forbids). While the estimate only coasts, the law
+//! the target is seen again), **SafeStop** (a [`Fault`]: the joint data was stale, non-finite,
+//! went back in time or was implausible — beyond a limit, faster than the drives can move, a
+//! jump no joint can make — or the computed torque was not finite; latched until
+//! [`Controller::engage`] is called again, because resuming motion by itself after a fault is
+//! what a cell's safety case forbids). While the estimate only coasts, the law
 //! runs on the prediction.
 //!
 //! In Idle, Hold and SafeStop the KVS law is replaced by `q̇_d = k_hold (q_hold − q)`, with the
