@@ -68,6 +68,9 @@ pub enum IpcError {
     Config(String),
     /// An I/O error (config file, log file).
     Io(String),
+    /// A service that takes one publisher already has one (e.g. a second controller on a
+    /// robot's command service).
+    Busy(String),
 }
 
 impl fmt::Display for IpcError {
@@ -77,6 +80,7 @@ impl fmt::Display for IpcError {
             IpcError::Transport(m) => write!(f, "iceoryx2: {m}"),
             IpcError::Config(m) => write!(f, "config: {m}"),
             IpcError::Io(m) => write!(f, "io: {m}"),
+            IpcError::Busy(m) => write!(f, "busy: {m}"),
         }
     }
 }
@@ -219,6 +223,53 @@ impl<'a> Ports<'a> {
     pub fn sender<T: msg::Payload>(&self, leaf: &str, source: u32) -> Result<Sender<T>, IpcError> {
         let publisher = self
             .pubsub::<T>(leaf)?
+            .publisher_builder()
+            .create()
+            .map_err(tr("create publisher"))?;
+        let notifier = self
+            .event(leaf)?
+            .notifier_builder()
+            .create()
+            .map_err(tr("create notifier"))?;
+        Ok(Sender {
+            publisher,
+            notifier,
+            seq: 0,
+            source,
+        })
+    }
+
+    /// A sender on `<prefix>/<leaf>` that must be the service's only publisher: fails with
+    /// [`IpcError::Busy`] while another (live) one exists, e.g. a second controller started on
+    /// a robot's command service. Publishers of dead processes are cleaned up when the node is
+    /// created ([`node`]), so a restart after a crash is not refused.
+    pub fn exclusive_sender<T: msg::Payload>(
+        &self,
+        leaf: &str,
+        source: u32,
+    ) -> Result<Sender<T>, IpcError> {
+        use iceoryx2::service::port_factory::PortFactory as _;
+        let factory = self.pubsub::<T>(leaf)?;
+        let n = factory.dynamic_config().number_of_publishers();
+        if n > 0 {
+            let mut others = Vec::new();
+            // The names are for the message only: if listing fails, the refusal stands.
+            let _ = factory.nodes(|state| {
+                if let NodeState::Alive(view) = state {
+                    if let Some(d) = iceoryx2::node::NodeView::details(&view) {
+                        others.push(d.name().as_str().to_owned());
+                    }
+                }
+                CallbackProgression::Continue
+            });
+            return Err(IpcError::Busy(format!(
+                "{} already has {n} publisher(s) (nodes on the service: {}): another controller \
+                 drives this robot; stop it first",
+                self.names.service(leaf),
+                others.join(", ")
+            )));
+        }
+        let publisher = factory
             .publisher_builder()
             .create()
             .map_err(tr("create publisher"))?;

@@ -428,7 +428,8 @@ fn run_n<const N: usize>(
     let ports = Ports::new(&ipc_node, Names::new(&cfg.ipc.prefix)?);
     let js_rx = ports.receiver::<JointState>("joint_state")?;
     let vis_rx = ports.receiver::<VisionMeasurement>("vision")?;
-    let mut cmd_tx = ports.sender::<ControlCommand>("command", cfg.ipc.source)?;
+    // One controller per robot: a second one on the prefix refuses to start.
+    let mut cmd_tx = ports.exclusive_sender::<ControlCommand>("command", cfg.ipc.source)?;
     let mut st_tx = ports.sender::<ControllerStatus>("status", cfg.ipc.source)?;
     let logger = match &cfg.log {
         Some(l) => Some(Logger::start(&l.mcap, l.queue)?),
