@@ -54,6 +54,7 @@ def test_python_feeds_a_running_controller(tmp_path):
     text = text.replace('prefix = "kvs/m16ib"', f'prefix = "{prefix}"')
     text = text.replace('mcap = "out/kvs-controller.mcap"', f'mcap = "{tmp_path / "c.mcap"}"')
     text = text.replace("deadline = 0.005", "deadline = 0.05").replace("joint_timeout = 0.005", "joint_timeout = 0.05")
+    assert "auto_engage = false" in text  # as shipped: the operator below engages it
     cfg = tmp_path / "c.toml"
     cfg.write_text(text)
     ctl = subprocess.Popen([str(BIN / "kvs-controller"), "--config", str(cfg)],
@@ -65,12 +66,17 @@ def test_python_feeds_a_running_controller(tmp_path):
     try:
         status = kvs.ipc.StatusReader(prefix)
         pub = kvs.ipc.VisionPublisher(prefix, source=9)
-        seen, sent = None, 0
+        operator = kvs.ipc.Operator(prefix)
+        seen, sent, engaged = None, 0, False
         deadline = time.monotonic() + 60
         while robot.poll() is None and time.monotonic() < deadline:
             s = status.latest()
             if s is not None:
                 seen = s
+                if not engaged:
+                    assert s["mode"] == "idle", s  # a started controller waits for the operator
+                    operator.engage()
+                    engaged = True
                 if sent < 3 and s["ticks"] > 500:
                     # A measurement far from the truth: the estimator may gate it, but the
                     # controller must receive and accept it as a new source's sequence.
@@ -87,3 +93,12 @@ def test_python_feeds_a_running_controller(tmp_path):
     csum = json.loads(out.strip().splitlines()[-1])
     rsum = json.loads(summary.read_text())
     assert csum["vision_accepted"] == rsum["link"]["vision_sent"] + sent, (csum, rsum["link"])
+
+
+def test_operator_rejects_unknown_operations():
+    op = kvs.ipc.Operator(f"kvs/pytest-{os.getpid()}-op")
+    op.engage()  # nobody listening: sent, no error
+    op.disengage()
+    op.reset()
+    with pytest.raises(ValueError, match="engage"):
+        op._inner.send("launch")

@@ -22,6 +22,7 @@ fn main() {
     std::fs::create_dir_all(&dir).unwrap();
     for wait in [Wait::Spin, Wait::Event] {
         let mut cfg = ProcessConfig::load(&root.join("configs/kvs-controller.toml")).unwrap();
+        cfg.controller.modes.auto_engage = true;
         let prefix = format!("kvs/latency-{}-{wait:?}", std::process::id());
         cfg.ipc.prefix = prefix.clone();
         cfg.ipc.wait = wait;

@@ -18,6 +18,7 @@
 
 pub mod log;
 pub mod msg;
+pub mod operator;
 pub mod planner;
 pub mod process;
 pub mod robot;

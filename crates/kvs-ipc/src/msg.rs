@@ -204,6 +204,65 @@ pub fn fault_code(f: Option<kvs_core::Fault>) -> u32 {
     }
 }
 
+/// Operator → controller: engage, disengage, or reset after a safe stop. A human decides when
+/// the robot may move; the controller never resumes by itself after a fault.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("kvs::OperatorCommand")]
+pub struct OperatorCommand {
+    /// Header (`stamp_ns`: when the operator asked).
+    pub header: Header,
+    /// What: see [`Operation`] and [`Operation::code`].
+    pub operation: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+}
+
+/// What an operator can ask of the controller.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Operation {
+    /// Start (or resume) pursuing the target; also clears a latched safe stop
+    /// ([`kvs_core::Controller::engage`]).
+    Engage,
+    /// Stop pursuing and hold ([`kvs_core::Controller::disengage`]).
+    Disengage,
+    /// Forget the estimate, the references and the mode; disengaged afterwards
+    /// ([`kvs_core::Controller::reset`]).
+    Reset,
+}
+
+impl Operation {
+    /// The wire code (1, 2, 3).
+    pub fn code(self) -> u32 {
+        match self {
+            Operation::Engage => 1,
+            Operation::Disengage => 2,
+            Operation::Reset => 3,
+        }
+    }
+
+    /// The operation a wire code stands for (`None` for an unknown code).
+    pub fn from_code(code: u32) -> Option<Self> {
+        match code {
+            1 => Some(Operation::Engage),
+            2 => Some(Operation::Disengage),
+            3 => Some(Operation::Reset),
+            _ => None,
+        }
+    }
+
+    /// By name: `engage`, `disengage`, `reset`.
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "engage" => Some(Operation::Engage),
+            "disengage" => Some(Operation::Disengage),
+            "reset" => Some(Operation::Reset),
+            _ => None,
+        }
+    }
+}
+
+payload!(OperatorCommand);
 payload!(JointState);
 payload!(VisionMeasurement);
 payload!(ControlCommand);

@@ -21,7 +21,9 @@ use kvs_core::{ControllerConfig, Model, Transform};
 use serde::{Deserialize, Serialize};
 
 use crate::log::{Logger, Record};
-use crate::msg::{ControlCommand, ControllerStatus, JointState, VisionMeasurement};
+use crate::msg::{
+    ControlCommand, ControllerStatus, JointState, OperatorCommand, VisionMeasurement,
+};
 use crate::tick::ControllerNode;
 use crate::{monotonic_ns, node as node_named, IpcError, Names, Ports};
 
@@ -190,6 +192,17 @@ impl ProcessConfig {
     pub fn from_toml(text: &str, base: &Path) -> Result<Self, IpcError> {
         let mut c: ProcessConfig =
             toml::from_str(text).map_err(|e| IpcError::Config(e.to_string()))?;
+        // A (re)started process waits for an operator's engage unless the file says otherwise:
+        // a crash-restart loop must not resume motion by itself.
+        let raw: toml::Value = toml::from_str(text).map_err(|e| IpcError::Config(e.to_string()))?;
+        let explicit = raw
+            .get("controller")
+            .and_then(|c| c.get("modes"))
+            .and_then(|m| m.get("auto_engage"))
+            .is_some();
+        if !explicit {
+            c.controller.modes.auto_engage = false;
+        }
         if let Some(u) = &c.robot.urdf {
             if u.is_relative() {
                 c.robot.urdf = Some(base.join(u));
@@ -316,6 +329,8 @@ pub struct Summary {
     pub plans_superseded: u64,
     /// Largest solve time (µs).
     pub plan_solve_us_max: f64,
+    /// Operator commands applied and refused.
+    pub operator_commands: [u64; 2],
 }
 
 /// A fixed histogram of tick times (1 µs bins up to 10 ms), so the tick path never allocates.
@@ -428,6 +443,7 @@ fn run_n<const N: usize>(
     let ports = Ports::new(&ipc_node, Names::new(&cfg.ipc.prefix)?);
     let js_rx = ports.receiver::<JointState>("joint_state")?;
     let vis_rx = ports.receiver::<VisionMeasurement>("vision")?;
+    let op_rx = ports.receiver::<OperatorCommand>("operator")?;
     // One controller per robot: a second one on the prefix refuses to start.
     let mut cmd_tx = ports.exclusive_sender::<ControlCommand>("command", cfg.ipc.source)?;
     let mut st_tx = ports.sender::<ControllerStatus>("status", cfg.ipc.source)?;
@@ -480,7 +496,11 @@ fn run_n<const N: usize>(
         if !node.has_joint_state() {
             continue; // nothing ever arrived: keep waiting
         }
-        // 2. The vision measurements that arrived (the node keeps the newest).
+        // 2. Operator commands (applied at once), and the vision measurements that arrived
+        //    (the node keeps the newest).
+        while let Some(op) = op_rx.try_recv()? {
+            node.offer_operator(&op);
+        }
         while let Some(v) = vis_rx.try_recv()? {
             node.offer_vision(v);
         }
@@ -531,6 +551,7 @@ fn run_n<const N: usize>(
         tick_us_median: times.median_us(),
         tick_us_max: times.max_ns as f64 * 1e-3,
         final_mode: node.controller().mode().name().to_owned(),
+        operator_commands: node.operator_commands,
         ..Summary::default()
     };
     if let Some(p) = node.planner() {

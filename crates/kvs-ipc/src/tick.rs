@@ -8,8 +8,8 @@ use kvs_core::vsdc::{CameraMount, CameraObservation};
 use kvs_core::{Controller, ControllerConfig, Input, Model, Output};
 
 use crate::msg::{
-    fault_code, mode_code, ControlCommand, ControllerStatus, Header, JointState, VisionMeasurement,
-    MAX_JOINTS,
+    fault_code, mode_code, ControlCommand, ControllerStatus, Header, JointState, Operation,
+    OperatorCommand, VisionMeasurement, MAX_JOINTS,
 };
 use crate::{IpcError, SeqTracker, SourceTrackers};
 
@@ -34,6 +34,11 @@ pub struct ControllerNode<const N: usize> {
     pub joint_superseded: u64,
     /// Vision measurements superseded by a newer one within one tick.
     pub vision_superseded: u64,
+    /// Operator commands applied, and those refused (unknown code, or an old sequence number).
+    pub operator_commands: [u64; 2],
+    /// The stamp of the last applied operator command (ns): each command is a new sender (one
+    /// CLI call), so order is by stamp, not by sequence number.
+    operator_stamp: u64,
 }
 
 impl<const N: usize> ControllerNode<N> {
@@ -66,6 +71,8 @@ impl<const N: usize> ControllerNode<N> {
             deadline_ticks: 0,
             joint_superseded: 0,
             vision_superseded: 0,
+            operator_commands: [0; 2],
+            operator_stamp: 0,
         })
     }
 
@@ -124,6 +131,28 @@ impl<const N: usize> ControllerNode<N> {
         {
             self.vision_superseded += 1;
         }
+    }
+
+    /// An operator command from the bus, applied at once: engage (also clears a latched safe
+    /// stop), disengage, or reset. Returns the operation applied, `None` for an unknown code or
+    /// a command not newer than the last applied one (a replay; counted).
+    pub fn offer_operator(&mut self, cmd: &OperatorCommand) -> Option<Operation> {
+        let op = Operation::from_code(cmd.operation)
+            .filter(|_| cmd.header.stamp_ns > self.operator_stamp);
+        if op.is_some() {
+            self.operator_stamp = cmd.header.stamp_ns;
+        }
+        match op {
+            Some(Operation::Engage) => self.ctl.engage(),
+            Some(Operation::Disengage) => self.ctl.disengage(),
+            Some(Operation::Reset) => self.ctl.reset(),
+            None => {
+                self.operator_commands[1] += 1;
+                return None;
+            }
+        }
+        self.operator_commands[0] += 1;
+        op
     }
 
     /// One tick at `now_ns` (`CLOCK_MONOTONIC`): on the new joint state, or, without one, on the

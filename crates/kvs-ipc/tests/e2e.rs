@@ -45,6 +45,8 @@ fn config(dir: &Path, prefix: &str) -> (PathBuf, ProcessConfig) {
     cfg.ipc.wait = Wait::Spin;
     cfg.ipc.deadline = 0.05;
     cfg.controller.modes.joint_timeout = 0.05;
+    // These runs compare with the in-process simulation, which engages at the first estimate.
+    cfg.controller.modes.auto_engage = true;
     if let Some(l) = cfg.log.as_mut() {
         l.mcap = dir.join("controller.mcap");
     }
@@ -286,4 +288,59 @@ fn the_optimal_law_runs_in_the_controller_process_with_its_solver_on_a_worker_th
         "converged within 3 s: {rs}"
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The shipped configuration waits for an operator: the controller holds (Idle) until
+/// `kvs-controller ctl engage`, then tracks; `ctl disengage` holds again; `ctl status` reads it.
+#[test]
+fn the_controller_waits_for_the_operator_to_engage() {
+    let _one = serial();
+    let prefix = format!("kvs/e2e-{}-op", std::process::id());
+    let dir = tmp_dir("op");
+    let (cfg_path, _) = config(&dir, &prefix);
+    // As shipped: no auto-engage.
+    let text = std::fs::read_to_string(&cfg_path)
+        .unwrap()
+        .replace("auto_engage = true", "auto_engage = false");
+    std::fs::write(&cfg_path, text).unwrap();
+    let summary = dir.join("robot.json");
+    let mut ctl = controller(&cfg_path);
+    let mut rob = robot(&prefix, 6.0, &summary, 50, false);
+    let ctl_cmd = |op: &str| -> serde_json::Value {
+        let out = Command::new(env!("CARGO_BIN_EXE_kvs-controller"))
+            .args(["ctl", op, "--prefix", &prefix, "--timeout", "5"])
+            .output()
+            .expect("run kvs-controller ctl");
+        assert!(
+            out.status.success(),
+            "ctl {op}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    std::thread::sleep(Duration::from_millis(1500));
+    let s = ctl_cmd("status");
+    assert_eq!(s["mode"], "idle", "not engaged by itself: {s}");
+    ctl_cmd("engage");
+    let t0 = Instant::now();
+    let mut tracked = false;
+    while t0.elapsed() < Duration::from_secs(4) {
+        let s = ctl_cmd("status");
+        if s["mode"] == "track" {
+            tracked = true;
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(tracked, "engaged and tracking within 4 s");
+    ctl_cmd("disengage");
+    std::thread::sleep(Duration::from_millis(100));
+    assert_eq!(ctl_cmd("status")["mode"], "idle");
+    assert!(wait(&mut rob, Duration::from_secs(60)).success());
+    signal(&ctl, "-INT");
+    assert!(wait(&mut ctl, Duration::from_secs(20)).success());
+    let mut out = String::new();
+    ctl.stdout.take().unwrap().read_to_string(&mut out).unwrap();
+    let cs: serde_json::Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
+    assert_eq!(cs["operator_commands"][0], 2, "{cs}");
 }

@@ -38,6 +38,7 @@ fn snapshot(status: &Receiver<ControllerStatus>, last: &mut u64) -> (u64, u64) {
 fn controller_window() -> ((u64, u64), (u64, u64)) {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let mut cfg = ProcessConfig::load(&root.join("configs/kvs-controller.toml")).unwrap();
+    cfg.controller.modes.auto_engage = true;
     let prefix = format!("kvs/noalloc-{}", std::process::id());
     cfg.ipc.prefix = prefix.clone();
     cfg.ipc.wait = Wait::Spin;

@@ -168,3 +168,55 @@ fn an_unbounded_log_queue_is_a_config_error() {
     let ok = "[robot]\npreset = \"m16ib\"\n[log]\nmcap = \"x.mcap\"\nqueue = 8192\n";
     assert!(ProcessConfig::from_toml(ok, std::path::Path::new(".")).is_ok());
 }
+
+/// A (re)started controller waits for an operator unless its file says `auto_engage = true`.
+#[test]
+fn the_process_starts_disengaged_unless_the_config_says_otherwise() {
+    let base = "[robot]\npreset = \"m16ib\"\n";
+    let cfg = ProcessConfig::from_toml(base, std::path::Path::new(".")).unwrap();
+    assert!(!cfg.controller.modes.auto_engage);
+    let on = format!("{base}[controller.modes]\nauto_engage = true\n");
+    let cfg = ProcessConfig::from_toml(&on, std::path::Path::new(".")).unwrap();
+    assert!(cfg.controller.modes.auto_engage);
+}
+
+#[test]
+fn operator_commands_engage_disengage_and_clear_a_safe_stop() {
+    use kvs_ipc::msg::{Operation, OperatorCommand};
+    let cfg = config();
+    let model = m16ib(&cfg);
+    let mut node = controller_node::<6>(&cfg, &model).unwrap();
+    let op = |code: u32, stamp_ns: u64| OperatorCommand {
+        header: Header {
+            stamp_ns,
+            ..Default::default()
+        },
+        operation: code,
+        reserved: 0,
+    };
+    let t0 = 5_000_000_000;
+    node.offer_joint_state(joint_state(1, t0, &Q));
+    node.tick(t0).unwrap();
+    // A stale joint state latches a safe stop; only an engage clears it.
+    node.offer_joint_state(joint_state(2, t0, &Q));
+    let (cmd, _) = node.tick(t0 + 20 * PERIOD_NS).unwrap();
+    assert_eq!(cmd.mode, mode_code(Mode::SafeStop));
+    let t = t0 + 21 * PERIOD_NS;
+    node.offer_joint_state(joint_state(3, t, &Q));
+    assert_eq!(
+        node.tick(t).unwrap().0.mode,
+        mode_code(Mode::SafeStop),
+        "latched"
+    );
+    assert_eq!(node.offer_operator(&op(1, 10)), Some(Operation::Engage));
+    let t = t0 + 22 * PERIOD_NS;
+    node.offer_joint_state(joint_state(4, t, &Q));
+    assert_ne!(node.tick(t).unwrap().0.mode, mode_code(Mode::SafeStop));
+    assert_eq!(node.offer_operator(&op(2, 11)), Some(Operation::Disengage));
+    assert_eq!(node.controller().mode(), kvs_core::Mode::Idle);
+    // A replay (not newer than the last applied) and an unknown code are refused and counted.
+    assert_eq!(node.offer_operator(&op(1, 11)), None);
+    assert_eq!(node.offer_operator(&op(99, 12)), None);
+    assert_eq!(node.operator_commands, [2, 2]);
+    assert_eq!(node.offer_operator(&op(3, 13)), Some(Operation::Reset));
+}

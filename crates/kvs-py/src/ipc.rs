@@ -213,3 +213,29 @@ impl PyStatusReader {
         Ok(Some(d))
     }
 }
+
+/// Engages, disengages or resets a running ``kvs-controller`` over ``<prefix>/operator``.
+#[pyclass(name = "Operator", module = "kvs._kvs", unsendable)]
+pub struct PyOperator {
+    inner: kvs_ipc::operator::Operator,
+}
+
+#[pymethods]
+impl PyOperator {
+    #[new]
+    fn new(prefix: &str) -> PyResult<Self> {
+        Ok(Self {
+            inner: kvs_ipc::operator::Operator::connect(prefix).map_err(ipc_err)?,
+        })
+    }
+
+    /// Sends ``"engage"``, ``"disengage"`` or ``"reset"``; ``ValueError`` for another name.
+    fn send(&mut self, operation: &str) -> PyResult<()> {
+        let op = kvs_ipc::msg::Operation::from_name(operation).ok_or_else(|| {
+            crate::errors::value_err(format!(
+                "operation {operation:?}: use \"engage\", \"disengage\" or \"reset\""
+            ))
+        })?;
+        self.inner.send(op).map_err(ipc_err)
+    }
+}

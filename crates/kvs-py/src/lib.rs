@@ -41,6 +41,7 @@ fn _kvs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<ipc::PyVisionPublisher>()?;
     m.add_class::<ipc::PyVisionReader>()?;
     m.add_class::<ipc::PyStatusReader>()?;
+    m.add_class::<ipc::PyOperator>()?;
     m.add_function(wrap_pyfunction!(ipc::monotonic_time_ns, m)?)?;
     Ok(())
 }

@@ -11,6 +11,8 @@ use std::process::ExitCode;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
+use kvs_ipc::msg::{mode_from_code, Operation};
+use kvs_ipc::operator::Operator;
 use kvs_ipc::process::{run, ProcessConfig};
 
 const HELP: &str = "\
@@ -18,6 +20,7 @@ kvs-controller — the kvs cascade (VSDC -> KVS -> DSC -> RDC) as a standalone p
 
 USAGE:
     kvs-controller --config <FILE> [--prefix <PREFIX>] [--check]
+    kvs-controller ctl <engage|disengage|reset|status> --prefix <PREFIX> [--timeout <S>]
 
 OPTIONS:
     --config <FILE>     controller configuration (TOML). Sections:
@@ -35,16 +38,107 @@ OPTIONS:
     --check             validate the configuration, print it as TOML and exit
     -h, --help          this text
 
+OPERATOR (ctl):
+    engage              start pursuing the target; clears a latched safe stop
+    disengage           stop pursuing and hold
+    reset               forget estimate, references and mode (disengaged afterwards)
+    status              print the controller's newest status as JSON (exit 1 if none within
+                        --timeout, default 1 s)
+    A started controller waits for `ctl engage` unless its config sets
+    [controller.modes] auto_engage = true.
+
 SERVICES (under the prefix):
     joint_state  in   kvs::JointState, one per control period (the clock)
     vision       in   kvs::VisionMeasurement (target pose in the camera frame, capture time)
     command      out  kvs::ControlCommand, one per joint state (answers its sequence number)
     status       out  kvs::ControllerStatus (telemetry, counters)
+    operator     in   kvs::OperatorCommand (engage, disengage, reset)
 
 EXIT: 0 after a clean stop, 2 for a bad configuration, 1 for a transport error.";
 
+/// `kvs-controller ctl <op> --prefix P [--timeout S]`.
+fn ctl(args: &[String]) -> ExitCode {
+    let mut op: Option<&str> = None;
+    let mut prefix: Option<&str> = None;
+    let mut timeout = 1.0f64;
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--prefix" => prefix = it.next().map(String::as_str),
+            "--timeout" => match it.next().and_then(|t| t.parse::<f64>().ok()) {
+                Some(t) if t.is_finite() && t > 0.0 && t <= 60.0 => timeout = t,
+                _ => {
+                    eprintln!("kvs-controller ctl: --timeout takes seconds in (0, 60]");
+                    return ExitCode::from(2);
+                }
+            },
+            other if op.is_none() && !other.starts_with('-') => op = Some(other),
+            other => {
+                eprintln!("kvs-controller ctl: unknown argument {other:?} (see --help)");
+                return ExitCode::from(2);
+            }
+        }
+    }
+    let (Some(op), Some(prefix)) = (op, prefix) else {
+        eprintln!(
+            "kvs-controller ctl: usage: ctl <engage|disengage|reset|status> --prefix <PREFIX>"
+        );
+        return ExitCode::from(2);
+    };
+    let operation = match op {
+        "status" => None,
+        name => match Operation::from_name(name) {
+            Some(o) => Some(o),
+            None => {
+                eprintln!("kvs-controller ctl: unknown operation {name:?} (engage, disengage, reset, status)");
+                return ExitCode::from(2);
+            }
+        },
+    };
+    let mut operator = match Operator::connect(prefix) {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("kvs-controller ctl: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    if let Some(o) = operation {
+        if let Err(e) = operator.send(o) {
+            eprintln!("kvs-controller ctl: {e}");
+            return ExitCode::from(1);
+        }
+        // Let the controller see it before the status is read back.
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    match operator.status(std::time::Duration::from_secs_f64(timeout)) {
+        Ok(Some(s)) => {
+            println!(
+                "{{\"mode\":\"{}\",\"ticks\":{},\"position_error\":{:?},\"fault\":{},\"bad_joint_ticks\":{},\"vision_fused\":{}}}",
+                mode_from_code(s.mode).name(),
+                s.ticks,
+                s.position_error,
+                s.fault,
+                s.bad_joint_ticks,
+                s.vision_fused
+            );
+            ExitCode::SUCCESS
+        }
+        Ok(None) => {
+            eprintln!("kvs-controller ctl: no status from {prefix:?} within {timeout} s (is a controller running?)");
+            ExitCode::from(1)
+        }
+        Err(e) => {
+            eprintln!("kvs-controller ctl: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.first().is_some_and(|a| a == "ctl") {
+        return ctl(&args[1..]);
+    }
     if args.iter().any(|a| a == "-h" || a == "--help") || args.is_empty() {
         println!("{HELP}");
         return if args.is_empty() {

@@ -7,6 +7,7 @@ Feed a running ``kvs-controller`` from a Python vision pipeline, and watch it::
     t = kvs.ipc.monotonic_time_ns()                       # capture time, on the shared clock
     pub.publish(p_ct, R_ct, capture_time_ns=t)            # target pose in the camera frame
     status = kvs.ipc.StatusReader("kvs/m16ib").latest()   # mode, errors, counters, or None
+    kvs.ipc.Operator("kvs/m16ib").engage()                # a started controller waits for this
 
 Capture times are nanoseconds on ``CLOCK_MONOTONIC`` (:func:`monotonic_time_ns`), the clock
 every kvs process stamps with. Errors raise :class:`kvs.IpcError`; bad arrays ``ValueError``.
@@ -18,7 +19,7 @@ from typing import Any, Dict, Optional, Sequence
 
 from . import _kvs
 
-__all__ = ["VisionPublisher", "VisionReader", "StatusReader", "monotonic_time_ns"]
+__all__ = ["VisionPublisher", "VisionReader", "StatusReader", "Operator", "monotonic_time_ns"]
 
 
 def monotonic_time_ns() -> int:
@@ -78,3 +79,24 @@ class StatusReader:
     def latest(self) -> Optional[Dict[str, Any]]:
         """The newest status (mode, errors, counters) as a dict, or ``None`` if none arrived."""
         return self._inner.latest()
+
+
+class Operator:
+    """The operator's commands to a running ``kvs-controller`` (``<prefix>/operator``): a started
+    controller holds until :meth:`engage`; after a safe stop (a fault) only :meth:`engage`
+    resumes."""
+
+    def __init__(self, prefix: str):
+        self._inner = _kvs.Operator(prefix)
+
+    def engage(self) -> None:
+        """Start (or resume) pursuing the target; clears a latched safe stop."""
+        self._inner.send("engage")
+
+    def disengage(self) -> None:
+        """Stop pursuing and hold."""
+        self._inner.send("disengage")
+
+    def reset(self) -> None:
+        """Forget the estimate, the references and the mode (disengaged afterwards)."""
+        self._inner.send("reset")
