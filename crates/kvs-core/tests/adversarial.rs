@@ -403,3 +403,70 @@ fn the_torque_limits_never_pass_a_non_finite_torque() {
     assert_eq!(tau, SVector::<f64, 3>::new(0.0, 2.0, 1.0));
     assert_eq!((c.non_finite, c.joints_clipped), (1, 2));
 }
+
+/// A host stall: the joint samples stop being fresh for `stall` seconds from tick 3000 (their
+/// stamp frozen), then come back. Returns (the modes seen during the stall, the final error).
+fn stall(stall: f64, tolerance: f64) -> (Vec<Mode>, f64, u64) {
+    let mut cfg = ControllerConfig::default();
+    cfg.modes.stale_tolerance = tolerance;
+    let (mut ctl, model, q0, tgt) = support::setup_with(&cfg);
+    let ticks = (stall / DT).round() as usize;
+    let mut modes = Vec::new();
+    let mut last_tau = None;
+    let mut err = f64::INFINITY;
+    let mut ridden = 0;
+    drive(
+        &mut ctl,
+        &model,
+        &tgt,
+        q0,
+        |k, inp| {
+            if (3000..3000 + ticks).contains(&k) {
+                inp.joint_stamp = 2999.0 * DT;
+            }
+        },
+        |k, out, _| {
+            let tel = &out.telemetry;
+            if tel.fault.is_none() && tel.mode != Mode::SafeStop {
+                last_tau = Some(out.tau);
+            } else if tel.fault == Some(Fault::StaleJoints) && tel.mode != Mode::SafeStop {
+                assert_eq!(
+                    Some(out.tau),
+                    last_tau,
+                    "tick {k}: the last good command again"
+                );
+            }
+            if (3000..3000 + ticks).contains(&k) {
+                modes.push(tel.mode);
+            }
+            if k == TICKS - 1 {
+                err = out.telemetry.position_error.norm();
+                ridden = out.telemetry.faults.stale_ridden;
+            }
+        },
+    );
+    (modes, err, ridden)
+}
+
+#[test]
+fn a_short_host_stall_is_ridden_through_a_long_one_safe_stops() {
+    // Within the tolerance: no safe stop, tracking goes on.
+    let (modes, err, ridden) = stall(0.02, 0.05);
+    assert!(modes.iter().all(|m| *m != Mode::SafeStop), "{modes:?}");
+    assert!(err < 2e-3, "{err}");
+    assert!(ridden >= 14, "{ridden}");
+    // Beyond it: safe stop once the last good sample is older than the tolerance, latched.
+    let (modes, _, _) = stall(0.1, 0.05);
+    // The stamp is frozen at tick 2999: the samples are fresh for the 5 ms timeout (to tick
+    // 3003 or 3004, by rounding), ridden through for 50 ms after that last good tick, then the
+    // safe stop latches.
+    let first = modes.iter().position(|m| *m == Mode::SafeStop).unwrap();
+    assert!((53..=56).contains(&first), "{first}: {modes:?}");
+    assert!(modes[first..].iter().all(|m| *m == Mode::SafeStop));
+    // Without a tolerance (the default): the first stale sample safe-stops.
+    let (modes, _, ridden) = stall(0.02, 0.0);
+    assert!(
+        modes[5..].iter().all(|m| *m == Mode::SafeStop) && ridden == 0,
+        "{modes:?}"
+    );
+}

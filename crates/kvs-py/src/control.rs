@@ -241,6 +241,7 @@ fn telemetry_dict<'py, const N: usize>(
     faults.set_item("time_backwards", f.time_backwards)?;
     faults.set_item("implausible_joints", f.implausible_joints)?;
     faults.set_item("non_finite_torque", f.non_finite_torque)?;
+    faults.set_item("stale_ridden", f.stale_ridden)?;
     d.set_item("faults", faults)?;
     d.set_item("vision_superseded", t.vision_superseded)?;
     d.set_item("ticks", t.ticks)?;

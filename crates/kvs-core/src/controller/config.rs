@@ -72,6 +72,11 @@ pub struct ModeConfig {
     pub stop_time: f64,
     /// A joint sample older than this (`t − stamp`) means the data is stale: SafeStop (s), > 0.
     pub joint_timeout: f64,
+    /// A stale joint sample within this of the last good one (s, ≥ 0) is ridden through
+    /// instead of latching SafeStop: the last good tick's command is sent again and the mode
+    /// kept — a host stall of a few milliseconds, not a lost driver. 0 (the default): every
+    /// stale sample safe-stops.
+    pub stale_tolerance: f64,
     /// A joint sample more than this beyond a position limit is implausible (a sensor fault):
     /// SafeStop (rad), ≥ 0.
     pub joint_position_tolerance: f64,
@@ -99,6 +104,7 @@ impl Default for ModeConfig {
             hold_gain: 5.0,
             stop_time: 0.1,
             joint_timeout: 5e-3,
+            stale_tolerance: 0.0,
             joint_position_tolerance: 0.1,
             joint_velocity_tolerance: 3.0,
             safe_torque_fraction: 0.5,
@@ -292,6 +298,11 @@ impl ControllerConfig {
             m.joint_timeout.is_finite() && m.joint_timeout > 0.0,
             "modes.joint_timeout",
             "must be finite and > 0 (s)",
+        )?;
+        check(
+            m.stale_tolerance.is_finite() && (0.0..=1.0).contains(&m.stale_tolerance),
+            "modes.stale_tolerance",
+            "must be in [0, 1] s",
         )?;
         check(
             m.joint_position_tolerance.is_finite() && m.joint_position_tolerance >= 0.0,

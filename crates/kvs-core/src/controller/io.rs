@@ -54,6 +54,8 @@ pub struct FaultCounts {
     pub implausible_joints: u64,
     /// [`Fault::NonFiniteTorque`].
     pub non_finite_torque: u64,
+    /// Stale ticks ridden through within `modes.stale_tolerance` (not faults: not latched).
+    pub stale_ridden: u64,
 }
 
 impl FaultCounts {

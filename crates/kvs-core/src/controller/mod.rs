@@ -93,6 +93,10 @@ pub struct Controller<const N: usize> {
     pending_vision: Option<CameraObservation>,
     vision_superseded: u64,
     faults: FaultCounts,
+    /// The controller time of the last good tick (s), and its output (what a stale tick ridden
+    /// through repeats).
+    last_good_t: f64,
+    last_out: Output<N>,
     /// The last tick's joint-sample age (s).
     joint_age: f64,
 }
@@ -151,6 +155,8 @@ impl<const N: usize> Controller<N> {
             pending_vision: None,
             vision_superseded: 0,
             faults: FaultCounts::default(),
+            last_good_t: f64::NEG_INFINITY,
+            last_out: Output::default(),
             joint_age: f64::INFINITY,
         })
     }
@@ -214,6 +220,7 @@ impl<const N: usize> Controller<N> {
         self.last_t = f64::NEG_INFINITY;
         self.last_stamp = f64::NEG_INFINITY;
         self.pending_vision = None;
+        self.last_good_t = f64::NEG_INFINITY;
         #[cfg(feature = "qp")]
         if let LawState::Optimal { law, .. } = &mut self.law {
             law.reset();
@@ -237,7 +244,11 @@ impl<const N: usize> Controller<N> {
         let joints = self.check_joints(inp);
         self.joint_age = joints.age;
         if !joints.fresh {
-            self.stale_tick(inp, &joints, out);
+            if self.rides_through(inp, &joints) {
+                self.ride_through(inp, &joints, out);
+            } else {
+                self.stale_tick(inp, &joints, out);
+            }
             return;
         }
         self.accept_joints(inp);
@@ -311,6 +322,8 @@ impl<const N: usize> Controller<N> {
             position_limited: limited.position_limited,
             ..self.telemetry(&est, joints.age, clipping, plan)
         };
+        self.last_good_t = inp.t;
+        self.last_out = *out;
     }
 
     /// Stops now, from outside the tick (e.g. a host ending its loop): latches SafeStop (until
@@ -410,6 +423,40 @@ impl<const N: usize> Controller<N> {
             let (within, slow, no_jump) = (!(below || above), !too_fast, !jumped);
             within && slow && no_jump
         })
+    }
+
+    /// Whether a stale joint sample is ridden through: the data is only late (not non-finite,
+    /// backwards or implausible), the controller is running, and the last good sample is at
+    /// most `modes.stale_tolerance` old (a host stall, not a lost driver).
+    fn rides_through(&self, inp: &Input<N>, joints: &JointCheck) -> bool {
+        joints.fault == Some(Fault::StaleJoints)
+            && self.mode != Mode::SafeStop
+            && self.last_good_t.is_finite()
+            && inp.t - self.last_good_t <= self.cfg.modes.stale_tolerance
+    }
+
+    /// A stale tick ridden through: the last good tick's command again (what a drive holds
+    /// through a late sample anyway), nothing stepped, the mode kept; the telemetry says so
+    /// (`fault` StaleJoints, counted in `faults.stale_ridden`). A measurement is kept for the
+    /// next good tick.
+    fn ride_through(&mut self, inp: &Input<N>, joints: &JointCheck, out: &mut Output<N>) {
+        self.faults.stale_ridden += 1;
+        let mut event = Event::None;
+        if let Some(v) = inp.vision {
+            if self.pending_vision.replace(v).is_some() {
+                self.vision_superseded += 1;
+            }
+            event = Event::Deferred;
+        }
+        *out = self.last_out;
+        let tel = &mut out.telemetry;
+        tel.ticks = self.ticks;
+        tel.fault = Some(Fault::StaleJoints);
+        tel.faults = self.faults;
+        tel.joint_age = joints.age;
+        tel.vision_event = event;
+        tel.vision_superseded = self.vision_superseded;
+        tel.bad_joint_ticks = self.bad_joint_ticks;
     }
 
     /// A tick whose joint data is bad: SafeStop (latched), the safe-stop command, the estimate
