@@ -13,6 +13,9 @@ use crate::msg::{
 };
 use crate::{IpcError, SeqTracker, SourceTrackers};
 
+/// Most vision sources waiting at once (one slot each).
+pub const MAX_SOURCES: usize = 8;
+
 /// The controller of the process with its message bookkeeping.
 pub struct ControllerNode<const N: usize> {
     ctl: Controller<N>,
@@ -24,8 +27,10 @@ pub struct ControllerNode<const N: usize> {
     fresh: Option<JointState>,
     /// The joint state of the last tick.
     last: Option<JointState>,
-    /// The newest accepted measurement since the last tick.
-    measurement: Option<VisionMeasurement>,
+    /// The newest accepted measurement of each source not yet given to the controller, one
+    /// slot per source: a source that floods overwrites its own slot only, and each tick takes
+    /// the slot with the oldest capture, so no source can starve another.
+    measurements: [Option<VisionMeasurement>; MAX_SOURCES],
     /// Ticks made (commands), and those the deadline guard made with an old joint state.
     pub ticks: u64,
     /// Ticks issued by the deadline guard.
@@ -66,7 +71,7 @@ impl<const N: usize> ControllerNode<N> {
             vision: SourceTrackers::default(),
             fresh: None,
             last: None,
-            measurement: None,
+            measurements: [None; MAX_SOURCES],
             ticks: 0,
             deadline_ticks: 0,
             joint_superseded: 0,
@@ -123,14 +128,39 @@ impl<const N: usize> ControllerNode<N> {
         self.fresh.is_some() || self.last.is_some()
     }
 
-    /// A vision measurement from the bus; the newest per tick is used (a newer one replaces
-    /// it, counted), and only one whose source's sequence number is new.
+    /// A vision measurement from the bus, if its source's sequence number is new: kept in its
+    /// source's slot (a newer one from the same source replaces it, counted), given to the
+    /// controller by [`Self::tick`], oldest capture first, one per tick. Beyond
+    /// [`MAX_SOURCES`] sources at once, a new source's measurement is dropped (counted).
     pub fn offer_vision(&mut self, v: VisionMeasurement) {
-        if self.vision.accept(v.header.source, v.header.seq)
-            && self.measurement.replace(v).is_some()
-        {
-            self.vision_superseded += 1;
+        if !self.vision.accept(v.header.source, v.header.seq) {
+            return;
         }
+        let slot = self
+            .measurements
+            .iter()
+            .position(|m| m.is_some_and(|m| m.header.source == v.header.source))
+            .or_else(|| self.measurements.iter().position(Option::is_none));
+        match slot {
+            Some(i) => {
+                if self.measurements[i].replace(v).is_some() {
+                    self.vision_superseded += 1;
+                }
+            }
+            None => self.vision_superseded += 1,
+        }
+    }
+
+    /// The waiting measurement with the oldest capture, taken from its slot.
+    fn next_measurement(&mut self) -> Option<VisionMeasurement> {
+        let i = self
+            .measurements
+            .iter()
+            .enumerate()
+            .filter_map(|(i, m)| m.map(|m| (i, m.header.stamp_ns)))
+            .min_by_key(|&(_, stamp)| stamp)?
+            .0;
+        self.measurements[i].take()
     }
 
     /// An operator command from the bus, applied at once: engage (also clears a latched safe
@@ -167,7 +197,7 @@ impl<const N: usize> ControllerNode<N> {
         if !is_fresh {
             self.deadline_ticks += 1;
         }
-        let vision = self.measurement.take();
+        let vision = self.next_measurement();
         let mut q = SVector::<f64, N>::zeros();
         let mut qd = SVector::<f64, N>::zeros();
         let n = (js.n as usize).min(N);

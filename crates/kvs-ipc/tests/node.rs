@@ -150,13 +150,75 @@ fn vision_is_taken_per_source_and_the_newest_per_tick() {
     node.offer_vision(vision(1, 5));
     node.offer_vision(vision(1, 6));
     node.offer_vision(vision(1, 4)); // older than the last from source 1: dropped
-    node.offer_vision(vision(2, 1)); // another source keeps its own sequence
-    assert_eq!(node.vision_superseded, 2);
+    node.offer_vision(vision(2, 1)); // another source keeps its own sequence and slot
+    assert_eq!(
+        node.vision_superseded, 1,
+        "only source 1's own newer one replaced it"
+    );
     let t = t0 + PERIOD_NS;
     node.offer_joint_state(joint_state(2, t, &Q));
     let (_, status) = node.tick(t).unwrap();
     assert_eq!(status.vision_accepted, 3);
     assert_eq!(status.vision_reordered, 1);
+    // One per tick: source 2's waits for the next tick.
+    let processed =
+        |s: &kvs_ipc::msg::ControllerStatus| s.vision_fused + s.vision_rejected.iter().sum::<u64>();
+    assert_eq!(processed(&status), 1);
+    let t = t0 + 2 * PERIOD_NS;
+    node.offer_joint_state(joint_state(3, t, &Q));
+    let (_, status) = node.tick(t).unwrap();
+    assert_eq!(processed(&status), 2);
+}
+
+/// Regression: a flood on a second source (10 per tick) starved the real camera, since only the
+/// newest message of any source was used per tick.
+#[test]
+fn a_flooding_source_cannot_starve_the_camera() {
+    let cfg = config();
+    let model = m16ib(&cfg);
+    let mut node = controller_node::<6>(&cfg, &model).unwrap();
+    let t0 = 6_000_000_000;
+    let mut flood_seq = 0;
+    let mut camera = 0;
+    let mut status = None;
+    for k in 0..1000u64 {
+        let t = t0 + k * PERIOD_NS;
+        node.offer_joint_state(joint_state(k + 1, t, &Q));
+        if k % 33 == 0 && k > 0 {
+            // The camera, on source 1: the target 0.4 m ahead, captured 33 ms ago.
+            camera += 1;
+            node.offer_vision(VisionMeasurement {
+                header: Header {
+                    seq: camera,
+                    stamp_ns: t - 33 * PERIOD_NS,
+                    source: 1,
+                    ..Default::default()
+                },
+                position: [0.0, 0.0, 0.4],
+                ..Default::default()
+            });
+        }
+        for _ in 0..10 {
+            // The flood, on source 2: out of range, each newer than the last.
+            flood_seq += 1;
+            node.offer_vision(VisionMeasurement {
+                header: Header {
+                    seq: flood_seq,
+                    stamp_ns: t,
+                    source: 2,
+                    ..Default::default()
+                },
+                position: [0.0, 0.0, 50.0],
+                ..Default::default()
+            });
+        }
+        status = node.tick(t).map(|(_, s)| s);
+    }
+    let s = status.unwrap();
+    // Every camera frame reached the estimator and was fused (the first one initialises).
+    assert_eq!(s.vision_fused, camera, "{s:?}");
+    // The flood got the ticks the camera did not need, rejected as out of range.
+    assert!(s.vision_rejected[7] >= 900, "{:?}", s.vision_rejected);
 }
 
 /// Regression: `log.queue = 1e12` passed validation and aborted the process allocating 616 TB.
