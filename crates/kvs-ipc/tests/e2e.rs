@@ -344,3 +344,114 @@ fn the_controller_waits_for_the_operator_to_engage() {
     let cs: serde_json::Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
     assert_eq!(cs["operator_commands"][0], 2, "{cs}");
 }
+
+/// Fault injection: the robot driver is stopped (SIGSTOP) for 300 ms, longer than the
+/// controller rides stale data through. The controller's deadline guard sees the joint data go
+/// stale and safe-stops, latched: when the driver resumes, the controller still holds until an
+/// operator engages it, and then tracks again. Every command stays finite.
+#[test]
+fn a_stalled_robot_driver_safe_stops_the_controller_until_the_operator_engages() {
+    let _one = serial();
+    let prefix = format!("kvs/e2e-{}-stall", std::process::id());
+    let dir = tmp_dir("stall");
+    let (cfg_path, cfg) = config(&dir, &prefix);
+    assert!(cfg.controller.modes.stale_tolerance < 0.3);
+    let summary = dir.join("robot.json");
+    let mut ctl = controller(&cfg_path);
+    let mut rob = robot(&prefix, 8.0, &summary, 50, false);
+    let status = |what: &str| -> serde_json::Value {
+        let out = Command::new(env!("CARGO_BIN_EXE_kvs-controller"))
+            .args(["ctl", what, "--prefix", &prefix, "--timeout", "5"])
+            .output()
+            .expect("run kvs-controller ctl");
+        assert!(
+            out.status.success(),
+            "ctl {what}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    // Tracking first.
+    let t0 = Instant::now();
+    while status("status")["mode"] != "track" {
+        assert!(t0.elapsed() < Duration::from_secs(5), "never tracked");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    signal(&rob, "-STOP");
+    std::thread::sleep(Duration::from_millis(300));
+    signal(&rob, "-CONT");
+    std::thread::sleep(Duration::from_millis(300));
+    let s = status("status");
+    assert_eq!(s["mode"], "safe_stop", "latched after the stall: {s}");
+    assert!(s["bad_joint_ticks"].as_u64().unwrap() > 0, "{s}");
+    std::thread::sleep(Duration::from_millis(300));
+    assert_eq!(
+        status("status")["mode"],
+        "safe_stop",
+        "still latched without an operator"
+    );
+    status("engage");
+    let t1 = Instant::now();
+    while status("status")["mode"] != "track" {
+        assert!(
+            t1.elapsed() < Duration::from_secs(4),
+            "tracking again after engage"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(wait(&mut rob, Duration::from_secs(60)).success());
+    signal(&ctl, "-INT");
+    assert!(wait(&mut ctl, Duration::from_secs(20)).success());
+}
+
+/// Fault injection: the controller is stopped (SIGSTOP) for 300 ms. The robot side declares it
+/// lost within its 5-tick limit and holds; when the controller resumes, its commands are taken
+/// again and it tracks on (its own joint data never went stale: it did not run).
+#[test]
+fn a_stalled_controller_is_detected_by_the_robot_which_holds_and_takes_it_back() {
+    let _one = serial();
+    let prefix = format!("kvs/e2e-{}-cstop", std::process::id());
+    let dir = tmp_dir("cstop");
+    let (cfg_path, _) = config(&dir, &prefix);
+    let summary = dir.join("robot.json");
+    let mut ctl = controller(&cfg_path);
+    let mut rob = robot(&prefix, 6.0, &summary, 5, false);
+    std::thread::sleep(Duration::from_millis(2500));
+    signal(&ctl, "-STOP");
+    std::thread::sleep(Duration::from_millis(300));
+    signal(&ctl, "-CONT");
+    assert!(wait(&mut rob, Duration::from_secs(60)).success());
+    signal(&ctl, "-INT");
+    assert!(wait(&mut ctl, Duration::from_secs(20)).success());
+    let rs = json(&summary);
+    let link = &rs["link"];
+    let end = link["ticks"].as_f64().unwrap() * 1e-3;
+    let stop = link["losses"]
+        .as_array()
+        .expect("the robot noticed")
+        .iter()
+        .max_by(|a, b| {
+            let len = |e: &serde_json::Value| {
+                e["recovered_at"].as_f64().unwrap_or(end) - e["lost_at"].as_f64().unwrap()
+            };
+            len(a).total_cmp(&len(b))
+        })
+        .expect("at least one loss")
+        .clone();
+    let lost = stop["lost_at"].as_f64().unwrap();
+    let back = stop["recovered_at"].as_f64().expect("commands came back");
+    assert!(stop["detect_delay"].as_f64().unwrap() <= 0.0065, "{stop}");
+    assert!(
+        (0.2..=0.6).contains(&(back - lost)),
+        "held for {} s: {stop}",
+        back - lost
+    );
+    assert!(
+        link["last_command_at"].as_f64().unwrap() > end - 0.1,
+        "{link}"
+    );
+    assert!(
+        rs["rms_position"].as_f64().unwrap() < 0.02,
+        "tracking on after the stall: {rs}"
+    );
+}
