@@ -323,7 +323,10 @@ impl<const N: usize> Controller<N> {
             ..self.telemetry(&est, joints.age, clipping, plan)
         };
         self.last_good_t = inp.t;
-        self.last_out = *out;
+        if self.cfg.modes.stale_tolerance > 0.0 {
+            // Kept only when a stale tick may repeat it.
+            self.last_out = *out;
+        }
     }
 
     /// Stops now, from outside the tick (e.g. a host ending its loop): latches SafeStop (until
