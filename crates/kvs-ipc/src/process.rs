@@ -399,6 +399,27 @@ pub fn load_model(cfg: &RobotConfig) -> Result<AnyModel, IpcError> {
     })
 }
 
+/// Everything a start would check, without starting: the model loads (preset or URDF), the
+/// controller and its camera mount build for it, and the MCAP log's directory can be created
+/// and written. `kvs-controller --check` runs it.
+pub fn check(cfg: &ProcessConfig) -> Result<(), IpcError> {
+    cfg.validate()?;
+    kvs_core::with_dof!(load_model(&cfg.robot)?, model => {
+        controller_node(cfg, &model)?;
+    });
+    if let Some(l) = &cfg.log {
+        if let Some(dir) = l.mcap.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .map_err(|e| IpcError::Io(format!("log.mcap: {}: {e}", dir.display())))?;
+        }
+        let probe = l.mcap.with_extension("check");
+        std::fs::write(&probe, b"")
+            .map_err(|e| IpcError::Io(format!("log.mcap: {}: {e}", l.mcap.display())))?;
+        let _ = std::fs::remove_file(&probe);
+    }
+    Ok(())
+}
+
 /// Runs the loop until `stop` is set; then publishes a final safe-stop command and returns the
 /// summary. Dispatches on the model's joint count.
 pub fn run(cfg: &ProcessConfig, stop: Arc<AtomicBool>) -> Result<Summary, IpcError> {

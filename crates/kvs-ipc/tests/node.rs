@@ -282,3 +282,30 @@ fn operator_commands_engage_disengage_and_clear_a_safe_stop() {
     assert_eq!(node.operator_commands, [2, 2]);
     assert_eq!(node.offer_operator(&op(3, 13)), Some(Operation::Reset));
 }
+
+/// `--check` checks what a start would: the URDF loads, the log's directory is writable.
+#[test]
+fn check_fails_where_a_start_would() {
+    let dir = std::env::temp_dir().join(format!("kvs-check-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let ok = format!(
+        "[robot]\npreset = \"m16ib\"\n[log]\nmcap = \"{}\"\n",
+        dir.join("sub/log.mcap").display()
+    );
+    let cfg = ProcessConfig::from_toml(&ok, &dir).unwrap();
+    kvs_ipc::process::check(&cfg).unwrap();
+    assert!(
+        dir.join("sub").is_dir(),
+        "the log directory is made, as at start"
+    );
+    // A URDF that is not one.
+    std::fs::write(dir.join("bad.urdf"), "<robot name=\"x\"><link name=\"a\"/>").unwrap();
+    let bad = ProcessConfig::from_toml("[robot]\nurdf = \"bad.urdf\"\n", &dir).unwrap();
+    let e = kvs_ipc::process::check(&bad).unwrap_err();
+    assert!(e.to_string().contains("robot.urdf"), "{e}");
+    // A log path that cannot be written.
+    let nowhere = "[robot]\npreset = \"m16ib\"\n[log]\nmcap = \"/proc/kvs-no-such-dir/log.mcap\"\n";
+    let cfg = ProcessConfig::from_toml(nowhere, &dir).unwrap();
+    let e = kvs_ipc::process::check(&cfg).unwrap_err();
+    assert!(e.to_string().contains("log.mcap"), "{e}");
+}

@@ -35,7 +35,8 @@ OPTIONS:
                           [controller] kvs_core::ControllerConfig: law, gains, dsc, rdc, limits,
                                        modes, vsdc (see configs/m16ib_fig6.toml)
     --prefix <PREFIX>   override [ipc].prefix
-    --check             validate the configuration, print it as TOML and exit
+    --check             check the configuration as a start would (model, controller, log path),
+                        print it as TOML and exit
     -h, --help          this text
 
 OPERATOR (ctl):
@@ -181,6 +182,10 @@ fn main() -> ExitCode {
         }
     }
     if check {
+        if let Err(e) = kvs_ipc::process::check(&cfg) {
+            eprintln!("kvs-controller: {}: {e}", path.display());
+            return ExitCode::from(2);
+        }
         match toml::to_string(&cfg) {
             Ok(t) => println!("{t}"),
             Err(e) => {
