@@ -348,7 +348,19 @@ fn a_restarted_camera_is_taken_again() {
 
 #[test]
 fn two_cameras_are_both_fused() {
-    // A second eye-in-hand camera at the same mount, its own numbering, half a period later.
+    two_cameras(0.033);
+}
+
+/// The second camera 66 ms late: its frames arrive after later captures of the first one and
+/// are fused in their place (not rejected as out of order).
+#[test]
+fn a_later_second_camera_is_fused_in_capture_order() {
+    two_cameras(0.066);
+}
+
+/// A second eye-in-hand camera at the same mount, its own numbering, delivering half a period
+/// after the first with `latency`.
+fn two_cameras(latency: f64) {
     let (mut ctl, model, q0, tgt) = setup();
     let mut history: Vec<V6> = Vec::new();
     let mut fused = [0u32; 2];
@@ -360,8 +372,10 @@ fn two_cameras_are_both_fused() {
         history.push(q);
         let vision = if k % 33 == 0 && k > 33 {
             Some(seen(&model, &history[k - 33], &tgt, k))
-        } else if k % 33 == 16 && k > 33 {
-            let mut v = seen(&model, &history[k - 33], &tgt, k);
+        } else if k % 33 == 16 && k > 100 {
+            let lag = (latency / DT).round() as usize;
+            let mut v = seen(&model, &history[k - lag], &tgt, k);
+            v.capture_time = (k - lag) as f64 * DT;
             v.source = 1;
             v.seq = 1_000_000 + k as u64;
             Some(v)
@@ -377,7 +391,9 @@ fn two_cameras_are_both_fused() {
             vision,
         };
         ctl.update(&inp, &mut out);
-        let c = out.estimate.unwrap().counters.fused;
+        let e = out.estimate.unwrap();
+        assert_eq!(e.counters.rejected[3], 0, "tick {k}: nothing out of order");
+        let c = e.counters.fused;
         if let (Some(s), true) = (source, c > last_fused) {
             fused[s] += 1;
         }

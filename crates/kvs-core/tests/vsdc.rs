@@ -660,3 +660,86 @@ fn pendulum_model_follows_a_large_swing_better_than_the_per_axis_oscillator() {
         e.oscillator
     );
 }
+
+/// Two cameras, one 33 ms late and one 66 ms late: their measurements arrive out of capture
+/// order. Fused in their place (rewind and re-fuse), the estimate is the one that fusing them in
+/// capture order gives — to round-off, since the operations are the same — and none is
+/// rejected as out of order. (The gate is opened so both orders make the same gating
+/// decisions: a measurement gated on arrival is dropped, while in capture order a later-arriving
+/// one could have made it pass.)
+#[test]
+fn late_measurements_of_a_second_camera_are_fused_in_capture_order() {
+    let cfg = VsdcConfig {
+        gate: 1e9,
+        ..VsdcConfig::default()
+    };
+    let mut in_order = TargetEstimator::new(cfg).unwrap();
+    let mut as_arrived = TargetEstimator::new(cfg).unwrap();
+    // A swinging point; camera 1 captures at 30 Hz (33 ms late), camera 2 in between (66 ms late).
+    let truth = |t: f64| Vector3::new(0.3 * (3.0 * t).sin(), 0.1, 1.0 - 0.05 * (6.0 * t).cos());
+    let mut captures: Vec<(f64, BaseObservation)> = Vec::new(); // (arrival, measurement)
+    for k in 0..90u64 {
+        let tc = 0.1 + k as f64 / 30.0;
+        let mut a = obs(k + 1, tc, truth(tc) + Vector3::repeat(1e-3 * noise(k)));
+        a.source = 1;
+        captures.push((tc + 0.033, a));
+        let tc2 = tc + 0.5 / 30.0;
+        let mut b = obs(
+            k + 1,
+            tc2,
+            truth(tc2) + Vector3::repeat(1e-3 * noise(k + 1000)),
+        );
+        b.source = 2;
+        captures.push((tc2 + 0.066, b));
+    }
+    let mut by_capture = captures.clone();
+    by_capture.sort_by(|x, y| x.1.capture_time.total_cmp(&y.1.capture_time));
+    let mut by_arrival = captures.clone();
+    by_arrival.sort_by(|x, y| x.0.total_cmp(&y.0));
+    assert_ne!(
+        by_arrival
+            .iter()
+            .map(|c| c.1.capture_time)
+            .collect::<Vec<_>>(),
+        by_capture
+            .iter()
+            .map(|c| c.1.capture_time)
+            .collect::<Vec<_>>(),
+        "the arrival order must differ from the capture order for this test"
+    );
+    // Both are fed at the arrival times; the in-order one gets each measurement as soon as no
+    // earlier-captured one is still to come (so it never sees one out of order).
+    let mut late = 0;
+    for (i, (arrival, m)) in by_arrival.iter().enumerate() {
+        as_arrived.predict(*arrival);
+        let ev = as_arrived.update(m);
+        assert_ne!(ev, Event::Rejected(Rejection::OutOfOrder), "{i}");
+        if by_arrival[..i]
+            .iter()
+            .any(|(_, o)| o.capture_time > m.capture_time)
+        {
+            late += 1;
+        }
+    }
+    assert!(late > 50, "{late} late measurements");
+    let t_end = by_arrival.last().unwrap().0;
+    for (_, m) in &by_capture {
+        in_order.predict(m.capture_time + 1e-6);
+        in_order.update(m);
+    }
+    in_order.predict(t_end);
+    as_arrived.predict(t_end + 1e-9);
+    as_arrived.predict(t_end);
+    let (a, b) = (in_order.estimate(), as_arrived.estimate());
+    assert_eq!(
+        a.counters, b.counters,
+        "the same measurements fused and gated"
+    );
+    assert!(b.counters.fused > 170, "{:?}", b.counters);
+    let dp = (a.position - b.position).norm();
+    let dv = (a.velocity - b.velocity).norm();
+    assert!(
+        dp < 1e-9 && dv < 1e-8,
+        "in order vs as arrived: {dp:e} m, {dv:e} m/s"
+    );
+}

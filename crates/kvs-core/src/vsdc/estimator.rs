@@ -21,8 +21,8 @@ const MAX_SOURCES: usize = 8;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(super) struct SourceSeq {
     id: u32,
-    seq: u64,
-    capture: f64,
+    pub(super) seq: u64,
+    pub(super) capture: f64,
 }
 
 /// Sequence numbers per source: one source's numbering says nothing about another's, so a
@@ -34,7 +34,7 @@ pub(super) struct Sources {
 }
 
 impl Sources {
-    fn last(&self, id: u32) -> Option<SourceSeq> {
+    pub(super) fn last(&self, id: u32) -> Option<SourceSeq> {
         self.slots.iter().flatten().find(|s| s.id == id).copied()
     }
 
@@ -81,6 +81,8 @@ pub struct TargetEstimator {
     pub(super) status: Status,
     /// The last fused measurement of each source.
     pub(super) sources: Sources,
+    /// The last fused measurements, for fusing a late one in its place.
+    pub(super) history: super::reorder::History,
     pub(super) innovation: Innovation,
     pub(super) event: Event,
     pub(super) counters: Counters,
@@ -116,6 +118,7 @@ impl TargetEstimator {
             },
             status: Status::Uninitialized,
             sources: Sources::default(),
+            history: Default::default(),
             innovation: Innovation::default(),
             event: Event::None,
             counters: Counters::default(),
@@ -136,6 +139,7 @@ impl TargetEstimator {
         self.outliers = 0;
         self.rot_outliers = 0;
         self.sources = Sources::default();
+        self.history = Default::default();
     }
 
     /// Advances the estimate to time `t` (s). Call once per control tick, before
@@ -256,9 +260,9 @@ impl TargetEstimator {
             }
             Some(Ok(r)) => {
                 obs.rotation = Some(r);
-                self.update_inner(&obs)
+                self.fuse_in_order(&obs)
             }
-            _ => self.update_inner(&obs),
+            _ => self.fuse_in_order(&obs),
         };
         self.event = ev;
         if let Event::Rejected(r) = ev {
@@ -268,7 +272,22 @@ impl TargetEstimator {
         ev
     }
 
-    fn update_inner(&mut self, obs: &BaseObservation) -> Event {
+    /// A measurement captured after the last fused one is fused now; one captured before it is
+    /// put in its place when the history reaches back to it ([`super::reorder`]), else it is
+    /// rejected as out of order.
+    fn fuse_in_order(&mut self, obs: &BaseObservation) -> Event {
+        let late = self.anchor.is_some_and(|a| obs.capture_time < a.t)
+            && obs.capture_time.is_finite()
+            && obs.position.iter().all(|v| v.is_finite());
+        if late {
+            if let Some(ev) = self.fuse_late(obs) {
+                return ev;
+            }
+        }
+        self.fuse_recorded(obs)
+    }
+
+    pub(super) fn update_inner(&mut self, obs: &BaseObservation) -> Event {
         if let Err(r) = self.screen(obs) {
             return Event::Rejected(r);
         }
