@@ -406,7 +406,10 @@ fn a_stalled_robot_driver_safe_stops_the_controller_until_the_operator_engages()
 
 /// Fault injection: the controller is stopped (SIGSTOP) for 300 ms. The robot side declares it
 /// lost within its 5-tick limit and holds; when the controller resumes, its commands are taken
-/// again and it tracks on (its own joint data never went stale: it did not run).
+/// again. The controller itself either goes on (it was stopped while waiting, and its next joint
+/// sample is fresh) or safe-stops (it was stopped holding a sample, which is 300 ms old when it
+/// resumes: stale beyond the ride-through) — both are safe; after the latter only an engage
+/// moves it, and then it tracks again.
 #[test]
 fn a_stalled_controller_is_detected_by_the_robot_which_holds_and_takes_it_back() {
     let _one = serial();
@@ -415,11 +418,38 @@ fn a_stalled_controller_is_detected_by_the_robot_which_holds_and_takes_it_back()
     let (cfg_path, _) = config(&dir, &prefix);
     let summary = dir.join("robot.json");
     let mut ctl = controller(&cfg_path);
-    let mut rob = robot(&prefix, 6.0, &summary, 5, false);
+    let mut rob = robot(&prefix, 8.0, &summary, 5, false);
+    let status = |what: &str| -> serde_json::Value {
+        let out = Command::new(env!("CARGO_BIN_EXE_kvs-controller"))
+            .args(["ctl", what, "--prefix", &prefix, "--timeout", "5"])
+            .output()
+            .expect("run kvs-controller ctl");
+        assert!(
+            out.status.success(),
+            "ctl {what}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
     std::thread::sleep(Duration::from_millis(2500));
     signal(&ctl, "-STOP");
     std::thread::sleep(Duration::from_millis(300));
     signal(&ctl, "-CONT");
+    std::thread::sleep(Duration::from_millis(500));
+    let s = status("status");
+    if s["mode"] == "safe_stop" {
+        status("engage");
+    } else {
+        assert!(s["mode"] == "track" || s["mode"] == "approach", "{s}");
+    }
+    let t1 = Instant::now();
+    while status("status")["mode"] != "track" {
+        assert!(
+            t1.elapsed() < Duration::from_secs(4),
+            "tracking again after the stall"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
     assert!(wait(&mut rob, Duration::from_secs(60)).success());
     signal(&ctl, "-INT");
     assert!(wait(&mut ctl, Duration::from_secs(20)).success());
@@ -450,8 +480,60 @@ fn a_stalled_controller_is_detected_by_the_robot_which_holds_and_takes_it_back()
         link["last_command_at"].as_f64().unwrap() > end - 0.1,
         "{link}"
     );
-    assert!(
-        rs["rms_position"].as_f64().unwrap() < 0.02,
-        "tracking on after the stall: {rs}"
+}
+
+/// Fault injection: the robot driver is killed (SIGKILL). The controller safe-stops once the
+/// joint data is older than its ride-through; a restarted driver reconnects (its numbering
+/// from 1 is taken as a new stream), and the controller waits for the operator before it moves.
+#[test]
+fn a_killed_robot_driver_safe_stops_the_controller_and_a_restarted_one_waits_for_engage() {
+    let _one = serial();
+    let prefix = format!("kvs/e2e-{}-rkill", std::process::id());
+    let dir = tmp_dir("rkill");
+    let (cfg_path, _) = config(&dir, &prefix);
+    let summary = dir.join("robot.json");
+    let mut ctl = controller(&cfg_path);
+    let mut rob = robot(&prefix, 30.0, &summary, 50, false);
+    let status = |what: &str| -> serde_json::Value {
+        let out = Command::new(env!("CARGO_BIN_EXE_kvs-controller"))
+            .args(["ctl", what, "--prefix", &prefix, "--timeout", "5"])
+            .output()
+            .expect("run kvs-controller ctl");
+        assert!(
+            out.status.success(),
+            "ctl {what}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let t0 = Instant::now();
+    while status("status")["mode"] != "track" {
+        assert!(t0.elapsed() < Duration::from_secs(5), "never tracked");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    rob.kill().unwrap();
+    let _ = rob.wait();
+    std::thread::sleep(Duration::from_millis(300));
+    let s = status("status");
+    assert_eq!(s["mode"], "safe_stop", "{s}");
+    // A new driver on the same services.
+    let mut rob2 = robot(&prefix, 6.0, &dir.join("robot2.json"), 50, false);
+    std::thread::sleep(Duration::from_millis(1000));
+    let s = status("status");
+    assert_eq!(
+        s["mode"], "safe_stop",
+        "reconnected but still waiting for the operator: {s}"
     );
+    status("engage");
+    let t1 = Instant::now();
+    while status("status")["mode"] != "track" {
+        assert!(
+            t1.elapsed() < Duration::from_secs(4),
+            "tracking again after engage"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(wait(&mut rob2, Duration::from_secs(60)).success());
+    signal(&ctl, "-INT");
+    assert!(wait(&mut ctl, Duration::from_secs(20)).success());
 }
