@@ -53,7 +53,6 @@ mod estimator;
 mod eye_in_hand;
 mod orientation;
 mod pendulum;
-mod reorder;
 #[cfg(feature = "std")]
 pub mod tuning;
 
