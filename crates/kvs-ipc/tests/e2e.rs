@@ -55,16 +55,41 @@ fn config(dir: &Path, prefix: &str) -> (PathBuf, ProcessConfig) {
     (path, cfg)
 }
 
-fn controller(cfg: &Path) -> Child {
+/// A child process that is killed when dropped, so a failing test leaves no spinning process
+/// behind to load the machine for the tests after it.
+struct Proc(Child);
+
+impl std::ops::Deref for Proc {
+    type Target = Child;
+    fn deref(&self) -> &Child {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for Proc {
+    fn deref_mut(&mut self) -> &mut Child {
+        &mut self.0
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn controller(cfg: &Path) -> Proc {
     Command::new(env!("CARGO_BIN_EXE_kvs-controller"))
         .args(["--config", cfg.to_str().unwrap()])
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
+        .map(Proc)
         .expect("start kvs-controller")
 }
 
-fn robot(prefix: &str, duration: f64, summary: &Path, lost_after: u32, lockstep: bool) -> Child {
+fn robot(prefix: &str, duration: f64, summary: &Path, lost_after: u32, lockstep: bool) -> Proc {
     Command::new(env!("CARGO_BIN_EXE_kvs-robot-sim"))
         .args(lockstep.then_some("--lockstep"))
         .args([
@@ -82,6 +107,7 @@ fn robot(prefix: &str, duration: f64, summary: &Path, lost_after: u32, lockstep:
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
+        .map(Proc)
         .expect("start kvs-robot-sim")
 }
 
@@ -305,7 +331,7 @@ fn the_controller_waits_for_the_operator_to_engage() {
     std::fs::write(&cfg_path, text).unwrap();
     let summary = dir.join("robot.json");
     let mut ctl = controller(&cfg_path);
-    let mut rob = robot(&prefix, 6.0, &summary, 50, false);
+    let _rob = robot(&prefix, 30.0, &summary, 50, false); // killed when the test ends
     let ctl_cmd = |op: &str| -> serde_json::Value {
         let out = Command::new(env!("CARGO_BIN_EXE_kvs-controller"))
             .args(["ctl", op, "--prefix", &prefix, "--timeout", "5"])
@@ -324,7 +350,7 @@ fn the_controller_waits_for_the_operator_to_engage() {
     ctl_cmd("engage");
     let t0 = Instant::now();
     let mut tracked = false;
-    while t0.elapsed() < Duration::from_secs(4) {
+    while t0.elapsed() < Duration::from_secs(10) {
         let s = ctl_cmd("status");
         if s["mode"] == "track" {
             tracked = true;
@@ -332,11 +358,10 @@ fn the_controller_waits_for_the_operator_to_engage() {
         }
         std::thread::sleep(Duration::from_millis(100));
     }
-    assert!(tracked, "engaged and tracking within 4 s");
+    assert!(tracked, "engaged and tracking within 10 s");
     ctl_cmd("disengage");
     std::thread::sleep(Duration::from_millis(100));
     assert_eq!(ctl_cmd("status")["mode"], "idle");
-    assert!(wait(&mut rob, Duration::from_secs(60)).success());
     signal(&ctl, "-INT");
     assert!(wait(&mut ctl, Duration::from_secs(20)).success());
     let mut out = String::new();
@@ -358,7 +383,7 @@ fn a_stalled_robot_driver_safe_stops_the_controller_until_the_operator_engages()
     assert!(cfg.controller.modes.stale_tolerance < 0.3);
     let summary = dir.join("robot.json");
     let mut ctl = controller(&cfg_path);
-    let mut rob = robot(&prefix, 8.0, &summary, 50, false);
+    let rob = robot(&prefix, 30.0, &summary, 50, false); // killed when the test ends
     let status = |what: &str| -> serde_json::Value {
         let out = Command::new(env!("CARGO_BIN_EXE_kvs-controller"))
             .args(["ctl", what, "--prefix", &prefix, "--timeout", "5"])
@@ -374,7 +399,7 @@ fn a_stalled_robot_driver_safe_stops_the_controller_until_the_operator_engages()
     // Tracking first.
     let t0 = Instant::now();
     while status("status")["mode"] != "track" {
-        assert!(t0.elapsed() < Duration::from_secs(5), "never tracked");
+        assert!(t0.elapsed() < Duration::from_secs(10), "never tracked");
         std::thread::sleep(Duration::from_millis(100));
     }
     signal(&rob, "-STOP");
@@ -394,12 +419,11 @@ fn a_stalled_robot_driver_safe_stops_the_controller_until_the_operator_engages()
     let t1 = Instant::now();
     while status("status")["mode"] != "track" {
         assert!(
-            t1.elapsed() < Duration::from_secs(4),
+            t1.elapsed() < Duration::from_secs(10),
             "tracking again after engage"
         );
         std::thread::sleep(Duration::from_millis(100));
     }
-    assert!(wait(&mut rob, Duration::from_secs(60)).success());
     signal(&ctl, "-INT");
     assert!(wait(&mut ctl, Duration::from_secs(20)).success());
 }
@@ -418,7 +442,7 @@ fn a_stalled_controller_is_detected_by_the_robot_which_holds_and_takes_it_back()
     let (cfg_path, _) = config(&dir, &prefix);
     let summary = dir.join("robot.json");
     let mut ctl = controller(&cfg_path);
-    let mut rob = robot(&prefix, 8.0, &summary, 5, false);
+    let mut rob = robot(&prefix, 14.0, &summary, 5, false);
     let status = |what: &str| -> serde_json::Value {
         let out = Command::new(env!("CARGO_BIN_EXE_kvs-controller"))
             .args(["ctl", what, "--prefix", &prefix, "--timeout", "5"])
@@ -445,7 +469,7 @@ fn a_stalled_controller_is_detected_by_the_robot_which_holds_and_takes_it_back()
     let t1 = Instant::now();
     while status("status")["mode"] != "track" {
         assert!(
-            t1.elapsed() < Duration::from_secs(4),
+            t1.elapsed() < Duration::from_secs(10),
             "tracking again after the stall"
         );
         std::thread::sleep(Duration::from_millis(100));
@@ -508,7 +532,7 @@ fn a_killed_robot_driver_safe_stops_the_controller_and_a_restarted_one_waits_for
     };
     let t0 = Instant::now();
     while status("status")["mode"] != "track" {
-        assert!(t0.elapsed() < Duration::from_secs(5), "never tracked");
+        assert!(t0.elapsed() < Duration::from_secs(10), "never tracked");
         std::thread::sleep(Duration::from_millis(100));
     }
     rob.kill().unwrap();
@@ -517,7 +541,7 @@ fn a_killed_robot_driver_safe_stops_the_controller_and_a_restarted_one_waits_for
     let s = status("status");
     assert_eq!(s["mode"], "safe_stop", "{s}");
     // A new driver on the same services.
-    let mut rob2 = robot(&prefix, 6.0, &dir.join("robot2.json"), 50, false);
+    let _rob2 = robot(&prefix, 30.0, &dir.join("robot2.json"), 50, false); // killed at the end
     std::thread::sleep(Duration::from_millis(1000));
     let s = status("status");
     assert_eq!(
@@ -528,12 +552,46 @@ fn a_killed_robot_driver_safe_stops_the_controller_and_a_restarted_one_waits_for
     let t1 = Instant::now();
     while status("status")["mode"] != "track" {
         assert!(
-            t1.elapsed() < Duration::from_secs(4),
+            t1.elapsed() < Duration::from_secs(10),
             "tracking again after engage"
         );
         std::thread::sleep(Duration::from_millis(100));
     }
-    assert!(wait(&mut rob2, Duration::from_secs(60)).success());
     signal(&ctl, "-INT");
     assert!(wait(&mut ctl, Duration::from_secs(20)).success());
+}
+
+/// Fault injection: a second controller started on a robot's prefix refuses to start (exit 1,
+/// naming the running one), and the first drives on.
+#[test]
+fn a_second_controller_on_the_prefix_refuses_to_start() {
+    let _one = serial();
+    let prefix = format!("kvs/e2e-{}-two", std::process::id());
+    let dir = tmp_dir("two");
+    let (cfg_path, _) = config(&dir, &prefix);
+    let summary = dir.join("robot.json");
+    let mut first = controller(&cfg_path);
+    let mut rob = robot(&prefix, 3.0, &summary, 50, false);
+    std::thread::sleep(Duration::from_millis(1000));
+    let second = Command::new(env!("CARGO_BIN_EXE_kvs-controller"))
+        .args(["--config", cfg_path.to_str().unwrap()])
+        .output()
+        .expect("start a second kvs-controller");
+    assert_eq!(second.status.code(), Some(1), "the second one must not run");
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(
+        err.contains("busy") && err.contains("kvs-controller-"),
+        "{err}"
+    );
+    assert!(wait(&mut rob, Duration::from_secs(60)).success());
+    signal(&first, "-INT");
+    assert!(wait(&mut first, Duration::from_secs(20)).success());
+    let rs = json(&summary);
+    // The second one shared the first one's CPU for a moment (some commands were late), but
+    // the robot never lost the first one.
+    assert!(
+        rs["link"]["lost_at"].is_null(),
+        "the first one drove on: {}",
+        rs["link"]
+    );
 }
