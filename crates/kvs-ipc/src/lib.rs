@@ -222,8 +222,17 @@ impl<'a> Ports<'a> {
 
     /// A sender on `<prefix>/<leaf>` with source id `source`.
     pub fn sender<T: msg::Payload>(&self, leaf: &str, source: u32) -> Result<Sender<T>, IpcError> {
-        let publisher = self
-            .pubsub::<T>(leaf)?
+        self.sender_on(&self.pubsub::<T>(leaf)?, leaf, source)
+    }
+
+    /// A publisher on an opened service, with its notifier.
+    fn sender_on<T: msg::Payload>(
+        &self,
+        factory: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>,
+        leaf: &str,
+        source: u32,
+    ) -> Result<Sender<T>, IpcError> {
+        let publisher = factory
             .publisher_builder()
             .create()
             .map_err(tr("create publisher"))?;
@@ -270,21 +279,7 @@ impl<'a> Ports<'a> {
                 others.join(", ")
             )));
         }
-        let publisher = factory
-            .publisher_builder()
-            .create()
-            .map_err(tr("create publisher"))?;
-        let notifier = self
-            .event(leaf)?
-            .notifier_builder()
-            .create()
-            .map_err(tr("create notifier"))?;
-        Ok(Sender {
-            publisher,
-            notifier,
-            seq: 0,
-            source,
-        })
+        self.sender_on(&factory, leaf, source)
     }
 
     /// A receiver on `<prefix>/<leaf>`.

@@ -134,6 +134,29 @@ fn signal(child: &Child, sig: &str) {
     assert!(ok, "kill {sig} failed");
 }
 
+/// `kvs-controller ctl <op> --prefix <prefix>`: the status it prints, as JSON.
+fn ctl_cmd(prefix: &str, op: &str) -> serde_json::Value {
+    let out = Command::new(env!("CARGO_BIN_EXE_kvs-controller"))
+        .args(["ctl", op, "--prefix", prefix, "--timeout", "5"])
+        .output()
+        .expect("run kvs-controller ctl");
+    assert!(
+        out.status.success(),
+        "ctl {op}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// The longest of the robot's losses of the controller (`end`: the run's end, for one that
+/// never recovered).
+fn longest_loss(losses: &[serde_json::Value], end: f64) -> Option<&serde_json::Value> {
+    let len = |e: &serde_json::Value| {
+        e["recovered_at"].as_f64().unwrap_or(end) - e["lost_at"].as_f64().unwrap_or(end)
+    };
+    losses.iter().max_by(|a, b| len(a).total_cmp(&len(b)))
+}
+
 fn json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
@@ -239,17 +262,10 @@ fn two_processes_track_like_the_in_process_simulation_and_survive_a_controller_c
     // The kill's loss is the longest outage (a stall of this VM can trip short ones; they are
     // counted, and the robot holds through them).
     let end = link["ticks"].as_f64().unwrap() * 1e-3;
-    let kill = link["losses"]
+    let losses = link["losses"]
         .as_array()
-        .expect("the robot noticed the controller was gone")
-        .iter()
-        .max_by(|a, b| {
-            let len = |e: &serde_json::Value| {
-                e["recovered_at"].as_f64().unwrap_or(end) - e["lost_at"].as_f64().unwrap()
-            };
-            len(a).total_cmp(&len(b))
-        })
-        .expect("at least one loss");
+        .expect("the robot noticed the controller was gone");
+    let kill = longest_loss(losses, end).expect("at least one loss");
     let lost = kill["lost_at"].as_f64().unwrap();
     assert!(lost > 0.5 && lost < 4.0, "lost at {lost}");
     // Declared after 5 consecutive missing commands; the first miss is at most one tick after
@@ -332,18 +348,7 @@ fn the_controller_waits_for_the_operator_to_engage() {
     let summary = dir.join("robot.json");
     let mut ctl = controller(&cfg_path);
     let _rob = robot(&prefix, 30.0, &summary, 50, false); // killed when the test ends
-    let ctl_cmd = |op: &str| -> serde_json::Value {
-        let out = Command::new(env!("CARGO_BIN_EXE_kvs-controller"))
-            .args(["ctl", op, "--prefix", &prefix, "--timeout", "5"])
-            .output()
-            .expect("run kvs-controller ctl");
-        assert!(
-            out.status.success(),
-            "ctl {op}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        serde_json::from_slice(&out.stdout).unwrap()
-    };
+    let ctl_cmd = |op: &str| ctl_cmd(&prefix, op);
     std::thread::sleep(Duration::from_millis(1500));
     let s = ctl_cmd("status");
     assert_eq!(s["mode"], "idle", "not engaged by itself: {s}");
@@ -384,18 +389,7 @@ fn a_stalled_robot_driver_safe_stops_the_controller_until_the_operator_engages()
     let summary = dir.join("robot.json");
     let mut ctl = controller(&cfg_path);
     let rob = robot(&prefix, 30.0, &summary, 50, false); // killed when the test ends
-    let status = |what: &str| -> serde_json::Value {
-        let out = Command::new(env!("CARGO_BIN_EXE_kvs-controller"))
-            .args(["ctl", what, "--prefix", &prefix, "--timeout", "5"])
-            .output()
-            .expect("run kvs-controller ctl");
-        assert!(
-            out.status.success(),
-            "ctl {what}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        serde_json::from_slice(&out.stdout).unwrap()
-    };
+    let status = |what: &str| ctl_cmd(&prefix, what);
     // Tracking first.
     let t0 = Instant::now();
     while status("status")["mode"] != "track" {
@@ -443,18 +437,7 @@ fn a_stalled_controller_is_detected_by_the_robot_which_holds_and_takes_it_back()
     let summary = dir.join("robot.json");
     let mut ctl = controller(&cfg_path);
     let mut rob = robot(&prefix, 14.0, &summary, 5, false);
-    let status = |what: &str| -> serde_json::Value {
-        let out = Command::new(env!("CARGO_BIN_EXE_kvs-controller"))
-            .args(["ctl", what, "--prefix", &prefix, "--timeout", "5"])
-            .output()
-            .expect("run kvs-controller ctl");
-        assert!(
-            out.status.success(),
-            "ctl {what}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        serde_json::from_slice(&out.stdout).unwrap()
-    };
+    let status = |what: &str| ctl_cmd(&prefix, what);
     std::thread::sleep(Duration::from_millis(2500));
     signal(&ctl, "-STOP");
     std::thread::sleep(Duration::from_millis(300));
@@ -480,16 +463,8 @@ fn a_stalled_controller_is_detected_by_the_robot_which_holds_and_takes_it_back()
     let rs = json(&summary);
     let link = &rs["link"];
     let end = link["ticks"].as_f64().unwrap() * 1e-3;
-    let stop = link["losses"]
-        .as_array()
-        .expect("the robot noticed")
-        .iter()
-        .max_by(|a, b| {
-            let len = |e: &serde_json::Value| {
-                e["recovered_at"].as_f64().unwrap_or(end) - e["lost_at"].as_f64().unwrap()
-            };
-            len(a).total_cmp(&len(b))
-        })
+    let losses = link["losses"].as_array().expect("the robot noticed");
+    let stop = longest_loss(losses, end)
         .expect("at least one loss")
         .clone();
     let lost = stop["lost_at"].as_f64().unwrap();
@@ -518,18 +493,7 @@ fn a_killed_robot_driver_safe_stops_the_controller_and_a_restarted_one_waits_for
     let summary = dir.join("robot.json");
     let mut ctl = controller(&cfg_path);
     let mut rob = robot(&prefix, 30.0, &summary, 50, false);
-    let status = |what: &str| -> serde_json::Value {
-        let out = Command::new(env!("CARGO_BIN_EXE_kvs-controller"))
-            .args(["ctl", what, "--prefix", &prefix, "--timeout", "5"])
-            .output()
-            .expect("run kvs-controller ctl");
-        assert!(
-            out.status.success(),
-            "ctl {what}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        serde_json::from_slice(&out.stdout).unwrap()
-    };
+    let status = |what: &str| ctl_cmd(&prefix, what);
     let t0 = Instant::now();
     while status("status")["mode"] != "track" {
         assert!(t0.elapsed() < Duration::from_secs(10), "never tracked");
