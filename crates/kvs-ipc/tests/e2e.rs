@@ -148,6 +148,15 @@ fn ctl_cmd(prefix: &str, op: &str) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
+/// Polls `ctl status` until the controller tracks; fails with `what` after 10 s.
+fn wait_for_track(prefix: &str, what: &str) {
+    let t0 = Instant::now();
+    while ctl_cmd(prefix, "status")["mode"] != "track" {
+        assert!(t0.elapsed() < Duration::from_secs(10), "{what}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
 /// The longest of the robot's losses of the controller (`end`: the run's end, for one that
 /// never recovered).
 fn longest_loss(losses: &[serde_json::Value], end: f64) -> Option<&serde_json::Value> {
@@ -391,11 +400,7 @@ fn a_stalled_robot_driver_safe_stops_the_controller_until_the_operator_engages()
     let rob = robot(&prefix, 30.0, &summary, 50, false); // killed when the test ends
     let status = |what: &str| ctl_cmd(&prefix, what);
     // Tracking first.
-    let t0 = Instant::now();
-    while status("status")["mode"] != "track" {
-        assert!(t0.elapsed() < Duration::from_secs(10), "never tracked");
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    wait_for_track(&prefix, "never tracked");
     signal(&rob, "-STOP");
     std::thread::sleep(Duration::from_millis(300));
     signal(&rob, "-CONT");
@@ -410,14 +415,7 @@ fn a_stalled_robot_driver_safe_stops_the_controller_until_the_operator_engages()
         "still latched without an operator"
     );
     status("engage");
-    let t1 = Instant::now();
-    while status("status")["mode"] != "track" {
-        assert!(
-            t1.elapsed() < Duration::from_secs(10),
-            "tracking again after engage"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    wait_for_track(&prefix, "tracking again after engage");
     signal(&ctl, "-INT");
     assert!(wait(&mut ctl, Duration::from_secs(20)).success());
 }
@@ -449,14 +447,7 @@ fn a_stalled_controller_is_detected_by_the_robot_which_holds_and_takes_it_back()
     } else {
         assert!(s["mode"] == "track" || s["mode"] == "approach", "{s}");
     }
-    let t1 = Instant::now();
-    while status("status")["mode"] != "track" {
-        assert!(
-            t1.elapsed() < Duration::from_secs(10),
-            "tracking again after the stall"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    wait_for_track(&prefix, "tracking again after the stall");
     assert!(wait(&mut rob, Duration::from_secs(60)).success());
     signal(&ctl, "-INT");
     assert!(wait(&mut ctl, Duration::from_secs(20)).success());
@@ -494,11 +485,7 @@ fn a_killed_robot_driver_safe_stops_the_controller_and_a_restarted_one_waits_for
     let mut ctl = controller(&cfg_path);
     let mut rob = robot(&prefix, 30.0, &summary, 50, false);
     let status = |what: &str| ctl_cmd(&prefix, what);
-    let t0 = Instant::now();
-    while status("status")["mode"] != "track" {
-        assert!(t0.elapsed() < Duration::from_secs(10), "never tracked");
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    wait_for_track(&prefix, "never tracked");
     rob.kill().unwrap();
     let _ = rob.wait();
     std::thread::sleep(Duration::from_millis(300));
@@ -513,14 +500,7 @@ fn a_killed_robot_driver_safe_stops_the_controller_and_a_restarted_one_waits_for
         "reconnected but still waiting for the operator: {s}"
     );
     status("engage");
-    let t1 = Instant::now();
-    while status("status")["mode"] != "track" {
-        assert!(
-            t1.elapsed() < Duration::from_secs(10),
-            "tracking again after engage"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    wait_for_track(&prefix, "tracking again after engage");
     signal(&ctl, "-INT");
     assert!(wait(&mut ctl, Duration::from_secs(20)).success());
 }
