@@ -61,6 +61,9 @@ pub struct CameraConfig {
     pub orientation_noise: f64,
     /// Probability that a due capture is lost, in [0, 1].
     pub dropout: f64,
+    /// A window `[from, to)` (s) in which every due capture is lost (counted as dropped): a
+    /// camera blackout.
+    pub blackout: Option<(f64, f64)>,
     /// Half angle of the field-of-view cone about the camera z axis (rad), in (0, π].
     pub fov_half_angle: f64,
     /// Working range, min and max distance to the target (m).
@@ -84,6 +87,7 @@ impl Default for CameraConfig {
             position_noise: 1e-3,
             orientation_noise: 0.2f64.to_radians(),
             dropout: 0.0,
+            blackout: None,
             fov_half_angle: 35f64.to_radians(),
             range: (0.05, 3.0),
             features: Features::Pose,
@@ -117,6 +121,11 @@ impl CameraConfig {
         }
         if !(0.0..=1.0).contains(&self.dropout) {
             return bad("camera.dropout", "must be in [0, 1]");
+        }
+        if let Some((a, b)) = self.blackout {
+            if !(a.is_finite() && b.is_finite() && b >= a) {
+                return bad("camera.blackout", "needs finite from <= to");
+            }
         }
         if !(self.fov_half_angle > 0.0 && self.fov_half_angle <= core::f64::consts::PI) {
             return bad("camera.fov_half_angle", "must be in (0, pi]");
@@ -278,7 +287,8 @@ impl CameraSensor {
             self.stats.out_of_view += 1;
             return CaptureOutcome::OutOfView;
         }
-        if self.cfg.dropout > 0.0 && self.rng.uniform() < self.cfg.dropout {
+        let blacked_out = self.cfg.blackout.is_some_and(|(a, b)| t >= a && t < b);
+        if blacked_out || (self.cfg.dropout > 0.0 && self.rng.uniform() < self.cfg.dropout) {
             self.stats.dropped += 1;
             return CaptureOutcome::Dropped;
         }

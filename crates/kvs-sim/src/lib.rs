@@ -17,6 +17,7 @@ pub mod rapier;
 pub mod record;
 pub mod rng;
 pub mod scenario;
+pub mod suite;
 pub mod target;
 
 pub use camera::{CameraConfig, CameraSensor, Features, VisionMeasurement};

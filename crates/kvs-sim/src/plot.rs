@@ -13,9 +13,9 @@ pub use plotters::style::RGBColor;
 use crate::scenario::RunLog;
 use crate::SimError;
 
-const FONT: &str = "kvs-sans";
+pub(crate) const FONT: &str = "kvs-sans";
 
-fn register_font() {
+pub(crate) fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // The embedded font is a valid TTF; if registration failed, text would be missing but
@@ -52,7 +52,7 @@ pub struct Panel {
     pub series: Vec<Series>,
 }
 
-const COLORS: [RGBColor; 6] = [
+pub(crate) const COLORS: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),

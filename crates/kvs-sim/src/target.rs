@@ -60,6 +60,9 @@ pub struct PendulumConfig {
     /// Grasp frame in the workpiece frame. The workpiece frame hangs at the rope end with z up
     /// along the rope and x along the base x axis at rest.
     pub grasp: Transform,
+    /// From this time on (s), the swing is stopped at its next turning point (where θ̇ changes
+    /// sign) and stays there: a workpiece that is caught and held. `None`: swings on.
+    pub stop_after: Option<f64>,
 }
 
 impl Default for PendulumConfig {
@@ -79,6 +82,7 @@ impl Default for PendulumConfig {
                 rot: kvs_core::spatial::rpy_to_matrix([0.0, -core::f64::consts::FRAC_PI_2, 0.0]),
                 trans: Vector3::new(0.0, 0.0, -0.1),
             },
+            stop_after: None,
         }
     }
 }
@@ -90,6 +94,10 @@ pub struct Pendulum {
     t: f64,
     theta: f64,
     theta_dot: f64,
+    /// Stopped at a turning point ([`PendulumConfig::stop_after`]).
+    stopped: bool,
+    /// When it stopped (s; infinite while swinging): the spin stops with the swing.
+    stop_time: f64,
 }
 
 const PENDULUM_STEP: f64 = 1e-3;
@@ -108,7 +116,8 @@ impl Pendulum {
             ]
             .iter()
             .all(|x| x.is_finite())
-            && cfg.grasp.is_finite();
+            && cfg.grasp.is_finite()
+            && cfg.stop_after.is_none_or(f64::is_finite);
         if !finite {
             return Err(SimError::NonFinite {
                 what: "pendulum config",
@@ -126,6 +135,8 @@ impl Pendulum {
             t: 0.0,
             theta: cfg.theta0,
             theta_dot: cfg.theta_dot0,
+            stopped: false,
+            stop_time: f64::INFINITY,
         })
     }
 
@@ -140,6 +151,9 @@ impl Pendulum {
     }
 
     fn accel(&self, theta: f64, theta_dot: f64) -> f64 {
+        if self.stopped {
+            return 0.0;
+        }
         let wn = self.natural_frequency();
         -wn * wn * theta.sin() - 2.0 * self.cfg.damping_ratio * wn * theta_dot
     }
@@ -149,8 +163,14 @@ impl Pendulum {
             self.t = 0.0;
             self.theta = self.cfg.theta0;
             self.theta_dot = self.cfg.theta_dot0;
+            self.stopped = false;
+            self.stop_time = f64::INFINITY;
         }
         while self.t < t {
+            if self.stopped {
+                self.t = t;
+                break;
+            }
             let h = (t - self.t).min(PENDULUM_STEP);
             let (x, v) = (self.theta, self.theta_dot);
             let (k1x, k1v) = (v, self.accel(x, v));
@@ -166,6 +186,16 @@ impl Pendulum {
             self.theta = x + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
             self.theta_dot = v + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
             self.t += h;
+            if self
+                .cfg
+                .stop_after
+                .is_some_and(|ts| self.t >= ts && v * self.theta_dot <= 0.0)
+            {
+                // At the turning point (θ̇ crossed zero within this step): held there.
+                self.stopped = true;
+                self.stop_time = self.t;
+                self.theta_dot = 0.0;
+            }
         }
     }
 
@@ -183,14 +213,15 @@ impl Pendulum {
         let thdd = self.accel(th, thd);
         let x = Vector3::x();
         let rx = axis_angle(&x, th);
-        let rz = axis_angle(&Vector3::z(), c.spin_rate * t);
+        let rz = axis_angle(&Vector3::z(), c.spin_rate * t.min(self.stop_time));
+        let spin_rate = if self.stopped { 0.0 } else { c.spin_rate };
         let r = rx * rz;
         // Grasp point relative to the pivot, base axes.
         let r_local = Vector3::new(0.0, 0.0, -c.length) + c.grasp.trans;
         let rel = r * r_local;
         let spin_axis = rx * Vector3::z();
-        let w = x * thd + spin_axis * c.spin_rate;
-        let alpha = x * thdd + (x * thd).cross(&(spin_axis * c.spin_rate));
+        let w = x * thd + spin_axis * spin_rate;
+        let alpha = x * thdd + (x * thd).cross(&(spin_axis * spin_rate));
         TargetState {
             pose: Transform {
                 rot: r * c.grasp.rot,

@@ -1,0 +1,338 @@
+//! `kvs-sim`: the robustness suite on the command line.
+//!
+//! ```text
+//! kvs-sim run   [--case nominal] [--law tailored] [--seed 1] [--config FILE.toml] [--out DIR]
+//! kvs-sim sweep [--cases all] [--laws tailored,optimal] [--seeds 1..12] [--json F] [--md F] [--png F]
+//! ```
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use kvs_core::ControllerConfig;
+use kvs_sim::suite::{self, Case, Law, RunRecord};
+
+#[derive(Parser)]
+#[command(name = "kvs-sim", version, about = "The kvs robustness suite: the 6-DOF swinging-target task under named changes, judged by one set of criteria.")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// One scenario: prints its record, writes plots, an MCAP log and the record (JSON) to --out.
+    Run {
+        /// The case (a change to the nominal scenario).
+        #[arg(long, default_value = "nominal", value_parser = parse_case)]
+        case: Case,
+        /// The law's preset.
+        #[arg(long, default_value = "tailored", value_parser = parse_law)]
+        law: Law,
+        /// Camera noise seed (the plant's encoder seed is seed + 100).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// A controller configuration (TOML) used instead of the law's preset.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Simulated time (s); the scenario's 8 s by default.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Output folder (created if missing).
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
+    /// Cases × laws × seeds in parallel on all cores; prints the table.
+    Sweep {
+        /// Comma-separated case names, or `all`.
+        #[arg(long, default_value = "all")]
+        cases: String,
+        /// Comma-separated law names.
+        #[arg(long, default_value = "tailored,optimal")]
+        laws: String,
+        /// Seeds: `A..B` (inclusive), a comma-separated list, or both (`1..6,9`).
+        #[arg(long, default_value = "1..12")]
+        seeds: String,
+        /// Simulated time per run (s); the scenario's 8 s by default.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Write one JSON record per run (a JSON array) to this file.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Write the Markdown table to this file.
+        #[arg(long)]
+        md: Option<PathBuf>,
+        /// Draw the passed-seed chart into this PNG.
+        #[arg(long)]
+        png: Option<PathBuf>,
+        /// Worker threads (all cores by default).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+}
+
+fn parse_case(s: &str) -> Result<Case, String> {
+    Case::from_name(s).ok_or_else(|| {
+        let names: Vec<_> = Case::ALL.iter().map(Case::name).collect();
+        format!("unknown case `{s}`; cases: {}", names.join(", "))
+    })
+}
+
+fn parse_law(s: &str) -> Result<Law, String> {
+    Law::from_name(s).ok_or_else(|| {
+        let names: Vec<_> = Law::ALL.iter().map(Law::name).collect();
+        format!("unknown law `{s}`; laws: {}", names.join(", "))
+    })
+}
+
+fn parse_cases(s: &str) -> Result<Vec<Case>, String> {
+    if s == "all" {
+        return Ok(Case::ALL.to_vec());
+    }
+    s.split(',').map(|c| parse_case(c.trim())).collect()
+}
+
+fn parse_seeds(s: &str) -> Result<Vec<u64>, String> {
+    let mut out = Vec::new();
+    for part in s.split(',') {
+        let part = part.trim();
+        let num = |x: &str| {
+            x.trim()
+                .parse::<u64>()
+                .map_err(|_| format!("--seeds: `{x}` is not a seed (a whole number >= 0)"))
+        };
+        if let Some((a, b)) = part.split_once("..") {
+            let (a, b) = (num(a)?, num(b.trim_start_matches('='))?);
+            if b < a {
+                return Err(format!("--seeds: empty range `{part}`"));
+            }
+            out.extend(a..=b);
+        } else {
+            out.push(num(part)?);
+        }
+    }
+    Ok(out)
+}
+
+fn record_json(r: &RunRecord) -> serde_json::Value {
+    // Non-finite values (never converged) are written as null.
+    let f = |x: f64| x.is_finite().then_some(x);
+    serde_json::json!({
+        "case": r.case.name(),
+        "law": r.law.name(),
+        "seed": r.seed,
+        "ok": r.ok,
+        "failed": r.failed,
+        "engaged_at_s": f(r.engaged_at),
+        "time_to_5mm_s": f(r.time_to_5mm),
+        "steady_rms_mm": f(r.rms_mm),
+        "steady_rms_deg": f(r.rms_deg),
+        "steady_max_mm": f(r.max_mm),
+        "peak_requested_torque_ratio": f(r.peak_requested),
+        "peak_applied_torque_ratio": f(r.peak_applied),
+        "over_limit_pct": f(r.over_limit_pct),
+        "feedback_throttled_pct": f(r.throttled_pct),
+        "max_torque_step_ratio": f(r.max_step),
+        "time_out_of_view_s": f(r.time_out_of_view),
+        "estimator_restarts": r.restarts,
+        "reacquisitions": r.reacquisitions,
+    })
+}
+
+fn write(path: &Path, text: &str) -> Result<(), String> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    }
+    std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))
+}
+
+fn print_record(r: &RunRecord) {
+    println!(
+        "{} / {} / seed {}: {}{}",
+        r.case.name(),
+        r.law.name(),
+        r.seed,
+        if r.ok { "ok" } else { "FAILED" },
+        if r.failed.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", r.failed.join(", "))
+        }
+    );
+    println!(
+        "  engaged at {:.3} s; |e_p| < 5 mm {:.3} s later",
+        r.engaged_at, r.time_to_5mm
+    );
+    println!(
+        "  from 3 s after engagement: RMS {:.2} mm, {:.3} deg; max {:.2} mm",
+        r.rms_mm, r.rms_deg, r.max_mm
+    );
+    println!(
+        "  torque: peak requested {:.2}, applied {:.2} of the limit; over the limit on {:.2} % of ticks; feedback throttled on {:.1} %; largest 1 ms step {:.2} of the limit",
+        r.peak_requested, r.peak_applied, r.over_limit_pct, r.throttled_pct, r.max_step
+    );
+    println!(
+        "  out of view {:.3} s; estimator starts {}; re-acquisitions {}",
+        r.time_out_of_view, r.restarts, r.reacquisitions
+    );
+}
+
+fn run_one(
+    case: Case,
+    law: Law,
+    seed: u64,
+    config: Option<PathBuf>,
+    duration: Option<f64>,
+    out: &Path,
+) -> Result<bool, String> {
+    let cfg = match &config {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .map_err(|e| format!("cannot read {}: {e}", p.display()))?;
+            Some(ControllerConfig::from_toml(&text).map_err(|e| format!("{}: {e}", p.display()))?)
+        }
+        None => None,
+    };
+    let t0 = Instant::now();
+    let run =
+        suite::run(case, law, seed, cfg.as_ref(), duration).map_err(|e| format!("run: {e}"))?;
+    let wall = t0.elapsed().as_secs_f64();
+    let sim = run.log.records.last().map_or(0.0, |r| r.t);
+    print_record(&run.record);
+    println!(
+        "  simulated {sim:.1} s in {:.0} ms ({:.0}x real time)",
+        wall * 1e3,
+        sim / wall
+    );
+    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    let prefix = format!("{}_{}_seed{}", case.name(), law.name(), seed);
+    for p in kvs_sim::plot::plot_run(&run.log, out, &prefix).map_err(|e| e.to_string())? {
+        println!("wrote {}", p.display());
+    }
+    let mcap = out.join(format!("{prefix}.mcap"));
+    kvs_sim::record::write_mcap(&mcap, &run.log, &kvs_sim::record::RecordOptions::default())
+        .map_err(|e| e.to_string())?;
+    println!("wrote {}", mcap.display());
+    let json = out.join(format!("{prefix}.json"));
+    write(&json, &format!("{:#}\n", record_json(&run.record)))?;
+    println!("wrote {}", json.display());
+    Ok(run.record.ok)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_sweep(
+    cases: &str,
+    laws: &str,
+    seeds: &str,
+    duration: Option<f64>,
+    json: Option<PathBuf>,
+    md: Option<PathBuf>,
+    png: Option<PathBuf>,
+    threads: Option<usize>,
+) -> Result<bool, String> {
+    let cases = parse_cases(cases).map_err(|e| format!("--cases: {e}"))?;
+    let laws: Vec<Law> = laws
+        .split(',')
+        .map(|l| parse_law(l.trim()))
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("--laws: {e}"))?;
+    let seeds = parse_seeds(seeds)?;
+    if let Some(n) = threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .map_err(|e| format!("--threads: {e}"))?;
+    }
+    let jobs = suite::grid(&cases, &laws, &seeds);
+    let bar = if std::io::stderr().is_terminal() {
+        ProgressBar::new(jobs.len() as u64)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} runs  {elapsed} (eta {eta}) {msg}")
+            .map_err(|e| e.to_string())?,
+    );
+    let t0 = Instant::now();
+    let results = suite::sweep(&jobs, duration, &|j| {
+        bar.set_message(format!("{} {} {}", j.case.name(), j.law.name(), j.seed));
+        bar.inc(1);
+    });
+    bar.finish_and_clear();
+    let wall = t0.elapsed().as_secs_f64();
+    let mut records = Vec::with_capacity(results.len());
+    for (j, r) in jobs.iter().zip(results) {
+        match r {
+            Ok(rec) => records.push(rec),
+            Err(e) => {
+                return Err(format!(
+                    "{} / {} / seed {}: {e}",
+                    j.case.name(),
+                    j.law.name(),
+                    j.seed
+                ))
+            }
+        }
+    }
+    let summaries = suite::summarize(&records);
+    let table = suite::markdown_table(&summaries);
+    let ok = records.iter().filter(|r| r.ok).count();
+    let threads = rayon::current_num_threads();
+    let footer = format!(
+        "{ok}/{} runs ok; {} runs in {wall:.1} s on {threads} threads\n",
+        records.len(),
+        records.len()
+    );
+    print!("{table}\n{footer}");
+    if let Some(p) = &json {
+        let all: Vec<_> = records.iter().map(record_json).collect();
+        write(p, &format!("{:#}\n", serde_json::Value::Array(all)))?;
+    }
+    if let Some(p) = &md {
+        write(p, &format!("{table}\n{footer}"))?;
+    }
+    if let Some(p) = &png {
+        if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        }
+        suite::plot_grid(p, &summaries).map_err(|e| e.to_string())?;
+    }
+    Ok(ok == records.len())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let res = match cli.command {
+        Command::Run {
+            case,
+            law,
+            seed,
+            config,
+            duration,
+            out,
+        } => run_one(case, law, seed, config, duration, &out),
+        Command::Sweep {
+            cases,
+            laws,
+            seeds,
+            duration,
+            json,
+            md,
+            png,
+            threads,
+        } => run_sweep(&cases, &laws, &seeds, duration, json, md, png, threads),
+    };
+    match res {
+        Ok(true) => ExitCode::SUCCESS,
+        // Ran, but some run failed its criteria.
+        Ok(false) => ExitCode::from(1),
+        Err(e) => {
+            eprintln!("kvs-sim: {e}");
+            ExitCode::from(2)
+        }
+    }
+}

@@ -1,0 +1,205 @@
+//! What a suite run measured and whether it passed: the criteria of the robustness suite, applied
+//! to a run's log and telemetry.
+
+use kvs_core::controller::Telemetry;
+
+use super::{Case, Law};
+use crate::scenario::{RunLog, RunOutcome};
+
+/// The pass criteria shared by every case (the case sets the deadlines and bounds:
+/// [`Case::converge_deadline`], [`Case::steady_bounds`], [`Case::disturbance`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Criteria {
+    /// Convergence threshold on `|e_p|` (m).
+    pub threshold: f64,
+    /// The steady-state window starts this long after engagement (s).
+    pub settle: f64,
+    /// Time after a disturbance's end to be back under the threshold (s).
+    pub recovery: f64,
+    /// Largest fraction of ticks with the requested torque over a limit.
+    pub max_over_limit: f64,
+    /// Largest 1 ms change of the commanded torque after convergence, over the limit.
+    pub max_step: f64,
+}
+
+impl Default for Criteria {
+    /// 5 mm; steady state from 3 s after engagement; recovery within 1.5 s; over the limit on
+    /// ≤ 1 % of the ticks; no torque step over 0.5× the limit after convergence.
+    fn default() -> Self {
+        Self {
+            threshold: 5e-3,
+            settle: 3.0,
+            recovery: 1.5,
+            max_over_limit: 0.01,
+            max_step: 0.5,
+        }
+    }
+}
+
+/// One run of the suite, measured and judged.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunRecord {
+    /// The case.
+    pub case: Case,
+    /// The law.
+    pub law: Law,
+    /// The seed.
+    pub seed: u64,
+    /// Every criterion held.
+    pub ok: bool,
+    /// The criteria that failed: `diverged`, `no_engage`, `converge`, `steady_position`,
+    /// `steady_orientation`, `view_lost`, `recovery`, `torque_over_limit`, `torque_step`.
+    pub failed: Vec<&'static str>,
+    /// Engagement time (s; NaN if never).
+    pub engaged_at: f64,
+    /// Time from engagement to the first `|e_p| <` 5 mm (s; NaN if never).
+    pub time_to_5mm: f64,
+    /// Steady-state RMS position error (mm).
+    pub rms_mm: f64,
+    /// Steady-state RMS orientation error (°).
+    pub rms_deg: f64,
+    /// Largest position error in the steady-state window (mm).
+    pub max_mm: f64,
+    /// Largest requested `|τ|/τ̄` over joints and ticks (before the limits).
+    pub peak_requested: f64,
+    /// Largest applied `|τ|/τ̄` (what the plant got).
+    pub peak_applied: f64,
+    /// Ticks with any joint's requested torque over its limit (% of the run).
+    pub over_limit_pct: f64,
+    /// Ticks with RDC's feedback scaled down to fit the headroom (% of the run).
+    pub throttled_pct: f64,
+    /// Largest 1 ms change of the commanded torque after convergence, over the limit.
+    pub max_step: f64,
+    /// Time the target was outside the camera's view (s, whole run).
+    pub time_out_of_view: f64,
+    /// Estimator (re)starts (the first start included).
+    pub restarts: u64,
+    /// Hold → Approach transitions (the target lost and found again).
+    pub reacquisitions: u64,
+}
+
+/// Judges a run of `law` on `case` with the default [`Criteria`]; `restarts` is the estimator's
+/// counter at the end of the run.
+pub fn evaluate(
+    case: Case,
+    law: Law,
+    seed: u64,
+    log: &RunLog<6>,
+    telemetry: &[Telemetry<6>],
+    restarts: u64,
+) -> RunRecord {
+    let c = Criteria::default();
+    let r = &log.records;
+    let dt = log.dt;
+    let lim = &log.torque_limits;
+    let mut failed = Vec::new();
+    if !matches!(log.outcome, RunOutcome::Completed) {
+        failed.push("diverged");
+    }
+    let engaged_at = r
+        .iter()
+        .find(|x| x.mode != "idle")
+        .map_or(f64::NAN, |x| x.t);
+    if engaged_at.is_nan() {
+        failed.push("no_engage");
+    }
+    let conv = r
+        .iter()
+        .position(|x| x.t >= engaged_at && x.pos_error.norm() < c.threshold);
+    let time_to_5mm = conv.map_or(f64::NAN, |k| r[k].t - engaged_at);
+    if !(time_to_5mm <= case.converge_deadline()) {
+        failed.push("converge");
+    }
+    // The steady-state window: from `settle` after engagement, without the disturbance and
+    // its recovery time.
+    let dist = case.disturbance();
+    let excluded = |t: f64| dist.is_some_and(|(a, b)| t >= a && t < b + c.recovery);
+    let (mut n, mut sp, mut so, mut mx) = (0usize, 0.0, 0.0, 0.0f64);
+    for x in r
+        .iter()
+        .filter(|x| x.t >= engaged_at + c.settle && !excluded(x.t))
+    {
+        let e = x.pos_error.norm();
+        n += 1;
+        sp += e * e;
+        so += x.rot_error * x.rot_error;
+        mx = mx.max(e);
+    }
+    let nf = n.max(1) as f64;
+    let (rms_p, rms_r) = ((sp / nf).sqrt(), (so / nf).sqrt());
+    let (bound_p, bound_r) = case.steady_bounds();
+    if n == 0 || !(rms_p <= bound_p) {
+        failed.push("steady_position");
+    }
+    if n == 0 || !(rms_r <= bound_r) {
+        failed.push("steady_orientation");
+    }
+    // In view from convergence on (the disturbance window excepted).
+    if let Some(k) = conv {
+        if r[k..].iter().any(|x| !x.in_view && !excluded(x.t)) {
+            failed.push("view_lost");
+        }
+    }
+    if let Some((_, b)) = dist {
+        let back = r
+            .iter()
+            .any(|x| x.t >= b && x.t <= b + c.recovery && x.pos_error.norm() < c.threshold);
+        if !back {
+            failed.push("recovery");
+        }
+    }
+    // Torque: requested against the limits, applied, throttled feedback, 1 ms steps.
+    let (mut peak_req, mut over, mut throttled) = (0.0f64, 0usize, 0usize);
+    for tel in telemetry {
+        let mut o = false;
+        for j in 0..6 {
+            let x = tel.clipping.requested[j].abs() / lim[j];
+            peak_req = peak_req.max(x);
+            o |= x > 1.0;
+        }
+        over += usize::from(o);
+        throttled += usize::from(tel.clipping.feedback_scale < 1.0);
+    }
+    let ticks = telemetry.len().max(1) as f64;
+    if over as f64 / ticks > c.max_over_limit {
+        failed.push("torque_over_limit");
+    }
+    let mut peak_applied = 0.0f64;
+    let mut max_step = 0.0f64;
+    for (k, x) in r.iter().enumerate() {
+        for j in 0..6 {
+            peak_applied = peak_applied.max(x.tau_applied[j].abs() / lim[j]);
+            if k > 0 && conv.is_some_and(|kc| k > kc) {
+                max_step = max_step.max((x.tau_cmd[j] - r[k - 1].tau_cmd[j]).abs() / lim[j]);
+            }
+        }
+    }
+    if max_step > c.max_step {
+        failed.push("torque_step");
+    }
+    let time_out_of_view = r.iter().filter(|x| !x.in_view).count() as f64 * dt;
+    let reacquisitions = r
+        .windows(2)
+        .filter(|w| w[0].mode == "hold" && w[1].mode != "hold" && w[1].mode != "idle")
+        .count() as u64;
+    RunRecord {
+        case,
+        law,
+        seed,
+        ok: failed.is_empty(),
+        failed,
+        engaged_at,
+        time_to_5mm,
+        rms_mm: rms_p * 1e3,
+        rms_deg: rms_r.to_degrees(),
+        max_mm: mx * 1e3,
+        peak_requested: peak_req,
+        peak_applied,
+        over_limit_pct: 100.0 * over as f64 / ticks,
+        throttled_pct: 100.0 * throttled as f64 / ticks,
+        max_step,
+        time_out_of_view,
+        restarts,
+        reacquisitions,
+    }
+}

@@ -1,0 +1,335 @@
+//! The robustness suite: the main task ([`Scenario::m16ib_swinging`]) under named changes
+//! ([`Case`]), run with each shipped law ([`Law`]) over camera/plant noise seeds, and judged by
+//! one set of criteria ([`evaluate`]).
+//!
+//! A case is one change to the nominal scenario — a later or slower camera, more noise, a heavier
+//! or more flexible arm, an unknown payload, lost frames, a farther start, a slower swing, a
+//! workpiece that stops — and every case is seeded the same way ([`crate::paper::with_seed`]).
+//! [`sweep`] runs cases × laws × seeds on all cores (rayon); the `kvs-sim` binary prints, writes
+//! and plots the records.
+
+mod evaluate;
+#[cfg(feature = "plot")]
+mod plot;
+mod report;
+
+pub use evaluate::{evaluate, Criteria, RunRecord};
+#[cfg(feature = "plot")]
+pub use plot::plot_grid;
+pub use report::{markdown_table, summarize, Summary};
+
+use kvs_core::controller::{ControllerConfig, Law as CoreLaw, Telemetry};
+use kvs_core::kvs::{FeatureSet, JacobianConfig};
+use kvs_core::nalgebra::Vector3;
+use rayon::prelude::*;
+
+use crate::controller::KvsController;
+use crate::paper;
+use crate::plant::{FlexibleJoints, Payload};
+use crate::scenario::{RunLog, Scenario};
+use crate::target::Target;
+use crate::SimError;
+
+/// A change to the nominal scenario.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Case {
+    /// The main task as shipped: 30 Hz, 33 ms, 1 mm / 0.2° camera, the paper plant.
+    Nominal,
+    /// Camera latency 66 ms.
+    Latency66ms,
+    /// Camera latency 100 ms.
+    Latency100ms,
+    /// Camera at 15 Hz.
+    Camera15Hz,
+    /// Camera position noise 3 mm per axis.
+    PositionNoise3mm,
+    /// Camera orientation noise 0.6° per axis.
+    OrientationNoise0p6deg,
+    /// Both noises ×3 (3 mm, 0.6°).
+    NoiseX3,
+    /// Every link 20 % heavier than the controller's model (mass, first moment, inertia).
+    LinkMassPlus20,
+    /// A 3 kg payload at the tool, 5 cm beyond the TCP, unknown to the controller.
+    Payload3kg,
+    /// Gear flexibility at 8 Hz locked-motor frequency (15 Hz nominal).
+    Flex8Hz,
+    /// 10 % of the captures lost at random.
+    Dropout10pct,
+    /// No frames from 3 s to 4 s.
+    Blackout1s,
+    /// Starting 0.6 m behind the grasp (0.35 m nominal).
+    Offset0p6m,
+    /// The workpiece swings at 0.3 Hz (0.5 Hz nominal), with the same arc.
+    Swing0p3Hz,
+    /// The pendulum stops at its first turning point after 4 s and stays there.
+    TargetStops,
+}
+
+impl Case {
+    /// Every case, in the order of the tables.
+    pub const ALL: [Case; 15] = [
+        Case::Nominal,
+        Case::Latency66ms,
+        Case::Latency100ms,
+        Case::Camera15Hz,
+        Case::PositionNoise3mm,
+        Case::OrientationNoise0p6deg,
+        Case::NoiseX3,
+        Case::LinkMassPlus20,
+        Case::Payload3kg,
+        Case::Flex8Hz,
+        Case::Dropout10pct,
+        Case::Blackout1s,
+        Case::Offset0p6m,
+        Case::Swing0p3Hz,
+        Case::TargetStops,
+    ];
+
+    /// The case's name on the command line and in records.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Case::Nominal => "nominal",
+            Case::Latency66ms => "latency_66ms",
+            Case::Latency100ms => "latency_100ms",
+            Case::Camera15Hz => "camera_15hz",
+            Case::PositionNoise3mm => "position_noise_3mm",
+            Case::OrientationNoise0p6deg => "orientation_noise_0p6deg",
+            Case::NoiseX3 => "noise_x3",
+            Case::LinkMassPlus20 => "link_mass_plus20",
+            Case::Payload3kg => "payload_3kg",
+            Case::Flex8Hz => "flex_8hz",
+            Case::Dropout10pct => "dropout_10pct",
+            Case::Blackout1s => "blackout_1s",
+            Case::Offset0p6m => "offset_0p6m",
+            Case::Swing0p3Hz => "swing_0p3hz",
+            Case::TargetStops => "target_stops",
+        }
+    }
+
+    /// The case called `name`.
+    pub fn from_name(name: &str) -> Option<Case> {
+        Case::ALL.into_iter().find(|c| c.name() == name)
+    }
+
+    /// The nominal scenario with this change, seeded with `seed` ([`paper::with_seed`]).
+    pub fn scenario(&self, seed: u64) -> Result<Scenario<6>, SimError> {
+        let mut sc = match self {
+            Case::Offset0p6m => {
+                Scenario::m16ib_swinging_from(0.6, Vector3::new(0.0, -0.08, 0.0), 10.0)?
+            }
+            _ => Scenario::m16ib_swinging()?,
+        };
+        sc = paper::with_seed(&sc, seed);
+        sc.name = format!("m16ib_swinging/{}", self.name());
+        let cam = &mut sc.camera;
+        let plant = &mut sc.plant;
+        match self {
+            Case::Nominal | Case::Offset0p6m => {}
+            Case::Latency66ms => cam.latency = 0.066,
+            Case::Latency100ms => cam.latency = 0.100,
+            Case::Camera15Hz => cam.period = 1.0 / 15.0,
+            Case::PositionNoise3mm => cam.position_noise = 3e-3,
+            Case::OrientationNoise0p6deg => cam.orientation_noise = 0.6f64.to_radians(),
+            Case::NoiseX3 => {
+                cam.position_noise = 3e-3;
+                cam.orientation_noise = 0.6f64.to_radians();
+            }
+            Case::LinkMassPlus20 => {
+                plant.inertia_scale = plant.inertia_scale.map(|s| s * 1.2);
+            }
+            Case::Payload3kg => {
+                plant.payload = Some(Payload {
+                    mass: 3.0,
+                    com: Vector3::new(0.0, 0.0, 0.05),
+                    inertia_diag: Vector3::repeat(3.0 * 0.05 * 0.05 * 0.4),
+                });
+            }
+            Case::Flex8Hz => {
+                plant.flexible = Some(
+                    FlexibleJoints::from_frequency(&sc.model, &sc.q0, 8.0, 0.05)
+                        .with_windup_floor(&sc.model, &sc.q0, 0.05),
+                );
+            }
+            Case::Dropout10pct => cam.dropout = 0.1,
+            Case::Blackout1s => cam.blackout = Some((3.0, 4.0)),
+            Case::Swing0p3Hz | Case::TargetStops => {
+                let Target::Pendulum(p) = &sc.target else {
+                    return Err(SimError::config("target", "the main task swings a pendulum"));
+                };
+                let mut c = *p.config();
+                if *self == Case::TargetStops {
+                    c.stop_after = Some(4.0);
+                } else {
+                    // Same rest position and arc length, a longer rope.
+                    let wn = 2.0 * core::f64::consts::PI * 0.3;
+                    let length = c.gravity / (wn * wn);
+                    c.pivot.z += length - c.length;
+                    c.theta0 *= c.length / length;
+                    c.length = length;
+                }
+                sc.target = Target::Pendulum(crate::target::Pendulum::new(c)?);
+            }
+        }
+        Ok(sc)
+    }
+
+    /// How long after engagement the error must first fall below 5 mm (s).
+    pub fn converge_deadline(&self) -> f64 {
+        match self {
+            Case::Camera15Hz | Case::Latency100ms | Case::Offset0p6m => 3.0,
+            _ => 2.5,
+        }
+    }
+
+    /// The steady-state bounds: RMS position (m) and orientation (rad).
+    pub fn steady_bounds(&self) -> (f64, f64) {
+        match self {
+            Case::NoiseX3 => (5e-3, 1.5f64.to_radians()),
+            _ => (3e-3, 1.0f64.to_radians()),
+        }
+    }
+
+    /// The disturbance window `[from, to]` (s) of the cases that have one: the view may be lost
+    /// in it, and the error must be back under 5 mm within 1.5 s of its end.
+    pub fn disturbance(&self) -> Option<(f64, f64)> {
+        match self {
+            Case::Blackout1s => Some((3.0, 4.0)),
+            // The stop happens at the first turning point after 4 s: within half a swing.
+            Case::TargetStops => Some((4.0, 4.0)),
+            _ => None,
+        }
+    }
+}
+
+/// A shipped law.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Law {
+    /// The tailored law (9): the Fig. 6 preset ([`paper::fig6_config`]).
+    Tailored,
+    /// The constrained-optimal law: the Fig. 12 preset (`paper::fig12_config`, feature `qp`).
+    Optimal,
+    /// The generic law (3) on the pose features with the Fig. 6 settings otherwise.
+    Jacobian,
+}
+
+impl Law {
+    /// Every law.
+    pub const ALL: [Law; 3] = [Law::Tailored, Law::Optimal, Law::Jacobian];
+
+    /// The law's name on the command line and in records.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Law::Tailored => "tailored",
+            Law::Optimal => "optimal",
+            Law::Jacobian => "jacobian",
+        }
+    }
+
+    /// The law called `name`.
+    pub fn from_name(name: &str) -> Option<Law> {
+        Law::ALL.into_iter().find(|l| l.name() == name)
+    }
+
+    /// The preset's configuration.
+    pub fn config(&self) -> Result<ControllerConfig, SimError> {
+        match self {
+            Law::Tailored => Ok(paper::fig6_config()),
+            #[cfg(feature = "qp")]
+            Law::Optimal => Ok(paper::fig12_config()),
+            #[cfg(not(feature = "qp"))]
+            Law::Optimal => Err(SimError::config(
+                "law",
+                "optimal needs kvs-sim built with the `qp` feature",
+            )),
+            Law::Jacobian => Ok(ControllerConfig {
+                law: CoreLaw::Jacobian(JacobianConfig {
+                    features: FeatureSet::Pose,
+                    ..JacobianConfig::default()
+                }),
+                ..paper::fig6_config()
+            }),
+        }
+    }
+}
+
+/// One run of the suite with everything the figures need.
+pub struct SuiteRun {
+    /// The judged record.
+    pub record: RunRecord,
+    /// The per-tick log.
+    pub log: RunLog<6>,
+    /// The controller's telemetry per tick.
+    pub telemetry: Vec<Telemetry<6>>,
+}
+
+/// Runs `law` (or `cfg`, when given, instead of the law's preset) on `case` with `seed`, for
+/// `duration` s (the scenario's 8 s when `None`).
+pub fn run(
+    case: Case,
+    law: Law,
+    seed: u64,
+    cfg: Option<&ControllerConfig>,
+    duration: Option<f64>,
+) -> Result<SuiteRun, SimError> {
+    let mut sc = case.scenario(seed)?;
+    if let Some(d) = duration {
+        sc.duration = d;
+    }
+    let cfg = match cfg {
+        Some(c) => c.clone(),
+        None => law.config()?,
+    };
+    let mut ctl = KvsController::new(&sc.model, sc.camera.mount, &cfg)
+        .map_err(|_| SimError::config("controller", "invalid controller configuration"))?
+        .with_name(law.name());
+    let log = sc.run(&mut ctl)?;
+    let restarts = ctl.inner().vsdc().estimator().estimate().counters.restarts;
+    let telemetry = std::mem::take(&mut ctl.telemetry);
+    let record = evaluate(case, law, seed, &log, &telemetry, restarts);
+    Ok(SuiteRun {
+        record,
+        log,
+        telemetry,
+    })
+}
+
+/// One cell of a sweep.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Job {
+    /// The case.
+    pub case: Case,
+    /// The law.
+    pub law: Law,
+    /// The seed.
+    pub seed: u64,
+}
+
+/// Every `case × law × seed` job, cases outermost.
+pub fn grid(cases: &[Case], laws: &[Law], seeds: &[u64]) -> Vec<Job> {
+    let mut jobs = Vec::with_capacity(cases.len() * laws.len() * seeds.len());
+    for &case in cases {
+        for &law in laws {
+            for &seed in seeds {
+                jobs.push(Job { case, law, seed });
+            }
+        }
+    }
+    jobs
+}
+
+/// Runs `jobs` in parallel on rayon's pool; `progress` is called once per finished job. A job
+/// whose scenario or controller cannot be built gives an `Err` in its place; the records come
+/// back in the jobs' order.
+pub fn sweep(
+    jobs: &[Job],
+    duration: Option<f64>,
+    progress: &(dyn Fn(&Job) + Sync),
+) -> Vec<Result<RunRecord, SimError>> {
+    jobs.par_iter()
+        .map(|j| {
+            let r = run(j.case, j.law, j.seed, None, duration).map(|r| r.record);
+            progress(j);
+            r
+        })
+        .collect()
+}

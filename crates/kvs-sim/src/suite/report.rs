@@ -1,0 +1,148 @@
+//! Sweep summaries: per case and law, how many seeds passed, the median and worst of each
+//! measure, and which criteria failed; and the Markdown table of them.
+
+use std::collections::BTreeMap;
+
+use super::{Case, Law, RunRecord};
+
+/// The runs of one case and law.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Summary {
+    /// The case.
+    pub case: Case,
+    /// The law.
+    pub law: Law,
+    /// Runs that passed.
+    pub ok: usize,
+    /// Runs.
+    pub runs: usize,
+    /// Time to 5 mm after engagement (s): median, worst (NaN counts as worst).
+    pub time_to_5mm: [f64; 2],
+    /// Steady RMS position error (mm): median, worst.
+    pub rms_mm: [f64; 2],
+    /// Steady RMS orientation error (°): median, worst.
+    pub rms_deg: [f64; 2],
+    /// Largest 1 ms torque step over the limit: median, worst.
+    pub max_step: [f64; 2],
+    /// Peak requested torque ratio: median, worst.
+    pub peak_requested: [f64; 2],
+    /// Estimator restarts: median, worst.
+    pub restarts: [f64; 2],
+    /// Failed criteria and on how many seeds each failed.
+    pub failed: BTreeMap<&'static str, usize>,
+    /// The seeds that failed.
+    pub failed_seeds: Vec<u64>,
+}
+
+/// Median and worst (largest; NaN is the worst) of `xs`.
+fn median_worst(mut xs: Vec<f64>) -> [f64; 2] {
+    if xs.is_empty() {
+        return [f64::NAN; 2];
+    }
+    // NaN sorts last: it is the worst.
+    xs.sort_by(|a, b| a.total_cmp(b));
+    let worst = if xs.iter().any(|x| x.is_nan()) {
+        f64::NAN
+    } else {
+        xs[xs.len() - 1]
+    };
+    let n = xs.len();
+    let med = if n % 2 == 1 {
+        xs[n / 2]
+    } else {
+        0.5 * (xs[n / 2 - 1] + xs[n / 2])
+    };
+    [med, worst]
+}
+
+/// One [`Summary`] per case and law present in `records`, in case then law order.
+pub fn summarize(records: &[RunRecord]) -> Vec<Summary> {
+    let mut groups: BTreeMap<(Case, Law), Vec<&RunRecord>> = BTreeMap::new();
+    for r in records {
+        groups.entry((r.case, r.law)).or_default().push(r);
+    }
+    groups
+        .into_iter()
+        .map(|((case, law), rs)| {
+            let col = |f: fn(&RunRecord) -> f64| median_worst(rs.iter().map(|r| f(r)).collect());
+            let mut failed = BTreeMap::new();
+            for r in &rs {
+                for f in &r.failed {
+                    *failed.entry(*f).or_insert(0) += 1;
+                }
+            }
+            Summary {
+                case,
+                law,
+                ok: rs.iter().filter(|r| r.ok).count(),
+                runs: rs.len(),
+                time_to_5mm: col(|r| r.time_to_5mm),
+                rms_mm: col(|r| r.rms_mm),
+                rms_deg: col(|r| r.rms_deg),
+                max_step: col(|r| r.max_step),
+                peak_requested: col(|r| r.peak_requested),
+                restarts: col(|r| r.restarts as f64),
+                failed,
+                failed_seeds: rs.iter().filter(|r| !r.ok).map(|r| r.seed).collect(),
+            }
+        })
+        .collect()
+}
+
+fn pair(x: [f64; 2], digits: usize) -> String {
+    let f = |v: f64| {
+        if v.is_nan() {
+            "–".to_string()
+        } else {
+            format!("{v:.digits$}")
+        }
+    };
+    format!("{} / {}", f(x[0]), f(x[1]))
+}
+
+/// The Markdown table of `summaries`: one row per case and law, median / worst of each measure.
+pub fn markdown_table(summaries: &[Summary]) -> String {
+    let mut s = String::from(
+        "| case | law | ok | t→5 mm (s) | RMS (mm) | RMS (°) | 1 ms step / τ̄ | peak τ_req / τ̄ | restarts | failed (seeds) |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for m in summaries {
+        let failed = if m.failed.is_empty() {
+            String::new()
+        } else {
+            let crit: Vec<String> = m.failed.iter().map(|(k, n)| format!("{k} ×{n}")).collect();
+            let seeds: Vec<String> = m.failed_seeds.iter().map(u64::to_string).collect();
+            format!("{} (seeds {})", crit.join(", "), seeds.join(" "))
+        };
+        s.push_str(&format!(
+            "| {} | {} | {}/{} | {} | {} | {} | {} | {} | {} | {} |\n",
+            m.case.name(),
+            m.law.name(),
+            m.ok,
+            m.runs,
+            pair(m.time_to_5mm, 2),
+            pair(m.rms_mm, 2),
+            pair(m.rms_deg, 2),
+            pair(m.max_step, 2),
+            pair(m.peak_requested, 2),
+            pair(m.restarts, 0),
+            failed
+        ));
+    }
+    s.push_str("\nEach cell: median / worst over the seeds.\n");
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::median_worst;
+
+    #[test]
+    fn median_and_worst() {
+        assert_eq!(median_worst(vec![3.0, 1.0, 2.0]), [2.0, 3.0]);
+        assert_eq!(median_worst(vec![4.0, 1.0, 2.0, 3.0]), [2.5, 4.0]);
+        let m = median_worst(vec![1.0, f64::NAN, 2.0]);
+        assert_eq!(m[0], 2.0);
+        assert!(m[1].is_nan());
+    }
+}
