@@ -27,11 +27,25 @@ use crate::SimError;
 
 /// Fig. 6: the tuned defaults — the sliding law with a boundary layer (0.35 m/s at most,
 /// ≈ 17 1/s within 2 cm), the spherical-wrist tracking at 40 1/s, DSC τ = 15 ms with a 16 ms
-/// velocity-feedforward lead, robust RDC, a 0.8 s engagement ramp, and VSDC with the
-/// hanging-pendulum model.
+/// velocity-feedforward lead, a 0.8 s engagement ramp, VSDC with the hanging-pendulum model —
+/// and RDC's PID variant ([`FIG6_RDC_PID`]) instead of the robust term: the robust term acts on
+/// the velocity error only, so an unknown payload or heavier links leave a joint position
+/// error the outer loop sees as a 5–8 mm bias; the PID's position and integral terms remove it
+/// (the robustness suite's `payload_3kg` and `link_mass_plus20`, `docs/results.md`).
 pub fn fig6_config() -> ControllerConfig {
-    ControllerConfig::default()
+    let mut cfg = ControllerConfig::default();
+    cfg.rdc.law = FIG6_RDC_PID;
+    cfg
 }
+
+/// RDC of [`fig6_config`]: `k_d` = 40 1/s, `k_p` = 400 1/s², `k_i` = 2000 1/s³, the integral
+/// bounded to 0.05 rad·s.
+pub const FIG6_RDC_PID: kvs_core::rdc::RdcLaw = kvs_core::rdc::RdcLaw::Pid {
+    kp: 400.0,
+    kd: 40.0,
+    ki: 2000.0,
+    integral_limit: 0.05,
+};
 
 /// Fig. 7: the linear law (9) at 3 1/s in the workpiece frame, equal on all axes ("equal") and
 /// with the approach-axis gain reduced to 1 1/s ("reduced approach gain").
@@ -364,13 +378,13 @@ pub fn torque_stats<const N: usize>(
     s
 }
 
-/// The VSDC position noise of the Fig. 12 presets (m, per camera axis): the camera's 1 mm plus
-/// the error of the camera pose the controller computes from its joint measurements, which the
-/// gear flexibility of the indirect drives bends away from what the motor encoders say. With the
-/// camera's 1 mm alone the estimator gates most measurements after each (re)start and restarts
-/// while the arm moves. The Fig. 6–8 presets keep the default 1 mm. The measurements:
-/// `docs/results.md`, Fig. 12.
-pub const FIG12_MEAS_POS_STD: f64 = 3e-3;
+/// The VSDC position noise of the Fig. 12 presets (m, per camera axis): since the robustness
+/// suite, the default cascade's ([`kvs_core::controller::EYE_IN_HAND_POS_STD`]) — the camera's
+/// 1 mm plus the error of the camera pose the controller computes from its joint measurements,
+/// which the gear flexibility of the indirect drives bends away from what the motor encoders
+/// say. With the camera's 1 mm alone the estimator gates most measurements after each (re)start
+/// and restarts while the arm moves.
+pub const FIG12_MEAS_POS_STD: f64 = kvs_core::controller::EYE_IN_HAND_POS_STD;
 
 /// Fig. 12: the constrained-optimal law on [`Scenario::m16ib_swinging`] (flexible plant) with
 /// the aggressive settings of [`fig8_config`] (linear gain 25 1/s, no engagement ramp) and the

@@ -89,6 +89,10 @@ pub struct ModeConfig {
     /// On engagement the law's output is blended in from the hold law over this time with a
     /// smoothstep (s), ≥ 0, so the velocity reference does not step.
     pub engage_ramp: f64,
+    /// When the estimator restarts while the law runs, the jump between the old and the new
+    /// estimate is faded out over this long (s, ≥ 0; 0: followed at once), so the command
+    /// does not step.
+    pub handover: f64,
 }
 
 impl Default for ModeConfig {
@@ -109,9 +113,22 @@ impl Default for ModeConfig {
             joint_velocity_tolerance: 3.0,
             safe_torque_fraction: 0.5,
             engage_ramp: 0.8,
+            handover: 0.3,
         }
     }
 }
+
+/// The VSDC position noise of the default cascade (m, per camera axis): what an eye-in-hand
+/// measurement carries on a geared arm — the camera's own noise (1 mm in the simulator's
+/// camera) plus the error of the camera pose computed from motor-side encoders, which gear
+/// flexibility bends away from the link. Assuming the camera's noise alone gates good
+/// measurements and restarts the filter while the arm moves; assuming 5 mm holds up to 3 mm of
+/// camera noise (`kvs-sim sweep`, `docs/results.md`).
+pub const EYE_IN_HAND_POS_STD: f64 = 5e-3;
+
+/// The VSDC orientation noise of the default cascade (rad, per axis): 0.6°, three times the
+/// simulator camera's 0.2°, for the same reason as [`EYE_IN_HAND_POS_STD`].
+pub const EYE_IN_HAND_ROT_STD: f64 = 0.6 * core::f64::consts::PI / 180.0;
 
 /// Everything the controller is configured with (N-independent: per-joint limits come from the
 /// model, and the RDC gains are accelerations, the same for every joint).
@@ -156,6 +173,11 @@ impl Default for ControllerConfig {
             modes: ModeConfig::default(),
             vsdc: VsdcConfig {
                 model: crate::vsdc::MotionModel::HANGING_PENDULUM,
+                meas_pos_std: [EYE_IN_HAND_POS_STD; 3],
+                orientation: Some(crate::vsdc::OrientationConfig {
+                    meas_std: EYE_IN_HAND_ROT_STD,
+                    ..crate::vsdc::OrientationConfig::default()
+                }),
                 ..VsdcConfig::default()
             },
             lead: 0.016,
@@ -322,6 +344,11 @@ impl ControllerConfig {
         check(
             m.engage_ramp.is_finite() && m.engage_ramp >= 0.0,
             "modes.engage_ramp",
+            "must be finite and >= 0 (s)",
+        )?;
+        check(
+            m.handover.is_finite() && m.handover >= 0.0,
+            "modes.handover",
             "must be finite and >= 0 (s)",
         )?;
         check(

@@ -39,6 +39,7 @@
 //! Nothing here allocates; the controller is `Clone` and about 40 kB for 6 joints.
 
 mod config;
+mod handover;
 mod io;
 mod law;
 mod limits;
@@ -46,7 +47,10 @@ mod modes;
 
 #[cfg(feature = "std")]
 pub use config::ConfigError;
-pub use config::{ControllerConfig, ControllerError, Law, LimitConfig, ModeConfig};
+pub use config::{
+    ControllerConfig, ControllerError, Law, LimitConfig, ModeConfig, EYE_IN_HAND_POS_STD,
+    EYE_IN_HAND_ROT_STD,
+};
 pub use io::{Fault, FaultCounts, Input, Output, Telemetry};
 pub use modes::{ActiveLaw, Mode};
 
@@ -99,6 +103,10 @@ pub struct Controller<const N: usize> {
     last_out: Output<N>,
     /// The last tick's joint-sample age (s).
     joint_age: f64,
+    /// The fade of an estimator restart's jump ([`ModeConfig::handover`]).
+    handover: handover::Handover,
+    /// The target the law followed last tick (before the lead), and when.
+    last_target: Option<(f64, TargetMotion)>,
 }
 
 /// The joint-data check of one tick.
@@ -158,6 +166,8 @@ impl<const N: usize> Controller<N> {
             last_good_t: f64::NEG_INFINITY,
             last_out: Output::default(),
             joint_age: f64::INFINITY,
+            handover: handover::Handover::default(),
+            last_target: None,
         })
     }
 
@@ -221,6 +231,8 @@ impl<const N: usize> Controller<N> {
         self.last_stamp = f64::NEG_INFINITY;
         self.pending_vision = None;
         self.last_good_t = f64::NEG_INFINITY;
+        self.handover.clear();
+        self.last_target = None;
         #[cfg(feature = "qp")]
         if let LawState::Optimal { law, .. } = &mut self.law {
             law.reset();
@@ -263,13 +275,7 @@ impl<const N: usize> Controller<N> {
             (Vector3::zeros(), 0.0)
         };
         self.step_mode(inp.t, valid, pos_err.norm());
-        let target = TargetMotion {
-            pose: est.pose(),
-            velocity: est.velocity,
-            angular_velocity: est.angular_velocity,
-            acceleration: est.acceleration,
-        }
-        .ahead(self.cfg.lead);
+        let target = self.followed_target(inp.t, &est).ahead(self.cfg.lead);
         let plan_drives = self.plan_drives_arm(inp.t);
         let mut cmd = self.command(inp, &target, plan_drives);
         let qd_kvs = cmd.qd;
@@ -511,6 +517,35 @@ impl<const N: usize> Controller<N> {
             Some(v) => self.vsdc.observe(&self.model, &mut self.data, &v),
             None => est,
         }
+    }
+
+    /// The target the law follows: the estimate, with the jump of an estimator restart faded
+    /// out while the law runs ([`handover`]).
+    fn followed_target(&mut self, t: f64, est: &Estimate) -> TargetMotion {
+        let raw = TargetMotion {
+            pose: est.pose(),
+            velocity: est.velocity,
+            angular_velocity: est.angular_velocity,
+            acceleration: est.acceleration,
+        };
+        let running = est.is_valid() && matches!(self.mode, Mode::Approach | Mode::Track);
+        if !running || self.cfg.modes.handover <= 0.0 {
+            self.handover.clear();
+            self.last_target = None;
+            return raw;
+        }
+        if est.event == Event::Initialized {
+            if let Some((t0, old)) = self.last_target {
+                // Only from a target followed moments ago (not across a hold).
+                if t - t0 <= 0.05 {
+                    self.handover
+                        .start(t, &handover::advance(&old, t - t0), &raw);
+                }
+            }
+        }
+        let followed = self.handover.apply(t, self.cfg.modes.handover, &raw);
+        self.last_target = Some((t, followed));
+        followed
     }
 
     /// The mode machine on this tick's estimate validity and tool-to-target distance (m).

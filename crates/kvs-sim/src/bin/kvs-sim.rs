@@ -16,7 +16,11 @@ use kvs_core::ControllerConfig;
 use kvs_sim::suite::{self, Case, Law, RunRecord};
 
 #[derive(Parser)]
-#[command(name = "kvs-sim", version, about = "The kvs robustness suite: the 6-DOF swinging-target task under named changes, judged by one set of criteria.")]
+#[command(
+    name = "kvs-sim",
+    version,
+    about = "The kvs robustness suite: the 6-DOF swinging-target task under named changes, judged by one set of criteria."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -38,6 +42,9 @@ enum Command {
         /// A controller configuration (TOML) used instead of the law's preset.
         #[arg(long)]
         config: Option<PathBuf>,
+        /// Change one setting of the configuration: `--set rdc.law.gain=40` (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        settings: Vec<String>,
         /// Simulated time (s); the scenario's 8 s by default.
         #[arg(long)]
         duration: Option<f64>,
@@ -68,6 +75,9 @@ enum Command {
         /// Draw the passed-seed chart into this PNG.
         #[arg(long)]
         png: Option<PathBuf>,
+        /// Change one setting of every law's preset: `--set vsdc.gate=25` (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        settings: Vec<String>,
         /// Worker threads (all cores by default).
         #[arg(long)]
         threads: Option<usize>,
@@ -136,6 +146,8 @@ fn record_json(r: &RunRecord) -> serde_json::Value {
         "over_limit_pct": f(r.over_limit_pct),
         "feedback_throttled_pct": f(r.throttled_pct),
         "max_torque_step_ratio": f(r.max_step),
+        "max_torque_step_at_s": f(r.max_step_at.0),
+        "max_torque_step_joint": r.max_step_at.1 + 1,
         "time_out_of_view_s": f(r.time_out_of_view),
         "estimator_restarts": r.restarts,
         "reacquisitions": r.reacquisitions,
@@ -144,7 +156,8 @@ fn record_json(r: &RunRecord) -> serde_json::Value {
 
 fn write(path: &Path, text: &str) -> Result<(), String> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     }
     std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
@@ -171,8 +184,14 @@ fn print_record(r: &RunRecord) {
         r.rms_mm, r.rms_deg, r.max_mm
     );
     println!(
-        "  torque: peak requested {:.2}, applied {:.2} of the limit; over the limit on {:.2} % of ticks; feedback throttled on {:.1} %; largest 1 ms step {:.2} of the limit",
-        r.peak_requested, r.peak_applied, r.over_limit_pct, r.throttled_pct, r.max_step
+        "  torque: peak requested {:.2}, applied {:.2} of the limit; over the limit on {:.2} % of ticks; feedback throttled on {:.1} %; largest 1 ms step {:.2} of the limit (J{} at {:.3} s)",
+        r.peak_requested,
+        r.peak_applied,
+        r.over_limit_pct,
+        r.throttled_pct,
+        r.max_step,
+        r.max_step_at.1 + 1,
+        r.max_step_at.0
     );
     println!(
         "  out of view {:.3} s; estimator starts {}; re-acquisitions {}",
@@ -180,11 +199,50 @@ fn print_record(r: &RunRecord) {
     );
 }
 
+/// Per tick: time, mode, |e_p| (mm), orientation error (°), estimate error (mm), and per joint
+/// the requested and commanded torque over the limit and the acceleration reference.
+fn ticks_csv(run: &suite::SuiteRun) -> String {
+    let mut s = String::from("t,mode,e_mm,e_deg,est_err_mm,in_view");
+    for p in ["req", "cmd", "qdd_ref"] {
+        for j in 1..=6 {
+            s.push_str(&format!(",{p}{j}"));
+        }
+    }
+    s.push('\n');
+    let lim = &run.log.torque_limits;
+    for (r, tel) in run.log.records.iter().zip(&run.telemetry) {
+        let est = r.estimate.map_or(f64::NAN, |e| {
+            (e.pose.trans - r.target.pose.trans).norm() * 1e3
+        });
+        s.push_str(&format!(
+            "{:.3},{},{:.4},{:.4},{:.4},{}",
+            r.t,
+            r.mode,
+            r.pos_error.norm() * 1e3,
+            r.rot_error.to_degrees(),
+            est,
+            u8::from(r.in_view)
+        ));
+        for j in 0..6 {
+            s.push_str(&format!(",{:.4}", tel.clipping.requested[j] / lim[j]));
+        }
+        for j in 0..6 {
+            s.push_str(&format!(",{:.4}", r.tau_cmd[j] / lim[j]));
+        }
+        for j in 0..6 {
+            s.push_str(&format!(",{:.4}", r.qdd_ref[j]));
+        }
+        s.push('\n');
+    }
+    s
+}
+
 fn run_one(
     case: Case,
     law: Law,
     seed: u64,
     config: Option<PathBuf>,
+    settings: &[String],
     duration: Option<f64>,
     out: &Path,
 ) -> Result<bool, String> {
@@ -192,10 +250,11 @@ fn run_one(
         Some(p) => {
             let text = std::fs::read_to_string(p)
                 .map_err(|e| format!("cannot read {}: {e}", p.display()))?;
-            Some(ControllerConfig::from_toml(&text).map_err(|e| format!("{}: {e}", p.display()))?)
+            ControllerConfig::from_toml(&text).map_err(|e| format!("{}: {e}", p.display()))?
         }
-        None => None,
+        None => law.config().map_err(|e| e.to_string())?,
     };
+    let cfg = Some(suite::with_settings(&cfg, settings)?);
     let t0 = Instant::now();
     let run =
         suite::run(case, law, seed, cfg.as_ref(), duration).map_err(|e| format!("run: {e}"))?;
@@ -216,6 +275,9 @@ fn run_one(
     kvs_sim::record::write_mcap(&mcap, &run.log, &kvs_sim::record::RecordOptions::default())
         .map_err(|e| e.to_string())?;
     println!("wrote {}", mcap.display());
+    let csv = out.join(format!("{prefix}.csv"));
+    write(&csv, &ticks_csv(&run))?;
+    println!("wrote {}", csv.display());
     let json = out.join(format!("{prefix}.json"));
     write(&json, &format!("{:#}\n", record_json(&run.record)))?;
     println!("wrote {}", json.display());
@@ -231,6 +293,7 @@ fn run_sweep(
     json: Option<PathBuf>,
     md: Option<PathBuf>,
     png: Option<PathBuf>,
+    settings: &[String],
     threads: Option<usize>,
 ) -> Result<bool, String> {
     let cases = parse_cases(cases).map_err(|e| format!("--cases: {e}"))?;
@@ -257,10 +320,10 @@ fn run_sweep(
             .map_err(|e| e.to_string())?,
     );
     let t0 = Instant::now();
-    let results = suite::sweep(&jobs, duration, &|j| {
+    let results = suite::sweep(&jobs, settings, duration, &|j| {
         bar.set_message(format!("{} {} {}", j.case.name(), j.law.name(), j.seed));
         bar.inc(1);
-    });
+    })?;
     bar.finish_and_clear();
     let wall = t0.elapsed().as_secs_f64();
     let mut records = Vec::with_capacity(results.len());
@@ -312,9 +375,10 @@ fn main() -> ExitCode {
             law,
             seed,
             config,
+            settings,
             duration,
             out,
-        } => run_one(case, law, seed, config, duration, &out),
+        } => run_one(case, law, seed, config, &settings, duration, &out),
         Command::Sweep {
             cases,
             laws,
@@ -323,8 +387,11 @@ fn main() -> ExitCode {
             json,
             md,
             png,
+            settings,
             threads,
-        } => run_sweep(&cases, &laws, &seeds, duration, json, md, png, threads),
+        } => run_sweep(
+            &cases, &laws, &seeds, duration, json, md, png, &settings, threads,
+        ),
     };
     match res {
         Ok(true) => ExitCode::SUCCESS,

@@ -70,6 +70,8 @@ pub struct RunRecord {
     pub throttled_pct: f64,
     /// Largest 1 ms change of the commanded torque after convergence, over the limit.
     pub max_step: f64,
+    /// When (s) and on which joint (0-based) that step happened (NaN, 0 if none).
+    pub max_step_at: (f64, usize),
     /// Time the target was outside the camera's view (s, whole run).
     pub time_out_of_view: f64,
     /// Estimator (re)starts (the first start included).
@@ -165,12 +167,15 @@ pub fn evaluate(
         failed.push("torque_over_limit");
     }
     let mut peak_applied = 0.0f64;
-    let mut max_step = 0.0f64;
+    let (mut max_step, mut max_step_at) = (0.0f64, (f64::NAN, 0));
     for (k, x) in r.iter().enumerate() {
         for j in 0..6 {
             peak_applied = peak_applied.max(x.tau_applied[j].abs() / lim[j]);
             if k > 0 && conv.is_some_and(|kc| k > kc) {
-                max_step = max_step.max((x.tau_cmd[j] - r[k - 1].tau_cmd[j]).abs() / lim[j]);
+                let step = (x.tau_cmd[j] - r[k - 1].tau_cmd[j]).abs() / lim[j];
+                if step > max_step {
+                    (max_step, max_step_at) = (step, (x.t, j));
+                }
             }
         }
     }
@@ -198,6 +203,7 @@ pub fn evaluate(
         over_limit_pct: 100.0 * over as f64 / ticks,
         throttled_pct: 100.0 * throttled as f64 / ticks,
         max_step,
+        max_step_at,
         time_out_of_view,
         restarts,
         reacquisitions,

@@ -154,7 +154,10 @@ impl Case {
             Case::Blackout1s => cam.blackout = Some((3.0, 4.0)),
             Case::Swing0p3Hz | Case::TargetStops => {
                 let Target::Pendulum(p) = &sc.target else {
-                    return Err(SimError::config("target", "the main task swings a pendulum"));
+                    return Err(SimError::config(
+                        "target",
+                        "the main task swings a pendulum",
+                    ));
                 };
                 let mut c = *p.config();
                 if *self == Case::TargetStops {
@@ -252,6 +255,46 @@ impl Law {
     }
 }
 
+/// `cfg` with `key=value` settings applied, e.g. `vsdc.meas_pos_std=[0.003, 0.003, 0.003]` or
+/// `rdc.law.gain=40`: dotted paths into the configuration's TOML form, values in TOML syntax.
+/// An unknown key or a bad value is an error that names the setting.
+pub fn with_settings(
+    cfg: &ControllerConfig,
+    settings: &[String],
+) -> Result<ControllerConfig, String> {
+    if settings.is_empty() {
+        return Ok(cfg.clone());
+    }
+    let mut table: toml::Table = cfg
+        .to_toml()
+        .parse()
+        .map_err(|e| format!("configuration as TOML: {e}"))?;
+    for s in settings {
+        let (key, value) = s
+            .split_once('=')
+            .ok_or_else(|| format!("setting `{s}`: expected key=value"))?;
+        let value: toml::Value = format!("v = {}", value.trim())
+            .parse::<toml::Table>()
+            .map_err(|e| format!("setting `{s}`: the value is not TOML: {e}"))?
+            .remove("v")
+            .ok_or_else(|| format!("setting `{s}`: no value"))?;
+        let path: Vec<&str> = key.trim().split('.').collect();
+        let (last, parents) = path
+            .split_last()
+            .ok_or_else(|| format!("setting `{s}`: empty key"))?;
+        let mut t = &mut table;
+        for p in parents {
+            t = t
+                .entry(p.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+                .as_table_mut()
+                .ok_or_else(|| format!("setting `{s}`: `{p}` is not a table"))?;
+        }
+        t.insert(last.to_string(), value);
+    }
+    ControllerConfig::from_toml(&table.to_string()).map_err(|e| format!("settings: {e}"))
+}
+
 /// One run of the suite with everything the figures need.
 pub struct SuiteRun {
     /// The judged record.
@@ -317,19 +360,30 @@ pub fn grid(cases: &[Case], laws: &[Law], seeds: &[u64]) -> Vec<Job> {
     jobs
 }
 
-/// Runs `jobs` in parallel on rayon's pool; `progress` is called once per finished job. A job
-/// whose scenario or controller cannot be built gives an `Err` in its place; the records come
-/// back in the jobs' order.
+/// Runs `jobs` in parallel on rayon's pool, each law with its preset changed by `settings`
+/// ([`with_settings`]); `progress` is called once per finished job. A job whose scenario or
+/// controller cannot be built gives an `Err` in its place; the records come back in the jobs'
+/// order.
 pub fn sweep(
     jobs: &[Job],
+    settings: &[String],
     duration: Option<f64>,
     progress: &(dyn Fn(&Job) + Sync),
-) -> Vec<Result<RunRecord, SimError>> {
-    jobs.par_iter()
+) -> Result<Vec<Result<RunRecord, SimError>>, String> {
+    let mut configs = Vec::new();
+    for law in Law::ALL {
+        if jobs.iter().any(|j| j.law == law) {
+            let cfg = law.config().map_err(|e| format!("{}: {e}", law.name()))?;
+            configs.push((law, with_settings(&cfg, settings)?));
+        }
+    }
+    Ok(jobs
+        .par_iter()
         .map(|j| {
-            let r = run(j.case, j.law, j.seed, None, duration).map(|r| r.record);
+            let cfg = configs.iter().find(|(l, _)| *l == j.law).map(|(_, c)| c);
+            let r = run(j.case, j.law, j.seed, cfg, duration).map(|r| r.record);
             progress(j);
             r
         })
-        .collect()
+        .collect())
 }

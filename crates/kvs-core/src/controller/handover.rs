@@ -1,0 +1,86 @@
+//! Bumpless estimator restarts: when the estimator restarts while the law runs, its new
+//! estimate can be centimetres and tens of cm/s away from the one the law was following (a
+//! target that stopped, a burst of outliers). Fed straight to the law, that jump steps the
+//! velocity command and, through DSC and RDC, the torque. Instead the law follows the new
+//! estimate plus the difference at the restart, faded out with a smoothstep over
+//! [`super::ModeConfig::handover`] seconds — the reference stays continuous in pose and
+//! velocity, and the fade's own rate is in the velocity feedforward.
+
+use nalgebra::Vector3;
+
+use crate::kvs::TargetMotion;
+use crate::so3::{rotation_exp, rotation_log};
+
+/// The difference being faded out.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(super) struct Handover {
+    /// When the fade started (s).
+    start: f64,
+    /// Old − new at the start: position (m), velocity (m/s), acceleration (m/s²).
+    dp: Vector3<f64>,
+    dv: Vector3<f64>,
+    da: Vector3<f64>,
+    /// `log(R_old R_newᵀ)` (rad, base axes) and the angular velocity difference (rad/s).
+    phi: Vector3<f64>,
+    dw: Vector3<f64>,
+    /// A fade is running.
+    active: bool,
+}
+
+impl Handover {
+    /// Starts a fade at `t` from `old` (what the law followed last tick, advanced to `t`) to
+    /// `new`.
+    pub(super) fn start(&mut self, t: f64, old: &TargetMotion, new: &TargetMotion) {
+        let phi = rotation_log(&(old.pose.rot * new.pose.rot.transpose()));
+        *self = Self {
+            start: t,
+            dp: old.pose.trans - new.pose.trans,
+            dv: old.velocity - new.velocity,
+            da: old.acceleration - new.acceleration,
+            phi,
+            dw: old.angular_velocity - new.angular_velocity,
+            active: phi
+                .iter()
+                .chain(old.pose.trans.iter())
+                .all(|x| x.is_finite()),
+        };
+    }
+
+    /// Stops any fade.
+    pub(super) fn clear(&mut self) {
+        self.active = false;
+    }
+
+    /// `m` with what remains of the difference at `t` for a fade lasting `duration` (s).
+    pub(super) fn apply(&mut self, t: f64, duration: f64, m: &TargetMotion) -> TargetMotion {
+        if !self.active {
+            return *m;
+        }
+        let x = (t - self.start) / duration;
+        if !(x < 1.0 && duration > 0.0) {
+            self.active = false;
+            return *m;
+        }
+        let x = x.max(0.0);
+        // Remaining weight w = 1 − smoothstep(x) and its rate.
+        let w = 1.0 - x * x * (3.0 - 2.0 * x);
+        let w_rate = -6.0 * x * (1.0 - x) / duration;
+        let mut out = *m;
+        out.pose.trans += self.dp * w;
+        out.velocity += self.dv * w + self.dp * w_rate;
+        out.acceleration += self.da * w;
+        out.pose.rot = rotation_exp(&(self.phi * w)) * m.pose.rot;
+        out.angular_velocity += self.dw * w + self.phi * w_rate;
+        out
+    }
+}
+
+/// `m` advanced by `dt` at its velocity and acceleration (the pose only; the orientation at
+/// its angular velocity).
+pub(super) fn advance(m: &TargetMotion, dt: f64) -> TargetMotion {
+    let mut out = *m;
+    out.pose.trans += m.velocity * dt + m.acceleration * (0.5 * dt * dt);
+    out.velocity += m.acceleration * dt;
+    out.pose.rot = rotation_exp(&(m.angular_velocity * dt)) * m.pose.rot;
+    out
+}
