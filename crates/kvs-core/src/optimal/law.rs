@@ -73,6 +73,8 @@ pub struct OptimalLaw<const N: usize> {
     fused_in_track: u32,
     /// Request failures: the target's wrist point out of reach (IK), or a singular `J_p`.
     ik_failures: u64,
+    /// When the last plan was requested (s).
+    last_request_t: f64,
 }
 
 impl OptimalConfig {
@@ -100,6 +102,7 @@ impl<const N: usize> OptimalLaw<N> {
             started: false,
             fused_in_track: 0,
             ik_failures: 0,
+            last_request_t: f64::NEG_INFINITY,
         }
     }
 
@@ -110,6 +113,7 @@ impl<const N: usize> OptimalLaw<N> {
         self.request = None;
         self.started = false;
         self.fused_in_track = 0;
+        self.last_request_t = f64::NEG_INFINITY;
     }
 
     /// Takes the request the last ticks made, if any.
@@ -270,9 +274,10 @@ impl<const N: usize> OptimalLaw<N> {
                 self.started = true;
             }
         }
-        // A plan per fused measurement only: while the estimator coasts, the previous plan runs
-        // on shifted and then the fallback law takes the planned joints (planning from the
-        // coasting prediction instead follows it out of the camera's view).
+        // A plan per fused measurement, and while the estimator coasts (a lost frame, a
+        // blackout) one per horizon from its prediction as long as the estimate is valid: the
+        // plans stay continuous instead of handing the planned joints to the fallback law,
+        // whose first command differs from the plan's by a torque step.
         // Plans start once the estimate has settled on this track: an oscillator fitted to a
         // handful of measurements can be tens of centimetres off, and a plan that acts on it
         // at full torque moves the camera away from the target.
@@ -282,7 +287,10 @@ impl<const N: usize> OptimalLaw<N> {
             _ => {}
         }
         let settled = self.fused_in_track >= self.cfg.settle_measurements.max(1);
-        if settled && matches!(est.event, Event::Fused | Event::Initialized) {
+        let horizon = self.cfg.qp.horizon as f64 * dt;
+        let coasting_due = est.is_valid() && t - self.last_request_t >= horizon - 0.5 * dt;
+        if settled && (matches!(est.event, Event::Fused | Event::Initialized) || coasting_due) {
+            self.last_request_t = t;
             self.request_plan(ctx, estimator, geom, t, q, qd, nj);
         }
         let Some(a) = self.active else {

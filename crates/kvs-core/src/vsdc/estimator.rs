@@ -292,12 +292,15 @@ impl TargetEstimator {
         if let Err(r) = self.screen(obs) {
             return Event::Rejected(r);
         }
-        let restart = match &self.anchor {
-            None => true,
-            Some(a) => {
-                obs.capture_time - a.t > self.cfg.restart_after
-                    || self.outliers >= self.cfg.max_outliers
-            }
+        // A long gap alone does not restart the filter: its prediction may still hold (a
+        // pendulum coasts well through a second without frames). The measurement after the gap
+        // is gated against the prediction, and only one that fails restarts it.
+        let (restart, after_gap) = match &self.anchor {
+            None => (true, false),
+            Some(a) => (
+                self.outliers >= self.cfg.max_outliers,
+                obs.capture_time - a.t > self.cfg.restart_after,
+            ),
         };
         if restart {
             self.initialize(obs);
@@ -359,7 +362,12 @@ impl TargetEstimator {
             d2_position: d2,
             d2_orientation: rd2,
         };
-        if d2 > self.cfg.gate {
+        if d2 > self.cfg.gate || !d2.is_finite() {
+            if after_gap {
+                // Lost and not where it was predicted: start afresh from this measurement.
+                self.initialize(obs);
+                return Event::Initialized;
+            }
             self.outliers += 1;
             return Event::Rejected(Rejection::Outlier);
         }
