@@ -93,6 +93,9 @@ pub struct ModeConfig {
     /// estimate is faded out over this long (s, ≥ 0; 0: followed at once), so the command
     /// does not step.
     pub handover: f64,
+    /// Each fused measurement's correction of the estimate is faded in over this long (s,
+    /// ≥ 0; 0: at once), so the filter's steps do not step the command.
+    pub fusion_fade: f64,
 }
 
 impl Default for ModeConfig {
@@ -114,6 +117,7 @@ impl Default for ModeConfig {
             safe_torque_fraction: 0.5,
             engage_ramp: 0.8,
             handover: 0.3,
+            fusion_fade: 0.03,
         }
     }
 }
@@ -344,6 +348,11 @@ impl ControllerConfig {
         check(
             m.engage_ramp.is_finite() && m.engage_ramp >= 0.0,
             "modes.engage_ramp",
+            "must be finite and >= 0 (s)",
+        )?;
+        check(
+            m.fusion_fade.is_finite() && m.fusion_fade >= 0.0,
+            "modes.fusion_fade",
             "must be finite and >= 0 (s)",
         )?;
         check(

@@ -1,10 +1,13 @@
-//! Bumpless estimator restarts: when the estimator restarts while the law runs, its new
+//! Bumpless estimate jumps: when the estimator restarts while the law runs, its new
 //! estimate can be centimetres and tens of cm/s away from the one the law was following (a
 //! target that stopped, a burst of outliers). Fed straight to the law, that jump steps the
 //! velocity command and, through DSC and RDC, the torque. Instead the law follows the new
 //! estimate plus the difference at the restart, faded out with a smoothstep over
 //! [`super::ModeConfig::handover`] seconds — the reference stays continuous in pose and
-//! velocity, and the fade's own rate is in the velocity feedforward.
+//! velocity, and the fade's own rate is in the velocity feedforward. Each fused measurement's
+//! correction is faded the same way over [`super::ModeConfig::fusion_fade`]: a 30 Hz filter
+//! corrects its velocity in steps, which through the velocity feedforward and DSC would step
+//! the acceleration reference.
 
 use nalgebra::Vector3;
 
@@ -23,14 +26,27 @@ pub(super) struct Handover {
     /// `log(R_old R_newᵀ)` (rad, base axes) and the angular velocity difference (rad/s).
     phi: Vector3<f64>,
     dw: Vector3<f64>,
+    /// How long the fade lasts (s).
+    duration: f64,
+    /// The fade's own rate is added to the velocity feedforward.
+    with_rate: bool,
     /// A fade is running.
     active: bool,
 }
 
 impl Handover {
-    /// Starts a fade at `t` from `old` (what the law followed last tick, advanced to `t`) to
-    /// `new`.
-    pub(super) fn start(&mut self, t: f64, old: &TargetMotion, new: &TargetMotion) {
+    /// Starts a fade over `duration` s at `t` from `old` (what the law followed last tick,
+    /// advanced to `t`) to `new`; `with_rate`: the fade's rate is part of the velocity
+    /// feedforward (for a restart's large jump; a fused measurement's few millimetres of noise
+    /// would put `1.5 Δp / duration` of noise into it).
+    pub(super) fn start(
+        &mut self,
+        t: f64,
+        duration: f64,
+        with_rate: bool,
+        old: &TargetMotion,
+        new: &TargetMotion,
+    ) {
         let phi = rotation_log(&(old.pose.rot * new.pose.rot.transpose()));
         *self = Self {
             start: t,
@@ -39,10 +55,13 @@ impl Handover {
             da: old.acceleration - new.acceleration,
             phi,
             dw: old.angular_velocity - new.angular_velocity,
-            active: phi
-                .iter()
-                .chain(old.pose.trans.iter())
-                .all(|x| x.is_finite()),
+            duration,
+            with_rate,
+            active: duration > 0.0
+                && phi
+                    .iter()
+                    .chain(old.pose.trans.iter())
+                    .all(|x| x.is_finite()),
         };
     }
 
@@ -51,11 +70,12 @@ impl Handover {
         self.active = false;
     }
 
-    /// `m` with what remains of the difference at `t` for a fade lasting `duration` (s).
-    pub(super) fn apply(&mut self, t: f64, duration: f64, m: &TargetMotion) -> TargetMotion {
+    /// `m` with what remains of the difference at `t`.
+    pub(super) fn apply(&mut self, t: f64, m: &TargetMotion) -> TargetMotion {
         if !self.active {
             return *m;
         }
+        let duration = self.duration;
         let x = (t - self.start) / duration;
         if !(x < 1.0 && duration > 0.0) {
             self.active = false;
@@ -64,7 +84,11 @@ impl Handover {
         let x = x.max(0.0);
         // Remaining weight w = 1 − smoothstep(x) and its rate.
         let w = 1.0 - x * x * (3.0 - 2.0 * x);
-        let w_rate = -6.0 * x * (1.0 - x) / duration;
+        let w_rate = if self.with_rate {
+            -6.0 * x * (1.0 - x) / duration
+        } else {
+            0.0
+        };
         let mut out = *m;
         out.pose.trans += self.dp * w;
         out.velocity += self.dv * w + self.dp * w_rate;

@@ -529,21 +529,27 @@ impl<const N: usize> Controller<N> {
             acceleration: est.acceleration,
         };
         let running = est.is_valid() && matches!(self.mode, Mode::Approach | Mode::Track);
-        if !running || self.cfg.modes.handover <= 0.0 {
+        if !running {
             self.handover.clear();
             self.last_target = None;
             return raw;
         }
-        if est.event == Event::Initialized {
+        let fade = match est.event {
+            Event::Initialized => self.cfg.modes.handover,
+            Event::Fused => self.cfg.modes.fusion_fade,
+            _ => 0.0,
+        };
+        if fade > 0.0 {
             if let Some((t0, old)) = self.last_target {
                 // Only from a target followed moments ago (not across a hold).
                 if t - t0 <= 0.05 {
-                    self.handover
-                        .start(t, &handover::advance(&old, t - t0), &raw);
+                    let restart = est.event == Event::Initialized;
+                    let old = handover::advance(&old, t - t0);
+                    self.handover.start(t, fade, restart, &old, &raw);
                 }
             }
         }
-        let followed = self.handover.apply(t, self.cfg.modes.handover, &raw);
+        let followed = self.handover.apply(t, &raw);
         self.last_target = Some((t, followed));
         followed
     }
