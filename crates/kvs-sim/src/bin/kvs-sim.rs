@@ -52,6 +52,15 @@ enum Command {
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
+    /// Prints a law's preset as TOML (a starting point for --config files).
+    Config {
+        /// The law's preset.
+        #[arg(long, default_value = "tailored", value_parser = parse_law)]
+        law: Law,
+        /// Change one setting: `--set rdc.law.kp=300` (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        settings: Vec<String>,
+    },
     /// Cases × laws × seeds in parallel on all cores; prints the table.
     Sweep {
         /// Comma-separated case names, or `all`.
@@ -379,6 +388,14 @@ fn main() -> ExitCode {
             duration,
             out,
         } => run_one(case, law, seed, config, &settings, duration, &out),
+        Command::Config { law, settings } => law
+            .config()
+            .map_err(|e| e.to_string())
+            .and_then(|c| suite::with_settings(&c, &settings))
+            .map(|c| {
+                print!("{}", c.to_toml());
+                true
+            }),
         Command::Sweep {
             cases,
             laws,

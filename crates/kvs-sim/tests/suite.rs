@@ -1,0 +1,75 @@
+//! The robustness suite's CI subset: every run must pass the suite's criteria. The full grid
+//! (15 cases × 2 laws × 12 seeds) is `kvs-sim sweep --cases all --laws tailored,optimal
+//! --seeds 1..12`; its table is in the README.
+
+use kvs_sim::suite::{grid, markdown_table, summarize, sweep, Case, Law};
+
+fn check(cases: &[Case], laws: &[Law], seeds: &[u64]) {
+    let jobs = grid(cases, laws, seeds);
+    let records: Vec<_> = sweep(&jobs, &[], None, &|_| {})
+        .unwrap()
+        .into_iter()
+        .map(|r| r.unwrap())
+        .collect();
+    println!("{}", markdown_table(&summarize(&records)));
+    let failed: Vec<_> = records
+        .iter()
+        .filter(|r| !r.ok)
+        .map(|r| {
+            format!(
+                "{} {} seed {}: {:?}",
+                r.case.name(),
+                r.law.name(),
+                r.seed,
+                r.failed
+            )
+        })
+        .collect();
+    assert!(failed.is_empty(), "{failed:#?}");
+}
+
+#[test]
+fn both_laws_pass_the_ci_cases() {
+    check(
+        &[
+            Case::Nominal,
+            Case::Camera15Hz,
+            Case::Flex8Hz,
+            Case::Offset0p6m,
+        ],
+        &[Law::Tailored, Law::Optimal],
+        &[1, 2, 3],
+    );
+}
+
+#[test]
+fn tailored_law_recovers_from_disturbances_and_an_unknown_payload() {
+    check(
+        &[Case::Payload3kg, Case::Blackout1s, Case::TargetStops],
+        &[Law::Tailored],
+        &[1, 2, 3],
+    );
+}
+
+#[test]
+fn case_names_round_trip() {
+    for c in Case::ALL {
+        assert_eq!(Case::from_name(c.name()), Some(c));
+        c.scenario(1).unwrap().validate().unwrap();
+    }
+    for l in Law::ALL {
+        assert_eq!(Law::from_name(l.name()), Some(l));
+    }
+    assert_eq!(Case::from_name("nope"), None);
+}
+
+#[test]
+fn settings_change_the_preset_and_name_bad_keys() {
+    let base = Law::Tailored.config().unwrap();
+    let cfg = kvs_sim::suite::with_settings(&base, &["modes.handover=0.5".to_string()]).unwrap();
+    assert_eq!(cfg.modes.handover, 0.5);
+    let err = kvs_sim::suite::with_settings(&base, &["modes.nope=1".to_string()]).unwrap_err();
+    assert!(err.contains("nope"), "{err}");
+    let err = kvs_sim::suite::with_settings(&base, &["modes.handover".to_string()]).unwrap_err();
+    assert!(err.contains("key=value"), "{err}");
+}
