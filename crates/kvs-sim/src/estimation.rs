@@ -7,8 +7,9 @@
 //! - **zero-order hold**: the latest delayed measurement (moved to the base frame with the camera
 //!   pose at its capture time, i.e. the best a hold can do) held until the next one;
 //! - **vision-rate Kalman filter**: a constant-velocity Kalman filter updated at each arrival as if
-//!   the measurement were taken at its arrival time (no latency compensation), its estimate held
-//!   between arrivals.
+//!   the measurement were taken at its arrival time (no latency compensation), and predicted
+//!   forward at the control rate between arrivals (what a filter that ignores the latency gives
+//!   a 1 kHz loop; holding its output instead would make it a zero-order hold).
 
 use kvs_core::nalgebra::{Matrix3, Vector3};
 use kvs_core::vsdc::{
@@ -45,7 +46,7 @@ pub struct ProbeSample {
     pub vsdc: Option<Estimate>,
     /// Zero-order hold of the latest delayed measurement.
     pub zoh: Option<Vector3<f64>>,
-    /// Constant-velocity Kalman filter at the vision rate, held.
+    /// Constant-velocity Kalman filter updated at the vision rate, predicted at the tick.
     pub vision_rate_kf: Option<Vector3<f64>>,
 }
 
@@ -144,10 +145,12 @@ impl<C: Controller<N>, const N: usize> Controller<N> for EstimatorProbe<C, N> {
                 };
                 self.kf.predict(input.t);
                 self.kf.update(&now);
-                let e = self.kf.estimate();
-                self.kf_out = e.is_valid().then_some(e.position);
             }
         }
+        // Predicted forward at the control rate between arrivals (not held).
+        self.kf.predict(input.t);
+        let e = self.kf.estimate();
+        self.kf_out = e.is_valid().then_some(e.position);
         let valid = est.is_valid().then_some(est);
         if let Some(e) = valid {
             out.estimate = Some(TargetEstimate {

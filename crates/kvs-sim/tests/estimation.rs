@@ -80,3 +80,30 @@ fn vsdc_on_the_flexible_plant_is_limited_by_the_gravity_sag_the_encoders_cannot_
         c.gain_over_kf()
     );
 }
+
+#[test]
+fn shipped_vsdc_against_fair_baselines_over_twelve_seeds() {
+    // The shipped cascade's estimator (hanging-pendulum model, 5 mm / 0.6° noise) on the
+    // flexible paper plant, against the hold and the vision-rate KF predicted at 1 kHz.
+    let base = scenario(false);
+    let cfg = kvs_core::ControllerConfig::default().vsdc;
+    let mut worst = [f64::INFINITY; 2];
+    for seed in 1..=12 {
+        let sc = kvs_sim::paper::with_seed(&base, seed);
+        let (c, _, _) = compare_estimators(&sc, sc.oracle_controller(2.0, 1.0), cfg, 1.0).unwrap();
+        println!(
+            "seed {seed}: VSDC {:.2} mm, hold {:.2} mm ({:.1}x), KF {:.2} mm ({:.1}x)",
+            c.vsdc.rms * 1e3,
+            c.zoh.rms * 1e3,
+            c.gain_over_zoh(),
+            c.vision_rate_kf.rms * 1e3,
+            c.gain_over_kf()
+        );
+        worst[0] = worst[0].min(c.gain_over_zoh());
+        worst[1] = worst[1].min(c.gain_over_kf());
+    }
+    println!("worst over 12 seeds: {:.1}x hold, {:.1}x KF", worst[0], worst[1]);
+    // Measured: at least 10.8x the hold and 7.3x the KF on every seed.
+    assert!(worst[0] >= 10.0, "worst gain over the hold {:.1}x", worst[0]);
+    assert!(worst[1] >= 3.0, "worst gain over the KF {:.1}x", worst[1]);
+}
