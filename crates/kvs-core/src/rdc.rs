@@ -222,6 +222,9 @@ pub struct Rdc<const N: usize> {
     /// Integral of `q_d − q` (rad·s).
     pub integral: SVector<f64, N>,
     clipped_last: [bool; N],
+    /// The first joints whose reference carries its own position feedback (a plan's state
+    /// feedback (13)): the PID acts on their velocity error only ([`Rdc::set_planned_joints`]).
+    planned: usize,
 }
 
 impl<const N: usize> Default for Rdc<N> {
@@ -229,6 +232,7 @@ impl<const N: usize> Default for Rdc<N> {
         Self {
             integral: SVector::zeros(),
             clipped_last: [false; N],
+            planned: 0,
         }
     }
 }
@@ -237,6 +241,13 @@ impl<const N: usize> Rdc<N> {
     /// Clears the integral.
     pub fn reset(&mut self) {
         *self = Self::default();
+    }
+
+    /// The first `joints` joints follow a reference with its own position feedback from now on
+    /// (0: none): the PID variant then adds only its velocity term there, and their integrals
+    /// are cleared — two position loops on one joint fight.
+    pub fn set_planned_joints(&mut self, joints: usize) {
+        self.planned = joints.min(N);
     }
 
     /// `q̈_d` plus the feedback term (robust or PID) as an acceleration; updates the integral.
@@ -267,7 +278,11 @@ impl<const N: usize> Rdc<N> {
                 ki,
                 integral_limit,
             } => {
-                for i in 0..N {
+                for i in 0..self.planned {
+                    self.integral[i] = 0.0;
+                    a[i] += kd * (r.qd[i] - qd[i]);
+                }
+                for i in self.planned..N {
                     let e = r.q[i] - q[i];
                     // Conditional integration: hold the integral while the joint is clipped.
                     if !self.clipped_last[i] {

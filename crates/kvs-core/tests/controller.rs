@@ -322,6 +322,20 @@ fn rdc_is_computed_torque_from_crba_and_the_coriolis_matrix() {
         let v = (refs.qd - qd) * kd + e * kp + e * (1e-3 * ki);
         let expect = invdy + m * v;
         assert!((tau - expect).norm() < 1e-8 * expect.norm().max(1.0));
+        // With the first three joints on a plan (their reference has its own position
+        // feedback), the PID adds only its velocity term there.
+        let mut rdc = Rdc::default();
+        rdc.set_planned_joints(3);
+        rdc.compute(
+            &model, &mut data, &cfg, 1e-3, &q, &qd, &refs, &limits, &mut tau,
+        );
+        let mut v_planned = v;
+        for j in 0..3 {
+            v_planned[j] = (refs.qd[j] - qd[j]) * kd;
+        }
+        let expect = invdy + m * v_planned;
+        assert!((tau - expect).norm() < 1e-8 * expect.norm().max(1.0));
+        assert!(rdc.integral.iter().take(3).all(|x| *x == 0.0));
     }
 }
 

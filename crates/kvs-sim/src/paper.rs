@@ -327,6 +327,10 @@ pub fn fig10_jacobian_config() -> ControllerConfig {
         accel_std: 1.0,
         tau: 0.3,
     };
+    // The point sensor sits at the tool point, on the target at the end: what bends the
+    // camera pose of an eye-in-hand camera a link away (the default cascade's 5 mm) does not
+    // reach it; its own 1 mm is the noise.
+    cfg.vsdc.meas_pos_std = [1e-3; 3];
     cfg
 }
 

@@ -102,8 +102,15 @@ fn shipped_vsdc_against_fair_baselines_over_twelve_seeds() {
         worst[0] = worst[0].min(c.gain_over_zoh());
         worst[1] = worst[1].min(c.gain_over_kf());
     }
-    println!("worst over 12 seeds: {:.1}x hold, {:.1}x KF", worst[0], worst[1]);
+    println!(
+        "worst over 12 seeds: {:.1}x hold, {:.1}x KF",
+        worst[0], worst[1]
+    );
     // Measured: at least 10.8x the hold and 7.3x the KF on every seed.
-    assert!(worst[0] >= 10.0, "worst gain over the hold {:.1}x", worst[0]);
+    assert!(
+        worst[0] >= 10.0,
+        "worst gain over the hold {:.1}x",
+        worst[0]
+    );
     assert!(worst[1] >= 3.0, "worst gain over the KF {:.1}x", worst[1]);
 }

@@ -289,6 +289,8 @@ impl<const N: usize> Controller<N> {
         let (plan, plan_ref) = self.plan(inp, &est, &joints, cmd.law, plan_drives, &mut cmd.qd);
         let mut ff = V::<N>::zeros();
         self.references(inp, &joints, &cmd.qd, plan_ref.as_ref(), &mut ff);
+        self.rdc
+            .set_planned_joints(plan_ref.as_ref().map_or(0, |r| r.joints));
         let mut clipping = self.rdc.compute_with_feedforward(
             &self.model,
             &mut self.data,

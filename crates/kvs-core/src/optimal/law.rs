@@ -17,6 +17,9 @@ use crate::{Data, Model};
 type V<const N: usize> = SVector<f64, N>;
 type V3 = SVector<f64, 3>;
 
+/// Bound on each joint's integral of the plan's position error (rad·s).
+const INTEGRAL_LIMIT: f64 = 0.05;
+
 /// The plan's reference for the planned joints this tick: what the DSC takes for them instead
 /// of filtering the law's command.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -75,6 +78,10 @@ pub struct OptimalLaw<const N: usize> {
     ik_failures: u64,
     /// When the last plan was requested (s).
     last_request_t: f64,
+    /// Integral of the plan's position error per planned joint (rad·s) and when it was last
+    /// advanced (s).
+    integral: V3,
+    integral_t: f64,
 }
 
 impl OptimalConfig {
@@ -103,6 +110,8 @@ impl<const N: usize> OptimalLaw<N> {
             fused_in_track: 0,
             ik_failures: 0,
             last_request_t: f64::NEG_INFINITY,
+            integral: V3::zeros(),
+            integral_t: f64::NAN,
         }
     }
 
@@ -114,6 +123,13 @@ impl<const N: usize> OptimalLaw<N> {
         self.started = false;
         self.fused_in_track = 0;
         self.last_request_t = f64::NEG_INFINITY;
+        self.integral = V3::zeros();
+        self.integral_t = f64::NAN;
+    }
+
+    fn clear_integral(&mut self) {
+        self.integral = V3::zeros();
+        self.integral_t = f64::NAN;
     }
 
     /// Takes the request the last ticks made, if any.
@@ -258,12 +274,14 @@ impl<const N: usize> OptimalLaw<N> {
     ) -> (PlanState, Option<PlanReference>) {
         let dt = ctx.plan_dt;
         let Some(nj) = planned_joints(N) else {
+            self.clear_integral();
             return (PlanState::None, None);
         };
         if !active_law {
             self.active = None;
             self.next = None;
             self.started = false;
+            self.clear_integral();
             return (PlanState::None, None);
         }
         if let Some(nx) = self.next {
@@ -294,6 +312,7 @@ impl<const N: usize> OptimalLaw<N> {
             self.request_plan(ctx, estimator, geom, t, q, qd, nj);
         }
         let Some(a) = self.active else {
+            self.clear_integral();
             let state = if self.started {
                 PlanState::Fallback
             } else {
@@ -304,6 +323,7 @@ impl<const N: usize> OptimalLaw<N> {
         if t > a.t0 + 2.0 * a.n as f64 * dt {
             // More than a period past its end: the next plan is lost; the fallback law drives.
             self.active = None;
+            self.clear_integral();
             return (PlanState::Fallback, None);
         }
         let (qb, qdb, qddb, past) = a.reference(t, dt);
@@ -315,8 +335,18 @@ impl<const N: usize> OptimalLaw<N> {
             qdd: V3::zeros(),
             qdd_ff: qddb,
         };
+        // The integral runs while a plan drives the joints (cleared otherwise, below).
+        let h = if self.integral_t.is_finite() {
+            (t - self.integral_t).clamp(0.0, 2.0 * dt)
+        } else {
+            0.0
+        };
+        self.integral_t = t;
+        let ki = self.cfg.feedback_integral;
         for j in 0..nj {
-            r.qdd[j] = qddb[j] + kp * (qb[j] - q[j]) + kd * (qdb[j] - qd[j]);
+            let e = qb[j] - q[j];
+            self.integral[j] = (self.integral[j] + e * h).clamp(-INTEGRAL_LIMIT, INTEGRAL_LIMIT);
+            r.qdd[j] = qddb[j] + kp * e + kd * (qdb[j] - qd[j]) + ki * self.integral[j];
         }
         let state = if past {
             PlanState::Shifted

@@ -208,11 +208,13 @@ fn print_record(r: &RunRecord) {
     );
 }
 
-/// Per tick: time, mode, |e_p| (mm), orientation error (°), estimate error (mm), and per joint
-/// the requested and commanded torque over the limit and the acceleration reference.
+/// Per tick: time, mode, |e_p| (mm), orientation error (°), estimate error (mm), the error the
+/// controller sees (its estimate against its tool pose, mm), and per joint
+/// the requested and commanded torque over the limit, the acceleration reference and the
+/// position tracking error `q_d − q_measured` (rad).
 fn ticks_csv(run: &suite::SuiteRun) -> String {
-    let mut s = String::from("t,mode,e_mm,e_deg,est_err_mm,in_view");
-    for p in ["req", "cmd", "qdd_ref"] {
+    let mut s = String::from("t,mode,e_mm,e_deg,est_err_mm,ctl_err_mm,in_view");
+    for p in ["req", "cmd", "qdd_ref", "qerr"] {
         for j in 1..=6 {
             s.push_str(&format!(",{p}{j}"));
         }
@@ -224,12 +226,13 @@ fn ticks_csv(run: &suite::SuiteRun) -> String {
             (e.pose.trans - r.target.pose.trans).norm() * 1e3
         });
         s.push_str(&format!(
-            "{:.3},{},{:.4},{:.4},{:.4},{}",
+            "{:.3},{},{:.4},{:.4},{:.4},{:.4},{}",
             r.t,
             r.mode,
             r.pos_error.norm() * 1e3,
             r.rot_error.to_degrees(),
             est,
+            tel.position_error.norm() * 1e3,
             u8::from(r.in_view)
         ));
         for j in 0..6 {
@@ -240,6 +243,9 @@ fn ticks_csv(run: &suite::SuiteRun) -> String {
         }
         for j in 0..6 {
             s.push_str(&format!(",{:.4}", r.qdd_ref[j]));
+        }
+        for j in 0..6 {
+            s.push_str(&format!(",{:.6}", r.q_ref[j] - r.q_meas[j]));
         }
         s.push('\n');
     }
