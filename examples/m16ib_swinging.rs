@@ -7,7 +7,7 @@
 //! writes PNG plots and an MCAP log (open it in Foxglove) to `out/`.
 //!
 //! ```text
-//! cargo run --release --example m16ib_swinging [-- --duration 8] [--out out] [--config controller.toml]
+//! cargo run --release --example m16ib_swinging [-- --duration 8] [--out out] [--config controller.toml] [--seed N]
 //! ```
 
 use std::path::Path;
@@ -21,6 +21,10 @@ use kvs::sim::{Metrics, MetricsConfig, Scenario, VisionIkPd};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut sc = Scenario::m16ib_swinging()?;
+    if let Some(s) = kvs::cli_value("--seed") {
+        // Camera noise seed s, plant (encoder) seed s + 100, as the robustness suite seeds.
+        sc = kvs::sim::paper::with_seed(&sc, s.parse()?);
+    }
     if let Some(d) = kvs::cli_value("--duration") {
         sc.duration = d.parse()?;
     }
@@ -38,6 +42,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!(
         "{} with {}: {:?}",
         log.scenario, log.controller, log.outcome
+    );
+    println!(
+        "seeds: camera noise {}, plant encoder {} (--seed N sets N and N + 100; `kvs-sim sweep` runs 12)",
+        sc.camera.seed, sc.plant.seed
     );
     println!(
         "simulated {:.1} s in {:.1} ms ({:.0}x real time)",
