@@ -20,7 +20,9 @@ pub fn plot_grid(path: &Path, summaries: &[Summary]) -> Result<(), SimError> {
     laws.dedup();
     let runs = summaries.iter().map(|s| s.runs).max().unwrap_or(1).max(1);
     let n = cases.len().max(1);
-    let root = BitMapBackend::new(path, (120 + 70 * n as u32, 460)).into_drawing_area();
+    // Horizontal bars: one row per case (top to bottom in table order), the case names on
+    // the y axis where they can be read.
+    let root = BitMapBackend::new(path, (900, 90 + 34 * n as u32)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
     let mut chart = ChartBuilder::on(&root)
         .caption(
@@ -28,45 +30,42 @@ pub fn plot_grid(path: &Path, summaries: &[Summary]) -> Result<(), SimError> {
             (FONT, 20).into_font(),
         )
         .margin(10)
-        .x_label_area_size(110)
-        .y_label_area_size(50)
-        .build_cartesian_2d(-0.5f64..n as f64 - 0.5, 0f64..runs as f64 * 1.15)
+        .x_label_area_size(40)
+        .y_label_area_size(190)
+        .build_cartesian_2d(0f64..runs as f64 * 1.18, -0.5f64..n as f64 - 0.5)
         .map_err(|e| err(&e))?;
     let labels = cases.clone();
+    let row = |ci: usize| (n - 1 - ci) as f64;
     chart
         .configure_mesh()
-        .disable_x_mesh()
-        .x_labels(n)
-        .x_label_formatter(&|x| {
-            let k = x.round();
-            if (x - k).abs() < 1e-6 && k >= 0.0 && (k as usize) < labels.len() {
-                labels[k as usize].name().to_string()
+        .disable_y_mesh()
+        .y_labels(n)
+        .y_label_formatter(&|y| {
+            let k = y.round();
+            if (y - k).abs() < 1e-6 && k >= 0.0 && (k as usize) < labels.len() {
+                labels[n - 1 - k as usize].name().to_string()
             } else {
                 String::new()
             }
         })
-        .x_label_style(
-            (FONT, 11)
-                .into_font()
-                .transform(FontTransform::Rotate90)
-                .into_text_style(&root),
-        )
-        .y_desc("seeds passed")
-        .label_style((FONT, 12).into_font())
+        .x_labels(runs.min(12) + 1)
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .x_desc("seeds passed")
+        .label_style((FONT, 13).into_font())
         .axis_desc_style((FONT, 13).into_font())
         .draw()
         .map_err(|e| err(&e))?;
-    let w = 0.8 / laws.len().max(1) as f64;
+    let h = 0.8 / laws.len().max(1) as f64;
     for (li, law) in laws.iter().enumerate() {
         let color = COLORS[li % COLORS.len()];
         let bars: Vec<_> = summaries
             .iter()
             .filter(|s| s.law == *law)
             .filter_map(|s| {
-                let ci = cases.iter().position(|c| *c == s.case)? as f64;
-                let x0 = ci - 0.4 + w * li as f64;
+                let y = row(cases.iter().position(|c| *c == s.case)?);
+                let y1 = y + 0.4 - h * li as f64;
                 Some(Rectangle::new(
-                    [(x0, 0.0), (x0 + w * 0.9, s.ok as f64)],
+                    [(0.0, y1), (s.ok as f64, y1 - h * 0.9)],
                     color.filled(),
                 ))
             })
@@ -79,7 +78,7 @@ pub fn plot_grid(path: &Path, summaries: &[Summary]) -> Result<(), SimError> {
     }
     chart
         .draw_series(DashedLineSeries::new(
-            [(-0.5, runs as f64), (n as f64 - 0.5, runs as f64)],
+            [(runs as f64, -0.5), (runs as f64, n as f64 - 0.5)],
             6,
             4,
             ShapeStyle::from(&BLACK).stroke_width(1),
