@@ -13,10 +13,13 @@ use nalgebra::Vector3;
 
 use crate::kvs::TargetMotion;
 use crate::so3::{rotation_exp, rotation_log};
+use crate::vsdc::TargetSample;
 
-/// The difference being faded out.
+/// The difference being faded out: what the controller adds to the estimate the laws follow
+/// (and the optimal law's predicted targets) while a restart's or a fused measurement's jump
+/// fades.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub(super) struct Handover {
+pub struct Handover {
     /// When the fade started (s).
     start: f64,
     /// Old − new at the start: position (m), velocity (m/s), acceleration (m/s²).
@@ -70,24 +73,28 @@ impl Handover {
         self.active = false;
     }
 
-    /// `m` with what remains of the difference at `t`.
-    pub(super) fn apply(&mut self, t: f64, m: &TargetMotion) -> TargetMotion {
-        if !self.active {
-            return *m;
-        }
+    /// The remaining weight `w = 1 − smoothstep` and its rate at `t`; `None` outside the fade.
+    fn weight(&self, t: f64) -> Option<(f64, f64)> {
         let duration = self.duration;
         let x = (t - self.start) / duration;
-        if !(x < 1.0 && duration > 0.0) {
-            self.active = false;
-            return *m;
+        if !(self.active && x < 1.0 && duration > 0.0) {
+            return None;
         }
         let x = x.max(0.0);
-        // Remaining weight w = 1 − smoothstep(x) and its rate.
         let w = 1.0 - x * x * (3.0 - 2.0 * x);
         let w_rate = if self.with_rate {
             -6.0 * x * (1.0 - x) / duration
         } else {
             0.0
+        };
+        Some((w, w_rate))
+    }
+
+    /// `m` with what remains of the difference at `t`.
+    pub(super) fn apply(&mut self, t: f64, m: &TargetMotion) -> TargetMotion {
+        let Some((w, w_rate)) = self.weight(t) else {
+            self.active = false;
+            return *m;
         };
         let mut out = *m;
         out.pose.trans += self.dp * w;
@@ -96,6 +103,19 @@ impl Handover {
         out.pose.rot = rotation_exp(&(self.phi * w)) * m.pose.rot;
         out.angular_velocity += self.dw * w + self.phi * w_rate;
         out
+    }
+
+    /// A predicted target sample (at its own time) with what will remain of the difference
+    /// then: the optimal law plans against the same continuous target the other laws follow.
+    pub fn apply_sample(&self, s: &mut TargetSample) {
+        let Some((w, w_rate)) = self.weight(s.t) else {
+            return;
+        };
+        s.position += self.dp * w;
+        s.velocity += self.dv * w + self.dp * w_rate;
+        s.acceleration += self.da * w;
+        s.rotation = rotation_exp(&(self.phi * w)) * s.rotation;
+        s.angular_velocity += self.dw * w + self.phi * w_rate;
     }
 }
 

@@ -51,6 +51,7 @@ pub use config::{
     ControllerConfig, ControllerError, Law, LimitConfig, ModeConfig, EYE_IN_HAND_POS_STD,
     EYE_IN_HAND_ROT_STD,
 };
+pub use handover::Handover;
 pub use io::{Fault, FaultCounts, Input, Output, Telemetry};
 pub use modes::{ActiveLaw, Mode};
 
@@ -647,6 +648,7 @@ impl<const N: usize> Controller<N> {
             velocity_limits: &self.velocity_limits,
             plan_dt: self.cfg.dt,
             engage_ramp: self.cfg.modes.engage_ramp,
+            fade: &self.handover,
         };
         let active = active == ActiveLaw::Optimal;
         if active {

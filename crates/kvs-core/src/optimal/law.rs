@@ -54,6 +54,9 @@ pub struct TickContext<'a, const N: usize> {
     pub plan_dt: f64,
     /// The engagement ramp (s) ([`crate::controller::ModeConfig::engage_ramp`]).
     pub engage_ramp: f64,
+    /// The fade of the estimate's last jump ([`crate::controller::Handover`]), applied to the
+    /// predicted targets so that a plan does not step where the estimate did.
+    pub fade: &'a crate::controller::Handover,
 }
 
 /// The optimal law's state in the controller: its requests and replies, the running and the
@@ -388,6 +391,9 @@ impl<const N: usize> OptimalLaw<N> {
         let offset = ((t0 - t) / dt).round().max(0.0) as usize;
         let m = (offset + n + 1).min(self.samples.len());
         estimator.predict_trajectory(dt, &mut self.samples[..m]);
+        for smp in &mut self.samples[..m] {
+            ctx.fade.apply_sample(smp);
+        }
         let mut req = PlanRequest {
             id: self.next_id,
             t0,
