@@ -93,6 +93,10 @@ pub struct ModeConfig {
     /// estimate is faded out over this long (s, ≥ 0; 0: followed at once), so the command
     /// does not step.
     pub handover: f64,
+    /// Re-acquiring the target after a hold (vision lost, then seen again), the law is blended
+    /// in over at least this long (s, ≥ 0), even when `engage_ramp` is 0: the arm has stopped
+    /// and the target has moved on.
+    pub reacquire_ramp: f64,
     /// Each fused measurement's correction of the estimate is faded in over this long (s,
     /// ≥ 0; 0: at once), so the filter's steps do not step the command.
     pub fusion_fade: f64,
@@ -117,6 +121,7 @@ impl Default for ModeConfig {
             safe_torque_fraction: 0.5,
             engage_ramp: 0.8,
             handover: 0.3,
+            reacquire_ramp: 0.3,
             fusion_fade: 0.03,
         }
     }
@@ -353,6 +358,11 @@ impl ControllerConfig {
         check(
             m.fusion_fade.is_finite() && m.fusion_fade >= 0.0,
             "modes.fusion_fade",
+            "must be finite and >= 0 (s)",
+        )?;
+        check(
+            m.reacquire_ramp.is_finite() && m.reacquire_ramp >= 0.0,
+            "modes.reacquire_ramp",
             "must be finite and >= 0 (s)",
         )?;
         check(

@@ -94,6 +94,8 @@ pub struct Controller<const N: usize> {
     bad_joint_ticks: u64,
     ticks: u64,
     engaged_at: f64,
+    /// The ramp of the current engagement (s): the engagement's or the re-acquisition's.
+    ramp: f64,
     /// A measurement that arrived on a tick with bad joint data, for the next good tick.
     pending_vision: Option<CameraObservation>,
     vision_superseded: u64,
@@ -161,6 +163,7 @@ impl<const N: usize> Controller<N> {
             bad_joint_ticks: 0,
             ticks: 0,
             engaged_at: f64::NEG_INFINITY,
+            ramp: cfg.modes.engage_ramp,
             pending_vision: None,
             vision_superseded: 0,
             faults: FaultCounts::default(),
@@ -568,6 +571,16 @@ impl<const N: usize> Controller<N> {
         } else {
             if next == Mode::Approach && matches!(from, Mode::Idle | Mode::Hold) {
                 self.engaged_at = t;
+                // Re-acquiring after a hold ramps in at least as gently as a re-engagement
+                // ([`ModeConfig::reacquire_ramp`]).
+                self.ramp = if from == Mode::Hold {
+                    self.cfg
+                        .modes
+                        .engage_ramp
+                        .max(self.cfg.modes.reacquire_ramp)
+                } else {
+                    self.cfg.modes.engage_ramp
+                };
             }
             self.mode = next;
         }
@@ -600,7 +613,7 @@ impl<const N: usize> Controller<N> {
         if law == ActiveLaw::Hold {
             qd = hold;
         } else {
-            qd = modes::engage_blend(&m, inp.t - self.engaged_at, &qd, &hold);
+            qd = modes::engage_blend(self.ramp, inp.t - self.engaged_at, &qd, &hold);
         }
         if !qd.iter().all(|x| x.is_finite()) {
             // A degenerate estimate must not reach the motors: hold instead.
@@ -648,6 +661,7 @@ impl<const N: usize> Controller<N> {
             velocity_limits: &self.velocity_limits,
             plan_dt: self.cfg.dt,
             engage_ramp: self.cfg.modes.engage_ramp,
+            takeover_ramp: self.cfg.modes.reacquire_ramp,
             fade: &self.handover,
         };
         let active = active == ActiveLaw::Optimal;
@@ -657,6 +671,7 @@ impl<const N: usize> Controller<N> {
                 &mut self.data,
                 &self.dsc,
                 plan_drives,
+                inp.t,
                 joints.dt,
                 &inp.q,
                 &inp.qd,

@@ -105,16 +105,16 @@ pub(super) fn hold_point<const N: usize>(
     q_hold
 }
 
-/// The law's command blended in from the hold law over `engage_ramp` after engagement with a
-/// smoothstep, so the velocity reference does not step.
+/// The law's command blended in from the hold law over `ramp` seconds after engagement (or
+/// re-acquisition) with a smoothstep, so the velocity reference does not step.
 pub(super) fn engage_blend<const N: usize>(
-    m: &ModeConfig,
+    ramp: f64,
     since_engaged: f64,
     law: &SVector<f64, N>,
     hold: &SVector<f64, N>,
 ) -> SVector<f64, N> {
-    if m.engage_ramp > 0.0 && since_engaged < m.engage_ramp {
-        let x = (since_engaged / m.engage_ramp).clamp(0.0, 1.0);
+    if ramp > 0.0 && since_engaged < ramp {
+        let x = (since_engaged / ramp).clamp(0.0, 1.0);
         let b = x * x * (3.0 - 2.0 * x);
         law * b + hold * (1.0 - b)
     } else {

@@ -54,6 +54,10 @@ pub struct TickContext<'a, const N: usize> {
     pub plan_dt: f64,
     /// The engagement ramp (s) ([`crate::controller::ModeConfig::engage_ramp`]).
     pub engage_ramp: f64,
+    /// The ramp of a plan taking the joints back (after a hold, a fallback or a pending
+    /// restart; not the engagement's first plan) (s)
+    /// ([`crate::controller::ModeConfig::reacquire_ramp`]).
+    pub takeover_ramp: f64,
     /// The fade of the estimate's last jump ([`crate::controller::Handover`]), applied to the
     /// predicted targets so that a plan does not step where the estimate did.
     pub fade: &'a crate::controller::Handover,
@@ -85,6 +89,14 @@ pub struct OptimalLaw<const N: usize> {
     /// advanced (s).
     integral: V3,
     integral_t: f64,
+    /// A plan has run since construction or reset (the first one is not ramped).
+    ever_planned: bool,
+    /// When the running plan took the joints back from another law (s).
+    takeover_t: f64,
+    /// A plan drove the planned joints last tick, and when a plan last handed them to the
+    /// fallback law (s).
+    plan_drove: bool,
+    fallback_t: f64,
 }
 
 impl OptimalConfig {
@@ -115,6 +127,10 @@ impl<const N: usize> OptimalLaw<N> {
             last_request_t: f64::NEG_INFINITY,
             integral: V3::zeros(),
             integral_t: f64::NAN,
+            ever_planned: false,
+            takeover_t: f64::NEG_INFINITY,
+            plan_drove: false,
+            fallback_t: f64::NEG_INFINITY,
         }
     }
 
@@ -128,6 +144,10 @@ impl<const N: usize> OptimalLaw<N> {
         self.last_request_t = f64::NEG_INFINITY;
         self.integral = V3::zeros();
         self.integral_t = f64::NAN;
+        self.ever_planned = false;
+        self.takeover_t = f64::NEG_INFINITY;
+        self.plan_drove = false;
+        self.fallback_t = f64::NEG_INFINITY;
     }
 
     fn clear_integral(&mut self) {
@@ -185,17 +205,32 @@ impl<const N: usize> OptimalLaw<N> {
     /// the planned joints. Without it the handover to the fallback law is a velocity step,
     /// which the DSC turns into a torque spike. `plan_drives`: [`Self::drives_arm`] this tick;
     /// `dsc`: the references before this tick's DSC step; `dt`: the tick's interval (s).
+    /// When a plan hands the planned joints to the fallback law, their acceleration bound is
+    /// ramped up from zero over [`TickContext::takeover_ramp`] (the fallback's first command is
+    /// a catch-up that would otherwise step the torque within one tick).
     pub fn bound_accelerations(
-        &self,
+        &mut self,
         ctx: &TickContext<'_, N>,
         data: &mut Data<N>,
         dsc: &Dsc<N>,
         plan_drives: bool,
+        t: f64,
         dt: f64,
         q: &V<N>,
         qd: &V<N>,
         qd_cmd: &mut V<N>,
     ) {
+        if self.plan_drove && !plan_drives {
+            self.fallback_t = t;
+        }
+        self.plan_drove = plan_drives;
+        let since = t - self.fallback_t;
+        let handover = if ctx.takeover_ramp > 0.0 && since < ctx.takeover_ramp {
+            let x = (since / ctx.takeover_ramp).clamp(0.0, 1.0);
+            x * x * (3.0 - 2.0 * x)
+        } else {
+            1.0
+        };
         let planned = planned_joints(N).unwrap_or(0);
         // While the first plan is pending: rest, or approach with the fallback law under the
         // torque bound below (`approach_while_settling`, with an engagement ramp only).
@@ -229,7 +264,8 @@ impl<const N: usize> OptimalLaw<N> {
         // Per joint first: the joint's own inertia and gravity.
         for j in first..N {
             let budget = (frac(j) * ctx.torque_limits[j] - g[j].abs()).max(0.0);
-            let acc = budget / mass[(j, j)].max(1e-9);
+            let ramp = if j < planned { handover } else { 1.0 };
+            let acc = ramp * budget / mass[(j, j)].max(1e-9);
             let dv = acc * dt / a;
             qd_cmd[j] = qd_cmd[j].clamp(dsc.qd[j] - dv, dsc.qd[j] + dv);
         }
@@ -289,6 +325,10 @@ impl<const N: usize> OptimalLaw<N> {
         }
         if let Some(nx) = self.next {
             if nx.t0 <= t + 0.5 * dt {
+                if self.active.is_none() && self.ever_planned {
+                    self.takeover_t = t;
+                }
+                self.ever_planned = true;
                 self.active = Some(nx);
                 self.next = None;
                 self.applied += 1;
@@ -350,6 +390,17 @@ impl<const N: usize> OptimalLaw<N> {
             let e = qb[j] - q[j];
             self.integral[j] = (self.integral[j] + e * h).clamp(-INTEGRAL_LIMIT, INTEGRAL_LIMIT);
             r.qdd[j] = qddb[j] + kp * e + kd * (qdb[j] - qd[j]) + ki * self.integral[j];
+        }
+        // Taking the joints back from another law, the plan's accelerations are ramped in
+        // (smoothstep): its first plan asks for a catch-up at the torque budget, which would
+        // step the torque from what the other law was giving.
+        let ramp = ctx.takeover_ramp;
+        let since = t - self.takeover_t;
+        if ramp > 0.0 && since < ramp {
+            let x = (since / ramp).clamp(0.0, 1.0);
+            let b = x * x * (3.0 - 2.0 * x);
+            r.qdd *= b;
+            r.qdd_ff *= b;
         }
         let state = if past {
             PlanState::Shifted
