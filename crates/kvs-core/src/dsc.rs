@@ -19,19 +19,19 @@ pub struct DscConfig {
     pub time_constant: f64,
     /// Largest `|q_d − q|` per joint (rad) before `q_d` is dragged along with `q`; > 0.
     pub max_deviation: f64,
-    /// Largest change of the acceleration reference per second, per joint (rad/s³), > 0
-    /// (infinite: off). A jump of the command (an estimate that jumps, a target that stops)
+    /// Largest change of the acceleration reference per second, per joint (rad/s³), ≥ 0
+    /// (0: no bound, the default). A jump of the command (an estimate that jumps, a target that stops)
     /// then ramps `q̈_d` instead of stepping it, so the computed torque cannot step with it.
     pub max_jerk: f64,
 }
 
 impl Default for DscConfig {
-    /// τ = 15 ms, 0.1 rad, no jerk limit.
+    /// τ = 15 ms, 0.1 rad, no jerk bound.
     fn default() -> Self {
         Self {
             time_constant: 0.015,
             max_deviation: 0.1,
-            max_jerk: f64::INFINITY,
+            max_jerk: 0.0,
         }
     }
 }
@@ -46,10 +46,10 @@ impl DscConfig {
                 reason: "must be finite and > 0 (s)",
             });
         }
-        if !(self.max_jerk > 0.0) {
+        if !(self.max_jerk.is_finite() && self.max_jerk >= 0.0) {
             return Err(crate::kvs::LawError {
                 field: "dsc.max_jerk",
-                reason: "must be > 0 (rad/s^3; inf: off)",
+                reason: "must be finite and >= 0 (rad/s^3; 0: no bound)",
             });
         }
         if !ok(self.max_deviation) {
@@ -151,14 +151,21 @@ impl<const N: usize> Dsc<N> {
         // consistent from tick to tick (the closed-form derivative `(q̇_d − z)/τ` at either end of
         // the tick differs from it by O(Δt/τ) when the command moves); its change per tick is
         // bounded by the jerk limit, and the velocity follows the bounded acceleration.
-        let dqdd = cfg.max_jerk * dt;
-        for i in 0..N {
-            let qdd = (z[i] - z_old[i]) / h;
-            let lim = qdd.clamp(self.qdd[i] - dqdd, self.qdd[i] + dqdd);
-            if lim != qdd {
-                z[i] = z_old[i] + lim * h;
+        if cfg.max_jerk > 0.0 {
+            let dqdd = cfg.max_jerk * dt;
+            for i in 0..N {
+                let qdd = (z[i] - z_old[i]) / h;
+                // max/min, not clamp: a non-finite state must not panic here.
+                let lim = qdd.max(self.qdd[i] - dqdd).min(self.qdd[i] + dqdd);
+                if lim != qdd && lim.is_finite() {
+                    z[i] = z_old[i] + lim * h;
+                    self.qdd[i] = lim;
+                } else {
+                    self.qdd[i] = qdd;
+                }
             }
-            self.qdd[i] = lim;
+        } else {
+            self.qdd = (z - z_old) / h;
         }
         self.q += (z_old + z) * (0.5 * dt);
         self.qd = z;

@@ -11,9 +11,11 @@
 
 use nalgebra::Vector3;
 
+use super::ModeConfig;
 use crate::kvs::TargetMotion;
 use crate::so3::{rotation_exp, rotation_log};
 use crate::vsdc::TargetSample;
+use crate::vsdc::{Estimate, Event};
 
 /// The difference being faded out: what the controller adds to the estimate the laws follow
 /// (and the optimal law's predicted targets) while a restart's or a fused measurement's jump
@@ -127,4 +129,59 @@ pub(super) fn advance(m: &TargetMotion, dt: f64) -> TargetMotion {
     out.velocity += m.acceleration * dt;
     out.pose.rot = rotation_exp(&(m.angular_velocity * dt)) * m.pose.rot;
     out
+}
+
+/// The target the laws follow: the estimate, with its jumps faded while a law runs.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(super) struct Follower {
+    /// The running fade.
+    pub(super) fade: Handover,
+    /// The target followed last tick (before the lead), and when.
+    last: Option<(f64, TargetMotion)>,
+}
+
+impl Follower {
+    /// Forgets the fade and the last target.
+    pub(super) fn clear(&mut self) {
+        self.fade.clear();
+        self.last = None;
+    }
+
+    /// The target to follow at `t` from this tick's estimate; `running`: a law runs (Approach
+    /// or Track). A restart's jump fades over `modes.handover`, a fused measurement's over
+    /// `modes.fusion_fade`.
+    pub(super) fn follow(
+        &mut self,
+        t: f64,
+        est: &Estimate,
+        running: bool,
+        modes: &ModeConfig,
+    ) -> TargetMotion {
+        let raw = TargetMotion {
+            pose: est.pose(),
+            velocity: est.velocity,
+            angular_velocity: est.angular_velocity,
+            acceleration: est.acceleration,
+        };
+        if !(running && est.is_valid()) {
+            self.clear();
+            return raw;
+        }
+        let duration = match est.event {
+            Event::Initialized => modes.handover,
+            Event::Fused => modes.fusion_fade,
+            _ => 0.0,
+        };
+        if duration > 0.0 {
+            // Only from a target followed moments ago (not across a hold).
+            if let Some((t0, old)) = self.last.filter(|(t0, _)| t - t0 <= 0.05) {
+                let restart = est.event == Event::Initialized;
+                let old = advance(&old, t - t0);
+                self.fade.start(t, duration, restart, &old, &raw);
+            }
+        }
+        let followed = self.fade.apply(t, &raw);
+        self.last = Some((t, followed));
+        followed
+    }
 }

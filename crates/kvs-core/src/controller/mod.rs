@@ -106,10 +106,8 @@ pub struct Controller<const N: usize> {
     last_out: Output<N>,
     /// The last tick's joint-sample age (s).
     joint_age: f64,
-    /// The fade of an estimator restart's jump ([`ModeConfig::handover`]).
-    handover: handover::Handover,
-    /// The target the law followed last tick (before the lead), and when.
-    last_target: Option<(f64, TargetMotion)>,
+    /// The estimate the laws follow, with its jumps faded ([`ModeConfig::handover`]).
+    follower: handover::Follower,
 }
 
 /// The joint-data check of one tick.
@@ -170,8 +168,7 @@ impl<const N: usize> Controller<N> {
             last_good_t: f64::NEG_INFINITY,
             last_out: Output::default(),
             joint_age: f64::INFINITY,
-            handover: handover::Handover::default(),
-            last_target: None,
+            follower: handover::Follower::default(),
         })
     }
 
@@ -235,8 +232,7 @@ impl<const N: usize> Controller<N> {
         self.last_stamp = f64::NEG_INFINITY;
         self.pending_vision = None;
         self.last_good_t = f64::NEG_INFINITY;
-        self.handover.clear();
-        self.last_target = None;
+        self.follower.clear();
         #[cfg(feature = "qp")]
         if let LawState::Optimal { law, .. } = &mut self.law {
             law.reset();
@@ -279,7 +275,11 @@ impl<const N: usize> Controller<N> {
             (Vector3::zeros(), 0.0)
         };
         self.step_mode(inp.t, valid, pos_err.norm());
-        let target = self.followed_target(inp.t, &est).ahead(self.cfg.lead);
+        let running = matches!(self.mode, Mode::Approach | Mode::Track);
+        let target = self
+            .follower
+            .follow(inp.t, &est, running, &self.cfg.modes)
+            .ahead(self.cfg.lead);
         let plan_drives = self.plan_drives_arm(inp.t);
         let mut cmd = self.command(inp, &target, plan_drives);
         let qd_kvs = cmd.qd;
@@ -525,41 +525,6 @@ impl<const N: usize> Controller<N> {
         }
     }
 
-    /// The target the law follows: the estimate, with the jump of an estimator restart faded
-    /// out while the law runs ([`handover`]).
-    fn followed_target(&mut self, t: f64, est: &Estimate) -> TargetMotion {
-        let raw = TargetMotion {
-            pose: est.pose(),
-            velocity: est.velocity,
-            angular_velocity: est.angular_velocity,
-            acceleration: est.acceleration,
-        };
-        let running = est.is_valid() && matches!(self.mode, Mode::Approach | Mode::Track);
-        if !running {
-            self.handover.clear();
-            self.last_target = None;
-            return raw;
-        }
-        let fade = match est.event {
-            Event::Initialized => self.cfg.modes.handover,
-            Event::Fused => self.cfg.modes.fusion_fade,
-            _ => 0.0,
-        };
-        if fade > 0.0 {
-            if let Some((t0, old)) = self.last_target {
-                // Only from a target followed moments ago (not across a hold).
-                if t - t0 <= 0.05 {
-                    let restart = est.event == Event::Initialized;
-                    let old = handover::advance(&old, t - t0);
-                    self.handover.start(t, fade, restart, &old, &raw);
-                }
-            }
-        }
-        let followed = self.handover.apply(t, &raw);
-        self.last_target = Some((t, followed));
-        followed
-    }
-
     /// The mode machine on this tick's estimate validity and tool-to-target distance (m).
     fn step_mode(&mut self, t: f64, valid: bool, dist: f64) {
         let from = self.mode;
@@ -662,7 +627,7 @@ impl<const N: usize> Controller<N> {
             plan_dt: self.cfg.dt,
             engage_ramp: self.cfg.modes.engage_ramp,
             takeover_ramp: self.cfg.modes.reacquire_ramp,
-            fade: &self.handover,
+            fade: &self.follower.fade,
         };
         let active = active == ActiveLaw::Optimal;
         if active {
