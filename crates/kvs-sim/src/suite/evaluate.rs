@@ -109,7 +109,8 @@ pub fn evaluate(
         .iter()
         .position(|x| x.t >= engaged_at && x.pos_error.norm() < c.threshold);
     let time_to_5mm = conv.map_or(f64::NAN, |k| r[k].t - engaged_at);
-    if !(time_to_5mm <= case.converge_deadline()) {
+    // NaN (never converged) fails too.
+    if time_to_5mm.is_nan() || time_to_5mm > case.converge_deadline() {
         failed.push("converge");
     }
     // The steady-state window: from `settle` after engagement, without the disturbance and
@@ -130,10 +131,10 @@ pub fn evaluate(
     let nf = n.max(1) as f64;
     let (rms_p, rms_r) = ((sp / nf).sqrt(), (so / nf).sqrt());
     let (bound_p, bound_r) = case.steady_bounds();
-    if n == 0 || !(rms_p <= bound_p) {
+    if n == 0 || rms_p.is_nan() || rms_p > bound_p {
         failed.push("steady_position");
     }
-    if n == 0 || !(rms_r <= bound_r) {
+    if n == 0 || rms_r.is_nan() || rms_r > bound_r {
         failed.push("steady_orientation");
     }
     // In view from convergence on (the disturbance window excepted).

@@ -263,7 +263,7 @@ pub fn with_settings(
     settings: &[String],
 ) -> Result<ControllerConfig, String> {
     if settings.is_empty() {
-        return Ok(cfg.clone());
+        return Ok(*cfg);
     }
     let mut table: toml::Table = cfg
         .to_toml()
@@ -319,7 +319,7 @@ pub fn run(
         sc.duration = d;
     }
     let cfg = match cfg {
-        Some(c) => c.clone(),
+        Some(c) => *c,
         None => law.config()?,
     };
     let mut ctl = KvsController::new(&sc.model, sc.camera.mount, &cfg)
