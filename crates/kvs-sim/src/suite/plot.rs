@@ -5,7 +5,7 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use super::Summary;
-use crate::plot::{register_font, COLORS, FONT};
+use crate::plot::{draw_legend, register_font, COLORS, FONT};
 use crate::SimError;
 
 /// Draws the passed-seed counts of `summaries` (one group of bars per case, one bar per law)
@@ -84,14 +84,7 @@ pub fn plot_grid(path: &Path, summaries: &[Summary]) -> Result<(), SimError> {
             ShapeStyle::from(&BLACK).stroke_width(1),
         ))
         .map_err(|e| err(&e))?;
-    chart
-        .configure_series_labels()
-        .label_font((FONT, 12).into_font())
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
-        .map_err(|e| err(&e))?;
+    draw_legend(&mut chart).map_err(|e| err(&e))?;
     root.present().map_err(|e| err(&e))?;
     Ok(())
 }
