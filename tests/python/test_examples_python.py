@@ -43,7 +43,10 @@ def test_fig7(tmp_path):
 def test_fig8(tmp_path):
     text = run("fig8_saturation.py", tmp_path)
     clipped = float(re.search(r"fig8 gains: clipped ([0-9.]+) s", text).group(1))
-    assert clipped > 1.0
+    tuned = float(re.search(r"fig6 gains: clipped ([0-9.]+) s", text).group(1))
+    # As the Rust Fig. 8 test over six seeds: saturated > 0.3 s, > 10x the tuned preset.
+    assert clipped > 0.3
+    assert clipped > 10 * tuned
     assert (tmp_path / "py_fig8.png").exists()
 
 
