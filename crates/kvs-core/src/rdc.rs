@@ -13,7 +13,7 @@ use nalgebra::SVector;
 
 use crate::data::Data;
 use crate::dsc::Dsc;
-use crate::dynamics::{rnea, rnea_rigid};
+use crate::dynamics::{coriolis_matrix, crba, friction, gravity, rnea, rnea_rigid};
 use crate::kvs::LawError;
 use crate::model::Model;
 
@@ -60,6 +60,12 @@ pub struct RdcConfig {
     /// sum per joint ([`Rdc::compute_with_feedforward`]): the feedforward (the references'
     /// acceleration, the optimal law's plan) keeps priority and the feedback its direction.
     pub feedback_headroom: bool,
+    /// Gain of a generalized-momentum disturbance observer (1/s, ≥ 0; 0: off): it estimates
+    /// the joint torques the model does not explain — an unknown payload, heavier links,
+    /// friction errors — from `M(q) q̇` and the torque sent, as a first-order filter of this
+    /// bandwidth, and the command subtracts the estimate. Costs a mass and a Coriolis matrix
+    /// per tick.
+    pub disturbance_observer: f64,
 }
 
 impl Default for RdcConfig {
@@ -74,6 +80,7 @@ impl Default for RdcConfig {
             friction: true,
             torque_fraction: 1.0,
             feedback_headroom: false,
+            disturbance_observer: 0.0,
         }
     }
 }
@@ -95,6 +102,12 @@ impl RdcConfig {
             return Err(LawError {
                 field: "rdc.law",
                 reason: "gains and widths must be finite and >= 0",
+            });
+        }
+        if !(self.disturbance_observer.is_finite() && self.disturbance_observer >= 0.0) {
+            return Err(LawError {
+                field: "rdc.disturbance_observer",
+                reason: "must be finite and >= 0 (1/s)",
             });
         }
         if !(self.torque_fraction > 0.0 && self.torque_fraction <= 1.0) {
@@ -225,6 +238,34 @@ pub struct Rdc<const N: usize> {
     /// The first joints whose reference carries its own position feedback (a plan's state
     /// feedback (13)): the PID acts on their velocity error only ([`Rdc::set_planned_joints`]).
     planned: usize,
+    /// The disturbance observer ([`RdcConfig::disturbance_observer`]).
+    observer: Observer<N>,
+}
+
+/// The generalized-momentum observer's state: `r = K (p − p₀ − ∫ (τ − F + Cᵀq̇ − G + r))`,
+/// `p = M(q) q̇`, which follows the unmodelled joint torque through a first-order filter of
+/// bandwidth `K`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Observer<const N: usize> {
+    p0: SVector<f64, N>,
+    integral: SVector<f64, N>,
+    /// The estimate of the unmodelled torque (N·m).
+    r: SVector<f64, N>,
+    /// The torque sent last tick (after the limits).
+    last_tau: SVector<f64, N>,
+    started: bool,
+}
+
+impl<const N: usize> Default for Observer<N> {
+    fn default() -> Self {
+        Self {
+            p0: SVector::zeros(),
+            integral: SVector::zeros(),
+            r: SVector::zeros(),
+            last_tau: SVector::zeros(),
+            started: false,
+        }
+    }
 }
 
 impl<const N: usize> Default for Rdc<N> {
@@ -233,6 +274,7 @@ impl<const N: usize> Default for Rdc<N> {
             integral: SVector::zeros(),
             clipped_last: [false; N],
             planned: 0,
+            observer: Observer::default(),
         }
     }
 }
@@ -248,6 +290,63 @@ impl<const N: usize> Rdc<N> {
     /// are cleared — two position loops on one joint fight.
     pub fn set_planned_joints(&mut self, joints: usize) {
         self.planned = joints.min(N);
+    }
+
+    /// The disturbance observer's estimate of the unmodelled joint torque (N·m; zero when off).
+    pub fn disturbance(&self) -> &SVector<f64, N> {
+        &self.observer.r
+    }
+
+    /// One step of the disturbance observer at the measured state, with last tick's torque.
+    fn observe(
+        &mut self,
+        model: &Model<N>,
+        data: &mut Data<N>,
+        cfg: &RdcConfig,
+        dt: f64,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        limits: &[f64; N],
+    ) {
+        let k = cfg.disturbance_observer;
+        let p = *crba(model, data, q) * qd;
+        let o = &mut self.observer;
+        if !o.started || !p.iter().all(|x| x.is_finite()) {
+            *o = Observer {
+                p0: if p.iter().all(|x| x.is_finite()) {
+                    p
+                } else {
+                    SVector::zeros()
+                },
+                started: p.iter().all(|x| x.is_finite()),
+                last_tau: o.last_tau,
+                ..Observer::default()
+            };
+            return;
+        }
+        let ct_qd = coriolis_matrix(model, data, q, qd).transpose() * qd;
+        let g = *gravity(model, data, q);
+        let f = if cfg.friction {
+            friction(model, qd)
+        } else {
+            SVector::zeros()
+        };
+        o.integral += (o.last_tau - f + ct_qd - g + o.r) * dt;
+        o.r = (p - o.p0 - o.integral) * k;
+        for i in 0..N {
+            // Never more than the joint's torque limit: the observer sees the plant through
+            // the model, and a fault must not make it command beyond what the drive has.
+            let lim = if limits[i].is_finite() {
+                limits[i]
+            } else {
+                0.0
+            };
+            o.r[i] = if o.r[i].is_finite() {
+                o.r[i].clamp(-lim, lim)
+            } else {
+                0.0
+            };
+        }
     }
 
     /// `q̈_d` plus the feedback term (robust or PID) as an acceleration; updates the integral.
@@ -337,13 +436,20 @@ impl<const N: usize> Rdc<N> {
         limits: &[f64; N],
         tau: &mut SVector<f64, N>,
     ) -> Clipping<N> {
+        if cfg.disturbance_observer > 0.0 {
+            self.observe(model, data, cfg, dt, q, qd, limits);
+        }
         let a = self.feedback_acceleration(cfg, dt, q, qd, r);
+        // The observed disturbance is compensated with the model's torque (part of the
+        // feedforward: the headroom scaling does not throttle it).
+        let dist = self.observer.r;
         let torque = |data: &mut Data<N>, acc: &SVector<f64, N>| {
-            if cfg.friction {
+            let t = if cfg.friction {
                 *rnea(model, data, q, qd, acc)
             } else {
                 *rnea_rigid(model, data, q, qd, acc)
-            }
+            };
+            t - dist
         };
         *tau = torque(data, &a);
         let mut scale = 1.0;
@@ -355,6 +461,7 @@ impl<const N: usize> Rdc<N> {
         }
         let mut rep = clip_torque(tau, limits, cfg.torque_fraction);
         rep.feedback_scale = scale;
+        self.observer.last_tau = *tau;
         for i in 0..N {
             self.clipped_last[i] = rep.clipped[i] != 0.0;
         }

@@ -340,6 +340,51 @@ fn rdc_is_computed_torque_from_crba_and_the_coriolis_matrix() {
 }
 
 #[test]
+fn rdc_disturbance_observer_finds_and_cancels_an_unmodelled_torque() {
+    // The model's own forward dynamics (ABA, friction included) with a constant torque the
+    // model does not know, holding a fixed reference under the robust term: the observer's
+    // estimate converges to that torque and the hold error goes to zero; without the observer
+    // the robust term leaves an offset.
+    use kvs_core::dynamics::aba;
+    let (model, q0) = arm();
+    let limits = model.link_torque_limits();
+    let d = V6::new(20.0, -35.0, 15.0, 2.0, -3.0, 1.0);
+    let run = |k: f64| {
+        let mut data = Data::new(&model);
+        let cfg = RdcConfig {
+            disturbance_observer: k,
+            ..RdcConfig::default()
+        };
+        let refs = Dsc {
+            q: q0,
+            qd: V6::zeros(),
+            qdd: V6::zeros(),
+        };
+        let (mut q, mut qd) = (q0, V6::zeros());
+        let mut rdc = Rdc::default();
+        let mut tau = V6::zeros();
+        let dt = 1e-3;
+        for _ in 0..3000 {
+            rdc.compute(
+                &model, &mut data, &cfg, dt, &q, &qd, &refs, &limits, &mut tau,
+            );
+            // Semi-implicit Euler on the true dynamics (the model plus d).
+            let qdd = *aba(&model, &mut data, &q, &qd, &(tau + d));
+            qd += qdd * dt;
+            q += qd * dt;
+        }
+        (*rdc.disturbance(), (q - q0).amax(), qd.amax())
+    };
+    let (r, err, vel) = run(20.0);
+    assert!((r - d).amax() < 1e-2 * d.amax(), "estimate {r} vs {d}");
+    assert!(vel < 1e-3, "still moving: {vel}");
+    let (r_off, err_off, _) = run(0.0);
+    assert_eq!(r_off, V6::zeros());
+    // The robust term holds velocity, not position: it drifts off without the observer.
+    assert!(err_off > 10.0 * err, "{err_off} vs {err}");
+}
+
+#[test]
 fn rdc_clips_to_the_limits_and_reports_it() {
     let (model, q) = arm();
     let mut data = Data::new(&model);

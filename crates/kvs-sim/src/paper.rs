@@ -418,8 +418,16 @@ pub fn fig12_config() -> ControllerConfig {
         },
     };
     cfg.rdc.feedback_headroom = true;
+    // The plans start each period from the measured state, so an arm that lags them (an
+    // unknown payload, heavier links) re-injects its lag every period: the observer's estimate
+    // of the unmodelled torque removes the lag (`docs/results.md`, robustness suite).
+    cfg.rdc.disturbance_observer = FIG12_OBSERVER_GAIN;
     cfg
 }
+
+/// Bandwidth of the disturbance observer in [`fig12_config`] (1/s): 5–20 1/s all take the
+/// suite's payload and heavier-link cases from 0/12 to 12/12; 10 is the middle.
+pub const FIG12_OBSERVER_GAIN: f64 = 10.0;
 
 /// [`fig12_config`] with `M, C, G` frozen at each period's start (no re-linearisation).
 #[cfg(feature = "qp")]
