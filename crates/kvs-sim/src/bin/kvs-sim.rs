@@ -5,7 +5,7 @@
 //! kvs-sim sweep [--cases all] [--laws tailored,optimal] [--seeds 1..12] [--json F] [--md F] [--png F]
 //! ```
 
-use std::io::IsTerminal;
+use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -14,6 +14,14 @@ use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use kvs_core::ControllerConfig;
 use kvs_sim::suite::{self, Case, Law, RunRecord};
+
+/// `println!` that does not panic when stdout is closed (`kvs-sim sweep | head`): the output is
+/// dropped, the run goes on.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
 
 #[derive(Parser)]
 #[command(
@@ -172,7 +180,7 @@ fn write(path: &Path, text: &str) -> Result<(), String> {
 }
 
 fn print_record(r: &RunRecord) {
-    println!(
+    say!(
         "{} / {} / seed {}: {}{}",
         r.case.name(),
         r.law.name(),
@@ -184,15 +192,18 @@ fn print_record(r: &RunRecord) {
             format!(" ({})", r.failed.join(", "))
         }
     );
-    println!(
+    say!(
         "  engaged at {:.3} s; |e_p| < 5 mm {:.3} s later",
-        r.engaged_at, r.time_to_5mm
+        r.engaged_at,
+        r.time_to_5mm
     );
-    println!(
+    say!(
         "  from 3 s after engagement: RMS {:.2} mm, {:.3} deg; max {:.2} mm",
-        r.rms_mm, r.rms_deg, r.max_mm
+        r.rms_mm,
+        r.rms_deg,
+        r.max_mm
     );
-    println!(
+    say!(
         "  torque: peak requested {:.2}, applied {:.2} of the limit; over the limit on {:.2} % of ticks; feedback throttled on {:.1} %; largest 1 ms step {:.2} of the limit (J{} at {:.3} s)",
         r.peak_requested,
         r.peak_applied,
@@ -202,9 +213,11 @@ fn print_record(r: &RunRecord) {
         r.max_step_at.1 + 1,
         r.max_step_at.0
     );
-    println!(
+    say!(
         "  out of view {:.3} s; estimator starts {}; re-acquisitions {}",
-        r.time_out_of_view, r.restarts, r.reacquisitions
+        r.time_out_of_view,
+        r.restarts,
+        r.reacquisitions
     );
 }
 
@@ -276,7 +289,7 @@ fn run_one(
     let wall = t0.elapsed().as_secs_f64();
     let sim = run.log.records.last().map_or(0.0, |r| r.t);
     print_record(&run.record);
-    println!(
+    say!(
         "  simulated {sim:.1} s in {:.0} ms ({:.0}x real time)",
         wall * 1e3,
         sim / wall
@@ -284,18 +297,18 @@ fn run_one(
     std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     let prefix = format!("{}_{}_seed{}", case.name(), law.name(), seed);
     for p in kvs_sim::plot::plot_run(&run.log, out, &prefix).map_err(|e| e.to_string())? {
-        println!("wrote {}", p.display());
+        say!("wrote {}", p.display());
     }
     let mcap = out.join(format!("{prefix}.mcap"));
     kvs_sim::record::write_mcap(&mcap, &run.log, &kvs_sim::record::RecordOptions::default())
         .map_err(|e| e.to_string())?;
-    println!("wrote {}", mcap.display());
+    say!("wrote {}", mcap.display());
     let csv = out.join(format!("{prefix}.csv"));
     write(&csv, &ticks_csv(&run))?;
-    println!("wrote {}", csv.display());
+    say!("wrote {}", csv.display());
     let json = out.join(format!("{prefix}.json"));
     write(&json, &format!("{:#}\n", record_json(&run.record)))?;
-    println!("wrote {}", json.display());
+    say!("wrote {}", json.display());
     Ok(run.record.ok)
 }
 
@@ -364,7 +377,7 @@ fn run_sweep(
         records.len(),
         records.len()
     );
-    print!("{table}\n{footer}");
+    say!("{table}\n{footer}");
     if let Some(p) = &json {
         let all: Vec<_> = records.iter().map(record_json).collect();
         write(p, &format!("{:#}\n", serde_json::Value::Array(all)))?;
@@ -399,7 +412,7 @@ fn main() -> ExitCode {
             .map_err(|e| e.to_string())
             .and_then(|c| suite::with_settings(&c, &settings))
             .map(|c| {
-                print!("{}", c.to_toml());
+                say!("{}", c.to_toml());
                 true
             }),
         Command::Sweep {
