@@ -14,7 +14,7 @@ use std::time::Instant;
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use kvs::core::controller::{Controller, ControllerConfig, Input, Law, Output};
 use kvs::core::kinematics::{forward_kinematics, frame_pose};
-use kvs::core::kvs::JacobianConfig;
+use kvs::core::kvs::{FeatureSet, JacobianConfig};
 use kvs::core::nalgebra::{SVector, Vector3};
 use kvs::core::presets::m16ib;
 use kvs::core::vsdc::{CameraMount, CameraObservation};
@@ -115,12 +115,21 @@ fn pct(sorted: &[f64], p: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * p).round() as usize]
 }
 
+/// The generic law (3) on the position features only: its 6×6 matrix has three zero rows.
+fn position_law() -> Law {
+    Law::Jacobian(JacobianConfig {
+        features: FeatureSet::Position,
+        ..JacobianConfig::default()
+    })
+}
+
 fn bench(c: &mut Criterion) {
     let r = rig();
     println!("\n1 kHz budget, one controller tick (VSDC + KVS + DSC + RDC), 6-DOF:");
     for (name, law) in [
         ("tailored (9)", Law::Tailored(Default::default())),
         ("jacobian (3)", Law::Jacobian(JacobianConfig::default())),
+        ("jacobian (3), position features", position_law()),
     ] {
         let mut ctl = controller(&r, law);
         let mut q = r.q0;
@@ -152,6 +161,7 @@ fn bench(c: &mut Criterion) {
     for (name, law) in [
         ("tailored", Law::Tailored(Default::default())),
         ("jacobian", Law::Jacobian(JacobianConfig::default())),
+        ("jacobian_position", position_law()),
     ] {
         let mut ctl = controller(&r, law);
         let mut q = r.q0;

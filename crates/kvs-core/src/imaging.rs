@@ -187,14 +187,28 @@ impl Default for DampingSchedule {
     }
 }
 
-/// One-sided Jacobi SVD of `a` (M ≥ K): returns `(U Σ, V)` with `A V = U Σ` (columns of the
-/// first are `σ_k u_k`). Accurate to machine precision, allocation-free, any fixed size.
+/// Largest number of Jacobi sweeps: quadratic convergence takes 6–10 for any full-rank matrix
+/// of these sizes; the cap only bounds the time a pathological input can take.
+const MAX_SWEEPS: usize = 30;
+
+/// One-sided Jacobi SVD of `a` (M ≥ K): returns `(U Σ, V, sweeps)` with `A V = U Σ` (columns of
+/// the first are `σ_k u_k`) and the sweeps it took. Accurate to machine precision,
+/// allocation-free, any fixed size. A pair of columns is left alone when it is orthogonal to
+/// working precision or when either column is negligible against the whole matrix
+/// (`‖u_i‖ ≤ 10⁻¹² ‖A‖_F`): rotating the rounding noise of a rank-deficient matrix's null
+/// columns never meets the orthogonality test and used to run every sweep (the generic law's
+/// 6×6 matrix with the position features' three zero rows).
 fn jacobi<const M: usize, const K: usize>(
     a: &SMatrix<f64, M, K>,
-) -> (SMatrix<f64, M, K>, SMatrix<f64, K, K>) {
+) -> (SMatrix<f64, M, K>, SMatrix<f64, K, K>, usize) {
     let mut u = *a;
     let mut v = SMatrix::<f64, K, K>::identity();
-    for _sweep in 0..40 {
+    // Columns below 1e-12 of the matrix's norm are its null space to working precision
+    // (the singular values the damping schedule treats as rank loss are 1e-9 and above).
+    let negligible = 1e-24 * a.norm_squared();
+    let mut sweeps = 0;
+    while sweeps < MAX_SWEEPS {
+        sweeps += 1;
         let mut rotated = false;
         for i in 0..K {
             for j in (i + 1)..K {
@@ -204,7 +218,11 @@ fn jacobi<const M: usize, const K: usize>(
                     beta += u[(r, j)] * u[(r, j)];
                     gamma += u[(r, i)] * u[(r, j)];
                 }
-                if gamma == 0.0 || gamma.abs() <= 1e-15 * crate::math::sqrt(alpha * beta) {
+                if gamma == 0.0
+                    || alpha <= negligible
+                    || beta <= negligible
+                    || gamma.abs() <= 1e-15 * crate::math::sqrt(alpha * beta)
+                {
                     continue;
                 }
                 rotated = true;
@@ -228,7 +246,7 @@ fn jacobi<const M: usize, const K: usize>(
             break;
         }
     }
-    (u, v)
+    (u, v, sweeps)
 }
 
 /// Damped generalised inverse `A⁺ = V diag(σ/(σ² + λ²)) Uᵀ` of any fixed-size `a`, with the
@@ -241,7 +259,7 @@ pub fn damped_pinv<const R: usize, const C: usize>(
     // With `A V = (UΣ)` from the one-sided Jacobi SVD, `A⁺ = V diag(1/(σ² + λ²)) (UΣ)ᵀ`: the
     // unnormalised left factor carries the σ of `σ/(σ² + λ²)`.
     if R >= C {
-        let (us, mut v) = jacobi(a);
+        let (us, mut v, _) = jacobi(a);
         let sig: SVector<f64, C> = SVector::from_fn(|m, _| us.column(m).norm());
         let (rep, lam2) = damping_report(sig.as_slice(), schedule);
         for m in 0..C {
@@ -250,7 +268,7 @@ pub fn damped_pinv<const R: usize, const C: usize>(
         (v * us.transpose(), rep)
     } else {
         // Aᵀ V = (UΣ) ⇒ A = V (UΣ)ᵀ / Σ…: A⁺ = (UΣ) diag(1/(σ² + λ²)) Vᵀ.
-        let (mut us, v) = jacobi(&a.transpose());
+        let (mut us, v, _) = jacobi(&a.transpose());
         let sig: SVector<f64, R> = SVector::from_fn(|m, _| us.column(m).norm());
         let (rep, lam2) = damping_report(sig.as_slice(), schedule);
         for m in 0..R {
@@ -364,6 +382,54 @@ mod tests {
             assert_eq!(rf.rank, rs.rank);
             assert!((rf.lambda - rs.lambda).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn jacobi_svd_matches_nalgebra_and_stops_on_rank_deficient_input() {
+        let mut seed = 11u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        let mut worst_sweeps = 0;
+        for k in 0..300 {
+            // 6×6 of rank 6, 5, 3 or 1 (a product of random 6×r and r×6 factors), or with
+            // three zero rows (the generic law's matrix on the position features), scaled.
+            let rank = [6, 5, 3, 1, 3][k % 5];
+            let l = SMatrix::<f64, 6, 6>::from_fn(|_, c| if c < rank { rnd() } else { 0.0 });
+            let r = SMatrix::<f64, 6, 6>::from_fn(|_, _| rnd());
+            let mut a = l * r * 10f64.powi((k % 7) as i32 - 3);
+            if k % 5 == 4 {
+                a = SMatrix::<f64, 6, 6>::from_fn(|row, _| if row < 3 { rnd() } else { 0.0 });
+            }
+            let (us, v, sweeps) = jacobi(&a);
+            worst_sweeps = worst_sweeps.max(sweeps);
+            let mut ours = [0.0f64; 6];
+            for (m, o) in ours.iter_mut().enumerate() {
+                *o = us.column(m).norm();
+            }
+            ours.sort_unstable_by(|x, y| y.total_cmp(x));
+            let sv = a.svd(false, false).singular_values;
+            let mut theirs = [0.0f64; 6];
+            for (m, t) in theirs.iter_mut().enumerate() {
+                *t = sv[m];
+            }
+            theirs.sort_unstable_by(|x, y| y.total_cmp(x));
+            let scale = theirs[0].max(f64::MIN_POSITIVE);
+            for (x, y) in ours.iter().zip(&theirs) {
+                assert!(
+                    (x - y).abs() <= 1e-11 * scale,
+                    "rank {rank}: {ours:?} vs {theirs:?}"
+                );
+            }
+            // A V = U Σ and V orthogonal.
+            assert!((a * v - us).amax() <= 1e-11 * scale);
+            assert!((v.transpose() * v - SMatrix::<f64, 6, 6>::identity()).amax() < 1e-12);
+            assert!(sweeps < MAX_SWEEPS, "rank {rank}: {sweeps} sweeps");
+        }
+        assert!(worst_sweeps <= 12, "worst {worst_sweeps} sweeps");
     }
 
     fn twist(v: [f64; 6]) -> SVector<f64, 6> {
