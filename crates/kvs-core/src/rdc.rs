@@ -254,6 +254,10 @@ struct Observer<const N: usize> {
     /// The torque sent last tick (after the limits).
     last_tau: SVector<f64, N>,
     started: bool,
+    /// The controller's clock at this step and at the last one (s; NaN: not given, the
+    /// step's `dt` is used).
+    clock: f64,
+    last_clock: f64,
 }
 
 impl<const N: usize> Default for Observer<N> {
@@ -264,6 +268,8 @@ impl<const N: usize> Default for Observer<N> {
             r: SVector::zeros(),
             last_tau: SVector::zeros(),
             started: false,
+            clock: f64::NAN,
+            last_clock: f64::NAN,
         }
     }
 }
@@ -290,6 +296,14 @@ impl<const N: usize> Rdc<N> {
     /// are cleared — two position loops on one joint fight.
     pub fn set_planned_joints(&mut self, joints: usize) {
         self.planned = joints.min(N);
+    }
+
+    /// The controller's clock for this tick (s): the disturbance observer integrates over the
+    /// time since its last step, and across a gap (a stalled host, ticks ridden through or
+    /// skipped: more than 2.5 `dt`) it holds its estimate instead of integrating torques it did
+    /// not see applied.
+    pub fn set_clock(&mut self, t: f64) {
+        self.observer.clock = t;
     }
 
     /// The disturbance observer's estimate of the unmodelled joint torque (N·m; zero when off).
@@ -320,8 +334,24 @@ impl<const N: usize> Rdc<N> {
                 },
                 started: p.iter().all(|x| x.is_finite()),
                 last_tau: o.last_tau,
+                clock: o.clock,
+                last_clock: o.clock,
                 ..Observer::default()
             };
+            return;
+        }
+        let (clock, last) = (o.clock, o.last_clock);
+        o.last_clock = clock;
+        let h = if clock.is_finite() && last.is_finite() {
+            clock - last
+        } else {
+            dt
+        };
+        if !(h > 0.0 && h <= 2.5 * dt) {
+            // A gap: re-anchor so that the estimate holds, `r = K (p − p₀ − I)` unchanged.
+            if k > 0.0 {
+                o.p0 = p - o.integral - o.r / k;
+            }
             return;
         }
         let ct_qd = coriolis_matrix(model, data, q, qd).transpose() * qd;
@@ -331,7 +361,7 @@ impl<const N: usize> Rdc<N> {
         } else {
             SVector::zeros()
         };
-        o.integral += (o.last_tau - f + ct_qd - g + o.r) * dt;
+        o.integral += (o.last_tau - f + ct_qd - g + o.r) * h;
         o.r = (p - o.p0 - o.integral) * k;
         for i in 0..N {
             // Never more than the joint's torque limit: the observer sees the plant through

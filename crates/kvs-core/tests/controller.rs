@@ -373,6 +373,20 @@ fn rdc_disturbance_observer_finds_and_cancels_an_unmodelled_torque() {
             qd += qdd * dt;
             q += qd * dt;
         }
+        // A gap in the controller's clock (a stalled host): the estimate holds.
+        rdc.set_clock(100.0);
+        rdc.compute(
+            &model, &mut data, &cfg, dt, &q, &qd, &refs, &limits, &mut tau,
+        );
+        let before = *rdc.disturbance();
+        rdc.set_clock(100.5);
+        rdc.compute(
+            &model, &mut data, &cfg, dt, &q, &qd, &refs, &limits, &mut tau,
+        );
+        assert!(
+            (rdc.disturbance() - before).amax() < 1e-9,
+            "held across the gap"
+        );
         (*rdc.disturbance(), (q - q0).amax(), qd.amax())
     };
     let (r, err, vel) = run(20.0);

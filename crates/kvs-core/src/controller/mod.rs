@@ -295,6 +295,7 @@ impl<const N: usize> Controller<N> {
         self.references(inp, &joints, &cmd.qd, plan_ref.as_ref(), &mut ff);
         self.rdc
             .set_planned_joints(plan_ref.as_ref().map_or(0, |r| r.joints));
+        self.rdc.set_clock(inp.t);
         let mut clipping = self.rdc.compute_with_feedforward(
             &self.model,
             &mut self.data,
