@@ -357,16 +357,20 @@ mod tests {
     use super::*;
     use crate::spatial::axis_angle;
 
-    #[test]
-    fn damped_inv3_matches_the_svd_path() {
-        let sched = DampingSchedule::default();
-        let mut seed = 3u64;
-        let mut rnd = || {
+    /// Uniform numbers in [−1, 1) from a 64-bit LCG seeded with `seed`.
+    fn uniform(mut seed: u64) -> impl FnMut() -> f64 {
+        move || {
             seed = seed
                 .wrapping_mul(6364136223846793005)
                 .wrapping_add(1442695040888963407);
             ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        };
+        }
+    }
+
+    #[test]
+    fn damped_inv3_matches_the_svd_path() {
+        let sched = DampingSchedule::default();
+        let mut rnd = uniform(3);
         for k in 0..200 {
             let mut a = nalgebra::Matrix3::from_fn(|_, _| rnd());
             if k % 4 == 0 {
@@ -386,13 +390,7 @@ mod tests {
 
     #[test]
     fn jacobi_svd_matches_nalgebra_and_stops_on_rank_deficient_input() {
-        let mut seed = 11u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        };
+        let mut rnd = uniform(11);
         let mut worst_sweeps = 0;
         for k in 0..300 {
             // 6×6 of rank 6, 5, 3 or 1 (a product of random 6×r and r×6 factors), or with
