@@ -19,19 +19,14 @@ pub struct DscConfig {
     pub time_constant: f64,
     /// Largest `|q_d − q|` per joint (rad) before `q_d` is dragged along with `q`; > 0.
     pub max_deviation: f64,
-    /// Largest change of the acceleration reference per second, per joint (rad/s³), ≥ 0
-    /// (0: no bound, the default). A jump of the command (an estimate that jumps, a target that stops)
-    /// then ramps `q̈_d` instead of stepping it, so the computed torque cannot step with it.
-    pub max_jerk: f64,
 }
 
 impl Default for DscConfig {
-    /// τ = 15 ms, 0.1 rad, no jerk bound.
+    /// τ = 15 ms, 0.1 rad.
     fn default() -> Self {
         Self {
             time_constant: 0.015,
             max_deviation: 0.1,
-            max_jerk: 0.0,
         }
     }
 }
@@ -44,12 +39,6 @@ impl DscConfig {
             return Err(crate::kvs::LawError {
                 field: "dsc.time_constant",
                 reason: "must be finite and > 0 (s)",
-            });
-        }
-        if !(self.max_jerk.is_finite() && self.max_jerk >= 0.0) {
-            return Err(crate::kvs::LawError {
-                field: "dsc.max_jerk",
-                reason: "must be finite and >= 0 (rad/s^3; 0: no bound)",
             });
         }
         if !ok(self.max_deviation) {
@@ -145,28 +134,11 @@ impl<const N: usize> Dsc<N> {
         let tau = cfg.time_constant;
         let a = 1.0 - crate::math::exp(-dt / tau);
         let z_old = self.qd;
-        let mut z = z_old + (qd_cmd - z_old) * a;
-        let h = dt.max(f64::MIN_POSITIVE);
+        let z = z_old + (qd_cmd - z_old) * a;
         // The mean acceleration of the filter over the tick, so that q̇_d and q̈_d are exactly
         // consistent from tick to tick (the closed-form derivative `(q̇_d − z)/τ` at either end of
-        // the tick differs from it by O(Δt/τ) when the command moves); its change per tick is
-        // bounded by the jerk limit, and the velocity follows the bounded acceleration.
-        if cfg.max_jerk > 0.0 {
-            let dqdd = cfg.max_jerk * dt;
-            for i in 0..N {
-                let qdd = (z[i] - z_old[i]) / h;
-                // max/min, not clamp: a non-finite state must not panic here.
-                let lim = qdd.max(self.qdd[i] - dqdd).min(self.qdd[i] + dqdd);
-                if lim != qdd && lim.is_finite() {
-                    z[i] = z_old[i] + lim * h;
-                    self.qdd[i] = lim;
-                } else {
-                    self.qdd[i] = qdd;
-                }
-            }
-        } else {
-            self.qdd = (z - z_old) / h;
-        }
+        // the tick differs from it by O(Δt/τ) when the command moves).
+        self.qdd = (z - z_old) / dt.max(f64::MIN_POSITIVE);
         self.q += (z_old + z) * (0.5 * dt);
         self.qd = z;
         for i in 0..N {

@@ -528,31 +528,6 @@ fn rdc_feedback_headroom_scales_the_feedback_to_fit() {
 }
 
 #[test]
-fn dsc_jerk_bound_ramps_the_acceleration_of_a_step() {
-    let cfg = DscConfig {
-        max_jerk: 1000.0,
-        ..DscConfig::default()
-    };
-    let dt = 1e-3;
-    let mut dsc = Dsc::<1>::default();
-    dsc.anchor(&SVector::zeros(), &SVector::zeros());
-    let step = SVector::<f64, 1>::new(1.0);
-    let mut prev = 0.0;
-    for _ in 0..200 {
-        dsc.step(&cfg, dt, &step, &SVector::zeros());
-        assert!((dsc.qdd[0] - prev).abs() <= 1000.0 * dt + 1e-12);
-        prev = dsc.qdd[0];
-    }
-    // It still gets there.
-    assert!((dsc.qd[0] - 1.0).abs() < 0.05, "{}", dsc.qd[0]);
-    // Off (0), the same step is taken at once: (1 − e^{−dt/τ}) / dt.
-    let mut free = Dsc::<1>::default();
-    free.anchor(&SVector::zeros(), &SVector::zeros());
-    free.step(&DscConfig::default(), dt, &step, &SVector::zeros());
-    assert!(free.qdd[0] > 60.0);
-}
-
-#[test]
 fn dsc_acceleration_is_the_derivative_of_its_velocity() {
     let cfg = DscConfig {
         time_constant: 0.01,

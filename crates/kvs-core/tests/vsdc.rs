@@ -229,6 +229,37 @@ fn dropout_grows_covariance_reports_staleness_and_restarts_cleanly() {
 }
 
 #[test]
+fn after_a_gap_a_measurement_where_the_prediction_says_is_fused_not_restarted() {
+    // A blackout longer than `restart_after`: the filter is Lost, but the target is where the
+    // coasted prediction says, so the next measurement is fused and the estimate keeps its
+    // velocity (a restart would start it at rest).
+    let cfg = cv_config();
+    let mut est = TargetEstimator::new(cfg).unwrap();
+    let truth = |t: f64| Vector3::new(1.0 + 0.1 * t, 0.0, 1.0);
+    run(&mut est, truth, 0.033, 0.0, 1.0, 0.5);
+    let mut t = est.estimate().t;
+    let end = t + cfg.restart_after + 0.2;
+    while t < end {
+        t += DT;
+        est.predict(t);
+    }
+    assert_eq!(est.estimate().status, Status::Lost);
+    let restarts = est.estimate().counters.restarts;
+    assert_eq!(
+        est.update(&obs(2000, t - 0.03, truth(t - 0.03))),
+        Event::Fused
+    );
+    let e = est.estimate();
+    assert_eq!(e.status, Status::Tracking);
+    assert_eq!(e.counters.restarts, restarts);
+    assert!(
+        (e.velocity.x - 0.1).abs() < 0.02,
+        "velocity {}",
+        e.velocity.x
+    );
+}
+
+#[test]
 fn repeated_outliers_mean_the_target_moved_and_restart_the_filter() {
     let cfg = cv_config();
     let mut est = TargetEstimator::new(cfg).unwrap();

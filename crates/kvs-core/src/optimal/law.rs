@@ -17,9 +17,6 @@ use crate::{Data, Model};
 type V<const N: usize> = SVector<f64, N>;
 type V3 = SVector<f64, 3>;
 
-/// Bound on each joint's integral of the plan's position error (rad·s).
-const INTEGRAL_LIMIT: f64 = 0.05;
-
 /// The plan's reference for the planned joints this tick: what the DSC takes for them instead
 /// of filtering the law's command.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -85,10 +82,6 @@ pub struct OptimalLaw<const N: usize> {
     ik_failures: u64,
     /// When the last plan was requested (s).
     last_request_t: f64,
-    /// Integral of the plan's position error per planned joint (rad·s) and when it was last
-    /// advanced (s).
-    integral: V3,
-    integral_t: f64,
     /// A plan has run since construction or reset (the first one is not ramped).
     ever_planned: bool,
     /// When the running plan took the joints back from another law (s).
@@ -125,8 +118,6 @@ impl<const N: usize> OptimalLaw<N> {
             fused_in_track: 0,
             ik_failures: 0,
             last_request_t: f64::NEG_INFINITY,
-            integral: V3::zeros(),
-            integral_t: f64::NAN,
             ever_planned: false,
             takeover_t: f64::NEG_INFINITY,
             plan_drove: false,
@@ -142,17 +133,10 @@ impl<const N: usize> OptimalLaw<N> {
         self.started = false;
         self.fused_in_track = 0;
         self.last_request_t = f64::NEG_INFINITY;
-        self.integral = V3::zeros();
-        self.integral_t = f64::NAN;
         self.ever_planned = false;
         self.takeover_t = f64::NEG_INFINITY;
         self.plan_drove = false;
         self.fallback_t = f64::NEG_INFINITY;
-    }
-
-    fn clear_integral(&mut self) {
-        self.integral = V3::zeros();
-        self.integral_t = f64::NAN;
     }
 
     /// Takes the request the last ticks made, if any.
@@ -313,14 +297,12 @@ impl<const N: usize> OptimalLaw<N> {
     ) -> (PlanState, Option<PlanReference>) {
         let dt = ctx.plan_dt;
         let Some(nj) = planned_joints(N) else {
-            self.clear_integral();
             return (PlanState::None, None);
         };
         if !active_law {
             self.active = None;
             self.next = None;
             self.started = false;
-            self.clear_integral();
             return (PlanState::None, None);
         }
         if let Some(nx) = self.next {
@@ -355,7 +337,6 @@ impl<const N: usize> OptimalLaw<N> {
             self.request_plan(ctx, estimator, geom, t, q, qd, nj);
         }
         let Some(a) = self.active else {
-            self.clear_integral();
             let state = if self.started {
                 PlanState::Fallback
             } else {
@@ -366,7 +347,6 @@ impl<const N: usize> OptimalLaw<N> {
         if t > a.t0 + 2.0 * a.n as f64 * dt {
             // More than a period past its end: the next plan is lost; the fallback law drives.
             self.active = None;
-            self.clear_integral();
             return (PlanState::Fallback, None);
         }
         let (qb, qdb, qddb, past) = a.reference(t, dt);
@@ -378,18 +358,8 @@ impl<const N: usize> OptimalLaw<N> {
             qdd: V3::zeros(),
             qdd_ff: qddb,
         };
-        // The integral runs while a plan drives the joints (cleared otherwise, below).
-        let h = if self.integral_t.is_finite() {
-            (t - self.integral_t).clamp(0.0, 2.0 * dt)
-        } else {
-            0.0
-        };
-        self.integral_t = t;
-        let ki = self.cfg.feedback_integral;
         for j in 0..nj {
-            let e = qb[j] - q[j];
-            self.integral[j] = (self.integral[j] + e * h).clamp(-INTEGRAL_LIMIT, INTEGRAL_LIMIT);
-            r.qdd[j] = qddb[j] + kp * e + kd * (qdb[j] - qd[j]) + ki * self.integral[j];
+            r.qdd[j] = qddb[j] + kp * (qb[j] - q[j]) + kd * (qdb[j] - qd[j]);
         }
         // Taking the joints back from another law, the plan's accelerations are ramped in
         // (smoothstep): its first plan asks for a catch-up at the torque budget, which would

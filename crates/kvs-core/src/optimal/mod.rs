@@ -64,11 +64,6 @@ pub struct OptimalConfig {
     pub qp: QpConfig,
     /// State feedback (13) around the plan: position gain (1/s²) and velocity gain (1/s).
     pub feedback: [f64; 2],
-    /// Integral gain of the state feedback (1/s³, ≥ 0; stable below the product of the
-    /// feedback gains): a plan's tracking offset that the model cannot explain (an unknown
-    /// payload, heavier links) is integrated away. The integral is bounded to 0.05 rad·s and
-    /// cleared whenever no plan drives the joints.
-    pub feedback_integral: f64,
     /// The QP's velocity limits as a fraction of the joints' limits, in (0, 1].
     pub velocity_fraction: f64,
     /// The QP's torque limits as a fraction of the joints' limits, in (0, 1].
@@ -105,7 +100,7 @@ impl Default for OptimalConfig {
     /// The QP with a terminal weight λ = 100 and an acceleration penalty ε = 1e-6 s⁴ toward the
     /// target's accelerations, move blocking over 11 steps (3 blocks per period: the same
     /// closed loop as 3-step blocks, at a quarter of the solve time); one re-linearisation
-    /// pass; feedback 25 1/s², 10 1/s, integral 50 1/s³; 90 % of the velocity and 95 % of the torque limits, 80 %
+    /// pass; feedback 25 1/s², 10 1/s; 90 % of the velocity and 95 % of the torque limits, 80 %
     /// for the wrist; plans after 20 fused measurements. `kvs_sim::paper::fig12_config` plans to
     /// 85 % of the torque limits instead (the margin for the wrist coupling the J1..J3 model
     /// lacks).
@@ -118,7 +113,6 @@ impl Default for OptimalConfig {
                 ..QpConfig::default()
             },
             feedback: [25.0, 10.0],
-            feedback_integral: 50.0,
             velocity_fraction: 0.9,
             torque_fraction: 0.95,
             wrist_torque_fraction: 0.8,
@@ -144,15 +138,6 @@ impl OptimalConfig {
             return Err(QpError::Config {
                 field: "optimal.qp.horizon",
                 reason: "at most MAX_HORIZON (64) steps",
-            });
-        }
-        let ki = self.feedback_integral;
-        let stable =
-            ki == 0.0 || (ki.is_finite() && ki > 0.0 && ki < self.feedback[0] * self.feedback[1]);
-        if !stable {
-            return Err(QpError::Config {
-                field: "optimal.feedback_integral",
-                reason: "must be finite, >= 0 and below feedback[0] * feedback[1] (stability)",
             });
         }
         if !self.feedback.iter().all(|g| g.is_finite() && *g >= 0.0) {

@@ -98,17 +98,14 @@ pub fn evaluate(
     if !matches!(log.outcome, RunOutcome::Completed) {
         failed.push("diverged");
     }
-    let engaged_at = r
-        .iter()
-        .find(|x| x.mode != "idle")
-        .map_or(f64::NAN, |x| x.t);
+    let e = crate::paper::engagement_stats(log, c.threshold, c.settle);
+    let (engaged_at, time_to_5mm) = (e.engaged_at, e.time_to_threshold);
     if engaged_at.is_nan() {
         failed.push("no_engage");
     }
     let conv = r
         .iter()
         .position(|x| x.t >= engaged_at && x.pos_error.norm() < c.threshold);
-    let time_to_5mm = conv.map_or(f64::NAN, |k| r[k].t - engaged_at);
     // NaN (never converged) fails too.
     if time_to_5mm.is_nan() || time_to_5mm > case.converge_deadline() {
         failed.push("converge");
@@ -152,18 +149,14 @@ pub fn evaluate(
         }
     }
     // Torque: requested against the limits, applied, throttled feedback, 1 ms steps.
-    let (mut peak_req, mut over, mut throttled) = (0.0f64, 0usize, 0usize);
-    for tel in telemetry {
-        let mut o = false;
-        for j in 0..6 {
-            let x = tel.clipping.requested[j].abs() / lim[j];
-            peak_req = peak_req.max(x);
-            o |= x > 1.0;
-        }
-        over += usize::from(o);
-        throttled += usize::from(tel.clipping.feedback_scale < 1.0);
-    }
-    let ticks = telemetry.len().max(1) as f64;
+    let ts = crate::paper::torque_stats(log, telemetry, 0.0);
+    let peak_req = ts.peak.iter().copied().fold(0.0, f64::max);
+    let ticks = ts.ticks.max(1) as f64;
+    let over = ts.ticks_over;
+    let throttled = telemetry
+        .iter()
+        .filter(|tel| tel.clipping.feedback_scale < 1.0)
+        .count();
     if over as f64 / ticks > c.max_over_limit {
         failed.push("torque_over_limit");
     }
