@@ -532,7 +532,6 @@ fn dsc_acceleration_is_the_derivative_of_its_velocity() {
     let cfg = DscConfig {
         time_constant: 0.01,
         max_deviation: 10.0,
-        ..DscConfig::default()
     };
     let dt = 1e-3;
     let mut dsc = Dsc::<1>::default();
