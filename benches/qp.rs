@@ -24,7 +24,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use kvs::core::nalgebra::{Matrix3, SVector};
-use kvs::core::qp::{QpConfig, QpData, QpPlanner};
+use kvs::core::qp::{QpConfig, QpData, QpPath, QpPlanner};
 
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
@@ -56,8 +56,11 @@ fn main() {
         .unwrap_or(33);
     // Move blocking: every block size that divides the horizon among 1, 3, 11 (interleaved
     // runs would not share one planner, so they run one after the other).
+    // Each case twice, side by side: Clarabel on every period (the planner without its
+    // unconstrained path, as before it had one), then the planner as shipped.
     for block in [1, 3, 11].into_iter().filter(|b| n.is_multiple_of(*b)) {
-        run(n, block);
+        run(n, block, false);
+        run(n, block, true);
     }
     // The optimal law's requests as its solver side sees them (PlanSolver: the M-16iB-like
     // J1..J3 model with the wrist frozen, friction in C and G), frozen and re-linearised.
@@ -169,7 +172,7 @@ fn run_law(n: usize, block: usize, relinearize: u32) {
     );
 }
 
-fn run(n: usize, block: usize) {
+fn run(n: usize, block: usize, unconstrained_path: bool) {
     let dt = 1e-3;
     let first = Instant::now();
     let tolerance = std::env::var("QP_TOL")
@@ -180,6 +183,7 @@ fn run(n: usize, block: usize) {
         horizon: n,
         block,
         tolerance,
+        unconstrained_path,
         ..QpConfig::default()
     })
     .unwrap();
@@ -188,6 +192,7 @@ fn run(n: usize, block: usize) {
     let mut iters = Vec::new();
     let mut status: BTreeMap<String, usize> = BTreeMap::new();
     let mut allocs = Vec::new();
+    let mut clarabel_times = Vec::new();
     let (mut q, mut qd) = (V3::new(0.3, 0.5, -0.4), V3::zeros());
     let mass = Matrix3::new(20.0, 2.0, 1.0, 2.0, 15.0, 3.0, 1.0, 3.0, 8.0);
     let cor = Matrix3::new(0.5, -0.2, 0.1, 0.3, 0.4, -0.1, 0.0, 0.2, 0.3);
@@ -233,6 +238,9 @@ fn run(n: usize, block: usize) {
             times.push(el);
             iters.push(plan.iterations);
             allocs.push(a1 - a0);
+            if plan.path == QpPath::InteriorPoint {
+                clarabel_times.push(el);
+            }
         }
         *status.entry(format!("{:?}", plan.status)).or_default() += 1;
         // The robot follows the plan exactly.
@@ -240,12 +248,18 @@ fn run(n: usize, block: usize) {
         qd = plan.qd[n];
     }
     times.sort_by(f64::total_cmp);
+    clarabel_times.sort_by(f64::total_cmp);
     iters.sort();
     allocs.sort();
     let m = times.len();
     let blocks = n / block;
+    let how = if unconstrained_path {
+        "unconstrained path, then Clarabel"
+    } else {
+        "Clarabel on every period"
+    };
     println!(
-        "QP per vision period, J1..J3, N = {n}, move blocking {block} ({} variables, {} equalities, {} inequalities), {m} steady-state solves:",
+        "QP per vision period ({how}), J1..J3, N = {n}, move blocking {block} ({} variables, {} equalities, {} inequalities), {m} steady-state solves:",
         9 * blocks,
         6 * blocks,
         6 * blocks + if block > 1 { 12 } else { 6 } * blocks
@@ -266,6 +280,14 @@ fn run(n: usize, block: usize) {
         iters[m - 1],
         status
     );
+    let c = clarabel_times.len();
+    if c > 0 {
+        println!(
+            "  periods solved by Clarabel: {c} of {m}: median {:.0} µs, worst {:.0} µs",
+            clarabel_times[c / 2] * 1e6,
+            clarabel_times[c - 1] * 1e6
+        );
+    }
     println!(
         "  heap allocations per solve: median {}, worst {} (Clarabel's own work vectors)",
         allocs[m / 2],

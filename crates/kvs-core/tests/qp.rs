@@ -5,7 +5,7 @@
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
 use kvs_core::nalgebra::{DMatrix, DVector, Matrix3, SVector};
-use kvs_core::qp::{QpConfig, QpData, QpError, QpPlanner};
+use kvs_core::qp::{QpConfig, QpData, QpError, QpPath, QpPlanner};
 
 type V3 = SVector<f64, 3>;
 const N: usize = 33;
@@ -83,14 +83,25 @@ fn unconstrained_plan_is_the_least_squares_solution() {
     let mut planner = QpPlanner::<3>::new(cfg).unwrap();
     let plan = planner.solve(&c.data()).unwrap().clone();
     assert!(plan.is_solved(), "{:?}", plan.status);
+    assert_eq!(plan.path, QpPath::Unconstrained);
+    assert_eq!(planner.unconstrained_solves(), 1);
+    // And Clarabel on the whole problem, for comparison.
+    let clarabel = QpPlanner::<3>::new(QpConfig {
+        unconstrained_path: false,
+        ..cfg
+    })
+    .unwrap()
+    .solve(&c.data())
+    .unwrap()
+    .clone();
+    assert_eq!(clarabel.path, QpPath::InteriorPoint);
     let (gq, gv) = gammas();
     let w = DVector::from_fn(N, |i, _| if i == N - 1 { 1.0 + cfg.lambda } else { 1.0 });
     let wm = DMatrix::from_diagonal(&w);
     let h = gq.transpose() * &wm * &gq
         + gv.transpose() * &wm * &gv * cfg.mu
         + DMatrix::identity(N, N) * cfg.regularization;
-    let mut worst: f64 = 0.0;
-    let mut scale: f64 = 0.0;
+    let (mut worst, mut worst_clarabel, mut scale) = (0.0f64, 0.0f64, 0.0f64);
     for j in 0..3 {
         let rq = DVector::from_fn(N, |i, _| {
             c.q_tgt[i][j] - c.q0[j] - (i + 1) as f64 * T * c.qd0[j]
@@ -100,11 +111,17 @@ fn unconstrained_plan_is_the_least_squares_solution() {
         let u = h.clone().cholesky().unwrap().solve(&g);
         for i in 0..N {
             worst = worst.max((plan.acc[i][j] - u[i]).abs());
+            worst_clarabel = worst_clarabel.max((clarabel.acc[i][j] - u[i]).abs());
             scale = scale.max(u[i].abs());
         }
     }
-    println!("max |Δu| = {worst:e} rad/s² on accelerations up to {scale:.1} rad/s²");
-    assert!(worst < 1e-5 * scale, "{worst} vs {scale}");
+    println!(
+        "max |Δu| = {worst:e} rad/s² (unconstrained path), {worst_clarabel:e} (Clarabel) on \
+         accelerations up to {scale:.1} rad/s²"
+    );
+    // The unconstrained path solves the normal equations directly: to rounding.
+    assert!(worst < 1e-9 * scale, "{worst} vs {scale}");
+    assert!(worst_clarabel < 1e-5 * scale, "{worst_clarabel} vs {scale}");
     // The states are the integrals of the accelerations.
     for i in 0..N {
         let q = plan.q[i] + plan.qd[i] * T + plan.acc[i] * (0.5 * T * T);
@@ -230,6 +247,7 @@ fn torque_limited_plan_matches_a_tight_condensed_reference_and_respects_the_limi
     let mut planner = QpPlanner::<3>::new(cfg).unwrap();
     let plan = planner.solve(&c.data()).unwrap().clone();
     assert!(plan.is_solved(), "{:?}", plan.status);
+    assert_eq!(plan.path, QpPath::InteriorPoint, "a bound is active");
     let reference = condensed_reference(&c, &cfg);
     let mut worst: f64 = 0.0;
     let mut scale: f64 = 0.0;
@@ -591,4 +609,92 @@ fn relinearised_plan_respects_the_limits_along_its_own_trajectory() {
     // Re-linearising without a model is refused.
     req.model = PlanModel::None;
     assert!(solver.solve(&req).is_err());
+}
+
+/// Seeded random periods, from far inside the limits to far outside them, with and without move
+/// blocking and target accelerations: the planner with its unconstrained path gives Clarabel's
+/// plan (Clarabel on every period) to the interior-point tolerance, never a plan that breaks a
+/// bound, and both paths are exercised.
+#[test]
+fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
+    let mut seed = 0x2545_f491_4f6c_dd1du64;
+    let mut uniform = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let (mut fast, mut total) = (0, 0);
+    for block in [1usize, 3, 11] {
+        let cfg = QpConfig {
+            block,
+            ..QpConfig::default()
+        };
+        let mut with = QpPlanner::<3>::new(cfg).unwrap();
+        let mut without = QpPlanner::<3>::new(QpConfig {
+            unconstrained_path: false,
+            ..cfg
+        })
+        .unwrap();
+        for _ in 0..40 {
+            let mut r = |a: f64, b: f64| a + (b - a) * uniform();
+            let limits = 10f64.powf(r(-0.35, 1.5));
+            let mut c = case(limits);
+            c.q0 = V3::new(r(-1.0, 1.0), r(-1.0, 1.0), r(-1.0, 1.0));
+            c.qd0 = V3::new(r(-0.5, 0.5), r(-0.5, 0.5), r(-0.5, 0.5));
+            let off = V3::new(r(-0.05, 0.05), r(-0.05, 0.05), r(-0.05, 0.05));
+            let (w, amp) = (r(1.0, 4.0), r(0.0, 0.3));
+            c.q_tgt = (1..=N)
+                .map(|i| c.q0 + off + V3::repeat(amp * (w * i as f64 * T).sin()))
+                .collect();
+            c.qd_tgt = (1..=N)
+                .map(|i| V3::repeat(amp * w * (w * i as f64 * T).cos()))
+                .collect();
+            let qdd: Vec<V3> = (0..N)
+                .map(|i| V3::repeat(-amp * w * w * (w * i as f64 * T).sin()))
+                .collect();
+            let data = QpData {
+                qdd_tgt: Some(&qdd),
+                ..c.data()
+            };
+            let a = with.solve(&data).unwrap().clone();
+            let b = without.solve(&data).unwrap().clone();
+            assert!(
+                a.is_solved() && b.is_solved(),
+                "{:?} {:?}",
+                a.status,
+                b.status
+            );
+            total += 1;
+            fast += usize::from(a.path == QpPath::Unconstrained);
+            let scale = b.acc.iter().map(|x| x.amax()).fold(1.0, f64::max);
+            let d = a
+                .acc
+                .iter()
+                .zip(&b.acc)
+                .map(|(x, y)| (x - y).amax())
+                .fold(0.0, f64::max);
+            assert!(
+                d < 1e-4 * scale,
+                "block {block}, limits ×{limits:.2}, {:?}: {d} of {scale}",
+                a.path
+            );
+            if a.path == QpPath::Unconstrained {
+                for i in (0..N).filter(|i| i % block == 0 || i % block == block - 1) {
+                    for j in 0..3 {
+                        assert!(a.torque[i][j].abs() <= c.tau_max[j], "τ {i} {j}");
+                    }
+                }
+                assert!(a
+                    .qd
+                    .iter()
+                    .all(|v| (0..3).all(|j| v[j].abs() <= c.v_max[j])));
+            }
+        }
+    }
+    println!("{fast} of {total} periods on the unconstrained path");
+    assert!(
+        fast > total / 5 && fast < total * 4 / 5,
+        "{fast} of {total}"
+    );
 }

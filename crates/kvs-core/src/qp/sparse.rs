@@ -1,0 +1,311 @@
+//! The sparse, scaled form of the planner's QP and its Clarabel solver (the formulation is
+//! described in the module docs of [`super`]): states as variables, deviations from the
+//! zero-input response, scaled by the horizon, the KKT system banded.
+
+use std::vec;
+use std::vec::Vec;
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolution, DefaultSolver, IPSolver,
+    SupportedConeT,
+};
+
+use super::{QpConfig, QpData, QpError};
+
+/// Variable and row layout of the sparse problem.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Layout {
+    /// Blocks (= steps without move blocking).
+    n: usize,
+    m: usize,
+    /// Steps per block.
+    block: usize,
+    /// Torque slack variables (soft limits).
+    slack: bool,
+}
+
+impl Layout {
+    // Variables interleaved per step, [u_i, a_{i+1}, b_{i+1}], so the KKT matrix is banded in
+    // its natural order.
+    /// Acceleration of joint `j` at step `i` (0..N).
+    pub(super) fn u(&self, i: usize, j: usize) -> usize {
+        i * 3 * self.m + j
+    }
+    /// Scaled position deviation at step `i` (1..=N).
+    fn a(&self, i: usize, j: usize) -> usize {
+        (i - 1) * 3 * self.m + self.m + j
+    }
+    /// Scaled velocity deviation at step `i` (1..=N).
+    fn b(&self, i: usize, j: usize) -> usize {
+        (i - 1) * 3 * self.m + 2 * self.m + j
+    }
+    /// Torque slack of joint `j` (after all other variables).
+    fn s(&self, j: usize) -> usize {
+        3 * self.n * self.m + j
+    }
+    fn vars(&self) -> usize {
+        3 * self.n * self.m + if self.slack { self.m } else { 0 }
+    }
+    fn eq_rows(&self) -> usize {
+        2 * self.n * self.m
+    }
+    /// Torque rows per block and joint: ± at the block's first step, and with move blocking ±
+    /// at its last step too.
+    fn torque_sets(&self) -> usize {
+        if self.block > 1 {
+            2
+        } else {
+            1
+        }
+    }
+    fn ineq_rows(&self) -> usize {
+        2 * self.n * self.m
+            + 2 * self.torque_sets() * self.n * self.m
+            + if self.slack { self.m } else { 0 }
+    }
+}
+
+/// The sparse problem and its solver, built on the first solve and updated in place after.
+pub(super) struct Sparse {
+    cfg: QpConfig,
+    pub(super) lay: Layout,
+    solver: Option<DefaultSolver<f64>>,
+    settings: DefaultSettings<f64>,
+    // Triplets of A in a fixed order, and their positions in the CSC value array.
+    trip: Vec<(usize, usize, f64)>,
+    a_perm: Vec<usize>,
+    a_csc: Option<CscMatrix<f64>>,
+    p_diag: Vec<f64>,
+    q: Vec<f64>,
+    b: Vec<f64>,
+}
+
+impl Sparse {
+    pub(super) fn new(cfg: QpConfig, m: usize) -> Result<Self, QpError> {
+        let lay = Layout {
+            n: cfg.horizon / cfg.block,
+            m,
+            block: cfg.block,
+            slack: cfg.slack_penalty > 0.0,
+        };
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .presolve_enable(false)
+            .input_sparse_dropzeros(false)
+            .iterative_refinement_enable(false)
+            .max_iter(cfg.max_iter)
+            .tol_gap_abs(cfg.tolerance)
+            .tol_gap_rel(cfg.tolerance)
+            .tol_feas(cfg.tolerance)
+            .build()
+            .map_err(|_| QpError::Solver)?;
+        let nnz_a = 2 * lay.n * m * 4 + 4 * lay.torque_sets() * lay.n * m * (m + 2) + m;
+        Ok(Self {
+            cfg,
+            lay,
+            solver: None,
+            settings,
+            trip: Vec::with_capacity(nnz_a),
+            a_perm: Vec::new(),
+            a_csc: None,
+            p_diag: vec![0.0; lay.vars()],
+            q: vec![0.0; lay.vars()],
+            b: vec![0.0; lay.eq_rows() + lay.ineq_rows()],
+        })
+    }
+
+    /// Solves the problem of `d` with Clarabel.
+    pub(super) fn solve<const M: usize>(
+        &mut self,
+        d: &QpData<'_, M>,
+    ) -> Result<&DefaultSolution<f64>, QpError> {
+        self.fill(d);
+        match self.solver.as_mut() {
+            None => {
+                let a = self.build_a();
+                let p = self.p_matrix();
+                let cones = [
+                    SupportedConeT::ZeroConeT(self.lay.eq_rows()),
+                    SupportedConeT::NonnegativeConeT(self.lay.ineq_rows()),
+                ];
+                let solver =
+                    DefaultSolver::new(&p, &self.q, &a, &self.b, &cones, self.settings.clone())
+                        .map_err(|_| QpError::Solver)?;
+                self.a_csc = Some(a);
+                self.solver = Some(solver);
+            }
+            Some(solver) => {
+                let a = self.a_csc.as_mut().ok_or(QpError::Solver)?;
+                for (k, &(_, _, v)) in self.trip.iter().enumerate() {
+                    a.nzval[self.a_perm[k]] = v;
+                }
+                solver.update_P(&self.p_diag).map_err(|_| QpError::Solver)?;
+                solver.update_q(&self.q).map_err(|_| QpError::Solver)?;
+                solver.update_A(&a.nzval).map_err(|_| QpError::Solver)?;
+                solver.update_b(&self.b).map_err(|_| QpError::Solver)?;
+            }
+        }
+        let solver = self.solver.as_mut().ok_or(QpError::Solver)?;
+        solver.solve();
+        Ok(&solver.solution)
+    }
+
+    /// Fills the triplets of A (fixed order), P's diagonal, q and b for `d`.
+    fn fill<const M: usize>(&mut self, d: &QpData<'_, M>) {
+        let lay = self.lay;
+        let (n, t) = (lay.n, d.dt);
+        let bs = lay.block;
+        // One block lasts tb; the horizon is n·tb = N·T.
+        let tb = bs as f64 * t;
+        let th = n as f64 * tb;
+        let (sq_, sv) = (th * th, th);
+        let eps = self.cfg.regularization;
+        // Cost: ε‖q̈ − q̈_tgt‖² over every step (a block's acceleration counts `bs` times; the
+        // linear term sums the block's target accelerations).
+        for i in 0..n {
+            for j in 0..M {
+                self.p_diag[lay.u(i, j)] = 2.0 * eps * bs as f64;
+                let target: f64 = match d.qdd_tgt {
+                    Some(a) => (i * bs..(i + 1) * bs).map(|k| a[k][j]).sum(),
+                    None => 0.0,
+                };
+                self.q[lay.u(i, j)] = -2.0 * eps * target;
+            }
+        }
+        if lay.slack {
+            for j in 0..M {
+                // A tiny quadratic keeps the slack's Hessian block definite.
+                self.p_diag[lay.s(j)] = 2.0 * eps.max(1e-12);
+                self.q[lay.s(j)] = self.cfg.slack_penalty;
+            }
+        }
+        for i in 1..=n {
+            let w = if i == n {
+                bs as f64 + self.cfg.lambda
+            } else {
+                bs as f64
+            };
+            let step = i * bs;
+            for j in 0..M {
+                let zq = d.q0[j] + step as f64 * t * d.qd0[j];
+                let r = d.q_tgt[step - 1][j] - zq;
+                let s = d.qd_tgt[step - 1][j] - d.qd0[j];
+                self.p_diag[lay.a(i, j)] = 2.0 * w * sq_ * sq_;
+                self.q[lay.a(i, j)] = -2.0 * w * sq_ * r;
+                self.p_diag[lay.b(i, j)] = 2.0 * w * self.cfg.mu * sv * sv;
+                self.q[lay.b(i, j)] = -2.0 * w * self.cfg.mu * sv * s;
+            }
+        }
+        // Equalities (rows 0..2NM), then inequalities.
+        self.trip.clear();
+        let mut row = 0;
+        for i in 0..n {
+            for j in 0..M {
+                // a_{i+1} − a_i − (tb σv/σq) b_i − (tb²/(2σq)) u_i = 0
+                self.trip.push((row, lay.a(i + 1, j), 1.0));
+                if i > 0 {
+                    self.trip.push((row, lay.a(i, j), -1.0));
+                    self.trip.push((row, lay.b(i, j), -tb * sv / sq_));
+                }
+                self.trip.push((row, lay.u(i, j), -tb * tb / (2.0 * sq_)));
+                self.b[row] = 0.0;
+                row += 1;
+                // b_{i+1} − b_i − (tb/σv) u_i = 0
+                self.trip.push((row, lay.b(i + 1, j), 1.0));
+                if i > 0 {
+                    self.trip.push((row, lay.b(i, j), -1.0));
+                }
+                self.trip.push((row, lay.u(i, j), -tb / sv));
+                self.b[row] = 0.0;
+                row += 1;
+            }
+        }
+        // Velocity bounds at block ends 1..=n: ±b ≤ (v̄ ∓ q̇₀)/σv.
+        for i in 1..=n {
+            for j in 0..M {
+                self.trip.push((row, lay.b(i, j), 1.0));
+                self.b[row] = (d.v_max[j] - d.qd0[j]) / sv;
+                row += 1;
+                self.trip.push((row, lay.b(i, j), -1.0));
+                self.b[row] = (d.v_max[j] + d.qd0[j]) / sv;
+                row += 1;
+            }
+        }
+        // Torque bounds, rows scaled by 1/τ̄_j: at each block's first step
+        // ±(M u_i + C σv b_i) ≤ τ̄ ∓ (G + C q̇₀), and with move blocking at its last step, where
+        // the velocity is b_i σv + (bs−1) T u_i: ±((M + (bs−1) T C) u_i + C σv b_i) ≤ ….
+        for i in 0..n {
+            for set in 0..lay.torque_sets() {
+                let lag = if set == 0 { 0.0 } else { (bs - 1) as f64 * t };
+                // The step this row bounds: the block's first, or (move blocking) its last.
+                let step = i * bs + if set == 0 { 0 } else { bs - 1 };
+                let (mass, cor, grav) = d.dynamics_at(step);
+                let bias = grav + cor * d.qd0;
+                for j in 0..M {
+                    let s = 1.0 / d.tau_max[j];
+                    for sign in [1.0, -1.0] {
+                        for k in 0..M {
+                            let m_eff = mass[(j, k)] + lag * cor[(j, k)];
+                            self.trip.push((row, lay.u(i, k), sign * s * m_eff));
+                        }
+                        if i > 0 {
+                            for k in 0..M {
+                                self.trip
+                                    .push((row, lay.b(i, k), sign * s * sv * cor[(j, k)]));
+                            }
+                        }
+                        if lay.slack {
+                            self.trip.push((row, lay.s(j), -1.0));
+                        }
+                        self.b[row] = s * (d.tau_max[j] - sign * bias[j]);
+                        row += 1;
+                    }
+                }
+            }
+        }
+        // Slacks are nonnegative: −s ≤ 0.
+        if lay.slack {
+            for j in 0..M {
+                self.trip.push((row, lay.s(j), -1.0));
+                self.b[row] = 0.0;
+                row += 1;
+            }
+        }
+        debug_assert_eq!(row, lay.eq_rows() + lay.ineq_rows());
+    }
+
+    /// Builds the CSC of A from the triplets (first call), recording where each triplet lands.
+    fn build_a(&mut self) -> CscMatrix<f64> {
+        let rows = self.lay.eq_rows() + self.lay.ineq_rows();
+        let cols = self.lay.vars();
+        let mut order: Vec<usize> = (0..self.trip.len()).collect();
+        order.sort_by_key(|&k| (self.trip[k].1, self.trip[k].0));
+        let mut colptr = vec![0usize; cols + 1];
+        let mut rowval = Vec::with_capacity(order.len());
+        let mut nzval = Vec::with_capacity(order.len());
+        self.a_perm = vec![0; order.len()];
+        for (pos, &k) in order.iter().enumerate() {
+            let (r, c, v) = self.trip[k];
+            colptr[c + 1] += 1;
+            rowval.push(r);
+            nzval.push(v);
+            self.a_perm[k] = pos;
+        }
+        for c in 0..cols {
+            colptr[c + 1] += colptr[c];
+        }
+        CscMatrix::new(rows, cols, colptr, rowval, nzval)
+    }
+
+    fn p_matrix(&self) -> CscMatrix<f64> {
+        let n = self.p_diag.len();
+        CscMatrix::new(
+            n,
+            n,
+            (0..=n).collect(),
+            (0..n).collect(),
+            self.p_diag.clone(),
+        )
+    }
+}
