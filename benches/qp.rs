@@ -5,7 +5,7 @@
 //! Target here: median ≤ 300 µs, worst ≤ 1 ms.
 //!
 //! ```text
-//! cargo bench --bench qp --features qp        # QP_N=10 for another horizon, QP_TOL=1e-8 …
+//! cargo bench --bench qp --features qp        # QP_N=99 for another horizon, QP_TOL=1e-8 …
 //! ```
 //!
 //! Runs the problem as written (block 1) and with move blocking (blocks of 3 and 11 steps; see
@@ -87,7 +87,13 @@ fn run_law(n: usize, block: usize, relinearize: u32) {
     let mut d = Data::new(&m3);
     let limits = m3.link_torque_limits();
     let first = Instant::now();
-    let mut solver = PlanSolver::new(&cfg, 3).unwrap();
+    let mut solver = match PlanSolver::new(&cfg, 3) {
+        Ok(s) => s,
+        Err(e) => {
+            println!("Optimal law's requests (PlanSolver), N = {n}: {e}");
+            return;
+        }
+    };
     let (mut q, mut qd) = (V3::new(0.0, -0.2, 0.1), V3::zeros());
     let (mut times, mut iters, mut allocs) = (Vec::new(), Vec::new(), Vec::new());
     let (mut first_solve, mut over) = (0.0, 0usize);
@@ -129,6 +135,7 @@ fn run_law(n: usize, block: usize, relinearize: u32) {
             qd0: qd,
             q_tgt: [V3::zeros(); MAX_HORIZON],
             qd_tgt: [V3::zeros(); MAX_HORIZON],
+            // (n ≤ MAX_HORIZON: PlanSolver::new checked it.)
             mass,
             coriolis: cor,
             gravity: grav,

@@ -609,6 +609,32 @@ fn relinearised_plan_respects_the_limits_along_its_own_trajectory() {
     // Re-linearising without a model is refused.
     req.model = PlanModel::None;
     assert!(solver.solve(&req).is_err());
+    // Horizons up to MAX_HORIZON plan (the same far target, re-linearised); one step more is
+    // a configuration error naming the limit, and a request longer than it a data error.
+    req.model = PlanModel::Arm(m3);
+    for (n, block) in [(99, 1), (100, 1), (MAX_HORIZON, 1), (99, 11)] {
+        let mut cfg = OptimalConfig::default();
+        cfg.qp.horizon = n;
+        cfg.qp.block = block;
+        req.n = n;
+        let reply = PlanSolver::new(&cfg, 3).unwrap().solve(&req).unwrap();
+        assert!(
+            reply.solved && reply.peak_torque_ratio <= 1.0 + 1e-6,
+            "N = {n}"
+        );
+        println!(
+            "N = {n}, block {block}: model torque ratio {:.4}",
+            reply.model_torque_ratio
+        );
+    }
+    let mut cfg = OptimalConfig::default();
+    cfg.qp.horizon = MAX_HORIZON + 1;
+    cfg.qp.block = 1;
+    let err = PlanSolver::new(&cfg, 3).err().expect("refused").to_string();
+    assert!(err.contains("MAX_HORIZON (128)"), "{err}");
+    req.n = MAX_HORIZON + 1;
+    let err = solver.solve(&req).unwrap_err().to_string();
+    assert!(err.contains("MAX_HORIZON"), "{err}");
 }
 
 /// Seeded random periods, from far inside the limits to far outside them, with and without move

@@ -50,8 +50,9 @@ use crate::dynamics::{coriolis_matrix, crba, gravity, rnea, rnea_rigid};
 use crate::qp::{QpConfig, QpData, QpError, QpPlanner, StepDynamics};
 use crate::{Data, Model};
 
-/// Largest horizon a request can carry.
-pub const MAX_HORIZON: usize = 64;
+/// Largest horizon a request can carry (steps): 128, e.g. a 7.5 Hz camera at 1 kHz. A longer
+/// one is a configuration error ([`OptimalConfig::validate`], [`PlanSolver::new`]).
+pub const MAX_HORIZON: usize = 128;
 
 type V3 = SVector<f64, 3>;
 
@@ -137,7 +138,7 @@ impl OptimalConfig {
         if self.qp.horizon > MAX_HORIZON {
             return Err(QpError::Config {
                 field: "optimal.qp.horizon",
-                reason: "at most MAX_HORIZON (64) steps",
+                reason: "at most MAX_HORIZON (128) steps",
             });
         }
         if !self.feedback.iter().all(|g| g.is_finite() && *g >= 0.0) {
@@ -278,6 +279,11 @@ pub fn solve_request<const M: usize>(
     req: &PlanRequest,
 ) -> Result<PlanReply, QpError> {
     let n = req.n;
+    if n == 0 || n > MAX_HORIZON {
+        return Err(QpError::BadData(
+            "request horizon must be in 1..=MAX_HORIZON (128)",
+        ));
+    }
     if n != planner.config().horizon {
         return Err(QpError::BadData(
             "request horizon differs from the planner's",
@@ -421,8 +427,10 @@ pub enum PlanSolver {
 }
 
 impl PlanSolver {
-    /// A solver for `joints` (2 or 3) planned joints with the law's QP settings.
+    /// A solver for `joints` (2 or 3) planned joints with the law's QP settings (checked:
+    /// [`OptimalConfig::validate`]).
     pub fn new(cfg: &OptimalConfig, joints: usize) -> Result<Self, QpError> {
+        cfg.validate()?;
         match joints {
             2 => Ok(Self::Planar(QpPlanner::new(cfg.qp)?)),
             3 => Ok(Self::Arm(QpPlanner::new(cfg.qp)?)),

@@ -107,17 +107,20 @@ impl Condensed {
         let Some(chol) = self.chol.as_ref() else {
             return false;
         };
+        let inv_n2 = 1.0 / (n * n) as f64;
         for j in 0..M {
-            for k in 0..n {
-                let mut g = 0.0;
-                for i in k + 1..=n {
-                    let step = i * bs;
-                    let zq = d.q0[j] + step as f64 * d.dt * d.qd0[j];
-                    let r = d.q_tgt[step - 1][j] - zq;
-                    let s = d.qd_tgt[step - 1][j] - d.qd0[j];
-                    g += self.weight(i)
-                        * (self.phi(i, k) * r / (th * th) + nu * s / (n as f64 * th));
-                }
+            // g̃_k = Σ_{i>k} (i − k − ½) c_i + ν/(n T_h) Σ_{i>k} e_i (+ the regularisation), with
+            // c_i = w_i r_i / (n² T_h²), e_i = w_i s_i: suffix sums, O(n).
+            let (mut s1, mut s0, mut se) = (0.0, 0.0, 0.0);
+            for k in (0..n).rev() {
+                let i = k + 1;
+                let step = i * bs;
+                let zq = d.q0[j] + step as f64 * d.dt * d.qd0[j];
+                let c = self.weight(i) * (d.q_tgt[step - 1][j] - zq) * inv_n2 / (th * th);
+                s1 += (i as f64 - 0.5) * c;
+                s0 += c;
+                se += self.weight(i) * (d.qd_tgt[step - 1][j] - d.qd0[j]);
+                let mut g = s1 - k as f64 * s0 + nu * se / (n as f64 * th);
                 if let Some(a) = d.qdd_tgt {
                     g += reg * (k * bs..(k + 1) * bs).map(|t| a[t][j]).sum::<f64>();
                 }

@@ -323,7 +323,9 @@ class QpConfig(_Config):
     """The QP of eqs. (10)–(12): ``horizon`` N (steps), ``lambda`` terminal weight, ``mu``
     velocity weight (s²), ``regularization`` ε on q̈ (s⁴), Clarabel ``tolerance`` and
     ``max_iter``, ``block``: move blocking (q̈ held over this many steps; must divide the
-    horizon; the optimal law uses 3)."""
+    horizon; the optimal law uses 11), ``slack_penalty`` (0: hard torque limits),
+    ``unconstrained_path`` (default on: a period with no active bound is solved exactly from a
+    cached factorisation, without Clarabel)."""
 
     _kind = "qp"
     __slots__ = ()
