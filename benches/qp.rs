@@ -186,11 +186,20 @@ fn run(n: usize, block: usize, unconstrained_path: bool) {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(QpConfig::default().tolerance);
+    let active_set_tolerance = if unconstrained_path {
+        std::env::var("QP_ACTIVE_TOL")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(QpConfig::default().active_set_tolerance)
+    } else {
+        0.0
+    };
     let mut planner = QpPlanner::<3>::new(QpConfig {
         horizon: n,
         block,
         tolerance,
         unconstrained_path,
+        active_set_tolerance,
         ..QpConfig::default()
     })
     .unwrap();
@@ -199,7 +208,7 @@ fn run(n: usize, block: usize, unconstrained_path: bool) {
     let mut iters = Vec::new();
     let mut status: BTreeMap<String, usize> = BTreeMap::new();
     let mut allocs = Vec::new();
-    let mut clarabel_times = Vec::new();
+    let (mut clarabel_times, mut clarabel_iters, mut polished) = (Vec::new(), Vec::new(), 0);
     let (mut q, mut qd) = (V3::new(0.3, 0.5, -0.4), V3::zeros());
     let mass = Matrix3::new(20.0, 2.0, 1.0, 2.0, 15.0, 3.0, 1.0, 3.0, 8.0);
     let cor = Matrix3::new(0.5, -0.2, 0.1, 0.3, 0.4, -0.1, 0.0, 0.2, 0.3);
@@ -245,9 +254,11 @@ fn run(n: usize, block: usize, unconstrained_path: bool) {
             times.push(el);
             iters.push(plan.iterations);
             allocs.push(a1 - a0);
-            if plan.path == QpPath::InteriorPoint {
+            if plan.path != QpPath::Unconstrained {
                 clarabel_times.push(el);
+                clarabel_iters.push(plan.iterations);
             }
+            polished += usize::from(plan.path == QpPath::Polished);
         }
         *status.entry(format!("{:?}", plan.status)).or_default() += 1;
         // The robot follows the plan exactly.
@@ -256,6 +267,7 @@ fn run(n: usize, block: usize, unconstrained_path: bool) {
     }
     times.sort_by(f64::total_cmp);
     clarabel_times.sort_by(f64::total_cmp);
+    clarabel_iters.sort();
     iters.sort();
     allocs.sort();
     let m = times.len();
@@ -290,9 +302,13 @@ fn run(n: usize, block: usize, unconstrained_path: bool) {
     let c = clarabel_times.len();
     if c > 0 {
         println!(
-            "  periods solved by Clarabel: {c} of {m}: median {:.0} µs, worst {:.0} µs",
+            "  periods with an active bound (Clarabel): {c} of {m}, {polished} of them polished: \
+             median {:.0} µs, p90 {:.0} µs, worst {:.0} µs; iterations median {}, worst {}",
             clarabel_times[c / 2] * 1e6,
-            clarabel_times[c - 1] * 1e6
+            clarabel_times[c * 9 / 10] * 1e6,
+            clarabel_times[c - 1] * 1e6,
+            clarabel_iters[c / 2],
+            clarabel_iters[c - 1]
         );
     }
     println!(

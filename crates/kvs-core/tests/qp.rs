@@ -88,6 +88,7 @@ fn unconstrained_plan_is_the_least_squares_solution() {
     // And Clarabel on the whole problem, for comparison.
     let clarabel = QpPlanner::<3>::new(QpConfig {
         unconstrained_path: false,
+        active_set_tolerance: 0.0,
         ..cfg
     })
     .unwrap()
@@ -247,7 +248,7 @@ fn torque_limited_plan_matches_a_tight_condensed_reference_and_respects_the_limi
     let mut planner = QpPlanner::<3>::new(cfg).unwrap();
     let plan = planner.solve(&c.data()).unwrap().clone();
     assert!(plan.is_solved(), "{:?}", plan.status);
-    assert_eq!(plan.path, QpPath::InteriorPoint, "a bound is active");
+    assert_ne!(plan.path, QpPath::Unconstrained, "a bound is active");
     let reference = condensed_reference(&c, &cfg);
     let mut worst: f64 = 0.0;
     let mut scale: f64 = 0.0;
@@ -638,9 +639,9 @@ fn relinearised_plan_respects_the_limits_along_its_own_trajectory() {
 }
 
 /// Seeded random periods, from far inside the limits to far outside them, with and without move
-/// blocking and target accelerations: the planner with its unconstrained path gives Clarabel's
-/// plan (Clarabel on every period) to the interior-point tolerance, never a plan that breaks a
-/// bound, and both paths are exercised.
+/// blocking and target accelerations: the planner with its unconstrained path and its polish
+/// gives Clarabel's plan (Clarabel at the tight tolerance on every period) to the interior-point
+/// tolerance, never a plan that breaks a bound, and every path is exercised.
 #[test]
 fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
     let mut seed = 0x2545_f491_4f6c_dd1du64;
@@ -650,7 +651,7 @@ fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
         seed ^= seed << 17;
         (seed >> 11) as f64 / (1u64 << 53) as f64
     };
-    let (mut fast, mut total) = (0, 0);
+    let (mut fast, mut polished, mut total) = (0, 0, 0);
     for block in [1usize, 3, 11] {
         let cfg = QpConfig {
             block,
@@ -659,6 +660,7 @@ fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
         let mut with = QpPlanner::<3>::new(cfg).unwrap();
         let mut without = QpPlanner::<3>::new(QpConfig {
             unconstrained_path: false,
+            active_set_tolerance: 0.0,
             ..cfg
         })
         .unwrap();
@@ -693,6 +695,8 @@ fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
             );
             total += 1;
             fast += usize::from(a.path == QpPath::Unconstrained);
+            polished += usize::from(a.path == QpPath::Polished);
+            assert_eq!(b.path, QpPath::InteriorPoint);
             let scale = b.acc.iter().map(|x| x.amax()).fold(1.0, f64::max);
             let d = a
                 .acc
@@ -705,22 +709,108 @@ fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
                 "block {block}, limits ×{limits:.2}, {:?}: {d} of {scale}",
                 a.path
             );
-            if a.path == QpPath::Unconstrained {
+            if a.path != QpPath::InteriorPoint {
+                let tol = 1.0 + 1e-9;
                 for i in (0..N).filter(|i| i % block == 0 || i % block == block - 1) {
                     for j in 0..3 {
-                        assert!(a.torque[i][j].abs() <= c.tau_max[j], "τ {i} {j}");
+                        assert!(a.torque[i][j].abs() <= c.tau_max[j] * tol, "τ {i} {j}");
                     }
                 }
                 assert!(a
                     .qd
                     .iter()
-                    .all(|v| (0..3).all(|j| v[j].abs() <= c.v_max[j])));
+                    .all(|v| (0..3).all(|j| v[j].abs() <= c.v_max[j] * tol)));
             }
         }
     }
-    println!("{fast} of {total} periods on the unconstrained path");
+    println!("{total} periods: {fast} on the unconstrained path, {polished} polished");
     assert!(
         fast > total / 5 && fast < total * 4 / 5,
         "{fast} of {total}"
     );
+    assert!(
+        polished > (total - fast) / 2,
+        "{polished} of {}",
+        total - fast
+    );
+}
+
+/// The dense condensed export is the planner's problem: Clarabel on it (dense Hessian, no
+/// states, the rows two-sided) finds the planner's plan, polished or not, and the plan meets
+/// its rows.
+#[test]
+fn dense_export_is_the_planners_problem() {
+    for (block, limits) in [(1, 0.5), (3, 0.5), (11, 0.6), (1, 1e3)] {
+        let cfg = QpConfig {
+            block,
+            ..QpConfig::default()
+        };
+        let c = case(limits);
+        let mut planner = QpPlanner::<3>::new(cfg).unwrap();
+        let dense = planner.dense_problem(&c.data()).unwrap();
+        let plan = planner.solve(&c.data()).unwrap().clone();
+        let n = dense.vars;
+        let rows = dense.lower.len();
+        assert_eq!(n, 3 * N / block);
+        assert_eq!(rows, 3 * N / block * if block > 1 { 3 } else { 2 });
+        let u: Vec<f64> = (0..N / block)
+            .flat_map(|k| (0..3).map(move |j| (k, j)))
+            .map(|(k, j)| plan.acc[k * block][j])
+            .collect();
+        for r in 0..rows {
+            let v: f64 = (0..n).map(|c| dense.a[r * n + c] * u[c]).sum();
+            assert!(
+                v <= dense.upper[r] + 1e-6 && v >= dense.lower[r] - 1e-6,
+                "row {r}: {} ≤ {v} ≤ {}",
+                dense.lower[r],
+                dense.upper[r]
+            );
+        }
+        let p = CscMatrix::from(
+            &(0..n)
+                .map(|r| {
+                    (0..n)
+                        .map(|c| if c >= r { dense.h[r * n + c] } else { 0.0 })
+                        .collect::<Vec<_>>()
+                })
+                .collect::<Vec<_>>(),
+        );
+        let a = CscMatrix::from(
+            &(0..2 * rows)
+                .map(|r| {
+                    let (row, sign) = (r % rows, if r < rows { 1.0 } else { -1.0 });
+                    (0..n)
+                        .map(|c| sign * dense.a[row * n + c])
+                        .collect::<Vec<_>>()
+                })
+                .collect::<Vec<_>>(),
+        );
+        let b: Vec<f64> = dense
+            .upper
+            .iter()
+            .copied()
+            .chain(dense.lower.iter().map(|l| -l))
+            .collect();
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .tol_gap_abs(1e-12)
+            .tol_gap_rel(1e-12)
+            .tol_feas(1e-12)
+            .build()
+            .unwrap();
+        let cones = [SupportedConeT::NonnegativeConeT(2 * rows)];
+        let mut solver = DefaultSolver::new(&p, &dense.f, &a, &b, &cones, settings).unwrap();
+        solver.solve();
+        let x = &solver.solution.x;
+        let scale = x.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+        let d = x
+            .iter()
+            .zip(&u)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        println!(
+            "block {block}, limits ×{limits}: {:?}, max |Δu| {d:.2e} of {scale:.1}",
+            plan.path
+        );
+        assert!(d < 1e-5 * scale, "block {block}: {d} of {scale}");
+    }
 }

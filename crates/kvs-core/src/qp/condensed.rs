@@ -21,8 +21,11 @@
 //! it is the QP's optimum (the KKT conditions hold with all multipliers zero) — exactly, not to
 //! an interior-point tolerance.
 
+use std::vec::Vec;
+
 use nalgebra::{linalg::Cholesky, DMatrix, DVector, Dyn, SVector};
 
+use super::sparse::Row;
 use super::{QpConfig, QpData};
 
 /// The cached factorisation of `H̃` and its work vector.
@@ -35,7 +38,16 @@ pub(super) struct Condensed {
     /// The control period the factor is for (NaN before the first solve).
     dt: f64,
     chol: Option<Cholesky<f64, Dyn>>,
+    /// `H̃` itself (for [`super::QpPlanner::dense_problem`]).
+    h: DMatrix<f64>,
     rhs: DVector<f64>,
+    // The polish's work: active rows (E, one per row, over the n·M block accelerations), their
+    // right-hand sides, H̃⁻¹Eᵀ, the Schur complement and the multipliers. Sized on first use.
+    e: Vec<f64>,
+    e_rhs: Vec<f64>,
+    x: Vec<f64>,
+    schur: Vec<f64>,
+    lam: Vec<f64>,
 }
 
 impl Condensed {
@@ -49,7 +61,13 @@ impl Condensed {
             eps: cfg.regularization,
             dt: f64::NAN,
             chol: None,
+            h: DMatrix::zeros(0, 0),
             rhs: DVector::zeros(n),
+            e: Vec::new(),
+            e_rhs: Vec::new(),
+            x: Vec::new(),
+            schur: Vec::new(),
+            lam: Vec::new(),
         }
     }
 
@@ -86,6 +104,7 @@ impl Condensed {
             }
             h[(k, k)] += reg;
         }
+        self.h = h.clone();
         self.chol = Cholesky::new(h);
         self.dt = dt;
     }
@@ -133,4 +152,172 @@ impl Condensed {
         }
         true
     }
+
+    /// The polish: the optimum with `rows` held as equalities, from the unconstrained optimum
+    /// `u0` (block accelerations, from [`Self::solve`]), into `out`. With `E u = e` the active
+    /// rows (each normalised), the KKT system `H̃ u − g̃ + Eᵀλ = 0`, `E u = e` gives
+    /// `(E H̃⁻¹ Eᵀ) λ = E u0 − e` and `u = u0 − H̃⁻¹ Eᵀ λ`. `None` when the rows are
+    /// dependent, `Some(false)` when a multiplier is negative (the rows are not the active set;
+    /// [`Self::multiplier`] says which), `Some(true)` with `out` written otherwise; whether
+    /// every other row holds is the caller's check.
+    pub(super) fn polish<const M: usize>(
+        &mut self,
+        d: &QpData<'_, M>,
+        rows: &[Row],
+        u0: &[SVector<f64, M>],
+        out: &mut [SVector<f64, M>],
+    ) -> Option<bool> {
+        let (n, bs) = (self.n, self.block);
+        let (nm, k) = (n * M, rows.len());
+        let chol = self.chol.as_ref()?;
+        if k > nm {
+            return None;
+        }
+        for v in [&mut self.e, &mut self.x] {
+            v.resize(nm * nm, 0.0);
+        }
+        self.schur.resize(nm * nm, 0.0);
+        self.e_rhs.resize(nm, 0.0);
+        self.lam.resize(nm, 0.0);
+        // The rows over the block accelerations (index block·M + joint).
+        for (r, row) in rows.iter().enumerate() {
+            let e = &mut self.e[r * nm..(r + 1) * nm];
+            e.fill(0.0);
+            let rhs = row_into(d, bs, *row, e);
+            let norm = e.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if norm.is_nan() || norm <= 0.0 {
+                return None;
+            }
+            e.iter_mut().for_each(|v| *v /= norm);
+            self.e_rhs[r] = rhs / norm;
+        }
+        // X = H̃⁻¹ Eᵀ, joint by joint (H̃ is the same for every joint).
+        for r in 0..k {
+            for l in 0..M {
+                for blk in 0..n {
+                    self.rhs[blk] = self.e[r * nm + blk * M + l];
+                }
+                chol.solve_mut(&mut self.rhs);
+                for blk in 0..n {
+                    self.x[r * nm + blk * M + l] = self.rhs[blk];
+                }
+            }
+        }
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        for a in 0..k {
+            for b in 0..=a {
+                let v = dot(&self.e[a * nm..(a + 1) * nm], &self.x[b * nm..(b + 1) * nm]);
+                self.schur[a * k + b] = v;
+                self.schur[b * k + a] = v;
+            }
+            let ea = &self.e[a * nm..(a + 1) * nm];
+            let eu: f64 = (0..nm).map(|i| ea[i] * u0[i / M][i % M]).sum();
+            self.lam[a] = eu - self.e_rhs[a];
+        }
+        if !cholesky_solve(&mut self.schur[..k * k], &mut self.lam[..k], k) {
+            return None;
+        }
+        let scale = self.lam[..k].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let mut all = true;
+        for l in &mut self.lam[..k] {
+            // Zero within rounding: a weakly active row.
+            if *l < 0.0 && *l >= -1e-8 * scale {
+                *l = 0.0;
+            }
+            all &= *l >= 0.0;
+        }
+        if !all {
+            return Some(false);
+        }
+        for blk in 0..n {
+            for l in 0..M {
+                let i = blk * M + l;
+                let shift: f64 = (0..k).map(|r| self.lam[r] * self.x[r * nm + i]).sum();
+                out[blk][l] = u0[blk][l] - shift;
+            }
+        }
+        Some(true)
+    }
+
+    /// `H̃` (after a [`Self::solve`] for the current period length).
+    pub(super) fn hessian(&self) -> &DMatrix<f64> {
+        &self.h
+    }
+
+    /// The multiplier of active row `r` in the last polish.
+    pub(super) fn multiplier(&self, r: usize) -> f64 {
+        self.lam[r]
+    }
+}
+
+/// Writes `row` over the block accelerations into `e` (index block·M + joint, `e` zeroed by the
+/// caller) and returns its right-hand side: `e · u ≤ rhs`, torque rows divided by their limit,
+/// velocity rows by theirs.
+pub(super) fn row_into<const M: usize>(
+    d: &QpData<'_, M>,
+    bs: usize,
+    row: Row,
+    e: &mut [f64],
+) -> f64 {
+    let t = d.dt;
+    let tb = bs as f64 * t;
+    match row {
+        Row::Velocity { end, joint, sign } => {
+            for blk in 0..end {
+                e[blk * M + joint] = sign * tb / d.v_max[joint];
+            }
+            1.0 - sign * d.qd0[joint] / d.v_max[joint]
+        }
+        Row::Torque { step, joint, sign } => {
+            let (mass, cor, grav) = d.dynamics_at(step);
+            let blk = step / bs;
+            let within = (step - blk * bs) as f64 * t;
+            let s = sign / d.tau_max[joint];
+            for l in 0..M {
+                e[blk * M + l] = s * (mass[(joint, l)] + within * cor[(joint, l)]);
+                for before in 0..blk {
+                    e[before * M + l] = s * tb * cor[(joint, l)];
+                }
+            }
+            1.0 - s * (grav[joint] + (cor * d.qd0)[joint])
+        }
+    }
+}
+
+/// Solves `A x = b` in place for a symmetric positive definite `k × k` `A` (row-major,
+/// overwritten by its Cholesky factor); `false` if `A` is not numerically definite.
+fn cholesky_solve(a: &mut [f64], b: &mut [f64], k: usize) -> bool {
+    for j in 0..k {
+        let mut diag = a[j * k + j];
+        for p in 0..j {
+            diag -= a[j * k + p] * a[j * k + p];
+        }
+        if diag.is_nan() || diag <= 1e-14 * a[j * k + j].abs().max(f64::MIN_POSITIVE) {
+            return false;
+        }
+        let diag = diag.sqrt();
+        a[j * k + j] = diag;
+        for i in j + 1..k {
+            let mut v = a[i * k + j];
+            for p in 0..j {
+                v -= a[i * k + p] * a[j * k + p];
+            }
+            a[i * k + j] = v / diag;
+        }
+    }
+    for i in 0..k {
+        let mut v = b[i];
+        for p in 0..i {
+            v -= a[i * k + p] * b[p];
+        }
+        b[i] = v / a[i * k + i];
+    }
+    for i in (0..k).rev() {
+        let mut v = b[i];
+        for p in i + 1..k {
+            v -= a[p * k + i] * b[p];
+        }
+        b[i] = v / a[i * k + i];
+    }
+    true
 }

@@ -77,6 +77,13 @@ pub struct QpConfig {
     /// without its inequality rows from a cached factorisation and return that plan when it
     /// satisfies every bound. Off: every period goes to Clarabel (for comparison).
     pub unconstrained_path: bool,
+    /// Clarabel's tolerance when its solution only has to find which bounds are active (0:
+    /// off). The plan is then recomputed exactly with those bounds held as equalities (the
+    /// polish: one small linear solve on the cached factorisation) and accepted when it meets
+    /// every KKT condition — every bound within 1e-9, every multiplier ≥ 0
+    /// ([`QpPath::Polished`]); otherwise Clarabel solves again at `tolerance`. Needs the
+    /// hard limits (`slack_penalty` 0).
+    pub active_set_tolerance: f64,
 }
 
 impl Default for QpConfig {
@@ -94,6 +101,7 @@ impl Default for QpConfig {
             block: 1,
             slack_penalty: 0.0,
             unconstrained_path: true,
+            active_set_tolerance: 1e-8,
         }
     }
 }
@@ -144,6 +152,16 @@ impl QpConfig {
         }
         if !(self.tolerance.is_finite() && self.tolerance > 0.0 && self.tolerance < 1e-2) {
             return bad("qp.tolerance", "must be in (0, 1e-2)");
+        }
+        if !(self.active_set_tolerance.is_finite()
+            && (self.active_set_tolerance == 0.0
+                || (self.active_set_tolerance >= self.tolerance
+                    && self.active_set_tolerance < 1e-2)))
+        {
+            return bad(
+                "qp.active_set_tolerance",
+                "must be 0 (off) or in [tolerance, 1e-2)",
+            );
         }
         if self.max_iter == 0 {
             return bad("qp.max_iter", "must be >= 1");
@@ -253,6 +271,30 @@ impl<const M: usize> QpPlan<M> {
     }
 }
 
+/// One period's problem in dense condensed form, `min ½ uᵀ H u + fᵀ u` s.t.
+/// `lower ≤ A u ≤ upper` — the problem [`QpPlanner::solve`] solves, for a dense QP solver to
+/// solve too (a cross-check, a benchmark peer). The variables are the block accelerations
+/// `q̈_d` (rad/s²), block-major (`u[block·M + joint]`); the cost is the QP's divided by
+/// `2 T_h⁴` (`T_h` the horizon's duration), less a constant, so the minimiser is the same;
+/// the rows are the QP's, two-sided: the velocity at every block end (divided by `v̄`), then
+/// the torque (12) at each block's first step and, with move blocking, its last (divided by
+/// `τ̄`), block by block. Matrices are row-major.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DenseQp {
+    /// Variables (`N/B · M`).
+    pub vars: usize,
+    /// Hessian, `vars × vars`.
+    pub h: Vec<f64>,
+    /// Linear cost.
+    pub f: Vec<f64>,
+    /// Constraint rows, `rows × vars`.
+    pub a: Vec<f64>,
+    /// Lower bounds of the rows.
+    pub lower: Vec<f64>,
+    /// Upper bounds of the rows.
+    pub upper: Vec<f64>,
+}
+
 /// How a plan was found.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum QpPath {
@@ -262,7 +304,10 @@ pub enum QpPath {
     /// No inequality row is active: the optimum of the problem without them, from the cached
     /// factorisation, satisfies every bound and is therefore the QP's optimum (exact).
     Unconstrained,
-    /// Clarabel's interior-point solve of the whole problem.
+    /// Clarabel at [`QpConfig::active_set_tolerance`] found the active bounds; the plan is the
+    /// exact optimum with them held as equalities, checked against every KKT condition.
+    Polished,
+    /// Clarabel's interior-point solve of the whole problem at [`QpConfig::tolerance`].
     InteriorPoint,
 }
 
@@ -270,12 +315,23 @@ pub enum QpPath {
 pub struct QpPlanner<const M: usize> {
     cfg: QpConfig,
     sparse: Sparse,
+    /// Clarabel at the active-set tolerance, for the polish (`None`: off).
+    screen: Option<Sparse>,
     condensed: Condensed,
     blocks: Vec<SVector<f64, M>>,
+    u0: Vec<SVector<f64, M>>,
+    rows: Vec<sparse::Row>,
     plan: QpPlan<M>,
     solves: u64,
     unconstrained: u64,
+    polished: u64,
 }
+
+/// How far past a bound a polished plan may be (relative): rounding of the equality solve.
+const POLISH_FEASIBILITY: f64 = 1e-9;
+
+/// Corrections of Clarabel's active set the polish may make before it gives up.
+const POLISH_ROUNDS: usize = 3;
 
 impl<const M: usize> QpPlanner<M> {
     /// A planner for horizon `cfg.horizon`; the solver itself is built on the first solve
@@ -286,8 +342,21 @@ impl<const M: usize> QpPlanner<M> {
         Ok(Self {
             cfg,
             sparse: Sparse::new(cfg, M)?,
+            screen: if cfg.active_set_tolerance > 0.0 && cfg.slack_penalty == 0.0 {
+                Some(Sparse::new(
+                    QpConfig {
+                        tolerance: cfg.active_set_tolerance,
+                        ..cfg
+                    },
+                    M,
+                )?)
+            } else {
+                None
+            },
             condensed: Condensed::new(&cfg),
             blocks: vec![SVector::zeros(); n / cfg.block],
+            u0: vec![SVector::zeros(); n / cfg.block],
+            rows: Vec::with_capacity(2 * n * M),
             plan: QpPlan {
                 status: SolverStatus::Unsolved,
                 path: QpPath::None,
@@ -301,6 +370,7 @@ impl<const M: usize> QpPlanner<M> {
             },
             solves: 0,
             unconstrained: 0,
+            polished: 0,
         })
     }
 
@@ -317,6 +387,11 @@ impl<const M: usize> QpPlanner<M> {
     /// Solves so far that took the exact unconstrained path ([`QpPath::Unconstrained`]).
     pub fn unconstrained_solves(&self) -> u64 {
         self.unconstrained
+    }
+
+    /// Solves so far that were polished ([`QpPath::Polished`]).
+    pub fn polished_solves(&self) -> u64 {
+        self.polished
     }
 
     /// The last plan.
@@ -372,7 +447,7 @@ impl<const M: usize> QpPlanner<M> {
     /// equal to the block-end states of the sparse form), the affine torque (12) along it, and
     /// whether every inequality row of the QP holds: the velocity at every block end and the
     /// torque at each block's first (and, with move blocking, last) step.
-    fn expand(&mut self, d: &QpData<'_, M>) -> bool {
+    fn expand(&mut self, d: &QpData<'_, M>, tol: f64) -> bool {
         let (t, bs) = (d.dt, self.cfg.block);
         let plan = &mut self.plan;
         plan.q[0] = d.q0;
@@ -392,13 +467,161 @@ impl<const M: usize> QpPlanner<M> {
             for j in 0..M {
                 let ratio = plan.torque[i][j].abs() / d.tau_max[j];
                 plan.torque_excess = plan.torque_excess.max(ratio - 1.0);
-                hold &= !row || ratio <= 1.0;
+                hold &= !row || ratio <= 1.0 + tol;
                 if (i + 1) % bs == 0 {
-                    hold &= plan.qd[i + 1][j].abs() <= d.v_max[j];
+                    hold &= plan.qd[i + 1][j].abs() <= d.v_max[j] * (1.0 + tol);
                 }
             }
         }
         hold
+    }
+
+    /// The problem of `d` in dense condensed form ([`DenseQp`]), for another solver. Hard
+    /// limits only (`slack_penalty` 0). Allocates.
+    pub fn dense_problem(&mut self, d: &QpData<'_, M>) -> Result<DenseQp, QpError> {
+        self.check(d)?;
+        if self.cfg.slack_penalty > 0.0 {
+            return Err(QpError::BadData(
+                "dense_problem: hard limits only (slack_penalty 0)",
+            ));
+        }
+        if !self.condensed.solve(d, &mut self.u0) {
+            return Err(QpError::Solver);
+        }
+        let (bs, n) = (self.cfg.block, self.cfg.horizon / self.cfg.block);
+        let vars = n * M;
+        let ht = self.condensed.hessian();
+        let mut h = vec![0.0; vars * vars];
+        for k in 0..n {
+            for l in 0..n {
+                for j in 0..M {
+                    h[(k * M + j) * vars + l * M + j] = ht[(k, l)];
+                }
+            }
+        }
+        // H u0 = −f: the unconstrained minimiser is the path's solution.
+        let u0: Vec<f64> = self.u0.iter().flat_map(|v| v.iter().copied()).collect();
+        let f = (0..vars)
+            .map(|r| -(0..vars).map(|c| h[r * vars + c] * u0[c]).sum::<f64>())
+            .collect();
+        let mut rows = Vec::new();
+        for end in 1..=n {
+            for joint in 0..M {
+                rows.push(sparse::Row::Velocity {
+                    end,
+                    joint,
+                    sign: 1.0,
+                });
+            }
+        }
+        for blk in 0..n {
+            let steps = if bs > 1 {
+                vec![blk * bs, blk * bs + bs - 1]
+            } else {
+                vec![blk]
+            };
+            for step in steps {
+                for joint in 0..M {
+                    rows.push(sparse::Row::Torque {
+                        step,
+                        joint,
+                        sign: 1.0,
+                    });
+                }
+            }
+        }
+        let mut a = vec![0.0; rows.len() * vars];
+        let (mut lower, mut upper) = (Vec::new(), Vec::new());
+        let mut scratch = vec![0.0; vars];
+        for (r, row) in rows.iter().enumerate() {
+            upper.push(condensed::row_into(
+                d,
+                bs,
+                *row,
+                &mut a[r * vars..(r + 1) * vars],
+            ));
+            scratch.fill(0.0);
+            let flipped = match *row {
+                sparse::Row::Velocity { end, joint, .. } => sparse::Row::Velocity {
+                    end,
+                    joint,
+                    sign: -1.0,
+                },
+                sparse::Row::Torque { step, joint, .. } => sparse::Row::Torque {
+                    step,
+                    joint,
+                    sign: -1.0,
+                },
+            };
+            lower.push(-condensed::row_into(d, bs, flipped, &mut scratch));
+        }
+        Ok(DenseQp {
+            vars,
+            h,
+            f,
+            a,
+            lower,
+            upper,
+        })
+    }
+
+    /// The polish from the active rows in `self.rows` (Clarabel's at the active-set tolerance):
+    /// the exact optimum with them held as equalities, accepted when every multiplier is ≥ 0
+    /// and every other bound holds. Clarabel's guess can miss rows at the edge of an active
+    /// stretch, where the multipliers fade to zero, so up to [`POLISH_ROUNDS`] corrections add
+    /// the rows the polished plan violates and drop those with negative multipliers; then the
+    /// caller falls back to Clarabel at the tight tolerance. `true`: the plan is the optimum.
+    fn polish(&mut self, d: &QpData<'_, M>) -> bool {
+        for _ in 0..=POLISH_ROUNDS {
+            match self
+                .condensed
+                .polish(d, &self.rows, &self.u0, &mut self.blocks)
+            {
+                None => return false,
+                Some(false) => {
+                    let c = &self.condensed;
+                    let mut r = 0;
+                    self.rows.retain(|_| {
+                        r += 1;
+                        c.multiplier(r - 1) >= 0.0
+                    });
+                }
+                Some(true) => {
+                    if self.expand(d, POLISH_FEASIBILITY) {
+                        return true;
+                    }
+                    self.push_violated_rows(d);
+                }
+            }
+        }
+        false
+    }
+
+    /// Appends the bounds the expanded plan breaks (beyond [`POLISH_FEASIBILITY`]) to
+    /// `self.rows`.
+    fn push_violated_rows(&mut self, d: &QpData<'_, M>) {
+        let (bs, plan) = (self.cfg.block, &self.plan);
+        let over = 1.0 + POLISH_FEASIBILITY;
+        for i in 0..self.cfg.horizon {
+            for j in 0..M {
+                let tau = plan.torque[i][j];
+                if (i % bs == 0 || i % bs == bs - 1) && tau.abs() > d.tau_max[j] * over {
+                    self.rows.push(sparse::Row::Torque {
+                        step: i,
+                        joint: j,
+                        sign: tau.signum(),
+                    });
+                }
+                let v = plan.qd[i + 1][j];
+                if (i + 1) % bs == 0 && v.abs() > d.v_max[j] * over {
+                    self.rows.push(sparse::Row::Velocity {
+                        end: (i + 1) / bs,
+                        joint: j,
+                        sign: v.signum(),
+                    });
+                }
+            }
+        }
     }
 
     /// Plans one period: the exact unconstrained path when no bound is active, else Clarabel
@@ -408,16 +631,35 @@ impl<const M: usize> QpPlanner<M> {
         let start = std::time::Instant::now();
         self.check(d)?;
         self.solves += 1;
-        if self.cfg.unconstrained_path
-            && self.condensed.solve(d, &mut self.blocks)
-            && self.expand(d)
-        {
-            self.unconstrained += 1;
-            self.plan.status = SolverStatus::Solved;
-            self.plan.path = QpPath::Unconstrained;
-            self.plan.iterations = 0;
-            self.plan.solve_time = start.elapsed().as_secs_f64();
-            return Ok(&self.plan);
+        let have_u0 = self.condensed.solve(d, &mut self.u0);
+        if self.cfg.unconstrained_path && have_u0 {
+            self.blocks.copy_from_slice(&self.u0);
+            if self.expand(d, 0.0) {
+                self.unconstrained += 1;
+                self.plan.status = SolverStatus::Solved;
+                self.plan.path = QpPath::Unconstrained;
+                self.plan.iterations = 0;
+                self.plan.solve_time = start.elapsed().as_secs_f64();
+                return Ok(&self.plan);
+            }
+        }
+        let mut iterations = 0;
+        if let (Some(screen), true) = (self.screen.as_mut(), have_u0) {
+            let sol = screen.solve(d)?;
+            iterations = sol.iterations;
+
+            let solved = matches!(
+                sol.status,
+                SolverStatus::Solved | SolverStatus::AlmostSolved
+            );
+            if solved && screen.active_rows(&mut self.rows) && self.polish(d) {
+                self.polished += 1;
+                self.plan.status = SolverStatus::Solved;
+                self.plan.path = QpPath::Polished;
+                self.plan.iterations = iterations;
+                self.plan.solve_time = start.elapsed().as_secs_f64();
+                return Ok(&self.plan);
+            }
         }
         let lay = self.sparse.lay;
         let sol = self.sparse.solve(d)?;
@@ -425,9 +667,9 @@ impl<const M: usize> QpPlanner<M> {
             *b = SVector::from_fn(|j, _| sol.x[lay.u(k, j)]);
         }
         self.plan.status = sol.status;
-        self.plan.iterations = sol.iterations;
+        self.plan.iterations = iterations + sol.iterations;
         self.plan.path = QpPath::InteriorPoint;
-        self.expand(d);
+        self.expand(d, 0.0);
         self.plan.solve_time = start.elapsed().as_secs_f64();
         Ok(&self.plan)
     }

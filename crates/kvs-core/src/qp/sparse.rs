@@ -66,6 +66,19 @@ impl Layout {
     }
 }
 
+/// An inequality row of the QP (as the polish sees it), `sign` ±1.
+#[derive(Clone, Copy, Debug)]
+pub(super) enum Row {
+    /// `sign · q̇_j ≤ v̄_j` at block end `end` (1..=n).
+    Velocity { end: usize, joint: usize, sign: f64 },
+    /// `sign · τ_j ≤ τ̄_j` at step `step` (a block's first or last).
+    Torque {
+        step: usize,
+        joint: usize,
+        sign: f64,
+    },
+}
+
 /// The sparse problem and its solver, built on the first solve and updated in place after.
 pub(super) struct Sparse {
     cfg: QpConfig,
@@ -113,6 +126,43 @@ impl Sparse {
             q: vec![0.0; lay.vars()],
             b: vec![0.0; lay.eq_rows() + lay.ineq_rows()],
         })
+    }
+
+    /// The inequality rows Clarabel's last solution holds active (dual above slack), into
+    /// `rows`; `false` if a torque slack is among them (soft limits: no polish).
+    pub(super) fn active_rows(&self, rows: &mut Vec<Row>) -> bool {
+        rows.clear();
+        let Some(solver) = self.solver.as_ref() else {
+            return false;
+        };
+        let sol = &solver.solution;
+        let lay = self.lay;
+        let (eq, m) = (lay.eq_rows(), lay.m);
+        let vel = 2 * lay.n * m;
+        let torque = 2 * lay.torque_sets() * lay.n * m;
+        for k in 0..lay.ineq_rows() {
+            let r = eq + k;
+            if sol.z[r] <= sol.s[r] && sol.s[r] > 1e-4 {
+                continue;
+            }
+            let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+            let joint = (k / 2) % m;
+            if k < vel {
+                rows.push(Row::Velocity {
+                    end: k / (2 * m) + 1,
+                    joint,
+                    sign,
+                });
+            } else if k < vel + torque {
+                let set = (k - vel) / (2 * m);
+                let (i, last) = (set / lay.torque_sets(), set % lay.torque_sets() == 1);
+                let step = i * lay.block + if last { lay.block - 1 } else { 0 };
+                rows.push(Row::Torque { step, joint, sign });
+            } else {
+                return false;
+            }
+        }
+        true
     }
 
     /// Solves the problem of `d` with Clarabel.
