@@ -376,6 +376,32 @@ impl PyOptimalKvs {
         }
     }
 
+    /// The period's problem in dense condensed form; see ``kvs.OptimalKvs.problem``.
+    #[pyo3(signature = (dt, q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max))]
+    fn problem<'py>(
+        &mut self,
+        py: Python<'py>,
+        dt: f64,
+        q0: &Bound<'py, PyAny>,
+        qd0: &Bound<'py, PyAny>,
+        q_tgt: &Bound<'py, PyAny>,
+        qd_tgt: &Bound<'py, PyAny>,
+        mass: &Bound<'py, PyAny>,
+        coriolis: &Bound<'py, PyAny>,
+        gravity: &Bound<'py, PyAny>,
+        v_max: &Bound<'py, PyAny>,
+        tau_max: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let a = [
+            q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max,
+        ];
+        match &mut self.inner {
+            AnyPlanner::P1(p) => problem_m::<1>(py, p, dt, a),
+            AnyPlanner::P2(p) => problem_m::<2>(py, p, dt, a),
+            AnyPlanner::P3(p) => problem_m::<3>(py, p, dt, a),
+        }
+    }
+
     /// Joints the planner was built for.
     #[getter]
     fn joints(&self) -> usize {
@@ -383,16 +409,47 @@ impl PyOptimalKvs {
     }
 }
 
-fn solve_m<'py, const M: usize>(
-    py: Python<'py>,
-    p: &mut QpPlanner<M>,
+/// One period's data from Python, owned (a [`QpData`] borrows it).
+struct Period<const M: usize> {
+    dt: f64,
+    q0: SVector<f64, M>,
+    qd0: SVector<f64, M>,
+    q_tgt: Vec<SVector<f64, M>>,
+    qd_tgt: Vec<SVector<f64, M>>,
+    mass: SMatrix<f64, M, M>,
+    coriolis: SMatrix<f64, M, M>,
+    gravity: SVector<f64, M>,
+    v_max: [f64; M],
+    tau_max: [f64; M],
+}
+
+impl<const M: usize> Period<M> {
+    fn data(&self) -> QpData<'_, M> {
+        QpData {
+            dt: self.dt,
+            q0: self.q0,
+            qd0: self.qd0,
+            q_tgt: &self.q_tgt,
+            qd_tgt: &self.qd_tgt,
+            qdd_tgt: None,
+            per_step: None,
+            mass: self.mass,
+            coriolis: self.coriolis,
+            gravity: self.gravity,
+            v_max: self.v_max,
+            tau_max: self.tau_max,
+        }
+    }
+}
+
+fn period<'py, const M: usize>(
+    n: usize,
     dt: f64,
     a: [&Bound<'py, PyAny>; 9],
-) -> PyResult<Bound<'py, PyDict>> {
+) -> PyResult<Period<M>> {
     if !(dt.is_finite() && dt > 0.0) {
         return Err(value_err("dt: must be finite and > 0"));
     }
-    let n = p.config().horizon;
     let q0 = vector::<M>(a[0], "q0")?;
     let qd0 = vector::<M>(a[1], "qd0")?;
     let steps = |obj: &Bound<'py, PyAny>, name: &str| -> PyResult<Vec<SVector<f64, M>>> {
@@ -429,26 +486,35 @@ fn solve_m<'py, const M: usize>(
     };
     let v_max = lim(a[7], "v_max")?;
     let tau_max = lim(a[8], "tau_max")?;
-    let data = QpData {
+    Ok(Period {
         dt,
         q0,
         qd0,
-        q_tgt: &q_tgt,
-        qd_tgt: &qd_tgt,
-        qdd_tgt: None,
-        per_step: None,
+        q_tgt,
+        qd_tgt,
         mass,
         coriolis,
         gravity,
         v_max,
         tau_max,
-    };
+    })
+}
+
+fn solve_m<'py, const M: usize>(
+    py: Python<'py>,
+    p: &mut QpPlanner<M>,
+    dt: f64,
+    a: [&Bound<'py, PyAny>; 9],
+) -> PyResult<Bound<'py, PyDict>> {
+    let period = period::<M>(p.config().horizon, dt, a)?;
+    let data = period.data();
     let plan = py
         .detach(|| p.solve(&data).cloned())
         .map_err(|e| kvs_err(Kind::Controller, format!("QP: {e}")))?;
     let d = PyDict::new(py);
     d.set_item("status", format!("{:?}", plan.status))?;
     d.set_item("solved", plan.is_solved())?;
+    d.set_item("path", format!("{:?}", plan.path).to_lowercase())?;
     d.set_item("iterations", plan.iterations)?;
     d.set_item("solve_time", plan.solve_time)?;
     let flat = |v: &[SVector<f64, M>]| -> Vec<f64> {
@@ -464,5 +530,26 @@ fn solve_m<'py, const M: usize>(
         "torque",
         output(py, Some(plan.torque.len()), &[M], flat(&plan.torque)),
     )?;
+    Ok(d)
+}
+
+fn problem_m<'py, const M: usize>(
+    py: Python<'py>,
+    p: &mut QpPlanner<M>,
+    dt: f64,
+    a: [&Bound<'py, PyAny>; 9],
+) -> PyResult<Bound<'py, PyDict>> {
+    let period = period::<M>(p.config().horizon, dt, a)?;
+    let qp = p
+        .dense_problem(&period.data())
+        .map_err(|e| kvs_err(Kind::Controller, format!("QP: {e}")))?;
+    let (n, rows) = (qp.vars, qp.lower.len());
+    let d = PyDict::new(py);
+    d.set_item("H", output(py, Some(n), &[n], qp.h))?;
+    d.set_item("f", output(py, None, &[n], qp.f))?;
+    d.set_item("A", output(py, Some(rows), &[n], qp.a))?;
+    d.set_item("lower", output(py, None, &[rows], qp.lower))?;
+    d.set_item("upper", output(py, None, &[rows], qp.upper))?;
+    d.set_item("block", p.config().block)?;
     Ok(d)
 }

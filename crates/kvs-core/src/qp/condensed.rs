@@ -41,13 +41,16 @@ pub(super) struct Condensed {
     /// `H̃` itself (for [`super::QpPlanner::dense_problem`]).
     h: DMatrix<f64>,
     rhs: DVector<f64>,
-    // The polish's work: active rows (E, one per row, over the n·M block accelerations), their
-    // right-hand sides, H̃⁻¹Eᵀ, the Schur complement and the multipliers. Sized on first use.
-    e: Vec<f64>,
-    e_rhs: Vec<f64>,
+    // The polish's work: the active rows (compact, normalised), H̃⁻¹Eᵀ and its running sums,
+    // the Schur complement and the multipliers. Sized on first use.
+    compact: Vec<(usize, [f64; 3], [f64; 3], f64)>,
     x: Vec<f64>,
+    xcum: Vec<f64>,
     schur: Vec<f64>,
     lam: Vec<f64>,
+    /// `H̃⁻¹` and its columns' running sums, `pcum[:, b] = Σ_{k<b} H̃⁻¹[:, k]` (`n × (n+1)`).
+    hinv: DMatrix<f64>,
+    pcum: DMatrix<f64>,
 }
 
 impl Condensed {
@@ -63,11 +66,13 @@ impl Condensed {
             chol: None,
             h: DMatrix::zeros(0, 0),
             rhs: DVector::zeros(n),
-            e: Vec::new(),
-            e_rhs: Vec::new(),
+            compact: Vec::new(),
             x: Vec::new(),
+            xcum: Vec::new(),
             schur: Vec::new(),
             lam: Vec::new(),
+            hinv: DMatrix::zeros(0, 0),
+            pcum: DMatrix::zeros(0, 0),
         }
     }
 
@@ -106,6 +111,15 @@ impl Condensed {
         }
         self.h = h.clone();
         self.chol = Cholesky::new(h);
+        if let Some(c) = &self.chol {
+            self.hinv = c.inverse();
+            self.pcum = DMatrix::zeros(n, n + 1);
+            for b in 0..n {
+                for r in 0..n {
+                    self.pcum[(r, b + 1)] = self.pcum[(r, b)] + self.hinv[(r, b)];
+                }
+            }
+        }
         self.dt = dt;
     }
 
@@ -156,10 +170,13 @@ impl Condensed {
     /// The polish: the optimum with `rows` held as equalities, from the unconstrained optimum
     /// `u0` (block accelerations, from [`Self::solve`]), into `out`. With `E u = e` the active
     /// rows (each normalised), the KKT system `H̃ u − g̃ + Eᵀλ = 0`, `E u = e` gives
-    /// `(E H̃⁻¹ Eᵀ) λ = E u0 − e` and `u = u0 − H̃⁻¹ Eᵀ λ`. `None` when the rows are
-    /// dependent, `Some(false)` when a multiplier is negative (the rows are not the active set;
-    /// [`Self::multiplier`] says which), `Some(true)` with `out` written otherwise; whether
-    /// every other row holds is the caller's check.
+    /// `(E H̃⁻¹ Eᵀ) λ = E u0 − e` and `u = u0 − H̃⁻¹ Eᵀ λ`. Every row is, per joint, a
+    /// multiple of one block plus a multiple of the blocks before it ([`Compact`]), so
+    /// `H̃⁻¹ Eᵀ` comes from cached columns of `H̃⁻¹` and their running sums, O(N) per row, and
+    /// the Schur complement from running sums of those, O(M) per entry. `None` when the rows
+    /// are dependent, `Some(false)` when a multiplier is negative (the rows are not the active
+    /// set; [`Self::multiplier`] says which), `Some(true)` with `out` written otherwise;
+    /// whether every other row holds is the caller's check.
     pub(super) fn polish<const M: usize>(
         &mut self,
         d: &QpData<'_, M>,
@@ -169,50 +186,72 @@ impl Condensed {
     ) -> Option<bool> {
         let (n, bs) = (self.n, self.block);
         let (nm, k) = (n * M, rows.len());
-        let chol = self.chol.as_ref()?;
-        if k > nm {
+        if M > 3 || k > nm || self.hinv.nrows() != n {
             return None;
         }
-        for v in [&mut self.e, &mut self.x] {
-            v.resize(nm * nm, 0.0);
-        }
+        let w = (n + 1) * M;
+        self.x.resize(nm * nm, 0.0);
+        self.xcum.resize(w * nm, 0.0);
         self.schur.resize(nm * nm, 0.0);
-        self.e_rhs.resize(nm, 0.0);
         self.lam.resize(nm, 0.0);
-        // The rows over the block accelerations (index block·M + joint).
-        for (r, row) in rows.iter().enumerate() {
-            let e = &mut self.e[r * nm..(r + 1) * nm];
-            e.fill(0.0);
-            let rhs = row_into(d, bs, *row, e);
-            let norm = e.iter().map(|v| v * v).sum::<f64>().sqrt();
+        self.compact.clear();
+        for row in rows {
+            let c = compact::<M>(d, bs, *row);
+            let norm = (0..M)
+                .map(|l| c.blk as f64 * c.beta[l] * c.beta[l] + c.alpha[l] * c.alpha[l])
+                .sum::<f64>()
+                .sqrt();
             if norm.is_nan() || norm <= 0.0 {
                 return None;
             }
-            e.iter_mut().for_each(|v| *v /= norm);
-            self.e_rhs[r] = rhs / norm;
-        }
-        // X = H̃⁻¹ Eᵀ, joint by joint (H̃ is the same for every joint).
-        for r in 0..k {
+            let mut a = [0.0; 3];
+            let mut b = [0.0; 3];
             for l in 0..M {
-                for blk in 0..n {
-                    self.rhs[blk] = self.e[r * nm + blk * M + l];
-                }
-                chol.solve_mut(&mut self.rhs);
-                for blk in 0..n {
-                    self.x[r * nm + blk * M + l] = self.rhs[blk];
+                a[l] = c.alpha[l] / norm;
+                b[l] = c.beta[l] / norm;
+            }
+            self.compact.push((c.blk, a, b, c.rhs / norm));
+        }
+        // X_r = H̃⁻¹ E_rᵀ (joint-major within a row: [l·n + k]) and its running sums.
+        for (r, &(blk, a, b, _)) in self.compact.iter().enumerate() {
+            for l in 0..M {
+                let (x, xc) = (
+                    &mut self.x[r * nm + l * n..r * nm + (l + 1) * n],
+                    &mut self.xcum[r * w + l * (n + 1)..r * w + (l + 1) * (n + 1)],
+                );
+                let mut acc = 0.0;
+                xc[0] = 0.0;
+                for kk in 0..n {
+                    let mut v = b[l] * self.pcum[(kk, blk)];
+                    if blk < n {
+                        v += a[l] * self.hinv[(kk, blk)];
+                    }
+                    x[kk] = v;
+                    acc += v;
+                    xc[kk + 1] = acc;
                 }
             }
         }
-        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
-        for a in 0..k {
-            for b in 0..=a {
-                let v = dot(&self.e[a * nm..(a + 1) * nm], &self.x[b * nm..(b + 1) * nm]);
-                self.schur[a * k + b] = v;
-                self.schur[b * k + a] = v;
+        for (i, &(blk, a, b, rhs)) in self.compact.iter().enumerate() {
+            for j in 0..=i {
+                let mut v = 0.0;
+                for l in 0..M {
+                    v += b[l] * self.xcum[j * w + l * (n + 1) + blk];
+                    if blk < n {
+                        v += a[l] * self.x[j * nm + l * n + blk];
+                    }
+                }
+                self.schur[i * k + j] = v;
+                self.schur[j * k + i] = v;
             }
-            let ea = &self.e[a * nm..(a + 1) * nm];
-            let eu: f64 = (0..nm).map(|i| ea[i] * u0[i / M][i % M]).sum();
-            self.lam[a] = eu - self.e_rhs[a];
+            let mut eu = 0.0;
+            for l in 0..M {
+                eu += b[l] * (0..blk).map(|kk| u0[kk][l]).sum::<f64>();
+                if blk < n {
+                    eu += a[l] * u0[blk][l];
+                }
+            }
+            self.lam[i] = eu - rhs;
         }
         if !cholesky_solve(&mut self.schur[..k * k], &mut self.lam[..k], k) {
             return None;
@@ -231,8 +270,9 @@ impl Condensed {
         }
         for blk in 0..n {
             for l in 0..M {
-                let i = blk * M + l;
-                let shift: f64 = (0..k).map(|r| self.lam[r] * self.x[r * nm + i]).sum();
+                let shift: f64 = (0..k)
+                    .map(|r| self.lam[r] * self.x[r * nm + l * n + blk])
+                    .sum();
                 out[blk][l] = u0[blk][l] - shift;
             }
         }
@@ -250,23 +290,30 @@ impl Condensed {
     }
 }
 
-/// Writes `row` over the block accelerations into `e` (index block·M + joint, `e` zeroed by the
-/// caller) and returns its right-hand side: `e · u ≤ rhs`, torque rows divided by their limit,
-/// velocity rows by theirs.
-pub(super) fn row_into<const M: usize>(
-    d: &QpData<'_, M>,
-    bs: usize,
-    row: Row,
-    e: &mut [f64],
-) -> f64 {
+/// A row of the QP over the block accelerations, per joint `l`: `α_l` on block `blk` plus
+/// `β_l` on every block before it (`blk` may be `n`, past the last block, with `α = 0`);
+/// `Σ_l (α_l u[blk][l] + β_l Σ_{k<blk} u[k][l]) ≤ rhs`. Torque rows are divided by their limit,
+/// velocity rows by theirs. (`M ≤ 3`: the arrays hold three joints.)
+pub(super) struct Compact {
+    pub(super) blk: usize,
+    pub(super) alpha: [f64; 3],
+    pub(super) beta: [f64; 3],
+    pub(super) rhs: f64,
+}
+
+pub(super) fn compact<const M: usize>(d: &QpData<'_, M>, bs: usize, row: Row) -> Compact {
     let t = d.dt;
     let tb = bs as f64 * t;
+    let (mut alpha, mut beta) = ([0.0; 3], [0.0; 3]);
     match row {
         Row::Velocity { end, joint, sign } => {
-            for blk in 0..end {
-                e[blk * M + joint] = sign * tb / d.v_max[joint];
+            beta[joint] = sign * tb / d.v_max[joint];
+            Compact {
+                blk: end,
+                alpha,
+                beta,
+                rhs: 1.0 - sign * d.qd0[joint] / d.v_max[joint],
             }
-            1.0 - sign * d.qd0[joint] / d.v_max[joint]
         }
         Row::Torque { step, joint, sign } => {
             let (mass, cor, grav) = d.dynamics_at(step);
@@ -274,14 +321,38 @@ pub(super) fn row_into<const M: usize>(
             let within = (step - blk * bs) as f64 * t;
             let s = sign / d.tau_max[joint];
             for l in 0..M {
-                e[blk * M + l] = s * (mass[(joint, l)] + within * cor[(joint, l)]);
-                for before in 0..blk {
-                    e[before * M + l] = s * tb * cor[(joint, l)];
-                }
+                alpha[l] = s * (mass[(joint, l)] + within * cor[(joint, l)]);
+                beta[l] = s * tb * cor[(joint, l)];
             }
-            1.0 - s * (grav[joint] + (cor * d.qd0)[joint])
+            Compact {
+                blk,
+                alpha,
+                beta,
+                rhs: 1.0 - s * (grav[joint] + (cor * d.qd0)[joint]),
+            }
         }
     }
+}
+
+/// Writes `row` densely over the block accelerations into `e` (index block·M + joint, zeroed
+/// by the caller) and returns its right-hand side.
+pub(super) fn row_into<const M: usize>(
+    d: &QpData<'_, M>,
+    bs: usize,
+    row: Row,
+    e: &mut [f64],
+) -> f64 {
+    let c = compact::<M>(d, bs, row);
+    let n = e.len() / M;
+    for l in 0..M {
+        for k in 0..c.blk.min(n) {
+            e[k * M + l] = c.beta[l];
+        }
+        if c.blk < n {
+            e[c.blk * M + l] = c.alpha[l];
+        }
+    }
+    c.rhs
 }
 
 /// Solves `A x = b` in place for a symmetric positive definite `k × k` `A` (row-major,

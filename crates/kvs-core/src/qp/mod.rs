@@ -317,6 +317,9 @@ pub struct QpPlanner<const M: usize> {
     sparse: Sparse,
     /// Clarabel at the active-set tolerance, for the polish (`None`: off).
     screen: Option<Sparse>,
+    /// The coarse screen: the same problem with blocks `factor` times longer and the
+    /// factor (`None`: off, or no factor of [`COARSE`] divides the horizon into ≥ 4 blocks).
+    coarse: Option<(usize, Sparse)>,
     condensed: Condensed,
     blocks: Vec<SVector<f64, M>>,
     u0: Vec<SVector<f64, M>>,
@@ -333,6 +336,13 @@ const POLISH_FEASIBILITY: f64 = 1e-9;
 /// Corrections of Clarabel's active set the polish may make before it gives up.
 const POLISH_ROUNDS: usize = 3;
 
+/// The coarse screen's block factors, by preference (3: a third of the KKT system).
+const COARSE: [usize; 2] = [3, 2];
+
+/// Corrections of the coarse screen's active set (its guess misses or adds rows at the edges
+/// of each active stretch, about a coarse block's worth; 10 covers every period of the bench).
+const COARSE_ROUNDS: usize = 10;
+
 impl<const M: usize> QpPlanner<M> {
     /// A planner for horizon `cfg.horizon`; the solver itself is built on the first solve
     /// that needs it.
@@ -342,7 +352,7 @@ impl<const M: usize> QpPlanner<M> {
         Ok(Self {
             cfg,
             sparse: Sparse::new(cfg, M)?,
-            screen: if cfg.active_set_tolerance > 0.0 && cfg.slack_penalty == 0.0 {
+            screen: if cfg.active_set_tolerance > 0.0 && cfg.slack_penalty == 0.0 && M <= 3 {
                 Some(Sparse::new(
                     QpConfig {
                         tolerance: cfg.active_set_tolerance,
@@ -352,6 +362,20 @@ impl<const M: usize> QpPlanner<M> {
                 )?)
             } else {
                 None
+            },
+            coarse: match COARSE
+                .into_iter()
+                .find(|c| n.is_multiple_of(cfg.block * c) && n / (cfg.block * c) >= 4)
+            {
+                Some(c) if cfg.active_set_tolerance > 0.0 && cfg.slack_penalty == 0.0 && M <= 3 => {
+                    let screen = QpConfig {
+                        tolerance: cfg.active_set_tolerance,
+                        block: cfg.block * c,
+                        ..cfg
+                    };
+                    Some((c, Sparse::new(screen, M)?))
+                }
+                _ => None,
             },
             condensed: Condensed::new(&cfg),
             blocks: vec![SVector::zeros(); n / cfg.block],
@@ -480,6 +504,9 @@ impl<const M: usize> QpPlanner<M> {
     /// limits only (`slack_penalty` 0). Allocates.
     pub fn dense_problem(&mut self, d: &QpData<'_, M>) -> Result<DenseQp, QpError> {
         self.check(d)?;
+        if M > 3 {
+            return Err(QpError::BadData("dense_problem: up to 3 joints"));
+        }
         if self.cfg.slack_penalty > 0.0 {
             return Err(QpError::BadData(
                 "dense_problem: hard limits only (slack_penalty 0)",
@@ -571,20 +598,21 @@ impl<const M: usize> QpPlanner<M> {
     /// stretch, where the multipliers fade to zero, so up to [`POLISH_ROUNDS`] corrections add
     /// the rows the polished plan violates and drop those with negative multipliers; then the
     /// caller falls back to Clarabel at the tight tolerance. `true`: the plan is the optimum.
-    fn polish(&mut self, d: &QpData<'_, M>) -> bool {
-        for _ in 0..=POLISH_ROUNDS {
+    fn polish(&mut self, d: &QpData<'_, M>, rounds: usize) -> bool {
+        for _ in 0..=rounds {
             match self
                 .condensed
                 .polish(d, &self.rows, &self.u0, &mut self.blocks)
             {
                 None => return false,
                 Some(false) => {
+                    // Release the row with the most negative multiplier (one at a time: the
+                    // others' signs change with it).
                     let c = &self.condensed;
-                    let mut r = 0;
-                    self.rows.retain(|_| {
-                        r += 1;
-                        c.multiplier(r - 1) >= 0.0
-                    });
+                    let worst = (0..self.rows.len())
+                        .min_by(|&a, &b| c.multiplier(a).total_cmp(&c.multiplier(b)))
+                        .unwrap_or(0);
+                    self.rows.swap_remove(worst);
                 }
                 Some(true) => {
                     if self.expand(d, POLISH_FEASIBILITY) {
@@ -595,6 +623,39 @@ impl<const M: usize> QpPlanner<M> {
             }
         }
         false
+    }
+
+    /// Maps the coarse screen's active rows (torque rows at the first or last step of a coarse
+    /// block, velocity rows at coarse block ends) to the full resolution: an active torque row
+    /// stands for every row of the same joint and sign within its coarse block.
+    fn refine_coarse_rows(&mut self, factor: usize) {
+        let (bs, cb) = (self.cfg.block, self.cfg.block * factor);
+        let coarse = self.rows.len();
+        for row in &mut self.rows {
+            // Block ends are counted in the screen's blocks.
+            if let sparse::Row::Velocity { end, .. } = row {
+                *end *= factor;
+            }
+        }
+        for r in 0..coarse {
+            if let sparse::Row::Torque { step, joint, sign } = self.rows[r] {
+                let first = step / cb * cb;
+                for fine in (first..first + cb).step_by(bs) {
+                    for s in [fine, fine + bs - 1] {
+                        let dup = self.rows.iter().any(|x| {
+                            matches!(*x, sparse::Row::Torque { step: t, joint: j, .. } if t == s && j == joint)
+                        });
+                        if !dup {
+                            self.rows.push(sparse::Row::Torque {
+                                step: s,
+                                joint,
+                                sign,
+                            });
+                        }
+                    }
+                }
+            }
+        }
     }
 
     /// Appends the bounds the expanded plan breaks (beyond [`POLISH_FEASIBILITY`]) to
@@ -644,15 +705,39 @@ impl<const M: usize> QpPlanner<M> {
             }
         }
         let mut iterations = 0;
+        // The coarse screen: the same problem with the accelerations held over longer blocks
+        // (a third of the KKT system) finds the active bounds approximately; the polish
+        // corrects them at the full resolution. If that fails, the screen at full resolution,
+        // then Clarabel at the tight tolerance.
+        if let (Some((factor, coarse)), true) = (self.coarse.as_mut(), have_u0) {
+            let factor = *factor;
+            let sol = coarse.solve(d)?;
+            iterations += sol.iterations;
+            let solved = matches!(
+                sol.status,
+                SolverStatus::Solved | SolverStatus::AlmostSolved
+            );
+            if solved && coarse.active_rows(&mut self.rows) {
+                self.refine_coarse_rows(factor);
+                if self.polish(d, COARSE_ROUNDS) {
+                    self.polished += 1;
+                    self.plan.status = SolverStatus::Solved;
+                    self.plan.path = QpPath::Polished;
+                    self.plan.iterations = iterations;
+                    self.plan.solve_time = start.elapsed().as_secs_f64();
+                    return Ok(&self.plan);
+                }
+            }
+        }
         if let (Some(screen), true) = (self.screen.as_mut(), have_u0) {
             let sol = screen.solve(d)?;
-            iterations = sol.iterations;
+            iterations += sol.iterations;
 
             let solved = matches!(
                 sol.status,
                 SolverStatus::Solved | SolverStatus::AlmostSolved
             );
-            if solved && screen.active_rows(&mut self.rows) && self.polish(d) {
+            if solved && screen.active_rows(&mut self.rows) && self.polish(d, POLISH_ROUNDS) {
                 self.polished += 1;
                 self.plan.status = SolverStatus::Solved;
                 self.plan.path = QpPath::Polished;

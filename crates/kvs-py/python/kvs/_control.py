@@ -249,7 +249,32 @@ class OptimalKvs:
         ``q0``, ``qd0`` (M,): the period-start state; ``q_tgt``, ``qd_tgt`` (N, M): the target
         joint positions/velocities at steps 1..N; ``mass``, ``coriolis`` (M, M), ``gravity``
         (M,): the frozen model of (12); ``v_max``, ``tau_max`` (M,): limits. Returns ``status``,
-        ``solved``, ``iterations``, ``solve_time`` (s), ``acc`` (N, M), ``q``, ``qd`` (N+1, M) and
-        the affine torque estimate ``torque`` (N, M).
+        ``solved``, ``path`` (``"unconstrained"``: no bound active, solved exactly without
+        Clarabel; ``"polished"``: Clarabel found the active bounds, the plan is exact with them;
+        ``"interiorpoint"``: Clarabel's own solution), ``iterations``, ``solve_time`` (s, the wall
+        time of the solve inside the extension), ``acc`` (N, M), ``q``, ``qd`` (N+1, M) and the
+        affine torque estimate ``torque`` (N, M).
         """
         return self._inner.solve(dt, q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max)
+
+    def problem(
+        self,
+        dt: float,
+        q0: ArrayLike,
+        qd0: ArrayLike,
+        q_tgt: ArrayLike,
+        qd_tgt: ArrayLike,
+        mass: ArrayLike,
+        coriolis: ArrayLike,
+        gravity: ArrayLike,
+        v_max: ArrayLike,
+        tau_max: ArrayLike,
+    ) -> Dict[str, Any]:
+        """The QP :meth:`solve` solves for the same arguments, in dense condensed form, for
+        another solver: ``min ½ uᵀHu + fᵀu`` s.t. ``lower ≤ A u ≤ upper``, with ``u`` the block
+        accelerations (``N/block · M``, block-major: ``u[k*M + j]`` is joint ``j`` in block
+        ``k``; ``acc`` of :meth:`solve` repeats each block's value ``block`` times). The cost is
+        the QP's scaled by a positive constant (same minimiser); the rows are the velocity at
+        every block end (÷ v̄), then the torque at each block's first (and, with move blocking,
+        last) step (÷ τ̄). Returns ``H``, ``f``, ``A``, ``lower``, ``upper`` and ``block``."""
+        return self._inner.problem(dt, q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max)

@@ -1,0 +1,168 @@
+"""The optimal law's QP solved by kvs and by two peer solvers, side by side in one run.
+
+The problems are the QP bench's (``cargo bench --bench qp --features qp``): J1..J3, N steps of
+1 ms, 300 consecutive vision periods of a target swinging in joint space with an offset step at
+period 100, the state following kvs's plan, the torque limits binding in about a third of the
+periods. Each period is built through the bindings (``kvs.OptimalKvs.problem`` exports the same
+QP in dense condensed form) and solved
+
+- by kvs (``OptimalKvs.solve``: the exact unconstrained path, else Clarabel and the polish),
+- by kvs with Clarabel on every period (``unconstrained_path=False, active_set_tolerance=0``:
+  the planner as it was before the unconstrained path, for the before/after ratio),
+- by DAQP (dense active set, ``pip install daqp``), called cold each period,
+- by PIQP (dense interior point, ``pip install piqp``), set up and solved each period.
+
+Times are wall times around each call from Python (kvs's include building its result arrays),
+and, where the solver reports one, its own time inside. Agreement is the largest difference of
+the block accelerations from DAQP's, over all periods, relative to the largest acceleration.
+
+    python benches/python/qp_peers.py [--n 33] [--block 1] [--periods 300]
+
+The last line reads ``qp-peers N=33 block=1: kvs median <µs> daqp median <µs> ratio <kvs/daqp>``
+(wall times). The machine is shared: compare the ratios.
+"""
+
+import argparse
+import statistics
+import sys
+import time
+
+import numpy as np
+
+import kvs
+
+try:
+    import daqp
+except ImportError:  # pragma: no cover - reported below
+    daqp = None
+try:
+    import piqp
+except ImportError:  # pragma: no cover
+    piqp = None
+
+DT = 1e-3
+MASS = np.array([[20.0, 2.0, 1.0], [2.0, 15.0, 3.0], [1.0, 3.0, 8.0]])
+COR = np.array([[0.5, -0.2, 0.1], [0.3, 0.4, -0.1], [0.0, 0.2, 0.3]])
+GRAV = np.array([0.0, 150.0, 60.0])
+V_MAX = np.full(3, 2.5)
+TAU_MAX = np.array([240.0, 320.0, 120.0])
+
+
+def target(t, k):
+    off = 0.15 if k >= 100 else 0.0
+    q = np.array([0.3 + 0.2 * np.sin(3 * t) + off, 0.5 + 0.05 * np.cos(1.5 * t), -0.4])
+    qd = np.array([0.6 * np.cos(3 * t), -0.075 * np.sin(1.5 * t), 0.0])
+    return q, qd
+
+
+def stats(xs):
+    s = sorted(xs)
+    return statistics.median(s), s[int(len(s) * 0.9)], s[-1]
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--n", type=int, default=33, help="horizon N (steps)")
+    p.add_argument("--block", type=int, default=1, help="move blocking (divides N)")
+    p.add_argument("--periods", type=int, default=300)
+    a = p.parse_args()
+    n, block = a.n, a.block
+    if n % block:
+        sys.exit(f"--block {block} must divide --n {n}")
+    shipped = kvs.OptimalKvs(3, kvs.QpConfig(horizon=n, block=block))
+    clarabel = kvs.OptimalKvs(
+        3, kvs.QpConfig(horizon=n, block=block, unconstrained_path=False, active_set_tolerance=0.0)
+    )
+    q, qd = np.array([0.3, 0.5, -0.4]), np.zeros(3)
+    times = {k: [] for k in ("kvs", "kvs, Clarabel every period", "daqp", "piqp")}
+    inside = {k: [] for k in times}
+    diff = {k: 0.0 for k in times}
+    scale = 1e-300
+    paths = {}
+    for k in range(a.periods):
+        t0 = k * n * DT
+        tg = [target(t0 + i * DT, k) for i in range(1, n + 1)]
+        args = (DT, q, qd, np.array([x[0] for x in tg]), np.array([x[1] for x in tg]), MASS, COR, GRAV, V_MAX, TAU_MAX)
+        qp = shipped.problem(*args)
+        s = time.perf_counter()
+        plan = shipped.solve(*args)
+        el = time.perf_counter() - s
+        s = time.perf_counter()
+        plan_c = clarabel.solve(*args)
+        el_c = time.perf_counter() - s
+        u = {"kvs": plan["acc"][::block].reshape(-1), "kvs, Clarabel every period": plan_c["acc"][::block].reshape(-1)}
+        if daqp is not None:
+            rows = qp["A"].shape[0]
+            s = time.perf_counter()
+            x, _, flag, info = daqp.solve(qp["H"], qp["f"], qp["A"], qp["upper"], qp["lower"], np.zeros(rows, dtype=np.intc))
+            el_d = time.perf_counter() - s
+            if flag < 1:
+                sys.exit(f"period {k}: DAQP exit flag {flag}")
+            u["daqp"] = np.asarray(x)
+        if piqp is not None:
+            s = time.perf_counter()
+            solver = piqp.DenseSolver()
+            solver.settings.eps_abs = 1e-10
+            solver.settings.eps_rel = 1e-10
+            solver.settings.compute_timings = True
+            solver.setup(qp["H"], qp["f"], None, None, qp["A"], qp["lower"], qp["upper"])
+            status = solver.solve()
+            el_p = time.perf_counter() - s
+            if status != piqp.PIQP_SOLVED:
+                sys.exit(f"period {k}: PIQP {status}")
+            u["piqp"] = np.asarray(solver.result.x)
+        if k == 0:
+            continue  # the first period builds the solvers
+        paths[plan["path"]] = paths.get(plan["path"], 0) + 1
+        times["kvs"].append(el)
+        inside["kvs"].append(plan["solve_time"])
+        times["kvs, Clarabel every period"].append(el_c)
+        inside["kvs, Clarabel every period"].append(plan_c["solve_time"])
+        if daqp is not None:
+            times["daqp"].append(el_d)
+            inside["daqp"].append(info["solve_time"] + info["setup_time"])
+        if piqp is not None:
+            times["piqp"].append(el_p)
+            inside["piqp"].append(solver.result.info.run_time)
+        ref = u.get("daqp", u["kvs"])
+        scale = max(scale, float(np.abs(ref).max()))
+        for name, x in u.items():
+            diff[name] = max(diff[name], float(np.abs(x - ref).max()))
+        q, qd = plan["q"][n], plan["qd"][n]
+
+    m = len(times["kvs"])
+    print(f"QP per vision period, J1..J3, N = {n}, move blocking {block}, {m} periods after the first")
+    print(f"kvs paths: {paths}")
+    print(f"{'solver':<30} {'wall median':>12} {'p90':>8} {'worst':>8}   {'inside median':>13} {'p90':>8} {'worst':>8}   agreement")
+    for name in times:
+        if not times[name]:
+            print(f"{name:<30} (not installed: pip install {name})")
+            continue
+        w, i = stats(times[name]), stats(inside[name])
+        agree = "reference" if name == "daqp" else f"{diff[name]:.1e} rad/s² ({diff[name] / scale:.1e} rel.)"
+        print(
+            f"{name:<30} {w[0] * 1e6:10.1f}µs {w[1] * 1e6:7.1f}µs {w[2] * 1e6:7.1f}µs   "
+            f"{i[0] * 1e6:11.1f}µs {i[1] * 1e6:7.1f}µs {i[2] * 1e6:7.1f}µs   {agree}"
+        )
+    kw = stats(times["kvs"])
+    cw = stats(times["kvs, Clarabel every period"])
+    print(
+        f"kvs / kvs with Clarabel every period (wall): median {kw[0] / cw[0]:.3f}, p90 {kw[1] / cw[1]:.3f}, "
+        f"worst {kw[2] / cw[2]:.3f}"
+    )
+    if times["piqp"]:
+        pw = stats(times["piqp"])
+        print(f"kvs / piqp (wall): median {kw[0] / pw[0]:.3f}, p90 {kw[1] / pw[1]:.3f}, worst {kw[2] / pw[2]:.3f}")
+    if times["daqp"]:
+        dw = stats(times["daqp"])
+        print(f"kvs / daqp (wall): median {kw[0] / dw[0]:.3f}, p90 {kw[1] / dw[1]:.3f}, worst {kw[2] / dw[2]:.3f}")
+        print(
+            f"qp-peers N={n} block={block}: kvs median {kw[0] * 1e6:.1f} daqp median {dw[0] * 1e6:.1f} "
+            f"ratio {kw[0] / dw[0]:.3f}"
+        )
+    else:
+        print("qp-peers: DAQP is not installed (pip install daqp)")
+
+
+if __name__ == "__main__":
+    main()
