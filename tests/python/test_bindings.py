@@ -518,3 +518,41 @@ def test_long_calls_release_the_gil():
     during = [t for t in ticks if t0 < t < t1]
     # With the GIL held, the counting thread could not run at all during the call.
     assert len(during) >= 0.3 * (t1 - t0) / 0.0011, (len(during), t1 - t0)
+
+
+def test_optimal_kvs_dense_export_and_kkt():
+    # The dense export is the problem solve() solves: with the torque limits binding, kvs's
+    # plan meets every row, and the KKT conditions hold for it with nonnegative multipliers
+    # found by numpy (least squares on the active rows): an independent optimality check.
+    n, dt = 33, 1e-3
+    opt = kvs.OptimalKvs(3, kvs.QpConfig(horizon=n))
+    q0, qd0 = np.array([0.3, 0.5, -0.4]), np.array([0.1, -0.05, 0.2])
+    steps = np.arange(1, n + 1)[:, None] * dt
+    q_tgt = q0 + np.array([0.02, -0.03, 0.04]) + np.array([0.3, 0.2, -0.1]) * steps
+    qd_tgt = np.tile([0.3, 0.2, -0.1], (n, 1))
+    mass = np.array([[20.0, 2.0, 1.0], [2.0, 15.0, 3.0], [1.0, 3.0, 8.0]])
+    cor = np.array([[0.5, -0.2, 0.1], [0.3, 0.4, -0.1], [0.0, 0.2, 0.3]])
+    g = np.array([0.0, 150.0, 60.0])
+    seen = set()
+    for scale in (0.5, 1e3):
+        args = (dt, q0, qd0, q_tgt, qd_tgt, mass, cor, g, [2 * scale] * 3, [480 * scale, 640 * scale, 240 * scale])
+        qp = opt.problem(*args)
+        plan = opt.solve(*args)
+        seen.add(plan["path"])
+        H, f, A, lo, up = qp["H"], qp["f"], qp["A"], qp["lower"], qp["upper"]
+        assert H.shape == (3 * n, 3 * n) and A.shape == (6 * n, 3 * n) and qp["block"] == 1
+        u = plan["acc"].reshape(-1)
+        r = A @ u
+        assert np.all(r <= up + 1e-9) and np.all(r >= lo - 1e-9)
+        at_up, at_lo = np.isclose(r, up, atol=1e-9), np.isclose(r, lo, atol=1e-9)
+        act = np.vstack([A[at_up], -A[at_lo]])
+        grad = H @ u + f
+        if act.shape[0] == 0:
+            assert np.abs(grad).max() < 1e-9 * max(1.0, np.abs(f).max())
+            continue
+        lam, *_ = np.linalg.lstsq(act.T, -grad, rcond=None)
+        assert np.abs(act.T @ lam + grad).max() < 1e-8 * np.abs(f).max()
+        assert lam.min() > -1e-8 * lam.max()
+    assert seen == {"polished", "unconstrained"}, seen
+    with pytest.raises(ValueError, match="q_tgt"):
+        opt.problem(dt, q0, qd0, q_tgt[:-1], qd_tgt, mass, cor, g, [2.0] * 3, [480.0] * 3)
