@@ -283,3 +283,47 @@ fn fig12_optimal_law_tracks_within_the_limits() {
         );
     }
 }
+
+/// `settle_std`: plans wait until the estimate's one-horizon prediction std is below it. A
+/// bound nothing meets keeps J1..J3 pending for the whole run; one everything meets plans from
+/// the first measurement; 10 mm plans after a few measurements (the VSDC's prior is 33 mm,
+/// 1 m/s), before the 20-measurement count would.
+#[test]
+fn settle_std_gates_the_plans_on_the_estimators_covariance() {
+    use kvs_core::optimal::PlanState;
+    let sc = kvs_sim::paper::with_seed(&Scenario::m16ib_swinging().unwrap(), 1);
+    let first_request = |settle_measurements: u32, settle_std: f64| {
+        let mut cfg = kvs_sim::paper::fig12_config();
+        if let Law::Optimal { optimal, .. } = &mut cfg.law {
+            optimal.settle_measurements = settle_measurements;
+            optimal.settle_std = settle_std;
+        }
+        let mut sc = sc.clone();
+        sc.duration = 1.5;
+        let mut ctl = KvsController::new(&sc.model, sc.camera.mount, &cfg).unwrap();
+        sc.run(&mut ctl).unwrap();
+        let pending = ctl
+            .telemetry
+            .iter()
+            .filter(|t| t.plan == PlanState::Pending)
+            .count();
+        let first = ctl.telemetry.iter().position(|t| t.plans[0] > 0);
+        (
+            first.map(|k| k as f64 * sc.dt),
+            pending,
+            ctl.telemetry.len(),
+        )
+    };
+    let (never, pending, ticks) = first_request(1, 1e-9);
+    assert_eq!(never, None);
+    assert!(pending + 50 > ticks, "{pending} of {ticks}");
+    let (any, _, _) = first_request(1, 10.0);
+    let (vouched, _, _) = first_request(1, 0.010);
+    let (counted, _, _) = first_request(20, 0.0);
+    let (any, vouched, counted) = (any.unwrap(), vouched.unwrap(), counted.unwrap());
+    println!(
+        "first plan request: any {any:.3} s, σ ≤ 10 mm {vouched:.3} s, 20 fused {counted:.3} s"
+    );
+    assert!(any < 0.1, "{any}");
+    assert!(vouched > any + 0.05 && vouched < counted, "{vouched}");
+}

@@ -78,6 +78,8 @@ pub struct OptimalLaw<const N: usize> {
     started: bool,
     /// Measurements fused since the estimator last (re)started.
     fused_in_track: u32,
+    /// The estimate met `settle_std` since the track's (re)start.
+    vouched_in_track: bool,
     /// Request failures: the target's wrist point out of reach (IK), or a singular `J_p`.
     ik_failures: u64,
     /// When the last plan was requested (s).
@@ -116,6 +118,7 @@ impl<const N: usize> OptimalLaw<N> {
             applied: 0,
             started: false,
             fused_in_track: 0,
+            vouched_in_track: false,
             ik_failures: 0,
             last_request_t: f64::NEG_INFINITY,
             ever_planned: false,
@@ -132,6 +135,7 @@ impl<const N: usize> OptimalLaw<N> {
         self.request = None;
         self.started = false;
         self.fused_in_track = 0;
+        self.vouched_in_track = false;
         self.last_request_t = f64::NEG_INFINITY;
         self.ever_planned = false;
         self.takeover_t = f64::NEG_INFINITY;
@@ -329,8 +333,20 @@ impl<const N: usize> OptimalLaw<N> {
             Event::Fused => self.fused_in_track += 1,
             _ => {}
         }
-        let settled = self.fused_in_track >= self.cfg.settle_measurements.max(1);
         let horizon = self.cfg.qp.horizon as f64 * dt;
+        let vouched = self.cfg.settle_std <= 0.0
+            || (0..3).all(|k| {
+                est.position_var[k].max(0.0).sqrt() + horizon * est.velocity_var[k].max(0.0).sqrt()
+                    <= self.cfg.settle_std
+            });
+        if vouched && matches!(est.event, Event::Fused | Event::Initialized) {
+            self.vouched_in_track = true;
+        }
+        if matches!(est.event, Event::Initialized) && !vouched {
+            self.vouched_in_track = false;
+        }
+        let settled = self.fused_in_track >= self.cfg.settle_measurements.max(1)
+            && (self.cfg.settle_std <= 0.0 || self.vouched_in_track);
         let coasting_due = est.is_valid() && t - self.last_request_t >= horizon - 0.5 * dt;
         if settled && (matches!(est.event, Event::Fused | Event::Initialized) || coasting_due) {
             self.last_request_t = t;

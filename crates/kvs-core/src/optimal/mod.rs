@@ -84,11 +84,16 @@ pub struct OptimalConfig {
     /// made (one evaluation per step) and solves the QP again with them, so the torque bounds
     /// hold along the trajectory actually planned. Each pass costs one more solve.
     pub relinearize: u32,
-    /// Measurements the estimator must have fused since its last (re)start before plans are
-    /// requested (J1..J3 rest until then, [`PlanState::Pending`]): an oscillator fitted to a
-    /// handful of measurements can be tens of centimetres off, and a plan acting on it at full
-    /// torque moves the camera away from the target.
+    /// The fewest measurements the estimator must have fused since its last (re)start before
+    /// plans are requested (J1..J3 rest until then, [`PlanState::Pending`]).
     pub settle_measurements: u32,
+    /// Plans are requested once the estimator vouches for its prediction over one horizon:
+    /// `max_axis (σ_p + T_h σ_v) ≤ settle_std` (m), from the estimate's position and velocity
+    /// variances, `T_h` the horizon's duration (and at least `settle_measurements` fused). An
+    /// oscillator fitted to a handful of measurements can be tens of centimetres off, and a
+    /// plan acting on it at full torque moves the camera away from the target; the covariance
+    /// says when it no longer is. 0: the count alone decides.
+    pub settle_std: f64,
     /// While the first plan is pending (the estimate settling), J1..J3 approach with the
     /// fallback (tailored) law under the same per-joint and coupled torque bound as the wrist,
     /// instead of resting — only when an engagement ramp is configured. The QP then takes over
@@ -120,6 +125,7 @@ impl Default for OptimalConfig {
             track_target_acceleration: true,
             relinearize: 1,
             settle_measurements: 20,
+            settle_std: 0.0,
             approach_while_settling: false,
         }
     }
@@ -139,6 +145,12 @@ impl OptimalConfig {
             return Err(QpError::Config {
                 field: "optimal.qp.horizon",
                 reason: "at most MAX_HORIZON (128) steps",
+            });
+        }
+        if !(self.settle_std.is_finite() && self.settle_std >= 0.0) {
+            return Err(QpError::Config {
+                field: "optimal.settle_std",
+                reason: "must be finite and >= 0 (m; 0: off)",
             });
         }
         if !self.feedback.iter().all(|g| g.is_finite() && *g >= 0.0) {
