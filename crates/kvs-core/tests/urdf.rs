@@ -316,3 +316,38 @@ proptest! {
         }
     }
 }
+
+/// Nesting tens of thousands deep used to overflow the stack inside the XML parsers — an abort
+/// no `catch_unwind` contains. The depth is now checked without recursion before any parser
+/// runs: a clear error, the process alive. Comments, CDATA, processing instructions, quoted `>`
+/// and self-closing tags do not count as nesting, so real files still load.
+#[test]
+fn deep_nesting_is_an_error_not_a_crash() {
+    for (open, close) in [("<a>", "</a>"), ("<link name=\"x>y\">", "</link>")] {
+        let deep = format!(
+            "<robot name=\"r\">{}{}</robot>",
+            open.repeat(20_000),
+            close.repeat(20_000)
+        );
+        let e = err::<3>(&deep, &UrdfOptions::default());
+        let msg = e.to_string();
+        assert!(
+            matches!(e, UrdfError::Parse { .. }) && msg.contains("nested more than 64"),
+            "{msg}"
+        );
+    }
+    // Just within the bound, and with the constructs the scan skips: the parser's own verdict.
+    let ok_depth = format!(
+        "<robot name=\"r\"><!-- <a><a><a> --><![CDATA[<b><b>]]><?pi <c> ?>{}{}</robot>",
+        "<a attr='>/'><b/>".repeat(60),
+        "</a>".repeat(60)
+    );
+    let e = err::<3>(&ok_depth, &UrdfOptions::default());
+    assert!(!e.to_string().contains("nested more than"), "{e}");
+    // A real file still loads.
+    let lock = UrdfOptions {
+        locked_joints: &[("finger_joint", 0.0)],
+        ..Default::default()
+    };
+    assert!(model_from_urdf_str::<3>(REAL_WORLD, &lock).is_ok());
+}

@@ -34,7 +34,10 @@ use clarabel::solver::SolverStatus;
 use nalgebra::{SMatrix, SVector};
 
 mod condensed;
+mod dense;
 mod sparse;
+
+pub use dense::DenseQp;
 
 use condensed::Condensed;
 use sparse::Sparse;
@@ -271,30 +274,6 @@ impl<const M: usize> QpPlan<M> {
     }
 }
 
-/// One period's problem in dense condensed form, `min ½ uᵀ H u + fᵀ u` s.t.
-/// `lower ≤ A u ≤ upper` — the problem [`QpPlanner::solve`] solves, for a dense QP solver to
-/// solve too (a cross-check, a benchmark peer). The variables are the block accelerations
-/// `q̈_d` (rad/s²), block-major (`u[block·M + joint]`); the cost is the QP's divided by
-/// `2 T_h⁴` (`T_h` the horizon's duration), less a constant, so the minimiser is the same;
-/// the rows are the QP's, two-sided: the velocity at every block end (divided by `v̄`), then
-/// the torque (12) at each block's first step and, with move blocking, its last (divided by
-/// `τ̄`), block by block. Matrices are row-major.
-#[derive(Clone, Debug, PartialEq)]
-pub struct DenseQp {
-    /// Variables (`N/B · M`).
-    pub vars: usize,
-    /// Hessian, `vars × vars`.
-    pub h: Vec<f64>,
-    /// Linear cost.
-    pub f: Vec<f64>,
-    /// Constraint rows, `rows × vars`.
-    pub a: Vec<f64>,
-    /// Lower bounds of the rows.
-    pub lower: Vec<f64>,
-    /// Upper bounds of the rows.
-    pub upper: Vec<f64>,
-}
-
 /// How a plan was found.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum QpPath {
@@ -500,98 +479,6 @@ impl<const M: usize> QpPlanner<M> {
         hold
     }
 
-    /// The problem of `d` in dense condensed form ([`DenseQp`]), for another solver. Hard
-    /// limits only (`slack_penalty` 0). Allocates.
-    pub fn dense_problem(&mut self, d: &QpData<'_, M>) -> Result<DenseQp, QpError> {
-        self.check(d)?;
-        if M > 3 {
-            return Err(QpError::BadData("dense_problem: up to 3 joints"));
-        }
-        if self.cfg.slack_penalty > 0.0 {
-            return Err(QpError::BadData(
-                "dense_problem: hard limits only (slack_penalty 0)",
-            ));
-        }
-        if !self.condensed.solve(d, &mut self.u0) {
-            return Err(QpError::Solver);
-        }
-        let (bs, n) = (self.cfg.block, self.cfg.horizon / self.cfg.block);
-        let vars = n * M;
-        let ht = self.condensed.hessian();
-        let mut h = vec![0.0; vars * vars];
-        for k in 0..n {
-            for l in 0..n {
-                for j in 0..M {
-                    h[(k * M + j) * vars + l * M + j] = ht[(k, l)];
-                }
-            }
-        }
-        // H u0 = −f: the unconstrained minimiser is the path's solution.
-        let u0: Vec<f64> = self.u0.iter().flat_map(|v| v.iter().copied()).collect();
-        let f = (0..vars)
-            .map(|r| -(0..vars).map(|c| h[r * vars + c] * u0[c]).sum::<f64>())
-            .collect();
-        let mut rows = Vec::new();
-        for end in 1..=n {
-            for joint in 0..M {
-                rows.push(sparse::Row::Velocity {
-                    end,
-                    joint,
-                    sign: 1.0,
-                });
-            }
-        }
-        for blk in 0..n {
-            let steps = if bs > 1 {
-                vec![blk * bs, blk * bs + bs - 1]
-            } else {
-                vec![blk]
-            };
-            for step in steps {
-                for joint in 0..M {
-                    rows.push(sparse::Row::Torque {
-                        step,
-                        joint,
-                        sign: 1.0,
-                    });
-                }
-            }
-        }
-        let mut a = vec![0.0; rows.len() * vars];
-        let (mut lower, mut upper) = (Vec::new(), Vec::new());
-        let mut scratch = vec![0.0; vars];
-        for (r, row) in rows.iter().enumerate() {
-            upper.push(condensed::row_into(
-                d,
-                bs,
-                *row,
-                &mut a[r * vars..(r + 1) * vars],
-            ));
-            scratch.fill(0.0);
-            let flipped = match *row {
-                sparse::Row::Velocity { end, joint, .. } => sparse::Row::Velocity {
-                    end,
-                    joint,
-                    sign: -1.0,
-                },
-                sparse::Row::Torque { step, joint, .. } => sparse::Row::Torque {
-                    step,
-                    joint,
-                    sign: -1.0,
-                },
-            };
-            lower.push(-condensed::row_into(d, bs, flipped, &mut scratch));
-        }
-        Ok(DenseQp {
-            vars,
-            h,
-            f,
-            a,
-            lower,
-            upper,
-        })
-    }
-
     /// The polish from the active rows in `self.rows` (Clarabel's at the active-set tolerance):
     /// the exact optimum with them held as equalities, accepted when every multiplier is ≥ 0
     /// and every other bound holds. Clarabel's guess can miss rows at the edge of an active
@@ -685,6 +572,15 @@ impl<const M: usize> QpPlanner<M> {
         }
     }
 
+    /// Marks the plan in `self.plan` as an exact optimum found by `path`.
+    fn finish(&mut self, path: QpPath, iterations: u32, start: std::time::Instant) -> &QpPlan<M> {
+        self.plan.status = SolverStatus::Solved;
+        self.plan.path = path;
+        self.plan.iterations = iterations;
+        self.plan.solve_time = start.elapsed().as_secs_f64();
+        &self.plan
+    }
+
     /// Plans one period: the exact unconstrained path when no bound is active, else Clarabel
     /// (built on the first call that needs it, updated in place after). `solve_time` is the
     /// wall time of this call.
@@ -697,11 +593,7 @@ impl<const M: usize> QpPlanner<M> {
             self.blocks.copy_from_slice(&self.u0);
             if self.expand(d, 0.0) {
                 self.unconstrained += 1;
-                self.plan.status = SolverStatus::Solved;
-                self.plan.path = QpPath::Unconstrained;
-                self.plan.iterations = 0;
-                self.plan.solve_time = start.elapsed().as_secs_f64();
-                return Ok(&self.plan);
+                return Ok(self.finish(QpPath::Unconstrained, 0, start));
             }
         }
         let mut iterations = 0;
@@ -721,11 +613,7 @@ impl<const M: usize> QpPlanner<M> {
                 self.refine_coarse_rows(factor);
                 if self.polish(d, COARSE_ROUNDS) {
                     self.polished += 1;
-                    self.plan.status = SolverStatus::Solved;
-                    self.plan.path = QpPath::Polished;
-                    self.plan.iterations = iterations;
-                    self.plan.solve_time = start.elapsed().as_secs_f64();
-                    return Ok(&self.plan);
+                    return Ok(self.finish(QpPath::Polished, iterations, start));
                 }
             }
         }
@@ -739,11 +627,7 @@ impl<const M: usize> QpPlanner<M> {
             );
             if solved && screen.active_rows(&mut self.rows) && self.polish(d, POLISH_ROUNDS) {
                 self.polished += 1;
-                self.plan.status = SolverStatus::Solved;
-                self.plan.path = QpPath::Polished;
-                self.plan.iterations = iterations;
-                self.plan.solve_time = start.elapsed().as_secs_f64();
-                return Ok(&self.plan);
+                return Ok(self.finish(QpPath::Polished, iterations, start));
             }
         }
         let lay = self.sparse.lay;

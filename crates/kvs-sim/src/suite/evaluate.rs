@@ -78,6 +78,8 @@ pub struct RunRecord {
     pub restarts: u64,
     /// Hold → Approach transitions (the target lost and found again).
     pub reacquisitions: u64,
+    /// Ticks with any joint's velocity over its limit (whole run; reported, not a criterion).
+    pub velocity_over_ticks: u64,
 }
 
 /// Judges a run of `law` on `case` with the default [`Criteria`]; `restarts` is the estimator's
@@ -201,5 +203,9 @@ pub fn evaluate(
         time_out_of_view,
         restarts,
         reacquisitions,
+        velocity_over_ticks: r
+            .iter()
+            .filter(|x| (0..6).any(|j| x.qd[j].abs() > log.velocity_limits[j]))
+            .count() as u64,
     }
 }

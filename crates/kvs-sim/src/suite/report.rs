@@ -28,6 +28,8 @@ pub struct Summary {
     pub peak_requested: [f64; 2],
     /// Estimator restarts: median, worst.
     pub restarts: [f64; 2],
+    /// Ticks with a joint over its velocity limit: median, worst.
+    pub velocity_over: [f64; 2],
     /// Failed criteria and on how many seeds each failed.
     pub failed: BTreeMap<&'static str, usize>,
     /// The seeds that failed.
@@ -82,6 +84,7 @@ pub fn summarize(records: &[RunRecord]) -> Vec<Summary> {
                 max_step: col(|r| r.max_step),
                 peak_requested: col(|r| r.peak_requested),
                 restarts: col(|r| r.restarts as f64),
+                velocity_over: col(|r| r.velocity_over_ticks as f64),
                 failed,
                 failed_seeds: rs.iter().filter(|r| !r.ok).map(|r| r.seed).collect(),
             }
@@ -103,8 +106,8 @@ fn pair(x: [f64; 2], digits: usize) -> String {
 /// The Markdown table of `summaries`: one row per case and law, median / worst of each measure.
 pub fn markdown_table(summaries: &[Summary]) -> String {
     let mut s = String::from(
-        "| case | law | ok | t→5 mm (s) | RMS (mm) | RMS (°) | 1 ms step / τ̄ | peak τ_req / τ̄ | restarts | failed (seeds) |\n\
-         |---|---|---|---|---|---|---|---|---|---|\n",
+        "| case | law | ok | t→5 mm (s) | RMS (mm) | RMS (°) | 1 ms step / τ̄ | peak τ_req / τ̄ | ticks over v̄ | restarts | failed (seeds) |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for m in summaries {
         let failed = if m.failed.is_empty() {
@@ -115,7 +118,7 @@ pub fn markdown_table(summaries: &[Summary]) -> String {
             format!("{} (seeds {})", crit.join(", "), seeds.join(" "))
         };
         s.push_str(&format!(
-            "| {} | {} | {}/{} | {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {}/{} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             m.case.name(),
             m.law.name(),
             m.ok,
@@ -125,6 +128,7 @@ pub fn markdown_table(summaries: &[Summary]) -> String {
             pair(m.rms_deg, 2),
             pair(m.max_step, 2),
             pair(m.peak_requested, 2),
+            pair(m.velocity_over, 0),
             pair(m.restarts, 0),
             failed
         ));
