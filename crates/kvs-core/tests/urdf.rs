@@ -351,3 +351,50 @@ fn deep_nesting_is_an_error_not_a_crash() {
     };
     assert!(model_from_urdf_str::<3>(REAL_WORLD, &lock).is_ok());
 }
+
+/// Locking a *fixed* joint used to rotate its child about urdf-rs's default x axis by the lock
+/// value (FK off by the lever arm): a fixed joint has nothing to turn, so the lock is ignored,
+/// said in the report, and the model equals the one without the lock.
+#[test]
+fn locking_a_fixed_joint_changes_nothing() {
+    use kvs_core::kinematics::{forward_kinematics, frame_pose};
+    use kvs_core::{Data, FrameId};
+    let base = UrdfOptions {
+        locked_joints: &[("finger_joint", 0.0)],
+        ..Default::default()
+    };
+    let (plain, _) = model_from_urdf_str::<3>(REAL_WORLD, &base).unwrap();
+    let fixed = REAL_WORLD
+        .split("<joint name=\"")
+        .skip(1)
+        .find(|j| j.contains("type=\"fixed\""))
+        .and_then(|j| j.split('"').next())
+        .expect("REAL_WORLD has a fixed joint")
+        .to_owned();
+    let locks = [("finger_joint", 0.0), (fixed.as_str(), 0.94)];
+    let opts = UrdfOptions {
+        locked_joints: &locks,
+        ..Default::default()
+    };
+    let (locked, report) = model_from_urdf_str::<3>(REAL_WORLD, &opts).unwrap();
+    assert!(
+        report
+            .warnings
+            .iter()
+            .any(|w| w.contains(&fixed) && w.contains("ignored")),
+        "{:?}",
+        report.warnings
+    );
+    let q = kvs_core::nalgebra::Vector3::new(0.3, -0.7, 1.1);
+    let (mut d1, mut d2) = (Data::new(&plain), Data::new(&locked));
+    forward_kinematics(&plain, &mut d1, &q);
+    forward_kinematics(&locked, &mut d2, &q);
+    let mut ids = vec![FrameId::Tool];
+    ids.extend((0..3).map(FrameId::Link));
+    ids.extend((0..plain.frames().len()).map(FrameId::Extra));
+    for f in ids {
+        let (a, b) = (frame_pose(&plain, &d1, f), frame_pose(&locked, &d2, f));
+        assert!((a.trans - b.trans).norm() < 1e-12, "{f:?}");
+        assert!((a.rot - b.rot).norm() < 1e-12, "{f:?}");
+    }
+}

@@ -416,7 +416,16 @@ fn build<const N: usize>(
                 placement[c] = Transform::IDENTITY;
             } else {
                 let mut x = placement[li].compose(&origin);
-                if let Some(v) = locked {
+                // A fixed joint does not move: a lock on it has nothing to turn (its axis is
+                // urdf-rs's default x, and applying the value about it displaced the child).
+                let fixed = matches!(j.joint_type, urdf_rs::JointType::Fixed);
+                if let (true, Some(v)) = (fixed, locked) {
+                    report.warnings.push(format!(
+                        "joint '{}' is fixed: its lock at {v} is ignored",
+                        j.name
+                    ));
+                }
+                if let (false, Some(v)) = (fixed, locked) {
                     if !v.is_finite() {
                         return Err(UrdfError::NonFinite {
                             element: el,
