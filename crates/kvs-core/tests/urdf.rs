@@ -254,7 +254,7 @@ fn errors_say_what_and_where() {
     assert!(
         matches!(err::<3>(&zero_axis, &lock), UrdfError::Model { element, .. } if element == "joint 'elbow'")
     );
-    let bad_gear = REAL_WORLD.replace("<mechanicalReduction>50", "<mechanicalReduction>-50");
+    let bad_gear = REAL_WORLD.replace("<mechanicalReduction>50", "<mechanicalReduction>0");
     assert!(
         matches!(err::<3>(&bad_gear, &lock), UrdfError::Transmission { joint, .. } if joint == "shoulder")
     );
@@ -311,8 +311,12 @@ proptest! {
             // Whatever loads is a valid model: the dynamics run and stay finite for finite input.
             let mut d = kvs_core::Data::new(&m);
             let q = kvs_core::nalgebra::SVector::<f64, 6>::from_element(0.1);
-            let t = kvs_core::dynamics::rnea(&m, &mut d, &q, &q, &q);
+            let t = *kvs_core::dynamics::rnea(&m, &mut d, &q, &q, &q);
             prop_assert!(t.iter().all(|x| x.is_finite()));
+            let mm = *kvs_core::dynamics::crba(&m, &mut d, &q);
+            prop_assert!(mm.iter().all(|x| x.is_finite()));
+            let a = *kvs_core::dynamics::aba(&m, &mut d, &q, &q, &q);
+            prop_assert!(a.iter().all(|x| x.is_finite()), "ABA {a:?}");
         }
     }
 }
@@ -397,4 +401,59 @@ fn locking_a_fixed_joint_changes_nothing() {
         assert!((a.trans - b.trans).norm() < 1e-12, "{f:?}");
         assert!((a.rot - b.rot).norm() < 1e-12, "{f:?}");
     }
+}
+
+/// Values no robot has are errors naming the element instead of NaN dynamics; a negative
+/// `mechanicalReduction` (a reversed motor, as on Talos' and Tiago's wrists) loads, with the
+/// joint in the report and the same dynamics as the positive one; a chain without mass is an
+/// error instead of a zero mass matrix that `forward_dynamics` divides by.
+#[test]
+fn implausible_values_reversed_motors_and_massless_chains() {
+    let lock = UrdfOptions {
+        locked_joints: &[("finger_joint", 0.0)],
+        ..Default::default()
+    };
+    for (from, to, field) in [
+        (
+            "<mechanicalReduction>50",
+            "<mechanicalReduction>1e300",
+            "|mechanicalReduction|",
+        ),
+        ("<rotorInertia>1e-4", "<rotorInertia>1e200", "rotorInertia"),
+        (
+            r#"<origin xyz="0 0 0.4" rpy"#,
+            r#"<origin xyz="0 0 1e200" rpy"#,
+            "origin xyz",
+        ),
+        (r#"<mass value="3"/>"#, r#"<mass value="1e308"/>"#, "mass"),
+        (r#"ixx="0.05""#, r#"ixx="1e300""#, "inertia"),
+    ] {
+        let xml = REAL_WORLD.replacen(from, to, 1);
+        assert_ne!(xml, REAL_WORLD, "{from}");
+        let e = err::<3>(&xml, &lock);
+        assert!(
+            matches!(&e, UrdfError::Implausible { field: f, .. } if *f == field),
+            "{from}: {e}"
+        );
+    }
+    let (m, _) = model_from_urdf_str::<3>(REAL_WORLD, &lock).unwrap();
+    let reversed = REAL_WORLD.replace("<mechanicalReduction>50", "<mechanicalReduction>-50");
+    let (r, report) = model_from_urdf_str::<3>(&reversed, &lock).unwrap();
+    assert_eq!(report.reversed_motors, vec!["shoulder".to_owned()]);
+    assert_eq!(r.joint(0).drive.gear_ratio, 50.0);
+    assert_eq!(r.joint(0).drive.armature(), m.joint(0).drive.armature());
+    // Massless: every inertial removed.
+    let mut massless = String::new();
+    let mut rest = REAL_WORLD;
+    while let Some(i) = rest.find("<inertial>") {
+        massless.push_str(&rest[..i]);
+        let j = rest[i..].find("</inertial>").unwrap() + i + "</inertial>".len();
+        rest = &rest[j..];
+    }
+    massless.push_str(rest);
+    let e = err::<3>(&massless, &lock);
+    assert!(
+        matches!(&e, UrdfError::SingularMass { joint } if joint == "elbow" || joint == "shoulder"),
+        "{e}"
+    );
 }

@@ -96,6 +96,24 @@ pub enum UrdfError {
     /// The URDF's moving joints are more than kvs's run-time models hold
     /// ([`crate::dof::MAX_DOF`]), or none.
     UnsupportedDof(crate::dof::DofError),
+    /// A value is finite but outside what any robot has (a hostile or corrupted file): it
+    /// would overflow the dynamics.
+    Implausible {
+        /// Element (`joint 'x'`, `link 'y'`, `transmission of joint 'z'`).
+        element: String,
+        /// Field.
+        field: &'static str,
+        /// The value.
+        value: f64,
+        /// The accepted range.
+        bound: &'static str,
+    },
+    /// The chain's joint-space mass matrix is not positive definite (a massless chain, or
+    /// links whose masses do not load some joint): forward dynamics would divide by zero.
+    SingularMass {
+        /// The first joint, base to tip, whose pivot fails.
+        joint: String,
+    },
     /// The assembled model failed validation; `element` says where.
     Model {
         /// Element (joint name).
@@ -130,6 +148,13 @@ impl core::fmt::Display for UrdfError {
             UrdfError::Option { reason } => write!(f, "{reason}"),
             UrdfError::UnsupportedDof(e) => write!(f, "{e}"),
             UrdfError::Model { element, error } => write!(f, "{element}: {error}"),
+            UrdfError::Implausible { element, field, value, bound } => {
+                write!(f, "{element}: {field} {value:e} is outside {bound}")
+            }
+            UrdfError::SingularMass { joint } => write!(
+                f,
+                "the mass matrix is not positive definite at joint '{joint}': no mass moves with it (give the links their inertials)"
+            ),
         }
     }
 }

@@ -57,6 +57,39 @@ pub struct UrdfReport {
     pub dropped_frames: Vec<String>,
     /// Non-fatal remarks (defaults applied, limits missing).
     pub warnings: Vec<String>,
+    /// Joints whose `<transmission>` has a negative `mechanicalReduction`: the motor turns
+    /// opposite to the joint. kvs works link side with `|reduction|`; a driver converting to
+    /// motor commands flips these.
+    pub reversed_motors: Vec<String>,
+}
+
+/// Largest |origin xyz| (m), |origin rpy| (rad), mass (kg) and inertia entry (kg·m²) a URDF
+/// may give; beyond them the dynamics overflow. Robots are metres and tonnes, not 1e200.
+const MAX_LENGTH: f64 = 1e3;
+const MAX_ANGLE: f64 = 1e3;
+const MAX_MASS: f64 = 1e6;
+const MAX_INERTIA: f64 = 1e6;
+/// Range of |mechanicalReduction| and the largest rotor inertia (kg·m², motor side).
+const GEAR_RANGE: (f64, f64) = (1e-3, 1e5);
+const MAX_ROTOR_INERTIA: f64 = 1e2;
+
+fn plausible(
+    element: &str,
+    field: &'static str,
+    value: f64,
+    ok: bool,
+    bound: &'static str,
+) -> Result<(), UrdfError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(UrdfError::Implausible {
+            element: element.to_owned(),
+            field,
+            value,
+            bound,
+        })
+    }
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -231,6 +264,12 @@ fn finite3(v: &[f64; 3], element: &str, field: &'static str) -> Result<(), UrdfE
 fn pose(p: &urdf_rs::Pose, element: &str) -> Result<Transform, UrdfError> {
     finite3(&p.xyz.0, element, "origin xyz")?;
     finite3(&p.rpy.0, element, "origin rpy")?;
+    for v in p.xyz.0 {
+        plausible(element, "origin xyz", v, v.abs() <= MAX_LENGTH, "±1e3 m")?;
+    }
+    for v in p.rpy.0 {
+        plausible(element, "origin rpy", v, v.abs() <= MAX_ANGLE, "±1e3 rad")?;
+    }
     Ok(Transform::from_xyz_rpy(p.xyz.0, p.rpy.0))
 }
 
@@ -251,6 +290,16 @@ fn link_inertia(l: &urdf_rs::Link) -> Result<SpatialInertia, UrdfError> {
             link: l.name.clone(),
             reason: format!("negative mass {}", i.mass.value),
         });
+    }
+    plausible(
+        &el,
+        "mass",
+        i.mass.value,
+        i.mass.value <= MAX_MASS,
+        "[0, 1e6] kg",
+    )?;
+    for v in &vals[1..] {
+        plausible(&el, "inertia", *v, v.abs() <= MAX_INERTIA, "±1e6 kg m^2")?;
     }
     let i_local = Matrix3::new(
         t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz,
@@ -558,7 +607,43 @@ fn build<const N: usize>(
                 error: e,
             })?;
     }
+    check_mass_matrix(&model)?;
     Ok((model, report))
+}
+
+/// The joint-space mass matrix at the zero configuration (clamped into the limits) must be
+/// positive definite: its Cholesky pivots, base to tip, each above 1e-12 of the largest
+/// diagonal entry. A massless chain fails at its first joint.
+fn check_mass_matrix<const N: usize>(model: &Model<N>) -> Result<(), UrdfError> {
+    let q = nalgebra::SVector::<f64, N>::from_fn(|i, _| {
+        let l = model.joint(i).limits;
+        0.0f64.clamp(l.lower.min(l.upper), l.upper.max(l.lower))
+    });
+    let mut d = crate::Data::new(model);
+    let m = *crate::dynamics::crba(model, &mut d, &q);
+    let scale = (0..N).fold(0.0f64, |s, i| s.max(m[(i, i)].abs()));
+    let mut l = nalgebra::SMatrix::<f64, N, N>::zeros();
+    for j in 0..N {
+        let mut pivot = m[(j, j)];
+        for p in 0..j {
+            pivot -= l[(j, p)] * l[(j, p)];
+        }
+        if !pivot.is_finite() || pivot <= 1e-12 * scale || scale == 0.0 {
+            return Err(UrdfError::SingularMass {
+                joint: model.joint(j).name.as_str().to_owned(),
+            });
+        }
+        let pivot = pivot.sqrt();
+        l[(j, j)] = pivot;
+        for i in j + 1..N {
+            let mut v = m[(i, j)];
+            for p in 0..j {
+                v -= l[(i, p)] * l[(j, p)];
+            }
+            l[(i, j)] = v / pivot;
+        }
+    }
+    Ok(())
 }
 
 fn model_err(e: ModelError, order: &[usize], bodies: &[Body], robot: &urdf_rs::Robot) -> UrdfError {
@@ -632,12 +717,36 @@ fn make_link(
         ));
     }
     let t = tx.get(&j.name).copied().unwrap_or_default();
-    let gear = t.gear_ratio.unwrap_or(1.0);
-    if !(gear.is_finite() && gear > 0.0) {
+    let signed = t.gear_ratio.unwrap_or(1.0);
+    if !signed.is_finite() || signed == 0.0 {
         return Err(UrdfError::Transmission {
             joint: j.name.clone(),
-            reason: format!("mechanicalReduction must be a positive number, got {gear}"),
+            reason: format!("mechanicalReduction must be a finite, nonzero number, got {signed}"),
         });
+    }
+    let tx_el = format!("transmission of joint '{}'", j.name);
+    let gear = signed.abs();
+    plausible(
+        &tx_el,
+        "|mechanicalReduction|",
+        gear,
+        (GEAR_RANGE.0..=GEAR_RANGE.1).contains(&gear),
+        "[1e-3, 1e5]",
+    )?;
+    if signed < 0.0 {
+        report.reversed_motors.push(j.name.clone());
+    }
+    if let Some(r) = t.rotor_inertia {
+        plausible(
+            &tx_el,
+            "rotorInertia",
+            r,
+            r.is_finite() && (0.0..=MAX_ROTOR_INERTIA).contains(&r),
+            "[0, 100] kg m^2",
+        )?;
+    }
+    if let Some(m) = t.motor_torque_limit {
+        plausible(&tx_el, "motorTorqueLimit", m, m > 0.0, "(0, inf] N m")?;
     }
     let motor_limit = match t.motor_torque_limit {
         Some(v) => v,
