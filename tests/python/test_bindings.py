@@ -4,6 +4,7 @@ pieces and the cascade in a closed loop driven from Python."""
 
 import math
 import pathlib
+import re
 import threading
 import time
 
@@ -213,9 +214,19 @@ def test_urdf_errors(tmp_path):
     assert issubclass(kvs.UrdfError, kvs.KvsError) and issubclass(kvs.ConfigError, ValueError)
     # Round trip through URDF text.
     m = kvs.Model.m16ib()
+    assert m.urdf_report is None
     back = kvs.Model.from_urdf_string(m.to_urdf("tool0"), tool="tool0")
     q = np.full(6, 0.3)
     np.testing.assert_allclose(back.fk(q), m.fk(q), atol=1e-12)
+    rep = back.urdf_report
+    assert set(rep) == {"merged_links", "dropped_frames", "warnings", "reversed_motors"}
+    assert "tool0" in rep["merged_links"] and rep["reversed_motors"] == []
+    # Hostile input: a clear error, the process alive.
+    with pytest.raises(kvs.UrdfError, match="nested more than 64"):
+        kvs.Model.from_urdf_string("<robot name='r'>" + "<a>" * 20000 + "</a>" * 20000 + "</robot>")
+    huge = re.sub(r'<mass value="[^"]*"', '<mass value="1e300"', (MODELS / "m16ib.urdf").read_text(), count=1)
+    with pytest.raises(kvs.UrdfError, match="mass"):
+        kvs.Model.from_urdf_string(huge)
 
 
 # --- Configs -----------------------------------------------------------------------------------

@@ -26,8 +26,8 @@ fn urdf_err(e: UrdfError) -> PyErr {
     kvs_err(Kind::Urdf, e.to_string())
 }
 
-fn load_any(xml: &str, opts: &UrdfOptions<'_>) -> PyResult<AnyModel> {
-    AnyModel::from_urdf_str(xml, opts).map_err(urdf_err)
+fn load_any(xml: &str, opts: &UrdfOptions<'_>) -> PyResult<(AnyModel, urdf::UrdfReport)> {
+    AnyModel::from_urdf_str_with_report(xml, opts).map_err(urdf_err)
 }
 
 fn frame_of<const N: usize>(m: &Model<N>, frame: &str) -> PyResult<FrameId> {
@@ -111,6 +111,8 @@ fn write_mat_rows<const R: usize, const C: usize>(
 #[derive(Clone)]
 pub struct PyModel {
     pub(crate) inner: AnyModel,
+    /// What the URDF loader did (`None` for a preset).
+    report: Option<urdf::UrdfReport>,
 }
 
 impl PyModel {
@@ -126,6 +128,7 @@ impl PyModel {
     fn m16ib() -> Self {
         Self {
             inner: AnyModel::D6(presets::m16ib()),
+            report: None,
         }
     }
 
@@ -134,6 +137,7 @@ impl PyModel {
     fn planar2() -> Self {
         Self {
             inner: AnyModel::D2(presets::planar2()),
+            report: None,
         }
     }
 
@@ -186,8 +190,11 @@ impl PyModel {
             tool_frame: tool.as_deref(),
             locked_joints: &lock_refs,
         };
-        let inner = py.detach(|| load_any(xml, &opts))?;
-        Ok(Self { inner })
+        let (inner, report) = py.detach(|| load_any(xml, &opts))?;
+        Ok(Self {
+            inner,
+            report: Some(report),
+        })
     }
 
     /// The model as URDF text (the tool frame becomes a fixed link named ``tool_name``).
@@ -208,7 +215,26 @@ impl PyModel {
             AnyModel::D6(m) => AnyModel::D6((*m).with_tool(x).map_err(model_err)?),
             AnyModel::D7(m) => AnyModel::D7((*m).with_tool(x).map_err(model_err)?),
         };
-        Ok(Self { inner })
+        Ok(Self {
+            inner,
+            report: self.report.clone(),
+        })
+    }
+
+    /// What the URDF loader did: ``merged_links`` (merged through fixed or locked joints),
+    /// ``dropped_frames``, ``warnings``, ``reversed_motors`` (negative ``mechanicalReduction``);
+    /// ``None`` for a preset model.
+    #[getter]
+    fn urdf_report<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let Some(r) = &self.report else {
+            return Ok(None);
+        };
+        let d = PyDict::new(py);
+        d.set_item("merged_links", r.merged_links.clone())?;
+        d.set_item("dropped_frames", r.dropped_frames.clone())?;
+        d.set_item("warnings", r.warnings.clone())?;
+        d.set_item("reversed_motors", r.reversed_motors.clone())?;
+        Ok(Some(d))
     }
 
     /// Number of joints N.

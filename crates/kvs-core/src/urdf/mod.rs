@@ -911,15 +911,27 @@ impl crate::dof::AnyModel {
     /// The model of a URDF, whatever its joint count (1 to [`crate::dof::MAX_DOF`]; feature
     /// `urdf`).
     pub fn from_urdf_str(xml: &str, opts: &UrdfOptions<'_>) -> Result<Self, UrdfError> {
-        struct Urdf<'a, 'b>(&'a str, &'a UrdfOptions<'b>);
+        Self::from_urdf_str_with_report(xml, opts).map(|(m, _)| m)
+    }
+
+    /// [`Self::from_urdf_str`] with the loader's [`UrdfReport`].
+    pub fn from_urdf_str_with_report(
+        xml: &str,
+        opts: &UrdfOptions<'_>,
+    ) -> Result<(Self, UrdfReport), UrdfError> {
+        struct Urdf<'a, 'b>(&'a str, &'a UrdfOptions<'b>, &'a mut UrdfReport);
         impl crate::dof::LoadModel<UrdfError> for Urdf<'_, '_> {
             fn load<const N: usize>(self) -> Result<Model<N>, UrdfError> {
-                model_from_urdf_str::<N>(self.0, self.1).map(|(m, _)| m)
+                model_from_urdf_str::<N>(self.0, self.1).map(|(m, r)| {
+                    *self.2 = r;
+                    m
+                })
             }
         }
         let n = urdf_dof(xml, opts)?;
-        match crate::dof::AnyModel::build(n, Urdf(xml, opts)) {
-            Ok(r) => r,
+        let mut report = UrdfReport::default();
+        match crate::dof::AnyModel::build(n, Urdf(xml, opts, &mut report)) {
+            Ok(r) => r.map(|m| (m, report)),
             Err(e) => Err(UrdfError::UnsupportedDof(e)),
         }
     }
