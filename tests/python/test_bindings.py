@@ -219,7 +219,7 @@ def test_urdf_errors(tmp_path):
     q = np.full(6, 0.3)
     np.testing.assert_allclose(back.fk(q), m.fk(q), atol=1e-12)
     rep = back.urdf_report
-    assert set(rep) == {"merged_links", "dropped_frames", "warnings", "reversed_motors"}
+    assert set(rep) == {"locked", "merged_links", "dropped_frames", "warnings", "reversed_motors"}
     assert "tool0" in rep["merged_links"] and rep["reversed_motors"] == []
     # Hostile input: a clear error, the process alive.
     with pytest.raises(kvs.UrdfError, match="nested more than 64"):

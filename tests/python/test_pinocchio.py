@@ -11,6 +11,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+import kvs
+
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 MODELS = ROOT / "crates" / "kvs-core" / "models"
 ERD = pathlib.Path(pin.__file__).resolve().parents[4] / "share" / "example-robot-data" / "robots"
@@ -124,3 +126,58 @@ def test_against_pinocchio(exe, name, path, dof, tool, locks):
                 f = data.oMf[model.getFrameId(fname, pin.BODY)]
                 check(f"frame {fname}", pose, np.hstack([f.rotation, f.translation[:, None]]))
     print(f"{name}: worst relative difference to Pinocchio {worst:.2e} over {n} states")
+
+
+TREES = [
+    ("panda_hand", ERD / "panda_description" / "urdf" / "panda.urdf", "panda_hand", 7),
+    ("baxter_left_arm", ERD / "baxter_description" / "urdf" / "baxter.urdf", "left_hand_link", 7),
+    ("solo12_front_left_leg", ERD / "solo_description" / "robots" / "solo12.urdf", "FL_FOOT", 3),
+    ("anymal_left_front_leg", ERD / "anymal_b_simple_description" / "robots" / "anymal.urdf", "LF_FOOT", 3),
+]
+
+
+@pytest.mark.parametrize("name,path,tool,dof", TREES, ids=[t[0] for t in TREES])
+def test_tree_robots_load_their_chain_by_tool_name(name, path, tool, dof):
+    # Only the tool is named: the chain to it is controlled, every other moving joint locked
+    # (at 0 clamped into its limits, mimic joints following their leader), as the report says.
+    # Pinocchio's model reduced with the same locks is the reference for RNEA and CRBA.
+    assert path.exists(), f"{path} missing (pip install example-robot-data pin)"
+    m = kvs.Model.from_urdf(path, tool=tool)
+    assert m.dof == dof
+    locked = dict(m.urdf_report["locked"])
+    full = pin.buildModelFromUrdf(str(path))
+    q_ref = pin.neutral(full)
+    ids = []
+    for jname, value in locked.items():
+        jid = full.getJointId(jname)
+        ids.append(jid)
+        jm = full.joints[jid]
+        if jm.nq == 2:  # continuous: (cos, sin)
+            q_ref[jm.idx_q : jm.idx_q + 2] = [np.cos(value), np.sin(value)]
+        else:
+            q_ref[jm.idx_q] = value
+    reduced = pin.buildReducedModel(full, ids, q_ref)
+    assert [reduced.names[i] for i in range(1, reduced.njoints)] == m.joint_names
+    reduced.gravity.linear = np.asarray(m.gravity_vector)
+    reduced.armature = np.asarray(m.armature)
+    data = reduced.createData()
+    rng = np.random.default_rng(7)
+    worst = 0.0
+    for _ in range(20):
+        q = rng.uniform(np.maximum(m.lower_limits, -2.5), np.minimum(m.upper_limits, 2.5))
+        v, a = rng.uniform(-2, 2, dof), rng.uniform(-5, 5, dof)
+        tau = pin.rnea(reduced, data, q, v, a)
+        mm = pin.crba(reduced, data, q)
+        mm = np.triu(mm) + np.triu(mm, 1).T
+        for ours, theirs in ((m.rnea(q, v, a, friction=False), tau), (m.mass_matrix(q), mm)):
+            err = np.max(np.abs(ours - theirs)) / max(1.0, np.max(np.abs(theirs)))
+            worst = max(worst, err)
+            assert err < TOL, f"{name}: relative error {err:.3e}"
+    # The tool frame is where Pinocchio puts the link.
+    pin.forwardKinematics(reduced, data, q)
+    pin.updateFramePlacements(reduced, data)
+    f = data.oMf[reduced.getFrameId(tool)]
+    pose = m.fk(q)
+    np.testing.assert_allclose(pose[:3, :3], f.rotation, atol=1e-9)
+    np.testing.assert_allclose(pose[:3, 3], f.translation, atol=1e-9)
+    print(f"{name}: {dof} joints, {len(locked)} locked, worst relative difference {worst:.1e}")

@@ -258,8 +258,24 @@ fn errors_say_what_and_where() {
     assert!(
         matches!(err::<3>(&bad_gear, &lock), UrdfError::Transmission { joint, .. } if joint == "shoulder")
     );
+    // A tool on an inner link: the chain to it is one joint, the rest are locked.
     let opts = UrdfOptions {
         tool_frame: Some("upper"),
+        locked_joints: &[("finger_joint", 0.0)],
+    };
+    assert!(matches!(
+        err::<3>(REAL_WORLD, &opts),
+        UrdfError::DofMismatch { found, .. } if found == ["shoulder"]
+    ));
+    let (one, report) = model_from_urdf_str::<1>(REAL_WORLD, &opts).unwrap();
+    assert_eq!(one.joint(0).name.as_str(), "shoulder");
+    assert_eq!(
+        report.locked,
+        vec![("elbow".to_owned(), 0.0), ("slide".to_owned(), 0.0)]
+    );
+    // A tool that is not a link.
+    let opts = UrdfOptions {
+        tool_frame: Some("nonexistent"),
         locked_joints: &[("finger_joint", 0.0)],
     };
     assert!(matches!(

@@ -221,7 +221,9 @@ impl PyModel {
         })
     }
 
-    /// What the URDF loader did: ``merged_links`` (merged through fixed or locked joints),
+    /// What the URDF loader did: ``locked`` (``(joint, value)`` of the moving joints off the
+    /// chain to ``tool``, locked automatically), ``merged_links`` (merged through fixed or
+    /// locked joints),
     /// ``dropped_frames``, ``warnings``, ``reversed_motors`` (negative ``mechanicalReduction``);
     /// ``None`` for a preset model.
     #[getter]
@@ -234,6 +236,7 @@ impl PyModel {
         d.set_item("dropped_frames", r.dropped_frames.clone())?;
         d.set_item("warnings", r.warnings.clone())?;
         d.set_item("reversed_motors", r.reversed_motors.clone())?;
+        d.set_item("locked", r.locked.clone())?;
         Ok(Some(d))
     }
 

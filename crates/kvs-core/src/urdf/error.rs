@@ -137,7 +137,7 @@ impl core::fmt::Display for UrdfError {
             UrdfError::Root { roots } => write!(f, "expected exactly one root link, found {roots:?}"),
             UrdfError::NonSerial { link, joints } => write!(
                 f,
-                "not a serial chain: link '{link}' has moving child joints {joints:?} (lock the extra ones with UrdfOptions::locked_joints)"
+                "not a serial chain: link '{link}' has moving child joints {joints:?} (name the tool link — `tool=` in Python, `UrdfOptions::tool_frame` in Rust — to control the chain to it with the rest locked, or lock the extra joints: `locked=` / `UrdfOptions::locked_joints`)"
             ),
             UrdfError::DofMismatch { expected, found } => {
                 write!(f, "expected {expected} moving joints, found {}: {found:?}", found.len())

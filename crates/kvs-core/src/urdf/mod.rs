@@ -57,6 +57,9 @@ pub struct UrdfReport {
     pub dropped_frames: Vec<String>,
     /// Non-fatal remarks (defaults applied, limits missing).
     pub warnings: Vec<String>,
+    /// Moving joints off the chain to the tool frame, locked automatically, with their values
+    /// (`locked_joints` given by the caller are not listed).
+    pub locked: Vec<(String, f64)>,
     /// Joints whose `<transmission>` has a negative `mechanicalReduction`: the motor turns
     /// opposite to the joint. kvs works link side with `|reduction|`; a driver converting to
     /// motor commands flips these.
@@ -72,6 +75,8 @@ const MAX_INERTIA: f64 = 1e6;
 /// Range of |mechanicalReduction| and the largest rotor inertia (kg·m², motor side).
 const GEAR_RANGE: (f64, f64) = (1e-3, 1e5);
 const MAX_ROTOR_INERTIA: f64 = 1e2;
+/// Negative inertia eigenvalues down to this (kg·m²) are the file's rounding, not an error.
+const TINY_INERTIA: f64 = 1e-7;
 
 fn plausible(
     element: &str,
@@ -306,6 +311,13 @@ fn link_inertia(l: &urdf_rs::Link) -> Result<SpatialInertia, UrdfError> {
     );
     let i_c = origin.rot * i_local * origin.rot.transpose();
     let si = SpatialInertia::from_com(i.mass.value, origin.trans, i_c);
+    // A tensor off positive semi-definite by rounding in the file (robot descriptions print
+    // 6–8 digits: eigenvalues of −1e-8 kg·m² occur, e.g. Tiago's antenna links) is kept; the
+    // model's own check still applies to the bodies the chain moves.
+    let eig = nalgebra::SymmetricEigen::new(crate::spatial::symmetrize(&i_c)).eigenvalues;
+    if eig.min() < 0.0 && eig.min() > -TINY_INERTIA {
+        return Ok(si);
+    }
     crate::model::check_inertia(0, &si).map_err(|e| UrdfError::BadInertia {
         link: l.name.clone(),
         reason: match e {
@@ -371,6 +383,7 @@ fn build<const N: usize>(
 ) -> Result<(Model<N>, UrdfReport), UrdfError> {
     let mut report = UrdfReport::default();
     let mut link_idx: HashMap<&str, usize> = HashMap::new();
+    // (`report.locked` is filled from the automatic locks below.)
     for (i, l) in robot.links.iter().enumerate() {
         if link_idx.insert(l.name.as_str(), i).is_some() {
             return Err(UrdfError::Duplicate {
@@ -424,6 +437,7 @@ fn build<const N: usize>(
         });
     }
     let root = roots[0];
+    let auto = auto_locks(robot, &link_idx, &parent_joint, options)?;
     // Depth-first from the root: body of each link and its placement in that body.
     let mut body_of: Vec<Option<usize>> = std::vec![None; robot.links.len()];
     let mut placement: Vec<Transform> = std::vec![Transform::IDENTITY; robot.links.len()];
@@ -452,7 +466,8 @@ fn build<const N: usize>(
                 .locked_joints
                 .iter()
                 .find(|(n, _)| *n == j.name)
-                .map(|(_, v)| *v);
+                .map(|(_, v)| *v)
+                .or_else(|| auto.get(j.name.as_str()).copied());
             let moving = !matches!(j.joint_type, urdf_rs::JointType::Fixed) && locked.is_none();
             if moving {
                 bodies.push(Body {
@@ -608,7 +623,97 @@ fn build<const N: usize>(
             })?;
     }
     check_mass_matrix(&model)?;
+    let mut locked: Vec<(String, f64)> = auto.into_iter().map(|(n, v)| (n.to_owned(), v)).collect();
+    locked.sort_by(|a, b| a.0.cmp(&b.0));
+    report.locked = locked;
     Ok((model, report))
+}
+
+/// With a tool frame, the controlled chain is the path from the root to the tool link: every
+/// other moving joint is locked — at its `locked_joints` value if given, else at 0 clamped into
+/// its limits, and a `<mimic>` joint at `multiplier · leader + offset` of its (locked) leader.
+/// A mimic joint on the path, or one whose leader is on the path, is an error (the coupling is
+/// not modelled). Returns the automatic locks (name → value); empty without a tool frame.
+fn auto_locks<'r>(
+    robot: &'r urdf_rs::Robot,
+    link_idx: &HashMap<&str, usize>,
+    parent_joint: &[Option<usize>],
+    options: &UrdfOptions<'_>,
+) -> Result<HashMap<&'r str, f64>, UrdfError> {
+    let mut auto = HashMap::new();
+    let Some(tool) = options.tool_frame else {
+        return Ok(auto);
+    };
+    let Some(&tool_link) = link_idx.get(tool) else {
+        return Err(UrdfError::Option {
+            reason: format!("tool frame '{tool}' is not a link"),
+        });
+    };
+    let mut on_path = std::vec![false; robot.joints.len()];
+    let mut li = tool_link;
+    while let Some(ji) = parent_joint[li] {
+        on_path[ji] = true;
+        li = link_idx[robot.joints[ji].parent.link.as_str()];
+    }
+    let moving = |j: &urdf_rs::Joint| !matches!(j.joint_type, urdf_rs::JointType::Fixed);
+    let given = |name: &str| {
+        options
+            .locked_joints
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, v)| *v)
+    };
+    for (ji, j) in robot.joints.iter().enumerate() {
+        if on_path[ji] && j.mimic.is_some() && given(&j.name).is_none() {
+            return Err(UrdfError::Option {
+                reason: format!(
+                    "joint '{}' on the chain to '{tool}' mimics another joint: mimic coupling on the chain is not supported (lock it)",
+                    j.name
+                ),
+            });
+        }
+        if on_path[ji] || !moving(j) || j.mimic.is_some() || given(&j.name).is_some() {
+            continue;
+        }
+        let (lo, hi) = (
+            j.limit.lower.min(j.limit.upper),
+            j.limit.upper.max(j.limit.lower),
+        );
+        let v = if matches!(j.joint_type, urdf_rs::JointType::Continuous) || lo == hi {
+            0.0
+        } else {
+            0.0f64.clamp(lo, hi)
+        };
+        auto.insert(j.name.as_str(), v);
+    }
+    for (ji, j) in robot.joints.iter().enumerate() {
+        let Some(m) = &j.mimic else { continue };
+        if on_path[ji] || !moving(j) || given(&j.name).is_some() {
+            continue;
+        }
+        let leader = robot.joints.iter().position(|l| l.name == m.joint);
+        let leader_value = match leader {
+            Some(l) if on_path[l] => {
+                return Err(UrdfError::Option {
+                    reason: format!(
+                        "joint '{}' mimics '{}', which is on the chain to '{tool}': not supported (lock '{}')",
+                        j.name, m.joint, j.name
+                    ),
+                })
+            }
+            Some(l) => given(&robot.joints[l].name)
+                .or_else(|| auto.get(robot.joints[l].name.as_str()).copied())
+                .unwrap_or(0.0),
+            None => {
+                return Err(UrdfError::Option {
+                    reason: format!("joint '{}' mimics unknown joint '{}'", j.name, m.joint),
+                })
+            }
+        };
+        let v = m.multiplier.unwrap_or(1.0) * leader_value + m.offset.unwrap_or(0.0);
+        auto.insert(j.name.as_str(), v);
+    }
+    Ok(auto)
 }
 
 /// The joint-space mass matrix at the zero configuration (clamped into the limits) must be
