@@ -35,8 +35,14 @@ use crate::model::{
 use crate::name::Name;
 use crate::spatial::{SpatialInertia, Transform};
 
+mod chain;
 mod error;
+mod prescan;
 pub use error::UrdfError;
+pub use prescan::{MAX_NESTING, MAX_URDF_BYTES};
+
+use chain::{auto_locks, check_mass_matrix};
+use prescan::{check_shape, prescan, TransmissionData};
 
 /// Options for [`model_from_urdf_str`].
 #[derive(Clone, Copy, Debug, Default)]
@@ -97,162 +103,10 @@ fn plausible(
     }
 }
 
-#[derive(Clone, Copy, Debug, Default)]
-struct TransmissionData {
-    gear_ratio: Option<f64>,
-    rotor_inertia: Option<f64>,
-    motor_torque_limit: Option<f64>,
-}
-
 fn parse_error(e: impl core::fmt::Display) -> UrdfError {
     UrdfError::Parse {
         message: e.to_string(),
     }
-}
-
-/// Deepest element nesting a URDF may have: real files nest 4–6 deep (robot, link, visual,
-/// geometry, mesh); the XML parsers below recurse per level, and a hostile file nested tens of
-/// thousands deep would overflow the stack, which aborts the process (no `catch_unwind`).
-pub const MAX_NESTING: usize = 64;
-
-/// Largest URDF text accepted (bytes): the largest robot description we know of is ~2 MB.
-pub const MAX_URDF_BYTES: usize = 64 << 20;
-
-/// Checks the size and the element nesting depth without recursion, before any parser sees
-/// the text. Tags are scanned byte by byte: comments, CDATA, processing instructions and
-/// declarations are skipped, quoted attribute values may hold `>` or `/`, and a self-closing
-/// tag does not nest. Malformed text that this scan cannot follow is left to the parser.
-fn check_shape(xml: &str) -> Result<(), UrdfError> {
-    if xml.len() > MAX_URDF_BYTES {
-        return Err(UrdfError::Parse {
-            message: format!(
-                "the file is {} bytes, more than the {MAX_URDF_BYTES} a URDF may have",
-                xml.len()
-            ),
-        });
-    }
-    let b = xml.as_bytes();
-    let find = |from: usize, pat: &[u8]| {
-        b.get(from..)
-            .and_then(|rest| rest.windows(pat.len()).position(|w| w == pat))
-            .map(|p| from + p)
-    };
-    let (mut i, mut depth) = (0usize, 0usize);
-    while i < b.len() {
-        match b[i] {
-            b'<' if b[i..].starts_with(b"<!--") => match find(i + 4, b"-->") {
-                Some(e) => i = e + 3,
-                None => return Ok(()),
-            },
-            b'<' if b[i..].starts_with(b"<![CDATA[") => match find(i + 9, b"]]>") {
-                Some(e) => i = e + 3,
-                None => return Ok(()),
-            },
-            b'<' if b[i..].starts_with(b"<?") => match find(i + 2, b"?>") {
-                Some(e) => i = e + 2,
-                None => return Ok(()),
-            },
-            b'<' if b[i..].starts_with(b"<!") || b[i..].starts_with(b"</") => {
-                if b[i + 1] == b'/' {
-                    depth = depth.saturating_sub(1);
-                }
-                match find(i + 2, b">") {
-                    Some(e) => i = e + 1,
-                    None => return Ok(()),
-                }
-            }
-            b'<' => {
-                // An opening tag: to its `>` outside quotes.
-                let (mut j, mut quote) = (i + 1, 0u8);
-                while j < b.len() {
-                    let c = b[j];
-                    if quote != 0 {
-                        if c == quote {
-                            quote = 0;
-                        }
-                    } else if c == b'"' || c == b'\'' {
-                        quote = c;
-                    } else if c == b'>' {
-                        break;
-                    }
-                    j += 1;
-                }
-                if j >= b.len() {
-                    return Ok(());
-                }
-                if b[j - 1] != b'/' {
-                    depth += 1;
-                    if depth > MAX_NESTING {
-                        let line = 1 + b[..i].iter().filter(|&&c| c == b'\n').count();
-                        return Err(UrdfError::Parse {
-                            message: format!(
-                                "elements nested more than {MAX_NESTING} deep at line {line}: \
-                                 not a robot description"
-                            ),
-                        });
-                    }
-                }
-                i = j + 1;
-            }
-            _ => i += 1,
-        }
-    }
-    Ok(())
-}
-
-/// Pre-scan with roxmltree: joint types with line numbers, and transmissions.
-fn prescan(xml: &str) -> Result<HashMap<String, TransmissionData>, UrdfError> {
-    let doc = roxmltree::Document::parse(xml).map_err(parse_error)?;
-    let root = doc.root_element();
-    if root.tag_name().name() != "robot" {
-        return Err(UrdfError::Parse {
-            message: format!(
-                "root element is <{}>, expected <robot>",
-                root.tag_name().name()
-            ),
-        });
-    }
-    let mut tx = HashMap::new();
-    for node in root.children().filter(|n| n.is_element()) {
-        match node.tag_name().name() {
-            "joint" => {
-                let kind = node.attribute("type").unwrap_or("");
-                if !matches!(kind, "revolute" | "continuous" | "prismatic" | "fixed") {
-                    return Err(UrdfError::UnsupportedJoint {
-                        joint: node.attribute("name").unwrap_or("?").to_owned(),
-                        kind: kind.to_owned(),
-                        line: doc.text_pos_at(node.range().start).row,
-                    });
-                }
-            }
-            "transmission" => {
-                let mut data = TransmissionData::default();
-                let mut joint: Option<String> = None;
-                let num =
-                    |n: roxmltree::Node<'_, '_>, jn: &Option<String>| -> Result<f64, UrdfError> {
-                        let t = n.text().unwrap_or("").trim();
-                        t.parse::<f64>().map_err(|_| UrdfError::Transmission {
-                            joint: jn.clone().unwrap_or_default(),
-                            reason: format!("<{}> is not a number: '{t}'", n.tag_name().name()),
-                        })
-                    };
-                for c in node.descendants().filter(|n| n.is_element()) {
-                    match c.tag_name().name() {
-                        "joint" => joint = c.attribute("name").map(str::to_owned),
-                        "mechanicalReduction" => data.gear_ratio = Some(num(c, &joint)?),
-                        "rotorInertia" => data.rotor_inertia = Some(num(c, &joint)?),
-                        "motorTorqueLimit" => data.motor_torque_limit = Some(num(c, &joint)?),
-                        _ => {}
-                    }
-                }
-                if let Some(j) = joint {
-                    tx.insert(j, data);
-                }
-            }
-            _ => {}
-        }
-    }
-    Ok(tx)
 }
 
 fn finite3(v: &[f64; 3], element: &str, field: &'static str) -> Result<(), UrdfError> {
@@ -627,128 +481,6 @@ fn build<const N: usize>(
     locked.sort_by(|a, b| a.0.cmp(&b.0));
     report.locked = locked;
     Ok((model, report))
-}
-
-/// With a tool frame, the controlled chain is the path from the root to the tool link: every
-/// other moving joint is locked — at its `locked_joints` value if given, else at 0 clamped into
-/// its limits, and a `<mimic>` joint at `multiplier · leader + offset` of its (locked) leader.
-/// A mimic joint on the path, or one whose leader is on the path, is an error (the coupling is
-/// not modelled). Returns the automatic locks (name → value); empty without a tool frame.
-fn auto_locks<'r>(
-    robot: &'r urdf_rs::Robot,
-    link_idx: &HashMap<&str, usize>,
-    parent_joint: &[Option<usize>],
-    options: &UrdfOptions<'_>,
-) -> Result<HashMap<&'r str, f64>, UrdfError> {
-    let mut auto = HashMap::new();
-    let Some(tool) = options.tool_frame else {
-        return Ok(auto);
-    };
-    let Some(&tool_link) = link_idx.get(tool) else {
-        return Err(UrdfError::Option {
-            reason: format!("tool frame '{tool}' is not a link"),
-        });
-    };
-    let mut on_path = std::vec![false; robot.joints.len()];
-    let mut li = tool_link;
-    while let Some(ji) = parent_joint[li] {
-        on_path[ji] = true;
-        li = link_idx[robot.joints[ji].parent.link.as_str()];
-    }
-    let moving = |j: &urdf_rs::Joint| !matches!(j.joint_type, urdf_rs::JointType::Fixed);
-    let given = |name: &str| {
-        options
-            .locked_joints
-            .iter()
-            .find(|(n, _)| *n == name)
-            .map(|(_, v)| *v)
-    };
-    for (ji, j) in robot.joints.iter().enumerate() {
-        if on_path[ji] && j.mimic.is_some() && given(&j.name).is_none() {
-            return Err(UrdfError::Option {
-                reason: format!(
-                    "joint '{}' on the chain to '{tool}' mimics another joint: mimic coupling on the chain is not supported (lock it)",
-                    j.name
-                ),
-            });
-        }
-        if on_path[ji] || !moving(j) || j.mimic.is_some() || given(&j.name).is_some() {
-            continue;
-        }
-        let (lo, hi) = (
-            j.limit.lower.min(j.limit.upper),
-            j.limit.upper.max(j.limit.lower),
-        );
-        let v = if matches!(j.joint_type, urdf_rs::JointType::Continuous) || lo == hi {
-            0.0
-        } else {
-            0.0f64.clamp(lo, hi)
-        };
-        auto.insert(j.name.as_str(), v);
-    }
-    for (ji, j) in robot.joints.iter().enumerate() {
-        let Some(m) = &j.mimic else { continue };
-        if on_path[ji] || !moving(j) || given(&j.name).is_some() {
-            continue;
-        }
-        let leader = robot.joints.iter().position(|l| l.name == m.joint);
-        let leader_value = match leader {
-            Some(l) if on_path[l] => {
-                return Err(UrdfError::Option {
-                    reason: format!(
-                        "joint '{}' mimics '{}', which is on the chain to '{tool}': not supported (lock '{}')",
-                        j.name, m.joint, j.name
-                    ),
-                })
-            }
-            Some(l) => given(&robot.joints[l].name)
-                .or_else(|| auto.get(robot.joints[l].name.as_str()).copied())
-                .unwrap_or(0.0),
-            None => {
-                return Err(UrdfError::Option {
-                    reason: format!("joint '{}' mimics unknown joint '{}'", j.name, m.joint),
-                })
-            }
-        };
-        let v = m.multiplier.unwrap_or(1.0) * leader_value + m.offset.unwrap_or(0.0);
-        auto.insert(j.name.as_str(), v);
-    }
-    Ok(auto)
-}
-
-/// The joint-space mass matrix at the zero configuration (clamped into the limits) must be
-/// positive definite: its Cholesky pivots, base to tip, each above 1e-12 of the largest
-/// diagonal entry. A massless chain fails at its first joint.
-fn check_mass_matrix<const N: usize>(model: &Model<N>) -> Result<(), UrdfError> {
-    let q = nalgebra::SVector::<f64, N>::from_fn(|i, _| {
-        let l = model.joint(i).limits;
-        0.0f64.clamp(l.lower.min(l.upper), l.upper.max(l.lower))
-    });
-    let mut d = crate::Data::new(model);
-    let m = *crate::dynamics::crba(model, &mut d, &q);
-    let scale = (0..N).fold(0.0f64, |s, i| s.max(m[(i, i)].abs()));
-    let mut l = nalgebra::SMatrix::<f64, N, N>::zeros();
-    for j in 0..N {
-        let mut pivot = m[(j, j)];
-        for p in 0..j {
-            pivot -= l[(j, p)] * l[(j, p)];
-        }
-        if !pivot.is_finite() || pivot <= 1e-12 * scale || scale == 0.0 {
-            return Err(UrdfError::SingularMass {
-                joint: model.joint(j).name.as_str().to_owned(),
-            });
-        }
-        let pivot = pivot.sqrt();
-        l[(j, j)] = pivot;
-        for i in j + 1..N {
-            let mut v = m[(i, j)];
-            for p in 0..j {
-                v -= l[(i, p)] * l[(j, p)];
-            }
-            l[(i, j)] = v / pivot;
-        }
-    }
-    Ok(())
 }
 
 fn model_err(e: ModelError, order: &[usize], bodies: &[Body], robot: &urdf_rs::Robot) -> UrdfError {
