@@ -42,6 +42,7 @@ fn run<const N: usize>(
     let opts = UrdfOptions {
         tool_frame: tool,
         locked_joints: locks,
+        ..Default::default()
     };
     let (model, _report): (Model<N>, _) =
         model_from_urdf_file(path, &opts).map_err(|e| e.to_string())?;

@@ -224,6 +224,10 @@ def test_urdf_errors(tmp_path):
     # Hostile input: a clear error, the process alive.
     with pytest.raises(kvs.UrdfError, match="nested more than 64"):
         kvs.Model.from_urdf_string("<robot name='r'>" + "<a>" * 20000 + "</a>" * 20000 + "</robot>")
+    with pytest.raises(ValueError, match="transmissions"):
+        kvs.Model.from_urdf_string(m.to_urdf("tool0"), transmissions="loose")
+    plain = kvs.Model.from_urdf_string(m.to_urdf("tool0"), tool="tool0", transmissions="ignore")
+    assert np.all(plain.gear_ratios == 1.0) and not np.all(back.gear_ratios == 1.0)
     huge = re.sub(r'<mass value="[^"]*"', '<mass value="1e300"', (MODELS / "m16ib.urdf").read_text(), count=1)
     with pytest.raises(kvs.UrdfError, match="mass"):
         kvs.Model.from_urdf_string(huge)

@@ -4,7 +4,8 @@
 use kvs_core::nalgebra::Vector3;
 use kvs_core::presets::{m16ib, planar2};
 use kvs_core::urdf::{
-    model_from_urdf_file, model_from_urdf_str, to_urdf_string, UrdfError, UrdfOptions,
+    model_from_urdf_file, model_from_urdf_str, to_urdf_string, Transmissions, UrdfError,
+    UrdfOptions,
 };
 use kvs_core::{FrameId, Model};
 use proptest::prelude::*;
@@ -133,6 +134,8 @@ fn loads_real_world_urdf_features() {
     let opts = UrdfOptions {
         tool_frame: Some("flange"),
         locked_joints: &[("finger_joint", 0.01)],
+
+        ..Default::default()
     };
     let (m, report) = model_from_urdf_str::<3>(REAL_WORLD, &opts).unwrap();
     assert_eq!(m.joint(0).name, *"shoulder");
@@ -262,6 +265,8 @@ fn errors_say_what_and_where() {
     let opts = UrdfOptions {
         tool_frame: Some("upper"),
         locked_joints: &[("finger_joint", 0.0)],
+
+        ..Default::default()
     };
     assert!(matches!(
         err::<3>(REAL_WORLD, &opts),
@@ -277,6 +282,8 @@ fn errors_say_what_and_where() {
     let opts = UrdfOptions {
         tool_frame: Some("nonexistent"),
         locked_joints: &[("finger_joint", 0.0)],
+
+        ..Default::default()
     };
     assert!(matches!(
         err::<3>(REAL_WORLD, &opts),
@@ -318,7 +325,7 @@ proptest! {
     /// Regression guard: no input, however mangled, makes the loader panic.
     #[test]
     fn mutated_urdfs_never_panic(ops in proptest::collection::vec((any::<u8>(), any::<usize>(), any::<u8>()), 1..8)) {
-        let lock = UrdfOptions { locked_joints: &[("finger_joint", 0.0)], tool_frame: Some("flange") };
+        let lock = UrdfOptions { locked_joints: &[("finger_joint", 0.0)], tool_frame: Some("flange"), ..Default::default() };
         let text = mutate(REAL_WORLD, &ops);
         let _ = model_from_urdf_str::<3>(&text, &lock);
         let m16 = std::fs::read_to_string(models_dir().join("m16ib.urdf")).unwrap();
@@ -472,4 +479,58 @@ fn implausible_values_reversed_motors_and_massless_chains() {
         matches!(&e, UrdfError::SingularMass { joint } if joint == "elbow" || joint == "shoulder"),
         "{e}"
     );
+}
+
+/// Transmissions: a two-joint transmission pairs its actuators with its joints in order (each
+/// joint's gear and rotor inertia its own, where they used to be folded onto the last joint);
+/// an unknown joint or a second transmission for a joint is an error naming the transmission
+/// and its line; an actuator before its joint is read; `Transmissions::Ignore` skips them all.
+#[test]
+fn transmissions_are_paired_checked_or_ignored() {
+    let lock = UrdfOptions {
+        locked_joints: &[("finger_joint", 0.0)],
+        ..Default::default()
+    };
+    let two = REAL_WORLD.replace(
+        "<gazebo",
+        r#"<transmission name="wrist"><type>transmission_interface/DifferentialTransmission</type>
+    <actuator name="ma"><mechanicalReduction>50</mechanicalReduction><rotorInertia>1e-3</rotorInertia></actuator>
+    <actuator name="mb"><mechanicalReduction>80</mechanicalReduction><rotorInertia>2e-3</rotorInertia></actuator>
+    <joint name="elbow"><mechanicalReduction>1</mechanicalReduction></joint>
+    <joint name="slide"><mechanicalReduction>2</mechanicalReduction></joint></transmission>
+  <gazebo"#,
+    );
+    let (m, report) = model_from_urdf_str::<3>(&two, &lock).unwrap();
+    let (e, s) = (m.joint(1).drive, m.joint(2).drive);
+    assert_eq!((e.gear_ratio, e.rotor_inertia), (50.0, 1e-3));
+    assert_eq!((s.gear_ratio, s.rotor_inertia), (160.0, 2e-3));
+    assert!((e.armature() - 2.5).abs() < 1e-12 && (s.armature() - 51.2).abs() < 1e-9);
+    assert!(report
+        .warnings
+        .iter()
+        .any(|w| w.contains("wrist") && w.contains("coupling")));
+    let unknown = REAL_WORLD.replace(
+        r#"<joint name="shoulder"><hardwareInterface>"#,
+        r#"<joint name="shoulderr"><hardwareInterface>"#,
+    );
+    assert_ne!(unknown, REAL_WORLD);
+    let e = err::<3>(&unknown, &lock).to_string();
+    assert!(
+        e.contains("shoulderr") && e.contains("does not exist") && e.contains("line"),
+        "{e}"
+    );
+    let twice = REAL_WORLD.replace(
+        "<gazebo",
+        r#"<transmission name="t2"><joint name="shoulder"/><actuator name="m2"><mechanicalReduction>3</mechanicalReduction></actuator></transmission>
+  <gazebo"#,
+    );
+    let e = err::<3>(&twice, &lock).to_string();
+    assert!(e.contains("second transmission") && e.contains("t2"), "{e}");
+    let ignore = UrdfOptions {
+        transmissions: Transmissions::Ignore,
+        ..lock
+    };
+    let (m, report) = model_from_urdf_str::<3>(&twice, &ignore).unwrap();
+    assert_eq!(m.joint(0).drive.gear_ratio, 1.0);
+    assert!(report.warnings.iter().any(|w| w.contains("ignored")));
 }

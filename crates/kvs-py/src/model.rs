@@ -141,16 +141,19 @@ impl PyModel {
         }
     }
 
-    /// Loads a URDF file. ``tool`` names the link to use as the tool frame (it must move with
-    /// the last joint); ``locked`` maps joint names to positions at which they are treated as
-    /// fixed (e.g. gripper fingers). 1 to 7 moving joints. Raises ``kvs.UrdfError``.
+    /// Loads a URDF file. ``tool`` names the link to use as the tool frame: the controlled
+    /// chain is the path to it, every other moving joint locked (see ``urdf_report``);
+    /// ``locked`` maps joint names to positions at which they are treated as fixed (e.g.
+    /// gripper fingers); ``transmissions`` is ``"strict"`` (read and checked) or ``"ignore"``.
+    /// 1 to 7 moving joints. Raises ``kvs.UrdfError``.
     #[staticmethod]
-    #[pyo3(signature = (path, tool=None, locked=None))]
+    #[pyo3(signature = (path, tool=None, locked=None, transmissions="strict"))]
     fn from_urdf(
         py: Python<'_>,
         path: std::path::PathBuf,
         tool: Option<String>,
         locked: Option<Bound<'_, PyDict>>,
+        transmissions: &str,
     ) -> PyResult<Self> {
         let xml = std::fs::read_to_string(&path).map_err(|e| {
             urdf_err(UrdfError::Io {
@@ -158,18 +161,28 @@ impl PyModel {
                 message: e.to_string(),
             })
         })?;
-        Self::from_urdf_string(py, &xml, tool, locked)
+        Self::from_urdf_string(py, &xml, tool, locked, transmissions)
     }
 
     /// Loads a model from URDF text; see :meth:`from_urdf`.
     #[staticmethod]
-    #[pyo3(signature = (xml, tool=None, locked=None))]
+    #[pyo3(signature = (xml, tool=None, locked=None, transmissions="strict"))]
     fn from_urdf_string(
         py: Python<'_>,
         xml: &str,
         tool: Option<String>,
         locked: Option<Bound<'_, PyDict>>,
+        transmissions: &str,
     ) -> PyResult<Self> {
+        let transmissions = match transmissions {
+            "strict" => urdf::Transmissions::Strict,
+            "ignore" => urdf::Transmissions::Ignore,
+            other => {
+                return Err(value_err(format!(
+                    "transmissions: {other:?} is not \"strict\" or \"ignore\""
+                )))
+            }
+        };
         let mut lock: Vec<(String, f64)> = Vec::new();
         if let Some(d) = locked {
             for (k, v) in d.iter() {
@@ -189,6 +202,7 @@ impl PyModel {
         let opts = UrdfOptions {
             tool_frame: tool.as_deref(),
             locked_joints: &lock_refs,
+            transmissions,
         };
         let (inner, report) = py.detach(|| load_any(xml, &opts))?;
         Ok(Self {

@@ -52,6 +52,18 @@ pub struct UrdfOptions<'a> {
     pub tool_frame: Option<&'a str>,
     /// Moving joints to treat as fixed at the given position (rad or m), e.g. gripper fingers.
     pub locked_joints: &'a [(&'a str, f64)],
+    /// How `<transmission>` elements are read.
+    pub transmissions: Transmissions,
+}
+
+/// How a URDF's `<transmission>` elements are read.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Transmissions {
+    /// Read and checked: a bad transmission is an error naming it and its line.
+    #[default]
+    Strict,
+    /// Not read (gear ratio 1, no rotor inertia; a warning says how many were skipped).
+    Ignore,
 }
 
 /// What the loader did besides building the model.
@@ -213,14 +225,18 @@ pub fn model_from_urdf_str<const N: usize>(
     options: &UrdfOptions<'_>,
 ) -> Result<(Model<N>, UrdfReport), UrdfError> {
     check_shape(xml)?;
-    let tx = prescan(xml)?;
+    let mut warnings = Vec::new();
+    let tx = prescan(xml, options.transmissions, &mut warnings)?;
     // urdf-rs is a third-party parser: contain any panic it might raise on hostile input.
     let robot = std::panic::catch_unwind(|| urdf_rs::read_from_string(xml))
         .map_err(|_| UrdfError::Parse {
             message: "the URDF parser failed on this input".to_owned(),
         })?
         .map_err(parse_error)?;
-    build(&robot, &tx, options)
+    let (model, mut report) = build(&robot, &tx, options)?;
+    warnings.append(&mut report.warnings);
+    report.warnings = warnings;
+    Ok((model, report))
 }
 
 struct Body {

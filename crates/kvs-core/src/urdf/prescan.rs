@@ -3,11 +3,12 @@
 //! `<transmission>` elements.
 
 use std::borrow::ToOwned;
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::format;
 use std::string::String;
+use std::vec::Vec;
 
-use super::{parse_error, UrdfError};
+use super::{parse_error, Transmissions, UrdfError};
 
 #[derive(Clone, Copy, Debug, Default)]
 pub(super) struct TransmissionData {
@@ -106,8 +107,17 @@ pub(super) fn check_shape(xml: &str) -> Result<(), UrdfError> {
     Ok(())
 }
 
-/// Pre-scan with roxmltree: joint types with line numbers, and transmissions.
-pub(super) fn prescan(xml: &str) -> Result<HashMap<String, TransmissionData>, UrdfError> {
+/// Pre-scan with roxmltree: joint types (with line numbers) and the `<transmission>` data per
+/// joint. With [`Transmissions::Strict`] a transmission must name joints that exist, a joint
+/// may be driven by one transmission only, and a transmission of several joints must have one
+/// actuator per joint (paired in order; the joint's own `<mechanicalReduction>` multiplies the
+/// actuator's, and the coupling of a differential is not modelled: a warning). With
+/// [`Transmissions::Ignore`] transmissions are not read.
+pub(super) fn prescan(
+    xml: &str,
+    mode: Transmissions,
+    warnings: &mut Vec<String>,
+) -> Result<HashMap<String, TransmissionData>, UrdfError> {
     let doc = roxmltree::Document::parse(xml).map_err(parse_error)?;
     let root = doc.root_element();
     if root.tag_name().name() != "robot" {
@@ -118,45 +128,122 @@ pub(super) fn prescan(xml: &str) -> Result<HashMap<String, TransmissionData>, Ur
             ),
         });
     }
-    let mut tx = HashMap::new();
+    let line = |n: roxmltree::Node<'_, '_>| doc.text_pos_at(n.range().start).row;
+    let mut joints = HashSet::new();
     for node in root.children().filter(|n| n.is_element()) {
-        match node.tag_name().name() {
-            "joint" => {
-                let kind = node.attribute("type").unwrap_or("");
-                if !matches!(kind, "revolute" | "continuous" | "prismatic" | "fixed") {
-                    return Err(UrdfError::UnsupportedJoint {
-                        joint: node.attribute("name").unwrap_or("?").to_owned(),
-                        kind: kind.to_owned(),
-                        line: doc.text_pos_at(node.range().start).row,
-                    });
-                }
+        if node.tag_name().name() == "joint" {
+            let kind = node.attribute("type").unwrap_or("");
+            if !matches!(kind, "revolute" | "continuous" | "prismatic" | "fixed") {
+                return Err(UrdfError::UnsupportedJoint {
+                    joint: node.attribute("name").unwrap_or("?").to_owned(),
+                    kind: kind.to_owned(),
+                    line: line(node),
+                });
             }
-            "transmission" => {
-                let mut data = TransmissionData::default();
-                let mut joint: Option<String> = None;
-                let num =
-                    |n: roxmltree::Node<'_, '_>, jn: &Option<String>| -> Result<f64, UrdfError> {
-                        let t = n.text().unwrap_or("").trim();
-                        t.parse::<f64>().map_err(|_| UrdfError::Transmission {
-                            joint: jn.clone().unwrap_or_default(),
-                            reason: format!("<{}> is not a number: '{t}'", n.tag_name().name()),
-                        })
-                    };
-                for c in node.descendants().filter(|n| n.is_element()) {
-                    match c.tag_name().name() {
-                        "joint" => joint = c.attribute("name").map(str::to_owned),
-                        "mechanicalReduction" => data.gear_ratio = Some(num(c, &joint)?),
-                        "rotorInertia" => data.rotor_inertia = Some(num(c, &joint)?),
-                        "motorTorqueLimit" => data.motor_torque_limit = Some(num(c, &joint)?),
-                        _ => {}
-                    }
-                }
-                if let Some(j) = joint {
-                    tx.insert(j, data);
-                }
+            joints.insert(node.attribute("name").unwrap_or(""));
+        }
+    }
+    let mut tx = HashMap::new();
+    let transmissions: Vec<_> = root
+        .children()
+        .filter(|n| n.is_element() && n.tag_name().name() == "transmission")
+        .collect();
+    if mode == Transmissions::Ignore {
+        if !transmissions.is_empty() {
+            warnings.push(format!(
+                "{} <transmission> element(s) ignored (transmissions = ignore): gear ratio 1, no rotor inertia",
+                transmissions.len()
+            ));
+        }
+        return Ok(tx);
+    }
+    for node in transmissions {
+        let tname = node.attribute("name").unwrap_or("?");
+        let at = line(node);
+        let bad = |joint: &str, reason: String| UrdfError::Transmission {
+            joint: joint.to_owned(),
+            reason: format!("{reason} (transmission '{tname}', line {at})"),
+        };
+        let num = |n: roxmltree::Node<'_, '_>, joint: &str| -> Result<f64, UrdfError> {
+            let t = n.text().unwrap_or("").trim();
+            t.parse::<f64>().map_err(|_| {
+                bad(
+                    joint,
+                    format!("<{}> is not a number: '{t}'", n.tag_name().name()),
+                )
+            })
+        };
+        let elements = |tag: &str| {
+            node.children()
+                .filter(|c| c.is_element() && c.tag_name().name() == tag)
+                .collect::<Vec<_>>()
+        };
+        let (tj, ta) = (elements("joint"), elements("actuator"));
+        let names: Vec<&str> = tj
+            .iter()
+            .map(|j| j.attribute("name").unwrap_or(""))
+            .collect();
+        let first = names.first().copied().unwrap_or("");
+        if tj.is_empty() {
+            return Err(bad("", "names no <joint>".to_owned()));
+        }
+        for n in &names {
+            if !joints.contains(n) {
+                return Err(bad(n, format!("joint '{n}' does not exist")));
             }
-            _ => {}
+            if tx.contains_key(*n) {
+                return Err(bad(
+                    n,
+                    format!("joint '{n}' is driven by a second transmission"),
+                ));
+            }
+        }
+        if tj.len() > 1 && ta.len() != tj.len() {
+            return Err(bad(
+                first,
+                format!(
+                    "{} joints and {} actuators: kvs pairs one actuator with each joint",
+                    tj.len(),
+                    ta.len()
+                ),
+            ));
+        }
+        if tj.len() > 1 {
+            warnings.push(format!(
+                "transmission '{tname}' couples joints {names:?}: each joint is given its own actuator, in order; the coupling is not modelled"
+            ));
+        }
+        // The old format puts the reduction directly under <transmission>.
+        let top = child(node, "mechanicalReduction")
+            .map(|c| num(c, first))
+            .transpose()?;
+        for (k, (jn, jnode)) in names.iter().zip(&tj).enumerate() {
+            let mut data = TransmissionData::default();
+            let act = ta.get(k).copied();
+            let red = |n: Option<roxmltree::Node<'_, '_>>| {
+                n.and_then(|n| child(n, "mechanicalReduction"))
+                    .map(|c| num(c, jn))
+                    .transpose()
+            };
+            let (ar, jr) = (red(act)?, red(Some(*jnode))?);
+            data.gear_ratio = match (ar.or(top), jr) {
+                (Some(a), Some(j)) => Some(a * j),
+                (a, j) => a.or(j),
+            };
+            if let Some(a) = act {
+                data.rotor_inertia = child(a, "rotorInertia").map(|c| num(c, jn)).transpose()?;
+                data.motor_torque_limit = child(a, "motorTorqueLimit")
+                    .map(|c| num(c, jn))
+                    .transpose()?;
+            }
+            tx.insert((*jn).to_owned(), data);
         }
     }
     Ok(tx)
+}
+
+/// The first child element of `n` called `tag`.
+fn child<'a, 'i>(n: roxmltree::Node<'a, 'i>, tag: &str) -> Option<roxmltree::Node<'a, 'i>> {
+    n.children()
+        .find(|c| c.is_element() && c.tag_name().name() == tag)
 }
