@@ -319,10 +319,20 @@ fn mutate(base: &str, ops: &[(u8, usize, u8)]) -> String {
     String::from_utf8_lossy(&bytes).into_owned()
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig { cases: 512, ..ProptestConfig::default() })]
+/// Fuzz cases per run: 5,000 in CI; `KVS_URDF_FUZZ_CASES=1000000 cargo test --release -p
+/// kvs-core --features urdf --test urdf mutated` for the long run.
+fn fuzz_cases() -> u32 {
+    std::env::var("KVS_URDF_FUZZ_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(5_000)
+}
 
-    /// Regression guard: no input, however mangled, makes the loader panic.
+proptest! {
+    #![proptest_config(ProptestConfig { cases: fuzz_cases(), ..ProptestConfig::default() })]
+
+    /// Regression guard: no input, however mangled, makes the loader panic or abort, and
+    /// whatever loads has finite RNEA, CRBA and ABA.
     #[test]
     fn mutated_urdfs_never_panic(ops in proptest::collection::vec((any::<u8>(), any::<usize>(), any::<u8>()), 1..8)) {
         let lock = UrdfOptions { locked_joints: &[("finger_joint", 0.0)], tool_frame: Some("flange"), ..Default::default() };
