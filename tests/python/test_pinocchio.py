@@ -133,7 +133,21 @@ TREES = [
     ("baxter_left_arm", ERD / "baxter_description" / "urdf" / "baxter.urdf", "left_hand_link", 7),
     ("solo12_front_left_leg", ERD / "solo_description" / "robots" / "solo12.urdf", "FL_FOOT", 3),
     ("anymal_left_front_leg", ERD / "anymal_b_simple_description" / "robots" / "anymal.urdf", "LF_FOOT", 3),
+    ("talos_left_arm_with_torso", ERD / "talos_data" / "robots" / "talos_full_v2.urdf", "arm_left_7_link", 9),
+    ("tiago_arm_with_torso_lift", ERD / "tiago_description" / "robots" / "tiago.urdf", "arm_7_link", 8),
+    ("pr2_left_arm_with_torso_lift", ERD / "pr2_description" / "urdf" / "pr2.urdf", "l_gripper_palm_link", 8),
 ]
+
+
+def to_pin_q(model, q):
+    """kvs's joint angles as Pinocchio's configuration (a continuous joint is (cos, sin))."""
+    out = []
+    for i, value in enumerate(q):
+        if model.joints[i + 1].nq == 2:
+            out += [np.cos(value), np.sin(value)]
+        else:
+            out.append(value)
+    return np.array(out)
 
 
 @pytest.mark.parametrize("name,path,tool,dof", TREES, ids=[t[0] for t in TREES])
@@ -166,15 +180,16 @@ def test_tree_robots_load_their_chain_by_tool_name(name, path, tool, dof):
     for _ in range(20):
         q = rng.uniform(np.maximum(m.lower_limits, -2.5), np.minimum(m.upper_limits, 2.5))
         v, a = rng.uniform(-2, 2, dof), rng.uniform(-5, 5, dof)
-        tau = pin.rnea(reduced, data, q, v, a)
-        mm = pin.crba(reduced, data, q)
+        qp = to_pin_q(reduced, q)
+        tau = pin.rnea(reduced, data, qp, v, a)
+        mm = pin.crba(reduced, data, qp)
         mm = np.triu(mm) + np.triu(mm, 1).T
         for ours, theirs in ((m.rnea(q, v, a, friction=False), tau), (m.mass_matrix(q), mm)):
             err = np.max(np.abs(ours - theirs)) / max(1.0, np.max(np.abs(theirs)))
             worst = max(worst, err)
             assert err < TOL, f"{name}: relative error {err:.3e}"
     # The tool frame is where Pinocchio puts the link.
-    pin.forwardKinematics(reduced, data, q)
+    pin.forwardKinematics(reduced, data, qp)
     pin.updateFramePlacements(reduced, data)
     f = data.oMf[reduced.getFrameId(tool)]
     pose = m.fk(q)

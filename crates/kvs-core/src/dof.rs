@@ -6,7 +6,7 @@
 use crate::model::Model;
 
 /// Largest joint count a run-time-sized model may have.
-pub const MAX_DOF: usize = 7;
+pub const MAX_DOF: usize = 12;
 
 /// A model of 1 to [`MAX_DOF`] joints. `Model` is `Copy` and sized by its joint count; the
 /// variants' size differences are the point.
@@ -27,6 +27,16 @@ pub enum AnyModel {
     D6(Model<6>),
     /// Seven joints.
     D7(Model<7>),
+    /// Eight joints (an arm on a torso).
+    D8(Model<8>),
+    /// Nine joints (an arm on a torso).
+    D9(Model<9>),
+    /// Ten joints (an arm on a torso).
+    D10(Model<10>),
+    /// Eleven joints (an arm on a torso).
+    D11(Model<11>),
+    /// Twelve joints (an arm on a torso).
+    D12(Model<12>),
 }
 
 /// Runs `$body` with `$m` bound to the typed `Model<N>` inside `$any` (an `AnyModel`, `&` or
@@ -49,6 +59,11 @@ macro_rules! with_dof {
             $crate::dof::AnyModel::D5($m) => $body,
             $crate::dof::AnyModel::D6($m) => $body,
             $crate::dof::AnyModel::D7($m) => $body,
+            $crate::dof::AnyModel::D8($m) => $body,
+            $crate::dof::AnyModel::D9($m) => $body,
+            $crate::dof::AnyModel::D10($m) => $body,
+            $crate::dof::AnyModel::D11($m) => $body,
+            $crate::dof::AnyModel::D12($m) => $body,
         }
     };
 }
@@ -81,7 +96,10 @@ macro_rules! from_models {
         })*
     };
 }
-from_models!(1 => D1, 2 => D2, 3 => D3, 4 => D4, 5 => D5, 6 => D6, 7 => D7);
+from_models!(
+    1 => D1, 2 => D2, 3 => D3, 4 => D4, 5 => D5, 6 => D6, 7 => D7, 8 => D8, 9 => D9, 10 => D10,
+    11 => D11, 12 => D12
+);
 
 impl AnyModel {
     /// The joint count.
@@ -109,6 +127,11 @@ impl AnyModel {
             5 => load.load::<5>().map(Self::D5),
             6 => load.load::<6>().map(Self::D6),
             7 => load.load::<7>().map(Self::D7),
+            8 => load.load::<8>().map(Self::D8),
+            9 => load.load::<9>().map(Self::D9),
+            10 => load.load::<10>().map(Self::D10),
+            11 => load.load::<11>().map(Self::D11),
+            12 => load.load::<12>().map(Self::D12),
             _ => return Err(DofError { dof }),
         })
     }

@@ -145,7 +145,7 @@ impl PyModel {
     /// chain is the path to it, every other moving joint locked (see ``urdf_report``);
     /// ``locked`` maps joint names to positions at which they are treated as fixed (e.g.
     /// gripper fingers); ``transmissions`` is ``"strict"`` (read and checked) or ``"ignore"``.
-    /// 1 to 7 moving joints. Raises ``kvs.UrdfError``.
+    /// 1 to 12 moving joints (an arm on a torso loads whole). Raises ``kvs.UrdfError``.
     #[staticmethod]
     #[pyo3(signature = (path, tool=None, locked=None, transmissions="strict"))]
     fn from_urdf(
@@ -228,6 +228,11 @@ impl PyModel {
             AnyModel::D5(m) => AnyModel::D5((*m).with_tool(x).map_err(model_err)?),
             AnyModel::D6(m) => AnyModel::D6((*m).with_tool(x).map_err(model_err)?),
             AnyModel::D7(m) => AnyModel::D7((*m).with_tool(x).map_err(model_err)?),
+            AnyModel::D8(m) => AnyModel::D8((*m).with_tool(x).map_err(model_err)?),
+            AnyModel::D9(m) => AnyModel::D9((*m).with_tool(x).map_err(model_err)?),
+            AnyModel::D10(m) => AnyModel::D10((*m).with_tool(x).map_err(model_err)?),
+            AnyModel::D11(m) => AnyModel::D11((*m).with_tool(x).map_err(model_err)?),
+            AnyModel::D12(m) => AnyModel::D12((*m).with_tool(x).map_err(model_err)?),
         };
         Ok(Self {
             inner,

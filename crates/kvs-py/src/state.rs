@@ -13,6 +13,11 @@ macro_rules! state_per_dof {
             D5(Box<$ty<5>>),
             D6(Box<$ty<6>>),
             D7(Box<$ty<7>>),
+            D8(Box<$ty<8>>),
+            D9(Box<$ty<9>>),
+            D10(Box<$ty<10>>),
+            D11(Box<$ty<11>>),
+            D12(Box<$ty<12>>),
         }
     };
 }
@@ -29,6 +34,11 @@ macro_rules! with_state {
             $name::D5($x) => $body,
             $name::D6($x) => $body,
             $name::D7($x) => $body,
+            $name::D8($x) => $body,
+            $name::D9($x) => $body,
+            $name::D10($x) => $body,
+            $name::D11($x) => $body,
+            $name::D12($x) => $body,
         }
     };
 }
@@ -44,6 +54,11 @@ macro_rules! state_from_model {
             $crate::model::AnyModel::D5($m) => $name::D5(Box::new($body)),
             $crate::model::AnyModel::D6($m) => $name::D6(Box::new($body)),
             $crate::model::AnyModel::D7($m) => $name::D7(Box::new($body)),
+            $crate::model::AnyModel::D8($m) => $name::D8(Box::new($body)),
+            $crate::model::AnyModel::D9($m) => $name::D9(Box::new($body)),
+            $crate::model::AnyModel::D10($m) => $name::D10(Box::new($body)),
+            $crate::model::AnyModel::D11($m) => $name::D11(Box::new($body)),
+            $crate::model::AnyModel::D12($m) => $name::D12(Box::new($body)),
         }
     };
 }

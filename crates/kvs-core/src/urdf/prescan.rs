@@ -185,7 +185,11 @@ pub(super) fn prescan(
             .collect();
         let first = names.first().copied().unwrap_or("");
         if tj.is_empty() {
-            return Err(bad("", "names no <joint>".to_owned()));
+            // Another schema (PR2's wrist: <flexJoint>, <rollJoint>): nothing kvs can pair.
+            warnings.push(format!(
+                "transmission '{tname}' (line {at}) names no <joint>: not read"
+            ));
+            continue;
         }
         for n in &names {
             if !joints.contains(n) {
