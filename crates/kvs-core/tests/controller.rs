@@ -24,13 +24,7 @@ use kvs_core::{presets, Data, FrameId, Model};
 
 type V6 = SVector<f64, 6>;
 
-/// The M-16iB-like arm with a 0.15 m TCP, and a start configuration away from singularities.
-fn arm() -> (Model<6>, V6) {
-    let flange = *presets::m16ib().tool();
-    let tcp = flange.compose(&Transform::from_translation(Vector3::new(0.0, 0.0, 0.15)));
-    let model = presets::m16ib().with_tool(tcp).unwrap();
-    (model, V6::new(0.1, 0.3, -0.2, 0.2, -0.9, 0.1))
-}
+use common::arm;
 
 fn mount() -> Transform {
     Transform {

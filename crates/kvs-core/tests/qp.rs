@@ -8,7 +8,7 @@ use kvs_core::nalgebra::{DMatrix, DVector, Matrix3};
 use kvs_core::qp::{QpConfig, QpData, QpError, QpPath, QpPlanner};
 
 mod qp_case;
-use qp_case::{case, Case, N, T, V3};
+use qp_case::{acc_diff, case, Case, N, T, V3};
 
 /// Condensed matrices: q(i) = q₀ + iTq̇₀ + Σ_k Γq[i,k] u_k, q̇(i) = q̇₀ + Σ_k Γv[i,k] u_k (per joint).
 fn gammas() -> (DMatrix<f64>, DMatrix<f64>) {
@@ -245,13 +245,7 @@ fn in_place_updates_give_what_a_fresh_solver_gives() {
         .unwrap()
         .clone();
     assert_eq!(reused.solves(), 2);
-    let d = a
-        .acc
-        .iter()
-        .zip(&b.acc)
-        .map(|(x, y)| (x - y).amax())
-        .fold(0.0, f64::max);
-    let scale = b.acc.iter().map(|x| x.amax()).fold(0.0, f64::max);
+    let (d, scale) = acc_diff(&a.acc, &b.acc, 0.0);
     // Agreement to the interior-point tolerance (the equilibration is the first data's).
     assert!(d < 1e-4 * scale, "updated vs fresh: {d} of {scale}");
 }

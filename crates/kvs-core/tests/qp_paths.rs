@@ -4,8 +4,9 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
 use kvs_core::qp::{QpConfig, QpData, QpPath, QpPlanner};
 
+mod common;
 mod qp_case;
-use qp_case::{case, N, T, V3};
+use qp_case::{acc_diff, case, N, T, V3};
 
 /// Seeded random periods, from far inside the limits to far outside them, with and without move
 /// blocking and target accelerations: the planner with its unconstrained path and its polish
@@ -13,13 +14,7 @@ use qp_case::{case, N, T, V3};
 /// tolerance, never a plan that breaks a bound, and every path is exercised.
 #[test]
 fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
-    let mut seed = 0x2545_f491_4f6c_dd1du64;
-    let mut uniform = move || {
-        seed ^= seed << 13;
-        seed ^= seed >> 7;
-        seed ^= seed << 17;
-        (seed >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut rng = common::Rng(0x2545_f491_4f6c_dd1d);
     let (mut fast, mut polished, mut total) = (0, 0, 0);
     for block in [1usize, 3, 11] {
         let cfg = QpConfig {
@@ -34,7 +29,7 @@ fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
         })
         .unwrap();
         for _ in 0..40 {
-            let mut r = |a: f64, b: f64| a + (b - a) * uniform();
+            let mut r = |a: f64, b: f64| rng.uniform(a, b);
             let limits = 10f64.powf(r(-0.35, 1.5));
             let mut c = case(limits);
             c.q0 = V3::new(r(-1.0, 1.0), r(-1.0, 1.0), r(-1.0, 1.0));
@@ -66,13 +61,7 @@ fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
             fast += usize::from(a.path == QpPath::Unconstrained);
             polished += usize::from(a.path == QpPath::Polished);
             assert_eq!(b.path, QpPath::InteriorPoint);
-            let scale = b.acc.iter().map(|x| x.amax()).fold(1.0, f64::max);
-            let d = a
-                .acc
-                .iter()
-                .zip(&b.acc)
-                .map(|(x, y)| (x - y).amax())
-                .fold(0.0, f64::max);
+            let (d, scale) = acc_diff(&a.acc, &b.acc, 1.0);
             assert!(
                 d < 1e-4 * scale,
                 "block {block}, limits ×{limits:.2}, {:?}: {d} of {scale}",

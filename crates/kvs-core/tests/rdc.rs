@@ -6,20 +6,13 @@ mod common;
 
 use kvs_core::dsc::Dsc;
 use kvs_core::dynamics::{coriolis_matrix, crba, friction, gravity};
-use kvs_core::nalgebra::{SVector, Vector3};
+use kvs_core::nalgebra::SVector;
 use kvs_core::rdc::{Rdc, RdcConfig, RdcLaw};
-use kvs_core::spatial::Transform;
-use kvs_core::{presets, Data, Model};
+use kvs_core::Data;
 
 type V6 = SVector<f64, 6>;
 
-/// The M-16iB-like arm with a 0.15 m TCP, and a start configuration away from singularities.
-fn arm() -> (Model<6>, V6) {
-    let flange = *presets::m16ib().tool();
-    let tcp = flange.compose(&Transform::from_translation(Vector3::new(0.0, 0.0, 0.15)));
-    let model = presets::m16ib().with_tool(tcp).unwrap();
-    (model, V6::new(0.1, 0.3, -0.2, 0.2, -0.9, 0.1))
-}
+use common::arm;
 
 #[test]
 fn rdc_is_computed_torque_from_crba_and_the_coriolis_matrix() {

@@ -334,16 +334,17 @@ impl<const N: usize> OptimalLaw<N> {
             _ => {}
         }
         let horizon = self.cfg.qp.horizon as f64 * dt;
-        let vouched = self.cfg.settle_std <= 0.0
-            || (0..3).all(|k| {
+        // The covariance test, on the measurements that change it: a restart clears it, a
+        // fuse that meets `settle_std` sets it for the rest of the track.
+        if matches!(est.event, Event::Fused | Event::Initialized) {
+            let vouched = (0..3).all(|k| {
                 est.position_var[k].max(0.0).sqrt() + horizon * est.velocity_var[k].max(0.0).sqrt()
                     <= self.cfg.settle_std
             });
-        if vouched && matches!(est.event, Event::Fused | Event::Initialized) {
-            self.vouched_in_track = true;
-        }
-        if matches!(est.event, Event::Initialized) && !vouched {
-            self.vouched_in_track = false;
+            if est.event == Event::Initialized {
+                self.vouched_in_track = false;
+            }
+            self.vouched_in_track |= vouched;
         }
         let settled = self.fused_in_track >= self.cfg.settle_measurements.max(1)
             && (self.cfg.settle_std <= 0.0 || self.vouched_in_track);

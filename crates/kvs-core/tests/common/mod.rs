@@ -110,3 +110,14 @@ pub fn frictionless<const N: usize>(m: &Model<N>) -> Model<N> {
 pub fn max_abs<const R: usize, const C: usize>(m: &kvs_core::nalgebra::SMatrix<f64, R, C>) -> f64 {
     m.iter().fold(0.0f64, |a, b| a.max(b.abs()))
 }
+
+/// The M-16iB-like arm with a 0.15 m TCP, and a start configuration away from singularities.
+pub fn arm() -> (Model<6>, SVector<f64, 6>) {
+    let flange = *kvs_core::presets::m16ib().tool();
+    let tcp = flange.compose(&Transform::from_translation(Vector3::new(0.0, 0.0, 0.15)));
+    let model = kvs_core::presets::m16ib().with_tool(tcp).unwrap();
+    (
+        model,
+        SVector::<f64, 6>::new(0.1, 0.3, -0.2, 0.2, -0.9, 0.1),
+    )
+}

@@ -58,3 +58,14 @@ pub fn case(limits: f64) -> Case {
         tau_max: [limits * 480.0, limits * 640.0, limits * 240.0],
     }
 }
+
+/// Largest |Δq̈| between two plans' accelerations, and the largest |q̈| of `b` (at least
+/// `floor`).
+pub fn acc_diff(a: &[V3], b: &[V3], floor: f64) -> (f64, f64) {
+    let d = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).amax())
+        .fold(0.0, f64::max);
+    (d, b.iter().map(|x| x.amax()).fold(floor, f64::max))
+}
