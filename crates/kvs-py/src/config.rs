@@ -137,6 +137,13 @@ pub(crate) fn config_from_toml(text: &str) -> PyResult<String> {
 #[pyfunction]
 pub(crate) fn config_preset(name: &str) -> PyResult<String> {
     use kvs_sim::paper;
+    // The robustness suite's laws by name: the presets its sweep runs.
+    if let Some(law) = kvs_sim::suite::Law::from_name(name) {
+        let c = law
+            .config()
+            .map_err(|e| kvs_err(Kind::Config, format!("preset {name:?}: {e}")))?;
+        return to_json(&c);
+    }
     let c = match name {
         "fig6" => paper::fig6_config(),
         "fig7_equal" => paper::fig7_configs()[0].1,
@@ -151,7 +158,7 @@ pub(crate) fn config_preset(name: &str) -> PyResult<String> {
             return Err(kvs_err(
                 Kind::Config,
                 format!(
-                    "unknown preset {name:?}; one of [\"fig6\", \"fig7_equal\", \"fig7_reduced\", \"fig8\", \"fig10\", \"fig10_jacobian\", \"fig12\", \"fig12_frozen\", \"fig12_baseline\"]"
+                    "unknown preset {name:?}; one of [\"tailored\", \"optimal\", \"jacobian\", \"fig6\", \"fig7_equal\", \"fig7_reduced\", \"fig8\", \"fig10\", \"fig10_jacobian\", \"fig12\", \"fig12_frozen\", \"fig12_baseline\"]"
                 ),
             ))
         }

@@ -13,6 +13,7 @@ mod arrays;
 mod bench;
 mod config;
 mod control;
+mod env;
 mod errors;
 mod ipc;
 mod model;
@@ -37,6 +38,9 @@ fn _kvs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(config::config_preset, m)?)?;
     m.add_function(wrap_pyfunction!(sim::run_scenario, m)?)?;
     m.add_function(wrap_pyfunction!(sim::scenario_names, m)?)?;
+    m.add_function(wrap_pyfunction!(sim::suite_run, m)?)?;
+    m.add_class::<env::PyEpisode>()?;
+    m.add_class::<env::PyBuiltin>()?;
     m.add_function(wrap_pyfunction!(bench::rust_timing, m)?)?;
     m.add_class::<ipc::PyVisionPublisher>()?;
     m.add_class::<ipc::PyVisionReader>()?;

@@ -6,7 +6,7 @@ use kvs_core::nalgebra::{Matrix3, SVector};
 use kvs_core::urdf::{self, UrdfError, UrdfOptions};
 use kvs_core::wrist::ArmWrist;
 use kvs_core::{presets, Data, FrameId, Model, ModelError};
-use numpy::PyArrayDyn;
+use numpy::{PyArray1, PyArrayDyn, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -64,6 +64,35 @@ fn map_states<const N: usize, const A: usize>(
     } else {
         run()
     }
+}
+
+/// The single-state fast path: `A` arguments that are each a contiguous float64 array of shape
+/// `(N,)` with finite values, copied straight out (no borrow bookkeeping, no conversion, no
+/// batch). Anything else returns `None` and takes the general path ([`collect`]), which also
+/// gives the errors. Single calls are where the binding's overhead shows (a 6-DOF RNEA is
+/// ~0.5 µs of work); this path keeps them below Pinocchio's own Python calls
+/// (`benches/python/overhead.py`).
+fn single_states<const N: usize, const A: usize>(
+    objs: [&Bound<'_, PyAny>; A],
+) -> Option<[SVector<f64, N>; A]> {
+    let mut out = [SVector::<f64, N>::zeros(); A];
+    for (o, obj) in out.iter_mut().zip(objs) {
+        let a = obj.cast::<PyArray1<f64>>().ok()?;
+        let v = a.to_vec().ok()?;
+        if v.len() != N || !v.iter().all(|x| x.is_finite()) {
+            return None;
+        }
+        *o = SVector::from_column_slice(&v);
+    }
+    Some(out)
+}
+
+/// A joint vector out as a new 1-D numpy array (numpy owns the memory: no base object).
+fn vector_out<'py, const N: usize>(
+    py: Python<'py>,
+    v: &SVector<f64, N>,
+) -> Bound<'py, PyArrayDyn<f64>> {
+    PyArray1::from_slice(py, v.as_slice()).to_dyn().clone()
 }
 
 /// `A` joint-vector arguments sharing one batch length.
@@ -411,6 +440,15 @@ impl PyModel {
         friction: bool,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         kvs_core::with_dof!(&self.inner, m => {
+            if let Some([q, qd, qdd]) = single_states([q, qd, qdd]) {
+                let mut d = Data::new(m);
+                let tau = if friction {
+                    *dynamics::rnea(m, &mut d, &q, &qd, &qdd)
+                } else {
+                    *dynamics::rnea_rigid(m, &mut d, &q, &qd, &qdd)
+                };
+                return Ok(vector_out(py, &tau));
+            }
             let n = m.links().len();
             let (b, args) = collect([(q, "q"), (qd, "qd"), (qdd, "qdd")])?;
             let out = map_states(py, m, args, n, |m, d, [q, qd, qdd], o| {
@@ -433,6 +471,12 @@ impl PyModel {
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         kvs_core::with_dof!(&self.inner, m => {
             let n = m.links().len();
+            if let Some([q]) = single_states::<_, 1>([q]) {
+                let mut d = Data::new(m);
+                let mut out = vec![0.0; n * n];
+                write_mat_rows(dynamics::crba(m, &mut d, &q), &mut out);
+                return Ok(output(py, None, &[n, n], out));
+            }
             let (b, [qs]) = collect([(q, "q")])?;
             let out = map_states(py, m, [qs], n * n, |m, d, [q], o| {
                 write_mat_rows(dynamics::crba(m, d, q), o)
@@ -448,6 +492,10 @@ impl PyModel {
         q: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         kvs_core::with_dof!(&self.inner, m => {
+            if let Some([q]) = single_states([q]) {
+                let mut d = Data::new(m);
+                return Ok(vector_out(py, &*dynamics::gravity(m, &mut d, &q)));
+            }
             let n = m.links().len();
             let (b, [qs]) = collect([(q, "q")])?;
             let out = map_states(py, m, [qs], n, |m, d, [q], o| {
@@ -501,6 +549,10 @@ impl PyModel {
         tau: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         kvs_core::with_dof!(&self.inner, m => {
+            if let Some([q, qd, tau]) = single_states([q, qd, tau]) {
+                let mut d = Data::new(m);
+                return Ok(vector_out(py, &*dynamics::aba(m, &mut d, &q, &qd, &tau)));
+            }
             let n = m.links().len();
             let (b, args) = collect([(q, "q"), (qd, "qd"), (tau, "tau")])?;
             let out = map_states(py, m, args, n, |m, d, [q, qd, tau], o| {

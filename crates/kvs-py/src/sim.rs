@@ -14,7 +14,7 @@ use crate::config;
 use crate::errors::{kvs_err, value_err, Kind};
 
 /// The scenario names [`run_scenario`] knows.
-const SCENARIOS: &[&str] = &["m16ib_swinging", "planar2_conveyor", "planar2_hand"];
+pub(crate) const SCENARIOS: &[&str] = &["m16ib_swinging", "planar2_conveyor", "planar2_hand"];
 
 /// The planar scenario by name.
 fn planar(name: &str) -> Result<Scenario<2>, kvs_sim::SimError> {
@@ -139,7 +139,7 @@ fn metrics_dict<'py, const N: usize>(
     Ok(d)
 }
 
-fn finish<'py, const N: usize>(
+pub(crate) fn finish<'py, const N: usize>(
     py: Python<'py>,
     log: RunLog<N>,
     tel: Vec<Telemetry<N>>,
@@ -185,7 +185,7 @@ fn flag(v: &serde_json::Value, key: &str) -> Result<bool, String> {
 }
 
 /// Applies the scenario options (see `kvs.sim.run`) to `sc`.
-fn apply_options<const N: usize>(
+pub(crate) fn apply_options<const N: usize>(
     sc: &mut Scenario<N>,
     o: &serde_json::Value,
 ) -> Result<(), String> {
@@ -197,6 +197,11 @@ fn apply_options<const N: usize>(
         };
     };
     for (group, v) in map {
+        if !matches!(group.as_str(), "plant" | "camera" | "target") {
+            return Err(format!(
+                "options: unknown option group {group:?}; groups: \"plant\", \"camera\", \"target\""
+            ));
+        }
         let Some(fields) = v.as_object() else {
             return Err(format!("options.{group}: expected a dict"));
         };
@@ -270,15 +275,57 @@ fn run6(job: &Job) -> Result<(RunLog<6>, Vec<Telemetry<6>>, Metrics<6>), kvs_sim
             (log, std::mem::take(&mut ctl.telemetry))
         }
     };
-    let mc = MetricsConfig {
-        converge_threshold: job.converge_threshold,
-        ..MetricsConfig::default()
-    };
-    let m = Metrics::compute(&log, &mc);
+    let m = metrics(&log, job.converge_threshold, true);
     if let Some(p) = &job.mcap {
         write_mcap(p, &log, &RecordOptions::default())?;
     }
     Ok((log, tel, m))
+}
+
+/// The metrics `kvs.sim.run` reports (`clearance`: the gripper–workpiece clearance of the
+/// 6-DOF scenario).
+pub(crate) fn metrics<const N: usize>(
+    log: &RunLog<N>,
+    converge_threshold: f64,
+    clearance: bool,
+) -> Metrics<N> {
+    let d = MetricsConfig::default();
+    let mc = MetricsConfig {
+        converge_threshold,
+        clearance: if clearance { d.clearance } else { None },
+        ..d
+    };
+    Metrics::compute(log, &mc)
+}
+
+/// One run of the robustness suite (`kvs.sweep`'s built-in laws): its record as JSON text.
+#[pyfunction]
+#[pyo3(signature = (case, law, seed, settings, duration=None))]
+pub(crate) fn suite_run(
+    py: Python<'_>,
+    case: &str,
+    law: &str,
+    seed: u64,
+    settings: Vec<String>,
+    duration: Option<f64>,
+) -> PyResult<String> {
+    use kvs_sim::suite::{self, Case, Law};
+    let c = Case::from_name(case).ok_or_else(|| {
+        let names: Vec<&str> = Case::ALL.iter().map(|c| c.name()).collect();
+        value_err(format!("cases: unknown case {case:?}; one of {names:?}"))
+    })?;
+    let l = Law::from_name(law).ok_or_else(|| {
+        let names: Vec<&str> = Law::ALL.iter().map(|l| l.name()).collect();
+        value_err(format!(
+            "laws: unknown law {law:?}; built-in laws: {names:?}"
+        ))
+    })?;
+    let cfg = l.config().map_err(sim_err)?;
+    let cfg = suite::with_settings(&cfg, &settings).map_err(value_err)?;
+    let r = py
+        .detach(|| suite::run(c, l, seed, Some(&cfg), duration))
+        .map_err(sim_err)?;
+    Ok(r.record.to_json().to_string())
 }
 
 fn run2(job: &Job) -> Result<(RunLog<2>, Vec<Telemetry<2>>, Metrics<2>), kvs_sim::SimError> {
@@ -298,12 +345,7 @@ fn run2(job: &Job) -> Result<(RunLog<2>, Vec<Telemetry<2>>, Metrics<2>), kvs_sim
         .with_name("kvs");
     let log = sc.run(&mut ctl)?;
     let tel = std::mem::take(&mut ctl.telemetry);
-    let mc = MetricsConfig {
-        converge_threshold: job.converge_threshold,
-        clearance: None,
-        ..MetricsConfig::default()
-    };
-    let m = Metrics::compute(&log, &mc);
+    let m = metrics(&log, job.converge_threshold, false);
     if let Some(p) = &job.mcap {
         write_mcap(p, &log, &RecordOptions::default())?;
     }

@@ -3,6 +3,7 @@
 
 pub mod camera;
 pub mod controller;
+pub mod episode;
 pub mod estimation;
 #[cfg(feature = "mcap")]
 pub mod mcap_json;
@@ -24,6 +25,7 @@ pub use camera::{CameraConfig, CameraSensor, Features, VisionMeasurement};
 pub use controller::{
     ControlInput, ControlOutput, Controller, JointPd, KvsController, TargetEstimate, VisionIkPd,
 };
+pub use episode::{Episode, JointReference, ReferenceServo, Tick};
 pub use estimation::{compare_estimators, EstimatorComparison, EstimatorProbe};
 pub use metrics::{Clearance, Metrics, MetricsConfig};
 pub use plant::{FlexibleJoints, FrictionTruth, JointMeasurement, Plant, PlantConfig, PlantState};

@@ -120,7 +120,12 @@ pub fn write_mcap<const N: usize>(
     log: &RunLog<N>,
     opts: &RecordOptions,
 ) -> Result<(), SimError> {
-    let file = std::fs::File::create(path.as_ref())?;
+    let path = path.as_ref();
+    let named = |e: std::io::Error| SimError::Io(format!("{}: {e}", path.display()));
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(named)?;
+    }
+    let file = std::fs::File::create(path).map_err(named)?;
     write_mcap_to(BufWriter::new(file), log, opts)
 }
 

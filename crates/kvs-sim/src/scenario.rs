@@ -7,9 +7,9 @@ use kvs_core::spatial::rpy_to_matrix;
 use kvs_core::wrist::ArmWrist;
 use kvs_core::{Model, Transform};
 
-use crate::camera::{CameraConfig, CameraSensor, CameraStats, CaptureOutcome, Features};
+use crate::camera::{CameraConfig, CameraStats, CaptureOutcome, Features};
 use crate::controller::{ControlInput, ControlOutput, Controller, TargetEstimate};
-use crate::plant::{JointMeasurement, Plant, PlantConfig};
+use crate::plant::PlantConfig;
 use crate::target::{PendulumConfig, Target, TargetState};
 use crate::SimError;
 
@@ -318,84 +318,21 @@ impl<const N: usize> Scenario<N> {
     /// Runs the scenario with `controller` from the initial state. The scenario itself is not
     /// changed (targets and sensors are cloned), so one scenario can be run many times.
     pub fn run(&self, controller: &mut dyn Controller<N>) -> Result<RunLog<N>, SimError> {
-        self.validate()?;
-        let mut plant = Plant::new(&self.model, self.plant, &self.q0)?;
-        let mut camera = CameraSensor::new(self.camera.clone())?;
-        let mut target = self.target.clone();
-        let n = self.ticks();
-        let mut records = Vec::with_capacity(n);
+        let mut episode = crate::episode::Episode::new(self)?;
         let mut out = ControlOutput::<N>::default();
-        let mut outcome = RunOutcome::Completed;
-        for k in 0..n {
-            let t = k as f64 * self.dt;
-            let meas: JointMeasurement<N> = plant.measure(self.dt);
-            if k == 0 {
-                controller.reset(t, &meas);
+        while let Some(tick) = episode.tick() {
+            if tick.k == 0 {
+                controller.reset(tick.t, &tick.joints);
             }
-            let truth = target.state(t);
-            let tool = plant.tool_pose();
-            let cam_pose = tool.compose(&self.camera.mount);
-            let in_view = camera.in_view(&cam_pose.inverse().transform_point(&truth.pose.trans));
-            let capture = camera.capture(t, &tool, &truth);
-            let vision = camera.deliver(t);
             let input = ControlInput {
-                t,
-                dt: self.dt,
-                joints: &meas,
-                vision: vision.as_ref(),
+                t: tick.t,
+                dt: tick.dt,
+                joints: &tick.joints,
+                vision: tick.vision.as_ref(),
             };
             controller.update(&input, &mut out);
-            let (pos_error, rot_error) = kvs_core::spatial::pose_error(&tool, &truth.pose);
-            let rot_error = rot_error.norm();
-            let st = *plant.state();
-            let step = plant.step(&out.tau, self.dt);
-            records.push(TickRecord {
-                t,
-                q: st.q,
-                qd: st.qd,
-                theta: st.theta,
-                q_meas: meas.q,
-                qd_meas: meas.qd,
-                tau_cmd: out.tau,
-                tau_applied: *plant.applied_torque(),
-                q_ref: out.q_ref,
-                qd_ref: out.qd_ref,
-                qdd_ref: out.qdd_ref,
-                tool,
-                target: truth,
-                estimate: out.estimate,
-                pos_error,
-                rot_error,
-                in_view,
-                capture,
-                vision_seq: vision.map(|m| m.seq),
-                vision_capture_time: vision.map(|m| m.capture_time),
-                mode: out.mode,
-            });
-            match step {
-                Ok(()) => {}
-                Err(SimError::Diverged) => {
-                    outcome = RunOutcome::Diverged { t };
-                    break;
-                }
-                Err(SimError::NonFinite { .. }) => {
-                    if outcome == RunOutcome::Completed {
-                        outcome = RunOutcome::BadCommand { t };
-                    }
-                }
-                Err(e) => return Err(e),
-            }
+            episode.apply(&out)?;
         }
-        Ok(RunLog {
-            scenario: self.name.clone(),
-            controller: controller.name().to_string(),
-            dt: self.dt,
-            model: self.model,
-            torque_limits: *plant.torque_limits(),
-            velocity_limits: self.model.velocity_limits(),
-            records,
-            camera: *camera.stats(),
-            outcome,
-        })
+        Ok(episode.into_log(controller.name()))
     }
 }

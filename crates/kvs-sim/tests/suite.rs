@@ -19,7 +19,7 @@ fn check(cases: &[Case], laws: &[Law], seeds: &[u64]) {
             format!(
                 "{} {} seed {}: {:?}",
                 r.case.name(),
-                r.law.name(),
+                r.law,
                 r.seed,
                 r.failed
             )

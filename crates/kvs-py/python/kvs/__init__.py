@@ -7,7 +7,11 @@ Vision Guided Robot Manipulators*, from Python:
   batched over many states.
 - :class:`Vsdc`, :class:`JacobianKvs`, :class:`OptimalKvs`, :class:`Rdc` — the pieces;
   :class:`Controller` — the whole 1 kHz cascade.
-- :mod:`kvs.sim` — the paper's scenarios simulated in Rust.
+- :mod:`kvs.sim` — the paper's scenarios simulated in Rust; :class:`kvs.sim.Env`, the same
+  simulator as a gymnasium environment for your own controller (registered as
+  ``kvs/M16ibSwinging-v0`` and ``kvs/Planar2Hand-v0``).
+- :func:`sweep` — the robustness suite's cases × laws × seeds (yours beside kvs's) on threads
+  or a Ray cluster, into a pandas DataFrame.
 - :mod:`kvs.ipc` — publish vision measurements to, and read the status of, a running
   ``kvs-controller`` process (shared memory).
 - Config objects (:class:`ControllerConfig`, ...) with units in their docstrings.
@@ -31,6 +35,10 @@ from ._errors import (
     UrdfError,
 )
 from . import ipc, sim
+from .env import register as _register
+from .sweep import sweep, sweep_summary
+
+_register()
 
 __version__ = _kvs.__version__
 
@@ -59,4 +67,6 @@ __all__ = [
     "IpcError",
     "sim",
     "ipc",
+    "sweep",
+    "sweep_summary",
 ]

@@ -19,7 +19,7 @@ from . import _kvs
 from ._config import ControllerConfig
 from ._control import _config
 
-__all__ = ["run", "scenarios", "Result", "presets"]
+__all__ = ["run", "scenarios", "Result", "presets", "Env", "KvsPolicy"]
 
 
 def scenarios() -> List[str]:
@@ -68,6 +68,19 @@ class Result:
                     for j in range(a.shape[2]):
                         out[f"{k}_{i}{j}"] = a[:, i, j]
         return out
+
+    @classmethod
+    def _from_dict(cls, d: Dict[str, Any]) -> "Result":
+        return cls(
+            scenario=d["scenario"],
+            controller=d["controller"],
+            dt=d["dt"],
+            outcome=d["outcome"],
+            torque_limits=np.asarray(d["torque_limits"]),
+            velocity_limits=np.asarray(d["velocity_limits"]),
+            log=d["log"],
+            metrics=d["metrics"],
+        )
 
     def to_pandas(self):
         """A ``pandas.DataFrame`` of :meth:`columns`, indexed by time (needs pandas)."""
@@ -127,13 +140,7 @@ def run(
         converge_threshold,
         None if options is None else json.dumps(options),
     )
-    return Result(
-        scenario=d["scenario"],
-        controller=d["controller"],
-        dt=d["dt"],
-        outcome=d["outcome"],
-        torque_limits=np.asarray(d["torque_limits"]),
-        velocity_limits=np.asarray(d["velocity_limits"]),
-        log=d["log"],
-        metrics=d["metrics"],
-    )
+    return Result._from_dict(d)
+
+
+from .env import Env, KvsPolicy  # noqa: E402  (Env uses Result)

@@ -144,33 +144,6 @@ fn parse_seeds(s: &str) -> Result<Vec<u64>, String> {
     Ok(out)
 }
 
-fn record_json(r: &RunRecord) -> serde_json::Value {
-    // Non-finite values (never converged) are written as null.
-    let f = |x: f64| x.is_finite().then_some(x);
-    serde_json::json!({
-        "case": r.case.name(),
-        "law": r.law.name(),
-        "seed": r.seed,
-        "ok": r.ok,
-        "failed": r.failed,
-        "engaged_at_s": f(r.engaged_at),
-        "time_to_5mm_s": f(r.time_to_5mm),
-        "steady_rms_mm": f(r.rms_mm),
-        "steady_rms_deg": f(r.rms_deg),
-        "steady_max_mm": f(r.max_mm),
-        "peak_requested_torque_ratio": f(r.peak_requested),
-        "peak_applied_torque_ratio": f(r.peak_applied),
-        "over_limit_pct": f(r.over_limit_pct),
-        "feedback_throttled_pct": f(r.throttled_pct),
-        "max_torque_step_ratio": f(r.max_step),
-        "max_torque_step_at_s": f(r.max_step_at.0),
-        "max_torque_step_joint": r.max_step_at.1 + 1,
-        "time_out_of_view_s": f(r.time_out_of_view),
-        "estimator_restarts": r.restarts,
-        "reacquisitions": r.reacquisitions,
-    })
-}
-
 fn write(path: &Path, text: &str) -> Result<(), String> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
@@ -183,7 +156,7 @@ fn print_record(r: &RunRecord) {
     say!(
         "{} / {} / seed {}: {}{}",
         r.case.name(),
-        r.law.name(),
+        r.law,
         r.seed,
         if r.ok { "ok" } else { "FAILED" },
         if r.failed.is_empty() {
@@ -307,7 +280,7 @@ fn run_one(
     write(&csv, &ticks_csv(&run))?;
     say!("wrote {}", csv.display());
     let json = out.join(format!("{prefix}.json"));
-    write(&json, &format!("{:#}\n", record_json(&run.record)))?;
+    write(&json, &format!("{:#}\n", run.record.to_json()))?;
     say!("wrote {}", json.display());
     Ok(run.record.ok)
 }
@@ -379,7 +352,7 @@ fn run_sweep(
     );
     say!("{table}\n{footer}");
     if let Some(p) = &json {
-        let all: Vec<_> = records.iter().map(record_json).collect();
+        let all: Vec<_> = records.iter().map(RunRecord::to_json).collect();
         write(p, &format!("{:#}\n", serde_json::Value::Array(all)))?;
     }
     if let Some(p) = &md {

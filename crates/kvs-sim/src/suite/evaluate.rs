@@ -3,7 +3,7 @@
 
 use kvs_core::controller::Telemetry;
 
-use super::{Case, Law};
+use super::Case;
 use crate::scenario::{RunLog, RunOutcome};
 
 /// The pass criteria shared by every case (the case sets the deadlines and bounds:
@@ -42,7 +42,7 @@ pub struct RunRecord {
     /// The case.
     pub case: Case,
     /// The law.
-    pub law: Law,
+    pub law: String,
     /// The seed.
     pub seed: u64,
     /// Every criterion held.
@@ -86,12 +86,31 @@ pub struct RunRecord {
 /// counter at the end of the run.
 pub fn evaluate(
     case: Case,
-    law: Law,
+    law: &str,
     seed: u64,
     log: &RunLog<6>,
-    telemetry: &[Telemetry<6>],
+    telemetry: Option<&[Telemetry<6>]>,
     restarts: u64,
 ) -> RunRecord {
+    // A controller without kvs's telemetry (a user's policy): what it requested is what it
+    // commanded, and nothing throttled it.
+    let own;
+    let telemetry = match telemetry {
+        Some(t) => t,
+        None => {
+            own = log
+                .records
+                .iter()
+                .map(|x| {
+                    let mut tel = Telemetry::<6>::default();
+                    tel.clipping.requested = x.tau_cmd;
+                    tel.clipping.feedback_scale = 1.0;
+                    tel
+                })
+                .collect::<Vec<_>>();
+            &own[..]
+        }
+    };
     let c = Criteria::default();
     let r = &log.records;
     let dt = log.dt;
@@ -185,7 +204,7 @@ pub fn evaluate(
         .count() as u64;
     RunRecord {
         case,
-        law,
+        law: law.to_string(),
         seed,
         ok: failed.is_empty(),
         failed,
@@ -207,5 +226,38 @@ pub fn evaluate(
             .iter()
             .filter(|x| (0..6).any(|j| x.qd[j].abs() > log.velocity_limits[j]))
             .count() as u64,
+    }
+}
+
+#[cfg(feature = "mcap")]
+impl RunRecord {
+    /// The record as JSON (`kvs-sim sweep --json`, Python's `kvs.sweep`): names with units;
+    /// non-finite values (never converged) are null.
+    pub fn to_json(&self) -> serde_json::Value {
+        let r = self;
+        let f = |x: f64| x.is_finite().then_some(x);
+        serde_json::json!({
+            "case": r.case.name(),
+            "law": r.law,
+            "seed": r.seed,
+            "ok": r.ok,
+            "failed": r.failed,
+            "engaged_at_s": f(r.engaged_at),
+            "time_to_5mm_s": f(r.time_to_5mm),
+            "steady_rms_mm": f(r.rms_mm),
+            "steady_rms_deg": f(r.rms_deg),
+            "steady_max_mm": f(r.max_mm),
+            "peak_requested_torque_ratio": f(r.peak_requested),
+            "peak_applied_torque_ratio": f(r.peak_applied),
+            "over_limit_pct": f(r.over_limit_pct),
+            "feedback_throttled_pct": f(r.throttled_pct),
+            "max_torque_step_ratio": f(r.max_step),
+            "max_torque_step_at_s": f(r.max_step_at.0),
+            "max_torque_step_joint": r.max_step_at.1 + 1,
+            "time_out_of_view_s": f(r.time_out_of_view),
+            "estimator_restarts": r.restarts,
+            "reacquisitions": r.reacquisitions,
+            "velocity_over_ticks": r.velocity_over_ticks,
+        })
     }
 }

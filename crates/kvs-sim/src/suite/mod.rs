@@ -328,7 +328,7 @@ pub fn run(
     let log = sc.run(&mut ctl)?;
     let restarts = ctl.inner().vsdc().estimator().estimate().counters.restarts;
     let telemetry = std::mem::take(&mut ctl.telemetry);
-    let record = evaluate(case, law, seed, &log, &telemetry, restarts);
+    let record = evaluate(case, law.name(), seed, &log, Some(&telemetry), restarts);
     Ok(SuiteRun {
         record,
         log,

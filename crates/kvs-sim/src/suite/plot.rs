@@ -15,9 +15,13 @@ pub fn plot_grid(path: &Path, summaries: &[Summary]) -> Result<(), SimError> {
     let err = |e: &dyn std::fmt::Display| SimError::Io(format!("plot {}: {e}", path.display()));
     let mut cases: Vec<_> = summaries.iter().map(|s| s.case).collect();
     cases.dedup();
-    let mut laws: Vec<_> = summaries.iter().map(|s| s.law).collect();
-    laws.sort();
-    laws.dedup();
+    // In the summaries' order (shipped laws first).
+    let mut laws: Vec<&str> = Vec::new();
+    for s in summaries {
+        if !laws.contains(&s.law.as_str()) {
+            laws.push(&s.law);
+        }
+    }
     let runs = summaries.iter().map(|s| s.runs).max().unwrap_or(1).max(1);
     let n = cases.len().max(1);
     // Horizontal bars: one row per case (top to bottom in table order), the case names on
@@ -73,7 +77,7 @@ pub fn plot_grid(path: &Path, summaries: &[Summary]) -> Result<(), SimError> {
         chart
             .draw_series(bars)
             .map_err(|e| err(&e))?
-            .label(law.name())
+            .label(*law)
             .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], color.filled()));
     }
     chart

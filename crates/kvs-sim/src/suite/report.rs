@@ -10,8 +10,8 @@ use super::{Case, Law, RunRecord};
 pub struct Summary {
     /// The case.
     pub case: Case,
-    /// The law.
-    pub law: Law,
+    /// The law (a shipped law's name, or a user's controller's).
+    pub law: String,
     /// Runs that passed.
     pub ok: usize,
     /// Runs.
@@ -59,13 +59,23 @@ fn median_worst(mut xs: Vec<f64>) -> [f64; 2] {
 
 /// One [`Summary`] per case and law present in `records`, in case then law order.
 pub fn summarize(records: &[RunRecord]) -> Vec<Summary> {
-    let mut groups: BTreeMap<(Case, Law), Vec<&RunRecord>> = BTreeMap::new();
+    // Shipped laws in their order, then the others by name.
+    let rank = |l: &str| {
+        Law::ALL
+            .iter()
+            .position(|x| x.name() == l)
+            .unwrap_or(Law::ALL.len())
+    };
+    let mut groups: BTreeMap<(Case, usize, String), Vec<&RunRecord>> = BTreeMap::new();
     for r in records {
-        groups.entry((r.case, r.law)).or_default().push(r);
+        groups
+            .entry((r.case, rank(&r.law), r.law.clone()))
+            .or_default()
+            .push(r);
     }
     groups
         .into_iter()
-        .map(|((case, law), rs)| {
+        .map(|((case, _, law), rs)| {
             let col = |f: fn(&RunRecord) -> f64| median_worst(rs.iter().map(|r| f(r)).collect());
             let mut failed = BTreeMap::new();
             for r in &rs {
@@ -120,7 +130,7 @@ pub fn markdown_table(summaries: &[Summary]) -> String {
         s.push_str(&format!(
             "| {} | {} | {}/{} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             m.case.name(),
-            m.law.name(),
+            m.law,
             m.ok,
             m.runs,
             pair(m.time_to_5mm, 2),

@@ -1,0 +1,226 @@
+"""The simulator as a gymnasium environment: your controller in the loop of kvs's plant, target
+and camera.
+
+>>> import gymnasium as gym, kvs
+>>> env = gym.make("kvs/M16ibSwinging-v0")                   # or kvs.sim.Env(...)
+>>> obs, info = env.reset(seed=3)
+>>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample() * 0)
+
+``Env(scenario="m16ib_swinging", *, case=None, action="torque", hold=1, config=None,
+estimate=False, duration=None, options=None, record=None)``
+
+- ``scenario``: ``"m16ib_swinging"`` (the 6-DOF arm and the swinging workpiece),
+  ``"planar2_conveyor"`` or ``"planar2_hand"`` (the 2-DOF planar arm).
+- ``case``: one of the robustness suite's cases (``kvs.sweep``; 6-DOF only): the nominal
+  scenario with that change. ``reset(seed=s)`` seeds the camera and plant noise as the suite
+  does (seed 1 when not given).
+- ``action``: ``"torque"`` (link-side joint torque, N·m, saturated by the plant's motors),
+  ``"velocity"`` (a joint velocity reference, rad/s) or ``"position"`` (a joint position set
+  point, rad), the references turned into torque by kvs's DSC and RDC (``config.dsc``,
+  ``config.rdc``: computed torque with the controller's model).
+- ``hold``: ticks (1 ms each) one action is held for; a step returns after them.
+- ``estimate``: add kvs's VSDC estimate of the target to the observation (the VSDC of
+  ``config``, on the measured joints and the camera measurements).
+- ``options``: the scenario changes of :func:`kvs.sim.run` (``{"camera": {"latency": 0.066}}``).
+- ``record``: a path: each finished episode is written there as MCAP (Foxglove).
+
+Observations (a dict; shapes fixed): ``t`` (1,) s; ``q``, ``qd`` (N,) the encoder readings
+(rad, rad/s, link side); ``vision_new``: how many camera measurements arrived since the last
+observation (each is ``latency`` old: it describes the target at ``vision_capture_time``);
+``vision_position`` (3,) m and ``vision_rotation`` (3, 3): the newest measurement, the target
+in the camera frame (zeros and the identity before the first); ``vision_capture_time`` (1,),
+``vision_seq`` (1,); with ``estimate=True``: ``estimate_position``, ``estimate_velocity`` (3,)
+in the base frame *now*, ``estimate_valid`` (0/1).
+
+The reward is ``−Σ ‖e_p‖`` over the held ticks (m, the true target − tool position error).
+``terminated``: the plant diverged; ``truncated``: the scenario's duration is over. ``info``:
+``position_error`` (m, last tick). After an episode, :meth:`Env.result` gives what
+:func:`kvs.sim.run` returns and :meth:`Env.suite_record` the robustness suite's judgement.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Any, Callable, Dict, Optional, Union
+
+import numpy as np
+
+try:
+    import gymnasium as gym
+    from gymnasium import spaces
+except ImportError as e:  # pragma: no cover - gymnasium is a dependency of the package
+    raise ImportError("kvs.sim.Env needs gymnasium: pip install gymnasium") from e
+
+from . import _kvs
+from ._config import ControllerConfig
+from ._control import _config
+
+__all__ = ["Env", "KvsPolicy", "register"]
+
+
+class Env(gym.Env):
+    """See the module docstring."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        scenario: str = "m16ib_swinging",
+        *,
+        case: Optional[str] = None,
+        action: str = "torque",
+        hold: int = 1,
+        config: Union[ControllerConfig, Dict[str, Any], str, None] = None,
+        estimate: bool = False,
+        duration: Optional[float] = None,
+        options: Optional[Dict[str, Dict[str, Any]]] = None,
+        record: Optional[Union[str, os.PathLike]] = None,
+    ):
+        if not isinstance(hold, (int, np.integer)) or isinstance(hold, bool) or hold < 1:
+            raise ValueError(f"hold: a number of ticks >= 1, got {hold!r}")
+        if options is not None and not isinstance(options, dict):
+            raise ValueError("options: expected a dict of option groups")
+        self.scenario = scenario
+        self.case = case
+        self.action_kind = action
+        self.hold = int(hold)
+        self.config = _config(config, ControllerConfig, "config")
+        self.estimate = bool(estimate)
+        self.duration = duration
+        self._options = None if options is None else json.dumps(options)
+        self.record = None if record is None else os.fspath(record)
+        self._seed: Optional[int] = None
+        self._annotate = None
+        self._written = False
+        self._ep = self._episode(None)
+        n = self._ep.dof
+        tau, vel, lo, hi = (np.asarray(x, dtype=np.float64) for x in self._ep.limits())
+        if action == "torque":
+            self.action_space = spaces.Box(-tau, tau, dtype=np.float64)
+        elif action == "velocity":
+            self.action_space = spaces.Box(-vel, vel, dtype=np.float64)
+        else:
+            self.action_space = spaces.Box(lo, hi, dtype=np.float64)
+        inf = np.inf
+        obs = {
+            "t": spaces.Box(0.0, inf, (1,), np.float64),
+            "q": spaces.Box(-inf, inf, (n,), np.float64),
+            "qd": spaces.Box(-inf, inf, (n,), np.float64),
+            "vision_new": spaces.Discrete(1 << 20),
+            "vision_position": spaces.Box(-inf, inf, (3,), np.float64),
+            "vision_rotation": spaces.Box(-1.0, 1.0, (3, 3), np.float64),
+            "vision_capture_time": spaces.Box(0.0, inf, (1,), np.float64),
+            "vision_seq": spaces.Box(0.0, inf, (1,), np.float64),
+        }
+        if self.estimate:
+            obs["estimate_position"] = spaces.Box(-inf, inf, (3,), np.float64)
+            obs["estimate_velocity"] = spaces.Box(-inf, inf, (3,), np.float64)
+            obs["estimate_valid"] = spaces.Discrete(2)
+        self.observation_space = spaces.Dict(obs)
+
+    def _episode(self, seed: Optional[int]):
+        return _kvs.Episode(
+            self.scenario,
+            self.case,
+            seed,
+            self.action_kind,
+            self.config.to_json(),
+            self.estimate,
+            self.duration,
+            self._options,
+        )
+
+    @property
+    def dt(self) -> float:
+        """Control period (s)."""
+        return self._ep.dt
+
+    @property
+    def dof(self) -> int:
+        """Joints of the robot."""
+        return self._ep.dof
+
+    def reset(self, *, seed: Optional[int] = None, options: Optional[Dict[str, Any]] = None):
+        """Starts a new episode; ``seed`` seeds the camera and plant noise (the suite's
+        seeding: the same seed gives the same episode)."""
+        super().reset(seed=seed)
+        if options:
+            raise ValueError("reset: options are given to Env(...), not to reset()")
+        if seed is not None:
+            seed = int(seed)
+            if seed < 0:
+                raise ValueError(f"seed: must be >= 0, got {seed}")
+        self._seed = seed
+        self._written = False
+        self._ep = self._episode(seed)
+        return self._ep.observe(), {}
+
+    def step(self, action):
+        """Runs ``hold`` ticks with ``action``: ``(obs, reward, terminated, truncated, info)``."""
+        obs, reward, terminated, truncated, err = self._ep.step(action, self.hold, self._annotate)
+        if (terminated or truncated) and self.record and not self._written:
+            self._ep.write_mcap(self.record, self._controller_name())
+            self._written = True
+        return obs, reward, terminated, truncated, {"position_error": err}
+
+    def _controller_name(self) -> str:
+        return "kvs" if self._annotate is not None else "user"
+
+    def result(self, converge_threshold: float = 0.005):
+        """The episode so far as :func:`kvs.sim.run` returns it: a :class:`kvs.sim.Result`."""
+        from .sim import Result
+
+        d = self._ep.result(self._controller_name(), self._annotate, converge_threshold)
+        return Result._from_dict(d)
+
+    def suite_record(self, law: str = "user") -> Dict[str, Any]:
+        """The robustness suite's record of the finished episode (``case=`` only): the same
+        criteria and fields as ``kvs-sim sweep --json`` and :func:`kvs.sweep`."""
+        return json.loads(self._ep.record(law, self._annotate))
+
+    def write_mcap(self, path: Union[str, os.PathLike]) -> None:
+        """Writes the episode so far as MCAP (parent folders created)."""
+        self._ep.write_mcap(os.fspath(path), self._controller_name())
+
+
+class KvsPolicy:
+    """kvs's own cascade (VSDC → KVS → DSC → RDC) as a policy of an :class:`Env` with
+    ``action="torque"``, ``hold=1``: ``tau = policy(obs)``. ``config``: a preset name
+    (``"tailored"``, ``"optimal"``, ``"jacobian"``, ``"fig6"``...), a
+    :class:`kvs.ControllerConfig` or a dict. The environment logs the cascade's references,
+    estimate and mode, so :meth:`Env.result` and :meth:`Env.suite_record` are those of
+    :func:`kvs.sim.run` and the suite."""
+
+    def __init__(self, env: Env, config: Union[ControllerConfig, Dict[str, Any], str, None] = "tailored", name: str = "kvs"):
+        env = getattr(env, "unwrapped", env)
+        if not isinstance(env, Env):
+            raise ValueError("env: expected a kvs.sim.Env")
+        if env.action_kind != "torque" or env.hold != 1:
+            raise ValueError("env: the built-in cascade acts every tick on torque (action='torque', hold=1)")
+        self.config = _config(config, ControllerConfig, "config")
+        self._env = env
+        self._inner = env._ep.builtin(self.config.to_json(), name)
+        env._annotate = self._inner
+
+    def reset(self) -> None:
+        """Rebuilds the cascade for the environment's current episode (call after
+        ``env.reset``)."""
+        self._inner = self._env._ep.builtin(self.config.to_json(), "kvs")
+        self._env._annotate = self._inner
+
+    @property
+    def mode(self) -> str:
+        """The cascade's mode after the last call."""
+        return self._inner.mode
+
+    def __call__(self, obs: Dict[str, Any]) -> np.ndarray:
+        return self._inner(obs)
+
+
+def register() -> None:
+    """Registers ``kvs/M16ibSwinging-v0`` and ``kvs/Planar2Hand-v0`` with gymnasium (done on
+    ``import kvs``)."""
+    for name, scenario in (("kvs/M16ibSwinging-v0", "m16ib_swinging"), ("kvs/Planar2Hand-v0", "planar2_hand")):
+        if name not in gym.registry:
+            gym.register(id=name, entry_point="kvs.env:Env", kwargs={"scenario": scenario})
