@@ -4,7 +4,7 @@
 use kvs_core::nalgebra::{Matrix3, SVector, Vector3};
 use kvs_core::Transform;
 use numpy::ndarray::{ArrayD, ArrayViewD, IxDyn};
-use numpy::{IntoPyArray, PyArrayDyn, PyReadonlyArrayDyn};
+use numpy::{IntoPyArray, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn};
 use pyo3::prelude::*;
 
 use crate::errors::value_err;
@@ -95,6 +95,33 @@ fn items_of(
         )));
     }
     Ok((batch, data))
+}
+
+/// The fast path of a single joint vector: `obj` a contiguous float64 array of shape `(N,)`,
+/// copied straight out (no borrow bookkeeping, no conversion; values as they are). Anything
+/// else is `None`, for the general path ([`items`]) that also gives the errors.
+pub(crate) fn float64_vector<const N: usize>(obj: &Bound<'_, PyAny>) -> Option<SVector<f64, N>> {
+    let v = obj.cast::<numpy::PyArray1<f64>>().ok()?.to_vec().ok()?;
+    (v.len() == N).then(|| SVector::from_column_slice(&v))
+}
+
+/// A new `(rows, cols)` float64 array written row-major by `fill`: one allocation, no base
+/// object and no view (the single-state fast path of the matrix-valued calls).
+#[allow(unsafe_code)]
+pub(crate) fn matrix_out<'py>(
+    py: Python<'py>,
+    rows: usize,
+    cols: usize,
+    fill: impl FnOnce(&mut [f64]),
+) -> Bound<'py, PyArrayDyn<f64>> {
+    let a = numpy::PyArray2::<f64>::zeros(py, [rows, cols], false);
+    // SAFETY: the array was created (zeroed, C-contiguous) just above and nothing else refers to
+    // it until it is returned, so this is the only reference to its data.
+    match unsafe { a.as_slice_mut() } {
+        Ok(s) => fill(s),
+        Err(_) => unreachable!("a new C-ordered array is contiguous"),
+    }
+    a.to_dyn().clone()
 }
 
 /// Joint vectors of length `N`, single or batched.

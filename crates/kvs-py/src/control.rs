@@ -7,7 +7,7 @@ use kvs_core::optimal::PlanSolver;
 use kvs_core::rdc::Clipping;
 use kvs_core::vsdc::{CameraMount, CameraObservation, Estimate, Event};
 use kvs_core::{Controller, Model, Transform};
-use numpy::PyArrayDyn;
+use numpy::{PyArrayDyn, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -271,15 +271,16 @@ pub struct PyController {
 }
 
 impl<const N: usize> ControllerState<N> {
-    fn tick<'py>(
+    /// One tick; the output stays in `self.out` (see [`ControllerState::output`]).
+    fn step(
         &mut self,
-        py: Python<'py>,
+        py: Python<'_>,
         t: f64,
-        q: &Bound<'py, PyAny>,
-        qd: &Bound<'py, PyAny>,
+        q: &Bound<'_, PyAny>,
+        qd: &Bound<'_, PyAny>,
         vision: Option<&PyObservation>,
         joint_stamp: Option<f64>,
-    ) -> PyResult<Bound<'py, PyDict>> {
+    ) -> PyResult<()> {
         // Shapes and dtypes are the caller's contract (ValueError); non-finite joint values are
         // a sensor fault the controller itself handles (SafeStop, counted in the telemetry).
         let q = joint_vector::<N>(q, "q")?;
@@ -300,6 +301,11 @@ impl<const N: usize> ControllerState<N> {
                 }
             }
         }
+        Ok(())
+    }
+
+    /// The last tick's output as a dict (references, estimate, telemetry).
+    fn output<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let o = &self.out;
         let d = PyDict::new(py);
         d.set_item("tau", vec_out(py, o.tau.as_slice()))?;
@@ -319,6 +325,9 @@ impl<const N: usize> ControllerState<N> {
 
 /// A joint vector of exactly `N` entries: shape and dtype checked, values passed as they are.
 fn joint_vector<const N: usize>(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<SVector<f64, N>> {
+    if let Some(v) = crate::arrays::float64_vector::<N>(obj) {
+        return Ok(v);
+    }
     let a = floats(obj, name)?;
     if a.shape() != [N] {
         return Err(value_err(format!(
@@ -384,7 +393,34 @@ impl PyController {
         joint_stamp: Option<f64>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let v = vision.as_deref();
-        with_state!(AnyController, &mut self.inner, c => c.tick(py, t, q, qd, v, joint_stamp))
+        with_state!(AnyController, &mut self.inner, c => {
+            c.step(py, t, q, qd, v, joint_stamp)?;
+            c.output(py)
+        })
+    }
+
+    /// One control tick returning only the torque (N·m); the rest of the output is
+    /// :meth:`output`'s. The per-tick call of a 1 kHz loop; see ``kvs.Controller.tick``.
+    #[pyo3(signature = (t, q, qd, vision=None, joint_stamp=None))]
+    fn tick<'py>(
+        &mut self,
+        py: Python<'py>,
+        t: f64,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        vision: Option<PyRef<'py, PyObservation>>,
+        joint_stamp: Option<f64>,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let v = vision.as_deref();
+        with_state!(AnyController, &mut self.inner, c => {
+            c.step(py, t, q, qd, v, joint_stamp)?;
+            Ok(numpy::PyArray1::from_slice(py, c.out.tau.as_slice()).to_dyn().clone())
+        })
+    }
+
+    /// The last tick's output: the dict ``update`` returns.
+    fn output<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        with_state!(AnyController, &self.inner, c => c.output(py))
     }
 
     /// Engages (or re-engages after a SafeStop) the law.

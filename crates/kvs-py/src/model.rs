@@ -77,12 +77,7 @@ fn single_states<const N: usize, const A: usize>(
 ) -> Option<[SVector<f64, N>; A]> {
     let mut out = [SVector::<f64, N>::zeros(); A];
     for (o, obj) in out.iter_mut().zip(objs) {
-        let a = obj.cast::<PyArray1<f64>>().ok()?;
-        let v = a.to_vec().ok()?;
-        if v.len() != N || !v.iter().all(|x| x.is_finite()) {
-            return None;
-        }
-        *o = SVector::from_column_slice(&v);
+        *o = crate::arrays::float64_vector::<N>(obj).filter(|v| v.iter().all(|x| x.is_finite()))?;
     }
     Some(out)
 }
@@ -473,9 +468,8 @@ impl PyModel {
             let n = m.links().len();
             if let Some([q]) = single_states::<_, 1>([q]) {
                 let mut d = Data::new(m);
-                let mut out = vec![0.0; n * n];
-                write_mat_rows(dynamics::crba(m, &mut d, &q), &mut out);
-                return Ok(output(py, None, &[n, n], out));
+                let mass = dynamics::crba(m, &mut d, &q);
+                return Ok(crate::arrays::matrix_out(py, n, n, |o| write_mat_rows(mass, o)));
             }
             let (b, [qs]) = collect([(q, "q")])?;
             let out = map_states(py, m, [qs], n * n, |m, d, [q], o| {

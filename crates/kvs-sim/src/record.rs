@@ -1,7 +1,10 @@
-//! MCAP recording of a run, for Foxglove: link poses as `foxglove.FrameTransforms`, the workpiece
-//! and tool as `foxglove.SceneUpdate`, and per-tick numeric channels as JSON (plot panels).
+//! MCAP recording of a run, for Foxglove: one `/tf` tree (`foxglove.FrameTransforms`: the base,
+//! each link, the tool centre point [`TCP_FRAME`] on the last link, the `target`), the arm's
+//! links, the tool, the workpiece and the estimate as `foxglove.SceneUpdate` entities in frames
+//! of that tree, and per-tick numeric channels as JSON (plot panels).
 //!
-//! All messages are JSON with JSON-schema schemas; Foxglove recognises its own schemas by name.
+//! All messages are JSON; the Foxglove channels carry Foxglove's published JSON schemas
+//! (vendored in `schemas/foxglove`), the `kvs.*` channels their own.
 //! Log time is simulation time in nanoseconds (plus [`RecordOptions::time_offset_ns`]).
 //!
 //! | topic | schema | rate |
@@ -18,10 +21,10 @@ use std::path::Path;
 
 use kvs_core::kinematics::forward_kinematics;
 use kvs_core::nalgebra::{Rotation3, SVector, UnitQuaternion, Vector3};
-use kvs_core::{Data, Transform};
+use kvs_core::{Data, Model, Transform};
 use serde_json::{json, Value};
 
-use crate::mcap_json::{numeric_schema, Channel, JsonMcap, SCHEMA_VEC3};
+use crate::mcap_json::{numeric_schema, Channel, JsonMcap};
 use crate::scenario::RunLog;
 use crate::SimError;
 
@@ -63,30 +66,14 @@ fn arr<const N: usize>(v: &SVector<f64, N>) -> Value {
     Value::from(v.iter().copied().collect::<Vec<f64>>())
 }
 
-const SCHEMA_QUAT: &str = r#"{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}"#;
-const SCHEMA_TIME: &str = r#"{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}}"#;
+/// Foxglove's published JSON schemas (foxglove/foxglove-sdk, `schemas/jsonschema`, MIT: see
+/// `schemas/foxglove/LICENSE` and `SOURCE`), embedded as the channels' schemas.
+const FRAME_TRANSFORMS_SCHEMA: &str = include_str!("../schemas/foxglove/FrameTransforms.json");
+const SCENE_UPDATE_SCHEMA: &str = include_str!("../schemas/foxglove/SceneUpdate.json");
 
-fn frame_transforms_schema() -> String {
-    format!(
-        r#"{{"title":"foxglove.FrameTransforms","type":"object","properties":{{"transforms":{{"type":"array","items":{{"title":"foxglove.FrameTransform","type":"object","properties":{{"timestamp":{t},"parent_frame_id":{{"type":"string"}},"child_frame_id":{{"type":"string"}},"translation":{v},"rotation":{q}}}}}}}}}}}"#,
-        t = SCHEMA_TIME,
-        v = SCHEMA_VEC3,
-        q = SCHEMA_QUAT
-    )
-}
-
-fn scene_update_schema() -> String {
-    let color = r#"{"type":"object","properties":{"r":{"type":"number"},"g":{"type":"number"},"b":{"type":"number"},"a":{"type":"number"}}}"#;
-    let pose = format!(
-        r#"{{"type":"object","properties":{{"position":{SCHEMA_VEC3},"orientation":{SCHEMA_QUAT}}}}}"#
-    );
-    let prim = format!(
-        r#"{{"type":"array","items":{{"type":"object","properties":{{"pose":{pose},"size":{SCHEMA_VEC3},"color":{color}}}}}}}"#
-    );
-    format!(
-        r#"{{"title":"foxglove.SceneUpdate","type":"object","properties":{{"deletions":{{"type":"array","items":{{"type":"object"}}}},"entities":{{"type":"array","items":{{"title":"foxglove.SceneEntity","type":"object","properties":{{"timestamp":{SCHEMA_TIME},"frame_id":{{"type":"string"}},"id":{{"type":"string"}},"lifetime":{SCHEMA_TIME},"frame_locked":{{"type":"boolean"}},"metadata":{{"type":"array"}},"arrows":{{"type":"array"}},"cubes":{prim},"spheres":{prim},"cylinders":{prim},"lines":{{"type":"array"}},"triangles":{{"type":"array"}},"texts":{{"type":"array"}},"models":{{"type":"array"}}}}}}}}}}}}"#
-    )
-}
+/// The tool centre point's frame in `/tf` (a child of the last link at the model's tool
+/// placement).
+pub const TCP_FRAME: &str = "tcp";
 
 fn cube(pose: &Transform, size: f64, rgba: [f64; 4]) -> Value {
     json!({
@@ -96,13 +83,67 @@ fn cube(pose: &Transform, size: f64, rgba: [f64; 4]) -> Value {
     })
 }
 
-fn entity(ns: u64, id: &str, cubes: Vec<Value>, spheres: Vec<Value>) -> Value {
+/// A scene entity in `frame` (a `/tf` frame); `locked`: it moves with that frame.
+fn entity(
+    ns: u64,
+    frame: &str,
+    id: &str,
+    locked: bool,
+    [cubes, spheres, cylinders]: [Vec<Value>; 3],
+) -> Value {
     json!({
-        "timestamp": stamp(ns), "frame_id": "base", "id": id,
-        "lifetime": { "sec": 0, "nsec": 0 }, "frame_locked": false, "metadata": [],
-        "arrows": [], "cubes": cubes, "spheres": spheres, "cylinders": [], "lines": [],
+        "timestamp": stamp(ns), "frame_id": frame, "id": id,
+        "lifetime": { "sec": 0, "nsec": 0 }, "frame_locked": locked, "metadata": [],
+        "arrows": [], "cubes": cubes, "spheres": spheres, "cylinders": cylinders, "lines": [],
         "triangles": [], "texts": [], "models": [],
     })
+}
+
+/// A cylinder of diameter `d` from the origin to `p` (Foxglove's cylinders stand on their z
+/// axis, centred on their pose).
+fn segment(p: &Vector3<f64>, d: f64, rgba: [f64; 4]) -> Option<Value> {
+    let len = p.norm();
+    if len < 1e-6 {
+        return None;
+    }
+    let rot = Rotation3::rotation_between(&Vector3::z(), p)
+        .unwrap_or_else(|| Rotation3::from_axis_angle(&Vector3::x_axis(), core::f64::consts::PI));
+    let mid = p * 0.5;
+    Some(json!({
+        "pose": { "position": vec3(&mid), "orientation": quat(rot.matrix()) },
+        "size": { "x": d, "y": d, "z": len }, "bottom_scale": 1.0, "top_scale": 1.0,
+        "color": { "r": rgba[0], "g": rgba[1], "b": rgba[2], "a": rgba[3] },
+    }))
+}
+
+/// The arm drawn from its kinematics, one entity per link in the link's own frame (locked to
+/// it): a joint housing at the link origin and a cylinder to the next joint (the last link's
+/// to the tool centre point), sized by the link's length.
+fn arm_entities<const N: usize>(ns: u64, model: &Model<N>, names: &[String]) -> Vec<Value> {
+    const ARM: [f64; 4] = [0.85, 0.55, 0.1, 1.0];
+    const JOINT: [f64; 4] = [0.25, 0.25, 0.28, 1.0];
+    (0..N)
+        .map(|i| {
+            let next = if i + 1 < N {
+                model.joint(i + 1).origin.trans
+            } else {
+                model.tool().trans
+            };
+            let d = (0.25 * next.norm()).clamp(0.04, 0.16);
+            let housing = cube(&Transform::IDENTITY, d * 1.2, JOINT);
+            entity(
+                ns,
+                &names[i],
+                &format!("arm/{}", names[i]),
+                true,
+                [
+                    vec![],
+                    vec![housing],
+                    segment(&next, d, ARM).into_iter().collect(),
+                ],
+            )
+        })
+        .collect()
 }
 
 struct Channels {
@@ -146,14 +187,10 @@ pub fn write_mcap_to<W: Write + Seek, const N: usize>(
     let mut wr = JsonMcap::new(w).map_err(io)?;
     let ch = Channels {
         tf: wr
-            .channel(
-                "/tf",
-                "foxglove.FrameTransforms",
-                &frame_transforms_schema(),
-            )
+            .channel("/tf", "foxglove.FrameTransforms", FRAME_TRANSFORMS_SCHEMA)
             .map_err(io)?,
         scene: wr
-            .channel("/scene", "foxglove.SceneUpdate", &scene_update_schema())
+            .channel("/scene", "foxglove.SceneUpdate", SCENE_UPDATE_SCHEMA)
             .map_err(io)?,
         errors: wr
             .channel(
@@ -252,9 +289,13 @@ pub fn write_mcap_to<W: Write + Seek, const N: usize>(
                     "translation": vec3(&x.trans), "rotation": quat(&x.rot),
                 }));
             }
-            for (child, x) in [("tool", &r.tool), ("target", &r.target.pose)] {
+            // One tree: the tool centre point on the last link, the target on the base.
+            for (parent, child, x) in [
+                (names[N - 1].as_str(), TCP_FRAME, model.tool()),
+                (model.base_name(), "target", &r.target.pose),
+            ] {
                 tfs.push(json!({
-                    "timestamp": stamp(ns), "parent_frame_id": model.base_name(), "child_frame_id": child,
+                    "timestamp": stamp(ns), "parent_frame_id": parent, "child_frame_id": child,
                     "translation": vec3(&x.trans), "rotation": quat(&x.rot),
                 }));
             }
@@ -267,26 +308,41 @@ pub fn write_mcap_to<W: Write + Seek, const N: usize>(
                     0.0,
                     0.5 * opts.workpiece_size + 0.01,
                 )));
-            let mut ents = vec![
-                entity(
-                    ns,
-                    "workpiece",
+            let base = model.base_name();
+            let mut ents = arm_entities(ns, model, &names);
+            ents.push(entity(
+                ns,
+                base,
+                "workpiece",
+                false,
+                [
                     vec![cube(&wp, opts.workpiece_size, [0.9, 0.6, 0.1, 0.8])],
                     vec![],
-                ),
-                entity(
-                    ns,
-                    "tool",
                     vec![],
-                    vec![cube(&r.tool, 0.03, [0.1, 0.5, 0.9, 1.0])],
-                ),
-            ];
+                ],
+            ));
+            ents.push(entity(
+                ns,
+                TCP_FRAME,
+                "tool",
+                true,
+                [
+                    vec![],
+                    vec![cube(&Transform::IDENTITY, 0.03, [0.1, 0.5, 0.9, 1.0])],
+                    vec![],
+                ],
+            ));
             if let Some(e) = &r.estimate {
                 ents.push(entity(
                     ns,
+                    base,
                     "estimate",
-                    vec![],
-                    vec![cube(&e.pose, 0.02, [0.9, 0.1, 0.1, 0.9])],
+                    false,
+                    [
+                        vec![],
+                        vec![cube(&e.pose, 0.02, [0.9, 0.1, 0.1, 0.9])],
+                        vec![],
+                    ],
                 ));
             }
             put(

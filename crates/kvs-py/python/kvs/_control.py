@@ -78,6 +78,23 @@ class Controller:
         """
         return self._inner.update(t, q, qd, vision, joint_stamp)
 
+    def tick(
+        self,
+        t: float,
+        q: ArrayLike,
+        qd: ArrayLike,
+        vision: Optional[Observation] = None,
+        joint_stamp: Optional[float] = None,
+    ) -> np.ndarray:
+        """One tick like :meth:`update`, returning only the torque (N·m, shape (N,)): the call for
+        a 1 kHz loop (no dict built per tick). :meth:`output` gives the rest of this tick's
+        output when it is wanted."""
+        return self._inner.tick(t, q, qd, vision, joint_stamp)
+
+    def output(self) -> Dict[str, Any]:
+        """The last tick's output: the dict :meth:`update` returns."""
+        return self._inner.output()
+
     @property
     def mode(self) -> str:
         """``idle``, ``approach``, ``track``, ``hold`` or ``safe_stop``."""
