@@ -19,7 +19,12 @@ use kvs::sim::plot::plot_run;
 use kvs::sim::{Clearance, Metrics, MetricsConfig, Scenario};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let out = kvs::cli_value("--out").unwrap_or_else(|| "out".to_string());
+    let out = kvs::cli::Example::new(
+        "approach_direction",
+        "The paper's Fig. 7: the approach direction shaped by the KVS gains",
+    )
+    .parse()
+    .out;
     let dir = Path::new(&out);
     std::fs::create_dir_all(dir)?;
     let sc = Scenario::m16ib_swinging_from(0.30, Vector3::new(0.06, -0.03, 0.0), 10.0)?;

@@ -20,19 +20,24 @@ use kvs::sim::record::{write_mcap, RecordOptions};
 use kvs::sim::{Metrics, MetricsConfig, Scenario, VisionIkPd};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args = kvs::cli::Example::new(
+        "m16ib_swinging",
+        "The main job (Fig. 6): the 6-DOF arm catches up with and tracks the swinging workpiece",
+    )
+    .seed()
+    .duration()
+    .config()
+    .parse();
     let mut sc = Scenario::m16ib_swinging()?;
-    if let Some(s) = kvs::cli_value("--seed") {
+    if let Some(s) = args.seed {
         // Camera noise seed s, plant (encoder) seed s + 100, as the robustness suite seeds.
-        sc = kvs::sim::paper::with_seed(&sc, s.parse()?);
+        sc = kvs::sim::paper::with_seed(&sc, s);
     }
-    if let Some(d) = kvs::cli_value("--duration") {
-        sc.duration = d.parse()?;
+    if let Some(d) = args.duration {
+        sc.duration = d;
     }
-    let out = kvs::cli_value("--out").unwrap_or_else(|| "out".to_string());
-    let cfg = match kvs::cli_value("--config") {
-        Some(p) => ControllerConfig::from_toml(&std::fs::read_to_string(&p)?)?,
-        None => fig6_config(),
-    };
+    let out = args.out;
+    let cfg: ControllerConfig = args.config.unwrap_or_else(fig6_config);
     let t0 = Instant::now();
     let (log, telemetry) = run_cascade(&sc, &cfg, "VSDC + tailored KVS (9) + DSC + RDC")?;
     let wall = t0.elapsed().as_secs_f64();

@@ -17,7 +17,12 @@ use kvs::sim::plot::{draw_panels, Panel, RGBColor, Series};
 use kvs::sim::Scenario;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let out = kvs::cli_value("--out").unwrap_or_else(|| "out".to_string());
+    let out = kvs::cli::Example::new(
+        "model_simplification",
+        "The paper's Fig. 11: full against simplified-model torques",
+    )
+    .parse()
+    .out;
     let sc = Scenario::m16ib_swinging()?;
     let (log, _) = run_cascade(&sc, &fig6_config(), "tailored KVS (9)")?;
     let traj: Vec<_> = log

@@ -15,7 +15,12 @@ use kvs::sim::plot::plot_run;
 use kvs::sim::{KvsController, Scenario};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let out = kvs::cli_value("--out").unwrap_or_else(|| "out".to_string());
+    let out = kvs::cli::Example::new(
+        "optimal_planar",
+        "The paper's Fig. 10: the constrained-optimal law on the planar arm",
+    )
+    .parse()
+    .out;
     let dir = Path::new(&out);
     std::fs::create_dir_all(dir)?;
     for seed in 1..=3u64 {

@@ -24,7 +24,12 @@ use kvs::sim::plot::plot_run;
 use kvs::sim::{KvsController, Metrics, MetricsConfig, Scenario};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let out = kvs::cli_value("--out").unwrap_or_else(|| "out".to_string());
+    let out = kvs::cli::Example::new(
+        "optimal_saturation",
+        "The paper's Fig. 12: the constrained-optimal law with the Fig. 8 settings",
+    )
+    .parse()
+    .out;
     let dir = Path::new(&out);
     std::fs::create_dir_all(dir)?;
     let base = Scenario::m16ib_swinging()?;

@@ -14,7 +14,12 @@ use kvs::sim::plot::plot_run;
 use kvs::sim::{Metrics, MetricsConfig, Scenario};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let out = kvs::cli_value("--out").unwrap_or_else(|| "out".to_string());
+    let out = kvs::cli::Example::new(
+        "torque_saturation",
+        "The paper's Fig. 8: a blindly set high gain saturates the motors",
+    )
+    .parse()
+    .out;
     let dir = Path::new(&out);
     std::fs::create_dir_all(dir)?;
     let sc = Scenario::m16ib_swinging()?;

@@ -16,39 +16,50 @@ use kvs::core::vsdc::{MotionModel, VsdcConfig};
 use kvs::sim::{compare_estimators, Scenario};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().collect();
-    let arg = kvs::cli_value;
-    let duration: f64 = arg("--duration").map_or(Ok(10.0), |s| s.parse())?;
-    let fit = args.iter().any(|a| a == "--fit");
-    let models: Vec<(&'static str, MotionModel)> = match arg("--model").as_deref() {
-        None => vec![
-            ("oscillator", MotionModel::SWING_OSCILLATOR),
-            (
+    let args = kvs::cli::Example::new(
+        "vsdc_compare",
+        "VSDC against holding the late measurement and a vision-rate Kalman filter",
+    )
+    .duration()
+    .flag("fit", "Fit the measurement noise by EM first")
+    .choice(
+        "model",
+        &["oscillator", "singer", "cv"],
+        "Only this motion model",
+    )
+    .parse();
+    let duration = args.duration.unwrap_or(10.0);
+    let fit = args.matches.get_flag("fit");
+    let models: Vec<(&'static str, MotionModel)> =
+        match args.matches.get_one::<String>("model").map(String::as_str) {
+            None => vec![
+                ("oscillator", MotionModel::SWING_OSCILLATOR),
+                (
+                    "singer",
+                    MotionModel::Singer {
+                        accel_std: 3.0,
+                        tau: 0.3,
+                    },
+                ),
+                (
+                    "constant velocity",
+                    MotionModel::ConstantVelocity { accel_psd: 2.0 },
+                ),
+            ],
+            Some("oscillator") => vec![("oscillator", MotionModel::SWING_OSCILLATOR)],
+            Some("singer") => vec![(
                 "singer",
                 MotionModel::Singer {
                     accel_std: 3.0,
                     tau: 0.3,
                 },
-            ),
-            (
+            )],
+            Some("cv") => vec![(
                 "constant velocity",
                 MotionModel::ConstantVelocity { accel_psd: 2.0 },
-            ),
-        ],
-        Some("oscillator") => vec![("oscillator", MotionModel::SWING_OSCILLATOR)],
-        Some("singer") => vec![(
-            "singer",
-            MotionModel::Singer {
-                accel_std: 3.0,
-                tau: 0.3,
-            },
-        )],
-        Some("cv") => vec![(
-            "constant velocity",
-            MotionModel::ConstantVelocity { accel_psd: 2.0 },
-        )],
-        Some(m) => return Err(format!("unknown --model {m}").into()),
-    };
+            )],
+            Some(m) => return Err(format!("unknown --model {m}").into()),
+        };
     let mut paper = Scenario::m16ib_swinging()?;
     paper.duration = duration;
     let mut rigid = paper.clone();

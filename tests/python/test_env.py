@@ -58,21 +58,31 @@ def test_a_seeded_case_judged_in_the_env_equals_the_suites_own_run():
 
 def test_the_same_seed_gives_the_same_episode_and_another_seed_another():
     env = kvs.sim.Env(duration=0.5)
-    zero = np.zeros(6)
-    a = run_episode(env, lambda o: zero, seed=3)[0]
-    b = run_episode(env, lambda o: zero, seed=3)[0]
-    c = run_episode(env, lambda o: zero, seed=4)[0]
-    assert a == b and a != c
+    g = kvs.Model.m16ib()
+
+    def seen(seed):
+        obs, _ = env.reset(seed=seed)
+        out, done = [], False
+        while not done:
+            obs, _, term, trunc, _ = env.step(g.gravity(obs["q"]))
+            if obs["vision_new"]:
+                out.append(obs["vision_position"].copy())
+            done = term or trunc
+        return np.array(out)
+
+    a, b, c = seen(3), seen(3), seen(4)
+    assert len(a) > 10
+    np.testing.assert_array_equal(a, b)
+    assert np.max(np.abs(a - c)) > 1e-5  # other camera noise
 
 
 def test_camera_measurements_arrive_late_at_the_camera_rate():
     env = kvs.sim.Env(duration=1.0, estimate=True)
+    policy = kvs.sim.KvsPolicy(env)  # tracking keeps the swinging target in view
     obs, _ = env.reset(seed=1)
     arrivals, done = [], False
-    g = kvs.Model.m16ib()
     while not done:
-        tau = g.gravity(obs["q"])
-        obs, _, term, trunc, _ = env.step(tau)
+        obs, _, term, trunc, _ = env.step(policy(obs))
         if obs["vision_new"]:
             arrivals.append((obs["t"][0], obs["vision_capture_time"][0]))
         done = term or trunc
@@ -83,7 +93,11 @@ def test_camera_measurements_arrive_late_at_the_camera_rate():
 
 
 def test_reference_actions_go_through_dsc_and_rdc():
-    env = kvs.sim.Env(action="position", hold=10, duration=1.0, options={"plant": {"ideal": True}})
+    # RDC's friction compensation f_c·sign(q̇) makes a set point held at rest hunt: off for
+    # set-point control (the Env's docstring says so).
+    cfg = kvs.ControllerConfig.fig6()
+    cfg.rdc.friction = False
+    env = kvs.sim.Env(action="position", hold=10, duration=1.0, config=cfg, options={"plant": {"ideal": True}})
     obs, _ = env.reset(seed=1)
     goal = obs["q"] + np.array([0.05, -0.05, 0.05, 0.0, 0.0, 0.0])
     done = False

@@ -74,3 +74,16 @@ def test_fig12_and_gain_sweep(tmp_path):
     text = run("gain_tuning.py", tmp_path, "--gains", "4,25", "--duration", "4")
     assert len(re.findall(r"^\s+\d+\.\d\s", text, re.M)) == 2
     assert (tmp_path / "py_gain_tuning.png").exists()
+
+
+def test_the_readmes_python_snippet_runs_verbatim(tmp_path):
+    """The README's Python block, run as written (in a fresh folder: `out/` does not exist)."""
+    text = (ROOT / "README.md").read_text()
+    section = text[text.index("## Python\n"):]
+    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path,
+                         timeout=600, env=dict(os.environ, MPLBACKEND="Agg"))
+    assert out.returncode == 0, out.stderr
+    assert (tmp_path / "out" / "run.mcap").stat().st_size > 10_000
+    assert "approach" in out.stdout
+    assert re.search(r"nominal\s+tailored\s+2/2", out.stdout), out.stdout

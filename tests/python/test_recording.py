@@ -1,5 +1,7 @@
 """The simulator's MCAP log and plots, read back by independent tools: the `mcap` Python reader
-(Foxglove's own), `jsonschema` for every message against the schema stored in the file."""
+(Foxglove's own), `jsonschema` for every message against the schema stored in the file, and the
+Foxglove channels against Foxglove's published schemas (vendored from foxglove/foxglove-sdk);
+one tf tree, and every scene entity in a frame of it."""
 
 import json
 import os
@@ -13,6 +15,7 @@ mcap_reader = pytest.importorskip("mcap.reader")
 jsonschema = pytest.importorskip("jsonschema")
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
+OFFICIAL = ROOT / "crates" / "kvs-sim" / "schemas" / "foxglove"
 DURATION = 1.0
 
 
@@ -53,6 +56,12 @@ def test_mcap_channels_schemas_and_messages(run_dir):
     counts = {}
     last_time = {}
     validators = {}
+    official = {
+        "/tf": jsonschema.Draft7Validator(json.loads((OFFICIAL / "FrameTransforms.json").read_text())),
+        "/scene": jsonschema.Draft7Validator(json.loads((OFFICIAL / "SceneUpdate.json").read_text())),
+    }
+    parents = {}
+    scene_frames = set()
     for schema, channel, message in msgs:
         counts[channel.topic] = counts.get(channel.topic, 0) + 1
         assert message.log_time >= last_time.get(channel.topic, 0), "log times must not go back"
@@ -63,14 +72,34 @@ def test_mcap_channels_schemas_and_messages(run_dir):
         )
         errors = list(v.iter_errors(body))
         assert not errors, (channel.topic, errors[0].message)
+        if channel.topic in official:
+            errors = list(official[channel.topic].iter_errors(body))
+            assert not errors, (channel.topic, "official schema", errors[0].message)
+        if channel.topic == "/scene":
+            scene_frames |= {e["frame_id"] for e in body["entities"]}
+            ids = {e["id"] for e in body["entities"]}
+            assert {"workpiece", "tool", "arm/link_1", "arm/link_6"} <= ids
         if channel.topic == "/tf":
             frames = {t["child_frame_id"] for t in body["transforms"]}
-            assert {"link_1", "link_6", "tool", "target"} <= frames
+            assert {"link_1", "link_6", "tcp", "target"} <= frames
+            for t in body["transforms"]:
+                assert parents.setdefault(t["child_frame_id"], t["parent_frame_id"]) == t["parent_frame_id"]
             for t in body["transforms"]:
                 q = t["rotation"]
                 assert abs(q["x"] ** 2 + q["y"] ** 2 + q["z"] ** 2 + q["w"] ** 2 - 1) < 1e-9
         if channel.topic == "/kvs/vision":
             assert 0.033 - 1e-9 <= body["latency"] <= 0.034 + 1e-9
+    # One tree: every frame reaches the single root, and the scene's frames are in it.
+    roots = set()
+    for f in parents:
+        seen = set()
+        while f in parents:
+            assert f not in seen, "tf has a cycle"
+            seen.add(f)
+            f = parents[f]
+        roots.add(f)
+    assert roots == {"base_link"}
+    assert scene_frames <= set(parents) | roots, scene_frames - set(parents) - roots
     assert counts["/kvs/errors"] == ticks
     assert counts["/kvs/joints"] == ticks
     assert counts["/tf"] == counts["/scene"] == (ticks - 1) // 10 + 1
@@ -87,3 +116,20 @@ def test_plots_are_pngs(run_dir):
         data = p.read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n"
         assert len(data) > 20_000, f"{p} looks empty"
+
+
+def test_the_main_job_and_kvs_sim_run_report_the_same_measures(tmp_path):
+    """The same run, the same window: the main job's "from 2 s after engagement" line and
+    `kvs.sim.run(...).engagement`."""
+    kvs = pytest.importorskip("kvs")
+    exe = pathlib.Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target")) / "debug" / "examples" / "m16ib_swinging"
+    if not exe.exists():
+        subprocess.run(["cargo", "build", "--quiet", "--example", "m16ib_swinging"], cwd=ROOT, check=True)
+    res = subprocess.run([str(exe), "--duration", "4", "--out", str(tmp_path)], cwd=ROOT, check=True,
+                         capture_output=True, text=True)
+    m = re.search(r"RMS position ([0-9.]+) mm, max ([0-9.]+) mm", res.stdout)
+    t5 = float(re.search(r"below 5 mm ([0-9.]+) s later", res.stdout).group(1))
+    e = kvs.sim.run("m16ib_swinging", "fig6", duration=4.0).engagement
+    assert float(m.group(1)) == pytest.approx(e["rms_position"] * 1e3, abs=0.006)
+    assert float(m.group(2)) == pytest.approx(e["max_position"] * 1e3, abs=0.006)
+    assert t5 == pytest.approx(e["time_to_5mm"], abs=6e-4)

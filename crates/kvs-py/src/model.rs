@@ -1,5 +1,8 @@
 //! `kvs.Model`: kinematics, dynamics and the spherical-wrist solution on numpy arrays.
 
+use std::any::Any;
+use std::cell::RefCell;
+
 use kvs_core::dynamics;
 use kvs_core::kinematics;
 use kvs_core::nalgebra::{Matrix3, SVector};
@@ -80,6 +83,32 @@ fn single_states<const N: usize, const A: usize>(
         *o = crate::arrays::float64_vector::<N>(obj).filter(|v| v.iter().all(|x| x.is_finite()))?;
     }
     Some(out)
+}
+
+thread_local! {
+    /// One workspace per joint count for this thread's single-state calls: zeroing a fresh
+    /// `Data` costs about as much as the rest of the binding's call overhead.
+    static SCRATCH: RefCell<Vec<Box<dyn Any>>> = const { RefCell::new(Vec::new()) };
+}
+
+/// Runs `f` with this thread's `Data<N>` (a fresh one if it is in use).
+fn with_scratch<const N: usize, R>(f: impl FnOnce(&mut Data<N>) -> R) -> R {
+    SCRATCH.with(|s| match s.try_borrow_mut() {
+        Ok(mut all) => {
+            let i = match all.iter().position(|b| b.is::<Data<N>>()) {
+                Some(i) => i,
+                None => {
+                    all.push(Box::new(Data::<N>::new_empty()));
+                    all.len() - 1
+                }
+            };
+            match all[i].downcast_mut::<Data<N>>() {
+                Some(d) => f(d),
+                None => f(&mut Data::new_empty()),
+            }
+        }
+        Err(_) => f(&mut Data::new_empty()),
+    })
 }
 
 /// A joint vector out as a new 1-D numpy array (numpy owns the memory: no base object).
@@ -436,12 +465,13 @@ impl PyModel {
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         kvs_core::with_dof!(&self.inner, m => {
             if let Some([q, qd, qdd]) = single_states([q, qd, qdd]) {
-                let mut d = Data::new(m);
-                let tau = if friction {
-                    *dynamics::rnea(m, &mut d, &q, &qd, &qdd)
-                } else {
-                    *dynamics::rnea_rigid(m, &mut d, &q, &qd, &qdd)
-                };
+                let tau = with_scratch(|d| {
+                    if friction {
+                        *dynamics::rnea(m, d, &q, &qd, &qdd)
+                    } else {
+                        *dynamics::rnea_rigid(m, d, &q, &qd, &qdd)
+                    }
+                });
                 return Ok(vector_out(py, &tau));
             }
             let n = m.links().len();
@@ -467,9 +497,8 @@ impl PyModel {
         kvs_core::with_dof!(&self.inner, m => {
             let n = m.links().len();
             if let Some([q]) = single_states::<_, 1>([q]) {
-                let mut d = Data::new(m);
-                let mass = dynamics::crba(m, &mut d, &q);
-                return Ok(crate::arrays::matrix_out(py, n, n, |o| write_mat_rows(mass, o)));
+                let mass = with_scratch(|d| *dynamics::crba(m, d, &q));
+                return Ok(crate::arrays::matrix_out(py, n, n, |o| write_mat_rows(&mass, o)));
             }
             let (b, [qs]) = collect([(q, "q")])?;
             let out = map_states(py, m, [qs], n * n, |m, d, [q], o| {
@@ -487,8 +516,8 @@ impl PyModel {
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         kvs_core::with_dof!(&self.inner, m => {
             if let Some([q]) = single_states([q]) {
-                let mut d = Data::new(m);
-                return Ok(vector_out(py, &*dynamics::gravity(m, &mut d, &q)));
+                let g = with_scratch(|d| *dynamics::gravity(m, d, &q));
+                return Ok(vector_out(py, &g));
             }
             let n = m.links().len();
             let (b, [qs]) = collect([(q, "q")])?;
@@ -544,8 +573,8 @@ impl PyModel {
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         kvs_core::with_dof!(&self.inner, m => {
             if let Some([q, qd, tau]) = single_states([q, qd, tau]) {
-                let mut d = Data::new(m);
-                return Ok(vector_out(py, &*dynamics::aba(m, &mut d, &q, &qd, &tau)));
+                let a = with_scratch(|d| *dynamics::aba(m, d, &q, &qd, &tau));
+                return Ok(vector_out(py, &a));
             }
             let n = m.links().len();
             let (b, args) = collect([(q, "q"), (qd, "qd"), (tau, "tau")])?;

@@ -152,6 +152,18 @@ pub(crate) fn finish<'py, const N: usize>(
     d.set_item("torque_limits", log.torque_limits.to_vec())?;
     d.set_item("velocity_limits", log.velocity_limits.to_vec())?;
     d.set_item("outcome", format!("{:?}", log.outcome))?;
+    // The main job's measures (`m16ib_swinging` prints them): engagement, time to 5 mm after
+    // it, and the steady state from 2 s after it.
+    let e = kvs_sim::paper::engagement_stats(&log, 5e-3, 2.0);
+    let eng = PyDict::new(py);
+    eng.set_item("engaged_at", e.engaged_at)?;
+    eng.set_item("time_to_5mm", e.time_to_threshold)?;
+    eng.set_item("steady_from", e.engaged_at + e.settle)?;
+    eng.set_item("rms_position", e.rms_position)?;
+    eng.set_item("max_position", e.max_position)?;
+    eng.set_item("rms_orientation", e.rms_orientation)?;
+    eng.set_item("fraction_within_5mm", e.fraction_within)?;
+    d.set_item("engagement", eng)?;
     d.set_item("log", log_dict(py, &log, &tel)?)?;
     d.set_item("metrics", metrics_dict(py, &metrics)?)?;
     Ok(d)

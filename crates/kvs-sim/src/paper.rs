@@ -250,7 +250,11 @@ pub struct EngagementStats {
 }
 
 /// [`EngagementStats`] with the steady-state window starting `settle` s after engagement.
-pub fn engagement_stats(log: &RunLog<6>, threshold: f64, settle: f64) -> EngagementStats {
+pub fn engagement_stats<const N: usize>(
+    log: &RunLog<N>,
+    threshold: f64,
+    settle: f64,
+) -> EngagementStats {
     let r = &log.records;
     let engaged_at = r
         .iter()

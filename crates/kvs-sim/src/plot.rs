@@ -123,16 +123,18 @@ pub fn draw_panels(
         for s in &panel.series {
             let style = ShapeStyle::from(&s.color).stroke_width(if s.dashed { 1 } else { 2 });
             let pts = s.points.iter().copied().filter(|p| p.1.is_finite());
-            if s.dashed {
+            let drawn = if s.dashed {
                 chart
                     .draw_series(DashedLineSeries::new(pts, 6, 4, style))
                     .map_err(|e| err(&e))?
-                    .label(s.label.as_str())
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], style));
             } else {
                 chart
                     .draw_series(LineSeries::new(pts, style))
                     .map_err(|e| err(&e))?
+            };
+            // An unlabelled series (the lower limit line) has no legend entry.
+            if !s.label.is_empty() {
+                drawn
                     .label(s.label.as_str())
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], style));
             }
@@ -214,6 +216,19 @@ pub fn plot_run<const N: usize>(
     if est_err.iter().any(|p| p.1.is_finite()) {
         pos.push(series("estimate error (mm)", COLORS[4], est_err, false));
     }
+    // The millimetre steady state, which the approach's scale hides: |e| from the first time
+    // it falls below 5 mm, on its own axis.
+    let near = r.iter().position(|x| x.pos_error.norm() < 5e-3);
+    let zoom: Vec<(f64, f64)> = match near {
+        Some(k0) => pts(&|k| {
+            if k >= k0 {
+                r[k].pos_error.norm() * 1e3
+            } else {
+                f64::NAN
+            }
+        }),
+        None => Vec::new(),
+    };
     draw_panels(
         &p,
         &title,
@@ -223,6 +238,12 @@ pub fn plot_run<const N: usize>(
                 x_label: "t (s)".into(),
                 y_label: "mm".into(),
                 series: pos,
+            },
+            Panel {
+                title: "|e| from the first time below 5 mm (zoom)".into(),
+                x_label: "t (s)".into(),
+                y_label: "mm".into(),
+                series: vec![series("|e| (mm)", COLORS[0], zoom, false)],
             },
             Panel {
                 title: "Orientation error".into(),
@@ -246,18 +267,18 @@ pub fn plot_run<const N: usize>(
             let gear = log.model.joint(i).drive.gear_ratio;
             let lim = log.torque_limits[i] / gear;
             Panel {
-                title: format!("J{} motor torque", i + 1),
+                title: format!("J{} motor torque: requested and applied", i + 1),
                 x_label: "t (s)".into(),
                 y_label: "N·m (motor)".into(),
                 series: vec![
                     series(
-                        "command",
+                        "requested (command)",
                         COLORS[0],
                         pts(&|k| r[k].tau_cmd[i] / gear),
                         false,
                     ),
                     series(
-                        "applied",
+                        "applied (saturated, delayed)",
                         COLORS[1],
                         pts(&|k| r[k].tau_applied[i] / gear),
                         false,
@@ -276,8 +297,9 @@ pub fn plot_run<const N: usize>(
         .map(|i| {
             let lim = log.velocity_limits[i];
             let mut s = vec![
-                series("q̇", COLORS[0], pts(&|k| r[k].qd[i]), false),
-                series("q̇ ref", COLORS[2], pts(&|k| r[k].qd_ref[i]), false),
+                // ASCII names: the plot font has no combining dot for q̇.
+                series("dq/dt", COLORS[0], pts(&|k| r[k].qd[i]), false),
+                series("dq/dt reference", COLORS[2], pts(&|k| r[k].qd_ref[i]), false),
             ];
             if lim.is_finite() {
                 s.push(series("limit", COLORS[3], flat(lim), true));

@@ -69,7 +69,14 @@ fn settings_change_the_preset_and_name_bad_keys() {
     let cfg = kvs_sim::suite::with_settings(&base, &["modes.handover=0.5".to_string()]).unwrap();
     assert_eq!(cfg.modes.handover, 0.5);
     let err = kvs_sim::suite::with_settings(&base, &["modes.nope=1".to_string()]).unwrap_err();
-    assert!(err.contains("nope"), "{err}");
+    // The error names the setting, not the configuration's internal TOML.
+    assert!(
+        err.contains("setting `modes.nope=1`") && err.contains("nope"),
+        "{err}"
+    );
+    assert!(!err.contains("line") && !err.contains('['), "{err}");
+    let err = kvs_sim::suite::with_settings(&base, &["rdc.law.kp=-1".to_string()]).unwrap_err();
+    assert!(err.contains("setting `rdc.law.kp=-1`"), "{err}");
     let err = kvs_sim::suite::with_settings(&base, &["modes.handover".to_string()]).unwrap_err();
     assert!(err.contains("key=value"), "{err}");
 }

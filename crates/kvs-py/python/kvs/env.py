@@ -17,7 +17,10 @@ estimate=False, duration=None, options=None, record=None)``
 - ``action``: ``"torque"`` (link-side joint torque, N·m, saturated by the plant's motors),
   ``"velocity"`` (a joint velocity reference, rad/s) or ``"position"`` (a joint position set
   point, rad), the references turned into torque by kvs's DSC and RDC (``config.dsc``,
-  ``config.rdc``: computed torque with the controller's model).
+  ``config.rdc``: computed torque with the controller's model). For set points held at rest
+  turn ``config.rdc.friction`` off: its ``f_c·sign(q̇)`` compensation flips with every sign
+  change of the velocity at rest and the joints hunt around the set point (measured ±2e-2 rad
+  on the wrist); the PID's integral then takes the friction.
 - ``hold``: ticks (1 ms each) one action is held for; a step returns after them.
 - ``estimate``: add kvs's VSDC estimate of the target to the observation (the VSDC of
   ``config``, on the measured joints and the camera measurements).

@@ -44,6 +44,10 @@ class Result:
     velocity_limits: np.ndarray
     log: Dict[str, Any] = field(repr=False)
     metrics: Dict[str, Any] = field(repr=False)
+    #: The main job's measures, the same window as ``m16ib_swinging`` prints: ``engaged_at``,
+    #: ``time_to_5mm`` (after engagement), ``rms_position``, ``max_position`` (m),
+    #: ``rms_orientation`` (rad) from 2 s after engagement, ``fraction_within_5mm``.
+    engagement: Dict[str, Any] = field(repr=False, default_factory=dict)
 
     @property
     def t(self) -> np.ndarray:
@@ -80,6 +84,7 @@ class Result:
             velocity_limits=np.asarray(d["velocity_limits"]),
             log=d["log"],
             metrics=d["metrics"],
+            engagement=d.get("engagement", {}),
         )
 
     def to_pandas(self):

@@ -15,7 +15,8 @@ hold (1). Every run, yours and kvs's, is judged by the same criteria (``kvs-sim 
 ``backend="threads"`` (default) runs on a thread pool of ``workers`` threads (the cores);
 ``backend="ray"`` submits one Ray task per run, to the cluster at ``ray_address`` (``"auto"``:
 the cluster this machine belongs to; ``None``: an existing ``ray.init`` or a local one).
-Your ``make_policy`` must then be importable or picklable by Ray (a module-level function is).
+Your ``make_policy`` is sent to the workers by value with its module (cloudpickle), so it needs
+no installation there; what it imports (numpy, kvs) must be installed on the cluster.
 """
 
 from __future__ import annotations
@@ -203,6 +204,17 @@ def _ray(jobs: List[Dict[str, Any]], address: Optional[str], bar) -> List[Dict[s
         raise ImportError("backend='ray' needs Ray: pip install 'ray[default]'") from e
     if not ray.is_initialized():
         ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
+    # The users' policy factories travel by value (their modules need not be importable on
+    # the workers: a test file, a notebook, a script).
+    import sys
+
+    for j in jobs:
+        mod = getattr(j.get("make_policy"), "__module__", None)
+        if mod and mod in sys.modules and not mod.startswith("kvs") and mod != "__main__":
+            try:
+                ray.cloudpickle.register_pickle_by_value(sys.modules[mod])
+            except (ValueError, AttributeError):  # a built-in or already registered module
+                pass
     task = ray.remote(num_cpus=1)(run_job)
     refs = [task.remote(j) for j in jobs]
     index = {r: i for i, r in enumerate(refs)}

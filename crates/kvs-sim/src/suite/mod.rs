@@ -291,6 +291,11 @@ pub fn with_settings(
                 .ok_or_else(|| format!("setting `{s}`: `{p}` is not a table"))?;
         }
         t.insert(last.to_string(), value);
+        // Checked one setting at a time, so the error names the setting (and not the
+        // configuration's internal TOML).
+        let cfg: ControllerConfig = toml::from_str(&table.to_string())
+            .map_err(|e| format!("setting `{s}`: {}", e.message().trim()))?;
+        cfg.validate().map_err(|e| format!("setting `{s}`: {e}"))?;
     }
     ControllerConfig::from_toml(&table.to_string()).map_err(|e| format!("settings: {e}"))
 }
