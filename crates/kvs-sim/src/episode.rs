@@ -13,7 +13,7 @@ use kvs_core::rdc::{Clipping, Rdc};
 use kvs_core::{ControllerConfig, Data, Model, Transform};
 
 use crate::camera::{CameraSensor, CaptureOutcome, VisionMeasurement};
-use crate::controller::ControlOutput;
+use crate::controller::{ControlInput, ControlOutput, Controller};
 use crate::plant::{JointMeasurement, Plant};
 use crate::scenario::{RunLog, RunOutcome, Scenario, TickRecord};
 use crate::target::{Target, TargetState};
@@ -247,6 +247,29 @@ impl<const N: usize> Episode<N> {
             camera: *self.camera.stats(),
             outcome: self.outcome,
         }
+    }
+}
+
+impl<const N: usize> Scenario<N> {
+    /// Runs the scenario with `controller` from the initial state. The scenario itself is not
+    /// changed (targets and sensors are cloned), so one scenario can be run many times.
+    pub fn run(&self, controller: &mut dyn Controller<N>) -> Result<RunLog<N>, SimError> {
+        let mut episode = Episode::new(self)?;
+        let mut out = ControlOutput::<N>::default();
+        while let Some(tick) = episode.tick() {
+            if tick.k == 0 {
+                controller.reset(tick.t, &tick.joints);
+            }
+            let input = ControlInput {
+                t: tick.t,
+                dt: tick.dt,
+                joints: &tick.joints,
+                vision: tick.vision.as_ref(),
+            };
+            controller.update(&input, &mut out);
+            episode.apply(&out)?;
+        }
+        Ok(episode.into_log(controller.name()))
     }
 }
 

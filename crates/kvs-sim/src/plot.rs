@@ -299,7 +299,12 @@ pub fn plot_run<const N: usize>(
             let mut s = vec![
                 // ASCII names: the plot font has no combining dot for q̇.
                 series("dq/dt", COLORS[0], pts(&|k| r[k].qd[i]), false),
-                series("dq/dt reference", COLORS[2], pts(&|k| r[k].qd_ref[i]), false),
+                series(
+                    "dq/dt reference",
+                    COLORS[2],
+                    pts(&|k| r[k].qd_ref[i]),
+                    false,
+                ),
             ];
             if lim.is_finite() {
                 s.push(series("limit", COLORS[3], flat(lim), true));

@@ -1,5 +1,6 @@
 //! Scenarios: robot + plant options + target + camera + duration, run against any
-//! [`Controller`], returning per-tick logs. No files, no Python, no threads.
+//! [`Controller`](crate::Controller) (`Scenario::run`, in [`crate::episode`]), returning per-tick
+//! logs. No files, no Python, no threads.
 
 use kvs_core::nalgebra::{Rotation3, SVector, Vector3};
 use kvs_core::presets;
@@ -8,7 +9,7 @@ use kvs_core::wrist::ArmWrist;
 use kvs_core::{Model, Transform};
 
 use crate::camera::{CameraConfig, CameraStats, CaptureOutcome, Features};
-use crate::controller::{ControlInput, ControlOutput, Controller, TargetEstimate};
+use crate::controller::TargetEstimate;
 use crate::plant::PlantConfig;
 use crate::target::{PendulumConfig, Target, TargetState};
 use crate::SimError;
@@ -313,26 +314,5 @@ impl<const N: usize> Scenario<N> {
     /// Number of ticks a run logs (`duration / dt + 1`, t = 0 included).
     pub fn ticks(&self) -> usize {
         (self.duration / self.dt).round() as usize + 1
-    }
-
-    /// Runs the scenario with `controller` from the initial state. The scenario itself is not
-    /// changed (targets and sensors are cloned), so one scenario can be run many times.
-    pub fn run(&self, controller: &mut dyn Controller<N>) -> Result<RunLog<N>, SimError> {
-        let mut episode = crate::episode::Episode::new(self)?;
-        let mut out = ControlOutput::<N>::default();
-        while let Some(tick) = episode.tick() {
-            if tick.k == 0 {
-                controller.reset(tick.t, &tick.joints);
-            }
-            let input = ControlInput {
-                t: tick.t,
-                dt: tick.dt,
-                joints: &tick.joints,
-                vision: tick.vision.as_ref(),
-            };
-            controller.update(&input, &mut out);
-            episode.apply(&out)?;
-        }
-        Ok(episode.into_log(controller.name()))
     }
 }

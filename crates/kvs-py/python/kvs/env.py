@@ -203,13 +203,14 @@ class KvsPolicy:
             raise ValueError("env: the built-in cascade acts every tick on torque (action='torque', hold=1)")
         self.config = _config(config, ControllerConfig, "config")
         self._env = env
+        self._name = name
         self._inner = env._ep.builtin(self.config.to_json(), name)
         env._annotate = self._inner
 
     def reset(self) -> None:
-        """Rebuilds the cascade for the environment's current episode (call after
-        ``env.reset``)."""
-        self._inner = self._env._ep.builtin(self.config.to_json(), "kvs")
+        """Starts the cascade afresh. Not needed between episodes: the cascade resets itself
+        when the observation's time goes back (a new episode)."""
+        self._inner = self._env._ep.builtin(self.config.to_json(), self._name)
         self._env._annotate = self._inner
 
     @property
