@@ -208,3 +208,28 @@ def test_the_same_sweep_runs_on_ray():
         ray.shutdown()
     cols = ["case", "law", "seed", "ok", "time_to_5mm_s", "steady_rms_mm"]
     assert local[cols].fillna(-1).equals(remote[cols].fillna(-1))
+
+
+def test_errors_name_the_key_and_never_show_internal_json(tmp_path):
+    cfg = kvs.ControllerConfig.fig6()
+    with pytest.raises(kvs.ConfigError, match=r"gains\.position\[1\]: not finite"):
+        cfg.gains.position = [0.3, float("nan"), 0.3]
+    with pytest.raises(kvs.ConfigError) as e:
+        kvs.ControllerConfig.from_dict({"gains": {"position": "fast"}})
+    assert "gains.position" in str(e.value) and "line 1" not in str(e.value) and "column" not in str(e.value)
+    # numpy scalars are numbers
+    cfg.gains.position = [np.float64(0.3), np.int64(1), 0.3]
+    with pytest.raises(ValueError, match="unknown option group"):
+        kvs.sim.run(options={"foo": {}}, duration=0.1)
+    bad_dt = kvs.ControllerConfig.fig6()
+    bad_dt.dt = 0.002
+    with pytest.raises(ValueError, match="config.dt"):
+        kvs.sim.run("m16ib_swinging", bad_dt, duration=0.1)
+    with pytest.raises(ValueError, match="config.dt"):
+        kvs.sim.Env(config=bad_dt)
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(kvs.SimError, match=str(blocker)):
+        kvs.sim.run(duration=0.1, mcap=blocker / "run.mcap")
+    r = kvs.sim.run(duration=0.1, mcap=tmp_path / "a" / "b" / "run.mcap")
+    assert (tmp_path / "a" / "b" / "run.mcap").exists() and r.outcome == "Completed"

@@ -28,8 +28,24 @@ fn to_json<T: Serialize>(v: &T) -> PyResult<String> {
     serde_json::to_string(v).map_err(|e| kvs_err(Kind::Config, e.to_string()))
 }
 
+/// Parses `json`; the error names the key (`gains.position[1]: invalid type ...`), without the
+/// JSON text's line and column (the text is internal: the caller gave a dict).
 fn from_json<T: DeserializeOwned>(kind: &str, json: &str) -> PyResult<T> {
-    serde_json::from_str(json).map_err(|e| kvs_err(Kind::Config, format!("{kind} config: {e}")))
+    let mut de = serde_json::Deserializer::from_str(json);
+    serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner();
+        let mut msg = inner.to_string();
+        if let Some(i) = msg.find(" at line ") {
+            msg.truncate(i);
+        }
+        let msg = if path == "." || path.is_empty() {
+            format!("{kind} config: {msg}")
+        } else {
+            format!("{kind} config: {path}: {msg}")
+        };
+        kvs_err(Kind::Config, msg)
+    })
 }
 
 fn checked<T, E: core::fmt::Display>(

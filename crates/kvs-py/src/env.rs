@@ -341,6 +341,7 @@ impl PyEpisode {
         let inner = match scenario {
             "m16ib_swinging" => {
                 let sc = scenario6(case, seed, &options, duration)?;
+                crate::sim::check_dt(cfg.dt, sc.dt)?;
                 Inner::D6(Box::new(Core::new(&sc, action, &cfg, estimate)?))
             }
             "planar2_conveyor" | "planar2_hand" => {
@@ -350,6 +351,7 @@ impl PyEpisode {
                     ));
                 }
                 let sc = scenario2(scenario, seed, &options, duration)?;
+                crate::sim::check_dt(cfg.dt, sc.dt)?;
                 Inner::D2(Box::new(Core::new(&sc, action, &cfg, estimate)?))
             }
             _ => {

@@ -310,6 +310,17 @@ pub(crate) fn metrics<const N: usize>(
     Metrics::compute(log, &mc)
 }
 
+/// A controller period that is not the scenario's is the caller's error (the controller would
+/// integrate its references with the wrong step).
+pub(crate) fn check_dt(cfg_dt: f64, scenario_dt: f64) -> PyResult<()> {
+    if (cfg_dt - scenario_dt).abs() > 1e-12 {
+        return Err(value_err(format!(
+            "config.dt: {cfg_dt} s is not the scenario's control period {scenario_dt} s"
+        )));
+    }
+    Ok(())
+}
+
 /// One run of the robustness suite (`kvs.sweep`'s built-in laws): its record as JSON text.
 #[pyfunction]
 #[pyo3(signature = (case, law, seed, settings, duration=None))]
@@ -416,13 +427,16 @@ pub(crate) fn run_scenario<'py>(
         options,
     };
     // Options errors are the caller's: ValueError, before anything runs.
-    if job.scenario == "m16ib_swinging" {
+    let dt = if job.scenario == "m16ib_swinging" {
         let mut probe = Scenario::m16ib_swinging().map_err(sim_err)?;
         apply_options(&mut probe, &job.options).map_err(value_err)?;
+        probe.dt
     } else {
         let mut probe = planar(&job.scenario).map_err(sim_err)?;
         apply_options(&mut probe, &job.options).map_err(value_err)?;
-    }
+        probe.dt
+    };
+    check_dt(job.cfg.dt, dt)?;
     if job.scenario == "m16ib_swinging" {
         let (log, tel, m) = py.detach(|| run6(&job)).map_err(sim_err)?;
         finish(py, log, tel, m)

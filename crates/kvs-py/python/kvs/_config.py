@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 import json
+import math
 from typing import Any, Dict, Iterator, List
 
 from . import _kvs
@@ -94,6 +95,42 @@ class _Group:
         return f"{'.'.join(self._path)}={self._node()!r}"
 
 
+def _first_bad(x: Any, path: List[str]):
+    """The first value a configuration cannot hold (NaN, infinity, a non-number), by its dotted
+    key: ``("gains.position[1]", "not finite (nan)")``, or None."""
+    where = ".".join(path).replace(".[", "[") or "(root)"
+    if isinstance(x, dict):
+        for k, v in x.items():
+            if not isinstance(k, str):
+                return (where, f"key {k!r} is not a string")
+            r = _first_bad(v, path + [k])
+            if r is not None:
+                return r
+        return None
+    if isinstance(x, (list, tuple)):
+        for i, v in enumerate(x):
+            r = _first_bad(v, path + [f"[{i}]"])
+            if r is not None:
+                return r
+        return None
+    if isinstance(x, bool) or x is None or isinstance(x, str):
+        return None
+    if isinstance(x, (int, float)):
+        return None if math.isfinite(x) else (where, f"not finite ({x})")
+    try:
+        f = float(x)  # numpy scalars
+    except (TypeError, ValueError):
+        return (where, f"expected a number, a bool, a string or a list, got {type(x).__name__}")
+    return None if math.isfinite(f) else (where, f"not finite ({f})")
+
+
+def _builtin(x: Any):
+    """numpy scalars and arrays as the plain numbers and lists JSON holds."""
+    if hasattr(x, "tolist"):
+        return x.tolist()
+    raise TypeError(f"{type(x).__name__} is not a configuration value")
+
+
 class _Config:
     _kind = ""
     __slots__ = ("_data",)
@@ -104,10 +141,11 @@ class _Config:
         object.__setattr__(self, "_data", self._normalized(data))
 
     def _normalized(self, data: Dict[str, Any]) -> Dict[str, Any]:
-        try:
-            text = json.dumps(data, allow_nan=False)
-        except (TypeError, ValueError) as e:
-            raise ConfigError(f"{self._kind} config: {e}") from None
+        bad = _first_bad(data, [])
+        if bad is not None:
+            where, why = bad
+            raise ConfigError(f"{self._kind} config: {where}: {why}")
+        text = json.dumps(data, allow_nan=False, default=_builtin)
         return json.loads(_kvs.config_normalize(self._kind, text))
 
     def _apply(self, changes: Dict[str, Any]) -> None:
