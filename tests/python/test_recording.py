@@ -9,6 +9,7 @@ import pathlib
 import re
 import subprocess
 
+import numpy as np
 import pytest
 
 mcap_reader = pytest.importorskip("mcap.reader")
@@ -133,3 +134,58 @@ def test_the_main_job_and_kvs_sim_run_report_the_same_measures(tmp_path):
     assert float(m.group(1)) == pytest.approx(e["rms_position"] * 1e3, abs=0.006)
     assert float(m.group(2)) == pytest.approx(e["max_position"] * 1e3, abs=0.006)
     assert t5 == pytest.approx(e["time_to_5mm"], abs=6e-4)
+
+
+def _pose(t):
+    """A FrameTransform or a pose as (R, p)."""
+    q = t.get("rotation", t.get("orientation"))
+    p = t.get("translation", t.get("position"))
+    x, y, z, w = q["x"], q["y"], q["z"], q["w"]
+    R = np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+    return R, np.array([p["x"], p["y"], p["z"]])
+
+
+def resolve(tf, frame, root="base_link"):
+    """The pose of `frame` in `root` by composing the tf tree, as a viewer does."""
+    R, p = np.eye(3), np.zeros(3)
+    while frame != root:
+        parent, (Rl, pl) = tf[frame]
+        R, p = Rl @ R, Rl @ p + pl
+        frame = parent
+    return R, p
+
+
+
+def test_the_scene_composes_through_tf_to_where_the_run_was(run_dir):
+    """What Foxglove draws, computed from the log alone: the tool marker (in frame `tcp`) lands
+    on the logged tool position, the `target` frame on the logged target, and each link's
+    cylinder ends at the next link's origin."""
+    out, _ = run_dir
+    _, msgs = read_all(out / "m16ib_swinging.mcap")
+    target = {m.log_time: json.loads(m.data) for _, c, m in msgs if c.topic == "/kvs/target"}
+    tf, checked = {}, 0
+    for _, channel, message in msgs:
+        body = json.loads(message.data)
+        if channel.topic == "/tf":
+            tf = {t["child_frame_id"]: (t["parent_frame_id"], _pose(t)) for t in body["transforms"]}
+        elif channel.topic == "/scene" and message.log_time in target:
+            logged = target[message.log_time]
+            ents = {e["id"]: e for e in body["entities"]}
+            R, p = resolve(tf, ents["tool"]["frame_id"])
+            assert np.allclose(p, [logged["tool"][k] for k in "xyz"], atol=1e-9)
+            _, pt = resolve(tf, "target")
+            assert np.allclose(pt, [logged["position"][k] for k in "xyz"], atol=1e-9)
+            for i in range(1, 6):
+                e = ents[f"arm/link_{i}"]
+                Rl, pl = resolve(tf, e["frame_id"])
+                c = e["cylinders"][0]
+                Rc, pc = _pose(c["pose"])
+                end = Rl @ (pc + Rc @ np.array([0, 0, c["size"]["z"] / 2])) + pl
+                _, nxt = resolve(tf, f"link_{i + 1}")
+                assert np.allclose(end, nxt, atol=1e-9), i
+            checked += 1
+    assert checked >= 5
