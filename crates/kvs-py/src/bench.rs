@@ -37,7 +37,7 @@ fn controller_ticks(calls: usize, batches: usize) -> PyResult<Vec<f64>> {
         let t0 = Instant::now();
         for _ in 0..calls {
             let t = k as f64 * 1e-3;
-            let vision = (k % 33 == 0 && k > 0).then(|| CameraObservation {
+            let vision = (k.is_multiple_of(33) && k > 0).then(|| CameraObservation {
                 source: 0,
                 seq: k / 33,
                 capture_time: t - 0.033,
