@@ -68,6 +68,7 @@ pub mod cli {
                 Arg::new("duration")
                     .long("duration")
                     .value_name("S")
+                    .allow_negative_numbers(true)
                     .value_parser(positive)
                     .help("Simulated time (s)"),
             )

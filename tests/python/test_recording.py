@@ -189,3 +189,23 @@ def test_the_scene_composes_through_tf_to_where_the_run_was(run_dir):
                 assert np.allclose(end, nxt, atol=1e-9), i
             checked += 1
     assert checked >= 5
+
+
+def test_the_main_jobs_flags_are_parsed_strictly():
+    exe = pathlib.Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target")) / "debug" / "examples" / "m16ib_swinging"
+    if not exe.exists():
+        subprocess.run(["cargo", "build", "--quiet", "--example", "m16ib_swinging"], cwd=ROOT, check=True)
+
+    def run(*a):
+        return subprocess.run([str(exe), *a], cwd=ROOT, capture_output=True, text=True, timeout=120)
+
+    h = run("--help")
+    assert h.returncode == 0 and "--seed" in h.stdout and "--config" in h.stdout and "Completed" not in h.stdout
+    r = run("--confg", "x.toml")
+    assert r.returncode == 2 and "--confg" in r.stderr
+    r = run("--config")
+    assert r.returncode == 2 and "value" in r.stderr
+    r = run("--config", "no/such/file.toml")
+    assert r.returncode == 2 and "no/such/file.toml" in r.stderr and "Os {" not in r.stderr
+    r = run("--duration", "-1")
+    assert r.returncode == 2 and "not a positive number" in r.stderr

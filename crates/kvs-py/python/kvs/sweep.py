@@ -74,11 +74,31 @@ def _laws(spec: Union[Sequence[LawSpec], Dict[str, Callable], str]) -> List[Tupl
     return out
 
 
+def _toml(v: Any) -> str:
+    """A Python value in TOML syntax (the settings' values): numbers, bools, strings, lists and
+    dicts (inline tables)."""
+    if hasattr(v, "tolist"):
+        v = v.tolist()
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        if v != v or v in (float("inf"), float("-inf")):
+            raise ValueError(f"settings: {v} is not a finite number")
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k} = {_toml(x)}" for k, x in v.items()) + "}"
+    raise ValueError(f"settings: cannot write a {type(v).__name__} as a setting")
+
+
 def _settings(settings: Union[Dict[str, Any], Sequence[str], None]) -> List[str]:
     if settings is None:
         return []
     if isinstance(settings, dict):
-        return [f"{k}={json.dumps(v)}" for k, v in settings.items()]
+        return [f"{k}={_toml(v)}" for k, v in settings.items()]
     if isinstance(settings, str):
         raise ValueError("settings: expected a dict {key: value} or a list of 'key=value' strings")
     return [str(s) for s in settings]
