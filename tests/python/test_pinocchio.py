@@ -150,14 +150,9 @@ def to_pin_q(model, q):
     return np.array(out)
 
 
-@pytest.mark.parametrize("name,path,tool,dof", TREES, ids=[t[0] for t in TREES])
-def test_tree_robots_load_their_chain_by_tool_name(name, path, tool, dof):
-    # Only the tool is named: the chain to it is controlled, every other moving joint locked
-    # (at 0 clamped into its limits, mimic joints following their leader), as the report says.
-    # Pinocchio's model reduced with the same locks is the reference for RNEA and CRBA.
-    assert path.exists(), f"{path} missing (pip install example-robot-data pin)"
-    m = kvs.Model.from_urdf(path, tool=tool)
-    assert m.dof == dof
+def reduced_reference(path, m):
+    """Pinocchio's model of `path` reduced with the locks kvs reports for `m`, with kvs's
+    gravity and armature: the reference for a chain kvs loaded out of a tree."""
     locked = dict(m.urdf_report["locked"])
     full = pin.buildModelFromUrdf(str(path))
     q_ref = pin.neutral(full)
@@ -170,14 +165,20 @@ def test_tree_robots_load_their_chain_by_tool_name(name, path, tool, dof):
             q_ref[jm.idx_q : jm.idx_q + 2] = [np.cos(value), np.sin(value)]
         else:
             q_ref[jm.idx_q] = value
-    reduced = pin.buildReducedModel(full, ids, q_ref)
+    reduced = pin.buildReducedModel(full, ids, q_ref) if ids else full
     assert [reduced.names[i] for i in range(1, reduced.njoints)] == m.joint_names
     reduced.gravity.linear = np.asarray(m.gravity_vector)
     reduced.armature = np.asarray(m.armature)
+    return reduced
+
+
+def worst_dynamics_difference(m, reduced, states, seed=7):
+    """Largest relative RNEA and CRBA difference between kvs and Pinocchio at random states, and
+    the last state (kvs coordinates)."""
     data = reduced.createData()
-    rng = np.random.default_rng(7)
-    worst = 0.0
-    for _ in range(20):
+    rng = np.random.default_rng(seed)
+    worst, dof = 0.0, m.dof
+    for _ in range(states):
         q = rng.uniform(np.maximum(m.lower_limits, -2.5), np.minimum(m.upper_limits, 2.5))
         v, a = rng.uniform(-2, 2, dof), rng.uniform(-5, 5, dof)
         qp = to_pin_q(reduced, q)
@@ -185,14 +186,27 @@ def test_tree_robots_load_their_chain_by_tool_name(name, path, tool, dof):
         mm = pin.crba(reduced, data, qp)
         mm = np.triu(mm) + np.triu(mm, 1).T
         for ours, theirs in ((m.rnea(q, v, a, friction=False), tau), (m.mass_matrix(q), mm)):
-            err = np.max(np.abs(ours - theirs)) / max(1.0, np.max(np.abs(theirs)))
-            worst = max(worst, err)
-            assert err < TOL, f"{name}: relative error {err:.3e}"
+            worst = max(worst, np.max(np.abs(ours - theirs)) / max(1.0, np.max(np.abs(theirs))))
+    return worst, q
+
+
+@pytest.mark.parametrize("name,path,tool,dof", TREES, ids=[t[0] for t in TREES])
+def test_tree_robots_load_their_chain_by_tool_name(name, path, tool, dof):
+    # Only the tool is named: the chain to it is controlled, every other moving joint locked
+    # (at 0 clamped into its limits, mimic joints following their leader), as the report says.
+    # Pinocchio's model reduced with the same locks is the reference for RNEA and CRBA.
+    assert path.exists(), f"{path} missing (pip install example-robot-data pin)"
+    m = kvs.Model.from_urdf(path, tool=tool)
+    assert m.dof == dof
+    reduced = reduced_reference(path, m)
+    worst, q = worst_dynamics_difference(m, reduced, 20)
+    assert worst < TOL, f"{name}: relative error {worst:.3e}"
     # The tool frame is where Pinocchio puts the link.
-    pin.forwardKinematics(reduced, data, qp)
+    data = reduced.createData()
+    pin.forwardKinematics(reduced, data, to_pin_q(reduced, q))
     pin.updateFramePlacements(reduced, data)
     f = data.oMf[reduced.getFrameId(tool)]
     pose = m.fk(q)
     np.testing.assert_allclose(pose[:3, :3], f.rotation, atol=1e-9)
     np.testing.assert_allclose(pose[:3, 3], f.translation, atol=1e-9)
-    print(f"{name}: {dof} joints, {len(locked)} locked, worst relative difference {worst:.1e}")
+    print(f"{name}: {dof} joints, {len(m.urdf_report['locked'])} locked, worst relative difference {worst:.1e}")

@@ -474,20 +474,24 @@ impl<const N: usize> Model<N> {
         &self.frames[..self.n_frames]
     }
 
-    /// Finds a frame by name: a link name, `"tool"` for the tool frame, or an extra frame.
+    /// Finds a frame by name: a link name, `"tool"` for the tool frame, or an extra frame. A name
+    /// longer than [`NAME_CAPACITY`](crate::name::NAME_CAPACITY) finds the frame kept under its
+    /// prefix (the URDF loader refuses two names that share it).
     pub fn frame_id(&self, name: &str) -> Option<FrameId> {
-        if let Some(i) = self.links.iter().position(|l| l.name == *name) {
+        let key = Name::new(name);
+        if let Some(i) = self.links.iter().position(|l| l.name == key) {
             return Some(FrameId::Link(i));
         }
-        if let Some(k) = self.frames().iter().position(|f| f.name == *name) {
+        if let Some(k) = self.frames().iter().position(|f| f.name == key) {
             return Some(FrameId::Extra(k));
         }
         (name == "tool").then_some(FrameId::Tool)
     }
 
-    /// Index of the joint called `name`.
+    /// Index of the joint called `name` (a long name as in [`Model::frame_id`]).
     pub fn joint_index(&self, name: &str) -> Option<usize> {
-        self.links.iter().position(|l| l.joint.name == *name)
+        let key = Name::new(name);
+        self.links.iter().position(|l| l.joint.name == key)
     }
 
     /// Joint-side torque limits `r τ_max,motor` (N·m).

@@ -3,6 +3,8 @@
 use std::borrow::ToOwned;
 use std::collections::HashMap;
 use std::format;
+use std::string::String;
+use std::vec::Vec;
 
 use super::{UrdfError, UrdfOptions};
 use crate::model::Model;
@@ -46,12 +48,15 @@ pub(super) fn check_mass_matrix<const N: usize>(model: &Model<N>) -> Result<(), 
 /// other moving joint is locked — at its `locked_joints` value if given, else at 0 clamped into
 /// its limits, and a `<mimic>` joint at `multiplier · leader + offset` of its (locked) leader.
 /// A mimic joint on the path, or one whose leader is on the path, is an error (the coupling is
-/// not modelled). Returns the automatic locks (name → value); empty without a tool frame.
+/// not modelled); an off-path mimic joint whose leader does not exist is locked like any other
+/// joint, with a warning. Returns the automatic locks (name → value); empty without a tool
+/// frame.
 pub(super) fn auto_locks<'r>(
     robot: &'r urdf_rs::Robot,
     link_idx: &HashMap<&str, usize>,
     parent_joint: &[Option<usize>],
     options: &UrdfOptions<'_>,
+    warnings: &mut Vec<String>,
 ) -> Result<HashMap<&'r str, f64>, UrdfError> {
     let mut auto = HashMap::new();
     let Some(tool) = options.tool_frame else {
@@ -88,16 +93,7 @@ pub(super) fn auto_locks<'r>(
         if on_path[ji] || !moving(j) || j.mimic.is_some() || given(&j.name).is_some() {
             continue;
         }
-        let (lo, hi) = (
-            j.limit.lower.min(j.limit.upper),
-            j.limit.upper.max(j.limit.lower),
-        );
-        let v = if matches!(j.joint_type, urdf_rs::JointType::Continuous) || lo == hi {
-            0.0
-        } else {
-            0.0f64.clamp(lo, hi)
-        };
-        auto.insert(j.name.as_str(), v);
+        auto.insert(j.name.as_str(), rest(j));
     }
     for (ji, j) in robot.joints.iter().enumerate() {
         let Some(m) = &j.mimic else { continue };
@@ -118,13 +114,30 @@ pub(super) fn auto_locks<'r>(
                 .or_else(|| auto.get(robot.joints[l].name.as_str()).copied())
                 .unwrap_or(0.0),
             None => {
-                return Err(UrdfError::Option {
-                    reason: format!("joint '{}' mimics unknown joint '{}'", j.name, m.joint),
-                })
+                warnings.push(format!(
+                    "joint '{}' mimics unknown joint '{}': locked at its rest value instead",
+                    j.name, m.joint
+                ));
+                auto.insert(j.name.as_str(), rest(j));
+                continue;
             }
         };
         let v = m.multiplier.unwrap_or(1.0) * leader_value + m.offset.unwrap_or(0.0);
         auto.insert(j.name.as_str(), v);
     }
     Ok(auto)
+}
+
+/// 0 clamped into the joint's limits (0 for a continuous joint): where an unnamed off-chain joint
+/// is locked.
+fn rest(j: &urdf_rs::Joint) -> f64 {
+    let (lo, hi) = (
+        j.limit.lower.min(j.limit.upper),
+        j.limit.upper.max(j.limit.lower),
+    );
+    if matches!(j.joint_type, urdf_rs::JointType::Continuous) || lo == hi {
+        0.0
+    } else {
+        0.0f64.clamp(lo, hi)
+    }
 }

@@ -36,6 +36,14 @@ pub enum UrdfError {
         /// The name.
         name: String,
     },
+    /// Two link or joint names that differ only after [`crate::name::NAME_CAPACITY`] bytes, the
+    /// length a model keeps.
+    NameCapacity {
+        /// `"link"` or `"joint"`.
+        what: &'static str,
+        /// The names.
+        names: [String; 2],
+    },
     /// A joint refers to a link that does not exist.
     UnknownLink {
         /// Joint name.
@@ -132,6 +140,11 @@ impl core::fmt::Display for UrdfError {
                 write!(f, "joint '{joint}' (line {line}): unsupported joint type '{kind}'")
             }
             UrdfError::Duplicate { what, name } => write!(f, "duplicate {what} name '{name}'"),
+            UrdfError::NameCapacity { what, names: [a, b] } => write!(
+                f,
+                "{what} names '{a}' and '{b}' share their first {} bytes, the length kvs keeps (NAME_CAPACITY): rename one",
+                crate::name::NAME_CAPACITY
+            ),
             UrdfError::UnknownLink { joint, link } => write!(f, "joint '{joint}' refers to unknown link '{link}'"),
             UrdfError::TwoParents { link } => write!(f, "link '{link}' is the child of more than one joint"),
             UrdfError::Root { roots } => write!(f, "expected exactly one root link, found {roots:?}"),

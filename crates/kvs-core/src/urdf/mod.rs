@@ -228,7 +228,8 @@ pub fn model_from_urdf_str<const N: usize>(
     let mut warnings = Vec::new();
     let tx = prescan(xml, options.transmissions, &mut warnings)?;
     // urdf-rs is a third-party parser: contain any panic it might raise on hostile input.
-    let robot = std::panic::catch_unwind(|| urdf_rs::read_from_string(xml))
+    let text = prescan::without_ignored(xml);
+    let robot = std::panic::catch_unwind(|| urdf_rs::read_from_string(&text))
         .map_err(|_| UrdfError::Parse {
             message: "the URDF parser failed on this input".to_owned(),
         })?
@@ -237,6 +238,36 @@ pub fn model_from_urdf_str<const N: usize>(
     warnings.append(&mut report.warnings);
     report.warnings = warnings;
     Ok((model, report))
+}
+
+/// Names are kept in [`NAME_CAPACITY`](crate::name::NAME_CAPACITY) bytes: a longer one is kept as
+/// its prefix, with a warning (lookups by the full name still find it), unless two names share
+/// that prefix, which is an error naming both.
+fn check_name_capacity<'a>(
+    names: impl Iterator<Item = &'a str>,
+    what: &'static str,
+    warnings: &mut Vec<String>,
+) -> Result<(), UrdfError> {
+    let mut seen: HashMap<Name, &str> = HashMap::new();
+    for n in names {
+        let key = Name::new(n);
+        if let Some(other) = seen.insert(key, n) {
+            if other != n {
+                return Err(UrdfError::NameCapacity {
+                    what,
+                    names: [other.to_owned(), n.to_owned()],
+                });
+            }
+        }
+        if n.len() > crate::name::NAME_CAPACITY {
+            warnings.push(format!(
+                "{what} name '{n}' is longer than {} bytes: kept as '{}' (the full name finds it)",
+                crate::name::NAME_CAPACITY,
+                key.as_str()
+            ));
+        }
+    }
+    Ok(())
 }
 
 struct Body {
@@ -262,6 +293,16 @@ fn build<const N: usize>(
             });
         }
     }
+    check_name_capacity(
+        robot.links.iter().map(|l| l.name.as_str()),
+        "link",
+        &mut report.warnings,
+    )?;
+    check_name_capacity(
+        robot.joints.iter().map(|j| j.name.as_str()),
+        "joint",
+        &mut report.warnings,
+    )?;
     let mut joint_names: HashMap<&str, usize> = HashMap::new();
     let mut parent_joint: Vec<Option<usize>> = std::vec![None; robot.links.len()];
     let mut children: Vec<Vec<usize>> = std::vec![Vec::new(); robot.links.len()];
@@ -307,7 +348,13 @@ fn build<const N: usize>(
         });
     }
     let root = roots[0];
-    let auto = auto_locks(robot, &link_idx, &parent_joint, options)?;
+    let auto = auto_locks(
+        robot,
+        &link_idx,
+        &parent_joint,
+        options,
+        &mut report.warnings,
+    )?;
     // Depth-first from the root: body of each link and its placement in that body.
     let mut body_of: Vec<Option<usize>> = std::vec![None; robot.links.len()];
     let mut placement: Vec<Transform> = std::vec![Transform::IDENTITY; robot.links.len()];
@@ -449,17 +496,23 @@ fn build<const N: usize>(
     let mut model =
         Model::new(&robot.name, links).map_err(|e| model_err(e, &order, &bodies, robot))?;
     model = model.with_base_name(&robot.links[root].name);
-    // Extra frames: every merged link, by body.
+    // Extra frames: every merged link, by body; those on the chain's links first, then those on
+    // the base (a locked arm's links, on a tree), so a full table drops the latter.
+    let mut extra: Vec<(usize, FrameParent)> = Vec::new();
     for (li, l) in robot.links.iter().enumerate() {
         let is_body_link =
             body_of[li].is_some_and(|b| robot.joints[bodies[b].joint_idx].child.link == l.name);
-        if is_body_link {
-            continue;
+        if !is_body_link {
+            let parent = match body_of[li] {
+                Some(b) => FrameParent::Link(pos_of_body[b]),
+                None => FrameParent::Base,
+            };
+            extra.push((li, parent));
         }
-        let parent = match body_of[li] {
-            Some(b) => FrameParent::Link(pos_of_body[b]),
-            None => FrameParent::Base,
-        };
+    }
+    extra.sort_by_key(|(li, p)| (matches!(p, FrameParent::Base), *li));
+    for (li, parent) in extra {
+        let l = &robot.links[li];
         if model.frames().len() == MAX_FRAMES {
             report.dropped_frames.push(l.name.clone());
             continue;
@@ -474,6 +527,13 @@ fn build<const N: usize>(
                 element: format!("link '{}'", l.name),
                 error: e,
             })?;
+    }
+    if !report.dropped_frames.is_empty() {
+        report.warnings.push(format!(
+            "{} link frames not kept: a model holds {MAX_FRAMES} extra frames (MAX_FRAMES); the chain's come first (dropped: {})",
+            report.dropped_frames.len(),
+            report.dropped_frames.join(", ")
+        ));
     }
     if let Some(tool) = options.tool_frame {
         let li = *link_idx.get(tool).ok_or_else(|| UrdfError::Option {

@@ -251,3 +251,29 @@ fn child<'a, 'i>(n: roxmltree::Node<'a, 'i>, tag: &str) -> Option<roxmltree::Nod
     n.children()
         .find(|c| c.is_element() && c.tag_name().name() == tag)
 }
+
+/// The text urdf-rs parses: `xml` without the `<texture>` elements that name no `filename`
+/// (ROS exporters write `<texture />`; kvs ignores materials, and urdf-rs, which requires the
+/// attribute, would refuse the whole file). Text roxmltree cannot parse is returned as it is
+/// (urdf-rs then reports the error).
+pub(super) fn without_ignored(xml: &str) -> std::borrow::Cow<'_, str> {
+    let Ok(doc) = roxmltree::Document::parse(xml) else {
+        return std::borrow::Cow::Borrowed(xml);
+    };
+    let drop: Vec<core::ops::Range<usize>> = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("texture") && n.attribute("filename").is_none())
+        .map(|n| n.range())
+        .collect();
+    if drop.is_empty() {
+        return std::borrow::Cow::Borrowed(xml);
+    }
+    let mut out = String::with_capacity(xml.len());
+    let mut at = 0;
+    for r in drop {
+        out.push_str(&xml[at..r.start]);
+        at = r.end;
+    }
+    out.push_str(&xml[at..]);
+    std::borrow::Cow::Owned(out)
+}
