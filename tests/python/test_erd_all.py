@@ -1,7 +1,9 @@
 """Every URDF of example-robot-data (installed by scripts/test.sh): the test picks a tool link
 (the leaf with the most moving joints above it, at most 12, on a path without mimic coupling),
-kvs loads the chain to it by that name alone, and RNEA and CRBA match Pinocchio's model reduced
-with the locks kvs reports — or the file gives the specific error listed here."""
+kvs loads the chain to it by that name alone, and RNEA and CRBA match Pinocchio's full model with
+the locked joints held where kvs reports them (at rest): the chain's rows of RNEA and its block
+of CRBA — or the file gives the specific error listed here. (Pinocchio's `buildReducedModel`
+refuses some of these files, e.g. a link and a joint of one name; the full model does not.)"""
 
 import pathlib
 import xml.etree.ElementTree as ET
@@ -11,7 +13,7 @@ import pinocchio as pin
 import pytest
 
 import kvs
-from test_pinocchio import ERD, TOL, reduced_reference, worst_dynamics_difference
+from test_pinocchio import ERD, TOL
 
 MOVING = {"revolute", "continuous", "prismatic"}
 
@@ -20,7 +22,11 @@ EXPECTED = {
     "hector_description/robots/quadrotor_base.urdf": ("has 0 joints", None),
     "iris_description/robots/iris_simple.urdf": ("has 0 joints", None),
     "ur_description/urdf/ur3.urdf": ("root link", None),  # an empty <robot>
+    # The gripper joint moves a massless link (a singular mass matrix): refused; the arm to the
+    # wrist loads.
+    "romeo_description/urdf/romeo_laas_small.urdf": ("no mass moves", {"tool": "l_wrist"}),
     # Transmissions of joints the reduced file dropped: strict refuses, "ignore" loads.
+
     "talos_data/robots/talos_left_arm.urdf": ("does not exist", {"transmissions": "ignore"}),
 }
 
@@ -56,6 +62,44 @@ def pick_tool(path):
     return best
 
 
+def full_reference_difference(m, path, states, seed=7):
+    """Largest relative difference of kvs's RNEA and CRBA to Pinocchio's on the full model,
+    the locked joints at kvs's reported values with zero velocity and acceleration."""
+    full = pin.buildModelFromUrdf(str(path))
+    full.gravity.linear = np.asarray(m.gravity_vector)
+    data = full.createData()
+    locked = dict(m.urdf_report["locked"])
+    q0 = pin.neutral(full)
+
+    def put(q, name, value):
+        j = full.joints[full.getJointId(name)]
+        if j.nq == 2:
+            q[j.idx_q : j.idx_q + 2] = [np.cos(value), np.sin(value)]
+        else:
+            q[j.idx_q] = value
+
+    for name, value in locked.items():
+        put(q0, name, value)
+    chain = [full.joints[full.getJointId(n)].idx_v for n in m.joint_names]
+    for i, v in zip(chain, m.armature):
+        full.armature[i] = v
+    rng = np.random.default_rng(seed)
+    worst = 0.0
+    for _ in range(states):
+        q = rng.uniform(np.maximum(m.lower_limits, -2.5), np.minimum(m.upper_limits, 2.5))
+        v, a = rng.uniform(-2, 2, m.dof), rng.uniform(-5, 5, m.dof)
+        qf, vf, af = q0.copy(), np.zeros(full.nv), np.zeros(full.nv)
+        for name, x in zip(m.joint_names, q):
+            put(qf, name, x)
+        vf[chain], af[chain] = v, a
+        tau = pin.rnea(full, data, qf, vf, af)[chain]
+        mm = pin.crba(full, data, qf)
+        mm = (np.triu(mm) + np.triu(mm, 1).T)[np.ix_(chain, chain)]
+        for ours, theirs in ((m.rnea(q, v, a, friction=False), tau), (m.mass_matrix(q), mm)):
+            worst = max(worst, np.max(np.abs(ours - theirs)) / max(1.0, np.max(np.abs(theirs))))
+    return worst
+
+
 def test_the_list_is_example_robot_datas():
     assert len(URDFS) >= 60, f"{len(URDFS)} URDFs under {ERD}"
 
@@ -73,6 +117,7 @@ def test_every_example_robot_data_urdf_loads_its_chain_or_gives_the_expected_err
             return
         kwargs.update(instead)
     m = kvs.Model.from_urdf(path, **kwargs)
-    assert m.dof == n
-    worst, _ = worst_dynamics_difference(m, reduced_reference(path, m), 5)
+    if kwargs.get("tool", tool) == tool:
+        assert m.dof == n
+    worst = full_reference_difference(m, path, 5)
     assert worst < TOL, f"{rel} to {tool}: relative error {worst:.2e}"

@@ -82,7 +82,8 @@ pub(super) fn auto_locks<'r>(
             .map(|(_, v)| *v)
     };
     for (ji, j) in robot.joints.iter().enumerate() {
-        if on_path[ji] && j.mimic.is_some() && given(&j.name).is_none() {
+        // (A `<mimic>` on a fixed joint couples nothing: Talos' gripper has some.)
+        if on_path[ji] && moving(j) && j.mimic.is_some() && given(&j.name).is_none() {
             return Err(UrdfError::Option {
                 reason: format!(
                     "joint '{}' on the chain to '{tool}' mimics another joint: mimic coupling on the chain is not supported (lock it)",

@@ -181,7 +181,7 @@ fn link_inertia(l: &urdf_rs::Link) -> Result<SpatialInertia, UrdfError> {
     // 6–8 digits: eigenvalues of −1e-8 kg·m² occur, e.g. Tiago's antenna links) is kept; the
     // model's own check still applies to the bodies the chain moves.
     let eig = nalgebra::SymmetricEigen::new(crate::spatial::symmetrize(&i_c)).eigenvalues;
-    if eig.min() < 0.0 && eig.min() > -TINY_INERTIA {
+    if eig.min() > -TINY_INERTIA {
         return Ok(si);
     }
     crate::model::check_inertia(0, &si).map_err(|e| UrdfError::BadInertia {
@@ -364,8 +364,17 @@ fn build<const N: usize>(
     visited[root] = true;
     while let Some(li) = stack.pop() {
         let link = &robot.links[li];
-        // Validated for every link; the fixed base's inertia does not enter the dynamics.
-        let inertia = link_inertia(link)?;
+        // Validated for every link. The fixed base's inertia does not enter the dynamics: a
+        // tensor there that no body can have is a warning (iCub's root link has one).
+        let inertia = match link_inertia(link) {
+            Err(UrdfError::BadInertia { link: name, reason }) if body_of[li].is_none() => {
+                report.warnings.push(format!(
+                    "link '{name}': {reason}; ignored: it is fixed to the base, whose inertia does not enter the dynamics"
+                ));
+                SpatialInertia::ZERO
+            }
+            other => other?,
+        };
         if let Some(b) = body_of[li] {
             bodies[b].inertia = bodies[b].inertia.add(&inertia.to_parent(&placement[li]));
         }
