@@ -65,8 +65,10 @@ def pick_tool(path):
 def full_reference_difference(m, path, states, seed=7):
     """Largest relative difference of kvs's RNEA and CRBA to Pinocchio's on the full model,
     the locked joints at kvs's reported values with zero velocity and acceleration."""
+    # Gravity: kvs's standard gravity down the URDF root's z (kvs turns it into the frame of a
+    # chosen base; Pinocchio's default magnitude is 9.81).
     full = pin.buildModelFromUrdf(str(path))
-    full.gravity.linear = np.asarray(m.gravity_vector)
+    full.gravity.linear = np.array([0.0, 0.0, -np.linalg.norm(m.gravity_vector)])
     data = full.createData()
     locked = dict(m.urdf_report["locked"])
     q0 = pin.neutral(full)
@@ -121,3 +123,26 @@ def test_every_example_robot_data_urdf_loads_its_chain_or_gives_the_expected_err
         assert m.dof == n
     worst = full_reference_difference(m, path, 5)
     assert worst < TOL, f"{rel} to {tool}: relative error {worst:.2e}"
+
+
+BASES = [
+    # (file, base, tool, joints): the chain starts at a link other than the root.
+    ("talos_data/robots/talos_full_v2.urdf", "torso_2_link", "arm_left_7_link", 7),
+    ("panda_description/urdf/panda.urdf", "panda_link2", "panda_hand", 5),
+    ("solo_description/robots/solo12.urdf", "FL_SHOULDER", "FL_FOOT", 2),
+]
+
+
+@pytest.mark.parametrize("rel,base,tool,dof", BASES, ids=[b[1] for b in BASES])
+def test_base_starts_the_chain_at_another_link(rel, base, tool, dof):
+    path = ERD / rel
+    m = kvs.Model.from_urdf(path, tool=tool, base=base)
+    assert m.dof == dof
+    # The joints above the base are held (at 0 here), so gravity is the root's, turned into
+    # the base's frame; dynamics match Pinocchio's full model with those joints held.
+    worst = full_reference_difference(m, path, 5)
+    assert worst < TOL, f"{rel} from {base}: relative error {worst:.2e}"
+    with pytest.raises(kvs.UrdfError, match="not below the base"):
+        kvs.Model.from_urdf(path, tool=base, base=tool)
+    with pytest.raises(kvs.UrdfError, match="not a link"):
+        kvs.Model.from_urdf(path, tool=tool, base="no_such_link")

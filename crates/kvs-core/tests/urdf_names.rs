@@ -112,3 +112,45 @@ fn a_texture_without_a_file_and_an_off_chain_mimic_of_nothing_do_not_refuse_the_
         report.warnings
     );
 }
+
+#[test]
+fn base_starts_the_chain_at_a_link_with_gravity_in_its_frame() {
+    // l1 sits on j1 (held at 0.5 rad) after a 90° tilt about x: the root's gravity (−z),
+    // seen in l1's frame, is turned back by both.
+    let xml = arm("l2", "").replace(
+        r#"<parent link="base"/><child link="l1"/>"#,
+        r#"<parent link="base"/><child link="l1"/><origin rpy="1.5707963267948966 0 0"/>"#,
+    );
+    let locks = [("j1", 0.5)];
+    let opts = UrdfOptions {
+        base: Some("l1"),
+        tool_frame: Some("l2"),
+        locked_joints: &locks,
+        ..Default::default()
+    };
+    let (m, _) = model_from_urdf_str::<1>(&xml, &opts).unwrap();
+    assert_eq!(m.joint(0).name.as_str(), "j2");
+    assert_eq!(m.base_name(), "l1");
+    let g0 = kvs_core::nalgebra::Vector3::new(0.0, 0.0, -m.gravity().norm());
+    let r = kvs_core::spatial::rpy_to_matrix([core::f64::consts::FRAC_PI_2, 0.0, 0.0])
+        * kvs_core::nalgebra::Rotation3::from_axis_angle(
+            &kvs_core::nalgebra::Vector3::z_axis(),
+            0.5,
+        )
+        .into_inner();
+    assert!(
+        (m.gravity() - r.transpose() * g0).norm() < 1e-12,
+        "{}",
+        m.gravity()
+    );
+    let err = model_from_urdf_str::<1>(
+        &xml,
+        &UrdfOptions {
+            base: Some("l2"),
+            tool_frame: Some("l1"),
+            ..Default::default()
+        },
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("not below the base"), "{err}");
+}

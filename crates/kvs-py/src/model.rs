@@ -197,16 +197,19 @@ impl PyModel {
     /// Loads a URDF file. ``tool`` names the link to use as the tool frame: the controlled
     /// chain is the path to it, every other moving joint locked (see ``urdf_report``);
     /// ``locked`` maps joint names to positions at which they are treated as fixed (e.g.
-    /// gripper fingers); ``transmissions`` is ``"strict"`` (read and checked) or ``"ignore"``.
+    /// gripper fingers); ``transmissions`` is ``"strict"`` (read and checked) or ``"ignore"``;
+    /// ``base`` names the link the chain starts at (default the URDF's root; the joints above
+    /// it held at their ``locked`` values or 0, which places gravity in its frame).
     /// 1 to 12 moving joints (an arm on a torso loads whole). Raises ``kvs.UrdfError``.
     #[staticmethod]
-    #[pyo3(signature = (path, tool=None, locked=None, transmissions="strict"))]
+    #[pyo3(signature = (path, tool=None, locked=None, transmissions="strict", base=None))]
     fn from_urdf(
         py: Python<'_>,
         path: std::path::PathBuf,
         tool: Option<String>,
         locked: Option<Bound<'_, PyDict>>,
         transmissions: &str,
+        base: Option<String>,
     ) -> PyResult<Self> {
         let xml = std::fs::read_to_string(&path).map_err(|e| {
             urdf_err(UrdfError::Io {
@@ -214,18 +217,19 @@ impl PyModel {
                 message: e.to_string(),
             })
         })?;
-        Self::from_urdf_string(py, &xml, tool, locked, transmissions)
+        Self::from_urdf_string(py, &xml, tool, locked, transmissions, base)
     }
 
     /// Loads a model from URDF text; see :meth:`from_urdf`.
     #[staticmethod]
-    #[pyo3(signature = (xml, tool=None, locked=None, transmissions="strict"))]
+    #[pyo3(signature = (xml, tool=None, locked=None, transmissions="strict", base=None))]
     fn from_urdf_string(
         py: Python<'_>,
         xml: &str,
         tool: Option<String>,
         locked: Option<Bound<'_, PyDict>>,
         transmissions: &str,
+        base: Option<String>,
     ) -> PyResult<Self> {
         let transmissions = match transmissions {
             "strict" => urdf::Transmissions::Strict,
@@ -256,6 +260,7 @@ impl PyModel {
             tool_frame: tool.as_deref(),
             locked_joints: &lock_refs,
             transmissions,
+            base: base.as_deref(),
         };
         let (inner, report) = py.detach(|| load_any(xml, &opts))?;
         Ok(Self {

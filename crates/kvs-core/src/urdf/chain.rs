@@ -55,6 +55,7 @@ pub(super) fn auto_locks<'r>(
     robot: &'r urdf_rs::Robot,
     link_idx: &HashMap<&str, usize>,
     parent_joint: &[Option<usize>],
+    base: usize,
     options: &UrdfOptions<'_>,
     warnings: &mut Vec<String>,
 ) -> Result<HashMap<&'r str, f64>, UrdfError> {
@@ -69,7 +70,15 @@ pub(super) fn auto_locks<'r>(
     };
     let mut on_path = std::vec![false; robot.joints.len()];
     let mut li = tool_link;
-    while let Some(ji) = parent_joint[li] {
+    while li != base {
+        let Some(ji) = parent_joint[li] else {
+            return Err(UrdfError::Option {
+                reason: format!(
+                    "tool frame '{tool}' is not below the base link '{}'",
+                    robot.links[base].name
+                ),
+            });
+        };
         on_path[ji] = true;
         li = link_idx[robot.joints[ji].parent.link.as_str()];
     }
@@ -141,4 +150,50 @@ fn rest(j: &urdf_rs::Joint) -> f64 {
     } else {
         0.0f64.clamp(lo, hi)
     }
+}
+
+/// The pose of link `base` in the URDF's root frame, the joints above it held where the chain
+/// holds them: a caller's lock, else the automatic one, else 0 clamped into the limits.
+pub(super) fn above(
+    robot: &urdf_rs::Robot,
+    link_idx: &HashMap<&str, usize>,
+    parent_joint: &[Option<usize>],
+    base: usize,
+    options: &UrdfOptions<'_>,
+    auto: &HashMap<&str, f64>,
+) -> Result<crate::spatial::Transform, UrdfError> {
+    use crate::model::{Joint, JointKind};
+    use crate::spatial::Transform;
+    let mut x = Transform::IDENTITY;
+    let mut li = base;
+    while let Some(ji) = parent_joint[li] {
+        let j = &robot.joints[ji];
+        let el = format!("joint '{}'", j.name);
+        let origin = super::pose(&j.origin, &el)?;
+        let mut step = origin;
+        if !matches!(j.joint_type, urdf_rs::JointType::Fixed) {
+            let v = options
+                .locked_joints
+                .iter()
+                .find(|(n, _)| *n == j.name)
+                .map(|(_, v)| *v)
+                .or_else(|| auto.get(j.name.as_str()).copied())
+                .unwrap_or_else(|| rest(j));
+            let axis = nalgebra::Vector3::from(j.axis.xyz.0);
+            if !(v.is_finite() && axis.norm() > 1e-12 && axis.iter().all(|a| a.is_finite())) {
+                return Err(UrdfError::NonFinite {
+                    element: el,
+                    field: "axis or held position",
+                });
+            }
+            let mut m = Joint::revolute(&j.name, Transform::IDENTITY, axis / axis.norm());
+            if j.joint_type == urdf_rs::JointType::Prismatic {
+                m.kind = JointKind::Prismatic;
+            }
+            step = origin.compose(&m.transform(v));
+        }
+        x = step.compose(&x);
+        li = link_idx[j.parent.link.as_str()];
+    }
+    Ok(x)
 }

@@ -54,6 +54,10 @@ pub struct UrdfOptions<'a> {
     pub locked_joints: &'a [(&'a str, f64)],
     /// How `<transmission>` elements are read.
     pub transmissions: Transmissions,
+    /// Link the chain starts at (default: the URDF's root): the model's base frame. The joints
+    /// above it are held at their `locked_joints` values or at 0 (clamped into their limits),
+    /// which places gravity in this frame; links not below it are not part of the model.
+    pub base: Option<&'a str>,
 }
 
 /// How a URDF's `<transmission>` elements are read.
@@ -347,14 +351,22 @@ fn build<const N: usize>(
             roots: roots.iter().map(|&i| robot.links[i].name.clone()).collect(),
         });
     }
-    let root = roots[0];
+    let root = match options.base {
+        None => roots[0],
+        Some(b) => *link_idx.get(b).ok_or_else(|| UrdfError::Option {
+            reason: format!("base link '{b}' is not a link"),
+        })?,
+    };
     let auto = auto_locks(
         robot,
         &link_idx,
         &parent_joint,
+        root,
         options,
         &mut report.warnings,
     )?;
+    // Gravity in the chosen base's frame: the joints above it at their held values.
+    let above = chain::above(robot, &link_idx, &parent_joint, root, options, &auto)?;
     // Depth-first from the root: body of each link and its placement in that body.
     let mut body_of: Vec<Option<usize>> = std::vec![None; robot.links.len()];
     let mut placement: Vec<Transform> = std::vec![Transform::IDENTITY; robot.links.len()];
@@ -505,10 +517,20 @@ fn build<const N: usize>(
     let mut model =
         Model::new(&robot.name, links).map_err(|e| model_err(e, &order, &bodies, robot))?;
     model = model.with_base_name(&robot.links[root].name);
+    if options.base.is_some() {
+        let g = above.rot.transpose() * *model.gravity();
+        model = model.with_gravity(g).map_err(|e| UrdfError::Model {
+            element: format!("base link '{}'", robot.links[root].name),
+            error: e,
+        })?;
+    }
     // Extra frames: every merged link, by body; those on the chain's links first, then those on
     // the base (a locked arm's links, on a tree), so a full table drops the latter.
     let mut extra: Vec<(usize, FrameParent)> = Vec::new();
     for (li, l) in robot.links.iter().enumerate() {
+        if !visited[li] {
+            continue; // above the chosen base or beside it: not part of the model
+        }
         let is_body_link =
             body_of[li].is_some_and(|b| robot.joints[bodies[b].joint_idx].child.link == l.name);
         if !is_body_link {
