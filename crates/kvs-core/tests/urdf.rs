@@ -199,11 +199,11 @@ fn errors_say_what_and_where() {
     }
     let nan = REAL_WORLD.replace("<mass value=\"3\"/>", "<mass value=\"nan\"/>");
     assert!(
-        matches!(err::<3>(&nan, &lock), UrdfError::NonFinite { element, .. } if element == "link 'upper'")
+        matches!(err::<3>(&nan, &lock), UrdfError::NonFinite { element, .. } if element.starts_with("link 'upper' (line "))
     );
     let inf = REAL_WORLD.replace("xyz=\"0 0 0.4\"", "xyz=\"0 inf 0.4\"");
     assert!(
-        matches!(err::<3>(&inf, &lock), UrdfError::NonFinite { element, .. } if element == "joint 'elbow'")
+        matches!(err::<3>(&inf, &lock), UrdfError::NonFinite { element, .. } if element.starts_with("joint 'elbow' (line "))
     );
     let bad_inertia =
         REAL_WORLD.replace("ixx=\"0.05\" ixy=\"0.001\"", "ixx=\"-0.05\" ixy=\"0.001\"");
@@ -255,7 +255,7 @@ fn errors_say_what_and_where() {
         "<axis xyz=\"0 0 0\"/>\n    <limit lower=\"-2.5\"",
     );
     assert!(
-        matches!(err::<3>(&zero_axis, &lock), UrdfError::Model { element, .. } if element == "joint 'elbow'")
+        matches!(err::<3>(&zero_axis, &lock), UrdfError::Model { element, .. } if element.starts_with("joint 'elbow' (line "))
     );
     let bad_gear = REAL_WORLD.replace("<mechanicalReduction>50", "<mechanicalReduction>0");
     assert!(

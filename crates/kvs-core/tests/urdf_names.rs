@@ -154,3 +154,33 @@ fn base_starts_the_chain_at_a_link_with_gravity_in_its_frame() {
     .unwrap_err();
     assert!(err.to_string().contains("not below the base"), "{err}");
 }
+
+#[test]
+fn parser_messages_say_where_and_an_empty_robot_says_so() {
+    let xml = arm("l2", "").replacen(
+        r#"<axis xyz="0 0 1"/>"#,
+        "<axis xyz=\"0 0 1\"/>\n<axis xyz=\"0 1 0\"/>",
+        1,
+    );
+    let err = model_from_urdf_str::<2>(&xml, &UrdfOptions::default()).unwrap_err();
+    let msg = err.to_string();
+    assert!(
+        msg.contains("duplicate field")
+            && msg.contains("<joint 'j1'> has a second <axis> at line 4"),
+        "{msg}"
+    );
+    let err = model_from_urdf_str::<1>(r#"<robot name="empty"></robot>"#, &UrdfOptions::default())
+        .unwrap_err();
+    assert!(err.to_string().contains("no links"), "{err}");
+}
+
+#[test]
+fn plausibility_errors_name_the_element_and_its_line() {
+    let xml = arm("l2", "").replacen(r#"<mass value="1"/>"#, r#"<mass value="1e9"/>"#, 1);
+    let err = model_from_urdf_str::<2>(&xml, &UrdfOptions::default()).unwrap_err();
+    let msg = err.to_string();
+    assert!(
+        msg.contains("link 'l1' (line 2)") && msg.contains("mass"),
+        "{msg}"
+    );
+}

@@ -147,7 +147,15 @@ impl core::fmt::Display for UrdfError {
             ),
             UrdfError::UnknownLink { joint, link } => write!(f, "joint '{joint}' refers to unknown link '{link}'"),
             UrdfError::TwoParents { link } => write!(f, "link '{link}' is the child of more than one joint"),
-            UrdfError::Root { roots } => write!(f, "expected exactly one root link, found {roots:?}"),
+            UrdfError::Root { roots } if roots.is_empty() => write!(
+                f,
+                "no root link: the URDF has no links, or its joints form a cycle"
+            ),
+            UrdfError::Root { roots } => write!(
+                f,
+                "expected exactly one root link (a link no joint has as its child), found {}: {roots:?}",
+                roots.len()
+            ),
             UrdfError::NonSerial { link, joints } => write!(
                 f,
                 "not a serial chain: link '{link}' has moving child joints {joints:?} (name the tool link — `tool=` in Python, `UrdfOptions::tool_frame` in Rust — to control the chain to it with the rest locked, or lock the extra joints: `locked=` / `UrdfOptions::locked_joints`)"

@@ -237,8 +237,9 @@ pub fn model_from_urdf_str<const N: usize>(
         .map_err(|_| UrdfError::Parse {
             message: "the URDF parser failed on this input".to_owned(),
         })?
-        .map_err(parse_error)?;
-    let (model, mut report) = build(&robot, &tx, options)?;
+        .map_err(|e| prescan::locate(&text, parse_error(e)))?;
+    let (model, mut report) =
+        build(&robot, &tx, options).map_err(|e| prescan::with_line(&text, e))?;
     warnings.append(&mut report.warnings);
     report.warnings = warnings;
     Ok((model, report))

@@ -277,3 +277,79 @@ pub(super) fn without_ignored(xml: &str) -> std::borrow::Cow<'_, str> {
     out.push_str(&xml[at..]);
     std::borrow::Cow::Owned(out)
 }
+
+/// urdf-rs's messages name a field but not where it is (`duplicate field `axis``): the element
+/// and line of the first place `xml` has that field twice, added to the message when found.
+pub(super) fn locate(xml: &str, e: UrdfError) -> UrdfError {
+    let UrdfError::Parse { message } = &e else {
+        return e;
+    };
+    let Some(field) = message
+        .split("duplicate field `")
+        .nth(1)
+        .and_then(|rest| rest.split('`').next())
+    else {
+        return e;
+    };
+    let Ok(doc) = roxmltree::Document::parse(xml) else {
+        return e;
+    };
+    let found = doc.descendants().filter(|n| n.is_element()).find(|n| {
+        n.children()
+            .filter(|c| c.has_tag_name(field))
+            .nth(1)
+            .is_some()
+    });
+    match found {
+        Some(n) => {
+            let second = n.children().filter(|c| c.has_tag_name(field)).nth(1);
+            let line = second.map_or(0, |c| doc.text_pos_at(c.range().start).row);
+            let name = n
+                .attribute("name")
+                .map(|x| format!(" '{x}'"))
+                .unwrap_or_default();
+            UrdfError::Parse {
+                message: format!(
+                    "{message} (<{}{name}> has a second <{field}> at line {line})",
+                    n.tag_name().name()
+                ),
+            }
+        }
+        None => e,
+    }
+}
+
+/// The line of the `<link>` or `<joint>` an error names (`link 'x'`, `joint 'y'`), added to the
+/// error: plausibility, finiteness, inertia and model errors come from urdf-rs's structures,
+/// which keep no positions.
+pub(super) fn with_line(xml: &str, mut e: UrdfError) -> UrdfError {
+    let (what, target): (String, &mut String) = match &mut e {
+        UrdfError::Implausible { element, .. }
+        | UrdfError::NonFinite { element, .. }
+        | UrdfError::Model { element, .. } => (element.clone(), element),
+        UrdfError::BadInertia { link, reason } => (format!("link '{link}'"), reason),
+        _ => return e,
+    };
+    let Some((tag, rest)) = what.split_once(" '") else {
+        return e;
+    };
+    let Some(name) = rest.strip_suffix('\'') else {
+        return e;
+    };
+    if !matches!(tag, "link" | "joint") {
+        return e;
+    }
+    let Ok(doc) = roxmltree::Document::parse(xml) else {
+        return e;
+    };
+    let found = doc.descendants().find(|n| {
+        n.has_tag_name(tag)
+            && n.attribute("name") == Some(name)
+            && n.parent().is_some_and(|p| p.has_tag_name("robot"))
+    });
+    if let Some(n) = found {
+        let line = doc.text_pos_at(n.range().start).row;
+        target.push_str(&format!(" (line {line})"));
+    }
+    e
+}
