@@ -72,7 +72,7 @@ def test_fig12_and_gain_sweep(tmp_path):
     assert peak("tailored, unsaturated") <= 1.0
     assert (tmp_path / "py_fig12.png").exists()
     text = run("gain_tuning.py", tmp_path, "--gains", "4,25", "--duration", "4", "--seeds", "1,2")
-    rows = re.findall(r"^\s+(\d+\.\d)\s+(\d)/2\s+([0-9.na]+) / ([0-9.na]+)\s+([0-9.]+) / ([0-9.]+)", text, re.M)
+    rows = re.findall(r"^\s+(\d+\.\d)\s+(\d)/2\s+([0-9.na]+)\s*/\s*([0-9.na]+)\s+([0-9.]+)\s*/\s*([0-9.]+)", text, re.M)
     assert [r[0] for r in rows] == ["4.0", "25.0"], text
     assert float(rows[1][4]) > float(rows[0][4])  # the higher gain asks more torque
     assert (tmp_path / "py_gain_tuning.png").exists()

@@ -38,11 +38,13 @@ use crate::spatial::{SpatialInertia, Transform};
 mod chain;
 mod error;
 mod prescan;
+mod write;
 pub use error::UrdfError;
 pub use prescan::{MAX_NESTING, MAX_URDF_BYTES};
 
 use chain::{auto_locks, check_mass_matrix};
 use prescan::{check_shape, prescan, TransmissionData};
+pub use write::to_urdf_string;
 
 /// Options for [`model_from_urdf_str`].
 #[derive(Clone, Copy, Debug, Default)]
@@ -719,137 +721,6 @@ fn make_link(
         joint,
         inertia: body.inertia,
     })
-}
-
-fn fmt3(v: &Vector3<f64>) -> String {
-    format!("{:?} {:?} {:?}", v.x, v.y, v.z)
-}
-
-fn origin_xml(t: &Transform) -> String {
-    let rpy = matrix_to_rpy(&t.rot);
-    format!(
-        "<origin xyz=\"{}\" rpy=\"{:?} {:?} {:?}\"/>",
-        fmt3(&t.trans),
-        rpy[0],
-        rpy[1],
-        rpy[2]
-    )
-}
-
-fn inertial_xml(i: &SpatialInertia) -> String {
-    let c = i.com();
-    let ic = crate::spatial::symmetrize(&i.inertia_about_com());
-    format!(
-        "    <inertial>\n      <origin xyz=\"{}\" rpy=\"0 0 0\"/>\n      <mass value=\"{:?}\"/>\n      <inertia ixx=\"{:?}\" ixy=\"{:?}\" ixz=\"{:?}\" iyy=\"{:?}\" iyz=\"{:?}\" izz=\"{:?}\"/>\n    </inertial>\n",
-        fmt3(&c),
-        i.mass,
-        ic[(0, 0)],
-        ic[(0, 1)],
-        ic[(0, 2)],
-        ic[(1, 1)],
-        ic[(1, 2)],
-        ic[(2, 2)]
-    )
-}
-
-/// Writes `model` as URDF, with `comment` as a header comment. The tool frame becomes a fixed
-/// link named `tool_name`, extra frames become fixed links, drives become `<transmission>`s.
-/// Loading the result with `tool_frame = Some(tool_name)` gives back the same model.
-pub fn to_urdf_string<const N: usize>(model: &Model<N>, tool_name: &str, comment: &str) -> String {
-    let mut s = String::new();
-    s.push_str("<?xml version=\"1.0\"?>\n");
-    if !comment.is_empty() {
-        s.push_str(&format!("<!--\n{}\n-->\n", comment.replace("--", "- -")));
-    }
-    s.push_str(&format!("<robot name=\"{}\">\n", model.name()));
-    s.push_str(&format!("  <link name=\"{}\"/>\n", model.base_name()));
-    for (i, l) in model.links().iter().enumerate() {
-        s.push_str(&format!("  <link name=\"{}\">\n", l.name));
-        if l.inertia.mass > 0.0 || l.inertia.i_o.iter().any(|x| *x != 0.0) {
-            s.push_str(&inertial_xml(&l.inertia));
-        }
-        s.push_str("  </link>\n");
-        let j = &l.joint;
-        let parent = if i == 0 {
-            model.base_name()
-        } else {
-            model.links()[i - 1].name.as_str()
-        };
-        let kind = match (
-            j.kind,
-            j.limits.lower.is_finite() || j.limits.upper.is_finite(),
-        ) {
-            (JointKind::Prismatic, _) => "prismatic",
-            (JointKind::Revolute, true) => "revolute",
-            (JointKind::Revolute, false) => "continuous",
-        };
-        s.push_str(&format!("  <joint name=\"{}\" type=\"{kind}\">\n", j.name));
-        s.push_str(&format!(
-            "    <parent link=\"{parent}\"/>\n    <child link=\"{}\"/>\n",
-            l.name
-        ));
-        s.push_str(&format!("    {}\n", origin_xml(&j.origin)));
-        s.push_str(&format!("    <axis xyz=\"{}\"/>\n", fmt3(&j.axis)));
-        let mut lim = String::new();
-        if j.limits.lower.is_finite() {
-            lim.push_str(&format!(
-                " lower=\"{:?}\" upper=\"{:?}\"",
-                j.limits.lower, j.limits.upper
-            ));
-        }
-        let effort = j.drive.link_torque_limit();
-        lim.push_str(&format!(
-            " effort=\"{:?}\"",
-            if effort.is_finite() { effort } else { 0.0 }
-        ));
-        lim.push_str(&format!(
-            " velocity=\"{:?}\"",
-            if j.limits.velocity.is_finite() {
-                j.limits.velocity
-            } else {
-                0.0
-            }
-        ));
-        s.push_str(&format!("    <limit{lim}/>\n"));
-        s.push_str(&format!(
-            "    <dynamics damping=\"{:?}\" friction=\"{:?}\"/>\n",
-            j.drive.viscous, j.drive.coulomb
-        ));
-        s.push_str("  </joint>\n");
-    }
-    let mut fixed = |name: &str, parent: &str, t: &Transform| {
-        s.push_str(&format!("  <link name=\"{name}\"/>\n"));
-        s.push_str(&format!(
-            "  <joint name=\"{name}_fixed\" type=\"fixed\">\n    <parent link=\"{parent}\"/>\n    <child link=\"{name}\"/>\n    {}\n  </joint>\n",
-            origin_xml(t)
-        ));
-    };
-    if N > 0 {
-        fixed(tool_name, model.links()[N - 1].name.as_str(), model.tool());
-    }
-    for f in model.frames() {
-        let parent = match f.parent {
-            FrameParent::Base => model.base_name(),
-            FrameParent::Link(i) => model.links()[i].name.as_str(),
-        };
-        fixed(f.name.as_str(), parent, &f.placement);
-    }
-    for l in model.links() {
-        let d = &l.joint.drive;
-        s.push_str(&format!(
-            "  <transmission name=\"{0}_trans\">\n    <type>transmission_interface/SimpleTransmission</type>\n    <joint name=\"{0}\"/>\n    <actuator name=\"{0}_motor\">\n      <mechanicalReduction>{1:?}</mechanicalReduction>\n      <rotorInertia>{2:?}</rotorInertia>\n",
-            l.joint.name, d.gear_ratio, d.rotor_inertia
-        ));
-        if d.motor_torque_limit.is_finite() {
-            s.push_str(&format!(
-                "      <motorTorqueLimit>{:?}</motorTorqueLimit>\n",
-                d.motor_torque_limit
-            ));
-        }
-        s.push_str("    </actuator>\n  </transmission>\n");
-    }
-    s.push_str("</robot>\n");
-    s
 }
 
 impl crate::dof::AnyModel {
