@@ -57,8 +57,15 @@ pub struct RobotConfig {
     pub preset: Option<String>,
     /// Or a URDF file (relative paths are relative to the config file).
     pub urdf: Option<PathBuf>,
-    /// URDF link to use as the tool frame.
+    /// URDF link to use as the tool frame (on a tree: the chain to it is controlled, the other
+    /// joints locked).
     pub tool: Option<String>,
+    /// URDF link the chain starts at (default: the URDF's root).
+    #[serde(default)]
+    pub base: Option<String>,
+    /// `"strict"` (default: read and check `<transmission>`s) or `"ignore"`.
+    #[serde(default)]
+    pub transmissions: Option<String>,
     /// Extra tool offset composed onto the model's tool frame (e.g. a gripper's TCP).
     pub tool_offset: Option<Pose>,
 }
@@ -377,8 +384,19 @@ pub fn load_model(cfg: &RobotConfig) -> Result<AnyModel, IpcError> {
         (Some(p), _) => AnyModel::preset(p)
             .ok_or_else(|| IpcError::Config(format!("robot.preset {p:?} unknown")))?,
         (None, Some(path)) => {
+            let transmissions = match cfg.transmissions.as_deref() {
+                None | Some("strict") => kvs_core::urdf::Transmissions::Strict,
+                Some("ignore") => kvs_core::urdf::Transmissions::Ignore,
+                Some(other) => {
+                    return Err(IpcError::Config(format!(
+                        "robot.transmissions: {other:?} is not \"strict\" or \"ignore\""
+                    )))
+                }
+            };
             let opts = UrdfOptions {
                 tool_frame: cfg.tool.as_deref(),
+                base: cfg.base.as_deref(),
+                transmissions,
                 ..Default::default()
             };
             let xml = std::fs::read_to_string(path)
