@@ -89,3 +89,10 @@ def test_the_readmes_python_snippet_runs_verbatim(tmp_path):
     assert (tmp_path / "out" / "run.mcap").stat().st_size > 10_000
     assert "approach" in out.stdout
     assert re.search(r"nominal\s+tailored\s+2/2", out.stdout), out.stdout
+
+
+def test_the_python_packages_readme_snippet_runs_verbatim(tmp_path):
+    text = (ROOT / "crates" / "kvs-py" / "README.md").read_text()
+    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    assert out.returncode == 0, out.stderr
