@@ -233,3 +233,16 @@ def test_errors_name_the_key_and_never_show_internal_json(tmp_path):
         kvs.sim.run(duration=0.1, mcap=blocker / "run.mcap")
     r = kvs.sim.run(duration=0.1, mcap=tmp_path / "a" / "b" / "run.mcap")
     assert (tmp_path / "a" / "b" / "run.mcap").exists() and r.outcome == "Completed"
+
+
+def test_argument_errors_name_the_argument():
+    with pytest.raises(ValueError, match="seq"):
+        kvs.Observation(-1, 0.0, [0.0, 0.0, 0.3])
+    with pytest.raises(ValueError, match="source"):
+        kvs.Observation(1, 0.0, [0.0, 0.0, 0.3], source=-2)
+    with pytest.raises(ValueError, match="duration"):
+        kvs.sim.run(duration="x")
+    with pytest.raises(ValueError, match="seeds"):
+        kvs.sweep(seeds=["a"], progress=False)
+    with pytest.raises(ValueError, match="settings"):
+        kvs.sweep(seeds=[1], settings={"rdc.law.kp": float("nan")}, progress=False)

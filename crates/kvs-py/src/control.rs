@@ -78,14 +78,23 @@ impl PyObservation {
     /// the camera it came from (sequence numbers are per source). Raises ``ValueError`` for
     /// non-finite values or a non-rotation matrix.
     #[new]
-    #[pyo3(signature = (seq, capture_time, position, rotation=None, source=0))]
+    #[pyo3(signature = (seq, capture_time, position, rotation=None, source=None))]
     fn new(
-        seq: u64,
+        seq: &Bound<'_, PyAny>,
         capture_time: f64,
         position: &Bound<'_, PyAny>,
         rotation: Option<&Bound<'_, PyAny>>,
-        source: u32,
+        source: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
+        let seq: u64 = seq
+            .extract()
+            .map_err(|_| value_err("seq: expected an integer >= 0 (the frame's sequence number)"))?;
+        let source: u32 = match source {
+            None => 0,
+            Some(s) => s.extract().map_err(|_| {
+                value_err("source: expected an integer in [0, 2^32) (the camera's id)")
+            })?,
+        };
         if !capture_time.is_finite() {
             return Err(value_err("capture_time: not finite"));
         }

@@ -128,6 +128,15 @@ def run(
     Example: ``run(options={"camera": {"latency": 0.066}, "plant": {"flexible": False}})``.
     """
     cfg = _config(config, ControllerConfig, "config")
+    if duration is not None:
+        try:
+            duration = float(duration)
+        except (TypeError, ValueError):
+            raise ValueError(f"duration: expected a number of seconds, got {duration!r}") from None
+    try:
+        converge_threshold = float(converge_threshold)
+    except (TypeError, ValueError):
+        raise ValueError(f"converge_threshold: expected a number (m), got {converge_threshold!r}") from None
     st = None
     if start is not None:
         back, side, yaw = start

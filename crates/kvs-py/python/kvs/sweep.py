@@ -172,7 +172,10 @@ def sweep(
         if c not in _CASES:
             raise ValueError(f"cases: unknown case {c!r}; one of {_CASES}")
     law_list = _laws(laws)
-    seeds = [int(s) for s in seeds]
+    try:
+        seeds = [int(s) for s in seeds]
+    except (TypeError, ValueError):
+        raise ValueError(f"seeds: expected integers, got {seeds!r}") from None
     if any(s < 0 for s in seeds):
         raise ValueError("seeds: must be >= 0")
     if isinstance(settings, (list, tuple)) and settings and all(isinstance(x, dict) for x in settings):
