@@ -86,9 +86,9 @@ impl PyObservation {
         rotation: Option<&Bound<'_, PyAny>>,
         source: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let seq: u64 = seq
-            .extract()
-            .map_err(|_| value_err("seq: expected an integer >= 0 (the frame's sequence number)"))?;
+        let seq: u64 = seq.extract().map_err(|_| {
+            value_err("seq: expected an integer >= 0 (the frame's sequence number)")
+        })?;
         let source: u32 = match source {
             None => 0,
             Some(s) => s.extract().map_err(|_| {
