@@ -505,26 +505,8 @@ impl PyEpisode {
     fn builtin(&self, config_json: &str, name: &str) -> PyResult<PyBuiltin> {
         let cfg = config::controller(config_json)?;
         let inner = match &self.inner {
-            Inner::D6(c) => {
-                let sc = c.episode.scenario();
-                BuiltinInner::D6(Box::new(Builtin::new(
-                    &sc.model,
-                    sc.camera.mount,
-                    &cfg,
-                    name,
-                    sc.dt,
-                )?))
-            }
-            Inner::D2(c) => {
-                let sc = c.episode.scenario();
-                BuiltinInner::D2(Box::new(Builtin::new(
-                    &sc.model,
-                    sc.camera.mount,
-                    &cfg,
-                    name,
-                    sc.dt,
-                )?))
-            }
+            Inner::D6(c) => BuiltinInner::D6(Box::new(Builtin::new(&c.episode, &cfg, name)?)),
+            Inner::D2(c) => BuiltinInner::D2(Box::new(Builtin::new(&c.episode, &cfg, name)?)),
         };
         Ok(PyBuiltin { inner })
     }
@@ -540,14 +522,10 @@ struct Builtin<const N: usize> {
 }
 
 impl<const N: usize> Builtin<N> {
-    fn new(
-        model: &Model<N>,
-        mount: Transform,
-        cfg: &ControllerConfig,
-        name: &str,
-        dt: f64,
-    ) -> PyResult<Self> {
-        let ctl = KvsController::new(model, mount, cfg)
+    /// The cascade for `episode`'s robot, camera mount and control period.
+    fn new(episode: &Episode<N>, cfg: &ControllerConfig, name: &str) -> PyResult<Self> {
+        let sc = episode.scenario();
+        let ctl = KvsController::new(&sc.model, sc.camera.mount, cfg)
             .map_err(|e| kvs_err(Kind::Config, format!("config: {e}")))?
             .with_name(name);
         Ok(Self {
@@ -555,7 +533,7 @@ impl<const N: usize> Builtin<N> {
             out: ControlOutput::default(),
             last_t: f64::NEG_INFINITY,
             last_seq: f64::NAN,
-            dt,
+            dt: sc.dt,
         })
     }
 
