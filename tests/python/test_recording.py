@@ -136,28 +136,14 @@ def test_the_main_job_and_kvs_sim_run_report_the_same_measures(tmp_path):
     assert t5 == pytest.approx(e["time_to_5mm"], abs=6e-4)
 
 
-def _pose(t):
-    """A FrameTransform or a pose as (R, p)."""
-    q = t.get("rotation", t.get("orientation"))
-    p = t.get("translation", t.get("position"))
-    x, y, z, w = q["x"], q["y"], q["z"], q["w"]
-    R = np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-    return R, np.array([p["x"], p["y"], p["z"]])
+def _render_script():
+    """scripts/render_mcap_scene.py, whose tf resolver (what a viewer does) the test uses."""
+    import importlib.util
 
-
-def resolve(tf, frame, root="base_link"):
-    """The pose of `frame` in `root` by composing the tf tree, as a viewer does."""
-    R, p = np.eye(3), np.zeros(3)
-    while frame != root:
-        parent, (Rl, pl) = tf[frame]
-        R, p = Rl @ R, Rl @ p + pl
-        frame = parent
-    return R, p
-
+    spec = importlib.util.spec_from_file_location("render_mcap_scene", ROOT / "scripts" / "render_mcap_scene.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def test_the_scene_composes_through_tf_to_where_the_run_was(run_dir):
@@ -166,6 +152,8 @@ def test_the_scene_composes_through_tf_to_where_the_run_was(run_dir):
     cylinder ends at the next link's origin."""
     out, _ = run_dir
     _, msgs = read_all(out / "m16ib_swinging.mcap")
+    render = _render_script()
+    _pose, resolve = render.pose, render.resolve
     target = {m.log_time: json.loads(m.data) for _, c, m in msgs if c.topic == "/kvs/target"}
     tf, checked = {}, 0
     for _, channel, message in msgs:

@@ -141,23 +141,15 @@ impl<const N: usize> Core<N> {
             let Some(tick) = self.episode.tick() else {
                 break;
             };
-            match (&mut self.servo, kind) {
-                (Some(servo), Action::Velocity) => {
+            let reference = match kind {
+                Action::Velocity => Some(JointReference::Velocity(action.as_slice())),
+                Action::Position => Some(JointReference::Position(action.as_slice())),
+                Action::Torque => None,
+            };
+            match (&mut self.servo, reference) {
+                (Some(servo), Some(r)) => {
                     servo
-                        .step(
-                            &tick,
-                            JointReference::Velocity(action.as_slice()),
-                            &mut self.out,
-                        )
-                        .map_err(|e| value_err(format!("action: {e}")))?;
-                }
-                (Some(servo), Action::Position) => {
-                    servo
-                        .step(
-                            &tick,
-                            JointReference::Position(action.as_slice()),
-                            &mut self.out,
-                        )
+                        .step(&tick, r, &mut self.out)
                         .map_err(|e| value_err(format!("action: {e}")))?;
                 }
                 _ => {

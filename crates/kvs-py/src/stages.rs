@@ -348,31 +348,13 @@ impl PyOptimalKvs {
         v_max: &Bound<'py, PyAny>,
         tau_max: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyDict>> {
+        let a = [
+            q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max,
+        ];
         match &mut self.inner {
-            AnyPlanner::P1(p) => solve_m::<1>(
-                py,
-                p,
-                dt,
-                [
-                    q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max,
-                ],
-            ),
-            AnyPlanner::P2(p) => solve_m::<2>(
-                py,
-                p,
-                dt,
-                [
-                    q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max,
-                ],
-            ),
-            AnyPlanner::P3(p) => solve_m::<3>(
-                py,
-                p,
-                dt,
-                [
-                    q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max,
-                ],
-            ),
+            AnyPlanner::P1(p) => solve_m::<1>(py, p, dt, a),
+            AnyPlanner::P2(p) => solve_m::<2>(py, p, dt, a),
+            AnyPlanner::P3(p) => solve_m::<3>(py, p, dt, a),
         }
     }
 
