@@ -34,6 +34,12 @@ pub(crate) fn exp(x: f64) -> f64 {
     nalgebra::ComplexField::exp(x)
 }
 
+/// `ln x`.
+#[inline]
+pub(crate) fn ln(x: f64) -> f64 {
+    nalgebra::ComplexField::ln(x)
+}
+
 /// `atan2(y, x)`.
 #[inline]
 pub(crate) fn atan2(y: f64, x: f64) -> f64 {

@@ -199,6 +199,19 @@ pub struct VsdcConfig {
     /// A measured rotation `R` with `max |RᵀR − I|` above this, or `det R ≤ 0`, is rejected;
     /// below it, `R` is re-orthonormalised before it is fused.
     pub rotation_tolerance: f64,
+    /// Hypotheses on the pendulum's frequency (and so its rope length) the filter is started
+    /// with, on a geometric grid over `omega ± 2 omega_std` (see the bank in `vsdc::bank`);
+    /// 0 or 1: one filter at the prior. Used by [`MotionModel::Pendulum`] only; at most 12.
+    pub hypotheses: u32,
+    /// The bank of hypotheses closes this long after the filter's start, if more than one is
+    /// left (s).
+    pub hypothesis_window: f64,
+    /// Gauss–Newton iterations of the pendulum model's measurement update (1: the plain EKF).
+    pub update_iterations: u32,
+    /// The pendulum model starts again from a fit of its measurements over this long after its
+    /// start (s), at least 4 of them (the swing's phase from their acceleration); 0: off. At
+    /// most what the reorder history holds (7 measurements) is fitted.
+    pub kinematic_span: f64,
 }
 
 impl Default for VsdcConfig {
@@ -218,6 +231,10 @@ impl Default for VsdcConfig {
             max_substep: 0.005,
             max_range: 5.0,
             rotation_tolerance: 0.02,
+            hypotheses: 8,
+            hypothesis_window: 3.0,
+            update_iterations: 3,
+            kinematic_span: 0.13,
         }
     }
 }
@@ -340,6 +357,26 @@ impl VsdcConfig {
             pos(self.rotation_tolerance) && self.rotation_tolerance < 0.5,
             "rotation_tolerance",
             "must be in (0, 0.5)",
+        )?;
+        check(
+            self.hypotheses as usize <= super::bank::MAX_HYPOTHESES,
+            "hypotheses",
+            "must be <= 12",
+        )?;
+        check(
+            self.kinematic_span.is_finite() && (0.0..=1.0).contains(&self.kinematic_span),
+            "kinematic_span",
+            "must be in [0, 1] (s; 0: off)",
+        )?;
+        check(
+            (1..=20).contains(&self.update_iterations),
+            "update_iterations",
+            "must be in 1..=20",
+        )?;
+        check(
+            pos(self.hypothesis_window),
+            "hypothesis_window",
+            "must be finite and > 0 (s)",
         )?;
         Ok(())
     }

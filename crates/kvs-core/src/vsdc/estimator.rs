@@ -4,13 +4,14 @@
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
 use super::axis::{fuse_axis, init_axis, Axis, AxisDyn, AxisKind, Md, Vd};
+use super::bank::Bank;
 use super::config::VsdcConfig;
 use super::config::VsdcError;
 use super::estimate::{
     BaseObservation, Counters, Estimate, Event, Innovation, Rejection, Status, TargetSample,
 };
 use super::orientation::Orient;
-use super::pendulum::{rope, Mp, Pend, PendDyn, Vp, PD};
+use super::pendulum::{rope, Mp, Pend, PendDyn, Seen, Vp};
 use crate::math::sqrt;
 use crate::so3::{rotation_exp, rotation_log};
 
@@ -89,6 +90,10 @@ pub struct TargetEstimator {
     pub(super) counters: Counters,
     pub(super) outliers: u32,
     pub(super) rot_outliers: u32,
+    /// The pendulum model's hypotheses while it is acquiring.
+    pub(super) bank: Bank,
+    /// Capture time of the filter's last (re)start, while its kinematic restart is pending.
+    pub(super) refit_from: Option<f64>,
 }
 
 impl TargetEstimator {
@@ -125,6 +130,8 @@ impl TargetEstimator {
             counters: Counters::default(),
             outliers: 0,
             rot_outliers: 0,
+            bank: Bank::closed(),
+            refit_from: None,
         })
     }
 
@@ -136,6 +143,7 @@ impl TargetEstimator {
     /// Forgets every measurement (counters are kept).
     pub fn reset(&mut self) {
         self.anchor = None;
+        self.bank = Bank::closed();
         self.status = Status::Uninitialized;
         self.outliers = 0;
         self.rot_outliers = 0;
@@ -316,15 +324,14 @@ impl TargetEstimator {
         let mut nu = Vector3::zeros();
         let mut d2 = 0.0;
         // Pendulum: the full 3×3 innovation covariance and the Kalman gain (10×3).
-        let mut pend_gain: Option<(SMatrix<f64, PD, 3>, SMatrix<f64, 3, PD>)> = None;
+        let mut pend_gated = false;
         if self.pdyn.is_some() {
             let hx = PendDyn::h(&s.pend.x);
             nu = obs.position - PendDyn::kinematics(&s.pend.x)[0];
-            let ph = s.pend.p * hx.transpose();
-            let sm = hx * ph + Matrix3::from_diagonal(&obs.position_var);
+            let sm = hx * s.pend.p * hx.transpose() + Matrix3::from_diagonal(&obs.position_var);
             let si = sm.try_inverse().unwrap_or_else(Matrix3::zeros);
             d2 = (nu.transpose() * si * nu)[0];
-            pend_gain = Some((ph * si, hx));
+            pend_gated = true;
         } else {
             for k in 0..3 {
                 nu[k] = obs.position[k] - s.axes[k].x[0];
@@ -389,14 +396,22 @@ impl TargetEstimator {
                 self.rot_outliers = 0;
             }
         }
-        if let (Some((gain, hx)), Some(pd)) = (pend_gain, &self.pdyn) {
-            s.pend.x += gain * nu;
-            pd.clamp(&mut s.pend.x);
-            // Joseph form: stays positive semi-definite through the strongly correlated prior.
-            let ikh = Mp::identity() - gain * hx;
+        if let (true, Some(pd)) = (pend_gated, self.pdyn) {
             let r = Matrix3::from_diagonal(&obs.position_var);
-            let p = ikh * s.pend.p * ikh.transpose() + gain * r * gain.transpose();
-            s.pend.p = (p + p.transpose()) * 0.5;
+            pd.fuse(&mut s.pend, &obs.position, &r, self.cfg.update_iterations);
+            if let Some(best) = self.bank.fuse(&pd, &self.cfg, obs) {
+                s.pend = best;
+            }
+            if self
+                .refit_from
+                .is_some_and(|t0| obs.capture_time - t0 >= self.cfg.kinematic_span)
+                && self.history.fused().count() >= 3
+            {
+                self.refit_from = None;
+                if let Some(p) = self.kinematic_restart(&pd, obs) {
+                    s.pend = p;
+                }
+            }
         } else {
             let n = self.dynm.dim;
             for k in 0..3 {
@@ -447,7 +462,17 @@ impl TargetEstimator {
             _ => Orient::identity(),
         };
         let pend = match &self.pdyn {
-            Some(pd) => pd.start(&obs.position, &obs.position_var, cfg.init_vel_std),
+            Some(pd) => {
+                let seen = Seen::at_rest(
+                    obs.position,
+                    obs.position_var,
+                    pd.angle_std,
+                    cfg.init_vel_std,
+                );
+                self.bank
+                    .start(pd, cfg, &seen, obs.capture_time)
+                    .unwrap_or_else(|| pd.start(&obs.position, &obs.position_var, cfg.init_vel_std))
+            }
             None => Pend {
                 x: Vp::zeros(),
                 p: Mp::zeros(),
@@ -463,6 +488,7 @@ impl TargetEstimator {
         self.sources.record(obs.source, obs.seq, obs.capture_time);
         self.outliers = 0;
         self.rot_outliers = 0;
+        self.refit_from = (self.cfg.kinematic_span > 0.0).then_some(obs.capture_time);
         self.innovation = Innovation {
             capture_time: obs.capture_time,
             seq: obs.seq,
@@ -475,6 +501,47 @@ impl TargetEstimator {
         self.now = now;
         self.counters.restarts += 1;
         self.counters.fused += 1;
+    }
+
+    /// The pendulum filter started again from the first measurements since its start (the
+    /// history holds them) and `obs`, fitted by [`Seen::fit`]: the swing's phase from the
+    /// measured acceleration instead of a prior at rest. The bank restarts from the same fit.
+    /// Returns the state at `obs`'s capture time, or `None` when the fit is refused.
+    fn kinematic_restart(&mut self, pd: &PendDyn, obs: &BaseObservation) -> Option<Pend> {
+        let mut samples = [(0.0, Vector3::zeros()); REORDER_DEPTH + 1];
+        let mut n = 0;
+        for f in self.history.fused() {
+            if n < REORDER_DEPTH && f.obs.capture_time < obs.capture_time {
+                samples[n] = (f.obs.capture_time, f.obs.position);
+                n += 1;
+            }
+        }
+        samples[n] = (obs.capture_time, obs.position);
+        n += 1;
+        let (tm, mut seen) = Seen::fit(
+            &samples[..n],
+            &obs.position_var,
+            pd.gravity(),
+            self.cfg.gate,
+        )?;
+        // The fit's angle is the rope's only to the workpiece's offset along it.
+        for a in seen.angle_std.iter_mut() {
+            *a = a.max(KINEMATIC_ANGLE_FLOOR);
+        }
+        let cfg = self.cfg;
+        let mut pend = match self.bank.start(pd, &cfg, &seen, tm) {
+            Some(_) => {
+                self.bank.advance(pd, &cfg, obs.capture_time);
+                self.bank.best()?
+            }
+            None => {
+                let mut p = pd.start_at(&seen, pd.omega, pd.omega_std, pd.length, pd.length_std);
+                pd.predict(&mut p, obs.capture_time - tm, cfg.max_substep);
+                p
+            }
+        };
+        pd.clamp(&mut pend.x);
+        Some(pend)
     }
 
     /// The estimate at the current time.
@@ -609,10 +676,15 @@ impl TargetEstimator {
 /// How many fused measurements back a late one can be put in its place.
 pub(super) const REORDER_DEPTH: usize = 6;
 
+/// Smallest angle uncertainty of a kinematic restart (rad): the direction of `a − g` is the
+/// rope's only up to the workpiece's own geometry.
+const KINEMATIC_ANGLE_FLOOR: f64 = 0.05;
+
 /// The estimator's state before a fuse: what a rewind restores.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(super) struct Before {
     anchor: Option<Snapshot>,
+    refit_from: Option<f64>,
     sources: Sources,
     outliers: u32,
     rot_outliers: u32,
@@ -666,6 +738,7 @@ impl TargetEstimator {
     fn before(&self) -> Before {
         Before {
             anchor: self.anchor,
+            refit_from: self.refit_from,
             sources: self.sources,
             outliers: self.outliers,
             rot_outliers: self.rot_outliers,
@@ -674,6 +747,7 @@ impl TargetEstimator {
 
     fn restore(&mut self, b: &Before) {
         self.anchor = b.anchor;
+        self.refit_from = b.refit_from;
         self.sources = b.sources;
         self.outliers = b.outliers;
         self.rot_outliers = b.rot_outliers;

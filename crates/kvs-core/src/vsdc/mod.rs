@@ -47,6 +47,7 @@
 //! and after [`VsdcConfig::restart_after`] the next measurement restarts the filter cleanly.
 
 mod axis;
+mod bank;
 mod config;
 mod estimate;
 mod estimator;

@@ -1,6 +1,6 @@
 //! The hanging-pendulum position model (an EKF over 10 states).
 
-use nalgebra::{SMatrix, SVector, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 use super::axis::{cov_step, rk4};
 use super::config::MotionModel;
@@ -46,6 +46,7 @@ pub(super) struct PendDyn {
     pub(super) length: f64,
     pub(super) length_std: f64,
     pub(super) angle_std: f64,
+    gravity: f64,
 }
 
 impl PendDyn {
@@ -85,7 +86,13 @@ impl PendDyn {
             length: gravity / (omega * omega),
             length_std,
             angle_std,
+            gravity,
         })
+    }
+
+    /// The gravitational acceleration the prior length is derived from (m/s²).
+    pub(super) fn gravity(&self) -> f64 {
+        self.gravity
     }
 
     #[inline]
@@ -165,51 +172,212 @@ impl PendDyn {
         h
     }
 
+    /// Fuses a position measurement `z` (noise covariance `r`) into `s` by an iterated EKF
+    /// update: Gauss–Newton on the prior and the measurement, the measurement relinearised at
+    /// each iterate (`iterations` ≥ 1; 1 is the plain EKF). The rope direction is strongly
+    /// nonlinear in the angles while they are uncertain (a swing seen first at its turning
+    /// point); relinearising keeps the pivot, the angles and the length consistent with what was
+    /// measured. Covariance in Joseph form at the last linearisation.
+    pub(super) fn fuse(&self, s: &mut Pend, z: &Vector3<f64>, r: &Matrix3<f64>, iterations: u32) {
+        let prior = s.x;
+        let mut x = prior;
+        let mut last = None;
+        for _ in 0..iterations.max(1) {
+            let hx = Self::h(&x);
+            let ph = s.p * hx.transpose();
+            let Some(si) = (hx * ph + r).try_inverse() else {
+                break;
+            };
+            let gain = ph * si;
+            let nu = z - Self::kinematics(&x)[0] - hx * (prior - x);
+            x = prior + gain * nu;
+            self.clamp(&mut x);
+            last = Some((gain, hx));
+        }
+        let Some((gain, hx)) = last else {
+            return;
+        };
+        s.x = x;
+        let ikh = Mp::identity() - gain * hx;
+        let p = ikh * s.p * ikh.transpose() + gain * r * gain.transpose();
+        s.p = (p + p.transpose()) * 0.5;
+    }
+
     /// The prior at a first measurement `p0` (variance `var`): hanging straight down at rest
     /// from a pivot `ℓ₀` above, with the angles' and the distance's uncertainty carried into the
     /// pivot so that the prior predicts `p0` exactly (correlated).
     pub(super) fn start(&self, p0: &Vector3<f64>, var: &Vector3<f64>, vel_std: f64) -> Pend {
-        let l = self.length;
+        let seen = Seen::at_rest(*p0, *var, self.angle_std, vel_std);
+        self.start_at(
+            &seen,
+            self.omega,
+            self.omega_std,
+            self.length,
+            self.length_std,
+        )
+    }
+
+    /// The prior for what was `seen` of the point, with a prior frequency and rope length (a
+    /// bank's hypothesis, or the configured ones): the rope along the seen direction, its
+    /// rates from the seen velocity, the pivot `ℓ` up the rope from the point. The angles',
+    /// rates' and length's uncertainties are carried into the pivot (linearised at the seen
+    /// angles) so that the prior predicts the seen position exactly.
+    pub(super) fn start_at(
+        &self,
+        seen: &Seen,
+        omega: f64,
+        omega_std: f64,
+        length: f64,
+        length_std: f64,
+    ) -> Pend {
+        let l = length;
+        let [d, ddx, ddy, ..] = rope(seen.angles[0], seen.angles[1]);
         let mut x = Vp::zeros();
-        x[4] = p0.x;
-        x[5] = p0.y;
-        x[6] = p0.z + l;
+        x[0] = seen.angles[0];
+        x[2] = seen.angles[1];
+        // v = ℓ (∂x d ω_x + ∂y d ω_y); the two tangents are orthogonal.
+        x[1] = seen.velocity.dot(&ddx) / (l * ddx.norm_squared().max(1e-6));
+        x[3] = seen.velocity.dot(&ddy) / (l * ddy.norm_squared().max(1e-6));
+        let pivot = seen.position - d * l;
+        x[4] = pivot.x;
+        x[5] = pivot.y;
+        x[6] = pivot.z;
         x[7] = l;
-        x[8] = self.omega * self.omega;
-        x[9] = 2.0 * self.zeta * self.omega;
-        // Free variables: θx, θ̇x, θy, θ̇y, ℓ, k, b, and the measurement noise; the pivot is
-        // p0 − ℓ d(θ) + noise, linearised at θ = 0 (d = −z, ∂d/∂θx = y, ∂d/∂θy = −x).
+        x[8] = omega * omega;
+        x[9] = 2.0 * self.zeta * omega;
+        // Free variables: θx, θ̇x, θy, θ̇y, ℓ, k, b, and the position noise; the pivot is
+        // p − ℓ d(θ), linearised at the seen angles.
         let mut j = SMatrix::<f64, PD, 10>::zeros();
         let mut sig = SVector::<f64, 10>::zeros();
-        let w_std = vel_std / l;
-        let (as_, ls) = (self.angle_std, self.length_std);
+        let w_std = seen.velocity_std / l;
         j[(0, 0)] = 1.0;
-        sig[0] = as_;
+        sig[0] = seen.angle_std[0];
         j[(1, 1)] = 1.0;
         sig[1] = w_std;
         j[(2, 2)] = 1.0;
-        sig[2] = as_;
+        sig[2] = seen.angle_std[1];
         j[(3, 3)] = 1.0;
         sig[3] = w_std;
         j[(7, 4)] = 1.0;
-        sig[4] = ls;
+        sig[4] = length_std;
         j[(8, 5)] = 1.0;
-        sig[5] = 2.0 * self.omega * self.omega_std;
+        sig[5] = 2.0 * omega * omega_std;
         j[(9, 6)] = 1.0;
-        sig[6] = 2.0 * self.omega * self.zeta_std;
-        // pivot = p0 − ℓ d(θ): ∂/∂θx = −ℓ (0, 1, 0), ∂/∂θy = −ℓ (−1, 0, 0), ∂/∂ℓ = −d = (0, 0, 1).
-        j[(5, 0)] = -l;
-        j[(4, 2)] = l;
-        j[(6, 4)] = 1.0;
+        sig[6] = 2.0 * omega * self.zeta_std;
         for r in 0..3 {
+            j[(4 + r, 0)] = -l * ddx[r];
+            j[(4 + r, 2)] = -l * ddy[r];
+            j[(4 + r, 4)] = -d[r];
             j[(4 + r, 7 + r)] = 1.0;
-            sig[7 + r] = sqrt(var[r]);
+            sig[7 + r] = sqrt(seen.position_var[r]);
         }
         let js = j * SMatrix::<f64, 10, 10>::from_diagonal(&sig);
         Pend {
             x,
             p: js * js.transpose(),
         }
+    }
+}
+
+/// What is known of the measured point when a filter starts: its position, velocity and the
+/// rope's angles, with their uncertainties.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Seen {
+    pub(super) position: Vector3<f64>,
+    pub(super) position_var: Vector3<f64>,
+    pub(super) velocity: Vector3<f64>,
+    pub(super) velocity_std: f64,
+    pub(super) angles: [f64; 2],
+    pub(super) angle_std: [f64; 2],
+}
+
+impl Seen {
+    /// One measurement: hanging straight down, at rest within `vel_std`.
+    pub(super) fn at_rest(
+        position: Vector3<f64>,
+        position_var: Vector3<f64>,
+        angle_std: f64,
+        vel_std: f64,
+    ) -> Self {
+        Self {
+            position,
+            position_var,
+            velocity: Vector3::zeros(),
+            velocity_std: vel_std,
+            angles: [0.0; 2],
+            angle_std: [angle_std; 2],
+        }
+    }
+
+    /// The first few measurements `(t, p)` (equal variance `var` per axis), fitted by a
+    /// quadratic in time per axis about their mean time `t̄`: position, velocity and
+    /// acceleration at `t̄`. A hanging point accelerates as gravity and the rope's pull along
+    /// it, `a = g + f d`, so the rope direction is `d ∝ a − g` whatever the rope's length;
+    /// that fixes the phase of the swing, which a prior at rest does not (seen first at a
+    /// turning point, the filter from rest diverges within 0.3 s and restarts). Returns
+    /// `(t̄, seen)`, or `None` with fewer than 4 measurements, a degenerate spread of times, or
+    /// residuals the fit cannot explain (an outlier among them: χ² over `gate`).
+    pub(super) fn fit(
+        samples: &[(f64, Vector3<f64>)],
+        var: &Vector3<f64>,
+        gravity: f64,
+        gate: f64,
+    ) -> Option<(f64, Self)> {
+        let n = samples.len();
+        if n < 4 {
+            return None;
+        }
+        let tm = samples.iter().map(|s| s.0).sum::<f64>() / n as f64;
+        // Normal equations of p(τ) = c0 + c1 τ + c2 τ²/2, τ = t − t̄.
+        let mut ata = Matrix3::zeros();
+        let mut atb = SMatrix::<f64, 3, 3>::zeros();
+        for (t, p) in samples {
+            let tau = t - tm;
+            let row = Vector3::new(1.0, tau, 0.5 * tau * tau);
+            ata += row * row.transpose();
+            atb += row * p.transpose();
+        }
+        let inv = ata.try_inverse()?;
+        if !inv.iter().all(|v| v.is_finite()) || inv[(2, 2)] <= 0.0 {
+            return None;
+        }
+        let c = inv * atb; // rows: c0, c1, c2; columns: axes
+        let mut chi2 = 0.0;
+        for (t, p) in samples {
+            let tau = t - tm;
+            for k in 0..3 {
+                let fit = c[(0, k)] + c[(1, k)] * tau + c[(2, k)] * 0.5 * tau * tau;
+                chi2 += sq(p[k] - fit) / var[k];
+            }
+        }
+        let dof = (3 * (n - 3)) as f64;
+        if !(chi2 <= gate.max(1.0) * dof.max(1.0)) {
+            return None;
+        }
+        let row = |r: usize| Vector3::new(c[(r, 0)], c[(r, 1)], c[(r, 2)]);
+        let (position, velocity, accel) = (row(0), row(1), row(2));
+        let var_max = var.max();
+        let pull = Vector3::new(0.0, 0.0, -gravity) - accel;
+        let f = pull.norm();
+        if !(f > 0.2 * gravity) {
+            return None;
+        }
+        let d = pull / f;
+        let ty = crate::math::asin((-d.x).clamp(-1.0, 1.0));
+        let tx = crate::math::atan2(d.y, -d.z);
+        let a_std = sqrt(inv[(2, 2)] * var_max);
+        let angle = a_std / f;
+        Some((
+            tm,
+            Self {
+                position,
+                position_var: var * inv[(0, 0)],
+                velocity,
+                velocity_std: sqrt(inv[(1, 1)] * var_max),
+                angles: [tx, ty],
+                angle_std: [angle; 2],
+            },
+        ))
     }
 }
 

@@ -1,0 +1,213 @@
+//! Acquisition of the hanging-pendulum model by a bank of hypotheses on its frequency.
+//!
+//! The pendulum filter's rope length `ℓ` is seen only through second-order effects (the
+//! vertical rise of the swing, `ℓθ²/2`), so a prior `ℓ` that is several σ from the real rope
+//! is corrected over seconds, and meanwhile the filter is consistent with the wrong rope
+//! (measured: 12–17 mm RMS for 1–3 s after a 2.8 m rope is started on the 1.1 m prior). A
+//! pendulum's frequency ties the two: `ω² ≈ g/ℓ`. The bank starts one filter per frequency of a
+//! geometric grid over the prior's range (`ω ± 2σ_ω`, inside `omega_range`), each with its own
+//! `ℓ = g/ω²` and a relative length uncertainty, fuses every measurement in all of them and
+//! scores each by the log-likelihood of its innovations (multiple-model adaptive estimation).
+//! The estimator's pendulum state is the best-scoring hypothesis after every fused measurement.
+//! Hypotheses more than [`PRUNE_NATS`] behind the best are dropped; the bank closes when one is
+//! left or after [`VsdcConfig::hypothesis_window`], and the winner goes on alone.
+//!
+//! The bank runs at the vision rate only (the per-tick prediction is the winner's), fuses
+//! measurements in capture order and skips late ones (a late measurement is fused in its place
+//! by the estimator's history, in the current best filter only).
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::config::VsdcConfig;
+use super::estimate::BaseObservation;
+use super::pendulum::{Mp, Pend, PendDyn, Seen};
+use crate::math::{exp, ln, sqrt};
+
+/// Most hypotheses of one bank.
+pub(super) const MAX_HYPOTHESES: usize = 12;
+
+/// A hypothesis this far behind the best in log-likelihood (nats) is dropped: its posterior
+/// weight is below 1e-5 of the best's.
+pub(super) const PRUNE_NATS: f64 = 11.5;
+
+/// How far (nats) a hypothesis must lead the current best to replace it.
+pub(super) const SWITCH_NATS: f64 = 2.0;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Hypothesis {
+    pend: Pend,
+    /// Prior frequency (rad/s), for telemetry and ties.
+    omega: f64,
+    loglik: f64,
+    alive: bool,
+}
+
+/// The bank: hypotheses at the capture time `t` of the last measurement they fused.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Bank {
+    hyps: [Hypothesis; MAX_HYPOTHESES],
+    len: usize,
+    t: f64,
+    started: f64,
+    open: bool,
+    best: usize,
+}
+
+impl Bank {
+    pub(super) fn closed() -> Self {
+        Self {
+            hyps: [Hypothesis {
+                pend: Pend {
+                    x: Default::default(),
+                    p: Mp::zeros(),
+                },
+                omega: 0.0,
+                loglik: 0.0,
+                alive: false,
+            }; MAX_HYPOTHESES],
+            len: 0,
+            t: f64::NEG_INFINITY,
+            started: f64::NEG_INFINITY,
+            open: false,
+            best: 0,
+        }
+    }
+
+    /// Hypotheses still alive (0 when closed).
+    pub(super) fn alive(&self) -> usize {
+        if !self.open {
+            return 0;
+        }
+        self.hyps[..self.len].iter().filter(|h| h.alive).count()
+    }
+
+    /// Starts a bank at time `t` from what was `seen` of the point; returns the starting
+    /// pendulum state (the hypothesis nearest the prior frequency). `None` when the bank is off
+    /// in `cfg`.
+    pub(super) fn start(
+        &mut self,
+        pd: &PendDyn,
+        cfg: &VsdcConfig,
+        seen: &Seen,
+        t: f64,
+    ) -> Option<Pend> {
+        let n = (cfg.hypotheses as usize).min(MAX_HYPOTHESES);
+        self.open = false;
+        if n < 2 {
+            return None;
+        }
+        let lo = (pd.omega - 2.0 * pd.omega_std).max(sqrt(pd.k_range[0]));
+        let hi = (pd.omega + 2.0 * pd.omega_std).min(sqrt(pd.k_range[1]));
+        if !(hi > lo) {
+            return None;
+        }
+        let step = ln(hi / lo) / (n - 1) as f64;
+        let ratio = exp(step);
+        // Each hypothesis covers its grid cell: σ_ω of the spacing to the next.
+        let rel_omega = (ratio - 1.0).max(0.02);
+        // The prior's relative length uncertainty, at each hypothesis's own length.
+        let rel_length = pd.length_std / pd.length;
+        let mut nearest = 0;
+        for j in 0..n {
+            let omega = lo * exp(step * j as f64);
+            let length = pd.gravity() / (omega * omega);
+            let pend = pd.start_at(seen, omega, omega * rel_omega, length, length * rel_length);
+            self.hyps[j] = Hypothesis {
+                pend,
+                omega,
+                loglik: 0.0,
+                alive: true,
+            };
+            if (omega - pd.omega).abs() < (self.hyps[nearest].omega - pd.omega).abs() {
+                nearest = j;
+            }
+        }
+        self.len = n;
+        self.t = t;
+        self.started = t;
+        self.best = nearest;
+        self.open = true;
+        Some(self.hyps[nearest].pend)
+    }
+
+    /// Moves every live hypothesis to time `t` (its mean and covariance); used when the bank is
+    /// restarted from a fit at an earlier time than the last measurement.
+    pub(super) fn advance(&mut self, pd: &PendDyn, cfg: &VsdcConfig, t: f64) {
+        if !self.open || t <= self.t {
+            return;
+        }
+        for h in self.hyps[..self.len].iter_mut().filter(|h| h.alive) {
+            pd.predict(&mut h.pend, t - self.t, cfg.max_substep);
+        }
+        self.t = t;
+    }
+
+    /// The best hypothesis's state.
+    pub(super) fn best(&self) -> Option<Pend> {
+        self.open.then(|| self.hyps[self.best].pend)
+    }
+
+    /// Fuses `obs` in every live hypothesis (gated per hypothesis at `gate`), rescoring and
+    /// pruning them; returns the best hypothesis's state, or `None` when the bank is closed or
+    /// the measurement is not newer than the bank (a late one).
+    pub(super) fn fuse(
+        &mut self,
+        pd: &PendDyn,
+        cfg: &VsdcConfig,
+        obs: &BaseObservation,
+    ) -> Option<Pend> {
+        if !self.open || obs.capture_time <= self.t {
+            return None;
+        }
+        let dt = obs.capture_time - self.t;
+        let r = Matrix3::from_diagonal(&obs.position_var);
+        for h in self.hyps[..self.len].iter_mut().filter(|h| h.alive) {
+            pd.predict(&mut h.pend, dt, cfg.max_substep);
+            let hx = PendDyn::h(&h.pend.x);
+            let nu: Vector3<f64> = obs.position - PendDyn::kinematics(&h.pend.x)[0];
+            let s = hx * h.pend.p * hx.transpose() + r;
+            let (Some(si), det) = (s.try_inverse(), s.determinant()) else {
+                h.alive = false;
+                continue;
+            };
+            let d2 = (nu.transpose() * si * nu)[0];
+            if !(d2.is_finite() && det > 0.0) {
+                h.alive = false;
+                continue;
+            }
+            // Gaussian log-likelihood of the innovation (the constant is common to all). A gated
+            // innovation scores at the gate, so one outlier cannot decide between hypotheses.
+            h.loglik -= 0.5 * (d2.min(cfg.gate) + ln(det));
+            if d2 > cfg.gate {
+                continue;
+            }
+            pd.fuse(&mut h.pend, &obs.position, &r, cfg.update_iterations);
+        }
+        self.t = obs.capture_time;
+        let best = (0..self.len)
+            .filter(|&j| self.hyps[j].alive)
+            .max_by(|&a, &b| self.hyps[a].loglik.total_cmp(&self.hyps[b].loglik));
+        let Some(best) = best else {
+            self.open = false;
+            return None;
+        };
+        // The estimate follows a new best only once it leads clearly: a switch moves the
+        // estimate to another filter's, and flapping between two close ones would kick the
+        // controller at every switch.
+        let current = &self.hyps[self.best];
+        if !current.alive || self.hyps[best].loglik > current.loglik + SWITCH_NATS {
+            self.best = best;
+        }
+        let best = self.best;
+        let top = self.hyps[best].loglik;
+        for h in self.hyps[..self.len].iter_mut() {
+            if h.loglik < top - PRUNE_NATS {
+                h.alive = false;
+            }
+        }
+        if self.alive() <= 1 || obs.capture_time - self.started >= cfg.hypothesis_window {
+            self.open = false;
+        }
+        Some(self.hyps[best].pend)
+    }
+}
