@@ -774,3 +774,121 @@ fn late_measurements_of_a_second_camera_are_fused_in_capture_order() {
         "in order vs as arrived: {dp:e} m, {dv:e} m/s"
     );
 }
+
+/// A point `length` below `pivot` swinging about the base x axis from rest at `theta0` (a
+/// turning point), ζ = 0.01, integrated by RK4 at 1 ms: positions at every ms for `secs`.
+fn swing_truth(length: f64, theta0: f64, secs: f64) -> Vec<Vector3<f64>> {
+    let (g, pivot) = (9.80665, Vector3::new(1.2, 0.0, 1.2 + length));
+    let wn = (g / length).sqrt();
+    let f = |x: [f64; 2]| [x[1], -wn * wn * x[0].sin() - 0.02 * wn * x[1]];
+    let h = 1e-3;
+    let mut th = [theta0, 0.0];
+    let mut out = Vec::new();
+    for _ in 0..(secs / h) as usize {
+        out.push(pivot + Vector3::new(0.0, th[0].sin(), -th[0].cos()) * length);
+        let k1 = f(th);
+        let k2 = f([th[0] + 0.5 * h * k1[0], th[1] + 0.5 * h * k1[1]]);
+        let k3 = f([th[0] + 0.5 * h * k2[0], th[1] + 0.5 * h * k2[1]]);
+        let k4 = f([th[0] + h * k3[0], th[1] + h * k3[1]]);
+        th[0] += h / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]);
+        th[1] += h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]);
+    }
+    out
+}
+
+/// Runs the pendulum estimator on `truth` (30 Hz, 33 ms late, uniform noise of half-width
+/// `noise`; 5 mm configured, as the eye-in-hand default) and returns the RMS error over each window
+/// `[a, b)` (s) and the filter starts.
+fn run_swing(
+    cfg: VsdcConfig,
+    truth: &[Vector3<f64>],
+    noise: f64,
+    seed: u64,
+    windows: &[(f64, f64)],
+) -> (Vec<f64>, u64) {
+    let mut est = TargetEstimator::new(cfg).unwrap();
+    let mut rng = common::Rng(seed);
+    let mut sums = vec![(0.0, 0usize); windows.len()];
+    for (k, p) in truth.iter().enumerate() {
+        let t = k as f64 * 1e-3;
+        est.predict(t);
+        if k >= 33 && (k - 33) % 33 == 0 {
+            let kc = k - 33;
+            est.update(&BaseObservation {
+                source: 0,
+                seq: kc as u64,
+                capture_time: kc as f64 * 1e-3,
+                position: truth[kc] + rng.vec3(noise),
+                position_var: Vector3::repeat(25e-6),
+                rotation: None,
+            });
+        }
+        if est.estimate().status == Status::Uninitialized {
+            continue;
+        }
+        let e = (est.estimate().position - p).norm_squared();
+        for (w, s) in windows.iter().zip(sums.iter_mut()) {
+            if t >= w.0 && t < w.1 {
+                s.0 += e;
+                s.1 += 1;
+            }
+        }
+    }
+    let rms = sums.iter().map(|(s, n)| (s / *n as f64).sqrt()).collect();
+    (rms, est.estimate().counters.restarts)
+}
+
+fn pendulum_config() -> VsdcConfig {
+    VsdcConfig {
+        model: MotionModel::HANGING_PENDULUM,
+        orientation: None,
+        ..VsdcConfig::default()
+    }
+}
+
+#[test]
+fn a_swing_seen_first_at_its_turning_point_is_acquired_without_a_restart() {
+    // From rest at the prior, a filter that first sees the swing at a turning point diverges
+    // within 0.3 s (its innovations pass the gate) and restarts; the kinematic restart takes
+    // the swing's phase from the first 0.13 s and keeps the first track. 6 seeds.
+    let truth = swing_truth(1.1, 0.3, 1.5);
+    let windows = [(0.2, 0.6), (0.6, 1.5)];
+    let old = VsdcConfig {
+        kinematic_span: 0.0,
+        hypotheses: 0,
+        update_iterations: 1,
+        ..pendulum_config()
+    };
+    for seed in 1..=6 {
+        let (rms, starts) = run_swing(pendulum_config(), &truth, 1.7e-3, seed, &windows);
+        let (rms_old, starts_old) = run_swing(old, &truth, 1.7e-3, seed, &windows);
+        println!("seed {seed}: {rms:.4?} ({starts} starts); without: {rms_old:.4?} ({starts_old})");
+        assert_eq!(starts, 1, "seed {seed}");
+        assert!(rms[0] < 8e-3 && rms[1] < 4e-3, "seed {seed}: {rms:?}");
+        // The failure it removes is real: the filter from rest restarts on every seed.
+        assert!(starts_old >= 2 && rms_old[0] > 3.0 * rms[0], "seed {seed}");
+    }
+}
+
+#[test]
+fn a_long_rope_is_found_by_the_bank_of_frequency_hypotheses() {
+    // A 2.8 m rope (0.30 Hz) against the prior's 1.1 m ± 0.5 m: a single filter needs seconds
+    // to move its length that far (its length is seen only through the swing's vertical rise);
+    // the hypothesis at ω ≈ 1.9 rad/s starts near it. 6 seeds, 1 mm noise.
+    let truth = swing_truth(2.8, 0.11, 6.0);
+    let windows = [(1.0, 3.0), (3.0, 6.0)];
+    let single = VsdcConfig {
+        hypotheses: 0,
+        ..pendulum_config()
+    };
+    for seed in 1..=6 {
+        let (rms, _) = run_swing(pendulum_config(), &truth, 1.7e-3, seed, &windows);
+        let (rms_single, _) = run_swing(single, &truth, 1.7e-3, seed, &windows);
+        println!("seed {seed}: bank {rms:.4?}, single {rms_single:.4?}");
+        assert!(rms[1] < 2.5e-3, "seed {seed}: {rms:?}");
+        assert!(
+            rms[0] < 0.6 * rms_single[0],
+            "seed {seed}: {rms:?} vs {rms_single:?}"
+        );
+    }
+}

@@ -441,4 +441,52 @@ mod tests {
             }
         }
     }
+
+    #[test]
+    fn a_fit_of_five_measurements_finds_the_rope_direction_and_refuses_an_outlier() {
+        // The model's own swing with k ℓ = g (a point pendulum: a − g is along the rope), seen
+        // at 30 Hz without noise: the fitted angles are the model's at the fit's mean time.
+        let (pd, mut s) = pendulum_state();
+        s.x[7] = 1.1;
+        s.x[8] = 9.80665 / 1.1;
+        s.x[9] = 0.0;
+        let mut samples = [(0.0, Vector3::zeros()); 5];
+        let mut x = s.x;
+        for (i, smp) in samples.iter_mut().enumerate() {
+            *smp = (i as f64 / 30.0, PendDyn::kinematics(&x)[0]);
+            x = pd.advance_mean(&x, 1.0 / 30.0, 0.005);
+        }
+        let var = Vector3::repeat(1e-6);
+        let (tm, seen) = Seen::fit(&samples, &var, 9.80665, 16.27).unwrap();
+        let mid = rk4(&s.x, tm, 0.005, PendDyn::deriv);
+        let [p, v, _] = PendDyn::kinematics(&mid);
+        assert!(
+            (seen.angles[0] - mid[0]).abs() < 0.02,
+            "{:?} vs {}",
+            seen.angles,
+            mid[0]
+        );
+        assert!(
+            (seen.angles[1] - mid[2]).abs() < 0.02,
+            "{:?} vs {}",
+            seen.angles,
+            mid[2]
+        );
+        assert!(
+            (seen.position - p).norm() < 2e-3,
+            "{} vs {p}",
+            seen.position
+        );
+        assert!(
+            (seen.velocity - v).norm() < 0.02 * v.norm(),
+            "{} vs {v}",
+            seen.velocity
+        );
+        // The prior started there predicts the fitted position exactly.
+        let start = pd.start_at(&seen, 3.0, 0.3, 1.1, 0.2);
+        assert!((PendDyn::kinematics(&start.x)[0] - seen.position).norm() < 1e-12);
+        // One measurement 5 cm off (50 σ): the fit is refused.
+        samples[2].1.y += 0.05;
+        assert!(Seen::fit(&samples, &var, 9.80665, 16.27).is_none());
+    }
 }
