@@ -21,6 +21,11 @@ use kvs::core::{Data, FrameId, Transform};
 
 /// An estimator that has tracked a swinging point for 3 s (so its state is realistic).
 fn warmed(model: MotionModel) -> (TargetEstimator, f64, u64) {
+    warmed_for(model, 3000)
+}
+
+/// An estimator after `ticks` ms of a swinging point.
+fn warmed_for(model: MotionModel, ticks: usize) -> (TargetEstimator, f64, u64) {
     let mut est = TargetEstimator::new(VsdcConfig {
         model,
         ..VsdcConfig::default()
@@ -28,7 +33,7 @@ fn warmed(model: MotionModel) -> (TargetEstimator, f64, u64) {
     .unwrap();
     let mut seq = 0;
     let mut t = 0.0;
-    for k in 0..3000 {
+    for k in 0..ticks {
         t = k as f64 * 1e-3;
         est.predict(t);
         if k % 33 == 0 && k >= 33 {
@@ -88,6 +93,26 @@ fn bench(c: &mut Criterion) {
                 BatchSize::SmallInput,
             )
         });
+        if name == "pendulum" {
+            // While it acquires: the bank's hypotheses all fuse the measurement.
+            let (est, t, seq) = warmed_for(model, 300);
+            let n = est.estimate().hypotheses;
+            assert!(n >= 2, "the bank is open at 0.3 s ({n} hypotheses)");
+            g.bench_function(
+                format!("{name}/update_33ms_late_acquiring_{n}_hypotheses"),
+                |b| {
+                    b.iter_batched_ref(
+                        || {
+                            let mut e = est;
+                            e.predict(t + 1e-3);
+                            e
+                        },
+                        |e| e.update(black_box(&obs(seq, t + 1e-3 - 0.033))),
+                        BatchSize::SmallInput,
+                    )
+                },
+            );
+        }
         let mut plan = [TargetSample::default(); 34];
         g.bench_function(format!("{name}/predict_trajectory_34"), |b| {
             b.iter(|| est.predict_trajectory(black_box(1e-3), &mut plan))

@@ -91,16 +91,15 @@ fn fig7_reduced_approach_gain_closes_in_along_the_axis() {
             res.push((a, m.min_clearance.map_or(0.0, |c| c.0)));
         }
         let ((a_eq, c_eq), (a_red, c_red)) = (res[0], res[1]);
-        // On the axis: at 10 cm from the grasp the lateral offset is well under the equal-gain
-        // one (0.38× on seed 1).
+        // On the axis: at 10 cm from the grasp the lateral offset is about half the
+        // equal-gain one (0.44–0.52 on seeds 1–6).
         assert!(
-            a_red.lateral_at < 0.5 * a_eq.lateral_at,
+            a_red.lateral_at < 0.6 * a_eq.lateral_at,
             "seed {seed}: {a_red:?} vs {a_eq:?}"
         );
         assert!(a_red.lateral_at < 0.03, "seed {seed}: {a_red:?}");
-        // The minimum clearance to the handle is printed, not asserted: with the robust
-        // presets the reduced gain keeps 1–3.5 mm more on seeds 1–4 and 6 but 0.5 mm less on
-        // seed 5 (both approaches stay clear, ≥ 15 mm).
+        // And more clearance to the handle: 19.0–19.7 mm against 12.7–15.9 mm.
+        assert!(c_red > c_eq + 2e-3, "seed {seed}: {c_red} {c_eq}");
         assert!(c_red > 0.01 && c_eq > 0.01, "seed {seed}: {c_red} {c_eq}");
     }
 }

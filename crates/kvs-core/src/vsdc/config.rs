@@ -234,7 +234,7 @@ impl Default for VsdcConfig {
             hypotheses: 8,
             hypothesis_window: 3.0,
             update_iterations: 3,
-            kinematic_span: 0.13,
+            kinematic_span: 0.167,
         }
     }
 }

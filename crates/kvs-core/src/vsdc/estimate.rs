@@ -140,6 +140,9 @@ pub struct Estimate {
     pub event: Event,
     /// Counters.
     pub counters: Counters,
+    /// Pendulum-model hypotheses still competing while the filter acquires (0 once one goes
+    /// on alone, and for the other models).
+    pub hypotheses: u32,
 }
 
 impl Estimate {

@@ -311,7 +311,11 @@ impl TargetEstimator {
             ),
         };
         if restart {
-            self.initialize(obs);
+            // A first track is refitted from its first measurements; a restart after repeated
+            // outliers is not (the target changed what it does — stopped, was moved — and the
+            // prior at rest is the better guess than a fit across that change).
+            let fresh = self.anchor.is_none();
+            self.initialize(obs, fresh);
             return Event::Initialized;
         }
         let Some(anchor) = self.anchor else {
@@ -372,7 +376,7 @@ impl TargetEstimator {
         if d2 > self.cfg.gate || !d2.is_finite() {
             if after_gap {
                 // Lost and not where it was predicted: start afresh from this measurement.
-                self.initialize(obs);
+                self.initialize(obs, true);
                 return Event::Initialized;
             }
             self.outliers += 1;
@@ -402,14 +406,25 @@ impl TargetEstimator {
             if let Some(best) = self.bank.fuse(&pd, &self.cfg, obs) {
                 s.pend = best;
             }
+            // The fit needs consecutive measurements: after a gap in them it starts over
+            // from the first one after it.
             if self
                 .refit_from
-                .is_some_and(|t0| obs.capture_time - t0 >= self.cfg.kinematic_span)
-                && self.history.fused().count() >= 3
+                .is_some_and(|_| obs.capture_time - anchor.t > self.cfg.stale_after)
             {
-                self.refit_from = None;
-                if let Some(p) = self.kinematic_restart(&pd, obs) {
-                    s.pend = p;
+                self.refit_from = Some(obs.capture_time);
+            }
+            if let Some(t0) = self.refit_from {
+                let n = self
+                    .history
+                    .fused()
+                    .filter(|f| f.obs.capture_time >= t0)
+                    .count();
+                if obs.capture_time - t0 >= self.cfg.kinematic_span && n >= 3 {
+                    self.refit_from = None;
+                    if let Some(p) = self.kinematic_restart(&pd, obs, t0) {
+                        s.pend = p;
+                    }
                 }
             }
         } else {
@@ -446,7 +461,7 @@ impl TargetEstimator {
         Event::Fused
     }
 
-    fn initialize(&mut self, obs: &BaseObservation) {
+    fn initialize(&mut self, obs: &BaseObservation, refit: bool) {
         let cfg = &self.cfg;
         let axes: [Axis; 3] = core::array::from_fn(|k| {
             init_axis(
@@ -488,7 +503,7 @@ impl TargetEstimator {
         self.sources.record(obs.source, obs.seq, obs.capture_time);
         self.outliers = 0;
         self.rot_outliers = 0;
-        self.refit_from = (self.cfg.kinematic_span > 0.0).then_some(obs.capture_time);
+        self.refit_from = (refit && self.cfg.kinematic_span > 0.0).then_some(obs.capture_time);
         self.innovation = Innovation {
             capture_time: obs.capture_time,
             seq: obs.seq,
@@ -503,15 +518,21 @@ impl TargetEstimator {
         self.counters.fused += 1;
     }
 
-    /// The pendulum filter started again from the first measurements since its start (the
-    /// history holds them) and `obs`, fitted by [`Seen::fit`]: the swing's phase from the
+    /// The pendulum filter started again from the measurements since `from` (the history holds
+    /// them) and `obs`, fitted by [`Seen::fit`]: the swing's phase from the
     /// measured acceleration instead of a prior at rest. The bank restarts from the same fit.
     /// Returns the state at `obs`'s capture time, or `None` when the fit is refused.
-    fn kinematic_restart(&mut self, pd: &PendDyn, obs: &BaseObservation) -> Option<Pend> {
+    fn kinematic_restart(
+        &mut self,
+        pd: &PendDyn,
+        obs: &BaseObservation,
+        from: f64,
+    ) -> Option<Pend> {
         let mut samples = [(0.0, Vector3::zeros()); REORDER_DEPTH + 1];
         let mut n = 0;
         for f in self.history.fused() {
-            if n < REORDER_DEPTH && f.obs.capture_time < obs.capture_time {
+            let t = f.obs.capture_time;
+            if n < REORDER_DEPTH && t >= from && t < obs.capture_time {
                 samples[n] = (f.obs.capture_time, f.obs.position);
                 n += 1;
             }
@@ -572,6 +593,7 @@ impl TargetEstimator {
             innovation: self.innovation,
             event: self.event,
             counters: self.counters,
+            hypotheses: self.bank.alive() as u32,
         };
         if self.pdyn.is_some() {
             let x = &s.pend.x;
