@@ -82,7 +82,8 @@ fn bench(c: &mut Criterion) {
                 BatchSize::SmallInput,
             )
         });
-        g.bench_function(format!("{name}/update_33ms_late"), |b| {
+        // A measurement 33 ms late, fused 1 ms after the estimator's state.
+        let update = |b: &mut criterion::Bencher<'_>, est: TargetEstimator, t: f64, seq: u64| {
             b.iter_batched_ref(
                 || {
                     let mut e = est;
@@ -92,6 +93,9 @@ fn bench(c: &mut Criterion) {
                 |e| e.update(black_box(&obs(seq, t + 1e-3 - 0.033))),
                 BatchSize::SmallInput,
             )
+        };
+        g.bench_function(format!("{name}/update_33ms_late"), |b| {
+            update(b, est, t, seq)
         });
         if name == "pendulum" {
             // While it acquires: the bank's hypotheses all fuse the measurement.
@@ -100,17 +104,7 @@ fn bench(c: &mut Criterion) {
             assert!(n >= 2, "the bank is open at 0.3 s ({n} hypotheses)");
             g.bench_function(
                 format!("{name}/update_33ms_late_acquiring_{n}_hypotheses"),
-                |b| {
-                    b.iter_batched_ref(
-                        || {
-                            let mut e = est;
-                            e.predict(t + 1e-3);
-                            e
-                        },
-                        |e| e.update(black_box(&obs(seq, t + 1e-3 - 0.033))),
-                        BatchSize::SmallInput,
-                    )
-                },
+                |b| update(b, est, t, seq),
             );
         }
         let mut plan = [TargetSample::default(); 34];

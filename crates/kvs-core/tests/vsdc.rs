@@ -633,15 +633,7 @@ fn pendulum_model_follows_a_large_swing_better_than_the_per_axis_oscillator() {
     let mut truth = Vec::new();
     for _ in 0..12000 {
         truth.push(th);
-        // RK4 at 1 ms on θ̈ = −(g/l) sin θ − 0.02 θ̇.
-        let f = |x: [f64; 2]| [x[1], -wn2 * x[0].sin() - 0.02 * x[1]];
-        let h = 1e-3;
-        let k1 = f(th);
-        let k2 = f([th[0] + 0.5 * h * k1[0], th[1] + 0.5 * h * k1[1]]);
-        let k3 = f([th[0] + 0.5 * h * k2[0], th[1] + 0.5 * h * k2[1]]);
-        let k4 = f([th[0] + h * k3[0], th[1] + h * k3[1]]);
-        th[0] += h / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]);
-        th[1] += h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]);
+        swing_step(&mut th, wn2, 0.02);
     }
     let pos = |k: usize| pivot + Vector3::new(0.0, truth[k][0].sin(), -truth[k][0].cos()) * l;
     let vel =
@@ -775,23 +767,28 @@ fn late_measurements_of_a_second_camera_are_fused_in_capture_order() {
     );
 }
 
-/// A point `length` below `pivot` swinging about the base x axis from rest at `theta0` (a
-/// turning point), ζ = 0.01, integrated by RK4 at 1 ms: positions at every ms for `secs`.
+/// One RK4 step of 1 ms on `θ̈ = −ωₙ² sin θ − b θ̇`.
+fn swing_step(th: &mut [f64; 2], wn2: f64, b: f64) {
+    let f = |x: [f64; 2]| [x[1], -wn2 * x[0].sin() - b * x[1]];
+    let h = 1e-3;
+    let k1 = f(*th);
+    let k2 = f([th[0] + 0.5 * h * k1[0], th[1] + 0.5 * h * k1[1]]);
+    let k3 = f([th[0] + 0.5 * h * k2[0], th[1] + 0.5 * h * k2[1]]);
+    let k4 = f([th[0] + h * k3[0], th[1] + h * k3[1]]);
+    th[0] += h / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]);
+    th[1] += h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]);
+}
+
+/// A point `length` below its pivot swinging about the base x axis from rest at `theta0` (a
+/// turning point), ζ = 0.01: positions at every ms for `secs`.
 fn swing_truth(length: f64, theta0: f64, secs: f64) -> Vec<Vector3<f64>> {
     let (g, pivot) = (9.80665, Vector3::new(1.2, 0.0, 1.2 + length));
-    let wn = (g / length).sqrt();
-    let f = |x: [f64; 2]| [x[1], -wn * wn * x[0].sin() - 0.02 * wn * x[1]];
-    let h = 1e-3;
+    let wn2 = g / length;
     let mut th = [theta0, 0.0];
     let mut out = Vec::new();
-    for _ in 0..(secs / h) as usize {
+    for _ in 0..(secs / 1e-3) as usize {
         out.push(pivot + Vector3::new(0.0, th[0].sin(), -th[0].cos()) * length);
-        let k1 = f(th);
-        let k2 = f([th[0] + 0.5 * h * k1[0], th[1] + 0.5 * h * k1[1]]);
-        let k3 = f([th[0] + 0.5 * h * k2[0], th[1] + 0.5 * h * k2[1]]);
-        let k4 = f([th[0] + h * k3[0], th[1] + h * k3[1]]);
-        th[0] += h / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]);
-        th[1] += h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]);
+        swing_step(&mut th, wn2, 0.02 * wn2.sqrt());
     }
     out
 }
@@ -846,23 +843,39 @@ fn pendulum_config() -> VsdcConfig {
     }
 }
 
+/// [`run_swing`] with the default pendulum configuration and with `other`, on seeds 1–6:
+/// `(seed, (rms, starts), (rms_other, starts_other))`.
+fn against(
+    other: VsdcConfig,
+    truth: &[Vector3<f64>],
+    windows: &[(f64, f64)],
+) -> Vec<(u64, (Vec<f64>, u64), (Vec<f64>, u64))> {
+    (1..=6)
+        .map(|seed| {
+            let ours = run_swing(pendulum_config(), truth, 1.7e-3, seed, windows);
+            let theirs = run_swing(other, truth, 1.7e-3, seed, windows);
+            println!("seed {seed}: {ours:.4?}; {theirs:.4?}");
+            (seed, ours, theirs)
+        })
+        .collect()
+}
+
 #[test]
 fn a_swing_seen_first_at_its_turning_point_is_acquired_without_a_restart() {
     // From rest at the prior, a filter that first sees the swing at a turning point diverges
     // within 0.3 s (its innovations pass the gate) and restarts; the kinematic restart takes
-    // the swing's phase from the first 0.13 s and keeps the first track. 6 seeds.
-    let truth = swing_truth(1.1, 0.3, 1.5);
-    let windows = [(0.2, 0.6), (0.6, 1.5)];
+    // the swing's phase from its first 0.167 s (fused at 0.2 s) and keeps the first track:
+    // 1.8–3.1 mm RMS over 0.3–0.6 s against 48–72 mm from rest. 6 seeds.
     let old = VsdcConfig {
         kinematic_span: 0.0,
         hypotheses: 0,
         update_iterations: 1,
         ..pendulum_config()
     };
-    for seed in 1..=6 {
-        let (rms, starts) = run_swing(pendulum_config(), &truth, 1.7e-3, seed, &windows);
-        let (rms_old, starts_old) = run_swing(old, &truth, 1.7e-3, seed, &windows);
-        println!("seed {seed}: {rms:.4?} ({starts} starts); without: {rms_old:.4?} ({starts_old})");
+    let truth = swing_truth(1.1, 0.3, 1.5);
+    for (seed, (rms, starts), (rms_old, starts_old)) in
+        against(old, &truth, &[(0.3, 0.6), (0.6, 1.5)])
+    {
         assert_eq!(starts, 1, "seed {seed}");
         assert!(rms[0] < 8e-3 && rms[1] < 4e-3, "seed {seed}: {rms:?}");
         // The failure it removes is real: the filter from rest restarts on every seed.
@@ -875,16 +888,12 @@ fn a_long_rope_is_found_by_the_bank_of_frequency_hypotheses() {
     // A 2.8 m rope (0.30 Hz) against the prior's 1.1 m ± 0.5 m: a single filter needs seconds
     // to move its length that far (its length is seen only through the swing's vertical rise);
     // the hypothesis at ω ≈ 1.9 rad/s starts near it. 6 seeds, 1 mm noise.
-    let truth = swing_truth(2.8, 0.11, 6.0);
-    let windows = [(1.0, 3.0), (3.0, 6.0)];
     let single = VsdcConfig {
         hypotheses: 0,
         ..pendulum_config()
     };
-    for seed in 1..=6 {
-        let (rms, _) = run_swing(pendulum_config(), &truth, 1.7e-3, seed, &windows);
-        let (rms_single, _) = run_swing(single, &truth, 1.7e-3, seed, &windows);
-        println!("seed {seed}: bank {rms:.4?}, single {rms_single:.4?}");
+    let truth = swing_truth(2.8, 0.11, 6.0);
+    for (seed, (rms, _), (rms_single, _)) in against(single, &truth, &[(1.0, 3.0), (3.0, 6.0)]) {
         assert!(rms[1] < 2.5e-3, "seed {seed}: {rms:?}");
         assert!(
             rms[0] < 0.6 * rms_single[0],

@@ -27,6 +27,15 @@
 //! - [`MotionModel::Oscillator`]: a damped oscillator `p̈ = −ω²(p − c) − 2ζω ṗ` whose centre `c`,
 //!   `k = ω²` and `b = 2ζω` are states too (extended Kalman filter), state `(p, v, c, k, b)`: the
 //!   swinging workpiece, with frequency and damping estimated.
+//! - [`MotionModel::Pendulum`]: the hanging pendulum as one 10-state EKF (rope angles and rates,
+//!   pivot, length, `ω²`, damping), the point on the rope end. It is acquired in two steps:
+//!   a fresh track is started again from a quadratic fit of its first
+//!   [`VsdcConfig::kinematic_span`] of measurements (the rope's direction from `a − g`, so a
+//!   swing first seen at a turning point is not mistaken for one at rest), and a bank of
+//!   [`VsdcConfig::hypotheses`] filters on a grid of frequencies, each with the rope length
+//!   `g/ω²`, competes on the likelihood of its innovations until one is left (the length is
+//!   seen only through second-order effects, so a single filter corrects a wrong prior length
+//!   over seconds). Measurement updates are iterated ([`VsdcConfig::update_iterations`]).
 //!
 //! Orientation: `R_bt` with a constant-angular-velocity model, as an error-state filter on
 //! `(δθ, ω)` with the left (base-frame) error `R = exp([δθ]×) R̂`.
