@@ -802,7 +802,7 @@ fn run_swing(
     noise: f64,
     seed: u64,
     windows: &[(f64, f64)],
-) -> (Vec<f64>, u64) {
+) -> SwingRun {
     let mut est = TargetEstimator::new(cfg).unwrap();
     let mut rng = common::Rng(seed);
     let mut sums = vec![(0.0, 0usize); windows.len()];
@@ -843,13 +843,16 @@ fn pendulum_config() -> VsdcConfig {
     }
 }
 
+/// What [`run_swing`] returns: the RMS error per window and the filter starts.
+type SwingRun = (Vec<f64>, u64);
+
 /// [`run_swing`] with the default pendulum configuration and with `other`, on seeds 1–6:
 /// `(seed, (rms, starts), (rms_other, starts_other))`.
 fn against(
     other: VsdcConfig,
     truth: &[Vector3<f64>],
     windows: &[(f64, f64)],
-) -> Vec<(u64, (Vec<f64>, u64), (Vec<f64>, u64))> {
+) -> Vec<(u64, SwingRun, SwingRun)> {
     (1..=6)
         .map(|seed| {
             let ours = run_swing(pendulum_config(), truth, 1.7e-3, seed, windows);

@@ -98,7 +98,7 @@ impl Bank {
         }
         let lo = (pd.omega - 2.0 * pd.omega_std).max(sqrt(pd.k_range[0]));
         let hi = (pd.omega + 2.0 * pd.omega_std).min(sqrt(pd.k_range[1]));
-        if !(hi > lo) {
+        if !(lo.is_finite() && hi.is_finite()) || hi <= lo {
             return None;
         }
         let step = ln(hi / lo) / (n - 1) as f64;

@@ -351,7 +351,7 @@ impl Seen {
             }
         }
         let dof = (3 * (n - 3)) as f64;
-        if !(chi2 <= gate.max(1.0) * dof.max(1.0)) {
+        if chi2.is_nan() || chi2 > gate.max(1.0) * dof.max(1.0) {
             return None;
         }
         let row = |r: usize| Vector3::new(c[(r, 0)], c[(r, 1)], c[(r, 2)]);
@@ -359,7 +359,7 @@ impl Seen {
         let var_max = var.max();
         let pull = Vector3::new(0.0, 0.0, -gravity) - accel;
         let f = pull.norm();
-        if !(f > 0.2 * gravity) {
+        if f.is_nan() || f <= 0.2 * gravity {
             return None;
         }
         let d = pull / f;
