@@ -904,3 +904,137 @@ fn a_long_rope_is_found_by_the_bank_of_frequency_hypotheses() {
         );
     }
 }
+
+/// The swing of [`swing_truth`] as poses: the workpiece hangs in the rope frame `R_x(θ)` and
+/// twists slowly about the rope (0.05 rad/s), its grasp frame turned −90° about y.
+fn swing_pose_truth(length: f64, theta0: f64, secs: f64) -> Vec<(Vector3<f64>, Matrix3<f64>)> {
+    let positions = swing_truth(length, theta0, secs);
+    let grasp =
+        kvs_core::imaging::rotation_exp(&Vector3::new(0.0, -core::f64::consts::FRAC_PI_2, 0.0));
+    positions
+        .iter()
+        .enumerate()
+        .map(|(k, p)| {
+            let pivot = Vector3::new(1.2, 0.0, 1.2 + length);
+            let d = (p - pivot) / length;
+            let theta = d.y.atan2(-d.z);
+            let twist = 0.05 * k as f64 * 1e-3;
+            let r = kvs_core::imaging::rotation_exp(&Vector3::new(theta, 0.0, 0.0))
+                * kvs_core::imaging::rotation_exp(&Vector3::new(0.0, 0.0, twist))
+                * grasp;
+            (*p, r)
+        })
+        .collect()
+}
+
+/// Orientation RMS error (rad) of the estimator on `truth` over `[from, end)`: 30 Hz, 33 ms late,
+/// 1 mm position noise and uniform rotation noise of half-width `rot_noise` per axis.
+fn orientation_rms(
+    cfg: VsdcConfig,
+    truth: &[(Vector3<f64>, Matrix3<f64>)],
+    rot_noise: f64,
+    seed: u64,
+    from: f64,
+) -> f64 {
+    let mut est = TargetEstimator::new(cfg).unwrap();
+    let mut rng = common::Rng(seed);
+    let (mut s, mut n) = (0.0, 0.0);
+    for (k, (_, r)) in truth.iter().enumerate() {
+        let t = k as f64 * 1e-3;
+        est.predict(t);
+        if k >= 33 && (k - 33) % 33 == 0 {
+            let kc = k - 33;
+            let (p, rc) = truth[kc];
+            est.update(&BaseObservation {
+                source: 0,
+                seq: kc as u64,
+                capture_time: kc as f64 * 1e-3,
+                position: p + rng.vec3(1.7e-3),
+                position_var: Vector3::repeat(25e-6),
+                rotation: Some(kvs_core::imaging::rotation_exp(&rng.vec3(rot_noise)) * rc),
+            });
+        }
+        if t >= from {
+            let e = est.estimate();
+            s += kvs_core::imaging::rotation_log(&(e.rotation * r.transpose())).norm_squared();
+            n += 1.0;
+        }
+    }
+    (s / n).sqrt()
+}
+
+#[test]
+fn orientation_in_the_rope_frame_beats_the_chart_oscillator_on_a_noisy_camera() {
+    // 0.6° (std) rotation noise per axis: the pendulum's angles come from the position, which
+    // fixes them far better; what is left to the camera's rotation is the slow twist. 6 seeds,
+    // RMS from 2 s to 6 s.
+    let truth = swing_pose_truth(1.1, 0.3, 6.0);
+    let noise = 0.6f64.to_radians() * 3f64.sqrt();
+    let rope = VsdcConfig {
+        orientation: Some(OrientationConfig {
+            meas_std: 0.6f64.to_radians(),
+            ..OrientationConfig::default()
+        }),
+        ..pendulum_config()
+    };
+    let chart = VsdcConfig {
+        orientation: Some(OrientationConfig {
+            rope: false,
+            ..rope.orientation.unwrap()
+        }),
+        ..rope
+    };
+    for seed in 1..=6 {
+        let a = orientation_rms(rope, &truth, noise, seed, 2.0);
+        let b = orientation_rms(chart, &truth, noise, seed, 2.0);
+        println!(
+            "seed {seed}: rope {:.3}°, chart {:.3}°",
+            a.to_degrees(),
+            b.to_degrees()
+        );
+        assert!(a < 0.75 * b, "seed {seed}: {a} vs {b}");
+        assert!(a.to_degrees() < 0.5, "seed {seed}: {a}");
+    }
+}
+
+#[test]
+fn rope_frame_angular_velocity_is_the_rotation_derivative() {
+    // Between measurements the estimate coasts: its angular velocity must be the derivative of
+    // its rotation, `Ṙ Rᵀ = [ω]×` (central differences over ±1 ms).
+    let truth = swing_pose_truth(1.1, 0.3, 2.0);
+    let cfg = VsdcConfig {
+        orientation: Some(OrientationConfig::default()),
+        ..pendulum_config()
+    };
+    let mut est = TargetEstimator::new(cfg).unwrap();
+    let mut rng = common::Rng(3);
+    for k in 0..1500 {
+        est.predict(k as f64 * 1e-3);
+        if k >= 33 && (k - 33) % 33 == 0 {
+            let kc = k - 33;
+            est.update(&BaseObservation {
+                source: 0,
+                seq: kc as u64,
+                capture_time: kc as f64 * 1e-3,
+                position: truth[kc].0 + rng.vec3(1e-3),
+                position_var: Vector3::repeat(25e-6),
+                rotation: Some(truth[kc].1),
+            });
+        }
+    }
+    let t = 1.499;
+    let at = |dt: f64| {
+        let mut e = est;
+        e.predict(t + dt);
+        e.estimate()
+    };
+    let (em, e0, ep) = (at(1e-3), at(2e-3), at(3e-3));
+    let w = (ep.rotation - em.rotation) / 2e-3 * e0.rotation.transpose();
+    let w = Vector3::new(w[(2, 1)], w[(0, 2)], w[(1, 0)]);
+    assert!(
+        (w - e0.angular_velocity).norm() < 1e-3 * e0.angular_velocity.norm().max(0.1),
+        "{w} vs {}",
+        e0.angular_velocity
+    );
+    assert!(e0.angular_velocity.norm() > 0.1, "the swing turns it");
+}

@@ -134,6 +134,14 @@ pub struct OrientationConfig {
     /// which a constant angular velocity cannot. The chart is re-centred when its estimated
     /// centre drifts beyond 0.3 rad.
     pub swing: Option<MotionModel>,
+    /// With the [`MotionModel::Pendulum`] position model: the orientation is the rope frame's
+    /// (from the pendulum's angles, which the position measurements fix far better than a
+    /// camera's rotation does) times the workpiece's rotation in it, filtered on SO(3) with a
+    /// constant angular velocity (a hanging body's slow twist) driven by `twist_psd`; `swing`
+    /// and `ang_accel_psd` are then not used.
+    pub rope: bool,
+    /// Angular acceleration PSD of the workpiece's rotation in the rope frame (rad²/s³).
+    pub twist_psd: f64,
 }
 
 impl OrientationConfig {
@@ -159,6 +167,8 @@ impl Default for OrientationConfig {
             init_ang_vel_std: 0.5,
             gate: 16.27,
             swing: Some(Self::SWING),
+            rope: true,
+            twist_psd: 1e-3,
         }
     }
 }
@@ -320,6 +330,11 @@ impl VsdcConfig {
                 "must be finite and > 0",
             )?;
             check(pos(o.gate), "orientation.gate", "must be finite and > 0")?;
+            check(
+                nonneg(o.twist_psd),
+                "orientation.twist_psd",
+                "must be finite and >= 0",
+            )?;
         }
         check(pos(self.gate), "gate", "must be finite and > 0")?;
         check(self.max_outliers >= 1, "max_outliers", "must be >= 1")?;

@@ -11,7 +11,7 @@ use super::estimate::{
     BaseObservation, Counters, Estimate, Event, Innovation, Rejection, Status, TargetSample,
 };
 use super::orientation::Orient;
-use super::pendulum::{rope, Mp, Pend, PendDyn, Seen, Vp};
+use super::pendulum::{rope, rope_frame, Mp, Pend, PendDyn, Seen, Vp};
 use crate::math::sqrt;
 use crate::so3::{rotation_exp, rotation_log};
 
@@ -109,6 +109,7 @@ impl TargetEstimator {
             dynm: AxisDyn::new(&cfg.model),
             odyn: cfg
                 .orientation
+                .filter(|o| !(o.rope && PendDyn::new(&cfg.model).is_some()))
                 .and_then(|o| o.swing)
                 .map(|m| AxisDyn::new(&m)),
             pdyn: PendDyn::new(&cfg.model),
@@ -188,6 +189,7 @@ impl TargetEstimator {
                     }
                     s.orient.sync();
                 }
+                None if self.rope_mode() => s.orient.predict(dt, o.twist_psd),
                 None => s.orient.predict(dt, o.ang_accel_psd),
             }
         }
@@ -355,6 +357,15 @@ impl TargetEstimator {
                         rd2 += rnu[k] * rnu[k] / (s.orient.chart[k].p[(0, 0)] + r2);
                     }
                 } else {
+                    // On the rope: the measured rotation in the rope frame of the prediction,
+                    // its noise grown by the rope angles' uncertainty.
+                    let (rm, r2) = match self.rope_mode() {
+                        true => (
+                            rope_frame(&s.pend.x).0.transpose() * rm,
+                            r2 + s.pend.p[(0, 0)].max(s.pend.p[(2, 2)]),
+                        ),
+                        false => (rm, r2),
+                    };
                     rnu = rotation_log(&(rm * s.orient.r.transpose()));
                     let sm =
                         s.orient.p.fixed_view::<3, 3>(0, 0).into_owned() + Matrix3::identity() * r2;
@@ -396,13 +407,14 @@ impl TargetEstimator {
         }
         if restart_rot {
             if let (Some(o), Some(r)) = (orient_cfg, obs.rotation) {
-                s.orient = Orient::start(&o, &r);
+                s.orient = Orient::start(&o, &self.to_rope(&s.pend, &r));
                 self.rot_outliers = 0;
             }
         }
         if let (true, Some(pd)) = (pend_gated, self.pdyn) {
             let r = Matrix3::from_diagonal(&obs.position_var);
             pd.fuse(&mut s.pend, &obs.position, &r, self.cfg.update_iterations);
+            let before = s.pend;
             if let Some(best) = self.bank.fuse(&pd, &self.cfg, obs) {
                 s.pend = best;
             }
@@ -426,6 +438,12 @@ impl TargetEstimator {
                         s.pend = p;
                     }
                 }
+            }
+            // Another filter's rope: the workpiece's rotation in it keeps the estimate's
+            // orientation where it was.
+            if self.rope_mode() && s.pend.x != before.x {
+                let (old_rope, new_rope) = (rope_frame(&before.x).0, rope_frame(&s.pend.x).0);
+                s.orient.r = new_rope.transpose() * old_rope * s.orient.r;
             }
         } else {
             let n = self.dynm.dim;
@@ -472,10 +490,6 @@ impl TargetEstimator {
                 cfg.init_accel_std,
             )
         });
-        let orient = match (cfg.orientation, obs.rotation) {
-            (Some(o), Some(r)) => Orient::start(&o, &r),
-            _ => Orient::identity(),
-        };
         let pend = match &self.pdyn {
             Some(pd) => {
                 let seen = Seen::at_rest(
@@ -492,6 +506,10 @@ impl TargetEstimator {
                 x: Vp::zeros(),
                 p: Mp::zeros(),
             },
+        };
+        let orient = match (cfg.orientation, obs.rotation) {
+            (Some(o), Some(r)) => Orient::start(&o, &self.to_rope(&pend, &r)),
+            _ => Orient::identity(),
         };
         let s = Snapshot {
             t: obs.capture_time,
@@ -565,6 +583,20 @@ impl TargetEstimator {
         Some(pend)
     }
 
+    /// Whether the orientation is filtered in the pendulum's rope frame
+    /// ([`super::OrientationConfig::rope`]).
+    fn rope_mode(&self) -> bool {
+        self.pdyn.is_some() && self.cfg.orientation.is_some_and(|o| o.rope)
+    }
+
+    /// A base-frame rotation in the rope frame of `pend` (itself without the rope mode).
+    fn to_rope(&self, pend: &Pend, r: &Matrix3<f64>) -> Matrix3<f64> {
+        match self.rope_mode() {
+            true => rope_frame(&pend.x).0.transpose() * r,
+            false => *r,
+        }
+    }
+
     /// The estimate at the current time.
     pub fn estimate(&self) -> Estimate {
         let s = &self.now;
@@ -595,6 +627,13 @@ impl TargetEstimator {
             counters: self.counters,
             hypotheses: self.bank.alive() as u32,
         };
+        if self.rope_mode() {
+            let (rr, wr) = rope_frame(&s.pend.x);
+            e.rotation = rr * s.orient.r;
+            e.angular_velocity = wr + rr * s.orient.w;
+            let rope_var = s.pend.p[(0, 0)].max(s.pend.p[(2, 2)]);
+            e.orientation_var += Vector3::repeat(rope_var);
+        }
         if self.pdyn.is_some() {
             let x = &s.pend.x;
             let [p, v, a] = PendDyn::kinematics(x);
@@ -663,7 +702,13 @@ impl TargetEstimator {
                     None => orient.r = step * orient.r,
                 }
             }
-            let (r, w) = (orient.r, orient.w);
+            let (r, w) = match self.rope_mode() {
+                true => {
+                    let (rr, wr) = rope_frame(&xp);
+                    (rr * orient.r, wr + rr * orient.w)
+                }
+                false => (orient.r, orient.w),
+            };
             let [position, velocity, acceleration] = if self.pdyn.is_some() {
                 PendDyn::kinematics(&xp)
             } else {

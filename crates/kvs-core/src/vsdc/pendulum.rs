@@ -33,6 +33,16 @@ pub(super) fn rope(tx: f64, ty: f64) -> [Vector3<f64>; 6] {
     ]
 }
 
+/// The rope frame `R_x(θx) R_y(θy)` (its −z is the rope direction of [`rope`]), and its angular
+/// velocity in the base frame for the rates `θ̇x, θ̇y`: `θ̇x x̂ + θ̇y R_x(θx) ŷ`.
+pub(super) fn rope_frame(x: &Vp) -> (Matrix3<f64>, Vector3<f64>) {
+    let (sx, cx) = sincos(x[0]);
+    let (sy, cy) = sincos(x[2]);
+    let rx = Matrix3::new(1.0, 0.0, 0.0, 0.0, cx, -sx, 0.0, sx, cx);
+    let ry = Matrix3::new(cy, 0.0, sy, 0.0, 1.0, 0.0, -sy, 0.0, cy);
+    (rx * ry, Vector3::new(x[1], x[3] * cx, x[3] * sx))
+}
+
 /// Pendulum dynamics constants.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(super) struct PendDyn {
