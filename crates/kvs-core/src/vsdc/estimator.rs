@@ -94,6 +94,8 @@ pub struct TargetEstimator {
     pub(super) bank: Bank,
     /// Capture time of the filter's last (re)start, while its kinematic restart is pending.
     pub(super) refit_from: Option<f64>,
+    /// Capture time of the filter's last (re)start.
+    pub(super) track_start: f64,
 }
 
 impl TargetEstimator {
@@ -133,6 +135,7 @@ impl TargetEstimator {
             rot_outliers: 0,
             bank: Bank::closed(),
             refit_from: None,
+            track_start: f64::NEG_INFINITY,
         })
     }
 
@@ -313,10 +316,13 @@ impl TargetEstimator {
             ),
         };
         if restart {
-            // A first track is refitted from its first measurements; a restart after repeated
-            // outliers is not (the target changed what it does — stopped, was moved — and the
-            // prior at rest is the better guess than a fit across that change).
-            let fresh = self.anchor.is_none();
+            // A first track is refitted from its first measurements, and so is one that
+            // replaces a track younger than the bank's window (an acquisition that failed); a
+            // restart of an older track after repeated outliers is not (the target changed what
+            // it does — stopped, was moved — and the prior at rest is the better guess than a
+            // fit across that change).
+            let fresh = self.anchor.is_none()
+                || obs.capture_time - self.track_start < self.cfg.hypothesis_window;
             self.initialize(obs, fresh);
             return Event::Initialized;
         }
@@ -522,6 +528,7 @@ impl TargetEstimator {
         self.outliers = 0;
         self.rot_outliers = 0;
         self.refit_from = (refit && self.cfg.kinematic_span > 0.0).then_some(obs.capture_time);
+        self.track_start = obs.capture_time;
         self.innovation = Innovation {
             capture_time: obs.capture_time,
             seq: obs.seq,
@@ -752,6 +759,7 @@ const KINEMATIC_ANGLE_FLOOR: f64 = 0.05;
 pub(super) struct Before {
     anchor: Option<Snapshot>,
     refit_from: Option<f64>,
+    track_start: f64,
     sources: Sources,
     outliers: u32,
     rot_outliers: u32,
@@ -806,6 +814,7 @@ impl TargetEstimator {
         Before {
             anchor: self.anchor,
             refit_from: self.refit_from,
+            track_start: self.track_start,
             sources: self.sources,
             outliers: self.outliers,
             rot_outliers: self.rot_outliers,
@@ -815,6 +824,7 @@ impl TargetEstimator {
     fn restore(&mut self, b: &Before) {
         self.anchor = b.anchor;
         self.refit_from = b.refit_from;
+        self.track_start = b.track_start;
         self.sources = b.sources;
         self.outliers = b.outliers;
         self.rot_outliers = b.rot_outliers;
