@@ -36,6 +36,9 @@ fn both_laws_pass_the_ci_cases() {
             Case::Camera15Hz,
             Case::Flex8Hz,
             Case::Offset0p6m,
+            // What the pendulum's bank and rope-frame orientation fixed (0/12 and 9/12 before).
+            Case::Swing0p3Hz,
+            Case::OrientationNoise0p6deg,
         ],
         &[Law::Tailored, Law::Optimal],
         &[1, 2, 3],
