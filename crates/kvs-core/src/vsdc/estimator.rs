@@ -413,7 +413,7 @@ impl TargetEstimator {
         }
         if restart_rot {
             if let (Some(o), Some(r)) = (orient_cfg, obs.rotation) {
-                s.orient = Orient::start(&o, &self.to_rope(&s.pend, &r));
+                s.orient = Orient::start(&o, &self.in_rope_frame(&s.pend, &r));
                 self.rot_outliers = 0;
             }
         }
@@ -514,7 +514,7 @@ impl TargetEstimator {
             },
         };
         let orient = match (cfg.orientation, obs.rotation) {
-            (Some(o), Some(r)) => Orient::start(&o, &self.to_rope(&pend, &r)),
+            (Some(o), Some(r)) => Orient::start(&o, &self.in_rope_frame(&pend, &r)),
             _ => Orient::identity(),
         };
         let s = Snapshot {
@@ -597,7 +597,7 @@ impl TargetEstimator {
     }
 
     /// A base-frame rotation in the rope frame of `pend` (itself without the rope mode).
-    fn to_rope(&self, pend: &Pend, r: &Matrix3<f64>) -> Matrix3<f64> {
+    fn in_rope_frame(&self, pend: &Pend, r: &Matrix3<f64>) -> Matrix3<f64> {
         match self.rope_mode() {
             true => rope_frame(&pend.x).0.transpose() * r,
             false => *r,
