@@ -185,7 +185,9 @@ def test_sweep_settings_grid_and_errors():
     df = kvs.sweep(cases="nominal", laws="tailored", seeds=[1], duration=2.0, progress=False,
                    settings=[{"rdc.law.kp": 300.0}, {"rdc.law.kp": 500.0}])
     assert list(df["settings"]) == ["rdc.law.kp=300.0", "rdc.law.kp=500.0"]
-    assert df["time_to_5mm_s"].iloc[0] != df["time_to_5mm_s"].iloc[1]
+    # The setting reaches the run: the joint loop's stiffness changes the torques it asks for
+    # (the time to 5 mm is the estimator's and the law's, and can be the same to 1 ms).
+    assert df["peak_requested_torque_ratio"].iloc[0] != df["peak_requested_torque_ratio"].iloc[1]
     with pytest.raises(ValueError, match="cases"):
         kvs.sweep(cases=["nope"], progress=False)
     with pytest.raises(ValueError, match="laws"):

@@ -18,13 +18,10 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::config::VsdcConfig;
+use super::config::{VsdcConfig, MAX_HYPOTHESES};
 use super::estimate::BaseObservation;
 use super::pendulum::{Mp, Pend, PendDyn, Seen};
 use crate::math::{exp, ln, sqrt};
-
-/// Most hypotheses of one bank.
-pub(super) const MAX_HYPOTHESES: usize = 12;
 
 /// A hypothesis this far behind the best in log-likelihood (nats) is dropped: its posterior
 /// weight is below 1e-5 of the best's.

@@ -1,5 +1,8 @@
 //! The estimator's configuration: motion models, orientation settings, validation.
 
+/// Most hypotheses of the pendulum model's bank ([`VsdcConfig::hypotheses`]).
+pub(super) const MAX_HYPOTHESES: usize = 12;
+
 /// State size of the pendulum model: `θx, θ̇x, θy, θ̇y, pivot (3), ℓ, k = ω², b = 2ζω`.
 pub(super) const PENDULUM_STATES: usize = 10;
 
@@ -374,7 +377,7 @@ impl VsdcConfig {
             "must be in (0, 0.5)",
         )?;
         check(
-            self.hypotheses as usize <= super::bank::MAX_HYPOTHESES,
+            self.hypotheses as usize <= MAX_HYPOTHESES,
             "hypotheses",
             "must be <= 12",
         )?;
