@@ -793,6 +793,24 @@ fn swing_truth(length: f64, theta0: f64, secs: f64) -> Vec<Vector3<f64>> {
     out
 }
 
+/// The 30 Hz camera of the swing tests, 33 ms late: at tick `k` (1 ms), the index of the
+/// capture delivered now, if one is.
+fn delivered(k: usize) -> Option<usize> {
+    (k >= 33 && (k - 33).is_multiple_of(33)).then(|| k - 33)
+}
+
+/// A measurement captured at tick `kc` (5 mm configured, as the eye-in-hand default).
+fn frame(kc: usize, position: Vector3<f64>, rotation: Option<Matrix3<f64>>) -> BaseObservation {
+    BaseObservation {
+        source: 0,
+        seq: kc as u64,
+        capture_time: kc as f64 * 1e-3,
+        position,
+        position_var: Vector3::repeat(25e-6),
+        rotation,
+    }
+}
+
 /// Runs the pendulum estimator on `truth` (30 Hz, 33 ms late, uniform noise of half-width
 /// `noise`; 5 mm configured, as the eye-in-hand default) and returns the RMS error over each window
 /// `[a, b)` (s) and the filter starts.
@@ -809,16 +827,8 @@ fn run_swing(
     for (k, p) in truth.iter().enumerate() {
         let t = k as f64 * 1e-3;
         est.predict(t);
-        if k >= 33 && (k - 33) % 33 == 0 {
-            let kc = k - 33;
-            est.update(&BaseObservation {
-                source: 0,
-                seq: kc as u64,
-                capture_time: kc as f64 * 1e-3,
-                position: truth[kc] + rng.vec3(noise),
-                position_var: Vector3::repeat(25e-6),
-                rotation: None,
-            });
+        if let Some(kc) = delivered(k) {
+            est.update(&frame(kc, truth[kc] + rng.vec3(noise), None));
         }
         if est.estimate().status == Status::Uninitialized {
             continue;
@@ -942,17 +952,11 @@ fn orientation_rms(
     for (k, (_, r)) in truth.iter().enumerate() {
         let t = k as f64 * 1e-3;
         est.predict(t);
-        if k >= 33 && (k - 33) % 33 == 0 {
-            let kc = k - 33;
+        if let Some(kc) = delivered(k) {
             let (p, rc) = truth[kc];
-            est.update(&BaseObservation {
-                source: 0,
-                seq: kc as u64,
-                capture_time: kc as f64 * 1e-3,
-                position: p + rng.vec3(1.7e-3),
-                position_var: Vector3::repeat(25e-6),
-                rotation: Some(kvs_core::imaging::rotation_exp(&rng.vec3(rot_noise)) * rc),
-            });
+            let p = p + rng.vec3(1.7e-3);
+            let rc = kvs_core::imaging::rotation_exp(&rng.vec3(rot_noise)) * rc;
+            est.update(&frame(kc, p, Some(rc)));
         }
         if t >= from {
             let e = est.estimate();
@@ -1010,16 +1014,8 @@ fn rope_frame_angular_velocity_is_the_rotation_derivative() {
     let mut rng = common::Rng(3);
     for k in 0..1500 {
         est.predict(k as f64 * 1e-3);
-        if k >= 33 && (k - 33) % 33 == 0 {
-            let kc = k - 33;
-            est.update(&BaseObservation {
-                source: 0,
-                seq: kc as u64,
-                capture_time: kc as f64 * 1e-3,
-                position: truth[kc].0 + rng.vec3(1e-3),
-                position_var: Vector3::repeat(25e-6),
-                rotation: Some(truth[kc].1),
-            });
+        if let Some(kc) = delivered(k) {
+            est.update(&frame(kc, truth[kc].0 + rng.vec3(1e-3), Some(truth[kc].1)));
         }
     }
     let t = 1.499;
