@@ -145,14 +145,15 @@ impl Bank {
     }
 
     /// Fuses `obs` in every live hypothesis (gated per hypothesis at `gate`), rescoring and
-    /// pruning them; returns the best hypothesis's state, or `None` when the bank is closed or
-    /// the measurement is not newer than the bank (a late one).
+    /// pruning them; returns the state of the hypothesis the estimate followed before and of
+    /// the one it follows now, or `None` when the bank is closed or the measurement is not
+    /// newer than the bank (a late one).
     pub(super) fn fuse(
         &mut self,
         pd: &PendDyn,
         cfg: &VsdcConfig,
         obs: &BaseObservation,
-    ) -> Option<Pend> {
+    ) -> Option<(Pend, Pend)> {
         if !self.open || obs.capture_time <= self.t {
             return None;
         }
@@ -191,7 +192,7 @@ impl Bank {
         // The estimate follows a new best only once it leads clearly: a switch moves the
         // estimate to another filter's, and flapping between two close ones would kick the
         // controller at every switch.
-        let current = &self.hyps[self.best];
+        let current = self.hyps[self.best];
         if !current.alive || self.hyps[best].loglik > current.loglik + SWITCH_NATS {
             self.best = best;
         }
@@ -205,6 +206,6 @@ impl Bank {
         if self.alive() <= 1 || obs.capture_time - self.started >= cfg.hypothesis_window {
             self.open = false;
         }
-        Some(self.hyps[best].pend)
+        Some((current.pend, self.hyps[best].pend))
     }
 }

@@ -422,11 +422,18 @@ impl TargetEstimator {
         }
         if let (true, Some(pd)) = (pend_gated, self.pdyn) {
             let r = Matrix3::from_diagonal(&obs.position_var);
-            pd.fuse(&mut s.pend, &obs.position, &r, self.cfg.update_iterations);
-            let before = s.pend;
-            if let Some(best) = self.bank.fuse(&pd, &self.cfg, obs) {
-                s.pend = best;
-            }
+            // While the bank is open it fuses the measurement in every hypothesis, the current
+            // one included: its result is this filter's, not computed twice.
+            let before = match self.bank.fuse(&pd, &self.cfg, obs) {
+                Some((current, best)) => {
+                    s.pend = best;
+                    current
+                }
+                None => {
+                    pd.fuse(&mut s.pend, &obs.position, &r, self.cfg.update_iterations);
+                    s.pend
+                }
+            };
             // The fit needs consecutive measurements: after a gap in them it starts over
             // from the first one after it.
             if self
