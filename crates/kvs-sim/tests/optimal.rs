@@ -212,8 +212,8 @@ fn fig10_planar_optimal_law_stays_within_the_torque_limits() {
 }
 
 /// Fig. 12 on the flexible plant with the Fig. 8 settings: the optimal law re-linearised along
-/// its plans tracks the swinging workpiece with the requested torque at the limits (≤ 1.03, on
-/// at most 3 ticks), frozen `M, C, G` within 1.05 and over the limits on more ticks, no
+/// its plans tracks the swinging workpiece with the requested torque within the limits, frozen
+/// `M, C, G` within 1.05 (on a few ticks over the limits), no
 /// velocity-limit violation, converging no slower than 1.5× the tailored law tuned to just
 /// avoid saturation; the tailored law with the same settings saturates. 6 seeds.
 #[test]
@@ -248,9 +248,9 @@ fn fig12_optimal_law_tracks_within_the_limits() {
             m.converge_time
         );
         assert_eq!(failed, 0);
-        // At most 3 of 8001 ticks just over the limits (1.002–1.020 on seeds 1–6, since the
-        // plans start at 0.67 s from the first track the estimator keeps).
-        assert!(max(&s.peak) <= 1.03 && s.ticks_over <= 3, "{s:?}");
+        // No tick over the limits: the preset's torque rate keeps the feedforward a convex
+        // combination of feasible accelerations (1.002–1.020 on 1–3 ticks without it).
+        assert!(max(&s.peak) <= 1.0 + 1e-9 && s.ticks_over == 0, "{s:?}");
         assert_eq!(m.velocity_violations.iter().sum::<usize>(), 0);
         assert!(s.rms_after < 3e-3, "RMS {}", s.rms_after);
         // The plans' step-by-step model torque against the QP's budget (85 % of the limits):
@@ -262,9 +262,10 @@ fn fig12_optimal_law_tracks_within_the_limits() {
         assert!(max(&sf.peak) <= 1.05, "{:?}", sf.peak);
         assert_eq!(mf.velocity_violations.iter().sum::<usize>(), 0);
         assert!(frozen_peak > 1.03, "frozen plans {frozen_peak}");
-        // Frozen `M, C, G` put the requested torque over the limits on more ticks (6–8 against
-        // 1–3 on seeds 1–6).
-        assert!(sf.ticks_over > s.ticks_over, "{sf:?} vs {s:?}");
+        // Frozen `M, C, G` may request more than the limits on a few ticks (1.015–1.023 on
+        // 0–4 ticks on seeds 1–6 with the preset's torque rate; 6–8 before it), re-linearised on
+        // none.
+        assert!(sf.ticks_over <= 8, "{sf:?}");
         let (sb, mb, _, _) = run(&fig12_tailored_baseline_config());
         println!(
             "seed {seed} baseline: {sb:?} converged {:?}",

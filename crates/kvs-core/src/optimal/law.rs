@@ -88,6 +88,12 @@ pub struct OptimalLaw<const N: usize> {
     ever_planned: bool,
     /// When the running plan took the joints back from another law (s).
     takeover_t: f64,
+    /// The planned joints' `M_jj` at the measured state (kg·m²), for the torque rate, and the
+    /// plan's feedforward last tick (`None`: no plan drove).
+    mass_diag: V3,
+    ff_prev: Option<V3>,
+    /// The planned joints' reference acceleration before this tick's DSC step (rad/s²).
+    last_qdd: V3,
     /// A plan drove the planned joints last tick, and when a plan last handed them to the
     /// fallback law (s).
     plan_drove: bool,
@@ -123,6 +129,9 @@ impl<const N: usize> OptimalLaw<N> {
             last_request_t: f64::NEG_INFINITY,
             ever_planned: false,
             takeover_t: f64::NEG_INFINITY,
+            mass_diag: V3::repeat(1.0),
+            ff_prev: None,
+            last_qdd: V3::zeros(),
             plan_drove: false,
             fallback_t: f64::NEG_INFINITY,
         }
@@ -139,6 +148,8 @@ impl<const N: usize> OptimalLaw<N> {
         self.last_request_t = f64::NEG_INFINITY;
         self.ever_planned = false;
         self.takeover_t = f64::NEG_INFINITY;
+        self.last_qdd = V3::zeros();
+        self.ff_prev = None;
         self.plan_drove = false;
         self.fallback_t = f64::NEG_INFINITY;
     }
@@ -212,6 +223,8 @@ impl<const N: usize> OptimalLaw<N> {
             self.fallback_t = t;
         }
         self.plan_drove = plan_drives;
+        let planned = planned_joints(N).unwrap_or(0);
+        self.last_qdd = V3::from_fn(|j, _| if j < planned { dsc.qdd[j] } else { 0.0 });
         let since = t - self.fallback_t;
         let handover = if ctx.takeover_ramp > 0.0 && since < ctx.takeover_ramp {
             let x = (since / ctx.takeover_ramp).clamp(0.0, 1.0);
@@ -219,7 +232,6 @@ impl<const N: usize> OptimalLaw<N> {
         } else {
             1.0
         };
-        let planned = planned_joints(N).unwrap_or(0);
         // While the first plan is pending: rest, or approach with the fallback law under the
         // torque bound below (`approach_while_settling`, with an engagement ramp only).
         if !self.started && !self.approach_while_settling(ctx.engage_ramp) {
@@ -228,12 +240,13 @@ impl<const N: usize> OptimalLaw<N> {
             }
         }
         let first = if plan_drives { planned } else { 0 };
+        let model = ctx.model;
+        let mass = *crba(model, data, q);
+        self.mass_diag = V3::from_fn(|j, _| if j < planned { mass[(j, j)] } else { 1.0 });
         if first >= N {
             return;
         }
-        let model = ctx.model;
         let g = *gravity(model, data, q);
-        let mass = *crba(model, data, q);
         // C q̇ + G, and the friction RDC adds.
         let h = if ctx.rdc.friction {
             *rnea(model, data, q, qd, &V::zeros())
@@ -304,6 +317,7 @@ impl<const N: usize> OptimalLaw<N> {
             return (PlanState::None, None);
         };
         if !active_law {
+            self.ff_prev = None;
             self.active = None;
             self.next = None;
             self.started = false;
@@ -354,6 +368,7 @@ impl<const N: usize> OptimalLaw<N> {
             self.request_plan(ctx, estimator, geom, t, q, qd, nj);
         }
         let Some(a) = self.active else {
+            self.ff_prev = None;
             let state = if self.started {
                 PlanState::Fallback
             } else {
@@ -364,6 +379,7 @@ impl<const N: usize> OptimalLaw<N> {
         if t > a.t0 + 2.0 * a.n as f64 * dt {
             // More than a period past its end: the next plan is lost; the fallback law drives.
             self.active = None;
+            self.ff_prev = None;
             return (PlanState::Fallback, None);
         }
         let (qb, qdb, qddb, past) = a.reference(t, dt);
@@ -381,14 +397,46 @@ impl<const N: usize> OptimalLaw<N> {
         // Taking the joints back from another law, the plan's accelerations are ramped in
         // (smoothstep): its first plan asks for a catch-up at the torque budget, which would
         // step the torque from what the other law was giving.
+        let smooth = |x: f64| {
+            let x = x.clamp(0.0, 1.0);
+            x * x * (3.0 - 2.0 * x)
+        };
         let ramp = ctx.takeover_ramp;
         let since = t - self.takeover_t;
         if ramp > 0.0 && since < ramp {
-            let x = (since / ramp).clamp(0.0, 1.0);
-            let b = x * x * (3.0 - 2.0 * x);
+            let b = smooth(since / ramp);
             r.qdd *= b;
             r.qdd_ff *= b;
         }
+        // The torque rate: a receding-horizon plan is bang-bang where its torque bounds bind
+        // (full acceleration one way, then the other, at a block boundary), and each new plan
+        // starts afresh where the last one was decelerating to its terminal state; followed
+        // as is, the torque steps by up to twice its limit within a tick. The plan's
+        // acceleration (the feedforward) moves from last tick's — or from the other law's at
+        // a takeover — toward the plan's by one common fraction, the largest that keeps every
+        // joint's change within `torque_rate · T · τ̄_j / M_jj`: the result is a convex
+        // combination of two accelerations within the (affine) torque bounds, so it is
+        // within them too, which a per-joint clamp would not be (it breaks the plan's
+        // coupling through M). The state feedback (13) on top corrects what the lag leaves.
+        let rate = self.cfg.torque_rate;
+        if rate > 0.0 {
+            let prev = self.ff_prev.unwrap_or(self.last_qdd);
+            let mut frac = 1.0f64;
+            for j in 0..nj {
+                let step = rate * ctx.plan_dt.max(0.0) * ctx.torque_limits[j]
+                    / self.mass_diag[j].max(1e-9);
+                let change = (r.qdd_ff[j] - prev[j]).abs();
+                if change > step {
+                    frac = frac.min(step / change);
+                }
+            }
+            for j in 0..nj {
+                let feedback = r.qdd[j] - r.qdd_ff[j];
+                r.qdd_ff[j] = prev[j] + frac * (r.qdd_ff[j] - prev[j]);
+                r.qdd[j] = r.qdd_ff[j] + feedback;
+            }
+        }
+        self.ff_prev = Some(r.qdd_ff);
         let state = if past {
             PlanState::Shifted
         } else {

@@ -100,6 +100,11 @@ pub struct OptimalConfig {
     /// near the target, so it no longer does the approach the paper's Fig. 12 is about. Off by
     /// default.
     pub approach_while_settling: bool,
+    /// The planned joints' torque rate (fraction of the limit per second, ≥ 0; 0: off): the
+    /// plan's acceleration is handed on slew-limited, by at most `torque_rate · T · τ̄_j / M_jj`
+    /// per tick, so the torque does not step where the plan switches from full acceleration
+    /// to full deceleration or a new plan starts where the last one was decelerating.
+    pub torque_rate: f64,
 }
 
 impl Default for OptimalConfig {
@@ -127,6 +132,7 @@ impl Default for OptimalConfig {
             settle_measurements: 20,
             settle_std: 0.0,
             approach_while_settling: false,
+            torque_rate: 100.0,
         }
     }
 }
@@ -151,6 +157,12 @@ impl OptimalConfig {
             return Err(QpError::Config {
                 field: "optimal.settle_std",
                 reason: "must be finite and >= 0 (m; 0: off)",
+            });
+        }
+        if !(self.torque_rate.is_finite() && self.torque_rate >= 0.0) {
+            return Err(QpError::Config {
+                field: "optimal.torque_rate",
+                reason: "must be finite and >= 0 (1/s; 0: off)",
             });
         }
         if !self.feedback.iter().all(|g| g.is_finite() && *g >= 0.0) {

@@ -18,13 +18,14 @@ pub struct Criteria {
     pub recovery: f64,
     /// Largest fraction of ticks with the requested torque over a limit.
     pub max_over_limit: f64,
-    /// Largest 1 ms change of the commanded torque after convergence, over the limit.
+    /// Largest 1 ms change of the commanded torque from engagement on (the approach included),
+    /// over the limit.
     pub max_step: f64,
 }
 
 impl Default for Criteria {
     /// 5 mm; steady state from 3 s after engagement; recovery within 1.5 s; over the limit on
-    /// ≤ 1 % of the ticks; no torque step over 0.5× the limit after convergence.
+    /// ≤ 1 % of the ticks; no torque step over 0.5× the limit from engagement on.
     fn default() -> Self {
         Self {
             threshold: 5e-3,
@@ -68,7 +69,8 @@ pub struct RunRecord {
     pub over_limit_pct: f64,
     /// Ticks with RDC's feedback scaled down to fit the headroom (% of the run).
     pub throttled_pct: f64,
-    /// Largest 1 ms change of the commanded torque after convergence, over the limit.
+    /// Largest 1 ms change of the commanded torque from engagement on (the approach included),
+    /// over the limit.
     pub max_step: f64,
     /// When (s) and on which joint (0-based) that step happened (NaN, 0 if none).
     pub max_step_at: (f64, usize),
@@ -186,7 +188,7 @@ pub fn evaluate(
     for (k, x) in r.iter().enumerate() {
         for j in 0..6 {
             peak_applied = peak_applied.max(x.tau_applied[j].abs() / lim[j]);
-            if k > 0 && conv.is_some_and(|kc| k > kc) {
+            if k > 0 && r[k - 1].t >= engaged_at {
                 let step = (x.tau_cmd[j] - r[k - 1].tau_cmd[j]).abs() / lim[j];
                 if step > max_step {
                     (max_step, max_step_at) = (step, (x.t, j));
