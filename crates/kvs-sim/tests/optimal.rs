@@ -332,3 +332,35 @@ fn settle_std_gates_the_plans_on_the_estimators_covariance() {
     assert!(any < 0.1, "{any}");
     assert!(vouched > any + 0.05 && vouched < counted, "{vouched}");
 }
+
+/// The torque rate (`OptimalConfig::torque_rate`): from engagement on (the approach included),
+/// the optimal preset's largest 1 ms torque step stays under half the limit and the requested
+/// torque within the limits; without it the plans' bang-bang switches step the torque by more
+/// than the limit during the approach (1.66 worst over 12 seeds). 3 seeds.
+#[test]
+fn torque_rate_keeps_the_approach_free_of_torque_steps() {
+    use kvs_sim::suite::{run, with_settings, Case, Law};
+    let preset = Law::Optimal.config().unwrap();
+    let off = with_settings(&preset, &["law.optimal.torque_rate=0".to_string()]).unwrap();
+    let mut worst_off = 0.0f64;
+    for seed in 1..=3 {
+        let on = run(Case::Nominal, Law::Optimal, seed, None, None).unwrap();
+        println!(
+            "seed {seed} rate on: step {:.3} at {:?}, requested {:.4}, 5 mm at {:.3} s",
+            on.record.max_step,
+            on.record.max_step_at,
+            on.record.peak_requested,
+            on.record.time_to_5mm
+        );
+        assert!(on.record.max_step <= 0.5, "{:?}", on.record.max_step_at);
+        assert!(on.record.peak_requested <= 1.0 + 1e-9);
+        assert!(on.record.ok, "{:?}", on.record.failed);
+        let r = run(Case::Nominal, Law::Optimal, seed, Some(&off), None).unwrap();
+        println!(
+            "seed {seed} rate off: step {:.3} at {:?}, requested {:.4}",
+            r.record.max_step, r.record.max_step_at, r.record.peak_requested
+        );
+        worst_off = worst_off.max(r.record.max_step);
+    }
+    assert!(worst_off > 1.0, "without the rate: {worst_off}");
+}
