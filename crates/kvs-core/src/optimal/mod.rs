@@ -101,9 +101,14 @@ pub struct OptimalConfig {
     /// default.
     pub approach_while_settling: bool,
     /// The planned joints' torque rate (fraction of the limit per second, ≥ 0; 0: off): the
-    /// plan's acceleration is handed on slew-limited, by at most `torque_rate · T · τ̄_j / M_jj`
-    /// per tick, so the torque does not step where the plan switches from full acceleration
-    /// to full deceleration or a new plan starts where the last one was decelerating.
+    /// plan's acceleration (the feedforward) moves from last tick's toward the plan's by one
+    /// common fraction, the largest with every joint's change within
+    /// `torque_rate · T · τ̄_j / M_jj`, so the torque does not step where the plan switches from
+    /// full acceleration to full deceleration or a new plan starts where the last one was
+    /// decelerating, and stays within the torque bounds (a convex combination of two
+    /// accelerations within them). The default, 100, is measured on the 6-DOF arm; the planar
+    /// arm's hand-moved paths (`kvs_sim::paper::fig10_config`) track worse with it and run
+    /// without.
     pub torque_rate: f64,
 }
 
@@ -112,9 +117,9 @@ impl Default for OptimalConfig {
     /// target's accelerations, move blocking over 11 steps (3 blocks per period: the same
     /// closed loop as 3-step blocks, at a quarter of the solve time); one re-linearisation
     /// pass; feedback 25 1/s², 10 1/s; 90 % of the velocity and 95 % of the torque limits, 80 %
-    /// for the wrist; plans after 20 fused measurements. `kvs_sim::paper::fig12_config` plans to
-    /// 85 % of the torque limits instead (the margin for the wrist coupling the J1..J3 model
-    /// lacks).
+    /// for the wrist; plans after 20 fused measurements; a torque rate of 100 1/s.
+    /// `kvs_sim::paper::fig12_config` plans to 85 % of the torque limits instead (the margin for
+    /// the wrist coupling the J1..J3 model lacks).
     fn default() -> Self {
         Self {
             qp: QpConfig {
