@@ -241,12 +241,19 @@ impl<const N: usize> OptimalLaw<N> {
         }
         let first = if plan_drives { planned } else { 0 };
         let model = ctx.model;
-        let mass = *crba(model, data, q);
-        self.mass_diag = V3::from_fn(|j, _| if j < planned { mass[(j, j)] } else { 1.0 });
+        let diag = |m: &nalgebra::SMatrix<f64, N, N>| {
+            V3::from_fn(|j, _| if j < planned { m[(j, j)] } else { 1.0 })
+        };
         if first >= N {
+            // Every joint planned (the planar arm): the mass matrix only for the torque rate.
+            if self.cfg.torque_rate > 0.0 {
+                self.mass_diag = diag(crba(model, data, q));
+            }
             return;
         }
         let g = *gravity(model, data, q);
+        let mass = *crba(model, data, q);
+        self.mass_diag = diag(&mass);
         // C q̇ + G, and the friction RDC adds.
         let h = if ctx.rdc.friction {
             *rnea(model, data, q, qd, &V::zeros())
@@ -397,14 +404,11 @@ impl<const N: usize> OptimalLaw<N> {
         // Taking the joints back from another law, the plan's accelerations are ramped in
         // (smoothstep): its first plan asks for a catch-up at the torque budget, which would
         // step the torque from what the other law was giving.
-        let smooth = |x: f64| {
-            let x = x.clamp(0.0, 1.0);
-            x * x * (3.0 - 2.0 * x)
-        };
         let ramp = ctx.takeover_ramp;
         let since = t - self.takeover_t;
         if ramp > 0.0 && since < ramp {
-            let b = smooth(since / ramp);
+            let x = (since / ramp).clamp(0.0, 1.0);
+            let b = x * x * (3.0 - 2.0 * x);
             r.qdd *= b;
             r.qdd_ff *= b;
         }
