@@ -18,4 +18,4 @@ python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ig
 echo "== Python checks: Pinocchio cross-check, MCAP log and plots read back, the kvs package"
 cargo build --quiet --example crosscheck --example m16ib_swinging
 cargo build --quiet -p kvs-ipc --bins
-KVS_REBUILD=0 python3 -m pytest -q tests/python
+python3 -m pytest -q tests/python

@@ -487,15 +487,13 @@ def test_scenario_options():
             kvs.sim.run(duration=0.1, options=bad)
 
 
-def test_bindings_equal_the_rust_results():
+def test_bindings_equal_the_rust_results(crosscheck_exe):
     # The crosscheck example (the Rust library called directly) and the bindings agree exactly:
     # nothing is transposed or reordered on the way through numpy.
     import json
     import subprocess
 
-    exe = pathlib.Path(__import__("os").environ.get("CARGO_TARGET_DIR", ROOT / "target")) / "debug" / "examples" / "crosscheck"
-    if not exe.exists():
-        pytest.skip("cargo build --example crosscheck first")
+    exe = crosscheck_exe
     rng = np.random.default_rng(11)
     states = np.hstack([rng.uniform(-2, 2, (5, 6)) for _ in range(3)])
     text = "\n".join(" ".join(repr(float(x)) for x in row) for row in states) + "\n"

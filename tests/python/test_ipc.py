@@ -15,7 +15,6 @@ import kvs
 import kvs.ipc
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
-BIN = pathlib.Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target")) / "debug"
 
 
 def test_vision_round_trip_and_bad_input():
@@ -47,8 +46,7 @@ def test_vision_round_trip_and_bad_input():
     assert kvs.ipc.StatusReader(prefix).latest() is None
 
 
-@pytest.mark.skipif(not (BIN / "kvs-controller").exists(), reason="cargo build -p kvs-ipc --bins first")
-def test_python_feeds_a_running_controller(tmp_path):
+def test_python_feeds_a_running_controller(tmp_path, ipc_bins):
     prefix = f"kvs/pytest-{os.getpid()}-live"
     text = (ROOT / "configs" / "kvs-controller.toml").read_text()
     text = text.replace('prefix = "kvs/m16ib"', f'prefix = "{prefix}"')
@@ -57,10 +55,10 @@ def test_python_feeds_a_running_controller(tmp_path):
     assert "auto_engage = false" in text  # as shipped: the operator below engages it
     cfg = tmp_path / "c.toml"
     cfg.write_text(text)
-    ctl = subprocess.Popen([str(BIN / "kvs-controller"), "--config", str(cfg)],
+    ctl = subprocess.Popen([str(ipc_bins["kvs-controller"]), "--config", str(cfg)],
                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     summary = tmp_path / "robot.json"
-    robot = subprocess.Popen([str(BIN / "kvs-robot-sim"), "--prefix", prefix, "--duration", "3",
+    robot = subprocess.Popen([str(ipc_bins["kvs-robot-sim"]), "--prefix", prefix, "--duration", "3",
                               "--summary", str(summary), "--cpu", "0"],
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:

@@ -33,16 +33,9 @@ CASES = [
 ]
 
 
-def crosscheck_binary():
-    exe = pathlib.Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target")) / "debug" / "examples" / "crosscheck"
-    if not exe.exists() or os.environ.get("KVS_REBUILD", "1") == "1":
-        subprocess.run(["cargo", "build", "--quiet", "--example", "crosscheck"], cwd=ROOT, check=True)
-    return exe
-
-
 @pytest.fixture(scope="module")
-def exe():
-    return crosscheck_binary()
+def exe(crosscheck_exe):
+    return crosscheck_exe
 
 
 def kvs_results(exe, path, dof, tool, locks, states):

@@ -21,11 +21,9 @@ DURATION = 1.0
 
 
 @pytest.fixture(scope="module")
-def run_dir(tmp_path_factory):
+def run_dir(tmp_path_factory, main_job_exe):
     out = tmp_path_factory.mktemp("m16ib")
-    exe = pathlib.Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target")) / "debug" / "examples" / "m16ib_swinging"
-    if os.environ.get("KVS_REBUILD", "1") != "0" or not exe.exists():
-        subprocess.run(["cargo", "build", "--quiet", "--example", "m16ib_swinging"], cwd=ROOT, check=True)
+    exe = main_job_exe
     res = subprocess.run(
         [str(exe), "--duration", str(DURATION), "--out", str(out)],
         cwd=ROOT, check=True, capture_output=True, text=True,
@@ -119,13 +117,11 @@ def test_plots_are_pngs(run_dir):
         assert len(data) > 20_000, f"{p} looks empty"
 
 
-def test_the_main_job_and_kvs_sim_run_report_the_same_measures(tmp_path):
+def test_the_main_job_and_kvs_sim_run_report_the_same_measures(tmp_path, main_job_exe):
     """The same run, the same window: the main job's "from 2 s after engagement" line and
     `kvs.sim.run(...).engagement`."""
     kvs = pytest.importorskip("kvs")
-    exe = pathlib.Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target")) / "debug" / "examples" / "m16ib_swinging"
-    if not exe.exists():
-        subprocess.run(["cargo", "build", "--quiet", "--example", "m16ib_swinging"], cwd=ROOT, check=True)
+    exe = main_job_exe
     res = subprocess.run([str(exe), "--duration", "4", "--out", str(tmp_path)], cwd=ROOT, check=True,
                          capture_output=True, text=True)
     m = re.search(r"RMS position ([0-9.]+) mm, max ([0-9.]+) mm", res.stdout)
@@ -179,10 +175,8 @@ def test_the_scene_composes_through_tf_to_where_the_run_was(run_dir):
     assert checked >= 5
 
 
-def test_the_main_jobs_flags_are_parsed_strictly():
-    exe = pathlib.Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target")) / "debug" / "examples" / "m16ib_swinging"
-    if not exe.exists():
-        subprocess.run(["cargo", "build", "--quiet", "--example", "m16ib_swinging"], cwd=ROOT, check=True)
+def test_the_main_jobs_flags_are_parsed_strictly(main_job_exe):
+    exe = main_job_exe
 
     def run(*a):
         return subprocess.run([str(exe), *a], cwd=ROOT, capture_output=True, text=True, timeout=120)
