@@ -56,9 +56,9 @@ pub struct RdcConfig {
     pub friction: bool,
     /// Fraction of each joint's torque limit the command is clipped to, in (0, 1].
     pub torque_fraction: f64,
-    /// Scale the feedback into the headroom the feedforward leaves instead of clipping the
-    /// sum per joint ([`Rdc::compute_with_feedforward`]): the feedforward (the references'
-    /// acceleration, the optimal law's plan) keeps priority and the feedback its direction.
+    /// Scale each joint's feedback into the headroom its feedforward leaves instead of
+    /// clipping the sum ([`Rdc::compute_with_feedforward`]): the feedforward (the references'
+    /// acceleration, the optimal law's plan) keeps priority.
     pub feedback_headroom: bool,
     /// Gain of a generalized-momentum disturbance observer (1/s, ≥ 0; 0: off): it estimates
     /// the joint torques the model does not explain — an unknown payload, heavier links,
@@ -447,12 +447,15 @@ impl<const N: usize> Rdc<N> {
     /// [`Rdc::compute`] with the feedforward part of the acceleration given: `qdd_ff` is what
     /// the references ask without feedback (the optimal law's plan accelerations; `r.qdd`
     /// also carries its state feedback (13)). It matters with
-    /// [`RdcConfig::feedback_headroom`]: the feedback is then scaled into the torque headroom
-    /// that `τ_ff = RNEA(q, q̇, qdd_ff)` leaves, `τ = τ_ff + s (τ − τ_ff)` with the largest
-    /// `s ∈ [0, 1]` that keeps every joint within `torque_fraction · limits` (a joint whose
-    /// feedforward alone is beyond its limit only lets feedback reduce it), so the command
-    /// keeps the feedback's direction instead of being clipped per joint; `s` is reported in
-    /// [`Clipping::feedback_scale`]. Without it the sum is clipped per joint.
+    /// [`RdcConfig::feedback_headroom`]: each joint's feedback is then scaled into the torque
+    /// headroom that `τ_ff = RNEA(q, q̇, qdd_ff)` leaves it, `τ_j = τ_ff,j + s_j (τ_j − τ_ff,j)`
+    /// with the largest `s_j ∈ [0, 1]` that keeps the joint within `torque_fraction · limit_j`
+    /// (a joint whose feedforward alone is beyond its limit only lets feedback reduce it); the
+    /// smallest `s_j` is reported in [`Clipping::feedback_scale`]. Per joint, not one factor
+    /// for all: with one factor a joint at its limit switches every other joint's feedback off
+    /// and back on, and their torques step by up to the whole limit within a tick (measured on
+    /// the optimal law with a 20 % heavier arm, `docs/results.md`). Without it the sum is
+    /// clipped per joint.
     pub fn compute_with_feedforward(
         &mut self,
         model: &Model<N>,
@@ -482,12 +485,20 @@ impl<const N: usize> Rdc<N> {
             t - dist
         };
         *tau = torque(data, &a);
-        let mut scale = 1.0;
+        let mut scale = 1.0f64;
         if cfg.feedback_headroom {
             let ff = torque(data, qdd_ff);
             let delta = *tau - ff;
-            scale = headroom_scale(&ff, &delta, 0..N, |j| limits[j] * cfg.torque_fraction);
-            *tau = ff + delta * scale;
+            for j in 0..N {
+                let lim = limits[j] * cfg.torque_fraction;
+                let s = headroom_scale(&ff, &delta, j..j + 1, |_| lim);
+                tau[j] = ff[j] + delta[j] * s;
+                if s < 1.0 && ff[j].abs() <= lim {
+                    // At the limit by construction; no rounding past it.
+                    tau[j] = tau[j].clamp(-lim, lim);
+                }
+                scale = scale.min(s);
+            }
         }
         let mut rep = clip_torque(tau, limits, cfg.torque_fraction);
         rep.feedback_scale = scale;

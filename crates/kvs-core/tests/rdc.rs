@@ -173,10 +173,11 @@ fn rdc_clips_to_the_limits_and_reports_it() {
     }
 }
 
-/// Feedback scaled into the headroom: with room to spare it is `compute` exactly; with a
-/// feedback that would exceed the limits, the command is `τ_ff + s (τ_full − τ_ff)` with the
-/// largest `s` that fits (one joint exactly at its limit, none beyond), in the feedback's
-/// direction; a feedforward beyond the limit is never pushed further.
+/// Feedback scaled into the headroom, per joint: with room to spare it is `compute` exactly;
+/// with a feedback that would exceed the limits, each joint's command is its full command if
+/// that fits and otherwise exactly at its limit on the feedback's side (`τ_ff + s_j (τ_full −
+/// τ_ff)`, `s_j` the largest that fits): the joints with room keep their whole feedback; a
+/// feedforward beyond the limit is never pushed further.
 #[test]
 fn rdc_feedback_headroom_scales_the_feedback_to_fit() {
     use kvs_core::dynamics::rnea;
@@ -244,12 +245,25 @@ fn rdc_feedback_headroom_scales_the_feedback_to_fit() {
     let s = rep.feedback_scale;
     assert!(s > 0.0 && s < 1.0, "{s}");
     assert_eq!(rep.joints_clipped, 0);
-    let expect = tau_ff + (full - tau_ff) * s;
-    assert!((tau - expect).norm() < 1e-9 * expect.norm());
-    let worst = (0..6).map(|j| tau[j].abs() / limits[j]).fold(0.0, f64::max);
+    let (mut kept, mut at_limit) = (0, 0);
+    for j in 0..6 {
+        if full[j].abs() <= limits[j] {
+            assert!(
+                (tau[j] - full[j]).abs() < 1e-9 * full[j].abs().max(1.0),
+                "joint {j}"
+            );
+            kept += 1;
+        } else {
+            assert!(
+                (tau[j] - limits[j] * full[j].signum()).abs() < 1e-9 * limits[j],
+                "joint {j}"
+            );
+            at_limit += 1;
+        }
+    }
     assert!(
-        (worst - 1.0).abs() < 1e-9,
-        "one joint at its limit: {worst}"
+        kept > 0 && at_limit > 0,
+        "the test needs both kinds: {full}"
     );
     // A feedforward beyond a limit: the feedback may not push it further.
     let over = ff_acc * 40.0;
