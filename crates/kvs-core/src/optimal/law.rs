@@ -358,10 +358,8 @@ impl<const N: usize> OptimalLaw<N> {
         // The covariance test, on the measurements that change it: a restart clears it, a
         // fuse that meets `settle_std` sets it for the rest of the track.
         if matches!(est.event, Event::Fused | Event::Initialized) {
-            let vouched = (0..3).all(|k| {
-                est.position_var[k].max(0.0).sqrt() + horizon * est.velocity_var[k].max(0.0).sqrt()
-                    <= self.cfg.settle_std
-            });
+            let vouched = self.cfg.settle_std > 0.0
+                && estimator.predicted_position_std(horizon).max() <= self.cfg.settle_std;
             if est.event == Event::Initialized {
                 self.vouched_in_track = false;
             }

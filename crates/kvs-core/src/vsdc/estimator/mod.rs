@@ -688,6 +688,32 @@ impl TargetEstimator {
         e
     }
 
+    /// The standard deviation of the target's position predicted `horizon` s from now, per
+    /// base axis (m; infinite before the first measurement): the current covariance
+    /// propagated through the motion model with its process noise, so the uncertainty of the
+    /// model's parameters (a pendulum's frequency and rope, an oscillator's frequency) counts
+    /// as much as it will over that time. How far a plan over that horizon can trust the
+    /// prediction ([`crate::optimal::OptimalConfig::settle_std`]).
+    pub fn predicted_position_std(&self, horizon: f64) -> Vector3<f64> {
+        if self.anchor.is_none() || !(horizon.is_finite() && horizon >= 0.0) {
+            return Vector3::repeat(f64::INFINITY);
+        }
+        match &self.pdyn {
+            Some(pd) => {
+                let mut pend = self.now.pend;
+                pd.predict(&mut pend, horizon, self.cfg.max_substep);
+                let hx = PendDyn::h(&pend.x);
+                let pp = hx * pend.p * hx.transpose();
+                Vector3::from_fn(|k, _| sqrt(pp[(k, k)].max(0.0)))
+            }
+            None => Vector3::from_fn(|k, _| {
+                let mut ax = self.now.axes[k];
+                self.dynm.predict(&mut ax, horizon, self.cfg.max_substep);
+                sqrt(ax.p[(0, 0)].max(0.0))
+            }),
+        }
+    }
+
     /// Fills `out[i]` with the predicted target at `now + i·dt` (mean only; the blind reckoning
     /// over the next vision period the optimal law plans against). `out[0]` is the current
     /// estimate. Does nothing before the first measurement.
