@@ -305,6 +305,7 @@ pub fn fig10_config() -> ControllerConfig {
             torque_fraction: 0.8,
             // The Singer estimate of a hand's motion needs no settling time.
             settle_measurements: 1,
+            settle_std: 0.0,
             // The preset's torque rate (100 1/s) lags the planar arm's plans on the hand-moved
             // paths (60 mm RMS on seed 1; at 300, 1000 some seeds still fail the 10 mm bound):
             // Fig. 10 is measured without it.

@@ -289,10 +289,10 @@ fn fig12_optimal_law_tracks_within_the_limits() {
     }
 }
 
-/// `settle_std`: plans wait until the estimate's one-horizon prediction std is below it. A
-/// bound nothing meets keeps J1..J3 pending for the whole run; one everything meets plans from
-/// the first measurement; 10 mm plans after a few measurements (the VSDC's prior is 33 mm,
-/// 1 m/s), before the 20-measurement count would.
+/// `settle_std`: plans wait until the estimate's position std predicted one horizon ahead is
+/// below it. A bound nothing meets keeps J1..J3 pending for the whole run; one everything
+/// meets plans from the first measurement; the preset's 6 mm plans after a dozen measurements
+/// (the VSDC's prior is 33 mm, 1 m/s), before a 20-measurement count would.
 #[test]
 fn settle_std_gates_the_plans_on_the_estimators_covariance() {
     use kvs_core::optimal::PlanState;
@@ -323,11 +323,11 @@ fn settle_std_gates_the_plans_on_the_estimators_covariance() {
     assert_eq!(never, None);
     assert!(pending + 50 > ticks, "{pending} of {ticks}");
     let (any, _, _) = first_request(1, 10.0);
-    let (vouched, _, _) = first_request(1, 0.010);
+    let (vouched, _, _) = first_request(1, 0.006);
     let (counted, _, _) = first_request(20, 0.0);
     let (any, vouched, counted) = (any.unwrap(), vouched.unwrap(), counted.unwrap());
     println!(
-        "first plan request: any {any:.3} s, σ ≤ 10 mm {vouched:.3} s, 20 fused {counted:.3} s"
+        "first plan request: any {any:.3} s, σ ≤ 6 mm {vouched:.3} s, 20 fused {counted:.3} s"
     );
     assert!(any < 0.1, "{any}");
     assert!(vouched > any + 0.05 && vouched < counted, "{vouched}");

@@ -85,14 +85,20 @@ pub struct OptimalConfig {
     /// hold along the trajectory actually planned. Each pass costs one more solve.
     pub relinearize: u32,
     /// The fewest measurements the estimator must have fused since its last (re)start before
-    /// plans are requested (J1..J3 rest until then, [`PlanState::Pending`]).
+    /// plans are requested (J1..J3 rest until then, [`PlanState::Pending`]). With
+    /// `settle_std` it is a floor: the covariance of a track just restarted on a slowing
+    /// target vouches after a handful of measurements, while the target is still changing its
+    /// motion, and plans started a measurement or two earlier excite a flexible arm
+    /// (`docs/results.md`).
     pub settle_measurements: u32,
     /// Plans are requested once the estimator vouches for its prediction over one horizon:
-    /// `max_axis (σ_p + T_h σ_v) ≤ settle_std` (m), from the estimate's position and velocity
-    /// variances, `T_h` the horizon's duration (and at least `settle_measurements` fused). An
-    /// oscillator fitted to a handful of measurements can be tens of centimetres off, and a
-    /// plan acting on it at full torque moves the camera away from the target; the covariance
-    /// says when it no longer is. 0: the count alone decides.
+    /// the position's standard deviation predicted `T_h` ahead
+    /// ([`crate::vsdc::TargetEstimator::predicted_position_std`], the covariance propagated
+    /// through the motion model, its parameters' uncertainty included), at most `settle_std`
+    /// (m) on every axis, `T_h` the horizon's duration. An oscillator fitted to a handful of
+    /// measurements can be tens of centimetres off, and a plan acting on it at full torque
+    /// moves the camera away from the target; the covariance says when it no longer is. 0: the
+    /// count alone decides.
     pub settle_std: f64,
     /// While the first plan is pending (the estimate settling), J1..J3 approach with the
     /// fallback (tailored) law under the same per-joint and coupled torque bound as the wrist,
@@ -120,7 +126,8 @@ impl Default for OptimalConfig {
     /// target's accelerations, move blocking over 11 steps (3 blocks per period: the same
     /// closed loop as 3-step blocks, at a quarter of the solve time); one re-linearisation
     /// pass; feedback 25 1/s², 10 1/s; 90 % of the velocity and 95 % of the torque limits, 80 %
-    /// for the wrist; plans after 20 fused measurements; a torque rate of 100 1/s.
+    /// for the wrist; plans once the predicted position is known to 6 mm over the horizon (and
+    /// at least 15 measurements fused); a torque rate of 100 1/s.
     /// `kvs_sim::paper::fig12_config` plans to 85 % of the torque limits instead (the margin for
     /// the wrist coupling the J1..J3 model lacks).
     fn default() -> Self {
@@ -137,8 +144,8 @@ impl Default for OptimalConfig {
             wrist_torque_fraction: 0.8,
             track_target_acceleration: true,
             relinearize: 1,
-            settle_measurements: 20,
-            settle_std: 0.0,
+            settle_measurements: 15,
+            settle_std: 0.006,
             approach_while_settling: false,
             torque_rate: 100.0,
             reanchor: 1.0,
