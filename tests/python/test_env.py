@@ -1,7 +1,6 @@
 """kvs.sim.Env (gymnasium) and kvs.sweep: a user's controller in kvs's simulator, the built-in
 cascade through the same API, and sweeps on threads and on Ray."""
 
-import json
 
 import gymnasium as gym
 import numpy as np

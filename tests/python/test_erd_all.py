@@ -5,7 +5,6 @@ the locked joints held where kvs reports them (at rest): the chain's rows of RNE
 of CRBA — or the file gives the specific error listed here. (Pinocchio's `buildReducedModel`
 refuses some of these files, e.g. a link and a joint of one name; the full model does not.)"""
 
-import pathlib
 import xml.etree.ElementTree as ET
 
 import numpy as np

@@ -3,7 +3,6 @@ Coriolis matrix and ABA, to 1e-9 on the shipped presets and on third-party URDFs
 example-robot-data (UR5, Franka Panda with locked fingers, Unitree Z1 with locked gripper)."""
 
 import json
-import os
 import pathlib
 import subprocess
 

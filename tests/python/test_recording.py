@@ -4,7 +4,6 @@ Foxglove channels against Foxglove's published schemas (vendored from foxglove/f
 one tf tree, and every scene entity in a frame of it."""
 
 import json
-import os
 import pathlib
 import re
 import subprocess

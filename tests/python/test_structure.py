@@ -2,7 +2,6 @@
 lines, and no import cycle between the modules of a crate (module `a` naming `crate::b` or a
 sibling through `super::`, transitively back to `a`)."""
 
-import os
 import re
 from pathlib import Path
 

@@ -466,25 +466,15 @@ impl<const N: usize> OptimalLaw<N> {
         let model = ctx.model;
         let n = self.cfg.qp.horizon;
         let t0 = t;
-        let measured = (
-            V3::from_fn(|j, _| if j < nj { q[j] } else { 0.0 }),
-            V3::from_fn(|j, _| if j < nj { qd[j] } else { 0.0 }),
-        );
         let (q0, qd0) = match &self.active {
             Some(a) if a.t0 + a.n as f64 * dt > t => {
                 let (q, qd, _, _) = a.reference(t0, dt);
                 (q, qd)
             }
-            // Past the running plan's end (the usual case: the next measurement comes a tick
-            // or two after it): from its reference moved `reanchor` of the way to the
-            // measured state. All the way re-anchors the plan on the arm every period, and the
-            // reference's jump by the tracking error steps RDC's velocity feedback.
-            Some(a) if t <= a.t0 + 2.0 * a.n as f64 * dt => {
-                let (rq, rqd, _, _) = a.reference(t0, dt);
-                let b = self.cfg.reanchor;
-                (rq + (measured.0 - rq) * b, rqd + (measured.1 - rqd) * b)
-            }
-            _ => measured,
+            _ => (
+                V3::from_fn(|j, _| if j < nj { q[j] } else { 0.0 }),
+                V3::from_fn(|j, _| if j < nj { qd[j] } else { 0.0 }),
+            ),
         };
         let offset = ((t0 - t) / dt).round().max(0.0) as usize;
         let m = (offset + n + 1).min(self.samples.len());

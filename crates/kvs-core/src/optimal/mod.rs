@@ -116,9 +116,6 @@ pub struct OptimalConfig {
     /// arm's hand-moved paths (`kvs_sim::paper::fig10_config`) track worse with it and run
     /// without.
     pub torque_rate: f64,
-    /// Where a plan starts when the running one has just ended: its reference moved this
-    /// fraction of the way to the measured state, in (0, 1] (1: the measured state).
-    pub reanchor: f64,
 }
 
 impl Default for OptimalConfig {
@@ -148,7 +145,6 @@ impl Default for OptimalConfig {
             settle_std: 0.006,
             approach_while_settling: false,
             torque_rate: 100.0,
-            reanchor: 1.0,
         }
     }
 }
@@ -179,12 +175,6 @@ impl OptimalConfig {
             return Err(QpError::Config {
                 field: "optimal.torque_rate",
                 reason: "must be finite and >= 0 (1/s; 0: off)",
-            });
-        }
-        if !(self.reanchor > 0.0 && self.reanchor <= 1.0) {
-            return Err(QpError::Config {
-                field: "optimal.reanchor",
-                reason: "must be in (0, 1]",
             });
         }
         if !self.feedback.iter().all(|g| g.is_finite() && *g >= 0.0) {
