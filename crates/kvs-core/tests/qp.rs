@@ -25,7 +25,16 @@ fn gammas() -> (DMatrix<f64>, DMatrix<f64>) {
 
 #[test]
 fn unconstrained_plan_is_the_least_squares_solution() {
-    let cfg = QpConfig::default();
+    // The paper's weight S = diag(I, μI), and with the sliding gain's cross term.
+    for gain in [0.0, 8.0] {
+        unconstrained_plan_with(QpConfig {
+            sliding_gain: gain,
+            ..QpConfig::default()
+        });
+    }
+}
+
+fn unconstrained_plan_with(cfg: QpConfig) {
     let c = case(1e4);
     let mut planner = QpPlanner::<3>::new(cfg).unwrap();
     let plan = planner.solve(&c.data()).unwrap().clone();
@@ -46,8 +55,10 @@ fn unconstrained_plan_is_the_least_squares_solution() {
     let (gq, gv) = gammas();
     let w = DVector::from_fn(N, |i, _| if i == N - 1 { 1.0 + cfg.lambda } else { 1.0 });
     let wm = DMatrix::from_diagonal(&w);
+    // The velocity term on the sliding variable ė + Λe: its Γ is Γv + ΛΓq.
+    let gs = &gv + &gq * cfg.sliding_gain;
     let h = gq.transpose() * &wm * &gq
-        + gv.transpose() * &wm * &gv * cfg.mu
+        + gs.transpose() * &wm * &gs * cfg.mu
         + DMatrix::identity(N, N) * cfg.regularization;
     let (mut worst, mut worst_clarabel, mut scale) = (0.0f64, 0.0f64, 0.0f64);
     for j in 0..3 {
@@ -55,7 +66,8 @@ fn unconstrained_plan_is_the_least_squares_solution() {
             c.q_tgt[i][j] - c.q0[j] - (i + 1) as f64 * T * c.qd0[j]
         });
         let rv = DVector::from_fn(N, |i, _| c.qd_tgt[i][j] - c.qd0[j]);
-        let g = gq.transpose() * &wm * rq + gv.transpose() * &wm * rv * cfg.mu;
+        let rs = &rv + &rq * cfg.sliding_gain;
+        let g = gq.transpose() * &wm * &rq + gs.transpose() * &wm * rs * cfg.mu;
         let u = h.clone().cholesky().unwrap().solve(&g);
         for i in 0..N {
             worst = worst.max((plan.acc[i][j] - u[i]).abs());
@@ -90,13 +102,15 @@ fn condensed_reference(c: &Case, cfg: &QpConfig) -> Vec<V3> {
             let w = if i == N { 1.0 + cfg.lambda } else { 1.0 };
             let rq = c.q_tgt[i - 1][j] - c.q0[j] - i as f64 * T * c.qd0[j];
             let rv = c.qd_tgt[i - 1][j] - c.qd0[j];
+            // The velocity term on the sliding variable ė + Λe.
+            let lam = cfg.sliding_gain;
+            let gs = |k: usize| gv[(i - 1, k)] + lam * gq[(i - 1, k)];
+            let rs = rv + lam * rq;
             for k in 0..i {
-                q[idx(k, j)] -= 2.0 * w * (gq[(i - 1, k)] * rq + cfg.mu * gv[(i - 1, k)] * rv);
+                q[idx(k, j)] -= 2.0 * w * (gq[(i - 1, k)] * rq + cfg.mu * gs(k) * rs);
                 for l in 0..i {
-                    p[(idx(k, j), idx(l, j))] += 2.0
-                        * w
-                        * (gq[(i - 1, k)] * gq[(i - 1, l)]
-                            + cfg.mu * gv[(i - 1, k)] * gv[(i - 1, l)]);
+                    p[(idx(k, j), idx(l, j))] +=
+                        2.0 * w * (gq[(i - 1, k)] * gq[(i - 1, l)] + cfg.mu * gs(k) * gs(l));
                 }
             }
         }
@@ -189,7 +203,15 @@ fn condensed_reference(c: &Case, cfg: &QpConfig) -> Vec<V3> {
 
 #[test]
 fn torque_limited_plan_matches_a_tight_condensed_reference_and_respects_the_limits() {
-    let cfg = QpConfig::default();
+    for gain in [0.0, 8.0] {
+        torque_limited_plan_with(QpConfig {
+            sliding_gain: gain,
+            ..QpConfig::default()
+        });
+    }
+}
+
+fn torque_limited_plan_with(cfg: QpConfig) {
     // Limits tight enough that the torque rows bind (the unconstrained plan asks for more).
     let c = case(0.5);
     let mut planner = QpPlanner::<3>::new(cfg).unwrap();
@@ -274,9 +296,9 @@ fn full_cost(plan: &kvs_core::qp::QpPlan<3>, c: &Case, cfg: &QpConfig) -> f64 {
     let mut j = 0.0;
     for i in 1..=N {
         let w = if i == N { 1.0 + cfg.lambda } else { 1.0 };
-        j += w
-            * ((plan.q[i] - c.q_tgt[i - 1]).norm_squared()
-                + cfg.mu * (plan.qd[i] - c.qd_tgt[i - 1]).norm_squared());
+        let e = plan.q[i] - c.q_tgt[i - 1];
+        let s = plan.qd[i] - c.qd_tgt[i - 1] + e * cfg.sliding_gain;
+        j += w * (e.norm_squared() + cfg.mu * s.norm_squared());
         j += cfg.regularization * plan.acc[i - 1].norm_squared();
     }
     j

@@ -9,16 +9,18 @@ mod qp_case;
 use qp_case::{acc_diff, case, N, T, V3};
 
 /// Seeded random periods, from far inside the limits to far outside them, with and without move
-/// blocking and target accelerations: the planner with its unconstrained path and its polish
+/// blocking, the sliding gain and target accelerations: the planner with its unconstrained path and its polish
 /// gives Clarabel's plan (Clarabel at the tight tolerance on every period) to the interior-point
 /// tolerance, never a plan that breaks a bound, and every path is exercised.
 #[test]
 fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
     let mut rng = common::Rng(0x2545_f491_4f6c_dd1d);
     let (mut fast, mut polished, mut total) = (0, 0, 0);
-    for block in [1usize, 3, 11] {
+    // Move blocking, and the sliding gain's cross term (`QpConfig::sliding_gain`).
+    for (block, sliding_gain) in [(1usize, 0.0), (3, 0.0), (11, 0.0), (3, 6.0), (11, 6.0)] {
         let cfg = QpConfig {
             block,
+            sliding_gain,
             ..QpConfig::default()
         };
         let mut with = QpPlanner::<3>::new(cfg).unwrap();
@@ -64,7 +66,7 @@ fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
             let (d, scale) = acc_diff(&a.acc, &b.acc, 1.0);
             assert!(
                 d < 1e-4 * scale,
-                "block {block}, limits ×{limits:.2}, {:?}: {d} of {scale}",
+                "block {block}, Λ {sliding_gain}, limits ×{limits:.2}, {:?}: {d} of {scale}",
                 a.path
             );
             if a.path != QpPath::InteriorPoint {

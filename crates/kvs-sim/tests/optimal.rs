@@ -313,18 +313,33 @@ fn settle_std_gates_the_plans_on_the_estimators_covariance() {
             .filter(|t| t.plan == PlanState::Pending)
             .count();
         let first = ctl.telemetry.iter().position(|t| t.plans[0] > 0);
+        // The telemetry's gate std: at the first request, and the smallest before it.
+        let k = first.unwrap_or(ctl.telemetry.len());
+        let gate = (
+            ctl.telemetry.get(k).map(|t| t.plan_gate_std),
+            ctl.telemetry[..k]
+                .iter()
+                .map(|t| t.plan_gate_std)
+                .fold(f64::INFINITY, f64::min),
+        );
         (
             first.map(|k| k as f64 * sc.dt),
             pending,
             ctl.telemetry.len(),
+            gate,
         )
     };
-    let (never, pending, ticks) = first_request(1, 1e-9);
+    let (never, pending, ticks, _) = first_request(1, 1e-9);
     assert_eq!(never, None);
     assert!(pending + 50 > ticks, "{pending} of {ticks}");
-    let (any, _, _) = first_request(1, 10.0);
-    let (vouched, _, _) = first_request(1, 0.006);
-    let (counted, _, _) = first_request(20, 0.0);
+    let (any, _, _, _) = first_request(1, 10.0);
+    let (vouched, _, _, (at_first, before)) = first_request(1, 0.006);
+    let (counted, _, _, (gate_off, _)) = first_request(20, 0.0);
+    // The telemetry reports the std the gate tested: over 6 mm until the first request, under
+    // it there; 0 without the gate.
+    let at_first = at_first.unwrap();
+    assert!(at_first <= 0.006 && before > 0.006, "{at_first} {before}");
+    assert_eq!(gate_off, Some(0.0));
     let (any, vouched, counted) = (any.unwrap(), vouched.unwrap(), counted.unwrap());
     println!(
         "first plan request: any {any:.3} s, σ ≤ 6 mm {vouched:.3} s, 20 fused {counted:.3} s"

@@ -126,6 +126,11 @@ pub struct Telemetry<const N: usize> {
     /// Plans requested and plans applied so far.
     #[cfg(feature = "qp")]
     pub plans: [u64; 2],
+    /// The optimal law's plan gate: the largest axis of the target position's standard
+    /// deviation predicted one horizon ahead, at the last fused measurement (m; infinite
+    /// before one, 0 without the gate), against [`crate::optimal::OptimalConfig::settle_std`].
+    #[cfg(feature = "qp")]
+    pub plan_gate_std: f64,
 }
 
 impl<const N: usize> Default for Telemetry<N> {
@@ -156,6 +161,8 @@ impl<const N: usize> Default for Telemetry<N> {
             plans: [0; 2],
             #[cfg(feature = "qp")]
             plans_skipped: 0,
+            #[cfg(feature = "qp")]
+            plan_gate_std: f64::INFINITY,
         }
     }
 }

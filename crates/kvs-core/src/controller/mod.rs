@@ -744,6 +744,11 @@ impl<const N: usize> Controller<N> {
                 LawState::Optimal { law, .. } => law.skipped(),
                 _ => 0,
             },
+            #[cfg(feature = "qp")]
+            plan_gate_std: match &self.law {
+                LawState::Optimal { law, .. } => law.gate_std(),
+                _ => f64::INFINITY,
+            },
         }
     }
 }

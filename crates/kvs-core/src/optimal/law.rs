@@ -80,6 +80,8 @@ pub struct OptimalLaw<const N: usize> {
     fused_in_track: u32,
     /// The estimate met `settle_std` since the track's (re)start.
     vouched_in_track: bool,
+    /// The predicted position std the gate last tested (m).
+    gate_std: f64,
     /// Request failures: the target's wrist point out of reach (IK), or a singular `J_p`.
     ik_failures: u64,
     /// When the last plan was requested (s).
@@ -125,6 +127,7 @@ impl<const N: usize> OptimalLaw<N> {
             started: false,
             fused_in_track: 0,
             vouched_in_track: false,
+            gate_std: f64::INFINITY,
             ik_failures: 0,
             last_request_t: f64::NEG_INFINITY,
             ever_planned: false,
@@ -145,6 +148,7 @@ impl<const N: usize> OptimalLaw<N> {
         self.started = false;
         self.fused_in_track = 0;
         self.vouched_in_track = false;
+        self.gate_std = f64::INFINITY;
         self.last_request_t = f64::NEG_INFINITY;
         self.ever_planned = false;
         self.takeover_t = f64::NEG_INFINITY;
@@ -174,6 +178,12 @@ impl<const N: usize> OptimalLaw<N> {
     /// Fused measurements that made no request (the target out of reach, or singular).
     pub fn skipped(&self) -> u64 {
         self.ik_failures
+    }
+
+    /// The plan gate's predicted position std at the last fused measurement (m; infinite
+    /// before one, 0 when `settle_std` is off).
+    pub fn gate_std(&self) -> f64 {
+        self.gate_std
     }
 
     /// Whether the approach uses the fallback law while the estimate settles.
@@ -358,8 +368,12 @@ impl<const N: usize> OptimalLaw<N> {
         // The covariance test, on the measurements that change it: a restart clears it, a
         // fuse that meets `settle_std` sets it for the rest of the track.
         if matches!(est.event, Event::Fused | Event::Initialized) {
-            let vouched = self.cfg.settle_std > 0.0
-                && estimator.predicted_position_std(horizon).max() <= self.cfg.settle_std;
+            self.gate_std = if self.cfg.settle_std > 0.0 {
+                estimator.predicted_position_std(horizon).max()
+            } else {
+                0.0
+            };
+            let vouched = self.cfg.settle_std > 0.0 && self.gate_std <= self.cfg.settle_std;
             if est.event == Event::Initialized {
                 self.vouched_in_track = false;
             }

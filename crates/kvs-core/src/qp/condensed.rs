@@ -8,13 +8,15 @@
 //! equations, divided by `2 T_h⁴` so that every entry is dimensionless and of order one, are
 //! `H̃ u = g̃` with
 //!
-//! `H̃_kl = Σ_{i>max(k,l)} w_i (φ_ik φ_il + ν/n²) + δ_kl ε B / T_h⁴`, `ν = μ / T_h²`,
+//! `H̃_kl = Σ_{i>max(k,l)} w_i ((1 + μΛ²) φ_ik φ_il + ν/n² + κ (φ_ik + φ_il)/n) + δ_kl ε B / T_h⁴`,
+//! `ν = μ / T_h²`, `κ = μΛ / T_h` (Λ the sliding gain, 0 for the paper's weight),
 //!
-//! `g̃_k = Σ_{i>k} w_i (φ_ik r_i / T_h² + ν s_i / (n T_h)) + ε Σ_{block k} q̈_tgt / T_h⁴`,
+//! `g̃_k = Σ_{i>k} w_i ((1 + μΛ²) φ_ik r_i / T_h² + ν s_i / (n T_h) + κ (φ_ik s_i / T_h + r_i / (n T_h²)))
+//! + ε Σ_{block k} q̈_tgt / T_h⁴`,
 //!
 //! where `r_i`, `s_i` are the target's deviation from the zero-input response. `H̃` is the
 //! same for every joint and does not depend on the targets, the start state or `M, C, G`: only
-//! on `N, B, T, λ, μ, ε`. It is factorised once (again only if `T` changes) and each period
+//! on `N, B, T, λ, μ, Λ, ε`. It is factorised once (again only if `T` changes) and each period
 //! costs one pair of triangular solves per joint.
 //!
 //! The problem is strictly convex, so when this plan satisfies every inequality row of the QP,
@@ -34,6 +36,8 @@ pub(super) struct Condensed {
     block: usize,
     lambda: f64,
     mu: f64,
+    /// The sliding gain Λ (1/s).
+    gain: f64,
     eps: f64,
     /// The control period the factor is for (NaN before the first solve).
     dt: f64,
@@ -61,6 +65,7 @@ impl Condensed {
             block: cfg.block,
             lambda: cfg.lambda,
             mu: cfg.mu,
+            gain: cfg.sliding_gain,
             eps: cfg.regularization,
             dt: f64::NAN,
             chol: None,
@@ -86,6 +91,15 @@ impl Condensed {
         }
     }
 
+    /// The sliding gain's factors for the horizon `th`: `1 + μΛ²` on the position term and
+    /// `κ = μΛ / T_h` on the position–velocity cross term.
+    fn sliding(&self, th: f64) -> (f64, f64) {
+        (
+            1.0 + self.mu * self.gain * self.gain,
+            self.mu * self.gain / th,
+        )
+    }
+
     fn phi(&self, i: usize, k: usize) -> f64 {
         (i as f64 - k as f64 - 0.5) / (self.n * self.n) as f64
     }
@@ -95,13 +109,16 @@ impl Condensed {
         let n = self.n;
         let th = n as f64 * self.block as f64 * dt;
         let nu = self.mu / (th * th);
+        let (pos, kappa) = self.sliding(th);
         let reg = self.eps * self.block as f64 / th.powi(4);
         let mut h = DMatrix::<f64>::zeros(n, n);
         for k in 0..n {
             for l in 0..=k {
                 let s: f64 = (k + 1..=n)
                     .map(|i| {
-                        self.weight(i) * (self.phi(i, k) * self.phi(i, l) + nu / (n * n) as f64)
+                        let (pk, pl) = (self.phi(i, k), self.phi(i, l));
+                        self.weight(i)
+                            * (pos * pk * pl + nu / (n * n) as f64 + kappa * (pk + pl) / n as f64)
                     })
                     .sum();
                 h[(k, l)] = s;
@@ -136,24 +153,28 @@ impl Condensed {
         let (n, bs) = (self.n, self.block);
         let th = n as f64 * bs as f64 * d.dt;
         let nu = self.mu / (th * th);
+        let (pos, kappa) = self.sliding(th);
         let reg = self.eps / th.powi(4);
         let Some(chol) = self.chol.as_ref() else {
             return false;
         };
         let inv_n2 = 1.0 / (n * n) as f64;
         for j in 0..M {
-            // g̃_k = Σ_{i>k} (i − k − ½) c_i + ν/(n T_h) Σ_{i>k} e_i (+ the regularisation), with
-            // c_i = w_i r_i / (n² T_h²), e_i = w_i s_i: suffix sums, O(n).
+            // g̃_k = Σ_{i>k} (i − k − ½) c_i + Σ_{i>k} e_i (+ the regularisation), with
+            // c_i = w_i ((1 + μΛ²) r_i / T_h² + κ s_i / T_h) / n² and
+            // e_i = w_i (ν s_i / T_h + κ r_i / T_h²) / n: suffix sums, O(n).
             let (mut s1, mut s0, mut se) = (0.0, 0.0, 0.0);
             for k in (0..n).rev() {
                 let i = k + 1;
                 let step = i * bs;
                 let zq = d.q0[j] + step as f64 * d.dt * d.qd0[j];
-                let c = self.weight(i) * (d.q_tgt[step - 1][j] - zq) * inv_n2 / (th * th);
+                let (r, sv) = (d.q_tgt[step - 1][j] - zq, d.qd_tgt[step - 1][j] - d.qd0[j]);
+                let w = self.weight(i);
+                let c = w * (pos * r / (th * th) + kappa * sv / th) * inv_n2;
                 s1 += (i as f64 - 0.5) * c;
                 s0 += c;
-                se += self.weight(i) * (d.qd_tgt[step - 1][j] - d.qd0[j]);
-                let mut g = s1 - k as f64 * s0 + nu * se / (n as f64 * th);
+                se += w * (nu * sv / th + kappa * r / (th * th)) / n as f64;
+                let mut g = s1 - k as f64 * s0 + se;
                 if let Some(a) = d.qdd_tgt {
                     g += reg * (k * bs..(k + 1) * bs).map(|t| a[t][j]).sum::<f64>();
                 }

@@ -3,7 +3,8 @@
 //!
 //! **Problem.** Decision `q̈_d(i)`, `i = 0..N−1`, for `M` joints (J1..J3 of the tailored law, or
 //! the planar arm's two), with the double integrator of (11) from the period-start state
-//! `(q₀, q̇₀)`; cost `Σ_{i=1..N} w_i (‖q_d(i) − q_tgt(i)‖² + μ ‖q̇_d(i) − q̇_tgt(i)‖²)` with
+//! `(q₀, q̇₀)`; cost `Σ_{i=1..N} w_i (‖e(i)‖² + μ ‖ė(i) + Λ e(i)‖²)`, `e = q_d − q_tgt`
+//! (Λ = 0, the paper's weight, unless [`QpConfig::sliding_gain`] is set), with
 //! `w_N = 1 + λ` (the terminal weight of (10)) plus a tiny regularisation `ε ‖q̈_d‖²`;
 //! `|q̇_d(i)| ≤ v̄`; `|M q̈_d(i) + C q̇_d(i) + G| ≤ τ̄` with `M, C, G` frozen at the period start (12).
 //!
@@ -53,6 +54,14 @@ pub struct QpConfig {
     pub lambda: f64,
     /// Velocity-error weight μ (s²).
     pub mu: f64,
+    /// The velocity term's sliding gain Λ (1/s, ≥ 0): it weighs `ė + Λe` (the sliding variable
+    /// of the KVS law (3)) instead of `ė`, `e = q_d − q_tgt`, i.e. (10)'s `S` with the
+    /// off-diagonal `μΛ` and `1 + μΛ²` on the positions. 0: the paper's `S = diag(I, μI)`,
+    /// whose velocity term asks every one-period plan to end at the target's velocity: while
+    /// the arm is far off, each plan accelerates and then brakes, and the next accelerates
+    /// again (a sawtooth at the vision rate). With Λ > 0 a plan ends approaching at
+    /// `q̇_tgt − Λe`, the rate at which the sliding law would close the distance.
+    pub sliding_gain: f64,
     /// Regularisation ε of the accelerations (s⁴), ≥ 0: keeps the plan unique where the cost is
     /// flat.
     pub regularization: f64,
@@ -98,6 +107,7 @@ impl Default for QpConfig {
             horizon: 33,
             lambda: 10.0,
             mu: 0.01,
+            sliding_gain: 0.0,
             regularization: 1e-10,
             tolerance: 1e-10,
             max_iter: 50,
@@ -147,6 +157,7 @@ impl QpConfig {
         for (v, f) in [
             (self.lambda, "qp.lambda"),
             (self.mu, "qp.mu"),
+            (self.sliding_gain, "qp.sliding_gain"),
             (self.regularization, "qp.regularization"),
         ] {
             if !(v.is_finite() && v >= 0.0) {

@@ -40,6 +40,15 @@ impl Layout {
     fn b(&self, i: usize, j: usize) -> usize {
         (i - 1) * 3 * self.m + 2 * self.m + j
     }
+    /// For the variable `c` = `b(i, j)` (a velocity), `(i − 1)·m + j`; `None` for the others.
+    /// Its position `a(i, j)` is `c − m`.
+    fn velocity_slot(&self, c: usize) -> Option<usize> {
+        let group = 3 * self.m;
+        if c >= self.n * group || c % group < 2 * self.m {
+            return None;
+        }
+        Some(c / group * self.m + (c % group - 2 * self.m))
+    }
     /// Torque slack of joint `j` (after all other variables).
     fn s(&self, j: usize) -> usize {
         3 * self.n * self.m + j
@@ -90,6 +99,11 @@ pub(super) struct Sparse {
     a_perm: Vec<usize>,
     a_csc: Option<CscMatrix<f64>>,
     p_diag: Vec<f64>,
+    /// P's upper off-diagonal entries `(a(i,j), b(i,j))` (the sliding gain's cross term),
+    /// one per block end and joint in the order of `b`'s index.
+    p_ab: Vec<f64>,
+    /// P's values in its CSC order (for `update_P`).
+    p_nz: Vec<f64>,
     q: Vec<f64>,
     b: Vec<f64>,
 }
@@ -123,6 +137,8 @@ impl Sparse {
             a_perm: Vec::new(),
             a_csc: None,
             p_diag: vec![0.0; lay.vars()],
+            p_ab: vec![0.0; lay.n * m],
+            p_nz: Vec::with_capacity(lay.vars() + lay.n * m),
             q: vec![0.0; lay.vars()],
             b: vec![0.0; lay.eq_rows() + lay.ineq_rows()],
         })
@@ -190,7 +206,8 @@ impl Sparse {
                 for (k, &(_, _, v)) in self.trip.iter().enumerate() {
                     a.nzval[self.a_perm[k]] = v;
                 }
-                solver.update_P(&self.p_diag).map_err(|_| QpError::Solver)?;
+                Self::p_values(&self.lay, &self.p_diag, &self.p_ab, &mut self.p_nz);
+                solver.update_P(&self.p_nz).map_err(|_| QpError::Solver)?;
                 solver.update_q(&self.q).map_err(|_| QpError::Solver)?;
                 solver.update_A(&a.nzval).map_err(|_| QpError::Solver)?;
                 solver.update_b(&self.b).map_err(|_| QpError::Solver)?;
@@ -241,10 +258,14 @@ impl Sparse {
                 let zq = d.q0[j] + step as f64 * t * d.qd0[j];
                 let r = d.q_tgt[step - 1][j] - zq;
                 let s = d.qd_tgt[step - 1][j] - d.qd0[j];
-                self.p_diag[lay.a(i, j)] = 2.0 * w * sq_ * sq_;
-                self.q[lay.a(i, j)] = -2.0 * w * sq_ * r;
-                self.p_diag[lay.b(i, j)] = 2.0 * w * self.cfg.mu * sv * sv;
-                self.q[lay.b(i, j)] = -2.0 * w * self.cfg.mu * sv * s;
+                // w (e² + μ (ė + Λe)²) with e = σq a − r, ė = σv b − s.
+                let (mu, gain) = (self.cfg.mu, self.cfg.sliding_gain);
+                let sl = s + gain * r;
+                self.p_diag[lay.a(i, j)] = 2.0 * w * sq_ * sq_ * (1.0 + mu * gain * gain);
+                self.q[lay.a(i, j)] = -2.0 * w * sq_ * (r + mu * gain * sl);
+                self.p_diag[lay.b(i, j)] = 2.0 * w * mu * sv * sv;
+                self.q[lay.b(i, j)] = -2.0 * w * mu * sv * sl;
+                self.p_ab[(i - 1) * M + j] = 2.0 * w * mu * gain * sq_ * sv;
             }
         }
         // Equalities (rows 0..2NM), then inequalities.
@@ -348,14 +369,30 @@ impl Sparse {
         CscMatrix::new(rows, cols, colptr, rowval, nzval)
     }
 
-    fn p_matrix(&self) -> CscMatrix<f64> {
+    /// P's values in CSC order: the diagonal, and in each velocity variable's column the
+    /// cross term with its block end's position above it (a structural entry even at Λ = 0,
+    /// so the pattern never changes).
+    fn p_values(lay: &Layout, diag: &[f64], ab: &[f64], out: &mut Vec<f64>) {
+        out.clear();
+        for (c, &v) in diag.iter().enumerate() {
+            if let Some(k) = lay.velocity_slot(c) {
+                out.push(ab[k]);
+            }
+            out.push(v);
+        }
+    }
+
+    fn p_matrix(&mut self) -> CscMatrix<f64> {
         let n = self.p_diag.len();
-        CscMatrix::new(
-            n,
-            n,
-            (0..=n).collect(),
-            (0..n).collect(),
-            self.p_diag.clone(),
-        )
+        let (mut colptr, mut rowval) = (vec![0; n + 1], Vec::with_capacity(n + self.p_ab.len()));
+        for c in 0..n {
+            if self.lay.velocity_slot(c).is_some() {
+                rowval.push(c - self.lay.m);
+            }
+            rowval.push(c);
+            colptr[c + 1] = rowval.len();
+        }
+        Self::p_values(&self.lay, &self.p_diag, &self.p_ab, &mut self.p_nz);
+        CscMatrix::new(n, n, colptr, rowval, self.p_nz.clone())
     }
 }
