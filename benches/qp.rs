@@ -213,6 +213,7 @@ fn run(n: usize, block: usize, unconstrained_path: bool) {
     let mut status: BTreeMap<String, usize> = BTreeMap::new();
     let mut allocs = Vec::new();
     let (mut clarabel_times, mut clarabel_iters, mut polished) = (Vec::new(), Vec::new(), 0);
+    let mut warm = 0;
     let (mut q, mut qd) = (V3::new(0.3, 0.5, -0.4), V3::zeros());
     let mass = Matrix3::new(20.0, 2.0, 1.0, 2.0, 15.0, 3.0, 1.0, 3.0, 8.0);
     let cor = Matrix3::new(0.5, -0.2, 0.1, 0.3, 0.4, -0.1, 0.0, 0.2, 0.3);
@@ -263,6 +264,7 @@ fn run(n: usize, block: usize, unconstrained_path: bool) {
                 clarabel_iters.push(plan.iterations);
             }
             polished += usize::from(plan.path == QpPath::Polished);
+            warm += usize::from(plan.path == QpPath::WarmStart);
         }
         *status.entry(format!("{:?}", plan.status)).or_default() += 1;
         // The robot follows the plan exactly.
@@ -306,8 +308,8 @@ fn run(n: usize, block: usize, unconstrained_path: bool) {
     let c = clarabel_times.len();
     if c > 0 {
         println!(
-            "  periods with an active bound (Clarabel): {c} of {m}, {polished} of them polished: \
-             median {:.0} µs, p90 {:.0} µs, worst {:.0} µs; iterations median {}, worst {}",
+            "  periods with an active bound: {c} of {m}, {warm} warm-started (no Clarabel call), \
+             {polished} polished after Clarabel's screen: median {:.0} µs, p90 {:.0} µs, worst {:.0} µs; iterations median {}, worst {}",
             clarabel_times[c / 2] * 1e6,
             clarabel_times[c * 9 / 10] * 1e6,
             clarabel_times[c - 1] * 1e6,

@@ -15,7 +15,7 @@ use qp_case::{acc_diff, case, N, T, V3};
 #[test]
 fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
     let mut rng = common::Rng(0x2545_f491_4f6c_dd1d);
-    let (mut fast, mut polished, mut total) = (0, 0, 0);
+    let (mut fast, mut polished, mut warm, mut total) = (0, 0, 0, 0);
     // Move blocking, and the sliding gain's cross term (`QpConfig::sliding_gain`).
     for (block, sliding_gain) in [(1usize, 0.0), (3, 0.0), (11, 0.0), (3, 6.0), (11, 6.0)] {
         let cfg = QpConfig {
@@ -62,6 +62,7 @@ fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
             total += 1;
             fast += usize::from(a.path == QpPath::Unconstrained);
             polished += usize::from(a.path == QpPath::Polished);
+            warm += usize::from(a.path == QpPath::WarmStart);
             assert_eq!(b.path, QpPath::InteriorPoint);
             let (d, scale) = acc_diff(&a.acc, &b.acc, 1.0);
             assert!(
@@ -83,14 +84,20 @@ fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
             }
         }
     }
-    println!("{total} periods: {fast} on the unconstrained path, {polished} polished");
+    println!(
+        "{total} periods: {fast} on the unconstrained path, {warm} warm-started, {polished} \
+         polished after Clarabel's screen"
+    );
     assert!(
         fast > total / 5 && fast < total * 4 / 5,
         "{fast} of {total}"
     );
+    // Unrelated random periods: the warm start's guess is the broken bounds (and a stranger's
+    // active set); both exact paths are exercised, and together they take most periods.
+    assert!(warm > 0 && polished > 0, "{warm} {polished}");
     assert!(
-        polished > (total - fast) / 2,
-        "{polished} of {}",
+        warm + polished > (total - fast) / 2,
+        "{warm} + {polished} of {}",
         total - fast
     );
 }
@@ -173,4 +180,89 @@ fn dense_export_is_the_planners_problem() {
         );
         assert!(d < 1e-5 * scale, "block {block}: {d} of {scale}");
     }
+}
+
+/// Consecutive periods of a receding horizon (the state following each plan, a swinging
+/// target, torque limits binding on part of the swing): the warm start — the last period's
+/// active bounds and the ones the unconstrained plan breaks — gives most constrained periods
+/// their plan without Clarabel, and every plan equals Clarabel's at the tight tolerance.
+#[test]
+fn warm_start_reuses_the_last_periods_active_set() {
+    for block in [1usize, 11] {
+        let cfg = QpConfig {
+            block,
+            ..QpConfig::default()
+        };
+        let mut with = QpPlanner::<3>::new(cfg).unwrap();
+        let mut without = QpPlanner::<3>::new(QpConfig {
+            unconstrained_path: false,
+            active_set_tolerance: 0.0,
+            ..cfg
+        })
+        .unwrap();
+        // Torque-limited (the velocity limits out of reach: where a velocity bound holds over
+        // a stretch, the torque rows there are dependent on it and the warm start's guess —
+        // every bound the unconstrained plan breaks — falls back to Clarabel, which the
+        // random periods above cover).
+        let mut c = case(0.35);
+        c.v_max = [5.0; 3];
+        let (mut constrained, mut warm) = (0, 0);
+        for k in 0..90 {
+            let t0 = k as f64 * N as f64 * T;
+            let at = |t: f64| {
+                (
+                    V3::new(0.3, 0.5, -0.4) + V3::new(0.4, -0.3, 0.5) * (2.0 * t).sin(),
+                    V3::new(0.4, -0.3, 0.5) * 2.0 * (2.0 * t).cos(),
+                )
+            };
+            c.q_tgt = (1..=N).map(|i| at(t0 + i as f64 * T).0).collect();
+            c.qd_tgt = (1..=N).map(|i| at(t0 + i as f64 * T).1).collect();
+            let a = with.solve(&c.data()).unwrap().clone();
+            let b = without.solve(&c.data()).unwrap().clone();
+            assert!(a.is_solved() && b.is_solved());
+            // Optimal: within every bound, at no higher a cost than Clarabel's (which meets
+            // its bounds to 1e-10). Not the accelerations: where a bound binds over a stretch
+            // the cost is nearly flat along some directions, and Clarabel at 1e-10 is up to
+            // 1e-3 of them off where the cost agrees to ten digits.
+            let (ca, cb) = (cost(&a, &c, &cfg), cost(&b, &c, &cfg));
+            assert!(
+                ca <= cb * (1.0 + 1e-8),
+                "block {block} period {k} {:?}: {ca} vs {cb}",
+                a.path
+            );
+            let tol = 1.0 + 1e-9;
+            for i in (0..N).filter(|i| i % block == 0 || i % block == block - 1) {
+                for j in 0..3 {
+                    assert!(a.torque[i][j].abs() <= c.tau_max[j] * tol, "τ {i} {j}");
+                    assert!(a.qd[i + 1][j].abs() <= c.v_max[j] * tol, "v {i} {j}");
+                }
+            }
+            if a.path != QpPath::Unconstrained {
+                constrained += 1;
+                warm += usize::from(a.path == QpPath::WarmStart);
+            }
+            c.q0 = a.q[N];
+            c.qd0 = a.qd[N];
+        }
+        println!("block {block}: {warm} of {constrained} constrained periods warm-started");
+        assert!(constrained >= 20, "{constrained}");
+        assert!(warm * 4 >= constrained * 3, "{warm} of {constrained}");
+    }
+}
+
+/// The QP's cost of `plan` (block-end samples weighted `B`, the terminal one `B + λ`).
+fn cost(plan: &kvs_core::qp::QpPlan<3>, c: &qp_case::Case, cfg: &QpConfig) -> f64 {
+    let b = cfg.block as f64;
+    let mut j = 0.0;
+    for i in (1..=N).filter(|i| i % cfg.block == 0) {
+        let w = if i == N { b + cfg.lambda } else { b };
+        let e = plan.q[i] - c.q_tgt[i - 1];
+        let s = plan.qd[i] - c.qd_tgt[i - 1] + e * cfg.sliding_gain;
+        j += w * (e.norm_squared() + cfg.mu * s.norm_squared());
+    }
+    j + plan
+        .acc
+        .iter()
+        .map(|a| cfg.regularization * a.norm_squared())
+        .sum::<f64>()
 }

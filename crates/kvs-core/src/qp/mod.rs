@@ -22,10 +22,20 @@
 //! whose Hessian depends only on the horizon, the period and the weights, so its Cholesky
 //! factor is cached and each period costs a few triangular solves (`qp/condensed.rs`); when that
 //! plan satisfies every bound it is the optimum (KKT with zero multipliers) and Clarabel is not
-//! called ([`QpPath::Unconstrained`]). Otherwise Clarabel solves the whole problem.
+//! called ([`QpPath::Unconstrained`]).
 //!
-//! **Solver life cycle.** Clarabel is built on the first solve (so its equilibration sees real
-//! data) with presolve off and structural zeros kept; every later period only overwrites the
+//! **The constrained periods.** Consecutive periods of a receding horizon mostly share their
+//! active bounds. The planner first holds the last period's active bounds and those the
+//! unconstrained plan breaks as equalities and corrects that set (the polish, on the same
+//! cached factorisation: add the bounds the plan breaks, release the most negative
+//! multiplier); when the result meets every KKT condition it is the optimum
+//! ([`QpPath::WarmStart`], no Clarabel call). Otherwise Clarabel at a loose tolerance screens
+//! for the active bounds (on a coarser blocking first) and the polish makes the plan exact
+//! ([`QpPath::Polished`]), and where that fails too, Clarabel solves the whole problem at the
+//! tight tolerance ([`QpPath::InteriorPoint`]).
+//!
+//! **Solver life cycle.** Every Clarabel instance is built on the first solve (so its
+//! equilibration sees real data, and no later period pays for the setup) with presolve off and structural zeros kept; every later period only overwrites the
 //! values (`update_P`, `update_q`, `update_A`, `update_b`) — the sparsity pattern never changes.
 
 use std::vec;
@@ -297,6 +307,11 @@ pub enum QpPath {
     /// Clarabel at [`QpConfig::active_set_tolerance`] found the active bounds; the plan is the
     /// exact optimum with them held as equalities, checked against every KKT condition.
     Polished,
+    /// The last period's active bounds and those the unconstrained plan breaks, corrected as
+    /// in the polish, gave the exact optimum (every KKT condition checked) without calling
+    /// Clarabel. Needs [`QpConfig::active_set_tolerance`] > 0 (the polish) and the
+    /// unconstrained path.
+    WarmStart,
     /// Clarabel's interior-point solve of the whole problem at [`QpConfig::tolerance`].
     InteriorPoint,
 }
@@ -314,6 +329,9 @@ pub struct QpPlanner<const M: usize> {
     blocks: Vec<SVector<f64, M>>,
     u0: Vec<SVector<f64, M>>,
     rows: Vec<sparse::Row>,
+    /// The active bounds of the last plan with any (its polish's, or Clarabel's): with the
+    /// bounds the unconstrained plan breaks, the first guess for the next period.
+    warm: Vec<sparse::Row>,
     plan: QpPlan<M>,
     solves: u64,
     unconstrained: u64,
@@ -326,6 +344,10 @@ const POLISH_FEASIBILITY: f64 = 1e-9;
 /// Corrections of Clarabel's active set the polish may make before it gives up.
 const POLISH_ROUNDS: usize = 3;
 
+/// Corrections of the warm start's active set (the last period's active bounds and those the
+/// unconstrained plan breaks) before the planner turns to Clarabel.
+const WARM_ROUNDS: usize = 6;
+
 /// The coarse screen's block factors, by preference (3: a third of the KKT system).
 const COARSE: [usize; 2] = [3, 2];
 
@@ -334,8 +356,8 @@ const COARSE: [usize; 2] = [3, 2];
 const COARSE_ROUNDS: usize = 10;
 
 impl<const M: usize> QpPlanner<M> {
-    /// A planner for horizon `cfg.horizon`; the solver itself is built on the first solve
-    /// that needs it.
+    /// A planner for horizon `cfg.horizon`; its Clarabel instances are built on the first
+    /// solve.
     pub fn new(cfg: QpConfig) -> Result<Self, QpError> {
         cfg.validate()?;
         let n = cfg.horizon;
@@ -371,6 +393,7 @@ impl<const M: usize> QpPlanner<M> {
             blocks: vec![SVector::zeros(); n / cfg.block],
             u0: vec![SVector::zeros(); n / cfg.block],
             rows: Vec::with_capacity(2 * n * M),
+            warm: Vec::with_capacity(2 * n * M),
             plan: QpPlan {
                 status: SolverStatus::Unsolved,
                 path: QpPath::None,
@@ -516,7 +539,7 @@ impl<const M: usize> QpPlanner<M> {
                     if self.expand(d, POLISH_FEASIBILITY) {
                         return true;
                     }
-                    self.push_violated_rows(d);
+                    self.push_violated_rows(d, false);
                 }
             }
         }
@@ -558,14 +581,54 @@ impl<const M: usize> QpPlanner<M> {
 
     /// Appends the bounds the expanded plan breaks (beyond [`POLISH_FEASIBILITY`]) to
     /// `self.rows`.
-    fn push_violated_rows(&mut self, d: &QpData<'_, M>) {
+    fn push_violated_rows(&mut self, d: &QpData<'_, M>, one_per_block: bool) {
         let (bs, plan) = (self.cfg.block, &self.plan);
         let over = 1.0 + POLISH_FEASIBILITY;
+        let rows = &mut self.rows;
+        // A broken bound replaces the same bound at the other limit (both held at once are
+        // contradictory).
+        let mut push = |r: sparse::Row| {
+            rows.retain(|x| match (*x, r) {
+                (
+                    sparse::Row::Torque { step, joint, sign },
+                    sparse::Row::Torque {
+                        step: s,
+                        joint: j,
+                        sign: g,
+                    },
+                ) => !(joint == j && step == s && sign != g),
+                (
+                    sparse::Row::Velocity { end, joint, sign },
+                    sparse::Row::Velocity {
+                        end: e,
+                        joint: j,
+                        sign: g,
+                    },
+                ) => !(end == e && joint == j && sign != g),
+                _ => true,
+            });
+            if !rows.contains(&r) {
+                rows.push(r);
+            }
+        };
         for i in 0..self.cfg.horizon {
             for j in 0..M {
                 let tau = plan.torque[i][j];
-                if (i % bs == 0 || i % bs == bs - 1) && tau.abs() > d.tau_max[j] * over {
-                    self.rows.push(sparse::Row::Torque {
+                // With move blocking and `one_per_block`, of a block's two torque rows only the
+                // one broken further (they differ by `(B−1)T·C u`: nearly dependent, and
+                // rarely both active).
+                let other = if !one_per_block {
+                    0.0
+                } else if bs > 1 && i % bs == 0 {
+                    plan.torque[i + bs - 1][j].abs()
+                } else if bs > 1 && i % bs == bs - 1 {
+                    plan.torque[i + 1 - bs][j].abs()
+                } else {
+                    0.0
+                };
+                let worse = tau.abs() > other || (tau.abs() == other && i % bs == 0);
+                if (i % bs == 0 || i % bs == bs - 1) && worse && tau.abs() > d.tau_max[j] * over {
+                    push(sparse::Row::Torque {
                         step: i,
                         joint: j,
                         sign: tau.signum(),
@@ -573,7 +636,7 @@ impl<const M: usize> QpPlanner<M> {
                 }
                 let v = plan.qd[i + 1][j];
                 if (i + 1) % bs == 0 && v.abs() > d.v_max[j] * over {
-                    self.rows.push(sparse::Row::Velocity {
+                    push(sparse::Row::Velocity {
                         end: (i + 1) / bs,
                         joint: j,
                         sign: v.signum(),
@@ -592,13 +655,24 @@ impl<const M: usize> QpPlanner<M> {
         &self.plan
     }
 
-    /// Plans one period: the exact unconstrained path when no bound is active, else Clarabel
-    /// (built on the first call that needs it, updated in place after). `solve_time` is the
-    /// wall time of this call.
+    /// Plans one period: the exact unconstrained path when no bound is active, else the warm
+    /// start, else Clarabel's screens and the polish, else Clarabel (every instance built on
+    /// the first call, updated in place after). `solve_time` is the wall time of this call.
     pub fn solve(&mut self, d: &QpData<'_, M>) -> Result<&QpPlan<M>, QpError> {
         let start = std::time::Instant::now();
         self.check(d)?;
         self.solves += 1;
+        if self.solves == 1 {
+            // Every Clarabel instance is set up on the first period, so that a later period's
+            // first constrained solve does not pay for it.
+            self.sparse.prepare(d)?;
+            if let Some(s) = self.screen.as_mut() {
+                s.prepare(d)?;
+            }
+            if let Some((_, c)) = self.coarse.as_mut() {
+                c.prepare(d)?;
+            }
+        }
         let have_u0 = self.condensed.solve(d, &mut self.u0);
         if self.cfg.unconstrained_path && have_u0 {
             self.blocks.copy_from_slice(&self.u0);
@@ -608,6 +682,30 @@ impl<const M: usize> QpPlanner<M> {
             }
         }
         let mut iterations = 0;
+        // The warm start: the last period's active bounds and those the unconstrained plan
+        // (expanded above) breaks, corrected by the polish — consecutive periods of a
+        // receding horizon mostly share their active set. No Clarabel call when it holds.
+        if self.cfg.unconstrained_path && have_u0 && self.screen.is_some() {
+            // With the last period's bounds, then (their period may be unlike this one) with
+            // the broken ones alone.
+            for with_last in [true, false] {
+                if !with_last && self.warm.is_empty() {
+                    break;
+                }
+                self.rows.clear();
+                if with_last {
+                    self.rows.extend_from_slice(&self.warm);
+                }
+                self.blocks.copy_from_slice(&self.u0);
+                self.expand(d, 0.0);
+                self.push_violated_rows(d, true);
+                if self.polish(d, WARM_ROUNDS) {
+                    self.polished += 1;
+                    self.warm.clone_from(&self.rows);
+                    return Ok(self.finish(QpPath::WarmStart, 0, start));
+                }
+            }
+        }
         // The coarse screen: the same problem with the accelerations held over longer blocks
         // (a third of the KKT system) finds the active bounds approximately; the polish
         // corrects them at the full resolution. If that fails, the screen at full resolution,
@@ -624,6 +722,7 @@ impl<const M: usize> QpPlanner<M> {
                 self.refine_coarse_rows(factor);
                 if self.polish(d, COARSE_ROUNDS) {
                     self.polished += 1;
+                    self.warm.clone_from(&self.rows);
                     return Ok(self.finish(QpPath::Polished, iterations, start));
                 }
             }
@@ -638,6 +737,7 @@ impl<const M: usize> QpPlanner<M> {
             );
             if solved && screen.active_rows(&mut self.rows) && self.polish(d, POLISH_ROUNDS) {
                 self.polished += 1;
+                self.warm.clone_from(&self.rows);
                 return Ok(self.finish(QpPath::Polished, iterations, start));
             }
         }
@@ -650,6 +750,9 @@ impl<const M: usize> QpPlanner<M> {
         self.plan.iterations = iterations + sol.iterations;
         self.plan.path = QpPath::InteriorPoint;
         self.expand(d, 0.0);
+        if !self.sparse.active_rows(&mut self.warm) {
+            self.warm.clear();
+        }
         self.plan.solve_time = start.elapsed().as_secs_f64();
         Ok(&self.plan)
     }

@@ -76,7 +76,7 @@ impl Layout {
 }
 
 /// An inequality row of the QP (as the polish sees it), `sign` ±1.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub(super) enum Row {
     /// `sign · q̇_j ≤ v̄_j` at block end `end` (1..=n).
     Velocity { end: usize, joint: usize, sign: f64 },
@@ -186,6 +186,23 @@ impl Sparse {
         &mut self,
         d: &QpData<'_, M>,
     ) -> Result<&DefaultSolution<f64>, QpError> {
+        self.load(d)?;
+        let solver = self.solver.as_mut().ok_or(QpError::Solver)?;
+        solver.solve();
+        Ok(&solver.solution)
+    }
+
+    /// Builds Clarabel for `d` if it is not built yet (its setup — symbolic analysis,
+    /// equilibration — is a few times one solve), without solving.
+    pub(super) fn prepare<const M: usize>(&mut self, d: &QpData<'_, M>) -> Result<(), QpError> {
+        if self.solver.is_none() {
+            self.load(d)?;
+        }
+        Ok(())
+    }
+
+    /// Writes `d` into the solver, building it on the first call.
+    fn load<const M: usize>(&mut self, d: &QpData<'_, M>) -> Result<(), QpError> {
         self.fill(d);
         match self.solver.as_mut() {
             None => {
@@ -213,9 +230,7 @@ impl Sparse {
                 solver.update_b(&self.b).map_err(|_| QpError::Solver)?;
             }
         }
-        let solver = self.solver.as_mut().ok_or(QpError::Solver)?;
-        solver.solve();
-        Ok(&solver.solution)
+        Ok(())
     }
 
     /// Fills the triplets of A (fixed order), P's diagonal, q and b for `d`.
