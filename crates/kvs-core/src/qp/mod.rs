@@ -686,24 +686,13 @@ impl<const M: usize> QpPlanner<M> {
         // (expanded above) breaks, corrected by the polish — consecutive periods of a
         // receding horizon mostly share their active set. No Clarabel call when it holds.
         if self.cfg.unconstrained_path && have_u0 && self.screen.is_some() {
-            // With the last period's bounds, then (their period may be unlike this one) with
-            // the broken ones alone.
-            for with_last in [true, false] {
-                if !with_last && self.warm.is_empty() {
-                    break;
-                }
-                self.rows.clear();
-                if with_last {
-                    self.rows.extend_from_slice(&self.warm);
-                }
-                self.blocks.copy_from_slice(&self.u0);
-                self.expand(d, 0.0);
-                self.push_violated_rows(d, true);
-                if self.polish(d, WARM_ROUNDS) {
-                    self.polished += 1;
-                    self.warm.clone_from(&self.rows);
-                    return Ok(self.finish(QpPath::WarmStart, 0, start));
-                }
+            self.rows.clear();
+            self.rows.extend_from_slice(&self.warm);
+            self.push_violated_rows(d, true);
+            if self.polish(d, WARM_ROUNDS) {
+                self.polished += 1;
+                self.warm.clone_from(&self.rows);
+                return Ok(self.finish(QpPath::WarmStart, 0, start));
             }
         }
         // The coarse screen: the same problem with the accelerations held over longer blocks
