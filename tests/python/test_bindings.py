@@ -566,6 +566,8 @@ def test_optimal_kvs_dense_export_and_kkt():
         lam, *_ = np.linalg.lstsq(act.T, -grad, rcond=None)
         assert np.abs(act.T @ lam + grad).max() < 1e-8 * np.abs(f).max()
         assert lam.min() > -1e-8 * lam.max()
-    assert seen == {"polished", "unconstrained"}, seen
+    # The constrained period is exact on either path that checks the KKT conditions: the warm
+    # start (here from the bounds the unconstrained plan breaks) or the polish after Clarabel.
+    assert "unconstrained" in seen and len(seen & {"warmstart", "polished"}) == 1, seen
     with pytest.raises(ValueError, match="q_tgt"):
         opt.problem(dt, q0, qd0, q_tgt[:-1], qd_tgt, mass, cor, g, [2.0] * 3, [480.0] * 3)

@@ -267,8 +267,10 @@ class OptimalKvs:
         joint positions/velocities at steps 1..N; ``mass``, ``coriolis`` (M, M), ``gravity``
         (M,): the frozen model of (12); ``v_max``, ``tau_max`` (M,): limits. Returns ``status``,
         ``solved``, ``path`` (``"unconstrained"``: no bound active, solved exactly without
-        Clarabel; ``"polished"``: Clarabel found the active bounds, the plan is exact with them;
-        ``"interiorpoint"``: Clarabel's own solution), ``iterations``, ``solve_time`` (s, the wall
+        Clarabel; ``"warmstart"``: the last period's active bounds and those the unconstrained
+        plan breaks, corrected, gave the exact plan without Clarabel; ``"polished"``: Clarabel
+        found the active bounds, the plan is exact with them; ``"interiorpoint"``: Clarabel's own
+        solution), ``iterations``, ``solve_time`` (s, the wall
         time of the solve inside the extension), ``acc`` (N, M), ``q``, ``qd`` (N+1, M) and the
         affine torque estimate ``torque`` (N, M).
         """
