@@ -23,13 +23,7 @@ fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
             sliding_gain,
             ..QpConfig::default()
         };
-        let mut with = QpPlanner::<3>::new(cfg).unwrap();
-        let mut without = QpPlanner::<3>::new(QpConfig {
-            unconstrained_path: false,
-            active_set_tolerance: 0.0,
-            ..cfg
-        })
-        .unwrap();
+        let (mut with, mut without) = planners(cfg);
         for _ in 0..40 {
             let mut r = |a: f64, b: f64| rng.uniform(a, b);
             let limits = 10f64.powf(r(-0.35, 1.5));
@@ -185,7 +179,8 @@ fn dense_export_is_the_planners_problem() {
 /// Consecutive periods of a receding horizon (the state following each plan, a swinging
 /// target, torque limits binding on part of the swing): the warm start — the last period's
 /// active bounds and the ones the unconstrained plan breaks — gives most constrained periods
-/// their plan without Clarabel, and every plan equals Clarabel's at the tight tolerance.
+/// their plan without Clarabel, and every plan is within the bounds at no higher a cost than
+/// Clarabel's at the tight tolerance.
 #[test]
 fn warm_start_reuses_the_last_periods_active_set() {
     for block in [1usize, 11] {
@@ -193,13 +188,7 @@ fn warm_start_reuses_the_last_periods_active_set() {
             block,
             ..QpConfig::default()
         };
-        let mut with = QpPlanner::<3>::new(cfg).unwrap();
-        let mut without = QpPlanner::<3>::new(QpConfig {
-            unconstrained_path: false,
-            active_set_tolerance: 0.0,
-            ..cfg
-        })
-        .unwrap();
+        let (mut with, mut without) = planners(cfg);
         // Torque-limited (the velocity limits out of reach: where a velocity bound holds over
         // a stretch, the torque rows there are dependent on it and the warm start's guess —
         // every bound the unconstrained plan breaks — falls back to Clarabel, which the
@@ -265,4 +254,17 @@ fn cost(plan: &kvs_core::qp::QpPlan<3>, c: &qp_case::Case, cfg: &QpConfig) -> f6
         .iter()
         .map(|a| cfg.regularization * a.norm_squared())
         .sum::<f64>()
+}
+
+/// The planner as shipped, and the same planner with Clarabel on every period.
+fn planners(cfg: QpConfig) -> (QpPlanner<3>, QpPlanner<3>) {
+    let without = QpConfig {
+        unconstrained_path: false,
+        active_set_tolerance: 0.0,
+        ..cfg
+    };
+    (
+        QpPlanner::<3>::new(cfg).unwrap(),
+        QpPlanner::<3>::new(without).unwrap(),
+    )
 }

@@ -588,25 +588,7 @@ impl<const M: usize> QpPlanner<M> {
         // A broken bound replaces the same bound at the other limit (both held at once are
         // contradictory).
         let mut push = |r: sparse::Row| {
-            rows.retain(|x| match (*x, r) {
-                (
-                    sparse::Row::Torque { step, joint, sign },
-                    sparse::Row::Torque {
-                        step: s,
-                        joint: j,
-                        sign: g,
-                    },
-                ) => !(joint == j && step == s && sign != g),
-                (
-                    sparse::Row::Velocity { end, joint, sign },
-                    sparse::Row::Velocity {
-                        end: e,
-                        joint: j,
-                        sign: g,
-                    },
-                ) => !(end == e && joint == j && sign != g),
-                _ => true,
-            });
+            rows.retain(|x| *x != r.opposite());
             if !rows.contains(&r) {
                 rows.push(r);
             }

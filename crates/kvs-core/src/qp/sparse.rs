@@ -88,6 +88,24 @@ pub(super) enum Row {
     },
 }
 
+impl Row {
+    /// The same bound at the other limit.
+    pub(super) fn opposite(self) -> Self {
+        match self {
+            Self::Velocity { end, joint, sign } => Self::Velocity {
+                end,
+                joint,
+                sign: -sign,
+            },
+            Self::Torque { step, joint, sign } => Self::Torque {
+                step,
+                joint,
+                sign: -sign,
+            },
+        }
+    }
+}
+
 /// The sparse problem and its solver, built on the first solve and updated in place after.
 pub(super) struct Sparse {
     cfg: QpConfig,
