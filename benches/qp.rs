@@ -11,10 +11,10 @@
 //! Runs the problem as written (block 1) and with move blocking (blocks of 3 and 11 steps; see
 //! `QpConfig::block`), each twice side by side: Clarabel on every period (the planner without
 //! its unconstrained path and polish, as it was before them), then the planner as shipped
-//! (`QpPath`: the exact unconstrained path, else the coarse screen and the polish, else
-//! Clarabel), with the periods that have an active bound reported apart. Then the optimal law's
-//! own requests through `PlanSolver` (the
-//! M-16iB-like J1..J3 model, friction included) frozen and with one re-linearisation pass (two
+//! (`QpPath`: the exact unconstrained path, else the warm start, else the coarse screen and the
+//! polish, else Clarabel), with the periods that have an active bound reported apart. Then the
+//! optimal law's own requests through `PlanSolver` (the M-16iB-like J1..J3 model, friction
+//! included) frozen and with one re-linearisation pass (two
 //! solves per period), counting the plans whose torques, evaluated step by step with the
 //! model, exceed the limits.
 //!

@@ -6,7 +6,8 @@ period 100, the state following kvs's plan, the torque limits binding in about a
 periods. Each period is built through the bindings (``kvs.OptimalKvs.problem`` exports the same
 QP in dense condensed form) and solved
 
-- by kvs (``OptimalKvs.solve``: the exact unconstrained path, else Clarabel and the polish),
+- by kvs (``OptimalKvs.solve``: the exact unconstrained path, else the warm start from the last
+  period's active bounds, else Clarabel's screen and the polish),
 - by kvs with Clarabel on every period (``unconstrained_path=False, active_set_tolerance=0``:
   the planner as it was before the unconstrained path, for the before/after ratio),
 - by DAQP (dense active set, ``pip install daqp``), called cold each period,
