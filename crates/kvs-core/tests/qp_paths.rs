@@ -234,6 +234,7 @@ fn warm_start_reuses_the_last_periods_active_set() {
             c.qd0 = a.qd[N];
         }
         println!("block {block}: {warm} of {constrained} constrained periods warm-started");
+        assert_eq!(with.warm_started_solves() as usize, warm);
         assert!(constrained >= 20, "{constrained}");
         assert!(warm * 4 >= constrained * 3, "{warm} of {constrained}");
     }

@@ -11,8 +11,8 @@
 //! `H̃_kl = Σ_{i>max(k,l)} w_i ((1 + μΛ²) φ_ik φ_il + ν/n² + κ (φ_ik + φ_il)/n) + δ_kl ε B / T_h⁴`,
 //! `ν = μ / T_h²`, `κ = μΛ / T_h` (Λ the sliding gain, 0 for the paper's weight),
 //!
-//! `g̃_k = Σ_{i>k} w_i ((1 + μΛ²) φ_ik r_i / T_h² + ν s_i / (n T_h) + κ (φ_ik s_i / T_h + r_i / (n T_h²)))
-//! + ε Σ_{block k} q̈_tgt / T_h⁴`,
+//! `g̃_k = Σ_{i>k} w_i ((1 + μΛ²) φ_ik r_i / T_h² + ν s_i / (n T_h)
+//! + κ (φ_ik s_i / T_h + r_i / (n T_h²))) + ε Σ_{block k} q̈_tgt / T_h⁴`,
 //!
 //! where `r_i`, `s_i` are the target's deviation from the zero-input response. `H̃` is the
 //! same for every joint and does not depend on the targets, the start state or `M, C, G`: only

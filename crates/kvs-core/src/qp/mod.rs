@@ -35,8 +35,9 @@
 //! tight tolerance ([`QpPath::InteriorPoint`]).
 //!
 //! **Solver life cycle.** Every Clarabel instance is built on the first solve (so its
-//! equilibration sees real data, and no later period pays for the setup) with presolve off and structural zeros kept; every later period only overwrites the
-//! values (`update_P`, `update_q`, `update_A`, `update_b`) — the sparsity pattern never changes.
+//! equilibration sees real data, and no later period pays for the setup) with presolve off and
+//! structural zeros kept; every later period only overwrites the values (`update_P`,
+//! `update_q`, `update_A`, `update_b`) — the sparsity pattern never changes.
 
 use std::vec;
 use std::vec::Vec;
@@ -336,6 +337,7 @@ pub struct QpPlanner<const M: usize> {
     solves: u64,
     unconstrained: u64,
     polished: u64,
+    warm_started: u64,
 }
 
 /// How far past a bound a polished plan may be (relative): rounding of the equality solve.
@@ -408,6 +410,7 @@ impl<const M: usize> QpPlanner<M> {
             solves: 0,
             unconstrained: 0,
             polished: 0,
+            warm_started: 0,
         })
     }
 
@@ -429,6 +432,11 @@ impl<const M: usize> QpPlanner<M> {
     /// Solves so far that were polished ([`QpPath::Polished`]).
     pub fn polished_solves(&self) -> u64 {
         self.polished
+    }
+
+    /// Solves so far that the warm start made exact ([`QpPath::WarmStart`]).
+    pub fn warm_started_solves(&self) -> u64 {
+        self.warm_started
     }
 
     /// The last plan.
@@ -628,6 +636,17 @@ impl<const M: usize> QpPlanner<M> {
         }
     }
 
+    /// An exact optimum found by `path` with the active bounds in `self.rows` (the warm start's
+    /// or a polish after Clarabel's screen): counted, and its bounds kept for the next period.
+    fn accept(&mut self, path: QpPath, iterations: u32, start: std::time::Instant) -> &QpPlan<M> {
+        match path {
+            QpPath::WarmStart => self.warm_started += 1,
+            _ => self.polished += 1,
+        }
+        self.warm.clone_from(&self.rows);
+        self.finish(path, iterations, start)
+    }
+
     /// Marks the plan in `self.plan` as an exact optimum found by `path`.
     fn finish(&mut self, path: QpPath, iterations: u32, start: std::time::Instant) -> &QpPlan<M> {
         self.plan.status = SolverStatus::Solved;
@@ -672,9 +691,7 @@ impl<const M: usize> QpPlanner<M> {
             self.rows.extend_from_slice(&self.warm);
             self.push_violated_rows(d, true);
             if self.polish(d, WARM_ROUNDS) {
-                self.polished += 1;
-                self.warm.clone_from(&self.rows);
-                return Ok(self.finish(QpPath::WarmStart, 0, start));
+                return Ok(self.accept(QpPath::WarmStart, 0, start));
             }
         }
         // The coarse screen: the same problem with the accelerations held over longer blocks
@@ -692,9 +709,7 @@ impl<const M: usize> QpPlanner<M> {
             if solved && coarse.active_rows(&mut self.rows) {
                 self.refine_coarse_rows(factor);
                 if self.polish(d, COARSE_ROUNDS) {
-                    self.polished += 1;
-                    self.warm.clone_from(&self.rows);
-                    return Ok(self.finish(QpPath::Polished, iterations, start));
+                    return Ok(self.accept(QpPath::Polished, iterations, start));
                 }
             }
         }
@@ -707,9 +722,7 @@ impl<const M: usize> QpPlanner<M> {
                 SolverStatus::Solved | SolverStatus::AlmostSolved
             );
             if solved && screen.active_rows(&mut self.rows) && self.polish(d, POLISH_ROUNDS) {
-                self.polished += 1;
-                self.warm.clone_from(&self.rows);
-                return Ok(self.finish(QpPath::Polished, iterations, start));
+                return Ok(self.accept(QpPath::Polished, iterations, start));
             }
         }
         let lay = self.sparse.lay;
