@@ -289,9 +289,26 @@ fn bad_data_is_an_error_not_a_panic() {
         ..QpConfig::default()
     })
     .is_err());
+    for gain in [-1.0, f64::NAN, f64::INFINITY] {
+        let e = QpPlanner::<3>::new(QpConfig {
+            sliding_gain: gain,
+            ..QpConfig::default()
+        });
+        assert!(
+            matches!(
+                e,
+                Err(QpError::Config {
+                    field: "qp.sliding_gain",
+                    ..
+                })
+            ),
+            "{gain}"
+        );
+    }
 }
 
-/// The paper's cost (10) of a plan, every step: Σ w_i (‖e_q‖² + μ‖e_q̇‖²) + ε‖q̈‖².
+/// The cost (10) of a plan, every step: Σ w_i (‖e_q‖² + μ‖e_q̇ + Λe_q‖²) + ε‖q̈‖² (Λ = 0: the
+/// paper's).
 fn full_cost(plan: &kvs_core::qp::QpPlan<3>, c: &Case, cfg: &QpConfig) -> f64 {
     let mut j = 0.0;
     for i in 1..=N {
