@@ -257,7 +257,11 @@ fn two_processes_track_like_the_in_process_simulation_and_survive_a_controller_c
     let summary = dir.join("robot.json");
     let mut ctl = controller(&cfg_path);
     let mut rob = robot(&prefix, 5.0, &summary, 5, false);
-    std::thread::sleep(Duration::from_millis(2000));
+    // Kill a second after the controller tracks, not a fixed time after the spawn: on a slow
+    // machine the debug robot took 1.75 s to start, and a kill at a fixed 2 s landed at its
+    // 0.24 s (CI at 4cbbf30).
+    wait_for_track(&prefix, "never tracked");
+    std::thread::sleep(Duration::from_millis(1000));
     ctl.kill().unwrap(); // SIGKILL: no clean-up on the controller's side
     let _ = ctl.wait();
     std::thread::sleep(Duration::from_millis(500));
@@ -436,7 +440,9 @@ fn a_stalled_controller_is_detected_by_the_robot_which_holds_and_takes_it_back()
     let mut ctl = controller(&cfg_path);
     let mut rob = robot(&prefix, 14.0, &summary, 5, false);
     let status = |what: &str| ctl_cmd(&prefix, what);
-    std::thread::sleep(Duration::from_millis(2500));
+    // Stopped a second after it tracks (not a fixed time after the spawn: see the crash test).
+    wait_for_track(&prefix, "never tracked");
+    std::thread::sleep(Duration::from_millis(1000));
     signal(&ctl, "-STOP");
     std::thread::sleep(Duration::from_millis(300));
     signal(&ctl, "-CONT");
