@@ -45,13 +45,17 @@ pub(super) struct Condensed {
     /// `H̃` itself (for [`super::QpPlanner::dense_problem`]).
     h: DMatrix<f64>,
     rhs: DVector<f64>,
-    // The polish's work: the active rows (compact, normalised), H̃⁻¹Eᵀ and its running sums,
-    // the Schur complement and the multipliers. Sized on first use.
-    compact: Vec<(usize, [f64; 3], [f64; 3], f64)>,
+    // The polish's work, kept between its calls within one period: the factored rows,
+    // H̃⁻¹Eᵀ and its running sums (row i at i·N·M and i·(N+1)·M),
+    // E u0 − e, the Schur complement's Cholesky factor (row-major, stride N·M) and the
+    // multipliers. Sized on first use; cleared by each period's [`Self::solve`].
+    fact: Vec<Row>,
     x: Vec<f64>,
     xcum: Vec<f64>,
-    schur: Vec<f64>,
+    res: Vec<f64>,
+    lfac: Vec<f64>,
     lam: Vec<f64>,
+    vtmp: Vec<f64>,
     /// `H̃⁻¹` and its columns' running sums, `pcum[:, b] = Σ_{k<b} H̃⁻¹[:, k]` (`n × (n+1)`).
     hinv: DMatrix<f64>,
     pcum: DMatrix<f64>,
@@ -71,11 +75,13 @@ impl Condensed {
             chol: None,
             h: DMatrix::zeros(0, 0),
             rhs: DVector::zeros(n),
-            compact: Vec::new(),
+            fact: Vec::new(),
             x: Vec::new(),
             xcum: Vec::new(),
-            schur: Vec::new(),
+            res: Vec::new(),
+            lfac: Vec::new(),
             lam: Vec::new(),
+            vtmp: Vec::new(),
             hinv: DMatrix::zeros(0, 0),
             pcum: DMatrix::zeros(0, 0),
         }
@@ -147,6 +153,8 @@ impl Condensed {
         d: &QpData<'_, M>,
         out: &mut [SVector<f64, M>],
     ) -> bool {
+        // A new period: the polish's factored rows were for the last one's data.
+        self.fact.clear();
         if self.dt != d.dt {
             self.factor(d.dt);
         }
@@ -194,10 +202,17 @@ impl Condensed {
     /// `(E H̃⁻¹ Eᵀ) λ = E u0 − e` and `u = u0 − H̃⁻¹ Eᵀ λ`. Every row is, per joint, a
     /// multiple of one block plus a multiple of the blocks before it ([`Compact`]), so
     /// `H̃⁻¹ Eᵀ` comes from cached columns of `H̃⁻¹` and their running sums, O(N) per row, and
-    /// the Schur complement from running sums of those, O(M) per entry. `None` when the rows
-    /// are dependent, `Some(false)` when a multiplier is negative (the rows are not the active
-    /// set; [`Self::multiplier`] says which), `Some(true)` with `out` written otherwise;
-    /// whether every other row holds is the caller's check.
+    /// the Schur complement from running sums of those, O(M) per entry.
+    ///
+    /// The Schur complement's Cholesky factor is kept between calls of one period: rows that
+    /// `rows` shares with the last call's as a prefix keep their factor rows, a row appended
+    /// costs one bordered row (O(k²)), and one row removed from the last call's costs a
+    /// rank-one update of the rows after it (O(k²)) instead of a new factor (O(k³)). The
+    /// corrections of [`super::QpPlanner`] remove one row or append a few per call.
+    ///
+    /// `None` when the rows are dependent, `Some(false)` when a multiplier is negative (the
+    /// rows are not the active set; [`Self::multiplier`] says which), `Some(true)` with `out`
+    /// written otherwise; whether every other row holds is the caller's check.
     pub(super) fn polish<const M: usize>(
         &mut self,
         d: &QpData<'_, M>,
@@ -205,81 +220,48 @@ impl Condensed {
         u0: &[SVector<f64, M>],
         out: &mut [SVector<f64, M>],
     ) -> Option<bool> {
-        let (n, bs) = (self.n, self.block);
+        let n = self.n;
         let (nm, k) = (n * M, rows.len());
         if M > 3 || k > nm || self.hinv.nrows() != n {
+            self.fact.clear();
             return None;
         }
         let w = (n + 1) * M;
         self.x.resize(nm * nm, 0.0);
         self.xcum.resize(w * nm, 0.0);
-        self.schur.resize(nm * nm, 0.0);
+        self.lfac.resize(nm * nm, 0.0);
+        self.res.resize(nm, 0.0);
         self.lam.resize(nm, 0.0);
-        self.compact.clear();
-        for row in rows {
-            let c = compact::<M>(d, bs, *row);
-            let norm = (0..M)
-                .map(|l| c.blk as f64 * c.beta[l] * c.beta[l] + c.alpha[l] * c.alpha[l])
-                .sum::<f64>()
-                .sqrt();
-            if norm.is_nan() || norm <= 0.0 {
+        let shared = self
+            .fact
+            .iter()
+            .zip(rows)
+            .take_while(|(a, b)| a == b)
+            .count();
+        if self.fact.len() == k + 1 && rows[shared..] == self.fact[shared + 1..] {
+            self.remove_row::<M>(shared);
+        } else {
+            self.fact.truncate(shared);
+        }
+        for &row in &rows[self.fact.len()..] {
+            if !self.append_row::<M>(d, row, u0) {
                 return None;
             }
-            let mut a = [0.0; 3];
-            let mut b = [0.0; 3];
-            for l in 0..M {
-                a[l] = c.alpha[l] / norm;
-                b[l] = c.beta[l] / norm;
-            }
-            self.compact.push((c.blk, a, b, c.rhs / norm));
         }
-        // X_r = H̃⁻¹ E_rᵀ (joint-major within a row: [l·n + k]) and its running sums.
-        for (r, &(blk, a, b, _)) in self.compact.iter().enumerate() {
-            for l in 0..M {
-                let (x, xc) = (
-                    &mut self.x[r * nm + l * n..r * nm + (l + 1) * n],
-                    &mut self.xcum[r * w + l * (n + 1)..r * w + (l + 1) * (n + 1)],
-                );
-                let mut acc = 0.0;
-                xc[0] = 0.0;
-                for kk in 0..n {
-                    let mut v = b[l] * self.pcum[(kk, blk)];
-                    if blk < n {
-                        v += a[l] * self.hinv[(kk, blk)];
-                    }
-                    x[kk] = v;
-                    acc += v;
-                    xc[kk + 1] = acc;
-                }
-            }
+        // λ from the factor: two triangular solves.
+        let (l, lam) = (&self.lfac, &mut self.lam);
+        lam[..k].copy_from_slice(&self.res[..k]);
+        for i in 0..k {
+            let v = lam[i] - (0..i).map(|q| l[i * nm + q] * lam[q]).sum::<f64>();
+            lam[i] = v / l[i * nm + i];
         }
-        for (i, &(blk, a, b, rhs)) in self.compact.iter().enumerate() {
-            for j in 0..=i {
-                let mut v = 0.0;
-                for l in 0..M {
-                    v += b[l] * self.xcum[j * w + l * (n + 1) + blk];
-                    if blk < n {
-                        v += a[l] * self.x[j * nm + l * n + blk];
-                    }
-                }
-                self.schur[i * k + j] = v;
-                self.schur[j * k + i] = v;
-            }
-            let mut eu = 0.0;
-            for l in 0..M {
-                eu += b[l] * (0..blk).map(|kk| u0[kk][l]).sum::<f64>();
-                if blk < n {
-                    eu += a[l] * u0[blk][l];
-                }
-            }
-            self.lam[i] = eu - rhs;
+        for i in (0..k).rev() {
+            let v = lam[i] - (i + 1..k).map(|q| l[q * nm + i] * lam[q]).sum::<f64>();
+            lam[i] = v / l[i * nm + i];
         }
-        if !cholesky_solve(&mut self.schur[..k * k], &mut self.lam[..k], k) {
-            return None;
-        }
-        let scale = self.lam[..k].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let scale = lam[..k].iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let mut all = true;
-        for l in &mut self.lam[..k] {
+        for l in &mut lam[..k] {
             // Zero within rounding: a weakly active row.
             if *l < 0.0 && *l >= -1e-8 * scale {
                 *l = 0.0;
@@ -298,6 +280,116 @@ impl Condensed {
             }
         }
         Some(true)
+    }
+
+    /// Appends `row` (normalised) to the factored rows: its `H̃⁻¹ Eᵀ` and running sums, its
+    /// right-hand side `E u0 − e` and its bordered row of the Schur complement's Cholesky
+    /// factor. `false` (nothing appended) when it is zero or depends on the rows before it.
+    fn append_row<const M: usize>(
+        &mut self,
+        d: &QpData<'_, M>,
+        row: Row,
+        u0: &[SVector<f64, M>],
+    ) -> bool {
+        let (n, i) = (self.n, self.fact.len());
+        let (nm, w) = (n * M, (n + 1) * M);
+        let c = compact::<M>(d, self.block, row);
+        let norm = (0..M)
+            .map(|l| c.blk as f64 * c.beta[l] * c.beta[l] + c.alpha[l] * c.alpha[l])
+            .sum::<f64>()
+            .sqrt();
+        if norm.is_nan() || norm <= 0.0 {
+            return false;
+        }
+        let (blk, mut a, mut b) = (c.blk, [0.0; 3], [0.0; 3]);
+        for l in 0..M {
+            a[l] = c.alpha[l] / norm;
+            b[l] = c.beta[l] / norm;
+        }
+        // X_i = H̃⁻¹ E_iᵀ (joint-major: [l·n + k]) and its running sums.
+        for l in 0..M {
+            let (x, xc) = (
+                &mut self.x[i * nm + l * n..i * nm + (l + 1) * n],
+                &mut self.xcum[i * w + l * (n + 1)..i * w + (l + 1) * (n + 1)],
+            );
+            let mut acc = 0.0;
+            xc[0] = 0.0;
+            for kk in 0..n {
+                let mut v = b[l] * self.pcum[(kk, blk)];
+                if blk < n {
+                    v += a[l] * self.hinv[(kk, blk)];
+                }
+                x[kk] = v;
+                acc += v;
+                xc[kk + 1] = acc;
+            }
+        }
+        let mut eu = 0.0;
+        for l in 0..M {
+            eu += b[l] * (0..blk).map(|kk| u0[kk][l]).sum::<f64>();
+            if blk < n {
+                eu += a[l] * u0[blk][l];
+            }
+        }
+        self.res[i] = eu - c.rhs / norm;
+        // Row i of the Schur complement, S_ij = E_i X_j, and of its factor.
+        let schur = |j: usize| -> f64 {
+            let mut v = 0.0;
+            for l in 0..M {
+                v += b[l] * self.xcum[j * w + l * (n + 1) + blk];
+                if blk < n {
+                    v += a[l] * self.x[j * nm + l * n + blk];
+                }
+            }
+            v
+        };
+        let sii = schur(i);
+        for j in 0..i {
+            let sij = schur(j);
+            let lf = &mut self.lfac;
+            let v = sij - (0..j).map(|q| lf[i * nm + q] * lf[j * nm + q]).sum::<f64>();
+            lf[i * nm + j] = v / lf[j * nm + j];
+        }
+        let lf = &mut self.lfac;
+        let diag = sii - (0..i).map(|q| lf[i * nm + q] * lf[i * nm + q]).sum::<f64>();
+        if diag.is_nan() || diag <= 1e-14 * sii.abs().max(f64::MIN_POSITIVE) {
+            return false;
+        }
+        lf[i * nm + i] = diag.sqrt();
+        self.fact.push(row);
+        true
+    }
+
+    /// Removes factored row `p`: the rows after it move up one, and the factor of the
+    /// Schur complement without row and column `p` is the old trailing factor updated by the
+    /// old column `p` below the diagonal (rank one).
+    fn remove_row<const M: usize>(&mut self, p: usize) {
+        let (n, k) = (self.n, self.fact.len());
+        let (nm, w) = (n * M, (n + 1) * M);
+        let lf = &mut self.lfac;
+        self.vtmp.clear();
+        for i in p + 1..k {
+            self.vtmp.push(lf[i * nm + p]);
+            // Row i becomes row i − 1 without column p.
+            lf.copy_within(i * nm..i * nm + p, (i - 1) * nm);
+            lf.copy_within(i * nm + p + 1..i * nm + i + 1, (i - 1) * nm + p);
+        }
+        let v = &mut self.vtmp;
+        for c in 0..k - 1 - p {
+            let cc = (p + c) * nm + p + c;
+            let r = lf[cc].hypot(v[c]);
+            let (cs, sn) = (r / lf[cc], v[c] / lf[cc]);
+            lf[cc] = r;
+            for rr in c + 1..k - 1 - p {
+                let e = (p + rr) * nm + p + c;
+                lf[e] = (lf[e] + sn * v[rr]) / cs;
+                v[rr] = cs * v[rr] - sn * lf[e];
+            }
+        }
+        self.x.copy_within((p + 1) * nm..k * nm, p * nm);
+        self.xcum.copy_within((p + 1) * w..k * w, p * w);
+        self.res.copy_within(p + 1..k, p);
+        self.fact.remove(p);
     }
 
     /// `H̃` (after a [`Self::solve`] for the current period length).
@@ -376,40 +468,88 @@ pub(super) fn row_into<const M: usize>(
     c.rhs
 }
 
-/// Solves `A x = b` in place for a symmetric positive definite `k × k` `A` (row-major,
-/// overwritten by its Cholesky factor); `false` if `A` is not numerically definite.
-fn cholesky_solve(a: &mut [f64], b: &mut [f64], k: usize) -> bool {
-    for j in 0..k {
-        let mut diag = a[j * k + j];
-        for p in 0..j {
-            diag -= a[j * k + p] * a[j * k + p];
-        }
-        if diag.is_nan() || diag <= 1e-14 * a[j * k + j].abs().max(f64::MIN_POSITIVE) {
-            return false;
-        }
-        let diag = diag.sqrt();
-        a[j * k + j] = diag;
-        for i in j + 1..k {
-            let mut v = a[i * k + j];
-            for p in 0..j {
-                v -= a[i * k + p] * a[j * k + p];
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Matrix3, Vector3};
+    use std::vec;
+
+    /// The factor kept between polish calls (rows appended, one removed, a prefix kept) gives
+    /// the multipliers and plan of a factor made from scratch for the same rows.
+    #[test]
+    fn updated_factor_equals_a_new_one() {
+        let cfg = QpConfig::default();
+        let n = cfg.horizon;
+        let q0 = Vector3::new(0.3, 0.5, -0.4);
+        let v = Vector3::new(0.3, 0.2, -0.1);
+        let q_tgt: Vec<_> = (1..=n)
+            .map(|i| q0 + Vector3::new(0.02, -0.03, 0.04) + v * (i as f64 * 1e-3))
+            .collect();
+        let qd_tgt = vec![v; n];
+        let d = QpData::<3> {
+            dt: 1e-3,
+            q0,
+            qd0: Vector3::new(0.1, -0.05, 0.2),
+            q_tgt: &q_tgt,
+            qd_tgt: &qd_tgt,
+            qdd_tgt: None,
+            per_step: None,
+            mass: Matrix3::new(20.0, 2.0, 1.0, 2.0, 15.0, 3.0, 1.0, 3.0, 8.0),
+            coriolis: Matrix3::new(0.5, -0.2, 0.1, 0.3, 0.4, -0.1, 0.0, 0.2, 0.3),
+            gravity: Vector3::new(0.0, 150.0, 60.0),
+            v_max: [0.6; 3],
+            tau_max: [140.0, 190.0, 70.0],
+        };
+        let torque = |step, joint, sign| Row::Torque { step, joint, sign };
+        let velocity = |end, joint, sign| Row::Velocity { end, joint, sign };
+        let mut rows: Vec<Row> = (0..12)
+            .map(|s| torque(s, s % 3, if s % 2 == 0 { 1.0 } else { -1.0 }))
+            .chain([velocity(20, 0, 1.0), velocity(33, 2, -1.0)])
+            .collect();
+        let mut kept = Condensed::new(&cfg);
+        let mut u0 = vec![SVector::<f64, 3>::zeros(); n];
+        assert!(kept.solve(&d, &mut u0));
+        let (mut a, mut b) = (u0.clone(), u0.clone());
+        // Appended, one removed (first, middle, last), two appended, a prefix kept and a
+        // different tail.
+        let edits: [&dyn Fn(&mut Vec<Row>); 6] = [
+            &|_| {},
+            &|r| {
+                r.remove(5);
+            },
+            &|r| {
+                r.remove(0);
+            },
+            &|r| {
+                r.pop();
+            },
+            &|r| r.extend([torque(20, 1, 1.0), torque(30, 0, -1.0)]),
+            &|r| {
+                r.truncate(4);
+                r.push(velocity(10, 1, 1.0));
+            },
+        ];
+        for edit in edits {
+            edit(&mut rows);
+            let mut fresh = Condensed::new(&cfg);
+            assert!(fresh.solve(&d, &mut u0));
+            let got = kept.polish(&d, &rows, &u0, &mut a);
+            let want = fresh.polish(&d, &rows, &u0, &mut b);
+            assert_eq!(got.is_some(), want.is_some(), "{rows:?}");
+            assert_eq!(kept.fact, rows);
+            let scale = (0..rows.len()).fold(1e-12f64, |m, r| m.max(fresh.multiplier(r).abs()));
+            for r in 0..rows.len() {
+                let (x, y) = (kept.multiplier(r), fresh.multiplier(r));
+                assert!((x - y).abs() <= 1e-9 * scale, "row {r}: {x} vs {y}");
             }
-            a[i * k + j] = v / diag;
+            if got == Some(true) {
+                let du = a
+                    .iter()
+                    .zip(&b)
+                    .map(|(x, y)| (x - y).amax())
+                    .fold(0.0, f64::max);
+                assert!(du <= 1e-9 * b.iter().map(|x| x.amax()).fold(1.0, f64::max));
+            }
         }
     }
-    for i in 0..k {
-        let mut v = b[i];
-        for p in 0..i {
-            v -= a[i * k + p] * b[p];
-        }
-        b[i] = v / a[i * k + i];
-    }
-    for i in (0..k).rev() {
-        let mut v = b[i];
-        for p in i + 1..k {
-            v -= a[p * k + i] * b[p];
-        }
-        b[i] = v / a[i * k + i];
-    }
-    true
 }

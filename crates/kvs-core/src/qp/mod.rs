@@ -343,12 +343,19 @@ pub struct QpPlanner<const M: usize> {
 /// How far past a bound a polished plan may be (relative): rounding of the equality solve.
 const POLISH_FEASIBILITY: f64 = 1e-9;
 
-/// Corrections of Clarabel's active set the polish may make before it gives up.
-const POLISH_ROUNDS: usize = 3;
+/// Corrections of Clarabel's active set the polish may make before it gives up (each one
+/// row released, or the broken rows added: an update of the polish's factor, not a new one).
+const POLISH_ROUNDS: usize = 10;
 
 /// Corrections of the warm start's active set (the last period's active bounds and those the
-/// unconstrained plan breaks) before the planner turns to Clarabel.
-const WARM_ROUNDS: usize = 6;
+/// unconstrained plan breaks) before the planner turns to Clarabel. A round updates the
+/// polish's factor in place, so 20 cost less than a Clarabel iteration (`docs/results.md`,
+/// "The QP planner").
+const WARM_ROUNDS: usize = 20;
+
+/// The coarse screen's tolerance (at least [`QpConfig::active_set_tolerance`]): it only has to
+/// name the active bounds, which the polish then corrects and checks.
+const COARSE_TOLERANCE: f64 = 1e-6;
 
 /// The coarse screen's block factors, by preference (3: a third of the KKT system).
 const COARSE: [usize; 2] = [3, 2];
@@ -383,7 +390,7 @@ impl<const M: usize> QpPlanner<M> {
             {
                 Some(c) if cfg.active_set_tolerance > 0.0 && cfg.slack_penalty == 0.0 && M <= 3 => {
                     let screen = QpConfig {
-                        tolerance: cfg.active_set_tolerance,
+                        tolerance: cfg.active_set_tolerance.max(COARSE_TOLERANCE),
                         block: cfg.block * c,
                         ..cfg
                     };
@@ -536,12 +543,13 @@ impl<const M: usize> QpPlanner<M> {
                 None => return false,
                 Some(false) => {
                     // Release the row with the most negative multiplier (one at a time: the
-                    // others' signs change with it).
+                    // others' signs change with it), keeping the order of the others (the
+                    // polish then updates its factor instead of making a new one).
                     let c = &self.condensed;
                     let worst = (0..self.rows.len())
                         .min_by(|&a, &b| c.multiplier(a).total_cmp(&c.multiplier(b)))
                         .unwrap_or(0);
-                    self.rows.swap_remove(worst);
+                    self.rows.remove(worst);
                 }
                 Some(true) => {
                     if self.expand(d, POLISH_FEASIBILITY) {
