@@ -512,7 +512,8 @@ mod tests {
         let (mut a, mut b) = (u0.clone(), u0.clone());
         // Appended, one removed (first, middle, last), two appended, a prefix kept and a
         // different tail.
-        let edits: [&dyn Fn(&mut Vec<Row>); 6] = [
+        type Edit<'a> = &'a dyn Fn(&mut Vec<Row>);
+        let edits: [Edit; 6] = [
             &|_| {},
             &|r| {
                 r.remove(5);
