@@ -513,7 +513,7 @@ mod tests {
         // Appended, one removed (first, middle, last), two appended, a prefix kept and a
         // different tail.
         type Edit<'a> = &'a dyn Fn(&mut Vec<Row>);
-        let edits: [Edit; 6] = [
+        let edits: [Edit<'_>; 6] = [
             &|_| {},
             &|r| {
                 r.remove(5);
