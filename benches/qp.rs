@@ -63,8 +63,15 @@ fn main() {
     // Each case twice, side by side: Clarabel on every period (the planner without its
     // unconstrained path, as before it had one), then the planner as shipped.
     for block in [1, 3, 11].into_iter().filter(|b| n.is_multiple_of(*b)) {
-        run(n, block, false);
-        run(n, block, true);
+        let every = run(n, block, false);
+        let kvs = run(n, block, true);
+        println!(
+            "qp N={n} block={block}: kvs / Clarabel on every period, all periods: median {:.3}, \
+             p90 {:.3}, worst {:.3}",
+            kvs[0] / every[0],
+            kvs[1] / every[1],
+            kvs[2] / every[2]
+        );
     }
     // The optimal law's requests as its solver side sees them (PlanSolver: the M-16iB-like
     // J1..J3 model with the wrist frozen, friction in C and G), frozen and re-linearised.
@@ -183,7 +190,9 @@ fn run_law(n: usize, block: usize, relinearize: u32) {
     );
 }
 
-fn run(n: usize, block: usize, unconstrained_path: bool) {
+/// One planner over 300 periods; prints its figures and returns the median, p90 and worst
+/// solve time (s) of the steady-state periods.
+fn run(n: usize, block: usize, unconstrained_path: bool) -> [f64; 3] {
     let dt = 1e-3;
     let first = Instant::now();
     let tolerance = std::env::var("QP_TOL")
@@ -322,4 +331,5 @@ fn run(n: usize, block: usize, unconstrained_path: bool) {
         allocs[m / 2],
         allocs[m - 1]
     );
+    [times[m / 2], times[m * 9 / 10], times[m - 1]]
 }
