@@ -318,7 +318,7 @@ fn run(n: usize, block: usize, unconstrained_path: bool) -> [f64; 3] {
     if c > 0 {
         println!(
             "  periods with an active bound: {c} of {m}, {warm} warm-started (no Clarabel call), \
-             {polished} polished after Clarabel's screen: median {:.0} µs, p90 {:.0} µs, worst {:.0} µs; iterations median {}, worst {}",
+             {polished} polished after Clarabel: median {:.0} µs, p90 {:.0} µs, worst {:.0} µs; iterations median {}, worst {}",
             clarabel_times[c / 2] * 1e6,
             clarabel_times[c * 9 / 10] * 1e6,
             clarabel_times[c - 1] * 1e6,

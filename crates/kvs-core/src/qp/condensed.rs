@@ -210,19 +210,21 @@ impl Condensed {
     /// rank-one update of the rows after it (O(k²)) instead of a new factor (O(k³)). The
     /// corrections of [`super::QpPlanner`] remove one row or append a few per call.
     ///
-    /// `None` when the rows are dependent, `Some(false)` when a multiplier is negative (the
-    /// rows are not the active set; [`Self::multiplier`] says which), `Some(true)` with `out`
-    /// written otherwise; whether every other row holds is the caller's check.
+    /// A row implied by the rows before it is removed from `rows` (its multiplier is zero);
+    /// whether it holds is the caller's check like every other row's. `None` when a row is
+    /// zero or not finite, `Some(false)` when a multiplier is negative (the rows are not the
+    /// active set; [`Self::multiplier`] says which), `Some(true)` with `out` written
+    /// otherwise; whether every other row holds is the caller's check.
     pub(super) fn polish<const M: usize>(
         &mut self,
         d: &QpData<'_, M>,
-        rows: &[Row],
+        rows: &mut Vec<Row>,
         u0: &[SVector<f64, M>],
         out: &mut [SVector<f64, M>],
     ) -> Option<bool> {
         let n = self.n;
-        let (nm, k) = (n * M, rows.len());
-        if M > 3 || k > nm || self.hinv.nrows() != n {
+        let nm = n * M;
+        if M > 3 || rows.len() > nm || self.hinv.nrows() != n {
             self.fact.clear();
             return None;
         }
@@ -235,19 +237,25 @@ impl Condensed {
         let shared = self
             .fact
             .iter()
-            .zip(rows)
+            .zip(rows.iter())
             .take_while(|(a, b)| a == b)
             .count();
-        if self.fact.len() == k + 1 && rows[shared..] == self.fact[shared + 1..] {
+        if self.fact.len() == rows.len() + 1 && rows[shared..] == self.fact[shared + 1..] {
             self.remove_row::<M>(shared);
         } else {
             self.fact.truncate(shared);
         }
-        for &row in &rows[self.fact.len()..] {
-            if !self.append_row::<M>(d, row, u0) {
-                return None;
+        let mut i = self.fact.len();
+        while i < rows.len() {
+            if self.append_row::<M>(d, rows[i], u0)? {
+                i += 1;
+            } else {
+                // Implied by the rows before it (with move blocking, a block's two torque rows
+                // of one joint where C is nil): released, with multiplier zero.
+                rows.remove(i);
             }
         }
+        let k = rows.len();
         // λ from the factor: two triangular solves.
         let (l, lam) = (&self.lfac, &mut self.lam);
         lam[..k].copy_from_slice(&self.res[..k]);
@@ -284,13 +292,14 @@ impl Condensed {
 
     /// Appends `row` (normalised) to the factored rows: its `H̃⁻¹ Eᵀ` and running sums, its
     /// right-hand side `E u0 − e` and its bordered row of the Schur complement's Cholesky
-    /// factor. `false` (nothing appended) when it is zero or depends on the rows before it.
+    /// factor. `Some(false)` (nothing appended) when it depends on the rows before it, `None`
+    /// when it is zero or not finite.
     fn append_row<const M: usize>(
         &mut self,
         d: &QpData<'_, M>,
         row: Row,
         u0: &[SVector<f64, M>],
-    ) -> bool {
+    ) -> Option<bool> {
         let (n, i) = (self.n, self.fact.len());
         let (nm, w) = (n * M, (n + 1) * M);
         let c = compact::<M>(d, self.block, row);
@@ -299,7 +308,7 @@ impl Condensed {
             .sum::<f64>()
             .sqrt();
         if norm.is_nan() || norm <= 0.0 {
-            return false;
+            return None;
         }
         let (blk, mut a, mut b) = (c.blk, [0.0; 3], [0.0; 3]);
         for l in 0..M {
@@ -352,12 +361,15 @@ impl Condensed {
         }
         let lf = &mut self.lfac;
         let diag = sii - (0..i).map(|q| lf[i * nm + q] * lf[i * nm + q]).sum::<f64>();
-        if diag.is_nan() || diag <= 1e-14 * sii.abs().max(f64::MIN_POSITIVE) {
-            return false;
+        if diag.is_nan() {
+            return None;
+        }
+        if diag <= 1e-12 * sii.abs().max(f64::MIN_POSITIVE) {
+            return Some(false);
         }
         lf[i * nm + i] = diag.sqrt();
         self.fact.push(row);
-        true
+        Some(true)
     }
 
     /// Removes factored row `p`: the rows after it move up one, and the factor of the
@@ -534,8 +546,8 @@ mod tests {
             edit(&mut rows);
             let mut fresh = Condensed::new(&cfg);
             assert!(fresh.solve(&d, &mut u0));
-            let got = kept.polish(&d, &rows, &u0, &mut a);
-            let want = fresh.polish(&d, &rows, &u0, &mut b);
+            let got = kept.polish(&d, &mut rows, &u0, &mut a);
+            let want = fresh.polish(&d, &mut rows.clone(), &u0, &mut b);
             assert_eq!(got.is_some(), want.is_some(), "{rows:?}");
             assert_eq!(kept.fact, rows);
             let scale = (0..rows.len()).fold(1e-12f64, |m, r| m.max(fresh.multiplier(r).abs()));

@@ -30,9 +30,11 @@
 //! cached factorisation: add the bounds the plan breaks, release the most negative
 //! multiplier); when the result meets every KKT condition it is the optimum
 //! ([`QpPath::WarmStart`], no Clarabel call). Otherwise Clarabel at a loose tolerance screens
-//! for the active bounds (on a coarser blocking first) and the polish makes the plan exact
-//! ([`QpPath::Polished`]), and where that fails too, Clarabel solves the whole problem at the
-//! tight tolerance ([`QpPath::InteriorPoint`]).
+//! for the active bounds on a coarser blocking and the polish makes the plan exact at the full
+//! resolution ([`QpPath::Polished`]). Where that fails too, Clarabel solves the whole problem
+//! at the tight tolerance, and the polish from its active bounds makes that plan exact
+//! ([`QpPath::Polished`]) or, failing, it stands ([`QpPath::InteriorPoint`]): a period calls
+//! Clarabel at most twice, and once at the full resolution.
 //!
 //! **Solver life cycle.** Every Clarabel instance is built on the first solve (so its
 //! equilibration sees real data, and no later period pays for the setup) with presolve off and
@@ -101,11 +103,12 @@ pub struct QpConfig {
     /// satisfies every bound. Off: every period goes to Clarabel (for comparison).
     pub unconstrained_path: bool,
     /// Clarabel's tolerance when its solution only has to find which bounds are active (0:
-    /// off). The plan is then recomputed exactly with those bounds held as equalities (the
-    /// polish: one small linear solve on the cached factorisation) and accepted when it meets
-    /// every KKT condition — every bound within 1e-9, every multiplier ≥ 0
-    /// ([`QpPath::Polished`]); otherwise Clarabel solves again at `tolerance`. Needs the
-    /// hard limits (`slack_penalty` 0).
+    /// the polish and the warm start off): the coarse screen's (at least 1e-6). The plan is
+    /// recomputed exactly with the bounds held as equalities (the polish: small linear solves
+    /// on the cached factorisation) and accepted when it meets every KKT condition — every
+    /// bound within 1e-9, every multiplier ≥ 0 ([`QpPath::Polished`]); otherwise Clarabel
+    /// solves at `tolerance` and the polish tries again from its bounds. Needs the hard
+    /// limits (`slack_penalty` 0).
     pub active_set_tolerance: f64,
 }
 
@@ -305,8 +308,9 @@ pub enum QpPath {
     /// No inequality row is active: the optimum of the problem without them, from the cached
     /// factorisation, satisfies every bound and is therefore the QP's optimum (exact).
     Unconstrained,
-    /// Clarabel at [`QpConfig::active_set_tolerance`] found the active bounds; the plan is the
-    /// exact optimum with them held as equalities, checked against every KKT condition.
+    /// Clarabel (the coarse screen at [`QpConfig::active_set_tolerance`], or the solve at
+    /// [`QpConfig::tolerance`]) found the active bounds; the plan is the exact optimum with
+    /// them held as equalities, checked against every KKT condition.
     Polished,
     /// The last period's active bounds and those the unconstrained plan breaks, corrected as
     /// in the polish, gave the exact optimum (every KKT condition checked) without calling
@@ -321,13 +325,15 @@ pub enum QpPath {
 pub struct QpPlanner<const M: usize> {
     cfg: QpConfig,
     sparse: Sparse,
-    /// Clarabel at the active-set tolerance, for the polish (`None`: off).
-    screen: Option<Sparse>,
+    /// The polish and the warm start are on (`active_set_tolerance` > 0, hard limits, M ≤ 3).
+    polish_on: bool,
     /// The coarse screen: the same problem with blocks `factor` times longer and the
     /// factor (`None`: off, or no factor of [`COARSE`] divides the horizon into ≥ 4 blocks).
     coarse: Option<(usize, Sparse)>,
     condensed: Condensed,
     blocks: Vec<SVector<f64, M>>,
+    /// Clarabel's block accelerations while the polish tries to make them exact.
+    clarabel: Vec<SVector<f64, M>>,
     u0: Vec<SVector<f64, M>>,
     rows: Vec<sparse::Row>,
     /// The active bounds of the last plan with any (its polish's, or Clarabel's): with the
@@ -373,17 +379,7 @@ impl<const M: usize> QpPlanner<M> {
         Ok(Self {
             cfg,
             sparse: Sparse::new(cfg, M)?,
-            screen: if cfg.active_set_tolerance > 0.0 && cfg.slack_penalty == 0.0 && M <= 3 {
-                Some(Sparse::new(
-                    QpConfig {
-                        tolerance: cfg.active_set_tolerance,
-                        ..cfg
-                    },
-                    M,
-                )?)
-            } else {
-                None
-            },
+            polish_on: cfg.active_set_tolerance > 0.0 && cfg.slack_penalty == 0.0 && M <= 3,
             coarse: match COARSE
                 .into_iter()
                 .find(|c| n.is_multiple_of(cfg.block * c) && n / (cfg.block * c) >= 4)
@@ -400,6 +396,7 @@ impl<const M: usize> QpPlanner<M> {
             },
             condensed: Condensed::new(&cfg),
             blocks: vec![SVector::zeros(); n / cfg.block],
+            clarabel: vec![SVector::zeros(); n / cfg.block],
             u0: vec![SVector::zeros(); n / cfg.block],
             rows: Vec::with_capacity(2 * n * M),
             warm: Vec::with_capacity(2 * n * M),
@@ -528,17 +525,17 @@ impl<const M: usize> QpPlanner<M> {
         hold
     }
 
-    /// The polish from the active rows in `self.rows` (Clarabel's at the active-set tolerance):
+    /// The polish from the active rows in `self.rows` (a guess: the warm start's or Clarabel's):
     /// the exact optimum with them held as equalities, accepted when every multiplier is ≥ 0
     /// and every other bound holds. Clarabel's guess can miss rows at the edge of an active
     /// stretch, where the multipliers fade to zero, so up to [`POLISH_ROUNDS`] corrections add
     /// the rows the polished plan violates and drop those with negative multipliers; then the
-    /// caller falls back to Clarabel at the tight tolerance. `true`: the plan is the optimum.
+    /// caller falls back to Clarabel. `true`: the plan is the optimum.
     fn polish(&mut self, d: &QpData<'_, M>, rounds: usize) -> bool {
         for _ in 0..=rounds {
             match self
                 .condensed
-                .polish(d, &self.rows, &self.u0, &mut self.blocks)
+                .polish(d, &mut self.rows, &self.u0, &mut self.blocks)
             {
                 None => return false,
                 Some(false) => {
@@ -645,7 +642,7 @@ impl<const M: usize> QpPlanner<M> {
     }
 
     /// An exact optimum found by `path` with the active bounds in `self.rows` (the warm start's
-    /// or a polish after Clarabel's screen): counted, and its bounds kept for the next period.
+    /// or a polish after Clarabel): counted, and its bounds kept for the next period.
     fn accept(&mut self, path: QpPath, iterations: u32, start: std::time::Instant) -> &QpPlan<M> {
         match path {
             QpPath::WarmStart => self.warm_started += 1,
@@ -675,9 +672,6 @@ impl<const M: usize> QpPlanner<M> {
             // Every Clarabel instance is set up on the first period, so that a later period's
             // first constrained solve does not pay for it.
             self.sparse.prepare(d)?;
-            if let Some(s) = self.screen.as_mut() {
-                s.prepare(d)?;
-            }
             if let Some((_, c)) = self.coarse.as_mut() {
                 c.prepare(d)?;
             }
@@ -694,7 +688,8 @@ impl<const M: usize> QpPlanner<M> {
         // The warm start: the last period's active bounds and those the unconstrained plan
         // (expanded above) breaks, corrected by the polish — consecutive periods of a
         // receding horizon mostly share their active set. No Clarabel call when it holds.
-        if self.cfg.unconstrained_path && have_u0 && self.screen.is_some() {
+        let polish = self.cfg.unconstrained_path && have_u0 && self.polish_on;
+        if polish {
             self.rows.clear();
             self.rows.extend_from_slice(&self.warm);
             self.push_violated_rows(d, true);
@@ -704,9 +699,8 @@ impl<const M: usize> QpPlanner<M> {
         }
         // The coarse screen: the same problem with the accelerations held over longer blocks
         // (a third of the KKT system) finds the active bounds approximately; the polish
-        // corrects them at the full resolution. If that fails, the screen at full resolution,
-        // then Clarabel at the tight tolerance.
-        if let (Some((factor, coarse)), true) = (self.coarse.as_mut(), have_u0) {
+        // corrects them at the full resolution.
+        if let (Some((factor, coarse)), true) = (self.coarse.as_mut(), polish) {
             let factor = *factor;
             let sol = coarse.solve(d)?;
             iterations += sol.iterations;
@@ -721,25 +715,24 @@ impl<const M: usize> QpPlanner<M> {
                 }
             }
         }
-        if let (Some(screen), true) = (self.screen.as_mut(), have_u0) {
-            let sol = screen.solve(d)?;
-            iterations += sol.iterations;
-
-            let solved = matches!(
-                sol.status,
-                SolverStatus::Solved | SolverStatus::AlmostSolved
-            );
-            if solved && screen.active_rows(&mut self.rows) && self.polish(d, POLISH_ROUNDS) {
-                return Ok(self.accept(QpPath::Polished, iterations, start));
-            }
-        }
+        // Clarabel at the tight tolerance; the polish from its active bounds makes the plan
+        // exact where it can.
         let lay = self.sparse.lay;
         let sol = self.sparse.solve(d)?;
+        iterations += sol.iterations;
+        let solved = matches!(sol.status, SolverStatus::Solved);
         for (k, b) in self.blocks.iter_mut().enumerate() {
             *b = SVector::from_fn(|j, _| sol.x[lay.u(k, j)]);
         }
         self.plan.status = sol.status;
-        self.plan.iterations = iterations + sol.iterations;
+        if polish && solved && self.sparse.active_rows(&mut self.rows) {
+            self.clarabel.copy_from_slice(&self.blocks);
+            if self.polish(d, POLISH_ROUNDS) {
+                return Ok(self.accept(QpPath::Polished, iterations, start));
+            }
+            self.blocks.copy_from_slice(&self.clarabel);
+        }
+        self.plan.iterations = iterations;
         self.plan.path = QpPath::InteriorPoint;
         self.expand(d, 0.0);
         if !self.sparse.active_rows(&mut self.warm) {
