@@ -7,7 +7,8 @@ periods. Each period is built through the bindings (``kvs.OptimalKvs.problem`` e
 QP in dense condensed form) and solved
 
 - by kvs (``OptimalKvs.solve``: the exact unconstrained path, else the warm start from the last
-  period's active bounds, else Clarabel's screen and the polish),
+  period's active bounds, else Clarabel (a coarse screen, then the full problem) and the
+  polish),
 - by kvs with Clarabel on every period (``unconstrained_path=False, active_set_tolerance=0``:
   the planner as it was before the unconstrained path, for the before/after ratio),
 - by DAQP (dense active set, ``pip install daqp``), called cold each period,
