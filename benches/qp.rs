@@ -144,6 +144,7 @@ fn run_law(n: usize, block: usize, relinearize: u32) {
             friction: true,
             q0: q,
             qd0: qd,
+            qdd0: V3::zeros(),
             q_tgt: [V3::zeros(); MAX_HORIZON],
             qd_tgt: [V3::zeros(); MAX_HORIZON],
             // (n ≤ MAX_HORIZON: PlanSolver::new checked it.)
@@ -249,6 +250,7 @@ fn run(n: usize, block: usize, unconstrained_path: bool) -> [f64; 3] {
             q_tgt: &q_tgt,
             qd_tgt: &qd_tgt,
             qdd_tgt: None,
+            qdd_prev: None,
             per_step: None,
             mass,
             coriolis: cor,

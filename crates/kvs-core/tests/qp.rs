@@ -23,12 +23,27 @@ fn gammas() -> (DMatrix<f64>, DMatrix<f64>) {
     (gq, gv)
 }
 
+/// The acceleration applied before the test periods (for the rate term).
+const PREV: [f64; 3] = [3.0, -2.0, 1.5];
+
+/// `Σ_k (u_k − u_{k−1})²` with `u_{−1}` given: `DᵀD` over the steps.
+fn rate_matrix() -> DMatrix<f64> {
+    DMatrix::from_fn(N, N, |k, l| match (k, l) {
+        _ if k == l && k + 1 < N => 2.0,
+        _ if k == l => 1.0,
+        _ if k.abs_diff(l) == 1 => -1.0,
+        _ => 0.0,
+    })
+}
+
 #[test]
 fn unconstrained_plan_is_the_least_squares_solution() {
-    // The paper's weight S = diag(I, μI), and with the sliding gain's cross term.
-    for gain in [0.0, 8.0] {
+    // The paper's weight S = diag(I, μI), with the sliding gain's cross term, and with the
+    // rate term on the accelerations' changes.
+    for (gain, rate) in [(0.0, 0.0), (8.0, 0.0), (0.0, 1e-6), (8.0, 1e-7)] {
         unconstrained_plan_with(QpConfig {
             sliding_gain: gain,
+            rate_weight: rate,
             ..QpConfig::default()
         });
     }
@@ -36,8 +51,12 @@ fn unconstrained_plan_is_the_least_squares_solution() {
 
 fn unconstrained_plan_with(cfg: QpConfig) {
     let c = case(1e4);
+    let data = QpData {
+        qdd_prev: Some(V3::from(PREV)),
+        ..c.data()
+    };
     let mut planner = QpPlanner::<3>::new(cfg).unwrap();
-    let plan = planner.solve(&c.data()).unwrap().clone();
+    let plan = planner.solve(&data).unwrap().clone();
     assert!(plan.is_solved(), "{:?}", plan.status);
     assert_eq!(plan.path, QpPath::Unconstrained);
     assert_eq!(planner.unconstrained_solves(), 1);
@@ -48,7 +67,7 @@ fn unconstrained_plan_with(cfg: QpConfig) {
         ..cfg
     })
     .unwrap()
-    .solve(&c.data())
+    .solve(&data)
     .unwrap()
     .clone();
     assert_eq!(clarabel.path, QpPath::InteriorPoint);
@@ -59,7 +78,8 @@ fn unconstrained_plan_with(cfg: QpConfig) {
     let gs = &gv + &gq * cfg.sliding_gain;
     let h = gq.transpose() * &wm * &gq
         + gs.transpose() * &wm * &gs * cfg.mu
-        + DMatrix::identity(N, N) * cfg.regularization;
+        + DMatrix::identity(N, N) * cfg.regularization
+        + rate_matrix() * cfg.rate_weight;
     let (mut worst, mut worst_clarabel, mut scale) = (0.0f64, 0.0f64, 0.0f64);
     for j in 0..3 {
         let rq = DVector::from_fn(N, |i, _| {
@@ -67,7 +87,8 @@ fn unconstrained_plan_with(cfg: QpConfig) {
         });
         let rv = DVector::from_fn(N, |i, _| c.qd_tgt[i][j] - c.qd0[j]);
         let rs = &rv + &rq * cfg.sliding_gain;
-        let g = gq.transpose() * &wm * &rq + gs.transpose() * &wm * rs * cfg.mu;
+        let mut g = gq.transpose() * &wm * &rq + gs.transpose() * &wm * rs * cfg.mu;
+        g[0] += cfg.rate_weight * PREV[j];
         let u = h.clone().cholesky().unwrap().solve(&g);
         for i in 0..N {
             worst = worst.max((plan.acc[i][j] - u[i]).abs());
@@ -117,6 +138,15 @@ fn condensed_reference(c: &Case, cfg: &QpConfig) -> Vec<V3> {
     }
     for k in 0..nv {
         p[(k, k)] += 2.0 * cfg.regularization;
+    }
+    let dd = rate_matrix();
+    for j in 0..3 {
+        for k in 0..N {
+            for l in 0..N {
+                p[(idx(k, j), idx(l, j))] += 2.0 * cfg.rate_weight * dd[(k, l)];
+            }
+        }
+        q[idx(0, j)] -= 2.0 * cfg.rate_weight * PREV[j];
     }
     // Rows: velocity ±, torque ±.
     let mut rows: Vec<(Vec<(usize, f64)>, f64)> = Vec::new();
@@ -203,9 +233,10 @@ fn condensed_reference(c: &Case, cfg: &QpConfig) -> Vec<V3> {
 
 #[test]
 fn torque_limited_plan_matches_a_tight_condensed_reference_and_respects_the_limits() {
-    for gain in [0.0, 8.0] {
+    for (gain, rate) in [(0.0, 0.0), (8.0, 0.0), (0.0, 1e-6)] {
         torque_limited_plan_with(QpConfig {
             sliding_gain: gain,
+            rate_weight: rate,
             ..QpConfig::default()
         });
     }
@@ -214,8 +245,12 @@ fn torque_limited_plan_matches_a_tight_condensed_reference_and_respects_the_limi
 fn torque_limited_plan_with(cfg: QpConfig) {
     // Limits tight enough that the torque rows bind (the unconstrained plan asks for more).
     let c = case(0.5);
+    let data = QpData {
+        qdd_prev: Some(V3::from(PREV)),
+        ..c.data()
+    };
     let mut planner = QpPlanner::<3>::new(cfg).unwrap();
-    let plan = planner.solve(&c.data()).unwrap().clone();
+    let plan = planner.solve(&data).unwrap().clone();
     assert!(plan.is_solved(), "{:?}", plan.status);
     assert_ne!(plan.path, QpPath::Unconstrained, "a bound is active");
     let reference = condensed_reference(&c, &cfg);
@@ -289,22 +324,37 @@ fn bad_data_is_an_error_not_a_panic() {
         ..QpConfig::default()
     })
     .is_err());
-    for gain in [-1.0, f64::NAN, f64::INFINITY] {
-        let e = QpPlanner::<3>::new(QpConfig {
-            sliding_gain: gain,
-            ..QpConfig::default()
-        });
-        assert!(
-            matches!(
-                e,
-                Err(QpError::Config {
-                    field: "qp.sliding_gain",
-                    ..
-                })
+    for bad in [-1.0, f64::NAN, f64::INFINITY] {
+        for (cfg, name) in [
+            (
+                QpConfig {
+                    sliding_gain: bad,
+                    ..QpConfig::default()
+                },
+                "qp.sliding_gain",
             ),
-            "{gain}"
-        );
+            (
+                QpConfig {
+                    rate_weight: bad,
+                    ..QpConfig::default()
+                },
+                "qp.rate_weight",
+            ),
+        ] {
+            let e = QpPlanner::<3>::new(cfg);
+            assert!(
+                matches!(e, Err(QpError::Config { field, .. }) if field == name),
+                "{name} = {bad}"
+            );
+        }
     }
+    // A non-finite applied acceleration is bad data.
+    let c = case(1.0);
+    let data = QpData {
+        qdd_prev: Some(V3::new(0.0, f64::NAN, 0.0)),
+        ..c.data()
+    };
+    assert!(matches!(planner.solve(&data), Err(QpError::BadData(_))));
 }
 
 /// The cost (10) of a plan, every step: Σ w_i (‖e_q‖² + μ‖e_q̇ + Λe_q‖²) + ε‖q̈‖² (Λ = 0: the
@@ -487,6 +537,7 @@ fn regularising_toward_the_target_acceleration_follows_a_feasible_target_exactly
         q_tgt: &q_tgt,
         qd_tgt: &qd_tgt,
         qdd_tgt: with.then_some(&qdd_tgt[..]),
+        qdd_prev: None,
         per_step: None,
         mass: Matrix3::identity() * 10.0,
         coriolis: Matrix3::zeros(),
@@ -546,6 +597,7 @@ fn relinearised_plan_respects_the_limits_along_its_own_trajectory() {
         friction: false,
         q0,
         qd0,
+        qdd0: V3::zeros(),
         // Far away: the plan accelerates as hard as the limits allow.
         q_tgt: [V3::new(0.4, 0.6, -0.8); MAX_HORIZON],
         qd_tgt: [V3::zeros(); MAX_HORIZON],

@@ -16,11 +16,21 @@ use qp_case::{acc_diff, case, N, T, V3};
 fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
     let mut rng = common::Rng(0x2545_f491_4f6c_dd1d);
     let (mut fast, mut polished, mut warm, mut total) = (0, 0, 0, 0);
-    // Move blocking, and the sliding gain's cross term (`QpConfig::sliding_gain`).
-    for (block, sliding_gain) in [(1usize, 0.0), (3, 0.0), (11, 0.0), (3, 6.0), (11, 6.0)] {
+    // Move blocking, the sliding gain's cross term (`QpConfig::sliding_gain`) and the rate
+    // term on the accelerations' changes from a random applied one (`QpConfig::rate_weight`).
+    for (block, sliding_gain, rate_weight) in [
+        (1usize, 0.0, 0.0),
+        (3, 0.0, 0.0),
+        (11, 0.0, 0.0),
+        (3, 6.0, 0.0),
+        (11, 6.0, 0.0),
+        (1, 0.0, 1e-7),
+        (11, 0.0, 1e-6),
+    ] {
         let cfg = QpConfig {
             block,
             sliding_gain,
+            rate_weight,
             ..QpConfig::default()
         };
         let (mut with, mut without) = planners(cfg);
@@ -41,8 +51,11 @@ fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
             let qdd: Vec<V3> = (0..N)
                 .map(|i| V3::repeat(-amp * w * w * (w * i as f64 * T).sin()))
                 .collect();
+            let qdd_prev =
+                (rate_weight > 0.0).then(|| V3::new(r(-5.0, 5.0), r(-5.0, 5.0), r(-5.0, 5.0)));
             let data = QpData {
                 qdd_tgt: Some(&qdd),
+                qdd_prev,
                 ..c.data()
             };
             let a = with.solve(&data).unwrap().clone();
@@ -59,9 +72,15 @@ fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
             warm += usize::from(a.path == QpPath::WarmStart);
             assert_eq!(b.path, QpPath::InteriorPoint);
             let (d, scale) = acc_diff(&a.acc, &b.acc, 1.0);
+            // Where the cost is flat along a bound (the rate term makes it flatter), Clarabel's
+            // 1e-10 leaves up to ~2e-4 in the accelerations; the exact paths must then cost
+            // no more than Clarabel's plan (to rounding).
+            let (ca, cb) = (cost(&a, &data, &cfg), cost(&b, &data, &cfg));
+            let exact = a.path != QpPath::InteriorPoint;
             assert!(
-                d < 1e-4 * scale,
-                "block {block}, Λ {sliding_gain}, limits ×{limits:.2}, {:?}: {d} of {scale}",
+                d < 1e-4 * scale || (exact && d < 1e-2 * scale && ca <= cb * (1.0 + 1e-9)),
+                "block {block}, Λ {sliding_gain}, ρ {rate_weight}, limits ×{limits:.2}, {:?}: \
+                 {d} of {scale}, cost {ca} vs Clarabel's {cb}",
                 a.path
             );
             if a.path != QpPath::InteriorPoint {
@@ -80,7 +99,7 @@ fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
     }
     println!(
         "{total} periods: {fast} on the unconstrained path, {warm} warm-started, {polished} \
-         polished after Clarabel's screen"
+         polished after Clarabel"
     );
     assert!(
         fast > total / 5 && fast < total * 4 / 5,
@@ -213,7 +232,7 @@ fn warm_start_reuses_the_last_periods_active_set() {
             // its bounds to 1e-10). Not the accelerations: where a bound binds over a stretch
             // the cost is nearly flat along some directions, and Clarabel at 1e-10 is up to
             // 1e-3 of them off where the cost agrees to ten digits.
-            let (ca, cb) = (cost(&a, &c, &cfg), cost(&b, &c, &cfg));
+            let (ca, cb) = (cost(&a, &c.data(), &cfg), cost(&b, &c.data(), &cfg));
             assert!(
                 ca <= cb * (1.0 + 1e-8),
                 "block {block} period {k} {:?}: {ca} vs {cb}",
@@ -240,21 +259,26 @@ fn warm_start_reuses_the_last_periods_active_set() {
     }
 }
 
-/// The QP's cost of `plan` (block-end samples weighted `B`, the terminal one `B + λ`).
-fn cost(plan: &kvs_core::qp::QpPlan<3>, c: &qp_case::Case, cfg: &QpConfig) -> f64 {
+/// The QP's cost of `plan` for `d` (block-end samples weighted `B`, the terminal one `B + λ`;
+/// the regularisation toward `d`'s target accelerations; the rate term from `d`'s applied
+/// acceleration, else its first target acceleration, else zero).
+fn cost(plan: &kvs_core::qp::QpPlan<3>, d: &QpData<'_, 3>, cfg: &QpConfig) -> f64 {
     let b = cfg.block as f64;
     let mut j = 0.0;
     for i in (1..=N).filter(|i| i % cfg.block == 0) {
         let w = if i == N { b + cfg.lambda } else { b };
-        let e = plan.q[i] - c.q_tgt[i - 1];
-        let s = plan.qd[i] - c.qd_tgt[i - 1] + e * cfg.sliding_gain;
+        let e = plan.q[i] - d.q_tgt[i - 1];
+        let s = plan.qd[i] - d.qd_tgt[i - 1] + e * cfg.sliding_gain;
         j += w * (e.norm_squared() + cfg.mu * s.norm_squared());
     }
-    j + plan
-        .acc
-        .iter()
-        .map(|a| cfg.regularization * a.norm_squared())
-        .sum::<f64>()
+    let tgt = |i: usize| d.qdd_tgt.map_or(V3::zeros(), |a| a[i]);
+    let mut prev = d.qdd_prev.unwrap_or(tgt(0));
+    for (i, a) in plan.acc.iter().enumerate() {
+        j += cfg.regularization * (a - tgt(i)).norm_squared();
+        j += cfg.rate_weight * (a - prev).norm_squared();
+        prev = *a;
+    }
+    j
 }
 
 /// The planner as shipped, and the same planner with Clarabel on every period.

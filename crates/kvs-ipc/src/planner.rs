@@ -134,6 +134,7 @@ mod tests {
             friction: false,
             q0: v(0.0),
             qd0: v(0.0),
+            qdd0: v(0.0),
             q_tgt: [v(goal); MAX_HORIZON],
             qd_tgt: [v(0.0); MAX_HORIZON],
             mass: Matrix3::identity() * 10.0,

@@ -414,6 +414,7 @@ impl<const M: usize> Period<M> {
             q_tgt: &self.q_tgt,
             qd_tgt: &self.qd_tgt,
             qdd_tgt: None,
+            qdd_prev: None,
             per_step: None,
             mass: self.mass,
             coriolis: self.coriolis,

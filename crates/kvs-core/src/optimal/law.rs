@@ -490,6 +490,10 @@ impl<const N: usize> OptimalLaw<N> {
                 V3::from_fn(|j, _| if j < nj { qd[j] } else { 0.0 }),
             ),
         };
+        // The acceleration the joints were last given (this plan's feedforward, or the other
+        // law's): where the plan's changes start ([`crate::qp::QpConfig::rate_weight`]).
+        let prev = self.ff_prev.unwrap_or(self.last_qdd);
+        let qdd0 = V3::from_fn(|j, _| if j < nj { prev[j] } else { 0.0 });
         let offset = ((t0 - t) / dt).round().max(0.0) as usize;
         let m = (offset + n + 1).min(self.samples.len());
         estimator.predict_trajectory(dt, &mut self.samples[..m]);
@@ -508,6 +512,7 @@ impl<const N: usize> OptimalLaw<N> {
             friction: false,
             q0,
             qd0,
+            qdd0,
             q_tgt: [V3::zeros(); MAX_HORIZON],
             qd_tgt: [V3::zeros(); MAX_HORIZON],
             mass: Matrix3::zeros(),

@@ -229,6 +229,9 @@ pub struct PlanRequest {
     pub q0: V3,
     /// J1..J3 velocities at `t0`.
     pub qd0: V3,
+    /// J1..J3 accelerations applied just before `t0` (the feedforward): where the plan's
+    /// acceleration changes start from ([`crate::qp::QpConfig::rate_weight`]).
+    pub qdd0: V3,
     /// Targets at steps 1..=n (first `n` entries used).
     pub q_tgt: [V3; MAX_HORIZON],
     /// Target velocities.
@@ -354,6 +357,7 @@ pub fn solve_request<const M: usize>(
         q_tgt: &q_tgt[..n],
         qd_tgt: &qd_tgt[..n],
         qdd_tgt: req.track_acceleration.then_some(&qdd_tgt[..n]),
+        qdd_prev: Some(cut(&req.qdd0)),
         per_step: None,
         mass: SMatrix::<f64, M, M>::from_fn(|i, j| req.mass[(i, j)]),
         coriolis: SMatrix::<f64, M, M>::from_fn(|i, j| req.coriolis[(i, j)]),

@@ -14,9 +14,12 @@
 //! `g̃_k = Σ_{i>k} w_i ((1 + μΛ²) φ_ik r_i / T_h² + ν s_i / (n T_h)
 //! + κ (φ_ik s_i / T_h + r_i / (n T_h²))) + ε Σ_{block k} q̈_tgt / T_h⁴`,
 //!
+//! and with the rate weight ρ, `H̃ += (ρ / T_h⁴) DᵀD` (`D` the first differences of the
+//! blocks, its first row `u_0` alone: `u_0 − q̈_prev`) and `g̃_0 += ρ q̈_prev / T_h⁴`,
+//!
 //! where `r_i`, `s_i` are the target's deviation from the zero-input response. `H̃` is the
 //! same for every joint and does not depend on the targets, the start state or `M, C, G`: only
-//! on `N, B, T, λ, μ, Λ, ε`. It is factorised once (again only if `T` changes) and each period
+//! on `N, B, T, λ, μ, Λ, ε, ρ`. It is factorised once (again only if `T` changes) and each period
 //! costs one pair of triangular solves per joint.
 //!
 //! The problem is strictly convex, so when this plan satisfies every inequality row of the QP,
@@ -39,6 +42,8 @@ pub(super) struct Condensed {
     /// The sliding gain Λ (1/s).
     gain: f64,
     eps: f64,
+    /// The rate weight ρ (s⁴).
+    rate: f64,
     /// The control period the factor is for (NaN before the first solve).
     dt: f64,
     chol: Option<Cholesky<f64, Dyn>>,
@@ -71,6 +76,7 @@ impl Condensed {
             mu: cfg.mu,
             gain: cfg.sliding_gain,
             eps: cfg.regularization,
+            rate: cfg.rate_weight,
             dt: f64::NAN,
             chol: None,
             h: DMatrix::zeros(0, 0),
@@ -132,6 +138,15 @@ impl Condensed {
             }
             h[(k, k)] += reg;
         }
+        // The rate term: (u_0 − q̈_prev)² and (u_k − u_{k−1})².
+        let rr = self.rate / th.powi(4);
+        for k in 0..n {
+            h[(k, k)] += if k + 1 < n { 2.0 * rr } else { rr };
+            if k > 0 {
+                h[(k, k - 1)] -= rr;
+                h[(k - 1, k)] -= rr;
+            }
+        }
         self.h = h.clone();
         self.chol = Cholesky::new(h);
         if let Some(c) = &self.chol {
@@ -188,6 +203,7 @@ impl Condensed {
                 }
                 self.rhs[k] = g;
             }
+            self.rhs[0] += self.rate / th.powi(4) * d.prev_acc(j);
             chol.solve_mut(&mut self.rhs);
             for k in 0..n {
                 out[k][j] = self.rhs[k];
@@ -505,6 +521,7 @@ mod tests {
             q_tgt: &q_tgt,
             qd_tgt: &qd_tgt,
             qdd_tgt: None,
+            qdd_prev: None,
             per_step: None,
             mass: Matrix3::new(20.0, 2.0, 1.0, 2.0, 15.0, 3.0, 1.0, 3.0, 8.0),
             coriolis: Matrix3::new(0.5, -0.2, 0.1, 0.3, 0.4, -0.1, 0.0, 0.2, 0.3),

@@ -78,6 +78,13 @@ pub struct QpConfig {
     /// Regularisation ε of the accelerations (s⁴), ≥ 0: keeps the plan unique where the cost is
     /// flat.
     pub regularization: f64,
+    /// Weight ρ (s⁴, ≥ 0) of the acceleration's changes: `ρ Σ_k ‖q̈_k − q̈_{k−1}‖²` over the
+    /// block boundaries, `q̈_{−1}` the acceleration applied before the plan
+    /// ([`QpData::qdd_prev`]). A plan then starts from the acceleration the arm has and
+    /// changes it gradually instead of stepping at the period boundary and braking toward its
+    /// terminal state (the sawtooth at the vision rate, which a torque-rate limit downstream
+    /// turns into tracking lag). 0: off, the paper's cost.
+    pub rate_weight: f64,
     /// Interior-point tolerance (gap and feasibility, relative).
     pub tolerance: f64,
     /// Iteration limit.
@@ -123,6 +130,7 @@ impl Default for QpConfig {
             mu: 0.01,
             sliding_gain: 0.0,
             regularization: 1e-10,
+            rate_weight: 0.0,
             tolerance: 1e-10,
             max_iter: 50,
             block: 1,
@@ -173,6 +181,7 @@ impl QpConfig {
             (self.mu, "qp.mu"),
             (self.sliding_gain, "qp.sliding_gain"),
             (self.regularization, "qp.regularization"),
+            (self.rate_weight, "qp.rate_weight"),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(f, "must be finite and >= 0");
@@ -226,6 +235,9 @@ pub struct QpData<'a, const M: usize> {
     /// acceleration and lags an accelerating target: ~3 mm on the swinging workpiece at
     /// ε = 1e-6 s⁴).
     pub qdd_tgt: Option<&'a [SVector<f64, M>]>,
+    /// The acceleration applied just before the plan's first step (rad/s²): the start of
+    /// [`QpConfig::rate_weight`]'s first change. `None`: `qdd_tgt`'s first entry, else zero.
+    pub qdd_prev: Option<SVector<f64, M>>,
     /// `M`, `C`, `G` of (12), frozen at the period start.
     pub mass: SMatrix<f64, M, M>,
     /// Coriolis matrix.
@@ -255,6 +267,16 @@ pub struct StepDynamics<'a, const M: usize> {
 type StepMcg<const M: usize> = (SMatrix<f64, M, M>, SMatrix<f64, M, M>, SVector<f64, M>);
 
 impl<const M: usize> QpData<'_, M> {
+    /// Joint `j`'s acceleration before the plan ([`QpData::qdd_prev`], else `qdd_tgt`'s
+    /// first entry, else 0).
+    fn prev_acc(&self, j: usize) -> f64 {
+        match (self.qdd_prev, self.qdd_tgt) {
+            (Some(a), _) => a[j],
+            (None, Some(t)) if !t.is_empty() => t[0][j],
+            _ => 0.0,
+        }
+    }
+
     /// `M, C, G` at step `s` (per-step when given, frozen otherwise).
     fn dynamics_at(&self, s: usize) -> StepMcg<M> {
         match &self.per_step {
@@ -473,6 +495,7 @@ impl<const M: usize> QpPlanner<M> {
             && d.qd_tgt.iter().all(|v| fin(v.as_slice()))
             && d.qdd_tgt
                 .is_none_or(|a| a.iter().all(|v| fin(v.as_slice())))
+            && d.qdd_prev.is_none_or(|a| fin(a.as_slice()))
             && d.per_step.is_none_or(|p| {
                 p.mass.iter().all(|v| fin(v.as_slice()))
                     && p.coriolis.iter().all(|v| fin(v.as_slice()))

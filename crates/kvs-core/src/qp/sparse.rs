@@ -49,6 +49,15 @@ impl Layout {
         }
         Some(c / group * self.m + (c % group - 2 * self.m))
     }
+    /// For the variable `c` = `u(i, j)` with `i ≥ 1`, `(i − 1)·m + j` (the rate term's entry
+    /// with `u(i − 1, j)`, `c − 3m`, above it); `None` for the others.
+    fn rate_slot(&self, c: usize) -> Option<usize> {
+        let group = 3 * self.m;
+        if c < group || c >= self.n * group || c % group >= self.m {
+            return None;
+        }
+        Some((c / group - 1) * self.m + c % group)
+    }
     /// Torque slack of joint `j` (after all other variables).
     fn s(&self, j: usize) -> usize {
         3 * self.n * self.m + j
@@ -120,6 +129,9 @@ pub(super) struct Sparse {
     /// P's upper off-diagonal entries `(a(i,j), b(i,j))` (the sliding gain's cross term),
     /// one per block end and joint in the order of `b`'s index.
     p_ab: Vec<f64>,
+    /// P's upper off-diagonal entries `(u(i−1,j), u(i,j))` (the rate term), one per block
+    /// boundary and joint in the order of `u`'s index.
+    p_uu: Vec<f64>,
     /// P's values in its CSC order (for `update_P`).
     p_nz: Vec<f64>,
     q: Vec<f64>,
@@ -156,7 +168,8 @@ impl Sparse {
             a_csc: None,
             p_diag: vec![0.0; lay.vars()],
             p_ab: vec![0.0; lay.n * m],
-            p_nz: Vec::with_capacity(lay.vars() + lay.n * m),
+            p_uu: vec![0.0; lay.n.saturating_sub(1) * m],
+            p_nz: Vec::with_capacity(lay.vars() + 2 * lay.n * m),
             q: vec![0.0; lay.vars()],
             b: vec![0.0; lay.eq_rows() + lay.ineq_rows()],
         })
@@ -241,7 +254,13 @@ impl Sparse {
                 for (k, &(_, _, v)) in self.trip.iter().enumerate() {
                     a.nzval[self.a_perm[k]] = v;
                 }
-                Self::p_values(&self.lay, &self.p_diag, &self.p_ab, &mut self.p_nz);
+                Self::p_values(
+                    &self.lay,
+                    &self.p_diag,
+                    &self.p_ab,
+                    &self.p_uu,
+                    &mut self.p_nz,
+                );
                 solver.update_P(&self.p_nz).map_err(|_| QpError::Solver)?;
                 solver.update_q(&self.q).map_err(|_| QpError::Solver)?;
                 solver.update_A(&a.nzval).map_err(|_| QpError::Solver)?;
@@ -260,17 +279,25 @@ impl Sparse {
         let tb = bs as f64 * t;
         let th = n as f64 * tb;
         let (sq_, sv) = (th * th, th);
-        let eps = self.cfg.regularization;
+        let (eps, rate) = (self.cfg.regularization, self.cfg.rate_weight);
         // Cost: ε‖q̈ − q̈_tgt‖² over every step (a block's acceleration counts `bs` times; the
         // linear term sums the block's target accelerations).
         for i in 0..n {
             for j in 0..M {
-                self.p_diag[lay.u(i, j)] = 2.0 * eps * bs as f64;
+                // The rate term ρ ((u_0 − q̈_prev)² + Σ (u_i − u_{i−1})²).
+                let changes = if i + 1 < n { 2.0 } else { 1.0 };
+                self.p_diag[lay.u(i, j)] = 2.0 * eps * bs as f64 + 2.0 * rate * changes;
+                if i > 0 {
+                    self.p_uu[(i - 1) * M + j] = -2.0 * rate;
+                }
                 let target: f64 = match d.qdd_tgt {
                     Some(a) => (i * bs..(i + 1) * bs).map(|k| a[k][j]).sum(),
                     None => 0.0,
                 };
                 self.q[lay.u(i, j)] = -2.0 * eps * target;
+                if i == 0 {
+                    self.q[lay.u(i, j)] -= 2.0 * rate * d.prev_acc(j);
+                }
             }
         }
         if lay.slack {
@@ -402,14 +429,18 @@ impl Sparse {
         CscMatrix::new(rows, cols, colptr, rowval, nzval)
     }
 
-    /// P's values in CSC order: the diagonal, and in each velocity variable's column the
-    /// cross term with its block end's position above it (a structural entry even at Λ = 0,
-    /// so the pattern never changes).
-    fn p_values(lay: &Layout, diag: &[f64], ab: &[f64], out: &mut Vec<f64>) {
+    /// P's values in CSC order: the diagonal, in each velocity variable's column the cross
+    /// term with its block end's position above it, and in each acceleration's column (but
+    /// the first block's) the rate term with the block before (structural entries even at
+    /// Λ = 0 and ρ = 0, so the pattern never changes).
+    fn p_values(lay: &Layout, diag: &[f64], ab: &[f64], uu: &[f64], out: &mut Vec<f64>) {
         out.clear();
         for (c, &v) in diag.iter().enumerate() {
             if let Some(k) = lay.velocity_slot(c) {
                 out.push(ab[k]);
+            }
+            if let Some(k) = lay.rate_slot(c) {
+                out.push(uu[k]);
             }
             out.push(v);
         }
@@ -417,15 +448,27 @@ impl Sparse {
 
     fn p_matrix(&mut self) -> CscMatrix<f64> {
         let n = self.p_diag.len();
-        let (mut colptr, mut rowval) = (vec![0; n + 1], Vec::with_capacity(n + self.p_ab.len()));
+        let (mut colptr, mut rowval) = (
+            vec![0; n + 1],
+            Vec::with_capacity(n + self.p_ab.len() + self.p_uu.len()),
+        );
         for c in 0..n {
             if self.lay.velocity_slot(c).is_some() {
                 rowval.push(c - self.lay.m);
             }
+            if self.lay.rate_slot(c).is_some() {
+                rowval.push(c - 3 * self.lay.m);
+            }
             rowval.push(c);
             colptr[c + 1] = rowval.len();
         }
-        Self::p_values(&self.lay, &self.p_diag, &self.p_ab, &mut self.p_nz);
+        Self::p_values(
+            &self.lay,
+            &self.p_diag,
+            &self.p_ab,
+            &self.p_uu,
+            &mut self.p_nz,
+        );
         CscMatrix::new(n, n, colptr, rowval, self.p_nz.clone())
     }
 }

@@ -360,7 +360,8 @@ class OptimalConfig(_Config):
 class QpConfig(_Config):
     """The QP of eqs. (10)–(12): ``horizon`` N (steps), ``lambda`` terminal weight, ``mu``
     velocity weight (s²), ``sliding_gain`` Λ (1/s; the velocity term on ``ė + Λe``, 0: the
-    paper's), ``regularization`` ε on q̈ (s⁴), Clarabel ``tolerance`` and
+    paper's), ``regularization`` ε on q̈ (s⁴), ``rate_weight`` ρ on the changes of q̈ (s⁴; 0:
+    off), Clarabel ``tolerance`` and
     ``max_iter``, ``block``: move blocking (q̈ held over this many steps; must divide the
     horizon; the optimal law uses 11), ``slack_penalty`` (0: hard torque limits),
     ``unconstrained_path`` (default on: a period with no active bound is solved exactly from a
