@@ -235,6 +235,7 @@ impl Sparse {
     /// Writes `d` into the solver, building it on the first call.
     fn load<const M: usize>(&mut self, d: &QpData<'_, M>) -> Result<(), QpError> {
         self.fill(d);
+        self.p_values();
         match self.solver.as_mut() {
             None => {
                 let a = self.build_a();
@@ -254,13 +255,6 @@ impl Sparse {
                 for (k, &(_, _, v)) in self.trip.iter().enumerate() {
                     a.nzval[self.a_perm[k]] = v;
                 }
-                Self::p_values(
-                    &self.lay,
-                    &self.p_diag,
-                    &self.p_ab,
-                    &self.p_uu,
-                    &mut self.p_nz,
-                );
                 solver.update_P(&self.p_nz).map_err(|_| QpError::Solver)?;
                 solver.update_q(&self.q).map_err(|_| QpError::Solver)?;
                 solver.update_A(&a.nzval).map_err(|_| QpError::Solver)?;
@@ -429,18 +423,19 @@ impl Sparse {
         CscMatrix::new(rows, cols, colptr, rowval, nzval)
     }
 
-    /// P's values in CSC order: the diagonal, in each velocity variable's column the cross
+    /// P's values into `p_nz`, in CSC order: the diagonal, in each velocity variable's column the cross
     /// term with its block end's position above it, and in each acceleration's column (but
     /// the first block's) the rate term with the block before (structural entries even at
     /// Λ = 0 and ρ = 0, so the pattern never changes).
-    fn p_values(lay: &Layout, diag: &[f64], ab: &[f64], uu: &[f64], out: &mut Vec<f64>) {
+    fn p_values(&mut self) {
+        let (lay, out) = (self.lay, &mut self.p_nz);
         out.clear();
-        for (c, &v) in diag.iter().enumerate() {
+        for (c, &v) in self.p_diag.iter().enumerate() {
             if let Some(k) = lay.velocity_slot(c) {
-                out.push(ab[k]);
+                out.push(self.p_ab[k]);
             }
             if let Some(k) = lay.rate_slot(c) {
-                out.push(uu[k]);
+                out.push(self.p_uu[k]);
             }
             out.push(v);
         }
@@ -462,13 +457,6 @@ impl Sparse {
             rowval.push(c);
             colptr[c + 1] = rowval.len();
         }
-        Self::p_values(
-            &self.lay,
-            &self.p_diag,
-            &self.p_ab,
-            &self.p_uu,
-            &mut self.p_nz,
-        );
         CscMatrix::new(n, n, colptr, rowval, self.p_nz.clone())
     }
 }
