@@ -685,7 +685,8 @@ impl<const M: usize> QpPlanner<M> {
     }
 
     /// Plans one period: the exact unconstrained path when no bound is active, else the warm
-    /// start, else Clarabel's screens and the polish, else Clarabel (every instance built on
+    /// start, else Clarabel's coarse screen and the polish, else Clarabel at the tight
+    /// tolerance, polished from its active bounds where that holds (every instance built on
     /// the first call, updated in place after). `solve_time` is the wall time of this call.
     pub fn solve(&mut self, d: &QpData<'_, M>) -> Result<&QpPlan<M>, QpError> {
         let start = std::time::Instant::now();
