@@ -296,6 +296,9 @@ pub struct KvsController<const N: usize> {
     /// joints' model evaluated step by step (what freezing `M, C, G` misses).
     #[cfg(feature = "qp")]
     pub plan_torque: Vec<[f64; 2]>,
+    /// Per request: its start (s) and the planned joints' torque bound it was given (N·m).
+    #[cfg(feature = "qp")]
+    pub plan_bounds: Vec<(f64, [f64; 3])>,
 }
 
 impl<const N: usize> KvsController<N> {
@@ -344,6 +347,7 @@ impl<const N: usize> KvsController<N> {
             failed_plans: 0,
             #[cfg(feature = "qp")]
             plan_torque: Vec::new(),
+            plan_bounds: Vec::new(),
         })
     }
 
@@ -377,6 +381,7 @@ impl<const N: usize> Controller<N> for KvsController<N> {
             self.solve_times.clear();
             self.failed_plans = 0;
             self.plan_torque.clear();
+            self.plan_bounds.clear();
         }
     }
 
@@ -392,6 +397,7 @@ impl<const N: usize> Controller<N> for KvsController<N> {
         self.telemetry.push(self.out.telemetry);
         #[cfg(feature = "qp")]
         if let (Some(p), Some(req)) = (self.planner.as_mut(), self.inner.take_plan_request()) {
+            self.plan_bounds.push((req.t0, req.tau_max));
             let t0 = std::time::Instant::now();
             match p.solve(&req) {
                 Ok(reply) if reply.solved => {

@@ -253,10 +253,12 @@ fn fig12_optimal_law_tracks_within_the_limits() {
         assert!(max(&s.peak) <= 1.0 + 1e-9 && s.ticks_over == 0, "{s:?}");
         assert_eq!(m.velocity_violations.iter().sum::<usize>(), 0);
         assert!(s.rms_after < 3e-3, "RMS {}", s.rms_after);
-        // The plans' step-by-step model torque against the QP's budget (85 % of the limits):
-        // 1.117 on every seed with one re-linearisation pass (the first plans, from 0.67 s,
-        // cross the workspace), 1.078 frozen; what reaches the motors is what counts, below.
-        assert!(plan_peak < 1.15, "re-linearised plans {plan_peak}");
+        // The plans' step-by-step model torque against each plan's own budget (85 % of the
+        // limits, 70 % of that at a track's first plan, `OptimalConfig::track_ramp`), with one
+        // re-linearisation pass: 1.001 on seeds 1, 3, 4, 6, 1.14–1.15 on seeds 2 and 5, where
+        // the first plans cross the workspace on the smaller budget (1.117 on every seed
+        // without the ramp); frozen 1.08–1.16. What reaches the motors is what counts, above.
+        assert!(plan_peak < 1.2, "re-linearised plans {plan_peak}");
         let (sf, mf, frozen_peak, _) = run(&fig12_frozen_config());
         println!("seed {seed} frozen: {sf:?}, plans' model peak {frozen_peak}");
         assert!(max(&sf.peak) <= 1.05, "{:?}", sf.peak);
@@ -291,7 +293,7 @@ fn fig12_optimal_law_tracks_within_the_limits() {
 
 /// `settle_std`: plans wait until the estimate's position std predicted one horizon ahead is
 /// below it. A bound nothing meets keeps J1..J3 pending for the whole run; one everything
-/// meets plans from the first measurement; the preset's 6 mm plans after a dozen measurements
+/// meets plans from the first measurement; 6 mm plans after a dozen measurements
 /// (the VSDC's prior is 33 mm, 1 m/s), before a 20-measurement count would.
 #[test]
 fn settle_std_gates_the_plans_on_the_estimators_covariance() {
@@ -378,4 +380,55 @@ fn torque_rate_keeps_the_approach_free_of_torque_steps() {
         worst_off = worst_off.max(r.record.max_step);
     }
     assert!(worst_off > 1.0, "without the rate: {worst_off}");
+}
+
+/// `track_ramp`: each estimator track's first plan gets 70 % of the QP's torque bound, the
+/// bound rising linearly to the whole over 0.3 s; a restart (the target stops, the track is
+/// replaced) ramps again. Off, every plan gets the whole bound.
+#[test]
+fn track_ramp_bounds_each_tracks_first_plans() {
+    use kvs_sim::suite::{with_settings, Case, Law as SuiteLaw};
+    let preset = SuiteLaw::Optimal.config().unwrap();
+    let sc = Case::TargetStops.scenario(1).unwrap();
+    let run = |cfg: &kvs_core::ControllerConfig| {
+        let mut ctl = KvsController::new(&sc.model, sc.camera.mount, cfg).unwrap();
+        let log = sc.run(&mut ctl).unwrap();
+        let restarts = ctl.inner().vsdc().estimator().estimate().counters.restarts;
+        let Law::Optimal { optimal, .. } = &cfg.law else {
+            panic!("the optimal preset")
+        };
+        let frac = optimal.planned_torque_fraction(&cfg.rdc);
+        // Each request's bound as a fraction of the whole, the same on every joint.
+        let ratios: Vec<(f64, f64)> = ctl
+            .plan_bounds
+            .iter()
+            .map(|(t0, tau)| {
+                let r: Vec<f64> = (0..3)
+                    .map(|j| tau[j] / (frac * log.torque_limits[j]))
+                    .collect();
+                assert!(r.iter().all(|x| (x - r[0]).abs() < 1e-12), "{r:?}");
+                (*t0, r[0])
+            })
+            .collect();
+        (ratios, restarts)
+    };
+    let (ratios, restarts) = run(&preset);
+    assert!(restarts >= 2, "{restarts}");
+    assert!((ratios[0].1 - 0.7).abs() < 1e-12, "{:?}", ratios[0]);
+    // Ramps start where the bound drops back to 70 %; within one the bound is linear in time.
+    let mut start = ratios[0].0;
+    let mut ramps = 0;
+    for (k, &(t, r)) in ratios.iter().enumerate() {
+        if k > 0 && (r - 0.7).abs() < 1e-12 && ratios[k - 1].1 > 0.7 + 1e-12 {
+            start = t;
+            ramps += 1;
+        }
+        let want = 0.7 + 0.3 * ((t - start) / 0.3).min(1.0);
+        assert!((r - want).abs() < 1e-9, "at {t} s: {r} for {want}");
+    }
+    assert!(ramps >= 1, "the restart's track ramps again");
+    assert!(ratios.iter().any(|&(_, r)| r == 1.0));
+    let off = with_settings(&preset, &["law.optimal.track_ramp=0".to_string()]).unwrap();
+    let (ratios, _) = run(&off);
+    assert!(ratios.iter().all(|&(_, r)| (r - 1.0).abs() < 1e-12));
 }

@@ -100,6 +100,8 @@ pub struct OptimalLaw<const N: usize> {
     /// fallback law (s).
     plan_drove: bool,
     fallback_t: f64,
+    /// When the estimator track's first plan was requested (s; `None` before it).
+    track_plan_t: Option<f64>,
 }
 
 impl OptimalConfig {
@@ -137,6 +139,7 @@ impl<const N: usize> OptimalLaw<N> {
             last_qdd: V3::zeros(),
             plan_drove: false,
             fallback_t: f64::NEG_INFINITY,
+            track_plan_t: None,
         }
     }
 
@@ -156,6 +159,7 @@ impl<const N: usize> OptimalLaw<N> {
         self.ff_prev = None;
         self.plan_drove = false;
         self.fallback_t = f64::NEG_INFINITY;
+        self.track_plan_t = None;
     }
 
     /// Takes the request the last ticks made, if any.
@@ -338,6 +342,7 @@ impl<const N: usize> OptimalLaw<N> {
             self.active = None;
             self.next = None;
             self.started = false;
+            self.track_plan_t = None;
             return (PlanState::None, None);
         }
         if let Some(nx) = self.next {
@@ -360,7 +365,10 @@ impl<const N: usize> OptimalLaw<N> {
         // handful of measurements can be tens of centimetres off, and a plan that acts on it
         // at full torque moves the camera away from the target.
         match est.event {
-            Event::Initialized => self.fused_in_track = 1,
+            Event::Initialized => {
+                self.fused_in_track = 1;
+                self.track_plan_t = None;
+            }
             Event::Fused => self.fused_in_track += 1,
             _ => {}
         }
@@ -551,7 +559,15 @@ impl<const N: usize> OptimalLaw<N> {
                 req.gravity[j] += d.friction(qd0[j]) - d.viscous * qd0[j];
             }
         }
-        let frac = self.cfg.planned_torque_fraction(ctx.rdc);
+        // A young track's first plans get part of the torque bound, ramped to the whole.
+        let since = t - *self.track_plan_t.get_or_insert(t);
+        let ramp = if self.cfg.track_ramp > 0.0 {
+            let x = (since / self.cfg.track_ramp).clamp(0.0, 1.0);
+            self.cfg.track_ramp_start + (1.0 - self.cfg.track_ramp_start) * x
+        } else {
+            1.0
+        };
+        let frac = self.cfg.planned_torque_fraction(ctx.rdc) * ramp;
         for j in 0..nj {
             req.v_max[j] = ctx.velocity_limits[j] * self.cfg.velocity_fraction;
             req.tau_max[j] = ctx.torque_limits[j] * frac;

@@ -116,6 +116,17 @@ pub struct OptimalConfig {
     /// arm's hand-moved paths (`kvs_sim::paper::fig10_config`) track worse with it and run
     /// without.
     pub torque_rate: f64,
+    /// The first plans of each estimator track plan to a smaller torque bound: the QP's
+    /// torque fraction times `track_ramp_start` at the track's first plan, rising linearly to
+    /// the whole fraction over `track_ramp` s (0: off). The eye-in-hand camera sees the target
+    /// through the arm's deflection, which a start at the whole budget makes largest while the
+    /// track is youngest: on the flexible arm (`flex_8hz`) such a start biased the
+    /// measurements enough for the estimator to switch to a wrong rope hypothesis, reject
+    /// what followed as outliers and lose the target (`docs/results.md`).
+    pub track_ramp: f64,
+    /// The fraction of the torque bound the track's first plan gets, in (0, 1]
+    /// ([`Self::track_ramp`]).
+    pub track_ramp_start: f64,
 }
 
 impl Default for OptimalConfig {
@@ -123,8 +134,9 @@ impl Default for OptimalConfig {
     /// target's accelerations, move blocking over 11 steps (3 blocks per period: the same
     /// closed loop as 3-step blocks, at a quarter of the solve time); one re-linearisation
     /// pass; feedback 25 1/s², 10 1/s; 90 % of the velocity and 95 % of the torque limits, 80 %
-    /// for the wrist; plans once the predicted position is known to 6 mm over the horizon (and
-    /// at least 15 measurements fused); a torque rate of 100 1/s.
+    /// for the wrist; plans once the predicted position is known to 6.5 mm over the horizon
+    /// (and at least 15 measurements fused); a torque rate of 100 1/s; each track's first
+    /// plans from 70 % of the torque bound, the whole bound 0.3 s later.
     /// `kvs_sim::paper::fig12_config` plans to 85 % of the torque limits instead (the margin for
     /// the wrist coupling the J1..J3 model lacks).
     fn default() -> Self {
@@ -142,9 +154,11 @@ impl Default for OptimalConfig {
             track_target_acceleration: true,
             relinearize: 1,
             settle_measurements: 15,
-            settle_std: 0.006,
+            settle_std: 0.0065,
             approach_while_settling: false,
             torque_rate: 100.0,
+            track_ramp: 0.3,
+            track_ramp_start: 0.7,
         }
     }
 }
@@ -177,6 +191,12 @@ impl OptimalConfig {
                 reason: "must be finite and >= 0 (1/s; 0: off)",
             });
         }
+        if !(self.track_ramp.is_finite() && self.track_ramp >= 0.0) {
+            return Err(QpError::Config {
+                field: "optimal.track_ramp",
+                reason: "must be finite and >= 0 (s; 0: off)",
+            });
+        }
         if !self.feedback.iter().all(|g| g.is_finite() && *g >= 0.0) {
             return Err(QpError::Config {
                 field: "optimal.feedback",
@@ -187,6 +207,7 @@ impl OptimalConfig {
             (self.velocity_fraction, "optimal.velocity_fraction"),
             (self.torque_fraction, "optimal.torque_fraction"),
             (self.wrist_torque_fraction, "optimal.wrist_torque_fraction"),
+            (self.track_ramp_start, "optimal.track_ramp_start"),
         ] {
             if !(v > 0.0 && v <= 1.0) {
                 return Err(QpError::Config {
