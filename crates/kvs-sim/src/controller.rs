@@ -347,6 +347,7 @@ impl<const N: usize> KvsController<N> {
             failed_plans: 0,
             #[cfg(feature = "qp")]
             plan_torque: Vec::new(),
+            #[cfg(feature = "qp")]
             plan_bounds: Vec::new(),
         })
     }
