@@ -669,3 +669,62 @@ fn relinearised_plan_respects_the_limits_along_its_own_trajectory() {
     let err = solver.solve(&req).unwrap_err().to_string();
     assert!(err.contains("MAX_HORIZON"), "{err}");
 }
+
+/// The optimal law's settings that bound the plans are checked, and the error names the field.
+#[test]
+fn bad_optimal_config_names_the_field() {
+    use kvs_core::optimal::OptimalConfig;
+    let base = OptimalConfig::default();
+    assert!(base.validate().is_ok());
+    let cases: [(OptimalConfig, &str); 6] = [
+        (
+            OptimalConfig {
+                track_ramp: -0.1,
+                ..base
+            },
+            "optimal.track_ramp",
+        ),
+        (
+            OptimalConfig {
+                track_ramp: f64::NAN,
+                ..base
+            },
+            "optimal.track_ramp",
+        ),
+        (
+            OptimalConfig {
+                track_ramp_start: 0.0,
+                ..base
+            },
+            "optimal.track_ramp_start",
+        ),
+        (
+            OptimalConfig {
+                track_ramp_start: 1.5,
+                ..base
+            },
+            "optimal.track_ramp_start",
+        ),
+        (
+            OptimalConfig {
+                settle_std: -1.0,
+                ..base
+            },
+            "optimal.settle_std",
+        ),
+        (
+            OptimalConfig {
+                torque_rate: f64::INFINITY,
+                ..base
+            },
+            "optimal.torque_rate",
+        ),
+    ];
+    for (cfg, name) in cases {
+        let e = cfg.validate();
+        assert!(
+            matches!(e, Err(QpError::Config { field, .. }) if field == name),
+            "{name}: {e:?}"
+        );
+    }
+}

@@ -444,7 +444,7 @@ impl<const N: usize> OptimalLaw<N> {
         // coupling through M). The state feedback (13) on top corrects what the lag leaves.
         let rate = self.cfg.torque_rate;
         if rate > 0.0 {
-            let prev = self.ff_prev.unwrap_or(self.last_qdd);
+            let prev = self.applied_acceleration();
             let mut frac = 1.0f64;
             for j in 0..nj {
                 let step = rate * ctx.plan_dt.max(0.0) * ctx.torque_limits[j]
@@ -467,6 +467,12 @@ impl<const N: usize> OptimalLaw<N> {
             PlanState::Fresh
         };
         (state, Some(r))
+    }
+
+    /// The planned joints' acceleration last applied: the plan's feedforward, or the other
+    /// law's before this tick's DSC step when no plan drove.
+    fn applied_acceleration(&self) -> V3 {
+        self.ff_prev.unwrap_or(self.last_qdd)
     }
 
     /// Writes the request for a plan from `t`: continuing the running plan's reference (or
@@ -498,9 +504,8 @@ impl<const N: usize> OptimalLaw<N> {
                 V3::from_fn(|j, _| if j < nj { qd[j] } else { 0.0 }),
             ),
         };
-        // The acceleration the joints were last given (this plan's feedforward, or the other
-        // law's): where the plan's changes start ([`crate::qp::QpConfig::rate_weight`]).
-        let prev = self.ff_prev.unwrap_or(self.last_qdd);
+        // Where the plan's changes start ([`crate::qp::QpConfig::rate_weight`]).
+        let prev = self.applied_acceleration();
         let qdd0 = V3::from_fn(|j, _| if j < nj { prev[j] } else { 0.0 });
         let offset = ((t0 - t) / dt).round().max(0.0) as usize;
         let m = (offset + n + 1).min(self.samples.len());

@@ -423,10 +423,10 @@ impl Sparse {
         CscMatrix::new(rows, cols, colptr, rowval, nzval)
     }
 
-    /// P's values into `p_nz`, in CSC order: the diagonal, in each velocity variable's column the cross
-    /// term with its block end's position above it, and in each acceleration's column (but
-    /// the first block's) the rate term with the block before (structural entries even at
-    /// Λ = 0 and ρ = 0, so the pattern never changes).
+    /// P's values into `p_nz`, in CSC order: the diagonal, in each velocity variable's column
+    /// the cross term with its block end's position above it, and in each acceleration's
+    /// column (but the first block's) the rate term with the block before (structural entries
+    /// even at Λ = 0 and ρ = 0, so the pattern never changes).
     fn p_values(&mut self) {
         let (lay, out) = (self.lay, &mut self.p_nz);
         out.clear();
