@@ -111,3 +111,46 @@ fn the_predicted_uncertainty_is_the_estimators_own_propagation() {
     );
     assert!((0..3).all(|a| later[a] >= now[a]), "{now} {later}");
 }
+
+/// A blackout: the estimate advanced by one second in one call (what the first measurement after
+/// it is gated against) against the same second in 1 ms ticks, for the shipped configuration
+/// (pendulum, orientation in the rope frame) and the per-axis oscillator with the orientation
+/// error state: position and orientation standard deviations within 2 %.
+#[test]
+fn a_long_interval_is_propagated_as_accurately_as_ticks() {
+    let shipped = kvs_core::controller::ControllerConfig::default().vsdc;
+    let oscillator = VsdcConfig {
+        model: MotionModel::SWING_OSCILLATOR,
+        ..shipped
+    };
+    for (name, cfg) in [("shipped", shipped), ("oscillator", oscillator)] {
+        let mut est = TargetEstimator::new(cfg).unwrap();
+        feed(
+            &mut est,
+            |t| Vector3::new(1.0, 0.25 * (3.0 * t).sin(), 1.5 + 0.03 * (6.0 * t).cos()),
+            2.0,
+        );
+        for horizon in [0.3, 1.0] {
+            agrees_with_ticking(&est, horizon, 0.02);
+            let t0 = est.estimate().t;
+            let (mut jump, mut ticked) = (est, est);
+            jump.predict(t0 + horizon);
+            for k in 1..=(horizon / DT).round() as usize {
+                ticked.predict(t0 + k as f64 * DT);
+            }
+            let (j, t) = (jump.estimate(), ticked.estimate());
+            for a in 0..3 {
+                for (what, x, y) in [
+                    ("position", j.position_var[a], t.position_var[a]),
+                    ("orientation", j.orientation_var[a], t.orientation_var[a]),
+                ] {
+                    let (x, y) = (x.sqrt(), y.sqrt());
+                    assert!(
+                        (x - y).abs() <= 0.02 * y,
+                        "{name}, {what} axis {a}, {horizon} s: one step {x} vs ticks {y}"
+                    );
+                }
+            }
+        }
+    }
+}

@@ -219,14 +219,20 @@ impl AxisDyn {
         x
     }
 
-    /// Propagates one axis by `dt ≥ 0`.
+    /// Propagates one axis by `dt ≥ 0`: mean and covariance together in substeps of at most
+    /// `max_sub`, the covariance's Jacobian taken at each substep's start (so a long interval —
+    /// a rewind, a blackout, a prediction horizon — is as accurate as control-rate stepping).
     pub(super) fn predict(&self, ax: &mut Axis, dt: f64, max_sub: f64) {
         if dt <= 0.0 {
             return;
         }
-        let a = self.jacobian(&ax.x);
-        ax.x = self.advance_mean(&ax.x, dt, max_sub);
-        cov_step::<D, 3>(&a, &self.qc, dt, &mut ax.p);
+        let n = substeps(dt, max_sub);
+        let h = dt / n as f64;
+        for _ in 0..n {
+            let a = self.jacobian(&ax.x);
+            ax.x = self.advance_mean(&ax.x, h, h);
+            cov_step::<D, 3>(&a, &self.qc, h, &mut ax.p);
+        }
     }
 
     /// Covariance discretisation over `dt`: `Φ = exp(AΔ)` by its 4th-order series and
@@ -329,8 +335,9 @@ pub(super) fn cov_step<const N: usize, const K: usize>(
     *p = (*p + p.transpose()) * 0.5;
 }
 
+/// How many substeps of at most `max_sub` cover `dt`.
 #[inline]
-fn substeps(dt: f64, max_sub: f64) -> usize {
+pub(super) fn substeps(dt: f64, max_sub: f64) -> usize {
     let r = (dt / max_sub).min(1.0e6);
     let n = r as usize;
     if (n as f64) < r {

@@ -12,9 +12,9 @@
 //! Hypotheses more than [`PRUNE_NATS`] behind the best are dropped; the bank closes when one is
 //! left or after [`VsdcConfig::hypothesis_window`], and the winner goes on alone.
 //!
-//! The bank runs at the vision rate only (the per-tick prediction is the winner's), fuses
-//! measurements in capture order and skips late ones (a late measurement is fused in its place
-//! by the estimator's history, in the current best filter only).
+//! The bank runs at the vision rate only (the per-tick prediction is the winner's) and fuses
+//! measurements in capture order; it is part of the estimator's state, so a late measurement is
+//! fused in its place by the estimator's history in every hypothesis, as in order.
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -146,15 +146,15 @@ impl Bank {
 
     /// Fuses `obs` in every live hypothesis (gated per hypothesis at `gate`), rescoring and
     /// pruning them; returns the state of the hypothesis the estimate followed before and of
-    /// the one it follows now, or `None` when the bank is closed or the measurement is not
-    /// newer than the bank (a late one).
+    /// the one it follows now, or `None` when the bank is closed or the measurement is older
+    /// than the bank.
     pub(super) fn fuse(
         &mut self,
         pd: &PendDyn,
         cfg: &VsdcConfig,
         obs: &BaseObservation,
     ) -> Option<(Pend, Pend)> {
-        if !self.open || obs.capture_time <= self.t {
+        if !self.open || obs.capture_time < self.t {
             return None;
         }
         let dt = obs.capture_time - self.t;

@@ -27,7 +27,7 @@ pub enum Rejection {
     NonFinite,
     /// Capture time after the current time.
     Future,
-    /// Same sequence number or capture time as the last fused measurement.
+    /// Same sequence number or capture time as its source's last fused measurement.
     Duplicate,
     /// Capture time before the last fused measurement's.
     OutOfOrder,
@@ -73,6 +73,28 @@ pub struct Counters {
 }
 
 impl Counters {
+    /// Adds `d` (what a measurement counted).
+    pub(super) fn add(&mut self, d: &Counters) {
+        self.fused += d.fused;
+        self.restarts += d.restarts;
+        for (a, b) in self.rejected.iter_mut().zip(d.rejected) {
+            *a += b;
+        }
+        self.orientation_outliers += d.orientation_outliers;
+    }
+
+    /// `self − before`: what was counted since `before` (which it includes).
+    pub(super) fn since(&self, before: &Counters) -> Counters {
+        let mut d = *self;
+        d.fused -= before.fused;
+        d.restarts -= before.restarts;
+        for (a, b) in d.rejected.iter_mut().zip(before.rejected) {
+            *a -= b;
+        }
+        d.orientation_outliers -= before.orientation_outliers;
+        d
+    }
+
     pub(super) fn reject(&mut self, r: Rejection) {
         let i = match r {
             Rejection::NonFinite => 0,

@@ -40,16 +40,18 @@
 //! Orientation: `R_bt` with a constant-angular-velocity model, as an error-state filter on
 //! `(δθ, ω)` with the left (base-frame) error `R = exp([δθ]×) R̂`.
 //!
-//! Discretisation: the mean is integrated by RK4 in substeps of at most
-//! [`VsdcConfig::max_substep`]; the covariance by `Φ = exp(AΔ)` (4th-order series, `A` the
-//! Jacobian at the start) and `Q ≈ Q_c Δ + (A Q_c + Q_c Aᵀ) Δ²/2 + A Q_c Aᵀ Δ³/3` (exact for the
-//! constant-velocity model).
+//! Discretisation: mean and covariance advance together in substeps of at most
+//! [`VsdcConfig::max_substep`]: the mean by RK4, the covariance by `Φ = exp(AΔ)` (series, `A` the
+//! Jacobian at the substep's start) and `Q ≈ Q_c Δ + (A Q_c + Q_c Aᵀ) Δ²/2 + A Q_c Aᵀ Δ³/3`
+//! (exact for the constant-velocity model); the orientation's transition in closed form (the
+//! SO(3) exponential and left Jacobian).
 //!
 //! # Robustness
 //!
 //! A measurement is rejected, counted, and reported in [`Estimate::event`] when it has a NaN/Inf,
-//! a capture time in the future, a duplicate sequence number or capture time, a capture time
-//! older than the last fused one (out of order) or than [`VsdcConfig::max_latency`] (older than
+//! a capture time in the future, its source's sequence number or capture time again (a
+//! duplicate; another camera's frame at the same capture time is fused), a capture time
+//! older than the last fused one that the history cannot place (out of order) or than [`VsdcConfig::max_latency`] (older than
 //! the history), or a Mahalanobis distance above the gate. `max_outliers` consecutive gated
 //! measurements mean the target really moved: the filter restarts from the next one. Without
 //! measurements the estimate keeps predicting with growing covariance; its staleness is reported

@@ -3,9 +3,9 @@
 
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
-use super::axis::{empty_axis, init_axis, Axis, AxisDyn, AxisKind};
+use super::axis::{empty_axis, init_axis, substeps, Axis, AxisDyn, AxisKind};
 use super::config::OrientationConfig;
-use crate::so3::{left_jacobian, rotation_exp, skew};
+use crate::so3::{left_jacobian, left_jacobian_inv, rotation_exp, rotation_log};
 
 /// The orientation filter's state: an error state on SO(3) (`r`, `w`, `p`), or, with a swing
 /// model, a per-axis filter of the chart coordinates `φ` of `r = exp(φ) r_ref` (`chart`), from
@@ -66,10 +66,12 @@ impl Orient {
     }
 
     /// Chart mode: moves the reference onto the estimated centre (oscillator) or the current
-    /// orientation (other models) once it is more than 0.3 rad away, shifting the coordinates to
-    /// first order.
+    /// orientation (other models) once it is more than 0.3 rad away. The mean is carried over
+    /// exactly (`exp(φ') = exp(φ) exp(−c)`, the rates through the left Jacobians, the centre to
+    /// the new reference); the per-axis covariances are kept.
     pub(super) fn recenter(&mut self, dynm: &AxisDyn) {
-        let c = if dynm.kind == AxisKind::Oscillator {
+        let osc = dynm.kind == AxisKind::Oscillator;
+        let c = if osc {
             Vector3::new(self.chart[0].x[2], self.chart[1].x[2], self.chart[2].x[2])
         } else {
             self.phi()
@@ -77,36 +79,49 @@ impl Orient {
         if c.norm() <= 0.3 {
             return;
         }
+        let phi = self.phi();
+        let phid = Vector3::new(self.chart[0].x[1], self.chart[1].x[1], self.chart[2].x[1]);
+        let shift = rotation_exp(&(-c));
+        let phi_new = rotation_log(&(rotation_exp(&phi) * shift));
+        let phid_new = left_jacobian_inv(&phi_new) * (left_jacobian(&phi) * phid);
         self.r_ref = rotation_exp(&c) * self.r_ref;
         for k in 0..3 {
-            self.chart[k].x[0] -= c[k];
-            if dynm.kind == AxisKind::Oscillator {
-                self.chart[k].x[2] -= c[k];
+            self.chart[k].x[0] = phi_new[k];
+            self.chart[k].x[1] = phid_new[k];
+            if osc {
+                self.chart[k].x[2] = 0.0;
             }
         }
         self.sync();
     }
 
-    pub(super) fn predict(&mut self, dt: f64, psd: f64) {
+    /// Constant angular velocity over `dt`, in substeps of at most `max_sub`. The left error
+    /// `R = exp([δθ]×) R̂` obeys `δθ̇ = ω × δθ + δω`, so over a substep `h` the transition is
+    /// exact in closed form: `Φ₁₁ = exp([ω h]×)`, `Φ₁₂ = h J_l(ω h)` (`∫₀ʰ exp([ω]× s) ds`); the
+    /// process noise on `ω` (PSD `psd`) is its expansion to third order in `h`.
+    pub(super) fn predict(&mut self, dt: f64, psd: f64, max_sub: f64) {
         if dt <= 0.0 {
             return;
         }
-        self.r = rotation_exp(&(self.w * dt)) * self.r;
-        let mut a = SMatrix::<f64, 6, 6>::zeros();
-        a.fixed_view_mut::<3, 3>(0, 0).copy_from(&skew(&self.w));
-        a.fixed_view_mut::<3, 3>(0, 3)
-            .copy_from(&Matrix3::identity());
-        let ad = a * dt;
-        let phi = SMatrix::<f64, 6, 6>::identity() + ad + ad * ad * 0.5;
+        let n = substeps(dt, max_sub);
+        let h = dt / n as f64;
+        let step = rotation_exp(&(self.w * h));
+        let mut phi = SMatrix::<f64, 6, 6>::identity();
+        phi.fixed_view_mut::<3, 3>(0, 0).copy_from(&step);
+        phi.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&(left_jacobian(&(self.w * h)) * h));
         let mut q = SMatrix::<f64, 6, 6>::zeros();
-        let (q11, q12, q22) = (psd * dt * dt * dt / 3.0, psd * dt * dt * 0.5, psd * dt);
+        let (q11, q12, q22) = (psd * h * h * h / 3.0, psd * h * h * 0.5, psd * h);
         for k in 0..3 {
             q[(k, k)] = q11;
             q[(k, k + 3)] = q12;
             q[(k + 3, k)] = q12;
             q[(k + 3, k + 3)] = q22;
         }
-        let p = phi * self.p * phi.transpose() + q;
-        self.p = (p + p.transpose()) * 0.5;
+        for _ in 0..n {
+            self.r = step * self.r;
+            let p = phi * self.p * phi.transpose() + q;
+            self.p = (p + p.transpose()) * 0.5;
+        }
     }
 }

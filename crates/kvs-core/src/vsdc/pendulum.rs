@@ -2,7 +2,7 @@
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-use super::axis::{cov_step, rk4};
+use super::axis::{cov_step, rk4, substeps};
 use super::config::MotionModel;
 use crate::math::{sincos, sq, sqrt};
 
@@ -144,13 +144,19 @@ impl PendDyn {
         x
     }
 
+    /// Mean and covariance together in substeps of at most `max_sub` (the Jacobian at each
+    /// substep's start), as [`super::axis::AxisDyn::predict`].
     pub(super) fn predict(&self, s: &mut Pend, dt: f64, max_sub: f64) {
         if dt <= 0.0 {
             return;
         }
-        let a = Self::jacobian(&s.x);
-        s.x = self.advance_mean(&s.x, dt, max_sub);
-        cov_step::<PD, 4>(&a, &self.qc, dt, &mut s.p);
+        let n = substeps(dt, max_sub);
+        let h = dt / n as f64;
+        for _ in 0..n {
+            let a = Self::jacobian(&s.x);
+            s.x = self.advance_mean(&s.x, h, h);
+            cov_step::<PD, 4>(&a, &self.qc, h, &mut s.p);
+        }
     }
 
     /// Position, velocity, acceleration of the point.

@@ -1,43 +1,46 @@
-//! The estimator's history of its last fused measurements, which lets a late one from another
-//! camera be fused in capture order.
+//! The estimator's history of the last measurements that reached its gate, which lets a late one
+//! (from another camera, with another latency) be fused in its place.
 
-use super::{Snapshot, Sources, TargetEstimator};
-use crate::vsdc::{BaseObservation, Event};
+use super::{State, TargetEstimator};
+use crate::vsdc::{BaseObservation, Counters, Event, Rejection};
 
-// Fusing in capture-time order when measurements arrive out of it (several cameras with
-// different latencies): the estimator keeps its state before each of its last fused
-// measurements, so one captured before the last fused one can still be fused in its place —
-// rewind to the state before the first later measurement, fuse the late one, fuse the later
-// ones again. Fusing out of order this way gives the estimate that fusing in order gives.
+// Fusing in capture order when measurements arrive out of it: the estimator keeps its whole
+// state ([`State`]: filter, hypothesis bank, refit, outlier counts, sources, counters) before
+// each of the last measurements that reached the gate — fused, started the filter, or gated
+// out — so one that belongs before some of them is fused in its place: restore the state before
+// the first one after it, fuse the late one, and give the later ones again to the same code
+// path. Fused this way, the estimate is the one that fusing in order gives, for every motion
+// model and gate (a later measurement gated out on arrival may pass once the late one is in).
+//
+// The order is the capture time, and for equal capture times (hardware-synchronised cameras)
+// the source id: both arrival orders of two such frames give one answer.
 
-/// How many fused measurements back a late one can be put in its place.
+/// How many measurements back a late one can be put in its place.
 pub(crate) const REORDER_DEPTH: usize = 6;
 
-/// The estimator's state before a fuse: what a rewind restores.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(super) struct Before {
-    anchor: Option<Snapshot>,
-    refit_from: Option<f64>,
-    track_start: f64,
-    sources: Sources,
-    outliers: u32,
-    rot_outliers: u32,
+/// The order measurements are fused in: capture time, then source.
+pub(super) fn precedes(a: &BaseObservation, b: &BaseObservation) -> bool {
+    a.capture_time < b.capture_time || (a.capture_time == b.capture_time && a.source < b.source)
 }
 
-/// A fused measurement and the state before it.
+/// A measurement that reached the gate and the state before it.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub(in crate::vsdc) struct Fused {
-    before: Before,
+pub(in crate::vsdc) struct Record {
+    before: State,
     pub(in crate::vsdc) obs: BaseObservation,
-    /// It (re)started the filter: nothing before it can be rewound to.
-    initialized: bool,
+    /// Fused (or started the filter), not gated out.
+    fused: bool,
+    /// What it counted.
+    counted: Counters,
 }
 
-/// The last fused measurements, oldest first.
+/// The last measurements that reached the gate, oldest first.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(in crate::vsdc) struct History {
-    items: [Option<Fused>; REORDER_DEPTH],
+    items: [Option<Record>; REORDER_DEPTH],
     len: usize,
+    /// The last record that left the window: a late measurement before it cannot be placed.
+    floor: Option<BaseObservation>,
 }
 
 impl Default for History {
@@ -45,108 +48,99 @@ impl Default for History {
         Self {
             items: [None; REORDER_DEPTH],
             len: 0,
+            floor: None,
         }
     }
 }
 
 impl History {
-    fn push(&mut self, f: Fused) {
-        if f.initialized {
-            self.len = 0;
-        }
+    fn push(&mut self, r: Record) {
         if self.len == REORDER_DEPTH {
+            self.floor = self.items[0].map(|f| f.obs);
             self.items.copy_within(1.., 0);
             self.len -= 1;
         }
-        self.items[self.len] = Some(f);
+        self.items[self.len] = Some(r);
         self.len += 1;
     }
 
-    /// The fused measurements, oldest first.
-    pub(in crate::vsdc) fn fused(&self) -> impl Iterator<Item = &Fused> {
+    fn records(&self) -> impl Iterator<Item = &Record> {
         self.items[..self.len].iter().flatten()
+    }
+
+    /// The last measurement that reached the gate.
+    pub(super) fn last(&self) -> Option<&BaseObservation> {
+        self.records().last().map(|r| &r.obs)
     }
 }
 
 impl TargetEstimator {
-    fn before(&self) -> Before {
-        Before {
-            anchor: self.anchor,
-            refit_from: self.refit_from,
-            track_start: self.track_start,
-            sources: self.sources,
-            outliers: self.outliers,
-            rot_outliers: self.rot_outliers,
-        }
-    }
-
-    fn restore(&mut self, b: &Before) {
-        self.anchor = b.anchor;
-        self.refit_from = b.refit_from;
-        self.track_start = b.track_start;
-        self.sources = b.sources;
-        self.outliers = b.outliers;
-        self.rot_outliers = b.rot_outliers;
-    }
-
-    /// Fuses `obs` in arrival order and remembers it for a later rewind.
+    /// Gives `obs` to the filter, counts what happened, and remembers it, with the state before
+    /// it, when it reached the gate (was fused, started the filter, or was gated out).
     pub(super) fn fuse_recorded(&mut self, obs: &BaseObservation) -> Event {
-        let before = self.before();
+        let (before, counted_before) = (self.st, self.counters);
         let ev = self.update_inner(obs);
-        if matches!(ev, Event::Fused | Event::Initialized) {
-            self.history.push(Fused {
+        if let Event::Rejected(r) = ev {
+            self.counters.reject(r);
+        }
+        let reached_gate = match ev {
+            Event::Fused | Event::Initialized => Some(true),
+            Event::Rejected(Rejection::Outlier) => Some(false),
+            _ => None,
+        };
+        if let Some(fused) = reached_gate {
+            self.history.push(Record {
                 before,
                 obs: *obs,
-                initialized: ev == Event::Initialized,
+                fused,
+                counted: self.counters.since(&counted_before),
             });
         }
         ev
     }
 
-    /// A measurement captured before the last fused one: fused in its place when the history
-    /// reaches back to it (`None` otherwise: the caller rejects it as out of order). The
-    /// counters count the late measurement once; the later ones fused again are not counted
-    /// twice.
+    /// A measurement that belongs before the last one that reached the gate: fused in its place
+    /// when the history reaches back to it (`None` otherwise: the caller screens it as out of
+    /// order or a duplicate). The counters end as fusing in order leaves them.
     pub(super) fn fuse_late(&mut self, obs: &BaseObservation) -> Option<Event> {
         let h = self.history;
-        let k = h
-            .fused()
-            .position(|f| f.obs.capture_time > obs.capture_time)?;
-        let first_later = *h.fused().nth(k)?;
-        // Not before the filter's (re)start, and strictly after the measurement before it.
-        let prev = first_later.before.anchor?;
-        if first_later.initialized || prev.t >= obs.capture_time {
+        if h.floor.is_some_and(|f| !precedes(&f, obs)) {
             return None;
         }
-        // Only across sources: one source's own frames come in capture order, so one older
-        // than its source's last fused capture (or already fused) is a replay, not a late one.
+        // One source's own frames come in capture order: one not after its source's last
+        // (or already seen) is a replay, not a late one.
+        let replay = |o: &BaseObservation| {
+            o.source == obs.source && (o.seq == obs.seq || o.capture_time >= obs.capture_time)
+        };
         if self
+            .st
             .sources
             .last(obs.source)
-            .is_some_and(|l| l.capture >= obs.capture_time)
-            || h.fused()
-                .any(|f| f.obs.source == obs.source && f.obs.seq == obs.seq)
+            .is_some_and(|l| l.seq == obs.seq || l.capture >= obs.capture_time)
+            || h.records().any(|r| replay(&r.obs))
         {
             return None;
         }
-        let counters = self.counters;
+        let k = h.records().position(|r| precedes(obs, &r.obs))?;
         let innovation_later = self.innovation;
-        self.restore(&first_later.before);
+        self.st = h.records().nth(k)?.before;
         self.history.len = k;
+        // What the later ones counted is counted again by their replay.
+        let mut counters = Counters::default();
+        for r in h.records().skip(k) {
+            counters.add(&r.counted);
+        }
+        self.counters = self.counters.since(&counters);
         let ev = self.fuse_recorded(obs);
         let innovation = self.innovation;
-        for f in h.fused().skip(k) {
-            self.fuse_recorded(&f.obs);
+        for r in h.records().skip(k) {
+            self.fuse_recorded(&r.obs);
         }
-        self.counters = counters;
-        if ev == Event::Fused {
-            self.counters.fused += 1;
-        }
+        self.repropagate_now();
         // The innovation reported is the late measurement's own.
-        self.innovation = if ev == Event::Fused {
-            innovation
-        } else {
-            innovation_later
+        self.innovation = match ev {
+            Event::Fused | Event::Initialized => innovation,
+            _ => innovation_later,
         };
         Some(ev)
     }

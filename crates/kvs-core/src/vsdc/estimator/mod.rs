@@ -16,7 +16,7 @@ use super::orientation::Orient;
 use super::pendulum::{rope, rope_frame, Mp, Pend, PendDyn, Seen, Vp};
 use crate::math::sqrt;
 use crate::so3::{rotation_exp, rotation_log};
-use history::{History, REORDER_DEPTH};
+use history::History;
 
 /// Most sources (cameras) whose sequence is tracked at once; a new one beyond that replaces
 /// the one fused longest ago.
@@ -74,6 +74,62 @@ pub(super) struct Snapshot {
     pub(super) pend: Pend,
 }
 
+/// Everything the estimator has learnt from the measurements, in one value: the filter at the
+/// last fused capture, the hypothesis bank, the refit and outlier state, the sources' sequences
+/// and the counters. A rewind (a late measurement put in its place) restores it whole, so the
+/// replay runs the code in-order fusion runs; the parameters ([`VsdcConfig`] and the dynamics
+/// resolved from it) live beside it in [`TargetEstimator`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct State {
+    /// The posterior at the last fused capture time.
+    pub(super) anchor: Option<Snapshot>,
+    /// The last fused measurement of each source.
+    pub(super) sources: Sources,
+    /// Consecutive position outliers.
+    pub(super) outliers: u32,
+    /// Consecutive orientation outliers.
+    pub(super) rot_outliers: u32,
+    /// The pendulum model's hypotheses while it is acquiring.
+    pub(super) bank: Bank,
+    /// Capture time of the filter's last (re)start, while its kinematic restart is pending.
+    pub(super) refit_from: Option<f64>,
+    /// The fused measurements since `refit_from` (the latest [`FIT_SAMPLES`], capture order):
+    /// what the kinematic restart fits.
+    pub(super) fit: [(f64, Vector3<f64>); FIT_SAMPLES],
+    pub(super) fit_len: usize,
+    /// Capture time of the filter's last (re)start.
+    pub(super) track_start: f64,
+}
+
+/// Most measurements a kinematic restart fits besides the current one.
+const FIT_SAMPLES: usize = 6;
+
+impl State {
+    /// Adds a measurement to the fit window, dropping the oldest when it is full.
+    fn push_fit(&mut self, obs: &BaseObservation) {
+        if self.fit_len == FIT_SAMPLES {
+            self.fit.copy_within(1.., 0);
+            self.fit_len -= 1;
+        }
+        self.fit[self.fit_len] = (obs.capture_time, obs.position);
+        self.fit_len += 1;
+    }
+
+    fn empty() -> Self {
+        Self {
+            anchor: None,
+            sources: Sources::default(),
+            outliers: 0,
+            rot_outliers: 0,
+            bank: Bank::closed(),
+            refit_from: None,
+            fit: [(0.0, Vector3::zeros()); FIT_SAMPLES],
+            fit_len: 0,
+            track_start: f64::NEG_INFINITY,
+        }
+    }
+}
+
 /// `Copy`, so a caller can snapshot it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TargetEstimator {
@@ -81,24 +137,19 @@ pub struct TargetEstimator {
     pub(super) dynm: AxisDyn,
     pub(super) odyn: Option<AxisDyn>,
     pub(super) pdyn: Option<PendDyn>,
-    pub(super) anchor: Option<Snapshot>,
+    /// What the measurements taught it.
+    pub(super) st: State,
+    /// The estimate at the current time: [`State::anchor`] propagated.
     pub(super) now: Snapshot,
     pub(super) status: Status,
-    /// The last fused measurement of each source.
-    pub(super) sources: Sources,
-    /// The last fused measurements, for fusing a late one in its place.
+    /// The measurements that reached the gate lately and the state before each, for fusing a
+    /// late one in its place.
     pub(super) history: History,
     pub(super) innovation: Innovation,
     pub(super) event: Event,
+    /// Counts since construction (a rewind takes out what the replayed measurements counted
+    /// and puts in what they count again).
     pub(super) counters: Counters,
-    pub(super) outliers: u32,
-    pub(super) rot_outliers: u32,
-    /// The pendulum model's hypotheses while it is acquiring.
-    pub(super) bank: Bank,
-    /// Capture time of the filter's last (re)start, while its kinematic restart is pending.
-    pub(super) refit_from: Option<f64>,
-    /// Capture time of the filter's last (re)start.
-    pub(super) track_start: f64,
 }
 
 impl TargetEstimator {
@@ -118,7 +169,7 @@ impl TargetEstimator {
                 .and_then(|o| o.swing)
                 .map(|m| AxisDyn::new(&m)),
             pdyn: PendDyn::new(&cfg.model),
-            anchor: None,
+            st: State::empty(),
             now: Snapshot {
                 t: f64::NEG_INFINITY,
                 axes: [axis; 3],
@@ -129,16 +180,10 @@ impl TargetEstimator {
                 },
             },
             status: Status::Uninitialized,
-            sources: Sources::default(),
             history: Default::default(),
             innovation: Innovation::default(),
             event: Event::None,
             counters: Counters::default(),
-            outliers: 0,
-            rot_outliers: 0,
-            bank: Bank::closed(),
-            refit_from: None,
-            track_start: f64::NEG_INFINITY,
         })
     }
 
@@ -149,12 +194,8 @@ impl TargetEstimator {
 
     /// Forgets every measurement (counters are kept).
     pub fn reset(&mut self) {
-        self.anchor = None;
-        self.bank = Bank::closed();
+        self.st = State::empty();
         self.status = Status::Uninitialized;
-        self.outliers = 0;
-        self.rot_outliers = 0;
-        self.sources = Sources::default();
         self.history = Default::default();
     }
 
@@ -166,7 +207,7 @@ impl TargetEstimator {
         if !t.is_finite() {
             return;
         }
-        if self.anchor.is_none() {
+        if self.st.anchor.is_none() {
             self.now.t = t;
             return;
         }
@@ -195,8 +236,8 @@ impl TargetEstimator {
                     }
                     s.orient.sync();
                 }
-                None if self.rope_mode() => s.orient.predict(dt, o.twist_psd),
-                None => s.orient.predict(dt, o.ang_accel_psd),
+                None if self.rope_mode() => s.orient.predict(dt, o.twist_psd, self.cfg.max_substep),
+                None => s.orient.predict(dt, o.ang_accel_psd, self.cfg.max_substep),
             }
         }
         s.t += dt;
@@ -209,7 +250,7 @@ impl TargetEstimator {
     }
 
     fn refresh_status(&mut self) {
-        if let Some(a) = &self.anchor {
+        if let Some(a) = &self.st.anchor {
             let age = self.now.t - a.t;
             self.status = if age > self.cfg.restart_after {
                 Status::Lost
@@ -221,8 +262,8 @@ impl TargetEstimator {
         }
     }
 
-    /// Checks a measurement against the clock and the last fused one.
-    fn screen(&self, obs: &BaseObservation) -> Result<(), Rejection> {
+    /// Checks a measurement on its own and against the clock at its arrival.
+    fn screen_arrival(&self, obs: &BaseObservation) -> Result<(), Rejection> {
         let finite = obs.capture_time.is_finite()
             && obs.position.iter().all(|v| v.is_finite())
             && obs.position_var.iter().all(|v| v.is_finite() && *v > 0.0)
@@ -242,9 +283,16 @@ impl TargetEstimator {
         if self.now.t - obs.capture_time > self.cfg.max_latency {
             return Err(Rejection::TooOld);
         }
-        if let Some(a) = &self.anchor {
-            let last = self.sources.last(obs.source);
-            if last.is_some_and(|l| l.seq == obs.seq) || obs.capture_time == a.t {
+        Ok(())
+    }
+
+    /// Checks a measurement against the last fused one: its source's last (same sequence number
+    /// or capture time: a duplicate) and the filter's capture time (before it: out of order).
+    /// Another source's frame at the same capture time (a synchronised camera) is fused.
+    fn screen_order(&self, obs: &BaseObservation) -> Result<(), Rejection> {
+        if let Some(a) = &self.st.anchor {
+            let last = self.st.sources.last(obs.source);
+            if last.is_some_and(|l| l.seq == obs.seq || l.capture == obs.capture_time) {
                 return Err(Rejection::Duplicate);
             }
             // A lower sequence number with a newer capture time is a restarted source (its
@@ -273,6 +321,7 @@ impl TargetEstimator {
                     .rotation
                     .is_some_and(|m| m.iter().all(|x| x.is_finite())) =>
             {
+                self.counters.reject(r);
                 Event::Rejected(r)
             }
             Some(Ok(r)) => {
@@ -282,9 +331,6 @@ impl TargetEstimator {
             _ => self.fuse_in_order(&obs),
         };
         self.event = ev;
-        if let Event::Rejected(r) = ev {
-            self.counters.reject(r);
-        }
         self.refresh_status();
         ev
     }
@@ -293,10 +339,15 @@ impl TargetEstimator {
     /// put in its place when the history reaches back to it (see [`History`]), else it is
     /// rejected as out of order.
     fn fuse_in_order(&mut self, obs: &BaseObservation) -> Event {
-        let late = self.anchor.is_some_and(|a| obs.capture_time < a.t)
-            && obs.capture_time.is_finite()
-            && obs.position.iter().all(|v| v.is_finite());
-        if late {
+        if let Err(r) = self.screen_arrival(obs) {
+            self.counters.reject(r);
+            return Event::Rejected(r);
+        }
+        if self
+            .history
+            .last()
+            .is_some_and(|l| history::precedes(obs, l))
+        {
             if let Some(ev) = self.fuse_late(obs) {
                 return ev;
             }
@@ -304,17 +355,28 @@ impl TargetEstimator {
         self.fuse_recorded(obs)
     }
 
+    /// The current estimate again from the anchor (after a rewind and replay).
+    fn repropagate_now(&mut self) {
+        if let Some(a) = self.st.anchor {
+            let t = self.now.t.max(a.t);
+            let mut s = a;
+            self.propagate(&mut s, t - a.t);
+            s.t = t;
+            self.now = s;
+        }
+    }
+
     pub(super) fn update_inner(&mut self, obs: &BaseObservation) -> Event {
-        if let Err(r) = self.screen(obs) {
+        if let Err(r) = self.screen_order(obs) {
             return Event::Rejected(r);
         }
         // A long gap alone does not restart the filter: its prediction may still hold (a
         // pendulum coasts well through a second without frames). The measurement after the gap
         // is gated against the prediction, and only one that fails restarts it.
-        let (restart, after_gap) = match &self.anchor {
+        let (restart, after_gap) = match &self.st.anchor {
             None => (true, false),
             Some(a) => (
-                self.outliers >= self.cfg.max_outliers,
+                self.st.outliers >= self.cfg.max_outliers,
                 obs.capture_time - a.t > self.cfg.restart_after,
             ),
         };
@@ -324,12 +386,12 @@ impl TargetEstimator {
             // restart of an older track after repeated outliers is not (the target changed what
             // it does — stopped, was moved — and the prior at rest is the better guess than a
             // fit across that change).
-            let fresh = self.anchor.is_none()
-                || obs.capture_time - self.track_start < self.cfg.hypothesis_window;
+            let fresh = self.st.anchor.is_none()
+                || obs.capture_time - self.st.track_start < self.cfg.hypothesis_window;
             self.initialize(obs, fresh);
             return Event::Initialized;
         }
-        let Some(anchor) = self.anchor else {
+        let Some(anchor) = self.st.anchor else {
             return Event::None;
         };
         let mut s = anchor;
@@ -399,32 +461,32 @@ impl TargetEstimator {
                 self.initialize(obs, true);
                 return Event::Initialized;
             }
-            self.outliers += 1;
+            self.st.outliers += 1;
             return Event::Rejected(Rejection::Outlier);
         }
-        self.outliers = 0;
+        self.st.outliers = 0;
         // The orientation is gated on its own: a bad orientation does not cost the position.
         let mut use_rot = use_rot;
         let mut restart_rot = false;
         if use_rot && orient_cfg.is_some_and(|o| rd2 > o.gate) {
             self.counters.orientation_outliers += 1;
-            self.rot_outliers += 1;
+            self.st.rot_outliers += 1;
             use_rot = false;
-            restart_rot = self.rot_outliers >= self.cfg.max_outliers;
+            restart_rot = self.st.rot_outliers >= self.cfg.max_outliers;
         } else if use_rot {
-            self.rot_outliers = 0;
+            self.st.rot_outliers = 0;
         }
         if restart_rot {
             if let (Some(o), Some(r)) = (orient_cfg, obs.rotation) {
                 s.orient = Orient::start(&o, &self.in_rope_frame(&s.pend, &r));
-                self.rot_outliers = 0;
+                self.st.rot_outliers = 0;
             }
         }
         if let (true, Some(pd)) = (pend_gated, self.pdyn) {
             let r = Matrix3::from_diagonal(&obs.position_var);
             // While the bank is open it fuses the measurement in every hypothesis, the current
             // one included: its result is this filter's, not computed twice.
-            let before = match self.bank.fuse(&pd, &self.cfg, obs) {
+            let before = match self.st.bank.fuse(&pd, &self.cfg, obs) {
                 Some((current, best)) => {
                     s.pend = best;
                     current
@@ -437,22 +499,21 @@ impl TargetEstimator {
             // The fit needs consecutive measurements: after a gap in them it starts over
             // from the first one after it.
             if self
+                .st
                 .refit_from
                 .is_some_and(|_| obs.capture_time - anchor.t > self.cfg.stale_after)
             {
-                self.refit_from = Some(obs.capture_time);
+                self.st.refit_from = Some(obs.capture_time);
+                self.st.fit_len = 0;
             }
-            if let Some(t0) = self.refit_from {
-                let n = self
-                    .history
-                    .fused()
-                    .filter(|f| f.obs.capture_time >= t0)
-                    .count();
-                if obs.capture_time - t0 >= self.cfg.kinematic_span && n >= 3 {
-                    self.refit_from = None;
-                    if let Some(p) = self.kinematic_restart(&pd, obs, t0) {
+            if let Some(t0) = self.st.refit_from {
+                if obs.capture_time - t0 >= self.cfg.kinematic_span && self.st.fit_len >= 3 {
+                    self.st.refit_from = None;
+                    if let Some(p) = self.kinematic_restart(&pd, obs) {
                         s.pend = p;
                     }
+                } else {
+                    self.st.push_fit(obs);
                 }
             }
             // Another filter's rope: the workpiece's rotation in it keeps the estimate's
@@ -485,8 +546,10 @@ impl TargetEstimator {
             o.p -= gain * hp;
             o.p = (o.p + o.p.transpose()) * 0.5;
         }
-        self.anchor = Some(s);
-        self.sources.record(obs.source, obs.seq, obs.capture_time);
+        self.st.anchor = Some(s);
+        self.st
+            .sources
+            .record(obs.source, obs.seq, obs.capture_time);
         let now_t = self.now.t.max(obs.capture_time);
         self.propagate(&mut s, now_t - obs.capture_time);
         s.t = now_t;
@@ -514,7 +577,8 @@ impl TargetEstimator {
                     pd.angle_std,
                     cfg.init_vel_std,
                 );
-                self.bank
+                self.st
+                    .bank
                     .start(pd, cfg, &seen, obs.capture_time)
                     .unwrap_or_else(|| pd.start(&obs.position, &obs.position_var, cfg.init_vel_std))
             }
@@ -533,12 +597,18 @@ impl TargetEstimator {
             orient,
             pend,
         };
-        self.anchor = Some(s);
-        self.sources.record(obs.source, obs.seq, obs.capture_time);
-        self.outliers = 0;
-        self.rot_outliers = 0;
-        self.refit_from = (refit && self.cfg.kinematic_span > 0.0).then_some(obs.capture_time);
-        self.track_start = obs.capture_time;
+        self.st.anchor = Some(s);
+        self.st
+            .sources
+            .record(obs.source, obs.seq, obs.capture_time);
+        self.st.outliers = 0;
+        self.st.rot_outliers = 0;
+        self.st.refit_from = (refit && self.cfg.kinematic_span > 0.0).then_some(obs.capture_time);
+        self.st.fit_len = 0;
+        if refit {
+            self.st.push_fit(obs);
+        }
+        self.st.track_start = obs.capture_time;
         self.innovation = Innovation {
             capture_time: obs.capture_time,
             seq: obs.seq,
@@ -553,27 +623,16 @@ impl TargetEstimator {
         self.counters.fused += 1;
     }
 
-    /// The pendulum filter started again from the measurements since `from` (the history holds
-    /// them) and `obs`, fitted by [`Seen::fit`]: the swing's phase from the
+    /// The pendulum filter started again from the measurements since its (re)start (the fit
+    /// window) and `obs`, fitted by [`Seen::fit`]: the swing's phase from the
     /// measured acceleration instead of a prior at rest. The bank restarts from the same fit.
     /// Returns the state at `obs`'s capture time, or `None` when the fit is refused.
-    fn kinematic_restart(
-        &mut self,
-        pd: &PendDyn,
-        obs: &BaseObservation,
-        from: f64,
-    ) -> Option<Pend> {
-        let mut samples = [(0.0, Vector3::zeros()); REORDER_DEPTH + 1];
-        let mut n = 0;
-        for f in self.history.fused() {
-            let t = f.obs.capture_time;
-            if n < REORDER_DEPTH && t >= from && t < obs.capture_time {
-                samples[n] = (f.obs.capture_time, f.obs.position);
-                n += 1;
-            }
-        }
+    fn kinematic_restart(&mut self, pd: &PendDyn, obs: &BaseObservation) -> Option<Pend> {
+        let mut samples = [(0.0, Vector3::zeros()); FIT_SAMPLES + 1];
+        let n = self.st.fit_len;
+        samples[..n].copy_from_slice(&self.st.fit[..n]);
         samples[n] = (obs.capture_time, obs.position);
-        n += 1;
+        let n = n + 1;
         let (tm, mut seen) = Seen::fit(
             &samples[..n],
             &obs.position_var,
@@ -585,10 +644,10 @@ impl TargetEstimator {
             *a = a.max(KINEMATIC_ANGLE_FLOOR);
         }
         let cfg = self.cfg;
-        let mut pend = match self.bank.start(pd, &cfg, &seen, tm) {
+        let mut pend = match self.st.bank.start(pd, &cfg, &seen, tm) {
             Some(_) => {
-                self.bank.advance(pd, &cfg, obs.capture_time);
-                self.bank.best()?
+                self.st.bank.advance(pd, &cfg, obs.capture_time);
+                self.st.bank.best()?
             }
             None => {
                 let mut p = pd.start_at(&seen, pd.omega, pd.omega_std, pd.length, pd.length_std);
@@ -637,12 +696,12 @@ impl TargetEstimator {
                 s.orient.p[(4, 4)],
                 s.orient.p[(5, 5)],
             ),
-            staleness: self.anchor.map_or(f64::INFINITY, |a| s.t - a.t),
+            staleness: self.st.anchor.map_or(f64::INFINITY, |a| s.t - a.t),
             oscillator: [[0.0; 2]; 3],
             innovation: self.innovation,
             event: self.event,
             counters: self.counters,
-            hypotheses: self.bank.alive() as u32,
+            hypotheses: self.st.bank.alive() as u32,
         };
         if self.rope_mode() {
             let (rr, wr) = rope_frame(&s.pend.x);
@@ -695,7 +754,7 @@ impl TargetEstimator {
     /// as much as it will over that time. How far a plan over that horizon can trust the
     /// prediction ([`crate::optimal::OptimalConfig::settle_std`]).
     pub fn predicted_position_std(&self, horizon: f64) -> Vector3<f64> {
-        if self.anchor.is_none() || !(horizon.is_finite() && horizon >= 0.0) {
+        if self.st.anchor.is_none() || !(horizon.is_finite() && horizon >= 0.0) {
             return Vector3::repeat(f64::INFINITY);
         }
         match &self.pdyn {
@@ -718,7 +777,7 @@ impl TargetEstimator {
     /// over the next vision period the optimal law plans against). `out[0]` is the current
     /// estimate. Does nothing before the first measurement.
     pub fn predict_trajectory(&self, dt: f64, out: &mut [TargetSample]) {
-        if self.anchor.is_none() || !(dt.is_finite() && dt > 0.0) {
+        if self.st.anchor.is_none() || !(dt.is_finite() && dt > 0.0) {
             return;
         }
         let mut x = [self.now.axes[0].x, self.now.axes[1].x, self.now.axes[2].x];
