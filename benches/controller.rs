@@ -12,7 +12,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
-use kvs::core::controller::{Controller, ControllerConfig, Input, Law, Output};
+use kvs::core::controller::{Controller, ControllerConfig, Input, Law, Output, Vision};
 use kvs::core::kinematics::{forward_kinematics, frame_pose};
 use kvs::core::kvs::{FeatureSet, JacobianConfig};
 use kvs::core::nalgebra::{SVector, Vector3};
@@ -101,7 +101,7 @@ fn run(
             q: *q,
             qd: out.qd_d,
             joint_stamp: t,
-            vision,
+            vision: vision.into(),
         };
         let t0 = Instant::now();
         ctl.update(black_box(&inp), &mut out);
@@ -177,7 +177,7 @@ fn bench(c: &mut Criterion) {
                     q,
                     qd: V6::zeros(),
                     joint_stamp: t,
-                    vision: None,
+                    vision: Vision::NONE,
                 };
                 ctl.update(black_box(&inp), &mut out);
                 out.tau[0]
@@ -201,7 +201,7 @@ fn bench(c: &mut Criterion) {
                             q,
                             qd: V6::zeros(),
                             joint_stamp: t,
-                            vision: (i == 0).then_some(o),
+                            vision: (i == 0).then_some(o).into(),
                         };
                         ctl.update(black_box(&inp), &mut out);
                     }

@@ -174,7 +174,7 @@ fn controller_tick_does_not_allocate() {
                     q,
                     qd: out.qd_d,
                     joint_stamp: stamp,
-                    vision,
+                    vision: vision.into(),
                 },
                 &mut out,
             );
@@ -239,7 +239,7 @@ fn optimal_law_tick_does_not_allocate() {
             q,
             qd: out.qd_d,
             joint_stamp: t,
-            vision,
+            vision: vision.into(),
         };
         let before = allocs();
         ctl.update(&inp, &mut out);

@@ -419,6 +419,34 @@ def test_controller_closed_loop_from_python():
     assert out["estimate"]["valid"]
 
 
+def test_controller_takes_several_cameras_per_tick():
+    """Two synchronised cameras (same capture time, sources 0 and 1) handed over in one tick:
+    every frame is fused; a wrong vision argument is a clear error that changes nothing."""
+    m = kvs.Model.m16ib()
+    q = np.array([0.0, 0.2, -0.1, 0.0, -1.2, 0.0])
+    target = m.fk(np.array([0.02, 0.22, -0.08, 0.02, -1.18, 0.02]))
+    ctl = kvs.Controller(m, "fig6", camera=CAMERA)
+    cam = m.fk(q) @ CAMERA
+    t_ct = np.linalg.inv(cam) @ target
+    frames = 0
+    for k in range(400):
+        t = k * 1e-3
+        vision = None
+        if k >= 33 and k % 33 == 0:
+            cap = t - 0.033
+            vision = [kvs.Observation(k, cap, t_ct[:3, 3], t_ct[:3, :3], source=s) for s in (0, 1)]
+            frames += 2
+        out = ctl.update(t, q, np.zeros(6), vision)
+    counters = out["estimate"]["counters"]
+    assert counters["fused"] == frames, counters
+    with pytest.raises(TypeError, match="vision"):
+        ctl.update(0.401, q, np.zeros(6), [1, 2])
+    too_many = [kvs.Observation(1000 + s, 0.39, t_ct[:3, 3], source=s) for s in range(5)]
+    with pytest.raises(ValueError, match="at most 4"):
+        ctl.update(0.401, q, np.zeros(6), too_many)
+    assert ctl.update(0.401, q, np.zeros(6))["estimate"]["counters"]["fused"] == frames
+
+
 def test_controller_faults_and_shapes():
     m = kvs.Model.m16ib()
     ctl = kvs.Controller(m, "fig6", camera=CAMERA)

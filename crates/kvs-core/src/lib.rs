@@ -47,7 +47,7 @@ pub use vsdc::{CameraMount, CameraObservation, Estimate};
 pub mod prelude {
     pub use crate::controller::{
         ActiveLaw, Controller, ControllerConfig, ControllerError, Fault, Input, Law, Mode, Output,
-        Telemetry,
+        Telemetry, Vision,
     };
     pub use crate::kinematics::{forward_kinematics, frame_pose};
     pub use crate::model::{FrameId, Model};

@@ -37,7 +37,7 @@ fn drive(
             q,
             qd: out.qd_d,
             joint_stamp: t,
-            vision,
+            vision: vision.into(),
         };
         corrupt(k, &mut inp);
         ctl.update(&inp, &mut out);
@@ -146,7 +146,7 @@ fn bad_measurements(bad: impl Fn(&mut CameraObservation), why: Rejection) {
         q0,
         |k, inp| {
             if k >= 2000 && (k / 33) % 2 == 0 {
-                if let Some(v) = inp.vision.as_mut() {
+                for v in inp.vision.iter_mut() {
                     bad(v);
                 }
             }
@@ -223,7 +223,7 @@ fn slightly_non_orthonormal_rotations_are_repaired_and_fused() {
         &tgt,
         q0,
         |_, inp| {
-            if let Some(v) = inp.vision.as_mut() {
+            for v in inp.vision.iter_mut() {
                 let mut r = v.rotation.unwrap();
                 r[(0, 0)] += 1e-3;
                 v.rotation = Some(r);
@@ -260,9 +260,10 @@ fn duplicates_and_replays_are_rejected() {
         &tgt,
         q0,
         |k, inp| {
-            if let Some(v) = inp.vision {
+            let first = inp.vision.iter().next().copied();
+            if let Some(v) = first {
                 if k >= 2000 && (k / 33) % 2 == 0 {
-                    inp.vision = last;
+                    inp.vision = last.into();
                 }
                 last = Some(v);
             }
@@ -297,7 +298,7 @@ fn a_high_sequence_number_on_another_source_does_not_blind_the_camera() {
                 let mut v = seen(&model, &inp.q, &tgt, k);
                 v.source = 7;
                 v.seq = u64::MAX - 1;
-                inp.vision = Some(v);
+                inp.vision = v.into();
             }
         },
         |k, out, _| {
@@ -324,7 +325,7 @@ fn a_restarted_camera_is_taken_again() {
         &tgt,
         q0,
         |k, inp| {
-            if let Some(v) = inp.vision.as_mut() {
+            for v in inp.vision.iter_mut() {
                 if k >= 5000 {
                     v.seq = (k - 5000) as u64 / 33 + 1;
                 }
@@ -388,7 +389,7 @@ fn two_cameras(latency: f64) {
             q,
             qd: out.qd_d,
             joint_stamp: t,
-            vision,
+            vision: vision.into(),
         };
         ctl.update(&inp, &mut out);
         let e = out.estimate.unwrap();

@@ -6,7 +6,7 @@
 mod common;
 
 use kvs_core::controller::{
-    ActiveLaw, Controller, ControllerConfig, ControllerError, Input, Law, Mode, Output,
+    ActiveLaw, Controller, ControllerConfig, ControllerError, Input, Law, Mode, Output, Vision,
 };
 use kvs_core::dsc::{Dsc, DscConfig};
 use kvs_core::dynamics::gravity;
@@ -361,7 +361,7 @@ fn run_kinematic(
             q: *q,
             qd: out.qd_d,
             joint_stamp: t,
-            vision: obs,
+            vision: obs.into(),
         };
         ctl.update(&inp, out);
         for i in 0..6 {
@@ -412,7 +412,7 @@ fn modes_idle_approach_track_hold_and_safe_stop() {
         q,
         qd: V6::zeros(),
         joint_stamp: t - 0.010,
-        vision: None,
+        vision: Vision::NONE,
     };
     ctl.update(&stale, &mut out);
     assert_eq!(out.telemetry.mode, Mode::SafeStop);
@@ -433,7 +433,7 @@ fn modes_idle_approach_track_hold_and_safe_stop() {
         q: V6::repeat(f64::NAN),
         qd: V6::zeros(),
         joint_stamp: 3.9,
-        vision: None,
+        vision: Vision::NONE,
     };
     ctl.update(&bad, &mut out);
     assert_eq!(out.telemetry.mode, Mode::SafeStop);
@@ -445,7 +445,7 @@ fn modes_idle_approach_track_hold_and_safe_stop() {
         q,
         qd: V6::zeros(),
         joint_stamp: 3.0,
-        vision: None,
+        vision: Vision::NONE,
     };
     ctl.engage();
     ctl.update(&back, &mut out);
@@ -493,7 +493,7 @@ fn velocity_and_position_limits_shape_the_reference() {
                 q: qq,
                 qd: out.qd_d,
                 joint_stamp: t,
-                vision: obs,
+                vision: obs.into(),
             },
             &mut out,
         );
@@ -626,7 +626,7 @@ fn generic_law_drives_the_planar_two_link_arm_onto_a_point_target() {
                 q,
                 qd: out.qd_d,
                 joint_stamp: t,
-                vision,
+                vision: vision.into(),
             },
             &mut out,
         );

@@ -39,7 +39,7 @@ fn vision_on_a_stale_joint_tick_is_kept_for_the_next_good_tick() {
         q,
         qd: V6::zeros(),
         joint_stamp: t - 0.010,
-        vision: Some(seen(&model, &history[k - 33], &tgt, k)),
+        vision: seen(&model, &history[k - 33], &tgt, k).into(),
     };
     ctl.update(&stale, &mut out);
     assert_eq!(out.telemetry.mode, Mode::SafeStop);
@@ -56,7 +56,7 @@ fn vision_on_a_stale_joint_tick_is_kept_for_the_next_good_tick() {
         q,
         qd: V6::zeros(),
         joint_stamp: t,
-        vision: None,
+        vision: Vision::NONE,
     };
     ctl.update(&good, &mut out);
     let e = out.estimate.unwrap();
@@ -69,8 +69,8 @@ fn vision_on_a_stale_joint_tick_is_kept_for_the_next_good_tick() {
     assert_eq!(out.telemetry.vision_event, Event::Fused);
     assert_eq!(e.counters.rejected.iter().sum::<u64>(), rejected);
 
-    // Two stale ticks with a measurement each: the older is replaced (counted), and on the
-    // next good tick the kept one and that tick's own measurement are both taken.
+    // Two stale ticks with a measurement each: both are kept, and on the next good tick they
+    // and that tick's own measurement are all taken.
     for (k, seq) in [(702usize, 10_001u64), (703, 10_002)] {
         let t = k as f64 * DT;
         history.push(q);
@@ -81,12 +81,12 @@ fn vision_on_a_stale_joint_tick_is_kept_for_the_next_good_tick() {
             q,
             qd: V6::zeros(),
             joint_stamp: t - 0.010,
-            vision: Some(v),
+            vision: v.into(),
         };
         ctl.update(&inp, &mut out);
         assert_eq!(out.telemetry.vision_event, Event::Deferred);
     }
-    assert_eq!(out.telemetry.vision_superseded, 1);
+    assert_eq!(out.telemetry.vision_superseded, 0);
     let k = 704;
     let t = k as f64 * DT;
     history.push(q);
@@ -97,16 +97,80 @@ fn vision_on_a_stale_joint_tick_is_kept_for_the_next_good_tick() {
         q,
         qd: V6::zeros(),
         joint_stamp: t,
-        vision: Some(v),
+        vision: v.into(),
     };
     ctl.update(&inp, &mut out);
     let e = out.estimate.unwrap();
     let processed = e.counters.fused + e.counters.rejected.iter().sum::<u64>();
     assert_eq!(
         processed,
-        fused + 1 + rejected + 2,
-        "both measurements reach the estimator"
+        fused + 1 + rejected + 3,
+        "the kept measurements and the tick's own reach the estimator"
     );
+}
+
+/// Two hardware-synchronised cameras: one tick carries both frames (equal capture times, two
+/// sources), and both are fused every vision period; more than `MAX_VISION` kept over bad
+/// ticks drop the oldest, counted.
+#[test]
+fn one_tick_carries_several_cameras_and_each_frame_is_fused() {
+    let (mut ctl, model, mut q, tgt) = setup();
+    let mut out = Output::default();
+    let mut history = Vec::new();
+    run(
+        &mut ctl,
+        &model,
+        &mut q,
+        &mut history,
+        &tgt,
+        0,
+        700,
+        &mut out,
+    );
+    let fused = out.estimate.unwrap().counters.fused;
+    let mut periods = 0;
+    for k in 700..1700 {
+        let t = k as f64 * DT;
+        history.push(q);
+        let mut vision = Vision::NONE;
+        if k % 33 == 0 {
+            let a = seen(&model, &history[k - 33], &tgt, k);
+            vision.push(a);
+            vision.push(CameraObservation { source: 1, ..a });
+            periods += 1;
+        }
+        let inp = Input {
+            t,
+            q,
+            qd: out.qd_d,
+            joint_stamp: t,
+            vision,
+        };
+        ctl.update(&inp, &mut out);
+        q += out.qd_d * DT;
+    }
+    let c = out.estimate.unwrap().counters;
+    assert_eq!(c.fused, fused + 2 * periods, "{c:?}");
+    assert_eq!(c.rejected[2], 0, "no duplicate: {c:?}");
+
+    // Three stale ticks with two frames each: four are kept, two dropped and counted.
+    for k in 1700..1703usize {
+        let t = k as f64 * DT;
+        history.push(q);
+        let mut vision = Vision::NONE;
+        let a = seen(&model, &history[k - 33], &tgt, k);
+        vision.push(a);
+        vision.push(CameraObservation { source: 1, ..a });
+        let inp = Input {
+            t,
+            q,
+            qd: V6::zeros(),
+            joint_stamp: t - 0.010,
+            vision,
+        };
+        ctl.update(&inp, &mut out);
+    }
+    assert_eq!(out.telemetry.vision_superseded, 2);
 }
 
 /// Regression: a SafeStop tick left `Output` fields from the previous tick, so a fresh buffer
@@ -140,7 +204,7 @@ fn every_output_field_is_written_whatever_the_buffer() {
             q: qk,
             qd: V6::zeros(),
             joint_stamp: stamp,
-            vision: None,
+            vision: Vision::NONE,
         };
         let mut twin = ctl.clone();
         let mut fresh = Output::default();

@@ -210,7 +210,7 @@ impl<const N: usize> ControllerNode<N> {
             q: if bad_n { SVector::repeat(f64::NAN) } else { q },
             qd,
             joint_stamp: js.header.stamp_ns as f64 * 1e-9,
-            vision: vision.as_ref().map(observation),
+            vision: vision.as_ref().map(observation).into(),
         };
         if let Some(p) = &self.planner {
             if let Some(reply) = p.poll() {

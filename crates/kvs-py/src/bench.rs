@@ -49,7 +49,7 @@ fn controller_ticks(calls: usize, batches: usize) -> PyResult<Vec<f64>> {
                 q,
                 qd: SVector::zeros(),
                 joint_stamp: t,
-                vision,
+                vision: vision.into(),
             };
             ctl.update(black_box(&inp), &mut out);
             black_box(&out.tau);

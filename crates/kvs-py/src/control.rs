@@ -1,6 +1,6 @@
 //! `kvs.Controller`, `kvs.Vsdc`, `kvs.Rdc`, `kvs.JacobianKvs`, `kvs.OptimalKvs`.
 
-use kvs_core::controller::{Input, Output, Telemetry};
+use kvs_core::controller::{Input, Output, Telemetry, Vision, MAX_VISION};
 use kvs_core::kvs::LawReport;
 use kvs_core::nalgebra::SVector;
 use kvs_core::optimal::PlanSolver;
@@ -280,6 +280,37 @@ pub struct PyController {
     dof: usize,
 }
 
+/// A tick's measurements from Python: none, one :class:`Observation`, or a sequence of up to
+/// `MAX_VISION` of them (several cameras); anything else is a ``TypeError``, too many a
+/// ``ValueError``.
+fn vision_arg(v: Option<&Bound<'_, PyAny>>) -> PyResult<Vision> {
+    let mut out = Vision::NONE;
+    let Some(v) = v.filter(|v| !v.is_none()) else {
+        return Ok(out);
+    };
+    if let Ok(o) = v.extract::<PyRef<'_, PyObservation>>() {
+        out.push(o.inner);
+        return Ok(out);
+    }
+    let items = v.try_iter().map_err(|_| {
+        pyo3::exceptions::PyTypeError::new_err(
+            "vision: an Observation, a sequence of them, or None",
+        )
+    })?;
+    for item in items {
+        let o = item?.extract::<PyRef<'_, PyObservation>>().map_err(|_| {
+            pyo3::exceptions::PyTypeError::new_err("vision: every item must be an Observation")
+        })?;
+        if out.len() == MAX_VISION {
+            return Err(value_err(format!(
+                "vision: at most {MAX_VISION} measurements per tick"
+            )));
+        }
+        out.push(o.inner);
+    }
+    Ok(out)
+}
+
 impl<const N: usize> ControllerState<N> {
     /// One tick; the output stays in `self.out` (see [`ControllerState::output`]).
     fn step(
@@ -288,7 +319,7 @@ impl<const N: usize> ControllerState<N> {
         t: f64,
         q: &Bound<'_, PyAny>,
         qd: &Bound<'_, PyAny>,
-        vision: Option<&PyObservation>,
+        vision: Vision,
         joint_stamp: Option<f64>,
     ) -> PyResult<()> {
         // Shapes and dtypes are the caller's contract (ValueError); non-finite joint values are
@@ -300,7 +331,7 @@ impl<const N: usize> ControllerState<N> {
             q,
             qd,
             joint_stamp: joint_stamp.unwrap_or(t),
-            vision: vision.map(|v| v.inner),
+            vision,
         };
         self.ctl.update(&inp, &mut self.out);
         if let Some(req) = self.ctl.take_plan_request() {
@@ -399,10 +430,10 @@ impl PyController {
         t: f64,
         q: &Bound<'py, PyAny>,
         qd: &Bound<'py, PyAny>,
-        vision: Option<PyRef<'py, PyObservation>>,
+        vision: Option<&Bound<'py, PyAny>>,
         joint_stamp: Option<f64>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let v = vision.as_deref();
+        let v = vision_arg(vision)?;
         with_state!(AnyController, &mut self.inner, c => {
             c.step(py, t, q, qd, v, joint_stamp)?;
             c.output(py)
@@ -418,10 +449,10 @@ impl PyController {
         t: f64,
         q: &Bound<'py, PyAny>,
         qd: &Bound<'py, PyAny>,
-        vision: Option<PyRef<'py, PyObservation>>,
+        vision: Option<&Bound<'py, PyAny>>,
         joint_stamp: Option<f64>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        let v = vision.as_deref();
+        let v = vision_arg(vision)?;
         with_state!(AnyController, &mut self.inner, c => {
             c.step(py, t, q, qd, v, joint_stamp)?;
             Ok(numpy::PyArray1::from_slice(py, c.out.tau.as_slice()).to_dyn().clone())

@@ -392,7 +392,7 @@ impl<const N: usize> Controller<N> for KvsController<N> {
             q: input.joints.q,
             qd: input.joints.qd,
             joint_stamp: input.t,
-            vision: input.vision.map(VisionMeasurement::to_observation),
+            vision: input.vision.map(VisionMeasurement::to_observation).into(),
         };
         self.inner.update(&inp, &mut self.out);
         self.telemetry.push(self.out.telemetry);

@@ -118,7 +118,7 @@ fn planar_plan_request_reaches_the_target_point() {
             q,
             qd: SVector::zeros(),
             joint_stamp: t,
-            vision,
+            vision: vision.into(),
         };
         ctl.update(&inp, &mut out);
         if let Some(req) = ctl.take_plan_request() {

@@ -20,8 +20,78 @@ pub struct Input<const N: usize> {
     pub qd: V<N>,
     /// Time the joint sample was taken (s, same clock); `t` for a driver-clocked loop.
     pub joint_stamp: f64,
-    /// A vision measurement that arrived since the last tick.
-    pub vision: Option<CameraObservation>,
+    /// The vision measurements that arrived since the last tick (several cameras, or a burst
+    /// after a late delivery), fused in the order given.
+    pub vision: Vision,
+}
+
+/// Most vision measurements one tick carries ([`Vision`]).
+pub const MAX_VISION: usize = 4;
+
+/// The vision measurements of one tick: a fixed-capacity list (no allocation), empty by
+/// default. `Vision::from(Some(obs))` or `Vision::from(obs)` for one camera.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Vision {
+    items: [Option<CameraObservation>; MAX_VISION],
+    len: usize,
+}
+
+impl Vision {
+    /// No measurement.
+    pub const NONE: Self = Self {
+        items: [None; MAX_VISION],
+        len: 0,
+    };
+
+    /// Adds a measurement; when [`MAX_VISION`] are held already, the oldest is dropped and
+    /// returned.
+    pub fn push(&mut self, obs: CameraObservation) -> Option<CameraObservation> {
+        let mut dropped = None;
+        if self.len == MAX_VISION {
+            dropped = self.items[0];
+            self.items.copy_within(1.., 0);
+            self.len -= 1;
+        }
+        self.items[self.len] = Some(obs);
+        self.len += 1;
+        dropped
+    }
+
+    /// The measurements, in the order given.
+    pub fn iter(&self) -> impl Iterator<Item = &CameraObservation> {
+        self.items[..self.len].iter().flatten()
+    }
+
+    /// The measurements, to change in place.
+    pub fn iter_mut(&mut self) -> impl Iterator<Item = &mut CameraObservation> {
+        self.items[..self.len].iter_mut().flatten()
+    }
+
+    /// How many.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// None at all.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+}
+
+impl From<Option<CameraObservation>> for Vision {
+    fn from(o: Option<CameraObservation>) -> Self {
+        let mut v = Self::NONE;
+        if let Some(o) = o {
+            v.push(o);
+        }
+        v
+    }
+}
+
+impl From<CameraObservation> for Vision {
+    fn from(o: CameraObservation) -> Self {
+        Some(o).into()
+    }
 }
 
 /// Why the controller safe-stopped this tick.
@@ -112,9 +182,9 @@ pub struct Telemetry<const N: usize> {
     pub faults: FaultCounts,
     /// Ticks since construction.
     pub ticks: u64,
-    /// Vision measurements that arrived on ticks with bad joint data and were replaced, while
-    /// waiting for good joint data, by a newer one (since construction). A measurement on such
-    /// a tick is kept for the next good tick ([`Event::Deferred`]); only one is kept.
+    /// Vision measurements that arrived on ticks with bad joint data and were dropped, while
+    /// waiting for good joint data, for newer ones (since construction). The measurements of
+    /// such a tick are kept for the next good tick ([`Event::Deferred`]), up to [`MAX_VISION`].
     pub vision_superseded: u64,
     /// The optimal law's plan this tick.
     #[cfg(feature = "qp")]

@@ -52,7 +52,7 @@ pub use config::{
     EYE_IN_HAND_ROT_STD,
 };
 pub use handover::Handover;
-pub use io::{Fault, FaultCounts, Input, Output, Telemetry};
+pub use io::{Fault, FaultCounts, Input, Output, Telemetry, Vision, MAX_VISION};
 pub use modes::{ActiveLaw, Mode};
 
 use nalgebra::{SVector, Vector3};
@@ -67,7 +67,7 @@ use crate::kinematics::{forward_kinematics, frame_pose};
 use crate::kvs::{KvsGains, LawReport, TargetMotion};
 use crate::model::{FrameId, Model};
 use crate::rdc::{clip_torque, Clipping, Rdc};
-use crate::vsdc::{CameraMount, CameraObservation, Estimate, Event, Vsdc};
+use crate::vsdc::{CameraMount, Estimate, Event, Vsdc};
 
 type V<const N: usize> = SVector<f64, N>;
 
@@ -97,7 +97,7 @@ pub struct Controller<const N: usize> {
     /// The ramp of the current engagement (s): the engagement's or the re-acquisition's.
     ramp: f64,
     /// A measurement that arrived on a tick with bad joint data, for the next good tick.
-    pending_vision: Option<CameraObservation>,
+    pending_vision: Vision,
     vision_superseded: u64,
     faults: FaultCounts,
     /// The controller time of the last good tick (s), and its output (what a stale tick ridden
@@ -162,7 +162,7 @@ impl<const N: usize> Controller<N> {
             ticks: 0,
             engaged_at: f64::NEG_INFINITY,
             ramp: cfg.modes.engage_ramp,
-            pending_vision: None,
+            pending_vision: Vision::NONE,
             vision_superseded: 0,
             faults: FaultCounts::default(),
             last_good_t: f64::NEG_INFINITY,
@@ -230,7 +230,7 @@ impl<const N: usize> Controller<N> {
         self.started = false;
         self.last_t = f64::NEG_INFINITY;
         self.last_stamp = f64::NEG_INFINITY;
-        self.pending_vision = None;
+        self.pending_vision = Vision::NONE;
         self.last_good_t = f64::NEG_INFINITY;
         self.follower.clear();
         #[cfg(feature = "qp")]
@@ -458,10 +458,8 @@ impl<const N: usize> Controller<N> {
     fn ride_through(&mut self, inp: &Input<N>, joints: &JointCheck, out: &mut Output<N>) {
         self.faults.stale_ridden += 1;
         let mut event = Event::None;
-        if let Some(v) = inp.vision {
-            if self.pending_vision.replace(v).is_some() {
-                self.vision_superseded += 1;
-            }
+        if !inp.vision.is_empty() {
+            self.defer(&inp.vision);
             event = Event::Deferred;
         }
         *out = self.last_out;
@@ -486,10 +484,8 @@ impl<const N: usize> Controller<N> {
             self.enter_hold(Mode::SafeStop);
         }
         let mut event = Event::None;
-        if let Some(v) = inp.vision {
-            if self.pending_vision.replace(v).is_some() {
-                self.vision_superseded += 1;
-            }
+        if !inp.vision.is_empty() {
+            self.defer(&inp.vision);
             event = Event::Deferred;
         }
         let est = self.vsdc.predict(inp.t);
@@ -511,19 +507,29 @@ impl<const N: usize> Controller<N> {
         }
     }
 
-    /// VSDC: this tick's joint sample and measurements (one kept from a bad tick first).
-    fn estimate(&mut self, inp: &Input<N>) -> Estimate {
-        let (first, second) = match (self.pending_vision.take(), inp.vision) {
-            (Some(p), v) => (Some(p), v),
-            (None, v) => (v, None),
-        };
-        let est = self
-            .vsdc
-            .step(&self.model, &mut self.data, inp.t, &inp.q, first.as_ref());
-        match second {
-            Some(v) => self.vsdc.observe(&self.model, &mut self.data, &v),
-            None => est,
+    /// Keeps a bad tick's measurements for the next good one (the oldest dropped beyond
+    /// [`MAX_VISION`], counted in `vision_superseded`).
+    fn defer(&mut self, vision: &Vision) {
+        for v in vision.iter() {
+            if self.pending_vision.push(*v).is_some() {
+                self.vision_superseded += 1;
+            }
         }
+    }
+
+    /// VSDC: this tick's joint sample and measurements (those kept from bad ticks first). The
+    /// estimate's event is the last measurement's.
+    fn estimate(&mut self, inp: &Input<N>) -> Estimate {
+        let pending = core::mem::take(&mut self.pending_vision);
+        let mut all = pending.iter().chain(inp.vision.iter());
+        let first = all.next();
+        let mut est = self
+            .vsdc
+            .step(&self.model, &mut self.data, inp.t, &inp.q, first);
+        for v in all {
+            est = self.vsdc.observe(&self.model, &mut self.data, v);
+        }
+        est
     }
 
     /// The mode machine on this tick's estimate validity and tool-to-target distance (m).

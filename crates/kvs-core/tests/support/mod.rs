@@ -85,7 +85,7 @@ pub fn run(
             q: *q,
             qd: out.qd_d,
             joint_stamp: t,
-            vision,
+            vision: vision.into(),
         };
         ctl.update(&inp, out);
         *q += out.qd_d * DT;

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from typing import Any, Dict, Optional, Tuple, Union
+from typing import Any, Dict, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -66,11 +66,13 @@ class Controller:
         t: float,
         q: ArrayLike,
         qd: ArrayLike,
-        vision: Optional[Observation] = None,
+        vision: Union[None, Observation, Sequence[Observation]] = None,
         joint_stamp: Optional[float] = None,
     ) -> Dict[str, Any]:
         """One tick at time ``t`` (s, monotonic) with measured ``q`` (rad), ``qd`` (rad/s), each
-        shape (N,). ``joint_stamp``: when the joint sample was taken (default ``t``).
+        shape (N,). ``vision``: the measurement that arrived since the last tick, or a sequence
+        of up to four (several cameras; synchronised ones may share a capture time).
+        ``joint_stamp``: when the joint sample was taken (default ``t``).
 
         Returns a dict: ``tau`` (N·m, link side, within the limits), ``q_d``, ``qd_d``,
         ``qdd_d`` (the references), ``estimate`` (the VSDC estimate, or ``None``) and
@@ -83,7 +85,7 @@ class Controller:
         t: float,
         q: ArrayLike,
         qd: ArrayLike,
-        vision: Optional[Observation] = None,
+        vision: Union[None, Observation, Sequence[Observation]] = None,
         joint_stamp: Optional[float] = None,
     ) -> np.ndarray:
         """One tick like :meth:`update`, returning only the torque (N·m, shape (N,)): the call for
