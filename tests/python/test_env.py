@@ -247,3 +247,20 @@ def test_argument_errors_name_the_argument():
         kvs.sweep(seeds=["a"], progress=False)
     with pytest.raises(ValueError, match="settings"):
         kvs.sweep(seeds=[1], settings={"rdc.law.kp": float("nan")}, progress=False)
+
+
+def test_unseeded_resets_draw_fresh_seeds_and_seeded_ones_reproduce():
+    env = kvs.sim.Env(duration=0.05)
+    seeds = set()
+    for _ in range(4):
+        env.reset()
+        seeds.add(env.seed)
+    assert len(seeds) == 4 and all(s is not None and s >= 0 for s in seeds)
+    # Gymnasium's convention: the draws continue the generator a seeded reset started.
+    env.reset(seed=7)
+    assert env.seed == 7
+    env.reset()
+    after = env.seed
+    env.reset(seed=7)
+    env.reset()
+    assert env.seed == after

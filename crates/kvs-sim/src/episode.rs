@@ -231,6 +231,7 @@ impl<const N: usize> Episode<N> {
             records: self.records.clone(),
             camera: *self.camera.stats(),
             outcome: self.outcome,
+            target_event: self.target.event_time(),
         }
     }
 
@@ -246,6 +247,7 @@ impl<const N: usize> Episode<N> {
             records: self.records,
             camera: *self.camera.stats(),
             outcome: self.outcome,
+            target_event: self.target.event_time(),
         }
     }
 }

@@ -101,6 +101,8 @@ pub struct RunLog<const N: usize> {
     pub camera: CameraStats,
     /// How the run ended.
     pub outcome: RunOutcome,
+    /// When the target's motion changed during the run ([`crate::target::Target::event_time`]).
+    pub target_event: Option<f64>,
 }
 
 /// A complete simulation setup.

@@ -205,6 +205,12 @@ impl Pendulum {
         (self.theta, self.theta_dot)
     }
 
+    /// When its motion changed (the stop of [`PendulumConfig::stop_after`]), if it has by the
+    /// last queried time.
+    pub fn event_time(&self) -> Option<f64> {
+        self.stop_time.is_finite().then_some(self.stop_time)
+    }
+
     /// Ground truth at time `t` (s). Queries are cheapest when time increases.
     pub fn state(&mut self, t: f64) -> TargetState {
         self.advance_to(t);
@@ -460,6 +466,15 @@ pub enum Target {
 }
 
 impl Target {
+    /// When the target's motion changed (a pendulum stopped), if it has by the last queried
+    /// time: what a judge measures recovery from.
+    pub fn event_time(&self) -> Option<f64> {
+        match self {
+            Target::Pendulum(p) => p.event_time(),
+            _ => None,
+        }
+    }
+
     /// The paper's swinging workpiece with [`PendulumConfig::default`].
     pub fn swinging() -> Self {
         match Pendulum::new(PendulumConfig::default()) {

@@ -1,8 +1,12 @@
-//! The robustness suite's CI subset: every run must pass the suite's criteria. The full grid
-//! (15 cases × 2 laws × 12 seeds) is `kvs-sim sweep --cases all --laws tailored,optimal
-//! --seeds 1..12`; its table is in the README.
+//! The robustness suite's CI subset: every run must be judged and pass the suite's criteria, on
+//! seeds outside the range used while tuning (1–12). The full grid (15 cases × 2 laws × 48 seeds)
+//! is `kvs-sim sweep --cases all --laws tailored,optimal --seeds 1001..1048`; its table is in
+//! `docs/suite.md`.
 
 use kvs_sim::suite::{grid, markdown_table, summarize, sweep, Case, Law};
+
+/// Outside the tuning seeds (1–12), so CI checks what a user's run would see.
+const CI_SEEDS: [u64; 3] = [1001, 1002, 1003];
 
 fn check(cases: &[Case], laws: &[Law], seeds: &[u64]) {
     let jobs = grid(cases, laws, seeds);
@@ -14,7 +18,7 @@ fn check(cases: &[Case], laws: &[Law], seeds: &[u64]) {
     println!("{}", markdown_table(&summarize(&records)));
     let failed: Vec<_> = records
         .iter()
-        .filter(|r| !r.ok)
+        .filter(|r| !r.ok || !r.judged)
         .map(|r| {
             format!(
                 "{} {} seed {}: {:?}",
@@ -41,7 +45,7 @@ fn both_laws_pass_the_ci_cases() {
             Case::OrientationNoise0p6deg,
         ],
         &[Law::Tailored, Law::Optimal],
-        &[1, 2, 3],
+        &CI_SEEDS,
     );
 }
 
@@ -50,7 +54,7 @@ fn tailored_law_recovers_from_disturbances_and_an_unknown_payload() {
     check(
         &[Case::Payload3kg, Case::Blackout1s, Case::TargetStops],
         &[Law::Tailored],
-        &[1, 2, 3],
+        &CI_SEEDS,
     );
 }
 

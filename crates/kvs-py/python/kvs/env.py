@@ -144,16 +144,27 @@ class Env(gym.Env):
         """Joints of the robot."""
         return self._ep.dof
 
+    @property
+    def seed(self) -> Optional[int]:
+        """The seed of the current episode (drawn by :meth:`reset` when none was given; None
+        before the first reset)."""
+        return self._seed
+
     def reset(self, *, seed: Optional[int] = None, options: Optional[Dict[str, Any]] = None):
         """Starts a new episode; ``seed`` seeds the camera and plant noise (the suite's
-        seeding: the same seed gives the same episode)."""
-        super().reset(seed=seed)
+        seeding: the same seed gives the same episode). Without a seed the episode's seed is
+        drawn from the environment's generator (Gymnasium's convention: seeded from OS entropy
+        on first use, or from the last ``reset(seed=...)``), so unseeded episodes differ;
+        :attr:`seed` tells which one ran."""
         if options:
             raise ValueError("reset: options are given to Env(...), not to reset()")
         if seed is not None:
             seed = int(seed)
             if seed < 0:
                 raise ValueError(f"seed: must be >= 0, got {seed}")
+        super().reset(seed=seed)
+        if seed is None:
+            seed = int(self.np_random.integers(0, 2**63 - 1))
         self._seed = seed
         self._written = False
         self._ep = self._episode(seed)

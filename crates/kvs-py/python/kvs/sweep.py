@@ -253,8 +253,9 @@ def _ray(jobs: List[Dict[str, Any]], address: Optional[str], bar) -> List[Dict[s
 
 
 def sweep_summary(df):
-    """Per case and law (and settings): seeds passed, median and worst time to 5 mm and steady
-    RMS, and the failed criteria — the table of ``kvs-sim sweep --md``."""
+    """Per case and law (and settings): seeds passed out of those judged (a run too short for
+    its steady window is not judged), median and worst time to 5 mm and steady RMS, and the
+    failed criteria — the table of ``kvs-sim sweep --md``."""
     import pandas as pd
 
     keys = ["settings", "case", "law"] if df["settings"].nunique() > 1 else ["case", "law"]
@@ -262,9 +263,11 @@ def sweep_summary(df):
     for k, g in df.groupby(keys, sort=False):
         k = k if isinstance(k, tuple) else (k,)
         t = g["time_to_5mm_s"].astype(float)
+        judged = g["judged"].astype(bool)
         row = dict(zip(keys, k))
         row.update(
-            ok=f"{int(g['ok'].sum())}/{len(g)}",
+            ok=f"{int(g['ok'].sum())}/{int(judged.sum())}",
+            not_judged=int((~judged).sum()),
             t5_median=t.median(),
             t5_worst=t.max() if t.notna().all() else float("nan"),
             rms_mm_median=g["steady_rms_mm"].astype(float).median(),

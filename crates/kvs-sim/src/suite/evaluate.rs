@@ -16,6 +16,8 @@ pub struct Criteria {
     pub settle: f64,
     /// Time after a disturbance's end to be back under the threshold (s).
     pub recovery: f64,
+    /// How long the error must then stay under the threshold to count as back (s).
+    pub hold: f64,
     /// Largest fraction of ticks with the requested torque over a limit.
     pub max_over_limit: f64,
     /// Largest 1 ms change of the commanded torque from engagement on (the approach included),
@@ -24,13 +26,16 @@ pub struct Criteria {
 }
 
 impl Default for Criteria {
-    /// 5 mm; steady state from 3 s after engagement; recovery within 1.5 s; over the limit on
-    /// ≤ 1 % of the ticks; no torque step over 0.5× the limit from engagement on.
+    /// 5 mm; steady state from 3 s after engagement; recovery within 1.5 s, back meaning under
+    /// 5 mm for the next 1 s (half the nominal 0.5 Hz swing's period: an excursion at the next
+    /// extreme of the swing is seen); over the limit on ≤ 1 % of the ticks; no torque step over
+    /// 0.5× the limit from engagement on.
     fn default() -> Self {
         Self {
             threshold: 5e-3,
             settle: 3.0,
             recovery: 1.5,
+            hold: 1.0,
             max_over_limit: 0.01,
             max_step: 0.5,
         }
@@ -46,11 +51,17 @@ pub struct RunRecord {
     pub law: String,
     /// The seed.
     pub seed: u64,
-    /// Every criterion held.
+    /// Every criterion held (and the run was judged).
     pub ok: bool,
+    /// The run was long enough to be judged: its steady window (and the hold after a
+    /// disturbance's recovery) fits in it. A run that is not is neither a pass nor a failure.
+    pub judged: bool,
     /// The criteria that failed: `diverged`, `no_engage`, `converge`, `steady_position`,
     /// `steady_orientation`, `view_lost`, `recovery`, `torque_over_limit`, `torque_step`.
     pub failed: Vec<&'static str>,
+    /// Time from the disturbance's actual end (the target's own event time where it has one) to
+    /// the error's being back under 5 mm for [`Criteria::hold`] (s; NaN if never or none).
+    pub recovery_s: f64,
     /// Engagement time (s; NaN if never).
     pub engaged_at: f64,
     /// Time from engagement to the first `|e_p| <` 5 mm (s; NaN if never).
@@ -133,9 +144,15 @@ pub fn evaluate(
     if time_to_5mm.is_nan() || time_to_5mm > case.converge_deadline() {
         failed.push("converge");
     }
+    // The disturbance window: the case's, ended by the target's own event when it has one (a
+    // stop happens at the first turning point after the case's time, within half a swing).
+    let dist = case.disturbance().map(|(a, b)| match log.target_event {
+        Some(e) if e >= a => (a, e.max(b)),
+        _ => (a, b),
+    });
+    let end = r.last().map_or(f64::NEG_INFINITY, |x| x.t);
     // The steady-state window: from `settle` after engagement, without the disturbance and
     // its recovery time.
-    let dist = case.disturbance();
     let excluded = |t: f64| dist.is_some_and(|(a, b)| t >= a && t < b + c.recovery);
     let (mut n, mut sp, mut so, mut mx) = (0usize, 0.0, 0.0, 0.0f64);
     for x in r
@@ -148,13 +165,24 @@ pub fn evaluate(
         so += x.rot_error * x.rot_error;
         mx = mx.max(e);
     }
+    // Too short to judge by design: shorter than a steady window of `hold` from the first
+    // tick, or than a disturbance's recovery and hold. (A run that engages too late for its
+    // steady window is judged: it fails it.) A run that diverged is judged: it failed.
+    let start = r.first().map_or(0.0, |x| x.t);
+    let judged = !matches!(log.outcome, RunOutcome::Completed)
+        || (end - start >= c.settle + c.hold
+            && dist.is_none_or(|(_, b)| end >= b + c.recovery + c.hold));
     let nf = n.max(1) as f64;
-    let (rms_p, rms_r) = ((sp / nf).sqrt(), (so / nf).sqrt());
+    let (rms_p, rms_r) = if n > 0 {
+        ((sp / nf).sqrt(), (so / nf).sqrt())
+    } else {
+        (f64::NAN, f64::NAN)
+    };
     let (bound_p, bound_r) = case.steady_bounds();
-    if n == 0 || rms_p.is_nan() || rms_p > bound_p {
+    if judged && (rms_p.is_nan() || rms_p > bound_p) {
         failed.push("steady_position");
     }
-    if n == 0 || rms_r.is_nan() || rms_r > bound_r {
+    if judged && (rms_r.is_nan() || rms_r > bound_r) {
         failed.push("steady_orientation");
     }
     // In view from convergence on (the disturbance window excepted).
@@ -163,13 +191,18 @@ pub fn evaluate(
             failed.push("view_lost");
         }
     }
-    if let Some((_, b)) = dist {
-        let back = r
-            .iter()
-            .any(|x| x.t >= b && x.t <= b + c.recovery && x.pos_error.norm() < c.threshold);
-        if !back {
-            failed.push("recovery");
-        }
+    // Recovery: from the disturbance's end, the first tick from which the error stays under
+    // the threshold for `hold` — not a tick before the event, nor a dip on the way through.
+    let recovery_s = dist.map_or(f64::NAN, |(_, b)| {
+        recovered_after(
+            r.iter().map(|x| (x.t, x.pos_error.norm())),
+            b,
+            c.threshold,
+            c.hold,
+        ) - b
+    });
+    if judged && dist.is_some() && !(recovery_s <= c.recovery) {
+        failed.push("recovery");
     }
     // Torque: requested against the limits, applied, throttled feedback, 1 ms steps.
     let ts = crate::paper::torque_stats(log, telemetry, 0.0);
@@ -208,8 +241,10 @@ pub fn evaluate(
         case,
         law: law.to_string(),
         seed,
-        ok: failed.is_empty(),
+        ok: judged && failed.is_empty(),
+        judged,
         failed,
+        recovery_s,
         engaged_at,
         time_to_5mm,
         rms_mm: rms_p * 1e3,
@@ -231,6 +266,53 @@ pub fn evaluate(
     }
 }
 
+/// The first time `t ≥ from` from which the error stays under `threshold` on every sample of
+/// `[t, t + hold]` (NaN if none: never back, or the run ends first). `samples`: (time, |e_p|).
+fn recovered_after(
+    samples: impl Iterator<Item = (f64, f64)>,
+    from: f64,
+    threshold: f64,
+    hold: f64,
+) -> f64 {
+    let mut since: Option<f64> = None;
+    for (t, e) in samples.filter(|&(t, _)| t >= from) {
+        if e < threshold {
+            let t0 = *since.get_or_insert(t);
+            if t - t0 >= hold {
+                return t0;
+            }
+        } else {
+            since = None;
+        }
+    }
+    f64::NAN
+}
+
+#[cfg(test)]
+mod tests {
+    use super::recovered_after;
+
+    /// The loophole this closes: a tick under the threshold before the event or on the way
+    /// through an excursion does not count as back.
+    #[test]
+    fn recovery_needs_the_error_to_stay_under_the_threshold() {
+        // 1 ms ticks over 4 s: under 5 mm until 1.0 s, a 0.3 m excursion from 1.0 to 2.0 s with
+        // one dip under at 1.5 s, back under from 2.0 s on.
+        let e = |t: f64| match t {
+            t if t < 1.0 => 1e-3,
+            t if (t - 1.5).abs() < 5e-4 => 4e-3,
+            t if t < 2.0 => 0.3,
+            _ => 2e-3,
+        };
+        let samples = || (0..4000).map(|k| k as f64 * 1e-3).map(|t| (t, e(t)));
+        assert!((recovered_after(samples(), 0.9, 5e-3, 1.0) - 2.0).abs() < 1e-9);
+        assert!((recovered_after(samples(), 0.0, 5e-3, 0.5) - 0.0).abs() < 1e-9);
+        // Not back for a whole second before the run ends: never.
+        assert!(recovered_after(samples(), 0.9, 5e-3, 2.5).is_nan());
+        assert!(recovered_after(samples(), 0.9, 1e-3, 0.1).is_nan());
+    }
+}
+
 #[cfg(feature = "mcap")]
 impl RunRecord {
     /// The record as JSON (`kvs-sim sweep --json`, Python's `kvs.sweep`): names with units;
@@ -243,7 +325,9 @@ impl RunRecord {
             "law": r.law,
             "seed": r.seed,
             "ok": r.ok,
+            "judged": r.judged,
             "failed": r.failed,
+            "recovery_s": f(r.recovery_s),
             "engaged_at_s": f(r.engaged_at),
             "time_to_5mm_s": f(r.time_to_5mm),
             "steady_rms_mm": f(r.rms_mm),

@@ -16,7 +16,7 @@ mod report;
 pub use evaluate::{evaluate, Criteria, RunRecord};
 #[cfg(feature = "plot")]
 pub use plot::plot_grid;
-pub use report::{markdown_table, summarize, Summary};
+pub use report::{markdown_table, summarize, wilson_interval, Summary};
 
 use kvs_core::controller::{ControllerConfig, Law as CoreLaw, Telemetry};
 use kvs_core::kvs::{FeatureSet, JacobianConfig};

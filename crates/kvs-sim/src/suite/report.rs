@@ -14,8 +14,12 @@ pub struct Summary {
     pub law: String,
     /// Runs that passed.
     pub ok: usize,
+    /// Runs judged (long enough for the criteria: [`RunRecord::judged`]).
+    pub judged: usize,
     /// Runs.
     pub runs: usize,
+    /// Wilson score 95 % interval of the pass rate over the judged runs.
+    pub pass_interval: [f64; 2],
     /// Time to 5 mm after engagement (s): median, worst (NaN counts as worst).
     pub time_to_5mm: [f64; 2],
     /// Steady RMS position error (mm): median, worst.
@@ -34,6 +38,20 @@ pub struct Summary {
     pub failed: BTreeMap<&'static str, usize>,
     /// The seeds that failed.
     pub failed_seeds: Vec<u64>,
+}
+
+/// The Wilson score interval of a proportion `k / n` at 95 % (z = 1.96): unlike the normal
+/// approximation it stays in [0, 1] and is honest at 0/n and n/n (48/48 gives [0.926, 1]).
+pub fn wilson_interval(k: usize, n: usize) -> [f64; 2] {
+    if n == 0 {
+        return [0.0, 1.0];
+    }
+    let (k, n, z) = (k as f64, n as f64, 1.959_963_984_540_054);
+    let p = k / n;
+    let z2 = z * z;
+    let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
+    let half = z / (1.0 + z2 / n) * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt();
+    [(centre - half).max(0.0), (centre + half).min(1.0)]
 }
 
 /// Median and worst (largest; NaN is the worst) of `xs`.
@@ -83,11 +101,15 @@ pub fn summarize(records: &[RunRecord]) -> Vec<Summary> {
                     *failed.entry(*f).or_insert(0) += 1;
                 }
             }
+            let ok = rs.iter().filter(|r| r.ok).count();
+            let judged = rs.iter().filter(|r| r.judged).count();
             Summary {
                 case,
                 law,
-                ok: rs.iter().filter(|r| r.ok).count(),
+                ok,
+                judged,
                 runs: rs.len(),
+                pass_interval: wilson_interval(ok, judged),
                 time_to_5mm: col(|r| r.time_to_5mm),
                 rms_mm: col(|r| r.rms_mm),
                 rms_deg: col(|r| r.rms_deg),
@@ -127,12 +149,19 @@ pub fn markdown_table(summaries: &[Summary]) -> String {
             let seeds: Vec<String> = m.failed_seeds.iter().map(u64::to_string).collect();
             format!("{} (seeds {})", crit.join(", "), seeds.join(" "))
         };
+        let not_judged = match m.runs - m.judged {
+            0 => String::new(),
+            k => format!(", {k} not judged"),
+        };
         s.push_str(&format!(
-            "| {} | {} | {}/{} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {}/{} [{:.2}, {:.2}]{} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             m.case.name(),
             m.law,
             m.ok,
-            m.runs,
+            m.judged,
+            m.pass_interval[0],
+            m.pass_interval[1],
+            not_judged,
             pair(m.time_to_5mm, 2),
             pair(m.rms_mm, 2),
             pair(m.rms_deg, 2),
@@ -143,13 +172,36 @@ pub fn markdown_table(summaries: &[Summary]) -> String {
             failed
         ));
     }
-    s.push_str("\nEach cell: median / worst over the seeds.\n");
+    s.push_str(
+        "\nEach cell: median / worst over the seeds; ok: passed / judged runs [Wilson 95 % \
+         interval of the pass rate].\n",
+    );
     s
 }
 
 #[cfg(test)]
 mod tests {
-    use super::median_worst;
+    use super::{median_worst, wilson_interval};
+
+    /// Against the closed form's textbook values (Wilson 1927; Newcombe 1998, table I).
+    #[test]
+    fn wilson_interval_matches_the_tables() {
+        let close =
+            |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).abs() < 5e-4 && (a[1] - b[1]).abs() < 5e-4;
+        // Newcombe's examples: 81/263 → [0.2553, 0.3662], 15/148 → [0.0624, 0.1605],
+        // 0/20 → [0, 0.1611], 1/29 → [0.0061, 0.1718].
+        assert!(
+            close(wilson_interval(81, 263), [0.2553, 0.3662]),
+            "{:?}",
+            wilson_interval(81, 263)
+        );
+        assert!(close(wilson_interval(15, 148), [0.0624, 0.1605]));
+        assert!(close(wilson_interval(0, 20), [0.0, 0.1611]));
+        assert!(close(wilson_interval(1, 29), [0.0061, 0.1718]));
+        assert_eq!(wilson_interval(3, 0), [0.0, 1.0]);
+        let all = wilson_interval(48, 48);
+        assert!(close(all, [0.9259, 1.0]), "{all:?}");
+    }
 
     #[test]
     fn median_and_worst() {
