@@ -188,6 +188,23 @@ impl PendDyn {
         h
     }
 
+    /// Velocity Jacobian `∂v/∂x` (3×10) of `v = ℓ (∂x θ̇x + ∂y θ̇y)`: the angles count as much
+    /// as the rates (at the bottom of a swing the vertical velocity's first-order term is the
+    /// angle's, `ℓ θ̇ δθ`, while its rate term vanishes), and so does the length.
+    pub(super) fn h_velocity(x: &Vp) -> SMatrix<f64, 3, PD> {
+        let [_, dx, dy, dxx, dxy, dyy] = rope(x[0], x[2]);
+        let (l, wx, wy) = (x[7], x[1], x[3]);
+        let mut j = SMatrix::<f64, 3, PD>::zeros();
+        for r in 0..3 {
+            j[(r, 0)] = (dxx[r] * wx + dxy[r] * wy) * l;
+            j[(r, 1)] = dx[r] * l;
+            j[(r, 2)] = (dxy[r] * wx + dyy[r] * wy) * l;
+            j[(r, 3)] = dy[r] * l;
+            j[(r, 7)] = dx[r] * wx + dy[r] * wy;
+        }
+        j
+    }
+
     /// Fuses a position measurement `z` (noise covariance `r`) into `s` by an iterated EKF
     /// update: Gauss–Newton on the prior and the measurement, the measurement relinearised at
     /// each iterate (`iterations` ≥ 1; 1 is the plain EKF). The rope direction is strongly

@@ -36,6 +36,16 @@ impl Rng {
             }
         }
     }
+    /// Standard normal (Box–Muller).
+    pub fn normal(&mut self) -> f64 {
+        let u = self.uniform(f64::MIN_POSITIVE, 1.0);
+        let v = self.uniform(0.0, 1.0);
+        (-2.0 * u.ln()).sqrt() * (2.0 * core::f64::consts::PI * v).cos()
+    }
+    /// Independent normals of standard deviation `s`.
+    pub fn normal3(&mut self, s: f64) -> Vector3<f64> {
+        Vector3::new(self.normal(), self.normal(), self.normal()) * s
+    }
     pub fn svec<const N: usize>(&mut self, s: f64) -> SVector<f64, N> {
         SVector::from_fn(|_, _| self.uniform(-s, s))
     }

@@ -13,7 +13,7 @@ use super::estimate::{
     BaseObservation, Counters, Estimate, Event, Innovation, Rejection, Status, TargetSample,
 };
 use super::orientation::Orient;
-use super::pendulum::{rope, rope_frame, Mp, Pend, PendDyn, Seen, Vp};
+use super::pendulum::{rope_frame, Mp, Pend, PendDyn, Seen, Vp};
 use crate::math::sqrt;
 use crate::so3::{rotation_exp, rotation_log};
 use history::History;
@@ -707,8 +707,9 @@ impl TargetEstimator {
             let (rr, wr) = rope_frame(&s.pend.x);
             e.rotation = rr * s.orient.r;
             e.angular_velocity = wr + rr * s.orient.w;
-            let rope_var = s.pend.p[(0, 0)].max(s.pend.p[(2, 2)]);
-            e.orientation_var += Vector3::repeat(rope_var);
+            let (ov, wv) = rope_orientation_var(&s.pend, &s.orient.p, &rr);
+            e.orientation_var = ov;
+            e.angular_velocity_var = wv;
         }
         if self.pdyn.is_some() {
             let x = &s.pend.x;
@@ -718,14 +719,12 @@ impl TargetEstimator {
             e.acceleration = a;
             let hx = PendDyn::h(x);
             let pp = hx * s.pend.p * hx.transpose();
-            // Velocity variance from the angular rates' (first order).
-            let [_, dx, dy, ..] = rope(x[0], x[2]);
-            let l2 = x[7] * x[7];
+            let hv = PendDyn::h_velocity(x);
+            let pv = hv * s.pend.p * hv.transpose();
             let w = sqrt(x[8].max(0.0));
             for k in 0..3 {
                 e.position_var[k] = pp[(k, k)];
-                e.velocity_var[k] =
-                    l2 * (dx[k] * dx[k] * s.pend.p[(1, 1)] + dy[k] * dy[k] * s.pend.p[(3, 3)]);
+                e.velocity_var[k] = pv[(k, k)];
                 e.oscillator[k] = [w, if w > 0.0 { x[9] / (2.0 * w) } else { 0.0 }];
             }
         }
@@ -839,3 +838,31 @@ impl TargetEstimator {
 /// Smallest angle uncertainty of a kinematic restart (rad): the direction of `a − g` is the
 /// rope's only up to the workpiece's own geometry.
 const KINEMATIC_ANGLE_FLOOR: f64 = 0.05;
+
+/// The world-frame variances (per base axis) of the orientation and angular velocity of the rope
+/// model's `R = R_rope R_o`, `ω = ω_rope + R_rope ω_o`: the rope frame's error `G δθ` (`G = [x̂,
+/// R_x ŷ]`, the angles' axes) and the workpiece's left error in the rope frame, `R_rope δ_o`
+/// (the two filters are independent); for `ω_rope = θ̇x x̂ + θ̇y R_x ŷ`, the rates' and θx's
+/// (`∂(R_x ŷ)/∂θx = R_x ẑ`) terms. First order, with every covariance term.
+fn rope_orientation_var(
+    pend: &Pend,
+    orient_p: &SMatrix<f64, 6, 6>,
+    rr: &Matrix3<f64>,
+) -> (Vector3<f64>, Vector3<f64>) {
+    let (sx, cx) = crate::math::sincos(pend.x[0]);
+    let (ay, az) = (Vector3::new(0.0, cx, sx), Vector3::new(0.0, -sx, cx));
+    // Over (θx, θ̇x, θy, θ̇y): the orientation's Jacobian and the angular velocity's.
+    let mut g = SMatrix::<f64, 3, 4>::zeros();
+    g.set_column(0, &Vector3::x());
+    g.set_column(2, &ay);
+    let mut gw = SMatrix::<f64, 3, 4>::zeros();
+    gw.set_column(0, &(az * pend.x[3]));
+    gw.set_column(1, &Vector3::x());
+    gw.set_column(3, &ay);
+    let pa = pend.p.fixed_view::<4, 4>(0, 0).into_owned();
+    let po = orient_p.fixed_view::<3, 3>(0, 0).into_owned();
+    let pw = orient_p.fixed_view::<3, 3>(3, 3).into_owned();
+    let so = g * pa * g.transpose() + rr * po * rr.transpose();
+    let sw = gw * pa * gw.transpose() + rr * pw * rr.transpose();
+    (so.diagonal(), sw.diagonal())
+}
