@@ -58,6 +58,7 @@ fn seen(r: &Rig, q: &V6, t: f64, seq: u64) -> CameraObservation {
         seq,
         capture_time: t,
         position: rel.trans,
+        position_cov: None,
         rotation: Some(rel.rot),
     }
 }

@@ -51,7 +51,7 @@ fn obs(seq: u64, tc: f64) -> BaseObservation {
         seq,
         capture_time: tc,
         position: Vector3::new(1.2, 0.3 * (3.1 * tc).sin(), 1.3 + 0.02 * (6.2 * tc).cos()),
-        position_var: Vector3::repeat(1e-6),
+        position_cov: Matrix3::from_diagonal_element(1e-6),
         rotation: Some(kvs::core::imaging::rotation_exp(&Vector3::new(
             0.3 * (3.1 * tc).sin(),
             0.0,
@@ -133,6 +133,7 @@ fn bench(c: &mut Criterion) {
             capture_time: t - 0.033,
             position: Vector3::new(0.0, 0.01, 0.6),
             rotation: Some(Matrix3::identity()),
+            position_cov: None,
         });
         vsdc.step(&model, &mut data, t, &q(t), o.as_ref());
     }
@@ -142,6 +143,7 @@ fn bench(c: &mut Criterion) {
         capture_time: t + 1e-3 - 0.033,
         position: Vector3::new(0.0, 0.01, 0.6),
         rotation: Some(Matrix3::identity()),
+        position_cov: None,
     };
     let qn = q(t + 1e-3);
     g.bench_function("eye_in_hand/step_without_measurement", |b| {

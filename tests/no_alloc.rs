@@ -77,6 +77,7 @@ fn tick_path_algorithms_do_not_allocate() {
             seq: k,
             capture_time: t - 0.033,
             position: Vector3::new(0.01 * (t * 3.0).sin(), 0.0, 0.6),
+            position_cov: None,
             rotation: Some(Matrix3::identity()),
         });
         let e = vsdc.step(&model, &mut d, t, &q, o.as_ref());
@@ -164,6 +165,7 @@ fn controller_tick_does_not_allocate() {
                     seq: k,
                     capture_time: t - 0.033,
                     position: rel.trans,
+                    position_cov: None,
                     rotation: Some(rel.rot),
                 }
             });
@@ -231,6 +233,7 @@ fn optimal_law_tick_does_not_allocate() {
                 seq: k,
                 capture_time: t - 0.033,
                 position: rel.trans,
+                position_cov: None,
                 rotation: Some(rel.rot),
             }
         });

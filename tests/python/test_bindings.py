@@ -339,6 +339,18 @@ def test_vsdc_compensates_latency():
     np.testing.assert_allclose(e["position"], before + v * 1e-3, atol=1e-5)
     with pytest.raises(ValueError):
         kvs.Observation(1, 0.1, [np.nan, 0, 0])
+    # A detector's own covariance: kept, and refused when it cannot be a covariance.
+    cov = np.diag([1e-6, 1e-6, 1e-4])
+    np.testing.assert_array_equal(kvs.Observation(1, 0.1, p0, position_cov=cov).position_cov, cov)
+    assert kvs.Observation(1, 0.1, p0).position_cov is None
+    for bad, why in [
+        (np.eye(2), "shape"),
+        ([[1e-6, 1e-7, 0], [0, 1e-6, 0], [0, 0, 1e-6]], "symmetric"),
+        (np.diag([1e-6, -1e-6, 1e-6]), "positive definite"),
+        (np.diag([1e-6, np.nan, 1e-6]), "finite"),
+    ]:
+        with pytest.raises(ValueError, match=f"position_cov.*{why}"):
+            kvs.Observation(1, 0.1, p0, position_cov=bad)
     with pytest.raises(kvs.ConfigError):
         kvs.Vsdc(m, {"meas_pos_std": [-1.0, 1.0, 1.0]})
 

@@ -327,6 +327,7 @@ fn seen(model: &Model<6>, q: &V6, tgt: &Transform, seq: u64, tc: f64) -> CameraO
         seq,
         capture_time: tc,
         position: rel.trans,
+        position_cov: None,
         rotation: Some(rel.rot),
     }
 }
@@ -617,6 +618,7 @@ fn generic_law_drives_the_planar_two_link_arm_onto_a_point_target() {
                 seq: k as u64,
                 capture_time: t - 0.033,
                 position: c.inverse().transform_point(&target),
+                position_cov: None,
                 rotation: None,
             }
         });

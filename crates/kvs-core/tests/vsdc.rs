@@ -20,7 +20,7 @@ fn obs(seq: u64, t: f64, p: Vector3<f64>) -> BaseObservation {
         seq,
         capture_time: t,
         position: p,
-        position_var: Vector3::repeat(1e-6),
+        position_cov: Matrix3::from_diagonal_element(1e-6),
         rotation: None,
     }
 }
@@ -435,6 +435,7 @@ fn eye_in_hand_uses_the_camera_pose_at_capture_time() {
                 capture_time: tc,
                 position: inv.transform_point(&target),
                 rotation: Some(inv.rot * r_target),
+                position_cov: None,
             });
         }
         if k == 87 {
@@ -466,8 +467,67 @@ fn eye_in_hand_uses_the_camera_pose_at_capture_time() {
         capture_time: -1.0,
         position: Vector3::new(0.0, 0.0, 1.0),
         rotation: None,
+        position_cov: None,
     };
     assert_eq!(vsdc.to_base(&model, &mut data, &o), Err(Rejection::TooOld));
+}
+
+/// The measurement's covariance turns with the camera whole (a tilted camera's depth noise is
+/// correlated across the base axes, not only its diagonal), a detector's own covariance replaces
+/// the configured one, and a covariance that is not symmetric positive definite is refused.
+#[test]
+fn the_camera_covariance_is_carried_to_the_base_whole() {
+    let model = presets::m16ib();
+    let mut data = Data::new(&model);
+    let tilt = Transform::from_xyz_rpy([0.0, 0.0, 0.0], [0.9, 0.0, 0.3]);
+    let mut vsdc: Vsdc<6> = Vsdc::new(
+        VsdcConfig {
+            meas_pos_std: [2e-3, 2e-3, 8e-3],
+            ..VsdcConfig::default()
+        },
+        CameraMount::Fixed(tilt),
+    )
+    .unwrap();
+    let q = SVector::<f64, 6>::zeros();
+    vsdc.step(&model, &mut data, 0.0, &q, None);
+    let mut o = CameraObservation {
+        source: 0,
+        seq: 1,
+        capture_time: 0.0,
+        position: Vector3::new(0.0, 0.0, 1.0),
+        rotation: None,
+        position_cov: None,
+    };
+    let r = tilt.rot;
+    let configured = Matrix3::from_diagonal(&Vector3::new(4e-6, 4e-6, 64e-6));
+    let b = vsdc.to_base(&model, &mut data, &o).unwrap();
+    let expected = r * configured * r.transpose();
+    assert!(
+        (b.position_cov - expected).amax() < 1e-15,
+        "{}",
+        b.position_cov
+    );
+    assert!(expected[(1, 2)].abs() > 1e-5, "correlated across base axes");
+    // A detector's covariance (here: depth 10x the image axes, and correlated) is used instead.
+    let own = Matrix3::new(1e-6, 2e-7, 0.0, 2e-7, 1e-6, 0.0, 0.0, 0.0, 1e-4);
+    o.position_cov = Some(own);
+    let b = vsdc.to_base(&model, &mut data, &o).unwrap();
+    assert!((b.position_cov - r * own * r.transpose()).amax() < 1e-15);
+    for bad in [
+        Matrix3::new(1e-6, 5e-7, 0.0, 0.0, 1e-6, 0.0, 0.0, 0.0, 1e-6), // not symmetric
+        Matrix3::from_diagonal(&Vector3::new(1e-6, -1e-6, 1e-6)),      // not positive
+        Matrix3::new(1e-6, 2e-6, 0.0, 2e-6, 1e-6, 0.0, 0.0, 0.0, 1e-6), // indefinite
+        Matrix3::from_diagonal(&Vector3::new(1e-6, f64::NAN, 1e-6)),
+    ] {
+        o.position_cov = Some(bad);
+        assert_eq!(
+            vsdc.to_base(&model, &mut data, &o),
+            Err(Rejection::NonFinite),
+            "{bad}"
+        );
+        let e = vsdc.step(&model, &mut data, 1e-3, &q, Some(&o));
+        assert_eq!(e.event, Event::Rejected(Rejection::NonFinite));
+    }
 }
 
 #[test]
@@ -657,7 +717,7 @@ fn pendulum_model_follows_a_large_swing_better_than_the_per_axis_oscillator() {
                     seq: k as u64,
                     capture_time: kc as f64 * 1e-3,
                     position: pos(kc) + noise.vec3(1.7e-3),
-                    position_var: Vector3::repeat(1e-6),
+                    position_cov: Matrix3::from_diagonal_element(1e-6),
                     rotation: None,
                 });
             }
@@ -723,7 +783,7 @@ fn frame(kc: usize, position: Vector3<f64>, rotation: Option<Matrix3<f64>>) -> B
         seq: kc as u64,
         capture_time: kc as f64 * 1e-3,
         position,
-        position_var: Vector3::repeat(25e-6),
+        position_cov: Matrix3::from_diagonal_element(25e-6),
         rotation,
     }
 }

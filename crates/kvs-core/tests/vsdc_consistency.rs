@@ -201,8 +201,18 @@ struct Averages {
 
 /// Runs `RUNS` seeded runs of `cfg` against truths from `draw`; every run's camera is the
 /// shipped 30 Hz, 33 ms late, with Gaussian noise of the configured standard deviations.
-fn monte_carlo<T: Truth>(cfg: &VsdcConfig, seed0: u64, draw: impl Fn(&mut Rng) -> T) -> Averages {
+/// `cov`: the position noise's covariance in the base frame (default: the configured standard
+/// deviation on each axis), drawn as `L n` with `L` its Cholesky factor and handed to the
+/// estimator with each measurement.
+fn monte_carlo<T: Truth>(
+    cfg: &VsdcConfig,
+    seed0: u64,
+    cov: Option<Matrix3<f64>>,
+    draw: impl Fn(&mut Rng) -> T,
+) -> Averages {
     let pos_std = cfg.meas_pos_std[0];
+    let cov = cov.unwrap_or_else(|| Matrix3::from_diagonal_element(pos_std * pos_std));
+    let chol = cov.cholesky().expect("a covariance").l();
     let rot_std = cfg.orientation.map(|o| o.meas_std);
     let frames = (SECS * 30.0) as usize;
     let judged = |k: usize| k as f64 / 30.0 >= BURN_IN;
@@ -229,8 +239,8 @@ fn monte_carlo<T: Truth>(cfg: &VsdcConfig, seed0: u64, draw: impl Fn(&mut Rng) -
                     source: 0,
                     seq: next_frame as u64 + 1,
                     capture_time: t,
-                    position: truth.position() + rng.normal3(pos_std),
-                    position_var: Vector3::repeat(pos_std * pos_std),
+                    position: truth.position() + chol * rng.normal3(1.0),
+                    position_cov: cov,
                     rotation: rot_std.map(|s| rotation_exp(&rng.normal3(s)) * truth.rotation()),
                 });
                 next_frame += 1;
@@ -352,7 +362,7 @@ fn the_shipped_pendulum_with_its_bank_is_consistent() {
     let cfg = shipped();
     assert!(cfg.hypotheses > 1);
     let (psd, twist) = pendulum_psds(&cfg);
-    let a = monte_carlo(&cfg, 10_000, |r| Pendulum::draw(r, psd, twist));
+    let a = monte_carlo(&cfg, 10_000, None, |r| Pendulum::draw(r, psd, twist));
     assert_consistent(
         "pendulum+bank",
         &a,
@@ -373,7 +383,7 @@ fn the_pendulum_without_a_bank_is_consistent() {
         ..shipped()
     };
     let (psd, twist) = pendulum_psds(&cfg);
-    let a = monte_carlo(&cfg, 20_000, |r| Pendulum::draw(r, psd, twist));
+    let a = monte_carlo(&cfg, 20_000, None, |r| Pendulum::draw(r, psd, twist));
     assert_consistent(
         "pendulum",
         &a,
@@ -406,7 +416,9 @@ fn the_oscillator_with_the_swinging_rotation_is_consistent() {
     else {
         unreachable!()
     };
-    let a = monte_carlo(&cfg, 30_000, |r| Oscillator::draw(r, accel_psd, rot_psd));
+    let a = monte_carlo(&cfg, 30_000, None, |r| {
+        Oscillator::draw(r, accel_psd, rot_psd)
+    });
     assert_consistent(
         "oscillator",
         &a,
@@ -419,6 +431,35 @@ fn the_oscillator_with_the_swinging_rotation_is_consistent() {
             "NEES orientation y",
             "NEES orientation z",
             "lost",
+        ],
+    );
+}
+
+/// A tilted camera (50° down) whose depth is four times noisier than its image axes: the
+/// measurement's whole covariance in the base frame, correlated across axes, is what the
+/// estimator fuses (a diagonal would under-state the noise along the depth ray).
+#[test]
+fn a_tilted_cameras_correlated_noise_is_fused_whole() {
+    let cfg = shipped();
+    let (psd, twist) = pendulum_psds(&cfg);
+    let tilt = rotation_exp(&Vector3::new(50f64.to_radians(), 0.0, 0.0));
+    let cam = Matrix3::from_diagonal(&Vector3::new(3e-3f64, 3e-3, 12e-3).map(|s| s * s));
+    let cov = tilt * cam * tilt.transpose();
+    assert!(cov[(1, 2)].abs() > 0.4 * cov[(1, 1)], "correlated: {cov}");
+    let a = monte_carlo(&cfg, 40_000, Some(cov), |r| Pendulum::draw(r, psd, twist));
+    assert_consistent(
+        "tilted camera",
+        &a,
+        true,
+        // The weak vertical of the pendulum's EKF (see the shipped case) now shares the depth
+        // ray with y.
+        &[
+            "NEES position y",
+            "NEES position z",
+            "NEES velocity y",
+            "NEES velocity z",
+            "NEES orientation x",
+            "NEES orientation y",
         ],
     );
 }

@@ -32,7 +32,7 @@ fn frame(rng: &mut common::Rng, amp: f64, source: u32, seq: u64, tc: f64) -> Bas
         seq,
         capture_time: tc,
         position: p + rng.vec3(3e-3),
-        position_var: Vector3::repeat(25e-6),
+        position_cov: Matrix3::from_diagonal_element(25e-6),
         rotation: Some(rotation_exp(&rng.vec3(0.01)) * r),
     }
 }

@@ -2,7 +2,7 @@
 //! against the estimator's own propagation tick by tick and, for the constant-velocity model,
 //! the closed-form bound of a double integrator driven by white acceleration noise.
 
-use kvs_core::nalgebra::Vector3;
+use kvs_core::nalgebra::{Matrix3, Vector3};
 use kvs_core::vsdc::{BaseObservation, MotionModel, TargetEstimator, VsdcConfig};
 
 const DT: f64 = 1e-3;
@@ -19,7 +19,7 @@ fn feed(est: &mut TargetEstimator, truth: impl Fn(f64) -> Vector3<f64>, secs: f6
                 seq,
                 capture_time: t,
                 position: truth(t),
-                position_var: Vector3::repeat(1e-6),
+                position_cov: Matrix3::from_diagonal_element(1e-6),
                 rotation: None,
             });
             seq += 1;

@@ -306,6 +306,7 @@ fn observation(v: &VisionMeasurement) -> CameraObservation {
         seq: v.header.seq,
         capture_time: v.header.stamp_ns as f64 * 1e-9,
         position: Vector3::from(v.position),
+        position_cov: None,
         rotation: (v.has_rotation != 0)
             .then(|| Matrix3::new(r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8])),
     }

@@ -168,6 +168,28 @@ pub(crate) fn rotation(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Matrix3<f
     Ok(r)
 }
 
+/// A 3×3 covariance (finite, symmetric to 1e-9 relative, positive definite).
+pub(crate) fn covariance(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Matrix3<f64>> {
+    let (b, d) = items(obj, name, &[3, 3])?;
+    if b.is_some() {
+        return Err(value_err(format!(
+            "{name}: expected shape (3, 3), got a batch"
+        )));
+    }
+    let c = Matrix3::from_row_slice(&d);
+    let scale = c.diagonal().amax();
+    if !c.iter().all(|v| v.is_finite()) {
+        return Err(value_err(format!("{name}: not finite")));
+    }
+    if (c - c.transpose()).amax() > 1e-9 * scale {
+        return Err(value_err(format!("{name}: not symmetric")));
+    }
+    if !(scale > 0.0) || c.cholesky().is_none() {
+        return Err(value_err(format!("{name}: not positive definite")));
+    }
+    Ok(c)
+}
+
 fn check_rotation(r: &Matrix3<f64>, name: &str) -> PyResult<()> {
     let err = (r.transpose() * r - Matrix3::identity()).abs().max();
     if err > 1e-6 || r.determinant() < 0.0 {

@@ -42,6 +42,7 @@ fn controller_ticks(calls: usize, batches: usize) -> PyResult<Vec<f64>> {
                 seq: k / 33,
                 capture_time: t - 0.033,
                 position: Vector3::new(0.0, 0.02, 0.3),
+                position_cov: None,
                 rotation: None,
             });
             let inp = Input {

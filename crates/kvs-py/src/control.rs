@@ -78,13 +78,14 @@ impl PyObservation {
     /// the camera it came from (sequence numbers are per source). Raises ``ValueError`` for
     /// non-finite values or a non-rotation matrix.
     #[new]
-    #[pyo3(signature = (seq, capture_time, position, rotation=None, source=None))]
+    #[pyo3(signature = (seq, capture_time, position, rotation=None, source=None, position_cov=None))]
     fn new(
         seq: &Bound<'_, PyAny>,
         capture_time: f64,
         position: &Bound<'_, PyAny>,
         rotation: Option<&Bound<'_, PyAny>>,
         source: Option<&Bound<'_, PyAny>>,
+        position_cov: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let seq: u64 = seq.extract().map_err(|_| {
             value_err("seq: expected an integer >= 0 (the frame's sequence number)")
@@ -103,12 +104,17 @@ impl PyObservation {
             Some(r) => Some(crate::arrays::rotation(r, "rotation")?),
             None => None,
         };
+        let position_cov = match position_cov {
+            Some(c) => Some(crate::arrays::covariance(c, "position_cov")?),
+            None => None,
+        };
         Ok(Self {
             inner: CameraObservation {
                 source,
                 seq,
                 capture_time,
                 position,
+                position_cov,
                 rotation,
             },
         })
@@ -136,6 +142,13 @@ impl PyObservation {
     #[getter]
     fn position<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<f64>> {
         vec_out(py, self.inner.position.as_slice())
+    }
+
+    /// The measurement's position covariance in the camera frame (m², 3×3), or ``None`` (the
+    /// configured ``vsdc.meas_pos_std``).
+    #[getter]
+    fn position_cov<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArrayDyn<f64>>> {
+        self.inner.position_cov.map(|c| mat3_out(py, &c))
     }
 
     /// Target orientation in the camera frame, or ``None``.

@@ -32,6 +32,7 @@ impl VisionMeasurement {
             seq: self.seq,
             capture_time: self.capture_time,
             position: self.pose.trans,
+            position_cov: None,
             rotation: Some(self.pose.rot),
         }
     }

@@ -110,6 +110,7 @@ fn planar_plan_request_reaches_the_target_point() {
                 seq: k,
                 capture_time: tc,
                 position: rel.trans,
+                position_cov: None,
                 rotation: Some(rel.rot),
             }
         });

@@ -16,7 +16,7 @@
 //! measurements in capture order; it is part of the estimator's state, so a late measurement is
 //! fused in its place by the estimator's history in every hypothesis, as in order.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
 
 use super::config::{VsdcConfig, MAX_HYPOTHESES};
 use super::estimate::BaseObservation;
@@ -158,7 +158,7 @@ impl Bank {
             return None;
         }
         let dt = obs.capture_time - self.t;
-        let r = Matrix3::from_diagonal(&obs.position_var);
+        let r = obs.position_cov;
         for h in self.hyps[..self.len].iter_mut().filter(|h| h.alive) {
             pd.predict(&mut h.pend, dt, cfg.max_substep);
             let hx = PendDyn::h(&h.pend.x);

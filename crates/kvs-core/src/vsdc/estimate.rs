@@ -23,7 +23,8 @@ pub enum Status {
 /// Why a measurement was not fused.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Rejection {
-    /// A NaN or infinite value.
+    /// A NaN or infinite value, or a position covariance that is not symmetric positive
+    /// definite.
     NonFinite,
     /// Capture time after the current time.
     Future,
@@ -167,6 +168,22 @@ pub struct Estimate {
     pub hypotheses: u32,
 }
 
+impl BaseObservation {
+    /// The measurement variance per base axis (m²): the covariance's diagonal.
+    pub fn position_var(&self) -> Vector3<f64> {
+        self.position_cov.diagonal()
+    }
+}
+
+/// `cov` is a finite, symmetric (to 1e-9 relative) positive-definite covariance.
+pub(crate) fn valid_covariance(cov: &Matrix3<f64>) -> bool {
+    let scale = cov.diagonal().amax();
+    cov.iter().all(|v| v.is_finite())
+        && scale > 0.0
+        && (cov - cov.transpose()).amax() <= 1e-9 * scale
+        && cov.cholesky().is_some()
+}
+
 impl Estimate {
     /// The estimated pose `T_bt`.
     pub fn pose(&self) -> Transform {
@@ -208,8 +225,10 @@ pub struct BaseObservation {
     pub capture_time: f64,
     /// Target position, base frame (m).
     pub position: Vector3<f64>,
-    /// Measurement variance per base axis (m²).
-    pub position_var: Vector3<f64>,
+    /// Measurement covariance, base frame (m²): symmetric positive definite. The pendulum model
+    /// fuses it whole; the per-axis models (decoupled by design) use its diagonal, the exact
+    /// marginal of each axis.
+    pub position_cov: Matrix3<f64>,
     /// Target orientation `R_bt`, if measured.
     pub rotation: Option<Matrix3<f64>>,
 }

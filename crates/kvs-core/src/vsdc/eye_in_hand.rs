@@ -4,7 +4,7 @@
 use nalgebra::{Matrix3, SVector, Vector3};
 
 use super::config::{check, VsdcConfig, VsdcError};
-use super::estimate::{BaseObservation, Estimate, Event, Rejection};
+use super::estimate::{valid_covariance, BaseObservation, Estimate, Event, Rejection};
 use super::estimator::TargetEstimator;
 use crate::kinematics::{forward_kinematics, frame_pose};
 use crate::model::{FrameId, Model};
@@ -39,6 +39,10 @@ pub struct CameraObservation {
     pub position: Vector3<f64>,
     /// Target orientation in the camera frame `R_ct`, if measured.
     pub rotation: Option<Matrix3<f64>>,
+    /// This measurement's position covariance in the camera frame (m²), as a detector states it
+    /// (a marker's depth is far less certain than its image position); `None`: the
+    /// configuration's `meas_pos_std` per camera axis. Must be symmetric positive definite.
+    pub position_cov: Option<Matrix3<f64>>,
 }
 
 /// The eye-in-hand VSDC: a [`TargetEstimator`] plus a ring buffer of the last `H` joint states,
@@ -206,7 +210,8 @@ impl<const N: usize, const H: usize> Vsdc<N, H> {
     ) -> Result<BaseObservation, Rejection> {
         let finite = obs.capture_time.is_finite()
             && obs.position.iter().all(|v| v.is_finite())
-            && obs.rotation.is_none_or(|r| r.iter().all(|v| v.is_finite()));
+            && obs.rotation.is_none_or(|r| r.iter().all(|v| v.is_finite()))
+            && obs.position_cov.is_none_or(|c| valid_covariance(&c));
         if !finite {
             return Err(Rejection::NonFinite);
         }
@@ -227,14 +232,18 @@ impl<const N: usize, const H: usize> Vsdc<N, H> {
             .camera_pose_at(model, data, obs.capture_time)
             .ok_or(Rejection::TooOld)?;
         let s = &self.est.cfg.meas_pos_std;
-        let cov_c = Matrix3::from_diagonal(&Vector3::new(s[0] * s[0], s[1] * s[1], s[2] * s[2]));
+        let cov_c = obs.position_cov.unwrap_or_else(|| {
+            Matrix3::from_diagonal(&Vector3::new(s[0] * s[0], s[1] * s[1], s[2] * s[2]))
+        });
+        // The whole covariance turns with the camera: a tilted camera's depth noise lands on
+        // several base axes, correlated.
         let cov_b = t_bc.rot * cov_c * t_bc.rot.transpose();
         Ok(BaseObservation {
             source: obs.source,
             seq: obs.seq,
             capture_time: obs.capture_time,
             position: t_bc.transform_point(&obs.position),
-            position_var: Vector3::new(cov_b[(0, 0)], cov_b[(1, 1)], cov_b[(2, 2)]),
+            position_cov: (cov_b + cov_b.transpose()) * 0.5,
             rotation: rotation.map(|r| t_bc.rot * r),
         })
     }

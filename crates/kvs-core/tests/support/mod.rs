@@ -59,6 +59,7 @@ pub fn seen(model: &Model<6>, q_capture: &V6, tgt: &Transform, k: usize) -> Came
         seq: k as u64,
         capture_time: k as f64 * DT - 0.033,
         position: rel.trans,
+        position_cov: None,
         rotation: Some(rel.rot),
     }
 }

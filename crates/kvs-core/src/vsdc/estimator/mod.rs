@@ -10,7 +10,8 @@ use super::bank::Bank;
 use super::config::VsdcConfig;
 use super::config::VsdcError;
 use super::estimate::{
-    BaseObservation, Counters, Estimate, Event, Innovation, Rejection, Status, TargetSample,
+    valid_covariance, BaseObservation, Counters, Estimate, Event, Innovation, Rejection, Status,
+    TargetSample,
 };
 use super::orientation::Orient;
 use super::pendulum::{rope_frame, Mp, Pend, PendDyn, Seen, Vp};
@@ -266,7 +267,7 @@ impl TargetEstimator {
     fn screen_arrival(&self, obs: &BaseObservation) -> Result<(), Rejection> {
         let finite = obs.capture_time.is_finite()
             && obs.position.iter().all(|v| v.is_finite())
-            && obs.position_var.iter().all(|v| v.is_finite() && *v > 0.0)
+            && valid_covariance(&obs.position_cov)
             && obs.rotation.is_none_or(|r| r.iter().all(|v| v.is_finite()));
         if !finite {
             return Err(Rejection::NonFinite);
@@ -405,14 +406,14 @@ impl TargetEstimator {
         if self.pdyn.is_some() {
             let hx = PendDyn::h(&s.pend.x);
             nu = obs.position - PendDyn::kinematics(&s.pend.x)[0];
-            let sm = hx * s.pend.p * hx.transpose() + Matrix3::from_diagonal(&obs.position_var);
+            let sm = hx * s.pend.p * hx.transpose() + obs.position_cov;
             let si = sm.try_inverse().unwrap_or_else(Matrix3::zeros);
             d2 = (nu.transpose() * si * nu)[0];
             pend_gated = true;
         } else {
             for k in 0..3 {
                 nu[k] = obs.position[k] - s.axes[k].x[0];
-                d2 += nu[k] * nu[k] / (s.axes[k].p[(0, 0)] + obs.position_var[k]);
+                d2 += nu[k] * nu[k] / (s.axes[k].p[(0, 0)] + obs.position_cov[(k, k)]);
             }
         }
         let (mut rnu, mut rd2, mut s_inv) = (Vector3::zeros(), 0.0, Matrix3::zeros());
@@ -483,7 +484,7 @@ impl TargetEstimator {
             }
         }
         if let (true, Some(pd)) = (pend_gated, self.pdyn) {
-            let r = Matrix3::from_diagonal(&obs.position_var);
+            let r = obs.position_cov;
             // While the bank is open it fuses the measurement in every hypothesis, the current
             // one included: its result is this filter's, not computed twice.
             let before = match self.st.bank.fuse(&pd, &self.cfg, obs) {
@@ -525,7 +526,13 @@ impl TargetEstimator {
         } else {
             let n = self.dynm.dim;
             for k in 0..3 {
-                fuse_axis(&mut s.axes[k], nu[k], obs.position_var[k], n, &self.dynm);
+                fuse_axis(
+                    &mut s.axes[k],
+                    nu[k],
+                    obs.position_cov[(k, k)],
+                    n,
+                    &self.dynm,
+                );
             }
         }
         if let (true, Some(od), Some(o)) = (use_rot, &self.odyn, &orient_cfg) {
@@ -564,7 +571,7 @@ impl TargetEstimator {
             init_axis(
                 &cfg.model,
                 obs.position[k],
-                obs.position_var[k],
+                obs.position_cov[(k, k)],
                 cfg.init_vel_std,
                 cfg.init_accel_std,
             )
@@ -573,14 +580,16 @@ impl TargetEstimator {
             Some(pd) => {
                 let seen = Seen::at_rest(
                     obs.position,
-                    obs.position_var,
+                    obs.position_var(),
                     pd.angle_std,
                     cfg.init_vel_std,
                 );
                 self.st
                     .bank
                     .start(pd, cfg, &seen, obs.capture_time)
-                    .unwrap_or_else(|| pd.start(&obs.position, &obs.position_var, cfg.init_vel_std))
+                    .unwrap_or_else(|| {
+                        pd.start(&obs.position, &obs.position_var(), cfg.init_vel_std)
+                    })
             }
             None => Pend {
                 x: Vp::zeros(),
@@ -635,7 +644,7 @@ impl TargetEstimator {
         let n = n + 1;
         let (tm, mut seen) = Seen::fit(
             &samples[..n],
-            &obs.position_var,
+            &obs.position_var(),
             pd.gravity(),
             self.cfg.gate,
         )?;
