@@ -63,6 +63,67 @@ pub struct PendulumConfig {
     /// From this time on (s), the swing is stopped at its next turning point (where θ̇ changes
     /// sign) and stays there: a workpiece that is caught and held. `None`: swings on.
     pub stop_after: Option<f64>,
+    /// A change of the swing's motion at a set time, whatever its phase (see [`MotionChange`]).
+    pub change: Option<MotionChange>,
+}
+
+/// A change of a swing's motion at time `at`, at whatever phase the swing is in, over `duration`
+/// (a hand's catch or push takes a moment): the velocity stays continuous and the acceleration
+/// bounded, so a rigid arm could follow the path.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum MotionChange {
+    /// Caught: the rate falls linearly to zero over `duration` (s), then the workpiece is held
+    /// where it came to rest.
+    Stop {
+        /// Start of the catch (s).
+        at: f64,
+        /// How long the catch takes (s), > 0.
+        duration: f64,
+    },
+    /// Pushed: a constant extra angular acceleration `delta_rate / duration` on top of the
+    /// swing's own over `duration` (s): the rate ends `delta_rate` (rad/s) above the free swing's.
+    Push {
+        /// Start of the push (s).
+        at: f64,
+        /// Change of the swing rate (rad/s).
+        delta_rate: f64,
+        /// How long the push takes (s), > 0.
+        duration: f64,
+    },
+    /// Held at `theta0` until `at` (s), then let go (from rest).
+    Release {
+        /// When it is let go (s).
+        at: f64,
+    },
+}
+
+impl MotionChange {
+    /// When the change starts (s).
+    pub fn at(&self) -> f64 {
+        match *self {
+            MotionChange::Stop { at, .. }
+            | MotionChange::Push { at, .. }
+            | MotionChange::Release { at } => at,
+        }
+    }
+
+    fn is_valid(&self) -> bool {
+        let d = match *self {
+            MotionChange::Stop { duration, .. } => duration,
+            MotionChange::Push {
+                duration,
+                delta_rate,
+                ..
+            } => {
+                if !delta_rate.is_finite() {
+                    return false;
+                }
+                duration
+            }
+            MotionChange::Release { .. } => 1.0,
+        };
+        self.at().is_finite() && self.at() >= 0.0 && d.is_finite() && d > 0.0
+    }
 }
 
 impl Default for PendulumConfig {
@@ -83,6 +144,7 @@ impl Default for PendulumConfig {
                 trans: Vector3::new(0.0, 0.0, -0.1),
             },
             stop_after: None,
+            change: None,
         }
     }
 }
@@ -98,6 +160,8 @@ pub struct Pendulum {
     stopped: bool,
     /// When it stopped (s; infinite while swinging): the spin stops with the swing.
     stop_time: f64,
+    /// The change's extra angular acceleration while it acts (rad/s²), fixed at its start.
+    change_accel: f64,
 }
 
 const PENDULUM_STEP: f64 = 1e-3;
@@ -117,7 +181,8 @@ impl Pendulum {
             .iter()
             .all(|x| x.is_finite())
             && cfg.grasp.is_finite()
-            && cfg.stop_after.is_none_or(f64::is_finite);
+            && cfg.stop_after.is_none_or(f64::is_finite)
+            && cfg.change.is_none_or(|c| c.is_valid());
         if !finite {
             return Err(SimError::NonFinite {
                 what: "pendulum config",
@@ -130,14 +195,41 @@ impl Pendulum {
                 index: None,
             });
         }
-        Ok(Self {
+        let mut p = Self {
             cfg,
             t: 0.0,
             theta: cfg.theta0,
             theta_dot: cfg.theta_dot0,
             stopped: false,
             stop_time: f64::INFINITY,
-        })
+            change_accel: 0.0,
+        };
+        p.restart();
+        Ok(p)
+    }
+
+    fn restart(&mut self) {
+        self.t = 0.0;
+        self.theta = self.cfg.theta0;
+        self.theta_dot = self.cfg.theta_dot0;
+        self.stopped = false;
+        self.stop_time = f64::INFINITY;
+        self.change_accel = 0.0;
+        if matches!(self.cfg.change, Some(MotionChange::Release { at }) if at > 0.0) {
+            // Held until let go.
+            self.theta_dot = 0.0;
+            self.stopped = true;
+        }
+    }
+
+    /// The change's window `[at, at + duration)` (s), for a stop or a push.
+    fn change_window(&self) -> Option<(f64, f64)> {
+        match self.cfg.change? {
+            MotionChange::Stop { at, duration } | MotionChange::Push { at, duration, .. } => {
+                Some((at, at + duration))
+            }
+            MotionChange::Release { .. } => None,
+        }
     }
 
     /// The configuration.
@@ -155,23 +247,80 @@ impl Pendulum {
             return 0.0;
         }
         let wn = self.natural_frequency();
-        -wn * wn * theta.sin() - 2.0 * self.cfg.damping_ratio * wn * theta_dot
+        let free = -wn * wn * theta.sin() - 2.0 * self.cfg.damping_ratio * wn * theta_dot;
+        match (self.cfg.change, self.change_window()) {
+            // A catch: the hand sets the deceleration (the rate falls linearly to zero).
+            (Some(MotionChange::Stop { .. }), Some((a, b))) if self.t >= a && self.t < b => {
+                self.change_accel
+            }
+            // A push: the hand's force on top of the swing's own dynamics.
+            (_, Some((a, b))) if self.t >= a && self.t < b => free + self.change_accel,
+            _ => free,
+        }
+    }
+
+    /// Starts or ends the configured change when the integration reaches its times. Steps are
+    /// cut at these times (see `advance_to`), so the change acts over exactly its window.
+    fn apply_change(&mut self) {
+        let Some(c) = self.cfg.change else { return };
+        let eps = 1e-12;
+        match c {
+            MotionChange::Release { at } => {
+                if self.stopped && self.stop_time.is_infinite() && self.t + eps >= at {
+                    self.stopped = false;
+                }
+            }
+            MotionChange::Stop { at, duration } | MotionChange::Push { at, duration, .. } => {
+                if (self.t - at).abs() < eps {
+                    self.change_accel = match c {
+                        MotionChange::Push { delta_rate, .. } => delta_rate / duration,
+                        _ => -self.theta_dot / duration,
+                    };
+                }
+                if matches!(c, MotionChange::Stop { .. })
+                    && (self.t - (at + duration)).abs() < eps
+                    && !self.stopped
+                {
+                    self.stopped = true;
+                    self.stop_time = self.t;
+                    self.theta_dot = 0.0;
+                }
+            }
+        }
+    }
+
+    /// The next time after `self.t` at which the change starts or ends (s; infinite if none).
+    fn next_change_time(&self) -> f64 {
+        let ts: [f64; 2] = match self.cfg.change {
+            Some(MotionChange::Release { at }) => [at, f64::INFINITY],
+            Some(MotionChange::Stop { at, duration } | MotionChange::Push { at, duration, .. }) => {
+                [at, at + duration]
+            }
+            None => [f64::INFINITY; 2],
+        };
+        ts.into_iter()
+            .filter(|&x| x > self.t + 1e-12)
+            .fold(f64::INFINITY, f64::min)
     }
 
     fn advance_to(&mut self, t: f64) {
         if t < self.t {
-            self.t = 0.0;
-            self.theta = self.cfg.theta0;
-            self.theta_dot = self.cfg.theta_dot0;
-            self.stopped = false;
-            self.stop_time = f64::INFINITY;
+            self.restart();
         }
+        self.apply_change();
         while self.t < t {
+            let next = self.next_change_time();
             if self.stopped {
+                if next <= t {
+                    // Held until the change (a release) and on from there.
+                    self.t = next;
+                    self.apply_change();
+                    continue;
+                }
                 self.t = t;
                 break;
             }
-            let h = (t - self.t).min(PENDULUM_STEP);
+            let h = (t - self.t).min(PENDULUM_STEP).min(next - self.t);
             let (x, v) = (self.theta, self.theta_dot);
             let (k1x, k1v) = (v, self.accel(x, v));
             let (k2x, k2v) = (
@@ -186,6 +335,10 @@ impl Pendulum {
             self.theta = x + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
             self.theta_dot = v + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
             self.t += h;
+            if (self.t - next).abs() < 1e-9 {
+                self.t = next;
+            }
+            self.apply_change();
             if self
                 .cfg
                 .stop_after
@@ -205,10 +358,16 @@ impl Pendulum {
         (self.theta, self.theta_dot)
     }
 
-    /// When its motion changed (the stop of [`PendulumConfig::stop_after`]), if it has by the
-    /// last queried time.
+    /// When its motion changed — the stop of [`PendulumConfig::stop_after`], or the end of a
+    /// [`MotionChange`] (a catch's or push's end, a release) — if it has by the last queried time.
     pub fn event_time(&self) -> Option<f64> {
-        self.stop_time.is_finite().then_some(self.stop_time)
+        match self.cfg.change {
+            Some(MotionChange::Stop { at, duration } | MotionChange::Push { at, duration, .. }) => {
+                (self.t >= at + duration).then_some(at + duration)
+            }
+            Some(MotionChange::Release { at }) => (self.t >= at).then_some(at),
+            None => self.stop_time.is_finite().then_some(self.stop_time),
+        }
     }
 
     /// Ground truth at time `t` (s). Queries are cheapest when time increases.
@@ -220,7 +379,12 @@ impl Pendulum {
         let x = Vector3::x();
         let rx = axis_angle(&x, th);
         let rz = axis_angle(&Vector3::z(), c.spin_rate * t.min(self.stop_time));
-        let spin_rate = if self.stopped { 0.0 } else { c.spin_rate };
+        // The spin stops with a stop (not while held before a release).
+        let spin_rate = if t >= self.stop_time {
+            0.0
+        } else {
+            c.spin_rate
+        };
         let r = rx * rz;
         // Grasp point relative to the pivot, base axes.
         let r_local = Vector3::new(0.0, 0.0, -c.length) + c.grasp.trans;
@@ -535,6 +699,109 @@ mod tests {
     fn pendulum_derivatives_match_finite_differences() {
         let mut t = Target::swinging();
         check_derivatives(&mut t, &[0.1, 0.77, 2.5, 6.0], 1e-5);
+    }
+
+    /// A catch, a push and a release at whatever phase: before the change the swing is the free
+    /// one; a catch ends at rest and stays; a push ends `delta_rate` above the free swing (to the
+    /// window's second order); a release holds, then swings from rest; the velocity is continuous
+    /// through every change and the derivatives are those of the pose.
+    #[test]
+    fn motion_changes_at_any_phase() {
+        let base = PendulumConfig::default();
+        let mut free = Pendulum::new(base).unwrap();
+        let (at, d) = (2.2, 0.2);
+        let mut stop = Pendulum::new(PendulumConfig {
+            change: Some(MotionChange::Stop { at, duration: d }),
+            ..base
+        })
+        .unwrap();
+        assert_eq!(stop.swing(2.0), free.swing(2.0));
+        let (_, rate_at) = free.swing(at);
+        assert!(
+            rate_at.abs() > 0.3,
+            "mid-swing, not a turning point: {rate_at}"
+        );
+        let (th_end, rate_end) = stop.swing(at + d);
+        assert_eq!(rate_end, 0.0);
+        assert_eq!(stop.event_time(), Some(at + d));
+        assert_eq!(stop.swing(6.0), (th_end, 0.0));
+        // Continuous rate through the catch: just inside its end it is nearly zero already.
+        let (_, r) = stop.swing(at + d - 1e-3);
+        assert!(r.abs() <= rate_at.abs() * 1e-3 / d + 1e-9, "{r}");
+
+        let delta = 0.4;
+        let mut push = Pendulum::new(PendulumConfig {
+            change: Some(MotionChange::Push {
+                at,
+                delta_rate: delta,
+                duration: d,
+            }),
+            ..base
+        })
+        .unwrap();
+        let (_, r_push) = push.swing(at + d);
+        let (_, r_free) = free.swing(at + d);
+        let wn2 = free.natural_frequency().powi(2);
+        // The push moves the angle too (by about delta·d/2), which the restoring term feels.
+        assert!(
+            (r_push - r_free - delta).abs() < wn2 * delta * d * d,
+            "{}",
+            r_push - r_free
+        );
+        assert!(push.event_time().is_some());
+
+        let mut rel = Pendulum::new(PendulumConfig {
+            change: Some(MotionChange::Release { at }),
+            theta_dot0: 0.7,
+            ..base
+        })
+        .unwrap();
+        assert_eq!(rel.swing(1.0), (base.theta0, 0.0));
+        assert_eq!(rel.event_time(), None);
+        let (th, r) = rel.swing(at + 0.3);
+        assert!(
+            th < base.theta0 && r < 0.0,
+            "swinging back from rest: {th} {r}"
+        );
+        assert_eq!(rel.event_time(), Some(at));
+
+        for c in [
+            MotionChange::Stop { at, duration: d },
+            MotionChange::Push {
+                at,
+                delta_rate: delta,
+                duration: d,
+            },
+            MotionChange::Release { at },
+        ] {
+            let mut t = Target::Pendulum(
+                Pendulum::new(PendulumConfig {
+                    change: Some(c),
+                    ..base
+                })
+                .unwrap(),
+            );
+            check_derivatives(
+                &mut t,
+                &[1.0, at + 0.05, at + 0.15, at + d + 0.3, 6.0],
+                1e-4,
+            );
+        }
+        for bad in [
+            MotionChange::Stop { at, duration: 0.0 },
+            MotionChange::Push {
+                at: f64::NAN,
+                delta_rate: 1.0,
+                duration: d,
+            },
+            MotionChange::Release { at: -1.0 },
+        ] {
+            assert!(Pendulum::new(PendulumConfig {
+                change: Some(bad),
+                ..base
+            })
+            .is_err());
+        }
     }
 
     #[test]
