@@ -38,6 +38,7 @@ fn _kvs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(config::config_preset, m)?)?;
     m.add_function(wrap_pyfunction!(sim::run_scenario, m)?)?;
     m.add_function(wrap_pyfunction!(sim::scenario_names, m)?)?;
+    m.add_function(wrap_pyfunction!(sim::suite_case_names, m)?)?;
     m.add_function(wrap_pyfunction!(sim::suite_run, m)?)?;
     m.add_class::<env::PyEpisode>()?;
     m.add_class::<env::PyBuiltin>()?;

@@ -31,6 +31,12 @@ pub(crate) fn scenario_names() -> Vec<&'static str> {
     SCENARIOS.to_vec()
 }
 
+/// The robustness suite's case names, in the tables' order (the one list: Rust's `Case::ALL`).
+#[pyfunction]
+pub(crate) fn suite_case_names() -> Vec<&'static str> {
+    kvs_sim::suite::Case::ALL.iter().map(|c| c.name()).collect()
+}
+
 fn sim_err(e: kvs_sim::SimError) -> PyErr {
     kvs_err(Kind::Sim, e.to_string())
 }

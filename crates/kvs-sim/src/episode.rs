@@ -231,7 +231,7 @@ impl<const N: usize> Episode<N> {
             records: self.records.clone(),
             camera: *self.camera.stats(),
             outcome: self.outcome,
-            target_event: self.target.event_time(),
+            target_change: self.target.change_window(),
         }
     }
 
@@ -247,7 +247,7 @@ impl<const N: usize> Episode<N> {
             records: self.records,
             camera: *self.camera.stats(),
             outcome: self.outcome,
-            target_event: self.target.event_time(),
+            target_change: self.target.change_window(),
         }
     }
 }

@@ -101,8 +101,9 @@ pub struct RunLog<const N: usize> {
     pub camera: CameraStats,
     /// How the run ended.
     pub outcome: RunOutcome,
-    /// When the target's motion changed during the run ([`crate::target::Target::event_time`]).
-    pub target_event: Option<f64>,
+    /// When the target's motion changed during the run, from its start to its end (s;
+    /// [`crate::target::Target::change_window`]).
+    pub target_change: Option<(f64, f64)>,
 }
 
 /// A complete simulation setup.
@@ -180,6 +181,31 @@ impl Scenario<6> {
         side: Vector3<f64>,
         yaw_deg: f64,
     ) -> Result<Self, SimError> {
+        Self::m16ib_swinging_with(Self::m16ib_pendulum(), back, side, yaw_deg)
+    }
+
+    /// The main task's workpiece: [`PendulumConfig::default`] with the grasp's approach axis
+    /// forward and 45° down, 0.1 m below the rope's end.
+    pub fn m16ib_pendulum() -> PendulumConfig {
+        // Approach axis forward and 45° down, so J5 stays far from its singularity at 0
+        // (approaching horizontally along +x puts J4 and J6 on one axis).
+        let approach = rpy_to_matrix([0.0, 0.75 * core::f64::consts::PI, 0.0]);
+        PendulumConfig {
+            grasp: Transform {
+                rot: approach,
+                trans: Vector3::new(0.0, 0.0, -0.1),
+            },
+            ..PendulumConfig::default()
+        }
+    }
+
+    /// [`Scenario::m16ib_swinging_from`] with the workpiece on the pendulum `pendulum`.
+    pub fn m16ib_swinging_with(
+        pendulum: PendulumConfig,
+        back: f64,
+        side: Vector3<f64>,
+        yaw_deg: f64,
+    ) -> Result<Self, SimError> {
         let flange = *presets::m16ib().tool();
         let tcp = flange.compose(&Transform::from_translation(Vector3::new(
             0.0,
@@ -187,16 +213,7 @@ impl Scenario<6> {
             M16IB_TCP_OFFSET,
         )));
         let model = presets::m16ib().with_tool(tcp)?;
-        // Approach axis forward and 45° down, so J5 stays far from its singularity at 0
-        // (approaching horizontally along +x puts J4 and J6 on one axis).
-        let approach = rpy_to_matrix([0.0, 0.75 * core::f64::consts::PI, 0.0]);
-        let mut target = Target::Pendulum(crate::target::Pendulum::new(PendulumConfig {
-            grasp: Transform {
-                rot: approach,
-                trans: Vector3::new(0.0, 0.0, -0.1),
-            },
-            ..PendulumConfig::default()
-        })?);
+        let mut target = Target::Pendulum(crate::target::Pendulum::new(pendulum)?);
         let g0 = target.state(0.0).pose;
         let start = Transform {
             rot: Rotation3::from_axis_angle(&Vector3::z_axis(), yaw_deg.to_radians()).into_inner()

@@ -370,6 +370,16 @@ impl Pendulum {
         }
     }
 
+    /// [`Pendulum::event_time`] with the change's start.
+    fn change_window_seen(&self) -> Option<(f64, f64)> {
+        let start = match (self.cfg.change, self.cfg.stop_after) {
+            (Some(c), _) => c.at(),
+            (None, Some(a)) => a,
+            (None, None) => return None,
+        };
+        self.event_time().map(|end| (start, end))
+    }
+
     /// Ground truth at time `t` (s). Queries are cheapest when time increases.
     pub fn state(&mut self, t: f64) -> TargetState {
         self.advance_to(t);
@@ -633,8 +643,15 @@ impl Target {
     /// When the target's motion changed (a pendulum stopped), if it has by the last queried
     /// time: what a judge measures recovery from.
     pub fn event_time(&self) -> Option<f64> {
+        self.change_window().map(|(_, end)| end)
+    }
+
+    /// When the target's motion changed, from the change's start to its end (s), if it has by
+    /// the last queried time: a pendulum's stop ([`PendulumConfig::stop_after`] to the turning
+    /// point where it stopped) or [`MotionChange`].
+    pub fn change_window(&self) -> Option<(f64, f64)> {
         match self {
-            Target::Pendulum(p) => p.event_time(),
+            Target::Pendulum(p) => p.change_window_seen(),
             _ => None,
         }
     }

@@ -33,11 +33,7 @@ __all__ = ["sweep", "sweep_summary", "cases", "laws", "run_job"]
 
 LawSpec = Union[str, Tuple[str, Callable[[Any], Callable]]]
 
-_CASES = [
-    "nominal", "latency_66ms", "latency_100ms", "camera_15hz", "position_noise_3mm",
-    "orientation_noise_0p6deg", "noise_x3", "link_mass_plus20", "payload_3kg", "flex_8hz",
-    "dropout_10pct", "blackout_1s", "offset_0p6m", "swing_0p3hz", "target_stops",
-]
+_CASES = list(_kvs.suite_case_names())
 _LAWS = ["tailored", "optimal", "jacobian"]
 
 

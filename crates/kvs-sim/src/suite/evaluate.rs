@@ -56,6 +56,12 @@ pub struct RunRecord {
     /// The run was long enough to be judged: its steady window (and the hold after a
     /// disturbance's recovery) fits in it. A run that is not is neither a pass nor a failure.
     pub judged: bool,
+    /// A drawn case ([`Case::Random`]) that a rigid arm following the true path could not
+    /// follow within its limits ([`super::random::feasibility`]): not judged.
+    pub infeasible: bool,
+    /// What that rigid arm would need: peak torque and velocity over the limits (NaN for the
+    /// fixed cases).
+    pub path_ratios: [f64; 2],
     /// The criteria that failed: `diverged`, `no_engage`, `converge`, `steady_position`,
     /// `steady_orientation`, `view_lost`, `recovery`, `torque_over_limit`, `torque_step`.
     pub failed: Vec<&'static str>,
@@ -144,12 +150,10 @@ pub fn evaluate(
     if time_to_5mm.is_nan() || time_to_5mm > case.converge_deadline() {
         failed.push("converge");
     }
-    // The disturbance window: the case's, ended by the target's own event when it has one (a
-    // stop happens at the first turning point after the case's time, within half a swing).
-    let dist = case.disturbance().map(|(a, b)| match log.target_event {
-        Some(e) if e >= a => (a, e.max(b)),
-        _ => (a, b),
-    });
+    // The disturbance window: the target's own change of motion when it had one (a stop
+    // happens at the first turning point after the case's time, within half a swing; a drawn
+    // catch, push or release when it was drawn), else the case's (a blackout).
+    let dist = log.target_change.or(case.disturbance());
     let end = r.last().map_or(f64::NEG_INFINITY, |x| x.t);
     // The steady-state window: from `settle` after engagement, without the disturbance and
     // its recovery time.
@@ -169,9 +173,19 @@ pub fn evaluate(
     // tick, or than a disturbance's recovery and hold. (A run that engages too late for its
     // steady window is judged: it fails it.) A run that diverged is judged: it failed.
     let start = r.first().map_or(0.0, |x| x.t);
-    let judged = !matches!(log.outcome, RunOutcome::Completed)
-        || (end - start >= c.settle + c.hold
-            && dist.is_none_or(|(_, b)| end >= b + c.recovery + c.hold));
+    // A drawn case a rigid arm could not follow is not judged either: it is infeasible.
+    let feasibility = (case == Case::Random)
+        .then(|| {
+            case.scenario(seed)
+                .ok()
+                .map(|sc| super::random::feasibility(&sc))
+        })
+        .flatten();
+    let infeasible = feasibility.is_some_and(|f| !f.feasible());
+    let judged = !infeasible
+        && (!matches!(log.outcome, RunOutcome::Completed)
+            || (end - start >= c.settle + c.hold
+                && dist.is_none_or(|(_, b)| end >= b + c.recovery + c.hold)));
     let nf = n.max(1) as f64;
     let (rms_p, rms_r) = if n > 0 {
         ((sp / nf).sqrt(), (so / nf).sqrt())
@@ -237,12 +251,18 @@ pub fn evaluate(
         .windows(2)
         .filter(|w| w[0].mode == "hold" && w[1].mode != "hold" && w[1].mode != "idle")
         .count() as u64;
+    if infeasible {
+        // Not a failure: the draw asks more than the arm has.
+        failed.clear();
+    }
     RunRecord {
         case,
         law: law.to_string(),
         seed,
         ok: judged && failed.is_empty(),
         judged,
+        infeasible,
+        path_ratios: feasibility.map_or([f64::NAN; 2], |f| [f.torque_ratio, f.velocity_ratio]),
         failed,
         recovery_s,
         engaged_at,
@@ -326,6 +346,9 @@ impl RunRecord {
             "seed": r.seed,
             "ok": r.ok,
             "judged": r.judged,
+            "infeasible": r.infeasible,
+            "path_torque_ratio": f(r.path_ratios[0]),
+            "path_velocity_ratio": f(r.path_ratios[1]),
             "failed": r.failed,
             "recovery_s": f(r.recovery_s),
             "engaged_at_s": f(r.engaged_at),

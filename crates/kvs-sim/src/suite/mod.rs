@@ -11,6 +11,7 @@
 mod evaluate;
 #[cfg(feature = "plot")]
 mod plot;
+pub mod random;
 mod report;
 
 pub use evaluate::{evaluate, Criteria, RunRecord};
@@ -63,11 +64,15 @@ pub enum Case {
     Swing0p3Hz,
     /// The pendulum stops at its first turning point after 4 s and stays there.
     TargetStops,
+    /// The randomized family ([`random`]): per seed a drawn swing (0.15–1.2 Hz), phase, change
+    /// of motion at any phase (none, catch, push, release) and camera (15–60 Hz, 20–100 ms,
+    /// 0.5–3 mm); draws a rigid arm could not follow are reported infeasible.
+    Random,
 }
 
 impl Case {
     /// Every case, in the order of the tables.
-    pub const ALL: [Case; 15] = [
+    pub const ALL: [Case; 16] = [
         Case::Nominal,
         Case::Latency66ms,
         Case::Latency100ms,
@@ -83,6 +88,7 @@ impl Case {
         Case::Offset0p6m,
         Case::Swing0p3Hz,
         Case::TargetStops,
+        Case::Random,
     ];
 
     /// The case's name on the command line and in records.
@@ -103,6 +109,7 @@ impl Case {
             Case::Offset0p6m => "offset_0p6m",
             Case::Swing0p3Hz => "swing_0p3hz",
             Case::TargetStops => "target_stops",
+            Case::Random => "random",
         }
     }
 
@@ -117,6 +124,7 @@ impl Case {
             Case::Offset0p6m => {
                 Scenario::m16ib_swinging_from(0.6, Vector3::new(0.0, -0.08, 0.0), 10.0)?
             }
+            Case::Random => random::scenario(seed)?,
             _ => Scenario::m16ib_swinging()?,
         };
         sc = paper::with_seed(&sc, seed);
@@ -124,7 +132,7 @@ impl Case {
         let cam = &mut sc.camera;
         let plant = &mut sc.plant;
         match self {
-            Case::Nominal | Case::Offset0p6m => {}
+            Case::Nominal | Case::Offset0p6m | Case::Random => {}
             Case::Latency66ms => cam.latency = 0.066,
             Case::Latency100ms => cam.latency = 0.100,
             Case::Camera15Hz => cam.period = 1.0 / 15.0,
@@ -179,7 +187,7 @@ impl Case {
     /// How long after engagement the error must first fall below 5 mm (s).
     pub fn converge_deadline(&self) -> f64 {
         match self {
-            Case::Camera15Hz | Case::Latency100ms | Case::Offset0p6m => 3.0,
+            Case::Camera15Hz | Case::Latency100ms | Case::Offset0p6m | Case::Random => 3.0,
             _ => 2.5,
         }
     }

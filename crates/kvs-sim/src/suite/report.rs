@@ -14,8 +14,10 @@ pub struct Summary {
     pub law: String,
     /// Runs that passed.
     pub ok: usize,
-    /// Runs judged (long enough for the criteria: [`RunRecord::judged`]).
+    /// Runs judged (long enough for the criteria and feasible: [`RunRecord::judged`]).
     pub judged: usize,
+    /// Drawn runs a rigid arm could not follow ([`RunRecord::infeasible`]).
+    pub infeasible: usize,
     /// Runs.
     pub runs: usize,
     /// Wilson score 95 % interval of the pass rate over the judged runs.
@@ -103,11 +105,13 @@ pub fn summarize(records: &[RunRecord]) -> Vec<Summary> {
             }
             let ok = rs.iter().filter(|r| r.ok).count();
             let judged = rs.iter().filter(|r| r.judged).count();
+            let infeasible = rs.iter().filter(|r| r.infeasible).count();
             Summary {
                 case,
                 law,
                 ok,
                 judged,
+                infeasible,
                 runs: rs.len(),
                 pass_interval: wilson_interval(ok, judged),
                 time_to_5mm: col(|r| r.time_to_5mm),
@@ -149,9 +153,11 @@ pub fn markdown_table(summaries: &[Summary]) -> String {
             let seeds: Vec<String> = m.failed_seeds.iter().map(u64::to_string).collect();
             format!("{} (seeds {})", crit.join(", "), seeds.join(" "))
         };
-        let not_judged = match m.runs - m.judged {
-            0 => String::new(),
-            k => format!(", {k} not judged"),
+        let not_judged = match (m.runs - m.judged - m.infeasible, m.infeasible) {
+            (0, 0) => String::new(),
+            (0, i) => format!(", {i} infeasible"),
+            (k, 0) => format!(", {k} not judged"),
+            (k, i) => format!(", {k} not judged, {i} infeasible"),
         };
         s.push_str(&format!(
             "| {} | {} | {}/{} [{:.2}, {:.2}]{} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
