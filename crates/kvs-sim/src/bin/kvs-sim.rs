@@ -194,12 +194,12 @@ fn print_record(r: &RunRecord) {
     );
 }
 
-/// Per tick: time, mode, |e_p| (mm), orientation error (°), estimate error (mm), the error the
+/// Per tick: time, mode, |e_p| (mm), orientation error (°), estimate error (mm and °), the error the
 /// controller sees (its estimate against its tool pose, mm), and per joint
 /// the requested and commanded torque over the limit, the acceleration reference and the
 /// position tracking error `q_d − q_measured` (rad).
 fn ticks_csv(run: &suite::SuiteRun) -> String {
-    let mut s = String::from("t,mode,e_mm,e_deg,est_err_mm,ctl_err_mm,in_view");
+    let mut s = String::from("t,mode,e_mm,e_deg,est_err_mm,est_err_deg,ctl_err_mm,in_view");
     for p in ["req", "cmd", "qdd_ref", "qerr"] {
         for j in 1..=6 {
             s.push_str(&format!(",{p}{j}"));
@@ -211,13 +211,19 @@ fn ticks_csv(run: &suite::SuiteRun) -> String {
         let est = r.estimate.map_or(f64::NAN, |e| {
             (e.pose.trans - r.target.pose.trans).norm() * 1e3
         });
+        let est_deg = r.estimate.map_or(f64::NAN, |e| {
+            kvs_core::imaging::rotation_log(&(e.pose.rot * r.target.pose.rot.transpose()))
+                .norm()
+                .to_degrees()
+        });
         s.push_str(&format!(
-            "{:.3},{},{:.4},{:.4},{:.4},{:.4},{}",
+            "{:.3},{},{:.4},{:.4},{:.4},{:.4},{:.4},{}",
             r.t,
             r.mode,
             r.pos_error.norm() * 1e3,
             r.rot_error.to_degrees(),
             est,
+            est_deg,
             tel.position_error.norm() * 1e3,
             u8::from(r.in_view)
         ));

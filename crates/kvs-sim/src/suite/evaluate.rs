@@ -62,6 +62,8 @@ pub struct RunRecord {
     /// What that rigid arm would need: peak torque and velocity over the limits (NaN for the
     /// fixed cases).
     pub path_ratios: [f64; 2],
+    /// The draw of a [`Case::Random`] run.
+    pub draw: Option<super::random::Draw>,
     /// The criteria that failed: `diverged`, `no_engage`, `converge`, `steady_position`,
     /// `steady_orientation`, `view_lost`, `recovery`, `torque_over_limit`, `torque_step`.
     pub failed: Vec<&'static str>,
@@ -263,6 +265,7 @@ pub fn evaluate(
         judged,
         infeasible,
         path_ratios: feasibility.map_or([f64::NAN; 2], |f| [f.torque_ratio, f.velocity_ratio]),
+        draw: (case == Case::Random).then(|| super::random::draw(seed)),
         failed,
         recovery_s,
         engaged_at,
@@ -349,6 +352,7 @@ impl RunRecord {
             "infeasible": r.infeasible,
             "path_torque_ratio": f(r.path_ratios[0]),
             "path_velocity_ratio": f(r.path_ratios[1]),
+            "draw": r.draw.map(|d| d.to_json()),
             "failed": r.failed,
             "recovery_s": f(r.recovery_s),
             "engaged_at_s": f(r.engaged_at),

@@ -97,6 +97,25 @@ pub struct Draw {
     pub camera: [f64; 4],
 }
 
+impl Draw {
+    /// The draw as JSON (names with units), in each run's record.
+    #[cfg(feature = "mcap")]
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "frequency_hz": self.frequency_hz,
+            "length_m": self.length,
+            "amplitude_rad": self.amplitude,
+            "phase_rad": self.phase,
+            "change": format!("{:?}", self.kind).to_lowercase(),
+            "change_at_s": self.change.map(|c| c.at()),
+            "camera_hz": 1.0 / self.camera[0],
+            "latency_s": self.camera[1],
+            "position_noise_mm": self.camera[2] * 1e3,
+            "orientation_noise_deg": self.camera[3].to_degrees(),
+        })
+    }
+}
+
 fn between(rng: &mut Rng, r: [f64; 2]) -> f64 {
     r[0] + (r[1] - r[0]) * rng.uniform()
 }
