@@ -225,7 +225,21 @@ pub struct VsdcConfig {
     /// start (s), at least 4 of them (the swing's phase from their acceleration); 0: off. At
     /// most what the reorder history holds (7 measurements) is fitted.
     pub kinematic_span: f64,
+    /// Frames in the maneuver test's window (0: off; at most [`MAX_MANEUVER_WINDOW`]): when the
+    /// sum of the last `maneuver_window` position innovations' Mahalanobis² (each capped at
+    /// `gate`, so one wild frame cannot trip it) exceeds the χ² quantile of `3 ×
+    /// maneuver_window` degrees of freedom at `maneuver_false_alarm`, the target's motion
+    /// changed (caught, pushed, let go) and the filter starts again from the measurement, with
+    /// the kinematic fit of the frames after it. Catches a change that each frame alone passes
+    /// (a slow swing's stop drifts away from the prediction a few millimetres per frame).
+    pub maneuver_window: u32,
+    /// The probability that the maneuver test trips on a consistent filter's innovations, per
+    /// test (one per fused frame): 1e-5 is one false restart in about an hour at 30 Hz.
+    pub maneuver_false_alarm: f64,
 }
+
+/// Most frames the maneuver test's window holds.
+pub const MAX_MANEUVER_WINDOW: u32 = 16;
 
 impl Default for VsdcConfig {
     fn default() -> Self {
@@ -248,6 +262,8 @@ impl Default for VsdcConfig {
             hypothesis_window: 3.0,
             update_iterations: 3,
             kinematic_span: 0.167,
+            maneuver_window: 6,
+            maneuver_false_alarm: 1e-5,
         }
     }
 }
@@ -385,6 +401,16 @@ impl VsdcConfig {
             self.kinematic_span.is_finite() && (0.0..=1.0).contains(&self.kinematic_span),
             "kinematic_span",
             "must be in [0, 1] (s; 0: off)",
+        )?;
+        check(
+            self.maneuver_window <= MAX_MANEUVER_WINDOW,
+            "maneuver_window",
+            "at most 16 frames",
+        )?;
+        check(
+            self.maneuver_false_alarm > 0.0 && self.maneuver_false_alarm < 0.5,
+            "maneuver_false_alarm",
+            "must be in (0, 0.5)",
         )?;
         check(
             (1..=20).contains(&self.update_iterations),

@@ -69,6 +69,9 @@ pub struct Counters {
     /// Rejections by reason: non-finite, future, duplicate, out of order, too old, outlier, bad
     /// rotation, out of range ([`Rejection`] in declaration order).
     pub rejected: [u64; 8],
+    /// Restarts on a change of the target's motion (the maneuver test,
+    /// [`crate::vsdc::VsdcConfig::maneuver_window`]); also counted in `restarts`.
+    pub maneuvers: u64,
     /// Measurements whose position was fused but whose orientation failed its gate.
     pub orientation_outliers: u64,
 }
@@ -82,6 +85,7 @@ impl Counters {
             *a += b;
         }
         self.orientation_outliers += d.orientation_outliers;
+        self.maneuvers += d.maneuvers;
     }
 
     /// `self − before`: what was counted since `before` (which it includes).
@@ -93,6 +97,7 @@ impl Counters {
             *a -= b;
         }
         d.orientation_outliers -= before.orientation_outliers;
+        d.maneuvers -= before.maneuvers;
         d
     }
 

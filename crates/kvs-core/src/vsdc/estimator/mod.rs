@@ -7,8 +7,8 @@ use nalgebra::{Matrix3, SMatrix, Vector3};
 
 use super::axis::{fuse_axis, init_axis, Axis, AxisDyn, AxisKind, Md, Vd};
 use super::bank::Bank;
-use super::config::VsdcConfig;
 use super::config::VsdcError;
+use super::config::{VsdcConfig, MAX_MANEUVER_WINDOW};
 use super::estimate::{
     valid_covariance, BaseObservation, Counters, Estimate, Event, Innovation, Rejection, Status,
     TargetSample,
@@ -100,6 +100,10 @@ pub(super) struct State {
     pub(super) fit_len: usize,
     /// Capture time of the filter's last (re)start.
     pub(super) track_start: f64,
+    /// The last position innovations' Mahalanobis² (capped at the gate), oldest first: the
+    /// maneuver test's window.
+    pub(super) nis: [f64; MAX_MANEUVER_WINDOW as usize],
+    pub(super) nis_len: usize,
 }
 
 /// Most measurements a kinematic restart fits besides the current one.
@@ -116,6 +120,21 @@ impl State {
         self.fit_len += 1;
     }
 
+    /// Adds an innovation's Mahalanobis² to the maneuver window of `window` frames; true when
+    /// the window is full and its sum exceeds `threshold`.
+    fn maneuver(&mut self, d2: f64, window: usize, threshold: f64) -> bool {
+        if window == 0 {
+            return false;
+        }
+        if self.nis_len == window {
+            self.nis.copy_within(1..window, 0);
+            self.nis_len -= 1;
+        }
+        self.nis[self.nis_len] = d2;
+        self.nis_len += 1;
+        self.nis_len == window && self.nis[..window].iter().sum::<f64>() > threshold
+    }
+
     fn empty() -> Self {
         Self {
             anchor: None,
@@ -127,6 +146,8 @@ impl State {
             fit: [(0.0, Vector3::zeros()); FIT_SAMPLES],
             fit_len: 0,
             track_start: f64::NEG_INFINITY,
+            nis: [0.0; MAX_MANEUVER_WINDOW as usize],
+            nis_len: 0,
         }
     }
 }
@@ -151,6 +172,9 @@ pub struct TargetEstimator {
     /// Counts since construction (a rewind takes out what the replayed measurements counted
     /// and puts in what they count again).
     pub(super) counters: Counters,
+    /// The maneuver test's threshold: the χ² quantile of `3 × maneuver_window` dof at
+    /// `maneuver_false_alarm`.
+    pub(super) maneuver_threshold: f64,
 }
 
 impl TargetEstimator {
@@ -185,6 +209,10 @@ impl TargetEstimator {
             innovation: Innovation::default(),
             event: Event::None,
             counters: Counters::default(),
+            maneuver_threshold: crate::math::chi2_upper_quantile(
+                3.0 * cfg.maneuver_window.max(1) as f64,
+                cfg.maneuver_false_alarm,
+            ),
         })
     }
 
@@ -456,6 +484,25 @@ impl TargetEstimator {
             d2_position: d2,
             d2_orientation: rd2,
         };
+        // The maneuver test, on every innovation the gate judged (an outlier counts as the gate).
+        // Armed once the bank has closed: an acquiring filter's innovations are its prior's.
+        let armed = obs.capture_time - self.st.track_start >= self.cfg.hypothesis_window;
+        let capped = if d2.is_finite() {
+            d2.min(self.cfg.gate)
+        } else {
+            self.cfg.gate
+        };
+        if armed
+            && self.st.maneuver(
+                capped,
+                self.cfg.maneuver_window as usize,
+                self.maneuver_threshold,
+            )
+        {
+            self.counters.maneuvers += 1;
+            self.initialize(obs, true);
+            return Event::Initialized;
+        }
         if d2 > self.cfg.gate || !d2.is_finite() {
             if after_gap {
                 // Lost and not where it was predicted: start afresh from this measurement.
@@ -614,6 +661,7 @@ impl TargetEstimator {
         self.st.rot_outliers = 0;
         self.st.refit_from = (refit && self.cfg.kinematic_span > 0.0).then_some(obs.capture_time);
         self.st.fit_len = 0;
+        self.st.nis_len = 0;
         if refit {
             self.st.push_fit(obs);
         }
