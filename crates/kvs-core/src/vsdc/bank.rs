@@ -93,8 +93,13 @@ impl Bank {
         if n < 2 {
             return None;
         }
-        let lo = (pd.omega - 2.0 * pd.omega_std).max(sqrt(pd.k_range[0]));
-        let hi = (pd.omega + 2.0 * pd.omega_std).min(sqrt(pd.k_range[1]));
+        let tau = 2.0 * core::f64::consts::PI;
+        let [lo, hi] = cfg.hypothesis_band.map_or(
+            [pd.omega - 2.0 * pd.omega_std, pd.omega + 2.0 * pd.omega_std],
+            |b| [tau * b[0], tau * b[1]],
+        );
+        let lo = lo.max(sqrt(pd.k_range[0]));
+        let hi = hi.min(sqrt(pd.k_range[1]));
         if !(lo.is_finite() && hi.is_finite()) || hi <= lo {
             return None;
         }

@@ -213,9 +213,15 @@ pub struct VsdcConfig {
     /// below it, `R` is re-orthonormalised before it is fused.
     pub rotation_tolerance: f64,
     /// Hypotheses on the pendulum's frequency (and so its rope length) the filter is started
-    /// with, on a geometric grid over `omega ± 2 omega_std` (see the bank in `vsdc::bank`);
-    /// 0 or 1: one filter at the prior. Used by [`MotionModel::Pendulum`] only; at most 12.
+    /// with, on a geometric grid over `hypothesis_band` (see the bank in `vsdc::bank`); 0 or
+    /// 1: one filter at the prior. Used by [`MotionModel::Pendulum`] only; at most 12.
     pub hypotheses: u32,
+    /// The swing frequencies the bank's hypotheses span (Hz; within the model's
+    /// `omega_range`); `None`: the prior's `omega ± 2 omega_std`. A wide band, e.g. 0.1 Hz (a
+    /// 25 m rope) to 2 Hz (6 cm), finds a workpiece the prior did not expect, but with few
+    /// hypotheses over it a noisy camera's frames can elect a wrong one (measured in
+    /// `docs/estimator.md`), so it is not the default.
+    pub hypothesis_band: Option<[f64; 2]>,
     /// The bank of hypotheses closes this long after the filter's start, if more than one is
     /// left (s).
     pub hypothesis_window: f64,
@@ -229,12 +235,15 @@ pub struct VsdcConfig {
     /// sum of the last `maneuver_window` position innovations' Mahalanobis² (each capped at
     /// `gate`, so one wild frame cannot trip it) exceeds the χ² quantile of `3 ×
     /// maneuver_window` degrees of freedom at `maneuver_false_alarm`, the target's motion
-    /// changed (caught, pushed, let go) and the filter starts again from the measurement, with
-    /// the kinematic fit of the frames after it. Catches a change that each frame alone passes
+    /// changed (caught, pushed, let go) and the filter starts again from the measurement (the
+    /// prior at rest, as after the gate's restarts). Catches a change that each frame alone passes
     /// (a slow swing's stop drifts away from the prediction a few millimetres per frame).
     pub maneuver_window: u32,
     /// The probability that the maneuver test trips on a consistent filter's innovations, per
     /// test (one per fused frame): 1e-5 is one false restart in about an hour at 30 Hz.
+    ///
+    /// Off by default (`maneuver_window = 0`): with the shipped laws it does not yet pay (the
+    /// optimal law re-acquires after a restart with a torque step, `docs/estimator.md`).
     pub maneuver_false_alarm: f64,
 }
 
@@ -259,10 +268,11 @@ impl Default for VsdcConfig {
             max_range: 5.0,
             rotation_tolerance: 0.02,
             hypotheses: 8,
+            hypothesis_band: None,
             hypothesis_window: 3.0,
             update_iterations: 3,
             kinematic_span: 0.167,
-            maneuver_window: 6,
+            maneuver_window: 0,
             maneuver_false_alarm: 1e-5,
         }
     }
@@ -401,6 +411,12 @@ impl VsdcConfig {
             self.kinematic_span.is_finite() && (0.0..=1.0).contains(&self.kinematic_span),
             "kinematic_span",
             "must be in [0, 1] (s; 0: off)",
+        )?;
+        check(
+            self.hypothesis_band
+                .is_none_or(|b| b.iter().all(|f| pos(*f)) && b[0] < b[1]),
+            "hypothesis_band",
+            "must be finite, > 0 and increasing (Hz)",
         )?;
         check(
             self.maneuver_window <= MAX_MANEUVER_WINDOW,

@@ -500,7 +500,9 @@ impl TargetEstimator {
             )
         {
             self.counters.maneuvers += 1;
-            self.initialize(obs, true);
+            // The prior at rest, as after the gate's restarts: a fit of the first frames after
+            // a change is a fit of noise when the workpiece was caught.
+            self.initialize(obs, false);
             return Event::Initialized;
         }
         if d2 > self.cfg.gate || !d2.is_finite() {

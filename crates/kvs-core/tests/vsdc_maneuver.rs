@@ -1,0 +1,148 @@
+//! The maneuver test ([`VsdcConfig::maneuver_window`]): a swing caught mid-swing (near its
+//! fastest, not at a turning point) is detected within a few frames and the filter starts again
+//! on the held workpiece; a steady swing with the configured noise never trips it.
+
+mod common;
+
+use kvs_core::controller::ControllerConfig;
+use kvs_core::nalgebra::{Matrix3, Vector3};
+use kvs_core::vsdc::{BaseObservation, TargetEstimator, VsdcConfig};
+
+const DT: f64 = 1e-3;
+
+/// A 1.1 m pendulum (the exact nonlinear swing, 1 ms RK4) released at 0.3 rad, caught at
+/// `stop` (s) and held there: the rope angle at each millisecond.
+fn swing(stop: f64, secs: f64) -> Vec<f64> {
+    let w2 = 9.80665 / 1.1;
+    let f = |th: f64| -w2 * th.sin();
+    let (mut th, mut v) = (0.3f64, 0.0f64);
+    let mut out = Vec::new();
+    for k in 0..=(secs / DT) as usize + 1 {
+        out.push(th);
+        if k as f64 * DT >= stop {
+            v = 0.0;
+            continue;
+        }
+        let (k1x, k1v) = (v, f(th));
+        let (k2x, k2v) = (v + 0.5 * DT * k1v, f(th + 0.5 * DT * k1x));
+        let (k3x, k3v) = (v + 0.5 * DT * k2v, f(th + 0.5 * DT * k2x));
+        let (k4x, k4v) = (v + DT * k3v, f(th + DT * k3x));
+        th += DT / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
+        v += DT / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
+    }
+    out
+}
+
+fn point(th: f64) -> Vector3<f64> {
+    Vector3::new(1.2, 0.0, 2.3) + Vector3::new(0.0, 1.1 * th.sin(), -1.1 * th.cos())
+}
+
+/// Runs 30 Hz frames 33 ms late with Gaussian noise of `std` for `secs`; returns the estimator
+/// and, per frame arrival, (time, estimate error).
+fn run(
+    cfg: VsdcConfig,
+    stop: f64,
+    secs: f64,
+    std: f64,
+    seed: u64,
+) -> (TargetEstimator, Vec<(f64, f64)>) {
+    let mut rng = common::Rng(seed);
+    let mut est = TargetEstimator::new(cfg).unwrap();
+    let mut pending = std::collections::VecDeque::new();
+    let mut errs = Vec::new();
+    let mut k = 0u64;
+    let th = swing(stop, secs);
+    let truth = |tick: usize| point(th[tick]);
+    for tick in 0..=(secs / DT) as usize {
+        let t = tick as f64 * DT;
+        if (tick as f64 - k as f64 * 1e3 / 30.0).abs() < 0.5 {
+            pending.push_back(BaseObservation {
+                source: 0,
+                seq: k + 1,
+                capture_time: t,
+                position: truth(tick) + rng.normal3(std),
+                position_cov: Matrix3::from_diagonal_element(std * std),
+                rotation: None,
+            });
+            k += 1;
+        }
+        est.predict(t);
+        if let Some(o) =
+            pending.pop_front_if(|o: &mut BaseObservation| o.capture_time + 0.033 <= t + 1e-9)
+        {
+            est.update(&o);
+            errs.push((t, (est.estimate().position - truth(tick)).norm()));
+        }
+    }
+    (est, errs)
+}
+
+fn config(window: u32) -> VsdcConfig {
+    VsdcConfig {
+        orientation: None,
+        maneuver_window: window,
+        ..ControllerConfig::default().vsdc
+    }
+}
+
+#[test]
+fn a_catch_mid_swing_is_detected_within_a_few_frames() {
+    // Caught at 4.55 s: the swing's phase ωt ≈ 13.6 rad, near its fastest (|sin| ≈ 0.9).
+    let stop = 4.55;
+    let std = 2e-3;
+    let mut peaks: Vec<(f64, f64)> = Vec::new();
+    for seed in 1..=12 {
+        let (est, errs) = run(config(6), stop, 7.0, std, seed);
+        let c = est.estimate().counters;
+        assert_eq!(c.maneuvers, 1, "seed {seed}: {c:?}");
+        // Detected within 0.4 s (12 frames) of the catch, and the held workpiece is then
+        // estimated to about the camera's noise.
+        let late: Vec<f64> = errs
+            .iter()
+            .filter(|(t, _)| *t > stop + 1.0)
+            .map(|e| e.1)
+            .collect();
+        let rms = (late.iter().map(|e| e * e).sum::<f64>() / late.len() as f64).sqrt();
+        assert!(rms < 2.0 * std, "seed {seed}: {rms}");
+        let (_, off) = run(config(0), stop, 7.0, std, seed);
+        // Never later than the gate's five consecutive outliers, and sooner on most seeds: the
+        // error's peak after the catch is smaller (seed 1: 71 mm against 166 mm, four frames
+        // against six).
+        let peak = |e: &[(f64, f64)]| {
+            e.iter()
+                .filter(|(t, _)| *t > stop && *t < stop + 0.5)
+                .map(|e| e.1)
+                .fold(0.0, f64::max)
+        };
+        let (on, off) = (peak(&errs), peak(&off));
+        assert!(
+            on <= off + 1e-9,
+            "seed {seed}: peak {on} vs {off} without the test"
+        );
+        peaks.push((on, off));
+    }
+    let (on, off): (f64, f64) = peaks.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+    assert!(
+        on < 0.8 * off,
+        "mean peak {} vs {} mm",
+        on / 12e-3,
+        off / 12e-3
+    );
+}
+
+#[test]
+fn a_steady_swing_never_trips_it() {
+    for seed in 1..=4 {
+        let (est, errs) = run(config(6), f64::INFINITY, 60.0, 2e-3, 100 + seed);
+        let c = est.estimate().counters;
+        assert_eq!(c.maneuvers, 0, "seed {seed}: {c:?}");
+        // Tracked throughout once acquired (the acquisition from a swing's turning point may
+        // restart a few times in its first half second: that is the gate's, not this test's).
+        let worst = errs
+            .iter()
+            .filter(|(t, _)| *t > 2.0)
+            .map(|e| e.1)
+            .fold(0.0, f64::max);
+        assert!(worst < 0.02, "seed {seed}: {worst}");
+    }
+}
