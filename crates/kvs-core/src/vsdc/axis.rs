@@ -244,7 +244,9 @@ impl AxisDyn {
 }
 
 /// `Φ = exp(AΔ)` (series: second order where ‖AΔ‖ < 1e-2, fourth otherwise) and
-/// `Q = Q_c Δ + (A Q_c + Q_c Aᵀ) Δ²/2 + A Q_c Aᵀ Δ³/3` for diagonal `Q_c = diag(qc)`.
+/// `Q = Q_c Δ + (A Q_c + Q_c Aᵀ) Δ²/2 + A Q_c Aᵀ Δ³/3` for diagonal `Q_c = diag(qc)`: the dense
+/// reference [`cov_step`] is checked against.
+#[cfg(any(feature = "std", test))]
 pub(super) fn discretize_dense<const N: usize>(
     a: &SMatrix<f64, N, N>,
     qc: &SVector<f64, N>,
@@ -291,10 +293,12 @@ pub(super) fn rk4<const N: usize>(
     x
 }
 
-/// `P ← Φ P Φᵀ + Q` over `dt` for a model whose `A` has non-zero rows only in `0..K`. At
-/// control-rate steps (‖AΔ‖ < 1e-2), `Φ − I = E = AΔ + (AΔ)²/2` has them too (second order is
-/// exact to ~1e-7 there) and `Φ P Φᵀ = P + [EP; 0] + [EP; 0]ᵀ + [[E P Eᵀ, 0], [0, 0]]`, a
-/// fraction of the dense products; `Q` likewise. Longer steps take the dense series.
+/// `P ← Φ P Φᵀ + Q` over `dt` for a model whose `A` has non-zero rows only in `0..K`: then so
+/// has every power of `A`, the first `K` rows of `(AΔ)ⁿ` being `Bⁿ⁻¹ (AΔ)₀..K` with `B` their
+/// leading `K×K` block, and `Φ − I = E` is `(I + B/2 + B²/6 + B³/24) (AΔ)₀..K` (the series of
+/// [`discretize_dense`]: second order at control-rate steps, ‖AΔ‖ < 1e-2, where it is exact to
+/// ~1e-7, fourth order beyond). `Φ P Φᵀ = P + [EP; 0] + [EP; 0]ᵀ + [[E P Eᵀ, 0], [0, 0]]` is a
+/// fraction of the dense products; `Q` likewise, the same terms as the dense one's.
 pub(super) fn cov_step<const N: usize, const K: usize>(
     a: &SMatrix<f64, N, N>,
     qc: &SVector<f64, N>,
@@ -302,14 +306,14 @@ pub(super) fn cov_step<const N: usize, const K: usize>(
     p: &mut SMatrix<f64, N, N>,
 ) {
     let ad = a * dt;
-    if ad.amax() >= 1e-2 {
-        let (phi, q) = discretize_dense(a, qc, dt);
-        let np = phi * *p * phi.transpose() + q;
-        *p = (np + np.transpose()) * 0.5;
-        return;
-    }
     let ak: SMatrix<f64, K, N> = ad.fixed_rows::<K>(0).into_owned();
-    let e: SMatrix<f64, K, N> = ak + ak.fixed_columns::<K>(0) * ak * 0.5;
+    let b: SMatrix<f64, K, K> = ak.fixed_columns::<K>(0).into_owned();
+    let e: SMatrix<f64, K, N> = if ad.amax() < 1e-2 {
+        ak + b * ak * 0.5
+    } else {
+        let b2 = b * b;
+        (SMatrix::<f64, K, K>::identity() + b * 0.5 + b2 * (1.0 / 6.0) + b2 * b * (1.0 / 24.0)) * ak
+    };
     let w: SMatrix<f64, K, N> = e * *p;
     let mut aqc = ak;
     for c in 0..N {
@@ -376,14 +380,17 @@ mod tests {
                 }
             }
             ax.p = (ax.p + ax.p.transpose()) * 0.5;
-            let dt = 1e-3;
-            let a = d.jacobian(&ax.x);
-            let (phi, q) = AxisDyn::discretize(&a, &d.qc, dt);
-            let dense = phi * ax.p * phi.transpose() + q;
-            let mut fast = ax;
-            d.predict(&mut fast, dt, 0.005);
-            let err = (fast.p - dense).amax() / dense.amax();
-            assert!(err < 1e-6, "{m:?}: relative difference {err:e}");
+            // A control-rate step (second-order series) and a rewind's substep (fourth order).
+            for dt in [1e-3, 5e-3] {
+                let a = d.jacobian(&ax.x);
+                let (phi, q) = AxisDyn::discretize(&a, &d.qc, dt);
+                let dense = phi * ax.p * phi.transpose() + q;
+                let mut fast = ax;
+                cov_step::<D, 3>(&a, &d.qc, dt, &mut fast.p);
+                let err = (fast.p - dense).amax() / dense.amax();
+                let tol = if (a * dt).amax() < 1e-2 { 1e-6 } else { 1e-12 };
+                assert!(err < tol, "{m:?} dt {dt}: relative difference {err:e}");
+            }
         }
     }
 }

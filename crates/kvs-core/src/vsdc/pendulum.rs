@@ -431,14 +431,17 @@ mod tests {
 
     #[test]
     pub(super) fn pendulum_covariance_step_matches_the_dense_one() {
-        let (pd, mut s) = pendulum_state();
-        let dt = 1e-3;
-        let a = PendDyn::jacobian(&s.x);
-        let (phi, q) = discretize_dense(&a, &pd.qc, dt);
-        let dense = phi * s.p * phi.transpose() + q;
-        pd.predict(&mut s, dt, 0.005);
-        let err = (s.p - dense).amax() / dense.amax();
-        assert!(err < 1e-6, "relative difference {err:e}");
+        // A control-rate step and a rewind's 5 ms substep (the fourth-order series).
+        for (dt, tol) in [(1e-3, 1e-6), (5e-3, 1e-12)] {
+            let (pd, s) = pendulum_state();
+            let a = PendDyn::jacobian(&s.x);
+            let (phi, q) = discretize_dense(&a, &pd.qc, dt);
+            let dense = phi * s.p * phi.transpose() + q;
+            let mut p = s.p;
+            cov_step::<PD, 4>(&a, &pd.qc, dt, &mut p);
+            let err = (p - dense).amax() / dense.amax();
+            assert!(err < tol, "dt {dt}: relative difference {err:e}");
+        }
     }
 
     #[test]
