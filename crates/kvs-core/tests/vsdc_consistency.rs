@@ -248,9 +248,14 @@ fn monte_carlo<T: Truth>(
             // The truth at each capture is what arrives LATENCY later; the estimate at arrival is
             // its 33 ms prediction, judged against the truth now.
             est.predict(t);
-            let Some(o) = pending.pop_front_if(|o| o.capture_time + LATENCY <= t + 1e-9) else {
+            let Some(o) = pending
+                .front()
+                .filter(|o| o.capture_time + LATENCY <= t + 1e-9)
+                .copied()
+            else {
                 continue;
             };
+            pending.pop_front();
             let ev = est.update(&o);
             let k = o.seq as usize - 1;
             if !judged(k) {

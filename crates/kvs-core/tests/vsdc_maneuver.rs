@@ -67,9 +67,12 @@ fn run(
             k += 1;
         }
         est.predict(t);
-        if let Some(o) =
-            pending.pop_front_if(|o: &mut BaseObservation| o.capture_time + 0.033 <= t + 1e-9)
+        if let Some(o) = pending
+            .front()
+            .filter(|o: &&BaseObservation| o.capture_time + 0.033 <= t + 1e-9)
+            .copied()
         {
+            pending.pop_front();
             est.update(&o);
             errs.push((t, (est.estimate().position - truth(tick)).norm()));
         }

@@ -184,7 +184,7 @@ pub(crate) fn covariance(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Matrix3
     if (c - c.transpose()).amax() > 1e-9 * scale {
         return Err(value_err(format!("{name}: not symmetric")));
     }
-    if !(scale > 0.0) || c.cholesky().is_none() {
+    if scale <= 0.0 || c.cholesky().is_none() {
         return Err(value_err(format!("{name}: not positive definite")));
     }
     Ok(c)

@@ -217,7 +217,8 @@ pub fn evaluate(
             c.hold,
         ) - b
     });
-    if judged && dist.is_some() && !(recovery_s <= c.recovery) {
+    // NaN (never back) fails too.
+    if judged && dist.is_some() && (recovery_s.is_nan() || recovery_s > c.recovery) {
         failed.push("recovery");
     }
     // Torque: requested against the limits, applied, throttled feedback, 1 ms steps.
@@ -311,31 +312,6 @@ fn recovered_after(
     f64::NAN
 }
 
-#[cfg(test)]
-mod tests {
-    use super::recovered_after;
-
-    /// The loophole this closes: a tick under the threshold before the event or on the way
-    /// through an excursion does not count as back.
-    #[test]
-    fn recovery_needs_the_error_to_stay_under_the_threshold() {
-        // 1 ms ticks over 4 s: under 5 mm until 1.0 s, a 0.3 m excursion from 1.0 to 2.0 s with
-        // one dip under at 1.5 s, back under from 2.0 s on.
-        let e = |t: f64| match t {
-            t if t < 1.0 => 1e-3,
-            t if (t - 1.5).abs() < 5e-4 => 4e-3,
-            t if t < 2.0 => 0.3,
-            _ => 2e-3,
-        };
-        let samples = || (0..4000).map(|k| k as f64 * 1e-3).map(|t| (t, e(t)));
-        assert!((recovered_after(samples(), 0.9, 5e-3, 1.0) - 2.0).abs() < 1e-9);
-        assert!((recovered_after(samples(), 0.0, 5e-3, 0.5) - 0.0).abs() < 1e-9);
-        // Not back for a whole second before the run ends: never.
-        assert!(recovered_after(samples(), 0.9, 5e-3, 2.5).is_nan());
-        assert!(recovered_after(samples(), 0.9, 1e-3, 0.1).is_nan());
-    }
-}
-
 #[cfg(feature = "mcap")]
 impl RunRecord {
     /// The record as JSON (`kvs-sim sweep --json`, Python's `kvs.sweep`): names with units;
@@ -372,5 +348,30 @@ impl RunRecord {
             "reacquisitions": r.reacquisitions,
             "velocity_over_ticks": r.velocity_over_ticks,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::recovered_after;
+
+    /// The loophole this closes: a tick under the threshold before the event or on the way
+    /// through an excursion does not count as back.
+    #[test]
+    fn recovery_needs_the_error_to_stay_under_the_threshold() {
+        // 1 ms ticks over 4 s: under 5 mm until 1.0 s, a 0.3 m excursion from 1.0 to 2.0 s with
+        // one dip under at 1.5 s, back under from 2.0 s on.
+        let e = |t: f64| match t {
+            t if t < 1.0 => 1e-3,
+            t if (t - 1.5).abs() < 5e-4 => 4e-3,
+            t if t < 2.0 => 0.3,
+            _ => 2e-3,
+        };
+        let samples = || (0..4000).map(|k| k as f64 * 1e-3).map(|t| (t, e(t)));
+        assert!((recovered_after(samples(), 0.9, 5e-3, 1.0) - 2.0).abs() < 1e-9);
+        assert!((recovered_after(samples(), 0.0, 5e-3, 0.5) - 0.0).abs() < 1e-9);
+        // Not back for a whole second before the run ends: never.
+        assert!(recovered_after(samples(), 0.9, 5e-3, 2.5).is_nan());
+        assert!(recovered_after(samples(), 0.9, 1e-3, 0.1).is_nan());
     }
 }
