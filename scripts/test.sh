@@ -5,7 +5,7 @@ cd "$(dirname "$0")/.."
 
 # Always ask pip: it is a no-op when everything is present, and catches a missing example-robot-data
 # (which has no importable module to probe).
-python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore pin example-robot-data numpy pytest mcap jsonschema matplotlib pandas gymnasium tqdm ray
+python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore pin example-robot-data numpy pytest mcap jsonschema matplotlib pandas gymnasium tqdm ray opencv-contrib-python-headless
 
 echo "== cargo test (workspace, all features)"
 cargo test --workspace --all-features

@@ -141,12 +141,14 @@ def render(
     background: int = 150,
     seed: Optional[int] = None,
     texture_px: int = 400,
+    supersample: int = 3,
 ) -> np.ndarray:
     """An 8-bit grey frame of ``marker`` at ``T_cam_marker`` (4×4, the marker in the camera frame).
 
-    - The plane's projection is exact: a homography of the printed texture (bilinear
-      resampling, 400 px across the marker by default), then the lens's distortion applied by
-      remapping every frame pixel through the undistortion of its coordinates.
+    - The plane's projection is exact: a homography of the printed texture (400 px across the
+      marker by default) onto a frame ``supersample``× finer, box-filtered down (each pixel
+      integrates its area), then the lens's distortion applied by remapping every frame pixel
+      through the undistortion of its coordinates.
     - ``twist`` (``v`` m/s, ``ω`` rad/s of the marker in the camera frame, 6 values) and
       ``exposure`` (s): motion blur, the mean of renders along the motion over the exposure
       (centred on the capture time; one per pixel of image motion, at most 15).
@@ -163,6 +165,15 @@ def render(
     half = (n - 1) / 2.0
     S = np.array([[m_per_px, 0.0, -half * m_per_px], [0.0, -m_per_px, half * m_per_px], [0.0, 0.0, 1.0]])
     w, h = camera.width, camera.height
+    # Supersampled `ss`× and box-filtered down: each pixel integrates its area, as a sensor
+    # does (a bilinear lookup of the texture alone would alias the edges by up to half a pixel).
+    ss = int(supersample)
+    if ss < 1:
+        raise ValueError("supersample: >= 1")
+    # Pixel centres at integers in both images: u_fine = ss·u + (ss − 1)/2.
+    Kss = np.diag([ss, ss, 1.0]) @ camera.K
+    Kss[0, 2] += (ss - 1) / 2.0
+    Kss[1, 2] += (ss - 1) / 2.0
     tw = np.zeros(6) if twist is None else np.asarray(twist, dtype=float).reshape(6)
     # Sub-frames along the motion: about one per pixel the corners move over the exposure.
     speed = np.linalg.norm(tw[:3]) + np.linalg.norm(tw[3:]) * marker.size
@@ -175,26 +186,32 @@ def render(
         Ti = T.copy()
         Ti[:3, :3] = _exp(tw[3:] * dt) @ T[:3, :3]
         Ti[:3, 3] = T[:3, 3] + tw[:3] * dt
-        Hm = camera.K @ np.column_stack([Ti[:3, 0], Ti[:3, 1], Ti[:3, 3]]) @ S
+        Hm = Kss @ np.column_stack([Ti[:3, 0], Ti[:3, 1], Ti[:3, 3]]) @ S
         warped = cv2.warpPerspective(
             tex.astype(np.float32),
             Hm,
-            (w, h),
+            (w * ss, h * ss),
             flags=cv2.INTER_LINEAR,
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=-1.0,
         )
         mask = warped < 0
         warped[mask] = background
+        if ss > 1:
+            warped = cv2.resize(warped, (w, h), interpolation=cv2.INTER_AREA)
         acc += warped
     img = acc / k
     if np.any(camera.D != 0.0):
         # Each distorted pixel shows what the ideal pinhole sees at its undistorted coordinates.
         u, v = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
         pts = np.stack([u.ravel(), v.ravel()], axis=1).reshape(-1, 1, 2)
-        und = cv2.undistortPointsIter(
-            pts, camera.K, camera.D, None, camera.K,
-            (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-6),
+        und = cv2.undistortPoints(
+            pts,
+            camera.K,
+            camera.D,
+            R=None,
+            P=camera.K,
+            criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-6),
         ).reshape(h, w, 2)
         img = cv2.remap(img.astype(np.float32), und[..., 0], und[..., 1], cv2.INTER_LINEAR,
                         borderMode=cv2.BORDER_CONSTANT, borderValue=float(background))
@@ -214,9 +231,10 @@ class Detection:
     - ``position_cov`` (3×3, m²) and ``rotation_cov`` (3×3, rad², a rotation-vector error
       ``R = exp(δ) R̂`` in the camera frame): the chosen pose's covariance, ``σ² (JᵀJ)⁻¹`` from the
       reprojection Jacobian ``J`` of the four corners with ``σ = pixel_std``.
-    - ``ambiguous``: the two solutions' reprojection errors are within ``ambiguity_ratio`` of
-      each other, so the image alone cannot tell them apart; the choice was the prediction's
-      (when one was given) or the lower error's.
+    - ``ambiguous``: the other solution explains the corners too (its RMS error within twice
+      ``pixel_std``, or within ``ambiguity_ratio`` of the better one's), so the image alone
+      cannot tell them apart; the choice was the prediction's (when one was given) or the
+      lower error's.
     - ``processing_time``: seconds spent detecting this frame (all markers).
     """
 
@@ -330,7 +348,11 @@ def detect(
         errs = np.asarray(errs, dtype=float).ravel()
         sols = [(_pose(rvecs[k], tvecs[k]), errs[k], rvecs[k], tvecs[k]) for k in range(n)]
         sols.sort(key=lambda s: s[1])
-        ambiguous = len(sols) > 1 and sols[1][1] <= ambiguity_ratio * max(sols[0][1], 1e-9)
+        # Ambiguous: the other solution explains the corners too — within twice their noise,
+        # or within `ambiguity_ratio` of the better one's error.
+        ambiguous = len(sols) > 1 and (
+            sols[1][1] <= 2.0 * pixel_std or sols[1][1] <= ambiguity_ratio * sols[0][1]
+        )
         if pred is not None and len(sols) > 1:
             sols.sort(key=lambda s: _angle(s[0][:3, :3], pred[:3, :3]))
         T, err, rv, tv = sols[0]
