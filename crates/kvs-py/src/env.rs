@@ -544,8 +544,15 @@ impl<const N: usize> Builtin<N> {
             let cap = vector::<1>(&get("vision_capture_time")?, "obs['vision_capture_time']")?[0];
             let pos = crate::arrays::vec3(&get("vision_position")?, "obs['vision_position']")?;
             let rot = crate::arrays::rotation(&get("vision_rotation")?, "obs['vision_rotation']")?;
+            // A detector's own covariance, when the caller puts one in the observation.
+            let cov = match obs.get_item("vision_position_cov")? {
+                Some(c) if !c.is_none() => {
+                    Some(crate::arrays::covariance(&c, "obs['vision_position_cov']")?)
+                }
+                _ => None,
+            };
             // The same measurement observed again (a repeated observation) is not new.
-            (seq != self.last_seq).then_some((seq, cap, pos, rot))
+            (seq != self.last_seq).then_some((seq, cap, pos, rot, cov))
         } else {
             None
         };
@@ -565,7 +572,7 @@ impl<const N: usize> Builtin<N> {
             q,
             qd,
         };
-        let vm = vision.map(|(seq, cap, pos, rot)| {
+        let vm = vision.map(|(seq, cap, pos, rot, cov)| {
             self.last_seq = seq;
             VisionMeasurement {
                 seq: seq as u64,
@@ -576,6 +583,7 @@ impl<const N: usize> Builtin<N> {
                 visible: [false; kvs_sim::camera::MAX_MARKERS],
                 n_markers: 0,
                 point: [0.0; 2],
+                position_cov: cov,
             }
         });
         let input = ControlInput {

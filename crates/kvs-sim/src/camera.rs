@@ -184,6 +184,9 @@ pub struct VisionMeasurement {
     pub n_markers: usize,
     /// PSD reading `(x, y)` in the sensor frame (m) ([`Features::PointSensor`]).
     pub point: [f64; 2],
+    /// The measurement's own position covariance, camera frame (m²), when its source states one
+    /// (a detector in the loop); `None`: the estimator's configured noise.
+    pub position_cov: Option<kvs_core::nalgebra::Matrix3<f64>>,
 }
 
 /// What happened at a tick.
@@ -316,6 +319,7 @@ impl CameraSensor {
             visible: [false; MAX_MARKERS],
             n_markers: 0,
             point: [0.0; 2],
+            position_cov: None,
         };
         match &c.features {
             Features::Pose => {}

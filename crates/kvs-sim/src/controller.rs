@@ -277,7 +277,9 @@ impl Controller<6> for VisionIkPd {
 /// measurement is handed over as the driver would (joint stamp = now, the camera's measurement
 /// with its capture time), and every tick's telemetry is kept for the metrics and plots.
 pub struct KvsController<const N: usize> {
-    inner: kvs_core::Controller<N>,
+    /// Boxed: the controller is about 140 kB (the estimator's reorder history holds six whole
+    /// estimator states), too much to move around a test thread's stack.
+    inner: Box<kvs_core::Controller<N>>,
     name: String,
     /// Telemetry of every tick of the last run.
     pub telemetry: Vec<kvs_core::controller::Telemetry<N>>,
@@ -308,14 +310,14 @@ impl<const N: usize> KvsController<N> {
         mount: Transform,
         cfg: &kvs_core::ControllerConfig,
     ) -> Result<Self, kvs_core::controller::ControllerError> {
-        let inner = kvs_core::Controller::new(
+        let inner = Box::new(kvs_core::Controller::new(
             model,
             kvs_core::vsdc::CameraMount::EyeInHand {
                 frame: kvs_core::FrameId::Tool,
                 mount,
             },
             cfg,
-        )?;
+        )?);
         #[allow(unreachable_patterns)]
         let law = match cfg.law {
             kvs_core::controller::Law::Jacobian(_) => "Jacobian KVS (3)",

@@ -32,7 +32,7 @@ impl VisionMeasurement {
             seq: self.seq,
             capture_time: self.capture_time,
             position: self.pose.trans,
-            position_cov: None,
+            position_cov: self.position_cov,
             rotation: Some(self.pose.rot),
         }
     }

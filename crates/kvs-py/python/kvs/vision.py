@@ -24,7 +24,7 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
-__all__ = ["Camera", "Marker", "Detection", "render", "detect"]
+__all__ = ["Camera", "Marker", "Detection", "render", "detect", "suite_run", "TARGET_MARKER"]
 
 
 def _cv2():
@@ -376,3 +376,87 @@ def detect(
     for d in out:
         d.processing_time = dt
     return out
+
+
+#: The marker on the suite's workpiece: at the grasp frame's origin, its printed face towards
+#: the approaching camera (the grasp frame's −z), so ``T_target_marker`` is a half turn about x.
+TARGET_MARKER = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+
+
+def suite_run(
+    case: str = "nominal",
+    law: str = "tailored",
+    seed: int = 1,
+    *,
+    marker: Optional[Marker] = None,
+    camera: Optional[Camera] = None,
+    exposure: float = 0.004,
+    noise_std: float = 2.0,
+    pixel_std: float = 0.3,
+    duration: Optional[float] = None,
+):
+    """One run of the robustness suite's ``case`` with the detector in the loop, judged by the
+    suite's criteria (:meth:`kvs.sim.Env.suite_record`).
+
+    The simulator's camera gives the true pose of the workpiece at each capture (its own noise
+    turned off); the frame of ``marker`` (at the grasp frame, :data:`TARGET_MARKER`) is rendered
+    from it with motion blur over ``exposure`` (the relative velocity from the previous
+    capture) and detected; the detection — pose, covariance — replaces the measurement the
+    controller gets, and a frame without a detection is a lost frame. Of the planar ambiguity's
+    two poses the one nearer the previous detection is taken. ``camera``: 640×480 over the
+    simulated camera's 70° field of view by default. Returns the suite record, with
+    ``frames``, ``detected`` and ``ambiguous`` counts added.
+    """
+    from .env import Env, KvsPolicy
+
+    marker = marker or Marker(size=0.08)
+    camera = camera or Camera.from_fov(640, 480, 70.0)
+    env = Env(
+        case=case,
+        action="torque",
+        duration=duration,
+        options={"camera": {"position_noise": 0.0, "orientation_noise": 0.0}},
+    )
+    policy = KvsPolicy(env, law)
+    obs, _ = env.reset(seed=seed)
+    rng_seed = int(seed) * 100_003
+    last = None  # (capture time, T_cam_target) of the previous capture
+    chosen = None  # the previous detection's T_cam_marker
+    frames = detected = ambiguous = 0
+    done = False
+    while not done:
+        if obs["vision_new"]:
+            frames += 1
+            tc = float(obs["vision_capture_time"][0])
+            T_ct = np.eye(4)
+            T_ct[:3, :3] = obs["vision_rotation"]
+            T_ct[:3, 3] = obs["vision_position"]
+            T_cm = T_ct @ TARGET_MARKER
+            twist = None
+            if last is not None and tc > last[0]:
+                dt = tc - last[0]
+                v = (T_ct[:3, 3] - last[1][:3, 3]) / dt
+                cv2 = _cv2()
+                w = cv2.Rodrigues(T_ct[:3, :3] @ last[1][:3, :3].T)[0].ravel() / dt
+                twist = np.concatenate([v, w])
+            last = (tc, T_ct)
+            img = render(camera, marker, T_cm, twist=twist, exposure=exposure, noise_std=noise_std, seed=rng_seed + frames)
+            dets = detect(img, camera, marker, prediction=chosen, pixel_std=pixel_std)
+            obs = dict(obs)
+            if dets:
+                d = dets[0]
+                detected += 1
+                ambiguous += d.ambiguous
+                chosen = d.T
+                T_est = d.T @ TARGET_MARKER.T  # TARGET_MARKER is its own inverse
+                obs["vision_position"] = T_est[:3, 3].copy()
+                obs["vision_rotation"] = T_est[:3, :3].copy()
+                obs["vision_position_cov"] = d.position_cov
+            else:
+                obs["vision_new"] = 0
+        tau = policy(obs)
+        obs, _, terminated, truncated, _ = env.step(tau)
+        done = terminated or truncated
+    rec = env.suite_record(law)
+    rec.update(frames=frames, detected=detected, ambiguous=ambiguous)
+    return rec
