@@ -117,3 +117,13 @@ def test_bad_input_is_refused_naming_it():
         vision.detect(img, CAM, marker, prediction=np.eye(3))
     with pytest.raises(ValueError, match="family"):
         vision.detect(img, CAM, vision.Marker(family="qr"))
+
+
+def test_the_suite_task_with_the_detector_in_the_loop():
+    # Rendered frames of the workpiece's tag, detected, fused with their covariance: the
+    # suite's nominal case, judged by its criteria (one seed outside the tuning range here;
+    # 12 seeds per law in docs/vision.md).
+    rec = vision.suite_run("nominal", "tailored", 1001)
+    assert rec["ok"], rec["failed"]
+    assert rec["detected"] >= 0.95 * rec["frames"], (rec["detected"], rec["frames"])
+    assert rec["steady_rms_mm"] < 3.0

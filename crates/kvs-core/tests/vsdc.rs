@@ -508,11 +508,14 @@ fn the_camera_covariance_is_carried_to_the_base_whole() {
         b.position_cov
     );
     assert!(expected[(1, 2)].abs() > 1e-5, "correlated across base axes");
-    // A detector's covariance (here: depth 10x the image axes, and correlated) is used instead.
+    // A detector's covariance (here: depth 10x the image axes, and correlated) is used instead,
+    // with the camera pose's own error added (it knows only the image).
     let own = Matrix3::new(1e-6, 2e-7, 0.0, 2e-7, 1e-6, 0.0, 0.0, 0.0, 1e-4);
     o.position_cov = Some(own);
     let b = vsdc.to_base(&model, &mut data, &o).unwrap();
-    assert!((b.position_cov - r * own * r.transpose()).amax() < 1e-15);
+    let pose = VsdcConfig::default().camera_pose_std.powi(2);
+    let want = r * own * r.transpose() + Matrix3::identity() * pose;
+    assert!((b.position_cov - want).amax() < 1e-15);
     for bad in [
         Matrix3::new(1e-6, 5e-7, 0.0, 0.0, 1e-6, 0.0, 0.0, 0.0, 1e-6), // not symmetric
         Matrix3::from_diagonal(&Vector3::new(1e-6, -1e-6, 1e-6)),      // not positive

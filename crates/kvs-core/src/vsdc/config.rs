@@ -209,6 +209,14 @@ pub struct VsdcConfig {
     /// A camera-frame target position farther than this is out of the camera's working range
     /// and rejected (m).
     pub max_range: f64,
+    /// The camera pose's own position error at the target (m, per base axis): what the base
+    /// frame measurement inherits from the arm — encoder noise, the gears' unmeasured deflection,
+    /// the hand–eye calibration. Added to a measurement that states its own covariance (a
+    /// detector's, [`crate::vsdc::CameraObservation::position_cov`]), which knows only the image;
+    /// `meas_pos_std` already lumps it in for the others. 3 mm: on the suite's M-16iB (motor-side
+    /// encoders, gear flexibility) a detector's sub-millimetre covariance alone, or with 1 mm,
+    /// gates out good frames; 2–3 mm track (`docs/vision.md`). Calibrate it for your arm.
+    pub camera_pose_std: f64,
     /// A measured rotation `R` with `max |RᵀR − I|` above this, or `det R ≤ 0`, is rejected;
     /// below it, `R` is re-orthonormalised before it is fused.
     pub rotation_tolerance: f64,
@@ -266,6 +274,7 @@ impl Default for VsdcConfig {
             restart_after: 1.0,
             max_substep: 0.005,
             max_range: 5.0,
+            camera_pose_std: 3e-3,
             rotation_tolerance: 0.02,
             hypotheses: 8,
             hypothesis_band: None,
@@ -391,6 +400,11 @@ impl VsdcConfig {
             pos(self.max_substep),
             "max_substep",
             "must be finite and > 0",
+        )?;
+        check(
+            nonneg(self.camera_pose_std),
+            "camera_pose_std",
+            "must be finite and >= 0 (m)",
         )?;
         check(
             pos(self.max_range),

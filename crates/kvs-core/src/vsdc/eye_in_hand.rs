@@ -231,13 +231,18 @@ impl<const N: usize, const H: usize> Vsdc<N, H> {
         let t_bc = self
             .camera_pose_at(model, data, obs.capture_time)
             .ok_or(Rejection::TooOld)?;
-        let s = &self.est.cfg.meas_pos_std;
+        let cfg = &self.est.cfg;
+        let s = &cfg.meas_pos_std;
         let cov_c = obs.position_cov.unwrap_or_else(|| {
             Matrix3::from_diagonal(&Vector3::new(s[0] * s[0], s[1] * s[1], s[2] * s[2]))
         });
         // The whole covariance turns with the camera: a tilted camera's depth noise lands on
-        // several base axes, correlated.
-        let cov_b = t_bc.rot * cov_c * t_bc.rot.transpose();
+        // several base axes, correlated. A detector's own covariance knows the image only: the
+        // camera pose's error is added to it.
+        let mut cov_b = t_bc.rot * cov_c * t_bc.rot.transpose();
+        if obs.position_cov.is_some() {
+            cov_b += Matrix3::identity() * (cfg.camera_pose_std * cfg.camera_pose_std);
+        }
         Ok(BaseObservation {
             source: obs.source,
             seq: obs.seq,

@@ -403,14 +403,18 @@ def suite_run(
     from it with motion blur over ``exposure`` (the relative velocity from the previous
     capture) and detected; the detection — pose, covariance — replaces the measurement the
     controller gets, and a frame without a detection is a lost frame. Of the planar ambiguity's
-    two poses the one nearer the previous detection is taken. ``camera``: 640×480 over the
-    simulated camera's 70° field of view by default. Returns the suite record, with
+    two poses the one nearer the previous detection is taken. ``camera``: 640×480 whose height
+    spans 90° by default (the simulated camera's 70° cone and a margin). The estimator adds its
+    ``camera_pose_std`` to each detection's covariance (the arm's share of the error). Returns the suite record, with
     ``frames``, ``detected`` and ``ambiguous`` counts added.
     """
     from .env import Env, KvsPolicy
 
     marker = marker or Marker(size=0.08)
-    camera = camera or Camera.from_fov(640, 480, 70.0)
+    # The simulated camera sees a 35° half-angle cone: the frame's shorter (vertical) side spans
+    # it with 10° to spare, so a marker whose centre the simulator calls in view is whole in the
+    # frame (90° × 106°; an 8 cm tag is 38 px across at 0.5 m).
+    camera = camera or Camera.from_fov(640, 480, 2.0 * np.degrees(np.arctan(320.0 / 240.0)))
     env = Env(
         case=case,
         action="torque",
