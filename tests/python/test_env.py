@@ -31,10 +31,13 @@ def test_the_environments_are_registered_and_pass_gymnasiums_checker():
 
 def test_stepping_the_builtin_cascade_tick_by_tick_equals_kvs_sim_run():
     for scenario, cfg in (("m16ib_swinging", "tailored"), ("planar2_hand", "fig10_jacobian")):
-        ref = kvs.sim.run(scenario, cfg, duration=1.5)
+        # reset(seed=1) seeds as the suite does (camera 1, plant 101); kvs.sim.run is told the
+        # same seeds (an unseeded reset draws a fresh seed).
+        seeds = {"camera": {"seed": 1}, "plant": {"seed": 101}}
+        ref = kvs.sim.run(scenario, cfg, duration=1.5, options=seeds)
         env = kvs.sim.Env(scenario, duration=1.5)
         policy = kvs.sim.KvsPolicy(env, cfg)
-        run_episode(env, policy)
+        run_episode(env, policy, seed=1)
         got = env.result()
         assert got.log["q"].shape == ref.log["q"].shape
         for k in ("q", "qd", "tau_cmd", "tau_applied", "q_ref", "position_error", "tau_requested"):
