@@ -127,3 +127,23 @@ def test_the_suite_task_with_the_detector_in_the_loop():
     assert rec["ok"], rec["failed"]
     assert rec["detected"] >= 0.95 * rec["frames"], (rec["detected"], rec["frames"])
     assert rec["steady_rms_mm"] < 3.0
+
+
+def test_the_env_can_give_camera_frames_instead_of_poses():
+    env = kvs.sim.Env(observation="image", duration=0.2)
+    obs, _ = env.reset(seed=3)
+    assert "vision_position" not in obs and obs["image"].shape == (480, 640)
+    assert env.observation_space.contains(obs)
+    frames = 0
+    done = False
+    while not done:
+        obs, _, term, trunc, _ = env.step(np.zeros(6))
+        done = term or trunc
+        if obs["vision_new"]:
+            frames += 1
+            # The workpiece's tag is in the frame and the detector reads it.
+            d = vision.detect(obs["image"], vision.default_camera(), vision.Marker(size=0.08))
+            assert len(d) == 1
+    assert frames >= 4
+    with pytest.raises(ValueError, match="observation"):
+        kvs.sim.Env(observation="pixels")

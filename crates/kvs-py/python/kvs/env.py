@@ -26,6 +26,13 @@ estimate=False, duration=None, options=None, record=None)``
   ``config``, on the measured joints and the camera measurements).
 - ``options``: the scenario changes of :func:`kvs.sim.run` (``{"camera": {"latency": 0.066}}``).
 - ``record``: a path: each finished episode is written there as MCAP (Foxglove).
+- ``observation``: ``"pose"`` (the camera's measured pose, below) or ``"image"``: the camera's
+  frame instead (``image``, H×W ``uint8``, the newest capture's; :mod:`kvs.vision` renders the
+  workpiece's AprilTag from its true pose with blur and noise, the simulated pose noise off),
+  for policies that learn from pixels; ``camera`` and ``marker``: :class:`kvs.vision.Camera`
+  and :class:`kvs.vision.Marker` (default: :func:`kvs.vision.default_camera`, an 8 cm tag). The
+  built-in :class:`KvsPolicy` needs the pose: detect it (:func:`kvs.vision.detect`) into the
+  observation, as :func:`kvs.vision.suite_run` does.
 
 Observations (a dict; shapes fixed): ``t`` (1,) s; ``q``, ``qd`` (N,) the encoder readings
 (rad, rad/s, link side); ``vision_new``: how many camera measurements arrived since the last
@@ -79,6 +86,9 @@ class Env(gym.Env):
         duration: Optional[float] = None,
         options: Optional[Dict[str, Dict[str, Any]]] = None,
         record: Optional[Union[str, os.PathLike]] = None,
+        observation: str = "pose",
+        camera=None,
+        marker=None,
     ):
         if not isinstance(hold, (int, np.integer)) or isinstance(hold, bool) or hold < 1:
             raise ValueError(f"hold: a number of ticks >= 1, got {hold!r}")
@@ -91,6 +101,20 @@ class Env(gym.Env):
         self.config = _config(config, ControllerConfig, "config")
         self.estimate = bool(estimate)
         self.duration = duration
+        if observation not in ("pose", "image"):
+            raise ValueError(f"observation: 'pose' or 'image', got {observation!r}")
+        self.observation = observation
+        self._frames = None
+        if observation == "image":
+            from . import vision
+
+            if scenario != "m16ib_swinging":
+                raise ValueError("observation='image': the 6-DOF scenario's workpiece carries the marker")
+            # The frame is rendered from the true pose: the simulated camera's own noise is off.
+            options = dict(options or {})
+            options["camera"] = {**options.get("camera", {}), "position_noise": 0.0, "orientation_noise": 0.0}
+            self._camera = camera or vision.default_camera()
+            self._marker = marker or vision.Marker(size=0.08)
         self._options = None if options is None else json.dumps(options)
         self.record = None if record is None else os.fspath(record)
         self._seed: Optional[int] = None
@@ -116,6 +140,9 @@ class Env(gym.Env):
             "vision_capture_time": spaces.Box(0.0, inf, (1,), np.float64),
             "vision_seq": spaces.Box(0.0, inf, (1,), np.float64),
         }
+        if self.observation == "image":
+            del obs["vision_position"], obs["vision_rotation"]
+            obs["image"] = spaces.Box(0, 255, (self._camera.height, self._camera.width), np.uint8)
         if self.estimate:
             obs["estimate_position"] = spaces.Box(-inf, inf, (3,), np.float64)
             obs["estimate_velocity"] = spaces.Box(-inf, inf, (3,), np.float64)
@@ -168,11 +195,31 @@ class Env(gym.Env):
         self._seed = seed
         self._written = False
         self._ep = self._episode(seed)
-        return self._ep.observe(), {}
+        if self.observation == "image":
+            from . import vision
+
+            self._frames = vision.FrameSource(self._camera, self._marker, seed=seed)
+            self._frame = np.zeros((self._camera.height, self._camera.width), dtype=np.uint8)
+        return self._observe(self._ep.observe()), {}
+
+    def _observe(self, obs):
+        """With ``observation="image"``: the newest frame in place of the measured pose."""
+        if self.observation != "image":
+            return obs
+        if obs["vision_new"]:
+            T = np.eye(4)
+            T[:3, :3] = obs["vision_rotation"]
+            T[:3, 3] = obs["vision_position"]
+            self._frame = self._frames.frame(float(obs["vision_capture_time"][0]), T)
+        obs = dict(obs)
+        del obs["vision_position"], obs["vision_rotation"]
+        obs["image"] = self._frame
+        return obs
 
     def step(self, action):
         """Runs ``hold`` ticks with ``action``: ``(obs, reward, terminated, truncated, info)``."""
         obs, reward, terminated, truncated, err = self._ep.step(action, self.hold, self._annotate)
+        obs = self._observe(obs)
         if (terminated or truncated) and self.record and not self._written:
             self._ep.write_mcap(self.record, self._controller_name())
             self._written = True

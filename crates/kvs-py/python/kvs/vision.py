@@ -24,7 +24,17 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
-__all__ = ["Camera", "Marker", "Detection", "render", "detect", "suite_run", "TARGET_MARKER"]
+__all__ = [
+    "Camera",
+    "Marker",
+    "Detection",
+    "FrameSource",
+    "TARGET_MARKER",
+    "default_camera",
+    "detect",
+    "render",
+    "suite_run",
+]
 
 
 def _cv2():
@@ -383,6 +393,47 @@ def detect(
 TARGET_MARKER = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
 
 
+class FrameSource:
+    """The frames a camera would take of the workpiece's marker, from the true pose of the
+    workpiece at each capture: the marker at the grasp frame (:data:`TARGET_MARKER`), motion
+    blur over ``exposure`` from the relative motion since the previous capture, ``noise_std``
+    grey levels of sensor noise, deterministic per ``seed``."""
+
+    def __init__(self, camera: Camera, marker: Marker, *, exposure: float = 0.004, noise_std: float = 2.0, seed: int = 0):
+        self.camera, self.marker = camera, marker
+        self.exposure, self.noise_std, self.seed = float(exposure), float(noise_std), int(seed)
+        self._last = None
+        self._n = 0
+
+    def frame(self, capture_time: float, T_cam_target) -> np.ndarray:
+        """The frame captured at ``capture_time`` with the workpiece at ``T_cam_target`` (4×4)."""
+        T_ct = _check_pose(T_cam_target, "T_cam_target")
+        twist = None
+        if self._last is not None and capture_time > self._last[0]:
+            dt = capture_time - self._last[0]
+            v = (T_ct[:3, 3] - self._last[1][:3, 3]) / dt
+            w = _cv2().Rodrigues(T_ct[:3, :3] @ self._last[1][:3, :3].T)[0].ravel() / dt
+            twist = np.concatenate([v, w])
+        self._last = (capture_time, T_ct)
+        self._n += 1
+        return render(
+            self.camera,
+            self.marker,
+            T_ct @ TARGET_MARKER,
+            twist=twist,
+            exposure=self.exposure,
+            noise_std=self.noise_std,
+            seed=self.seed * 100_003 + self._n,
+        )
+
+
+def default_camera() -> Camera:
+    """640×480 whose height spans 90°: the simulated camera's 35° half-angle cone with 10° to
+    spare, so a marker whose centre the simulator calls in view is whole in the frame (106°
+    across; an 8 cm tag is 38 px across at 0.5 m)."""
+    return Camera.from_fov(640, 480, 2.0 * np.degrees(np.arctan(320.0 / 240.0)))
+
+
 def suite_run(
     case: str = "nominal",
     law: str = "tailored",
@@ -404,17 +455,14 @@ def suite_run(
     capture) and detected; the detection — pose, covariance — replaces the measurement the
     controller gets, and a frame without a detection is a lost frame. Of the planar ambiguity's
     two poses the one nearer the previous detection is taken. ``camera``: 640×480 whose height
-    spans 90° by default (the simulated camera's 70° cone and a margin). The estimator adds its
-    ``camera_pose_std`` to each detection's covariance (the arm's share of the error). Returns the suite record, with
-    ``frames``, ``detected`` and ``ambiguous`` counts added.
+    spans 90° by default (:func:`default_camera`). The estimator adds its ``camera_pose_std``
+    to each detection's covariance (the arm's share of the error). Returns the suite record,
+    with ``frames``, ``detected`` and ``ambiguous`` counts added.
     """
     from .env import Env, KvsPolicy
 
     marker = marker or Marker(size=0.08)
-    # The simulated camera sees a 35° half-angle cone: the frame's shorter (vertical) side spans
-    # it with 10° to spare, so a marker whose centre the simulator calls in view is whole in the
-    # frame (90° × 106°; an 8 cm tag is 38 px across at 0.5 m).
-    camera = camera or Camera.from_fov(640, 480, 2.0 * np.degrees(np.arctan(320.0 / 240.0)))
+    camera = camera or default_camera()
     env = Env(
         case=case,
         action="torque",
@@ -423,28 +471,17 @@ def suite_run(
     )
     policy = KvsPolicy(env, law)
     obs, _ = env.reset(seed=seed)
-    rng_seed = int(seed) * 100_003
-    last = None  # (capture time, T_cam_target) of the previous capture
+    frames_of = FrameSource(camera, marker, exposure=exposure, noise_std=noise_std, seed=seed)
     chosen = None  # the previous detection's T_cam_marker
     frames = detected = ambiguous = 0
     done = False
     while not done:
         if obs["vision_new"]:
             frames += 1
-            tc = float(obs["vision_capture_time"][0])
             T_ct = np.eye(4)
             T_ct[:3, :3] = obs["vision_rotation"]
             T_ct[:3, 3] = obs["vision_position"]
-            T_cm = T_ct @ TARGET_MARKER
-            twist = None
-            if last is not None and tc > last[0]:
-                dt = tc - last[0]
-                v = (T_ct[:3, 3] - last[1][:3, 3]) / dt
-                cv2 = _cv2()
-                w = cv2.Rodrigues(T_ct[:3, :3] @ last[1][:3, :3].T)[0].ravel() / dt
-                twist = np.concatenate([v, w])
-            last = (tc, T_ct)
-            img = render(camera, marker, T_cm, twist=twist, exposure=exposure, noise_std=noise_std, seed=rng_seed + frames)
+            img = frames_of.frame(float(obs["vision_capture_time"][0]), T_ct)
             dets = detect(img, camera, marker, prediction=chosen, pixel_std=pixel_std)
             obs = dict(obs)
             if dets:
