@@ -18,7 +18,8 @@ pub const MAX_SOURCES: usize = 8;
 
 /// The controller of the process with its message bookkeeping.
 pub struct ControllerNode<const N: usize> {
-    ctl: Controller<N>,
+    /// Boxed: about 140 kB (the estimator's reorder history holds six whole estimator states).
+    ctl: Box<Controller<N>>,
     out: Output<N>,
     planner: Option<crate::planner::PlanWorker>,
     joints: SeqTracker,
@@ -54,8 +55,9 @@ impl<const N: usize> ControllerNode<N> {
         mount: CameraMount,
         cfg: &ControllerConfig,
     ) -> Result<Self, IpcError> {
-        let ctl =
-            Controller::<N>::new(model, mount, cfg).map_err(|e| IpcError::Config(e.to_string()))?;
+        let ctl = Box::new(
+            Controller::<N>::new(model, mount, cfg).map_err(|e| IpcError::Config(e.to_string()))?,
+        );
         let planner = match (cfg.law, kvs_core::optimal::planned_joints(N)) {
             (kvs_core::controller::Law::Optimal { optimal, .. }, Some(j)) => Some(
                 crate::planner::PlanWorker::start(&optimal, j)

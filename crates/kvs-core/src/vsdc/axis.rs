@@ -219,18 +219,28 @@ impl AxisDyn {
         x
     }
 
-    /// Propagates one axis by `dt ≥ 0`: mean and covariance together in substeps of at most
-    /// `max_sub`, the covariance's Jacobian taken at each substep's start (so a long interval —
-    /// a rewind, a blackout, a prediction horizon — is as accurate as control-rate stepping).
+    /// Propagates one axis by `dt ≥ 0`: mean and covariance together, the covariance in
+    /// intervals of at most [`COV_SUBSTEP`] (its Jacobian at each interval's midpoint, at a
+    /// control-rate step's start), the mean in RK4 substeps of at most `max_sub` within them, so
+    /// a long interval — a rewind, a blackout, a prediction horizon — is as accurate as
+    /// control-rate stepping.
     pub(super) fn predict(&self, ax: &mut Axis, dt: f64, max_sub: f64) {
         if dt <= 0.0 {
             return;
         }
-        let n = substeps(dt, max_sub);
+        let n = substeps(dt, COV_SUBSTEP.max(max_sub));
         let h = dt / n as f64;
         for _ in 0..n {
-            let a = self.jacobian(&ax.x);
-            ax.x = self.advance_mean(&ax.x, h, h);
+            // A control-rate step: the Jacobian at its start; a longer one: at its midpoint.
+            let a = if h <= max_sub {
+                let a = self.jacobian(&ax.x);
+                ax.x = self.advance_mean(&ax.x, h, max_sub);
+                a
+            } else {
+                let mid = self.advance_mean(&ax.x, 0.5 * h, max_sub);
+                ax.x = self.advance_mean(&mid, 0.5 * h, max_sub);
+                self.jacobian(&mid)
+            };
             cov_step::<D, 3>(&a, &self.qc, h, &mut ax.p);
         }
     }
@@ -244,8 +254,9 @@ impl AxisDyn {
 }
 
 /// `Φ = exp(AΔ)` (series: second order where ‖AΔ‖ < 1e-2, fourth otherwise) and
-/// `Q = Q_c Δ + (A Q_c + Q_c Aᵀ) Δ²/2 + A Q_c Aᵀ Δ³/3` for diagonal `Q_c = diag(qc)`: the dense
-/// reference [`cov_step`] is checked against.
+/// `Q = Σ Aᵐ Q_c Aⁿᵀ Δᵐ⁺ⁿ⁺¹ / (m! n! (m + n + 1))` for diagonal `Q_c = diag(qc)`, over `m, n ≤ 1`
+/// at control-rate steps and `m, n ≤ 2` beyond: the dense reference [`cov_step`] is checked
+/// against.
 #[cfg(any(feature = "std", test))]
 pub(super) fn discretize_dense<const N: usize>(
     a: &SMatrix<f64, N, N>,
@@ -265,9 +276,18 @@ pub(super) fn discretize_dense<const N: usize>(
         };
         let qc = M::<N>::from_diagonal(qc);
         let aq = a * qc;
-        let q = qc * dt
+        let mut q = qc * dt
             + (aq + aq.transpose()) * (0.5 * dt * dt)
             + aq * a.transpose() * (dt * dt * dt / 3.0);
+        if ad.amax() >= 1e-2 {
+            // The second-order terms in A of `∫ Φ Q_c Φᵀ`: what a chain of integrators (noise
+            // on the acceleration seen in the position) needs over a long step.
+            let a2q = a * aq;
+            let (d4, d5) = (dt.powi(4), dt.powi(5));
+            q += (a2q + a2q.transpose()) * (dt * dt * dt / 6.0)
+                + (a2q * a.transpose() + a * a2q.transpose()) * (d4 / 8.0)
+                + a2q * (a * a).transpose() * (d5 / 20.0);
+        }
         (phi, q)
     }
 }
@@ -322,8 +342,15 @@ pub(super) fn cov_step<const N: usize, const K: usize>(
             aqc[(r, c)] *= q;
         }
     }
-    let top: SMatrix<f64, K, N> = w + aqc * (0.5 * dt);
-    let corner: SMatrix<f64, K, K> = w * e.transpose() + aqc * ak.transpose() * (dt / 3.0);
+    let mut top: SMatrix<f64, K, N> = w + aqc * (0.5 * dt);
+    let mut corner: SMatrix<f64, K, K> = w * e.transpose() + aqc * ak.transpose() * (dt / 3.0);
+    if ad.amax() >= 1e-2 {
+        // Q's second-order terms in A (as the dense series'): (AΔ)² Q_c over the K rows.
+        let aq2: SMatrix<f64, K, N> = b * aqc;
+        let c21: SMatrix<f64, K, K> = aq2 * ak.transpose();
+        top += aq2 * (dt / 6.0);
+        corner += (c21 + c21.transpose()) * (dt / 8.0) + aq2 * (b * ak).transpose() * (dt / 20.0);
+    }
     for c in 0..N {
         p[(c, c)] += qc[c] * dt;
     }
@@ -338,6 +365,14 @@ pub(super) fn cov_step<const N: usize, const K: usize>(
     }
     *p = (*p + p.transpose()) * 0.5;
 }
+
+/// Longest interval over which the covariance is propagated with one Jacobian (s): the
+/// transition's fourth-order series and `Q`'s second-order one are exact to ~1e-5 there for
+/// swings to 3 Hz (‖AΔ‖ ≤ 0.35), and the Jacobian is taken at the interval's midpoint, so the
+/// linearisation follows the mean (the 1 s prediction's std within 2 % of 1 ms steps,
+/// `tests/vsdc_uncertainty.rs`). Four times the mean's substep: a measurement's rewind and
+/// re-propagation (2 × 33 ms) take 4 covariance steps instead of 14.
+pub(super) const COV_SUBSTEP: f64 = 0.02;
 
 /// How many substeps of at most `max_sub` cover `dt`.
 #[inline]

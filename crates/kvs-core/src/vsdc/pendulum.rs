@@ -2,7 +2,7 @@
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-use super::axis::{cov_step, rk4, substeps};
+use super::axis::{cov_step, rk4, substeps, COV_SUBSTEP};
 use super::config::MotionModel;
 use crate::math::{sincos, sq, sqrt};
 
@@ -144,17 +144,26 @@ impl PendDyn {
         x
     }
 
-    /// Mean and covariance together in substeps of at most `max_sub` (the Jacobian at each
-    /// substep's start), as [`super::axis::AxisDyn::predict`].
+    /// Mean and covariance together, as [`super::axis::AxisDyn::predict`]: the covariance in
+    /// intervals of at most [`COV_SUBSTEP`] with the Jacobian at each interval's midpoint, the
+    /// mean in RK4 substeps of at most `max_sub` within them.
     pub(super) fn predict(&self, s: &mut Pend, dt: f64, max_sub: f64) {
         if dt <= 0.0 {
             return;
         }
-        let n = substeps(dt, max_sub);
+        let n = substeps(dt, COV_SUBSTEP.max(max_sub));
         let h = dt / n as f64;
         for _ in 0..n {
-            let a = Self::jacobian(&s.x);
-            s.x = self.advance_mean(&s.x, h, h);
+            // A control-rate step: the Jacobian at its start; a longer one: at its midpoint.
+            let a = if h <= max_sub {
+                let a = Self::jacobian(&s.x);
+                s.x = self.advance_mean(&s.x, h, max_sub);
+                a
+            } else {
+                let mid = self.advance_mean(&s.x, 0.5 * h, max_sub);
+                s.x = self.advance_mean(&mid, 0.5 * h, max_sub);
+                Self::jacobian(&mid)
+            };
             cov_step::<PD, 4>(&a, &self.qc, h, &mut s.p);
         }
     }
