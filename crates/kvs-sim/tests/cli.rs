@@ -73,7 +73,8 @@ fn a_small_sweep_writes_its_json_table_and_chart() {
         assert!(r["failed"].as_array().unwrap().is_empty());
     }
     let table = std::fs::read_to_string(&md).unwrap();
-    assert!(table.contains("| nominal | tailored | 2/2 |"), "{table}");
+    // Passed / judged, with the Wilson 95 % interval (2/2: [0.34, 1.00]).
+    assert!(table.contains("| nominal | tailored | 2/2 [0.34, 1.00] |"), "{table}");
     assert!(std::fs::metadata(&png).unwrap().len() > 5_000);
     let _ = std::fs::remove_dir_all(&dir);
 }
