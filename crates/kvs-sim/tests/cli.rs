@@ -74,7 +74,10 @@ fn a_small_sweep_writes_its_json_table_and_chart() {
     }
     let table = std::fs::read_to_string(&md).unwrap();
     // Passed / judged, with the Wilson 95 % interval (2/2: [0.34, 1.00]).
-    assert!(table.contains("| nominal | tailored | 2/2 [0.34, 1.00] |"), "{table}");
+    assert!(
+        table.contains("| nominal | tailored | 2/2 [0.34, 1.00] |"),
+        "{table}"
+    );
     assert!(std::fs::metadata(&png).unwrap().len() > 5_000);
     let _ = std::fs::remove_dir_all(&dir);
 }
