@@ -20,6 +20,7 @@ pub mod rng;
 pub mod scenario;
 pub mod suite;
 pub mod target;
+mod target_paths;
 
 pub use camera::{CameraConfig, CameraSensor, Features, VisionMeasurement};
 pub use controller::{

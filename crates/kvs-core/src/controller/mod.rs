@@ -510,11 +510,10 @@ impl<const N: usize> Controller<N> {
     /// Keeps a bad tick's measurements for the next good one (the oldest dropped beyond
     /// [`MAX_VISION`], counted in `vision_superseded`).
     fn defer(&mut self, vision: &Vision) {
-        for v in vision.iter() {
-            if self.pending_vision.push(*v).is_some() {
-                self.vision_superseded += 1;
-            }
-        }
+        let dropped = vision
+            .iter()
+            .filter(|v| self.pending_vision.push(**v).is_some());
+        self.vision_superseded += dropped.count() as u64;
     }
 
     /// VSDC: this tick's joint sample and measurements (those kept from bad ticks first). The
@@ -522,10 +521,8 @@ impl<const N: usize> Controller<N> {
     fn estimate(&mut self, inp: &Input<N>) -> Estimate {
         let pending = core::mem::take(&mut self.pending_vision);
         let mut all = pending.iter().chain(inp.vision.iter());
-        let first = all.next();
-        let mut est = self
-            .vsdc
-            .step(&self.model, &mut self.data, inp.t, &inp.q, first);
+        let (model, data) = (&self.model, &mut self.data);
+        let mut est = self.vsdc.step(model, data, inp.t, &inp.q, all.next());
         for v in all {
             est = self.vsdc.observe(&self.model, &mut self.data, v);
         }

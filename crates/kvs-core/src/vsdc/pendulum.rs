@@ -423,6 +423,34 @@ impl Seen {
     }
 }
 
+/// The world-frame variances (per base axis) of the orientation and angular velocity of the rope
+/// model's `R = R_rope R_o`, `ω = ω_rope + R_rope ω_o`: the rope frame's error `G δθ` (`G = [x̂,
+/// R_x ŷ]`, the angles' axes) and the workpiece's left error in the rope frame, `R_rope δ_o`
+/// (the two filters are independent); for `ω_rope = θ̇x x̂ + θ̇y R_x ŷ`, the rates' and θx's
+/// (`∂(R_x ŷ)/∂θx = R_x ẑ`) terms. First order, with every covariance term.
+pub(super) fn rope_orientation_var(
+    pend: &Pend,
+    orient_p: &SMatrix<f64, 6, 6>,
+    rr: &Matrix3<f64>,
+) -> (Vector3<f64>, Vector3<f64>) {
+    let (sx, cx) = crate::math::sincos(pend.x[0]);
+    let (ay, az) = (Vector3::new(0.0, cx, sx), Vector3::new(0.0, -sx, cx));
+    // Over (θx, θ̇x, θy, θ̇y): the orientation's Jacobian and the angular velocity's.
+    let mut g = SMatrix::<f64, 3, 4>::zeros();
+    g.set_column(0, &Vector3::x());
+    g.set_column(2, &ay);
+    let mut gw = SMatrix::<f64, 3, 4>::zeros();
+    gw.set_column(0, &(az * pend.x[3]));
+    gw.set_column(1, &Vector3::x());
+    gw.set_column(3, &ay);
+    let pa = pend.p.fixed_view::<4, 4>(0, 0).into_owned();
+    let po = orient_p.fixed_view::<3, 3>(0, 0).into_owned();
+    let pw = orient_p.fixed_view::<3, 3>(3, 3).into_owned();
+    let so = g * pa * g.transpose() + rr * po * rr.transpose();
+    let sw = gw * pa * gw.transpose() + rr * pw * rr.transpose();
+    (so.diagonal(), sw.diagonal())
+}
+
 #[cfg(test)]
 mod tests {
     use super::super::axis::discretize_dense;

@@ -2,70 +2,23 @@
 //! measurements (a late one from another camera fused in capture order) is in `history`.
 
 mod history;
+mod state;
 
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
 use super::axis::{fuse_axis, init_axis, Axis, AxisDyn, AxisKind, Md, Vd};
-use super::bank::Bank;
+use super::config::VsdcConfig;
 use super::config::VsdcError;
-use super::config::{VsdcConfig, MAX_MANEUVER_WINDOW};
 use super::estimate::{
     valid_covariance, BaseObservation, Counters, Estimate, Event, Innovation, Rejection, Status,
     TargetSample,
 };
 use super::orientation::Orient;
-use super::pendulum::{rope_frame, Mp, Pend, PendDyn, Seen, Vp};
+use super::pendulum::{rope_frame, rope_orientation_var, Mp, Pend, PendDyn, Seen, Vp};
 use crate::math::sqrt;
 use crate::so3::{rotation_exp, rotation_log};
 use history::History;
-
-/// Most sources (cameras) whose sequence is tracked at once; a new one beyond that replaces
-/// the one fused longest ago.
-const MAX_SOURCES: usize = 8;
-
-/// A source's last fused measurement.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(super) struct SourceSeq {
-    id: u32,
-    pub(super) seq: u64,
-    pub(super) capture: f64,
-}
-
-/// Sequence numbers per source: one source's numbering says nothing about another's, so a
-/// second camera (or a stray message with a high number) cannot make the first one's
-/// measurements look old.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub(super) struct Sources {
-    slots: [Option<SourceSeq>; MAX_SOURCES],
-}
-
-impl Sources {
-    pub(super) fn last(&self, id: u32) -> Option<SourceSeq> {
-        self.slots.iter().flatten().find(|s| s.id == id).copied()
-    }
-
-    fn record(&mut self, id: u32, seq: u64, capture: f64) {
-        let entry = Some(SourceSeq { id, seq, capture });
-        let slot = self
-            .slots
-            .iter()
-            .position(|s| s.is_some_and(|s| s.id == id))
-            .or_else(|| self.slots.iter().position(Option::is_none))
-            .unwrap_or_else(|| {
-                // Full: replace the source fused longest ago.
-                let mut oldest = 0;
-                for (i, s) in self.slots.iter().enumerate() {
-                    if let (Some(s), Some(o)) = (s, &self.slots[oldest]) {
-                        if s.capture < o.capture {
-                            oldest = i;
-                        }
-                    }
-                }
-                oldest
-            });
-        self.slots[slot] = entry;
-    }
-}
+use state::{State, FIT_SAMPLES};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(super) struct Snapshot {
@@ -73,83 +26,6 @@ pub(super) struct Snapshot {
     pub(super) axes: [Axis; 3],
     pub(super) orient: Orient,
     pub(super) pend: Pend,
-}
-
-/// Everything the estimator has learnt from the measurements, in one value: the filter at the
-/// last fused capture, the hypothesis bank, the refit and outlier state, the sources' sequences
-/// and the counters. A rewind (a late measurement put in its place) restores it whole, so the
-/// replay runs the code in-order fusion runs; the parameters ([`VsdcConfig`] and the dynamics
-/// resolved from it) live beside it in [`TargetEstimator`].
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(super) struct State {
-    /// The posterior at the last fused capture time.
-    pub(super) anchor: Option<Snapshot>,
-    /// The last fused measurement of each source.
-    pub(super) sources: Sources,
-    /// Consecutive position outliers.
-    pub(super) outliers: u32,
-    /// Consecutive orientation outliers.
-    pub(super) rot_outliers: u32,
-    /// The pendulum model's hypotheses while it is acquiring.
-    pub(super) bank: Bank,
-    /// Capture time of the filter's last (re)start, while its kinematic restart is pending.
-    pub(super) refit_from: Option<f64>,
-    /// The fused measurements since `refit_from` (the latest [`FIT_SAMPLES`], capture order):
-    /// what the kinematic restart fits.
-    pub(super) fit: [(f64, Vector3<f64>); FIT_SAMPLES],
-    pub(super) fit_len: usize,
-    /// Capture time of the filter's last (re)start.
-    pub(super) track_start: f64,
-    /// The last position innovations' Mahalanobis² (capped at the gate), oldest first: the
-    /// maneuver test's window.
-    pub(super) nis: [f64; MAX_MANEUVER_WINDOW as usize],
-    pub(super) nis_len: usize,
-}
-
-/// Most measurements a kinematic restart fits besides the current one.
-const FIT_SAMPLES: usize = 6;
-
-impl State {
-    /// Adds a measurement to the fit window, dropping the oldest when it is full.
-    fn push_fit(&mut self, obs: &BaseObservation) {
-        if self.fit_len == FIT_SAMPLES {
-            self.fit.copy_within(1.., 0);
-            self.fit_len -= 1;
-        }
-        self.fit[self.fit_len] = (obs.capture_time, obs.position);
-        self.fit_len += 1;
-    }
-
-    /// Adds an innovation's Mahalanobis² to the maneuver window of `window` frames; true when
-    /// the window is full and its sum exceeds `threshold`.
-    fn maneuver(&mut self, d2: f64, window: usize, threshold: f64) -> bool {
-        if window == 0 {
-            return false;
-        }
-        if self.nis_len == window {
-            self.nis.copy_within(1..window, 0);
-            self.nis_len -= 1;
-        }
-        self.nis[self.nis_len] = d2;
-        self.nis_len += 1;
-        self.nis_len == window && self.nis[..window].iter().sum::<f64>() > threshold
-    }
-
-    fn empty() -> Self {
-        Self {
-            anchor: None,
-            sources: Sources::default(),
-            outliers: 0,
-            rot_outliers: 0,
-            bank: Bank::closed(),
-            refit_from: None,
-            fit: [(0.0, Vector3::zeros()); FIT_SAMPLES],
-            fit_len: 0,
-            track_start: f64::NEG_INFINITY,
-            nis: [0.0; MAX_MANEUVER_WINDOW as usize],
-            nis_len: 0,
-        }
-    }
 }
 
 /// `Copy`, so a caller can snapshot it.
@@ -897,31 +773,3 @@ impl TargetEstimator {
 /// Smallest angle uncertainty of a kinematic restart (rad): the direction of `a − g` is the
 /// rope's only up to the workpiece's own geometry.
 const KINEMATIC_ANGLE_FLOOR: f64 = 0.05;
-
-/// The world-frame variances (per base axis) of the orientation and angular velocity of the rope
-/// model's `R = R_rope R_o`, `ω = ω_rope + R_rope ω_o`: the rope frame's error `G δθ` (`G = [x̂,
-/// R_x ŷ]`, the angles' axes) and the workpiece's left error in the rope frame, `R_rope δ_o`
-/// (the two filters are independent); for `ω_rope = θ̇x x̂ + θ̇y R_x ŷ`, the rates' and θx's
-/// (`∂(R_x ŷ)/∂θx = R_x ẑ`) terms. First order, with every covariance term.
-fn rope_orientation_var(
-    pend: &Pend,
-    orient_p: &SMatrix<f64, 6, 6>,
-    rr: &Matrix3<f64>,
-) -> (Vector3<f64>, Vector3<f64>) {
-    let (sx, cx) = crate::math::sincos(pend.x[0]);
-    let (ay, az) = (Vector3::new(0.0, cx, sx), Vector3::new(0.0, -sx, cx));
-    // Over (θx, θ̇x, θy, θ̇y): the orientation's Jacobian and the angular velocity's.
-    let mut g = SMatrix::<f64, 3, 4>::zeros();
-    g.set_column(0, &Vector3::x());
-    g.set_column(2, &ay);
-    let mut gw = SMatrix::<f64, 3, 4>::zeros();
-    gw.set_column(0, &(az * pend.x[3]));
-    gw.set_column(1, &Vector3::x());
-    gw.set_column(3, &ay);
-    let pa = pend.p.fixed_view::<4, 4>(0, 0).into_owned();
-    let po = orient_p.fixed_view::<3, 3>(0, 0).into_owned();
-    let pw = orient_p.fixed_view::<3, 3>(3, 3).into_owned();
-    let so = g * pa * g.transpose() + rr * po * rr.transpose();
-    let sw = gw * pa * gw.transpose() + rr * pw * rr.transpose();
-    (so.diagonal(), sw.diagonal())
-}

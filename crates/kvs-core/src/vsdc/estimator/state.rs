@@ -1,0 +1,133 @@
+//! What the estimator has learnt, in one value ([`State`]): restored whole by a rewind.
+
+use nalgebra::Vector3;
+
+use super::super::bank::Bank;
+use super::super::config::MAX_MANEUVER_WINDOW;
+use super::super::estimate::BaseObservation;
+use super::Snapshot;
+
+/// Most sources (cameras) whose sequence is tracked at once; a new one beyond that replaces
+/// the one fused longest ago.
+const MAX_SOURCES: usize = 8;
+
+/// A source's last fused measurement.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(in crate::vsdc) struct SourceSeq {
+    id: u32,
+    pub(in crate::vsdc) seq: u64,
+    pub(in crate::vsdc) capture: f64,
+}
+
+/// Sequence numbers per source: one source's numbering says nothing about another's, so a
+/// second camera (or a stray message with a high number) cannot make the first one's
+/// measurements look old.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(in crate::vsdc) struct Sources {
+    slots: [Option<SourceSeq>; MAX_SOURCES],
+}
+
+impl Sources {
+    pub(in crate::vsdc) fn last(&self, id: u32) -> Option<SourceSeq> {
+        self.slots.iter().flatten().find(|s| s.id == id).copied()
+    }
+
+    pub(super) fn record(&mut self, id: u32, seq: u64, capture: f64) {
+        let entry = Some(SourceSeq { id, seq, capture });
+        let slot = self
+            .slots
+            .iter()
+            .position(|s| s.is_some_and(|s| s.id == id))
+            .or_else(|| self.slots.iter().position(Option::is_none))
+            .unwrap_or_else(|| {
+                // Full: replace the source fused longest ago.
+                let mut oldest = 0;
+                for (i, s) in self.slots.iter().enumerate() {
+                    if let (Some(s), Some(o)) = (s, &self.slots[oldest]) {
+                        if s.capture < o.capture {
+                            oldest = i;
+                        }
+                    }
+                }
+                oldest
+            });
+        self.slots[slot] = entry;
+    }
+}
+
+/// Everything the estimator has learnt from the measurements, in one value: the filter at the
+/// last fused capture, the hypothesis bank, the refit and outlier state, the sources' sequences
+/// and the counters. A rewind (a late measurement put in its place) restores it whole, so the
+/// replay runs the code in-order fusion runs; the parameters ([`VsdcConfig`] and the dynamics
+/// resolved from it) live beside it in [`TargetEstimator`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(in crate::vsdc) struct State {
+    /// The posterior at the last fused capture time.
+    pub(in crate::vsdc) anchor: Option<Snapshot>,
+    /// The last fused measurement of each source.
+    pub(in crate::vsdc) sources: Sources,
+    /// Consecutive position outliers.
+    pub(in crate::vsdc) outliers: u32,
+    /// Consecutive orientation outliers.
+    pub(in crate::vsdc) rot_outliers: u32,
+    /// The pendulum model's hypotheses while it is acquiring.
+    pub(in crate::vsdc) bank: Bank,
+    /// Capture time of the filter's last (re)start, while its kinematic restart is pending.
+    pub(in crate::vsdc) refit_from: Option<f64>,
+    /// The fused measurements since `refit_from` (the latest [`FIT_SAMPLES`], capture order):
+    /// what the kinematic restart fits.
+    pub(in crate::vsdc) fit: [(f64, Vector3<f64>); FIT_SAMPLES],
+    pub(in crate::vsdc) fit_len: usize,
+    /// Capture time of the filter's last (re)start.
+    pub(in crate::vsdc) track_start: f64,
+    /// The last position innovations' Mahalanobis² (capped at the gate), oldest first: the
+    /// maneuver test's window.
+    pub(in crate::vsdc) nis: [f64; MAX_MANEUVER_WINDOW as usize],
+    pub(in crate::vsdc) nis_len: usize,
+}
+
+/// Most measurements a kinematic restart fits besides the current one.
+pub(super) const FIT_SAMPLES: usize = 6;
+
+impl State {
+    /// Adds a measurement to the fit window, dropping the oldest when it is full.
+    pub(super) fn push_fit(&mut self, obs: &BaseObservation) {
+        if self.fit_len == FIT_SAMPLES {
+            self.fit.copy_within(1.., 0);
+            self.fit_len -= 1;
+        }
+        self.fit[self.fit_len] = (obs.capture_time, obs.position);
+        self.fit_len += 1;
+    }
+
+    /// Adds an innovation's Mahalanobis² to the maneuver window of `window` frames; true when
+    /// the window is full and its sum exceeds `threshold`.
+    pub(super) fn maneuver(&mut self, d2: f64, window: usize, threshold: f64) -> bool {
+        if window == 0 {
+            return false;
+        }
+        if self.nis_len == window {
+            self.nis.copy_within(1..window, 0);
+            self.nis_len -= 1;
+        }
+        self.nis[self.nis_len] = d2;
+        self.nis_len += 1;
+        self.nis_len == window && self.nis[..window].iter().sum::<f64>() > threshold
+    }
+
+    pub(super) fn empty() -> Self {
+        Self {
+            anchor: None,
+            sources: Sources::default(),
+            outliers: 0,
+            rot_outliers: 0,
+            bank: Bank::closed(),
+            refit_from: None,
+            fit: [(0.0, Vector3::zeros()); FIT_SAMPLES],
+            fit_len: 0,
+            track_start: f64::NEG_INFINITY,
+            nis: [0.0; MAX_MANEUVER_WINDOW as usize],
+            nis_len: 0,
+        }
+    }
+}
