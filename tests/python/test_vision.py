@@ -147,3 +147,16 @@ def test_the_env_can_give_camera_frames_instead_of_poses():
     assert frames >= 4
     with pytest.raises(ValueError, match="observation"):
         kvs.sim.Env(observation="pixels")
+
+
+def test_a_bad_detector_covariance_in_the_observation_is_refused():
+    env = kvs.sim.Env(duration=0.2)
+    policy = kvs.sim.KvsPolicy(env, "tailored")
+    obs, _ = env.reset(seed=1)
+    while not obs["vision_new"]:
+        obs, *_ = env.step(policy(obs))
+    good = dict(obs, vision_position_cov=np.diag([1e-6, 1e-6, 1e-5]))
+    assert np.all(np.isfinite(policy(good)))
+    for bad in (np.diag([1e-6, -1e-6, 1e-6]), np.full((3, 3), np.nan), np.eye(2)):
+        with pytest.raises(ValueError, match="vision_position_cov"):
+            policy(dict(obs, vision_position_cov=bad, vision_seq=obs["vision_seq"] + 1))

@@ -168,7 +168,7 @@ pub(crate) fn rotation(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Matrix3<f
     Ok(r)
 }
 
-/// A 3×3 covariance (finite, symmetric to 1e-9 relative, positive definite).
+/// A 3×3 covariance ([`kvs_core::vsdc::covariance_problem`]).
 pub(crate) fn covariance(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Matrix3<f64>> {
     let (b, d) = items(obj, name, &[3, 3])?;
     if b.is_some() {
@@ -177,17 +177,10 @@ pub(crate) fn covariance(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Matrix3
         )));
     }
     let c = Matrix3::from_row_slice(&d);
-    let scale = c.diagonal().amax();
-    if !c.iter().all(|v| v.is_finite()) {
-        return Err(value_err(format!("{name}: not finite")));
+    match kvs_core::vsdc::covariance_problem(&c) {
+        Some(why) => Err(value_err(format!("{name}: {why}"))),
+        None => Ok(c),
     }
-    if (c - c.transpose()).amax() > 1e-9 * scale {
-        return Err(value_err(format!("{name}: not symmetric")));
-    }
-    if scale <= 0.0 || c.cholesky().is_none() {
-        return Err(value_err(format!("{name}: not positive definite")));
-    }
-    Ok(c)
 }
 
 fn check_rotation(r: &Matrix3<f64>, name: &str) -> PyResult<()> {

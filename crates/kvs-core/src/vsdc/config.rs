@@ -215,7 +215,9 @@ pub struct VsdcConfig {
     /// detector's, [`crate::vsdc::CameraObservation::position_cov`]), which knows only the image;
     /// `meas_pos_std` already lumps it in for the others. 3 mm: on the suite's M-16iB (motor-side
     /// encoders, gear flexibility) a detector's sub-millimetre covariance alone, or with 1 mm,
-    /// gates out good frames; 2–3 mm track (`docs/vision.md`). Calibrate it for your arm.
+    /// gates out good frames; 2–3 mm track. A tuned value, not a derived one: picked from 1, 2
+    /// and 3 mm on one seed (1001) and checked on 1002–1012 over 12 cases (`docs/vision.md`; the
+    /// flexible-gear case still fails with the optimal law). Calibrate it for your arm.
     pub camera_pose_std: f64,
     /// A measured rotation `R` with `max |RᵀR − I|` above this, or `det R ≤ 0`, is rejected;
     /// below it, `R` is re-orthonormalised before it is fused.

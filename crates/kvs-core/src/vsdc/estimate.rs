@@ -180,13 +180,23 @@ impl BaseObservation {
     }
 }
 
-/// `cov` is a finite, symmetric (to 1e-9 relative) positive-definite covariance.
-pub(crate) fn valid_covariance(cov: &Matrix3<f64>) -> bool {
+/// Why `cov` is not a measurement covariance (finite, symmetric to 1e-9 relative, positive
+/// definite), or `None` when it is: the one check the estimator and the bindings apply.
+pub fn covariance_problem(cov: &Matrix3<f64>) -> Option<&'static str> {
     let scale = cov.diagonal().amax();
-    cov.iter().all(|v| v.is_finite())
-        && scale > 0.0
-        && (cov - cov.transpose()).amax() <= 1e-9 * scale
-        && cov.cholesky().is_some()
+    if !cov.iter().all(|v| v.is_finite()) {
+        Some("not finite")
+    } else if (cov - cov.transpose()).amax() > 1e-9 * scale {
+        Some("not symmetric")
+    } else if scale <= 0.0 || cov.cholesky().is_none() {
+        Some("not positive definite")
+    } else {
+        None
+    }
+}
+
+pub(crate) fn valid_covariance(cov: &Matrix3<f64>) -> bool {
+    covariance_problem(cov).is_none()
 }
 
 impl Estimate {

@@ -70,7 +70,8 @@ pub mod tuning;
 
 pub use config::{MotionModel, OrientationConfig, VsdcConfig, VsdcError, MAX_MANEUVER_WINDOW};
 pub use estimate::{
-    BaseObservation, Counters, Estimate, Event, Innovation, Rejection, Status, TargetSample,
+    covariance_problem, BaseObservation, Counters, Estimate, Event, Innovation, Rejection, Status,
+    TargetSample,
 };
 pub use estimator::TargetEstimator;
 pub use eye_in_hand::{CameraMount, CameraObservation, Vsdc};
