@@ -1,0 +1,367 @@
+//! Rendered frames of the marker: what the eye-in-hand camera sees of the workpiece's tag.
+//!
+//! - **Geometry**: the plane's projection is exact (a homography `K [r₁ r₂ t]`); each pixel is
+//!   the mean of `supersample²` point samples of the printed tag over its area, stratified and
+//!   jittered (a box filter, as a sensor integrates, without a regular grid's bias), so the
+//!   edges are anti-aliased the way a real sensor's are.
+//! - **Lens**: each distorted pixel shows what the ideal pinhole sees at its undistorted
+//!   coordinates (a map computed once per lens).
+//! - **Motion blur**: the mean of sub-frames along the marker's motion relative to the camera
+//!   over the exposure (centred on the capture time), about one per pixel of image motion, at
+//!   most 15.
+//! - **Photometry**: lighting gain on the grey levels, then sensor noise of `noise_std` grey
+//!   levels — the Irwin–Hall sum of four uniforms, scaled to that standard deviation (its
+//!   variance exact, its tails bounded at ±3.5σ like a real sensor's clipped ones; 30× cheaper
+//!   than a Gaussian draw per pixel) — rounded and clipped to 8 bits.
+//!
+//! Only the marker's bounding box is sampled; the rest of the frame is the background.
+
+use kvs_core::so3::rotation_exp;
+use kvs_core::spatial::Transform;
+use nalgebra::{Matrix3, Vector3};
+
+use crate::lens::Lens;
+use crate::marker::{Marker, Texture};
+use crate::VisionError;
+
+/// An 8-bit grey frame, row-major, `width × height` bytes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Frame {
+    /// Width (px).
+    pub width: u32,
+    /// Height (px).
+    pub height: u32,
+    /// Grey levels, row by row from the top.
+    pub pixels: Vec<u8>,
+}
+
+impl Frame {
+    /// A black frame.
+    pub fn new(width: u32, height: u32) -> Self {
+        Self {
+            width,
+            height,
+            pixels: vec![0; width as usize * height as usize],
+        }
+    }
+
+    /// A frame of a user's bytes (row-major grey), checked against its size.
+    pub fn from_pixels(width: u32, height: u32, pixels: Vec<u8>) -> Result<Self, VisionError> {
+        if width == 0 || height == 0 || pixels.len() != width as usize * height as usize {
+            return Err(VisionError::field(
+                "frame",
+                format!("{} bytes for {width}×{height} grey pixels", pixels.len()),
+            ));
+        }
+        Ok(Self {
+            width,
+            height,
+            pixels,
+        })
+    }
+}
+
+/// The exposure and the sensor.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Imaging {
+    /// Exposure time (s): motion blur over it.
+    pub exposure: f64,
+    /// Lighting gain on the grey levels.
+    pub gain: f64,
+    /// Sensor noise (grey levels, standard deviation).
+    pub noise_std: f64,
+    /// Grey level of what is not the tag.
+    pub background: u8,
+    /// Point samples per pixel and axis.
+    pub supersample: u32,
+}
+
+impl Default for Imaging {
+    /// 4 ms of exposure (an indoor machine-vision camera), unit gain, 2 grey levels of noise, a
+    /// mid-grey workpiece, 3×3 samples per pixel.
+    fn default() -> Self {
+        Self {
+            exposure: 0.004,
+            gain: 1.0,
+            noise_std: 2.0,
+            background: 150,
+            supersample: 3,
+        }
+    }
+}
+
+impl Imaging {
+    fn validate(&self) -> Result<(), VisionError> {
+        if !(self.exposure.is_finite() && self.exposure >= 0.0 && self.exposure <= 1.0) {
+            return Err(VisionError::field(
+                "imaging.exposure",
+                "must lie in [0, 1] s",
+            ));
+        }
+        if !(self.gain.is_finite() && self.gain > 0.0) {
+            return Err(VisionError::field("imaging.gain", "must be finite and > 0"));
+        }
+        if !(self.noise_std.is_finite() && self.noise_std >= 0.0) {
+            return Err(VisionError::field(
+                "imaging.noise_std",
+                "must be finite and >= 0",
+            ));
+        }
+        if !(1..=8).contains(&self.supersample) {
+            return Err(VisionError::field(
+                "imaging.supersample",
+                "must lie in 1..=8",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// What a render did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RenderStats {
+    /// Sub-frames averaged for the motion blur.
+    pub subframes: u32,
+    /// The image motion over the exposure (px).
+    pub blur_px: f64,
+    /// Pixels sampled (the marker's bounding box).
+    pub sampled: u64,
+}
+
+/// Renders frames of one marker through one lens.
+#[derive(Clone, Debug)]
+pub struct Renderer {
+    lens: Lens,
+    marker: Marker,
+    texture: Texture,
+    imaging: Imaging,
+    /// Each distorted pixel's undistorted coordinates (only for a distorting lens).
+    map: Option<Vec<[f32; 2]>>,
+}
+
+impl Renderer {
+    /// A renderer; the undistortion map is computed here when the lens distorts.
+    pub fn new(lens: Lens, marker: Marker, imaging: Imaging) -> Result<Self, VisionError> {
+        let lens = Lens::new(lens.pinhole, lens.dist)?;
+        imaging.validate()?;
+        let texture = marker.texture()?;
+        let map = lens.distorts().then(|| {
+            let (w, h) = (lens.pinhole.width as usize, lens.pinhole.height as usize);
+            let mut m = Vec::with_capacity(w * h);
+            for v in 0..h {
+                for u in 0..w {
+                    let p = lens.undistort_pixel([u as f64, v as f64]);
+                    m.push([p[0] as f32, p[1] as f32]);
+                }
+            }
+            m
+        });
+        Ok(Self {
+            lens,
+            marker,
+            texture,
+            imaging,
+            map,
+        })
+    }
+
+    /// The lens.
+    pub fn lens(&self) -> &Lens {
+        &self.lens
+    }
+
+    /// The marker.
+    pub fn marker(&self) -> &Marker {
+        &self.marker
+    }
+
+    /// The exposure and sensor.
+    pub fn imaging(&self) -> &Imaging {
+        &self.imaging
+    }
+
+    /// A frame of the marker at `t_cam_marker` (the marker frame in the camera frame), moving
+    /// with `twist` (`v` m/s then `ω` rad/s of the marker relative to the camera, camera axes)
+    /// during the exposure; noise drawn from `seed`. `frame` is resized to the lens's image.
+    pub fn render(
+        &self,
+        t_cam_marker: &Transform,
+        twist: &[f64; 6],
+        seed: u64,
+        frame: &mut Frame,
+    ) -> Result<RenderStats, VisionError> {
+        if !t_cam_marker.is_finite() || !twist.iter().all(|v| v.is_finite()) {
+            return Err(VisionError::field(
+                "pose",
+                "the marker's pose and twist must be finite",
+            ));
+        }
+        let c = &self.lens.pinhole;
+        let (w, h) = (c.width as usize, c.height as usize);
+        frame.width = c.width;
+        frame.height = c.height;
+        frame.pixels.resize(w * h, 0);
+        let im = &self.imaging;
+        let v = Vector3::new(twist[0], twist[1], twist[2]);
+        let om = Vector3::new(twist[3], twist[4], twist[5]);
+        let depth = t_cam_marker.trans.z.max(1e-3);
+        let speed = v.norm() + om.norm() * self.marker.size;
+        let blur_px = c.fx * speed * im.exposure / depth;
+        let k = if im.exposure > 0.0 {
+            blur_px.ceil().clamp(1.0, 15.0) as usize
+        } else {
+            1
+        };
+        let kmat = Matrix3::new(c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0);
+        // Per sub-frame: the pixel → plane homography, and the print's bounding box.
+        let mut inv = Vec::with_capacity(k);
+        let (mut u0, mut v0, mut u1, mut v1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+        let mut whole = false;
+        let s = self.texture.half;
+        for i in 0..k {
+            let dt = if k > 1 {
+                ((i as f64 + 0.5) / k as f64 - 0.5) * im.exposure
+            } else {
+                0.0
+            };
+            let r = rotation_exp(&(om * dt)) * t_cam_marker.rot;
+            let t = t_cam_marker.trans + v * dt;
+            let hm = kmat * Matrix3::from_columns(&[r.column(0).into(), r.column(1).into(), t]);
+            match hm.try_inverse() {
+                Some(hi) => inv.push(hi),
+                None => continue, // seen edge-on: nothing of the print shows
+            }
+            // The print's edge, 16 points a side (a distorting lens bends the edges).
+            for e in 0..4 {
+                for q in 0..16 {
+                    let a = -s + 2.0 * s * q as f64 / 16.0;
+                    let (x, y) = match e {
+                        0 => (a, s),
+                        1 => (s, -a),
+                        2 => (-a, -s),
+                        _ => (-s, a),
+                    };
+                    let p = r * Vector3::new(x, y, 0.0) + t;
+                    match self.lens.project(&p) {
+                        Some(uv) if p.z > 1e-3 => {
+                            u0 = u0.min(uv[0]);
+                            u1 = u1.max(uv[0]);
+                            v0 = v0.min(uv[1]);
+                            v1 = v1.max(uv[1]);
+                        }
+                        // Part of the print behind the camera: sample everything.
+                        _ => whole = true,
+                    }
+                }
+            }
+        }
+        let bg = im.background as f32;
+        let mut acc = vec![bg; w * h];
+        let (bu0, bv0, bu1, bv1) = if whole {
+            (0, 0, w, h)
+        } else if inv.is_empty()
+            || u1 < -2.0
+            || v1 < -2.0
+            || u0 > w as f64 + 2.0
+            || v0 > h as f64 + 2.0
+        {
+            (0, 0, 0, 0)
+        } else {
+            (
+                (u0 - 2.0).floor().max(0.0) as usize,
+                (v0 - 2.0).floor().max(0.0) as usize,
+                ((u1 + 3.0).ceil() as usize).min(w),
+                ((v1 + 3.0).ceil() as usize).min(h),
+            )
+        };
+        let ss = im.supersample as usize;
+        let inv_ss = 1.0 / ss as f64;
+        let norm = 1.0 / (inv.len().max(1) * ss * ss) as f32;
+        let mut sampled = 0u64;
+        // Stratified and jittered: one sample at a random place in each of the `ss × ss` cells
+        // of a pixel (its own draw per pixel and sub-frame, from the seed). A regular grid
+        // would put every pixel along an edge at the same phase and bias the edge by up to
+        // half a grid step (1/6 px at 3×); jitter makes that error zero-mean, so it averages
+        // out along an edge as a detector's line fit does.
+        let mut jit = SplitMix(seed.wrapping_mul(0xD134_2543_DE82_EF95) ^ 0x5851_F42D_4C95_7F2D);
+        for pv in bv0..bv1 {
+            for pu in bu0..bu1 {
+                let (uu, vv) = match &self.map {
+                    Some(m) => {
+                        let p = m[pv * w + pu];
+                        (p[0] as f64, p[1] as f64)
+                    }
+                    None => (pu as f64, pv as f64),
+                };
+                let mut sum = 0u32;
+                let mut n_bg = 0u32;
+                for hi in &inv {
+                    for sy in 0..ss {
+                        for sx in 0..ss {
+                            let r = jit.next();
+                            let jx = (r & 0xffff_ffff) as f64 * (1.0 / 4_294_967_296.0);
+                            let jy = (r >> 32) as f64 * (1.0 / 4_294_967_296.0);
+                            let x = uu + (sx as f64 + jx) * inv_ss - 0.5;
+                            let y = vv + (sy as f64 + jy) * inv_ss - 0.5;
+                            let qz = hi[(2, 0)] * x + hi[(2, 1)] * y + hi[(2, 2)];
+                            let got = if qz > 0.0 {
+                                let iz = 1.0 / qz;
+                                self.texture.sample(
+                                    (hi[(0, 0)] * x + hi[(0, 1)] * y + hi[(0, 2)]) * iz,
+                                    (hi[(1, 0)] * x + hi[(1, 1)] * y + hi[(1, 2)]) * iz,
+                                )
+                            } else {
+                                None
+                            };
+                            match got {
+                                Some(g) => sum += g as u32,
+                                None => n_bg += 1,
+                            }
+                        }
+                    }
+                }
+                acc[pv * w + pu] = (sum as f32 + n_bg as f32 * bg) * norm;
+                sampled += 1;
+            }
+        }
+        // Gain, noise, 8 bits.
+        let mut rng = SplitMix(seed ^ 0x9E37_79B9_7F4A_7C15);
+        let gain = im.gain as f32;
+        // Irwin–Hall of four bytes: mean 510, standard deviation √(4 (256² − 1)/12).
+        let scale = (im.noise_std / (4.0 * (65536.0 - 1.0) / 12.0f64).sqrt()) as f32;
+        let noisy = im.noise_std > 0.0;
+        for (px, a) in frame.pixels.chunks_mut(2).zip(acc.chunks(2)) {
+            let r = if noisy { rng.next() } else { 0 };
+            for (j, (p, &x)) in px.iter_mut().zip(a).enumerate() {
+                let b = r >> (32 * j);
+                let sum = (b & 0xff) + ((b >> 8) & 0xff) + ((b >> 16) & 0xff) + ((b >> 24) & 0xff);
+                let n = if noisy {
+                    (sum as f32 - 510.0) * scale
+                } else {
+                    0.0
+                };
+                *p = (x * gain + n).round().clamp(0.0, 255.0) as u8;
+            }
+        }
+        Ok(RenderStats {
+            subframes: inv.len() as u32,
+            blur_px,
+            sampled,
+        })
+    }
+}
+
+/// SplitMix64 (Steele, Lea, Flood 2014): a fast generator whose every output is a full 64-bit
+/// mix of a counter, enough for sensor noise.
+struct SplitMix(u64);
+
+impl SplitMix {
+    #[inline]
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+}
