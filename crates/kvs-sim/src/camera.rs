@@ -70,6 +70,10 @@ pub struct CameraConfig {
     pub range: (f64, f64),
     /// Extra content of each measurement.
     pub features: Features,
+    /// Rendered frames read by a detector instead of the pose with Gaussian noise
+    /// ([`crate::rendered`]): the detection's pose and covariance are the measurement (the
+    /// position and orientation noise above are then not added), a frame without one is lost.
+    pub imaging: Option<crate::rendered::RenderedCamera>,
     /// Noise seed.
     pub seed: u64,
 }
@@ -91,6 +95,7 @@ impl Default for CameraConfig {
             fov_half_angle: 35f64.to_radians(),
             range: (0.05, 3.0),
             features: Features::Pose,
+            imaging: None,
             seed: 2,
         }
     }
@@ -200,6 +205,8 @@ pub enum CaptureOutcome {
     Dropped,
     /// Due, but the target was outside the field of view or range: nothing produced.
     OutOfView,
+    /// Rendered, but the detector did not find the marker in the frame.
+    Undetected,
 }
 
 /// Counters over a run.
@@ -213,6 +220,8 @@ pub struct CameraStats {
     pub dropped: u64,
     /// Not produced because the target was out of view.
     pub out_of_view: u64,
+    /// Rendered, but the detector did not find the marker ([`CameraConfig::imaging`]).
+    pub undetected: u64,
     /// Delivered to the controller.
     pub delivered: u64,
 }
@@ -226,13 +235,23 @@ pub struct CameraSensor {
     seq: u64,
     in_flight: VecDeque<VisionMeasurement>,
     stats: CameraStats,
+    /// The rendered camera's chain (boxed: a frame buffer and a detector).
+    chain: Option<Box<crate::rendered::Chain>>,
+    /// The controller's estimate of the target (base frame), for the detector's choice.
+    prediction: Option<Transform>,
 }
 
 impl CameraSensor {
     /// A sensor whose first capture is at `cfg.phase`.
     pub fn new(cfg: CameraConfig) -> Result<Self, SimError> {
         cfg.validate()?;
+        let chain = match &cfg.imaging {
+            Some(r) => Some(Box::new(crate::rendered::Chain::new(r)?)),
+            None => None,
+        };
         Ok(Self {
+            chain,
+            prediction: None,
             rng: Rng::new(cfg.seed),
             next_capture: cfg.phase,
             seq: 0,
@@ -250,6 +269,27 @@ impl CameraSensor {
     /// Counters so far.
     pub fn stats(&self) -> &CameraStats {
         &self.stats
+    }
+
+    /// The controller's current estimate of the target's grasp frame (base frame): the
+    /// rendered camera's detector takes, of the planar ambiguity's two poses, the one nearer
+    /// it. Ignored without [`CameraConfig::imaging`].
+    pub fn set_prediction(&mut self, estimate: Option<Transform>) {
+        self.prediction = estimate.filter(|e| e.is_finite());
+    }
+
+    /// The rendered camera's last frame, its latest detection (`None` if that frame had none)
+    /// and its counters; `None` without [`CameraConfig::imaging`].
+    pub fn rendered(
+        &self,
+    ) -> Option<(
+        &crate::rendered::Frame,
+        Option<&crate::rendered::Detection>,
+        &crate::rendered::VisionStats,
+    )> {
+        self.chain
+            .as_ref()
+            .map(|c| (c.frame(), c.detection.as_ref(), &c.stats))
     }
 
     /// Whether a target at `target_in_camera` lies in the field of view and range.
@@ -294,6 +334,37 @@ impl CameraSensor {
         if blacked_out || (self.cfg.dropout > 0.0 && self.rng.uniform() < self.cfg.dropout) {
             self.stats.dropped += 1;
             return CaptureOutcome::Dropped;
+        }
+        if let Some(chain) = self.chain.as_deref_mut() {
+            let pred = self.prediction.map(|p| cam.inverse().compose(&p));
+            let seed = self.cfg.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ self.seq;
+            // A renderer or detector error on a finite pose is a bug; it loses the frame.
+            match chain.measure(t, seed, &rel, pred.as_ref()).ok().flatten() {
+                Some((pose, cov)) => {
+                    let c = &self.cfg;
+                    let mut m = VisionMeasurement {
+                        seq: self.seq,
+                        capture_time: t,
+                        arrival_time: t + c.latency,
+                        pose,
+                        pixels: [[0.0; 2]; MAX_MARKERS],
+                        visible: [false; MAX_MARKERS],
+                        n_markers: 0,
+                        point: [0.0; 2],
+                        position_cov: Some(cov),
+                    };
+                    if c.latency_jitter > 0.0 {
+                        m.arrival_time =
+                            t + (c.latency + self.rng.gauss(c.latency_jitter)).max(0.0);
+                    }
+                    self.enqueue(m);
+                    return CaptureOutcome::Captured;
+                }
+                None => {
+                    self.stats.undetected += 1;
+                    return CaptureOutcome::Undetected;
+                }
+            }
         }
         let c = &self.cfg;
         let dp = Vector3::new(
@@ -347,7 +418,12 @@ impl CameraSensor {
         if c.latency_jitter > 0.0 {
             m.arrival_time = t + (c.latency + self.rng.gauss(c.latency_jitter)).max(0.0);
         }
-        // Keep the queue in arrival order (jitter may reorder captures).
+        self.enqueue(m);
+        CaptureOutcome::Captured
+    }
+
+    /// Queues a measurement in arrival order (jitter may reorder captures).
+    fn enqueue(&mut self, m: VisionMeasurement) {
         let pos = self
             .in_flight
             .iter()
@@ -355,7 +431,6 @@ impl CameraSensor {
             .unwrap_or(self.in_flight.len());
         self.in_flight.insert(pos, m);
         self.stats.captured += 1;
-        CaptureOutcome::Captured
     }
 
     /// The next measurement that has arrived by `t`, if any (one per call, in arrival order).

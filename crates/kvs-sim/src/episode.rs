@@ -175,6 +175,8 @@ impl<const N: usize> Episode<N> {
             return Err(SimError::config("episode", "no pending tick"));
         };
         let (pos_error, rot_error) = kvs_core::spatial::pose_error(&p.tool, &p.truth.pose);
+        // The rendered camera's detector chooses between a marker's two poses by the estimate.
+        self.camera.set_prediction(out.estimate.map(|e| e.pose));
         let st = *self.plant.state();
         let step = self.plant.step(&out.tau, self.scenario.dt);
         let t = p.tick.t;
@@ -230,6 +232,7 @@ impl<const N: usize> Episode<N> {
             velocity_limits: self.scenario.model.velocity_limits(),
             records: self.records.clone(),
             camera: *self.camera.stats(),
+            vision: self.camera.rendered().map(|r| *r.2),
             outcome: self.outcome,
             target_change: self.target.change_window(),
         }
@@ -246,6 +249,7 @@ impl<const N: usize> Episode<N> {
             velocity_limits: self.scenario.model.velocity_limits(),
             records: self.records,
             camera: *self.camera.stats(),
+            vision: self.camera.rendered().map(|r| *r.2),
             outcome: self.outcome,
             target_change: self.target.change_window(),
         }

@@ -16,6 +16,7 @@ pub mod plot;
 pub mod rapier;
 #[cfg(feature = "mcap")]
 pub mod record;
+pub mod rendered;
 pub mod rng;
 pub mod scenario;
 pub mod suite;
@@ -60,6 +61,8 @@ pub enum SimError {
     Diverged,
     /// An I/O error while writing a recording or a plot.
     Io(String),
+    /// The rendered camera or its detector refused a setting or an input.
+    Vision(String),
 }
 
 impl core::fmt::Display for SimError {
@@ -76,6 +79,7 @@ impl core::fmt::Display for SimError {
             Self::Unreachable => write!(f, "pose not reachable by the inverse kinematics"),
             Self::Diverged => write!(f, "plant state diverged (non-finite)"),
             Self::Io(e) => write!(f, "i/o: {e}"),
+            Self::Vision(e) => write!(f, "camera.imaging: {e}"),
         }
     }
 }

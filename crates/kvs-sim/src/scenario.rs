@@ -99,6 +99,8 @@ pub struct RunLog<const N: usize> {
     pub records: Vec<TickRecord<N>>,
     /// Camera counters.
     pub camera: CameraStats,
+    /// The rendered camera's counters and timings ([`CameraConfig::imaging`]; `None` without).
+    pub vision: Option<crate::rendered::VisionStats>,
     /// How the run ended.
     pub outcome: RunOutcome,
     /// When the target's motion changed during the run, from its start to its end (s;

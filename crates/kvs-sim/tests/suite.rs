@@ -10,7 +10,7 @@ const CI_SEEDS: [u64; 3] = [1001, 1002, 1003];
 
 fn check(cases: &[Case], laws: &[Law], seeds: &[u64]) {
     let jobs = grid(cases, laws, seeds);
-    let records: Vec<_> = sweep(&jobs, &[], None, &|_| {})
+    let records: Vec<_> = sweep(&jobs, &[], None, kvs_sim::suite::Vision::Simulated, &|_| {})
         .unwrap()
         .into_iter()
         .map(|r| r.unwrap())

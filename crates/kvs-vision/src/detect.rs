@@ -5,9 +5,10 @@
 //! - **Corners**: `apriltag` (the reference C library: adaptive threshold, quads, edge
 //!   refinement, the family's code with its Hamming distance).
 //! - **The planar ambiguity**: a square seen at a distance admits two poses that explain its
-//!   corners almost equally (mirror tilts about the line of sight). The library's orthogonal
-//!   iteration (Schweighofer and Pinz) returns both minima; each is refined by Gauss–Newton on the
-//!   distorted corners. The chosen one is the nearer to a `prediction` (the estimator's pose
+//!   corners almost equally (mirror tilts about the line of sight). Both minima are found by
+//!   Gauss–Newton on the distorted corners from two starts — the corners' homography
+//!   decomposed, and its normal reflected about the line of sight (as IPPE's two solutions
+//!   are related) — and from the prediction when there is one. The chosen one is the nearer to a `prediction` (the estimator's pose
 //!   of the marker in the camera frame) when the caller gives one, else the lower reprojection
 //!   error; `ambiguous` says the image alone could not tell.
 //! - **Covariance**: `σ² (JᵀJ)⁻¹` of the four corners' reprojection Jacobian `J` (8×6) at the
@@ -17,7 +18,7 @@
 
 use std::time::Instant;
 
-use apriltag::{DetectorBuilder, Family as AtFamily, Image, TagParams};
+use apriltag::{DetectorBuilder, Family as AtFamily, Image};
 use kvs_core::so3::{rotation_exp, skew};
 use kvs_core::spatial::Transform;
 use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector3};
@@ -45,6 +46,16 @@ pub struct DetectorConfig {
     pub decimate: f32,
     /// Bits of the code the detector may correct (more: farther tags, more false reads).
     pub bits_corrected: usize,
+    /// Least grey-level difference between a quad's black and white sides (the library's
+    /// `min_white_black_diff`, 5 by default). 20: a printed tag's sides differ by well over 100
+    /// levels in any usable exposure, while a few levels of sensor noise over a plain
+    /// background otherwise make the quad search segment the noise (4× slower here).
+    pub min_contrast: u8,
+    /// With a prediction, search a window about the predicted marker first (its projected
+    /// extent grown by this fraction of its size on every side, at least 24 px) and the whole
+    /// frame only if the window has none — a tracker's region of interest: about 20× less
+    /// work for a 40-px tag in a 640×480 frame.
+    pub window_margin: f64,
 }
 
 impl Default for DetectorConfig {
@@ -55,6 +66,8 @@ impl Default for DetectorConfig {
             ambiguity_ratio: 1.5,
             decimate: 1.0,
             bits_corrected: 1,
+            min_contrast: 20,
+            window_margin: 0.75,
         }
     }
 }
@@ -103,7 +116,6 @@ pub struct Detector {
     lens: Lens,
     marker: Marker,
     cfg: DetectorConfig,
-    image: Image,
     /// Cells across the tag's black square.
     border_cells: usize,
 }
@@ -124,12 +136,6 @@ impl Clone for Detector {
     fn clone(&self) -> Self {
         Self::new(self.lens, self.marker, self.cfg).expect("built from a valid detector")
     }
-}
-
-/// The AprilTag library's tag frame (x right, y down, z into the print) in the marker frame
-/// (x right, y up, z out of the print): a half turn about x.
-fn apriltag_to_marker() -> Matrix3<f64> {
-    Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0)
 }
 
 impl Detector {
@@ -157,6 +163,12 @@ impl Detector {
                 "must lie in [1, 8]",
             ));
         }
+        if !(cfg.window_margin.is_finite() && cfg.window_margin >= 0.0) {
+            return Err(VisionError::field(
+                "detector.window_margin",
+                "must be finite and >= 0",
+            ));
+        }
         if cfg.bits_corrected > 3 {
             return Err(VisionError::field(
                 "detector.bits_corrected",
@@ -168,10 +180,11 @@ impl Detector {
             Family::Tag25h9 => AtFamily::tag_25h9(),
             Family::Tag16h5 => AtFamily::tag_16h5(),
         };
-        let mut det = DetectorBuilder::new()
+        let det = DetectorBuilder::new()
             .add_family_bits(family, cfg.bits_corrected)
             .build()
             .map_err(|e| VisionError::field("detector", e.to_string()))?;
+        let mut det = crate::ffi::with_min_contrast(det, cfg.min_contrast);
         det.set_decimation(cfg.decimate);
         det.set_refine_edges(true);
         det.set_thread_number(1);
@@ -179,11 +192,10 @@ impl Detector {
         let image = Image::zeros_with_alignment(w, h, 64)
             .map_err(|e| VisionError::field("frame", e.to_string()))?;
         Ok(Self {
-            inner: SendDetector(det),
+            inner: SendDetector { det, image },
             lens,
             marker,
             cfg,
-            image,
             border_cells,
         })
     }
@@ -231,27 +243,41 @@ impl Detector {
             return Err(VisionError::field("prediction", "must be finite"));
         }
         let t0 = Instant::now();
-        let (w, stride) = (c.width as usize, self.image.stride());
-        let dst = self.image.as_slice_mut();
-        for (row, src) in frame.pixels.chunks_exact(w).enumerate() {
-            dst[row * stride..row * stride + w].copy_from_slice(src);
+        // A window about the predicted marker first, then the whole frame.
+        let window = prediction.and_then(|p| self.window(p));
+        let mut found = Vec::new();
+        let mut origin = [0usize; 2];
+        if let Some([u0, v0, u1, v1]) = window {
+            let (ww, wh) = (u1 - u0, v1 - v0);
+            let mut img = Image::zeros_with_alignment(ww, wh, 64)
+                .map_err(|e| VisionError::field("frame", e.to_string()))?;
+            let stride = img.stride();
+            let dst = img.as_slice_mut();
+            for row in 0..wh {
+                let src = (v0 + row) * c.width as usize + u0;
+                dst[row * stride..row * stride + ww].copy_from_slice(&frame.pixels[src..src + ww]);
+            }
+            found = self.inner.det.detect(&img);
+            origin = [u0, v0];
         }
-        let found = self.inner.0.detect(&self.image);
-        let params = TagParams {
-            tagsize: self.marker.size,
-            fx: c.fx,
-            fy: c.fy,
-            // The library's pixel centres are at +0.5: its principal point is ours + 0.5.
-            cx: c.cx + 0.5,
-            cy: c.cy + 0.5,
-        };
+        if !found.iter().any(|d| d.id() as u32 == self.marker.id) {
+            let (w, stride) = (c.width as usize, self.inner.image.stride());
+            let dst = self.inner.image.as_slice_mut();
+            for (row, src) in frame.pixels.chunks_exact(w).enumerate() {
+                dst[row * stride..row * stride + w].copy_from_slice(src);
+            }
+            found = self.inner.det.detect(&self.inner.image);
+            origin = [0, 0];
+        }
         let obj = self.marker.corners();
         let mut markers = Vec::new();
         for d in found.iter().filter(|d| d.id() as u32 == self.marker.id) {
             // The library's corners wrap counter-clockwise from the tag's bottom left as
             // printed; `Marker::corners` runs top left, top right, bottom right, bottom left.
             // Its pixel coordinates put a pixel's centre at +0.5 (kvs's and OpenCV's at 0).
-            let p = d.corners().map(|c| [c[0] - 0.5, c[1] - 0.5]);
+            let p = d
+                .corners()
+                .map(|q| [q[0] - 0.5 + origin[0] as f64, q[1] - 0.5 + origin[1] as f64]);
             let found_corners = [p[3], p[2], p[1], p[0]];
             let floor = 0.1 * self.cfg.pixel_std;
             let (corners, corner_cov) =
@@ -262,20 +288,13 @@ impl Detector {
                     ));
             // The corners' RMS noise: the scale the ambiguity test compares errors with.
             let corner_std = (corner_cov.iter().map(|c| c.trace()).sum::<f64>() / 8.0).sqrt();
-            let mut sols: Vec<(Transform, f64)> = d
-                .estimate_tag_pose_orthogonal_iteration(&params, 50)
-                .iter()
-                .filter_map(|e| {
-                    let (r, t) = (e.pose.rotation(), e.pose.translation());
-                    let r = Matrix3::from_fn(|i, j| r.data()[i * 3 + j]);
-                    let t = Vector3::from_fn(|i, _| t.data()[i]);
-                    let start = Transform {
-                        rot: r * apriltag_to_marker(),
-                        trans: t,
-                    };
-                    refine(&self.lens, &obj, &corners, start)
-                })
-                .collect();
+            // Starts: the corners' homography decomposed, and its mirror (the plane's normal
+            // reflected about the line of sight: the other minimum of a square's pose).
+            let mut sols: Vec<(Transform, f64)> = Vec::new();
+            if let Some(h) = homography_pose(&self.lens, &obj, &corners) {
+                sols.extend(refine(&self.lens, &obj, &corners, h));
+                sols.extend(refine(&self.lens, &obj, &corners, mirror(&h)));
+            }
             // The prediction as a third start: the library's iteration may return one minimum
             // only, the mirror one, while the other lies next to the prediction.
             if let Some(pred) = prediction {
@@ -498,6 +517,107 @@ fn refine_corners(
         }
     }
     Some((out, cov))
+}
+
+impl Detector {
+    /// The search window about the marker predicted at `p` (camera frame): `[u0, v0, u1, v1)`
+    /// in pixels, or `None` if the prediction is not in front of the camera or its window is
+    /// not inside the frame.
+    fn window(&self, p: &Transform) -> Option<[usize; 4]> {
+        let c = &self.lens.pinhole;
+        let h =
+            0.5 * self.marker.size * (self.border_cells as f64 + 2.0) / self.border_cells as f64;
+        let (mut u0, mut v0, mut u1, mut v1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+        for (x, y) in [(-h, -h), (h, -h), (h, h), (-h, h)] {
+            let q = p.transform_point(&Vector3::new(x, y, 0.0));
+            let uv = self.lens.project(&q)?;
+            if q.z < 1e-3 {
+                return None;
+            }
+            u0 = u0.min(uv[0]);
+            u1 = u1.max(uv[0]);
+            v0 = v0.min(uv[1]);
+            v1 = v1.max(uv[1]);
+        }
+        let m = (self.cfg.window_margin * (u1 - u0).max(v1 - v0)).max(24.0);
+        let (w, hgt) = (c.width as f64, c.height as f64);
+        let (a, b) = ((u0 - m).max(0.0), (v0 - m).max(0.0));
+        let (e, f) = ((u1 + m).min(w), (v1 + m).min(hgt));
+        // A window that covers most of the frame saves nothing; one off the frame finds
+        // nothing.
+        if e - a < 16.0 || f - b < 16.0 || (e - a) * (f - b) > 0.5 * w * hgt {
+            return None;
+        }
+        Some([a as usize, b as usize, e.ceil() as usize, f.ceil() as usize])
+    }
+}
+
+/// The marker's pose from the homography of its four corners (undistorted, normalised), by
+/// the direct linear transform and the plane's decomposition `H ∝ [r₁ r₂ t]`, the rotation
+/// made orthonormal (its nearest rotation by SVD); `None` if degenerate.
+fn homography_pose(lens: &Lens, obj: &[Vector3<f64>; 4], corners: &Corners) -> Option<Transform> {
+    let c = &lens.pinhole;
+    let mut a = SMatrix::<f64, 8, 9>::zeros();
+    for k in 0..4 {
+        let p = lens.undistort_pixel(corners[k]);
+        let (u, v) = ((p[0] - c.cx) / c.fx, (p[1] - c.cy) / c.fy);
+        let (x, y) = (obj[k].x, obj[k].y);
+        let r0 = [x, y, 1.0, 0.0, 0.0, 0.0, -u * x, -u * y, -u];
+        let r1 = [0.0, 0.0, 0.0, x, y, 1.0, -v * x, -v * y, -v];
+        for j in 0..9 {
+            a[(2 * k, j)] = r0[j];
+            a[(2 * k + 1, j)] = r1[j];
+        }
+    }
+    // The null vector of A: the eigenvector of AᵀA with the smallest eigenvalue.
+    let e = (a.transpose() * a).symmetric_eigen();
+    let (imin, _) = e
+        .eigenvalues
+        .iter()
+        .enumerate()
+        .min_by(|x, y| x.1.total_cmp(y.1))?;
+    let hv = e.eigenvectors.column(imin);
+    let h = Matrix3::new(
+        hv[0], hv[1], hv[2], hv[3], hv[4], hv[5], hv[6], hv[7], hv[8],
+    );
+    let (h1, h2, h3) = (h.column(0), h.column(1), h.column(2));
+    let mut lambda = 2.0 / (h1.norm() + h2.norm());
+    if h3[2] * lambda < 0.0 {
+        lambda = -lambda; // the marker in front of the camera
+    }
+    let (r1, r2) = (h1 * lambda, h2 * lambda);
+    let r = Matrix3::from_columns(&[r1, r2, r1.cross(&r2)]);
+    let svd = r.svd(true, true);
+    let (u, vt) = (svd.u?, svd.v_t?);
+    let mut rot = u * vt;
+    if rot.determinant() < 0.0 {
+        rot = u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, -1.0)) * vt;
+    }
+    let t = h3 * lambda;
+    let pose = Transform {
+        rot,
+        trans: Vector3::new(t[0], t[1], t[2]),
+    };
+    pose.is_finite().then_some(pose)
+}
+
+/// The other minimum's start: the marker's normal reflected about the line of sight to its
+/// centre, by the smallest rotation that does so, about the centre.
+fn mirror(p: &Transform) -> Transform {
+    let v = p.trans.normalize();
+    let n = p.rot.column(2).into_owned();
+    let n2 = v * (2.0 * n.dot(&v)) - n;
+    let axis = n.cross(&n2);
+    let s = axis.norm();
+    let q = if s < 1e-12 {
+        Matrix3::identity()
+    } else {
+        rotation_exp(&(axis / s * s.atan2(n.dot(&n2))))
+    };
+    Transform {
+        rot: q * p.rot,
+        trans: p.trans,
+    }
 }
 
 /// Four corners in the frame (px).

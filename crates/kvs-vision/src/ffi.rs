@@ -59,10 +59,26 @@ pub(crate) fn tag_image(family: Family, id: u32) -> Option<TagImage> {
     }
 }
 
-/// The `apriltag` crate's detector, movable to another thread.
-pub(crate) struct SendDetector(pub apriltag::Detector);
+/// The `apriltag` crate's detector and the image it reads, movable to another thread.
+pub(crate) struct SendDetector {
+    pub det: apriltag::Detector,
+    pub image: apriltag::Image,
+}
 
-// SAFETY: the C detector is heap memory owned by this value and used through `&mut` only (its
-// worker pool is joined inside every `detect` call), so moving it between threads is sound; it
-// is not `Sync` (shared use would race on its internal buffers).
+// SAFETY: the C detector and the image are heap memory owned by this value and used through
+// `&mut` only (the detector's worker pool is joined inside every `detect` call), so moving them
+// between threads is sound; the value is not `Sync` (shared use would race on the buffers).
 unsafe impl Send for SendDetector {}
+
+/// `det` with the quad detector's least black–white difference set to `levels` (the library's
+/// own field; the `apriltag` crate's setter writes its angle thresholds wrongly, so it is not
+/// used).
+pub(crate) fn with_min_contrast(det: apriltag::Detector, levels: u8) -> apriltag::Detector {
+    let ptr = det.into_raw();
+    // SAFETY: `ptr` is the detector just released by `into_raw`; the field is plain data, and
+    // `from_raw` takes the pointer back into an owning value.
+    unsafe {
+        (*ptr.as_ptr()).qtp.min_white_black_diff = levels as i32;
+        apriltag::Detector::from_raw(ptr.as_ptr())
+    }
+}

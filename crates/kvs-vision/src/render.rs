@@ -256,7 +256,6 @@ impl Renderer {
             }
         }
         let bg = im.background as f32;
-        let mut acc = vec![bg; w * h];
         let (bu0, bv0, bu1, bv1) = if whole {
             (0, 0, w, h)
         } else if inv.is_empty()
@@ -274,16 +273,19 @@ impl Renderer {
                 ((v1 + 3.0).ceil() as usize).min(h),
             )
         };
+        let bw = bu1.saturating_sub(bu0);
+        let mut acc = vec![bg; bw * bv1.saturating_sub(bv0)];
         let ss = im.supersample as usize;
         let inv_ss = 1.0 / ss as f64;
         let norm = 1.0 / (inv.len().max(1) * ss * ss) as f32;
-        let mut sampled = 0u64;
         // Stratified and jittered: one sample at a random place in each of the `ss × ss` cells
         // of a pixel (its own draw per pixel and sub-frame, from the seed). A regular grid
         // would put every pixel along an edge at the same phase and bias the edge by up to
         // half a grid step (1/6 px at 3×); jitter makes that error zero-mean, so it averages
-        // out along an edge as a detector's line fit does.
+        // out along an edge as a detector's line fit does. 16 bits per coordinate.
         let mut jit = SplitMix(seed.wrapping_mul(0xD134_2543_DE82_EF95) ^ 0x5851_F42D_4C95_7F2D);
+        let (mut bits, mut left) = (0u64, 0u32);
+        const J: f64 = 1.0 / 65536.0;
         for pv in bv0..bv1 {
             for pu in bu0..bu1 {
                 let (uu, vv) = match &self.map {
@@ -298,9 +300,15 @@ impl Renderer {
                 for hi in &inv {
                     for sy in 0..ss {
                         for sx in 0..ss {
-                            let r = jit.next();
-                            let jx = (r & 0xffff_ffff) as f64 * (1.0 / 4_294_967_296.0);
-                            let jy = (r >> 32) as f64 * (1.0 / 4_294_967_296.0);
+                            if left == 0 {
+                                (bits, left) = (jit.next(), 2);
+                            }
+                            let (jx, jy) = (
+                                (bits & 0xffff) as f64 * J,
+                                ((bits >> 16) & 0xffff) as f64 * J,
+                            );
+                            bits >>= 32;
+                            left -= 1;
                             let x = uu + (sx as f64 + jx) * inv_ss - 0.5;
                             let y = vv + (sy as f64 + jy) * inv_ss - 0.5;
                             let qz = hi[(2, 0)] * x + hi[(2, 1)] * y + hi[(2, 2)];
@@ -320,28 +328,53 @@ impl Renderer {
                         }
                     }
                 }
-                acc[pv * w + pu] = (sum as f32 + n_bg as f32 * bg) * norm;
-                sampled += 1;
+                acc[(pv - bv0) * bw + (pu - bu0)] = (sum as f32 + n_bg as f32 * bg) * norm;
             }
         }
+        let sampled = acc.len() as u64;
         // Gain, noise, 8 bits.
         let mut rng = SplitMix(seed ^ 0x9E37_79B9_7F4A_7C15);
         let gain = im.gain as f32;
         // Irwin–Hall of four bytes: mean 510, standard deviation √(4 (256² − 1)/12).
         let scale = (im.noise_std / (4.0 * (65536.0 - 1.0) / 12.0f64).sqrt()) as f32;
         let noisy = im.noise_std > 0.0;
-        for (px, a) in frame.pixels.chunks_mut(2).zip(acc.chunks(2)) {
-            let r = if noisy { rng.next() } else { 0 };
-            for (j, (p, &x)) in px.iter_mut().zip(a).enumerate() {
-                let b = r >> (32 * j);
-                let sum = (b & 0xff) + ((b >> 8) & 0xff) + ((b >> 16) & 0xff) + ((b >> 24) & 0xff);
-                let n = if noisy {
-                    (sum as f32 - 510.0) * scale
-                } else {
-                    0.0
-                };
-                *p = (x * gain + n).round().clamp(0.0, 255.0) as u8;
+        let noise = |r: u64| {
+            let sum = (r & 0xff) + ((r >> 8) & 0xff) + ((r >> 16) & 0xff) + ((r >> 24) & 0xff);
+            (sum as f32 - 510.0) * scale
+        };
+        let byte_sum = |r: u64| {
+            ((r & 0xff) + ((r >> 8) & 0xff) + ((r >> 16) & 0xff) + ((r >> 24) & 0xff)) as usize
+        };
+        let quantise = |x: f32| ((x.clamp(0.0, 255.0)) + 0.5) as u8; // the cast truncates
+                                                                     // The background's grey level depends on the noise draw only: a table of the 1021 sums.
+        let table: Vec<u8> = (0..=1020)
+            .map(|k| {
+                quantise(
+                    bg * gain
+                        + if noisy {
+                            (k as f32 - 510.0) * scale
+                        } else {
+                            0.0
+                        },
+                )
+            })
+            .collect();
+        let mid = table[510];
+        for px in frame.pixels.chunks_mut(2) {
+            if noisy {
+                let r = rng.next();
+                for (j, p) in px.iter_mut().enumerate() {
+                    *p = table[byte_sum(r >> (32 * j))];
+                }
+            } else {
+                px.fill(mid);
             }
+        }
+        // The marker's box over it, with its own draws.
+        for (i, x) in acc.iter().enumerate() {
+            let (v, u) = (bv0 + i / bw.max(1), bu0 + i % bw.max(1));
+            let n = if noisy { noise(rng.next()) } else { 0.0 };
+            frame.pixels[v * w + u] = quantise(x * gain + n);
         }
         Ok(RenderStats {
             subframes: inv.len() as u32,

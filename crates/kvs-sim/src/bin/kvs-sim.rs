@@ -13,7 +13,7 @@ use std::time::Instant;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use kvs_core::ControllerConfig;
-use kvs_sim::suite::{self, Case, Law, RunRecord};
+use kvs_sim::suite::{self, Case, Law, RunRecord, Vision};
 
 /// `println!` that does not panic when stdout is closed (`kvs-sim sweep | head`): the output is
 /// dropped, the run goes on.
@@ -56,6 +56,10 @@ enum Command {
         /// Simulated time (s); the scenario's 8 s by default.
         #[arg(long)]
         duration: Option<f64>,
+        /// What the camera hands the controller: `simulated` (the pose with Gaussian noise) or
+        /// `rendered` (frames of an AprilTag read by the detector, in process).
+        #[arg(long, default_value = "simulated", value_parser = parse_vision)]
+        vision: Vision,
         /// Output folder (created if missing).
         #[arg(long, default_value = "out")]
         out: PathBuf,
@@ -83,6 +87,9 @@ enum Command {
         /// Simulated time per run (s); the scenario's 8 s by default.
         #[arg(long)]
         duration: Option<f64>,
+        /// What the camera hands the controller: `simulated` or `rendered` (see `run`).
+        #[arg(long, default_value = "simulated", value_parser = parse_vision)]
+        vision: Vision,
         /// Write one JSON record per run (a JSON array) to this file.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -106,6 +113,10 @@ fn parse_case(s: &str) -> Result<Case, String> {
         let names: Vec<_> = Case::ALL.iter().map(Case::name).collect();
         format!("unknown case `{s}`; cases: {}", names.join(", "))
     })
+}
+
+fn parse_vision(s: &str) -> Result<Vision, String> {
+    Vision::from_name(s).ok_or_else(|| format!("unknown vision {s:?}: simulated or rendered"))
 }
 
 fn parse_law(s: &str) -> Result<Law, String> {
@@ -251,6 +262,7 @@ fn run_one(
     config: Option<PathBuf>,
     settings: &[String],
     duration: Option<f64>,
+    vision: Vision,
     out: &Path,
 ) -> Result<bool, String> {
     let cfg = match &config {
@@ -263,8 +275,8 @@ fn run_one(
     };
     let cfg = Some(suite::with_settings(&cfg, settings)?);
     let t0 = Instant::now();
-    let run =
-        suite::run(case, law, seed, cfg.as_ref(), duration).map_err(|e| format!("run: {e}"))?;
+    let run = suite::run_with(case, law, seed, cfg.as_ref(), duration, vision)
+        .map_err(|e| format!("run: {e}"))?;
     let wall = t0.elapsed().as_secs_f64();
     let sim = run.log.records.last().map_or(0.0, |r| r.t);
     print_record(&run.record);
@@ -273,6 +285,20 @@ fn run_one(
         wall * 1e3,
         sim / wall
     );
+    if let Some(v) = &run.record.vision {
+        let n = v.frames.max(1) as f64;
+        say!(
+            "  rendered camera: {} frames, {} detected, {} ambiguous ({} resolved by the estimate); render {:.2} ms mean ({:.2} worst), detect {:.2} ms mean ({:.2} worst)",
+            v.frames,
+            v.detected,
+            v.ambiguous,
+            v.resolved_by_prediction,
+            v.render_total / n * 1e3,
+            v.render_max * 1e3,
+            v.detect_total / n * 1e3,
+            v.detect_max * 1e3
+        );
+    }
     std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     let prefix = format!("{}_{}_seed{}", case.name(), law.name(), seed);
     for p in kvs_sim::plot::plot_run(&run.log, out, &prefix).map_err(|e| e.to_string())? {
@@ -297,6 +323,7 @@ fn run_sweep(
     laws: &str,
     seeds: &str,
     duration: Option<f64>,
+    vision: Vision,
     json: Option<PathBuf>,
     md: Option<PathBuf>,
     png: Option<PathBuf>,
@@ -327,7 +354,7 @@ fn run_sweep(
             .map_err(|e| e.to_string())?,
     );
     let t0 = Instant::now();
-    let results = suite::sweep(&jobs, settings, duration, &|j| {
+    let results = suite::sweep(&jobs, settings, duration, vision, &|j| {
         bar.set_message(format!("{} {} {}", j.case.name(), j.law.name(), j.seed));
         bar.inc(1);
     })?;
@@ -384,8 +411,9 @@ fn main() -> ExitCode {
             config,
             settings,
             duration,
+            vision,
             out,
-        } => run_one(case, law, seed, config, &settings, duration, &out),
+        } => run_one(case, law, seed, config, &settings, duration, vision, &out),
         Command::Config { law, settings } => law
             .config()
             .map_err(|e| e.to_string())
@@ -399,13 +427,14 @@ fn main() -> ExitCode {
             laws,
             seeds,
             duration,
+            vision,
             json,
             md,
             png,
             settings,
             threads,
         } => run_sweep(
-            &cases, &laws, &seeds, duration, json, md, png, &settings, threads,
+            &cases, &laws, &seeds, duration, vision, json, md, png, &settings, threads,
         ),
     };
     match res {

@@ -101,6 +101,8 @@ pub struct RunRecord {
     pub reacquisitions: u64,
     /// Ticks with any joint's velocity over its limit (whole run; reported, not a criterion).
     pub velocity_over_ticks: u64,
+    /// The rendered camera's counters and timings (`--vision rendered`).
+    pub vision: Option<crate::rendered::VisionStats>,
 }
 
 /// Judges a run of `law` on `case` with the default [`Criteria`]; `restarts` is the estimator's
@@ -287,6 +289,7 @@ pub fn evaluate(
             .iter()
             .filter(|x| (0..6).any(|j| x.qd[j].abs() > log.velocity_limits[j]))
             .count() as u64,
+        vision: log.vision,
     }
 }
 
@@ -347,6 +350,7 @@ impl RunRecord {
             "estimator_restarts": r.restarts,
             "reacquisitions": r.reacquisitions,
             "velocity_over_ticks": r.velocity_over_ticks,
+            "vision": r.vision.map(|v| v.to_json()),
         })
     }
 }

@@ -308,6 +308,44 @@ pub fn with_settings(
     ControllerConfig::from_toml(&table.to_string()).map_err(|e| format!("settings: {e}"))
 }
 
+/// What the camera hands the controller.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Vision {
+    /// The target's pose with the case's Gaussian noise.
+    #[default]
+    Simulated,
+    /// Rendered frames of an AprilTag on the workpiece read by the detector
+    /// ([`crate::rendered`]); the case's camera noise scales the sensor's grey-level noise
+    /// (2 levels per mm of the nominal 1 mm), its rate, latency, dropouts and blackouts stay.
+    Rendered,
+}
+
+impl Vision {
+    /// `simulated` or `rendered`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Vision::Simulated => "simulated",
+            Vision::Rendered => "rendered",
+        }
+    }
+
+    /// The vision named `name`.
+    pub fn from_name(name: &str) -> Option<Vision> {
+        [Vision::Simulated, Vision::Rendered]
+            .into_iter()
+            .find(|v| v.name() == name)
+    }
+
+    /// `sc`'s camera switched to this vision.
+    pub fn apply<const N: usize>(&self, sc: &mut Scenario<N>) {
+        if *self == Vision::Rendered {
+            let mut r = crate::rendered::RenderedCamera::default();
+            r.imaging.noise_std *= sc.camera.position_noise / 1e-3;
+            sc.camera.imaging = Some(r);
+        }
+    }
+}
+
 /// One run of the suite with everything the figures need.
 pub struct SuiteRun {
     /// The judged record.
@@ -327,7 +365,20 @@ pub fn run(
     cfg: Option<&ControllerConfig>,
     duration: Option<f64>,
 ) -> Result<SuiteRun, SimError> {
+    run_with(case, law, seed, cfg, duration, Vision::Simulated)
+}
+
+/// [`run`] with the camera's `vision`.
+pub fn run_with(
+    case: Case,
+    law: Law,
+    seed: u64,
+    cfg: Option<&ControllerConfig>,
+    duration: Option<f64>,
+    vision: Vision,
+) -> Result<SuiteRun, SimError> {
     let mut sc = case.scenario(seed)?;
+    vision.apply(&mut sc);
     if let Some(d) = duration {
         sc.duration = d;
     }
@@ -381,6 +432,7 @@ pub fn sweep(
     jobs: &[Job],
     settings: &[String],
     duration: Option<f64>,
+    vision: Vision,
     progress: &(dyn Fn(&Job) + Sync),
 ) -> Result<Vec<Result<RunRecord, SimError>>, String> {
     let mut configs = Vec::new();
@@ -394,7 +446,7 @@ pub fn sweep(
         .par_iter()
         .map(|j| {
             let cfg = configs.iter().find(|(l, _)| *l == j.law).map(|(_, c)| c);
-            let r = run(j.case, j.law, j.seed, cfg, duration).map(|r| r.record);
+            let r = run_with(j.case, j.law, j.seed, cfg, duration, vision).map(|r| r.record);
             progress(j);
             r
         })
