@@ -283,11 +283,21 @@ impl<const N: usize> OptimalLaw<N> {
                 self.cfg.wrist_torque_fraction
             }
         };
-        // Per joint first: the joint's own inertia and gravity.
+        // Per joint first: the torque step (the acceleration within `wrist_torque_step ·
+        // τ̄_j / M_jj` of last tick's), then the joint's own inertia and gravity (the budget
+        // wins where the two disagree).
+        let step = self.cfg.wrist_torque_step;
         for j in first..N {
+            let m = mass[(j, j)].max(1e-9);
+            if step > 0.0 {
+                let da = step * ctx.torque_limits[j] / m;
+                let (lo, hi) = (dsc.qdd[j] - da, dsc.qdd[j] + da);
+                let acc = ((qd_cmd[j] - dsc.qd[j]) * a / dt).clamp(lo, hi);
+                qd_cmd[j] = dsc.qd[j] + acc * dt / a;
+            }
             let budget = (frac(j) * ctx.torque_limits[j] - g[j].abs()).max(0.0);
             let ramp = if j < planned { handover } else { 1.0 };
-            let acc = ramp * budget / mass[(j, j)].max(1e-9);
+            let acc = ramp * budget / m;
             let dv = acc * dt / a;
             qd_cmd[j] = qd_cmd[j].clamp(dsc.qd[j] - dv, dsc.qd[j] + dv);
         }

@@ -75,6 +75,17 @@ pub struct OptimalConfig {
     /// the wrist's direct tracking jerks at engagement, and through `M`'s coupling blocks also
     /// loads J1..J3 beyond what their plan allowed.
     pub wrist_torque_fraction: f64,
+    /// The largest change per tick of the torque the law lets the joints it bounds ask for
+    /// (the wrist; the planned joints while the fallback drives them), a fraction of each
+    /// one's limit, ≥ 0 (0: off): their DSC acceleration stays within
+    /// `wrist_torque_step · τ̄_j / M_jj` of last tick's. An estimator restart or a re-acquisition
+    /// otherwise swings the wrist's command from rest to its whole budget within one tick (J6
+    /// stepped by 0.73 of its limit on `target_stops` with the detector in the loop). 0.4: under
+    /// the half of the limit a drive's current loop takes as a step (the suite's criterion), with
+    /// 0.1 left for the coupling through `M`; the planned joints' `torque_rate` (0.1 per tick)
+    /// applied to the wrist lags its tracking of a noisy camera (`position_noise_3mm` 45 → 43 of
+    /// 48 on seeds 1001–1048).
+    pub wrist_torque_step: f64,
     /// Regularise the plan toward the target's accelerations, `ε ‖q̈_d − q̈_tgt‖²` (the
     /// target's joint accelerations from its predicted joint velocities), instead of toward
     /// zero, `ε ‖q̈_d‖²`, which makes the plan lag an accelerating target.
@@ -106,13 +117,14 @@ pub struct OptimalConfig {
     /// near the target, so it no longer does the approach the paper's Fig. 12 is about. Off by
     /// default.
     pub approach_while_settling: bool,
-    /// The planned joints' torque rate (fraction of the limit per second, ≥ 0; 0: off): the
-    /// plan's acceleration (the feedforward) moves from last tick's toward the plan's by one
-    /// common fraction, the largest with every joint's change within
+    /// The torque rate (fraction of the limit per second, ≥ 0; 0: off). The planned joints:
+    /// the plan's acceleration (the feedforward) moves from last tick's toward the plan's by
+    /// one common fraction, the largest with every joint's change within
     /// `torque_rate · T · τ̄_j / M_jj`, so the torque does not step where the plan switches from
     /// full acceleration to full deceleration or a new plan starts where the last one was
     /// decelerating, and stays within the torque bounds (a convex combination of two
-    /// accelerations within them). The default, 100, is measured on the 6-DOF arm; the planar
+    /// accelerations within them). The joints the law bounds instead have their own limit,
+    /// [`Self::wrist_torque_step`]. The default, 100, is measured on the 6-DOF arm; the planar
     /// arm's hand-moved paths (`kvs_sim::paper::fig10_config`) track worse with it and run
     /// without.
     pub torque_rate: f64,
@@ -151,6 +163,7 @@ impl Default for OptimalConfig {
             velocity_fraction: 0.9,
             torque_fraction: 0.95,
             wrist_torque_fraction: 0.8,
+            wrist_torque_step: 0.4,
             track_target_acceleration: true,
             relinearize: 1,
             settle_measurements: 15,
@@ -183,6 +196,12 @@ impl OptimalConfig {
             return Err(QpError::Config {
                 field: "optimal.settle_std",
                 reason: "must be finite and >= 0 (m; 0: off)",
+            });
+        }
+        if !(self.wrist_torque_step.is_finite() && self.wrist_torque_step >= 0.0) {
+            return Err(QpError::Config {
+                field: "optimal.wrist_torque_step",
+                reason: "must be finite and >= 0 (fraction of the limit per tick; 0: off)",
             });
         }
         if !(self.torque_rate.is_finite() && self.torque_rate >= 0.0) {
