@@ -13,9 +13,13 @@
 //! - [`process`]: the `kvs-controller` loop (driven by joint-state arrivals, with a deadline
 //!   guard), its TOML configuration, and the MCAP logging thread fed by a bounded lock-free queue.
 //! - [`robot`]: the simulated robot and camera speaking the same services (`kvs-robot-sim`).
+//! - [`frames`]: camera frames in shared memory, zero copy, for a vision process
+//!   (`kvs-vision`) between the camera and the controller.
+//! - [`vision`]: that process: frames in, AprilTag detections out as measurements.
 //!
 //! [iceoryx2]: https://iceoryx.io
 
+pub mod frames;
 pub mod log;
 pub mod msg;
 pub mod operator;
@@ -23,6 +27,7 @@ pub mod planner;
 pub mod process;
 pub mod robot;
 pub mod tick;
+pub mod vision;
 
 use core::fmt;
 use core::time::Duration;
@@ -87,6 +92,17 @@ impl fmt::Display for IpcError {
 }
 
 impl std::error::Error for IpcError {}
+
+/// Waits on `listener` up to `timeout`: whether a notification came; an interrupting signal is
+/// "no notification" (see [`Receiver::wait`]).
+pub(crate) fn listen(listener: &Listener<Svc>, timeout: Duration) -> Result<bool, IpcError> {
+    use iceoryx2::port::listener::ListenerWaitError;
+    match listener.timed_wait(|_| {}, timeout) {
+        Ok(n) => Ok(n > 0),
+        Err(ListenerWaitError::InterruptSignal) => Ok(false),
+        Err(e) => Err(IpcError::Transport(format!("wait: {e:?}"))),
+    }
+}
 
 pub(crate) fn tr<E: fmt::Debug>(what: &str) -> impl FnOnce(E) -> IpcError + '_ {
     move |e| IpcError::Transport(format!("{what}: {e:?}"))
@@ -182,6 +198,19 @@ impl<'a> Ports<'a> {
     /// The names.
     pub fn names(&self) -> &Names {
         &self.names
+    }
+
+    /// The node the ports belong to.
+    pub(crate) fn node(&self) -> &Node<Svc> {
+        self.node
+    }
+
+    /// The event service that wakes `<prefix>/<leaf>`'s receivers.
+    pub(crate) fn event_service(
+        &self,
+        leaf: &str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {
+        self.event(leaf)
     }
 
     fn pubsub<T: msg::Payload>(
@@ -333,13 +362,10 @@ impl<T: msg::Payload> Receiver<T> {
     }
 
     /// Blocks until notified or `timeout` passes; clears pending notifications. Returns whether a
-    /// notification arrived.
+    /// notification arrived. A signal (SIGINT, SIGTERM) interrupting the wait returns `false`:
+    /// the caller's stop flag decides, so a stop request ends the loop cleanly.
     pub fn wait(&self, timeout: Duration) -> Result<bool, IpcError> {
-        let n = self
-            .listener
-            .timed_wait(|_| {}, timeout)
-            .map_err(tr("wait"))?;
-        Ok(n > 0)
+        listen(&self.listener, timeout)
     }
 
     /// Clears pending notifications without blocking.

@@ -312,6 +312,11 @@ pub struct Summary {
     pub vision_superseded: u64,
     /// Vision measurements the estimator fused.
     pub vision_fused: u64,
+    /// End-to-end latency of the vision measurements, capture (the header's stamp) to the
+    /// first command that used them (µs): median, 90th percentile, largest, and how many.
+    pub vision_latency_us: [f64; 3],
+    /// Measurements the latency figures count.
+    pub vision_latency_n: u64,
     /// Vision measurements the estimator rejected, by reason (as
     /// [`crate::msg::ControllerStatus::vision_rejected`]).
     pub vision_rejected: [u64; 8],
@@ -491,6 +496,9 @@ fn run_n<const N: usize>(
         None => None,
     };
     let mut times = TickTimes::new();
+    // Capture stamps of the measurements taken this tick, and their latencies to the command.
+    let mut vis_stamps: Vec<u64> = Vec::with_capacity(64);
+    let mut vis_latency: Vec<u64> = Vec::with_capacity(1 << 16);
     let mut last_arrival_ns: u64 = 0;
     let deadline_ns = (cfg.ipc.deadline * 1e9) as u64;
     let period_ns = (cfg.ipc.period * 1e9) as u64;
@@ -541,6 +549,9 @@ fn run_n<const N: usize>(
             node.offer_operator(&op);
         }
         while let Some(v) = vis_rx.try_recv()? {
+            if vis_stamps.len() < vis_stamps.capacity() {
+                vis_stamps.push(v.header.stamp_ns);
+            }
             node.offer_vision(v);
         }
         // 3. Tick (the guard fires once per deadline interval when no state came).
@@ -550,7 +561,14 @@ fn run_n<const N: usize>(
             continue;
         };
         cmd_tx.send(cmd)?;
-        let tick_ns = monotonic_ns() - t0;
+        let sent = monotonic_ns();
+        for stamp in vis_stamps.drain(..) {
+            // At most 2²⁰ samples (9.7 h at 30 Hz): beyond, the figures are of the first ones.
+            if vis_latency.len() < 1 << 20 {
+                vis_latency.push(sent.saturating_sub(stamp));
+            }
+        }
+        let tick_ns = sent - t0;
         times.add(tick_ns);
         status.tick_ns = tick_ns;
         status.log_dropped = logger.as_ref().map_or(0, Logger::dropped);
@@ -593,6 +611,12 @@ fn run_n<const N: usize>(
         operator_commands: node.operator_commands,
         ..Summary::default()
     };
+    vis_latency.sort_unstable();
+    if let Some(&max) = vis_latency.last() {
+        let at = |p: f64| vis_latency[((vis_latency.len() - 1) as f64 * p).round() as usize];
+        sum.vision_latency_us = [at(0.5), at(0.9), max].map(|ns| ns as f64 * 1e-3);
+        sum.vision_latency_n = vis_latency.len() as u64;
+    }
     if let Some(p) = node.planner() {
         let st = p.stats();
         sum.plans_solved = st.solved.load(Ordering::Relaxed);

@@ -47,6 +47,8 @@ pub struct LinkStats {
     pub safe_stop_commands: u64,
     /// Vision measurements published.
     pub vision_sent: u64,
+    /// Camera frames published (`--vision rendered`).
+    pub frames_sent: u64,
 }
 
 /// One declared loss of the controller.
@@ -75,8 +77,18 @@ pub struct Remote<const N: usize> {
     last: Option<ControlCommand>,
     consecutive_missed: u64,
     latencies_ns: Vec<u32>,
+    /// Rendered frames for a vision process: the sender, the camera's latency and exposure
+    /// (s), and the frames captured but not yet due (capture time, width, height, pixels).
+    frames: Option<Frames>,
     /// The counters.
     pub stats: LinkStats,
+}
+
+struct Frames {
+    tx: crate::frames::FrameSender,
+    latency: f64,
+    exposure: f64,
+    queue: std::collections::VecDeque<(f64, u32, u32, Vec<u8>)>,
 }
 
 impl<const N: usize> Remote<N> {
@@ -102,8 +114,28 @@ impl<const N: usize> Remote<N> {
             last: None,
             consecutive_missed: 0,
             latencies_ns: Vec::with_capacity(1 << 20),
+            frames: None,
             stats: LinkStats::default(),
         })
+    }
+
+    /// Publishes the rendered camera's frames on `<prefix>/frames` (for a vision process),
+    /// each `latency` s after its capture (the camera's readout and transfer; the header
+    /// carries the capture time), instead of measurements on `<prefix>/vision`.
+    pub fn with_frames(
+        mut self,
+        ports: &Ports<'_>,
+        max_bytes: usize,
+        latency: f64,
+        exposure: f64,
+    ) -> Result<Self, IpcError> {
+        self.frames = Some(Frames {
+            tx: ports.frame_sender(max_bytes, 2)?,
+            latency,
+            exposure,
+            queue: std::collections::VecDeque::with_capacity(8),
+        });
+        Ok(self)
     }
 
     /// Lockstep: wait up to 100 ms for each tick's command instead of giving up when the next
@@ -192,6 +224,30 @@ impl<const N: usize> Remote<N> {
     ) -> Result<(), IpcError> {
         let due = self.t0_ns + (input.t * 1e9) as u64;
         self.sleep_until(due);
+        if let Some(f) = self.frames.as_mut() {
+            if let Some((at, frame)) = input.frame {
+                // At most 8 in flight (8 × 33 ms of latency); the oldest goes first.
+                if f.queue.len() == 8 {
+                    f.queue.pop_front();
+                }
+                f.queue
+                    .push_back((at, frame.width, frame.height, frame.pixels.clone()));
+            }
+            while f
+                .queue
+                .front()
+                .is_some_and(|q| q.0 + f.latency <= input.t + 5e-7)
+            {
+                let Some((at, w, h, px)) = f.queue.pop_front() else {
+                    break;
+                };
+                let stamp = self.t0_ns + (at * 1e9) as u64;
+                f.tx.send_with(w, h, stamp, (f.exposure * 1e9) as u64, |dst| {
+                    dst.copy_from_slice(&px)
+                })?;
+                self.stats.frames_sent += 1;
+            }
+        }
         if let Some(v) = input.vision {
             let r = v.pose.rot;
             let mut rot = [0.0; 9];

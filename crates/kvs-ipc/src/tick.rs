@@ -308,7 +308,12 @@ fn observation(v: &VisionMeasurement) -> CameraObservation {
         seq: v.header.seq,
         capture_time: v.header.stamp_ns as f64 * 1e-9,
         position: Vector3::from(v.position),
-        position_cov: None,
+        // The position variances when the pipeline states them (a detector's, camera axes);
+        // zeros: the configured noise. Bad ones (negative, NaN) reach the estimator, which
+        // refuses the measurement and counts it.
+        position_cov: (v.variance[..3] != [0.0; 3]).then(|| {
+            Matrix3::from_diagonal(&Vector3::new(v.variance[0], v.variance[1], v.variance[2]))
+        }),
         rotation: (v.has_rotation != 0)
             .then(|| Matrix3::new(r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8])),
     }

@@ -591,6 +591,7 @@ impl<const N: usize> Builtin<N> {
             dt: self.dt,
             joints: &joints,
             vision: vm.as_ref(),
+            frame: None,
         };
         self.ctl.update(&input, &mut self.out);
         Ok(self.out.tau)

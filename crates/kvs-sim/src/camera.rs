@@ -239,6 +239,8 @@ pub struct CameraSensor {
     chain: Option<Box<crate::rendered::Chain>>,
     /// The controller's estimate of the target (base frame), for the detector's choice.
     prediction: Option<Transform>,
+    /// A frame rendered for a detector elsewhere at this capture time, not yet taken.
+    frame_at: Option<f64>,
 }
 
 impl CameraSensor {
@@ -252,6 +254,7 @@ impl CameraSensor {
         Ok(Self {
             chain,
             prediction: None,
+            frame_at: None,
             rng: Rng::new(cfg.seed),
             next_capture: cfg.phase,
             seq: 0,
@@ -290,6 +293,13 @@ impl CameraSensor {
         self.chain
             .as_ref()
             .map(|c| (c.frame(), c.detection.as_ref(), &c.stats))
+    }
+
+    /// The capture time of a frame rendered for a detector elsewhere
+    /// ([`crate::rendered::RenderedCamera::detect_in_process`] off) since the last call, if
+    /// any; the frame is [`Self::rendered`]'s.
+    pub fn take_frame(&mut self) -> Option<f64> {
+        self.frame_at.take()
     }
 
     /// Whether a target at `target_in_camera` lies in the field of view and range.
@@ -338,6 +348,20 @@ impl CameraSensor {
         if let Some(chain) = self.chain.as_deref_mut() {
             let pred = self.prediction.map(|p| cam.inverse().compose(&p));
             let seed = self.cfg.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ self.seq;
+            if !chain.detects() {
+                // Frames only: the frame is the capture; a detector elsewhere measures it.
+                return match chain.measure(t, seed, &rel, None) {
+                    Ok(_) => {
+                        self.frame_at = Some(t);
+                        self.stats.captured += 1;
+                        CaptureOutcome::Captured
+                    }
+                    Err(_) => {
+                        self.stats.dropped += 1;
+                        CaptureOutcome::Dropped
+                    }
+                };
+            }
             // A renderer or detector error on a finite pose is a bug; it loses the frame.
             match chain.measure(t, seed, &rel, pred.as_ref()).ok().flatten() {
                 Some((pose, cov)) => {

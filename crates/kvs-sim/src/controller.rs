@@ -22,6 +22,9 @@ pub struct ControlInput<'a, const N: usize> {
     pub joints: &'a JointMeasurement<N>,
     /// A vision measurement that arrived this tick, if any.
     pub vision: Option<&'a VisionMeasurement>,
+    /// A camera frame captured this tick (capture time, frame) when the rendered camera leaves
+    /// the detection to someone else ([`crate::rendered::RenderedCamera::detect_in_process`]).
+    pub frame: Option<(f64, &'a crate::rendered::Frame)>,
 }
 
 /// The controller's target estimate, for the log.

@@ -34,6 +34,9 @@ pub struct Tick<const N: usize> {
     pub joints: JointMeasurement<N>,
     /// The vision measurement that arrived this tick (captured one latency ago), if any.
     pub vision: Option<VisionMeasurement>,
+    /// A frame captured this tick for a detector elsewhere (its capture time; the frame is
+    /// [`Episode::frame`]): the rendered camera without in-process detection.
+    pub frame_at: Option<f64>,
 }
 
 /// The ground truth of the pending tick, kept for its log record.
@@ -91,6 +94,11 @@ impl<const N: usize> Episode<N> {
         &self.plant
     }
 
+    /// The rendered camera's last frame (`None` without one).
+    pub fn frame(&self) -> Option<&crate::rendered::Frame> {
+        self.camera.rendered().map(|r| r.0)
+    }
+
     /// Ticks the episode has in all (`duration / dt + 1`).
     pub fn len(&self) -> usize {
         self.ticks
@@ -142,12 +150,14 @@ impl<const N: usize> Episode<N> {
             .in_view(&cam_pose.inverse().transform_point(&truth.pose.trans));
         let capture = self.camera.capture(t, &tool, &truth);
         let vision = self.camera.deliver(t);
+        let frame_at = self.camera.take_frame();
         let tick = Tick {
             k: self.k,
             t,
             dt,
             joints,
             vision,
+            frame_at,
         };
         self.pending = Some(Pending {
             tick,
@@ -266,11 +276,15 @@ impl<const N: usize> Scenario<N> {
             if tick.k == 0 {
                 controller.reset(tick.t, &tick.joints);
             }
+            let frame = tick
+                .frame_at
+                .and_then(|at| episode.frame().map(|f| (at, f)));
             let input = ControlInput {
                 t: tick.t,
                 dt: tick.dt,
                 joints: &tick.joints,
                 vision: tick.vision.as_ref(),
+                frame,
             };
             controller.update(&input, &mut out);
             episode.apply(&out)?;

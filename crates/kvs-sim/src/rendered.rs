@@ -34,6 +34,11 @@ pub struct RenderedCamera {
     pub imaging: Imaging,
     /// The detector's settings.
     pub detector: DetectorConfig,
+    /// Detect in this process (the measurement is the detection). `false`: render only — the
+    /// frame is handed to the controller adapter at its capture (`ControlInput::frame`) for a
+    /// vision process elsewhere (`kvs-robot-sim --vision rendered`), and no measurement is
+    /// produced here.
+    pub detect_in_process: bool,
 }
 
 impl Default for RenderedCamera {
@@ -52,6 +57,7 @@ impl Default for RenderedCamera {
             },
             imaging: Imaging::default(),
             detector: DetectorConfig::default(),
+            detect_in_process: true,
         }
     }
 }
@@ -140,6 +146,11 @@ impl Chain {
         &self.frame
     }
 
+    /// Whether the detector runs here (else frames only).
+    pub fn detects(&self) -> bool {
+        self.cfg.detect_in_process
+    }
+
     /// Renders the capture at `t` of the target at `target_in_camera`, detects, and returns
     /// the target's measured pose in the camera frame with its position covariance (`None`: no
     /// detection). `prediction`: the controller's estimate of the target in the camera frame.
@@ -167,6 +178,13 @@ impl Chain {
             .render(&marker, &twist, seed, &mut self.frame)
             .map_err(vision_err)?;
         let dt_render = t0.elapsed().as_secs_f64();
+        if !self.cfg.detect_in_process {
+            let s = &mut self.stats;
+            s.frames += 1;
+            s.render_total += dt_render;
+            s.render_max = s.render_max.max(dt_render);
+            return Ok(None);
+        }
         let predicted = prediction
             .map(|p| p.compose(&m_in_t))
             .or(self.last_detection);

@@ -222,23 +222,38 @@ impl Detector {
         frame: &Frame,
         prediction: Option<&Transform>,
     ) -> Result<Detections, VisionError> {
+        self.detect_pixels(frame.width, frame.height, &frame.pixels, prediction)
+    }
+
+    /// [`Self::detect`] on borrowed grey pixels (row-major `width × height`): a frame in
+    /// shared memory is read where it lies.
+    pub fn detect_pixels(
+        &mut self,
+        width: u32,
+        height: u32,
+        pixels: &[u8],
+        prediction: Option<&Transform>,
+    ) -> Result<Detections, VisionError> {
         let c = self.lens.pinhole;
-        if frame.width != c.width
-            || frame.height != c.height
-            || frame.pixels.len() != c.width as usize * c.height as usize
+        if width != c.width
+            || height != c.height
+            || pixels.len() != c.width as usize * c.height as usize
         {
             return Err(VisionError::field(
                 "frame",
                 format!(
-                    "{}×{} ({} bytes) is not the lens's {}×{}",
-                    frame.width,
-                    frame.height,
-                    frame.pixels.len(),
+                    "{width}×{height} ({} bytes) is not the lens's {}×{}",
+                    pixels.len(),
                     c.width,
                     c.height
                 ),
             ));
         }
+        let frame = View {
+            width: width as usize,
+            height: height as usize,
+            pixels,
+        };
         if prediction.is_some_and(|p| !p.is_finite()) {
             return Err(VisionError::field("prediction", "must be finite"));
         }
@@ -255,7 +270,7 @@ impl Detector {
             let dst = img.as_slice_mut();
             for row in 0..wh {
                 let src = (v0 + row) * c.width as usize + u0;
-                dst[row * stride..row * stride + ww].copy_from_slice(&frame.pixels[src..src + ww]);
+                dst[row * stride..row * stride + ww].copy_from_slice(&pixels[src..src + ww]);
             }
             found = self.inner.det.detect(&img);
             origin = [u0, v0];
@@ -263,7 +278,7 @@ impl Detector {
         if !found.iter().any(|d| d.id() as u32 == self.marker.id) {
             let (w, stride) = (c.width as usize, self.inner.image.stride());
             let dst = self.inner.image.as_slice_mut();
-            for (row, src) in frame.pixels.chunks_exact(w).enumerate() {
+            for (row, src) in pixels.chunks_exact(w).enumerate() {
                 dst[row * stride..row * stride + w].copy_from_slice(src);
             }
             found = self.inner.det.detect(&self.inner.image);
@@ -281,7 +296,7 @@ impl Detector {
             let found_corners = [p[3], p[2], p[1], p[0]];
             let floor = 0.1 * self.cfg.pixel_std;
             let (corners, corner_cov) =
-                refine_corners(&self.lens, frame, &found_corners, self.border_cells, floor)
+                refine_corners(&self.lens, &frame, &found_corners, self.border_cells, floor)
                     .unwrap_or((
                         found_corners,
                         [Matrix2::identity() * self.cfg.pixel_std.powi(2); 4],
@@ -369,12 +384,12 @@ impl Detector {
 /// is not (0.1–0.3 px on sharp rendered frames). `None` where a side has too few clean samples.
 fn refine_corners(
     lens: &Lens,
-    frame: &Frame,
+    frame: &View<'_>,
     c: &[[f64; 2]; 4],
     border_cells: usize,
     floor: f64,
 ) -> Option<(Corners, [Matrix2<f64>; 4])> {
-    let (w, h) = (frame.width as usize, frame.height as usize);
+    let (w, h) = (frame.width, frame.height);
     let px = |x: f64, y: f64| -> Option<f64> {
         if !(x >= 0.0 && y >= 0.0 && x < (w - 1) as f64 && y < (h - 1) as f64) {
             return None;
@@ -618,6 +633,13 @@ fn mirror(p: &Transform) -> Transform {
         rot: q * p.rot,
         trans: p.trans,
     }
+}
+
+/// Grey pixels borrowed, row-major.
+struct View<'a> {
+    width: usize,
+    height: usize,
+    pixels: &'a [u8],
 }
 
 /// Four corners in the frame (px).

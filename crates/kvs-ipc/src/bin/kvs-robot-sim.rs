@@ -18,9 +18,13 @@ kvs-robot-sim — the simulated robot and camera of the Fig. 6 scenario on the k
 USAGE:
     kvs-robot-sim [--prefix kvs/m16ib] [--duration 8] [--wait spin|event] [--lost-after 5]
                   [--connect-timeout 20] [--cpu N] [--summary FILE.json] [--lockstep]
+                  [--vision simulated|rendered]
 
 Publishes <prefix>/joint_state (1 kHz) and <prefix>/vision (30 Hz, 33 ms late), applies
-<prefix>/command. Waits for a controller to answer before the clock starts. A tick's command
+<prefix>/command. Waits for a controller to answer before the clock starts. With --vision
+rendered the camera renders 640x480 grey frames of an 8 cm tag36h11 on the workpiece and
+publishes them on <prefix>/frames (33 ms after capture) for a vision process (kvs-vision),
+instead of measurements on <prefix>/vision. A tick's command
 counts as missed when it has not arrived 0.9 ms after the tick; --lockstep waits up to 100 ms
 for it instead (functional tests on machines that cannot hold real time).";
 
@@ -36,6 +40,7 @@ fn main() -> ExitCode {
     let mut lost_after = 5u64;
     let mut connect = 20.0;
     let mut summary: Option<PathBuf> = None;
+    let mut rendered = false;
     let lockstep = args.iter().any(|a| a == "--lockstep");
     let args: Vec<String> = args.into_iter().filter(|a| a != "--lockstep").collect();
     let mut it = args.iter();
@@ -64,6 +69,14 @@ fn main() -> ExitCode {
                 Ok(c) => kvs_ipc::pin_to_cpu(c).is_ok(),
                 Err(_) => false,
             },
+            ("--vision", Some(v)) => match v.as_str() {
+                "simulated" => true,
+                "rendered" => {
+                    rendered = true;
+                    true
+                }
+                _ => false,
+            },
             ("--summary", Some(v)) => {
                 summary = Some(PathBuf::from(v));
                 true
@@ -76,7 +89,7 @@ fn main() -> ExitCode {
         }
     }
     match run(
-        &prefix, duration, wait, lost_after, connect, summary, lockstep,
+        &prefix, duration, wait, lost_after, connect, summary, lockstep, rendered,
     ) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -94,13 +107,29 @@ fn run(
     connect: f64,
     summary: Option<PathBuf>,
     lockstep: bool,
+    rendered: bool,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let mut sc = Scenario::m16ib_swinging()?;
     sc.duration = duration;
+    if rendered {
+        sc.camera.imaging = Some(kvs_sim::rendered::RenderedCamera {
+            detect_in_process: false,
+            ..Default::default()
+        });
+    }
     let node = node(&format!("kvs-robot-sim-{}", std::process::id()))?;
     let ports = Ports::new(&node, Names::new(prefix)?);
     let mut remote =
         Remote::new(&ports, &sc.model, sc.dt, wait, lost_after)?.with_lockstep(lockstep);
+    if let Some(r) = &sc.camera.imaging {
+        let p = r.lens.pinhole;
+        remote = remote.with_frames(
+            &ports,
+            p.width as usize * p.height as usize,
+            sc.camera.latency,
+            r.imaging.exposure,
+        )?;
+    }
     let mut plant = kvs_sim::Plant::new(&sc.model, sc.plant, &sc.q0)?;
     let first = plant.measure(sc.dt);
     eprintln!("kvs-robot-sim: prefix {prefix:?}, waiting for a controller");
@@ -118,6 +147,7 @@ fn run(
         "peak_torque_ratio": m.peak_torque_ratio,
         "velocity_violations": m.velocity_violations,
         "outcome": format!("{:?}", log.outcome),
+        "vision": log.vision.map(|v| v.to_json()),
         "link": link,
     });
     let text = serde_json::to_string_pretty(&out)?;
