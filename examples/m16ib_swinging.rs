@@ -7,8 +7,12 @@
 //! writes PNG plots and an MCAP log (open it in Foxglove) to `out/`.
 //!
 //! ```text
-//! cargo run --release --example m16ib_swinging [-- --duration 8] [--out out] [--config controller.toml] [--seed N]
+//! cargo run --release --example m16ib_swinging [-- --duration 8] [--out out] [--config controller.toml] [--seed N] [--vision rendered]
 //! ```
+//!
+//! `--vision rendered`: the camera renders frames of an AprilTag on the workpiece and the
+//! detector's poses (with their covariance) are the measurements; the MCAP then carries the
+//! frames (`/camera/image`) and the detections (`/camera/annotations`).
 
 use std::path::Path;
 use std::time::Instant;
@@ -27,6 +31,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     .seed()
     .duration()
     .config()
+    .choice(
+        "vision",
+        &["simulated", "rendered"],
+        "simulated: the pose with Gaussian noise (default); rendered: AprilTag frames read by the detector",
+    )
     .parse();
     let mut sc = Scenario::m16ib_swinging()?;
     if let Some(s) = args.seed {
@@ -35,6 +44,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     if let Some(d) = args.duration {
         sc.duration = d;
+    }
+    let rendered = args
+        .matches
+        .get_one::<String>("vision")
+        .is_some_and(|v| v == "rendered");
+    if rendered {
+        kvs::sim::suite::Vision::Rendered.apply_logging(&mut sc, true);
     }
     let out = args.out;
     let cfg: ControllerConfig = args.config.unwrap_or_else(fig6_config);
@@ -62,6 +78,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "camera: {} due, {} captured, {} out of view, {} delivered",
         log.camera.due, log.camera.captured, log.camera.out_of_view, log.camera.delivered
     );
+    if let Some(v) = &log.vision {
+        let n = v.frames.max(1) as f64;
+        println!(
+            "rendered camera: {} frames, {} detected, {} ambiguous; render {:.2} ms, detect {:.2} ms per frame (mean)",
+            v.frames,
+            v.detected,
+            v.ambiguous,
+            v.render_total / n * 1e3,
+            v.detect_total / n * 1e3
+        );
+    }
     println!(
         "engaged at {:.3} s; position error below 5 mm {:.3} s later",
         e.engaged_at, e.time_to_threshold

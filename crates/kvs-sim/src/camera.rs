@@ -302,6 +302,15 @@ impl CameraSensor {
         self.frame_at.take()
     }
 
+    /// The frames kept for the log so far ([`crate::rendered::RenderedCamera::log_frames`]),
+    /// taken out.
+    pub fn take_logged_frames(&mut self) -> Vec<crate::rendered::LoggedFrame> {
+        self.chain
+            .as_deref_mut()
+            .map(|c| std::mem::take(&mut c.logged))
+            .unwrap_or_default()
+    }
+
     /// Whether a target at `target_in_camera` lies in the field of view and range.
     pub fn in_view(&self, target_in_camera: &Vector3<f64>) -> bool {
         let p = target_in_camera;

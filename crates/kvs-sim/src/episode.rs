@@ -243,13 +243,15 @@ impl<const N: usize> Episode<N> {
             records: self.records.clone(),
             camera: *self.camera.stats(),
             vision: self.camera.rendered().map(|r| *r.2),
+            frames: Vec::new(),
+            camera_mount: self.scenario.camera.mount,
             outcome: self.outcome,
             target_change: self.target.change_window(),
         }
     }
 
     /// The log, without copying the records.
-    pub fn into_log(self, controller: &str) -> RunLog<N> {
+    pub fn into_log(mut self, controller: &str) -> RunLog<N> {
         RunLog {
             scenario: self.scenario.name,
             controller: controller.to_string(),
@@ -260,6 +262,8 @@ impl<const N: usize> Episode<N> {
             records: self.records,
             camera: *self.camera.stats(),
             vision: self.camera.rendered().map(|r| *r.2),
+            frames: self.camera.take_logged_frames(),
+            camera_mount: self.scenario.camera.mount,
             outcome: self.outcome,
             target_change: self.target.change_window(),
         }

@@ -15,6 +15,12 @@
 //! | `/kvs/joints` | `kvs.JointState` | every tick |
 //! | `/kvs/target` | `kvs.Target` | every tick |
 //! | `/kvs/vision` | `kvs.VisionEvent` | per delivered measurement |
+//! | `/camera/image` | `foxglove.CompressedImage` (JPEG) | per rendered frame, if kept |
+//! | `/camera/annotations` | `foxglove.ImageAnnotations` | per rendered frame, if kept |
+//!
+//! The rendered camera's frames ([`crate::rendered::RenderedCamera::log_frames`]) are logged at
+//! their capture time in the `camera` frame (on the tool centre point, the camera's mount),
+//! with the detected tag's outline (green; orange when the detection was ambiguous).
 
 use std::io::{BufWriter, Seek, Write};
 use std::path::Path;
@@ -153,6 +159,42 @@ struct Channels {
     joints: Channel,
     target: Channel,
     vision: Channel,
+    image: Option<(Channel, Channel)>,
+}
+
+const COMPRESSED_IMAGE_SCHEMA: &str = include_str!("../schemas/foxglove/CompressedImage.json");
+const IMAGE_ANNOTATIONS_SCHEMA: &str = include_str!("../schemas/foxglove/ImageAnnotations.json");
+
+/// The frame as JPEG (quality 85) in base64, what `foxglove.CompressedImage`'s `data` holds.
+fn jpeg_base64(f: &crate::rendered::Frame) -> Result<String, SimError> {
+    use base64::Engine as _;
+    let mut out = Vec::with_capacity(f.pixels.len() / 4);
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 85)
+        .encode(&f.pixels, f.width, f.height, image::ColorType::L8)
+        .map_err(|e| SimError::Io(format!("jpeg: {e}")))?;
+    Ok(base64::engine::general_purpose::STANDARD.encode(out))
+}
+
+/// The detected tag's outline as a `foxglove.ImageAnnotations` message.
+fn annotations(ns: u64, fr: &crate::rendered::LoggedFrame) -> Value {
+    let points: Vec<Value> = fr
+        .corners
+        .iter()
+        .map(|c| {
+            let color = if fr.ambiguous {
+                json!({ "r": 1.0, "g": 0.55, "b": 0.0, "a": 1.0 })
+            } else {
+                json!({ "r": 0.1, "g": 0.9, "b": 0.2, "a": 1.0 })
+            };
+            json!({
+                "timestamp": stamp(ns), "type": 2,
+                "points": c.iter().map(|p| json!({ "x": p[0], "y": p[1] })).collect::<Vec<_>>(),
+                "outline_color": color, "outline_colors": [],
+                "fill_color": { "r": 0.0, "g": 0.0, "b": 0.0, "a": 0.0 }, "thickness": 2.0,
+            })
+        })
+        .collect();
+    json!({ "circles": [], "points": points, "texts": [] })
 }
 
 /// Writes `log` as an MCAP file at `path` (zstd-compressed chunks).
@@ -260,6 +302,24 @@ pub fn write_mcap_to<W: Write + Seek, const N: usize>(
                 ),
             )
             .map_err(io)?,
+        image: if log.frames.is_empty() {
+            None
+        } else {
+            Some((
+                wr.channel(
+                    "/camera/image",
+                    "foxglove.CompressedImage",
+                    COMPRESSED_IMAGE_SCHEMA,
+                )
+                .map_err(io)?,
+                wr.channel(
+                    "/camera/annotations",
+                    "foxglove.ImageAnnotations",
+                    IMAGE_ANNOTATIONS_SCHEMA,
+                )
+                .map_err(io)?,
+            ))
+        },
     };
     let put =
         |wr: &mut JsonMcap<W>, ch: Channel, ns: u64, v: &Value| wr.write(ch, ns, ns, v).map_err(io);
@@ -289,9 +349,11 @@ pub fn write_mcap_to<W: Write + Seek, const N: usize>(
                     "translation": vec3(&x.trans), "rotation": quat(&x.rot),
                 }));
             }
-            // One tree: the tool centre point on the last link, the target on the base.
+            // One tree: the tool centre point on the last link, the camera on it, the target
+            // on the base.
             for (parent, child, x) in [
                 (names[N - 1].as_str(), TCP_FRAME, model.tool()),
+                (TCP_FRAME, "camera", &log.camera_mount),
                 (model.base_name(), "target", &r.target.pose),
             ] {
                 tfs.push(json!({
@@ -392,6 +454,17 @@ pub fn write_mcap_to<W: Write + Seek, const N: usize>(
                 ns,
                 &json!({ "seq": s, "capture_time": capture_time, "latency": r.t - capture_time }),
             )?;
+        }
+    }
+    if let Some((img, ann)) = ch.image {
+        for fr in &log.frames {
+            let ns = opts.time_offset_ns + (fr.capture_time * 1e9).round() as u64;
+            let msg = json!({
+                "timestamp": stamp(ns), "frame_id": "camera",
+                "data": jpeg_base64(&fr.frame)?, "format": "jpeg",
+            });
+            put(&mut wr, img, ns, &msg)?;
+            put(&mut wr, ann, ns, &annotations(ns, fr))?;
         }
     }
     wr.finish().map_err(io)?;

@@ -39,6 +39,22 @@ pub struct RenderedCamera {
     /// vision process elsewhere (`kvs-robot-sim --vision rendered`), and no measurement is
     /// produced here.
     pub detect_in_process: bool,
+    /// Keep every frame with its detection for the run's log (`RunLog::frames`: the MCAP's
+    /// camera image and annotations); off in sweeps (a 640×480 frame is 300 kB).
+    pub log_frames: bool,
+}
+
+/// A frame kept for the log, with what the detector found in it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LoggedFrame {
+    /// Capture time (s).
+    pub capture_time: f64,
+    /// The frame.
+    pub frame: Frame,
+    /// The detected corners (px, [`Marker::corners`]' order), if the marker was found here.
+    pub corners: Option<[[f64; 2]; 4]>,
+    /// The detection was ambiguous.
+    pub ambiguous: bool,
 }
 
 impl Default for RenderedCamera {
@@ -58,6 +74,7 @@ impl Default for RenderedCamera {
             imaging: Imaging::default(),
             detector: DetectorConfig::default(),
             detect_in_process: true,
+            log_frames: false,
         }
     }
 }
@@ -115,6 +132,8 @@ pub(crate) struct Chain {
     /// The latest detection (for logs).
     pub detection: Option<Detection>,
     pub stats: VisionStats,
+    /// The frames kept for the log ([`RenderedCamera::log_frames`]).
+    pub logged: Vec<LoggedFrame>,
 }
 
 fn vision_err(e: kvs_vision::VisionError) -> SimError {
@@ -138,12 +157,24 @@ impl Chain {
             last_detection: None,
             detection: None,
             stats: VisionStats::default(),
+            logged: Vec::new(),
         })
     }
 
     /// The last frame rendered.
     pub fn frame(&self) -> &Frame {
         &self.frame
+    }
+
+    fn keep(&mut self, t: f64, corners: Option<[[f64; 2]; 4]>, ambiguous: bool) {
+        if self.cfg.log_frames {
+            self.logged.push(LoggedFrame {
+                capture_time: t,
+                frame: self.frame.clone(),
+                corners,
+                ambiguous,
+            });
+        }
     }
 
     /// Whether the detector runs here (else frames only).
@@ -183,6 +214,7 @@ impl Chain {
             s.frames += 1;
             s.render_total += dt_render;
             s.render_max = s.render_max.max(dt_render);
+            self.keep(t, None, false);
             return Ok(None);
         }
         let predicted = prediction
@@ -200,6 +232,7 @@ impl Chain {
         s.detect_max = s.detect_max.max(got.processing_time);
         let Some(d) = got.markers.into_iter().next() else {
             self.detection = None;
+            self.keep(t, None, false);
             return Ok(None);
         };
         s.detected += 1;
@@ -208,6 +241,7 @@ impl Chain {
             s.resolved_by_prediction += 1;
         }
         self.last_detection = Some(d.pose);
+        self.keep(t, Some(d.corners), d.ambiguous);
         // The target's frame from the marker's; its origin's covariance adds the rotation's
         // lever arm when the marker is not at the origin (cross terms left out).
         let target = d.pose.compose(&m_in_t.inverse());

@@ -101,6 +101,11 @@ pub struct RunLog<const N: usize> {
     pub camera: CameraStats,
     /// The rendered camera's counters and timings ([`CameraConfig::imaging`]; `None` without).
     pub vision: Option<crate::rendered::VisionStats>,
+    /// The rendered camera's frames with their detections, when it keeps them
+    /// ([`crate::rendered::RenderedCamera::log_frames`]).
+    pub frames: Vec<crate::rendered::LoggedFrame>,
+    /// The camera frame in the tool frame (for the log's transform tree).
+    pub camera_mount: Transform,
     /// How the run ended.
     pub outcome: RunOutcome,
     /// When the target's motion changed during the run, from its start to its end (s;

@@ -115,12 +115,18 @@ impl Texture {
     /// The grey level at marker-plane point `(x, y)` (m), `None` off the print.
     #[inline]
     pub fn sample(&self, x: f64, y: f64) -> Option<u8> {
+        self.cell(x, y).map(|k| self.cells[k])
+    }
+
+    /// The index into [`Self::cells`] of the cell at `(x, y)` (m), `None` off the print.
+    #[inline]
+    pub fn cell(&self, x: f64, y: f64) -> Option<usize> {
         let c = (x + self.half) / self.cell;
         let r = (self.half - y) / self.cell;
         if c >= 0.0 && r >= 0.0 {
             let (c, r) = (c as usize, r as usize);
             if c < self.total && r < self.total {
-                return Some(self.cells[r * self.total + c]);
+                return Some(r * self.total + c);
             }
         }
         None

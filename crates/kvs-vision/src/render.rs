@@ -256,14 +256,11 @@ impl Renderer {
             }
         }
         let bg = im.background as f32;
-        let (bu0, bv0, bu1, bv1) = if whole {
+        let (bu0, bv0, bu1, bv1) = if inv.is_empty() {
+            (0, 0, 0, 0)
+        } else if whole {
             (0, 0, w, h)
-        } else if inv.is_empty()
-            || u1 < -2.0
-            || v1 < -2.0
-            || u0 > w as f64 + 2.0
-            || v0 > h as f64 + 2.0
-        {
+        } else if u1 < -2.0 || v1 < -2.0 || u0 > w as f64 + 2.0 || v0 > h as f64 + 2.0 {
             (0, 0, 0, 0)
         } else {
             (
@@ -286,8 +283,73 @@ impl Renderer {
         let mut jit = SplitMix(seed.wrapping_mul(0xD134_2543_DE82_EF95) ^ 0x5851_F42D_4C95_7F2D);
         let (mut bits, mut left) = (0u64, 0u32);
         const J: f64 = 1.0 / 65536.0;
+        // A pixel whose four corners lie in one cell of the print (or all off it), in every
+        // sub-frame, is that cell's grey exactly: the pixel's footprint on the plane is a
+        // convex quadrilateral (a homography maps lines to lines), inside the convex cell when
+        // its corners are. Most of a near tag's pixels are; only those on a cell's edge are
+        // sampled. (Not with a distorting lens: the footprint is then only approximately the
+        // quadrilateral of the corners.)
+        let bh = bv1.saturating_sub(bv0);
+        let cw = bw + 1;
+        let corner_cells: Vec<Vec<i32>> = if self.map.is_none() && bw > 0 {
+            inv.iter()
+                .map(|hi| {
+                    let mut g = Vec::with_capacity(cw * (bh + 1));
+                    for j in 0..=bh {
+                        let y = (bv0 + j) as f64 - 0.5;
+                        for i in 0..=bw {
+                            let x = (bu0 + i) as f64 - 0.5;
+                            let qz = hi[(2, 0)] * x + hi[(2, 1)] * y + hi[(2, 2)];
+                            let c = if qz > 0.0 {
+                                let iz = 1.0 / qz;
+                                self.texture.cell(
+                                    (hi[(0, 0)] * x + hi[(0, 1)] * y + hi[(0, 2)]) * iz,
+                                    (hi[(1, 0)] * x + hi[(1, 1)] * y + hi[(1, 2)]) * iz,
+                                )
+                            } else {
+                                None
+                            };
+                            // Off the print: -1; behind the camera: -2 (never uniform).
+                            g.push(match (qz > 0.0, c) {
+                                (_, Some(c)) => c as i32,
+                                (true, None) => -1,
+                                (false, None) => -2,
+                            });
+                        }
+                    }
+                    g
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let uniform = |i: usize, j: usize| -> Option<i32> {
+            let first = corner_cells.first()?[j * cw + i];
+            // Off the print is not convex (a corner of the print can poke into a pixel whose
+            // corners are all off it): only cells count.
+            if first < 0 {
+                return None;
+            }
+            corner_cells
+                .iter()
+                .all(|g| {
+                    g[j * cw + i] == first
+                        && g[j * cw + i + 1] == first
+                        && g[(j + 1) * cw + i] == first
+                        && g[(j + 1) * cw + i + 1] == first
+                })
+                .then_some(first)
+        };
         for pv in bv0..bv1 {
             for pu in bu0..bu1 {
+                if let Some(c) = uniform(pu - bu0, pv - bv0) {
+                    acc[(pv - bv0) * bw + (pu - bu0)] = if c >= 0 {
+                        self.texture.cells[c as usize] as f32
+                    } else {
+                        bg
+                    };
+                    continue;
+                }
                 let (uu, vv) = match &self.map {
                     Some(m) => {
                         let p = m[pv * w + pu];

@@ -46,8 +46,8 @@ fn a_rendered_tag_is_found_where_it_was_put() {
         let mut d = Detector::new(l, marker, DetectorConfig::default()).unwrap();
         let mut frame = Frame::new(1, 1);
         let mut g = Lcg(7);
-        let (mut n, mut nees, mut lateral, mut depth, mut rot_worst) =
-            (0, 0.0, 0.0f64, 0.0f64, 0.0f64);
+        let (mut n, mut nees, mut lateral, mut depth, mut rot_worst, mut rot_nees) =
+            (0, 0.0, 0.0f64, 0.0f64, 0.0f64, 0.0);
         for k in 0..60 {
             let z = g.range(0.35, 0.8);
             let truth = pose(
@@ -74,18 +74,26 @@ fn a_rendered_tag_is_found_where_it_was_put() {
             depth = depth.max(e.z.abs());
             let e_rot = rotation_angle(&m.pose.rot, &truth.rot);
             rot_worst = rot_worst.max(e_rot);
+            let er = kvs_core::so3::rotation_log(&(m.pose.rot * truth.rot.transpose()));
+            rot_nees += er.dot(&(m.rotation_cov.try_inverse().unwrap() * er));
             assert!(m.reprojection_error < 0.5);
             n += 1;
         }
         let nees = nees / n as f64;
-        eprintln!("lens {dist:?}: position NEES {nees:.2}, worst lateral {:.2} mm, depth {:.2} mm, rotation {:.2}°", lateral * 1e3, depth * 1e3, rot_worst.to_degrees());
+        let rot_nees = rot_nees / n as f64;
+        eprintln!("lens {dist:?}: rotation NEES {rot_nees:.2}; position NEES {nees:.2}, worst lateral {:.2} mm, depth {:.2} mm, rotation {:.2}°", lateral * 1e3, depth * 1e3, rot_worst.to_degrees());
         // 60 draws of a 3-dof NEES: the mean of a consistent covariance lies in 2.3–3.8 (the
         // χ²(180)/60 band at 99 %). The corners' covariance from the edge fits is asked to be
         // within a factor of three of it, cautious side: on these sharp frames the corners are
         // good to a few hundredths of a pixel and the 0.03-px floor dominates (measured 1.4–2.2).
         assert!(nees > 1.0 && nees < 6.0, "NEES {nees}");
+        // The rotation's error is heavy-tailed (the tilt of a small tag is weakly observed and
+        // its two minima pull at each other): the worst of 60 is up to 4σ, and the mean NEES
+        // is 1.5–2× too high (the corners sharing an edge are correlated, which the per-corner
+        // covariance leaves out; the estimator takes only the position's covariance).
+        assert!(rot_nees < 8.0, "rotation NEES {rot_nees}");
         assert!(
-            lateral < 1e-3 && depth < 1e-2 && rot_worst < 0.1,
+            lateral < 1e-3 && depth < 1e-2 && rot_worst < 0.175,
             "lateral {lateral} depth {depth} rotation {rot_worst}"
         );
     }

@@ -275,7 +275,7 @@ fn run_one(
     };
     let cfg = Some(suite::with_settings(&cfg, settings)?);
     let t0 = Instant::now();
-    let run = suite::run_with(case, law, seed, cfg.as_ref(), duration, vision)
+    let run = suite::run_with(case, law, seed, cfg.as_ref(), duration, vision, true)
         .map_err(|e| format!("run: {e}"))?;
     let wall = t0.elapsed().as_secs_f64();
     let sim = run.log.records.last().map_or(0.0, |r| r.t);

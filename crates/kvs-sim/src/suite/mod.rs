@@ -338,8 +338,16 @@ impl Vision {
 
     /// `sc`'s camera switched to this vision.
     pub fn apply<const N: usize>(&self, sc: &mut Scenario<N>) {
+        self.apply_logging(sc, false);
+    }
+
+    /// [`Self::apply`], the rendered frames kept for the log when `log_frames`.
+    pub fn apply_logging<const N: usize>(&self, sc: &mut Scenario<N>, log_frames: bool) {
         if *self == Vision::Rendered {
-            let mut r = crate::rendered::RenderedCamera::default();
+            let mut r = crate::rendered::RenderedCamera {
+                log_frames,
+                ..Default::default()
+            };
             r.imaging.noise_std *= sc.camera.position_noise / 1e-3;
             sc.camera.imaging = Some(r);
         }
@@ -365,10 +373,11 @@ pub fn run(
     cfg: Option<&ControllerConfig>,
     duration: Option<f64>,
 ) -> Result<SuiteRun, SimError> {
-    run_with(case, law, seed, cfg, duration, Vision::Simulated)
+    run_with(case, law, seed, cfg, duration, Vision::Simulated, false)
 }
 
-/// [`run`] with the camera's `vision`.
+/// [`run`] with the camera's `vision`; `log_frames`: keep the rendered frames in the log
+/// (for the MCAP).
 pub fn run_with(
     case: Case,
     law: Law,
@@ -376,9 +385,10 @@ pub fn run_with(
     cfg: Option<&ControllerConfig>,
     duration: Option<f64>,
     vision: Vision,
+    log_frames: bool,
 ) -> Result<SuiteRun, SimError> {
     let mut sc = case.scenario(seed)?;
-    vision.apply(&mut sc);
+    vision.apply_logging(&mut sc, log_frames);
     if let Some(d) = duration {
         sc.duration = d;
     }
@@ -446,7 +456,7 @@ pub fn sweep(
         .par_iter()
         .map(|j| {
             let cfg = configs.iter().find(|(l, _)| *l == j.law).map(|(_, c)| c);
-            let r = run_with(j.case, j.law, j.seed, cfg, duration, vision).map(|r| r.record);
+            let r = run_with(j.case, j.law, j.seed, cfg, duration, vision, false).map(|r| r.record);
             progress(j);
             r
         })
