@@ -160,3 +160,70 @@ def test_a_bad_detector_covariance_in_the_observation_is_refused():
     for bad in (np.diag([1e-6, -1e-6, 1e-6]), np.full((3, 3), np.nan), np.eye(2)):
         with pytest.raises(ValueError, match="vision_position_cov"):
             policy(dict(obs, vision_position_cov=bad, vision_seq=obs["vision_seq"] + 1))
+
+
+# --- kvs's Rust chain (what the simulator and the kvs-vision process run) against OpenCV ---
+
+
+def test_the_rust_renderer_draws_what_opencv_draws_and_opencv_reads_its_tags():
+    # Independent of the AprilTag library the Rust texture comes from: OpenCV's own dictionary
+    # decodes each rendered id, its corners sit on the true projection, and OpenCV's renderer
+    # (warpPerspective of OpenCV's marker image) gives the same frame.
+    cam = vision.Camera.from_fov(640, 480, 60.0)
+    cv_det = cv2.aruco.ArucoDetector(
+        cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11), cv2.aruco.DetectorParameters()
+    )
+    for k, T in random_poses(8, 11):
+        marker = vision.Marker(id=k * 37 % 587, size=0.08)
+        a = vision.render_rust(cam, marker, T, noise_std=0.0, seed=k)
+        b = vision.render(cam, marker, T, noise_std=0.0)
+        diff = np.abs(a.astype(int) - b.astype(int))
+        # Only edge pixels differ (sampling: jittered 3×3 against a bilinear 3×3 box).
+        assert diff.mean() < 0.5 and np.mean(diff > 60) < 2e-3, (diff.mean(), np.mean(diff > 60))
+        corners, ids, _ = cv_det.detectMarkers(a)
+        assert ids is not None and list(ids.ravel()) == [marker.id], ids
+        truth, _ = cv2.projectPoints(marker.corners(), cv2.Rodrigues(T[:3, :3])[0], T[:3, 3], cam.K, cam.D)
+        # OpenCV 4 lists an AprilTag's corners from the one a half turn off the reference's
+        # first (opencv/opencv-python#1195); kvs.vision.detect puts them back in order.
+        turns = vision._opencv_turns(marker)
+        assert turns == 2
+        c = np.roll(corners[0].reshape(4, 2), -turns, axis=0)
+        # (OpenCV's default corners, not refined to sub-pixel.)
+        assert np.abs(c - truth.reshape(4, 2)).max() < 1.5
+
+
+@pytest.mark.parametrize("dist", [(0, 0, 0, 0, 0), (-0.12, 0.03, 0.0005, -0.0004, 0.0)])
+def test_the_rust_detector_agrees_with_opencvs_within_their_covariances(dist):
+    cam = vision.Camera.from_fov(640, 480, 60.0, dist=dist)
+    marker = vision.Marker(size=0.08)
+    z_rust, z_cv, n = [], [], 0
+    for k, T in random_poses(24, 13):
+        img = vision.render_rust(cam, marker, T, seed=100 + k)
+        r = vision.detect_rust(img, cam, marker, prediction=T)
+        c = vision.detect(img, cam, marker, prediction=T)
+        assert len(r) == 1 and len(c) == 1, k
+        r, c = r[0], c[0]
+        # Each against the truth, normalised by its own covariance.
+        for d, z in ((r, z_rust), (c, z_cv)):
+            e = d.T[:3, 3] - T[:3, 3]
+            z.append(e @ np.linalg.solve(d.position_cov, e))
+        # And against each other, within their combined covariance (4σ per axis).
+        e = r.T[:3, 3] - c.T[:3, 3]
+        s = np.sqrt(np.diag(r.position_cov + c.position_cov))
+        assert np.all(np.abs(e) < 4 * s), (k, e, s)
+        assert angle(r.T, c.T) < 5.0
+        n += 1
+    # Both covariances hold their errors (mean 3-dof NEES at most ~2× its expectation).
+    assert np.mean(z_rust) < 6 and np.mean(z_cv) < 6, (np.mean(z_rust), np.mean(z_cv))
+
+
+def test_the_rust_chain_refuses_bad_input_naming_it():
+    cam = vision.Camera.from_fov(640, 480, 60.0)
+    with pytest.raises(ValueError, match="family"):
+        vision.render_rust(cam, vision.Marker(family="aruco_4x4_50"), pose([0, 0, 0], [0, 0, 0.5]))
+    with pytest.raises(ValueError, match="marker.id"):
+        vision.render_rust(cam, vision.Marker(id=100000), pose([0, 0, 0], [0, 0, 0.5]))
+    with pytest.raises(ValueError, match="image"):
+        vision.detect_rust(np.zeros((10, 10), np.uint8), cam, vision.Marker())
+    with pytest.raises(ValueError, match="T_cam_marker"):
+        vision.render_rust(cam, vision.Marker(), np.full((4, 4), np.nan))

@@ -19,6 +19,7 @@ mod ipc;
 mod model;
 mod sim;
 mod stages;
+mod vision;
 
 /// The extension module.
 #[pymodule]
@@ -40,6 +41,9 @@ fn _kvs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sim::scenario_names, m)?)?;
     m.add_function(wrap_pyfunction!(sim::suite_case_names, m)?)?;
     m.add_function(wrap_pyfunction!(sim::suite_run, m)?)?;
+    m.add_function(wrap_pyfunction!(vision::render_tag, m)?)?;
+    m.add_function(wrap_pyfunction!(vision::tag_cells, m)?)?;
+    m.add_function(wrap_pyfunction!(vision::detect_tag, m)?)?;
     m.add_class::<env::PyEpisode>()?;
     m.add_class::<env::PyBuiltin>()?;
     m.add_function(wrap_pyfunction!(bench::rust_timing, m)?)?;

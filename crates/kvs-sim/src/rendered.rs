@@ -39,6 +39,10 @@ pub struct RenderedCamera {
     /// vision process elsewhere (`kvs-robot-sim --vision rendered`), and no measurement is
     /// produced here.
     pub detect_in_process: bool,
+    /// Of the planar ambiguity's two poses, take the one nearer the controller's estimate (the
+    /// previous detection before there is one). `false`: the lower reprojection error — what
+    /// the image alone says (for showing what the estimate is spared).
+    pub choose_by_estimate: bool,
     /// Keep every frame with its detection for the run's log (`RunLog::frames`: the MCAP's
     /// camera image and annotations); off in sweeps (a 640×480 frame is 300 kB).
     pub log_frames: bool,
@@ -74,6 +78,7 @@ impl Default for RenderedCamera {
             imaging: Imaging::default(),
             detector: DetectorConfig::default(),
             detect_in_process: true,
+            choose_by_estimate: true,
             log_frames: false,
         }
     }
@@ -217,9 +222,13 @@ impl Chain {
             self.keep(t, None, false);
             return Ok(None);
         }
-        let predicted = prediction
-            .map(|p| p.compose(&m_in_t))
-            .or(self.last_detection);
+        let predicted = if self.cfg.choose_by_estimate {
+            prediction
+                .map(|p| p.compose(&m_in_t))
+                .or(self.last_detection)
+        } else {
+            None
+        };
         let got = self
             .detector
             .detect(&self.frame, predicted.as_ref())

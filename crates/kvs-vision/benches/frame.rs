@@ -1,7 +1,9 @@
-//! Per-frame cost of the rendered camera: rendering, and detection at full resolution and
-//! decimated, over marker poses drawn across the suite's working range (0.3–1.2 m, tilted up
-//! to 0.5 rad, 8 cm tag36h11, the default 640×480 lens). Prints median, p90 and worst (ms) and
-//! the detection rate. `cargo bench -p kvs-vision --bench frame`.
+//! The rendered camera measured: per-frame cost of rendering and of detection (in a window
+//! about a prediction and in the whole frame, full resolution and decimated), the detector's
+//! error against the rendering's truth over the working range, and the frames lost to motion
+//! blur. Poses drawn across the suite's range (0.3–1.2 m, tilted up to 0.5 rad, 8 cm tag36h11,
+//! the default 640×480 lens with 90° across the height, 4 ms exposure, 2 grey levels of noise).
+//! Prints medians, p90 and worst. `cargo bench -p kvs-vision --bench frame`.
 
 use std::time::Instant;
 
@@ -33,6 +35,78 @@ fn stats(name: &str, mut v: Vec<f64>) {
     );
 }
 
+/// Error of the windowed detection against the truth, by distance band.
+fn accuracy(lens: Lens, marker: Marker, poses: &[(Transform, [f64; 6])]) {
+    let r = Renderer::new(lens, marker, Imaging::default()).unwrap();
+    let mut d = Detector::new(lens, marker, DetectorConfig::default()).unwrap();
+    println!("error against the truth (windowed detection; RMS, and the worst):");
+    for (lo, hi) in [(0.3, 0.6), (0.6, 0.9), (0.9, 1.2)] {
+        let (mut ex, mut ey, mut ez, mut er, mut nees) = (vec![], vec![], vec![], vec![], vec![]);
+        let mut lost = 0;
+        for (k, (p, _)) in poses.iter().enumerate() {
+            if p.trans.z < lo || p.trans.z >= hi {
+                continue;
+            }
+            let mut f = Frame::new(1, 1);
+            r.render(p, &[0.0; 6], 1000 + k as u64, &mut f).unwrap();
+            let got = d.detect(&f, Some(p)).unwrap();
+            let Some(m) = got.markers.first() else {
+                lost += 1;
+                continue;
+            };
+            let e = m.pose.trans - p.trans;
+            ex.push(e.x * 1e3);
+            ey.push(e.y * 1e3);
+            ez.push(e.z * 1e3);
+            er.push(kvs_vision::detect::rotation_angle(&m.pose.rot, &p.rot).to_degrees());
+            nees.push(e.dot(&(m.position_cov.try_inverse().unwrap() * e)));
+        }
+        let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt();
+        let worst = |v: &[f64]| v.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        println!(
+            "  {lo:.1}–{hi:.1} m ({} frames, {lost} lost): x {:.2} mm ({:.2}), y {:.2} mm ({:.2}), depth {:.2} mm ({:.2}), rotation {:.2}° ({:.2}), position NEES mean {:.2}",
+            ex.len() + lost,
+            rms(&ex), worst(&ex), rms(&ey), worst(&ey), rms(&ez), worst(&ez), rms(&er), worst(&er),
+            nees.iter().sum::<f64>() / nees.len().max(1) as f64
+        );
+    }
+}
+
+/// Frames lost to motion blur: the tag at 0.5 m moving across the image at increasing speed.
+fn blur(lens: Lens, marker: Marker) {
+    let r = Renderer::new(lens, marker, Imaging::default()).unwrap();
+    let mut d = Detector::new(lens, marker, DetectorConfig::default()).unwrap();
+    let face = Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0);
+    println!("motion blur (tag at 0.5 m, 4 ms exposure, 100 frames per speed; detected, position error RMS):");
+    for speed in [0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 6.0] {
+        let mut g = Lcg(5);
+        let (mut found, mut e2) = (0, 0.0);
+        let mut blur_px = 0.0;
+        for k in 0..100 {
+            let p = Transform {
+                rot: rotation_exp(&Vector3::new(
+                    g.range(-0.3, 0.3),
+                    g.range(-0.3, 0.3),
+                    g.range(-3.0, 3.0),
+                )) * face,
+                trans: Vector3::new(g.range(-0.1, 0.1), g.range(-0.08, 0.08), 0.5),
+            };
+            let a = g.range(0.0, core::f64::consts::TAU);
+            let tw = [speed * a.cos(), speed * a.sin(), 0.0, 0.0, 0.0, 0.0];
+            let mut f = Frame::new(1, 1);
+            blur_px = r.render(&p, &tw, k, &mut f).unwrap().blur_px;
+            if let Some(m) = d.detect(&f, Some(&p)).unwrap().markers.first() {
+                found += 1;
+                e2 += (m.pose.trans - p.trans).norm_squared();
+            }
+        }
+        println!(
+            "  {speed:.1} m/s ({blur_px:.1} px of blur): {found}/100 detected, {:.2} mm RMS",
+            (e2 / found.max(1) as f64).sqrt() * 1e3
+        );
+    }
+}
+
 fn main() {
     let lens = Lens::from_vertical_fov(640, 480, core::f64::consts::FRAC_PI_2).unwrap();
     let marker = Marker::default();
@@ -60,6 +134,8 @@ fn main() {
             (p, tw)
         })
         .collect();
+    accuracy(lens, marker, &poses);
+    blur(lens, marker);
     for (label, dist) in [
         ("", [0.0; 5]),
         (" (distorting lens)", [-0.12, 0.03, 0.0, 0.0, 0.0]),

@@ -32,7 +32,9 @@ __all__ = [
     "TARGET_MARKER",
     "default_camera",
     "detect",
+    "detect_rust",
     "render",
+    "render_rust",
     "suite_run",
 ]
 
@@ -112,15 +114,44 @@ class Marker:
         return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
 
 
+#: Quarter turns (numpy's ``rot90``) that take OpenCV's image of an AprilTag family to the
+#: AprilTag library's (the reference the published tag images follow), per family: OpenCV 4's
+#: ``DICT_APRILTAG_*`` patterns are a half turn off it (opencv/opencv-python#1195, fixed for
+#: OpenCV 5 by opencv/opencv#28823), so OpenCV's corner order is too.
+_TURNS: dict = {}
+
+
+def _opencv_turns(marker: Marker) -> int:
+    """The quarter turns from OpenCV's image of ``marker``'s family to the reference (0 for
+    the ArUco families, whose reference OpenCV is)."""
+    if not marker.family.startswith("apriltag"):
+        return 0
+    if marker.family not in _TURNS:
+        from . import _kvs
+
+        cv2 = _cv2()
+        ref, _ = _kvs.tag_cells(marker.family.replace("apriltag_", "tag"), 0)
+        ref = np.asarray(ref)[1:-1, 1:-1]  # without the quiet zone
+        cv = cv2.aruco.generateImageMarker(marker.dictionary(), 0, ref.shape[0])
+        turns = [k for k in range(4) if np.array_equal(np.rot90(cv, k), ref)]
+        if turns not in ([0], [2]):
+            raise RuntimeError(
+                f"{marker.family}: this OpenCV's marker image matches the AprilTag reference "
+                f"by {turns} quarter turns; kvs.vision handles 0 or 2"
+            )
+        _TURNS[marker.family] = turns[0]
+    return _TURNS[marker.family]
+
+
 def _texture(marker: Marker, px: int) -> Tuple[np.ndarray, float]:
     """The printed marker with a white quiet zone of one cell: the image and its edge in metres
-    per pixel of the texture."""
+    per pixel of the texture. AprilTags as the AprilTag library prints them."""
     cv2 = _cv2()
     d = marker.dictionary()
     cells = d.markerSize + 2  # the code and the black border
-    img = cv2.aruco.generateImageMarker(d, marker.id, px)
+    img = np.rot90(cv2.aruco.generateImageMarker(d, marker.id, px), _opencv_turns(marker))
     quiet = px // cells
-    tex = cv2.copyMakeBorder(img, quiet, quiet, quiet, quiet, cv2.BORDER_CONSTANT, value=255)
+    tex = cv2.copyMakeBorder(np.ascontiguousarray(img), quiet, quiet, quiet, quiet, cv2.BORDER_CONSTANT, value=255)
     return tex, marker.size / px
 
 
@@ -349,7 +380,8 @@ def detect(
     for c, i in zip(corners, ids.ravel()):
         if int(i) != marker.id:
             continue
-        c = c.reshape(4, 2).astype(np.float64)
+        # In the reference tag's corner order (OpenCV 4 reads AprilTags a half turn off it).
+        c = np.roll(c.reshape(4, 2).astype(np.float64), -(_opencv_turns(marker) // 2) * 2, axis=0)
         n, rvecs, tvecs, errs = cv2.solvePnPGeneric(
             obj, c, camera.K, camera.D, flags=cv2.SOLVEPNP_IPPE_SQUARE
         )
@@ -385,6 +417,78 @@ def detect(
     dt = time.perf_counter() - t0
     for d in out:
         d.processing_time = dt
+    return out
+
+
+def _rust_args(camera: Camera, marker: Marker):
+    return (
+        [camera.fx, camera.fy, camera.cx, camera.cy],
+        tuple(float(d) for d in camera.dist),
+        marker.family,
+        int(marker.id),
+        float(marker.size),
+    )
+
+
+def render_rust(
+    camera: Camera,
+    marker: Marker,
+    T_cam_marker,
+    *,
+    twist: Optional[Sequence[float]] = None,
+    exposure: float = 0.0,
+    gain: float = 1.0,
+    noise_std: float = 2.0,
+    background: int = 150,
+    seed: int = 0,
+    supersample: int = 3,
+) -> np.ndarray:
+    """:func:`render`'s frame from kvs's Rust renderer (``kvs_vision::Renderer``, what the
+    simulator's ``--vision rendered`` camera draws): the same model — exact homography,
+    supersampled (stratified, jittered), distortion, motion blur, gain, noise — about 15× faster,
+    without OpenCV. AprilTag families only (``apriltag_36h11``, ``apriltag_25h9``,
+    ``apriltag_16h5``); the printed code is the AprilTag library's own."""
+    from . import _kvs
+
+    T = _check_pose(T_cam_marker, "T_cam_marker")
+    K, D, fam, mid, size = _rust_args(camera, marker)
+    tw = [0.0] * 6 if twist is None else [float(x) for x in np.asarray(twist, dtype=float).reshape(6)]
+    return _kvs.render_tag(
+        K, (camera.width, camera.height), D, fam, mid, size, T, tw,
+        float(exposure), float(gain), float(noise_std), int(background), int(supersample), int(seed),
+    )
+
+
+def detect_rust(image, camera: Camera, marker: Marker, *, prediction=None, pixel_std: float = 0.3) -> List[Detection]:
+    """:func:`detect` by kvs's Rust detector (``kvs_vision::Detector``: the AprilRobotics
+    library's quads, edge-refined corners, both planar poses refined through the lens, the
+    covariance from the edge fits): what ``kvs-sim --vision rendered`` and the ``kvs-vision``
+    process run. AprilTag families only."""
+    from . import _kvs
+
+    img = np.asarray(image)
+    if img.dtype != np.uint8 or img.ndim != 2:
+        raise ValueError(f"image: expected an H×W uint8 grey frame, got {img.dtype} of shape {img.shape}")
+    if img.shape != (camera.height, camera.width):
+        raise ValueError(f"image: shape {img.shape} is not the camera's ({camera.height}, {camera.width})")
+    pred = None if prediction is None else _check_pose(prediction, "prediction")
+    K, D, fam, mid, size = _rust_args(camera, marker)
+    out = []
+    for d in _kvs.detect_tag(np.ascontiguousarray(img), K, D, fam, mid, size, pred, float(pixel_std)):
+        out.append(
+            Detection(
+                id=d["id"],
+                corners=np.asarray(d["corners"], dtype=float),
+                T=np.asarray(d["T"], dtype=float),
+                T_alt=None if d["T_alt"] is None else np.asarray(d["T_alt"], dtype=float),
+                reprojection_error=d["reprojection_error"],
+                reprojection_error_alt=d["reprojection_error_alt"],
+                position_cov=np.asarray(d["position_cov"], dtype=float),
+                rotation_cov=np.asarray(d["rotation_cov"], dtype=float),
+                ambiguous=d["ambiguous"],
+                processing_time=d["processing_time"],
+            )
+        )
     return out
 
 
