@@ -96,3 +96,14 @@ def test_the_python_packages_readme_snippet_runs_verbatim(tmp_path):
     code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=600)
     assert out.returncode == 0, out.stderr
+
+
+def test_vision_folder(tmp_path):
+    pytest.importorskip("cv2")
+    text = run("vision_folder.py", tmp_path, "--frames", "12")
+    assert "12/12 frames with the marker" in text
+    # Reads the folder back with the Rust detector too (the user's-own-frames path).
+    text = run("vision_folder.py", tmp_path, "--folder", str(tmp_path / "frames"), "--backend", "rust")
+    assert "12/12 frames with the marker" in text
+    depth_std = [float(m) for m in re.findall(r"± \[\S+ \S+ ([0-9.]+)\] mm", text)]
+    assert len(depth_std) == 12 and max(depth_std) < 5.0
