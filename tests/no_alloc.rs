@@ -252,7 +252,7 @@ fn optimal_law_tick_does_not_allocate() {
         }
         if let Some(req) = ctl.take_plan_request() {
             let reply = solve_request(&mut planner, &req).unwrap();
-            ctl.submit_plan(&reply);
+            ctl.submit_plan(&reply).unwrap();
             solved += 1;
         }
         q += out.qd_d * 1e-3;

@@ -40,6 +40,8 @@ pub struct ControllerNode<const N: usize> {
     pub joint_superseded: u64,
     /// Vision measurements superseded by a newer one within one tick.
     pub vision_superseded: u64,
+    /// Plan replies the controller refused (malformed, non-finite, stale).
+    pub plans_rejected: u64,
     /// Operator commands applied, and those refused (unknown code, or an old sequence number).
     pub operator_commands: [u64; 2],
     /// The stamp of the last applied operator command (ns): each command is a new sender (one
@@ -78,6 +80,7 @@ impl<const N: usize> ControllerNode<N> {
             deadline_ticks: 0,
             joint_superseded: 0,
             vision_superseded: 0,
+            plans_rejected: 0,
             operator_commands: [0; 2],
             operator_stamp: 0,
         })
@@ -216,7 +219,9 @@ impl<const N: usize> ControllerNode<N> {
         };
         if let Some(p) = &self.planner {
             if let Some(reply) = p.poll() {
-                self.ctl.submit_plan(&reply);
+                if self.ctl.submit_plan(&reply).is_err() {
+                    self.plans_rejected += 1;
+                }
             }
         }
         self.ctl.update(&inp, &mut self.out);

@@ -350,7 +350,11 @@ impl<const N: usize> ControllerState<N> {
         if let Some(req) = self.ctl.take_plan_request() {
             if let Some(planner) = self.planner.as_mut() {
                 match py.detach(|| planner.solve(&req)) {
-                    Ok(reply) => self.ctl.submit_plan(&reply),
+                    Ok(reply) => {
+                        if self.ctl.submit_plan(&reply).is_err() {
+                            self.failed_plans += 1;
+                        }
+                    }
                     Err(_) => self.failed_plans += 1,
                 }
             }

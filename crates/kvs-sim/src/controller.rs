@@ -409,7 +409,10 @@ impl<const N: usize> Controller<N> for KvsController<N> {
                 Ok(reply) if reply.solved => {
                     self.plan_torque
                         .push([reply.peak_torque_ratio, reply.model_torque_ratio]);
-                    self.inner.submit_plan(&reply);
+                    // A refused reply counts as a failed plan.
+                    if self.inner.submit_plan(&reply).is_err() {
+                        self.failed_plans += 1;
+                    }
                 }
                 _ => self.failed_plans += 1,
             }

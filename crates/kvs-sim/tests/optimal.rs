@@ -433,3 +433,107 @@ fn track_ramp_bounds_each_tracks_first_plans() {
     let (ratios, _) = run(&off);
     assert!(ratios.iter().all(|&(_, r)| (r - 1.0).abs() < 1e-12));
 }
+
+/// Plan replies come from another thread or process: a malformed one (more steps than
+/// `MAX_HORIZON`, which indexed past the plan's arrays; a NaN in its states; an id no request
+/// had) is refused whole with its reason, and the arm tracks on with the good ones.
+#[test]
+fn malformed_plan_replies_are_refused_and_the_arm_tracks_on() {
+    use kvs_core::optimal::{PlanRejection, PlanSolver, MAX_HORIZON};
+    use kvs_sim::controller::{ControlInput, ControlOutput, Controller, TargetEstimate};
+    use kvs_sim::paper::fig12_config;
+
+    struct Hostile {
+        inner: Box<kvs_core::Controller<6>>,
+        planner: PlanSolver,
+        out: kvs_core::Output<6>,
+        k: u64,
+        refused: Vec<PlanRejection>,
+    }
+    impl Controller<6> for Hostile {
+        fn name(&self) -> &str {
+            "hostile planner"
+        }
+        fn update(&mut self, input: &ControlInput<'_, 6>, out: &mut ControlOutput<6>) {
+            let inp = kvs_core::Input {
+                t: input.t,
+                q: input.joints.q,
+                qd: input.joints.qd,
+                joint_stamp: input.t,
+                vision: input
+                    .vision
+                    .map(kvs_sim::VisionMeasurement::to_observation)
+                    .into(),
+            };
+            self.inner.update(&inp, &mut self.out);
+            if let Some(req) = self.inner.take_plan_request() {
+                let mut reply = self.planner.solve(&req).unwrap();
+                self.k += 1;
+                // One in four: corrupted three ways in turn.
+                match self.k % 12 {
+                    3 => reply.n = MAX_HORIZON + 72,
+                    7 => reply.q[1].x = f64::NAN,
+                    11 => reply.id = u64::MAX,
+                    _ => {}
+                }
+                if let Err(e) = self.inner.submit_plan(&reply) {
+                    self.refused.push(e);
+                }
+            }
+            out.tau = self.out.tau;
+            out.estimate = self
+                .out
+                .estimate
+                .filter(|e| e.is_valid())
+                .map(|e| TargetEstimate {
+                    pose: e.pose(),
+                    lin_vel: e.velocity,
+                    ang_vel: e.angular_velocity,
+                });
+        }
+    }
+    let sc = Scenario::m16ib_swinging().unwrap();
+    let cfg = fig12_config();
+    let optimal = match cfg.law {
+        Law::Optimal { optimal, .. } => optimal,
+        _ => unreachable!("fig12 is the optimal law"),
+    };
+    let mut ctl = Hostile {
+        inner: Box::new(
+            kvs_core::Controller::new(
+                &sc.model,
+                kvs_core::vsdc::CameraMount::EyeInHand {
+                    frame: kvs_core::FrameId::Tool,
+                    mount: sc.camera.mount,
+                },
+                &cfg,
+            )
+            .unwrap(),
+        ),
+        planner: PlanSolver::new(&optimal, 3).unwrap(),
+        out: kvs_core::Output::default(),
+        k: 0,
+        refused: Vec::new(),
+    };
+    let log = sc.run(&mut ctl).unwrap();
+    assert_eq!(log.outcome, RunOutcome::Completed);
+    for why in [
+        PlanRejection::Steps,
+        PlanRejection::NonFinite,
+        PlanRejection::Id,
+    ] {
+        assert!(
+            ctl.refused.contains(&why),
+            "{why:?} refused: {:?}",
+            ctl.refused
+        );
+    }
+    let tail: Vec<f64> = log
+        .records
+        .iter()
+        .filter(|r| r.t > 5.0)
+        .map(|r| r.pos_error.norm())
+        .collect();
+    let rms = (tail.iter().map(|e| e * e).sum::<f64>() / tail.len() as f64).sqrt();
+    assert!(rms < 5e-3, "tracks on with the good plans: {rms} m RMS");
+}

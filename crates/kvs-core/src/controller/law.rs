@@ -188,3 +188,30 @@ impl<const N: usize> LawState<N> {
         }
     }
 }
+
+// The optimal law's plans in and out (a solver runs outside the tick).
+#[cfg(feature = "qp")]
+impl<const N: usize> super::Controller<N> {
+    /// The plan request the last ticks made, if any (the optimal law; one per vision period).
+    /// Take it to a solver ([`crate::optimal::solve_request`]) and hand the reply back with
+    /// [`Controller::submit_plan`]; the tick itself never solves.
+    pub fn take_plan_request(&mut self) -> Option<crate::optimal::PlanRequest> {
+        match &mut self.law {
+            LawState::Optimal { law, .. } => law.take_request(),
+            _ => None,
+        }
+    }
+
+    /// Hands a plan back. It takes effect at its start time; a reply that is unsolved,
+    /// malformed, non-finite or answers no outstanding request is refused (the previous plan
+    /// runs on, shifted, then the fallback law). `Ok` without the optimal law.
+    pub fn submit_plan(
+        &mut self,
+        reply: &crate::optimal::PlanReply,
+    ) -> Result<(), crate::optimal::PlanRejection> {
+        match &mut self.law {
+            LawState::Optimal { law, .. } => law.submit(reply),
+            _ => Ok(()),
+        }
+    }
+}

@@ -777,24 +777,3 @@ type PlanTelemetry = crate::optimal::PlanState;
 struct NoPlan;
 #[cfg(not(feature = "qp"))]
 type PlanTelemetry = NoPlan;
-
-#[cfg(feature = "qp")]
-impl<const N: usize> Controller<N> {
-    /// The plan request the last ticks made, if any (the optimal law; one per vision period).
-    /// Take it to a solver ([`crate::optimal::solve_request`]) and hand the reply back with
-    /// [`Controller::submit_plan`]; the tick itself never solves.
-    pub fn take_plan_request(&mut self) -> Option<crate::optimal::PlanRequest> {
-        match &mut self.law {
-            LawState::Optimal { law, .. } => law.take_request(),
-            _ => None,
-        }
-    }
-
-    /// Hands a plan back. It takes effect at its start time; an unsolved plan is ignored (the
-    /// previous plan runs on, shifted, then the fallback law).
-    pub fn submit_plan(&mut self, reply: &crate::optimal::PlanReply) {
-        if let LawState::Optimal { law, .. } = &mut self.law {
-            law.submit(reply);
-        }
-    }
-}

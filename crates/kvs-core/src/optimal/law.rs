@@ -5,7 +5,8 @@ use nalgebra::{Matrix3, SVector};
 
 use super::targets::{arm_targets, planar_targets};
 use super::{
-    planned_joints, OptimalConfig, PlanModel, PlanReply, PlanRequest, PlanState, MAX_HORIZON,
+    planned_joints, OptimalConfig, PlanModel, PlanRejection, PlanReply, PlanRequest, PlanState,
+    MAX_HORIZON,
 };
 use crate::dsc::{Dsc, DscConfig};
 use crate::dynamics::{coriolis_matrix, crba, gravity, rnea, rnea_rigid};
@@ -73,6 +74,8 @@ pub struct OptimalLaw<const N: usize> {
     data3: Data<3>,
     data_n: Data<N>,
     requested: u64,
+    /// Replies refused.
+    rejected: u64,
     applied: u64,
     /// A plan has run since the law last took over.
     started: bool,
@@ -125,6 +128,7 @@ impl<const N: usize> OptimalLaw<N> {
             data3: Data::new_empty(),
             data_n: Data::new(model),
             requested: 0,
+            rejected: 0,
             applied: 0,
             started: false,
             fused_in_track: 0,
@@ -168,10 +172,44 @@ impl<const N: usize> OptimalLaw<N> {
     }
 
     /// Hands a plan back; an unsolved or empty plan is ignored.
-    pub fn submit(&mut self, reply: &PlanReply) {
-        if reply.solved && reply.n > 0 && reply.t0.is_finite() {
-            self.next = Some(*reply);
+    pub fn submit(&mut self, reply: &PlanReply) -> Result<(), PlanRejection> {
+        let r = self.check(reply);
+        match r {
+            Ok(()) => self.next = Some(*reply),
+            Err(_) => self.rejected += 1,
         }
+        r
+    }
+
+    /// Whether `reply` may be followed: solved, 1..=`MAX_HORIZON` steps, answering a request
+    /// this law made and no older than the plan it would replace, every number finite. A reply
+    /// comes from another thread or process; one that fails any of these is refused whole.
+    fn check(&self, reply: &PlanReply) -> Result<(), PlanRejection> {
+        if !reply.solved {
+            return Err(PlanRejection::Unsolved);
+        }
+        let n = reply.n;
+        if n == 0 || n > super::MAX_HORIZON {
+            return Err(PlanRejection::Steps);
+        }
+        let newest = self.next.or(self.active).map(|p| p.id);
+        if reply.id >= self.next_id || newest.is_some_and(|id| reply.id < id) {
+            return Err(PlanRejection::Id);
+        }
+        let finite = |v: &[V3]| v.iter().all(|x| x.iter().all(|c| c.is_finite()));
+        if !reply.t0.is_finite()
+            || !finite(&reply.acc[..n])
+            || !finite(&reply.q[..=n])
+            || !finite(&reply.qd[..=n])
+        {
+            return Err(PlanRejection::NonFinite);
+        }
+        Ok(())
+    }
+
+    /// Plan replies refused by [`Self::submit`].
+    pub fn rejected(&self) -> u64 {
+        self.rejected
     }
 
     /// Plans requested and plans applied so far.

@@ -326,6 +326,30 @@ pub struct PlanReply {
     pub model_torque_ratio: f64,
 }
 
+/// Why [`OptimalLaw::submit`] refused a plan reply.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PlanRejection {
+    /// Not solved to tolerance.
+    Unsolved,
+    /// No steps, or more than [`MAX_HORIZON`].
+    Steps,
+    /// Answers no request this law made, or an older one than the plan it would replace.
+    Id,
+    /// A non-finite start time, state or acceleration.
+    NonFinite,
+}
+
+impl core::fmt::Display for PlanRejection {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            Self::Unsolved => "plan reply: not solved",
+            Self::Steps => "plan reply: steps outside 1..=MAX_HORIZON",
+            Self::Id => "plan reply: answers no outstanding request",
+            Self::NonFinite => "plan reply: non-finite values",
+        })
+    }
+}
+
 impl PlanReply {
     /// The plan's reference at time `t`: `(q, q̇, q̈)` and whether `t` is past its end (then the
     /// last state is extrapolated with its velocity and zero acceleration).
