@@ -168,6 +168,9 @@ pub fn node(name: &str) -> Result<Node<Svc>, IpcError> {
         .map_err(tr("create node"))
 }
 
+/// The command service's leaf: one publisher only.
+pub const COMMAND: &str = "command";
+
 /// Opens (or creates) the services of one robot with fixed QoS: every subscriber buffer holds
 /// the last 8 samples (oldest overwritten), no history, up to 4 publishers and 8 subscribers.
 pub struct Ports<'a> {
@@ -226,7 +229,9 @@ impl<'a> Ports<'a> {
             .enable_safe_overflow(true)
             .history_size(0)
             .subscriber_max_buffer_size(8)
-            .max_publishers(4)
+            // The command service takes its one controller only: iceoryx2 refuses a second
+            // publisher (another controller, or anyone else's process), atomically.
+            .max_publishers(if leaf == COMMAND { 1 } else { 4 })
             .max_subscribers(8)
             .max_nodes(16)
             .open_or_create()
@@ -261,10 +266,17 @@ impl<'a> Ports<'a> {
         leaf: &str,
         source: u32,
     ) -> Result<Sender<T>, IpcError> {
-        let publisher = factory
-            .publisher_builder()
-            .create()
-            .map_err(tr("create publisher"))?;
+        let publisher = factory.publisher_builder().create().map_err(|e| {
+            use iceoryx2::port::publisher::PublisherCreateError;
+            match e {
+                PublisherCreateError::ExceedsMaxSupportedPublishers => IpcError::Busy(format!(
+                    "{} takes {} publisher(s) and has them: another process publishes here",
+                    self.names.service(leaf),
+                    if leaf == COMMAND { 1 } else { 4 }
+                )),
+                e => IpcError::Transport(format!("create publisher: {e:?}")),
+            }
+        })?;
         let notifier = self
             .event(leaf)?
             .notifier_builder()
@@ -380,21 +392,53 @@ impl<T: msg::Payload> Receiver<T> {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct SeqTracker {
     last: Option<u64>,
+    /// A forward jump beyond [`SeqTracker::MAX_JUMP`] waiting to be confirmed: the sequence
+    /// number it reached and how many samples followed it in order.
+    jump: Option<(u64, u32)>,
     /// Sequence numbers skipped (lost or overwritten samples).
     pub gaps: u64,
     /// Samples that arrived with a sequence number not above the last applied one (dropped).
     pub reordered: u64,
+    /// Samples dropped as an unconfirmed jump of the sequence number.
+    pub jumps: u64,
     /// Samples accepted.
     pub accepted: u64,
 }
 
 impl SeqTracker {
+    /// The largest forward step of the sequence number taken at once: 1000 samples lost (a
+    /// second of a 1 kHz joint stream, 16 s of a 60 Hz camera). A larger jump — one message
+    /// with a huge number would otherwise make every later one look old and blind the stream —
+    /// is taken only once [`SeqTracker::CONFIRM`] samples continue from it in order; the old
+    /// stream carries on meanwhile.
+    pub const MAX_JUMP: u64 = 1000;
+    /// Samples in order after a jump that confirm it (a sender really restarted its count).
+    pub const CONFIRM: u32 = 3;
+
     /// Whether a sample with `seq` may be applied; updates the counters. A sender restart (a
     /// jump back to 1) is accepted as a new stream.
     pub fn accept(&mut self, seq: u64) -> bool {
         match self.last {
-            Some(last) if seq > last => {
+            Some(last) if seq > last && seq - last <= Self::MAX_JUMP => {
                 self.gaps += seq - last - 1;
+            }
+            Some(last) if seq > last => {
+                // Far ahead: a new stream only if it goes on from there.
+                let confirmed = match self.jump {
+                    Some((at, n)) if seq > at && seq - at <= Self::MAX_JUMP => {
+                        self.jump = Some((seq, n + 1));
+                        n + 1 >= Self::CONFIRM
+                    }
+                    _ => {
+                        self.jump = Some((seq, 1));
+                        false
+                    }
+                };
+                if !confirmed {
+                    self.jumps += 1;
+                    return false;
+                }
+                self.jump = None;
             }
             // A restarted sender counts from 1 again: a new stream.
             Some(last) if seq == 1 && last > 1 => {}
@@ -419,35 +463,65 @@ impl SeqTracker {
 /// camera pipeline and a second one, or a replacement after a restart, count separately).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct SourceTrackers {
-    slots: [(u32, SeqTracker); 4],
+    /// Per source: id, its tracker, when it was last heard (ns, the caller's clock).
+    slots: [(u32, SeqTracker, u64); 4],
     used: usize,
     /// Samples from sources beyond the first `MAX` (dropped).
     pub unknown_sources: u64,
+    /// Slots given to a new source after their old one fell silent.
+    pub evicted: u64,
 }
 
 impl SourceTrackers {
     /// Sources tracked.
     pub const MAX: usize = 4;
+    /// A source silent this long (ns) gives its slot to a new one when all are taken: a few
+    /// stray senders (a test tool, a crashed pipeline's last frames) cannot lock the real
+    /// camera out for good.
+    pub const STALE_NS: u64 = 1_000_000_000;
 
-    /// Whether a sample from `source` with `seq` may be applied.
+    /// Whether a sample from `source` with `seq` may be applied (no clock: slots are never
+    /// freed).
     pub fn accept(&mut self, source: u32, seq: u64) -> bool {
-        if let Some((_, t)) = self.slots[..self.used]
+        self.accept_at(source, seq, 0)
+    }
+
+    /// [`Self::accept`] at `now_ns`: when every slot is taken, the one silent longest gives way
+    /// to a new source if it has been silent for [`Self::STALE_NS`].
+    pub fn accept_at(&mut self, source: u32, seq: u64, now_ns: u64) -> bool {
+        if let Some((_, t, last)) = self.slots[..self.used]
             .iter_mut()
-            .find(|(s, _)| *s == source)
+            .find(|(s, _, _)| *s == source)
         {
-            return t.accept(seq);
+            let ok = t.accept(seq);
+            if ok {
+                *last = now_ns;
+            }
+            return ok;
         }
-        if self.used == Self::MAX {
-            self.unknown_sources += 1;
-            return false;
-        }
-        self.slots[self.used] = (source, SeqTracker::default());
-        self.used += 1;
-        self.slots[self.used - 1].1.accept(seq)
+        let slot = if self.used < Self::MAX {
+            self.used += 1;
+            self.used - 1
+        } else {
+            let (i, &(_, _, last)) = self
+                .slots
+                .iter()
+                .enumerate()
+                .min_by_key(|(_, s)| s.2)
+                .expect("MAX > 0");
+            if now_ns.saturating_sub(last) < Self::STALE_NS {
+                self.unknown_sources += 1;
+                return false;
+            }
+            self.evicted += 1;
+            i
+        };
+        self.slots[slot] = (source, SeqTracker::default(), now_ns);
+        self.slots[slot].1.accept(seq)
     }
 
     fn sum(&self, f: impl Fn(&SeqTracker) -> u64) -> u64 {
-        self.slots[..self.used].iter().map(|(_, t)| f(t)).sum()
+        self.slots[..self.used].iter().map(|(_, t, _)| f(t)).sum()
     }
 
     /// Gaps over all sources.
@@ -483,7 +557,41 @@ mod tests {
         assert_eq!(s.unknown_sources, 1);
     }
 
+    #[test]
+    fn stray_sources_give_their_slots_back() {
+        let mut s = super::SourceTrackers::default();
+        // Four strays at t = 0 s take every slot.
+        for src in 100..104 {
+            assert!(s.accept_at(src, 1, 0));
+        }
+        // The camera at 0.5 s: refused (they are not stale yet); at 1.2 s it gets a slot.
+        assert!(!s.accept_at(7, 1, 500_000_000));
+        assert!(s.accept_at(7, 2, 1_200_000_000));
+        assert!(s.accept_at(7, 3, 1_233_000_000));
+        assert_eq!((s.evicted, s.unknown_sources), (1, 1));
+    }
+
     use super::*;
+
+    #[test]
+    fn one_huge_sequence_number_does_not_blind_the_stream() {
+        let mut s = SeqTracker::default();
+        for k in 1..=10 {
+            assert!(s.accept(k));
+        }
+        // A forged or corrupted sample far ahead: dropped, the stream goes on.
+        assert!(!s.accept(u64::MAX - 5));
+        for k in 11..=20 {
+            assert!(s.accept(k), "{k}");
+        }
+        assert_eq!((s.jumps, s.reordered, s.gaps), (1, 0, 0));
+        // A sender that really jumped: taken once three samples go on from there in order.
+        assert!(!s.accept(50_000));
+        assert!(!s.accept(50_001));
+        assert!(s.accept(50_002));
+        assert!(s.accept(50_003));
+        assert!(!s.accept(21), "the old count is now behind");
+    }
 
     #[test]
     fn seq_tracker_counts_gaps_and_reordering() {

@@ -546,7 +546,7 @@ fn run_n<const N: usize>(
         // 2. Operator commands (applied at once), and the vision measurements that arrived
         //    (the node keeps the newest).
         while let Some(op) = op_rx.try_recv()? {
-            node.offer_operator(&op);
+            node.offer_operator(&op, monotonic_ns());
         }
         while let Some(v) = vis_rx.try_recv()? {
             if vis_stamps.len() < vis_stamps.capacity() {

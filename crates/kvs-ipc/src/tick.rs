@@ -42,6 +42,8 @@ pub struct ControllerNode<const N: usize> {
     pub vision_superseded: u64,
     /// Plan replies the controller refused (malformed, non-finite, stale).
     pub plans_rejected: u64,
+    /// The last tick's time (ns): the vision sources' clock for freeing silent ones.
+    now_ns: u64,
     /// Operator commands applied, and those refused (unknown code, or an old sequence number).
     pub operator_commands: [u64; 2],
     /// The stamp of the last applied operator command (ns): each command is a new sender (one
@@ -81,6 +83,7 @@ impl<const N: usize> ControllerNode<N> {
             joint_superseded: 0,
             vision_superseded: 0,
             plans_rejected: 0,
+            now_ns: 0,
             operator_commands: [0; 2],
             operator_stamp: 0,
         })
@@ -138,7 +141,10 @@ impl<const N: usize> ControllerNode<N> {
     /// controller by [`Self::tick`], oldest capture first, one per tick. Beyond
     /// [`MAX_SOURCES`] sources at once, a new source's measurement is dropped (counted).
     pub fn offer_vision(&mut self, v: VisionMeasurement) {
-        if !self.vision.accept(v.header.source, v.header.seq) {
+        if !self
+            .vision
+            .accept_at(v.header.source, v.header.seq, self.now_ns)
+        {
             return;
         }
         let slot = self
@@ -168,14 +174,25 @@ impl<const N: usize> ControllerNode<N> {
         self.measurements[i].take()
     }
 
-    /// An operator command from the bus, applied at once: engage (also clears a latched safe
-    /// stop), disengage, or reset. Returns the operation applied, `None` for an unknown code or
-    /// a command not newer than the last applied one (a replay; counted).
-    pub fn offer_operator(&mut self, cmd: &OperatorCommand) -> Option<Operation> {
-        let op = Operation::from_code(cmd.operation)
-            .filter(|_| cmd.header.stamp_ns > self.operator_stamp);
-        if op.is_some() {
-            self.operator_stamp = cmd.header.stamp_ns;
+    /// An operator command from the bus at `now_ns` (`CLOCK_MONOTONIC`), applied at once:
+    /// engage (also clears a latched safe stop), disengage, or reset. A disengage is always
+    /// applied; an engage or reset only if stamped after the last applied command and not
+    /// after now (a replay, or a future stamp that would lock out every later command, is
+    /// refused). Returns the operation applied, `None` for an unknown code or a refused one
+    /// (counted).
+    pub fn offer_operator(&mut self, cmd: &OperatorCommand, now_ns: u64) -> Option<Operation> {
+        let stamp = cmd.header.stamp_ns;
+        // Stamped later than now (plus a millisecond for the sender's clock read): forged or
+        // broken; it may neither act nor move the replay guard.
+        let plausible = stamp <= now_ns.saturating_add(1_000_000);
+        let op = Operation::from_code(cmd.operation).filter(|op| match op {
+            // Stopping is always safe: a disengage acts whatever its stamp, so no message (a
+            // stamp near u64::MAX, a replay) can lock the operator out of stopping the arm.
+            Operation::Disengage => true,
+            _ => plausible && stamp > self.operator_stamp,
+        });
+        if op.is_some() && plausible {
+            self.operator_stamp = self.operator_stamp.max(stamp);
         }
         match op {
             Some(Operation::Engage) => self.ctl.engage(),
@@ -196,6 +213,7 @@ impl<const N: usize> ControllerNode<N> {
     /// before any joint state arrived. The status's `tick_ns` and `log_dropped` are the
     /// caller's to fill.
     pub fn tick(&mut self, now_ns: u64) -> Option<(ControlCommand, ControllerStatus)> {
+        self.now_ns = now_ns;
         let is_fresh = self.fresh.is_some();
         let js = self.fresh.take().or(self.last)?;
         self.last = Some(js);

@@ -25,3 +25,51 @@ fn a_second_command_publisher_is_refused_and_the_first_can_be_replaced() {
     drop(first);
     assert!(pb.exclusive_sender::<ControlCommand>("command", 0).is_ok());
 }
+
+/// The transport enforces it, not a count taken before creating the publisher: any other
+/// process's publisher on the command service (not only a second controller's) is refused,
+/// and of two controllers started at the same moment exactly one gets the service.
+#[test]
+fn the_command_service_refuses_any_second_publisher_even_when_started_together() {
+    let prefix = format!("kvs/test-exclusive2-{}", std::process::id());
+    let a = node("kvs-controller-a").unwrap();
+    let pa = Ports::new(&a, Names::new(&prefix).unwrap());
+    let first = pa.sender::<ControlCommand>("command", 0).unwrap();
+    let b = node("kvs-intruder").unwrap();
+    let pb = Ports::new(&b, Names::new(&prefix).unwrap());
+    assert!(
+        matches!(
+            pb.sender::<ControlCommand>("command", 9),
+            Err(IpcError::Busy(_))
+        ),
+        "a foreign publisher on the command service"
+    );
+    drop(first);
+    // Two at once, from two threads released together.
+    let prefix2 = format!("kvs/test-exclusive3-{}", std::process::id());
+    let barrier = std::sync::Arc::new(std::sync::Barrier::new(2));
+    let (tx, rx) = std::sync::mpsc::channel();
+    let handles: Vec<_> = (0..2)
+        .map(|i| {
+            let (barrier, tx, prefix2) = (barrier.clone(), tx.clone(), prefix2.clone());
+            std::thread::spawn(move || {
+                let n = node(&format!("kvs-controller-race-{i}")).unwrap();
+                let p = Ports::new(&n, Names::new(&prefix2).unwrap());
+                barrier.wait();
+                let got = p.exclusive_sender::<ControlCommand>("command", 0);
+                tx.send(got.is_ok()).unwrap();
+                // Hold the publisher until both have tried.
+                std::thread::sleep(std::time::Duration::from_millis(300));
+                drop(got);
+            })
+        })
+        .collect();
+    let wins: usize = (0..2).map(|_| rx.recv().unwrap() as usize).sum();
+    for h in handles {
+        h.join().unwrap();
+    }
+    assert_eq!(
+        wins, 1,
+        "exactly one of two simultaneous controllers gets the service"
+    );
+}

@@ -270,17 +270,39 @@ fn operator_commands_engage_disengage_and_clear_a_safe_stop() {
         mode_code(Mode::SafeStop),
         "latched"
     );
-    assert_eq!(node.offer_operator(&op(1, 10)), Some(Operation::Engage));
+    assert_eq!(node.offer_operator(&op(1, 10), t), Some(Operation::Engage));
     let t = t0 + 22 * PERIOD_NS;
     node.offer_joint_state(joint_state(4, t, &Q));
     assert_ne!(node.tick(t).unwrap().0.mode, mode_code(Mode::SafeStop));
-    assert_eq!(node.offer_operator(&op(2, 11)), Some(Operation::Disengage));
+    assert_eq!(
+        node.offer_operator(&op(2, 11), t),
+        Some(Operation::Disengage)
+    );
     assert_eq!(node.controller().mode(), kvs_core::Mode::Idle);
     // A replay (not newer than the last applied) and an unknown code are refused and counted.
-    assert_eq!(node.offer_operator(&op(1, 11)), None);
-    assert_eq!(node.offer_operator(&op(99, 12)), None);
+    assert_eq!(node.offer_operator(&op(1, 11), t), None);
+    assert_eq!(node.offer_operator(&op(99, 12), t), None);
     assert_eq!(node.operator_commands, [2, 2]);
-    assert_eq!(node.offer_operator(&op(3, 13)), Some(Operation::Reset));
+    assert_eq!(node.offer_operator(&op(3, 13), t), Some(Operation::Reset));
+    // An engage stamped far in the future (forged, or a broken clock) neither acts nor locks
+    // out the commands after it; a disengage acts whatever its stamp.
+    assert_eq!(node.offer_operator(&op(1, u64::MAX - 1), t), None);
+    assert_eq!(node.offer_operator(&op(1, 14), t), Some(Operation::Engage));
+    assert_eq!(
+        node.offer_operator(&op(2, u64::MAX), t),
+        Some(Operation::Disengage)
+    );
+    assert_eq!(node.controller().mode(), kvs_core::Mode::Idle);
+    assert_eq!(
+        node.offer_operator(&op(2, 3), t),
+        Some(Operation::Disengage),
+        "a replayed stop still stops"
+    );
+    assert_eq!(
+        node.offer_operator(&op(1, 15), t),
+        Some(Operation::Engage),
+        "and engage works after it"
+    );
 }
 
 /// `--check` checks what a start would: the URDF loads, the log's directory is writable.

@@ -23,9 +23,10 @@ use kvs_core::so3::{rotation_exp, skew};
 use kvs_core::spatial::Transform;
 use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector3};
 
+use crate::family::Family;
 use crate::ffi::SendDetector;
 use crate::lens::Lens;
-use crate::marker::{Family, Marker};
+use crate::marker::Marker;
 use crate::render::Frame;
 use crate::VisionError;
 

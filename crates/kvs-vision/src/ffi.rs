@@ -5,7 +5,7 @@
 
 use apriltag_sys as sys;
 
-use crate::marker::Family;
+use crate::family::Family;
 
 /// A tag's printed image, one pixel per cell: `total × total` grey levels (0 or 255) row by row,
 /// top row first, with the white quiet zone; `border` is the edge of the black square in cells.

@@ -15,6 +15,7 @@
 #![warn(missing_docs)]
 
 pub mod detect;
+mod family;
 mod ffi;
 pub mod lens;
 pub mod marker;
