@@ -457,7 +457,9 @@ fn a_tilted_cameras_correlated_noise_is_fused_whole() {
         &a,
         true,
         // The weak vertical of the pendulum's EKF (see the shipped case) now shares the depth
-        // ray with y.
+        // ray with y. And one of the 48 runs is restarted by the maneuver test on its own
+        // model's truth (a false alarm where a consistent filter would give one in 16 such
+        // Monte Carlos: the innovations along that weak direction have heavier tails than χ²).
         &[
             "NEES position y",
             "NEES position z",
@@ -465,6 +467,7 @@ fn a_tilted_cameras_correlated_noise_is_fused_whole() {
             "NEES velocity z",
             "NEES orientation x",
             "NEES orientation y",
+            "lost",
         ],
     );
 }

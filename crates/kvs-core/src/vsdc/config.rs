@@ -248,12 +248,15 @@ pub struct VsdcConfig {
     /// changed (caught, pushed, let go) and the filter starts again from the measurement (the
     /// prior at rest, as after the gate's restarts). Catches a change that each frame alone passes
     /// (a slow swing's stop drifts away from the prediction a few millimetres per frame).
+    /// 6 (0.2 s at 30 Hz): the randomized family passes alike with 3 to 12
+    /// (`docs/estimator.md`), so the length is not tuned to it; it replaces the gate's five
+    /// consecutive outliers as the way a changed motion is found. With
+    /// [`MotionModel::Pendulum`] only: a χ² test needs consistent innovations — the pendulum's
+    /// NIS is (93 % of instants in its band), the oscillator's is not on its low-amplitude axes
+    /// and tripped falsely (6 of 48 model-drawn runs restarted).
     pub maneuver_window: u32,
     /// The probability that the maneuver test trips on a consistent filter's innovations, per
     /// test (one per fused frame): 1e-5 is one false restart in about an hour at 30 Hz.
-    ///
-    /// Off by default (`maneuver_window = 0`): with the shipped laws it does not yet pay (the
-    /// optimal law re-acquires after a restart with a torque step, `docs/estimator.md`).
     pub maneuver_false_alarm: f64,
 }
 
@@ -283,7 +286,7 @@ impl Default for VsdcConfig {
             hypothesis_window: 3.0,
             update_iterations: 3,
             kinematic_span: 0.167,
-            maneuver_window: 0,
+            maneuver_window: 6,
             maneuver_false_alarm: 1e-5,
         }
     }

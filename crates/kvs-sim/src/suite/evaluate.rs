@@ -62,6 +62,9 @@ pub struct RunRecord {
     /// What that rigid arm would need: peak torque and velocity over the limits (NaN for the
     /// fixed cases).
     pub path_ratios: [f64; 2],
+    /// A drawn change's [`super::random::Feasibility::change_divergence`] and
+    /// [`super::random::Feasibility::view_margin`] (m; NaN for the fixed cases).
+    pub change_visibility: [f64; 2],
     /// The draw of a [`Case::Random`] run.
     pub draw: Option<super::random::Draw>,
     /// The criteria that failed: `diverged`, `no_engage`, `converge`, `steady_position`,
@@ -268,6 +271,8 @@ pub fn evaluate(
         judged,
         infeasible,
         path_ratios: feasibility.map_or([f64::NAN; 2], |f| [f.torque_ratio, f.velocity_ratio]),
+        change_visibility: feasibility
+            .map_or([f64::NAN; 2], |f| [f.change_divergence, f.view_margin]),
         draw: (case == Case::Random).then(|| super::random::draw(seed)),
         failed,
         recovery_s,
@@ -331,6 +336,8 @@ impl RunRecord {
             "infeasible": r.infeasible,
             "path_torque_ratio": f(r.path_ratios[0]),
             "path_velocity_ratio": f(r.path_ratios[1]),
+            "change_divergence_m": f(r.change_visibility[0]),
+            "view_margin_m": f(r.change_visibility[1]),
             "draw": r.draw.map(|d| d.to_json()),
             "failed": r.failed,
             "recovery_s": f(r.recovery_s),

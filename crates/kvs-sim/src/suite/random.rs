@@ -208,14 +208,30 @@ pub struct Feasibility {
     pub velocity_ratio: f64,
     /// The inverse kinematics found the path at every tick, within the joint limits.
     pub reachable: bool,
+    /// How far (m) the workpiece moves across the camera's view, away from where it would
+    /// have been without the change, before any tracker can know of it (the reaction time:
+    /// the camera's latency and two frames): 0 without a change.
+    pub change_divergence: f64,
+    /// How far across the view the workpiece may move while the tool is at it before it leaves
+    /// the camera's cone (m): the camera's distance to the grasp frame times the tangent of
+    /// the half angle.
+    pub view_margin: f64,
 }
 
 impl Feasibility {
-    /// Within [`Ranges::feasible_fraction`] of every limit, and reachable.
+    /// Within [`Ranges::feasible_fraction`] of every limit, reachable, and observable.
     pub fn feasible(&self) -> bool {
         self.reachable
             && self.torque_ratio <= RANGES.feasible_fraction
             && self.velocity_ratio <= RANGES.feasible_fraction
+            && self.observable()
+    }
+
+    /// The change leaves the workpiece in view for as long as it takes the camera to show it:
+    /// otherwise no causal controller, however it estimates, sees the change before the
+    /// workpiece is gone from the image — the draw asks the camera for more than it has.
+    pub fn observable(&self) -> bool {
+        self.change_divergence < self.view_margin
     }
 }
 
@@ -259,11 +275,54 @@ pub fn feasibility(sc: &Scenario<6>) -> Feasibility {
             vr = vr.max(qd[i].abs() / model.joint(i).limits.velocity);
         }
     }
+    let (change_divergence, view_margin) = change_visibility(sc);
     Feasibility {
         torque_ratio: tr,
         velocity_ratio: vr,
         reachable,
+        change_divergence,
+        view_margin,
     }
+}
+
+/// [`Feasibility::change_divergence`] and [`Feasibility::view_margin`] of `sc`: the true path
+/// against the one without its change (a released workpiece held on, a stopped or pushed one
+/// swinging on) over the reaction time `latency + 2 periods` from the change — a lower bound on
+/// any tracker's (the first frame after the change arrives up to a period and a latency late,
+/// and one frame cannot tell a change from noise) — across the camera's axis at the grasp
+/// frame (the tool's orientation while tracking).
+fn change_visibility(sc: &Scenario<6>) -> (f64, f64) {
+    let cam = &sc.camera;
+    let margin = cam.mount.trans.norm() * cam.fov_half_angle.tan();
+    let crate::target::Target::Pendulum(p) = &sc.target else {
+        return (0.0, margin);
+    };
+    let mut cfg = *p.config();
+    let Some(change) = cfg.change else {
+        return (0.0, margin);
+    };
+    cfg.change = match change {
+        MotionChange::Release { .. } => Some(MotionChange::Release { at: 1e9 }),
+        _ => None,
+    };
+    let Ok(unchanged) = crate::target::Pendulum::new(cfg) else {
+        return (f64::INFINITY, margin);
+    };
+    let (mut truth, mut other) = (
+        sc.target.clone(),
+        crate::target::Target::Pendulum(unchanged),
+    );
+    let (t0, reaction) = (change.at(), cam.latency + 2.0 * cam.period);
+    let mut worst = 0.0f64;
+    let mut t = t0;
+    while t <= t0 + reaction {
+        let (a, b) = (truth.state(t).pose, other.state(t).pose);
+        let axis = b.rot * cam.mount.rot * Vector3::z();
+        let d = a.trans - b.trans;
+        worst = worst.max((d - axis * d.dot(&axis)).norm());
+        t += sc.dt;
+    }
+    (worst, margin)
 }
 
 #[cfg(test)]

@@ -362,7 +362,10 @@ impl TargetEstimator {
         };
         // The maneuver test, on every innovation the gate judged (an outlier counts as the gate).
         // Armed once the bank has closed: an acquiring filter's innovations are its prior's.
-        let armed = obs.capture_time - self.st.track_start >= self.cfg.hypothesis_window;
+        // The pendulum model only: a χ² test needs consistent innovations, which the
+        // oscillator's are not on its low-amplitude axes (`tests/vsdc_consistency.rs`).
+        let armed = matches!(self.cfg.model, crate::vsdc::MotionModel::Pendulum { .. })
+            && obs.capture_time - self.st.track_start >= self.cfg.hypothesis_window;
         let capped = if d2.is_finite() {
             d2.min(self.cfg.gate)
         } else {
