@@ -544,3 +544,62 @@ fn transmissions_are_paired_checked_or_ignored() {
     assert_eq!(m.joint(0).drive.gear_ratio, 1.0);
     assert!(report.warnings.iter().any(|w| w.contains("ignored")));
 }
+
+/// A cycle of joints (which a single root does not rule out: the cycle's links all have
+/// parents) hung the tool-frame walk for good, and loaded a wrong model without a tool; a
+/// device or a FIFO as the path read until memory ran out or blocked. Each is now an error at
+/// once.
+#[test]
+fn a_joint_cycle_a_device_and_a_fifo_are_refused_at_once() {
+    let link = |n: &str| {
+        format!("<link name=\"{n}\"><inertial><mass value=\"1\"/><inertia ixx=\"0.01\" iyy=\"0.01\" izz=\"0.01\" ixy=\"0\" ixz=\"0\" iyz=\"0\"/></inertial></link>")
+    };
+    let joint = |n: &str, p: &str, c: &str| {
+        format!("<joint name=\"{n}\" type=\"revolute\"><parent link=\"{p}\"/><child link=\"{c}\"/><axis xyz=\"0 0 1\"/><limit lower=\"-1\" upper=\"1\" effort=\"10\" velocity=\"1\"/></joint>")
+    };
+    let xml = format!(
+        "<robot name=\"loop\">{}{}{}{}{}{}{}</robot>",
+        link("base"),
+        link("a"),
+        link("b"),
+        link("tool"),
+        joint("j0", "base", "a"),
+        joint("j1", "b", "tool"),
+        joint("j2", "tool", "b"),
+    );
+    let t0 = std::time::Instant::now();
+    for opts in [
+        UrdfOptions::default(),
+        UrdfOptions {
+            tool_frame: Some("tool"),
+            ..UrdfOptions::default()
+        },
+    ] {
+        match err::<1>(&xml, &opts) {
+            UrdfError::Cycle { links } => {
+                assert!(links.contains(&"b".to_string()) && links.contains(&"tool".to_string()));
+                assert!(UrdfError::Cycle { links }.to_string().contains("cycle"));
+            }
+            e => panic!("{e:?}"),
+        }
+    }
+    assert!(t0.elapsed() < std::time::Duration::from_secs(1));
+    #[cfg(unix)]
+    {
+        for path in ["/dev/zero", "/dev/null"] {
+            match kvs_core::urdf::model_from_urdf_file::<6>(path, &UrdfOptions::default()) {
+                Err(UrdfError::Io { message, .. }) => assert!(message.contains("regular file")),
+                other => panic!("{path}: {other:?}"),
+            }
+        }
+        let fifo = std::env::temp_dir().join(format!("kvs-urdf-fifo-{}", std::process::id()));
+        let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+        if made.is_ok_and(|s| s.success()) {
+            let t0 = std::time::Instant::now();
+            let r = kvs_core::urdf::model_from_urdf_file::<6>(&fifo, &UrdfOptions::default());
+            assert!(matches!(r, Err(UrdfError::Io { .. })), "{r:?}");
+            assert!(t0.elapsed() < std::time::Duration::from_secs(1));
+            let _ = std::fs::remove_file(&fifo);
+        }
+    }
+}

@@ -61,6 +61,11 @@ pub enum UrdfError {
         /// Links without a parent.
         roots: Vec<String>,
     },
+    /// Joints that form a cycle: these links are not below the root.
+    Cycle {
+        /// The links not reached from the root (up to 8).
+        links: Vec<String>,
+    },
     /// The moving joints do not form one chain: `link`'s body has several moving children.
     NonSerial {
         /// Body (link) where the chain branches.
@@ -150,6 +155,10 @@ impl core::fmt::Display for UrdfError {
             UrdfError::Root { roots } if roots.is_empty() => write!(
                 f,
                 "no root link: the URDF has no links, or its joints form a cycle"
+            ),
+            UrdfError::Cycle { links } => write!(
+                f,
+                "the joints form a cycle: links {links:?} are not below the root"
             ),
             UrdfError::Root { roots } => write!(
                 f,

@@ -218,10 +218,23 @@ pub fn model_from_urdf_file<const N: usize>(
     options: &UrdfOptions<'_>,
 ) -> Result<(Model<N>, UrdfReport), UrdfError> {
     let p = path.as_ref();
-    let xml = std::fs::read_to_string(p).map_err(|e| UrdfError::Io {
+    let io = |message: String| UrdfError::Io {
         path: p.display().to_string(),
-        message: e.to_string(),
-    })?;
+        message,
+    };
+    // A regular file of at most MAX_URDF_BYTES, checked before reading: a device (`/dev/zero`)
+    // would be read until memory runs out, a FIFO would block, a huge file read whole first.
+    let meta = std::fs::metadata(p).map_err(|e| io(e.to_string()))?;
+    if !meta.is_file() {
+        return Err(io("not a regular file".into()));
+    }
+    if meta.len() > MAX_URDF_BYTES as u64 {
+        return Err(io(format!(
+            "{} bytes, more than the {MAX_URDF_BYTES} a URDF may have",
+            meta.len()
+        )));
+    }
+    let xml = std::fs::read_to_string(p).map_err(|e| io(e.to_string()))?;
     model_from_urdf_str(&xml, options)
 }
 
@@ -352,6 +365,29 @@ fn build<const N: usize>(
     if roots.len() != 1 {
         return Err(UrdfError::Root {
             roots: roots.iter().map(|&i| robot.links[i].name.clone()).collect(),
+        });
+    }
+    // Every link has at most one parent, so a link the root does not reach lies on (or
+    // below) a cycle of joints: refused here, before any walk up the tree could go round it.
+    let mut reached = std::vec![false; robot.links.len()];
+    let mut todo = std::vec![roots[0]];
+    reached[roots[0]] = true;
+    while let Some(li) = todo.pop() {
+        for &ji in &children[li] {
+            let c = link_idx[robot.joints[ji].child.link.as_str()];
+            if !reached[c] {
+                reached[c] = true;
+                todo.push(c);
+            }
+        }
+    }
+    if reached.iter().any(|r| !r) {
+        return Err(UrdfError::Cycle {
+            links: (0..robot.links.len())
+                .filter(|&i| !reached[i])
+                .take(8)
+                .map(|i| robot.links[i].name.clone())
+                .collect(),
         });
     }
     let root = match options.base {
