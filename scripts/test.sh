@@ -9,6 +9,16 @@ python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ig
 
 echo "== cargo test (workspace, all features)"
 cargo test --workspace --all-features
+echo "== the end-to-end process tests again, with two CPU-bound busy loops beside them"
+# (the lockstep runs tick on the plant's stamps, so a loaded machine slows them, it does not
+# change their result)
+busy() { while :; do :; done; }
+busy & B1=$!
+busy & B2=$!
+trap 'kill $B1 $B2 2>/dev/null || true' EXIT
+cargo test -p kvs-ipc --all-features --test e2e --test e2e_vision
+kill $B1 $B2 2>/dev/null || true
+trap - EXIT
 echo "== no_std build of kvs-core"
 cargo check -p kvs-core --no-default-features
 echo "== cargo package -p kvs-core"

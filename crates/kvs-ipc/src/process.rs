@@ -132,6 +132,23 @@ pub struct IpcSection {
     /// Pin the control loop to this CPU (optional; recommended with `wait = "spin"`).
     #[serde(default)]
     pub cpu: Option<usize>,
+    /// The controller's clock: `"wall"` (the monotonic clock when the tick runs; for a real
+    /// robot) or `"joint_stamp"` (each joint state's stamp: for a simulated robot run in
+    /// lockstep, whose plant — and its camera's stamps — fall behind the wall clock when the
+    /// machine is loaded, so the run's result does not depend on the load).
+    #[serde(default)]
+    pub clock: Clock,
+}
+
+/// `[ipc] clock`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Clock {
+    /// The monotonic clock at the tick.
+    #[default]
+    Wall,
+    /// The joint state's stamp.
+    JointStamp,
 }
 
 fn default_prefix() -> String {
@@ -156,6 +173,7 @@ impl Default for IpcSection {
             period: default_period(),
             source: default_source(),
             cpu: None,
+            clock: Clock::Wall,
         }
     }
 }
@@ -469,7 +487,9 @@ pub fn controller_node<const N: usize>(
             mount: cfg.camera.mount.transform(),
         }
     };
-    ControllerNode::new(model, mount, &cfg.controller)
+    let mut node = ControllerNode::new(model, mount, &cfg.controller)?;
+    node.joint_clock = cfg.ipc.clock == Clock::JointStamp;
+    Ok(node)
 }
 
 fn run_n<const N: usize>(

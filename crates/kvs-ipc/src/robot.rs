@@ -172,13 +172,24 @@ impl<const N: usize> Remote<N> {
     }
 
     fn publish_joints(&mut self, j: &JointMeasurement<N>) -> Result<u64, IpcError> {
+        let stamp = monotonic_ns();
+        self.publish_joints_at(j, stamp)
+    }
+
+    /// The joint state stamped `stamp_ns`: the wall clock, or in lockstep the plant's own time
+    /// (`t0 + t`), on which the camera's stamps are too.
+    fn publish_joints_at(
+        &mut self,
+        j: &JointMeasurement<N>,
+        stamp_ns: u64,
+    ) -> Result<u64, IpcError> {
         let mut q = [0.0; MAX_JOINTS];
         let mut qd = [0.0; MAX_JOINTS];
         q[..N].copy_from_slice(j.q.as_slice());
         qd[..N].copy_from_slice(j.qd.as_slice());
         self.js_tx.send(JointState {
             header: crate::msg::Header {
-                stamp_ns: monotonic_ns(),
+                stamp_ns,
                 ..Default::default()
             },
             n: N as u32,
@@ -268,7 +279,11 @@ impl<const N: usize> Remote<N> {
             })?;
             self.stats.vision_sent += 1;
         }
-        let seq = self.publish_joints(input.joints)?;
+        let seq = if self.lockstep {
+            self.publish_joints_at(input.joints, due)?
+        } else {
+            self.publish_joints(input.joints)?
+        };
         let sent = monotonic_ns();
         self.stats.ticks += 1;
         let give_up = if self.lockstep {

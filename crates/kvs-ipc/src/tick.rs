@@ -44,6 +44,10 @@ pub struct ControllerNode<const N: usize> {
     pub plans_rejected: u64,
     /// The last tick's time (ns): the vision sources' clock for freeing silent ones.
     now_ns: u64,
+    /// Tick on the joint state's stamp instead of `now_ns` (`[ipc] clock = "joint_stamp"`).
+    pub joint_clock: bool,
+    /// When the last fresh joint state was ticked (wall ns) and its stamp.
+    fresh_at: (u64, u64),
     /// Operator commands applied, and those refused (unknown code, or an old sequence number).
     pub operator_commands: [u64; 2],
     /// The stamp of the last applied operator command (ns): each command is a new sender (one
@@ -84,6 +88,8 @@ impl<const N: usize> ControllerNode<N> {
             vision_superseded: 0,
             plans_rejected: 0,
             now_ns: 0,
+            joint_clock: false,
+            fresh_at: (0, 0),
             operator_commands: [0; 2],
             operator_stamp: 0,
         })
@@ -228,8 +234,18 @@ impl<const N: usize> ControllerNode<N> {
         qd.as_mut_slice()[..n].copy_from_slice(&js.qd[..n]);
         // A joint state of the wrong joint count is bad data: the controller safe-stops.
         let bad_n = js.n as usize != N;
+        // On the joint clock, a deadline tick (no new joint state) is the last state's stamp
+        // plus the wall time since it came: the data's age is what it must see.
+        let t_ns = match (self.joint_clock, is_fresh) {
+            (false, _) => now_ns,
+            (true, true) => {
+                self.fresh_at = (now_ns, js.header.stamp_ns);
+                js.header.stamp_ns
+            }
+            (true, false) => self.fresh_at.1 + now_ns.saturating_sub(self.fresh_at.0),
+        };
         let inp = Input {
-            t: now_ns as f64 * 1e-9,
+            t: t_ns as f64 * 1e-9,
             q: if bad_n { SVector::repeat(f64::NAN) } else { q },
             qd,
             joint_stamp: js.header.stamp_ns as f64 * 1e-9,

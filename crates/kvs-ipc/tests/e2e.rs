@@ -43,6 +43,9 @@ fn config(dir: &Path, prefix: &str) -> (PathBuf, ProcessConfig) {
         .expect("the shipped sample config loads");
     cfg.ipc.prefix = prefix.to_owned();
     cfg.ipc.wait = Wait::Spin;
+    // The lockstep runs' plant falls behind the wall clock on a loaded machine; the
+    // controller ticks on its stamps so the result does not depend on the load.
+    cfg.ipc.clock = kvs_ipc::process::Clock::JointStamp;
     cfg.ipc.deadline = 0.05;
     cfg.controller.modes.joint_timeout = 0.05;
     // These runs compare with the in-process simulation, which engages at the first estimate.

@@ -72,6 +72,7 @@ fn the_detector_in_its_own_process_closes_the_loop_over_shared_memory_frames() {
     let mut cfg = ProcessConfig::load(&root().join("configs/kvs-controller.toml")).unwrap();
     cfg.ipc.prefix = prefix.clone();
     cfg.ipc.wait = Wait::Event;
+    cfg.ipc.clock = kvs_ipc::process::Clock::JointStamp;
     cfg.ipc.cpu = None;
     cfg.ipc.deadline = 0.05;
     cfg.controller.modes.joint_timeout = 0.05;
