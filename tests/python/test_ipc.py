@@ -100,3 +100,50 @@ def test_operator_rejects_unknown_operations():
     op.reset()
     with pytest.raises(ValueError, match="engage"):
         op._inner.send("launch")
+
+
+def test_a_killed_controllers_log_opens_in_the_mcap_reader(tmp_path, ipc_bins):
+    """SIGKILL leaves no footer and no summary; the log's chunks are closed every 0.25 s, so
+    the Python `mcap` reader, reading in file order (its default sorts by log time and so
+    needs the whole file), gets all of it but the last quarter second."""
+    from mcap.reader import NonSeekingReader
+
+    prefix = f"kvs/pytest-{os.getpid()}-kill"
+    text = (ROOT / "configs" / "kvs-controller.toml").read_text()
+    text = text.replace('prefix = "kvs/m16ib"', f'prefix = "{prefix}"')
+    log = tmp_path / "killed.mcap"
+    text = text.replace('mcap = "out/kvs-controller.mcap"', f'mcap = "{log}"')
+    text = text.replace("deadline = 0.005", "deadline = 0.05").replace("joint_timeout = 0.005", "joint_timeout = 0.05")
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(text)
+    ctl = subprocess.Popen([str(ipc_bins["kvs-controller"]), "--config", str(cfg)],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    robot = subprocess.Popen([str(ipc_bins["kvs-robot-sim"]), "--prefix", prefix, "--duration", "4",
+                              "--lockstep", "--lost-after", "100000"],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        status = kvs.ipc.StatusReader(prefix)
+        deadline = time.monotonic() + 60
+        ticks = 0
+        while time.monotonic() < deadline and ticks < 1500:
+            s = status.latest()
+            ticks = s["ticks"] if s else 0
+            time.sleep(0.01)
+        assert ticks >= 1500, "the controller ran"
+        ctl.kill()  # SIGKILL: no clean-up, no footer
+        ctl.wait(timeout=10)
+    finally:
+        robot.kill()
+        robot.wait(timeout=10)
+        if ctl.poll() is None:
+            ctl.kill()
+    with open(log, "rb") as f:
+        n = 0
+        try:
+            for _schema, channel, _msg in NonSeekingReader(f).iter_messages(log_time_order=False):
+                assert channel.topic == "/kvs/controller"
+                n += 1
+        except Exception:  # the cut-off tail: what came before it was read
+            pass
+    # At least all but the last 0.25 s of the ≥ 1.5 s logged (at 1 kHz).
+    assert n >= ticks - 400, (n, ticks)

@@ -144,6 +144,7 @@ impl Names {
 /// Removes the shared-memory resources of nodes whose process died (a killed controller or
 /// robot), so services can be reopened cleanly. Returns how many dead nodes were cleaned.
 pub fn cleanup_dead_nodes() -> usize {
+    quiet_iceoryx2();
     let mut n = 0;
     let _ = Node::<Svc>::list(Config::global_config(), |state| {
         if let NodeState::Dead(view) = state {
@@ -166,6 +167,14 @@ pub fn node(name: &str) -> Result<Node<Svc>, IpcError> {
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Svc>()
         .map_err(tr("create node"))
+}
+
+/// iceoryx2 logs at warning level by default, and warns on every start that it loaded no
+/// config file (kvs uses its defaults on purpose): errors only, unless `IOX2_LOG_LEVEL` asks
+/// for more. Once per process.
+fn quiet_iceoryx2() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| set_log_level_from_env_or(LogLevel::Error));
 }
 
 /// The command service's leaf: one publisher only.

@@ -1,7 +1,8 @@
 //! Logging off the tick path: the tick pushes a fixed-size record into a bounded lock-free
 //! queue (drop-and-count when full, never blocks, never allocates); a separate thread drains it
 //! into an MCAP file through the project's one MCAP writer ([`kvs_sim::mcap_json`]: JSON
-//! messages, one channel, a JSON schema — plottable in Foxglove).
+//! messages, one channel, a JSON schema — plottable in Foxglove). Its chunks are closed and
+//! flushed every 0.25 s, so a killed controller's log loses at most that much.
 
 use std::fs::File;
 use std::io::BufWriter;
@@ -114,8 +115,15 @@ fn write_loop(
         .channel("/kvs/controller", "kvs.ControllerStatus", SCHEMA)
         .map_err(io)?;
     let mut n: u64 = 0;
+    // A chunk is closed and the file flushed every quarter second: a controller killed
+    // (SIGKILL, a crash) leaves a log a reader opens, short of its last quarter second.
+    let mut flushed = std::time::Instant::now();
     loop {
         let done = stop.load(Ordering::Acquire);
+        if flushed.elapsed() >= Duration::from_millis(250) {
+            wr.flush().map_err(io)?;
+            flushed = std::time::Instant::now();
+        }
         while let Some(r) = q.pop() {
             n += 1;
             let k = (r.command.n as usize).min(MAX_JOINTS);

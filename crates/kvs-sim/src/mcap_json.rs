@@ -52,6 +52,13 @@ impl<W: Write + Seek> JsonMcap<W> {
         })
     }
 
+    /// Closes the open chunk and flushes the file: what is written so far survives the
+    /// process being killed (a reader finds every closed chunk; only the open one's messages
+    /// would be lost).
+    pub fn flush(&mut self) -> Result<(), McapError> {
+        Ok(self.writer.flush()?)
+    }
+
     /// Adds a channel on `topic` whose messages follow the JSON schema `schema` named
     /// `schema_name` (Foxglove recognises its own schemas, e.g. `foxglove.FrameTransforms`, by
     /// name).
