@@ -429,7 +429,7 @@ impl SeqTracker {
     pub fn accept(&mut self, seq: u64) -> bool {
         match self.last {
             Some(last) if seq > last && seq - last <= Self::MAX_JUMP => {
-                self.gaps += seq - last - 1;
+                self.gaps = self.gaps.saturating_add(seq - last - 1);
             }
             Some(last) if seq > last => {
                 // Far ahead: a new stream only if it goes on from there.

@@ -259,6 +259,7 @@ impl PyJacobianKvs {
                     let g = TailoredGeometry::new(m).map_err(|e| kvs_err(Kind::Controller, format!("tailored law: {e}")))?;
                     KvsLaw::Tailored(g, t)
                 }
+                _ => return Err(value_err("law: not a KVS law this stage runs")),
             };
             KvsState { model: *m, camera: CameraGeometry { frame, mount }, law: kl }
         });

@@ -8,9 +8,25 @@ use crate::vsdc::{VsdcConfig, VsdcError};
 use crate::wrist::WristError;
 
 /// The KVS law.
+///
+/// `#[non_exhaustive]`: the `qp` feature adds [`Law::Optimal`], so a downstream `match` needs a
+/// wildcard arm and compiles the same with the feature on or off (features stay additive):
+///
+/// ```
+/// use kvs_core::controller::Law;
+/// fn name(l: &Law) -> &'static str {
+///     match l {
+///         Law::Jacobian(_) => "jacobian",
+///         Law::Tailored(_) => "tailored",
+///         _ => "another law (the optimal one with the `qp` feature)",
+///     }
+/// }
+/// assert_eq!(name(&Law::Tailored(Default::default())), "tailored");
+/// ```
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "std", serde(tag = "kind", rename_all = "snake_case"))]
+#[non_exhaustive]
 pub enum Law {
     /// The generic Jacobian law (3) (any N; eye-in-hand camera).
     Jacobian(JacobianConfig),
