@@ -12,84 +12,84 @@ use kvs_ipc::robot::Remote;
 use kvs_ipc::{node, Names, Ports};
 use kvs_sim::{Metrics, MetricsConfig, Scenario};
 
-const HELP: &str = "\
-kvs-robot-sim — the simulated robot and camera of the Fig. 6 scenario on the kvs services
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum WaitArg {
+    /// Busy-wait for each command (lowest latency, one core).
+    Spin,
+    /// Wait on iceoryx2 events.
+    Event,
+}
 
-USAGE:
-    kvs-robot-sim [--prefix kvs/m16ib] [--duration 8] [--wait spin|event] [--lost-after 5]
-                  [--connect-timeout 20] [--cpu N] [--summary FILE.json] [--lockstep]
-                  [--vision simulated|rendered]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum VisionArg {
+    /// The target's pose with Gaussian noise on <prefix>/vision.
+    Simulated,
+    /// Rendered 640×480 frames of an 8 cm tag36h11 on <prefix>/frames (33 ms after capture)
+    /// for a vision process (kvs-vision), instead of measurements.
+    Rendered,
+}
 
-Publishes <prefix>/joint_state (1 kHz) and <prefix>/vision (30 Hz, 33 ms late), applies
-<prefix>/command. Waits for a controller to answer before the clock starts. With --vision
-rendered the camera renders 640x480 grey frames of an 8 cm tag36h11 on the workpiece and
-publishes them on <prefix>/frames (33 ms after capture) for a vision process (kvs-vision),
-instead of measurements on <prefix>/vision. A tick's command
-counts as missed when it has not arrived 0.9 ms after the tick; --lockstep waits up to 100 ms
-for it instead (functional tests on machines that cannot hold real time).";
+/// The simulated robot and camera of the Fig. 6 scenario on the kvs services: publishes
+/// <prefix>/joint_state (1 kHz) and <prefix>/vision (30 Hz, 33 ms late), applies
+/// <prefix>/command; waits for a controller to answer before the clock starts. A tick's
+/// command counts as missed when it has not arrived 0.9 ms after the tick. Prints a JSON
+/// summary (tracking metrics, link counters, round-trip latency). Exit codes: 0 done, 1 the
+/// run failed (no controller, transport error), 2 bad arguments.
+#[derive(clap::Parser)]
+#[command(name = "kvs-robot-sim", version)]
+struct Cli {
+    /// Service prefix.
+    #[arg(long, default_value = "kvs/m16ib")]
+    prefix: String,
+    /// Simulated time (s).
+    #[arg(long, default_value_t = 8.0)]
+    duration: f64,
+    /// How to wait for each command.
+    #[arg(long, value_enum, default_value = "spin")]
+    wait: WaitArg,
+    /// Consecutive missed commands after which the controller is declared lost (the joints
+    /// then hold with gravity compensation).
+    #[arg(long, default_value_t = 5)]
+    lost_after: u64,
+    /// Seconds to wait for a controller to answer.
+    #[arg(long = "connect-timeout", default_value_t = 20.0)]
+    connect_timeout: f64,
+    /// Pin to this CPU.
+    #[arg(long)]
+    cpu: Option<usize>,
+    /// Also write the JSON summary to this file.
+    #[arg(long)]
+    summary: Option<PathBuf>,
+    /// Wait up to 100 ms for each tick's command instead (functional tests on machines that
+    /// cannot hold real time; joint states are then stamped with the plant's own time).
+    #[arg(long)]
+    lockstep: bool,
+    /// What the camera publishes.
+    #[arg(long, value_enum, default_value = "simulated")]
+    vision: VisionArg,
+}
 
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    if args.iter().any(|a| a == "-h" || a == "--help") {
-        println!("{HELP}");
-        return ExitCode::SUCCESS;
-    }
-    let mut prefix = "kvs/m16ib".to_string();
-    let mut duration = 8.0;
-    let mut wait = Wait::Spin;
-    let mut lost_after = 5u64;
-    let mut connect = 20.0;
-    let mut summary: Option<PathBuf> = None;
-    let mut rendered = false;
-    let lockstep = args.iter().any(|a| a == "--lockstep");
-    let args: Vec<String> = args.into_iter().filter(|a| a != "--lockstep").collect();
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        let v = it.next();
-        let ok = match (a.as_str(), v) {
-            ("--prefix", Some(v)) => {
-                prefix = v.clone();
-                true
-            }
-            ("--duration", Some(v)) => v.parse().map(|x| duration = x).is_ok(),
-            ("--wait", Some(v)) => match v.as_str() {
-                "spin" => {
-                    wait = Wait::Spin;
-                    true
-                }
-                "event" => {
-                    wait = Wait::Event;
-                    true
-                }
-                _ => false,
-            },
-            ("--lost-after", Some(v)) => v.parse().map(|x| lost_after = x).is_ok(),
-            ("--connect-timeout", Some(v)) => v.parse().map(|x| connect = x).is_ok(),
-            ("--cpu", Some(v)) => match v.parse::<usize>() {
-                Ok(c) => kvs_ipc::pin_to_cpu(c).is_ok(),
-                Err(_) => false,
-            },
-            ("--vision", Some(v)) => match v.as_str() {
-                "simulated" => true,
-                "rendered" => {
-                    rendered = true;
-                    true
-                }
-                _ => false,
-            },
-            ("--summary", Some(v)) => {
-                summary = Some(PathBuf::from(v));
-                true
-            }
-            _ => false,
-        };
-        if !ok {
-            eprintln!("kvs-robot-sim: bad argument {a:?} (see --help)");
+    let cli = <Cli as clap::Parser>::parse();
+    if let Some(c) = cli.cpu {
+        if let Err(e) = kvs_ipc::pin_to_cpu(c) {
+            eprintln!("kvs-robot-sim: {e}");
             return ExitCode::from(2);
         }
     }
+    let wait = match cli.wait {
+        WaitArg::Spin => Wait::Spin,
+        WaitArg::Event => Wait::Event,
+    };
     match run(
-        &prefix, duration, wait, lost_after, connect, summary, lockstep, rendered,
+        &cli.prefix,
+        cli.duration,
+        wait,
+        cli.lost_after,
+        cli.connect_timeout,
+        cli.summary,
+        cli.lockstep,
+        cli.vision == VisionArg::Rendered,
     ) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -99,6 +99,7 @@ fn main() -> ExitCode {
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn run(
     prefix: &str,
     duration: f64,
