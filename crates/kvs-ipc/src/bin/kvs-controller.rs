@@ -11,90 +11,98 @@ use std::process::ExitCode;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
+use clap::{Parser, Subcommand, ValueEnum};
+
 use kvs_ipc::msg::{mode_from_code, Operation};
 use kvs_ipc::operator::Operator;
 use kvs_ipc::process::{run, ProcessConfig};
 
-const HELP: &str = "\
-kvs-controller — the kvs cascade (VSDC -> KVS -> DSC -> RDC) as a standalone process on iceoryx2
-
-USAGE:
-    kvs-controller --config <FILE> [--prefix <PREFIX>] [--check]
-    kvs-controller ctl <engage|disengage|reset|status> --prefix <PREFIX> [--timeout <S>]
-
-OPTIONS:
-    --config <FILE>     controller configuration (TOML). Sections:
-                          [robot]      preset = \"m16ib\" | \"planar2\", or urdf = \"path\" (+ tool),
-                                       tool_offset = { xyz = [..], rpy = [..] }
-                          [camera]     frame = \"tool\" (or a link, or \"base\" for a fixed camera),
-                                       mount = { xyz = [..] (m), rpy = [..] (rad) }
-                          [ipc]        prefix = \"kvs/<robot>\", wait = \"hybrid\" | \"event\" | \"spin\",
-                                       deadline (s, guard tick without a joint state),
-                                       period (s, expected joint-state period), source (id)
-                          [log]        mcap = \"file.mcap\", queue = records (optional)
-                          [controller] kvs_core::ControllerConfig: law, gains, dsc, rdc, limits,
-                                       modes, vsdc (see configs/m16ib_fig6.toml)
-    --prefix <PREFIX>   override [ipc].prefix
-    --check             check the configuration as a start would (model, controller, log path),
-                        print it as TOML and exit
-    -h, --help          this text
-
-OPERATOR (ctl):
-    engage              start pursuing the target; clears a latched safe stop
-    disengage           stop pursuing and hold
-    reset               forget estimate, references and mode (disengaged afterwards)
-    status              print the controller's newest status as JSON (exit 1 if none within
-                        --timeout, default 1 s)
-    A started controller waits for `ctl engage` unless its config sets
-    [controller.modes] auto_engage = true.
+const SECTIONS: &str = "\
+CONFIGURATION (--config, TOML):
+    [robot]      preset = \"m16ib\" | \"planar2\", or urdf = \"path\" (+ tool),
+                 tool_offset = { xyz = [..], rpy = [..] }
+    [camera]     frame = \"tool\" (or a link, or \"base\" for a fixed camera),
+                 mount = { xyz = [..] (m), rpy = [..] (rad) }
+    [ipc]        prefix = \"kvs/<robot>\", wait = \"hybrid\" | \"event\" | \"spin\",
+                 deadline (s, guard tick without a joint state), period (s, expected
+                 joint-state period), source (id), cpu, clock = \"wall\" | \"joint_stamp\"
+    [log]        mcap = \"file.mcap\", queue = records (optional)
+    [controller] kvs_core::ControllerConfig: law, gains, dsc, rdc, limits, modes, vsdc
+                 (see configs/m16ib_fig6.toml)
+A started controller waits for `ctl engage` unless its config sets
+[controller.modes] auto_engage = true.
 
 SERVICES (under the prefix):
     joint_state  in   kvs::JointState, one per control period (the clock)
     vision       in   kvs::VisionMeasurement (target pose in the camera frame, capture time)
-    command      out  kvs::ControlCommand, one per joint state (answers its sequence number)
+    command      out  kvs::ControlCommand, one per joint state (one publisher only)
     status       out  kvs::ControllerStatus (telemetry, counters)
     operator     in   kvs::OperatorCommand (engage, disengage, reset)
 
-EXIT: 0 after a clean stop, 2 for a bad configuration, 1 for a transport error.";
+EXIT: 0 after a clean stop (SIGINT/SIGTERM: a final safe command, the summary as JSON on
+stdout), 1 for a transport error, 2 for bad arguments or a bad configuration.";
+
+/// The kvs cascade (VSDC -> KVS -> DSC -> RDC) as a standalone process on iceoryx2 shared
+/// memory, driven by the robot driver's joint states.
+#[derive(Parser)]
+#[command(name = "kvs-controller", version, after_long_help = SECTIONS, args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+struct Cli {
+    /// The controller configuration (TOML; sections in --help).
+    #[arg(long, value_name = "FILE", required = true)]
+    config: Option<PathBuf>,
+    /// Override [ipc].prefix.
+    #[arg(long)]
+    prefix: Option<String>,
+    /// Check the configuration as a start would (model, controller, log path), print it as
+    /// TOML and exit.
+    #[arg(long)]
+    check: bool,
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// The operator: engage, disengage, reset a running controller, or read its status.
+    Ctl {
+        /// What to do.
+        #[arg(value_enum)]
+        operation: Op,
+        /// The controller's prefix.
+        #[arg(long)]
+        prefix: String,
+        /// Seconds to wait for the controller's status, in (0, 60].
+        #[arg(long, default_value_t = 1.0, value_parser = timeout)]
+        timeout: f64,
+    },
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum Op {
+    /// Start pursuing the target; clears a latched safe stop.
+    Engage,
+    /// Stop pursuing and hold (always honoured).
+    Disengage,
+    /// Forget estimate, references and mode (disengaged afterwards).
+    Reset,
+    /// Print the controller's newest status as JSON (exit 1 if none within --timeout).
+    Status,
+}
+
+fn timeout(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(t) if t.is_finite() && t > 0.0 && t <= 60.0 => Ok(t),
+        _ => Err("seconds in (0, 60]".into()),
+    }
+}
 
 /// `kvs-controller ctl <op> --prefix P [--timeout S]`.
-fn ctl(args: &[String]) -> ExitCode {
-    let mut op: Option<&str> = None;
-    let mut prefix: Option<&str> = None;
-    let mut timeout = 1.0f64;
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        match a.as_str() {
-            "--prefix" => prefix = it.next().map(String::as_str),
-            "--timeout" => match it.next().and_then(|t| t.parse::<f64>().ok()) {
-                Some(t) if t.is_finite() && t > 0.0 && t <= 60.0 => timeout = t,
-                _ => {
-                    eprintln!("kvs-controller ctl: --timeout takes seconds in (0, 60]");
-                    return ExitCode::from(2);
-                }
-            },
-            other if op.is_none() && !other.starts_with('-') => op = Some(other),
-            other => {
-                eprintln!("kvs-controller ctl: unknown argument {other:?} (see --help)");
-                return ExitCode::from(2);
-            }
-        }
-    }
-    let (Some(op), Some(prefix)) = (op, prefix) else {
-        eprintln!(
-            "kvs-controller ctl: usage: ctl <engage|disengage|reset|status> --prefix <PREFIX>"
-        );
-        return ExitCode::from(2);
-    };
+fn ctl(op: Op, prefix: &str, timeout: f64) -> ExitCode {
     let operation = match op {
-        "status" => None,
-        name => match Operation::from_name(name) {
-            Some(o) => Some(o),
-            None => {
-                eprintln!("kvs-controller ctl: unknown operation {name:?} (engage, disengage, reset, status)");
-                return ExitCode::from(2);
-            }
-        },
+        Op::Engage => Some(Operation::Engage),
+        Op::Disengage => Some(Operation::Disengage),
+        Op::Reset => Some(Operation::Reset),
+        Op::Status => None,
     };
     let mut operator = match Operator::connect(prefix) {
         Ok(o) => o,
@@ -113,15 +121,15 @@ fn ctl(args: &[String]) -> ExitCode {
     }
     match operator.status(std::time::Duration::from_secs_f64(timeout)) {
         Ok(Some(s)) => {
-            println!(
-                "{{\"mode\":\"{}\",\"ticks\":{},\"position_error\":{:?},\"fault\":{},\"bad_joint_ticks\":{},\"vision_fused\":{}}}",
-                mode_from_code(s.mode).name(),
-                s.ticks,
-                s.position_error,
-                s.fault,
-                s.bad_joint_ticks,
-                s.vision_fused
-            );
+            let v = serde_json::json!({
+                "mode": mode_from_code(s.mode).name(),
+                "ticks": s.ticks,
+                "position_error": s.position_error,
+                "fault": s.fault,
+                "bad_joint_ticks": s.bad_joint_ticks,
+                "vision_fused": s.vision_fused,
+            });
+            println!("{v}");
             ExitCode::SUCCESS
         }
         Ok(None) => {
@@ -136,37 +144,20 @@ fn ctl(args: &[String]) -> ExitCode {
 }
 
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    if args.first().is_some_and(|a| a == "ctl") {
-        return ctl(&args[1..]);
+    let cli = Cli::parse();
+    if let Some(Command::Ctl {
+        operation,
+        prefix,
+        timeout,
+    }) = cli.command
+    {
+        return ctl(operation, &prefix, timeout);
     }
-    if args.iter().any(|a| a == "-h" || a == "--help") || args.is_empty() {
-        println!("{HELP}");
-        return if args.is_empty() {
-            ExitCode::from(2)
-        } else {
-            ExitCode::SUCCESS
-        };
-    }
-    let mut config: Option<PathBuf> = None;
-    let mut prefix: Option<String> = None;
-    let mut check = false;
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        match a.as_str() {
-            "--config" => config = it.next().map(PathBuf::from),
-            "--prefix" => prefix = it.next().cloned(),
-            "--check" => check = true,
-            other => {
-                eprintln!("kvs-controller: unknown argument {other:?} (see --help)");
-                return ExitCode::from(2);
-            }
-        }
-    }
-    let Some(path) = config else {
+    let Some(path) = cli.config else {
         eprintln!("kvs-controller: --config <FILE> is required (see --help)");
         return ExitCode::from(2);
     };
+    let (prefix, check) = (cli.prefix, cli.check);
     let mut cfg = match ProcessConfig::load(&path) {
         Ok(c) => c,
         Err(e) => {
