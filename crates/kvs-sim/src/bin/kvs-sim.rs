@@ -50,7 +50,7 @@ enum Command {
         /// A controller configuration (TOML) used instead of the law's preset.
         #[arg(long)]
         config: Option<PathBuf>,
-        /// Change one setting of the configuration: `--set rdc.law.gain=40` (repeatable).
+        /// Change one setting of the configuration: `--set rdc.law.kp=300` (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         settings: Vec<String>,
         /// Simulated time (s); the scenario's 8 s by default.
@@ -169,24 +169,45 @@ fn print_record(r: &RunRecord) {
         r.case.name(),
         r.law,
         r.seed,
-        if r.ok { "ok" } else { "FAILED" },
-        if r.failed.is_empty() {
+        match (r.judged, r.infeasible, r.ok) {
+            (_, true, _) => "not judged (the draw asks more than the arm or the camera has)",
+            (false, _, _) =>
+                "not judged (shorter than its steady window, or its disturbance's recovery)",
+            (true, _, true) => "ok",
+            (true, _, false) => "FAILED",
+        },
+        if r.failed.is_empty() || !r.judged {
             String::new()
         } else {
             format!(" ({})", r.failed.join(", "))
         }
     );
+    let ms = |x: f64| {
+        if x.is_finite() {
+            format!("{x:.3} s")
+        } else {
+            "never".into()
+        }
+    };
     say!(
-        "  engaged at {:.3} s; |e_p| < 5 mm {:.3} s later",
-        r.engaged_at,
-        r.time_to_5mm
+        "  engaged at {}; {}",
+        ms(r.engaged_at),
+        if r.time_to_5mm.is_finite() {
+            format!("|e_p| < 5 mm {:.3} s later", r.time_to_5mm)
+        } else {
+            "|e_p| never under 5 mm".into()
+        }
     );
-    say!(
-        "  from 3 s after engagement: RMS {:.2} mm, {:.3} deg; max {:.2} mm",
-        r.rms_mm,
-        r.rms_deg,
-        r.max_mm
-    );
+    if r.rms_mm.is_finite() {
+        say!(
+            "  from 3 s after engagement: RMS {:.2} mm, {:.3} deg; max {:.2} mm",
+            r.rms_mm,
+            r.rms_deg,
+            r.max_mm
+        );
+    } else {
+        say!("  no steady window (the run ends before 3 s after engagement)");
+    }
     say!(
         "  torque: peak requested {:.2}, applied {:.2} of the limit; over the limit on {:.2} % of ticks; feedback throttled on {:.1} %; largest 1 ms step {:.2} of the limit (J{} at {:.3} s)",
         r.peak_requested,
@@ -314,7 +335,8 @@ fn run_one(
     let json = out.join(format!("{prefix}.json"));
     write(&json, &format!("{:#}\n", run.record.to_json()))?;
     say!("wrote {}", json.display());
-    Ok(run.record.ok)
+    // A run not judged is no failure (exit 0); it says so above.
+    Ok(run.record.ok || !run.record.judged)
 }
 
 #[allow(clippy::too_many_arguments)]
