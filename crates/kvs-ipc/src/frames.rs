@@ -100,7 +100,7 @@ impl Ports<'_> {
             .create()
             .map_err(tr("create frame publisher"))?;
         let notifier = self
-            .event_service("frames")?
+            .event("frames")?
             .notifier_builder()
             .create()
             .map_err(tr("create notifier"))?;
@@ -120,7 +120,7 @@ impl Ports<'_> {
             .create()
             .map_err(tr("create frame subscriber"))?;
         let listener = self
-            .event_service("frames")?
+            .event("frames")?
             .listener_builder()
             .create()
             .map_err(tr("create listener"))?;

@@ -217,14 +217,6 @@ impl<'a> Ports<'a> {
         self.node
     }
 
-    /// The event service that wakes `<prefix>/<leaf>`'s receivers.
-    pub(crate) fn event_service(
-        &self,
-        leaf: &str,
-    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {
-        self.event(leaf)
-    }
-
     fn pubsub<T: msg::Payload>(
         &self,
         leaf: &str,
@@ -247,7 +239,8 @@ impl<'a> Ports<'a> {
             .map_err(tr("open_or_create publish-subscribe service"))
     }
 
-    fn event(
+    /// The event service that wakes `<prefix>/<leaf>`'s receivers.
+    pub(crate) fn event(
         &self,
         leaf: &str,
     ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {

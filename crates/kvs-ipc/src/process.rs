@@ -331,7 +331,7 @@ pub struct Summary {
     /// Vision measurements the estimator fused.
     pub vision_fused: u64,
     /// End-to-end latency of the vision measurements, capture (the header's stamp) to the
-    /// first command that used them (µs): median, 90th percentile, largest, and how many.
+    /// first command that used them (µs): median, 90th percentile, largest (of the first 2¹⁶).
     pub vision_latency_us: [f64; 3],
     /// Measurements the latency figures count.
     pub vision_latency_n: u64,
@@ -583,8 +583,9 @@ fn run_n<const N: usize>(
         cmd_tx.send(cmd)?;
         let sent = monotonic_ns();
         for stamp in vis_stamps.drain(..) {
-            // At most 2²⁰ samples (9.7 h at 30 Hz): beyond, the figures are of the first ones.
-            if vis_latency.len() < 1 << 20 {
+            // Never past the capacity reserved before the loop (no allocation on the tick's
+            // path): the figures are of the first 2¹⁶ measurements (36 min at 30 Hz).
+            if vis_latency.len() < vis_latency.capacity() {
                 vis_latency.push(sent.saturating_sub(stamp));
             }
         }

@@ -159,14 +159,7 @@ impl<const N: usize> Core<N> {
                     self.out.qdd_ref = SVector::zeros();
                 }
             }
-            self.out.estimate =
-                self.estimate
-                    .filter(|e| e.is_valid())
-                    .map(|e| kvs_sim::TargetEstimate {
-                        pose: e.pose(),
-                        lin_vel: e.velocity,
-                        ang_vel: e.angular_velocity,
-                    });
+            self.out.estimate = self.estimate.as_ref().and_then(kvs_sim::TargetEstimate::of);
             self.out.mode = "user";
             if let Some(a) = annotate {
                 self.out = ControlOutput {

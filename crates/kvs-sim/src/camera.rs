@@ -374,22 +374,7 @@ impl CameraSensor {
             // A renderer or detector error on a finite pose is a bug; it loses the frame.
             match chain.measure(t, seed, &rel, pred.as_ref()).ok().flatten() {
                 Some((pose, cov)) => {
-                    let c = &self.cfg;
-                    let mut m = VisionMeasurement {
-                        seq: self.seq,
-                        capture_time: t,
-                        arrival_time: t + c.latency,
-                        pose,
-                        pixels: [[0.0; 2]; MAX_MARKERS],
-                        visible: [false; MAX_MARKERS],
-                        n_markers: 0,
-                        point: [0.0; 2],
-                        position_cov: Some(cov),
-                    };
-                    if c.latency_jitter > 0.0 {
-                        m.arrival_time =
-                            t + (c.latency + self.rng.gauss(c.latency_jitter)).max(0.0);
-                    }
+                    let m = self.measurement(t, pose, Some(cov));
                     self.enqueue(m);
                     return CaptureOutcome::Captured;
                 }
@@ -414,17 +399,8 @@ impl CameraSensor {
             rot: rel.rot * Rotation3::new(dr).into_inner(),
             trans: rel.trans + dp,
         };
-        let mut m = VisionMeasurement {
-            seq: self.seq,
-            capture_time: t,
-            arrival_time: t + c.latency,
-            pose,
-            pixels: [[0.0; 2]; MAX_MARKERS],
-            visible: [false; MAX_MARKERS],
-            n_markers: 0,
-            point: [0.0; 2],
-            position_cov: None,
-        };
+        let mut m = self.measurement(t, pose, None);
+        let c = &self.cfg;
         match &c.features {
             Features::Pose => {}
             Features::ImagePoints {
@@ -448,15 +424,38 @@ impl CameraSensor {
                 m.point = [rel.trans.x + dp.x, rel.trans.y + dp.y];
             }
         }
-        if c.latency_jitter > 0.0 {
-            m.arrival_time = t + (c.latency + self.rng.gauss(c.latency_jitter)).max(0.0);
-        }
         self.enqueue(m);
         CaptureOutcome::Captured
     }
 
-    /// Queues a measurement in arrival order (jitter may reorder captures).
-    fn enqueue(&mut self, m: VisionMeasurement) {
+    /// The capture at `t` of `pose` (camera frame) with no extra content, due one latency later.
+    fn measurement(
+        &self,
+        t: f64,
+        pose: Transform,
+        position_cov: Option<kvs_core::nalgebra::Matrix3<f64>>,
+    ) -> VisionMeasurement {
+        VisionMeasurement {
+            seq: self.seq,
+            capture_time: t,
+            arrival_time: t + self.cfg.latency,
+            pose,
+            pixels: [[0.0; 2]; MAX_MARKERS],
+            visible: [false; MAX_MARKERS],
+            n_markers: 0,
+            point: [0.0; 2],
+            position_cov,
+        }
+    }
+
+    /// Queues a measurement in arrival order, its latency jittered (which may reorder
+    /// captures).
+    fn enqueue(&mut self, mut m: VisionMeasurement) {
+        let c = &self.cfg;
+        if c.latency_jitter > 0.0 {
+            m.arrival_time =
+                m.capture_time + (c.latency + self.rng.gauss(c.latency_jitter)).max(0.0);
+        }
         let pos = self
             .in_flight
             .iter()

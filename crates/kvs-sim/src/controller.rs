@@ -38,6 +38,17 @@ pub struct TargetEstimate {
     pub ang_vel: Vector3<f64>,
 }
 
+impl TargetEstimate {
+    /// The controller's estimate as the log keeps it; `None` while it is not valid.
+    pub fn of(e: &kvs_core::vsdc::Estimate) -> Option<Self> {
+        e.is_valid().then(|| Self {
+            pose: e.pose(),
+            lin_vel: e.velocity,
+            ang_vel: e.angular_velocity,
+        })
+    }
+}
+
 /// What a controller returns each tick.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ControlOutput<const N: usize> {
@@ -422,15 +433,7 @@ impl<const N: usize> Controller<N> for KvsController<N> {
         out.q_ref = self.out.q_d;
         out.qd_ref = self.out.qd_d;
         out.qdd_ref = self.out.qdd_d;
-        out.estimate = self
-            .out
-            .estimate
-            .filter(|e| e.is_valid())
-            .map(|e| TargetEstimate {
-                pose: e.pose(),
-                lin_vel: e.velocity,
-                ang_vel: e.angular_velocity,
-            });
+        out.estimate = self.out.estimate.as_ref().and_then(TargetEstimate::of);
         out.mode = self.out.telemetry.mode.name();
     }
 }

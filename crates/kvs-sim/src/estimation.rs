@@ -153,12 +153,8 @@ impl<C: Controller<N>, const N: usize> Controller<N> for EstimatorProbe<C, N> {
         let e = self.kf.estimate();
         self.kf_out = e.is_valid().then_some(e.position);
         let valid = est.is_valid().then_some(est);
-        if let Some(e) = valid {
-            out.estimate = Some(TargetEstimate {
-                pose: e.pose(),
-                lin_vel: e.velocity,
-                ang_vel: e.angular_velocity,
-            });
+        if let Some(e) = TargetEstimate::of(&est) {
+            out.estimate = Some(e);
         }
         self.samples.push(ProbeSample {
             t: input.t,

@@ -481,15 +481,7 @@ fn malformed_plan_replies_are_refused_and_the_arm_tracks_on() {
                 }
             }
             out.tau = self.out.tau;
-            out.estimate = self
-                .out
-                .estimate
-                .filter(|e| e.is_valid())
-                .map(|e| TargetEstimate {
-                    pose: e.pose(),
-                    lin_vel: e.velocity,
-                    ang_vel: e.angular_velocity,
-                });
+            out.estimate = self.out.estimate.as_ref().and_then(TargetEstimate::of);
         }
     }
     let sc = Scenario::m16ib_swinging().unwrap();

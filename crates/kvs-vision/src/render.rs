@@ -299,21 +299,12 @@ impl Renderer {
                         let y = (bv0 + j) as f64 - 0.5;
                         for i in 0..=bw {
                             let x = (bu0 + i) as f64 - 0.5;
-                            let qz = hi[(2, 0)] * x + hi[(2, 1)] * y + hi[(2, 2)];
-                            let c = if qz > 0.0 {
-                                let iz = 1.0 / qz;
-                                self.texture.cell(
-                                    (hi[(0, 0)] * x + hi[(0, 1)] * y + hi[(0, 2)]) * iz,
-                                    (hi[(1, 0)] * x + hi[(1, 1)] * y + hi[(1, 2)]) * iz,
-                                )
-                            } else {
-                                None
-                            };
                             // Off the print: -1; behind the camera: -2 (never uniform).
-                            g.push(match (qz > 0.0, c) {
-                                (_, Some(c)) => c as i32,
-                                (true, None) => -1,
-                                (false, None) => -2,
+                            g.push(match on_plane(hi, x, y) {
+                                Some((px, py)) => {
+                                    self.texture.cell(px, py).map_or(-1, |c| c as i32)
+                                }
+                                None => -2,
                             });
                         }
                     }
@@ -373,17 +364,9 @@ impl Renderer {
                             left -= 1;
                             let x = uu + (sx as f64 + jx) * inv_ss - 0.5;
                             let y = vv + (sy as f64 + jy) * inv_ss - 0.5;
-                            let qz = hi[(2, 0)] * x + hi[(2, 1)] * y + hi[(2, 2)];
-                            let got = if qz > 0.0 {
-                                let iz = 1.0 / qz;
-                                self.texture.sample(
-                                    (hi[(0, 0)] * x + hi[(0, 1)] * y + hi[(0, 2)]) * iz,
-                                    (hi[(1, 0)] * x + hi[(1, 1)] * y + hi[(1, 2)]) * iz,
-                                )
-                            } else {
-                                None
-                            };
-                            match got {
+                            match on_plane(hi, x, y)
+                                .and_then(|(px, py)| self.texture.sample(px, py))
+                            {
                                 Some(g) => sum += g as u32,
                                 None => n_bg += 1,
                             }
@@ -444,6 +427,20 @@ impl Renderer {
             sampled,
         })
     }
+}
+
+/// The marker-plane point (m) that pixel `(x, y)` (undistorted) sees through the inverse
+/// homography `hi`; `None` where the pixel's ray meets the plane behind the camera.
+#[inline]
+fn on_plane(hi: &Matrix3<f64>, x: f64, y: f64) -> Option<(f64, f64)> {
+    let qz = hi[(2, 0)] * x + hi[(2, 1)] * y + hi[(2, 2)];
+    (qz > 0.0).then(|| {
+        let iz = 1.0 / qz;
+        (
+            (hi[(0, 0)] * x + hi[(0, 1)] * y + hi[(0, 2)]) * iz,
+            (hi[(1, 0)] * x + hi[(1, 1)] * y + hi[(1, 2)]) * iz,
+        )
+    })
 }
 
 /// SplitMix64 (Steele, Lea, Flood 2014): a fast generator whose every output is a full 64-bit
