@@ -82,7 +82,8 @@ impl Ports<'_> {
             .enable_safe_overflow(true)
             .history_size(0)
             .subscriber_max_buffer_size(FRAME_BUFFER)
-            .subscriber_max_borrowed_samples(1)
+            // `latest` holds the newest while it takes the next: two at once.
+            .subscriber_max_borrowed_samples(2)
             .max_publishers(1)
             .max_subscribers(4)
             .max_nodes(8)
