@@ -279,6 +279,45 @@ pub fn damped_pinv<const R: usize, const C: usize>(
     }
 }
 
+/// [`damped_pinv`] and the orthogonal projector onto the null space of `a`:
+/// `P = I − Σ v_k v_kᵀ` over the right singular vectors whose `σ_k > rank_tol · σ_max`, so
+/// `A P ẋ₀ = Σ_{σ_k ≤ tol} σ_k u_k (v_kᵀ ẋ₀)`: zero to rounding while `A` keeps its rank, and
+/// below `rank_tol · σ_max` per unit of `ẋ₀` when it has lost some. A secondary task `P q̇₀`
+/// added to `A⁺ ẋ` therefore never changes `A q̇` (a redundant arm's tool twist). One SVD for both.
+pub fn damped_pinv_null<const R: usize, const C: usize>(
+    a: &SMatrix<f64, R, C>,
+    schedule: &DampingSchedule,
+) -> (SMatrix<f64, C, R>, Damping, SMatrix<f64, C, C>) {
+    let mut p = SMatrix::<f64, C, C>::identity();
+    if R >= C {
+        let (us, mut v, _) = jacobi(a);
+        let sig: SVector<f64, C> = SVector::from_fn(|m, _| us.column(m).norm());
+        let (rep, lam2) = damping_report(sig.as_slice(), schedule);
+        for m in 0..C {
+            if sig[m] > schedule.rank_tol * rep.sigma_max && sig[m] > 0.0 {
+                let vk = v.column(m);
+                p -= vk * vk.transpose();
+            }
+            v.column_mut(m).scale_mut(inv_weight(sig[m], lam2));
+        }
+        (v * us.transpose(), rep, p)
+    } else {
+        // Aᵀ V = (UΣ): the columns of the first factor are σ_k times the right singular
+        // vectors of A.
+        let (mut us, v, _) = jacobi(&a.transpose());
+        let sig: SVector<f64, R> = SVector::from_fn(|m, _| us.column(m).norm());
+        let (rep, lam2) = damping_report(sig.as_slice(), schedule);
+        for m in 0..R {
+            if sig[m] > schedule.rank_tol * rep.sigma_max && sig[m] > 0.0 {
+                let vk = us.column(m) / sig[m];
+                p -= vk * vk.transpose();
+            }
+            us.column_mut(m).scale_mut(inv_weight(sig[m], lam2));
+        }
+        (us * v.transpose(), rep, p)
+    }
+}
+
 /// [`damped_pinv`] for a 3×3 matrix, faster where it matters: the singular values come in closed
 /// form from the eigenvalues of `AᵀA` (trigonometric solution of the cubic), and while
 /// `σ_min ≥ 2ε` (no damping, well away from the schedule's threshold, where the closed form is
@@ -585,6 +624,41 @@ mod tests {
         assert!((rb.lambda - sched.lambda_max).abs() < 1e-9);
         assert!(pb.norm() < 2.0 * (1.0 / (2.0 * sched.lambda_max)));
         assert!(pb.iter().all(|x| x.is_finite()));
+    }
+
+    #[test]
+    fn the_null_projector_is_i_minus_pinv_times_a_and_agrees_with_damped_pinv() {
+        let a = SMatrix::<f64, 3, 4>::from_row_slice(&[
+            1.0, 2.0, 0.5, -1.0, 0.3, -0.7, 2.0, 0.1, -1.2, 0.4, 0.9, 1.5,
+        ]);
+        let sched = DampingSchedule::default();
+        let eye = SMatrix::<f64, 4, 4>::identity();
+        for m in [a, a * 1e-3] {
+            // Scaled down, the matrix is damped: the pseudo-inverse differs from A⁺, the
+            // projector (from the rank) does not.
+            let (p, rep) = damped_pinv(&m, &sched);
+            let (p2, rep2, null) = damped_pinv_null(&m, &sched);
+            assert_eq!(rep, rep2);
+            assert!((p - p2).norm() < 1e-12 * p.norm());
+            let mp = m.transpose() * (m * m.transpose()).try_inverse().unwrap();
+            assert!((null - (eye - mp * m)).norm() < 1e-10, "{}", null);
+            assert!((m * null).norm() < 1e-12 * m.norm());
+        }
+        // Tall: full column rank has no null space; a rank-2 4×3 has a 1-D one.
+        let (_, _, n0) = damped_pinv_null(&a.transpose(), &sched);
+        assert!(n0.norm() < 1e-12);
+        let mut b = a.transpose();
+        for r in 0..4 {
+            b[(r, 2)] = b[(r, 0)] - 2.0 * b[(r, 1)];
+        }
+        let (_, rb, nb) = damped_pinv_null(&b, &sched);
+        assert_eq!(rb.rank, 2);
+        assert!(
+            (nb.trace() - 1.0).abs() < 1e-9 && (b * nb).norm() < 1e-11 * b.norm(),
+            "trace {} residual {:e}",
+            nb.trace(),
+            (b * nb).norm()
+        );
     }
 
     #[test]

@@ -250,3 +250,36 @@ pub fn planar2() -> Model<2> {
         Err(_) => unreachable_model(),
     }
 }
+
+/// The Universal Robots UR10 (6 joints, offset wrist: J4..J6 do not intersect), from the
+/// `ur_description` URDF of example-robot-data shipped under `models/third_party/`: tool frame
+/// `tool0` (the flange, z out of it), the URDF's limits (±2π on five joints, ±π on the elbow;
+/// 330, 330, 150, 54, 54, 54 N·m; 2.16, 2.16, 3.15, 3.2, 3.2, 3.2 rad/s). No drive data (gear
+/// ratio 1, no rotor inertia, no friction). Feature `urdf`.
+#[cfg(feature = "urdf")]
+pub fn ur10() -> Model<6> {
+    let opts = crate::urdf::UrdfOptions {
+        tool_frame: Some("tool0"),
+        ..Default::default()
+    };
+    // The shipped file; `tests/urdf.rs` loads it on every build.
+    crate::urdf::model_from_urdf_str(include_str!("../models/third_party/ur10.urdf"), &opts)
+        .expect("the shipped UR10 URDF loads")
+        .0
+}
+
+/// The Franka Emika Panda (7 joints), from the `panda_description` URDF of example-robot-data
+/// shipped under `models/third_party/`: tool frame `panda_hand_tcp` (between the fingertips, z
+/// the approach), the fingers locked half open (0.02 m each), Franka's limits (87 N·m on J1..J4,
+/// 12 N·m on J5..J7; 2.175 and 2.61 rad/s). No drive data. Feature `urdf`.
+#[cfg(feature = "urdf")]
+pub fn panda() -> Model<7> {
+    let opts = crate::urdf::UrdfOptions {
+        tool_frame: Some("panda_hand_tcp"),
+        locked_joints: &[("panda_finger_joint1", 0.02), ("panda_finger_joint2", 0.02)],
+        ..Default::default()
+    };
+    crate::urdf::model_from_urdf_str(include_str!("../models/third_party/panda.urdf"), &opts)
+        .expect("the shipped Panda URDF loads")
+        .0
+}

@@ -215,6 +215,7 @@ impl PyRdc {
 enum KvsLaw {
     Tailored(TailoredGeometry, TailoredConfig),
     Jacobian(JacobianConfig),
+    Pose(kvs_core::kvs::PoseConfig),
 }
 
 struct KvsState<const N: usize> {
@@ -255,6 +256,7 @@ impl PyJacobianKvs {
             let frame = m.frame_id(&camera_frame).ok_or_else(|| value_err(format!("camera_frame {camera_frame:?} is not a frame of the model")))?;
             let kl = match law {
                 kvs_core::controller::Law::Jacobian(j) => KvsLaw::Jacobian(j),
+                kvs_core::controller::Law::Pose(p) => KvsLaw::Pose(p),
                 kvs_core::controller::Law::Tailored(t) | kvs_core::controller::Law::Optimal { tailored: t, .. } => {
                     let g = TailoredGeometry::new(m).map_err(|e| kvs_err(Kind::Controller, format!("tailored law: {e}")))?;
                     KvsLaw::Tailored(g, t)
@@ -299,6 +301,7 @@ impl PyJacobianKvs {
             let rep = match &s.law {
                 KvsLaw::Tailored(g, c) => tailored_law(&s.model, &data, g, c, &gains, &target, &q, &mut qd),
                 KvsLaw::Jacobian(c) => jacobian_law(&s.model, &data, &s.camera, c, &gains, &target, &mut qd),
+                KvsLaw::Pose(c) => kvs_core::kvs::pose_law(&s.model, &data, c, &gains, &target, &q, &mut qd),
             };
             Ok((vec_out(py, qd.as_slice()), report_dict(py, &rep)?))
         })

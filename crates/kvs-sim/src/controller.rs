@@ -336,6 +336,7 @@ impl<const N: usize> KvsController<N> {
         let law = match cfg.law {
             kvs_core::controller::Law::Jacobian(_) => "Jacobian KVS (3)",
             kvs_core::controller::Law::Tailored(_) => "tailored KVS (9)",
+            kvs_core::controller::Law::Pose(_) => "pose KVS (3) for any arm",
             _ => "constrained-optimal KVS (10)-(13)",
         };
         let rdc = match cfg.rdc.law {

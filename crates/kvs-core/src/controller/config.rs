@@ -2,7 +2,7 @@
 //! [`ControllerConfig`] with its validation and TOML form.
 
 use crate::dsc::DscConfig;
-use crate::kvs::{JacobianConfig, KvsGains, LawError, TailoredConfig};
+use crate::kvs::{JacobianConfig, KvsGains, LawError, PoseConfig, TailoredConfig};
 use crate::rdc::RdcConfig;
 use crate::vsdc::{VsdcConfig, VsdcError};
 use crate::wrist::WristError;
@@ -32,6 +32,10 @@ pub enum Law {
     Jacobian(JacobianConfig),
     /// The tailored 6-DOF law (9) (spherical wrist).
     Tailored(TailoredConfig),
+    /// The pose law for any arm ([`crate::kvs::pose_law`]): the sliding law on the tool's
+    /// 6-D pose error through the damped inverse of the manipulator Jacobian, with a null-space
+    /// posture and joint-limit task on redundant arms.
+    Pose(PoseConfig),
     /// The constrained-optimal law (10)–(13): J1..J3 (both joints of a planar arm) follow the
     /// QP's plans with the state feedback (13), the wrist keeps the tailored law (feature `qp`;
     /// the QP is solved outside the tick, see [`crate::optimal`]).
@@ -42,6 +46,19 @@ pub enum Law {
         /// The planner and the feedback (13).
         optimal: crate::optimal::OptimalConfig,
     },
+}
+
+impl Law {
+    /// The law for `model` with default settings: the tailored law (9) for a 6-DOF arm with a
+    /// spherical wrist, the pose law for any other arm (offset wrists such as the UR's, 7-DOF
+    /// arms such as the Panda).
+    pub fn auto<const N: usize>(model: &crate::Model<N>) -> Self {
+        if N == 6 && crate::wrist::ArmWrist::new(model).is_ok() {
+            Law::Tailored(TailoredConfig::default())
+        } else {
+            Law::Pose(PoseConfig::default())
+        }
+    }
 }
 
 /// Joint velocity and position limit handling of `q̇_d`.
@@ -287,6 +304,7 @@ impl ControllerConfig {
                 )?;
             }
             Law::Tailored(t) => t.validate()?,
+            Law::Pose(p) => p.validate()?,
             #[cfg(feature = "qp")]
             Law::Optimal { tailored, optimal } => {
                 tailored.validate()?;

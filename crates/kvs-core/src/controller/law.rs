@@ -6,8 +6,8 @@ use nalgebra::SVector;
 use super::config::{ControllerError, Law};
 use super::modes::ActiveLaw;
 use crate::kvs::{
-    jacobian_law, tailored_law_with_arm_rates, CameraGeometry, JacobianConfig, KvsGains, LawReport,
-    TailoredConfig, TailoredGeometry, TargetMotion,
+    jacobian_law, pose_law, tailored_law_with_arm_rates, CameraGeometry, JacobianConfig, KvsGains,
+    LawReport, PoseConfig, TailoredConfig, TailoredGeometry, TargetMotion,
 };
 use crate::model::Model;
 use crate::vsdc::CameraMount;
@@ -29,6 +29,8 @@ pub(super) enum LawState<const N: usize> {
         cfg: TailoredConfig,
         geom: TailoredGeometry,
     },
+    /// The pose law for any arm.
+    Pose { cfg: PoseConfig },
     /// The constrained-optimal law: the plan drives the planned joints; the fallback law drives
     /// the rest, and the planned joints whenever no plan is usable.
     #[cfg(feature = "qp")]
@@ -76,6 +78,7 @@ impl<const N: usize> LawState<N> {
                 cfg: *cfg,
                 geom: TailoredGeometry::new(model).map_err(ControllerError::Wrist)?,
             }),
+            Law::Pose(cfg) => Ok(Self::Pose { cfg: *cfg }),
             Law::Jacobian(cfg) => Ok(Self::Jacobian {
                 cfg: *cfg,
                 camera: eye_in_hand(
@@ -117,6 +120,7 @@ impl<const N: usize> LawState<N> {
         match self {
             Self::Jacobian { .. } => ActiveLaw::Jacobian,
             Self::Tailored { .. } => ActiveLaw::Tailored,
+            Self::Pose { .. } => ActiveLaw::Pose,
             #[cfg(feature = "qp")]
             Self::Optimal { .. } => ActiveLaw::Optimal,
         }
@@ -159,6 +163,7 @@ impl<const N: usize> LawState<N> {
             Self::Tailored { cfg, geom } => {
                 tailored_law_with_arm_rates(model, data, geom, cfg, gains, target, q, None, qd_cmd)
             }
+            Self::Pose { cfg } => pose_law(model, data, cfg, gains, target, q, qd_cmd),
             #[cfg(feature = "qp")]
             Self::Optimal {
                 tailored, fallback, ..

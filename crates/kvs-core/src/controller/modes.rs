@@ -47,6 +47,8 @@ pub enum ActiveLaw {
     Jacobian,
     /// The tailored law (9).
     Tailored,
+    /// The pose law for any arm.
+    Pose,
     /// The constrained-optimal law (J1..J3 from a QP plan, J4..J6 tailored).
     Optimal,
 }

@@ -9,7 +9,7 @@ import numpy as np
 
 from . import _kvs
 from ._config import ControllerConfig, KvsGains, QpConfig, RdcConfig, VsdcConfig
-from ._errors import ConfigError
+from ._errors import ConfigError, KvsError
 
 Model = _kvs.Model
 Observation = _kvs.Observation
@@ -196,7 +196,10 @@ class JacobianKvs:
     """The Jacobian-based KVS laws: ``law="tailored"`` is eq. (9) for a 6-DOF arm with a
     spherical wrist (J1..J3 through the wrist-point Jacobian, J4..J6 by the spherical-wrist
     solution); ``law="jacobian"`` is the generic sliding law (3) through the camera's
-    interaction matrix (any arm; ``features="pose"`` or ``"position"``).
+    interaction matrix (any arm; ``features="pose"`` or ``"position"``); ``law="pose"`` is the
+    pose law for any arm (the sliding law on the tool's pose error through the damped inverse
+    of the tool Jacobian, with a null-space posture and joint-limit task on redundant arms);
+    ``law="auto"`` picks ``"tailored"`` for a spherical wrist and ``"pose"`` otherwise.
 
     ``JacobianKvs(model, gains=None, law="tailored", camera=None, camera_frame="tool",
     features="pose")``; ``gains`` a :class:`KvsGains` (default: the Fig. 6 boundary layer).
@@ -213,13 +216,24 @@ class JacobianKvs:
     ):
         self.gains = _config(gains, KvsGains, "gains")
         base = ControllerConfig()
+        if law == "auto":
+            try:
+                self.law = "tailored"
+                self._inner = _kvs.JacobianKvs(
+                    model, json.dumps(base.law.to_dict()), self.gains.to_json(), camera, camera_frame
+                )
+                return
+            except KvsError:
+                law = "pose"  # no spherical wrist
         if law == "tailored":
             law_cfg = base.law.to_dict()
         elif law == "jacobian":
             law_cfg = {"kind": "jacobian", "features": features}
             law_cfg = ControllerConfig(law=law_cfg).law.to_dict()
+        elif law == "pose":
+            law_cfg = ControllerConfig(law={"kind": "pose"}).law.to_dict()
         else:
-            raise ConfigError(f'law: "tailored" or "jacobian", got {law!r}')
+            raise ConfigError(f'law: "tailored", "jacobian", "pose" or "auto", got {law!r}')
         self.law = law
         self._inner = _kvs.JacobianKvs(model, json.dumps(law_cfg), self.gains.to_json(), camera, camera_frame)
 

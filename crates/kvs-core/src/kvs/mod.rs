@@ -13,6 +13,9 @@
 //!   direct tracking of the estimated target orientation through the spherical-wrist solution
 //!   ([`crate::wrist::ArmWrist::wrist_angles`]) with the target's angular velocity as
 //!   feedforward.
+//! - [`pose_law`], the same sliding law on the tool's 6-D pose error through the damped inverse
+//!   of the manipulator Jacobian, with a null-space posture and joint-limit task on redundant
+//!   arms: the law for any arm (offset wrists, 7 joints).
 //! - `φ` is the identity (the linear law `K s`, gains in 1/s), or `sat(·/Φ)` (the sliding law with
 //!   a boundary layer Φ, gains in m/s and rad/s; Φ = 0 is the pure `sign` law of (3)).
 //! - [`KvsGains`] are diagonal in a chosen frame: in [`GainFrame::Target`] a smaller gain along the
@@ -20,6 +23,9 @@
 //!   (the paper's Fig. 7).
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+
+mod pose;
+pub use pose::{null_space_task, pose_law, tool_twist, PoseConfig};
 
 use crate::data::Data;
 use crate::imaging::{
