@@ -292,7 +292,7 @@ def test_jacobian_kvs_laws():
     m = kvs.Model.m16ib()
     q = np.array([0.1, 0.3, -0.2, 0.3, -0.8, 0.2])
     target = m.fk(q)
-    for law in ("tailored", "jacobian"):
+    for law in ("tailored", "jacobian", "pose"):
         kv = kvs.JacobianKvs(m, kvs.KvsGains.linear(5.0), law=law, camera=CAMERA)
         qd, rep = kv.velocity(q, target)
         assert np.max(np.abs(qd)) < 1e-6, law  # on a still target: no motion

@@ -1,6 +1,7 @@
 #![doc = include_str!("../README.md")]
 #![forbid(unsafe_code)]
 
+pub mod arms;
 pub mod camera;
 pub mod controller;
 pub mod episode;

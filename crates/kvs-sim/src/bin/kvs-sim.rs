@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! kvs-sim run   [--case nominal] [--law tailored] [--seed 1] [--config FILE.toml] [--out DIR]
-//! kvs-sim sweep [--cases all] [--laws tailored,optimal] [--seeds 1..12] [--json F] [--md F] [--png F]
+//! kvs-sim sweep [--robots m16ib] [--cases all] [--laws tailored,optimal] [--seeds 1..12] [--json F] [--md F] [--png F]
 //! ```
 
 use std::io::{IsTerminal, Write};
@@ -13,7 +13,7 @@ use std::time::Instant;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use kvs_core::ControllerConfig;
-use kvs_sim::suite::{self, Case, Law, RunRecord, Vision};
+use kvs_sim::suite::{self, Case, Law, Robot, RunRecord, Vision};
 
 /// `println!` that does not panic when stdout is closed (`kvs-sim sweep | head`): the output is
 /// dropped, the run goes on.
@@ -75,6 +75,11 @@ enum Command {
     },
     /// Cases × laws × seeds in parallel on all cores; prints the table.
     Sweep {
+        /// Comma-separated arms: `m16ib` (the paper's), `ur10`, `panda`. On the UR10 and the
+        /// Panda `jacobian` is the pose law for any arm; `flex_8hz` and `random` run on the
+        /// M-16iB only.
+        #[arg(long, default_value = "m16ib")]
+        robots: String,
         /// Comma-separated case names, or `all`.
         #[arg(long, default_value = "all")]
         cases: String,
@@ -341,6 +346,7 @@ fn run_one(
 
 #[allow(clippy::too_many_arguments)]
 fn run_sweep(
+    robots: &str,
     cases: &str,
     laws: &str,
     seeds: &str,
@@ -358,6 +364,13 @@ fn run_sweep(
         .map(|l| parse_law(l.trim()))
         .collect::<Result<_, _>>()
         .map_err(|e| format!("--laws: {e}"))?;
+    let robots: Vec<Robot> = robots
+        .split(',')
+        .map(|r| {
+            Robot::from_name(r.trim())
+                .ok_or_else(|| format!("--robots: unknown arm `{r}`; arms: m16ib, ur10, panda"))
+        })
+        .collect::<Result<_, _>>()?;
     let seeds = parse_seeds(seeds)?;
     if let Some(n) = threads {
         rayon::ThreadPoolBuilder::new()
@@ -365,7 +378,7 @@ fn run_sweep(
             .build_global()
             .map_err(|e| format!("--threads: {e}"))?;
     }
-    let jobs = suite::grid(&cases, &laws, &seeds);
+    let jobs = suite::grid_on(&robots, &cases, &laws, &seeds);
     let bar = if std::io::stderr().is_terminal() {
         ProgressBar::new(jobs.len() as u64)
     } else {
@@ -388,7 +401,8 @@ fn run_sweep(
             Ok(rec) => records.push(rec),
             Err(e) => {
                 return Err(format!(
-                    "{} / {} / seed {}: {e}",
+                    "{} / {} / {} / seed {}: {e}",
+                    j.robot.name(),
                     j.case.name(),
                     j.law.name(),
                     j.seed
@@ -445,6 +459,7 @@ fn main() -> ExitCode {
                 true
             }),
         Command::Sweep {
+            robots,
             cases,
             laws,
             seeds,
@@ -456,7 +471,7 @@ fn main() -> ExitCode {
             settings,
             threads,
         } => run_sweep(
-            &cases, &laws, &seeds, duration, vision, json, md, png, &settings, threads,
+            &robots, &cases, &laws, &seeds, duration, vision, json, md, png, &settings, threads,
         ),
     };
     match res {

@@ -3,7 +3,7 @@
 
 use kvs_core::controller::Telemetry;
 
-use super::Case;
+use super::{Case, Robot};
 use crate::scenario::{RunLog, RunOutcome};
 
 /// The pass criteria shared by every case (the case sets the deadlines and bounds:
@@ -45,6 +45,8 @@ impl Default for Criteria {
 /// One run of the suite, measured and judged.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunRecord {
+    /// The arm.
+    pub robot: Robot,
     /// The case.
     pub case: Case,
     /// The law.
@@ -106,6 +108,9 @@ pub struct RunRecord {
     pub velocity_over_ticks: u64,
     /// The rendered camera's counters and timings (`--vision rendered`).
     pub vision: Option<crate::rendered::VisionStats>,
+    /// The smallest distance of any joint to a position limit over the run, as a fraction of
+    /// its range (negative: a limit was crossed, which fails the run; infinite without limits).
+    pub limit_margin: f64,
 }
 
 /// Judges a run of `law` on `case` with the default [`Criteria`]; `restarts` is the estimator's
@@ -118,6 +123,20 @@ pub fn evaluate(
     telemetry: Option<&[Telemetry<6>]>,
     restarts: u64,
 ) -> RunRecord {
+    evaluate_on(Robot::M16ib, case, law, seed, log, telemetry, restarts)
+}
+
+/// [`evaluate`] for a run on `robot` (any number of joints). The random family's feasibility is
+/// computed for the M-16iB only (it needs the spherical-wrist inverse kinematics along the path).
+pub fn evaluate_on<const N: usize>(
+    robot: Robot,
+    case: Case,
+    law: &str,
+    seed: u64,
+    log: &RunLog<N>,
+    telemetry: Option<&[Telemetry<N>]>,
+    restarts: u64,
+) -> RunRecord {
     // A controller without kvs's telemetry (a user's policy): what it requested is what it
     // commanded, and nothing throttled it.
     let own;
@@ -128,7 +147,7 @@ pub fn evaluate(
                 .records
                 .iter()
                 .map(|x| {
-                    let mut tel = Telemetry::<6>::default();
+                    let mut tel = Telemetry::<N>::default();
                     tel.clipping.requested = x.tau_cmd;
                     tel.clipping.feedback_scale = 1.0;
                     tel
@@ -181,7 +200,7 @@ pub fn evaluate(
     // steady window is judged: it fails it.) A run that diverged is judged: it failed.
     let start = r.first().map_or(0.0, |x| x.t);
     // A drawn case a rigid arm could not follow is not judged either: it is infeasible.
-    let feasibility = (case == Case::Random)
+    let feasibility = (case == Case::Random && robot == Robot::M16ib)
         .then(|| {
             case.scenario(seed)
                 .ok()
@@ -241,7 +260,7 @@ pub fn evaluate(
     let mut peak_applied = 0.0f64;
     let (mut max_step, mut max_step_at) = (0.0f64, (f64::NAN, 0));
     for (k, x) in r.iter().enumerate() {
-        for j in 0..6 {
+        for j in 0..N {
             peak_applied = peak_applied.max(x.tau_applied[j].abs() / lim[j]);
             if k > 0 && r[k - 1].t >= engaged_at {
                 let step = (x.tau_cmd[j] - r[k - 1].tau_cmd[j]).abs() / lim[j];
@@ -259,11 +278,30 @@ pub fn evaluate(
         .windows(2)
         .filter(|w| w[0].mode == "hold" && w[1].mode != "hold" && w[1].mode != "idle")
         .count() as u64;
+    // The true joints against the model's position limits, as a fraction of each range.
+    let limit_margin = r
+        .iter()
+        .flat_map(|x| {
+            (0..N).map(|j| {
+                let l = log.model.joint(j).limits;
+                let range = l.upper - l.lower;
+                if range.is_finite() && range > 0.0 {
+                    (x.q[j] - l.lower).min(l.upper - x.q[j]) / range
+                } else {
+                    f64::INFINITY
+                }
+            })
+        })
+        .fold(f64::INFINITY, f64::min);
+    if limit_margin < 0.0 {
+        failed.push("joint_limit");
+    }
     if infeasible {
         // Not a failure: the draw asks more than the arm has.
         failed.clear();
     }
     RunRecord {
+        robot,
         case,
         law: law.to_string(),
         seed,
@@ -292,9 +330,10 @@ pub fn evaluate(
         reacquisitions,
         velocity_over_ticks: r
             .iter()
-            .filter(|x| (0..6).any(|j| x.qd[j].abs() > log.velocity_limits[j]))
+            .filter(|x| (0..N).any(|j| x.qd[j].abs() > log.velocity_limits[j]))
             .count() as u64,
         vision: log.vision,
+        limit_margin,
     }
 }
 
@@ -328,6 +367,7 @@ impl RunRecord {
         let r = self;
         let f = |x: f64| x.is_finite().then_some(x);
         serde_json::json!({
+            "robot": r.robot.name(),
             "case": r.case.name(),
             "law": r.law,
             "seed": r.seed,
@@ -358,6 +398,7 @@ impl RunRecord {
             "reacquisitions": r.reacquisitions,
             "velocity_over_ticks": r.velocity_over_ticks,
             "vision": r.vision.map(|v| v.to_json()),
+            "joint_limit_margin": f(r.limit_margin),
         })
     }
 }

@@ -13,11 +13,13 @@ mod evaluate;
 mod plot;
 pub mod random;
 mod report;
+mod robots;
 
-pub use evaluate::{evaluate, Criteria, RunRecord};
+pub use evaluate::{evaluate, evaluate_on, Criteria, RunRecord};
 #[cfg(feature = "plot")]
 pub use plot::plot_grid;
 pub use report::{markdown_table, summarize, wilson_interval, Summary};
+pub use robots::{arm_scenario, run_robot, Robot};
 
 use kvs_core::controller::{ControllerConfig, Law as CoreLaw, Telemetry};
 use kvs_core::kvs::{FeatureSet, JacobianConfig};
@@ -120,15 +122,34 @@ impl Case {
 
     /// The nominal scenario with this change, seeded with `seed` ([`paper::with_seed`]).
     pub fn scenario(&self, seed: u64) -> Result<Scenario<6>, SimError> {
-        let mut sc = match self {
+        let sc = match self {
             Case::Offset0p6m => {
                 Scenario::m16ib_swinging_from(0.6, Vector3::new(0.0, -0.08, 0.0), 10.0)?
             }
             Case::Random => random::scenario(seed)?,
             _ => Scenario::m16ib_swinging()?,
         };
-        sc = paper::with_seed(&sc, seed);
-        sc.name = format!("m16ib_swinging/{}", self.name());
+        self.changed(sc, seed)
+    }
+
+    /// The start's distance behind the grasp (m): 0.6 for [`Case::Offset0p6m`], 0.35 otherwise.
+    pub fn start_back(&self) -> f64 {
+        if *self == Case::Offset0p6m {
+            0.6
+        } else {
+            0.35
+        }
+    }
+
+    /// `sc` (the nominal scenario of some arm, with the case's start) with this case's change
+    /// and seeded with `seed`.
+    pub fn changed<const N: usize>(
+        &self,
+        sc: Scenario<N>,
+        seed: u64,
+    ) -> Result<Scenario<N>, SimError> {
+        let mut sc = paper::with_seed(&sc, seed);
+        sc.name = format!("{}/{}", sc.name, self.name());
         let cam = &mut sc.camera;
         let plant = &mut sc.plant;
         match self {
@@ -413,6 +434,8 @@ pub fn run_with(
 /// One cell of a sweep.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Job {
+    /// The arm.
+    pub robot: Robot,
     /// The case.
     pub case: Case,
     /// The law.
@@ -421,13 +444,26 @@ pub struct Job {
     pub seed: u64,
 }
 
-/// Every `case × law × seed` job, cases outermost.
+/// Every `case × law × seed` job on the M-16iB, cases outermost.
 pub fn grid(cases: &[Case], laws: &[Law], seeds: &[u64]) -> Vec<Job> {
-    let mut jobs = Vec::with_capacity(cases.len() * laws.len() * seeds.len());
-    for &case in cases {
-        for &law in laws {
-            for &seed in seeds {
-                jobs.push(Job { case, law, seed });
+    grid_on(&[Robot::M16ib], cases, laws, seeds)
+}
+
+/// Every `robot × case × law × seed` job, robots outermost; the cases an arm does not have
+/// ([`Robot::has_case`]) are left out.
+pub fn grid_on(robots: &[Robot], cases: &[Case], laws: &[Law], seeds: &[u64]) -> Vec<Job> {
+    let mut jobs = Vec::new();
+    for &robot in robots {
+        for &case in cases.iter().filter(|c| robot.has_case(**c)) {
+            for &law in laws {
+                for &seed in seeds {
+                    jobs.push(Job {
+                        robot,
+                        case,
+                        law,
+                        seed,
+                    });
+                }
             }
         }
     }
@@ -446,17 +482,24 @@ pub fn sweep(
     progress: &(dyn Fn(&Job) + Sync),
 ) -> Result<Vec<Result<RunRecord, SimError>>, String> {
     let mut configs = Vec::new();
-    for law in Law::ALL {
-        if jobs.iter().any(|j| j.law == law) {
-            let cfg = law.config().map_err(|e| format!("{}: {e}", law.name()))?;
-            configs.push((law, with_settings(&cfg, settings)?));
+    for robot in Robot::ALL {
+        for law in Law::ALL {
+            if jobs.iter().any(|j| j.law == law && j.robot == robot) {
+                let cfg = robot
+                    .config(law)
+                    .map_err(|e| format!("{} on {}: {e}", law.name(), robot.name()))?;
+                configs.push(((robot, law), with_settings(&cfg, settings)?));
+            }
         }
     }
     Ok(jobs
         .par_iter()
         .map(|j| {
-            let cfg = configs.iter().find(|(l, _)| *l == j.law).map(|(_, c)| c);
-            let r = run_with(j.case, j.law, j.seed, cfg, duration, vision, false).map(|r| r.record);
+            let cfg = configs
+                .iter()
+                .find(|(k, _)| *k == (j.robot, j.law))
+                .map(|(_, c)| c);
+            let r = run_robot(j.robot, j.case, j.law, j.seed, cfg, duration, vision);
             progress(j);
             r
         })

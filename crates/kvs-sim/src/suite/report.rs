@@ -3,11 +3,13 @@
 
 use std::collections::BTreeMap;
 
-use super::{Case, Law, RunRecord};
+use super::{Case, Law, Robot, RunRecord};
 
 /// The runs of one case and law.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Summary {
+    /// The arm.
+    pub robot: Robot,
     /// The case.
     pub case: Case,
     /// The law (a shipped law's name, or a user's controller's).
@@ -86,16 +88,16 @@ pub fn summarize(records: &[RunRecord]) -> Vec<Summary> {
             .position(|x| x.name() == l)
             .unwrap_or(Law::ALL.len())
     };
-    let mut groups: BTreeMap<(Case, usize, String), Vec<&RunRecord>> = BTreeMap::new();
+    let mut groups: BTreeMap<(Robot, Case, usize, String), Vec<&RunRecord>> = BTreeMap::new();
     for r in records {
         groups
-            .entry((r.case, rank(&r.law), r.law.clone()))
+            .entry((r.robot, r.case, rank(&r.law), r.law.clone()))
             .or_default()
             .push(r);
     }
     groups
         .into_iter()
-        .map(|((case, _, law), rs)| {
+        .map(|((robot, case, _, law), rs)| {
             let col = |f: fn(&RunRecord) -> f64| median_worst(rs.iter().map(|r| f(r)).collect());
             let mut failed = BTreeMap::new();
             for r in &rs {
@@ -107,6 +109,7 @@ pub fn summarize(records: &[RunRecord]) -> Vec<Summary> {
             let judged = rs.iter().filter(|r| r.judged).count();
             let infeasible = rs.iter().filter(|r| r.infeasible).count();
             Summary {
+                robot,
                 case,
                 law,
                 ok,
@@ -126,6 +129,16 @@ pub fn summarize(records: &[RunRecord]) -> Vec<Summary> {
             }
         })
         .collect()
+}
+
+impl Summary {
+    /// The row's name: the case, prefixed by the arm when it is not the M-16iB (`ur10/nominal`).
+    pub fn name(&self) -> String {
+        match self.robot {
+            Robot::M16ib => self.case.name().to_string(),
+            r => format!("{}/{}", r.name(), self.case.name()),
+        }
+    }
 }
 
 fn pair(x: [f64; 2], digits: usize) -> String {
@@ -161,7 +174,7 @@ pub fn markdown_table(summaries: &[Summary]) -> String {
         };
         s.push_str(&format!(
             "| {} | {} | {}/{} [{:.2}, {:.2}]{} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
-            m.case.name(),
+            m.name(),
             m.law,
             m.ok,
             m.judged,

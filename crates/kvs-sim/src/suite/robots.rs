@@ -1,0 +1,168 @@
+//! The suite on other arms: the same cases and criteria with the workpiece placed in the arm's
+//! workspace ([`crate::arms`]) and the law for that arm.
+
+use kvs_core::controller::{ControllerConfig, Law as CoreLaw};
+use kvs_core::kvs::PoseConfig;
+use kvs_core::nalgebra::Vector3;
+
+use super::{evaluate_on, Case, Law, RunRecord, Vision};
+use crate::arms::{self, ArmSetup};
+use crate::controller::KvsController;
+use crate::scenario::Scenario;
+use crate::SimError;
+
+/// The arm a suite run servos.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Robot {
+    /// The paper's FANUC M-16iB-like arm (spherical wrist, flexible indirect drives).
+    #[default]
+    M16ib,
+    /// Universal Robots UR10 (offset wrist).
+    Ur10,
+    /// Franka Emika Panda (7 joints).
+    Panda,
+}
+
+impl Robot {
+    /// Every arm.
+    pub const ALL: [Robot; 3] = [Robot::M16ib, Robot::Ur10, Robot::Panda];
+
+    /// The arm's name on the command line and in records.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Robot::M16ib => "m16ib",
+            Robot::Ur10 => "ur10",
+            Robot::Panda => "panda",
+        }
+    }
+
+    /// The arm called `name`.
+    pub fn from_name(name: &str) -> Option<Robot> {
+        Robot::ALL.into_iter().find(|r| r.name() == name)
+    }
+
+    /// Whether `case` applies to this arm: the gear-flexibility case needs drive data (rotor
+    /// inertia) that the UR10's and the Panda's URDFs do not have, and the random family's
+    /// feasibility judge needs the spherical-wrist inverse kinematics; both run on the M-16iB
+    /// only.
+    pub fn has_case(&self, case: Case) -> bool {
+        *self == Robot::M16ib || !matches!(case, Case::Flex8Hz | Case::Random)
+    }
+
+    /// The law presets on this arm: the M-16iB's as they are; on the others the tailored and
+    /// optimal laws need a spherical wrist, and [`Law::Jacobian`] is the pose law for any
+    /// arm ([`CoreLaw::Pose`]) with the Fig. 6 settings otherwise.
+    pub fn config(&self, law: Law) -> Result<ControllerConfig, SimError> {
+        match (self, law) {
+            (Robot::M16ib, _) => law.config(),
+            (_, Law::Jacobian) => Ok(ControllerConfig {
+                law: CoreLaw::Pose(PoseConfig::default()),
+                ..crate::paper::fig6_config()
+            }),
+            _ => Err(SimError::config(
+                "law",
+                "the tailored and optimal laws need a spherical wrist: use `jacobian` (the pose law) on this arm",
+            )),
+        }
+    }
+}
+
+/// `case` on `arm`, seeded with `seed`.
+pub fn arm_scenario<const N: usize>(
+    arm: &ArmSetup<N>,
+    case: Case,
+    seed: u64,
+) -> Result<Scenario<N>, SimError> {
+    let sc = Scenario::arm_swinging(
+        arm,
+        arms::pendulum_at(arm.rest, arm.approach_from_vertical),
+        if case == Case::Offset0p6m {
+            arm.far_start
+        } else {
+            case.start_back()
+        },
+        Vector3::new(0.0, -0.08, 0.0),
+        10.0,
+    )?;
+    case.changed(sc, seed)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_arm<const N: usize>(
+    robot: Robot,
+    arm: &ArmSetup<N>,
+    case: Case,
+    law: Law,
+    seed: u64,
+    cfg: &ControllerConfig,
+    duration: Option<f64>,
+    vision: Vision,
+) -> Result<RunRecord, SimError> {
+    let mut sc = arm_scenario(arm, case, seed)?;
+    vision.apply(&mut sc);
+    if let Some(d) = duration {
+        sc.duration = d;
+    }
+    let mut ctl = KvsController::new(&sc.model, sc.camera.mount, cfg)
+        .map_err(|_| SimError::config("controller", "invalid controller configuration"))?
+        .with_name(law.name());
+    let log = sc.run(&mut ctl)?;
+    let restarts = ctl.inner().vsdc().estimator().estimate().counters.restarts;
+    let telemetry = std::mem::take(&mut ctl.telemetry);
+    Ok(evaluate_on(
+        robot,
+        case,
+        law.name(),
+        seed,
+        &log,
+        Some(&telemetry),
+        restarts,
+    ))
+}
+
+/// One judged run of `case` with `law` (or `cfg` instead of the arm's preset) on `robot`.
+pub fn run_robot(
+    robot: Robot,
+    case: Case,
+    law: Law,
+    seed: u64,
+    cfg: Option<&ControllerConfig>,
+    duration: Option<f64>,
+    vision: Vision,
+) -> Result<RunRecord, SimError> {
+    if !robot.has_case(case) {
+        return Err(SimError::config(
+            "case",
+            "not defined on this arm (flex_8hz and random run on the M-16iB only)",
+        ));
+    }
+    let cfg = match cfg {
+        Some(c) => *c,
+        None => robot.config(law)?,
+    };
+    match robot {
+        Robot::M16ib => {
+            super::run_with(case, law, seed, Some(&cfg), duration, vision, false).map(|r| r.record)
+        }
+        Robot::Ur10 => run_arm(
+            robot,
+            &arms::ur10()?,
+            case,
+            law,
+            seed,
+            &cfg,
+            duration,
+            vision,
+        ),
+        Robot::Panda => run_arm(
+            robot,
+            &arms::panda(),
+            case,
+            law,
+            seed,
+            &cfg,
+            duration,
+            vision,
+        ),
+    }
+}
