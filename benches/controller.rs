@@ -2,7 +2,8 @@
 //! ticks, + KVS + DSC + RDC) on the 6-DOF preset, for both laws. Prints the median, p99 and
 //! worst case over 100 000 ticks of a tracking run (timed one by one) as a fraction of the 1 ms
 //! budget, then the criterion estimate of the plain tick and of the tick with a measurement.
-//! Target: median ≤ 5 µs.
+//! Target: median ≤ 5 µs; the pose law for any arm on the 7-DOF Panda (`pose (any arm), 7-DOF`)
+//! ≤ 10 µs.
 //!
 //! ```text
 //! cargo bench --bench controller
@@ -16,19 +17,28 @@ use kvs::core::controller::{Controller, ControllerConfig, Input, Law, Output, Vi
 use kvs::core::kinematics::{forward_kinematics, frame_pose};
 use kvs::core::kvs::{FeatureSet, JacobianConfig};
 use kvs::core::nalgebra::{SVector, Vector3};
-use kvs::core::presets::m16ib;
+use kvs::core::presets::{m16ib, panda};
 use kvs::core::vsdc::{CameraMount, CameraObservation};
 use kvs::core::{Data, FrameId, Model, Transform};
 
 type V6 = SVector<f64, 6>;
 
-struct Rig {
-    model: Model<6>,
+struct Rig<const N: usize> {
+    model: Model<N>,
     mount: Transform,
-    q0: V6,
+    q0: SVector<f64, N>,
 }
 
-fn rig() -> Rig {
+/// The Panda in its "ready" pose with the hand's camera.
+fn panda_rig() -> Rig<7> {
+    Rig {
+        model: panda(),
+        mount: Transform::from_xyz_rpy([0.06, 0.0, -0.10], [0.0, -0.3, 0.0]),
+        q0: SVector::from_column_slice(&[0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]),
+    }
+}
+
+fn rig() -> Rig<6> {
     let flange = *m16ib().tool();
     let model = m16ib()
         .with_tool(flange.compose(&Transform::from_translation(Vector3::new(0.0, 0.0, 0.15))))
@@ -41,7 +51,7 @@ fn rig() -> Rig {
 }
 
 /// The target swinging ±5 cm about a point near the tool, as the camera sees it.
-fn seen(r: &Rig, q: &V6, t: f64, seq: u64) -> CameraObservation {
+fn seen<const N: usize>(r: &Rig<N>, q: &SVector<f64, N>, t: f64, seq: u64) -> CameraObservation {
     let mut d = Data::new(&r.model);
     forward_kinematics(&r.model, &mut d, q);
     let cam = frame_pose(&r.model, &d, FrameId::Tool).compose(&r.mount);
@@ -63,7 +73,7 @@ fn seen(r: &Rig, q: &V6, t: f64, seq: u64) -> CameraObservation {
     }
 }
 
-fn controller(r: &Rig, law: Law) -> Controller<6> {
+fn controller<const N: usize>(r: &Rig<N>, law: Law) -> Controller<N> {
     let cfg = ControllerConfig {
         law,
         ..ControllerConfig::default()
@@ -77,12 +87,12 @@ fn controller(r: &Rig, law: Law) -> Controller<6> {
 
 /// Runs `ticks` ticks of a kinematic closed loop; returns the per-tick times (ns) and the final
 /// state, so the benches can continue from a tracking state.
-fn run(
-    r: &Rig,
-    ctl: &mut Controller<6>,
+fn run<const N: usize>(
+    r: &Rig<N>,
+    ctl: &mut Controller<N>,
     ticks: usize,
     from: usize,
-    q: &mut V6,
+    q: &mut SVector<f64, N>,
 ) -> Vec<(f64, bool)> {
     let mut out = Output::default();
     let mut times = Vec::with_capacity(ticks);
@@ -124,19 +134,31 @@ fn position_law() -> Law {
     })
 }
 
+/// 100 000 ticks timed one by one after a 3 s warm-up (engaged and tracking).
+fn timed<const N: usize>(r: &Rig<N>, law: Law) -> Vec<(f64, bool)> {
+    let mut ctl = controller(r, law);
+    let mut q = r.q0;
+    run(r, &mut ctl, 3000, 0, &mut q);
+    assert_eq!(ctl.mode(), kvs::core::controller::Mode::Track);
+    run(r, &mut ctl, 100_000, 3000, &mut q)
+}
+
 fn bench(c: &mut Criterion) {
     let r = rig();
     println!("\n1 kHz budget, one controller tick (VSDC + KVS + DSC + RDC), 6-DOF:");
+    let p = panda_rig();
     for (name, law) in [
         ("tailored (9)", Law::Tailored(Default::default())),
         ("jacobian (3)", Law::Jacobian(JacobianConfig::default())),
         ("jacobian (3), position features", position_law()),
+        ("pose (any arm)", Law::Pose(Default::default())),
+        ("pose (any arm), 7-DOF", Law::Pose(Default::default())),
     ] {
-        let mut ctl = controller(&r, law);
-        let mut q = r.q0;
-        run(&r, &mut ctl, 3000, 0, &mut q); // warm up: engaged and tracking
-        assert_eq!(ctl.mode(), kvs::core::controller::Mode::Track);
-        let ticks = run(&r, &mut ctl, 100_000, 3000, &mut q);
+        let ticks = if name.ends_with("7-DOF") {
+            timed(&p, law)
+        } else {
+            timed(&r, law)
+        };
         let mut with: Vec<f64> = ticks.iter().filter(|x| x.1).map(|x| x.0).collect();
         let mut t: Vec<f64> = ticks.iter().map(|x| x.0).collect();
         with.sort_by(f64::total_cmp);

@@ -43,7 +43,9 @@ def test_the_pose_law_gives_the_panda_tool_the_commanded_twist():
     kv = kvs.JacobianKvs(panda, kvs.KvsGains.linear(5.0), law="pose")
     target = panda.fk(q)
     qd, rep = kv.velocity(q, target)
-    assert qd.shape == (7,) and np.max(np.abs(qd)) < 1e-9
+    # On a still target the joints may move (the null-space posture), the tool does not.
+    assert qd.shape == (7,) and np.max(np.abs(qd)) > 1e-3
+    np.testing.assert_allclose(panda.jacobian(q) @ qd, np.zeros(6), atol=1e-12)
     v, w = np.array([0.05, -0.02, 0.01]), np.array([0.1, 0.0, -0.2])
     qd, _ = kv.velocity(q, target, velocity=v, angular_velocity=w)
     np.testing.assert_allclose(panda.jacobian(q) @ qd, np.concatenate([v, w]), atol=1e-9)
