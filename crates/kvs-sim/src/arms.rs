@@ -9,10 +9,19 @@
 //! turned 10° about the vertical, as on the M-16iB. The start comes from [`inverse_kinematics`]
 //! (any arm; damped Newton with the redundant arm's null-space posture).
 //!
-//! The plant is the paper's ([`PlantConfig::paper`]: 5 % heavier links, friction 1.3×/0.8×
-//! of the model's, saturation, one tick of actuation delay, a 17-bit encoder) without the gear
-//! flexibility: example-robot-data's URDFs carry no drive data (no gear ratio, rotor inertia or
-//! friction), so a locked-motor mode would be invented. The M-16iB keeps its flexible plant.
+//! Both arms drive every joint through a harmonic drive (ratio 101 on the UR10, 100 on the
+//! Panda), which example-robot-data's URDFs leave out (no gear, rotor or friction), and whose
+//! rotor inertia dominates a light wrist's: without it an unknown 3 kg payload is 20× the
+//! UR10's modelled J5 inertia and no fixed-gain computed-torque loop stays stable on it. The
+//! scenarios add drives ([`with_drives`]) sized like the M-16iB preset's, from its figures: the
+//! rotor alone accelerates at [`ROTOR_ACCELERATION`] at the joint's torque limit, viscous
+//! friction is 2 % and Coulomb friction 3 % of the torque limit per rad/s and at any speed
+//! (the M-16iB's 1–6 % band); the link torque limits stay the URDF's. These values are chosen,
+//! not identified: the vendors publish neither.
+//!
+//! The plant is the paper's ([`PlantConfig::paper`]: 5 % heavier links, friction 1.3×/0.8× of
+//! the model's, saturation, one tick of actuation delay, a 17-bit encoder) with the gear
+//! flexibility at 15 Hz (the window-up floor of 0.05 rad) as on the M-16iB.
 
 use kvs_core::imaging::{damped_pinv_null, DampingSchedule};
 use kvs_core::kinematics::{forward_kinematics, frame_pose, jacobian};
@@ -26,6 +35,29 @@ use crate::plant::PlantConfig;
 use crate::scenario::Scenario;
 use crate::target::{Pendulum, PendulumConfig, Target};
 use crate::SimError;
+
+/// Joint acceleration (rad/s²) the reflected rotor inertia alone gets from the joint's
+/// torque limit: the M-16iB preset's span 170 (J1) to 500 (J6) rad/s².
+pub const ROTOR_ACCELERATION: f64 = 250.0;
+
+/// `model` with harmonic drives of ratio `gear` on every joint: rotor inertia for
+/// [`ROTOR_ACCELERATION`], friction 2 % (viscous, per rad/s) and 3 % (Coulomb) of each joint's
+/// torque limit, the motor torque limit the link limit over the ratio.
+pub fn with_drives<const N: usize>(model: Model<N>, gear: f64) -> Result<Model<N>, SimError> {
+    let limits = model.link_torque_limits();
+    let mut m = model;
+    for (i, &tau) in limits.iter().enumerate() {
+        let d = kvs_core::model::Drive {
+            gear_ratio: gear,
+            rotor_inertia: tau / ROTOR_ACCELERATION / (gear * gear),
+            viscous: 0.02 * tau,
+            coulomb: 0.03 * tau,
+            motor_torque_limit: tau / gear,
+        };
+        m = m.with_drive(i, d)?;
+    }
+    Ok(m)
+}
 
 /// Where an arm meets the workpiece: the pieces of its scenario that depend on the arm.
 #[derive(Clone, Copy, Debug)]
@@ -65,7 +97,7 @@ pub fn ur10() -> Result<ArmSetup<6>, SimError> {
     let tcp = flange.compose(&Transform::from_translation(Vector3::new(0.0, 0.0, 0.15)));
     Ok(ArmSetup {
         name: "ur10",
-        model: presets::ur10().with_tool(tcp)?,
+        model: with_drives(presets::ur10().with_tool(tcp)?, 101.0)?,
         camera_mount: camera_mount(0.15, 0.10, 0.10),
         rest: Vector3::new(0.80, 0.0, 0.50),
         approach_from_vertical: 45.0,
@@ -74,20 +106,21 @@ pub fn ur10() -> Result<ArmSetup<6>, SimError> {
     })
 }
 
-/// The Panda: the hand's TCP between the fingertips (`panda_hand_tcp`), the camera on the hand
-/// 0.10 m behind the TCP and 0.06 m off-axis (where a wrist-mounted depth camera sits), looking
-/// 0.10 m beyond the TCP.
-pub fn panda() -> ArmSetup<7> {
-    ArmSetup {
+/// The Panda: the hand's TCP between the fingertips (`panda_hand_tcp`), the camera where it is
+/// on the other arms (0.15 m behind the TCP, 0.10 m off-axis, looking 0.10 m beyond it). A
+/// camera closer to the TCP sees less of the swing from the start: 0.10 m behind and 0.06 m
+/// off-axis loses the workpiece during the approach on a third of the seeds with 66 ms latency.
+pub fn panda() -> Result<ArmSetup<7>, SimError> {
+    Ok(ArmSetup {
         name: "panda",
-        model: presets::panda(),
-        camera_mount: camera_mount(0.10, 0.06, 0.10),
+        model: with_drives(presets::panda(), 100.0)?,
+        camera_mount: camera_mount(0.15, 0.10, 0.10),
         rest: Vector3::new(0.55, 0.0, 0.45),
         approach_from_vertical: 30.0,
         // 0.6 m behind the grasp is 0.97 m up, out of the Panda's reach (0.45 m is too).
         far_start: 0.40,
         hint: [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785],
-    }
+    })
 }
 
 /// The main task's workpiece ([`Scenario::m16ib_pendulum`]: approach axis forward and 45°
@@ -125,10 +158,7 @@ impl<const N: usize> Scenario<N> {
         let q0 = inverse_kinematics(&arm.model, &start, &arm.hint)?;
         Ok(Self {
             name: format!("{}_swinging", arm.name),
-            plant: PlantConfig {
-                flexible: None,
-                ..PlantConfig::paper(&arm.model, &q0)
-            },
+            plant: PlantConfig::paper(&arm.model, &q0),
             model: arm.model,
             target,
             camera: CameraConfig {

@@ -52,10 +52,10 @@ fn the_spherical_wrist_laws_are_refused_on_the_other_arms_with_a_reason() {
             let e = robot.config(law).unwrap_err().to_string();
             assert!(e.contains("spherical wrist"), "{e}");
         }
-        assert!(!robot.has_case(Case::Flex8Hz) && !robot.has_case(Case::Random));
+        assert!(robot.has_case(Case::Flex8Hz) && !robot.has_case(Case::Random));
         let e = run_robot(
             robot,
-            Case::Flex8Hz,
+            Case::Random,
             Law::Jacobian,
             1,
             None,

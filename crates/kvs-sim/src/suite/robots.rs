@@ -41,12 +41,10 @@ impl Robot {
         Robot::ALL.into_iter().find(|r| r.name() == name)
     }
 
-    /// Whether `case` applies to this arm: the gear-flexibility case needs drive data (rotor
-    /// inertia) that the UR10's and the Panda's URDFs do not have, and the random family's
-    /// feasibility judge needs the spherical-wrist inverse kinematics; both run on the M-16iB
-    /// only.
+    /// Whether `case` applies to this arm: the random family's feasibility judge needs the
+    /// spherical-wrist inverse kinematics along the path, so it runs on the M-16iB only.
     pub fn has_case(&self, case: Case) -> bool {
-        *self == Robot::M16ib || !matches!(case, Case::Flex8Hz | Case::Random)
+        *self == Robot::M16ib || case != Case::Random
     }
 
     /// The law presets on this arm: the M-16iB's as they are; on the others the tailored and
@@ -133,7 +131,7 @@ pub fn run_robot(
     if !robot.has_case(case) {
         return Err(SimError::config(
             "case",
-            "not defined on this arm (flex_8hz and random run on the M-16iB only)",
+            "not defined on this arm (random runs on the M-16iB only)",
         ));
     }
     let cfg = match cfg {
@@ -156,7 +154,7 @@ pub fn run_robot(
         ),
         Robot::Panda => run_arm(
             robot,
-            &arms::panda(),
+            &arms::panda()?,
             case,
             law,
             seed,
