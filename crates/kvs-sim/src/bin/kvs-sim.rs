@@ -38,6 +38,10 @@ struct Cli {
 enum Command {
     /// One scenario: prints its record, writes plots, an MCAP log and the record (JSON) to --out.
     Run {
+        /// The arm: `m16ib` (the paper's), `ur10` or `panda` (on those two `jacobian` is the
+        /// pose law for any arm).
+        #[arg(long, default_value = "m16ib", value_parser = parse_robot)]
+        robot: Robot,
         /// The case (a change to the nominal scenario).
         #[arg(long, default_value = "nominal", value_parser = parse_case)]
         case: Case,
@@ -120,6 +124,10 @@ fn parse_case(s: &str) -> Result<Case, String> {
     })
 }
 
+fn parse_robot(s: &str) -> Result<Robot, String> {
+    Robot::from_name(s).ok_or_else(|| format!("unknown arm `{s}`; arms: m16ib, ur10, panda"))
+}
+
 fn parse_vision(s: &str) -> Result<Vision, String> {
     Vision::from_name(s).ok_or_else(|| format!("unknown vision {s:?}: simulated or rendered"))
 }
@@ -170,7 +178,11 @@ fn write(path: &Path, text: &str) -> Result<(), String> {
 
 fn print_record(r: &RunRecord) {
     say!(
-        "{} / {} / seed {}: {}{}",
+        "{}{} / {} / seed {}: {}{}",
+        match r.robot {
+            Robot::M16ib => String::new(),
+            robot => format!("{} / ", robot.name()),
+        },
         r.case.name(),
         r.law,
         r.seed,
@@ -235,10 +247,10 @@ fn print_record(r: &RunRecord) {
 /// controller sees (its estimate against its tool pose, mm), and per joint
 /// the requested and commanded torque over the limit, the acceleration reference and the
 /// position tracking error `q_d − q_measured` (rad).
-fn ticks_csv(run: &suite::SuiteRun) -> String {
+fn ticks_csv<const N: usize>(run: &suite::SuiteRun<N>) -> String {
     let mut s = String::from("t,mode,e_mm,e_deg,est_err_mm,est_err_deg,ctl_err_mm,in_view");
     for p in ["req", "cmd", "qdd_ref", "qerr"] {
-        for j in 1..=6 {
+        for j in 1..=N {
             s.push_str(&format!(",{p}{j}"));
         }
     }
@@ -264,16 +276,16 @@ fn ticks_csv(run: &suite::SuiteRun) -> String {
             tel.position_error.norm() * 1e3,
             u8::from(r.in_view)
         ));
-        for j in 0..6 {
+        for j in 0..N {
             s.push_str(&format!(",{:.4}", tel.clipping.requested[j] / lim[j]));
         }
-        for j in 0..6 {
+        for j in 0..N {
             s.push_str(&format!(",{:.4}", r.tau_cmd[j] / lim[j]));
         }
-        for j in 0..6 {
+        for j in 0..N {
             s.push_str(&format!(",{:.4}", r.qdd_ref[j]));
         }
-        for j in 0..6 {
+        for j in 0..N {
             s.push_str(&format!(",{:.6}", r.q_ref[j] - r.q_meas[j]));
         }
         s.push('\n');
@@ -282,6 +294,7 @@ fn ticks_csv(run: &suite::SuiteRun) -> String {
 }
 
 fn run_one(
+    robot: Robot,
     case: Case,
     law: Law,
     seed: u64,
@@ -297,12 +310,39 @@ fn run_one(
                 .map_err(|e| format!("cannot read {}: {e}", p.display()))?;
             ControllerConfig::from_toml(&text).map_err(|e| format!("{}: {e}", p.display()))?
         }
-        None => law.config().map_err(|e| e.to_string())?,
+        None => robot.config(law).map_err(|e| e.to_string())?,
     };
-    let cfg = Some(suite::with_settings(&cfg, settings)?);
+    let cfg = suite::with_settings(&cfg, settings)?;
     let t0 = Instant::now();
-    let run = suite::run_with(case, law, seed, cfg.as_ref(), duration, vision, true)
-        .map_err(|e| format!("run: {e}"))?;
+    let e = |e: kvs_sim::SimError| format!("run: {e}");
+    let arm = |r| suite::run_arm(robot, r, case, law, seed, &cfg, duration, vision, true);
+    match robot {
+        Robot::M16ib => {
+            let run = suite::run_with(case, law, seed, Some(&cfg), duration, vision, true);
+            report_run(run.map_err(e)?, t0, robot, out)
+        }
+        Robot::Ur10 => report_run(
+            arm(&kvs_sim::arms::ur10().map_err(e)?).map_err(e)?,
+            t0,
+            robot,
+            out,
+        ),
+        Robot::Panda => {
+            let p = kvs_sim::arms::panda().map_err(e)?;
+            let run = suite::run_arm(robot, &p, case, law, seed, &cfg, duration, vision, true);
+            report_run(run.map_err(e)?, t0, robot, out)
+        }
+    }
+}
+
+/// Prints `run`'s record and writes its plots, MCAP log, per-tick CSV and JSON record to `out`.
+fn report_run<const N: usize>(
+    run: suite::SuiteRun<N>,
+    t0: Instant,
+    robot: Robot,
+    out: &Path,
+) -> Result<bool, String> {
+    let (case, law, seed) = (run.record.case, run.record.law.clone(), run.record.seed);
     let wall = t0.elapsed().as_secs_f64();
     let sim = run.log.records.last().map_or(0.0, |r| r.t);
     print_record(&run.record);
@@ -326,7 +366,10 @@ fn run_one(
         );
     }
     std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
-    let prefix = format!("{}_{}_seed{}", case.name(), law.name(), seed);
+    let prefix = match robot {
+        Robot::M16ib => format!("{}_{law}_seed{seed}", case.name()),
+        r => format!("{}_{}_{law}_seed{seed}", r.name(), case.name()),
+    };
     for p in kvs_sim::plot::plot_run(&run.log, out, &prefix).map_err(|e| e.to_string())? {
         say!("wrote {}", p.display());
     }
@@ -366,10 +409,7 @@ fn run_sweep(
         .map_err(|e| format!("--laws: {e}"))?;
     let robots: Vec<Robot> = robots
         .split(',')
-        .map(|r| {
-            Robot::from_name(r.trim())
-                .ok_or_else(|| format!("--robots: unknown arm `{r}`; arms: m16ib, ur10, panda"))
-        })
+        .map(|r| parse_robot(r.trim()).map_err(|e| format!("--robots: {e}")))
         .collect::<Result<_, _>>()?;
     let seeds = parse_seeds(seeds)?;
     if let Some(n) = threads {
@@ -441,6 +481,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let res = match cli.command {
         Command::Run {
+            robot,
             case,
             law,
             seed,
@@ -449,7 +490,9 @@ fn main() -> ExitCode {
             duration,
             vision,
             out,
-        } => run_one(case, law, seed, config, &settings, duration, vision, &out),
+        } => run_one(
+            robot, case, law, seed, config, &settings, duration, vision, &out,
+        ),
         Command::Config { law, settings } => law
             .config()
             .map_err(|e| e.to_string())

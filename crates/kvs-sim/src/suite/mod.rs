@@ -19,7 +19,7 @@ pub use evaluate::{evaluate, evaluate_on, Criteria, RunRecord};
 #[cfg(feature = "plot")]
 pub use plot::plot_grid;
 pub use report::{markdown_table, summarize, wilson_interval, Summary};
-pub use robots::{arm_scenario, run_robot, Robot};
+pub use robots::{arm_scenario, run_arm, run_robot, Robot};
 
 use kvs_core::controller::{ControllerConfig, Law as CoreLaw, Telemetry};
 use kvs_core::kvs::{FeatureSet, JacobianConfig};
@@ -375,14 +375,14 @@ impl Vision {
     }
 }
 
-/// One run of the suite with everything the figures need.
-pub struct SuiteRun {
+/// One run of the suite with everything the figures need (`N` joints: 6 on the M-16iB).
+pub struct SuiteRun<const N: usize = 6> {
     /// The judged record.
     pub record: RunRecord,
     /// The per-tick log.
-    pub log: RunLog<6>,
+    pub log: RunLog<N>,
     /// The controller's telemetry per tick.
-    pub telemetry: Vec<Telemetry<6>>,
+    pub telemetry: Vec<Telemetry<N>>,
 }
 
 /// Runs `law` (or `cfg`, when given, instead of the law's preset) on `case` with `seed`, for

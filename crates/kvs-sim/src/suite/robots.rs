@@ -5,7 +5,7 @@ use kvs_core::controller::{ControllerConfig, Law as CoreLaw};
 use kvs_core::kvs::PoseConfig;
 use kvs_core::nalgebra::Vector3;
 
-use super::{evaluate_on, Case, Law, RunRecord, Vision};
+use super::{evaluate_on, Case, Law, RunRecord, SuiteRun, Vision};
 use crate::arms::{self, ArmSetup};
 use crate::controller::KvsController;
 use crate::scenario::Scenario;
@@ -85,8 +85,11 @@ pub fn arm_scenario<const N: usize>(
     case.changed(sc, seed)
 }
 
+/// `case` with `law` configured as `cfg` on `arm` (the UR10's or the Panda's setup; `robot`
+/// names it in the record), with the log and telemetry; `log_frames` keeps the rendered
+/// frames for the MCAP.
 #[allow(clippy::too_many_arguments)]
-fn run_arm<const N: usize>(
+pub fn run_arm<const N: usize>(
     robot: Robot,
     arm: &ArmSetup<N>,
     case: Case,
@@ -95,9 +98,10 @@ fn run_arm<const N: usize>(
     cfg: &ControllerConfig,
     duration: Option<f64>,
     vision: Vision,
-) -> Result<RunRecord, SimError> {
+    log_frames: bool,
+) -> Result<SuiteRun<N>, SimError> {
     let mut sc = arm_scenario(arm, case, seed)?;
-    vision.apply(&mut sc);
+    vision.apply_logging(&mut sc, log_frames);
     if let Some(d) = duration {
         sc.duration = d;
     }
@@ -107,7 +111,7 @@ fn run_arm<const N: usize>(
     let log = sc.run(&mut ctl)?;
     let restarts = ctl.inner().vsdc().estimator().estimate().counters.restarts;
     let telemetry = std::mem::take(&mut ctl.telemetry);
-    Ok(evaluate_on(
+    let record = evaluate_on(
         robot,
         case,
         law.name(),
@@ -115,7 +119,12 @@ fn run_arm<const N: usize>(
         &log,
         Some(&telemetry),
         restarts,
-    ))
+    );
+    Ok(SuiteRun {
+        record,
+        log,
+        telemetry,
+    })
 }
 
 /// One judged run of `case` with `law` (or `cfg` instead of the arm's preset) on `robot`.
@@ -151,7 +160,9 @@ pub fn run_robot(
             &cfg,
             duration,
             vision,
-        ),
+            false,
+        )
+        .map(|r| r.record),
         Robot::Panda => run_arm(
             robot,
             &arms::panda()?,
@@ -161,6 +172,8 @@ pub fn run_robot(
             &cfg,
             duration,
             vision,
-        ),
+            false,
+        )
+        .map(|r| r.record),
     }
 }
