@@ -28,7 +28,7 @@ fn warmed(model: MotionModel) -> (TargetEstimator, f64, u64) {
 fn warmed_for(model: MotionModel, ticks: usize) -> (TargetEstimator, f64, u64) {
     let mut est = TargetEstimator::new(VsdcConfig {
         model,
-        ..VsdcConfig::default()
+        ..VsdcConfig::oscillator()
     })
     .unwrap();
     let mut seq = 0;
@@ -116,7 +116,7 @@ fn bench(c: &mut Criterion) {
     let model = m16ib();
     let mut data = Data::new(&model);
     let mut vsdc: Vsdc<6> = Vsdc::new(
-        VsdcConfig::default(),
+        VsdcConfig::oscillator(),
         CameraMount::EyeInHand {
             frame: FrameId::Tool,
             mount: Transform::IDENTITY,

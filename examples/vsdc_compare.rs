@@ -74,7 +74,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     {
         let cfg = VsdcConfig {
             model,
-            ..VsdcConfig::default()
+            ..VsdcConfig::oscillator()
         };
         let (c, _log, measured) =
             compare_estimators(sc, sc.oracle_controller(2.0, 1.0), cfg, from)?;

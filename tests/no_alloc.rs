@@ -60,7 +60,7 @@ fn tick_path_algorithms_do_not_allocate() {
     // plus the blind-reckoning prediction and the imaging helpers.
     let mount = Transform::from_xyz_rpy([0.0, 0.0, 0.05], [0.0; 3]);
     let mut vsdc: Vsdc<6> = Vsdc::new(
-        VsdcConfig::default(),
+        VsdcConfig::oscillator(),
         CameraMount::EyeInHand {
             frame: FrameId::Tool,
             mount,

@@ -639,3 +639,28 @@ fn generic_law_drives_the_planar_two_link_arm_onto_a_point_target() {
     assert!(e < 1e-3, "planar tool {e} m from the target");
     assert_eq!(out.telemetry.kvs.damping.rank, 2);
 }
+
+/// The controller is held by value (no allocation): its size is part of the API. The figures in
+/// the module docs; this fails when a change grows it by more than 5 %.
+#[test]
+fn the_controller_size_is_what_the_docs_say() {
+    let size = std::mem::size_of::<Controller<6>>();
+    let documented = if cfg!(feature = "qp") {
+        225_824
+    } else {
+        139_016
+    };
+    assert!(
+        size as f64 <= documented as f64 * 1.05,
+        "Controller<6> is {size} bytes, the docs say {documented}"
+    );
+}
+
+/// One home per default: the estimator's default is what the controller's default runs.
+#[test]
+fn the_estimator_default_is_what_the_controller_default_runs() {
+    assert_eq!(
+        ControllerConfig::default().vsdc,
+        kvs_core::vsdc::VsdcConfig::default()
+    );
+}

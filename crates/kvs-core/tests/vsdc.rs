@@ -84,7 +84,7 @@ fn cv_config() -> VsdcConfig {
     VsdcConfig {
         model: MotionModel::ConstantVelocity { accel_psd: 1e-4 },
         orientation: None,
-        ..VsdcConfig::default()
+        ..VsdcConfig::oscillator()
     }
 }
 
@@ -111,7 +111,7 @@ fn oscillator_model_estimates_frequency_and_beats_constant_velocity() {
     };
     let mut osc = TargetEstimator::new(VsdcConfig {
         orientation: None,
-        ..VsdcConfig::default()
+        ..VsdcConfig::oscillator()
     })
     .unwrap();
     let rms_osc = run(&mut osc, truth, 0.033, 1e-3, 12.0, 4.0);
@@ -124,7 +124,7 @@ fn oscillator_model_estimates_frequency_and_beats_constant_velocity() {
     let mut cv = TargetEstimator::new(VsdcConfig {
         model: MotionModel::ConstantVelocity { accel_psd: 2.0 },
         orientation: None,
-        ..VsdcConfig::default()
+        ..VsdcConfig::oscillator()
     })
     .unwrap();
     let rms_cv = run(&mut cv, truth, 0.033, 1e-3, 12.0, 4.0);
@@ -290,7 +290,7 @@ fn repeated_outliers_mean_the_target_moved_and_restart_the_filter() {
 fn predicted_trajectory_matches_the_estimator_own_prediction() {
     let mut est = TargetEstimator::new(VsdcConfig {
         orientation: None,
-        ..VsdcConfig::default()
+        ..VsdcConfig::oscillator()
     })
     .unwrap();
     let truth = |t: f64| Vector3::new(1.0, 0.2 * (3.0 * t).sin(), 1.5);
@@ -351,7 +351,7 @@ fn with_swing(swing: Option<MotionModel>) -> VsdcConfig {
             swing,
             ..OrientationConfig::default()
         }),
-        ..VsdcConfig::default()
+        ..VsdcConfig::oscillator()
     }
 }
 
@@ -407,7 +407,7 @@ fn eye_in_hand_uses_the_camera_pose_at_capture_time() {
     let mut vsdc: Vsdc<6> = Vsdc::new(
         VsdcConfig {
             model: MotionModel::ConstantVelocity { accel_psd: 1e-4 },
-            ..VsdcConfig::default()
+            ..VsdcConfig::oscillator()
         },
         CameraMount::EyeInHand {
             frame: FrameId::Tool,
@@ -483,7 +483,7 @@ fn the_camera_covariance_is_carried_to_the_base_whole() {
     let mut vsdc: Vsdc<6> = Vsdc::new(
         VsdcConfig {
             meas_pos_std: [2e-3, 2e-3, 8e-3],
-            ..VsdcConfig::default()
+            ..VsdcConfig::oscillator()
         },
         CameraMount::Fixed(tilt),
     )
@@ -513,7 +513,7 @@ fn the_camera_covariance_is_carried_to_the_base_whole() {
     let own = Matrix3::new(1e-6, 2e-7, 0.0, 2e-7, 1e-6, 0.0, 0.0, 0.0, 1e-4);
     o.position_cov = Some(own);
     let b = vsdc.to_base(&model, &mut data, &o).unwrap();
-    let pose = VsdcConfig::default().camera_pose_std.powi(2);
+    let pose = VsdcConfig::oscillator().camera_pose_std.powi(2);
     let want = r * own * r.transpose() + Matrix3::identity() * pose;
     assert!((b.position_cov - want).amax() < 1e-15);
     for bad in [
@@ -539,7 +539,7 @@ fn configuration_errors_name_the_field() {
         (
             VsdcConfig {
                 meas_pos_std: [1e-3, 0.0, 1e-3],
-                ..VsdcConfig::default()
+                ..VsdcConfig::oscillator()
             },
             "meas_pos_std",
         ),
@@ -549,21 +549,21 @@ fn configuration_errors_name_the_field() {
                     accel_std: 1.0,
                     tau: 0.0,
                 },
-                ..VsdcConfig::default()
+                ..VsdcConfig::oscillator()
             },
             "model.tau",
         ),
         (
             VsdcConfig {
                 restart_after: 0.01,
-                ..VsdcConfig::default()
+                ..VsdcConfig::oscillator()
             },
             "restart_after",
         ),
         (
             VsdcConfig {
                 gate: f64::NAN,
-                ..VsdcConfig::default()
+                ..VsdcConfig::oscillator()
             },
             "gate",
         ),
@@ -609,7 +609,7 @@ fn em_recovers_the_noise_of_a_simulated_constant_velocity_process() {
         model: MotionModel::ConstantVelocity { accel_psd: 20.0 },
         meas_pos_std: [1e-2; 3],
         orientation: None,
-        ..VsdcConfig::default()
+        ..VsdcConfig::oscillator()
     };
     let (fitted, rep) = kvs_core::vsdc::tuning::fit(&start, &log, &Default::default()).unwrap();
     println!("{rep:?}");
@@ -660,7 +660,7 @@ fn em_finds_the_swing_frequency_and_the_fitted_config_tracks_better() {
         model,
         meas_pos_std: [5e-3; 3],
         orientation: None,
-        ..VsdcConfig::default()
+        ..VsdcConfig::oscillator()
     };
     let opts = kvs_core::vsdc::tuning::FitOptions {
         rounds: 3,
@@ -706,7 +706,7 @@ fn pendulum_model_follows_a_large_swing_better_than_the_per_axis_oscillator() {
         let mut est = TargetEstimator::new(VsdcConfig {
             model,
             orientation: None,
-            ..VsdcConfig::default()
+            ..VsdcConfig::oscillator()
         })
         .unwrap();
         let (mut ep, mut ev, mut n) = (0.0, 0.0, 0.0);
@@ -829,7 +829,7 @@ fn pendulum_config() -> VsdcConfig {
     VsdcConfig {
         model: MotionModel::HANGING_PENDULUM,
         orientation: None,
-        ..VsdcConfig::default()
+        ..VsdcConfig::oscillator()
     }
 }
 

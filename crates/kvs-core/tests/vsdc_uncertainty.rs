@@ -62,7 +62,7 @@ fn the_predicted_uncertainty_is_the_estimators_own_propagation() {
     let mut cv = TargetEstimator::new(VsdcConfig {
         model: MotionModel::ConstantVelocity { accel_psd: psd },
         orientation: None,
-        ..VsdcConfig::default()
+        ..VsdcConfig::oscillator()
     })
     .unwrap();
     assert!(cv
@@ -96,7 +96,7 @@ fn the_predicted_uncertainty_is_the_estimators_own_propagation() {
     // against 33 relinearised ticks.
     let mut pend = TargetEstimator::new(VsdcConfig {
         orientation: None,
-        ..VsdcConfig::default()
+        ..VsdcConfig::oscillator()
     })
     .unwrap();
     feed(

@@ -302,7 +302,7 @@ pub fn fig10_config() -> ControllerConfig {
     cfg.law = kvs_core::controller::Law::Optimal {
         tailored: Default::default(),
         optimal: kvs_core::optimal::OptimalConfig {
-            torque_fraction: 0.8,
+            torque_share: 0.8,
             // The Singer estimate of a hand's motion needs no settling time.
             settle_measurements: 1,
             settle_std: 0.0,
@@ -417,7 +417,7 @@ pub fn fig12_config() -> ControllerConfig {
     cfg.law = kvs_core::controller::Law::Optimal {
         tailored: Default::default(),
         optimal: kvs_core::optimal::OptimalConfig {
-            torque_fraction: 0.85,
+            torque_share: 0.85,
             // A lighter velocity-error weight μ: the plans close the position error faster.
             qp: kvs_core::qp::QpConfig {
                 mu: 0.003,

@@ -20,7 +20,7 @@ fn vsdc_beats_hold_by_10x_and_vision_rate_kf_by_3x_on_the_rigid_plant() {
     let (c, log, _) = compare_estimators(
         &sc,
         sc.oracle_controller(2.0, 1.0),
-        VsdcConfig::default(),
+        VsdcConfig::oscillator(),
         1.0,
     )
     .unwrap();
@@ -52,7 +52,7 @@ fn vsdc_on_the_flexible_plant_is_limited_by_the_gravity_sag_the_encoders_cannot_
     let (c, log, _) = compare_estimators(
         &sc,
         sc.oracle_controller(2.0, 1.0),
-        VsdcConfig::default(),
+        VsdcConfig::oscillator(),
         1.0,
     )
     .unwrap();

@@ -213,15 +213,7 @@ impl Default for ControllerConfig {
             rdc: RdcConfig::default(),
             limits: LimitConfig::default(),
             modes: ModeConfig::default(),
-            vsdc: VsdcConfig {
-                model: crate::vsdc::MotionModel::HANGING_PENDULUM,
-                meas_pos_std: [EYE_IN_HAND_POS_STD; 3],
-                orientation: Some(crate::vsdc::OrientationConfig {
-                    meas_std: EYE_IN_HAND_ROT_STD,
-                    ..crate::vsdc::OrientationConfig::default()
-                }),
-                ..VsdcConfig::default()
-            },
+            vsdc: VsdcConfig::default(),
             lead: 0.016,
         }
     }

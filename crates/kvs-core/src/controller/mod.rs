@@ -36,7 +36,10 @@
 //! optimal law's plans are laid out on the nominal period (their own grid, fixed when requested).
 //!
 //! Joint coordinates and torques are link side (the model's), in rad and N·m.
-//! Nothing here allocates; the controller is `Clone` and about 40 kB for 6 joints.
+//! Nothing here allocates; the controller is `Clone` and held by value: 139 kB for 6 joints
+//! (226 kB with the `qp` feature), most of it the estimator's reorder history (six whole
+//! estimator states) and the optimal law's plans; box it or keep it in a `static` rather than
+//! on a small stack (`tests/controller.rs` guards the size).
 
 mod config;
 mod handover;
@@ -628,6 +631,7 @@ impl<const N: usize> Controller<N> {
             dsc: &self.cfg.dsc,
             torque_limits: &self.torque_limits,
             velocity_limits: &self.velocity_limits,
+            velocity_fraction: self.cfg.limits.velocity_fraction,
             plan_dt: self.cfg.dt,
             engage_ramp: self.cfg.modes.engage_ramp,
             takeover_ramp: self.cfg.modes.reacquire_ramp,

@@ -47,6 +47,9 @@ pub struct TickContext<'a, const N: usize> {
     pub torque_limits: &'a [f64; N],
     /// Joint velocity limits (rad/s).
     pub velocity_limits: &'a [f64; N],
+    /// The fraction of them the plans may use ([`crate::controller::LimitConfig`]'s
+    /// `velocity_fraction`, the bound every law's command is clamped to).
+    pub velocity_fraction: f64,
     /// The plans' step: the nominal control period (s). Plans are laid out on this grid,
     /// whatever the measured tick interval.
     pub plan_dt: f64,
@@ -108,10 +111,10 @@ pub struct OptimalLaw<const N: usize> {
 }
 
 impl OptimalConfig {
-    /// The fraction of the planned joints' torque limits the QP plans to: the smaller of
-    /// `torque_fraction` and RDC's `torque_fraction`.
+    /// The fraction of the planned joints' torque limits the QP plans to: `torque_share` of
+    /// RDC's `torque_fraction`.
     pub fn planned_torque_fraction(&self, rdc: &RdcConfig) -> f64 {
-        self.torque_fraction.min(rdc.torque_fraction)
+        self.torque_share * rdc.torque_fraction
     }
 }
 
@@ -622,7 +625,7 @@ impl<const N: usize> OptimalLaw<N> {
         };
         let frac = self.cfg.planned_torque_fraction(ctx.rdc) * ramp;
         for j in 0..nj {
-            req.v_max[j] = ctx.velocity_limits[j] * self.cfg.velocity_fraction;
+            req.v_max[j] = ctx.velocity_limits[j] * ctx.velocity_fraction;
             req.tau_max[j] = ctx.torque_limits[j] * frac;
         }
         self.request = Some(req);

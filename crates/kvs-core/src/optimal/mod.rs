@@ -65,10 +65,11 @@ pub struct OptimalConfig {
     pub qp: QpConfig,
     /// State feedback (13) around the plan: position gain (1/s²) and velocity gain (1/s).
     pub feedback: [f64; 2],
-    /// The QP's velocity limits as a fraction of the joints' limits, in (0, 1].
-    pub velocity_fraction: f64,
-    /// The QP's torque limits as a fraction of the joints' limits, in (0, 1].
-    pub torque_fraction: f64,
+    /// The share of RDC's torque bound ([`crate::rdc::RdcConfig::torque_fraction`] of the
+    /// limits) the plans may use, in (0, 1]: the rest is the state feedback's headroom. (The
+    /// plans' velocity bound is the controller's own, [`crate::controller::LimitConfig`]'s
+    /// `velocity_fraction`: one knob each.)
+    pub torque_share: f64,
     /// The wrist's torque budget, a fraction of J4..J6's limits in (0, 1]: the tailored law
     /// drives the wrist outside the QP, so its commanded accelerations are bounded per joint by
     /// `(f τ̄_j − |G_j|) / M_jj` (full model at the measured state) before the DSC. Without it,
@@ -160,8 +161,7 @@ impl Default for OptimalConfig {
                 ..QpConfig::default()
             },
             feedback: [25.0, 10.0],
-            velocity_fraction: 0.9,
-            torque_fraction: 0.95,
+            torque_share: 0.95,
             wrist_torque_fraction: 0.8,
             wrist_torque_step: 0.4,
             track_target_acceleration: true,
@@ -223,8 +223,7 @@ impl OptimalConfig {
             });
         }
         for (v, f) in [
-            (self.velocity_fraction, "optimal.velocity_fraction"),
-            (self.torque_fraction, "optimal.torque_fraction"),
+            (self.torque_share, "optimal.torque_share"),
             (self.wrist_torque_fraction, "optimal.wrist_torque_fraction"),
             (self.track_ramp_start, "optimal.track_ramp_start"),
         ] {

@@ -264,7 +264,29 @@ pub struct VsdcConfig {
 pub const MAX_MANEUVER_WINDOW: u32 = 16;
 
 impl Default for VsdcConfig {
+    /// What [`crate::controller::ControllerConfig::default`] runs: the hanging-pendulum position
+    /// model ([`MotionModel::HANGING_PENDULUM`]) and an eye-in-hand camera's noise on a geared
+    /// arm ([`crate::controller::EYE_IN_HAND_POS_STD`], [`crate::controller::EYE_IN_HAND_ROT_STD`]);
+    /// the rest as [`VsdcConfig::oscillator`].
     fn default() -> Self {
+        let o = Self::oscillator();
+        Self {
+            model: MotionModel::HANGING_PENDULUM,
+            meas_pos_std: [crate::controller::EYE_IN_HAND_POS_STD; 3],
+            orientation: o.orientation.map(|c| OrientationConfig {
+                meas_std: crate::controller::EYE_IN_HAND_ROT_STD,
+                ..c
+            }),
+            ..o
+        }
+    }
+}
+
+impl VsdcConfig {
+    /// The swing-oscillator position model ([`MotionModel::SWING_OSCILLATOR`]: no gravity
+    /// axis, for a target of unknown motion) with the camera's own noise (1 mm, the default
+    /// orientation noise), and every other field's default.
+    pub fn oscillator() -> Self {
         Self {
             model: MotionModel::SWING_OSCILLATOR,
             meas_pos_std: [1e-3; 3],

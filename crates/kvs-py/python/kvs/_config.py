@@ -350,8 +350,8 @@ class RdcConfig(_Config):
 
 class OptimalConfig(_Config):
     """Configuration of the optimal law: ``qp`` (:class:`QpConfig`), ``feedback`` [k_p 1/s²,
-    k_d 1/s] of eq. (13), ``velocity_fraction`` and ``torque_fraction`` of the limits the QP
-    enforces."""
+    k_d 1/s] of eq. (13), ``torque_share`` (of RDC's ``torque_fraction`` of the limits, the
+    plans' torque bound; their velocity bound is ``limits.velocity_fraction``)."""
 
     _kind = "optimal"
     __slots__ = ()
