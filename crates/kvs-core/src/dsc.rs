@@ -33,16 +33,16 @@ impl Default for DscConfig {
 
 impl DscConfig {
     /// Checks the fields.
-    pub fn validate(&self) -> Result<(), crate::kvs::LawError> {
+    pub fn validate(&self) -> Result<(), crate::FieldError> {
         let ok = |x: f64| x.is_finite() && x > 0.0;
         if !ok(self.time_constant) {
-            return Err(crate::kvs::LawError {
+            return Err(crate::FieldError {
                 field: "dsc.time_constant",
                 reason: "must be finite and > 0 (s)",
             });
         }
         if !ok(self.max_deviation) {
-            return Err(crate::kvs::LawError {
+            return Err(crate::FieldError {
                 field: "dsc.max_deviation",
                 reason: "must be finite and > 0 (rad)",
             });

@@ -11,6 +11,7 @@ pub mod data;
 pub mod dof;
 pub mod dsc;
 pub mod dynamics;
+mod error;
 pub mod imaging;
 pub mod kinematics;
 pub mod kvs;
@@ -36,6 +37,7 @@ pub use controller::{
     Output, Telemetry,
 };
 pub use data::Data;
+pub use error::FieldError;
 pub use model::{
     Drive, Frame, FrameId, FrameParent, Joint, JointKind, JointLimits, Link, Model, ModelError,
 };

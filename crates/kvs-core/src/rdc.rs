@@ -14,8 +14,8 @@ use nalgebra::SVector;
 use crate::data::Data;
 use crate::dsc::Dsc;
 use crate::dynamics::{coriolis_matrix, crba, friction, gravity, rnea, rnea_rigid};
-use crate::kvs::LawError;
 use crate::model::Model;
+use crate::FieldError;
 
 /// The feedback part of RDC.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -87,7 +87,7 @@ impl Default for RdcConfig {
 
 impl RdcConfig {
     /// Checks the fields.
-    pub fn validate(&self) -> Result<(), LawError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         let nonneg = |x: f64| x.is_finite() && x >= 0.0;
         let ok = match self.law {
             RdcLaw::Robust { gain, width } => nonneg(gain) && nonneg(width),
@@ -99,19 +99,19 @@ impl RdcConfig {
             } => nonneg(kp) && nonneg(kd) && nonneg(ki) && nonneg(integral_limit),
         };
         if !ok {
-            return Err(LawError {
+            return Err(FieldError {
                 field: "rdc.law",
                 reason: "gains and widths must be finite and >= 0",
             });
         }
         if !(self.disturbance_observer.is_finite() && self.disturbance_observer >= 0.0) {
-            return Err(LawError {
+            return Err(FieldError {
                 field: "rdc.disturbance_observer",
                 reason: "must be finite and >= 0 (1/s)",
             });
         }
         if !(self.torque_fraction > 0.0 && self.torque_fraction <= 1.0) {
-            return Err(LawError {
+            return Err(FieldError {
                 field: "rdc.torque_fraction",
                 reason: "must be in (0, 1]",
             });

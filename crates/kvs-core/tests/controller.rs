@@ -518,7 +518,9 @@ fn bad_configuration_is_named() {
     let mut cfg = ControllerConfig::default();
     cfg.dsc.time_constant = 0.0;
     match Controller::new(&model, cam, &cfg) {
-        Err(ControllerError::Config { field, .. }) => assert_eq!(field, "dsc.time_constant"),
+        Err(ControllerError::Config(kvs_core::FieldError { field, .. })) => {
+            assert_eq!(field, "dsc.time_constant")
+        }
         other => panic!("{other:?}"),
     }
     // The generic law needs the camera on the robot.
@@ -528,7 +530,10 @@ fn bad_configuration_is_named() {
     };
     assert!(matches!(
         Controller::new(&model, cam, &cfg),
-        Err(ControllerError::Config { field: "law", .. })
+        Err(ControllerError::Config(kvs_core::FieldError {
+            field: "law",
+            ..
+        }))
     ));
     // The tailored law needs six joints with a spherical wrist.
     let planar = presets::planar2();

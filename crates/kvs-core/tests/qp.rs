@@ -343,7 +343,7 @@ fn bad_data_is_an_error_not_a_panic() {
         ] {
             let e = QpPlanner::<3>::new(cfg);
             assert!(
-                matches!(e, Err(QpError::Config { field, .. }) if field == name),
+                matches!(e, Err(QpError::Config(kvs_core::FieldError { field, .. })) if field == name),
                 "{name} = {bad}"
             );
         }
@@ -723,7 +723,7 @@ fn bad_optimal_config_names_the_field() {
     for (cfg, name) in cases {
         let e = cfg.validate();
         assert!(
-            matches!(e, Err(QpError::Config { field, .. }) if field == name),
+            matches!(e, Err(QpError::Config(kvs_core::FieldError { field, .. })) if field == name),
             "{name}: {e:?}"
         );
     }

@@ -78,7 +78,7 @@ impl<C: Controller<N>, const N: usize> EstimatorProbe<C, N> {
         mount: kvs_core::Transform,
         cfg: VsdcConfig,
     ) -> Result<Self, SimError> {
-        let map = |e: kvs_core::vsdc::VsdcError| SimError::config(e.field, e.reason);
+        let map = |e: kvs_core::FieldError| SimError::config(e.field, e.reason);
         let baseline_cfg = VsdcConfig {
             model: MotionModel::ConstantVelocity { accel_psd: 2.0 },
             orientation: None,

@@ -2,10 +2,11 @@
 //! [`ControllerConfig`] with its validation and TOML form.
 
 use crate::dsc::DscConfig;
-use crate::kvs::{JacobianConfig, KvsGains, LawError, PoseConfig, TailoredConfig};
+use crate::kvs::{JacobianConfig, KvsGains, PoseConfig, TailoredConfig};
 use crate::rdc::RdcConfig;
-use crate::vsdc::{VsdcConfig, VsdcError};
+use crate::vsdc::VsdcConfig;
 use crate::wrist::WristError;
+use crate::FieldError;
 
 /// The KVS law.
 ///
@@ -223,14 +224,9 @@ impl Default for ControllerConfig {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ControllerError {
     /// A configuration field is out of range.
-    Config {
-        /// The field.
-        field: &'static str,
-        /// What is wrong.
-        reason: &'static str,
-    },
+    Config(crate::FieldError),
     /// The estimator's configuration is invalid.
-    Vsdc(VsdcError),
+    Vsdc(FieldError),
     /// The tailored law needs a 6-DOF arm with a spherical wrist.
     Wrist(WristError),
 }
@@ -238,7 +234,7 @@ pub enum ControllerError {
 impl core::fmt::Display for ControllerError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
-            Self::Config { field, reason } => write!(f, "controller config: {field}: {reason}"),
+            Self::Config(e) => write!(f, "controller config: {e}"),
             Self::Vsdc(e) => write!(f, "controller config: vsdc: {e}"),
             Self::Wrist(e) => write!(f, "tailored law: {e}"),
         }
@@ -247,12 +243,9 @@ impl core::fmt::Display for ControllerError {
 
 impl core::error::Error for ControllerError {}
 
-impl From<LawError> for ControllerError {
-    fn from(e: LawError) -> Self {
-        Self::Config {
-            field: e.field,
-            reason: e.reason,
-        }
+impl From<crate::FieldError> for ControllerError {
+    fn from(e: crate::FieldError) -> Self {
+        Self::Config(e)
     }
 }
 
@@ -264,7 +257,7 @@ pub(super) fn check(
     if ok {
         Ok(())
     } else {
-        Err(ControllerError::Config { field, reason })
+        Err(ControllerError::Config(crate::FieldError { field, reason }))
     }
 }
 
@@ -301,13 +294,11 @@ impl ControllerConfig {
             Law::Optimal { tailored, optimal } => {
                 tailored.validate()?;
                 optimal.validate().map_err(|e| match e {
-                    crate::qp::QpError::Config { field, reason } => {
-                        ControllerError::Config { field, reason }
-                    }
-                    _ => ControllerError::Config {
+                    crate::qp::QpError::Config(e) => ControllerError::Config(e),
+                    _ => ControllerError::Config(crate::FieldError {
                         field: "law.optimal",
                         reason: "invalid",
-                    },
+                    }),
                 })?;
             }
         }

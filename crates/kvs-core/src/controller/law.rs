@@ -58,10 +58,10 @@ fn eye_in_hand(mount: &CameraMount, what: &'static str) -> Result<CameraGeometry
             frame: *frame,
             mount: *mount,
         }),
-        CameraMount::Fixed(_) => Err(ControllerError::Config {
+        CameraMount::Fixed(_) => Err(ControllerError::Config(crate::FieldError {
             field: "law",
             reason: what,
-        }),
+        })),
     }
 }
 
@@ -99,11 +99,11 @@ impl<const N: usize> LawState<N> {
                         "the optimal law on a planar arm needs an eye-in-hand sensor",
                     )?),
                     None => {
-                        return Err(ControllerError::Config {
+                        return Err(ControllerError::Config(crate::FieldError {
                             field: "law",
                             reason: "the optimal law needs a 6-DOF arm with a spherical wrist \
                                      or a planar 2-DOF arm",
-                        })
+                        }))
                     }
                 };
                 Ok(Self::Optimal {

@@ -36,6 +36,7 @@ use crate::kinematics::{frame_pose, jacobian};
 use crate::model::{FrameId, JointKind, Model};
 use crate::spatial::Transform;
 use crate::wrist::{ArmWrist, WristSolution};
+use crate::FieldError;
 
 /// The frame the diagonal gains are expressed in.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -115,28 +116,11 @@ impl KvsGains {
     }
 }
 
-/// A field of a law's configuration that is out of range.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct LawError {
-    /// The field.
-    pub field: &'static str,
-    /// What is wrong.
-    pub reason: &'static str,
-}
-
-impl core::fmt::Display for LawError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        write!(f, "{}: {}", self.field, self.reason)
-    }
-}
-
-impl core::error::Error for LawError {}
-
-fn check(ok: bool, field: &'static str, reason: &'static str) -> Result<(), LawError> {
+fn check(ok: bool, field: &'static str, reason: &'static str) -> Result<(), FieldError> {
     if ok {
         Ok(())
     } else {
-        Err(LawError { field, reason })
+        Err(FieldError { field, reason })
     }
 }
 
@@ -146,7 +130,7 @@ fn finite_nonneg(x: &[f64]) -> bool {
 
 impl KvsGains {
     /// Gains finite and ≥ 0, widths finite and ≥ 0.
-    pub fn validate(&self) -> Result<(), LawError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         check(
             finite_nonneg(&self.position),
             "gains.position",
@@ -416,7 +400,7 @@ impl Default for TailoredConfig {
 
 impl TailoredConfig {
     /// Checks the fields.
-    pub fn validate(&self) -> Result<(), LawError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         check(
             self.wrist_gain.is_finite() && self.wrist_gain >= 0.0,
             "tailored.wrist_gain",

@@ -23,12 +23,13 @@
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-use super::{check, finite_nonneg, GainFrame, KvsGains, LawError, LawReport, TargetMotion};
+use super::{check, finite_nonneg, GainFrame, KvsGains, LawReport, TargetMotion};
 use crate::data::Data;
 use crate::imaging::{damped_pinv_null, DampingSchedule};
 use crate::kinematics::{frame_pose, jacobian};
 use crate::model::{FrameId, Model};
 use crate::spatial::pose_error;
+use crate::FieldError;
 
 /// Settings of the pose law.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -66,7 +67,7 @@ impl Default for PoseConfig {
 
 impl PoseConfig {
     /// Checks the fields.
-    pub fn validate(&self) -> Result<(), LawError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         let d = &self.damping;
         check(
             finite_nonneg(&[d.epsilon, d.lambda_max, d.rank_tol]),

@@ -181,46 +181,46 @@ impl OptimalConfig {
     pub fn validate(&self) -> Result<(), QpError> {
         self.qp.validate()?;
         if self.relinearize > 5 {
-            return Err(QpError::Config {
+            return Err(QpError::Config(crate::FieldError {
                 field: "optimal.relinearize",
                 reason: "at most 5 passes",
-            });
+            }));
         }
         if self.qp.horizon > MAX_HORIZON {
-            return Err(QpError::Config {
+            return Err(QpError::Config(crate::FieldError {
                 field: "optimal.qp.horizon",
                 reason: "at most MAX_HORIZON (128) steps",
-            });
+            }));
         }
         if !(self.settle_std.is_finite() && self.settle_std >= 0.0) {
-            return Err(QpError::Config {
+            return Err(QpError::Config(crate::FieldError {
                 field: "optimal.settle_std",
                 reason: "must be finite and >= 0 (m; 0: off)",
-            });
+            }));
         }
         if !(self.wrist_torque_step.is_finite() && self.wrist_torque_step >= 0.0) {
-            return Err(QpError::Config {
+            return Err(QpError::Config(crate::FieldError {
                 field: "optimal.wrist_torque_step",
                 reason: "must be finite and >= 0 (fraction of the limit per tick; 0: off)",
-            });
+            }));
         }
         if !(self.torque_rate.is_finite() && self.torque_rate >= 0.0) {
-            return Err(QpError::Config {
+            return Err(QpError::Config(crate::FieldError {
                 field: "optimal.torque_rate",
                 reason: "must be finite and >= 0 (1/s; 0: off)",
-            });
+            }));
         }
         if !(self.track_ramp.is_finite() && self.track_ramp >= 0.0) {
-            return Err(QpError::Config {
+            return Err(QpError::Config(crate::FieldError {
                 field: "optimal.track_ramp",
                 reason: "must be finite and >= 0 (s; 0: off)",
-            });
+            }));
         }
         if !self.feedback.iter().all(|g| g.is_finite() && *g >= 0.0) {
-            return Err(QpError::Config {
+            return Err(QpError::Config(crate::FieldError {
                 field: "optimal.feedback",
                 reason: "must be finite and >= 0",
-            });
+            }));
         }
         for (v, f) in [
             (self.torque_share, "optimal.torque_share"),
@@ -228,10 +228,10 @@ impl OptimalConfig {
             (self.track_ramp_start, "optimal.track_ramp_start"),
         ] {
             if !(v > 0.0 && v <= 1.0) {
-                return Err(QpError::Config {
+                return Err(QpError::Config(crate::FieldError {
                     field: f,
                     reason: "must be in (0, 1]",
-                });
+                }));
             }
         }
         Ok(())
@@ -537,10 +537,10 @@ impl PlanSolver {
         match joints {
             2 => Ok(Self::Planar(QpPlanner::new(cfg.qp)?)),
             3 => Ok(Self::Arm(QpPlanner::new(cfg.qp)?)),
-            _ => Err(QpError::Config {
+            _ => Err(QpError::Config(crate::FieldError {
                 field: "optimal",
                 reason: "plans 2 (planar arm) or 3 (J1..J3) joints",
-            }),
+            })),
         }
     }
 

@@ -145,12 +145,7 @@ impl Default for QpConfig {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum QpError {
     /// A configuration field is out of range.
-    Config {
-        /// The field.
-        field: &'static str,
-        /// What is wrong.
-        reason: &'static str,
-    },
+    Config(crate::FieldError),
     /// The problem data has a non-finite value or a wrong length.
     BadData(&'static str),
     /// Clarabel refused to build or update the problem.
@@ -160,7 +155,7 @@ pub enum QpError {
 impl core::fmt::Display for QpError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
-            Self::Config { field, reason } => write!(f, "qp config: {field}: {reason}"),
+            Self::Config(e) => write!(f, "qp config: {e}"),
             Self::BadData(what) => write!(f, "qp data: {what}"),
             Self::Solver => write!(f, "qp: the solver rejected the problem"),
         }
@@ -172,7 +167,7 @@ impl std::error::Error for QpError {}
 impl QpConfig {
     /// Checks the fields.
     pub fn validate(&self) -> Result<(), QpError> {
-        let bad = |field, reason| Err(QpError::Config { field, reason });
+        let bad = |field, reason| Err(QpError::Config(crate::FieldError { field, reason }));
         if !(1..=1000).contains(&self.horizon) {
             return bad("qp.horizon", "must be in 1..=1000 steps");
         }

@@ -1,5 +1,7 @@
 //! The estimator's configuration: motion models, orientation settings, validation.
 
+use crate::FieldError;
+
 /// Most hypotheses of the pendulum model's bank ([`VsdcConfig::hypotheses`]).
 pub(super) const MAX_HYPOTHESES: usize = 12;
 
@@ -314,28 +316,11 @@ impl VsdcConfig {
     }
 }
 
-/// A configuration field out of range.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct VsdcError {
-    /// The field.
-    pub field: &'static str,
-    /// What is wrong.
-    pub reason: &'static str,
-}
-
-impl core::fmt::Display for VsdcError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        write!(f, "vsdc config: {}: {}", self.field, self.reason)
-    }
-}
-
-impl core::error::Error for VsdcError {}
-
-pub(super) fn check(ok: bool, field: &'static str, reason: &'static str) -> Result<(), VsdcError> {
+pub(super) fn check(ok: bool, field: &'static str, reason: &'static str) -> Result<(), FieldError> {
     if ok {
         Ok(())
     } else {
-        Err(VsdcError { field, reason })
+        Err(FieldError { field, reason })
     }
 }
 
@@ -349,11 +334,11 @@ pub(super) fn nonneg(x: f64) -> bool {
 
 impl VsdcConfig {
     /// Checks every field.
-    pub fn validate(&self) -> Result<(), VsdcError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         validate_model(&self.model)?;
         if let Some(o) = &self.orientation {
             if let Some(m) = &o.swing {
-                validate_model(m).map_err(|e| VsdcError {
+                validate_model(m).map_err(|e| FieldError {
                     field: "orientation.swing",
                     reason: e.reason,
                 })?;
@@ -362,7 +347,7 @@ impl VsdcConfig {
         self.validate_rest()
     }
 
-    fn validate_rest(&self) -> Result<(), VsdcError> {
+    fn validate_rest(&self) -> Result<(), FieldError> {
         check(
             self.meas_pos_std.iter().all(|&s| pos(s)),
             "meas_pos_std",
@@ -490,7 +475,7 @@ fn check_frequency(
     omega_std: f64,
     zeta_std: f64,
     omega_range: [f64; 2],
-) -> Result<(), VsdcError> {
+) -> Result<(), FieldError> {
     check(
         pos(omega_range[0]) && pos(omega_range[1]) && omega_range[0] < omega_range[1],
         "model.omega_range",
@@ -518,7 +503,7 @@ fn check_frequency(
     )
 }
 
-fn validate_model(m: &MotionModel) -> Result<(), VsdcError> {
+fn validate_model(m: &MotionModel) -> Result<(), FieldError> {
     if let MotionModel::Pendulum {
         ang_accel_psd,
         omega,

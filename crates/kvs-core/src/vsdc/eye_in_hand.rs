@@ -3,13 +3,14 @@
 
 use nalgebra::{Matrix3, SVector, Vector3};
 
-use super::config::{check, VsdcConfig, VsdcError};
+use super::config::{check, VsdcConfig};
 use super::estimate::{valid_covariance, BaseObservation, Estimate, Event, Rejection};
 use super::estimator::TargetEstimator;
 use crate::kinematics::{forward_kinematics, frame_pose};
 use crate::model::{FrameId, Model};
 use crate::spatial::Transform;
 use crate::Data;
+use crate::FieldError;
 
 /// Where the camera is.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -61,7 +62,7 @@ pub struct Vsdc<const N: usize, const H: usize = 256> {
 
 impl<const N: usize, const H: usize> Vsdc<N, H> {
     /// Builds the estimator. `H` must be at least 2.
-    pub fn new(cfg: VsdcConfig, mount: CameraMount) -> Result<Self, VsdcError> {
+    pub fn new(cfg: VsdcConfig, mount: CameraMount) -> Result<Self, FieldError> {
         check(H >= 2, "H", "history capacity must be >= 2")?;
         check(
             match &mount {

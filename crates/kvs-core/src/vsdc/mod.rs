@@ -68,7 +68,7 @@ mod pendulum;
 #[cfg(feature = "std")]
 pub mod tuning;
 
-pub use config::{MotionModel, OrientationConfig, VsdcConfig, VsdcError, MAX_MANEUVER_WINDOW};
+pub use config::{MotionModel, OrientationConfig, VsdcConfig, MAX_MANEUVER_WINDOW};
 pub use estimate::{
     covariance_problem, BaseObservation, Counters, Estimate, Event, Innovation, Rejection, Status,
     TargetSample,

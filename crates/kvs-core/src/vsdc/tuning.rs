@@ -20,8 +20,9 @@ use std::vec::Vec;
 use nalgebra::DMatrix;
 
 use super::axis::{AxisDyn, AxisKind, Md, Vd};
-use super::{BaseObservation, MotionModel, VsdcConfig, VsdcError};
+use super::{BaseObservation, MotionModel, VsdcConfig};
 use crate::math::sq;
+use crate::FieldError;
 
 /// What the fit found.
 #[derive(Clone, Debug, PartialEq)]
@@ -257,9 +258,9 @@ pub fn fit(
     cfg: &VsdcConfig,
     log: &[BaseObservation],
     opts: &FitOptions,
-) -> Result<(VsdcConfig, FitReport), VsdcError> {
+) -> Result<(VsdcConfig, FitReport), FieldError> {
     cfg.validate()?;
-    let err = |field, reason| VsdcError { field, reason };
+    let err = |field, reason| FieldError { field, reason };
     if matches!(cfg.model, MotionModel::Pendulum { .. }) {
         return Err(err(
             "model",

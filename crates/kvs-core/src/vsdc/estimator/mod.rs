@@ -8,7 +8,6 @@ use nalgebra::{Matrix3, SMatrix, Vector3};
 
 use super::axis::{fuse_axis, init_axis, Axis, AxisDyn, AxisKind, Md, Vd};
 use super::config::VsdcConfig;
-use super::config::VsdcError;
 use super::estimate::{
     valid_covariance, BaseObservation, Counters, Estimate, Event, Innovation, Rejection, Status,
     TargetSample,
@@ -17,6 +16,7 @@ use super::orientation::Orient;
 use super::pendulum::{rope_frame, rope_orientation_var, Mp, Pend, PendDyn, Seen, Vp};
 use crate::math::sqrt;
 use crate::so3::{rotation_exp, rotation_log};
+use crate::FieldError;
 use history::History;
 use state::{State, FIT_SAMPLES};
 
@@ -55,7 +55,7 @@ pub struct TargetEstimator {
 
 impl TargetEstimator {
     /// Builds an estimator; the configuration is validated.
-    pub fn new(cfg: VsdcConfig) -> Result<Self, VsdcError> {
+    pub fn new(cfg: VsdcConfig) -> Result<Self, FieldError> {
         cfg.validate()?;
         let axis = Axis {
             x: Vd::zeros(),
