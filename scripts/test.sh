@@ -21,6 +21,9 @@ kill $B1 $B2 2>/dev/null || true
 trap - EXIT
 echo "== no_std build of kvs-core"
 cargo check -p kvs-core --no-default-features
+echo "== kvs-core's doctests without the qp feature (features are additive: the downstream code"
+echo "   of the Law and Telemetry examples compiles with and without it)"
+cargo test -p kvs-core --doc
 echo "== cargo package -p kvs-core"
 cargo package -p kvs-core --allow-dirty --quiet
 echo "== Python package kvs (crates/kvs-py, built by maturin)"

@@ -142,7 +142,24 @@ impl FaultCounts {
 }
 
 /// Per-tick telemetry.
+///
+/// `#[non_exhaustive]`: the `qp` feature adds the optimal law's fields, so it is built only
+/// here (read its fields, or start from `Telemetry::default()`); code that compiles without
+/// the feature compiles with it (`scripts/test.sh` runs this example both ways):
+///
+/// ```
+/// use kvs_core::controller::{ActiveLaw, Telemetry};
+/// fn law_name<const N: usize>(t: &Telemetry<N>) -> &'static str {
+///     match t.law {
+///         ActiveLaw::Tailored => "tailored",
+///         _ => "another",
+///     }
+/// }
+/// let t = Telemetry::<6>::default();
+/// assert_eq!((t.ticks, law_name(&t)), (0, "another"));
+/// ```
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct Telemetry<const N: usize> {
     /// Mode after this tick.
     pub mode: Mode,

@@ -35,8 +35,10 @@ impl Mode {
     }
 }
 
-/// Which law produced `q̇_d` this tick.
+/// Which law produced `q̇_d` this tick (`#[non_exhaustive]`: laws are added, as the pose law
+/// was).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum ActiveLaw {
     /// The hold law (Idle, Hold, SafeStop with fresh data).
     #[default]
