@@ -318,10 +318,15 @@ impl PyEpisode {
         let cfg = config::controller(config_json)?;
         let case = match case {
             None => None,
-            Some(c) => Some(Case::from_name(c).ok_or_else(|| {
-                let names: Vec<&str> = Case::ALL.iter().map(|c| c.name()).collect();
-                value_err(format!("case: unknown case {c:?}; one of {names:?}"))
-            })?),
+            Some(c) => {
+                let c = Case::from_name_or_file(c).map_err(|e| value_err(format!("case: {e}")))?;
+                if c.spec().robot.as_deref().is_some_and(|r| r != "m16ib") {
+                    return Err(value_err(
+                        "case: the Env's m16ib_swinging scenario runs M-16iB cases; this file names another arm (run it with kvs.sweep or kvs-sim)",
+                    ));
+                }
+                Some(c)
+            }
         };
         let inner = match scenario {
             "m16ib_swinging" => {

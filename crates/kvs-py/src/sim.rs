@@ -338,23 +338,36 @@ pub(crate) fn suite_run(
     settings: Vec<String>,
     duration: Option<f64>,
 ) -> PyResult<String> {
-    use kvs_sim::suite::{self, Case, Law};
-    let c = Case::from_name(case).ok_or_else(|| {
-        let names: Vec<&str> = Case::ALL.iter().map(|c| c.name()).collect();
-        value_err(format!("cases: unknown case {case:?}; one of {names:?}"))
-    })?;
+    use kvs_sim::suite::{self, Case, Law, Robot};
+    let c = Case::from_name_or_file(case).map_err(|e| value_err(format!("cases: {e}")))?;
+    let robot = c
+        .spec()
+        .robot
+        .as_deref()
+        .and_then(Robot::from_name)
+        .unwrap_or_default();
     let l = Law::from_name(law).ok_or_else(|| {
         let names: Vec<&str> = Law::ALL.iter().map(|l| l.name()).collect();
         value_err(format!(
             "laws: unknown law {law:?}; built-in laws: {names:?}"
         ))
     })?;
-    let cfg = l.config().map_err(sim_err)?;
+    let cfg = robot.config(l).map_err(sim_err)?;
     let cfg = suite::with_settings(&cfg, &settings).map_err(value_err)?;
     let r = py
-        .detach(|| suite::run(c, l, seed, Some(&cfg), duration))
+        .detach(|| {
+            suite::run_robot(
+                robot,
+                c,
+                l,
+                seed,
+                Some(&cfg),
+                duration,
+                suite::Vision::Simulated,
+            )
+        })
         .map_err(sim_err)?;
-    Ok(r.record.to_json().to_string())
+    Ok(r.to_json().to_string())
 }
 
 fn run2(job: &Job) -> Result<(RunLog<2>, Vec<Telemetry<2>>, Metrics<2>), kvs_sim::SimError> {

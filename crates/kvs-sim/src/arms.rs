@@ -72,9 +72,9 @@ pub struct ArmSetup<const N: usize> {
     pub rest: Vector3<f64>,
     /// The grasp's approach axis: forward, this far (°) from pointing straight down.
     pub approach_from_vertical: f64,
-    /// The start's distance behind the grasp in [`crate::suite::Case::Offset0p6m`] (m): 0.6 where
-    /// the arm reaches it.
-    pub far_start: f64,
+    /// The farthest start behind the grasp the arm reaches (m): a case that asks for more
+    /// ([`crate::suite::Case::Offset0p6m`]'s 0.6 m) starts here.
+    pub max_back: f64,
     /// A configuration near the start, for the inverse kinematics to begin from (rad).
     pub hint: [f64; N],
 }
@@ -101,7 +101,7 @@ pub fn ur10() -> Result<ArmSetup<6>, SimError> {
         camera_mount: camera_mount(0.15, 0.10, 0.10),
         rest: Vector3::new(0.80, 0.0, 0.50),
         approach_from_vertical: 45.0,
-        far_start: 0.6,
+        max_back: 0.6,
         hint: [0.0, -1.6, 1.6, -1.6, -1.57, 0.0],
     })
 }
@@ -118,7 +118,7 @@ pub fn panda() -> Result<ArmSetup<7>, SimError> {
         rest: Vector3::new(0.55, 0.0, 0.45),
         approach_from_vertical: 30.0,
         // 0.6 m behind the grasp is 0.97 m up, out of the Panda's reach (0.45 m is too).
-        far_start: 0.40,
+        max_back: 0.40,
         hint: [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785],
     })
 }

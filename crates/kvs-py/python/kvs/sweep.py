@@ -155,7 +155,8 @@ def sweep(
     ``steady_rms_mm``, ``steady_rms_deg``, torque peaks and steps, ``time_out_of_view_s``,
     ``estimator_restarts``, ...) and ``settings``.
 
-    - ``cases``: names (:func:`cases`) or ``"all"``.
+    - ``cases``: names (:func:`cases`), case files (``"my_case.toml"``: the format is
+      ``kvs_sim::suite::spec``'s, see `crates/kvs-sim/cases/`), or ``"all"``.
     - ``settings``: changes to the built-in laws' presets, ``{"rdc.law.kp": 300}`` or
       ``["rdc.law.kp=300"]`` (dotted keys of the TOML form); a list of such dicts sweeps them.
     - ``duration``: seconds per run (default the scenario's 8 s).
@@ -165,8 +166,9 @@ def sweep(
         cases = _CASES if cases == "all" else [cases]
     cases = list(cases)
     for c in cases:
-        if c not in _CASES:
-            raise ValueError(f"cases: unknown case {c!r}; one of {_CASES}")
+        if c not in _CASES and not str(c).endswith(".toml"):
+            raise ValueError(f"cases: unknown case {c!r}; one of {_CASES}, or a case file (.toml)")
+    cases = [str(c) for c in cases]
     law_list = _laws(laws)
     try:
         seeds = [int(s) for s in seeds]

@@ -39,10 +39,10 @@ enum Command {
     /// One scenario: prints its record, writes plots, an MCAP log and the record (JSON) to --out.
     Run {
         /// The arm: `m16ib` (the paper's), `ur10` or `panda` (on those two `jacobian` is the
-        /// pose law for any arm).
-        #[arg(long, default_value = "m16ib", value_parser = parse_robot)]
-        robot: Robot,
-        /// The case (a change to the nominal scenario).
+        /// pose law for any arm); the case file's, or the M-16iB, by default.
+        #[arg(long, value_parser = parse_robot)]
+        robot: Option<Robot>,
+        /// The case: a built-in case's name or a case file (`my_case.toml`).
         #[arg(long, default_value = "nominal", value_parser = parse_case)]
         case: Case,
         /// The law's preset.
@@ -79,12 +79,13 @@ enum Command {
     },
     /// Cases × laws × seeds in parallel on all cores; prints the table.
     Sweep {
-        /// Comma-separated arms: `m16ib` (the paper's), `ur10`, `panda`. On the UR10 and the
-        /// Panda `jacobian` is the pose law for any arm; `flex_8hz` and `random` run on the
-        /// M-16iB only.
-        #[arg(long, default_value = "m16ib")]
+        /// Comma-separated arms: `m16ib` (the paper's), `ur10`, `panda`; `auto`: the M-16iB
+        /// and the arms the case files name. On the UR10 and the Panda `jacobian` is the pose
+        /// law for any arm; `random` runs on the M-16iB only.
+        #[arg(long, default_value = "auto")]
         robots: String,
-        /// Comma-separated case names, or `all`.
+        /// Comma-separated case names or case files (`my_case.toml`, see
+        /// `kvs_sim::suite::spec`), or `all` (the built-in cases).
         #[arg(long, default_value = "all")]
         cases: String,
         /// Comma-separated law names.
@@ -118,10 +119,7 @@ enum Command {
 }
 
 fn parse_case(s: &str) -> Result<Case, String> {
-    Case::from_name(s).ok_or_else(|| {
-        let names: Vec<_> = Case::ALL.iter().map(Case::name).collect();
-        format!("unknown case `{s}`; cases: {}", names.join(", "))
-    })
+    Case::from_name_or_file(s)
 }
 
 fn parse_robot(s: &str) -> Result<Robot, String> {
@@ -294,7 +292,7 @@ fn ticks_csv<const N: usize>(run: &suite::SuiteRun<N>) -> String {
 }
 
 fn run_one(
-    robot: Robot,
+    robot: Option<Robot>,
     case: Case,
     law: Law,
     seed: u64,
@@ -304,6 +302,16 @@ fn run_one(
     vision: Vision,
     out: &Path,
 ) -> Result<bool, String> {
+    let robot = robot
+        .or_else(|| case.spec().robot.as_deref().and_then(Robot::from_name))
+        .unwrap_or_default();
+    if !robot.has_case(case) {
+        return Err(format!(
+            "case `{}` does not run on the {}",
+            case.name(),
+            robot.name()
+        ));
+    }
     let cfg = match &config {
         Some(p) => {
             let text = std::fs::read_to_string(p)
@@ -313,6 +321,8 @@ fn run_one(
         None => robot.config(law).map_err(|e| e.to_string())?,
     };
     let cfg = suite::with_settings(&cfg, settings)?;
+    let cfg = suite::with_settings(&cfg, &case.spec().settings)
+        .map_err(|e| format!("case {}: {e}", case.name()))?;
     let t0 = Instant::now();
     let e = |e: kvs_sim::SimError| format!("run: {e}");
     let arm = |r| suite::run_arm(robot, r, case, law, seed, &cfg, duration, vision, true);
@@ -407,10 +417,22 @@ fn run_sweep(
         .map(|l| parse_law(l.trim()))
         .collect::<Result<_, _>>()
         .map_err(|e| format!("--laws: {e}"))?;
-    let robots: Vec<Robot> = robots
-        .split(',')
-        .map(|r| parse_robot(r.trim()).map_err(|e| format!("--robots: {e}")))
-        .collect::<Result<_, _>>()?;
+    let robots: Vec<Robot> = if robots == "auto" {
+        Robot::ALL
+            .into_iter()
+            .filter(|r| {
+                *r == Robot::M16ib
+                    || cases
+                        .iter()
+                        .any(|c| c.spec().robot.as_deref() == Some(r.name()))
+            })
+            .collect()
+    } else {
+        robots
+            .split(',')
+            .map(|r| parse_robot(r.trim()).map_err(|e| format!("--robots: {e}")))
+            .collect::<Result<_, _>>()?
+    };
     let seeds = parse_seeds(seeds)?;
     if let Some(n) = threads {
         rayon::ThreadPoolBuilder::new()

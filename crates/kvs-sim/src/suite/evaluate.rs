@@ -200,7 +200,7 @@ pub fn evaluate_on<const N: usize>(
     // steady window is judged: it fails it.) A run that diverged is judged: it failed.
     let start = r.first().map_or(0.0, |x| x.t);
     // A drawn case a rigid arm could not follow is not judged either: it is infeasible.
-    let feasibility = (case == Case::Random && robot == Robot::M16ib)
+    let feasibility = (case.is_random() && robot == Robot::M16ib)
         .then(|| {
             case.scenario(seed)
                 .ok()
@@ -311,7 +311,7 @@ pub fn evaluate_on<const N: usize>(
         path_ratios: feasibility.map_or([f64::NAN; 2], |f| [f.torque_ratio, f.velocity_ratio]),
         change_visibility: feasibility
             .map_or([f64::NAN; 2], |f| [f.change_divergence, f.view_margin]),
-        draw: (case == Case::Random).then(|| super::random::draw(seed)),
+        draw: case.is_random().then(|| super::random::draw(seed)),
         failed,
         recovery_s,
         engaged_at,

@@ -8,230 +8,31 @@
 //! [`sweep`] runs cases × laws × seeds on all cores (rayon); the `kvs-sim` binary prints, writes
 //! and plots the records.
 
+mod case;
 mod evaluate;
 #[cfg(feature = "plot")]
 mod plot;
 pub mod random;
 mod report;
 mod robots;
+pub mod spec;
 
+pub use case::Case;
 pub use evaluate::{evaluate, evaluate_on, Criteria, RunRecord};
 #[cfg(feature = "plot")]
 pub use plot::plot_grid;
 pub use report::{markdown_table, summarize, wilson_interval, Summary};
 pub use robots::{arm_scenario, run_arm, run_robot, Robot};
+pub use spec::CaseSpec;
 
 use kvs_core::controller::{ControllerConfig, Law as CoreLaw, Telemetry};
 use kvs_core::kvs::{FeatureSet, JacobianConfig};
-use kvs_core::nalgebra::Vector3;
 use rayon::prelude::*;
 
 use crate::controller::KvsController;
 use crate::paper;
-use crate::plant::{FlexibleJoints, Payload};
 use crate::scenario::{RunLog, Scenario};
-use crate::target::Target;
 use crate::SimError;
-
-/// A change to the nominal scenario.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Case {
-    /// The main task as shipped: 30 Hz, 33 ms, 1 mm / 0.2° camera, the paper plant.
-    Nominal,
-    /// Camera latency 66 ms.
-    Latency66ms,
-    /// Camera latency 100 ms.
-    Latency100ms,
-    /// Camera at 15 Hz.
-    Camera15Hz,
-    /// Camera position noise 3 mm per axis.
-    PositionNoise3mm,
-    /// Camera orientation noise 0.6° per axis.
-    OrientationNoise0p6deg,
-    /// Both noises ×3 (3 mm, 0.6°).
-    NoiseX3,
-    /// Every link 20 % heavier than the controller's model (mass, first moment, inertia).
-    LinkMassPlus20,
-    /// A 3 kg payload at the tool, 5 cm beyond the TCP, unknown to the controller.
-    Payload3kg,
-    /// Gear flexibility at 8 Hz locked-motor frequency (15 Hz nominal).
-    Flex8Hz,
-    /// 10 % of the captures lost at random.
-    Dropout10pct,
-    /// No frames from 3 s to 4 s.
-    Blackout1s,
-    /// Starting 0.6 m behind the grasp (0.35 m nominal).
-    Offset0p6m,
-    /// The workpiece swings at 0.3 Hz (0.5 Hz nominal), with the same arc.
-    Swing0p3Hz,
-    /// The pendulum stops at its first turning point after 4 s and stays there.
-    TargetStops,
-    /// The randomized family ([`random`]): per seed a drawn swing (0.15–1.2 Hz), phase, change
-    /// of motion at any phase (none, catch, push, release) and camera (15–60 Hz, 20–100 ms,
-    /// 0.5–3 mm); draws a rigid arm could not follow are reported infeasible.
-    Random,
-}
-
-impl Case {
-    /// Every case, in the order of the tables.
-    pub const ALL: [Case; 16] = [
-        Case::Nominal,
-        Case::Latency66ms,
-        Case::Latency100ms,
-        Case::Camera15Hz,
-        Case::PositionNoise3mm,
-        Case::OrientationNoise0p6deg,
-        Case::NoiseX3,
-        Case::LinkMassPlus20,
-        Case::Payload3kg,
-        Case::Flex8Hz,
-        Case::Dropout10pct,
-        Case::Blackout1s,
-        Case::Offset0p6m,
-        Case::Swing0p3Hz,
-        Case::TargetStops,
-        Case::Random,
-    ];
-
-    /// The case's name on the command line and in records.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Case::Nominal => "nominal",
-            Case::Latency66ms => "latency_66ms",
-            Case::Latency100ms => "latency_100ms",
-            Case::Camera15Hz => "camera_15hz",
-            Case::PositionNoise3mm => "position_noise_3mm",
-            Case::OrientationNoise0p6deg => "orientation_noise_0p6deg",
-            Case::NoiseX3 => "noise_x3",
-            Case::LinkMassPlus20 => "link_mass_plus20",
-            Case::Payload3kg => "payload_3kg",
-            Case::Flex8Hz => "flex_8hz",
-            Case::Dropout10pct => "dropout_10pct",
-            Case::Blackout1s => "blackout_1s",
-            Case::Offset0p6m => "offset_0p6m",
-            Case::Swing0p3Hz => "swing_0p3hz",
-            Case::TargetStops => "target_stops",
-            Case::Random => "random",
-        }
-    }
-
-    /// The case called `name`.
-    pub fn from_name(name: &str) -> Option<Case> {
-        Case::ALL.into_iter().find(|c| c.name() == name)
-    }
-
-    /// The nominal scenario with this change, seeded with `seed` ([`paper::with_seed`]).
-    pub fn scenario(&self, seed: u64) -> Result<Scenario<6>, SimError> {
-        let sc = match self {
-            Case::Offset0p6m => {
-                Scenario::m16ib_swinging_from(0.6, Vector3::new(0.0, -0.08, 0.0), 10.0)?
-            }
-            Case::Random => random::scenario(seed)?,
-            _ => Scenario::m16ib_swinging()?,
-        };
-        self.changed(sc, seed)
-    }
-
-    /// The start's distance behind the grasp (m): 0.6 for [`Case::Offset0p6m`], 0.35 otherwise.
-    pub fn start_back(&self) -> f64 {
-        if *self == Case::Offset0p6m {
-            0.6
-        } else {
-            0.35
-        }
-    }
-
-    /// `sc` (the nominal scenario of some arm, with the case's start) with this case's change
-    /// and seeded with `seed`.
-    pub fn changed<const N: usize>(
-        &self,
-        sc: Scenario<N>,
-        seed: u64,
-    ) -> Result<Scenario<N>, SimError> {
-        let mut sc = paper::with_seed(&sc, seed);
-        sc.name = format!("{}/{}", sc.name, self.name());
-        let cam = &mut sc.camera;
-        let plant = &mut sc.plant;
-        match self {
-            Case::Nominal | Case::Offset0p6m | Case::Random => {}
-            Case::Latency66ms => cam.latency = 0.066,
-            Case::Latency100ms => cam.latency = 0.100,
-            Case::Camera15Hz => cam.period = 1.0 / 15.0,
-            Case::PositionNoise3mm => cam.position_noise = 3e-3,
-            Case::OrientationNoise0p6deg => cam.orientation_noise = 0.6f64.to_radians(),
-            Case::NoiseX3 => {
-                cam.position_noise = 3e-3;
-                cam.orientation_noise = 0.6f64.to_radians();
-            }
-            Case::LinkMassPlus20 => {
-                plant.inertia_scale = plant.inertia_scale.map(|s| s * 1.2);
-            }
-            Case::Payload3kg => {
-                plant.payload = Some(Payload {
-                    mass: 3.0,
-                    com: Vector3::new(0.0, 0.0, 0.05),
-                    inertia_diag: Vector3::repeat(3.0 * 0.05 * 0.05 * 0.4),
-                });
-            }
-            Case::Flex8Hz => {
-                plant.flexible = Some(
-                    FlexibleJoints::from_frequency(&sc.model, &sc.q0, 8.0, 0.05)
-                        .with_windup_floor(&sc.model, &sc.q0, 0.05),
-                );
-            }
-            Case::Dropout10pct => cam.dropout = 0.1,
-            Case::Blackout1s => cam.blackout = Some((3.0, 4.0)),
-            Case::Swing0p3Hz | Case::TargetStops => {
-                let Target::Pendulum(p) = &sc.target else {
-                    return Err(SimError::config(
-                        "target",
-                        "the main task swings a pendulum",
-                    ));
-                };
-                let mut c = *p.config();
-                if *self == Case::TargetStops {
-                    c.stop_after = Some(4.0);
-                } else {
-                    // Same rest position and arc length, a longer rope.
-                    let wn = 2.0 * core::f64::consts::PI * 0.3;
-                    let length = c.gravity / (wn * wn);
-                    c.pivot.z += length - c.length;
-                    c.theta0 *= c.length / length;
-                    c.length = length;
-                }
-                sc.target = Target::Pendulum(crate::target::Pendulum::new(c)?);
-            }
-        }
-        Ok(sc)
-    }
-
-    /// How long after engagement the error must first fall below 5 mm (s).
-    pub fn converge_deadline(&self) -> f64 {
-        match self {
-            Case::Camera15Hz | Case::Latency100ms | Case::Offset0p6m | Case::Random => 3.0,
-            _ => 2.5,
-        }
-    }
-
-    /// The steady-state bounds: RMS position (m) and orientation (rad).
-    pub fn steady_bounds(&self) -> (f64, f64) {
-        match self {
-            Case::NoiseX3 => (5e-3, 1.5f64.to_radians()),
-            _ => (3e-3, 1.0f64.to_radians()),
-        }
-    }
-
-    /// The disturbance window `[from, to]` (s) of the cases that have one: the view may be lost
-    /// in it, and the error must be back under 5 mm within 1.5 s of its end.
-    pub fn disturbance(&self) -> Option<(f64, f64)> {
-        match self {
-            Case::Blackout1s => Some((3.0, 4.0)),
-            // The stop happens at the first turning point after 4 s: within half a swing.
-            Case::TargetStops => Some((4.0, 4.0)),
-            _ => None,
-        }
-    }
-}
 
 /// A shipped law.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]

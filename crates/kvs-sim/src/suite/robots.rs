@@ -3,7 +3,6 @@
 
 use kvs_core::controller::{ControllerConfig, Law as CoreLaw};
 use kvs_core::kvs::PoseConfig;
-use kvs_core::nalgebra::Vector3;
 
 use super::{evaluate_on, Case, Law, RunRecord, SuiteRun, Vision};
 use crate::arms::{self, ArmSetup};
@@ -42,9 +41,15 @@ impl Robot {
     }
 
     /// Whether `case` applies to this arm: the random family's feasibility judge needs the
-    /// spherical-wrist inverse kinematics along the path, so it runs on the M-16iB only.
+    /// spherical-wrist inverse kinematics along the path, so it runs on the M-16iB only; a
+    /// case file that names its arm runs on that arm only.
     pub fn has_case(&self, case: Case) -> bool {
-        *self == Robot::M16ib || case != Case::Random
+        (*self == Robot::M16ib || !case.is_random())
+            && case
+                .spec()
+                .robot
+                .as_deref()
+                .is_none_or(|r| r == self.name())
     }
 
     /// The law presets on this arm: the M-16iB's as they are; on the others the tailored and
@@ -71,16 +76,13 @@ pub fn arm_scenario<const N: usize>(
     case: Case,
     seed: u64,
 ) -> Result<Scenario<N>, SimError> {
+    let (back, side, yaw) = case.start();
     let sc = Scenario::arm_swinging(
         arm,
         arms::pendulum_at(arm.rest, arm.approach_from_vertical),
-        if case == Case::Offset0p6m {
-            arm.far_start
-        } else {
-            case.start_back()
-        },
-        Vector3::new(0.0, -0.08, 0.0),
-        10.0,
+        back.min(arm.max_back),
+        side,
+        yaw,
     )?;
     case.changed(sc, seed)
 }
@@ -147,6 +149,8 @@ pub fn run_robot(
         Some(c) => *c,
         None => robot.config(law)?,
     };
+    let cfg = super::with_settings(&cfg, &case.spec().settings)
+        .map_err(|_| SimError::config("settings", "a case file's setting is not valid"))?;
     match robot {
         Robot::M16ib => {
             super::run_with(case, law, seed, Some(&cfg), duration, vision, false).map(|r| r.record)
