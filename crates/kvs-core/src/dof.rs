@@ -107,15 +107,6 @@ impl AnyModel {
         with_dof!(self, m => m.links().len())
     }
 
-    /// A shipped preset by name: `"m16ib"` (6 joints) or `"planar2"` (2 joints).
-    pub fn preset(name: &str) -> Option<Self> {
-        match name {
-            "m16ib" => Some(crate::presets::m16ib().into()),
-            "planar2" => Some(crate::presets::planar2().into()),
-            _ => None,
-        }
-    }
-
     /// Builds the model of `dof` joints that `load` makes (`load` is generic code; it runs once,
     /// for the matching `N`).
     pub fn build<E>(dof: usize, load: impl LoadModel<E>) -> Result<Result<Self, E>, DofError> {

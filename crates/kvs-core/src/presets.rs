@@ -283,3 +283,19 @@ pub fn panda() -> Model<7> {
         .expect("the shipped Panda URDF loads")
         .0
 }
+
+impl crate::dof::AnyModel {
+    /// A shipped preset by name: `"m16ib"` (6 joints), `"planar2"` (2 joints), and with the
+    /// `urdf` feature `"ur10"` (6) and `"panda"` (7).
+    pub fn preset(name: &str) -> Option<Self> {
+        match name {
+            "m16ib" => Some(m16ib().into()),
+            "planar2" => Some(planar2().into()),
+            #[cfg(feature = "urdf")]
+            "ur10" => Some(ur10().into()),
+            #[cfg(feature = "urdf")]
+            "panda" => Some(panda().into()),
+            _ => None,
+        }
+    }
+}

@@ -436,7 +436,10 @@ fn track_ramp_bounds_each_tracks_first_plans() {
 
 /// Plan replies come from another thread or process: a malformed one (more steps than
 /// `MAX_HORIZON`, which indexed past the plan's arrays; a NaN in its states; an id no request
-/// had) is refused whole with its reason, and the arm tracks on with the good ones.
+/// had) is refused whole with its reason, and the arm tracks on with the good ones. A
+/// well-formed plan that leads J1 0.5 rad off (past its velocity and deviation bounds), once, is
+/// applied only through the limits every law's command passes: the references never leave
+/// `max_deviation` of the measured joints nor the position limits, and the clamp is reported.
 #[test]
 fn malformed_plan_replies_are_refused_and_the_arm_tracks_on() {
     use kvs_core::optimal::{PlanRejection, PlanSolver, MAX_HORIZON};
@@ -449,6 +452,7 @@ fn malformed_plan_replies_are_refused_and_the_arm_tracks_on() {
         out: kvs_core::Output<6>,
         k: u64,
         refused: Vec<PlanRejection>,
+        guarded: usize,
     }
     impl Controller<6> for Hostile {
         fn name(&self) -> &str {
@@ -474,13 +478,23 @@ fn malformed_plan_replies_are_refused_and_the_arm_tracks_on() {
                     3 => reply.n = MAX_HORIZON + 72,
                     7 => reply.q[1].x = f64::NAN,
                     11 => reply.id = u64::MAX,
+                    // Once, early: well-formed but 0.5 rad and 5 rad/s off on J1.
+                    5 if self.k == 5 => {
+                        for k in 0..reply.n {
+                            reply.q[k].x += 0.5;
+                            reply.qd[k].x += 5.0;
+                        }
+                    }
                     _ => {}
                 }
                 if let Err(e) = self.inner.submit_plan(&reply) {
                     self.refused.push(e);
                 }
             }
+            self.guarded += usize::from(self.out.telemetry.position_limited & 1 != 0);
             out.tau = self.out.tau;
+            out.q_ref = self.out.q_d;
+            out.qd_ref = self.out.qd_d;
             out.estimate = self.out.estimate.as_ref().and_then(TargetEstimate::of);
         }
     }
@@ -506,9 +520,25 @@ fn malformed_plan_replies_are_refused_and_the_arm_tracks_on() {
         out: kvs_core::Output::default(),
         k: 0,
         refused: Vec::new(),
+        guarded: 0,
     };
     let log = sc.run(&mut ctl).unwrap();
     assert_eq!(log.outcome, RunOutcome::Completed);
+    assert!(ctl.guarded > 0, "the offset plans were clamped and said so");
+    let dev = cfg.dsc.max_deviation;
+    for r in &log.records {
+        for j in 0..6 {
+            let l = sc.model.joint(j).limits;
+            assert!(
+                (r.q_ref[j] - r.q_meas[j]).abs() <= dev + 1e-9,
+                "t {}: J{}",
+                r.t,
+                j + 1
+            );
+            assert!(r.q_ref[j] >= l.lower && r.q_ref[j] <= l.upper);
+            assert!(r.qd_ref[j].abs() <= sc.model.joint(j).limits.velocity + 1e-9);
+        }
+    }
     for why in [
         PlanRejection::Steps,
         PlanRejection::NonFinite,

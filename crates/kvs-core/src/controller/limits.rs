@@ -57,3 +57,51 @@ pub(super) fn apply<const N: usize>(
         position_limited: limited,
     }
 }
+
+/// A plan's references pass the limits every law's command passes: each planned joint's
+/// velocity within `velocity_fraction` of its limit and within the position damper's
+/// bounds at the measured `q`, its position within the DSC's `max_deviation` of `q` and
+/// `position_margin` inside its limits. A clamped joint's plan acceleration (and
+/// feedforward) is dropped, so nothing drives it on past the bound. Returns the clamped
+/// joints' bits (reported with the command's, [`super::Telemetry::position_limited`]).
+pub(super) fn guard_plan<const N: usize>(
+    model: &Model<N>,
+    velocity_limits: &[f64; N],
+    lc: &LimitConfig,
+    dev: f64,
+    q: &SVector<f64, N>,
+    g: &mut super::GivenPlan,
+) -> u32 {
+    let mut bits = 0u32;
+    for j in 0..g.joints.min(N) {
+        let l = model.joint(j).limits;
+        let v = velocity_limits[j] * lc.velocity_fraction;
+        let (mut v_lo, mut v_hi) = if v.is_finite() && v > 0.0 {
+            (-v, v)
+        } else {
+            (f64::NEG_INFINITY, f64::INFINITY)
+        };
+        let (mut q_lo, mut q_hi) = (q[j] - dev, q[j] + dev);
+        if l.lower.is_finite() && l.upper.is_finite() {
+            let (lo, hi) = (l.lower + lc.position_margin, l.upper - lc.position_margin);
+            v_hi = v_hi.min(lc.position_gain * (hi - q[j]));
+            v_lo = v_lo.max(lc.position_gain * (lo - q[j]));
+            q_lo = q_lo.max(lo.min(q[j]));
+            q_hi = q_hi.min(hi.max(q[j]));
+        }
+        let qd = if v_lo > v_hi {
+            0.5 * (v_lo + v_hi)
+        } else {
+            g.qd[j].clamp(v_lo, v_hi)
+        };
+        let qr = g.q[j].clamp(q_lo.min(q_hi), q_hi.max(q_lo));
+        if qd != g.qd[j] || qr != g.q[j] {
+            bits |= 1 << j;
+            g.qd[j] = qd;
+            g.q[j] = qr;
+            g.qdd[j] = 0.0;
+            g.qdd_ff[j] = 0.0;
+        }
+    }
+    bits
+}

@@ -293,7 +293,17 @@ impl<const N: usize> Controller<N> {
             &inp.q,
             &mut cmd.qd,
         );
-        let (plan, plan_ref) = self.plan(inp, &est, &joints, cmd.law, plan_drives, &mut cmd.qd);
+        let (plan, mut plan_ref) = self.plan(inp, &est, &joints, cmd.law, plan_drives, &mut cmd.qd);
+        let plan_limited = plan_ref.as_mut().map_or(0, |g| {
+            limits::guard_plan(
+                &self.model,
+                &self.velocity_limits,
+                &self.cfg.limits,
+                self.cfg.dsc.max_deviation,
+                &inp.q,
+                g,
+            )
+        });
         let mut ff = V::<N>::zeros();
         self.references(inp, &joints, &cmd.qd, plan_ref.as_ref(), &mut ff);
         self.rdc
@@ -335,7 +345,7 @@ impl<const N: usize> Controller<N> {
             kvs: cmd.report,
             qd_kvs,
             velocity_scale: limited.scale,
-            position_limited: limited.position_limited,
+            position_limited: limited.position_limited | plan_limited,
             ..self.telemetry(&est, joints.age, clipping, plan)
         };
         self.last_good_t = inp.t;

@@ -11,7 +11,8 @@ estimate=False, duration=None, options=None, record=None)``
 
 - ``scenario``: ``"m16ib_swinging"`` (the 6-DOF arm and the swinging workpiece),
   ``"planar2_conveyor"`` or ``"planar2_hand"`` (the 2-DOF planar arm).
-- ``case``: one of the robustness suite's cases (``kvs.sweep``; 6-DOF only): the nominal
+- ``case``: one of the robustness suite's cases (``kvs.sweep``; 6-DOF only), or a case file
+  (``"my_case.toml"``, the format of ``crates/kvs-sim/cases/``; M-16iB cases): the nominal
   scenario with that change. ``reset(seed=s)`` seeds the camera and plant noise as the suite
   does (seed 1 when not given).
 - ``action``: ``"torque"`` (link-side joint torque, N·m, saturated by the plant's motors),
