@@ -199,6 +199,8 @@ pub struct ControllerConfig {
     /// The laws' velocity feedforward is led by this much (s), ≥ 0 ([`TargetMotion::ahead`]);
     /// about the DSC time constant plus the actuation delay cancels their lag.
     pub lead: f64,
+    /// The look-at task during the approach ([`super::look_at`]; off by default).
+    pub look_at: super::LookAtConfig,
 }
 
 impl Default for ControllerConfig {
@@ -216,6 +218,7 @@ impl Default for ControllerConfig {
             modes: ModeConfig::default(),
             vsdc: VsdcConfig::default(),
             lead: 0.016,
+            look_at: super::LookAtConfig::default(),
         }
     }
 }
@@ -303,6 +306,7 @@ impl ControllerConfig {
             }
         }
         self.gains.validate()?;
+        self.look_at.validate()?;
         self.dsc.validate()?;
         self.rdc.validate()?;
         let l = &self.limits;

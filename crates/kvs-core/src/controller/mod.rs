@@ -46,6 +46,7 @@ mod handover;
 mod io;
 mod law;
 mod limits;
+mod look_at;
 mod modes;
 
 #[cfg(feature = "std")]
@@ -56,6 +57,7 @@ pub use config::{
 };
 pub use handover::Handover;
 pub use io::{Fault, FaultCounts, Input, Output, Telemetry, Vision, MAX_VISION};
+pub use look_at::{look_at, LookAtConfig};
 pub use modes::{ActiveLaw, Mode};
 
 use nalgebra::{SVector, Vector3};
@@ -111,6 +113,8 @@ pub struct Controller<const N: usize> {
     joint_age: f64,
     /// The estimate the laws follow, with its jumps faded ([`ModeConfig::handover`]).
     follower: handover::Follower,
+    /// The eye-in-hand camera (frame, mount) the look-at task points; `None` with a fixed one.
+    camera: Option<(FrameId, crate::spatial::Transform)>,
 }
 
 /// The joint-data check of one tick.
@@ -172,6 +176,10 @@ impl<const N: usize> Controller<N> {
             last_out: Output::default(),
             joint_age: f64::INFINITY,
             follower: handover::Follower::default(),
+            camera: match mount {
+                CameraMount::EyeInHand { frame, mount } => Some((frame, mount)),
+                CameraMount::Fixed(_) => None,
+            },
         })
     }
 
@@ -279,10 +287,21 @@ impl<const N: usize> Controller<N> {
         };
         self.step_mode(inp.t, valid, pos_err.norm());
         let running = matches!(self.mode, Mode::Approach | Mode::Track);
-        let target = self
+        let mut target = self
             .follower
             .follow(inp.t, &est, running, &self.cfg.modes)
             .ahead(self.cfg.lead);
+        if let Some((frame, mount)) = self.camera {
+            // Approach and re-acquisition (Track is within `track_enter`, inside `near`).
+            let w = self
+                .cfg
+                .look_at
+                .weight((target.pose.trans - tool.trans).norm());
+            if w > 0.0 && self.mode == Mode::Approach {
+                let cam = frame_pose(&self.model, &self.data, frame).compose(&mount);
+                target = look_at(&target, &cam, &tool, w);
+            }
+        }
         let plan_drives = self.plan_drives_arm(inp.t);
         let mut cmd = self.command(inp, &target, plan_drives);
         let qd_kvs = cmd.qd;

@@ -47,6 +47,14 @@ pub enum Case {
     Swing0p3Hz,
     /// The pendulum stops at its first turning point after 4 s.
     TargetStops,
+    /// Starting 0.9 m behind the grasp and 0.2 m aside.
+    FarStart,
+    /// Starting turned 60° off the workpiece's axis.
+    Side60deg,
+    /// A lens of 20° half angle.
+    NarrowLens,
+    /// The workpiece swings at 0.7 Hz.
+    FastSwing,
     /// The randomized family ([`super::random`]).
     Random,
     /// A case read from a user's file ([`Case::from_file`]).
@@ -54,7 +62,7 @@ pub enum Case {
 }
 
 /// The built-in cases' files, in [`Case::ALL`]'s order.
-const FILES: [&str; 16] = [
+const FILES: [&str; 20] = [
     include_str!("../../cases/nominal.toml"),
     include_str!("../../cases/latency_66ms.toml"),
     include_str!("../../cases/latency_100ms.toml"),
@@ -70,6 +78,10 @@ const FILES: [&str; 16] = [
     include_str!("../../cases/offset_0p6m.toml"),
     include_str!("../../cases/swing_0p3hz.toml"),
     include_str!("../../cases/target_stops.toml"),
+    include_str!("../../cases/far_start.toml"),
+    include_str!("../../cases/side_60deg.toml"),
+    include_str!("../../cases/narrow_lens.toml"),
+    include_str!("../../cases/fast_swing.toml"),
     include_str!("../../cases/random.toml"),
 ];
 
@@ -88,7 +100,7 @@ fn builtins() -> &'static [CaseSpec] {
 
 impl Case {
     /// Every built-in case, in the order of the tables.
-    pub const ALL: [Case; 16] = [
+    pub const ALL: [Case; 20] = [
         Case::Nominal,
         Case::Latency66ms,
         Case::Latency100ms,
@@ -104,6 +116,10 @@ impl Case {
         Case::Offset0p6m,
         Case::Swing0p3Hz,
         Case::TargetStops,
+        Case::FarStart,
+        Case::Side60deg,
+        Case::NarrowLens,
+        Case::FastSwing,
         Case::Random,
     ];
 

@@ -100,6 +100,9 @@ pub struct RunRecord {
     pub max_step_at: (f64, usize),
     /// Time the target was outside the camera's view (s, whole run).
     pub time_out_of_view: f64,
+    /// Of it, after engagement (s; NaN without one): the time the camera lost the target while
+    /// the law ran.
+    pub out_of_view_engaged: f64,
     /// Estimator (re)starts (the first start included).
     pub restarts: u64,
     /// Hold → Approach transitions (the target lost and found again).
@@ -274,6 +277,8 @@ pub fn evaluate_on<const N: usize>(
         failed.push("torque_step");
     }
     let time_out_of_view = r.iter().filter(|x| !x.in_view).count() as f64 * dt;
+    let out_of_view_engaged =
+        r.iter().filter(|x| x.t >= engaged_at && !x.in_view).count() as f64 * dt;
     let reacquisitions = r
         .windows(2)
         .filter(|w| w[0].mode == "hold" && w[1].mode != "hold" && w[1].mode != "idle")
@@ -326,6 +331,11 @@ pub fn evaluate_on<const N: usize>(
         max_step,
         max_step_at,
         time_out_of_view,
+        out_of_view_engaged: if engaged_at.is_nan() {
+            f64::NAN
+        } else {
+            out_of_view_engaged
+        },
         restarts,
         reacquisitions,
         velocity_over_ticks: r
@@ -394,6 +404,7 @@ impl RunRecord {
             "max_torque_step_at_s": f(r.max_step_at.0),
             "max_torque_step_joint": r.max_step_at.1 + 1,
             "time_out_of_view_s": f(r.time_out_of_view),
+            "out_of_view_after_engagement_s": f(r.out_of_view_engaged),
             "estimator_restarts": r.restarts,
             "reacquisitions": r.reacquisitions,
             "velocity_over_ticks": r.velocity_over_ticks,

@@ -38,6 +38,8 @@ pub struct Summary {
     pub restarts: [f64; 2],
     /// Ticks with a joint over its velocity limit: median, worst.
     pub velocity_over: [f64; 2],
+    /// Time out of view after engagement (s): median, worst.
+    pub out_of_view: [f64; 2],
     /// Failed criteria and on how many seeds each failed.
     pub failed: BTreeMap<&'static str, usize>,
     /// The seeds that failed.
@@ -124,6 +126,7 @@ pub fn summarize(records: &[RunRecord]) -> Vec<Summary> {
                 peak_requested: col(|r| r.peak_requested),
                 restarts: col(|r| r.restarts as f64),
                 velocity_over: col(|r| r.velocity_over_ticks as f64),
+                out_of_view: col(|r| r.out_of_view_engaged),
                 failed,
                 failed_seeds: rs.iter().filter(|r| !r.ok).map(|r| r.seed).collect(),
             }
@@ -155,8 +158,8 @@ fn pair(x: [f64; 2], digits: usize) -> String {
 /// The Markdown table of `summaries`: one row per case and law, median / worst of each measure.
 pub fn markdown_table(summaries: &[Summary]) -> String {
     let mut s = String::from(
-        "| case | law | ok | t→5 mm (s) | RMS (mm) | RMS (°) | 1 ms step / τ̄ | peak τ_req / τ̄ | ticks over v̄ | restarts | failed (seeds) |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| case | law | ok | t→5 mm (s) | RMS (mm) | RMS (°) | 1 ms step / τ̄ | peak τ_req / τ̄ | ticks over v̄ | restarts | out of view (s) | failed (seeds) |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for m in summaries {
         let failed = if m.failed.is_empty() {
@@ -173,7 +176,7 @@ pub fn markdown_table(summaries: &[Summary]) -> String {
             (k, i) => format!(", {k} not judged, {i} infeasible"),
         };
         s.push_str(&format!(
-            "| {} | {} | {}/{} [{:.2}, {:.2}]{} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {}/{} [{:.2}, {:.2}]{} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             m.name(),
             m.law,
             m.ok,
@@ -188,12 +191,13 @@ pub fn markdown_table(summaries: &[Summary]) -> String {
             pair(m.peak_requested, 2),
             pair(m.velocity_over, 0),
             pair(m.restarts, 0),
+            pair(m.out_of_view, 2),
             failed
         ));
     }
     s.push_str(
         "\nEach cell: median / worst over the seeds; ok: passed / judged runs [Wilson 95 % \
-         interval of the pass rate].\n",
+         interval of the pass rate]; out of view: after engagement.\n",
     );
     s
 }

@@ -54,12 +54,19 @@ impl Robot {
 
     /// The law presets on this arm: the M-16iB's as they are; on the others the tailored and
     /// optimal laws need a spherical wrist, and [`Law::Jacobian`] is the pose law for any
-    /// arm ([`CoreLaw::Pose`]) with the Fig. 6 settings otherwise.
+    /// arm ([`CoreLaw::Pose`]) with the look-at task on and the Fig. 6 settings otherwise.
     pub fn config(&self, law: Law) -> Result<ControllerConfig, SimError> {
         match (self, law) {
             (Robot::M16ib, _) => law.config(),
+            // The look-at task on: the pose law turns the whole tool toward the target's
+            // orientation from the start, and the camera turns with it (the tailored law's
+            // wrist tracks the orientation apart from the arm, and keeps the view without it).
             (_, Law::Jacobian) => Ok(ControllerConfig {
                 law: CoreLaw::Pose(PoseConfig::default()),
+                look_at: kvs_core::controller::LookAtConfig {
+                    enabled: true,
+                    ..Default::default()
+                },
                 ..crate::paper::fig6_config()
             }),
             _ => Err(SimError::config(
@@ -77,13 +84,21 @@ pub fn arm_scenario<const N: usize>(
     seed: u64,
 ) -> Result<Scenario<N>, SimError> {
     let (back, side, yaw) = case.start();
-    let sc = Scenario::arm_swinging(
-        arm,
-        arms::pendulum_at(arm.rest, arm.approach_from_vertical),
-        back.min(arm.max_back),
-        side,
-        yaw,
-    )?;
+    // A start the arm cannot reach moves toward the grasp, 5 cm at a time, to the first one
+    // it reaches (the Panda's 0.6 m behind is 0.97 m up).
+    let mut back = back.min(arm.max_back);
+    let sc = loop {
+        match Scenario::arm_swinging(
+            arm,
+            arms::pendulum_at(arm.rest, arm.approach_from_vertical),
+            back,
+            side,
+            yaw,
+        ) {
+            Err(SimError::Unreachable) if back > 0.2 => back -= 0.05,
+            r => break r?,
+        }
+    };
     case.changed(sc, seed)
 }
 

@@ -23,6 +23,7 @@
 //! orientation_noise_deg = 0.2      # per axis
 //! dropout = 0.0                    # fraction of captures lost at random
 //! blackout = [3.0, 4.0]            # s: no frames in this window
+//! fov_half_angle_deg = 35.0        # the field of view's half angle
 //!
 //! [plant]
 //! link_mass_scale = 1.0            # every link's mass, first moment and inertia
@@ -129,6 +130,8 @@ pub struct CameraSpec {
     pub dropout: Option<f64>,
     /// No frames in this window (s).
     pub blackout: Option<[f64; 2]>,
+    /// Half angle of the camera's field of view (°; the default camera's is 35°).
+    pub fov_half_angle_deg: Option<f64>,
 }
 
 /// An unknown payload at the tool.
@@ -261,12 +264,13 @@ impl CaseSpec {
             && finite_nonneg(c.position_noise)
             && finite_nonneg(c.orientation_noise_deg)
             && c.dropout.is_none_or(|d| (0.0..1.0).contains(&d))
+            && c.fov_half_angle_deg.is_none_or(|f| f > 0.0 && f < 90.0)
             && c.blackout
                 .is_none_or(|[a, b]| a.is_finite() && b.is_finite() && a <= b);
         if !all_ok {
             return Err(bad(
                 "camera",
-                "rates, periods > 0; latency and noises >= 0; dropout in [0, 1); blackout = [from, to] with from <= to",
+                "rates, periods > 0; latency and noises >= 0; dropout in [0, 1); fov_half_angle_deg in (0, 90); blackout = [from, to] with from <= to",
             ));
         }
         if c.rate_hz.is_some() && c.period.is_some() {
@@ -367,6 +371,9 @@ impl CaseSpec {
         }
         if let Some([a, b]) = c.blackout {
             cam.blackout = Some((a, b));
+        }
+        if let Some(f) = c.fov_half_angle_deg {
+            cam.fov_half_angle = f.to_radians();
         }
         let p = &self.plant;
         if let Some(s) = p.link_mass_scale {
