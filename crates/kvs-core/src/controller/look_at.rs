@@ -91,7 +91,7 @@ pub fn look_at(
     let turn: Vector3<f64> = if s < 1e-12 {
         Vector3::zeros()
     } else {
-        c / s * s.atan2(a.dot(&b))
+        c / s * crate::math::atan2(s, a.dot(&b))
     };
     let r_look = rotation_exp(&turn) * tool.rot;
     let r_tgt = target.pose.rot;
