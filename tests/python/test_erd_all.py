@@ -122,6 +122,37 @@ def test_every_example_robot_data_urdf_loads_its_chain_or_gives_the_expected_err
         assert m.dof == n
     worst = full_reference_difference(m, path, 5)
     assert worst < TOL, f"{rel} to {tool}: relative error {worst:.2e}"
+    assert_round_trips(m, rel)
+
+
+def assert_round_trips(m, rel):
+    """`Model.to_urdf` writes a file that loads back as the same model: joints, tool pose and
+    RNEA at random states, to rounding (shortest round-trip floats; rotations as roll-pitch-yaw)."""
+    back = kvs.Model.from_urdf_string(m.to_urdf("kvs_written_tool"), tool="kvs_written_tool")
+    assert back.dof == m.dof and back.joint_names == m.joint_names, rel
+    rng = np.random.default_rng(7)
+    lo = np.maximum(m.lower_limits, -2.0)
+    hi = np.minimum(m.upper_limits, 2.0)
+    for _ in range(3):
+        q = rng.uniform(lo, hi)
+        qd, qdd = rng.uniform(-1, 1, m.dof), rng.uniform(-2, 2, m.dof)
+        # Origins go through roll-pitch-yaw: 1e-12-level rounding near pitch ±90°.
+        np.testing.assert_allclose(back.fk(q), m.fk(q), atol=1e-9, err_msg=rel)
+        a, b = back.rnea(q, qd, qdd), m.rnea(q, qd, qdd)
+        np.testing.assert_allclose(a, b, atol=1e-9 * max(1.0, np.max(np.abs(b))), err_msg=rel)
+
+
+def test_the_writer_escapes_names_and_writes_each_link_once():
+    m = kvs.Model.from_urdf_string(
+        '<robot name="R&amp;D &quot;arm&quot;"><link name="base_link"/>'
+        '<link name="a&lt;1&gt;"><inertial><mass value="1"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial></link>'
+        '<joint name="j&amp;1" type="revolute"><parent link="base_link"/><child link="a&lt;1&gt;"/><axis xyz="0 0 1"/>'
+        '<limit lower="-1" upper="1" effort="10" velocity="1"/></joint></robot>'
+    )
+    text = m.to_urdf("tool0")
+    assert text.count('<link name="base_link"') == 1
+    back = kvs.Model.from_urdf_string(text, tool="tool0")
+    assert back.joint_names == ["j&1"] and back.name == 'R&D "arm"'
 
 
 BASES = [

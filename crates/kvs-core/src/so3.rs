@@ -3,7 +3,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use crate::math::{asin, atan2, sincos, sqrt};
+use crate::math::{atan2, sincos, sqrt};
 
 /// The skew-symmetric cross-product matrix `[a]×` with `[a]× b = a × b`.
 #[inline]
@@ -130,8 +130,11 @@ pub fn rpy_to_matrix(rpy: [f64; 3]) -> Matrix3<f64> {
 
 /// Roll-pitch-yaw (rad) of a rotation matrix, inverse of [`rpy_to_matrix`].
 pub fn matrix_to_rpy(r: &Matrix3<f64>) -> [f64; 3] {
-    let pitch = asin((-r[(2, 0)]).clamp(-1.0, 1.0));
-    if r[(2, 0)].abs() < 1.0 - 1e-12 {
+    // The pitch from atan2(−r₂₀, |cos p|): exact near ±90° where asin(−r₂₀) loses half the
+    // digits (a URDF's 1.570796325 came back 1e-8 off, and its dynamics with it).
+    let c = sqrt(r[(0, 0)] * r[(0, 0)] + r[(1, 0)] * r[(1, 0)]);
+    let pitch = atan2(-r[(2, 0)], c);
+    if c > 1e-12 {
         [
             atan2(r[(2, 1)], r[(2, 2)]),
             pitch,
@@ -165,4 +168,32 @@ pub fn orthonormalize(r: &Matrix3<f64>, tolerance: f64) -> Option<Matrix3<f64>> 
         m = (m + inv_t) * 0.5;
     }
     (err(&m) <= 1e-12).then_some(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Roll-pitch-yaw and back is exact to rounding everywhere, the pitch near ±90° included
+    /// (a URDF's `rpy="0 1.570796325 0"`: `asin` there lost half the digits).
+    #[test]
+    fn rpy_round_trips_to_rounding_near_gimbal_lock_too() {
+        let mut worst: f64 = 0.0;
+        for &p in &[
+            0.3,
+            1.570796325,
+            -1.570796325,
+            1.5707963267948966,
+            1.57,
+            -1.5,
+            2.9,
+        ] {
+            for &(r, y) in &[(0.0, 0.0), (0.4, -1.1), (-2.0, 3.0), (1e-9, 0.7)] {
+                let m = rpy_to_matrix([r, p, y]);
+                let back = rpy_to_matrix(matrix_to_rpy(&m));
+                worst = worst.max((back - m).amax());
+            }
+        }
+        assert!(worst < 1e-15, "{worst:e}");
+    }
 }

@@ -9,6 +9,23 @@ use crate::model::{FrameParent, JointKind, Model};
 use crate::so3::matrix_to_rpy;
 use crate::spatial::{SpatialInertia, Transform};
 
+/// `text` with XML's five special characters as entities, for attribute values (names may hold
+/// any of them: `R&D "arm"`). Five fixed replacements: no XML library is needed to write them.
+fn esc(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&apos;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
 fn fmt3(v: &Vector3<f64>) -> String {
     format!("{:?} {:?} {:?}", v.x, v.y, v.z)
 }
@@ -42,17 +59,19 @@ fn inertial_xml(i: &SpatialInertia) -> String {
 
 /// Writes `model` as URDF, with `comment` as a header comment. The tool frame becomes a fixed
 /// link named `tool_name`, extra frames become fixed links, drives become `<transmission>`s.
-/// Loading the result with `tool_frame = Some(tool_name)` gives back the same model.
+/// Loading the result with `tool_frame = Some(tool_name)` gives back the same model. Names are
+/// XML-escaped; an extra frame named like the base, a link or the tool (a loaded model keeps
+/// its root and merged tool links as frames) is the link itself and is not written again.
 pub fn to_urdf_string<const N: usize>(model: &Model<N>, tool_name: &str, comment: &str) -> String {
     let mut s = String::new();
     s.push_str("<?xml version=\"1.0\"?>\n");
     if !comment.is_empty() {
         s.push_str(&format!("<!--\n{}\n-->\n", comment.replace("--", "- -")));
     }
-    s.push_str(&format!("<robot name=\"{}\">\n", model.name()));
-    s.push_str(&format!("  <link name=\"{}\"/>\n", model.base_name()));
+    s.push_str(&format!("<robot name=\"{}\">\n", esc(model.name())));
+    s.push_str(&format!("  <link name=\"{}\"/>\n", esc(model.base_name())));
     for (i, l) in model.links().iter().enumerate() {
-        s.push_str(&format!("  <link name=\"{}\">\n", l.name));
+        s.push_str(&format!("  <link name=\"{}\">\n", esc(l.name.as_str())));
         if l.inertia.mass > 0.0 || l.inertia.i_o.iter().any(|x| *x != 0.0) {
             s.push_str(&inertial_xml(&l.inertia));
         }
@@ -71,10 +90,14 @@ pub fn to_urdf_string<const N: usize>(model: &Model<N>, tool_name: &str, comment
             (JointKind::Revolute, true) => "revolute",
             (JointKind::Revolute, false) => "continuous",
         };
-        s.push_str(&format!("  <joint name=\"{}\" type=\"{kind}\">\n", j.name));
         s.push_str(&format!(
-            "    <parent link=\"{parent}\"/>\n    <child link=\"{}\"/>\n",
-            l.name
+            "  <joint name=\"{}\" type=\"{kind}\">\n",
+            esc(j.name.as_str())
+        ));
+        s.push_str(&format!(
+            "    <parent link=\"{}\"/>\n    <child link=\"{}\"/>\n",
+            esc(parent),
+            esc(l.name.as_str())
         ));
         s.push_str(&format!("    {}\n", origin_xml(&j.origin)));
         s.push_str(&format!("    <axis xyz=\"{}\"/>\n", fmt3(&j.axis)));
@@ -106,6 +129,7 @@ pub fn to_urdf_string<const N: usize>(model: &Model<N>, tool_name: &str, comment
         s.push_str("  </joint>\n");
     }
     let mut fixed = |name: &str, parent: &str, t: &Transform| {
+        let (name, parent) = (esc(name), esc(parent));
         s.push_str(&format!("  <link name=\"{name}\"/>\n"));
         s.push_str(&format!(
             "  <joint name=\"{name}_fixed\" type=\"fixed\">\n    <parent link=\"{parent}\"/>\n    <child link=\"{name}\"/>\n    {}\n  </joint>\n",
@@ -115,7 +139,12 @@ pub fn to_urdf_string<const N: usize>(model: &Model<N>, tool_name: &str, comment
     if N > 0 {
         fixed(tool_name, model.links()[N - 1].name.as_str(), model.tool());
     }
-    for f in model.frames() {
+    let written = |name: &str| {
+        name == model.base_name()
+            || name == tool_name
+            || model.links().iter().any(|l| l.name.as_str() == name)
+    };
+    for f in model.frames().iter().filter(|f| !written(f.name.as_str())) {
         let parent = match f.parent {
             FrameParent::Base => model.base_name(),
             FrameParent::Link(i) => model.links()[i].name.as_str(),
@@ -126,7 +155,7 @@ pub fn to_urdf_string<const N: usize>(model: &Model<N>, tool_name: &str, comment
         let d = &l.joint.drive;
         s.push_str(&format!(
             "  <transmission name=\"{0}_trans\">\n    <type>transmission_interface/SimpleTransmission</type>\n    <joint name=\"{0}\"/>\n    <actuator name=\"{0}_motor\">\n      <mechanicalReduction>{1:?}</mechanicalReduction>\n      <rotorInertia>{2:?}</rotorInertia>\n",
-            l.joint.name, d.gear_ratio, d.rotor_inertia
+            esc(l.joint.name.as_str()), d.gear_ratio, d.rotor_inertia
         ));
         if d.motor_torque_limit.is_finite() {
             s.push_str(&format!(
