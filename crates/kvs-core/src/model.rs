@@ -585,7 +585,14 @@ pub(crate) fn check_inertia(link: usize, inertia: &SpatialInertia) -> Result<(),
     let i_c = crate::spatial::symmetrize(&inertia.inertia_about_com());
     let eig = SymmetricEigen::new(i_c).eigenvalues;
     let min = eig.min();
-    let scale = eig.iter().fold(0.0f64, |a, &b| a.max(b.abs())).max(1e-12);
+    // Relative to the quantities the tensor about the centre of mass is computed from (the
+    // inertia about the link origin holds m|c|²): a point mass off the origin comes out of
+    // `I_o − m [c]ₓᵀ[c]ₓ` as zero ± rounding of that size, not of its own (zero) size.
+    let scale = eig
+        .iter()
+        .chain(inertia.i_o.iter())
+        .fold(0.0f64, |a, &b| a.max(b.abs()))
+        .max(1e-12);
     if min < -1e-9 * scale {
         return Err(ModelError::InertiaNotPositive {
             link,

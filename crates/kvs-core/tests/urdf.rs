@@ -603,3 +603,25 @@ fn a_joint_cycle_a_device_and_a_fifo_are_refused_at_once() {
         }
     }
 }
+
+/// A point mass off its link's origin has an inertia about its centre of mass of zero plus
+/// rounding (`-5e-20` kg·m² printed by a generator): loaded, as Pinocchio loads it; a tensor
+/// that is really not positive semi-definite is still refused with its link named.
+#[test]
+fn a_point_mass_with_rounding_loads_and_a_negative_tensor_does_not() {
+    let arm = |ixx: &str, mass: &str| {
+        format!(
+            r#"<robot name="p"><link name="base"/>
+            <link name="l1"><inertial><origin xyz="0.3 0 0"/><mass value="{mass}"/>
+            <inertia ixx="{ixx}" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>
+            <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+            <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="10" velocity="1"/></joint>
+            </robot>"#
+        )
+    };
+    let opts = UrdfOptions::default();
+    let (m, _) = model_from_urdf_str::<1>(&arm("-5e-20", "0.5"), &opts).unwrap();
+    assert!((m.links()[0].inertia.mass - 0.5).abs() < 1e-15);
+    let e = err::<1>(&arm("-0.01", "1.0"), &opts);
+    assert!(e.to_string().contains("l1"), "{e}");
+}
