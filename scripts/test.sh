@@ -24,8 +24,10 @@ cargo check -p kvs-core --no-default-features
 echo "== kvs-core's doctests without the qp feature (features are additive: the downstream code"
 echo "   of the Law and Telemetry examples compiles with and without it)"
 cargo test -p kvs-core --doc
-echo "== cargo package -p kvs-core"
+echo "== cargo package: kvs-core built from its package; kvs-vision, kvs-sim, kvs-ipc packaged together"
+echo "   (their file lists and metadata; their build is the workspace's, above)"
 cargo package -p kvs-core --allow-dirty --quiet
+cargo package -p kvs-core -p kvs-vision -p kvs-sim -p kvs-ipc --allow-dirty --no-verify --quiet
 echo "== Python package kvs (crates/kvs-py, built by maturin)"
 python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore ./crates/kvs-py
 echo "== Python checks: Pinocchio cross-check, MCAP log and plots read back, the kvs package"
