@@ -11,7 +11,9 @@ QP in dense condensed form) and solved
   polish),
 - by kvs with Clarabel on every period (``unconstrained_path=False, active_set_tolerance=0``:
   the planner as it was before the unconstrained path, for the before/after ratio),
-- by DAQP (dense active set, ``pip install daqp``), called cold each period,
+- by DAQP (dense active set, ``pip install daqp``), called cold each period, and **hot**: one
+  ``daqp.Model`` kept across the periods, its data updated each period (``Model.update``), so
+  its working set carries over from the last period's solution as kvs's warm start does,
 - by PIQP (dense interior point, ``pip install piqp``), set up and solved each period.
 
 Times are wall times around each call from Python (kvs's include building its result arrays),
@@ -19,6 +21,9 @@ and, where the solver reports one, its own time inside. Agreement is the largest
 the block accelerations from DAQP's, over all periods, relative to the largest acceleration.
 
     python benches/python/qp_peers.py [--n 33] [--block 1] [--periods 300]
+
+Besides median, p90 and worst of each, the kvs-against-hot-DAQP ratios per period kind (kvs's
+path: ``unconstrained``, ``warm`` start, ``clarabel`` with the polish, ...).
 
 The last line reads ``qp-peers N=33 block=1: kvs median <µs> daqp median <µs> ratio <kvs/daqp>``
 (wall times). The machine is shared: compare the ratios.
@@ -76,7 +81,9 @@ def main():
         3, kvs.QpConfig(horizon=n, block=block, unconstrained_path=False, active_set_tolerance=0.0)
     )
     q, qd = np.array([0.3, 0.5, -0.4]), np.zeros(3)
-    times = {k: [] for k in ("kvs", "kvs, Clarabel every period", "daqp", "piqp")}
+    times = {k: [] for k in ("kvs", "kvs, Clarabel every period", "daqp", "daqp hot", "piqp")}
+    hot = daqp.Model() if daqp is not None else None
+    kinds = []
     inside = {k: [] for k in times}
     diff = {k: 0.0 for k in times}
     scale = 1e-300
@@ -101,6 +108,16 @@ def main():
             if flag < 1:
                 sys.exit(f"period {k}: DAQP exit flag {flag}")
             u["daqp"] = np.asarray(x)
+            s = time.perf_counter()
+            if k == 0:
+                hot.setup(qp["H"], qp["f"], qp["A"], qp["upper"], qp["lower"], np.zeros(rows, dtype=np.intc))
+            else:
+                hot.update(H=qp["H"], f=qp["f"], A=qp["A"], bupper=qp["upper"], blower=qp["lower"])
+            xh, _, flag_h, info_h = hot.solve()
+            el_h = time.perf_counter() - s
+            if flag_h < 1:
+                sys.exit(f"period {k}: hot DAQP exit flag {flag_h}")
+            u["daqp hot"] = np.asarray(xh)
         if piqp is not None:
             s = time.perf_counter()
             solver = piqp.DenseSolver()
@@ -116,6 +133,7 @@ def main():
         if k == 0:
             continue  # the first period builds the solvers
         paths[plan["path"]] = paths.get(plan["path"], 0) + 1
+        kinds.append(plan["path"])
         times["kvs"].append(el)
         inside["kvs"].append(plan["solve_time"])
         times["kvs, Clarabel every period"].append(el_c)
@@ -123,6 +141,8 @@ def main():
         if daqp is not None:
             times["daqp"].append(el_d)
             inside["daqp"].append(info["solve_time"] + info["setup_time"])
+            times["daqp hot"].append(el_h)
+            inside["daqp hot"].append(info_h["solve_time"] + info_h["setup_time"])
         if piqp is not None:
             times["piqp"].append(el_p)
             inside["piqp"].append(solver.result.info.run_time)
@@ -155,6 +175,25 @@ def main():
     if times["piqp"]:
         pw = stats(times["piqp"])
         print(f"kvs / piqp (wall): median {kw[0] / pw[0]:.3f}, p90 {kw[1] / pw[1]:.3f}, worst {kw[2] / pw[2]:.3f}")
+    if times["daqp hot"]:
+        hw = stats(times["daqp hot"])
+        print(f"kvs / hot daqp (wall): median {kw[0] / hw[0]:.3f}, p90 {kw[1] / hw[1]:.3f}, worst {kw[2] / hw[2]:.3f}")
+        # Hot DAQP's wall time is mostly the Python update copying H and A into its workspace:
+        # the solvers' own times ("inside") are the like-for-like figures.
+        ki, hi = stats(inside["kvs"]), stats(inside["daqp hot"])
+        print(f"kvs / hot daqp (inside): median {ki[0] / hi[0]:.3f}, p90 {ki[1] / hi[1]:.3f}, worst {ki[2] / hi[2]:.3f}")
+        for kind in sorted(set(kinds)):
+            ks = [t for t, c in zip(inside["kvs"], kinds) if c == kind]
+            hs = [t for t, c in zip(inside["daqp hot"], kinds) if c == kind]
+            a, b = stats(ks), stats(hs)
+            print(
+                f"  {kind:<14} {len(ks):4d} periods, inside: kvs {a[0] * 1e6:7.1f} / {a[2] * 1e6:7.1f} µs, "
+                f"hot daqp {b[0] * 1e6:7.1f} / {b[2] * 1e6:7.1f} µs (median / worst)"
+            )
+        print(
+            f"qp-peers-hot N={n} block={block} (inside): kvs median {ki[0] * 1e6:.1f} worst {ki[2] * 1e6:.1f} "
+            f"hot daqp median {hi[0] * 1e6:.1f} worst {hi[2] * 1e6:.1f}"
+        )
     if times["daqp"]:
         dw = stats(times["daqp"])
         print(f"kvs / daqp (wall): median {kw[0] / dw[0]:.3f}, p90 {kw[1] / dw[1]:.3f}, worst {kw[2] / dw[2]:.3f}")
