@@ -222,8 +222,12 @@ class ControllerConfig(_Config):
     - ``lead`` (s): lead of the target-velocity feedforward, 0.016.
     - ``law``: ``{"kind": "tailored", "wrist_gain" (1/s), "arm_damping", "wrist_damping"}`` —
       eq. (9) for 6-DOF spherical-wrist arms; ``{"kind": "jacobian", "features": "pose" |
-      "position", "damping"}`` — eq. (3), any arm; ``{"kind": "optimal", "tailored", "optimal"}``
+      "position", "damping"}`` — eq. (3), any arm; ``{"kind": "pose", "damping", "posture_gain"
+      (1/s), "limit_gain" (1/s), "limit_band"}`` — the pose law for any arm (offset wrists, 7
+      joints: a null-space posture and limit task); ``{"kind": "optimal", "tailored", "optimal"}``
       — the QP law (10)–(13).
+    - ``look_at``: ``enabled``, ``far`` (m), ``near`` (m) — during the approach, turn the camera
+      toward the target (off by default).
     - ``gains``: ``position`` [3], ``rotation`` [3] per axis of ``frame`` (``"base"`` or
       ``"target"``); with ``switching.kind = "linear"`` in 1/s, with ``"boundary_layer"`` the
       largest speeds (m/s, rad/s) and ``position_width`` (m), ``rotation_width`` (rad) the linear
