@@ -625,3 +625,21 @@ fn a_point_mass_with_rounding_loads_and_a_negative_tensor_does_not() {
     let e = err::<1>(&arm("-0.01", "1.0"), &opts);
     assert!(e.to_string().contains("l1"), "{e}");
 }
+
+/// A file of 480 000 fixed links (52 MB, under the size limit) is refused by the link count
+/// before any tree-building parser sees it, naming the limit (the scan is linear; this whole
+/// test, building the text included, runs in about 0.6 s).
+#[test]
+fn a_file_of_480k_links_is_refused_quickly() {
+    let mut xml = String::from("<robot name=\"huge\"><link name=\"l0\"/>\n");
+    for k in 1..480_000 {
+        xml.push_str(&format!(
+            "<link name=\"l{k}\"/><joint name=\"j{k}\" type=\"fixed\"><parent link=\"l{}\"/><child link=\"l{k}\"/></joint>\n",
+            k - 1
+        ));
+    }
+    xml.push_str("</robot>\n");
+    assert!(xml.len() > 50 << 20);
+    let e = err::<1>(&xml, &UrdfOptions::default());
+    assert!(e.to_string().contains("more than 10000 links"), "{e}");
+}

@@ -40,7 +40,7 @@ mod error;
 mod prescan;
 mod write;
 pub use error::UrdfError;
-pub use prescan::{MAX_NESTING, MAX_URDF_BYTES};
+pub use prescan::{MAX_LINKS, MAX_NESTING, MAX_URDF_BYTES};
 
 use chain::{auto_locks, check_mass_matrix};
 use prescan::{check_shape, prescan, TransmissionData};

@@ -25,6 +25,11 @@ pub const MAX_NESTING: usize = 64;
 /// Largest URDF text accepted (bytes): the largest robot description we know of is ~2 MB.
 pub const MAX_URDF_BYTES: usize = 64 << 20;
 
+/// Most `<link>` elements a URDF may have: example-robot-data's largest (Tiago dual) has 130.
+/// The parsers below build a tree per element: a 52 MB file of 480 000 fixed links took
+/// 2.35 GB and 14 s before it reached this check.
+pub const MAX_LINKS: usize = 10_000;
+
 /// Checks the size and the element nesting depth without recursion, before any parser sees
 /// the text. Tags are scanned byte by byte: comments, CDATA, processing instructions and
 /// declarations are skipped, quoted attribute values may hold `>` or `/`, and a self-closing
@@ -44,7 +49,7 @@ pub(super) fn check_shape(xml: &str) -> Result<(), UrdfError> {
             .and_then(|rest| rest.windows(pat.len()).position(|w| w == pat))
             .map(|p| from + p)
     };
-    let (mut i, mut depth) = (0usize, 0usize);
+    let (mut i, mut depth, mut links) = (0usize, 0usize, 0usize);
     while i < b.len() {
         match b[i] {
             b'<' if b[i..].starts_with(b"<!--") => match find(i + 4, b"-->") {
@@ -86,6 +91,24 @@ pub(super) fn check_shape(xml: &str) -> Result<(), UrdfError> {
                 }
                 if j >= b.len() {
                     return Ok(());
+                }
+                let name = &b[i + 1..j];
+                if name.starts_with(b"link")
+                    && name
+                        .get(4)
+                        .is_none_or(|c| c.is_ascii_whitespace() || *c == b'/')
+                {
+                    links += 1;
+                    if links > MAX_LINKS {
+                        let line = 1 + b[..i].iter().filter(|&&c| c == b'\n').count();
+                        return Err(UrdfError::Parse {
+                            message: format!(
+                                "more than {MAX_LINKS} links (the {}th at line {line}): not a \
+                                 robot description",
+                                MAX_LINKS + 1
+                            ),
+                        });
+                    }
                 }
                 if b[j - 1] != b'/' {
                     depth += 1;
