@@ -368,11 +368,17 @@ impl<T: msg::Payload> Sender<T> {
 impl<T: msg::Payload> Receiver<T> {
     /// The next received sample, if any (oldest first).
     pub fn try_recv(&self) -> Result<Option<T>, IpcError> {
+        Ok(self.try_recv_with_origin()?.map(|(t, _)| t))
+    }
+
+    /// [`Self::try_recv`] with the id of the publisher that wrote the sample (iceoryx2's,
+    /// unique per publisher port): two writers on one source id tell apart by it.
+    pub fn try_recv_with_origin(&self) -> Result<Option<(T, u128)>, IpcError> {
         Ok(self
             .subscriber
             .receive()
             .map_err(tr("receive"))?
-            .map(|s| *s))
+            .map(|s| (*s, s.origin().value())))
     }
 
     /// Blocks until notified or `timeout` passes; clears pending notifications. Returns whether a
@@ -465,13 +471,17 @@ impl SeqTracker {
 /// camera pipeline and a second one, or a replacement after a restart, count separately).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct SourceTrackers {
-    /// Per source: id, its tracker, when it was last heard (ns, the caller's clock).
-    slots: [(u32, SeqTracker, u64); 4],
+    /// Per source: id, its tracker, when it was last heard (ns, the caller's clock), and the
+    /// publisher that writes it (when the transport says).
+    slots: [(u32, SeqTracker, u64, Option<u128>); 4],
     used: usize,
     /// Samples from sources beyond the first `MAX` (dropped).
     pub unknown_sources: u64,
     /// Slots given to a new source after their old one fell silent.
     pub evicted: u64,
+    /// Samples refused because a second publisher wrote on a source id whose first one is
+    /// alive (a spoof, or two pipelines configured with one id): the first keeps the source.
+    pub second_writer: u64,
 }
 
 impl SourceTrackers {
@@ -491,10 +501,37 @@ impl SourceTrackers {
     /// [`Self::accept`] at `now_ns`: when every slot is taken, the one silent longest gives way
     /// to a new source if it has been silent for [`Self::STALE_NS`].
     pub fn accept_at(&mut self, source: u32, seq: u64, now_ns: u64) -> bool {
-        if let Some((_, t, last)) = self.slots[..self.used]
+        self.accept_from(source, seq, now_ns, None)
+    }
+
+    /// [`Self::accept_at`] with the publisher that wrote the sample (`writer`,
+    /// [`Receiver::try_recv_with_origin`]): a source id belongs to its first writer while that
+    /// writer is heard; another writer's samples on it are refused and counted
+    /// ([`Self::second_writer`]). After [`Self::STALE_NS`] of silence the new writer takes the
+    /// source over as a new stream (a restarted camera process).
+    pub fn accept_from(
+        &mut self,
+        source: u32,
+        seq: u64,
+        now_ns: u64,
+        writer: Option<u128>,
+    ) -> bool {
+        if let Some((_, t, last, owner)) = self.slots[..self.used]
             .iter_mut()
-            .find(|(s, _, _)| *s == source)
+            .find(|(s, ..)| *s == source)
         {
+            match (*owner, writer) {
+                (Some(o), Some(w)) if o != w => {
+                    if now_ns.saturating_sub(*last) < Self::STALE_NS {
+                        self.second_writer += 1;
+                        return false;
+                    }
+                    *t = SeqTracker::default();
+                    *owner = Some(w);
+                }
+                (None, Some(w)) => *owner = Some(w),
+                _ => {}
+            }
             let ok = t.accept(seq);
             if ok {
                 *last = now_ns;
@@ -505,7 +542,7 @@ impl SourceTrackers {
             self.used += 1;
             self.used - 1
         } else {
-            let (i, &(_, _, last)) = self
+            let (i, &(_, _, last, _)) = self
                 .slots
                 .iter()
                 .enumerate()
@@ -518,12 +555,12 @@ impl SourceTrackers {
             self.evicted += 1;
             i
         };
-        self.slots[slot] = (source, SeqTracker::default(), now_ns);
+        self.slots[slot] = (source, SeqTracker::default(), now_ns, writer);
         self.slots[slot].1.accept(seq)
     }
 
     fn sum(&self, f: impl Fn(&SeqTracker) -> u64) -> u64 {
-        self.slots[..self.used].iter().map(|(_, t, _)| f(t)).sum()
+        self.slots[..self.used].iter().map(|(_, t, ..)| f(t)).sum()
     }
 
     /// Gaps over all sources.
@@ -544,6 +581,27 @@ impl SourceTrackers {
 
 #[cfg(test)]
 mod tests {
+    /// A second publisher on a live source id is refused and counted, the first keeps it; once
+    /// the first has been silent for `STALE_NS`, the new one takes the source as a new stream.
+    #[test]
+    fn a_second_writer_on_one_source_id_is_refused_while_the_first_is_alive() {
+        let mut s = super::SourceTrackers::default();
+        let ms = 1_000_000;
+        assert!(s.accept_from(7, 1, 0, Some(0xA)));
+        assert!(s.accept_from(7, 2, 33 * ms, Some(0xA)));
+        // The spoof pre-empts the sequence: refused, however new its numbers.
+        assert!(!s.accept_from(7, 3, 40 * ms, Some(0xB)));
+        assert!(!s.accept_from(7, 100, 41 * ms, Some(0xB)));
+        assert!(s.accept_from(7, 3, 66 * ms, Some(0xA)));
+        assert_eq!(s.second_writer, 2);
+        // The first falls silent for over a second: the second takes over, counting from 1.
+        assert!(s.accept_from(7, 1, 66 * ms + super::SourceTrackers::STALE_NS, Some(0xB)));
+        assert!(!s.accept_from(7, 4, 1_200 * ms, Some(0xA)));
+        assert_eq!(s.second_writer, 3);
+        // Without a writer (a caller that does not know it) nothing changes.
+        assert!(s.accept_from(7, 2, 1_201 * ms, None));
+    }
+
     #[test]
     fn source_trackers_are_independent() {
         let mut s = super::SourceTrackers::default();

@@ -144,7 +144,7 @@ fn write_loop(
                 "counters": {
                     "joint_gaps": s.joint_gaps, "joint_reordered": s.joint_reordered,
                     "deadline_ticks": s.deadline_ticks, "vision_gaps": s.vision_gaps,
-                    "vision_reordered": s.vision_reordered, "log_dropped": s.log_dropped,
+                    "vision_reordered": s.vision_reordered, "vision_second_writer": s.vision_second_writer, "log_dropped": s.log_dropped,
                     "bad_joint_ticks": s.bad_joint_ticks, "vision_fused": s.vision_fused,
                     "vision_rejected": s.vision_rejected, "fault": s.fault,
                 },

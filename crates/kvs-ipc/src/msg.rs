@@ -172,6 +172,9 @@ pub struct ControllerStatus {
     pub vision_gaps: u64,
     /// Vision measurements dropped as reordered or duplicate.
     pub vision_reordered: u64,
+    /// Vision measurements refused because a second publisher wrote on a source id whose
+    /// first publisher is alive (a spoof, or two pipelines on one id).
+    pub vision_second_writer: u64,
     /// Vision measurements accepted (passed to the estimator), all sources.
     pub vision_accepted: u64,
     /// Log records dropped because the logging queue was full.

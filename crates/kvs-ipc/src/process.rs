@@ -324,6 +324,8 @@ pub struct Summary {
     pub vision_gaps: u64,
     /// Vision measurements dropped as reordered or duplicate.
     pub vision_reordered: u64,
+    /// Vision measurements refused from a second publisher on a live source id.
+    pub vision_second_writer: u64,
     /// Vision measurements accepted.
     pub vision_accepted: u64,
     /// Vision measurements superseded within one tick.
@@ -568,11 +570,11 @@ fn run_n<const N: usize>(
         while let Some(op) = op_rx.try_recv()? {
             node.offer_operator(&op, monotonic_ns());
         }
-        while let Some(v) = vis_rx.try_recv()? {
+        while let Some((v, writer)) = vis_rx.try_recv_with_origin()? {
             if vis_stamps.len() < vis_stamps.capacity() {
                 vis_stamps.push(v.header.stamp_ns);
             }
-            node.offer_vision(v);
+            node.offer_vision_from(v, Some(writer));
         }
         // 3. Tick (the guard fires once per deadline interval when no state came).
         let t0 = monotonic_ns();
@@ -621,6 +623,7 @@ fn run_n<const N: usize>(
         joint_superseded: node.joint_superseded,
         vision_gaps: vt.gaps(),
         vision_reordered: vt.reordered(),
+        vision_second_writer: vt.second_writer,
         vision_accepted: vt.accepted(),
         vision_superseded: node.vision_superseded,
         vision_fused: last_status.vision_fused,

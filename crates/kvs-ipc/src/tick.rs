@@ -147,9 +147,15 @@ impl<const N: usize> ControllerNode<N> {
     /// controller by [`Self::tick`], oldest capture first, one per tick. Beyond
     /// [`MAX_SOURCES`] sources at once, a new source's measurement is dropped (counted).
     pub fn offer_vision(&mut self, v: VisionMeasurement) {
+        self.offer_vision_from(v, None);
+    }
+
+    /// [`Self::offer_vision`] with the publisher that wrote it: a second writer on a live
+    /// source id is refused and counted (`Status::vision_second_writer`).
+    pub fn offer_vision_from(&mut self, v: VisionMeasurement, writer: Option<u128>) {
         if !self
             .vision
-            .accept_at(v.header.source, v.header.seq, self.now_ns)
+            .accept_from(v.header.source, v.header.seq, self.now_ns, writer)
         {
             return;
         }
@@ -305,6 +311,7 @@ impl<const N: usize> ControllerNode<N> {
             deadline_ticks: self.deadline_ticks,
             vision_gaps: self.vision.gaps(),
             vision_reordered: self.vision.reordered(),
+            vision_second_writer: self.vision.second_writer,
             vision_accepted: self.vision.accepted(),
             log_dropped: 0,
             bad_joint_ticks: tel.bad_joint_ticks,

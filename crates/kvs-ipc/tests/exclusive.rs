@@ -73,3 +73,44 @@ fn the_command_service_refuses_any_second_publisher_even_when_started_together()
         "exactly one of two simultaneous controllers gets the service"
     );
 }
+
+/// A second writer on a camera's source id, over the real transport: each sample carries its
+/// publisher's id, the samples of the writer that was not first are refused and counted while
+/// the first is alive, and the first keeps the stream.
+#[test]
+fn a_second_writer_on_a_cameras_source_id_is_detected() {
+    use kvs_ipc::msg::VisionMeasurement;
+    use kvs_ipc::SourceTrackers;
+    let prefix = format!("kvs/test-spoof-{}", std::process::id());
+    let c = node("kvs-controller-spoof").unwrap();
+    let pc = Ports::new(&c, Names::new(&prefix).unwrap());
+    let rx = pc.receiver::<VisionMeasurement>("vision").unwrap();
+    let cam = node("kvs-camera").unwrap();
+    let mut camera = Ports::new(&cam, Names::new(&prefix).unwrap())
+        .sender::<VisionMeasurement>("vision", 0)
+        .unwrap();
+    let spy = node("kvs-spoof").unwrap();
+    let mut spoof = Ports::new(&spy, Names::new(&prefix).unwrap())
+        .sender::<VisionMeasurement>("vision", 0)
+        .unwrap();
+    let mut tracker = SourceTrackers::default();
+    let (mut kept, mut origins) = (Vec::new(), std::collections::BTreeSet::new());
+    for k in 0..5 {
+        let mut v = VisionMeasurement {
+            position: [0.0, 0.0, 0.5],
+            ..Default::default()
+        };
+        camera.send(v).unwrap();
+        v.position = [0.03, 0.0, 0.5]; // the spoof's offset
+        spoof.send(v).unwrap();
+        while let Some((m, writer)) = rx.try_recv_with_origin().unwrap() {
+            origins.insert(writer);
+            if tracker.accept_from(m.header.source, m.header.seq, k * 33_000_000, Some(writer)) {
+                kept.push(m.position[0]);
+            }
+        }
+    }
+    assert_eq!(origins.len(), 2, "two publishers, two origins");
+    assert_eq!(kept, vec![0.0; 5], "the camera's stream only");
+    assert_eq!(tracker.second_writer, 5);
+}

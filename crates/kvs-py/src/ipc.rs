@@ -205,6 +205,7 @@ impl PyStatusReader {
         d.set_item("deadline_ticks", s.deadline_ticks)?;
         d.set_item("vision_gaps", s.vision_gaps)?;
         d.set_item("vision_reordered", s.vision_reordered)?;
+        d.set_item("vision_second_writer", s.vision_second_writer)?;
         d.set_item("vision_accepted", s.vision_accepted)?;
         d.set_item("bad_joint_ticks", s.bad_joint_ticks)?;
         d.set_item("vision_fused", s.vision_fused)?;
