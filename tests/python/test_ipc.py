@@ -140,8 +140,12 @@ def test_a_killed_controllers_log_opens_in_the_mcap_reader(tmp_path, ipc_bins):
     with open(log, "rb") as f:
         n = 0
         try:
-            for _schema, channel, _msg in NonSeekingReader(f).iter_messages(log_time_order=False):
+            for _schema, channel, msg in NonSeekingReader(f).iter_messages(log_time_order=False):
                 assert channel.topic == "/kvs/controller"
+                if n == 0:
+                    # Log times are wall clock (what Foxglove shows), within the run's minute.
+                    assert abs(msg.log_time - time.time_ns()) < 60e9, msg.log_time
+                    assert json.loads(msg.data)["mode_name"] in ("idle", "approach", "track", "hold", "safe_stop")
                 n += 1
         except Exception:  # the cut-off tail: what came before it was read
             pass

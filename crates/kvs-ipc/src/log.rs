@@ -39,7 +39,7 @@ pub struct Logger {
     thread: Option<JoinHandle<Result<u64, IpcError>>>,
 }
 
-const SCHEMA: &str = r#"{"type":"object","properties":{"t":{"type":"number"},"mode":{"type":"integer"},"position_error":{"type":"array","items":{"type":"number"}},"orientation_error":{"type":"number"},"peak_torque_ratio":{"type":"number"},"staleness":{"type":"number"},"tick_us":{"type":"number"},"tau":{"type":"array","items":{"type":"number"}},"q":{"type":"array","items":{"type":"number"}},"qd":{"type":"array","items":{"type":"number"}},"q_d":{"type":"array","items":{"type":"number"}},"qd_d":{"type":"array","items":{"type":"number"}},"counters":{"type":"object"}}}"#;
+const SCHEMA: &str = r#"{"type":"object","properties":{"t":{"type":"number"},"mode":{"type":"integer"},"mode_name":{"type":"string","enum":["idle","approach","track","hold","safe_stop"]},"position_error":{"type":"array","items":{"type":"number"}},"orientation_error":{"type":"number"},"peak_torque_ratio":{"type":"number"},"staleness":{"type":"number"},"tick_us":{"type":"number"},"tau":{"type":"array","items":{"type":"number"}},"q":{"type":"array","items":{"type":"number"}},"qd":{"type":"array","items":{"type":"number"}},"q_d":{"type":"array","items":{"type":"number"}},"qd_d":{"type":"array","items":{"type":"number"}},"counters":{"type":"object"}}}"#;
 
 impl Logger {
     /// Starts the thread writing to `path` with a queue of `capacity` records.
@@ -115,6 +115,14 @@ fn write_loop(
         .channel("/kvs/controller", "kvs.ControllerStatus", SCHEMA)
         .map_err(io)?;
     let mut n: u64 = 0;
+    // Records carry the controller's monotonic clock; MCAP readers (Foxglove) expect log and
+    // publish times as wall-clock nanoseconds since the epoch: the offset between the two
+    // clocks, taken once (the JSON's `t` stays the controller's own clock).
+    let wall = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as i128);
+    let offset = wall - crate::monotonic_ns() as i128;
+    let to_wall = |mono: u64| (mono as i128 + offset).clamp(0, u64::MAX as i128) as u64;
     // A chunk is closed and the file flushed every quarter second: a controller killed
     // (SIGKILL, a crash) leaves a log a reader opens, short of its last quarter second.
     let mut flushed = std::time::Instant::now();
@@ -131,6 +139,7 @@ fn write_loop(
             let v = json!({
                 "t": s.header.stamp_ns as f64 * 1e-9,
                 "mode": s.mode,
+                "mode_name": crate::msg::mode_from_code(s.mode).name(),
                 "position_error": s.position_error,
                 "orientation_error": s.orientation_error,
                 "peak_torque_ratio": s.peak_torque_ratio,
@@ -149,8 +158,9 @@ fn write_loop(
                     "vision_rejected": s.vision_rejected, "fault": s.fault,
                 },
             });
-            wr.write(ch, s.header.stamp_ns, s.header.send_ns, &v)
-                .map_err(io)?;
+            // Log and publish time: when the controller sent the status (wall clock).
+            let at = to_wall(s.header.send_ns);
+            wr.write(ch, at, at, &v).map_err(io)?;
         }
         if done {
             break;

@@ -595,6 +595,8 @@ fn run_n<const N: usize>(
         times.add(tick_ns);
         status.tick_ns = tick_ns;
         status.log_dropped = logger.as_ref().map_or(0, Logger::dropped);
+        // The sender stamps its own copy; the log's copy gets the same moment (its wall time).
+        status.header.send_ns = sent;
         st_tx.send(status)?;
         if let Some(l) = &logger {
             let js = node.last_joint_state().unwrap_or_default();
