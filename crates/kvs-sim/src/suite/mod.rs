@@ -209,22 +209,49 @@ pub fn run_with(
     vision: Vision,
     log_frames: bool,
 ) -> Result<SuiteRun, SimError> {
-    let mut sc = case.scenario(seed)?;
-    vision.apply_logging(&mut sc, log_frames);
-    if let Some(d) = duration {
-        sc.duration = d;
-    }
     let cfg = match cfg {
         Some(c) => *c,
         None => law.config()?,
     };
-    let mut ctl = KvsController::new(&sc.model, sc.camera.mount, &cfg)
+    let sc = case.scenario(seed)?;
+    let job = Job {
+        robot: Robot::M16ib,
+        case,
+        law,
+        seed,
+    };
+    run_scenario(sc, job, &cfg, duration, vision, log_frames)
+}
+
+/// Runs `job`'s scenario `sc` (any arm) with `cfg`, judged as `job`'s case: the one body of
+/// [`run_with`] and [`run_arm`].
+pub(crate) fn run_scenario<const N: usize>(
+    mut sc: Scenario<N>,
+    job: Job,
+    cfg: &ControllerConfig,
+    duration: Option<f64>,
+    vision: Vision,
+    log_frames: bool,
+) -> Result<SuiteRun<N>, SimError> {
+    vision.apply_logging(&mut sc, log_frames);
+    if let Some(d) = duration {
+        sc.duration = d;
+    }
+    let mut ctl = KvsController::new(&sc.model, sc.camera.mount, cfg)
         .map_err(|_| SimError::config("controller", "invalid controller configuration"))?
-        .with_name(law.name());
+        .with_name(job.law.name());
     let log = sc.run(&mut ctl)?;
     let restarts = ctl.inner().vsdc().estimator().estimate().counters.restarts;
     let telemetry = std::mem::take(&mut ctl.telemetry);
-    let record = evaluate(case, law.name(), seed, &log, Some(&telemetry), restarts);
+    let record = evaluate_on(
+        job.robot,
+        job.case,
+        job.law.name(),
+        job.seed,
+        &log,
+        Some(&telemetry),
+        restarts,
+    );
     Ok(SuiteRun {
         record,
         log,

@@ -4,9 +4,8 @@
 use kvs_core::controller::{ControllerConfig, Law as CoreLaw};
 use kvs_core::kvs::PoseConfig;
 
-use super::{evaluate_on, Case, Law, RunRecord, SuiteRun, Vision};
+use super::{Case, Job, Law, RunRecord, SuiteRun, Vision};
 use crate::arms::{self, ArmSetup};
-use crate::controller::KvsController;
 use crate::scenario::Scenario;
 use crate::SimError;
 
@@ -117,31 +116,20 @@ pub fn run_arm<const N: usize>(
     vision: Vision,
     log_frames: bool,
 ) -> Result<SuiteRun<N>, SimError> {
-    let mut sc = arm_scenario(arm, case, seed)?;
-    vision.apply_logging(&mut sc, log_frames);
-    if let Some(d) = duration {
-        sc.duration = d;
-    }
-    let mut ctl = KvsController::new(&sc.model, sc.camera.mount, cfg)
-        .map_err(|_| SimError::config("controller", "invalid controller configuration"))?
-        .with_name(law.name());
-    let log = sc.run(&mut ctl)?;
-    let restarts = ctl.inner().vsdc().estimator().estimate().counters.restarts;
-    let telemetry = std::mem::take(&mut ctl.telemetry);
-    let record = evaluate_on(
+    let job = Job {
         robot,
         case,
-        law.name(),
+        law,
         seed,
-        &log,
-        Some(&telemetry),
-        restarts,
-    );
-    Ok(SuiteRun {
-        record,
-        log,
-        telemetry,
-    })
+    };
+    super::run_scenario(
+        arm_scenario(arm, case, seed)?,
+        job,
+        cfg,
+        duration,
+        vision,
+        log_frames,
+    )
 }
 
 /// One judged run of `case` with `law` (or `cfg` instead of the arm's preset) on `robot`.
