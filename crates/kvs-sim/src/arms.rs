@@ -26,7 +26,7 @@
 use kvs_core::imaging::{damped_pinv_null, DampingSchedule};
 use kvs_core::kinematics::{forward_kinematics, frame_pose, jacobian};
 use kvs_core::kvs::{null_space_task, PoseConfig};
-use kvs_core::nalgebra::{Rotation3, SMatrix, SVector, Vector3};
+use kvs_core::nalgebra::{SMatrix, SVector, Vector3};
 use kvs_core::spatial::{pose_error, rpy_to_matrix};
 use kvs_core::{presets, Data, FrameId, Model, Transform};
 
@@ -150,11 +150,7 @@ impl<const N: usize> Scenario<N> {
     ) -> Result<Self, SimError> {
         let mut target = Target::Pendulum(Pendulum::new(pendulum)?);
         let g0 = target.state(0.0).pose;
-        let start = Transform {
-            rot: Rotation3::from_axis_angle(&Vector3::z_axis(), yaw_deg.to_radians()).into_inner()
-                * g0.rot,
-            trans: g0.trans - g0.rot.column(2) * back + g0.rot * side,
-        };
+        let start = crate::scenario::start_pose(&g0, back, side, yaw_deg);
         let q0 = inverse_kinematics(&arm.model, &start, &arm.hint)?;
         Ok(Self {
             name: format!("{}_swinging", arm.name),

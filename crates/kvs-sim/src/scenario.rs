@@ -222,11 +222,7 @@ impl Scenario<6> {
         let model = presets::m16ib().with_tool(tcp)?;
         let mut target = Target::Pendulum(crate::target::Pendulum::new(pendulum)?);
         let g0 = target.state(0.0).pose;
-        let start = Transform {
-            rot: Rotation3::from_axis_angle(&Vector3::z_axis(), yaw_deg.to_radians()).into_inner()
-                * g0.rot,
-            trans: g0.trans - g0.rot.column(2) * back + g0.rot * side,
-        };
+        let start = start_pose(&g0, back, side, yaw_deg);
         let q0 = inverse_kinematics_6(&model, &start, &[0.0; 6])?;
         Ok(Self {
             name: "m16ib_swinging".into(),
@@ -296,6 +292,17 @@ impl Scenario<2> {
         )?);
         sc.duration = 8.0;
         Ok(sc)
+    }
+}
+
+/// Where an arm starts relative to the grasp `g0`: `back` (m) behind it along its approach
+/// axis (z), displaced by `side` (m, grasp axes), turned `yaw_deg` (°) about the base's
+/// vertical.
+pub fn start_pose(g0: &Transform, back: f64, side: Vector3<f64>, yaw_deg: f64) -> Transform {
+    Transform {
+        rot: Rotation3::from_axis_angle(&Vector3::z_axis(), yaw_deg.to_radians()).into_inner()
+            * g0.rot,
+        trans: g0.trans - g0.rot.column(2) * back + g0.rot * side,
     }
 }
 

@@ -196,12 +196,7 @@ impl Case {
     /// The start relative to the grasp at t = 0: behind it (m), aside (m, grasp axes), turned
     /// about the vertical (°); the nominal 0.35 m, (0, −0.08, 0), 10° where the file is silent.
     pub fn start(&self) -> (f64, Vector3<f64>, f64) {
-        let s = &self.spec().start;
-        (
-            s.back.unwrap_or(0.35),
-            s.side.map_or(Vector3::new(0.0, -0.08, 0.0), Vector3::from),
-            s.yaw_deg.unwrap_or(10.0),
-        )
+        self.spec().start.resolve()
     }
 
     /// The M-16iB's nominal scenario with this change, seeded with `seed`

@@ -112,6 +112,19 @@ pub struct StartSpec {
     pub yaw_deg: Option<f64>,
 }
 
+impl StartSpec {
+    /// Behind (m), aside (m, grasp axes), turned (°): the nominal 0.35 m, (0, −0.08, 0), 10°
+    /// where the file is silent.
+    pub fn resolve(&self) -> (f64, Vector3<f64>, f64) {
+        (
+            self.back.unwrap_or(0.35),
+            self.side
+                .map_or(Vector3::new(0.0, -0.08, 0.0), Vector3::from),
+            self.yaw_deg.unwrap_or(10.0),
+        )
+    }
+}
+
 /// The camera's changes.
 #[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -399,23 +412,11 @@ impl CaseSpec {
     /// the new target at t = 0 (inverse kinematics from the old start), and the plant's gear
     /// flexibility (the paper's 15 Hz) is recomputed there.
     fn restart<const N: usize>(&self, sc: &mut Scenario<N>) -> Result<(), SimError> {
-        let g0 = sc.target.state(0.0).pose;
-        let s = &self.start;
-        let back = s.back.unwrap_or(0.35);
-        let side = s.side.map_or(Vector3::new(0.0, -0.08, 0.0), Vector3::from);
-        let yaw = s.yaw_deg.unwrap_or(10.0).to_radians();
-        let start = Transform {
-            rot: kvs_core::nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), yaw)
-                .into_inner()
-                * g0.rot,
-            trans: g0.trans - g0.rot.column(2) * back + g0.rot * side,
-        };
+        let (back, side, yaw) = self.start.resolve();
+        let start = crate::scenario::start_pose(&sc.target.state(0.0).pose, back, side, yaw);
         sc.q0 = crate::arms::inverse_kinematics(&sc.model, &start, &sc.q0)?;
         if sc.plant.flexible.is_some() {
-            sc.plant.flexible = Some(
-                FlexibleJoints::from_frequency(&sc.model, &sc.q0, 15.0, 0.05)
-                    .with_windup_floor(&sc.model, &sc.q0, 0.05),
-            );
+            sc.plant.flexible = crate::plant::PlantConfig::paper(&sc.model, &sc.q0).flexible;
         }
         Ok(())
     }
