@@ -66,3 +66,28 @@ fn the_spherical_wrist_laws_are_refused_on_the_other_arms_with_a_reason() {
         assert!(e.to_string().contains("M-16iB only"), "{e}");
     }
 }
+
+/// A case's start out of the arm's reach moves toward the grasp until the arm reaches it: the
+/// Panda's 0.6 m (`offset_0p6m`) and 0.9 m + 0.2 m aside (`far_start`) starts build, at rest,
+/// inside the joint limits and closer to the grasp than asked.
+#[test]
+fn an_unreachable_start_moves_toward_the_grasp() {
+    use kvs_sim::kvs_core::kinematics::{forward_kinematics, frame_pose};
+    use kvs_sim::kvs_core::nalgebra::SVector;
+    use kvs_sim::kvs_core::{Data, FrameId};
+    let arm = kvs_sim::arms::panda().unwrap();
+    for case in [Case::Offset0p6m, Case::FarStart] {
+        let sc = kvs_sim::suite::arm_scenario(&arm, case, 1).unwrap();
+        assert!(sc.model.within_position_limits(&sc.q0), "{}", case.name());
+        let mut d = Data::new(&sc.model);
+        forward_kinematics(&sc.model, &mut d, &SVector::from_column_slice(&sc.q0));
+        let tool = frame_pose(&sc.model, &d, FrameId::Tool);
+        let g0 = sc.target.clone().state(0.0).pose;
+        let back = (g0.trans - tool.trans).dot(&g0.rot.column(2));
+        assert!(
+            back > 0.2 && back < case.start().0,
+            "{}: {back} m",
+            case.name()
+        );
+    }
+}
