@@ -16,7 +16,8 @@ busy() { while :; do :; done; }
 busy & B1=$!
 busy & B2=$!
 trap 'kill $B1 $B2 2>/dev/null || true' EXIT
-cargo test -p kvs-ipc --all-features --test e2e --test e2e_vision
+# (--workspace --all-features: the same feature set as above, so nothing is rebuilt)
+cargo test --workspace --all-features --test e2e --test e2e_vision
 kill $B1 $B2 2>/dev/null || true
 trap - EXIT
 echo "== no_std build of kvs-core"
@@ -31,6 +32,5 @@ cargo package -p kvs-core -p kvs-vision -p kvs-sim -p kvs-ipc --allow-dirty --no
 echo "== Python package kvs (crates/kvs-py, built by maturin)"
 python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore ./crates/kvs-py
 echo "== Python checks: Pinocchio cross-check, MCAP log and plots read back, the kvs package"
-cargo build --quiet --example crosscheck --example m16ib_swinging
-cargo build --quiet -p kvs-ipc --bins
+cargo build --quiet --workspace --all-features --example crosscheck --example m16ib_swinging --bins
 python3 -m pytest -q tests/python
