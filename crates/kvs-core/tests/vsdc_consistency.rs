@@ -57,7 +57,7 @@ trait Truth {
 }
 
 /// The pendulum model's own dynamics: `θ̈ = −k sin θ − b θ̇ + w` about x and y, w white of PSD
-/// `psd`; the point `pivot + ℓ R_x(θx) R_y(θy) (0, 0, −1)`, `k ℓ = g`; the workpiece's rotation
+/// `psd (ℓ₀/ℓ)²` (the model's process noise at the rope `ℓ`); the point `pivot + ℓ R_x(θx) R_y(θy) (0, 0, −1)`, `k ℓ = g`; the workpiece's rotation
 /// the rope frame's times a twist driven by white angular acceleration of PSD `twist_psd`.
 struct Pendulum {
     th: [f64; 2],
@@ -71,6 +71,9 @@ struct Pendulum {
     twist_rate: Vector3<f64>,
     twist_psd: f64,
 }
+
+/// The shipped prior's rope length (m): `g / ω²` at its ω = 3 rad/s.
+const PRIOR_LENGTH: f64 = 9.80665 / 9.0;
 
 impl Pendulum {
     fn draw(rng: &mut Rng, psd: f64, twist_psd: f64) -> Self {
@@ -87,7 +90,8 @@ impl Pendulum {
             b: 2.0 * 0.02 * omega,
             len: 9.80665 / (omega * omega),
             pivot: Vector3::new(1.2, rng.uniform(-0.1, 0.1), 2.3),
-            psd,
+            // The model's: `psd` at the prior's rope, the same linear acceleration on this one.
+            psd: psd * (PRIOR_LENGTH * omega * omega / 9.80665).powi(2),
             twist: rotation_exp(&Vector3::new(0.0, -core::f64::consts::FRAC_PI_2, 0.0)),
             twist_rate: Vector3::zeros(),
             twist_psd,
@@ -372,12 +376,7 @@ fn the_shipped_pendulum_with_its_bank_is_consistent() {
         "pendulum+bank",
         &a,
         true,
-        &[
-            "NEES position z",
-            "NEES velocity z",
-            "NEES orientation x",
-            "lost",
-        ],
+        &["NEES position z", "NEES velocity z", "NEES orientation x"],
     );
 }
 

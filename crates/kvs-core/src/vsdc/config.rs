@@ -56,7 +56,9 @@ pub enum MotionModel {
     /// oscillator it represents the harmonics of a large swing (the `sin θ` of the horizontal
     /// motion, the doubled frequency of the vertical one) exactly.
     Pendulum {
-        /// Unmodelled angular acceleration PSD (rad²/s³).
+        /// Unmodelled angular acceleration PSD (rad²/s³) at the prior distance `gravity / ω²`;
+        /// at an estimated distance `ℓ` it is scaled by `(ℓ₀/ℓ)²`, so that the unmodelled
+        /// *linear* acceleration of the workpiece is the same on any rope.
         ang_accel_psd: f64,
         /// Prior natural frequency ω (rad/s); the prior distance is `gravity / ω²`.
         omega: f64,

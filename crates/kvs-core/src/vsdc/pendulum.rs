@@ -11,6 +11,9 @@ pub(super) const PD: usize = super::config::PENDULUM_STATES;
 pub(super) type Vp = SVector<f64, PD>;
 pub(super) type Mp = SMatrix<f64, PD, PD>;
 
+/// Shortest pivot-to-point distance the filter keeps (m).
+const MIN_LENGTH: f64 = 0.05;
+
 /// The pendulum filter's state.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(super) struct Pend {
@@ -133,7 +136,7 @@ impl PendDyn {
     }
 
     pub(super) fn clamp(&self, x: &mut Vp) {
-        x[7] = x[7].max(0.05);
+        x[7] = x[7].max(MIN_LENGTH);
         x[8] = x[8].clamp(self.k_range[0], self.k_range[1]);
         x[9] = x[9].clamp(0.0, self.b_max);
     }
@@ -142,6 +145,21 @@ impl PendDyn {
         let mut x = rk4(x, dt, max_sub, Self::deriv);
         self.clamp(&mut x);
         x
+    }
+
+    /// The process noise's spectral densities at state `x`: the swing angles' is the configured
+    /// `ang_accel_psd` at the prior's rope length, scaled by `(ℓ₀/ℓ)²` at the state's length
+    /// `ℓ`. What the model leaves out (drag, the rope's stretch, a nudge) accelerates the
+    /// workpiece, a force per mass the same on any rope; an angular density fixed in rad²/s³
+    /// would let a 10 m rope's workpiece wander 80 times more, in metres, than the prior's
+    /// 1.1 m (its filter then passes the camera's noise through nearly unfiltered).
+    #[inline]
+    pub(super) fn process_noise(&self, x: &Vp) -> Vp {
+        let mut q = self.qc;
+        let s = sq(self.length / x[7].max(MIN_LENGTH));
+        q[1] *= s;
+        q[3] *= s;
+        q
     }
 
     /// Mean and covariance together, as [`super::axis::AxisDyn::predict`]: the covariance in
@@ -164,7 +182,7 @@ impl PendDyn {
                 s.x = self.advance_mean(&mid, 0.5 * h, max_sub);
                 Self::jacobian(&mid)
             };
-            cov_step::<PD, 4>(&a, &self.qc, h, &mut s.p);
+            cov_step::<PD, 4>(&a, &self.process_noise(&s.x), h, &mut s.p);
         }
     }
 
