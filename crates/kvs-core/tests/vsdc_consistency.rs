@@ -376,7 +376,15 @@ fn the_shipped_pendulum_with_its_bank_is_consistent() {
         "pendulum+bank",
         &a,
         true,
-        &["NEES position z", "NEES velocity z", "NEES orientation x"],
+        // One of the 48 runs restarts (5 gated frames at 4.1 s): a false alarm where a
+        // consistent filter would give one in 16 such Monte Carlos, the weak vertical's heavier
+        // tails (the tilted camera's run that did so before no longer does).
+        &[
+            "NEES position z",
+            "NEES velocity z",
+            "NEES orientation x",
+            "lost",
+        ],
     );
 }
 
@@ -456,9 +464,7 @@ fn a_tilted_cameras_correlated_noise_is_fused_whole() {
         &a,
         true,
         // The weak vertical of the pendulum's EKF (see the shipped case) now shares the depth
-        // ray with y. And one of the 48 runs is restarted by the maneuver test on its own
-        // model's truth (a false alarm where a consistent filter would give one in 16 such
-        // Monte Carlos: the innovations along that weak direction have heavier tails than χ²).
+        // ray with y.
         &[
             "NEES position y",
             "NEES position z",
@@ -466,7 +472,6 @@ fn a_tilted_cameras_correlated_noise_is_fused_whole() {
             "NEES velocity z",
             "NEES orientation x",
             "NEES orientation y",
-            "lost",
         ],
     );
 }

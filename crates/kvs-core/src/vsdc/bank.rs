@@ -150,21 +150,29 @@ impl Bank {
     }
 
     /// Fuses `obs` in every live hypothesis (gated per hypothesis at `gate`), rescoring and
-    /// pruning them; returns the state of the hypothesis the estimate followed before and of
-    /// the one it follows now, or `None` when the bank is closed or the measurement is older
-    /// than the bank.
+    /// pruning them; returns the state of the hypothesis the estimate followed before, of the
+    /// one it follows now, and that one's Mahalanobis² of `obs` before fusing it (what the
+    /// estimator's gate judges), or `None` when the bank is closed or the measurement is older
+    /// than the bank. Every hypothesis scores every measurement, the ones the followed
+    /// hypothesis cannot explain included: a wrong leader cannot shut the evidence against it
+    /// out.
     pub(super) fn fuse(
         &mut self,
         pd: &PendDyn,
         cfg: &VsdcConfig,
         obs: &BaseObservation,
-    ) -> Option<(Pend, Pend)> {
+    ) -> Option<(Pend, Pend, f64)> {
         if !self.open || obs.capture_time < self.t {
             return None;
         }
         let dt = obs.capture_time - self.t;
         let r = obs.position_cov;
-        for h in self.hyps[..self.len].iter_mut().filter(|h| h.alive) {
+        let mut d2s = [f64::INFINITY; MAX_HYPOTHESES];
+        for (h, d2_out) in self.hyps[..self.len]
+            .iter_mut()
+            .zip(d2s.iter_mut())
+            .filter(|(h, _)| h.alive)
+        {
             pd.predict(&mut h.pend, dt, cfg.max_substep);
             let hx = PendDyn::h(&h.pend.x);
             let nu: Vector3<f64> = obs.position - PendDyn::kinematics(&h.pend.x)[0];
@@ -174,6 +182,7 @@ impl Bank {
                 continue;
             };
             let d2 = (nu.transpose() * si * nu)[0];
+            *d2_out = d2;
             if !(d2.is_finite() && det > 0.0) {
                 h.alive = false;
                 continue;
@@ -211,6 +220,6 @@ impl Bank {
         if self.alive() <= 1 || obs.capture_time - self.started >= cfg.hypothesis_window {
             self.open = false;
         }
-        Some((current.pend, self.hyps[best].pend))
+        Some((current.pend, self.hyps[best].pend, d2s[best]))
     }
 }

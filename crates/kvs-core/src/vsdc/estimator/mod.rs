@@ -2,6 +2,7 @@
 //! measurements (a late one from another camera fused in capture order) is in `history`.
 
 mod history;
+mod refit;
 mod state;
 
 use nalgebra::{Matrix3, SMatrix, Vector3};
@@ -18,7 +19,7 @@ use crate::math::sqrt;
 use crate::so3::{rotation_exp, rotation_log};
 use crate::FieldError;
 use history::History;
-use state::{State, FIT_SAMPLES};
+use state::State;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(super) struct Snapshot {
@@ -307,13 +308,22 @@ impl TargetEstimator {
         let mut d2 = 0.0;
         // Pendulum: the full 3×3 innovation covariance and the Kalman gain (10×3).
         let mut pend_gated = false;
-        if self.pdyn.is_some() {
+        let mut banked = None;
+        if let Some(pd) = &self.pdyn {
             let hx = PendDyn::h(&s.pend.x);
             nu = obs.position - PendDyn::kinematics(&s.pend.x)[0];
             let sm = hx * s.pend.p * hx.transpose() + obs.position_cov;
             let si = sm.try_inverse().unwrap_or_else(Matrix3::zeros);
             d2 = (nu.transpose() * si * nu)[0];
             pend_gated = true;
+            // While the bank is open, every hypothesis scores the measurement before the gate
+            // judges it, and the gate judges it against the hypothesis the estimate follows
+            // after that scoring: a frame the old leader cannot explain but another hypothesis
+            // can moves the estimate to that one instead of being thrown away.
+            banked = self.st.bank.fuse(pd, &self.cfg, obs);
+            if let Some((_, _, d2b)) = banked {
+                d2 = d2b;
+            }
         } else {
             for k in 0..3 {
                 nu[k] = obs.position[k] - s.axes[k].x[0];
@@ -390,6 +400,9 @@ impl TargetEstimator {
                 self.initialize(obs, true);
                 return Event::Initialized;
             }
+            if let Some(ev) = self.refit_past_gate(s, obs) {
+                return ev;
+            }
             self.st.outliers += 1;
             return Event::Rejected(Rejection::Outlier);
         }
@@ -413,10 +426,10 @@ impl TargetEstimator {
         }
         if let (true, Some(pd)) = (pend_gated, self.pdyn) {
             let r = obs.position_cov;
-            // While the bank is open it fuses the measurement in every hypothesis, the current
-            // one included: its result is this filter's, not computed twice.
-            let before = match self.st.bank.fuse(&pd, &self.cfg, obs) {
-                Some((current, best)) => {
+            // While the bank is open it fused the measurement in every hypothesis (above), the
+            // current one included: its result is this filter's, not computed twice.
+            let before = match banked {
+                Some((current, best, _)) => {
                     s.pend = best;
                     current
                 }
@@ -559,42 +572,6 @@ impl TargetEstimator {
         self.now = now;
         self.counters.restarts += 1;
         self.counters.fused += 1;
-    }
-
-    /// The pendulum filter started again from the measurements since its (re)start (the fit
-    /// window) and `obs`, fitted by [`Seen::fit`]: the swing's phase from the
-    /// measured acceleration instead of a prior at rest. The bank restarts from the same fit.
-    /// Returns the state at `obs`'s capture time, or `None` when the fit is refused.
-    fn kinematic_restart(&mut self, pd: &PendDyn, obs: &BaseObservation) -> Option<Pend> {
-        let mut samples = [(0.0, Vector3::zeros()); FIT_SAMPLES + 1];
-        let n = self.st.fit_len;
-        samples[..n].copy_from_slice(&self.st.fit[..n]);
-        samples[n] = (obs.capture_time, obs.position);
-        let n = n + 1;
-        let (tm, mut seen) = Seen::fit(
-            &samples[..n],
-            &obs.position_var(),
-            pd.gravity(),
-            self.cfg.gate,
-        )?;
-        // The fit's angle is the rope's only to the workpiece's offset along it.
-        for a in seen.angle_std.iter_mut() {
-            *a = a.max(KINEMATIC_ANGLE_FLOOR);
-        }
-        let cfg = self.cfg;
-        let mut pend = match self.st.bank.start(pd, &cfg, &seen, tm) {
-            Some(_) => {
-                self.st.bank.advance(pd, &cfg, obs.capture_time);
-                self.st.bank.best()?
-            }
-            None => {
-                let mut p = pd.start_at(&seen, pd.omega, pd.omega_std, pd.length, pd.length_std);
-                pd.predict(&mut p, obs.capture_time - tm, cfg.max_substep);
-                p
-            }
-        };
-        pd.clamp(&mut pend.x);
-        Some(pend)
     }
 
     /// Whether the orientation is filtered in the pendulum's rope frame
@@ -772,7 +749,3 @@ impl TargetEstimator {
         }
     }
 }
-
-/// Smallest angle uncertainty of a kinematic restart (rad): the direction of `a − g` is the
-/// rope's only up to the workpiece's own geometry.
-const KINEMATIC_ANGLE_FLOOR: f64 = 0.05;

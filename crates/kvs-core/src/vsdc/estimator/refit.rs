@@ -1,0 +1,101 @@
+//! The kinematic restart: a track's first frames fitted (the swing's phase from their
+//! acceleration) and the filter started again from the fit, the frames its prior at rest could
+//! not explain included.
+
+use nalgebra::Vector3;
+
+use super::super::estimate::{BaseObservation, Event, Rejection};
+use super::super::pendulum::{rope_frame, Pend, PendDyn, Seen};
+use super::state::FIT_SAMPLES;
+use super::{Snapshot, TargetEstimator};
+
+impl TargetEstimator {
+    /// A frame the gate rejects while the track waits for its kinematic restart: what the fit
+    /// needs, not an outlier. A swing first seen near its turning point accelerates away from
+    /// the prior at rest within a frame or two (a 40° swing at 0.8 Hz: 6 cm in 60 ms, Mahalanobis²
+    /// 20–40 against the prior), so gating those frames out starved the fit, and the track was
+    /// lost before it was ever fitted. The frame goes into the fit window (the fit refuses an
+    /// outlier among its samples by its own χ²) and, once the fit's span is reached, the filter
+    /// restarts from the fit; `None` when no fit is pending (the frame is then an outlier).
+    pub(super) fn refit_past_gate(
+        &mut self,
+        mut s: Snapshot,
+        obs: &BaseObservation,
+    ) -> Option<Event> {
+        let (pd, t0) = (self.pdyn?, self.st.refit_from?);
+        // The fit needs consecutive frames: the last one it holds within `stale_after`.
+        let last = self.st.fit[..self.st.fit_len].last()?.0;
+        if obs.capture_time - last > self.cfg.stale_after {
+            return None;
+        }
+        if obs.capture_time - t0 < self.cfg.kinematic_span || self.st.fit_len < 3 {
+            self.st.push_fit(obs);
+            self.st
+                .sources
+                .record(obs.source, obs.seq, obs.capture_time);
+            return Some(Event::Rejected(Rejection::Outlier));
+        }
+        self.st.refit_from = None;
+        let before = s.pend;
+        s.pend = self.kinematic_restart(&pd, obs)?;
+        if self.rope_mode() {
+            let (old_rope, new_rope) = (rope_frame(&before.x).0, rope_frame(&s.pend.x).0);
+            s.orient.r = new_rope.transpose() * old_rope * s.orient.r;
+        }
+        self.st.outliers = 0;
+        self.st.anchor = Some(s);
+        self.st
+            .sources
+            .record(obs.source, obs.seq, obs.capture_time);
+        let now_t = self.now.t.max(obs.capture_time);
+        self.propagate(&mut s, now_t - obs.capture_time);
+        s.t = now_t;
+        self.now = s;
+        self.counters.fused += 1;
+        Some(Event::Fused)
+    }
+
+    /// The pendulum filter started again from the measurements since its (re)start (the fit
+    /// window) and `obs`, fitted by [`Seen::fit`]: the swing's phase from the
+    /// measured acceleration instead of a prior at rest. The bank restarts from the same fit.
+    /// Returns the state at `obs`'s capture time, or `None` when the fit is refused.
+    pub(super) fn kinematic_restart(
+        &mut self,
+        pd: &PendDyn,
+        obs: &BaseObservation,
+    ) -> Option<Pend> {
+        let mut samples = [(0.0, Vector3::zeros()); FIT_SAMPLES + 1];
+        let n = self.st.fit_len;
+        samples[..n].copy_from_slice(&self.st.fit[..n]);
+        samples[n] = (obs.capture_time, obs.position);
+        let n = n + 1;
+        let (tm, mut seen) = Seen::fit(
+            &samples[..n],
+            &obs.position_var(),
+            pd.gravity(),
+            self.cfg.gate,
+        )?;
+        // The fit's angle is the rope's only to the workpiece's offset along it.
+        for a in seen.angle_std.iter_mut() {
+            *a = a.max(KINEMATIC_ANGLE_FLOOR);
+        }
+        let cfg = self.cfg;
+        let mut pend = match self.st.bank.start(pd, &cfg, &seen, tm) {
+            Some(_) => {
+                self.st.bank.advance(pd, &cfg, obs.capture_time);
+                self.st.bank.best()?
+            }
+            None => {
+                let mut p = pd.start_at(&seen, pd.omega, pd.omega_std, pd.length, pd.length_std);
+                pd.predict(&mut p, obs.capture_time - tm, cfg.max_substep);
+                p
+            }
+        };
+        pd.clamp(&mut pend.x);
+        Some(pend)
+    }
+}
+
+/// Smallest angle uncertainty of a kinematic restart (rad): the direction of `a − g` is the
+/// rope's only up to the workpiece's own geometry.
+const KINEMATIC_ANGLE_FLOOR: f64 = 0.05;

@@ -1,0 +1,96 @@
+//! Acquisition of a swing the prior at rest cannot explain: a 40° swing on a 41 cm rope
+//! (0.78 Hz) first seen at its turning point by a 17 Hz camera. Its first frames accelerate away
+//! from the prior at rest faster than the gate allows (6 cm in 60 ms); they must reach the
+//! kinematic fit that starts the filter on the swing's phase, not be thrown away as outliers
+//! (which starved the fit and lost the track before it was ever fitted).
+
+mod common;
+
+use std::collections::VecDeque;
+
+use kvs_core::controller::ControllerConfig;
+use kvs_core::nalgebra::{Matrix3, Vector3};
+use kvs_core::vsdc::{BaseObservation, TargetEstimator};
+
+const DT: f64 = 1e-3;
+const LENGTH: f64 = 0.41;
+const THETA0: f64 = 0.7;
+const CAMERA_HZ: f64 = 17.0;
+const LATENCY: f64 = 0.023;
+const STD: f64 = 1.8e-3;
+
+/// The exact nonlinear swing (1 ms RK4) from rest at `THETA0`: the rope angle per millisecond.
+fn swing(secs: f64) -> Vec<f64> {
+    let w2 = 9.80665 / LENGTH;
+    let f = |th: f64| -w2 * th.sin();
+    let (mut th, mut v) = (THETA0, 0.0f64);
+    let mut out = Vec::new();
+    for _ in 0..=(secs / DT) as usize + 1 {
+        out.push(th);
+        let (k1x, k1v) = (v, f(th));
+        let (k2x, k2v) = (v + 0.5 * DT * k1v, f(th + 0.5 * DT * k1x));
+        let (k3x, k3v) = (v + 0.5 * DT * k2v, f(th + 0.5 * DT * k2x));
+        let (k4x, k4v) = (v + DT * k3v, f(th + DT * k3x));
+        th += DT / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
+        v += DT / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
+    }
+    out
+}
+
+fn point(th: f64) -> Vector3<f64> {
+    Vector3::new(1.2, 0.0, 1.2 + LENGTH) + Vector3::new(0.0, LENGTH * th.sin(), -LENGTH * th.cos())
+}
+
+/// One run of `secs`: the estimator and, per fused frame's arrival, (time, estimate error).
+fn run(seed: u64, secs: f64) -> (TargetEstimator, Vec<(f64, f64)>) {
+    let mut rng = common::Rng(seed);
+    let mut est = TargetEstimator::new(ControllerConfig::default().vsdc).unwrap();
+    let th = swing(secs);
+    let mut pending = VecDeque::new();
+    let mut errs = Vec::new();
+    let mut k = 0u64;
+    for tick in 0..=(secs / DT) as usize {
+        let t = tick as f64 * DT;
+        if t + 1e-9 >= k as f64 / CAMERA_HZ {
+            pending.push_back(BaseObservation {
+                source: 0,
+                seq: k + 1,
+                capture_time: t,
+                position: point(th[tick]) + rng.normal3(STD),
+                position_cov: Matrix3::from_diagonal_element(STD * STD),
+                rotation: None,
+            });
+            k += 1;
+        }
+        est.predict(t);
+        if let Some(o) = pending
+            .front()
+            .filter(|o: &&BaseObservation| o.capture_time + LATENCY <= t + 1e-9)
+            .copied()
+        {
+            pending.pop_front();
+            est.update(&o);
+            errs.push((t, (est.estimate().position - point(th[tick])).norm()));
+        }
+    }
+    (est, errs)
+}
+
+#[test]
+fn a_large_swing_seen_first_at_its_turning_point_is_acquired_without_a_restart() {
+    let mut worst: f64 = 0.0;
+    for seed in 1..=12 {
+        let (est, errs) = run(seed, 3.0);
+        let c = est.estimate().counters;
+        // One start, no restart: the track was fitted, not lost and begun again.
+        assert_eq!(c.restarts, 1, "seed {seed}: {c:?}");
+        let late = errs.iter().filter(|(t, _)| *t >= 1.0).map(|e| e.1);
+        let w = late.fold(0.0, f64::max);
+        assert!(w < 0.01, "seed {seed}: estimate off by {w} m after 1 s");
+        worst = worst.max(w);
+    }
+    eprintln!(
+        "worst estimate error after 1 s over 12 seeds: {:.2} mm",
+        worst * 1e3
+    );
+}
