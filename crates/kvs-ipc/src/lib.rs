@@ -25,6 +25,7 @@ pub mod msg;
 pub mod operator;
 pub mod planner;
 pub mod process;
+pub mod realtime;
 pub mod robot;
 pub mod tick;
 pub mod vision;

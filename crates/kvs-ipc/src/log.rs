@@ -155,6 +155,7 @@ fn write_loop(
                     "deadline_ticks": s.deadline_ticks, "vision_gaps": s.vision_gaps,
                     "vision_reordered": s.vision_reordered, "vision_second_writer": s.vision_second_writer, "log_dropped": s.log_dropped,
                     "bad_joint_ticks": s.bad_joint_ticks, "vision_fused": s.vision_fused,
+                    "overruns": s.overruns,
                     "vision_rejected": s.vision_rejected, "fault": s.fault,
                 },
             });

@@ -187,6 +187,8 @@ pub struct ControllerStatus {
     /// Vision measurements the estimator rejected, by reason: non-finite, future, duplicate,
     /// out of order, too old, outlier, bad rotation, out of range.
     pub vision_rejected: [u64; 8],
+    /// Ticks whose computation took longer than the budget (`[realtime] budget`).
+    pub overruns: u64,
     /// The fault that safe-stopped the controller this tick: 0 none, 1 stale joints, 2
     /// non-finite joints, 3 time backwards, 4 implausible joints, 5 non-finite torque.
     pub fault: u32,

@@ -207,6 +207,9 @@ pub struct ProcessConfig {
     pub ipc: IpcSection,
     /// Logging (off if absent).
     pub log: Option<LogSection>,
+    /// Real-time scheduling and memory ([`crate::realtime`]; off by default).
+    #[serde(default)]
+    pub realtime: crate::realtime::RealtimeSection,
     /// The controller (laws, gains, limits, estimator): `kvs_core::ControllerConfig`.
     #[serde(default)]
     pub controller: ControllerConfig,
@@ -260,6 +263,7 @@ impl ProcessConfig {
             _ => {}
         }
         Names::new(&self.ipc.prefix)?;
+        self.realtime.validate()?;
         let d = self.ipc.deadline;
         if !(d.is_finite() && d > 0.0 && d <= 1.0) {
             return Err(IpcError::Config("ipc.deadline: must be in (0, 1] s".into()));
@@ -348,8 +352,21 @@ pub struct Summary {
     pub log_dropped: u64,
     /// Median and largest tick computation time (µs).
     pub tick_us_median: f64,
+    /// 99th percentile of the tick computation time (µs).
+    pub tick_us_p99: f64,
     /// Largest tick computation time (µs).
     pub tick_us_max: f64,
+    /// Ticks whose computation took longer than the budget ([`Self::budget_us`]).
+    pub overruns: u64,
+    /// The tick budget (µs): `[realtime] budget`, or `[ipc] period`.
+    pub budget_us: f64,
+    /// Tick computation times by bin: counts below 50, 100, 200, 500, 1000, 2000 µs and above.
+    pub tick_histogram: [u64; 7],
+    /// Joint state sent (the robot side's stamp on the monotonic clock) to command sent (µs):
+    /// median, 99th percentile, largest — what the robot's driver waits for its command.
+    pub io_latency_us: [f64; 3],
+    /// What `[realtime]` asked of the OS and got.
+    pub realtime: crate::realtime::Granted,
     /// Final mode.
     pub final_mode: String,
     /// The optimal law's plans solved by the worker thread, failed, and superseded before
@@ -387,14 +404,32 @@ impl TickTimes {
         self.n += 1;
     }
     fn median_us(&self) -> f64 {
+        self.quantile_us(0.5)
+    }
+    /// The `q` quantile (µs, the bin's middle; 0 with no samples).
+    fn quantile_us(&self, q: f64) -> f64 {
+        if self.n == 0 {
+            return 0.0;
+        }
+        let need = ((self.n as f64) * q).ceil().max(1.0) as u64;
         let mut acc = 0u64;
         for (i, c) in self.bins.iter().enumerate() {
             acc += u64::from(*c);
-            if 2 * acc >= self.n {
+            if acc >= need {
                 return i as f64 + 0.5;
             }
         }
-        0.0
+        self.bins.len() as f64
+    }
+    /// Counts below 50, 100, 200, 500, 1000, 2000 µs and above ([`Summary::tick_histogram`]).
+    fn histogram(&self) -> [u64; 7] {
+        const EDGES: [usize; 6] = [50, 100, 200, 500, 1000, 2000];
+        let mut h = [0u64; 7];
+        for (i, c) in self.bins.iter().enumerate() {
+            let k = EDGES.iter().position(|&e| i < e).unwrap_or(EDGES.len());
+            h[k] += u64::from(*c);
+        }
+        h
     }
 }
 
@@ -518,6 +553,13 @@ fn run_n<const N: usize>(
         None => None,
     };
     let mut times = TickTimes::new();
+    let mut io_times = TickTimes::new();
+    let budget_ns = (cfg.realtime.budget.unwrap_or(cfg.ipc.period) * 1e9) as u64;
+    let mut overruns = 0u64;
+    // Last before the loop: the logger's and the planner's threads (started above) keep the
+    // normal scheduler; the control thread takes SCHED_FIFO, the memory is locked, the stack
+    // touched.
+    let granted = crate::realtime::apply(&cfg.realtime, &crate::realtime::System)?;
     // Capture stamps of the measurements taken this tick, and their latencies to the command.
     let mut vis_stamps: Vec<u64> = Vec::with_capacity(64);
     let mut vis_latency: Vec<u64> = Vec::with_capacity(1 << 16);
@@ -577,6 +619,7 @@ fn run_n<const N: usize>(
             node.offer_vision_from(v, Some(writer));
         }
         // 3. Tick (the guard fires once per deadline interval when no state came).
+        let fresh = node.has_fresh_joint_state();
         let t0 = monotonic_ns();
         last_arrival_ns = t0;
         let Some((cmd, mut status)) = node.tick(t0) else {
@@ -593,7 +636,17 @@ fn run_n<const N: usize>(
         }
         let tick_ns = sent - t0;
         times.add(tick_ns);
+        if tick_ns > budget_ns {
+            overruns += 1;
+        }
+        if let Some(js) = node
+            .last_joint_state()
+            .filter(|j| fresh && j.header.send_ns > 0)
+        {
+            io_times.add(sent.saturating_sub(js.header.send_ns));
+        }
         status.tick_ns = tick_ns;
+        status.overruns = overruns;
         status.log_dropped = logger.as_ref().map_or(0, Logger::dropped);
         // The sender stamps its own copy; the log's copy gets the same moment (its wall time).
         status.header.send_ns = sent;
@@ -632,7 +685,17 @@ fn run_n<const N: usize>(
         vision_rejected: last_status.vision_rejected,
         bad_joint_ticks: last_status.bad_joint_ticks,
         tick_us_median: times.median_us(),
+        tick_us_p99: times.quantile_us(0.99),
         tick_us_max: times.max_ns as f64 * 1e-3,
+        overruns,
+        budget_us: budget_ns as f64 * 1e-3,
+        tick_histogram: times.histogram(),
+        io_latency_us: [
+            io_times.median_us(),
+            io_times.quantile_us(0.99),
+            io_times.max_ns as f64 * 1e-3,
+        ],
+        realtime: granted,
         final_mode: node.controller().mode().name().to_owned(),
         operator_commands: node.operator_commands,
         ..Summary::default()
@@ -655,4 +718,30 @@ fn run_n<const N: usize>(
         sum.log_written = l.finish()?;
     }
     Ok(sum)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::TickTimes;
+
+    #[test]
+    fn tick_times_give_quantiles_and_the_histogram_of_what_was_added() {
+        let mut t = TickTimes::new();
+        assert_eq!(t.quantile_us(0.99), 0.0);
+        // 1000 ticks: 980 of 10 µs, 15 of 150 µs, 5 of 3 ms.
+        for _ in 0..980 {
+            t.add(10_000);
+        }
+        for _ in 0..15 {
+            t.add(150_000);
+        }
+        for _ in 0..5 {
+            t.add(3_000_000);
+        }
+        assert_eq!(t.median_us(), 10.5);
+        assert_eq!(t.quantile_us(0.99), 150.5);
+        assert_eq!(t.quantile_us(0.999), 3000.5);
+        assert_eq!(t.histogram(), [980, 0, 15, 0, 0, 0, 5]);
+        assert_eq!(t.max_ns, 3_000_000);
+    }
 }

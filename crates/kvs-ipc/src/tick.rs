@@ -305,6 +305,7 @@ impl<const N: usize> ControllerNode<N> {
             peak_torque_ratio: tel.clipping.peak_ratio,
             staleness: tel.staleness,
             tick_ns: 0,
+            overruns: 0,
             ticks: self.ticks,
             joint_gaps: self.joints.gaps,
             joint_reordered: self.joints.reordered,

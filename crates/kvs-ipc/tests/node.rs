@@ -331,3 +331,34 @@ fn check_fails_where_a_start_would() {
     let e = kvs_ipc::process::check(&cfg).unwrap_err();
     assert!(e.to_string().contains("log.mcap"), "{e}");
 }
+
+/// `[realtime]` parses, and a value no OS grants is refused before anything is asked.
+#[test]
+fn the_realtime_section_is_checked_with_the_config() {
+    let base = "[robot]\npreset = \"m16ib\"\n";
+    let ok = format!(
+        "{base}[realtime]\npriority = 80\nlock_memory = true\nprefault_stack_kib = 512\n\
+         on_refusal = \"degrade\"\nbudget = 0.001\n"
+    );
+    let cfg = ProcessConfig::from_toml(&ok, std::path::Path::new(".")).unwrap();
+    assert_eq!(cfg.realtime.priority, Some(80));
+    assert_eq!(
+        cfg.realtime.on_refusal,
+        kvs_ipc::realtime::OnRefusal::Degrade
+    );
+    for bad in [
+        "priority = 0",
+        "priority = 120",
+        "budget = -1.0",
+        "prefault_stack_kib = 100000",
+        "on_refusal = \"maybe\"",
+        "sched = \"fifo\"",
+    ] {
+        let text = format!("{base}[realtime]\n{bad}\n");
+        let err = ProcessConfig::from_toml(&text, std::path::Path::new(".")).unwrap_err();
+        assert!(
+            err.to_string().contains("realtime") || err.to_string().contains("unknown"),
+            "{bad}: {err}"
+        );
+    }
+}

@@ -200,6 +200,7 @@ impl PyStatusReader {
         d.set_item("peak_torque_ratio", s.peak_torque_ratio)?;
         d.set_item("staleness", s.staleness)?;
         d.set_item("tick_ns", s.tick_ns)?;
+        d.set_item("overruns", s.overruns)?;
         d.set_item("ticks", s.ticks)?;
         d.set_item("joint_gaps", s.joint_gaps)?;
         d.set_item("deadline_ticks", s.deadline_ticks)?;
