@@ -376,15 +376,7 @@ fn the_shipped_pendulum_with_its_bank_is_consistent() {
         "pendulum+bank",
         &a,
         true,
-        // One of the 48 runs restarts (5 gated frames at 4.1 s): a false alarm where a
-        // consistent filter would give one in 16 such Monte Carlos, the weak vertical's heavier
-        // tails (the tilted camera's run that did so before no longer does).
-        &[
-            "NEES position z",
-            "NEES velocity z",
-            "NEES orientation x",
-            "lost",
-        ],
+        &["NEES position z", "NEES velocity z", "NEES orientation x"],
     );
 }
 
@@ -401,7 +393,6 @@ fn the_pendulum_without_a_bank_is_consistent() {
         &a,
         true,
         &[
-            "NIS position",
             "NEES position y",
             "NEES position z",
             "NEES velocity y",
@@ -463,12 +454,8 @@ fn a_tilted_cameras_correlated_noise_is_fused_whole() {
         "tilted camera",
         &a,
         true,
-        // The weak vertical of the pendulum's EKF (see the shipped case) now shares the depth
-        // ray with y.
+        // The weak vertical of the pendulum's EKF (see the shipped case).
         &[
-            "NEES position y",
-            "NEES position z",
-            "NEES velocity y",
             "NEES velocity z",
             "NEES orientation x",
             "NEES orientation y",

@@ -450,9 +450,13 @@ impl TargetEstimator {
             }
             if let Some(t0) = self.st.refit_from {
                 if obs.capture_time - t0 >= self.cfg.kinematic_span && self.st.fit_len >= 3 {
-                    self.st.refit_from = None;
-                    if let Some(p) = self.kinematic_restart(&pd, obs) {
-                        s.pend = p;
+                    match self.kinematic_restart(&pd, obs, t0) {
+                        refit::Refit::Fitted(p) => {
+                            self.st.refit_from = None;
+                            s.pend = p;
+                        }
+                        refit::Refit::Wait => self.st.push_fit(obs),
+                        refit::Refit::Refused => self.st.refit_from = None,
                     }
                 } else {
                     self.st.push_fit(obs);

@@ -28,16 +28,26 @@ impl TargetEstimator {
         if obs.capture_time - last > self.cfg.stale_after {
             return None;
         }
+        let wait = |me: &mut Self| {
+            me.st.push_fit(obs);
+            me.st.sources.record(obs.source, obs.seq, obs.capture_time);
+            Some(Event::Rejected(Rejection::Outlier))
+        };
         if obs.capture_time - t0 < self.cfg.kinematic_span || self.st.fit_len < 3 {
-            self.st.push_fit(obs);
-            self.st
-                .sources
-                .record(obs.source, obs.seq, obs.capture_time);
-            return Some(Event::Rejected(Rejection::Outlier));
+            return wait(self);
         }
-        self.st.refit_from = None;
         let before = s.pend;
-        s.pend = self.kinematic_restart(&pd, obs)?;
+        s.pend = match self.kinematic_restart(&pd, obs, t0) {
+            Refit::Wait => return wait(self),
+            Refit::Refused => {
+                self.st.refit_from = None;
+                return None;
+            }
+            Refit::Fitted(p) => {
+                self.st.refit_from = None;
+                p
+            }
+        };
         if self.rope_mode() {
             let (old_rope, new_rope) = (rope_frame(&before.x).0, rope_frame(&s.pend.x).0);
             s.orient.r = new_rope.transpose() * old_rope * s.orient.r;
@@ -63,38 +73,71 @@ impl TargetEstimator {
         &mut self,
         pd: &PendDyn,
         obs: &BaseObservation,
-    ) -> Option<Pend> {
+        t0: f64,
+    ) -> Refit {
         let mut samples = [(0.0, Vector3::zeros()); FIT_SAMPLES + 1];
         let n = self.st.fit_len;
         samples[..n].copy_from_slice(&self.st.fit[..n]);
         samples[n] = (obs.capture_time, obs.position);
         let n = n + 1;
-        let (tm, mut seen) = Seen::fit(
+        let Some((tm, mut seen)) = Seen::fit(
             &samples[..n],
             &obs.position_var(),
             pd.gravity(),
             self.cfg.gate,
-        )?;
+        ) else {
+            return Refit::Refused;
+        };
+        // A tilt still too uncertain to tell (a noisy camera's few frames) waits for more
+        // frames while the window has room and the span stays short enough for the fit's
+        // constant acceleration.
+        if seen.angle_std[0] > TILT_STD_TARGET
+            && n < FIT_SAMPLES
+            && obs.capture_time - t0 < MAX_SPAN_FACTOR * self.cfg.kinematic_span
+        {
+            return Refit::Wait;
+        }
         // The fit's angle is the rope's only to the workpiece's offset along it.
         for a in seen.angle_std.iter_mut() {
             *a = a.max(KINEMATIC_ANGLE_FLOOR);
         }
         let cfg = self.cfg;
-        let mut pend = match self.st.bank.start(pd, &cfg, &seen, tm) {
+        let pend = match self.st.bank.start(pd, &cfg, &seen, tm) {
             Some(_) => {
                 self.st.bank.advance(pd, &cfg, obs.capture_time);
-                self.st.bank.best()?
+                self.st.bank.best()
             }
             None => {
                 let mut p = pd.start_at(&seen, pd.omega, pd.omega_std, pd.length, pd.length_std);
                 pd.predict(&mut p, obs.capture_time - tm, cfg.max_substep);
-                p
+                Some(p)
             }
         };
-        pd.clamp(&mut pend.x);
-        Some(pend)
+        match pend {
+            Some(mut p) => {
+                pd.clamp(&mut p.x);
+                Refit::Fitted(p)
+            }
+            None => Refit::Refused,
+        }
     }
 }
+
+/// What a kinematic restart's attempt gave.
+pub(super) enum Refit {
+    /// The filter restarted from the fit.
+    Fitted(Pend),
+    /// The fit wants more frames.
+    Wait,
+    /// The fit refused its samples (an outlier among them, a degenerate spread).
+    Refused,
+}
+
+/// The tilt's standard deviation a fit waits for (rad), while it can.
+const TILT_STD_TARGET: f64 = 0.1;
+
+/// The longest a fit waits for it, in `kinematic_span`s.
+const MAX_SPAN_FACTOR: f64 = 2.0;
 
 /// Smallest angle uncertainty of a kinematic restart (rad): the direction of `a − g` is the
 /// rope's only up to the workpiece's own geometry.

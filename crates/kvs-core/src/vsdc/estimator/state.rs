@@ -87,7 +87,7 @@ pub(in crate::vsdc) struct State {
 }
 
 /// Most measurements a kinematic restart fits besides the current one.
-pub(super) const FIT_SAMPLES: usize = 6;
+pub(super) const FIT_SAMPLES: usize = 12;
 
 impl State {
     /// Adds a measurement to the fit window, dropping the oldest when it is full.
