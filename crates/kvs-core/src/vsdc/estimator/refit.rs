@@ -123,7 +123,9 @@ impl TargetEstimator {
     }
 }
 
-/// What a kinematic restart's attempt gave.
+/// What a kinematic restart's attempt gave. Returned by value and consumed at once (the core
+/// does not allocate, so the filter's state is not boxed).
+#[allow(clippy::large_enum_variant)]
 pub(super) enum Refit {
     /// The filter restarted from the fit.
     Fitted(Pend),
