@@ -447,6 +447,7 @@ impl TargetEstimator {
             {
                 self.st.refit_from = Some(obs.capture_time);
                 self.st.fit_len = 0;
+                self.st.fit_interim = false;
             }
             if let Some(t0) = self.st.refit_from {
                 if obs.capture_time - t0 >= self.cfg.kinematic_span && self.st.fit_len >= 3 {
@@ -454,6 +455,10 @@ impl TargetEstimator {
                         refit::Refit::Fitted(p) => {
                             self.st.refit_from = None;
                             s.pend = p;
+                        }
+                        refit::Refit::Interim(p) => {
+                            s.pend = p;
+                            self.st.push_fit(obs);
                         }
                         refit::Refit::Wait => self.st.push_fit(obs),
                         refit::Refit::Refused => self.st.refit_from = None,
@@ -559,6 +564,7 @@ impl TargetEstimator {
         self.st.rot_outliers = 0;
         self.st.refit_from = (refit && self.cfg.kinematic_span > 0.0).then_some(obs.capture_time);
         self.st.fit_len = 0;
+        self.st.fit_interim = false;
         self.st.nis_len = 0;
         if refit {
             self.st.push_fit(obs);

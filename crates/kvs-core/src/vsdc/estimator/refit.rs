@@ -43,6 +43,10 @@ impl TargetEstimator {
                 self.st.refit_from = None;
                 return None;
             }
+            Refit::Interim(p) => {
+                self.st.push_fit(obs);
+                p
+            }
             Refit::Fitted(p) => {
                 self.st.refit_from = None;
                 p
@@ -88,13 +92,15 @@ impl TargetEstimator {
         ) else {
             return Refit::Refused;
         };
-        // A tilt still too uncertain to tell (a noisy camera's few frames) waits for more
-        // frames while the window has room and the span stays short enough for the fit's
+        // A tilt still too uncertain to tell (a noisy camera's few frames): the filter starts
+        // from this fit now (the swing's phase and velocity cannot wait: a target leaving the
+        // view gives no more frames), and once more, finally, when more frames have told the
+        // tilt — while the window has room and the span stays short enough for the fit's
         // constant acceleration.
-        if seen.angle_std[0] > TILT_STD_TARGET
+        let interim = seen.angle_std[0] > TILT_STD_TARGET
             && n < FIT_SAMPLES
-            && obs.capture_time - t0 < MAX_SPAN_FACTOR * self.cfg.kinematic_span
-        {
+            && obs.capture_time - t0 < MAX_SPAN_FACTOR * self.cfg.kinematic_span;
+        if interim && self.st.fit_interim {
             return Refit::Wait;
         }
         // The fit's angle is the rope's only to the workpiece's offset along it.
@@ -116,7 +122,12 @@ impl TargetEstimator {
         match pend {
             Some(mut p) => {
                 pd.clamp(&mut p.x);
-                Refit::Fitted(p)
+                if interim {
+                    self.st.fit_interim = true;
+                    Refit::Interim(p)
+                } else {
+                    Refit::Fitted(p)
+                }
             }
             None => Refit::Refused,
         }
@@ -127,9 +138,12 @@ impl TargetEstimator {
 /// does not allocate, so the filter's state is not boxed).
 #[allow(clippy::large_enum_variant)]
 pub(super) enum Refit {
-    /// The filter restarted from the fit.
+    /// The filter restarted from the fit, finally.
     Fitted(Pend),
-    /// The fit wants more frames.
+    /// The filter restarted from a fit whose tilt is still uncertain; the window goes on for
+    /// the final one.
+    Interim(Pend),
+    /// The fit wants more frames (after an interim restart).
     Wait,
     /// The fit refused its samples (an outlier among them, a degenerate spread).
     Refused,

@@ -78,6 +78,9 @@ pub(in crate::vsdc) struct State {
     /// what the kinematic restart fits.
     pub(in crate::vsdc) fit: [(f64, Vector3<f64>); FIT_SAMPLES],
     pub(in crate::vsdc) fit_len: usize,
+    /// The filter already restarted from an interim fit of this window (one whose tilt was still
+    /// uncertain); the next restart is the final one.
+    pub(in crate::vsdc) fit_interim: bool,
     /// Capture time of the filter's last (re)start.
     pub(in crate::vsdc) track_start: f64,
     /// The last position innovations' Mahalanobis² (capped at the gate), oldest first: the
@@ -125,6 +128,7 @@ impl State {
             refit_from: None,
             fit: [(0.0, Vector3::zeros()); FIT_SAMPLES],
             fit_len: 0,
+            fit_interim: false,
             track_start: f64::NEG_INFINITY,
             nis: [0.0; MAX_MANEUVER_WINDOW as usize],
             nis_len: 0,
