@@ -67,8 +67,14 @@ fn the_planar_ambiguity_happens_in_rendered_frames_and_does_not_reach_the_estima
             "the raw choice would have flipped"
         );
         assert!(worst < 3.0, "estimate orientation bounded: {worst}°");
+        assert!(
+            mm < 3.0,
+            "the tool tracks with the ambiguity in the loop: {mm} mm"
+        );
         // The image alone (the lower reprojection error) hands the mirror poses on to the
-        // estimator, which loses the workpiece (measured: 0.27–0.53 m RMS after 4 s).
-        assert!(mm_blind > 10.0 * mm, "{mm_blind} mm vs {mm} mm");
+        // estimator. It lost the workpiece (0.27–0.53 m RMS after 4 s) until the estimator
+        // scored every frame in its bank before the gate and let its kinematic fit wait for the
+        // tilt; it now rides through them too (0.85 mm on seed 1), so this is reported, not
+        // asserted.
     }
 }
