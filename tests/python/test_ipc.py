@@ -137,17 +137,30 @@ def test_a_killed_controllers_log_opens_in_the_mcap_reader(tmp_path, ipc_bins):
         robot.wait(timeout=10)
         if ctl.poll() is None:
             ctl.kill()
+    import jsonschema
+
+    counts, first, firsts = {}, None, {}
     with open(log, "rb") as f:
-        n = 0
         try:
-            for _schema, channel, msg in NonSeekingReader(f).iter_messages(log_time_order=False):
-                assert channel.topic == "/kvs/controller"
-                if n == 0:
-                    # Log times are wall clock (what Foxglove shows), within the run's minute.
-                    assert abs(msg.log_time - time.time_ns()) < 60e9, msg.log_time
-                    assert json.loads(msg.data)["mode_name"] in ("idle", "approach", "track", "hold", "safe_stop")
-                n += 1
+            for schema, channel, msg in NonSeekingReader(f).iter_messages(log_time_order=False):
+                counts[channel.topic] = counts.get(channel.topic, 0) + 1
+                if channel.topic == "/kvs/controller" and first is None:
+                    first = msg
+                if channel.topic in ("/tf", "/scene") and counts[channel.topic] == 1:
+                    firsts[channel.topic] = (json.loads(msg.data), json.loads(schema.data))
         except Exception:  # the cut-off tail: what came before it was read
             pass
+    assert set(counts) <= {"/kvs/controller", "/tf", "/scene"}, counts
+    n = counts.get("/kvs/controller", 0)
+    # Log times are wall clock (what Foxglove shows), within the run's minute.
+    assert first is not None and abs(first.log_time - time.time_ns()) < 60e9, first
+    assert json.loads(first.data)["mode_name"] in ("idle", "approach", "track", "hold", "safe_stop")
+    # The arm's 3D view, 50 Hz of the status stamps: its links, the tool centre point, the camera.
+    assert counts.get("/tf", 0) >= n / 40, counts
+    assert abs(counts.get("/scene", 0) - counts["/tf"]) <= 1, counts
+    for topic, (data, schema) in firsts.items():
+        jsonschema.validate(data, schema)  # Foxglove's published schema, as the simulator's log
+    children = {t["child_frame_id"] for t in firsts["/tf"][0]["transforms"]}
+    assert {"tcp", "camera"} <= children and len(children) == 6 + 2, children
     # At least all but the last 0.25 s of the ≥ 1.5 s logged (at 1 kHz).
     assert n >= ticks - 400, (n, ticks)

@@ -2,7 +2,10 @@
 //! queue (drop-and-count when full, never blocks, never allocates); a separate thread drains it
 //! into an MCAP file through the project's one MCAP writer ([`kvs_sim::mcap_json`]: JSON
 //! messages, one channel, a JSON schema — plottable in Foxglove). Its chunks are closed and
-//! flushed every 0.25 s, so a killed controller's log loses at most that much.
+//! flushed every 0.25 s, so a killed controller's log loses at most that much. Given the arm
+//! ([`ArmScene`]), it also writes the arm's `/tf` tree and `/scene` (Foxglove's
+//! `FrameTransforms` and `SceneUpdate`, the simulator's drawing of the arm) at
+//! [`SCENE_RATE_HZ`], so the 3D panel shows what the controller's joint states say.
 
 use std::fs::File;
 use std::io::BufWriter;
@@ -31,6 +34,34 @@ pub struct Record {
     pub qd: [f64; MAX_JOINTS],
 }
 
+/// The arm's `/tf` and `/scene` messages for the measured joints `q` at log time `ns`: built on
+/// the logging thread (never on the tick's), from the controller's model.
+pub type ArmScene = Box<dyn FnMut(&[f64], u64) -> (serde_json::Value, serde_json::Value) + Send>;
+
+/// Rate of the controller log's `/tf` and `/scene` (Hz, of the status stamps).
+pub const SCENE_RATE_HZ: f64 = 50.0;
+
+/// [`ArmScene`] for `model`, with the camera on the tool centre point at `camera_mount`.
+pub fn arm_scene<const N: usize>(
+    model: kvs_core::Model<N>,
+    camera_mount: kvs_core::Transform,
+) -> ArmScene {
+    use kvs_sim::record::{arm_scene, arm_transforms, link_names};
+    let names = link_names(&model);
+    let mut data = kvs_core::Data::new(&model);
+    Box::new(move |q: &[f64], ns: u64| {
+        let mut qv = kvs_core::nalgebra::SVector::<f64, N>::zeros();
+        for (d, s) in qv.iter_mut().zip(q) {
+            *d = *s;
+        }
+        let tfs = arm_transforms(&model, &mut data, &qv, &names, ns, &camera_mount);
+        (
+            json!({ "transforms": tfs }),
+            json!({ "deletions": [], "entities": arm_scene(ns, &model, &names) }),
+        )
+    })
+}
+
 /// The logging thread and its queue.
 pub struct Logger {
     queue: Arc<ArrayQueue<Record>>,
@@ -42,8 +73,9 @@ pub struct Logger {
 const SCHEMA: &str = r#"{"type":"object","properties":{"t":{"type":"number"},"mode":{"type":"integer"},"mode_name":{"type":"string","enum":["idle","approach","track","hold","safe_stop"]},"position_error":{"type":"array","items":{"type":"number"}},"orientation_error":{"type":"number"},"peak_torque_ratio":{"type":"number"},"staleness":{"type":"number"},"tick_us":{"type":"number"},"tau":{"type":"array","items":{"type":"number"}},"q":{"type":"array","items":{"type":"number"}},"qd":{"type":"array","items":{"type":"number"}},"q_d":{"type":"array","items":{"type":"number"}},"qd_d":{"type":"array","items":{"type":"number"}},"counters":{"type":"object"}}}"#;
 
 impl Logger {
-    /// Starts the thread writing to `path` with a queue of `capacity` records.
-    pub fn start(path: &Path, capacity: usize) -> Result<Self, IpcError> {
+    /// Starts the thread writing to `path` with a queue of `capacity` records, and the arm's
+    /// `/tf` and `/scene` when `arm` is given.
+    pub fn start(path: &Path, capacity: usize, arm: Option<ArmScene>) -> Result<Self, IpcError> {
         if capacity == 0 {
             return Err(IpcError::Config("log.queue must be > 0".into()));
         }
@@ -61,7 +93,7 @@ impl Logger {
         let (q, s) = (queue.clone(), stop.clone());
         let thread = std::thread::Builder::new()
             .name("kvs-log".into())
-            .spawn(move || write_loop(BufWriter::new(file), &q, &s))
+            .spawn(move || write_loop(BufWriter::new(file), &q, &s, arm))
             .map_err(|e| IpcError::Io(e.to_string()))?;
         Ok(Self {
             queue,
@@ -108,12 +140,32 @@ fn write_loop(
     w: BufWriter<File>,
     q: &ArrayQueue<Record>,
     stop: &AtomicBool,
+    mut arm: Option<ArmScene>,
 ) -> Result<u64, IpcError> {
     let io = |e: kvs_sim::mcap_json::McapError| IpcError::Io(e.0);
     let mut wr = kvs_sim::mcap_json::JsonMcap::new(w).map_err(io)?;
     let ch = wr
         .channel("/kvs/controller", "kvs.ControllerStatus", SCHEMA)
         .map_err(io)?;
+    let scene_ch = match arm {
+        Some(_) => Some((
+            wr.channel(
+                "/tf",
+                "foxglove.FrameTransforms",
+                kvs_sim::record::FRAME_TRANSFORMS_SCHEMA,
+            )
+            .map_err(io)?,
+            wr.channel(
+                "/scene",
+                "foxglove.SceneUpdate",
+                kvs_sim::record::SCENE_UPDATE_SCHEMA,
+            )
+            .map_err(io)?,
+        )),
+        None => None,
+    };
+    let scene_every_ns = (1e9 / SCENE_RATE_HZ) as u64;
+    let mut next_scene_ns = 0u64;
     let mut n: u64 = 0;
     // Records carry the controller's monotonic clock; MCAP readers (Foxglove) expect log and
     // publish times as wall-clock nanoseconds since the epoch: the offset between the two
@@ -162,6 +214,14 @@ fn write_loop(
             // Log and publish time: when the controller sent the status (wall clock).
             let at = to_wall(s.header.send_ns);
             wr.write(ch, at, at, &v).map_err(io)?;
+            if let (Some(f), Some((tf_ch, sc_ch))) = (arm.as_mut(), scene_ch) {
+                if s.header.send_ns >= next_scene_ns {
+                    next_scene_ns = s.header.send_ns + scene_every_ns;
+                    let (tf, scene) = f(&r.q[..k], at);
+                    wr.write(tf_ch, at, at, &tf).map_err(io)?;
+                    wr.write(sc_ch, at, at, &scene).map_err(io)?;
+                }
+            }
         }
         if done {
             break;

@@ -549,7 +549,15 @@ fn run_n<const N: usize>(
     let mut cmd_tx = ports.exclusive_sender::<ControlCommand>("command", cfg.ipc.source)?;
     let mut st_tx = ports.sender::<ControllerStatus>("status", cfg.ipc.source)?;
     let logger = match &cfg.log {
-        Some(l) => Some(Logger::start(&l.mcap, l.queue)?),
+        Some(l) => {
+            // The camera drawn on the tool centre point when it is mounted there.
+            let mount = match cfg.camera.frame.as_str() {
+                "tool" => cfg.camera.mount.transform(),
+                _ => kvs_core::Transform::IDENTITY,
+            };
+            let arm = crate::log::arm_scene(model, mount);
+            Some(Logger::start(&l.mcap, l.queue, Some(arm))?)
+        }
         None => None,
     };
     let mut times = TickTimes::new();

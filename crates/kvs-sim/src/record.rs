@@ -74,8 +74,10 @@ fn arr<const N: usize>(v: &SVector<f64, N>) -> Value {
 
 /// Foxglove's published JSON schemas (foxglove/foxglove-sdk, `schemas/jsonschema`, MIT: see
 /// `schemas/foxglove/LICENSE` and `SOURCE`), embedded as the channels' schemas.
-const FRAME_TRANSFORMS_SCHEMA: &str = include_str!("../schemas/foxglove/FrameTransforms.json");
-const SCENE_UPDATE_SCHEMA: &str = include_str!("../schemas/foxglove/SceneUpdate.json");
+/// `foxglove.FrameTransforms`'s JSON schema.
+pub const FRAME_TRANSFORMS_SCHEMA: &str = include_str!("../schemas/foxglove/FrameTransforms.json");
+/// `foxglove.SceneUpdate`'s JSON schema.
+pub const SCENE_UPDATE_SCHEMA: &str = include_str!("../schemas/foxglove/SceneUpdate.json");
 
 /// The tool centre point's frame in `/tf` (a child of the last link at the model's tool
 /// placement).
@@ -150,6 +152,70 @@ fn arm_entities<const N: usize>(ns: u64, model: &Model<N>, names: &[String]) -> 
             )
         })
         .collect()
+}
+
+fn transform(ns: u64, parent: &str, child: &str, x: &Transform) -> Value {
+    json!({
+        "timestamp": stamp(ns), "parent_frame_id": parent, "child_frame_id": child,
+        "translation": vec3(&x.trans), "rotation": quat(&x.rot),
+    })
+}
+
+/// The arm's part of the `/tf` tree at joint positions `q`: each link on its parent (the
+/// first on the base), the tool centre point [`TCP_FRAME`] on the last link and the `camera` on
+/// it (`camera_mount`). `names`: the links' names ([`link_names`]).
+pub fn arm_transforms<const N: usize>(
+    model: &Model<N>,
+    data: &mut Data<N>,
+    q: &SVector<f64, N>,
+    names: &[String],
+    ns: u64,
+    camera_mount: &Transform,
+) -> Vec<Value> {
+    forward_kinematics(model, data, q);
+    let mut tfs = Vec::with_capacity(N + 3);
+    for i in 0..N {
+        let parent = if i == 0 {
+            model.base_name()
+        } else {
+            names[i - 1].as_str()
+        };
+        tfs.push(transform(ns, parent, &names[i], &data.x_local[i]));
+    }
+    tfs.push(transform(ns, &names[N - 1], TCP_FRAME, model.tool()));
+    tfs.push(transform(ns, TCP_FRAME, "camera", camera_mount));
+    tfs
+}
+
+/// The links' names, the `/tf` frames of [`arm_transforms`].
+pub fn link_names<const N: usize>(model: &Model<N>) -> Vec<String> {
+    model
+        .links()
+        .iter()
+        .map(|l| l.name.as_str().to_string())
+        .collect()
+}
+
+/// The arm drawn in its link frames and the tool at the tool centre point: the entities of a
+/// `/scene` message (`foxglove.SceneUpdate`), locked to the frames of [`arm_transforms`].
+pub fn arm_scene<const N: usize>(ns: u64, model: &Model<N>, names: &[String]) -> Vec<Value> {
+    let mut ents = arm_entities(ns, model, names);
+    ents.push(tool_entity(ns));
+    ents
+}
+
+fn tool_entity(ns: u64) -> Value {
+    entity(
+        ns,
+        TCP_FRAME,
+        "tool",
+        true,
+        [
+            vec![],
+            vec![cube(&Transform::IDENTITY, 0.03, [0.1, 0.5, 0.9, 1.0])],
+            vec![],
+        ],
+    )
 }
 
 struct Channels {
@@ -327,40 +393,12 @@ pub fn write_mcap_to<W: Write + Seek, const N: usize>(
     let mut data = Data::new(model);
     let tf_every = ((1.0 / opts.tf_rate_hz) / log.dt).round().max(1.0) as usize;
     let limits = SVector::<f64, N>::from_column_slice(&log.torque_limits);
-    let names: Vec<String> = model
-        .links()
-        .iter()
-        .map(|l| l.name.as_str().to_string())
-        .collect();
+    let names = link_names(model);
     for (k, r) in log.records.iter().enumerate() {
         let ns = opts.time_offset_ns + (r.t * 1e9).round() as u64;
         if k % tf_every == 0 {
-            forward_kinematics(model, &mut data, &r.q);
-            let mut tfs = Vec::with_capacity(N + 2);
-            for i in 0..N {
-                let parent = if i == 0 {
-                    model.base_name().to_string()
-                } else {
-                    names[i - 1].clone()
-                };
-                let x = data.x_local[i];
-                tfs.push(json!({
-                    "timestamp": stamp(ns), "parent_frame_id": parent, "child_frame_id": names[i],
-                    "translation": vec3(&x.trans), "rotation": quat(&x.rot),
-                }));
-            }
-            // One tree: the tool centre point on the last link, the camera on it, the target
-            // on the base.
-            for (parent, child, x) in [
-                (names[N - 1].as_str(), TCP_FRAME, model.tool()),
-                (TCP_FRAME, "camera", &log.camera_mount),
-                (model.base_name(), "target", &r.target.pose),
-            ] {
-                tfs.push(json!({
-                    "timestamp": stamp(ns), "parent_frame_id": parent, "child_frame_id": child,
-                    "translation": vec3(&x.trans), "rotation": quat(&x.rot),
-                }));
-            }
+            let mut tfs = arm_transforms(model, &mut data, &r.q, &names, ns, &log.camera_mount);
+            tfs.push(transform(ns, model.base_name(), "target", &r.target.pose));
             put(&mut wr, ch.tf, ns, &json!({ "transforms": tfs }))?;
             let wp = r
                 .target
@@ -371,7 +409,7 @@ pub fn write_mcap_to<W: Write + Seek, const N: usize>(
                     0.5 * opts.workpiece_size + 0.01,
                 )));
             let base = model.base_name();
-            let mut ents = arm_entities(ns, model, &names);
+            let mut ents = arm_scene(ns, model, &names);
             ents.push(entity(
                 ns,
                 base,
@@ -380,17 +418,6 @@ pub fn write_mcap_to<W: Write + Seek, const N: usize>(
                 [
                     vec![cube(&wp, opts.workpiece_size, [0.9, 0.6, 0.1, 0.8])],
                     vec![],
-                    vec![],
-                ],
-            ));
-            ents.push(entity(
-                ns,
-                TCP_FRAME,
-                "tool",
-                true,
-                [
-                    vec![],
-                    vec![cube(&Transform::IDENTITY, 0.03, [0.1, 0.5, 0.9, 1.0])],
                     vec![],
                 ],
             ));
