@@ -14,7 +14,7 @@ estimate=False, duration=None, options=None, record=None)``
 - ``case``: one of the robustness suite's cases (``kvs.sweep``; 6-DOF only), or a case file
   (``"my_case.toml"``, the format of ``crates/kvs-sim/cases/``; M-16iB cases): the nominal
   scenario with that change. ``reset(seed=s)`` seeds the camera and plant noise as the suite
-  does (seed 1 when not given).
+  does (without a seed, one is drawn from the environment's generator: see :meth:`Env.reset`).
 - ``action``: ``"torque"`` (link-side joint torque, N·m, saturated by the plant's motors),
   ``"velocity"`` (a joint velocity reference, rad/s) or ``"position"`` (a joint position set
   point, rad), the references turned into torque by kvs's DSC and RDC (``config.dsc``,
