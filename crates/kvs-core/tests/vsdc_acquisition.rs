@@ -19,24 +19,6 @@ const CAMERA_HZ: f64 = 17.0;
 const LATENCY: f64 = 0.023;
 const STD: f64 = 1.8e-3;
 
-/// The exact nonlinear swing (1 ms RK4) from rest at `THETA0`: the rope angle per millisecond.
-fn swing(secs: f64) -> Vec<f64> {
-    let w2 = 9.80665 / LENGTH;
-    let f = |th: f64| -w2 * th.sin();
-    let (mut th, mut v) = (THETA0, 0.0f64);
-    let mut out = Vec::new();
-    for _ in 0..=(secs / DT) as usize + 1 {
-        out.push(th);
-        let (k1x, k1v) = (v, f(th));
-        let (k2x, k2v) = (v + 0.5 * DT * k1v, f(th + 0.5 * DT * k1x));
-        let (k3x, k3v) = (v + 0.5 * DT * k2v, f(th + 0.5 * DT * k2x));
-        let (k4x, k4v) = (v + DT * k3v, f(th + DT * k3x));
-        th += DT / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
-        v += DT / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
-    }
-    out
-}
-
 fn point(th: f64) -> Vector3<f64> {
     Vector3::new(1.2, 0.0, 1.2 + LENGTH) + Vector3::new(0.0, LENGTH * th.sin(), -LENGTH * th.cos())
 }
@@ -45,7 +27,7 @@ fn point(th: f64) -> Vector3<f64> {
 fn run(seed: u64, secs: f64) -> (TargetEstimator, Vec<(f64, f64)>) {
     let mut rng = common::Rng(seed);
     let mut est = TargetEstimator::new(ControllerConfig::default().vsdc).unwrap();
-    let th = swing(secs);
+    let th = common::pendulum_angles(LENGTH, THETA0, f64::INFINITY, secs);
     let mut pending = VecDeque::new();
     let mut errs = Vec::new();
     let mut k = 0u64;

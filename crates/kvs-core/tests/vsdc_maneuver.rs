@@ -10,29 +10,6 @@ use kvs_core::vsdc::{BaseObservation, TargetEstimator, VsdcConfig};
 
 const DT: f64 = 1e-3;
 
-/// A 1.1 m pendulum (the exact nonlinear swing, 1 ms RK4) released at 0.3 rad, caught at
-/// `stop` (s) and held there: the rope angle at each millisecond.
-fn swing(stop: f64, secs: f64) -> Vec<f64> {
-    let w2 = 9.80665 / 1.1;
-    let f = |th: f64| -w2 * th.sin();
-    let (mut th, mut v) = (0.3f64, 0.0f64);
-    let mut out = Vec::new();
-    for k in 0..=(secs / DT) as usize + 1 {
-        out.push(th);
-        if k as f64 * DT >= stop {
-            v = 0.0;
-            continue;
-        }
-        let (k1x, k1v) = (v, f(th));
-        let (k2x, k2v) = (v + 0.5 * DT * k1v, f(th + 0.5 * DT * k1x));
-        let (k3x, k3v) = (v + 0.5 * DT * k2v, f(th + 0.5 * DT * k2x));
-        let (k4x, k4v) = (v + DT * k3v, f(th + DT * k3x));
-        th += DT / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
-        v += DT / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
-    }
-    out
-}
-
 fn point(th: f64) -> Vector3<f64> {
     Vector3::new(1.2, 0.0, 2.3) + Vector3::new(0.0, 1.1 * th.sin(), -1.1 * th.cos())
 }
@@ -51,7 +28,8 @@ fn run(
     let mut pending = std::collections::VecDeque::new();
     let mut errs = Vec::new();
     let mut k = 0u64;
-    let th = swing(stop, secs);
+    // A 1.1 m pendulum released at 0.3 rad, caught at `stop` and held there.
+    let th = common::pendulum_angles(1.1, 0.3, stop, secs);
     let truth = |tick: usize| point(th[tick]);
     for tick in 0..=(secs / DT) as usize {
         let t = tick as f64 * DT;

@@ -51,6 +51,31 @@ impl Rng {
     }
 }
 
+/// A point pendulum of `length` (m), the exact nonlinear swing `θ̈ = −(g/ℓ) sin θ` by 1 ms RK4,
+/// released from rest at `theta0` (rad), caught at `stop` (s; `f64::INFINITY`: never) and held:
+/// the rope angle at each millisecond of `secs` (one more sample than the ticks).
+pub fn pendulum_angles(length: f64, theta0: f64, stop: f64, secs: f64) -> Vec<f64> {
+    const DT: f64 = 1e-3;
+    let w2 = 9.80665 / length;
+    let f = |th: f64| -w2 * th.sin();
+    let (mut th, mut v) = (theta0, 0.0f64);
+    let mut out = Vec::new();
+    for k in 0..=(secs / DT) as usize + 1 {
+        out.push(th);
+        if k as f64 * DT >= stop {
+            v = 0.0;
+            continue;
+        }
+        let (k1x, k1v) = (v, f(th));
+        let (k2x, k2v) = (v + 0.5 * DT * k1v, f(th + 0.5 * DT * k1x));
+        let (k3x, k3v) = (v + 0.5 * DT * k2v, f(th + 0.5 * DT * k2x));
+        let (k4x, k4v) = (v + DT * k3v, f(th + DT * k3x));
+        th += DT / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
+        v += DT / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
+    }
+    out
+}
+
 /// A random physically valid inertia.
 pub fn random_inertia(rng: &mut Rng) -> SpatialInertia {
     let m = rng.uniform(0.5, 5.0);

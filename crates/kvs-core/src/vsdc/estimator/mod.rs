@@ -467,12 +467,7 @@ impl TargetEstimator {
                     self.st.push_fit(obs);
                 }
             }
-            // Another filter's rope: the workpiece's rotation in it keeps the estimate's
-            // orientation where it was.
-            if self.rope_mode() && s.pend.x != before.x {
-                let (old_rope, new_rope) = (rope_frame(&before.x).0, rope_frame(&s.pend.x).0);
-                s.orient.r = new_rope.transpose() * old_rope * s.orient.r;
-            }
+            self.keep_orientation_on_new_rope(&mut s, &before);
         } else {
             let n = self.dynm.dim;
             for k in 0..3 {
@@ -503,16 +498,33 @@ impl TargetEstimator {
             o.p -= gain * hp;
             o.p = (o.p + o.p.transpose()) * 0.5;
         }
+        self.anchor_at(s, obs);
+        Event::Fused
+    }
+
+    /// `s`, the filter at `obs`'s capture time, becomes the anchor: `obs` is recorded as its
+    /// source's last, the current estimate is `s` propagated to now, and `obs` counts as fused.
+    pub(super) fn anchor_at(&mut self, s: Snapshot, obs: &BaseObservation) {
         self.st.anchor = Some(s);
         self.st
             .sources
             .record(obs.source, obs.seq, obs.capture_time);
+        let mut now = s;
         let now_t = self.now.t.max(obs.capture_time);
-        self.propagate(&mut s, now_t - obs.capture_time);
-        s.t = now_t;
-        self.now = s;
+        self.propagate(&mut now, now_t - obs.capture_time);
+        now.t = now_t;
+        self.now = now;
         self.counters.fused += 1;
-        Event::Fused
+    }
+
+    /// After the pendulum state moved from `before` to another filter's (a bank switch, a
+    /// kinematic restart), the workpiece's rotation in the new rope frame is set so that the
+    /// estimate's orientation stays where it was.
+    pub(super) fn keep_orientation_on_new_rope(&self, s: &mut Snapshot, before: &Pend) {
+        if self.rope_mode() && s.pend.x != before.x {
+            let (old_rope, new_rope) = (rope_frame(&before.x).0, rope_frame(&s.pend.x).0);
+            s.orient.r = new_rope.transpose() * old_rope * s.orient.r;
+        }
     }
 
     fn initialize(&mut self, obs: &BaseObservation, refit: bool) {
@@ -556,10 +568,6 @@ impl TargetEstimator {
             orient,
             pend,
         };
-        self.st.anchor = Some(s);
-        self.st
-            .sources
-            .record(obs.source, obs.seq, obs.capture_time);
         self.st.outliers = 0;
         self.st.rot_outliers = 0;
         self.st.refit_from = (refit && self.cfg.kinematic_span > 0.0).then_some(obs.capture_time);
@@ -575,13 +583,8 @@ impl TargetEstimator {
             seq: obs.seq,
             ..Innovation::default()
         };
-        let mut now = s;
-        let now_t = self.now.t.max(obs.capture_time);
-        self.propagate(&mut now, now_t - obs.capture_time);
-        now.t = now_t;
-        self.now = now;
+        self.anchor_at(s, obs);
         self.counters.restarts += 1;
-        self.counters.fused += 1;
     }
 
     /// Whether the orientation is filtered in the pendulum's rope frame

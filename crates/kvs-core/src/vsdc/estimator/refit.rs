@@ -5,7 +5,7 @@
 use nalgebra::Vector3;
 
 use super::super::estimate::{BaseObservation, Event, Rejection};
-use super::super::pendulum::{rope_frame, Pend, PendDyn, Seen};
+use super::super::pendulum::{Pend, PendDyn, Seen};
 use super::state::FIT_SAMPLES;
 use super::{Snapshot, TargetEstimator};
 
@@ -52,20 +52,9 @@ impl TargetEstimator {
                 p
             }
         };
-        if self.rope_mode() {
-            let (old_rope, new_rope) = (rope_frame(&before.x).0, rope_frame(&s.pend.x).0);
-            s.orient.r = new_rope.transpose() * old_rope * s.orient.r;
-        }
+        self.keep_orientation_on_new_rope(&mut s, &before);
         self.st.outliers = 0;
-        self.st.anchor = Some(s);
-        self.st
-            .sources
-            .record(obs.source, obs.seq, obs.capture_time);
-        let now_t = self.now.t.max(obs.capture_time);
-        self.propagate(&mut s, now_t - obs.capture_time);
-        s.t = now_t;
-        self.now = s;
-        self.counters.fused += 1;
+        self.anchor_at(s, obs);
         Some(Event::Fused)
     }
 
