@@ -138,10 +138,13 @@ pub(super) enum Refit {
     Refused,
 }
 
-/// The tilt's standard deviation a fit waits for (rad), while it can.
+/// The tilt's standard deviation a fit waits for (rad), while it can. A tuned value, not a
+/// derived one: picked from 0.05, 0.1 and 0.2 on the suite's seeds 1001–1048 (0.2 changes
+/// nothing, 0.05 is within a run of 0.1), then checked on 2001–2048 (`docs/estimator.md`).
 const TILT_STD_TARGET: f64 = 0.1;
 
-/// The longest a fit waits for it, in `kinematic_span`s.
+/// The longest a fit waits for it, in `kinematic_span`s: the fit's constant acceleration over
+/// 0.33 s is a 0.5 Hz swing's phase within a third of a radian. Not varied.
 const MAX_SPAN_FACTOR: f64 = 2.0;
 
 /// Smallest angle uncertainty of a kinematic restart (rad): the direction of `a − g` is the
