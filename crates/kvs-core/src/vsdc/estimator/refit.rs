@@ -143,8 +143,9 @@ pub(super) enum Refit {
 /// nothing, 0.05 is within a run of 0.1), then checked on 2001–2048 (`docs/estimator.md`).
 const TILT_STD_TARGET: f64 = 0.1;
 
-/// The longest a fit waits for it, in `kinematic_span`s: the fit's constant acceleration over
-/// 0.33 s is a 0.5 Hz swing's phase within a third of a radian. Not varied.
+/// The longest a fit waits for it, in `kinematic_span`s (0.33 s, a radian of a 0.5 Hz swing's
+/// phase, over which the fit's constant acceleration still fits: its χ² refuses it otherwise).
+/// Not varied.
 const MAX_SPAN_FACTOR: f64 = 2.0;
 
 /// Smallest angle uncertainty of a kinematic restart (rad): the direction of `a − g` is the
