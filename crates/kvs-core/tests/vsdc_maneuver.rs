@@ -86,9 +86,9 @@ fn a_catch_mid_swing_is_detected_within_a_few_frames() {
         let rms = (late.iter().map(|e| e * e).sum::<f64>() / late.len() as f64).sqrt();
         assert!(rms < 2.0 * std, "seed {seed}: {rms}");
         let (_, off) = run(config(0), stop, 7.0, std, seed);
-        // Never later than the gate's five consecutive outliers, and sooner on most seeds: the
-        // error's peak after the catch is smaller (seed 1: 71 mm against 166 mm, four frames
-        // against six).
+        // Never later than without the test. A catch near the swing's fastest is now seen
+        // first by the jump fit (two consecutive outliers, `estimator/refit.rs`), before either
+        // the gate's five or this test's window: the peaks are then equal.
         let peak = |e: &[(f64, f64)]| {
             e.iter()
                 .filter(|(t, _)| *t > stop && *t < stop + 0.5)
@@ -102,13 +102,16 @@ fn a_catch_mid_swing_is_detected_within_a_few_frames() {
         );
         peaks.push((on, off));
     }
-    let (on, off): (f64, f64) = peaks.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
-    assert!(
-        on < 0.8 * off,
-        "mean peak {} vs {} mm",
-        on / 12e-3,
-        off / 12e-3
+    let on = peaks.iter().map(|p| p.0).sum::<f64>() / 12.0;
+    let worst = peaks.iter().map(|p| p.0).fold(0.0, f64::max);
+    eprintln!(
+        "peak error after the catch: mean {:.1} mm, worst {:.1} mm over 12 seeds",
+        on * 1e3,
+        worst * 1e3
     );
+    // Caught at about 0.9 m/s: two frames and the latency are 0.1 s, 90 mm of travel for an
+    // estimate that went on swinging; measured 42 mm mean, 44 mm worst.
+    assert!(on < 0.06, "mean peak {} mm", on * 1e3);
 }
 
 #[test]

@@ -242,11 +242,13 @@ fn print_record(r: &RunRecord) {
 }
 
 /// Per tick: time, mode, |e_p| (mm), orientation error (°), estimate error (mm and °), the error the
-/// controller sees (its estimate against its tool pose, mm), and per joint
+/// controller sees (its estimate against its tool pose, mm), the estimate's position error per
+/// base axis (mm) and its velocity error's norm (mm/s), and per joint
 /// the requested and commanded torque over the limit, the acceleration reference and the
 /// position tracking error `q_d − q_measured` (rad).
 fn ticks_csv<const N: usize>(run: &suite::SuiteRun<N>) -> String {
     let mut s = String::from("t,mode,e_mm,e_deg,est_err_mm,est_err_deg,ctl_err_mm,in_view");
+    s.push_str(",est_x_mm,est_y_mm,est_z_mm,est_vel_mm_s");
     for p in ["req", "cmd", "qdd_ref", "qerr"] {
         for j in 1..=N {
             s.push_str(&format!(",{p}{j}"));
@@ -274,6 +276,11 @@ fn ticks_csv<const N: usize>(run: &suite::SuiteRun<N>) -> String {
             tel.position_error.norm() * 1e3,
             u8::from(r.in_view)
         ));
+        let (d, dv) = r.estimate.map_or(([f64::NAN; 3], f64::NAN), |e| {
+            let d = (e.pose.trans - r.target.pose.trans) * 1e3;
+            ([d.x, d.y, d.z], (e.lin_vel - r.target.lin_vel).norm() * 1e3)
+        });
+        s.push_str(&format!(",{:.4},{:.4},{:.4},{:.3}", d[0], d[1], d[2], dv));
         for j in 0..N {
             s.push_str(&format!(",{:.4}", tel.clipping.requested[j] / lim[j]));
         }

@@ -85,6 +85,11 @@ pub struct RunRecord {
     pub rms_deg: f64,
     /// Largest position error in the steady-state window (mm).
     pub max_mm: f64,
+    /// The estimator's own error in the steady-state window: RMS and largest distance of the
+    /// controller's current estimate from the true grasp position (mm; NaN without an estimate).
+    /// It tells an estimator's failure from the arm's: the tracking error above cannot be
+    /// smaller than this for long.
+    pub estimate_mm: [f64; 2],
     /// Largest requested `|τ|/τ̄` over joints and ticks (before the limits).
     pub peak_requested: f64,
     /// Largest applied `|τ|/τ̄` (what the plant got).
@@ -188,6 +193,7 @@ pub fn evaluate_on<const N: usize>(
     // its recovery time.
     let excluded = |t: f64| dist.is_some_and(|(a, b)| t >= a && t < b + c.recovery);
     let (mut n, mut sp, mut so, mut mx) = (0usize, 0.0, 0.0, 0.0f64);
+    let (mut ne, mut se, mut me) = (0usize, 0.0, 0.0f64);
     for x in r
         .iter()
         .filter(|x| x.t >= engaged_at + c.settle && !excluded(x.t))
@@ -197,7 +203,18 @@ pub fn evaluate_on<const N: usize>(
         sp += e * e;
         so += x.rot_error * x.rot_error;
         mx = mx.max(e);
+        if let Some(est) = &x.estimate {
+            let d = (est.pose.trans - x.target.pose.trans).norm();
+            ne += 1;
+            se += d * d;
+            me = me.max(d);
+        }
     }
+    let estimate_mm = if ne > 0 {
+        [(se / ne as f64).sqrt() * 1e3, me * 1e3]
+    } else {
+        [f64::NAN; 2]
+    };
     // Too short to judge by design: shorter than a steady window of `hold` from the first
     // tick, or than a disturbance's recovery and hold. (A run that engages too late for its
     // steady window is judged: it fails it.) A run that diverged is judged: it failed.
@@ -324,6 +341,7 @@ pub fn evaluate_on<const N: usize>(
         rms_mm: rms_p * 1e3,
         rms_deg: rms_r.to_degrees(),
         max_mm: mx * 1e3,
+        estimate_mm,
         peak_requested: peak_req,
         peak_applied,
         over_limit_pct: 100.0 * over as f64 / ticks,
@@ -396,6 +414,8 @@ impl RunRecord {
             "steady_rms_mm": f(r.rms_mm),
             "steady_rms_deg": f(r.rms_deg),
             "steady_max_mm": f(r.max_mm),
+            "estimate_rms_mm": f(r.estimate_mm[0]),
+            "estimate_max_mm": f(r.estimate_mm[1]),
             "peak_requested_torque_ratio": f(r.peak_requested),
             "peak_applied_torque_ratio": f(r.peak_applied),
             "over_limit_pct": f(r.over_limit_pct),

@@ -3,7 +3,9 @@
 
 mod history;
 mod refit;
+mod rival;
 mod state;
+mod still;
 
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
@@ -319,10 +321,16 @@ impl TargetEstimator {
             // While the bank is open, every hypothesis scores the measurement before the gate
             // judges it, and the gate judges it against the hypothesis the estimate follows
             // after that scoring: a frame the old leader cannot explain but another hypothesis
-            // can moves the estimate to that one instead of being thrown away.
+            // can moves the estimate to that one instead of being thrown away. The rivals of a
+            // jump fit score it against the track's prediction before the bank moves it.
+            let track_ll =
+                rival::log_likelihood(&s.pend, &obs.position, &obs.position_cov, self.cfg.gate);
             banked = self.st.bank.fuse(pd, &self.cfg, obs);
             if let Some((_, _, d2b)) = banked {
                 d2 = d2b;
+            }
+            if let Some(ev) = self.score_rivals(&mut s, obs, track_ll) {
+                return ev;
             }
         } else {
             for k in 0..3 {
@@ -394,6 +402,9 @@ impl TargetEstimator {
             self.initialize(obs, false);
             return Event::Initialized;
         }
+        if let Some(ev) = self.restart_if_still(&s, obs, armed) {
+            return ev;
+        }
         if d2 > self.cfg.gate || !d2.is_finite() {
             if after_gap {
                 // Lost and not where it was predicted: start afresh from this measurement.
@@ -401,6 +412,9 @@ impl TargetEstimator {
                 return Event::Initialized;
             }
             if let Some(ev) = self.refit_past_gate(s, obs) {
+                return ev;
+            }
+            if let Some(ev) = self.refit_after_jump(s, obs) {
                 return ev;
             }
             self.st.outliers += 1;
@@ -498,6 +512,7 @@ impl TargetEstimator {
             o.p -= gain * hp;
             o.p = (o.p + o.p.transpose()) * 0.5;
         }
+        self.st.push_fused(obs);
         self.anchor_at(s, obs);
         Event::Fused
     }
@@ -574,6 +589,10 @@ impl TargetEstimator {
         self.st.fit_len = 0;
         self.st.fit_interim = false;
         self.st.nis_len = 0;
+        self.st.jump_len = 0;
+        self.st.jump_outliers = 0;
+        self.st.rivals = [None; rival::RIVALS];
+        self.st.push_fused(obs);
         if refit {
             self.st.push_fit(obs);
         }

@@ -6,7 +6,7 @@ use nalgebra::Vector3;
 
 use super::super::estimate::{BaseObservation, Event, Rejection};
 use super::super::pendulum::{Pend, PendDyn, Seen};
-use super::state::FIT_SAMPLES;
+use super::state::{FIT_SAMPLES, JUMP_FIT, JUMP_OUTLIERS};
 use super::{Snapshot, TargetEstimator};
 
 impl TargetEstimator {
@@ -54,8 +54,76 @@ impl TargetEstimator {
         };
         self.keep_orientation_on_new_rope(&mut s, &before);
         self.st.outliers = 0;
+        self.st.push_fused(obs);
         self.anchor_at(s, obs);
         Some(Event::Fused)
+    }
+
+    /// A frame the gate rejects on an established track (no kinematic restart pending): when it
+    /// is the [`JUMP_OUTLIERS`]th in a row, the target changed what it does (let go, pushed,
+    /// caught) — the filter starts again from a fit of those outliers and the two fused frames
+    /// before them, as a new track from its first frames does. A workpiece let go from a 40°
+    /// hold accelerates at 6 m/s² and leaves a 13 cm view in 0.2 s: the gate's restart after
+    /// [`crate::vsdc::VsdcConfig::max_outliers`] frames, from the prior at rest, came after it had
+    /// gone, and the estimate then held still while the workpiece swung. The fit refuses what a
+    /// quadratic per axis cannot explain (its χ²); `None` then, and the frame is an outlier.
+    pub(super) fn refit_after_jump(
+        &mut self,
+        mut s: Snapshot,
+        obs: &BaseObservation,
+    ) -> Option<Event> {
+        let pd = self.pdyn?;
+        // An established track only (as the maneuver test): a young one's outliers are its
+        // acquisition's, which the kinematic restart and the gate's restart handle.
+        let established = obs.capture_time - self.st.track_start >= self.cfg.hypothesis_window;
+        if self.st.refit_from.is_some() || !established {
+            return None;
+        }
+        // Consecutive frames only.
+        let st = &mut self.st;
+        if st.jump_len > 0 && obs.capture_time - st.jump[st.jump_len - 1].0 > self.cfg.stale_after {
+            st.jump_len = 0;
+            st.jump_outliers = 0;
+        }
+        st.push_outlier(obs);
+        if st.jump_outliers < JUMP_OUTLIERS || st.jump_len < JUMP_FIT {
+            return None;
+        }
+        // The window, less `obs` (the restart adds it), as the fit window.
+        let n = st.jump_len - 1;
+        let t0 = st.jump[0].0;
+        let (fit, jump) = (&mut st.fit, &st.jump);
+        fit[..n].copy_from_slice(&jump[..n]);
+        st.fit_len = n;
+        st.fit_interim = false;
+        let before = s.pend;
+        s.pend = match self.kinematic_restart(&pd, obs, t0) {
+            Refit::Fitted(p) => p,
+            Refit::Interim(p) => {
+                // The rest of the acquisition as a new track's: more frames, a final fit.
+                self.st.refit_from = Some(t0);
+                self.st.push_fit(obs);
+                p
+            }
+            Refit::Wait | Refit::Refused => {
+                self.st.fit_len = 0;
+                self.st.fit_interim = false;
+                return None;
+            }
+        };
+        self.keep_orientation_on_new_rope(&mut s, &before);
+        let st = &mut self.st;
+        st.outliers = 0;
+        st.nis_len = 0;
+        st.track_start = t0;
+        st.jump_len = 0;
+        st.jump_outliers = 0;
+        st.push_fused(obs);
+        self.start_rivals(&pd, obs, &before);
+        self.counters.maneuvers += 1;
+        self.counters.restarts += 1;
+        self.anchor_at(s, obs);
+        Some(Event::Initialized)
     }
 
     /// The pendulum filter started again from the measurements since its (re)start (the fit

@@ -87,7 +87,26 @@ pub(in crate::vsdc) struct State {
     /// maneuver test's window.
     pub(in crate::vsdc) nis: [f64; MAX_MANEUVER_WINDOW as usize],
     pub(in crate::vsdc) nis_len: usize,
+    /// The track's last fused measurements and the consecutive outliers since, capture order:
+    /// what the jump fit fits ([`TargetEstimator::refit_after_jump`]).
+    pub(in crate::vsdc) jump: [(f64, Vector3<f64>); JUMP_FIT],
+    pub(in crate::vsdc) jump_len: usize,
+    /// Of them, the outliers (the last `jump_outliers`).
+    pub(in crate::vsdc) jump_outliers: usize,
+    /// The still point the swing competes with.
+    pub(in crate::vsdc) still: super::still::Still,
+    /// The rivals of a jump fit, while they compete.
+    pub(in crate::vsdc) rivals: [Option<super::rival::Rival>; super::rival::RIVALS],
 }
+
+/// The jump fit's frames: [`JUMP_OUTLIERS`] outliers and the two fused frames before them, the
+/// fewest a quadratic per axis fits with a residual left to test.
+pub(super) const JUMP_FIT: usize = JUMP_OUTLIERS + 2;
+
+/// Consecutive outliers that start the jump fit: two, since the gate's false-alarm probability
+/// squared (1e-3² at its 99.9 % quantile) is below the maneuver test's per-frame 1e-5, and one
+/// alone is what the gate is for.
+pub(super) const JUMP_OUTLIERS: usize = 2;
 
 /// Most measurements a kinematic restart fits besides the current one.
 pub(super) const FIT_SAMPLES: usize = 12;
@@ -101,6 +120,32 @@ impl State {
         }
         self.fit[self.fit_len] = (obs.capture_time, obs.position);
         self.fit_len += 1;
+    }
+
+    /// A fused measurement: it and the fused one before it are kept, the outliers between
+    /// them forgotten.
+    pub(super) fn push_fused(&mut self, obs: &BaseObservation) {
+        let fused = self.jump_len - self.jump_outliers;
+        self.jump_len = 0;
+        if fused > 0 {
+            self.jump[0] = self.jump[fused - 1];
+            self.jump_len = 1;
+        }
+        self.jump_outliers = 0;
+        self.jump[self.jump_len] = (obs.capture_time, obs.position);
+        self.jump_len += 1;
+    }
+
+    /// A gated-out measurement: one more consecutive outlier, the window's oldest frame dropped
+    /// when it is full.
+    pub(super) fn push_outlier(&mut self, obs: &BaseObservation) {
+        if self.jump_len == JUMP_FIT {
+            self.jump.copy_within(1.., 0);
+            self.jump_len -= 1;
+        }
+        self.jump[self.jump_len] = (obs.capture_time, obs.position);
+        self.jump_len += 1;
+        self.jump_outliers = (self.jump_outliers + 1).min(self.jump_len);
     }
 
     /// Adds an innovation's Mahalanobis² to the maneuver window of `window` frames; true when
@@ -132,6 +177,11 @@ impl State {
             track_start: f64::NEG_INFINITY,
             nis: [0.0; MAX_MANEUVER_WINDOW as usize],
             nis_len: 0,
+            jump: [(0.0, Vector3::zeros()); JUMP_FIT],
+            jump_len: 0,
+            jump_outliers: 0,
+            rivals: [None; super::rival::RIVALS],
+            still: super::still::Still::empty(),
         }
     }
 }

@@ -1,0 +1,136 @@
+//! A held workpiece: the swing model cannot stand still anywhere but straight below its pivot,
+//! so a workpiece caught and held at an angle is, to it, a pendulum that must fall back — each
+//! prediction accelerates it, each frame pulls it back, and the estimate carries a velocity of
+//! centimetres per second while the workpiece does not move (measured with a noise-free 120 Hz
+//! camera: 30–55 mm/s for seconds after a catch on a 1.8 m rope, the frames all inside the
+//! gate and the maneuver test never tripped). Beside the swing runs the simplest model of a
+//! still point — a constant position wandering as the pivot may (the model's pivot drift) —
+//! and the two compete on every frame by where each says the workpiece is: the frame's
+//! Mahalanobis² from the still point and from the swing's prediction, both under the swing's
+//! innovation covariance (the log-likelihood ratio of two means under one covariance, summed
+//! over the frames: a sequential probability ratio test; one covariance, so that a swing at
+//! rest and the still point agree and neither gains on the other). When the still point leads
+//! by [`PRUNE_NATS`] (odds of 1e5 against the swing), the swing starts again at rest where the
+//! workpiece is held, as after a maneuver. Armed on an established track only, as the maneuver
+//! test.
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::super::bank::PRUNE_NATS;
+use super::super::estimate::{BaseObservation, Event};
+use super::super::pendulum::PendDyn;
+use super::{Snapshot, TargetEstimator};
+
+/// The still point's filter and its score against the swing.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(in crate::vsdc) struct Still {
+    x: Vector3<f64>,
+    /// Its variance per axis (isotropic).
+    p: f64,
+    /// Capture time of its last frame (`-∞`: not started).
+    t: f64,
+    /// Its log-likelihood ratio against the swing since it started (nats), floored at `-PRUNE_NATS`
+    /// (the evidence against a still workpiece is bounded, so a catch after a long swing is
+    /// seen as soon as one after a short one).
+    lead: f64,
+}
+
+impl Still {
+    pub(super) fn empty() -> Self {
+        Self {
+            x: Vector3::zeros(),
+            p: 0.0,
+            t: f64::NEG_INFINITY,
+            lead: 0.0,
+        }
+    }
+
+    /// Scores `obs` against the still point's position and the swing's predicted one
+    /// `swing` under the swing's innovation covariance inverse `s_inv` (one covariance for
+    /// both: the test is of where each says the workpiece is, so a swing at rest and the still
+    /// point agree and neither gains), each Mahalanobis² capped at `gate`, then fuses `obs`;
+    /// `q`: the still point's random walk (m²/s). True when the still point leads by
+    /// [`PRUNE_NATS`] (`armed`: otherwise it only follows the frames).
+    pub(super) fn score(
+        &mut self,
+        obs: &BaseObservation,
+        swing: &Vector3<f64>,
+        s_inv: &Matrix3<f64>,
+        q: f64,
+        gate: f64,
+        armed: bool,
+    ) -> bool {
+        let r = &obs.position_cov;
+        let dt = obs.capture_time - self.t;
+        if !(dt >= 0.0 && dt.is_finite()) {
+            self.start(obs);
+            return false;
+        }
+        let p = self.p + q * dt;
+        let Some(own) = (Matrix3::identity() * p + r).try_inverse() else {
+            self.start(obs);
+            return false;
+        };
+        let nu = obs.position - self.x;
+        let d2_own = (nu.transpose() * own * nu)[0];
+        if !d2_own.is_finite() || d2_own > gate {
+            // Moved: not still. It starts again where the point is now.
+            self.start(obs);
+            return false;
+        }
+        self.x += own * nu * p;
+        self.p = p - p * p * own.trace() / 3.0;
+        self.t = obs.capture_time;
+        if !armed {
+            self.lead = 0.0;
+            return false;
+        }
+        let d2 = |e: Vector3<f64>| (e.transpose() * s_inv * e)[0].min(gate);
+        let (still, swung) = (d2(nu), d2(obs.position - swing));
+        if !(still.is_finite() && swung.is_finite()) {
+            return false;
+        }
+        self.lead = (self.lead + 0.5 * (swung - still)).max(-PRUNE_NATS);
+        if self.lead > PRUNE_NATS {
+            self.lead = 0.0;
+            return true;
+        }
+        false
+    }
+
+    fn start(&mut self, obs: &BaseObservation) {
+        self.x = obs.position;
+        self.p = obs.position_cov.trace() / 3.0;
+        self.t = obs.capture_time;
+        self.lead = 0.0;
+    }
+}
+
+impl TargetEstimator {
+    /// Scores `obs` in the still point against the swing's prediction `s`; restarts the swing
+    /// at rest when the still point wins (`Some(Event::Initialized)`). `armed`: the track is
+    /// established.
+    pub(super) fn restart_if_still(
+        &mut self,
+        s: &Snapshot,
+        obs: &BaseObservation,
+        armed: bool,
+    ) -> Option<Event> {
+        let pd = self.pdyn?;
+        // The still point wanders as the swing's pivot may.
+        let hx = PendDyn::h(&s.pend.x);
+        let s_inv = (hx * s.pend.p * hx.transpose() + obs.position_cov).try_inverse()?;
+        let swing = PendDyn::kinematics(&s.pend.x)[0];
+        let q = pd.qc[4];
+        if !self
+            .st
+            .still
+            .score(obs, &swing, &s_inv, q, self.cfg.gate, armed)
+        {
+            return None;
+        }
+        self.counters.maneuvers += 1;
+        self.initialize(obs, false);
+        Some(Event::Initialized)
+    }
+}

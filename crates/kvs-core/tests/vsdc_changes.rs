@@ -1,0 +1,171 @@
+//! Changes of motion on an established track: a slow swing caught at a turning point and held
+//! (the swing model cannot stand still off its vertical: the still point must win), and a
+//! workpiece held at 40° and let go (6 m/s² at once: the jump fit must follow within a few
+//! frames, not the gate's restart from a prior at rest). Judged over 12 seeds each.
+
+mod common;
+
+use std::collections::VecDeque;
+
+use kvs_core::controller::ControllerConfig;
+use kvs_core::nalgebra::{Matrix3, Vector3};
+use kvs_core::vsdc::{BaseObservation, TargetEstimator};
+
+const DT: f64 = 1e-3;
+const CAMERA_HZ: f64 = 30.0;
+const LATENCY: f64 = 0.033;
+
+/// Per tick: time, position error (m), estimated and true velocity (m/s).
+type Sample = (f64, f64, Vector3<f64>, Vector3<f64>);
+
+/// Runs the point `truth(tick)` (and its velocity) through 30 Hz frames 33 ms late with noise
+/// `std`; returns the estimator and, per tick from the first estimate, (t, position error,
+/// estimated velocity, true velocity).
+fn run(
+    seed: u64,
+    secs: f64,
+    std: f64,
+    truth: impl Fn(usize) -> (Vector3<f64>, Vector3<f64>),
+) -> (TargetEstimator, Vec<Sample>) {
+    let mut rng = common::Rng(seed);
+    let mut est = TargetEstimator::new(ControllerConfig::default().vsdc).unwrap();
+    let mut pending = VecDeque::new();
+    let mut out = Vec::new();
+    let mut k = 0u64;
+    for tick in 0..=(secs / DT) as usize {
+        let t = tick as f64 * DT;
+        let (p, v) = truth(tick);
+        if t + 1e-9 >= k as f64 / CAMERA_HZ {
+            pending.push_back(BaseObservation {
+                source: 0,
+                seq: k + 1,
+                capture_time: t,
+                position: p + rng.normal3(std),
+                position_cov: Matrix3::from_diagonal_element(std * std),
+                rotation: None,
+            });
+            k += 1;
+        }
+        est.predict(t);
+        while let Some(o) = pending
+            .front()
+            .filter(|o: &&BaseObservation| o.capture_time + LATENCY <= t + 1e-9)
+            .copied()
+        {
+            pending.pop_front();
+            est.update(&o);
+        }
+        let e = est.estimate();
+        if e.is_valid() {
+            out.push((t, (e.position - p).norm(), e.velocity, v));
+        }
+    }
+    (est, out)
+}
+
+/// The point of a pendulum of `length` from the pivot (1.2, 0, 2.3) at angle `th` and rate
+/// `w`.
+fn point(length: f64, th: f64, w: f64) -> (Vector3<f64>, Vector3<f64>) {
+    let pivot = Vector3::new(1.2, 0.0, 2.3);
+    (
+        pivot + Vector3::new(0.0, length * th.sin(), -length * th.cos()),
+        Vector3::new(0.0, length * th.cos(), length * th.sin()) * w,
+    )
+}
+
+#[test]
+fn a_slow_swing_caught_at_its_turning_point_and_held_is_estimated_still() {
+    // A 1.8 m rope (0.37 Hz) swinging 0.05 rad, caught at its third turning point (4.04 s) and
+    // held there, 5 cm off the vertical: the swing's prediction falls back at 0.5 m/s², which
+    // the frames pull up again — each within the gate.
+    let (length, theta0) = (1.8, 0.05);
+    let period = 2.0 * core::f64::consts::PI * (length / 9.80665f64).sqrt();
+    let stop = 1.5 * period;
+    let th = common::pendulum_angles(length, theta0, stop, 8.0);
+    let truth = |tick: usize| {
+        let w = if tick as f64 * DT >= stop {
+            0.0
+        } else {
+            (th[tick + 1] - th[tick]) / DT
+        };
+        point(length, th[tick], w)
+    };
+    let mut speeds = Vec::new();
+    for seed in 1..=12 {
+        let (est, out) = run(seed, 8.0, 1e-3, truth);
+        // From 1 s after the catch: the estimated speed of the held workpiece.
+        let late: Vec<f64> = out
+            .iter()
+            .filter(|x| x.0 > stop + 1.0)
+            .map(|x| x.2.norm())
+            .collect();
+        let mean = late.iter().sum::<f64>() / late.len() as f64;
+        let pos = out
+            .iter()
+            .filter(|x| x.0 > stop + 1.0)
+            .map(|x| x.1)
+            .fold(0.0, f64::max);
+        // Measured: 7.4 mm/s mean (the filter's velocity noise at 1 mm), 8.0 worst; before the
+        // still point, 32 mm/s on seed 1 and no restart.
+        assert!(
+            mean < 0.01 && pos < 0.005,
+            "seed {seed}: held workpiece estimated at {:.1} mm/s, {:.1} mm off ({:?})",
+            mean * 1e3,
+            pos * 1e3,
+            est.estimate().counters
+        );
+        speeds.push(mean);
+    }
+    eprintln!(
+        "held workpiece's estimated speed from 1 s after the catch: mean {:.1} mm/s, worst {:.1}",
+        speeds.iter().sum::<f64>() / 12.0 * 1e3,
+        speeds.iter().copied().fold(0.0, f64::max) * 1e3
+    );
+}
+
+#[test]
+fn a_workpiece_let_go_from_a_hold_is_followed_within_a_few_frames() {
+    // Held at 0.7 rad on a 41 cm rope until 4 s, then let go: 6.3 m/s² from rest.
+    let (length, theta0, release) = (0.41, 0.7, 4.0);
+    let free = common::pendulum_angles(length, theta0, f64::INFINITY, 4.0);
+    let truth = |tick: usize| {
+        let k = tick.saturating_sub((release / DT) as usize);
+        let w = if tick as f64 * DT < release {
+            0.0
+        } else {
+            (free[k + 1] - free[k]) / DT
+        };
+        point(length, if k == 0 { theta0 } else { free[k] }, w)
+    };
+    let mut peaks = Vec::new();
+    for seed in 1..=12 {
+        let (est, out) = run(seed, 7.0, 1.5e-3, truth);
+        let peak = out
+            .iter()
+            .filter(|x| x.0 > release && x.0 < release + 1.0)
+            .map(|x| x.1)
+            .fold(0.0, f64::max);
+        let late = out
+            .iter()
+            .filter(|x| x.0 > release + 1.0)
+            .map(|x| x.1)
+            .fold(0.0, f64::max);
+        assert!(
+            late < 0.01,
+            "seed {seed}: {:.1} mm after the first second ({:?})",
+            late * 1e3,
+            est.estimate().counters
+        );
+        peaks.push(peak);
+    }
+    let mean = peaks.iter().sum::<f64>() / 12.0;
+    eprintln!(
+        "estimate error in the second after the release: mean peak {:.1} mm, worst {:.1}",
+        mean * 1e3,
+        peaks.iter().copied().fold(0.0, f64::max) * 1e3
+    );
+    // Measured: 89 mm mean, 250 mm worst (two seeds whose fit was refused once more); before
+    // the jump fit, the gate's restart after five outliers from the prior at rest: 278 mm mean,
+    // 290 mm worst.
+    assert!(mean < 0.12, "mean peak {:.1} mm", mean * 1e3);
+}
