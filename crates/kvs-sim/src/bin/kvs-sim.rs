@@ -60,8 +60,9 @@ enum Command {
         /// Simulated time (s); the scenario's 8 s by default.
         #[arg(long)]
         duration: Option<f64>,
-        /// What the camera hands the controller: `simulated` (the pose with Gaussian noise) or
-        /// `rendered` (frames of an AprilTag read by the detector, in process).
+        /// What the camera hands the controller: `simulated` (the pose with Gaussian noise),
+        /// `rendered` (frames of an AprilTag read by the detector, in process) or `ideal` (a
+        /// diagnostic: the pose without noise at 120 Hz, 2 ms late).
         #[arg(long, default_value = "simulated", value_parser = parse_vision)]
         vision: Vision,
         /// Output folder (created if missing).
@@ -97,7 +98,7 @@ enum Command {
         /// Simulated time per run (s); the scenario's 8 s by default.
         #[arg(long)]
         duration: Option<f64>,
-        /// What the camera hands the controller: `simulated` or `rendered` (see `run`).
+        /// What the camera hands the controller: `simulated`, `rendered` or `ideal` (see `run`).
         #[arg(long, default_value = "simulated", value_parser = parse_vision)]
         vision: Vision,
         /// Write one JSON record per run (a JSON array) to this file.
@@ -127,7 +128,8 @@ fn parse_robot(s: &str) -> Result<Robot, String> {
 }
 
 fn parse_vision(s: &str) -> Result<Vision, String> {
-    Vision::from_name(s).ok_or_else(|| format!("unknown vision {s:?}: simulated or rendered"))
+    Vision::from_name(s)
+        .ok_or_else(|| format!("unknown vision {s:?}: simulated, rendered or ideal"))
 }
 
 fn parse_law(s: &str) -> Result<Law, String> {

@@ -140,20 +140,25 @@ pub enum Vision {
     /// ([`crate::rendered`]); the case's camera noise scales the sensor's grey-level noise
     /// (2 levels per mm of the nominal 1 mm), its rate, latency, dropouts and blackouts stay.
     Rendered,
+    /// A diagnostic, not a camera anyone has: the pose without noise, 120 Hz, 2 ms late (the
+    /// case's dropouts, blackouts and field of view stay). What fails with it is the
+    /// estimator's models and the controller's, not the camera's noise, rate or latency.
+    Ideal,
 }
 
 impl Vision {
-    /// `simulated` or `rendered`.
+    /// `simulated`, `rendered` or `ideal`.
     pub fn name(&self) -> &'static str {
         match self {
             Vision::Simulated => "simulated",
             Vision::Rendered => "rendered",
+            Vision::Ideal => "ideal",
         }
     }
 
     /// The vision named `name`.
     pub fn from_name(name: &str) -> Option<Vision> {
-        [Vision::Simulated, Vision::Rendered]
+        [Vision::Simulated, Vision::Rendered, Vision::Ideal]
             .into_iter()
             .find(|v| v.name() == name)
     }
@@ -165,6 +170,13 @@ impl Vision {
 
     /// [`Self::apply`], the rendered frames kept for the log when `log_frames`.
     pub fn apply_logging<const N: usize>(&self, sc: &mut Scenario<N>, log_frames: bool) {
+        if *self == Vision::Ideal {
+            let cam = &mut sc.camera;
+            cam.position_noise = 0.0;
+            cam.orientation_noise = 0.0;
+            cam.period = 1.0 / 120.0;
+            cam.latency = 0.002;
+        }
         if *self == Vision::Rendered {
             let mut r = crate::rendered::RenderedCamera {
                 log_frames,
