@@ -578,6 +578,15 @@ fn toml_round_trip_defaults_and_errors() {
     assert!(e.to_string().contains("time_constant"), "{e}");
     let e = ControllerConfig::from_toml("[modes]\ntrack_exit = 0.001").unwrap_err();
     assert!(e.to_string().contains("modes.track_exit"), "{e}");
+    // In the law's own table too, for every kind (the optimal law's took any key silently).
+    for kind in ["jacobian", "tailored", "pose", "optimal"] {
+        if kind == "optimal" && !cfg!(feature = "qp") {
+            continue;
+        }
+        let text = format!("[law]\nkind = \"{kind}\"\nwrist_gian = 30.0");
+        let e = ControllerConfig::from_toml(&text).unwrap_err();
+        assert!(e.to_string().contains("wrist_gian"), "{kind}: {e}");
+    }
 }
 
 #[test]

@@ -26,7 +26,10 @@ use crate::FieldError;
 /// ```
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
-#[cfg_attr(feature = "std", serde(tag = "kind", rename_all = "snake_case"))]
+#[cfg_attr(
+    feature = "std",
+    serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)
+)]
 #[non_exhaustive]
 pub enum Law {
     /// The generic Jacobian law (3) (any N; eye-in-hand camera).
