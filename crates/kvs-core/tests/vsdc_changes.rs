@@ -105,7 +105,7 @@ fn a_slow_swing_caught_at_its_turning_point_and_held_is_estimated_still() {
             .filter(|x| x.0 > stop + 1.0)
             .map(|x| x.1)
             .fold(0.0, f64::max);
-        // Measured: 7.4 mm/s mean (the filter's velocity noise at 1 mm), 8.0 worst; before the
+        // Measured: 7.3 mm/s mean (the filter's velocity noise at 1 mm), 8.0 worst; before the
         // still point, 32 mm/s on seed 1 and no restart.
         assert!(
             mean < 0.01 && pos < 0.005,
@@ -164,8 +164,8 @@ fn a_workpiece_let_go_from_a_hold_is_followed_within_a_few_frames() {
         mean * 1e3,
         peaks.iter().copied().fold(0.0, f64::max) * 1e3
     );
-    // Measured: 89 mm mean, 250 mm worst (two seeds whose fit was refused once more); before
-    // the jump fit, the gate's restart after five outliers from the prior at rest: 278 mm mean,
+    // Measured: 77 mm mean, 250 mm worst (a seed whose fit was refused once more); before the
+    // jump fit, the gate's restart after five outliers from the prior at rest: 278 mm mean,
     // 290 mm worst.
     assert!(mean < 0.12, "mean peak {:.1} mm", mean * 1e3);
 }

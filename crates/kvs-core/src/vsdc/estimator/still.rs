@@ -12,7 +12,9 @@
 //! rest and the still point agree and neither gains on the other). When the still point leads
 //! by [`PRUNE_NATS`] (odds of 1e5 against the swing), the swing starts again at rest where the
 //! workpiece is held, as after a maneuver. Armed on an established track only, as the maneuver
-//! test.
+//! test, and while the swing's estimated speed is significant (over twice its standard
+//! deviation): a slow swing's turning point, where a biased swing and a still point both fit for
+//! a second, is not a catch.
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -122,10 +124,18 @@ impl TargetEstimator {
         let s_inv = (hx * s.pend.p * hx.transpose() + obs.position_cov).try_inverse()?;
         let swing = PendDyn::kinematics(&s.pend.x)[0];
         let q = pd.qc[4];
+        // And only while the swing says the workpiece moves (its speed over twice its standard
+        // deviation): near a slow swing's turning point a biased swing and the still point are
+        // both within the noise for a second, and the still point would win there; a held
+        // workpiece the swing mistakes for a moving one is what the test is for.
+        let v = PendDyn::kinematics(&s.pend.x)[1];
+        let hv = PendDyn::h_velocity(&s.pend.x);
+        let pv = (hv * s.pend.p * hv.transpose()).trace();
+        let moving = v.norm_squared() > 1.0 * pv;
         if !self
             .st
             .still
-            .score(obs, &swing, &s_inv, q, self.cfg.gate, armed)
+            .score(obs, &swing, &s_inv, q, self.cfg.gate, armed && moving)
         {
             return None;
         }
