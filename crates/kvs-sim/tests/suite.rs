@@ -68,6 +68,21 @@ fn case_names_round_trip() {
         assert_eq!(Law::from_name(l.name()), Some(l));
     }
     assert_eq!(Case::from_name("nope"), None);
+    for v in ["simulated", "rendered", "ideal"] {
+        assert_eq!(kvs_sim::suite::Vision::from_name(v).unwrap().name(), v);
+    }
+}
+
+/// The ideal camera (a diagnostic): no noise, 120 Hz, 2 ms late, the case's other changes kept.
+#[test]
+fn the_ideal_camera_keeps_the_cases_changes_but_its_noise_rate_and_latency() {
+    let mut sc = Case::Dropout10pct.scenario(1).unwrap();
+    let (dropout, fov) = (sc.camera.dropout, sc.camera.fov_half_angle);
+    kvs_sim::suite::Vision::Ideal.apply(&mut sc);
+    let c = &sc.camera;
+    assert_eq!((c.position_noise, c.orientation_noise), (0.0, 0.0));
+    assert_eq!((c.period, c.latency), (1.0 / 120.0, 0.002));
+    assert_eq!((c.dropout, c.fov_half_angle), (dropout, fov));
 }
 
 #[test]
