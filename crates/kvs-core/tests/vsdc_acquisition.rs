@@ -6,13 +6,10 @@
 
 mod common;
 
-use std::collections::VecDeque;
-
 use kvs_core::controller::ControllerConfig;
-use kvs_core::nalgebra::{Matrix3, Vector3};
-use kvs_core::vsdc::{BaseObservation, TargetEstimator};
+use kvs_core::nalgebra::Vector3;
+use kvs_core::vsdc::TargetEstimator;
 
-const DT: f64 = 1e-3;
 const LENGTH: f64 = 0.41;
 const THETA0: f64 = 0.7;
 const CAMERA_HZ: f64 = 17.0;
@@ -28,33 +25,9 @@ fn run(seed: u64, secs: f64) -> (TargetEstimator, Vec<(f64, f64)>) {
     let mut rng = common::Rng(seed);
     let mut est = TargetEstimator::new(ControllerConfig::default().vsdc).unwrap();
     let th = common::pendulum_angles(LENGTH, THETA0, f64::INFINITY, secs);
-    let mut pending = VecDeque::new();
-    let mut errs = Vec::new();
-    let mut k = 0u64;
-    for tick in 0..=(secs / DT) as usize {
-        let t = tick as f64 * DT;
-        if t + 1e-9 >= k as f64 / CAMERA_HZ {
-            pending.push_back(BaseObservation {
-                source: 0,
-                seq: k + 1,
-                capture_time: t,
-                position: point(th[tick]) + rng.normal3(STD),
-                position_cov: Matrix3::from_diagonal_element(STD * STD),
-                rotation: None,
-            });
-            k += 1;
-        }
-        est.predict(t);
-        if let Some(o) = pending
-            .front()
-            .filter(|o: &&BaseObservation| o.capture_time + LATENCY <= t + 1e-9)
-            .copied()
-        {
-            pending.pop_front();
-            est.update(&o);
-            errs.push((t, (est.estimate().position - point(th[tick])).norm()));
-        }
-    }
+    let errs = common::camera_arrivals(&mut est, &mut rng, secs, (CAMERA_HZ, LATENCY, STD), |k| {
+        point(th[k])
+    });
     (est, errs)
 }
 

@@ -5,11 +5,9 @@
 
 mod common;
 
-use std::collections::VecDeque;
-
 use kvs_core::controller::ControllerConfig;
-use kvs_core::nalgebra::{Matrix3, Vector3};
-use kvs_core::vsdc::{BaseObservation, TargetEstimator};
+use kvs_core::nalgebra::Vector3;
+use kvs_core::vsdc::TargetEstimator;
 
 const DT: f64 = 1e-3;
 const CAMERA_HZ: f64 = 30.0;
@@ -19,8 +17,7 @@ const LATENCY: f64 = 0.033;
 type Sample = (f64, f64, Vector3<f64>, Vector3<f64>);
 
 /// Runs the point `truth(tick)` (and its velocity) through 30 Hz frames 33 ms late with noise
-/// `std`; returns the estimator and, per tick from the first estimate, (t, position error,
-/// estimated velocity, true velocity).
+/// `std`; returns the estimator and, per tick from the first estimate, its [`Sample`].
 fn run(
     seed: u64,
     secs: f64,
@@ -29,37 +26,22 @@ fn run(
 ) -> (TargetEstimator, Vec<Sample>) {
     let mut rng = common::Rng(seed);
     let mut est = TargetEstimator::new(ControllerConfig::default().vsdc).unwrap();
-    let mut pending = VecDeque::new();
     let mut out = Vec::new();
-    let mut k = 0u64;
-    for tick in 0..=(secs / DT) as usize {
-        let t = tick as f64 * DT;
-        let (p, v) = truth(tick);
-        if t + 1e-9 >= k as f64 / CAMERA_HZ {
-            pending.push_back(BaseObservation {
-                source: 0,
-                seq: k + 1,
-                capture_time: t,
-                position: p + rng.normal3(std),
-                position_cov: Matrix3::from_diagonal_element(std * std),
-                rotation: None,
-            });
-            k += 1;
-        }
-        est.predict(t);
-        while let Some(o) = pending
-            .front()
-            .filter(|o: &&BaseObservation| o.capture_time + LATENCY <= t + 1e-9)
-            .copied()
-        {
-            pending.pop_front();
-            est.update(&o);
-        }
-        let e = est.estimate();
-        if e.is_valid() {
-            out.push((t, (e.position - p).norm(), e.velocity, v));
-        }
-    }
+    let cam = (CAMERA_HZ, LATENCY, std);
+    common::camera_run(
+        &mut est,
+        &mut rng,
+        secs,
+        cam,
+        |k| truth(k).0,
+        |tick, t, est| {
+            let e = est.estimate();
+            if e.is_valid() {
+                let (p, v) = truth(tick);
+                out.push((t, (e.position - p).norm(), e.velocity, v));
+            }
+        },
+    );
     (est, out)
 }
 

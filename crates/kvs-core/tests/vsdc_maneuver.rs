@@ -5,10 +5,8 @@
 mod common;
 
 use kvs_core::controller::ControllerConfig;
-use kvs_core::nalgebra::{Matrix3, Vector3};
-use kvs_core::vsdc::{BaseObservation, TargetEstimator, VsdcConfig};
-
-const DT: f64 = 1e-3;
+use kvs_core::nalgebra::Vector3;
+use kvs_core::vsdc::{TargetEstimator, VsdcConfig};
 
 fn point(th: f64) -> Vector3<f64> {
     Vector3::new(1.2, 0.0, 2.3) + Vector3::new(0.0, 1.1 * th.sin(), -1.1 * th.cos())
@@ -25,36 +23,11 @@ fn run(
 ) -> (TargetEstimator, Vec<(f64, f64)>) {
     let mut rng = common::Rng(seed);
     let mut est = TargetEstimator::new(cfg).unwrap();
-    let mut pending = std::collections::VecDeque::new();
-    let mut errs = Vec::new();
-    let mut k = 0u64;
     // A 1.1 m pendulum released at 0.3 rad, caught at `stop` and held there.
     let th = common::pendulum_angles(1.1, 0.3, stop, secs);
-    let truth = |tick: usize| point(th[tick]);
-    for tick in 0..=(secs / DT) as usize {
-        let t = tick as f64 * DT;
-        if (tick as f64 - k as f64 * 1e3 / 30.0).abs() < 0.5 {
-            pending.push_back(BaseObservation {
-                source: 0,
-                seq: k + 1,
-                capture_time: t,
-                position: truth(tick) + rng.normal3(std),
-                position_cov: Matrix3::from_diagonal_element(std * std),
-                rotation: None,
-            });
-            k += 1;
-        }
-        est.predict(t);
-        if let Some(o) = pending
-            .front()
-            .filter(|o: &&BaseObservation| o.capture_time + 0.033 <= t + 1e-9)
-            .copied()
-        {
-            pending.pop_front();
-            est.update(&o);
-            errs.push((t, (est.estimate().position - truth(tick)).norm()));
-        }
-    }
+    let errs = common::camera_arrivals(&mut est, &mut rng, secs, (30.0, 0.033, std), |k| {
+        point(th[k])
+    });
     (est, errs)
 }
 
@@ -110,7 +83,7 @@ fn a_catch_mid_swing_is_detected_within_a_few_frames() {
         worst * 1e3
     );
     // Caught at about 0.9 m/s: two frames and the latency are 0.1 s, 90 mm of travel for an
-    // estimate that went on swinging; measured 42 mm mean, 44 mm worst.
+    // estimate that went on swinging; measured 44 mm mean, 62 mm worst.
     assert!(on < 0.06, "mean peak {} mm", on * 1e3);
 }
 

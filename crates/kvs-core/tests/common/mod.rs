@@ -76,6 +76,70 @@ pub fn pendulum_angles(length: f64, theta0: f64, stop: f64, secs: f64) -> Vec<f6
     out
 }
 
+/// A camera on a point: frames of `truth(tick)` (its position at each 1 ms tick) every
+/// `1/hz` s, `latency` late, with Gaussian noise of `std` per axis (its variance handed over),
+/// given to `est` as they arrive, after its prediction to the tick; `each(tick, t, est)` after
+/// every tick. Returns how many frames were given.
+pub fn camera_run(
+    est: &mut kvs_core::vsdc::TargetEstimator,
+    rng: &mut Rng,
+    secs: f64,
+    (hz, latency, std): (f64, f64, f64),
+    truth: impl Fn(usize) -> Vector3<f64>,
+    mut each: impl FnMut(usize, f64, &kvs_core::vsdc::TargetEstimator),
+) -> u64 {
+    const DT: f64 = 1e-3;
+    let mut pending = std::collections::VecDeque::new();
+    let mut k = 0u64;
+    for tick in 0..=(secs / DT) as usize {
+        let t = tick as f64 * DT;
+        if t + 1e-9 >= k as f64 / hz {
+            pending.push_back(kvs_core::vsdc::BaseObservation {
+                source: 0,
+                seq: k + 1,
+                capture_time: t,
+                position: truth(tick) + rng.normal3(std),
+                position_cov: Matrix3::from_diagonal_element(std * std),
+                rotation: None,
+            });
+            k += 1;
+        }
+        est.predict(t);
+        while let Some(o) = pending
+            .front()
+            .filter(|o: &&kvs_core::vsdc::BaseObservation| o.capture_time + latency <= t + 1e-9)
+            .copied()
+        {
+            pending.pop_front();
+            est.update(&o);
+        }
+        each(tick, t, est);
+    }
+    k
+}
+
+/// [`camera_run`], and per frame's arrival (a fused or rejected frame) the time and the
+/// estimate's distance from `truth`.
+pub fn camera_arrivals(
+    est: &mut kvs_core::vsdc::TargetEstimator,
+    rng: &mut Rng,
+    secs: f64,
+    cam: (f64, f64, f64),
+    truth: impl Fn(usize) -> Vector3<f64>,
+) -> Vec<(f64, f64)> {
+    let mut errs = Vec::new();
+    let mut seen = 0;
+    camera_run(est, rng, secs, cam, &truth, |tick, t, est| {
+        let e = est.estimate();
+        let n = e.counters.fused + e.counters.rejected.iter().sum::<u64>();
+        if n > seen {
+            seen = n;
+            errs.push((t, (e.position - truth(tick)).norm()));
+        }
+    });
+    errs
+}
+
 /// A random physically valid inertia.
 pub fn random_inertia(rng: &mut Rng) -> SpatialInertia {
     let m = rng.uniform(0.5, 5.0);

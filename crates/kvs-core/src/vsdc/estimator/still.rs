@@ -131,7 +131,7 @@ impl TargetEstimator {
         let v = PendDyn::kinematics(&s.pend.x)[1];
         let hv = PendDyn::h_velocity(&s.pend.x);
         let pv = (hv * s.pend.p * hv.transpose()).trace();
-        let moving = v.norm_squared() > 1.0 * pv;
+        let moving = v.norm_squared() > 4.0 * pv;
         if !self
             .st
             .still
