@@ -221,3 +221,45 @@ fn a_source_repeating_its_frame_is_a_duplicate() {
     let other = BaseObservation { source: 2, ..a };
     assert_eq!(est.update(&other), Event::Fused);
 }
+
+/// The same across a change of motion: the swing caught and held at 4.5 s (mid-swing), seen by
+/// the two cameras of [`two_cameras`] for 8 s. The change's detectors (the jump fit and its
+/// rivals, the still point) are in the estimator's state, so a late frame across them is fused
+/// in its place as well.
+#[test]
+fn late_measurements_across_a_change_of_motion_are_fused_in_capture_order() {
+    let held = |tc: f64| tc.min(4.5);
+    for seed in 1..=3 {
+        let mut rng = common::Rng(seed);
+        let mut captures = Vec::new();
+        for k in 0..240u64 {
+            let tc = 0.1 + k as f64 / 30.0;
+            captures.push((tc + 0.033, frame(&mut rng, 0.35, 1, k + 1, held(tc))));
+            let tc2 = tc + 0.5 / 30.0;
+            captures.push((tc2 + 0.066, frame(&mut rng, 0.35, 2, k + 1, held(tc2))));
+        }
+        // The frames' own capture times (`frame` stamped the held truth's).
+        for (i, c) in captures.iter_mut().enumerate() {
+            let k = (i / 2) as f64;
+            c.1.capture_time = 0.1 + k / 30.0 + if i % 2 == 1 { 0.5 / 30.0 } else { 0.0 };
+        }
+        let mut by_capture = captures.clone();
+        by_capture.sort_by(|x, y| x.1.capture_time.total_cmp(&y.1.capture_time));
+        let in_order: Vec<_> = by_capture
+            .iter()
+            .map(|(_, m)| (m.capture_time + 1e-6, *m))
+            .collect();
+        let mut by_arrival = captures;
+        by_arrival.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let t_end = by_arrival.last().unwrap().0 + 0.01;
+        let cfg = ControllerConfig::default().vsdc;
+        let (a, _) = feed(cfg, &in_order, t_end);
+        let (b, _) = feed(cfg, &by_arrival, t_end);
+        assert!(
+            a.counters.maneuvers >= 1,
+            "seed {seed}: the catch is detected: {:?}",
+            a.counters
+        );
+        assert_same(&a, &b, &format!("seed {seed}, caught at 4.5 s"));
+    }
+}
