@@ -1,0 +1,121 @@
+//! The estimator alone on the randomized family's truths: per seed, the draw's workpiece
+//! (`kvs_sim::suite::random`) seen in the base frame by its drawn camera (rate, latency,
+//! Gaussian position and orientation noise; no arm, no eye-in-hand error), fused by the shipped estimator (the
+//! tailored preset's, with `--set` changes); the RMS and largest position error of the current
+//! estimate from 3 s on, the two seconds after a drawn change left out. Tells the estimator's
+//! share of the family's failures from the arm's (`docs/estimator.md`).
+//!
+//! ```text
+//! cargo run --release --example estimator_family -- --from 1001 --to 1048
+//! cargo run --release --example estimator_family -- --from 1035 --to 1035 --set vsdc.model.angle_std=0.2
+//! ```
+
+use std::collections::VecDeque;
+
+use clap::Parser;
+use kvs::core::imaging::rotation_exp;
+use kvs::core::nalgebra::{Matrix3, Vector3};
+use kvs::core::vsdc::{BaseObservation, TargetEstimator};
+use kvs::sim::rng::Rng;
+use kvs::sim::suite::{random, with_settings, Law};
+
+#[derive(Parser)]
+#[command(about = "The estimator alone on the randomized family's truths")]
+struct Args {
+    /// First seed.
+    #[arg(long, default_value_t = 1001)]
+    from: u64,
+    /// Last seed (inclusive).
+    #[arg(long, default_value_t = 1048)]
+    to: u64,
+    /// Change one setting of the estimator's preset: `--set vsdc.gate=25` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    settings: Vec<String>,
+}
+
+/// RMS and largest error (m) of `cfg`'s estimate on `seed`'s draw.
+fn run(cfg: kvs::core::vsdc::VsdcConfig, seed: u64) -> Result<(f64, f64), String> {
+    let sc = random::scenario(seed).map_err(|e| e.to_string())?;
+    let d = random::draw(seed);
+    let [period, latency, noise, rot] = d.camera;
+    let mut target = sc.target.clone();
+    let mut est = TargetEstimator::new(cfg).map_err(|e| e.to_string())?;
+    let mut rng = Rng::new(seed.wrapping_mul(7).wrapping_add(3));
+    let r = Matrix3::identity() * (cfg.meas_pos_std[0] * cfg.meas_pos_std[0]);
+    let change = d.change.map(|c| c.at());
+    let (mut pending, mut next, mut seq) = (VecDeque::new(), 0.0, 0u64);
+    let (mut n, mut sum, mut worst) = (0usize, 0.0, 0.0f64);
+    for k in 0..(sc.duration * 1e3) as usize {
+        let t = k as f64 * 1e-3;
+        let truth = target.state(t);
+        if t + 1e-9 >= next {
+            next += period;
+            seq += 1;
+            let e = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * noise;
+            let dr = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * rot;
+            pending.push_back(BaseObservation {
+                source: 0,
+                seq,
+                capture_time: t,
+                position: truth.pose.trans + e,
+                position_cov: r,
+                rotation: Some(rotation_exp(&dr) * truth.pose.rot),
+            });
+        }
+        est.predict(t);
+        while let Some(o) = pending
+            .front()
+            .filter(|o: &&BaseObservation| o.capture_time + latency <= t + 1e-9)
+            .copied()
+        {
+            pending.pop_front();
+            est.update(&o);
+        }
+        let e = est.estimate();
+        let after_change = change.is_some_and(|c| t >= c && t < c + 2.0);
+        if e.is_valid() && t >= 3.0 && !after_change {
+            let err = (e.position - truth.pose.trans).norm();
+            n += 1;
+            sum += err * err;
+            worst = worst.max(err);
+        }
+    }
+    Ok(((sum / n.max(1) as f64).sqrt(), worst))
+}
+
+fn main() -> Result<(), String> {
+    let args = Args::parse();
+    let cfg = with_settings(
+        &Law::Tailored.config().map_err(|e| e.to_string())?,
+        &args.settings,
+    )?
+    .vsdc;
+    let mut rms = Vec::new();
+    for seed in args.from..=args.to {
+        let d = random::draw(seed);
+        let (e, worst) = run(cfg, seed)?;
+        println!(
+            "{seed}: {:.2} m rope, {:.2} rad, {:?}, {:.0} Hz, {:.0} ms, {:.1} mm: RMS {:.2} mm, worst {:.1} mm",
+            d.length,
+            d.amplitude,
+            d.kind,
+            1.0 / d.camera[0],
+            d.camera[1] * 1e3,
+            d.camera[2] * 1e3,
+            e * 1e3,
+            worst * 1e3
+        );
+        rms.push(e);
+    }
+    rms.sort_by(f64::total_cmp);
+    let q = |p: f64| rms[((rms.len() - 1) as f64 * p).round() as usize] * 1e3;
+    println!(
+        "{} draws: RMS median {:.2} mm, p90 {:.2} mm, worst {:.2} mm; over 3 mm on {}",
+        rms.len(),
+        q(0.5),
+        q(0.9),
+        q(1.0),
+        rms.iter().filter(|&&e| e > 3e-3).count()
+    );
+    Ok(())
+}
