@@ -16,11 +16,9 @@
 //! measurements in capture order; it is part of the estimator's state, so a late measurement is
 //! fused in its place by the estimator's history in every hypothesis, as in order.
 
-use nalgebra::Vector3;
-
 use super::config::{VsdcConfig, MAX_HYPOTHESES};
 use super::estimate::BaseObservation;
-use super::pendulum::{Mp, Pend, PendDyn, Seen};
+use super::pendulum::{Mp, Pend, PendDyn, PendInnovation, Seen};
 use crate::math::{exp, ln, sqrt};
 
 /// A hypothesis this far behind the best in log-likelihood (nats) is dropped: its posterior
@@ -174,22 +172,13 @@ impl Bank {
             .filter(|(h, _)| h.alive)
         {
             pd.predict(&mut h.pend, dt, cfg.max_substep);
-            let hx = PendDyn::h(&h.pend.x);
-            let nu: Vector3<f64> = obs.position - PendDyn::kinematics(&h.pend.x)[0];
-            let s = hx * h.pend.p * hx.transpose() + r;
-            let (Some(si), det) = (s.try_inverse(), s.determinant()) else {
+            let inn = PendInnovation::of(&h.pend, &obs.position, &r);
+            let Some((d2, ll)) = inn.and_then(|i| Some((i.d2, i.log_likelihood(cfg.gate)?))) else {
                 h.alive = false;
                 continue;
             };
-            let d2 = (nu.transpose() * si * nu)[0];
             *d2_out = d2;
-            if !(d2.is_finite() && det > 0.0) {
-                h.alive = false;
-                continue;
-            }
-            // Gaussian log-likelihood of the innovation (the constant is common to all). A gated
-            // innovation scores at the gate, so one outlier cannot decide between hypotheses.
-            h.loglik -= 0.5 * (d2.min(cfg.gate) + ln(det));
+            h.loglik += ll;
             if d2 > cfg.gate {
                 continue;
             }

@@ -4,7 +4,7 @@ use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 use super::axis::{cov_step, rk4, substeps, COV_SUBSTEP};
 use super::config::MotionModel;
-use crate::math::{sincos, sq, sqrt};
+use crate::math::{ln, sincos, sq, sqrt};
 
 /// State size of the pendulum model: `θx, θ̇x, θy, θ̇y, pivot (3), ℓ, k = ω², b = 2ζω`.
 pub(super) const PD: usize = super::config::PENDULUM_STATES;
@@ -336,6 +336,46 @@ impl PendDyn {
             x,
             p: js * js.transpose(),
         }
+    }
+}
+
+/// A position measurement's innovation against a pendulum filter's prediction: what the gate,
+/// the hypothesis bank, the jump fit's rivals and the still point each judge a frame by.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct PendInnovation {
+    /// The predicted position.
+    pub(super) predicted: Vector3<f64>,
+    /// Measured − predicted.
+    pub(super) nu: Vector3<f64>,
+    /// The innovation covariance's inverse and determinant.
+    pub(super) s_inv: Matrix3<f64>,
+    pub(super) det: f64,
+    /// Mahalanobis² of `nu`.
+    pub(super) d2: f64,
+}
+
+impl PendInnovation {
+    /// `z` (noise covariance `r`) against `pend`'s prediction; `None` when the innovation
+    /// covariance cannot be inverted.
+    pub(super) fn of(pend: &Pend, z: &Vector3<f64>, r: &Matrix3<f64>) -> Option<Self> {
+        let hx = PendDyn::h(&pend.x);
+        let predicted = PendDyn::kinematics(&pend.x)[0];
+        let nu = z - predicted;
+        let s = hx * pend.p * hx.transpose() + r;
+        let s_inv = s.try_inverse()?;
+        Some(Self {
+            predicted,
+            nu,
+            s_inv,
+            det: s.determinant(),
+            d2: (nu.transpose() * s_inv * nu)[0],
+        })
+    }
+
+    /// The Gaussian log-likelihood (nats, the constant left out), `d2` capped at `gate` so
+    /// that one outlier cannot decide between hypotheses; `None` when it is not finite.
+    pub(super) fn log_likelihood(&self, gate: f64) -> Option<f64> {
+        (self.d2.is_finite() && self.det > 0.0).then(|| -0.5 * (self.d2.min(gate) + ln(self.det)))
     }
 }
 

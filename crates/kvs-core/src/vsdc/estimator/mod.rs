@@ -16,7 +16,9 @@ use super::estimate::{
     TargetSample,
 };
 use super::orientation::Orient;
-use super::pendulum::{rope_frame, rope_orientation_var, Mp, Pend, PendDyn, Seen, Vp};
+use super::pendulum::{
+    rope_frame, rope_orientation_var, Mp, Pend, PendDyn, PendInnovation, Seen, Vp,
+};
 use crate::math::sqrt;
 use crate::so3::{rotation_exp, rotation_log};
 use crate::FieldError;
@@ -311,20 +313,21 @@ impl TargetEstimator {
         // Pendulum: the full 3×3 innovation covariance and the Kalman gain (10×3).
         let mut pend_gated = false;
         let mut banked = None;
+        // The track's innovation, once: the gate's, the rivals' and the still point's.
+        let mut track = None;
         if let Some(pd) = &self.pdyn {
-            let hx = PendDyn::h(&s.pend.x);
-            nu = obs.position - PendDyn::kinematics(&s.pend.x)[0];
-            let sm = hx * s.pend.p * hx.transpose() + obs.position_cov;
-            let si = sm.try_inverse().unwrap_or_else(Matrix3::zeros);
-            d2 = (nu.transpose() * si * nu)[0];
+            track = PendInnovation::of(&s.pend, &obs.position, &obs.position_cov);
+            (nu, d2) = match &track {
+                Some(i) => (i.nu, i.d2),
+                None => (obs.position - PendDyn::kinematics(&s.pend.x)[0], 0.0),
+            };
             pend_gated = true;
             // While the bank is open, every hypothesis scores the measurement before the gate
             // judges it, and the gate judges it against the hypothesis the estimate follows
             // after that scoring: a frame the old leader cannot explain but another hypothesis
             // can moves the estimate to that one instead of being thrown away. The rivals of a
             // jump fit score it against the track's prediction before the bank moves it.
-            let track_ll =
-                rival::log_likelihood(&s.pend, &obs.position, &obs.position_cov, self.cfg.gate);
+            let track_ll = track.and_then(|i| i.log_likelihood(self.cfg.gate));
             banked = self.st.bank.fuse(pd, &self.cfg, obs);
             if let Some((_, _, d2b)) = banked {
                 d2 = d2b;
@@ -402,7 +405,7 @@ impl TargetEstimator {
             self.initialize(obs, false);
             return Event::Initialized;
         }
-        if let Some(ev) = self.restart_if_still(&s, obs, armed) {
+        if let Some(ev) = self.restart_if_still(&s, obs, track.as_ref(), armed) {
             return ev;
         }
         if d2 > self.cfg.gate || !d2.is_finite() {

@@ -9,13 +9,10 @@
 //! leads by [`SWITCH_NATS`], and is dropped once [`PRUNE_NATS`] behind or after the bank's
 //! window.
 
-use nalgebra::{Matrix3, Vector3};
-
 use super::super::bank::{Bank, PRUNE_NATS, SWITCH_NATS};
 use super::super::estimate::{BaseObservation, Event};
-use super::super::pendulum::{Pend, PendDyn};
+use super::super::pendulum::{Pend, PendDyn, PendInnovation};
 use super::{Snapshot, TargetEstimator};
-use crate::math::ln;
 
 /// The rival filter and its score against the track.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -26,22 +23,6 @@ pub(in crate::vsdc) struct Rival {
     started: f64,
     /// Its log-likelihood minus the track's over the frames since it started (nats).
     lead: f64,
-}
-
-/// The innovation's log-likelihood (nats, the constant left out) of `z` against `pend`'s
-/// prediction, `d2` capped at `gate`; `None` for a degenerate covariance.
-pub(super) fn log_likelihood(
-    pend: &Pend,
-    z: &Vector3<f64>,
-    r: &Matrix3<f64>,
-    gate: f64,
-) -> Option<f64> {
-    let hx = PendDyn::h(&pend.x);
-    let nu = z - PendDyn::kinematics(&pend.x)[0];
-    let s = hx * pend.p * hx.transpose() + r;
-    let (si, det) = (s.try_inverse()?, s.determinant());
-    let d2 = (nu.transpose() * si * nu)[0];
-    (d2.is_finite() && det > 0.0).then(|| -0.5 * (d2.min(gate) + ln(det)))
 }
 
 /// How many rivals a jump starts.
@@ -97,7 +78,8 @@ impl TargetEstimator {
             }
             pd.predict(&mut rv.pend, obs.capture_time - rv.t, self.cfg.max_substep);
             let r = obs.position_cov;
-            let ll = log_likelihood(&rv.pend, &obs.position, &r, self.cfg.gate);
+            let ll = PendInnovation::of(&rv.pend, &obs.position, &r)
+                .and_then(|i| i.log_likelihood(self.cfg.gate));
             let (Some(ll), Some(track_ll)) = (ll, track_ll) else {
                 self.st.rivals[slot] = None;
                 continue;

@@ -20,7 +20,7 @@ use nalgebra::{Matrix3, Vector3};
 
 use super::super::bank::PRUNE_NATS;
 use super::super::estimate::{BaseObservation, Event};
-use super::super::pendulum::PendDyn;
+use super::super::pendulum::{PendDyn, PendInnovation};
 use super::{Snapshot, TargetEstimator};
 
 /// The still point's filter and its score against the swing.
@@ -109,20 +109,18 @@ impl Still {
 }
 
 impl TargetEstimator {
-    /// Scores `obs` in the still point against the swing's prediction `s`; restarts the swing
-    /// at rest when the still point wins (`Some(Event::Initialized)`). `armed`: the track is
-    /// established.
+    /// Scores `obs` in the still point against the swing's prediction `s` (`swing`: `obs`'s
+    /// innovation against it); restarts the swing at rest when the still point wins
+    /// (`Some(Event::Initialized)`). `armed`: the track is established.
     pub(super) fn restart_if_still(
         &mut self,
         s: &Snapshot,
         obs: &BaseObservation,
+        swing: Option<&PendInnovation>,
         armed: bool,
     ) -> Option<Event> {
-        let pd = self.pdyn?;
+        let (pd, swing) = (self.pdyn?, swing?);
         // The still point wanders as the swing's pivot may.
-        let hx = PendDyn::h(&s.pend.x);
-        let s_inv = (hx * s.pend.p * hx.transpose() + obs.position_cov).try_inverse()?;
-        let swing = PendDyn::kinematics(&s.pend.x)[0];
         let q = pd.qc[4];
         // And only while the swing says the workpiece moves (its speed over twice its standard
         // deviation): near a slow swing's turning point a biased swing and the still point are
@@ -132,11 +130,14 @@ impl TargetEstimator {
         let hv = PendDyn::h_velocity(&s.pend.x);
         let pv = (hv * s.pend.p * hv.transpose()).trace();
         let moving = v.norm_squared() > 4.0 * pv;
-        if !self
-            .st
-            .still
-            .score(obs, &swing, &s_inv, q, self.cfg.gate, armed && moving)
-        {
+        if !self.st.still.score(
+            obs,
+            &swing.predicted,
+            &swing.s_inv,
+            q,
+            self.cfg.gate,
+            armed && moving,
+        ) {
             return None;
         }
         self.counters.maneuvers += 1;
