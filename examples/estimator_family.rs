@@ -31,10 +31,18 @@ struct Args {
     /// Change one setting of the estimator's preset: `--set vsdc.gate=25` (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     settings: Vec<String>,
+    /// Print every frame's event and the estimate's error from this time (s) of the run on,
+    /// for one second (a change's first second: `--trace 3.7`).
+    #[arg(long, value_name = "T")]
+    trace: Option<f64>,
+    /// No frame is captured from this time (s) on: how the estimate coasts after the view is
+    /// lost (`--blind 3.9`).
+    #[arg(long, value_name = "T")]
+    blind: Option<f64>,
 }
 
 /// RMS and largest error (m) of `cfg`'s estimate on `seed`'s draw.
-fn run(cfg: kvs::core::vsdc::VsdcConfig, seed: u64) -> Result<(f64, f64), String> {
+fn run(cfg: kvs::core::vsdc::VsdcConfig, seed: u64, args: &Args) -> Result<(f64, f64), String> {
     let sc = random::scenario(seed).map_err(|e| e.to_string())?;
     let d = random::draw(seed);
     let [period, latency, noise, rot] = d.camera;
@@ -48,7 +56,7 @@ fn run(cfg: kvs::core::vsdc::VsdcConfig, seed: u64) -> Result<(f64, f64), String
     for k in 0..(sc.duration * 1e3) as usize {
         let t = k as f64 * 1e-3;
         let truth = target.state(t);
-        if t + 1e-9 >= next {
+        if t + 1e-9 >= next && args.blind.is_none_or(|b| t < b) {
             next += period;
             seq += 1;
             let e = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * noise;
@@ -69,9 +77,28 @@ fn run(cfg: kvs::core::vsdc::VsdcConfig, seed: u64) -> Result<(f64, f64), String
             .copied()
         {
             pending.pop_front();
-            est.update(&o);
+            let ev = est.update(&o);
+            if args.trace.is_some_and(|a| t >= a && t < a + 1.0) {
+                let e = est.estimate();
+                println!(
+                    "  {t:.3} frame {:.3}: {ev:?}; error {:.1} mm, velocity error {:.0} mm/s, std {:.1} mm",
+                    o.capture_time,
+                    (e.position - truth.pose.trans).norm() * 1e3,
+                    (e.velocity - truth.lin_vel).norm() * 1e3,
+                    e.position_var.sum().sqrt() * 1e3
+                );
+            }
         }
         let e = est.estimate();
+        if args.trace.is_some_and(|a| t >= a && t < a + 1.0) && k % 20 == 0 {
+            println!(
+                "  {t:.3} {:?}: error {:.1} mm, velocity error {:.0} mm/s, std {:.1} mm",
+                e.status,
+                (e.position - truth.pose.trans).norm() * 1e3,
+                (e.velocity - truth.lin_vel).norm() * 1e3,
+                e.position_var.sum().sqrt() * 1e3
+            );
+        }
         let after_change = change.is_some_and(|c| t >= c && t < c + 2.0);
         if e.is_valid() && t >= 3.0 && !after_change {
             let err = (e.position - truth.pose.trans).norm();
@@ -93,7 +120,7 @@ fn main() -> Result<(), String> {
     let mut rms = Vec::new();
     for seed in args.from..=args.to {
         let d = random::draw(seed);
-        let (e, worst) = run(cfg, seed)?;
+        let (e, worst) = run(cfg, seed, &args)?;
         println!(
             "{seed}: {:.2} m rope, {:.2} rad, {:?}, {:.0} Hz, {:.0} ms, {:.1} mm: RMS {:.2} mm, worst {:.1} mm",
             d.length,

@@ -1,7 +1,8 @@
 //! Changes of motion on an established track: a slow swing caught at a turning point and held
 //! (the swing model cannot stand still off its vertical: the still point must win), and a
-//! workpiece held at 40° and let go (6 m/s² at once: the jump fit must follow within a few
-//! frames, not the gate's restart from a prior at rest). Judged over 12 seeds each.
+//! workpiece held at 40° and let go (6 m/s² at once: the onset test or the jump fit must follow
+//! within a few frames, not the gate's restart from a prior at rest), and one let go from 7° on
+//! a long rope (too slow for any frame to leave the gate). Judged over 12 seeds each.
 
 mod common;
 
@@ -146,8 +147,55 @@ fn a_workpiece_let_go_from_a_hold_is_followed_within_a_few_frames() {
         mean * 1e3,
         peaks.iter().copied().fold(0.0, f64::max) * 1e3
     );
-    // Measured: 77 mm mean, 250 mm worst (a seed whose fit was refused once more); before the
-    // jump fit, the gate's restart after five outliers from the prior at rest: 278 mm mean,
-    // 290 mm worst.
+    // Measured: 91 mm mean (median 52), 250 mm worst, with the onset test, which sees the
+    // release first on most seeds and on two (3 and 8) starts from a fit whose acceleration is
+    // half the truth's, the bank then on the wrong rope for a while; 77 mm mean without it (the
+    // jump fit's restart); before the jump fit, the gate's restart after five outliers from the
+    // prior at rest: 278 mm mean, 290 mm worst.
     assert!(mean < 0.12, "mean peak {:.1} mm", mean * 1e3);
+}
+
+#[test]
+fn a_workpiece_let_go_from_a_small_angle_on_a_long_rope_is_followed() {
+    // Held at 0.12 rad on a 2.8 m rope until 4 s, then let go: 1.2 m/s² from rest, so slow that
+    // no frame falls outside the gate — the filter at rest absorbed it, a second behind. The
+    // onset test must see the release from the frames' displacements.
+    let (length, theta0, release) = (2.8, 0.12, 4.0);
+    let free = common::pendulum_angles(length, theta0, f64::INFINITY, 4.0);
+    let truth = |tick: usize| {
+        let k = tick.saturating_sub((release / DT) as usize);
+        let w = if tick as f64 * DT < release {
+            0.0
+        } else {
+            (free[k + 1] - free[k]) / DT
+        };
+        point(length, if k == 0 { theta0 } else { free[k] }, w)
+    };
+    let mut errs = Vec::new();
+    for seed in 1..=12 {
+        let (est, out) = run(seed, 8.0, 1.5e-3, truth);
+        // RMS error from 0.5 s after the release (the onset seen, the bank deciding the rope).
+        let late: Vec<f64> = out
+            .iter()
+            .filter(|x| x.0 > release + 0.5)
+            .map(|x| x.1)
+            .collect();
+        let rms = (late.iter().map(|e| e * e).sum::<f64>() / late.len() as f64).sqrt();
+        assert!(
+            rms < 0.015,
+            "seed {seed}: {:.1} mm RMS from 0.5 s after the release ({:?})",
+            rms * 1e3,
+            est.estimate().counters
+        );
+        errs.push(rms);
+    }
+    let mean = errs.iter().sum::<f64>() / 12.0;
+    eprintln!(
+        "estimate error from 0.5 s after a slow release: mean RMS {:.1} mm, worst {:.1}",
+        mean * 1e3,
+        errs.iter().copied().fold(0.0, f64::max) * 1e3
+    );
+    // Measured: 5.6 mm mean, 11.1 worst with the onset test; 5.0 and 10.1 without it (the
+    // maneuver test catches this one a little later, from the prior at rest).
+    assert!(mean < 0.008, "mean RMS {:.1} mm", mean * 1e3);
 }

@@ -95,6 +95,8 @@ pub(in crate::vsdc) struct State {
     pub(in crate::vsdc) jump_outliers: usize,
     /// The still point the swing competes with.
     pub(in crate::vsdc) still: super::still::Still,
+    /// The onset test's frames (a held workpiece let go).
+    pub(in crate::vsdc) onset: super::onset::Onset,
     /// The rivals of a jump fit, while they compete.
     pub(in crate::vsdc) rivals: [Option<super::rival::Rival>; super::rival::RIVALS],
 }
@@ -182,6 +184,7 @@ impl State {
             jump_outliers: 0,
             rivals: [None; super::rival::RIVALS],
             still: super::still::Still::empty(),
+            onset: super::onset::Onset::empty(),
         }
     }
 }
