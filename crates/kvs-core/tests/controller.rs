@@ -660,9 +660,9 @@ fn generic_law_drives_the_planar_two_link_arm_onto_a_point_target() {
 fn the_controller_size_is_what_the_docs_say() {
     let size = std::mem::size_of::<Controller<6>>();
     let documented = if cfg!(feature = "qp") {
-        248_688
+        241_456
     } else {
-        161_896
+        154_664
     };
     assert!(
         size as f64 <= documented as f64 * 1.05,

@@ -1,7 +1,7 @@
 //! Changes of motion on an established track: a slow swing caught at a turning point and held
 //! (the swing model cannot stand still off its vertical: the still point must win), and a
-//! workpiece held at 40° and let go (6 m/s² at once: the onset test or the jump fit must follow
-//! within a few frames, not the gate's restart from a prior at rest), and one let go from 7° on
+//! workpiece held at 40° and let go (6 m/s² at once: the jump fit must follow within a few
+//! frames, not the gate's restart from a prior at rest), and one let go from 7° on
 //! a long rope (too slow for any frame to leave the gate). Judged over 12 seeds each.
 
 mod common;
@@ -147,19 +147,17 @@ fn a_workpiece_let_go_from_a_hold_is_followed_within_a_few_frames() {
         mean * 1e3,
         peaks.iter().copied().fold(0.0, f64::max) * 1e3
     );
-    // Measured: 91 mm mean (median 52), 250 mm worst, with the onset test, which sees the
-    // release first on most seeds and on two (3 and 8) starts from a fit whose acceleration is
-    // half the truth's, the bank then on the wrong rope for a while; 77 mm mean without it (the
-    // jump fit's restart); before the jump fit, the gate's restart after five outliers from the
-    // prior at rest: 278 mm mean, 290 mm worst.
+    // Measured: 77 mm mean, 250 mm worst (a seed whose fit was refused once more); before the
+    // jump fit, the gate's restart after five outliers from the prior at rest: 278 mm mean,
+    // 290 mm worst. An onset test tried instead (docs/estimator.md): 91 mm mean.
     assert!(mean < 0.12, "mean peak {:.1} mm", mean * 1e3);
 }
 
 #[test]
 fn a_workpiece_let_go_from_a_small_angle_on_a_long_rope_is_followed() {
     // Held at 0.12 rad on a 2.8 m rope until 4 s, then let go: 1.2 m/s² from rest, so slow that
-    // no frame falls outside the gate — the filter at rest absorbed it, a second behind. The
-    // onset test must see the release from the frames' displacements.
+    // no frame falls outside the gate: the filter at rest absorbs it until the maneuver test
+    // sees its innovations' sum.
     let (length, theta0, release) = (2.8, 0.12, 4.0);
     let free = common::pendulum_angles(length, theta0, f64::INFINITY, 4.0);
     let truth = |tick: usize| {
@@ -195,7 +193,7 @@ fn a_workpiece_let_go_from_a_small_angle_on_a_long_rope_is_followed() {
         mean * 1e3,
         errs.iter().copied().fold(0.0, f64::max) * 1e3
     );
-    // Measured: 5.6 mm mean, 11.1 worst with the onset test; 5.0 and 10.1 without it (the
-    // maneuver test catches this one a little later, from the prior at rest).
+    // Measured: 5.0 mm mean, 10.1 worst (5.6 and 11.1 with the onset test tried,
+    // docs/estimator.md).
     assert!(mean < 0.008, "mean RMS {:.1} mm", mean * 1e3);
 }

@@ -455,38 +455,8 @@ impl Seen {
             return None;
         }
         let row = |r: usize| Vector3::new(c[(r, 0)], c[(r, 1)], c[(r, 2)]);
+        let (position, velocity, accel) = (row(0), row(1), row(2));
         let var_max = var.max();
-        let seen = Self::moving(
-            [row(0), row(1), row(2)],
-            var * inv[(0, 0)],
-            sqrt(inv[(1, 1)] * var_max),
-            sqrt(inv[(2, 2)] * var_max),
-            gravity,
-        )?;
-        Some((tm, seen))
-    }
-
-    /// Floors the angles' uncertainty at [`KINEMATIC_ANGLE_FLOOR`]: a fit's angle is the
-    /// rope's only up to the workpiece's offset along it.
-    pub(super) fn floor_angle_std(&mut self) {
-        for a in self.angle_std.iter_mut() {
-            *a = a.max(KINEMATIC_ANGLE_FLOOR);
-        }
-    }
-
-    /// A point seen at `position` (variance per axis `position_var`) moving with `velocity`
-    /// and accelerating with `accel` (standard deviations `velocity_std`, `accel_std`): the rope
-    /// direction is `d ∝ g − a` (a hanging point accelerates as gravity and the rope's pull
-    /// along it, whatever the rope's length), its angles' uncertainty the acceleration's over
-    /// the pull. `None` when the pull is under a fifth of gravity (a point in free fall, or an
-    /// acceleration no rope explains).
-    pub(super) fn moving(
-        [position, velocity, accel]: [Vector3<f64>; 3],
-        position_var: Vector3<f64>,
-        velocity_std: f64,
-        accel_std: f64,
-        gravity: f64,
-    ) -> Option<Self> {
         let pull = Vector3::new(0.0, 0.0, -gravity) - accel;
         let f = pull.norm();
         if f.is_nan() || f <= 0.2 * gravity {
@@ -495,21 +465,21 @@ impl Seen {
         let d = pull / f;
         let ty = crate::math::asin((-d.x).clamp(-1.0, 1.0));
         let tx = crate::math::atan2(d.y, -d.z);
-        let angle = accel_std / f;
-        Some(Self {
-            position,
-            position_var,
-            velocity,
-            velocity_std,
-            angles: [tx, ty],
-            angle_std: [angle; 2],
-        })
+        let a_std = sqrt(inv[(2, 2)] * var_max);
+        let angle = a_std / f;
+        Some((
+            tm,
+            Self {
+                position,
+                position_var: var * inv[(0, 0)],
+                velocity,
+                velocity_std: sqrt(inv[(1, 1)] * var_max),
+                angles: [tx, ty],
+                angle_std: [angle; 2],
+            },
+        ))
     }
 }
-
-/// Smallest angle uncertainty of a filter started from a kinematic fit (rad): the direction of
-/// `a − g` is the rope's only up to the workpiece's own geometry.
-const KINEMATIC_ANGLE_FLOOR: f64 = 0.05;
 
 /// The world-frame variances (per base axis) of the orientation and angular velocity of the rope
 /// model's `R = R_rope R_o`, `ω = ω_rope + R_rope ω_o`: the rope frame's error `G δθ` (`G = [x̂,

@@ -2,7 +2,6 @@
 //! measurements (a late one from another camera fused in capture order) is in `history`.
 
 mod history;
-mod onset;
 mod refit;
 mod rival;
 mod state;
@@ -57,8 +56,6 @@ pub struct TargetEstimator {
     /// The maneuver test's threshold: the χ² quantile of `3 × maneuver_window` dof at
     /// `maneuver_false_alarm`.
     pub(super) maneuver_threshold: f64,
-    /// The onset test's: [`onset::threshold`].
-    pub(super) onset_threshold: f64,
 }
 
 impl TargetEstimator {
@@ -97,7 +94,6 @@ impl TargetEstimator {
                 3.0 * cfg.maneuver_window.max(1) as f64,
                 cfg.maneuver_false_alarm,
             ),
-            onset_threshold: onset::threshold(cfg.maneuver_false_alarm),
         })
     }
 
@@ -410,9 +406,6 @@ impl TargetEstimator {
             return Event::Initialized;
         }
         if let Some(ev) = self.restart_if_still(&s, obs, track.as_ref(), armed) {
-            return ev;
-        }
-        if let Some(ev) = self.restart_if_released(&s, obs) {
             return ev;
         }
         if d2 > self.cfg.gate || !d2.is_finite() {

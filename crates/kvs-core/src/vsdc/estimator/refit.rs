@@ -67,7 +67,11 @@ impl TargetEstimator {
     /// [`crate::vsdc::VsdcConfig::max_outliers`] frames, from the prior at rest, came after it had
     /// gone, and the estimate then held still while the workpiece swung. The fit refuses what a
     /// quadratic per axis cannot explain (its χ²); `None` then, and the frame is an outlier.
-    pub(super) fn refit_after_jump(&mut self, s: Snapshot, obs: &BaseObservation) -> Option<Event> {
+    pub(super) fn refit_after_jump(
+        &mut self,
+        mut s: Snapshot,
+        obs: &BaseObservation,
+    ) -> Option<Event> {
         let pd = self.pdyn?;
         // An established track only (as the maneuver test): a young one's outliers are its
         // acquisition's, which the kinematic restart and the gate's restart handle.
@@ -93,7 +97,6 @@ impl TargetEstimator {
         st.fit_len = n;
         st.fit_interim = false;
         let before = s.pend;
-        let mut s = s;
         s.pend = match self.kinematic_restart(&pd, obs, t0) {
             Refit::Fitted(p) => p,
             Refit::Interim(p) => {
@@ -108,35 +111,19 @@ impl TargetEstimator {
                 return None;
             }
         };
-        Some(self.restart_on_change(s, obs, &before, t0))
-    }
-
-    /// The track restarted at `obs` on a change of motion that began at `t0` (`s.pend` already
-    /// the filter started from the change's frames, `obs` included), `before` the track it
-    /// replaces: the rivals start, the change's bookkeeping resets, `s` is the new anchor.
-    pub(super) fn restart_on_change(
-        &mut self,
-        mut s: Snapshot,
-        obs: &BaseObservation,
-        before: &Pend,
-        t0: f64,
-    ) -> Event {
-        self.keep_orientation_on_new_rope(&mut s, before);
+        self.keep_orientation_on_new_rope(&mut s, &before);
         let st = &mut self.st;
         st.outliers = 0;
         st.nis_len = 0;
         st.track_start = t0;
         st.jump_len = 0;
         st.jump_outliers = 0;
-        st.onset.clear();
         st.push_fused(obs);
-        if let Some(pd) = self.pdyn {
-            self.start_rivals(&pd, obs, before);
-        }
+        self.start_rivals(&pd, obs, &before);
         self.counters.maneuvers += 1;
         self.counters.restarts += 1;
         self.anchor_at(s, obs);
-        Event::Initialized
+        Some(Event::Initialized)
     }
 
     /// The pendulum filter started again from the measurements since its (re)start (the fit
@@ -173,40 +160,34 @@ impl TargetEstimator {
         if interim && self.st.fit_interim {
             return Refit::Wait;
         }
-        seen.floor_angle_std();
-        match self.start_from_seen(pd, &seen, tm, obs.capture_time) {
-            Some(p) if interim => {
-                self.st.fit_interim = true;
-                Refit::Interim(p)
-            }
-            Some(p) => Refit::Fitted(p),
-            None => Refit::Refused,
+        // The fit's angle is the rope's only to the workpiece's offset along it.
+        for a in seen.angle_std.iter_mut() {
+            *a = a.max(KINEMATIC_ANGLE_FLOOR);
         }
-    }
-
-    /// The filter started from `seen` (what a fit at `tm` says of the point) and taken to `t`:
-    /// the bank's best hypothesis when the bank starts, else the prior's rope alone.
-    pub(super) fn start_from_seen(
-        &mut self,
-        pd: &PendDyn,
-        seen: &Seen,
-        tm: f64,
-        t: f64,
-    ) -> Option<Pend> {
         let cfg = self.cfg;
-        let mut p = match self.st.bank.start(pd, &cfg, seen, tm) {
+        let pend = match self.st.bank.start(pd, &cfg, &seen, tm) {
             Some(_) => {
-                self.st.bank.advance(pd, &cfg, t);
-                self.st.bank.best()?
+                self.st.bank.advance(pd, &cfg, obs.capture_time);
+                self.st.bank.best()
             }
             None => {
-                let mut p = pd.start_at(seen, pd.omega, pd.omega_std, pd.length, pd.length_std);
-                pd.predict(&mut p, t - tm, cfg.max_substep);
-                p
+                let mut p = pd.start_at(&seen, pd.omega, pd.omega_std, pd.length, pd.length_std);
+                pd.predict(&mut p, obs.capture_time - tm, cfg.max_substep);
+                Some(p)
             }
         };
-        pd.clamp(&mut p.x);
-        Some(p)
+        match pend {
+            Some(mut p) => {
+                pd.clamp(&mut p.x);
+                if interim {
+                    self.st.fit_interim = true;
+                    Refit::Interim(p)
+                } else {
+                    Refit::Fitted(p)
+                }
+            }
+            None => Refit::Refused,
+        }
     }
 }
 
@@ -234,3 +215,7 @@ const TILT_STD_TARGET: f64 = 0.1;
 /// phase, over which the fit's constant acceleration still fits: its χ² refuses it otherwise).
 /// Not varied.
 const MAX_SPAN_FACTOR: f64 = 2.0;
+
+/// Smallest angle uncertainty of a kinematic restart (rad): the direction of `a − g` is the
+/// rope's only up to the workpiece's own geometry.
+const KINEMATIC_ANGLE_FLOOR: f64 = 0.05;

@@ -95,8 +95,6 @@ pub(in crate::vsdc) struct State {
     pub(in crate::vsdc) jump_outliers: usize,
     /// The still point the swing competes with.
     pub(in crate::vsdc) still: super::still::Still,
-    /// The onset test's frames (a held workpiece let go).
-    pub(in crate::vsdc) onset: super::onset::Onset,
     /// The rivals of a jump fit, while they compete.
     pub(in crate::vsdc) rivals: [Option<super::rival::Rival>; super::rival::RIVALS],
 }
@@ -184,7 +182,6 @@ impl State {
             jump_outliers: 0,
             rivals: [None; super::rival::RIVALS],
             still: super::still::Still::empty(),
-            onset: super::onset::Onset::empty(),
         }
     }
 }
