@@ -79,25 +79,13 @@ fn run(cfg: kvs::core::vsdc::VsdcConfig, seed: u64, args: &Args) -> Result<(f64,
             pending.pop_front();
             let ev = est.update(&o);
             if args.trace.is_some_and(|a| t >= a && t < a + 1.0) {
-                let e = est.estimate();
-                println!(
-                    "  {t:.3} frame {:.3}: {ev:?}; error {:.1} mm, velocity error {:.0} mm/s, std {:.1} mm",
-                    o.capture_time,
-                    (e.position - truth.pose.trans).norm() * 1e3,
-                    (e.velocity - truth.lin_vel).norm() * 1e3,
-                    e.position_var.sum().sqrt() * 1e3
-                );
+                let what = format!("frame {:.3}: {ev:?};", o.capture_time);
+                trace(t, &what, &est.estimate(), &truth);
             }
         }
         let e = est.estimate();
         if args.trace.is_some_and(|a| t >= a && t < a + 1.0) && k % 20 == 0 {
-            println!(
-                "  {t:.3} {:?}: error {:.1} mm, velocity error {:.0} mm/s, std {:.1} mm",
-                e.status,
-                (e.position - truth.pose.trans).norm() * 1e3,
-                (e.velocity - truth.lin_vel).norm() * 1e3,
-                e.position_var.sum().sqrt() * 1e3
-            );
+            trace(t, &format!("{:?}:", e.status), &e, &truth);
         }
         let after_change = change.is_some_and(|c| t >= c && t < c + 2.0);
         if e.is_valid() && t >= 3.0 && !after_change {
@@ -108,6 +96,16 @@ fn run(cfg: kvs::core::vsdc::VsdcConfig, seed: u64, args: &Args) -> Result<(f64,
         }
     }
     Ok(((sum / n.max(1) as f64).sqrt(), worst))
+}
+
+/// One `--trace` line: the estimate's position and velocity error against `truth`, and its σ.
+fn trace(t: f64, what: &str, e: &kvs::core::vsdc::Estimate, truth: &kvs::sim::TargetState) {
+    println!(
+        "  {t:.3} {what} error {:.1} mm, velocity error {:.0} mm/s, std {:.1} mm",
+        (e.position - truth.pose.trans).norm() * 1e3,
+        (e.velocity - truth.lin_vel).norm() * 1e3,
+        e.position_var.sum().sqrt() * 1e3
+    );
 }
 
 fn main() -> Result<(), String> {

@@ -106,12 +106,15 @@ fn a_slow_swing_caught_at_its_turning_point_and_held_is_estimated_still() {
     );
 }
 
-#[test]
-fn a_workpiece_let_go_from_a_hold_is_followed_within_a_few_frames() {
-    // Held at 0.7 rad on a 41 cm rope until 4 s, then let go: 6.3 m/s² from rest.
-    let (length, theta0, release) = (0.41, 0.7, 4.0);
+/// The point (and its velocity) per tick of a workpiece held at `theta0` on a rope of `length`
+/// until `release` (s), then let go from rest.
+fn let_go(
+    length: f64,
+    theta0: f64,
+    release: f64,
+) -> impl Fn(usize) -> (Vector3<f64>, Vector3<f64>) {
     let free = common::pendulum_angles(length, theta0, f64::INFINITY, 4.0);
-    let truth = |tick: usize| {
+    move |tick: usize| {
         let k = tick.saturating_sub((release / DT) as usize);
         let w = if tick as f64 * DT < release {
             0.0
@@ -119,10 +122,17 @@ fn a_workpiece_let_go_from_a_hold_is_followed_within_a_few_frames() {
             (free[k + 1] - free[k]) / DT
         };
         point(length, if k == 0 { theta0 } else { free[k] }, w)
-    };
+    }
+}
+
+#[test]
+fn a_workpiece_let_go_from_a_hold_is_followed_within_a_few_frames() {
+    // Held at 0.7 rad on a 41 cm rope until 4 s, then let go: 6.3 m/s² from rest.
+    let (length, theta0, release) = (0.41, 0.7, 4.0);
+    let truth = let_go(length, theta0, release);
     let mut peaks = Vec::new();
     for seed in 1..=12 {
-        let (est, out) = run(seed, 7.0, 1.5e-3, truth);
+        let (est, out) = run(seed, 7.0, 1.5e-3, &truth);
         let peak = out
             .iter()
             .filter(|x| x.0 > release && x.0 < release + 1.0)
@@ -159,20 +169,11 @@ fn a_workpiece_let_go_from_a_small_angle_on_a_long_rope_is_followed() {
     // no frame falls outside the gate: the filter at rest absorbs it until the maneuver test
     // sees its innovations' sum.
     let (length, theta0, release) = (2.8, 0.12, 4.0);
-    let free = common::pendulum_angles(length, theta0, f64::INFINITY, 4.0);
-    let truth = |tick: usize| {
-        let k = tick.saturating_sub((release / DT) as usize);
-        let w = if tick as f64 * DT < release {
-            0.0
-        } else {
-            (free[k + 1] - free[k]) / DT
-        };
-        point(length, if k == 0 { theta0 } else { free[k] }, w)
-    };
+    let truth = let_go(length, theta0, release);
     let mut errs = Vec::new();
     for seed in 1..=12 {
-        let (est, out) = run(seed, 8.0, 1.5e-3, truth);
-        // RMS error from 0.5 s after the release (the onset seen, the bank deciding the rope).
+        let (est, out) = run(seed, 8.0, 1.5e-3, &truth);
+        // RMS error from 0.5 s after the release (the change seen, the bank deciding the rope).
         let late: Vec<f64> = out
             .iter()
             .filter(|x| x.0 > release + 0.5)
