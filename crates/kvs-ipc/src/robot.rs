@@ -43,8 +43,12 @@ pub struct LinkStats {
     pub latency_us_p99: f64,
     /// Largest (µs).
     pub latency_us_max: f64,
-    /// Commands in safe-stop mode.
+    /// Commands in safe-stop mode (applied in time, or unsolicited: below).
     pub safe_stop_commands: u64,
+    /// Safe-stop commands that answer no joint state (`answers` 0: the controller's final
+    /// command as it stops, or its deadline guard's): applied from the tick they arrive in
+    /// until a controller answers again.
+    pub unsolicited_safe_stops: u64,
     /// Vision measurements published.
     pub vision_sent: u64,
     /// Camera frames published (`--vision rendered`).
@@ -296,6 +300,12 @@ impl<const N: usize> Remote<N> {
             while let Some(c) = self.cmd_rx.try_recv()? {
                 if c.answers == seq {
                     got = Some(c);
+                } else if c.answers == 0 && c.mode == mode_code(Mode::SafeStop) {
+                    // The controller says stop without a joint state to answer (it is
+                    // shutting down): hold its safe stop rather than the last tracking torque.
+                    self.stats.safe_stop_commands += 1;
+                    self.stats.unsolicited_safe_stops += 1;
+                    self.last = Some(c);
                 } else if c.answers != 0 {
                     self.stats.late += 1;
                 }

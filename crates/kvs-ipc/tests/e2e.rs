@@ -548,3 +548,41 @@ fn a_second_controller_on_the_prefix_refuses_to_start() {
         rs["link"]
     );
 }
+
+/// SIGTERM while tracking, in every wait mode (spin, the iceoryx2 event wait, hybrid): the
+/// controller exits 0 with its summary, and its final safe-stop command reaches the robot,
+/// which holds it (counted as an unsolicited safe stop: it answers no joint state).
+#[test]
+fn sigterm_in_every_wait_mode_exits_cleanly_with_a_final_safe_command() {
+    let _one = serial();
+    for wait_mode in [Wait::Spin, Wait::Event, Wait::Hybrid] {
+        let tag = format!("term-{wait_mode:?}").to_lowercase();
+        let prefix = format!("kvs/e2e-{}-{tag}", std::process::id());
+        let dir = tmp_dir(&tag);
+        let (cfg_path, mut cfg) = config(&dir, &prefix);
+        cfg.ipc.wait = wait_mode;
+        std::fs::write(&cfg_path, toml::to_string(&cfg).unwrap()).unwrap();
+        let summary = dir.join("robot.json");
+        let mut ctl = controller(&cfg_path);
+        let mut rob = robot(&prefix, 6.0, &summary, 50, false);
+        wait_for_track(&prefix, "never tracked");
+        std::thread::sleep(Duration::from_millis(300));
+        signal(&ctl, "-TERM");
+        assert!(
+            wait(&mut ctl, Duration::from_secs(20)).success(),
+            "{wait_mode:?}: exit 0 on SIGTERM"
+        );
+        let mut out = String::new();
+        ctl.stdout.take().unwrap().read_to_string(&mut out).unwrap();
+        let cs: serde_json::Value = serde_json::from_str(out.lines().last().unwrap_or(""))
+            .unwrap_or_else(|e| panic!("{wait_mode:?}: summary on stdout ({e}): {out}"));
+        assert_eq!(cs["final_mode"], "safe_stop", "{wait_mode:?}: {cs}");
+        assert!(wait(&mut rob, Duration::from_secs(60)).success());
+        let link = &json(&summary)["link"];
+        assert!(
+            link["unsolicited_safe_stops"].as_u64().unwrap() >= 1,
+            "{wait_mode:?}: the final safe command reached the robot: {link}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
