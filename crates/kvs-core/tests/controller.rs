@@ -678,3 +678,68 @@ fn the_estimator_default_is_what_the_controller_default_runs() {
         kvs_core::vsdc::VsdcConfig::default()
     );
 }
+
+/// The references' rigid-body torque `RNEA(q, q̇, q̈_d)` (what the reference asks of the
+/// drives before any feedback) stays within `limits.reference_torque_fraction` of each limit
+/// — or, where the bias at zero acceleration is beyond that share, no further out than the
+/// bias — when a tracked target jumps 0.4 m to the side (the estimate restarts there, and the
+/// approach's first command steps every joint; the engagement ramp does not soften it). With
+/// the fraction 0 (off) the same run asks for more than that share: the bound is the
+/// scaling's.
+#[test]
+fn the_references_torque_stays_within_its_share_of_the_limits() {
+    let run = |fraction: f64| -> (f64, f64) {
+        let (model, q0) = arm();
+        let mut cfg = ControllerConfig::default();
+        cfg.limits.reference_torque_fraction = fraction;
+        let cam = CameraMount::EyeInHand {
+            frame: FrameId::Tool,
+            mount: mount(),
+        };
+        let mut ctl = Controller::new(&model, cam, &cfg).unwrap();
+        let mut data = Data::new(&model);
+        let lim = model.link_torque_limits();
+        let tool = tool_at(&model, &q0);
+        let near = Transform::new(tool.rot, tool.trans + Vector3::new(0.0, 0.02, 0.0));
+        let far = Transform::new(tool.rot, tool.trans + Vector3::new(0.0, 0.4, 0.0));
+        let (mut q, mut qd) = (q0, V6::zeros());
+        let mut out = Output::default();
+        let (mut worst, mut least_scale) = (0.0f64, 1.0f64);
+        for k in 0..3000 {
+            let t = k as f64 * 1e-3;
+            let tgt = if k < 2000 { &near } else { &far };
+            let obs = (k % 33 == 0).then(|| seen(&model, &q, tgt, k as u64, t));
+            let inp = Input {
+                t,
+                q,
+                qd,
+                joint_stamp: t,
+                vision: obs.into(),
+            };
+            ctl.update(&inp, &mut out);
+            let bias = *kvs_core::dynamics::rnea(&model, &mut data, &q, &qd, &V6::zeros());
+            let tau = *kvs_core::dynamics::rnea(&model, &mut data, &q, &qd, &out.qdd_d);
+            for j in 0..6 {
+                // How far past its share (or past the bias, where that is beyond it) the
+                // reference's torque goes, in units of the limit.
+                let share = (fraction.max(0.8) * lim[j]).max(bias[j].abs());
+                worst = worst.max((tau[j].abs() - share) / lim[j]);
+            }
+            least_scale = least_scale.min(out.telemetry.reference_scale);
+            // A kinematic arm on the reference.
+            qd = out.qd_d;
+            q += qd * 1e-3;
+        }
+        (worst, least_scale)
+    };
+    let (worst, least) = run(0.8);
+    assert!(least < 0.5, "the step was scaled: smallest factor {least}");
+    assert!(worst <= 1e-9, "beyond the share by {worst} of a limit");
+    let (worst_off, least_off) = run(0.0);
+    eprintln!("on: smallest factor {least:.3}, beyond the share {worst:.1e}; off: beyond {worst_off:.3} of a limit");
+    assert_eq!(least_off, 1.0);
+    assert!(
+        worst_off > 0.1,
+        "off, the step asks more than 0.8 of a limit: {worst_off}"
+    );
+}

@@ -248,6 +248,7 @@ fn telemetry_dict<'py, const N: usize>(
     d.set_item("orientation_error", t.orientation_error)?;
     d.set_item("qd_kvs", vec_out(py, t.qd_kvs.as_slice()))?;
     d.set_item("velocity_scale", t.velocity_scale)?;
+    d.set_item("reference_scale", t.reference_scale)?;
     d.set_item("position_limited", t.position_limited)?;
     d.set_item("clipping", clipping_dict(py, &t.clipping)?)?;
     d.set_item("estimator", snake(format!("{:?}", t.estimator)))?;

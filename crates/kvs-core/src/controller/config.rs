@@ -78,15 +78,27 @@ pub struct LimitConfig {
     /// Velocity-damper rate (1/s), > 0: `q̇_d,i ≤ k (q_max − margin − q_i)`, and the same below,
     /// so a joint slows down before its limit and never crosses it.
     pub position_gain: f64,
+    /// Fraction of each joint's torque limit the references' own torque may take, in [0, 1]
+    /// (0: off): the rigid-body torque of `q̈_d` at the measured state is kept within it by
+    /// scaling the tick's change of `q̇_d` (as a whole, keeping its direction), so the
+    /// references ask for what the drives can give and the rest of each limit is left to the
+    /// feedback. Without it a step in the target estimate (a restart after a change of
+    /// motion, the approach's start) asks for up to twice the limits through `q̈_d = Δq̇/τ`
+    /// and the clipped torque leaves the arm off its path. Not applied to the joints an
+    /// optimal plan drives (its QP has the torque rows).
+    pub reference_torque_fraction: f64,
 }
 
 impl Default for LimitConfig {
-    /// 90 % of the velocity limits; stop 2° inside the position limits at a 5 1/s damper.
+    /// 90 % of the velocity limits; stop 2° inside the position limits at a 5 1/s damper;
+    /// the references' torque within 80 % of the limits (a fifth of each limit kept for the
+    /// feedback: a margin, see `docs/estimator.md` for what 0.7–1.0 do on the random family).
     fn default() -> Self {
         Self {
             velocity_fraction: 0.9,
             position_margin: 2f64.to_radians(),
             position_gain: 5.0,
+            reference_torque_fraction: 0.8,
         }
     }
 }
@@ -327,6 +339,11 @@ impl ControllerConfig {
             l.position_gain.is_finite() && l.position_gain > 0.0,
             "limits.position_gain",
             "must be finite and > 0 (1/s)",
+        )?;
+        check(
+            (0.0..=1.0).contains(&l.reference_torque_fraction),
+            "limits.reference_torque_fraction",
+            "must be in [0, 1] (0: off)",
         )?;
         let m = &self.modes;
         check(

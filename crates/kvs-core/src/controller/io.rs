@@ -177,6 +177,9 @@ pub struct Telemetry<const N: usize> {
     pub qd_kvs: V<N>,
     /// The factor `q̇_d` was scaled by for the velocity limits (1: not scaled).
     pub velocity_scale: f64,
+    /// The factor the tick's change of `q̇_d` was scaled by to keep the references' torque
+    /// within [`super::LimitConfig::reference_torque_fraction`] (1: not scaled).
+    pub reference_scale: f64,
     /// Bit i set: joint i's reference was slowed by its position limit.
     pub position_limited: u32,
     /// Torque clipping and margins.
@@ -231,6 +234,7 @@ impl<const N: usize> Default for Telemetry<N> {
             kvs: LawReport::default(),
             qd_kvs: V::zeros(),
             velocity_scale: 1.0,
+            reference_scale: 1.0,
             position_limited: 0,
             clipping: Clipping::default(),
             estimator: Status::Uninitialized,

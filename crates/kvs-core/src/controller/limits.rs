@@ -3,6 +3,7 @@
 use nalgebra::SVector;
 
 use super::config::LimitConfig;
+use crate::data::Data;
 use crate::model::Model;
 
 /// What the limits did to a command.
@@ -104,4 +105,28 @@ pub(super) fn guard_plan<const N: usize>(
         }
     }
     bits
+}
+
+/// The factor in [0, 1] by which the tick's change of the velocity reference must be scaled so
+/// that the references' rigid-body torque `RNEA(q, q̇, s q̈_d)` stays within
+/// `reference_torque_fraction` of each joint's limit (`q`, `q̇`: measured). The torque is
+/// affine in `s` (`τ = b + s (τ₁ − b)`, `b` the bias at zero acceleration), so the largest
+/// such `s` is [`crate::rdc::headroom_scale`]'s; a joint whose bias alone exceeds its share
+/// only lets the acceleration pull it back. 1 when the fraction is 0 (off).
+pub(super) fn reference_torque_scale<const N: usize>(
+    model: &Model<N>,
+    data: &mut Data<N>,
+    lc: &LimitConfig,
+    torque_limits: &[f64; N],
+    q: &SVector<f64, N>,
+    qd: &SVector<f64, N>,
+    qdd: &SVector<f64, N>,
+) -> f64 {
+    if lc.reference_torque_fraction <= 0.0 || qdd.iter().all(|a| *a == 0.0) {
+        return 1.0;
+    }
+    let bias = *crate::dynamics::rnea(model, data, q, qd, &SVector::zeros());
+    let full = *crate::dynamics::rnea(model, data, q, qd, qdd);
+    let frac = lc.reference_torque_fraction;
+    crate::rdc::headroom_scale(&bias, &(full - bias), 0..N, |j| torque_limits[j] * frac)
 }

@@ -325,7 +325,7 @@ impl<const N: usize> Controller<N> {
             )
         });
         let mut ff = V::<N>::zeros();
-        self.references(inp, &joints, &cmd.qd, plan_ref.as_ref(), &mut ff);
+        let reference_scale = self.references(inp, &joints, &cmd.qd, plan_ref.as_ref(), &mut ff);
         self.rdc
             .set_planned_joints(plan_ref.as_ref().map_or(0, |r| r.joints));
         self.rdc.set_clock(inp.t);
@@ -365,6 +365,7 @@ impl<const N: usize> Controller<N> {
             kvs: cmd.report,
             qd_kvs,
             velocity_scale: limited.scale,
+            reference_scale,
             position_limited: limited.position_limited | plan_limited,
             ..self.telemetry(&est, joints.age, clipping, plan)
         };
@@ -591,6 +592,8 @@ impl<const N: usize> Controller<N> {
 
     /// DSC: the references from the limited command (a plan's, with its feedback, for the
     /// joints it drives), and RDC's feedforward `ff` (the plan's acceleration alone there).
+    /// Without a plan the tick's change of `q̇_d` is scaled to keep the references' torque
+    /// within [`LimitConfig::reference_torque_fraction`]; returns the factor.
     fn references(
         &mut self,
         inp: &Input<N>,
@@ -598,20 +601,42 @@ impl<const N: usize> Controller<N> {
         qd_cmd: &V<N>,
         plan: Option<&GivenPlan>,
         ff: &mut V<N>,
-    ) {
+    ) -> f64 {
         let given = plan.map(|r| GivenReference {
             q: &r.q[..r.joints],
             qd: &r.qd[..r.joints],
             qdd: &r.qdd[..r.joints],
         });
+        let before = self.dsc;
         self.dsc
             .step_with(&self.cfg.dsc, joints.dt, qd_cmd, &inp.q, given);
+        let mut scale = 1.0;
+        if plan.is_none() {
+            scale = limits::reference_torque_scale(
+                &self.model,
+                &mut self.data,
+                &self.cfg.limits,
+                &self.torque_limits,
+                &inp.q,
+                &inp.qd,
+                &self.dsc.qdd,
+            );
+            if scale < 1.0 {
+                // The filter's change of q̇_d is linear in the command's offset from it: the
+                // step again with the offset scaled gives q̈_d scaled by the same factor.
+                self.dsc = before;
+                let scaled = before.qd + (qd_cmd - before.qd) * scale;
+                self.dsc
+                    .step_with(&self.cfg.dsc, joints.dt, &scaled, &inp.q, None);
+            }
+        }
         *ff = self.dsc.qdd;
         if let Some(r) = plan {
             for j in 0..r.joints.min(N) {
                 ff[j] = r.qdd_ff[j];
             }
         }
+        scale
     }
 
     /// The telemetry every tick reports, with the law's part at its "no law" values.
@@ -633,6 +658,7 @@ impl<const N: usize> Controller<N> {
             kvs: LawReport::default(),
             qd_kvs: V::zeros(),
             velocity_scale: 1.0,
+            reference_scale: 1.0,
             position_limited: 0,
             clipping,
             estimator: est.status,

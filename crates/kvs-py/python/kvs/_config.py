@@ -236,7 +236,8 @@ class ControllerConfig(_Config):
     - ``rdc``: ``law`` = ``{"kind": "robust", "gain" (rad/s²), "width" (rad/s)}`` or ``{"kind":
       "pid", "kp" (1/s²), "kd" (1/s), "ki" (1/s³), "integral_limit" (rad·s)}``; ``friction``;
       ``torque_fraction`` (of the limits).
-    - ``limits``: ``velocity_fraction``, ``position_margin`` (rad), ``position_gain`` (1/s).
+    - ``limits``: ``velocity_fraction``, ``position_margin`` (rad), ``position_gain`` (1/s),
+      ``reference_torque_fraction`` (of the torque limits the references may ask; 0: off).
     - ``modes``: ``auto_engage``, ``track_enter``/``track_exit`` (m), ``hold_gain`` (1/s),
       ``stop_time`` (s), ``joint_timeout`` (s), ``safe_torque_fraction``, ``engage_ramp`` (s).
     - ``vsdc``: the estimator, see :class:`VsdcConfig`.
