@@ -66,13 +66,18 @@ pub fn fig7_configs() -> [(&'static str, ControllerConfig); 2] {
 }
 
 /// Fig. 8: a blindly set high linear gain (25 1/s), engaged without the ramp: the commanded
-/// accelerations exceed what the 4, 4, 2, 2, 1, 1 N·m motors can give.
+/// accelerations exceed what the 4, 4, 2, 2, 1, 1 N·m motors can give. The paper's controller
+/// asks for them regardless, so the references' torque share
+/// ([`kvs_core::controller::LimitConfig::reference_torque_fraction`]) is off here; with it on
+/// (the default) the same gains stay within the limits (saturated 0.015 s on seed 1 against
+/// more than 0.3 s: `tests/cascade.rs` prints both).
 pub fn fig8_config() -> ControllerConfig {
     let mut cfg = ControllerConfig {
         gains: KvsGains::linear(25.0),
         ..ControllerConfig::default()
     };
     cfg.modes.engage_ramp = 0.0;
+    cfg.limits.reference_torque_fraction = 0.0;
     cfg
 }
 

@@ -113,6 +113,17 @@ fn fig8_blind_high_gain_saturates_the_motors() {
         let (log, tel) = run_cascade(&sc, &fig8_config(), "fig8").unwrap();
         let tuned = saturation_stats(&tuned_log, &tuned_tel);
         let high = saturation_stats(&log, &tel);
+        // The same gains with the references' torque kept within 0.8 of the limits (the
+        // default): the saturation goes.
+        let mut shared = fig8_config();
+        shared.limits.reference_torque_fraction = 0.8;
+        let (s_log, s_tel) = run_cascade(&sc, &shared, "fig8 shared").unwrap();
+        let within = saturation_stats(&s_log, &s_tel);
+        println!(
+            "seed {seed}: with the references' torque share, saturated {:.3} s",
+            within.time_saturated
+        );
+        assert!(within.time_saturated < 0.1 * high.time_saturated);
         let peak = high.peak_requested.iter().cloned().fold(0.0, f64::max);
         println!(
             "seed {seed}: saturated {:.3} s vs {:.3} s, peak {peak:.2}, overshoot {:.1} mm vs {:.1} mm",
