@@ -333,6 +333,9 @@ pub fn fig10_jacobian_config() -> ControllerConfig {
         ..ControllerConfig::default()
     };
     cfg.modes.engage_ramp = 0.0;
+    // The paper's Jacobian law asks for the accelerations regardless (what Fig. 10 compares
+    // the optimal law with): kvs's references' torque share off.
+    cfg.limits.reference_torque_fraction = 0.0;
     cfg.rdc.law = kvs_core::rdc::RdcLaw::Robust {
         gain: 20.0,
         width: 2.0,
