@@ -74,10 +74,16 @@ fn seen<const N: usize>(r: &Rig<N>, q: &SVector<f64, N>, t: f64, seq: u64) -> Ca
 }
 
 fn controller<const N: usize>(r: &Rig<N>, law: Law) -> Controller<N> {
-    let cfg = ControllerConfig {
+    controller_with(r, law, 0.8)
+}
+
+/// [`controller`] with `limits.reference_torque_fraction` set (0: off), to price it side by side.
+fn controller_with<const N: usize>(r: &Rig<N>, law: Law, share: f64) -> Controller<N> {
+    let mut cfg = ControllerConfig {
         law,
         ..ControllerConfig::default()
     };
+    cfg.limits.reference_torque_fraction = share;
     let cam = CameraMount::EyeInHand {
         frame: FrameId::Tool,
         mount: r.mount,
@@ -181,12 +187,14 @@ fn bench(c: &mut Criterion) {
         );
     }
     let mut g = c.benchmark_group("controller_tick");
-    for (name, law) in [
-        ("tailored", Law::Tailored(Default::default())),
-        ("jacobian", Law::Jacobian(JacobianConfig::default())),
-        ("jacobian_position", position_law()),
+    for (name, law, share) in [
+        ("tailored", Law::Tailored(Default::default()), 0.8),
+        // The references' torque share off: what its two RNEAs per tick cost.
+        ("tailored_share_off", Law::Tailored(Default::default()), 0.0),
+        ("jacobian", Law::Jacobian(JacobianConfig::default()), 0.8),
+        ("jacobian_position", position_law(), 0.8),
     ] {
-        let mut ctl = controller(&r, law);
+        let mut ctl = controller_with(&r, law, share);
         let mut q = r.q0;
         run(&r, &mut ctl, 3000, 0, &mut q);
         let mut out = Output::default();

@@ -421,6 +421,10 @@ pub const FIG12_MEAS_POS_STD: f64 = kvs_core::controller::EYE_IN_HAND_POS_STD;
 #[cfg(feature = "qp")]
 pub fn fig12_config() -> ControllerConfig {
     let mut cfg = fig8_config();
+    // kvs's law, not the paper's saturating demonstration: the references' torque share is on
+    // (it acts where no plan drives: the wrist, and J1..J3 before the first plan).
+    cfg.limits.reference_torque_fraction =
+        kvs_core::controller::LimitConfig::default().reference_torque_fraction;
     cfg.vsdc.meas_pos_std = [FIG12_MEAS_POS_STD; 3];
     cfg.law = kvs_core::controller::Law::Optimal {
         tailored: Default::default(),

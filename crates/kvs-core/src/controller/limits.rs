@@ -112,7 +112,8 @@ pub(super) fn guard_plan<const N: usize>(
 /// `reference_torque_fraction` of each joint's limit (`q`, `q̇`: measured). The torque is
 /// affine in `s` (`τ = b + s (τ₁ − b)`, `b` the bias at zero acceleration), so the largest
 /// such `s` is [`crate::rdc::headroom_scale`]'s; a joint whose bias alone exceeds its share
-/// only lets the acceleration pull it back. 1 when the fraction is 0 (off).
+/// only lets the acceleration pull it back. 1 when the fraction is 0 (off), or when the
+/// torque at `q̈_d` is within the share already (one RNEA; the bias is needed only past it).
 pub(super) fn reference_torque_scale<const N: usize>(
     model: &Model<N>,
     data: &mut Data<N>,
@@ -122,11 +123,18 @@ pub(super) fn reference_torque_scale<const N: usize>(
     qd: &SVector<f64, N>,
     qdd: &SVector<f64, N>,
 ) -> f64 {
-    if lc.reference_torque_fraction <= 0.0 || qdd.iter().all(|a| *a == 0.0) {
+    let frac = lc.reference_torque_fraction;
+    if frac <= 0.0 || qdd.iter().all(|a| *a == 0.0) {
+        return 1.0;
+    }
+    let full = *crate::dynamics::rnea(model, data, q, qd, qdd);
+    if (0..N).all(|j| full[j].abs() <= torque_limits[j] * frac) {
+        // Within its share: the common tick costs one RNEA.
         return 1.0;
     }
     let bias = *crate::dynamics::rnea(model, data, q, qd, &SVector::zeros());
-    let full = *crate::dynamics::rnea(model, data, q, qd, qdd);
-    let frac = lc.reference_torque_fraction;
+    // `data` is left as the full RNEA leaves it, whichever path is taken (what reads it
+    // later in the tick sees the same state).
+    let _ = crate::dynamics::rnea(model, data, q, qd, qdd);
     crate::rdc::headroom_scale(&bias, &(full - bias), 0..N, |j| torque_limits[j] * frac)
 }
