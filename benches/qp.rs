@@ -153,6 +153,8 @@ fn run_law(n: usize, block: usize, relinearize: u32) {
             gravity: grav,
             v_max: [2.5; 3],
             tau_max: [limits[0] * 0.95, limits[1] * 0.95, limits[2] * 0.95],
+            q_lower: [f64::NEG_INFINITY; 3],
+            q_upper: [f64::INFINITY; 3],
         };
         for i in 1..=n {
             let (a, b) = tgt(t0 + i as f64 * dt);
@@ -257,6 +259,8 @@ fn run(n: usize, block: usize, unconstrained_path: bool) -> [f64; 3] {
             gravity: V3::new(0.0, 150.0, 60.0),
             v_max: [2.5; 3],
             tau_max: [240.0, 320.0, 120.0],
+            q_lower: [f64::NEG_INFINITY; 3],
+            q_upper: [f64::INFINITY; 3],
         };
         let a0 = ALLOCS.load(Ordering::Relaxed);
         let start = Instant::now();

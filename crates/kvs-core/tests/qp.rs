@@ -544,6 +544,8 @@ fn regularising_toward_the_target_acceleration_follows_a_feasible_target_exactly
         gravity: V3::zeros(),
         v_max: [10.0; 3],
         tau_max: [1e3; 3],
+        q_lower: [f64::NEG_INFINITY; 3],
+        q_upper: [f64::INFINITY; 3],
     };
     let mut p = QpPlanner::<3>::new(cfg).unwrap();
     let exact = p.solve(&data(true)).unwrap().clone();
@@ -606,6 +608,8 @@ fn relinearised_plan_respects_the_limits_along_its_own_trajectory() {
         gravity: *gravity(&m3, &mut d, &q0),
         v_max: [3.0; 3],
         tau_max: [limits[0] * 0.9, limits[1] * 0.9, limits[2] * 0.9],
+        q_lower: [f64::NEG_INFINITY; 3],
+        q_upper: [f64::INFINITY; 3],
     };
     let cfg = OptimalConfig::default();
     let check = |reply: &kvs_core::optimal::PlanReply, d: &mut Data<3>| {
@@ -639,6 +643,20 @@ fn relinearised_plan_respects_the_limits_along_its_own_trajectory() {
     );
     assert!(relin_peak < 1.0 + 2e-3, "{relin_peak}");
     assert!(relin.iterations > frozen.iterations);
+    // A terminal position bound on J1 (the joint limit less a margin, as the law sets it)
+    // halfway to where the plan ended from rest: the plan ends on it, within the other limits.
+    let bound = 0.5 * frozen.q[N][0];
+    assert!(frozen.q[N][0] > 1e-3, "{}", frozen.q[N][0]);
+    let mut bounded = req;
+    bounded.relinearize = 0;
+    bounded.q_upper[0] = bound;
+    let r = PlanSolver::new(&cfg, 3).unwrap().solve(&bounded).unwrap();
+    println!(
+        "J1 ends at {:.5} rad without the bound, {:.8} with it ({bound:.8})",
+        frozen.q[N][0], r.q[N][0]
+    );
+    assert!(r.solved && r.peak_torque_ratio <= 1.0 + 1e-6);
+    assert!((r.q[N][0] - bound).abs() < 1e-9, "{}", r.q[N][0]);
     // Re-linearising without a model is refused.
     req.model = PlanModel::None;
     assert!(solver.solve(&req).is_err());

@@ -16,6 +16,8 @@ use qp_case::{acc_diff, case, N, T, V3};
 fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
     let mut rng = common::Rng(0x2545_f491_4f6c_dd1d);
     let (mut fast, mut polished, mut warm, mut total) = (0, 0, 0, 0);
+    // Exact plans that end on a terminal position bound.
+    let mut bounded = 0;
     // Move blocking, the sliding gain's cross term (`QpConfig::sliding_gain`) and the rate
     // term on the accelerations' changes from a random applied one (`QpConfig::rate_weight`).
     for (block, sliding_gain, rate_weight) in [
@@ -53,6 +55,18 @@ fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
                 .collect();
             let qdd_prev =
                 (rate_weight > 0.0).then(|| V3::new(r(-5.0, 5.0), r(-5.0, 5.0), r(-5.0, 5.0)));
+            // Terminal position bounds on some joints, some of them closer than the target:
+            // never past the zero-input response (q₀ + N T q̇₀, which meets every other row
+            // here), so the period stays feasible.
+            for j in 0..3 {
+                let zq = c.q0[j] + N as f64 * T * c.qd0[j];
+                if r(0.0, 1.0) < 0.3 {
+                    c.q_upper[j] = zq.max(c.q0[j]) + r(0.001, 0.04);
+                }
+                if r(0.0, 1.0) < 0.3 {
+                    c.q_lower[j] = zq.min(c.q0[j]) - r(0.001, 0.04);
+                }
+            }
             let data = QpData {
                 qdd_tgt: Some(&qdd),
                 qdd_prev,
@@ -94,13 +108,27 @@ fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
                     .qd
                     .iter()
                     .all(|v| (0..3).all(|j| v[j].abs() <= c.v_max[j] * tol)));
+                for j in 0..3 {
+                    let q = a.q[N][j];
+                    assert!(
+                        q <= c.q_upper[j] + 1e-9 && q >= c.q_lower[j] - 1e-9,
+                        "terminal q {j}: {q} outside [{}, {}]",
+                        c.q_lower[j],
+                        c.q_upper[j]
+                    );
+                }
+                bounded += usize::from((0..3).any(|j| {
+                    let q = a.q[N][j];
+                    (q - c.q_upper[j]).abs() < 1e-7 || (q - c.q_lower[j]).abs() < 1e-7
+                }));
             }
         }
     }
     println!(
         "{total} periods: {fast} on the unconstrained path, {warm} warm-started, {polished} \
-         polished after Clarabel"
+         polished after Clarabel; {bounded} exact plans end on a position bound"
     );
+    assert!(bounded >= 10, "the position rows were exercised: {bounded}");
     assert!(
         fast > total / 5 && fast < total * 4 / 5,
         "{fast} of {total}"
@@ -117,22 +145,45 @@ fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
 
 /// The dense condensed export is the planner's problem: Clarabel on it (dense Hessian, no
 /// states, the rows two-sided) finds the planner's plan, polished or not, and the plan meets
-/// its rows.
+/// its rows; with a terminal position bound (J1's, closer than its target) too.
 #[test]
 fn dense_export_is_the_planners_problem() {
-    for (block, limits) in [(1, 0.5), (3, 0.5), (11, 0.6), (1, 1e3)] {
+    for (block, limits, bound) in [
+        (1, 0.5, false),
+        (3, 0.5, false),
+        (11, 0.6, false),
+        (1, 1e3, false),
+        (1, 1e3, true),
+        (3, 0.5, true),
+    ] {
         let cfg = QpConfig {
             block,
             ..QpConfig::default()
         };
-        let c = case(limits);
+        let mut c = case(limits);
+        if bound {
+            let zq = c.q0[0] + N as f64 * T * c.qd0[0];
+            c.q_upper[0] = zq + 0.005;
+            c.q_lower[0] = zq - 1.0;
+        }
         let mut planner = QpPlanner::<3>::new(cfg).unwrap();
         let dense = planner.dense_problem(&c.data()).unwrap();
         let plan = planner.solve(&c.data()).unwrap().clone();
         let n = dense.vars;
         let rows = dense.lower.len();
         assert_eq!(n, 3 * N / block);
-        assert_eq!(rows, 3 * N / block * if block > 1 { 3 } else { 2 });
+        assert_eq!(
+            rows,
+            3 * N / block * if block > 1 { 3 } else { 2 } + usize::from(bound)
+        );
+        if bound {
+            assert!(
+                (plan.q[N][0] - c.q_upper[0]).abs() < 1e-9,
+                "J1 ends on its bound: {} vs {}",
+                plan.q[N][0],
+                c.q_upper[0]
+            );
+        }
         let u: Vec<f64> = (0..N / block)
             .flat_map(|k| (0..3).map(move |j| (k, j)))
             .map(|(k, j)| plan.acc[k * block][j])
@@ -187,11 +238,32 @@ fn dense_export_is_the_planners_problem() {
             .iter()
             .zip(&u)
             .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        let obj = |v: &[f64]| -> f64 {
+            let mut o = 0.0;
+            for r in 0..n {
+                o += dense.f[r] * v[r];
+                for c2 in 0..n {
+                    o += 0.5 * v[r] * dense.h[r * n + c2] * v[c2];
+                }
+            }
+            o
+        };
+        let status = solver.solution.status;
         println!(
-            "block {block}, limits ×{limits}: {:?}, max |Δu| {d:.2e} of {scale:.1}",
-            plan.path
+            "block {block}, limits ×{limits}, bound {bound}: {:?}, max |Δu| {d:.2e} of \
+             {scale:.1}; objective {:.9e}, the dense problem's Clarabel {:.9e} ({status:?})",
+            plan.path,
+            obj(&u),
+            obj(x)
         );
-        assert!(d < 1e-5 * scale, "block {block}: {d} of {scale}");
+        // Where Clarabel stops short of its 1e-12 on the dense form (the position row makes it
+        // harder to scale), the planner's plan must be no worse than Clarabel's (it met every
+        // row above).
+        let solved = matches!(status, clarabel::solver::SolverStatus::Solved);
+        assert!(
+            d < 1e-5 * scale || (!solved && obj(&u) <= obj(x) + 1e-9 * obj(x).abs()),
+            "block {block}: {d} of {scale}"
+        );
     }
 }
 

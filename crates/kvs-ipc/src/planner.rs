@@ -142,6 +142,8 @@ mod tests {
             gravity: v(0.0),
             v_max: [2.0; 3],
             tau_max: [100.0; 3],
+            q_lower: [f64::NEG_INFINITY; 3],
+            q_upper: [f64::INFINITY; 3],
         }
     }
 

@@ -425,6 +425,8 @@ impl<const M: usize> Period<M> {
             gravity: self.gravity,
             v_max: self.v_max,
             tau_max: self.tau_max,
+            q_lower: [f64::NEG_INFINITY; M],
+            q_upper: [f64::INFINITY; M],
         }
     }
 }

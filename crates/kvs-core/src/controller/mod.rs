@@ -538,6 +538,7 @@ impl<const N: usize> Controller<N> {
             torque_limits: &self.torque_limits,
             velocity_limits: &self.velocity_limits,
             velocity_fraction: self.cfg.limits.velocity_fraction,
+            position_margin: self.cfg.limits.position_margin,
             plan_dt: self.cfg.dt,
             engage_ramp: self.cfg.modes.engage_ramp,
             takeover_ramp: self.cfg.modes.reacquire_ramp,

@@ -50,6 +50,9 @@ pub struct TickContext<'a, const N: usize> {
     /// The fraction of them the plans may use ([`crate::controller::LimitConfig`]'s
     /// `velocity_fraction`, the bound every law's command is clamped to).
     pub velocity_fraction: f64,
+    /// How far inside each position limit the plans must end (rad)
+    /// ([`crate::controller::LimitConfig`]'s `position_margin`).
+    pub position_margin: f64,
     /// The plans' step: the nominal control period (s). Plans are laid out on this grid,
     /// whatever the measured tick interval.
     pub plan_dt: f64,
@@ -584,6 +587,8 @@ impl<const N: usize> OptimalLaw<N> {
             gravity: V3::zeros(),
             v_max: [0.0; 3],
             tau_max: [0.0; 3],
+            q_lower: [f64::NEG_INFINITY; 3],
+            q_upper: [f64::INFINITY; 3],
         };
         let samples = &self.samples[offset..];
         let ok = offset + n < m
@@ -627,6 +632,16 @@ impl<const N: usize> OptimalLaw<N> {
         for j in 0..nj {
             req.v_max[j] = ctx.velocity_limits[j] * ctx.velocity_fraction;
             req.tau_max[j] = ctx.torque_limits[j] * frac;
+            let l = model.joint(j).limits;
+            if l.lower.is_finite() && l.upper.is_finite() {
+                // Inside the limits less the margin, widened to the start where that is
+                // outside already (the plan may then only come back).
+                let (lo, hi) = (l.lower + ctx.position_margin, l.upper - ctx.position_margin);
+                if lo < hi {
+                    req.q_lower[j] = lo.min(q0[j]);
+                    req.q_upper[j] = hi.max(q0[j]);
+                }
+            }
         }
         self.request = Some(req);
         self.next_id += 1;

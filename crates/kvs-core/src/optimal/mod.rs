@@ -285,6 +285,11 @@ pub struct PlanRequest {
     pub v_max: [f64; 3],
     /// Torque limits (N·m).
     pub tau_max: [f64; 3],
+    /// Bounds on the plan's terminal joint positions (rad; `±∞`: none): the joint limits
+    /// less the controller's position margin.
+    pub q_lower: [f64; 3],
+    /// Upper bounds (rad).
+    pub q_upper: [f64; 3],
 }
 
 /// The model a request carries.
@@ -427,6 +432,8 @@ pub fn solve_request<const M: usize>(
         gravity: cut(&req.gravity),
         v_max: core::array::from_fn(|j| req.v_max[j]),
         tau_max: core::array::from_fn(|j| req.tau_max[j]),
+        q_lower: core::array::from_fn(|j| req.q_lower[j]),
+        q_upper: core::array::from_fn(|j| req.q_upper[j]),
     };
     let model = match &req.model {
         PlanModel::Arm(m) => (m as &dyn core::any::Any).downcast_ref::<Model<M>>(),

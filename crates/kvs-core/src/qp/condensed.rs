@@ -31,6 +31,10 @@ use std::vec::Vec;
 use nalgebra::{linalg::Cholesky, DMatrix, DVector, Dyn, SVector};
 
 use super::sparse::Row;
+
+fn sq(x: f64) -> f64 {
+    x * x
+}
 use super::{QpConfig, QpData};
 
 /// The cached factorisation of `H̃` and its work vector.
@@ -57,13 +61,18 @@ pub(super) struct Condensed {
     fact: Vec<Row>,
     x: Vec<f64>,
     xcum: Vec<f64>,
+    /// `X`'s running sums weighted by the block index, `Σ_{k<b} k X[k]` (the terminal
+    /// position rows' coefficients fall linearly with the block).
+    xcum1: Vec<f64>,
     res: Vec<f64>,
     lfac: Vec<f64>,
     lam: Vec<f64>,
     vtmp: Vec<f64>,
-    /// `H̃⁻¹` and its columns' running sums, `pcum[:, b] = Σ_{k<b} H̃⁻¹[:, k]` (`n × (n+1)`).
+    /// `H̃⁻¹` and its columns' running sums, `pcum[:, b] = Σ_{k<b} H̃⁻¹[:, k]` (`n × (n+1)`),
+    /// and weighted by the block, `pcum1[:, b] = Σ_{k<b} k H̃⁻¹[:, k]`.
     hinv: DMatrix<f64>,
     pcum: DMatrix<f64>,
+    pcum1: DMatrix<f64>,
 }
 
 impl Condensed {
@@ -84,12 +93,14 @@ impl Condensed {
             fact: Vec::new(),
             x: Vec::new(),
             xcum: Vec::new(),
+            xcum1: Vec::new(),
             res: Vec::new(),
             lfac: Vec::new(),
             lam: Vec::new(),
             vtmp: Vec::new(),
             hinv: DMatrix::zeros(0, 0),
             pcum: DMatrix::zeros(0, 0),
+            pcum1: DMatrix::zeros(0, 0),
         }
     }
 
@@ -152,9 +163,11 @@ impl Condensed {
         if let Some(c) = &self.chol {
             self.hinv = c.inverse();
             self.pcum = DMatrix::zeros(n, n + 1);
+            self.pcum1 = DMatrix::zeros(n, n + 1);
             for b in 0..n {
                 for r in 0..n {
                     self.pcum[(r, b + 1)] = self.pcum[(r, b)] + self.hinv[(r, b)];
+                    self.pcum1[(r, b + 1)] = self.pcum1[(r, b)] + b as f64 * self.hinv[(r, b)];
                 }
             }
         }
@@ -247,6 +260,7 @@ impl Condensed {
         let w = (n + 1) * M;
         self.x.resize(nm * nm, 0.0);
         self.xcum.resize(w * nm, 0.0);
+        self.xcum1.resize(w * nm, 0.0);
         self.lfac.resize(nm * nm, 0.0);
         self.res.resize(nm, 0.0);
         self.lam.resize(nm, 0.0);
@@ -320,38 +334,57 @@ impl Condensed {
         let (nm, w) = (n * M, (n + 1) * M);
         let c = compact::<M>(d, self.block, row);
         let norm = (0..M)
-            .map(|l| c.blk as f64 * c.beta[l] * c.beta[l] + c.alpha[l] * c.alpha[l])
+            .map(|l| {
+                let before: f64 = if c.gamma[l] == 0.0 {
+                    c.blk as f64 * c.beta[l] * c.beta[l]
+                } else {
+                    (0..c.blk)
+                        .map(|k| sq(c.beta[l] - c.gamma[l] * k as f64))
+                        .sum()
+                };
+                before + c.alpha[l] * c.alpha[l]
+            })
             .sum::<f64>()
             .sqrt();
         if norm.is_nan() || norm <= 0.0 {
             return None;
         }
-        let (blk, mut a, mut b) = (c.blk, [0.0; 3], [0.0; 3]);
+        let (blk, mut a, mut b, mut g) = (c.blk, [0.0; 3], [0.0; 3], [0.0; 3]);
         for l in 0..M {
             a[l] = c.alpha[l] / norm;
             b[l] = c.beta[l] / norm;
+            g[l] = c.gamma[l] / norm;
         }
         // X_i = H̃⁻¹ E_iᵀ (joint-major: [l·n + k]) and its running sums.
         for l in 0..M {
-            let (x, xc) = (
+            let (x, xc, xc1) = (
                 &mut self.x[i * nm + l * n..i * nm + (l + 1) * n],
                 &mut self.xcum[i * w + l * (n + 1)..i * w + (l + 1) * (n + 1)],
+                &mut self.xcum1[i * w + l * (n + 1)..i * w + (l + 1) * (n + 1)],
             );
-            let mut acc = 0.0;
+            let (mut acc, mut acc1) = (0.0, 0.0);
             xc[0] = 0.0;
+            xc1[0] = 0.0;
             for kk in 0..n {
                 let mut v = b[l] * self.pcum[(kk, blk)];
+                if g[l] != 0.0 {
+                    v -= g[l] * self.pcum1[(kk, blk)];
+                }
                 if blk < n {
                     v += a[l] * self.hinv[(kk, blk)];
                 }
                 x[kk] = v;
                 acc += v;
+                acc1 += kk as f64 * v;
                 xc[kk + 1] = acc;
+                xc1[kk + 1] = acc1;
             }
         }
         let mut eu = 0.0;
         for l in 0..M {
-            eu += b[l] * (0..blk).map(|kk| u0[kk][l]).sum::<f64>();
+            eu += (0..blk)
+                .map(|kk| (b[l] - g[l] * kk as f64) * u0[kk][l])
+                .sum::<f64>();
             if blk < n {
                 eu += a[l] * u0[blk][l];
             }
@@ -362,6 +395,9 @@ impl Condensed {
             let mut v = 0.0;
             for l in 0..M {
                 v += b[l] * self.xcum[j * w + l * (n + 1) + blk];
+                if g[l] != 0.0 {
+                    v -= g[l] * self.xcum1[j * w + l * (n + 1) + blk];
+                }
                 if blk < n {
                     v += a[l] * self.x[j * nm + l * n + blk];
                 }
@@ -416,6 +452,7 @@ impl Condensed {
         }
         self.x.copy_within((p + 1) * nm..k * nm, p * nm);
         self.xcum.copy_within((p + 1) * w..k * w, p * w);
+        self.xcum1.copy_within((p + 1) * w..k * w, p * w);
         self.res.copy_within(p + 1..k, p);
         self.fact.remove(p);
     }
@@ -432,20 +469,23 @@ impl Condensed {
 }
 
 /// A row of the QP over the block accelerations, per joint `l`: `α_l` on block `blk` plus
-/// `β_l` on every block before it (`blk` may be `n`, past the last block, with `α = 0`);
-/// `Σ_l (α_l u[blk][l] + β_l Σ_{k<blk} u[k][l]) ≤ rhs`. Torque rows are divided by their limit,
-/// velocity rows by theirs. (`M ≤ 3`: the arrays hold three joints.)
+/// `β_l − γ_l k` on every block `k` before it (`blk` may be `n`, past the last block, with
+/// `α = 0`); `Σ_l (α_l u[blk][l] + Σ_{k<blk} (β_l − γ_l k) u[k][l]) ≤ rhs`. Torque rows are
+/// divided by their limit, velocity rows by theirs, the terminal position rows by `t_b²`
+/// (their `γ` is the only nonzero one: a block's share of the final position falls with its
+/// distance from the end). (`M ≤ 3`: the arrays hold three joints.)
 pub(super) struct Compact {
     pub(super) blk: usize,
     pub(super) alpha: [f64; 3],
     pub(super) beta: [f64; 3],
+    pub(super) gamma: [f64; 3],
     pub(super) rhs: f64,
 }
 
 pub(super) fn compact<const M: usize>(d: &QpData<'_, M>, bs: usize, row: Row) -> Compact {
     let t = d.dt;
     let tb = bs as f64 * t;
-    let (mut alpha, mut beta) = ([0.0; 3], [0.0; 3]);
+    let (mut alpha, mut beta, mut gamma) = ([0.0; 3], [0.0; 3], [0.0; 3]);
     match row {
         Row::Velocity { end, joint, sign } => {
             beta[joint] = sign * tb / d.v_max[joint];
@@ -453,7 +493,28 @@ pub(super) fn compact<const M: usize>(d: &QpData<'_, M>, bs: usize, row: Row) ->
                 blk: end,
                 alpha,
                 beta,
+                gamma,
                 rhs: 1.0 - sign * d.qd0[joint] / d.v_max[joint],
+            }
+        }
+        Row::Position { joint, sign } => {
+            // q(N) = q₀ + N T q̇₀ + T_h² Σ_k (n − k − ½)/n² u_k, divided by T_h²/n² = t_b²
+            // (coefficients of order n, like the other rows' order one per block).
+            let n = d.q_tgt.len() / bs;
+            beta[joint] = sign * (n as f64 - 0.5);
+            gamma[joint] = sign;
+            let zq = d.q0[joint] + (n * bs) as f64 * t * d.qd0[joint];
+            let bound = if sign > 0.0 {
+                d.q_upper[joint]
+            } else {
+                d.q_lower[joint]
+            };
+            Compact {
+                blk: n,
+                alpha,
+                beta,
+                gamma,
+                rhs: sign * (bound - zq) / (tb * tb),
             }
         }
         Row::Torque { step, joint, sign } => {
@@ -469,6 +530,7 @@ pub(super) fn compact<const M: usize>(d: &QpData<'_, M>, bs: usize, row: Row) ->
                 blk,
                 alpha,
                 beta,
+                gamma,
                 rhs: 1.0 - s * (grav[joint] + (cor * d.qd0)[joint]),
             }
         }
@@ -487,7 +549,7 @@ pub(super) fn row_into<const M: usize>(
     let n = e.len() / M;
     for l in 0..M {
         for k in 0..c.blk.min(n) {
-            e[k * M + l] = c.beta[l];
+            e[k * M + l] = c.beta[l] - c.gamma[l] * k as f64;
         }
         if c.blk < n {
             e[c.blk * M + l] = c.alpha[l];
@@ -528,6 +590,8 @@ mod tests {
             gravity: Vector3::new(0.0, 150.0, 60.0),
             v_max: [0.6; 3],
             tau_max: [140.0, 190.0, 70.0],
+            q_lower: [f64::NEG_INFINITY; 3],
+            q_upper: [f64::INFINITY; 3],
         };
         let torque = |step, joint, sign| Row::Torque { step, joint, sign };
         let velocity = |end, joint, sign| Row::Velocity { end, joint, sign };

@@ -88,6 +88,12 @@ impl<const M: usize> QpPlanner<M> {
                 }
             }
         }
+        // The terminal position rows of the joints with a bound (the other side ±∞).
+        for joint in 0..M {
+            if d.q_lower[joint].is_finite() || d.q_upper[joint].is_finite() {
+                rows.push(sparse::Row::Position { joint, sign: 1.0 });
+            }
+        }
         let mut a = vec![0.0; rows.len() * vars];
         let (mut lower, mut upper) = (Vec::new(), Vec::new());
         let mut scratch = vec![0.0; vars];
@@ -99,19 +105,7 @@ impl<const M: usize> QpPlanner<M> {
                 &mut a[r * vars..(r + 1) * vars],
             ));
             scratch.fill(0.0);
-            let flipped = match *row {
-                sparse::Row::Velocity { end, joint, .. } => sparse::Row::Velocity {
-                    end,
-                    joint,
-                    sign: -1.0,
-                },
-                sparse::Row::Torque { step, joint, .. } => sparse::Row::Torque {
-                    step,
-                    joint,
-                    sign: -1.0,
-                },
-            };
-            lower.push(-condensed::row_into(d, bs, flipped, &mut scratch));
+            lower.push(-condensed::row_into(d, bs, row.opposite(), &mut scratch));
         }
         Ok(DenseQp {
             vars,

@@ -6,7 +6,8 @@
 //! `(q₀, q̇₀)`; cost `Σ_{i=1..N} w_i (‖e(i)‖² + μ ‖ė(i) + Λ e(i)‖²)`, `e = q_d − q_tgt`
 //! (Λ = 0, the paper's weight, unless [`QpConfig::sliding_gain`] is set), with
 //! `w_N = 1 + λ` (the terminal weight of (10)) plus a tiny regularisation `ε ‖q̈_d‖²`;
-//! `|q̇_d(i)| ≤ v̄`; `|M q̈_d(i) + C q̇_d(i) + G| ≤ τ̄` with `M, C, G` frozen at the period start (12).
+//! `|q̇_d(i)| ≤ v̄`; `|M q̈_d(i) + C q̇_d(i) + G| ≤ τ̄` with `M, C, G` frozen at the period start (12);
+//! the terminal position within bounds, `q_lower ≤ q_d(N) ≤ q_upper` (the joint limits).
 //!
 //! **Formulation, chosen by measurement.** As written the problem is badly scaled: positions are
 //! ~0.5 rad while one step's acceleration moves them by `T²/2 ≈ 5·10⁻⁷` times its value. This
@@ -246,6 +247,13 @@ pub struct QpData<'a, const M: usize> {
     pub v_max: [f64; M],
     /// Torque limits `τ̄` (N·m), > 0.
     pub tau_max: [f64; M],
+    /// Joint position bounds (rad) on the plan's terminal state, `q_lower ≤ q_d(N) ≤ q_upper`
+    /// (`±∞`: none; the joint limits less a margin, from the optimal law). Terminal only: one
+    /// vision period moves a joint by at most `v̄ T_h`, and a plan that ends inside its bounds
+    /// from a start inside them could leave them only by turning back within the period.
+    pub q_lower: [f64; M],
+    /// Upper bounds (rad).
+    pub q_upper: [f64; M],
 }
 
 /// `M, C, G` at every step of the horizon (re-linearised along a trajectory).
@@ -507,6 +515,11 @@ impl<const M: usize> QpPlanner<M> {
         {
             return Err(QpError::BadData("limits must be finite and > 0"));
         }
+        if !(0..M).all(|j| d.q_lower[j] < d.q_upper[j]) {
+            return Err(QpError::BadData(
+                "position bounds must be ordered (q_lower < q_upper, ±inf for none)",
+            ));
+        }
         Ok(())
     }
 
@@ -539,6 +552,11 @@ impl<const M: usize> QpPlanner<M> {
                     hold &= plan.qd[i + 1][j].abs() <= d.v_max[j] * (1.0 + tol);
                 }
             }
+        }
+        let end = plan.q[self.cfg.horizon];
+        for j in 0..M {
+            let slack = tol * (1.0 + end[j].abs());
+            hold &= end[j] <= d.q_upper[j] + slack && end[j] >= d.q_lower[j] - slack;
         }
         hold
     }
@@ -655,6 +673,21 @@ impl<const M: usize> QpPlanner<M> {
                         sign: v.signum(),
                     });
                 }
+            }
+        }
+        let end = plan.q[self.cfg.horizon];
+        for j in 0..M {
+            let slack = POLISH_FEASIBILITY * (1.0 + end[j].abs());
+            if end[j] > d.q_upper[j] + slack {
+                push(sparse::Row::Position {
+                    joint: j,
+                    sign: 1.0,
+                });
+            } else if end[j] < d.q_lower[j] - slack {
+                push(sparse::Row::Position {
+                    joint: j,
+                    sign: -1.0,
+                });
             }
         }
     }

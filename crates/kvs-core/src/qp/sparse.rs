@@ -80,6 +80,7 @@ impl Layout {
     fn ineq_rows(&self) -> usize {
         2 * self.n * self.m
             + 2 * self.torque_sets() * self.n * self.m
+            + 2 * self.m
             + if self.slack { self.m } else { 0 }
     }
 }
@@ -95,6 +96,8 @@ pub(super) enum Row {
         joint: usize,
         sign: f64,
     },
+    /// `q_j(N) ≤ q_upper,j` (sign +1) or `q_j(N) ≥ q_lower,j` (sign −1): the terminal position.
+    Position { joint: usize, sign: f64 },
 }
 
 impl Row {
@@ -111,6 +114,7 @@ impl Row {
                 joint,
                 sign: -sign,
             },
+            Self::Position { joint, sign } => Self::Position { joint, sign: -sign },
         }
     }
 }
@@ -157,7 +161,7 @@ impl Sparse {
             .tol_feas(cfg.tolerance)
             .build()
             .map_err(|_| QpError::Solver)?;
-        let nnz_a = 2 * lay.n * m * 4 + 4 * lay.torque_sets() * lay.n * m * (m + 2) + m;
+        let nnz_a = 2 * lay.n * m * 4 + 4 * lay.torque_sets() * lay.n * m * (m + 2) + 2 * m + m;
         Ok(Self {
             cfg,
             lay,
@@ -205,6 +209,8 @@ impl Sparse {
                 let (i, last) = (set / lay.torque_sets(), set % lay.torque_sets() == 1);
                 let step = i * lay.block + if last { lay.block - 1 } else { 0 };
                 rows.push(Row::Torque { step, joint, sign });
+            } else if k < vel + torque + 2 * m {
+                rows.push(Row::Position { joint, sign });
             } else {
                 return false;
             }
@@ -388,6 +394,23 @@ impl Sparse {
                     }
                 }
             }
+        }
+        // The terminal position: ±a_n ≤ ±(bound − zq_N)/σq. The rows are always there (the
+        // pattern never changes); a bound beyond what the velocity rows let the horizon reach
+        // (|q(N) − q₀| ≤ max(v̄, |q̇₀|) T_h) is replaced by twice that reach — implied, never
+        // active, and of the scale of the other rows (a far or infinite bound made Clarabel's
+        // iterations stall short of its tolerance).
+        for j in 0..M {
+            let zq = d.q0[j] + (n * bs) as f64 * t * d.qd0[j];
+            let reach = 2.0 * d.v_max[j].max(d.qd0[j].abs()) * th;
+            let hi = d.q_upper[j].min(d.q0[j] + reach);
+            let lo = d.q_lower[j].max(d.q0[j] - reach);
+            self.trip.push((row, lay.a(n, j), 1.0));
+            self.b[row] = (hi - zq) / sq_;
+            row += 1;
+            self.trip.push((row, lay.a(n, j), -1.0));
+            self.b[row] = (zq - lo) / sq_;
+            row += 1;
         }
         // Slacks are nonnegative: −s ≤ 0.
         if lay.slack {

@@ -17,6 +17,9 @@ pub struct Case {
     pub gravity: V3,
     pub v_max: [f64; 3],
     pub tau_max: [f64; 3],
+    /// Terminal position bounds (±∞: none).
+    pub q_lower: [f64; 3],
+    pub q_upper: [f64; 3],
 }
 
 impl Case {
@@ -35,6 +38,8 @@ impl Case {
             gravity: self.gravity,
             v_max: self.v_max,
             tau_max: self.tau_max,
+            q_lower: self.q_lower,
+            q_upper: self.q_upper,
         }
     }
 }
@@ -57,6 +62,8 @@ pub fn case(limits: f64) -> Case {
         gravity: V3::new(0.0, 150.0, 60.0),
         v_max: [limits * 2.0; 3],
         tau_max: [limits * 480.0, limits * 640.0, limits * 240.0],
+        q_lower: [f64::NEG_INFINITY; 3],
+        q_upper: [f64::INFINITY; 3],
     }
 }
 
