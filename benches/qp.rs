@@ -302,7 +302,8 @@ fn run(n: usize, block: usize, unconstrained_path: bool) -> [f64; 3] {
         "QP per vision period ({how}), J1..J3, N = {n}, move blocking {block} ({} variables, {} equalities, {} inequalities), {m} steady-state solves:",
         9 * blocks,
         6 * blocks,
-        6 * blocks + if block > 1 { 12 } else { 6 } * blocks
+        // Velocity and torque rows per block, and the terminal position rows.
+        6 * blocks + if block > 1 { 12 } else { 6 } * blocks + 6
     );
     println!(
         "  first solve (planner built, solver set up): {:.0} µs",
