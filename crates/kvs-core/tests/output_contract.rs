@@ -109,6 +109,16 @@ fn vision_on_a_stale_joint_tick_is_kept_for_the_next_good_tick() {
     );
 }
 
+/// A second camera triggered with the first (source 1): its own view of the same instant, a
+/// tenth of a millimetre off (an exact copy would be refused as a duplicate).
+fn second_camera(a: &CameraObservation) -> CameraObservation {
+    CameraObservation {
+        source: 1,
+        position: a.position + kvs_core::nalgebra::Vector3::new(1e-4, -1e-4, 1e-4),
+        ..*a
+    }
+}
+
 /// Two hardware-synchronised cameras: one tick carries both frames (equal capture times, two
 /// sources), and both are fused every vision period; more than `MAX_VISION` kept over bad
 /// ticks drop the oldest, counted.
@@ -136,7 +146,7 @@ fn one_tick_carries_several_cameras_and_each_frame_is_fused() {
         if k % 33 == 0 {
             let a = seen(&model, &history[k - 33], &tgt, k);
             vision.push(a);
-            vision.push(CameraObservation { source: 1, ..a });
+            vision.push(second_camera(&a));
             periods += 1;
         }
         let inp = Input {
@@ -160,7 +170,7 @@ fn one_tick_carries_several_cameras_and_each_frame_is_fused() {
         let mut vision = Vision::NONE;
         let a = seen(&model, &history[k - 33], &tgt, k);
         vision.push(a);
-        vision.push(CameraObservation { source: 1, ..a });
+        vision.push(second_camera(&a));
         let inp = Input {
             t,
             q,

@@ -203,7 +203,10 @@ fn synchronised_cameras_have_every_frame_fused_in_either_order() {
     }
 }
 
-/// What is still a duplicate: the same source's sequence number or capture time again.
+/// What is still a duplicate: the same source's sequence number or capture time again, and
+/// another source's exact copy of a fused frame (bit for bit: a relay or a replay under another
+/// id, not a second camera — it would count one view twice). A second camera's own frame of
+/// the same instant is fused.
 #[test]
 fn a_source_repeating_its_frame_is_a_duplicate() {
     let cfg = ControllerConfig::default().vsdc;
@@ -218,8 +221,14 @@ fn a_source_repeating_its_frame_is_a_duplicate() {
         est.update(&restamped),
         Event::Rejected(Rejection::Duplicate)
     );
-    let other = BaseObservation { source: 2, ..a };
-    assert_eq!(est.update(&other), Event::Fused);
+    let copy = BaseObservation { source: 2, ..a };
+    assert_eq!(est.update(&copy), Event::Rejected(Rejection::Duplicate));
+    let second_camera = BaseObservation {
+        source: 2,
+        position: a.position + kvs_core::nalgebra::Vector3::new(1e-4, 0.0, 0.0),
+        ..a
+    };
+    assert_eq!(est.update(&second_camera), Event::Fused);
 }
 
 /// The same across a change of motion: the swing caught and held at 4.5 s (mid-swing), seen by

@@ -198,11 +198,17 @@ impl TargetEstimator {
 
     /// Checks a measurement against the last fused one: its source's last (same sequence number
     /// or capture time: a duplicate) and the filter's capture time (before it: out of order).
-    /// Another source's frame at the same capture time (a synchronised camera) is fused.
+    /// Another source's frame at the same capture time (a synchronised camera) is fused, unless
+    /// it is that frame bit for bit (a copy: fusing it would count one view twice).
     fn screen_order(&self, obs: &BaseObservation) -> Result<(), Rejection> {
         if let Some(a) = &self.st.anchor {
             let last = self.st.sources.last(obs.source);
-            if last.is_some_and(|l| l.seq == obs.seq || l.capture == obs.capture_time) {
+            if last.is_some_and(|l| l.seq == obs.seq || l.capture == obs.capture_time)
+                || self
+                    .st
+                    .sources
+                    .copied(obs.source, obs.capture_time, &obs.position)
+            {
                 return Err(Rejection::Duplicate);
             }
             // A lower sequence number with a newer capture time is a restarted source (its
@@ -526,7 +532,7 @@ impl TargetEstimator {
         self.st.anchor = Some(s);
         self.st
             .sources
-            .record(obs.source, obs.seq, obs.capture_time);
+            .record(obs.source, obs.seq, obs.capture_time, obs.position);
         let mut now = s;
         let now_t = self.now.t.max(obs.capture_time);
         self.propagate(&mut now, now_t - obs.capture_time);

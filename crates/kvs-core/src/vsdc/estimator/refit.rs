@@ -30,7 +30,9 @@ impl TargetEstimator {
         }
         let wait = |me: &mut Self| {
             me.st.push_fit(obs);
-            me.st.sources.record(obs.source, obs.seq, obs.capture_time);
+            me.st
+                .sources
+                .record(obs.source, obs.seq, obs.capture_time, obs.position);
             Some(Event::Rejected(Rejection::Outlier))
         };
         if obs.capture_time - t0 < self.cfg.kinematic_span || self.st.fit_len < 3 {

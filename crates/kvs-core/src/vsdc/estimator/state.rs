@@ -17,6 +17,8 @@ pub(in crate::vsdc) struct SourceSeq {
     id: u32,
     pub(in crate::vsdc) seq: u64,
     pub(in crate::vsdc) capture: f64,
+    /// Its position (base frame), to tell another source's exact copy of it.
+    position: Vector3<f64>,
 }
 
 /// Sequence numbers per source: one source's numbering says nothing about another's, so a
@@ -32,8 +34,23 @@ impl Sources {
         self.slots.iter().flatten().find(|s| s.id == id).copied()
     }
 
-    pub(super) fn record(&mut self, id: u32, seq: u64, capture: f64) {
-        let entry = Some(SourceSeq { id, seq, capture });
+    /// Whether another source's last fused measurement is this one, bit for bit (capture time
+    /// and position): a copy, not a second camera's view — two cameras' frames of one instant
+    /// never agree to the last bit.
+    pub(in crate::vsdc) fn copied(&self, id: u32, capture: f64, position: &Vector3<f64>) -> bool {
+        self.slots
+            .iter()
+            .flatten()
+            .any(|s| s.id != id && s.capture == capture && s.position == *position)
+    }
+
+    pub(super) fn record(&mut self, id: u32, seq: u64, capture: f64, position: Vector3<f64>) {
+        let entry = Some(SourceSeq {
+            id,
+            seq,
+            capture,
+            position,
+        });
         let slot = self
             .slots
             .iter()
