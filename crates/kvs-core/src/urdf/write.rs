@@ -1,143 +1,166 @@
-//! The URDF writer: a model as URDF text that the loader reads back as the same model.
+//! The URDF writer: a model as URDF text that the loader reads back as the same model. The XML
+//! is written by quick-xml's `Writer` (names and values escaped by it: `R&D "arm"` is a valid
+//! name), the numbers as Rust's shortest round-trip decimals.
 
 use std::format;
 use std::string::String;
+use std::vec::Vec;
 
 use nalgebra::Vector3;
+use quick_xml::events::{BytesDecl, BytesEnd, BytesStart, BytesText, Event};
+use quick_xml::Writer;
 
 use crate::model::{FrameParent, JointKind, Model};
 use crate::so3::matrix_to_rpy;
 use crate::spatial::{SpatialInertia, Transform};
 
-/// `text` with XML's five special characters as entities, for attribute values (names may hold
-/// any of them: `R&D "arm"`). Five fixed replacements: no XML library is needed to write them.
-fn esc(text: &str) -> String {
-    let mut out = String::with_capacity(text.len());
-    for c in text.chars() {
-        match c {
-            '&' => out.push_str("&amp;"),
-            '<' => out.push_str("&lt;"),
-            '>' => out.push_str("&gt;"),
-            '"' => out.push_str("&quot;"),
-            '\'' => out.push_str("&apos;"),
-            c => out.push(c),
-        }
-    }
-    out
-}
-
 fn fmt3(v: &Vector3<f64>) -> String {
     format!("{:?} {:?} {:?}", v.x, v.y, v.z)
 }
 
-fn origin_xml(t: &Transform) -> String {
-    let rpy = matrix_to_rpy(&t.rot);
-    format!(
-        "<origin xyz=\"{}\" rpy=\"{:?} {:?} {:?}\"/>",
-        fmt3(&t.trans),
-        rpy[0],
-        rpy[1],
-        rpy[2]
-    )
-}
+/// An XML document being written (into memory: writing cannot fail, so errors are dropped).
+struct Xml(Writer<Vec<u8>>);
 
-fn inertial_xml(i: &SpatialInertia) -> String {
-    let c = i.com();
-    let ic = crate::spatial::symmetrize(&i.inertia_about_com());
-    format!(
-        "    <inertial>\n      <origin xyz=\"{}\" rpy=\"0 0 0\"/>\n      <mass value=\"{:?}\"/>\n      <inertia ixx=\"{:?}\" ixy=\"{:?}\" ixz=\"{:?}\" iyy=\"{:?}\" iyz=\"{:?}\" izz=\"{:?}\"/>\n    </inertial>\n",
-        fmt3(&c),
-        i.mass,
-        ic[(0, 0)],
-        ic[(0, 1)],
-        ic[(0, 2)],
-        ic[(1, 1)],
-        ic[(1, 2)],
-        ic[(2, 2)]
-    )
+impl Xml {
+    fn event(&mut self, e: Event<'_>) {
+        let _ = self.0.write_event(e);
+    }
+
+    fn tag<'a>(name: &'a str, attrs: &[(&str, &str)]) -> BytesStart<'a> {
+        let mut t = BytesStart::new(name);
+        for a in attrs {
+            t.push_attribute(*a);
+        }
+        t
+    }
+
+    /// `<name a="…"/>`.
+    fn empty(&mut self, name: &str, attrs: &[(&str, &str)]) {
+        self.event(Event::Empty(Self::tag(name, attrs)));
+    }
+
+    /// `<name a="…">`, closed by [`Self::end`].
+    fn start(&mut self, name: &str, attrs: &[(&str, &str)]) {
+        self.event(Event::Start(Self::tag(name, attrs)));
+    }
+
+    fn end(&mut self, name: &str) {
+        self.event(Event::End(BytesEnd::new(name)));
+    }
+
+    /// `<name>text</name>`.
+    fn text(&mut self, name: &str, text: &str) {
+        self.start(name, &[]);
+        self.event(Event::Text(BytesText::new(text)));
+        self.end(name);
+    }
+
+    fn origin(&mut self, t: &Transform) {
+        let rpy = matrix_to_rpy(&t.rot);
+        let rpy = format!("{:?} {:?} {:?}", rpy[0], rpy[1], rpy[2]);
+        self.empty("origin", &[("xyz", &fmt3(&t.trans)), ("rpy", &rpy)]);
+    }
+
+    fn inertial(&mut self, i: &SpatialInertia) {
+        let ic = crate::spatial::symmetrize(&i.inertia_about_com());
+        let v = |r: usize, c: usize| format!("{:?}", ic[(r, c)]);
+        self.start("inertial", &[]);
+        self.empty("origin", &[("xyz", &fmt3(&i.com())), ("rpy", "0 0 0")]);
+        self.empty("mass", &[("value", &format!("{:?}", i.mass))]);
+        self.empty(
+            "inertia",
+            &[
+                ("ixx", &v(0, 0)),
+                ("ixy", &v(0, 1)),
+                ("ixz", &v(0, 2)),
+                ("iyy", &v(1, 1)),
+                ("iyz", &v(1, 2)),
+                ("izz", &v(2, 2)),
+            ],
+        );
+        self.end("inertial");
+    }
+
+    /// A fixed link `name` on `parent` at `t` (the tool and the extra frames).
+    fn fixed(&mut self, name: &str, parent: &str, t: &Transform) {
+        self.empty("link", &[("name", name)]);
+        self.start(
+            "joint",
+            &[("name", &format!("{name}_fixed")), ("type", "fixed")],
+        );
+        self.empty("parent", &[("link", parent)]);
+        self.empty("child", &[("link", name)]);
+        self.origin(t);
+        self.end("joint");
+    }
 }
 
 /// Writes `model` as URDF, with `comment` as a header comment. The tool frame becomes a fixed
 /// link named `tool_name`, extra frames become fixed links, drives become `<transmission>`s.
-/// Loading the result with `tool_frame = Some(tool_name)` gives back the same model. Names are
-/// XML-escaped; an extra frame named like the base, a link or the tool (a loaded model keeps
-/// its root and merged tool links as frames) is the link itself and is not written again.
+/// Loading the result with `tool_frame = Some(tool_name)` gives back the same model. An extra
+/// frame named like the base, a link or the tool (a loaded model keeps its root and merged tool
+/// links as frames) is the link itself and is not written again.
 pub fn to_urdf_string<const N: usize>(model: &Model<N>, tool_name: &str, comment: &str) -> String {
-    let mut s = String::new();
-    s.push_str("<?xml version=\"1.0\"?>\n");
+    let mut x = Xml(Writer::new_with_indent(Vec::new(), b' ', 2));
+    x.event(Event::Decl(BytesDecl::new("1.0", None, None)));
     if !comment.is_empty() {
-        s.push_str(&format!("<!--\n{}\n-->\n", comment.replace("--", "- -")));
+        // A comment may not hold "--".
+        let body = format!("\n{}\n", comment.replace("--", "- -"));
+        x.event(Event::Comment(BytesText::from_escaped(body)));
     }
-    s.push_str(&format!("<robot name=\"{}\">\n", esc(model.name())));
-    s.push_str(&format!("  <link name=\"{}\"/>\n", esc(model.base_name())));
+    x.start("robot", &[("name", model.name())]);
+    x.empty("link", &[("name", model.base_name())]);
     for (i, l) in model.links().iter().enumerate() {
-        s.push_str(&format!("  <link name=\"{}\">\n", esc(l.name.as_str())));
-        if l.inertia.mass > 0.0 || l.inertia.i_o.iter().any(|x| *x != 0.0) {
-            s.push_str(&inertial_xml(&l.inertia));
+        let has_inertia = l.inertia.mass > 0.0 || l.inertia.i_o.iter().any(|v| *v != 0.0);
+        if has_inertia {
+            x.start("link", &[("name", l.name.as_str())]);
+            x.inertial(&l.inertia);
+            x.end("link");
+        } else {
+            x.empty("link", &[("name", l.name.as_str())]);
         }
-        s.push_str("  </link>\n");
         let j = &l.joint;
         let parent = if i == 0 {
             model.base_name()
         } else {
             model.links()[i - 1].name.as_str()
         };
-        let kind = match (
-            j.kind,
-            j.limits.lower.is_finite() || j.limits.upper.is_finite(),
-        ) {
+        let bounded = j.limits.lower.is_finite() || j.limits.upper.is_finite();
+        let kind = match (j.kind, bounded) {
             (JointKind::Prismatic, _) => "prismatic",
             (JointKind::Revolute, true) => "revolute",
             (JointKind::Revolute, false) => "continuous",
         };
-        s.push_str(&format!(
-            "  <joint name=\"{}\" type=\"{kind}\">\n",
-            esc(j.name.as_str())
-        ));
-        s.push_str(&format!(
-            "    <parent link=\"{}\"/>\n    <child link=\"{}\"/>\n",
-            esc(parent),
-            esc(l.name.as_str())
-        ));
-        s.push_str(&format!("    {}\n", origin_xml(&j.origin)));
-        s.push_str(&format!("    <axis xyz=\"{}\"/>\n", fmt3(&j.axis)));
-        let mut lim = String::new();
+        x.start("joint", &[("name", j.name.as_str()), ("type", kind)]);
+        x.empty("parent", &[("link", parent)]);
+        x.empty("child", &[("link", l.name.as_str())]);
+        x.origin(&j.origin);
+        x.empty("axis", &[("xyz", &fmt3(&j.axis))]);
+        let finite_or_zero = |v: f64| format!("{:?}", if v.is_finite() { v } else { 0.0 });
+        let (lower, upper) = (
+            format!("{:?}", j.limits.lower),
+            format!("{:?}", j.limits.upper),
+        );
+        let effort = finite_or_zero(j.drive.link_torque_limit());
+        let velocity = finite_or_zero(j.limits.velocity);
+        let mut limit: Vec<(&str, &str)> = Vec::new();
         if j.limits.lower.is_finite() {
-            lim.push_str(&format!(
-                " lower=\"{:?}\" upper=\"{:?}\"",
-                j.limits.lower, j.limits.upper
-            ));
+            limit.extend([("lower", lower.as_str()), ("upper", upper.as_str())]);
         }
-        let effort = j.drive.link_torque_limit();
-        lim.push_str(&format!(
-            " effort=\"{:?}\"",
-            if effort.is_finite() { effort } else { 0.0 }
-        ));
-        lim.push_str(&format!(
-            " velocity=\"{:?}\"",
-            if j.limits.velocity.is_finite() {
-                j.limits.velocity
-            } else {
-                0.0
-            }
-        ));
-        s.push_str(&format!("    <limit{lim}/>\n"));
-        s.push_str(&format!(
-            "    <dynamics damping=\"{:?}\" friction=\"{:?}\"/>\n",
-            j.drive.viscous, j.drive.coulomb
-        ));
-        s.push_str("  </joint>\n");
+        limit.extend([("effort", effort.as_str()), ("velocity", velocity.as_str())]);
+        x.empty("limit", &limit);
+        let (damping, friction) = (
+            format!("{:?}", j.drive.viscous),
+            format!("{:?}", j.drive.coulomb),
+        );
+        x.empty(
+            "dynamics",
+            &[("damping", &damping), ("friction", &friction)],
+        );
+        x.end("joint");
     }
-    let mut fixed = |name: &str, parent: &str, t: &Transform| {
-        let (name, parent) = (esc(name), esc(parent));
-        s.push_str(&format!("  <link name=\"{name}\"/>\n"));
-        s.push_str(&format!(
-            "  <joint name=\"{name}_fixed\" type=\"fixed\">\n    <parent link=\"{parent}\"/>\n    <child link=\"{name}\"/>\n    {}\n  </joint>\n",
-            origin_xml(t)
-        ));
-    };
     if N > 0 {
-        fixed(tool_name, model.links()[N - 1].name.as_str(), model.tool());
+        x.fixed(tool_name, model.links()[N - 1].name.as_str(), model.tool());
     }
     let written = |name: &str| {
         name == model.base_name()
@@ -149,22 +172,28 @@ pub fn to_urdf_string<const N: usize>(model: &Model<N>, tool_name: &str, comment
             FrameParent::Base => model.base_name(),
             FrameParent::Link(i) => model.links()[i].name.as_str(),
         };
-        fixed(f.name.as_str(), parent, &f.placement);
+        x.fixed(f.name.as_str(), parent, &f.placement);
     }
     for l in model.links() {
         let d = &l.joint.drive;
-        s.push_str(&format!(
-            "  <transmission name=\"{0}_trans\">\n    <type>transmission_interface/SimpleTransmission</type>\n    <joint name=\"{0}\"/>\n    <actuator name=\"{0}_motor\">\n      <mechanicalReduction>{1:?}</mechanicalReduction>\n      <rotorInertia>{2:?}</rotorInertia>\n",
-            esc(l.joint.name.as_str()), d.gear_ratio, d.rotor_inertia
-        ));
+        let joint = l.joint.name.as_str();
+        x.start("transmission", &[("name", &format!("{joint}_trans"))]);
+        x.text("type", "transmission_interface/SimpleTransmission");
+        x.empty("joint", &[("name", joint)]);
+        x.start("actuator", &[("name", &format!("{joint}_motor"))]);
+        x.text("mechanicalReduction", &format!("{:?}", d.gear_ratio));
+        x.text("rotorInertia", &format!("{:?}", d.rotor_inertia));
         if d.motor_torque_limit.is_finite() {
-            s.push_str(&format!(
-                "      <motorTorqueLimit>{:?}</motorTorqueLimit>\n",
-                d.motor_torque_limit
-            ));
+            x.text("motorTorqueLimit", &format!("{:?}", d.motor_torque_limit));
         }
-        s.push_str("    </actuator>\n  </transmission>\n");
+        x.end("actuator");
+        x.end("transmission");
     }
-    s.push_str("</robot>\n");
-    s
+    x.end("robot");
+    let mut text = String::from_utf8(x.0.into_inner()).unwrap_or_else(|e| {
+        // Every piece written is a Rust string: the bytes are UTF-8.
+        String::from_utf8_lossy(e.as_bytes()).into_owned()
+    });
+    text.push('\n');
+    text
 }
