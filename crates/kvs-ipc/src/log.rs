@@ -185,6 +185,12 @@ fn write_loop(
             flushed = std::time::Instant::now();
         }
         while let Some(r) = q.pop() {
+            // Within a backlog too (the thread behind a loaded machine's ticks): the loss at a
+            // kill stays the last quarter second of what was written, plus what was queued.
+            if flushed.elapsed() >= Duration::from_millis(250) {
+                wr.flush().map_err(io)?;
+                flushed = std::time::Instant::now();
+            }
             n += 1;
             let k = (r.command.n as usize).min(MAX_JOINTS);
             let s = &r.status;
