@@ -432,7 +432,8 @@ def test_controller_closed_loop_from_python():
 
 
 def test_controller_takes_several_cameras_per_tick():
-    """Two synchronised cameras (same capture time, sources 0 and 1) handed over in one tick:
+    """Two synchronised cameras (same capture time, sources 0 and 1, each its own view: a
+    tenth of a millimetre apart — an exact copy would be a duplicate) handed over in one tick:
     every frame is fused; a wrong vision argument is a clear error that changes nothing."""
     m = kvs.Model.m16ib()
     q = np.array([0.0, 0.2, -0.1, 0.0, -1.2, 0.0])
@@ -446,7 +447,8 @@ def test_controller_takes_several_cameras_per_tick():
         vision = None
         if k >= 33 and k % 33 == 0:
             cap = t - 0.033
-            vision = [kvs.Observation(k, cap, t_ct[:3, 3], t_ct[:3, :3], source=s) for s in (0, 1)]
+            vision = [kvs.Observation(k, cap, t_ct[:3, 3] + s * 1e-4, t_ct[:3, :3], source=s)
+                      for s in (0, 1)]
             frames += 2
         out = ctl.update(t, q, np.zeros(6), vision)
     counters = out["estimate"]["counters"]

@@ -93,6 +93,60 @@ def test_python_feeds_a_running_controller(tmp_path, ipc_bins):
     assert csum["vision_accepted"] == rsum["link"]["vision_sent"] + sent, (csum, rsum["link"])
 
 
+def test_a_second_process_cannot_take_or_lock_out_the_camera(tmp_path, ipc_bins):
+    """From another process (this one), over the real transport, against a running controller
+    and robot: three frames written on the camera's own source id (2, a spoof pre-empting its
+    stream) are refused and reported as a second writer; two stray sources take slots beside
+    the camera without locking it out (the summary accepts every camera frame, and at most the
+    strays' own), and a fifth publisher on the service is refused by the transport (iceoryx2's
+    cap of four: the controller's four source slots cannot all go to strangers while the
+    camera publishes)."""
+    prefix = f"kvs/pytest-{os.getpid()}-spoof"
+    text = (ROOT / "configs" / "kvs-controller.toml").read_text()
+    text = text.replace('prefix = "kvs/m16ib"', f'prefix = "{prefix}"')
+    text = text.replace('mcap = "out/kvs-controller.mcap"', f'mcap = "{tmp_path / "c.mcap"}"')
+    text = text.replace("deadline = 0.005", "deadline = 0.05").replace("joint_timeout = 0.005", "joint_timeout = 0.05")
+    text = text.replace("auto_engage = false", "auto_engage = true")
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(text)
+    ctl = subprocess.Popen([str(ipc_bins["kvs-controller"]), "--config", str(cfg)],
+                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    summary = tmp_path / "robot.json"
+    robot = subprocess.Popen([str(ipc_bins["kvs-robot-sim"]), "--prefix", prefix, "--duration", "3",
+                              "--summary", str(summary), "--cpu", "0"],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        status = kvs.ipc.StatusReader(prefix)
+        deadline = time.monotonic() + 60
+        s = None
+        while time.monotonic() < deadline and robot.poll() is None:
+            s = status.latest()
+            if s is not None and s["vision_accepted"] > 5:
+                break
+            time.sleep(0.01)
+        assert s is not None and s["vision_accepted"] > 5, "the camera's frames arrive first"
+        spoof = kvs.ipc.VisionPublisher(prefix, source=2)  # the robot's camera id
+        strays = [kvs.ipc.VisionPublisher(prefix, source=20 + k) for k in range(2)]
+        with pytest.raises(kvs.IpcError, match="busy"):
+            kvs.ipc.VisionPublisher(prefix, source=30)
+        for _ in range(3):
+            spoof.publish([0.03, 0.0, 0.5], np.eye(3), capture_time_ns=kvs.ipc.monotonic_time_ns())
+            time.sleep(0.02)
+        for p in strays:
+            p.publish([0.0, 0.0, 0.5], np.eye(3), capture_time_ns=kvs.ipc.monotonic_time_ns())
+        assert robot.wait(timeout=60) == 0
+    finally:
+        ctl.send_signal(2)  # SIGINT
+        out, _ = ctl.communicate(timeout=30)
+    assert ctl.returncode == 0
+    csum = json.loads(out.strip().splitlines()[-1])
+    rsum = json.loads(summary.read_text())
+    sent = rsum["link"]["vision_sent"]
+    assert csum["vision_second_writer"] >= 3, csum
+    # Every camera frame, plus the strays' own.
+    assert sent <= csum["vision_accepted"] <= sent + 2, (csum, rsum["link"])
+
+
 def test_operator_rejects_unknown_operations():
     op = kvs.ipc.Operator(f"kvs/pytest-{os.getpid()}-op")
     op.engage()  # nobody listening: sent, no error
