@@ -46,15 +46,25 @@ def test_vision_round_trip_and_bad_input():
     assert kvs.ipc.StatusReader(prefix).latest() is None
 
 
-def test_python_feeds_a_running_controller(tmp_path, ipc_bins):
-    prefix = f"kvs/pytest-{os.getpid()}-live"
+def controller_config(tmp_path, prefix, log, auto_engage=False):
+    """The shipped `configs/kvs-controller.toml` on `prefix`, logging to `log`, with the 50 ms
+    deadline and joint timeout of a shared test machine (the sample's 5 ms trips on its
+    stalls); written to `tmp_path/c.toml`, whose path is returned."""
     text = (ROOT / "configs" / "kvs-controller.toml").read_text()
+    assert "auto_engage = false" in text  # as shipped: an operator engages it
     text = text.replace('prefix = "kvs/m16ib"', f'prefix = "{prefix}"')
-    text = text.replace('mcap = "out/kvs-controller.mcap"', f'mcap = "{tmp_path / "c.mcap"}"')
+    text = text.replace('mcap = "out/kvs-controller.mcap"', f'mcap = "{log}"')
     text = text.replace("deadline = 0.005", "deadline = 0.05").replace("joint_timeout = 0.005", "joint_timeout = 0.05")
-    assert "auto_engage = false" in text  # as shipped: the operator below engages it
+    if auto_engage:
+        text = text.replace("auto_engage = false", "auto_engage = true")
     cfg = tmp_path / "c.toml"
     cfg.write_text(text)
+    return cfg
+
+
+def test_python_feeds_a_running_controller(tmp_path, ipc_bins):
+    prefix = f"kvs/pytest-{os.getpid()}-live"
+    cfg = controller_config(tmp_path, prefix, tmp_path / "c.mcap")  # the operator below engages it
     ctl = subprocess.Popen([str(ipc_bins["kvs-controller"]), "--config", str(cfg)],
                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     summary = tmp_path / "robot.json"
@@ -102,13 +112,7 @@ def test_a_second_process_cannot_take_or_lock_out_the_camera(tmp_path, ipc_bins)
     cap of four: the controller's four source slots cannot all go to strangers while the
     camera publishes)."""
     prefix = f"kvs/pytest-{os.getpid()}-spoof"
-    text = (ROOT / "configs" / "kvs-controller.toml").read_text()
-    text = text.replace('prefix = "kvs/m16ib"', f'prefix = "{prefix}"')
-    text = text.replace('mcap = "out/kvs-controller.mcap"', f'mcap = "{tmp_path / "c.mcap"}"')
-    text = text.replace("deadline = 0.005", "deadline = 0.05").replace("joint_timeout = 0.005", "joint_timeout = 0.05")
-    text = text.replace("auto_engage = false", "auto_engage = true")
-    cfg = tmp_path / "c.toml"
-    cfg.write_text(text)
+    cfg = controller_config(tmp_path, prefix, tmp_path / "c.mcap", auto_engage=True)
     ctl = subprocess.Popen([str(ipc_bins["kvs-controller"]), "--config", str(cfg)],
                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     summary = tmp_path / "robot.json"
@@ -163,13 +167,8 @@ def test_a_killed_controllers_log_opens_in_the_mcap_reader(tmp_path, ipc_bins):
     from mcap.reader import NonSeekingReader
 
     prefix = f"kvs/pytest-{os.getpid()}-kill"
-    text = (ROOT / "configs" / "kvs-controller.toml").read_text()
-    text = text.replace('prefix = "kvs/m16ib"', f'prefix = "{prefix}"')
     log = tmp_path / "killed.mcap"
-    text = text.replace('mcap = "out/kvs-controller.mcap"', f'mcap = "{log}"')
-    text = text.replace("deadline = 0.005", "deadline = 0.05").replace("joint_timeout = 0.005", "joint_timeout = 0.05")
-    cfg = tmp_path / "c.toml"
-    cfg.write_text(text)
+    cfg = controller_config(tmp_path, prefix, log)
     ctl = subprocess.Popen([str(ipc_bins["kvs-controller"]), "--config", str(cfg)],
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     robot = subprocess.Popen([str(ipc_bins["kvs-robot-sim"]), "--prefix", prefix, "--duration", "4",
