@@ -29,8 +29,12 @@ echo "== cargo package: kvs-core built from its package; kvs-vision, kvs-sim, kv
 echo "   (their file lists and metadata; their build is the workspace's, above)"
 cargo package -p kvs-core --allow-dirty --quiet
 cargo package -p kvs-core -p kvs-vision -p kvs-sim -p kvs-ipc --allow-dirty --no-verify --quiet
-echo "== Python package kvs (crates/kvs-py, built by maturin)"
-python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore ./crates/kvs-py
+echo "== Python package kvs (crates/kvs-py, built by maturin with the dev profile)"
+# The tests check what the package does, not how fast: the dev profile reuses the dependencies the
+# workspace's tests built above (a release build compiles all of them again, about 4 minutes here).
+# The wheel users install is the release one (scripts/build_wheel.sh).
+MATURIN_PEP517_ARGS="--profile dev" \
+    python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore ./crates/kvs-py
 echo "== Python checks: Pinocchio cross-check, MCAP log and plots read back, the kvs package"
 cargo build --quiet --workspace --all-features --example crosscheck --example m16ib_swinging --bins
 python3 -m pytest -q tests/python

@@ -2,7 +2,9 @@
 
 Cargo is asked to build each one and to say where it put it (`--message-format=json`), so the
 checks find it whatever target directory the machine's cargo configuration or environment
-chooses. When the README's test command has built them already, the build is a no-op."""
+chooses. The build asks for the feature set of the README's test command (`--workspace
+--all-features`): with any other set cargo would unify the dependencies' features differently and
+build the workspace a second time; with it, after that command's build, the build is a no-op."""
 
 import functools
 import json
@@ -15,11 +17,9 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
 @functools.cache
-def cargo_executable(name: str, *, example: bool = False, package: str | None = None) -> pathlib.Path:
+def cargo_executable(name: str, *, example: bool = False) -> pathlib.Path:
     """Build the binary (or example) `name` and return the path cargo reports for it."""
-    cmd = ["cargo", "build", "--quiet", "--message-format=json-render-diagnostics"]
-    if package:
-        cmd += ["-p", package]
+    cmd = ["cargo", "build", "--quiet", "--message-format=json-render-diagnostics", "--workspace", "--all-features"]
     cmd += ["--example" if example else "--bin", name]
     out = subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, text=True).stdout
     for line in out.splitlines():
@@ -41,4 +41,4 @@ def main_job_exe():
 
 @pytest.fixture(scope="session")
 def ipc_bins():
-    return {n: cargo_executable(n, package="kvs-ipc") for n in ("kvs-controller", "kvs-robot-sim")}
+    return {n: cargo_executable(n) for n in ("kvs-controller", "kvs-robot-sim")}
