@@ -206,6 +206,7 @@ pub(crate) fn estimate_dict<'py>(py: Python<'py>, e: &Estimate) -> PyResult<Boun
     }
     cd.set_item("rejected_by", by)?;
     cd.set_item("orientation_outliers", c.orientation_outliers)?;
+    cd.set_item("swing_fits", c.swing_fits)?;
     d.set_item("counters", cd)?;
     Ok(d)
 }

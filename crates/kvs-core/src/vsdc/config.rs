@@ -262,6 +262,11 @@ pub struct VsdcConfig {
     /// The probability that the maneuver test trips on a consistent filter's innovations, per
     /// test (one per fused frame): 1e-5 is one false restart in about an hour at 30 Hz.
     pub maneuver_false_alarm: f64,
+    /// The small-swing check of the pendulum model (`vsdc::estimator::harmonic`): on an
+    /// established track, the frames fitted by a harmonic swing (the global least squares over
+    /// the frequency) and the filter started again from the fit when they disagree beyond both
+    /// covariances. A long rope's filter otherwise settles on a wrong frequency and pivot.
+    pub swing_check: bool,
 }
 
 /// Most frames the maneuver test's window holds.
@@ -314,6 +319,7 @@ impl VsdcConfig {
             kinematic_span: 0.167,
             maneuver_window: 6,
             maneuver_false_alarm: 1e-5,
+            swing_check: true,
         }
     }
 }

@@ -74,6 +74,10 @@ pub struct Counters {
     pub maneuvers: u64,
     /// Measurements whose position was fused but whose orientation failed its gate.
     pub orientation_outliers: u64,
+    /// Takeovers by a pendulum filter started from the harmonic fit of the track's frames (a
+    /// small swing the track's filter had fitted with another frequency or pivot); also counted
+    /// in `restarts`.
+    pub swing_fits: u64,
 }
 
 impl Counters {
@@ -86,6 +90,7 @@ impl Counters {
         }
         self.orientation_outliers += d.orientation_outliers;
         self.maneuvers += d.maneuvers;
+        self.swing_fits += d.swing_fits;
     }
 
     /// `self − before`: what was counted since `before` (which it includes).
@@ -98,6 +103,7 @@ impl Counters {
         }
         d.orientation_outliers -= before.orientation_outliers;
         d.maneuvers -= before.maneuvers;
+        d.swing_fits -= before.swing_fits;
         d
     }
 

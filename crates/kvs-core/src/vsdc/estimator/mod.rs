@@ -1,6 +1,7 @@
 //! The latency-compensating estimator on base-frame measurements; its history of the last fused
 //! measurements (a late one from another camera fused in capture order) is in `history`.
 
+mod harmonic;
 mod history;
 mod refit;
 mod rival;
@@ -520,6 +521,9 @@ impl TargetEstimator {
             let hp: SMatrix<f64, 3, 6> = o.p.fixed_view::<3, 6>(0, 0).into_owned();
             o.p -= gain * hp;
             o.p = (o.p + o.p.transpose()) * 0.5;
+        }
+        if pend_gated {
+            self.check_swing(&s, obs);
         }
         self.st.push_fused(obs);
         self.anchor_at(s, obs);

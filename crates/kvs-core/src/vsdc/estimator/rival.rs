@@ -23,6 +23,33 @@ pub(in crate::vsdc) struct Rival {
     started: f64,
     /// Its log-likelihood minus the track's over the frames since it started (nats).
     lead: f64,
+    /// Started from the small-swing check's fit (`harmonic`), not by a jump.
+    from_fit: bool,
+}
+
+impl Rival {
+    /// How far it must lead to take over (nats): a jump's rivals, [`SWITCH_NATS`] (the frames
+    /// already left the track's gate); the small-swing check's, which challenges a track whose
+    /// frames all passed, the odds of the still point's test, [`PRUNE_NATS`] (1e5 to 1).
+    fn margin(&self) -> f64 {
+        if self.from_fit {
+            PRUNE_NATS
+        } else {
+            SWITCH_NATS
+        }
+    }
+
+    /// A rival from the small-swing check's fit: `pend` at `t`, the capture time of the last
+    /// frame the fit holds.
+    pub(super) fn from_fit(pend: Pend, t: f64) -> Self {
+        Self {
+            pend,
+            t,
+            started: t,
+            lead: 0.0,
+            from_fit: true,
+        }
+    }
 }
 
 /// How many rivals a jump starts.
@@ -54,6 +81,7 @@ impl TargetEstimator {
                 t: obs.capture_time,
                 started: obs.capture_time,
                 lead: 0.0,
+                from_fit: false,
             })
         };
         self.st.rivals = [start(rest), start(pushed)];
@@ -100,7 +128,7 @@ impl TargetEstimator {
             .filter(|&j| j != best)
             .map(|j| leads[j])
             .fold(0.0f64, f64::max);
-        let rv = self.st.rivals[best].filter(|r| r.lead > runner_up + SWITCH_NATS)?;
+        let rv = self.st.rivals[best].filter(|r| r.lead > runner_up + r.margin())?;
         // The leader becomes the track and the track a rival in its place, the leads rebased on
         // the new track: the competition goes on until the window closes (a catch's last
         // frames of deceleration can favour the swing that a still workpiece then disowns).
@@ -123,6 +151,7 @@ impl TargetEstimator {
                     t: obs.capture_time,
                     started: rv.started,
                     lead: -rv.lead,
+                    from_fit: false,
                 }),
                 false => slot.map(|r| Rival {
                     lead: r.lead - rv.lead,
@@ -138,6 +167,7 @@ impl TargetEstimator {
         st.nis_len = 0;
         st.push_fused(obs);
         self.counters.restarts += 1;
+        self.counters.swing_fits += u64::from(rv.from_fit);
         self.anchor_at(*s, obs);
         Some(Event::Initialized)
     }

@@ -114,6 +114,8 @@ pub(in crate::vsdc) struct State {
     pub(in crate::vsdc) still: super::still::Still,
     /// The rivals of a jump fit, while they compete.
     pub(in crate::vsdc) rivals: [Option<super::rival::Rival>; super::rival::RIVALS],
+    /// The track's frames for the small-swing check.
+    pub(in crate::vsdc) harmonic: super::harmonic::Harmonic,
 }
 
 /// The jump fit's frames: [`JUMP_OUTLIERS`] outliers and the two fused frames before them, the
@@ -199,6 +201,7 @@ impl State {
             jump_outliers: 0,
             rivals: [None; super::rival::RIVALS],
             still: super::still::Still::empty(),
+            harmonic: super::harmonic::Harmonic::empty(),
         }
     }
 }
