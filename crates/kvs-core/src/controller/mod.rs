@@ -36,8 +36,8 @@
 //! optimal law's plans are laid out on the nominal period (their own grid, fixed when requested).
 //!
 //! Joint coordinates and torques are link side (the model's), in rad and N·m.
-//! Nothing here allocates; the controller is `Clone` and held by value: 166 kB for 6 joints
-//! (252 kB with the `qp` feature), most of it the estimator's reorder history (six whole
+//! Nothing here allocates; the controller is `Clone` and held by value: 168 kB for 6 joints
+//! (255 kB with the `qp` feature), most of it the estimator's reorder history (six whole
 //! estimator states) and the optimal law's plans; box it or keep it in a `static` rather than
 //! on a small stack (`tests/controller.rs` guards the size).
 

@@ -19,7 +19,8 @@
 use super::config::{VsdcConfig, MAX_HYPOTHESES};
 use super::estimate::BaseObservation;
 use super::pendulum::{Mp, Pend, PendDyn, PendInnovation, Seen};
-use crate::math::{exp, ln, sqrt};
+use crate::math::{asin, atan2, exp, ln, sqrt};
+use nalgebra::SMatrix;
 
 /// A hypothesis this far behind the best in log-likelihood (nats) is dropped: its posterior
 /// weight is below 1e-5 of the best's.
@@ -79,14 +80,21 @@ impl Bank {
     /// Starts a bank at time `t` from what was `seen` of the point; returns the starting
     /// pendulum state (the hypothesis nearest the prior frequency). `None` when the bank is off
     /// in `cfg`.
+    ///
+    /// With a remembered `rope` (the pivot, length, frequency and damping of the last track
+    /// that knew them), one hypothesis more hangs the point from that rope: a push or a release
+    /// changes the swing, not the rope, and a new track from the prior relearns a long rope's
+    /// pivot and frequency over many seconds.
     pub(super) fn start(
         &mut self,
         pd: &PendDyn,
         cfg: &VsdcConfig,
         seen: &Seen,
         t: f64,
+        rope: Option<&Rope>,
     ) -> Option<Pend> {
-        let n = (cfg.hypotheses as usize).min(MAX_HYPOTHESES);
+        let remembered = rope.and_then(|r| r.hang(pd, seen, t));
+        let n = (cfg.hypotheses as usize).min(MAX_HYPOTHESES - usize::from(remembered.is_some()));
         self.open = false;
         if n < 2 {
             return None;
@@ -122,7 +130,15 @@ impl Bank {
                 nearest = j;
             }
         }
-        self.len = n;
+        if let Some(pend) = remembered {
+            self.hyps[n] = Hypothesis {
+                pend,
+                omega: sqrt(pend.x[8]),
+                loglik: 0.0,
+                alive: true,
+            };
+        }
+        self.len = n + usize::from(remembered.is_some());
         self.t = t;
         self.started = t;
         self.best = nearest;
@@ -210,5 +226,70 @@ impl Bank {
             self.open = false;
         }
         Some((current.pend, self.hyps[best].pend, d2s[best]))
+    }
+}
+
+/// A track's rope, remembered past the track's end: the pivot, length, `k = ω²` and damping
+/// `b` (the pendulum's states 4–9) with their covariance, at the capture time `t`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Rope {
+    x: nalgebra::SVector<f64, 6>,
+    p: SMatrix<f64, 6, 6>,
+    t: f64,
+}
+
+impl Rope {
+    /// The rope of `pend` at `t`.
+    pub(super) fn of(pend: &Pend, t: f64) -> Self {
+        Self {
+            x: pend.x.fixed_rows::<6>(4).into_owned(),
+            p: pend.p.fixed_view::<6, 6>(4, 4).into_owned(),
+            t,
+        }
+    }
+
+    /// Variance of the pivot's horizontal position at `t` (m²): the remembered one grown by
+    /// the pivot's drift since.
+    pub(super) fn pivot_var(&self, pd: &PendDyn, t: f64) -> f64 {
+        self.p[(0, 0)] + self.p[(1, 1)] + (pd.qc[4] + pd.qc[5]) * (t - self.t).max(0.0)
+    }
+
+    /// A filter of the point `seen` at `t` hung from this rope: the angles from the pivot to
+    /// the point, the rates from the seen velocity, the rope's states and covariance as
+    /// remembered, grown by their drift since; `None` for a point at the pivot.
+    fn hang(&self, pd: &PendDyn, seen: &Seen, t: f64) -> Option<Pend> {
+        let pivot = nalgebra::Vector3::new(self.x[0], self.x[1], self.x[2]);
+        let d = seen.position - pivot;
+        let r = d.norm();
+        if r.is_nan() || r <= 1e-3 {
+            return None;
+        }
+        let d = d / r;
+        // d = (−sin θy, cos θy sin θx, −cos θy cos θx): the rope direction of `pendulum::rope`.
+        let ty = asin((-d.x).clamp(-1.0, 1.0));
+        let tx = atan2(d.y, -d.z);
+        let l = self.x[3];
+        let angle_std = sqrt(self.pivot_var(pd, t) + seen.position_var.x + seen.position_var.y) / l;
+        let hung = Seen {
+            angles: [tx, ty],
+            angle_std: [angle_std; 2],
+            ..*seen
+        };
+        let k = self.x[4].max(pd.k_range[0]);
+        let omega = sqrt(k);
+        let mut pend = pd.start_at(
+            &hung,
+            omega,
+            sqrt(self.p[(4, 4)]) / (2.0 * omega),
+            l,
+            sqrt(self.p[(3, 3)]),
+        );
+        pend.x[9] = self.x[5];
+        let dt = (t - self.t).max(0.0);
+        pend.p[(9, 9)] = self.p[(5, 5)] + pd.qc[9] * dt;
+        pend.p[(8, 8)] += pd.qc[8] * dt;
+        pend.p[(7, 7)] += pd.qc[7] * dt;
+        pd.clamp(&mut pend.x);
+        Some(pend)
     }
 }

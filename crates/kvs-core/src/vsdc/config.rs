@@ -267,6 +267,10 @@ pub struct VsdcConfig {
     /// the frequency) and the filter started again from the fit when they disagree beyond both
     /// covariances. A long rope's filter otherwise settles on a wrong frequency and pivot.
     pub swing_check: bool,
+    /// The pendulum model remembers the rope (pivot, length, frequency, damping) of the
+    /// best-known track, and a restarted track's bank hangs one hypothesis from it: a push, a
+    /// catch or a release changes the swing, not the rope.
+    pub rope_memory: bool,
 }
 
 /// Most frames the maneuver test's window holds.
@@ -320,6 +324,7 @@ impl VsdcConfig {
             maneuver_window: 6,
             maneuver_false_alarm: 1e-5,
             swing_check: true,
+            rope_memory: true,
         }
     }
 }

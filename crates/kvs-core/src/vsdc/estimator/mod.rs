@@ -523,6 +523,7 @@ impl TargetEstimator {
             o.p = (o.p + o.p.transpose()) * 0.5;
         }
         if pend_gated {
+            self.remember_rope(&s, obs);
             self.check_swing(&s, obs);
         }
         self.st.push_fused(obs);
@@ -576,7 +577,7 @@ impl TargetEstimator {
                 );
                 self.st
                     .bank
-                    .start(pd, cfg, &seen, obs.capture_time)
+                    .start(pd, cfg, &seen, obs.capture_time, self.st.rope.as_ref())
                     .unwrap_or_else(|| {
                         pd.start(&obs.position, &obs.position_var(), cfg.init_vel_std)
                     })

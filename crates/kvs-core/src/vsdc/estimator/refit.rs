@@ -167,7 +167,8 @@ impl TargetEstimator {
             *a = a.max(KINEMATIC_ANGLE_FLOOR);
         }
         let cfg = self.cfg;
-        let pend = match self.st.bank.start(pd, &cfg, &seen, tm) {
+        let rope = self.st.rope;
+        let pend = match self.st.bank.start(pd, &cfg, &seen, tm, rope.as_ref()) {
             Some(_) => {
                 self.st.bank.advance(pd, &cfg, obs.capture_time);
                 self.st.bank.best()

@@ -2,7 +2,7 @@
 
 use nalgebra::Vector3;
 
-use super::super::bank::Bank;
+use super::super::bank::{Bank, Rope};
 use super::super::config::MAX_MANEUVER_WINDOW;
 use super::super::estimate::BaseObservation;
 use super::Snapshot;
@@ -116,6 +116,8 @@ pub(in crate::vsdc) struct State {
     pub(in crate::vsdc) rivals: [Option<super::rival::Rival>; super::rival::RIVALS],
     /// The track's frames for the small-swing check.
     pub(in crate::vsdc) harmonic: super::harmonic::Harmonic,
+    /// The best-known rope of the tracks so far (`Bank::start`'s remembered hypothesis).
+    pub(in crate::vsdc) rope: Option<Rope>,
 }
 
 /// The jump fit's frames: [`JUMP_OUTLIERS`] outliers and the two fused frames before them, the
@@ -202,6 +204,7 @@ impl State {
             rivals: [None; super::rival::RIVALS],
             still: super::still::Still::empty(),
             harmonic: super::harmonic::Harmonic::empty(),
+            rope: None,
         }
     }
 }
