@@ -5,6 +5,7 @@ mod harmonic;
 mod history;
 mod refit;
 mod rival;
+mod rope;
 mod state;
 mod still;
 
