@@ -79,11 +79,23 @@ fn controller<const N: usize>(r: &Rig<N>, law: Law) -> Controller<N> {
 
 /// [`controller`] with `limits.reference_torque_fraction` set (0: off), to price it side by side.
 fn controller_with<const N: usize>(r: &Rig<N>, law: Law, share: f64) -> Controller<N> {
+    controller_checks(r, law, share, true)
+}
+
+/// `controller_with`, the estimator's small-swing check and rope memory on or off.
+fn controller_checks<const N: usize>(
+    r: &Rig<N>,
+    law: Law,
+    share: f64,
+    checks: bool,
+) -> Controller<N> {
     let mut cfg = ControllerConfig {
         law,
         ..ControllerConfig::default()
     };
     cfg.limits.reference_torque_fraction = share;
+    cfg.vsdc.swing_check = checks;
+    cfg.vsdc.rope_memory = checks;
     let cam = CameraMount::EyeInHand {
         frame: FrameId::Tool,
         mount: r.mount,
@@ -187,14 +199,31 @@ fn bench(c: &mut Criterion) {
         );
     }
     let mut g = c.benchmark_group("controller_tick");
-    for (name, law, share) in [
-        ("tailored", Law::Tailored(Default::default()), 0.8),
+    for (name, law, share, checks) in [
+        ("tailored", Law::Tailored(Default::default()), 0.8, true),
         // The references' torque share off: what its two RNEAs per tick cost.
-        ("tailored_share_off", Law::Tailored(Default::default()), 0.0),
-        ("jacobian", Law::Jacobian(JacobianConfig::default()), 0.8),
-        ("jacobian_position", position_law(), 0.8),
+        (
+            "tailored_share_off",
+            Law::Tailored(Default::default()),
+            0.0,
+            true,
+        ),
+        // The estimator's small-swing check and rope memory off: what their state costs.
+        (
+            "tailored_checks_off",
+            Law::Tailored(Default::default()),
+            0.8,
+            false,
+        ),
+        (
+            "jacobian",
+            Law::Jacobian(JacobianConfig::default()),
+            0.8,
+            true,
+        ),
+        ("jacobian_position", position_law(), 0.8, true),
     ] {
-        let mut ctl = controller_with(&r, law, share);
+        let mut ctl = controller_checks(&r, law, share, checks);
         let mut q = r.q0;
         run(&r, &mut ctl, 3000, 0, &mut q);
         let mut out = Output::default();
