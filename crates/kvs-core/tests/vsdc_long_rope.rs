@@ -52,28 +52,15 @@ fn run(seed: u64, swing_check: bool) -> (f64, u64, f64) {
 
 #[test]
 fn a_long_ropes_small_swing_is_estimated_on_its_own_frequency() {
-    let (mut on, mut off) = (Vec::new(), Vec::new());
+    let mut pairs = Vec::new();
     for seed in 1..=12 {
         let (a, fits, length) = run(seed, true);
-        let (b, _, _) = run(seed, false);
-        eprintln!(
-            "seed {seed:2}: rope {length:5.2} m  RMS {:5.2} mm with the check ({fits} fits), {:5.2} without",
-            a * 1e3,
-            b * 1e3
-        );
-        on.push(a);
-        off.push(b);
+        eprintln!("seed {seed:2}: rope {length:5.2} m, {fits} takeovers by the fit");
+        pairs.push((a, run(seed, false).0));
     }
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-    let worst = |v: &[f64]| v.iter().cloned().fold(0.0, f64::max);
-    eprintln!(
-        "RMS over 12 seeds: mean {:.2} mm, worst {:.2} with the check; {:.2}, {:.2} without",
-        mean(&on) * 1e3,
-        worst(&on) * 1e3,
-        mean(&off) * 1e3,
-        worst(&off) * 1e3
-    );
+    eprintln!("RMS from {STEADY_FROM} s:");
+    let [mean_on, worst_on, mean_off, _] = common::on_off("the check", &pairs);
     // The suite's steady bound is 3 mm for the tool; the estimate must be well inside it.
-    assert!(worst(&on) < 3e-3, "worst {:.2} mm", worst(&on) * 1e3);
-    assert!(mean(&on) < mean(&off), "the check does not help");
+    assert!(worst_on < 3e-3, "worst {:.2} mm", worst_on * 1e3);
+    assert!(mean_on < mean_off, "the check does not help");
 }

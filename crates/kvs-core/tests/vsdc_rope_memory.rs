@@ -37,13 +37,7 @@ fn angles(phase: f64, push: f64) -> Vec<f64> {
         } else {
             0.0
         };
-        let f = |th: f64| -w2 * th.sin() + extra;
-        let (k1x, k1v) = (w, f(th));
-        let (k2x, k2v) = (w + 0.5 * dt * k1v, f(th + 0.5 * dt * k1x));
-        let (k3x, k3v) = (w + 0.5 * dt * k2v, f(th + 0.5 * dt * k2x));
-        let (k4x, k4v) = (w + dt * k3v, f(th + dt * k3x));
-        th += dt / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
-        w += dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
+        (th, w) = common::rk4_step(th, w, dt, |th| -w2 * th.sin() + extra);
         t += dt;
     }
     out
@@ -76,30 +70,15 @@ fn run(seed: u64, rope_memory: bool) -> f64 {
 
 #[test]
 fn a_push_on_a_long_rope_keeps_the_rope() {
-    let (mut on, mut off) = (Vec::new(), Vec::new());
-    for seed in 1..=12 {
-        let (a, b) = (run(seed, true), run(seed, false));
-        eprintln!(
-            "seed {seed:2}: RMS {:5.2} mm with the rope remembered, {:5.2} without",
-            a * 1e3,
-            b * 1e3
-        );
-        on.push(a);
-        off.push(b);
-    }
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-    let worst = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
-    eprintln!(
-        "RMS from 1 s after the push, 12 seeds: mean {:.2} mm, worst {:.2} remembered; {:.2}, {:.2} without",
-        mean(&on) * 1e3,
-        worst(&on) * 1e3,
-        mean(&off) * 1e3,
-        worst(&off) * 1e3
-    );
+    let pairs: Vec<(f64, f64)> = (1..=12)
+        .map(|seed| (run(seed, true), run(seed, false)))
+        .collect();
+    eprintln!("RMS from 1 s after the push:");
+    let [mean_on, worst_on, mean_off, _] = common::on_off("the rope remembered", &pairs);
     // Measured: 1.91 mm mean, 3.43 worst remembered; 2.37 and 4.71 without.
-    assert!(worst(&on) < 4e-3, "worst {:.2} mm", worst(&on) * 1e3);
+    assert!(worst_on < 4e-3, "worst {:.2} mm", worst_on * 1e3);
     assert!(
-        mean(&on) < 0.9 * mean(&off),
+        mean_on < 0.9 * mean_off,
         "remembering the rope does not help"
     );
 }

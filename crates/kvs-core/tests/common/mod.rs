@@ -66,14 +66,52 @@ pub fn pendulum_angles(length: f64, theta0: f64, stop: f64, secs: f64) -> Vec<f6
             v = 0.0;
             continue;
         }
-        let (k1x, k1v) = (v, f(th));
-        let (k2x, k2v) = (v + 0.5 * DT * k1v, f(th + 0.5 * DT * k1x));
-        let (k3x, k3v) = (v + 0.5 * DT * k2v, f(th + 0.5 * DT * k2x));
-        let (k4x, k4v) = (v + DT * k3v, f(th + DT * k3x));
-        th += DT / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
-        v += DT / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
+        (th, v) = rk4_step(th, v, DT, f);
     }
     out
+}
+
+/// One RK4 step of `θ̈ = f(θ)` over `dt` from `(θ, θ̇)`.
+pub fn rk4_step(th: f64, v: f64, dt: f64, f: impl Fn(f64) -> f64) -> (f64, f64) {
+    let (k1x, k1v) = (v, f(th));
+    let (k2x, k2v) = (v + 0.5 * dt * k1v, f(th + 0.5 * dt * k1x));
+    let (k3x, k3v) = (v + 0.5 * dt * k2v, f(th + 0.5 * dt * k2x));
+    let (k4x, k4v) = (v + dt * k3v, f(th + dt * k3x));
+    (
+        th + dt / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x),
+        v + dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v),
+    )
+}
+
+/// A feature on and off over seeds: prints each pair of figures (m) and the mean and worst of
+/// each side (mm), and returns `[mean_on, worst_on, mean_off, worst_off]` (m).
+pub fn on_off(what: &str, pairs: &[(f64, f64)]) -> [f64; 4] {
+    for (i, (a, b)) in pairs.iter().enumerate() {
+        eprintln!(
+            "  {:2}: {:5.2} mm with {what}, {:5.2} without",
+            i + 1,
+            a * 1e3,
+            b * 1e3
+        );
+    }
+    let mean = |v: &mut dyn Iterator<Item = f64>| {
+        let v: Vec<f64> = v.collect();
+        (
+            v.iter().sum::<f64>() / v.len() as f64,
+            v.iter().copied().fold(0.0, f64::max),
+        )
+    };
+    let (m_on, w_on) = mean(&mut pairs.iter().map(|p| p.0));
+    let (m_off, w_off) = mean(&mut pairs.iter().map(|p| p.1));
+    eprintln!(
+        "over {} seeds: mean {:.2} mm, worst {:.2} with {what}; {:.2}, {:.2} without",
+        pairs.len(),
+        m_on * 1e3,
+        w_on * 1e3,
+        m_off * 1e3,
+        w_off * 1e3
+    );
+    [m_on, w_on, m_off, w_off]
 }
 
 /// A camera on a point: frames of `truth(tick)` (its position at each 1 ms tick) every
