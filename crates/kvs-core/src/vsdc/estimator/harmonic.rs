@@ -7,10 +7,11 @@
 //! pivot 0.2 m off explains the workpiece accelerating away from its assumed vertical with a
 //! smaller frequency: the frequency runs to its bound within a second and stays there, a local
 //! minimum the filter does not leave (`docs/estimator.md`, seed 1035). For small angles the
-//! horizontal motion is linear in everything but the frequency, `p(t) = c + A cos ωt + B sin ωt`
-//! per axis, so for each ω the best `(c, A, B)` is a linear least squares, and the fit over ω is
-//! a one-dimensional search over a grid finer than the window resolves: global, where the
-//! filter's is local.
+//! horizontal motion is linear in everything but the frequency and the decay,
+//! `p(t) = c + e^{−στ}(A cos ωτ + B sin ωτ)` per axis, so for each ω (at the prior's decay) the
+//! best `(c, A, B)` is a linear least squares, and the fit over ω is a one-dimensional search
+//! over a grid finer than the window resolves — global, where the filter's is local — polished
+//! by Gauss–Newton on all eight parameters.
 //!
 //! The fit is used only when its χ² says the frames are a harmonic swing (a change of motion in
 //! the window, or a wandering pivot refuse it), when what the harmonic model leaves out (a large
@@ -20,8 +21,8 @@
 //! it knows nothing of the process noise (a workpiece nudged by what the model's noise stands
 //! for wanders off any harmonic over seconds, and there the filter is right), so a filter
 //! started from it becomes the track's rival, scored frame by frame as a jump's rivals are
-//! (`rival.rs`), and takes over only once it explains the frames better. The frames are kept,
-//! not summed: the search evaluates the fit at any ω.
+//! (`rival.rs`), and takes over only once it explains the frames better by the still point's
+//! odds (1e5 to 1). The frames are kept, not summed: the search evaluates the fit at any ω.
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
@@ -45,6 +46,15 @@ const GRID_STEP: f64 = 0.25;
 
 /// Most points of the frequency grid.
 const GRID_MAX: usize = 64;
+
+/// Least time between two checks of a track (s): a check costs about 0.1 ms (45–95 evaluations
+/// of the fit over its frames), so a track is checked a few times, not per frame.
+const CHECK_EVERY: f64 = 0.5;
+
+/// The longest window checked, in bank windows: the fit knows nothing of the process noise,
+/// whose wander off a harmonic grows with the window, and a track still wrong after this long
+/// was checked six times.
+const LONGEST: f64 = 2.0;
 
 /// Golden-section iterations refining the best grid cell (the bracket shrinks 0.618× each).
 const REFINE: usize = 24;
@@ -343,8 +353,8 @@ impl Fit {
 
 impl TargetEstimator {
     /// Adds the fused frame `obs` to the track's window and, on an established pendulum track
-    /// whose window has grown by half a second since the last check (up to twice the bank's
-    /// window) and no rival competing, checks the filter `s` (at `obs`'s capture time)
+    /// (the bank closed, no fit pending) whose window has grown by [`CHECK_EVERY`] since the
+    /// last check (up to [`LONGEST`] bank windows) and no rival competing, checks the filter `s` (at `obs`'s capture time)
     /// against the harmonic fit; when they disagree, a filter started from the fit becomes the
     /// track's rival.
     pub(super) fn check_swing(&mut self, s: &Snapshot, obs: &BaseObservation) {
@@ -358,8 +368,8 @@ impl TargetEstimator {
         let window = self.cfg.hypothesis_window;
         if self.st.rivals.iter().any(Option::is_some)
             || span < window
-            || span > 2.0 * window
-            || span - h.checked < 0.5
+            || span > LONGEST * window
+            || span - h.checked < CHECK_EVERY
             || self.st.bank.alive() > 0
             || self.st.refit_from.is_some()
         {
