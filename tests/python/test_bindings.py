@@ -396,6 +396,33 @@ def test_optimal_kvs_against_least_squares():
         opt.solve(dt, q0, qd0, q_tgt[:5], qd_tgt, mass, cor, g, [10.0, 10.0], [3.0, 3.0])
 
 
+def test_optimal_kvs_terminal_position_bounds():
+    # A target running away on J1: the unbounded plan ends past 0.35 rad; with q_upper there the
+    # plan ends on it (to the solver's tolerance), J2 unbounded is the same plan's, and the
+    # dense export gains one row per bounded joint. Bad bounds are refused with a clear error.
+    n, dt = 33, 1e-3
+    opt = kvs.OptimalKvs(2, kvs.QpConfig(horizon=n))
+    q0, qd0 = np.array([0.3, -0.2]), np.array([2.0, 0.0])
+    steps = np.arange(1, n + 1)[:, None] * dt
+    q_tgt = np.array([0.4, -0.19]) + np.array([3.0, 0.1]) * steps
+    qd_tgt = np.tile([3.0, 0.1], (n, 1))
+    args = (dt, q0, qd0, q_tgt, qd_tgt, np.diag([2.0, 1.0]), np.zeros((2, 2)), np.array([1.0, 0.5]), [10.0, 10.0], [1e4, 1e4])
+    free = opt.solve(*args)
+    assert free["solved"] and free["q"][-1, 0] > 0.36, free["q"][-1]
+    bounded = opt.solve(*args, q_upper=[0.35, np.finfo(float).max])
+    assert bounded["solved"], bounded["status"]
+    assert bounded["q"][-1, 0] <= 0.35 + 1e-9 and bounded["q"][-1, 0] > 0.35 - 1e-6, bounded["q"][-1]
+    rows_free = opt.problem(*args)["A"].shape[0]
+    qp = opt.problem(*args, q_lower=[-1.0, -1.0], q_upper=[0.35, 1.0])
+    assert qp["A"].shape[0] == rows_free + 2
+    with pytest.raises(ValueError, match="q_lower: element 0"):
+        opt.solve(*args, q_lower=[0.5, -1.0], q_upper=[0.35, 1.0])
+    with pytest.raises(ValueError, match="q_upper"):
+        opt.solve(*args, q_upper=[np.nan, 1.0])
+    with pytest.raises(ValueError, match="q_upper"):
+        opt.solve(*args, q_upper=[0.35])
+
+
 # --- The cascade in a closed loop driven from Python -------------------------------------------
 
 

@@ -337,7 +337,8 @@ impl PyOptimalKvs {
     }
 
     /// Solves one period's QP; see ``kvs.OptimalKvs.solve``.
-    #[pyo3(signature = (dt, q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max))]
+    #[pyo3(signature = (dt, q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max, q_lower=None, q_upper=None))]
+    #[allow(clippy::too_many_arguments)]
     fn solve<'py>(
         &mut self,
         py: Python<'py>,
@@ -351,10 +352,13 @@ impl PyOptimalKvs {
         gravity: &Bound<'py, PyAny>,
         v_max: &Bound<'py, PyAny>,
         tau_max: &Bound<'py, PyAny>,
+        q_lower: Option<&Bound<'py, PyAny>>,
+        q_upper: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let a = [
             q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max,
         ];
+        let a = (a, [q_lower, q_upper]);
         match &mut self.inner {
             AnyPlanner::P1(p) => solve_m::<1>(py, p, dt, a),
             AnyPlanner::P2(p) => solve_m::<2>(py, p, dt, a),
@@ -363,7 +367,8 @@ impl PyOptimalKvs {
     }
 
     /// The period's problem in dense condensed form; see ``kvs.OptimalKvs.problem``.
-    #[pyo3(signature = (dt, q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max))]
+    #[pyo3(signature = (dt, q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max, q_lower=None, q_upper=None))]
+    #[allow(clippy::too_many_arguments)]
     fn problem<'py>(
         &mut self,
         py: Python<'py>,
@@ -377,10 +382,13 @@ impl PyOptimalKvs {
         gravity: &Bound<'py, PyAny>,
         v_max: &Bound<'py, PyAny>,
         tau_max: &Bound<'py, PyAny>,
+        q_lower: Option<&Bound<'py, PyAny>>,
+        q_upper: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let a = [
             q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max,
         ];
+        let a = (a, [q_lower, q_upper]);
         match &mut self.inner {
             AnyPlanner::P1(p) => problem_m::<1>(py, p, dt, a),
             AnyPlanner::P2(p) => problem_m::<2>(py, p, dt, a),
@@ -407,7 +415,16 @@ struct Period<const M: usize> {
     gravity: SVector<f64, M>,
     v_max: [f64; M],
     tau_max: [f64; M],
+    q_lower: [f64; M],
+    q_upper: [f64; M],
 }
+
+/// The period's arguments from Python: the nine arrays of (12) and the optional terminal
+/// position bounds.
+type PeriodArgs<'a, 'py> = (
+    [&'a Bound<'py, PyAny>; 9],
+    [Option<&'a Bound<'py, PyAny>>; 2],
+);
 
 impl<const M: usize> Period<M> {
     fn data(&self) -> QpData<'_, M> {
@@ -425,8 +442,8 @@ impl<const M: usize> Period<M> {
             gravity: self.gravity,
             v_max: self.v_max,
             tau_max: self.tau_max,
-            q_lower: [f64::NEG_INFINITY; M],
-            q_upper: [f64::INFINITY; M],
+            q_lower: self.q_lower,
+            q_upper: self.q_upper,
         }
     }
 }
@@ -434,7 +451,7 @@ impl<const M: usize> Period<M> {
 fn period<'py, const M: usize>(
     n: usize,
     dt: f64,
-    a: [&Bound<'py, PyAny>; 9],
+    (a, bounds): PeriodArgs<'_, 'py>,
 ) -> PyResult<Period<M>> {
     if !(dt.is_finite() && dt > 0.0) {
         return Err(value_err("dt: must be finite and > 0"));
@@ -475,6 +492,21 @@ fn period<'py, const M: usize>(
     };
     let v_max = lim(a[7], "v_max")?;
     let tau_max = lim(a[8], "tau_max")?;
+    // The terminal position bounds: finite, or None for none.
+    let bound = |obj: Option<&Bound<'py, PyAny>>, name: &str, none: f64| -> PyResult<[f64; M]> {
+        match obj.filter(|o| !o.is_none()) {
+            Some(o) => Ok(vector::<M>(o, name)?.into()),
+            None => Ok([none; M]),
+        }
+    };
+    let q_lower = bound(bounds[0], "q_lower", f64::NEG_INFINITY)?;
+    let q_upper = bound(bounds[1], "q_upper", f64::INFINITY)?;
+    if let Some(j) = (0..M).find(|&j| q_lower[j] > q_upper[j]) {
+        return Err(value_err(format!(
+            "q_lower: element {j} ({}) is above q_upper's ({})",
+            q_lower[j], q_upper[j]
+        )));
+    }
     Ok(Period {
         dt,
         q0,
@@ -486,6 +518,8 @@ fn period<'py, const M: usize>(
         gravity,
         v_max,
         tau_max,
+        q_lower,
+        q_upper,
     })
 }
 
@@ -493,7 +527,7 @@ fn solve_m<'py, const M: usize>(
     py: Python<'py>,
     p: &mut QpPlanner<M>,
     dt: f64,
-    a: [&Bound<'py, PyAny>; 9],
+    a: PeriodArgs<'_, 'py>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let period = period::<M>(p.config().horizon, dt, a)?;
     let data = period.data();
@@ -526,7 +560,7 @@ fn problem_m<'py, const M: usize>(
     py: Python<'py>,
     p: &mut QpPlanner<M>,
     dt: f64,
-    a: [&Bound<'py, PyAny>; 9],
+    a: PeriodArgs<'_, 'py>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let period = period::<M>(p.config().horizon, dt, a)?;
     let qp = p

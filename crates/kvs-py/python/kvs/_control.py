@@ -276,12 +276,17 @@ class OptimalKvs:
         gravity: ArrayLike,
         v_max: ArrayLike,
         tau_max: ArrayLike,
+        q_lower: Optional[ArrayLike] = None,
+        q_upper: Optional[ArrayLike] = None,
     ) -> Dict[str, Any]:
         """One period's plan (GIL released while solving).
 
         ``q0``, ``qd0`` (M,): the period-start state; ``q_tgt``, ``qd_tgt`` (N, M): the target
         joint positions/velocities at steps 1..N; ``mass``, ``coriolis`` (M, M), ``gravity``
-        (M,): the frozen model of (12); ``v_max``, ``tau_max`` (M,): limits. Returns ``status``,
+        (M,): the frozen model of (12); ``v_max``, ``tau_max`` (M,): limits; ``q_lower``,
+        ``q_upper`` (M,), finite, or ``None`` for none: bounds on the plan's terminal position
+        (the optimal law passes its joint limits less a margin, widened to include the start;
+        a start outside them can make the period infeasible). Returns ``status``,
         ``solved``, ``path`` (``"unconstrained"``: no bound active, solved exactly without
         Clarabel; ``"warmstart"``: the last period's active bounds and those the unconstrained
         plan breaks, corrected, gave the exact plan without Clarabel; ``"polished"``: Clarabel
@@ -290,7 +295,9 @@ class OptimalKvs:
         time of the solve inside the extension), ``acc`` (N, M), ``q``, ``qd`` (N+1, M) and the
         affine torque estimate ``torque`` (N, M).
         """
-        return self._inner.solve(dt, q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max)
+        return self._inner.solve(
+            dt, q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max, q_lower, q_upper
+        )
 
     def problem(
         self,
@@ -304,6 +311,8 @@ class OptimalKvs:
         gravity: ArrayLike,
         v_max: ArrayLike,
         tau_max: ArrayLike,
+        q_lower: Optional[ArrayLike] = None,
+        q_upper: Optional[ArrayLike] = None,
     ) -> Dict[str, Any]:
         """The QP :meth:`solve` solves for the same arguments, in dense condensed form, for
         another solver: ``min ½ uᵀHu + fᵀu`` s.t. ``lower ≤ A u ≤ upper``, with ``u`` the block
@@ -311,5 +320,8 @@ class OptimalKvs:
         ``k``; ``acc`` of :meth:`solve` repeats each block's value ``block`` times). The cost is
         the QP's scaled by a positive constant (same minimiser); the rows are the velocity at
         every block end (÷ v̄), then the torque at each block's first (and, with move blocking,
-        last) step (÷ τ̄). Returns ``H``, ``f``, ``A``, ``lower``, ``upper`` and ``block``."""
-        return self._inner.problem(dt, q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max)
+        last) step (÷ τ̄), then, with position bounds, the terminal position of each bounded
+        joint. Returns ``H``, ``f``, ``A``, ``lower``, ``upper`` and ``block``."""
+        return self._inner.problem(
+            dt, q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max, q_lower, q_upper
+        )
