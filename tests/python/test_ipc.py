@@ -62,15 +62,22 @@ def controller_config(tmp_path, prefix, log, auto_engage=False):
     return cfg
 
 
-def test_python_feeds_a_running_controller(tmp_path, ipc_bins):
-    prefix = f"kvs/pytest-{os.getpid()}-live"
-    cfg = controller_config(tmp_path, prefix, tmp_path / "c.mcap")  # the operator below engages it
+def start_pair(tmp_path, ipc_bins, prefix, cfg):
+    """`kvs-controller` on `cfg` (its summary on a pipe) and a 3 s `kvs-robot-sim` on `prefix`
+    writing its summary to `tmp_path/robot.json`; returns both processes and that path."""
     ctl = subprocess.Popen([str(ipc_bins["kvs-controller"]), "--config", str(cfg)],
                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     summary = tmp_path / "robot.json"
     robot = subprocess.Popen([str(ipc_bins["kvs-robot-sim"]), "--prefix", prefix, "--duration", "3",
                               "--summary", str(summary), "--cpu", "0"],
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return ctl, robot, summary
+
+
+def test_python_feeds_a_running_controller(tmp_path, ipc_bins):
+    prefix = f"kvs/pytest-{os.getpid()}-live"
+    cfg = controller_config(tmp_path, prefix, tmp_path / "c.mcap")  # the operator below engages it
+    ctl, robot, summary = start_pair(tmp_path, ipc_bins, prefix, cfg)
     try:
         status = kvs.ipc.StatusReader(prefix)
         pub = kvs.ipc.VisionPublisher(prefix, source=9)
@@ -113,12 +120,7 @@ def test_a_second_process_cannot_take_or_lock_out_the_camera(tmp_path, ipc_bins)
     camera publishes)."""
     prefix = f"kvs/pytest-{os.getpid()}-spoof"
     cfg = controller_config(tmp_path, prefix, tmp_path / "c.mcap", auto_engage=True)
-    ctl = subprocess.Popen([str(ipc_bins["kvs-controller"]), "--config", str(cfg)],
-                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    summary = tmp_path / "robot.json"
-    robot = subprocess.Popen([str(ipc_bins["kvs-robot-sim"]), "--prefix", prefix, "--duration", "3",
-                              "--summary", str(summary), "--cpu", "0"],
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ctl, robot, summary = start_pair(tmp_path, ipc_bins, prefix, cfg)
     try:
         status = kvs.ipc.StatusReader(prefix)
         deadline = time.monotonic() + 60
