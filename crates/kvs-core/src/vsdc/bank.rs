@@ -18,8 +18,8 @@
 
 use super::config::{VsdcConfig, MAX_HYPOTHESES};
 use super::estimate::BaseObservation;
-use super::pendulum::{Mp, Pend, PendDyn, PendInnovation, Seen};
-use crate::math::{asin, atan2, exp, ln, sqrt};
+use super::pendulum::{rope_angles, Mp, Pend, PendDyn, PendInnovation, Seen};
+use crate::math::{exp, ln, sqrt};
 use nalgebra::SMatrix;
 
 /// A hypothesis this far behind the best in log-likelihood (nats) is dropped: its posterior
@@ -264,10 +264,7 @@ impl Rope {
         if r.is_nan() || r <= 1e-3 {
             return None;
         }
-        let d = d / r;
-        // d = (−sin θy, cos θy sin θx, −cos θy cos θx): the rope direction of `pendulum::rope`.
-        let ty = asin((-d.x).clamp(-1.0, 1.0));
-        let tx = atan2(d.y, -d.z);
+        let [tx, ty] = rope_angles(&(d / r));
         let l = self.x[3];
         let angle_std = sqrt(self.pivot_var(pd, t) + seen.position_var.x + seen.position_var.y) / l;
         let hung = Seen {

@@ -36,6 +36,15 @@ pub(super) fn rope(tx: f64, ty: f64) -> [Vector3<f64>; 6] {
     ]
 }
 
+/// The angles `[θx, θy]` of a unit rope direction `d` (pivot to point), the inverse of
+/// [`rope`]'s `d = (−sin θy, cos θy sin θx, −cos θy cos θx)`.
+pub(super) fn rope_angles(d: &Vector3<f64>) -> [f64; 2] {
+    [
+        crate::math::atan2(d.y, -d.z),
+        crate::math::asin((-d.x).clamp(-1.0, 1.0)),
+    ]
+}
+
 /// The rope frame `R_x(θx) R_y(θy)` (its −z is the rope direction of [`rope`]), and its angular
 /// velocity in the base frame for the rates `θ̇x, θ̇y`: `θ̇x x̂ + θ̇y R_x(θx) ŷ`.
 pub(super) fn rope_frame(x: &Vp) -> (Matrix3<f64>, Vector3<f64>) {
@@ -463,8 +472,7 @@ impl Seen {
             return None;
         }
         let d = pull / f;
-        let ty = crate::math::asin((-d.x).clamp(-1.0, 1.0));
-        let tx = crate::math::atan2(d.y, -d.z);
+        let [tx, ty] = rope_angles(&d);
         let a_std = sqrt(inv[(2, 2)] * var_max);
         let angle = a_std / f;
         Some((

@@ -27,10 +27,10 @@
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 use super::super::estimate::BaseObservation;
-use super::super::pendulum::{Pend, PendDyn, Seen};
+use super::super::pendulum::{rope_angles, Pend, PendDyn, Seen};
 use super::rival::Rival;
 use super::{Snapshot, TargetEstimator};
-use crate::math::{asin, chi2_upper_quantile, cos, exp, sincos, sq, sqrt};
+use crate::math::{chi2_upper_quantile, exp, sincos, sq, sqrt};
 
 /// Most frames the window keeps: when it is full every other one is dropped and from then on
 /// only every other frame is kept, so the window spans the whole track at a coarser rate.
@@ -454,9 +454,9 @@ impl TargetEstimator {
         let [l, l_std, z, z_var, vz, vz_var] = vertical;
         let cy = g * fit.cov * g.transpose();
         let cu = gu * fit.cov * gu.transpose();
-        // x is −ℓ sin θy, y is ℓ cos θy sin θx (the rope direction of `pendulum::rope`).
-        let ty = asin((-u[0] / l).clamp(-1.0, 1.0));
-        let tx = asin((u[1] / (l * cos(ty))).clamp(-1.0, 1.0));
+        // The rope from the pivot, `ℓ` above the centre, to the displaced point.
+        let down = -sqrt((l * l - u[0] * u[0] - u[1] * u[1]).max(0.0));
+        let [tx, ty] = rope_angles(&(Vector3::new(u[0], u[1], down) / l));
         let seen = Seen {
             position: Vector3::new(origin.x + y[0], origin.y + y[1], z),
             position_var: Vector3::new(cy[(0, 0)], cy[(1, 1)], z_var),
