@@ -2,13 +2,14 @@
 //! (the swing model cannot stand still off its vertical: the still point must win), and a
 //! workpiece held at 40° and let go (6 m/s² at once: the jump fit must follow within a few
 //! frames, not the gate's restart from a prior at rest), and one let go from 7° on
-//! a long rope (too slow for any frame to leave the gate). Judged over 12 seeds each.
+//! a long rope (too slow for any frame to leave the gate: the hold's let-go, against it off).
+//! Judged over 12 seeds each.
 
 mod common;
 
 use kvs_core::controller::ControllerConfig;
 use kvs_core::nalgebra::Vector3;
-use kvs_core::vsdc::TargetEstimator;
+use kvs_core::vsdc::{TargetEstimator, VsdcConfig};
 
 const DT: f64 = 1e-3;
 const CAMERA_HZ: f64 = 30.0;
@@ -25,8 +26,19 @@ fn run(
     std: f64,
     truth: impl Fn(usize) -> (Vector3<f64>, Vector3<f64>),
 ) -> (TargetEstimator, Vec<Sample>) {
+    run_with(ControllerConfig::default().vsdc, seed, secs, std, truth)
+}
+
+/// [`run`] with the estimator's configuration `cfg`.
+fn run_with(
+    cfg: VsdcConfig,
+    seed: u64,
+    secs: f64,
+    std: f64,
+    truth: impl Fn(usize) -> (Vector3<f64>, Vector3<f64>),
+) -> (TargetEstimator, Vec<Sample>) {
     let mut rng = common::Rng(seed);
-    let mut est = TargetEstimator::new(ControllerConfig::default().vsdc).unwrap();
+    let mut est = TargetEstimator::new(cfg).unwrap();
     let mut out = Vec::new();
     let cam = (CAMERA_HZ, LATENCY, std);
     common::camera_run(
@@ -157,8 +169,9 @@ fn a_workpiece_let_go_from_a_hold_is_followed_within_a_few_frames() {
         mean * 1e3,
         peaks.iter().copied().fold(0.0, f64::max) * 1e3
     );
-    // Measured: 77 mm mean, 250 mm worst (a seed whose fit was refused once more); before the
-    // jump fit, the gate's restart after five outliers from the prior at rest: 278 mm mean,
+    // Measured: 86 mm mean, 251 mm worst (a seed whose fit was refused once more; 77 mm mean
+    // before the hold's let-go restart, which takes the frames the gate still passes); before
+    // the jump fit, the gate's restart after five outliers from the prior at rest: 278 mm mean,
     // 290 mm worst. An onset test tried instead (docs/estimator.md): 91 mm mean.
     assert!(mean < 0.12, "mean peak {:.1} mm", mean * 1e3);
 }
@@ -166,13 +179,14 @@ fn a_workpiece_let_go_from_a_hold_is_followed_within_a_few_frames() {
 #[test]
 fn a_workpiece_let_go_from_a_small_angle_on_a_long_rope_is_followed() {
     // Held at 0.12 rad on a 2.8 m rope until 4 s, then let go: 1.2 m/s² from rest, so slow that
-    // no frame falls outside the gate: the filter at rest absorbs it until the maneuver test
-    // sees its innovations' sum.
+    // no frame falls outside the gate. While held, the swing model grows sure its rope hangs
+    // straight down (nothing accelerates); the still point, held for `hold_time`, sees the
+    // let-go as the frame that leaves it, and the swing starts again at rest there. Without
+    // it the filter absorbs the let-go until the maneuver test sees its innovations' sum.
     let (length, theta0, release) = (2.8, 0.12, 4.0);
     let truth = let_go(length, theta0, release);
-    let mut errs = Vec::new();
-    for seed in 1..=12 {
-        let (est, out) = run(seed, 8.0, 1.5e-3, &truth);
+    let rms_after = |cfg: VsdcConfig, seed: u64| {
+        let (est, out) = run_with(cfg, seed, 8.0, 1.5e-3, &truth);
         // RMS error from 0.5 s after the release (the change seen, the bank deciding the rope).
         let late: Vec<f64> = out
             .iter()
@@ -180,21 +194,31 @@ fn a_workpiece_let_go_from_a_small_angle_on_a_long_rope_is_followed() {
             .map(|x| x.1)
             .collect();
         let rms = (late.iter().map(|e| e * e).sum::<f64>() / late.len() as f64).sqrt();
+        (rms, est.estimate().counters)
+    };
+    let shipped = ControllerConfig::default().vsdc;
+    let off = VsdcConfig {
+        hold_time: 0.0,
+        ..shipped
+    };
+    let mut pairs = Vec::new();
+    for seed in 1..=12 {
+        let (rms, counters) = rms_after(shipped, seed);
         assert!(
-            rms < 0.015,
-            "seed {seed}: {:.1} mm RMS from 0.5 s after the release ({:?})",
+            rms < 0.012,
+            "seed {seed}: {:.1} mm RMS from 0.5 s after the release ({counters:?})",
             rms * 1e3,
-            est.estimate().counters
         );
-        errs.push(rms);
+        pairs.push((rms, rms_after(off, seed).0));
     }
-    let mean = errs.iter().sum::<f64>() / 12.0;
-    eprintln!(
-        "estimate error from 0.5 s after a slow release: mean RMS {:.1} mm, worst {:.1}",
-        mean * 1e3,
-        errs.iter().copied().fold(0.0, f64::max) * 1e3
+    let [mean, worst, mean_off, _] = common::on_off("the hold", &pairs);
+    // Measured: 2.9 mm mean, 7.2 worst; 5.3 and 9.1 without the hold (before the rope memory
+    // and the small-swing check 5.0 and 10.1, and 5.6 and 11.1 with the onset test tried
+    // instead, docs/estimator.md).
+    assert!(mean < 0.004, "mean RMS {:.1} mm", mean * 1e3);
+    assert!(worst < 0.009, "worst RMS {:.1} mm", worst * 1e3);
+    assert!(
+        mean < 0.7 * mean_off,
+        "{mean} against {mean_off} without the hold"
     );
-    // Measured: 5.0 mm mean, 10.1 worst (5.6 and 11.1 with the onset test tried,
-    // docs/estimator.md).
-    assert!(mean < 0.008, "mean RMS {:.1} mm", mean * 1e3);
 }

@@ -271,6 +271,15 @@ pub struct VsdcConfig {
     /// best-known track, and a restarted track's bank hangs one hypothesis from it: a push, a
     /// catch or a release changes the swing, not the rope.
     pub rope_memory: bool,
+    /// A workpiece that stays within the still point's gate this long is held (s; 0: off), and
+    /// when it then moves, it was let go: the pendulum model starts again at rest where it was
+    /// held. A still workpiece tells nothing of its rope's angle — held at an angle and hanging
+    /// at rest look alike — but the swing model, seeing no acceleration, grows certain that
+    /// its rope is vertical (its angle's σ falls from 0.4 to 0.005 rad within a second) and is
+    /// then slow to follow the let-go. 2 s: longer than a free swing dwells within the gate at
+    /// a turning point (`2 √(2r/a)`, r ≈ 14 mm, a = A ω² ≥ 0.044 m/s² for a 5 cm arc at 0.15
+    /// Hz: 1.6 s).
+    pub hold_time: f64,
 }
 
 /// Most frames the maneuver test's window holds.
@@ -325,6 +334,7 @@ impl VsdcConfig {
             maneuver_false_alarm: 1e-5,
             swing_check: true,
             rope_memory: true,
+            hold_time: 2.0,
         }
     }
 }
@@ -466,6 +476,11 @@ impl VsdcConfig {
             self.maneuver_false_alarm > 0.0 && self.maneuver_false_alarm < 0.5,
             "maneuver_false_alarm",
             "must be in (0, 0.5)",
+        )?;
+        check(
+            nonneg(self.hold_time),
+            "hold_time",
+            "must be finite and >= 0 (s; 0: off)",
         )?;
         check(
             (1..=20).contains(&self.update_iterations),

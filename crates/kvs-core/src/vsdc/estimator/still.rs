@@ -35,6 +35,19 @@ pub(in crate::vsdc) struct Still {
     /// (the evidence against a still workpiece is bounded, so a catch after a long swing is
     /// seen as soon as one after a short one).
     lead: f64,
+    /// Capture time of its first frame: since then the workpiece has stayed where it is.
+    since: f64,
+}
+
+/// What a frame told the still point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) enum Verdict {
+    /// Nothing to act on.
+    None,
+    /// The still point leads the swing by [`PRUNE_NATS`]: caught and held.
+    Caught,
+    /// A workpiece held still for the hold time moved: let go.
+    LetGo,
 }
 
 impl Still {
@@ -44,6 +57,7 @@ impl Still {
             p: 0.0,
             t: f64::NEG_INFINITY,
             lead: 0.0,
+            since: f64::NEG_INFINITY,
         }
     }
 
@@ -61,43 +75,49 @@ impl Still {
         q: f64,
         gate: f64,
         armed: bool,
-    ) -> bool {
+        hold_time: f64,
+    ) -> Verdict {
         let r = &obs.position_cov;
         let dt = obs.capture_time - self.t;
         if !(dt >= 0.0 && dt.is_finite()) {
             self.start(obs);
-            return false;
+            return Verdict::None;
         }
         let p = self.p + q * dt;
         let Some(own) = (Matrix3::identity() * p + r).try_inverse() else {
             self.start(obs);
-            return false;
+            return Verdict::None;
         };
         let nu = obs.position - self.x;
         let d2_own = (nu.transpose() * own * nu)[0];
         if !d2_own.is_finite() || d2_own > gate {
             // Moved: not still. It starts again where the point is now.
+            let held = self.t - self.since;
+            let verdict = match hold_time > 0.0 && held >= hold_time {
+                true => Verdict::LetGo,
+                false => Verdict::None,
+            };
             self.start(obs);
-            return false;
+            return verdict;
         }
         self.x += own * nu * p;
         self.p = p - p * p * own.trace() / 3.0;
         self.t = obs.capture_time;
         if !armed {
             self.lead = 0.0;
-            return false;
+            return Verdict::None;
         }
         let d2 = |e: Vector3<f64>| (e.transpose() * s_inv * e)[0].min(gate);
         let (still, swung) = (d2(nu), d2(obs.position - swing));
         if !(still.is_finite() && swung.is_finite()) {
-            return false;
+            return Verdict::None;
         }
         self.lead = (self.lead + 0.5 * (swung - still)).max(-PRUNE_NATS);
         if self.lead > PRUNE_NATS {
             self.lead = 0.0;
-            return true;
+            return Verdict::Caught;
         }
-        false
+        Verdict::None
     }
 
     fn start(&mut self, obs: &BaseObservation) {
@@ -105,6 +125,7 @@ impl Still {
         self.p = obs.position_cov.trace() / 3.0;
         self.t = obs.capture_time;
         self.lead = 0.0;
+        self.since = obs.capture_time;
     }
 }
 
@@ -130,18 +151,34 @@ impl TargetEstimator {
         let hv = PendDyn::h_velocity(&s.pend.x);
         let pv = (hv * s.pend.p * hv.transpose()).trace();
         let moving = v.norm_squared() > 4.0 * pv;
-        if !self.st.still.score(
+        let verdict = self.st.still.score(
             obs,
             &swing.predicted,
             &swing.s_inv,
             q,
             self.cfg.gate,
             armed && moving,
-        ) {
-            return None;
-        }
-        self.counters.maneuvers += 1;
-        self.initialize(obs, false);
-        Some(Event::Initialized)
+            self.cfg.hold_time,
+        );
+        let ev = match verdict {
+            Verdict::None => None,
+            Verdict::Caught => {
+                self.initialize(obs, false);
+                Some(Event::Initialized)
+            }
+            // A let-go the swing's gate sees too is the jump fit's (`refit_after_jump`: a fit
+            // of the frames on both sides knows the speed the workpiece has reached).
+            Verdict::LetGo if swing.d2.is_nan() || swing.d2 > self.cfg.gate => None,
+            // Let go while the swing still explains the frame: the swing starts at rest where
+            // the workpiece is now, the rope's angle as unknown as a new track's (stillness
+            // said nothing of it), and its first frames are refitted (their acceleration gives
+            // the rope's direction).
+            Verdict::LetGo => {
+                self.initialize(obs, true);
+                Some(Event::Initialized)
+            }
+        };
+        self.counters.maneuvers += u64::from(ev.is_some());
+        ev
     }
 }
