@@ -15,6 +15,16 @@
 //! test, and while the swing's estimated speed is significant (over twice its standard
 //! deviation): a slow swing's turning point, where a biased swing and a still point both fit for
 //! a second, is not a catch.
+//!
+//! The still point also tells a let-go. Held still, a workpiece says nothing of its rope's
+//! angle (held at an angle and hanging at rest look alike), but the swing model, seeing no
+//! acceleration, grows sure its rope hangs straight down — the angles' σ falls from the prior's
+//! 0.4 rad to 0.005 within a second (seed 1001 of the `random` family) — and then takes a slow
+//! let-go for noise for seconds. A still point that has held the workpiece for
+//! [`super::super::VsdcConfig::hold_time`] and is then left by a frame ends the hold: the swing
+//! starts again at rest there with a new track's angle uncertainty, and its first frames are
+//! refitted. A let-go the swing's gate sees as well is left to the jump fit, which fits the
+//! frames on both sides and so knows the speed already reached.
 
 use nalgebra::{Matrix3, Vector3};
 
