@@ -175,23 +175,48 @@ impl PendDyn {
     /// intervals of at most [`COV_SUBSTEP`] with the Jacobian at each interval's midpoint, the
     /// mean in RK4 substeps of at most `max_sub` within them.
     pub(super) fn predict(&self, s: &mut Pend, dt: f64, max_sub: f64) {
+        self.predict_with(s, dt, max_sub, false);
+    }
+
+    /// [`Self::predict`]; `held`: the workpiece is held (`estimator::still`), so nothing pulls
+    /// it toward the bottom of its swing — the prediction runs with `k = 0` (only the damping
+    /// and the process noise move the angles), and the stillness it then meets says nothing
+    /// of the rope's angle. `k` itself is kept.
+    pub(super) fn predict_with(&self, s: &mut Pend, dt: f64, max_sub: f64, held: bool) {
         if dt <= 0.0 {
             return;
         }
+        let k = s.x[8];
+        if held {
+            s.x[8] = 0.0;
+        }
+        let advance = |x: &Vp, h: f64| {
+            if held {
+                let mut y = rk4(x, h, max_sub, Self::deriv);
+                y[7] = y[7].max(MIN_LENGTH);
+                y[9] = y[9].clamp(0.0, self.b_max);
+                y
+            } else {
+                self.advance_mean(x, h, max_sub)
+            }
+        };
         let n = substeps(dt, COV_SUBSTEP.max(max_sub));
         let h = dt / n as f64;
         for _ in 0..n {
             // A control-rate step: the Jacobian at its start; a longer one: at its midpoint.
             let a = if h <= max_sub {
                 let a = Self::jacobian(&s.x);
-                s.x = self.advance_mean(&s.x, h, max_sub);
+                s.x = advance(&s.x, h);
                 a
             } else {
-                let mid = self.advance_mean(&s.x, 0.5 * h, max_sub);
-                s.x = self.advance_mean(&mid, 0.5 * h, max_sub);
+                let mid = advance(&s.x, 0.5 * h);
+                s.x = advance(&mid, 0.5 * h);
                 Self::jacobian(&mid)
             };
             cov_step::<PD, 4>(&a, &self.process_noise(&s.x), h, &mut s.p);
+        }
+        if held {
+            s.x[8] = k;
         }
     }
 

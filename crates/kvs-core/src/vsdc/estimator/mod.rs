@@ -133,7 +133,10 @@ impl TargetEstimator {
 
     fn propagate(&self, s: &mut Snapshot, dt: f64) {
         match &self.pdyn {
-            Some(pd) => pd.predict(&mut s.pend, dt, self.cfg.max_substep),
+            Some(pd) => {
+                let held = self.st.still.holds(self.cfg.hold_time);
+                pd.predict_with(&mut s.pend, dt, self.cfg.max_substep, held)
+            }
             None => {
                 for ax in s.axes.iter_mut() {
                     self.dynm.predict(ax, dt, self.cfg.max_substep);

@@ -102,8 +102,7 @@ impl Still {
         let d2_own = (nu.transpose() * own * nu)[0];
         if !d2_own.is_finite() || d2_own > gate {
             // Moved: not still. It starts again where the point is now.
-            let held = self.t - self.since;
-            let verdict = match hold_time > 0.0 && held >= hold_time {
+            let verdict = match self.holds(hold_time) {
                 true => Verdict::LetGo,
                 false => Verdict::None,
             };
@@ -128,6 +127,11 @@ impl Still {
             return Verdict::Caught;
         }
         Verdict::None
+    }
+
+    /// Whether the still point has held the workpiece for `hold_time` (0: never).
+    pub(super) fn holds(&self, hold_time: f64) -> bool {
+        hold_time > 0.0 && self.t - self.since >= hold_time
     }
 
     fn start(&mut self, obs: &BaseObservation) {
