@@ -430,6 +430,7 @@ pub fn fig12_config() -> ControllerConfig {
         tailored: Default::default(),
         optimal: kvs_core::optimal::OptimalConfig {
             torque_share: 0.85,
+            feedback: FIG12_FEEDBACK,
             // A lighter velocity-error weight μ: the plans close the position error faster.
             qp: kvs_core::qp::QpConfig {
                 mu: 0.003,
@@ -445,6 +446,15 @@ pub fn fig12_config() -> ControllerConfig {
     cfg.rdc.disturbance_observer = FIG12_OBSERVER_GAIN;
     cfg
 }
+
+/// The state feedback (13) of [`fig12_config`] (1/s², 1/s): critically damped at 10 rad/s —
+/// above the fastest swing the `random` family draws (1.2 Hz, 7.5 rad/s), so what the arm lags
+/// of its plan after a fast approach is taken back within a swing, and a fifth of the softest
+/// gear mode the suite gives this arm (`flex_8hz`, 50 rad/s). With the default's 5 rad/s
+/// ([`kvs_core::optimal::OptimalConfig::default`], 25 and 10) the arm that fell behind crept back
+/// over seconds: the family 7001–7200 passed 60/198 against 91/198 (`docs/estimator.md`). The
+/// planar arm of Fig. 10 keeps the default: at 10 rad/s its requested torque peaks at 1.4 τ̄.
+pub const FIG12_FEEDBACK: [f64; 2] = [100.0, 20.0];
 
 /// Bandwidth of the disturbance observer in [`fig12_config`] (1/s): 5–20 1/s all take the
 /// suite's payload and heavier-link cases from 0/12 to 12/12; 10 is the middle.
