@@ -145,14 +145,34 @@ impl PendDyn {
     }
 
     pub(super) fn clamp(&self, x: &mut Vp) {
-        x[7] = x[7].max(MIN_LENGTH);
+        self.clamp_but_k(x);
         x[8] = x[8].clamp(self.k_range[0], self.k_range[1]);
+    }
+
+    /// `x` with `k = 0` when `held`: a held workpiece's dynamics (nothing pulls it toward the
+    /// bottom of its swing).
+    pub(super) fn as_held(x: &Vp, held: bool) -> Vp {
+        let mut x = *x;
+        if held {
+            x[8] = 0.0;
+        }
+        x
+    }
+
+    /// The length's and the damping's bounds (a held prediction runs with `k = 0`, outside
+    /// `k`'s).
+    fn clamp_but_k(&self, x: &mut Vp) {
+        x[7] = x[7].max(MIN_LENGTH);
         x[9] = x[9].clamp(0.0, self.b_max);
     }
 
-    pub(super) fn advance_mean(&self, x: &Vp, dt: f64, max_sub: f64) -> Vp {
+    /// The mean advanced by `dt`; `held`: `x` is [`Self::as_held`]'s (its `k` stays 0).
+    pub(super) fn advance(&self, x: &Vp, dt: f64, max_sub: f64, held: bool) -> Vp {
         let mut x = rk4(x, dt, max_sub, Self::deriv);
-        self.clamp(&mut x);
+        match held {
+            true => self.clamp_but_k(&mut x),
+            false => self.clamp(&mut x),
+        }
         x
     }
 
@@ -187,19 +207,8 @@ impl PendDyn {
             return;
         }
         let k = s.x[8];
-        if held {
-            s.x[8] = 0.0;
-        }
-        let advance = |x: &Vp, h: f64| {
-            if held {
-                let mut y = rk4(x, h, max_sub, Self::deriv);
-                y[7] = y[7].max(MIN_LENGTH);
-                y[9] = y[9].clamp(0.0, self.b_max);
-                y
-            } else {
-                self.advance_mean(x, h, max_sub)
-            }
-        };
+        s.x = Self::as_held(&s.x, held);
+        let advance = |x: &Vp, h: f64| self.advance(x, h, max_sub, held);
         let n = substeps(dt, COV_SUBSTEP.max(max_sub));
         let h = dt / n as f64;
         for _ in 0..n {
@@ -618,7 +627,7 @@ mod tests {
         let mut x = s.x;
         for (i, smp) in samples.iter_mut().enumerate() {
             *smp = (i as f64 / 30.0, PendDyn::kinematics(&x)[0]);
-            x = pd.advance_mean(&x, 1.0 / 30.0, 0.005);
+            x = pd.advance(&x, 1.0 / 30.0, 0.005, false);
         }
         let var = Vector3::repeat(1e-6);
         let (tm, seen) = Seen::fit(&samples, &var, 9.80665, 16.27).unwrap();

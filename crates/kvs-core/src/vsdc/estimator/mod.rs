@@ -134,10 +134,7 @@ impl TargetEstimator {
 
     fn propagate(&self, s: &mut Snapshot, dt: f64) {
         match &self.pdyn {
-            Some(pd) => {
-                let held = self.st.still.holds(self.cfg.hold_time);
-                pd.predict_with(&mut s.pend, dt, self.cfg.max_substep, held)
-            }
+            Some(pd) => pd.predict_with(&mut s.pend, dt, self.cfg.max_substep, self.held()),
             None => {
                 for ax in s.axes.iter_mut() {
                     self.dynm.predict(ax, dt, self.cfg.max_substep);
@@ -157,6 +154,12 @@ impl TargetEstimator {
             }
         }
         s.t += dt;
+    }
+
+    /// The still point holds the workpiece (`estimator::still`): the swing is predicted, and
+    /// its acceleration reported, without gravity's pull.
+    fn held(&self) -> bool {
+        self.st.still.holds(self.cfg.hold_time)
     }
 
     fn propagate_now(&mut self, dt: f64) {
@@ -630,7 +633,7 @@ impl TargetEstimator {
         }
         if self.pdyn.is_some() {
             let x = &s.pend.x;
-            let [p, v, a] = PendDyn::kinematics(x);
+            let [p, v, a] = PendDyn::kinematics(&PendDyn::as_held(x, self.held()));
             e.position = p;
             e.velocity = v;
             e.acceleration = a;
@@ -676,7 +679,7 @@ impl TargetEstimator {
         match &self.pdyn {
             Some(pd) => {
                 let mut pend = self.now.pend;
-                pd.predict(&mut pend, horizon, self.cfg.max_substep);
+                pd.predict_with(&mut pend, horizon, self.cfg.max_substep, self.held());
                 let hx = PendDyn::h(&pend.x);
                 let pp = hx * pend.p * hx.transpose();
                 Vector3::from_fn(|k, _| sqrt(pp[(k, k)].max(0.0)))
@@ -697,13 +700,14 @@ impl TargetEstimator {
             return;
         }
         let mut x = [self.now.axes[0].x, self.now.axes[1].x, self.now.axes[2].x];
-        let mut xp = self.now.pend.x;
+        let held = self.held();
+        let mut xp = PendDyn::as_held(&self.now.pend.x, held);
         let mut orient = self.now.orient;
         let step = rotation_exp(&(orient.w * dt));
         for (i, o) in out.iter_mut().enumerate() {
             if i > 0 {
                 match &self.pdyn {
-                    Some(pd) => xp = pd.advance_mean(&xp, dt, self.cfg.max_substep),
+                    Some(pd) => xp = pd.advance(&xp, dt, self.cfg.max_substep, held),
                     None => {
                         for xk in x.iter_mut() {
                             *xk = self.dynm.advance_mean(xk, dt, self.cfg.max_substep);

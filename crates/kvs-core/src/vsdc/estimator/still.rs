@@ -102,9 +102,10 @@ impl Still {
         let d2_own = (nu.transpose() * own * nu)[0];
         if !d2_own.is_finite() || d2_own > gate {
             // Moved: not still. It starts again where the point is now.
-            let verdict = match self.holds(hold_time) {
-                true => Verdict::LetGo,
-                false => Verdict::None,
+            let verdict = if self.holds(hold_time) {
+                Verdict::LetGo
+            } else {
+                Verdict::None
             };
             self.start(obs);
             return verdict;
