@@ -567,6 +567,20 @@ fn configuration_errors_name_the_field() {
             },
             "gate",
         ),
+        (
+            VsdcConfig {
+                hold_time: -1.0,
+                ..VsdcConfig::oscillator()
+            },
+            "hold_time",
+        ),
+        (
+            VsdcConfig {
+                hold_time: f64::NAN,
+                ..VsdcConfig::oscillator()
+            },
+            "hold_time",
+        ),
     ];
     for (cfg, field) in bad {
         let e = TargetEstimator::new(cfg).unwrap_err();

@@ -452,7 +452,7 @@ pub fn fig12_config() -> ControllerConfig {
 /// of its plan after a fast approach is taken back within a swing, and a fifth of the softest
 /// gear mode the suite gives this arm (`flex_8hz`, 50 rad/s). With the default's 5 rad/s
 /// ([`kvs_core::optimal::OptimalConfig::default`], 25 and 10) the arm that fell behind crept back
-/// over seconds: the family 7001–7200 passed 60/198 against 91/198 (`docs/estimator.md`). The
+/// over seconds: the family 7001–7200 passed 60/198 against 94/198 (`docs/estimator.md`). The
 /// planar arm of Fig. 10 keeps the default: at 10 rad/s its requested torque peaks at 1.4 τ̄.
 pub const FIG12_FEEDBACK: [f64; 2] = [100.0, 20.0];
 
