@@ -38,9 +38,10 @@ fn the_family_passes_at_least_what_it_passed_and_each_change_gains() {
          feedback)",
         tailored.0, tailored.1, optimal.0, optimal.1, slow.0
     );
-    // Measured: tailored 10/23 (11 with `vsdc.hold_time=0`), optimal 12/23 (7 at 5 rad/s). The
-    // hold's gain (8 of 198 draws on 7001–7200) is within the noise of 23 draws, so only the
-    // floor is checked for it; the plan feedback's (34 of 198) is not.
+    // Measured: tailored 11/23, optimal 13/23 (6 at 5 rad/s); before the presets' look-at task
+    // 10 and 12, before the hold's let-go tailored 11. Those gains (6–8 of 198 draws on
+    // 7001–7200) are within the noise of 23 draws, so only the floors are checked for them; the
+    // plan feedback's (34 of 198) is not.
     assert!(tailored.0 >= 8, "tailored {tailored:?}");
     assert!(optimal.0 >= 10, "optimal {optimal:?}");
     assert!(

@@ -63,8 +63,19 @@ impl Law {
         Law::ALL.into_iter().find(|l| l.name() == name)
     }
 
-    /// The preset's configuration.
+    /// The preset's configuration: the paper's ([`paper::fig6_config`], [`paper::fig12_config`]),
+    /// the tailored and optimal laws with the look-at task on ([`look_at`]). Not the generic law
+    /// (3): it servos the whole tool's pose, and turned toward the target during the approach on
+    /// the M-16iB it lost `far_start` and `link_mass_plus20` (12/12 → 0/12 each, seeds 1001–1012).
     pub fn config(&self) -> Result<ControllerConfig, SimError> {
+        match self {
+            Law::Jacobian => self.paper_config(),
+            _ => self.paper_config().map(look_at),
+        }
+    }
+
+    /// The paper's configuration of this law, as its figures use it.
+    fn paper_config(&self) -> Result<ControllerConfig, SimError> {
         match self {
             Law::Tailored => Ok(paper::fig6_config()),
             #[cfg(feature = "qp")]
@@ -82,6 +93,23 @@ impl Law {
                 ..paper::fig6_config()
             }),
         }
+    }
+}
+
+/// `cfg` with the look-at task on ([`kvs_core::controller::LookAtConfig`], its default
+/// distances): while the tool is more than 3 cm from the target the eye-in-hand camera is turned
+/// toward the estimate, fully from 15 cm, so an approach or a re-acquisition after a change of
+/// motion keeps the workpiece in the image. On the family (`--cases random`, seeds 7001–7200,
+/// never used while building it): tailored 114 → 120/198, optimal 94 → 102/198; the fixed cases
+/// keep their pass counts (the optimal law's gain some) and spend less time out of view
+/// (`docs/estimator.md`).
+pub fn look_at(cfg: ControllerConfig) -> ControllerConfig {
+    ControllerConfig {
+        look_at: kvs_core::controller::LookAtConfig {
+            enabled: true,
+            ..cfg.look_at
+        },
+        ..cfg
     }
 }
 

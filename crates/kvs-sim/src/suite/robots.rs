@@ -57,17 +57,13 @@ impl Robot {
     pub fn config(&self, law: Law) -> Result<ControllerConfig, SimError> {
         match (self, law) {
             (Robot::M16ib, _) => law.config(),
-            // The look-at task on: the pose law turns the whole tool toward the target's
-            // orientation from the start, and the camera turns with it (the tailored law's
-            // wrist tracks the orientation apart from the arm, and keeps the view without it).
-            (_, Law::Jacobian) => Ok(ControllerConfig {
+            // The look-at task on (as in the M-16iB's tailored and optimal presets): the pose
+            // law turns the whole tool toward the target's orientation from the start, and the
+            // camera turns with it.
+            (_, Law::Jacobian) => Ok(super::look_at(ControllerConfig {
                 law: CoreLaw::Pose(PoseConfig::default()),
-                look_at: kvs_core::controller::LookAtConfig {
-                    enabled: true,
-                    ..Default::default()
-                },
                 ..crate::paper::fig6_config()
-            }),
+            })),
             _ => Err(SimError::config(
                 "law",
                 "the tailored and optimal laws need a spherical wrist: use `jacobian` (the pose law) on this arm",
