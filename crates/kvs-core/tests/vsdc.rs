@@ -228,6 +228,51 @@ fn dropout_grows_covariance_reports_staleness_and_restarts_cleanly() {
     assert_eq!(e.counters.restarts, 2);
 }
 
+/// A 30 Hz camera 90 ms late (the `random` family's cameras go to 100 ms): between its frames
+/// the capture is up to 123 ms old, past `stale_after`, but frames arrive — the status stays
+/// Tracking. When they stop it is Coasting `stale_after` after the last one arrived, and Lost
+/// once that one's capture is `restart_after` old.
+#[test]
+fn a_late_camera_is_tracking_between_its_frames_and_coasting_when_they_stop() {
+    let cfg = cv_config();
+    assert!(0.090 + 1.0 / 30.0 > cfg.stale_after);
+    let mut est = TargetEstimator::new(cfg).unwrap();
+    let truth = |t: f64| Vector3::new(1.0 + 0.1 * t, 0.0, 1.0);
+    let (latency, period) = (0.090, 1.0 / 30.0);
+    let mut seq = 0;
+    let mut last_arrival = f64::NEG_INFINITY;
+    let mut last_capture = f64::NEG_INFINITY;
+    let mut next_capture = 0.0;
+    for k in 0..4000 {
+        let t = k as f64 * DT;
+        est.predict(t);
+        // Frames until 2 s, then none.
+        if t < 2.0 && t >= next_capture + latency - 1e-9 {
+            seq += 1;
+            assert_ne!(
+                est.update(&obs(seq, next_capture, truth(next_capture))),
+                Event::Rejected(Rejection::Outlier)
+            );
+            (last_arrival, last_capture) = (t, next_capture);
+            next_capture += period;
+        }
+        let e = est.estimate();
+        if seq < 3 {
+            continue;
+        }
+        let want = if t - last_capture > cfg.restart_after {
+            Status::Lost
+        } else if t - last_arrival > cfg.stale_after + 1e-9 {
+            Status::Coasting
+        } else {
+            Status::Tracking
+        };
+        assert_eq!(e.status, want, "t = {t:.3}");
+        assert!((e.staleness - (t - last_capture)).abs() < 1e-9);
+    }
+    assert_eq!(est.estimate().status, Status::Lost);
+}
+
 #[test]
 fn after_a_gap_a_measurement_where_the_prediction_says_is_fused_not_restarted() {
     // A blackout longer than `restart_after`: the filter is Lost, but the target is where the

@@ -204,9 +204,11 @@ pub struct VsdcConfig {
     pub max_latency: f64,
     /// Tolerance on capture times after "now" (clock jitter) (s).
     pub future_tolerance: f64,
-    /// Without a fused measurement for this long the status is [`Status::Coasting`] (s).
+    /// Without a measurement fused for this long (since it arrived) the status is
+    /// [`Status::Coasting`] (s).
     pub stale_after: f64,
-    /// Without one for this long the filter is [`Status::Lost`] and restarts on the next (s).
+    /// When the last fused measurement's capture is this old the filter is [`Status::Lost`]
+    /// and restarts on the next (s).
     pub restart_after: f64,
     /// Largest RK4 substep of the mean (s).
     pub max_substep: f64,

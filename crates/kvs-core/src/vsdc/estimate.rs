@@ -13,10 +13,11 @@ pub enum Status {
     Uninitialized,
     /// Measurements arrive; the estimate is current.
     Tracking,
-    /// No fused measurement for longer than `stale_after`: predicting blind.
+    /// No measurement fused for longer than `stale_after` (since its arrival): predicting
+    /// blind.
     Coasting,
-    /// No fused measurement for longer than `restart_after`: the estimate is unreliable and the
-    /// next measurement restarts the filter.
+    /// The last fused measurement was captured longer than `restart_after` ago: the estimate
+    /// is unreliable and the next measurement restarts the filter.
     Lost,
 }
 

@@ -48,6 +48,9 @@ pub struct TargetEstimator {
     /// The estimate at the current time: [`State::anchor`] propagated.
     pub(super) now: Snapshot,
     pub(super) status: Status,
+    /// The estimator's time when a measurement was last fused (its arrival, not its capture:
+    /// `Coasting` says the frames stopped, whatever their latency).
+    pub(super) fused_at: f64,
     /// The measurements that reached the gate lately and the state before each, for fusing a
     /// late one in its place.
     pub(super) history: History,
@@ -89,6 +92,7 @@ impl TargetEstimator {
                 },
             },
             status: Status::Uninitialized,
+            fused_at: f64::NEG_INFINITY,
             history: Default::default(),
             innovation: Innovation::default(),
             event: Event::None,
@@ -109,6 +113,7 @@ impl TargetEstimator {
     pub fn reset(&mut self) {
         self.st = State::empty();
         self.status = Status::Uninitialized;
+        self.fused_at = f64::NEG_INFINITY;
         self.history = Default::default();
     }
 
@@ -170,10 +175,12 @@ impl TargetEstimator {
 
     fn refresh_status(&mut self) {
         if let Some(a) = &self.st.anchor {
+            // Lost: the information is too old (from its capture); coasting: none has arrived
+            // for a while (a 30 Hz camera 90 ms late is not coasting between its frames).
             let age = self.now.t - a.t;
             self.status = if age > self.cfg.restart_after {
                 Status::Lost
-            } else if age > self.cfg.stale_after {
+            } else if self.now.t - self.fused_at > self.cfg.stale_after {
                 Status::Coasting
             } else {
                 Status::Tracking
@@ -502,6 +509,7 @@ impl TargetEstimator {
         self.propagate(&mut now, now_t - obs.capture_time);
         now.t = now_t;
         self.now = now;
+        self.fused_at = now_t;
         self.counters.fused += 1;
     }
 
