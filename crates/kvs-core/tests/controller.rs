@@ -453,6 +453,47 @@ fn modes_idle_approach_track_hold_and_safe_stop() {
     assert_eq!(out.telemetry.mode, Mode::SafeStop);
 }
 
+/// Disengaged mid-approach, the arm is brought to its hold point without a step in the velocity
+/// reference (the hold blended in over `2 · stop_time`), and stops there.
+#[test]
+fn a_hold_entered_mid_approach_decelerates_without_a_step() {
+    let (mut ctl, model, q0) = controller(Law::Tailored(TailoredConfig::default()));
+    let mut q = q0;
+    let tool0 = tool_at(&model, &q0);
+    let tgt = Transform::new(tool0.rot, tool0.trans + Vector3::new(0.15, -0.1, 0.05));
+    let mut out = Output::default();
+    run_kinematic(&mut ctl, &model, &mut q, &tgt, 0, 700, true, &mut out);
+    assert_eq!(out.telemetry.mode, Mode::Approach);
+    let speed = out.qd_d.norm();
+    assert!(speed > 0.05, "the arm moves: {speed}");
+    let mut prev = out.qd_d;
+    let mut largest: f64 = 0.0;
+    ctl.disengage();
+    for k in 700..1900 {
+        let t = k as f64 * 1e-3;
+        let inp = Input {
+            t,
+            q,
+            qd: out.qd_d,
+            joint_stamp: t,
+            vision: Vision::NONE,
+        };
+        ctl.update(&inp, &mut out);
+        assert_eq!(out.telemetry.mode, Mode::Idle);
+        largest = largest.max((out.qd_d - prev).norm());
+        prev = out.qd_d;
+        q += out.qd_d * 1e-3;
+    }
+    // Switched at once, the reference fell by half the speed within the DSC's 15 ms: 3 % of
+    // it per tick. Blended, the largest change per tick is that of a 0.2 s deceleration.
+    assert!(largest < 0.01 * speed, "{largest} against {speed}");
+    assert!(
+        out.qd_d.norm() < 1e-3 * speed,
+        "stopped: {}",
+        out.qd_d.norm()
+    );
+}
+
 #[test]
 fn generic_law_runs_in_the_controller_too() {
     let (mut ctl, model, q0) = controller(Law::Jacobian(JacobianConfig::default()));

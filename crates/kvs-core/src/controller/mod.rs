@@ -93,6 +93,9 @@ pub struct Controller<const N: usize> {
     engaged: bool,
     started: bool,
     q_hold: V<N>,
+    /// When the running laws handed over to a hold (target lost, disengaged) and the velocity
+    /// references then: the hold is blended in from them ([`modes::hold_blend`]).
+    hold_entry: Option<(f64, V<N>)>,
     last_t: f64,
     last_stamp: f64,
     good_q: V<N>,
@@ -162,6 +165,7 @@ impl<const N: usize> Controller<N> {
             engaged: false,
             started: false,
             q_hold: V::zeros(),
+            hold_entry: None,
             last_t: f64::NEG_INFINITY,
             last_stamp: f64::NEG_INFINITY,
             good_q: V::zeros(),
@@ -223,11 +227,16 @@ impl<const N: usize> Controller<N> {
         }
     }
 
-    /// Disengages: back to Idle, holding.
+    /// Disengages: back to Idle, holding (a running arm is brought to its hold point smoothly,
+    /// [`modes::hold_blend`]).
     pub fn disengage(&mut self) {
         self.engaged = false;
         if self.mode != Mode::SafeStop {
+            let running = matches!(self.mode, Mode::Approach | Mode::Track);
             self.enter_hold(Mode::Idle);
+            if running && self.last_t.is_finite() {
+                self.hold_entry = Some((self.last_t, self.dsc.qd));
+            }
         }
     }
 
@@ -259,6 +268,7 @@ impl<const N: usize> Controller<N> {
             &self.good_q,
             &self.good_qd,
         );
+        self.hold_entry = None;
         self.mode = mode;
     }
 
@@ -446,6 +456,9 @@ impl<const N: usize> Controller<N> {
         };
         if matches!(from, Mode::Approach | Mode::Track) && modes::starts_hold(next) {
             self.enter_hold(next);
+            if next != Mode::SafeStop {
+                self.hold_entry = Some((t, self.dsc.qd));
+            }
         } else {
             if next == Mode::Approach && matches!(from, Mode::Idle | Mode::Hold) {
                 self.engaged_at = t;
@@ -489,7 +502,10 @@ impl<const N: usize> Controller<N> {
         };
         let hold = (self.q_hold - inp.q) * m.hold_gain;
         if law == ActiveLaw::Hold {
-            qd = hold;
+            qd = match self.hold_entry {
+                Some((t0, from)) => modes::hold_blend(&m, inp.t - t0, &from, &hold),
+                None => hold,
+            };
         } else {
             qd = modes::engage_blend(self.ramp, inp.t - self.engaged_at, &qd, &hold);
         }

@@ -109,6 +109,21 @@ pub(super) fn hold_point<const N: usize>(
     q_hold
 }
 
+/// A hold entered from the running laws, `since` seconds ago: the velocity references of the
+/// entry `from` blended into the hold law's `hold` with a smoothstep over `2 · stop_time` — the
+/// time a uniform deceleration from the entry's velocity takes to reach the hold point, which is
+/// placed `stop_time · q̇` ahead ([`hold_point`]). Switching at once asked the joints to halve
+/// their velocity within the DSC's time constant: the commanded torque stepped by up to 1.6 τ̄
+/// in one tick when the target was lost mid-chase (the `random` family's releases).
+pub(super) fn hold_blend<const N: usize>(
+    m: &ModeConfig,
+    since: f64,
+    from: &SVector<f64, N>,
+    hold: &SVector<f64, N>,
+) -> SVector<f64, N> {
+    engage_blend(2.0 * m.stop_time, since, hold, from)
+}
+
 /// The law's command blended in from the hold law over `ramp` seconds after engagement (or
 /// re-acquisition) with a smoothstep, so the velocity reference does not step.
 pub(super) fn engage_blend<const N: usize>(
