@@ -169,11 +169,12 @@ fn a_workpiece_let_go_from_a_hold_is_followed_within_a_few_frames() {
         mean * 1e3,
         peaks.iter().copied().fold(0.0, f64::max) * 1e3
     );
-    // Measured: 86 mm mean, 251 mm worst (a seed whose fit was refused once more; 77 mm mean
-    // before the hold's let-go restart, which takes the frames the gate still passes); before
-    // the jump fit, the gate's restart after five outliers from the prior at rest: 278 mm mean,
-    // 290 mm worst. An onset test tried instead (docs/estimator.md): 91 mm mean.
-    assert!(mean < 0.12, "mean peak {:.1} mm", mean * 1e3);
+    // Measured: 77 mm mean, 251 mm worst (a seed whose fit was refused once more) with the
+    // let-go's restart from the speed the frame shows (`still::let_go`); 86 mm when it
+    // restarted at rest there; 77 mm before the hold's let-go restart; before the jump fit, the
+    // gate's restart after five outliers from the prior at rest: 278 mm mean, 290 mm worst. An
+    // onset test tried instead (docs/estimator.md): 91 mm mean.
+    assert!(mean < 0.10, "mean peak {:.1} mm", mean * 1e3);
 }
 
 #[test]

@@ -524,6 +524,17 @@ impl TargetEstimator {
     }
 
     fn initialize(&mut self, obs: &BaseObservation, refit: bool) {
+        self.initialize_seen(obs, None, refit);
+    }
+
+    /// [`Self::initialize`] with the pendulum started from `seen` (what is known of the
+    /// workpiece at `obs`) instead of at rest there.
+    pub(super) fn initialize_seen(
+        &mut self,
+        obs: &BaseObservation,
+        seen: Option<Seen>,
+        refit: bool,
+    ) {
         let cfg = &self.cfg;
         let axes: [Axis; 3] = core::array::from_fn(|k| {
             init_axis(
@@ -536,12 +547,14 @@ impl TargetEstimator {
         });
         let pend = match &self.pdyn {
             Some(pd) => {
-                let seen = Seen::at_rest(
-                    obs.position,
-                    obs.position_var(),
-                    pd.angle_std,
-                    cfg.init_vel_std,
-                );
+                let seen = seen.unwrap_or_else(|| {
+                    Seen::at_rest(
+                        obs.position,
+                        obs.position_var(),
+                        pd.angle_std,
+                        cfg.init_vel_std,
+                    )
+                });
                 self.st
                     .bank
                     .start(pd, cfg, &seen, obs.capture_time, self.st.rope.as_ref())

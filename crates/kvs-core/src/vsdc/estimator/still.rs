@@ -22,15 +22,16 @@
 //! 0.4 rad to 0.005 within a second (seed 1001 of the `random` family) — and then takes a slow
 //! let-go for noise for seconds. A still point that has held the workpiece for
 //! [`super::super::VsdcConfig::hold_time`] and is then left by a frame ends the hold: the swing
-//! starts again at rest there with a new track's angle uncertainty, and its first frames are
-//! refitted. A let-go the swing's gate sees as well is left to the jump fit, which fits the
+//! starts again at that frame from what a fall from rest at the held point says of it (the speed
+//! reached and the rope's angle, [`let_go`]; at rest with a new track's angle uncertainty when the
+//! frame does not show a fall), and its first frames are refitted. A let-go the swing's gate sees as well is left to the jump fit, which fits the
 //! frames on both sides and so knows the speed already reached.
 
 use nalgebra::{Matrix3, Vector3};
 
 use super::super::bank::PRUNE_NATS;
 use super::super::estimate::{BaseObservation, Event};
-use super::super::pendulum::{PendDyn, PendInnovation};
+use super::super::pendulum::{rope_angles, PendDyn, PendInnovation, Seen};
 use super::{Snapshot, TargetEstimator};
 
 /// The still point's filter and its score against the swing.
@@ -56,8 +57,9 @@ pub(super) enum Verdict {
     None,
     /// The still point leads the swing by [`PRUNE_NATS`]: caught and held.
     Caught,
-    /// A workpiece held still for the hold time moved: let go.
-    LetGo,
+    /// A workpiece held still for the hold time moved: let go from `held` (its variance per
+    /// axis `held_var`).
+    LetGo { held: Vector3<f64>, held_var: f64 },
 }
 
 impl Still {
@@ -103,7 +105,10 @@ impl Still {
         if !d2_own.is_finite() || d2_own > gate {
             // Moved: not still. It starts again where the point is now.
             let verdict = if self.holds(hold_time) {
-                Verdict::LetGo
+                Verdict::LetGo {
+                    held: self.x,
+                    held_var: self.p,
+                }
             } else {
                 Verdict::None
             };
@@ -183,17 +188,110 @@ impl TargetEstimator {
             }
             // A let-go the swing's gate sees too is the jump fit's (`refit_after_jump`: a fit
             // of the frames on both sides knows the speed the workpiece has reached).
-            Verdict::LetGo if swing.d2.is_nan() || swing.d2 > self.cfg.gate => None,
-            // Let go while the swing still explains the frame: the swing starts at rest where
-            // the workpiece is now, the rope's angle as unknown as a new track's (stillness
-            // said nothing of it), and its first frames are refitted (their acceleration gives
-            // the rope's direction).
-            Verdict::LetGo => {
-                self.initialize(obs, true);
+            Verdict::LetGo { .. } if swing.d2.is_nan() || swing.d2 > self.cfg.gate => None,
+            // Let go while the swing still explains the frame: the swing starts where the
+            // workpiece is now, with the speed and rope a fall from the held point gives
+            // (`let_go`; else at rest, the rope's angle as unknown as a new track's), and its
+            // first frames are refitted (their acceleration gives the rope's direction).
+            Verdict::LetGo { held, held_var } => {
+                let seen = let_go(&held, held_var, obs, pd.gravity(), pd.angle_std);
+                self.initialize_seen(obs, seen, true);
                 Some(Event::Initialized)
             }
         };
         self.counters.maneuvers += u64::from(ev.is_some());
         ev
+    }
+}
+
+/// What a workpiece let go from rest at `held` (variance per axis `held_var`) and first seen
+/// away from it at `obs` is doing there. Released from rest, a pendulum first falls along the
+/// tangent of its arc: its acceleration is gravity's part across the rope, `g sin θ`, whose
+/// direction `â` has the vertical part `−sin θ`, so the frame's displacement `ν` from the held
+/// point gives the rope's direction (in the vertical plane of `â`, across it) and the speed
+/// reached, `√(2 |ν| g sin θ)` along `â` (`|ν| = a τ² / 2`, `v = a τ`). `None` when `ν` does
+/// not point down by more than the frame's σ (not a fall from rest): the swing then starts at
+/// rest as a new track's.
+/// The uncertainties follow from the frame's σ against `|ν|`: the direction to `σ/|ν|`, the
+/// speed to `(σ/2|ν|)(1 + 1/sin θ)` relative (`|ν|` and `a` both), the angles no better than
+/// the prior's `angle_std`.
+fn let_go(
+    held: &Vector3<f64>,
+    held_var: f64,
+    obs: &BaseObservation,
+    gravity: f64,
+    angle_std: f64,
+) -> Option<Seen> {
+    let nu = obs.position - held;
+    let n = nu.norm();
+    let dir = nu / n;
+    let sin_th = -dir.z;
+    let sigma = crate::math::sqrt(obs.position_cov.trace() / 3.0 + held_var);
+    // Down by more than the frame's σ (a let-go is expected to fall; a frame that does not
+    // show it falling is not taken for one).
+    if !(n.is_finite() && n > 0.0 && sin_th * n > sigma) {
+        return None;
+    }
+    let speed = crate::math::sqrt(2.0 * n * gravity * sin_th);
+    let rope = (-Vector3::z() + dir * dir.z).normalize();
+    let rel = sigma / n;
+    let angle = (rel / crate::math::sqrt((1.0 - sin_th * sin_th).max(1e-6))).min(angle_std);
+    Some(Seen {
+        position: obs.position,
+        position_var: obs.position_var(),
+        velocity: dir * speed,
+        velocity_std: speed * rel * (1.5 + 0.5 / sin_th),
+        angles: rope_angles(&rope),
+        angle_std: [angle; 2],
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vsdc::pendulum::rope;
+
+    /// A 0.41 m rope held at 0.7 rad about the base x axis, let go, seen 60 ms later: the
+    /// pendulum integrated at 0.1 ms steps. The frame gives back the speed reached and the
+    /// rope's angle; a frame that does not fall is not taken for a let-go.
+    #[test]
+    fn a_let_go_frame_gives_the_speed_reached_and_the_rope() {
+        let (g, l, th0, tau): (f64, f64, f64, f64) = (9.80665, 0.41, 0.7, 0.06);
+        let pivot = Vector3::new(1.0, 0.2, 2.0);
+        let (mut th, mut w) = (th0, 0.0);
+        for _ in 0..600 {
+            // Semi-implicit Euler at 0.1 ms: ample for 60 ms.
+            w -= g / l * crate::math::sin(th) * 1e-4;
+            th += w * 1e-4;
+        }
+        let at = |th: f64| pivot + rope(th, 0.0)[0] * l;
+        let obs = BaseObservation {
+            source: 0,
+            seq: 1,
+            capture_time: tau,
+            position: at(th),
+            position_cov: Matrix3::from_diagonal_element(1e-8),
+            rotation: None,
+        };
+        let seen = let_go(&at(th0), 1e-8, &obs, g, 0.4).expect("a fall");
+        let v_true = l * w.abs();
+        assert!(
+            (seen.velocity.norm() - v_true).abs() < 0.03 * v_true,
+            "{} against {v_true}",
+            seen.velocity.norm()
+        );
+        // The direction: along the arc's tangent, toward the bottom.
+        let tangent = rope(th, 0.0)[1] * w.signum();
+        assert!(seen.velocity.normalize().dot(&tangent) > 0.999);
+        // The rope: the angle it was held at, to within what 60 ms of swing moved it.
+        assert!((seen.angles[0] - th0).abs() < 0.05, "{:?}", seen.angles);
+        assert!(seen.angles[1].abs() < 1e-6);
+        assert!(seen.velocity_std > 0.0 && seen.angle_std[0] <= 0.4);
+        // Sideways or up, beyond the noise: not a fall from rest.
+        let up = BaseObservation {
+            position: at(th0) + Vector3::new(0.0, 0.02, 0.005),
+            ..obs
+        };
+        assert!(let_go(&at(th0), 1e-8, &up, g, 0.4).is_none());
     }
 }
