@@ -232,11 +232,7 @@ impl<const N: usize> Controller<N> {
     pub fn disengage(&mut self) {
         self.engaged = false;
         if self.mode != Mode::SafeStop {
-            let running = matches!(self.mode, Mode::Approach | Mode::Track);
             self.enter_hold(Mode::Idle);
-            if running && self.last_t.is_finite() {
-                self.hold_entry = Some((self.last_t, self.dsc.qd));
-            }
         }
     }
 
@@ -268,7 +264,11 @@ impl<const N: usize> Controller<N> {
             &self.good_q,
             &self.good_qd,
         );
-        self.hold_entry = None;
+        // Handed over from the running laws (not a safe stop): blended in from the last
+        // tick's velocity references.
+        let running = matches!(self.mode, Mode::Approach | Mode::Track);
+        self.hold_entry = (running && mode != Mode::SafeStop && self.last_t.is_finite())
+            .then_some((self.last_t, self.dsc.qd));
         self.mode = mode;
     }
 
@@ -456,9 +456,6 @@ impl<const N: usize> Controller<N> {
         };
         if matches!(from, Mode::Approach | Mode::Track) && modes::starts_hold(next) {
             self.enter_hold(next);
-            if next != Mode::SafeStop {
-                self.hold_entry = Some((t, self.dsc.qd));
-            }
         } else {
             if next == Mode::Approach && matches!(from, Mode::Idle | Mode::Hold) {
                 self.engaged_at = t;

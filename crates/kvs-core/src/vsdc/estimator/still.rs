@@ -22,10 +22,11 @@
 //! 0.4 rad to 0.005 within a second (seed 1001 of the `random` family) — and then takes a slow
 //! let-go for noise for seconds. A still point that has held the workpiece for
 //! [`super::super::VsdcConfig::hold_time`] and is then left by a frame ends the hold: the swing
-//! starts again at that frame from what a fall from rest at the held point says of it (the speed
-//! reached and the rope's angle, [`let_go`]; at rest with a new track's angle uncertainty when the
-//! frame does not show a fall), and its first frames are refitted. A let-go the swing's gate sees as well is left to the jump fit, which fits the
-//! frames on both sides and so knows the speed already reached.
+//! starts again at that frame from what a fall from rest at the held point says of it (the
+//! speed reached and the rope's angle, [`let_go`]; at rest with a new track's angle uncertainty
+//! when the frame does not show a fall), and its first frames are refitted. A let-go the
+//! swing's gate sees as well is left to the jump fit, which fits the frames on both sides and so
+//! knows the speed already reached.
 
 use nalgebra::{Matrix3, Vector3};
 
