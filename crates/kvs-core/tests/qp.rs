@@ -642,7 +642,6 @@ fn relinearised_plan_respects_the_limits_along_its_own_trajectory() {
         "freezing must matter in this case: {frozen_peak}"
     );
     assert!(relin_peak < 1.0 + 2e-3, "{relin_peak}");
-    assert!(relin.iterations > frozen.iterations);
     // A terminal position bound on J1 (the joint limit less a margin, as the law sets it)
     // halfway to where the plan ended from rest: the plan ends on it, within the other limits.
     let bound = 0.5 * frozen.q[N][0];

@@ -11,7 +11,8 @@ use qp_case::{acc_diff, case, N, T, V3};
 /// Seeded random periods, from far inside the limits to far outside them, with and without move
 /// blocking, the sliding gain and target accelerations: the planner with its unconstrained path and its polish
 /// gives Clarabel's plan (Clarabel at the tight tolerance on every period) to the interior-point
-/// tolerance, never a plan that breaks a bound, and every path is exercised.
+/// tolerance, never a plan that breaks a bound, and the dual active-set method solves the
+/// constrained periods.
 #[test]
 fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
     let mut rng = common::Rng(0x2545_f491_4f6c_dd1d);
@@ -133,12 +134,12 @@ fn unconstrained_path_gives_clarabels_plan_on_random_periods() {
         fast > total / 5 && fast < total * 4 / 5,
         "{fast} of {total}"
     );
-    // Unrelated random periods: the warm start's guess is the broken bounds (and a stranger's
-    // active set); both exact paths are exercised, and together they take most periods.
-    assert!(warm > 0 && polished > 0, "{warm} {polished}");
+    // Unrelated random periods: the warm start is a stranger's active set, and the dual
+    // active-set method corrects it to the exact optimum on nearly every period (Clarabel,
+    // then the polish, takes the rest).
     assert!(
-        warm + polished > (total - fast) / 2,
-        "{warm} + {polished} of {}",
+        warm * 20 >= (total - fast) * 19,
+        "{warm} warm-started, {polished} polished, of {}",
         total - fast
     );
 }

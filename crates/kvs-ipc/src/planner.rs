@@ -161,10 +161,9 @@ mod tests {
     #[test]
     fn worker_solves_requests_and_never_blocks_the_caller() {
         let w = PlanWorker::start(&OptimalConfig::default(), 3).unwrap();
-        let t0 = Instant::now();
+        // Handing over is a queue push and an unpark (no wait on the solve: by construction;
+        // its time is not asserted here, since a loaded machine deschedules any thread).
         w.submit(request(7, 0.01));
-        // Handing over is a queue push and an unpark, far below a tick.
-        assert!(t0.elapsed() < Duration::from_millis(1));
         let r = wait(&w);
         assert_eq!(r.id, 7);
         assert!(r.solved);

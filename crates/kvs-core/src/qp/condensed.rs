@@ -241,9 +241,10 @@ impl Condensed {
     ///
     /// A row implied by the rows before it is removed from `rows` (its multiplier is zero);
     /// whether it holds is the caller's check like every other row's. `None` when a row is
-    /// zero or not finite, `Some(false)` when a multiplier is negative (the rows are not the
-    /// active set; [`Self::multiplier`] says which), `Some(true)` with `out` written
-    /// otherwise; whether every other row holds is the caller's check.
+    /// zero or not finite; otherwise `out` holds the equality-constrained optimum and the
+    /// result is `Some(false)` when a multiplier is negative (the rows are not the active set;
+    /// [`Self::multiplier`] says which), `Some(true)` otherwise; whether every other row holds
+    /// is the caller's check.
     pub(super) fn polish<const M: usize>(
         &mut self,
         d: &QpData<'_, M>,
@@ -306,18 +307,18 @@ impl Condensed {
             }
             all &= *l >= 0.0;
         }
-        if !all {
-            return Some(false);
-        }
-        for blk in 0..n {
+        // The equality-constrained optimum, also when a multiplier is negative: the dual
+        // active-set method steps toward it (`qp/dual.rs`).
+        out[..n].copy_from_slice(&u0[..n]);
+        for r in 0..k {
+            let (lam, x) = (self.lam[r], &self.x[r * nm..(r + 1) * nm]);
             for l in 0..M {
-                let shift: f64 = (0..k)
-                    .map(|r| self.lam[r] * self.x[r * nm + l * n + blk])
-                    .sum();
-                out[blk][l] = u0[blk][l] - shift;
+                for (o, xv) in out[..n].iter_mut().zip(&x[l * n..(l + 1) * n]) {
+                    o[l] -= lam * xv;
+                }
             }
         }
-        Some(true)
+        Some(all)
     }
 
     /// Appends `row` (normalised) to the factored rows: its `H̃⁻¹ Eᵀ` and running sums, its
@@ -460,6 +461,20 @@ impl Condensed {
     /// `H̃` (after a [`Self::solve`] for the current period length).
     pub(super) fn hessian(&self) -> &DMatrix<f64> {
         &self.h
+    }
+
+    /// After a polish released the row it was asked to append last because the `k` rows
+    /// before it imply it: the coefficients `c` of that row over them (`E_pᵀ = Σ c_i E_iᵀ`,
+    /// the rows normalised as factored), `c = S⁻¹ E H̃⁻¹ E_pᵀ` from the bordered row the
+    /// factor had computed for it (`L⁻¹ S_{·p}`, still in the factor's row `k`).
+    pub(super) fn implied_coefficients<const M: usize>(&self, k: usize, c: &mut [f64]) {
+        let nm = self.n * M;
+        let l = &self.lfac;
+        c[..k].copy_from_slice(&l[k * nm..k * nm + k]);
+        for i in (0..k).rev() {
+            let v = c[i] - (i + 1..k).map(|q| l[q * nm + i] * c[q]).sum::<f64>();
+            c[i] = v / l[i * nm + i];
+        }
     }
 
     /// The multiplier of active row `r` in the last polish.

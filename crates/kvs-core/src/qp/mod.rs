@@ -26,14 +26,15 @@
 //! called ([`QpPath::Unconstrained`]).
 //!
 //! **The constrained periods.** Consecutive periods of a receding horizon mostly share their
-//! active bounds. The planner first holds the last period's active bounds and those the
-//! unconstrained plan breaks as equalities and corrects that set (the polish, on the same
-//! cached factorisation: add the bounds the plan breaks, release the most negative
-//! multiplier); when the result meets every KKT condition it is the optimum
-//! ([`QpPath::WarmStart`], no Clarabel call). Otherwise Clarabel at a loose tolerance screens
-//! for the active bounds on a coarser blocking and the polish makes the plan exact at the full
-//! resolution ([`QpPath::Polished`]). Where that fails too, Clarabel solves the whole problem
-//! at the tight tolerance, and the polish from its active bounds makes that plan exact
+//! active bounds. The planner starts the dual active-set method (Goldfarb–Idnani, on the same
+//! cached factorisation; `qp/active.rs`) from the last period's active bounds: it adds the
+//! most broken bound one at a time and releases a held one whose multiplier would turn
+//! negative, and ends at the exact optimum, every KKT condition checked
+//! ([`QpPath::WarmStart`], no Clarabel call). Where it cannot (its step limit, a degenerate or
+//! infeasible period), Clarabel at a loose tolerance screens for the active bounds on a
+//! coarser blocking and the polish makes the plan exact at the full resolution
+//! ([`QpPath::Polished`]). Where that fails too, Clarabel solves the whole problem at the
+//! tight tolerance, and the polish from its active bounds makes that plan exact
 //! ([`QpPath::Polished`]) or, failing, it stands ([`QpPath::InteriorPoint`]): a period calls
 //! Clarabel at most twice, and once at the full resolution.
 //!
@@ -48,6 +49,7 @@ use std::vec::Vec;
 use clarabel::solver::SolverStatus;
 use nalgebra::{SMatrix, SVector};
 
+mod active;
 mod condensed;
 mod dense;
 mod sparse;
@@ -337,10 +339,9 @@ pub enum QpPath {
     /// [`QpConfig::tolerance`]) found the active bounds; the plan is the exact optimum with
     /// them held as equalities, checked against every KKT condition.
     Polished,
-    /// The last period's active bounds and those the unconstrained plan breaks, corrected as
-    /// in the polish, gave the exact optimum (every KKT condition checked) without calling
-    /// Clarabel. Needs [`QpConfig::active_set_tolerance`] > 0 (the polish) and the
-    /// unconstrained path.
+    /// The dual active-set method from the last period's active bounds gave the exact optimum
+    /// (every KKT condition checked) without calling Clarabel. Needs
+    /// [`QpConfig::active_set_tolerance`] > 0 (the polish) and the unconstrained path.
     WarmStart,
     /// Clarabel's interior-point solve of the whole problem at [`QpConfig::tolerance`].
     InteriorPoint,
@@ -359,6 +360,12 @@ pub struct QpPlanner<const M: usize> {
     blocks: Vec<SVector<f64, M>>,
     /// Clarabel's block accelerations while the polish tries to make them exact.
     clarabel: Vec<SVector<f64, M>>,
+    /// The dual active-set method's step end (the optimum with the held rows and the one
+    /// joining them) and the held rows' multipliers (`qp/active.rs`).
+    trial: Vec<SVector<f64, M>>,
+    lam: Vec<f64>,
+    /// A row's coefficients over the held rows that imply it.
+    coef: Vec<f64>,
     u0: Vec<SVector<f64, M>>,
     rows: Vec<sparse::Row>,
     /// The active bounds of the last plan with any (its polish's, or Clarabel's): with the
@@ -377,12 +384,6 @@ const POLISH_FEASIBILITY: f64 = 1e-9;
 /// Corrections of Clarabel's active set the polish may make before it gives up (each one
 /// row released, or the broken rows added: an update of the polish's factor, not a new one).
 const POLISH_ROUNDS: usize = 10;
-
-/// Corrections of the warm start's active set (the last period's active bounds and those the
-/// unconstrained plan breaks) before the planner turns to Clarabel. A round updates the
-/// polish's factor in place, so 20 cost less than a Clarabel iteration (`docs/results.md`,
-/// "The QP planner").
-const WARM_ROUNDS: usize = 20;
 
 /// The coarse screen's tolerance (at least [`QpConfig::active_set_tolerance`]): it only has to
 /// name the active bounds, which the polish then corrects and checks.
@@ -422,6 +423,9 @@ impl<const M: usize> QpPlanner<M> {
             condensed: Condensed::new(&cfg),
             blocks: vec![SVector::zeros(); n / cfg.block],
             clarabel: vec![SVector::zeros(); n / cfg.block],
+            trial: vec![SVector::zeros(); n / cfg.block],
+            lam: Vec::with_capacity(2 * n * M),
+            coef: Vec::with_capacity(2 * n * M),
             u0: vec![SVector::zeros(); n / cfg.block],
             rows: Vec::with_capacity(2 * n * M),
             warm: Vec::with_capacity(2 * n * M),
@@ -561,137 +565,6 @@ impl<const M: usize> QpPlanner<M> {
         hold
     }
 
-    /// The polish from the active rows in `self.rows` (a guess: the warm start's or Clarabel's):
-    /// the exact optimum with them held as equalities, accepted when every multiplier is ≥ 0
-    /// and every other bound holds. Clarabel's guess can miss rows at the edge of an active
-    /// stretch, where the multipliers fade to zero, so up to [`POLISH_ROUNDS`] corrections add
-    /// the rows the polished plan violates and drop those with negative multipliers; then the
-    /// caller falls back to Clarabel. `true`: the plan is the optimum.
-    fn polish(&mut self, d: &QpData<'_, M>, rounds: usize) -> bool {
-        for _ in 0..=rounds {
-            match self
-                .condensed
-                .polish(d, &mut self.rows, &self.u0, &mut self.blocks)
-            {
-                None => return false,
-                Some(false) => {
-                    // Release the row with the most negative multiplier (one at a time: the
-                    // others' signs change with it), keeping the order of the others (the
-                    // polish then updates its factor instead of making a new one).
-                    let c = &self.condensed;
-                    let worst = (0..self.rows.len())
-                        .min_by(|&a, &b| c.multiplier(a).total_cmp(&c.multiplier(b)))
-                        .unwrap_or(0);
-                    self.rows.remove(worst);
-                }
-                Some(true) => {
-                    if self.expand(d, POLISH_FEASIBILITY) {
-                        return true;
-                    }
-                    self.push_violated_rows(d, false);
-                }
-            }
-        }
-        false
-    }
-
-    /// Maps the coarse screen's active rows (torque rows at the first or last step of a coarse
-    /// block, velocity rows at coarse block ends) to the full resolution: an active torque row
-    /// stands for every row of the same joint and sign within its coarse block.
-    fn refine_coarse_rows(&mut self, factor: usize) {
-        let (bs, cb) = (self.cfg.block, self.cfg.block * factor);
-        let coarse = self.rows.len();
-        for row in &mut self.rows {
-            // Block ends are counted in the screen's blocks.
-            if let sparse::Row::Velocity { end, .. } = row {
-                *end *= factor;
-            }
-        }
-        for r in 0..coarse {
-            if let sparse::Row::Torque { step, joint, sign } = self.rows[r] {
-                let first = step / cb * cb;
-                for fine in (first..first + cb).step_by(bs) {
-                    for s in [fine, fine + bs - 1] {
-                        let dup = self.rows.iter().any(|x| {
-                            matches!(*x, sparse::Row::Torque { step: t, joint: j, .. } if t == s && j == joint)
-                        });
-                        if !dup {
-                            self.rows.push(sparse::Row::Torque {
-                                step: s,
-                                joint,
-                                sign,
-                            });
-                        }
-                    }
-                }
-            }
-        }
-    }
-
-    /// Appends the bounds the expanded plan breaks (beyond [`POLISH_FEASIBILITY`]) to
-    /// `self.rows`.
-    fn push_violated_rows(&mut self, d: &QpData<'_, M>, one_per_block: bool) {
-        let (bs, plan) = (self.cfg.block, &self.plan);
-        let over = 1.0 + POLISH_FEASIBILITY;
-        let rows = &mut self.rows;
-        // A broken bound replaces the same bound at the other limit (both held at once are
-        // contradictory).
-        let mut push = |r: sparse::Row| {
-            rows.retain(|x| *x != r.opposite());
-            if !rows.contains(&r) {
-                rows.push(r);
-            }
-        };
-        for i in 0..self.cfg.horizon {
-            for j in 0..M {
-                let tau = plan.torque[i][j];
-                // With move blocking and `one_per_block`, of a block's two torque rows only the
-                // one broken further (they differ by `(B−1)T·C u`: nearly dependent, and
-                // rarely both active).
-                let other = if !one_per_block {
-                    0.0
-                } else if bs > 1 && i % bs == 0 {
-                    plan.torque[i + bs - 1][j].abs()
-                } else if bs > 1 && i % bs == bs - 1 {
-                    plan.torque[i + 1 - bs][j].abs()
-                } else {
-                    0.0
-                };
-                let worse = tau.abs() > other || (tau.abs() == other && i % bs == 0);
-                if (i % bs == 0 || i % bs == bs - 1) && worse && tau.abs() > d.tau_max[j] * over {
-                    push(sparse::Row::Torque {
-                        step: i,
-                        joint: j,
-                        sign: tau.signum(),
-                    });
-                }
-                let v = plan.qd[i + 1][j];
-                if (i + 1) % bs == 0 && v.abs() > d.v_max[j] * over {
-                    push(sparse::Row::Velocity {
-                        end: (i + 1) / bs,
-                        joint: j,
-                        sign: v.signum(),
-                    });
-                }
-            }
-        }
-        let end = plan.q[self.cfg.horizon];
-        for j in 0..M {
-            let slack = POLISH_FEASIBILITY * (1.0 + end[j].abs());
-            if end[j] > d.q_upper[j] + slack {
-                push(sparse::Row::Position {
-                    joint: j,
-                    sign: 1.0,
-                });
-            } else if end[j] < d.q_lower[j] - slack {
-                push(sparse::Row::Position {
-                    joint: j,
-                    sign: -1.0,
-                });
-            }
-        }
-    }
-
     /// An exact optimum found by `path` with the active bounds in `self.rows` (the warm start's
     /// or a polish after Clarabel): counted, and its bounds kept for the next period.
     fn accept(&mut self, path: QpPath, iterations: u32, start: std::time::Instant) -> &QpPlan<M> {
@@ -737,15 +610,14 @@ impl<const M: usize> QpPlanner<M> {
             }
         }
         let mut iterations = 0;
-        // The warm start: the last period's active bounds and those the unconstrained plan
-        // (expanded above) breaks, corrected by the polish — consecutive periods of a
-        // receding horizon mostly share their active set. No Clarabel call when it holds.
+        // The warm start: the dual active-set method from the last period's active bounds
+        // (consecutive periods of a receding horizon mostly share their active set). No
+        // Clarabel call when it ends at the optimum.
         let polish = self.cfg.unconstrained_path && have_u0 && self.polish_on;
         if polish {
             self.rows.clear();
             self.rows.extend_from_slice(&self.warm);
-            self.push_violated_rows(d, true);
-            if self.polish(d, WARM_ROUNDS) {
+            if self.dual_active_set(d, 2 * self.blocks.len() * M) {
                 return Ok(self.accept(QpPath::WarmStart, 0, start));
             }
         }
