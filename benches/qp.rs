@@ -155,6 +155,8 @@ fn run_law(n: usize, block: usize, relinearize: u32) {
             tau_max: [limits[0] * 0.95, limits[1] * 0.95, limits[2] * 0.95],
             q_lower: [f64::NEG_INFINITY; 3],
             q_upper: [f64::INFINITY; 3],
+            view: kvs::core::optimal::NO_VIEW_ROWS,
+            view_count: 0,
         };
         for i in 1..=n {
             let (a, b) = tgt(t0 + i as f64 * dt);
@@ -261,6 +263,7 @@ fn run(n: usize, block: usize, unconstrained_path: bool) -> [f64; 3] {
             tau_max: [240.0, 320.0, 120.0],
             q_lower: [f64::NEG_INFINITY; 3],
             q_upper: [f64::INFINITY; 3],
+            soft: &[],
         };
         let a0 = ALLOCS.load(Ordering::Relaxed);
         let start = Instant::now();

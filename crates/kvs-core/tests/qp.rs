@@ -546,6 +546,7 @@ fn regularising_toward_the_target_acceleration_follows_a_feasible_target_exactly
         tau_max: [1e3; 3],
         q_lower: [f64::NEG_INFINITY; 3],
         q_upper: [f64::INFINITY; 3],
+        soft: &[],
     };
     let mut p = QpPlanner::<3>::new(cfg).unwrap();
     let exact = p.solve(&data(true)).unwrap().clone();
@@ -610,6 +611,8 @@ fn relinearised_plan_respects_the_limits_along_its_own_trajectory() {
         tau_max: [limits[0] * 0.9, limits[1] * 0.9, limits[2] * 0.9],
         q_lower: [f64::NEG_INFINITY; 3],
         q_upper: [f64::INFINITY; 3],
+        view: kvs_core::optimal::NO_VIEW_ROWS,
+        view_count: 0,
     };
     let cfg = OptimalConfig::default();
     let check = |reply: &kvs_core::optimal::PlanReply, d: &mut Data<3>| {

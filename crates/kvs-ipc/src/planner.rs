@@ -144,6 +144,8 @@ mod tests {
             tau_max: [100.0; 3],
             q_lower: [f64::NEG_INFINITY; 3],
             q_upper: [f64::INFINITY; 3],
+            view: kvs_core::optimal::NO_VIEW_ROWS,
+            view_count: 0,
         }
     }
 

@@ -444,6 +444,7 @@ impl<const M: usize> Period<M> {
             tau_max: self.tau_max,
             q_lower: self.q_lower,
             q_upper: self.q_upper,
+            soft: &[],
         }
     }
 }

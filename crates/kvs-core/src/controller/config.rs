@@ -31,6 +31,7 @@ use crate::FieldError;
     serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)
 )]
 #[non_exhaustive]
+#[allow(clippy::large_enum_variant)] // Copy configuration, built once; boxing needs an allocator.
 pub enum Law {
     /// The generic Jacobian law (3) (any N; eye-in-hand camera).
     Jacobian(JacobianConfig),

@@ -221,6 +221,10 @@ pub struct Telemetry<const N: usize> {
     /// before one, 0 without the gate), against [`crate::optimal::OptimalConfig::settle_std`].
     #[cfg(feature = "qp")]
     pub plan_gate_std: f64,
+    /// How far the running plan leaves the field of view at its checkpoints (the view rows'
+    /// slack, [`crate::optimal::ViewConfig`]; normalised image units, 0: in view or no rows).
+    #[cfg(feature = "qp")]
+    pub plan_view_excess: f64,
 }
 
 impl<const N: usize> Default for Telemetry<N> {
@@ -254,6 +258,8 @@ impl<const N: usize> Default for Telemetry<N> {
             plans_skipped: 0,
             #[cfg(feature = "qp")]
             plan_gate_std: f64::INFINITY,
+            #[cfg(feature = "qp")]
+            plan_view_excess: 0.0,
         }
     }
 }

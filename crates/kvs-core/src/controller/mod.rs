@@ -556,6 +556,7 @@ impl<const N: usize> Controller<N> {
             engage_ramp: self.cfg.modes.engage_ramp,
             takeover_ramp: self.cfg.modes.reacquire_ramp,
             fade: &self.follower.fade,
+            camera: self.camera,
         };
         let active = active == ActiveLaw::Optimal;
         if active {
@@ -700,6 +701,11 @@ impl<const N: usize> Controller<N> {
             plan_gate_std: match &self.law {
                 LawState::Optimal { law, .. } => law.gate_std(),
                 _ => f64::INFINITY,
+            },
+            #[cfg(feature = "qp")]
+            plan_view_excess: match &self.law {
+                LawState::Optimal { law, .. } => law.view_excess(),
+                _ => 0.0,
             },
         }
     }

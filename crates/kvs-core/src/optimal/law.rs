@@ -65,6 +65,8 @@ pub struct TickContext<'a, const N: usize> {
     /// The fade of the estimate's last jump ([`crate::controller::Handover`]), applied to the
     /// predicted targets so that a plan does not step where the estimate did.
     pub fade: &'a crate::controller::Handover,
+    /// The eye-in-hand camera (frame, mount), for the field-of-view rows; `None`: a fixed one.
+    pub camera: Option<(crate::FrameId, crate::spatial::Transform)>,
 }
 
 /// The optimal law's state in the controller: its requests and replies, the running and the
@@ -232,6 +234,11 @@ impl<const N: usize> OptimalLaw<N> {
     /// before one, 0 when `settle_std` is off).
     pub fn gate_std(&self) -> f64 {
         self.gate_std
+    }
+
+    /// The running plan's field-of-view slack ([`PlanReply::view_excess`]; 0 without a plan).
+    pub fn view_excess(&self) -> f64 {
+        self.active.as_ref().map_or(0.0, |a| a.view_excess)
     }
 
     /// Whether the approach uses the fallback law while the estimate settles.
@@ -589,6 +596,8 @@ impl<const N: usize> OptimalLaw<N> {
             tau_max: [0.0; 3],
             q_lower: [f64::NEG_INFINITY; 3],
             q_upper: [f64::INFINITY; 3],
+            view: super::NO_VIEW_ROWS,
+            view_count: 0,
         };
         let samples = &self.samples[offset..];
         let ok = offset + n < m
@@ -642,6 +651,22 @@ impl<const N: usize> OptimalLaw<N> {
                     req.q_upper[j] = hi.max(q0[j]);
                 }
             }
+        }
+        // The field of view along the plan (an arm's J1..J3 with its wrist as measured).
+        if let (true, Some(camera), Some(_)) = (self.cfg.view.enabled, ctx.camera, geom) {
+            let qv = V::<N>::from_fn(|j, _| if j < 3 { q0[j] } else { q[j] });
+            let bs = self.cfg.qp.block;
+            req.view_count = super::view::view_rows(
+                &self.cfg.view,
+                model,
+                &mut self.data_n,
+                camera,
+                &qv,
+                &self.samples[offset..],
+                n / bs,
+                bs,
+                &mut req.view,
+            );
         }
         self.request = Some(req);
         self.next_id += 1;

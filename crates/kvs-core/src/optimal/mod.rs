@@ -43,11 +43,13 @@ use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 mod law;
 mod targets;
+mod view;
 
 pub use law::{OptimalLaw, PlanReference, TickContext};
+pub use view::{ViewConfig, MAX_VIEW_ROWS, NO_VIEW_ROWS};
 
 use crate::dynamics::{coriolis_matrix, crba, gravity, rnea, rnea_rigid};
-use crate::qp::{QpConfig, QpData, QpError, QpPlanner, StepDynamics};
+use crate::qp::{QpConfig, QpData, QpError, QpPlanner, SoftRow, StepDynamics};
 use crate::{Data, Model};
 
 /// Largest horizon a request can carry (steps): 128, e.g. a 7.5 Hz camera at 1 kHz. A longer
@@ -140,6 +142,8 @@ pub struct OptimalConfig {
     /// The fraction of the torque bound the track's first plan gets, in (0, 1]
     /// ([`Self::track_ramp`]).
     pub track_ramp_start: f64,
+    /// The field of view as soft rows of the QP (off by default; `view.rs`).
+    pub view: ViewConfig,
 }
 
 impl Default for OptimalConfig {
@@ -172,6 +176,7 @@ impl Default for OptimalConfig {
             torque_rate: 100.0,
             track_ramp: 0.3,
             track_ramp_start: 0.7,
+            view: ViewConfig::default(),
         }
     }
 }
@@ -222,6 +227,7 @@ impl OptimalConfig {
                 reason: "must be finite and >= 0",
             }));
         }
+        self.view.validate().map_err(QpError::Config)?;
         for (v, f) in [
             (self.torque_share, "optimal.torque_share"),
             (self.wrist_torque_fraction, "optimal.wrist_torque_fraction"),
@@ -290,6 +296,10 @@ pub struct PlanRequest {
     pub q_lower: [f64; 3],
     /// Upper bounds (rad).
     pub q_upper: [f64; 3],
+    /// The field-of-view rows ([`ViewConfig`]; the first `view_count` used).
+    pub view: [SoftRow<3>; MAX_VIEW_ROWS],
+    /// How many.
+    pub view_count: usize,
 }
 
 /// The model a request carries.
@@ -328,6 +338,10 @@ pub struct PlanReply {
     /// Largest `|τ|/τ̄` along the plan by the request's model evaluated at every step (NaN
     /// without a model): above 1 where freezing `M, C, G` let the plan exceed the limits.
     pub model_torque_ratio: f64,
+    /// How far the plan leaves the field of view at its checkpoints, the largest excess of
+    /// `‖s‖` over the view's bound (normalised image units, linearised; 0: in view, or no
+    /// view rows): the slack the exact penalty needed.
+    pub view_excess: f64,
 }
 
 /// Why [`OptimalLaw::submit`] refused a plan reply.
@@ -434,6 +448,33 @@ pub fn solve_request<const M: usize>(
         tau_max: core::array::from_fn(|j| req.tau_max[j]),
         q_lower: core::array::from_fn(|j| req.q_lower[j]),
         q_upper: core::array::from_fn(|j| req.q_upper[j]),
+        soft: &[],
+    };
+    // The view rows, cut to the planned joints (a request with more than the array holds, or
+    // a row out of the horizon, is the planner's error to report).
+    let mut soft = [SoftRow::<M> {
+        end: 1,
+        g: [0.0; M],
+        h: 0.0,
+        penalty: 1.0,
+    }; MAX_VIEW_ROWS];
+    let views = req.view_count.min(MAX_VIEW_ROWS);
+    for (r, v) in soft.iter_mut().zip(&req.view[..views]) {
+        *r = SoftRow {
+            end: v.end,
+            g: core::array::from_fn(|j| v.g[j]),
+            h: v.h,
+            penalty: v.penalty,
+        };
+    }
+    if req.view_count > MAX_VIEW_ROWS {
+        return Err(QpError::BadData(
+            "request has more view rows than MAX_VIEW_ROWS",
+        ));
+    }
+    let data = QpData {
+        soft: &soft[..views],
+        ..data
     };
     let model = match &req.model {
         PlanModel::Arm(m) => (m as &dyn core::any::Any).downcast_ref::<Model<M>>(),
@@ -493,6 +534,7 @@ pub fn solve_request<const M: usize>(
         iterations,
         peak_torque_ratio: 0.0,
         model_torque_ratio: f64::NAN,
+        view_excess: plan.soft_excess.max(0.0),
     };
     if let (Some(m), Some(dd)) = (model, dyn_data.as_mut()) {
         // The request's model along the plan, step by step: what freezing M, C, G misses.

@@ -46,7 +46,7 @@ impl<const M: usize> QpPlanner<M> {
                     self.rows.remove(worst);
                 }
                 Some(true) => {
-                    if self.expand(d, POLISH_FEASIBILITY) {
+                    if self.expand(d, POLISH_FEASIBILITY, false) {
                         return true;
                     }
                     self.push_violated_rows(d);
@@ -143,29 +143,50 @@ impl<const M: usize> QpPlanner<M> {
     /// The dual active-set method from the rows in `self.rows` (the last period's active
     /// bounds; any set, its rows with negative multipliers released first) and the
     /// unconstrained optimum `self.u0`, at most `iterations` steps. `true`: `self.plan` is the
-    /// exact optimum (every bound within [`POLISH_FEASIBILITY`], every multiplier ≥ 0) with
-    /// `self.rows` its active bounds. `false`: the iterations ran out, or a broken row was
-    /// implied by the held ones (degenerate; the caller falls back to Clarabel).
+    /// exact optimum (every bound within [`POLISH_FEASIBILITY`], every multiplier ≥ 0 and a
+    /// soft row's at most its bound) with `self.rows` its active bounds. `false`: the
+    /// iterations ran out, or a broken row was implied by the held ones (degenerate; the
+    /// caller falls back to Clarabel).
+    ///
+    /// Soft rows ([`QpData::soft`]) are the exact penalty's dual: a multiplier bounded by the
+    /// penalty. A held soft row whose multiplier reaches its bound leaves the factor and
+    /// becomes *saturated*: its share of the plan at the bound moves into `u0_eff`, and it
+    /// stays broken at that price. A saturated row the plan no longer breaks comes back from
+    /// its bound like a broken row from zero.
     pub(super) fn dual_active_set(&mut self, d: &QpData<'_, M>, iterations: usize) -> bool {
-        // Bounds the period does not have (a terminal position bound now infinite) go.
+        // Bounds the period does not have (a terminal position bound now infinite, a soft row
+        // beyond this period's list) go.
         let bs = self.cfg.block;
-        self.rows
-            .retain(|&r| super::condensed::compact::<M>(d, bs, r).rhs.is_finite());
-        // A dual-feasible start: release negative multipliers, the most negative first (each
-        // release changes the others).
+        self.rows.retain(|&r| {
+            !matches!(r, Row::Soft { index } if index >= d.soft.len())
+                && super::condensed::compact::<M>(d, bs, r).rhs.is_finite()
+        });
+        self.saturated.clear();
+        self.u0_eff.copy_from_slice(&self.u0);
+        self.condensed.forget();
+        // A dual-feasible start: release the multipliers out of their bounds, the worst first
+        // (each release changes the others).
         loop {
             match self
                 .condensed
-                .polish(d, &mut self.rows, &self.u0, &mut self.blocks)
+                .polish(d, &mut self.rows, &self.u0_eff, &mut self.blocks)
             {
                 None => return false,
-                Some(true) => break,
-                Some(false) => {
+                Some(_) => {
                     let c = &self.condensed;
-                    let worst = (0..self.rows.len())
-                        .min_by(|&a, &b| c.multiplier(a).total_cmp(&c.multiplier(b)))
-                        .unwrap_or(0);
-                    self.rows.remove(worst);
+                    let out = |r: usize| {
+                        let (l, top) = (c.multiplier(r), c.soft_bound::<M>(d, self.rows[r]));
+                        (-l).max(l - top)
+                    };
+                    match (0..self.rows.len())
+                        .map(|r| (out(r), r))
+                        .max_by(|a, b| a.0.total_cmp(&b.0))
+                    {
+                        Some((o, r)) if o > 0.0 => {
+                            self.rows.remove(r);
+                        }
+                        _ => break,
+                    }
                 }
             }
         }
@@ -173,66 +194,131 @@ impl<const M: usize> QpPlanner<M> {
         self.lam
             .extend((0..self.rows.len()).map(|r| self.condensed.multiplier(r).max(0.0)));
         let mut adding = None;
+        // Whether p comes down from saturation (else up from zero).
+        let mut from_top = false;
         for _ in 0..iterations {
             let p = match adding {
                 Some(p) => p,
                 None => {
-                    if self.expand(d, POLISH_FEASIBILITY) {
-                        return true;
-                    }
-                    let Some(p) = self.most_broken_row(d) else {
-                        return false;
+                    let hold = self.expand(d, POLISH_FEASIBILITY, false);
+                    let Some((p, from_bound)) = self.most_broken_row(d) else {
+                        return hold;
                     };
                     self.rows.push(p);
-                    self.lam.push(0.0);
+                    from_top = from_bound;
+                    if from_bound {
+                        // Back from saturation: its share leaves u0_eff, it is held at its
+                        // bound and steps down from there.
+                        let Row::Soft { index } = p else {
+                            return false;
+                        };
+                        let top = self.condensed.soft_bound::<M>(d, p);
+                        self.saturated.retain(|&s| s != index);
+                        self.condensed
+                            .add_hinv_row::<M>(d, p, top, &mut self.u0_eff);
+                        self.condensed.forget();
+                        self.lam.push(top);
+                    } else {
+                        self.lam.push(0.0);
+                    }
                     p
                 }
             };
             // The optimum with A ∪ {p} held: the end of the full step.
             if self
                 .condensed
-                .polish(d, &mut self.rows, &self.u0, &mut self.trial)
+                .polish(d, &mut self.rows, &self.u0_eff, &mut self.trial)
                 .is_none()
             {
                 return false;
             }
             if self.rows.last() != Some(&p) {
                 // p is implied by A (the polish released it): the step is in the multipliers
-                // alone, λ_A − t c and λ_p + t, until the first of A's reaches zero; that row
-                // gives way to p. None can (no c_i > 0): the period is infeasible.
+                // alone, λ_A − t c and λ_p + t (the plan does not move), until the first
+                // multiplier reaches a bound: one of A's zero (that row gives way to p), a
+                // soft row of A its penalty (it saturates), or p's own (p saturates). None
+                // can: the period is infeasible. (p coming down from saturation here:
+                // degenerate; Clarabel.)
                 let k = self.rows.len();
+                if from_top {
+                    return false;
+                }
                 self.coef.resize(k, 0.0);
                 self.condensed.implied_coefficients::<M>(k, &mut self.coef);
-                let Some((t, out)) = (0..k)
-                    .filter(|&r| self.coef[r] > 0.0)
-                    .map(|r| (self.lam[r] / self.coef[r], r))
-                    .min_by(|a, b| a.0.total_cmp(&b.0))
-                else {
+                // (t, row reaching its bound (k: p), whether at its penalty)
+                let mut ev = (self.condensed.soft_bound::<M>(d, p) - self.lam[k], k, true);
+                for r in 0..k {
+                    let c = self.coef[r];
+                    let t = if c > 0.0 {
+                        (self.lam[r] / c, false)
+                    } else if c < 0.0 {
+                        let top = self.condensed.soft_bound::<M>(d, self.rows[r]);
+                        ((top - self.lam[r]) / -c, true)
+                    } else {
+                        continue;
+                    };
+                    if t.0 < ev.0 {
+                        ev = (t.0, r, t.1);
+                    }
+                }
+                let (t, at, saturates) = ev;
+                if !t.is_finite() {
                     return false;
-                };
+                }
                 for r in 0..k {
                     self.lam[r] -= t * self.coef[r];
                 }
                 self.lam[k] += t;
-                self.rows.remove(out);
-                self.lam.remove(out);
-                self.rows.push(p);
-                adding = Some(p);
+                let (row, lam) = if at == k {
+                    (p, self.lam.pop().unwrap_or(0.0))
+                } else {
+                    (self.rows.remove(at), self.lam.remove(at))
+                };
+                if saturates {
+                    let Row::Soft { index } = row else {
+                        return false;
+                    };
+                    self.saturated.push(index);
+                    self.condensed
+                        .add_hinv_row::<M>(d, row, -lam, &mut self.u0_eff);
+                    self.condensed.forget();
+                }
+                if at == k {
+                    adding = None;
+                } else {
+                    self.rows.push(p);
+                    adding = Some(p);
+                }
                 continue;
             }
             let k = self.rows.len();
-            // The partial step: the first multiplier of A to reach zero on the way.
-            let mut step = (1.0, k);
-            for r in 0..k - 1 {
+            // The partial step: the first multiplier to reach a bound on the way (zero, or a
+            // soft row's penalty bound; p's own included).
+            let mut step = (1.0, k, false);
+            for r in 0..k {
                 let (now, end) = (self.lam[r], self.condensed.multiplier(r));
-                if end < 0.0 {
+                if end < 0.0 && now >= 0.0 && r + 1 < k {
                     let theta = now / (now - end);
                     if theta < step.0 {
-                        step = (theta, r);
+                        step = (theta, r, false);
+                    }
+                }
+                if end < 0.0 && r + 1 == k && now > 0.0 {
+                    // p coming down from its bound, past zero: it leaves for the free rows.
+                    let theta = now / (now - end);
+                    if theta < step.0 {
+                        step = (theta, r, false);
+                    }
+                }
+                let top = self.condensed.soft_bound::<M>(d, self.rows[r]);
+                if end > top && now <= top {
+                    let theta = (top - now) / (end - now);
+                    if theta < step.0 {
+                        step = (theta, r, true);
                     }
                 }
             }
-            let theta = step.0;
+            let (theta, at, saturates) = step;
             for (u, t) in self.blocks.iter_mut().zip(&self.trial) {
                 *u += (t - *u) * theta;
             }
@@ -240,27 +326,38 @@ impl<const M: usize> QpPlanner<M> {
                 let end = self.condensed.multiplier(r);
                 self.lam[r] += (end - self.lam[r]) * theta;
             }
-            if step.1 < k {
-                // That row leaves A; p is still on its way in.
-                self.rows.remove(step.1);
-                self.lam.remove(step.1);
-                adding = Some(p);
-            } else {
+            if at == k {
                 adding = None;
+                continue;
             }
+            // That row leaves A: for the free rows (at zero) or saturated (at its bound, its
+            // share moving into u0_eff).
+            let row = self.rows.remove(at);
+            let lam = self.lam.remove(at);
+            if saturates {
+                let Row::Soft { index } = row else {
+                    return false;
+                };
+                self.saturated.push(index);
+                self.condensed
+                    .add_hinv_row::<M>(d, row, -lam, &mut self.u0_eff);
+                self.condensed.forget();
+            }
+            adding = if row == p { None } else { Some(p) };
         }
         false
     }
 
     /// The bound the expanded plan breaks most (relative to its limit: torque and velocity
-    /// rows by `τ̄` and `v̄`, the terminal position by a period's reach `v̄ T_h`), beyond
-    /// [`POLISH_FEASIBILITY`] as `expand` judges it, among those not held.
-    fn most_broken_row(&self, d: &QpData<'_, M>) -> Option<Row> {
+    /// rows by `τ̄` and `v̄`, the terminal position by a period's reach `v̄ T_h`, a soft row by
+    /// `1 + |h|`), beyond [`POLISH_FEASIBILITY`] as `expand` judges it, among those not held;
+    /// or a saturated soft row the plan keeps (`true`: it comes back from its bound).
+    fn most_broken_row(&self, d: &QpData<'_, M>) -> Option<(Row, bool)> {
         let (bs, n, plan) = (self.cfg.block, self.cfg.horizon, &self.plan);
-        let mut best: Option<(f64, Row)> = None;
-        let mut consider = |broken: bool, excess: f64, r: Row| {
-            if broken && best.is_none_or(|(b, _)| excess > b) && !self.rows.contains(&r) {
-                best = Some((excess, r));
+        let mut best: Option<(f64, Row, bool)> = None;
+        let mut consider = |broken: bool, excess: f64, r: Row, back: bool| {
+            if broken && best.is_none_or(|(b, _, _)| excess > b) && !self.rows.contains(&r) {
+                best = Some((excess, r, back));
             }
         };
         for i in 0..n {
@@ -268,28 +365,22 @@ impl<const M: usize> QpPlanner<M> {
                 if i % bs == 0 || i % bs == bs - 1 {
                     let tau = plan.torque[i][j];
                     let excess = tau.abs() / d.tau_max[j] - 1.0;
-                    consider(
-                        excess > POLISH_FEASIBILITY,
-                        excess,
-                        Row::Torque {
-                            step: i,
-                            joint: j,
-                            sign: tau.signum(),
-                        },
-                    );
+                    let r = Row::Torque {
+                        step: i,
+                        joint: j,
+                        sign: tau.signum(),
+                    };
+                    consider(excess > POLISH_FEASIBILITY, excess, r, false);
                 }
                 if (i + 1) % bs == 0 {
                     let v = plan.qd[i + 1][j];
                     let excess = v.abs() / d.v_max[j] - 1.0;
-                    consider(
-                        excess > POLISH_FEASIBILITY,
-                        excess,
-                        Row::Velocity {
-                            end: (i + 1) / bs,
-                            joint: j,
-                            sign: v.signum(),
-                        },
-                    );
+                    let r = Row::Velocity {
+                        end: (i + 1) / bs,
+                        joint: j,
+                        sign: v.signum(),
+                    };
+                    consider(excess > POLISH_FEASIBILITY, excess, r, false);
                 }
             }
         }
@@ -300,9 +391,25 @@ impl<const M: usize> QpPlanner<M> {
             let (q, reach) = (plan.q[n][j], d.v_max[j] * travel);
             let tol = POLISH_FEASIBILITY * (1.0 + q.abs());
             for (over, sign) in [(q - d.q_upper[j], 1.0), (d.q_lower[j] - q, -1.0)] {
-                consider(over > tol, over / reach, Row::Position { joint: j, sign });
+                consider(
+                    over > tol,
+                    over / reach,
+                    Row::Position { joint: j, sign },
+                    false,
+                );
             }
         }
-        best.map(|(_, r)| r)
+        for (index, r) in d.soft.iter().enumerate() {
+            let q = &plan.q[r.end * bs];
+            let over = (0..M).map(|l| r.g[l] * q[l]).sum::<f64>() - r.h;
+            let (scale, row) = (1.0 + r.h.abs(), Row::Soft { index });
+            let tol = POLISH_FEASIBILITY * scale;
+            if self.saturated.contains(&index) {
+                consider(over < -tol, -over / scale, row, true);
+            } else {
+                consider(over > tol, over / scale, row, false);
+            }
+        }
+        best.map(|(_, r, back)| (r, back))
     }
 }

@@ -254,17 +254,19 @@ impl Condensed {
     ) -> Option<bool> {
         let n = self.n;
         let nm = n * M;
-        if M > 3 || rows.len() > nm || self.hinv.nrows() != n {
+        // One row more than the variables may be asked for: it can only be implied by the
+        // others (the dual method's next row when the held ones span every direction).
+        if M > 3 || rows.len() > nm + 1 || self.hinv.nrows() != n {
             self.fact.clear();
             return None;
         }
         let w = (n + 1) * M;
-        self.x.resize(nm * nm, 0.0);
-        self.xcum.resize(w * nm, 0.0);
-        self.xcum1.resize(w * nm, 0.0);
-        self.lfac.resize(nm * nm, 0.0);
-        self.res.resize(nm, 0.0);
-        self.lam.resize(nm, 0.0);
+        self.x.resize((nm + 1) * nm, 0.0);
+        self.xcum.resize(w * (nm + 1), 0.0);
+        self.xcum1.resize(w * (nm + 1), 0.0);
+        self.lfac.resize((nm + 1) * nm, 0.0);
+        self.res.resize(nm + 1, 0.0);
+        self.lam.resize(nm + 1, 0.0);
         let shared = self
             .fact
             .iter()
@@ -334,19 +336,7 @@ impl Condensed {
         let (n, i) = (self.n, self.fact.len());
         let (nm, w) = (n * M, (n + 1) * M);
         let c = compact::<M>(d, self.block, row);
-        let norm = (0..M)
-            .map(|l| {
-                let before: f64 = if c.gamma[l] == 0.0 {
-                    c.blk as f64 * c.beta[l] * c.beta[l]
-                } else {
-                    (0..c.blk)
-                        .map(|k| sq(c.beta[l] - c.gamma[l] * k as f64))
-                        .sum()
-                };
-                before + c.alpha[l] * c.alpha[l]
-            })
-            .sum::<f64>()
-            .sqrt();
+        let norm = compact_norm::<M>(&c);
         if norm.is_nan() || norm <= 0.0 {
             return None;
         }
@@ -417,7 +407,7 @@ impl Condensed {
         if diag.is_nan() {
             return None;
         }
-        if diag <= 1e-12 * sii.abs().max(f64::MIN_POSITIVE) {
+        if i >= nm || diag <= 1e-12 * sii.abs().max(f64::MIN_POSITIVE) {
             return Some(false);
         }
         lf[i * nm + i] = diag.sqrt();
@@ -463,6 +453,51 @@ impl Condensed {
         &self.h
     }
 
+    /// The multiplier bound of soft row `row` in the polish's units (its row normalised,
+    /// the cost divided by `2 T_h⁴`): the penalty's `ρ` per unit of `gᵀq − h` is
+    /// `ρ t_b² ‖c‖ / (2 T_h⁴)` per unit of the normalised row.
+    pub(super) fn soft_bound<const M: usize>(&self, d: &QpData<'_, M>, row: Row) -> f64 {
+        let Row::Soft { index } = row else {
+            return f64::INFINITY;
+        };
+        let tb = self.block as f64 * d.dt;
+        let th = self.n as f64 * tb;
+        let c = compact::<M>(d, self.block, row);
+        d.soft[index].penalty * tb * tb * compact_norm::<M>(&c) / (2.0 * th.powi(4))
+    }
+
+    /// `u += s · H̃⁻¹ Eᵀ` for `row` normalised (a saturated soft row's share of the plan:
+    /// its multiplier at its bound `s` is no longer the factor's to solve for).
+    pub(super) fn add_hinv_row<const M: usize>(
+        &self,
+        d: &QpData<'_, M>,
+        row: Row,
+        s: f64,
+        u: &mut [SVector<f64, M>],
+    ) {
+        let n = self.n;
+        let c = compact::<M>(d, self.block, row);
+        let f = s / compact_norm::<M>(&c);
+        for l in 0..M {
+            for (kk, uk) in u.iter_mut().enumerate().take(n) {
+                let mut v = c.beta[l] * self.pcum[(kk, c.blk)];
+                if c.gamma[l] != 0.0 {
+                    v -= c.gamma[l] * self.pcum1[(kk, c.blk)];
+                }
+                if c.blk < n {
+                    v += c.alpha[l] * self.hinv[(kk, c.blk)];
+                }
+                uk[l] += f * v;
+            }
+        }
+    }
+
+    /// Forgets the factored rows (their right-hand sides `E u0 − e` are for the `u0` they
+    /// were factored with; the next polish factors from scratch).
+    pub(super) fn forget(&mut self) {
+        self.fact.clear();
+    }
+
     /// After a polish released the row it was asked to append last because the `k` rows
     /// before it imply it: the coefficients `c` of that row over them (`E_pᵀ = Σ c_i E_iᵀ`,
     /// the rows normalised as factored), `c = S⁻¹ E H̃⁻¹ E_pᵀ` from the bordered row the
@@ -495,6 +530,23 @@ pub(super) struct Compact {
     pub(super) beta: [f64; 3],
     pub(super) gamma: [f64; 3],
     pub(super) rhs: f64,
+}
+
+/// The Euclidean norm of a row over the block accelerations.
+fn compact_norm<const M: usize>(c: &Compact) -> f64 {
+    (0..M)
+        .map(|l| {
+            let before: f64 = if c.gamma[l] == 0.0 {
+                c.blk as f64 * c.beta[l] * c.beta[l]
+            } else {
+                (0..c.blk)
+                    .map(|k| sq(c.beta[l] - c.gamma[l] * k as f64))
+                    .sum()
+            };
+            before + c.alpha[l] * c.alpha[l]
+        })
+        .sum::<f64>()
+        .sqrt()
 }
 
 pub(super) fn compact<const M: usize>(d: &QpData<'_, M>, bs: usize, row: Row) -> Compact {
@@ -530,6 +582,25 @@ pub(super) fn compact<const M: usize>(d: &QpData<'_, M>, bs: usize, row: Row) ->
                 beta,
                 gamma,
                 rhs: sign * (bound - zq) / (tb * tb),
+            }
+        }
+        Row::Soft { index } => {
+            // gᵀ q(i) ≤ h at block end i, q(i) = zq(i) + t_b² Σ_{k<i} (i − k − ½) u_k, divided
+            // by t_b² like the terminal position rows.
+            let r = &d.soft[index];
+            let step = (r.end * bs) as f64 * t;
+            let mut gz = 0.0;
+            for l in 0..M {
+                beta[l] = r.g[l] * (r.end as f64 - 0.5);
+                gamma[l] = r.g[l];
+                gz += r.g[l] * (d.q0[l] + step * d.qd0[l]);
+            }
+            Compact {
+                blk: r.end,
+                alpha,
+                beta,
+                gamma,
+                rhs: (r.h - gz) / (tb * tb),
             }
         }
         Row::Torque { step, joint, sign } => {
@@ -607,6 +678,7 @@ mod tests {
             tau_max: [140.0, 190.0, 70.0],
             q_lower: [f64::NEG_INFINITY; 3],
             q_upper: [f64::INFINITY; 3],
+            soft: &[],
         };
         let torque = |step, joint, sign| Row::Torque { step, joint, sign };
         let velocity = |end, joint, sign| Row::Velocity { end, joint, sign };

@@ -28,6 +28,13 @@ pub struct DenseQp {
     pub lower: Vec<f64>,
     /// Upper bounds of the rows.
     pub upper: Vec<f64>,
+    /// The soft rows ([`super::QpData::soft`]), `soft_upper.len() × vars`: the plan pays
+    /// `soft_weight[r] · max(0, (soft_a u)_r − soft_upper[r])` in this problem's cost units.
+    pub soft_a: Vec<f64>,
+    /// Their bounds.
+    pub soft_upper: Vec<f64>,
+    /// Their penalties in this problem's cost units.
+    pub soft_weight: Vec<f64>,
 }
 
 impl<const M: usize> QpPlanner<M> {
@@ -107,6 +114,21 @@ impl<const M: usize> QpPlanner<M> {
             scratch.fill(0.0);
             lower.push(-condensed::row_into(d, bs, row.opposite(), &mut scratch));
         }
+        // The soft rows, in the rows' units (divided by t_b²): the penalty per unit of
+        // gᵀq − h becomes ρ t_b² / (2 T_h⁴) per unit of the row, the cost's scale.
+        let tb = bs as f64 * d.dt;
+        let th = n as f64 * tb;
+        let mut soft_a = vec![0.0; d.soft.len() * vars];
+        let (mut soft_upper, mut soft_weight) = (Vec::new(), Vec::new());
+        for (index, r) in d.soft.iter().enumerate() {
+            soft_upper.push(condensed::row_into(
+                d,
+                bs,
+                sparse::Row::Soft { index },
+                &mut soft_a[index * vars..(index + 1) * vars],
+            ));
+            soft_weight.push(r.penalty * tb * tb / (2.0 * th.powi(4)));
+        }
         Ok(DenseQp {
             vars,
             h,
@@ -114,6 +136,9 @@ impl<const M: usize> QpPlanner<M> {
             a,
             lower,
             upper,
+            soft_a,
+            soft_upper,
+            soft_weight,
         })
     }
 }

@@ -256,6 +256,8 @@ pub struct QpData<'a, const M: usize> {
     pub q_lower: [f64; M],
     /// Upper bounds (rad).
     pub q_upper: [f64; M],
+    /// Soft bounds on the positions at block ends (`&[]`: none).
+    pub soft: &'a [SoftRow<M>],
 }
 
 /// `M, C, G` at every step of the horizon (re-linearised along a trajectory).
@@ -267,6 +269,25 @@ pub struct StepDynamics<'a, const M: usize> {
     pub coriolis: &'a [SMatrix<f64, M, M>],
     /// Gravity torques.
     pub gravity: &'a [SVector<f64, M>],
+}
+
+/// A soft bound on the joint positions at a block end, `gᵀ q_d(end·B) ≤ h`: the plan may break
+/// it at the cost `penalty · (gᵀq − h)` (an exact penalty: with `penalty` above the bound's
+/// multiplier the plan keeps it whenever it can, and otherwise breaks it least in that
+/// weighted sense; every period still has a plan). What the optimal law puts here: the
+/// target's image point within the camera's field of view, linearised along the plan. Only
+/// the dual active-set method sees these rows; a period it cannot solve falls back to
+/// Clarabel without them ([`QpPlan::soft_excess`] says by how much the plan breaks them).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SoftRow<const M: usize> {
+    /// Block end `1..=N/B` (with `B = 1`, the step).
+    pub end: usize,
+    /// Coefficients on the joint positions (any unit: `h`'s per radian).
+    pub g: [f64; M],
+    /// Bound.
+    pub h: f64,
+    /// Cost per unit of excess (the QP's cost units per unit of `gᵀq − h`), > 0.
+    pub penalty: f64,
 }
 
 type StepMcg<const M: usize> = (SMatrix<f64, M, M>, SMatrix<f64, M, M>, SVector<f64, M>);
@@ -314,6 +335,9 @@ pub struct QpPlan<const M: usize> {
     /// Largest `|τ̃|/τ̄ − 1` along the plan (0 when within the limits): what a soft-limit plan
     /// ([`QpConfig::slack_penalty`]) had to violate.
     pub torque_excess: f64,
+    /// Largest `gᵀq − h` over the soft rows ([`QpData::soft`]), 0 when the plan keeps them
+    /// all: the slack the plan needed.
+    pub soft_excess: f64,
 }
 
 impl<const M: usize> QpPlan<M> {
@@ -367,6 +391,10 @@ pub struct QpPlanner<const M: usize> {
     /// A row's coefficients over the held rows that imply it.
     coef: Vec<f64>,
     u0: Vec<SVector<f64, M>>,
+    /// The dual method's `u0` less the saturated soft rows' share (`qp/active.rs`), and those
+    /// rows (indices into [`QpData::soft`]).
+    u0_eff: Vec<SVector<f64, M>>,
+    saturated: Vec<usize>,
     rows: Vec<sparse::Row>,
     /// The active bounds of the last plan with any (its polish's, or Clarabel's): with the
     /// bounds the unconstrained plan breaks, the first guess for the next period.
@@ -376,6 +404,11 @@ pub struct QpPlanner<const M: usize> {
     unconstrained: u64,
     polished: u64,
     warm_started: u64,
+}
+
+/// `gᵀ q` of soft row `r`.
+fn soft_value<const M: usize>(r: &SoftRow<M>, q: &SVector<f64, M>) -> f64 {
+    (0..M).map(|j| r.g[j] * q[j]).sum()
 }
 
 /// How far past a bound a polished plan may be (relative): rounding of the equality solve.
@@ -427,6 +460,8 @@ impl<const M: usize> QpPlanner<M> {
             lam: Vec::with_capacity(2 * n * M),
             coef: Vec::with_capacity(2 * n * M),
             u0: vec![SVector::zeros(); n / cfg.block],
+            u0_eff: vec![SVector::zeros(); n / cfg.block],
+            saturated: Vec::with_capacity(64),
             rows: Vec::with_capacity(2 * n * M),
             warm: Vec::with_capacity(2 * n * M),
             plan: QpPlan {
@@ -439,6 +474,7 @@ impl<const M: usize> QpPlanner<M> {
                 qd: vec![SVector::zeros(); n + 1],
                 torque: vec![SVector::zeros(); n],
                 torque_excess: 0.0,
+                soft_excess: 0.0,
             },
             solves: 0,
             unconstrained: 0,
@@ -519,6 +555,19 @@ impl<const M: usize> QpPlanner<M> {
         {
             return Err(QpError::BadData("limits must be finite and > 0"));
         }
+        let blocks = n / self.cfg.block;
+        if !d.soft.iter().all(|r| {
+            (1..=blocks).contains(&r.end)
+                && fin(&r.g)
+                && r.g.iter().any(|g| *g != 0.0)
+                && r.h.is_finite()
+                && r.penalty.is_finite()
+                && r.penalty > 0.0
+        }) {
+            return Err(QpError::BadData(
+                "soft rows need an end in 1..=blocks, finite nonzero g, finite h and penalty > 0",
+            ));
+        }
         if !(0..M).all(|j| d.q_lower[j] < d.q_upper[j]) {
             return Err(QpError::BadData(
                 "position bounds must be ordered (q_lower < q_upper, ±inf for none)",
@@ -531,7 +580,7 @@ impl<const M: usize> QpPlanner<M> {
     /// equal to the block-end states of the sparse form), the affine torque (12) along it, and
     /// whether every inequality row of the QP holds: the velocity at every block end and the
     /// torque at each block's first (and, with move blocking, last) step.
-    fn expand(&mut self, d: &QpData<'_, M>, tol: f64) -> bool {
+    fn expand(&mut self, d: &QpData<'_, M>, tol: f64, soft: bool) -> bool {
         let (t, bs) = (d.dt, self.cfg.block);
         let plan = &mut self.plan;
         plan.q[0] = d.q0;
@@ -561,6 +610,12 @@ impl<const M: usize> QpPlanner<M> {
         for j in 0..M {
             let slack = tol * (1.0 + end[j].abs());
             hold &= end[j] <= d.q_upper[j] + slack && end[j] >= d.q_lower[j] - slack;
+        }
+        plan.soft_excess = 0.0;
+        for r in d.soft {
+            let over = soft_value(r, &plan.q[r.end * bs]) - r.h;
+            plan.soft_excess = plan.soft_excess.max(over);
+            hold &= !soft || over <= tol * (1.0 + r.h.abs());
         }
         hold
     }
@@ -604,7 +659,7 @@ impl<const M: usize> QpPlanner<M> {
         let have_u0 = self.condensed.solve(d, &mut self.u0);
         if self.cfg.unconstrained_path && have_u0 {
             self.blocks.copy_from_slice(&self.u0);
-            if self.expand(d, 0.0) {
+            if self.expand(d, 0.0, true) {
                 self.unconstrained += 1;
                 return Ok(self.finish(QpPath::Unconstrained, 0, start));
             }
@@ -617,7 +672,9 @@ impl<const M: usize> QpPlanner<M> {
         if polish {
             self.rows.clear();
             self.rows.extend_from_slice(&self.warm);
-            if self.dual_active_set(d, 2 * self.blocks.len() * M) {
+            // Each step adds or releases one row; at most `blocks · M` are held at once.
+            let steps = 3 * (self.blocks.len() * M + d.soft.len()) + 10;
+            if self.dual_active_set(d, steps) {
                 return Ok(self.accept(QpPath::WarmStart, 0, start));
             }
         }
@@ -658,7 +715,7 @@ impl<const M: usize> QpPlanner<M> {
         }
         self.plan.iterations = iterations;
         self.plan.path = QpPath::InteriorPoint;
-        self.expand(d, 0.0);
+        self.expand(d, 0.0, false);
         if !self.sparse.active_rows(&mut self.warm) {
             self.warm.clear();
         }

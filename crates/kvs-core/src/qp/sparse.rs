@@ -98,6 +98,8 @@ pub(super) enum Row {
     },
     /// `q_j(N) ≤ q_upper,j` (sign +1) or `q_j(N) ≥ q_lower,j` (sign −1): the terminal position.
     Position { joint: usize, sign: f64 },
+    /// Soft row `index` of [`super::QpData::soft`] (the dual active-set method's only; one-sided).
+    Soft { index: usize },
 }
 
 impl Row {
@@ -115,6 +117,8 @@ impl Row {
                 sign: -sign,
             },
             Self::Position { joint, sign } => Self::Position { joint, sign: -sign },
+            // One-sided: no bound at the other limit.
+            Self::Soft { index } => Self::Soft { index },
         }
     }
 }

@@ -1,4 +1,5 @@
 //! The test periods shared by the QP tests.
+#![allow(dead_code)] // each test file uses part of it
 
 use kvs_core::nalgebra::{Matrix3, SVector};
 use kvs_core::qp::QpData;
@@ -40,6 +41,7 @@ impl Case {
             tau_max: self.tau_max,
             q_lower: self.q_lower,
             q_upper: self.q_upper,
+            soft: &[],
         }
     }
 }

@@ -113,6 +113,21 @@ pub fn look_at(cfg: ControllerConfig) -> ControllerConfig {
     }
 }
 
+/// `cfg` with the optimal law's field-of-view rows ([`kvs_core::optimal::ViewConfig`]) told
+/// the scenario camera's lens, its half angle (as a user configures the lens they servo
+/// with); any other law as it is.
+pub fn with_lens(cfg: &ControllerConfig, half_angle: f64) -> ControllerConfig {
+    #[allow(unused_mut)]
+    let mut cfg = *cfg;
+    #[cfg(feature = "qp")]
+    if let CoreLaw::Optimal { optimal, .. } = &mut cfg.law {
+        optimal.view.half_angle = half_angle.min(89f64.to_radians());
+    }
+    #[cfg(not(feature = "qp"))]
+    let _ = half_angle;
+    cfg
+}
+
 /// `cfg` with `key=value` settings applied, e.g. `vsdc.meas_pos_std=[0.003, 0.003, 0.003]` or
 /// `rdc.law.gain=40`: dotted paths into the configuration's TOML form, values in TOML syntax.
 /// An unknown key or a bad value is an error that names the setting.
@@ -277,6 +292,7 @@ pub(crate) fn run_scenario<const N: usize>(
     if let Some(d) = duration {
         sc.duration = d;
     }
+    let cfg = &with_lens(cfg, sc.camera.fov_half_angle);
     let mut ctl = KvsController::new(&sc.model, sc.camera.mount, cfg)
         .map_err(|_| SimError::config("controller", "invalid controller configuration"))?
         .with_name(job.law.name());
