@@ -69,6 +69,12 @@ pub struct RunRecord {
     pub change_visibility: [f64; 2],
     /// The draw of a [`Case::Random`] run.
     pub draw: Option<super::random::Draw>,
+    /// The optimal law's plans that did not solve, or whose reply the controller refused
+    /// (0 for the other laws).
+    pub failed_plans: u64,
+    /// The largest field-of-view slack of a running plan ([`Telemetry::plan_view_excess`]:
+    /// how far a plan had to leave the view; 0 without the view rows).
+    pub plan_view_excess: f64,
     /// The criteria that failed: `diverged`, `no_engage`, `converge`, `steady_position`,
     /// `steady_orientation`, `view_lost`, `recovery`, `torque_over_limit`, `torque_step`.
     pub failed: Vec<&'static str>,
@@ -334,6 +340,8 @@ pub fn evaluate_on<const N: usize>(
         change_visibility: feasibility
             .map_or([f64::NAN; 2], |f| [f.change_divergence, f.view_margin]),
         draw: case.is_random().then(|| super::random::draw(seed)),
+        failed_plans: 0,
+        plan_view_excess: plan_view_excess(telemetry),
         failed,
         recovery_s,
         engaged_at,
@@ -362,6 +370,20 @@ pub fn evaluate_on<const N: usize>(
             .count() as u64,
         vision: log.vision,
         limit_margin,
+    }
+}
+
+/// The largest field-of-view slack of the running plans (0 without the `qp` feature).
+fn plan_view_excess<const N: usize>(telemetry: &[Telemetry<N>]) -> f64 {
+    #[cfg(feature = "qp")]
+    return telemetry
+        .iter()
+        .map(|t| t.plan_view_excess)
+        .fold(0.0, f64::max);
+    #[cfg(not(feature = "qp"))]
+    {
+        let _ = telemetry;
+        0.0
     }
 }
 
@@ -407,6 +429,8 @@ impl RunRecord {
             "change_divergence_m": f(r.change_visibility[0]),
             "view_margin_m": f(r.change_visibility[1]),
             "draw": r.draw.map(|d| d.to_json()),
+            "failed_plans": r.failed_plans,
+            "plan_view_excess": r.plan_view_excess,
             "failed": r.failed,
             "recovery_s": f(r.recovery_s),
             "engaged_at_s": f(r.engaged_at),

@@ -299,7 +299,8 @@ pub(crate) fn run_scenario<const N: usize>(
     let log = sc.run(&mut ctl)?;
     let restarts = ctl.inner().vsdc().estimator().estimate().counters.restarts;
     let telemetry = std::mem::take(&mut ctl.telemetry);
-    let record = evaluate_on(
+    #[allow(unused_mut)]
+    let mut record = evaluate_on(
         job.robot,
         job.case,
         job.law.name(),
@@ -308,6 +309,10 @@ pub(crate) fn run_scenario<const N: usize>(
         Some(&telemetry),
         restarts,
     );
+    #[cfg(feature = "qp")]
+    {
+        record.failed_plans = ctl.failed_plans as u64;
+    }
     Ok(SuiteRun {
         record,
         log,
