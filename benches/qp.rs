@@ -157,6 +157,8 @@ fn run_law(n: usize, block: usize, relinearize: u32) {
             q_upper: [f64::INFINITY; 3],
             view: kvs::core::optimal::NO_VIEW_ROWS,
             view_count: 0,
+            approach: kvs::core::optimal::NO_VIEW_ROWS,
+            approach_count: 0,
         };
         for i in 1..=n {
             let (a, b) = tgt(t0 + i as f64 * dt);

@@ -613,6 +613,8 @@ fn relinearised_plan_respects_the_limits_along_its_own_trajectory() {
         q_upper: [f64::INFINITY; 3],
         view: kvs_core::optimal::NO_VIEW_ROWS,
         view_count: 0,
+        approach: kvs_core::optimal::NO_VIEW_ROWS,
+        approach_count: 0,
     };
     let cfg = OptimalConfig::default();
     let check = |reply: &kvs_core::optimal::PlanReply, d: &mut Data<3>| {

@@ -146,6 +146,8 @@ mod tests {
             q_upper: [f64::INFINITY; 3],
             view: kvs_core::optimal::NO_VIEW_ROWS,
             view_count: 0,
+            approach: kvs_core::optimal::NO_VIEW_ROWS,
+            approach_count: 0,
         }
     }
 

@@ -598,6 +598,8 @@ impl<const N: usize> OptimalLaw<N> {
             q_upper: [f64::INFINITY; 3],
             view: super::NO_VIEW_ROWS,
             view_count: 0,
+            approach: super::NO_VIEW_ROWS,
+            approach_count: 0,
         };
         let samples = &self.samples[offset..];
         let ok = offset + n < m
@@ -666,6 +668,20 @@ impl<const N: usize> OptimalLaw<N> {
                 n / bs,
                 bs,
                 &mut req.view,
+            );
+        }
+        // The approach cone (an arm's wrist point against the predicted grasp frames).
+        if let (true, Some(g)) = (self.cfg.approach.enabled, geom) {
+            let bs = self.cfg.qp.block;
+            req.approach_count = super::approach::approach_rows(
+                &self.cfg.approach,
+                model,
+                g,
+                &q0,
+                &self.samples[offset..],
+                n / bs,
+                bs,
+                &mut req.approach,
             );
         }
         self.request = Some(req);

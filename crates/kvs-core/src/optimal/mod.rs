@@ -41,10 +41,12 @@
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
+mod approach;
 mod law;
 mod targets;
 mod view;
 
+pub use approach::ApproachConfig;
 pub use law::{OptimalLaw, PlanReference, TickContext};
 pub use view::{ViewConfig, MAX_VIEW_ROWS, NO_VIEW_ROWS};
 
@@ -144,6 +146,8 @@ pub struct OptimalConfig {
     pub track_ramp_start: f64,
     /// The field of view as soft rows of the QP (off by default; `view.rs`).
     pub view: ViewConfig,
+    /// The approach cone as soft rows of the QP (off by default; `approach.rs`).
+    pub approach: ApproachConfig,
 }
 
 impl Default for OptimalConfig {
@@ -177,6 +181,7 @@ impl Default for OptimalConfig {
             track_ramp: 0.3,
             track_ramp_start: 0.7,
             view: ViewConfig::default(),
+            approach: ApproachConfig::default(),
         }
     }
 }
@@ -228,6 +233,7 @@ impl OptimalConfig {
             }));
         }
         self.view.validate().map_err(QpError::Config)?;
+        self.approach.validate().map_err(QpError::Config)?;
         for (v, f) in [
             (self.torque_share, "optimal.torque_share"),
             (self.wrist_torque_fraction, "optimal.wrist_torque_fraction"),
@@ -300,6 +306,10 @@ pub struct PlanRequest {
     pub view: [SoftRow<3>; MAX_VIEW_ROWS],
     /// How many.
     pub view_count: usize,
+    /// The approach cone's rows ([`ApproachConfig`]; the first `approach_count` used).
+    pub approach: [SoftRow<3>; MAX_VIEW_ROWS],
+    /// How many.
+    pub approach_count: usize,
 }
 
 /// The model a request carries.
@@ -342,6 +352,9 @@ pub struct PlanReply {
     /// `‖s‖` over the view's bound (normalised image units, linearised; 0: in view, or no
     /// view rows): the slack the exact penalty needed.
     pub view_excess: f64,
+    /// How far the plan leaves the approach cone at its checkpoints (m, linearised; 0: inside,
+    /// or no cone rows).
+    pub approach_excess: f64,
 }
 
 /// Why [`OptimalLaw::submit`] refused a plan reply.
@@ -390,6 +403,20 @@ impl PlanReply {
             )
         }
     }
+}
+
+/// The largest `gᵀq − h` of `rows` along `plan` (0 when none is broken).
+fn soft_excess<const M: usize>(
+    plan: &crate::qp::QpPlan<M>,
+    rows: &[SoftRow<M>],
+    block: usize,
+) -> f64 {
+    rows.iter()
+        .map(|r| {
+            let q = &plan.q[r.end * block];
+            (0..M).map(|j| r.g[j] * q[j]).sum::<f64>() - r.h
+        })
+        .fold(0.0, f64::max)
 }
 
 /// Solves a request (the solver owner's side) with a planner for `M` joints (`M` must be the
@@ -450,16 +477,22 @@ pub fn solve_request<const M: usize>(
         q_upper: core::array::from_fn(|j| req.q_upper[j]),
         soft: &[],
     };
-    // The view rows, cut to the planned joints (a request with more than the array holds, or
-    // a row out of the horizon, is the planner's error to report).
+    // The view and approach rows, cut to the planned joints (a row out of the horizon is the
+    // planner's error to report).
+    if req.view_count > MAX_VIEW_ROWS || req.approach_count > MAX_VIEW_ROWS {
+        return Err(QpError::BadData(
+            "request has more view or approach rows than MAX_VIEW_ROWS",
+        ));
+    }
     let mut soft = [SoftRow::<M> {
         end: 1,
         g: [0.0; M],
         h: 0.0,
         penalty: 1.0,
-    }; MAX_VIEW_ROWS];
-    let views = req.view_count.min(MAX_VIEW_ROWS);
-    for (r, v) in soft.iter_mut().zip(&req.view[..views]) {
+    }; 2 * MAX_VIEW_ROWS];
+    let (views, cone) = (req.view_count, req.approach_count);
+    let given = req.view[..views].iter().chain(&req.approach[..cone]);
+    for (r, v) in soft.iter_mut().zip(given) {
         *r = SoftRow {
             end: v.end,
             g: core::array::from_fn(|j| v.g[j]),
@@ -467,13 +500,8 @@ pub fn solve_request<const M: usize>(
             penalty: v.penalty,
         };
     }
-    if req.view_count > MAX_VIEW_ROWS {
-        return Err(QpError::BadData(
-            "request has more view rows than MAX_VIEW_ROWS",
-        ));
-    }
     let data = QpData {
-        soft: &soft[..views],
+        soft: &soft[..views + cone],
         ..data
     };
     let model = match &req.model {
@@ -534,7 +562,8 @@ pub fn solve_request<const M: usize>(
         iterations,
         peak_torque_ratio: 0.0,
         model_torque_ratio: f64::NAN,
-        view_excess: plan.soft_excess.max(0.0),
+        view_excess: soft_excess(plan, &soft[..views], planner.config().block),
+        approach_excess: soft_excess(plan, &soft[views..views + cone], planner.config().block),
     };
     if let (Some(m), Some(dd)) = (model, dyn_data.as_mut()) {
         // The request's model along the plan, step by step: what freezing M, C, G misses.
