@@ -28,7 +28,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use kvs::core::nalgebra::{Matrix3, SVector};
-use kvs::core::qp::{QpConfig, QpData, QpPath, QpPlanner};
+use kvs::core::qp::{QpConfig, QpData, QpPath, QpPlanner, SoftRow};
 
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
@@ -63,8 +63,8 @@ fn main() {
     // Each case twice, side by side: Clarabel on every period (the planner without its
     // unconstrained path, as before it had one), then the planner as shipped.
     for block in [1, 3, 11].into_iter().filter(|b| n.is_multiple_of(*b)) {
-        let every = run(n, block, false);
-        let kvs = run(n, block, true);
+        let every = run(n, block, false, false);
+        let kvs = run(n, block, true, false);
         println!(
             "qp N={n} block={block}: kvs / Clarabel on every period, all periods: median {:.3}, \
              p90 {:.3}, worst {:.3}",
@@ -72,6 +72,11 @@ fn main() {
             kvs[1] / every[1],
             kvs[2] / every[2]
         );
+    }
+    // The planner as shipped with soft rows (`QpData::soft`, the field of view's and the
+    // approach cone's kind): four per period on the positions, tight on part of the swing.
+    for block in [1, 11].into_iter().filter(|b| n.is_multiple_of(*b)) {
+        run(n, block, true, true);
     }
     // The optimal law's requests as its solver side sees them (PlanSolver: the M-16iB-like
     // J1..J3 model with the wrist frozen, friction in C and G), frozen and re-linearised.
@@ -199,7 +204,7 @@ fn run_law(n: usize, block: usize, relinearize: u32) {
 
 /// One planner over 300 periods; prints its figures and returns the median, p90 and worst
 /// solve time (s) of the steady-state periods.
-fn run(n: usize, block: usize, unconstrained_path: bool) -> [f64; 3] {
+fn run(n: usize, block: usize, unconstrained_path: bool, soft: bool) -> [f64; 3] {
     let dt = 1e-3;
     let first = Instant::now();
     let tolerance = std::env::var("QP_TOL")
@@ -230,6 +235,8 @@ fn run(n: usize, block: usize, unconstrained_path: bool) -> [f64; 3] {
     let mut allocs = Vec::new();
     let (mut clarabel_times, mut clarabel_iters, mut polished) = (Vec::new(), Vec::new(), 0);
     let mut warm = 0;
+    // Periods whose plan breaks a soft row (at its penalty's price).
+    let mut broken = 0;
     let (mut q, mut qd) = (V3::new(0.3, 0.5, -0.4), V3::zeros());
     let mass = Matrix3::new(20.0, 2.0, 1.0, 2.0, 15.0, 3.0, 1.0, 3.0, 8.0);
     let cor = Matrix3::new(0.5, -0.2, 0.1, 0.3, 0.4, -0.1, 0.0, 0.2, 0.3);
@@ -249,6 +256,35 @@ fn run(n: usize, block: usize, unconstrained_path: bool) -> [f64; 3] {
         };
         let q_tgt: Vec<V3> = (1..=n).map(|i| tgt(t0 + i as f64 * dt).0).collect();
         let qd_tgt: Vec<V3> = (1..=n).map(|i| tgt(t0 + i as f64 * dt).1).collect();
+        // J1 + 0.3 J2 at most 0.62 rad and J2 − J3 at least 0.85 rad at the last two block
+        // ends: the first binds near the swing's peaks, the second where J2 dips.
+        let blocks = n / block;
+        let rows = [
+            SoftRow {
+                end: blocks,
+                g: [1.0, 0.3, 0.0],
+                h: 0.62,
+                penalty: 1e3,
+            },
+            SoftRow {
+                end: blocks.max(2) - 1,
+                g: [1.0, 0.3, 0.0],
+                h: 0.62,
+                penalty: 1e3,
+            },
+            SoftRow {
+                end: blocks,
+                g: [0.0, -1.0, 1.0],
+                h: -0.85,
+                penalty: 1e3,
+            },
+            SoftRow {
+                end: blocks.max(2) - 1,
+                g: [0.0, -1.0, 1.0],
+                h: -0.85,
+                penalty: 1e3,
+            },
+        ];
         let data = QpData {
             dt,
             q0: q,
@@ -265,7 +301,7 @@ fn run(n: usize, block: usize, unconstrained_path: bool) -> [f64; 3] {
             tau_max: [240.0, 320.0, 120.0],
             q_lower: [f64::NEG_INFINITY; 3],
             q_upper: [f64::INFINITY; 3],
-            soft: &[],
+            soft: if soft { &rows } else { &[] },
         };
         let a0 = ALLOCS.load(Ordering::Relaxed);
         let start = Instant::now();
@@ -285,6 +321,7 @@ fn run(n: usize, block: usize, unconstrained_path: bool) -> [f64; 3] {
             }
             polished += usize::from(plan.path == QpPath::Polished);
             warm += usize::from(plan.path == QpPath::WarmStart);
+            broken += usize::from(plan.soft_excess > 1e-9);
         }
         *status.entry(format!("{:?}", plan.status)).or_default() += 1;
         // The robot follows the plan exactly.
@@ -298,10 +335,10 @@ fn run(n: usize, block: usize, unconstrained_path: bool) -> [f64; 3] {
     allocs.sort();
     let m = times.len();
     let blocks = n / block;
-    let how = if unconstrained_path {
-        "unconstrained path, then Clarabel"
-    } else {
-        "Clarabel on every period"
+    let how = match (unconstrained_path, soft) {
+        (true, true) => "as shipped, with 4 soft rows",
+        (true, false) => "unconstrained path, then Clarabel",
+        _ => "Clarabel on every period",
     };
     println!(
         "QP per vision period ({how}), J1..J3, N = {n}, move blocking {block} ({} variables, {} equalities, {} inequalities), {m} steady-state solves:",
@@ -337,6 +374,9 @@ fn run(n: usize, block: usize, unconstrained_path: bool) -> [f64; 3] {
             clarabel_iters[c / 2],
             clarabel_iters[c - 1]
         );
+    }
+    if soft {
+        println!("  periods whose plan breaks a soft row (at its price): {broken} of {m}");
     }
     println!(
         "  heap allocations per solve: median {}, worst {} (Clarabel's own work vectors)",

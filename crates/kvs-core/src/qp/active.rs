@@ -154,6 +154,17 @@ impl<const M: usize> QpPlanner<M> {
     /// stays broken at that price. A saturated row the plan no longer breaks comes back from
     /// its bound like a broken row from zero.
     pub(super) fn dual_active_set(&mut self, d: &QpData<'_, M>, iterations: usize) -> bool {
+        let solved = self.dual_steps(d, iterations);
+        if !solved && !self.saturated.is_empty() {
+            // The factored rows' right-hand sides are for `u0_eff`; the polish after Clarabel
+            // starts from `u0`.
+            self.condensed.forget();
+        }
+        solved
+    }
+
+    /// [`Self::dual_active_set`]'s steps.
+    fn dual_steps(&mut self, d: &QpData<'_, M>, iterations: usize) -> bool {
         // Bounds the period does not have (a terminal position bound now infinite, a soft row
         // beyond this period's list) go.
         let bs = self.cfg.block;
@@ -163,7 +174,6 @@ impl<const M: usize> QpPlanner<M> {
         });
         self.saturated.clear();
         self.u0_eff.copy_from_slice(&self.u0);
-        self.condensed.forget();
         // A dual-feasible start: release the multipliers out of their bounds, the worst first
         // (each release changes the others).
         loop {
@@ -216,7 +226,7 @@ impl<const M: usize> QpPlanner<M> {
                         self.saturated.retain(|&s| s != index);
                         self.condensed
                             .add_hinv_row::<M>(d, p, top, &mut self.u0_eff);
-                        self.condensed.forget();
+                        self.condensed.shift_u0::<M>(d, p, top);
                         self.lam.push(top);
                     } else {
                         self.lam.push(0.0);
@@ -281,7 +291,7 @@ impl<const M: usize> QpPlanner<M> {
                     self.saturated.push(index);
                     self.condensed
                         .add_hinv_row::<M>(d, row, -lam, &mut self.u0_eff);
-                    self.condensed.forget();
+                    self.condensed.shift_u0::<M>(d, row, -lam);
                 }
                 if at == k {
                     adding = None;
@@ -341,7 +351,7 @@ impl<const M: usize> QpPlanner<M> {
                 self.saturated.push(index);
                 self.condensed
                     .add_hinv_row::<M>(d, row, -lam, &mut self.u0_eff);
-                self.condensed.forget();
+                self.condensed.shift_u0::<M>(d, row, -lam);
             }
             adding = if row == p { None } else { Some(p) };
         }

@@ -498,6 +498,44 @@ impl Condensed {
         self.fact.clear();
     }
 
+    /// `u0` moved by `s · H̃⁻¹ Eᵀ` of `row` (normalised; [`Self::add_hinv_row`]): the factored
+    /// rows' right-hand sides `E u0 − e` move by `s · E_i H̃⁻¹ E_rowᵀ`, so the factor stays.
+    pub(super) fn shift_u0<const M: usize>(&mut self, d: &QpData<'_, M>, row: Row, s: f64) {
+        let n = self.n;
+        // dv = s H̃⁻¹ Eᵀ, joint-major ([l·n + k]), in the polish's scratch.
+        let c = compact::<M>(d, self.block, row);
+        let f = s / compact_norm::<M>(&c);
+        let mut dv = core::mem::take(&mut self.vtmp);
+        dv.clear();
+        for l in 0..M {
+            for kk in 0..n {
+                let mut v = c.beta[l] * self.pcum[(kk, c.blk)];
+                if c.gamma[l] != 0.0 {
+                    v -= c.gamma[l] * self.pcum1[(kk, c.blk)];
+                }
+                if c.blk < n {
+                    v += c.alpha[l] * self.hinv[(kk, c.blk)];
+                }
+                dv.push(f * v);
+            }
+        }
+        for i in 0..self.fact.len() {
+            let c = compact::<M>(d, self.block, self.fact[i]);
+            let norm = compact_norm::<M>(&c);
+            let mut e = 0.0;
+            for l in 0..M {
+                e += (0..c.blk.min(n))
+                    .map(|k| (c.beta[l] - c.gamma[l] * k as f64) * dv[l * n + k])
+                    .sum::<f64>();
+                if c.blk < n {
+                    e += c.alpha[l] * dv[l * n + c.blk];
+                }
+            }
+            self.res[i] += e / norm;
+        }
+        self.vtmp = dv;
+    }
+
     /// After a polish released the row it was asked to append last because the `k` rows
     /// before it imply it: the coefficients `c` of that row over them (`E_pᵀ = Σ c_i E_iᵀ`,
     /// the rows normalised as factored), `c = S⁻¹ E H̃⁻¹ E_pᵀ` from the bordered row the
