@@ -12,7 +12,9 @@
 //! `QpConfig::block`), each twice side by side: Clarabel on every period (the planner without
 //! its unconstrained path and polish, as it was before them), then the planner as shipped
 //! (`QpPath`: the exact unconstrained path, else the warm start, else the coarse screen and the
-//! polish, else Clarabel), with the periods that have an active bound reported apart. Then the
+//! polish, else Clarabel), with the periods that have an active bound reported apart; then the
+//! planner as shipped with four soft rows on the positions (`QpData::soft`, binding in most
+//! periods: a stress case of the field-of-view and approach rows). Then the
 //! optimal law's own requests through `PlanSolver` (the M-16iB-like J1..J3 model, friction
 //! included) frozen and with one re-linearisation pass (two
 //! solves per period), counting the plans whose torques, evaluated step by step with the
