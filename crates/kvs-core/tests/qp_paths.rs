@@ -1,7 +1,7 @@
 //! The planner's paths (`QpPath`) against Clarabel alone and against its own dense export.
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
+use clarabel::solver::{DefaultSolver, IPSolver, SupportedConeT};
 use kvs_core::qp::{QpConfig, QpData, QpPath, QpPlanner};
 
 mod common;
@@ -223,13 +223,7 @@ fn dense_export_is_the_planners_problem() {
             .copied()
             .chain(dense.lower.iter().map(|l| -l))
             .collect();
-        let settings = DefaultSettingsBuilder::default()
-            .verbose(false)
-            .tol_gap_abs(1e-12)
-            .tol_gap_rel(1e-12)
-            .tol_feas(1e-12)
-            .build()
-            .unwrap();
+        let settings = qp_case::tight_settings();
         let cones = [SupportedConeT::NonnegativeConeT(2 * rows)];
         let mut solver = DefaultSolver::new(&p, &dense.f, &a, &b, &cones, settings).unwrap();
         solver.solve();

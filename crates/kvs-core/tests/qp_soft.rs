@@ -3,7 +3,7 @@
 //! soft row.
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
+use clarabel::solver::{DefaultSolver, IPSolver, SupportedConeT};
 use kvs_core::qp::{DenseQp, QpConfig, QpData, QpPath, QpPlanner, SoftRow};
 
 mod common;
@@ -80,13 +80,7 @@ fn clarabel_with_slacks(dense: &DenseQp) -> (Vec<f64>, clarabel::solver::SolverS
         b.push(0.0);
     }
     let a = CscMatrix::from(&a);
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .tol_gap_abs(1e-12)
-        .tol_gap_rel(1e-12)
-        .tol_feas(1e-12)
-        .build()
-        .unwrap();
+    let settings = qp_case::tight_settings();
     let cones = [SupportedConeT::NonnegativeConeT(b.len())];
     let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).unwrap();
     solver.solve();

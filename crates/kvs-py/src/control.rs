@@ -275,6 +275,7 @@ fn telemetry_dict<'py, const N: usize>(
     d.set_item("plans_skipped", t.plans_skipped)?;
     d.set_item("plan_gate_std", t.plan_gate_std)?;
     d.set_item("plan_view_excess", t.plan_view_excess)?;
+    d.set_item("plan_approach_excess", t.plan_approach_excess)?;
     d.set_item("kvs", report_dict(py, &t.kvs)?)?;
     Ok(d)
 }

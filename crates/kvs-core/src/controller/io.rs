@@ -225,6 +225,10 @@ pub struct Telemetry<const N: usize> {
     /// slack, [`crate::optimal::ViewConfig`]; normalised image units, 0: in view or no rows).
     #[cfg(feature = "qp")]
     pub plan_view_excess: f64,
+    /// How far the running plan leaves the approach cone at its checkpoints (the cone rows'
+    /// slack, [`crate::optimal::ApproachConfig`]; m, 0: inside or no rows).
+    #[cfg(feature = "qp")]
+    pub plan_approach_excess: f64,
 }
 
 impl<const N: usize> Default for Telemetry<N> {
@@ -260,6 +264,8 @@ impl<const N: usize> Default for Telemetry<N> {
             plan_gate_std: f64::INFINITY,
             #[cfg(feature = "qp")]
             plan_view_excess: 0.0,
+            #[cfg(feature = "qp")]
+            plan_approach_excess: 0.0,
         }
     }
 }

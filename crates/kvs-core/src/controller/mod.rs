@@ -707,6 +707,11 @@ impl<const N: usize> Controller<N> {
                 LawState::Optimal { law, .. } => law.view_excess(),
                 _ => 0.0,
             },
+            #[cfg(feature = "qp")]
+            plan_approach_excess: match &self.law {
+                LawState::Optimal { law, .. } => law.approach_excess(),
+                _ => 0.0,
+            },
         }
     }
 }

@@ -241,6 +241,12 @@ impl<const N: usize> OptimalLaw<N> {
         self.active.as_ref().map_or(0.0, |a| a.view_excess)
     }
 
+    /// The running plan's approach-cone slack ([`PlanReply::approach_excess`]; 0 without a
+    /// plan).
+    pub fn approach_excess(&self) -> f64 {
+        self.active.as_ref().map_or(0.0, |a| a.approach_excess)
+    }
+
     /// Whether the approach uses the fallback law while the estimate settles.
     fn approach_while_settling(&self, engage_ramp: f64) -> bool {
         self.cfg.approach_while_settling && engage_ramp > 0.0

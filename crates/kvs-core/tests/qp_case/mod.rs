@@ -79,3 +79,15 @@ pub fn acc_diff(a: &[V3], b: &[V3], floor: f64) -> (f64, f64) {
         .fold(0.0, f64::max);
     (d, b.iter().map(|x| x.amax()).fold(floor, f64::max))
 }
+
+/// Clarabel's settings for a reference solve of a dense problem: quiet, gap and feasibility
+/// at 1e-12.
+pub fn tight_settings() -> clarabel::solver::DefaultSettings<f64> {
+    clarabel::solver::DefaultSettingsBuilder::default()
+        .verbose(false)
+        .tol_gap_abs(1e-12)
+        .tol_gap_rel(1e-12)
+        .tol_feas(1e-12)
+        .build()
+        .unwrap()
+}
