@@ -162,9 +162,9 @@ fn run_law(n: usize, block: usize, relinearize: u32) {
             tau_max: [limits[0] * 0.95, limits[1] * 0.95, limits[2] * 0.95],
             q_lower: [f64::NEG_INFINITY; 3],
             q_upper: [f64::INFINITY; 3],
-            view: kvs::core::optimal::NO_VIEW_ROWS,
+            view: kvs::core::optimal::NO_SOFT_ROWS,
             view_count: 0,
-            approach: kvs::core::optimal::NO_VIEW_ROWS,
+            approach: kvs::core::optimal::NO_SOFT_ROWS,
             approach_count: 0,
         };
         for i in 1..=n {

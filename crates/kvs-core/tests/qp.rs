@@ -611,9 +611,9 @@ fn relinearised_plan_respects_the_limits_along_its_own_trajectory() {
         tau_max: [limits[0] * 0.9, limits[1] * 0.9, limits[2] * 0.9],
         q_lower: [f64::NEG_INFINITY; 3],
         q_upper: [f64::INFINITY; 3],
-        view: kvs_core::optimal::NO_VIEW_ROWS,
+        view: kvs_core::optimal::NO_SOFT_ROWS,
         view_count: 0,
-        approach: kvs_core::optimal::NO_VIEW_ROWS,
+        approach: kvs_core::optimal::NO_SOFT_ROWS,
         approach_count: 0,
     };
     let cfg = OptimalConfig::default();
@@ -661,6 +661,39 @@ fn relinearised_plan_respects_the_limits_along_its_own_trajectory() {
     );
     assert!(r.solved && r.peak_torque_ratio <= 1.0 + 1e-6);
     assert!((r.q[N][0] - bound).abs() < 1e-9, "{}", r.q[N][0]);
+    // A soft J1 row at the end, as the view rows are (the plan must stay half short of where it
+    // ended, as the bound above), is kept exactly, with no excess; more rows than a request carries, or a row beyond the horizon's
+    // blocks, are data errors, not panics.
+    let mut viewed = bounded;
+    viewed.q_upper[0] = f64::INFINITY;
+    let blocks = N / cfg.qp.block;
+    viewed.view[0] = kvs_core::qp::SoftRow {
+        end: blocks,
+        g: [1.0, 0.0, 0.0],
+        h: bound,
+        penalty: 1e6,
+    };
+    viewed.view_count = 1;
+    let v = PlanSolver::new(&cfg, 3).unwrap().solve(&viewed).unwrap();
+    assert!(
+        v.solved && (v.q[N][0] - viewed.view[0].h).abs() < 1e-9,
+        "{}",
+        v.q[N][0]
+    );
+    assert!(v.view_excess < 1e-9, "{}", v.view_excess);
+    let mut over = viewed;
+    over.view_count = kvs_core::optimal::MAX_SOFT_ROWS + 1;
+    assert!(PlanSolver::new(&cfg, 3).unwrap().solve(&over).is_err());
+    let mut beyond = viewed;
+    beyond.approach[0] = kvs_core::qp::SoftRow {
+        end: N + 1,
+        ..viewed.view[0]
+    };
+    beyond.approach_count = 1;
+    assert!(PlanSolver::new(&cfg, 3).unwrap().solve(&beyond).is_err());
+    let mut nan = viewed;
+    nan.view[0].h = f64::NAN;
+    assert!(PlanSolver::new(&cfg, 3).unwrap().solve(&nan).is_err());
     // Re-linearising without a model is refused.
     req.model = PlanModel::None;
     assert!(solver.solve(&req).is_err());

@@ -144,9 +144,9 @@ mod tests {
             tau_max: [100.0; 3],
             q_lower: [f64::NEG_INFINITY; 3],
             q_upper: [f64::INFINITY; 3],
-            view: kvs_core::optimal::NO_VIEW_ROWS,
+            view: kvs_core::optimal::NO_SOFT_ROWS,
             view_count: 0,
-            approach: kvs_core::optimal::NO_VIEW_ROWS,
+            approach: kvs_core::optimal::NO_SOFT_ROWS,
             approach_count: 0,
         }
     }

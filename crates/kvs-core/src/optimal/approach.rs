@@ -32,7 +32,7 @@ pub struct ApproachConfig {
     pub standoff: f64,
     /// Exact-penalty weight per metre outside the cone, in the QP's cost units (rad²/m), > 0.
     pub penalty: f64,
-    /// Checkpoints per plan (block ends spread evenly), 1..=[`super::view::MAX_VIEW_ROWS`].
+    /// Checkpoints per plan (block ends spread evenly), 1..=[`super::MAX_SOFT_ROWS`].
     pub checkpoints: usize,
 }
 
@@ -62,7 +62,7 @@ impl ApproachConfig {
             && self.standoff >= 0.0
             && self.penalty.is_finite()
             && self.penalty > 0.0
-            && (1..=super::view::MAX_VIEW_ROWS).contains(&self.checkpoints);
+            && (1..=super::MAX_SOFT_ROWS).contains(&self.checkpoints);
         FieldError::check(
             ok,
             "optimal.approach",

@@ -602,9 +602,9 @@ impl<const N: usize> OptimalLaw<N> {
             tau_max: [0.0; 3],
             q_lower: [f64::NEG_INFINITY; 3],
             q_upper: [f64::INFINITY; 3],
-            view: super::NO_VIEW_ROWS,
+            view: super::NO_SOFT_ROWS,
             view_count: 0,
-            approach: super::NO_VIEW_ROWS,
+            approach: super::NO_SOFT_ROWS,
             approach_count: 0,
         };
         let samples = &self.samples[offset..];

@@ -48,11 +48,23 @@ mod view;
 
 pub use approach::ApproachConfig;
 pub use law::{OptimalLaw, PlanReference, TickContext};
-pub use view::{ViewConfig, MAX_VIEW_ROWS, NO_VIEW_ROWS};
+pub use view::ViewConfig;
 
 use crate::dynamics::{coriolis_matrix, crba, gravity, rnea, rnea_rigid};
 use crate::qp::{QpConfig, QpData, QpError, QpPlanner, SoftRow, StepDynamics};
 use crate::{Data, Model};
+
+/// Soft rows of one kind a request can carry (the field of view's, the approach cone's: one
+/// per checkpoint, [`ViewConfig::checkpoints`], [`ApproachConfig::checkpoints`]).
+pub const MAX_SOFT_ROWS: usize = 8;
+
+/// A request's rows of one kind when it has none (their count 0).
+pub const NO_SOFT_ROWS: [SoftRow<3>; MAX_SOFT_ROWS] = [SoftRow {
+    end: 1,
+    g: [0.0; 3],
+    h: 0.0,
+    penalty: 1.0,
+}; MAX_SOFT_ROWS];
 
 /// Largest horizon a request can carry (steps): 128, e.g. a 7.5 Hz camera at 1 kHz. A longer
 /// one is a configuration error ([`OptimalConfig::validate`], [`PlanSolver::new`]).
@@ -303,11 +315,11 @@ pub struct PlanRequest {
     /// Upper bounds (rad).
     pub q_upper: [f64; 3],
     /// The field-of-view rows ([`ViewConfig`]; the first `view_count` used).
-    pub view: [SoftRow<3>; MAX_VIEW_ROWS],
+    pub view: [SoftRow<3>; MAX_SOFT_ROWS],
     /// How many.
     pub view_count: usize,
     /// The approach cone's rows ([`ApproachConfig`]; the first `approach_count` used).
-    pub approach: [SoftRow<3>; MAX_VIEW_ROWS],
+    pub approach: [SoftRow<3>; MAX_SOFT_ROWS],
     /// How many.
     pub approach_count: usize,
 }
@@ -479,9 +491,9 @@ pub fn solve_request<const M: usize>(
     };
     // The view and approach rows, cut to the planned joints (a row out of the horizon is the
     // planner's error to report).
-    if req.view_count > MAX_VIEW_ROWS || req.approach_count > MAX_VIEW_ROWS {
+    if req.view_count > MAX_SOFT_ROWS || req.approach_count > MAX_SOFT_ROWS {
         return Err(QpError::BadData(
-            "request has more view or approach rows than MAX_VIEW_ROWS",
+            "request has more view or approach rows than MAX_SOFT_ROWS",
         ));
     }
     let mut soft = [SoftRow::<M> {
@@ -489,7 +501,7 @@ pub fn solve_request<const M: usize>(
         g: [0.0; M],
         h: 0.0,
         penalty: 1.0,
-    }; 2 * MAX_VIEW_ROWS];
+    }; 2 * MAX_SOFT_ROWS];
     let (views, cone) = (req.view_count, req.approach_count);
     let given = req.view[..views].iter().chain(&req.approach[..cone]);
     for (r, v) in soft.iter_mut().zip(given) {

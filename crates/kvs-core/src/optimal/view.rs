@@ -15,22 +15,12 @@
 
 use nalgebra::{SVector, Vector3};
 
+use super::MAX_SOFT_ROWS;
 use crate::kinematics::{forward_kinematics, frame_pose, jacobian};
 use crate::qp::SoftRow;
 use crate::spatial::Transform;
 use crate::vsdc::TargetSample;
 use crate::{Data, FieldError, FrameId, Model};
-
-/// Checkpoints a request can carry ([`ViewConfig::checkpoints`]).
-pub const MAX_VIEW_ROWS: usize = 8;
-
-/// A request's view rows when it has none (`view_count` 0).
-pub const NO_VIEW_ROWS: [SoftRow<3>; MAX_VIEW_ROWS] = [SoftRow {
-    end: 1,
-    g: [0.0; 3],
-    h: 0.0,
-    penalty: 1.0,
-}; MAX_VIEW_ROWS];
 
 /// The field-of-view rows' settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -46,7 +36,7 @@ pub struct ViewConfig {
     /// Exact-penalty weight per unit of normalised image coordinate beyond the bound, in the
     /// QP's cost units (rad² of tracking error), > 0.
     pub penalty: f64,
-    /// Checkpoints per plan (block ends spread evenly), 1..=[`MAX_VIEW_ROWS`].
+    /// Checkpoints per plan (block ends spread evenly), 1..=[`MAX_SOFT_ROWS`].
     pub checkpoints: usize,
     /// Closer than this along the optical axis the rows are left out (m): the image point of
     /// a target at the lens is no guide.
@@ -82,7 +72,7 @@ impl ViewConfig {
             && (0.0..1.0).contains(&self.margin)
             && self.penalty.is_finite()
             && self.penalty > 0.0
-            && (1..=MAX_VIEW_ROWS).contains(&self.checkpoints)
+            && (1..=MAX_SOFT_ROWS).contains(&self.checkpoints)
             && self.min_depth.is_finite()
             && self.min_depth >= 0.0;
         FieldError::check(
@@ -107,7 +97,7 @@ pub(super) fn view_rows<const N: usize>(
     samples: &[TargetSample],
     blocks: usize,
     block: usize,
-    rows: &mut [SoftRow<3>; MAX_VIEW_ROWS],
+    rows: &mut [SoftRow<3>; MAX_SOFT_ROWS],
 ) -> usize {
     if N < 3 || blocks == 0 {
         return 0;
@@ -210,7 +200,7 @@ mod tests {
             enabled: true,
             ..ViewConfig::default()
         };
-        let mut rows = NO_VIEW_ROWS;
+        let mut rows = crate::optimal::NO_SOFT_ROWS;
         let k = view_rows(&cfg, &model, &mut data, cam, &q, &samples, 4, 1, &mut rows);
         assert_eq!(k, 4);
         let r = cfg.half_angle.tan() * (1.0 - cfg.margin);

@@ -347,6 +347,7 @@ impl Condensed {
             g[l] = c.gamma[l] / norm;
         }
         // X_i = H̃⁻¹ E_iᵀ (joint-major: [l·n + k]) and its running sums.
+        let inv = (&self.hinv, &self.pcum, &self.pcum1);
         for l in 0..M {
             let (x, xc, xc1) = (
                 &mut self.x[i * nm + l * n..i * nm + (l + 1) * n],
@@ -357,13 +358,7 @@ impl Condensed {
             xc[0] = 0.0;
             xc1[0] = 0.0;
             for kk in 0..n {
-                let mut v = b[l] * self.pcum[(kk, blk)];
-                if g[l] != 0.0 {
-                    v -= g[l] * self.pcum1[(kk, blk)];
-                }
-                if blk < n {
-                    v += a[l] * self.hinv[(kk, blk)];
-                }
+                let v = hinv_entry(inv, (a[l], b[l], g[l]), blk, kk);
                 x[kk] = v;
                 acc += v;
                 acc1 += kk as f64 * v;
@@ -479,15 +474,9 @@ impl Condensed {
         let c = compact::<M>(d, self.block, row);
         let f = s / compact_norm::<M>(&c);
         for l in 0..M {
+            let coef = (c.alpha[l], c.beta[l], c.gamma[l]);
             for (kk, uk) in u.iter_mut().enumerate().take(n) {
-                let mut v = c.beta[l] * self.pcum[(kk, c.blk)];
-                if c.gamma[l] != 0.0 {
-                    v -= c.gamma[l] * self.pcum1[(kk, c.blk)];
-                }
-                if c.blk < n {
-                    v += c.alpha[l] * self.hinv[(kk, c.blk)];
-                }
-                uk[l] += f * v;
+                uk[l] += f * hinv_entry((&self.hinv, &self.pcum, &self.pcum1), coef, c.blk, kk);
             }
         }
     }
@@ -508,15 +497,9 @@ impl Condensed {
         let mut dv = core::mem::take(&mut self.vtmp);
         dv.clear();
         for l in 0..M {
+            let coef = (c.alpha[l], c.beta[l], c.gamma[l]);
             for kk in 0..n {
-                let mut v = c.beta[l] * self.pcum[(kk, c.blk)];
-                if c.gamma[l] != 0.0 {
-                    v -= c.gamma[l] * self.pcum1[(kk, c.blk)];
-                }
-                if c.blk < n {
-                    v += c.alpha[l] * self.hinv[(kk, c.blk)];
-                }
-                dv.push(f * v);
+                dv.push(f * hinv_entry((&self.hinv, &self.pcum, &self.pcum1), coef, c.blk, kk));
             }
         }
         for i in 0..self.fact.len() {
@@ -568,6 +551,25 @@ pub(super) struct Compact {
     pub(super) beta: [f64; 3],
     pub(super) gamma: [f64; 3],
     pub(super) rhs: f64,
+}
+
+/// Entry `kk` of one joint's part of `H̃⁻¹ Eᵀ` for a row with that joint's coefficients
+/// `(α, β, γ)` on block `blk` ([`Compact`]), from the cached `H̃⁻¹` and its running sums
+/// ([`Condensed`]'s `hinv`, `pcum`, `pcum1`; `n` blocks), O(1).
+fn hinv_entry(
+    (hinv, pcum, pcum1): (&DMatrix<f64>, &DMatrix<f64>, &DMatrix<f64>),
+    (a, b, g): (f64, f64, f64),
+    blk: usize,
+    kk: usize,
+) -> f64 {
+    let mut v = b * pcum[(kk, blk)];
+    if g != 0.0 {
+        v -= g * pcum1[(kk, blk)];
+    }
+    if blk < hinv.ncols() {
+        v += a * hinv[(kk, blk)];
+    }
+    v
 }
 
 /// The Euclidean norm of a row over the block accelerations.
