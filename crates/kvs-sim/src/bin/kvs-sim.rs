@@ -245,12 +245,15 @@ fn print_record(r: &RunRecord) {
 
 /// Per tick: time, mode, |e_p| (mm), orientation error (°), estimate error (mm and °), the error the
 /// controller sees (its estimate against its tool pose, mm), the estimate's position error per
-/// base axis (mm) and its velocity error's norm (mm/s), and per joint
+/// base axis (mm) and its velocity error's norm (mm/s), the limits' velocity and reference
+/// scales and the joints the position limits held ([`kvs_core::Telemetry`]), and per joint
 /// the requested and commanded torque over the limit, the acceleration reference and the
 /// position tracking error `q_d − q_measured` (rad).
 fn ticks_csv<const N: usize>(run: &suite::SuiteRun<N>) -> String {
     let mut s = String::from("t,mode,e_mm,e_deg,est_err_mm,est_err_deg,ctl_err_mm,in_view");
-    s.push_str(",est_x_mm,est_y_mm,est_z_mm,est_vel_mm_s");
+    s.push_str(
+        ",est_x_mm,est_y_mm,est_z_mm,est_vel_mm_s,velocity_scale,reference_scale,position_limited",
+    );
     for p in ["req", "cmd", "qdd_ref", "qerr"] {
         for j in 1..=N {
             s.push_str(&format!(",{p}{j}"));
@@ -282,7 +285,10 @@ fn ticks_csv<const N: usize>(run: &suite::SuiteRun<N>) -> String {
             let d = (e.pose.trans - r.target.pose.trans) * 1e3;
             ([d.x, d.y, d.z], (e.lin_vel - r.target.lin_vel).norm() * 1e3)
         });
-        s.push_str(&format!(",{:.4},{:.4},{:.4},{:.3}", d[0], d[1], d[2], dv));
+        s.push_str(&format!(
+            ",{:.4},{:.4},{:.4},{:.3},{:.4},{:.4},{}",
+            d[0], d[1], d[2], dv, tel.velocity_scale, tel.reference_scale, tel.position_limited
+        ));
         for j in 0..N {
             s.push_str(&format!(",{:.4}", tel.clipping.requested[j] / lim[j]));
         }
