@@ -1,8 +1,9 @@
 //! The estimator alone on the randomized family's truths: per seed, the draw's workpiece
 //! (`kvs_sim::suite::random`) seen in the base frame by its drawn camera (rate, latency,
 //! Gaussian position and orientation noise; no arm, no eye-in-hand error), fused by the shipped estimator (the
-//! tailored preset's, with `--set` changes); the RMS and largest position error of the current
-//! estimate from 3 s on, the two seconds after a drawn change left out. Tells the estimator's
+//! tailored preset's, with `--set` changes); the RMS and largest position error and the RMS
+//! orientation error of the current estimate from 3 s on, the two seconds after a drawn change
+//! left out. Tells the estimator's
 //! share of the family's failures from the arm's (`docs/estimator.md`).
 //!
 //! ```text
@@ -13,7 +14,7 @@
 use std::collections::VecDeque;
 
 use clap::Parser;
-use kvs::core::imaging::rotation_exp;
+use kvs::core::imaging::{rotation_exp, rotation_log};
 use kvs::core::nalgebra::{Matrix3, Vector3};
 use kvs::core::vsdc::{BaseObservation, TargetEstimator};
 use kvs::sim::rng::Rng;
@@ -41,8 +42,13 @@ struct Args {
     blind: Option<f64>,
 }
 
-/// RMS and largest error (m) of `cfg`'s estimate on `seed`'s draw.
-fn run(cfg: kvs::core::vsdc::VsdcConfig, seed: u64, args: &Args) -> Result<(f64, f64), String> {
+/// RMS and largest position error (m) and RMS orientation error (rad) of `cfg`'s estimate on
+/// `seed`'s draw.
+fn run(
+    cfg: kvs::core::vsdc::VsdcConfig,
+    seed: u64,
+    args: &Args,
+) -> Result<(f64, f64, f64), String> {
     let sc = random::scenario(seed).map_err(|e| e.to_string())?;
     let d = random::draw(seed);
     let [period, latency, noise, rot] = d.camera;
@@ -52,7 +58,7 @@ fn run(cfg: kvs::core::vsdc::VsdcConfig, seed: u64, args: &Args) -> Result<(f64,
     let r = Matrix3::identity() * (cfg.meas_pos_std[0] * cfg.meas_pos_std[0]);
     let change = d.change.map(|c| c.at());
     let (mut pending, mut next, mut seq) = (VecDeque::new(), 0.0, 0u64);
-    let (mut n, mut sum, mut worst) = (0usize, 0.0, 0.0f64);
+    let (mut n, mut sum, mut worst, mut sum_rot) = (0usize, 0.0, 0.0f64, 0.0);
     for k in 0..(sc.duration * 1e3) as usize {
         let t = k as f64 * 1e-3;
         let truth = target.state(t);
@@ -93,9 +99,11 @@ fn run(cfg: kvs::core::vsdc::VsdcConfig, seed: u64, args: &Args) -> Result<(f64,
             n += 1;
             sum += err * err;
             worst = worst.max(err);
+            sum_rot += rotation_log(&(e.rotation * truth.pose.rot.transpose())).norm_squared();
         }
     }
-    Ok(((sum / n.max(1) as f64).sqrt(), worst))
+    let n = n.max(1) as f64;
+    Ok(((sum / n).sqrt(), worst, (sum_rot / n).sqrt()))
 }
 
 /// One `--trace` line: the estimate's position and velocity error against `truth`, and its σ.
@@ -118,17 +126,19 @@ fn main() -> Result<(), String> {
     let mut rms = Vec::new();
     for seed in args.from..=args.to {
         let d = random::draw(seed);
-        let (e, worst) = run(cfg, seed, &args)?;
+        let (e, worst, rot) = run(cfg, seed, &args)?;
         println!(
-            "{seed}: {:.2} m rope, {:.2} rad, {:?}, {:.0} Hz, {:.0} ms, {:.1} mm: RMS {:.2} mm, worst {:.1} mm",
+            "{seed}: {:.2} m rope, {:.2} rad, {:?}, {:.0} Hz, {:.0} ms, {:.1} mm, {:.2}°: RMS {:.2} mm, worst {:.1} mm, {:.2}°",
             d.length,
             d.amplitude,
             d.kind,
             1.0 / d.camera[0],
             d.camera[1] * 1e3,
             d.camera[2] * 1e3,
+            d.camera[3].to_degrees(),
             e * 1e3,
-            worst * 1e3
+            worst * 1e3,
+            rot.to_degrees()
         );
         rms.push(e);
     }
