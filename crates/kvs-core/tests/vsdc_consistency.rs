@@ -455,10 +455,6 @@ fn a_tilted_cameras_correlated_noise_is_fused_whole() {
         &a,
         true,
         // The weak vertical of the pendulum's EKF (see the shipped case).
-        &[
-            "NEES velocity z",
-            "NEES orientation x",
-            "NEES orientation y",
-        ],
+        &["NEES velocity z", "NEES orientation x"],
     );
 }

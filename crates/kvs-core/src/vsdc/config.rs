@@ -149,6 +149,11 @@ pub struct OrientationConfig {
     pub rope: bool,
     /// Angular acceleration PSD of the workpiece's rotation in the rope frame (rad²/s³).
     pub twist_psd: f64,
+    /// In the rope mode, a direct filter of the measured rotation (the `swing` chart) runs
+    /// beside the rope frame's, and the estimate takes the one the rotation measurements
+    /// favour by their likelihood (a short rope's angles, from the positions over its length,
+    /// are the noisier; `estimator/twin.rs`).
+    pub choose: bool,
 }
 
 impl OrientationConfig {
@@ -176,6 +181,7 @@ impl Default for OrientationConfig {
             swing: Some(Self::SWING),
             rope: true,
             twist_psd: 1e-3,
+            choose: true,
         }
     }
 }

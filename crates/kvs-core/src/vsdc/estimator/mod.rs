@@ -3,26 +3,24 @@
 
 mod harmonic;
 mod history;
+mod output;
 mod refit;
 mod rival;
 mod rope;
 mod screen;
 mod state;
 mod still;
+mod twin;
 
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
-use super::axis::{fuse_axis, init_axis, Axis, AxisDyn, AxisKind, Md, Vd};
+use super::axis::{fuse_axis, init_axis, Axis, AxisDyn, Md, Vd};
 use super::config::VsdcConfig;
 use super::estimate::{
-    valid_covariance, BaseObservation, Counters, Estimate, Event, Innovation, Rejection, Status,
-    TargetSample,
+    valid_covariance, BaseObservation, Counters, Event, Innovation, Rejection, Status,
 };
 use super::orientation::Orient;
-use super::pendulum::{
-    rope_frame, rope_orientation_var, Mp, Pend, PendDyn, PendInnovation, Seen, Vp,
-};
-use crate::math::sqrt;
+use super::pendulum::{rope_frame, Mp, Pend, PendDyn, PendInnovation, Seen, Vp};
 use crate::so3::{rotation_exp, rotation_log};
 use crate::FieldError;
 use history::History;
@@ -34,6 +32,8 @@ pub(super) struct Snapshot {
     pub(super) axes: [Axis; 3],
     pub(super) orient: Orient,
     pub(super) pend: Pend,
+    /// The direct orientation filter beside the rope frame's (`twin`).
+    pub(super) twin: twin::Twin,
 }
 
 /// `Copy`, so a caller can snapshot it.
@@ -42,6 +42,8 @@ pub struct TargetEstimator {
     pub(super) cfg: VsdcConfig,
     pub(super) dynm: AxisDyn,
     pub(super) odyn: Option<AxisDyn>,
+    /// The chart dynamics of the direct orientation filter beside the rope frame's.
+    pub(super) tdyn: Option<AxisDyn>,
     pub(super) pdyn: Option<PendDyn>,
     /// What the measurements taught it.
     pub(super) st: State,
@@ -80,6 +82,11 @@ impl TargetEstimator {
                 .filter(|o| !(o.rope && PendDyn::new(&cfg.model).is_some()))
                 .and_then(|o| o.swing)
                 .map(|m| AxisDyn::new(&m)),
+            tdyn: cfg
+                .orientation
+                .filter(|o| o.rope && o.choose && PendDyn::new(&cfg.model).is_some())
+                .and_then(|o| o.swing)
+                .map(|m| AxisDyn::new(&m)),
             pdyn: PendDyn::new(&cfg.model),
             st: State::empty(),
             now: Snapshot {
@@ -90,6 +97,7 @@ impl TargetEstimator {
                     x: Vp::zeros(),
                     p: Mp::zeros(),
                 },
+                twin: twin::Twin::idle(),
             },
             status: Status::Uninitialized,
             fused_at: f64::NEG_INFINITY,
@@ -157,6 +165,9 @@ impl TargetEstimator {
                 None if self.rope_mode() => s.orient.predict(dt, o.twist_psd, self.cfg.max_substep),
                 None => s.orient.predict(dt, o.ang_accel_psd, self.cfg.max_substep),
             }
+        }
+        if let Some(td) = &self.tdyn {
+            s.twin.predict(td, dt, self.cfg.max_substep);
         }
         s.t += dt;
     }
@@ -250,6 +261,18 @@ impl TargetEstimator {
     }
 
     pub(super) fn update_inner(&mut self, obs: &BaseObservation) -> Event {
+        let ev = self.update_track(obs);
+        // A restart of any kind (a fit, a rival, the still point) replaces the swing, which the
+        // rope frame follows and the direct orientation filter does not: its evidence starts over.
+        if ev == Event::Initialized {
+            for s in self.st.anchor.iter_mut().chain([&mut self.now]) {
+                s.twin.favour_rope();
+            }
+        }
+        ev
+    }
+
+    fn update_track(&mut self, obs: &BaseObservation) -> Event {
         if let Err(r) = self.screen_order(obs) {
             return Event::Rejected(r);
         }
@@ -315,6 +338,7 @@ impl TargetEstimator {
             }
         }
         let (mut rnu, mut rd2, mut s_inv) = (Vector3::zeros(), 0.0, Matrix3::zeros());
+        let mut rope_ll = f64::NEG_INFINITY;
         let orient_cfg = self.cfg.orientation;
         let use_rot = match (orient_cfg, obs.rotation) {
             (Some(o), Some(rm)) => {
@@ -341,6 +365,24 @@ impl TargetEstimator {
                         s.orient.p.fixed_view::<3, 3>(0, 0).into_owned() + Matrix3::identity() * r2;
                     s_inv = sm.try_inverse().unwrap_or_else(Matrix3::zeros);
                     rd2 = (rnu.transpose() * s_inv * rnu)[0];
+                    if self.rope_mode() {
+                        let pa = nalgebra::Matrix2::new(
+                            s.pend.p[(0, 0)],
+                            s.pend.p[(0, 2)],
+                            s.pend.p[(2, 0)],
+                            s.pend.p[(2, 2)],
+                        );
+                        let pt = s.orient.p.fixed_view::<3, 3>(0, 0).into_owned();
+                        let rope = rope_frame(&s.pend.x).0;
+                        rope_ll = twin::rope_log_likelihood(
+                            &rnu,
+                            &pt,
+                            &pa,
+                            &rope,
+                            o.meas_std * o.meas_std,
+                            o.gate,
+                        );
+                    }
                 }
                 true
             }
@@ -488,6 +530,14 @@ impl TargetEstimator {
             o.p -= gain * hp;
             o.p = (o.p + o.p.transpose()) * 0.5;
         }
+        if let (Some(td), Some(o), Some(rm)) = (&self.tdyn, &orient_cfg, &obs.rotation) {
+            let tau = self.cfg.hypothesis_window;
+            // Weighed on an established track only: the bank's window over and the bank closed.
+            let established = self.st.bank.alive() == 0
+                && obs.capture_time - self.st.track_start >= self.cfg.hypothesis_window;
+            let ll = if established { rope_ll } else { f64::NAN };
+            s.twin.observe(td, o, rm, obs.capture_time, ll, tau);
+        }
         if pend_gated {
             self.remember_rope(&s, obs);
             self.check_swing(&s, obs);
@@ -571,11 +621,16 @@ impl TargetEstimator {
             (Some(o), Some(r)) => Orient::start(&o, &self.in_rope_frame(&pend, &r)),
             _ => Orient::identity(),
         };
+        let twin = match (self.tdyn, cfg.orientation, obs.rotation) {
+            (Some(_), Some(o), Some(r)) => twin::Twin::start(&o, &r, obs.capture_time),
+            _ => twin::Twin::idle(),
+        };
         let s = Snapshot {
             t: obs.capture_time,
             axes,
             orient,
             pend,
+            twin,
         };
         self.st.outliers = 0;
         self.st.rot_outliers = 0;
@@ -611,168 +666,6 @@ impl TargetEstimator {
         match self.rope_mode() {
             true => rope_frame(&pend.x).0.transpose() * r,
             false => *r,
-        }
-    }
-
-    /// The estimate at the current time.
-    pub fn estimate(&self) -> Estimate {
-        let s = &self.now;
-        let mut e = Estimate {
-            t: s.t,
-            status: self.status,
-            position: Vector3::zeros(),
-            velocity: Vector3::zeros(),
-            acceleration: Vector3::zeros(),
-            rotation: s.orient.r,
-            angular_velocity: s.orient.w,
-            position_var: Vector3::zeros(),
-            velocity_var: Vector3::zeros(),
-            orientation_var: Vector3::new(
-                s.orient.p[(0, 0)],
-                s.orient.p[(1, 1)],
-                s.orient.p[(2, 2)],
-            ),
-            angular_velocity_var: Vector3::new(
-                s.orient.p[(3, 3)],
-                s.orient.p[(4, 4)],
-                s.orient.p[(5, 5)],
-            ),
-            staleness: self.st.anchor.map_or(f64::INFINITY, |a| s.t - a.t),
-            oscillator: [[0.0; 2]; 3],
-            innovation: self.innovation,
-            event: self.event,
-            counters: self.counters,
-            hypotheses: self.st.bank.alive() as u32,
-        };
-        if self.rope_mode() {
-            let (rr, wr) = rope_frame(&s.pend.x);
-            e.rotation = rr * s.orient.r;
-            e.angular_velocity = wr + rr * s.orient.w;
-            let (ov, wv) = rope_orientation_var(&s.pend, &s.orient.p, &rr);
-            e.orientation_var = ov;
-            e.angular_velocity_var = wv;
-        }
-        if self.pdyn.is_some() {
-            let x = &s.pend.x;
-            let [p, v, a] = PendDyn::kinematics(&PendDyn::as_held(x, self.held()));
-            e.position = p;
-            e.velocity = v;
-            e.acceleration = a;
-            let hx = PendDyn::h(x);
-            let pp = hx * s.pend.p * hx.transpose();
-            let hv = PendDyn::h_velocity(x);
-            let pv = hv * s.pend.p * hv.transpose();
-            let w = sqrt(x[8].max(0.0));
-            for k in 0..3 {
-                e.position_var[k] = pp[(k, k)];
-                e.velocity_var[k] = pv[(k, k)];
-                e.oscillator[k] = [w, if w > 0.0 { x[9] / (2.0 * w) } else { 0.0 }];
-            }
-        }
-        for k in 0..3 {
-            if self.pdyn.is_some() {
-                break;
-            }
-            let ax = &s.axes[k];
-            e.position[k] = ax.x[0];
-            e.velocity[k] = ax.x[1];
-            e.acceleration[k] = self.dynm.accel(&ax.x);
-            e.position_var[k] = ax.p[(0, 0)];
-            e.velocity_var[k] = ax.p[(1, 1)];
-            if self.dynm.kind == AxisKind::Oscillator {
-                let w = sqrt(ax.x[3].max(0.0));
-                e.oscillator[k] = [w, if w > 0.0 { ax.x[4] / (2.0 * w) } else { 0.0 }];
-            }
-        }
-        e
-    }
-
-    /// The standard deviation of the target's position predicted `horizon` s from now, per
-    /// base axis (m; infinite before the first measurement): the current covariance
-    /// propagated through the motion model with its process noise, so the uncertainty of the
-    /// model's parameters (a pendulum's frequency and rope, an oscillator's frequency) counts
-    /// as much as it will over that time. How far a plan over that horizon can trust the
-    /// prediction ([`crate::optimal::OptimalConfig::settle_std`]).
-    pub fn predicted_position_std(&self, horizon: f64) -> Vector3<f64> {
-        if self.st.anchor.is_none() || !(horizon.is_finite() && horizon >= 0.0) {
-            return Vector3::repeat(f64::INFINITY);
-        }
-        match &self.pdyn {
-            Some(pd) => {
-                let mut pend = self.now.pend;
-                pd.predict_with(&mut pend, horizon, self.cfg.max_substep, self.held());
-                let hx = PendDyn::h(&pend.x);
-                let pp = hx * pend.p * hx.transpose();
-                Vector3::from_fn(|k, _| sqrt(pp[(k, k)].max(0.0)))
-            }
-            None => Vector3::from_fn(|k, _| {
-                let mut ax = self.now.axes[k];
-                self.dynm.predict(&mut ax, horizon, self.cfg.max_substep);
-                sqrt(ax.p[(0, 0)].max(0.0))
-            }),
-        }
-    }
-
-    /// Fills `out[i]` with the predicted target at `now + i·dt` (mean only; the blind reckoning
-    /// over the next vision period the optimal law plans against). `out[0]` is the current
-    /// estimate. Does nothing before the first measurement.
-    pub fn predict_trajectory(&self, dt: f64, out: &mut [TargetSample]) {
-        if self.st.anchor.is_none() || !(dt.is_finite() && dt > 0.0) {
-            return;
-        }
-        let mut x = [self.now.axes[0].x, self.now.axes[1].x, self.now.axes[2].x];
-        let held = self.held();
-        let mut xp = PendDyn::as_held(&self.now.pend.x, held);
-        let mut orient = self.now.orient;
-        let step = rotation_exp(&(orient.w * dt));
-        for (i, o) in out.iter_mut().enumerate() {
-            if i > 0 {
-                match &self.pdyn {
-                    Some(pd) => xp = pd.advance(&xp, dt, self.cfg.max_substep, held),
-                    None => {
-                        for xk in x.iter_mut() {
-                            *xk = self.dynm.advance_mean(xk, dt, self.cfg.max_substep);
-                        }
-                    }
-                }
-                match &self.odyn {
-                    Some(od) => {
-                        for ax in orient.chart.iter_mut() {
-                            ax.x = od.advance_mean(&ax.x, dt, self.cfg.max_substep);
-                        }
-                        orient.sync();
-                    }
-                    None => orient.r = step * orient.r,
-                }
-            }
-            let (r, w) = match self.rope_mode() {
-                true => {
-                    let (rr, wr) = rope_frame(&xp);
-                    (rr * orient.r, wr + rr * orient.w)
-                }
-                false => (orient.r, orient.w),
-            };
-            let [position, velocity, acceleration] = if self.pdyn.is_some() {
-                PendDyn::kinematics(&xp)
-            } else {
-                [
-                    Vector3::new(x[0][0], x[1][0], x[2][0]),
-                    Vector3::new(x[0][1], x[1][1], x[2][1]),
-                    Vector3::new(
-                        self.dynm.accel(&x[0]),
-                        self.dynm.accel(&x[1]),
-                        self.dynm.accel(&x[2]),
-                    ),
-                ]
-            };
-            *o = TargetSample {
-                t: self.now.t + i as f64 * dt,
-                position,
-                velocity,
-                acceleration,
-                rotation: r,
-                angular_velocity: w,
-            };
         }
     }
 }
