@@ -111,8 +111,9 @@ fn run(kind: &Kind, seed: u64, choose: bool) -> f64 {
     (sum / n as f64).sqrt()
 }
 
-fn means(kind: &Kind, what: &str) -> (f64, f64) {
-    let (mut on, mut off) = (0.0, 0.0);
+/// The mean RMS over 12 seeds with the choice on and off, and the worst with it on (rad).
+fn means(kind: &Kind, what: &str) -> (f64, f64, f64) {
+    let (mut on, mut off, mut worst) = (0.0, 0.0, 0.0f64);
     for seed in 1..=12u64 {
         let (a, b) = (run(kind, seed, true), run(kind, seed, false));
         eprintln!(
@@ -122,29 +123,35 @@ fn means(kind: &Kind, what: &str) -> (f64, f64) {
         );
         on += a / 12.0;
         off += b / 12.0;
+        worst = worst.max(a);
     }
     eprintln!(
         "{what}: mean {:.2}° chosen, {:.2}° rope frame",
         on.to_degrees(),
         off.to_degrees()
     );
-    (on, off)
+    (on, off, worst)
 }
 
 #[test]
 fn on_a_short_rope_the_direct_filter_is_taken() {
-    let (on, off) = means(&SHORT, "short rope");
+    let (on, off, worst) = means(&SHORT, "short rope");
     assert!(
-        on < 0.7 * off,
+        on < 0.4 * off,
         "{:.2}° against {:.2}°",
         on.to_degrees(),
         off.to_degrees()
+    );
+    assert!(
+        worst < 1f64.to_radians(),
+        "worst {:.2}°",
+        worst.to_degrees()
     );
 }
 
 #[test]
 fn on_a_long_rope_the_choice_costs_the_rope_frame_nothing() {
-    let (on, off) = means(&LONG, "long rope");
+    let (on, off, _) = means(&LONG, "long rope");
     assert!(
         on <= 1.1 * off,
         "{:.2}° against {:.2}°",

@@ -536,7 +536,8 @@ impl TargetEstimator {
             let established = self.st.bank.alive() == 0
                 && obs.capture_time - self.st.track_start >= self.cfg.hypothesis_window;
             let ll = if established { rope_ll } else { f64::NAN };
-            s.twin.observe(td, o, rm, obs.capture_time, ll, tau);
+            let max = self.cfg.max_outliers;
+            s.twin.observe(td, o, rm, obs.capture_time, ll, tau, max);
         }
         if pend_gated {
             self.remember_rope(&s, obs);

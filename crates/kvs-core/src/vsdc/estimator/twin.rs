@@ -41,6 +41,8 @@ pub(in crate::vsdc) struct Twin {
     t: f64,
     /// The evidence favours the direct filter.
     pub(in crate::vsdc) direct: bool,
+    /// Consecutive rotations the direct filter's own gate rejected.
+    outliers: u32,
     /// The direct filter's share of the estimate, in [0, 1]: it moves toward `direct` over
     /// [`BLEND_TIME`], so a change of side does not step the orientation the laws track.
     pub(in crate::vsdc) share: f64,
@@ -61,6 +63,7 @@ impl Twin {
             score: 0.0,
             t,
             direct: false,
+            outliers: 0,
             share: 0.0,
         }
     }
@@ -72,6 +75,7 @@ impl Twin {
             score: 0.0,
             t: f64::NEG_INFINITY,
             direct: false,
+            outliers: 0,
             share: 0.0,
         }
     }
@@ -143,7 +147,10 @@ impl Twin {
 
     /// Scores the measured rotation `rm` (base frame, captured at `t`) under the direct filter
     /// against the rope frame's log-likelihood `rope_ll` of it, and fuses it in the direct
-    /// filter unless its own gate rejects it. `tau`: the evidence's forgetting time (s).
+    /// filter unless its own gate rejects it; `max_outliers` rejected in a row start it again
+    /// at the measurement, as the rope frame's filter is (and its evidence over). `tau`: the
+    /// evidence's forgetting time (s).
+    #[allow(clippy::too_many_arguments)]
     pub(in crate::vsdc) fn observe(
         &mut self,
         od: &AxisDyn,
@@ -152,6 +159,7 @@ impl Twin {
         t: f64,
         rope_ll: f64,
         tau: f64,
+        max_outliers: u32,
     ) {
         let r2 = o.meas_std * o.meas_std;
         let nu: Vector3<f64> =
@@ -180,11 +188,17 @@ impl Twin {
             self.score > SWITCH_NATS
         };
         if d2 <= o.gate {
+            self.outliers = 0;
             for (k, ax) in self.orient.chart.iter_mut().enumerate() {
                 fuse_axis(ax, nu[k], r2, od.dim, od);
             }
             self.orient.sync();
             self.orient.recenter(od);
+        } else {
+            self.outliers += 1;
+            if self.outliers >= max_outliers {
+                *self = Self::start(o, rm, t);
+            }
         }
     }
 }
