@@ -1,5 +1,6 @@
-//! The randomized family (`Case::Random`) in CI: 24 draws the estimator was never built on
-//! (seeds 9001–9024), both laws, and the optimal preset's plan feedback against the default's.
+//! The randomized family (`Case::Random`) in CI: 24 draws (seeds 9001–9024; never used while
+//! building the estimator until stop 42's orientation choice, whose dev draws were 9001–9100),
+//! both laws, and the optimal preset's plan feedback against the default's.
 //! Not the family's figure — that is `kvs-sim sweep --cases random --laws tailored,optimal
 //! --seeds 7001..7200` (`docs/estimator.md`) — but a guard that the pass rates do not fall
 //! back, and that the optimal preset's plan feedback at 10 rad/s (`paper::FIG12_FEEDBACK`)
