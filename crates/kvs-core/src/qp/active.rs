@@ -284,14 +284,8 @@ impl<const M: usize> QpPlanner<M> {
                 } else {
                     (self.rows.remove(at), self.lam.remove(at))
                 };
-                if saturates {
-                    let Row::Soft { index } = row else {
-                        return false;
-                    };
-                    self.saturated.push(index);
-                    self.condensed
-                        .add_hinv_row::<M>(d, row, -lam, &mut self.u0_eff);
-                    self.condensed.shift_u0::<M>(d, row, -lam);
+                if saturates && !self.saturate(d, row, lam) {
+                    return false;
                 }
                 if at == k {
                     adding = None;
@@ -344,14 +338,8 @@ impl<const M: usize> QpPlanner<M> {
             // share moving into u0_eff).
             let row = self.rows.remove(at);
             let lam = self.lam.remove(at);
-            if saturates {
-                let Row::Soft { index } = row else {
-                    return false;
-                };
-                self.saturated.push(index);
-                self.condensed
-                    .add_hinv_row::<M>(d, row, -lam, &mut self.u0_eff);
-                self.condensed.shift_u0::<M>(d, row, -lam);
+            if saturates && !self.saturate(d, row, lam) {
+                return false;
             }
             adding = if row == p { None } else { Some(p) };
         }
@@ -362,6 +350,20 @@ impl<const M: usize> QpPlanner<M> {
     /// rows by `τ̄` and `v̄`, the terminal position by a period's reach `v̄ T_h`, a soft row by
     /// `1 + |h|`), beyond [`POLISH_FEASIBILITY`] as `expand` judges it, among those not held;
     /// or a saturated soft row the plan keeps (`true`: it comes back from its bound).
+    /// A soft row that left A at its penalty bound with multiplier `lam`: saturated, its share
+    /// moved into the unconstrained plan (`u0_eff`) and the factored rows' right-hand sides.
+    /// `false` for a hard row (a bound has no penalty bound to saturate at).
+    fn saturate(&mut self, d: &QpData<'_, M>, row: Row, lam: f64) -> bool {
+        let Row::Soft { index } = row else {
+            return false;
+        };
+        self.saturated.push(index);
+        self.condensed
+            .add_hinv_row::<M>(d, row, -lam, &mut self.u0_eff);
+        self.condensed.shift_u0::<M>(d, row, -lam);
+        true
+    }
+
     fn most_broken_row(&self, d: &QpData<'_, M>) -> Option<(Row, bool)> {
         let (bs, n, plan) = (self.cfg.block, self.cfg.horizon, &self.plan);
         let mut best: Option<(f64, Row, bool)> = None;

@@ -146,6 +146,12 @@ impl TargetEstimator {
     }
 
     fn propagate(&self, s: &mut Snapshot, dt: f64) {
+        self.propagate_with(s, dt, true);
+    }
+
+    /// [`Self::propagate`], the direct orientation filter beside the rope frame's only when
+    /// `twin` (it is scored at every frame, so the anchor always moves it; see `propagate_now`).
+    fn propagate_with(&self, s: &mut Snapshot, dt: f64, twin: bool) {
         match &self.pdyn {
             Some(pd) => pd.predict_with(&mut s.pend, dt, self.cfg.max_substep, self.held()),
             None => {
@@ -166,7 +172,7 @@ impl TargetEstimator {
                 None => s.orient.predict(dt, o.ang_accel_psd, self.cfg.max_substep),
             }
         }
-        if let Some(td) = &self.tdyn {
+        if let (Some(td), true) = (&self.tdyn, twin) {
             s.twin.predict(td, dt, self.cfg.max_substep);
         }
         s.t += dt;
@@ -178,9 +184,13 @@ impl TargetEstimator {
         self.st.still.holds(self.cfg.hold_time)
     }
 
+    /// The tick's prediction. The direct orientation filter moves only while the estimate has
+    /// a share of it: otherwise nothing reads the current one, and every fused frame derives the
+    /// current state again from the anchor, which moves it.
     fn propagate_now(&mut self, dt: f64) {
         let mut s = self.now;
-        self.propagate(&mut s, dt);
+        let twin = s.twin.in_use();
+        self.propagate_with(&mut s, dt, twin);
         self.now = s;
     }
 

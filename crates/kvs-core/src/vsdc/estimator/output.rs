@@ -143,7 +143,7 @@ impl TargetEstimator {
                     }
                     None => orient.r = step * orient.r,
                 }
-                if let Some(td) = &self.tdyn {
+                if let (Some(td), true) = (&self.tdyn, twin.in_use()) {
                     twin.advance_mean(td, dt, self.cfg.max_substep);
                 }
             }

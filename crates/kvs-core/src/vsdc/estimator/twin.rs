@@ -87,6 +87,11 @@ impl Twin {
         self.share = 0.0;
     }
 
+    /// The estimate has a share of the direct filter, or is moving toward it.
+    pub(in crate::vsdc) fn in_use(&self) -> bool {
+        self.direct || self.share > 0.0
+    }
+
     /// Moves the direct filter on by `dt` (s).
     pub(in crate::vsdc) fn predict(&mut self, od: &AxisDyn, dt: f64, max_sub: f64) {
         for ax in self.orient.chart.iter_mut() {
