@@ -426,6 +426,20 @@ impl Target {
         }
     }
 
+    /// Where a user would say the workpiece is found (base frame, m): a pendulum's grasp
+    /// frame hanging at rest below its pivot (the middle of every swing), a conveyor's or a
+    /// recording's start, a static or hand-held target's pose at t = 0. What a search looks at
+    /// before the target has been seen ([`kvs_core::controller::SearchConfig::watch_point`]).
+    pub fn rest_point(&self) -> Vector3<f64> {
+        match self {
+            Self::Pendulum(p) => {
+                let c = p.config();
+                c.pivot - Vector3::new(0.0, 0.0, c.length) + c.grasp.trans
+            }
+            _ => self.clone().state(0.0).pose.trans,
+        }
+    }
+
     /// The paper's swinging workpiece with [`PendulumConfig::default`].
     pub fn swinging() -> Self {
         match Pendulum::new(PendulumConfig::default()) {

@@ -217,6 +217,8 @@ pub struct ControllerConfig {
     pub lead: f64,
     /// The look-at task during the approach ([`super::look_at`]; off by default).
     pub look_at: super::LookAtConfig,
+    /// The search while engaged without an estimate ([`super::SearchConfig`]; off by default).
+    pub search: super::SearchConfig,
 }
 
 impl Default for ControllerConfig {
@@ -235,6 +237,7 @@ impl Default for ControllerConfig {
             vsdc: VsdcConfig::default(),
             lead: 0.016,
             look_at: super::LookAtConfig::default(),
+            search: super::SearchConfig::default(),
         }
     }
 }
@@ -323,6 +326,7 @@ impl ControllerConfig {
         }
         self.gains.validate()?;
         self.look_at.validate()?;
+        self.search.validate()?;
         self.dsc.validate()?;
         self.rdc.validate()?;
         let l = &self.limits;

@@ -49,6 +49,7 @@ mod law;
 mod limits;
 mod look_at;
 mod modes;
+mod search;
 
 #[cfg(feature = "std")]
 pub use config::ConfigError;
@@ -60,6 +61,7 @@ pub use handover::Handover;
 pub use io::{Fault, FaultCounts, Input, Output, Telemetry, Vision, MAX_VISION};
 pub use look_at::{look_at, LookAtConfig};
 pub use modes::{ActiveLaw, Mode};
+pub use search::SearchConfig;
 
 use nalgebra::{SVector, Vector3};
 
@@ -119,6 +121,8 @@ pub struct Controller<const N: usize> {
     follower: handover::Follower,
     /// The eye-in-hand camera (frame, mount) the look-at task points; `None` with a fixed one.
     camera: Option<(FrameId, crate::spatial::Transform)>,
+    /// The search while engaged without an estimate.
+    search: search::Search,
 }
 
 /// The joint-data check of one tick.
@@ -185,6 +189,7 @@ impl<const N: usize> Controller<N> {
                 CameraMount::EyeInHand { frame, mount } => Some((frame, mount)),
                 CameraMount::Fixed(_) => None,
             },
+            search: search::Search::default(),
         })
     }
 
@@ -250,6 +255,7 @@ impl<const N: usize> Controller<N> {
         self.pending_vision = Vision::NONE;
         self.last_good_t = f64::NEG_INFINITY;
         self.follower.clear();
+        self.search.clear();
         #[cfg(feature = "qp")]
         if let LawState::Optimal { law, .. } = &mut self.law {
             law.reset();
@@ -287,6 +293,7 @@ impl<const N: usize> Controller<N> {
         }
         self.accept_joints(inp);
         let est = self.estimate(inp);
+        self.search.observe(&est);
         forward_kinematics(&self.model, &mut self.data, &inp.q);
         let tool = frame_pose(&self.model, &self.data, FrameId::Tool);
         let valid = est.is_valid();
@@ -459,6 +466,16 @@ impl<const N: usize> Controller<N> {
         } else {
             if next == Mode::Approach && matches!(from, Mode::Idle | Mode::Hold) {
                 self.engaged_at = t;
+                if self.search.searched() {
+                    // The engagement ramp blends in from a hold where the search left the arm.
+                    self.q_hold = modes::hold_point(
+                        &self.model,
+                        &self.cfg.modes,
+                        &self.cfg.limits,
+                        &self.good_q,
+                        &self.good_qd,
+                    );
+                }
                 // Re-acquiring after a hold ramps in at least as gently as a re-engagement
                 // ([`ModeConfig::reacquire_ramp`]).
                 self.ramp = if from == Mode::Hold {
@@ -498,12 +515,30 @@ impl<const N: usize> Controller<N> {
             ActiveLaw::Hold
         };
         let hold = (self.q_hold - inp.q) * m.hold_gain;
+        let mut law = law;
         if law == ActiveLaw::Hold {
             qd = match self.hold_entry {
                 Some((t0, from)) => modes::hold_blend(&m, inp.t - t0, &from, &hold),
                 None => hold,
             };
+            if let (true, Some(camera)) = (self.searching(), self.camera) {
+                let settle = 2.0 * m.stop_time;
+                let (model, data) = (&self.model, &self.data);
+                let search = &self.cfg.search;
+                if let Some((qs, w)) = self
+                    .search
+                    .command(search, model, data, camera, inp.t, settle, &inp.q)
+                {
+                    if w > 0.0 {
+                        qd = qd * (1.0 - w) + qs * w;
+                        law = ActiveLaw::Search;
+                    }
+                }
+            } else {
+                self.search.stop();
+            }
         } else {
+            self.search.stop();
             qd = modes::engage_blend(self.ramp, inp.t - self.engaged_at, &qd, &hold);
         }
         if !qd.iter().all(|x| x.is_finite()) {
@@ -512,6 +547,11 @@ impl<const N: usize> Controller<N> {
             qd = (self.q_hold - inp.q) * m.hold_gain;
         }
         Command { qd, report, law }
+    }
+
+    /// Engaged without an estimate: the search may run ([`SearchConfig`]).
+    fn searching(&self) -> bool {
+        self.engaged && matches!(self.mode, Mode::Idle | Mode::Hold)
     }
 
     /// Whether the optimal law's plan drives J1..J3 this tick (or they rest for it).

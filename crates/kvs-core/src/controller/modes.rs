@@ -53,6 +53,9 @@ pub enum ActiveLaw {
     Pose,
     /// The constrained-optimal law (J1..J3 from a QP plan, J4..J6 tailored).
     Optimal,
+    /// The search (Idle or Hold while engaged without an estimate): the camera turned toward
+    /// the watch point ([`super::SearchConfig`]).
+    Search,
 }
 
 /// The next mode, given whether the user engaged, whether the estimate is valid, and the

@@ -69,8 +69,8 @@ impl Law {
     /// the M-16iB it lost `far_start` and `link_mass_plus20` (12/12 → 0/12 each, seeds 1001–1012).
     pub fn config(&self) -> Result<ControllerConfig, SimError> {
         match self {
-            Law::Jacobian => self.paper_config(),
-            _ => self.paper_config().map(look_at),
+            Law::Jacobian => self.paper_config().map(search),
+            _ => self.paper_config().map(look_at).map(search),
         }
     }
 
@@ -111,6 +111,34 @@ pub fn look_at(cfg: ControllerConfig) -> ControllerConfig {
         },
         ..cfg
     }
+}
+
+/// `cfg` with the search on ([`kvs_core::controller::SearchConfig`], its default rates): while
+/// engaged without an estimate the eye-in-hand camera turns toward where the target was last
+/// seen, or before that toward the scenario's [`crate::target::Target::rest_point`]
+/// ([`with_watch_point`]).
+pub fn search(cfg: ControllerConfig) -> ControllerConfig {
+    ControllerConfig {
+        search: kvs_core::controller::SearchConfig {
+            enabled: true,
+            ..cfg.search
+        },
+        ..cfg
+    }
+}
+
+/// `cfg` with the search's watch point, when it has none, at the scenario target's
+/// [`crate::target::Target::rest_point`]: where a user would say the workpiece hangs.
+pub fn with_watch_point(
+    cfg: &ControllerConfig,
+    target: &crate::target::Target,
+) -> ControllerConfig {
+    let mut cfg = *cfg;
+    if cfg.search.watch_point.is_none() {
+        let p = target.rest_point();
+        cfg.search.watch_point = Some([p.x, p.y, p.z]);
+    }
+    cfg
 }
 
 /// `cfg` with the optimal law's field-of-view rows ([`kvs_core::optimal::ViewConfig`]) told
@@ -292,7 +320,7 @@ pub(crate) fn run_scenario<const N: usize>(
     if let Some(d) = duration {
         sc.duration = d;
     }
-    let cfg = &with_lens(cfg, sc.camera.fov_half_angle);
+    let cfg = &with_watch_point(&with_lens(cfg, sc.camera.fov_half_angle), &sc.target);
     let mut ctl = KvsController::new(&sc.model, sc.camera.mount, cfg)
         .map_err(|_| SimError::config("controller", "invalid controller configuration"))?
         .with_name(job.law.name());

@@ -60,10 +60,10 @@ impl Robot {
             // The look-at task on (as in the M-16iB's tailored and optimal presets): the pose
             // law turns the whole tool toward the target's orientation from the start, and the
             // camera turns with it.
-            (_, Law::Jacobian) => Ok(super::look_at(ControllerConfig {
+            (_, Law::Jacobian) => Ok(super::search(super::look_at(ControllerConfig {
                 law: CoreLaw::Pose(PoseConfig::default()),
                 ..crate::paper::fig6_config()
-            })),
+            }))),
             _ => Err(SimError::config(
                 "law",
                 "the tailored and optimal laws need a spherical wrist: use `jacobian` (the pose law) on this arm",
