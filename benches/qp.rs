@@ -93,7 +93,10 @@ fn main() {
 /// M-16iB-like reduced model, the state following the plans.
 fn run_law(n: usize, block: usize, relinearize: u32) {
     use kvs::core::dynamics::{coriolis_matrix, crba, gravity};
-    use kvs::core::optimal::{OptimalConfig, PlanModel, PlanRequest, PlanSolver, MAX_HORIZON};
+    use kvs::core::optimal::{
+        plan_bounds, plan_matrix, plan_vector, OptimalConfig, PlanModel, PlanRequest, PlanSolver,
+        PlanVector, MAX_HORIZON,
+    };
     use kvs::core::{presets, reduced::freeze_tail, Data, Model};
     let dt = 1e-3;
     let mut cfg = OptimalConfig::default();
@@ -149,19 +152,19 @@ fn run_law(n: usize, block: usize, relinearize: u32) {
             relinearize,
             model: PlanModel::Arm(m3),
             friction: true,
-            q0: q,
-            qd0: qd,
-            qdd0: V3::zeros(),
-            q_tgt: [V3::zeros(); MAX_HORIZON],
-            qd_tgt: [V3::zeros(); MAX_HORIZON],
+            q0: plan_vector(q.as_slice()),
+            qd0: plan_vector(qd.as_slice()),
+            qdd0: PlanVector::zeros(),
+            q_tgt: [PlanVector::zeros(); MAX_HORIZON],
+            qd_tgt: [PlanVector::zeros(); MAX_HORIZON],
             // (n ≤ MAX_HORIZON: PlanSolver::new checked it.)
-            mass,
-            coriolis: cor,
-            gravity: grav,
-            v_max: [2.5; 3],
-            tau_max: [limits[0] * 0.95, limits[1] * 0.95, limits[2] * 0.95],
-            q_lower: [f64::NEG_INFINITY; 3],
-            q_upper: [f64::INFINITY; 3],
+            mass: plan_matrix(&mass),
+            coriolis: plan_matrix(&cor),
+            gravity: plan_vector(grav.as_slice()),
+            v_max: plan_bounds(&[2.5; 3], 0.0),
+            tau_max: plan_bounds(&[limits[0] * 0.95, limits[1] * 0.95, limits[2] * 0.95], 0.0),
+            q_lower: [f64::NEG_INFINITY; kvs::core::optimal::MAX_PLANNED],
+            q_upper: [f64::INFINITY; kvs::core::optimal::MAX_PLANNED],
             view: kvs::core::optimal::NO_SOFT_ROWS,
             view_count: 0,
             approach: kvs::core::optimal::NO_SOFT_ROWS,
@@ -169,8 +172,8 @@ fn run_law(n: usize, block: usize, relinearize: u32) {
         };
         for i in 1..=n {
             let (a, b) = tgt(t0 + i as f64 * dt);
-            req.q_tgt[i - 1] = a;
-            req.qd_tgt[i - 1] = b;
+            req.q_tgt[i - 1] = plan_vector(a.as_slice());
+            req.qd_tgt[i - 1] = plan_vector(b.as_slice());
         }
         let a0 = ALLOCS.load(Ordering::Relaxed);
         let start = Instant::now();
@@ -185,8 +188,8 @@ fn run_law(n: usize, block: usize, relinearize: u32) {
             allocs.push(a1 - a0);
         }
         over += usize::from(reply.model_torque_ratio > 1.001);
-        q = reply.q[n];
-        qd = reply.qd[n];
+        q = reply.q[n].fixed_rows::<3>(0).into_owned();
+        qd = reply.qd[n].fixed_rows::<3>(0).into_owned();
     }
     times.sort_by(f64::total_cmp);
     iters.sort();

@@ -578,7 +578,10 @@ fn regularising_toward_the_target_acceleration_follows_a_feasible_target_exactly
 #[test]
 fn relinearised_plan_respects_the_limits_along_its_own_trajectory() {
     use kvs_core::dynamics::{coriolis_matrix, crba, gravity, rnea_rigid};
-    use kvs_core::optimal::{OptimalConfig, PlanModel, PlanRequest, PlanSolver, MAX_HORIZON};
+    use kvs_core::optimal::{
+        plan_bounds, plan_matrix, plan_vector, OptimalConfig, PlanModel, PlanRequest, PlanSolver,
+        PlanVector, MAX_HORIZON, MAX_PLANNED,
+    };
     use kvs_core::reduced::freeze_tail;
     use kvs_core::{presets, Data, Model};
 
@@ -598,19 +601,19 @@ fn relinearised_plan_respects_the_limits_along_its_own_trajectory() {
         relinearize: 0,
         model: PlanModel::Arm(m3),
         friction: false,
-        q0,
-        qd0,
-        qdd0: V3::zeros(),
+        q0: plan_vector(q0.as_slice()),
+        qd0: plan_vector(qd0.as_slice()),
+        qdd0: PlanVector::zeros(),
         // Far away: the plan accelerates as hard as the limits allow.
-        q_tgt: [V3::new(0.4, 0.6, -0.8); MAX_HORIZON],
-        qd_tgt: [V3::zeros(); MAX_HORIZON],
-        mass: *crba(&m3, &mut d, &q0),
-        coriolis: *coriolis_matrix(&m3, &mut d, &q0, &qd0),
-        gravity: *gravity(&m3, &mut d, &q0),
-        v_max: [3.0; 3],
-        tau_max: [limits[0] * 0.9, limits[1] * 0.9, limits[2] * 0.9],
-        q_lower: [f64::NEG_INFINITY; 3],
-        q_upper: [f64::INFINITY; 3],
+        q_tgt: [plan_vector(&[0.4, 0.6, -0.8]); MAX_HORIZON],
+        qd_tgt: [PlanVector::zeros(); MAX_HORIZON],
+        mass: plan_matrix(crba(&m3, &mut d, &q0)),
+        coriolis: plan_matrix(coriolis_matrix(&m3, &mut d, &q0, &qd0)),
+        gravity: plan_vector(gravity(&m3, &mut d, &q0).as_slice()),
+        v_max: plan_bounds(&[3.0; 3], 0.0),
+        tau_max: plan_bounds(&[limits[0] * 0.9, limits[1] * 0.9, limits[2] * 0.9], 0.0),
+        q_lower: [f64::NEG_INFINITY; MAX_PLANNED],
+        q_upper: [f64::INFINITY; MAX_PLANNED],
         view: kvs_core::optimal::NO_SOFT_ROWS,
         view_count: 0,
         approach: kvs_core::optimal::NO_SOFT_ROWS,
@@ -620,7 +623,9 @@ fn relinearised_plan_respects_the_limits_along_its_own_trajectory() {
     let check = |reply: &kvs_core::optimal::PlanReply, d: &mut Data<3>| {
         let mut peak = 0.0f64;
         for i in 0..N {
-            let tau = *rnea_rigid(&m3, d, &reply.q[i], &reply.qd[i], &reply.acc[i]);
+            let cut = |v: &PlanVector| V3::new(v[0], v[1], v[2]);
+            let (q, qd, a) = (cut(&reply.q[i]), cut(&reply.qd[i]), cut(&reply.acc[i]));
+            let tau = *rnea_rigid(&m3, d, &q, &qd, &a);
             for j in 0..3 {
                 peak = peak.max(tau[j].abs() / req.tau_max[j]);
             }
@@ -669,7 +674,7 @@ fn relinearised_plan_respects_the_limits_along_its_own_trajectory() {
     let blocks = N / cfg.qp.block;
     viewed.view[0] = kvs_core::qp::SoftRow {
         end: blocks,
-        g: [1.0, 0.0, 0.0],
+        g: plan_bounds(&[1.0], 0.0),
         h: bound,
         penalty: 1e6,
     };

@@ -117,11 +117,11 @@ impl Drop for PlanWorker {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use kvs_core::nalgebra::{Matrix3, SVector};
-    use kvs_core::optimal::MAX_HORIZON;
+    use kvs_core::nalgebra::Matrix3;
+    use kvs_core::optimal::{plan_bounds, plan_matrix, plan_vector, MAX_HORIZON, MAX_PLANNED};
 
     fn request(id: u64, goal: f64) -> PlanRequest {
-        let v = |x: f64| SVector::<f64, 3>::new(x, x, x);
+        let v = |x: f64| plan_vector(&[x, x, x]);
         PlanRequest {
             id,
             t0: 0.0,
@@ -137,13 +137,13 @@ mod tests {
             qdd0: v(0.0),
             q_tgt: [v(goal); MAX_HORIZON],
             qd_tgt: [v(0.0); MAX_HORIZON],
-            mass: Matrix3::identity() * 10.0,
-            coriolis: Matrix3::zeros(),
+            mass: plan_matrix(&(Matrix3::identity() * 10.0)),
+            coriolis: plan_matrix(&Matrix3::zeros()),
             gravity: v(0.0),
-            v_max: [2.0; 3],
-            tau_max: [100.0; 3],
-            q_lower: [f64::NEG_INFINITY; 3],
-            q_upper: [f64::INFINITY; 3],
+            v_max: plan_bounds(&[2.0; 3], 0.0),
+            tau_max: plan_bounds(&[100.0; 3], 0.0),
+            q_lower: [f64::NEG_INFINITY; MAX_PLANNED],
+            q_upper: [f64::INFINITY; MAX_PLANNED],
             view: kvs_core::optimal::NO_SOFT_ROWS,
             view_count: 0,
             approach: kvs_core::optimal::NO_SOFT_ROWS,

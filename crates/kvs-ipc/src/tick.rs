@@ -66,7 +66,7 @@ impl<const N: usize> ControllerNode<N> {
         let ctl = Box::new(
             Controller::<N>::new(model, mount, cfg).map_err(|e| IpcError::Config(e.to_string()))?,
         );
-        let planner = match (cfg.law, kvs_core::optimal::planned_joints(N)) {
+        let planner = match (cfg.law, kvs_core::optimal::planned_joints(model)) {
             (kvs_core::controller::Law::Optimal { optimal, .. }, Some(j)) => Some(
                 crate::planner::PlanWorker::start(&optimal, j)
                     .map_err(|e| IpcError::Config(e.to_string()))?,

@@ -419,7 +419,7 @@ impl PyController {
             let mount = mount_of(m, camera, camera_frame.as_deref())?;
             let ctl = Controller::new(m, mount, &cfg)
                 .map_err(|e| kvs_err(Kind::Controller, e.to_string()))?;
-            let planner = match (opt_cfg, kvs_core::optimal::planned_joints(m.links().len())) {
+            let planner = match (opt_cfg, kvs_core::optimal::planned_joints(m)) {
                 (Some(o), Some(j)) => Some(PlanSolver::new(&o, j).map_err(|e| kvs_err(Kind::Config, e.to_string()))?),
                 _ => None,
             };

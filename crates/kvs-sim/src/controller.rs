@@ -314,7 +314,7 @@ pub struct KvsController<const N: usize> {
     pub plan_torque: Vec<[f64; 2]>,
     /// Per request: its start (s) and the planned joints' torque bound it was given (N·m).
     #[cfg(feature = "qp")]
-    pub plan_bounds: Vec<(f64, [f64; 3])>,
+    pub plan_bounds: Vec<(f64, [f64; kvs_core::optimal::MAX_PLANNED])>,
 }
 
 impl<const N: usize> KvsController<N> {
@@ -346,7 +346,7 @@ impl<const N: usize> KvsController<N> {
         #[cfg(feature = "qp")]
         let planner = match cfg.law {
             kvs_core::controller::Law::Optimal { optimal, .. } => {
-                kvs_core::optimal::planned_joints(N)
+                kvs_core::optimal::planned_joints(model)
                     .and_then(|j| kvs_core::optimal::PlanSolver::new(&optimal, j).ok())
             }
             _ => None,

@@ -476,13 +476,13 @@ fn malformed_plan_replies_are_refused_and_the_arm_tracks_on() {
                 // One in four: corrupted three ways in turn.
                 match self.k % 12 {
                     3 => reply.n = MAX_HORIZON + 72,
-                    7 => reply.q[1].x = f64::NAN,
+                    7 => reply.q[1][0] = f64::NAN,
                     11 => reply.id = u64::MAX,
                     // Once, early: well-formed but 0.5 rad and 5 rad/s off on J1.
                     5 if self.k == 5 => {
                         for k in 0..reply.n {
-                            reply.q[k].x += 0.5;
-                            reply.qd[k].x += 5.0;
+                            reply.q[k][0] += 0.5;
+                            reply.qd[k][0] += 5.0;
                         }
                     }
                     _ => {}

@@ -50,6 +50,8 @@ pub(super) enum Fallback {
     Tailored(TailoredGeometry),
     /// A planar 2-DOF arm: the generic law on the position features.
     PlanarJacobian(CameraGeometry),
+    /// Any other 6- or 7-joint arm: the pose law.
+    Pose(PoseConfig),
 }
 
 fn eye_in_hand(mount: &CameraMount, what: &'static str) -> Result<CameraGeometry, ControllerError> {
@@ -88,21 +90,25 @@ impl<const N: usize> LawState<N> {
             }),
             #[cfg(feature = "qp")]
             Law::Optimal { tailored, optimal } => {
-                // A 6-DOF arm plans J1..J3 and needs the spherical wrist; a planar 2-DOF arm
-                // plans both joints and falls back to the generic law on the position features.
-                let fallback = match crate::optimal::planned_joints(N) {
-                    Some(3) => Fallback::Tailored(
+                // A 6-DOF arm with a spherical wrist plans J1..J3 (the tailored law drives the
+                // wrist); a planar 2-DOF arm plans both joints and falls back to the generic
+                // law on the position features; any other 6- or 7-joint arm plans every joint
+                // and falls back to the pose law.
+                use crate::optimal::PlanLayout;
+                let fallback = match PlanLayout::of(model) {
+                    Some(PlanLayout::Wrist) => Fallback::Tailored(
                         TailoredGeometry::new(model).map_err(ControllerError::Wrist)?,
                     ),
-                    Some(_) => Fallback::PlanarJacobian(eye_in_hand(
+                    Some(PlanLayout::Planar) => Fallback::PlanarJacobian(eye_in_hand(
                         mount,
                         "the optimal law on a planar arm needs an eye-in-hand sensor",
                     )?),
+                    Some(PlanLayout::Full) => Fallback::Pose(PoseConfig::default()),
                     None => {
                         return Err(ControllerError::Config(crate::FieldError {
                             field: "law",
-                            reason: "the optimal law needs a 6-DOF arm with a spherical wrist \
-                                     or a planar 2-DOF arm",
+                            reason: "the optimal law plans a 6- or 7-joint arm or a planar \
+                                     2-DOF arm",
                         }))
                     }
                 };
@@ -189,6 +195,7 @@ impl<const N: usize> LawState<N> {
                     };
                     jacobian_law(model, data, camera, &jc, gains, target, qd_cmd)
                 }
+                Fallback::Pose(cfg) => pose_law(model, data, cfg, gains, target, q, qd_cmd),
             },
         }
     }

@@ -756,16 +756,23 @@ impl<const N: usize> Controller<N> {
     }
 }
 
+/// The most joints a plan drives ([`crate::optimal::MAX_PLANNED`]; none without the optimal
+/// law).
+#[cfg(feature = "qp")]
+const PLANNED: usize = crate::optimal::MAX_PLANNED;
+#[cfg(not(feature = "qp"))]
+const PLANNED: usize = 0;
+
 /// The plan's reference for the joints it drives (the first `joints`), as the DSC takes it.
 #[derive(Clone, Copy, Debug)]
 struct GivenPlan {
     joints: usize,
-    q: [f64; 3],
-    qd: [f64; 3],
+    q: [f64; PLANNED],
+    qd: [f64; PLANNED],
     /// With the feedback (13).
-    qdd: [f64; 3],
+    qdd: [f64; PLANNED],
     /// Without it: RDC's feedforward.
-    qdd_ff: [f64; 3],
+    qdd_ff: [f64; PLANNED],
 }
 
 #[cfg(feature = "qp")]

@@ -78,16 +78,17 @@ pub(super) fn approach_rows<const N: usize>(
     cfg: &ApproachConfig,
     model: &Model<N>,
     geom: &TailoredGeometry,
-    q0: &SVector<f64, 3>,
+    q0: &super::PlanVector,
     samples: &[TargetSample],
     blocks: usize,
     block: usize,
-    rows: &mut [SoftRow<3>],
+    rows: &mut [SoftRow<{ super::MAX_PLANNED }>],
 ) -> usize {
     if blocks == 0 {
         return 0;
     }
     let q = [q0[0], q0[1], q0[2]];
+    let q0 = SVector::<f64, 3>::from(q);
     let w0 = geom.arm_wrist.wrist_point(model, &q);
     let jw = geom.arm_wrist.wrist_jacobian(model, &q);
     let slope = cfg.half_angle.tan();
@@ -113,10 +114,12 @@ pub(super) fn approach_rows<const N: usize>(
         if !g.iter().all(|v| v.is_finite()) || g.iter().all(|v| *v == 0.0) {
             continue;
         }
+        let mut gj = [0.0; super::MAX_PLANNED];
+        gj[..3].copy_from_slice(g.as_slice());
         rows[count] = SoftRow {
             end,
-            g: [g[0], g[1], g[2]],
-            h: a.dot(&(wt - w0)) + g.dot(q0),
+            g: gj,
+            h: a.dot(&(wt - w0)) + g.dot(&q0),
             penalty: cfg.penalty,
         };
         count += 1;

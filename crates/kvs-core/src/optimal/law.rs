@@ -1,12 +1,12 @@
 //! The optimal law's side of the tick: the plans it requests and follows, the state feedback
 //! (13) around them, and the torque bound on the joints the QP does not drive.
 
-use nalgebra::{Matrix3, SVector};
+use nalgebra::SVector;
 
-use super::targets::{arm_targets, planar_targets};
+use super::targets::{arm_targets, full_targets, planar_targets};
 use super::{
-    planned_joints, OptimalConfig, PlanModel, PlanRejection, PlanReply, PlanRequest, PlanState,
-    MAX_HORIZON,
+    OptimalConfig, PlanLayout, PlanMatrix, PlanModel, PlanRejection, PlanReply, PlanRequest,
+    PlanState, PlanVector, MAX_HORIZON, MAX_PLANNED,
 };
 use crate::dsc::{Dsc, DscConfig};
 use crate::dynamics::{coriolis_matrix, crba, gravity, rnea, rnea_rigid};
@@ -17,6 +17,7 @@ use crate::{Data, Model};
 
 type V<const N: usize> = SVector<f64, N>;
 type V3 = SVector<f64, 3>;
+type VJ = PlanVector;
 
 /// The plan's reference for the planned joints this tick: what the DSC takes for them instead
 /// of filtering the law's command.
@@ -25,13 +26,13 @@ pub struct PlanReference {
     /// Planned joints (the first `joints` entries are used).
     pub joints: usize,
     /// `q_d,b` (rad).
-    pub q: V3,
+    pub q: VJ,
     /// `q̇_d,b` (rad/s).
-    pub qd: V3,
+    pub qd: VJ,
     /// `q̈_d,b` plus the state feedback (13): `q̈_d,b + k_p (q_d,b − q) + k_d (q̇_d,b − q̇)`.
-    pub qdd: V3,
+    pub qdd: VJ,
     /// `q̈_d,b` alone: RDC's feedforward.
-    pub qdd_ff: V3,
+    pub qdd_ff: VJ,
 }
 
 /// What the tick tells the optimal law about the controller around it.
@@ -79,6 +80,8 @@ pub struct OptimalLaw<const N: usize> {
     next: Option<PlanReply>,
     next_id: u64,
     samples: [TargetSample; 2 * MAX_HORIZON + 1],
+    /// How the arm is planned (`None`: not at all).
+    layout: Option<PlanLayout>,
     data3: Data<3>,
     data_n: Data<N>,
     requested: u64,
@@ -103,10 +106,10 @@ pub struct OptimalLaw<const N: usize> {
     takeover_t: f64,
     /// The planned joints' `M_jj` at the measured state (kg·m²), for the torque rate, and the
     /// plan's feedforward last tick (`None`: no plan drove).
-    mass_diag: V3,
-    ff_prev: Option<V3>,
+    mass_diag: VJ,
+    ff_prev: Option<VJ>,
     /// The planned joints' reference acceleration before this tick's DSC step (rad/s²).
-    last_qdd: V3,
+    last_qdd: VJ,
     /// A plan drove the planned joints last tick, and when a plan last handed them to the
     /// fallback law (s).
     plan_drove: bool,
@@ -133,6 +136,7 @@ impl<const N: usize> OptimalLaw<N> {
             next: None,
             next_id: 0,
             samples: [TargetSample::default(); 2 * MAX_HORIZON + 1],
+            layout: PlanLayout::of(model),
             data3: Data::new_empty(),
             data_n: Data::new(model),
             requested: 0,
@@ -146,9 +150,9 @@ impl<const N: usize> OptimalLaw<N> {
             last_request_t: f64::NEG_INFINITY,
             ever_planned: false,
             takeover_t: f64::NEG_INFINITY,
-            mass_diag: V3::repeat(1.0),
+            mass_diag: VJ::repeat(1.0),
             ff_prev: None,
-            last_qdd: V3::zeros(),
+            last_qdd: VJ::zeros(),
             plan_drove: false,
             fallback_t: f64::NEG_INFINITY,
             track_plan_t: None,
@@ -167,7 +171,7 @@ impl<const N: usize> OptimalLaw<N> {
         self.last_request_t = f64::NEG_INFINITY;
         self.ever_planned = false;
         self.takeover_t = f64::NEG_INFINITY;
-        self.last_qdd = V3::zeros();
+        self.last_qdd = VJ::zeros();
         self.ff_prev = None;
         self.plan_drove = false;
         self.fallback_t = f64::NEG_INFINITY;
@@ -204,7 +208,7 @@ impl<const N: usize> OptimalLaw<N> {
         if reply.id >= self.next_id || newest.is_some_and(|id| reply.id < id) {
             return Err(PlanRejection::Id);
         }
-        let finite = |v: &[V3]| v.iter().all(|x| x.iter().all(|c| c.is_finite()));
+        let finite = |v: &[VJ]| v.iter().all(|x| x.iter().all(|c| c.is_finite()));
         if !reply.t0.is_finite()
             || !finite(&reply.acc[..n])
             || !finite(&reply.q[..=n])
@@ -294,8 +298,8 @@ impl<const N: usize> OptimalLaw<N> {
             self.fallback_t = t;
         }
         self.plan_drove = plan_drives;
-        let planned = planned_joints(N).unwrap_or(0);
-        self.last_qdd = V3::from_fn(|j, _| if j < planned { dsc.qdd[j] } else { 0.0 });
+        let planned = self.planned().unwrap_or(0);
+        self.last_qdd = VJ::from_fn(|j, _| if j < planned { dsc.qdd[j] } else { 0.0 });
         let since = t - self.fallback_t;
         let handover = if ctx.takeover_ramp > 0.0 && since < ctx.takeover_ramp {
             let x = (since / ctx.takeover_ramp).clamp(0.0, 1.0);
@@ -313,10 +317,11 @@ impl<const N: usize> OptimalLaw<N> {
         let first = if plan_drives { planned } else { 0 };
         let model = ctx.model;
         let diag = |m: &nalgebra::SMatrix<f64, N, N>| {
-            V3::from_fn(|j, _| if j < planned { m[(j, j)] } else { 1.0 })
+            VJ::from_fn(|j, _| if j < planned { m[(j, j)] } else { 1.0 })
         };
         if first >= N {
-            // Every joint planned (the planar arm): the mass matrix only for the torque rate.
+            // Every joint planned (a planar arm, a whole arm): the mass matrix only for the
+            // torque rate.
             if self.cfg.torque_rate > 0.0 {
                 self.mass_diag = diag(crba(model, data, q));
             }
@@ -401,7 +406,7 @@ impl<const N: usize> OptimalLaw<N> {
         active_law: bool,
     ) -> (PlanState, Option<PlanReference>) {
         let dt = ctx.plan_dt;
-        let Some(nj) = planned_joints(N) else {
+        let Some(nj) = self.planned() else {
             return (PlanState::None, None);
         };
         if !active_law {
@@ -482,7 +487,7 @@ impl<const N: usize> OptimalLaw<N> {
             joints: nj,
             q: qb,
             qd: qdb,
-            qdd: V3::zeros(),
+            qdd: VJ::zeros(),
             qdd_ff: qddb,
         };
         for j in 0..nj {
@@ -538,8 +543,13 @@ impl<const N: usize> OptimalLaw<N> {
 
     /// The planned joints' acceleration last applied: the plan's feedforward, or the other
     /// law's before this tick's DSC step when no plan drove.
-    fn applied_acceleration(&self) -> V3 {
+    fn applied_acceleration(&self) -> VJ {
         self.ff_prev.unwrap_or(self.last_qdd)
+    }
+
+    /// The joints the law plans (`None`: an arm it does not plan).
+    fn planned(&self) -> Option<usize> {
+        self.layout.map(|l| l.joints(N))
     }
 
     /// Writes the request for a plan from `t`: continuing the running plan's reference (or
@@ -567,13 +577,13 @@ impl<const N: usize> OptimalLaw<N> {
                 (q, qd)
             }
             _ => (
-                V3::from_fn(|j, _| if j < nj { q[j] } else { 0.0 }),
-                V3::from_fn(|j, _| if j < nj { qd[j] } else { 0.0 }),
+                VJ::from_fn(|j, _| if j < nj { q[j] } else { 0.0 }),
+                VJ::from_fn(|j, _| if j < nj { qd[j] } else { 0.0 }),
             ),
         };
         // Where the plan's changes start ([`crate::qp::QpConfig::rate_weight`]).
         let prev = self.applied_acceleration();
-        let qdd0 = V3::from_fn(|j, _| if j < nj { prev[j] } else { 0.0 });
+        let qdd0 = VJ::from_fn(|j, _| if j < nj { prev[j] } else { 0.0 });
         let offset = ((t0 - t) / dt).round().max(0.0) as usize;
         let m = (offset + n + 1).min(self.samples.len());
         estimator.predict_trajectory(dt, &mut self.samples[..m]);
@@ -593,32 +603,37 @@ impl<const N: usize> OptimalLaw<N> {
             q0,
             qd0,
             qdd0,
-            q_tgt: [V3::zeros(); MAX_HORIZON],
-            qd_tgt: [V3::zeros(); MAX_HORIZON],
-            mass: Matrix3::zeros(),
-            coriolis: Matrix3::zeros(),
-            gravity: V3::zeros(),
-            v_max: [0.0; 3],
-            tau_max: [0.0; 3],
-            q_lower: [f64::NEG_INFINITY; 3],
-            q_upper: [f64::INFINITY; 3],
+            q_tgt: [VJ::zeros(); MAX_HORIZON],
+            qd_tgt: [VJ::zeros(); MAX_HORIZON],
+            mass: PlanMatrix::zeros(),
+            coriolis: PlanMatrix::zeros(),
+            gravity: VJ::zeros(),
+            v_max: [0.0; MAX_PLANNED],
+            tau_max: [0.0; MAX_PLANNED],
+            q_lower: [f64::NEG_INFINITY; MAX_PLANNED],
+            q_upper: [f64::INFINITY; MAX_PLANNED],
             view: super::NO_SOFT_ROWS,
             view_count: 0,
             approach: super::NO_SOFT_ROWS,
             approach_count: 0,
         };
         let samples = &self.samples[offset..];
+        let layout = self.layout;
         let ok = offset + n < m
-            && match geom {
-                Some(g) => arm_targets(model, g, samples, &q0, &mut req),
-                None => planar_targets(model, &mut self.data_n, samples, &q0, &mut req),
+            && match (layout, geom) {
+                (Some(PlanLayout::Wrist), Some(g)) => arm_targets(model, g, samples, &q0, &mut req),
+                (Some(PlanLayout::Planar), _) => {
+                    planar_targets(model, &mut self.data_n, samples, &q0, &mut req)
+                }
+                (Some(PlanLayout::Full), _) => {
+                    full_targets(model, &mut self.data_n, samples, &q0, &mut req)
+                }
+                _ => false,
             };
-        let dynamics = if !ok {
-            None
-        } else if nj == 3 {
-            self.arm_dynamics(model, q, &q0, &qd0, &mut req)
-        } else {
-            Some(self.planar_dynamics(model, &q0, &qd0, nj, &mut req))
+        let dynamics = match (ok, layout) {
+            (true, Some(PlanLayout::Wrist)) => self.arm_dynamics(model, q, &q0, &qd0, &mut req),
+            (true, Some(_)) => Some(self.whole_dynamics(model, &q0, &qd0, nj, &mut req)),
+            _ => None,
         };
         let Some((mass, coriolis, grav)) = dynamics else {
             self.ik_failures += 1;
@@ -660,9 +675,11 @@ impl<const N: usize> OptimalLaw<N> {
                 }
             }
         }
-        // The field of view along the plan (an arm's J1..J3 with its wrist as measured).
-        if let (true, Some(camera), Some(_)) = (self.cfg.view.enabled, ctx.camera, geom) {
-            let qv = V::<N>::from_fn(|j, _| if j < 3 { q0[j] } else { q[j] });
+        // The field of view along the plan (the planned joints from the plan's start, the
+        // others — a wrist — as measured).
+        let wrist = layout == Some(PlanLayout::Wrist);
+        if let (true, Some(camera), true) = (self.cfg.view.enabled, ctx.camera, N >= 6) {
+            let qv = V::<N>::from_fn(|j, _| if j < nj { q0[j] } else { q[j] });
             let bs = self.cfg.qp.block;
             req.view_count = super::view::view_rows(
                 &self.cfg.view,
@@ -671,13 +688,14 @@ impl<const N: usize> OptimalLaw<N> {
                 camera,
                 &qv,
                 &self.samples[offset..],
+                nj,
                 n / bs,
                 bs,
                 &mut req.view,
             );
         }
         // The approach cone (an arm's wrist point against the predicted grasp frames).
-        if let (true, Some(g)) = (self.cfg.approach.enabled, geom) {
+        if let (true, Some(g), true) = (self.cfg.approach.enabled, geom, wrist) {
             let bs = self.cfg.qp.block;
             req.approach_count = super::approach::approach_rows(
                 &self.cfg.approach,
@@ -701,50 +719,70 @@ impl<const N: usize> OptimalLaw<N> {
         &mut self,
         model: &Model<N>,
         q: &V<N>,
-        q0: &V3,
-        qd0: &V3,
+        q0: &VJ,
+        qd0: &VJ,
         req: &mut PlanRequest,
-    ) -> Option<(Matrix3<f64>, Matrix3<f64>, V3)> {
+    ) -> Option<(PlanMatrix, PlanMatrix, VJ)> {
         let tail = [q[3], q[4], q[5]];
         let m3 = crate::reduced::freeze_tail::<N, 3>(model, &tail).ok()?;
         req.model = PlanModel::Arm(m3);
-        Some((
-            *crba(&m3, &mut self.data3, q0),
-            *coriolis_matrix(&m3, &mut self.data3, q0, qd0),
-            *gravity(&m3, &mut self.data3, q0),
-        ))
+        let (q3, qd3) = (
+            V3::new(q0[0], q0[1], q0[2]),
+            V3::new(qd0[0], qd0[1], qd0[2]),
+        );
+        let mm = *crba(&m3, &mut self.data3, &q3);
+        let cc = *coriolis_matrix(&m3, &mut self.data3, &q3, &qd3);
+        let gg = *gravity(&m3, &mut self.data3, &q3);
+        Some(embed(3, |i, j| mm[(i, j)], |i, j| cc[(i, j)], |j| gg[j]))
     }
 
-    /// `M`, `C`, `G` of the planar arm (its full model) at the plan's start, embedded in the
-    /// request's 3×3 (the unused third joint: unit mass, nothing else).
-    fn planar_dynamics(
+    /// `M`, `C`, `G` of an arm whose joints are all planned (a planar arm, a whole 6- or
+    /// 7-joint arm) at the plan's start, from its full model; the model goes into the request.
+    fn whole_dynamics(
         &mut self,
         model: &Model<N>,
-        q0: &V3,
-        qd0: &V3,
+        q0: &VJ,
+        qd0: &VJ,
         nj: usize,
         req: &mut PlanRequest,
-    ) -> (Matrix3<f64>, Matrix3<f64>, V3) {
-        // The planar arm's own model, as a `Model<2>` (nothing frozen).
-        if let Ok(m2) = crate::reduced::freeze_tail::<N, 2>(model, &[]) {
-            req.model = PlanModel::Planar(m2);
-        }
-        let qn = V::<N>::from_fn(|j, _| q0[j.min(2)]);
-        let qdn = V::<N>::from_fn(|j, _| qd0[j.min(2)]);
+    ) -> (PlanMatrix, PlanMatrix, VJ) {
+        let any = model as &dyn core::any::Any;
+        req.model = if let Some(m) = any.downcast_ref::<Model<6>>() {
+            PlanModel::Full6(*m)
+        } else if let Some(m) = any.downcast_ref::<Model<7>>() {
+            PlanModel::Full7(*m)
+        } else {
+            // The planar arm's own model, as a `Model<2>` (nothing frozen).
+            crate::reduced::freeze_tail::<N, 2>(model, &[])
+                .map_or(PlanModel::None, PlanModel::Planar)
+        };
+        let qn = V::<N>::from_fn(|j, _| q0[j.min(MAX_PLANNED - 1)]);
+        let qdn = V::<N>::from_fn(|j, _| qd0[j.min(MAX_PLANNED - 1)]);
         let mm = *crba(model, &mut self.data_n, &qn);
         let cc = *coriolis_matrix(model, &mut self.data_n, &qn, &qdn);
         let gg = *gravity(model, &mut self.data_n, &qn);
-        let inside = |i: usize, j: usize| i < nj && j < nj;
-        (
-            Matrix3::from_fn(|i, j| {
-                if inside(i, j) {
-                    mm[(i, j)]
-                } else {
-                    f64::from(u8::from(i == j))
-                }
-            }),
-            Matrix3::from_fn(|i, j| if inside(i, j) { cc[(i, j)] } else { 0.0 }),
-            V3::from_fn(|j, _| if j < nj { gg[j] } else { 0.0 }),
-        )
+        embed(nj, |i, j| mm[(i, j)], |i, j| cc[(i, j)], |j| gg[j])
     }
+}
+
+/// `M`, `C`, `G` of `nj` planned joints in a request's fixed-size matrices: the unused joints
+/// get unit mass and nothing else.
+fn embed(
+    nj: usize,
+    m: impl Fn(usize, usize) -> f64,
+    c: impl Fn(usize, usize) -> f64,
+    g: impl Fn(usize) -> f64,
+) -> (PlanMatrix, PlanMatrix, VJ) {
+    let inside = |i: usize, j: usize| i < nj && j < nj;
+    (
+        PlanMatrix::from_fn(|i, j| {
+            if inside(i, j) {
+                m(i, j)
+            } else {
+                f64::from(u8::from(i == j))
+            }
+        }),
+        PlanMatrix::from_fn(|i, j| if inside(i, j) { c(i, j) } else { 0.0 }),
+        VJ::from_fn(|j, _| if j < nj { g(j) } else { 0.0 }),
+    )
 }

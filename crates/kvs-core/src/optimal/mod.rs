@@ -59,9 +59,9 @@ use crate::{Data, Model};
 pub const MAX_SOFT_ROWS: usize = 8;
 
 /// A request's rows of one kind when it has none (their count 0).
-pub const NO_SOFT_ROWS: [SoftRow<3>; MAX_SOFT_ROWS] = [SoftRow {
+pub const NO_SOFT_ROWS: [SoftRow<MAX_PLANNED>; MAX_SOFT_ROWS] = [SoftRow {
     end: 1,
-    g: [0.0; 3],
+    g: [0.0; MAX_PLANNED],
     h: 0.0,
     penalty: 1.0,
 }; MAX_SOFT_ROWS];
@@ -71,6 +71,38 @@ pub const NO_SOFT_ROWS: [SoftRow<3>; MAX_SOFT_ROWS] = [SoftRow {
 pub const MAX_HORIZON: usize = 128;
 
 type V3 = SVector<f64, 3>;
+
+/// The most joints a plan can carry: 7 (every joint of a 6- or 7-joint arm without a
+/// spherical wrist; J1..J3 of one with it, and a planar arm's two, use the first entries).
+pub const MAX_PLANNED: usize = 7;
+
+/// A planned joints' vector (the first [`PlanRequest::joints`] entries used, the rest zero).
+pub type PlanVector = SVector<f64, MAX_PLANNED>;
+
+/// A planned joints' matrix (the leading `joints × joints` block used).
+pub type PlanMatrix = SMatrix<f64, MAX_PLANNED, MAX_PLANNED>;
+
+/// `v`'s entries first, zero beyond (at most [`MAX_PLANNED`] are taken).
+pub fn plan_vector(v: &[f64]) -> PlanVector {
+    PlanVector::from_fn(|j, _| v.get(j).copied().unwrap_or(0.0))
+}
+
+/// `m` in the leading block, the identity beyond (the unused joints: unit mass, nothing
+/// else; at most [`MAX_PLANNED`] rows are taken).
+pub fn plan_matrix<const M: usize>(m: &SMatrix<f64, M, M>) -> PlanMatrix {
+    PlanMatrix::from_fn(|i, j| {
+        if i < M && j < M {
+            m[(i, j)]
+        } else {
+            f64::from(u8::from(i == j))
+        }
+    })
+}
+
+/// Per-joint bounds: `v`'s entries first, `fill` beyond.
+pub fn plan_bounds(v: &[f64], fill: f64) -> [f64; MAX_PLANNED] {
+    core::array::from_fn(|j| v.get(j).copied().unwrap_or(fill))
+}
 
 /// Settings of the optimal law.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -273,53 +305,54 @@ pub struct PlanRequest {
     pub dt: f64,
     /// Steps.
     pub n: usize,
-    /// Joints planned: 3 (J1..J3 of a 6-DOF arm) or 2 (a planar arm, whose third entries are
-    /// unused and zero).
+    /// Joints planned: 3 (J1..J3 of a 6-DOF arm with a spherical wrist), 2 (a planar arm), or
+    /// every joint of a 6- or 7-joint arm without one ([`planned_joints`]); the entries beyond
+    /// are unused and zero.
     pub joints: usize,
     /// Regularise toward the target's accelerations
     /// ([`OptimalConfig::track_target_acceleration`]).
     pub track_acceleration: bool,
     /// Re-linearisation passes ([`OptimalConfig::relinearize`]).
     pub relinearize: u32,
-    /// The planned joints' model (J1..J3 with the wrist frozen, or the planar arm): for the
-    /// re-linearisation and to check the plan's torques step by step.
+    /// The planned joints' model (J1..J3 with the wrist frozen, the planar arm, or the whole
+    /// arm): for the re-linearisation and to check the plan's torques step by step.
     pub model: PlanModel,
     /// `coriolis` and `gravity` include the model's friction (viscous in `C`, Coulomb at the
     /// start's velocity in `G`), as RDC adds it; the re-linearisation and the step-by-step
     /// check then include it too.
     pub friction: bool,
-    /// J1..J3 at `t0` (rad, rad/s).
-    pub q0: V3,
-    /// J1..J3 velocities at `t0`.
-    pub qd0: V3,
-    /// J1..J3 accelerations applied just before `t0` (the feedforward): where the plan's
+    /// The planned joints at `t0` (rad, rad/s).
+    pub q0: PlanVector,
+    /// Their velocities at `t0`.
+    pub qd0: PlanVector,
+    /// Their accelerations applied just before `t0` (the feedforward): where the plan's
     /// acceleration changes start from ([`crate::qp::QpConfig::rate_weight`]).
-    pub qdd0: V3,
+    pub qdd0: PlanVector,
     /// Targets at steps 1..=n (first `n` entries used).
-    pub q_tgt: [V3; MAX_HORIZON],
+    pub q_tgt: [PlanVector; MAX_HORIZON],
     /// Target velocities.
-    pub qd_tgt: [V3; MAX_HORIZON],
-    /// Frozen `M`, `C`, `G` of the simplified J1..J3 model.
-    pub mass: Matrix3<f64>,
+    pub qd_tgt: [PlanVector; MAX_HORIZON],
+    /// Frozen `M`, `C`, `G` of the planned joints' model (12) at `t0`.
+    pub mass: PlanMatrix,
     /// Coriolis matrix.
-    pub coriolis: Matrix3<f64>,
+    pub coriolis: PlanMatrix,
     /// Gravity.
-    pub gravity: V3,
+    pub gravity: PlanVector,
     /// Velocity limits (rad/s).
-    pub v_max: [f64; 3],
+    pub v_max: [f64; MAX_PLANNED],
     /// Torque limits (N·m).
-    pub tau_max: [f64; 3],
+    pub tau_max: [f64; MAX_PLANNED],
     /// Bounds on the plan's terminal joint positions (rad; `±∞`: none): the joint limits
     /// less the controller's position margin.
-    pub q_lower: [f64; 3],
+    pub q_lower: [f64; MAX_PLANNED],
     /// Upper bounds (rad).
-    pub q_upper: [f64; 3],
+    pub q_upper: [f64; MAX_PLANNED],
     /// The field-of-view rows ([`ViewConfig`]; the first `view_count` used).
-    pub view: [SoftRow<3>; MAX_SOFT_ROWS],
+    pub view: [SoftRow<MAX_PLANNED>; MAX_SOFT_ROWS],
     /// How many.
     pub view_count: usize,
     /// The approach cone's rows ([`ApproachConfig`]; the first `approach_count` used).
-    pub approach: [SoftRow<3>; MAX_SOFT_ROWS],
+    pub approach: [SoftRow<MAX_PLANNED>; MAX_SOFT_ROWS],
     /// How many.
     pub approach_count: usize,
 }
@@ -334,6 +367,10 @@ pub enum PlanModel {
     Arm(Model<3>),
     /// A planar 2-DOF arm.
     Planar(Model<2>),
+    /// A whole 6-joint arm (no spherical wrist).
+    Full6(Model<6>),
+    /// A whole 7-joint arm.
+    Full7(Model<7>),
 }
 
 /// A solved plan, handed back to the controller.
@@ -346,11 +383,11 @@ pub struct PlanReply {
     /// Steps.
     pub n: usize,
     /// `q̈_d,b(i)`, `i = 0..n`.
-    pub acc: [V3; MAX_HORIZON],
+    pub acc: [PlanVector; MAX_HORIZON],
     /// `q_d,b(i)`, `i = 0..=n`.
-    pub q: [V3; MAX_HORIZON + 1],
+    pub q: [PlanVector; MAX_HORIZON + 1],
     /// `q̇_d,b(i)`, `i = 0..=n`.
-    pub qd: [V3; MAX_HORIZON + 1],
+    pub qd: [PlanVector; MAX_HORIZON + 1],
     /// Solved to tolerance.
     pub solved: bool,
     /// Interior-point iterations.
@@ -396,7 +433,7 @@ impl core::fmt::Display for PlanRejection {
 impl PlanReply {
     /// The plan's reference at time `t`: `(q, q̇, q̈)` and whether `t` is past its end (then the
     /// last state is extrapolated with its velocity and zero acceleration).
-    pub fn reference(&self, t: f64, dt: f64) -> (V3, V3, V3, bool) {
+    pub fn reference(&self, t: f64, dt: f64) -> (PlanVector, PlanVector, PlanVector, bool) {
         let k = ((t - self.t0) / dt).round();
         let n = self.n;
         if k < 0.0 {
@@ -410,7 +447,7 @@ impl PlanReply {
             (
                 self.q[n] + self.qd[n] * extra,
                 self.qd[n],
-                V3::zeros(),
+                PlanVector::zeros(),
                 true,
             )
         }
@@ -449,12 +486,12 @@ pub fn solve_request<const M: usize>(
             "request horizon differs from the planner's",
         ));
     }
-    if req.joints != M || M > 3 {
+    if req.joints != M || M > MAX_PLANNED {
         return Err(QpError::BadData(
             "request joint count differs from the planner's",
         ));
     }
-    let cut = |v: &V3| SVector::<f64, M>::from_fn(|j, _| v[j]);
+    let cut = |v: &PlanVector| SVector::<f64, M>::from_fn(|j, _| v[j]);
     let mut q_tgt = [SVector::<f64, M>::zeros(); MAX_HORIZON];
     let mut qd_tgt = [SVector::<f64, M>::zeros(); MAX_HORIZON];
     for i in 0..n {
@@ -519,6 +556,8 @@ pub fn solve_request<const M: usize>(
     let model = match &req.model {
         PlanModel::Arm(m) => (m as &dyn core::any::Any).downcast_ref::<Model<M>>(),
         PlanModel::Planar(m) => (m as &dyn core::any::Any).downcast_ref::<Model<M>>(),
+        PlanModel::Full6(m) => (m as &dyn core::any::Any).downcast_ref::<Model<M>>(),
+        PlanModel::Full7(m) => (m as &dyn core::any::Any).downcast_ref::<Model<M>>(),
         PlanModel::None => None,
     };
     if req.relinearize > 0 && model.is_none() {
@@ -567,9 +606,9 @@ pub fn solve_request<const M: usize>(
         id: req.id,
         t0: req.t0,
         n,
-        acc: [V3::zeros(); MAX_HORIZON],
-        q: [V3::zeros(); MAX_HORIZON + 1],
-        qd: [V3::zeros(); MAX_HORIZON + 1],
+        acc: [PlanVector::zeros(); MAX_HORIZON],
+        q: [PlanVector::zeros(); MAX_HORIZON + 1],
+        qd: [PlanVector::zeros(); MAX_HORIZON + 1],
         solved: plan.is_solved(),
         iterations,
         peak_torque_ratio: 0.0,
@@ -592,7 +631,7 @@ pub fn solve_request<const M: usize>(
         }
         r.model_torque_ratio = peak;
     }
-    let pad = |v: &SVector<f64, M>| V3::from_fn(|j, _| if j < M { v[j] } else { 0.0 });
+    let pad = |v: &SVector<f64, M>| PlanVector::from_fn(|j, _| if j < M { v[j] } else { 0.0 });
     for i in 0..n {
         r.acc[i] = pad(&plan.acc[i]);
         for j in 0..M {
@@ -610,26 +649,33 @@ pub fn solve_request<const M: usize>(
     Ok(r)
 }
 
-/// The solver side of the optimal law for either arm: a planner for J1..J3 of a 6-DOF arm or
-/// for both joints of a planar one, built once.
+/// The solver side of the optimal law for any arm it plans: J1..J3 of a 6-DOF arm with a
+/// spherical wrist, both joints of a planar one, or every joint of a 6- or 7-joint arm, built
+/// once.
 pub enum PlanSolver {
     /// A planar arm's two joints.
     Planar(QpPlanner<2>),
     /// J1..J3.
     Arm(QpPlanner<3>),
+    /// A whole 6-joint arm.
+    Full6(QpPlanner<6>),
+    /// A whole 7-joint arm.
+    Full7(QpPlanner<7>),
 }
 
 impl PlanSolver {
-    /// A solver for `joints` (2 or 3) planned joints with the law's QP settings (checked:
-    /// [`OptimalConfig::validate`]).
+    /// A solver for `joints` (2, 3, 6 or 7) planned joints with the law's QP settings
+    /// (checked: [`OptimalConfig::validate`]).
     pub fn new(cfg: &OptimalConfig, joints: usize) -> Result<Self, QpError> {
         cfg.validate()?;
         match joints {
             2 => Ok(Self::Planar(QpPlanner::new(cfg.qp)?)),
             3 => Ok(Self::Arm(QpPlanner::new(cfg.qp)?)),
+            6 => Ok(Self::Full6(QpPlanner::new(cfg.qp)?)),
+            7 => Ok(Self::Full7(QpPlanner::new(cfg.qp)?)),
             _ => Err(QpError::Config(crate::FieldError {
                 field: "optimal",
-                reason: "plans 2 (planar arm) or 3 (J1..J3) joints",
+                reason: "plans 2 (planar arm), 3 (J1..J3), 6 or 7 (a whole arm) joints",
             })),
         }
     }
@@ -639,18 +685,51 @@ impl PlanSolver {
         match self {
             Self::Planar(p) => solve_request(p, req),
             Self::Arm(p) => solve_request(p, req),
+            Self::Full6(p) => solve_request(p, req),
+            Self::Full7(p) => solve_request(p, req),
         }
     }
 }
 
-/// The joints the optimal law plans for an `N`-joint arm: J1..J3 of a 6-DOF arm with a
-/// spherical wrist, both joints of a planar 2-DOF arm; `None` for any other arm.
-pub const fn planned_joints(n: usize) -> Option<usize> {
-    match n {
-        6 => Some(3),
-        2 => Some(2),
-        _ => None,
+/// How the optimal law plans an arm.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PlanLayout {
+    /// J1..J3 of a 6-DOF arm with a spherical wrist, planned with the wrist frozen (12); the
+    /// tailored law drives the wrist.
+    Wrist,
+    /// Both joints of a planar 2-DOF arm.
+    Planar,
+    /// Every joint of a 6- or 7-joint arm without a spherical wrist, on its full dynamics; the
+    /// pose law is the fallback.
+    Full,
+}
+
+impl PlanLayout {
+    /// The layout for `model`: `None` for an arm the law does not plan.
+    pub fn of<const N: usize>(model: &Model<N>) -> Option<Self> {
+        match N {
+            2 => Some(Self::Planar),
+            6 if crate::kvs::TailoredGeometry::new(model).is_ok() => Some(Self::Wrist),
+            6 | 7 => Some(Self::Full),
+            _ => None,
+        }
     }
+
+    /// The planned joints of an `n`-joint arm.
+    pub const fn joints(&self, n: usize) -> usize {
+        match self {
+            Self::Wrist => 3,
+            Self::Planar => 2,
+            Self::Full => n,
+        }
+    }
+}
+
+/// The joints the optimal law plans for `model`: J1..J3 of a 6-DOF arm with a spherical wrist,
+/// both joints of a planar 2-DOF arm, every joint of any other 6- or 7-joint arm; `None` for
+/// any other arm.
+pub fn planned_joints<const N: usize>(model: &Model<N>) -> Option<usize> {
+    PlanLayout::of(model).map(|l| l.joints(N))
 }
 
 /// Where the optimal law stands this tick.

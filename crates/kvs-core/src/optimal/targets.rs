@@ -1,8 +1,8 @@
 //! The plan's targets: the VSDC's predicted target in the planned joints' coordinates.
 
-use nalgebra::SVector;
+use nalgebra::{SMatrix, SVector};
 
-use super::{joint_rates, PlanRequest};
+use super::{joint_rates, plan_vector as pad, PlanRequest, PlanVector, MAX_PLANNED};
 use crate::kinematics::{forward_kinematics, frame_pose, jacobian};
 use crate::kvs::TailoredGeometry;
 use crate::model::FrameId;
@@ -18,7 +18,7 @@ pub(super) fn arm_targets<const N: usize>(
     model: &Model<N>,
     geom: &TailoredGeometry,
     samples: &[TargetSample],
-    q0: &SVector<f64, 3>,
+    q0: &PlanVector,
     req: &mut PlanRequest,
 ) -> bool {
     let mut seed = [q0[0], q0[1], q0[2]];
@@ -34,10 +34,10 @@ pub(super) fn arm_targets<const N: usize>(
             return false;
         };
         seed = qt;
-        req.q_tgt[i - 1] = SVector::<f64, 3>::new(qt[0], qt[1], qt[2]);
+        req.q_tgt[i - 1] = pad(&qt);
         let jp = geom.arm_wrist.wrist_jacobian(model, &qt);
         match joint_rates(&jp, &v_w) {
-            Some(r) => req.qd_tgt[i - 1] = r,
+            Some(r) => req.qd_tgt[i - 1] = pad(&[r[0], r[1], r[2]]),
             None => return false,
         }
     }
@@ -52,10 +52,10 @@ pub(super) fn planar_targets<const N: usize>(
     model: &Model<N>,
     data: &mut Data<N>,
     samples: &[TargetSample],
-    q0: &SVector<f64, 3>,
+    q0: &PlanVector,
     req: &mut PlanRequest,
 ) -> bool {
-    let mut q = SVector::<f64, N>::from_fn(|j, _| q0[j.min(2)]);
+    let mut q = SVector::<f64, N>::from_fn(|j, _| q0[j.min(MAX_PLANNED - 1)]);
     for i in 1..=req.n {
         let goal = samples[i].position;
         let mut converged = false;
@@ -90,8 +90,73 @@ pub(super) fn planar_targets<const N: usize>(
             return false;
         };
         let v = inv * nalgebra::Vector2::new(samples[i].velocity.x, samples[i].velocity.y);
-        req.q_tgt[i - 1] = SVector::<f64, 3>::new(q[0], q[1], 0.0);
-        req.qd_tgt[i - 1] = SVector::<f64, 3>::new(v[0], v[1], 0.0);
+        req.q_tgt[i - 1] = pad(&[q[0], q[1]]);
+        req.qd_tgt[i - 1] = pad(&[v[0], v[1]]);
+    }
+    true
+}
+
+/// The targets of a whole-arm request (every joint of a 6- or 7-joint arm): the tool frame on
+/// the predicted target frame by damped Gauss–Newton on the tool Jacobian from the previous
+/// step's solution (the smallest joint step, so a redundant arm stays on its branch and near
+/// the posture it has), the velocity through the Jacobian's damped inverse. False when a step
+/// does not converge (out of reach, or at a singularity the damping cannot cross).
+pub(super) fn full_targets<const N: usize>(
+    model: &Model<N>,
+    data: &mut Data<N>,
+    samples: &[TargetSample],
+    q0: &PlanVector,
+    req: &mut PlanRequest,
+) -> bool {
+    // Converged within 0.1 mm and 1 mrad; λ² of the damped inverse (m², mixed units as the
+    // pose law's), small beside a well-conditioned Jacobian's squared singular values.
+    const POSITION_TOL: f64 = 1e-4;
+    const ROTATION_TOL: f64 = 1e-3;
+    const LAMBDA2: f64 = 1e-6;
+    if N > MAX_PLANNED {
+        return false;
+    }
+    let damped = |j: &SMatrix<f64, 6, N>, e: &SVector<f64, 6>| -> Option<SVector<f64, N>> {
+        let jjt = j * j.transpose() + SMatrix::<f64, 6, 6>::identity() * LAMBDA2;
+        let y = jjt.cholesky()?.solve(e);
+        Some(j.transpose() * y)
+    };
+    let mut q = SVector::<f64, N>::from_fn(|j, _| q0[j]);
+    for i in 1..=req.n {
+        let smp = &samples[i];
+        let goal = Transform::new(smp.rotation, smp.position);
+        let mut converged = false;
+        for _ in 0..10 {
+            forward_kinematics(model, data, &q);
+            let tool = frame_pose(model, data, FrameId::Tool);
+            let (ep, er) = crate::spatial::pose_error(&tool, &goal);
+            if ep.norm() < POSITION_TOL && er.norm() < ROTATION_TOL {
+                converged = true;
+                break;
+            }
+            let jac: SMatrix<f64, 6, N> = jacobian(model, data, FrameId::Tool);
+            let e = SVector::<f64, 6>::new(ep.x, ep.y, ep.z, er.x, er.y, er.z);
+            let Some(mut step) = damped(&jac, &e) else {
+                return false;
+            };
+            // At most 0.3 rad per iteration: Gauss–Newton's step can be wild far away.
+            let big = step.amax();
+            if big > 0.3 {
+                step *= 0.3 / big;
+            }
+            q += step;
+        }
+        if !converged {
+            return false;
+        }
+        let jac: SMatrix<f64, 6, N> = jacobian(model, data, FrameId::Tool);
+        let (v, w) = (smp.velocity, smp.angular_velocity);
+        let twist = SVector::<f64, 6>::new(v.x, v.y, v.z, w.x, w.y, w.z);
+        let Some(qd) = damped(&jac, &twist) else {
+            return false;
+        };
+        req.q_tgt[i - 1] = pad(q.as_slice());
+        req.qd_tgt[i - 1] = pad(qd.as_slice());
     }
     true
 }

@@ -15,7 +15,7 @@
 
 use nalgebra::{SVector, Vector3};
 
-use super::MAX_SOFT_ROWS;
+use super::{MAX_PLANNED, MAX_SOFT_ROWS};
 use crate::kinematics::{forward_kinematics, frame_pose, jacobian};
 use crate::qp::SoftRow;
 use crate::spatial::Transform;
@@ -95,13 +95,15 @@ pub(super) fn view_rows<const N: usize>(
     camera: (FrameId, Transform),
     q: &SVector<f64, N>,
     samples: &[TargetSample],
+    planned: usize,
     blocks: usize,
     block: usize,
-    rows: &mut [SoftRow<3>; MAX_SOFT_ROWS],
+    rows: &mut [SoftRow<MAX_PLANNED>; MAX_SOFT_ROWS],
 ) -> usize {
     if N < 3 || blocks == 0 {
         return 0;
     }
+    let planned = planned.min(N).min(MAX_PLANNED);
     forward_kinematics(model, data, q);
     let (frame, mount) = camera;
     let tool = frame_pose(model, data, frame);
@@ -128,8 +130,8 @@ pub(super) fn view_rows<const N: usize>(
             continue;
         }
         let dir = [s[0] / rho, s[1] / rho];
-        let mut g = [0.0; 3];
-        for (j, gj) in g.iter_mut().enumerate() {
+        let mut g = [0.0; MAX_PLANNED];
+        for (j, gj) in g.iter_mut().enumerate().take(planned) {
             let w = Vector3::new(jac[(3, j)], jac[(4, j)], jac[(5, j)]);
             let v = Vector3::new(jac[(0, j)], jac[(1, j)], jac[(2, j)]) + w.cross(&lever);
             let dx = cam.rot.transpose() * (-v - w.cross(&d));
@@ -139,7 +141,7 @@ pub(super) fn view_rows<const N: usize>(
         if g.iter().all(|v| *v == 0.0) || !g.iter().all(|v| v.is_finite()) {
             continue;
         }
-        let gq0: f64 = (0..3).map(|j| g[j] * q[j]).sum();
+        let gq0: f64 = (0..planned).map(|j| g[j] * q[j]).sum();
         rows[count] = SoftRow {
             end,
             g,
@@ -170,9 +172,10 @@ mod tests {
         (x.x / x.z).hypot(x.y / x.z)
     }
 
-    /// Each row's coefficients are the image radius's derivative along J1..J3 (central finite
-    /// differences of the unlinearised projection), and its bound is the radius's margin at
-    /// the start: `gᵀq₀ − h = ‖s₀‖ − r`.
+    /// Each row's coefficients are the image radius's derivative along the planned joints —
+    /// J1..J3 of the wrist-partitioned plan, all six of a whole-arm plan — (central finite
+    /// differences of the unlinearised projection), zero beyond them, and its bound is the
+    /// radius's margin at the start: `gᵀq₀ − h = ‖s₀‖ − r`.
     #[test]
     fn view_rows_are_the_projections_linearisation() {
         let model = crate::presets::m16ib();
@@ -200,32 +203,38 @@ mod tests {
             enabled: true,
             ..ViewConfig::default()
         };
-        let mut rows = crate::optimal::NO_SOFT_ROWS;
-        let k = view_rows(&cfg, &model, &mut data, cam, &q, &samples, 4, 1, &mut rows);
-        assert_eq!(k, 4);
-        let r = cfg.half_angle.tan() * (1.0 - cfg.margin);
-        for row in &rows[..k] {
-            let p = samples[row.end].position;
-            let rho = radius(&model, cam, &q, &p);
-            let gq: f64 = (0..3).map(|j| row.g[j] * q[j]).sum();
-            assert!(
-                (gq - row.h - (rho - r)).abs() < 1e-12,
-                "{} vs {}",
-                gq - row.h,
-                rho - r
+        for planned in [3, 6] {
+            let mut rows = crate::optimal::NO_SOFT_ROWS;
+            let k = view_rows(
+                &cfg, &model, &mut data, cam, &q, &samples, planned, 4, 1, &mut rows,
             );
-            for j in 0..3 {
-                let h = 1e-6;
-                let (mut a, mut b) = (q, q);
-                a[j] += h;
-                b[j] -= h;
-                let fd = (radius(&model, cam, &a, &p) - radius(&model, cam, &b, &p)) / (2.0 * h);
+            assert_eq!(k, 4);
+            let r = cfg.half_angle.tan() * (1.0 - cfg.margin);
+            for row in &rows[..k] {
+                let p = samples[row.end].position;
+                let rho = radius(&model, cam, &q, &p);
+                let gq: f64 = (0..planned).map(|j| row.g[j] * q[j]).sum();
+                assert!(row.g[planned..].iter().all(|g| *g == 0.0));
                 assert!(
-                    (fd - row.g[j]).abs() < 1e-6 * (1.0 + fd.abs()),
-                    "J{}: {} vs {fd}",
-                    j + 1,
-                    row.g[j]
+                    (gq - row.h - (rho - r)).abs() < 1e-12,
+                    "{} vs {}",
+                    gq - row.h,
+                    rho - r
                 );
+                for j in 0..planned {
+                    let h = 1e-6;
+                    let (mut a, mut b) = (q, q);
+                    a[j] += h;
+                    b[j] -= h;
+                    let fd =
+                        (radius(&model, cam, &a, &p) - radius(&model, cam, &b, &p)) / (2.0 * h);
+                    assert!(
+                        (fd - row.g[j]).abs() < 1e-6 * (1.0 + fd.abs()),
+                        "J{}: {} vs {fd}",
+                        j + 1,
+                        row.g[j]
+                    );
+                }
             }
         }
     }
