@@ -64,9 +64,23 @@ impl Robot {
                 law: CoreLaw::Pose(PoseConfig::default()),
                 ..crate::paper::fig6_config()
             }))),
+            // The M-16iB's optimal preset (the QP, its feedback, RDC's observer, the look-at
+            // task and the search): on these arms it plans every joint. With no wrist outside
+            // the plan to keep the camera on the workpiece, resting the arm while the first
+            // plan is pending loses the view (UR10 nominal: out of view 1.3 s, 7/12 seeds
+            // converged by 2.5 s): the torque-bounded pose law approaches while the estimate
+            // settles, which needs an engagement ramp (Fig. 6's 0.8 s).
+            #[cfg(feature = "qp")]
+            (_, Law::Optimal) => law.config().map(|mut cfg| {
+                if let CoreLaw::Optimal { optimal, .. } = &mut cfg.law {
+                    optimal.approach_while_settling = true;
+                }
+                cfg.modes.engage_ramp = crate::paper::fig6_config().modes.engage_ramp;
+                cfg
+            }),
             _ => Err(SimError::config(
                 "law",
-                "the tailored and optimal laws need a spherical wrist: use `jacobian` (the pose law) on this arm",
+                "the tailored law needs a spherical wrist: use `jacobian` (the pose law) or `optimal` on this arm",
             )),
         }
     }
