@@ -104,9 +104,9 @@ pub struct OptimalLaw<const N: usize> {
     ever_planned: bool,
     /// When the running plan took the joints back from another law (s).
     takeover_t: f64,
-    /// The planned joints' `M_jj` at the measured state (kg·m²), for the torque rate, and the
-    /// plan's feedforward last tick (`None`: no plan drove).
-    mass_diag: VJ,
+    /// The planned joints' block of `M` at the measured state (kg·m²; the identity beyond),
+    /// for the torque rate, and the plan's feedforward last tick (`None`: no plan drove).
+    mass_block: PlanMatrix,
     ff_prev: Option<VJ>,
     /// The planned joints' reference acceleration before this tick's DSC step (rad/s²).
     last_qdd: VJ,
@@ -150,7 +150,7 @@ impl<const N: usize> OptimalLaw<N> {
             last_request_t: f64::NEG_INFINITY,
             ever_planned: false,
             takeover_t: f64::NEG_INFINITY,
-            mass_diag: VJ::repeat(1.0),
+            mass_block: PlanMatrix::identity(),
             ff_prev: None,
             last_qdd: VJ::zeros(),
             plan_drove: false,
@@ -316,20 +316,26 @@ impl<const N: usize> OptimalLaw<N> {
         }
         let first = if plan_drives { planned } else { 0 };
         let model = ctx.model;
-        let diag = |m: &nalgebra::SMatrix<f64, N, N>| {
-            VJ::from_fn(|j, _| if j < planned { m[(j, j)] } else { 1.0 })
+        let block = |m: &nalgebra::SMatrix<f64, N, N>| {
+            PlanMatrix::from_fn(|i, j| {
+                if i < planned && j < planned {
+                    m[(i, j)]
+                } else {
+                    f64::from(u8::from(i == j))
+                }
+            })
         };
         if first >= N {
             // Every joint planned (a planar arm, a whole arm): the mass matrix only for the
             // torque rate.
             if self.cfg.torque_rate > 0.0 {
-                self.mass_diag = diag(crba(model, data, q));
+                self.mass_block = block(crba(model, data, q));
             }
             return;
         }
         let g = *gravity(model, data, q);
         let mass = *crba(model, data, q);
-        self.mass_diag = diag(&mass);
+        self.mass_block = block(&mass);
         // C q̇ + G, and the friction RDC adds.
         let h = if ctx.rdc.friction {
             *rnea(model, data, q, qd, &V::zeros())
@@ -419,7 +425,11 @@ impl<const N: usize> OptimalLaw<N> {
         }
         if let Some(nx) = self.next {
             if nx.t0 <= t + 0.5 * dt {
-                if self.active.is_none() && self.ever_planned {
+                // Ramped in when it takes the joints from another law: a hold, a fallback, a
+                // pending restart, or the approach while the estimate settled.
+                let from_approach =
+                    !self.ever_planned && self.approach_while_settling(ctx.engage_ramp);
+                if self.active.is_none() && (self.ever_planned || from_approach) {
                     self.takeover_t = t;
                 }
                 self.ever_planned = true;
@@ -510,18 +520,33 @@ impl<const N: usize> OptimalLaw<N> {
         // as is, the torque steps by up to twice its limit within a tick. The plan's
         // acceleration (the feedforward) moves from last tick's — or from the other law's at
         // a takeover — toward the plan's by one common fraction, the largest that keeps every
-        // joint's change within `torque_rate · T · τ̄_j / M_jj`: the result is a convex
-        // combination of two accelerations within the (affine) torque bounds, so it is
-        // within them too, which a per-joint clamp would not be (it breaks the plan's
-        // coupling through M). The state feedback (13) on top corrects what the lag leaves.
+        // joint's torque change `(M Δq̈)_j` within `torque_rate · T · τ̄_j` (`M` the planned
+        // joints' block: their coupling counts, which on a light forearm joint is most of its
+        // torque change): the result is a convex combination of two accelerations within the
+        // (affine) torque bounds, so it is within them too, which a per-joint clamp would not
+        // be (it breaks the plan's coupling through M). The state feedback (13) on top
+        // corrects what the lag leaves.
         let rate = self.cfg.torque_rate;
         if rate > 0.0 {
             let prev = self.applied_acceleration();
+            // A whole arm's block is all of `M`. J1..J3 of a spherical-wrist arm take their
+            // diagonal alone (`|Δq̈_j| ≤ torque_rate · T · τ̄_j / M_jj`): their block leaves out
+            // the wrist's coupling, and with it the M-16iB's `flex_8hz` fell from 47 to 36 of
+            // 48 and `side_60deg` from 48 to 14 (seeds 1001–1048).
+            let full = self.layout == Some(PlanLayout::Full);
+            let torque_change = self.mass_block * (r.qdd_ff - prev);
             let mut frac = 1.0f64;
             for j in 0..nj {
-                let step = rate * ctx.plan_dt.max(0.0) * ctx.torque_limits[j]
-                    / self.mass_diag[j].max(1e-9);
-                let change = (r.qdd_ff[j] - prev[j]).abs();
+                let dt = ctx.plan_dt.max(0.0);
+                let (change, step) = if full {
+                    (torque_change[j].abs(), rate * dt * ctx.torque_limits[j])
+                } else {
+                    let m = self.mass_block[(j, j)].max(1e-9);
+                    (
+                        (r.qdd_ff[j] - prev[j]).abs(),
+                        rate * dt * ctx.torque_limits[j] / m,
+                    )
+                };
                 if change > step {
                     frac = frac.min(step / change);
                 }
