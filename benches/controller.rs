@@ -3,7 +3,9 @@
 //! worst case over 100 000 ticks of a tracking run (timed one by one) as a fraction of the 1 ms
 //! budget, then the criterion estimate of the plain tick and of the tick with a measurement.
 //! Target: median ≤ 5 µs; the pose law for any arm on the 7-DOF Panda (`pose (any arm), 7-DOF`)
-//! ≤ 10 µs.
+//! ≤ 10 µs. With `--features qp`, the optimal law planning all seven of the Panda's joints too:
+//! its fused ticks build the period's request (the target's inverse kinematics at every step of
+//! the horizon); the requests are solved between ticks, untimed, as a worker thread would.
 //!
 //! ```text
 //! cargo bench --bench controller
@@ -112,6 +114,18 @@ fn run<const N: usize>(
     from: usize,
     q: &mut SVector<f64, N>,
 ) -> Vec<(f64, bool)> {
+    run_with(r, ctl, ticks, from, q, |_| {})
+}
+
+/// [`run`], calling `after` (untimed) after every tick.
+fn run_with<const N: usize>(
+    r: &Rig<N>,
+    ctl: &mut Controller<N>,
+    ticks: usize,
+    from: usize,
+    q: &mut SVector<f64, N>,
+    mut after: impl FnMut(&mut Controller<N>),
+) -> Vec<(f64, bool)> {
     let mut out = Output::default();
     let mut times = Vec::with_capacity(ticks);
     let mut pending: Option<CameraObservation> = None;
@@ -135,9 +149,29 @@ fn run<const N: usize>(
         let t0 = Instant::now();
         ctl.update(black_box(&inp), &mut out);
         times.push((t0.elapsed().as_nanos() as f64, vision.is_some()));
+        after(ctl);
         *q += out.qd_d * 1e-3;
     }
     times
+}
+
+/// [`run`] for the optimal law: each request is solved between ticks (untimed) and handed back.
+#[cfg(feature = "qp")]
+fn run_planned<const N: usize>(
+    r: &Rig<N>,
+    ctl: &mut Controller<N>,
+    solver: &mut kvs::core::optimal::PlanSolver,
+    ticks: usize,
+    from: usize,
+    q: &mut SVector<f64, N>,
+) -> Vec<(f64, bool)> {
+    run_with(r, ctl, ticks, from, q, |ctl| {
+        if let Some(req) = ctl.take_plan_request() {
+            if let Ok(reply) = solver.solve(&req) {
+                let _ = ctl.submit_plan(&reply);
+            }
+        }
+    })
 }
 
 fn pct(sorted: &[f64], p: f64) -> f64 {
@@ -193,6 +227,37 @@ fn bench(c: &mut Criterion) {
         );
         println!(
             "    the {} ticks that fuse a measurement: median {:.2} µs, worst {:.1} µs",
+            with.len(),
+            pct(&with, 0.5) / 1e3,
+            with[with.len() - 1] / 1e3
+        );
+    }
+    #[cfg(feature = "qp")]
+    {
+        let optimal = kvs::core::optimal::OptimalConfig {
+            approach_while_settling: true,
+            ..Default::default()
+        };
+        let law = Law::Optimal {
+            tailored: Default::default(),
+            optimal,
+        };
+        let mut ctl = controller(&p, law);
+        ctl.engage();
+        let mut solver = kvs::core::optimal::PlanSolver::new(&optimal, 7).unwrap();
+        let mut q = p.q0;
+        run_planned(&p, &mut ctl, &mut solver, 3000, 0, &mut q);
+        let ticks = run_planned(&p, &mut ctl, &mut solver, 30_000, 3000, &mut q);
+        let mut with: Vec<f64> = ticks.iter().filter(|x| x.1).map(|x| x.0).collect();
+        let mut t: Vec<f64> = ticks.iter().map(|x| x.0).collect();
+        with.sort_by(f64::total_cmp);
+        t.sort_by(f64::total_cmp);
+        println!(
+            "  optimal (whole arm), 7-DOF: median {:.2} µs, p99 {:.2} µs, worst {:.1} µs over {} ticks; the {} that fuse a measurement (and build the request): median {:.1} µs, worst {:.1} µs",
+            pct(&t, 0.5) / 1e3,
+            pct(&t, 0.99) / 1e3,
+            t[t.len() - 1] / 1e3,
+            t.len(),
             with.len(),
             pct(&with, 0.5) / 1e3,
             with[with.len() - 1] / 1e3

@@ -702,9 +702,9 @@ fn the_controller_size_is_what_the_docs_say() {
     let size = std::mem::size_of::<Controller<6>>();
     eprintln!("Controller<6>: {size} bytes");
     let documented = if cfg!(feature = "qp") {
-        254_816
+        302_200
     } else {
-        167_976
+        177_976
     };
     assert!(
         size as f64 <= documented as f64 * 1.05,

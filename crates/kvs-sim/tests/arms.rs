@@ -1,19 +1,30 @@
 //! The swinging-workpiece task closed-loop on the UR10 (offset wrist) and the Panda (7 joints)
-//! with the pose law for any arm (`kvs-sim sweep --robots ur10,panda --laws jacobian` runs the
-//! whole suite; CI runs the nominal case on a few seeds): every run passes the suite's criteria,
-//! no joint crosses a limit, and the Panda's null-space task keeps every joint at least 5 % of
-//! its range from its limits.
+//! with the pose law for any arm and with the optimal law planning every joint
+//! (`kvs-sim sweep --robots ur10,panda --laws jacobian,optimal` runs the whole suite; CI runs
+//! the nominal case on a few seeds): every run passes the suite's criteria, no joint crosses a
+//! limit, and the Panda's null-space task keeps every joint at least 5 % of its range from its
+//! limits.
 
 use kvs_sim::suite::{run_robot, Case, Law, Robot, Vision};
 
 #[test]
 fn ur10_and_panda_track_the_swinging_workpiece_with_the_pose_law() {
+    track_with(Law::Jacobian);
+}
+
+#[cfg(feature = "qp")]
+#[test]
+fn ur10_and_panda_track_the_swinging_workpiece_with_the_optimal_law() {
+    track_with(Law::Optimal);
+}
+
+fn track_with(law: Law) {
     for robot in [Robot::Ur10, Robot::Panda] {
         for seed in [11, 12, 13] {
             let r = run_robot(
                 robot,
                 Case::Nominal,
-                Law::Jacobian,
+                law,
                 seed,
                 None,
                 None,
@@ -22,8 +33,9 @@ fn ur10_and_panda_track_the_swinging_workpiece_with_the_pose_law() {
             .unwrap();
             assert!(
                 r.ok,
-                "{} seed {seed}: failed {:?} (RMS {:.2} mm, t→5 mm {:.2} s)",
+                "{} {} seed {seed}: failed {:?} (RMS {:.2} mm, t→5 mm {:.2} s)",
                 robot.name(),
+                law.name(),
                 r.failed,
                 r.rms_mm,
                 r.time_to_5mm
@@ -46,12 +58,10 @@ fn ur10_and_panda_track_the_swinging_workpiece_with_the_pose_law() {
 }
 
 #[test]
-fn the_spherical_wrist_laws_are_refused_on_the_other_arms_with_a_reason() {
+fn the_tailored_law_is_refused_on_the_other_arms_with_a_reason() {
     for robot in [Robot::Ur10, Robot::Panda] {
-        for law in [Law::Tailored, Law::Optimal] {
-            let e = robot.config(law).unwrap_err().to_string();
-            assert!(e.contains("spherical wrist"), "{e}");
-        }
+        let e = robot.config(Law::Tailored).unwrap_err().to_string();
+        assert!(e.contains("spherical wrist"), "{e}");
         assert!(robot.has_case(Case::Flex8Hz) && !robot.has_case(Case::Random));
         let e = run_robot(
             robot,
