@@ -702,7 +702,7 @@ fn the_controller_size_is_what_the_docs_say() {
     let size = std::mem::size_of::<Controller<6>>();
     eprintln!("Controller<6>: {size} bytes");
     let documented = if cfg!(feature = "qp") {
-        302_200
+        279_672
     } else {
         177_976
     };

@@ -187,6 +187,18 @@ fn one_tick_carries_several_cameras_and_each_frame_is_fused() {
 /// reported the estimator `Uninitialized` while it was tracking.
 #[test]
 fn every_output_field_is_written_whatever_the_buffer() {
+    // The controller is 280 kB with the `qp` feature; this test holds it and two clones, and
+    // an unoptimised build's tick keeps its temporaries too: more than libtest's 2 MiB thread
+    // stack. (A real controller lives boxed or in a static, as its docs say.)
+    std::thread::Builder::new()
+        .stack_size(16 << 20)
+        .spawn(every_output_field_is_written)
+        .unwrap()
+        .join()
+        .unwrap();
+}
+
+fn every_output_field_is_written() {
     let (mut ctl, model, mut q, tgt) = setup();
     let mut used = Output::default();
     let mut history = Vec::new();

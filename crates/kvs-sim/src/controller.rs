@@ -291,7 +291,7 @@ impl Controller<6> for VisionIkPd {
 /// measurement is handed over as the driver would (joint stamp = now, the camera's measurement
 /// with its capture time), and every tick's telemetry is kept for the metrics and plots.
 pub struct KvsController<const N: usize> {
-    /// Boxed: the controller is 178–302 kB (the estimator's reorder history holds six whole
+    /// Boxed: the controller is 178–280 kB (the estimator's reorder history holds six whole
     /// estimator states; the optimal law's plans), too much to move around a test thread's stack.
     inner: Box<kvs_core::Controller<N>>,
     name: String,

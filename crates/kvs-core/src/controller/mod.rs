@@ -37,7 +37,7 @@
 //!
 //! Joint coordinates and torques are link side (the model's), in rad and N·m.
 //! Nothing here allocates; the controller is `Clone` and held by value: 178 kB for 6 joints
-//! (302 kB with the `qp` feature, whose plans carry up to 7 joints), most of it the
+//! (280 kB with the `qp` feature, whose plans carry up to 7 joints), most of it the
 //! estimator's reorder history (six whole estimator states) and the optimal law's plans; box
 //! it or keep it in a `static` rather than on a small stack (`tests/controller.rs` guards the
 //! size).

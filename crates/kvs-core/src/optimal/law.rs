@@ -79,7 +79,7 @@ pub struct OptimalLaw<const N: usize> {
     active: Option<PlanReply>,
     next: Option<PlanReply>,
     next_id: u64,
-    samples: [TargetSample; 2 * MAX_HORIZON + 1],
+    samples: [TargetSample; MAX_HORIZON + 1],
     /// How the arm is planned (`None`: not at all).
     layout: Option<PlanLayout>,
     data3: Data<3>,
@@ -135,7 +135,7 @@ impl<const N: usize> OptimalLaw<N> {
             active: None,
             next: None,
             next_id: 0,
-            samples: [TargetSample::default(); 2 * MAX_HORIZON + 1],
+            samples: [TargetSample::default(); MAX_HORIZON + 1],
             layout: PlanLayout::of(model),
             data3: Data::new_empty(),
             data_n: Data::new(model),
