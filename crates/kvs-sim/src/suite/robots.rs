@@ -51,19 +51,33 @@ impl Robot {
                 .is_none_or(|r| r == self.name())
     }
 
-    /// The law presets on this arm: the M-16iB's as they are; on the others the tailored and
-    /// optimal laws need a spherical wrist, and [`Law::Jacobian`] is the pose law for any
-    /// arm ([`CoreLaw::Pose`]) with the look-at task on and the Fig. 6 settings otherwise.
+    /// The law presets on this arm: the M-16iB's as they are; on the others the tailored law
+    /// needs a spherical wrist, [`Law::Jacobian`] is the pose law for any arm
+    /// ([`CoreLaw::Pose`]) with the look-at task and the search on and the Fig. 6 settings
+    /// otherwise (the UR10 with Fig. 8's linear gains), and [`Law::Optimal`] plans every joint.
     pub fn config(&self, law: Law) -> Result<ControllerConfig, SimError> {
         match (self, law) {
             (Robot::M16ib, _) => law.config(),
             // The look-at task on (as in the M-16iB's tailored and optimal presets): the pose
             // law turns the whole tool toward the target's orientation from the start, and the
             // camera turns with it.
-            (_, Law::Jacobian) => Ok(super::search(super::look_at(ControllerConfig {
-                law: CoreLaw::Pose(PoseConfig::default()),
-                ..crate::paper::fig6_config()
-            }))),
+            (_, Law::Jacobian) => {
+                let mut cfg = super::search(super::look_at(ControllerConfig {
+                    law: CoreLaw::Pose(PoseConfig::default()),
+                    ..crate::paper::fig6_config()
+                }));
+                // The UR10 approaches at Fig. 8's (and the optimal preset's) linear 25 1/s
+                // instead of the sliding law's 0.35 m/s and 1 rad/s caps: behind a 20° lens
+                // the capped approach lost the workpiece in the first 0.25 s and converged
+                // late (1/24), the 0.7 Hz swing out-ran it (15/24); linear, every case passes
+                // ≥ 23/24 on seeds 3001–3024 and ≥ 22/24 on 5001–5024 (874 and 876/912 over
+                // both arms, against 850). The Panda keeps the caps: at 25 1/s its rated 3 kg
+                // payload asks J6 for up to 1.26 of its limit on 1.6 % of the ticks (0/24).
+                if *self == Robot::Ur10 {
+                    cfg.gains = crate::paper::fig8_config().gains;
+                }
+                Ok(cfg)
+            }
             // The M-16iB's optimal preset (the QP, its feedback, RDC's observer, the look-at
             // task and the search): on these arms it plans every joint. With no wrist outside
             // the plan to keep the camera on the workpiece, resting the arm while the first
