@@ -3,20 +3,19 @@
 
 use nalgebra::SVector;
 
-use super::targets::{arm_targets, full_targets, planar_targets};
+use super::targets::{arm_dynamics, arm_targets, full_targets, planar_targets, whole_dynamics};
 use super::{
     OptimalConfig, PlanLayout, PlanMatrix, PlanModel, PlanRejection, PlanReply, PlanRequest,
     PlanState, PlanVector, MAX_HORIZON, MAX_PLANNED,
 };
 use crate::dsc::{Dsc, DscConfig};
-use crate::dynamics::{coriolis_matrix, crba, gravity, rnea, rnea_rigid};
+use crate::dynamics::{crba, gravity, rnea, rnea_rigid};
 use crate::kvs::TailoredGeometry;
 use crate::rdc::RdcConfig;
 use crate::vsdc::{Estimate, Event, TargetEstimator, TargetSample};
 use crate::{Data, Model};
 
 type V<const N: usize> = SVector<f64, N>;
-type V3 = SVector<f64, 3>;
 type VJ = PlanVector;
 
 /// The plan's reference for the planned joints this tick: what the DSC takes for them instead
@@ -656,8 +655,17 @@ impl<const N: usize> OptimalLaw<N> {
                 _ => false,
             };
         let dynamics = match (ok, layout) {
-            (true, Some(PlanLayout::Wrist)) => self.arm_dynamics(model, q, &q0, &qd0, &mut req),
-            (true, Some(_)) => Some(self.whole_dynamics(model, &q0, &qd0, nj, &mut req)),
+            (true, Some(PlanLayout::Wrist)) => {
+                arm_dynamics(&mut self.data3, model, q, &q0, &qd0, &mut req)
+            }
+            (true, Some(_)) => Some(whole_dynamics(
+                &mut self.data_n,
+                model,
+                &q0,
+                &qd0,
+                nj,
+                &mut req,
+            )),
             _ => None,
         };
         let Some((mass, coriolis, grav)) = dynamics else {
@@ -737,77 +745,4 @@ impl<const N: usize> OptimalLaw<N> {
         self.next_id += 1;
         self.requested += 1;
     }
-
-    /// `M`, `C`, `G` (12) of J1..J3 with the wrist frozen at its measured angles, at the plan's
-    /// start; the model goes into the request for the re-linearisation.
-    fn arm_dynamics(
-        &mut self,
-        model: &Model<N>,
-        q: &V<N>,
-        q0: &VJ,
-        qd0: &VJ,
-        req: &mut PlanRequest,
-    ) -> Option<(PlanMatrix, PlanMatrix, VJ)> {
-        let tail = [q[3], q[4], q[5]];
-        let m3 = crate::reduced::freeze_tail::<N, 3>(model, &tail).ok()?;
-        req.model = PlanModel::Arm(m3);
-        let (q3, qd3) = (
-            V3::new(q0[0], q0[1], q0[2]),
-            V3::new(qd0[0], qd0[1], qd0[2]),
-        );
-        let mm = *crba(&m3, &mut self.data3, &q3);
-        let cc = *coriolis_matrix(&m3, &mut self.data3, &q3, &qd3);
-        let gg = *gravity(&m3, &mut self.data3, &q3);
-        Some(embed(3, |i, j| mm[(i, j)], |i, j| cc[(i, j)], |j| gg[j]))
-    }
-
-    /// `M`, `C`, `G` of an arm whose joints are all planned (a planar arm, a whole 6- or
-    /// 7-joint arm) at the plan's start, from its full model; the model goes into the request.
-    fn whole_dynamics(
-        &mut self,
-        model: &Model<N>,
-        q0: &VJ,
-        qd0: &VJ,
-        nj: usize,
-        req: &mut PlanRequest,
-    ) -> (PlanMatrix, PlanMatrix, VJ) {
-        let any = model as &dyn core::any::Any;
-        req.model = if let Some(m) = any.downcast_ref::<Model<6>>() {
-            PlanModel::Full6(*m)
-        } else if let Some(m) = any.downcast_ref::<Model<7>>() {
-            PlanModel::Full7(*m)
-        } else {
-            // The planar arm's own model, as a `Model<2>` (nothing frozen).
-            crate::reduced::freeze_tail::<N, 2>(model, &[])
-                .map_or(PlanModel::None, PlanModel::Planar)
-        };
-        let qn = V::<N>::from_fn(|j, _| q0[j.min(MAX_PLANNED - 1)]);
-        let qdn = V::<N>::from_fn(|j, _| qd0[j.min(MAX_PLANNED - 1)]);
-        let mm = *crba(model, &mut self.data_n, &qn);
-        let cc = *coriolis_matrix(model, &mut self.data_n, &qn, &qdn);
-        let gg = *gravity(model, &mut self.data_n, &qn);
-        embed(nj, |i, j| mm[(i, j)], |i, j| cc[(i, j)], |j| gg[j])
-    }
-}
-
-/// `M`, `C`, `G` of `nj` planned joints in a request's fixed-size matrices: the unused joints
-/// get unit mass and nothing else.
-fn embed(
-    nj: usize,
-    m: impl Fn(usize, usize) -> f64,
-    c: impl Fn(usize, usize) -> f64,
-    g: impl Fn(usize) -> f64,
-) -> (PlanMatrix, PlanMatrix, VJ) {
-    let inside = |i: usize, j: usize| i < nj && j < nj;
-    (
-        PlanMatrix::from_fn(|i, j| {
-            if inside(i, j) {
-                m(i, j)
-            } else {
-                f64::from(u8::from(i == j))
-            }
-        }),
-        PlanMatrix::from_fn(|i, j| if inside(i, j) { c(i, j) } else { 0.0 }),
-        VJ::from_fn(|j, _| if j < nj { g(j) } else { 0.0 }),
-    )
 }
