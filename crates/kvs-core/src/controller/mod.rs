@@ -264,7 +264,8 @@ impl<const N: usize> Controller<N> {
         }
     }
 
-    fn enter_hold(&mut self, mode: Mode) {
+    /// Places the hold point ahead of the last good joint state ([`modes::hold_point`]).
+    fn place_hold(&mut self) {
         self.q_hold = modes::hold_point(
             &self.model,
             &self.cfg.modes,
@@ -272,6 +273,10 @@ impl<const N: usize> Controller<N> {
             &self.good_q,
             &self.good_qd,
         );
+    }
+
+    fn enter_hold(&mut self, mode: Mode) {
+        self.place_hold();
         // Handed over from the running laws (not a safe stop): blended in from the last
         // tick's velocity references.
         let running = matches!(self.mode, Mode::Approach | Mode::Track);
@@ -470,13 +475,7 @@ impl<const N: usize> Controller<N> {
                 self.engaged_at = t;
                 if self.search.searched() {
                     // The engagement ramp blends in from a hold where the search left the arm.
-                    self.q_hold = modes::hold_point(
-                        &self.model,
-                        &self.cfg.modes,
-                        &self.cfg.limits,
-                        &self.good_q,
-                        &self.good_qd,
-                    );
+                    self.place_hold();
                 }
                 // Re-acquiring after a hold ramps in at least as gently as a re-engagement
                 // ([`ModeConfig::reacquire_ramp`]).
