@@ -225,9 +225,14 @@ class ControllerConfig(_Config):
       "position", "damping"}`` — eq. (3), any arm; ``{"kind": "pose", "damping", "posture_gain"
       (1/s), "limit_gain" (1/s), "limit_band"}`` — the pose law for any arm (offset wrists, 7
       joints: a null-space posture and limit task); ``{"kind": "optimal", "tailored", "optimal"}``
-      — the QP law (10)–(13).
+      — the QP law (10)–(13): J1..J3 planned on a spherical-wrist arm, every joint of any other
+      6- or 7-joint arm.
     - ``look_at``: ``enabled``, ``far`` (m), ``near`` (m) — during the approach, turn the camera
       toward the target (off by default).
+    - ``search``: ``enabled``, ``watch_point`` [3] (m, base frame), ``gain`` (1/s), ``max_rate``
+      (rad/s), ``max_speed`` (m/s), ``ramp`` (s) — engaged without an estimate, turn the camera
+      toward where the target was last seen, or toward ``watch_point`` before that (off by
+      default: it moves the arm while nothing is seen).
     - ``gains``: ``position`` [3], ``rotation`` [3] per axis of ``frame`` (``"base"`` or
       ``"target"``); with ``switching.kind = "linear"`` in 1/s, with ``"boundary_layer"`` the
       largest speeds (m/s, rad/s) and ``position_width`` (m), ``rotation_width`` (rad) the linear
