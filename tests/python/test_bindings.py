@@ -458,6 +458,41 @@ def test_controller_closed_loop_from_python():
     assert out["estimate"]["valid"]
 
 
+def test_controller_searches_for_a_target_it_has_not_seen():
+    """Engaged (auto-engage) with no frame yet and the search on: the rigid M-16iB turns its
+    camera's optical axis onto the configured watch point, 45° off axis at the start, and the
+    telemetry says which law drives; off, the arm holds still."""
+    m = kvs.Model.m16ib()
+    q0 = np.array([0.0, 0.2, -0.1, 0.0, -1.2, 0.0])
+    cam0 = m.fk(q0) @ CAMERA
+    a = math.radians(45.0)
+    watch = cam0[:3, 3] + cam0[:3, :3] @ (0.8 * np.array([0.0, -math.sin(a), math.cos(a)]))
+
+    def off_axis(q):
+        cam = m.fk(q) @ CAMERA
+        sight = (watch - cam[:3, 3]) / np.linalg.norm(watch - cam[:3, 3])
+        return math.degrees(math.acos(min(1.0, float(cam[:3, 2] @ sight))))
+
+    for enabled in (True, False):
+        cfg = kvs.ControllerConfig.fig6()
+        cfg.search.enabled = enabled
+        cfg.search.watch_point = [float(x) for x in watch]
+        ctl = kvs.Controller(m, cfg, camera=CAMERA)
+        q, qd, dt = q0.copy(), np.zeros(6), 1e-3
+        for k in range(4000):
+            out = ctl.update(k * dt, q, qd)
+            assert np.all(np.abs(out["tau"]) <= m.torque_limits + 1e-9)
+            qd = qd + dt * m.forward_dynamics(q, qd, out["tau"])
+            q = q + dt * qd
+        assert out["telemetry"]["mode"] == "idle"
+        if enabled:
+            assert out["telemetry"]["law"] == "search"
+            assert off_axis(q) < 2.0, off_axis(q)
+        else:
+            assert out["telemetry"]["law"] == "hold"
+            assert abs(off_axis(q) - 45.0) < 1.0, off_axis(q)
+
+
 def test_controller_takes_several_cameras_per_tick():
     """Two synchronised cameras (same capture time, sources 0 and 1, each its own view: a
     tenth of a millimetre apart — an exact copy would be a duplicate) handed over in one tick:
