@@ -1,10 +1,13 @@
-//! The constrained-optimal KVS law (feature `qp`) for a 6-DOF arm with a spherical wrist: J1..J3
+//! The constrained-optimal KVS law (feature `qp`). On a 6-DOF arm with a spherical wrist J1..J3
 //! follow a plan of the QP (10)–(12) with the state feedback (13); J4..J6 keep the tailored law's
 //! direct tracking of the target orientation.
 //!
-//! The same law drives a planar 2-DOF arm ([`planned_joints`]): both joints are planned, the
-//! targets come from the tool point's inverse kinematics onto the predicted target point, and
-//! the generic law (3) on the position features is the fallback.
+//! The same law drives other arms ([`PlanLayout`], [`planned_joints`]): a planar 2-DOF arm has
+//! both joints planned, the targets from the tool point's inverse kinematics onto the predicted
+//! target point and the generic law (3) on the position features as the fallback; any other 6-
+//! or 7-joint arm (an offset wrist, a redundant arm) has every joint planned on its full
+//! dynamics, the targets from the tool frame's inverse kinematics onto the predicted target
+//! frame at every step, and the pose law as the fallback.
 //!
 //! **The tick never waits on the solver.** At each tick that fuses a measurement the controller
 //! writes a [`PlanRequest`] starting now — from the running plan's reference (or the measured
