@@ -67,6 +67,18 @@ impl LookAtConfig {
     }
 }
 
+/// The smallest rotation (a rotation vector, rad) taking the unit vector `a` onto the unit
+/// vector `b`: axis `a × b`, angle `atan2(|a × b|, a · b)`; zero when they are parallel.
+pub(crate) fn smallest_turn(a: &Vector3<f64>, b: &Vector3<f64>) -> Vector3<f64> {
+    let c = a.cross(b);
+    let s = c.norm();
+    if s < 1e-12 {
+        Vector3::zeros()
+    } else {
+        c / s * crate::math::atan2(s, a.dot(b))
+    }
+}
+
 /// `target` with its orientation turned toward pointing the camera (pose `camera`, base frame;
 /// optical axis its z) at the target by weight `w` ∈ [0, 1]; `tool` is the tool's pose.
 pub fn look_at(
@@ -84,16 +96,7 @@ pub fn look_at(
     if n < 1e-6 {
         return *target;
     }
-    let b = sight / n;
-    // The smallest rotation taking a onto b: axis a × b, angle atan2(|a × b|, a · b).
-    let c = a.cross(&b);
-    let s = c.norm();
-    let turn: Vector3<f64> = if s < 1e-12 {
-        Vector3::zeros()
-    } else {
-        c / s * crate::math::atan2(s, a.dot(&b))
-    };
-    let r_look = rotation_exp(&turn) * tool.rot;
+    let r_look = rotation_exp(&smallest_turn(&a, &(sight / n))) * tool.rot;
     let r_tgt = target.pose.rot;
     let rot = rotation_exp(&(rotation_log(&(r_look * r_tgt.transpose())) * w)) * r_tgt;
     TargetMotion {

@@ -155,14 +155,7 @@ impl Search {
             return None;
         }
         // The smallest rotation taking the optical axis onto the line of sight.
-        let b = sight / d;
-        let c = a.cross(&b);
-        let s = c.norm();
-        let turn = if s < 1e-12 {
-            Vector3::zeros()
-        } else {
-            c / s * crate::math::atan2(s, a.dot(&b))
-        };
+        let turn = super::look_at::smallest_turn(&a, &(sight / d));
         let cap = |v: Vector3<f64>, max: f64| {
             let n = v.norm();
             if n > max {

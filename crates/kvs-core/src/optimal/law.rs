@@ -5,8 +5,8 @@ use nalgebra::SVector;
 
 use super::targets::{arm_dynamics, arm_targets, full_targets, planar_targets, whole_dynamics};
 use super::{
-    OptimalConfig, PlanLayout, PlanMatrix, PlanModel, PlanRejection, PlanReply, PlanRequest,
-    PlanState, PlanVector, MAX_HORIZON, MAX_PLANNED,
+    plan_matrix, OptimalConfig, PlanLayout, PlanMatrix, PlanModel, PlanRejection, PlanReply,
+    PlanRequest, PlanState, PlanVector, MAX_HORIZON, MAX_PLANNED,
 };
 use crate::dsc::{Dsc, DscConfig};
 use crate::dynamics::{crba, gravity, rnea, rnea_rigid};
@@ -103,8 +103,8 @@ pub struct OptimalLaw<const N: usize> {
     ever_planned: bool,
     /// When the running plan took the joints back from another law (s).
     takeover_t: f64,
-    /// The planned joints' block of `M` at the measured state (kg·m²; the identity beyond),
-    /// for the torque rate, and the plan's feedforward last tick (`None`: no plan drove).
+    /// `M` at the measured state (kg·m²; its leading block, the identity beyond): its planned
+    /// joints' block for the torque rate, and the plan's feedforward last tick (`None`: no plan drove).
     mass_block: PlanMatrix,
     ff_prev: Option<VJ>,
     /// The planned joints' reference acceleration before this tick's DSC step (rad/s²).
@@ -315,26 +315,17 @@ impl<const N: usize> OptimalLaw<N> {
         }
         let first = if plan_drives { planned } else { 0 };
         let model = ctx.model;
-        let block = |m: &nalgebra::SMatrix<f64, N, N>| {
-            PlanMatrix::from_fn(|i, j| {
-                if i < planned && j < planned {
-                    m[(i, j)]
-                } else {
-                    f64::from(u8::from(i == j))
-                }
-            })
-        };
         if first >= N {
             // Every joint planned (a planar arm, a whole arm): the mass matrix only for the
             // torque rate.
             if self.cfg.torque_rate > 0.0 {
-                self.mass_block = block(crba(model, data, q));
+                self.mass_block = plan_matrix(crba(model, data, q));
             }
             return;
         }
         let g = *gravity(model, data, q);
         let mass = *crba(model, data, q);
-        self.mass_block = block(&mass);
+        self.mass_block = plan_matrix(&mass);
         // C q̇ + G, and the friction RDC adds.
         let h = if ctx.rdc.friction {
             *rnea(model, data, q, qd, &V::zeros())
@@ -533,7 +524,11 @@ impl<const N: usize> OptimalLaw<N> {
             // the wrist's coupling, and with it the M-16iB's `flex_8hz` fell from 47 to 36 of
             // 48 and `side_60deg` from 48 to 14 (seeds 1001–1048).
             let full = self.layout == Some(PlanLayout::Full);
-            let torque_change = self.mass_block * (r.qdd_ff - prev);
+            let torque_change = if full {
+                self.mass_block * (r.qdd_ff - prev)
+            } else {
+                VJ::zeros()
+            };
             let mut frac = 1.0f64;
             for j in 0..nj {
                 let dt = ctx.plan_dt.max(0.0);
@@ -658,14 +653,7 @@ impl<const N: usize> OptimalLaw<N> {
             (true, Some(PlanLayout::Wrist)) => {
                 arm_dynamics(&mut self.data3, model, q, &q0, &qd0, &mut req)
             }
-            (true, Some(_)) => Some(whole_dynamics(
-                &mut self.data_n,
-                model,
-                &q0,
-                &qd0,
-                nj,
-                &mut req,
-            )),
+            (true, Some(_)) => Some(whole_dynamics(&mut self.data_n, model, &q0, &qd0, &mut req)),
             _ => None,
         };
         let Some((mass, coriolis, grav)) = dynamics else {

@@ -4,7 +4,8 @@
 use nalgebra::{SMatrix, SVector};
 
 use super::{
-    joint_rates, plan_vector as pad, PlanMatrix, PlanModel, PlanRequest, PlanVector, MAX_PLANNED,
+    joint_rates, plan_matrix, plan_vector as pad, PlanMatrix, PlanModel, PlanRequest, PlanVector,
+    MAX_PLANNED,
 };
 use crate::dynamics::{coriolis_matrix, crba, gravity};
 
@@ -189,7 +190,7 @@ pub(super) fn arm_dynamics<const N: usize>(
     let mm = *crba(&m3, data3, &q3);
     let cc = *coriolis_matrix(&m3, data3, &q3, &qd3);
     let gg = *gravity(&m3, data3, &q3);
-    Some(embed(3, |i, j| mm[(i, j)], |i, j| cc[(i, j)], |j| gg[j]))
+    Some((plan_matrix(&mm), plan_matrix(&cc), pad(gg.as_slice())))
 }
 
 /// `M`, `C`, `G` of an arm whose joints are all planned (a planar arm, a whole 6- or
@@ -199,7 +200,6 @@ pub(super) fn whole_dynamics<const N: usize>(
     model: &Model<N>,
     q0: &VJ,
     qd0: &VJ,
-    nj: usize,
     req: &mut PlanRequest,
 ) -> (PlanMatrix, PlanMatrix, VJ) {
     let any = model as &dyn core::any::Any;
@@ -216,27 +216,5 @@ pub(super) fn whole_dynamics<const N: usize>(
     let mm = *crba(model, data_n, &qn);
     let cc = *coriolis_matrix(model, data_n, &qn, &qdn);
     let gg = *gravity(model, data_n, &qn);
-    embed(nj, |i, j| mm[(i, j)], |i, j| cc[(i, j)], |j| gg[j])
-}
-
-/// `M`, `C`, `G` of `nj` planned joints in a request's fixed-size matrices: the unused joints
-/// get unit mass and nothing else.
-fn embed(
-    nj: usize,
-    m: impl Fn(usize, usize) -> f64,
-    c: impl Fn(usize, usize) -> f64,
-    g: impl Fn(usize) -> f64,
-) -> (PlanMatrix, PlanMatrix, VJ) {
-    let inside = |i: usize, j: usize| i < nj && j < nj;
-    (
-        PlanMatrix::from_fn(|i, j| {
-            if inside(i, j) {
-                m(i, j)
-            } else {
-                f64::from(u8::from(i == j))
-            }
-        }),
-        PlanMatrix::from_fn(|i, j| if inside(i, j) { c(i, j) } else { 0.0 }),
-        VJ::from_fn(|j, _| if j < nj { g(j) } else { 0.0 }),
-    )
+    (plan_matrix(&mm), plan_matrix(&cc), pad(gg.as_slice()))
 }
