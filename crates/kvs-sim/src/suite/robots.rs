@@ -66,16 +66,16 @@ impl Robot {
                     law: CoreLaw::Pose(PoseConfig::default()),
                     ..crate::paper::fig6_config()
                 }));
-                // The UR10 approaches at Fig. 8's (and the optimal preset's) linear 25 1/s
+                // Both arms approach at Fig. 8's (and the optimal preset's) linear 25 1/s
                 // instead of the sliding law's 0.35 m/s and 1 rad/s caps: behind a 20° lens
-                // the capped approach lost the workpiece in the first 0.25 s and converged
-                // late (1/24), the 0.7 Hz swing out-ran it (15/24); linear, every case passes
-                // ≥ 23/24 on seeds 3001–3024 and ≥ 22/24 on 5001–5024 (874 and 876/912 over
-                // both arms, against 850). The Panda keeps the caps: at 25 1/s its rated 3 kg
-                // payload asks J6 for up to 1.26 of its limit on 1.6 % of the ticks (0/24).
-                if *self == Robot::Ur10 {
-                    cfg.gains = crate::paper::fig8_config().gains;
-                }
+                // the capped approach lost the workpiece in the first 0.25 s (UR10 1/24) and
+                // the 0.7 Hz swing out-ran it (UR10 15/24, Panda 8/24). RDC then scales each
+                // joint's feedback into the headroom the references leave, as in the optimal
+                // preset ([`kvs_core::rdc::RdcConfig::feedback_headroom`]): without it the
+                // Panda's rated 3 kg payload, unknown to the model, had its feedback ask J6 for
+                // up to 1.26 of its limit on 1.6 % of the ticks (0/24).
+                cfg.gains = crate::paper::fig8_config().gains;
+                cfg.rdc.feedback_headroom = true;
                 Ok(cfg)
             }
             // The M-16iB's optimal preset (the QP, its feedback, RDC's observer, the look-at
