@@ -8,7 +8,9 @@
 use kvs_core::controller::Law;
 use kvs_core::imaging::damped_pinv_null;
 use kvs_core::kinematics::{forward_kinematics, frame_pose, jacobian};
-use kvs_core::kvs::{null_space_task, pose_law, tool_twist, KvsGains, PoseConfig, TargetMotion};
+use kvs_core::kvs::{
+    null_space_task, pose_law, pose_law_about, tool_twist, KvsGains, PoseConfig, TargetMotion,
+};
 use kvs_core::nalgebra::{SMatrix, SVector, Vector3};
 use kvs_core::spatial::{pose_error, rpy_to_matrix};
 use kvs_core::{presets, Data, FrameId, Model, Transform};
@@ -127,6 +129,51 @@ fn the_command_gives_the_tool_the_demanded_twist_on_ur10_and_panda() {
         ur > 100 && panda > 60,
         "checked {ur} UR10, {panda} Panda samples"
     );
+}
+
+#[test]
+fn about_a_pivot_the_turn_leaves_the_pivot_where_the_law_moves_the_tool() {
+    // A pivot 0.18 m off the tool (the arms' camera): the point moves at the law's own linear
+    // velocity, the tool turns at its angular velocity, and with the pivot at the tool the
+    // command is the plain law's.
+    let model = presets::panda();
+    let (cfg, gains) = (PoseConfig::default(), KvsGains::linear(5.0));
+    let mut rng = Rng(23);
+    let mut checked = 0;
+    for _ in 0..100 {
+        let q = inside(&model, &mut rng, 0.05);
+        let t = near_target(&model, &q);
+        let (plain, data, rep) = command(&model, &cfg, &gains, &q, &t);
+        if rep.damping.lambda > 0.0 {
+            continue;
+        }
+        let tool = frame_pose(&model, &data, FrameId::Tool);
+        let pivot = tool.trans + tool.rot * Vector3::new(0.10, 0.0, -0.15);
+        let mut qd = SVector::zeros();
+        pose_law_about(&model, &data, &cfg, &gains, &t, &q, Some(&pivot), &mut qd);
+        let (v, w) = tool_twist(&model, &data, &qd);
+        let (v_d, w_d) = demanded(&model, &data, &gains, &t);
+        let at_pivot = v + w.cross(&(pivot - tool.trans));
+        assert!(
+            (at_pivot - v_d).norm() < 1e-9 && (w - w_d).norm() < 1e-9,
+            "pivot off by {:.2e} m/s, turn by {:.2e} rad/s",
+            (at_pivot - v_d).norm(),
+            (w - w_d).norm()
+        );
+        pose_law_about(
+            &model,
+            &data,
+            &cfg,
+            &gains,
+            &t,
+            &q,
+            Some(&tool.trans),
+            &mut qd,
+        );
+        assert!((qd - plain).norm() < 1e-12);
+        checked += 1;
+    }
+    assert!(checked > 30, "checked {checked} samples");
 }
 
 #[test]

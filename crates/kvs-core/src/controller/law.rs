@@ -6,8 +6,8 @@ use nalgebra::SVector;
 use super::config::{ControllerError, Law};
 use super::modes::ActiveLaw;
 use crate::kvs::{
-    jacobian_law, pose_law, tailored_law_with_arm_rates, CameraGeometry, JacobianConfig, KvsGains,
-    LawReport, PoseConfig, TailoredConfig, TailoredGeometry, TargetMotion,
+    jacobian_law, pose_law_about, tailored_law_with_arm_rates, CameraGeometry, JacobianConfig,
+    KvsGains, LawReport, PoseConfig, TailoredConfig, TailoredGeometry, TargetMotion,
 };
 use crate::model::Model;
 use crate::vsdc::CameraMount;
@@ -149,7 +149,9 @@ impl<const N: usize> LawState<N> {
     /// The law's command `q̇_d` (rad/s) toward `target` at the measured `q` (forward kinematics
     /// already in `data`). `plan_rates`: the velocity references (last tick's) when a plan
     /// drives the planned joints; the tailored wrist's feedforward is then taken against J1..J3's
-    /// (not against the tailored J1..J3 command, which is not applied then).
+    /// (not against the tailored J1..J3 command, which is not applied then). `pivot`: the
+    /// point the pose law turns the tool about ([`crate::kvs::pose_law_about`]; the other laws
+    /// turn the wrist about its own centre).
     pub(super) fn command(
         &self,
         model: &Model<N>,
@@ -158,6 +160,7 @@ impl<const N: usize> LawState<N> {
         target: &TargetMotion,
         q: &SVector<f64, N>,
         plan_rates: Option<&SVector<f64, N>>,
+        pivot: Option<&nalgebra::Vector3<f64>>,
         qd_cmd: &mut SVector<f64, N>,
     ) -> LawReport {
         #[cfg(not(feature = "qp"))]
@@ -169,7 +172,7 @@ impl<const N: usize> LawState<N> {
             Self::Tailored { cfg, geom } => {
                 tailored_law_with_arm_rates(model, data, geom, cfg, gains, target, q, None, qd_cmd)
             }
-            Self::Pose { cfg } => pose_law(model, data, cfg, gains, target, q, qd_cmd),
+            Self::Pose { cfg } => pose_law_about(model, data, cfg, gains, target, q, pivot, qd_cmd),
             #[cfg(feature = "qp")]
             Self::Optimal {
                 tailored, fallback, ..
@@ -195,7 +198,9 @@ impl<const N: usize> LawState<N> {
                     };
                     jacobian_law(model, data, camera, &jc, gains, target, qd_cmd)
                 }
-                Fallback::Pose(cfg) => pose_law(model, data, cfg, gains, target, q, qd_cmd),
+                Fallback::Pose(cfg) => {
+                    pose_law_about(model, data, cfg, gains, target, q, pivot, qd_cmd)
+                }
             },
         }
     }

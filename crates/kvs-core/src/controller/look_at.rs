@@ -10,6 +10,13 @@
 //! is fed forward scaled by `1 − w`. So: **beyond `far` the camera's pointing replaces the
 //! tracked orientation entirely; inside `near` the law tracks the target's orientation as
 //! without the task**; between, a blend. Position and linear velocity are not changed.
+//!
+//! The pose law makes the turn about the camera's optical centre (blended from the tool point
+//! by `w`; [`crate::kvs::pose_law_about`]), so the turn points the camera without moving it.
+//! About the tool point, an arm camera 0.18 m off the TCP moves sideways as the tool turns,
+//! and the sight turns less than the camera (the Panda's narrow-lens approach kept the
+//! workpiece at the image's edge and lost it on 8 of 24 seeds). The tailored law turns the
+//! wrist about its centre, as before.
 
 use nalgebra::Vector3;
 

@@ -316,6 +316,7 @@ impl<const N: usize> Controller<N> {
             .follower
             .follow(inp.t, &est, running, &self.cfg.modes)
             .ahead(self.cfg.lead);
+        let mut pivot = None;
         if let Some((frame, mount)) = self.camera {
             // Approach and re-acquisition (Track is within `track_enter`, inside `near`).
             let w = self
@@ -325,10 +326,12 @@ impl<const N: usize> Controller<N> {
             if w > 0.0 && self.mode == Mode::Approach {
                 let cam = frame_pose(&self.model, &self.data, frame).compose(&mount);
                 target = look_at(&target, &cam, &tool, w);
+                // The pointing turns the tool about the camera (blended with the weight).
+                pivot = Some(tool.trans + (cam.trans - tool.trans) * w);
             }
         }
         let plan_drives = self.plan_drives_arm(inp.t);
-        let mut cmd = self.command(inp, &target, plan_drives);
+        let mut cmd = self.command(inp, &target, pivot.as_ref(), plan_drives);
         let qd_kvs = cmd.qd;
         let limited = limits::apply(
             &self.model,
@@ -494,7 +497,13 @@ impl<const N: usize> Controller<N> {
 
     /// The KVS law in Approach and Track, the hold law otherwise, blended in after engagement;
     /// a non-finite command (a degenerate estimate) is replaced by a hold.
-    fn command(&mut self, inp: &Input<N>, target: &TargetMotion, plan_drives: bool) -> Command<N> {
+    fn command(
+        &mut self,
+        inp: &Input<N>,
+        target: &TargetMotion,
+        pivot: Option<&Vector3<f64>>,
+        plan_drives: bool,
+    ) -> Command<N> {
         let m = self.cfg.modes;
         let mut qd = V::<N>::zeros();
         let mut report = LawReport::default();
@@ -509,6 +518,7 @@ impl<const N: usize> Controller<N> {
                 target,
                 &inp.q,
                 plan_rates.as_ref(),
+                pivot,
                 &mut qd,
             );
             self.law.active()

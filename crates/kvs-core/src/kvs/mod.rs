@@ -25,7 +25,7 @@
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 mod pose;
-pub use pose::{null_space_task, pose_law, tool_twist, PoseConfig};
+pub use pose::{null_space_task, pose_law, pose_law_about, tool_twist, PoseConfig};
 
 use crate::data::Data;
 use crate::imaging::{

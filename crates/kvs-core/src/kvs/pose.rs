@@ -127,6 +127,25 @@ pub fn pose_law<const N: usize>(
     q: &SVector<f64, N>,
     qd: &mut SVector<f64, N>,
 ) -> LawReport {
+    pose_law_about(model, data, cfg, gains, target, q, None, qd)
+}
+
+/// [`pose_law`] with the tool's rotation made about `pivot` (a point in base axes) instead of
+/// the tool point: the commanded linear velocity gains `ω_d × (p_tool − pivot)`, so the pivot
+/// does not move while the tool turns. The controller's look-at task turns the tool about the
+/// camera's optical centre, so the turn points the camera without moving it
+/// ([`crate::controller::LookAtConfig`]).
+#[allow(clippy::too_many_arguments)]
+pub fn pose_law_about<const N: usize>(
+    model: &Model<N>,
+    data: &Data<N>,
+    cfg: &PoseConfig,
+    gains: &KvsGains,
+    target: &TargetMotion,
+    q: &SVector<f64, N>,
+    pivot: Option<&Vector3<f64>>,
+    qd: &mut SVector<f64, N>,
+) -> LawReport {
     let tool = frame_pose(model, data, FrameId::Tool);
     let (ep, er) = pose_error(&tool, &target.pose);
     let r = match gains.frame {
@@ -140,6 +159,10 @@ pub fn pose_law<const N: usize>(
             .cross(&(tool.trans - target.pose.trans))
         + gains.position_term(&r, &ep);
     let w = target.angular_velocity + gains.rotation_term(&r, &er);
+    let v = match pivot {
+        Some(c) => v + w.cross(&(tool.trans - c)),
+        None => v,
+    };
     let xd = SVector::<f64, 6>::new(v.x, v.y, v.z, w.x, w.y, w.z);
     let j: SMatrix<f64, 6, N> = jacobian(model, data, FrameId::Tool);
     let (pinv, damping, null) = damped_pinv_null(&j, &cfg.damping);

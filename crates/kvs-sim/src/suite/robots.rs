@@ -69,13 +69,18 @@ impl Robot {
                 // Both arms approach at Fig. 8's (and the optimal preset's) linear 25 1/s
                 // instead of the sliding law's 0.35 m/s and 1 rad/s caps: behind a 20° lens
                 // the capped approach lost the workpiece in the first 0.25 s (UR10 1/24) and
-                // the 0.7 Hz swing out-ran it (UR10 15/24, Panda 8/24). RDC then scales each
-                // joint's feedback into the headroom the references leave, as in the optimal
-                // preset ([`kvs_core::rdc::RdcConfig::feedback_headroom`]): without it the
-                // Panda's rated 3 kg payload, unknown to the model, had its feedback ask J6 for
-                // up to 1.26 of its limit on 1.6 % of the ticks (0/24).
+                // the 0.7 Hz swing out-ran it (UR10 15/24, Panda 8/24). RDC is the optimal
+                // preset's: the robust term, each joint's feedback scaled into the headroom the
+                // references leave, and the disturbance observer. With Fig. 6's PID the Panda's
+                // rated 3 kg payload, unknown to the model, had the feedback ask J6 for up to
+                // 1.26 of its limit (0/24), and with the headroom rule alone J6 rang at 2 Hz
+                // against its limit after a fast approach (3/24).
                 cfg.gains = crate::paper::fig8_config().gains;
-                cfg.rdc.feedback_headroom = true;
+                cfg.rdc = kvs_core::rdc::RdcConfig {
+                    feedback_headroom: true,
+                    disturbance_observer: crate::paper::FIG12_OBSERVER_GAIN,
+                    ..Default::default()
+                };
                 Ok(cfg)
             }
             // The M-16iB's optimal preset (the QP, its feedback, RDC's observer, the look-at
