@@ -7,6 +7,11 @@
 
 use kvs_sim::suite::{run_robot, Case, Law, Robot, Vision};
 
+/// One judged run with the arm's preset and the simulated camera.
+fn run(robot: Robot, case: Case, law: Law, seed: u64) -> kvs_sim::suite::RunRecord {
+    run_robot(robot, case, law, seed, None, None, Vision::Simulated).unwrap()
+}
+
 #[test]
 fn ur10_and_panda_track_the_swinging_workpiece_with_the_pose_law() {
     track_with(Law::Jacobian);
@@ -29,16 +34,7 @@ fn the_panda_keeps_the_workpiece_in_view_behind_a_narrow_lens() {
     laws.push(Law::Optimal);
     for law in laws {
         for seed in [11, 12, 13, 14] {
-            let r = run_robot(
-                Robot::Panda,
-                Case::NarrowLens,
-                law,
-                seed,
-                None,
-                None,
-                Vision::Simulated,
-            )
-            .unwrap();
+            let r = run(Robot::Panda, Case::NarrowLens, law, seed);
             assert!(
                 r.ok && r.out_of_view_engaged < 0.75,
                 "{} seed {seed}: failed {:?}, out of view {:.2} s after engagement",
@@ -53,16 +49,7 @@ fn the_panda_keeps_the_workpiece_in_view_behind_a_narrow_lens() {
 fn track_with(law: Law) {
     for robot in [Robot::Ur10, Robot::Panda] {
         for seed in [11, 12, 13] {
-            let r = run_robot(
-                robot,
-                Case::Nominal,
-                law,
-                seed,
-                None,
-                None,
-                Vision::Simulated,
-            )
-            .unwrap();
+            let r = run(robot, Case::Nominal, law, seed);
             assert!(
                 r.ok,
                 "{} {} seed {seed}: failed {:?} (RMS {:.2} mm, t→5 mm {:.2} s)",
