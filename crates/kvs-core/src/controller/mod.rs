@@ -43,6 +43,7 @@
 //! it or keep it in a `static` rather than on a small stack (`tests/controller.rs` guards the
 //! size).
 
+mod command;
 mod config;
 mod handover;
 mod io;
@@ -74,7 +75,7 @@ use crate::data::Data;
 use crate::dsc::{Dsc, GivenReference};
 use crate::dynamics::gravity;
 use crate::kinematics::{forward_kinematics, frame_pose};
-use crate::kvs::{KvsGains, LawReport, TargetMotion};
+use crate::kvs::{KvsGains, LawReport};
 use crate::model::{FrameId, Model};
 use crate::rdc::{clip_torque, Clipping, Rdc};
 use crate::vsdc::{CameraMount, Estimate, Event, Vsdc};
@@ -138,13 +139,6 @@ struct JointCheck {
     age: f64,
     /// The tick's interval (s): measured, clamped to `[dt/2, 2 dt]`.
     dt: f64,
-}
-
-/// What the law stage produced.
-struct Command<const N: usize> {
-    qd: V<N>,
-    report: LawReport,
-    law: ActiveLaw,
 }
 
 impl<const N: usize> Controller<N> {
@@ -316,20 +310,7 @@ impl<const N: usize> Controller<N> {
             .follower
             .follow(inp.t, &est, running, &self.cfg.modes)
             .ahead(self.cfg.lead);
-        let mut pivot = None;
-        if let Some((frame, mount)) = self.camera {
-            // Approach and re-acquisition (Track is within `track_enter`, inside `near`).
-            let w = self
-                .cfg
-                .look_at
-                .weight((target.pose.trans - tool.trans).norm());
-            if w > 0.0 && self.mode == Mode::Approach {
-                let cam = frame_pose(&self.model, &self.data, frame).compose(&mount);
-                target = look_at(&target, &cam, &tool, w);
-                // The pointing turns the tool about the camera (blended with the weight).
-                pivot = Some(tool.trans + (cam.trans - tool.trans) * w);
-            }
-        }
+        let pivot = self.aim(&mut target, &tool);
         let plan_drives = self.plan_drives_arm(inp.t);
         let mut cmd = self.command(inp, &target, pivot.as_ref(), plan_drives);
         let qd_kvs = cmd.qd;
@@ -493,76 +474,6 @@ impl<const N: usize> Controller<N> {
             }
             self.mode = next;
         }
-    }
-
-    /// The KVS law in Approach and Track, the hold law otherwise, blended in after engagement;
-    /// a non-finite command (a degenerate estimate) is replaced by a hold.
-    fn command(
-        &mut self,
-        inp: &Input<N>,
-        target: &TargetMotion,
-        pivot: Option<&Vector3<f64>>,
-        plan_drives: bool,
-    ) -> Command<N> {
-        let m = self.cfg.modes;
-        let mut qd = V::<N>::zeros();
-        let mut report = LawReport::default();
-        let law = if matches!(self.mode, Mode::Approach | Mode::Track) {
-            // While a plan drives J1..J3 (or they rest for it), the wrist's feedforward is taken
-            // against their references (last tick's), not the tailored J1..J3 command.
-            let plan_rates = plan_drives.then_some(self.dsc.qd);
-            report = self.law.command(
-                &self.model,
-                &self.data,
-                &self.cfg.gains,
-                target,
-                &inp.q,
-                plan_rates.as_ref(),
-                pivot,
-                &mut qd,
-            );
-            self.law.active()
-        } else {
-            ActiveLaw::Hold
-        };
-        let hold = (self.q_hold - inp.q) * m.hold_gain;
-        let mut law = law;
-        if law == ActiveLaw::Hold {
-            qd = match self.hold_entry {
-                Some((t0, from)) => modes::hold_blend(&m, inp.t - t0, &from, &hold),
-                None => hold,
-            };
-            if let (true, Some(camera)) = (self.searching(), self.camera) {
-                let settle = 2.0 * m.stop_time;
-                let (model, data) = (&self.model, &self.data);
-                let search = &self.cfg.search;
-                if let Some((qs, w)) = self
-                    .search
-                    .command(search, model, data, camera, inp.t, settle, &inp.q)
-                {
-                    if w > 0.0 {
-                        qd = qd * (1.0 - w) + qs * w;
-                        law = ActiveLaw::Search;
-                    }
-                }
-            } else {
-                self.search.stop();
-            }
-        } else {
-            self.search.stop();
-            qd = modes::engage_blend(self.ramp, inp.t - self.engaged_at, &qd, &hold);
-        }
-        if !qd.iter().all(|x| x.is_finite()) {
-            // A degenerate estimate must not reach the motors: hold instead.
-            self.enter_hold(Mode::Hold);
-            qd = (self.q_hold - inp.q) * m.hold_gain;
-        }
-        Command { qd, report, law }
-    }
-
-    /// Engaged without an estimate: the search may run ([`SearchConfig`]).
-    fn searching(&self) -> bool {
-        self.engaged && matches!(self.mode, Mode::Idle | Mode::Hold)
     }
 
     /// Whether the optimal law's plan drives J1..J3 this tick (or they rest for it).
