@@ -439,12 +439,23 @@ pub fn fig12_config() -> ControllerConfig {
             ..kvs_core::optimal::OptimalConfig::default()
         },
     };
-    cfg.rdc.feedback_headroom = true;
-    // The plans start each period from the measured state, so an arm that lags them (an
-    // unknown payload, heavier links) re-injects its lag every period: the observer's estimate
-    // of the unmodelled torque removes the lag (`docs/results.md`, robustness suite).
-    cfg.rdc.disturbance_observer = FIG12_OBSERVER_GAIN;
+    cfg.rdc = fig12_rdc();
     cfg
+}
+
+/// RDC of `fig12_config` (the optimal preset): the default robust term, each joint's feedback
+/// scaled into the torque headroom its references leave
+/// ([`kvs_core::rdc::RdcConfig::feedback_headroom`]), and the disturbance observer at
+/// [`FIG12_OBSERVER_GAIN`]. The plans start each period from the measured state, so an arm that
+/// lags them (an unknown payload, heavier links) re-injects its lag every period: the
+/// observer's estimate of the unmodelled torque removes the lag (`docs/results.md`, robustness
+/// suite).
+pub fn fig12_rdc() -> kvs_core::rdc::RdcConfig {
+    kvs_core::rdc::RdcConfig {
+        feedback_headroom: true,
+        disturbance_observer: FIG12_OBSERVER_GAIN,
+        ..Default::default()
+    }
 }
 
 /// The state feedback (13) of [`fig12_config`] (1/s², 1/s): critically damped at 10 rad/s —

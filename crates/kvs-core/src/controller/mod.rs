@@ -12,9 +12,10 @@
 //! it; back to Approach above `track_exit`), **Hold** (the estimate is not valid — vision lost
 //! for longer than the estimator's `restart_after` — the arm stops and holds, and resumes when
 //! the target is seen again; with [`SearchConfig`] on, an eye-in-hand camera meanwhile turns
-//! toward where the target was last seen, as it does in Idle toward a configured watch point), **SafeStop** (a [`Fault`]: the joint data was stale, non-finite,
-//! went back in time or was implausible — beyond a limit, faster than the drives can move, a
-//! jump no joint can make — or the computed torque was not finite; latched until
+//! toward where the target was last seen, as it does in Idle toward a configured watch point),
+//! **SafeStop** (a [`Fault`]: the joint data was stale, non-finite, went back in time or was
+//! implausible — beyond a limit, faster than the drives can move, a jump no joint can make —
+//! or the computed torque was not finite; latched until
 //! [`Controller::engage`] is called again, because resuming motion by itself after a fault is
 //! what a cell's safety case forbids). While the estimate only coasts, the law
 //! runs on the prediction.

@@ -8,16 +8,16 @@ use super::{
     MAX_PLANNED,
 };
 use crate::dynamics::{coriolis_matrix, crba, gravity};
-
-type V<const N: usize> = SVector<f64, N>;
-type V3 = SVector<f64, 3>;
-type VJ = PlanVector;
 use crate::kinematics::{forward_kinematics, frame_pose, jacobian};
 use crate::kvs::TailoredGeometry;
 use crate::model::FrameId;
 use crate::spatial::Transform;
 use crate::vsdc::TargetSample;
 use crate::{Data, Model};
+
+type V<const N: usize> = SVector<f64, N>;
+type V3 = SVector<f64, 3>;
+type VJ = PlanVector;
 
 /// The J1..J3 targets of a 6-DOF request: the predicted target's wrist point through the
 /// wrist-point inverse kinematics (nearest the previous step's solution), its velocity through

@@ -53,8 +53,9 @@ impl Robot {
 
     /// The law presets on this arm: the M-16iB's as they are; on the others the tailored law
     /// needs a spherical wrist, [`Law::Jacobian`] is the pose law for any arm
-    /// ([`CoreLaw::Pose`]) with the look-at task and the search on and the Fig. 6 settings
-    /// otherwise (the UR10 with Fig. 8's linear gains), and [`Law::Optimal`] plans every joint.
+    /// ([`CoreLaw::Pose`]) with the look-at task and the search on, Fig. 8's linear gains and
+    /// the optimal preset's RDC ([`crate::paper::fig12_rdc`]), the Fig. 6 settings otherwise,
+    /// and [`Law::Optimal`] plans every joint.
     pub fn config(&self, law: Law) -> Result<ControllerConfig, SimError> {
         match (self, law) {
             (Robot::M16ib, _) => law.config(),
@@ -76,11 +77,7 @@ impl Robot {
                 // 1.26 of its limit (0/24), and with the headroom rule alone J6 rang at 2 Hz
                 // against its limit after a fast approach (3/24).
                 cfg.gains = crate::paper::fig8_config().gains;
-                cfg.rdc = kvs_core::rdc::RdcConfig {
-                    feedback_headroom: true,
-                    disturbance_observer: crate::paper::FIG12_OBSERVER_GAIN,
-                    ..Default::default()
-                };
+                cfg.rdc = crate::paper::fig12_rdc();
                 Ok(cfg)
             }
             // The M-16iB's optimal preset (the QP, its feedback, RDC's observer, the look-at
