@@ -6,6 +6,7 @@
 //!
 //! ```text
 //! cargo bench --bench qp --features qp        # QP_N=99 for another horizon, QP_TOL=1e-8 …
+//! QP_ONLY=soft cargo bench --bench qp --features qp   # the soft-row runs alone
 //! ```
 //!
 //! Runs the problem as written (block 1) and with move blocking (blocks of 3 and 11 steps; see
@@ -64,7 +65,12 @@ fn main() {
     // runs would not share one planner, so they run one after the other).
     // Each case twice, side by side: Clarabel on every period (the planner without its
     // unconstrained path, as before it had one), then the planner as shipped.
-    for block in [1, 3, 11].into_iter().filter(|b| n.is_multiple_of(*b)) {
+    // QP_ONLY=soft: the soft-row runs alone (for a profiler).
+    let only_soft = std::env::var("QP_ONLY").is_ok_and(|v| v == "soft");
+    for block in [1, 3, 11]
+        .into_iter()
+        .filter(|b| n.is_multiple_of(*b) && !only_soft)
+    {
         let every = run(n, block, false, false);
         let kvs = run(n, block, true, false);
         println!(
@@ -83,7 +89,7 @@ fn main() {
     // The optimal law's requests as its solver side sees them (PlanSolver: the M-16iB-like
     // J1..J3 model with the wrist frozen, friction in C and G), frozen and re-linearised.
     for (block, relin) in [(11, 0), (11, 1), (3, 0), (3, 1)] {
-        if n.is_multiple_of(block) {
+        if n.is_multiple_of(block) && !only_soft {
             run_law(n, block, relin);
         }
     }

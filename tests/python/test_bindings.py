@@ -675,3 +675,64 @@ def test_optimal_kvs_dense_export_and_kkt():
     assert "unconstrained" in seen and len(seen & {"warmstart", "polished"}) == 1, seen
     with pytest.raises(ValueError, match="q_tgt"):
         opt.problem(dt, q0, qd0, q_tgt[:-1], qd_tgt, mass, cor, g, [2.0] * 3, [480.0] * 3)
+
+
+def test_optimal_kvs_soft_rows_meet_the_exact_penalty_kkt():
+    # A soft row on the plan's last position (J1 + 0.3 J2 at least 5 mrad under where the
+    # plan without it ends), at a high penalty and at a low one. kvs's plan is checked against
+    # the exact penalty's optimality conditions, found by numpy from the dense export: the
+    # gradient is balanced by the active hard rows (multipliers ≥ 0) and the soft row, whose
+    # multiplier is within [0, w] where the plan keeps it and w where the plan breaks it.
+    n, dt = 33, 1e-3
+    opt = kvs.OptimalKvs(3, kvs.QpConfig(horizon=n))
+    q0, qd0 = np.array([0.3, 0.5, -0.4]), np.array([0.1, -0.05, 0.2])
+    steps = np.arange(1, n + 1)[:, None] * dt
+    q_tgt = q0 + np.array([0.02, -0.03, 0.04]) + np.array([0.3, 0.2, -0.1]) * steps
+    qd_tgt = np.tile([0.3, 0.2, -0.1], (n, 1))
+    mass = np.array([[20.0, 2.0, 1.0], [2.0, 15.0, 3.0], [1.0, 3.0, 8.0]])
+    cor = np.array([[0.5, -0.2, 0.1], [0.3, 0.4, -0.1], [0.0, 0.2, 0.3]])
+    args = (dt, q0, qd0, q_tgt, qd_tgt, mass, cor, np.array([0.0, 150.0, 60.0]), [2.0] * 3, [480.0, 640.0, 240.0])
+    free = opt.solve(*args)
+    g = np.array([1.0, 0.3, 0.0])
+    h = float(g @ free["q"][n]) - 5e-3
+    for penalty, keeps in ((1e6, True), (1e-3, False)):
+        soft = np.array([[n, *g, h, penalty]])
+        plan = opt.solve(*args, soft=soft)
+        qp = opt.problem(*args, soft=soft)
+        assert qp["soft_A"].shape == (1, 3 * n) and qp["soft_weight"][0] > 0
+        u = plan["acc"].reshape(-1)
+        value = float(qp["soft_A"][0] @ u)
+        # The export's soft row is the plan's g·q(N) − h, in the rows' units.
+        assert (value - qp["soft_upper"][0] > 1e-9) == (not keeps)
+        assert np.isclose(plan["soft_excess"], max(0.0, float(g @ plan["q"][n]) - h), atol=1e-12)
+        assert (plan["soft_excess"] > 1e-9) == (not keeps)
+        H, f, A, lo, up = qp["H"], qp["f"], qp["A"], qp["lower"], qp["upper"]
+        r = A @ u
+        assert np.all(r <= up + 1e-9) and np.all(r >= lo - 1e-9)
+        act = np.vstack([A[np.isclose(r, up, atol=1e-9)], -A[np.isclose(r, lo, atol=1e-9)]])
+        w, s = qp["soft_weight"][0], qp["soft_A"][0]
+        grad = H @ u + f
+        if keeps:
+            rows = np.vstack([act, s]) if act.size else s[None, :]
+            lam, *_ = np.linalg.lstsq(rows.T, -grad, rcond=None)
+            assert np.abs(rows.T @ lam + grad).max() < 1e-8 * np.abs(f).max()
+            assert lam[:-1].min(initial=0.0) > -1e-8 * np.abs(lam).max()
+            assert -1e-9 * w <= lam[-1] <= w * (1 + 1e-9)
+        else:
+            grad = grad + w * s
+            if act.size:
+                lam, *_ = np.linalg.lstsq(act.T, -grad, rcond=None)
+                assert np.abs(act.T @ lam + grad).max() < 1e-8 * np.abs(f).max()
+                assert lam.min() > -1e-8 * lam.max()
+            else:
+                assert np.abs(grad).max() < 1e-9 * np.abs(f).max()
+    for bad, what in (
+        (np.array([[n, *g, h]]), "soft"),
+        (np.array([[0, *g, h, 1.0]]), "end"),
+        (np.array([[n + 0.5, *g, h, 1.0]]), "end"),
+        (np.array([[n, 0.0, 0.0, 0.0, h, 1.0]]), "penalty"),
+        (np.array([[n, *g, h, 0.0]]), "penalty"),
+        (np.array([[n, *g, np.nan, 1.0]]), "soft"),
+    ):
+        with pytest.raises(ValueError, match=what):
+            opt.solve(*args, soft=bad)

@@ -7,7 +7,7 @@ use kvs_core::kvs::{
     TailoredGeometry, TargetMotion,
 };
 use kvs_core::nalgebra::{SMatrix, SVector, Vector3};
-use kvs_core::qp::{QpData, QpPlanner};
+use kvs_core::qp::{QpData, QpPlanner, SoftRow};
 use kvs_core::rdc::{Rdc, RdcConfig};
 use kvs_core::vsdc::{TargetSample, Vsdc};
 use kvs_core::{Data, Model, Transform};
@@ -337,7 +337,7 @@ impl PyOptimalKvs {
     }
 
     /// Solves one period's QP; see ``kvs.OptimalKvs.solve``.
-    #[pyo3(signature = (dt, q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max, q_lower=None, q_upper=None))]
+    #[pyo3(signature = (dt, q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max, q_lower=None, q_upper=None, soft=None))]
     #[allow(clippy::too_many_arguments)]
     fn solve<'py>(
         &mut self,
@@ -354,11 +354,12 @@ impl PyOptimalKvs {
         tau_max: &Bound<'py, PyAny>,
         q_lower: Option<&Bound<'py, PyAny>>,
         q_upper: Option<&Bound<'py, PyAny>>,
+        soft: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let a = [
             q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max,
         ];
-        let a = (a, [q_lower, q_upper]);
+        let a = (a, [q_lower, q_upper, soft]);
         match &mut self.inner {
             AnyPlanner::P1(p) => solve_m::<1>(py, p, dt, a),
             AnyPlanner::P2(p) => solve_m::<2>(py, p, dt, a),
@@ -367,7 +368,7 @@ impl PyOptimalKvs {
     }
 
     /// The period's problem in dense condensed form; see ``kvs.OptimalKvs.problem``.
-    #[pyo3(signature = (dt, q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max, q_lower=None, q_upper=None))]
+    #[pyo3(signature = (dt, q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max, q_lower=None, q_upper=None, soft=None))]
     #[allow(clippy::too_many_arguments)]
     fn problem<'py>(
         &mut self,
@@ -384,11 +385,12 @@ impl PyOptimalKvs {
         tau_max: &Bound<'py, PyAny>,
         q_lower: Option<&Bound<'py, PyAny>>,
         q_upper: Option<&Bound<'py, PyAny>>,
+        soft: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let a = [
             q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max,
         ];
-        let a = (a, [q_lower, q_upper]);
+        let a = (a, [q_lower, q_upper, soft]);
         match &mut self.inner {
             AnyPlanner::P1(p) => problem_m::<1>(py, p, dt, a),
             AnyPlanner::P2(p) => problem_m::<2>(py, p, dt, a),
@@ -417,13 +419,14 @@ struct Period<const M: usize> {
     tau_max: [f64; M],
     q_lower: [f64; M],
     q_upper: [f64; M],
+    soft: Vec<SoftRow<M>>,
 }
 
-/// The period's arguments from Python: the nine arrays of (12) and the optional terminal
-/// position bounds.
+/// The period's arguments from Python: the nine arrays of (12), the optional terminal
+/// position bounds and the optional soft rows.
 type PeriodArgs<'a, 'py> = (
     [&'a Bound<'py, PyAny>; 9],
-    [Option<&'a Bound<'py, PyAny>>; 2],
+    [Option<&'a Bound<'py, PyAny>>; 3],
 );
 
 impl<const M: usize> Period<M> {
@@ -444,13 +447,14 @@ impl<const M: usize> Period<M> {
             tau_max: self.tau_max,
             q_lower: self.q_lower,
             q_upper: self.q_upper,
-            soft: &[],
+            soft: &self.soft,
         }
     }
 }
 
 fn period<'py, const M: usize>(
     n: usize,
+    blocks: usize,
     dt: f64,
     (a, bounds): PeriodArgs<'_, 'py>,
 ) -> PyResult<Period<M>> {
@@ -508,6 +512,10 @@ fn period<'py, const M: usize>(
             q_lower[j], q_upper[j]
         )));
     }
+    let soft = match bounds[2].filter(|o| !o.is_none()) {
+        Some(o) => soft_rows::<M>(o, blocks)?,
+        None => Vec::new(),
+    };
     Ok(Period {
         dt,
         q0,
@@ -521,7 +529,41 @@ fn period<'py, const M: usize>(
         tau_max,
         q_lower,
         q_upper,
+        soft,
     })
+}
+
+/// The soft rows from Python: shape `(k, M + 3)`, each row `[end, g_1..g_M, h, penalty]`
+/// (`kvs.OptimalKvs.solve`); the planner checks `g`, `h` and the penalty, this the end.
+fn soft_rows<const M: usize>(obj: &Bound<'_, PyAny>, blocks: usize) -> PyResult<Vec<SoftRow<M>>> {
+    let (k, d) = items(obj, "soft", &[M + 3])?;
+    let rows: Vec<&[f64]> = match k {
+        Some(_) => d.chunks_exact(M + 3).collect(),
+        None => vec![&d[..]],
+    };
+    rows.iter()
+        .enumerate()
+        .map(|(i, r)| {
+            let end = r[0];
+            if end.fract() != 0.0 || !(1.0..=blocks as f64).contains(&end) {
+                return Err(value_err(format!(
+                    "soft: row {i}'s end ({end}) must be a whole block end in 1..={blocks}"
+                )));
+            }
+            let (g, h, penalty) = (&r[1..=M], r[1 + M], r[2 + M]);
+            if g.iter().all(|x| *x == 0.0) || penalty <= 0.0 {
+                return Err(value_err(format!(
+                    "soft: row {i} needs a nonzero g and a penalty > 0 (got {penalty})"
+                )));
+            }
+            Ok(SoftRow {
+                end: end as usize,
+                g: core::array::from_fn(|j| g[j]),
+                h,
+                penalty,
+            })
+        })
+        .collect()
 }
 
 fn solve_m<'py, const M: usize>(
@@ -530,7 +572,8 @@ fn solve_m<'py, const M: usize>(
     dt: f64,
     a: PeriodArgs<'_, 'py>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let period = period::<M>(p.config().horizon, dt, a)?;
+    let blocks = p.config().horizon / p.config().block;
+    let period = period::<M>(p.config().horizon, blocks, dt, a)?;
     let data = period.data();
     let plan = py
         .detach(|| p.solve(&data).cloned())
@@ -541,6 +584,7 @@ fn solve_m<'py, const M: usize>(
     d.set_item("path", format!("{:?}", plan.path).to_lowercase())?;
     d.set_item("iterations", plan.iterations)?;
     d.set_item("solve_time", plan.solve_time)?;
+    d.set_item("soft_excess", plan.soft_excess)?;
     let flat = |v: &[SVector<f64, M>]| -> Vec<f64> {
         v.iter().flat_map(|x| x.as_slice().to_vec()).collect()
     };
@@ -563,7 +607,8 @@ fn problem_m<'py, const M: usize>(
     dt: f64,
     a: PeriodArgs<'_, 'py>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let period = period::<M>(p.config().horizon, dt, a)?;
+    let blocks = p.config().horizon / p.config().block;
+    let period = period::<M>(p.config().horizon, blocks, dt, a)?;
     let qp = p
         .dense_problem(&period.data())
         .map_err(|e| kvs_err(Kind::Controller, format!("QP: {e}")))?;
@@ -574,6 +619,10 @@ fn problem_m<'py, const M: usize>(
     d.set_item("A", output(py, Some(rows), &[n], qp.a))?;
     d.set_item("lower", output(py, None, &[rows], qp.lower))?;
     d.set_item("upper", output(py, None, &[rows], qp.upper))?;
+    let k = qp.soft_upper.len();
+    d.set_item("soft_A", output(py, Some(k), &[n], qp.soft_a))?;
+    d.set_item("soft_upper", output(py, None, &[k], qp.soft_upper))?;
+    d.set_item("soft_weight", output(py, None, &[k], qp.soft_weight))?;
     d.set_item("block", p.config().block)?;
     Ok(d)
 }

@@ -67,6 +67,15 @@ pub(super) struct Condensed {
     res: Vec<f64>,
     lfac: Vec<f64>,
     lam: Vec<f64>,
+    /// `L⁻¹ (E u0 − e)`, the forward half of the multipliers' solve, valid for its first
+    /// `y_valid` rows: a row appended extends it, only a changed row or right-hand side
+    /// recomputes it from there.
+    y: Vec<f64>,
+    y_valid: usize,
+    /// `1 / L_ii` of the factored rows.
+    dinv: Vec<f64>,
+    /// The plan's joint-major scratch (`[l·n + k]`).
+    plan: Vec<f64>,
     vtmp: Vec<f64>,
     /// `H̃⁻¹` and its columns' running sums, `pcum[:, b] = Σ_{k<b} H̃⁻¹[:, k]` (`n × (n+1)`),
     /// and weighted by the block, `pcum1[:, b] = Σ_{k<b} k H̃⁻¹[:, k]`.
@@ -97,6 +106,10 @@ impl Condensed {
             res: Vec::new(),
             lfac: Vec::new(),
             lam: Vec::new(),
+            y: Vec::new(),
+            y_valid: 0,
+            dinv: Vec::new(),
+            plan: Vec::new(),
             vtmp: Vec::new(),
             hinv: DMatrix::zeros(0, 0),
             pcum: DMatrix::zeros(0, 0),
@@ -183,6 +196,7 @@ impl Condensed {
     ) -> bool {
         // A new period: the polish's factored rows were for the last one's data.
         self.fact.clear();
+        self.y_valid = 0;
         if self.dt != d.dt {
             self.factor(d.dt);
         }
@@ -258,6 +272,7 @@ impl Condensed {
         // others (the dual method's next row when the held ones span every direction).
         if M > 3 || rows.len() > nm + 1 || self.hinv.nrows() != n {
             self.fact.clear();
+            self.y_valid = 0;
             return None;
         }
         let w = (n + 1) * M;
@@ -267,6 +282,9 @@ impl Condensed {
         self.lfac.resize((nm + 1) * nm, 0.0);
         self.res.resize(nm + 1, 0.0);
         self.lam.resize(nm + 1, 0.0);
+        self.y.resize(nm + 1, 0.0);
+        self.dinv.resize(nm + 1, 0.0);
+        self.plan.resize(nm, 0.0);
         let shared = self
             .fact
             .iter()
@@ -277,6 +295,7 @@ impl Condensed {
             self.remove_row::<M>(shared);
         } else {
             self.fact.truncate(shared);
+            self.y_valid = self.y_valid.min(shared);
         }
         let mut i = self.fact.len();
         while i < rows.len() {
@@ -289,17 +308,16 @@ impl Condensed {
             }
         }
         let k = rows.len();
-        // λ from the factor: two triangular solves.
-        let (l, lam) = (&self.lfac, &mut self.lam);
-        lam[..k].copy_from_slice(&self.res[..k]);
-        for i in 0..k {
-            let v = lam[i] - (0..i).map(|q| l[i * nm + q] * lam[q]).sum::<f64>();
-            lam[i] = v / l[i * nm + i];
+        // λ from the factor: two triangular solves, the forward one kept for the rows it
+        // is still valid for, the backward one by rows of L (axpy: contiguous).
+        let (l, y, dinv) = (&self.lfac, &mut self.y, &self.dinv);
+        for i in self.y_valid.min(k)..k {
+            y[i] = (self.res[i] - dot(&l[i * nm..i * nm + i], &y[..i])) * dinv[i];
         }
-        for i in (0..k).rev() {
-            let v = lam[i] - (i + 1..k).map(|q| l[q * nm + i] * lam[q]).sum::<f64>();
-            lam[i] = v / l[i * nm + i];
-        }
+        self.y_valid = k;
+        let lam = &mut self.lam;
+        lam[..k].copy_from_slice(&y[..k]);
+        back_substitute(l, nm, dinv, &mut lam[..k]);
         let scale = lam[..k].iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let mut all = true;
         for l in &mut lam[..k] {
@@ -311,13 +329,22 @@ impl Condensed {
         }
         // The equality-constrained optimum, also when a multiplier is negative: the dual
         // active-set method steps toward it (`qp/dual.rs`).
-        out[..n].copy_from_slice(&u0[..n]);
+        // u = u0 − Σ λ_r X_r, joint-major like X's rows (contiguous axpys).
+        let plan = &mut self.plan[..nm];
+        for l in 0..M {
+            for kk in 0..n {
+                plan[l * n + kk] = u0[kk][l];
+            }
+        }
         for r in 0..k {
-            let (lam, x) = (self.lam[r], &self.x[r * nm..(r + 1) * nm]);
+            let lam = self.lam[r];
+            for (o, xv) in plan.iter_mut().zip(&self.x[r * nm..(r + 1) * nm]) {
+                *o -= lam * xv;
+            }
+        }
+        for (kk, o) in out[..n].iter_mut().enumerate() {
             for l in 0..M {
-                for (o, xv) in out[..n].iter_mut().zip(&x[l * n..(l + 1) * n]) {
-                    o[l] -= lam * xv;
-                }
+                o[l] = plan[l * n + kk];
             }
         }
         Some(all)
@@ -346,20 +373,37 @@ impl Condensed {
             b[l] = c.beta[l] / norm;
             g[l] = c.gamma[l] / norm;
         }
-        // X_i = H̃⁻¹ E_iᵀ (joint-major: [l·n + k]) and its running sums.
-        let inv = (&self.hinv, &self.pcum, &self.pcum1);
+        // X_i = H̃⁻¹ E_iᵀ (joint-major: [l·n + k]; hinv_entry's sum over whole columns of
+        // the column-major caches) and its running sums.
+        fn column(m: &DMatrix<f64>, c: usize) -> &[f64] {
+            let n = m.nrows();
+            &m.as_slice()[c * n..(c + 1) * n]
+        }
+        let (pc, pc1) = (column(&self.pcum, blk), column(&self.pcum1, blk));
+        let hc = (blk < n).then(|| column(&self.hinv, blk));
         for l in 0..M {
             let (x, xc, xc1) = (
                 &mut self.x[i * nm + l * n..i * nm + (l + 1) * n],
                 &mut self.xcum[i * w + l * (n + 1)..i * w + (l + 1) * (n + 1)],
                 &mut self.xcum1[i * w + l * (n + 1)..i * w + (l + 1) * (n + 1)],
             );
+            for (xv, p) in x.iter_mut().zip(pc) {
+                *xv = b[l] * p;
+            }
+            if g[l] != 0.0 {
+                for (xv, p) in x.iter_mut().zip(pc1) {
+                    *xv -= g[l] * p;
+                }
+            }
+            if let Some(hc) = hc {
+                for (xv, h) in x.iter_mut().zip(hc) {
+                    *xv += a[l] * h;
+                }
+            }
             let (mut acc, mut acc1) = (0.0, 0.0);
             xc[0] = 0.0;
             xc1[0] = 0.0;
-            for kk in 0..n {
-                let v = hinv_entry(inv, (a[l], b[l], g[l]), blk, kk);
-                x[kk] = v;
+            for (kk, v) in x.iter().enumerate() {
                 acc += v;
                 acc1 += kk as f64 * v;
                 xc[kk + 1] = acc;
@@ -394,11 +438,13 @@ impl Condensed {
         for j in 0..i {
             let sij = schur(j);
             let lf = &mut self.lfac;
-            let v = sij - (0..j).map(|q| lf[i * nm + q] * lf[j * nm + q]).sum::<f64>();
-            lf[i * nm + j] = v / lf[j * nm + j];
+            let (done, new) = lf.split_at_mut(i * nm);
+            let v = sij - dot(&new[..j], &done[j * nm..j * nm + j]);
+            new[j] = v * self.dinv[j];
         }
         let lf = &mut self.lfac;
-        let diag = sii - (0..i).map(|q| lf[i * nm + q] * lf[i * nm + q]).sum::<f64>();
+        let new = &lf[i * nm..i * nm + i];
+        let diag = sii - dot(new, new);
         if diag.is_nan() {
             return None;
         }
@@ -406,6 +452,7 @@ impl Condensed {
             return Some(false);
         }
         lf[i * nm + i] = diag.sqrt();
+        self.dinv[i] = 1.0 / lf[i * nm + i];
         self.fact.push(row);
         Some(true)
     }
@@ -414,6 +461,7 @@ impl Condensed {
     /// Schur complement without row and column `p` is the old trailing factor updated by the
     /// old column `p` below the diagonal (rank one).
     fn remove_row<const M: usize>(&mut self, p: usize) {
+        self.y_valid = self.y_valid.min(p);
         let (n, k) = (self.n, self.fact.len());
         let (nm, w) = (n * M, (n + 1) * M);
         let lf = &mut self.lfac;
@@ -429,10 +477,12 @@ impl Condensed {
             let cc = (p + c) * nm + p + c;
             let r = lf[cc].hypot(v[c]);
             let (cs, sn) = (r / lf[cc], v[c] / lf[cc]);
+            let ics = lf[cc] / r;
             lf[cc] = r;
+            self.dinv[p + c] = 1.0 / r;
             for rr in c + 1..k - 1 - p {
                 let e = (p + rr) * nm + p + c;
-                lf[e] = (lf[e] + sn * v[rr]) / cs;
+                lf[e] = (lf[e] + sn * v[rr]) * ics;
                 v[rr] = cs * v[rr] - sn * lf[e];
             }
         }
@@ -485,6 +535,7 @@ impl Condensed {
     /// were factored with; the next polish factors from scratch).
     pub(super) fn forget(&mut self) {
         self.fact.clear();
+        self.y_valid = 0;
     }
 
     /// `u0` moved by `s · H̃⁻¹ Eᵀ` of `row` (normalised; [`Self::add_hinv_row`]): the factored
@@ -516,6 +567,7 @@ impl Condensed {
             }
             self.res[i] += e / norm;
         }
+        self.y_valid = 0;
         self.vtmp = dv;
     }
 
@@ -527,15 +579,44 @@ impl Condensed {
         let nm = self.n * M;
         let l = &self.lfac;
         c[..k].copy_from_slice(&l[k * nm..k * nm + k]);
-        for i in (0..k).rev() {
-            let v = c[i] - (i + 1..k).map(|q| l[q * nm + i] * c[q]).sum::<f64>();
-            c[i] = v / l[i * nm + i];
-        }
+        back_substitute(l, nm, &self.dinv, &mut c[..k]);
     }
 
     /// The multiplier of active row `r` in the last polish.
     pub(super) fn multiplier(&self, r: usize) -> f64 {
         self.lam[r]
+    }
+}
+
+/// `aᵀb`, in four lanes (the compiler keeps them in vector registers; a single running sum
+/// is a chain it may not reorder).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    let mut acc = [0.0; 4];
+    for (x, y) in ca.zip(cb) {
+        for q in 0..4 {
+            acc[q] += x[q] * y[q];
+        }
+    }
+    (acc[0] + acc[2]) + (acc[1] + acc[3]) + tail
+}
+
+/// Solves `Lᵀ z = v` in place (`L` lower triangular, row-major with row stride `stride`, its
+/// first `v.len()` rows, `dinv` the reciprocals of its diagonal), by rows of `L`: each solved
+/// entry is taken out of those before it.
+fn back_substitute(l: &[f64], stride: usize, dinv: &[f64], v: &mut [f64]) {
+    for i in (0..v.len()).rev() {
+        let zi = v[i] * dinv[i];
+        v[i] = zi;
+        for (vq, lq) in v[..i].iter_mut().zip(&l[i * stride..i * stride + i]) {
+            *vq -= lq * zi;
+        }
     }
 }
 

@@ -278,6 +278,7 @@ class OptimalKvs:
         tau_max: ArrayLike,
         q_lower: Optional[ArrayLike] = None,
         q_upper: Optional[ArrayLike] = None,
+        soft: Optional[ArrayLike] = None,
     ) -> Dict[str, Any]:
         """One period's plan (GIL released while solving).
 
@@ -286,17 +287,22 @@ class OptimalKvs:
         (M,): the frozen model of (12); ``v_max``, ``tau_max`` (M,): limits; ``q_lower``,
         ``q_upper`` (M,), finite, or ``None`` for none: bounds on the plan's terminal position
         (the optimal law passes its joint limits less a margin, widened to include the start;
-        a start outside them can make the period infeasible). Returns ``status``,
+        a start outside them can make the period infeasible). ``soft`` (k, M + 3), or ``None``:
+        soft bounds ``gᵀ q(end·block) ≤ h`` on the plan's positions at block ends (the field of
+        view's and the approach cone's kind), one row ``[end, g_1..g_M, h, penalty]`` each with
+        ``end`` in ``1..N/block``: the plan may break one at ``penalty`` per unit of excess (an
+        exact penalty: kept whenever keeping it costs less). Returns ``status``,
         ``solved``, ``path`` (``"unconstrained"``: no bound active, solved exactly without
         Clarabel; ``"warmstart"``: the last period's active bounds and those the unconstrained
         plan breaks, corrected, gave the exact plan without Clarabel; ``"polished"``: Clarabel
         found the active bounds, the plan is exact with them; ``"interiorpoint"``: Clarabel's own
         solution), ``iterations``, ``solve_time`` (s, the wall
         time of the solve inside the extension), ``acc`` (N, M), ``q``, ``qd`` (N+1, M) and the
-        affine torque estimate ``torque`` (N, M).
+        affine torque estimate ``torque`` (N, M), and ``soft_excess``, the largest
+        ``gᵀq − h`` over the soft rows (0 when the plan keeps them all).
         """
         return self._inner.solve(
-            dt, q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max, q_lower, q_upper
+            dt, q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max, q_lower, q_upper, soft
         )
 
     def problem(
@@ -313,6 +319,7 @@ class OptimalKvs:
         tau_max: ArrayLike,
         q_lower: Optional[ArrayLike] = None,
         q_upper: Optional[ArrayLike] = None,
+        soft: Optional[ArrayLike] = None,
     ) -> Dict[str, Any]:
         """The QP :meth:`solve` solves for the same arguments, in dense condensed form, for
         another solver: ``min ½ uᵀHu + fᵀu`` s.t. ``lower ≤ A u ≤ upper``, with ``u`` the block
@@ -321,7 +328,9 @@ class OptimalKvs:
         the QP's scaled by a positive constant (same minimiser); the rows are the velocity at
         every block end (÷ v̄), then the torque at each block's first (and, with move blocking,
         last) step (÷ τ̄), then, with position bounds, the terminal position of each bounded
-        joint. Returns ``H``, ``f``, ``A``, ``lower``, ``upper`` and ``block``."""
+        joint. Returns ``H``, ``f``, ``A``, ``lower``, ``upper``, ``block`` and the soft rows:
+        ``soft_A`` (k, vars), ``soft_upper`` (k,) and ``soft_weight`` (k,), the cost adding
+        ``soft_weight[r] · max(0, (soft_A u)[r] − soft_upper[r])`` in the cost's units."""
         return self._inner.problem(
-            dt, q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max, q_lower, q_upper
+            dt, q0, qd0, q_tgt, qd_tgt, mass, coriolis, gravity, v_max, tau_max, q_lower, q_upper, soft
         )
