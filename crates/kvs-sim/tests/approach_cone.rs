@@ -10,8 +10,17 @@ use kvs_sim::paper::{approach_stats, fig7_configs, relative_path, run_cascade, w
 use kvs_sim::{Clearance, Metrics, MetricsConfig, RunOutcome, Scenario};
 
 /// `(lateral offset at 10 cm from the grasp, min gripper–handle clearance (m), time to
-/// converge (s), RMS tracking error after it (m))` of one run.
-type Approach = (f64, f64, f64, f64);
+/// converge (s), RMS tracking error after it (m), lateral offset when the tool first comes
+/// within the stand-off of the grasp along its axis (m), nearest the tool comes to the grasp
+/// while beside the cone's mouth (m))` of one run.
+type Approach = (f64, f64, f64, f64, f64, f64);
+
+/// The stand-off and the cone's half-angle tangent taken from the gripper
+/// (`Clearance::parallel_gripper`): the fingertips, 2 cm beyond the TCP, reach the 10 cm deep
+/// handle's near face with the TCP 7 cm behind the grasp, and there the fingers' gap leaves
+/// 2.7 cm each side.
+const STANDOFF: f64 = 0.07;
+const TAN_HALF_ANGLE: f64 = 0.027 / 0.07;
 
 /// [`Approach`] per seed.
 fn approach(
@@ -31,12 +40,23 @@ fn approach(
             let (log, _) = run_cascade(&sc, &cfg, "cone").unwrap();
             assert_eq!(log.outcome, RunOutcome::Completed);
             let m = Metrics::compute(&log, &mcfg);
-            let a = approach_stats(&relative_path(&log), 0.10);
+            let path = relative_path(&log);
+            let a = approach_stats(&path, 0.10);
+            let entry = approach_stats(&path, STANDOFF);
+            // Beside the mouth: farther off the axis than the cone's radius at the stand-off.
+            let mouth = TAN_HALF_ANGLE * STANDOFF;
+            let beside = path
+                .iter()
+                .filter(|(_, p)| p.x.hypot(p.y) > mouth)
+                .map(|(_, p)| p.norm())
+                .fold(f64::INFINITY, f64::min);
             (
                 a.lateral_at,
                 m.min_clearance.map_or(f64::NAN, |c| c.0),
                 m.converge_time.unwrap_or(f64::NAN),
                 m.rms_position,
+                entry.lateral_at,
+                beside,
             )
         })
         .collect()
@@ -56,10 +76,12 @@ fn summary(name: &str, r: &[Approach]) {
         range(&|x| x.2),
         range(&|x| x.3 * 1e3),
     );
+    let (m, b) = (range(&|x| x.4 * 1e3), range(&|x| x.5 * 1e3));
     println!(
         "{name:>34}: lateral at 10 cm {:.1}–{:.1} mm, min clearance {:.1}–{:.1} mm, converged \
-         {:.2}–{:.2} s, RMS after {:.2}–{:.2} mm",
-        l.0, l.1, c.0, c.1, t.0, t.1, e.0, e.1
+         {:.2}–{:.2} s, RMS after {:.2}–{:.2} mm; lateral at the stand-off {:.1}–{:.1} mm, \
+         nearest beside the mouth {:.1}–{:.1} mm",
+        l.0, l.1, c.0, c.1, t.0, t.1, e.0, e.1, m.0, m.1, b.0, b.1
     );
 }
 
@@ -68,14 +90,12 @@ fn the_cone_brings_the_optimal_law_in_along_the_approach_axis() {
     let seeds = 1..=12;
     let [(_, _equal), (_, reduced)] = fig7_configs();
     let optimal = kvs_sim::suite::Law::Optimal.config().unwrap();
-    // The cone from the gripper (`Clearance::parallel_gripper`): the fingertips, 2 cm beyond
-    // the TCP, reach the 10 cm deep handle's near face with the TCP 7 cm behind the grasp (the
-    // stand-off), and there the fingers' gap leaves 2.7 cm each side: tan α = 2.7 / 7.
+    // The cone from the gripper ([`STANDOFF`], [`TAN_HALF_ANGLE`]).
     let mut cone = optimal;
     if let Law::Optimal { optimal, .. } = &mut cone.law {
         optimal.approach.enabled = true;
-        optimal.approach.standoff = 0.07;
-        optimal.approach.half_angle = (0.027f64 / 0.07).atan();
+        optimal.approach.standoff = STANDOFF;
+        optimal.approach.half_angle = TAN_HALF_ANGLE.atan();
     }
     let r_red = approach(&reduced, seeds.clone());
     let r_opt = approach(&optimal, seeds.clone());
@@ -87,14 +107,21 @@ fn the_cone_brings_the_optimal_law_in_along_the_approach_axis() {
         let seed = k + 1;
         println!(
             "seed {seed}: lateral {:.1} / {:.1} / {:.1} mm (reduced gain / preset / cone), \
-             clearance {:.1} / {:.1} / {:.1} mm, convergence ×{:.2}",
+             clearance {:.1} / {:.1} / {:.1} mm, convergence ×{:.2}, lateral at the stand-off \
+             {:.1} / {:.1} / {:.1} mm, nearest beside the mouth {:.1} / {:.1} / {:.1} mm",
             red.0 * 1e3,
             opt.0 * 1e3,
             cone.0 * 1e3,
             red.1 * 1e3,
             opt.1 * 1e3,
             cone.1 * 1e3,
-            cone.2 / opt.2
+            cone.2 / opt.2,
+            red.4 * 1e3,
+            opt.4 * 1e3,
+            cone.4 * 1e3,
+            red.5 * 1e3,
+            opt.5 * 1e3,
+            cone.5 * 1e3,
         );
         // Closer to the axis than the reduced gain at 10 cm, and than the preset without the
         // cone; the fingers never near the handle (the preset alone comes within 3 mm).
