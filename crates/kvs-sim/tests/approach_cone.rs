@@ -133,6 +133,16 @@ fn the_cone_brings_the_optimal_law_in_along_the_approach_axis() {
             cone.1 > 0.015 && cone.1 > opt.1,
             "seed {seed}: {cone:?} {opt:?}"
         );
+        // Issue #32's clearance: the tool comes within the stand-off inside the cone's mouth
+        // (1.2–7.0 mm off the axis against its 27 mm radius, seeds 1–12), nearer the axis
+        // than the reduced gain (11.4–16.9 mm), and beside the mouth it never comes within
+        // the stand-off of the grasp (158 mm at the nearest; the preset alone comes within
+        // 33 mm, beside the mouth at 28.5–33.7 mm off the axis).
+        assert!(
+            cone.4 <= TAN_HALF_ANGLE * STANDOFF && cone.4 < red.4,
+            "seed {seed}: {cone:?} {red:?}"
+        );
+        assert!(cone.5 >= STANDOFF, "seed {seed}: {cone:?}");
         // Coming in along the axis is the longer way: convergence 1.03–1.18× the preset's
         // (1.30–1.47 s against 1.22–1.29 s, seeds 1–12); the tracking after it is not worse.
         assert!(cone.2 <= 1.25 * opt.2, "seed {seed}: {cone:?} {opt:?}");
