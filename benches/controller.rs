@@ -9,6 +9,7 @@
 //!
 //! ```text
 //! cargo bench --bench controller
+//! CTL_ONLY=tailored cargo bench --bench controller -- nomatch   # one law's timed run alone
 //! ```
 
 use std::hint::black_box;
@@ -206,6 +207,9 @@ fn bench(c: &mut Criterion) {
         ("pose (any arm)", Law::Pose(Default::default())),
         ("pose (any arm), 7-DOF", Law::Pose(Default::default())),
     ] {
+        if std::env::var("CTL_ONLY").is_ok_and(|o| !name.starts_with(o.as_str())) {
+            continue;
+        }
         let ticks = if name.ends_with("7-DOF") {
             timed(&p, law)
         } else {

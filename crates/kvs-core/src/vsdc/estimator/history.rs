@@ -34,10 +34,15 @@ pub(in crate::vsdc) struct Record {
     counted: Counters,
 }
 
-/// The last measurements that reached the gate, oldest first.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// The last measurements that reached the gate, oldest first: a ring of [`REORDER_DEPTH`]
+/// records and one slot more, where the next record's state is written before its
+/// measurement is fused (so a state is copied once, and a push moves nothing). Two histories
+/// are equal when they hold the same records in the same order, wherever the ring keeps them.
+#[derive(Clone, Copy, Debug)]
 pub(in crate::vsdc) struct History {
-    items: [Option<Record>; REORDER_DEPTH],
+    items: [Option<Record>; REORDER_DEPTH + 1],
+    /// The oldest record's slot.
+    head: usize,
     len: usize,
     /// The last record that left the window: a late measurement before it cannot be placed.
     floor: Option<BaseObservation>,
@@ -46,26 +51,54 @@ pub(in crate::vsdc) struct History {
 impl Default for History {
     fn default() -> Self {
         Self {
-            items: [None; REORDER_DEPTH],
+            items: [None; REORDER_DEPTH + 1],
+            head: 0,
             len: 0,
             floor: None,
         }
     }
 }
 
+impl PartialEq for History {
+    fn eq(&self, other: &Self) -> bool {
+        self.len == other.len && self.floor == other.floor && self.records().eq(other.records())
+    }
+}
+
 impl History {
-    fn push(&mut self, r: Record) {
+    /// The slot of record `i` (0: the oldest); `i = len` is the staged one's.
+    fn slot(&self, i: usize) -> usize {
+        (self.head + i) % (REORDER_DEPTH + 1)
+    }
+
+    /// Writes the next record's state and measurement into the free slot, not yet a record.
+    fn stage(&mut self, before: &State, obs: &BaseObservation) {
+        let s = self.slot(self.len);
+        self.items[s] = Some(Record {
+            before: *before,
+            obs: *obs,
+            fused: false,
+            counted: Counters::default(),
+        });
+    }
+
+    /// Makes the staged record the newest, the oldest leaving the window when it is full.
+    fn commit(&mut self, fused: bool, counted: Counters) {
+        let s = self.slot(self.len);
+        if let Some(r) = &mut self.items[s] {
+            r.fused = fused;
+            r.counted = counted;
+        }
         if self.len == REORDER_DEPTH {
-            self.floor = self.items[0].map(|f| f.obs);
-            self.items.copy_within(1.., 0);
+            self.floor = self.items[self.head].map(|f| f.obs);
+            self.head = self.slot(1);
             self.len -= 1;
         }
-        self.items[self.len] = Some(r);
         self.len += 1;
     }
 
     fn records(&self) -> impl Iterator<Item = &Record> {
-        self.items[..self.len].iter().flatten()
+        (0..self.len).filter_map(move |i| self.items[self.slot(i)].as_ref())
     }
 
     /// The last measurement that reached the gate.
@@ -78,7 +111,8 @@ impl TargetEstimator {
     /// Gives `obs` to the filter, counts what happened, and remembers it, with the state before
     /// it, when it reached the gate (was fused, started the filter, or was gated out).
     pub(super) fn fuse_recorded(&mut self, obs: &BaseObservation) -> Event {
-        let (before, counted_before) = (self.st, self.counters);
+        let counted_before = self.counters;
+        self.history.stage(&self.st, obs);
         let ev = self.update_inner(obs);
         if let Event::Rejected(r) = ev {
             self.counters.reject(r);
@@ -89,12 +123,8 @@ impl TargetEstimator {
             _ => None,
         };
         if let Some(fused) = reached_gate {
-            self.history.push(Record {
-                before,
-                obs: *obs,
-                fused,
-                counted: self.counters.since(&counted_before),
-            });
+            self.history
+                .commit(fused, self.counters.since(&counted_before));
         }
         ev
     }
