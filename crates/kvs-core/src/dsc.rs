@@ -1,4 +1,4 @@
-//! Dynamic surface control (DSC, the paper's refs. [2], [8]): the KVS output `q̇_d` is passed
+//! Dynamic surface control (DSC, the paper's refs. \[2\], \[8\]): the KVS output `q̇_d` is passed
 //! through a first-order filter, whose output is the velocity reference and whose derivative —
 //! known without differentiating noise, `(q̇_d − z)/τ` — is the acceleration reference `q̈_d`; the
 //! position reference `q_d` integrates the filtered velocity from the measured state at

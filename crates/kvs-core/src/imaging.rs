@@ -162,7 +162,7 @@ pub struct Damping {
 }
 
 /// Settings of [`damped_pinv`]: the damping schedule of Nakamura–Hanafusa / Chiaverini (the
-/// singularity-robust inverse the paper's ref. [2] uses): `λ² = 0` while `σ_min ≥ ε`,
+/// singularity-robust inverse the paper's ref. \[2\] uses): `λ² = 0` while `σ_min ≥ ε`,
 /// `λ² = (1 − (σ_min/ε)²) λ_max²` below it, so the inverse is exact away from rank loss and
 /// bounded (`‖A⁺‖ ≤ 1/(2λ_max)`) at it.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -1,7 +1,7 @@
 //! A scenario stepped one control tick at a time, by a caller that owns the loop: the Python
 //! `kvs.sim.Env`, a policy under training, a controller outside this crate.
 //!
-//! [`Scenario::run`] is this loop with a [`Controller`](crate::Controller) in it, so a run and
+//! [`Scenario::run`] is this loop with a [`Controller`] in it, so a run and
 //! an episode driven tick by tick with the same controller are the same computation.
 //!
 //! [`ReferenceServo`] turns a joint velocity or position reference into a torque through

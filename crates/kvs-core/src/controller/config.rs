@@ -110,7 +110,7 @@ impl Default for LimitConfig {
 #[cfg_attr(feature = "std", serde(default, deny_unknown_fields))]
 pub struct ModeConfig {
     /// Engage as soon as the target estimate is valid (otherwise wait for
-    /// [`Controller::engage`]).
+    /// [`Controller::engage`](super::Controller::engage)).
     pub auto_engage: bool,
     /// Approach → Track below this tool-to-target distance (m).
     pub track_enter: f64,
@@ -212,7 +212,7 @@ pub struct ControllerConfig {
     pub modes: ModeConfig,
     /// The target estimator.
     pub vsdc: VsdcConfig,
-    /// The laws' velocity feedforward is led by this much (s), ≥ 0 ([`TargetMotion::ahead`]);
+    /// The laws' velocity feedforward is led by this much (s), ≥ 0 ([`TargetMotion::ahead`](crate::kvs::TargetMotion::ahead));
     /// about the DSC time constant plus the actuation delay cancels their lag.
     pub lead: f64,
     /// The look-at task during the approach ([`super::look_at`]; off by default).

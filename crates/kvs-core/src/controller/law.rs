@@ -211,7 +211,7 @@ impl<const N: usize> LawState<N> {
 impl<const N: usize> super::Controller<N> {
     /// The plan request the last ticks made, if any (the optimal law; one per vision period).
     /// Take it to a solver ([`crate::optimal::solve_request`]) and hand the reply back with
-    /// [`Controller::submit_plan`]; the tick itself never solves.
+    /// [`Controller::submit_plan`](super::Controller::submit_plan); the tick itself never solves.
     pub fn take_plan_request(&mut self) -> Option<crate::optimal::PlanRequest> {
         match &mut self.law {
             LawState::Optimal { law, .. } => law.take_request(),

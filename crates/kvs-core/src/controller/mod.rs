@@ -230,7 +230,7 @@ impl<const N: usize> Controller<N> {
     }
 
     /// Disengages: back to Idle, holding (a running arm is brought to its hold point smoothly,
-    /// [`modes::hold_blend`]).
+    /// the hold blend of `controller/modes.rs`).
     pub fn disengage(&mut self) {
         self.engaged = false;
         if self.mode != Mode::SafeStop {

@@ -206,14 +206,14 @@ pub struct VsdcConfig {
     /// Consecutive gated measurements after which the filter restarts.
     pub max_outliers: u32,
     /// A measurement older than this when it arrives is rejected (s): also the span of the
-    /// joint-state history [`Vsdc`] needs.
+    /// joint-state history [`Vsdc`](super::Vsdc) needs.
     pub max_latency: f64,
     /// Tolerance on capture times after "now" (clock jitter) (s).
     pub future_tolerance: f64,
     /// Without a measurement fused for this long (since it arrived) the status is
-    /// [`Status::Coasting`] (s).
+    /// [`Status::Coasting`](super::Status::Coasting) (s).
     pub stale_after: f64,
-    /// When the last fused measurement's capture is this old the filter is [`Status::Lost`]
+    /// When the last fused measurement's capture is this old the filter is [`Status::Lost`](super::Status::Lost)
     /// and restarts on the next (s).
     pub restart_after: f64,
     /// Largest RK4 substep of the mean (s).

@@ -1,5 +1,5 @@
 //! Fitting the estimator's noise (and the oscillator's frequency and damping) to a logged
-//! measurement sequence by expectation–maximisation, the approach of the paper's ref. [3].
+//! measurement sequence by expectation–maximisation, the approach of the paper's ref. \[3\].
 //! Feature `std` (it allocates per sample).
 //!
 //! Per base axis the position model is the linear Gaussian state-space model the estimator

@@ -127,7 +127,7 @@ impl TargetEstimator {
 
     /// Advances the estimate to time `t` (s). Call once per control tick, before
     /// [`Self::update`] for a measurement that arrived this tick. A `t` earlier than the current
-    /// time, or not finite, is ignored. Clears the tick's [`Estimate::event`].
+    /// time, or not finite, is ignored. Clears the tick's [`Estimate::event`](crate::vsdc::Estimate::event).
     pub fn predict(&mut self, t: f64) {
         self.event = Event::None;
         if !t.is_finite() {
@@ -211,7 +211,7 @@ impl TargetEstimator {
 
     /// Fuses a base-frame measurement taken at `obs.capture_time` and re-propagates to the
     /// current time (call [`Self::predict`] for the current tick first). Returns what happened,
-    /// which is also in [`Estimate::event`]. A rotation within
+    /// which is also in [`Estimate::event`](crate::vsdc::Estimate::event). A rotation within
     /// [`VsdcConfig::rotation_tolerance`] of one is re-orthonormalised first; one that is not is
     /// rejected ([`Rejection::BadRotation`]).
     pub fn update(&mut self, obs: &BaseObservation) -> Event {
