@@ -325,10 +325,12 @@ pub(super) fn cov_step<const N: usize, const K: usize>(
     dt: f64,
     p: &mut SMatrix<f64, N, N>,
 ) {
-    let ad = a * dt;
-    let ak: SMatrix<f64, K, N> = ad.fixed_rows::<K>(0).into_owned();
+    // Only the first K rows of AΔ are not zero; their size picks the series' order (the
+    // transition's and Q's).
+    let ak: SMatrix<f64, K, N> = a.fixed_rows::<K>(0) * dt;
+    let small = ak.amax() < 1e-2;
     let b: SMatrix<f64, K, K> = ak.fixed_columns::<K>(0).into_owned();
-    let e: SMatrix<f64, K, N> = if ad.amax() < 1e-2 {
+    let e: SMatrix<f64, K, N> = if small {
         ak + b * ak * 0.5
     } else {
         let b2 = b * b;
@@ -344,7 +346,7 @@ pub(super) fn cov_step<const N: usize, const K: usize>(
     }
     let mut top: SMatrix<f64, K, N> = w + aqc * (0.5 * dt);
     let mut corner: SMatrix<f64, K, K> = w * e.transpose() + aqc * ak.transpose() * (dt / 3.0);
-    if ad.amax() >= 1e-2 {
+    if !small {
         // Q's second-order terms in A (as the dense series'): (AΔ)² Q_c over the K rows.
         let aq2: SMatrix<f64, K, N> = b * aqc;
         let c21: SMatrix<f64, K, K> = aq2 * ak.transpose();

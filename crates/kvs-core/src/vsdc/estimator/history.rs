@@ -35,12 +35,11 @@ pub(in crate::vsdc) struct Record {
 }
 
 /// The last measurements that reached the gate, oldest first: a ring of [`REORDER_DEPTH`]
-/// records and one slot more, where the next record's state is written before its
-/// measurement is fused (so a state is copied once, and a push moves nothing). Two histories
-/// are equal when they hold the same records in the same order, wherever the ring keeps them.
+/// records, so a push moves none of the others. Two histories are equal when they hold the
+/// same records in the same order, wherever the ring keeps them.
 #[derive(Clone, Copy, Debug)]
 pub(in crate::vsdc) struct History {
-    items: [Option<Record>; REORDER_DEPTH + 1],
+    items: [Option<Record>; REORDER_DEPTH],
     /// The oldest record's slot.
     head: usize,
     len: usize,
@@ -51,7 +50,7 @@ pub(in crate::vsdc) struct History {
 impl Default for History {
     fn default() -> Self {
         Self {
-            items: [None; REORDER_DEPTH + 1],
+            items: [None; REORDER_DEPTH],
             head: 0,
             len: 0,
             floor: None,
@@ -66,34 +65,20 @@ impl PartialEq for History {
 }
 
 impl History {
-    /// The slot of record `i` (0: the oldest); `i = len` is the staged one's.
+    /// The slot of record `i` (0: the oldest).
     fn slot(&self, i: usize) -> usize {
-        (self.head + i) % (REORDER_DEPTH + 1)
+        (self.head + i) % REORDER_DEPTH
     }
 
-    /// Writes the next record's state and measurement into the free slot, not yet a record.
-    fn stage(&mut self, before: &State, obs: &BaseObservation) {
-        let s = self.slot(self.len);
-        self.items[s] = Some(Record {
-            before: *before,
-            obs: *obs,
-            fused: false,
-            counted: Counters::default(),
-        });
-    }
-
-    /// Makes the staged record the newest, the oldest leaving the window when it is full.
-    fn commit(&mut self, fused: bool, counted: Counters) {
-        let s = self.slot(self.len);
-        if let Some(r) = &mut self.items[s] {
-            r.fused = fused;
-            r.counted = counted;
-        }
+    /// Appends `r`, the oldest leaving the window when it is full.
+    fn push(&mut self, r: Record) {
         if self.len == REORDER_DEPTH {
             self.floor = self.items[self.head].map(|f| f.obs);
             self.head = self.slot(1);
             self.len -= 1;
         }
+        let s = self.slot(self.len);
+        self.items[s] = Some(r);
         self.len += 1;
     }
 
@@ -111,8 +96,7 @@ impl TargetEstimator {
     /// Gives `obs` to the filter, counts what happened, and remembers it, with the state before
     /// it, when it reached the gate (was fused, started the filter, or was gated out).
     pub(super) fn fuse_recorded(&mut self, obs: &BaseObservation) -> Event {
-        let counted_before = self.counters;
-        self.history.stage(&self.st, obs);
+        let (before, counted_before) = (self.st, self.counters);
         let ev = self.update_inner(obs);
         if let Event::Rejected(r) = ev {
             self.counters.reject(r);
@@ -123,8 +107,12 @@ impl TargetEstimator {
             _ => None,
         };
         if let Some(fused) = reached_gate {
-            self.history
-                .commit(fused, self.counters.since(&counted_before));
+            self.history.push(Record {
+                before,
+                obs: *obs,
+                fused,
+                counted: self.counters.since(&counted_before),
+            });
         }
         ev
     }
