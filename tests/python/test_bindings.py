@@ -637,19 +637,25 @@ def test_long_calls_release_the_gil():
     assert len(during) >= 0.3 * (t1 - t0) / 0.0011, (len(during), t1 - t0)
 
 
-def test_optimal_kvs_dense_export_and_kkt():
-    # The dense export is the problem solve() solves: with the torque limits binding, kvs's
-    # plan meets every row, and the KKT conditions hold for it with nonnegative multipliers
-    # found by numpy (least squares on the active rows): an independent optimality check.
-    n, dt = 33, 1e-3
-    opt = kvs.OptimalKvs(3, kvs.QpConfig(horizon=n))
+def _ramp_period(n, dt):
+    """A 3-joint period for the planner's tests: the start state, a target ramping away from
+    it over the horizon, and a frozen model (mass, Coriolis, gravity)."""
     q0, qd0 = np.array([0.3, 0.5, -0.4]), np.array([0.1, -0.05, 0.2])
     steps = np.arange(1, n + 1)[:, None] * dt
     q_tgt = q0 + np.array([0.02, -0.03, 0.04]) + np.array([0.3, 0.2, -0.1]) * steps
     qd_tgt = np.tile([0.3, 0.2, -0.1], (n, 1))
     mass = np.array([[20.0, 2.0, 1.0], [2.0, 15.0, 3.0], [1.0, 3.0, 8.0]])
     cor = np.array([[0.5, -0.2, 0.1], [0.3, 0.4, -0.1], [0.0, 0.2, 0.3]])
-    g = np.array([0.0, 150.0, 60.0])
+    return q0, qd0, q_tgt, qd_tgt, mass, cor, np.array([0.0, 150.0, 60.0])
+
+
+def test_optimal_kvs_dense_export_and_kkt():
+    # The dense export is the problem solve() solves: with the torque limits binding, kvs's
+    # plan meets every row, and the KKT conditions hold for it with nonnegative multipliers
+    # found by numpy (least squares on the active rows): an independent optimality check.
+    n, dt = 33, 1e-3
+    opt = kvs.OptimalKvs(3, kvs.QpConfig(horizon=n))
+    q0, qd0, q_tgt, qd_tgt, mass, cor, g = _ramp_period(n, dt)
     seen = set()
     for scale in (0.5, 1e3):
         args = (dt, q0, qd0, q_tgt, qd_tgt, mass, cor, g, [2 * scale] * 3, [480 * scale, 640 * scale, 240 * scale])
@@ -685,13 +691,8 @@ def test_optimal_kvs_soft_rows_meet_the_exact_penalty_kkt():
     # multiplier is within [0, w] where the plan keeps it and w where the plan breaks it.
     n, dt = 33, 1e-3
     opt = kvs.OptimalKvs(3, kvs.QpConfig(horizon=n))
-    q0, qd0 = np.array([0.3, 0.5, -0.4]), np.array([0.1, -0.05, 0.2])
-    steps = np.arange(1, n + 1)[:, None] * dt
-    q_tgt = q0 + np.array([0.02, -0.03, 0.04]) + np.array([0.3, 0.2, -0.1]) * steps
-    qd_tgt = np.tile([0.3, 0.2, -0.1], (n, 1))
-    mass = np.array([[20.0, 2.0, 1.0], [2.0, 15.0, 3.0], [1.0, 3.0, 8.0]])
-    cor = np.array([[0.5, -0.2, 0.1], [0.3, 0.4, -0.1], [0.0, 0.2, 0.3]])
-    args = (dt, q0, qd0, q_tgt, qd_tgt, mass, cor, np.array([0.0, 150.0, 60.0]), [2.0] * 3, [480.0, 640.0, 240.0])
+    q0, qd0, q_tgt, qd_tgt, mass, cor, grav = _ramp_period(n, dt)
+    args = (dt, q0, qd0, q_tgt, qd_tgt, mass, cor, grav, [2.0] * 3, [480.0, 640.0, 240.0])
     free = opt.solve(*args)
     g = np.array([1.0, 0.3, 0.0])
     h = float(g @ free["q"][n]) - 5e-3
