@@ -224,9 +224,7 @@ impl<const M: usize> QpPlanner<M> {
                         };
                         let top = self.condensed.soft_bound::<M>(d, p);
                         self.saturated.retain(|&s| s != index);
-                        self.condensed
-                            .add_hinv_row::<M>(d, p, top, &mut self.u0_eff);
-                        self.condensed.shift_u0::<M>(d, p, top);
+                        self.condensed.shift_u0::<M>(d, p, top, &mut self.u0_eff);
                         self.lam.push(top);
                     } else {
                         self.lam.push(0.0);
@@ -358,9 +356,7 @@ impl<const M: usize> QpPlanner<M> {
             return false;
         };
         self.saturated.push(index);
-        self.condensed
-            .add_hinv_row::<M>(d, row, -lam, &mut self.u0_eff);
-        self.condensed.shift_u0::<M>(d, row, -lam);
+        self.condensed.shift_u0::<M>(d, row, -lam, &mut self.u0_eff);
         true
     }
 

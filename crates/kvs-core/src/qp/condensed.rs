@@ -259,26 +259,6 @@ impl Condensed {
         d.soft[index].penalty * tb * tb * compact_norm::<M>(&c) / (2.0 * th.powi(4))
     }
 
-    /// `u += s · H̃⁻¹ Eᵀ` for `row` normalised (a saturated soft row's share of the plan:
-    /// its multiplier at its bound `s` is no longer the factor's to solve for).
-    pub(super) fn add_hinv_row<const M: usize>(
-        &self,
-        d: &QpData<'_, M>,
-        row: Row,
-        s: f64,
-        u: &mut [SVector<f64, M>],
-    ) {
-        let n = self.n;
-        let c = compact::<M>(d, self.block, row);
-        let f = s / compact_norm::<M>(&c);
-        for l in 0..M {
-            let coef = (c.alpha[l], c.beta[l], c.gamma[l]);
-            for (kk, uk) in u.iter_mut().enumerate().take(n) {
-                uk[l] += f * hinv_entry((&self.hinv, &self.pcum, &self.pcum1), coef, c.blk, kk);
-            }
-        }
-    }
-
     /// Forgets the factored rows (their right-hand sides `E u0 − e` are for the `u0` they
     /// were factored with; the next polish factors from scratch).
     pub(super) fn forget(&mut self) {
@@ -286,19 +266,31 @@ impl Condensed {
         self.y_valid = 0;
     }
 
-    /// `u0` moved by `s · H̃⁻¹ Eᵀ` of `row` (normalised; [`Self::add_hinv_row`]): the factored
-    /// rows' right-hand sides `E u0 − e` move by `s · E_i H̃⁻¹ E_rowᵀ`, so the factor stays.
-    pub(super) fn shift_u0<const M: usize>(&mut self, d: &QpData<'_, M>, row: Row, s: f64) {
+    /// `u0` moved by `s · H̃⁻¹ Eᵀ` of `row` (normalised): a saturated soft row's share of the
+    /// plan, its multiplier at its bound `s` no longer the factor's to solve for. Adds it to
+    /// `u` (the dual method's `u0_eff`), and moves the factored rows' right-hand sides
+    /// `E u0 − e` by `s · E_i H̃⁻¹ E_rowᵀ`, so the factor stays.
+    pub(super) fn shift_u0<const M: usize>(
+        &mut self,
+        d: &QpData<'_, M>,
+        row: Row,
+        s: f64,
+        u: &mut [SVector<f64, M>],
+    ) {
         let n = self.n;
         // dv = s H̃⁻¹ Eᵀ, joint-major ([l·n + k]), in the polish's scratch.
         let c = compact::<M>(d, self.block, row);
         let f = s / compact_norm::<M>(&c);
         let mut dv = core::mem::take(&mut self.vtmp);
         dv.clear();
+        dv.resize(M * n, 0.0);
         for l in 0..M {
-            let coef = (c.alpha[l], c.beta[l], c.gamma[l]);
-            for kk in 0..n {
-                dv.push(f * hinv_entry((&self.hinv, &self.pcum, &self.pcum1), coef, c.blk, kk));
+            let part = &mut dv[l * n..(l + 1) * n];
+            let caches = (&self.hinv, &self.pcum, &self.pcum1);
+            hinv_column(caches, (c.alpha[l], c.beta[l], c.gamma[l]), c.blk, part);
+            for (v, uk) in part.iter_mut().zip(u.iter_mut()) {
+                *v *= f;
+                uk[l] += *v;
             }
         }
         for i in 0..self.fact.len() {
@@ -334,23 +326,32 @@ pub(super) struct Compact {
     pub(super) rhs: f64,
 }
 
-/// Entry `kk` of one joint's part of `H̃⁻¹ Eᵀ` for a row with that joint's coefficients
-/// `(α, β, γ)` on block `blk` ([`Compact`]), from the cached `H̃⁻¹` and its running sums
-/// ([`Condensed`]'s `hinv`, `pcum`, `pcum1`; `n` blocks), O(1).
-fn hinv_entry(
+/// One joint's part of `H̃⁻¹ Eᵀ` for a row with that joint's coefficients `(α, β, γ)` on block
+/// `blk` ([`Compact`]), into `out` (`n` entries, `n` blocks): `β`, `−γ` and `α` times whole
+/// columns of [`Condensed`]'s cached running sums `pcum`, `pcum1` and of `H̃⁻¹` (column-major).
+pub(super) fn hinv_column(
     (hinv, pcum, pcum1): (&DMatrix<f64>, &DMatrix<f64>, &DMatrix<f64>),
     (a, b, g): (f64, f64, f64),
     blk: usize,
-    kk: usize,
-) -> f64 {
-    let mut v = b * pcum[(kk, blk)];
+    out: &mut [f64],
+) {
+    let n = hinv.nrows();
+    for (o, p) in out.iter_mut().zip(&pcum.as_slice()[blk * n..(blk + 1) * n]) {
+        *o = b * p;
+    }
     if g != 0.0 {
-        v -= g * pcum1[(kk, blk)];
+        for (o, p) in out
+            .iter_mut()
+            .zip(&pcum1.as_slice()[blk * n..(blk + 1) * n])
+        {
+            *o -= g * p;
+        }
     }
-    if blk < hinv.ncols() {
-        v += a * hinv[(kk, blk)];
+    if blk < n {
+        for (o, h) in out.iter_mut().zip(&hinv.as_slice()[blk * n..(blk + 1) * n]) {
+            *o += a * h;
+        }
     }
-    v
 }
 
 /// The Euclidean norm of a row over the block accelerations.

@@ -4,9 +4,9 @@
 
 use std::vec::Vec;
 
-use super::{compact, compact_norm, Condensed, Row};
+use super::{compact, compact_norm, hinv_column, Condensed, Row};
 use crate::qp::QpData;
-use nalgebra::{DMatrix, SVector};
+use nalgebra::SVector;
 
 impl Condensed {
     /// The polish: the optimum with `rows` held as equalities, from the unconstrained optimum
@@ -143,33 +143,15 @@ impl Condensed {
             b[l] = c.beta[l] / norm;
             g[l] = c.gamma[l] / norm;
         }
-        // X_i = H̃⁻¹ E_iᵀ (joint-major: [l·n + k]; hinv_entry's sum over whole columns of
-        // the column-major caches) and its running sums.
-        fn column(m: &DMatrix<f64>, c: usize) -> &[f64] {
-            let n = m.nrows();
-            &m.as_slice()[c * n..(c + 1) * n]
-        }
-        let (pc, pc1) = (column(&self.pcum, blk), column(&self.pcum1, blk));
-        let hc = (blk < n).then(|| column(&self.hinv, blk));
+        // X_i = H̃⁻¹ E_iᵀ (joint-major: [l·n + k]) and its running sums.
         for l in 0..M {
             let (x, xc, xc1) = (
                 &mut self.x[i * nm + l * n..i * nm + (l + 1) * n],
                 &mut self.xcum[i * w + l * (n + 1)..i * w + (l + 1) * (n + 1)],
                 &mut self.xcum1[i * w + l * (n + 1)..i * w + (l + 1) * (n + 1)],
             );
-            for (xv, p) in x.iter_mut().zip(pc) {
-                *xv = b[l] * p;
-            }
-            if g[l] != 0.0 {
-                for (xv, p) in x.iter_mut().zip(pc1) {
-                    *xv -= g[l] * p;
-                }
-            }
-            if let Some(hc) = hc {
-                for (xv, h) in x.iter_mut().zip(hc) {
-                    *xv += a[l] * h;
-                }
-            }
+            let caches = (&self.hinv, &self.pcum, &self.pcum1);
+            hinv_column(caches, (a[l], b[l], g[l]), blk, x);
             let (mut acc, mut acc1) = (0.0, 0.0);
             xc[0] = 0.0;
             xc1[0] = 0.0;
