@@ -201,6 +201,10 @@ struct Averages {
     gated: usize,
     /// Runs whose filter restarted after the burn-in.
     lost: usize,
+    /// Tracks replaced after the burn-in by the small-swing check's filter (a designed
+    /// handover, not a loss: the fit found the track's rope wrong; the run goes on, judged on
+    /// the new track).
+    fit_takeovers: usize,
 }
 
 /// Runs `RUNS` seeded runs of `cfg` against truths from `draw`; every run's camera is the
@@ -226,6 +230,7 @@ fn monte_carlo<T: Truth>(
         nees: core::array::from_fn(|_| vec![[0.0; 3]; n_judged]),
         gated: 0,
         lost: 0,
+        fit_takeovers: 0,
     };
     for run in 0..RUNS {
         let mut rng = Rng(seed0 + run as u64);
@@ -260,17 +265,23 @@ fn monte_carlo<T: Truth>(
                 continue;
             };
             pending.pop_front();
+            let fits = est.estimate().counters.swing_fits;
             let ev = est.update(&o);
             let k = o.seq as usize - 1;
             if !judged(k) {
                 continue;
             }
+            let taken_over = est.estimate().counters.swing_fits > fits;
             // A gated-out measurement still has its innovation recorded (the NIS is the gate's
             // statistic before it is cut); at the shipped 99.9 % gate a consistent filter rejects
             // one in a thousand.
             match ev {
                 Event::Fused => {}
                 Event::Rejected(Rejection::Outlier) => sums.gated += 1,
+                Event::Initialized if taken_over => {
+                    eprintln!("run {run} frame {k}: taken over by the small-swing fit");
+                    sums.fit_takeovers += 1;
+                }
                 other => {
                     eprintln!("run {run} frame {k}: {other:?} (the filter restarted)");
                     sums.lost += 1;
@@ -337,10 +348,12 @@ fn assert_consistent(name: &str, a: &Averages, with_rotation: bool, known: &[&st
     }
     let total = a.nis.len() * RUNS;
     report.push(format!(
-        "{name} gated out: {} of {total} (a consistent filter: about {:.0}); runs lost: {}",
+        "{name} gated out: {} of {total} (a consistent filter: about {:.0}); runs lost: {}; \
+         tracks taken over by the small-swing fit: {}",
         a.gated,
         total as f64 * 1e-3,
-        a.lost
+        a.lost,
+        a.fit_takeovers
     ));
     println!("{}", report.join("\n"));
     match (a.lost > 0, known.contains(&"lost")) {
@@ -454,7 +467,9 @@ fn a_tilted_cameras_correlated_noise_is_fused_whole() {
         "tilted camera",
         &a,
         true,
-        // The weak vertical of the pendulum's EKF (see the shipped case).
-        &["NEES velocity z", "NEES orientation x"],
+        // The weak vertical of the pendulum's EKF (see the shipped case). The height's NEES is
+        // cautious here (mean 0.82): its mean was 1 only while one run in 48 (seed 40 036) held
+        // a wrong rope at 6.9, which the small-swing check's vertical fit now replaces.
+        &["NEES position z", "NEES velocity z", "NEES orientation x"],
     );
 }

@@ -122,7 +122,22 @@ pub fn camera_run(
     est: &mut kvs_core::vsdc::TargetEstimator,
     rng: &mut Rng,
     secs: f64,
+    cam: (f64, f64, f64),
+    truth: impl Fn(usize) -> Vector3<f64>,
+    each: impl FnMut(usize, f64, &kvs_core::vsdc::TargetEstimator),
+) -> u64 {
+    camera_run_stated(est, rng, secs, cam, cam.2, truth, each)
+}
+
+/// [`camera_run`] with the frames' variance stated as `stated` per axis (m) whatever their
+/// noise: a camera configured with a cautious noise (the eye-in-hand default's 5 mm, which
+/// lumps in the arm's pose error) that scatters well inside it.
+pub fn camera_run_stated(
+    est: &mut kvs_core::vsdc::TargetEstimator,
+    rng: &mut Rng,
+    secs: f64,
     (hz, latency, std): (f64, f64, f64),
+    stated: f64,
     truth: impl Fn(usize) -> Vector3<f64>,
     mut each: impl FnMut(usize, f64, &kvs_core::vsdc::TargetEstimator),
 ) -> u64 {
@@ -137,7 +152,7 @@ pub fn camera_run(
                 seq: k + 1,
                 capture_time: t,
                 position: truth(tick) + rng.normal3(std),
-                position_cov: Matrix3::from_diagonal_element(std * std),
+                position_cov: Matrix3::from_diagonal_element(stated * stated),
                 rotation: None,
             });
             k += 1;

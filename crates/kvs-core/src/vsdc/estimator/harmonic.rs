@@ -23,8 +23,13 @@
 //! started from it becomes the track's rival, scored frame by frame as a jump's rivals are
 //! (`rival.rs`), and takes over only once it explains the frames better by the still point's
 //! odds (1e5 to 1). The frames are kept, not summed: the search evaluates the fit at any ω.
+//!
+//! The heights are fitted too, against the fitted displacement ([`Vertical`]): the rope's
+//! curvature gives its length as a linear least squares, and when the heights resolve it, the
+//! length is checked and handed over with the rest (the filter, which meets the length only
+//! through its linearisation, can hold a wrong one with a variance the frames do not support).
 
-use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector2, Vector3};
 
 use super::super::estimate::BaseObservation;
 use super::super::pendulum::{rope_angles, Pend, PendDyn, Seen};
@@ -67,10 +72,11 @@ pub(in crate::vsdc) struct Harmonic {
     /// The first frame's capture time and position: the fit's origin.
     t0: f64,
     origin: Vector3<f64>,
-    /// `(t − t0, x, y, z, σ)`, the position relative to `origin`, σ² the horizontal variance;
+    /// `(t − t0, x, y, z, σ, σz)`, the position relative to `origin`, σ² the horizontal
+    /// variance, σz² the vertical's;
     /// single precision (a micrometre over 10 m, a microsecond over 10 s): the estimator's
     /// state is copied into each of its history's records.
-    frames: [[f32; 5]; HARMONIC_FRAMES],
+    frames: [[f32; 6]; HARMONIC_FRAMES],
     len: usize,
     /// Every `stride`-th frame is kept; `skipped` since the last kept one.
     stride: u32,
@@ -85,7 +91,7 @@ impl Harmonic {
             track: f64::NAN,
             t0: 0.0,
             origin: Vector3::zeros(),
-            frames: [[0.0; 5]; HARMONIC_FRAMES],
+            frames: [[0.0; 6]; HARMONIC_FRAMES],
             len: 0,
             stride: 1,
             skipped: 0,
@@ -115,16 +121,24 @@ impl Harmonic {
         }
         let p = obs.position - self.origin;
         let var = 0.5 * (obs.position_cov[(0, 0)] + obs.position_cov[(1, 1)]);
-        self.frames[self.len] =
-            [obs.capture_time - self.t0, p.x, p.y, p.z, sqrt(var)].map(|v| v as f32);
+        let var_z = obs.position_cov[(2, 2)];
+        self.frames[self.len] = [
+            obs.capture_time - self.t0,
+            p.x,
+            p.y,
+            p.z,
+            sqrt(var),
+            sqrt(var_z),
+        ]
+        .map(|v| v as f32);
         self.len += 1;
     }
 
-    /// The frames in double precision, the weight `1/σ²` last.
-    fn frames(&self) -> impl Iterator<Item = [f64; 5]> + '_ {
+    /// The frames in double precision, the weights `1/σ²` and `1/σz²` last.
+    fn frames(&self) -> impl Iterator<Item = [f64; 6]> + '_ {
         self.frames[..self.len].iter().map(|f| {
-            let [t, x, y, z, s] = f.map(f64::from);
-            [t, x, y, z, 1.0 / (s * s)]
+            let [t, x, y, z, s, sz] = f.map(f64::from);
+            [t, x, y, z, 1.0 / (s * s), 1.0 / (sz * sz)]
         })
     }
 
@@ -278,6 +292,16 @@ impl Fit {
         })
     }
 
+    /// The fitted swing's squared horizontal displacement from its centre at frame `f`'s time.
+    fn displacement2(&self, f: &[f64; 6]) -> f64 {
+        (0..2)
+            .map(|k| {
+                let (e, u, ..) = terms(&self.x, k, f[0]);
+                sq(e * u)
+            })
+            .sum()
+    }
+
     /// The small-angle frequency `ω₀` of the fitted swing (what the filter's `√k` is), the
     /// factor `∂ω₀/∂ω`, and the variance of what the correction leaves out: a swing of amplitude
     /// `θa` runs at `ω₀ (1 − θa²/16)`, `θa` the fitted displacement's amplitude on the rope of
@@ -351,6 +375,103 @@ impl Fit {
     }
 }
 
+/// The swing's vertical, fitted to the frames' heights against the fitted horizontal
+/// displacement `u`: on a rope of length ℓ the point rises `ℓ − √(ℓ² − |u|²)` above the bottom
+/// of its swing `c_z`, so the heights give the rope's length — a least squares in `(c_z, ℓ)`,
+/// linear to first order (`|u|²/(2ℓ)`, where the fit starts) and polished by Gauss–Newton on
+/// the exact rise (the first-order form biases ℓ by `θ²/4`, 3 % at 0.35 rad). Global where the
+/// filter's is local: the filter meets the length only through the curvature of its
+/// linearisation and, started from a wrong one, can hold it with a variance the frames do not
+/// support (seed 12003 of the family: 3.3 ± 0.08 m on a 2.3 m rope, the height off by ±5 mm
+/// twice a period).
+struct Vertical {
+    /// `[c_z, ℓ]` (m; the height relative to the fit's origin).
+    x: Vector2<f64>,
+    cov: Matrix2<f64>,
+}
+
+/// The rise `ℓ − √(ℓ² − q)` at the squared displacement `q` and its derivatives in `ℓ` and `q`;
+/// `None` beyond the rope's reach.
+fn rise(l: f64, q: f64) -> Option<[f64; 3]> {
+    let r = sqrt((l * l - q).max(0.0));
+    (r > 0.0).then(|| [l - r, 1.0 - l / r, 0.5 / r])
+}
+
+impl Vertical {
+    /// The vertical of `fit` over `h`'s frames; `None` when the curvature is not resolved (the
+    /// first-order `1/(2ℓ)` not above zero by the gate's quantile of χ²(1)) or the heights are
+    /// not a rope's rise (their χ² beyond the gate's quantile: a pivot moving, a vertical
+    /// nudge). The covariance is the frames' own scatter's (scaled by the reduced χ²).
+    fn at(fit: &Fit, h: &Harmonic) -> Option<Self> {
+        // First order: z = c + κ q, κ = 1/(2ℓ).
+        let mut n = Matrix2::zeros();
+        let mut b = Vector2::zeros();
+        for f in h.frames() {
+            let phi = Vector2::new(1.0, fit.displacement2(&f));
+            n += phi * phi.transpose() * f[5];
+            b += phi * (f[5] * f[3]);
+        }
+        let ch = n.cholesky()?;
+        let k = ch.solve(&b);
+        let k_var = ch.inverse()[(1, 1)];
+        if k[1] <= 0.0 || k[1] * k[1] <= k_var * chi2_upper_quantile(1.0, FALSE_ALARM) {
+            return None;
+        }
+        let mut x = Vector2::new(k[0], 0.5 / k[1]);
+        // Gauss–Newton on the exact rise, each step kept only if it lowers the χ².
+        let normal = |x: &Vector2<f64>| -> Option<(Matrix2<f64>, Vector2<f64>, f64)> {
+            let (mut n, mut g, mut chi2) = (Matrix2::zeros(), Vector2::zeros(), 0.0);
+            for f in h.frames() {
+                let [r, dl, _] = rise(x[1], fit.displacement2(&f))?;
+                let j = Vector2::new(1.0, dl);
+                let res = f[3] - x[0] - r;
+                n += j * j.transpose() * f[5];
+                g += j * (f[5] * res);
+                chi2 += f[5] * res * res;
+            }
+            Some((n, g, chi2))
+        };
+        let (mut n, mut g, mut chi2) = normal(&x)?;
+        for _ in 0..GAUSS_NEWTON {
+            let next = x + n.cholesky()?.solve(&g);
+            match normal(&next) {
+                Some(m) if m.2 < chi2 => (x, (n, g, chi2)) = (next, m),
+                _ => break,
+            }
+        }
+        let dof = h.len as f64 - 2.0;
+        if dof < 1.0 || chi2 > chi2_upper_quantile(dof, FALSE_ALARM) {
+            return None;
+        }
+        // The heights' scatter as the frames show it: the stated variances are the camera's
+        // configured noise (with the camera pose's), which the frames may scatter well inside,
+        // so the covariance is scaled by the reduced χ² (Birge's ratio), as a least squares
+        // with an unknown noise scale is.
+        let cov = n.cholesky()?.inverse() * (chi2.max(0.0) / dof);
+        Some(Self { x, cov })
+    }
+
+    /// The rope's length and its variance.
+    fn length(&self) -> (f64, f64) {
+        (self.x[1], self.cov[(1, 1)])
+    }
+
+    /// The height at the squared displacement `q` (relative to the fit's origin), its
+    /// variance, and its rate for `q̇`, with its variance.
+    fn height(&self, q: f64, q_dot: f64) -> Option<[f64; 4]> {
+        let [r, dl, dq] = rise(self.x[1], q)?;
+        let j = Vector2::new(1.0, dl);
+        // The rate `dq q̇` and its derivative in ℓ: `∂(1/(2√(ℓ²−q)))/∂ℓ = −ℓ/(2 (ℓ²−q)^{3/2})`.
+        let dv = -self.x[1] * 4.0 * dq * dq * dq * q_dot;
+        Some([
+            self.x[0] + r,
+            (j.transpose() * self.cov * j)[0],
+            dq * q_dot,
+            dv * dv * self.cov[(1, 1)],
+        ])
+    }
+}
+
 impl TargetEstimator {
     /// Adds the fused frame `obs` to the track's window and, on an established pendulum track
     /// (the bank closed, no fit pending) whose window has grown by [`CHECK_EVERY`] since the
@@ -393,12 +514,14 @@ impl TargetEstimator {
         }
         let tau = obs.capture_time - h.t0;
         let (y, g, u, gu) = fit.predict(tau, pd.gravity());
-        // The filter's `[px, py, vx, vy, ω]` and its Jacobian in the state.
+        // The rope's length from the heights, when they resolve it.
+        let vert = Vertical::at(&fit, &h);
+        // The filter's `[px, py, vx, vy, ω, ℓ]` and its Jacobian in the state.
         let [p, v, _] = PendDyn::kinematics(&s.pend.x);
         let (hp, hv) = (PendDyn::h(&s.pend.x), PendDyn::h_velocity(&s.pend.x));
         let k = s.pend.x[8];
-        let mut yf = SVector::<f64, 5>::zeros();
-        let mut hf = SMatrix::<f64, 5, { super::super::config::PENDULUM_STATES }>::zeros();
+        let mut yf = SVector::<f64, 6>::zeros();
+        let mut hf = SMatrix::<f64, 6, { super::super::config::PENDULUM_STATES }>::zeros();
         for r in 0..2 {
             yf[r] = p[r] - h.origin[r];
             yf[2 + r] = v[r];
@@ -407,24 +530,62 @@ impl TargetEstimator {
         }
         yf[4] = sqrt(k);
         hf[(4, 8)] = 0.5 / sqrt(k);
-        let mut sm = g * fit.cov * g.transpose() + hf * s.pend.p * hf.transpose();
+        yf[5] = s.pend.x[7];
+        hf[(5, 7)] = 1.0;
+        let mut sm = hf * s.pend.p * hf.transpose();
+        let cf = g * fit.cov * g.transpose();
+        let mut top = sm.fixed_view_mut::<5, 5>(0, 0);
+        top += cf;
         let model_var = fit.small_angle_omega(pd.gravity()).2;
         sm[(4, 4)] += model_var;
+        let mut d = SVector::<f64, 6>::zeros();
+        d.fixed_rows_mut::<5>(0)
+            .copy_from(&(y - yf.fixed_rows::<5>(0)));
+        let dof = match &vert {
+            // The fit's length is independent of the horizontal parameters to first order
+            // (the displacement's scale and the curvature are separate terms of the heights).
+            Some(vt) => {
+                let (l, var) = vt.length();
+                d[5] = l - yf[5];
+                sm[(5, 5)] += var;
+                6.0
+            }
+            // Unresolved: the length is left out of the test.
+            None => {
+                for c in 0..5 {
+                    sm[(5, c)] = 0.0;
+                    sm[(c, 5)] = 0.0;
+                }
+                sm[(5, 5)] = 1.0;
+                5.0
+            }
+        };
         let Some(si) = sm.try_inverse() else { return };
-        let d = y - yf;
         let d2 = (d.transpose() * si * d)[0];
-        if d2.is_nan() || d2 <= chi2_upper_quantile(5.0, FALSE_ALARM) {
+        if d2.is_nan() || d2 <= chi2_upper_quantile(dof, FALSE_ALARM) {
             return;
         }
-        // The height and its rate stay the filter's: the fit is horizontal.
-        let vertical = [
-            s.pend.x[7],
-            sqrt(s.pend.p[(7, 7)]),
-            p.z,
-            (hp.row(2) * s.pend.p * hp.row(2).transpose())[0],
-            v.z,
-            (hv.row(2) * s.pend.p * hv.row(2).transpose())[0],
-        ];
+        // The length and the height from the vertical fit when it resolves them, else the
+        // filter's (it has fused the heights all along).
+        let vertical = match &vert {
+            Some(vt) => {
+                let (l, var) = vt.length();
+                let q = sq(u[0]) + sq(u[1]);
+                let q_dot = 2.0 * (u[0] * y[2] + u[1] * y[3]);
+                let Some([z, z_var, vz, vz_var]) = vt.height(q, q_dot) else {
+                    return;
+                };
+                [l, sqrt(var), h.origin.z + z, z_var, vz, vz_var]
+            }
+            None => [
+                s.pend.x[7],
+                sqrt(s.pend.p[(7, 7)]),
+                p.z,
+                (hp.row(2) * s.pend.p * hp.row(2).transpose())[0],
+                v.z,
+                (hv.row(2) * s.pend.p * hv.row(2).transpose())[0],
+            ],
+        };
         let fit_in = (&fit, &y, &g, model_var);
         let Some(pend) = self.swing_start(&pd, fit_in, u, &gu, &h.origin, vertical) else {
             return;
@@ -436,11 +597,10 @@ impl TargetEstimator {
     }
 
     /// The pendulum filter at the fit's current point: the fitted frequency, the rope along the
-    /// fitted displacement, the pivot above the fitted centre. The height and its rate stay the
-    /// track filter's, and so does the rope's length (`vertical`:
-    /// length, its std, height, its variance, rate, its variance): the length is seen only
-    /// through the vertical, which the filter has fused all along, and a pendulum's length is
-    /// `g/ω₀²` only for a point mass.
+    /// fitted displacement, the pivot above the fitted centre. The rope's length, the height and
+    /// its rate (`vertical`: length, its std, height, its variance, rate, its variance) are the
+    /// vertical fit's when it resolves them, else the track filter's: the length is seen only
+    /// through the vertical, and a pendulum's length is `g/ω₀²` only for a point mass.
     fn swing_start(
         &self,
         pd: &PendDyn,
