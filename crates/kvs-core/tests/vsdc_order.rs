@@ -83,12 +83,13 @@ fn assert_same(a: &Estimate, b: &Estimate, what: &str) {
     let dv = (a.velocity - b.velocity).norm();
     let dr = kvs_core::imaging::rotation_log(&(a.rotation * b.rotation.transpose())).norm();
     // The variance reaches now by another path (1 ms ticks linearised at their starts, against
-    // 20 ms intervals from the anchor linearised at their midpoints): the same to the
-    // linearisation's path (measured at most 1.4e-5 of it; both within 2 % of exact over 1 s,
-    // tests/vsdc_uncertainty.rs); the posteriors are the same.
+    // intervals from the anchor of up to a swing phase of 0.35 rad or 40 ms, linearised at
+    // their midpoints): the same to the linearisation's path and the series' truncation
+    // (measured at most 1.5e-4 of it, the Singer model's; each path's std within 0.3 % of 1 ms
+    // steps over 1 s, tests/vsdc_uncertainty.rs); the posteriors are the same.
     let dvar = (a.position_var - b.position_var).amax() / a.position_var.amax();
     assert!(
-        dp <= 1e-9 && dv <= 1e-8 && dr <= 1e-9 && dvar <= 1e-4,
+        dp <= 1e-9 && dv <= 1e-8 && dr <= 1e-9 && dvar <= 1e-3,
         "{what}: in capture order vs as arrived: {dp:e} m, {dv:e} m/s, {dr:e} rad, {dvar:e} of the variance"
     );
 }

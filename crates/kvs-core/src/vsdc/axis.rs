@@ -4,7 +4,7 @@
 use nalgebra::{SMatrix, SVector};
 
 use super::config::MotionModel;
-use crate::math::sq;
+use crate::math::{sq, sqrt};
 
 /// Maximum state dimension of the per-axis filter.
 pub(super) const D: usize = 5;
@@ -174,6 +174,17 @@ impl AxisDyn {
         d
     }
 
+    /// The fastest rate of the axis's motion (rad/s): an oscillator's `√k` (its damping's
+    /// `b`, if faster), a Singer's decay `1/τ`; zero for constant velocity.
+    #[inline]
+    fn rate(&self, x: &Vd) -> f64 {
+        match self.kind {
+            AxisKind::ConstantVelocity | AxisKind::Unused => 0.0,
+            AxisKind::Singer => self.alpha,
+            AxisKind::Oscillator => sqrt(x[3].max(0.0)).max(x[4].abs()),
+        }
+    }
+
     #[inline]
     pub(super) fn accel(&self, x: &Vd) -> f64 {
         match self.kind {
@@ -220,16 +231,18 @@ impl AxisDyn {
     }
 
     /// Propagates one axis by `dt ≥ 0`: mean and covariance together, the covariance in
-    /// intervals of at most [`COV_SUBSTEP`] (its Jacobian at each interval's midpoint, at a
-    /// control-rate step's start), the mean in RK4 substeps of at most `max_sub` within them, so
+    /// intervals of at most [`cov_substep`] (its Jacobian at each interval's midpoint, at a
+    /// control-rate step's start), the mean in RK4 substeps of [`mean_substep`] within them, so
     /// a long interval — a rewind, a blackout, a prediction horizon — is as accurate as
     /// control-rate stepping.
     pub(super) fn predict(&self, ax: &mut Axis, dt: f64, max_sub: f64) {
         if dt <= 0.0 {
             return;
         }
-        let n = substeps(dt, COV_SUBSTEP.max(max_sub));
+        let rate = self.rate(&ax.x);
+        let n = substeps(dt, cov_substep(rate).max(max_sub));
         let h = dt / n as f64;
+        let mean_sub = mean_substep(rate, max_sub);
         for _ in 0..n {
             // A control-rate step: the Jacobian at its start; a longer one: at its midpoint.
             let a = if h <= max_sub {
@@ -237,8 +250,8 @@ impl AxisDyn {
                 ax.x = self.advance_mean(&ax.x, h, max_sub);
                 a
             } else {
-                let mid = self.advance_mean(&ax.x, 0.5 * h, max_sub);
-                ax.x = self.advance_mean(&mid, 0.5 * h, max_sub);
+                let mid = self.advance_mean(&ax.x, 0.5 * h, mean_sub);
+                ax.x = self.advance_mean(&mid, 0.5 * h, mean_sub);
                 self.jacobian(&mid)
             };
             cov_step::<D, 3>(&a, &self.qc, h, &mut ax.p);
@@ -325,56 +338,137 @@ pub(super) fn cov_step<const N: usize, const K: usize>(
     dt: f64,
     p: &mut SMatrix<f64, N, N>,
 ) {
-    // Only the first K rows of AΔ are not zero; their size picks the series' order (the
-    // transition's and Q's).
-    let ak: SMatrix<f64, K, N> = a.fixed_rows::<K>(0) * dt;
-    let small = ak.amax() < 1e-2;
-    let b: SMatrix<f64, K, K> = ak.fixed_columns::<K>(0).into_owned();
-    let e: SMatrix<f64, K, N> = if small {
-        ak + b * ak * 0.5
-    } else {
-        let b2 = b * b;
-        (SMatrix::<f64, K, K>::identity() + b * 0.5 + b2 * (1.0 / 6.0) + b2 * b * (1.0 / 24.0)) * ak
-    };
-    let w: SMatrix<f64, K, N> = e * *p;
-    let mut aqc = ak;
-    for c in 0..N {
-        let q = qc[c];
-        for r in 0..K {
-            aqc[(r, c)] *= q;
+    // Plain arrays, row-major over the K rows: the products are a few hundred flops, where
+    // the generic small-matrix products spent more on their loop structure than on them.
+    let mut ak = [[0.0; N]; K];
+    let mut amax = 0.0f64;
+    for (r, row) in ak.iter_mut().enumerate() {
+        for (c, v) in row.iter_mut().enumerate() {
+            *v = a[(r, c)] * dt;
+            amax = amax.max(v.abs());
         }
     }
-    let mut top: SMatrix<f64, K, N> = w + aqc * (0.5 * dt);
-    let mut corner: SMatrix<f64, K, K> = w * e.transpose() + aqc * ak.transpose() * (dt / 3.0);
+    // Only the first K rows of AΔ are not zero; their size picks the series' order (the
+    // transition's and Q's).
+    let small = amax < 1e-2;
+    let b: [[f64; K]; K] = core::array::from_fn(|r| core::array::from_fn(|c| ak[r][c]));
+    let kk = |x: &[[f64; K]; K], y: &[[f64; K]; K]| -> [[f64; K]; K] {
+        core::array::from_fn(|r| core::array::from_fn(|c| (0..K).map(|j| x[r][j] * y[j][c]).sum()))
+    };
+    let kn = |x: &[[f64; K]; K], y: &[[f64; N]; K]| -> [[f64; N]; K] {
+        core::array::from_fn(|r| core::array::from_fn(|c| (0..K).map(|j| x[r][j] * y[j][c]).sum()))
+    };
+    // E = Φ − I over the K rows: (I + B/2 [+ B²/6 + B³/24]) (AΔ)₀..K.
+    let mut poly = [[0.0; K]; K];
+    let (b2, b3) = if small {
+        ([[0.0; K]; K], [[0.0; K]; K])
+    } else {
+        let b2 = kk(&b, &b);
+        (b2, kk(&b2, &b))
+    };
+    for r in 0..K {
+        for c in 0..K {
+            poly[r][c] = 0.5 * b[r][c] + b2[r][c] * (1.0 / 6.0) + b3[r][c] * (1.0 / 24.0);
+        }
+        poly[r][r] += 1.0;
+    }
+    let e = kn(&poly, &ak);
+    // W = E P (K×N), P column-major: each entry a contiguous column.
+    let ps = p.as_slice();
+    let mut w = [[0.0; N]; K];
+    for c in 0..N {
+        let col = &ps[c * N..c * N + N];
+        for r in 0..K {
+            w[r][c] = e[r].iter().zip(col).map(|(x, y)| x * y).sum();
+        }
+    }
+    let mut aqc = ak;
+    for row in aqc.iter_mut() {
+        for (v, q) in row.iter_mut().zip(qc.iter()) {
+            *v *= q;
+        }
+    }
+    let dot = |x: &[f64; N], y: &[f64; N]| -> f64 { x.iter().zip(y).map(|(a, b)| a * b).sum() };
+    let mut top = [[0.0; N]; K];
+    let mut corner = [[0.0; K]; K];
+    for r in 0..K {
+        for c in 0..N {
+            top[r][c] = w[r][c] + aqc[r][c] * (0.5 * dt);
+        }
+        for c in 0..K {
+            corner[r][c] = dot(&w[r], &e[c]) + dot(&aqc[r], &ak[c]) * (dt / 3.0);
+        }
+    }
     if !small {
         // Q's second-order terms in A (as the dense series'): (AΔ)² Q_c over the K rows.
-        let aq2: SMatrix<f64, K, N> = b * aqc;
-        let c21: SMatrix<f64, K, K> = aq2 * ak.transpose();
-        top += aq2 * (dt / 6.0);
-        corner += (c21 + c21.transpose()) * (dt / 8.0) + aq2 * (b * ak).transpose() * (dt / 20.0);
+        let aq2 = kn(&b, &aqc);
+        let bak = kn(&b, &ak);
+        for r in 0..K {
+            for c in 0..N {
+                top[r][c] += aq2[r][c] * (dt / 6.0);
+            }
+        }
+        for r in 0..K {
+            for c in 0..K {
+                let c21 = dot(&aq2[r], &ak[c]);
+                let c12 = dot(&aq2[c], &ak[r]);
+                corner[r][c] += (c21 + c12) * (dt / 8.0) + dot(&aq2[r], &bak[c]) * (dt / 20.0);
+            }
+        }
     }
     for c in 0..N {
         p[(c, c)] += qc[c] * dt;
     }
     for r in 0..K {
         for c in 0..N {
-            p[(r, c)] += top[(r, c)];
-            p[(c, r)] += top[(r, c)];
+            p[(r, c)] += top[r][c];
+            p[(c, r)] += top[r][c];
         }
         for c in 0..K {
-            p[(r, c)] += corner[(r, c)];
+            p[(r, c)] += corner[r][c];
         }
     }
     *p = (*p + p.transpose()) * 0.5;
 }
 
-/// Longest interval over which the covariance is propagated with one Jacobian (s): the
-/// transition's fourth-order series and `Q`'s second-order one are exact to ~1e-5 there for
-/// swings to 3 Hz (‖AΔ‖ ≤ 0.35), and the Jacobian is taken at the interval's midpoint, so the
-/// linearisation follows the mean (the 1 s prediction's std within 2 % of 1 ms steps,
-/// `tests/vsdc_uncertainty.rs`). Four times the mean's substep: a measurement's rewind and
-/// re-propagation (2 × 33 ms) take 4 covariance steps instead of 14.
-pub(super) const COV_SUBSTEP: f64 = 0.02;
+/// Longest interval over which the covariance is propagated with one Jacobian (s), whatever
+/// the swing: a held or slow target's linearisation still follows its mean.
+pub(super) const COV_SUBSTEP: f64 = 0.04;
+
+/// Largest phase of the swing (rad, `ω Δ`) one covariance interval spans: there the
+/// transition's fourth-order series and `Q`'s second-order one are exact to ~1e-5 (the
+/// powers of `AΔ` shrink as `(ωΔ)ⁿ`), and the Jacobian, taken at the interval's midpoint,
+/// follows the mean (the 1 s prediction's std within 2 % of 1 ms steps,
+/// `tests/vsdc_uncertainty.rs`). A frame's 33 ms is one interval for swings to 1.7 Hz, two
+/// to 3.4 Hz.
+pub(super) const COV_PHASE: f64 = 0.35;
+
+/// Largest phase of the swing (rad) one RK4 step of the mean spans within a long interval:
+/// RK4's error per step is `(ωh)⁵/120` of the motion, 3e-9 here.
+pub(super) const MEAN_PHASE: f64 = 0.03;
+
+/// The RK4 substep of the mean within a long interval, for a motion of rate `omega`: at least
+/// the configured `max_sub`, longer up to [`MEAN_PHASE`]`/ω` (at most [`COV_SUBSTEP`]).
+#[inline]
+pub(super) fn mean_substep(omega: f64, max_sub: f64) -> f64 {
+    let h = if omega * COV_SUBSTEP > MEAN_PHASE {
+        MEAN_PHASE / omega
+    } else {
+        COV_SUBSTEP
+    };
+    h.max(max_sub)
+}
+
+/// The longest covariance interval for a motion of natural frequency (or decay rate) `omega`
+/// (rad/s): [`COV_PHASE`]`/ω`, at most [`COV_SUBSTEP`].
+#[inline]
+pub(super) fn cov_substep(omega: f64) -> f64 {
+    if omega * COV_SUBSTEP > COV_PHASE {
+        COV_PHASE / omega
+    } else {
+        COV_SUBSTEP
+    }
+}
 
 /// How many substeps of at most `max_sub` cover `dt`.
 #[inline]

@@ -95,33 +95,81 @@ impl Orient {
         self.sync();
     }
 
-    /// Constant angular velocity over `dt`, in substeps of at most `max_sub`. The left error
-    /// `R = exp([δθ]×) R̂` obeys `δθ̇ = ω × δθ + δω`, so over a substep `h` the transition is
-    /// exact in closed form: `Φ₁₁ = exp([ω h]×)`, `Φ₁₂ = h J_l(ω h)` (`∫₀ʰ exp([ω]× s) ds`); the
-    /// process noise on `ω` (PSD `psd`) is its expansion to third order in `h`.
-    pub(super) fn predict(&mut self, dt: f64, psd: f64, max_sub: f64) {
+    /// Constant angular velocity over `dt`. The left error `R = exp([δθ]×) R̂` obeys
+    /// `δθ̇ = W δθ + δω` with `W = [ω]×`, so over an interval `h` the transition is exact in
+    /// closed form: `Φ₁₁ = exp(W h)`, `Φ₁₂ = h J_l(ω h)` (`∫₀ʰ exp(W s) ds`). The process noise
+    /// on `ω` (PSD `psd`) is `Q = psd ∫₀ʰ [[B Bᵀ, B], [Bᵀ, I]] ds` with `B(s) = ∫₀ˢ exp(W u) du`:
+    /// `Q₁₁ = psd (h³/3 I + h⁵/60 W²)`, `Q₁₂ = psd (h²/2 I + h³/6 W + h⁴/24 W²)`, `Q₂₂ = psd h I`,
+    /// exact to `(|ω| h)³/20` relative. The interval is split so that `|ω| h ≤` [`MAX_TURN`]:
+    /// one step for a frame's 33 ms at up to 3 rad/s, where control-rate substeps took seven.
+    pub(super) fn predict(&mut self, dt: f64, psd: f64) {
         if dt <= 0.0 {
             return;
         }
-        let n = substeps(dt, max_sub);
+        let n = substeps(dt * self.w.norm(), MAX_TURN);
         let h = dt / n as f64;
-        let step = rotation_exp(&(self.w * h));
+        let wh = self.w * h;
+        let step = rotation_exp(&wh);
         let mut phi = SMatrix::<f64, 6, 6>::identity();
         phi.fixed_view_mut::<3, 3>(0, 0).copy_from(&step);
         phi.fixed_view_mut::<3, 3>(0, 3)
-            .copy_from(&(left_jacobian(&(self.w * h)) * h));
+            .copy_from(&(left_jacobian(&wh) * h));
+        let w = crate::so3::skew(&self.w);
+        let w2 = w * w;
+        let (h2, h3) = (h * h, h * h * h);
+        let q11 = (Matrix3::identity() * (h3 / 3.0) + w2 * (h3 * h2 / 60.0)) * psd;
+        let q12 = (Matrix3::identity() * (h2 * 0.5) + w * (h3 / 6.0) + w2 * (h2 * h2 / 24.0)) * psd;
         let mut q = SMatrix::<f64, 6, 6>::zeros();
-        let (q11, q12, q22) = (psd * h * h * h / 3.0, psd * h * h * 0.5, psd * h);
-        for k in 0..3 {
-            q[(k, k)] = q11;
-            q[(k, k + 3)] = q12;
-            q[(k + 3, k)] = q12;
-            q[(k + 3, k + 3)] = q22;
-        }
+        q.fixed_view_mut::<3, 3>(0, 0).copy_from(&q11);
+        q.fixed_view_mut::<3, 3>(0, 3).copy_from(&q12);
+        q.fixed_view_mut::<3, 3>(3, 0).copy_from(&q12.transpose());
+        q.fixed_view_mut::<3, 3>(3, 3)
+            .copy_from(&(Matrix3::identity() * (psd * h)));
         for _ in 0..n {
             self.r = step * self.r;
             let p = phi * self.p * phi.transpose() + q;
             self.p = (p + p.transpose()) * 0.5;
+        }
+    }
+}
+
+/// Largest turn of one orientation prediction step (rad): `Q`'s series is exact to
+/// `MAX_TURN³/20` (5e-5) relative.
+const MAX_TURN: f64 = 0.1;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One closed-form step over a frame's interval, and a long prediction in its few
+    /// `MAX_TURN` steps, against 0.1 ms steps (which converge on the exact `Φ P Φᵀ + Q`).
+    #[test]
+    fn a_long_step_matches_fine_steps() {
+        for (w, dt) in [
+            (Vector3::new(1.0, -2.0, 0.5), 0.033),
+            (Vector3::new(1.0, -2.0, 0.5), 0.5),
+            (Vector3::new(0.0, 0.0, 8.0), 0.2),
+            (Vector3::zeros(), 1.0),
+        ] {
+            let mut a = Orient::identity();
+            a.w = w;
+            let l = SMatrix::<f64, 6, 6>::from_fn(|r, c| ((r * 7 + c * 3) % 5) as f64 * 0.01);
+            a.p = l * l.transpose() + SMatrix::<f64, 6, 6>::identity() * 1e-4;
+            let mut b = a;
+            a.predict(dt, 0.05);
+            let n = (dt / 1e-4).round() as usize;
+            for _ in 0..n {
+                b.predict(dt / n as f64, 0.05);
+            }
+            let rel = (a.p - b.p).amax() / b.p.amax();
+            assert!(
+                rel < 1e-6,
+                "w {w:?}, dt {dt}: P differs by {rel:e} relative"
+            );
+            assert!(
+                (a.r - b.r).amax() < 1e-9,
+                "w {w:?}, dt {dt}: the rotation differs"
+            );
         }
     }
 }

@@ -2,7 +2,7 @@
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-use super::axis::{cov_step, rk4, substeps, COV_SUBSTEP};
+use super::axis::{cov_step, cov_substep, mean_substep, rk4, substeps};
 use super::config::MotionModel;
 use crate::math::{ln, sincos, sq, sqrt};
 
@@ -192,8 +192,8 @@ impl PendDyn {
     }
 
     /// Mean and covariance together, as [`super::axis::AxisDyn::predict`]: the covariance in
-    /// intervals of at most [`COV_SUBSTEP`] with the Jacobian at each interval's midpoint, the
-    /// mean in RK4 substeps of at most `max_sub` within them.
+    /// intervals of at most [`cov_substep`] with the Jacobian at each interval's midpoint, the
+    /// mean in RK4 substeps of [`mean_substep`] within them.
     pub(super) fn predict(&self, s: &mut Pend, dt: f64, max_sub: f64) {
         self.predict_with(s, dt, max_sub, false);
     }
@@ -208,14 +208,17 @@ impl PendDyn {
         }
         let k = s.x[8];
         s.x = Self::as_held(&s.x, held);
-        let advance = |x: &Vp, h: f64| self.advance(x, h, max_sub, held);
-        let n = substeps(dt, COV_SUBSTEP.max(max_sub));
+        // The swing's rate: its frequency, or its damping if faster.
+        let rate = sqrt(k.max(0.0)).max(s.x[9].abs());
+        let n = substeps(dt, cov_substep(rate).max(max_sub));
         let h = dt / n as f64;
+        let mean_sub = mean_substep(rate, max_sub);
+        let advance = |x: &Vp, h: f64| self.advance(x, h, mean_sub, held);
         for _ in 0..n {
             // A control-rate step: the Jacobian at its start; a longer one: at its midpoint.
             let a = if h <= max_sub {
                 let a = Self::jacobian(&s.x);
-                s.x = advance(&s.x, h);
+                s.x = self.advance(&s.x, h, max_sub, held);
                 a
             } else {
                 let mid = advance(&s.x, 0.5 * h);

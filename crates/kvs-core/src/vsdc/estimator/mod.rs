@@ -168,8 +168,8 @@ impl TargetEstimator {
                     }
                     s.orient.sync();
                 }
-                None if self.rope_mode() => s.orient.predict(dt, o.twist_psd, self.cfg.max_substep),
-                None => s.orient.predict(dt, o.ang_accel_psd, self.cfg.max_substep),
+                None if self.rope_mode() => s.orient.predict(dt, o.twist_psd),
+                None => s.orient.predict(dt, o.ang_accel_psd),
             }
         }
         if let (Some(td), true) = (&self.tdyn, twin) {
