@@ -185,6 +185,13 @@ impl Default for ModeConfig {
 /// camera noise (`kvs-sim sweep`, `docs/results.md`).
 pub const EYE_IN_HAND_POS_STD: f64 = 5e-3;
 
+/// The camera pose's share of [`EYE_IN_HAND_POS_STD`] (m, per base axis): that default lumps a
+/// 1 mm camera's own noise with the error of the camera pose, so the pose's share alone is
+/// `√(5² − 1²)` = 4.9 mm. It is what [`crate::vsdc::VsdcConfig::camera_pose_std`] adds to a
+/// measurement that states its own covariance (a detector's), so that a detector's frame and a
+/// frame of the lumped default carry the arm's share alike.
+pub const EYE_IN_HAND_POSE_STD: f64 = 4.899e-3;
+
 /// The VSDC orientation noise of the default cascade (rad, per axis): 0.6°, three times the
 /// simulator camera's 0.2°, for the same reason as [`EYE_IN_HAND_POS_STD`].
 pub const EYE_IN_HAND_ROT_STD: f64 = 0.6 * core::f64::consts::PI / 180.0;

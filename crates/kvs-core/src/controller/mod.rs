@@ -58,8 +58,8 @@ mod search;
 #[cfg(feature = "std")]
 pub use config::ConfigError;
 pub use config::{
-    ControllerConfig, ControllerError, Law, LimitConfig, ModeConfig, EYE_IN_HAND_POS_STD,
-    EYE_IN_HAND_ROT_STD,
+    ControllerConfig, ControllerError, Law, LimitConfig, ModeConfig, EYE_IN_HAND_POSE_STD,
+    EYE_IN_HAND_POS_STD, EYE_IN_HAND_ROT_STD,
 };
 pub use handover::Handover;
 pub use io::{Fault, FaultCounts, Input, Output, Telemetry, Vision, MAX_VISION};

@@ -225,11 +225,11 @@ pub struct VsdcConfig {
     /// frame measurement inherits from the arm — encoder noise, the gears' unmeasured deflection,
     /// the hand–eye calibration. Added to a measurement that states its own covariance (a
     /// detector's, [`crate::vsdc::CameraObservation::position_cov`]), which knows only the image;
-    /// `meas_pos_std` already lumps it in for the others. 3 mm: on the suite's M-16iB (motor-side
-    /// encoders, gear flexibility) a detector's sub-millimetre covariance alone, or with 1 mm,
-    /// gates out good frames; 2–3 mm track. A tuned value, not a derived one: picked from 1, 2
-    /// and 3 mm on one seed (1001) and checked on 1002–1012 over 12 cases (`docs/vision.md`; the
-    /// flexible-gear case still fails with the optimal law). Calibrate it for your arm.
+    /// `meas_pos_std` already lumps it in for the others. Default: the pose's share of the
+    /// eye-in-hand default's lumped 5 mm, [`crate::controller::EYE_IN_HAND_POSE_STD`] (4.9 mm;
+    /// the 3 mm before it was picked on one seed, and the flexible-gear case failed its optimal
+    /// law with it, `docs/vision.md`). Calibrate it for your arm: the deflection of its gears
+    /// under the accelerations it runs, its encoders' and its hand–eye calibration's errors.
     pub camera_pose_std: f64,
     /// A measured rotation `R` with `max |RᵀR − I|` above this, or `det R ≤ 0`, is rejected;
     /// below it, `R` is re-orthonormalised before it is fused.
@@ -331,7 +331,7 @@ impl VsdcConfig {
             restart_after: 1.0,
             max_substep: 0.005,
             max_range: 5.0,
-            camera_pose_std: 3e-3,
+            camera_pose_std: crate::controller::EYE_IN_HAND_POSE_STD,
             rotation_tolerance: 0.02,
             hypotheses: 8,
             hypothesis_band: None,
