@@ -100,13 +100,14 @@ impl Orient {
     /// closed form: `Φ₁₁ = exp(W h)`, `Φ₁₂ = h J_l(ω h)` (`∫₀ʰ exp(W s) ds`). The process noise
     /// on `ω` (PSD `psd`) is `Q = psd ∫₀ʰ [[B Bᵀ, B], [Bᵀ, I]] ds` with `B(s) = ∫₀ˢ exp(W u) du`:
     /// `Q₁₁ = psd (h³/3 I + h⁵/60 W²)`, `Q₁₂ = psd (h²/2 I + h³/6 W + h⁴/24 W²)`, `Q₂₂ = psd h I`,
-    /// exact to `(|ω| h)³/20` relative. The interval is split so that `|ω| h ≤` [`MAX_TURN`]:
-    /// one step for a frame's 33 ms at up to 3 rad/s, where control-rate substeps took seven.
+    /// exact to `(|ω| h)³/20` relative. The interval is split so that `|ω| h ≤` [`MAX_TURN`]
+    /// (but into no more than 1 ms steps): one step for a frame's 33 ms at up to 3 rad/s, where
+    /// the configured substeps took seven.
     pub(super) fn predict(&mut self, dt: f64, psd: f64) {
         if dt <= 0.0 {
             return;
         }
-        let n = substeps(dt * self.w.norm(), MAX_TURN);
+        let n = steps(dt, &self.w);
         let h = dt / n as f64;
         let wh = self.w * h;
         let step = rotation_exp(&wh);
@@ -131,6 +132,13 @@ impl Orient {
             self.p = (p + p.transpose()) * 0.5;
         }
     }
+}
+
+/// How many steps [`Orient::predict`] takes over `dt` at the rate `w`: at most [`MAX_TURN`] of
+/// turn each, but never finer than control-rate (1 ms) steps, so that a runaway or non-finite
+/// rate cannot stall the tick.
+fn steps(dt: f64, w: &Vector3<f64>) -> usize {
+    substeps(dt * w.norm(), MAX_TURN).min(substeps(dt, 1e-3))
 }
 
 /// Largest turn of one orientation prediction step (rad): `Q`'s series is exact to
@@ -171,5 +179,16 @@ mod tests {
                 "w {w:?}, dt {dt}: the rotation differs"
             );
         }
+    }
+
+    /// A frame is one step up to 3 rad/s, a second's blackout a few; a runaway or non-finite
+    /// rate is bounded by control-rate steps.
+    #[test]
+    fn the_steps_follow_the_turn_and_stay_bounded() {
+        assert_eq!(steps(0.033, &Vector3::new(0.0, 3.0, 0.0)), 1);
+        assert_eq!(steps(1.0, &Vector3::new(0.0, 3.0, 0.0)), 30);
+        assert_eq!(steps(1.0, &Vector3::zeros()), 1);
+        assert_eq!(steps(1.0, &Vector3::new(1e9, 0.0, 0.0)), 1000);
+        assert_eq!(steps(1.0, &Vector3::new(f64::NAN, 0.0, 0.0)), 1000);
     }
 }
