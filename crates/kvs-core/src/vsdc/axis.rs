@@ -444,30 +444,31 @@ pub(super) const COV_SUBSTEP: f64 = 0.04;
 pub(super) const COV_PHASE: f64 = 0.35;
 
 /// Largest phase of the swing (rad) one RK4 step of the mean spans within a long interval:
-/// RK4's error per step is `(ωh)⁵/120` of the motion, 3e-9 here.
+/// RK4's error per step is `(ωh)⁵/120` of the motion, 2e-10 here.
 pub(super) const MEAN_PHASE: f64 = 0.03;
 
-/// The RK4 substep of the mean within a long interval, for a motion of rate `omega`: at least
-/// the configured `max_sub`, longer up to [`MEAN_PHASE`]`/ω` (at most [`COV_SUBSTEP`]).
+/// The longest step (s) that spans at most `phase` (rad) of a motion of natural frequency (or
+/// decay rate) `omega` (rad/s), at most [`COV_SUBSTEP`].
 #[inline]
-pub(super) fn mean_substep(omega: f64, max_sub: f64) -> f64 {
-    let h = if omega * COV_SUBSTEP > MEAN_PHASE {
-        MEAN_PHASE / omega
-    } else {
-        COV_SUBSTEP
-    };
-    h.max(max_sub)
-}
-
-/// The longest covariance interval for a motion of natural frequency (or decay rate) `omega`
-/// (rad/s): [`COV_PHASE`]`/ω`, at most [`COV_SUBSTEP`].
-#[inline]
-pub(super) fn cov_substep(omega: f64) -> f64 {
-    if omega * COV_SUBSTEP > COV_PHASE {
-        COV_PHASE / omega
+fn phase_step(omega: f64, phase: f64) -> f64 {
+    if omega * COV_SUBSTEP > phase {
+        phase / omega
     } else {
         COV_SUBSTEP
     }
+}
+
+/// The RK4 substep of the mean within a long interval: [`MEAN_PHASE`] of the motion, at least
+/// the configured `max_sub`.
+#[inline]
+pub(super) fn mean_substep(omega: f64, max_sub: f64) -> f64 {
+    phase_step(omega, MEAN_PHASE).max(max_sub)
+}
+
+/// The longest covariance interval: [`COV_PHASE`] of the motion.
+#[inline]
+pub(super) fn cov_substep(omega: f64) -> f64 {
+    phase_step(omega, COV_PHASE)
 }
 
 /// How many substeps of at most `max_sub` cover `dt`.

@@ -25,7 +25,7 @@
 //! odds (1e5 to 1). The frames are kept, not summed: the search evaluates the fit at any ω.
 //!
 //! The heights are fitted too, against the fitted displacement ([`Vertical`]): the rope's
-//! curvature gives its length as a linear least squares, and when the heights resolve it, the
+//! curvature gives its length by a least squares (linear to first order), and when the heights resolve it, the
 //! length is checked and handed over with the rest (the filter, which meets the length only
 //! through its linearisation, can hold a wrong one with a variance the frames do not support).
 
