@@ -103,3 +103,79 @@ fn a_steady_swing_never_trips_it() {
         assert!(worst < 0.02, "seed {seed}: {worst}");
     }
 }
+
+/// The window's χ² test of the track's recent innovations
+/// ([`TargetEstimator::innovations_consistent`], what the optimal law waits for before it plans
+/// on a restarted track): a steady swing seen with the noise the camera states passes it on
+/// about the test's 95 % of its frames; a catch fails it from the frames that see the catch
+/// until the restarted track's window has filled with frames the held workpiece explains.
+#[test]
+fn the_innovation_window_passes_a_steady_swing_and_waits_after_a_catch() {
+    let std = 5e-3;
+    let (mut pass, mut frames) = (0usize, 0usize);
+    let mut after_catch = Vec::new();
+    for seed in 1..=12 {
+        let stop = 6.55;
+        let mut rng = common::Rng(200 + seed);
+        let mut est = TargetEstimator::new(config(6)).unwrap();
+        let th = common::pendulum_angles(1.1, 0.3, stop, 9.0);
+        let mut seen = 0;
+        let (mut restarted, mut failed_since_catch, mut passed_again) = (None, false, None);
+        let mut restarts_before = 0;
+        common::camera_run(
+            &mut est,
+            &mut rng,
+            9.0,
+            (30.0, 0.033, std),
+            |k| point(th[k]),
+            |_, t, est| {
+                let e = est.estimate();
+                let n = e.counters.fused + e.counters.rejected.iter().sum::<u64>();
+                if n == seen {
+                    return;
+                }
+                seen = n;
+                let ok = est.innovations_consistent();
+                // The steady swing: from the bank's close (3 s) to the catch.
+                if t > 3.5 && t < stop {
+                    frames += 1;
+                    pass += usize::from(ok);
+                }
+                if t < stop {
+                    restarts_before = e.counters.restarts;
+                } else {
+                    if e.counters.restarts > restarts_before && restarted.is_none() {
+                        restarted = Some(t);
+                    }
+                    failed_since_catch |= !ok;
+                    if restarted.is_some() && ok && passed_again.is_none() {
+                        passed_again = Some(t);
+                    }
+                }
+            },
+        );
+        assert!(
+            failed_since_catch,
+            "seed {seed}: the catch never failed the test"
+        );
+        let (r, p) = (
+            restarted.expect("restarted"),
+            passed_again.expect("passed again"),
+        );
+        // Not before the restarted track's window of 6 frames has filled.
+        assert!(
+            p - r >= 5.0 / 30.0 - 1e-9,
+            "seed {seed}: passed {p} after the restart at {r}"
+        );
+        after_catch.push(p - stop);
+    }
+    let rate = pass as f64 / frames as f64;
+    eprintln!(
+        "steady swing: {pass} of {frames} frames pass ({rate:.3}); after a catch the test passes again {:.2}-{:.2} s later",
+        after_catch.iter().copied().fold(f64::INFINITY, f64::min),
+        after_catch.iter().copied().fold(0.0, f64::max)
+    );
+    // 95 % on a consistent filter; the windows overlap, so the frames are not independent: a
+    // band of ±5 % about it.
+    assert!((0.90..=1.0).contains(&rate), "pass rate {rate}");
+}

@@ -93,6 +93,9 @@ pub struct OptimalLaw<const N: usize> {
     fused_in_track: u32,
     /// The estimate met `settle_std` since the track's (re)start.
     vouched_in_track: bool,
+    /// The track's innovations passed the estimator's χ² test since its (re)start
+    /// ([`crate::vsdc::TargetEstimator::innovations_consistent`]).
+    consistent_in_track: bool,
     /// The predicted position std the gate last tested (m).
     gate_std: f64,
     /// Request failures: the target's wrist point out of reach (IK), or a singular `J_p`.
@@ -144,6 +147,7 @@ impl<const N: usize> OptimalLaw<N> {
             started: false,
             fused_in_track: 0,
             vouched_in_track: false,
+            consistent_in_track: false,
             gate_std: f64::INFINITY,
             ik_failures: 0,
             last_request_t: f64::NEG_INFINITY,
@@ -166,6 +170,7 @@ impl<const N: usize> OptimalLaw<N> {
         self.started = false;
         self.fused_in_track = 0;
         self.vouched_in_track = false;
+        self.consistent_in_track = false;
         self.gate_std = f64::INFINITY;
         self.last_request_t = f64::NEG_INFINITY;
         self.ever_planned = false;
@@ -456,11 +461,14 @@ impl<const N: usize> OptimalLaw<N> {
             let vouched = self.cfg.settle_std > 0.0 && self.gate_std <= self.cfg.settle_std;
             if est.event == Event::Initialized {
                 self.vouched_in_track = false;
+                self.consistent_in_track = false;
             }
             self.vouched_in_track |= vouched;
+            self.consistent_in_track |= estimator.innovations_consistent();
         }
         let settled = self.fused_in_track >= self.cfg.settle_measurements.max(1)
-            && (self.cfg.settle_std <= 0.0 || self.vouched_in_track);
+            && (self.cfg.settle_std <= 0.0 || self.vouched_in_track)
+            && self.consistent_in_track;
         let coasting_due = est.is_valid() && t - self.last_request_t >= horizon - 0.5 * dt;
         if settled && (matches!(est.event, Event::Fused | Event::Initialized) || coasting_due) {
             self.last_request_t = t;

@@ -170,11 +170,15 @@ impl Bank {
     /// than the bank. Every hypothesis scores every measurement, the ones the followed
     /// hypothesis cannot explain included: a wrong leader cannot shut the evidence against it
     /// out.
+    ///
+    /// `held`: the workpiece is held (`estimator::still`), and every hypothesis is predicted as
+    /// the estimator's own filter is, without gravity's pull.
     pub(super) fn fuse(
         &mut self,
         pd: &PendDyn,
         cfg: &VsdcConfig,
         obs: &BaseObservation,
+        held: bool,
     ) -> Option<(Pend, Pend, f64)> {
         if !self.open || obs.capture_time < self.t {
             return None;
@@ -187,7 +191,7 @@ impl Bank {
             .zip(d2s.iter_mut())
             .filter(|(h, _)| h.alive)
         {
-            pd.predict(&mut h.pend, dt, cfg.max_substep);
+            pd.predict_with(&mut h.pend, dt, cfg.max_substep, held);
             let inn = PendInnovation::of(&h.pend, &obs.position, &r);
             let Some((d2, ll)) = inn.and_then(|i| Some((i.d2, i.log_likelihood(cfg.gate)?))) else {
                 h.alive = false;

@@ -36,6 +36,10 @@ pub(super) struct Snapshot {
     pub(super) twin: twin::Twin,
 }
 
+/// The level of [`TargetEstimator::innovations_consistent`]'s χ² test: a consistent track's
+/// window fails it on 5 % of its frames.
+const CONSISTENCY_LEVEL: f64 = 0.05;
+
 /// `Copy`, so a caller can snapshot it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TargetEstimator {
@@ -64,6 +68,8 @@ pub struct TargetEstimator {
     /// The maneuver test's threshold: the χ² quantile of `3 × maneuver_window` dof at
     /// `maneuver_false_alarm`.
     pub(super) maneuver_threshold: f64,
+    /// The same window's 95 % quantile ([`Self::innovations_consistent`]).
+    pub(super) consistency_threshold: f64,
 }
 
 impl TargetEstimator {
@@ -108,6 +114,10 @@ impl TargetEstimator {
             maneuver_threshold: crate::math::chi2_upper_quantile(
                 3.0 * cfg.maneuver_window.max(1) as f64,
                 cfg.maneuver_false_alarm,
+            ),
+            consistency_threshold: crate::math::chi2_upper_quantile(
+                3.0 * cfg.maneuver_window.max(1) as f64,
+                CONSISTENCY_LEVEL,
             ),
         })
     }
@@ -334,7 +344,7 @@ impl TargetEstimator {
             // can moves the estimate to that one instead of being thrown away. The rivals of a
             // jump fit score it against the track's prediction before the bank moves it.
             let track_ll = track.and_then(|i| i.log_likelihood(self.cfg.gate));
-            banked = self.st.bank.fuse(pd, &self.cfg, obs);
+            banked = self.st.bank.fuse(pd, &self.cfg, obs, self.held());
             if let Some((_, _, d2b)) = banked {
                 d2 = d2b;
             }
@@ -409,7 +419,8 @@ impl TargetEstimator {
         // The maneuver test, on every innovation the gate judged (an outlier counts as the gate).
         // Armed once the bank has closed: an acquiring filter's innovations are its prior's.
         // The pendulum model only: a χ² test needs consistent innovations, which the
-        // oscillator's are not on its low-amplitude axes (`tests/vsdc_consistency.rs`).
+        // oscillator's are not on its low-amplitude axes (`tests/vsdc_consistency.rs`). The
+        // window fills from the track's first frame (`Self::innovations_consistent` reads it).
         let armed = matches!(self.cfg.model, crate::vsdc::MotionModel::Pendulum { .. })
             && obs.capture_time - self.st.track_start >= self.cfg.hypothesis_window;
         let capped = if d2.is_finite() {
@@ -417,13 +428,12 @@ impl TargetEstimator {
         } else {
             self.cfg.gate
         };
-        if armed
-            && self.st.maneuver(
-                capped,
-                self.cfg.maneuver_window as usize,
-                self.maneuver_threshold,
-            )
-        {
+        let tripped = self.st.maneuver(
+            capped,
+            self.cfg.maneuver_window as usize,
+            self.maneuver_threshold,
+        );
+        if armed && tripped {
             self.counters.maneuvers += 1;
             // The prior at rest, as after the gate's restarts: a fit of the first frames after
             // a change is a fit of noise when the workpiece was caught.
@@ -656,6 +666,10 @@ impl TargetEstimator {
         if refit {
             self.st.push_fit(obs);
         }
+        // A restart of an established track, or of one a change started, follows a change.
+        self.st.after_change = self.st.anchor.is_some()
+            && (self.st.after_change
+                || obs.capture_time - self.st.track_start >= self.cfg.hypothesis_window);
         self.st.track_start = obs.capture_time;
         self.innovation = Innovation {
             capture_time: obs.capture_time,

@@ -111,6 +111,22 @@ impl TargetEstimator {
         }
     }
 
+    /// Whether the track explains its recent frames: the last `maneuver_window` position
+    /// innovations since its (re)start (an outlier counts as the gate) sum to at most the χ²
+    /// quantile of `3 × maneuver_window` degrees of freedom at 95 %. False until the window has
+    /// filled since the restart: a young track, or one whose target is still changing its
+    /// motion (a catch under way), fails it. The pendulum model only (the χ² test needs
+    /// consistent innovations; `tests/vsdc_consistency.rs`): the other models, and a
+    /// `maneuver_window` of 0, always pass. What the optimal law waits for before it plans
+    /// on a restarted track ([`crate::optimal::OptimalConfig::settle_measurements`]).
+    pub fn innovations_consistent(&self) -> bool {
+        let w = self.cfg.maneuver_window as usize;
+        if self.pdyn.is_none() || w == 0 {
+            return true;
+        }
+        self.st.nis_len == w && self.st.nis[..w].iter().sum::<f64>() <= self.consistency_threshold
+    }
+
     /// Fills `out[i]` with the predicted target at `now + i·dt` (mean only; the blind reckoning
     /// over the next vision period the optimal law plans against). `out[0]` is the current
     /// estimate. Does nothing before the first measurement.

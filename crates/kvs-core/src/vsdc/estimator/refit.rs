@@ -118,6 +118,7 @@ impl TargetEstimator {
         st.outliers = 0;
         st.nis_len = 0;
         st.track_start = t0;
+        st.after_change = true;
         st.jump_len = 0;
         st.jump_outliers = 0;
         st.push_fused(obs);

@@ -100,6 +100,9 @@ pub(in crate::vsdc) struct State {
     pub(in crate::vsdc) fit_interim: bool,
     /// Capture time of the filter's last (re)start.
     pub(in crate::vsdc) track_start: f64,
+    /// The track was started by a change of an established track's motion (a maneuver, the
+    /// gate's outliers, a catch): the still point's test is armed on it from its first frame.
+    pub(in crate::vsdc) after_change: bool,
     /// The last position innovations' Mahalanobis² (capped at the gate), oldest first: the
     /// maneuver test's window.
     pub(in crate::vsdc) nis: [f64; MAX_MANEUVER_WINDOW as usize],
@@ -196,6 +199,7 @@ impl State {
             fit_len: 0,
             fit_interim: false,
             track_start: f64::NEG_INFINITY,
+            after_change: false,
             nis: [0.0; MAX_MANEUVER_WINDOW as usize],
             nis_len: 0,
             jump: [(0.0, Vector3::zeros()); JUMP_FIT],

@@ -141,6 +141,11 @@ impl Still {
         hold_time > 0.0 && self.t - self.since >= hold_time
     }
 
+    /// How long (s) the workpiece has stayed at the still point.
+    pub(super) fn held_for(&self) -> f64 {
+        self.t - self.since
+    }
+
     fn start(&mut self, obs: &BaseObservation) {
         self.x = obs.position;
         self.p = obs.position_cov.trace() / 3.0;
@@ -172,19 +177,35 @@ impl TargetEstimator {
         let hv = PendDyn::h_velocity(&s.pend.x);
         let pv = (hv * s.pend.p * hv.transpose()).trace();
         let moving = v.norm_squared() > 4.0 * pv;
+        // On a track a change started (a maneuver, a catch under way) the test runs from its
+        // first frame: the swing restarted at rest where the workpiece was caught predicts a
+        // fall that a held workpiece does not make, and the still point wins within frames.
+        let after_change = self.st.after_change && !armed;
         let verdict = self.st.still.score(
             obs,
             &swing.predicted,
             &swing.s_inv,
             q,
             self.cfg.gate,
-            armed && moving,
+            (armed || after_change) && moving,
             self.cfg.hold_time,
         );
         let ev = match verdict {
             Verdict::None => None,
+            // Caught: the swing starts again at rest where the workpiece is held, its velocity
+            // as well known as the still point's frames tell it (their σ over the time they
+            // have stayed still) — not the prior's, which the frames' noise would turn into a
+            // drift while nothing moves.
             Verdict::Caught => {
-                self.initialize(obs, false);
+                let held_for = self.st.still.held_for().max(1e-3);
+                let sigma = crate::math::sqrt(obs.position_cov.trace() / 3.0);
+                let seen = Seen::at_rest(
+                    obs.position,
+                    obs.position_var(),
+                    pd.angle_std,
+                    (sigma / held_for).min(self.cfg.init_vel_std),
+                );
+                self.initialize_seen(obs, Some(seen), false);
                 Some(Event::Initialized)
             }
             // A let-go the swing's gate sees too is the jump fit's (`refit_after_jump`: a fit
@@ -200,7 +221,10 @@ impl TargetEstimator {
                 Some(Event::Initialized)
             }
         };
-        self.counters.maneuvers += u64::from(ev.is_some());
+        // A catch told on a track a change started is that change's second look (the jump
+        // fit or the maneuver test saw it first), not a change of its own.
+        let second_look = after_change && matches!(verdict, Verdict::Caught);
+        self.counters.maneuvers += u64::from(ev.is_some() && !second_look);
         ev
     }
 }
