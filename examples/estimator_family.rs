@@ -3,8 +3,9 @@
 //! Gaussian position and orientation noise; no arm, no eye-in-hand error), fused by the shipped estimator (the
 //! tailored preset's, with `--set` changes); the RMS and largest position error and the RMS
 //! orientation error of the current estimate from 3 s on, the two seconds after a drawn change
-//! left out. Tells the estimator's
-//! share of the family's failures from the arm's (`docs/estimator.md`).
+//! left out; after a change, when the estimator first restarted and when its estimate was back
+//! under 5 mm (for 0.5 s), with the distribution over the draws. Tells the estimator's share
+//! of the family's failures from the arm's (`docs/estimator.md`).
 //!
 //! ```text
 //! cargo run --release --example estimator_family -- --from 1001 --to 1048
@@ -42,13 +43,27 @@ struct Args {
     blind: Option<f64>,
 }
 
-/// RMS and largest position error (m) and RMS orientation error (rad) of `cfg`'s estimate on
-/// `seed`'s draw.
-fn run(
-    cfg: kvs::core::vsdc::VsdcConfig,
-    seed: u64,
-    args: &Args,
-) -> Result<(f64, f64, f64), String> {
+/// What one draw's estimate did.
+struct RunStats {
+    /// RMS and largest position error (m), RMS orientation error (rad), from 3 s on without
+    /// the two seconds after a change.
+    rms: f64,
+    worst: f64,
+    rot: f64,
+    /// After a drawn change: the first restart's capture time from the change (s; NaN without
+    /// one), and when the error is back under [`BACK`] for [`BACK_HOLD`] (s from the change;
+    /// NaN if never).
+    restart: f64,
+    back: f64,
+}
+
+/// The estimate is back after a change when its error stays under 5 mm (the suite's threshold)
+/// for 0.5 s.
+const BACK: f64 = 5e-3;
+const BACK_HOLD: f64 = 0.5;
+
+/// `cfg`'s estimate on `seed`'s draw.
+fn run(cfg: kvs::core::vsdc::VsdcConfig, seed: u64, args: &Args) -> Result<RunStats, String> {
     let sc = random::scenario(seed).map_err(|e| e.to_string())?;
     let d = random::draw(seed);
     let [period, latency, noise, rot] = d.camera;
@@ -59,6 +74,7 @@ fn run(
     let change = d.change.map(|c| c.at());
     let (mut pending, mut next, mut seq) = (VecDeque::new(), 0.0, 0u64);
     let (mut n, mut sum, mut worst, mut sum_rot) = (0usize, 0.0, 0.0f64, 0.0);
+    let (mut restart, mut under_since, mut back) = (f64::NAN, f64::NAN, f64::NAN);
     for k in 0..(sc.duration * 1e3) as usize {
         let t = k as f64 * 1e-3;
         let truth = target.state(t);
@@ -84,6 +100,11 @@ fn run(
         {
             pending.pop_front();
             let ev = est.update(&o);
+            if let Some(c) = change.filter(|&c| o.capture_time >= c && restart.is_nan()) {
+                if ev == kvs::core::vsdc::Event::Initialized {
+                    restart = o.capture_time - c;
+                }
+            }
             if args.trace.is_some_and(|a| t >= a && t < a + 1.0) {
                 let what = format!("frame {:.3}: {ev:?};", o.capture_time);
                 trace(t, &what, &est.estimate(), &truth);
@@ -94,6 +115,16 @@ fn run(
             trace(t, &format!("{:?}:", e.status), &e, &truth);
         }
         let after_change = change.is_some_and(|c| t >= c && t < c + 2.0);
+        if let Some(c) = change.filter(|&c| t >= c && back.is_nan()) {
+            let err = (e.position - truth.pose.trans).norm();
+            if !(e.is_valid() && err < BACK) {
+                under_since = f64::NAN;
+            } else if under_since.is_nan() {
+                under_since = t - c;
+            } else if t - c - under_since >= BACK_HOLD {
+                back = under_since;
+            }
+        }
         if e.is_valid() && t >= 3.0 && !after_change {
             let err = (e.position - truth.pose.trans).norm();
             n += 1;
@@ -103,7 +134,13 @@ fn run(
         }
     }
     let n = n.max(1) as f64;
-    Ok(((sum / n).sqrt(), worst, (sum_rot / n).sqrt()))
+    Ok(RunStats {
+        rms: (sum / n).sqrt(),
+        worst,
+        rot: (sum_rot / n).sqrt(),
+        restart,
+        back,
+    })
 }
 
 /// One `--trace` line: the estimate's position and velocity error against `truth`, and its σ.
@@ -124,11 +161,24 @@ fn main() -> Result<(), String> {
     )?
     .vsdc;
     let mut rms = Vec::new();
+    let mut backs = Vec::new();
     for seed in args.from..=args.to {
         let d = random::draw(seed);
-        let (e, worst, rot) = run(cfg, seed, &args)?;
+        let r = run(cfg, seed, &args)?;
+        let (e, worst, rot) = (r.rms, r.worst, r.rot);
+        let change = match d.change {
+            Some(_) => format!(
+                "; first restart {:.0} ms, back {:.2} s after the change",
+                r.restart * 1e3,
+                r.back
+            ),
+            None => String::new(),
+        };
+        if d.change.is_some() {
+            backs.push(r.back);
+        }
         println!(
-            "{seed}: {:.2} m rope, {:.2} rad, {:?}, {:.0} Hz, {:.0} ms, {:.1} mm, {:.2}°: RMS {:.2} mm, worst {:.1} mm, {:.2}°",
+            "{seed}: {:.2} m rope, {:.2} rad, {:?}, {:.0} Hz, {:.0} ms, {:.1} mm, {:.2}°: RMS {:.2} mm, worst {:.1} mm, {:.2}°{change}",
             d.length,
             d.amplitude,
             d.kind,
@@ -152,5 +202,18 @@ fn main() -> Result<(), String> {
         q(1.0),
         rms.iter().filter(|&&e| e > 3e-3).count()
     );
+    // Never back counts as the longest.
+    backs.sort_by(f64::total_cmp);
+    let b = |p: f64| backs[((backs.len() - 1) as f64 * p).round() as usize];
+    if !backs.is_empty() {
+        println!(
+            "{} changes: estimate back under 5 mm (for 0.5 s) median {:.2} s, p90 {:.2} s; later than 1 s on {}, never on {}",
+            backs.len(),
+            b(0.5),
+            b(0.9),
+            backs.iter().filter(|&&x| x.is_nan() || x > 1.0).count(),
+            backs.iter().filter(|x| x.is_nan()).count()
+        );
+    }
     Ok(())
 }
