@@ -94,7 +94,8 @@ pub struct OptimalLaw<const N: usize> {
     /// The estimate met `settle_std` since the track's (re)start.
     vouched_in_track: bool,
     /// The track's innovations passed the estimator's χ² test since its (re)start
-    /// ([`crate::vsdc::TargetEstimator::innovations_consistent`]).
+    /// ([`crate::vsdc::TargetEstimator::innovations_consistent`]); asked of a restarted track
+    /// only.
     consistent_in_track: bool,
     /// The predicted position std the gate last tested (m).
     gate_std: f64,
@@ -466,9 +467,11 @@ impl<const N: usize> OptimalLaw<N> {
             self.vouched_in_track |= vouched;
             self.consistent_in_track |= estimator.innovations_consistent();
         }
+        // A restarted track (plans ran before it) also waits for its innovations' χ² test: the
+        // target may still be changing the motion that restarted it.
         let settled = self.fused_in_track >= self.cfg.settle_measurements.max(1)
             && (self.cfg.settle_std <= 0.0 || self.vouched_in_track)
-            && self.consistent_in_track;
+            && (self.consistent_in_track || !self.ever_planned);
         let coasting_due = est.is_valid() && t - self.last_request_t >= horizon - 0.5 * dt;
         if settled && (matches!(est.event, Event::Fused | Event::Initialized) || coasting_due) {
             self.last_request_t = t;

@@ -152,8 +152,8 @@ pub struct OptimalConfig {
     /// `settle_std` it is a floor: the covariance of a track just restarted on a slowing
     /// target vouches after a handful of measurements, while the target is still changing its
     /// motion, and plans started a measurement or two earlier excite a flexible arm
-    /// (`docs/results.md`). Plans also wait for the track's innovations to pass the
-    /// estimator's χ² test ([`crate::vsdc::TargetEstimator::innovations_consistent`]), the
+    /// (`docs/results.md`). On a restarted track (plans ran before it) they also wait for its
+    /// innovations to pass the estimator's χ² test ([`crate::vsdc::TargetEstimator::innovations_consistent`]), the
     /// statistical form of "no longer changing its motion"; with it the floor could be the
     /// test's own window, but it stays at the measured 15 (`docs/estimator.md`).
     pub settle_measurements: u32,
