@@ -138,7 +138,7 @@ impl Still {
 
     /// Whether the still point has held the workpiece for `hold_time` (0: never).
     pub(super) fn holds(&self, hold_time: f64) -> bool {
-        hold_time > 0.0 && self.t - self.since >= hold_time
+        hold_time > 0.0 && self.held_for() >= hold_time
     }
 
     /// How long (s) the workpiece has stayed at the still point.
@@ -180,14 +180,14 @@ impl TargetEstimator {
         // On a track a change started (a maneuver, a catch under way) the test runs from its
         // first frame: the swing restarted at rest where the workpiece was caught predicts a
         // fall that a held workpiece does not make, and the still point wins within frames.
-        let after_change = self.st.after_change && !armed;
+        let young_after_change = self.st.after_change && !armed;
         let verdict = self.st.still.score(
             obs,
             &swing.predicted,
             &swing.s_inv,
             q,
             self.cfg.gate,
-            (armed || after_change) && moving,
+            (armed || self.st.after_change) && moving,
             self.cfg.hold_time,
         );
         let ev = match verdict {
@@ -223,7 +223,7 @@ impl TargetEstimator {
         };
         // A catch told on a track a change started is that change's second look (the jump
         // fit or the maneuver test saw it first), not a change of its own.
-        let second_look = after_change && matches!(verdict, Verdict::Caught);
+        let second_look = young_after_change && matches!(verdict, Verdict::Caught);
         self.counters.maneuvers += u64::from(ev.is_some() && !second_look);
         ev
     }
